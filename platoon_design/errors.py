@@ -1,0 +1,59 @@
+"""Exceptions raised by :mod:`platoon_design`.
+
+Every exception subclasses a built-in (:class:`ValueError`, :class:`TypeError` or
+:class:`RuntimeError`) so that ``except ValueError`` keeps working for callers who do not
+know the toolbox's own types.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "InfeasibleDesignError",
+    "InfeasibleLimitsError",
+    "PlatoonDesignError",
+    "SolverError",
+    "SolverInaccurateWarning",
+    "TopologyError",
+    "UnmetTargetError",
+]
+
+
+class PlatoonDesignError(Exception):
+    """Base class of every error raised on purpose by the toolbox."""
+
+
+class TopologyError(PlatoonDesignError, ValueError):
+    """A communication topology is malformed (directed, self-loop, bad weight, unreachable, ...)."""
+
+
+class InfeasibleDesignError(PlatoonDesignError, ValueError):
+    """A design problem has no solution; the message names the condition that failed.
+
+    Attributes
+    ----------
+    condition : str
+        Short name of the failed condition, e.g. ``"(15) consensus window"``.
+    details : dict
+        The numbers involved (free-form, JSON serialisable).
+    """
+
+    def __init__(self, message: str, *, condition: str = "", details: dict | None = None):
+        super().__init__(message)
+        self.condition = condition
+        self.details = dict(details or {})
+
+
+class InfeasibleLimitsError(InfeasibleDesignError):
+    """Bandwidth limits admit no topology in which the leader reaches every follower."""
+
+
+class UnmetTargetError(InfeasibleDesignError):
+    """No admissible topology meets a required target (e.g. a λmax bound from Lemma 1)."""
+
+
+class SolverError(PlatoonDesignError, RuntimeError):
+    """The numerical solver failed (status other than optimal / infeasible)."""
+
+
+class SolverInaccurateWarning(UserWarning):
+    """The solver returned an ``*_inaccurate`` status; the certificate was re-checked anyway."""

@@ -1,0 +1,128 @@
+"""Solving and re-checking linear matrix inequalities.
+
+Every SDP in the toolbox goes through :func:`solve`, which pins the solver, reads the
+status and sorts it into three buckets (cvxpy's convention):
+
+* ``optimal`` → solution present;
+* ``optimal_inaccurate`` → solution present, :class:`~platoon_design.errors.SolverInaccurateWarning`;
+* ``infeasible`` / ``unbounded`` (also inaccurate) → reported to the caller, who raises
+  :class:`~platoon_design.errors.InfeasibleDesignError` naming the failed condition;
+* anything else, or an exception inside the solver → :class:`~platoon_design.errors.SolverError`.
+
+A returned point is never trusted: callers re-check the certificate with numpy eigenvalues
+(:func:`min_eig`, :func:`generalized_max_eig`) and report the margin found.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict, dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from .errors import SolverError, SolverInaccurateWarning
+
+__all__ = [
+    "SolverStats",
+    "check_solver",
+    "generalized_max_eig",
+    "min_eig",
+    "solve",
+    "sym",
+]
+
+_INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    """What the solver did: name, final status, number of solves and wall time (s)."""
+
+    solver: str
+    status: str
+    num_solves: int
+    solve_time: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SolverStats:
+        return cls(**data)
+
+
+def check_solver(solver) -> str:
+    """Validate a cvxpy solver name (case-insensitive) and return it upper-cased."""
+    if not isinstance(solver, str):
+        raise TypeError(f"solver must be a string naming a cvxpy solver, got {type(solver).__name__}")
+    name = solver.upper()
+    installed = cp.installed_solvers()
+    if name not in installed:
+        raise ValueError(f"solver must be one of the installed cvxpy solvers {installed}, got {solver!r}")
+    return name
+
+
+def solve(problem: cp.Problem, solver: str, *, what: str) -> tuple[bool, str, float]:
+    """Solve ``problem`` and bucket the status.
+
+    Returns
+    -------
+    ok : bool
+        ``True`` when a solution is present (optimal or optimal_inaccurate).
+    status : str
+        The cvxpy status string.
+    seconds : float
+        Wall time of the call.
+
+    Raises
+    ------
+    SolverError
+        On a solver exception or a status that is neither a solution nor a proof of
+        infeasibility.
+    """
+    t0 = time.perf_counter()
+    try:
+        problem.solve(solver=solver)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"{solver} failed while solving {what}: {exc}") from exc
+    dt = time.perf_counter() - t0
+    status = problem.status
+    if status == cp.OPTIMAL:
+        return True, status, dt
+    if status == cp.OPTIMAL_INACCURATE:
+        warnings.warn(
+            f"{solver} returned {status} for {what}; the certificate is re-checked independently",
+            SolverInaccurateWarning,
+            stacklevel=3,
+        )
+        return True, status, dt
+    if status in _INFEASIBLE:
+        return False, status, dt
+    raise SolverError(f"{solver} returned status {status!r} for {what}")
+
+
+def sym(M: np.ndarray) -> np.ndarray:
+    """Symmetric part ``(M + Mᵀ)/2``."""
+    M = np.asarray(M, dtype=float)
+    return 0.5 * (M + np.swapaxes(M, -1, -2))
+
+
+def min_eig(M: np.ndarray) -> float:
+    """Smallest eigenvalue of the symmetric part of ``M`` (numpy, independent of the solver)."""
+    return float(np.linalg.eigvalsh(sym(M))[..., 0].min())
+
+
+def generalized_max_eig(M: np.ndarray, P: np.ndarray) -> float:
+    """Largest ``μ`` with ``xᵀMx = μ xᵀPx`` for symmetric ``M`` and ``P ≻ 0``.
+
+    Computed through the Cholesky factor of ``P``; ``P`` must be positive definite.
+    """
+    Lc = np.linalg.cholesky(sym(P))
+    Li = np.linalg.inv(Lc)
+    return float(np.linalg.eigvalsh(sym(Li @ sym(M) @ Li.T))[-1])
+
+
+def _asdict_stats(stats: SolverStats | None) -> dict | None:
+    return None if stats is None else stats.to_dict()

@@ -1,0 +1,766 @@
+r"""Gain synthesis: the paper's modified-Riccati route and direct LMI synthesis.
+
+Conventions
+-----------
+* The controller is ``u_i = K q̂_i`` with ``K = [k_p, k_v]`` (a ``1×2`` row); the closed loop
+  of the tracking error is ``δ(t+1) = (I_N ⊗ A − H ⊗ BK) δ(t)``, block-diagonal in the
+  eigenbasis of ``H`` with blocks ``A − λ_l BK`` (eq. (9)).
+* A *decay rate* ``α`` is per step: ``V(δ(t+1)) ≤ (1 − α) V(δ(t))`` with
+  ``V = δᵀ(I ⊗ P)δ``. Per second it is ``−ln(1 − α)/T``.
+* ``spectrum="laplacian"`` evaluates (13), (15) and (16) with the eigenvalues ``λ̄_2``,
+  ``λ̄_{N+1}`` of the leader-inclusive Laplacian ``L̄``, as the paper writes them;
+  ``spectrum="pinned"`` uses ``λ_1``, ``λ_N`` of ``H`` instead (what the paper's numbers for
+  (13) actually used, and what the theory of You & Xie needs).
+
+Two facts used throughout (proved here, tested in ``tests/test_synthesis.py``):
+
+**Endpoint lemma.** For any ``K`` and ``λ > 0`` the spectral radius ``ρ(A − λBK)`` is
+quasi-convex in ``λ`` (non-increasing, then non-decreasing). *Proof.* The characteristic
+polynomial is ``z² − (2 − aλ)z + (1 − cλ)`` with ``a = T k_v``, ``c = T(k_v − T k_p)``; its
+discriminant is ``λ(a²λ − 4T²k_p)``. Where the roots are complex, ``ρ² = 1 − cλ`` is
+monotone in ``λ``. Where they are real, ``ρ = (|2 − aλ| + g(λ))/2`` with
+``g = √(a²λ² − 4T²k_pλ)``; since ``g'² = a² + (4T²k_p)²/(4g²) > a²``, ``ρ' ≥ (g' − a)/2 > 0``:
+``ρ`` increases. The complex region is an initial interval ``(0, 4T²k_p/a²)`` (empty when
+``k_p ≤ 0``), so ``ρ`` first moves monotonically and then increases. Hence
+``max_l ρ(A − λ_l BK) = max(ρ(A − λ_1BK), ρ(A − λ_NBK))``: the spectral radius of the whole
+``2N×2N`` closed loop needs only the two extreme eigenvalues of ``H``.
+
+**Convexity lemma.** For fixed ``K`` and ``P ≻ 0``, ``λ ↦ (A − λBK)ᵀP(A − λBK)`` is a convex
+quadratic matrix function (its second derivative is ``2(BK)ᵀP(BK) ⪰ 0``). So if
+``(A − λBK)ᵀP(A − λBK) ⪯ (1 − α)P`` holds at ``λ_1`` and ``λ_N`` it holds on ``[λ_1, λ_N]``, in
+particular at every eigenvalue of ``H``. In the variables ``Q = P⁻¹``, ``Y = KQ`` the same
+condition is the LMI ``[[(1 − α)Q, (AQ − λBY)ᵀ], [AQ − λBY, Q]] ⪰ 0`` (Schur complement), so
+direct synthesis imposes it at the two extreme eigenvalues only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cvxpy as cp
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from . import lmi
+from ._checks import as_array, check_choice, check_real, check_type
+from .errors import InfeasibleDesignError
+from .model import PlatoonModel
+from .topology import Topology
+
+__all__ = [
+    "GainDesign",
+    "StabilityRegion",
+    "certified_decay",
+    "design_gains",
+    "is_stable",
+    "mare_closed_form",
+    "solve_mare",
+    "spectral_radius",
+    "stability_region",
+    "xi_window",
+]
+
+_EPS_LMI = 1e-7
+
+
+# ---------------------------------------------------------------------------- Lemma 1
+@dataclass(frozen=True)
+class StabilityRegion:
+    """Lemma 1: the consensus closed loop is Schur stable iff ``k_p > 0`` and
+    ``T k_p < k_v < 2/(T λ_max) + T k_p / 2``.
+
+    Attributes
+    ----------
+    kp : float
+        The proportional gain the region is drawn for.
+    kv_low, kv_high : float
+        Open interval of stabilising ``k_v``.
+    lambda_max : float
+        ``λ_max(H)`` of the topology.
+    """
+
+    kp: float
+    kv_low: float
+    kv_high: float
+    lambda_max: float
+    sampling_time: float
+
+    def contains(self, kv: float) -> bool:
+        """``True`` when ``kv`` lies strictly inside the region (and ``k_p > 0``)."""
+        return self.kp > 0 and self.kv_low < kv < self.kv_high
+
+    def to_dict(self) -> dict:
+        return {
+            "kp": self.kp,
+            "kv_low": self.kv_low,
+            "kv_high": self.kv_high,
+            "lambda_max": self.lambda_max,
+            "sampling_time": self.sampling_time,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> StabilityRegion:
+        return cls(**data)
+
+
+def _model(model) -> PlatoonModel:
+    if model is None:
+        return PlatoonModel()
+    return check_type("model", model, PlatoonModel)
+
+
+def _lambda_max_of(topology) -> float:
+    if isinstance(topology, Topology):
+        return topology.lambda_max
+    return check_real("lambda_max", topology, low=0.0, low_open=True)
+
+
+def stability_region(topology: Topology | float, model: PlatoonModel | None = None, kp: float = 0.0) -> StabilityRegion:
+    """Lemma 1's ``k_v`` interval for a given ``k_p``.
+
+    Parameters
+    ----------
+    topology : Topology or float
+        The topology, or directly its ``λ_max(H)``.
+    model : PlatoonModel, optional
+        Defaults to ``PlatoonModel(0.2)``.
+    kp : float
+        Proportional gain.
+
+    Examples
+    --------
+    >>> r = stability_region(Topology.bidirectional(6), kp=0.125942)
+    >>> round(r.kv_high, 5)
+    2.66447
+    """
+    model = _model(model)
+    kp = check_real("kp", kp)
+    lam = _lambda_max_of(topology)
+    T = model.sampling_time
+    return StabilityRegion(kp, T * kp, 2.0 / (T * lam) + T * kp / 2.0, lam, T)
+
+
+def _as_gain(K) -> np.ndarray:
+    K = as_array("K", K)
+    if K.size != 2:
+        raise ValueError(f"K must have two entries [kp, kv], got shape {K.shape}")
+    return K.reshape(1, 2)
+
+
+def _rho_at(model: PlatoonModel, K: np.ndarray, lam) -> np.ndarray:
+    """Spectral radius of ``A − λBK`` for an array of ``λ`` (vectorised closed form)."""
+    T = model.sampling_time
+    kp, kv = float(K[0, 0]), float(K[0, 1])
+    lam = np.asarray(lam, dtype=float)
+    tr = 2.0 - lam * T * kv
+    det = 1.0 - lam * T * (kv - T * kp)
+    disc = tr * tr - 4.0 * det
+    sq = np.sqrt(np.abs(disc))
+    real = (np.abs(tr) + sq) / 2.0
+    cplx = np.sqrt(np.abs(det))
+    return np.where(disc >= 0, real, cplx)
+
+
+def spectral_radius(topology: Topology, model: PlatoonModel | None, K, *, gain_offset: float = 0.0) -> float:
+    """``ρ(I ⊗ A − H ⊗ BK)`` over every eigenvalue of ``H`` (endpoint lemma: two suffice).
+
+    ``gain_offset`` adds ``g`` to ``k_v`` (a gain-modification attack on every vehicle).
+    """
+    model = _model(model)
+    check_type("topology", topology, Topology)
+    K = _as_gain(K).copy()
+    K[0, 1] += check_real("gain_offset", gain_offset)
+    return float(_rho_at(model, K, [topology.lambda_min, topology.lambda_max]).max())
+
+
+def is_stable(topology: Topology, model: PlatoonModel | None, K) -> bool:
+    """``True`` when the nominal closed loop ``I ⊗ A − H ⊗ BK`` is Schur stable."""
+    return spectral_radius(topology, model, K) < 1.0
+
+
+def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> float:
+    """Largest ``α`` with ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − α)P`` at ``λ_1`` and ``λ_N`` (numpy).
+
+    By the convexity lemma this certifies ``V(t+1) ≤ (1 − α)V(t)`` for the whole platoon.
+    A negative value means ``P`` certifies no decrease.
+    """
+    model = _model(model)
+    K = _as_gain(K)
+    P = as_array("P", P, shape=(2, 2), symmetric=True)
+    A, B = model.A, model.B
+    worst = -math.inf
+    for lam in (topology.lambda_min, topology.lambda_max):
+        M = A - lam * B @ K
+        worst = max(worst, lmi.generalized_max_eig(M.T @ P @ M, P))
+    return 1.0 - worst
+
+
+# ---------------------------------------------------------------------------- ξ window
+def _spectrum_pair(topology: Topology, spectrum: str) -> tuple[float, float]:
+    if spectrum == "laplacian":
+        return topology.laplacian_extremes()
+    return topology.lambda_min, topology.lambda_max
+
+
+def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
+    """Admissible ``ξ`` from (13) and (15), with each condition's own bound.
+
+    (13): ``∏|λ_j^u(A)| < ξ⁻¹ < (1 + r)/(1 − r)`` with ``r = λ_a/λ_b``; for the double
+    integrator ``∏|λ^u(A)| = 1`` so ``ξ < 1``.
+    (15): ``(1 − ξ)c < λ_i < (1 + ξ)c`` for every ``i``, with ``c = (λ_a + λ_b)/2``, i.e.
+    ``ξ > max(1 − λ_1/c, λ_N/c − 1)``.
+    Here ``(λ_a, λ_b) = (λ̄_2, λ̄_{N+1})`` for ``spectrum="laplacian"`` (as written) and
+    ``(λ_1, λ_N)`` for ``spectrum="pinned"``.
+
+    Returns
+    -------
+    dict
+        ``low``, ``high`` (the open window), ``low_13``, ``low_15``, ``rhs_13`` (the right
+        side of (13)), ``center`` ``c`` and the eigenvalues used.
+    """
+    check_type("topology", topology, Topology)
+    spectrum = check_choice("spectrum", spectrum, ("laplacian", "pinned"))
+    la, lb = _spectrum_pair(topology, spectrum)
+    r = la / lb
+    rhs13 = (1 + r) / (1 - r) if r < 1 else math.inf
+    low13 = 1.0 / rhs13
+    c = (la + lb) / 2.0
+    low15 = max(1 - topology.lambda_min / c, topology.lambda_max / c - 1)
+    return {
+        "low": max(low13, low15, 0.0),
+        "high": 1.0,
+        "low_13": low13,
+        "low_15": low15,
+        "rhs_13": rhs13,
+        "center": c,
+        "eigenvalues": (la, lb),
+        "spectrum": spectrum,
+    }
+
+
+# ---------------------------------------------------------------------------- MARE (14)
+def _as_W(W) -> np.ndarray:
+    if W is None:
+        return np.eye(2)
+    if isinstance(W, (int, float)) and not isinstance(W, bool):
+        w = check_real("W", W, low=0.0, low_open=True)
+        return w * np.eye(2)
+    W = as_array("W", W, shape=(2, 2), symmetric=True)
+    if np.linalg.eigvalsh(W)[0] <= 0:
+        raise ValueError("W must be positive definite (eigenvalues > 0)")
+    return 0.5 * (W + W.T)
+
+
+def mare_closed_form(model: PlatoonModel, xi: float, W) -> np.ndarray:
+    r"""Maximal solution of the MARE (14) for the double integrator, in closed form.
+
+    With ``γ = 1 − ξ²`` and ``P = [[p₁, p₂], [p₂, p₃]]``, (14) reduces to
+    ``γ²p₂² − w₁₁T(2 − γ)p₂ − w₁₁(w₂₂ − T w₁₂) = 0`` (take the larger root),
+    ``p₃ = γp₂²/w₁₁`` and ``p₁ = w₁₁ + (γp₂ − w₁₂)/T``.
+    """
+    T = model.sampling_time
+    W = _as_W(W)
+    g = 1.0 - xi * xi
+    w11, w12, w22 = W[0, 0], W[0, 1], W[1, 1]
+    b = w11 * T * (2.0 - g)
+    p2 = (b + math.sqrt(b * b + 4.0 * g * g * w11 * (w22 - T * w12))) / (2.0 * g * g)
+    p3 = g * p2 * p2 / w11
+    p1 = w11 + (g * p2 - w12) / T
+    return np.array([[p1, p2], [p2, p3]])
+
+
+def mare_residual(model: PlatoonModel, xi: float, W, P) -> float:
+    """Relative residual of (14): ``‖P − AᵀPA + (1−ξ²)AᵀPB BᵀPA/BᵀPB − W‖ / ‖P‖``."""
+    A, B = model.A, model.B
+    W = _as_W(W)
+    APB = A.T @ P @ B
+    R = P - A.T @ P @ A + (1 - xi * xi) * (APB @ APB.T) / float((B.T @ P @ B).item()) - W
+    return float(np.linalg.norm(R) / np.linalg.norm(P))
+
+
+_MARE_CACHE: dict = {}
+
+
+def _mare_problem(T: float):
+    """DPP-parametrised SDP: maximise tr P s.t. the LMI form of (14), compiled once per T."""
+    key = T
+    if key not in _MARE_CACHE:
+        A = np.array([[1.0, T], [0.0, 1.0]])
+        B = np.array([[0.0], [T]])
+        P = cp.Variable((2, 2), symmetric=True)
+        Wp = cp.Parameter((2, 2), symmetric=True)
+        inv_g = cp.Parameter(nonneg=True)
+        M = cp.bmat(
+            [[A.T @ P @ A - P + Wp, A.T @ P @ B], [B.T @ P @ A, inv_g * (B.T @ P @ B)]]
+        )
+        cons = [0.5 * (M + M.T) >> 0, P >> 0]
+        prob = cp.Problem(cp.Maximize(cp.trace(P)), cons)
+        _MARE_CACHE[key] = (prob, P, Wp, inv_g)
+    return _MARE_CACHE[key]
+
+
+def solve_mare(
+    model: PlatoonModel | None,
+    xi: float,
+    W=None,
+    *,
+    method: str = "sdp",
+    solver: str = "CLARABEL",
+    tol: float = 1e-13,
+    max_iter: int = 200_000,
+) -> np.ndarray:
+    """Solve the modified algebraic Riccati equation (14) for given ``ξ`` and ``W``.
+
+    Parameters
+    ----------
+    model : PlatoonModel or None
+    xi : float
+        ``0 < ξ < 1``.
+    W : float or (2, 2) array, optional
+        Right-hand side ``W ≻ 0`` (default identity).
+    method : {"sdp", "iteration", "closed_form"}
+        ``"sdp"``: maximal ``P`` of the LMI
+        ``[[AᵀPA − P + W, AᵀPB], [BᵀPA, BᵀPB/(1 − ξ²)]] ⪰ 0`` (maximise ``tr P``);
+        ``"iteration"``: fixed-point iteration ``P ← AᵀPA − (1−ξ²)AᵀPB BᵀPA/BᵀPB + W`` from
+        ``P = W``; ``"closed_form"``: :func:`mare_closed_form`.
+
+    Examples
+    --------
+    >>> P = solve_mare(PlatoonModel(0.2), 0.98 ** 0.5, method="closed_form")
+    >>> np.round(P, 3)
+    array([[  100.252,   992.519],
+           [  992.519, 19701.873]])
+    """
+    model = _model(model)
+    xi = check_real("xi", xi, low=0.0, high=1.0, low_open=True, high_open=True)
+    W = _as_W(W)
+    method = check_choice("method", method, ("sdp", "iteration", "closed_form"))
+    if method == "closed_form":
+        return mare_closed_form(model, xi, W)
+    if method == "iteration":
+        A, B = model.A, model.B
+        g = 1.0 - xi * xi
+        P = W.copy()
+        for _ in range(max_iter):
+            APB = A.T @ P @ B
+            Pn = A.T @ P @ A - g * (APB @ APB.T) / float((B.T @ P @ B).item()) + W
+            if np.max(np.abs(Pn - P)) <= tol * np.max(np.abs(Pn)):
+                return 0.5 * (Pn + Pn.T)
+            P = Pn
+        raise InfeasibleDesignError(
+            f"MARE fixed-point iteration did not converge in {max_iter} steps (xi={xi})",
+            condition="(14) MARE",
+            details={"xi": xi},
+        )
+    P, _ = _solve_mare_sdp(model, xi, W, lmi.check_solver(solver))
+    return P
+
+
+def _solve_mare_sdp(model, xi, W, solver):
+    prob, Pv, Wp, inv_g = _mare_problem(model.sampling_time)
+    # (14) is homogeneous in (P, W): solve with W scaled so that trace P is about 1
+    s = float(np.trace(mare_closed_form(model, xi, W)))
+    Wp.value = W / s
+    inv_g.value = 1.0 / (1.0 - xi * xi)
+    ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+    if not ok:
+        raise InfeasibleDesignError(
+            f"the MARE (14) has no positive-definite solution for xi={xi:.6g} (solver: {status})",
+            condition="(14) MARE",
+            details={"xi": xi, "status": status},
+        )
+    P = s * Pv.value
+    return 0.5 * (P + P.T), lmi.SolverStats(solver, status, 1, dt)
+
+
+# ---------------------------------------------------------------------------- LMI synthesis
+_LMI_CACHE: dict = {}
+
+
+def _lmi_problem(T: float, with_attack: bool):
+    """DPP problem for decay ``α`` at ``λ_min`` and ``λ_max``; parameters: 1−α, λB, λBg."""
+    key = (T, with_attack)
+    if key in _LMI_CACHE:
+        return _LMI_CACHE[key]
+    A = np.array([[1.0, T], [0.0, 1.0]])
+    Q = cp.Variable((2, 2), symmetric=True)
+    Y = cp.Variable((1, 2))
+    one_minus_a = cp.Parameter(nonneg=True)
+    lamB = [cp.Parameter((2, 1)) for _ in range(2)]
+    lamBg = [cp.Parameter((2, 1)) for _ in range(2)] if with_attack else []
+    cons = [Q >> np.eye(2)]
+    blocks = []
+    for k in range(2):
+        blocks.append(A @ Q - lamB[k] @ Y)
+        if with_attack:
+            blocks.append(A @ Q - lamB[k] @ Y - lamBg[k] @ Q[1:2, :])
+    for Mcl in blocks:
+        L = cp.bmat([[one_minus_a * Q, Mcl.T], [Mcl, Q]])
+        cons.append(0.5 * (L + L.T) >> _EPS_LMI * np.eye(4))
+    prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
+    _LMI_CACHE[key] = (prob, Q, Y, one_minus_a, lamB, lamBg)
+    return _LMI_CACHE[key]
+
+
+# ---------------------------------------------------------------------------- result
+def _arr(a):
+    return None if a is None else np.asarray(a, dtype=float).tolist()
+
+
+@dataclass(frozen=True, eq=False)
+class GainDesign:
+    """A certified consensus gain ``K = [k_p, k_v]``.
+
+    Attributes
+    ----------
+    K : ndarray, shape (1, 2)
+        The gain.
+    P : ndarray, shape (2, 2)
+        Lyapunov certificate: ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − decay_rate) P`` for every
+        eigenvalue ``λ`` of ``H`` (re-checked with numpy; see ``margins``).
+    decay_rate : float
+        Certified decay per step of ``V = δᵀ(I ⊗ P)δ``.
+    spectral_radius : float
+        ``ρ(J)`` of (9) over every eigenvalue of ``H``.
+    stability_region : StabilityRegion
+        Lemma 1 at this ``k_p``; ``attack_threshold_kv`` is its upper end.
+    margins : dict
+        Numbers of the independent re-check (smallest eigenvalues of the certificate LMIs,
+        MARE residuals, cross-check differences).
+    """
+
+    K: np.ndarray
+    P: np.ndarray
+    method: str
+    topology: Topology = field(repr=False)
+    model: PlatoonModel = field(repr=False)
+    decay_rate: float
+    spectral_radius: float
+    stability_region: StabilityRegion = field(repr=False)
+    W: np.ndarray | None = field(default=None, repr=False)
+    xi: float | None = None
+    xi_window: dict | None = field(default=None, repr=False)
+    spectrum: str | None = None
+    attack_margin: float = 0.0
+    margins: dict = field(default_factory=dict, repr=False)
+    solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
+
+    @property
+    def kp(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def kv(self) -> float:
+        return float(self.K[0, 1])
+
+    @property
+    def attack_threshold_kv(self) -> float:
+        """Smallest attacked ``k_v`` that destabilises the platoon (Lemma 1 upper end)."""
+        return self.stability_region.kv_high
+
+    @property
+    def decay_rate_per_second(self) -> float:
+        return -math.log(1.0 - self.decay_rate) / self.model.sampling_time if self.decay_rate < 1 else math.inf
+
+    def __repr__(self) -> str:
+        xi = "" if self.xi is None else f", xi={self.xi:.6g}"
+        return (
+            f"GainDesign(method={self.method!r}, K=[{self.kp:.6g}, {self.kv:.6g}]{xi}, "
+            f"decay_rate={self.decay_rate:.6g}, spectral_radius={self.spectral_radius:.6g}, "
+            f"kv_stable=({self.stability_region.kv_low:.6g}, {self.stability_region.kv_high:.6g}))"
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable dictionary; :meth:`from_dict` inverts it."""
+        return {
+            "K": _arr(self.K),
+            "P": _arr(self.P),
+            "method": self.method,
+            "topology": self.topology.to_dict(),
+            "model": self.model.to_dict(),
+            "decay_rate": self.decay_rate,
+            "spectral_radius": self.spectral_radius,
+            "stability_region": self.stability_region.to_dict(),
+            "W": _arr(self.W),
+            "xi": self.xi,
+            "xi_window": None
+            if self.xi_window is None
+            else {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.xi_window.items()},
+            "spectrum": self.spectrum,
+            "attack_margin": self.attack_margin,
+            "margins": dict(self.margins),
+            "solver_stats": None if self.solver_stats is None else self.solver_stats.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> GainDesign:
+        xw = data.get("xi_window")
+        if xw is not None:
+            xw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in xw.items()}
+        return cls(
+            K=np.asarray(data["K"], dtype=float),
+            P=np.asarray(data["P"], dtype=float),
+            method=data["method"],
+            topology=Topology.from_dict(data["topology"]),
+            model=PlatoonModel.from_dict(data["model"]),
+            decay_rate=float(data["decay_rate"]),
+            spectral_radius=float(data["spectral_radius"]),
+            stability_region=StabilityRegion.from_dict(data["stability_region"]),
+            W=None if data.get("W") is None else np.asarray(data["W"], dtype=float),
+            xi=data.get("xi"),
+            xi_window=xw,
+            spectrum=data.get("spectrum"),
+            attack_margin=float(data.get("attack_margin", 0.0)),
+            margins=dict(data.get("margins", {})),
+            solver_stats=None
+            if data.get("solver_stats") is None
+            else lmi.SolverStats.from_dict(data["solver_stats"]),
+        )
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, GainDesign) and self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+def verify_certificate(topology, model, K, P, decay_rate, *, gain_offsets=(0.0,)) -> dict:
+    """Independent numpy re-check of ``(A − λBK_g)ᵀP(A − λBK_g) ⪯ (1 − α)P``.
+
+    Returns the smallest eigenvalue of ``(1 − α)P − MᵀPM`` (scaled by ``‖P‖``) for each
+    extreme eigenvalue and each gain offset, and raises
+    :class:`~platoon_design.errors.InfeasibleDesignError` if any is negative beyond rounding.
+    """
+    A, B = model.A, model.B
+    K = _as_gain(K)
+    out = {}
+    nP = float(np.linalg.norm(P, 2))
+    if lmi.min_eig(P) <= 0:
+        raise InfeasibleDesignError("certificate P is not positive definite", condition="P > 0")
+    for g in gain_offsets:
+        Kg = K + np.array([[0.0, g]])
+        for name, lam in (("lambda_min", topology.lambda_min), ("lambda_max", topology.lambda_max)):
+            M = A - lam * B @ Kg
+            m = lmi.min_eig((1 - decay_rate) * P - M.T @ P @ M) / nP
+            out[f"decay_lmi_{name}" + (f"_g{g:g}" if g else "")] = m
+            if m < -1e-9:
+                raise InfeasibleDesignError(
+                    f"certificate check failed at {name}={lam:.6g} (gain offset {g}): "
+                    f"min eig {m:.3e} < 0",
+                    condition="decay certificate",
+                    details={"min_eig": m, "lambda": lam, "gain_offset": g},
+                )
+    return out
+
+
+def design_gains(
+    topology: Topology,
+    model: PlatoonModel | None = None,
+    *,
+    method: str = "riccati",
+    xi: float | None = None,
+    W=None,
+    spectrum: str = "laplacian",
+    attack_margin: float = 0.0,
+    solver: str = "CLARABEL",
+    tol: float = 1e-5,
+) -> GainDesign:
+    """Design a consensus gain ``K`` with a checkable Lyapunov certificate.
+
+    Parameters
+    ----------
+    topology : Topology
+        Communication topology (leader pinning included).
+    model : PlatoonModel, optional
+        Vehicle model; default ``PlatoonModel(sampling_time=0.2)``.
+    method : {"riccati", "lmi"}
+        ``"riccati"``: the paper's route (13)–(16): ``P`` from the MARE (14) solved as an SDP
+        (cross-checked against the closed form of :func:`mare_closed_form`), ``K`` from (16).
+        ``"lmi"``: direct synthesis in ``Q = P⁻¹``, ``Y = KQ`` imposed at ``λ_min(H)`` and
+        ``λ_max(H)`` (convexity lemma in the module docstring), bisection on the decay rate of
+        a DPP-parametrised problem compiled once.
+    xi : float, optional
+        Riccati parameter ``ξ``. ``None`` searches the admissible window for the ``ξ`` that
+        maximises the certified decay rate. Outside the window raises
+        :class:`~platoon_design.errors.InfeasibleDesignError`.
+    W : float or (2, 2) array, optional
+        Right-hand side of (14), default identity. ``K`` does not change when ``W`` is scaled.
+    spectrum : {"laplacian", "pinned"}
+        Which eigenvalues enter (13), (15), (16) (see the module docstring).
+    attack_margin : float, default 0
+        ``"lmi"`` only: the same certificate must also hold with ``k_v + attack_margin``.
+    solver : str, default "CLARABEL"
+        cvxpy solver.
+    tol : float
+        Absolute tolerance of the decay-rate bisection (``"lmi"``).
+
+    Returns
+    -------
+    GainDesign
+
+    Raises
+    ------
+    InfeasibleDesignError
+        The ξ window is empty or ``xi`` lies outside it, or no gain meets the LMI.
+    SolverError
+        The SDP solver failed.
+
+    Examples
+    --------
+    >>> d = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
+    >>> np.round(d.K, 6)
+    array([[0.125942, 2.525188]])
+    >>> d.spectral_radius < 1
+    True
+    """
+    check_type("topology", topology, Topology)
+    model = _model(model)
+    method = check_choice("method", method, ("riccati", "lmi"))
+    spectrum = check_choice("spectrum", spectrum, ("laplacian", "pinned"))
+    attack_margin = check_real("attack_margin", attack_margin)
+    tol = check_real("tol", tol, low=0.0, low_open=True)
+    solver = lmi.check_solver(solver)
+    if method == "riccati":
+        if attack_margin:
+            raise ValueError("attack_margin is supported by method='lmi' only")
+        return _design_riccati(topology, model, xi, W, spectrum, solver)
+    if xi is not None or W is not None:
+        raise ValueError("xi and W apply to method='riccati' only")
+    return _design_lmi(topology, model, attack_margin, solver, tol)
+
+
+def _riccati_K(model, P, center):
+    A, B = model.A, model.B
+    return (B.T @ P @ A) / float((B.T @ P @ B).item()) / center
+
+
+def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
+    t0 = time.perf_counter()
+    Wm = _as_W(W)
+    win = xi_window(topology, spectrum=spectrum)
+    lo, hi = win["low"], win["high"]
+    if not lo < hi:
+        raise InfeasibleDesignError(
+            f"the ξ window is empty: (13) needs ξ > {win['low_13']:.6g}, (15) needs ξ > "
+            f"{win['low_15']:.6g}, and ξ < 1",
+            condition="(13)/(15) ξ window",
+            details={k: v for k, v in win.items() if k != "eigenvalues"},
+        )
+    center = win["center"]
+    if xi is None:
+        def neg_decay(x):
+            P = mare_closed_form(model, x, Wm)
+            return -certified_decay(topology, model, _riccati_K(model, P, center), P)
+
+        span = hi - lo
+        res = minimize_scalar(
+            neg_decay, bounds=(lo + 1e-9 * span, hi - 1e-6 * span), method="bounded",
+            options={"xatol": 1e-10},
+        )
+        xi = float(res.x)
+    else:
+        xi = check_real("xi", xi)
+        if not lo < xi < hi:
+            which = "(15) consensus window" if xi <= win["low_15"] else "(13) ξ bound"
+            if xi >= hi:
+                which = "(13) ξ < 1 (unstable eigenvalues of A)"
+            raise InfeasibleDesignError(
+                f"xi={xi:.6g} is outside the admissible window ({lo:.6g}, {hi:.6g}); "
+                f"failed condition {which}: (13) needs ξ > {win['low_13']:.6g}, "
+                f"(15) needs ξ > {win['low_15']:.6g}",
+                condition=which,
+                details={"xi": xi, "low": lo, "high": hi},
+            )
+    P, stats = _solve_mare_sdp(model, xi, Wm, solver)
+    P_ref = mare_closed_form(model, xi, Wm)
+    K = _riccati_K(model, P, center)
+    decay = certified_decay(topology, model, K, P)
+    margins = {
+        "mare_residual": mare_residual(model, xi, Wm, P),
+        "sdp_vs_closed_form": float(np.linalg.norm(P - P_ref) / np.linalg.norm(P_ref)),
+    }
+    if margins["sdp_vs_closed_form"] > 1e-5:
+        raise InfeasibleDesignError(
+            "the SDP solution of (14) disagrees with the closed form by "
+            f"{margins['sdp_vs_closed_form']:.2e} (relative)",
+            condition="(14) cross-check",
+            details=margins,
+        )
+    if not decay > 0:
+        raise InfeasibleDesignError(
+            f"the Riccati gain is not certified: decay rate {decay:.3e} <= 0",
+            condition="decay certificate",
+        )
+    margins.update(verify_certificate(topology, model, K, P, decay * (1 - 1e-9)))
+    rho = spectral_radius(topology, model, K)
+    stats = lmi.SolverStats(stats.solver, stats.status, 1, time.perf_counter() - t0)
+    return GainDesign(
+        K=K, P=P, method="riccati", topology=topology, model=model, decay_rate=decay,
+        spectral_radius=rho, stability_region=stability_region(topology, model, float(K[0, 0])),
+        W=Wm, xi=xi, xi_window=win, spectrum=spectrum, margins=margins, solver_stats=stats,
+    )
+
+
+def _design_lmi(topology, model, g, solver, tol) -> GainDesign:
+    t0 = time.perf_counter()
+    prob, Q, Y, oma, lamB, lamBg = _lmi_problem(model.sampling_time, bool(g))
+    B = model.B
+    lams = (topology.lambda_min, topology.lambda_max)
+    for k in range(2):
+        lamB[k].value = lams[k] * B
+        if g:
+            lamBg[k].value = lams[k] * g * B
+    n_solves = 0
+    last_status = ""
+
+    def feasible(alpha):
+        nonlocal n_solves, last_status
+        oma.value = 1.0 - alpha
+        n_solves += 1
+        ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI")
+        if ok:
+            last_status = status
+        return ok
+
+    if not feasible(0.0):
+        raise InfeasibleDesignError(
+            "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
+            + (f" with attack margin {g}" if g else ""),
+            condition="decay LMI at alpha=0",
+            details={"lambda_min": lams[0], "lambda_max": lams[1], "attack_margin": g},
+        )
+    best = (Q.value.copy(), Y.value.copy())
+    lo, hi = 0.0, 1.0
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if feasible(mid):
+            lo = mid
+            best = (Q.value.copy(), Y.value.copy())
+        else:
+            hi = mid
+    Qv, Yv = best
+    Qv = 0.5 * (Qv + Qv.T)
+    P = np.linalg.inv(Qv)
+    P = 0.5 * (P + P.T)
+    K = Yv @ P
+    decay = certified_decay(topology, model, K, P)
+    if g:
+        Kg = K + np.array([[0.0, g]])
+        decay = min(decay, certified_decay(topology, model, Kg, P))
+    if not decay > 0:
+        raise InfeasibleDesignError(
+            f"re-check of the LMI certificate failed: decay {decay:.3e} <= 0",
+            condition="decay certificate",
+        )
+    margins = verify_certificate(
+        topology, model, K, P, decay * (1 - 1e-9), gain_offsets=(0.0, g) if g else (0.0,)
+    )
+    margins["bisection_lower"] = lo
+    rho = spectral_radius(topology, model, K)
+    stats = lmi.SolverStats(solver, last_status, n_solves, time.perf_counter() - t0)
+    return GainDesign(
+        K=K, P=P, method="lmi", topology=topology, model=model, decay_rate=decay,
+        spectral_radius=rho, stability_region=stability_region(topology, model, float(K[0, 0])),
+        attack_margin=g, margins=margins, solver_stats=stats,
+    )
