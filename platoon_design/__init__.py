@@ -5,6 +5,7 @@ The pipeline reads top to bottom: :class:`PlatoonModel` and :class:`Topology` â†
 certificates â†’ topology mitigation; the simulator checks any of these results.
 """
 
+from .attacks import AttackBudget, AttackSequence, GainAttack
 from .errors import (
     InfeasibleDesignError,
     InfeasibleLimitsError,
@@ -32,6 +33,9 @@ from .topology import Topology
 __version__ = "0.1.0"
 
 __all__ = [
+    "AttackBudget",
+    "AttackSequence",
+    "GainAttack",
     "GainDesign",
     "InfeasibleDesignError",
     "InfeasibleLimitsError",
