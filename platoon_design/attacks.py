@@ -21,6 +21,7 @@ Conventions
 
 from __future__ import annotations
 
+import itertools
 import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -64,14 +65,19 @@ class AttackBudget:
     def __post_init__(self) -> None:
         object.__setattr__(self, "zeta0", check_real("zeta0", self.zeta0, low=0.0))
         object.__setattr__(
-            self, "tau0", check_real("tau0", self.tau0, low=0.0, high=1.0, low_open=True, high_open=True)
+            self,
+            "tau0",
+            check_real("tau0", self.tau0, low=0.0, high=1.0, low_open=True, high_open=True),
         )
         object.__setattr__(self, "F0", check_real("F0", self.F0, low=0.0))
         object.__setattr__(self, "f0", check_real("f0", self.f0, low=0.0, low_open=True))
 
     @classmethod
     def paper_example1(cls) -> AttackBudget:
-        """Example 1 of the paper, with ``τ₀``/``ζ₀`` un-swapped: ``(ζ₀, τ₀, F₀, f₀) = (3, 0.12, 4, 0.05)``."""
+        """Example 1 of the paper with ``τ₀``/``ζ₀`` un-swapped.
+
+        ``(ζ₀, τ₀, F₀, f₀) = (3, 0.12, 4, 0.05)``.
+        """
         return cls(zeta0=3.0, tau0=0.12, F0=4.0, f0=0.05)
 
     def affected_fraction(self, delta_star: float) -> float:
@@ -119,17 +125,26 @@ class GainAttack:
             raise ValueError("give attacked_kv or gain_offset, not both")
         if self.attacked_kv is None and self.gain_offset is None:
             object.__setattr__(self, "attacked_kv", 3.25)
-        object.__setattr__(self, "attacked_kv", check_real("attacked_kv", self.attacked_kv, allow_none=True))
-        object.__setattr__(self, "gain_offset", check_real("gain_offset", self.gain_offset, allow_none=True))
+        object.__setattr__(
+            self, "attacked_kv", check_real("attacked_kv", self.attacked_kv, allow_none=True)
+        )
+        object.__setattr__(
+            self, "gain_offset", check_real("gain_offset", self.gain_offset, allow_none=True)
+        )
         if self.targets is not None:
             if isinstance(self.targets, (str, bytes)) or not isinstance(self.targets, Iterable):
-                raise TypeError(f"targets must be an iterable of follower labels, got {type(self.targets).__name__}")
+                raise TypeError(
+                    "targets must be an iterable of follower labels, "
+                    f"got {type(self.targets).__name__}"
+                )
             t = []
             for v in self.targets:
                 if isinstance(v, bool) or not isinstance(v, numbers.Integral):
                     raise TypeError(f"targets must hold integer follower labels, got {v!r}")
                 if v < 1:
-                    raise ValueError(f"targets must be followers 1..N (the leader 0 is never attacked), got {v}")
+                    raise ValueError(
+                        f"targets must be followers 1..N (the leader 0 is never attacked), got {v}"
+                    )
                 t.append(int(v))
             object.__setattr__(self, "targets", tuple(sorted(set(t))))
 
@@ -155,7 +170,9 @@ class GainAttack:
             return mask
         bad = [v for v in self.targets if v > n]
         if bad:
-            raise ValueError(f"targets name unknown vehicles {bad}: the platoon has followers 1..{n}")
+            raise ValueError(
+                f"targets name unknown vehicles {bad}: the platoon has followers 1..{n}"
+            )
         mask[np.asarray(self.targets, dtype=int) - 1] = True
         return mask
 
@@ -225,10 +242,12 @@ class AttackSequence:
             a = check_int("interval start", a, low=0)
             b = check_int("interval stop", b, low=0)
             if not a < b <= steps:
-                raise ValueError(f"interval ({a}, {b}) must satisfy 0 <= start < stop <= steps={steps}")
+                raise ValueError(
+                    f"interval ({a}, {b}) must satisfy 0 <= start < stop <= steps={steps}"
+                )
             ivs.append((a, b))
         ivs.sort()
-        for (a0, b0), (a1, b1) in zip(ivs, ivs[1:], strict=False):
+        for (a0, b0), (a1, b1) in itertools.pairwise(ivs):
             if a1 <= b0:
                 raise ValueError(f"intervals ({a0}, {b0}) and ({a1}, {b1}) overlap or touch")
         mask = np.zeros(steps, dtype=bool)
@@ -251,7 +270,13 @@ class AttackSequence:
 
     @classmethod
     def periodic(
-        cls, period: int, length: int, steps: int, *, offset: int = 0, count: int | None = None,
+        cls,
+        period: int,
+        length: int,
+        steps: int,
+        *,
+        offset: int = 0,
+        count: int | None = None,
         sampling_time: float = 0.2,
     ) -> AttackSequence:
         """Attacks of ``length`` steps starting every ``period`` steps from ``offset``."""
@@ -305,7 +330,11 @@ class AttackSequence:
         T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
         intensity = check_real("intensity", intensity, low=0.0, low_open=True)
         rng = np.random.default_rng(rng)
-        max_len = max(1, int(np.floor((budget.zeta0 / T) / (1 - budget.tau0)))) if max_length is None else max_length
+        max_len = (
+            max(1, int(np.floor((budget.zeta0 / T) / (1 - budget.tau0))))
+            if max_length is None
+            else max_length
+        )
         max_len = check_int("max_length", max_len, low=1)
         mean_gap = max(1.0, 1.0 / (budget.f0 * T) / intensity)
         ivs: list[tuple[int, int]] = []
@@ -340,7 +369,9 @@ class AttackSequence:
         k = t / self.sampling_time
         r = round(k)
         if abs(k - r) > 1e-9 * max(1.0, abs(k)):
-            raise ValueError(f"time {t} is not a multiple of the sampling time {self.sampling_time}")
+            raise ValueError(
+                f"time {t} is not a multiple of the sampling time {self.sampling_time}"
+            )
         return int(min(max(r, 0), self.steps))
 
     def duration(self, t0: float, t: float) -> float:
@@ -418,4 +449,6 @@ class AttackSequence:
 
     @classmethod
     def from_dict(cls, data: dict) -> AttackSequence:
-        return cls(tuple(tuple(iv) for iv in data["intervals"]), data["steps"], data["sampling_time"])
+        return cls(
+            tuple(tuple(iv) for iv in data["intervals"]), data["steps"], data["sampling_time"]
+        )

@@ -4,7 +4,8 @@ Every SDP in the toolbox goes through :func:`solve`, which pins the solver, read
 status and sorts it into three buckets (cvxpy's convention):
 
 * ``optimal`` → solution present;
-* ``optimal_inaccurate`` → solution present, :class:`~platoon_design.errors.SolverInaccurateWarning`;
+* ``optimal_inaccurate`` → solution present, with a
+  :class:`~platoon_design.errors.SolverInaccurateWarning`;
 * ``infeasible`` / ``unbounded`` (also inaccurate) → reported to the caller, who raises
   :class:`~platoon_design.errors.InfeasibleDesignError` naming the failed condition;
 * anything else, or an exception inside the solver → :class:`~platoon_design.errors.SolverError`.
@@ -56,15 +57,21 @@ class SolverStats:
 def check_solver(solver) -> str:
     """Validate a cvxpy solver name (case-insensitive) and return it upper-cased."""
     if not isinstance(solver, str):
-        raise TypeError(f"solver must be a string naming a cvxpy solver, got {type(solver).__name__}")
+        raise TypeError(
+            f"solver must be a string naming a cvxpy solver, got {type(solver).__name__}"
+        )
     name = solver.upper()
     installed = cp.installed_solvers()
     if name not in installed:
-        raise ValueError(f"solver must be one of the installed cvxpy solvers {installed}, got {solver!r}")
+        raise ValueError(
+            f"solver must be one of the installed cvxpy solvers {installed}, got {solver!r}"
+        )
     return name
 
 
-def solve(problem: cp.Problem, solver: str, *, what: str) -> tuple[bool, str, float]:
+def solve(
+    problem: cp.Problem, solver: str, *, what: str, warn: bool = True
+) -> tuple[bool, str, float]:
     """Solve ``problem`` and bucket the status.
 
     Returns
@@ -84,7 +91,10 @@ def solve(problem: cp.Problem, solver: str, *, what: str) -> tuple[bool, str, fl
     """
     t0 = time.perf_counter()
     try:
-        problem.solve(solver=solver)
+        with warnings.catch_warnings():
+            # cvxpy's own "may be inaccurate" warning duplicates the status we act on
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            problem.solve(solver=solver, warm_start=False)
     except cp.error.SolverError as exc:
         raise SolverError(f"{solver} failed while solving {what}: {exc}") from exc
     dt = time.perf_counter() - t0
@@ -92,15 +102,22 @@ def solve(problem: cp.Problem, solver: str, *, what: str) -> tuple[bool, str, fl
     if status == cp.OPTIMAL:
         return True, status, dt
     if status == cp.OPTIMAL_INACCURATE:
-        warnings.warn(
-            f"{solver} returned {status} for {what}; the certificate is re-checked independently",
-            SolverInaccurateWarning,
-            stacklevel=3,
-        )
+        if warn:
+            warn_inaccurate(solver, what)
         return True, status, dt
     if status in _INFEASIBLE:
         return False, status, dt
     raise SolverError(f"{solver} returned status {status!r} for {what}")
+
+
+def warn_inaccurate(solver: str, what: str) -> None:
+    """Emit :class:`SolverInaccurateWarning` for an accepted ``optimal_inaccurate`` solution."""
+    warnings.warn(
+        f"{solver} returned optimal_inaccurate for {what}; the certificate is re-checked "
+        "independently",
+        SolverInaccurateWarning,
+        stacklevel=4,
+    )
 
 
 def sym(M: np.ndarray) -> np.ndarray:

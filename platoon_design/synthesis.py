@@ -45,7 +45,7 @@ from scipy.optimize import minimize_scalar
 
 from . import lmi
 from ._checks import as_array, check_choice, check_real, check_type
-from .errors import InfeasibleDesignError
+from .errors import InfeasibleDesignError, SolverError
 from .model import PlatoonModel
 from .topology import Topology
 
@@ -117,7 +117,9 @@ def _lambda_max_of(topology) -> float:
     return check_real("lambda_max", topology, low=0.0, low_open=True)
 
 
-def stability_region(topology: Topology | float, model: PlatoonModel | None = None, kp: float = 0.0) -> StabilityRegion:
+def stability_region(
+    topology: Topology | float, model: PlatoonModel | None = None, kp: float = 0.0
+) -> StabilityRegion:
     """Lemma 1's ``k_v`` interval for a given ``k_p``.
 
     Parameters
@@ -163,7 +165,9 @@ def _rho_at(model: PlatoonModel, K: np.ndarray, lam) -> np.ndarray:
     return np.where(disc >= 0, real, cplx)
 
 
-def spectral_radius(topology: Topology, model: PlatoonModel | None, K, *, gain_offset: float = 0.0) -> float:
+def spectral_radius(
+    topology: Topology, model: PlatoonModel | None, K, *, gain_offset: float = 0.0
+) -> float:
     """``ρ(I ⊗ A − H ⊗ BK)`` over every eigenvalue of ``H`` (endpoint lemma: two suffice).
 
     ``gain_offset`` adds ``g`` to ``k_v`` (a gain-modification attack on every vehicle).
@@ -280,27 +284,6 @@ def mare_residual(model: PlatoonModel, xi: float, W, P) -> float:
     return float(np.linalg.norm(R) / np.linalg.norm(P))
 
 
-_MARE_CACHE: dict = {}
-
-
-def _mare_problem(T: float):
-    """DPP-parametrised SDP: maximise tr P s.t. the LMI form of (14), compiled once per T."""
-    key = T
-    if key not in _MARE_CACHE:
-        A = np.array([[1.0, T], [0.0, 1.0]])
-        B = np.array([[0.0], [T]])
-        P = cp.Variable((2, 2), symmetric=True)
-        Wp = cp.Parameter((2, 2), symmetric=True)
-        inv_g = cp.Parameter(nonneg=True)
-        M = cp.bmat(
-            [[A.T @ P @ A - P + Wp, A.T @ P @ B], [B.T @ P @ A, inv_g * (B.T @ P @ B)]]
-        )
-        cons = [0.5 * (M + M.T) >> 0, P >> 0]
-        prob = cp.Problem(cp.Maximize(cp.trace(P)), cons)
-        _MARE_CACHE[key] = (prob, P, Wp, inv_g)
-    return _MARE_CACHE[key]
-
-
 def solve_mare(
     model: PlatoonModel | None,
     xi: float,
@@ -359,11 +342,21 @@ def solve_mare(
 
 
 def _solve_mare_sdp(model, xi, W, solver):
-    prob, Pv, Wp, inv_g = _mare_problem(model.sampling_time)
-    # (14) is homogeneous in (P, W): solve with W scaled so that trace P is about 1
-    s = float(np.trace(mare_closed_form(model, xi, W)))
-    Wp.value = W / s
-    inv_g.value = 1.0 / (1.0 - xi * xi)
+    """Maximal P of the LMI form of (14), in diagonally scaled coordinates.
+
+    ``P = S P̃ S`` with ``S = diag(√|p₁|, √|p₃|)`` taken from the closed form: only a
+    preconditioner (the SDP's answer does not depend on it), but it keeps the problem
+    well conditioned as ``ξ → 1`` where ``p₃/p₁`` grows like ``(1 − ξ²)⁻²``. Because ``S``
+    changes with ``ξ`` the problem is rebuilt per call (it has three scalar unknowns).
+    """
+    A, B = model.A, model.B
+    S = np.diag(np.sqrt(np.abs(np.diag(mare_closed_form(model, xi, W)))))
+    Pt = cp.Variable((2, 2), symmetric=True)
+    P = S @ Pt @ S
+    M = cp.bmat(
+        [[A.T @ P @ A - P + W, A.T @ P @ B], [B.T @ P @ A, (B.T @ P @ B) / (1.0 - xi * xi)]]
+    )
+    prob = cp.Problem(cp.Maximize(cp.trace(Pt)), [0.5 * (M + M.T) >> 0, Pt >> 0])
     ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
     if not ok:
         raise InfeasibleDesignError(
@@ -371,37 +364,48 @@ def _solve_mare_sdp(model, xi, W, solver):
             condition="(14) MARE",
             details={"xi": xi, "status": status},
         )
-    P = s * Pv.value
-    return 0.5 * (P + P.T), lmi.SolverStats(solver, status, 1, dt)
+    Pv = S @ Pt.value @ S
+    return 0.5 * (Pv + Pv.T), lmi.SolverStats(solver, status, 1, dt)
 
 
 # ---------------------------------------------------------------------------- LMI synthesis
 _LMI_CACHE: dict = {}
 
 
-def _lmi_problem(T: float, with_attack: bool):
-    """DPP problem for decay ``α`` at ``λ_min`` and ``λ_max``; parameters: 1−α, λB, λBg."""
-    key = (T, with_attack)
-    if key in _LMI_CACHE:
-        return _LMI_CACHE[key]
-    A = np.array([[1.0, T], [0.0, 1.0]])
+def _lmi_problem(with_attack: bool):
+    r"""DPP problem: decay ``α`` at ``λ_min`` and ``λ_max``, compiled once and re-solved.
+
+    Numerically the synthesis is multi-scale: for long platoons ``λ_min`` is tiny (``2.5e-8``
+    for BD with N = 10⁴) and the certified decay is ``O(λ_min)``. Two exact reformulations keep
+    the SDP well conditioned:
+
+    * state scaling ``x̃ = S x`` with ``S = diag(s, 1)``, ``s = √(λ_min/λ_max)``; the
+      closed loop ``S(A − λBK)S⁻¹`` has the same spectrum and ``P = S P̃ S``, ``K = K̃ S``;
+    * the congruence ``[[I, −I], [0, I]]`` applied to ``[[(1−α)Q, (MQ)ᵀ], [MQ, Q]]`` with
+      ``MQ = Q + G``, ``G = (Ã − I)Q − λB̃Y``, giving ``[[−αQ − G − Gᵀ, Gᵀ], [G, Q]] ⪰ 0``:
+      the ``O(1)`` identity part cancels in the data instead of inside the solver.
+
+    Parameters: ``α``, ``Ã − I`` and ``λB̃`` (and ``λgB̃`` for the attack margin).
+    """
+    if with_attack in _LMI_CACHE:
+        return _LMI_CACHE[with_attack]
     Q = cp.Variable((2, 2), symmetric=True)
     Y = cp.Variable((1, 2))
-    one_minus_a = cp.Parameter(nonneg=True)
+    alpha = cp.Parameter(nonneg=True)
+    AmI = cp.Parameter((2, 2))
     lamB = [cp.Parameter((2, 1)) for _ in range(2)]
     lamBg = [cp.Parameter((2, 1)) for _ in range(2)] if with_attack else []
     cons = [Q >> np.eye(2)]
-    blocks = []
     for k in range(2):
-        blocks.append(A @ Q - lamB[k] @ Y)
+        Gs = [AmI @ Q - lamB[k] @ Y]
         if with_attack:
-            blocks.append(A @ Q - lamB[k] @ Y - lamBg[k] @ Q[1:2, :])
-    for Mcl in blocks:
-        L = cp.bmat([[one_minus_a * Q, Mcl.T], [Mcl, Q]])
-        cons.append(0.5 * (L + L.T) >> _EPS_LMI * np.eye(4))
+            Gs.append(AmI @ Q - lamB[k] @ Y - lamBg[k] @ Q[1:2, :])
+        for G in Gs:
+            L = cp.bmat([[-alpha * Q - G - G.T, G.T], [G, Q]])
+            cons.append(0.5 * (L + L.T) >> 0)
     prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
-    _LMI_CACHE[key] = (prob, Q, Y, one_minus_a, lamB, lamBg)
-    return _LMI_CACHE[key]
+    _LMI_CACHE[with_attack] = (prob, Q, Y, alpha, AmI, lamB, lamBg)
+    return _LMI_CACHE[with_attack]
 
 
 # ---------------------------------------------------------------------------- result
@@ -462,7 +466,11 @@ class GainDesign:
 
     @property
     def decay_rate_per_second(self) -> float:
-        return -math.log(1.0 - self.decay_rate) / self.model.sampling_time if self.decay_rate < 1 else math.inf
+        return (
+            -math.log(1.0 - self.decay_rate) / self.model.sampling_time
+            if self.decay_rate < 1
+            else math.inf
+        )
 
     def __repr__(self) -> str:
         xi = "" if self.xi is None else f", xi={self.xi:.6g}"
@@ -564,7 +572,7 @@ def design_gains(
     spectrum: str = "laplacian",
     attack_margin: float = 0.0,
     solver: str = "CLARABEL",
-    tol: float = 1e-5,
+    tol: float = 1e-4,
 ) -> GainDesign:
     """Design a consensus gain ``K`` with a checkable Lyapunov certificate.
 
@@ -592,8 +600,8 @@ def design_gains(
         ``"lmi"`` only: the same certificate must also hold with ``k_v + attack_margin``.
     solver : str, default "CLARABEL"
         cvxpy solver.
-    tol : float
-        Absolute tolerance of the decay-rate bisection (``"lmi"``).
+    tol : float, default 1e-4
+        Relative tolerance of the decay-rate bisection (``"lmi"``).
 
     Returns
     -------
@@ -627,6 +635,16 @@ def design_gains(
         return _design_riccati(topology, model, xi, W, spectrum, solver)
     if xi is not None or W is not None:
         raise ValueError("xi and W apply to method='riccati' only")
+    # Lemma 1 with both k_v and k_v + g stabilising needs |g| < 2/(T λ_max): no LMI needed
+    g_max = 2.0 / (model.sampling_time * topology.lambda_max)
+    if abs(attack_margin) >= g_max:
+        raise InfeasibleDesignError(
+            f"no gain tolerates attack margin {attack_margin:g}: Lemma 1 needs "
+            f"|g| < 2/(T·λ_max) = {g_max:.6g} (k_v and k_v + g both in "
+            "(T·k_p, 2/(T·λ_max) + T·k_p/2))",
+            condition="Lemma 1 attack margin",
+            details={"attack_margin": attack_margin, "bound": g_max},
+        )
     return _design_lmi(topology, model, attack_margin, solver, tol)
 
 
@@ -649,13 +667,19 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
         )
     center = win["center"]
     if xi is None:
+
         def neg_decay(x):
             P = mare_closed_form(model, x, Wm)
             return -certified_decay(topology, model, _riccati_K(model, P, center), P)
 
+        # the certified decay vanishes as ξ → 1 while P blows up like (1 − ξ²)⁻²: search
+        # up to 1 − 10⁻⁴ (or 99% of the window when it is narrower)
         span = hi - lo
+        top = max(hi - 1e-4, lo + 0.99 * span) if span > 1e-4 else lo + 0.99 * span
         res = minimize_scalar(
-            neg_decay, bounds=(lo + 1e-9 * span, hi - 1e-6 * span), method="bounded",
+            neg_decay,
+            bounds=(lo + 1e-9 * span, top),
+            method="bounded",
             options={"xatol": 1e-10},
         )
         xi = float(res.x)
@@ -696,71 +720,128 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
     rho = spectral_radius(topology, model, K)
     stats = lmi.SolverStats(stats.solver, stats.status, 1, time.perf_counter() - t0)
     return GainDesign(
-        K=K, P=P, method="riccati", topology=topology, model=model, decay_rate=decay,
-        spectral_radius=rho, stability_region=stability_region(topology, model, float(K[0, 0])),
-        W=Wm, xi=xi, xi_window=win, spectrum=spectrum, margins=margins, solver_stats=stats,
+        K=K,
+        P=P,
+        method="riccati",
+        topology=topology,
+        model=model,
+        decay_rate=decay,
+        spectral_radius=rho,
+        stability_region=stability_region(topology, model, float(K[0, 0])),
+        W=Wm,
+        xi=xi,
+        xi_window=win,
+        spectrum=spectrum,
+        margins=margins,
+        solver_stats=stats,
     )
 
 
-def _design_lmi(topology, model, g, solver, tol) -> GainDesign:
+def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign:
     t0 = time.perf_counter()
-    prob, Q, Y, oma, lamB, lamBg = _lmi_problem(model.sampling_time, bool(g))
-    B = model.B
+    if rebuild:  # benchmark baseline: a fresh problem (and compilation) at every step
+        _LMI_CACHE.pop(bool(g), None)
+    prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
+    T = model.sampling_time
     lams = (topology.lambda_min, topology.lambda_max)
-    for k in range(2):
-        lamB[k].value = lams[k] * B
-        if g:
-            lamBg[k].value = lams[k] * g * B
+    s = math.sqrt(lams[0] / lams[1])
+    S = np.diag([s, 1.0])
+    At = S @ model.A @ np.linalg.inv(S)
+    Bt = S @ model.B
+
+    def set_data():
+        AmI.value = At - np.eye(2)
+        for k in range(2):
+            lamB[k].value = lams[k] * Bt
+            if g:
+                lamBg[k].value = lams[k] * g * Bt
+
+    set_data()
     n_solves = 0
-    last_status = ""
 
     def feasible(alpha):
-        nonlocal n_solves, last_status
-        oma.value = 1.0 - alpha
+        nonlocal n_solves, prob, Q, Y, alpha_p, AmI, lamB, lamBg
+        if rebuild:
+            _LMI_CACHE.pop(bool(g), None)
+            prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
+            set_data()
+        alpha_p.value = alpha
         n_solves += 1
-        ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI")
-        if ok:
-            last_status = status
-        return ok
+        try:
+            ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI", warn=False)
+        except SolverError:
+            if alpha == 0.0:
+                raise
+            return None  # a failed step certifies nothing: treat as infeasible
+        if not ok:
+            return None
+        Qv = 0.5 * (Q.value + Q.value.T)
+        Pt = np.linalg.inv(Qv)
+        P = S @ (0.5 * (Pt + Pt.T)) @ S
+        K = (Y.value @ Pt) @ S
+        decay = certified_decay(topology, model, K, P)
+        if g:
+            decay = min(decay, certified_decay(topology, model, K + np.array([[0.0, g]]), P))
+        return (decay, K, P, status) if (decay > 0 or alpha == 0.0) else None
 
-    if not feasible(0.0):
+    if feasible(0.0) is None:
         raise InfeasibleDesignError(
             "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
             + (f" with attack margin {g}" if g else ""),
             condition="decay LMI at alpha=0",
             details={"lambda_min": lams[0], "lambda_max": lams[1], "attack_margin": g},
         )
-    best = (Q.value.copy(), Y.value.copy())
-    lo, hi = 0.0, 1.0
-    while hi - lo > tol:
+    # bracket on a log scale (the optimum is O(λ_min) for long platoons), then bisect
+    # to a relative tolerance
+    # no quadratic certificate beats 1 − ρ(A − λ_min BK)² = λ_min T (k_v − T k_p) for complex
+    # roots, and Lemma 1 keeps k_v below 2/(T λ_max) + T k_p/2: start the bracket there
+    best = None
+    hi = 1.0
+    lo_alpha = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + T))
+    while lo_alpha > 1e-15:
+        res = feasible(lo_alpha)
+        if res is not None:
+            best = res
+            break
+        hi = lo_alpha
+        lo_alpha *= 0.5
+    if best is None:
+        raise SolverError(
+            f"{solver} could not resolve a certified decay rate: the LMI is feasible at α = 0 "
+            f"but every certificate found for α > 0 failed the numpy re-check (λ_min = "
+            f"{lams[0]:.3e}, λ_max = {lams[1]:.3e}; the achievable decay is O(λ_min), below the "
+            "solver's accuracy for very long platoons)"
+        )
+    lo = lo_alpha
+    while hi - lo > tol * max(lo, 1e-300):
         mid = 0.5 * (lo + hi)
-        if feasible(mid):
+        res = feasible(mid)
+        if res is not None:
             lo = mid
-            best = (Q.value.copy(), Y.value.copy())
+            if res[0] > best[0]:
+                best = res
         else:
             hi = mid
-    Qv, Yv = best
-    Qv = 0.5 * (Qv + Qv.T)
-    P = np.linalg.inv(Qv)
-    P = 0.5 * (P + P.T)
-    K = Yv @ P
-    decay = certified_decay(topology, model, K, P)
-    if g:
-        Kg = K + np.array([[0.0, g]])
-        decay = min(decay, certified_decay(topology, model, Kg, P))
-    if not decay > 0:
-        raise InfeasibleDesignError(
-            f"re-check of the LMI certificate failed: decay {decay:.3e} <= 0",
-            condition="decay certificate",
-        )
+    decay, K, P, last_status = best
+    if last_status == cp.OPTIMAL_INACCURATE:
+        lmi.warn_inaccurate(solver, "the decay-rate LMI")
     margins = verify_certificate(
         topology, model, K, P, decay * (1 - 1e-9), gain_offsets=(0.0, g) if g else (0.0,)
     )
     margins["bisection_lower"] = lo
+    margins["bisection_upper"] = hi
     rho = spectral_radius(topology, model, K)
     stats = lmi.SolverStats(solver, last_status, n_solves, time.perf_counter() - t0)
     return GainDesign(
-        K=K, P=P, method="lmi", topology=topology, model=model, decay_rate=decay,
-        spectral_radius=rho, stability_region=stability_region(topology, model, float(K[0, 0])),
-        attack_margin=g, margins=margins, solver_stats=stats,
+        K=K,
+        P=P,
+        method="lmi",
+        topology=topology,
+        model=model,
+        decay_rate=decay,
+        spectral_radius=rho,
+        stability_region=stability_region(topology, model, float(K[0, 0])),
+        attack_margin=g,
+        margins=margins,
+        solver_stats=stats,
     )

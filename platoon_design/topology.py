@@ -105,7 +105,9 @@ class Topology:
         if len(set(links)) != len(links):
             dup = [ij for ij in links if links.count(ij) > 1]
             raise TopologyError(f"duplicate links {sorted(set(dup))}")
-        badw = [ij for ij, w in zip(links, weights, strict=True) if not (w > 0 and math.isfinite(w))]
+        badw = [
+            ij for ij, w in zip(links, weights, strict=True) if not (w > 0 and math.isfinite(w))
+        ]
         if badw:
             raise TopologyError(
                 "link weights must be positive and finite; offending links "
@@ -116,9 +118,7 @@ class Topology:
         # reachability from the leader (vectorised, no Python loop over vehicles)
         if links:
             ij = np.asarray(links, dtype=np.int64)
-            adj = sp.coo_matrix(
-                (np.ones(len(links)), (ij[:, 0], ij[:, 1])), shape=(n + 1, n + 1)
-            )
+            adj = sp.coo_matrix((np.ones(len(links)), (ij[:, 0], ij[:, 1])), shape=(n + 1, n + 1))
             _, labels = csgraph.connected_components(adj, directed=False)
             unreached = np.flatnonzero(labels != labels[0])
         else:
@@ -157,13 +157,17 @@ class Topology:
         """
         n = check_int("n", n, low=1)
         if isinstance(edges, (str, bytes)) or not isinstance(edges, Iterable):
-            raise TypeError(f"edges must be an iterable of (i, j) or (i, j, w), got {type(edges).__name__}")
+            raise TypeError(
+                f"edges must be an iterable of (i, j) or (i, j, w), got {type(edges).__name__}"
+            )
         links, weights = [], []
         for e in edges:
             try:
                 e = tuple(e)
             except TypeError:
-                raise TypeError(f"each edge must be a tuple (i, j) or (i, j, w), got {e!r}") from None
+                raise TypeError(
+                    f"each edge must be a tuple (i, j) or (i, j, w), got {e!r}"
+                ) from None
             if len(e) not in (2, 3):
                 raise TypeError(f"each edge must be (i, j) or (i, j, w), got {e!r}")
             i, j = e[0], e[1]
@@ -186,7 +190,9 @@ class Topology:
         Lbar = as_array("Lbar", Lbar, shape=(None, None))
         m = Lbar.shape[0]
         if Lbar.shape[1] != m or m < 2:
-            raise ValueError(f"Lbar must be a square matrix of size N+1 >= 2, got shape {Lbar.shape}")
+            raise ValueError(
+                f"Lbar must be a square matrix of size N+1 >= 2, got shape {Lbar.shape}"
+            )
         asym = np.argwhere(np.abs(Lbar - Lbar.T) > 1e-12 * max(1.0, np.abs(Lbar).max()))
         if asym.size:
             raise TopologyError(
@@ -207,7 +213,9 @@ class Topology:
                 + _fmt_vehicles(np.flatnonzero(rows))
             )
         ii, jj = np.nonzero(off > 0)
-        return cls(m - 1, tuple(zip(ii.tolist(), jj.tolist(), strict=True)), tuple(off[ii, jj].tolist()))
+        return cls(
+            m - 1, tuple(zip(ii.tolist(), jj.tolist(), strict=True)), tuple(off[ii, jj].tolist())
+        )
 
     @classmethod
     def from_graph(cls, G: nx.Graph, *, weight: str = "weight") -> Topology:
@@ -224,7 +232,9 @@ class Topology:
         nodes = list(G.nodes)
         bad = [v for v in nodes if isinstance(v, bool) or not isinstance(v, numbers.Integral)]
         if bad:
-            raise TopologyError(f"node labels must be integers 0..N (0 = leader); found {bad[:10]!r}")
+            raise TopologyError(
+                f"node labels must be integers 0..N (0 = leader); found {bad[:10]!r}"
+            )
         n = max(nodes) if nodes else 0
         expected = set(range(n + 1))
         if set(nodes) != expected or n < 1:
@@ -270,7 +280,9 @@ class Topology:
         """The whole communication graph (leader included) as a networkx Graph (a copy)."""
         G = nx.Graph()
         G.add_nodes_from(range(self.n + 1))
-        G.add_weighted_edges_from((i, j, w) for (i, j), w in zip(self.links, self.weights, strict=True))
+        G.add_weighted_edges_from(
+            (i, j, w) for (i, j), w in zip(self.links, self.weights, strict=True)
+        )
         return G
 
     @cached_property
@@ -354,9 +366,13 @@ class Topology:
             )
             return float(ev[0])
         if which == "max":
-            return float(spla.eigsh(self.H_sparse, k=1, which="LA", return_eigenvectors=False, tol=0)[0])
+            return float(
+                spla.eigsh(self.H_sparse, k=1, which="LA", return_eigenvectors=False, tol=0)[0]
+            )
         return float(
-            spla.eigsh(self.H_sparse.tocsc(), k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=0)[0]
+            spla.eigsh(
+                self.H_sparse.tocsc(), k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=0
+            )[0]
         )
 
     @cached_property
@@ -383,10 +399,36 @@ class Topology:
         """All eigenvalues of ``L̄`` (``N+1`` values, ascending, the first is 0)."""
         return _frozen(np.sort(np.linalg.eigvalsh(self.Lbar)))
 
+    @cached_property
+    def laplacian_bandwidth(self) -> int:
+        """Largest ``|i − j|`` over all links of ``L̄``, pins included."""
+        return max((j - i for i, j in self.links), default=0)
+
     def laplacian_extremes(self) -> tuple[float, float]:
-        """``(λ̄_2, λ̄_{N+1})``: algebraic connectivity and largest eigenvalue of ``L̄``."""
-        ev = self.laplacian_eigenvalues
-        return float(ev[1]), float(ev[-1])
+        """``(λ̄_2, λ̄_{N+1})``: algebraic connectivity and largest eigenvalue of ``L̄``.
+
+        Banded or sparse routines for large platoons, as for :attr:`lambda_min`.
+        """
+        if "laplacian_eigenvalues" in self.__dict__ or self.n + 1 <= _DENSE_MAX:
+            ev = self.laplacian_eigenvalues
+            return float(ev[1]), float(ev[-1])
+        m = self.n + 1
+        b = self.laplacian_bandwidth
+        if b <= _BANDED_MAX:
+            Lc = self.Lbar_sparse.tocoo()
+            low = Lc.row >= Lc.col
+            ab = np.zeros((b + 1, m))
+            ab[Lc.row[low] - Lc.col[low], Lc.col[low]] = Lc.data[low]
+            lo = sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(1, 1))
+            hi = sla.eig_banded(
+                ab, lower=True, eigvals_only=True, select="i", select_range=(m - 1, m - 1)
+            )
+            return float(lo[0]), float(hi[0])
+        Ls = self.Lbar_sparse
+        hi = float(spla.eigsh(Ls, k=1, which="LA", return_eigenvectors=False, tol=0)[0])
+        shift = -1e-3 * self.lambda_min
+        lo = spla.eigsh(Ls.tocsc(), k=2, sigma=shift, which="LM", return_eigenvectors=False, tol=0)
+        return float(np.sort(lo)[1]), hi
 
     # ------------------------------------------------------------------ protocol
     def _key(self):

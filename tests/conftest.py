@@ -1,0 +1,58 @@
+"""Shared fixtures: the paper's platoon and a family of topologies for parametrised tests."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np
+import pytest
+
+from platoon_design import PlatoonModel, Topology, design_gains
+
+#: The appendix's switched topology: leader -> 1, 2, 3; 1-4, 2-5, 3-6.
+SWITCHED_EDGES = [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)]
+
+
+def topology_family() -> dict[str, Topology]:
+    """Named topologies used across the tests (small, varied structure)."""
+    return {
+        "BD6": Topology.bidirectional(6),
+        "BDL6": Topology.bidirectional_leader(6),
+        "switched6": Topology.from_edges(6, SWITCHED_EDGES),
+        "range3_N10": Topology.from_edges(
+            10, [(i, j) for i in range(11) for j in range(i + 1, 11) if j - i <= 3]
+        ),
+        "star8": Topology.from_edges(8, [(0, i) for i in range(1, 9)]),
+        "weighted5": Topology.from_edges(
+            5, [(0, 1, 2.0), (1, 2, 0.5), (2, 3, 1.5), (3, 4, 1.0), (2, 5, 3.0)]
+        ),
+    }
+
+
+@pytest.fixture(scope="session")
+def model() -> PlatoonModel:
+    return PlatoonModel(sampling_time=0.2)
+
+
+@pytest.fixture(scope="session")
+def bd6() -> Topology:
+    return Topology.bidirectional(6)
+
+
+@pytest.fixture(scope="session")
+def switched6() -> Topology:
+    return Topology.from_edges(6, SWITCHED_EDGES)
+
+
+@pytest.fixture(scope="session")
+def paper_design(bd6):
+    """The paper's gain: (16) with ξ² = 0.98 and W = I."""
+    return design_gains(bd6, xi=np.sqrt(0.98))
+
+
+def full_closed_loop(topology: Topology, model: PlatoonModel, K) -> np.ndarray:
+    """Dense 2N×2N closed loop I⊗A − H⊗BK (independent reference, small N only)."""
+    K = np.asarray(K, dtype=float).reshape(1, 2)
+    return np.kron(np.eye(topology.n), model.A) - np.kron(topology.H, model.B @ K)
