@@ -1,0 +1,372 @@
+r"""Simulation results and the metrics the paper reports.
+
+Conventions
+-----------
+* Step ``t`` covers ``[tT, (t+1)T)``; ``states[t]`` is the state at time ``tT``
+  (``t = 0..steps``); ``triggers[t, i]`` is ``True`` when follower ``i+1`` broadcast at step
+  ``t`` (``t = 0..steps−1``). Column ``i`` of every per-follower array is follower ``i+1``.
+* Trigger *counts* exclude ``t = 0``, where every vehicle makes its first broadcast; forced
+  broadcasts at topology switches (6) are counted (they are broadcasts).
+* Consensus index (the paper's ``E(t)``): ``E(t) = max_i |v_i(t) − v_0(t)|``.
+  ``rule="first"``: the first time ``E(t) < tol`` (the paper's reading);
+  ``rule="stays"``: the first time after which ``E`` stays below ``tol`` until the end of
+  the horizon. ``nan`` when not reached.
+* ``J`` index, by the paper's definition: ``J = (Σ_i Q_i)/(N t_c)`` with ``Q_i`` the broadcasts
+  of vehicle ``i`` at steps ``1 ≤ t < t_c/T`` (those made "to achieve consensus") and ``t_c``
+  the consensus time. The paper's printed values (3.23, 2.53) equal instead the average count
+  over the whole horizon divided by ``t_c`` (``counts="horizon"``).
+* ``V(t) = δ(t)ᵀ P δ(t)`` with ``P`` either ``2×2`` (meaning ``I_N ⊗ P``) or ``2N×2N`` (``δ``
+  stacked vehicle by vehicle, ``[p_1, v_1, p_2, v_2, …]``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._checks import as_array, check_choice, check_real
+from ..attacks import AttackSequence, GainAttack
+from ..topology import Topology
+from .triggers import DynamicTrigger, TopologySwitch, trigger_from_dict
+
+__all__ = [
+    "SimulationResult",
+    "consensus_times",
+    "lyapunov_values",
+]
+
+
+def consensus_times(
+    errors: np.ndarray, tol: float, sampling_time: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """First and "stays below" consensus times for traces ``errors`` of shape ``(steps+1, ...)``.
+
+    Returns two arrays of the trailing shape (``nan`` where never reached), in seconds.
+
+    Examples
+    --------
+    >>> e = np.array([[1.0, 1.0], [0.001, 0.5], [0.5, 0.001], [0.001, 0.0], [0.0, 0.0]])
+    >>> consensus_times(e, 1e-2, 0.5)
+    (array([0.5, 1. ]), array([1.5, 1. ]))
+    """
+    below = errors < tol
+    n = errors.shape[0]
+    any_below = below.any(axis=0)
+    first = np.where(any_below, np.argmax(below, axis=0), -1).astype(float)
+    # last index that is not below, +1
+    last_bad = n - 1 - np.argmax(~below[::-1], axis=0)
+    all_below = below.all(axis=0)
+    stays = np.where(all_below, 0, last_bad + 1).astype(float)
+    stays = np.where(below[-1], stays, np.nan)
+    first[~any_below] = np.nan
+    return first * sampling_time, stays * sampling_time
+
+
+def lyapunov_values(delta: np.ndarray, P) -> np.ndarray:
+    """``V = δᵀPδ`` along ``delta`` of shape ``(..., N, 2)``; ``P`` 2×2 (``I ⊗ P``) or 2N×2N."""
+    P = getattr(P, "P", P)
+    n = delta.shape[-2]
+    P = as_array("P", P, symmetric=True)
+    if P.shape == (2, 2):
+        return np.einsum("...ia,ab,...ib->...", delta, P, delta)
+    if P.shape == (2 * n, 2 * n):
+        x = delta.reshape(*delta.shape[:-2], 2 * n)
+        return np.einsum("...a,ab,...b->...", x, P, x)
+    raise ValueError(f"P must have shape (2, 2) or ({2 * n}, {2 * n}), got {P.shape}")
+
+
+def _arr(a):
+    return None if a is None else np.asarray(a).tolist()
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """Everything one simulation produced (see the module docstring for conventions).
+
+    Attributes
+    ----------
+    states : ndarray, shape (steps+1, N+1, 2)
+        Absolute ``[p, v]``; row 0 is the leader.
+    tracking_errors : ndarray, shape (steps+1, N, 2)
+        ``δ_i = x_i − x_0 − d_i``.
+    triggers : ndarray of bool, shape (steps, N)
+        Broadcast instants (forced ones included).
+    mu : ndarray, shape (steps+1, N) or None
+        Dynamic thresholds ``μ_i(t)`` (dynamic rule only).
+    attack_mask : ndarray of bool, shape (steps,)
+        Attack sequence active at step ``t``.
+    attacked : ndarray of bool, shape (steps, N)
+        Follower attacked at ``t`` (active and targeted).
+    affected : ndarray of bool, shape (steps, N)
+        Follower's control uses the attacked gain at ``t`` (Ψ̃; equals ``attacked`` when
+        ``control="every_step"``).
+    delta_star : float
+        Measured Δ* (s): the longest stretch by which an affected interval outlasts the
+        attack interval it came from (0 with ``control="every_step"``).
+    forced_steps : tuple of int
+        Steps at which every vehicle was forced to broadcast (0 and switch steps).
+    """
+
+    states: np.ndarray = field(repr=False)
+    tracking_errors: np.ndarray = field(repr=False)
+    triggers: np.ndarray = field(repr=False)
+    mu: np.ndarray | None = field(repr=False)
+    attack_mask: np.ndarray = field(repr=False)
+    attacked: np.ndarray = field(repr=False)
+    affected: np.ndarray = field(repr=False)
+    delta_star: float
+    forced_steps: tuple[int, ...]
+    topology: Topology = field(repr=False)
+    switches: tuple[TopologySwitch, ...] = field(repr=False)
+    K: np.ndarray = field(repr=False)
+    kv_attacked: float = field(repr=False)
+    trigger: object = field(repr=False)
+    sequence: AttackSequence | None = field(repr=False)
+    gain_attack: GainAttack | None = field(repr=False)
+    steps: int = 0
+    sampling_time: float = 0.2
+    spacing: float = 20.0
+    hold: str = "predictor"
+    control: str = "every_step"
+
+    def __post_init__(self) -> None:
+        for name in (
+            "states",
+            "tracking_errors",
+            "triggers",
+            "mu",
+            "attack_mask",
+            "attacked",
+            "affected",
+            "K",
+        ):
+            a = getattr(self, name)
+            if a is not None:
+                a.setflags(write=False)
+
+    # ------------------------------------------------------------------ basic views
+    @property
+    def n(self) -> int:
+        """Number of followers ``N``."""
+        return self.tracking_errors.shape[1]
+
+    @property
+    def times(self) -> np.ndarray:
+        """``tT`` for ``t = 0..steps`` (s)."""
+        return np.arange(self.steps + 1) * self.sampling_time
+
+    @property
+    def velocity_errors(self) -> np.ndarray:
+        """``v_i − v_0``, shape (steps+1, N)."""
+        return self.tracking_errors[:, :, 1]
+
+    @property
+    def spacing_errors(self) -> np.ndarray:
+        """``p_i − p_0 + i·d``, shape (steps+1, N)."""
+        return self.tracking_errors[:, :, 0]
+
+    @property
+    def consensus_error(self) -> np.ndarray:
+        """``E(t) = max_i |v_i − v_0|``, shape (steps+1,)."""
+        return np.abs(self.velocity_errors).max(axis=1)
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Broadcasts per follower over steps ``1..steps−1`` (``t = 0`` excluded)."""
+        return self.triggers[1:].sum(axis=0)
+
+    @property
+    def average_count(self) -> float:
+        """Mean of :attr:`counts` over the followers."""
+        return float(self.counts.mean())
+
+    @property
+    def affected_any(self) -> np.ndarray:
+        """Platoon-level affected mask: some follower uses the attacked gain at ``t``."""
+        return self.affected.any(axis=1)
+
+    # ------------------------------------------------------------------ metrics
+    def consensus_time(self, tol: float = 1e-2, rule: str = "first") -> float:
+        """Consensus time in seconds (``nan`` if not reached); see the module docstring.
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.simulation import simulate, PeriodicTrigger
+        >>> topo = Topology.bidirectional(6)
+        >>> gd = design_gains(topo, xi=0.98 ** 0.5)
+        >>> res = simulate(topo, gd, trigger=PeriodicTrigger(), steps=800)
+        >>> round(res.consensus_time(), 6), round(res.consensus_time(rule="stays"), 6)
+        (109.6, 109.6)
+        """
+        tol = check_real("tol", tol, low=0.0, low_open=True)
+        rule = check_choice("rule", rule, ("first", "stays"))
+        first, stays = consensus_times(self.consensus_error, tol, self.sampling_time)
+        return float(first if rule == "first" else stays)
+
+    def counts_until(self, time: float) -> np.ndarray:
+        """Broadcasts per follower at steps ``1 ≤ t < time/T``."""
+        k = round(check_real("time", time, low=0.0) / self.sampling_time)
+        return self.triggers[1 : max(k, 1)].sum(axis=0)
+
+    def j_index(
+        self, tol: float = 1e-2, rule: str = "first", *, counts: str = "until_consensus"
+    ) -> float:
+        """The paper's ``J = (Σ_i Q_i)/(N t_c)`` (``nan`` when consensus is not reached).
+
+        ``counts="until_consensus"`` is the definition (``Q_i`` up to ``t_c``);
+        ``counts="horizon"`` uses the counts over the whole run, which is the arithmetic that
+        reproduces the paper's printed ``J`` values.
+        """
+        counts = check_choice("counts", counts, ("until_consensus", "horizon"))
+        tc = self.consensus_time(tol, rule)
+        if not math.isfinite(tc) or tc == 0.0:
+            return math.nan
+        Q = self.counts_until(tc) if counts == "until_consensus" else self.counts
+        return float(Q.sum() / (self.n * tc))
+
+    def lyapunov(self, P) -> np.ndarray:
+        """``V(t) = δ(t)ᵀPδ(t)``, ``t = 0..steps``; ``P`` 2×2, 2N×2N or an object with ``.P``."""
+        return lyapunov_values(self.tracking_errors, P)
+
+    def summary(self) -> str:
+        """A plain-text table of the metrics the paper reports."""
+        c = self.counts
+        head = "vehicle    " + " ".join(f"{i:>6d}" for i in range(1, self.n + 1)) + "   total"
+        row = "broadcasts " + " ".join(f"{v:>6d}" for v in c) + f" {int(c.sum()):>7d}"
+        if self.n > 12:
+            head = f"vehicles 1..{self.n}"
+            row = f"broadcasts total {int(c.sum())}, min {int(c.min())}, max {int(c.max())}"
+        lines = [
+            f"simulation: N={self.n}, steps={self.steps}, T={self.sampling_time} s, "
+            f"trigger={self.trigger!r}, "
+            f"hold={self.hold}, control={self.control}",
+            head,
+            row,
+            f"average broadcasts per vehicle (t >= 1): {self.average_count:.1f} "
+            f"of {self.steps - 1}",
+            f"consensus time (max|v_i - v_0| < 1e-2): first {self.consensus_time():.1f} s, "
+            f"stays {self.consensus_time(rule='stays'):.1f} s",
+            f"J = sum Q_i/(N t_c): {self.j_index():.3f} (horizon counts / t_c: "
+            f"{self.j_index(counts='horizon'):.3f})",
+            f"attacked steps: {int(self.attack_mask.sum())}, "
+            f"affected steps: {int(self.affected_any.sum())}, "
+            f"Delta* = {self.delta_star:.2f} s",
+            f"final max|delta|: {float(np.abs(self.tracking_errors[-1]).max()):.3e}",
+        ]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (
+            f"SimulationResult(N={self.n}, steps={self.steps}, trigger={self.trigger!r}, "
+            f"hold={self.hold!r}, "
+            f"control={self.control!r}, average_count={self.average_count:.1f}, "
+            f"consensus_time={self.consensus_time():.4g}, delta_star={self.delta_star:.4g})"
+        )
+
+    # ------------------------------------------------------------------ plots
+    def plot_attack(self, ax=None):
+        """Attack sequence and affected intervals over time; returns the figure."""
+        from .plots import plot_attack
+
+        return plot_attack(self, ax=ax)
+
+    def plot_velocity_errors(self, ax=None):
+        """``v_i − v_0`` for every follower; returns the figure."""
+        from .plots import plot_velocity_errors
+
+        return plot_velocity_errors(self, ax=ax)
+
+    def plot_spacing_errors(self, ax=None):
+        """``p_i − p_0 + i·d`` for every follower; returns the figure."""
+        from .plots import plot_spacing_errors
+
+        return plot_spacing_errors(self, ax=ax)
+
+    def plot_triggers(self, ax=None):
+        """Raster of broadcast instants per follower; returns the figure."""
+        from .plots import plot_triggers
+
+        return plot_triggers(self, ax=ax)
+
+    def plot_thresholds(self, ax=None):
+        """Dynamic thresholds ``μ_i(t)`` (dynamic rule only); returns the figure."""
+        from .plots import plot_thresholds
+
+        return plot_thresholds(self, ax=ax)
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict:
+        """JSON-serialisable dictionary; :meth:`from_dict` inverts it."""
+        return {
+            "states": _arr(self.states),
+            "tracking_errors": _arr(self.tracking_errors),
+            "triggers": _arr(self.triggers),
+            "mu": _arr(self.mu),
+            "attack_mask": _arr(self.attack_mask),
+            "attacked": _arr(self.attacked),
+            "affected": _arr(self.affected),
+            "delta_star": self.delta_star,
+            "forced_steps": list(self.forced_steps),
+            "topology": self.topology.to_dict(),
+            "switches": [s.to_dict() for s in self.switches],
+            "K": _arr(self.K),
+            "kv_attacked": self.kv_attacked,
+            "trigger": self.trigger.to_dict(),
+            "sequence": None if self.sequence is None else self.sequence.to_dict(),
+            "gain_attack": None if self.gain_attack is None else self.gain_attack.to_dict(),
+            "steps": self.steps,
+            "sampling_time": self.sampling_time,
+            "spacing": self.spacing,
+            "hold": self.hold,
+            "control": self.control,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SimulationResult:
+        """Inverse of :meth:`to_dict`."""
+
+        def arr(key, dtype=float):
+            v = data.get(key)
+            return None if v is None else np.asarray(v, dtype=dtype)
+
+        return cls(
+            states=arr("states"),
+            tracking_errors=arr("tracking_errors"),
+            triggers=arr("triggers", bool),
+            mu=arr("mu"),
+            attack_mask=arr("attack_mask", bool),
+            attacked=arr("attacked", bool),
+            affected=arr("affected", bool),
+            delta_star=float(data["delta_star"]),
+            forced_steps=tuple(int(s) for s in data["forced_steps"]),
+            topology=Topology.from_dict(data["topology"]),
+            switches=tuple(TopologySwitch.from_dict(s) for s in data["switches"]),
+            K=arr("K"),
+            kv_attacked=float(data["kv_attacked"]),
+            trigger=trigger_from_dict(data["trigger"]),
+            sequence=None
+            if data.get("sequence") is None
+            else AttackSequence.from_dict(data["sequence"]),
+            gain_attack=None
+            if data.get("gain_attack") is None
+            else GainAttack.from_dict(data["gain_attack"]),
+            steps=int(data["steps"]),
+            sampling_time=float(data["sampling_time"]),
+            spacing=float(data["spacing"]),
+            hold=data["hold"],
+            control=data["control"],
+        )
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, SimulationResult):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def is_dynamic(self) -> bool:
+        return isinstance(self.trigger, DynamicTrigger)
