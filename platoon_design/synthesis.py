@@ -63,6 +63,8 @@ __all__ = [
 ]
 
 _EPS_LMI = 1e-7
+#: Beyond this condition number of P the MARE SDP cannot be solved in double precision.
+_MARE_COND_MAX = 1e16
 
 
 # ---------------------------------------------------------------------------- Lemma 1
@@ -184,20 +186,30 @@ def is_stable(topology: Topology, model: PlatoonModel | None, K) -> bool:
     return spectral_radius(topology, model, K) < 1.0
 
 
+def _balance(P: np.ndarray) -> np.ndarray:
+    """``D = diag(1/√P_ii)``: ``DPD`` has unit diagonal (an exact congruence)."""
+    return np.diag(1.0 / np.sqrt(np.abs(np.diag(P))))
+
+
 def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> float:
     """Largest ``α`` with ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − α)P`` at ``λ_1`` and ``λ_N`` (numpy).
 
     By the convexity lemma this certifies ``V(t+1) ≤ (1 − α)V(t)`` for the whole platoon.
-    A negative value means ``P`` certifies no decrease.
+    A negative value means ``P`` certifies no decrease. Computed in balanced coordinates
+    (``P̃ = DPD`` with unit diagonal, ``M̃ = D⁻¹MD``), so an ill-conditioned ``P`` does not
+    spoil the generalized eigenvalue.
     """
     model = _model(model)
     K = _as_gain(K)
     P = as_array("P", P, shape=(2, 2), symmetric=True)
     A, B = model.A, model.B
+    D = _balance(P)
+    Di = np.linalg.inv(D)
+    Pt = D @ P @ D
     worst = -math.inf
     for lam in (topology.lambda_min, topology.lambda_max):
-        M = A - lam * B @ K
-        worst = max(worst, lmi.generalized_max_eig(M.T @ P @ M, P))
+        M = Di @ (A - lam * B @ K) @ D
+        worst = max(worst, lmi.generalized_max_eig(M.T @ Pt @ M, Pt))
     return 1.0 - worst
 
 
@@ -342,22 +354,48 @@ def solve_mare(
 
 
 def _solve_mare_sdp(model, xi, W, solver):
-    """Maximal P of the LMI form of (14), in diagonally scaled coordinates.
+    """Maximal P of the LMI form of (14), written so that it stays well conditioned.
 
-    ``P = S P̃ S`` with ``S = diag(√|p₁|, √|p₃|)`` taken from the closed form: only a
-    preconditioner (the SDP's answer does not depend on it), but it keeps the problem
-    well conditioned as ``ξ → 1`` where ``p₃/p₁`` grows like ``(1 − ξ²)⁻²``. Because ``S``
-    changes with ``ξ`` the problem is rebuilt per call (it has three scalar unknowns).
+    Three exact rewritings (the SDP's answer does not depend on them):
+
+    * ``AᵀPA − P = NᵀP + PN + NᵀPN`` with ``N = A − I`` nilpotent: the ``p₃`` terms, which
+      grow like ``(1 − ξ²)⁻³``, cancel in the data instead of inside the solver;
+    * ``P = S P̃ S`` with ``S = diag(√p₁, √p₃)`` from the closed form;
+    * the LMI is scaled ``D M D`` by the inverse square roots of its diagonal at the
+      closed-form point (a congruence).
+
+    With these, ξ² → 1 (the window of long platoons is ``(1 − O(1/N²), 1)``) solves to the
+    solver's relative accuracy up to ``cond(P) ≈ 10¹¹`` (BD, N = 1000).
     """
     A, B = model.A, model.B
-    S = np.diag(np.sqrt(np.abs(np.diag(mare_closed_form(model, xi, W)))))
-    Pt = cp.Variable((2, 2), symmetric=True)
-    P = S @ Pt @ S
-    M = cp.bmat(
-        [[A.T @ P @ A - P + W, A.T @ P @ B], [B.T @ P @ A, (B.T @ P @ B) / (1.0 - xi * xi)]]
+    Nm = A - np.eye(2)
+    g = 1.0 - xi * xi
+    P_cf = mare_closed_form(model, xi, W)
+    cond = float(np.linalg.cond(P_cf))
+    advice = (
+        f"the MARE (14) is numerically ill-conditioned at ξ = {xi:.10g} (1 − ξ² = "
+        f"{g:.3e}, cond(P) ≈ {cond:.1e}); the ξ window of long platoons shrinks to "
+        "(1 − O(1/N²), 1): use method='lmi'"
     )
+    if cond > _MARE_COND_MAX:
+        raise SolverError(advice)
+
+    def blocks(P):
+        M11 = Nm.T @ P + P @ Nm + Nm.T @ P @ Nm + W
+        return M11, A.T @ P @ B, (B.T @ P @ B) / g
+
+    S = np.diag(np.sqrt(np.abs(np.diag(P_cf))))
+    r11, r12, r22 = blocks(P_cf)
+    d = np.concatenate([np.abs(np.diag(r11)), np.abs(np.diag(r22))])
+    D = np.diag(1.0 / np.sqrt(np.maximum(d, 1e-300)))
+    Pt = cp.Variable((2, 2), symmetric=True)
+    m11, m12, m22 = blocks(S @ Pt @ S)
+    M = D @ cp.bmat([[m11, m12], [m12.T, m22]]) @ D
     prob = cp.Problem(cp.Maximize(cp.trace(Pt)), [0.5 * (M + M.T) >> 0, Pt >> 0])
-    ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+    try:
+        ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+    except SolverError as exc:
+        raise SolverError(f"{exc}; {advice}") from exc
     if not ok:
         raise InfeasibleDesignError(
             f"the MARE (14) has no positive-definite solution for xi={xi:.6g} (solver: {status})",
@@ -473,7 +511,7 @@ class GainDesign:
         )
 
     def __repr__(self) -> str:
-        xi = "" if self.xi is None else f", xi={self.xi:.6g}"
+        xi = "" if self.xi is None else f", xi={self.xi:.10g}"
         return (
             f"GainDesign(method={self.method!r}, K=[{self.kp:.6g}, {self.kv:.6g}]{xi}, "
             f"decay_rate={self.decay_rate:.6g}, spectral_radius={self.spectral_radius:.6g}, "
@@ -536,21 +574,25 @@ class GainDesign:
 def verify_certificate(topology, model, K, P, decay_rate, *, gain_offsets=(0.0,)) -> dict:
     """Independent numpy re-check of ``(A − λBK_g)ᵀP(A − λBK_g) ⪯ (1 − α)P``.
 
-    Returns the smallest eigenvalue of ``(1 − α)P − MᵀPM`` (scaled by ``‖P‖``) for each
+    Returns the smallest eigenvalue of ``(1 − α)P̃ − M̃ᵀP̃M̃`` (balanced coordinates, relative
+    to ``‖P̃‖``) for each
     extreme eigenvalue and each gain offset, and raises
     :class:`~platoon_design.errors.InfeasibleDesignError` if any is negative beyond rounding.
     """
     A, B = model.A, model.B
     K = _as_gain(K)
     out = {}
-    nP = float(np.linalg.norm(P, 2))
-    if lmi.min_eig(P) <= 0:
+    if lmi.min_eig(P) <= 0 or np.any(np.diag(P) <= 0):
         raise InfeasibleDesignError("certificate P is not positive definite", condition="P > 0")
+    D = _balance(P)
+    Di = np.linalg.inv(D)
+    Pt = D @ P @ D  # balanced: unit diagonal, the margin is relative to ‖P̃‖ ≈ 1
+    nP = float(np.linalg.norm(Pt, 2))
     for g in gain_offsets:
         Kg = K + np.array([[0.0, g]])
         for name, lam in (("lambda_min", topology.lambda_min), ("lambda_max", topology.lambda_max)):
-            M = A - lam * B @ Kg
-            m = lmi.min_eig((1 - decay_rate) * P - M.T @ P @ M) / nP
+            M = Di @ (A - lam * B @ Kg) @ D
+            m = lmi.min_eig((1 - decay_rate) * Pt - M.T @ Pt @ M) / nP
             out[f"decay_lmi_{name}" + (f"_g{g:g}" if g else "")] = m
             if m < -1e-9:
                 raise InfeasibleDesignError(
@@ -758,6 +800,7 @@ def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign
 
     set_data()
     n_solves = 0
+    outcome = {}
 
     def feasible(alpha):
         nonlocal n_solves, prob, Q, Y, alpha_p, AmI, lamB, lamBg
@@ -769,10 +812,10 @@ def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign
         n_solves += 1
         try:
             ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI", warn=False)
-        except SolverError:
-            if alpha == 0.0:
-                raise
-            return None  # a failed step certifies nothing: treat as infeasible
+        except SolverError as exc:
+            outcome[alpha] = f"solver failure: {exc}"
+            return None  # a failed step certifies nothing: treat as not certified
+        outcome[alpha] = status
         if not ok:
             return None
         Qv = 0.5 * (Q.value + Q.value.T)
@@ -782,19 +825,11 @@ def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign
         decay = certified_decay(topology, model, K, P)
         if g:
             decay = min(decay, certified_decay(topology, model, K + np.array([[0.0, g]]), P))
-        return (decay, K, P, status) if (decay > 0 or alpha == 0.0) else None
+        return (decay, K, P, status) if decay > 0 else None
 
-    if feasible(0.0) is None:
-        raise InfeasibleDesignError(
-            "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
-            + (f" with attack margin {g}" if g else ""),
-            condition="decay LMI at alpha=0",
-            details={"lambda_min": lams[0], "lambda_max": lams[1], "attack_margin": g},
-        )
-    # bracket on a log scale (the optimum is O(λ_min) for long platoons), then bisect
-    # to a relative tolerance
-    # no quadratic certificate beats 1 − ρ(A − λ_min BK)² = λ_min T (k_v − T k_p) for complex
-    # roots, and Lemma 1 keeps k_v below 2/(T λ_max) + T k_p/2: start the bracket there
+    # No quadratic certificate beats 1 − ρ(A − λ_min BK)² = λ_min T (k_v − T k_p) for complex
+    # roots, and Lemma 1 keeps k_v below 2/(T λ_max) + T k_p/2: start the bracket there and
+    # halve until a certificate passes the numpy re-check.
     best = None
     hi = 1.0
     lo_alpha = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + T))
@@ -806,11 +841,19 @@ def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign
         hi = lo_alpha
         lo_alpha *= 0.5
     if best is None:
+        smallest = outcome[min(outcome)]
+        if smallest in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            raise InfeasibleDesignError(
+                "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
+                + (f" with attack margin {g}" if g else "")
+                + f" (decay LMI infeasible down to α = {min(outcome):.1e})",
+                condition="decay LMI",
+                details={"lambda_min": lams[0], "lambda_max": lams[1], "attack_margin": g},
+            )
         raise SolverError(
-            f"{solver} could not resolve a certified decay rate: the LMI is feasible at α = 0 "
-            f"but every certificate found for α > 0 failed the numpy re-check (λ_min = "
-            f"{lams[0]:.3e}, λ_max = {lams[1]:.3e}; the achievable decay is O(λ_min), below the "
-            "solver's accuracy for very long platoons)"
+            f"{solver} could not resolve a certified decay rate: no certificate for α down to "
+            f"{min(outcome):.1e} passed the numpy re-check (last outcome: {smallest}; λ_min = "
+            f"{lams[0]:.3e}, λ_max = {lams[1]:.3e})"
         )
     lo = lo_alpha
     while hi - lo > tol * max(lo, 1e-300):

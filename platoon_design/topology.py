@@ -14,10 +14,11 @@ Conventions
   its eigenvalues are ``0 < λ_1 <= ... <= λ_N``.
 
 Large platoons: :attr:`Topology.lambda_min` and :attr:`Topology.lambda_max` never form a
-dense matrix. For a graph of small bandwidth (links between vehicles at most ``b`` apart,
-as in every platoon topology with a bounded communication range) they use LAPACK's banded
-symmetric eigensolver on the ``(b+1)×N`` band, ``O(N b²)``; otherwise a sparse Lanczos
-solver (shift-invert at 0 for ``λ_1``).
+dense matrix. A chain (every link between neighbours, ``H`` tridiagonal)
+uses Sturm-sequence bisection, ``O(N)``. Other large graphs: ``λ_1`` by shift-invert
+Lanczos at 0 (ARPACK, converges to machine precision even when ``λ_1`` is tiny, ``2.5·10⁻⁸``
+for BD with ``N = 10⁴``); ``λ_N`` by bisection on banded Cholesky factorisations when the
+band is narrow (``O(N b²)`` per step), else Lanczos.
 """
 
 from __future__ import annotations
@@ -355,24 +356,11 @@ class Topology:
         return ab
 
     def _extreme(self, which: str) -> float:
-        n = self.n
-        if n <= _DENSE_MAX and self.bandwidth > 8:
-            ev = np.linalg.eigvalsh(self.H)
-            return float(ev[0] if which == "min" else ev[-1])
-        if self.bandwidth <= _BANDED_MAX or n <= _DENSE_MAX:
-            k = 0 if which == "min" else n - 1
-            ev = sla.eig_banded(
-                self._band(), lower=True, eigvals_only=True, select="i", select_range=(k, k)
-            )
-            return float(ev[0])
-        if which == "max":
-            return float(
-                spla.eigsh(self.H_sparse, k=1, which="LA", return_eigenvectors=False, tol=0)[0]
-            )
-        return float(
-            spla.eigsh(
-                self.H_sparse.tocsc(), k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=0
-            )[0]
+        return _extreme_eig(
+            self.H_sparse if self.n > _DENSE_MAX or self.bandwidth <= 1 else self.H,
+            self.bandwidth,
+            which,
+            shift=0.0,
         )
 
     @cached_property
@@ -407,28 +395,26 @@ class Topology:
     def laplacian_extremes(self) -> tuple[float, float]:
         """``(λ̄_2, λ̄_{N+1})``: algebraic connectivity and largest eigenvalue of ``L̄``.
 
-        Banded or sparse routines for large platoons, as for :attr:`lambda_min`.
+        Tridiagonal, dense or sparse routines as for :attr:`lambda_min`. For the sparse
+        route ``λ̄_2`` is found by shift-invert at ``−λ_1/2``: by interlacing
+        ``0 = λ̄_1 ≤ λ_1 ≤ λ̄_2``, so the two wanted eigenvalues are the nearest to the shift.
         """
-        if "laplacian_eigenvalues" in self.__dict__ or self.n + 1 <= _DENSE_MAX:
+        if "laplacian_eigenvalues" in self.__dict__ or (
+            self.n + 1 <= _DENSE_MAX and self.laplacian_bandwidth > 1
+        ):
             ev = self.laplacian_eigenvalues
             return float(ev[1]), float(ev[-1])
-        m = self.n + 1
-        b = self.laplacian_bandwidth
-        if b <= _BANDED_MAX:
-            Lc = self.Lbar_sparse.tocoo()
-            low = Lc.row >= Lc.col
-            ab = np.zeros((b + 1, m))
-            ab[Lc.row[low] - Lc.col[low], Lc.col[low]] = Lc.data[low]
-            lo = sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(1, 1))
-            hi = sla.eig_banded(
-                ab, lower=True, eigvals_only=True, select="i", select_range=(m - 1, m - 1)
-            )
-            return float(lo[0]), float(hi[0])
         Ls = self.Lbar_sparse
-        hi = float(spla.eigsh(Ls, k=1, which="LA", return_eigenvectors=False, tol=0)[0])
-        shift = -1e-3 * self.lambda_min
-        lo = spla.eigsh(Ls.tocsc(), k=2, sigma=shift, which="LM", return_eigenvectors=False, tol=0)
-        return float(np.sort(lo)[1]), hi
+        hi = _extreme_eig(Ls, self.laplacian_bandwidth, "max")
+        if self.laplacian_bandwidth <= 1:
+            lo = _tridiag_eig(Ls, 1)
+        else:
+            shift = -0.5 * self.lambda_min
+            vals = spla.eigsh(
+                Ls.tocsc(), k=2, sigma=shift, which="LM", return_eigenvectors=False, tol=0
+            )
+            lo = float(np.sort(vals)[1])
+        return lo, hi
 
     # ------------------------------------------------------------------ protocol
     def _key(self):
@@ -463,6 +449,74 @@ class Topology:
             tuple(tuple(ij) for ij in data["links"]),
             tuple(float(w) for w in data["weights"]),
         )
+
+
+def _tridiag_eig(M: sp.spmatrix, k: int) -> float:
+    """``k``-th smallest eigenvalue (0-based) of a symmetric tridiagonal sparse matrix (LAPACK stebz)."""
+    d = M.diagonal()
+    e = M.diagonal(1) if M.shape[0] > 1 else np.zeros(0)
+    return float(sla.eigvalsh_tridiagonal(d, e, select="i", select_range=(k, k))[0])
+
+
+def _band_lower(M: sp.spmatrix, b: int) -> np.ndarray:
+    """Lower band storage ``ab[i - j, j] = M[i, j]`` of a symmetric sparse matrix."""
+    C = M.tocoo()
+    low = C.row >= C.col
+    ab = np.zeros((b + 1, M.shape[0]))
+    ab[C.row[low] - C.col[low], C.col[low]] = C.data[low]
+    return ab
+
+
+def _max_eig_banded(M: sp.spmatrix, b: int) -> float:
+    """Largest eigenvalue of a symmetric banded matrix by bisection on definiteness.
+
+    ``σI − M ≻ 0`` exactly when ``σ > λ_max``; each test is a banded Cholesky
+    factorisation, ``O(N b²)``, and is backward stable, so about 55 halvings of the
+    Gershgorin bracket give ``λ_max`` to a few ulps of ``‖M‖``. No dense matrix, no
+    iteration whose speed depends on eigenvalue gaps (Lanczos stalls on the clustered top
+    of the spectrum of long platoons).
+    """
+    ab = -_band_lower(M, b)
+    diag = M.diagonal()
+    absrow = np.asarray(abs(M).sum(axis=1)).ravel()
+    lo = float(diag.max())
+    hi = float((diag + (absrow - np.abs(diag))).max())  # Gershgorin
+    hi = max(hi, lo)
+    for _ in range(200):
+        if hi - lo <= 4 * np.finfo(float).eps * max(abs(hi), 1.0):
+            break
+        mid = 0.5 * (lo + hi)
+        ab[0] = mid - diag
+        try:
+            sla.cholesky_banded(ab, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _extreme_eig(M, bandwidth: int, which: str, *, shift: float = 0.0) -> float:
+    """Smallest (``which="min"``) or largest eigenvalue of a symmetric matrix.
+
+    Tridiagonal: bisection on the Sturm sequence, ``O(N)``. Dense (small N): ``eigvalsh``.
+    Banded (``b <= 64``), largest: bisection on banded Cholesky (:func:`_max_eig_banded`).
+    Otherwise ARPACK: shift-invert Lanczos at ``shift`` for the smallest (the matrix minus
+    ``shift`` must be non-singular, true for positive definite ``H``), Lanczos for the largest.
+    """
+    n = M.shape[0]
+    if bandwidth <= 1 and sp.issparse(M):
+        return _tridiag_eig(M, 0 if which == "min" else n - 1)
+    if not sp.issparse(M) or n <= _DENSE_MAX:
+        ev = np.linalg.eigvalsh(M.toarray() if sp.issparse(M) else M)
+        return float(ev[0] if which == "min" else ev[-1])
+    if which == "max":
+        if bandwidth <= _BANDED_MAX:
+            return _max_eig_banded(M, bandwidth)
+        return float(spla.eigsh(M, k=1, which="LA", return_eigenvectors=False, tol=1e-14)[0])
+    return float(
+        spla.eigsh(M.tocsc(), k=1, sigma=shift, which="LM", return_eigenvectors=False, tol=0)[0]
+    )
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:

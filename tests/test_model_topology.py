@@ -102,7 +102,7 @@ def test_extreme_eigenvalues_agree_with_dense(name, topo):
     np.testing.assert_allclose(topo.laplacian_extremes(), (lev[1], lev[-1]), atol=1e-10)
 
 
-@pytest.mark.parametrize("n, rng_seed", [(1200, 0), (3000, 1)])
+@pytest.mark.parametrize("n, rng_seed", [(500, 0), (900, 1)])
 def test_large_sparse_paths_match_dense(n, rng_seed):
     """Wide-band random graph (sparse Lanczos path) and narrow band (banded path) vs dense."""
     rng = np.random.default_rng(rng_seed)

@@ -254,7 +254,9 @@ def test_json_round_trip(paper_design):
         assert back == d
         np.testing.assert_array_equal(back.K, d.K)
         assert repr(back) == repr(d)
-    assert "GainDesign(method='riccati', K=[0.125942" in repr(paper_design)
+    assert "GainDesign(method='riccati', K=[0.125942, 2.52519], xi=0.9899494937" in repr(
+        paper_design
+    )
 
 
 def test_large_platoon_design_uses_extremes_only():
