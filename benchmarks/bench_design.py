@@ -61,14 +61,14 @@ def main() -> None:
             topo = make(n)
             te = eig_time(lambda n=n, make=make: make(n))
             try:
-                tr = f"{1e3 * timed(lambda: design_gains(topo)):13.1f}"
+                tr = f"{1e3 * timed(lambda topo=topo: design_gains(topo)):13.1f}"
             except SolverError as exc:
                 tr = f"{'error':>13}"
                 note = str(exc).split(";")[-1].strip()
                 print(f"  riccati N={n}: {type(exc).__name__}: {note[:90]}")
-            tl = timed(lambda: design_gains(topo, method="lmi"))
+            tl = timed(lambda topo=topo: design_gains(topo, method="lmi"))
             tb = timed(
-                lambda: _design_lmi(topo, topo_model, 0.0, "CLARABEL", 1e-4, rebuild=True), repeat=1
+                lambda topo=topo: _design_lmi(topo, topo_model, 0.0, "CLARABEL", 1e-4, rebuild=True), repeat=1
             )
             print(
                 f"{name:<9} {n:>6} {1e3 * te:9.2f} {tr} {1e3 * tl:9.1f} {tl / te:8.1f} {tb / tl:12.2f}"

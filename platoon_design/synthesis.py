@@ -385,7 +385,7 @@ def _solve_mare_sdp(model, xi, W, solver):
         return M11, A.T @ P @ B, (B.T @ P @ B) / g
 
     S = np.diag(np.sqrt(np.abs(np.diag(P_cf))))
-    r11, r12, r22 = blocks(P_cf)
+    r11, _, r22 = blocks(P_cf)
     d = np.concatenate([np.abs(np.diag(r11)), np.abs(np.diag(r22))])
     D = np.diag(1.0 / np.sqrt(np.maximum(d, 1e-300)))
     Pt = cp.Variable((2, 2), symmetric=True)
