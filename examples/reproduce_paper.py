@@ -11,7 +11,7 @@ import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 
-from reproduction import design_rows, format_table  # noqa: E402
+from reproduction import design_rows, format_table
 
 
 def main(output_dir: str | None = None) -> None:

@@ -177,5 +177,5 @@ def format_table(rows: list[dict], *, title: str = "") -> str:
     line = " | ".join(f"{c:<{width[c]}}" for c in cols)
     out = [title, line, "-+-".join("-" * width[c] for c in cols)] if title else [line]
     for r in rows:
-        out.append(" | ".join(f"{str(r[c]):<{width[c]}}" for c in cols))
+        out.append(" | ".join(f"{r[c]!s:<{width[c]}}" for c in cols))
     return "\n".join(out)
