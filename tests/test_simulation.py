@@ -583,3 +583,18 @@ def test_bad_inputs_outside_simulate(bd6, paper_design):
                 TopologySwitch(5, Topology.from_edges(6, SWITCHED_EDGES)),
             ],
         )
+
+
+def test_held_inputs_with_predictor_do_not_converge(bd6, paper_design):
+    """A finding, not a wish: with u_i held between vehicle i's own broadcasts (literal (3)) and
+    the predictor hold, rule (21) watches only e_i, not how stale u_i is; the loop does not reach
+    consensus in 1000 steps even without attack, while control="every_step" does."""
+    held = simulate(bd6, paper_design, trigger=StaticTrigger(1e-3), control="held", steps=1000)
+    every = simulate(bd6, paper_design, trigger=StaticTrigger(1e-3), steps=1000)
+    assert held.consensus_error[-100:].min() > 1.0
+    assert every.consensus_error[-1] < 1e-3
+    # with the literal zero-order hold the rule fires almost every step and the held loop converges
+    zoh = simulate(
+        bd6, paper_design, trigger=StaticTrigger(1e-3), control="held", hold="zoh", steps=1000
+    )
+    assert zoh.consensus_error[-1] < 1e-3

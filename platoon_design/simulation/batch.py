@@ -154,18 +154,18 @@ def random_attack_masks(
     remaining = np.zeros(B, dtype=np.int64)
     prev = np.zeros(B, dtype=bool)
     masks = np.zeros((steps, B), dtype=bool)
+    draws = rng.random((steps, B)) < p  # launch attempts
+    lengths = rng.integers(1, max_length + 1, (steps, B), dtype=np.int32)
     for t in range(steps):
         dur_ok = g + 1.0 - tau0 - gmin <= zcap
         cont = prev & (remaining > 0) & dur_ok
-        w_new = k - fT * t
-        c_new = np.minimum(cmin, w_new)
-        launch = ~prev & (rng.random(B) < p) & dur_ok & (k + 1.0 - fT * t - c_new <= Fcap)
-        if launch.any():
-            remaining = np.where(launch, rng.integers(1, max_length + 1, B), remaining)
-            k = k + launch
-            cmin = np.where(launch, c_new, cmin)
+        c_new = np.minimum(cmin, k - fT * t)
+        launch = ~prev & draws[t] & dur_ok & (k + 1.0 - fT * t - c_new <= Fcap)
+        remaining = np.where(launch, lengths[t], remaining)
+        k += launch
+        cmin = np.where(launch, c_new, cmin)
         m = cont | launch
-        remaining = remaining - m
+        remaining -= m
         masks[t] = m
         g += m - tau0
         np.minimum(gmin, g, out=gmin)

@@ -501,15 +501,23 @@ def _pv(value, n: int) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- periodic (LTI)
 def closed_loop_matrix(
-    topology: Topology, model: PlatoonModel, K, kv_per_vehicle=None
-) -> sp.csr_matrix:
-    """Sparse ``I ⊗ A − blkdiag(B K_i)(H ⊗ I₂)`` (``K_i = [k_p, k_v,i]``; default ``K_i = K``).
+    topology: Topology, model: PlatoonModel, K, kv_per_vehicle=None, *, dense=False
+):
+    """``I ⊗ A − blkdiag(B K_i)(H ⊗ I₂)`` with ``K_i = [k_p, k_v,i]`` (default ``K_i = K``).
 
     For a common gain this is ``I ⊗ A − H ⊗ BK``, the closed loop (12) with ``e = 0``.
+    Sparse CSR by default; ``dense=True`` builds an ndarray directly (small ``N``).
     """
     n, T = topology.n, model.sampling_time
     K = np.asarray(K, dtype=float).reshape(-1)
     kv = np.full(n, K[1]) if kv_per_vehicle is None else np.asarray(kv_per_vehicle, dtype=float)
+    if dense:
+        H = topology.H
+        M = np.kron(np.eye(n), model.A)
+        # velocity rows: v_i⁺ = v_i + T u_i, u_i = −(k_p (Hδ)_p,i + k_v,i (Hδ)_v,i)
+        M[1::2, 0::2] -= T * K[0] * H
+        M[1::2, 1::2] -= T * kv[:, None] * H
+        return M
     rows = np.repeat(2 * np.arange(n) + 1, 2)
     cols = np.stack([2 * np.arange(n), 2 * np.arange(n) + 1], axis=1).ravel()
     vals = np.stack([np.full(n, T * K[0]), T * kv], axis=1).ravel()
@@ -567,8 +575,9 @@ def _simulate_periodic(plan: _Plan, delta0: np.ndarray, att_mask: np.ndarray | N
         m = int(mode[a])
         if m not in mats:
             k, attacked = divmod(m, 2)
-            M = closed_loop_matrix(topos[k], plan.model, plan.K, kv_att if attacked else None)
-            mats[m] = M.toarray() if dense else M
+            mats[m] = closed_loop_matrix(
+                topos[k], plan.model, plan.K, kv_att if attacked else None, dense=dense
+            )
         x = _lti_run(mats[m], x, out, int(a), int(b), powers, m)
     return out.reshape(steps + 1, n, 2)
 

@@ -1,0 +1,180 @@
+"""Speed of the simulator, with baselines measured in the same process.
+
+Prints vehicle-steps per second (followers × steps / wall time, best of a few repeats) for
+
+* single scenarios with N ∈ {6, 100, 10⁴} under the periodic rule (exact LTI path) and the
+  static rule (the shared vectorised step), attack on;
+* a batch of 10⁴ scenarios × N = 6 × 500 steps (static rule, random admissible attacks);
+* baselines: a plain per-vehicle Python loop (``simulation.reference``) and
+  ``scipy.signal.dlsim`` on the periodic closed loop ``I ⊗ A − H ⊗ BK``;
+
+and the ratios against the targets of issue 4: batch ≥ 2·10⁷ vehicle-steps/s, batch ≥ 100×
+the plain loop, periodic single scenario no slower than ``dlsim``.
+
+Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (``--quick`` for a smaller batch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+import scipy
+import scipy.signal
+
+from platoon_design import (
+    AttackBudget,
+    AttackSequence,
+    PlatoonModel,
+    Topology,
+    design_gains,
+    stability_region,
+)
+from platoon_design.simulation import (
+    PeriodicTrigger,
+    StaticTrigger,
+    random_attack_masks,
+    random_initial_state,
+    simulate,
+    simulate_batch,
+)
+from platoon_design.simulation.engine import closed_loop_matrix
+from platoon_design.simulation.reference import simulate_reference
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def gain_for(topo: Topology) -> np.ndarray:
+    if topo.n == 6:
+        return design_gains(topo, xi=0.98**0.5).K
+    r = stability_region(topo, PlatoonModel(), 0.1)  # Lemma 1 midpoint: stable, no solver
+    return np.array([[0.1, 0.5 * (r.kv_low + r.kv_high)]])
+
+
+def range_topology(n: int) -> Topology:
+    """Links between vehicles at most 2 apart, leader pins 1 and 2 (bounded bandwidth)."""
+    edges = [(i, j) for i in range(n + 1) for j in (i + 1, i + 2) if j <= n]
+    return Topology.from_edges(n, edges)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="batch of 2000 scenarios instead of 10^4")
+    args = ap.parse_args()
+    steps = 500
+    print(
+        "platform:",
+        platform.platform(),
+        "| python",
+        platform.python_version(),
+        "| numpy",
+        np.__version__,
+        "| scipy",
+        scipy.__version__,
+    )
+    threads = {
+        k: os.environ.get(k, "unset")
+        for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    }
+    load = os.getloadavg() if hasattr(os, "getloadavg") else ("n/a",)
+    print(f"cpus: {os.cpu_count()} | thread settings: {threads} | load average: {load}")
+    print()
+
+    rows = []
+    seq = AttackSequence.reference(steps)
+    rates = {}
+    for n in (6, 100, 10_000):
+        topo = Topology.bidirectional(6) if n == 6 else range_topology(n)
+        K = gain_for(topo)
+        x0 = random_initial_state(n, 0)
+        reps = 5 if n <= 100 else 2
+        for name, trig in (("periodic", PeriodicTrigger()), ("static 1e-3", StaticTrigger(1e-3))):
+            t = best_of(
+                lambda trig=trig, topo=topo, K=K, x0=x0: simulate(
+                    topo, K, trigger=trig, attack=seq, steps=steps, initial_state=x0
+                ),
+                reps,
+            )
+            rates[(name, n)] = n * steps / t
+            rows.append((f"simulate, {name}, N={n}", t, n * steps / t))
+
+    # baselines: dlsim on the periodic closed loop, plain per-vehicle loop
+    for n in (6, 100):
+        topo = Topology.bidirectional(6) if n == 6 else range_topology(n)
+        K = gain_for(topo)
+        M = closed_loop_matrix(topo, PlatoonModel(), K).toarray()
+        sys = (M, np.zeros((2 * n, 1)), np.eye(2 * n), np.zeros((2 * n, 1)), 0.2)
+        u = np.zeros(steps + 1)
+        xi = random_initial_state(n, 0)
+        d0 = (xi[1:] - xi[0] - np.c_[-20.0 * np.arange(1, n + 1), np.zeros(n)]).ravel()
+        t = best_of(lambda sys=sys, d0=d0, u=u: scipy.signal.dlsim(sys, u, x0=d0), 5)
+        rates[("dlsim", n)] = n * steps / t
+        rows.append((f"scipy.signal.dlsim, periodic LTI, N={n}", t, n * steps / t))
+    topo6 = Topology.bidirectional(6)
+    K6 = gain_for(topo6)
+    x06 = random_initial_state(6, 0)
+    t = best_of(
+        lambda: simulate_reference(
+            topo6, K6, x06, trigger=StaticTrigger(1e-3), steps=steps, attack_mask=seq.mask
+        ),
+        3,
+    )
+    rates["loop"] = 6 * steps / t
+    rows.append(("plain per-vehicle Python loop, static 1e-3, N=6", t, 6 * steps / t))
+
+    # batch
+    B = 2000 if args.quick else 10_000
+    budget = AttackBudget.paper_example1()
+    t0 = time.perf_counter()
+    masks = random_attack_masks(budget, steps, B, 1)
+    t_masks = time.perf_counter() - t0
+    x0b = random_initial_state(6, 2, scenarios=B)
+    best = None
+    for _ in range(2):
+        res = simulate_batch(
+            topo6,
+            design_gains(topo6, xi=0.98**0.5),
+            trigger=StaticTrigger(1e-3),
+            attack=masks,
+            initial_state=x0b,
+        )
+        best = res if best is None or res.elapsed < best.elapsed else best
+    rates["batch"] = best.vehicle_steps_per_second
+    rows.append((f"simulate_batch, static 1e-3, {B} x N=6 x {steps}", best.elapsed, rates["batch"]))
+    rows.append(
+        (
+            f"random_attack_masks, {B} x {steps} (not in the batch time)",
+            t_masks,
+            B * steps / t_masks,
+        )
+    )
+
+    w = max(len(r[0]) for r in rows)
+    print(f"{'run':<{w}}  {'seconds':>10}  {'vehicle-steps/s':>16}")
+    for name, t, r in rows:
+        print(f"{name:<{w}}  {t:>10.4f}  {r:>16.3e}")
+    print()
+    print("targets (issue 4), measured in this run:")
+    ok = rates["batch"] >= 2e7
+    print(f"  batch >= 2e7 vehicle-steps/s: {rates['batch']:.3e}  -> {'met' if ok else 'NOT met'}")
+    ratio = rates["batch"] / rates["loop"]
+    print(f"  batch / plain loop >= 100: {ratio:.0f}x  -> {'met' if ratio >= 100 else 'NOT met'}")
+    for n in (6, 100):
+        r = rates[("periodic", n)] / rates[("dlsim", n)]
+        print(
+            f"  periodic single N={n} / dlsim >= 1: {r:.2f}x  -> {'met' if r >= 1 else 'NOT met'}"
+        )
+
+
+if __name__ == "__main__":
+    main()
