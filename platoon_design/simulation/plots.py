@@ -44,7 +44,7 @@ def plot_attack(result, ax=None):
         result.affected_any.astype(float) * 0.5,
         where="post",
         color="tab:orange",
-        label="affected (Ψ̃)",
+        label="affected",
         alpha=0.8,
     )
     ax.set_yticks([0, 0.5, 1], ["off", "affected", "attack"])

@@ -1,0 +1,266 @@
+"""The simulation part of the paper's reproduction: Example 1 (cases 1 and 2) and Example 2.
+
+:func:`simulation_rows` runs the simulations and returns one row per reported quantity,
+``{"quantity", "paper", "toolbox", "status", "why"}``; with ``output_dir`` it also saves the
+figures (PNG). ``examples/reproduce_paper.py`` and the docs call it; run this file directly to
+print the table: ``python examples/reproduction_simulation.py [output_dir]``.
+
+Setup (the paper's Section V): N = 6, T = 0.2 s, BD topology, K from (16) with ξ² = 0.98,
+W = I; spacing 20 m; the paper's initial states; attacked k_v = 3.25 on every follower;
+500 steps. Example 1 uses the deterministic reference attack (12 steps every 100 steps from
+t = 0: τ₀ = 0.12, f₀ = 0.05), since the paper's random sequence is not given. Example 2:
+attack from t = 40 s to the end, switch to the appendix topology at t = 43 s.
+
+Modelling choices (``platoon_design.simulation``): predictor hold, ``control="every_step"``
+(the closed loop (12)), consistent broadcast decisions; Δ* is measured with
+``control="held"`` (literal (3)/(20)), the only mode in which an attack can outlast itself.
+
+The static threshold: (21)'s formula with the paper's own P gives σ ≈ 1e-13 (notes §3), i.e.
+a broadcast at every step, so the paper must have used another value, which it does not
+state. We take **σ = 1e-3**, the round decade at the (logarithmic) centre of the interval
+[1.6e-4, 6.3e-3] where an independent simulation puts the broadcast count in the paper's
+range; it is not fitted to any published number. Case 2 uses the paper's ρ = 0.1, ϑ = 0.6,
+θ = 90, μ₀ = 20 with the same σ. Broadcast counts are chaotic in σ and even in the rounding
+of the arithmetic (±30 per vehicle), so they are reported, never matched.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from platoon_design import AttackSequence, Topology, design_gains, spectral_radius
+from platoon_design.simulation import DynamicTrigger, StaticTrigger, TopologySwitch, simulate
+
+#: Static threshold used for the reproduction (see the module docstring for the reason).
+SIGMA = 1e-3
+#: The paper's dynamic parameters (Example 1, case 2).
+DYNAMIC = {"rho": 0.1, "vartheta": 0.6, "theta": 90.0, "mu0": 20.0}
+#: The appendix's switched topology.
+SWITCHED_EDGES = [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)]
+
+# published values (paper, Section V and Table I), quoted as references
+PAPER_TABLE_I = {
+    "static": [198, 266, 194, 282, 227, 248],
+    "dynamic": [163, 242, 146, 244, 172, 206],
+}
+PAPER = {
+    "static": {"average": 278.8, "consensus": 86.2, "J": 3.23, "delta_star": 0.4},
+    "dynamic": {"average": 221.1, "consensus": 87.2, "J": 2.53, "delta_star": 0.8},
+}
+
+CHAOTIC = (
+    "broadcast counts are chaotic in σ and in rounding (±30 per vehicle); the paper's σ is not "
+    f"derivable (its formula gives ~1e-13), σ = {SIGMA:g} is a round value, not fitted"
+)
+
+
+def _within(paper: float, value: float, half_unit: float) -> bool:
+    return math.isfinite(value) and abs(value - paper) <= half_unit
+
+
+def _row(quantity, paper, toolbox, ok: bool, why: str) -> dict:
+    return {
+        "quantity": quantity,
+        "paper": paper,
+        "toolbox": toolbox,
+        "status": "match" if ok else "differs",
+        "why": why,
+    }
+
+
+def run_example1(case: str, *, control: str = "every_step"):
+    """Example 1, ``case`` ``"static"`` or ``"dynamic"``, under the reference attack."""
+    topo = Topology.bidirectional(6)
+    gains = design_gains(topo, xi=0.98**0.5)
+    trig = StaticTrigger(SIGMA) if case == "static" else DynamicTrigger(SIGMA, **DYNAMIC)
+    return simulate(topo, gains, trigger=trig, attack=AttackSequence.reference(), control=control)
+
+
+def run_example2(*, switch: bool):
+    """Example 2: k_v = 3.25 from t = 40 s; optional switch to the appendix topology at 43 s."""
+    topo = Topology.bidirectional(6)
+    gains = design_gains(topo, xi=0.98**0.5)
+    attack = AttackSequence(((200, 500),), 500)
+    sw = TopologySwitch(215, Topology.from_edges(6, SWITCHED_EDGES)) if switch else None
+    return simulate(topo, gains, trigger=StaticTrigger(SIGMA), attack=attack, switch=sw)
+
+
+def _fmt_counts(c) -> str:
+    c = [int(v) for v in c]
+    return " ".join(str(v) for v in c) + f" (total {sum(c)})"
+
+
+def simulation_rows(output_dir=None) -> list[dict]:
+    """Run the paper's simulations and compare with its published numbers.
+
+    Parameters
+    ----------
+    output_dir : str or Path, optional
+        Folder for the PNG figures (created if needed); ``None`` saves nothing.
+
+    Returns
+    -------
+    list of dict
+        Rows with keys ``quantity``, ``paper``, ``toolbox``, ``status`` (``"match"`` when the
+        toolbox value agrees within the paper's printed digits, else ``"differs"``) and
+        ``why`` (the reason when it differs).
+    """
+    rows: list[dict] = []
+    runs = {case: run_example1(case) for case in ("static", "dynamic")}
+    held = {case: run_example1(case, control="held") for case in ("static", "dynamic")}
+    for case, res in runs.items():
+        p = PAPER[case]
+        label = "case 1 (static)" if case == "static" else "case 2 (dynamic)"
+        tc = res.consensus_time()
+        q = res.counts_until(tc) if math.isfinite(tc) else res.counts
+        rows.append(
+            _row(
+                f"Table I, {label}: broadcasts per vehicle until consensus",
+                _fmt_counts(PAPER_TABLE_I[case]),
+                _fmt_counts(q),
+                list(q) == PAPER_TABLE_I[case],
+                CHAOTIC,
+            )
+        )
+        rows.append(
+            _row(
+                f"{label}: average broadcasts per vehicle in 500 steps",
+                p["average"],
+                round(res.average_count, 1),
+                _within(p["average"], res.average_count, 0.05),
+                CHAOTIC,
+            )
+        )
+        stays = res.consensus_time(rule="stays")
+        after = (
+            f"it stays below 1e-2 only from {stays:.1f} s"
+            if math.isfinite(stays)
+            else "it does not stay below 1e-2 within the 500 steps"
+        )
+        rows.append(
+            _row(
+                f"{label}: consensus time, first max|v_i - v_0| < 1e-2 (s)",
+                p["consensus"],
+                round(tc, 1),
+                _within(p["consensus"], tc, 0.05),
+                "depends on the unpublished attack sequence and on σ (chaotic, like the counts); "
+                f"the first crossing is a transient dip: {after}",
+            )
+        )
+        J, Jh = res.j_index(), res.j_index(counts="horizon")
+        paper_def = sum(PAPER_TABLE_I[case]) / (6 * p["consensus"])
+        rows.append(
+            _row(
+                f"{label}: J = sum Q_i / (N t_c)",
+                p["J"],
+                round(J, 3),
+                _within(p["J"], J, 0.005),
+                f"by its definition; the paper's own Table I gives {paper_def:.3f}: its printed J is "
+                f"the 500-step average over t_c (toolbox, same arithmetic: {Jh:.3f})",
+            )
+        )
+        h = held[case]
+        rows.append(
+            _row(
+                f"{label}: Δ* (s)",
+                p["delta_star"],
+                round(h.delta_star, 2),
+                _within(p["delta_star"], h.delta_star, 0.05),
+                "measured with control='held' (inputs held between own broadcasts); with the default "
+                "control='every_step' Δ* = 0 by construction. The held-input loop with the predictor "
+                "hold does not reach consensus (final max|v_i - v_0| = "
+                f"{h.consensus_error[-1]:.2g}), so this Δ* comes from a different loop than the counts",
+            )
+        )
+
+    free, rec = run_example2(switch=False), run_example2(switch=True)
+    e_free = float(free.consensus_error[-1])
+    rows.append(
+        _row(
+            "Example 2, no switch: max|v_i - v_0| at 100 s",
+            "diverges (kv = 3.25 > 2.67)",
+            f"{e_free:.2e}",
+            e_free > 1e10,
+            "the attacked BD loop should diverge",
+        )
+    )
+    sw6 = Topology.from_edges(6, SWITCHED_EDGES)
+    gains = design_gains(Topology.bidirectional(6), xi=0.98**0.5)
+    rho = spectral_radius(sw6, None, gains.K, gain_offset=3.25 - gains.kv)
+    e43, e100 = float(rec.consensus_error[215]), float(rec.consensus_error[-1])
+    rows.append(
+        _row(
+            "Example 2, switch at 43 s: max|v_i - v_0| at 43 s -> 100 s",
+            "stable",
+            f"{e43:.3g} -> {e100:.3g} (rho = {rho:.5f})",
+            e100 < e43 and rho < 1,
+            "the switched loop should converge",
+        )
+    )
+
+    if output_dir is not None:
+        save_figures(output_dir, runs, free, rec)
+    return rows
+
+
+def save_figures(output_dir, runs: dict, free, rec) -> list[Path]:
+    """The paper's Figs. 5–8 and 10 as PNG files in ``output_dir``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figs = {
+        "fig5_attack_sequence": runs["static"].plot_attack(),
+        "fig6a_static_velocity_errors": runs["static"].plot_velocity_errors(),
+        "fig6b_static_spacing_errors": runs["static"].plot_spacing_errors(),
+        "fig6c_static_broadcasts": runs["static"].plot_triggers(),
+        "fig7a_dynamic_velocity_errors": runs["dynamic"].plot_velocity_errors(),
+        "fig7b_dynamic_spacing_errors": runs["dynamic"].plot_spacing_errors(),
+        "fig7c_dynamic_broadcasts": runs["dynamic"].plot_triggers(),
+        "fig8_dynamic_thresholds": runs["dynamic"].plot_thresholds(),
+        "fig10a_switch_velocity_errors": rec.plot_velocity_errors(),
+        "fig10b_switch_spacing_errors": rec.plot_spacing_errors(),
+    }
+    fig, ax = plt.subplots(figsize=(7.0, 3.2), layout="constrained")
+    ax.semilogy(free.times, free.consensus_error, label="no switch")
+    ax.semilogy(rec.times, rec.consensus_error, label="switch at 43 s")
+    ax.axvline(40.0, color="tab:red", ls=":", label="attack from 40 s")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("max_i |v_i − v_0| (m/s)")
+    ax.set_title("Example 2: k_v = 3.25 from t = 40 s")
+    ax.legend()
+    figs["example2_consensus_error"] = fig
+    paths = []
+    for name, f in figs.items():
+        p = out / f"{name}.png"
+        f.savefig(p, dpi=120)
+        plt.close(f)
+        paths.append(p)
+    return paths
+
+
+def main(argv=None) -> None:
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    rows = simulation_rows(args[0] if args else None)
+    for r in rows:
+        print(
+            f"{r['quantity']}\n    paper: {r['paper']}\n    toolbox: {r['toolbox']}  [{r['status']}]"
+        )
+        if r["why"]:
+            print(f"    why: {r['why']}")
+    if args:
+        print(f"figures saved in {args[0]}")
+    counts = np.array([r["status"] == "match" for r in rows])
+    print(f"{counts.sum()} of {counts.size} rows match")
+
+
+if __name__ == "__main__":
+    main()
