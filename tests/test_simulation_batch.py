@@ -16,6 +16,7 @@ from platoon_design.simulation import (
     Envelope,
     PeriodicTrigger,
     StaticTrigger,
+    TopologySwitch,
     masks_satisfy,
     random_attack_masks,
     random_initial_state,
@@ -333,6 +334,15 @@ def test_no_scenario_leaves_the_static_trigger_envelope(bd6, paper_design):
         ),
         ({"scenarios": 2, "envelope": object()}, TypeError, "no certificate matrix P"),
         ({"scenarios": 2, "consensus_tol": 0.0}, ValueError, "consensus_tol must be > 0"),
+        (
+            {
+                "scenarios": 2,
+                "envelope": Envelope(np.eye(2), 0.01, 1.0),
+                "switch": TopologySwitch(10, Topology.bidirectional(6)),
+            },
+            ValueError,
+            "envelope or switch",
+        ),
     ],
 )
 def test_batch_bad_inputs(bd6, paper_design, kwargs, exc, match):

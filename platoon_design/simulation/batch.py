@@ -68,8 +68,19 @@ def masks_tightest(
     """Smallest ``ζ₀`` (given ``budget.tau0``) and ``F₀`` (given ``budget.f0``) of each mask.
 
     The batched form of :meth:`AttackSequence.tightest`: suprema over every real window,
-    attained at step boundaries (durations) and at launches (counts). ``masks`` has shape
-    ``(B, steps)``.
+    attained at step boundaries (durations) and at launches (counts).
+
+    Parameters
+    ----------
+    masks : array_like of bool, shape (B, steps)
+    budget : AttackBudget
+        Only ``tau0`` and ``f0`` are used.
+    sampling_time : float, default 0.2
+
+    Returns
+    -------
+    zeta, F : ndarray, shape (B,)
+        Per mask, the smallest admissible ``ζ₀`` (s) and ``F₀``.
     """
     check_type("budget", budget, AttackBudget)
     T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
@@ -94,6 +105,18 @@ def masks_satisfy(
     masks, budget: AttackBudget, sampling_time: float = 0.2, *, rtol: float = 1e-12
 ) -> np.ndarray:
     """``True`` for each mask ``(B, steps)`` that satisfies Assumptions 2 and 3 over every window.
+
+    Parameters
+    ----------
+    masks : array_like of bool, shape (B, steps)
+    budget : AttackBudget
+    sampling_time : float, default 0.2
+    rtol : float
+        Relative slack for rounding (as :meth:`AttackSequence.satisfies`).
+
+    Returns
+    -------
+    ndarray of bool, shape (B,)
 
     Examples
     --------
@@ -126,6 +149,25 @@ def random_attack_masks(
     prefix, hence every mask, is admissible; each mask is verified again with
     :func:`masks_satisfy`. Defaults of ``max_length`` and the launch rate follow
     :meth:`AttackSequence.random`.
+
+    Parameters
+    ----------
+    budget : AttackBudget
+        Assumptions 2 and 3.
+    steps, scenarios : int
+        Horizon and number of masks.
+    rng : int or numpy.random.Generator, optional
+        Seed or generator.
+    sampling_time : float, default 0.2
+        ``T`` in seconds.
+    max_length : int, optional
+        Longest attack drawn, in steps (default ``⌊(ζ₀/T)/(1 − τ₀)⌋``).
+    intensity : float, default 1
+        Scales the launch rate ``f₀T`` up.
+
+    Returns
+    -------
+    ndarray of bool, shape (scenarios, steps)
 
     Examples
     --------
@@ -237,6 +279,19 @@ class Envelope:
         (the convexity lemma of :mod:`platoon_design.synthesis` makes the two ends enough).
         When the attack targets only some followers the growth is computed on the full
         ``2N×2N`` closed loop instead (generalised eigenvalue against ``I ⊗ P``).
+
+        Parameters
+        ----------
+        topology : Topology
+            Topology the envelope is for (not necessarily the one ``gains`` was designed on).
+        gains : GainDesign
+            Supplies ``K``, ``P`` and the model.
+        gain_attack : GainAttack, optional
+            Default ``GainAttack()`` (``k_v = 3.25`` on every follower).
+
+        Returns
+        -------
+        Envelope
         """
         check_type("topology", topology, Topology)
         check_type("gains", gains, GainDesign)
@@ -285,15 +340,6 @@ class Envelope:
         alpha = _rate(owner, ("alpha", "decay_rate"), "decay rate")
         gamma = _rate(owner, ("gamma", "growth_rate"), "growth rate")
         return cls(np.asarray(P, dtype=float), alpha, gamma, source=type(design).__name__)
-
-    def log_bound(self, log_v0: np.ndarray, affected: np.ndarray) -> np.ndarray:
-        """``log`` of the envelope for ``t = 0..steps``; ``affected`` has shape ``(steps, B)``."""
-        inc = np.where(affected, math.log1p(self.gamma), math.log1p(-self.alpha))
-        out = np.empty((affected.shape[0] + 1, *affected.shape[1:]))
-        out[0] = log_v0
-        np.cumsum(inc, axis=0, out=out[1:])
-        out[1:] += log_v0
-        return out
 
     def to_dict(self) -> dict:
         return {
@@ -464,19 +510,19 @@ class BatchResult:
     def __eq__(self, other) -> bool:
         if not isinstance(other, BatchResult):
             return NotImplemented
-        return json_equal(self.to_dict(), other.to_dict())
+        return _json_equal(self.to_dict(), other.to_dict())
 
     __hash__ = None  # type: ignore[assignment]
 
 
-def json_equal(a, b) -> bool:
+def _json_equal(a, b) -> bool:
     """Equality of JSON-like structures where ``nan == nan``."""
     if isinstance(a, float) and isinstance(b, float):
         return a == b or (math.isnan(a) and math.isnan(b))
     if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(json_equal(a[k], b[k]) for k in a)
+        return a.keys() == b.keys() and all(_json_equal(a[k], b[k]) for k in a)
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(json_equal(x, y) for x, y in zip(a, b, strict=True))
+        return len(a) == len(b) and all(_json_equal(x, y) for x, y in zip(a, b, strict=True))
     return a == b
 
 
@@ -578,6 +624,13 @@ def simulate_batch(
     -------
     BatchResult
 
+    Raises
+    ------
+    TypeError, ValueError
+        Bad input, as for :func:`~platoon_design.simulation.simulate`, plus: masks of the wrong
+        shape or dtype, a batch size that nothing fixes or that two arguments fix differently,
+        an envelope of the wrong size, an envelope together with a topology switch.
+
     Examples
     --------
     >>> from platoon_design import Topology, design_gains, AttackBudget
@@ -618,6 +671,8 @@ def simulate_batch(
             )
         x0 = _initial(initial_state, n, scenarios=B)
     env = None if envelope is None else Envelope.from_design(envelope)
+    if env is not None and plan.switches:
+        raise ValueError("an envelope certifies one topology: give envelope or switch, not both")
     if env is not None and env.P.shape not in ((2, 2), (2 * n, 2 * n)):
         raise ValueError(f"envelope.P must be 2×2 or {2 * n}×{2 * n} for N={n}, got {env.P.shape}")
 

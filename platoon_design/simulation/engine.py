@@ -12,36 +12,12 @@ Conventions
   (5), ``x̂_i(t) = x_i(t_k)`` (in error coordinates ``δ̂_i(t+1) = δ̂_i(t) − (x_0(t+1) − x_0(t))``).
   ``e_i = x̂_i − x_i = δ̂_i − δ_i`` and ``q̂ = −(H ⊗ I₂) δ̂`` (eq. (4), offset-corrected, the
   leader's true state).
-* Internal arrays have shape ``(N, 2, B)``: vehicles × ``[p, v]`` × scenarios, so ``H`` acts
-  on the vehicle axis as one matrix product ``H @ X.reshape(N, 2B)`` (dense ``H`` for small
-  ``N``, :attr:`Topology.H_sparse` for large ``N``); no Python loop over vehicles or scenarios.
+* Internal arrays have shape ``(N, B)`` (vehicles × scenarios), one per component ``p``, ``v``
+  of ``δ`` and of ``e``, so ``H`` acts on the vehicle axis as one matrix product per component
+  (dense ``H`` for small ``N``, :attr:`Topology.H_sparse` for large ``N``); no Python loop over
+  vehicles or scenarios inside a step.
 
-Order of operations in step ``t`` (``t = 0, …, steps − 1``)
--------------------------------------------------------------
-1. The topology in force is the last switch with ``at_step <= t``. At ``t = 0`` and at every
-   switch step, every vehicle broadcasts (forced, eq. (6)).
-2. Otherwise the broadcast set ``S`` is the result of a *consistent* decision: first every
-   vehicle evaluates its rule with the estimates predicted to ``t``; the violators
-   broadcast; the others re-evaluate with the estimates now in force (a neighbour's
-   broadcast changes ``q̂_i``); repeat until no new violator (at most ``N`` rounds, usually
-   two). So at every step each vehicle that did not broadcast satisfies its rule with the
-   very ``e_i(t)`` and ``q̂_i(t)`` that drive the dynamics — the condition every trigger
-   certificate (the paper's proofs, S-procedure LMIs) assumes; deciding on stale ``q̂``
-   would not guarantee it.
-3. Broadcasters reset their estimate, ``x̂_i(t) = x_i(t)``, so ``e_i(t) = 0``.
-4. Dynamic rule: ``μ_i(t+1) = (1 − ρ)μ_i(t) + ϑ(σ‖q̂_i(t)‖² − ‖e_i(t)‖²)`` with the values of 3.
-5. Gains: vehicle ``i`` is *attacked at t* when the attack sequence is active at ``t`` and
-   ``i`` is a target; its gain is then ``K_g = K + [0, g̃_v]`` (20). The leader is never
-   attacked. ``control="every_step"``: ``u_i(t) = K_i(t) q̂_i(t)`` (the closed loop (12));
-   vehicle ``i`` is *affected* at ``t`` exactly when attacked at ``t``.
-   ``control="held"``: (3)/(20) literally, ``u_i`` is computed only at vehicle ``i``'s own
-   broadcasts and held until its next one, so an attack acts only from a broadcast instant
-   on and can outlast itself; vehicle ``i`` is affected at ``t`` when it was attacked at its
-   last broadcast ``t_k^i ≤ t``. The affected mask is the paper's Ψ̃; Δ* is the largest
-   number of steps by which an affected stretch outlasts the attack interval it latched,
-   times ``T``.
-6. Propagate ``δ_i(t+1) = Aδ_i(t) + B u_i(t)``, the estimates by the hold rule, the leader by
-   ``A``.
+The order of operations within one step is stated in :func:`simulate` (Notes).
 
 With ``PeriodicTrigger`` every vehicle broadcasts every step, ``e ≡ 0``, and the loop is the
 switched linear system ``δ(t+1) = (I ⊗ A − blkdiag(BK_i(t)) (H_t ⊗ I₂)) δ(t)``; it is simulated
@@ -118,6 +94,17 @@ def random_initial_state(
 
     The leader starts at ``[0, leader_velocity]``; follower ``i`` at position
     ``−i·spacing + U(−s_p, s_p)`` and velocity ``leader_velocity + U(−s_v, s_v)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of followers.
+    rng : int or numpy.random.Generator, optional
+        Seed or generator.
+    scenarios : int, optional
+        Draw this many independent initial states.
+    spacing, position_spread, velocity_spread, leader_velocity : float
+        ``d``, ``s_p``, ``s_v`` and the leader's velocity.
 
     Returns
     -------
@@ -600,8 +587,8 @@ def simulate(
 ):
     """Simulate the platoon under a broadcast rule, an attack and topology switches.
 
-    The order of operations within one step is stated in the module docstring
-    (:mod:`platoon_design.simulation.engine`).
+    Conventions (error coordinates, holds) are in :mod:`platoon_design.simulation.engine`;
+    the order of operations within one step is in the Notes below.
 
     Parameters
     ----------
@@ -642,6 +629,35 @@ def simulate(
     TypeError, ValueError
         Bad input (wrong shapes, non-finite values, ``steps < 1``, a switch outside the
         horizon, a trigger or switch of another platoon size, ...), with the argument named.
+
+    Notes
+    -----
+    Order of operations in step ``t`` (``t = 0, …, steps − 1``):
+
+    1. The topology in force is the last switch with ``at_step <= t``. At ``t = 0`` and at every
+       switch step, every vehicle broadcasts (forced, eq. (6)).
+    2. Otherwise the broadcast set ``S`` is the result of a *consistent* decision: first every
+       vehicle evaluates its rule with the estimates predicted to ``t``; the violators
+       broadcast; the others re-evaluate with the estimates now in force (a neighbour's
+       broadcast changes ``q̂_i``); repeat until no new violator (at most ``N`` rounds, usually
+       two). So at every step each vehicle that did not broadcast satisfies its rule with the
+       very ``e_i(t)`` and ``q̂_i(t)`` that drive the dynamics — the condition every trigger
+       certificate (the paper's proofs, S-procedure LMIs) assumes; deciding on stale ``q̂``
+       would not guarantee it.
+    3. Broadcasters reset their estimate, ``x̂_i(t) = x_i(t)``, so ``e_i(t) = 0``.
+    4. Dynamic rule: ``μ_i(t+1) = (1 − ρ)μ_i(t) + ϑ(σ‖q̂_i(t)‖² − ‖e_i(t)‖²)`` with the values of 3.
+    5. Gains: vehicle ``i`` is *attacked at t* when the attack sequence is active at ``t`` and
+       ``i`` is a target; its gain is then ``K_g = K + [0, g̃_v]`` (20). The leader is never
+       attacked. ``control="every_step"``: ``u_i(t) = K_i(t) q̂_i(t)`` (the closed loop (12));
+       vehicle ``i`` is *affected* at ``t`` exactly when attacked at ``t``.
+       ``control="held"``: (3)/(20) literally, ``u_i`` is computed only at vehicle ``i``'s own
+       broadcasts and held until its next one, so an attack acts only from a broadcast instant
+       on and can outlast itself; vehicle ``i`` is affected at ``t`` when it was attacked at its
+       last broadcast ``t_k^i ≤ t``. The affected mask is the paper's Ψ̃; Δ* is the largest
+       number of steps by which an affected stretch outlasts the attack interval it latched,
+       times ``T``.
+    6. Propagate ``δ_i(t+1) = Aδ_i(t) + B u_i(t)``, the estimates by the hold rule, the leader by
+       ``A``.
 
     Examples
     --------

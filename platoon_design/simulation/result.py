@@ -29,7 +29,7 @@ import numpy as np
 from .._checks import as_array, check_choice, check_real
 from ..attacks import AttackSequence, GainAttack
 from ..topology import Topology
-from .triggers import DynamicTrigger, TopologySwitch, trigger_from_dict
+from .triggers import TopologySwitch, trigger_from_dict
 
 __all__ = [
     "SimulationResult",
@@ -366,7 +366,3 @@ class SimulationResult:
         return self.to_dict() == other.to_dict()
 
     __hash__ = None  # type: ignore[assignment]
-
-    @property
-    def is_dynamic(self) -> bool:
-        return isinstance(self.trigger, DynamicTrigger)
