@@ -344,7 +344,7 @@ class _Stepper:
     ``δ̂ = δ + e``. A broadcast sets ``e_i = 0`` by multiplying with a 0/1 mask, which is exact
     and branch-free. Between broadcasts ``e⁺ = Ae − Bu`` (predictor) or
     ``e⁺ = e + δ − Δx_0 − δ⁺`` (zoh), the recursions of ``x̂ − x`` under the two holds.
-    See the module docstring for the order of operations.
+    The order of operations is stated in :func:`simulate`.
     """
 
     def __init__(self, plan: _Plan, delta0: np.ndarray, v0: np.ndarray):
