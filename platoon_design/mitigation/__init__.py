@@ -1,0 +1,59 @@
+"""Mitigation by topology switching (Section V of the paper, made exact).
+
+When an attack is not bounded in duration or frequency, the defence is to switch to a
+topology whose ``λ_max(H)`` is small enough for the attacked gain to satisfy Lemma 1. This
+subpackage finds the best such topology under bandwidth limits and proves it is best:
+
+* :mod:`.limits` — :class:`BandwidthLimits` (range, degree caps, fan-out, link count,
+  forbidden and required links);
+* :mod:`.bounds` — closed forms, the structural eigenvalue lower bound (tight for ``k``
+  balanced pinned paths) and the SDP relaxation over link weights with a dual certificate;
+* :mod:`.search` — :func:`search_topologies` (branch and bound / structured constructions
+  plus local search) and :func:`pareto_topologies` (the ``λ_min``–``λ_max`` front);
+* :mod:`.mitigate` — :func:`mitigate`: Lemma 1's target → the topology to switch to.
+"""
+
+from .bounds import (
+    RelaxationBound,
+    lagrangian_bound,
+    multi_path_lambda_max,
+    pinned_path_lambda_max,
+    pinned_path_lambda_min,
+    sdp_relaxation,
+    simple_path_bound,
+    structural_lower_bound,
+)
+from .limits import BandwidthLimits
+from .mitigate import MitigationResult, certificate_interval, lemma1_lambda_max_target, mitigate
+from .search import (
+    ParetoFront,
+    SearchProgress,
+    TopologyCandidate,
+    TopologySearchResult,
+    multi_path,
+    pareto_topologies,
+    search_topologies,
+)
+
+__all__ = [
+    "BandwidthLimits",
+    "MitigationResult",
+    "ParetoFront",
+    "RelaxationBound",
+    "SearchProgress",
+    "TopologyCandidate",
+    "TopologySearchResult",
+    "certificate_interval",
+    "lagrangian_bound",
+    "lemma1_lambda_max_target",
+    "mitigate",
+    "multi_path",
+    "multi_path_lambda_max",
+    "pareto_topologies",
+    "pinned_path_lambda_max",
+    "pinned_path_lambda_min",
+    "sdp_relaxation",
+    "search_topologies",
+    "simple_path_bound",
+    "structural_lower_bound",
+]

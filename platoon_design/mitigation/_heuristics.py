@@ -1,0 +1,344 @@
+"""Structured constructions and local search for the topology problem (private).
+
+A topology is a boolean vector ``x`` over the candidate links (the order of
+:meth:`BandwidthLimits.candidate_links`). ``H(x)`` is assembled directly in LAPACK's lower
+band storage, and extreme eigenpairs come from :func:`scipy.linalg.eig_banded` with an index
+selection: ``O(N b²)`` per evaluation, no dense ``N×N`` matrix for large ``N``.
+
+Moves are ranked by first-order eigenvalue sensitivities — adding link ``(i, j)`` changes a
+simple eigenvalue with unit eigenvector ``u`` by about ``(u_i − u_j)²`` (``u_j²`` for a pin) —
+and every accepted move is evaluated exactly. Sensitivities of ``λ_max`` use the largest over
+the top few eigenvectors, because ``λ_max`` is often multiple (balanced paths).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+
+_TOL = 1e-9
+
+
+class LinkSpace:
+    """Candidate links of one problem and exact evaluation of link sets."""
+
+    def __init__(self, n: int, links, limits, floor: float | None):
+        self.n = n
+        self.links = tuple(links)
+        ij = np.asarray(self.links, dtype=np.int64).reshape(-1, 2)
+        self.a, self.b = ij[:, 0], ij[:, 1]
+        self.E = len(self.links)
+        self.pin = self.a == 0
+        self.span = self.b - self.a
+        self.bw = int(self.span[~self.pin].max()) if np.any(~self.pin) else 0
+        self.limits = limits
+        self.floor = floor
+        self.cap = limits.follower_cap()
+        self.fanout = math.inf if limits.leader_fanout is None else limits.leader_fanout
+        self.max_links = math.inf if limits.max_links is None else limits.max_links
+        req = set(limits.required_links)
+        self.required = np.array([p in req for p in self.links], dtype=bool)
+        self.index = {p: e for e, p in enumerate(self.links)}
+        self.evals = 0
+
+    # ------------------------------------------------------------------ assembly
+    def band(self, x: np.ndarray) -> np.ndarray:
+        ab = np.zeros((self.bw + 1, self.n))
+        np.add.at(ab[0], self.b[x] - 1, 1.0)
+        fl = x & ~self.pin
+        np.add.at(ab[0], self.a[fl] - 1, 1.0)
+        np.add.at(ab, (self.span[fl], self.a[fl] - 1), -1.0)
+        return ab
+
+    def dense(self, x: np.ndarray) -> np.ndarray:
+        H = np.zeros((self.n, self.n))
+        np.add.at(H, (self.b[x] - 1, self.b[x] - 1), 1.0)
+        fl = x & ~self.pin
+        ai, bi = self.a[fl] - 1, self.b[fl] - 1
+        np.add.at(H, (ai, ai), 1.0)
+        np.add.at(H, (ai, bi), -1.0)
+        np.add.at(H, (bi, ai), -1.0)
+        return H
+
+    def extremes(self, x: np.ndarray, *, vectors: bool = False, q: int = 3):
+        """``(λ_min, λ_max)`` and optionally ``(z, U)``: λ_min eigenvector, top-q eigenvectors."""
+        self.evals += 1
+        n = self.n
+        if n <= 48:
+            w, V = np.linalg.eigh(self.dense(x))
+            if not vectors:
+                return float(w[0]), float(w[-1])
+            return float(w[0]), float(w[-1]), V[:, 0], V[:, max(0, n - q):]
+        ab = self.band(x)
+        if not vectors:
+            lo = sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))
+            hi = sla.eig_banded(
+                ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1)
+            )
+            return float(lo[0]), float(hi[0])
+        wl, zl = sla.eig_banded(ab, lower=True, select="i", select_range=(0, 0))
+        wh, Uh = sla.eig_banded(ab, lower=True, select="i", select_range=(max(0, n - q), n - 1))
+        return float(wl[0]), float(wh[-1]), zl[:, 0], Uh
+
+    def sens(self, v: np.ndarray) -> np.ndarray:
+        """``(v_i − v_j)²`` for every candidate link (``v_j²`` for pins); ``v`` may be n×q (max)."""
+        v = v.reshape(self.n, -1)
+        vb = v[self.b - 1]
+        va = np.where(self.pin[:, None], 0.0, v[np.maximum(self.a - 1, 0)])
+        return ((va - vb) ** 2).max(axis=1)
+
+    # ------------------------------------------------------------------ structure
+    def degrees(self, x: np.ndarray) -> np.ndarray:
+        deg = np.zeros(self.n + 1, dtype=np.int64)
+        np.add.at(deg, self.a[x], 1)
+        np.add.at(deg, self.b[x], 1)
+        return deg
+
+    def components(self, x: np.ndarray) -> np.ndarray:
+        m = self.n + 1
+        A = sp.coo_matrix((np.ones(int(x.sum())), (self.a[x], self.b[x])), shape=(m, m))
+        return csgraph.connected_components(A, directed=False)[1]
+
+    def connected(self, x: np.ndarray) -> bool:
+        lab = self.components(x)
+        return bool(np.all(lab == lab[0]))
+
+    def caps_ok(self, x: np.ndarray) -> bool:
+        deg = self.degrees(x)
+        return bool(
+            deg[0] <= self.fanout and np.all(deg[1:] <= self.cap) and x.sum() <= self.max_links
+        )
+
+    def can_add(self, x: np.ndarray, deg: np.ndarray) -> np.ndarray:
+        """Mask of links not in ``x`` whose addition keeps every cap."""
+        ok = ~x
+        ok &= np.where(self.pin, deg[0] + 1 <= self.fanout, deg[self.a] + 1 <= self.cap)
+        ok &= deg[self.b] + 1 <= self.cap
+        if x.sum() + 1 > self.max_links:
+            ok[:] = False
+        return ok
+
+    def feasible(self, x: np.ndarray, lam_min: float | None = None) -> bool:
+        if not (self.caps_ok(x) and np.all(x[self.required]) and self.connected(x)):
+            return False
+        if self.floor is not None:
+            lmin = self.extremes(x)[0] if lam_min is None else lam_min
+            return lmin >= self.floor - _TOL
+        return True
+
+    def multi_path(self, k: int) -> np.ndarray:
+        """``k`` interleaved balanced paths ``j, j+k, j+2k, …`` pinned at ``j = 1..k``
+        (links not in the candidate set are dropped, required links added)."""
+        x = np.zeros(self.E, dtype=bool)
+        for j in range(1, k + 1):
+            for u, w in [(0, j)] + [(v, v + k) for v in range(j, self.n + 1 - k, k)]:
+                e = self.index.get((u, w))
+                if e is not None:
+                    x[e] = True
+        return x | self.required
+
+
+# ---------------------------------------------------------------------------- local search
+class LocalSearch:
+    """Repair + improvement moves on a :class:`LinkSpace`."""
+
+    def __init__(self, space: LinkSpace, deadline: float, shortlist: int = 8):
+        self.s = space
+        self.deadline = deadline
+        self.S = shortlist
+
+    def timed_out(self) -> bool:
+        return time.perf_counter() > self.deadline
+
+    def connect(self, x: np.ndarray) -> np.ndarray | None:
+        s = self.s
+        x = x.copy()
+        while True:
+            lab = s.components(x)
+            if np.all(lab == lab[0]):
+                return x
+            deg = s.degrees(x)
+            ok = s.can_add(x, deg) & (lab[s.a] != lab[s.b])
+            if not ok.any():
+                return None
+            _, _, _, U = s.extremes(x, vectors=True)
+            g = s.sens(U)
+            # prefer links that attach a component to the leader's component
+            lead = (lab[s.a] == lab[0]) | (lab[s.b] == lab[0])
+            score = np.where(ok, g + np.where(lead, 0.0, 10.0), np.inf)
+            x[int(np.argmin(score))] = True
+
+    def fix_caps(self, x: np.ndarray) -> np.ndarray | None:
+        s = self.s
+        x = x.copy()
+        for _ in range(4 * s.E):
+            deg = s.degrees(x)
+            over = np.zeros(s.n + 1, dtype=bool)
+            over[1:] = deg[1:] > s.cap
+            over[0] = deg[0] > s.fanout
+            too_many = x.sum() > s.max_links
+            if not over.any() and not too_many:
+                return x
+            cand = x & ~s.required
+            if not too_many:
+                cand &= over[s.a] | over[s.b]
+            if not cand.any():
+                return None
+            _, _, _, U = s.extremes(x, vectors=True)
+            g = s.sens(U)
+            # remove first a link whose removal keeps connectivity, largest λmax sensitivity
+            order = np.flatnonzero(cand)[np.argsort(-g[cand])]
+            for e in order[: self.S]:
+                y = x.copy()
+                y[e] = False
+                if s.connected(y):
+                    x = y
+                    break
+            else:
+                x[order[0]] = False
+        return None
+
+    def raise_floor(self, x: np.ndarray) -> np.ndarray | None:
+        s = self.s
+        if s.floor is None:
+            return x
+        x = x.copy()
+        while not self.timed_out():
+            lmin, lmax, z, U = s.extremes(x, vectors=True)
+            if lmin >= s.floor - _TOL:
+                return x
+            deg = s.degrees(x)
+            ok = s.can_add(x, deg)
+            if not ok.any():
+                return None
+            h = s.sens(z)
+            g = s.sens(U)
+            score = np.where(ok, h / (g + 1e-3), -np.inf)
+            order = np.argsort(-score)
+            deficit = (s.floor - lmin) / max(s.floor, 1e-300)
+            if deficit > 0.2 and s.n > 48:
+                # far from the floor: add a batch of well-scored links at once
+                nb = max(1, min(int(0.01 * s.n), int(ok.sum()) // 4))
+                pick = []
+                used = set()
+                for e in order:
+                    if not np.isfinite(score[e]) or len(pick) >= nb:
+                        break
+                    ends = {int(s.a[e]), int(s.b[e])}
+                    if ends & used:
+                        continue
+                    used |= ends
+                    pick.append(e)
+                y = x.copy()
+                y[pick] = True
+                if s.caps_ok(y):
+                    x = y
+                    continue
+            best, best_val = None, -np.inf
+            for e in order[: self.S]:
+                if not np.isfinite(score[e]):
+                    break
+                y = x.copy()
+                y[e] = True
+                l1, l2 = s.extremes(y)
+                gain = l1 - lmin
+                cost = max(l2 - lmax, 1e-9)
+                val = (gain / cost) if l1 < s.floor - _TOL else 1e6 - l2
+                if val > best_val:
+                    best, best_val = e, val
+            if best is None:
+                return None
+            x[best] = True
+        return None
+
+    def improve(self, x: np.ndarray, *, rounds: int = 50) -> np.ndarray:
+        """Removal and swap moves that lower ``λ_max`` while staying admissible."""
+        s = self.s
+        lmin, lmax = s.extremes(x)
+        for _ in range(rounds):
+            if self.timed_out():
+                break
+            _, _, z, U = s.extremes(x, vectors=True)
+            g = s.sens(U)
+            improved = False
+            # 1) removal of high-sensitivity links
+            cand = np.flatnonzero(x & ~s.required)
+            cand = cand[np.argsort(-g[cand])][: self.S]
+            for e in cand:
+                y = x.copy()
+                y[e] = False
+                if not s.connected(y):
+                    continue
+                l1, l2 = s.extremes(y)
+                if s.floor is not None and l1 < s.floor - _TOL:
+                    continue
+                if l2 < lmax - _TOL or (l2 <= lmax + _TOL and l1 >= lmin - _TOL):
+                    x, lmin, lmax, improved = y, l1, l2, True
+                    break
+            if improved:
+                continue
+            # 2) swap: drop a high-sensitivity link, add the best repairing link
+            h = s.sens(z)
+            for e in cand:
+                if self.timed_out():
+                    break
+                y = x.copy()
+                y[e] = False
+                deg = s.degrees(y)
+                ok = s.can_add(y, deg)
+                ok[e] = False
+                lab = s.components(y)
+                if not np.all(lab == lab[0]):
+                    ok &= lab[s.a] != lab[s.b]
+                    score = np.where(ok, -g, -np.inf)
+                else:
+                    score = np.where(ok, h / (g + 1e-3), -np.inf)
+                order = np.argsort(-score)[: self.S]
+                for f in order:
+                    if not np.isfinite(score[f]):
+                        break
+                    yy = y.copy()
+                    yy[f] = True
+                    if not s.connected(yy):
+                        continue
+                    l1, l2 = s.extremes(yy)
+                    if s.floor is not None and l1 < s.floor - _TOL:
+                        continue
+                    if l2 < lmax - _TOL:
+                        x, lmin, lmax, improved = yy, l1, l2, True
+                        break
+                if improved:
+                    break
+            if not improved:
+                break
+        return x
+
+    def run(self, x: np.ndarray) -> np.ndarray | None:
+        """Repair ``x`` (caps, connectivity, floor) and improve it; ``None`` if repair fails."""
+        s = self.s
+        x = x | s.required
+        x = self.fix_caps(x)
+        if x is None:
+            return None
+        x = self.connect(x)
+        if x is None:
+            return None
+        x = self.raise_floor(x)
+        if x is None or not s.feasible(x):
+            return None
+        return self.improve(x)
+
+
+def seeds(space: LinkSpace, k_eff: int) -> list[np.ndarray]:
+    """Structured starting points: ``k`` balanced pinned paths for every ``k ≤ k_eff`` (best
+    first), the required links alone, and for small platoons every admissible link."""
+    out = [space.multi_path(k) for k in range(k_eff, 0, -1)]
+    out.append(space.required.copy())
+    if space.n <= 64:
+        out.append(np.ones(space.E, dtype=bool))
+    return out
