@@ -4,6 +4,8 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-test
+DOCS_STAMP := $(VENV)/.installed-docs
+CHROMIUM ?= /usr/bin/chromium
 
 .PHONY: demo test lint bench docs clean venv
 
@@ -14,6 +16,10 @@ $(PY):
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install -e '.[test,dev]'
 	touch $(STAMP)
+
+$(DOCS_STAMP): pyproject.toml $(STAMP)
+	$(PY) -m pip install -e '.[docs]'
+	touch $(DOCS_STAMP)
 
 venv: $(STAMP)
 
@@ -28,6 +34,20 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_design.py
+
+# The site, into docs/_build/html: a fresh build (-E) executes every notebook; warnings are
+# errors and a failing cell fails the build. Chromium is only needed by the tests that open
+# the built pages (tests/test_docs.py); it is installed here when missing (Debian, as root).
+docs: $(DOCS_STAMP)
+	@if [ ! -x $(CHROMIUM) ]; then \
+		echo "chromium missing: apt-get install -y chromium"; \
+		(apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium) \
+			|| echo "WARNING: could not install chromium; the browser test of the docs will fail"; \
+	fi
+	rm -rf docs/_build/html docs/api
+	$(PY) -m sphinx -E -W --keep-going -b html docs docs/_build/html
+	@$(PY) -c "import json; r = json.load(open('docs/_build/html/_build_report.json')); \
+		print('docs built in %.0f s;' % r['build_seconds'], ', '.join('%s %.1f s' % (k, v['runtime']) for k, v in sorted(r['notebooks'].items())))"
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache docs/_build

@@ -1,0 +1,111 @@
+"""The public API of platoon_design, as the docs and ``tests/test_docs.py`` see it.
+
+One definition of "public" for both: every name in ``platoon_design.__all__``; every name in
+the ``__all__`` of each subpackage (``platoon_design.simulation``, ``.triggering``,
+``.mitigation``, ...); and the names in the ``__all__`` of a top-level public module
+(``platoon_design.tolerance``, ``platoon_design.synthesis``, ...) that the package does not
+re-export. :func:`write_api_pages` turns that list into the API reference's source pages.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from dataclasses import dataclass
+from pathlib import Path
+
+PACKAGE = "platoon_design"
+
+
+@dataclass(frozen=True)
+class Section:
+    """One page of the API reference: a module and the public names documented on it."""
+
+    module: str
+    names: tuple[str, ...]
+    title: str
+
+    @property
+    def slug(self) -> str:
+        return self.module.replace(".", "_")
+
+
+def _public(names) -> tuple[str, ...]:
+    return tuple(n for n in names if not n.startswith("_"))
+
+
+def sections() -> list[Section]:
+    """The API reference's pages, in pipeline order (core first)."""
+    pkg = importlib.import_module(PACKAGE)
+    top = set(_public(pkg.__all__))
+    out = [Section(PACKAGE, tuple(sorted(top)), "Core: model, topology, gains, attacks")]
+    subpackages, modules = [], []
+    for info in pkgutil.iter_modules(pkg.__path__):
+        if info.name.startswith("_"):
+            continue
+        mod = importlib.import_module(f"{PACKAGE}.{info.name}")
+        names = _public(getattr(mod, "__all__", ()))
+        if info.ispkg:
+            if names:
+                subpackages.append(Section(mod.__name__, tuple(sorted(names)), mod.__name__))
+        else:
+            extra = tuple(sorted(n for n in names if n not in top))
+            if extra:
+                modules.append(Section(mod.__name__, extra, mod.__name__))
+    order = ["synthesis", "attacks", "triggering", "simulation", "mitigation", "tolerance"]
+
+    def rank(s: Section) -> tuple[int, str]:
+        last = s.module.rsplit(".", 1)[-1]
+        return (order.index(last) if last in order else len(order), last)
+
+    return out + sorted(subpackages + modules, key=rank)
+
+
+def public_objects() -> list[tuple[str, object]]:
+    """``(qualified name, object)`` of every public name (see the module docstring)."""
+    out = []
+    for s in sections():
+        mod = importlib.import_module(s.module)
+        out.extend((f"{s.module}.{n}", getattr(mod, n)) for n in s.names)
+    return out
+
+
+def _page(s: Section) -> str:
+    head = s.title
+    lines = [head, "=" * len(head), "", f".. automodule:: {s.module}", "   :no-members:", ""]
+    lines += [
+        f".. currentmodule:: {s.module}",
+        "",
+        ".. autosummary::",
+        "   :toctree: generated",
+        "",
+    ]
+    lines += [f"   {n}" for n in s.names]
+    return "\n".join(lines) + "\n"
+
+
+def write_api_pages(api_dir: Path) -> list[Section]:
+    """Write ``api_dir/index.rst`` and one page per section (only when the text changed)."""
+    api_dir.mkdir(parents=True, exist_ok=True)
+    secs = sections()
+    index = [
+        "API reference",
+        "=============",
+        "",
+        "Generated from the numpydoc docstrings of every public name "
+        f"(``{PACKAGE}.__all__`` and the subpackages' ``__all__``).",
+        "",
+        ".. toctree::",
+        "   :maxdepth: 1",
+        "",
+    ] + [f"   {s.slug}" for s in secs]
+    pages = {"index.rst": "\n".join(index) + "\n"}
+    pages.update({f"{s.slug}.rst": _page(s) for s in secs})
+    for name, text in pages.items():
+        path = api_dir / name
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
+    for stale in api_dir.glob("*.rst"):
+        if stale.name not in pages:
+            stale.unlink()
+    return secs

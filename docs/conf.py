@@ -1,0 +1,113 @@
+"""Sphinx configuration of the platoon_design documentation.
+
+Build with ``make docs`` (``sphinx-build -W --keep-going``): warnings are errors, every MyST
+notebook under ``tutorials/`` and ``reproduction.md`` is executed at build time, and a cell
+that raises fails the build. ``build-finished`` writes ``_build/html/_build_report.json``
+(per-notebook execution time, total build time) which ``tests/test_docs.py`` reads.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+_T0 = time.perf_counter()
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE / "_ext"))
+# The notebook kernels inherit this environment: make their figures inline PNG outputs even
+# when the caller exported MPLBACKEND=Agg (as `make test` does).
+os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
+
+from apigen import write_api_pages  # noqa: E402
+
+import platoon_design  # noqa: E402
+
+project = "platoon_design"
+author = "platoon_design developers"
+copyright = "2024, platoon_design developers"
+release = version = platoon_design.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "myst_nb",
+    "sphinx-mathjax-offline",  # MathJax 3 served from _static: the site renders offline
+]
+
+# ------------------------------------------------------------------ sources
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb"}
+exclude_patterns = ["_build", "_notes", "_ext", "**/.ipynb_checkpoints", "Thumbs.db"]
+templates_path = ["_templates"]
+root_doc = "index"
+
+# ------------------------------------------------------------------ API reference
+write_api_pages(HERE / "api")
+autosummary_generate = True
+autosummary_imported_members = True
+autodoc_typehints = "none"
+autodoc_member_order = "bysource"
+autodoc_default_options = {"inherited-members": False}
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+
+# ------------------------------------------------------------------ notebooks (myst-nb)
+nb_execution_mode = os.environ.get("PLATOON_DOCS_EXECUTION", "force")
+nb_execution_raise_on_error = True
+nb_execution_show_tb = True
+nb_execution_timeout = 90  # seconds per cell; a tutorial must run in under a minute
+nb_execution_allow_errors = False
+nb_merge_streams = True
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence"]
+myst_heading_anchors = 3
+
+# ------------------------------------------------------------------ HTML
+html_theme = "pydata_sphinx_theme"
+html_title = f"platoon_design {release}"
+html_static_path = ["_static"]
+html_css_files = ["custom.css"]
+html_show_sourcelink = False
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "navbar_align": "left",
+    "secondary_sidebar_items": ["page-toc"],
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version"],
+}
+html_sidebars = {"index": [], "install": [], "reproduction": []}
+
+
+def _write_report(app, exception) -> None:
+    """Record each notebook's execution time and the total build time for the tests."""
+    if exception is not None or app.builder.format != "html":
+        return
+    from myst_nb.sphinx_ import NbMetadataCollector
+
+    notebooks = {}
+    for docname, data in NbMetadataCollector.get_doc_data(app.env).items():
+        exec_data = data.get("exec_data")
+        if exec_data:
+            notebooks[docname] = {
+                "runtime": exec_data.get("runtime"),
+                "method": exec_data.get("method"),
+                "succeeded": exec_data.get("succeeded"),
+            }
+    report = {
+        "build_seconds": time.perf_counter() - _T0,
+        "execution_mode": nb_execution_mode,
+        "notebooks": notebooks,
+        "platoon_design": platoon_design.__version__,
+    }
+    (Path(app.outdir) / "_build_report.json").write_text(json.dumps(report, indent=2))
+
+
+def setup(app):
+    app.connect("build-finished", _write_report)
