@@ -8,6 +8,7 @@ know the toolbox's own types.
 from __future__ import annotations
 
 __all__ = [
+    "ConfigError",
     "InfeasibleDesignError",
     "InfeasibleLimitsError",
     "PlatoonDesignError",
@@ -57,3 +58,23 @@ class SolverError(PlatoonDesignError, RuntimeError):
 
 class SolverInaccurateWarning(UserWarning):
     """The solver returned an ``*_inaccurate`` status; the certificate was re-checked anyway."""
+
+
+class ConfigError(PlatoonDesignError, ValueError):
+    """A configuration file or command-line setting is invalid.
+
+    The message names the source (file or ``command line``) and the key, e.g.
+    ``run.toml: design.xi must be a real number, got str 'abc'``.
+
+    Attributes
+    ----------
+    key : str
+        Dotted key that is wrong (``""`` when the whole file is, e.g. invalid TOML).
+    source : str
+        The file (or ``"command line"``) the value came from.
+    """
+
+    def __init__(self, message: str, *, key: str = "", source: str = ""):
+        super().__init__(message)
+        self.key = key
+        self.source = source
