@@ -126,7 +126,7 @@ def test_batch_json_round_trip_and_summary(bd6, paper_design):
     res = simulate_batch(
         bd6,
         paper_design,
-        trigger=StaticTrigger(1e-3),
+        trigger=PeriodicTrigger(),
         attack=BUDGET,
         scenarios=12,
         steps=200,
@@ -189,9 +189,9 @@ def test_envelope_is_attained_in_the_worst_direction(bd6, paper_design, attacked
     ok = simulate_batch(bd6, paper_design, envelope=env, **kw)
     assert ok.num_violating == 0
     tighter = (
-        Envelope(P, env.alpha, env.gamma / 1.01, "optimistic")
+        Envelope(P, env.alpha, env.gamma / 1.01, source="optimistic")
         if attacked
-        else Envelope(P, 1 - (1 - env.alpha) / 1.01, env.gamma, "optimistic")
+        else Envelope(P, 1 - (1 - env.alpha) / 1.01, env.gamma, source="optimistic")
     )
     bad = simulate_batch(bd6, paper_design, envelope=tighter, **kw)
     assert bad.violations[0] >= 1
@@ -285,7 +285,7 @@ def test_no_scenario_leaves_the_static_trigger_envelope(bd6, paper_design):
     is what the simulator's consistent broadcast decision guarantees."""
     sigma, alpha = 1e-4, 0.002
     P, gamma = s_procedure_certificate(bd6, paper_design.K, sigma, 3.25, alpha)
-    env = Envelope(P, alpha, gamma, "S-procedure (test)")
+    env = Envelope(P, alpha, gamma, source="S-procedure (test)")
     res = simulate_batch(
         bd6,
         paper_design,
@@ -357,3 +357,60 @@ def test_envelope_bad_inputs():
         Envelope(-np.eye(2), 0.1, 0.5)
     with pytest.raises(ValueError, match="gamma must be > -1"):
         Envelope(np.eye(2), 0.1, -1.0)
+
+
+def test_envelope_refuses_runs_it_does_not_certify(bd6, paper_design):
+    env = Envelope.from_gains(bd6, paper_design)  # broadcasts every step, kv = 3.25 on all
+    kw = dict(attack=BUDGET, scenarios=3, steps=50, rng=0, envelope=env)
+    assert simulate_batch(bd6, paper_design, trigger=StaticTrigger(0.0), **kw).num_violating == 0
+    with pytest.raises(ValueError, match="certifies trigger"):
+        simulate_batch(bd6, paper_design, trigger=StaticTrigger(1e-3), **kw)
+    with pytest.raises(ValueError, match="control='every_step'"):
+        simulate_batch(bd6, paper_design, trigger=PeriodicTrigger(), control="held", **kw)
+    other = dict(kw, attack=(BUDGET, GainAttack(targets=(1, 2))))
+    with pytest.raises(ValueError, match="growth is certified for"):
+        simulate_batch(bd6, paper_design, trigger=PeriodicTrigger(), **other)
+    no_growth = dict(kw, envelope=Envelope(paper_design.P, 0.01, None))
+    with pytest.raises(ValueError, match="gamma=None"):
+        simulate_batch(bd6, paper_design, trigger=PeriodicTrigger(), **no_growth)
+    with_mu = dict(kw, envelope=Envelope(paper_design.P, 0.01, 1.0, mu_weight=1.0))
+    with pytest.raises(ValueError, match="not dynamic"):
+        simulate_batch(bd6, paper_design, trigger=PeriodicTrigger(), **with_mu)
+
+
+# ----------------------------------------------------------------------------- triggering designs
+@pytest.fixture(scope="module")
+def certified(paper_design):
+    """Rigorous designs of the triggering module (per-vehicle S-procedure, V = δᵀ(I⊗P)δ [+ Σμ])."""
+    from platoon_design.triggering import design_triggering
+
+    return {s: design_triggering(paper_design, scheme=s, sigma=1e-6) for s in ("static", "dynamic")}
+
+
+@pytest.mark.parametrize("scheme", ["static", "dynamic"])
+def test_no_scenario_leaves_a_certified_triggering_design(bd6, paper_design, certified, scheme):
+    """Acceptance: 10³ random admissible attack sequences, the design passed as trigger and envelope."""
+    design = certified[scheme]
+    assert design.sound and design.gamma is not None
+    res = simulate_batch(
+        bd6, paper_design, trigger=design, attack=BUDGET, scenarios=1000, envelope=design, rng=21
+    )
+    assert masks_satisfy(res.attack_masks, BUDGET).all() and res.attack_masks.any()
+    assert res.counts.mean() < 0.8 * 499  # the rule really saves broadcasts
+    assert res.envelope.mu_weight == (1.0 if scheme == "dynamic" else 0.0)
+    assert res.num_violating == 0
+    assert res.max_ratio.max() <= 1 + 1e-9
+
+
+def test_the_papers_published_rates_are_violated(bd6, paper_design):
+    """The paper's α̃ and γ̃ (as published, sound=False) claim V shrinks even on attacked
+    steps; the simulation shows V leaving that envelope."""
+    from platoon_design.triggering import design_triggering
+
+    design = design_triggering(paper_design, certificate="paper")
+    env = Envelope.from_design(design)
+    assert not env.certified and env.gamma < 0
+    res = simulate_batch(
+        bd6, paper_design, trigger=design, attack=BUDGET, scenarios=200, envelope=env, rng=21
+    )
+    assert res.num_violating > 0 and res.max_ratio.max() > 10.0

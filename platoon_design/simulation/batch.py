@@ -7,15 +7,17 @@ Conventions
   step function as :func:`~platoon_design.simulation.simulate` on arrays of shape
   ``(N, 2, scenarios)``: no Python loop over vehicles or scenarios inside a step.
 * **Envelope.** A certificate ``(P, α, γ)`` states ``V(t+1) ≤ (1 − α)V(t)`` on a safe step and
-  ``V(t+1) ≤ (1 + γ)V(t)`` on an affected step, with ``V = δᵀPδ`` (``P`` 2×2 meaning
-  ``I ⊗ P``, or 2N×2N). Along a run the certified envelope is
+  ``V(t+1) ≤ (1 + γ)V(t)`` on an affected step, with ``V = δᵀPδ (+ Σμ_i for the dynamic rule)``
+  (``P`` 2×2 meaning ``I ⊗ P``, or 2N×2N). Along a run the certified envelope is
   ``V(0) ∏_{s<t} (1 − α or 1 + γ)``, the factor chosen by the *platoon-level affected mask*
-  (some follower uses the attacked gain at ``s``). With ``control="every_step"`` the
-  affected steps are exactly the attacked steps; with ``control="held"`` they are the steps
-  whose held input was computed under attack (they can outlast the attack). Trigger
-  certificates (the S-procedure of the triggering design, or :meth:`Envelope.from_gains` for
-  broadcasts every step) are statements about the closed loop (12), i.e.
-  ``control="every_step"``; for ``"held"`` the ratio is still reported but certifies nothing.
+  (some follower uses the attacked gain at ``s``). With ``control="every_step"`` the affected
+  steps are exactly the attacked steps; with ``control="held"`` they are the steps whose held
+  input was computed under attack (they can outlast the attack).
+* Trigger certificates (``platoon_design.triggering.design_triggering``, or
+  :meth:`Envelope.from_gains` for broadcasts every step) are statements about the closed loop
+  (12) with their own rule and attack; an envelope that names them (``trigger``,
+  ``gain_attack``) refuses any other rule, attack, ``control="held"`` or a topology switch. A
+  bare ``Envelope(P, α, γ)`` is checked along the affected mask whatever the run.
 * A violation is a step with ``V(t) > (1 + rtol)·envelope(t)`` (``rtol`` absorbs rounding).
 """
 
@@ -24,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
@@ -46,7 +48,7 @@ from .engine import (
     stop_steps,
 )
 from .result import consensus_times
-from .triggers import trigger_from_dict
+from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, trigger_from_dict
 
 #: Scenarios per chunk for N = 6 (scaled down for larger N): arrays of a chunk stay in cache.
 _BATCH_CHUNK = 2048
@@ -219,17 +221,25 @@ def random_attack_masks(
 
 
 # ---------------------------------------------------------------------------- envelope
-def _rate(obj, names: tuple[str, ...], what: str) -> float:
-    for name in names:
-        v = getattr(obj, name, None)
-        if v is not None:
-            return float(v)
-    raise TypeError(f"the design has no {what} (looked for attributes {', '.join(names)})")
+def _same_trigger(a, b) -> bool:
+    """Equal broadcast rules, with ``PeriodicTrigger`` ≡ ``StaticTrigger(0)``."""
+
+    def key(t):
+        if isinstance(t, PeriodicTrigger) or (
+            isinstance(t, StaticTrigger) and np.all(np.asarray(t.sigma) == 0)
+        ):
+            return {"scheme": "every step"}
+        return t.to_dict()
+
+    return key(a) == key(b)
 
 
 @dataclass(frozen=True, eq=False)
 class Envelope:
-    """A certified per-step bound of ``V = δᵀPδ``: ``1 − α`` on safe, ``1 + γ`` on affected steps.
+    """A certified per-step bound of ``V``: ``1 − α`` on safe, ``1 + γ`` on affected steps.
+
+    ``V = δᵀPδ + w·Σ_i μ_i`` (``w = mu_weight``; the ``μ`` term belongs to certificates of the
+    dynamic rule).
 
     Parameters
     ----------
@@ -237,8 +247,18 @@ class Envelope:
         The certificate (2×2 means ``I_N ⊗ P``).
     alpha : float
         Certified decay per safe step (``α < 1``).
-    gamma : float
-        Certified growth per affected step (``γ > −1``).
+    gamma : float or None
+        Certified growth per affected step (``γ > −1``); ``None``: no growth bound (then the
+        envelope applies to runs without affected steps only).
+    mu_weight : float, default 0
+        Weight ``w ≥ 0`` of ``Σμ_i`` in ``V`` (dynamic rule only).
+    gain_attack : GainAttack, optional
+        The attack the growth rate is certified for; :func:`simulate_batch` refuses another.
+    trigger : StaticTrigger, DynamicTrigger or PeriodicTrigger, optional
+        The broadcast rule the certificate is for; :func:`simulate_batch` refuses another
+        (and ``control="held"``, which the certificates do not cover). ``None``: unchecked.
+    certified : bool, default True
+        ``False`` for figures that are not a certificate (the paper's, as published).
     source : str
         Where the certificate comes from.
 
@@ -253,7 +273,12 @@ class Envelope:
 
     P: np.ndarray = field(repr=False)
     alpha: float
-    gamma: float
+    gamma: float | None
+    _: KW_ONLY
+    mu_weight: float = 0.0
+    gain_attack: GainAttack | None = field(default=None, repr=False)
+    trigger: object = field(default=None, repr=False)
+    certified: bool = True
     source: str = ""
 
     def __post_init__(self) -> None:
@@ -266,7 +291,17 @@ class Envelope:
         P.setflags(write=False)
         object.__setattr__(self, "P", P)
         object.__setattr__(self, "alpha", check_real("alpha", self.alpha, high=1.0, high_open=True))
-        object.__setattr__(self, "gamma", check_real("gamma", self.gamma, low=-1.0, low_open=True))
+        object.__setattr__(
+            self, "gamma", check_real("gamma", self.gamma, low=-1.0, low_open=True, allow_none=True)
+        )
+        object.__setattr__(self, "mu_weight", check_real("mu_weight", self.mu_weight, low=0.0))
+        check_type("gain_attack", self.gain_attack, GainAttack, allow_none=True)
+        check_type(
+            "trigger",
+            self.trigger,
+            (StaticTrigger, DynamicTrigger, PeriodicTrigger),
+            allow_none=True,
+        )
 
     @classmethod
     def from_gains(
@@ -319,41 +354,122 @@ class Envelope:
                     "a partial attack needs the dense 2N×2N closed loop; N must be <= 500"
                 )
             kv = np.where(targets, Kg[0, 1], K[0, 1])
-            M = closed_loop_matrix(topology, gains.model, K, kv).toarray()
+            M = closed_loop_matrix(topology, gains.model, K, kv, dense=True)
             PP = np.kron(np.eye(topology.n), P)
             gamma = lmi.generalized_max_eig(M.T @ PP @ M, PP) - 1.0
-        return cls(P, alpha, gamma, source="periodic broadcasts (GainDesign.P)")
+        return cls(
+            P,
+            alpha,
+            gamma,
+            gain_attack=gain_attack,
+            trigger=PeriodicTrigger(),
+            source="periodic broadcasts (GainDesign.P)",
+        )
 
     @classmethod
     def from_design(cls, design) -> Envelope:
-        """From a triggering design: ``P`` and its decay/growth rates (duck-typed).
+        """From a triggering design (e.g. ``platoon_design.triggering.TriggeringDesign``).
 
-        Looks for ``P`` (or ``certificate.P``), the decay rate in ``alpha``/``decay_rate``
-        and the growth rate in ``gamma``/``growth_rate``.
+        Duck-typed: ``P`` (2×2, meaning ``I ⊗ P``), ``alpha``, ``gamma`` (``None`` without an
+        attack), ``scheme`` and the rule's parameters, ``attack`` (the certified
+        :class:`GainAttack`), ``sound`` (``False``: the paper's figures, not a certificate).
+        For ``scheme="dynamic"`` the Lyapunov function is ``δᵀ(I⊗P)δ + Σμ_i`` (weight 1).
         """
         if isinstance(design, Envelope):
             return design
-        owner = getattr(design, "certificate", None) or design
-        P = getattr(owner, "P", None)
+        P = getattr(design, "P", None)
         if P is None:
             raise TypeError(f"{type(design).__name__} has no certificate matrix P")
-        alpha = _rate(owner, ("alpha", "decay_rate"), "decay rate")
-        gamma = _rate(owner, ("gamma", "growth_rate"), "growth rate")
-        return cls(np.asarray(P, dtype=float), alpha, gamma, source=type(design).__name__)
+        alpha = getattr(design, "alpha", None)
+        if alpha is None:
+            raise TypeError(f"{type(design).__name__} has no decay rate alpha")
+        scheme = getattr(design, "scheme", None)
+        trigger = _trigger_of(design) if scheme in ("static", "dynamic") else None
+        sound = bool(getattr(design, "sound", True))
+        return cls(
+            np.asarray(P, dtype=float),
+            float(alpha),
+            getattr(design, "gamma", None),
+            mu_weight=1.0 if scheme == "dynamic" else 0.0,
+            gain_attack=getattr(design, "attack", None),
+            trigger=trigger,
+            certified=sound,
+            source=f"{type(design).__name__}" + ("" if sound else " (as published, not sound)"),
+        )
 
     def to_dict(self) -> dict:
         return {
             "P": self.P.tolist(),
             "alpha": self.alpha,
             "gamma": self.gamma,
+            "mu_weight": self.mu_weight,
+            "gain_attack": None if self.gain_attack is None else self.gain_attack.to_dict(),
+            "trigger": None if self.trigger is None else self.trigger.to_dict(),
+            "certified": self.certified,
             "source": self.source,
         }
 
     @classmethod
     def from_dict(cls, data: dict) -> Envelope:
+        ga, tr = data.get("gain_attack"), data.get("trigger")
         return cls(
-            np.asarray(data["P"], dtype=float), data["alpha"], data["gamma"], data.get("source", "")
+            np.asarray(data["P"], dtype=float),
+            data["alpha"],
+            data["gamma"],
+            mu_weight=data.get("mu_weight", 0.0),
+            gain_attack=None if ga is None else GainAttack.from_dict(ga),
+            trigger=None if tr is None else trigger_from_dict(tr),
+            certified=data.get("certified", True),
+            source=data.get("source", ""),
         )
+
+    def check_run(self, plan, attacked_any: bool) -> None:
+        """Raise :class:`ValueError` when this envelope does not apply to the simulated run."""
+        n = plan.n
+        if self.P.shape not in ((2, 2), (2 * n, 2 * n)):
+            raise ValueError(
+                f"envelope.P must be 2×2 or {2 * n}×{2 * n} for N={n}, got {self.P.shape}"
+            )
+        if plan.switches:
+            raise ValueError(
+                "an envelope certifies one topology: give envelope or switch, not both"
+            )
+        if self.mu_weight and not isinstance(plan.trigger, DynamicTrigger):
+            raise ValueError(
+                "the envelope includes Σμ_i (dynamic rule) but the trigger is not dynamic"
+            )
+        if self.trigger is not None:
+            if not _same_trigger(self.trigger, plan.trigger):
+                raise ValueError(
+                    f"the envelope certifies trigger {self.trigger!r}, but the batch simulates "
+                    f"{plan.trigger!r}"
+                )
+            if plan.control != "every_step":
+                raise ValueError(
+                    "the certificates are about the closed loop (12): use control='every_step'"
+                )
+        if attacked_any:
+            if self.gamma is None:
+                raise ValueError(
+                    "the envelope has no growth rate (gamma=None) but the batch is attacked"
+                )
+            if self.gain_attack is not None:
+                kv = float(self.gain_attack.attacked_gain(plan.K)[0, 1])
+                same = math.isclose(kv, plan.kv_attacked, rel_tol=1e-12) and np.array_equal(
+                    self.gain_attack.target_mask(n), plan.targets
+                )
+                if not same:
+                    raise ValueError(
+                        f"the envelope's growth is certified for {self.gain_attack}, but the batch "
+                        f"simulates {plan.gain_attack}"
+                    )
+
+
+def _trigger_of(design):
+    """The broadcast rule of a (duck-typed) design, without a size check."""
+    if design.scheme == "static":
+        return StaticTrigger(design.sigma)
+    return DynamicTrigger(design.sigma, design.rho, design.vartheta, design.theta, design.mu0)
 
 
 # ---------------------------------------------------------------------------- result
@@ -671,10 +787,8 @@ def simulate_batch(
             )
         x0 = _initial(initial_state, n, scenarios=B)
     env = None if envelope is None else Envelope.from_design(envelope)
-    if env is not None and plan.switches:
-        raise ValueError("an envelope certifies one topology: give envelope or switch, not both")
-    if env is not None and env.P.shape not in ((2, 2), (2 * n, 2 * n)):
-        raise ValueError(f"envelope.P must be 2×2 or {2 * n}×{2 * n} for N={n}, got {env.P.shape}")
+    if env is not None:
+        env.check_run(plan, masks is not None and bool(plan.targets.any()) and bool(masks.any()))
 
     offsets = np.zeros((n, 2))
     offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
@@ -697,16 +811,20 @@ def simulate_batch(
         P = env.P
         full_P = P.shape != (2, 2)
         max_ratio, violations = np.empty(B), np.zeros(B, dtype=np.int64)
-        log_safe, log_aff = math.log1p(-env.alpha), math.log1p(env.gamma)
+        log_safe = math.log1p(-env.alpha)
+        log_aff = math.inf if env.gamma is None else math.log1p(env.gamma)
 
     def lyap(st):
         if full_P:
             X = st.D.reshape(2 * n, -1)
-            return np.einsum("ab,ab->b", X, P @ X)
-        p, v = st.Dp, st.Dv
-        return np.einsum("ib,ib->b", p, P[0, 0] * p + 2.0 * P[0, 1] * v) + P[1, 1] * np.einsum(
-            "ib,ib->b", v, v
-        )
+            V = np.einsum("ab,ab->b", X, P @ X)
+        else:
+            p, v = st.Dp, st.Dv
+            V = np.einsum("ib,ib->b", p, P[0, 0] * p + 2.0 * P[0, 1] * v)
+            V += P[1, 1] * np.einsum("ib,ib->b", v, v)
+        if env.mu_weight:
+            V += env.mu_weight * st.mu.sum(axis=0)
+        return V
 
     # scenarios are processed in cache-sized chunks (outer loop); every step of a chunk is
     # one vectorised call over all its vehicles and scenarios
