@@ -66,7 +66,7 @@ def _row(quantity, paper, toolbox, ok: bool, why: str) -> dict:
         "quantity": quantity,
         "paper": paper,
         "toolbox": toolbox,
-        "status": "match" if ok else "differs",
+        "status": "reproduced" if ok else "differs",
         "why": why,
     }
 
@@ -104,7 +104,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
     Returns
     -------
     list of dict
-        Rows with keys ``quantity``, ``paper``, ``toolbox``, ``status`` (``"match"`` when the
+        Rows with keys ``quantity``, ``paper``, ``toolbox``, ``status`` (``"reproduced"`` when the
         toolbox value agrees within the paper's printed digits, else ``"differs"``) and
         ``why`` (the reason when it differs).
     """
@@ -184,7 +184,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
             "diverges (kv = 3.25 > 2.67)",
             f"{e_free:.2e}",
             e_free > 1e10,
-            "the attacked BD loop should diverge",
+            "kv = 3.25 lies outside Lemma 1's window for BD from t = 40 s on",
         )
     )
     sw6 = Topology.from_edges(6, SWITCHED_EDGES)
@@ -197,7 +197,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
             "stable",
             f"{e43:.3g} -> {e100:.3g} (rho = {rho:.5f})",
             e100 < e43 and rho < 1,
-            "the switched loop should converge",
+            "kv = 3.25 lies inside the switched topology's window; slow decay (rho close to 1)",
         )
     )
 
@@ -258,8 +258,8 @@ def main(argv=None) -> None:
             print(f"    why: {r['why']}")
     if args:
         print(f"figures saved in {args[0]}")
-    counts = np.array([r["status"] == "match" for r in rows])
-    print(f"{counts.sum()} of {counts.size} rows match")
+    counts = np.array([r["status"] == "reproduced" for r in rows])
+    print(f"{counts.sum()} of {counts.size} rows reproduced")
 
 
 if __name__ == "__main__":

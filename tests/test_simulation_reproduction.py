@@ -28,7 +28,7 @@ def test_rows_are_well_formed(rows):
     assert len(rows) == 12
     for r in rows:
         assert set(r) == {"quantity", "paper", "toolbox", "status", "why"}
-        assert r["status"] in ("match", "differs")
+        assert r["status"] in ("reproduced", "differs")
         if r["status"] == "differs":
             assert r["why"], r["quantity"]
 
@@ -48,9 +48,9 @@ def test_rows_hold_computed_values(repro, rows):
     assert "2.242" in by["case 2 (dynamic): J = sum Q_i / (N t_c)"]["why"]
 
 
-def test_example2_rows_match(rows):
+def test_example2_rows_are_reproduced(rows):
     ex2 = [r for r in rows if r["quantity"].startswith("Example 2")]
-    assert len(ex2) == 2 and all(r["status"] == "match" for r in ex2)
+    assert len(ex2) == 2 and all(r["status"] == "reproduced" for r in ex2)
 
 
 def test_sigma_is_inside_the_notes_range(repro):
