@@ -71,12 +71,14 @@ def _row(quantity, paper, toolbox, ok: bool, why: str) -> dict:
     }
 
 
-def run_example1(case: str, *, control: str = "every_step"):
+def run_example1(case: str, *, control: str = "every_step", hold: str = "predictor"):
     """Example 1, ``case`` ``"static"`` or ``"dynamic"``, under the reference attack."""
     topo = Topology.bidirectional(6)
     gains = design_gains(topo, xi=0.98**0.5)
     trig = StaticTrigger(SIGMA) if case == "static" else DynamicTrigger(SIGMA, **DYNAMIC)
-    return simulate(topo, gains, trigger=trig, attack=AttackSequence.reference(), control=control)
+    return simulate(
+        topo, gains, trigger=trig, attack=AttackSequence.reference(), control=control, hold=hold
+    )
 
 
 def run_example2(*, switch: bool):
@@ -163,6 +165,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
             )
         )
         h = held[case]
+        hz = run_example1(case, control="held", hold="zoh")
         rows.append(
             _row(
                 f"{label}: Δ* (s)",
@@ -172,7 +175,9 @@ def simulation_rows(output_dir=None) -> list[dict]:
                 "measured with control='held' (inputs held between own broadcasts); with the default "
                 "control='every_step' Δ* = 0 by construction. The held-input loop with the predictor "
                 "hold does not reach consensus (final max|v_i - v_0| = "
-                f"{h.consensus_error[-1]:.2g}), so this Δ* comes from a different loop than the counts",
+                f"{h.consensus_error[-1]:.2g}), so this Δ* comes from a different loop than the "
+                f"counts; with the literal zoh hold the held loop converges but broadcasts "
+                f"{hz.average_count:.0f} times per vehicle and Δ* = {hz.delta_star:.2g} s",
             )
         )
 
