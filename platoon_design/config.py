@@ -22,8 +22,8 @@ Sections and keys (defaults in brackets)
     :func:`~platoon_design.design_gains`.
 ``[gains]``
     Instead of ``[design]``: ``file`` (a :class:`~platoon_design.GainDesign` JSON, e.g. the
-    output of ``platoon-design design --output``) or ``K = [k_p, k_v]`` (a bare gain, enough to
-    simulate, not to design a trigger).
+    output of ``platoon-design design --output``) or ``K`` (``[k_p, k_v]``, a bare gain: enough
+    to simulate, not to design a trigger).
 ``[trigger]``
     ``scheme`` ["static"]: ``"static"``, ``"dynamic"`` or ``"periodic"``; ``sigma``, ``rho``,
     ``vartheta``, ``theta``, ``mu0`` (numbers or one per follower) → the simulator's
@@ -375,7 +375,7 @@ def _plain(value):
 
 def _unknown(key: str, known, where: str, source: str) -> ConfigError:
     name = key.rsplit(".", 1)[-1]
-    close = difflib.get_close_matches(name, list(known), n=1)
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.5)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     return ConfigError(
         f"{source}: unknown key {key!r}{hint}; {where} takes: {', '.join(known)}",
@@ -619,12 +619,14 @@ class Config:
         gains = self.section("gains")
         if gains and self.has("design"):
             raise ConfigError(
-                f"{self.source}: give [gains] or [design], not both", key="gains",
+                f"{self.source}: give [gains] or [design], not both",
+                key="gains",
                 source=self.source,
             )
         if "K" in gains and "file" in gains:
             raise ConfigError(
-                f"{self.source}: give gains.file or gains.K, not both", key="gains.K",
+                f"{self.source}: give gains.file or gains.K, not both",
+                key="gains.K",
                 source=self.source,
             )
         if "K" in gains:
@@ -670,7 +672,12 @@ class Config:
             "dynamic": ("sigma", "rho", "vartheta", "theta", "mu0"),
             "periodic": (),
         }[scheme]
-        self._only("trigger", t, (*names, "scheme", "design"), f"a given {scheme} rule (trigger.design = false)")
+        self._only(
+            "trigger",
+            t,
+            (*names, "scheme", "design"),
+            f"a given {scheme} rule (trigger.design = false)",
+        )
         missing = [k for k in names if k not in t]
         if missing:
             raise ConfigError(
@@ -733,7 +740,8 @@ class Config:
         missing = [k for k in ("zeta0", "tau0", "F0", "f0") if k not in values]
         if missing:
             raise ConfigError(
-                f"{self.source}: [budget] needs " + ", ".join(f"budget.{k}" for k in missing)
+                f"{self.source}: [budget] needs "
+                + ", ".join(f"budget.{k}" for k in missing)
                 + " (or preset = 'paper_example1')",
                 key=f"budget.{missing[0]}",
                 source=self.source,
@@ -894,8 +902,12 @@ class Config:
 # ---------------------------------------------------------------------------- helpers
 def _topology(spec: dict, where: str, source: str) -> Topology:
     kind = spec.get("kind", "bidirectional")
-    used = {"bidirectional": ("n",), "bidirectional_leader": ("n",), "edges": ("n", "edges"),
-            "laplacian": ("n", "laplacian")}[kind]
+    used = {
+        "bidirectional": ("n",),
+        "bidirectional_leader": ("n",),
+        "edges": ("n", "edges"),
+        "laplacian": ("n", "laplacian"),
+    }[kind]
     extra = [k for k in spec if k not in (*used, "kind")]
     if extra:
         raise ConfigError(
@@ -953,11 +965,13 @@ def _read_gain_design(path: pathlib.Path, source: str) -> GainDesign:
     try:
         data = json.loads(path.read_text())
     except OSError as exc:
-        raise ConfigError(f"{source}: gains.file cannot be read: {exc}", key="gains.file",
-                          source=source) from exc
+        raise ConfigError(
+            f"{source}: gains.file cannot be read: {exc}", key="gains.file", source=source
+        ) from exc
     except ValueError as exc:
-        raise ConfigError(f"{source}: gains.file {path} is not JSON: {exc}", key="gains.file",
-                          source=source) from exc
+        raise ConfigError(
+            f"{source}: gains.file {path} is not JSON: {exc}", key="gains.file", source=source
+        ) from exc
     if isinstance(data, Mapping) and "result" in data and "command" in data:
         data = data["result"]  # the JSON written by `platoon-design design --output`
     try:

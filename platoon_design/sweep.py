@@ -20,6 +20,9 @@ Conventions
   by the dotted key), the task's metrics (see :func:`evaluate`), ``error`` and
   ``warnings`` (messages, or ``null``) and ``elapsed_s`` (wall time of the task, the only
   column that differs between two runs). Non-finite numbers are written as ``null``.
+  Floats are written with ``repr`` precision; read them with
+  ``pandas.read_json(path, lines=True, precise_float=True)`` (pandas' default parser may
+  change the last digit).
   Expected failures of a point (infeasible design, solver failure, bad value: a
   ``ValueError``, ``TypeError``, ``ArithmeticError`` or ``RuntimeError``) become an
   ``"error"`` row; anything else stops the sweep.
@@ -289,8 +292,14 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
             )
         x0 = cfg.initial_state(topo.n, rng)
         res = simulate(
-            topo, gains, trigger=trigger, attack=attack, initial_state=x0, rng=rng,
-            model=model, **opts,
+            topo,
+            gains,
+            trigger=trigger,
+            attack=attack,
+            initial_state=x0,
+            rng=rng,
+            model=model,
+            **opts,
         )
         return Evaluation("simulate", {**head, **_simulation_metrics(res, tol)}, res, seed, extra)
     init = cfg.get("simulation.initial_state", "auto")
@@ -303,9 +312,7 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
         if "triggering" in extra:
             envelope = Envelope.from_design(extra["triggering"])
         elif hasattr(gains, "P"):
-            envelope = Envelope.from_gains(
-                topo, gains, None if attack is None else attack[1]
-            )
+            envelope = Envelope.from_gains(topo, gains, None if attack is None else attack[1])
         else:
             raise ConfigError(
                 f"{cfg.source}: simulation.envelope needs a certified gain, not gains.K",
@@ -313,8 +320,17 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
                 source=cfg.source,
             )
     res = simulate_batch(
-        topo, gains, trigger=trigger, attack=attack, scenarios=scenarios, initial_state=x0,
-        envelope=envelope, consensus_tol=tol, rng=rng, model=model, **opts,
+        topo,
+        gains,
+        trigger=trigger,
+        attack=attack,
+        scenarios=scenarios,
+        initial_state=x0,
+        envelope=envelope,
+        consensus_tol=tol,
+        rng=rng,
+        model=model,
+        **opts,
     )
     return Evaluation("simulate", {**head, **_batch_metrics(res)}, res, seed, extra)
 
@@ -501,9 +517,7 @@ def _flatten_parameters(table: Mapping, prefix: str, source: str) -> dict:
     out = {}
     for k, v in table.items():
         key = f"{prefix}{k}"
-        leaf = isinstance(v, list) or (
-            isinstance(v, Mapping) and v and set(v) <= _DIST_KEYS
-        )
+        leaf = isinstance(v, list) or (isinstance(v, Mapping) and v and set(v) <= _DIST_KEYS)
         if leaf:
             out[key] = v
         elif isinstance(v, Mapping):
@@ -520,7 +534,12 @@ def _flatten_parameters(table: Mapping, prefix: str, source: str) -> dict:
 
 def _check_param_key(key: str, source: str) -> None:
     parts = key.split(".")
-    ok = len(parts) == 2 and parts[0] in SCHEMA and parts[0] != "sweep" and parts[1] in SCHEMA[parts[0]]
+    ok = (
+        len(parts) == 2
+        and parts[0] in SCHEMA
+        and parts[0] != "sweep"
+        and parts[1] in SCHEMA[parts[0]]
+    )
     if not ok:
         raise ConfigError(
             f"{source}: sweep.parameters names {key!r}, which is not a config key "
@@ -561,8 +580,10 @@ def _sampler(key: str, spec, source: str):
         return lambda rng: choices[int(rng.integers(len(choices)))]
     extra = set(spec) - {"low", "high", "log", "integer"}
     if extra or "low" not in spec or "high" not in spec:
-        raise bad("a random parameter is a list of choices, {choices = [...]} or "
-                  "{low, high, log, integer}")
+        raise bad(
+            "a random parameter is a list of choices, {choices = [...]} or "
+            "{low, high, log, integer}"
+        )
     lo, hi = spec["low"], spec["high"]
     log, integer = spec.get("log", False), spec.get("integer", False)
     for name, v in (("low", lo), ("high", hi)):
@@ -790,8 +811,13 @@ class _Progress:
             self.bar = None
         else:
             self.bar = tqdm(
-                total=total, initial=initial, desc=desc, unit="task", file=sys.stderr,
-                dynamic_ncols=True, smoothing=0.1,
+                total=total,
+                initial=initial,
+                desc=desc,
+                unit="task",
+                file=sys.stderr,
+                dynamic_ncols=True,
+                smoothing=0.1,
             )
 
     def update(self, k: int) -> None:
@@ -805,8 +831,7 @@ class _Progress:
                 rate = (self.n - self.initial) / max(now - self.t0, 1e-9)
                 eta = (self.total - self.n) / rate if rate > 0 else math.inf
                 print(
-                    f"sweep: {self.n}/{self.total} tasks, {rate:.3g} tasks/s, "
-                    f"ETA {eta:.0f} s",
+                    f"sweep: {self.n}/{self.total} tasks, {rate:.3g} tasks/s, ETA {eta:.0f} s",
                     file=sys.stderr,
                     flush=True,
                 )
@@ -958,10 +983,14 @@ class SweepResult:
         return read_rows(self.output)
 
     def dataframe(self):
-        """The rows as a ``pandas.DataFrame`` (needs pandas)."""
+        """The rows as a ``pandas.DataFrame`` (needs pandas).
+
+        Reads with ``precise_float=True``: pandas' default JSON float parser may change the
+        last digit.
+        """
         import pandas as pd
 
-        return pd.read_json(self.output, lines=True)
+        return pd.read_json(self.output, lines=True, precise_float=True)
 
     def summary(self) -> str:
         """A small text table."""
@@ -970,7 +999,7 @@ class SweepResult:
             f"{self.computed} computed now, {self.errors} error rows",
             f"backend {self.backend} x {self.workers}, elapsed {self.elapsed:.2f} s"
             + (f", {self.throughput:.3g} tasks/s" if self.computed else ""),
-            f"rows: {self.output} (pandas.read_json(path, lines=True))",
+            f"rows: {self.output} (pandas.read_json(path, lines=True, precise_float=True))",
         ]
         return "\n".join(lines)
 
