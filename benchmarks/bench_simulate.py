@@ -54,6 +54,17 @@ def best_of(fn, repeats: int) -> float:
     return min(times)
 
 
+def best_of_pair(fa, fb, repeats: int) -> tuple[float, float]:
+    """Best times of ``fa`` and ``fb``, run alternately so that both see the same load."""
+    ta, tb = [], []
+    for _ in range(repeats):
+        for fn, acc in ((fa, ta), (fb, tb)):
+            t0 = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t0)
+    return min(ta), min(tb)
+
+
 def gain_for(topo: Topology) -> np.ndarray:
     if topo.n == 6:
         return design_gains(topo, xi=0.98**0.5).K
@@ -97,60 +108,55 @@ def main() -> None:
         topo = Topology.bidirectional(6) if n == 6 else range_topology(n)
         K = gain_for(topo)
         x0 = random_initial_state(n, 0)
-        reps = 5 if n <= 100 else 2
-        for name, trig in (("periodic", PeriodicTrigger()), ("static 1e-3", StaticTrigger(1e-3))):
-            t = best_of(
-                lambda trig=trig, topo=topo, K=K, x0=x0: simulate(
-                    topo, K, trigger=trig, attack=seq, steps=steps, initial_state=x0
-                ),
+        reps = 7 if n <= 100 else 2
+
+        def run(trig, topo=topo, K=K, x0=x0):
+            return simulate(topo, K, trigger=trig, attack=seq, steps=steps, initial_state=x0)
+
+        t_static = best_of(lambda run=run: run(StaticTrigger(1e-3)), reps)
+        if n <= 100:
+            # dlsim on the periodic closed loop, timed interleaved with the periodic run
+            M = closed_loop_matrix(topo, PlatoonModel(), K).toarray()
+            sys = (M, np.zeros((2 * n, 1)), np.eye(2 * n), np.zeros((2 * n, 1)), 0.2)
+            u = np.zeros(steps + 1)
+            d0 = (x0[1:] - x0[0] - np.c_[-20.0 * np.arange(1, n + 1), np.zeros(n)]).ravel()
+            t_per, t_dl = best_of_pair(
+                lambda run=run: run(PeriodicTrigger()),
+                lambda sys=sys, u=u, d0=d0: scipy.signal.dlsim(sys, u, x0=d0),
                 reps,
             )
-            rates[(name, n)] = n * steps / t
-            rows.append((f"simulate, {name}, N={n}", t, n * steps / t))
+            rates[("dlsim", n)] = n * steps / t_dl
+        else:
+            t_per = best_of(lambda run=run: run(PeriodicTrigger()), reps)
+        rates[("periodic", n)] = n * steps / t_per
+        rows.append((f"simulate, periodic, N={n}", t_per, n * steps / t_per))
+        rows.append((f"simulate, static 1e-3, N={n}", t_static, n * steps / t_static))
+        if n <= 100:
+            rows.append((f"scipy.signal.dlsim, periodic LTI, N={n}", t_dl, n * steps / t_dl))
 
-    # baselines: dlsim on the periodic closed loop, plain per-vehicle loop
-    for n in (6, 100):
-        topo = Topology.bidirectional(6) if n == 6 else range_topology(n)
-        K = gain_for(topo)
-        M = closed_loop_matrix(topo, PlatoonModel(), K).toarray()
-        sys = (M, np.zeros((2 * n, 1)), np.eye(2 * n), np.zeros((2 * n, 1)), 0.2)
-        u = np.zeros(steps + 1)
-        xi = random_initial_state(n, 0)
-        d0 = (xi[1:] - xi[0] - np.c_[-20.0 * np.arange(1, n + 1), np.zeros(n)]).ravel()
-        t = best_of(lambda sys=sys, d0=d0, u=u: scipy.signal.dlsim(sys, u, x0=d0), 5)
-        rates[("dlsim", n)] = n * steps / t
-        rows.append((f"scipy.signal.dlsim, periodic LTI, N={n}", t, n * steps / t))
+    # batch, interleaved with the plain per-vehicle loop
     topo6 = Topology.bidirectional(6)
-    K6 = gain_for(topo6)
+    gd6 = design_gains(topo6, xi=0.98**0.5)
     x06 = random_initial_state(6, 0)
-    t = best_of(
-        lambda: simulate_reference(
-            topo6, K6, x06, trigger=StaticTrigger(1e-3), steps=steps, attack_mask=seq.mask
-        ),
-        3,
-    )
-    rates["loop"] = 6 * steps / t
-    rows.append(("plain per-vehicle Python loop, static 1e-3, N=6", t, 6 * steps / t))
-
-    # batch
     B = 2000 if args.quick else 10_000
     budget = AttackBudget.paper_example1()
     t0 = time.perf_counter()
     masks = random_attack_masks(budget, steps, B, 1)
     t_masks = time.perf_counter() - t0
     x0b = random_initial_state(6, 2, scenarios=B)
-    best = None
-    for _ in range(2):
-        res = simulate_batch(
-            topo6,
-            design_gains(topo6, xi=0.98**0.5),
-            trigger=StaticTrigger(1e-3),
-            attack=masks,
-            initial_state=x0b,
-        )
-        best = res if best is None or res.elapsed < best.elapsed else best
-    rates["batch"] = best.vehicle_steps_per_second
-    rows.append((f"simulate_batch, static 1e-3, {B} x N=6 x {steps}", best.elapsed, rates["batch"]))
+    t_loop, t_batch = best_of_pair(
+        lambda: simulate_reference(
+            topo6, gd6.K, x06, trigger=StaticTrigger(1e-3), steps=steps, attack_mask=seq.mask
+        ),
+        lambda: simulate_batch(
+            topo6, gd6, trigger=StaticTrigger(1e-3), attack=masks, initial_state=x0b
+        ),
+        3,
+    )
+    rates["loop"] = 6 * steps / t_loop
+    rates["batch"] = B * 6 * steps / t_batch
+    rows.append(("plain per-vehicle Python loop, static 1e-3, N=6", t_loop, rates["loop"]))
+    rows.append((f"simulate_batch, static 1e-3, {B} x N=6 x {steps}", t_batch, rates["batch"]))
     rows.append(
         (
             f"random_attack_masks, {B} x {steps} (not in the batch time)",

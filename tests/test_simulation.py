@@ -155,13 +155,14 @@ def test_periodic_with_partial_attack_and_switch_matches_recurrence(bd6, switche
     )
 
 
-def test_periodic_sparse_path_large_n():
-    topo = Topology.from_edges(300, [(i, i + 1) for i in range(300)] + [(0, 150)])
+@pytest.mark.parametrize("n", [60, 300], ids=["dense-products", "sparse-products"])
+def test_periodic_larger_n_paths(n):
+    topo = Topology.from_edges(n, [(i, i + 1) for i in range(n)] + [(0, n // 2)])
     K = stable_gain(topo)
-    x0 = random_initial_state(300, 5)
+    x0 = random_initial_state(n, 5)
     res = simulate(topo, K, trigger=PeriodicTrigger(), steps=60, initial_state=x0)
     M = full_closed_loop(topo, MODEL, K)
-    ref = recurrence(lambda t: M, x0[1:] - x0[0] - offsets(300), 60)
+    ref = recurrence(lambda t: M, x0[1:] - x0[0] - offsets(n), 60)
     np.testing.assert_allclose(res.tracking_errors, ref, rtol=0, atol=1e-10)
 
 

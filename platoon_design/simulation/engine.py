@@ -21,7 +21,8 @@ The order of operations within one step is stated in :func:`simulate` (Notes).
 
 With ``PeriodicTrigger`` every vehicle broadcasts every step, ``e ≡ 0``, and the loop is the
 switched linear system ``δ(t+1) = (I ⊗ A − blkdiag(BK_i(t)) (H_t ⊗ I₂)) δ(t)``; it is simulated
-as such (dense matrix powers applied in chunks for small ``N``, sparse products otherwise),
+as such (dense matrix powers applied in chunks for small ``N``, dense then sparse products
+for larger ``N``),
 which is the same arithmetic up to rounding (tested to 1e-10).
 """
 
@@ -53,8 +54,10 @@ __all__ = [
 _DENSE_MAX = 256
 #: Chunk length of the dense matrix-power propagation of the periodic (LTI) path.
 _CHUNK = 64
-#: Largest N for which the periodic path uses dense matrix powers (above: sparse products).
+#: Largest N for which the periodic path uses dense matrix powers.
 _POWERS_MAX = 16
+#: Largest N for which the periodic path uses dense products (above: sparse products).
+_DENSE_LTI_MAX = 150
 
 
 # ---------------------------------------------------------------------------- initial states
@@ -518,14 +521,19 @@ def _lti_run(
 ) -> np.ndarray:
     """Propagate ``x`` from step ``start`` to ``stop`` with ``x ← M x``, writing ``out[t+1]``.
 
-    Dense ``M``: the stack ``M, M², …, M^L`` (``L ≤ _CHUNK``, cached per mode) is applied to
-    the state at the start of each chunk, one matrix product per chunk.
+    Small dense ``M``: the stack ``M, M², …, M^L`` (``L ≤ _CHUNK``, cached per mode) is
+    applied to the state at the start of each chunk, one matrix product per chunk. Larger
+    dense ``M``: one product per step; sparse ``M``: one sparse product per step.
     """
     if sp.issparse(M):
         for t in range(start, stop):
             x = M @ x
             out[t + 1] = x
         return x
+    if M.shape[0] > 2 * _POWERS_MAX:  # dense matrix-vector products, written in place
+        for t in range(start, stop):
+            np.dot(M, out[t], out=out[t + 1])
+        return out[stop]
     need = min(_CHUNK, stop - start)
     pw = powers.get(key)
     if pw is None or len(pw) < need:
@@ -557,7 +565,7 @@ def _simulate_periodic(plan: _Plan, delta0: np.ndarray, att_mask: np.ndarray | N
     mats: dict = {}
     powers: dict = {}
     kv_att = np.where(plan.targets, plan.kv_attacked, plan.kv)
-    dense = n <= _POWERS_MAX
+    dense = n <= _DENSE_LTI_MAX
     for a, b in itertools.pairwise(bounds):
         m = int(mode[a])
         if m not in mats:
