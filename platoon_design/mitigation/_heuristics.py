@@ -75,15 +75,17 @@ class LinkSpace:
                 return float(w[0]), float(w[-1])
             return float(w[0]), float(w[-1]), V[:, 0], V[:, max(0, n - q):]
         ab = self.band(x)
+        lo = float(sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))[0])
+        hi = float(
+            sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1))[0]
+        )
         if not vectors:
-            lo = sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))
-            hi = sla.eig_banded(
-                ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1)
-            )
-            return float(lo[0]), float(hi[0])
-        wl, zl = sla.eig_banded(ab, lower=True, select="i", select_range=(0, 0))
-        wh, Uh = sla.eig_banded(ab, lower=True, select="i", select_range=(max(0, n - q), n - 1))
-        return float(wl[0]), float(wh[-1]), zl[:, 0], Uh
+            return lo, hi
+        # eigenvectors by (block) inverse iteration with banded Cholesky solves, O(N b²) each:
+        # LAPACK's selected eigenvectors of eig_banded are ~100x slower for clustered λ_max
+        z = _inverse_iteration(ab, lo - 1e-9 * (1.0 + abs(lo)), 1, upper_end=False)[:, 0]
+        U = _inverse_iteration(ab, hi + 1e-9 * (1.0 + abs(hi)), min(q, n), upper_end=True)
+        return lo, hi, z, U
 
     def sens(self, v: np.ndarray) -> np.ndarray:
         """``(v_i − v_j)²`` for every candidate link (``v_j²`` for pins); ``v`` may be n×q (max)."""
@@ -91,6 +93,23 @@ class LinkSpace:
         vb = v[self.b - 1]
         va = np.where(self.pin[:, None], 0.0, v[np.maximum(self.a - 1, 0)])
         return ((va - vb) ** 2).max(axis=1)
+
+    def lmax_increase(self, x: np.ndarray, deg: np.ndarray, lmax: float, g: np.ndarray) -> np.ndarray:
+        """Estimated increase of ``λ_max`` when each link is added: the first-order term
+        ``g`` or, if larger, the local lower bounds that the link creates — the star at
+        each end (``λ ≥ ((d+1) + √((d−1)² + 4f))/2`` for ``d`` links, ``f`` of them to
+        followers) and the link itself (``(d_a + d_b + 2)/2``)."""
+        fdeg = deg.copy()
+        np.add.at(fdeg, self.b[x & self.pin], -1)  # follower-degree = degree minus the pin
+        d_b = deg[self.b] + 1
+        f_b = fdeg[self.b] + np.where(self.pin, 0, 1)
+        star_b = 0.5 * ((d_b + 1) + np.sqrt((d_b - 1.0) ** 2 + 4.0 * f_b))
+        d_a = np.where(self.pin, 0, deg[self.a] + 1)
+        f_a = np.where(self.pin, 0, fdeg[self.a] + 1)
+        star_a = np.where(self.pin, 0.0, 0.5 * ((d_a + 1) + np.sqrt((d_a - 1.0) ** 2 + 4.0 * f_a)))
+        edge = np.where(self.pin, 0.0, 0.5 * (d_a + d_b + 2.0))
+        local = np.maximum(np.maximum(star_a, star_b), edge)
+        return np.maximum(g, local - lmax)
 
     # ------------------------------------------------------------------ structure
     def degrees(self, x: np.ndarray) -> np.ndarray:
@@ -143,14 +162,33 @@ class LinkSpace:
         return x | self.required
 
 
+def _inverse_iteration(ab: np.ndarray, sigma: float, q: int, *, upper_end: bool, iters: int = 4):
+    """Orthonormal basis of the ``q`` eigenvectors of the banded ``H`` nearest ``sigma``
+    (``sigma`` just outside the spectrum, so the shifted matrix is definite)."""
+    n = ab.shape[1]
+    shifted = -ab if upper_end else ab.copy()
+    shifted[0] += sigma if upper_end else -sigma
+    rng = np.random.default_rng(12345)
+    V = rng.standard_normal((n, q))
+    for _ in range(iters):
+        try:
+            V = sla.solveh_banded(shifted, V, lower=True)
+        except np.linalg.LinAlgError:
+            shifted[0] += 1e-9 * (1.0 + abs(sigma))
+            V = sla.solveh_banded(shifted, V, lower=True)
+        V, _ = np.linalg.qr(V)
+    return V
+
+
 # ---------------------------------------------------------------------------- local search
 class LocalSearch:
     """Repair + improvement moves on a :class:`LinkSpace`."""
 
-    def __init__(self, space: LinkSpace, deadline: float, shortlist: int = 8):
+    def __init__(self, space: LinkSpace, deadline: float, shortlist: int = 8, tick=None):
         self.s = space
         self.deadline = deadline
         self.S = shortlist
+        self.tick = tick if tick is not None else (lambda lmax: None)
 
     def timed_out(self) -> bool:
         return time.perf_counter() > self.deadline
@@ -210,6 +248,7 @@ class LocalSearch:
         x = x.copy()
         while not self.timed_out():
             lmin, lmax, z, U = s.extremes(x, vectors=True)
+            self.tick(lmax)
             if lmin >= s.floor - _TOL:
                 return x
             deg = s.degrees(x)
@@ -218,22 +257,22 @@ class LocalSearch:
                 return None
             h = s.sens(z)
             g = s.sens(U)
-            score = np.where(ok, h / (g + 1e-3), -np.inf)
+            score = np.where(ok, h / (s.lmax_increase(x, deg, lmax, g) + 1e-3), -np.inf)
             order = np.argsort(-score)
-            deficit = (s.floor - lmin) / max(s.floor, 1e-300)
-            if deficit > 0.2 and s.n > 48:
-                # far from the floor: add a batch of well-scored links at once
-                nb = max(1, min(int(0.01 * s.n), int(ok.sum()) // 4))
-                pick = []
-                used = set()
-                for e in order:
-                    if not np.isfinite(score[e]) or len(pick) >= nb:
-                        break
-                    ends = {int(s.a[e]), int(s.b[e])}
-                    if ends & used:
-                        continue
-                    used |= ends
-                    pick.append(e)
+            # far from the floor: add at once the best-scored links (disjoint ends) whose
+            # first-order λ_min gains add up to half the deficit; exact single steps near it
+            pick, used, acc = [], set(), 0.0
+            need = 0.5 * (s.floor - lmin)
+            for e in order:
+                if not np.isfinite(score[e]) or acc >= need:
+                    break
+                ends = {int(s.a[e]), int(s.b[e])}
+                if ends & used:
+                    continue
+                used |= ends
+                pick.append(e)
+                acc += h[e]
+            if len(pick) >= 3:
                 y = x.copy()
                 y[pick] = True
                 if s.caps_ok(y):
@@ -264,6 +303,7 @@ class LocalSearch:
             if self.timed_out():
                 break
             _, _, z, U = s.extremes(x, vectors=True)
+            self.tick(lmax)
             g = s.sens(U)
             improved = False
             # 1) removal of high-sensitivity links
@@ -297,7 +337,7 @@ class LocalSearch:
                     ok &= lab[s.a] != lab[s.b]
                     score = np.where(ok, -g, -np.inf)
                 else:
-                    score = np.where(ok, h / (g + 1e-3), -np.inf)
+                    score = np.where(ok, h / (s.lmax_increase(y, deg, lmax, g) + 1e-3), -np.inf)
                 order = np.argsort(-score)[: self.S]
                 for f in order:
                     if not np.isfinite(score[f]):

@@ -146,6 +146,7 @@ class SearchProgress:
     best_lambda_max: float
     lower_bound: float
     elapsed: float
+    points: int | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -325,23 +326,23 @@ class _Progress:
         self.next = t0 + 1.0
         self.printed = False
 
-    def __call__(self, phase, nodes, best, lb, *, final: bool = False):
+    def __call__(self, phase, nodes, best, lb, *, final: bool = False, points=None):
         if self.cb is None:
             return
         now = time.perf_counter()
         if now >= self.next or (final and self.printed):
             self.next = now + 1.0
             self.printed = True
-            self.cb(SearchProgress(phase, nodes, best, lb, now - self.t0))
+            self.cb(SearchProgress(phase, nodes, best, lb, now - self.t0, points))
 
 
 def _print_progress(p: SearchProgress) -> None:
-    print(
-        f"  [{p.phase}] {p.elapsed:6.1f} s  nodes {p.nodes:>9,d}  best λmax {p.best_lambda_max:.6f}  "
-        f"bound {p.lower_bound:.6f}",
-        file=sys.stderr,
-        flush=True,
+    tail = (
+        f"front points {p.points}"
+        if p.points is not None
+        else f"best λmax {p.best_lambda_max:.6f}  bound {p.lower_bound:.6f}"
     )
+    print(f"  [{p.phase}] {p.elapsed:6.1f} s  nodes {p.nodes:>9,d}  {tail}", file=sys.stderr, flush=True)
 
 
 # ----------------------------------------------------------------------------- branch and bound
@@ -528,8 +529,12 @@ class _BranchAndBound:
             if now > self.deadline:
                 self.timed_out = True
                 return
-            best = self.best[0][0] if self.best else (self.front[0][0] if self.front else math.inf)
-            self.progress("exact", self.nodes, best, self.lb)
+            if self.mode == "pareto":
+                best = self.front[0][0] if self.front else math.inf
+                self.progress("pareto", self.nodes, best, self.lb, points=len(self.front))
+            else:
+                best = self.best[0][0] if self.best else math.inf
+                self.progress("exact", self.nodes, best, self.lb)
         n = self.n
         bits, partners, deltas, sizes, opt = self.subsets[v]
         deg = self.deg
@@ -623,6 +628,12 @@ def _candidate(space: LinkSpace, x: np.ndarray) -> TopologyCandidate:
     return TopologyCandidate(topo, topo.lambda_min, topo.lambda_max)
 
 
+def _heuristic_budget(n: int) -> float:
+    """Seconds the local search may use when no ``time_limit`` is given: ``2 + n/100``, at
+    most 15."""
+    return min(15.0, 2.0 + n / 100.0)
+
+
 def _key_of(space: LinkSpace, c: TopologyCandidate) -> tuple:
     return tuple(sorted(space.index[p] for p in c.links))
 
@@ -658,10 +669,11 @@ def _setup(n, limits, lambda_min_floor, method, time_limit):
     return n, floor, method, time_limit, space
 
 
-def _heuristic_pool(space: LinkSpace, deadline: float, keep: int) -> list[np.ndarray]:
+def _heuristic_pool(space: LinkSpace, deadline: float, keep: int, prog=None, lb=0.0) -> list[np.ndarray]:
     """Structured seeds repaired and improved by local search; when ``keep > 1`` also the
     admissible one-link additions and removals of the best one (incumbents for the list)."""
-    ls = LocalSearch(space, deadline)
+    tick = None if prog is None else (lambda lmax: prog("heuristic", space.evals, lmax, lb))
+    ls = LocalSearch(space, deadline, tick=tick)
     k_eff = space.limits.effective_fanout(space.n)
     pool: dict[bytes, tuple[float, float, np.ndarray]] = {}
     for x0 in seeds(space, k_eff):
@@ -771,8 +783,8 @@ def search_topologies(
     bounds = {"structural": _bounds.structural_lower_bound(n, limits)}
     lb = bounds["structural"]
     # incumbents from the structured constructions and local search
-    heur_deadline = min(deadline, t0 + (5.0 if method == "exact" else 20.0))
-    pool = _heuristic_pool(space, heur_deadline, keep=top)
+    heur_deadline = min(deadline, t0 + (5.0 if method == "exact" else _heuristic_budget(n)))
+    pool = _heuristic_pool(space, heur_deadline, keep=top, prog=prog, lb=lb)
     nodes = space.evals
     complete = False
     timed_out = False
@@ -925,7 +937,7 @@ def pareto_topologies(
             _candidate(space, np.isin(np.arange(space.E), np.asarray(p[2], dtype=np.int64)))
             for p in bb.front
         ]
-        prog("done", bb.nodes, pts[0].lambda_max if pts else math.inf, 0.0, final=True)
+        prog("done", bb.nodes, pts[0].lambda_max if pts else math.inf, 0.0, final=True, points=len(pts))
         return ParetoFront(
             n, limits, _nondominated(pts), "exact", not bb.timed_out, bb.nodes,
             time.perf_counter() - t0, bb.timed_out,
@@ -944,7 +956,7 @@ def pareto_topologies(
         if time.perf_counter() > deadline:
             timed_out = True
             break
-        prog("pareto", evals, pts[0].lambda_max, 0.0)
+        prog("pareto", evals, pts[0].lambda_max, 0.0, points=len(pts))
         try:
             res = search_topologies(
                 n, limits, lambda_min_floor=float(f), top=1, method="heuristic", sdp=False,
@@ -954,7 +966,7 @@ def pareto_topologies(
             continue
         evals += res.nodes_explored
         pts.append(res.best)
-    prog("done", evals, pts[0].lambda_max, 0.0, final=True)
+    prog("done", evals, pts[0].lambda_max, 0.0, final=True, points=len(pts))
     return ParetoFront(
         n, limits, _nondominated(pts), "heuristic", False, evals, time.perf_counter() - t0, timed_out
     )
