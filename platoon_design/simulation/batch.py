@@ -48,7 +48,13 @@ from .engine import (
     stop_steps,
 )
 from .result import consensus_times
-from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, trigger_from_dict
+from .triggers import (
+    DynamicTrigger,
+    PeriodicTrigger,
+    StaticTrigger,
+    trigger_from_dict,
+    trigger_of_design,
+)
 
 #: Scenarios per chunk for N = 6 (scaled down for larger N): arrays of a chunk stay in cache.
 _BATCH_CHUNK = 2048
@@ -384,7 +390,7 @@ class Envelope:
         if alpha is None:
             raise TypeError(f"{type(design).__name__} has no decay rate alpha")
         scheme = getattr(design, "scheme", None)
-        trigger = _trigger_of(design) if scheme in ("static", "dynamic") else None
+        trigger = trigger_of_design(design) if scheme in ("static", "dynamic") else None
         sound = bool(getattr(design, "sound", True))
         return cls(
             np.asarray(P, dtype=float),
@@ -463,13 +469,6 @@ class Envelope:
                         f"the envelope's growth is certified for {self.gain_attack}, but the batch "
                         f"simulates {plan.gain_attack}"
                     )
-
-
-def _trigger_of(design):
-    """The broadcast rule of a (duck-typed) design, without a size check."""
-    if design.scheme == "static":
-        return StaticTrigger(design.sigma)
-    return DynamicTrigger(design.sigma, design.rho, design.vartheta, design.theta, design.mu0)
 
 
 # ---------------------------------------------------------------------------- result

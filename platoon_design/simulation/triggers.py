@@ -279,6 +279,15 @@ def trigger_from_dict(data: dict):
     )
 
 
+def trigger_of_design(design):
+    """The broadcast rule of a (duck-typed) triggering design, without a size check."""
+    if design.scheme == "static":
+        return StaticTrigger(design.sigma)
+    if design.scheme == "dynamic":
+        return DynamicTrigger(design.sigma, design.rho, design.vartheta, design.theta, design.mu0)
+    return PeriodicTrigger()
+
+
 def _design_followers(obj) -> int | None:
     """Number of followers a triggering design was made for, when it says."""
     for owner in (obj, getattr(obj, "gain_design", None)):
@@ -323,14 +332,7 @@ def as_trigger(trigger, n: int):
         raise ValueError(
             f"trigger was designed for a platoon of {m} followers but the topology has {n}"
         )
-    if scheme == "static":
-        out = StaticTrigger(trigger.sigma)
-    elif scheme == "dynamic":
-        out = DynamicTrigger(
-            trigger.sigma, trigger.rho, trigger.vartheta, trigger.theta, trigger.mu0
-        )
-    else:
-        out = PeriodicTrigger()
+    out = trigger_of_design(trigger)
     out.check_size(n)
     return out
 
