@@ -500,7 +500,8 @@ class BatchResult:
     violations : ndarray of int (B,) or None
         Steps with ``V(t) > (1 + rtol)·envelope(t)``.
     elapsed : float
-        Wall time of the simulation loop (s).
+        Wall time of the simulation loop (s): validation, drawing attack masks and initial
+        states, and the final metrics are not included.
     """
 
     consensus_first: np.ndarray = field(repr=False)
@@ -758,7 +759,6 @@ def simulate_batch(
     >>> res.num_violating, bool(np.max(res.max_ratio) <= 1 + 1e-9)
     (0, True)
     """
-    t_start = time.perf_counter()
     rng = _rng(rng)
     K, model = _gain(gains, model)
     steps = check_int("steps", steps, low=1)
@@ -828,6 +828,7 @@ def simulate_batch(
     # scenarios are processed in cache-sized chunks (outer loop); every step of a chunk is
     # one vectorised call over all its vehicles and scenarios
     chunk = max(1, _BATCH_CHUNK // max(1, n // 6))
+    t_start = time.perf_counter()
     for lo in range(0, B, chunk):
         sl = slice(lo, min(B, lo + chunk))
         st = _Stepper(plan, delta0[sl], x0[sl, 0, 1])
@@ -860,8 +861,8 @@ def simulate_batch(
         if env is not None:
             max_ratio[sl] = np.exp(worst)
 
-    first, stays = consensus_times(E, tol, T)
     elapsed = time.perf_counter() - t_start
+    first, stays = consensus_times(E, tol, T)
     return BatchResult(
         consensus_first=first,
         consensus_stays=stays,
