@@ -7,7 +7,14 @@ vectorised over scenarios and vehicles, and compares ``V(t)`` with a certified e
 The order of operations within a step is stated in :mod:`platoon_design.simulation.engine`.
 """
 
-from .batch import BatchResult, Envelope, masks_satisfy, random_attack_masks, simulate_batch
+from .batch import (
+    BatchResult,
+    Envelope,
+    masks_satisfy,
+    masks_tightest,
+    random_attack_masks,
+    simulate_batch,
+)
 from .engine import paper_initial_state, random_initial_state, simulate
 from .result import SimulationResult, consensus_times, lyapunov_values
 from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, TopologySwitch, as_trigger
@@ -24,6 +31,7 @@ __all__ = [
     "consensus_times",
     "lyapunov_values",
     "masks_satisfy",
+    "masks_tightest",
     "paper_initial_state",
     "random_attack_masks",
     "random_initial_state",
