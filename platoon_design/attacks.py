@@ -112,8 +112,10 @@ class GainAttack:
     Examples
     --------
     >>> import numpy as np
-    >>> GainAttack(attacked_kv=3.25).attacked_gain(np.array([[0.1259, 2.5252]]))
-    array([[0.1259, 3.25  ]])
+    >>> GainAttack(attacked_kv=3.25).attacked_gain(np.array([[0.2, 2.5]]))
+    array([[0.2 , 3.25]])
+    >>> GainAttack(gain_offset=0.5, targets=[2, 3]).target_mask(4)
+    array([False,  True,  True, False])
     """
 
     attacked_kv: float | None = None

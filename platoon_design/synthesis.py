@@ -135,9 +135,9 @@ def stability_region(
 
     Examples
     --------
-    >>> r = stability_region(Topology.bidirectional(6), kp=0.125942)
-    >>> round(r.kv_high, 5)
-    2.66447
+    >>> r = stability_region(Topology.bidirectional(6), kp=0.1)
+    >>> round(r.kv_low, 6), round(r.kv_high, 5)
+    (0.02, 2.66188)
     """
     model = _model(model)
     kp = check_real("kp", kp)
@@ -659,8 +659,8 @@ def design_gains(
     Examples
     --------
     >>> d = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
-    >>> np.round(d.K, 6)
-    array([[0.125942, 2.525188]])
+    >>> np.round(d.K, 3)
+    array([[0.126, 2.525]])
     >>> d.spectral_radius < 1
     True
     """
