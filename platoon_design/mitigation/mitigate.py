@@ -55,7 +55,9 @@ def lemma1_lambda_max_target(kp: float, kv: float, sampling_time: float) -> floa
 
     Examples
     --------
-    >>> round(lemma1_lambda_max_target(0.125942, 3.25, 0.2), 5)
+    >>> from platoon_design import Topology, design_gains
+    >>> d = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
+    >>> round(lemma1_lambda_max_target(d.kp, 3.25, 0.2), 5)
     3.08889
     """
     kp = check_real("kp", kp)

@@ -340,7 +340,10 @@ def _print_progress(p: SearchProgress) -> None:
     tail = (
         f"front points {p.points}"
         if p.points is not None
-        else f"best λmax {p.best_lambda_max:.6f}  bound {p.lower_bound:.6f}"
+        else (
+            "best λmax " + (f"{p.best_lambda_max:.6f}" if math.isfinite(p.best_lambda_max) else "—")
+            + f"  bound {p.lower_bound:.6f}"
+        )
     )
     print(f"  [{p.phase}] {p.elapsed:6.1f} s  nodes {p.nodes:>9,d}  {tail}", file=sys.stderr, flush=True)
 
@@ -672,10 +675,15 @@ def _setup(n, limits, lambda_min_floor, method, time_limit):
 def _heuristic_pool(space: LinkSpace, deadline: float, keep: int, prog=None, lb=0.0) -> list[np.ndarray]:
     """Structured seeds repaired and improved by local search; when ``keep > 1`` also the
     admissible one-link additions and removals of the best one (incumbents for the list)."""
-    tick = None if prog is None else (lambda lmax: prog("heuristic", space.evals, lmax, lb))
+    pool: dict[bytes, tuple[float, float, np.ndarray]] = {}
+
+    def tick(_current: float) -> None:
+        if prog is not None:
+            best = min((v[0] for v in pool.values()), default=math.inf)
+            prog("heuristic", space.evals, best, lb)
+
     ls = LocalSearch(space, deadline, tick=tick)
     k_eff = space.limits.effective_fanout(space.n)
-    pool: dict[bytes, tuple[float, float, np.ndarray]] = {}
     for x0 in seeds(space, k_eff):
         if time.perf_counter() > deadline and pool:
             break
