@@ -65,6 +65,8 @@ nb_execution_show_tb = True
 nb_execution_timeout = 90  # seconds per cell; a tutorial must run in under a minute
 nb_execution_allow_errors = False
 nb_merge_streams = True
+nb_render_markdown_format = "myst"  # Markdown outputs (the reproduction tables) as MyST
+smartquotes = False  # the tables must read exactly as the example scripts print them
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence"]
 myst_heading_anchors = 3
 

@@ -389,12 +389,17 @@ def _page_text(page: pathlib.Path) -> str:
     return page.read_text(encoding="utf-8")
 
 
+def _output_images(text: str) -> int:
+    """Images that notebook outputs wrote (myst-nb stores them under ``_images/``)."""
+    return len(re.findall(r'<img [^>]*src="[^"]*_images/', text))
+
+
 @pytest.mark.parametrize("stem", TUTORIALS)
 def test_tutorial_holds_executed_outputs(stem):
     _built()
     text = _page_text(HTML / "tutorials" / f"{stem}.html")
     assert text.count('class="cell_output') >= 3, "too few executed cell outputs"
-    assert re.search(r'<div class="cell_output[^"]*">.*?<img ', text, flags=re.S), "no figure"
+    assert _output_images(text) >= 1, "no figure"
     assert "Traceback (most recent call last)" not in text
 
 
@@ -406,29 +411,51 @@ def _html_table_rows(text: str) -> list[list[str]]:
     return rows
 
 
-def test_reproduction_page_is_the_example_output():
-    _built()
+def _example_rows(part: str) -> list[dict]:
+    """Rows of one part of the reproduction, from the example scripts (same code path)."""
     sys.path.insert(0, str(ROOT / "examples"))
-    from reproduction import design_rows
+    if part == "design":
+        from reproduction import design_rows
 
+        return design_rows()
+    if part == "triggering":
+        from reproduction_triggering import triggering_rows
+
+        return triggering_rows()
+    from reproduction_simulation import simulation_rows
+
+    return simulation_rows()
+
+
+@pytest.mark.parametrize("part", ["design", "triggering", "simulation"])
+def test_reproduction_page_is_the_example_output(part):
+    _built()
     rows = _html_table_rows(_page_text(HTML / "reproduction.html"))
     header = ["quantity", "paper", "toolbox", "status", "why"]
     assert header in rows, "the reproduction table has no paper | toolbox | status | why header"
     page = {r[0]: r for r in rows if len(r) == 5 and r != header}
-    expected = design_rows()
+    expected = _example_rows(part)
+    assert expected, f"the {part} part of the reproduction has no rows"
     for r in expected:
         assert r["quantity"] in page, f"row {r['quantity']!r} missing from the page"
         assert page[r["quantity"]] == [str(r[c]) for c in header], r["quantity"]
 
 
+def test_reproduction_page_shows_the_paper_figures():
+    _built()
+    text = _page_text(HTML / "reproduction.html")
+    assert "not available in this build" not in text
+    assert _output_images(text) >= 5
+
+
 # ---------------------------------------------------------------------- headless Chromium
 def _non_white_fraction(png: pathlib.Path, box: tuple[int, int, int, int]) -> float:
+    import numpy as np
     from PIL import Image
 
     with Image.open(png) as im:
-        region = im.convert("L").crop(box)
-        pixels = list(region.getdata())
-    return sum(p < 235 for p in pixels) / max(len(pixels), 1)
+        pixels = np.asarray(im.convert("L").crop(box))
+    return float((pixels < 235).mean()) if pixels.size else 0.0
 
 
 def test_browser_renders_index_and_tutorial_figures():
@@ -444,7 +471,7 @@ def test_browser_renders_index_and_tutorial_figures():
     assert _non_white_fraction(SHOTS / "index.png", (0, 0, 1280, 900)) > 0.01
     assert "Quickstart" in tut["title"]
     figures = [im for im in tut["images"] if im["inCellOutput"]]
-    expected = len(re.findall(r'class="cell_output.*?<img ', _page_text(page), flags=re.S))
+    expected = _output_images(_page_text(page))
     assert len(figures) >= 2 and len(figures) >= expected
     for im in figures:
         assert im["complete"] and im["naturalWidth"] > 200 and im["naturalHeight"] > 100, im

@@ -1,0 +1,188 @@
+"""The triggering part of the paper's reproduction: Section III–IV, Example 1's α̃, γ̃, Γ̃, (25), (64).
+
+:func:`triggering_rows` returns one row per figure the paper prints for its triggering design,
+``{"quantity", "paper", "toolbox", "status", "why"}``, built on
+:func:`platoon_design.triggering.paper_vs_rigorous` (what the paper's formulas give, what can
+be certified, and the hard limit of any one-step quadratic certificate) and
+:func:`platoon_design.triggering.secure_consensus` (the two theorem conditions). The docs'
+"Reproducing the paper" page and ``examples/reproduce_paper.py`` call it; run this file
+directly to print the table.
+
+Setup: the paper's example — BD, N = 6, T = 0.2 s, K from (16) with ξ² = 0.98, W = I,
+∂ = 0.01, attacked k_v = 3.25 on every follower, dynamic parameters ρ = 0.1, ϑ = 0.6, θ = 90,
+μ₀ = 20, budget of Example 1 (τ₀ = 0.12, f₀ = 0.05, with the printed ζ₀/τ₀ swap undone) and
+the paper's Δ* = 0.4 s (static) and 0.8 s (dynamic). The rigorous column uses the aggregated
+S-procedure multipliers (fast, the more conservative variant).
+"""
+
+from __future__ import annotations
+
+import math
+
+from platoon_design import AttackBudget, Topology, design_gains
+from platoon_design.triggering import design_triggering, paper_vs_rigorous, secure_consensus
+
+# published values (paper, Example 1), quoted as references
+PAPER = {
+    "alpha": 0.0782,
+    "gamma": 0.3414,
+    "ratio": 0.1864,
+    "Gamma": 0.0750,
+    "ratio_dynamic": 0.1801,
+    "delta_star": {"static": 0.4, "dynamic": 0.8},
+}
+
+
+def _g(x, digits: int = 4) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "holds" if x else "fails"
+    if isinstance(x, (tuple, list)):
+        return ", ".join(_g(v, digits) for v in x)
+    return f"{x:.{digits}g}"
+
+
+def _agrees(paper: float, value, decimals: int) -> bool:
+    return value is not None and math.isfinite(value) and abs(value - paper) <= 0.5 * 10**-decimals
+
+
+def _row(quantity, paper, toolbox, status, why) -> dict:
+    return {"quantity": quantity, "paper": paper, "toolbox": toolbox, "status": status, "why": why}
+
+
+def triggering_rows() -> list[dict]:
+    """Paper versus toolbox for the triggering design and Theorems 1–2 (Example 1)."""
+    gd = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
+    rows = {r["key"]: r for r in paper_vs_rigorous(gd)}
+    budget = AttackBudget.paper_example1()
+    out = []
+
+    s = rows["s_values"]["paper_formula"]
+    out.append(
+        _row(
+            "s1, s2, s3 of (22)–(24)",
+            "– (not printed)",
+            _g(s),
+            "computed",
+            "W, W1, W2 read as scalars; s1 = W1/λN²; the W1 that maximises σ",
+        )
+    )
+    sig = rows["sigma"]
+    out.append(
+        _row(
+            "static threshold σ of (21), ∂ = 0.01",
+            "– (not printed)",
+            f"(21): {_g(sig['paper_formula'], 3)}; largest certified σ: {_g(sig['rigorous'], 3)}",
+            "computed",
+            "with s2 ≫ s1 no W1, β gives more: the scheme as designed broadcasts every step, so "
+            "the paper's simulations must have used another σ",
+        )
+    )
+    a = rows["alpha"]
+    out.append(
+        _row(
+            "α̃ (26), case 1",
+            _g(PAPER["alpha"]),
+            f"(26): {_g(a['paper_formula'], 3)}; certified: {_g(a['rigorous'])}; "
+            f"limit: {_g(a['limit'])}",
+            "reproduced" if _agrees(PAPER["alpha"], a["paper_formula"], 4) else "not reproducible",
+            "(26) gives far less at every W1, β; and no one-step quadratic certificate can exceed "
+            "1 − ρ(nominal)² (the limit), which is below the printed value",
+        )
+    )
+    g = rows["gamma"]
+    out.append(
+        _row(
+            "γ̃ (27), k_v = 3.25",
+            _g(PAPER["gamma"]),
+            f"(27): {_g(g['paper_formula'], 3)}; certified: {_g(g['rigorous'])}; "
+            f"limit: ≥ {_g(g['limit'])}",
+            "reproduced" if _agrees(PAPER["gamma"], g["paper_formula"], 4) else "not reproducible",
+            "(27) is negative (it claims decay under a destabilising gain); every certificate "
+            "needs γ ≥ ρ(attacked)² − 1 (the limit), above the printed value",
+        )
+    )
+    b = rows["budget"]
+    arith = PAPER["alpha"] / (PAPER["alpha"] + PAPER["gamma"])
+    out.append(
+        _row(
+            "α̃/(α̃ + γ̃), (25)",
+            _g(PAPER["ratio"]),
+            f"on the printed α̃, γ̃: {arith:.4f}; (25) from (26)–(27): {_g(b['paper_formula'], 3)}; "
+            f"certified budget: {_g(b['rigorous'])}; limit: {_g(b['limit'])}",
+            "arithmetic only",
+            "correct arithmetic on values that (26)–(27) do not give; the certified discrete-time "
+            "budget is ln(1/(1−α))/(ln(1/(1−α)) + ln(1+γ))",
+        )
+    )
+    static = design_triggering(gd, sigma=0.0, objective="max_budget", multipliers="aggregated")
+    for scheme, design, ratio in (
+        ("static", static, PAPER["ratio"]),
+        (
+            "dynamic",
+            design_triggering(
+                gd, scheme="dynamic", sigma=0.0, objective="max_budget", multipliers="aggregated"
+            ),
+            PAPER["ratio_dynamic"],
+        ),
+    ):
+        ds = PAPER["delta_star"][scheme]
+        v = secure_consensus(design, budget, ds)
+        theorem = "Theorem 1, (25)" if scheme == "static" else "Theorem 2, (64)"
+        out.append(
+            _row(
+                f"{theorem}: τ0 + Δ*f0 < bound",
+                f"{budget.affected_fraction(ds):.2f} < {ratio} (holds)",
+                f"r = {v.affected_fraction:.2f} against the certified bound {v.bound:.4f}: "
+                + ("holds" if v.holds else "fails"),
+                "supported" if v.holds else "not supported",
+                f"the theorem's proof is not sound (four errors, see the tutorial); the rigorous "
+                f"{scheme}-rule certificate covers only {v.bound:.4f} of the time",
+            )
+        )
+    G = rows["Gamma"]
+    out.append(
+        _row(
+            "Γ̃ (63), case 2",
+            _g(PAPER["Gamma"]),
+            f"(63) as printed: {_g(G['paper_formula'], 3)}; certified: {_g(G['rigorous'])}",
+            "reproduced" if _agrees(PAPER["Gamma"], G["paper_formula"], 4) else "not reproducible",
+            "printed Γ̃ = min{α̃, α1}; corrected min{α1, α2} is negative: " + G["note"],
+        )
+    )
+    bd = rows["budget_dynamic"]
+    arith_d = PAPER["Gamma"] / (PAPER["Gamma"] + PAPER["gamma"])
+    out.append(
+        _row(
+            "Γ̃/(Γ̃ + γ̃), (64)",
+            _g(PAPER["ratio_dynamic"]),
+            f"on the printed Γ̃, γ̃: {arith_d:.4f}; (64) from (63), (27): "
+            f"{_g(bd['paper_formula'], 3)}; certified: {_g(bd['rigorous'])}",
+            "arithmetic only",
+            "correct arithmetic on values the formulas do not give",
+        )
+    )
+    c62 = rows["condition_62"]
+    out.append(
+        _row(
+            "condition (62), θ = 90",
+            "satisfied",
+            f"as printed: {_g(c62['paper_formula'][0])}; corrected: {_g(c62['paper_formula'][1])}",
+            "not reproducible",
+            c62["note"],
+        )
+    )
+    return out
+
+
+def main() -> None:
+    for r in triggering_rows():
+        print(
+            f"{r['quantity']}\n    paper: {r['paper']}\n    toolbox: {r['toolbox']}  [{r['status']}]"
+        )
+        print(f"    why: {r['why']}")
+
+
+if __name__ == "__main__":
+    main()
