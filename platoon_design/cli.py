@@ -808,6 +808,16 @@ def _run_reproduce(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``platoon-design``; returns the exit status.
 
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 for a bad configuration or usage, 1 when the computation failed.
+
     Examples
     --------
     >>> main(["design", "--xi", "0.98994949", "--n", "6"])  # doctest: +ELLIPSIS

@@ -428,6 +428,16 @@ def _validate(data: Mapping, source: str) -> dict:
 def parse_value(text: str):
     """Parse a command-line value: JSON or a TOML value if it parses, else the plain string.
 
+    Parameters
+    ----------
+    text : str
+        The value as typed (``--set key=TEXT``).
+
+    Returns
+    -------
+    object
+        A number, bool, list, table or string.
+
     Examples
     --------
     >>> parse_value("0.5"), parse_value("[[0, 1], [1, 2]]"), parse_value("edges"), parse_value("true")
@@ -901,6 +911,16 @@ class Config:
 
 # ---------------------------------------------------------------------------- helpers
 def _topology(spec: dict, where: str, source: str) -> Topology:
+    """Build (and cache per process: topologies are immutable) the topology of ``spec``."""
+    return _topology_cached(json.dumps(spec, sort_keys=True), where, source)
+
+
+@functools.lru_cache(maxsize=256)
+def _topology_cached(key: str, where: str, source: str) -> Topology:
+    return _build_topology(json.loads(key), where, source)
+
+
+def _build_topology(spec: dict, where: str, source: str) -> Topology:
     kind = spec.get("kind", "bidirectional")
     used = {
         "bidirectional": ("n",),

@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._checks import check_int, check_type
+from .attacks import AttackSequence
 from .config import SCHEMA, Config, load_config
 from .errors import ConfigError
 
@@ -268,9 +269,10 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
     from .simulation import Envelope, simulate, simulate_batch
 
     topo = cfg.topology()
-    gains = cfg.gains()
+    designed = cfg.get("trigger.design", False)
+    gains = cfg.gain_design() if designed else cfg.gains()
     extra: dict = {}
-    if cfg.get("trigger.design", False):
+    if designed:
         trigger = _triggering(cfg, gains)
         extra["triggering"] = trigger
     else:
@@ -319,6 +321,8 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
                 key="simulation.envelope",
                 source=cfg.source,
             )
+    if attack is not None and isinstance(attack[0], AttackSequence):
+        attack = ([attack[0]] * scenarios, attack[1])  # the same sequence in every scenario
     res = simulate_batch(
         topo,
         gains,
@@ -448,6 +452,22 @@ def _as_config(config) -> Config:
 # ---------------------------------------------------------------------------- planning
 def derive_seed(sweep_seed: int, values: Mapping, repeat: int = 0, index: int | None = None) -> int:
     """The seed of one task: a hash of the sweep seed, the point and the repeat (63 bits).
+
+    Parameters
+    ----------
+    sweep_seed : int
+        ``sweep.seed``.
+    values : mapping
+        The point (dotted key → value).
+    repeat : int, default 0
+        Which run of the point.
+    index : int, optional
+        The sample index (random mode, where two samples may coincide).
+
+    Returns
+    -------
+    int
+        A seed in ``[0, 2**63)`` for ``numpy.random.default_rng``.
 
     Examples
     --------
@@ -607,6 +627,11 @@ def _sampler(key: str, spec, source: str):
 def plan(config) -> SweepPlan:
     """The tasks of the sweep in ``config`` (validated: every point is a valid configuration).
 
+    Parameters
+    ----------
+    config : Config, dict or path
+        A configuration with a ``[sweep]`` section.
+
     Returns
     -------
     SweepPlan
@@ -727,6 +752,16 @@ def _run_chunk(payload: dict) -> list[dict]:
 def read_rows(path) -> list[dict]:
     """Rows of a sweep output (JSON lines); a truncated last line is ignored.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The JSON-lines file written by :func:`run`.
+
+    Returns
+    -------
+    list of dict
+        One dict per complete line, in file order (the order tasks finished).
+
     Raises
     ------
     ValueError
@@ -841,8 +876,14 @@ class _Progress:
             self.bar.close()
 
 
-def _exit_with_parent(parent: int) -> None:
-    """Worker initializer: exit when the coordinating process dies (e.g. killed by SIGKILL)."""
+def _exit_with_parent() -> None:
+    """Worker initializer: exit when the process that started this worker dies.
+
+    That is the coordinator (``fork``, ``spawn``) or the fork server, which exits with the
+    coordinator (``forkserver``); either way a coordinator killed by SIGKILL leaves no
+    orphaned workers behind.
+    """
+    parent = os.getppid()
 
     def watch():
         while os.getppid() == parent:
@@ -878,7 +919,6 @@ class _LocalBackend:
             workers,
             mp_context=_mp_context(),
             initializer=_exit_with_parent,
-            initargs=(os.getpid(),),
         )
 
     def submit(self, payload):

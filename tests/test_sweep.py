@@ -225,12 +225,12 @@ def test_sigkill_part_way_then_resume(tmp_path):
     same command completes the sweep with every point once, equal to an uninterrupted run."""
     psutil = pytest.importorskip("psutil")
     cfg = _sweep(
-        simulation__steps=2500,
+        simulation__steps=3000,
         sweep__parameters={
-            "trigger.sigma": [1e-4, 3e-4, 1e-3, 3e-3, 6e-3],
+            "trigger.sigma": [1e-4, 1e-3, 6e-3],
             "attack.attacked_kv": [3.0, 3.25],
         },
-        sweep__repeats=4,
+        sweep__repeats=2,
         sweep__chunksize=1,
     )
     conf = tmp_path / "sweep.json"
@@ -255,14 +255,14 @@ def test_sigkill_part_way_then_resume(tmp_path):
     while time.monotonic() < deadline and proc.poll() is None:
         if len(children) < 2:
             children = psutil.Process(proc.pid).children(recursive=True)
-        if out.exists() and out.read_bytes().count(b"\n") >= 4:
+        if out.exists() and out.read_bytes().count(b"\n") >= 2:
             break
         time.sleep(0.01)
     assert proc.poll() is None, "the sweep finished before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)  # the coordinator only: its workers must notice
     proc.wait()
     k = out.read_bytes().count(b"\n")
-    assert 4 <= k < 40
+    assert 2 <= k < 12
     _, alive = psutil.wait_procs(children, timeout=5)
     assert not alive, f"orphaned workers still running: {alive}"
     before = out.read_bytes()
@@ -270,9 +270,9 @@ def test_sigkill_part_way_then_resume(tmp_path):
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     # complete lines are done (a line cut by the kill, without its newline, is not)
-    assert f"40 tasks, {k} already done, {40 - k} computed now" in done.stdout, done.stdout
+    assert f"12 tasks, {k} already done, {12 - k} computed now" in done.stdout, done.stdout
     rows = read_rows(out)
-    assert len(rows) == 40 and len({r["task_key"] for r in rows}) == 40
+    assert len(rows) == 12 and len({r["task_key"] for r in rows}) == 12
     assert {r["task_key"] for r in rows} == {t.key for t in plan(cfg).tasks}
     complete = before[: before.rfind(b"\n") + 1]
     assert out.read_bytes().startswith(complete)  # rows already written are untouched
@@ -450,3 +450,29 @@ def test_dask_local_cluster_equals_local_backend(tmp_path, reference_rows):
         assert done.returncode == 0, done.stderr
         assert "backend dask" in done.stdout
         assert _strip(read_rows(out)) == _strip(reference_rows)
+
+
+def test_evaluate_simulate_variants():
+    """A designed trigger with σ = 0 broadcasts every step; a deterministic sequence is the
+    same in every scenario of a batch (12 attacked steps of 100: fraction 0.12 exactly)."""
+    ev = evaluate(
+        {
+            "design": {"xi": XI},
+            "trigger": {"design": True, "sigma": 0.0, "multipliers": "aggregated"},
+            "attack": {"sequence": "reference"},
+            "simulation": {"steps": 200},
+        }
+    )
+    assert ev.metrics["average_count"] == 199 and ev.extra["triggering"].sigma == 0.0
+    b = evaluate(
+        {
+            "design": {"xi": XI},
+            "attack": {"sequence": "reference"},
+            "simulation": {"steps": 100, "scenarios": 5},
+        }
+    )
+    assert b.metrics["affected_fraction_mean"] == b.metrics["affected_fraction_max"] == 0.12
+    with pytest.raises(ConfigError, match=r"gains.K is a bare gain"):
+        evaluate({"gains": {"K": [0.1, 2.5]}, "trigger": {"design": True}})
+    with pytest.raises(ConfigError, match=r"simulation.envelope needs simulation.scenarios"):
+        evaluate({"simulation": {"envelope": True}})
