@@ -88,6 +88,19 @@ TASKS = ("design", "trigger", "simulate", "search", "mitigate")
 _FORMAT = 1
 #: Keys of ``[sweep]`` that change how a sweep runs but not what it computes.
 _RUNTIME_KEYS = ("workers", "chunksize", "output")
+#: Columns every row has besides the swept keys and the metrics (a metric of the same
+#: name is written as ``result_<name>``).
+_ROW_KEYS = (
+    "task_key",
+    "index",
+    "repeat",
+    "seed",
+    "task",
+    "status",
+    "error",
+    "warnings",
+    "elapsed_s",
+)
 #: Exceptions that turn a point into an ``"error"`` row instead of stopping the sweep.
 _POINT_ERRORS = (ValueError, TypeError, ArithmeticError, RuntimeError, np.linalg.LinAlgError)
 
@@ -619,8 +632,8 @@ def _sampler(key: str, spec, source: str):
         if int(lo) != lo or int(hi) != hi or log:
             raise bad("integer = true needs integer low and high (and no log)")
         return lambda rng: int(rng.integers(int(lo), int(hi) + 1))
-    if log:
-        return lambda rng: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+    if log:  # clipped: exp(log(x)) may round one ulp past the ends
+        return lambda rng: min(max(math.exp(rng.uniform(math.log(lo), math.log(hi))), lo), hi)
     return lambda rng: float(rng.uniform(lo, hi))
 
 
@@ -694,11 +707,15 @@ def plan(config) -> SweepPlan:
         rng = np.random.default_rng(seed)
         for _ in range(sw["samples"]):
             points.append({k: s(rng) for k, s in samplers.items()})
-    # every point must make a valid configuration (types, not feasibility)
+    # every value must have its key's type (feasibility is each task's business)
     for point in points:
-        cfg.with_values(point, source="sweep.parameters")
-    runtime = {k: v for k, v in sw.items() if k not in _RUNTIME_KEYS}
-    ident = {"format": _FORMAT, "config": {**cfg.without("sweep").to_dict(), "sweep": runtime}}
+        for key, value in point.items():
+            section, name = key.split(".")
+            SCHEMA[section][name].check(value, key, f"{src}: sweep.parameters")
+    # identity: everything but the runtime keys, parameters in their flattened spelling
+    identity = {k: v for k, v in sw.items() if k not in _RUNTIME_KEYS}
+    identity["parameters"] = params
+    ident = {"format": _FORMAT, "config": {**cfg.without("sweep").to_dict(), "sweep": identity}}
     sweep_hash = hashlib.sha256(
         json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()
     ).hexdigest()
@@ -737,7 +754,8 @@ def _run_chunk(payload: dict) -> list[dict]:
             warnings.simplefilter("always")
             try:
                 cfg = base.with_values(t.values, source="sweep point")
-                row.update(evaluate(cfg, task=task, seed=t.seed).metrics)
+                for k, v in evaluate(cfg, task=task, seed=t.seed).metrics.items():
+                    row[f"result_{k}" if k in row or k in _ROW_KEYS else k] = v
                 row["error"] = None
             except _POINT_ERRORS as exc:
                 row["status"] = "error"
@@ -795,21 +813,29 @@ def _read_output(path: pathlib.Path) -> tuple[list[dict], int]:
     return rows, pos
 
 
+@contextlib.contextmanager
+def _locked(path: pathlib.Path):
+    """Hold an exclusive lock on ``<path>.lock`` (released by the kernel if we are killed)."""
+    fd = os.open(f"{path}.lock", os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - no fcntl (Windows): no lock
+            fcntl = None
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise RuntimeError(f"{path} is being written by another sweep (locked)") from None
+        yield
+    finally:
+        os.close(fd)
+
+
 class _Writer:
     """Append-only JSON-lines writer: whole lines, one ``write`` + ``fsync`` per batch."""
 
     def __init__(self, path: pathlib.Path, valid_length: int):
-        self.path = path
-        self.lock_fd = os.open(f"{path}.lock", os.O_WRONLY | os.O_CREAT, 0o644)
-        try:
-            import fcntl
-
-            fcntl.flock(self.lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except ImportError:  # pragma: no cover - no fcntl (Windows): no lock
-            pass
-        except OSError:
-            os.close(self.lock_fd)
-            raise RuntimeError(f"{path} is being written by another sweep (locked)") from None
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         if os.fstat(self.fd).st_size > valid_length:  # drop a truncated last line
             os.ftruncate(self.fd, valid_length)
@@ -827,7 +853,6 @@ class _Writer:
 
     def close(self) -> None:
         os.close(self.fd)
-        os.close(self.lock_fd)
 
 
 class _Progress:
@@ -928,8 +953,8 @@ class _LocalBackend:
     def wait(futures):
         return cf.wait(futures, return_when=cf.FIRST_COMPLETED)
 
-    def close(self, cancel: bool) -> None:
-        self.pool.shutdown(wait=True, cancel_futures=cancel)
+    def close(self, pending) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=bool(pending))
 
 
 class _InlineBackend:
@@ -947,7 +972,7 @@ class _InlineBackend:
     def wait(futures):
         return set(futures), set()
 
-    def close(self, cancel: bool) -> None:
+    def close(self, pending) -> None:
         pass
 
 
@@ -972,7 +997,9 @@ class _DaskBackend:
         res = wait(list(futures), return_when="FIRST_COMPLETED")
         return set(res.done), set(res.not_done)
 
-    def close(self, cancel: bool) -> None:
+    def close(self, pending) -> None:
+        if pending:
+            self.client.cancel(list(pending))
         if self.owned:
             self.client.close()
 
@@ -1190,59 +1217,25 @@ def run(
     check_type("progress", progress, bool)
     check_type("restart", restart, bool)
 
-    done, errors, valid = _prepare_output(path, p, restart)
-    todo = [t for t in p.tasks if t.key not in done]
-    t_start = time.perf_counter()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with _locked(path):
+        done, errors, valid = _prepare_output(path, p, restart)
+        todo = [t for t in p.tasks if t.key not in done]
+        t_start = time.perf_counter()
+        if client is not None or scheduler is not None:
+            if client is None:
+                from distributed import Client
 
-    if client is not None or scheduler is not None:
-        if client is None:
-            from distributed import Client
-
-            backend = _DaskBackend(Client(scheduler), owned=True)
+                backend = _DaskBackend(Client(scheduler), owned=True)
+            else:
+                backend = _DaskBackend(client, owned=False)
+        elif workers == 1 or len(todo) <= 1:
+            backend = _InlineBackend()
         else:
-            backend = _DaskBackend(client, owned=False)
-    elif workers == 1 or len(todo) <= 1:
-        backend = _InlineBackend()
-    else:
-        backend = _LocalBackend(min(workers, len(todo)))
-    nw = backend.workers
-    if chunksize is None:
-        chunksize = max(1, min(32, len(todo) // (16 * nw)))
-    chunks = [todo[i : i + chunksize] for i in range(0, len(todo), chunksize)]
-    payload_base = {
-        "config": cfg.to_dict(),
-        "source": cfg.source,
-        "base_dir": cfg.base_dir,
-        "task": p.task,
-    }
-    window = 4 * nw if backend.name != "inline" else 1
-
-    writer = _Writer(path, valid)
-    bar = _Progress(len(p.tasks), len(done), progress and bool(todo), f"sweep {p.task}")
-    computed = 0
-    pending: set = set()
-    it = iter(chunks)
-    cancel = True
-    try:
-        while True:
-            while len(pending) < window:
-                chunk = next(it, None)
-                if chunk is None:
-                    break
-                pending.add(backend.submit({**payload_base, "items": [t.to_dict() for t in chunk]}))
-            if not pending:
-                break
-            finished, pending = backend.wait(pending)
-            rows = [r for f in finished for r in f.result()]
-            writer.write(rows)
-            computed += len(rows)
-            errors += sum(r["status"] == "error" for r in rows)
-            bar.update(len(rows))
-        cancel = False
-    finally:
-        bar.close()
-        writer.close()
-        backend.close(cancel)
+            backend = _LocalBackend(min(workers, len(todo)))
+        computed, errors = _execute(
+            p, backend, todo, done, errors, valid, path, chunksize, progress
+        )
     return SweepResult(
         output=str(path),
         total=len(p.tasks),
@@ -1251,6 +1244,53 @@ def run(
         errors=errors,
         elapsed=time.perf_counter() - t_start,
         backend=backend.name,
-        workers=nw,
+        workers=backend.workers,
         sweep_hash=p.sweep_hash,
     )
+
+
+def _execute(p, backend, todo, done, errors, valid, path, chunksize, progress) -> tuple[int, int]:
+    """Submit chunks (a bounded window in flight), append their rows as they finish."""
+    nw = backend.workers
+    if chunksize is None:
+        chunksize = max(1, min(32, len(todo) // (16 * nw)))
+    chunks = iter([todo[i : i + chunksize] for i in range(0, len(todo), chunksize)])
+    payload_base = {
+        "config": p.config.to_dict(),
+        "source": p.config.source,
+        "base_dir": p.config.base_dir,
+        "task": p.task,
+    }
+    window = 4 * nw if backend.name != "inline" else 1
+    writer = _Writer(path, valid)
+    bar = _Progress(len(p.tasks), len(done), progress and bool(todo), f"sweep {p.task}")
+    computed = 0
+    pending: set = set()
+    try:
+        while True:
+            while len(pending) < window:
+                chunk = next(chunks, None)
+                if chunk is None:
+                    break
+                items = [t.to_dict() for t in chunk]
+                pending.add(backend.submit({**payload_base, "items": items}))
+            if not pending:
+                break
+            finished, pending = backend.wait(pending)
+            rows, failure = [], None
+            for f in finished:
+                try:
+                    rows += f.result()
+                except BaseException as exc:  # keep the others' rows, then stop
+                    failure = failure or exc
+            writer.write(rows)
+            computed += len(rows)
+            errors += sum(r["status"] == "error" for r in rows)
+            bar.update(len(rows))
+            if failure is not None:
+                raise failure
+    finally:
+        bar.close()
+        writer.close()
+        backend.close(pending)
+    return computed, errors
