@@ -35,30 +35,44 @@ def _public(names) -> tuple[str, ...]:
 
 
 def sections() -> list[Section]:
-    """The API reference's pages, in pipeline order (core first)."""
+    """The API reference's pages, in pipeline order (core first).
+
+    Every object is documented once. A name that ``platoon_design`` re-exports from a
+    subpackage (``platoon_design.simulate`` is ``platoon_design.simulation.simulate``) is
+    documented on the subpackage's page; the core page lists the rest of ``__all__``.
+    """
     pkg = importlib.import_module(PACKAGE)
     top = set(_public(pkg.__all__))
-    out = [Section(PACKAGE, tuple(sorted(top)), "Core: model, topology, gains, attacks")]
     subpackages, modules = [], []
-    for info in pkgutil.iter_modules(pkg.__path__):
-        if info.name.startswith("_"):
+    in_subpackage: set[int] = set()
+    infos = [i for i in pkgutil.iter_modules(pkg.__path__) if not i.name.startswith("_")]
+    for info in infos:
+        if not info.ispkg:
             continue
         mod = importlib.import_module(f"{PACKAGE}.{info.name}")
         names = _public(getattr(mod, "__all__", ()))
+        if names:
+            subpackages.append(Section(mod.__name__, tuple(sorted(names)), mod.__name__))
+            in_subpackage.update(id(getattr(mod, n)) for n in names)
+    core = tuple(sorted(n for n in top if id(getattr(pkg, n)) not in in_subpackage))
+    for info in infos:
         if info.ispkg:
-            if names:
-                subpackages.append(Section(mod.__name__, tuple(sorted(names)), mod.__name__))
-        else:
-            extra = tuple(sorted(n for n in names if n not in top))
-            if extra:
-                modules.append(Section(mod.__name__, extra, mod.__name__))
+            continue
+        mod = importlib.import_module(f"{PACKAGE}.{info.name}")
+        names = _public(getattr(mod, "__all__", ()))
+        extra = tuple(
+            sorted(n for n in names if n not in top and id(getattr(mod, n)) not in in_subpackage)
+        )
+        if extra:
+            modules.append(Section(mod.__name__, extra, mod.__name__))
     order = ["synthesis", "attacks", "triggering", "simulation", "mitigation", "tolerance"]
 
     def rank(s: Section) -> tuple[int, str]:
         last = s.module.rsplit(".", 1)[-1]
         return (order.index(last) if last in order else len(order), last)
 
-    return out + sorted(subpackages + modules, key=rank)
+    head = Section(PACKAGE, core, "Core: model, topology, gains, attacks")
+    return [head, *sorted(subpackages + modules, key=rank)]
 
 
 def public_objects() -> list[tuple[str, object]]:
