@@ -24,7 +24,7 @@ $(DOCS_STAMP): pyproject.toml $(STAMP)
 venv: $(STAMP)
 
 demo: $(STAMP)
-	MPLBACKEND=Agg $(PY) examples/reproduce_paper.py
+	MPLBACKEND=Agg $(PY) examples/optimal_topology.py
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -rs
