@@ -96,7 +96,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .attacks import AttackBudget, AttackSequence, GainAttack
-from .errors import ConfigError
+from .errors import ConfigError, PlatoonDesignError
 from .model import PlatoonModel
 from .synthesis import GainDesign, design_gains
 from .topology import Topology
@@ -473,12 +473,23 @@ def _split_key(key: str, source: str) -> tuple[str, str]:
 
 
 @contextlib.contextmanager
-def _building(section: str, source: str):
-    """Turn a constructor's ValueError/TypeError into a ConfigError naming the section."""
+def _building(section: str, source: str, *, api: bool = False):
+    """Turn a ValueError/TypeError into a ConfigError naming the section.
+
+    For constructors of value objects (``api=False``) every such error is the config's
+    fault. For design and analysis functions (``api=True``) the toolbox's own errors
+    (infeasible design, solver failure, ...) pass through unchanged: they are results, not
+    bad input; the remaining ValueError/TypeError are options that do not fit together.
+    """
     try:
         yield
     except ConfigError:
         raise
+    except PlatoonDesignError:
+        if api:
+            raise
+        exc = sys.exc_info()[1]
+        raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
 
@@ -650,7 +661,8 @@ class Config:
             return _read_gain_design(self._path(gains["file"]), self.source)
         self.topology()  # validate the topology section with its own messages first
         self.model()
-        return _design_cached(self.canonical("model", "topology", "design"))
+        with _building("design", self.source, api=True):
+            return _design_cached(self.canonical("model", "topology", "design"))
 
     def gains(self):
         """What the simulator needs: the :class:`GainDesign` or, with ``gains.K``, the bare gain."""

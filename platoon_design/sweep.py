@@ -66,7 +66,7 @@ import numpy as np
 
 from ._checks import check_int, check_type
 from .attacks import AttackSequence
-from .config import SCHEMA, Config, load_config
+from .config import SCHEMA, Config, _building, load_config
 from .errors import ConfigError
 
 __all__ = [
@@ -261,7 +261,9 @@ def _task_design(cfg: Config, seed: int) -> Evaluation:
 
 def _triggering(cfg: Config, gd):
     (design_triggering,) = _optional("triggering", "design_triggering")
-    return design_triggering(gd, **cfg.triggering_options())
+    opts = cfg.triggering_options()
+    with _building("trigger", cfg.source, api=True):
+        return design_triggering(gd, **opts)
 
 
 def _task_trigger(cfg: Config, seed: int) -> Evaluation:
@@ -272,7 +274,8 @@ def _task_trigger(cfg: Config, seed: int) -> Evaluation:
     budget = cfg.budget()
     if budget is not None:
         (secure_consensus,) = _optional("triggering", "secure_consensus")
-        verdict = secure_consensus(td, budget, cfg.delta_star())
+        with _building("budget", cfg.source, api=True):
+            verdict = secure_consensus(td, budget, cfg.delta_star())
         metrics.update(_scalars(_to_dict(verdict), "secure_"))
         extra["verdict"] = verdict
     return Evaluation("trigger", metrics, td, seed, extra)
@@ -306,16 +309,17 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
                 source=cfg.source,
             )
         x0 = cfg.initial_state(topo.n, rng)
-        res = simulate(
-            topo,
-            gains,
-            trigger=trigger,
-            attack=attack,
-            initial_state=x0,
-            rng=rng,
-            model=model,
-            **opts,
-        )
+        with _building("simulation", cfg.source, api=True):
+            res = simulate(
+                topo,
+                gains,
+                trigger=trigger,
+                attack=attack,
+                initial_state=x0,
+                rng=rng,
+                model=model,
+                **opts,
+            )
         return Evaluation("simulate", {**head, **_simulation_metrics(res, tol)}, res, seed, extra)
     init = cfg.get("simulation.initial_state", "auto")
     if init == "random" or (init == "auto" and topo.n != 6):
@@ -336,19 +340,20 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
             )
     if attack is not None and isinstance(attack[0], AttackSequence):
         attack = ([attack[0]] * scenarios, attack[1])  # the same sequence in every scenario
-    res = simulate_batch(
-        topo,
-        gains,
-        trigger=trigger,
-        attack=attack,
-        scenarios=scenarios,
-        initial_state=x0,
-        envelope=envelope,
-        consensus_tol=tol,
-        rng=rng,
-        model=model,
-        **opts,
-    )
+    with _building("simulation", cfg.source, api=True):
+        res = simulate_batch(
+            topo,
+            gains,
+            trigger=trigger,
+            attack=attack,
+            scenarios=scenarios,
+            initial_state=x0,
+            envelope=envelope,
+            consensus_tol=tol,
+            rng=rng,
+            model=model,
+            **opts,
+        )
     return Evaluation("simulate", {**head, **_batch_metrics(res)}, res, seed, extra)
 
 
@@ -372,7 +377,9 @@ def _search_metrics(res) -> dict:
 def _task_search(cfg: Config, seed: int) -> Evaluation:
     (search_topologies,) = _optional("mitigation", "search_topologies")
     n = cfg.get("topology.n", 6)
-    res = search_topologies(n, cfg.limits(), **cfg.search_options())
+    limits, opts = cfg.limits(), cfg.search_options()
+    with _building("search", cfg.source, api=True):
+        res = search_topologies(n, limits, **opts)
     return Evaluation("search", _search_metrics(res), res, seed)
 
 
@@ -387,7 +394,9 @@ def _task_mitigate(cfg: Config, seed: int) -> Evaluation:
         )
     gd = cfg.gain_design()
     kv_att = cfg.attacked_kv(gd)
-    res = mitigate(gd, kv_att, cfg.limits(), **cfg.mitigate_options())
+    limits, opts = cfg.limits(), cfg.mitigate_options()
+    with _building("mitigate", cfg.source, api=True):
+        res = mitigate(gd, kv_att, limits, **opts)
     metrics = {
         "kp": gd.kp,
         "kv": gd.kv,

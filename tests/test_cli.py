@@ -331,6 +331,16 @@ def test_config_errors_name_key_and_file(tmp_path):
         (["design", "--set", "topolgy.n=3"], 2, "unknown section in 'topolgy.n'"),
         (["design", "--xi", "0.5"], 1, "InfeasibleDesignError: xi=0.5 is outside"),
         (
+            ["design", "--method", "lmi", "--xi", "0.99"],
+            2,
+            "command line: [design] xi and W apply to method='riccati' only",
+        ),
+        (
+            ["simulate", "--set", "simulation.initial_state=[[1, 2]]"],
+            2,
+            "[simulation] initial_state must have shape (7, 2)",
+        ),
+        (
             ["simulate", "--scheme", "dynamic", "--sigma", "0.1"],
             2,
             "trigger scheme 'dynamic' needs trigger.rho",
