@@ -119,8 +119,9 @@ def test_simulate(tmp_path, design_file, paper_design):
     assert data["metrics"]["average_count"] == ref.average_count
 
 
-def test_simulate_batch_flags():
-    r = cli(
+def test_simulate_batch_flags(capsys):
+    """Monte Carlo batch from flags only (in process: the same ``main``)."""
+    argv = [
         "simulate",
         "--xi",
         repr(XI),
@@ -131,13 +132,13 @@ def test_simulate_batch_flags():
         "--budget",
         "paper_example1",
         "--scenarios",
-        30,
+        "30",
         "--steps",
-        100,
+        "100",
         "--envelope",
-    )
-    assert r.returncode == 0, r.stderr
-    t = table(r.stdout)
+    ]
+    assert main(argv) == 0
+    t = table(capsys.readouterr().out)
     assert t["scenarios"] == "30" and t["envelope_violating"] == "0"
     assert float(t["envelope_max_ratio"]) <= 1 + 1e-9
 
