@@ -106,8 +106,25 @@ __all__ = [
     "spectral_limits",
 ]
 
-#: Auto choice of multipliers: per-vehicle up to this many followers, aggregated beyond.
+#: Auto choice of multipliers: per-vehicle up to this many followers (and bandwidth <= 2).
 PER_VEHICLE_MAX = 30
+#: Largest topology bandwidth for which "auto" picks per-vehicle multipliers.
+PER_VEHICLE_BANDWIDTH = 2
+
+
+def _auto_multipliers(topology, mask) -> str:
+    """Per-vehicle multipliers for a partial attack (required) or a small, narrow-band platoon.
+
+    The per-vehicle LMI is one ``4N×4N`` block whose sparsity follows ``H²``; Clarabel's
+    chordal decomposition splits it into cliques of ``4(2b + 1)`` rows for bandwidth ``b``, so
+    it is fast for chains (about 25 ms per solve at N = 6 and 0.3 s at N = 50 for ``b = 1``)
+    and slow for wide bands (about 2 s per solve at N = 10, ``b = 3``).
+    """
+    if mask is not None and mask.any() and not mask.all():
+        return "per_vehicle"
+    if topology.n <= PER_VEHICLE_MAX and topology.bandwidth <= PER_VEHICLE_BANDWIDTH:
+        return "per_vehicle"
+    return "aggregated"
 #: Decision threshold on the LMI margin ``t`` (normalisation ``tr P̃ = 2``).
 _T_FEAS = 1e-10
 #: ``"max_decay"`` minimises γ among certificates within this relative slack of the best α.
@@ -196,6 +213,46 @@ def _dense_closed_loop(gain_design, Kg, mask) -> np.ndarray:
     n = top.n
     Kblk = np.kron(np.diag(~mask).astype(float), K) + np.kron(np.diag(mask).astype(float), Kg)
     return np.kron(np.eye(n), model.A) - np.kron(np.eye(n), model.B) @ Kblk @ np.kron(top.H, np.eye(2))
+
+
+# ---------------------------------------------------------------------------- solving
+_WHAT = "the triggering S-procedure LMI"
+
+
+def _solve(prob: cp.Problem, solver: str, stats: dict):
+    """:func:`platoon_design.lmi.solve`, retried once with more regularisation on a Clarabel failure.
+
+    Clarabel occasionally stops at its first iteration with ``NumericalError`` on a dense
+    ``4N×4N`` block that chordal decomposition cannot split (a KKT factorisation failure,
+    not a property of the LMI); the retries raise the static regularisation to ``1e-7``,
+    ``1e-6``, ``1e-5``. The
+    statuses are bucketed exactly as in :func:`~platoon_design.lmi.solve`, and every accepted
+    point is re-checked with numpy anyway.
+    """
+    try:
+        return lmi.solve(prob, solver, what=_WHAT)
+    except SolverError:
+        if solver != "CLARABEL":
+            raise
+    t0 = time.perf_counter()
+    for reg in (1e-7, 1e-6, 1e-5):
+        stats["retries"] = stats.get("retries", 0) + 1
+        try:
+            prob.solve(solver=solver, static_regularization_constant=reg)
+            break
+        except cp.error.SolverError as exc:
+            err = exc
+    else:
+        raise SolverError(f"{solver} failed while solving {_WHAT} (also with regularisation): {err}")
+    dt = time.perf_counter() - t0
+    if prob.status == cp.OPTIMAL:
+        return True, prob.status, dt
+    if prob.status == cp.OPTIMAL_INACCURATE:
+        warnings.warn(f"{solver} returned {prob.status} for {_WHAT}", SolverInaccurateWarning, stacklevel=3)
+        return True, prob.status, dt
+    if prob.status in lmi._INFEASIBLE:
+        return False, prob.status, dt
+    raise SolverError(f"{solver} returned status {prob.status!r} for {_WHAT}")
 
 
 # ---------------------------------------------------------------------------- the family
@@ -332,7 +389,7 @@ class _Family:
         with warnings.catch_warnings(record=True) as rec:
             warnings.simplefilter("always", SolverInaccurateWarning)
             try:
-                ok, status, dt = lmi.solve(e["prob"], self.solver, what="the triggering S-procedure LMI")
+                ok, status, dt = _solve(e["prob"], self.solver, stats)
             except SolverError:
                 stats["failures"] += 1
                 return None
@@ -442,8 +499,12 @@ class Certificate:
     P : ndarray (2, 2)
         ``V = δᵀ(I⊗P)δ`` (``+ Σμ_i`` for the dynamic rule).
     multipliers_decay, multipliers_growth : ndarray
-        S-procedure multipliers in the scaled coordinates of the LMI (one per follower, or
-        one for ``"aggregated"``).
+        S-procedure multipliers ``κ_i`` (one per follower, or one for ``"aggregated"``) for
+        the reported ``P``, in original coordinates ``ζ = [δ; e]``:
+        ``Fᵀ(I⊗P)F − (1 − α)·diag(I⊗P, 0) + Σ_i κ_i(σG_iᵀG_i − E_iᵀE_i) ⪯ 0`` (growth: ``K_g``,
+        ``1 + γ``); for the dynamic rule ``ϑ ≤ κ_i ≤ ϑ + θ(ρ − α)`` (growth ``ρ + γ``). At
+        ``σ = 0`` with the static rule ``e ≡ 0`` and ``κ_i`` weights ``|q̂_i|²`` only:
+        ``F_δᵀ(I⊗P)F_δ − (1 − α)(I⊗P) + Σ_i κ_i G_{i,δ}ᵀG_{i,δ} ⪯ 0``.
     margins : dict
         Independent numpy re-check: largest eigenvalue of each LMI at the reported rates
         (relative to its norm; negative = satisfied), ``λ_min(P)``, the spectral limits.
@@ -523,7 +584,7 @@ class _Search:
             )
         best_a, best = fam.certified_rates(sol, sp)[0], sol
         lo, hi = max(0.0, best_a), self.alpha_up + 1e-9
-        while hi - lo > self.tol:
+        while hi - lo > self.tol * max(self.alpha_up, 1e-3):
             mid = 0.5 * (lo + hi)
             s = fam.solve(False, sp, mid, None, self.stats)
             if self._ok(s):
@@ -708,8 +769,13 @@ def _finish(fam: _Family, search: _Search, sigma: float, sol: dict, solver: str,
             details=margins,
         )
     c = sol["c"]
-    P = fam.p_scale(sigma, c) * (fam.L.T @ sol["P"] @ fam.L)
+    ps = fam.p_scale(sigma, c)
+    P = ps * (fam.L.T @ sol["P"] @ fam.L)
     P = 0.5 * (P + P.T)
+    # multipliers κ_i of (σ|q̂_i|² − |e_i|²) for the reported P (see Certificate)
+    kap = ps / (sigma if sigma > 0 else 1.0)
+    kap_d = kap * taus["nom"]
+    kap_g = None if "att" not in taus else kap * taus["att"]
     if search.stats["inaccurate"] and sol.get("inaccurate"):
         warnings.warn(
             "the accepted triggering certificate came from an inaccurate solve; it was re-checked "
@@ -721,8 +787,8 @@ def _finish(fam: _Family, search: _Search, sigma: float, sol: dict, solver: str,
         sigma=float(sigma), scheme=fam.scheme, multipliers=fam.kind, alpha=float(a_rep),
         gamma=None if g_rep is None else float(g_rep),
         budget=None if g_rep is None else budget_bound(a_rep, g_rep),
-        P=P, multipliers_decay=taus["nom"],
-        multipliers_growth=taus.get("att"),
+        P=P, multipliers_decay=kap_d,
+        multipliers_growth=kap_g,
         mu_weight=None if fam.scheme == "static" else 1.0,
         margins=margins, solver_stats=_stats(search, solver, t0),
     )
@@ -741,7 +807,7 @@ def certify(
     vartheta: float | None = None,
     theta: float | None = None,
     solver: str = "CLARABEL",
-    tol: float = 1e-7,
+    tol: float = 1e-6,
 ) -> Certificate:
     r"""Certify decay, growth and the attack budget of an event-triggered platoon.
 
@@ -755,9 +821,11 @@ def certify(
         Attacked gain; ``None`` certifies the decay only.
     scheme : {"static", "dynamic"}
     multipliers : {"auto", "per_vehicle", "aggregated"}
-        ``"auto"``: per-vehicle up to :data:`PER_VEHICLE_MAX` followers or for a partial
-        attack, aggregated beyond. The aggregated variant is more conservative (module
-        docstring) and scales to any ``N``.
+        ``"auto"``: per-vehicle for a partial attack, or up to :data:`PER_VEHICLE_MAX`
+        followers when the topology's bandwidth is at most :data:`PER_VEHICLE_BANDWIDTH`;
+        aggregated otherwise. The aggregated variant is more conservative (module docstring),
+        scales to any ``N``, and on every example in the tests agrees with the per-vehicle one
+        to about ``10⁻⁶`` (relative).
     objective : {"max_decay", "max_budget", "max_sigma"}
         ``"max_decay"``: largest ``α``, then the smallest ``γ`` among certificates within a
         relative ``10⁻³`` of it. ``"max_budget"``: maximise ``budget_bound(α, γ)`` over the
@@ -774,7 +842,8 @@ def certify(
     solver : str
         cvxpy solver (default Clarabel).
     tol : float
-        Absolute tolerance on ``α`` (relative on ``γ``) of the bisections.
+        Tolerance of the bisections: on ``α`` relative to its spectral limit ``1 − ρ²``, on
+        ``γ`` relative to ``max(1, γ)``.
 
     Returns
     -------
@@ -838,8 +907,7 @@ def certify(
             if v is not None:
                 raise ValueError(f"{name} applies to scheme='dynamic' only")
     if multipliers == "auto":
-        partial = mask is not None and mask.any() and not mask.all()
-        multipliers = "per_vehicle" if (n <= PER_VEHICLE_MAX or partial) else "aggregated"
+        multipliers = _auto_multipliers(gain_design.topology, mask)
 
     fam = _Family(gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
     search = _Search(fam, tol)
@@ -938,20 +1006,16 @@ def recheck(
     fam = _Family(gain_design, attack, certificate.multipliers, certificate.scheme, rho, vartheta, theta,
                   "CLARABEL")
     sp = fam.sigma_params(certificate.sigma)
-    Pt = np.linalg.inv(fam.L).T @ certificate.P @ np.linalg.inv(fam.L)
-    scale = 1.0
-    if certificate.scheme == "dynamic":
-        # the multipliers are in the homogeneous scaling: undo the μ-weight normalisation
-        scale = float(np.trace(Pt)) / 2.0
-        Pt = Pt / scale
+    Pt = fam.Li.T @ certificate.P @ fam.Li
+    w = certificate.sigma if certificate.sigma > 0 else 1.0  # κ -> multipliers of the scaled LMI
     lams = None
     if certificate.multipliers == "aggregated" and eigenvalues == "all":
         lams = np.asarray(gain_design.topology.eigenvalues, dtype=float)
     out = {}
-    Md, _ = fam.blocks_numeric("nom", Pt, certificate.multipliers_decay, sp, 1.0 - certificate.alpha, lams)
+    Md, _ = fam.blocks_numeric("nom", Pt, w * certificate.multipliers_decay, sp, 1.0 - certificate.alpha, lams)
     out["decay_max_eig"] = _rel_max_eig(Md)
     if attack is not None and certificate.gamma is not None:
-        Mg, _ = fam.blocks_numeric("att", Pt, certificate.multipliers_growth, sp, 1.0 + certificate.gamma, lams)
+        Mg, _ = fam.blocks_numeric("att", Pt, w * certificate.multipliers_growth, sp, 1.0 + certificate.gamma, lams)
         out["growth_max_eig"] = _rel_max_eig(Mg)
     out["num_blocks"] = int(Md.shape[0])
     return out
@@ -987,7 +1051,7 @@ def largest_sigma(
     rtol = check_real("rtol", rtol, low=0.0, low_open=True)
     solver = lmi.check_solver(solver)
     if multipliers == "auto":
-        multipliers = "per_vehicle" if gain_design.topology.n <= PER_VEHICLE_MAX else "aggregated"
+        multipliers = _auto_multipliers(gain_design.topology, None)
     if scheme == "dynamic":
         rho = check_real("rho", rho, low=0.0, high=1.0, low_open=True, high_open=True)
         vartheta = check_real("vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True)

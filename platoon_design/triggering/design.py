@@ -234,7 +234,7 @@ def design_triggering(
     theta: float | None = None,
     mu0: float | None = None,
     solver: str = "CLARABEL",
-    tol: float = 1e-7,
+    tol: float = 1e-6,
 ) -> TriggeringDesign:
     r"""Design an event-triggering rule and certify it against a gain-modification attack.
 
@@ -276,7 +276,7 @@ def design_triggering(
     solver : str
         cvxpy solver for the LMIs.
     tol : float
-        Bisection tolerance of the rates.
+        Bisection tolerance of the rates (relative; see :func:`.certificates.certify`).
 
     Returns
     -------
@@ -529,8 +529,8 @@ def paper_vs_rigorous(
 
     Examples
     --------
-    >>> rows = paper_vs_rigorous()  # doctest: +SKIP
-    >>> [r["key"] for r in rows][:3]  # doctest: +SKIP
+    >>> rows = paper_vs_rigorous()
+    >>> [r["key"] for r in rows][:3]
     ['s_values', 'sigma', 'alpha']
     """
     from ..topology import Topology

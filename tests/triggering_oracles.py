@@ -1,0 +1,249 @@
+"""Independent oracles for the triggering tests (numpy/scipy only; no toolbox internals).
+
+* :func:`sample_admissible` draws (δ, e[, μ]) satisfying every local trigger constraint,
+  exactly, by scaling a random error direction along a ray (roots of one quadratic per vehicle);
+* :func:`step` is one step of the closed loop (12) written per vehicle;
+* :func:`dense_sprocedure` rebuilds the S-procedure matrix in original coordinates with
+  ``np.kron`` from a design's ``P`` and multipliers;
+* :func:`best_P_rates` optimises ``V = δᵀ(I⊗P)δ`` over all 2×2 ``P`` by brute force (σ = 0);
+* :func:`no_P_witness` proves, by a finite set of admissible pairs and a linear program in
+  ``P``, that no quadratic ``V`` decreases at a given threshold (cutting planes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import linprog, minimize
+
+
+def gains_per_vehicle(K, Kg, mask, n):
+    K = np.asarray(K, float).reshape(1, 2)
+    out = np.repeat(K, n, axis=0)
+    if mask is not None:
+        out[np.asarray(mask, bool)] = np.asarray(Kg, float).reshape(2)
+    return out  # (n, 2)
+
+
+def step(A, B, H, Kv, d, e):
+    """δ⁺_i = Aδ_i + B K_i q̂_i with q̂ = −(H⊗I)(δ + e); arrays (S, N, 2), Kv (N, 2)."""
+    q = -np.einsum("ij,sjk->sik", H, d + e)
+    u = np.einsum("sik,ik->si", q, Kv)
+    return d @ A.T + u[..., None] * B.reshape(1, 1, 2)
+
+
+def V(P, d):
+    return np.einsum("sik,kl,sil->s", d, P, d)
+
+
+def _first_root(a, b, c):
+    """Smallest t > 0 where a t² + b t + c (with c <= 0) becomes positive (inf if never)."""
+    disc = b * b - 4 * a * c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = (-b - sq) / (2 * a)
+        r2 = (-b + sq) / (2 * a)
+        lin = np.where(b > 0, -c / b, np.inf)
+    lo, hi = np.minimum(r1, r2), np.maximum(r1, r2)
+    pos = np.where(a > 0, hi, np.where((disc >= 0) & (lo > 0), lo, np.inf))
+    pos = np.where(np.abs(a) < 1e-300, lin, pos)
+    return np.where(np.isfinite(pos) & (pos >= 0), pos, np.inf)
+
+
+def sample_admissible(H, sigma, S, rng, *, theta=None, dynamic=False, boundary=0.5):
+    """(δ, e, μ) with |e_i|² <= σ|q̂_i|² (static) or θ(|e_i|² − σ|q̂_i|²) <= μ_i (dynamic)."""
+    n = H.shape[0]
+    scale = rng.choice([0.1, 1.0, 10.0, 100.0], size=(S, 1, 1))
+    d = rng.standard_normal((S, n, 2)) * np.array([1.0, 0.3]) * scale
+    # slow-mode rich δ: also mix in eigenvectors of H
+    _w, U = np.linalg.eigh(H)
+    k = rng.integers(0, n, size=S)
+    pick = rng.random(S) < 0.5
+    d[pick] = (U[:, k[pick]].T[:, :, None] * rng.standard_normal((pick.sum(), 1, 2)) * scale[pick])
+    eh = rng.standard_normal((S, n, 2)) * rng.choice([0.01, 0.1, 1.0], size=(S, 1, 2))
+    eh *= (rng.random((S, n)) < 0.8)[..., None]  # some followers just broadcast: e_i = 0
+    mu = None
+    hd = np.einsum("ij,sjk->sik", H, d)
+    he = np.einsum("ij,sjk->sik", H, eh)
+    a = (eh**2).sum(-1) - sigma * (he**2).sum(-1)
+    b = -2 * sigma * (hd * he).sum(-1)
+    c = -sigma * (hd**2).sum(-1)
+    if dynamic:
+        mu = rng.exponential(1.0, size=(S, n)) * rng.choice([1e-6, 1e-3, 1.0, 1e3], size=(S, 1))
+        mu *= rng.random((S, n)) < 0.9
+        a, b, c = theta * a, theta * b, theta * c - mu
+    tmax = _first_root(a, b, c)
+    tmax = np.where((eh**2).sum(-1) > 0, tmax, np.inf).min(-1)
+    tmax = np.where(np.isfinite(tmax), tmax, 10.0)
+    u = np.where(rng.random(S) < boundary, 1.0, rng.random(S))
+    e = eh * (tmax * u * (1 - 1e-9))[:, None, None]
+    q = -np.einsum("ij,sjk->sik", H, d + e)
+    lhs = (e**2).sum(-1) - sigma * (q**2).sum(-1)
+    if dynamic:
+        assert np.all(theta * lhs <= mu + 1e-9 * (1 + mu)), "sampler produced an inadmissible pair"
+    else:
+        assert np.all(lhs <= 1e-12 * (1 + sigma * (q**2).sum(-1))), "sampler produced an inadmissible pair"
+    return d, e, mu
+
+
+def dense_sprocedure(A, B, H, Kv, P, kappa, sigma, rate):
+    """FᵀP̄F − rate·diag(P̄, 0) + Σ κ_i(σG_iᵀG_i − E_iᵀE_i) in ζ = [δ; e] (4N×4N).
+
+    At σ = 0 (static: e ≡ 0) returns the δ block with Σ κ_i G_{i,δ}ᵀG_{i,δ}.
+    """
+    n = H.shape[0]
+    I2 = np.eye(2)
+    BK = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        BK[2 * i:2 * i + 2, 2 * i:2 * i + 2] = B.reshape(2, 1) @ Kv[i].reshape(1, 2)
+    HB = BK @ np.kron(H, I2)
+    F = np.hstack([np.kron(np.eye(n), A) - HB, -HB])
+    Pb = np.kron(np.eye(n), P)
+    G = -np.kron(H, I2) @ np.hstack([np.eye(2 * n), np.eye(2 * n)])
+    E = np.hstack([np.zeros((2 * n, 2 * n)), np.eye(2 * n)])
+    kap = np.repeat(np.broadcast_to(np.asarray(kappa, float), (n,)), 2)
+    D = np.zeros((4 * n, 4 * n))
+    D[: 2 * n, : 2 * n] = Pb
+    if sigma == 0:
+        Fd = F[:, : 2 * n]
+        Gd = G[:, : 2 * n]
+        return Fd.T @ Pb @ Fd - rate * Pb + Gd.T @ (kap[:, None] * Gd)
+    return F.T @ Pb @ F - rate * D + sigma * G.T @ (kap[:, None] * G) - E.T @ (kap[:, None] * E)
+
+
+def max_eig_equilibrated(M):
+    """Largest eigenvalue of D M D (D = diag|M_ii|^-1/2; same inertia), relative to its norm."""
+    M = 0.5 * (M + M.T)
+    d = np.abs(np.diag(M))
+    d = np.where(d > 0, 1 / np.sqrt(np.where(d > 0, d, 1)), 1.0)
+    Ms = d[:, None] * M * d[None, :]
+    ev = np.linalg.eigvalsh(Ms)
+    return ev[-1] / np.abs(ev).max()
+
+
+def _P_of(x):
+    th, s = x
+    c, sn, e2 = np.cos(th), np.sin(th), np.exp(s)
+    return np.array([[c * c + e2 * sn * sn, c * sn * (1 - e2)], [c * sn * (1 - e2), sn * sn + e2 * c * c]])
+
+
+def rates_of_P(A, B, lams, K, Kg, P):
+    """(α(P), γ(P)) at σ = 0 over the given eigenvalues: exact generalised eigenvalues."""
+    Lc = np.linalg.cholesky(P)
+    Li = np.linalg.inv(Lc)
+
+    def worst(Kk):
+        out = -np.inf
+        for lam in lams:
+            M = A - lam * B @ Kk
+            out = max(out, np.linalg.eigvalsh(Li @ M.T @ P @ M @ Li.T)[-1])
+        return out
+
+    return 1 - worst(K), worst(Kg) - 1
+
+
+def best_P_rates(A, B, lams, K, Kg, rng, starts=30):
+    """Brute force over every 2×2 P (angle, log-eigenvalue ratio): max α and max budget."""
+    def budget(x):
+        a, g = rates_of_P(A, B, lams, K, Kg, _P_of(x))
+        if a <= 0:
+            return 1 - a
+        la, lg = -np.log1p(-a), np.log1p(g)
+        return -la / (la + lg)
+
+    def neg_alpha(x):
+        return -rates_of_P(A, B, lams, K, Kg, _P_of(x))[0]
+
+    opts = {"xatol": 1e-12, "fatol": 1e-15, "maxiter": 4000}
+    xs = [np.array([rng.uniform(0, np.pi), rng.uniform(-10, 10)]) for _ in range(starts)]
+    ra = min((minimize(neg_alpha, x, method="Nelder-Mead", options=opts) for x in xs), key=lambda r: r.fun)
+    rb = min((minimize(budget, x, method="Nelder-Mead", options=opts) for x in xs), key=lambda r: r.fun)
+    return -ra.fun, -rb.fun, rates_of_P(A, B, lams, K, Kg, _P_of(rb.x))
+
+
+def no_P_witness(A, B, H, K, sigma, alpha, rng, iters=40, samples=20000):
+    """Cutting planes: admissible pairs (δ, e) such that no P ⪰ 0 has V⁺ <= (1 − α)V on all.
+
+    Each round takes the P that best satisfies the pairs so far (an LP in the three entries of
+    P, normalised tr P = 1) and adds the admissible pair that violates it most among random
+    admissible samples (:func:`sample_admissible`). How the pairs are found does not matter
+    for the proof: each is checked admissible, and the LP is a relaxation of P ⪰ 0.
+    Returns (proved, pairs, lp_value).
+    """
+    n = H.shape[0]
+    Kv = gains_per_vehicle(K, None, None, n)
+    pairs = []
+    P = np.eye(2)
+    lp_val = None
+    for _ in range(iters):
+        d, e, _ = sample_admissible(H, sigma, samples, rng, boundary=0.9)
+        val = V(P, step(A, B, H, Kv, d, e)) - (1 - alpha) * V(P, d)
+        k = int(np.argmax(val / (d**2).sum((1, 2))))
+        pairs.append((d[k], e[k]))
+        # LP: maximise s s.t. (1−α)δᵀ(I⊗P)δ − δ⁺ᵀ(I⊗P)δ⁺ >= s|δ|², tr P = 1, P ⪰ 0 (2×2: p1, p3 >= |p2|-ish)
+        rows = []
+        for d, e in pairs:
+            dp = step(A, B, H, Kv, d[None], e[None])[0]
+            Sd, Sp = d.T @ d, dp.T @ dp
+            coef = (1 - alpha) * np.array([Sd[0, 0], 2 * Sd[0, 1], Sd[1, 1]]) - np.array(
+                [Sp[0, 0], 2 * Sp[0, 1], Sp[1, 1]]
+            )
+            rows.append(np.concatenate([-coef / (d**2).sum(), [1.0]]))  # -coef·p + s <= 0
+        # P ⪰ 0 relaxed by linear cuts p1 + p3 >= 2|p2| (necessary), tr P = 1
+        A_ub = np.array([*rows, [-1, 2, -1, 0], [-1, -2, -1, 0]])
+        b_ub = np.zeros(len(A_ub))
+        res = linprog(
+            c=[0, 0, 0, -1], A_ub=A_ub, b_ub=b_ub, A_eq=[[1, 0, 1, 0]], b_eq=[1],
+            bounds=[(0, 1), (-1, 1), (0, 1), (None, 1)], method="highs",
+        )
+        lp_val = -res.fun
+        if lp_val < -1e-6:
+            return True, pairs, lp_val
+        p1, p2, p3 = res.x[:3]
+        P = np.array([[p1, p2], [p2, p3]]) + 1e-9 * np.eye(2)
+    return False, pairs, lp_val
+
+
+def _project(H, sigma, d, e, grid):
+    """Largest t in [0, 1] with (δ, t e) admissible (dense grid, then keep strictly inside)."""
+    ts = np.linspace(0, 1, grid)
+    E = ts[:, None, None] * e[None]
+    q = -np.einsum("ij,tjk->tik", H, d[None] + E)
+    ok = ((E**2).sum(-1) <= sigma * (q**2).sum(-1)).all(-1)
+    bad = np.flatnonzero(~ok)
+    k = (bad[0] - 1) if bad.size else grid - 1
+    return ts[max(k, 0)] * e
+
+
+def _worst_pair(A, B, H, Kv, P, sigma, alpha, rng, grid, starts=4):
+    n = H.shape[0]
+    Pb = np.kron(np.eye(n), P)
+    BKH = np.zeros((2 * n, 2 * n))
+    for i in range(n):
+        BKH[2 * i:2 * i + 2, 2 * i:2 * i + 2] = B.reshape(2, 1) @ Kv[i].reshape(1, 2)
+    BKH = BKH @ np.kron(H, np.eye(2))
+    Fd = np.kron(np.eye(n), A) - BKH
+    H2 = np.kron(H, np.eye(2))
+
+    def obj(z):
+        d, e = z[: 2 * n], z[2 * n:]
+        dp = Fd @ d - BKH @ e
+        return -(dp @ Pb @ dp - (1 - alpha) * d @ Pb @ d)
+
+    def ineq(z):
+        d, e = z[: 2 * n], z[2 * n:]
+        q = -(H2 @ (d + e)).reshape(n, 2)
+        return sigma * (q**2).sum(1) - (e.reshape(n, 2) ** 2).sum(1)
+
+    cons = [{"type": "eq", "fun": lambda z: z[: 2 * n] @ z[: 2 * n] - 1}, {"type": "ineq", "fun": ineq}]
+    best, best_z = -np.inf, None
+    for _ in range(starts):
+        d0 = rng.standard_normal(2 * n)
+        d0 /= np.linalg.norm(d0)
+        r = minimize(obj, np.concatenate([d0, np.zeros(2 * n)]), constraints=cons, method="SLSQP",
+                     options={"maxiter": 300, "ftol": 1e-14})
+        d, e = r.x[: 2 * n], r.x[2 * n:]
+        e = _project(H, sigma, d.reshape(n, 2), e.reshape(n, 2), grid).ravel()
+        val = -obj(np.concatenate([d, e]))
+        if val > best:
+            best, best_z = val, (d.reshape(n, 2), e.reshape(n, 2))
+    return best_z
