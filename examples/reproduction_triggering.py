@@ -56,7 +56,16 @@ def triggering_rows() -> list[dict]:
     gd = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
     rows = {r["key"]: r for r in paper_vs_rigorous(gd)}
     budget = AttackBudget.paper_example1()
-    out = []
+    out = [
+        _row(
+            "Example 1 budget (ζ0, τ0, F0, f0)",
+            "ζ0 = 0.12, τ0 = 3, F0 = 4, f0 = 0.05",
+            f"ζ0 = {budget.zeta0:g}, τ0 = {budget.tau0:g}, F0 = {budget.F0:g}, f0 = {budget.f0:g}",
+            "printed swapped",
+            "Assumption 2 needs τ0 < 1, and the paper's own τ0 + Δ*f0 = 0.14 (Δ* = 0.4 s) needs "
+            f"τ0 = 0.12: with the swap undone it is {budget.affected_fraction(0.4):.2f}",
+        )
+    ]
 
     s = rows["s_values"]["paper_formula"]
     out.append(
