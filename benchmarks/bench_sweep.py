@@ -11,7 +11,9 @@ Runs the same random sweep (N = 6, 100 steps, static rule with log-uniform ``σ`
 and prints, for each: wall time, tasks per second, the ratio against the baseline, and the
 rate in each tenth of the run (sampled from the output file by a watcher process, the same
 count the progress bar shows), plus the time of a resume that finds everything done. Rows of
-every backend are compared (they must be identical but for ``elapsed_s``).
+every backend are compared (they must be identical but for ``elapsed_s``). Because the
+machine may be shared, the ratio is also measured on ``--rounds`` alternating pairs of short
+runs (``--block`` tasks, 1 process then 2 workers), which see the same background load.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--tasks 10000] [--dask]``. The progress
 bar (tqdm) is drawn on stderr.
@@ -87,7 +89,7 @@ class Watcher:
         return self
 
     def __exit__(self, *exc):
-        time.sleep(self.dt)
+        time.sleep(2 * self.dt)  # let it take a last sample
         self.proc.terminate()
         out, _ = self.proc.communicate()
         self.samples = [(float(a), int(b)) for a, b in (ln.split() for ln in out.splitlines())]
@@ -126,13 +128,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", type=int, default=10_000)
     ap.add_argument("--dask", action="store_true", help="also run on a Dask LocalCluster")
+    ap.add_argument("--rounds", type=int, default=5, help="paired alternating rounds")
+    ap.add_argument("--block", type=int, default=1000, help="tasks per paired round")
     args = ap.parse_args()
     cfg = config(args.tasks)
     threads = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
     print(
         f"bench_sweep: {args.tasks} simulations (N = 6, 100 steps, static rule, random "
         f"attack), {os.cpu_count()} CPUs, Python {platform.python_version()}, "
-        f"BLAS threads {threads}"
+        f"BLAS threads {threads}, load average {os.getloadavg()}"
     )
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     results = {}
@@ -166,6 +170,26 @@ def main() -> None:
             f"        {spread}: {' '.join(f'{r:.0f}' for r in dec)}"
         )
     print(f"resume with every task done ({args.tasks} rows read, nothing run): {t_resume:.2f} s")
+    # the machine is shared: alternate short paired runs so both see the same load
+    ratios = []
+    small = config(args.block)
+    for k in range(args.rounds):
+        t = {}
+        for w in (1, 2):
+            t0 = time.perf_counter()
+            run(small, output=tmp / f"pair{k}_{w}.jsonl", workers=w, progress=False)
+            t[w] = time.perf_counter() - t0
+        ratios.append(t[1] / t[2])
+        print(
+            f"  paired round {k + 1}: 1 process {args.block / t[1]:.0f} tasks/s, "
+            f"2 workers {args.block / t[2]:.0f} tasks/s, ratio {t[1] / t[2]:.2f}x",
+            flush=True,
+        )
+    print(
+        f"paired rounds ({args.rounds} x {args.block} tasks, alternating): 2 workers / 1 process "
+        f"median {np.median(ratios):.2f}x (min {min(ratios):.2f}, max {max(ratios):.2f})"
+    )
+    print(f"load average (1, 5, 15 min) at the end: {os.getloadavg()}")
     ref = strip(read_rows(tmp / "inline.jsonl"))
     same = all(
         strip(read_rows(tmp / f)) == ref
