@@ -665,6 +665,15 @@ class _Search:
             )
         a_best = max(cache, key=lambda a: cache[a][0])
         r, s = cache[a_best]
+        if s is not None:  # polish the winner with the full tolerance
+            try:
+                _, s2 = self.min_gamma(sigma, a_best)
+                aa, gg, _ = fam.certified_rates(s2, sp)
+                r2 = budget_bound(aa, gg) if aa > 0 else 0.0
+                if r2 >= r:
+                    r, s = r2, s2
+            except InfeasibleDesignError:
+                pass
         if s is None:
             raise InfeasibleDesignError(
                 f"no decay/growth pair is certified at sigma={sigma:.6g}",

@@ -349,13 +349,15 @@ def design_triggering(
             raise ValueError(f"{name} applies to certificate='paper' only")
     required = None
     if objective == "max_sigma":
+        if sigma is not None:
+            raise ValueError("sigma must be None with objective='max_sigma' (sigma is the result)")
         if budget is None:
             raise ValueError("objective='max_sigma' needs budget= (an AttackBudget) and delta_star=")
         required = budget.affected_fraction(delta_star)
     elif budget is not None:
         raise ValueError("budget applies to objective='max_sigma' only; use secure_consensus() to check one")
     cert = _cert.certify(
-        gain_design, sigma=sigma if objective != "max_sigma" else None, attack=attack,
+        gain_design, sigma=sigma, attack=attack,
         scheme=scheme, multipliers=multipliers, objective=objective, required_budget=required,
         rho=dyn["rho"], vartheta=dyn["vartheta"], theta=dyn["theta"], solver=solver, tol=tol,
     )
