@@ -590,10 +590,12 @@ def paper_vs_rigorous(
         },
         {
             "key": "budget", "quantity": "certified affected fraction r = tau0 + delta*·f0",
-            "paper_formula": f_bud.ratio, "rigorous": r_bud.budget, "limit": lim["budget_max"],
-            "note": "paper: alpha~/(alpha~ + gamma~) of (25) at its best W1, beta; rigorous: best over "
-            f"the alpha-gamma trade-off at sigma = 0 (alpha {r_bud.alpha:.6g}, gamma {r_bud.gamma:.6g}); "
-            "limit: separate Lyapunov functions for the two phases (not a valid certificate)",
+            "paper_formula": f_sig.ratio, "rigorous": r_bud.budget, "limit": lim["budget_max"],
+            "note": "paper: alpha~/(alpha~ + gamma~) of (25) for the sigma-maximising W1, beta (choosing "
+            f"W1, beta to maximise it instead drives it to {f_bud.ratio:.3g}: alpha~ + gamma~ -> 0); "
+            f"rigorous: best over the alpha-gamma trade-off at sigma = 0 (alpha {r_bud.alpha:.6g}, "
+            f"gamma {r_bud.gamma:.6g}); limit: separate Lyapunov functions for the two phases (not a "
+            "valid certificate)",
         },
         {
             "key": "Gamma", "quantity": "dynamic rule decay Gamma~ (63)",

@@ -1,0 +1,83 @@
+"""Benchmark: rigorous triggering certificates, per-vehicle vs aggregated multipliers.
+
+Per-vehicle LMI (one 4N×4N block, Clarabel's chordal decomposition) for N ∈ {6, 20, 50};
+aggregated LMI (two 4×4 blocks at λ_min(H), λ_max(H)) for N ∈ {6, 100, 10⁴}. Topology: the
+bidirectional chain with every follower pinned (BDL), gain from ``design_gains(method="lmi")``,
+static rule at σ = 10⁻⁴, attacked k_v = 3.25 on every follower, objective "max_decay" (decay
+bisection, then growth bisection with the same P). Times are wall-clock seconds of
+``design_triggering`` alone (gain design excluded); ratios are against the aggregated N = 6
+run in this process. Target: aggregated N = 10⁴ under 5 s.
+
+Run: ``.venv/bin/python benchmarks/bench_triggering.py``
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+
+from platoon_design import GainAttack, Topology, design_gains
+from platoon_design.triggering import certify, design_triggering, recheck
+
+SIGMA = 1e-4
+ATTACK = GainAttack()
+
+
+def run(n: int, multipliers: str):
+    top = Topology.bidirectional_leader(n)
+    t0 = time.perf_counter()
+    lam = (top.lambda_min, top.lambda_max)
+    t_eig = time.perf_counter() - t0
+    gd = design_gains(top, method="lmi")
+    t0 = time.perf_counter()
+    d = design_triggering(gd, sigma=SIGMA, attack=ATTACK, multipliers=multipliers)
+    t = time.perf_counter() - t0
+    return {"n": n, "mult": multipliers, "time": t, "eig": t_eig, "design": d, "gd": gd, "lam": lam}
+
+
+def main() -> None:
+    threads = {k: os.environ.get(k, "unset") for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    print(f"# bench_triggering  python {platform.python_version()}  numpy {np.__version__}  "
+          f"cores {os.cpu_count()}  threads {threads}")
+    base = run(6, "aggregated")  # warm-up and baseline
+    base = run(6, "aggregated")
+    rows = [base]
+    for n in (100, 10_000):
+        rows.append(run(n, "aggregated"))
+    for n in (6, 20, 50):
+        rows.append(run(n, "per_vehicle"))
+    print(f"{'multipliers':>12} {'N':>6} {'time [s]':>9} {'ratio':>8} {'solves':>6} {'s/solve':>8} "
+          f"{'alpha':>10} {'gamma':>9} {'budget':>9} {'eig [s]':>8}")
+    for r in rows:
+        d = r["design"]
+        ns = d.solver_stats.num_solves
+        print(f"{r['mult']:>12} {r['n']:>6} {r['time']:9.3f} {r['time'] / base['time']:8.2f} {ns:>6} "
+              f"{r['time'] / ns:8.4f} {d.alpha:10.6f} {d.gamma:9.5f} {d.budget:9.6f} {r['eig']:8.4f}")
+    big = rows[2]
+    ok = big["time"] < 5.0
+    print(f"target aggregated N=10^4 < 5 s: {'met' if ok else 'NOT met'} ({big['time']:.2f} s)")
+    # conservatism: per-vehicle vs aggregated on the same gains (same N)
+    print("\nconservatism (same gain, σ = 1e-4, decay only): alpha_aggregated <= alpha_per_vehicle")
+    for r in rows:
+        if r["mult"] != "per_vehicle":
+            continue
+        a_pv = certify(r["gd"], sigma=SIGMA, multipliers="per_vehicle").alpha
+        a_ag = certify(r["gd"], sigma=SIGMA, multipliers="aggregated").alpha
+        print(f"  N={r['n']:>3}: per-vehicle {a_pv:.8f}  aggregated {a_ag:.8f}  "
+              f"relative gap {(a_pv - a_ag) / a_pv:+.2e}")
+    # independent re-check of the N = 10^4 certificate at all 10^4 eigenvalues (banded solver)
+    t0 = time.perf_counter()
+    cert = certify(big["gd"], sigma=SIGMA, attack=ATTACK, multipliers="aggregated")
+    t_c = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    chk = recheck(cert, big["gd"], ATTACK, eigenvalues="all")
+    t_r = time.perf_counter() - t0
+    print(f"\nN=10^4 re-check at all {chk['num_blocks']} eigenvalues: decay max eig {chk['decay_max_eig']:.2e}, "
+          f"growth max eig {chk['growth_max_eig']:.2e} ({t_r:.2f} s; certify {t_c:.2f} s)")
+
+
+if __name__ == "__main__":
+    main()
