@@ -13,7 +13,9 @@ rate in each tenth of the run (sampled from the output file by a watcher process
 count the progress bar shows), plus the time of a resume that finds everything done. Rows of
 every backend are compared (they must be identical but for ``elapsed_s``). Because the
 machine may be shared, the ratio is also measured on ``--rounds`` alternating pairs of short
-runs (``--block`` tasks, 1 process then 2 workers), which see the same background load.
+runs (``--block`` tasks, 1 process then 2 workers), which see the same background load, and
+the CPU time per task (this process plus its reaped worker processes, ``getrusage``) is
+printed: it does not depend on the background load.
 
 Run: ``.venv/bin/python benchmarks/bench_sweep.py [--tasks 10000] [--dask]``. The progress
 bar (tqdm) is drawn on stderr.
@@ -26,6 +28,7 @@ import math
 import os
 import pathlib
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -110,14 +113,21 @@ class Watcher:
         return rates
 
 
-def timed_run(cfg: dict, out: pathlib.Path, label: str, **kw) -> tuple[float, list[float]]:
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and of its reaped children (the workers)."""
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
+def timed_run(cfg: dict, out: pathlib.Path, label: str, **kw) -> tuple[float, list[float], float]:
+    """(wall time, rate per tenth, CPU seconds of coordinator + workers)."""
     with Watcher(out) as w:
-        t0 = time.perf_counter()
+        c0, t0 = cpu_seconds(), time.perf_counter()
         res = run(cfg, output=out, progress=True, **kw)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
     assert res.computed == res.total and res.errors == 0, res
     print(f"  {label}: {res.summary().splitlines()[1]}", flush=True)
-    return wall, w.deciles(res.total)
+    return wall, w.deciles(res.total), cpu
 
 
 def strip(rows):
@@ -162,13 +172,22 @@ def main() -> None:
     assert res.computed == 0 and res.skipped == args.tasks
 
     base = results["1 process"][0]
-    print("\nbackend         wall (s)   tasks/s   ratio vs 1 process   rate per tenth (tasks/s)")
-    for name, (wall, dec) in results.items():
+    print(
+        "\nbackend         wall (s)   tasks/s   ratio vs 1 process   CPU ms/task"
+        "   rate per tenth (tasks/s)"
+    )
+    for name, (wall, dec, cpu) in results.items():
         spread = f"min {min(dec):.0f}, max {max(dec):.0f}" if dec else "n/a"
         print(
             f"{name:<14} {wall:9.2f} {args.tasks / wall:9.0f} {base / wall:14.2f}x"
-            f"        {spread}: {' '.join(f'{r:.0f}' for r in dec)}"
+            f"   {1e3 * cpu / args.tasks:11.2f}   {spread}: {' '.join(f'{r:.0f}' for r in dec)}"
         )
+    c1, c2 = results["1 process"][2], results["2 workers"][2]
+    print(
+        f"CPU per task, 2 workers (coordinator + workers) / 1 process: {c2 / c1:.2f}; on an idle "
+        f"machine with 2 free cores the 2-worker ratio would be about {2 * c1 / c2:.2f}x "
+        "(derived, not measured)"
+    )
     print(f"resume with every task done ({args.tasks} rows read, nothing run): {t_resume:.2f} s")
     # the machine is shared: alternate short paired runs so both see the same load
     ratios = []

@@ -879,7 +879,13 @@ class _Progress:
         except ImportError:
             self.bar = None
         else:
-            self.bar = tqdm(
+
+            class _Bar(tqdm):
+                # no monitor thread: it would outlive the bar, and a process with threads
+                # makes the next sweep start its workers by fork server instead of fork
+                monitor_interval = 0
+
+            self.bar = _Bar(
                 total=total,
                 initial=initial,
                 desc=desc,

@@ -11,6 +11,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -329,9 +330,12 @@ def test_error_rows_and_pandas(tmp_path):
 
 def test_progress_bar(tmp_path, capsys):
     pytest.importorskip("tqdm")
+    threads = threading.active_count()
     run(BASE, output=tmp_path / "rows.jsonl", workers=1, progress=True)
     err = capsys.readouterr().err
     assert "sweep simulate" in err and "8/8" in err and "task/s" in err
+    # no thread outlives the bar (a lingering one would make the next pool use forkserver)
+    assert threading.active_count() == threads
 
 
 # ---------------------------------------------------------------------------- evaluate
