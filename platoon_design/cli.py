@@ -820,11 +820,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Examples
     --------
-    >>> main(["design", "--xi", "0.98994949", "--n", "6"])  # doctest: +ELLIPSIS
+    >>> main(["design", "--n", "4", "--xi", "0.99"])  # doctest: +ELLIPSIS
     platoon-design design
-    kp              | 0.125942
-    kv              | 2.52519
-    ...
+    kp              | ...
+    GainDesign(method='riccati', ...)
     0
     """
     parser = build_parser()

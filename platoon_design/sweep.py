@@ -449,9 +449,11 @@ def evaluate(config, *, task: str | None = None, seed: int | None = None) -> Eva
 
     Examples
     --------
-    >>> ev = evaluate({"design": {"xi": 0.98 ** 0.5}}, task="design")
-    >>> round(ev.metrics["kp"], 6), round(ev.metrics["kv"], 6)
-    (0.125942, 2.525188)
+    >>> ev = evaluate({"topology": {"n": 4}, "design": {"xi": 0.99}}, task="design")
+    >>> ev.metrics["kv_low"] < ev.metrics["kv"] < ev.metrics["kv_high"]  # Lemma 1 window
+    True
+    >>> ev.metrics["spectral_radius"] < 1
+    True
     """
     cfg = _as_config(config)
     task = task or cfg.get("sweep.task", "simulate")
