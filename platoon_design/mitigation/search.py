@@ -62,6 +62,8 @@ __all__ = [
 ]
 
 _TOL = 1e-9
+#: Seconds a search runs before ``progress`` is first called.
+_PROGRESS_DELAY = 1.0
 #: ``method="auto"`` uses the exact search up to this many followers.
 _AUTO_EXACT_N = 14
 #: ... and up to this many candidate links.
@@ -323,7 +325,7 @@ class _Progress:
         else:
             raise TypeError(f"progress must be None, a bool or a callable, got {type(progress).__name__}")
         self.t0 = t0
-        self.next = t0 + 1.0
+        self.next = t0 + _PROGRESS_DELAY
         self.printed = False
 
     def __call__(self, phase, nodes, best, lb, *, final: bool = False, points=None):
@@ -552,14 +554,18 @@ class _BranchAndBound:
             return
         Hc = self.H[:v, :v][None, :, :] + deltas[idx]
         lmax = np.linalg.eigvalsh(Hc)[:, -1]
-        order = np.argsort(lmax, kind="stable")
+        # best first, but a vehicle linked to the vehicles ahead before one left alone (it
+        # reaches a first complete topology quickly even without an incumbent)
+        order = np.lexsort((lmax, sizes[idx] == 0))
         window = [u for u in range(max(1, v - self.r + 1), v + 1)]
         find = self._find
         for oi in order:
             lm = float(lmax[oi])
             tau = self.threshold()
-            if lm > tau + _TOL or self.timed_out or self.done():
+            if self.timed_out or self.done():
                 return
+            if lm > tau + _TOL:
+                continue
             si = int(idx[oi])
             mask = bits[si]
             js = partners[mask].tolist()
