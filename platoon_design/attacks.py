@@ -323,6 +323,17 @@ class AttackSequence:
 
         Parameters
         ----------
+        budget : AttackBudget
+            The budget every window must respect.
+        steps : int
+            Horizon length in steps.
+        rng : int, numpy.random.Generator or None
+            Seed or generator (``numpy.random.default_rng``).
+        sampling_time : float, default 0.2
+            ``T`` in seconds.
+        max_length : int, optional
+            Longest attack in steps (default: the longest a single attack can be under
+            Assumption 2, ``⌊(ζ₀/T)/(1 − τ₀)⌋``).
         intensity : float, default 1
             Scales the mean gap between launches down (larger = more aggressive).
         """

@@ -141,6 +141,17 @@ def budget_bound(alpha: float, gamma: float | None) -> float:
     ``1`` when attacked steps do not increase ``V`` more than safe steps decrease it
     (``a + g ≤ 0``, or ``γ is None``), ``0`` when ``α ≤ 0``.
 
+    Parameters
+    ----------
+    alpha : float
+        Per-step decay on safe steps, ``α < 1``.
+    gamma : float or None
+        Per-step growth on attacked steps, ``γ > −1``.
+
+    Returns
+    -------
+    float
+
     Examples
     --------
     >>> round(budget_bound(0.019955, 1.083167), 5)
@@ -167,6 +178,11 @@ def spectral_limits(gain_design: GainDesign, attack: GainAttack | None = None) -
     ``γ ≥ ρ(attacked)² − 1``, and (monotonicity of ``a/(a + g)``) no certificate, even with
     separate Lyapunov functions for the two phases, certifies more than
     ``budget_bound(alpha_max, gamma_min)``.
+
+    Parameters
+    ----------
+    gain_design : GainDesign
+    attack : GainAttack, optional
 
     Returns
     -------
@@ -1004,6 +1020,19 @@ def recheck(
     (banded solver) and returns the largest eigenvalue over all blocks (negative = holds).
     Per-vehicle certificates are re-checked on the full ``4N×4N`` matrix.
 
+    Parameters
+    ----------
+    certificate : Certificate
+        From :func:`certify`.
+    gain_design : GainDesign
+        The design it was computed for.
+    attack : GainAttack, optional
+        The attack it was computed for (``None``: decay only).
+    eigenvalues : {"all", "extremes"}
+        Aggregated certificates: every eigenvalue of ``H`` or only ``λ_min``, ``λ_max``.
+    rho, vartheta, theta : float, optional
+        Dynamic rule parameters (not needed for the matrices; accepted for symmetry).
+
     Returns
     -------
     dict
@@ -1044,7 +1073,22 @@ def largest_sigma(
     """Largest ``σ`` at which a decay certificate (``α > 0``) exists, by bisection in ``log σ``.
 
     Valid because the certified decay is non-increasing in ``σ`` (see :func:`certify`).
-    Returns ``0.0`` when no ``σ ≥ 10⁻¹⁴`` is certified.
+
+    Parameters
+    ----------
+    gain_design : GainDesign
+    scheme : {"static", "dynamic"}
+    multipliers : {"auto", "per_vehicle", "aggregated"}
+    rho, vartheta, theta : float, optional
+        Dynamic rule parameters (``scheme="dynamic"``).
+    solver : str
+    rtol : float
+        Relative precision of the bisection.
+
+    Returns
+    -------
+    float
+        ``0.0`` when no ``σ ≥ 10⁻¹⁴`` is certified.
 
     Examples
     --------

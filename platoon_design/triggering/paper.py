@@ -67,6 +67,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .._checks import check_choice, check_real, check_type
+from ..attacks import GainAttack
 from ..synthesis import GainDesign
 
 __all__ = [
@@ -409,8 +410,6 @@ def paper_figures(
     >>> f.sound, f.sigma < 1e-12
     (False, True)
     """
-    from ..attacks import GainAttack  # local: attacks sits beside synthesis
-
     check_type("gain_design", gain_design, GainDesign)
     scheme = check_choice("scheme", scheme, ("static", "dynamic"))
     objective = check_choice("objective", objective, ("max_sigma", "max_decay", "max_budget"))
