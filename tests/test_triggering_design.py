@@ -147,11 +147,17 @@ def test_secure_consensus_bound_dominates_every_admissible_sequence(lmi_design):
         assert np.all(log_growth <= math.log(v.constant) - v.decay_per_step * n + 1e-9)
 
 
-def test_secure_consensus_paper_is_flagged(paper_static):
+def test_secure_consensus_paper_is_flagged(gd, paper_static):
     v = secure_consensus(paper_static, AttackBudget.paper_example1(), 0.4)
     assert not v.sound and "(25)" in v.basis and v.caveat.startswith("as published")
-    assert v.bound == paper_static.budget and v.holds == (0.14 < v.bound)
+    assert v.bound == paper_static.budget and v.failed_conditions == ()
+    assert v.holds == (0.14 < v.bound)  # Theorem 1 as printed "holds": its ratio exceeds 1
     assert v.decay_per_step is None
+    dyn = design_triggering(gd, certificate="paper", scheme="dynamic", objective="max_sigma")
+    vd = secure_consensus(dyn, AttackBudget.paper_example1(), 0.8)
+    assert "(64)" in vd.basis and vd.affected_fraction == pytest.approx(0.16)
+    assert vd.bound > 1 and not vd.holds and vd.failed_conditions == ("(62) as printed",)
+    assert SecureConsensusVerdict.from_dict(json.loads(json.dumps(vd.to_dict()))) == vd
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -392,6 +392,9 @@ class SecureConsensusVerdict:
         ``κ = a − r(a + g)`` of the bound ``V(n) ≤ C e^{−κn} V(0)`` (``"lmi"``).
     constant : float or None
         ``C = ((1 + γ)/(1 − α))^{(ζ₀ + Δ*F₀)/T}``.
+    failed_conditions : tuple of str
+        For a paper design: the theorem's other hypotheses that fail as printed ((43), (58),
+        (61), (62), ``α̃ > 0`` / ``Γ̃ > 0``); ``holds`` is ``False`` when any fails.
     """
 
     holds: bool
@@ -407,6 +410,7 @@ class SecureConsensusVerdict:
     budget: AttackBudget
     delta_star: float
     caveat: str | None = None
+    failed_conditions: tuple[str, ...] = ()
 
     @property
     def lhs(self) -> float:
@@ -425,6 +429,7 @@ class SecureConsensusVerdict:
     def from_dict(cls, data: dict) -> SecureConsensusVerdict:
         d = dict(data)
         d["budget"] = AttackBudget.from_dict(d["budget"])
+        d["failed_conditions"] = tuple(d.get("failed_conditions", ()))
         return cls(**d)
 
 
@@ -435,7 +440,10 @@ def secure_consensus(
 
     For a rigorous design the bound is the discrete-time budget of the certificate and the
     verdict also gives the guaranteed decay ``V(n) ≤ C e^{−κn} V(0)``; for a paper design it is
-    Theorem 1's (25) or Theorem 2's (64) as printed, flagged unsound.
+    Theorem 1's (25) or Theorem 2's (64) as printed, flagged unsound, and it holds only if the
+    theorem's other printed hypotheses hold too (listed in ``failed_conditions`` otherwise;
+    the paper's (59)–(60) are a derivation step and (43) under attack is expected to fail
+    (Remark 2): neither is counted).
 
     Parameters
     ----------
@@ -468,11 +476,19 @@ def secure_consensus(
             else "Theorem 2, condition (64), as published"
         )
         bound = d.budget
-        holds = bool(bound is not None and math.isfinite(bound) and r < bound)
+        failed = [
+            k for k, c in d.conditions.items()
+            if isinstance(c, dict) and "holds" in c and not c["holds"]
+            and "corrected" not in k and "attacked" not in k and not k.startswith("(59)")
+        ]
+        if not (d.alpha is not None and d.alpha > 0):
+            failed.append("alpha~ > 0" if d.scheme == "static" else "(63) Gamma~ > 0")
+        holds = bool(bound is not None and math.isfinite(bound) and r < bound and not failed)
         return SecureConsensusVerdict(
             holds=holds, affected_fraction=r, bound=bound, basis=basis, sound=False,
             alpha=d.alpha, gamma=d.gamma, decay_per_step=None, decay_per_second=None,
             constant=None, budget=budget, delta_star=delta_star, caveat=d.caveat,
+            failed_conditions=tuple(failed),
         )
     if d.gamma is None:
         raise ValueError("triggering_design: certified without an attack; design it with attack=GainAttack(...)")
