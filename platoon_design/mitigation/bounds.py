@@ -346,9 +346,11 @@ class RelaxationBound:
     Attributes
     ----------
     value : float
-        The solver's optimal value of the relaxation (informative, *not* a certificate).
+        The solver's optimal value of the relaxation (informative, *not* a certificate);
+        ``inf`` when the solver reports the relaxation infeasible.
     certified : float
-        Lower bound re-derived from the dual variables (always ``≤`` the true optimum).
+        Lower bound re-derived from the dual variables (always ``≤`` the true optimum);
+        ``-inf`` (no bound) when the solver reports infeasibility, a claim not re-checked.
     status : str
         Solver status.
     solve_time : float
@@ -490,7 +492,8 @@ def sdp_relaxation(
     elapsed = time.perf_counter() - t0
     if not ok:
         # an infeasible relaxation proves that no topology exists; report +inf
-        return RelaxationBound(math.inf, math.inf, status, elapsed, (), {"box": math.inf, "tree": math.inf})
+        # the solver claims infeasibility; that claim is not certified, so no bound is used
+        return RelaxationBound(math.inf, -math.inf, status, elapsed, (), {"infeasible": True})
     Y = np.asarray(cons["Y"].dual_value, dtype=float)
     Z = np.asarray(cons["Z"].dual_value, dtype=float) if "Z" in cons else None
     pi = np.maximum(np.asarray(cons["cut"].dual_value, dtype=float).reshape(n), 0.0)

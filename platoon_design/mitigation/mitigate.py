@@ -40,7 +40,7 @@ import numpy as np
 
 from .. import lmi
 from .._checks import check_real, check_type
-from ..errors import UnmetTargetError
+from ..errors import InfeasibleLimitsError, UnmetTargetError
 from ..synthesis import GainDesign, certified_decay, spectral_radius, stability_region
 from ..topology import Topology
 from .limits import BandwidthLimits
@@ -304,31 +304,44 @@ def mitigate(
     win = _window(gain_design, keep_consensus_window)
     ceiling = win["lambda_max_ceiling"]
     limit = target if ceiling is None else min(target, ceiling)
-    res = search_topologies(
-        n,
-        limits,
-        lambda_min_floor=win["lambda_min_floor"],
-        top=1,
-        method=method,
-        time_limit=time_limit,
-        progress=progress,
-    )
+    try:
+        res = search_topologies(
+            n,
+            limits,
+            lambda_min_floor=win["lambda_min_floor"],
+            top=1,
+            method=method,
+            time_limit=time_limit,
+            progress=progress,
+        )
+    except InfeasibleLimitsError as exc:
+        if win["lambda_min_floor"] is None or exc.condition not in (
+            "lambda_min_floor", "exhaustive search", "heuristic search"
+        ):
+            raise
+        raise UnmetTargetError(
+            f"no admissible topology keeps the design's guarantee ({win['rule']}: λ_min > "
+            f"{win['lambda_min_floor']:.6g}): {exc}; use keep_consensus_window=False to impose "
+            "Lemma 1 only",
+            condition=win["rule"],
+            details={"window": win, **exc.details},
+        ) from exc
     best = res.best
     floor = win["lambda_min_floor"]
     if not best.lambda_max < limit or (floor is not None and not best.lambda_min > floor):
         what = "Lemma 1 target" if limit == target else "consensus-window ceiling"
         if res.proven_optimal:
-            why = f"this is proven optimal under the limits (lower bound {res.lower_bound:.6g})"
+            why = f"this is proven optimal under the limits (lower bound {res.lower_bound:.6f})"
         elif res.lower_bound >= limit:
-            why = f"the certified lower bound {res.lower_bound:.6g} already exceeds it"
+            why = f"the certified lower bound {res.lower_bound:.6f} already exceeds it"
         else:
             why = (
-                f"not proven impossible: certified lower bound {res.lower_bound:.6g}, "
+                f"not proven impossible: certified lower bound {res.lower_bound:.6f}, "
                 f"search method {res.method!r}"
             )
         raise UnmetTargetError(
-            f"no admissible topology has λ_max < {limit:.6g} ({what} for k_v = {kv_att:.6g}): "
-            f"the best achievable λ_max is {best.lambda_max:.6g}; {why}",
+            f"no admissible topology has λ_max < {limit:.6f} ({what} for k_v = {kv_att:.6g}): "
+            f"the best achievable λ_max is {best.lambda_max:.6f}; {why}",
             condition=what,
             details={
                 "lambda_max_target": target,
