@@ -366,9 +366,10 @@ def test_progress_callback_and_time_limit(monkeypatch):
     assert seen and seen[-1].phase == "done"
     assert all(s.elapsed >= 0 and s.nodes >= 0 for s in seen)
     # a tiny time limit stops the exact list phase; the optimum is still proven by the bound
-    res = search_topologies(10, BandwidthLimits(3), top=10, method="exact", list_time_limit=0.05)
+    # (the full list for N = 12 takes about 5000 nodes, ~1 s)
+    res = search_topologies(12, BandwidthLimits(3), top=10, method="exact", list_time_limit=0.02)
     assert res.proven_optimal and not res.complete
-    assert abs(res.lambda_max - multi_path_lambda_max(10, 3)) < 1e-9
+    assert abs(res.lambda_max - multi_path_lambda_max(12, 3)) < 1e-9
 
 
 def test_multi_path_requires_valid_k():
