@@ -134,6 +134,25 @@ def strip(rows):
     return {r["task_key"]: {k: v for k, v in r.items() if k != "elapsed_s"} for r in rows}
 
 
+def paired_rounds(tmp: pathlib.Path, rounds: int, block: int) -> list[float]:
+    """Alternate short runs, 1 process then 2 workers, so both see the same background load."""
+    ratios = []
+    small = config(block)
+    for k in range(rounds):
+        t = {}
+        for w in (1, 2):
+            t0 = time.perf_counter()
+            run(small, output=tmp / f"pair{k}_{w}.jsonl", workers=w, progress=False)
+            t[w] = time.perf_counter() - t0
+        ratios.append(t[1] / t[2])
+        print(
+            f"  paired round {k + 1}: 1 process {block / t[1]:.0f} tasks/s, "
+            f"2 workers {block / t[2]:.0f} tasks/s, ratio {t[1] / t[2]:.2f}x",
+            flush=True,
+        )
+    return ratios
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", type=int, default=10_000)
@@ -152,6 +171,13 @@ def main() -> None:
     results = {}
     results["1 process"] = timed_run(cfg, tmp / "inline.jsonl", "1 process", workers=1)
     results["2 workers"] = timed_run(cfg, tmp / "local.jsonl", "2 workers", workers=2)
+    t0 = time.perf_counter()
+    res = run(cfg, output=tmp / "local.jsonl", workers=2, progress=False)
+    t_resume = time.perf_counter() - t0
+    assert res.computed == 0 and res.skipped == args.tasks
+    # before Dask: the threads a Dask client leaves behind make later local pools use the
+    # fork server (see platoon_design.sweep), which would not be the default being measured
+    ratios = paired_rounds(tmp, args.rounds, args.block)
     if args.dask:
         from distributed import Client, LocalCluster
 
@@ -166,10 +192,6 @@ def main() -> None:
             Client(cluster) as client,
         ):
             results["dask 2 workers"] = timed_run(cfg, tmp / "dask.jsonl", "dask 2", client=client)
-    t0 = time.perf_counter()
-    res = run(cfg, output=tmp / "local.jsonl", workers=2, progress=False)
-    t_resume = time.perf_counter() - t0
-    assert res.computed == 0 and res.skipped == args.tasks
 
     base = results["1 process"][0]
     print(
@@ -178,32 +200,17 @@ def main() -> None:
     )
     for name, (wall, dec, cpu) in results.items():
         spread = f"min {min(dec):.0f}, max {max(dec):.0f}" if dec else "n/a"
+        cpu_ms = "      n/a" if name.startswith("dask") else f"{1e3 * cpu / args.tasks:9.2f}"
         print(
             f"{name:<14} {wall:9.2f} {args.tasks / wall:9.0f} {base / wall:14.2f}x"
-            f"   {1e3 * cpu / args.tasks:11.2f}   {spread}: {' '.join(f'{r:.0f}' for r in dec)}"
+            f"   {cpu_ms}     {spread}: {' '.join(f'{r:.0f}' for r in dec)}"
         )
     c1, c2 = results["1 process"][2], results["2 workers"][2]
     print(
-        f"CPU per task, 2 workers (coordinator + workers) / 1 process: {c2 / c1:.2f}; on an idle "
-        f"machine with 2 free cores the 2-worker ratio would be about {2 * c1 / c2:.2f}x "
-        "(derived, not measured)"
+        f"CPU per task, 2 workers (coordinator + workers) / 1 process: {c2 / c1:.2f} "
+        "(Dask workers are not children of this process: not counted)"
     )
     print(f"resume with every task done ({args.tasks} rows read, nothing run): {t_resume:.2f} s")
-    # the machine is shared: alternate short paired runs so both see the same load
-    ratios = []
-    small = config(args.block)
-    for k in range(args.rounds):
-        t = {}
-        for w in (1, 2):
-            t0 = time.perf_counter()
-            run(small, output=tmp / f"pair{k}_{w}.jsonl", workers=w, progress=False)
-            t[w] = time.perf_counter() - t0
-        ratios.append(t[1] / t[2])
-        print(
-            f"  paired round {k + 1}: 1 process {args.block / t[1]:.0f} tasks/s, "
-            f"2 workers {args.block / t[2]:.0f} tasks/s, ratio {t[1] / t[2]:.2f}x",
-            flush=True,
-        )
     print(
         f"paired rounds ({args.rounds} x {args.block} tasks, alternating): 2 workers / 1 process "
         f"median {np.median(ratios):.2f}x (min {min(ratios):.2f}, max {max(ratios):.2f})"
