@@ -40,7 +40,11 @@ Conventions
   ``dask.distributed.Client``) or ``scheduler=`` (its address): Dask, so the same sweep runs
   on a cluster; workers need ``platoon_design`` installed. Results do not depend on the
   backend. At most a few chunks per worker are in flight, so memory stays flat for any
-  number of tasks.
+  number of tasks. Local workers start by ``fork`` (instant; they inherit this process's
+  imports and cached designs) when this process runs no other thread and Python < 3.12;
+  otherwise (e.g. after a Dask client left a thread behind) by the fork server, which costs
+  about a second per run plus one design solve per worker. A worker exits when its parent
+  dies, so a coordinator killed by SIGKILL leaves no orphans.
 """
 
 from __future__ import annotations
