@@ -55,7 +55,13 @@ class SolverStats:
 
 
 def check_solver(solver) -> str:
-    """Validate a cvxpy solver name (case-insensitive) and return it upper-cased."""
+    """Validate a cvxpy solver name (case-insensitive) and return it upper-cased.
+
+    Parameters
+    ----------
+    solver : str
+        Name of an installed cvxpy solver, e.g. ``"CLARABEL"``.
+    """
     if not isinstance(solver, str):
         raise TypeError(
             f"solver must be a string naming a cvxpy solver, got {type(solver).__name__}"
@@ -73,6 +79,18 @@ def solve(
     problem: cp.Problem, solver: str, *, what: str, warn: bool = True
 ) -> tuple[bool, str, float]:
     """Solve ``problem`` and bucket the status.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+        The problem (solved without warm start, so repeated DPP solves are independent).
+    solver : str
+        cvxpy solver name.
+    what : str
+        Human-readable name of the problem, used in messages.
+    warn : bool, default True
+        Emit :class:`~platoon_design.errors.SolverInaccurateWarning` on an inaccurate
+        solution (callers that re-check and may discard the point pass ``False``).
 
     Returns
     -------
@@ -121,13 +139,25 @@ def warn_inaccurate(solver: str, what: str) -> None:
 
 
 def sym(M: np.ndarray) -> np.ndarray:
-    """Symmetric part ``(M + Mᵀ)/2``."""
+    """Symmetric part ``(M + Mᵀ)/2`` of ``M`` (last two axes).
+
+    Parameters
+    ----------
+    M : array_like
+        Square matrix or stack of square matrices.
+    """
     M = np.asarray(M, dtype=float)
     return 0.5 * (M + np.swapaxes(M, -1, -2))
 
 
 def min_eig(M: np.ndarray) -> float:
-    """Smallest eigenvalue of the symmetric part of ``M`` (numpy, independent of the solver)."""
+    """Smallest eigenvalue of the symmetric part of ``M`` (numpy, independent of the solver).
+
+    Parameters
+    ----------
+    M : array_like
+        Square matrix or stack of square matrices (the minimum over the stack is returned).
+    """
     return float(np.linalg.eigvalsh(sym(M))[..., 0].min())
 
 
@@ -135,6 +165,13 @@ def generalized_max_eig(M: np.ndarray, P: np.ndarray) -> float:
     """Largest ``μ`` with ``xᵀMx = μ xᵀPx`` for symmetric ``M`` and ``P ≻ 0``.
 
     Computed through the Cholesky factor of ``P``; ``P`` must be positive definite.
+
+    Parameters
+    ----------
+    M : array_like
+        Symmetric matrix.
+    P : array_like
+        Symmetric positive definite matrix of the same size.
     """
     Lc = np.linalg.cholesky(sym(P))
     Li = np.linalg.inv(Lc)

@@ -172,7 +172,20 @@ def spectral_radius(
 ) -> float:
     """``ρ(I ⊗ A − H ⊗ BK)`` over every eigenvalue of ``H`` (endpoint lemma: two suffice).
 
-    ``gain_offset`` adds ``g`` to ``k_v`` (a gain-modification attack on every vehicle).
+    Parameters
+    ----------
+    topology : Topology
+    model : PlatoonModel or None
+        ``None`` means ``PlatoonModel(0.2)``.
+    K : array_like, shape (1, 2) or (2,)
+        Gain ``[k_p, k_v]``.
+    gain_offset : float, default 0
+        Added to ``k_v`` (a gain-modification attack on every vehicle).
+
+    Examples
+    --------
+    >>> round(spectral_radius(Topology.bidirectional(6), None, [[0.2, 2.0]]), 6)
+    0.988544
     """
     model = _model(model)
     check_type("topology", topology, Topology)
@@ -182,7 +195,23 @@ def spectral_radius(
 
 
 def is_stable(topology: Topology, model: PlatoonModel | None, K) -> bool:
-    """``True`` when the nominal closed loop ``I ⊗ A − H ⊗ BK`` is Schur stable."""
+    """``True`` when the nominal closed loop ``I ⊗ A − H ⊗ BK`` is Schur stable.
+
+    Parameters
+    ----------
+    topology : Topology
+    model : PlatoonModel or None
+        ``None`` means ``PlatoonModel(0.2)``.
+    K : array_like, shape (1, 2) or (2,)
+        Gain ``[k_p, k_v]``.
+
+    Examples
+    --------
+    >>> is_stable(Topology.bidirectional(6), None, [[0.2, 2.0]])
+    True
+    >>> is_stable(Topology.bidirectional(6), None, [[0.2, 3.0]])
+    False
+    """
     return spectral_radius(topology, model, K) < 1.0
 
 
@@ -198,6 +227,16 @@ def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> flo
     A negative value means ``P`` certifies no decrease. Computed in balanced coordinates
     (``P̃ = DPD`` with unit diagonal, ``M̃ = D⁻¹MD``), so an ill-conditioned ``P`` does not
     spoil the generalized eigenvalue.
+
+    Parameters
+    ----------
+    topology : Topology
+    model : PlatoonModel or None
+        ``None`` means ``PlatoonModel(0.2)``.
+    K : array_like, shape (1, 2) or (2,)
+        Gain ``[k_p, k_v]``.
+    P : array_like, shape (2, 2)
+        Candidate Lyapunov matrix (symmetric positive definite).
     """
     model = _model(model)
     K = _as_gain(K)
@@ -229,6 +268,16 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     ``ξ > max(1 − λ_1/c, λ_N/c − 1)``.
     Here ``(λ_a, λ_b) = (λ̄_2, λ̄_{N+1})`` for ``spectrum="laplacian"`` (as written) and
     ``(λ_1, λ_N)`` for ``spectrum="pinned"``.
+
+    The window is never empty: ``λ_1 > 0`` and ``λ_N ≤ λ̄_{N+1} < λ̄_2 + λ̄_{N+1}`` (Cauchy
+    interlacing, ``H`` being a principal submatrix of ``L̄``), so both lower ends are below 1;
+    it does become very thin for long platoons, ``(1 − O(1/N²), 1)``.
+
+    Parameters
+    ----------
+    topology : Topology
+    spectrum : {"laplacian", "pinned"}
+        Which eigenvalues enter (13) and (15) (module docstring).
 
     Returns
     -------
@@ -275,6 +324,14 @@ def mare_closed_form(model: PlatoonModel, xi: float, W) -> np.ndarray:
     With ``γ = 1 − ξ²`` and ``P = [[p₁, p₂], [p₂, p₃]]``, (14) reduces to
     ``γ²p₂² − w₁₁T(2 − γ)p₂ − w₁₁(w₂₂ − T w₁₂) = 0`` (take the larger root),
     ``p₃ = γp₂²/w₁₁`` and ``p₁ = w₁₁ + (γp₂ − w₁₂)/T``.
+
+    Parameters
+    ----------
+    model : PlatoonModel
+    xi : float
+        ``0 < ξ < 1``.
+    W : float, (2, 2) array or None
+        Right-hand side ``W ≻ 0`` (``None`` = identity).
     """
     T = model.sampling_time
     W = _as_W(W)
@@ -320,6 +377,12 @@ def solve_mare(
         ``[[AᵀPA − P + W, AᵀPB], [BᵀPA, BᵀPB/(1 − ξ²)]] ⪰ 0`` (maximise ``tr P``);
         ``"iteration"``: fixed-point iteration ``P ← AᵀPA − (1−ξ²)AᵀPB BᵀPA/BᵀPB + W`` from
         ``P = W``; ``"closed_form"``: :func:`mare_closed_form`.
+    solver : str, default "CLARABEL"
+        cvxpy solver for ``method="sdp"``.
+    tol : float, default 1e-13
+        Relative stopping tolerance of the iteration.
+    max_iter : int, default 200000
+        Iteration cap (``InfeasibleDesignError`` when reached).
 
     Examples
     --------

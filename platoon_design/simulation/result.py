@@ -43,7 +43,20 @@ def consensus_times(
 ) -> tuple[np.ndarray, np.ndarray]:
     """First and "stays below" consensus times for traces ``errors`` of shape ``(steps+1, ...)``.
 
-    Returns two arrays of the trailing shape (``nan`` where never reached), in seconds.
+    Parameters
+    ----------
+    errors : ndarray, shape (steps+1, ...)
+        Non-negative error traces (e.g. ``max_i |v_i − v_0|``), time along axis 0.
+    tol : float
+        Consensus threshold.
+    sampling_time : float
+        ``T`` in seconds.
+
+    Returns
+    -------
+    first, stays : ndarray
+        Arrays of the trailing shape, in seconds (``nan`` where never reached): the first
+        time below ``tol``, and the time from which the trace stays below ``tol``.
 
     Examples
     --------
@@ -65,7 +78,20 @@ def consensus_times(
 
 
 def lyapunov_values(delta: np.ndarray, P) -> np.ndarray:
-    """``V = δᵀPδ`` along ``delta`` of shape ``(..., N, 2)``; ``P`` 2×2 (``I ⊗ P``) or 2N×2N."""
+    """``V = δᵀPδ`` along a trajectory.
+
+    Parameters
+    ----------
+    delta : ndarray, shape (..., N, 2)
+        Tracking errors.
+    P : array_like or object with attribute ``P``
+        ``2×2`` (meaning ``I ⊗ P``) or ``2N×2N`` Lyapunov matrix.
+
+    Returns
+    -------
+    ndarray
+        ``V`` with the leading shape of ``delta``.
+    """
     P = getattr(P, "P", P)
     n = delta.shape[-2]
     P = as_array("P", P, symmetric=True)

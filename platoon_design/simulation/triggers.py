@@ -305,6 +305,13 @@ def as_trigger(trigger, n: int):
     ``sigma``, and for ``"dynamic"`` also ``rho``, ``vartheta``, ``theta``, ``mu0``), such as
     ``platoon_design.triggering.TriggeringDesign``.
 
+    Parameters
+    ----------
+    trigger : trigger object or triggering design
+        The broadcast rule.
+    n : int
+        Number of followers (checked against the trigger's own size, if it has one).
+
     Raises
     ------
     TypeError
