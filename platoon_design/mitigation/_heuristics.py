@@ -184,7 +184,10 @@ def _inverse_iteration(ab: np.ndarray, sigma: float, q: int, *, upper_end: bool,
 class LocalSearch:
     """Repair + improvement moves on a :class:`LinkSpace`."""
 
-    def __init__(self, space: LinkSpace, deadline: float, shortlist: int = 8, tick=None):
+    def __init__(
+        self, space: LinkSpace, deadline: float, shortlist: int = 8, tick=None, kicks: bool = True
+    ):
+        self.kicks = kicks
         self.s = space
         self.deadline = deadline
         self.S = shortlist
@@ -371,7 +374,45 @@ class LocalSearch:
         x = self.raise_floor(x)
         if x is None or not s.feasible(x):
             return None
-        return self.improve(x)
+        x = self.improve(x)
+        return self.kick(x) if s.floor is not None and self.kicks else x
+
+    def kick(self, x: np.ndarray, *, tries: int = 30, width: int = 3) -> np.ndarray:
+        """Iterated local search for floor-constrained problems: remove the ``width`` links
+        that feed ``λ_max`` most (keeping connectivity), restore the floor greedily, improve,
+        and keep the result when ``λ_max`` went down."""
+        s = self.s
+        lmax = s.extremes(x)[1]
+        fails = 0
+        for _ in range(tries):
+            if self.timed_out() or fails >= 4:
+                break
+            _, _, _, U = s.extremes(x, vectors=True)
+            g = s.sens(U)
+            y = x.copy()
+            removed = 0
+            for e in np.flatnonzero(x & ~s.required)[np.argsort(-g[x & ~s.required])]:
+                y[e] = False
+                if s.connected(y):
+                    removed += 1
+                    if removed >= width:
+                        break
+                else:
+                    y[e] = True
+            if removed == 0:
+                break
+            y = self.raise_floor(y)
+            if y is None or not s.feasible(y):
+                fails += 1
+                continue
+            y = self.improve(y, rounds=5)
+            _, l2 = s.extremes(y)
+            self.tick(min(lmax, l2))
+            if l2 < lmax - _TOL:
+                x, lmax, fails = y, l2, 0
+            else:
+                fails += 1
+        return x
 
 
 def seeds(space: LinkSpace, k_eff: int) -> list[np.ndarray]:

@@ -678,7 +678,9 @@ def _setup(n, limits, lambda_min_floor, method, time_limit):
     return n, floor, method, time_limit, space
 
 
-def _heuristic_pool(space: LinkSpace, deadline: float, keep: int, prog=None, lb=0.0) -> list[np.ndarray]:
+def _heuristic_pool(
+    space: LinkSpace, deadline: float, keep: int, prog=None, lb=0.0, kicks: bool = True
+) -> list[np.ndarray]:
     """Structured seeds repaired and improved by local search; when ``keep > 1`` also the
     admissible one-link additions and removals of the best one (incumbents for the list)."""
     pool: dict[bytes, tuple[float, float, np.ndarray]] = {}
@@ -688,7 +690,7 @@ def _heuristic_pool(space: LinkSpace, deadline: float, keep: int, prog=None, lb=
             best = min((v[0] for v in pool.values()), default=math.inf)
             prog("heuristic", space.evals, best, lb)
 
-    ls = LocalSearch(space, deadline, tick=tick)
+    ls = LocalSearch(space, deadline, tick=tick, kicks=kicks)
     k_eff = space.limits.effective_fanout(space.n)
     for x0 in seeds(space, k_eff):
         if time.perf_counter() > deadline and pool:
@@ -798,7 +800,8 @@ def search_topologies(
     lb = bounds["structural"]
     # incumbents from the structured constructions and local search
     heur_deadline = min(deadline, t0 + (5.0 if method == "exact" else _heuristic_budget(n)))
-    pool = _heuristic_pool(space, heur_deadline, keep=top, prog=prog, lb=lb)
+    # the exact search needs incumbents, not polished ones: no iterated kicks there
+    pool = _heuristic_pool(space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact")
     nodes = space.evals
     complete = False
     timed_out = False
@@ -941,7 +944,7 @@ def pareto_topologies(
     deadline = math.inf if time_limit is None else t0 + time_limit
     prog = _Progress(progress, t0)
     if method == "exact":
-        pool = _heuristic_pool(space, min(deadline, t0 + 5.0), keep=4)
+        pool = _heuristic_pool(space, min(deadline, t0 + 5.0), keep=4, kicks=False)
         bb = _BranchAndBound(space, mode="pareto", top=1, deadline=deadline, progress=prog, lb=0.0)
         for x in pool:
             lmin, lmax = space.extremes(x)
