@@ -1,0 +1,5 @@
+"""Placeholder, written next."""
+
+
+def paper_budget_row():  # pragma: no cover
+    raise NotImplementedError
