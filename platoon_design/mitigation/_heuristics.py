@@ -180,6 +180,13 @@ def _inverse_iteration(ab: np.ndarray, sigma: float, q: int, *, upper_end: bool,
     return V
 
 
+def _find(parent: dict, c: int) -> int:
+    while parent[c] != c:
+        parent[c] = parent[parent[c]]
+        c = parent[c]
+    return c
+
+
 # ---------------------------------------------------------------------------- local search
 class LocalSearch:
     """Repair + improvement moves on a :class:`LinkSpace`."""
@@ -191,12 +198,14 @@ class LocalSearch:
         self.s = space
         self.deadline = deadline
         self.S = shortlist
-        self.tick = tick if tick is not None else (lambda lmax: None)
+        self.tick = tick if tick is not None else (lambda lmax: None)  # admissible λmax or inf
 
     def timed_out(self) -> bool:
         return time.perf_counter() > self.deadline
 
     def connect(self, x: np.ndarray) -> np.ndarray | None:
+        """Join the components with the cheapest links (first-order ``λ_max`` cost plus the
+        local bounds), Kruskal style within the caps; repeat until connected."""
         s = self.s
         x = x.copy()
         while True:
@@ -207,12 +216,34 @@ class LocalSearch:
             ok = s.can_add(x, deg) & (lab[s.a] != lab[s.b])
             if not ok.any():
                 return None
-            _, _, _, U = s.extremes(x, vectors=True)
-            g = s.sens(U)
-            # prefer links that attach a component to the leader's component
-            lead = (lab[s.a] == lab[0]) | (lab[s.b] == lab[0])
-            score = np.where(ok, g + np.where(lead, 0.0, 10.0), np.inf)
-            x[int(np.argmin(score))] = True
+            _, lmax, _, U = s.extremes(x, vectors=True)
+            score = np.where(ok, s.lmax_increase(x, deg, lmax, s.sens(U)), np.inf)
+            parent = {int(c): int(c) for c in np.unique(lab)}
+
+
+            added = 0
+            deg = deg.copy()
+            pins = int(deg[0])
+            for e in np.argsort(score, kind="stable"):
+                if not np.isfinite(score[e]):
+                    break
+                a, b = int(s.a[e]), int(s.b[e])
+                ca, cb = _find(parent, int(lab[a])), _find(parent, int(lab[b]))
+                if ca == cb or deg[b] + 1 > s.cap or x.sum() + 1 > s.max_links:
+                    continue
+                if a == 0:
+                    if pins + 1 > s.fanout:
+                        continue
+                    pins += 1
+                elif deg[a] + 1 > s.cap:
+                    continue
+                x[e] = True
+                deg[a] += 1
+                deg[b] += 1
+                parent[ca] = cb
+                added += 1
+            if added == 0:
+                return None
 
     def fix_caps(self, x: np.ndarray) -> np.ndarray | None:
         s = self.s
@@ -251,7 +282,7 @@ class LocalSearch:
         x = x.copy()
         while not self.timed_out():
             lmin, lmax, z, U = s.extremes(x, vectors=True)
-            self.tick(lmax)
+            self.tick(math.inf)  # not yet admissible
             if lmin >= s.floor - _TOL:
                 return x
             deg = s.degrees(x)
@@ -361,7 +392,7 @@ class LocalSearch:
                 break
         return x
 
-    def run(self, x: np.ndarray) -> np.ndarray | None:
+    def run(self, x: np.ndarray, *, improve: bool = True) -> np.ndarray | None:
         """Repair ``x`` (caps, connectivity, floor) and improve it; ``None`` if repair fails."""
         s = self.s
         x = x | s.required
@@ -374,6 +405,8 @@ class LocalSearch:
         x = self.raise_floor(x)
         if x is None or not s.feasible(x):
             return None
+        if not improve:
+            return x
         x = self.improve(x)
         return self.kick(x) if s.floor is not None and self.kicks else x
 
@@ -419,7 +452,8 @@ def seeds(space: LinkSpace, k_eff: int) -> list[np.ndarray]:
     """Structured starting points: ``k`` balanced pinned paths for every ``k ≤ k_eff`` (best
     first), the required links alone, and for small platoons every admissible link."""
     out = [space.multi_path(k) for k in range(k_eff, 0, -1)]
-    out.append(space.required.copy())
+    if space.required.any():
+        out.append(space.required.copy())
     if space.n <= 64:
         out.append(np.ones(space.E, dtype=bool))
     return out

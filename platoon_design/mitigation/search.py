@@ -685,24 +685,29 @@ def _heuristic_pool(
     admissible one-link additions and removals of the best one (incumbents for the list)."""
     pool: dict[bytes, tuple[float, float, np.ndarray]] = {}
 
-    def tick(_current: float) -> None:
+    def tick(current: float) -> None:
+        # ``current``: λmax of the admissible link set being improved (inf while repairing)
         if prog is not None:
-            best = min((v[0] for v in pool.values()), default=math.inf)
+            best = min(min((v[0] for v in pool.values()), default=math.inf), current)
             prog("heuristic", space.evals, best, lb)
 
     ls = LocalSearch(space, deadline, tick=tick, kicks=kicks)
     k_eff = space.limits.effective_fanout(space.n)
+    proven = False
     for x0 in seeds(space, k_eff):
         if time.perf_counter() > deadline and pool:
             break
-        x = ls.run(x0)
+        # once a seed meets the certified bound the others are only alternatives: repair
+        # them, do not polish them
+        x = ls.run(x0, improve=not proven)
         if x is None:
             continue
         lmin, lmax = space.extremes(x)
         pool[x.tobytes()] = (lmax, -lmin, x)
-        if space.floor is None and space.limits == BandwidthLimits(space.limits.comm_range):
-            # nothing but the range: the first seed is the k-path optimum
-            break
+        if lmax <= lb + 1e-8 * (1.0 + abs(lb)):
+            proven = True
+            if keep == 1:
+                break  # nothing to gain from other seeds
     ranked = sorted(pool.values(), key=lambda t: (round(t[0], 9), round(t[1], 9), int(t[2].sum())))
     if keep > 1 and ranked and space.n <= 400:
         x = ranked[0][2]
