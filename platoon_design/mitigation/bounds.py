@@ -277,6 +277,25 @@ def lagrangian_bound(
     connected link sets containing the required links. ``Y`` and ``Z`` are shifted by the
     most negative eigenvalue of their band blocks first, so the bound holds for any input.
 
+    Parameters
+    ----------
+    n : int
+    limits : BandwidthLimits
+    Y : (n, n) array
+        Any symmetric matrix (made PSD-completable and normalised to trace 1 here).
+    Z : (n, n) array, optional
+        Multiplier of the floor constraint ``H ⪰ f I`` (used only with a floor).
+    lambda_min_floor : float, optional
+    degree_multipliers : (n,) array, optional
+        ``ν ≥ 0`` of the follower degree caps.
+    fanout_multiplier, links_multiplier : float
+        ``μ ≥ 0`` of the fan-out cap and ``ρ ≥ 0`` of ``max_links``.
+
+    Returns
+    -------
+    float
+        The certified bound (``inf`` only if the allowed links cannot connect the platoon).
+
     Examples
     --------
     >>> from platoon_design import Topology

@@ -53,6 +53,17 @@ def lemma1_lambda_max_target(kp: float, kv: float, sampling_time: float) -> floa
     """``2/(T(k_v − T k_p/2))``: ``k_v`` is Lemma 1-stable on every topology with a smaller
     ``λ_max`` (``inf`` when ``k_v ≤ T k_p/2``).
 
+    Parameters
+    ----------
+    kp, kv : float
+        The gain (``k_v`` attacked or nominal).
+    sampling_time : float
+        ``T`` (s).
+
+    Returns
+    -------
+    float
+
     Examples
     --------
     >>> from platoon_design import Topology, design_gains
@@ -73,6 +84,15 @@ def certificate_interval(design: GainDesign) -> tuple[float, float]:
     ``g(λ) = λ_max(P^{-1/2}(A − λBK)ᵀP(A − λBK)P^{-1/2})`` is convex in ``λ``, so ``{g < 1}``
     is an interval; it contains the design topology's spectrum. Its ends are found by
     bisection to ``1e-12`` relative accuracy and shrunk inwards by that much.
+
+    Parameters
+    ----------
+    design : GainDesign
+
+    Returns
+    -------
+    (float, float)
+        ``(λ_lo, λ_hi)``.
 
     Examples
     --------

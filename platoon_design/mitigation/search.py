@@ -17,14 +17,27 @@ adding a link adds a PSD term to ``H``, every eigenvalue is monotone in the link
   (children are evaluated as one batched eigenvalue call and visited best first);
 * ``λ_min`` of *decided links + every link still possible* bounds ``λ_min`` of every
   completion from above (prunes against the floor, and against the Pareto front);
-* a component of decided vehicles none of which can still get a link (every partner
-  within range is decided, or it is at its degree cap) and that does not contain the leader
-  can never be reached: the node is dropped; caps and the link count are checked as well.
+* a follower component of decided vehicles without a pin, none of whose vehicles can still
+  get a link (every partner within range is decided, or it is at its degree cap), can never
+  be reached: the node is dropped; caps and the link count are checked as well;
+* while the pruning threshold ``τ`` is below 4, every completion that can still enter the
+  list has all follower degrees ``≤ 2`` (a follower with three follower neighbours has
+  ``λ_max ≥ 4``), so its follower components are paths or cycles, each holding a pin, and a
+  component of ``ℓ`` vehicles has ``λ_max ≥ β(ℓ)`` (fact 3 of
+  :mod:`~platoon_design.mitigation.bounds`): component sizes are capped, the remaining
+  vehicles must fit into the pinned components, and an unpinned fragment must still be able
+  to reach a pin through undecided vehicles;
+* with ``top > 1``, a node whose completions can at best tie the ``top``-th ``λ_max`` but
+  cannot reach its ``λ_min`` is dropped.
 
-The search is seeded with the structured incumbents and the local-search results, and stops
-at once when the best candidate meets the certified lower bound of
-:mod:`~platoon_design.mitigation.bounds` and ``top == 1``. A finished exact search is a proof:
-``proven_optimal`` is then ``True`` and the candidate list is exactly the ``top`` best.
+Children are visited connected-first (a vehicle linked to the vehicles ahead before one left
+alone), then by ``λ_max``; this reaches complete topologies at once, so the search needs no
+incumbent. It is seeded anyway with the structured constructions and local-search results.
+It runs in two phases: phase 1 proves the optimum (``top = 1``) and stops at once when the
+best candidate meets the certified lower bound of :mod:`~platoon_design.mitigation.bounds`;
+phase 2 completes the exact ranked list of ``top`` candidates within ``list_time_limit``.
+A finished phase 1 is a proof (``proven_optimal``); a finished phase 2 makes the list exactly
+the ``top`` best (``complete``).
 
 Heuristic search (``method="heuristic"``, the default for large platoons): the structured
 constructions (``k`` balanced paths pinned at their ends, which are optimal when the limits
@@ -77,6 +90,17 @@ def multi_path(n: int, k: int) -> Topology:
     Needs a communication range of at least ``k``. ``λ_max = 2 + 2cos(2π/(2m+1))`` with
     ``m = ⌈n/k⌉``, the optimum whenever at most ``k`` followers can be pinned (see
     :func:`~platoon_design.mitigation.bounds.structural_lower_bound`).
+
+    Parameters
+    ----------
+    n : int
+        Number of followers.
+    k : int
+        Number of paths, ``1 ≤ k ≤ n``.
+
+    Returns
+    -------
+    Topology
 
     Examples
     --------
