@@ -77,6 +77,8 @@ __all__ = [
 _TOL = 1e-9
 #: Seconds a search runs before ``progress`` is first called.
 _PROGRESS_DELAY = 1.0
+#: Largest number of link choices per vehicle (back-links and pin) of the exact search.
+_MAX_OPTIONS = 14
 #: ``method="auto"`` uses the exact search up to this many followers.
 _AUTO_EXACT_N = 14
 #: ... and up to this many candidate links.
@@ -406,28 +408,29 @@ class _BranchAndBound:
         for e in range(s.E):
             a, b = int(s.a[e]), int(s.b[e])
             self.last_partner[a] = max(self.last_partner[a], b)
-        # per vehicle: subsets of options (containing every required option) and their deltas
+        # per vehicle: subsets of options (containing every required option); the H-term of
+        # each option on the leading v×v block (a child's block is block + bits @ terms)
+        most = max(len(o) for o in self.opts[1:])
+        if most > _MAX_OPTIONS:
+            raise ValueError(
+                f"the exact search enumerates the 2^q link choices of each vehicle; here q = "
+                f"{most} > {_MAX_OPTIONS} (comm_range {r}): use method='heuristic'"
+            )
         self.subsets: list = [None] * (n + 1)
         for v in range(1, n + 1):
             opt = self.opts[v]
             q = len(opt)
             req_mask = sum(1 << t for t, e in enumerate(opt) if s.required[e])
-            masks = [m for m in range(1 << q) if m & req_mask == req_mask]
-            bits = np.array([[(m >> t) & 1 for t in range(q)] for m in masks], dtype=bool).reshape(
-                len(masks), q
-            )
+            masks = np.array([m for m in range(1 << q) if m & req_mask == req_mask], dtype=np.int64)
+            bits = ((masks[:, None] >> np.arange(q)[None, :]) & 1).astype(bool)
             partners = np.array([int(s.a[e]) for e in opt], dtype=np.int64)
-            deltas = np.zeros((len(masks), v, v))
-            for si, m in enumerate(masks):
-                for t, e in enumerate(opt):
-                    if (m >> t) & 1:
-                        j = int(s.a[e])
-                        deltas[si, v - 1, v - 1] += 1.0
-                        if j > 0:
-                            deltas[si, j - 1, j - 1] += 1.0
-                            deltas[si, j - 1, v - 1] -= 1.0
-                            deltas[si, v - 1, j - 1] -= 1.0
-            self.subsets[v] = (bits, partners, deltas, bits.sum(axis=1), np.asarray(opt, dtype=np.int64))
+            terms = np.zeros((q, v, v))
+            for t, j in enumerate(partners):
+                terms[t, v - 1, v - 1] = 1.0
+                if j > 0:
+                    terms[t, j - 1, j - 1] = 1.0
+                    terms[t, j - 1, v - 1] = terms[t, v - 1, j - 1] = -1.0
+            self.subsets[v] = (bits, partners, terms, bits.sum(axis=1), np.asarray(opt, dtype=np.int64))
         # H of every link that can still be added once vehicles 1..v are decided
         self.need_future = self.floor is not None or mode == "pareto" or top > 1
         if self.need_future:
@@ -565,7 +568,7 @@ class _BranchAndBound:
                 best = self.best[0][0] if self.best else math.inf
                 self.progress("exact", self.nodes, best, self.lb)
         n = self.n
-        bits, partners, deltas, sizes, opt = self.subsets[v]
+        bits, partners, terms, sizes, opt = self.subsets[v]
         deg = self.deg
         pd = deg[partners] + 1
         over = np.where(partners == 0, pd > self.fanout, pd > self.cap)
@@ -576,7 +579,7 @@ class _BranchAndBound:
         idx = np.flatnonzero(valid)
         if idx.size == 0:
             return
-        Hc = self.H[:v, :v][None, :, :] + deltas[idx]
+        Hc = self.H[:v, :v][None, :, :] + np.tensordot(bits[idx].astype(float), terms, axes=1)
         lmax = np.linalg.eigvalsh(Hc)[:, -1]
         # best first, but a vehicle linked to the vehicles ahead before one left alone (it
         # reaches a first complete topology quickly even without an incumbent)
@@ -626,7 +629,8 @@ class _BranchAndBound:
                 if ok and self.mode == "top" and tau + _TOL < 4.0:
                     ok = self._structure_ok(v, sz, fr, pr, new_pins, tau)
             if ok:
-                self.H[:v, :v] += deltas[si]
+                delta = np.tensordot(mask.astype(float), terms, axes=1)
+                self.H[:v, :v] += delta
                 sel = opt[mask].tolist()
                 if v == n:
                     lmin = float(np.linalg.eigvalsh(self.H)[0])
@@ -645,7 +649,7 @@ class _BranchAndBound:
                         self.chosen.extend(sel)
                         self._expand(v + 1, par, sz, pn, frozenset(fr), frozenset(pr), new_pins, new_links)
                         del self.chosen[len(self.chosen) - len(sel) :]
-                self.H[:v, :v] -= deltas[si]
+                self.H[:v, :v] -= delta
             for j in js:
                 deg[j] -= 1
             deg[v] -= k
