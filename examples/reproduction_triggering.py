@@ -12,14 +12,16 @@ Setup: the paper's example — BD, N = 6, T = 0.2 s, K from (16) with ξ² = 0.9
 ∂ = 0.01, attacked k_v = 3.25 on every follower, dynamic parameters ρ = 0.1, ϑ = 0.6, θ = 90,
 μ₀ = 20, budget of Example 1 (τ₀ = 0.12, f₀ = 0.05, with the printed ζ₀/τ₀ swap undone) and
 the paper's Δ* = 0.4 s (static) and 0.8 s (dynamic). The rigorous column uses the aggregated
-S-procedure multipliers (fast, the more conservative variant).
+S-procedure multipliers (fast, the more conservative variant); the tolerance row brackets the
+reference attack's dwell-time class with :func:`platoon_design.tolerance.attack_tolerance`.
 """
 
 from __future__ import annotations
 
 import math
 
-from platoon_design import AttackBudget, Topology, design_gains
+from platoon_design import AttackBudget, AttackSequence, Topology, design_gains
+from platoon_design.tolerance import attack_tolerance
 from platoon_design.triggering import design_triggering, paper_vs_rigorous, secure_consensus
 
 # published values (paper, Example 1), quoted as references
@@ -150,6 +152,22 @@ def triggering_rows() -> list[dict]:
                 f"{scheme}-rule certificate covers only {v.bound:.4f} of the time",
             )
         )
+    ref = AttackSequence.reference()
+    bracket = attack_tolerance(gd, attack=ref, family="dwell")
+    q = bracket.query
+    out.append(
+        _row(
+            f"secure consensus under the reference attack D({q['max_attack']}, {q['min_gap']})",
+            "holds (Theorem 1, simulated)",
+            f"{bracket.status}: episode certificate up to {bracket.certified_budget:.4f}, "
+            f"counterexample from {bracket.falsified_budget:.4f} "
+            f"(one-step certificate: {bracket.one_step_budget:.4f})",
+            "holds, on other grounds" if bracket.status == "certified" else bracket.status,
+            "the paper's proof does not establish it, but a path-complete Lyapunov function "
+            "over the dwell-time class (attacks of at most a steps, gaps of at least g) does; "
+            "the worst-case periodic schedule just above the certified fraction diverges",
+        )
+    )
     G = rows["Gamma"]
     out.append(
         _row(
