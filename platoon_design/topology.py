@@ -395,9 +395,17 @@ class Topology:
     def laplacian_extremes(self) -> tuple[float, float]:
         """``(λ̄_2, λ̄_{N+1})``: algebraic connectivity and largest eigenvalue of ``L̄``.
 
-        Tridiagonal, dense or sparse routines as for :attr:`lambda_min`. For the sparse
-        route ``λ̄_2`` is found by shift-invert at ``−λ_1/2``: by interlacing
-        ``0 = λ̄_1 ≤ λ_1 ≤ λ̄_2``, so the two wanted eigenvalues are the nearest to the shift.
+        No dense eigendecomposition for large platoons:
+
+        * ``λ̄_{N+1}`` as :attr:`lambda_max` (tridiagonal, banded Cholesky bisection or Lanczos);
+        * ``λ̄_2``: when ``L̄`` itself is tridiagonal, Sturm bisection; when the follower graph
+          is a chain (``H`` tridiagonal, any pins — BD, BDL, …), the secular equation
+          ``f(μ) = d₀ − μ − bᵀ(H − μI)⁻¹b = 0`` (``d₀`` the leader's degree, ``b`` the pin
+          weights), whose root in ``(λ_1, λ_2)`` is ``λ̄_2`` by Cauchy interlacing
+          ``λ_1 ≤ λ̄_2 ≤ λ_2``; ``f`` is strictly decreasing there, so Brent's method with
+          ``λ_1, λ_2`` from Sturm bisection finds it to machine precision. Otherwise
+          shift-invert Lanczos at ``−λ_1/2`` (a :class:`~platoon_design.errors.SolverError`
+          if it does not converge; ``spectrum="pinned"`` in the synthesis avoids ``L̄``).
         """
         if "laplacian_eigenvalues" in self.__dict__ or (
             self.n + 1 <= _DENSE_MAX and self.laplacian_bandwidth > 1
@@ -407,14 +415,66 @@ class Topology:
         Ls = self.Lbar_sparse
         hi = _extreme_eig(Ls, self.laplacian_bandwidth, "max")
         if self.laplacian_bandwidth <= 1:
-            lo = _tridiag_eig(Ls, 1)
-        else:
-            shift = -0.5 * self.lambda_min
+            return _tridiag_eig(Ls, 1), hi
+        if self.bandwidth <= 1 and self.n >= 2:
+            return self._secular_lambda2(), hi
+        if self.n + 1 <= 2000:
+            ev = self.laplacian_eigenvalues
+            return float(ev[1]), float(ev[-1])
+        try:
             vals = spla.eigsh(
-                Ls.tocsc(), k=2, sigma=shift, which="LM", return_eigenvectors=False, tol=0
+                Ls.tocsc(),
+                k=2,
+                sigma=-0.5 * self.lambda_min,
+                which="LM",
+                return_eigenvectors=False,
+                tol=1e-12,
+                maxiter=2000,
             )
-            lo = float(np.sort(vals)[1])
-        return lo, hi
+        except spla.ArpackNoConvergence as exc:
+            from .errors import SolverError
+
+            raise SolverError(
+                f"Lanczos did not converge for λ̄_2 of this {self.n}-follower topology (clustered "
+                "spectrum); use spectrum='pinned' (H's eigenvalues) in the synthesis"
+            ) from exc
+        return float(np.sort(vals)[1]), hi
+
+    def _secular_lambda2(self) -> float:
+        """λ̄₂ from the secular equation when ``H`` is tridiagonal (see :meth:`laplacian_extremes`).
+
+        With ``H v_k = λ_k v_k`` and ``c_k = (bᵀv_k)²``, ``f(μ) = d₀ − μ − Σ c_k/(λ_k − μ)``.
+        If ``c_1 = 0``, ``λ_1`` itself is an eigenvalue of ``L̄`` (eigenvector ``(0, v_1)``) and
+        ``λ̄_2 = λ_1``; if ``c_2 = 0`` and ``f`` has no root below ``λ_2``, ``λ̄_2 = λ_2``
+        (e.g. BDL, where ``b`` is constant and orthogonal to every ``v_k`` but ``v_1``).
+        """
+        from scipy.optimize import brentq
+
+        H = self.H_sparse
+        d, e = H.diagonal(), H.diagonal(1)
+        (lam1, lam2), V = sla.eigh_tridiagonal(d, e, select="i", select_range=(0, 1))
+        b = np.zeros(self.n)
+        pins = [(j - 1, w) for (i, j), w in zip(self.links, self.weights, strict=True) if i == 0]
+        np.add.at(b, [k for k, _ in pins], [w for _, w in pins])
+        d0 = float(b.sum())
+        c = (b @ V) ** 2
+        tiny = 1e-20 * float(b @ b)
+        if c[0] <= tiny:
+            return float(lam1)
+        Hc = H.tocsc()
+        eye = sp.identity(self.n, format="csc")
+
+        def f(mu):
+            return d0 - mu - float(b @ spla.spsolve(Hc - mu * eye, b))
+
+        gap = lam2 - lam1
+        lo = lam1 + 1e-9 * gap
+        up = lam2 - (1e-9 * gap if c[1] > tiny else 0.0)
+        if gap <= 0 or f(up) >= 0:
+            return float(lam2)
+        return float(
+            brentq(f, lo, up, xtol=1e-15 * max(1.0, abs(lam2)), rtol=4 * np.finfo(float).eps)
+        )
 
     # ------------------------------------------------------------------ protocol
     def _key(self):

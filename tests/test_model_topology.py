@@ -241,3 +241,26 @@ def test_bad_topologies(build, exc, match):
 
 def test_topology_error_is_value_error():
     assert issubclass(TopologyError, ValueError)
+
+
+@pytest.mark.parametrize("n", [500, 10_000])
+def test_bdl_laplacian_extremes_closed_form(n):
+    """BDL: H = L_path + I; b = 1 is orthogonal to every eigenvector of H but the constant one,
+    so λ̄_2 = λ_2(H) = 3 − 2cos(π/N) and λ̄_{N+1} = N + 1 (secular-equation route)."""
+    topo = Topology.bidirectional_leader(n)
+    l2, lmax = topo.laplacian_extremes()
+    assert abs(l2 - (3 - 2 * np.cos(np.pi / n))) < 1e-12
+    assert abs(lmax - (n + 1)) < 1e-9 * n
+    assert "Lbar" not in topo.__dict__
+
+
+@pytest.mark.parametrize("n, seed", [(450, 0), (800, 1)])
+def test_pinned_chain_laplacian_matches_dense(n, seed):
+    rng = np.random.default_rng(seed)
+    pins = sorted(set(rng.integers(1, n + 1, 20).tolist()) | {1})
+    edges = [(i, i + 1, float(rng.uniform(0.5, 2))) for i in range(1, n)]
+    edges += [(0, k, float(rng.uniform(0.5, 2))) for k in pins]
+    topo = Topology.from_edges(n, edges)
+    l2, lmax = topo.laplacian_extremes()
+    ev = np.linalg.eigvalsh(topo.Lbar)
+    assert abs(l2 - ev[1]) < 1e-12 and abs(lmax - ev[-1]) < 1e-10
