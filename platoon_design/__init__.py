@@ -48,6 +48,12 @@ from .synthesis import (
     xi_window,
 )
 from .topology import Topology
+from .triggering import (
+    SecureConsensusVerdict,
+    TriggeringDesign,
+    design_triggering,
+    secure_consensus,
+)
 
 __version__ = "0.1.0"
 
@@ -65,6 +71,7 @@ __all__ = [
     "PeriodicTrigger",
     "PlatoonDesignError",
     "PlatoonModel",
+    "SecureConsensusVerdict",
     "SimulationResult",
     "SolverError",
     "SolverInaccurateWarning",
@@ -75,15 +82,18 @@ __all__ = [
     "TopologyError",
     "TopologySearchResult",
     "TopologySwitch",
+    "TriggeringDesign",
     "UnmetTargetError",
     "__version__",
     "certified_decay",
     "design_gains",
+    "design_triggering",
     "is_stable",
     "mitigate",
     "paper_initial_state",
     "pareto_topologies",
     "search_topologies",
+    "secure_consensus",
     "simulate",
     "simulate_batch",
     "solve_mare",
