@@ -797,7 +797,8 @@ def search_topologies(
         second; a callable receives a :class:`SearchProgress` at the same pace.
     sdp : {"auto", True, False}
         Compute the SDP relaxation bound: ``"auto"`` only when the result is not proven
-        otherwise.
+        otherwise. It runs after the search and is not limited by ``time_limit`` (about 3 s
+        for N = 1000 with range 3).
     solver : str, default "CLARABEL"
         Solver of the SDP relaxation.
 
