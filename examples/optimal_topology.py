@@ -123,7 +123,7 @@ def part1() -> dict:
     table(
         [(k + 1, f"{c.lambda_max:.6f}", f"{c.lambda_min:.6f}", c.num_links, list(c.links))
          for k, c in enumerate(top.candidates)],
-        ("rank", "λmax", "λmin", "links", "links"),
+        ("rank", "λmax", "λmin", "#links", "link set"),
     )
 
     # simulation: attack from 40 s (step 200), switch at 43 s (step 215), 100 s
