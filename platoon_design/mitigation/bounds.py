@@ -94,6 +94,13 @@ def _safe(x: float) -> float:
 def pinned_path_lambda_max(m: int, *, ends: int = 1) -> float:
     """``λ_max(H)`` of a path of ``m`` followers pinned at one end (``ends=1``) or both (``2``).
 
+    Parameters
+    ----------
+    m : int
+        Number of followers on the path.
+    ends : {1, 2}, default 1
+        Pinned at one end (the leader's neighbour) or at both ends.
+
     Examples
     --------
     >>> round(pinned_path_lambda_max(6), 7)       # the BD topology of the paper
@@ -111,6 +118,13 @@ def pinned_path_lambda_max(m: int, *, ends: int = 1) -> float:
 def pinned_path_lambda_min(m: int, *, ends: int = 1) -> float:
     """``λ_min(H)`` of a path of ``m`` followers pinned at one end or both ends.
 
+    Parameters
+    ----------
+    m : int
+        Number of followers on the path.
+    ends : {1, 2}, default 1
+        Pinned at one end (the leader's neighbour) or at both ends.
+
     Examples
     --------
     >>> round(pinned_path_lambda_min(6), 7)
@@ -126,6 +140,13 @@ def pinned_path_lambda_min(m: int, *, ends: int = 1) -> float:
 def multi_path_lambda_max(n: int, k: int) -> float:
     """``2 + 2cos(2π/(2m+1))``, ``m = ⌈n/k⌉``: ``k`` balanced paths pinned at their ends.
 
+    Parameters
+    ----------
+    n : int
+        Number of followers.
+    k : int
+        Number of paths (the leader's fan-out); ``m = ⌈n/k⌉``.
+
     Examples
     --------
     >>> round(multi_path_lambda_max(6, 3), 6)
@@ -138,6 +159,13 @@ def multi_path_lambda_max(n: int, k: int) -> float:
 
 def simple_path_bound(n: int, k: int) -> float:
     """The simpler valid bound ``4 − 3/⌈n/k⌉`` (weaker than :func:`structural_lower_bound`).
+
+    Parameters
+    ----------
+    n : int
+        Number of followers.
+    k : int
+        Number of paths (the leader's fan-out); ``m = ⌈n/k⌉``.
 
     Examples
     --------
