@@ -18,11 +18,13 @@ def main(output_dir: str | None = None) -> None:
     out = pathlib.Path(output_dir or pathlib.Path(__file__).resolve().parent / "output")
     out.mkdir(parents=True, exist_ok=True)
     print(format_table(design_rows(), title="Gain design (Section II, appendix)"))
-    try:
-        from reproduction_simulation import simulation_rows
-    except ImportError:  # pragma: no cover - the simulator part is optional here
-        return
     print()
+    from reproduction_triggering import triggering_rows
+
+    print(format_table(triggering_rows(), title="Triggering design and Theorems 1–2 (Section III)"))
+    print()
+    from reproduction_simulation import simulation_rows
+
     print(format_table(simulation_rows(output_dir=out), title="Simulations (Section V, Table I)"))
     print(f"\nfigures saved in {out}")
 
