@@ -618,15 +618,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="reproduce the paper's tables and figures (examples/reproduce_paper.py's code path)",
         description=textwrap.dedent("""\
             Runs the code path of examples/reproduce_paper.py: reproduction.design_rows()
-            (gain design, Section II and the appendix) and, with --part simulation or all,
-            reproduction_simulation.simulation_rows() (Section V, Table I; figures saved to
-            --figures). Prints paper | toolbox | status | why. Needs the source checkout
+            (--part design: gain design, Section II and the appendix),
+            reproduction_triggering.triggering_rows() (--part triggering: triggering design
+            and Theorems 1-2, Section III) and reproduction_simulation.simulation_rows()
+            (--part simulation: Section V, Table I; figures saved to --figures); --part all
+            runs the three. Prints paper | toolbox | status | why. Needs the source checkout
             (the examples/ directory next to the package)."""),
         formatter_class=fmt,
         epilog="example: platoon-design reproduce --part all --figures out/ --output repro.json",
     )
     p.add_argument(
-        "--part", choices=("design", "simulation", "all"), default="all", help="which tables [all]"
+        "--part",
+        choices=("design", "triggering", "simulation", "all"),
+        default="all",
+        help="which tables [all]",
     )
     p.add_argument("--figures", metavar="DIR", help="save the simulation figures (PNG) in DIR")
     p.add_argument("--output", metavar="FILE", help="write the rows as JSON to FILE")
@@ -787,6 +792,12 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     if args.part in ("design", "all"):
         tables["design"] = repro.design_rows()
         print(repro.format_table(tables["design"], title="Gain design (Section II, appendix)"))
+    if args.part in ("triggering", "all"):
+        trig = importlib.import_module("reproduction_triggering")
+        tables["triggering"] = trig.triggering_rows()
+        title = "Triggering design and Theorems 1-2 (Section III)"
+        print()
+        print(repro.format_table(tables["triggering"], title=title))
     if args.part in ("simulation", "all"):
         sim = importlib.import_module("reproduction_simulation")
         if args.figures:
