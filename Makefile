@@ -33,7 +33,7 @@ lint: $(STAMP)
 	$(PY) -m ruff check platoon_design tests examples benchmarks
 
 bench: $(STAMP)
-	$(PY) benchmarks/bench_design.py
+	for b in benchmarks/bench_*.py; do echo "== $$b"; MPLBACKEND=Agg $(PY) $$b || exit 1; done
 
 # The site, into docs/_build/html: a fresh build (-E) executes every notebook; warnings are
 # errors and a failing cell fails the build. Chromium is only needed by the tests that open
