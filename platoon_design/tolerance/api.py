@@ -52,6 +52,7 @@ from .search import (
     make_counterexample,
     search_average,
     search_dwell,
+    strongest_average,
 )
 
 __all__ = [
@@ -231,11 +232,16 @@ def _groups(loops: Loops, sigma) -> list[list[int]]:
 
 
 # ---------------------------------------------------------------------------- dwell bounds
-def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, stats):
-    per_step = any_sigma(sigma)
+def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, segment, stats, g_floor=0):
+    """Smallest certified gap (bisection; for ``σ > 0`` galloping up from ``g_floor``).
+
+    ``g_floor``: a gap known not to be certifiable (for ``σ > 0``, ``g_c(σ=0) − 1``: the
+    class of trigger errors grows with ``σ``, so ``g_c`` is non-decreasing in ``σ``).
+    """
+    seg = segment if any_sigma(sigma) else None
 
     def attempt(group, g):
-        aut = dwell_automaton(a, g, lift, per_step=per_step)
+        aut = dwell_automaton(a, g, lift, segment=seg)
         const = (1.0 - THETA) ** np.array([e[3] for e in aut.edges], dtype=float)
         sdp = AutomatonSDP(loops, group, aut, const, sigma, solver)
         certs = sdp.solve(klass={"max_attack": a, "min_gap": g, "lift": lift})
@@ -243,15 +249,42 @@ def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, stats):
         return certs
 
     worst, certs_all = 0, []
+    if seg is not None:
+        for group in _groups(loops, sigma):
+            lo, step = g_floor, 1
+            hi = lo + step
+            c = attempt(group, hi)
+            while c is None:
+                if hi >= max_gap:
+                    return None, []
+                lo, step = hi, 2 * step
+                hi = min(max_gap, lo + step)
+                c = attempt(group, hi)
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                cm = attempt(group, mid)
+                if cm is not None:
+                    hi, c = mid, cm
+                else:
+                    lo = mid
+            worst = max(worst, hi)
+            certs_all += c
+        certs_all.sort(key=lambda ce: ce.block)
+        return worst, certs_all
     for group in _groups(loops, sigma):
-        hi = max(1, g_query)
+        c = attempt(group, 1)  # most modes need no gap at all
+        if c is not None:
+            worst = max(worst, 1)
+            certs_all += c
+            continue
+        hi = max(2, g_query)
         c = attempt(group, hi)
         while c is None:
             if hi >= max_gap:
                 return None, []
             hi = min(max_gap, 2 * hi)
             c = attempt(group, hi)
-        lo = 0  # g = 0 is not a class: "uncertified" by convention
+        lo = 1  # tested above, not certified
         while hi - lo > 1:
             mid = (lo + hi) // 2
             cm = attempt(group, mid)
@@ -669,6 +702,7 @@ def attack_tolerance(
     family: str = "dwell",
     method: str = "auto",
     lift: int = 1,
+    segment: int = 8,
     episodes: int = 3,
     beam: int = 64,
     extra_gap: int = 2,
@@ -701,6 +735,8 @@ def attack_tolerance(
         ``"full"``: ``2N``-dimensional maps (any targets, ``N ≤ 12``); ``"auto"`` picks.
     lift : int
         Clock lift ``m`` of the dwell automaton's ready nodes.
+    segment : int
+        ``σ > 0``: safe steps per lifted S-procedure edge of the dwell automaton.
     episodes, beam, extra_gap : int
         Worst-case search: episodes per periodic word, beam width, gaps ``g … g+extra−1``.
     max_gap : int
@@ -743,6 +779,7 @@ def attack_tolerance(
     family = check_choice("family", family, ("dwell", "average"))
     method = check_choice("method", method, ("auto", "modal", "full"))
     lift = check_int("lift", lift, low=1)
+    segment = check_int("segment", segment, low=1)
     episodes = check_int("episodes", episodes, low=1)
     beam = check_int("beam", beam, low=1)
     extra_gap = check_int("extra_gap", extra_gap, low=1)
@@ -786,8 +823,31 @@ def attack_tolerance(
     if family == "dwell":
         a, gq = klass.max_attack, klass.min_gap
         t0 = time.perf_counter()
+        g_floor = 0
+        if triggered:  # g_c(σ) >= g_c(0): start the σ > 0 search where σ = 0 stops
+            g0, _ = _certify_dwell(
+                loops,
+                a,
+                gq,
+                lift=lift,
+                sigma=0.0,
+                solver=solver,
+                max_gap=max_gap,
+                segment=segment,
+                stats=stats,
+            )
+            g_floor = max_gap if g0 is None else g0 - 1
         g_c, certs = _certify_dwell(
-            loops, a, gq, lift=lift, sigma=sigma, solver=solver, max_gap=max_gap, stats=stats
+            loops,
+            a,
+            gq,
+            lift=lift,
+            sigma=sigma,
+            solver=solver,
+            max_gap=max_gap,
+            segment=segment,
+            stats=stats,
+            g_floor=g_floor,
         )
         timings["certificate"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -855,39 +915,44 @@ def attack_tolerance(
         t0 = time.perf_counter()
         Z = budget.zeta0 / T
         lmax = int(min(400, max(1, math.floor(Z / 0.01 + 1))))
-        tau_f, word = search_average(loops, budget, T, max_attack=lmax, max_gap=1000)
-        ce = None
-        if word is not None and math.isfinite(tau_f):
-            within = AttackBudget(budget.zeta0, tau_f, budget.F0, budget.f0).to_dict()
+        tau_f, word = search_average(
+            loops, budget, T, max_attack=lmax, max_gap=1000, episodes=min(episodes, 3)
+        )
+
+        def realise(w, within):
             if not triggered:
-                ce = make_counterexample(
+                return make_counterexample(
                     "average",
-                    word,
+                    w,
                     topology=gd.topology,
                     model=gd.model,
                     K=gd.K,
                     Kg=Kg,
                     targets=targets,
-                    eigenvalue=float(loops.lambdas[word.block]) if loops.modal else math.nan,
+                    eigenvalue=float(loops.lambdas[w.block]) if loops.modal else math.nan,
                     within=within,
                     initial_state=initial_state,
                     growth_target=growth,
                     max_steps=max_steps,
                 )
-            else:
-                ce = _simulated_counterexample(
-                    "average",
-                    word,
-                    gd=gd,
-                    Kg=Kg,
-                    targets=targets,
-                    sigma=sigma,
-                    within=within,
-                    loops=loops,
-                    growth=growth,
-                    max_steps=max_steps,
-                    initial_state=initial_state,
-                )
+            return _simulated_counterexample(
+                "average",
+                w,
+                gd=gd,
+                Kg=Kg,
+                targets=targets,
+                sigma=sigma,
+                within=within,
+                loops=loops,
+                growth=growth,
+                max_steps=max_steps,
+                initial_state=initial_state,
+            )
+
+        ce = None
+        if word is not None and math.isfinite(tau_f):
+            ce = realise(word, AttackBudget(budget.zeta0, tau_f, budget.F0, budget.f0).to_dict())
+            if triggered:
                 notes.append(
                     "sigma > 0: the falsified end is a simulated trajectory under "
                     "the static trigger (replayable)"
@@ -896,6 +961,12 @@ def attack_tolerance(
             tau_f = None
         else:
             counterexamples.append(ce)
+            if budget.tau0 >= tau_f:  # the query itself is falsified: its strongest schedule
+                strong = strongest_average(loops, budget, T, max_attack=lmax, max_gap=1000)
+                if strong is not None and strong.episodes != word.episodes:
+                    ce2 = realise(strong, budget.to_dict())
+                    if ce2 is not None:
+                        counterexamples.append(ce2)
         timings["search"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         tau_hi = min(0.999, tau_f if tau_f is not None else 0.999)
@@ -1050,6 +1121,7 @@ def tolerance_sweep(
     family: str = "dwell",
     method: str = "auto",
     lift: int = 1,
+    segment: int = 8,
     episodes: int = 3,
     beam: int = 64,
     extra_gap: int = 2,
@@ -1092,6 +1164,7 @@ def tolerance_sweep(
                 family=family,
                 method=method,
                 lift=lift,
+                segment=segment,
                 episodes=episodes,
                 beam=beam,
                 extra_gap=extra_gap,

@@ -66,6 +66,7 @@ stored ``P`` are in the original coordinates).
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -96,25 +97,30 @@ class Automaton:
     info: dict
 
 
-def dwell_automaton(a: int, g: int, lift: int, *, per_step: bool) -> Automaton:
-    """Automaton of ``D(a, g)``; ``per_step=False`` eliminates the ``s`` chain (``σ = 0``)."""
+def dwell_automaton(a: int, g: int, lift: int, *, segment: int | None) -> Automaton:
+    """Automaton of ``D(a, g)``.
+
+    ``segment=None`` (``σ = 0``): the chain from the end of an attack to ``r0`` is one edge
+    ``S^g``. ``segment=ℓ`` (``σ > 0``): the chain is cut into edges of at most ``ℓ`` safe
+    steps (nodes ``c1, c2, …`` every ``ℓ`` steps), each a lifted S-procedure LMI.
+    """
     nodes = [f"a{k}" for k in range(1, a + 1)]
-    if per_step:
-        nodes += [f"s{k}" for k in range(1, g)]
+    cuts: list[int] = []
+    if segment is not None:
+        cuts = list(range(segment, g, segment))  # chain nodes at these safe-step counts
+    nodes += [f"c{k}" for k in cuts]
     nodes += [f"r{k}" for k in range(lift)]
     idx = {name: i for i, name in enumerate(nodes)}
     edges: list[tuple[int, int, str, int, bool]] = []
-    after = "s1" if (per_step and g > 1) else "r0"
-    after_len = 1 if per_step else g
+    stops = [*cuts, g]
+    first = f"c{stops[0]}" if cuts else "r0"
     for k in range(1, a + 1):
         if k < a:
             edges.append((idx[f"a{k}"], idx[f"a{k + 1}"], "G", 1, False))
-        edges.append((idx[f"a{k}"], idx[after], "S", after_len, False))
-    if per_step:
-        for k in range(1, g - 1):
-            edges.append((idx[f"s{k}"], idx[f"s{k + 1}"], "S", 1, False))
-        if g > 1:
-            edges.append((idx[f"s{g - 1}"], idx["r0"], "S", 1, False))
+        edges.append((idx[f"a{k}"], idx[first], "S", stops[0], False))
+    for x, y in itertools.pairwise(stops):
+        dst = f"c{y}" if y != g else "r0"
+        edges.append((idx[f"c{x}"], idx[dst], "S", y - x, False))
     for k in range(lift):
         edges.append((idx[f"r{k}"], idx[f"r{(k + 1) % lift}"], "S", 1, False))
         edges.append((idx[f"r{k}"], idx["a1"], "G", 1, True))
@@ -123,7 +129,7 @@ def dwell_automaton(a: int, g: int, lift: int, *, per_step: bool) -> Automaton:
         tuple(nodes),
         tuple(edges),
         idx["r0"],
-        {"max_attack": a, "min_gap": g, "lift": lift, "per_step": per_step},
+        {"max_attack": a, "min_gap": g, "lift": lift, "segment": segment},
     )
 
 
@@ -374,30 +380,41 @@ def any_sigma(sigma) -> bool:
 
 
 # ---------------------------------------------------------------------------- S-procedure
-def sproc_data(S, G, ES, EG, Q, sigma, method: str):
-    """Lifted maps ``Z = [M, Ê]`` (safe, attacked) and the multiplier matrices ``C_i``."""
+def lifted(kind: str, length: int, S, G, ES, EG, Q, sigma, method: str):
+    """Lifted S-procedure data of an edge of ``length`` steps of one kind.
+
+    With ``z = (δ, ê₁, …, ê_ℓ)`` (``e_k = √σ ê_k``; per vehicle in full form), returns
+    ``R0`` (``δ = R0 z``), ``Rend`` (``δ_ℓ = Rend z``) and the constraint matrices ``C`` of
+    ``zᵀ C z ≥ 0`` — one per step (modal, aggregated rule) or per step and vehicle (full):
+    ``C = [Q_i(R_k + J_k)]ᵀ[Q_i(R_k + J_k)] − J_{k,i}ᵀ J_{k,i}`` with ``J_k`` the scaled
+    broadcast error of step ``k``.
+    """
+    M, E = (G, EG) if kind == "G" else (S, ES)
     d = S.shape[0]
+    D = d * (1 + length)
     if method == "modal":
-        rs = math.sqrt(float(np.max(np.asarray(sigma, dtype=float))))
-        Zs = np.hstack([S, rs * ES])
-        Zg = np.hstack([G, rs * EG])
-        R = np.hstack([Q, rs * Q])
-        C = R.T @ R
-        C[d:, d:] -= np.eye(d)
-        return Zs, Zg, C[None]
-    n = d // 2
-    sv = np.broadcast_to(np.asarray(sigma, dtype=float), (n,))
-    Dsig = np.kron(np.diag(np.sqrt(sv)), np.eye(2))
-    Zs = np.hstack([S, ES @ Dsig])
-    Zg = np.hstack([G, EG @ Dsig])
-    Cs = np.empty((n, 2 * d, 2 * d))
-    for i in range(n):  # full form only for small N
-        Qi = Q[2 * i : 2 * i + 2]
-        R = np.hstack([Qi, Qi @ Dsig])
-        Ci = R.T @ R
-        Ci[d + 2 * i : d + 2 * i + 2, d + 2 * i : d + 2 * i + 2] -= np.eye(2)
-        Cs[i] = Ci
-    return Zs, Zg, Cs
+        scale = np.full(d, math.sqrt(float(np.max(np.asarray(sigma, dtype=float)))))
+        rows = [np.arange(d)]
+    else:
+        n = d // 2
+        sv = np.broadcast_to(np.asarray(sigma, dtype=float), (n,))
+        scale = np.repeat(np.sqrt(sv), 2)
+        rows = [np.arange(2 * i, 2 * i + 2) for i in range(n)]
+    R0 = np.zeros((d, D))
+    R0[:, :d] = np.eye(d)
+    R = R0.copy()
+    Cs = []
+    for k in range(length):
+        J = np.zeros((d, D))
+        J[:, d * (k + 1) : d * (k + 2)] = np.diag(scale)  # e_k = J z
+        Jhat = np.zeros((d, D))
+        Jhat[:, d * (k + 1) : d * (k + 2)] = np.eye(d)  # ê_k
+        qk = Q @ (R + J)
+        for r in rows:
+            Ci = qk[r].T @ qk[r] - Jhat[r].T @ Jhat[r]
+            Cs.append(0.5 * (Ci + Ci.T))
+        R = M @ R + E @ J
+    return R0, R, np.stack(Cs)
 
 
 def _basis(S: np.ndarray) -> np.ndarray:
@@ -428,8 +445,6 @@ class AutomatonSDP:
         self.method = "modal" if loops.modal else "full"
         self.triggered = any_sigma(sigma)
         self.const = np.asarray(const, dtype=float)
-        if self.triggered and any(e[3] != 1 for e in aut.edges):
-            raise ValueError("event-triggered certificates need single-step edges")
         d = loops.dim
         nn = len(aut.nodes)
         self.c_step = cp.Parameter(nonneg=True, value=1.0)
@@ -437,10 +452,13 @@ class AutomatonSDP:
         cons = []
         self.P: dict[int, list] = {}
         self.T: dict[int, np.ndarray] = {}
-        self.tau = None
+        self.tau: list | None = None
+        lifted_cache: dict = {}
         if self.triggered:
-            k = 1 if self.method == "modal" else loops.n
-            self.tau = cp.Variable((len(aut.edges), k), nonneg=True)
+            self.tau = []
+            for _src, _dst, _kind, length, _launch in aut.edges:
+                k = length * (1 if self.method == "modal" else loops.n)
+                self.tau.append(cp.Variable(k, nonneg=True))
         self.vector = d == 2 and not self.triggered
         for b in self.blocks:
             S, G = loops.S[b], loops.G[b]
@@ -451,33 +469,37 @@ class AutomatonSDP:
             self.P[b] = Ps
             cons += [P >> np.eye(d) for P in Ps]
             if not self.triggered:
-                T = _basis(S) if self.method == "modal" else np.eye(d)
-                Ti = np.linalg.inv(T)
-                self.T[b] = T
-                St, Gt = Ti @ S @ T, Ti @ G @ T
+                self.T[b] = np.eye(d)
                 cache: dict[int, np.ndarray] = {}
                 for k, (src, dst, kind, length, launch) in enumerate(aut.edges):
                     if kind == "G":
-                        M = Gt
+                        M = G
                     else:
                         if length not in cache:
-                            cache[length] = power(St[None], length)[0]
+                            cache[length] = power(S[None], length)[0]
                         M = cache[length]
                     par = self.c_launch if launch else self.c_step
                     X = par * (self.const[k] * Ps[src]) - M.T @ Ps[dst] @ M
                     cons.append(0.5 * (X + X.T) >> 0)
             else:
-                Zs, Zg, Cs = sproc_data(
-                    S, G, loops.ES[b], loops.EG[b], loops.Q[b], sigma, self.method
-                )
-                zero = np.zeros((d, d))
-                for k, (src, dst, kind, _length, launch) in enumerate(aut.edges):
-                    Z = Zg if kind == "G" else Zs
+                for k, (src, dst, kind, length, launch) in enumerate(aut.edges):
+                    key = (b, kind, length)
+                    if key not in lifted_cache:
+                        lifted_cache[key] = lifted(
+                            kind,
+                            length,
+                            S,
+                            G,
+                            loops.ES[b],
+                            loops.EG[b],
+                            loops.Q[b],
+                            sigma,
+                            self.method,
+                        )
+                    R0, Rend, Cs = lifted_cache[key]
                     par = self.c_launch if launch else self.c_step
-                    Y = par * cp.bmat([[self.const[k] * Ps[src], zero], [zero, zero]])
-                    Y = Y - Z.T @ Ps[dst] @ Z
-                    for i in range(Cs.shape[0]):
-                        Y = Y - self.tau[k, i] * Cs[i]
+                    Y = par * (self.const[k] * (R0.T @ Ps[src] @ R0)) - Rend.T @ Ps[dst] @ Rend
+                    Y = Y - sum(self.tau[k][i] * Cs[i] for i in range(Cs.shape[0]))
                     cons.append(0.5 * (Y + Y.T) >> 0)
         self.problem = cp.Problem(cp.Minimize(0), cons)
         self.solves = 0
@@ -565,7 +587,10 @@ class AutomatonSDP:
         factors = self.const * np.where(launch, c_launch, c_step)
         mult = None
         if self.tau is not None:
-            mult = np.maximum(np.asarray(self.tau.value, dtype=float), 0.0)
+            width = max(v.size for v in self.tau)
+            mult = np.zeros((len(self.tau), width))
+            for k, v in enumerate(self.tau):
+                mult[k, : v.size] = np.maximum(np.asarray(v.value, dtype=float), 0.0)
         certs = []
         for b in self.blocks:
             Pt = self._values(b)
@@ -619,18 +644,17 @@ def recheck(cert: EpisodeCertificate) -> np.ndarray:
             M = power(cert.S[None], int(length))[0]
             mus[sel] = pnorm_sq(M[None], P[dst[sel]], P[src[sel]])
         return mus
-    Zs, Zg, Cs = sproc_data(cert.S, cert.G, cert.ES, cert.EG, cert.Q, cert.sigma, cert.method)
     tau = np.maximum(np.asarray(cert.multipliers, dtype=float), 0.0)
-    d = cert.S.shape[0]
     mus = np.empty(len(cert.edges))
+    cache: dict = {}
     for k, (s, t, kind, length, _launch) in enumerate(cert.edges):
-        if length != 1:
-            return np.full(len(cert.edges), np.inf)
-        Z = Zg if kind == "G" else Zs
-        base = Z.T @ P[t] @ Z + np.tensordot(tau[k], Cs, axes=1)
-        Psrc = np.zeros((2 * d, 2 * d))
-        Psrc[:d, :d] = P[s]
-        mus[k] = min_mu(base, Psrc)
+        if (kind, length) not in cache:
+            cache[(kind, length)] = lifted(
+                kind, length, cert.S, cert.G, cert.ES, cert.EG, cert.Q, cert.sigma, cert.method
+            )
+        R0, Rend, Cs = cache[(kind, length)]
+        base = Rend.T @ P[t] @ Rend + np.tensordot(tau[k, : Cs.shape[0]], Cs, axes=1)
+        mus[k] = min_mu(base, R0.T @ P[s] @ R0)
     return mus
 
 
