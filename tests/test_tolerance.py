@@ -455,9 +455,7 @@ def test_sweep_over_attacked_gain(bd3):
 
 def test_one_step_budget_respects_spectral_limit(bd3):
     topo, gd = bd3
-    Kg = gd.K.copy()
-    Kg[0, 1] = KV_ATTACK
-    r1, lim = one_step_budget(modal_loops(topo, gd.model, gd.K, Kg))
+    r1, lim = one_step_budget(gd)
     rs = synth_rho(topo, gd.model, gd.K)
     rg = synth_rho(topo, gd.model, gd.K, gain_offset=KV_ATTACK - gd.kv)
     assert lim == pytest.approx(math.log(rs**-2) / (math.log(rs**-2) + math.log(rg**2)))
@@ -495,3 +493,61 @@ def test_bad_input_is_named(bd3):
         attack_tolerance(gd, Dynamic(), attack=ref)
     with pytest.raises(ValueError, match="over"):
         tolerance_sweep(gd, attack=ref, over="kv", values=[3.0])
+
+
+def test_trigger_objects_are_read_by_their_scheme(bd3):
+    _, gd = bd3
+
+    class Static:  # what StaticTrigger / TriggeringDesign expose
+        scheme = "static"
+        sigma = 1e-6
+        gain_design = gd
+
+    a = attack_tolerance(gd, Static(), attack=DwellTime(12, 88), one_step=False)
+    assert a.sigma == 1e-6
+
+    class Periodic:
+        scheme = "periodic"
+
+    b = attack_tolerance(gd, Periodic(), attack=DwellTime(12, 88), one_step=False)
+    assert b.sigma == 0.0
+
+    other = design_gains(Topology.bidirectional(3), xi=0.99)
+    Static.gain_design = other
+    with pytest.raises(ValueError, match="designed for the gain"):
+        attack_tolerance(gd, Static(), attack=DwellTime(12, 88))
+
+
+def test_module_does_not_import_the_simulator_at_import_time():
+    import ast
+    import pathlib
+
+    import platoon_design.tolerance as tol
+
+    for path in pathlib.Path(tol.__file__).parent.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in tree.body:  # module level only; lazy imports inside functions are fine
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [getattr(node, "module", "") or ""] + [a.name for a in node.names]
+                assert not any("simulation" in x for x in names), (path.name, names)
+
+
+def test_paper_budget_row_classifies_example1():
+    """The reproduction-page row: the paper's budget 0.14, with the evidence (about 25 s)."""
+    from platoon_design.tolerance import paper_budget_row
+
+    row = paper_budget_row()
+    json.dumps(row)
+    assert row["status"] == "falsified"
+    avg = row["average"]
+    assert avg["query"]["tau0"] == pytest.approx(0.14)
+    assert avg["query"]["zeta0"] == pytest.approx(3.0 + 0.4 * 4.0)
+    assert avg["falsified_budget"] <= 0.14
+    strong = [c for c in avg["counterexamples"] if c["within"] == avg["query"]]
+    assert strong and strong[0]["spectral_radius"] > 1.0
+    # the attack budget itself (no latching) and the dwell reading are certified
+    assert row["attack_budget"]["status"] == "certified"
+    assert row["attack_budget"]["certified_budget"] >= 0.12
+    assert row["dwell"]["status"] == "certified"
+    assert row["dwell"]["query"] == {"max_attack": 14, "min_gap": 86}
+    assert row["one_step_limit"] < 0.14

@@ -186,14 +186,44 @@ def _one_step_block(S: np.ndarray, G: np.ndarray) -> float:
     return float(max(R.flat[k], -res.fun))
 
 
-def one_step_budget(loops: Loops) -> tuple[float | None, float | None]:
+def one_step_budget(
+    gain_design: GainDesign, *, attack: GainAttack | None = None
+) -> tuple[float, float]:
     """Best one-step quadratic budget (mode-wise ``P``) and the spectral limit of any such.
 
     A one-step certificate ``V(Sx) ≤ (1 − α)V(x)``, ``V(Gx) ≤ (1 + γ)V(x)`` certifies every
     schedule whose long-run attacked fraction is below ``ln(1/(1−α))/(ln(1/(1−α)) +
     ln(1+γ))``; since ``1 − α ≥ ρ(S)²`` and ``1 + γ ≥ ρ(G)²``, no quadratic ``V`` beats
-    ``ln(1/ρ(S)²)/(ln(1/ρ(S)²) + ln ρ(G)²)``. Returns ``(None, None)`` for the full form.
+    ``ln(1/ρ(S)²)/(ln(1/ρ(S)²) + ln ρ(G)²)``. Every follower is attacked (modal form); the
+    best ``P`` of each mode is found on a grid refined by Nelder–Mead (any ``P`` gives a
+    valid lower bound, computed with numpy).
+
+    Parameters
+    ----------
+    gain_design : GainDesign
+    attack : GainAttack, optional
+        The attacked gain (default ``k_v = 3.25``); its targets must be all followers.
+
+    Returns
+    -------
+    budget, limit : float
+        The best one-step budget found and the spectral limit of any one-step certificate.
+
+    Examples
+    --------
+    >>> from platoon_design import Topology, design_gains
+    >>> r, limit = one_step_budget(design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5))
+    >>> round(limit, 4), bool(0.026 < r <= limit)
+    (0.0267, True)
     """
+    check_type("gain_design", gain_design, GainDesign)
+    ga = GainAttack() if attack is None else check_type("attack", attack, GainAttack)
+    loops, _method, _Kg, _s = _loops_for(gain_design, ga, "modal", 0.0)
+    r1, lim = _one_step_loops(loops)
+    return float(r1), float(lim)
+
+
+def _one_step_loops(loops: Loops) -> tuple[float | None, float | None]:
     if not loops.modal:
         return None, None
     best, limit = 1.0, 1.0
@@ -797,6 +827,12 @@ def attack_tolerance(
     gd = gain_design
     n = gd.topology.n
     sigma = _parse_sigma(triggering, n)
+    tgd = getattr(triggering, "gain_design", None)
+    if isinstance(tgd, GainDesign) and not np.allclose(tgd.K, gd.K, rtol=1e-12, atol=0.0):
+        raise ValueError(
+            f"triggering was designed for the gain {tgd.K.ravel().tolist()}, "
+            f"not for gain_design's {gd.K.ravel().tolist()}"
+        )
     ga.target_mask(n)  # validates the targets against N
     loops, method, Kg, sigma = _loops_for(gd, ga, method, sigma)
     if initial_state is not None:
@@ -817,7 +853,7 @@ def attack_tolerance(
     t0 = time.perf_counter()
     r1, r_lim = (None, None)
     if one_step and not triggered:
-        r1, r_lim = one_step_budget(loops)
+        r1, r_lim = _one_step_loops(loops)
     timings["one_step"] = time.perf_counter() - t0
 
     if family == "dwell":
@@ -1134,10 +1170,35 @@ def tolerance_sweep(
 ) -> ToleranceSweep:
     """:func:`attack_tolerance` over ``σ`` (``over="sigma"``) or the attacked ``k_v``.
 
-    ``over="sigma"`` replaces ``triggering`` by each value; ``over="attacked_kv"`` replaces
-    the :class:`GainAttack`'s ``k_v`` (keeping its targets). The one-step comparison is
-    skipped. Returns a :class:`ToleranceSweep` whose :meth:`~ToleranceSweep.plot` draws the
-    bracket versus the parameter.
+    The one-step comparison is skipped. The options not listed below are those of
+    :func:`attack_tolerance`.
+
+    Parameters
+    ----------
+    gain_design : GainDesign
+    triggering : None, float or static trigger
+        Used for every point of an ``over="attacked_kv"`` sweep (ignored for ``"sigma"``).
+    attack : DwellTime, AttackSequence or AttackBudget, or (class, GainAttack)
+        The query class (as in :func:`attack_tolerance`).
+    over : {"sigma", "attacked_kv"}
+        ``"sigma"``: each value is the static threshold; ``"attacked_kv"``: each value
+        replaces the :class:`GainAttack`'s ``k_v`` (targets kept).
+    values : iterable of float
+    family, method, lift, segment, episodes, beam, extra_gap, max_gap, max_levels, tol, growth, max_steps, solver
+        As in :func:`attack_tolerance`.
+
+    Returns
+    -------
+    ToleranceSweep
+        Its :meth:`~ToleranceSweep.plot` draws the bracket versus the parameter.
+
+    Examples
+    --------
+    >>> from platoon_design import Topology, design_gains
+    >>> gd = design_gains(Topology.bidirectional(3), xi=0.98 ** 0.5)
+    >>> sw = tolerance_sweep(gd, attack=DwellTime(12, 88), over="attacked_kv", values=[3.0, 3.5])
+    >>> bool(sw.certified[0] >= sw.certified[1])
+    True
     """
     over = check_choice("over", over, ("sigma", "attacked_kv"))
     try:
