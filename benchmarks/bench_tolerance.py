@@ -109,7 +109,7 @@ def main() -> None:
             0.31,
             sigma=0.0,
             solver="CLARABEL",
-            max_levels=200,
+            max_levels=400,
             tol=0.005,
             stats=_Stats(),
         ),

@@ -309,7 +309,7 @@ def test_average_certificate_bound_along_random_admissible_schedules(paper_avera
     res = paper_average
     cert = min(res.certificates, key=lambda c: -c.rate)  # the tightest mode
     budget = AttackBudget(**{k: cert.klass[k] for k in ("zeta0", "tau0", "F0", "f0")})
-    lat = bucket_lattice(budget.tau0, budget.zeta0 / 0.2, 200)
+    lat = bucket_lattice(budget.tau0, budget.zeta0 / 0.2, 400)
     assert lat["a"] == cert.klass["a"] and lat["u"] == cert.klass["u"]
     idx = {name: i for i, name in enumerate(cert.nodes)}
     rho1, kap = cert.step_factor, cert.launch_factor
@@ -344,6 +344,10 @@ def test_budget_automaton_lattice_is_exact_for_rational_tau0():
     assert aut.info["a"] == 3 and aut.info["u"] == 22
     lat = bucket_lattice(0.12, 15.0, 150)  # fewer levels allowed: conservative 1/8
     assert lat["tau_eff"] == pytest.approx(0.125) and lat["tau_eff"] >= 0.12
+    for tau, Z in ((0.005, 23.0), (0.3, 15.0), (0.9, 15.0)):  # always a valid coarse lattice
+        lat = bucket_lattice(tau, Z, 200)
+        assert lat["levels"] <= 200 and lat["tau_eff"] >= tau - 1e-15
+        assert lat["a"] * lat["h"] >= tau - 1e-12 and lat["u"] * lat["h"] <= 1 - tau + 1e-12
 
 
 def test_paper_affected_budget_class_is_falsified(bd6):
@@ -533,7 +537,7 @@ def test_module_does_not_import_the_simulator_at_import_time():
 
 
 def test_paper_budget_row_classifies_example1():
-    """The reproduction-page row: the paper's budget 0.14, with the evidence (about 25 s)."""
+    """The reproduction-page row: the paper's budget 0.14, with the evidence (about 7 s)."""
     from platoon_design.tolerance import paper_budget_row
 
     row = paper_budget_row()
@@ -543,6 +547,7 @@ def test_paper_budget_row_classifies_example1():
     assert avg["query"]["tau0"] == pytest.approx(0.14)
     assert avg["query"]["zeta0"] == pytest.approx(3.0 + 0.4 * 4.0)
     assert avg["falsified_budget"] <= 0.14
+    assert 0 < avg["certified_budget"] < avg["falsified_budget"]
     strong = [c for c in avg["counterexamples"] if c["within"] == avg["query"]]
     assert strong and strong[0]["spectral_radius"] > 1.0
     # the attack budget itself (no latching) and the dwell reading are certified

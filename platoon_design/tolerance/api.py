@@ -345,7 +345,11 @@ def _certify_average(loops, budget, T, tau_query, tau_hi, *, sigma, solver, max_
         if gi in failed and failed[gi] <= tau:
             return False
         bud = AttackBudget(budget.zeta0, tau, budget.F0, budget.f0)
-        aut = budget_automaton(bud.zeta0, tau, T, max_levels=max_levels)
+        try:
+            aut = budget_automaton(bud.zeta0, tau, T, max_levels=max_levels)
+        except ValueError:  # the lattice would be too fine: not certified at this tau0
+            failed[gi] = min(failed.get(gi, math.inf), tau)
+            return False
         klass = dict(
             bud.to_dict(), **{k: aut.info[k] for k in ("a", "u", "h", "levels", "tau_eff")}
         )
@@ -368,20 +372,17 @@ def _certify_average(loops, budget, T, tau_query, tau_hi, *, sigma, solver, max_
         return all(attempt_group(gi, tau) for gi in range(len(groups)))
 
     if attempt(tau_query):
-        lo, hi = tau_query, tau_hi
-        if hi <= lo:
-            hi = lo
+        lo, hi = tau_query, max(tau_hi, tau_query)
     else:
-        lo, hi = 0.0, tau_query
-        if not attempt(tol):
-            return None, []
-        lo = tol
+        lo, hi = 0.0, tau_query  # lo = 0: nothing certified yet
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         if attempt(mid):
             lo = mid
         else:
             hi = mid
+    if lo <= 0.0:
+        return None, []
     certs = []
     for gi in range(len(groups)):
         certs += best[gi][1]
@@ -737,7 +738,7 @@ def attack_tolerance(
     beam: int = 64,
     extra_gap: int = 2,
     max_gap: int = 4096,
-    max_levels: int = 200,
+    max_levels: int = 400,
     tol: float = 0.005,
     initial_state=None,
     growth: float = 100.0,
@@ -1162,7 +1163,7 @@ def tolerance_sweep(
     beam: int = 64,
     extra_gap: int = 2,
     max_gap: int = 4096,
-    max_levels: int = 200,
+    max_levels: int = 400,
     tol: float = 0.005,
     growth: float = 100.0,
     max_steps: int = 20000,

@@ -136,28 +136,26 @@ def dwell_automaton(a: int, g: int, lift: int, *, segment: int | None) -> Automa
 def bucket_lattice(tau0: float, Z: float, max_levels: int) -> dict:
     """Lattice ``(a, u, h)`` of the attacked-time bucket (see the module docstring).
 
-    Among ``a = 1, 2, …`` with ``u = ⌊a(1 − τ₀)/τ₀⌋ ≥ 1`` and at most ``max_levels`` levels,
-    take the smallest effective fraction ``a/(a + u)`` (ties: fewest levels), with the
-    coarsest spacing ``h = (1 − τ₀)/u``.
+    Any integers ``a, u ≥ 1`` with ``a/(a + u) ≥ τ₀`` give a valid abstraction with spacing
+    ``h = (1 − τ₀)/u`` (then ``a h ≥ τ₀``) and ``⌊Z/h⌋ + 1`` levels. Among those with at
+    most ``max_levels`` levels take the smallest effective fraction ``a/(a + u)`` (ties:
+    fewest levels); ``τ₀`` itself when it is rational with a small enough denominator.
     """
+    u_cap = math.floor((max_levels - 1) * (1.0 - tau0) / Z + 1e-9) if Z > 0 else 10**9
     best = None
     for a in range(1, 1000):
-        u = math.floor(a * (1.0 - tau0) / tau0 + 1e-9)
+        u = min(math.floor(a * (1.0 - tau0) / tau0 + 1e-9), u_cap)
         if u < 1:
             continue
         h = (1.0 - tau0) / u
-        if a * h < tau0 - 1e-12:  # pragma: no cover - u is floored, so a h >= tau0
-            continue
         levels = math.floor(Z / h + 1e-9) + 1
-        if levels > max_levels and best is not None:
-            break
         eff = a / (a + u)
         if best is None or eff < best["tau_eff"] - 1e-12:
             best = {"a": a, "u": u, "h": h, "levels": levels, "tau_eff": eff}
-        if abs(eff - tau0) < 1e-12:
-            break
-    if best is None:  # tau0 > 1/2 with tiny lattices: a = 1, u = 0 is not a bucket
-        raise ValueError(f"tau0 = {tau0} leaves no admissible bucket lattice (need tau0 < 1/2)")
+        if abs(eff - tau0) < 1e-12 or u == u_cap:
+            break  # exact, or capped (a larger a only raises a/(a + u_cap))
+    if best is None:
+        raise ValueError(f"tau0 = {tau0} admits no bucket lattice with {max_levels} levels")
     return best
 
 
