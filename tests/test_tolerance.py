@@ -556,3 +556,17 @@ def test_paper_budget_row_classifies_example1():
     assert row["dwell"]["status"] == "certified"
     assert row["dwell"]["query"] == {"max_attack": 14, "min_gap": 86}
     assert row["one_step_limit"] < 0.14
+
+
+def test_event_triggered_full_form_per_vehicle_multipliers(bd3):
+    _, gd = bd3
+    modal = attack_tolerance(gd, 1e-6, attack=DwellTime(12, 88), one_step=False)
+    full = attack_tolerance(gd, 1e-6, attack=DwellTime(12, 88), method="full", one_step=False)
+    (cert,) = full.certificates
+    assert cert.method == "full" and cert.valid
+    # one multiplier per vehicle and step on the lifted edges
+    longest = max(e[3] for e in cert.edges)
+    assert cert.multipliers.shape == (len(cert.edges), 3 * longest)
+    np.testing.assert_allclose(cert.verify(), cert.contraction, rtol=1e-8)
+    # per-vehicle rules are at least as strong as their aggregate: never a larger gap
+    assert full.certified_class["min_gap"] <= modal.certified_class["min_gap"]
