@@ -23,6 +23,10 @@ def main(output_dir: str | None = None) -> None:
 
     print(format_table(triggering_rows(), title="Triggering design and Theorems 1–2 (Section III)"))
     print()
+    from reproduction_tolerance import tolerance_rows
+
+    print(format_table(tolerance_rows(), title="The Example 1 budget, bracketed (Theorem 1)"))
+    print()
     from reproduction_simulation import simulation_rows
 
     print(format_table(simulation_rows(output_dir=out), title="Simulations (Section V, Table I)"))

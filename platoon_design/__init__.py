@@ -1,8 +1,10 @@
 """platoon_design: certified secure event-triggered control design for vehicle platoons.
 
 The pipeline reads top to bottom: :class:`PlatoonModel` and :class:`Topology` →
-:func:`design_gains` (gain with a Lyapunov certificate) → triggering design and attack
-certificates → topology mitigation; the simulator checks any of these results.
+:func:`design_gains` (gain with a Lyapunov certificate) → :func:`design_triggering` and the
+secure-consensus certificates → :func:`attack_tolerance` (the tolerable budget, bracketed) →
+:func:`search_topologies` / :func:`mitigate`; :func:`simulate` checks any of these results.
+Command line and sweeps: :mod:`platoon_design.cli`, :mod:`platoon_design.sweep`.
 """
 
 from .attacks import AttackBudget, AttackSequence, GainAttack
@@ -47,6 +49,7 @@ from .synthesis import (
     stability_region,
     xi_window,
 )
+from .tolerance import ToleranceResult, attack_tolerance
 from .topology import Topology
 from .triggering import (
     SecureConsensusVerdict,
@@ -78,6 +81,7 @@ __all__ = [
     "SolverStats",
     "StabilityRegion",
     "StaticTrigger",
+    "ToleranceResult",
     "Topology",
     "TopologyError",
     "TopologySearchResult",
@@ -85,6 +89,7 @@ __all__ = [
     "TriggeringDesign",
     "UnmetTargetError",
     "__version__",
+    "attack_tolerance",
     "certified_decay",
     "design_gains",
     "design_triggering",

@@ -422,12 +422,16 @@ def _example_rows(part: str) -> list[dict]:
         from reproduction_triggering import triggering_rows
 
         return triggering_rows()
+    if part == "tolerance":
+        from reproduction_tolerance import tolerance_rows
+
+        return tolerance_rows()
     from reproduction_simulation import simulation_rows
 
     return simulation_rows()
 
 
-@pytest.mark.parametrize("part", ["design", "triggering", "simulation"])
+@pytest.mark.parametrize("part", ["design", "triggering", "tolerance", "simulation"])
 def test_reproduction_page_is_the_example_output(part):
     _built()
     rows = _html_table_rows(_page_text(HTML / "reproduction.html"))
