@@ -822,23 +822,37 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
             condition="decay certificate",
         )
     margins.update(verify_certificate(topology, model, K, P, decay * (1 - 1e-9)))
-    rho = spectral_radius(topology, model, K)
     stats = lmi.SolverStats(stats.solver, stats.status, 1, time.perf_counter() - t0)
-    return GainDesign(
-        K=K,
-        P=P,
-        method="riccati",
-        topology=topology,
-        model=model,
-        decay_rate=decay,
-        spectral_radius=rho,
-        stability_region=stability_region(topology, model, float(K[0, 0])),
+    return _result(
+        topology,
+        model,
+        K,
+        P,
+        decay,
+        "riccati",
+        margins,
+        stats,
         W=Wm,
         xi=xi,
         xi_window=win,
         spectrum=spectrum,
+    )
+
+
+def _result(topology, model, K, P, decay, method, margins, stats, **extra) -> GainDesign:
+    """Assemble a :class:`GainDesign`: spectral radius and Lemma 1 region at the final ``K``."""
+    return GainDesign(
+        K=K,
+        P=P,
+        method=method,
+        topology=topology,
+        model=model,
+        decay_rate=decay,
+        spectral_radius=spectral_radius(topology, model, K),
+        stability_region=stability_region(topology, model, float(K[0, 0])),
         margins=margins,
         solver_stats=stats,
+        **extra,
     )
 
 
@@ -936,18 +950,5 @@ def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign
     )
     margins["bisection_lower"] = lo
     margins["bisection_upper"] = hi
-    rho = spectral_radius(topology, model, K)
     stats = lmi.SolverStats(solver, last_status, n_solves, time.perf_counter() - t0)
-    return GainDesign(
-        K=K,
-        P=P,
-        method="lmi",
-        topology=topology,
-        model=model,
-        decay_rate=decay,
-        spectral_radius=rho,
-        stability_region=stability_region(topology, model, float(K[0, 0])),
-        attack_margin=g,
-        margins=margins,
-        solver_stats=stats,
-    )
+    return _result(topology, model, K, P, decay, "lmi", margins, stats, attack_margin=g)
