@@ -39,7 +39,8 @@ from platoon_design.mitigation import (
 )
 from platoon_design.simulation import PeriodicTrigger, TopologySwitch, simulate
 
-OUT = Path(__file__).resolve().parent / "output"
+# figures: examples/output/, or the folder given as the first argument
+OUT = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent / "output"
 T0 = time.perf_counter()
 
 

@@ -33,3 +33,19 @@ def test_reproduce_paper_script_runs(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert "K from (16)" in out.stdout
+
+
+def test_optimal_topology_main_job_runs(tmp_path):
+    """`make demo`: the paper's switch is found and proven optimal, the figures are saved."""
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "optimal_topology.py"), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"},
+    )
+    assert out.returncode == 0, out.stderr
+    lam = (3 + 5**0.5) / 2  # λmax of the appendix topology, closed form
+    assert f"{lam:.6f}" in out.stdout
+    pngs = sorted(p.name for p in tmp_path.glob("optimal_topology_*.png"))
+    assert len(pngs) == 4, pngs
