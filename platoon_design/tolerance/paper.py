@@ -137,7 +137,8 @@ def paper_budget_row(
     )
     return {
         "quantity": f"Example 1 budget tau0 + Delta* f0 = {r:.2f}",
-        "paper": "0.14 < 0.1864 (Theorem 1), hence stable",
+        # the paper's printed bound of (25) is quoted in examples/reproduction_tolerance.py
+        "paper": f"Theorem 1: {r:.2f} lies below the printed bound of (25), hence stable",
         "status": status,
         "evidence": evidence,
         "setting": {
