@@ -651,7 +651,8 @@ def _batch_attack(attack, steps, T, scenarios, rng):
     if isinstance(attack, tuple):
         if len(attack) != 2 or not isinstance(attack[1], GainAttack):
             raise TypeError(
-                "attack given as a tuple must be (budget, masks or sequences, GainAttack)"
+                "attack given as a tuple must be (budget, masks or sequences; GainAttack), "
+                "i.e. two items"
             )
         attack, gain = attack
     if isinstance(attack, AttackBudget):

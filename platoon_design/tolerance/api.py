@@ -262,6 +262,21 @@ def _groups(loops: Loops, sigma) -> list[list[int]]:
 
 
 # ---------------------------------------------------------------------------- dwell bounds
+def _bisect_gap(attempt, group, lo, hi, certs):
+    """Bisect between a gap ``lo`` not certified and ``hi`` certified (with ``certs``).
+
+    Returns the smallest certified gap and its certificates.
+    """
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        cm = attempt(group, mid)
+        if cm is not None:
+            hi, certs = mid, cm
+        else:
+            lo = mid
+    return hi, certs
+
+
 def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, segment, stats, g_floor=0):
     """Smallest certified gap (bisection; for ``σ > 0`` galloping up from ``g_floor``).
 
@@ -290,13 +305,7 @@ def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, segment, 
                 lo, step = hi, 2 * step
                 hi = min(max_gap, lo + step)
                 c = attempt(group, hi)
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                cm = attempt(group, mid)
-                if cm is not None:
-                    hi, c = mid, cm
-                else:
-                    lo = mid
+            hi, c = _bisect_gap(attempt, group, lo, hi, c)
             worst = max(worst, hi)
             certs_all += c
         certs_all.sort(key=lambda ce: ce.block)
@@ -315,13 +324,7 @@ def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, segment, 
             hi = min(max_gap, 2 * hi)
             c = attempt(group, hi)
         lo = 1  # tested above, not certified
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            cm = attempt(group, mid)
-            if cm is not None:
-                hi, c = mid, cm
-            else:
-                lo = mid
+        hi, c = _bisect_gap(attempt, group, lo, hi, c)
         worst = max(worst, hi)
         certs_all += c
     certs_all.sort(key=lambda ce: ce.block)
