@@ -50,6 +50,7 @@ from .search import (
     Word,
     largest_falsified_gap,
     make_counterexample,
+    period_norms,
     search_average,
     search_dwell,
     strongest_average,
@@ -428,8 +429,7 @@ def _simulated_counterexample(
         spacing=exact.spacing,
         model=gd.model,
     )
-    d = np.asarray(res.tracking_errors)[:: exact.period]
-    norms = np.linalg.norm(d.reshape(d.shape[0], -1), axis=1)
+    norms = period_norms(res, exact.period)
     if not np.all(np.isfinite(norms)) or norms[-1] < growth * norms[0]:
         return None
     k = int(np.argmax(norms >= growth * norms[0]))

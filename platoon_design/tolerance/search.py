@@ -45,6 +45,12 @@ __all__ = ["Counterexample", "Replay"]
 
 
 # ---------------------------------------------------------------------------- dwell search
+def period_norms(result, period: int) -> np.ndarray:
+    """‖δ‖ of a :class:`~platoon_design.simulation.SimulationResult` every ``period`` steps."""
+    d = np.asarray(result.tracking_errors)[::period]
+    return np.linalg.norm(d.reshape(d.shape[0], -1), axis=1)
+
+
 @dataclass(frozen=True)
 class Word:
     """A periodic word of episodes and its period map's spectral radius (one block)."""
@@ -520,8 +526,7 @@ class Counterexample:
             spacing=self.spacing,
             model=self.model,
         )
-        d = np.asarray(res.tracking_errors)[:: self.period]
-        sim = np.linalg.norm(d.reshape(d.shape[0], -1), axis=1)
+        sim = period_norms(res, self.period)
         pred = self.predicted_norms[: sim.size]
         dev = float(np.max(np.abs(sim - pred) / pred))
         half = sim.size // 2
