@@ -22,6 +22,7 @@ Conventions
 from __future__ import annotations
 
 import itertools
+import math
 import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -30,7 +31,42 @@ import numpy as np
 
 from ._checks import check_int, check_real
 
-__all__ = ["AttackBudget", "AttackSequence", "GainAttack"]
+__all__ = ["AttackBudget", "AttackSequence", "GainAttack", "StepBudget"]
+
+
+@dataclass(frozen=True)
+class StepBudget:
+    """An :class:`AttackBudget` expressed in steps of a sampling time ``T``.
+
+    Built by :meth:`AttackBudget.per_step`; every per-step formula of the toolbox reads it
+    from here so that the floating-point operations are written once.
+
+    Attributes
+    ----------
+    zeta : float
+        Duration slack in steps, ``ζ₀ / T``.
+    tau : float
+        Long-run attacked fraction ``τ₀`` (unitless, unchanged).
+    F : float
+        Count slack ``F₀`` (number of attacks, unchanged).
+    f : float
+        Long-run launches per step, ``f₀ · T``.
+    max_length : int
+        Longest single admissible attack in steps, ``max(1, ⌊(ζ₀/T)/(1 − τ₀)⌋)``
+        (Assumption 2 over the attack's own window: ``L ≤ ζ + τ L``).
+
+    Examples
+    --------
+    >>> sb = AttackBudget.paper_example1().per_step(0.2)
+    >>> round(sb.zeta, 12), sb.tau, sb.F, round(sb.f, 12), sb.max_length
+    (15.0, 0.12, 4.0, 0.01, 17)
+    """
+
+    zeta: float
+    tau: float
+    F: float
+    f: float
+    max_length: int
 
 
 @dataclass(frozen=True)
@@ -79,6 +115,18 @@ class AttackBudget:
         ``(ζ₀, τ₀, F₀, f₀) = (3, 0.12, 4, 0.05)``.
         """
         return cls(zeta0=3.0, tau0=0.12, F0=4.0, f0=0.05)
+
+    def per_step(self, T: float) -> StepBudget:
+        """This budget in steps of the sampling time ``T`` (see :class:`StepBudget`)."""
+        T = check_real("T", T, low=0.0, low_open=True)
+        zeta = self.zeta0 / T
+        return StepBudget(
+            zeta=zeta,
+            tau=self.tau0,
+            F=self.F0,
+            f=self.f0 * T,
+            max_length=max(1, math.floor(zeta / (1 - self.tau0))),
+        )
 
     def affected_fraction(self, delta_star: float) -> float:
         """``τ₀ + Δ*·f₀``: long-run fraction of time whose control is affected (Theorem 1)."""
@@ -343,13 +391,10 @@ class AttackSequence:
         T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
         intensity = check_real("intensity", intensity, low=0.0, low_open=True)
         rng = np.random.default_rng(rng)
-        max_len = (
-            max(1, int(np.floor((budget.zeta0 / T) / (1 - budget.tau0))))
-            if max_length is None
-            else max_length
-        )
+        sb = budget.per_step(T)
+        max_len = sb.max_length if max_length is None else max_length
         max_len = check_int("max_length", max_len, low=1)
-        mean_gap = max(1.0, 1.0 / (budget.f0 * T) / intensity)
+        mean_gap = max(1.0, 1.0 / sb.f / intensity)
         ivs: list[tuple[int, int]] = []
         t = int(rng.integers(0, max(1, int(mean_gap))))
         while t < steps:
