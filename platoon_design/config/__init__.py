@@ -1,0 +1,91 @@
+r"""Configuration files (TOML or JSON) → the toolbox's objects, strict about every key.
+
+A configuration is a table of sections; each section configures one object of the pipeline.
+Every key is optional; a missing key takes the default of the API it feeds. Unknown sections,
+unknown keys and values of the wrong type are errors (:class:`~platoon_design.errors.ConfigError`)
+whose message names the file and the dotted key, e.g. ``run.toml: design.xi must be a real
+number, got str 'abc'``. JSON ``null`` means "not given". Relative paths (``gains.file``)
+are resolved against the directory of the configuration file.
+
+Sections and keys (defaults in brackets)
+----------------------------------------
+``[model]``
+    ``sampling_time`` [0.2] → :class:`~platoon_design.PlatoonModel`.
+``[topology]``
+    ``kind`` ["bidirectional"]: ``"bidirectional"``, ``"bidirectional_leader"``, ``"edges"``
+    or ``"laplacian"``; ``n`` [6] followers; ``edges`` (list of ``[i, j]`` or ``[i, j, w]``,
+    ``0`` = leader) for ``kind = "edges"``; ``laplacian`` (``(N+1)×(N+1)`` matrix) for
+    ``kind = "laplacian"`` → :class:`~platoon_design.Topology`.
+``[design]``
+    ``method`` ["riccati"], ``xi``, ``W`` (number or 2×2 matrix), ``spectrum`` ["laplacian"],
+    ``attack_margin`` [0], ``solver`` ["CLARABEL"], ``tol`` [1e-4] → the keyword arguments of
+    :func:`~platoon_design.design_gains`.
+``[gains]``
+    Instead of ``[design]``: ``file`` (a :class:`~platoon_design.GainDesign` JSON, e.g. the
+    output of ``platoon-design design --output``) or ``K`` (``[k_p, k_v]``, a bare gain: enough
+    to simulate, not to design a trigger).
+``[trigger]``
+    ``scheme`` ["static"]: ``"static"``, ``"dynamic"`` or ``"periodic"``; ``sigma``, ``rho``,
+    ``vartheta``, ``theta``, ``mu0`` (numbers or one per follower) → the simulator's
+    broadcast rule; ``design`` [false]: when true (and always for ``platoon-design
+    trigger``) the rule is designed by ``platoon_design.triggering.design_triggering`` with
+    every key of the section as its keyword arguments (``objective``, ``certificate``,
+    ``sigma``, ``multipliers``, ``partial``, ``W1``, ``beta``, ``rho``, ``vartheta``,
+    ``theta``, ``mu0``, ``solver``, ``tol``). Without a ``[trigger]`` section the simulator
+    broadcasts every step.
+``[attack]``
+    ``attacked_kv`` or ``gain_offset`` [``attacked_kv = 3.25``], ``targets`` [every follower]
+    → :class:`~platoon_design.GainAttack`; ``sequence`` ["reference"]: ``"none"``,
+    ``"reference"`` (12 steps every 100), ``"periodic"`` (``period``, ``length``, ``offset``,
+    ``count``), ``"intervals"`` (``intervals = [[start, stop], ...]``), ``"persistent"``
+    (from ``start_step`` to the end) or ``"random"`` (drawn from ``[budget]`` with the seed)
+    → :class:`~platoon_design.AttackSequence`. Without an ``[attack]`` section: no attack.
+``[budget]``
+    ``preset`` (``"paper_example1"``) and/or ``zeta0``, ``tau0``, ``F0``, ``f0`` (keys given
+    override the preset) → :class:`~platoon_design.AttackBudget`; ``delta_star`` [0] (s) for
+    the secure-consensus verdict.
+``[simulation]``
+    ``steps`` [500], ``spacing`` [20], ``hold`` ["predictor"], ``control`` ["every_step"],
+    ``initial_state`` ["auto": the paper's for N = 6, else random], or ``"paper"``,
+    ``"random"`` or an ``(N+1)×2`` matrix; ``seed`` [0]; ``switch`` (list of tables with
+    ``at_step`` and topology keys); ``scenarios`` (a batch of random scenarios, Monte Carlo);
+    ``envelope`` [false] (batch: compare ``V(t)`` with the certified envelope);
+    ``consensus_tol`` [1e-2].
+``[limits]``
+    ``comm_range``, ``max_degree``, ``leader_fanout``, ``max_links``, ``forbidden_links``,
+    ``required_links`` → ``platoon_design.mitigation.BandwidthLimits``.
+``[search]``
+    ``lambda_min_floor``, ``top`` [10], ``method`` ["auto"], ``time_limit`` → the options of
+    ``search_topologies``.
+``[mitigate]``
+    ``keep_consensus_window`` [true] → the option of ``mitigate`` (the attacked gain is
+    ``[attack]``'s).
+``[sweep]``
+    ``task`` ["simulate"], ``mode`` ["grid"], ``samples``, ``seed`` [0], ``repeats`` [1],
+    ``workers``, ``chunksize``, ``output`` and the table ``parameters`` (dotted key → list of
+    values, or ``{low, high, log, integer}`` / ``{choices}`` for random sampling); see
+    :mod:`platoon_design.sweep`.
+
+Examples
+--------
+>>> cfg = Config.from_dict({"topology": {"n": 6}, "design": {"xi": 0.98 ** 0.5}})
+>>> cfg.topology()
+Topology(n=6, links=6, pins=[1], lambda_min=0.0581164, lambda_max=3.77091)
+>>> cfg.with_values({"design.xi": 0.99}).get("design.xi")
+0.99
+>>> Config.from_dict({"design": {"xii": 1.0}}, source="run.toml")
+Traceback (most recent call last):
+...
+platoon_design.errors.ConfigError: run.toml: unknown key 'design.xii' (did you mean 'xi'?); [design] takes: method, xi, W, spectrum, attack_margin, solver, tol
+"""
+
+from .core import Config
+from .files import load_config
+from .schema import SCHEMA, parse_value
+
+__all__ = [
+    "SCHEMA",
+    "Config",
+    "load_config",
+    "parse_value",
+]

@@ -1,0 +1,456 @@
+"""Sections → the toolbox's objects: the builder methods of :class:`~platoon_design.config.Config`.
+
+The methods read the validated sections with ``self.section``/``self.get`` (defined on
+``Config``) and build the API objects; constructor errors become
+:class:`~platoon_design.errors.ConfigError` naming the section.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import pathlib
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..attacks import AttackBudget, AttackSequence, GainAttack
+from ..errors import ConfigError
+from ..model import PlatoonModel
+from ..synthesis import GainDesign, design_gains
+from ..topology import Topology
+from .schema import _building
+
+
+class _Builders:
+    """Mixin of :class:`~platoon_design.config.Config`: one method per object built."""
+
+    # ---------------------------------------------------------------- builders
+    def model(self) -> PlatoonModel:
+        """:class:`~platoon_design.PlatoonModel` of ``[model]``."""
+        with _building("model", self.source):
+            return PlatoonModel(**self.section("model"))
+
+    def topology(self) -> Topology:
+        """:class:`~platoon_design.Topology` of ``[topology]`` (default: BD with N = 6)."""
+        return _topology(self.section("topology"), "topology", self.source)
+
+    def switches(self) -> tuple:
+        """``simulation.switch`` as ``TopologySwitch`` objects."""
+        from ..simulation import TopologySwitch
+
+        out = []
+        for k, spec in enumerate(self.get("simulation.switch", [])):
+            where = f"simulation.switch[{k}]"
+            spec = dict(spec)
+            if "at_step" not in spec:
+                raise ConfigError(
+                    f"{self.source}: {where} needs at_step", key=where, source=self.source
+                )
+            at = spec.pop("at_step")
+            topo = _topology(spec, where, self.source)
+            with _building(where, self.source):
+                out.append(TopologySwitch(at, topo))
+        return tuple(out)
+
+    def design_options(self) -> dict:
+        """Keyword arguments of :func:`~platoon_design.design_gains` from ``[design]``."""
+        opts = self.section("design")
+        if isinstance(opts.get("W"), list):
+            opts["W"] = np.asarray(opts["W"], dtype=float)
+        return opts
+
+    def gain_design(self) -> GainDesign:
+        """The certified gain: ``gains.file`` if given, else :func:`design_gains` on ``[design]``.
+
+        Designs are cached per process on the canonical ``[model]``, ``[topology]`` and
+        ``[design]`` sections (the solve is deterministic), so a sweep that varies only, say,
+        ``trigger.sigma`` designs once per worker.
+
+        Raises
+        ------
+        ConfigError
+            ``gains.K`` is given (a bare gain has no certificate), or both ``[gains]`` and
+            ``[design]`` are given, or ``gains.file`` cannot be read.
+        InfeasibleDesignError, SolverError
+            From :func:`design_gains`.
+        """
+        gains = self.section("gains")
+        if gains and self.has("design"):
+            raise ConfigError(
+                f"{self.source}: give [gains] or [design], not both",
+                key="gains",
+                source=self.source,
+            )
+        if "K" in gains and "file" in gains:
+            raise ConfigError(
+                f"{self.source}: give gains.file or gains.K, not both",
+                key="gains.K",
+                source=self.source,
+            )
+        if "K" in gains:
+            raise ConfigError(
+                f"{self.source}: gains.K is a bare gain without a Lyapunov certificate; this "
+                "needs a designed gain ([design] or gains.file)",
+                key="gains.K",
+                source=self.source,
+            )
+        if "file" in gains:
+            return _read_gain_design(self._path(gains["file"]), self.source)
+        self.topology()  # validate the topology section with its own messages first
+        self.model()
+        with _building("design", self.source, api=True):
+            return _design_cached(self.canonical("model", "topology", "design"))
+
+    def gains(self):
+        """What the simulator needs: the :class:`GainDesign` or, with ``gains.K``, the bare gain."""
+        K = self.get("gains.K")
+        if K is not None and "file" not in self.section("gains") and not self.has("design"):
+            return np.asarray([K], dtype=float)
+        return self.gain_design()
+
+    def trigger_rule(self):
+        """The simulator's broadcast rule from ``[trigger]`` (``PeriodicTrigger`` when absent).
+
+        With ``trigger.design = true`` use :meth:`triggering_options` and
+        ``design_triggering`` instead; this method then raises.
+        """
+        from ..simulation import DynamicTrigger, PeriodicTrigger, StaticTrigger
+
+        t = self.section("trigger")
+        if not self.has("trigger"):
+            return PeriodicTrigger()
+        if t.get("design"):
+            raise ConfigError(
+                f"{self.source}: trigger.design = true: the rule comes from design_triggering",
+                key="trigger.design",
+                source=self.source,
+            )
+        scheme = t.get("scheme", "static")
+        names = {
+            "static": ("sigma",),
+            "dynamic": ("sigma", "rho", "vartheta", "theta", "mu0"),
+            "periodic": (),
+        }[scheme]
+        self._only(
+            "trigger",
+            t,
+            (*names, "scheme", "design"),
+            f"a given {scheme} rule (trigger.design = false)",
+        )
+        missing = [k for k in names if k not in t]
+        if missing:
+            raise ConfigError(
+                f"{self.source}: trigger scheme {scheme!r} needs "
+                + ", ".join(f"trigger.{k}" for k in missing),
+                key=f"trigger.{missing[0]}",
+                source=self.source,
+            )
+        with _building("trigger", self.source):
+            if scheme == "static":
+                return StaticTrigger(t["sigma"])
+            if scheme == "dynamic":
+                return DynamicTrigger(*(t[k] for k in names))
+            return PeriodicTrigger()
+
+    def triggering_options(self) -> dict:
+        """Keyword arguments of ``design_triggering`` from ``[trigger]``, ``[attack]``, ``[budget]``.
+
+        Every ``[trigger]`` key but ``design`` is passed on (``design_triggering`` checks
+        which ones apply to the chosen scheme and certificate); the attack is ``[attack]``'s
+        gain attack; with ``objective = "max_sigma"`` the required budget is ``[budget]``
+        with ``budget.delta_star``.
+        """
+        t = self.section("trigger")
+        t.pop("design", None)
+        t.setdefault("scheme", "static")
+        if t["scheme"] == "periodic":
+            raise ConfigError(
+                f"{self.source}: trigger.scheme 'periodic' has nothing to design; "
+                "use 'static' or 'dynamic'",
+                key="trigger.scheme",
+                source=self.source,
+            )
+        t["attack"] = self.gain_attack()
+        if t.get("objective") == "max_sigma":
+            t["budget"] = self.budget()
+            t["delta_star"] = self.delta_star()
+        return t
+
+    def gain_attack(self) -> GainAttack:
+        """:class:`~platoon_design.GainAttack` of ``[attack]`` (``k_v = 3.25`` by default)."""
+        a = self.section("attack")
+        with _building("attack", self.source):
+            return GainAttack(
+                attacked_kv=a.get("attacked_kv"),
+                gain_offset=a.get("gain_offset"),
+                targets=None if a.get("targets") is None else tuple(a["targets"]),
+            )
+
+    def budget(self) -> AttackBudget | None:
+        """:class:`~platoon_design.AttackBudget` of ``[budget]`` (``None`` when absent)."""
+        if not self.has("budget"):
+            return None
+        b = self.section("budget")
+        b.pop("delta_star", None)
+        values = {}
+        if b.pop("preset", None) == "paper_example1":
+            values = AttackBudget.paper_example1().to_dict()
+        values.update(b)
+        missing = [k for k in ("zeta0", "tau0", "F0", "f0") if k not in values]
+        if missing:
+            raise ConfigError(
+                f"{self.source}: [budget] needs "
+                + ", ".join(f"budget.{k}" for k in missing)
+                + " (or preset = 'paper_example1')",
+                key=f"budget.{missing[0]}",
+                source=self.source,
+            )
+        with _building("budget", self.source):
+            return AttackBudget(**values)
+
+    def attack(self, steps: int | None = None):
+        """The simulator's ``attack`` argument: ``None``, or ``(sequence or budget, GainAttack)``.
+
+        ``sequence = "random"`` returns the budget: the simulator draws the sequence with its
+        ``rng`` (so it follows the run's seed).
+        """
+        if not self.has("attack"):
+            return None
+        a = self.section("attack")
+        steps = self.get("simulation.steps", 500) if steps is None else steps
+        T = self.model().sampling_time
+        kind = a.get("sequence", "reference")
+        used = {
+            "none": (),
+            "reference": (),
+            "random": (),
+            "periodic": ("period", "length", "offset", "count"),
+            "intervals": ("intervals",),
+            "persistent": ("start_step",),
+        }[kind]
+        self._only(
+            "attack",
+            a,
+            (*used, "sequence", "attacked_kv", "gain_offset", "targets"),
+            f"sequence = {kind!r}",
+        )
+        gain = self.gain_attack()
+        with _building("attack", self.source):
+            if kind == "none":
+                return None
+            if kind == "reference":
+                return AttackSequence.reference(steps, sampling_time=T), gain
+            if kind == "random":
+                budget = self.budget()
+                if budget is None:
+                    raise ConfigError(
+                        f"{self.source}: attack.sequence = 'random' needs a [budget] section",
+                        key="attack.sequence",
+                        source=self.source,
+                    )
+                return budget, gain
+            if kind == "periodic":
+                for k in ("period", "length"):
+                    if k not in a:
+                        raise ConfigError(
+                            f"{self.source}: attack.sequence = 'periodic' needs attack.{k}",
+                            key=f"attack.{k}",
+                            source=self.source,
+                        )
+                seq = AttackSequence.periodic(
+                    a["period"],
+                    a["length"],
+                    steps,
+                    offset=a.get("offset", 0),
+                    count=a.get("count"),
+                    sampling_time=T,
+                )
+                return seq, gain
+            if kind == "intervals":
+                ivs = tuple(tuple(iv) for iv in a.get("intervals", []))
+                return AttackSequence(ivs, steps, T), gain
+            start = a.get("start_step", 0)
+            return AttackSequence(((start, steps),) if start < steps else (), steps, T), gain
+
+    def delta_star(self) -> float:
+        """``budget.delta_star`` (s), default 0."""
+        return float(self.get("budget.delta_star", 0.0))
+
+    def initial_state(self, n: int, rng) -> np.ndarray:
+        """``simulation.initial_state`` for ``n`` followers (random draws use ``rng``)."""
+        from ..simulation import paper_initial_state, random_initial_state
+
+        x = self.get("simulation.initial_state", "auto")
+        if x == "auto":
+            x = "paper" if n == 6 else "random"
+        if x == "paper":
+            if n != 6:
+                raise ConfigError(
+                    f"{self.source}: simulation.initial_state = 'paper' is for N = 6, "
+                    f"the topology has N = {n}",
+                    key="simulation.initial_state",
+                    source=self.source,
+                )
+            return paper_initial_state()
+        if x == "random":
+            spacing = self.get("simulation.spacing", 20.0)
+            return random_initial_state(n, rng, spacing=spacing)
+        return np.asarray(x, dtype=float)
+
+    def simulation_options(self) -> dict:
+        """``steps``, ``spacing``, ``hold``, ``control`` and ``switch`` for the simulator."""
+        s = self.section("simulation")
+        opts = {k: s[k] for k in ("steps", "spacing", "hold", "control") if k in s}
+        sw = self.switches()
+        if sw:
+            opts["switch"] = sw
+        return opts
+
+    def limits(self):
+        """``BandwidthLimits`` of ``[limits]``."""
+        from ..mitigation import BandwidthLimits
+
+        lim = self.section("limits")
+        if "comm_range" not in lim:
+            raise ConfigError(
+                f"{self.source}: [limits] needs limits.comm_range",
+                key="limits.comm_range",
+                source=self.source,
+            )
+        with _building("limits", self.source):
+            return BandwidthLimits(
+                lim.pop("comm_range"),
+                **{
+                    k: (tuple(tuple(p) for p in v) if k.endswith("_links") else v)
+                    for k, v in lim.items()
+                },
+            )
+
+    def search_options(self) -> dict:
+        """Keyword arguments of ``search_topologies`` from ``[search]``."""
+        return self.section("search")
+
+    def mitigate_options(self) -> dict:
+        """Keyword arguments of ``mitigate`` from ``[mitigate]`` (and ``search.method``,
+        ``search.time_limit``, which ``mitigate`` passes to its search)."""
+        search = self.section("search")
+        extra = [k for k in search if k not in ("method", "time_limit")]
+        if extra:
+            raise ConfigError(
+                f"{self.source}: search.{extra[0]} is not used by mitigate (it takes "
+                "search.method and search.time_limit)",
+                key=f"search.{extra[0]}",
+                source=self.source,
+            )
+        return {**self.section("mitigate"), **search}
+
+    def attacked_kv(self, gain_design: GainDesign) -> float:
+        """The attacked ``k_v`` of ``[attack]`` for ``gain_design`` (``k_v + gain_offset``)."""
+        return float(self.gain_attack().attacked_gain(gain_design.K)[0, 1])
+
+    def _only(self, section: str, table: dict, allowed, why: str) -> None:
+        extra = [k for k in table if k not in allowed]
+        if extra:
+            raise ConfigError(
+                f"{self.source}: {section}.{extra[0]} is not used with {why}",
+                key=f"{section}.{extra[0]}",
+                source=self.source,
+            )
+
+
+# ---------------------------------------------------------------------------- helpers
+def _topology(spec: dict, where: str, source: str) -> Topology:
+    """Build (and cache per process: topologies are immutable) the topology of ``spec``."""
+    return _topology_cached(json.dumps(spec, sort_keys=True), where, source)
+
+
+@functools.lru_cache(maxsize=256)
+def _topology_cached(key: str, where: str, source: str) -> Topology:
+    return _build_topology(json.loads(key), where, source)
+
+
+def _build_topology(spec: dict, where: str, source: str) -> Topology:
+    kind = spec.get("kind", "bidirectional")
+    used = {
+        "bidirectional": ("n",),
+        "bidirectional_leader": ("n",),
+        "edges": ("n", "edges"),
+        "laplacian": ("n", "laplacian"),
+    }[kind]
+    extra = [k for k in spec if k not in (*used, "kind")]
+    if extra:
+        raise ConfigError(
+            f"{source}: {where}.{extra[0]} is not used with kind = {kind!r}",
+            key=f"{where}.{extra[0]}",
+            source=source,
+        )
+    with _building(where, source):
+        if kind == "bidirectional":
+            return Topology.bidirectional(spec.get("n", 6))
+        if kind == "bidirectional_leader":
+            return Topology.bidirectional_leader(spec.get("n", 6))
+        if kind == "edges":
+            if "edges" not in spec or "n" not in spec:
+                raise ConfigError(
+                    f"{source}: {where} with kind = 'edges' needs {where}.n and {where}.edges",
+                    key=f"{where}.edges",
+                    source=source,
+                )
+            edges = [
+                (int(e[0]), int(e[1])) if len(e) == 2 else (int(e[0]), int(e[1]), e[2])
+                for e in spec["edges"]
+            ]
+            bad = [e for e in spec["edges"] if any(float(v) != int(v) for v in e[:2])]
+            if bad:
+                raise ConfigError(
+                    f"{source}: {where}.edges must hold integer vehicle labels, got {bad[0]}",
+                    key=f"{where}.edges",
+                    source=source,
+                )
+            return Topology.from_edges(spec["n"], edges)
+        if "laplacian" not in spec:
+            raise ConfigError(
+                f"{source}: {where} with kind = 'laplacian' needs {where}.laplacian",
+                key=f"{where}.laplacian",
+                source=source,
+            )
+        topo = Topology.from_laplacian(np.asarray(spec["laplacian"], dtype=float))
+        if "n" in spec and spec["n"] != topo.n:
+            raise ConfigError(
+                f"{source}: {where}.n = {spec['n']} but the Laplacian has N = {topo.n}",
+                key=f"{where}.n",
+                source=source,
+            )
+        return topo
+
+
+@functools.lru_cache(maxsize=64)
+def _design_cached(key: str) -> GainDesign:
+    from .core import Config
+
+    cfg = Config.from_dict(json.loads(key))
+    return design_gains(cfg.topology(), cfg.model(), **cfg.design_options())
+
+
+def _read_gain_design(path: pathlib.Path, source: str) -> GainDesign:
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(
+            f"{source}: gains.file cannot be read: {exc}", key="gains.file", source=source
+        ) from exc
+    except ValueError as exc:
+        raise ConfigError(
+            f"{source}: gains.file {path} is not JSON: {exc}", key="gains.file", source=source
+        ) from exc
+    if isinstance(data, Mapping) and "result" in data and "command" in data:
+        data = data["result"]  # the JSON written by `platoon-design design --output`
+    try:
+        return GainDesign.from_dict(data)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(
+            f"{source}: gains.file {path} does not hold a GainDesign ({type(exc).__name__}: {exc})",
+            key="gains.file",
+            source=source,
+        ) from exc

@@ -1,0 +1,406 @@
+"""The configuration schema: value types, section → key → type, and parsing of values.
+
+Every value type's ``check`` returns the normalised value or raises a
+:class:`~platoon_design.errors.ConfigError` naming the file and the dotted key.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import json
+import math
+import numbers
+import sys
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..errors import ConfigError, PlatoonDesignError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["SCHEMA", "parse_value"]
+
+
+# ---------------------------------------------------------------------------- value types
+class _Type:
+    """A value type of the schema: ``check`` returns the normalised value or raises."""
+
+    label = "value"
+
+    def check(self, value, key: str, source: str):
+        raise NotImplementedError
+
+    def fail(self, value, key: str, source: str, what: str | None = None):
+        got = f"{type(value).__name__} {_short(value)}"
+        raise ConfigError(
+            f"{source}: {key} must be {what or self.label}, got {got}", key=key, source=source
+        )
+
+
+def _short(value) -> str:
+    r = repr(value)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+class _Real(_Type):
+    def __init__(self, low: float | None = None, low_open: bool = False):
+        self.low, self.low_open = low, low_open
+        self.label = "a real number" + (
+            "" if low is None else f" {'>' if low_open else '>='} {low:g}"
+        )
+
+    def check(self, value, key, source):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            self.fail(value, key, source)
+        v = float(value)
+        if not math.isfinite(v):
+            self.fail(value, key, source, "a finite real number")
+        if self.low is not None and (v < self.low or (self.low_open and v == self.low)):
+            self.fail(value, key, source)
+        return v
+
+
+class _Int(_Type):
+    def __init__(self, low: int | None = None):
+        self.low = low
+        self.label = "an integer" + ("" if low is None else f" >= {low}")
+
+    def check(self, value, key, source):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            # JSON has one number type: accept 3.0 for 3
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                self.fail(value, key, source)
+        v = int(value)
+        if self.low is not None and v < self.low:
+            self.fail(value, key, source)
+        return v
+
+
+class _Bool(_Type):
+    label = "true or false"
+
+    def check(self, value, key, source):
+        if not isinstance(value, bool):
+            self.fail(value, key, source)
+        return value
+
+
+class _Str(_Type):
+    def __init__(self, choices: tuple[str, ...] | None = None):
+        self.choices = choices
+        self.label = "a string" if choices is None else "one of " + ", ".join(map(repr, choices))
+
+    def check(self, value, key, source):
+        if not isinstance(value, str) or (self.choices is not None and value not in self.choices):
+            self.fail(value, key, source)
+        return value
+
+
+class _List(_Type):
+    """A list of ``item`` values with an optional length (or set of lengths)."""
+
+    def __init__(self, item: _Type, *, lengths: tuple[int, ...] | None = None, label: str = ""):
+        self.item, self.lengths = item, lengths
+        self.label = label or f"a list of {item.label}"
+
+    def check(self, value, key, source):
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (list, tuple)):
+            self.fail(value, key, source)
+        if self.lengths is not None and len(value) not in self.lengths:
+            self.fail(value, key, source)
+        return [self.item.check(v, f"{key}[{k}]", source) for k, v in enumerate(value)]
+
+
+class _Either(_Type):
+    def __init__(self, *types: _Type):
+        self.types = types
+        self.label = " or ".join(t.label for t in types)
+
+    def check(self, value, key, source):
+        for t in self.types:
+            try:
+                return t.check(value, key, source)
+            except ConfigError:
+                continue
+        self.fail(value, key, source)
+
+
+class _Table(_Type):
+    """A sub-table with its own keys (used for the entries of ``simulation.switch``)."""
+
+    def __init__(self, keys: dict[str, _Type]):
+        self.keys = keys
+        self.label = "a table"
+
+    def check(self, value, key, source):
+        if not isinstance(value, Mapping):
+            self.fail(value, key, source)
+        return _check_table(value, self.keys, key, source)
+
+
+class _Free(_Type):
+    """Any JSON value, checked elsewhere (``sweep.parameters``)."""
+
+    label = "a table"
+
+    def check(self, value, key, source):
+        if not isinstance(value, Mapping):
+            self.fail(value, key, source)
+        return _plain(value)
+
+
+_REAL = _Real()
+_POS = _Real(0.0, low_open=True)
+_NONNEG = _Real(0.0)
+_INT = _Int()
+_INT0 = _Int(0)
+_INT1 = _Int(1)
+_BOOL = _Bool()
+_STR = _Str()
+_REALS = _List(_REAL)
+_REAL_OR_REALS = _Either(_REAL, _REALS)
+_MATRIX = _List(_REALS, label="a matrix (list of rows of numbers)")
+_PAIR = _List(_INT0, lengths=(2,), label="a pair [i, j]")
+_PAIRS = _List(_PAIR, label="a list of pairs [i, j]")
+_EDGE = _List(_NONNEG, lengths=(2, 3), label="an edge [i, j] or [i, j, weight]")
+_EDGES = _List(_EDGE, label="a list of edges [i, j] or [i, j, weight]")
+
+_TOPOLOGY_KEYS: dict[str, _Type] = {
+    "kind": _Str(("bidirectional", "bidirectional_leader", "edges", "laplacian")),
+    "n": _INT1,
+    "edges": _EDGES,
+    "laplacian": _MATRIX,
+}
+
+#: The schema: section → key → value type. ``SCHEMA[s].keys()`` are the allowed keys.
+SCHEMA: dict[str, dict[str, _Type]] = {
+    "model": {"sampling_time": _POS},
+    "topology": _TOPOLOGY_KEYS,
+    "design": {
+        "method": _Str(("riccati", "lmi")),
+        "xi": _REAL,
+        "W": _Either(_REAL, _MATRIX),
+        "spectrum": _Str(("laplacian", "pinned")),
+        "attack_margin": _REAL,
+        "solver": _STR,
+        "tol": _POS,
+    },
+    "gains": {"file": _STR, "K": _List(_REAL, lengths=(2,), label="a pair [k_p, k_v]")},
+    "trigger": {
+        "scheme": _Str(("static", "dynamic", "periodic")),
+        "sigma": _REAL_OR_REALS,
+        "rho": _REAL_OR_REALS,
+        "vartheta": _REAL_OR_REALS,
+        "theta": _REAL_OR_REALS,
+        "mu0": _REAL_OR_REALS,
+        "design": _BOOL,
+        "objective": _Str(("max_decay", "max_budget", "max_sigma")),
+        "certificate": _Str(("lmi", "paper")),
+        "multipliers": _Str(("auto", "per_vehicle", "aggregated")),
+        "partial": _REAL,
+        "W1": _REAL,
+        "beta": _REAL,
+        "solver": _STR,
+        "tol": _POS,
+    },
+    "attack": {
+        "attacked_kv": _REAL,
+        "gain_offset": _REAL,
+        "targets": _List(_INT1, label="a list of follower labels (integers >= 1)"),
+        "sequence": _Str(("none", "reference", "periodic", "intervals", "persistent", "random")),
+        "period": _INT1,
+        "length": _INT1,
+        "offset": _INT0,
+        "count": _INT0,
+        "intervals": _PAIRS,
+        "start_step": _INT0,
+    },
+    "budget": {
+        "preset": _Str(("paper_example1",)),
+        "zeta0": _REAL,
+        "tau0": _REAL,
+        "F0": _REAL,
+        "f0": _REAL,
+        "delta_star": _NONNEG,
+    },
+    "simulation": {
+        "steps": _INT1,
+        "spacing": _REAL,
+        "hold": _Str(("predictor", "zoh")),
+        "control": _Str(("every_step", "held")),
+        "initial_state": _Either(_Str(("auto", "paper", "random")), _MATRIX),
+        "seed": _INT0,
+        "switch": _List(
+            _Table({"at_step": _INT0, **_TOPOLOGY_KEYS}),
+            label="a list of tables {at_step, kind, n, edges, laplacian}",
+        ),
+        "scenarios": _INT1,
+        "envelope": _BOOL,
+        "consensus_tol": _POS,
+    },
+    "limits": {
+        "comm_range": _INT,
+        "max_degree": _INT,
+        "leader_fanout": _INT,
+        "max_links": _INT,
+        "forbidden_links": _PAIRS,
+        "required_links": _PAIRS,
+    },
+    "search": {
+        "lambda_min_floor": _REAL,
+        "top": _INT1,
+        "method": _Str(("auto", "exact", "heuristic")),
+        "time_limit": _POS,
+    },
+    "mitigate": {"keep_consensus_window": _BOOL},
+    "sweep": {
+        "task": _Str(("design", "trigger", "simulate", "search", "mitigate")),
+        "mode": _Str(("grid", "random")),
+        "samples": _INT1,
+        "seed": _INT0,
+        "repeats": _INT1,
+        "workers": _INT1,
+        "chunksize": _INT1,
+        "output": _STR,
+        "parameters": _Free(),
+    },
+}
+
+
+def _plain(value):
+    """Deep copy into plain JSON types (dict, list, str, int, float, bool, None)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _unknown(key: str, known, where: str, source: str) -> ConfigError:
+    name = key.rsplit(".", 1)[-1]
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.5)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ConfigError(
+        f"{source}: unknown key {key!r}{hint}; {where} takes: {', '.join(known)}",
+        key=key,
+        source=source,
+    )
+
+
+def _check_table(table: Mapping, keys: dict[str, _Type], prefix: str, source: str) -> dict:
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}.{k}"
+        if k not in keys:
+            raise _unknown(key, keys, f"[{prefix}]", source)
+        if v is None:  # JSON null: not given
+            continue
+        out[k] = keys[k].check(v, key, source)
+    return out
+
+
+def _validate(data: Mapping, source: str) -> dict:
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            f"{source}: a configuration must be a table of sections, got {type(data).__name__}",
+            source=source,
+        )
+    out = {}
+    for section, table in data.items():
+        if section not in SCHEMA:
+            close = difflib.get_close_matches(str(section), list(SCHEMA), n=1)
+            hint = f" (did you mean [{close[0]}]?)" if close else ""
+            raise ConfigError(
+                f"{source}: unknown section [{section}]{hint}; sections: {', '.join(SCHEMA)}",
+                key=str(section),
+                source=source,
+            )
+        if table is None:
+            continue
+        if not isinstance(table, Mapping):
+            raise ConfigError(
+                f"{source}: [{section}] must be a table of keys, got {type(table).__name__} "
+                f"{_short(table)}",
+                key=str(section),
+                source=source,
+            )
+        out[section] = _check_table(table, SCHEMA[section], section, source)
+    return out
+
+
+def parse_value(text: str):
+    """Parse a command-line value: JSON or a TOML value if it parses, else the plain string.
+
+    Parameters
+    ----------
+    text : str
+        The value as typed (``--set key=TEXT``).
+
+    Returns
+    -------
+    object
+        A number, bool, list, table or string.
+
+    Examples
+    --------
+    >>> parse_value("0.5"), parse_value("[[0, 1], [1, 2]]"), parse_value("edges"), parse_value("true")
+    (0.5, [[0, 1], [1, 2]], 'edges', True)
+    """
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _split_key(key: str, source: str) -> tuple[str, str]:
+    if not isinstance(key, str) or key.count(".") != 1:
+        raise ConfigError(
+            f"{source}: {key!r} is not a config key; give it as section.key, e.g. design.xi",
+            key=str(key),
+            source=source,
+        )
+    section, name = key.split(".")
+    if section not in SCHEMA:
+        raise ConfigError(
+            f"{source}: unknown section in {key!r}; sections: {', '.join(SCHEMA)}",
+            key=key,
+            source=source,
+        )
+    if name not in SCHEMA[section]:
+        raise _unknown(key, SCHEMA[section], f"[{section}]", source)
+    return section, name
+
+
+@contextlib.contextmanager
+def _building(section: str, source: str, *, api: bool = False):
+    """Turn a ValueError/TypeError into a ConfigError naming the section.
+
+    For constructors of value objects (``api=False``) every such error is the config's
+    fault. For design and analysis functions (``api=True``) the toolbox's own errors
+    (infeasible design, solver failure, ...) pass through unchanged: they are results, not
+    bad input; the remaining ValueError/TypeError are options that do not fit together.
+    """
+    try:
+        yield
+    except ConfigError:
+        raise
+    except PlatoonDesignError:
+        if api:
+            raise
+        exc = sys.exc_info()[1]
+        raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc

@@ -1,0 +1,293 @@
+"""Planning a sweep: the grid or random points, their seeds and the sweep's identity."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import SCHEMA, Config
+from ..errors import ConfigError
+from .tasks import _as_config, _clean
+
+__all__ = ["SweepPlan", "SweepTask", "derive_seed", "plan"]
+
+#: Version of the row format (part of the sweep hash).
+_FORMAT = 1
+#: Keys of ``[sweep]`` that change how a sweep runs but not what it computes.
+_RUNTIME_KEYS = ("workers", "chunksize", "output")
+
+
+def derive_seed(sweep_seed: int, values: Mapping, repeat: int = 0, index: int | None = None) -> int:
+    """The seed of one task: a hash of the sweep seed, the point and the repeat (63 bits).
+
+    Parameters
+    ----------
+    sweep_seed : int
+        ``sweep.seed``.
+    values : mapping
+        The point (dotted key → value).
+    repeat : int, default 0
+        Which run of the point.
+    index : int, optional
+        The sample index (random mode, where two samples may coincide).
+
+    Returns
+    -------
+    int
+        A seed in ``[0, 2**63)`` for ``numpy.random.default_rng``.
+
+    Examples
+    --------
+    >>> derive_seed(0, {"trigger.sigma": 0.001}) == derive_seed(0, {"trigger.sigma": 0.001})
+    True
+    >>> derive_seed(0, {"trigger.sigma": 0.001}) != derive_seed(1, {"trigger.sigma": 0.001})
+    True
+    """
+    text = json.dumps(
+        [int(sweep_seed), _clean(dict(values)), int(repeat), index],
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") >> 1
+
+
+@dataclass(frozen=True)
+class SweepTask:
+    """One run of one point: ``values`` (dotted key → value), ``repeat``, its seed and key."""
+
+    index: int
+    repeat: int
+    values: dict = field(hash=False)
+    seed: int
+    key: str
+
+    def to_dict(self) -> dict:
+        return {
+            "index": self.index,
+            "repeat": self.repeat,
+            "values": dict(self.values),
+            "seed": self.seed,
+            "key": self.key,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SweepTask:
+        return cls(data["index"], data["repeat"], dict(data["values"]), data["seed"], data["key"])
+
+
+@dataclass(frozen=True, eq=False)
+class SweepPlan:
+    """The tasks of a sweep, in order, with the hash that identifies the sweep."""
+
+    config: Config = field(repr=False)
+    task: str
+    mode: str
+    parameters: tuple[str, ...]
+    tasks: tuple[SweepTask, ...] = field(repr=False)
+    sweep_hash: str
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+    def __repr__(self) -> str:
+        return (
+            f"SweepPlan(task={self.task!r}, mode={self.mode!r}, parameters={list(self.parameters)}, "
+            f"tasks={len(self.tasks)}, hash={self.sweep_hash[:12]})"
+        )
+
+
+_DIST_KEYS = {"values", "low", "high", "log", "integer", "choices"}
+
+
+def _flatten_parameters(table: Mapping, prefix: str, source: str) -> dict:
+    """``{"design": {"xi": [...]}}`` or ``{"design.xi": [...]}`` → ``{"design.xi": [...]}``."""
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        leaf = isinstance(v, list) or (isinstance(v, Mapping) and v and set(v) <= _DIST_KEYS)
+        if leaf:
+            out[key] = v
+        elif isinstance(v, Mapping):
+            out.update(_flatten_parameters(v, key + ".", source))
+        else:
+            raise ConfigError(
+                f"{source}: sweep.parameters.{key} must be a list of values or a distribution "
+                f"table {{low, high, log, integer}} / {{choices}}, got {type(v).__name__} {v!r}",
+                key=f"sweep.parameters.{key}",
+                source=source,
+            )
+    return out
+
+
+def _check_param_key(key: str, source: str) -> None:
+    parts = key.split(".")
+    ok = (
+        len(parts) == 2
+        and parts[0] in SCHEMA
+        and parts[0] != "sweep"
+        and parts[1] in SCHEMA[parts[0]]
+    )
+    if not ok:
+        raise ConfigError(
+            f"{source}: sweep.parameters names {key!r}, which is not a config key "
+            "(give section.key, e.g. design.xi or trigger.sigma; [sweep] keys cannot be swept)",
+            key=f"sweep.parameters.{key}",
+            source=source,
+        )
+
+
+def _grid_values(key: str, spec, source: str) -> list:
+    values = spec.get("values") if isinstance(spec, Mapping) else spec
+    if isinstance(spec, Mapping) and set(spec) != {"values"}:
+        raise ConfigError(
+            f"{source}: sweep.parameters.{key}: a grid takes a list of values (or "
+            "{values = [...]}); distributions need sweep.mode = 'random'",
+            key=f"sweep.parameters.{key}",
+            source=source,
+        )
+    if not isinstance(values, list) or not values:
+        raise ConfigError(
+            f"{source}: sweep.parameters.{key} must be a non-empty list of values",
+            key=f"sweep.parameters.{key}",
+            source=source,
+        )
+    return values
+
+
+def _sampler(key: str, spec, source: str):
+    where = f"sweep.parameters.{key}"
+
+    def bad(msg):
+        return ConfigError(f"{source}: {where}: {msg}", key=where, source=source)
+
+    if isinstance(spec, list) or (isinstance(spec, Mapping) and set(spec) <= {"choices", "values"}):
+        choices = spec if isinstance(spec, list) else spec.get("choices", spec.get("values"))
+        if not isinstance(choices, list) or not choices:
+            raise bad("choices must be a non-empty list")
+        return lambda rng: choices[int(rng.integers(len(choices)))]
+    extra = set(spec) - {"low", "high", "log", "integer"}
+    if extra or "low" not in spec or "high" not in spec:
+        raise bad(
+            "a random parameter is a list of choices, {choices = [...]} or "
+            "{low, high, log, integer}"
+        )
+    lo, hi = spec["low"], spec["high"]
+    log, integer = spec.get("log", False), spec.get("integer", False)
+    for name, v in (("low", lo), ("high", hi)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            raise bad(f"{name} must be a finite number, got {v!r}")
+    if not isinstance(log, bool) or not isinstance(integer, bool):
+        raise bad("log and integer must be true or false")
+    if hi < lo:
+        raise bad(f"high ({hi}) must be >= low ({lo})")
+    if log and lo <= 0:
+        raise bad(f"log = true needs low > 0, got {lo}")
+    if integer:
+        if int(lo) != lo or int(hi) != hi or log:
+            raise bad("integer = true needs integer low and high (and no log)")
+        return lambda rng: int(rng.integers(int(lo), int(hi) + 1))
+    if log:  # clipped: exp(log(x)) may round one ulp past the ends
+        return lambda rng: min(max(math.exp(rng.uniform(math.log(lo), math.log(hi))), lo), hi)
+    return lambda rng: float(rng.uniform(lo, hi))
+
+
+def plan(config) -> SweepPlan:
+    """The tasks of the sweep in ``config`` (validated: every point is a valid configuration).
+
+    Parameters
+    ----------
+    config : Config, dict or path
+        A configuration with a ``[sweep]`` section.
+
+    Returns
+    -------
+    SweepPlan
+
+    Raises
+    ------
+    ConfigError
+        No ``[sweep]`` section or parameters, a parameter that is not a config key, a bad
+        distribution, a grid point listed twice, or a point whose values are of the wrong type.
+
+    Examples
+    --------
+    >>> p = plan({"sweep": {"parameters": {"design.xi": [0.985, 0.99], "topology.n": [5, 6]}}})
+    >>> len(p), p.tasks[1].values
+    (4, {'design.xi': 0.985, 'topology.n': 6})
+    """
+    cfg = _as_config(config)
+    src = cfg.source
+    sw = cfg.section("sweep")
+    if "parameters" not in sw or not sw["parameters"]:
+        raise ConfigError(
+            f"{src}: a sweep needs sweep.parameters (dotted key → values)",
+            key="sweep.parameters",
+            source=src,
+        )
+    params = _flatten_parameters(sw["parameters"], "", src)
+    for key in params:
+        _check_param_key(key, src)
+    mode = sw.get("mode", "grid")
+    task = sw.get("task", "simulate")
+    seed = sw.get("seed", 0)
+    repeats = sw.get("repeats", 1)
+    points: list[dict] = []
+    if mode == "grid":
+        if "samples" in sw:
+            raise ConfigError(
+                f"{src}: sweep.samples is used with mode = 'random' only",
+                key="sweep.samples",
+                source=src,
+            )
+        lists = [_grid_values(k, v, src) for k, v in params.items()]
+        seen = set()
+        for combo in itertools.product(*lists):
+            point = dict(zip(params, combo, strict=True))
+            canon = json.dumps(point, sort_keys=True)
+            if canon in seen:
+                raise ConfigError(
+                    f"{src}: the grid lists the point {point} twice",
+                    key="sweep.parameters",
+                    source=src,
+                )
+            seen.add(canon)
+            points.append(point)
+    else:
+        if "samples" not in sw:
+            raise ConfigError(
+                f"{src}: mode = 'random' needs sweep.samples", key="sweep.samples", source=src
+            )
+        samplers = {k: _sampler(k, v, src) for k, v in params.items()}
+        rng = np.random.default_rng(seed)
+        for _ in range(sw["samples"]):
+            points.append({k: s(rng) for k, s in samplers.items()})
+    # every value must have its key's type (feasibility is each task's business)
+    for point in points:
+        for key, value in point.items():
+            section, name = key.split(".")
+            SCHEMA[section][name].check(value, key, f"{src}: sweep.parameters")
+    # identity: everything but the runtime keys, parameters in their flattened spelling
+    identity = {k: v for k, v in sw.items() if k not in _RUNTIME_KEYS}
+    identity["parameters"] = params
+    ident = {"format": _FORMAT, "config": {**cfg.without("sweep").to_dict(), "sweep": identity}}
+    sweep_hash = hashlib.sha256(
+        json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()
+    ).hexdigest()
+    tasks = []
+    for index, point in enumerate(points):
+        for r in range(repeats):
+            s = (
+                point["simulation.seed"]
+                if "simulation.seed" in point
+                else derive_seed(seed, point, r, None if mode == "grid" else index)
+            )
+            key = hashlib.sha256(f"{sweep_hash}:{index}:{r}".encode()).hexdigest()[:20]
+            tasks.append(SweepTask(index, r, point, s, key))
+    return SweepPlan(cfg, task, mode, tuple(params), tuple(tasks), sweep_hash)

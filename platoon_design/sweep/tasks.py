@@ -1,0 +1,380 @@
+"""The tasks a sweep point can run: one API call per task, its result and flat metrics."""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._checks import check_int
+from ..attacks import AttackSequence
+from ..config import Config, load_config
+from ..config.schema import _building
+from ..errors import ConfigError
+
+__all__ = ["TASKS", "Evaluation", "evaluate"]
+
+#: The tasks a configuration can run (``sweep.task`` / the CLI subcommands).
+TASKS = ("design", "trigger", "simulate", "search", "mitigate")
+
+
+# ---------------------------------------------------------------------------- evaluate
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """What one task produced.
+
+    Attributes
+    ----------
+    task : str
+        One of :data:`TASKS`.
+    metrics : dict
+        Flat scalars (the row of a sweep; the table the CLI prints).
+    result : object
+        The API's result (``GainDesign``, ``SimulationResult``, ``BatchResult``,
+        ``TriggeringDesign``, ``TopologySearchResult``, ``MitigationResult``).
+    seed : int
+        Seed of the run's random draws.
+    extra : dict
+        Secondary results (e.g. the gain design of a simulation, the secure-consensus verdict).
+    """
+
+    task: str
+    metrics: dict
+    result: object = field(repr=False)
+    seed: int = 0
+    extra: dict = field(default_factory=dict, repr=False)
+
+    def __repr__(self) -> str:
+        shown = ", ".join(f"{k}={_fmt(v)}" for k, v in list(self.metrics.items())[:6])
+        return f"Evaluation(task={self.task!r}, seed={self.seed}, {shown})"
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable: task, seed, metrics, ``result.to_dict()`` and extras."""
+        return {
+            "task": self.task,
+            "seed": self.seed,
+            "metrics": _clean(self.metrics),
+            "result": _to_dict(self.result),
+            "extra": {k: _to_dict(v) for k, v in self.extra.items()},
+        }
+
+
+def _fmt(v) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else repr(v)
+
+
+def _to_dict(obj):
+    if hasattr(obj, "to_dict"):
+        return obj.to_dict()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj
+
+
+def _clean(value):
+    """Plain JSON: numpy scalars → Python, non-finite floats → ``None``."""
+    if isinstance(value, Mapping):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_clean(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    return value
+
+
+def _scalars(d: Mapping, prefix: str = "") -> dict:
+    """Top-level scalar entries of a ``to_dict()`` (the generic metrics of a result)."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, (bool, str, numbers.Real)):
+            out[prefix + k] = v
+    return out
+
+
+def _design_metrics(gd) -> dict:
+    return {
+        "kp": gd.kp,
+        "kv": gd.kv,
+        "xi": gd.xi,
+        "decay_rate": gd.decay_rate,
+        "spectral_radius": gd.spectral_radius,
+        "kv_low": gd.stability_region.kv_low,
+        "kv_high": gd.stability_region.kv_high,
+        "lambda_min": gd.topology.lambda_min,
+        "lambda_max": gd.topology.lambda_max,
+    }
+
+
+def _simulation_metrics(res, tol: float) -> dict:
+    c = res.counts
+    err = np.abs(res.tracking_errors[-1])
+    return {
+        "n": res.n,
+        "steps": res.steps,
+        "average_count": res.average_count,
+        "broadcasts_total": int(c.sum()),
+        "consensus_time_first": res.consensus_time(tol),
+        "consensus_time_stays": res.consensus_time(tol, rule="stays"),
+        "j_index": res.j_index(tol),
+        "attacked_steps": int(res.attack_mask.sum()),
+        "affected_steps": int(res.affected_any.sum()),
+        "delta_star": res.delta_star,
+        "final_error": float(err.max()),
+        "finite": bool(np.all(np.isfinite(res.tracking_errors))),
+    }
+
+
+def _batch_metrics(br) -> dict:
+    first = br.consensus_first[np.isfinite(br.consensus_first)]
+    stays = br.consensus_stays[np.isfinite(br.consensus_stays)]
+    c = br.counts.mean(axis=1)
+    out = {
+        "scenarios": br.scenarios,
+        "n": br.n,
+        "steps": br.steps,
+        "average_count": float(c.mean()),
+        "consensus_reached": int(first.size),
+        "consensus_first_median": float(np.median(first)) if first.size else math.nan,
+        "consensus_first_max": float(first.max()) if first.size else math.nan,
+        "consensus_stays_max": float(stays.max()) if stays.size else math.nan,
+        "affected_fraction_mean": float(br.affected_fraction.mean()),
+        "affected_fraction_max": float(br.affected_fraction.max()),
+        "delta_star_max": float(br.delta_star.max()),
+        "final_error_max": float(br.final_error.max()),
+    }
+    if br.max_ratio is not None:
+        out["envelope_max_ratio"] = float(np.max(br.max_ratio))
+        out["envelope_violating"] = br.num_violating
+    return out
+
+
+def _task_design(cfg: Config, seed: int) -> Evaluation:
+    gd = cfg.gain_design()
+    return Evaluation("design", _design_metrics(gd), gd, seed)
+
+
+def _triggering(cfg: Config, gd):
+    from ..triggering import design_triggering
+
+    opts = cfg.triggering_options()
+    with _building("trigger", cfg.source, api=True):
+        return design_triggering(gd, **opts)
+
+
+def _task_trigger(cfg: Config, seed: int) -> Evaluation:
+    gd = cfg.gain_design()
+    td = _triggering(cfg, gd)
+    metrics = {"kp": gd.kp, "kv": gd.kv, **_scalars(_to_dict(td))}
+    extra = {"gain_design": gd}
+    budget = cfg.budget()
+    if budget is not None:
+        from ..triggering import secure_consensus
+
+        with _building("budget", cfg.source, api=True):
+            verdict = secure_consensus(td, budget, cfg.delta_star())
+        metrics.update(_scalars(_to_dict(verdict), "secure_"))
+        extra["verdict"] = verdict
+    return Evaluation("trigger", metrics, td, seed, extra)
+
+
+def _task_simulate(cfg: Config, seed: int) -> Evaluation:
+    from ..simulation import Envelope, simulate, simulate_batch
+
+    topo = cfg.topology()
+    designed = cfg.get("trigger.design", False)
+    gains = cfg.gain_design() if designed else cfg.gains()
+    extra: dict = {}
+    if designed:
+        trigger = _triggering(cfg, gains)
+        extra["triggering"] = trigger
+    else:
+        trigger = cfg.trigger_rule()
+    rng = np.random.default_rng(seed)
+    opts = cfg.simulation_options()
+    attack = cfg.attack(opts.get("steps", 500))
+    K = np.asarray(getattr(gains, "K", gains), dtype=float).reshape(1, 2)
+    model = cfg.model()
+    tol = cfg.get("simulation.consensus_tol", 1e-2)
+    scenarios = cfg.get("simulation.scenarios")
+    head = {"kp": float(K[0, 0]), "kv": float(K[0, 1])}
+    if scenarios is None:
+        if cfg.get("simulation.envelope", False):
+            raise ConfigError(
+                f"{cfg.source}: simulation.envelope needs simulation.scenarios (a batch)",
+                key="simulation.envelope",
+                source=cfg.source,
+            )
+        x0 = cfg.initial_state(topo.n, rng)
+        with _building("simulation", cfg.source, api=True):
+            res = simulate(
+                topo,
+                gains,
+                trigger=trigger,
+                attack=attack,
+                initial_state=x0,
+                rng=rng,
+                model=model,
+                **opts,
+            )
+        return Evaluation("simulate", {**head, **_simulation_metrics(res, tol)}, res, seed, extra)
+    init = cfg.get("simulation.initial_state", "auto")
+    if init == "random" or (init == "auto" and topo.n != 6):
+        x0 = None  # simulate_batch draws one initial state per scenario with rng
+    else:
+        x0 = cfg.initial_state(topo.n, rng)
+    envelope = None
+    if cfg.get("simulation.envelope", False):
+        if "triggering" in extra:
+            envelope = Envelope.from_design(extra["triggering"])
+        elif hasattr(gains, "P"):
+            envelope = Envelope.from_gains(topo, gains, None if attack is None else attack[1])
+        else:
+            raise ConfigError(
+                f"{cfg.source}: simulation.envelope needs a certified gain, not gains.K",
+                key="simulation.envelope",
+                source=cfg.source,
+            )
+    if attack is not None and isinstance(attack[0], AttackSequence):
+        attack = ([attack[0]] * scenarios, attack[1])  # the same sequence in every scenario
+    with _building("simulation", cfg.source, api=True):
+        res = simulate_batch(
+            topo,
+            gains,
+            trigger=trigger,
+            attack=attack,
+            scenarios=scenarios,
+            initial_state=x0,
+            envelope=envelope,
+            consensus_tol=tol,
+            rng=rng,
+            model=model,
+            **opts,
+        )
+    return Evaluation("simulate", {**head, **_batch_metrics(res)}, res, seed, extra)
+
+
+def _search_metrics(res) -> dict:
+    best = res.best
+    return {
+        "n": res.n,
+        "lambda_max": res.lambda_max,
+        "lambda_min": res.lambda_min,
+        "lower_bound": res.lower_bound,
+        "gap": res.gap,
+        "proven_optimal": res.proven_optimal,
+        "method": res.method,
+        "nodes_explored": res.nodes_explored,
+        "candidates": len(res.candidates),
+        "num_links": best.num_links,
+        "links": " ".join(f"{i}-{j}" for i, j in best.links),
+    }
+
+
+def _task_search(cfg: Config, seed: int) -> Evaluation:
+    from ..mitigation import search_topologies
+
+    n = cfg.get("topology.n", 6)
+    limits, opts = cfg.limits(), cfg.search_options()
+    with _building("search", cfg.source, api=True):
+        res = search_topologies(n, limits, **opts)
+    return Evaluation("search", _search_metrics(res), res, seed)
+
+
+def _task_mitigate(cfg: Config, seed: int) -> Evaluation:
+    from ..mitigation import mitigate
+
+    if cfg.get("attack.targets") is not None:
+        raise ConfigError(
+            f"{cfg.source}: attack.targets is not used by mitigate (Lemma 1's target assumes "
+            "every follower is attacked)",
+            key="attack.targets",
+            source=cfg.source,
+        )
+    gd = cfg.gain_design()
+    kv_att = cfg.attacked_kv(gd)
+    limits, opts = cfg.limits(), cfg.mitigate_options()
+    with _building("mitigate", cfg.source, api=True):
+        res = mitigate(gd, kv_att, limits, **opts)
+    metrics = {
+        "kp": gd.kp,
+        "kv": gd.kv,
+        **_scalars(_to_dict(res)),
+        "stable_under_attack": res.stable_under_attack,
+        "proven_optimal": res.search.proven_optimal,
+        "window_rule": res.window.get("rule"),
+        "links": " ".join(f"{i}-{j}" for i, j in res.topology.links),
+    }
+    return Evaluation("mitigate", metrics, res, seed, {"gain_design": gd})
+
+
+_RUNNERS = {
+    "design": _task_design,
+    "trigger": _task_trigger,
+    "simulate": _task_simulate,
+    "search": _task_search,
+    "mitigate": _task_mitigate,
+}
+
+
+def evaluate(config, *, task: str | None = None, seed: int | None = None) -> Evaluation:
+    """Run one task on a configuration: the Python side of every CLI subcommand.
+
+    Parameters
+    ----------
+    config : Config, dict or path
+        The configuration (a path is read with :func:`~platoon_design.config.load_config`).
+    task : {"design", "trigger", "simulate", "search", "mitigate"}, optional
+        Default: ``sweep.task``, else ``"simulate"``.
+
+        * ``design``: :func:`~platoon_design.design_gains` (metrics: ``kp``, ``kv``, ``xi``,
+          ``decay_rate``, ``spectral_radius``, Lemma 1's ``kv_low``/``kv_high``, ``λ`` extremes);
+        * ``trigger``: ``design_triggering`` on the gain design, and ``secure_consensus``
+          with ``[budget]`` when given (metrics: the design's scalar fields, the verdict's
+          prefixed ``secure_``);
+        * ``simulate``: :func:`~platoon_design.simulation.simulate`, or
+          :func:`~platoon_design.simulation.simulate_batch` when ``simulation.scenarios`` is
+          set (metrics: broadcasts, consensus times, J, attacked/affected steps, Δ*, final
+          error; batch: their distribution and the envelope check);
+        * ``search``: ``search_topologies`` for ``topology.n`` under ``[limits]``;
+        * ``mitigate``: ``mitigate`` of the gain design against ``[attack]``'s ``k_v``.
+    seed : int, optional
+        Seed of the random draws (random initial states, attack sequences drawn from a
+        budget). Default: ``simulation.seed``, else 0.
+
+    Returns
+    -------
+    Evaluation
+
+    Examples
+    --------
+    >>> ev = evaluate({"topology": {"n": 4}, "design": {"xi": 0.99}}, task="design")
+    >>> ev.metrics["kv_low"] < ev.metrics["kv"] < ev.metrics["kv_high"]  # Lemma 1 window
+    True
+    >>> ev.metrics["spectral_radius"] < 1
+    True
+    """
+    cfg = _as_config(config)
+    task = task or cfg.get("sweep.task", "simulate")
+    if task not in _RUNNERS:
+        raise ValueError(f"task must be one of {TASKS}, got {task!r}")
+    seed = cfg.get("simulation.seed", 0) if seed is None else check_int("seed", seed, low=0)
+    return _RUNNERS[task](cfg, seed)
+
+
+def _as_config(config) -> Config:
+    if isinstance(config, Config):
+        return config
+    if isinstance(config, Mapping):
+        return Config.from_dict(config)
+    if isinstance(config, (str, os.PathLike)):
+        return load_config(config)
+    raise TypeError(f"config must be a Config, dict or path, got {type(config).__name__}")
