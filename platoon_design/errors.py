@@ -11,7 +11,10 @@ __all__ = [
     "ConfigError",
     "InfeasibleDesignError",
     "InfeasibleLimitsError",
+    "ModelError",
+    "NotSupportedError",
     "PlatoonDesignError",
+    "SerializationError",
     "SolverError",
     "SolverInaccurateWarning",
     "TopologyError",
@@ -25,6 +28,19 @@ class PlatoonDesignError(Exception):
 
 class TopologyError(PlatoonDesignError, ValueError):
     """A communication topology is malformed (directed, self-loop, bad weight, unreachable, ...)."""
+
+
+class ModelError(PlatoonDesignError, ValueError):
+    """A vehicle model is malformed: wrong shapes, non-finite entries, not stabilisable."""
+
+
+class NotSupportedError(PlatoonDesignError, ValueError):
+    """A combination of inputs the toolbox does not support yet; the message says why.
+
+    For example a directed topology or a vehicle model other than the paper's double
+    integrator given to an analysis that still relies on a symmetric ``H`` or on the closed
+    form of the double integrator.
+    """
 
 
 class InfeasibleDesignError(PlatoonDesignError, ValueError):
@@ -78,3 +94,8 @@ class ConfigError(PlatoonDesignError, ValueError):
         super().__init__(message)
         self.key = key
         self.source = source
+
+
+class SerializationError(PlatoonDesignError, ValueError):
+    """JSON data handed to a ``from_dict`` does not describe the class (missing or unknown key,
+    value of the wrong kind); the message names the class and the field."""

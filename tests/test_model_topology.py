@@ -158,8 +158,9 @@ def test_weighted_from_graph():
 
 # ----------------------------------------------------------------------------- typed errors
 def _directed():
+    # a DiGraph is a directed topology now (issue 14); this one has an arc into the leader
     G = nx.DiGraph()
-    G.add_edges_from([(0, 1), (1, 2)])
+    G.add_edges_from([(0, 1), (1, 2), (2, 0)])
     return G
 
 
@@ -190,7 +191,7 @@ def _negweight_graph():
 @pytest.mark.parametrize(
     "build, exc, match",
     [
-        (lambda: Topology.from_graph(_directed()), TopologyError, "undirected"),
+        (lambda: Topology.from_graph(_directed()), TopologyError, "arcs into it"),
         (lambda: Topology.from_graph(_labels()), TopologyError, "missing 2"),
         (lambda: Topology.from_graph(_strlabels()), TopologyError, "integers"),
         (lambda: Topology.from_graph(_selfloop_graph()), TopologyError, "self-loops.*1"),
