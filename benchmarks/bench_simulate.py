@@ -41,7 +41,7 @@ from platoon_design.simulation import (
     simulate,
     simulate_batch,
 )
-from platoon_design.simulation.engine import closed_loop_matrix
+from platoon_design.simulation.lti import closed_loop_matrix
 from platoon_design.simulation.reference import simulate_reference
 
 

@@ -73,11 +73,15 @@ class LinkSpace:
             w, V = np.linalg.eigh(self.dense(x))
             if not vectors:
                 return float(w[0]), float(w[-1])
-            return float(w[0]), float(w[-1]), V[:, 0], V[:, max(0, n - q):]
+            return float(w[0]), float(w[-1]), V[:, 0], V[:, max(0, n - q) :]
         ab = self.band(x)
-        lo = float(sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))[0])
+        lo = float(
+            sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))[0]
+        )
         hi = float(
-            sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1))[0]
+            sla.eig_banded(
+                ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1)
+            )[0]
         )
         if not vectors:
             return lo, hi
@@ -94,7 +98,9 @@ class LinkSpace:
         va = np.where(self.pin[:, None], 0.0, v[np.maximum(self.a - 1, 0)])
         return ((va - vb) ** 2).max(axis=1)
 
-    def lmax_increase(self, x: np.ndarray, deg: np.ndarray, lmax: float, g: np.ndarray) -> np.ndarray:
+    def lmax_increase(
+        self, x: np.ndarray, deg: np.ndarray, lmax: float, g: np.ndarray
+    ) -> np.ndarray:
         """Estimated increase of ``λ_max`` when each link is added: the first-order term
         ``g`` or, if larger, the local lower bounds that the link creates — the star at
         each end (``λ ≥ ((d+1) + √((d−1)² + 4f))/2`` for ``d`` links, ``f`` of them to
@@ -219,7 +225,6 @@ class LocalSearch:
             _, lmax, _, U = s.extremes(x, vectors=True)
             score = np.where(ok, s.lmax_increase(x, deg, lmax, s.sens(U)), np.inf)
             parent = {int(c): int(c) for c in np.unique(lab)}
-
 
             added = 0
             deg = deg.copy()

@@ -380,7 +380,10 @@ def lagrangian_bound(
         for mu_try in (0.25, 0.5, 1.0, 2.0):
             c2 = cost + mu_try * (a == 0)
             best = max(
-                best, const - mu_try * limits.leader_fanout + _kruskal_min_connected(n, links, c2, forced)
+                best,
+                const
+                - mu_try * limits.leader_fanout
+                + _kruskal_min_connected(n, links, c2, forced),
             )
     return _safe(best) if math.isfinite(best) else best
 
@@ -525,7 +528,10 @@ def sdp_relaxation(
         Deg = sp.csr_matrix(
             (
                 np.ones(E + fl.sum()),
-                (np.concatenate([b - 1, a[fl] - 1]), np.concatenate([np.arange(E), np.arange(E)[fl]])),
+                (
+                    np.concatenate([b - 1, a[fl] - 1]),
+                    np.concatenate([np.arange(E), np.arange(E)[fl]]),
+                ),
             ),
             shape=(n, E),
         )
@@ -551,8 +557,14 @@ def sdp_relaxation(
     details = {
         "box": _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo),
         "tree": lagrangian_bound(
-            n, limits, Y, Z=Z, lambda_min_floor=f, degree_multipliers=nu,
-            fanout_multiplier=mu, links_multiplier=rho,
+            n,
+            limits,
+            Y,
+            Z=Z,
+            lambda_min_floor=f,
+            degree_multipliers=nu,
+            fanout_multiplier=mu,
+            links_multiplier=rho,
         ),
     }
     details["tree_no_multipliers"] = lagrangian_bound(n, limits, Y, Z=Z, lambda_min_floor=f)

@@ -175,7 +175,9 @@ class BandwidthLimits:
             if over:
                 out.append(f"followers {over} have more than max_degree={self.max_degree} links")
         if self.leader_fanout is not None and deg[0] > self.leader_fanout:
-            out.append(f"the leader pins {int(deg[0])} followers > leader_fanout={self.leader_fanout}")
+            out.append(
+                f"the leader pins {int(deg[0])} followers > leader_fanout={self.leader_fanout}"
+            )
         if self.max_links is not None and topology.num_links > self.max_links:
             out.append(f"{topology.num_links} links > max_links={self.max_links}")
         return out

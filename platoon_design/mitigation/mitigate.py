@@ -318,9 +318,7 @@ def mitigate(
                 condition="Lemma 1 lower end",
                 details={"kv": value, "T_kp": T * kp},
             )
-    target = min(
-        lemma1_lambda_max_target(kp, kv_att, T), lemma1_lambda_max_target(kp, kv, T)
-    )
+    target = min(lemma1_lambda_max_target(kp, kv_att, T), lemma1_lambda_max_target(kp, kv, T))
     win = _window(gain_design, keep_consensus_window)
     ceiling = win["lambda_max_ceiling"]
     limit = target if ceiling is None else min(target, ceiling)
@@ -336,7 +334,9 @@ def mitigate(
         )
     except InfeasibleLimitsError as exc:
         if win["lambda_min_floor"] is None or exc.condition not in (
-            "lambda_min_floor", "exhaustive search", "heuristic search"
+            "lambda_min_floor",
+            "exhaustive search",
+            "heuristic search",
         ):
             raise
         raise UnmetTargetError(
@@ -383,7 +383,8 @@ def mitigate(
     win["certified_decay_nominal"] = certified_decay(topo, model, gain_design.K, gain_design.P)
     if win["rule"] == "(15) consensus window":
         win["satisfied"] = bool(
-            win["lambda_min_floor"] < best.lambda_min and best.lambda_max < win["lambda_max_ceiling"]
+            win["lambda_min_floor"] < best.lambda_min
+            and best.lambda_max < win["lambda_max_ceiling"]
         )
     elif win["rule"] == "design certificate":
         win["satisfied"] = bool(win["certified_decay_nominal"] > 0)

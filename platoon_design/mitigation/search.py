@@ -9,35 +9,15 @@ Conventions
   ``λ_min``, then by fewer links.
 * ``lambda_min_floor`` ``f`` restricts the search to topologies with ``λ_min(H) ≥ f``.
 
-Exact search (``method="exact"``): depth-first branch and bound that decides the links of
-one vehicle to the vehicles ahead of it (and its pin) at a time, in platoon order. Because
-adding a link adds a PSD term to ``H``, every eigenvalue is monotone in the link set, so
-
-* ``λ_max`` of the links decided so far bounds ``λ_max`` of every completion from below
-  (children are evaluated as one batched eigenvalue call and visited best first);
-* ``λ_min`` of *decided links + every link still possible* bounds ``λ_min`` of every
-  completion from above (prunes against the floor, and against the Pareto front);
-* a follower component of decided vehicles without a pin, none of whose vehicles can still
-  get a link (every partner within range is decided, or it is at its degree cap), can never
-  be reached: the node is dropped; caps and the link count are checked as well;
-* while the pruning threshold ``τ`` is below 4, every completion that can still enter the
-  list has all follower degrees ``≤ 2`` (a follower with three follower neighbours has
-  ``λ_max ≥ 4``), so its follower components are paths or cycles, each holding a pin, and a
-  component of ``ℓ`` vehicles has ``λ_max ≥ β(ℓ)`` (fact 3 of
-  :mod:`~platoon_design.mitigation.bounds`): component sizes are capped, the remaining
-  vehicles must fit into the pinned components, and an unpinned fragment must still be able
-  to reach a pin through undecided vehicles;
-* with ``top > 1``, a node whose completions can at best tie the ``top``-th ``λ_max`` but
-  cannot reach its ``λ_min`` is dropped.
-
-Children are visited connected-first (a vehicle linked to the vehicles ahead before one left
-alone), then by ``λ_max``; this reaches complete topologies at once, so the search needs no
-incumbent. It is seeded anyway with the structured constructions and local-search results.
-It runs in two phases: phase 1 proves the optimum (``top = 1``) and stops at once when the
-best candidate meets the certified lower bound of :mod:`~platoon_design.mitigation.bounds`;
-phase 2 completes the exact ranked list of ``top`` candidates within ``list_time_limit``.
-A finished phase 1 is a proof (``proven_optimal``); a finished phase 2 makes the list exactly
-the ``top`` best (``complete``).
+Exact search (``method="exact"``): the branch and bound of
+:mod:`~platoon_design.mitigation._branch_bound` (monotone eigenvalue bounds, component
+structure while the threshold is below 4, ties against the list), seeded with the
+structured constructions and local-search results. It runs in two phases: phase 1 proves
+the optimum (``top = 1``) and stops at once when the best candidate meets the certified lower
+bound of :mod:`~platoon_design.mitigation.bounds`; phase 2 completes the exact ranked list of
+``top`` candidates within ``list_time_limit``. A finished phase 1 is a proof
+(``proven_optimal``); a finished phase 2 makes the list exactly the ``top`` best
+(``complete``).
 
 Heuristic search (``method="heuristic"``, the default for large platoons): the structured
 constructions (``k`` balanced paths pinned at their ends, which are optimal when the limits
@@ -53,7 +33,6 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -61,8 +40,16 @@ from .._checks import check_choice, check_int, check_real, check_type
 from ..errors import InfeasibleLimitsError
 from ..topology import Topology
 from . import bounds as _bounds
+from ._branch_bound import _BranchAndBound
 from ._heuristics import LinkSpace, LocalSearch, seeds
 from .limits import BandwidthLimits
+from .results import (
+    ParetoFront,
+    SearchProgress,
+    TopologyCandidate,
+    TopologySearchResult,
+    rank_key,
+)
 
 __all__ = [
     "ParetoFront",
@@ -77,8 +64,6 @@ __all__ = [
 _TOL = 1e-9
 #: Seconds a search runs before ``progress`` is first called.
 _PROGRESS_DELAY = 1.0
-#: Largest number of link choices per vehicle (back-links and pin) of the exact search.
-_MAX_OPTIONS = 14
 #: ``method="auto"`` uses the exact search up to this many followers.
 _AUTO_EXACT_N = 14
 #: ... and up to this many candidate links.
@@ -118,224 +103,6 @@ def multi_path(n: int, k: int) -> Topology:
     return Topology.from_edges(n, links)
 
 
-def _rank_key(c: TopologyCandidate):
-    return (round(c.lambda_max, 9), -round(c.lambda_min, 9), c.num_links, c.topology.links)
-
-
-@dataclass(frozen=True, eq=False)
-class TopologyCandidate:
-    """One admissible topology with its extreme eigenvalues.
-
-    Attributes
-    ----------
-    topology : Topology
-    lambda_min, lambda_max : float
-        Extreme eigenvalues of ``H`` (numpy/LAPACK, re-computed from the topology).
-    """
-
-    topology: Topology
-    lambda_min: float
-    lambda_max: float
-
-    @property
-    def links(self) -> tuple[tuple[int, int], ...]:
-        return self.topology.links
-
-    @property
-    def num_links(self) -> int:
-        return self.topology.num_links
-
-    def __repr__(self) -> str:
-        return (
-            f"TopologyCandidate(lambda_max={self.lambda_max:.6g}, lambda_min={self.lambda_min:.6g}, "
-            f"links={self.num_links}, pins={list(self.topology.pins)})"
-        )
-
-    def to_dict(self) -> dict:
-        return {
-            "topology": self.topology.to_dict(),
-            "lambda_min": self.lambda_min,
-            "lambda_max": self.lambda_max,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TopologyCandidate:
-        return cls(
-            Topology.from_dict(data["topology"]), float(data["lambda_min"]), float(data["lambda_max"])
-        )
-
-
-@dataclass(frozen=True)
-class SearchProgress:
-    """Snapshot passed to a ``progress`` callback (about once per second)."""
-
-    phase: str
-    nodes: int
-    best_lambda_max: float
-    lower_bound: float
-    elapsed: float
-    points: int | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class TopologySearchResult:
-    """Result of :func:`search_topologies`.
-
-    Attributes
-    ----------
-    candidates : tuple of TopologyCandidate
-        Best first (see the ranking in the module docstring).
-    lower_bound : float
-        Certified lower bound on the optimal ``λ_max`` (the optimum itself, within ``1e-9``,
-        when the exact search finished).
-    bounds : dict
-        Every bound computed (``structural``, ``sdp_relaxation`` (solver value, not a
-        certificate), ``sdp_certified``, ``exhaustive``).
-    method : str
-        ``"exact"`` or ``"heuristic"``.
-    nodes_explored : int
-        Branch-and-bound nodes expanded (exact) or link sets evaluated (heuristic).
-    proven_optimal : bool
-        The first candidate is optimal (exact search finished, or gap zero).
-    complete : bool
-        The exact search finished: the list is exactly the ``top`` best topologies.
-    num_candidate_links : int
-        Size of the admissible link set; the search space has ``2**num_candidate_links``
-        link sets.
-    """
-
-    n: int
-    limits: BandwidthLimits
-    lambda_min_floor: float | None
-    candidates: tuple[TopologyCandidate, ...]
-    lower_bound: float
-    bounds: dict
-    method: str
-    nodes_explored: int
-    proven_optimal: bool
-    complete: bool
-    num_candidate_links: int
-    elapsed: float
-    time_limit_reached: bool = False
-
-    @property
-    def best(self) -> TopologyCandidate:
-        return self.candidates[0]
-
-    @property
-    def topology(self) -> Topology:
-        return self.candidates[0].topology
-
-    @property
-    def lambda_max(self) -> float:
-        return self.candidates[0].lambda_max
-
-    @property
-    def lambda_min(self) -> float:
-        return self.candidates[0].lambda_min
-
-    @property
-    def gap(self) -> float:
-        """``λ_max`` of the best candidate minus the certified lower bound (``≥`` the true gap)."""
-        return max(0.0, self.lambda_max - self.lower_bound)
-
-    @property
-    def relative_gap(self) -> float:
-        return self.gap / self.lambda_max
-
-    def __repr__(self) -> str:
-        return (
-            f"TopologySearchResult(n={self.n}, method={self.method!r}, lambda_max={self.lambda_max:.6g}, "
-            f"lower_bound={self.lower_bound:.6g}, gap={self.gap:.3g}, proven_optimal={self.proven_optimal}, "
-            f"candidates={len(self.candidates)}, nodes={self.nodes_explored}, elapsed={self.elapsed:.3g}s)"
-        )
-
-    def to_dict(self) -> dict:
-        return {
-            "n": self.n,
-            "limits": self.limits.to_dict(),
-            "lambda_min_floor": self.lambda_min_floor,
-            "candidates": [c.to_dict() for c in self.candidates],
-            "lower_bound": self.lower_bound,
-            "bounds": dict(self.bounds),
-            "method": self.method,
-            "nodes_explored": self.nodes_explored,
-            "proven_optimal": self.proven_optimal,
-            "complete": self.complete,
-            "num_candidate_links": self.num_candidate_links,
-            "elapsed": self.elapsed,
-            "time_limit_reached": self.time_limit_reached,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TopologySearchResult:
-        return cls(
-            n=int(data["n"]),
-            limits=BandwidthLimits.from_dict(data["limits"]),
-            lambda_min_floor=data.get("lambda_min_floor"),
-            candidates=tuple(TopologyCandidate.from_dict(c) for c in data["candidates"]),
-            lower_bound=float(data["lower_bound"]),
-            bounds=dict(data["bounds"]),
-            method=data["method"],
-            nodes_explored=int(data["nodes_explored"]),
-            proven_optimal=bool(data["proven_optimal"]),
-            complete=bool(data["complete"]),
-            num_candidate_links=int(data["num_candidate_links"]),
-            elapsed=float(data["elapsed"]),
-            time_limit_reached=bool(data.get("time_limit_reached", False)),
-        )
-
-
-@dataclass(frozen=True, eq=False)
-class ParetoFront:
-    """Result of :func:`pareto_topologies`: non-dominated ``(λ_max, λ_min)`` topologies.
-
-    ``points`` are sorted by increasing ``λ_max``; ``λ_min`` then increases strictly. With
-    ``proven=True`` (exact search finished) no admissible topology has a larger ``λ_min``
-    at the same or smaller ``λ_max`` than any point, up to ``1e-9``.
-    """
-
-    n: int
-    limits: BandwidthLimits
-    points: tuple[TopologyCandidate, ...]
-    method: str
-    proven: bool
-    nodes_explored: int
-    elapsed: float
-    time_limit_reached: bool = False
-
-    def __repr__(self) -> str:
-        return (
-            f"ParetoFront(n={self.n}, points={len(self.points)}, method={self.method!r}, "
-            f"proven={self.proven}, elapsed={self.elapsed:.3g}s)"
-        )
-
-    def to_dict(self) -> dict:
-        return {
-            "n": self.n,
-            "limits": self.limits.to_dict(),
-            "points": [p.to_dict() for p in self.points],
-            "method": self.method,
-            "proven": self.proven,
-            "nodes_explored": self.nodes_explored,
-            "elapsed": self.elapsed,
-            "time_limit_reached": self.time_limit_reached,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ParetoFront:
-        return cls(
-            n=int(data["n"]),
-            limits=BandwidthLimits.from_dict(data["limits"]),
-            points=tuple(TopologyCandidate.from_dict(p) for p in data["points"]),
-            method=data["method"],
-            proven=bool(data["proven"]),
-            nodes_explored=int(data["nodes_explored"]),
-            elapsed=float(data["elapsed"]),
-            time_limit_reached=bool(data.get("time_limit_reached", False)),
-        )
-
-
 # ----------------------------------------------------------------------------- progress
 class _Progress:
     """Calls the user's callback (or prints to stderr) at most once per second, and only
@@ -349,7 +116,9 @@ class _Progress:
         elif callable(progress):
             self.cb = progress
         else:
-            raise TypeError(f"progress must be None, a bool or a callable, got {type(progress).__name__}")
+            raise TypeError(
+                f"progress must be None, a bool or a callable, got {type(progress).__name__}"
+            )
         self.t0 = t0
         self.next = t0 + _PROGRESS_DELAY
         self.printed = False
@@ -369,290 +138,16 @@ def _print_progress(p: SearchProgress) -> None:
         f"front points {p.points}"
         if p.points is not None
         else (
-            "best λmax " + (f"{p.best_lambda_max:.6f}" if math.isfinite(p.best_lambda_max) else "—")
+            "best λmax "
+            + (f"{p.best_lambda_max:.6f}" if math.isfinite(p.best_lambda_max) else "—")
             + f"  bound {p.lower_bound:.6f}"
         )
     )
-    print(f"  [{p.phase}] {p.elapsed:6.1f} s  nodes {p.nodes:>9,d}  {tail}", file=sys.stderr, flush=True)
-
-
-# ----------------------------------------------------------------------------- branch and bound
-class _BranchAndBound:
-    """Depth-first branch and bound over vehicles in platoon order (see module docstring)."""
-
-    def __init__(self, space: LinkSpace, *, mode: str, top: int, deadline: float, progress, lb: float):
-        s = self.s = space
-        n = self.n = s.n
-        self.mode = mode
-        self.top = top
-        self.deadline = deadline
-        self.progress = progress
-        self.lb = lb
-        self.floor = s.floor
-        self.nodes = 0
-        self.timed_out = False
-        self.found: dict[tuple, tuple[float, float, int]] = {}
-        self.best: list[tuple] = []  # sorted keys (λmax, -λmin, nlinks, links)
-        self.front: list[tuple[float, float, tuple]] = []
-        self.cap = s.cap
-        self.fanout = s.fanout
-        self.max_links = s.max_links
-        r = s.limits.comm_range
-        self.r = r
-        # options of vehicle v: candidate links (j, v) with j < v
-        self.opts: list[list[int]] = [[] for _ in range(n + 1)]
-        for e in range(s.E):
-            self.opts[int(s.b[e])].append(e)
-        # last admissible partner ahead of each vehicle (for the dead-component test)
-        self.last_partner = np.zeros(n + 1, dtype=np.int64)
-        for e in range(s.E):
-            a, b = int(s.a[e]), int(s.b[e])
-            self.last_partner[a] = max(self.last_partner[a], b)
-        # per vehicle: subsets of options (containing every required option); the H-term of
-        # each option on the leading v×v block (a child's block is block + bits @ terms)
-        most = max(len(o) for o in self.opts[1:])
-        if most > _MAX_OPTIONS:
-            raise ValueError(
-                f"the exact search enumerates the 2^q link choices of each vehicle; here q = "
-                f"{most} > {_MAX_OPTIONS} (comm_range {r}): use method='heuristic'"
-            )
-        self.subsets: list = [None] * (n + 1)
-        for v in range(1, n + 1):
-            opt = self.opts[v]
-            q = len(opt)
-            req_mask = sum(1 << t for t, e in enumerate(opt) if s.required[e])
-            masks = np.array([m for m in range(1 << q) if m & req_mask == req_mask], dtype=np.int64)
-            bits = ((masks[:, None] >> np.arange(q)[None, :]) & 1).astype(bool)
-            partners = np.array([int(s.a[e]) for e in opt], dtype=np.int64)
-            terms = np.zeros((q, v, v))
-            for t, j in enumerate(partners):
-                terms[t, v - 1, v - 1] = 1.0
-                if j > 0:
-                    terms[t, j - 1, j - 1] = 1.0
-                    terms[t, j - 1, v - 1] = terms[t, v - 1, j - 1] = -1.0
-            self.subsets[v] = (bits, partners, terms, bits.sum(axis=1), np.asarray(opt, dtype=np.int64))
-        # H of every link that can still be added once vehicles 1..v are decided
-        self.need_future = self.floor is not None or mode == "pareto" or top > 1
-        if self.need_future:
-            self.Hfut = np.zeros((n + 1, n, n))
-            for e in range(s.E):
-                x = np.zeros(s.E, dtype=bool)
-                x[e] = True
-                Me = s.dense(x)
-                self.Hfut[: int(s.b[e])] += Me
-        self.H = np.zeros((n, n))
-        self.deg = np.zeros(n + 1, dtype=np.int64)
-        self.chosen: list[int] = []
-        # β(ℓ) of the structural bound for every component size (index 0 unused)
-        self.beta = [0.0] + [_bounds._beta(ell) for ell in range(1, n + 1)]
-        # number of followers after v that can still be pinned
-        pinnable = [int(s.b[e]) for e in range(s.E) if s.pin[e]]
-        self.pinnable_after = [sum(1 for p in pinnable if p > v) for v in range(n + 1)]
-
-    # -------------------------------------------------------------- bookkeeping
-    def threshold(self) -> float:
-        if self.mode == "top":
-            return self.best[self.top - 1][0] if len(self.best) >= self.top else math.inf
-        return math.inf
-
-    def record(self, x_links: tuple, lmin: float, lmax: float) -> None:
-        if self.floor is not None and lmin < self.floor - _TOL:
-            return
-        if x_links in self.found:
-            return
-        self.found[x_links] = (lmin, lmax, len(x_links))
-        if self.mode == "top":
-            key = (lmax, -lmin, len(x_links), x_links)
-            self.best.append(key)
-            self.best.sort(key=lambda k: (round(k[0], 9), round(k[1], 9), k[2], k[3]))
-            del self.best[self.top :]
-        else:
-            for lm, ln, _ in self.front:
-                if lm <= lmax + _TOL and ln >= lmin - _TOL:
-                    return
-            self.front = [p for p in self.front if not (lmax <= p[0] + _TOL and lmin >= p[1] - _TOL)]
-            self.front.append((lmax, lmin, x_links))
-            self.front.sort()
-
-    def dominated(self, lmax_lb: float, lmin_ub: float) -> bool:
-        return any(lm <= lmax_lb + _TOL and ln >= lmin_ub - _TOL for lm, ln, _ in self.front)
-
-    def tie_dominated(self, lmax_lb: float, lmin_ub: float) -> bool:
-        """A node whose completions can at best tie the ``top``-th ``λ_max`` and cannot reach
-        its ``λ_min`` cannot enter the list."""
-        if len(self.best) < self.top:
-            return False
-        lm, neg_lmin = self.best[self.top - 1][0], self.best[self.top - 1][1]
-        return lmax_lb >= lm - _TOL and lmin_ub < -neg_lmin - _TOL
-
-    def done(self) -> bool:
-        return (
-            self.mode == "top" and self.top == 1 and bool(self.best)
-            and self.best[0][0] <= self.lb + 1e-8 * (1.0 + abs(self.lb))
-        )
-
-    # -------------------------------------------------------------- search
-    def run(self) -> None:
-        n = self.n
-        # follower components: union-find parent, size, "contains a pinned follower";
-        # the roots of unpinned ("fragment") and pinned components are carried along
-        parent = list(range(n + 1))
-        size = [1] * (n + 1)
-        pinned = [False] * (n + 1)
-        self._expand(1, parent, size, pinned, frozenset(), frozenset(), 0, 0)
-
-    @staticmethod
-    def _find(parent, a):
-        while parent[a] != a:
-            a = parent[a]
-        return a
-
-    def _lmax_cap(self, tau: float) -> int:
-        """Largest component size ``ℓ`` with ``β(ℓ) ≤ τ`` (case B of the structural bound)."""
-        ell = 0
-        while ell < self.n and self.beta[ell + 1] <= tau + _TOL:
-            ell += 1
-        return ell
-
-    def _structure_ok(self, v, size, frags, proots, pins, tau) -> bool:
-        """Pruning valid for completions with ``λ_max ≤ τ < 4``.
-
-        Every such completion has all follower degrees ``≤ 2`` (a follower with three
-        follower neighbours gives ``λ_max ≥ 4``), so its follower components are paths or
-        cycles, each containing a pinned follower, and a component ``C`` has
-        ``λ_max ≥ β(|C|)`` (module :mod:`~platoon_design.mitigation.bounds`, fact 3). Hence:
-        components have at most ``ℓ`` vehicles; the ``N`` vehicles fit into the pinned
-        components and those of the pins still possible; an unpinned fragment reaches a pin
-        through at least one undecided vehicle (and, if that vehicle cannot be pinned, joins
-        a pinned component); with no pin left, fragments need distinct undecided vehicles
-        between them (prefix vehicles never link to each other again).
-        """
-        n = self.n
-        ell = self._lmax_cap(tau)
-        if ell == 0:
-            return False
-        future_pins = max(0, min(self.pinnable_after[v], self.fanout - pins))
-        cap_room = future_pins * ell
-        min_pinned = math.inf
-        for c in proots:
-            if size[c] > ell:
-                return False
-            cap_room += ell - size[c]
-            min_pinned = min(min_pinned, size[c])
-        need = n - v
-        extra = 1 if future_pins > 0 else 1 + min_pinned
-        for c in frags:
-            sz = size[c]
-            need += sz
-            if sz + extra > ell:
-                return False
-        if need > cap_room:
-            return False
-        if future_pins == 0 and len(frags) > n - v:
-            return False
-        return True
-
-    def _expand(self, v, parent, size, pinned, frags, proots, pins, nlinks) -> None:
-        if self.timed_out or self.done():
-            return
-        self.nodes += 1
-        if self.nodes % 256 == 0:
-            now = time.perf_counter()
-            if now > self.deadline:
-                self.timed_out = True
-                return
-            if self.mode == "pareto":
-                best = self.front[0][0] if self.front else math.inf
-                self.progress("pareto", self.nodes, best, self.lb, points=len(self.front))
-            else:
-                best = self.best[0][0] if self.best else math.inf
-                self.progress("exact", self.nodes, best, self.lb)
-        n = self.n
-        bits, partners, terms, sizes, opt = self.subsets[v]
-        deg = self.deg
-        pd = deg[partners] + 1
-        over = np.where(partners == 0, pd > self.fanout, pd > self.cap)
-        valid = ~(bits & over[None, :]).any(axis=1)
-        valid &= sizes <= self.cap
-        if self.max_links != math.inf:
-            valid &= nlinks + sizes + (n - v) <= self.max_links
-        idx = np.flatnonzero(valid)
-        if idx.size == 0:
-            return
-        Hc = self.H[:v, :v][None, :, :] + np.tensordot(bits[idx].astype(float), terms, axes=1)
-        lmax = np.linalg.eigvalsh(Hc)[:, -1]
-        # best first, but a vehicle linked to the vehicles ahead before one left alone (it
-        # reaches a first complete topology quickly even without an incumbent)
-        order = np.lexsort((lmax, sizes[idx] == 0))
-        window = [u for u in range(max(1, v - self.r + 1), v + 1)]
-        find = self._find
-        for oi in order:
-            lm = float(lmax[oi])
-            tau = self.threshold()
-            if self.timed_out or self.done():
-                return
-            if lm > tau + _TOL:
-                continue
-            si = int(idx[oi])
-            mask = bits[si]
-            js = partners[mask].tolist()
-            par, sz, pn = list(parent), list(size), list(pinned)
-            fr, pr = set(frags), set(proots)
-            for j in js:
-                if j == 0:
-                    pn[v] = True
-                    continue
-                rj = find(par, j)
-                if rj != v:
-                    par[rj] = v
-                    sz[v] += sz[rj]
-                    if pn[rj]:
-                        pn[v] = True
-                    fr.discard(rj)
-                    pr.discard(rj)
-            (pr if pn[v] else fr).add(v)
-            k = int(sizes[si])
-            new_pins = pins + (1 if 0 in js else 0)
-            new_links = nlinks + k
-            for j in js:
-                deg[j] += 1
-            deg[v] += k
-            if v == n:
-                ok = not fr
-            else:
-                ok = True
-                if fr:
-                    live = {find(par, u) for u in window if self.last_partner[u] > v and deg[u] < self.cap}
-                    ok = fr <= live
-                if ok and self.max_links != math.inf:
-                    ok = new_links + len(fr) + (n - v) <= self.max_links
-                if ok and self.mode == "top" and tau + _TOL < 4.0:
-                    ok = self._structure_ok(v, sz, fr, pr, new_pins, tau)
-            if ok:
-                delta = np.tensordot(mask.astype(float), terms, axes=1)
-                self.H[:v, :v] += delta
-                sel = opt[mask].tolist()
-                if v == n:
-                    lmin = float(np.linalg.eigvalsh(self.H)[0])
-                    self.record(tuple(sorted(self.chosen + sel)), lmin, lm)
-                else:
-                    prune = False
-                    if self.need_future:
-                        lmin_ub = float(np.linalg.eigvalsh(self.H + self.Hfut[v])[0])
-                        if self.floor is not None and lmin_ub < self.floor - _TOL:
-                            prune = True
-                        elif self.mode == "pareto" and self.dominated(lm, lmin_ub):
-                            prune = True
-                        elif self.mode == "top" and self.tie_dominated(lm, lmin_ub):
-                            prune = True
-                    if not prune:
-                        self.chosen.extend(sel)
-                        self._expand(v + 1, par, sz, pn, frozenset(fr), frozenset(pr), new_pins, new_links)
-                        del self.chosen[len(self.chosen) - len(sel) :]
-                self.H[:v, :v] -= delta
-            for j in js:
-                deg[j] -= 1
-            deg[v] -= k
+    print(
+        f"  [{p.phase}] {p.elapsed:6.1f} s  nodes {p.nodes:>9,d}  {tail}",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 # ----------------------------------------------------------------------------- front ends
@@ -752,7 +247,9 @@ def _heuristic_pool(
             if space.feasible(y):
                 lmin, lmax = space.extremes(y)
                 pool[y.tobytes()] = (lmax, -lmin, y)
-        ranked = sorted(pool.values(), key=lambda t: (round(t[0], 9), round(t[1], 9), int(t[2].sum())))
+        ranked = sorted(
+            pool.values(), key=lambda t: (round(t[0], 9), round(t[1], 9), int(t[2].sum()))
+        )
     return [t[2] for t in ranked[:keep]]
 
 
@@ -835,46 +332,26 @@ def search_topologies(
     # incumbents from the structured constructions and local search
     heur_deadline = min(deadline, t0 + (5.0 if method == "exact" else _heuristic_budget(n)))
     # the exact search needs incumbents, not polished ones: no iterated kicks there
-    pool = _heuristic_pool(space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact")
+    pool = _heuristic_pool(
+        space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact"
+    )
     nodes = space.evals
     complete = False
     timed_out = False
     cands: list[TopologyCandidate] = [_candidate(space, x) for x in pool]
     if method == "exact":
-        # phase 1: prove the optimum (top = 1); the structural bound may close it at once
-        bb = _BranchAndBound(space, mode="top", top=1, deadline=deadline, progress=prog, lb=lb)
-        for c in cands:
-            bb.record(_key_of(space, c), c.lambda_min, c.lambda_max)
-        bb.run()
-        nodes = bb.nodes
-        timed_out = bb.timed_out
-        proven_phase1 = not timed_out
-        if not bb.best and proven_phase1:
-            raise InfeasibleLimitsError(
-                "no admissible topology exists: the exhaustive search found none "
-                + _why_none(space),
-                condition="exhaustive search",
-                details={"n": n, "limits": limits.to_dict(), "lambda_min_floor": floor},
-            )
-        opt = [_candidate_from_key(space, k[3]) for k in bb.best]
-        complete = proven_phase1 and top == 1
-        if top > 1 and proven_phase1:
-            # phase 2: the exact ranked list, within its own time budget
-            now = time.perf_counter()
-            d2 = deadline if list_time_limit is None else min(deadline, now + list_time_limit)
-            bb2 = _BranchAndBound(space, mode="top", top=top, deadline=d2, progress=prog, lb=lb)
-            for c in cands + opt:
-                bb2.record(_key_of(space, c), c.lambda_min, c.lambda_max)
-            bb2.run()
-            nodes += bb2.nodes
-            complete = not bb2.timed_out
-            cands = [_candidate_from_key(space, k[3]) for k in bb2.best]
-        else:
-            cands = opt + cands
-        if proven_phase1:
-            best_exact = opt[0].lambda_max
-            bounds["exhaustive"] = best_exact - _TOL * (1 + best_exact)
-            lb = max(lb, bounds["exhaustive"])
+        cands, nodes, complete, timed_out, exhaustive = _exact_search(
+            space,
+            cands,
+            top=top,
+            deadline=deadline,
+            list_time_limit=list_time_limit,
+            prog=prog,
+            lb=lb,
+        )
+        if exhaustive is not None:
+            bounds["exhaustive"] = exhaustive
+            lb = max(lb, exhaustive)
     if not cands:
         raise InfeasibleLimitsError(
             "no admissible topology found (heuristic search, not a proof of infeasibility) "
@@ -883,7 +360,7 @@ def search_topologies(
             details={"n": n, "limits": limits.to_dict(), "lambda_min_floor": floor},
         )
     uniq = {c.topology.links: c for c in cands}
-    cands = sorted(uniq.values(), key=_rank_key)
+    cands = sorted(uniq.values(), key=rank_key)
     best = cands[0].lambda_max
     proven = "exhaustive" in bounds or best <= lb + 1e-8 * (1 + best)
     if (sdp is True) or (sdp == "auto" and not proven):
@@ -912,6 +389,51 @@ def search_topologies(
     )
 
 
+def _exact_search(space: LinkSpace, cands, *, top, deadline, list_time_limit, prog, lb):
+    """Both phases of the exact search (module docstring), seeded with ``cands``.
+
+    Returns ``(candidates, nodes, complete, timed_out, exhaustive bound or None)``.
+    """
+    # phase 1: prove the optimum (top = 1); the structural bound may close it at once
+    bb = _BranchAndBound(space, mode="top", top=1, deadline=deadline, progress=prog, lb=lb)
+    for c in cands:
+        bb.record(_key_of(space, c), c.lambda_min, c.lambda_max)
+    bb.run()
+    nodes = bb.nodes
+    timed_out = bb.timed_out
+    proven_phase1 = not timed_out
+    if not bb.best and proven_phase1:
+        raise InfeasibleLimitsError(
+            "no admissible topology exists: the exhaustive search found none " + _why_none(space),
+            condition="exhaustive search",
+            details={
+                "n": space.n,
+                "limits": space.limits.to_dict(),
+                "lambda_min_floor": space.floor,
+            },
+        )
+    opt = [_candidate_from_key(space, k[3]) for k in bb.best]
+    complete = proven_phase1 and top == 1
+    if top > 1 and proven_phase1:
+        # phase 2: the exact ranked list, within its own time budget
+        now = time.perf_counter()
+        d2 = deadline if list_time_limit is None else min(deadline, now + list_time_limit)
+        bb2 = _BranchAndBound(space, mode="top", top=top, deadline=d2, progress=prog, lb=lb)
+        for c in cands + opt:
+            bb2.record(_key_of(space, c), c.lambda_min, c.lambda_max)
+        bb2.run()
+        nodes += bb2.nodes
+        complete = not bb2.timed_out
+        cands = [_candidate_from_key(space, k[3]) for k in bb2.best]
+    else:
+        cands = opt + cands
+    exhaustive = None
+    if proven_phase1:
+        best_exact = opt[0].lambda_max
+        exhaustive = best_exact - _TOL * (1 + best_exact)
+    return cands, nodes, complete, timed_out, exhaustive
+
+
 def _why_none(space: LinkSpace) -> str:
     lim = space.limits
     parts = []
@@ -927,8 +449,10 @@ def _why_none(space: LinkSpace) -> str:
         parts.append(f"{len(lim.forbidden_links)} forbidden links")
     if space.floor is not None:
         parts.append(f"lambda_min_floor={space.floor:.6g}")
-    return "that reaches every follower within comm_range=" + str(lim.comm_range) + (
-        " under " + ", ".join(parts) if parts else ""
+    return (
+        "that reaches every follower within comm_range="
+        + str(lim.comm_range)
+        + (" under " + ", ".join(parts) if parts else "")
     )
 
 
@@ -988,14 +512,32 @@ def pareto_topologies(
             _candidate(space, np.isin(np.arange(space.E), np.asarray(p[2], dtype=np.int64)))
             for p in bb.front
         ]
-        prog("done", bb.nodes, pts[0].lambda_max if pts else math.inf, 0.0, final=True, points=len(pts))
+        prog(
+            "done",
+            bb.nodes,
+            pts[0].lambda_max if pts else math.inf,
+            0.0,
+            final=True,
+            points=len(pts),
+        )
         return ParetoFront(
-            n, limits, _nondominated(pts), "exact", not bb.timed_out, bb.nodes,
-            time.perf_counter() - t0, bb.timed_out,
+            n,
+            limits,
+            _nondominated(pts),
+            "exact",
+            not bb.timed_out,
+            bb.nodes,
+            time.perf_counter() - t0,
+            bb.timed_out,
         )
     # heuristic sweep over floors
     first = search_topologies(
-        n, limits, lambda_min_floor=floor, top=1, method="heuristic", sdp=False,
+        n,
+        limits,
+        lambda_min_floor=floor,
+        top=1,
+        method="heuristic",
+        sdp=False,
         time_limit=None if time_limit is None else max(1e-3, deadline - time.perf_counter()),
     )
     lo = first.lambda_min
@@ -1010,8 +552,15 @@ def pareto_topologies(
         prog("pareto", evals, pts[0].lambda_max, 0.0, points=len(pts))
         try:
             res = search_topologies(
-                n, limits, lambda_min_floor=float(f), top=1, method="heuristic", sdp=False,
-                time_limit=None if time_limit is None else max(1e-3, deadline - time.perf_counter()),
+                n,
+                limits,
+                lambda_min_floor=float(f),
+                top=1,
+                method="heuristic",
+                sdp=False,
+                time_limit=None
+                if time_limit is None
+                else max(1e-3, deadline - time.perf_counter()),
             )
         except InfeasibleLimitsError:
             continue
@@ -1019,7 +568,14 @@ def pareto_topologies(
         pts.append(res.best)
     prog("done", evals, pts[0].lambda_max, 0.0, final=True, points=len(pts))
     return ParetoFront(
-        n, limits, _nondominated(pts), "heuristic", False, evals, time.perf_counter() - t0, timed_out
+        n,
+        limits,
+        _nondominated(pts),
+        "heuristic",
+        False,
+        evals,
+        time.perf_counter() - t0,
+        timed_out,
     )
 
 

@@ -19,30 +19,23 @@ Conventions
 
 The order of operations within one step is stated in :func:`simulate` (Notes).
 
-With ``PeriodicTrigger`` every vehicle broadcasts every step, ``e ≡ 0``, and the loop is the
-switched linear system ``δ(t+1) = (I ⊗ A − blkdiag(BK_i(t)) (H_t ⊗ I₂)) δ(t)``; it is simulated
-as such (dense matrix powers applied in chunks for small ``N``, dense then sparse products
-for larger ``N``),
-which is the same arithmetic up to rounding (tested to 1e-10).
+With ``PeriodicTrigger`` every vehicle broadcasts every step and the loop is simulated as the
+switched linear system it then is (:mod:`.lti`). Validation of the inputs is in
+:mod:`._plan`, initial states in :mod:`.initial`.
 """
 
 from __future__ import annotations
 
-import itertools
-import math
-import numbers
-from collections.abc import Sequence
-from dataclasses import dataclass
-
 import numpy as np
-import scipy.sparse as sp
 
-from .._checks import as_array, check_choice, check_int, check_real, check_type
-from ..attacks import AttackBudget, AttackSequence, GainAttack
+from .._checks import check_int
 from ..model import PlatoonModel
-from ..synthesis import GainDesign
 from ..topology import Topology
-from .triggers import DynamicTrigger, PeriodicTrigger, TopologySwitch, as_trigger
+from ._plan import _attack_single, _gain, _Plan, _plan, _rng
+from .initial import _initial, paper_initial_state, random_initial_state
+from .lti import _simulate_periodic
+from .masks import stop_steps
+from .triggers import DynamicTrigger, PeriodicTrigger
 
 __all__ = [
     "paper_initial_state",
@@ -52,290 +45,10 @@ __all__ = [
 
 #: Largest N for which H is applied as a dense matrix (above: sparse CSR).
 _DENSE_MAX = 256
-#: Chunk length of the dense matrix-power propagation of the periodic (LTI) path.
-_CHUNK = 64
-#: Largest N for which the periodic path uses dense matrix powers.
-_POWERS_MAX = 16
-#: Largest N for which the periodic path uses dense products (above: sparse products).
-_DENSE_LTI_MAX = 150
-
-
-# ---------------------------------------------------------------------------- initial states
-def paper_initial_state() -> np.ndarray:
-    """Initial states of the paper's simulations, rows ``x_0, …, x_6`` (shape (7, 2)).
-
-    Examples
-    --------
-    >>> paper_initial_state()[[0, 6]]
-    array([[100.,  12.],
-           [-25.,   0.]])
-    """
-    return np.array(
-        [
-            [100.0, 12.0],
-            [65.0, 10.0],
-            [40.0, 8.0],
-            [11.0, 6.0],
-            [0.0, 4.0],
-            [-20.0, 2.0],
-            [-25.0, 0.0],
-        ]
-    )
-
-
-def random_initial_state(
-    n: int,
-    rng=None,
-    *,
-    scenarios: int | None = None,
-    spacing: float = 20.0,
-    position_spread: float = 20.0,
-    velocity_spread: float = 6.0,
-    leader_velocity: float = 12.0,
-) -> np.ndarray:
-    """Random initial states around the formation.
-
-    The leader starts at ``[0, leader_velocity]``; follower ``i`` at position
-    ``−i·spacing + U(−s_p, s_p)`` and velocity ``leader_velocity + U(−s_v, s_v)``.
-
-    Parameters
-    ----------
-    n : int
-        Number of followers.
-    rng : int or numpy.random.Generator, optional
-        Seed or generator.
-    scenarios : int, optional
-        Draw this many independent initial states.
-    spacing, position_spread, velocity_spread, leader_velocity : float
-        ``d``, ``s_p``, ``s_v`` and the leader's velocity.
-
-    Returns
-    -------
-    ndarray
-        Shape ``(n+1, 2)``, or ``(scenarios, n+1, 2)`` when ``scenarios`` is given.
-
-    Examples
-    --------
-    >>> random_initial_state(3, 0).shape, random_initial_state(3, 0, scenarios=5).shape
-    ((4, 2), (5, 4, 2))
-    """
-    n = check_int("n", n, low=1)
-    scenarios = check_int("scenarios", scenarios, low=1, allow_none=True)
-    spacing = check_real("spacing", spacing)
-    sp_ = check_real("position_spread", position_spread, low=0.0)
-    sv = check_real("velocity_spread", velocity_spread, low=0.0)
-    v0 = check_real("leader_velocity", leader_velocity)
-    rng = np.random.default_rng(rng)
-    b = 1 if scenarios is None else scenarios
-    x = np.empty((b, n + 1, 2))
-    x[:, 0] = [0.0, v0]
-    x[:, 1:, 0] = -spacing * np.arange(1, n + 1) + rng.uniform(-sp_, sp_, (b, n))
-    x[:, 1:, 1] = v0 + rng.uniform(-sv, sv, (b, n))
-    return x[0] if scenarios is None else x
-
-
-# ---------------------------------------------------------------------------- validation
-@dataclass(frozen=True)
-class _Plan:
-    """Validated inputs shared by :func:`simulate` and ``simulate_batch``."""
-
-    topology: Topology
-    model: PlatoonModel
-    K: np.ndarray  # (1, 2)
-    trigger: object
-    gain_attack: GainAttack | None
-    targets: np.ndarray  # (N,) bool
-    steps: int
-    spacing: float
-    switches: tuple[TopologySwitch, ...]
-    hold: str
-    control: str
-
-    @property
-    def n(self) -> int:
-        return self.topology.n
-
-    @property
-    def kv_attacked(self) -> float:
-        return float(self.gain_attack.attacked_gain(self.K)[0, 1]) if self.gain_attack else self.kv
-
-    @property
-    def kp(self) -> float:
-        return float(self.K[0, 0])
-
-    @property
-    def kv(self) -> float:
-        return float(self.K[0, 1])
-
-    def topology_schedule(self) -> tuple[list[Topology], np.ndarray]:
-        """Topologies in use and, per step, the index of the one in force."""
-        topos = [self.topology] + [s.topology for s in self.switches]
-        idx = np.zeros(self.steps, dtype=np.int64)
-        for k, s in enumerate(self.switches, start=1):
-            idx[s.at_step :] = k
-        return topos, idx
-
-    def forced_steps(self) -> np.ndarray:
-        """Steps at which every vehicle broadcasts: 0 and each switch step."""
-        return np.unique(np.array([0] + [s.at_step for s in self.switches], dtype=np.int64))
-
-
-def _gain(gains, model) -> tuple[np.ndarray, PlatoonModel]:
-    if isinstance(gains, GainDesign):
-        if model is not None and model != gains.model:
-            raise ValueError(
-                f"model {model} differs from the model the gains were designed for ({gains.model})"
-            )
-        return np.asarray(gains.K, dtype=float).reshape(1, 2), gains.model
-    if model is None:
-        model = PlatoonModel()
-    check_type("model", model, PlatoonModel)
-    if isinstance(gains, (str, bytes)) or gains is None:
-        raise TypeError(
-            f"gains must be a GainDesign or an array [kp, kv], got {type(gains).__name__}"
-        )
-    K = as_array("gains", gains)
-    if K.size != 2:
-        raise ValueError(f"gains must have two entries [kp, kv], got shape {K.shape}")
-    return K.reshape(1, 2), model
-
-
-def _switches(switch, topology: Topology, steps: int) -> tuple[TopologySwitch, ...]:
-    if switch is None:
-        return ()
-    items = [switch] if isinstance(switch, TopologySwitch) else switch
-    if not isinstance(items, Sequence) or isinstance(items, (str, bytes)):
-        raise TypeError(
-            f"switch must be a TopologySwitch or a sequence of them, got {type(switch).__name__}"
-        )
-    out = []
-    for s in items:
-        check_type("switch", s, TopologySwitch)
-        if not 0 <= s.at_step < steps:
-            raise ValueError(
-                "switch.at_step must lie inside the horizon 0 <= at_step < "
-                f"steps={steps}, got {s.at_step}"
-            )
-        if s.topology.n != topology.n:
-            raise ValueError(
-                f"switch.topology has {s.topology.n} followers but the platoon has {topology.n}"
-            )
-        out.append(s)
-    out.sort(key=lambda s: s.at_step)
-    at = [s.at_step for s in out]
-    if len(set(at)) != len(at):
-        raise ValueError(f"two switches at the same step: {at}")
-    return tuple(out)
-
-
-def _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control) -> _Plan:
-    """Validate everything but the gains (``K``, ``model`` come from :func:`_gain`)."""
-    check_type("topology", topology, Topology)
-    steps = check_int("steps", steps, low=1)
-    spacing = check_real("spacing", spacing)
-    hold = check_choice("hold", hold, ("predictor", "zoh"))
-    control = check_choice("control", control, ("every_step", "held"))
-    trig = as_trigger(trigger, topology.n)
-    design_gain = getattr(getattr(trigger, "gain_design", None), "K", None)
-    if design_gain is not None and not np.allclose(
-        np.asarray(design_gain).reshape(1, 2), K, rtol=1e-9, atol=0
-    ):
-        raise ValueError(
-            "the triggering design was certified for "
-            f"K={np.asarray(design_gain).ravel().tolist()}, "
-            f"but gains K={K.ravel().tolist()}"
-        )
-    targets = (
-        gain_attack.target_mask(topology.n)
-        if gain_attack is not None
-        else np.zeros(topology.n, bool)
-    )
-    return _Plan(
-        topology,
-        model,
-        K,
-        trig,
-        gain_attack,
-        targets,
-        steps,
-        spacing,
-        _switches(switch, topology, steps),
-        hold,
-        control,
-    )
-
-
-def _attack_single(
-    attack, steps: int, T: float, rng
-) -> tuple[AttackSequence | None, GainAttack | None]:
-    """``attack`` of :func:`simulate` → (sequence on the horizon, gain attack)."""
-    if attack is None:
-        return None, None
-    gain = GainAttack()
-    if isinstance(attack, tuple):
-        if len(attack) != 2 or not isinstance(attack[1], GainAttack):
-            raise TypeError(
-                "attack given as a tuple must be (AttackSequence or AttackBudget, GainAttack)"
-            )
-        attack, gain = attack
-    if isinstance(attack, AttackBudget):
-        attack = AttackSequence.random(attack, steps, rng, sampling_time=T)
-    if not isinstance(attack, AttackSequence):
-        raise TypeError(
-            "attack must be None, an AttackSequence, an AttackBudget or a tuple "
-            "(sequence, GainAttack), "
-            f"got {type(attack).__name__}"
-        )
-    if attack.steps < steps:
-        raise ValueError(
-            f"attack sequence covers {attack.steps} steps but the simulation has steps={steps}"
-        )
-    if not math.isclose(attack.sampling_time, T, rel_tol=1e-12):
-        raise ValueError(
-            f"attack sequence has sampling_time={attack.sampling_time} but the model has {T}"
-        )
-    return attack, gain
-
-
-def _initial(initial_state, n: int, *, scenarios: int | None = None) -> np.ndarray:
-    """Initial absolute states, shape ``(B, n+1, 2)``."""
-    if initial_state is None:
-        if n != 6:
-            raise ValueError(
-                f"initial_state is required for N={n} (the default is the paper's 6-follower state)"
-            )
-        initial_state = paper_initial_state()
-    x = as_array("initial_state", initial_state)
-    b = 1 if scenarios is None else scenarios
-    if x.shape == (n + 1, 2):
-        return np.broadcast_to(x, (b, n + 1, 2)).copy()
-    if scenarios is not None and x.shape == (b, n + 1, 2):
-        return x.copy()
-    want = f"({n + 1}, 2)" + ("" if scenarios is None else f" or ({b}, {n + 1}, 2)")
-    raise ValueError(f"initial_state must have shape {want} (leader first), got {x.shape}")
-
-
-def _rng(rng):
-    if rng is None or (
-        isinstance(rng, (np.random.Generator, numbers.Integral)) and not isinstance(rng, bool)
-    ):
-        return np.random.default_rng(rng)
-    raise TypeError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
 
 
 def _h_operator(topology: Topology):
     return topology.H if topology.n <= _DENSE_MAX else topology.H_sparse
-
-
-def stop_steps(masks: np.ndarray) -> np.ndarray:
-    """For masks ``(steps, B)``: end (exclusive) of the attack interval containing each step.
-
-    Entries at inactive steps equal the step itself.
-    """
-    steps = masks.shape[0]
-    t = np.arange(steps, dtype=np.int64)[:, None]
-    cand = np.where(masks, steps, t)
-    return np.minimum.accumulate(cand[::-1], axis=0)[::-1]
 
 
 # ---------------------------------------------------------------------------- the step
@@ -412,41 +125,52 @@ class _Stepper:
 
     def step(self, t: int, H, forced: bool, attacked: np.ndarray | None, stop_t: np.ndarray | None):
         """Advance one step; returns the broadcast mask ``S`` and the affected mask, ``(N, B)``."""
+        S = self._decide(H, forced)
+        if self.dynamic:
+            self.mu *= 1.0 - self.rho
+            tmp = np.multiply(self.sigma, self.nq, out=self._t)
+            tmp -= self.ne
+            tmp *= self.vartheta
+            self.mu += tmp
+        self._control(t, S, attacked, stop_t)
+        self._propagate()
+        return S, self.aff
+
+    def _decide(self, H, forced: bool) -> np.ndarray:
+        """Broadcast set ``S`` of this step (steps 1–3 of the Notes of :func:`simulate`): reset
+        the broadcasters' errors and leave ``HX``, ``nq``, ``ne`` of the estimates in force."""
         Ep, Ev, ne = self.Ep, self.Ev, self.ne
         if forced or self.periodic:
-            S = self._all
             Ep.fill(0.0)
             Ev.fill(0.0)
             ne.fill(0.0)
             self._norms(H)
-        else:
-            np.multiply(Ep, Ep, out=ne)
-            np.multiply(Ev, Ev, out=self._t)
-            ne += self._t
+            return self._all
+        np.multiply(Ep, Ep, out=ne)
+        np.multiply(Ev, Ev, out=self._t)
+        ne += self._t
+        self._norms(H)
+        S = self._violated()
+        if not S.any():
+            return S
+        # consistent decision: the quiet vehicles re-evaluate with the broadcasts in force
+        keep = self._keep
+        while True:
+            quiet = ~S
+            np.copyto(keep, quiet)
+            Ep *= keep
+            Ev *= keep
+            ne *= keep
             self._norms(H)
-            S = self._violated()
-            if S.any():
-                keep = self._keep
-                while True:
-                    quiet = ~S
-                    np.copyto(keep, quiet)
-                    Ep *= keep
-                    Ev *= keep
-                    ne *= keep
-                    self._norms(H)
-                    new = self._violated()
-                    new &= quiet
-                    if not new.any():
-                        break
-                    S |= new
-        nq = self.nq
-        if self.dynamic:
-            self.mu *= 1.0 - self.rho
-            tmp = np.multiply(self.sigma, nq, out=self._t)
-            tmp -= ne
-            tmp *= self.vartheta
-            self.mu += tmp
-        # control u_i = K_i q̂_i with q̂ = −HX; the attacked gain is selected exactly
+            new = self._violated()
+            new &= quiet
+            if not new.any():
+                return S
+            S |= new
+
+    def _control(self, t: int, S, attacked, stop_t) -> None:
+        """Inputs ``u_i = K_i q̂_i`` with ``q̂ = −HX`` (the attacked gain selected exactly), held
+        between own broadcasts for ``control="held"``; the affected mask and Δ*."""
         u = self._u if self.held else self.U
         np.multiply(self.HXp, self.kp, out=u)
         if attacked is None:
@@ -456,18 +180,22 @@ class _Stepper:
             np.multiply(self.HXv, np.where(attacked, self.kvg, self.kv), out=self._t)
         u += self._t
         np.negative(u, out=u)
-        if self.held:
-            Sf = S.astype(float)
-            self.U *= 1.0 - Sf
-            u *= Sf
-            self.U += u
-            self.aff = (S & attacked) | (~S & self.aff)
-            if stop_t is not None:
-                self.latched_stop = np.where(S, stop_t[None, :], self.latched_stop)
-                over = np.where(self.aff, t + 1 - self.latched_stop, 0).max(axis=0)
-                np.maximum(self.lag, over, out=self.lag)
-        else:
+        if not self.held:
             self.aff = attacked
+            return
+        Sf = S.astype(float)
+        self.U *= 1.0 - Sf
+        u *= Sf
+        self.U += u
+        self.aff = (S & attacked) | (~S & self.aff)
+        if stop_t is not None:
+            self.latched_stop = np.where(S, stop_t[None, :], self.latched_stop)
+            over = np.where(self.aff, t + 1 - self.latched_stop, 0).max(axis=0)
+            np.maximum(self.lag, over, out=self.lag)
+
+    def _propagate(self) -> None:
+        """``δ⁺ = Aδ + Bu`` and the estimate errors by the hold rule."""
+        Ep, Ev = self.Ep, self.Ev
         T, tmp = self.T, self._t
         if self.predictor:  # e⁺ = A e − B u
             np.multiply(Ev, T, out=tmp)
@@ -481,7 +209,6 @@ class _Stepper:
         np.multiply(self.U, T, out=tmp)
         Ev -= tmp
         self.Dv += tmp
-        return S, self.aff
 
 
 def _pv(value, n: int) -> np.ndarray:
@@ -489,92 +216,35 @@ def _pv(value, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=float), (n,)).reshape(n, 1).copy()
 
 
-# ---------------------------------------------------------------------------- periodic (LTI)
-def closed_loop_matrix(
-    topology: Topology, model: PlatoonModel, K, kv_per_vehicle=None, *, dense=False
-):
-    """``I ⊗ A − blkdiag(B K_i)(H ⊗ I₂)`` with ``K_i = [k_p, k_v,i]`` (default ``K_i = K``).
-
-    For a common gain this is ``I ⊗ A − H ⊗ BK``, the closed loop (12) with ``e = 0``.
-    Sparse CSR by default; ``dense=True`` builds an ndarray directly (small ``N``).
-    """
-    n, T = topology.n, model.sampling_time
-    K = np.asarray(K, dtype=float).reshape(-1)
-    kv = np.full(n, K[1]) if kv_per_vehicle is None else np.asarray(kv_per_vehicle, dtype=float)
-    if dense:
-        H = topology.H
-        M = np.kron(np.eye(n), model.A)
-        # velocity rows: v_i⁺ = v_i + T u_i, u_i = −(k_p (Hδ)_p,i + k_v,i (Hδ)_v,i)
-        M[1::2, 0::2] -= T * K[0] * H
-        M[1::2, 1::2] -= T * kv[:, None] * H
-        return M
-    rows = np.repeat(2 * np.arange(n) + 1, 2)
-    cols = np.stack([2 * np.arange(n), 2 * np.arange(n) + 1], axis=1).ravel()
-    vals = np.stack([np.full(n, T * K[0]), T * kv], axis=1).ravel()
-    G = sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
-    M = sp.kron(sp.eye(n), model.A) - G @ sp.kron(topology.H_sparse, sp.eye(2))
-    return sp.csr_matrix(M)
-
-
-def _lti_run(
-    M, x: np.ndarray, out: np.ndarray, start: int, stop: int, powers: dict, key
-) -> np.ndarray:
-    """Propagate ``x`` from step ``start`` to ``stop`` with ``x ← M x``, writing ``out[t+1]``.
-
-    Small dense ``M``: the stack ``M, M², …, M^L`` (``L ≤ _CHUNK``, cached per mode) is
-    applied to the state at the start of each chunk, one matrix product per chunk. Larger
-    dense ``M``: one product per step; sparse ``M``: one sparse product per step.
-    """
-    if sp.issparse(M):
-        for t in range(start, stop):
-            x = M @ x
-            out[t + 1] = x
-        return x
-    if M.shape[0] > 2 * _POWERS_MAX:  # dense matrix-vector products, written in place
-        for t in range(start, stop):
-            np.dot(M, out[t], out=out[t + 1])
-        return out[stop]
-    need = min(_CHUNK, stop - start)
-    pw = powers.get(key)
-    if pw is None or len(pw) < need:
-        pw = np.empty((need, *M.shape))
-        pw[0] = M
-        for k in range(1, need):
-            pw[k] = M @ pw[k - 1]
-        powers[key] = pw
-    t = start
-    while t < stop:
-        L = min(len(pw), stop - t)
-        out[t + 1 : t + 1 + L] = pw[:L] @ x
-        x = out[t + L]
-        t += L
-    return x
-
-
-def _simulate_periodic(plan: _Plan, delta0: np.ndarray, att_mask: np.ndarray | None) -> np.ndarray:
-    """Exact switched-linear propagation of ``δ`` (periodic rule); returns ``(steps+1, N, 2)``."""
+def _run_single(plan: _Plan, delta0, v0: float, att_mask, attacked, forced):
+    """One scenario through the shared step: ``(δ, triggers, affected, μ or None, lag)``."""
     n, steps = plan.n, plan.steps
+    st = _Stepper(plan, delta0[None], np.array([v0]))
     topos, idx = plan.topology_schedule()
-    att = np.zeros(steps, dtype=bool) if att_mask is None else att_mask
-    mode = idx * 2 + att.astype(np.int64)
-    change = np.flatnonzero(np.diff(mode)) + 1
-    bounds = np.concatenate(([0], change, [steps]))
-    out = np.empty((steps + 1, 2 * n))
-    out[0] = delta0.reshape(-1)
-    x = out[0].copy()
-    mats: dict = {}
-    powers: dict = {}
-    kv_att = np.where(plan.targets, plan.kv_attacked, plan.kv)
-    dense = n <= _DENSE_LTI_MAX
-    for a, b in itertools.pairwise(bounds):
-        m = int(mode[a])
-        if m not in mats:
-            k, attacked = divmod(m, 2)
-            mats[m] = closed_loop_matrix(
-                topos[k], plan.model, plan.K, kv_att if attacked else None, dense=dense
-            )
-        x = _lti_run(mats[m], x, out, int(a), int(b), powers, m)
-    return out.reshape(steps + 1, n, 2)
+    Hs = [_h_operator(tp) for tp in topos]
+    delta = np.empty((steps + 1, n, 2))
+    delta[0] = delta0
+    triggers = np.empty((steps, n), dtype=bool)
+    affected = np.empty((steps, n), dtype=bool)
+    mu = None
+    if st.dynamic:
+        mu = np.empty((steps + 1, n))
+        mu[0] = st.mu[:, 0]
+    stops = None if att_mask is None else stop_steps(att_mask[:, None])
+    is_forced = np.zeros(steps, dtype=bool)
+    is_forced[forced] = True
+    for t in range(steps):
+        att_t = None if attacked is None else attacked[t][:, None]
+        S, aff = st.step(
+            t, Hs[idx[t]], bool(is_forced[t]), att_t, None if stops is None else stops[t]
+        )
+        triggers[t] = S[:, 0]
+        affected[t] = aff[:, 0]
+        delta[t + 1, :, 0] = st.Dp[:, 0]
+        delta[t + 1, :, 1] = st.Dv[:, 0]
+        if mu is not None:
+            mu[t + 1] = st.mu[:, 0]
+    return delta, triggers, affected, mu, int(st.lag[0])
 
 
 # ---------------------------------------------------------------------------- simulate
@@ -705,32 +375,9 @@ def simulate(
         mu = None
         lag = 0
     else:
-        st = _Stepper(plan, delta0[None], np.array([x0[0, 1]]))
-        topos, idx = plan.topology_schedule()
-        Hs = [_h_operator(tp) for tp in topos]
-        delta = np.empty((steps + 1, n, 2))
-        delta[0] = delta0
-        triggers = np.empty((steps, n), dtype=bool)
-        affected = np.empty((steps, n), dtype=bool)
-        mu = None
-        if st.dynamic:
-            mu = np.empty((steps + 1, n))
-            mu[0] = st.mu[:, 0]
-        stops = None if att_mask is None else stop_steps(att_mask[:, None])
-        is_forced = np.zeros(steps, dtype=bool)
-        is_forced[forced] = True
-        for t in range(steps):
-            att_t = None if attacked is None else attacked[t][:, None]
-            S, aff = st.step(
-                t, Hs[idx[t]], bool(is_forced[t]), att_t, None if stops is None else stops[t]
-            )
-            triggers[t] = S[:, 0]
-            affected[t] = aff[:, 0]
-            delta[t + 1, :, 0] = st.Dp[:, 0]
-            delta[t + 1, :, 1] = st.Dv[:, 0]
-            if mu is not None:
-                mu[t + 1] = st.mu[:, 0]
-        lag = int(st.lag[0])
+        delta, triggers, affected, mu, lag = _run_single(
+            plan, delta0, x0[0, 1], att_mask, attacked, forced
+        )
 
     # absolute states: x_i = δ_i + x_0 + d_i, x_0(t) = A^t x_0(0)
     tt = np.arange(steps + 1)

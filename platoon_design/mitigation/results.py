@@ -1,0 +1,243 @@
+"""Results of the topology search: candidates, the ranked list, the trade-off front.
+
+Conventions
+-----------
+* Candidates are ranked by ``λ_max`` (smaller first), ties (within ``1e-9``) by larger
+  ``λ_min``, then by fewer links (:func:`rank_key`).
+* Eigenvalues are those of ``H`` (numpy/LAPACK), re-computed from the topology.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..topology import Topology
+from .limits import BandwidthLimits
+
+__all__ = [
+    "ParetoFront",
+    "SearchProgress",
+    "TopologyCandidate",
+    "TopologySearchResult",
+]
+
+
+def rank_key(c: TopologyCandidate):
+    """Sort key of the ranking (see the module docstring)."""
+    return (round(c.lambda_max, 9), -round(c.lambda_min, 9), c.num_links, c.topology.links)
+
+
+@dataclass(frozen=True, eq=False)
+class TopologyCandidate:
+    """One admissible topology with its extreme eigenvalues.
+
+    Attributes
+    ----------
+    topology : Topology
+    lambda_min, lambda_max : float
+        Extreme eigenvalues of ``H`` (numpy/LAPACK, re-computed from the topology).
+    """
+
+    topology: Topology
+    lambda_min: float
+    lambda_max: float
+
+    @property
+    def links(self) -> tuple[tuple[int, int], ...]:
+        return self.topology.links
+
+    @property
+    def num_links(self) -> int:
+        return self.topology.num_links
+
+    def __repr__(self) -> str:
+        return (
+            f"TopologyCandidate(lambda_max={self.lambda_max:.6g}, lambda_min={self.lambda_min:.6g}, "
+            f"links={self.num_links}, pins={list(self.topology.pins)})"
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "topology": self.topology.to_dict(),
+            "lambda_min": self.lambda_min,
+            "lambda_max": self.lambda_max,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> TopologyCandidate:
+        return cls(
+            Topology.from_dict(data["topology"]),
+            float(data["lambda_min"]),
+            float(data["lambda_max"]),
+        )
+
+
+@dataclass(frozen=True)
+class SearchProgress:
+    """Snapshot passed to a ``progress`` callback (about once per second)."""
+
+    phase: str
+    nodes: int
+    best_lambda_max: float
+    lower_bound: float
+    elapsed: float
+    points: int | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class TopologySearchResult:
+    """Result of :func:`search_topologies`.
+
+    Attributes
+    ----------
+    candidates : tuple of TopologyCandidate
+        Best first (see the ranking in the module docstring).
+    lower_bound : float
+        Certified lower bound on the optimal ``λ_max`` (the optimum itself, within ``1e-9``,
+        when the exact search finished).
+    bounds : dict
+        Every bound computed (``structural``, ``sdp_relaxation`` (solver value, not a
+        certificate), ``sdp_certified``, ``exhaustive``).
+    method : str
+        ``"exact"`` or ``"heuristic"``.
+    nodes_explored : int
+        Branch-and-bound nodes expanded (exact) or link sets evaluated (heuristic).
+    proven_optimal : bool
+        The first candidate is optimal (exact search finished, or gap zero).
+    complete : bool
+        The exact search finished: the list is exactly the ``top`` best topologies.
+    num_candidate_links : int
+        Size of the admissible link set; the search space has ``2**num_candidate_links``
+        link sets.
+    """
+
+    n: int
+    limits: BandwidthLimits
+    lambda_min_floor: float | None
+    candidates: tuple[TopologyCandidate, ...]
+    lower_bound: float
+    bounds: dict
+    method: str
+    nodes_explored: int
+    proven_optimal: bool
+    complete: bool
+    num_candidate_links: int
+    elapsed: float
+    time_limit_reached: bool = False
+
+    @property
+    def best(self) -> TopologyCandidate:
+        return self.candidates[0]
+
+    @property
+    def topology(self) -> Topology:
+        return self.candidates[0].topology
+
+    @property
+    def lambda_max(self) -> float:
+        return self.candidates[0].lambda_max
+
+    @property
+    def lambda_min(self) -> float:
+        return self.candidates[0].lambda_min
+
+    @property
+    def gap(self) -> float:
+        """``λ_max`` of the best candidate minus the certified lower bound (``≥`` the true gap)."""
+        return max(0.0, self.lambda_max - self.lower_bound)
+
+    @property
+    def relative_gap(self) -> float:
+        return self.gap / self.lambda_max
+
+    def __repr__(self) -> str:
+        return (
+            f"TopologySearchResult(n={self.n}, method={self.method!r}, lambda_max={self.lambda_max:.6g}, "
+            f"lower_bound={self.lower_bound:.6g}, gap={self.gap:.3g}, proven_optimal={self.proven_optimal}, "
+            f"candidates={len(self.candidates)}, nodes={self.nodes_explored}, elapsed={self.elapsed:.3g}s)"
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "n": self.n,
+            "limits": self.limits.to_dict(),
+            "lambda_min_floor": self.lambda_min_floor,
+            "candidates": [c.to_dict() for c in self.candidates],
+            "lower_bound": self.lower_bound,
+            "bounds": dict(self.bounds),
+            "method": self.method,
+            "nodes_explored": self.nodes_explored,
+            "proven_optimal": self.proven_optimal,
+            "complete": self.complete,
+            "num_candidate_links": self.num_candidate_links,
+            "elapsed": self.elapsed,
+            "time_limit_reached": self.time_limit_reached,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> TopologySearchResult:
+        return cls(
+            n=int(data["n"]),
+            limits=BandwidthLimits.from_dict(data["limits"]),
+            lambda_min_floor=data.get("lambda_min_floor"),
+            candidates=tuple(TopologyCandidate.from_dict(c) for c in data["candidates"]),
+            lower_bound=float(data["lower_bound"]),
+            bounds=dict(data["bounds"]),
+            method=data["method"],
+            nodes_explored=int(data["nodes_explored"]),
+            proven_optimal=bool(data["proven_optimal"]),
+            complete=bool(data["complete"]),
+            num_candidate_links=int(data["num_candidate_links"]),
+            elapsed=float(data["elapsed"]),
+            time_limit_reached=bool(data.get("time_limit_reached", False)),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class ParetoFront:
+    """Result of :func:`pareto_topologies`: non-dominated ``(λ_max, λ_min)`` topologies.
+
+    ``points`` are sorted by increasing ``λ_max``; ``λ_min`` then increases strictly. With
+    ``proven=True`` (exact search finished) no admissible topology has a larger ``λ_min``
+    at the same or smaller ``λ_max`` than any point, up to ``1e-9``.
+    """
+
+    n: int
+    limits: BandwidthLimits
+    points: tuple[TopologyCandidate, ...]
+    method: str
+    proven: bool
+    nodes_explored: int
+    elapsed: float
+    time_limit_reached: bool = False
+
+    def __repr__(self) -> str:
+        return (
+            f"ParetoFront(n={self.n}, points={len(self.points)}, method={self.method!r}, "
+            f"proven={self.proven}, elapsed={self.elapsed:.3g}s)"
+        )
+
+    def to_dict(self) -> dict:
+        return {
+            "n": self.n,
+            "limits": self.limits.to_dict(),
+            "points": [p.to_dict() for p in self.points],
+            "method": self.method,
+            "proven": self.proven,
+            "nodes_explored": self.nodes_explored,
+            "elapsed": self.elapsed,
+            "time_limit_reached": self.time_limit_reached,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ParetoFront:
+        return cls(
+            n=int(data["n"]),
+            limits=BandwidthLimits.from_dict(data["limits"]),
+            points=tuple(TopologyCandidate.from_dict(p) for p in data["points"]),
+            method=data["method"],
+            proven=bool(data["proven"]),
+            nodes_explored=int(data["nodes_explored"]),
+            elapsed=float(data["elapsed"]),
+            time_limit_reached=bool(data.get("time_limit_reached", False)),
+        )

@@ -1,0 +1,193 @@
+"""Validated inputs of a simulation (private): the plan shared by single runs and batches.
+
+Every argument of :func:`~platoon_design.simulation.simulate` and
+:func:`~platoon_design.simulation.simulate_batch` except the initial state and the attack
+masks is checked here once, with the argument named in the error, and frozen into a
+:class:`_Plan`.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._checks import as_array, check_choice, check_int, check_real, check_type
+from ..attacks import AttackBudget, AttackSequence, GainAttack
+from ..model import PlatoonModel
+from ..synthesis import GainDesign
+from ..topology import Topology
+from .triggers import TopologySwitch, as_trigger
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Validated inputs shared by :func:`simulate` and ``simulate_batch``."""
+
+    topology: Topology
+    model: PlatoonModel
+    K: np.ndarray  # (1, 2)
+    trigger: object
+    gain_attack: GainAttack | None
+    targets: np.ndarray  # (N,) bool
+    steps: int
+    spacing: float
+    switches: tuple[TopologySwitch, ...]
+    hold: str
+    control: str
+
+    @property
+    def n(self) -> int:
+        return self.topology.n
+
+    @property
+    def kv_attacked(self) -> float:
+        return float(self.gain_attack.attacked_gain(self.K)[0, 1]) if self.gain_attack else self.kv
+
+    @property
+    def kp(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def kv(self) -> float:
+        return float(self.K[0, 1])
+
+    def topology_schedule(self) -> tuple[list[Topology], np.ndarray]:
+        """Topologies in use and, per step, the index of the one in force."""
+        topos = [self.topology] + [s.topology for s in self.switches]
+        idx = np.zeros(self.steps, dtype=np.int64)
+        for k, s in enumerate(self.switches, start=1):
+            idx[s.at_step :] = k
+        return topos, idx
+
+    def forced_steps(self) -> np.ndarray:
+        """Steps at which every vehicle broadcasts: 0 and each switch step."""
+        return np.unique(np.array([0] + [s.at_step for s in self.switches], dtype=np.int64))
+
+
+def _gain(gains, model) -> tuple[np.ndarray, PlatoonModel]:
+    if isinstance(gains, GainDesign):
+        if model is not None and model != gains.model:
+            raise ValueError(
+                f"model {model} differs from the model the gains were designed for ({gains.model})"
+            )
+        return np.asarray(gains.K, dtype=float).reshape(1, 2), gains.model
+    if model is None:
+        model = PlatoonModel()
+    check_type("model", model, PlatoonModel)
+    if isinstance(gains, (str, bytes)) or gains is None:
+        raise TypeError(
+            f"gains must be a GainDesign or an array [kp, kv], got {type(gains).__name__}"
+        )
+    K = as_array("gains", gains)
+    if K.size != 2:
+        raise ValueError(f"gains must have two entries [kp, kv], got shape {K.shape}")
+    return K.reshape(1, 2), model
+
+
+def _switches(switch, topology: Topology, steps: int) -> tuple[TopologySwitch, ...]:
+    if switch is None:
+        return ()
+    items = [switch] if isinstance(switch, TopologySwitch) else switch
+    if not isinstance(items, Sequence) or isinstance(items, (str, bytes)):
+        raise TypeError(
+            f"switch must be a TopologySwitch or a sequence of them, got {type(switch).__name__}"
+        )
+    out = []
+    for s in items:
+        check_type("switch", s, TopologySwitch)
+        if not 0 <= s.at_step < steps:
+            raise ValueError(
+                "switch.at_step must lie inside the horizon 0 <= at_step < "
+                f"steps={steps}, got {s.at_step}"
+            )
+        if s.topology.n != topology.n:
+            raise ValueError(
+                f"switch.topology has {s.topology.n} followers but the platoon has {topology.n}"
+            )
+        out.append(s)
+    out.sort(key=lambda s: s.at_step)
+    at = [s.at_step for s in out]
+    if len(set(at)) != len(at):
+        raise ValueError(f"two switches at the same step: {at}")
+    return tuple(out)
+
+
+def _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control) -> _Plan:
+    """Validate everything but the gains (``K``, ``model`` come from :func:`_gain`)."""
+    check_type("topology", topology, Topology)
+    steps = check_int("steps", steps, low=1)
+    spacing = check_real("spacing", spacing)
+    hold = check_choice("hold", hold, ("predictor", "zoh"))
+    control = check_choice("control", control, ("every_step", "held"))
+    trig = as_trigger(trigger, topology.n)
+    design_gain = getattr(getattr(trigger, "gain_design", None), "K", None)
+    if design_gain is not None and not np.allclose(
+        np.asarray(design_gain).reshape(1, 2), K, rtol=1e-9, atol=0
+    ):
+        raise ValueError(
+            "the triggering design was certified for "
+            f"K={np.asarray(design_gain).ravel().tolist()}, "
+            f"but gains K={K.ravel().tolist()}"
+        )
+    targets = (
+        gain_attack.target_mask(topology.n)
+        if gain_attack is not None
+        else np.zeros(topology.n, bool)
+    )
+    return _Plan(
+        topology,
+        model,
+        K,
+        trig,
+        gain_attack,
+        targets,
+        steps,
+        spacing,
+        _switches(switch, topology, steps),
+        hold,
+        control,
+    )
+
+
+def _attack_single(
+    attack, steps: int, T: float, rng
+) -> tuple[AttackSequence | None, GainAttack | None]:
+    """``attack`` of :func:`simulate` → (sequence on the horizon, gain attack)."""
+    if attack is None:
+        return None, None
+    gain = GainAttack()
+    if isinstance(attack, tuple):
+        if len(attack) != 2 or not isinstance(attack[1], GainAttack):
+            raise TypeError(
+                "attack given as a tuple must be (AttackSequence or AttackBudget, GainAttack)"
+            )
+        attack, gain = attack
+    if isinstance(attack, AttackBudget):
+        attack = AttackSequence.random(attack, steps, rng, sampling_time=T)
+    if not isinstance(attack, AttackSequence):
+        raise TypeError(
+            "attack must be None, an AttackSequence, an AttackBudget or a tuple "
+            "(sequence, GainAttack), "
+            f"got {type(attack).__name__}"
+        )
+    if attack.steps < steps:
+        raise ValueError(
+            f"attack sequence covers {attack.steps} steps but the simulation has steps={steps}"
+        )
+    if not math.isclose(attack.sampling_time, T, rel_tol=1e-12):
+        raise ValueError(
+            f"attack sequence has sampling_time={attack.sampling_time} but the model has {T}"
+        )
+    return attack, gain
+
+
+def _rng(rng):
+    if rng is None or (
+        isinstance(rng, (np.random.Generator, numbers.Integral)) and not isinstance(rng, bool)
+    ):
+        return np.random.default_rng(rng)
+    raise TypeError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
