@@ -1,0 +1,319 @@
+"""One JSON codec for the frozen result dataclasses.
+
+Every result class writes ::
+
+    def to_dict(self) -> dict:
+        return _serial.to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Self:
+        return _serial.from_dict(cls, data)
+
+Conventions (they are the formats the hand-written methods used, kept byte for byte):
+
+* one key per ``init`` field, in field order (``init=False`` fields such as a cached mask
+  are rebuilt by ``__post_init__`` and not written);
+* ``numpy`` arrays become nested lists (``ndarray.tolist()``), tuples become lists, numpy
+  scalars become Python numbers, ``None`` stays ``None``; non-finite floats are written as they
+  are (``NaN``/``Infinity`` in :func:`json.dumps`) unless the class asks otherwise with
+  ``nan_to_none`` (a NaN field becomes ``null``) or ``finite`` (every non-finite float in the
+  whole record becomes ``null``);
+* a nested dataclass is written by its own ``to_dict`` (so a class with a custom format, such
+  as a trigger rule, keeps it) and read back by its own ``from_dict``;
+* reading is driven by the field types (:func:`typing.get_type_hints`): ``float`` reads a
+  number (``null`` → NaN), ``int``/``bool``/``str`` check the kind, ``X | None`` accepts
+  ``null``, ``tuple[X, ...]`` and ``tuple[X, Y]`` read element-wise, ``np.ndarray`` reads a
+  float array (boolean lists give boolean arrays; pass ``decode={"name": array(np.int64)}``
+  for integer arrays), ``float | np.ndarray`` reads either, ``dict`` is copied; a missing key
+  takes the field's default; an unknown key is an error.
+
+A field whose format is not the plain dump takes a hook: ``encode={"name": fn}`` /
+``decode={"name": fn}``; computed extras written for the reader's convenience go through
+``extra=`` and are dropped again with ``ignore=``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import types
+import typing
+from collections.abc import Callable, Collection, Mapping
+from functools import cache
+from typing import Any, TypeVar
+
+import numpy as np
+
+from .errors import SerializationError
+
+__all__ = ["array", "from_dict", "jsonable", "nan_to_none", "to_dict"]
+
+T = TypeVar("T")
+
+_NONE = type(None)
+
+
+# ----------------------------------------------------------------------------------- encoding
+def nan_to_none(value):
+    """``None`` for a NaN float, the value otherwise (scalars only)."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+_nan_none = nan_to_none
+
+
+def jsonable(value):
+    """Plain JSON data with every non-finite float replaced by ``None`` (recursive).
+
+    Examples
+    --------
+    >>> jsonable({"a": (1.0, float("inf")), "b": np.array([0.5, np.nan]), "c": np.int64(3)})
+    {'a': [1.0, None], 'b': [0.5, None], 'c': 3}
+    """
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _plain(value):
+    """One value as plain JSON data (non-finite floats kept)."""
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value.item() if isinstance(value, np.generic) else value
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        own = getattr(value, "to_dict", None)
+        return own() if own is not None else to_dict(value)
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    raise SerializationError(f"cannot write a {type(value).__name__} as JSON data")
+
+
+def to_dict(
+    obj,
+    *,
+    encode: Mapping[str, Callable[[Any], Any]] | None = None,
+    nan_to_none: bool | Collection[str] = False,
+    finite: bool = False,
+    extra: Mapping[str, Any] | None = None,
+) -> dict:
+    """JSON-serialisable dictionary of a dataclass instance.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+    encode : dict of str to callable, optional
+        Per-field writer replacing the default for that field.
+    nan_to_none : bool or collection of str, default False
+        Write a NaN (scalar) field as ``None``: every field (``True``) or the fields named.
+    finite : bool, default False
+        Replace every non-finite float of the whole record by ``None`` (:func:`jsonable`).
+    extra : dict, optional
+        Keys appended after the fields (computed values written for the reader).
+
+    Returns
+    -------
+    dict
+
+    Examples
+    --------
+    >>> from platoon_design import Topology
+    >>> to_dict(Topology.bidirectional(2))
+    {'n': 2, 'links': [[0, 1], [1, 2]], 'weights': [1.0, 1.0]}
+    """
+    if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
+        raise SerializationError(f"to_dict expects a dataclass instance, got {type(obj).__name__}")
+    encode = encode or {}
+    nan_fields = _names(nan_to_none, type(obj))
+    out = {}
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        value = getattr(obj, f.name)
+        hook = encode.get(f.name)
+        value = hook(value) if hook is not None else _plain(value)
+        if f.name in nan_fields:
+            value = _nan_none(value)
+        out[f.name] = value
+    if extra:
+        out.update({k: _plain(v) for k, v in extra.items()})
+    return jsonable(out) if finite else out
+
+
+def _names(spec: bool | Collection[str], cls: type) -> Collection[str]:
+    if spec is True:
+        return {f.name for f in dataclasses.fields(cls)}
+    if spec is False:
+        return ()
+    return spec
+
+
+# ----------------------------------------------------------------------------------- decoding
+def array(dtype=float) -> Callable[[Any], np.ndarray | None]:
+    """A ``decode`` hook reading a (possibly ``None``) array of the given dtype.
+
+    Examples
+    --------
+    >>> array(np.int64)([[1, 2], [3, 4]]).dtype
+    dtype('int64')
+    """
+
+    def read(value):
+        return None if value is None else np.asarray(value, dtype=dtype)
+
+    return read
+
+
+@cache
+def _hints(cls: type) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def from_dict(
+    cls: type[T],
+    data: Mapping,
+    *,
+    decode: Mapping[str, Callable[[Any], Any]] | None = None,
+    ignore: Collection[str] = (),
+) -> T:
+    """Inverse of :func:`to_dict`: build ``cls`` from its JSON data.
+
+    Parameters
+    ----------
+    cls : dataclass type
+    data : mapping
+        As written by :func:`to_dict` (and read back by :func:`json.loads`).
+    decode : dict of str to callable, optional
+        Per-field reader replacing the type-driven one.
+    ignore : collection of str, optional
+        Keys to drop (extras written by ``to_dict(..., extra=...)``).
+
+    Returns
+    -------
+    cls instance
+
+    Raises
+    ------
+    SerializationError
+        ``data`` is not a mapping, misses a field without default, has an unknown key, or a
+        value of the wrong kind (the message names the class and the field).
+
+    Examples
+    --------
+    >>> from platoon_design import Topology
+    >>> from_dict(Topology, {"n": 1, "links": [[0, 1]], "weights": [2.0]})
+    Topology(n=1, links=1, pins=[1], weighted, lambda_min=2, lambda_max=2)
+    >>> from_dict(Topology, {"n": 1, "links": [[0, 1]], "wieghts": [2.0]})
+    Traceback (most recent call last):
+    ...
+    platoon_design.errors.SerializationError: Topology.from_dict: unknown key 'wieghts'; expected n, links, weights
+    """
+    name = getattr(cls, "__name__", repr(cls))
+    if not isinstance(data, Mapping):
+        raise SerializationError(
+            f"{name}.from_dict expects a mapping (as written by to_dict), got {type(data).__name__}"
+        )
+    decode = decode or {}
+    fields = [f for f in dataclasses.fields(cls) if f.init]
+    known = {f.name for f in fields}
+    unknown = [k for k in data if k not in known and k not in ignore]
+    if unknown:
+        raise SerializationError(
+            f"{name}.from_dict: unknown key {unknown[0]!r}; expected {', '.join(f.name for f in fields)}"
+        )
+    hints = _hints(cls)
+    kwargs = {}
+    for f in fields:
+        if f.name not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise SerializationError(f"{name}.from_dict: missing key {f.name!r}")
+            continue
+        hook = decode.get(f.name)
+        try:
+            kwargs[f.name] = (
+                hook(data[f.name]) if hook is not None else _read(hints[f.name], data[f.name])
+            )
+        except SerializationError as exc:
+            raise SerializationError(f"{name}.from_dict: field {f.name!r}: {exc}") from None
+        except (TypeError, ValueError) as exc:
+            raise SerializationError(f"{name}.from_dict: field {f.name!r}: {exc}") from exc
+    return cls(**kwargs)
+
+
+def _kind(value) -> str:
+    return "null" if value is None else type(value).__name__
+
+
+def _read(tp, value):
+    """Read ``value`` (plain JSON data) as type ``tp``."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Union or origin is types.UnionType:
+        args = typing.get_args(tp)
+        if value is None and _NONE in args:
+            return None
+        rest = [a for a in args if a is not _NONE]
+        if len(rest) == 1:
+            return _read(rest[0], value)
+        if np.ndarray in rest and float in rest:  # a scalar or a per-vehicle array
+            return _read(np.ndarray if isinstance(value, list) else float, value)
+        raise SerializationError(f"no reader for the union {tp}")
+    if tp is Any or tp is object:
+        raise SerializationError("a field typed 'object' needs a decode hook")
+    if tp is float:
+        if value is None:
+            return math.nan
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise SerializationError(f"expected a number, found {_kind(value)}")
+        return float(value)
+    if tp is bool:
+        if not isinstance(value, (bool, np.bool_)):
+            raise SerializationError(f"expected true or false, found {_kind(value)}")
+        return bool(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise SerializationError(f"expected an integer, found {_kind(value)}")
+        return int(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise SerializationError(f"expected a string, found {_kind(value)}")
+        return value
+    if tp is np.ndarray:
+        if not isinstance(value, (list, int, float)):
+            raise SerializationError(f"expected a (nested) list of numbers, found {_kind(value)}")
+        a = np.asarray(value)
+        return a if a.dtype == bool else np.asarray(a, dtype=float)
+    if tp is dict or origin is dict:
+        if not isinstance(value, Mapping):
+            raise SerializationError(f"expected an object, found {_kind(value)}")
+        return dict(value)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise SerializationError(f"expected a list, found {_kind(value)}")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_read(args[0], v) for v in value)
+        if len(args) != len(value):
+            raise SerializationError(f"expected {len(args)} entries, found {len(value)}")
+        return tuple(_read(a, v) for a, v in zip(args, value, strict=True))
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        own = getattr(tp, "from_dict", None)
+        return own(value) if own is not None else from_dict(tp, value)
+    raise SerializationError(f"no reader for the type {tp}")
