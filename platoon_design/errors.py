@@ -15,7 +15,6 @@ __all__ = [
     "NotSupportedError",
     "PlatoonDesignError",
     "SerializationError",
-    "SerializationError",
     "SolverError",
     "SolverInaccurateWarning",
     "TopologyError",
@@ -95,11 +94,6 @@ class ConfigError(PlatoonDesignError, ValueError):
         super().__init__(message)
         self.key = key
         self.source = source
-
-
-class SerializationError(PlatoonDesignError, ValueError):
-    """JSON data handed to a ``from_dict`` does not describe the class (missing or unknown key,
-    value of the wrong kind); the message names the class and the field."""
 
 
 class SerializationError(PlatoonDesignError, ValueError):
