@@ -18,8 +18,14 @@ __all__ = [
     "check_choice",
     "check_int",
     "check_real",
+    "check_same_gain",
     "check_type",
+    "same_gain",
 ]
+
+#: Relative tolerance of :func:`same_gain` (gains computed twice by the same code agree to
+#: rounding; a gain from a different design differs in the leading digits).
+GAIN_RTOL = 1e-9
 
 
 def check_type(name: str, value, types, *, allow_none: bool = False):
@@ -124,3 +130,53 @@ def as_array(
         if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-10 * scale):
             raise ValueError(f"{name} must be symmetric")
     return arr
+
+
+def same_gain(a, b) -> bool:
+    """Whether two feedback gains are the same design gain (relative :data:`GAIN_RTOL`).
+
+    Both are read as ``1×2`` rows; gains of different shapes are different.
+
+    Examples
+    --------
+    >>> same_gain([[0.5, 2.0]], [0.5, 2.0 * (1 + 1e-12)]), same_gain([[0.5, 2.0]], [[0.5, 2.1]])
+    (True, False)
+    """
+    a = np.asarray(a, dtype=float).reshape(-1)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=GAIN_RTOL, atol=0.0))
+
+
+def check_same_gain(a, b, *, name: str, message: str | None = None) -> None:
+    """Raise :class:`ValueError` unless ``b`` is the design gain ``a`` (:func:`same_gain`).
+
+    Parameters
+    ----------
+    a : array_like
+        The gain a design or certificate was made for.
+    b : array_like
+        The gain it is used with.
+    name : str
+        Argument that carries ``a`` (named in the message).
+    message : str, optional
+        Message template with the fields ``{name}``, ``{a}`` and ``{b}`` (the gains as lists);
+        default ``"{name} was certified for K={a}, but the gain is K={b}"``.
+
+    Examples
+    --------
+    >>> check_same_gain([[0.5, 2.0]], [[0.5, 2.0]], name="triggering")
+    >>> check_same_gain([[0.5, 2.0]], [[0.5, 2.1]], name="triggering")
+    Traceback (most recent call last):
+    ...
+    ValueError: triggering was certified for K=[0.5, 2.0], but the gain is K=[0.5, 2.1]
+    """
+    if same_gain(a, b):
+        return
+    template = message or "{name} was certified for K={a}, but the gain is K={b}"
+    raise ValueError(
+        template.format(
+            name=name,
+            a=np.asarray(a, dtype=float).ravel().tolist(),
+            b=np.asarray(b, dtype=float).ravel().tolist(),
+        )
+    )

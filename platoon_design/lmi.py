@@ -1,14 +1,19 @@
 """Solving and re-checking linear matrix inequalities.
 
 Every SDP in the toolbox goes through :func:`solve`, which pins the solver, reads the
-status and sorts it into three buckets (cvxpy's convention):
+status and sorts it into three disjoint buckets (cvxpy's convention), public so that no
+module keeps its own copy:
 
-* ``optimal`` → solution present;
-* ``optimal_inaccurate`` → solution present, with a
+* :data:`OPTIMAL_STATUSES` (``optimal``) → solution present;
+* :data:`INACCURATE_STATUSES` (``optimal_inaccurate``) → solution present, with a
   :class:`~platoon_design.errors.SolverInaccurateWarning`;
-* ``infeasible`` / ``unbounded`` (also inaccurate) → reported to the caller, who raises
-  :class:`~platoon_design.errors.InfeasibleDesignError` naming the failed condition;
+* :data:`INFEASIBLE_STATUSES` (``infeasible`` / ``unbounded``, also inaccurate) → reported to
+  the caller, who raises :class:`~platoon_design.errors.InfeasibleDesignError` naming the
+  failed condition (or, for a problem that is feasible and bounded by construction, a
+  :class:`~platoon_design.errors.SolverError`);
 * anything else, or an exception inside the solver → :class:`~platoon_design.errors.SolverError`.
+
+:func:`classify` maps a status string to its bucket.
 
 A returned point is never trusted: callers re-check the certificate with numpy eigenvalues
 (:func:`min_eig`, :func:`generalized_max_eig`) and report the margin found.
@@ -26,15 +31,26 @@ import numpy as np
 from .errors import SolverError, SolverInaccurateWarning
 
 __all__ = [
+    "INACCURATE_STATUSES",
+    "INFEASIBLE_STATUSES",
+    "OPTIMAL_STATUSES",
     "SolverStats",
     "check_solver",
+    "classify",
     "generalized_max_eig",
     "min_eig",
     "solve",
     "sym",
 ]
 
-_INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
+#: Statuses with an accurate solution.
+OPTIMAL_STATUSES: frozenset[str] = frozenset({cp.OPTIMAL})
+#: Statuses with a solution the solver flags as inaccurate (accepted with a warning; re-checked).
+INACCURATE_STATUSES: frozenset[str] = frozenset({cp.OPTIMAL_INACCURATE})
+#: Statuses that claim infeasibility or unboundedness (accurate or not): no solution.
+INFEASIBLE_STATUSES: frozenset[str] = frozenset(
+    {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
+)
 
 
 @dataclass(frozen=True)
@@ -75,15 +91,45 @@ def check_solver(solver) -> str:
     return name
 
 
+def classify(status: str | None) -> str:
+    """Bucket of a cvxpy status: ``"optimal"``, ``"inaccurate"``, ``"infeasible"`` or ``"error"``.
+
+    Parameters
+    ----------
+    status : str or None
+        ``problem.status`` after a solve.
+
+    Examples
+    --------
+    >>> classify("optimal"), classify("optimal_inaccurate"), classify("unbounded")
+    ('optimal', 'inaccurate', 'infeasible')
+    >>> classify("solver_error"), classify(None)
+    ('error', 'error')
+    """
+    if status in OPTIMAL_STATUSES:
+        return "optimal"
+    if status in INACCURATE_STATUSES:
+        return "inaccurate"
+    if status in INFEASIBLE_STATUSES:
+        return "infeasible"
+    return "error"
+
+
 def solve(
-    problem: cp.Problem, solver: str, *, what: str, warn: bool = True
+    problem: cp.Problem,
+    solver: str,
+    *,
+    what: str,
+    warn: bool = True,
+    options: dict | None = None,
+    warm_start: bool = False,
 ) -> tuple[bool, str, float]:
-    """Solve ``problem`` and bucket the status.
+    """Solve ``problem`` and bucket the status (:func:`classify`).
 
     Parameters
     ----------
     problem : cvxpy.Problem
-        The problem (solved without warm start, so repeated DPP solves are independent).
+        The problem.
     solver : str
         cvxpy solver name.
     what : str
@@ -91,6 +137,11 @@ def solve(
     warn : bool, default True
         Emit :class:`~platoon_design.errors.SolverInaccurateWarning` on an inaccurate
         solution (callers that re-check and may discard the point pass ``False``).
+    options : dict, optional
+        Extra keyword arguments for the solver (e.g. Clarabel's
+        ``static_regularization_constant``).
+    warm_start : bool, default False
+        cvxpy's ``warm_start`` (off by default, so repeated DPP solves are independent).
 
     Returns
     -------
@@ -112,18 +163,19 @@ def solve(
         with warnings.catch_warnings():
             # cvxpy's own "may be inaccurate" warning duplicates the status we act on
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            problem.solve(solver=solver, warm_start=False)
+            problem.solve(solver=solver, warm_start=warm_start, **(options or {}))
     except cp.error.SolverError as exc:
         raise SolverError(f"{solver} failed while solving {what}: {exc}") from exc
     dt = time.perf_counter() - t0
     status = problem.status
-    if status == cp.OPTIMAL:
+    bucket = classify(status)
+    if bucket == "optimal":
         return True, status, dt
-    if status == cp.OPTIMAL_INACCURATE:
+    if bucket == "inaccurate":
         if warn:
             warn_inaccurate(solver, what)
         return True, status, dt
-    if status in _INFEASIBLE:
+    if bucket == "infeasible":
         return False, status, dt
     raise SolverError(f"{solver} returned status {status!r} for {what}")
 

@@ -2,19 +2,15 @@
 
 * :mod:`.paper` — the paper's design (21)–(27), (58)–(64), as published and flagged unsound;
 * :mod:`.certificates` — rigorous S-procedure certificates (per-vehicle and aggregated
-  multipliers, static and dynamic rules), the discrete-time attack budget;
+  multipliers, static and dynamic rules): :func:`certify`, :func:`recheck`;
+* :mod:`.sprocedure` — the S-procedure LMIs, compiled once per family;
+* :mod:`.search` — bisections over them, :func:`largest_sigma`;
+* :mod:`.limits` — the discrete-time attack budget and the spectral limits;
 * :mod:`.design` — :func:`design_triggering`, :class:`TriggeringDesign`,
   :func:`secure_consensus`, :func:`paper_vs_rigorous`.
 """
 
-from .certificates import (
-    Certificate,
-    budget_bound,
-    certify,
-    largest_sigma,
-    recheck,
-    spectral_limits,
-)
+from .certificates import Certificate, certify, recheck
 from .design import (
     PAPER_DYNAMIC,
     SecureConsensusVerdict,
@@ -23,7 +19,9 @@ from .design import (
     paper_vs_rigorous,
     secure_consensus,
 )
+from .limits import budget_bound, spectral_limits
 from .paper import PAPER_CAVEAT, PAPER_FLAWS, PaperFigures, paper_figures
+from .search import largest_sigma
 
 __all__ = [
     "PAPER_CAVEAT",

@@ -1,0 +1,120 @@
+r"""Hard limits of one-step quadratic certificates: the discrete-time budget and spectral bounds.
+
+* :func:`budget_bound`: the largest affected fraction ``r = τ₀ + Δ*f₀`` that per-step rates
+  ``α`` (decay on safe steps) and ``γ`` (growth on attacked steps) of one Lyapunov function
+  certify: if the affected steps are at most ``c + r·n`` of any ``n`` consecutive steps, then
+  ``V(n) ≤ ((1+γ)/(1−α))^c · exp(−n[a − r(a + g)]) V(0)`` with ``a = ln(1/(1 − α))``,
+  ``g = ln(1 + γ)``, so consensus holds when ``r < a/(a + g)``.
+* :func:`spectral_limits`: what no one-step quadratic certificate can beat (``e = 0`` is always
+  admissible): ``α ≤ 1 − ρ(nominal)²``, ``γ ≥ ρ(attacked)² − 1``. An oracle independent of
+  the LMIs of :mod:`.sprocedure`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._checks import check_real, check_type
+from ..attacks import GainAttack
+from ..synthesis import GainDesign, _rho_at
+
+__all__ = ["budget_bound", "spectral_limits"]
+
+
+def budget_bound(alpha: float, gamma: float | None) -> float:
+    r"""Largest affected fraction ``r`` certified by per-step rates ``α``, ``γ``.
+
+    ``r < a/(a + g)`` with ``a = ln(1/(1 − α))`` and ``g = ln(1 + γ)`` (module docstring);
+    ``1`` when attacked steps do not increase ``V`` more than safe steps decrease it
+    (``a + g ≤ 0``, or ``γ is None``), ``0`` when ``α ≤ 0``.
+
+    Parameters
+    ----------
+    alpha : float
+        Per-step decay on safe steps, ``α < 1``.
+    gamma : float or None
+        Per-step growth on attacked steps, ``γ > −1``.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> round(budget_bound(0.019955, 1.083167), 5)
+    0.02673
+    """
+    alpha = check_real("alpha", alpha, high=1.0, high_open=True)
+    if alpha <= 0:
+        return 0.0
+    a = -math.log1p(-alpha)
+    if gamma is None:
+        return 1.0
+    gamma = check_real("gamma", gamma, low=-1.0, low_open=True)
+    g = math.log1p(gamma)
+    if a + g <= 0:
+        return 1.0
+    return min(1.0, a / (a + g))
+
+
+def spectral_limits(gain_design: GainDesign, attack: GainAttack | None = None) -> dict:
+    """Hard limits every one-step quadratic certificate obeys (independent oracle).
+
+    With ``e = 0`` (always admissible) ``V⁺ ≤ (1 − α)V`` forces ``ρ(F_δ)² ≤ 1 − α`` and
+    ``V⁺ ≤ (1 + γ)V`` forces ``1 + γ ≥ ρ(F_δ,g)²``. Hence ``α ≤ 1 − ρ(nominal)²`` and
+    ``γ ≥ ρ(attacked)² − 1``, and (monotonicity of ``a/(a + g)``) no certificate, even with
+    separate Lyapunov functions for the two phases, certifies more than
+    ``budget_bound(alpha_max, gamma_min)``.
+
+    Parameters
+    ----------
+    gain_design : GainDesign
+    attack : GainAttack, optional
+
+    Returns
+    -------
+    dict
+        ``rho_nominal``, ``alpha_max``, and with an attack ``rho_attacked``, ``gamma_min``,
+        ``budget_max``.
+
+    Examples
+    --------
+    >>> from platoon_design import Topology, design_gains
+    >>> gd = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
+    >>> lim = spectral_limits(gd, GainAttack())
+    >>> round(lim["alpha_max"], 6), round(lim["gamma_min"], 4)
+    (0.019955, 1.0832)
+    """
+    check_type("gain_design", gain_design, GainDesign)
+    check_type("attack", attack, GainAttack, allow_none=True)
+    top, model, K = gain_design.topology, gain_design.model, gain_design.K
+    ends = [top.lambda_min, top.lambda_max]
+    rho = float(_rho_at(model, K, ends).max())
+    out = {"rho_nominal": rho, "alpha_max": 1.0 - rho * rho}
+    if attack is not None:
+        mask = attack.target_mask(top.n)
+        Kg = attack.attacked_gain(K)
+        if mask.all():
+            rho_a = float(_rho_at(model, Kg, ends).max())
+        elif not mask.any():
+            rho_a = rho
+        else:
+            Fd = _dense_closed_loop(gain_design, Kg, mask)
+            rho_a = float(np.max(np.abs(np.linalg.eigvals(Fd))))
+        out.update(
+            rho_attacked=rho_a,
+            gamma_min=rho_a * rho_a - 1.0,
+            budget_max=budget_bound(out["alpha_max"], rho_a * rho_a - 1.0)
+            if out["alpha_max"] > 0
+            else 0.0,
+        )
+    return out
+
+
+def _dense_closed_loop(gain_design, Kg, mask) -> np.ndarray:
+    top, model, K = gain_design.topology, gain_design.model, gain_design.K
+    n = top.n
+    Kblk = np.kron(np.diag(~mask).astype(float), K) + np.kron(np.diag(mask).astype(float), Kg)
+    return np.kron(np.eye(n), model.A) - np.kron(np.eye(n), model.B) @ Kblk @ np.kron(top.H, np.eye(2))

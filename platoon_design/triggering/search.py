@@ -1,0 +1,354 @@
+r"""Searches over one compiled S-procedure family: rates, budget and the largest ``σ``.
+
+Every search is a bisection (or a bounded scalar search) on DPP problems of
+:class:`~platoon_design.triggering.sprocedure._Family`. Certified rates and budget are
+monotone in ``σ`` (the trigger set grows with ``σ``, and the S-procedure matrix is
+non-decreasing in ``σ`` for fixed multipliers), which makes the bisections in ``σ`` valid.
+A solver failure inside a bisection counts as "not certified at this level" (conservative)
+and is recorded in the statistics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .. import lmi
+from .._checks import check_choice, check_real, check_type
+from ..errors import InfeasibleDesignError
+from ..synthesis import GainDesign
+from .limits import budget_bound, spectral_limits
+from .sprocedure import _T_FEAS, _auto_multipliers, _Family
+
+__all__ = ["largest_sigma"]
+
+#: ``"max_decay"`` minimises γ among certificates within this relative slack of the best α.
+_DECAY_SLACK = 1e-3
+#: Largest growth rate searched before declaring "no finite growth bound".
+_GAMMA_CAP = 1e6
+
+
+# ---------------------------------------------------------------------------- searches
+# ---------------------------------------------------------------------------- searches
+class _Search:
+    """Bisections and scalar searches over one compiled family."""
+
+    def __init__(self, fam: _Family, tol: float):
+        self.fam, self.tol = fam, tol
+        self.stats = {"num_solves": 0, "failures": 0, "inaccurate": 0, "solve_time": 0.0, "status": ""}
+        lim = spectral_limits(fam.gd, fam.attack)
+        self.alpha_up = lim["alpha_max"]
+        if fam.scheme == "dynamic":
+            self.alpha_up = min(self.alpha_up, fam.rho)
+        self.gamma_lo = lim.get("gamma_min")
+        self.limits = lim
+
+    def _ok(self, sol) -> bool:
+        return sol is not None and sol["t"] > _T_FEAS
+
+    def max_alpha(self, sigma: float):
+        """Largest certified ``α`` (decay LMI only). Raises when not even ``α = 0`` is certified."""
+        fam, sp = self.fam, self.fam.sigma_params(sigma)
+        sol = fam.solve(False, sp, 0.0, None, self.stats)
+        if not self._ok(sol):
+            margin = None if sol is None else sol["t"]
+            raise InfeasibleDesignError(
+                f"the trigger threshold sigma={sigma:.6g} admits no certified decrease of "
+                f"V ({fam.scheme} rule, {fam.kind} multipliers): the S-procedure LMI is infeasible "
+                f"at alpha=0 (best margin {margin if margin is None else f'{margin:.3e}'}); "
+                "reduce sigma (objective='max_sigma' finds the largest certifiable one)",
+                condition="trigger threshold sigma (decay certificate)",
+                details={"sigma": sigma, "margin": margin, "scheme": fam.scheme, "multipliers": fam.kind},
+            )
+        best_a, best = fam.certified_rates(sol, sp)[0], sol
+        lo, hi = max(0.0, best_a), self.alpha_up + 1e-9
+        while hi - lo > self.tol * max(self.alpha_up, 1e-3):
+            mid = 0.5 * (lo + hi)
+            s = fam.solve(False, sp, mid, None, self.stats)
+            if self._ok(s):
+                a = fam.certified_rates(s, sp)[0]
+                if a > best_a:
+                    best_a, best = a, s
+                lo = min(max(mid, a), hi)
+            else:
+                hi = mid
+        if not best_a > 0:
+            raise InfeasibleDesignError(
+                f"the trigger threshold sigma={sigma:.6g} admits no certified decay rate alpha > 0 "
+                f"(best {best_a:.3e})",
+                condition="trigger threshold sigma (decay certificate)",
+                details={"sigma": sigma, "alpha": best_a},
+            )
+        return best_a, best
+
+    def min_gamma(self, sigma: float, alpha: float, rel_tol: float | None = None):
+        """Smallest certified ``γ`` with decay ``α`` and one ``P``; returns ``(γ, solution)``."""
+        fam, sp = self.fam, self.fam.sigma_params(sigma)
+        rtol = self.tol if rel_tol is None else rel_tol
+        lo = self.gamma_lo - 1e-9
+        hi = max(self.gamma_lo, 0.0) + 1.0
+        best = None
+        while True:
+            s = fam.solve(True, sp, alpha, hi, self.stats)
+            if self._ok(s):
+                best = s
+                break
+            lo = hi
+            hi = 2.0 * hi + 1.0
+            if hi > _GAMMA_CAP:
+                raise InfeasibleDesignError(
+                    f"no finite growth rate on attacked steps is certified together with decay "
+                    f"alpha={alpha:.6g} at sigma={sigma:.6g} (searched gamma up to {_GAMMA_CAP:g})",
+                    condition="growth certificate (attacked steps)",
+                    details={"sigma": sigma, "alpha": alpha, "gamma_searched": _GAMMA_CAP},
+                )
+        g_best = fam.certified_rates(best, sp)[1]
+        hi = max(lo, min(hi, g_best))
+        while hi - lo > rtol * max(1.0, abs(hi)):
+            mid = 0.5 * (lo + hi)
+            s = fam.solve(True, sp, alpha, mid, self.stats)
+            if self._ok(s):
+                best = s
+                g = fam.certified_rates(s, sp)[1]
+                hi = max(lo, min(mid, g))
+            else:
+                lo = mid
+        return hi, best
+
+    def budget_at(self, sigma: float, alpha_star: float, rel_tol: float = 1e-4):
+        """Maximise ``budget_bound(α, γ_min(α))`` over ``α ∈ (0, α*]``."""
+        fam, sp = self.fam, self.fam.sigma_params(sigma)
+        cache: dict = {}
+
+        def evaluate(a):
+            if a not in cache:
+                try:
+                    _, s = self.min_gamma(sigma, a, rel_tol)
+                except InfeasibleDesignError:
+                    cache[a] = (0.0, None)
+                    return cache[a]
+                aa, gg, _ = fam.certified_rates(s, sp)
+                cache[a] = (budget_bound(aa, gg) if aa > 0 else 0.0, s)
+            return cache[a]
+
+        grid = alpha_star * np.array([0.1, 0.3, 0.5, 0.65, 0.8, 0.9, 0.96, 0.99, 1.0 - _DECAY_SLACK])
+        vals = [evaluate(float(a))[0] for a in grid]
+        k = int(np.argmax(vals))
+        lo_b = grid[max(k - 1, 0)]
+        hi_b = grid[min(k + 1, len(grid) - 1)]
+        if hi_b > lo_b:
+            minimize_scalar(
+                lambda a: -evaluate(float(a))[0], bounds=(lo_b, hi_b), method="bounded",
+                options={"xatol": 1e-3 * alpha_star, "maxiter": 12},
+            )
+        a_best = max(cache, key=lambda a: cache[a][0])
+        r, s = cache[a_best]
+        if s is not None:  # polish the winner with the full tolerance
+            try:
+                _, s2 = self.min_gamma(sigma, a_best)
+                aa, gg, _ = fam.certified_rates(s2, sp)
+                r2 = budget_bound(aa, gg) if aa > 0 else 0.0
+                if r2 >= r:
+                    r, s = r2, s2
+            except InfeasibleDesignError:
+                pass
+        if s is None:
+            raise InfeasibleDesignError(
+                f"no decay/growth pair is certified at sigma={sigma:.6g}",
+                condition="growth certificate (attacked steps)",
+                details={"sigma": sigma},
+            )
+        return r, s
+
+    def feasible_budget(self, sigma: float, r_req: float):
+        """A solution with ``budget ≥ r_req`` at ``σ`` (joint LMI at ``γ_allow(α)``), or ``None``."""
+        fam, sp = self.fam, self.fam.sigma_params(sigma)
+
+        def g_allow(a):
+            la = -math.log1p(-a)
+            return math.expm1(la * (1.0 - r_req) / r_req)
+
+        found: list = []
+
+        def margin(a):
+            if found:
+                return 0.0
+            s = fam.solve(True, sp, a, g_allow(a), self.stats)
+            if self._ok(s):
+                aa, gg, _ = fam.certified_rates(s, sp)
+                if aa > 0 and budget_bound(aa, gg) >= r_req * (1 - 1e-9):
+                    found.append(s)
+            return -(s["t"] if s is not None else -1.0)
+
+        up = self.alpha_up
+        for f in (0.5, 0.8, 0.3, 0.95, 0.65, 0.1, 0.99):
+            margin(f * up)
+            if found:
+                return found[0]
+        minimize_scalar(margin, bounds=(1e-3 * up, up * (1 - 1e-6)), method="bounded",
+                        options={"xatol": 1e-4 * up, "maxiter": 14})
+        return found[0] if found else None
+
+    def max_sigma(self, required_budget: float):
+        """Largest ``σ`` (bisection in ``log σ``, relative ``10⁻³``) whose certificate meets ``r``.
+
+        Returns ``(σ, solution)``; raises when the budget is not certified even at ``σ = 0``.
+        """
+        sol0 = self.feasible_budget(0.0, required_budget)
+        if sol0 is None:
+            self._raise_budget_not_certified(required_budget)
+
+        def feas(sig):
+            return self.feasible_budget(sig, required_budget)
+
+        lo_sig, lo_sol, hi_sig = self._bracket_sigma(feas, sol0)
+        if lo_sig > 0:
+            while hi_sig / lo_sig > 1 + 1e-3:
+                mid = math.sqrt(lo_sig * hi_sig)
+                s = feas(mid)
+                if s is not None:
+                    lo_sig, lo_sol = mid, s
+                else:
+                    hi_sig = mid
+        return lo_sig, lo_sol
+
+    @staticmethod
+    def _bracket_sigma(feas, sol0):
+        """Decades ``lo < hi`` with ``feas(lo)`` and not ``feas(hi)``, starting at ``10⁻⁶``."""
+        lo_sig, lo_sol = 0.0, sol0
+        hi_sig = None
+        sig = 1e-6
+        s = feas(sig)
+        if s is not None:
+            lo_sig, lo_sol = sig, s
+            while hi_sig is None:
+                sig *= 10.0
+                if sig > 1e4:
+                    raise InfeasibleDesignError(  # pragma: no cover - decay fails long before
+                        "sigma search did not terminate", condition="max_sigma search")
+                s = feas(sig)
+                if s is None:
+                    hi_sig = sig
+                else:
+                    lo_sig, lo_sol = sig, s
+            return lo_sig, lo_sol, hi_sig
+        hi_sig = sig
+        while lo_sig == 0.0 and sig > 1e-14:
+            sig /= 10.0
+            s = feas(sig)
+            if s is not None:
+                lo_sig, lo_sol = sig, s
+            else:
+                hi_sig = sig
+        return lo_sig, lo_sol, hi_sig
+
+    def _raise_budget_not_certified(self, required_budget: float):
+        best = None
+        try:
+            a0, _ = self.max_alpha(0.0)
+            best, _ = self.budget_at(0.0, a0)
+        except InfeasibleDesignError:
+            pass
+        raise InfeasibleDesignError(
+            f"the required budget r={required_budget:.6g} is not certified even at sigma=0 "
+            f"(best certified budget {best if best is None else f'{best:.6g}'}; the one-step "
+            f"quadratic limit is {self.limits.get('budget_max', float('nan')):.6g})",
+            condition="required budget (affected fraction r = tau0 + delta_star*f0)",
+            details={"required": required_budget, "best_at_sigma0": best,
+                     "limit": self.limits.get("budget_max")},
+        )
+
+
+def _stats(search: _Search, solver: str, t0: float) -> lmi.SolverStats:
+    st = search.stats
+    status = st["status"] or "n/a"
+    if st["failures"]:
+        status += f" ({st['failures']} solver failures treated as not certified)"
+    return lmi.SolverStats(solver, status, st["num_solves"], time.perf_counter() - t0)
+
+
+def largest_sigma(
+    gain_design: GainDesign,
+    *,
+    scheme: str = "static",
+    multipliers: str = "auto",
+    rho: float | None = None,
+    vartheta: float | None = None,
+    theta: float | None = None,
+    solver: str = "CLARABEL",
+    rtol: float = 1e-3,
+) -> float:
+    """Largest ``σ`` at which a decay certificate (``α > 0``) exists, by bisection in ``log σ``.
+
+    Valid because the certified decay is non-increasing in ``σ`` (see :func:`certify`).
+
+    Parameters
+    ----------
+    gain_design : GainDesign
+    scheme : {"static", "dynamic"}
+    multipliers : {"auto", "per_vehicle", "aggregated"}
+    rho, vartheta, theta : float, optional
+        Dynamic rule parameters (``scheme="dynamic"``).
+    solver : str
+    rtol : float
+        Relative precision of the bisection.
+
+    Returns
+    -------
+    float
+        ``0.0`` when no ``σ ≥ 10⁻¹⁴`` is certified.
+
+    Examples
+    --------
+    >>> from platoon_design import Topology, design_gains
+    >>> gd = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
+    >>> s = largest_sigma(gd, multipliers="aggregated")
+    >>> 1e-6 < s < 1e-5
+    True
+    """
+    check_type("gain_design", gain_design, GainDesign)
+    scheme = check_choice("scheme", scheme, ("static", "dynamic"))
+    multipliers = check_choice("multipliers", multipliers, ("auto", "per_vehicle", "aggregated"))
+    rtol = check_real("rtol", rtol, low=0.0, low_open=True)
+    solver = lmi.check_solver(solver)
+    if multipliers == "auto":
+        multipliers = _auto_multipliers(gain_design.topology, None)
+    if scheme == "dynamic":
+        rho = check_real("rho", rho, low=0.0, high=1.0, low_open=True, high_open=True)
+        vartheta = check_real("vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True)
+        theta = check_real("theta", theta, low=0.0, low_open=True)
+    fam = _Family(gain_design, None, multipliers, scheme, rho, vartheta, theta, solver)
+    search = _Search(fam, 1e-7)
+
+    def ok(sig):
+        sol = fam.solve(False, fam.sigma_params(sig), 0.0, None, search.stats)
+        return search._ok(sol) and fam.certified_rates(sol, fam.sigma_params(sig))[0] > 0
+
+    sig = 1e-6
+    if ok(sig):
+        lo = sig
+        while ok(sig * 10.0) and sig < 1e3:
+            sig *= 10.0
+            lo = sig
+        hi = lo * 10.0
+    else:
+        hi = sig
+        lo = 0.0
+        while sig > 1e-14:
+            sig /= 10.0
+            if ok(sig):
+                lo = sig
+                break
+            hi = sig
+        if lo == 0.0:
+            return 0.0
+    while hi / lo > 1 + rtol:
+        mid = math.sqrt(lo * hi)
+        if ok(mid):
+            lo = mid
+        else:
+            hi = mid
+    return float(lo)

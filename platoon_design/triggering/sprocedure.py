@@ -1,0 +1,380 @@
+r"""The S-procedure LMIs of the triggering certificates, compiled once per family.
+
+The notation (``δ``, ``e``, ``ζ = [δ; e]``, ``F``, ``q̂``, the static and dynamic rules) is that of
+:mod:`platoon_design.triggering.certificates`.
+
+The S-procedure LMIs
+--------------------
+*Static, per-vehicle multipliers.* With ``V = δᵀ(I⊗P)δ``, ``α`` is certified when there are
+``P ≻ 0`` and ``τ_i ≥ 0`` with
+
+``Fᵀ(I⊗P)F − (1 − α)·diag(I⊗P, 0) + Σ_i τ_i(σ G_iᵀG_i − E_iᵀE_i) ⪯ 0``,
+
+where ``E_i``, ``G_i`` pick ``e_i`` and ``q̂_i``: then ``V⁺ − (1 − α)V ≤ −Σ τ_i(σ|q̂_i|² −
+|e_i|²) ≤ 0`` on ``S_σ``. The growth ``γ`` is the same with ``K_g`` and ``1 + γ``, own
+multipliers, same ``P``. For conditioning ``e`` is scaled by ``√σ`` (``e = √σ ẽ``; at
+``σ = 0`` the ``ẽ`` part decouples and the LMI is the nominal one) and the state is expressed
+in the coordinates of the gain design's ``P`` (both are congruences: exact).
+
+*Static, one aggregated multiplier* (``multipliers="aggregated"``): all ``τ_i = τ``, i.e. the
+S-procedure for the single constraint ``Σ_i(σ|q̂_i|² − |e_i|²) ≥ 0``. It is **more
+conservative** than the per-vehicle LMI (its feasible set is the slice ``τ_1 = … = τ_N``), so
+its certified ``α`` is never larger and its ``γ`` never smaller; in exchange it decouples: with
+``H = UΛUᵀ`` and the orthogonal change ``δ = (U⊗I₂)δ̂``, ``e = (U⊗I₂)ê`` every term is a
+Kronecker product with a function of ``H``, so the ``4N×4N`` LMI is block diagonal with the
+``4×4`` blocks
+
+``M(λ) = F_λᵀPF_λ − (1 − α)·diag(P, 0) + τ(σλ²[I, I]ᵀ[I, I] − diag(0, I))``,
+``F_λ = [A − λBK, −λBK]``, one per eigenvalue ``λ`` of ``H``.
+
+**Endpoint lemma.** ``M(λ) ⪯ 0`` at ``λ_min(H)`` and ``λ_max(H)`` implies ``M(λ) ⪯ 0`` for
+every ``λ`` in between, hence at every eigenvalue. *Proof.* ``M(λ) = M₀ + λM₁ + λ²M₂`` with
+``M₂ = [BK, BK]ᵀP[BK, BK] + τσ[I, I]ᵀ[I, I] ⪰ 0`` (since ``P ⪰ 0``, ``τ ≥ 0``); for every
+vector ``v``, ``vᵀM(λ)v`` is a convex quadratic in ``λ``, so its maximum over
+``[λ_min, λ_max]`` is attained at an end point. The same holds for ``K_g`` and for the dynamic
+rule (the multiplier bounds do not depend on ``λ``). The two end points are themselves
+eigenvalues, so imposing the LMI there is exact, not a relaxation: the aggregated certificate
+needs only ``λ_min`` and ``λ_max`` (banded/sparse solvers) and two ``4×4`` LMIs per rate,
+whatever ``N``; it never builds a ``2N×2N`` matrix. It requires every follower to use the same
+gain (``targets=None``, or all followers).
+
+*Dynamic rule.* With ``V = δᵀ(I⊗P)δ + Σ_i μ_i`` and the constraints
+``c_i = μ_i/θ + σ|q̂_i|² − |e_i|² ≥ 0``, ``μ_i ≥ 0``, the S-procedure with multipliers
+``τ_i ≥ 0`` on ``c_i`` gives: ``α`` is certified when
+``FᵀP̄F − (1 − α)diag(P̄, 0) + Σ_i κ_i(σG_iᵀG_i − E_iᵀE_i) ⪯ 0`` with
+``κ_i = ϑ + τ_i ∈ [ϑ, ϑ + θ(ρ − α)]`` (the coefficient of ``μ_i``, ``α − ρ + τ_i/θ``, must be
+``≤ 0``); for the growth ``κ_i ∈ [ϑ, ϑ + θ(ρ + γ)]``. So ``α ≤ ρ`` and, compared with the static
+LMI, the multipliers are confined to a band. The LMI is solved in homogeneous form
+(``V ∝ δᵀP̃δ + cΣμ`` with ``tr P̃`` fixed) and reported with the ``μ`` weight 1.
+
+Numerics
+--------
+For a fixed rate each LMI is solved as "maximise the margin ``t``" (always feasible, so the
+interior-point method never has to prove infeasibility): ``M ⪯ −tI``, ``P̃ ⪰ tI``,
+``tr P̃ = 2``, ``t ≤ 1``; certified iff ``t > 0``. The rates are found by bisection on DPP
+problems compiled once per topology and gain (``σ`` enters as parameters ``√σ``, ``σ``). A
+solver failure inside a bisection counts as "not certified at this level" (conservative) and
+is recorded; every reported rate is then **recomputed from the returned** ``(P, τ)`` by an
+exact numpy formula (Schur complement on the ``e`` block, generalised eigenvalues against
+``I⊗P``) and the LMI is re-checked with ``numpy.linalg.eigvalsh`` at the reported rate.
+
+:class:`_Family` holds the block data and the compiled DPP problems of one (gain design,
+attack, multipliers, scheme); the bisections over it are in :mod:`.search`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from .. import lmi
+from ..errors import SolverError, SolverInaccurateWarning
+from ..synthesis import GainDesign
+
+__all__: list[str] = []
+
+#: Auto choice of multipliers: per-vehicle up to this many followers (and bandwidth <= 2).
+PER_VEHICLE_MAX = 30
+#: Largest topology bandwidth for which "auto" picks per-vehicle multipliers.
+PER_VEHICLE_BANDWIDTH = 2
+
+
+def _auto_multipliers(topology, mask) -> str:
+    """Per-vehicle multipliers for a partial attack (required) or a small, narrow-band platoon.
+
+    The per-vehicle LMI is one ``4N×4N`` block whose sparsity follows ``H²``; Clarabel's
+    chordal decomposition splits it into cliques of ``4(2b + 1)`` rows for bandwidth ``b``, so
+    it is fast for chains (about 25 ms per solve at N = 6 and 0.3 s at N = 50 for ``b = 1``)
+    and slow for wide bands (about 2 s per solve at N = 10, ``b = 3``).
+    """
+    if mask is not None and mask.any() and not mask.all():
+        return "per_vehicle"
+    if topology.n <= PER_VEHICLE_MAX and topology.bandwidth <= PER_VEHICLE_BANDWIDTH:
+        return "per_vehicle"
+    return "aggregated"
+#: Decision threshold on the LMI margin ``t`` (normalisation ``tr P̃ = 2``).
+_T_FEAS = 1e-10
+
+# ---------------------------------------------------------------------------- solving
+_WHAT = "the triggering S-procedure LMI"
+#: Clarabel static regularisation of the retries after a solver failure.
+_RETRY_REGULARISATION = (1e-7, 1e-6, 1e-5)
+
+
+def _solve(prob: cp.Problem, solver: str, stats: dict):
+    """:func:`platoon_design.lmi.solve`, retried with more regularisation on a Clarabel failure.
+
+    Clarabel occasionally stops at its first iteration with ``NumericalError`` on a dense
+    ``4N×4N`` block that chordal decomposition cannot split (a KKT factorisation failure,
+    not a property of the LMI); the retries raise the static regularisation to ``1e-7``,
+    ``1e-6``, ``1e-5``. The statuses are bucketed by :func:`~platoon_design.lmi.solve`, and
+    every accepted point is re-checked with numpy anyway.
+    """
+    try:
+        return lmi.solve(prob, solver, what=_WHAT)
+    except SolverError as exc:
+        if solver != "CLARABEL":
+            raise
+        err = exc
+    t0 = time.perf_counter()
+    for reg in _RETRY_REGULARISATION:
+        stats["retries"] = stats.get("retries", 0) + 1
+        try:
+            ok, status, _ = lmi.solve(
+                prob,
+                solver,
+                what=_WHAT,
+                options={"static_regularization_constant": reg},
+                warm_start=True,  # cvxpy's default, as the retries always did
+            )
+        except SolverError as exc:
+            err = exc
+            continue
+        return ok, status, time.perf_counter() - t0
+    raise SolverError(
+        f"{solver} failed while solving {_WHAT} (also with regularisation): {err}"
+    ) from err
+
+
+# ---------------------------------------------------------------------------- the family
+class _Family:
+    """Block data and compiled DPP problems for one (gain design, attack, multipliers, scheme)."""
+
+    def __init__(self, gd: GainDesign, attack, multipliers: str, scheme: str, rho, vartheta, theta, solver):
+        self.gd, self.attack, self.kind, self.scheme = gd, attack, multipliers, scheme
+        self.rho, self.vartheta, self.theta = rho, vartheta, theta
+        self.solver = solver
+        top, model = gd.topology, gd.model
+        A, B, K = model.A, model.B, gd.K
+        Pref = 0.5 * (gd.P + gd.P.T)
+        Pref = Pref / float(np.linalg.eigvalsh(Pref)[-1])
+        L = np.linalg.cholesky(Pref).T  # Pref = LᵀL
+        self.L, self.Li = L, np.linalg.inv(L)
+        n = top.n
+        mask = None if attack is None else attack.target_mask(n)
+        Kg = None if attack is None else attack.attacked_gain(K)
+        self.gains = {"nom": K} if attack is None else {"nom": K, "att": Kg}
+        if multipliers == "aggregated":
+            if mask is not None and not mask.all() and mask.any():
+                raise ValueError(
+                    "targets: the aggregated certificate decouples in the eigenbasis of H only "
+                    "when every follower uses the same gain; use multipliers='per_vehicle' for a "
+                    "partial attack"
+                )
+            self.lams = np.array([top.lambda_min, top.lambda_max])
+            self.m, self.nmult = 1, 1
+            Hb = self.lams[:, None, None]  # (2, 1, 1)
+            masks = {k: np.ones(1, bool) for k in self.gains}
+            if mask is not None and not mask.any():
+                self.gains["att"] = K
+        else:
+            self.lams = None
+            self.m, self.nmult = n, n
+            Hb = top.H[None]
+            masks = {"nom": np.zeros(n, bool)}
+            if mask is not None:
+                masks["att"] = mask
+        self.data = self._block_data(A, B, K, Hb, masks)
+
+        self._problems: dict = {}
+
+    # -- numeric block data (batched over blocks) ---------------------------------------
+    def _block_data(self, A, B, K, Hb, masks):
+        m = self.m
+        nb = Hb.shape[0]
+        Im = np.eye(m)
+        IL, ILi = np.kron(Im, self.L), np.kron(Im, self.Li)
+        HI = np.stack([np.kron(Hb[b], np.eye(2)) for b in range(nb)])  # (nb, 2m, 2m)
+        out = {"ILi": ILi, "G0": -HI @ ILi[None], "Fd": {}, "Fe": {}}
+        for key, Kk in self.gains.items():
+            mk = masks[key]
+            Kblk = np.kron(np.diag(~mk).astype(float), K) + np.kron(np.diag(mk).astype(float), Kk)
+            BKH = (np.kron(Im, B) @ Kblk)[None] @ HI  # (nb, 2m, 2m): (I⊗B)·blockdiag(K_i)·(H⊗I)
+            Fd = np.kron(Im, A)[None] - BKH
+            out["Fd"][key] = IL[None] @ Fd @ ILi[None]
+            out["Fe"][key] = IL[None] @ (-BKH) @ ILi[None]
+        out["rows"] = np.kron(Im, np.ones((2, 1))) if self.kind == "per_vehicle" else np.ones((2, 1))
+        return out
+
+    # -- σ-dependent constants ---------------------------------------------------------
+    def sigma_params(self, sigma: float) -> dict:
+        if sigma > 0:
+            s, wq = math.sqrt(sigma), 1.0
+        elif self.scheme == "dynamic":
+            s, wq = 1.0, 0.0
+        else:
+            s, wq = 0.0, 1.0
+        return {"s": s, "s2": s * s, "wq": wq, "wqs": wq * s, "wqs2": wq * s * s, "sigma": sigma}
+
+    def p_scale(self, sigma: float, c: float | None) -> float:
+        """Factor turning ``LᵀP̃L`` into the reported ``P`` (μ weight 1 for the dynamic rule)."""
+        if self.scheme == "static":
+            return 1.0
+        return (sigma if sigma > 0 else 1.0) / c
+
+    # -- cvxpy problems ---------------------------------------------------------------
+    def problem(self, joint: bool):
+        key = bool(joint)
+        if key in self._problems:
+            return self._problems[key]
+        d, m = self.data, self.m
+        Pt = cp.Variable((2, 2), symmetric=True, name="P")
+        t = cp.Variable(name="t")
+        par = {k: cp.Parameter(name=k) for k in ("s", "s2", "wq", "wqs", "wqs2")}
+        par["oma"] = cp.Parameter(name="one_minus_alpha")
+        par["opg"] = cp.Parameter(name="one_plus_gamma")
+        dyn = self.scheme == "dynamic"
+        if dyn:
+            par["hi_d"] = cp.Parameter(name="band_decay")
+            par["hi_g"] = cp.Parameter(name="band_growth")
+            c = cp.Variable(nonneg=True, name="c")
+        Pb = cp.kron(np.eye(m), Pt)
+        nb = d["G0"].shape[0]
+        cons = [cp.trace(Pt) == 2, t <= 1, Pt >> t * np.eye(2)]
+        taus = {}
+        phases = ["nom", "att"] if joint else ["nom"]
+        for ph in phases:
+            tau = cp.Variable(self.nmult, nonneg=True, name=f"tau_{ph}")
+            taus[ph] = tau
+            if dyn:
+                hi = par["hi_d"] if ph == "nom" else par["hi_g"]
+                cons += [tau >= self.vartheta * c, tau <= hi * c]
+            rate = par["oma"] if ph == "nom" else par["opg"]
+            D = cp.diag(d["rows"] @ tau)
+            Ee = d["ILi"].T @ D @ d["ILi"]
+            for b in range(nb):
+                Fd, Fe, G0 = d["Fd"][ph][b], d["Fe"][ph][b], d["G0"][b]
+                GG = G0.T @ D @ G0
+                a11 = Fd.T @ Pb @ Fd - rate * Pb + par["wq"] * GG
+                a12 = par["s"] * (Fd.T @ Pb @ Fe) + par["wqs"] * GG
+                a22 = par["s2"] * (Fe.T @ Pb @ Fe) + par["wqs2"] * GG - Ee
+                M = cp.bmat([[a11, a12], [a12.T, a22]])
+                cons.append(0.5 * (M + M.T) << -t * np.eye(4 * m))
+        prob = cp.Problem(cp.Maximize(t), cons)
+        entry = {"prob": prob, "P": Pt, "t": t, "par": par, "tau": taus, "c": c if dyn else None}
+        self._problems[key] = entry
+        return entry
+
+    def solve(self, joint: bool, sigma_par: dict, alpha: float, gamma: float | None, stats: dict):
+        """Maximise the margin at fixed rates; returns a solution dict or ``None`` on failure."""
+        e = self.problem(joint)
+        par = e["par"]
+        for k in ("s", "s2", "wq", "wqs", "wqs2"):
+            par[k].value = sigma_par[k]
+        par["oma"].value = 1.0 - alpha
+        par["opg"].value = 1.0 + (gamma if gamma is not None else 0.0)
+        if self.scheme == "dynamic":
+            par["hi_d"].value = self.vartheta + self.theta * (self.rho - alpha)
+            par["hi_g"].value = self.vartheta + self.theta * (self.rho + (gamma or 0.0))
+        stats["num_solves"] += 1
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always", SolverInaccurateWarning)
+            try:
+                ok, status, dt = _solve(e["prob"], self.solver, stats)
+            except SolverError:
+                stats["failures"] += 1
+                return None
+        stats["solve_time"] += dt
+        stats["status"] = status
+        if rec:
+            stats["inaccurate"] += 1
+        if not ok or e["t"].value is None:
+            return None
+        sol = {
+            "t": float(e["t"].value),
+            "P": 0.5 * (e["P"].value + e["P"].value.T),
+            "tau": {k: np.atleast_1d(np.asarray(v.value, dtype=float)).copy() for k, v in e["tau"].items()},
+            "c": None if e["c"] is None else float(e["c"].value),
+            "inaccurate": bool(rec),
+        }
+        return sol
+
+    # -- exact numpy evaluation -------------------------------------------------------
+    def blocks_numeric(self, ph: str, P: np.ndarray, tau: np.ndarray, sp: dict, rate: float, lams=None):
+        """Numeric ``M`` blocks (batched) for phase ``ph`` at rate factor ``rate`` (``1 − α`` or ``1 + γ``)."""
+        d, m = self.data, self.m
+        if lams is None:
+            Fd, Fe, G0 = d["Fd"][ph], d["Fe"][ph], d["G0"]
+        else:  # aggregated blocks at arbitrary eigenvalues (re-check)
+            Fd, Fe, G0 = self._agg_blocks(ph, lams)
+        Pb = np.kron(np.eye(m), P)
+        rows = d["rows"] @ np.atleast_1d(tau)
+        D = np.diag(rows)
+        GG = np.swapaxes(G0, 1, 2) @ D[None] @ G0
+        Ee = d["ILi"].T @ D @ d["ILi"]
+        FdT = np.swapaxes(Fd, 1, 2)
+        a11 = FdT @ Pb[None] @ Fd - rate * Pb[None] + sp["wq"] * GG
+        a12 = sp["s"] * (FdT @ Pb[None] @ Fe) + sp["wqs"] * GG
+        a22 = sp["s2"] * (np.swapaxes(Fe, 1, 2) @ Pb[None] @ Fe) + sp["wqs2"] * GG - Ee[None]
+        M = np.concatenate(
+            [np.concatenate([a11, a12], 2), np.concatenate([np.swapaxes(a12, 1, 2), a22], 2)], 1
+        )
+        return 0.5 * (M + np.swapaxes(M, 1, 2)), Pb
+
+    def _agg_blocks(self, ph: str, lams):
+        model, K = self.gd.model, self.gains[ph]
+        lams = np.asarray(lams, dtype=float)
+        BK = model.B @ K
+        L, Li = self.L, self.Li
+        Fd = L[None] @ (model.A[None] - lams[:, None, None] * BK[None]) @ Li[None]
+        Fe = L[None] @ (-lams[:, None, None] * BK[None]) @ Li[None]
+        G0 = -lams[:, None, None] * Li[None]
+        return Fd, Fe, G0
+
+    def exact_rate(self, ph: str, P: np.ndarray, tau: np.ndarray, sp: dict, lams=None) -> float:
+        """Best ``α`` (phase ``nom``) or ``γ`` (phase ``att``) that ``(P, τ)`` certify (before bands)."""
+        C, Pb = self.blocks_numeric(ph, P, tau, sp, 1.0, lams)
+        h = C.shape[1] // 2
+        vals = []
+        for Cb in C:
+            Cee = Cb[h:, h:]
+            if np.linalg.eigvalsh(Cee)[-1] >= 0:
+                return -math.inf if ph == "nom" else math.inf
+            S = Cb[:h, :h] - Cb[:h, h:] @ np.linalg.solve(Cee, Cb[h:, :h])
+            S = 0.5 * (S + S.T)
+            ev = sla.eigh(S, Pb, eigvals_only=True)
+            vals.append(-ev[-1] if ph == "nom" else ev[-1])
+        return float(min(vals)) if ph == "nom" else float(max(vals))
+
+    def certified_rates(self, sol: dict, sp: dict) -> tuple[float, float | None, dict]:
+        """Exact ``(α, γ)`` of a solution, including the dynamic multiplier bands."""
+        P = sol["P"]
+        taus = dict(sol["tau"])
+        info = {}
+        if self.scheme == "dynamic":
+            c = sol["c"]
+            if c is None or c <= 0:
+                return -math.inf, (math.inf if "att" in taus else None), info
+            for k in taus:
+                taus[k] = np.maximum(taus[k], self.vartheta * c)  # enforce the band's lower end
+        alpha = self.exact_rate("nom", P, taus["nom"], sp)
+        if self.scheme == "dynamic":
+            alpha = min(alpha, self.rho - (taus["nom"].max() / sol["c"] - self.vartheta) / self.theta)
+        gamma = None
+        if "att" in taus:
+            gamma = self.exact_rate("att", P, taus["att"], sp)
+            if self.scheme == "dynamic":
+                gamma = max(gamma, (taus["att"].max() / sol["c"] - self.vartheta) / self.theta - self.rho)
+        info["taus"] = taus
+        return alpha, gamma, info
+
+
+def _rel_max_eig(M: np.ndarray) -> float:
+    """Sign-exact, scale-aware largest eigenvalue of each symmetric block (max over blocks).
+
+    Each block is first equilibrated by the congruence ``D M D`` with ``D = diag(|M_ii|^(-1/2))``
+    (Sylvester's law of inertia: the sign of every eigenvalue is unchanged), so that blocks of
+    very different magnitude (a large multiplier next to a small ``P``) do not hide the sign
+    of the largest eigenvalue in rounding; the value is then relative to the spectral norm.
+    """
+    d = np.abs(np.diagonal(M, axis1=1, axis2=2))
+    d = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
+    Ms = d[:, :, None] * M * d[:, None, :]
+    ev = np.linalg.eigvalsh(Ms)
+    nrm = np.abs(ev).max(axis=1)
+    return float((ev[:, -1] / nrm).max())
