@@ -1,5 +1,5 @@
-r"""Topology search: the admissible topology with the smallest ``λ_max(H)``, and the
-``λ_min``–``λ_max`` trade-off front (Remark 5 of the paper).
+r"""Topology search: the admissible topologies with the smallest ``λ_max(H)``, ranked, with a
+certified lower bound (the trade-off front of Remark 5 is in :mod:`.pareto`).
 
 Conventions
 -----------
@@ -43,6 +43,7 @@ from . import bounds as _bounds
 from ._branch_bound import _BranchAndBound
 from ._heuristics import LinkSpace, LocalSearch, seeds
 from .limits import BandwidthLimits
+from .relaxation import sdp_relaxation
 from .results import (
     ParetoFront,
     SearchProgress,
@@ -57,9 +58,11 @@ __all__ = [
     "TopologyCandidate",
     "TopologySearchResult",
     "multi_path",
-    "pareto_topologies",
     "search_topologies",
 ]
+
+#: Search methods of :func:`search_topologies` (``method=``).
+METHODS = ("auto", "exact", "heuristic")
 
 _TOL = 1e-9
 #: Seconds a search runs before ``progress`` is first called.
@@ -182,7 +185,7 @@ def _setup(n, limits, lambda_min_floor, method, time_limit):
     floor = check_real("lambda_min_floor", lambda_min_floor, low=0.0, allow_none=True)
     if floor == 0.0:
         floor = None
-    method = check_choice("method", method, ("auto", "exact", "heuristic"))
+    method = check_choice("method", method, METHODS)
     time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True, allow_none=True)
     links = limits.check_feasible(n)
     space = LinkSpace(n, links, limits, floor)
@@ -364,7 +367,7 @@ def search_topologies(
     best = cands[0].lambda_max
     proven = "exhaustive" in bounds or best <= lb + 1e-8 * (1 + best)
     if (sdp is True) or (sdp == "auto" and not proven):
-        rel = _bounds.sdp_relaxation(n, limits, lambda_min_floor=floor, solver=solver)
+        rel = sdp_relaxation(n, limits, lambda_min_floor=floor, solver=solver)
         bounds["sdp_relaxation"] = rel.value
         if math.isfinite(rel.certified):
             bounds["sdp_certified"] = rel.certified
@@ -454,139 +457,3 @@ def _why_none(space: LinkSpace) -> str:
         + str(lim.comm_range)
         + (" under " + ", ".join(parts) if parts else "")
     )
-
-
-def pareto_topologies(
-    n: int,
-    limits: BandwidthLimits,
-    *,
-    lambda_min_floor: float | None = None,
-    method: str = "auto",
-    points: int = 12,
-    time_limit: float | None = None,
-    progress: bool | Callable[[SearchProgress], None] | None = None,
-) -> ParetoFront:
-    """The ``λ_min``–``λ_max`` trade-off front of admissible topologies (Remark 5).
-
-    Parameters
-    ----------
-    n : int
-    limits : BandwidthLimits
-    lambda_min_floor : float, optional
-        Only the part of the front with ``λ_min ≥ lambda_min_floor``.
-    method : {"auto", "exact", "heuristic"}
-        ``"exact"``: one branch and bound that keeps the non-dominated set and prunes a node
-        when a front point has ``λ_max ≤`` its lower bound and ``λ_min ≥`` its upper bound;
-        ``"heuristic"``: :func:`search_topologies` at ``points`` floors spread between the
-        ``λ_min`` of the ``λ_max``-optimum and that of the densest admissible topology.
-    points : int, default 12
-        Number of floors of the heuristic sweep.
-    time_limit : float, optional
-    progress : bool or callable, optional
-
-    Returns
-    -------
-    ParetoFront
-
-    Examples
-    --------
-    >>> front = pareto_topologies(4, BandwidthLimits(2))
-    >>> front.proven, round(front.points[0].lambda_max, 6)    # the λmax optimum comes first
-    (True, 2.618034)
-    >>> all(p.lambda_min < q.lambda_min for p, q in zip(front.points, front.points[1:]))
-    True
-    """
-    t0 = time.perf_counter()
-    points = check_int("points", points, low=2)
-    n, floor, method, time_limit, space = _setup(n, limits, lambda_min_floor, method, time_limit)
-    deadline = math.inf if time_limit is None else t0 + time_limit
-    prog = _Progress(progress, t0)
-    if method == "exact":
-        pool = _heuristic_pool(space, min(deadline, t0 + 5.0), keep=4, kicks=False)
-        bb = _BranchAndBound(space, mode="pareto", top=1, deadline=deadline, progress=prog, lb=0.0)
-        for x in pool:
-            lmin, lmax = space.extremes(x)
-            bb.record(tuple(int(e) for e in np.flatnonzero(x)), lmin, lmax)
-        bb.run()
-        pts = [
-            _candidate(space, np.isin(np.arange(space.E), np.asarray(p[2], dtype=np.int64)))
-            for p in bb.front
-        ]
-        prog(
-            "done",
-            bb.nodes,
-            pts[0].lambda_max if pts else math.inf,
-            0.0,
-            final=True,
-            points=len(pts),
-        )
-        return ParetoFront(
-            n,
-            limits,
-            _nondominated(pts),
-            "exact",
-            not bb.timed_out,
-            bb.nodes,
-            time.perf_counter() - t0,
-            bb.timed_out,
-        )
-    # heuristic sweep over floors
-    first = search_topologies(
-        n,
-        limits,
-        lambda_min_floor=floor,
-        top=1,
-        method="heuristic",
-        sdp=False,
-        time_limit=None if time_limit is None else max(1e-3, deadline - time.perf_counter()),
-    )
-    lo = first.lambda_min
-    hi = space.extremes(np.ones(space.E, dtype=bool))[0]
-    pts = list(first.candidates)
-    evals = first.nodes_explored
-    timed_out = False
-    for f in np.linspace(lo, hi, points)[1:]:
-        if time.perf_counter() > deadline:
-            timed_out = True
-            break
-        prog("pareto", evals, pts[0].lambda_max, 0.0, points=len(pts))
-        try:
-            res = search_topologies(
-                n,
-                limits,
-                lambda_min_floor=float(f),
-                top=1,
-                method="heuristic",
-                sdp=False,
-                time_limit=None
-                if time_limit is None
-                else max(1e-3, deadline - time.perf_counter()),
-            )
-        except InfeasibleLimitsError:
-            continue
-        evals += res.nodes_explored
-        pts.append(res.best)
-    prog("done", evals, pts[0].lambda_max, 0.0, final=True, points=len(pts))
-    return ParetoFront(
-        n,
-        limits,
-        _nondominated(pts),
-        "heuristic",
-        False,
-        evals,
-        time.perf_counter() - t0,
-        timed_out,
-    )
-
-
-def _nondominated(pts: list[TopologyCandidate]) -> tuple[TopologyCandidate, ...]:
-    pts = sorted(pts, key=lambda c: (c.lambda_max, -c.lambda_min, c.num_links))
-    out: list[TopologyCandidate] = []
-    for c in pts:
-        if out and c.lambda_min <= out[-1].lambda_min + _TOL:
-            continue
-        if out and c.lambda_max <= out[-1].lambda_max + _TOL:
-            out[-1] = c  # same λmax, larger λmin
-            continue
-        out.append(c)
-    return tuple(out)

@@ -353,111 +353,26 @@ def simulate_batch(
     rtol = check_real("rtol", rtol, low=0.0)
     masks, gain_attack, b_att = _batch_attack(attack, steps, T, scenarios, rng)
     plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
-    n = plan.n
     B = scenarios if scenarios is not None else b_att
-    if initial_state is None:
-        if B is None:
-            raise ValueError(
-                "scenarios is required when neither attack nor initial_state fixes the batch size"
-            )
-        x0 = random_initial_state(n, rng, scenarios=B, spacing=plan.spacing)
-    else:
-        arr = np.asarray(initial_state)
-        if B is None and arr.ndim == 3:
-            B = arr.shape[0]
-        if B is None:
-            raise ValueError(
-                "scenarios is required when neither attack nor initial_state fixes the batch size"
-            )
-        x0 = _initial(initial_state, n, scenarios=B)
+    x0 = _batch_initial(initial_state, B, plan.n, rng, plan.spacing)
     env = None if envelope is None else Envelope.from_design(envelope)
     if env is not None:
         env.check_run(plan, masks is not None and bool(plan.targets.any()) and bool(masks.any()))
-
-    offsets = np.zeros((n, 2))
-    offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
-    delta0 = x0[:, 1:] - x0[:, :1] - offsets[None]
-    topos, idx = plan.topology_schedule()
-    Hs = [_h_operator(tp) for tp in topos]
-    is_forced = np.zeros(steps, dtype=bool)
-    is_forced[plan.forced_steps()] = True
-    masks_T = None if masks is None or not plan.targets.any() else np.ascontiguousarray(masks.T)
-    stops = stop_steps(masks_T) if masks_T is not None and plan.control == "held" else None
-    tgt = plan.targets[:, None]
-
-    E = np.empty((steps + 1, B))
-    aff_any = np.empty((steps, B), dtype=bool)
-    counts = np.zeros((n, B), dtype=np.int64)
-    lag = np.zeros(B, dtype=np.int64)
-    final = np.empty(B)
-    max_ratio = violations = None
-    if env is not None:
-        P = env.P
-        full_P = P.shape != (2, 2)
-        max_ratio, violations = np.empty(B), np.zeros(B, dtype=np.int64)
-        log_safe = math.log1p(-env.alpha)
-        log_aff = math.inf if env.gamma is None else math.log1p(env.gamma)
-
-    def lyap(st):
-        if full_P:
-            X = st.D.reshape(2 * n, -1)
-            V = np.einsum("ab,ab->b", X, P @ X)
-        else:
-            p, v = st.Dp, st.Dv
-            V = np.einsum("ib,ib->b", p, P[0, 0] * p + 2.0 * P[0, 1] * v)
-            V += P[1, 1] * np.einsum("ib,ib->b", v, v)
-        if env.mu_weight:
-            V += env.mu_weight * st.mu.sum(axis=0)
-        return V
-
-    # scenarios are processed in cache-sized chunks (outer loop); every step of a chunk is
-    # one vectorised call over all its vehicles and scenarios
-    chunk = max(1, _BATCH_CHUNK // max(1, n // 6))
+    run = _BatchLoop(plan, masks, x0, env, rtol)
     t_start = time.perf_counter()
-    for lo in range(0, B, chunk):
-        sl = slice(lo, min(B, lo + chunk))
-        st = _Stepper(plan, delta0[sl], x0[sl, 0, 1])
-        mT = None if masks_T is None else np.ascontiguousarray(masks_T[:, sl])
-        sT = None if stops is None else np.ascontiguousarray(stops[:, sl])
-        cnt = counts[:, sl]
-        if env is not None:
-            # envelope tracked online in log form: log V(t) − log bound(t)
-            with np.errstate(divide="ignore"):
-                log_bound = np.log(lyap(st))
-            worst = np.zeros(sl.stop - sl.start)
-            viol = violations[sl]
-        for t in range(steps):
-            np.abs(st.Dv).max(axis=0, out=E[t, sl])
-            att = None if mT is None else tgt & mT[t][None, :]
-            S, aff = st.step(t, Hs[idx[t]], bool(is_forced[t]), att, None if sT is None else sT[t])
-            if t:
-                cnt += S
-            a_t = aff.any(axis=0, out=aff_any[t, sl])
-            if env is not None:
-                log_bound += np.where(a_t, log_aff, log_safe)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    gap = np.log(lyap(st)) - log_bound
-                gap = np.nan_to_num(gap, nan=-np.inf)  # V ≡ 0 when V(0) = 0
-                np.maximum(worst, gap, out=worst)
-                viol += gap > math.log1p(rtol)
-        np.abs(st.Dv).max(axis=0, out=E[steps, sl])
-        lag[sl] = st.lag
-        final[sl] = np.maximum(np.abs(st.Dp).max(axis=0), np.abs(st.Dv).max(axis=0))
-        if env is not None:
-            max_ratio[sl] = np.exp(worst)
-
+    run.run()
     elapsed = time.perf_counter() - t_start
-    first, stays = consensus_times(E, tol, T)
+    first, stays = consensus_times(run.E, tol, T)
     return BatchResult(
         consensus_first=first,
         consensus_stays=stays,
-        counts=counts.T.copy(),
+        counts=run.counts.T.copy(),
         attack_masks=masks,
-        affected_fraction=aff_any.mean(axis=0),
-        delta_star=lag * T,
-        final_error=final,
-        max_ratio=max_ratio,
-        violations=violations,
+        affected_fraction=run.aff_any.mean(axis=0),
+        delta_star=run.lag * T,
+        final_error=run.final,
+        max_ratio=None if run.check is None else run.check.max_ratio,
+        violations=None if run.check is None else run.check.violations,
         envelope=env,
         trigger=plan.trigger,
         steps=steps,
@@ -467,3 +382,122 @@ def simulate_batch(
         control=plan.control,
         elapsed=elapsed,
     )
+
+
+def _batch_initial(initial_state, B: int | None, n: int, rng, spacing: float) -> np.ndarray:
+    """Initial states ``(B, N+1, 2)``: given, or random (the batch size must be fixed)."""
+    need = "scenarios is required when neither attack nor initial_state fixes the batch size"
+    if initial_state is None:
+        if B is None:
+            raise ValueError(need)
+        return random_initial_state(n, rng, scenarios=B, spacing=spacing)
+    arr = np.asarray(initial_state)
+    if B is None and arr.ndim == 3:
+        B = arr.shape[0]
+    if B is None:
+        raise ValueError(need)
+    return _initial(initial_state, n, scenarios=B)
+
+
+class _BatchLoop:
+    """The batch run: scenarios in cache-sized chunks (outer loop); every step of a chunk is
+    one vectorised call over all its vehicles and scenarios. Fills the per-scenario traces
+    ``E`` (consensus index), ``aff_any``, ``counts``, ``lag``, ``final`` and the envelope
+    check."""
+
+    def __init__(self, plan, masks, x0: np.ndarray, env: Envelope | None, rtol: float):
+        n, steps, B = plan.n, plan.steps, x0.shape[0]
+        self.plan, self.x0 = plan, x0
+        offsets = np.zeros((n, 2))
+        offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
+        self.delta0 = x0[:, 1:] - x0[:, :1] - offsets[None]
+        topos, self.idx = plan.topology_schedule()
+        self.Hs = [_h_operator(tp) for tp in topos]
+        self.is_forced = np.zeros(steps, dtype=bool)
+        self.is_forced[plan.forced_steps()] = True
+        targeted = masks is not None and plan.targets.any()
+        self.masks_T = np.ascontiguousarray(masks.T) if targeted else None
+        held = self.masks_T is not None and plan.control == "held"
+        self.stops = stop_steps(self.masks_T) if held else None
+        self.tgt = plan.targets[:, None]
+        self.E = np.empty((steps + 1, B))
+        self.aff_any = np.empty((steps, B), dtype=bool)
+        self.counts = np.zeros((n, B), dtype=np.int64)
+        self.lag = np.zeros(B, dtype=np.int64)
+        self.final = np.empty(B)
+        self.check = None if env is None else _EnvelopeCheck(env, n, B, rtol)
+
+    def run(self) -> None:
+        B, n = self.x0.shape[0], self.plan.n
+        chunk = max(1, _BATCH_CHUNK // max(1, n // 6))
+        for lo in range(0, B, chunk):
+            self._chunk(slice(lo, min(B, lo + chunk)))
+
+    def _chunk(self, sl: slice) -> None:
+        steps, E, check = self.plan.steps, self.E, self.check
+        st = _Stepper(self.plan, self.delta0[sl], self.x0[sl, 0, 1])
+        mT = None if self.masks_T is None else np.ascontiguousarray(self.masks_T[:, sl])
+        sT = None if self.stops is None else np.ascontiguousarray(self.stops[:, sl])
+        cnt = self.counts[:, sl]
+        if check is not None:
+            check.start(st, sl)
+        for t in range(steps):
+            np.abs(st.Dv).max(axis=0, out=E[t, sl])
+            att = None if mT is None else self.tgt & mT[t][None, :]
+            S, aff = st.step(
+                t, self.Hs[self.idx[t]], bool(self.is_forced[t]), att, None if sT is None else sT[t]
+            )
+            if t:
+                cnt += S
+            a_t = aff.any(axis=0, out=self.aff_any[t, sl])
+            if check is not None:
+                check.step(st, a_t)
+        np.abs(st.Dv).max(axis=0, out=E[steps, sl])
+        self.lag[sl] = st.lag
+        self.final[sl] = np.maximum(np.abs(st.Dp).max(axis=0), np.abs(st.Dv).max(axis=0))
+        if check is not None:
+            check.finish()
+
+
+class _EnvelopeCheck:
+    """``V(t)`` against the envelope along a chunk, tracked online in log form:
+    ``log V(t) − log bound(t)``; ``max_ratio`` and ``violations`` per scenario."""
+
+    def __init__(self, env: Envelope, n: int, B: int, rtol: float):
+        self.env, self.n, self.rtol = env, n, rtol
+        self.P = env.P
+        self.full_P = self.P.shape != (2, 2)
+        self.max_ratio, self.violations = np.empty(B), np.zeros(B, dtype=np.int64)
+        self.log_safe = math.log1p(-env.alpha)
+        self.log_aff = math.inf if env.gamma is None else math.log1p(env.gamma)
+
+    def lyap(self, st) -> np.ndarray:
+        P = self.P
+        if self.full_P:
+            X = st.D.reshape(2 * self.n, -1)
+            V = np.einsum("ab,ab->b", X, P @ X)
+        else:
+            p, v = st.Dp, st.Dv
+            V = np.einsum("ib,ib->b", p, P[0, 0] * p + 2.0 * P[0, 1] * v)
+            V += P[1, 1] * np.einsum("ib,ib->b", v, v)
+        if self.env.mu_weight:
+            V += self.env.mu_weight * st.mu.sum(axis=0)
+        return V
+
+    def start(self, st, sl: slice) -> None:
+        with np.errstate(divide="ignore"):
+            self.log_bound = np.log(self.lyap(st))
+        self.worst = np.zeros(sl.stop - sl.start)
+        self.viol = self.violations[sl]
+        self.sl = sl
+
+    def step(self, st, a_t: np.ndarray) -> None:
+        self.log_bound += np.where(a_t, self.log_aff, self.log_safe)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gap = np.log(self.lyap(st)) - self.log_bound
+        gap = np.nan_to_num(gap, nan=-np.inf)  # V ≡ 0 when V(0) = 0
+        np.maximum(self.worst, gap, out=self.worst)
+        self.viol += gap > math.log1p(self.rtol)
+
+    def finish(self) -> None:
+        self.max_ratio[self.sl] = np.exp(self.worst)

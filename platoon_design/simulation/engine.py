@@ -43,6 +43,11 @@ __all__ = [
     "simulate",
 ]
 
+#: Estimates held between broadcasts (``hold=`` of :func:`simulate`).
+HOLDS = ("predictor", "zoh")
+#: When the control input is recomputed (``control=`` of :func:`simulate`).
+CONTROLS = ("every_step", "held")
+
 #: Largest N for which H is applied as a dense matrix (above: sparse CSR).
 _DENSE_MAX = 256
 

@@ -41,6 +41,9 @@ __all__ = [
     "as_trigger",
 ]
 
+#: The broadcast rules a triggering design or configuration names (``scheme``).
+SCHEMES = ("static", "dynamic", "periodic")
+
 
 def _param(name: str, value, *, low=None, high=None, low_open=False, high_open=False):
     """A scalar (float) or a 1-D per-follower array (read-only), each entry range-checked."""
@@ -329,7 +332,7 @@ def as_trigger(trigger, n: int):
         trigger.check_size(n)
         return trigger
     scheme = getattr(trigger, "scheme", None)
-    if scheme not in ("static", "dynamic", "periodic"):
+    if scheme not in SCHEMES:
         raise TypeError(
             "trigger must be StaticTrigger, DynamicTrigger, PeriodicTrigger or a triggering "
             f"design with scheme 'static'/'dynamic', got {type(trigger).__name__}"
