@@ -63,6 +63,11 @@ __all__ = [
     "xi_window",
 ]
 
+#: Gain synthesis routes of :func:`design_gains` (``method=``).
+METHODS = ("riccati", "lmi")
+#: Eigenvalues used by the design conditions (``spectrum=``).
+SPECTRA = ("laplacian", "pinned")
+
 
 # ---------------------------------------------------------------------------- Lemma 1
 @dataclass(frozen=True)
@@ -283,7 +288,7 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
         side of (13)), ``center`` ``c`` and the eigenvalues used.
     """
     check_type("topology", topology, Topology)
-    spectrum = check_choice("spectrum", spectrum, ("laplacian", "pinned"))
+    spectrum = check_choice("spectrum", spectrum, SPECTRA)
     la, lb = _spectrum_pair(topology, spectrum)
     r = la / lb
     rhs13 = (1 + r) / (1 - r) if r < 1 else math.inf
@@ -562,8 +567,8 @@ def design_gains(
     """
     check_type("topology", topology, Topology)
     model = _model(model)
-    method = check_choice("method", method, ("riccati", "lmi"))
-    spectrum = check_choice("spectrum", spectrum, ("laplacian", "pinned"))
+    method = check_choice("method", method, METHODS)
+    spectrum = check_choice("spectrum", spectrum, SPECTRA)
     attack_margin = check_real("attack_margin", attack_margin)
     tol = check_real("tol", tol, low=0.0, low_open=True)
     solver = lmi.check_solver(solver)

@@ -19,7 +19,7 @@ from ..errors import ConfigError
 from ..model import PlatoonModel
 from ..synthesis import GainDesign, design_gains
 from ..topology import Topology
-from .schema import _building
+from .schema import DEFAULTS, _building
 
 
 class _Builders:
@@ -126,7 +126,7 @@ class _Builders:
                 key="trigger.design",
                 source=self.source,
             )
-        scheme = t.get("scheme", "static")
+        scheme = t.get("scheme", DEFAULTS["trigger.scheme"])
         names = {
             "static": ("sigma",),
             "dynamic": ("sigma", "rho", "vartheta", "theta", "mu0"),
@@ -163,7 +163,7 @@ class _Builders:
         """
         t = self.section("trigger")
         t.pop("design", None)
-        t.setdefault("scheme", "static")
+        t.setdefault("scheme", DEFAULTS["trigger.scheme"])
         if t["scheme"] == "periodic":
             raise ConfigError(
                 f"{self.source}: trigger.scheme 'periodic' has nothing to design; "
@@ -220,7 +220,7 @@ class _Builders:
         a = self.section("attack")
         steps = self.get("simulation.steps", 500) if steps is None else steps
         T = self.model().sampling_time
-        kind = a.get("sequence", "reference")
+        kind = a.get("sequence", DEFAULTS["attack.sequence"])
         used = {
             "none": (),
             "reference": (),
@@ -275,13 +275,13 @@ class _Builders:
 
     def delta_star(self) -> float:
         """``budget.delta_star`` (s), default 0."""
-        return float(self.get("budget.delta_star", 0.0))
+        return float(self.get("budget.delta_star", DEFAULTS["budget.delta_star"]))
 
     def initial_state(self, n: int, rng) -> np.ndarray:
         """``simulation.initial_state`` for ``n`` followers (random draws use ``rng``)."""
         from ..simulation import paper_initial_state, random_initial_state
 
-        x = self.get("simulation.initial_state", "auto")
+        x = self.get("simulation.initial_state", DEFAULTS["simulation.initial_state"])
         if x == "auto":
             x = "paper" if n == 6 else "random"
         if x == "paper":
@@ -371,7 +371,7 @@ def _topology_cached(key: str, where: str, source: str) -> Topology:
 
 
 def _build_topology(spec: dict, where: str, source: str) -> Topology:
-    kind = spec.get("kind", "bidirectional")
+    kind = spec.get("kind", DEFAULTS["topology.kind"])
     used = {
         "bidirectional": ("n",),
         "bidirectional_leader": ("n",),
@@ -387,9 +387,9 @@ def _build_topology(spec: dict, where: str, source: str) -> Topology:
         )
     with _building(where, source):
         if kind == "bidirectional":
-            return Topology.bidirectional(spec.get("n", 6))
+            return Topology.bidirectional(spec.get("n", DEFAULTS["topology.n"]))
         if kind == "bidirectional_leader":
-            return Topology.bidirectional_leader(spec.get("n", 6))
+            return Topology.bidirectional_leader(spec.get("n", DEFAULTS["topology.n"]))
         if kind == "edges":
             if "edges" not in spec or "n" not in spec:
                 raise ConfigError(

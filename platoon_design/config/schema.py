@@ -17,13 +17,18 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..errors import ConfigError, PlatoonDesignError
+from ..mitigation.search import METHODS as SEARCH_METHODS
+from ..simulation.engine import CONTROLS, HOLDS
+from ..simulation.triggers import SCHEMES
+from ..synthesis import METHODS, SPECTRA
+from ..triggering.design import CERTIFICATES, MULTIPLIERS, OBJECTIVES
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["SCHEMA", "parse_value"]
+__all__ = ["DEFAULTS", "SCHEMA", "parse_value"]
 
 
 # ---------------------------------------------------------------------------- value types
@@ -172,8 +177,21 @@ _PAIRS = _List(_PAIR, label="a list of pairs [i, j]")
 _EDGE = _List(_NONNEG, lengths=(2, 3), label="an edge [i, j] or [i, j, weight]")
 _EDGES = _List(_EDGE, label="a list of edges [i, j] or [i, j, weight]")
 
+#: Topology kinds of ``[topology]`` (the :class:`~platoon_design.Topology` constructors).
+TOPOLOGY_KINDS = ("bidirectional", "bidirectional_leader", "edges", "laplacian")
+#: When an ``[attack]`` is active (``attack.sequence``).
+ATTACK_SEQUENCES = ("none", "reference", "periodic", "intervals", "persistent", "random")
+#: Named attack budgets (``budget.preset``).
+BUDGET_PRESETS = ("paper_example1",)
+#: Named initial states (``simulation.initial_state``; a matrix is accepted too).
+INITIAL_STATES = ("auto", "paper", "random")
+#: The tasks a configuration can run (``sweep.task`` / the CLI subcommands).
+TASKS = ("design", "trigger", "simulate", "search", "mitigate")
+#: How a sweep chooses its points (``sweep.mode``).
+SWEEP_MODES = ("grid", "random")
+
 _TOPOLOGY_KEYS: dict[str, _Type] = {
-    "kind": _Str(("bidirectional", "bidirectional_leader", "edges", "laplacian")),
+    "kind": _Str(TOPOLOGY_KINDS),
     "n": _INT1,
     "edges": _EDGES,
     "laplacian": _MATRIX,
@@ -184,26 +202,26 @@ SCHEMA: dict[str, dict[str, _Type]] = {
     "model": {"sampling_time": _POS},
     "topology": _TOPOLOGY_KEYS,
     "design": {
-        "method": _Str(("riccati", "lmi")),
+        "method": _Str(METHODS),
         "xi": _REAL,
         "W": _Either(_REAL, _MATRIX),
-        "spectrum": _Str(("laplacian", "pinned")),
+        "spectrum": _Str(SPECTRA),
         "attack_margin": _REAL,
         "solver": _STR,
         "tol": _POS,
     },
     "gains": {"file": _STR, "K": _List(_REAL, lengths=(2,), label="a pair [k_p, k_v]")},
     "trigger": {
-        "scheme": _Str(("static", "dynamic", "periodic")),
+        "scheme": _Str(SCHEMES),
         "sigma": _REAL_OR_REALS,
         "rho": _REAL_OR_REALS,
         "vartheta": _REAL_OR_REALS,
         "theta": _REAL_OR_REALS,
         "mu0": _REAL_OR_REALS,
         "design": _BOOL,
-        "objective": _Str(("max_decay", "max_budget", "max_sigma")),
-        "certificate": _Str(("lmi", "paper")),
-        "multipliers": _Str(("auto", "per_vehicle", "aggregated")),
+        "objective": _Str(OBJECTIVES),
+        "certificate": _Str(CERTIFICATES),
+        "multipliers": _Str(MULTIPLIERS),
         "partial": _REAL,
         "W1": _REAL,
         "beta": _REAL,
@@ -214,7 +232,7 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "attacked_kv": _REAL,
         "gain_offset": _REAL,
         "targets": _List(_INT1, label="a list of follower labels (integers >= 1)"),
-        "sequence": _Str(("none", "reference", "periodic", "intervals", "persistent", "random")),
+        "sequence": _Str(ATTACK_SEQUENCES),
         "period": _INT1,
         "length": _INT1,
         "offset": _INT0,
@@ -223,7 +241,7 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "start_step": _INT0,
     },
     "budget": {
-        "preset": _Str(("paper_example1",)),
+        "preset": _Str(BUDGET_PRESETS),
         "zeta0": _REAL,
         "tau0": _REAL,
         "F0": _REAL,
@@ -233,9 +251,9 @@ SCHEMA: dict[str, dict[str, _Type]] = {
     "simulation": {
         "steps": _INT1,
         "spacing": _REAL,
-        "hold": _Str(("predictor", "zoh")),
-        "control": _Str(("every_step", "held")),
-        "initial_state": _Either(_Str(("auto", "paper", "random")), _MATRIX),
+        "hold": _Str(HOLDS),
+        "control": _Str(CONTROLS),
+        "initial_state": _Either(_Str(INITIAL_STATES), _MATRIX),
         "seed": _INT0,
         "switch": _List(
             _Table({"at_step": _INT0, **_TOPOLOGY_KEYS}),
@@ -256,13 +274,13 @@ SCHEMA: dict[str, dict[str, _Type]] = {
     "search": {
         "lambda_min_floor": _REAL,
         "top": _INT1,
-        "method": _Str(("auto", "exact", "heuristic")),
+        "method": _Str(SEARCH_METHODS),
         "time_limit": _POS,
     },
     "mitigate": {"keep_consensus_window": _BOOL},
     "sweep": {
-        "task": _Str(("design", "trigger", "simulate", "search", "mitigate")),
-        "mode": _Str(("grid", "random")),
+        "task": _Str(TASKS),
+        "mode": _Str(SWEEP_MODES),
         "samples": _INT1,
         "seed": _INT0,
         "repeats": _INT1,
@@ -271,6 +289,26 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "output": _STR,
         "parameters": _Free(),
     },
+}
+
+
+#: Defaults the configuration itself gives (keys whose default is not an API argument's):
+#: the one place they are written; the builders, the sweep and the CLI's help read them.
+DEFAULTS: dict[str, object] = {
+    "topology.kind": "bidirectional",
+    "topology.n": 6,
+    "trigger.scheme": "static",
+    "trigger.design": False,
+    "attack.sequence": "reference",
+    "budget.delta_star": 0.0,
+    "simulation.initial_state": "auto",
+    "simulation.seed": 0,
+    "simulation.consensus_tol": 1e-2,
+    "simulation.envelope": False,
+    "sweep.task": "simulate",
+    "sweep.mode": "grid",
+    "sweep.seed": 0,
+    "sweep.repeats": 1,
 }
 
 

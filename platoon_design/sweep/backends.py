@@ -13,9 +13,10 @@ import warnings
 
 import numpy as np
 
+from .._serial import jsonable
 from ..config import Config
 from .plan import SweepTask
-from .tasks import _clean, evaluate
+from .tasks import evaluate
 
 #: Columns every row has besides the swept keys and the metrics (a metric of the same
 #: name is written as ``result_<name>``).
@@ -64,7 +65,7 @@ def _run_chunk(payload: dict) -> list[dict]:
         msgs = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
         row["warnings"] = "; ".join(msgs) if msgs else None
         row["elapsed_s"] = time.perf_counter() - t0
-        rows.append(_clean(row))
+        rows.append(jsonable(row))
     return rows
 
 

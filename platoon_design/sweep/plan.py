@@ -12,9 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _serial
+from .._serial import jsonable
 from ..config import SCHEMA, Config
+from ..config.schema import DEFAULTS
 from ..errors import ConfigError
-from .tasks import _as_config, _clean
+from .tasks import _as_config
 
 __all__ = ["SweepPlan", "SweepTask", "derive_seed", "plan"]
 
@@ -51,7 +54,7 @@ def derive_seed(sweep_seed: int, values: Mapping, repeat: int = 0, index: int | 
     True
     """
     text = json.dumps(
-        [int(sweep_seed), _clean(dict(values)), int(repeat), index],
+        [int(sweep_seed), jsonable(dict(values)), int(repeat), index],
         sort_keys=True,
         separators=(",", ":"),
     )
@@ -69,17 +72,11 @@ class SweepTask:
     key: str
 
     def to_dict(self) -> dict:
-        return {
-            "index": self.index,
-            "repeat": self.repeat,
-            "values": dict(self.values),
-            "seed": self.seed,
-            "key": self.key,
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> SweepTask:
-        return cls(data["index"], data["repeat"], dict(data["values"]), data["seed"], data["key"])
+        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,10 +231,10 @@ def plan(config) -> SweepPlan:
     params = _flatten_parameters(sw["parameters"], "", src)
     for key in params:
         _check_param_key(key, src)
-    mode = sw.get("mode", "grid")
-    task = sw.get("task", "simulate")
-    seed = sw.get("seed", 0)
-    repeats = sw.get("repeats", 1)
+    mode = sw.get("mode", DEFAULTS["sweep.mode"])
+    task = sw.get("task", DEFAULTS["sweep.task"])
+    seed = sw.get("seed", DEFAULTS["sweep.seed"])
+    repeats = sw.get("repeats", DEFAULTS["sweep.repeats"])
     points: list[dict] = []
     if mode == "grid":
         if "samples" in sw:

@@ -8,6 +8,7 @@ import pathlib
 import time
 from dataclasses import dataclass
 
+from .. import _serial
 from .._checks import check_int, check_type
 from ..errors import ConfigError
 from .backends import _DaskBackend, _InlineBackend, _LocalBackend, _Progress
@@ -84,21 +85,11 @@ class SweepResult:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {
-            "output": self.output,
-            "total": self.total,
-            "skipped": self.skipped,
-            "computed": self.computed,
-            "errors": self.errors,
-            "elapsed": self.elapsed,
-            "backend": self.backend,
-            "workers": self.workers,
-            "sweep_hash": self.sweep_hash,
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> SweepResult:
-        return cls(**data)
+        return _serial.from_dict(cls, data)
 
 
 def run(

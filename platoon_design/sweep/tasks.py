@@ -11,15 +11,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._checks import check_int
+from .._serial import jsonable
 from ..attacks import AttackSequence
 from ..config import Config, load_config
-from ..config.schema import _building
+from ..config.schema import DEFAULTS, TASKS, _building
 from ..errors import ConfigError
 
 __all__ = ["TASKS", "Evaluation", "evaluate"]
-
-#: The tasks a configuration can run (``sweep.task`` / the CLI subcommands).
-TASKS = ("design", "trigger", "simulate", "search", "mitigate")
 
 
 # ---------------------------------------------------------------------------- evaluate
@@ -57,7 +55,7 @@ class Evaluation:
         return {
             "task": self.task,
             "seed": self.seed,
-            "metrics": _clean(self.metrics),
+            "metrics": jsonable(self.metrics),
             "result": _to_dict(self.result),
             "extra": {k: _to_dict(v) for k, v in self.extra.items()},
         }
@@ -73,22 +71,6 @@ def _to_dict(obj):
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     return obj
-
-
-def _clean(value):
-    """Plain JSON: numpy scalars → Python, non-finite floats → ``None``."""
-    if isinstance(value, Mapping):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, numbers.Integral):
-        return int(value)
-    if isinstance(value, numbers.Real):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value
 
 
 def _scalars(d: Mapping, prefix: str = "") -> dict:
@@ -190,7 +172,7 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
     from ..simulation import Envelope, simulate, simulate_batch
 
     topo = cfg.topology()
-    designed = cfg.get("trigger.design", False)
+    designed = cfg.get("trigger.design", DEFAULTS["trigger.design"])
     gains = cfg.gain_design() if designed else cfg.gains()
     extra: dict = {}
     if designed:
@@ -203,11 +185,11 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
     attack = cfg.attack(opts.get("steps", 500))
     K = np.asarray(getattr(gains, "K", gains), dtype=float).reshape(1, 2)
     model = cfg.model()
-    tol = cfg.get("simulation.consensus_tol", 1e-2)
+    tol = cfg.get("simulation.consensus_tol", DEFAULTS["simulation.consensus_tol"])
     scenarios = cfg.get("simulation.scenarios")
     head = {"kp": float(K[0, 0]), "kv": float(K[0, 1])}
     if scenarios is None:
-        if cfg.get("simulation.envelope", False):
+        if cfg.get("simulation.envelope", DEFAULTS["simulation.envelope"]):
             raise ConfigError(
                 f"{cfg.source}: simulation.envelope needs simulation.scenarios (a batch)",
                 key="simulation.envelope",
@@ -226,13 +208,13 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
                 **opts,
             )
         return Evaluation("simulate", {**head, **_simulation_metrics(res, tol)}, res, seed, extra)
-    init = cfg.get("simulation.initial_state", "auto")
+    init = cfg.get("simulation.initial_state", DEFAULTS["simulation.initial_state"])
     if init == "random" or (init == "auto" and topo.n != 6):
         x0 = None  # simulate_batch draws one initial state per scenario with rng
     else:
         x0 = cfg.initial_state(topo.n, rng)
     envelope = None
-    if cfg.get("simulation.envelope", False):
+    if cfg.get("simulation.envelope", DEFAULTS["simulation.envelope"]):
         if "triggering" in extra:
             envelope = Envelope.from_design(extra["triggering"])
         elif hasattr(gains, "P"):
@@ -282,7 +264,7 @@ def _search_metrics(res) -> dict:
 def _task_search(cfg: Config, seed: int) -> Evaluation:
     from ..mitigation import search_topologies
 
-    n = cfg.get("topology.n", 6)
+    n = cfg.get("topology.n", DEFAULTS["topology.n"])
     limits, opts = cfg.limits(), cfg.search_options()
     with _building("search", cfg.source, api=True):
         res = search_topologies(n, limits, **opts)
@@ -363,10 +345,14 @@ def evaluate(config, *, task: str | None = None, seed: int | None = None) -> Eva
     True
     """
     cfg = _as_config(config)
-    task = task or cfg.get("sweep.task", "simulate")
+    task = task or cfg.get("sweep.task", DEFAULTS["sweep.task"])
     if task not in _RUNNERS:
         raise ValueError(f"task must be one of {TASKS}, got {task!r}")
-    seed = cfg.get("simulation.seed", 0) if seed is None else check_int("seed", seed, low=0)
+    seed = (
+        cfg.get("simulation.seed", DEFAULTS["simulation.seed"])
+        if seed is None
+        else check_int("seed", seed, low=0)
+    )
     return _RUNNERS[task](cfg, seed)
 
 
