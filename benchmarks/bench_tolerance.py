@@ -30,8 +30,10 @@ import numpy as np
 from platoon_design import AttackBudget, AttackSequence, Topology, design_gains
 from platoon_design.simulation import PeriodicTrigger, simulate
 from platoon_design.tolerance import DwellTime, attack_tolerance, one_step_budget
+from platoon_design.tolerance._context import Stats as _Stats
 from platoon_design.tolerance._loops import full_loops, modal_loops
-from platoon_design.tolerance.api import _certify_average, _certify_dwell, _Stats
+from platoon_design.tolerance.average import _certify_average
+from platoon_design.tolerance.dwell import _certify_dwell
 from platoon_design.tolerance.search import largest_falsified_gap, search_average
 
 

@@ -13,34 +13,38 @@ package brackets the true tolerable budget:
   certificate is re-checked with numpy;
 * :mod:`~platoon_design.tolerance.search`: worst-case periodic schedules whose one-period
   map has spectral radius above one, returned as reproducible :class:`Counterexample`\ s
-  that replay in :func:`~platoon_design.simulation.simulate`;
+  (:mod:`~platoon_design.tolerance.counterexamples`) that replay in
+  :func:`~platoon_design.simulation.simulate`;
 * :func:`attack_tolerance` puts both together in a :class:`ToleranceResult`;
   :func:`tolerance_sweep` draws the bracket versus ``σ`` or the attacked gain;
   :func:`paper_budget_row` classifies the paper's Example 1 budget.
 
 Conventions of the closed loop are stated in :mod:`platoon_design.tolerance._loops` and in
 :mod:`platoon_design.tolerance.api`. Nothing here imports the simulator at import time.
+
+Layout: ``api`` (parse, dispatch) → ``dwell`` / ``average`` (the two families' bounds) →
+``sdp`` (the certificate LMIs) → ``certificates`` / ``automata`` and ``search`` /
+``counterexamples``; ``one_step``, ``options``, ``result`` beside them.
 """
 
-from .api import (
-    ToleranceResult,
-    ToleranceSweep,
-    attack_tolerance,
-    one_step_budget,
-    tolerance_sweep,
-)
+from ..attacks import DwellTime
+from .api import attack_tolerance, tolerance_sweep
 from .certificates import EpisodeCertificate
-from .classes import DwellTime
+from .counterexamples import Counterexample, Replay
+from .one_step import one_step_budget
+from .options import ToleranceOptions, WordSearchOptions
 from .paper import paper_budget_row
-from .search import Counterexample, Replay
+from .result import ToleranceResult, ToleranceSweep
 
 __all__ = [
     "Counterexample",
     "DwellTime",
     "EpisodeCertificate",
     "Replay",
+    "ToleranceOptions",
     "ToleranceResult",
     "ToleranceSweep",
+    "WordSearchOptions",
     "attack_tolerance",
     "one_step_budget",
     "paper_budget_row",

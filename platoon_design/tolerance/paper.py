@@ -109,7 +109,7 @@ def paper_budget_row(
         )
         if strong:
             ce = strong[0]
-            lmax = int(b.zeta0 / T / (1.0 - b.tau0) + 1e-9) + extra
+            lmax = b.per_step(T).max_length + extra
             evidence += (
                 f"; at tau0 = {r:.2f} itself the schedule {[list(e) for e in ce.word]} "
                 f"(attacked, safe steps per period) has per-period spectral radius "

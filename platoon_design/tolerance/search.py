@@ -19,38 +19,36 @@ A periodic schedule whose one-period map ``Φ = Π_e S^{j_e} G^{L_e}`` has spect
 Only core code and numpy run here; the simulator is imported lazily, by
 :meth:`Counterexample.replay` and by the simulation-based falsification for ``σ > 0``.
 
-Counterexamples
----------------
-A :class:`Counterexample` stores everything needed to replay it in
-:func:`platoon_design.simulation.simulate`: the attack schedule as an
-:class:`~platoon_design.attacks.AttackSequence` over whole periods, the attacked followers,
-the gains, the topology, the trigger threshold and the initial state, together with the
-predicted norms ``‖δ‖`` at the period boundaries (exact products of the full ``2N``
-closed-loop maps for ``σ = 0``; the simulated values for ``σ > 0``).
+Counterexamples (:class:`Counterexample`, :class:`Replay`) live in
+:mod:`platoon_design.tolerance.counterexamples` and are re-exported here.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..attacks import AttackBudget, AttackSequence
-from ..model import PlatoonModel
-from ..topology import Topology
-from ._loops import full_maps, power, powers, spectral_radius
+from ._loops import power, powers, spectral_radius
+from .counterexamples import (
+    Counterexample,
+    Replay,
+    _word_mask,
+    dominant_initial_state,
+    make_counterexample,
+    period_map,
+    period_norms,
+)
 
 __all__ = ["Counterexample", "Replay"]
 
+#: Re-exported from :mod:`~platoon_design.tolerance.counterexamples` (their former home).
+_COUNTEREXAMPLES = (dominant_initial_state, make_counterexample, period_map, period_norms)
+
 
 # ---------------------------------------------------------------------------- dwell search
-def period_norms(result, period: int) -> np.ndarray:
-    """‖δ‖ of a :class:`~platoon_design.simulation.SimulationResult` every ``period`` steps."""
-    d = np.asarray(result.tracking_errors)[::period]
-    return np.linalg.norm(d.reshape(d.shape[0], -1), axis=1)
-
-
 @dataclass(frozen=True)
 class Word:
     """A periodic word of episodes and its period map's spectral radius (one block)."""
@@ -181,8 +179,8 @@ def largest_falsified_gap(
 def average_episode_ok(L, j, budget: AttackBudget, T: float, tau0):
     """Admissibility of the single-episode periodic schedule ``(L, j)`` under ``budget``
     with ``τ₀`` replaced by ``tau0`` (vectorised)."""
-    Z = budget.zeta0 / T
-    fT = budget.f0 * T
+    sb = budget.per_step(T)
+    Z, fT = sb.zeta, sb.f
     L = np.asarray(L, dtype=float)
     j = np.asarray(j, dtype=float)
     ok = (L / (L + j) <= tau0 + 1e-12) & ((1.0 - tau0) * L <= Z + 1e-9)
@@ -192,8 +190,8 @@ def average_episode_ok(L, j, budget: AttackBudget, T: float, tau0):
 
 def min_tau0_single(L, j, budget: AttackBudget, T: float) -> np.ndarray:
     """Smallest ``τ₀`` admitting the single-episode periodic schedule (``inf`` if none)."""
-    Z = budget.zeta0 / T
-    fT = budget.f0 * T
+    sb = budget.per_step(T)
+    Z, fT = sb.zeta, sb.f
     L = np.asarray(L, dtype=float)
     j = np.asarray(j, dtype=float)
     tau = np.maximum(L / (L + j), 1.0 - Z / L)
@@ -229,8 +227,8 @@ def exact_min_tau0(word, budget: AttackBudget, T: float, *, periods: int = 4) ->
 def _burst_candidates(S, G, budget, T, k, Ls, gaps, max_gap, tol):
     """Bursts of ``k`` attacks (lengths ``Ls``, inner gaps ``gaps``) then the longest rest that
     still diverges; returns ``(τ_min estimate, words, rho)`` sorted by the estimate."""
-    Z = budget.zeta0 / T
-    fT = budget.f0 * T
+    sb = budget.per_step(T)
+    Z, fT = sb.zeta, sb.f
     grids = [Ls] * k + [gaps] * (k - 1)
     mesh = np.array(np.meshgrid(*grids, indexing="ij")).reshape(2 * k - 1, -1).T
     Lm, Jm = mesh[:, :k], mesh[:, k:]
@@ -309,7 +307,7 @@ def search_average(
         if np.isfinite(cand.flat[k]):
             ji, li = np.unravel_index(k, cand.shape)
             cands.append((float(cand.flat[k]), ((int(Ls[li]), int(js[ji])),), b))
-    Z = budget.zeta0 / T
+    Z = budget.per_step(T).zeta
     lcap = int(min(max_attack, max(2, math.ceil(1.5 * Z) + 2)))
     for k in range(2, episodes + 1):
         step = 1 if k == 2 else max(1, lcap // 10)
@@ -345,12 +343,10 @@ def strongest_average(
     Single episodes and two-attack bursts on a grid, each with the shortest rest that the
     budget admits (so the largest growth); re-checked exactly. ``None`` if none diverges.
     """
-    Z = budget.zeta0 / T
-    fT = budget.f0 * T
+    sb = budget.per_step(T)
+    Z, fT = sb.zeta, sb.f
     tau = budget.tau0
-    lcap = int(min(max_attack, math.floor(Z / (1.0 - tau) + 1e-9)))
-    if lcap < 1:
-        return None
+    lcap = int(min(max_attack, sb.max_length))  # every candidate is re-checked exactly below
     best: Word | None = None
     cands = []
     for L in range(1, lcap + 1):
@@ -388,294 +384,3 @@ def strongest_average(
                 best = Word(w, r, b)
             break
     return best
-
-
-# ---------------------------------------------------------------------------- counterexamples
-@dataclass(frozen=True, eq=False)
-class Replay:
-    """Outcome of replaying a counterexample in :func:`~platoon_design.simulation.simulate`.
-
-    Attributes
-    ----------
-    simulated_norms, predicted_norms : ndarray
-        ``‖δ‖`` at the period boundaries, from the simulator and as stored.
-    max_rel_deviation : float
-        ``max_k |sim_k − pred_k| / pred_k``.
-    growth : float
-        Simulated ``‖δ(end)‖ / ‖δ(0)‖``.
-    rate : float
-        Simulated per-period growth over the second half of the horizon (geometric mean).
-    """
-
-    simulated_norms: np.ndarray = field(repr=False)
-    predicted_norms: np.ndarray = field(repr=False)
-    max_rel_deviation: float
-    growth: float
-    rate: float
-
-    def diverges(self, *, rtol: float = 1e-6) -> bool:
-        """Same divergence as predicted: trajectories agree and the norm grew."""
-        return bool(self.max_rel_deviation <= rtol and self.growth > 1.0 and self.rate > 1.0)
-
-
-@dataclass(frozen=True, eq=False)
-class Counterexample:
-    """A reproducible attack schedule that breaks consensus.
-
-    Attributes
-    ----------
-    family : {"dwell", "average"}
-    sequence : AttackSequence
-        The schedule over ``periods`` whole periods (steps = ``periods · period``).
-    word : tuple of (int, int)
-        One period as episodes ``(attacked steps, safe steps)``.
-    period, periods : int
-    targets : tuple of int or None
-        Attacked followers (``None``: all).
-    attacked_kv : float
-        ``k_v`` while attacked.
-    K : ndarray, shape (1, 2)
-    topology : Topology
-    model : PlatoonModel
-    sigma : float
-        Static trigger threshold of the replay (``0``: :class:`PeriodicTrigger`).
-    initial_state : ndarray, shape (N+1, 2)
-        Absolute ``[p, v]`` of leader and followers.
-    spacing : float
-    spectral_radius : float
-        ``ρ`` of the full ``2N`` one-period map for ``σ = 0`` (``> 1``: instability proof).
-    block : int or None
-        The mode in which the search found it (``None`` for the full form).
-    eigenvalue : float
-    predicted_norms : ndarray
-        ``‖δ‖`` at period boundaries (exact products for ``σ = 0``, simulated for ``σ > 0``).
-    kind : {"exact", "simulated"}
-    within : dict
-        The strongest class the schedule belongs to (``{"max_attack", "min_gap"}`` or an
-        :class:`AttackBudget` as a dict).
-    """
-
-    family: str
-    sequence: AttackSequence
-    word: tuple[tuple[int, int], ...]
-    period: int
-    periods: int
-    targets: tuple[int, ...] | None
-    attacked_kv: float
-    K: np.ndarray
-    topology: Topology
-    model: PlatoonModel
-    sigma: float
-    initial_state: np.ndarray = field(repr=False)
-    spacing: float
-    spectral_radius: float
-    block: int | None
-    eigenvalue: float
-    predicted_norms: np.ndarray = field(repr=False)
-    kind: str
-    within: dict
-
-    @property
-    def growth(self) -> float:
-        """Predicted ``‖δ(end)‖ / ‖δ(0)‖``."""
-        return float(self.predicted_norms[-1] / self.predicted_norms[0])
-
-    @property
-    def attacked_fraction(self) -> float:
-        return sum(L for L, _ in self.word) / self.period
-
-    def __repr__(self) -> str:
-        tg = "all" if self.targets is None else list(self.targets)
-        return (
-            f"Counterexample({self.family}, word={list(self.word)}, period={self.period}, "
-            f"periods={self.periods}, targets={tg}, attacked_kv={self.attacked_kv:.6g}, "
-            f"sigma={self.sigma:.3g}, spectral_radius={self.spectral_radius:.6f}, "
-            f"growth={self.growth:.3g}, kind={self.kind})"
-        )
-
-    def gain_attack(self):
-        from ..attacks import GainAttack
-
-        return GainAttack(attacked_kv=self.attacked_kv, targets=self.targets)
-
-    def replay(self, *, steps: int | None = None) -> Replay:
-        """Run the schedule in :func:`platoon_design.simulation.simulate` and compare.
-
-        Parameters
-        ----------
-        steps : int, optional
-            Shorter horizon (a multiple of the period); default the stored one.
-        """
-        from ..simulation import PeriodicTrigger, StaticTrigger, simulate
-
-        total = self.sequence.steps if steps is None else int(steps)
-        if total % self.period or total <= 0 or total > self.sequence.steps:
-            raise ValueError(
-                f"steps must be a positive multiple of the period {self.period} "
-                f"up to {self.sequence.steps}, got {steps}"
-            )
-        trig = PeriodicTrigger() if self.sigma == 0 else StaticTrigger(self.sigma)
-        seq = AttackSequence.from_mask(self.sequence.mask[:total], self.sequence.sampling_time)
-        res = simulate(
-            self.topology,
-            self.K,
-            trigger=trig,
-            attack=(seq, self.gain_attack()),
-            steps=total,
-            initial_state=self.initial_state,
-            spacing=self.spacing,
-            model=self.model,
-        )
-        sim = period_norms(res, self.period)
-        pred = self.predicted_norms[: sim.size]
-        dev = float(np.max(np.abs(sim - pred) / pred))
-        half = sim.size // 2
-        k = sim.size - 1 - half
-        rate = float((sim[-1] / sim[half]) ** (1.0 / k)) if k > 0 else math.nan
-        return Replay(sim, pred, dev, float(sim[-1] / sim[0]), rate)
-
-    def to_dict(self) -> dict:
-        return {
-            "family": self.family,
-            "sequence": self.sequence.to_dict(),
-            "word": [list(e) for e in self.word],
-            "period": self.period,
-            "periods": self.periods,
-            "targets": None if self.targets is None else list(self.targets),
-            "attacked_kv": self.attacked_kv,
-            "K": self.K.tolist(),
-            "topology": self.topology.to_dict(),
-            "model": self.model.to_dict(),
-            "sigma": self.sigma,
-            "initial_state": self.initial_state.tolist(),
-            "spacing": self.spacing,
-            "spectral_radius": self.spectral_radius,
-            "block": self.block,
-            "eigenvalue": None if math.isnan(self.eigenvalue) else self.eigenvalue,
-            "predicted_norms": self.predicted_norms.tolist(),
-            "kind": self.kind,
-            "within": dict(self.within),
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Counterexample:
-        return cls(
-            family=data["family"],
-            sequence=AttackSequence.from_dict(data["sequence"]),
-            word=tuple((int(L), int(j)) for L, j in data["word"]),
-            period=int(data["period"]),
-            periods=int(data["periods"]),
-            targets=None if data["targets"] is None else tuple(int(t) for t in data["targets"]),
-            attacked_kv=float(data["attacked_kv"]),
-            K=np.asarray(data["K"], dtype=float).reshape(1, 2),
-            topology=Topology.from_dict(data["topology"]),
-            model=PlatoonModel.from_dict(data["model"]),
-            sigma=float(data["sigma"]),
-            initial_state=np.asarray(data["initial_state"], dtype=float),
-            spacing=float(data["spacing"]),
-            spectral_radius=float(data["spectral_radius"]),
-            block=None if data["block"] is None else int(data["block"]),
-            eigenvalue=math.nan if data["eigenvalue"] is None else float(data["eigenvalue"]),
-            predicted_norms=np.asarray(data["predicted_norms"], dtype=float),
-            kind=data["kind"],
-            within=dict(data["within"]),
-        )
-
-
-def _word_mask(word) -> np.ndarray:
-    parts = []
-    for L, j in word:
-        parts += [np.ones(L, dtype=bool), np.zeros(j, dtype=bool)]
-    return np.concatenate(parts)
-
-
-def period_map(topology, model, K, Kg, targets_mask, word) -> np.ndarray:
-    """Full ``2N`` one-period map ``Π S^{j} G^{L}`` (episodes applied in order)."""
-    S, _ = full_maps(topology, model, K, Kg, np.zeros(topology.n, dtype=bool))
-    G, _ = full_maps(topology, model, K, Kg, targets_mask)
-    d = S.shape[0]
-    Phi = np.eye(d)
-    for L, j in word:
-        Phi = power(S[None], j)[0] @ power(G[None], L)[0] @ Phi
-    return Phi
-
-
-def _offsets(n: int, spacing: float) -> np.ndarray:
-    off = np.zeros((n, 2))
-    off[:, 0] = -spacing * np.arange(1, n + 1)
-    return off
-
-
-def dominant_initial_state(Phi: np.ndarray, n: int, spacing: float, *, scale: float = 10.0):
-    """Leader at ``[0, 12]``; tracking errors along the dominant eigenvector of ``Phi``
-    (real part, largest entry ``scale``)."""
-    w, V = np.linalg.eig(Phi)
-    v = V[:, int(np.argmax(np.abs(w)))]
-    v = np.real(v) if np.linalg.norm(np.real(v)) > 1e-8 else np.imag(v)
-    v = scale * v / np.max(np.abs(v))
-    x = np.zeros((n + 1, 2))
-    x[0] = [0.0, 12.0]
-    x[1:] = v.reshape(n, 2) + x[0] + _offsets(n, spacing)
-    return x
-
-
-def make_counterexample(
-    family: str,
-    word: Word,
-    *,
-    topology: Topology,
-    model: PlatoonModel,
-    K,
-    Kg,
-    targets: tuple[int, ...] | None,
-    eigenvalue: float,
-    within: dict,
-    initial_state=None,
-    spacing: float = 20.0,
-    growth_target: float = 1e2,
-    max_steps: int = 20000,
-) -> Counterexample:
-    """Exact (``σ = 0``) counterexample from a diverging word: full-state prediction."""
-    n = topology.n
-    mask_t = np.ones(n, dtype=bool) if targets is None else np.isin(np.arange(1, n + 1), targets)
-    K = np.asarray(K, dtype=float).reshape(1, 2)
-    Kg = np.asarray(Kg, dtype=float).reshape(1, 2)
-    Phi = period_map(topology, model, K, Kg, mask_t, word.episodes)
-    rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
-    x0 = (
-        dominant_initial_state(Phi, n, spacing)
-        if initial_state is None
-        else np.asarray(initial_state, dtype=float).reshape(n + 1, 2)
-    )
-    delta = (x0[1:] - x0[0] - _offsets(n, spacing)).reshape(-1)
-    period = word.length
-    max_periods = max(1, max_steps // period)
-    norms = [float(np.linalg.norm(delta))]
-    v = delta
-    while len(norms) - 1 < max_periods and norms[-1] < growth_target * norms[0]:
-        v = Phi @ v
-        norms.append(float(np.linalg.norm(v)))
-    periods = len(norms) - 1
-    pm = _word_mask(word.episodes)
-    seq = AttackSequence.from_mask(np.tile(pm, periods), model.sampling_time)
-    return Counterexample(
-        family=family,
-        sequence=seq,
-        word=word.episodes,
-        period=period,
-        periods=periods,
-        targets=targets,
-        attacked_kv=float(Kg[0, 1]),
-        K=K.copy(),
-        topology=topology,
-        model=model,
-        sigma=0.0,
-        initial_state=x0,
-        spacing=float(spacing),
-        spectral_radius=rho,
-        block=word.block,
-        eigenvalue=float(eigenvalue),
-        predicted_norms=np.asarray(norms),
-        kind="exact",
-        within=dict(within),
-    )

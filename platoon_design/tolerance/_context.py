@@ -1,0 +1,195 @@
+r"""What both families of the bracket share: the closed loop of a query, solver bookkeeping,
+and turning a worst-case word into a reproducible counterexample.
+
+A :class:`Query` is built once by :func:`~platoon_design.tolerance.attack_tolerance` from the
+parsed inputs; :mod:`~platoon_design.tolerance.dwell` and
+:mod:`~platoon_design.tolerance.average` read it and append their notes, timings and
+counterexamples to it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..attacks import AttackSequence, GainAttack
+from ..lmi import SolverStats
+from ..synthesis import GainDesign
+from ._loops import Loops, full_loops, modal_loops
+from .certificates import any_sigma
+from .options import ToleranceOptions
+from .search import Counterexample, Word, make_counterexample, period_norms
+
+__all__: list[str] = []
+
+
+def loops_for(gd: GainDesign, ga: GainAttack, method: str, sigma, full_max: int):
+    """Closed-loop maps of the query: ``(loops, method, K_g, σ)`` (σ aggregated if modal)."""
+    n = gd.topology.n
+    mask = ga.target_mask(n)
+    Kg = ga.attacked_gain(gd.K)
+    if method == "auto":
+        method = "modal" if mask.all() else "full"
+    if method == "modal" and not mask.all():
+        raise ValueError(
+            "method='modal' needs every follower attacked (GainAttack targets=None): an "
+            "attack on a subset does not decouple in the eigenbasis of H; use method='full'"
+        )
+    if method == "full" and n > full_max:
+        raise ValueError(
+            f"method='full' builds 2N x 2N node matrices; N = {n} exceeds FULL_MAX = {full_max}"
+        )
+    if method == "modal" and isinstance(sigma, np.ndarray):
+        sigma = float(np.max(sigma))  # the aggregated rule with the largest threshold
+    loops = (
+        modal_loops(gd.topology, gd.model, gd.K, Kg)
+        if method == "modal"
+        else full_loops(gd.topology, gd.model, gd.K, Kg, mask)
+    )
+    return loops, method, Kg, sigma
+
+
+@dataclass
+class Stats:
+    """Solves and seconds summed over the SDPs of one query; the last solver status."""
+
+    solves: int = 0
+    seconds: float = 0.0
+    status: str = "none"
+
+    def add(self, sdp) -> None:
+        self.solves += sdp.solves
+        self.seconds += sdp.seconds
+        self.status = getattr(sdp, "last_status", self.status)
+
+    def solver_stats(self, solver: str) -> SolverStats:
+        return SolverStats(
+            solver=solver, status=self.status, num_solves=self.solves, solve_time=self.seconds
+        )
+
+
+#: Kept under its former name for the benchmark.
+_Stats = Stats
+
+
+def groups(loops: Loops, sigma) -> list[list[int]]:
+    """Blocks solved together: independent for ``σ = 0``, jointly (shared τ) otherwise."""
+    order = list(range(loops.blocks))[::-1]  # largest eigenvalue first: usually the hardest
+    if loops.modal and any_sigma(sigma):
+        return [order]
+    return [[b] for b in order]
+
+
+@dataclass
+class Query:
+    """Parsed inputs of one :func:`attack_tolerance` call and what the bounds collect."""
+
+    gd: GainDesign
+    loops: Loops
+    method: str
+    Kg: np.ndarray
+    targets: tuple[int, ...] | None
+    sigma: float | np.ndarray
+    solver: str
+    options: ToleranceOptions
+    lift: int
+    segment: int
+    episodes: int
+    beam: int
+    extra_gap: int
+    max_gap: int
+    max_levels: int
+    tol: float
+    initial_state: np.ndarray | None
+    growth: float
+    max_steps: int
+    stats: Stats = field(default_factory=Stats)
+    timings: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+    counterexamples: list = field(default_factory=list)
+
+    @property
+    def triggered(self) -> bool:
+        return any_sigma(self.sigma)
+
+    @property
+    def T(self) -> float:
+        return self.gd.model.sampling_time
+
+    def eigenvalue(self, word: Word) -> float:
+        return float(self.loops.lambdas[word.block]) if self.loops.modal else math.nan
+
+    def exact(self, family: str, word: Word, within: dict) -> Counterexample:
+        """The ``σ = 0`` counterexample of ``word`` (exact period-map prediction)."""
+        gd = self.gd
+        return make_counterexample(
+            family,
+            word,
+            topology=gd.topology,
+            model=gd.model,
+            K=gd.K,
+            Kg=self.Kg,
+            targets=self.targets,
+            eigenvalue=self.eigenvalue(word),
+            within=within,
+            initial_state=self.initial_state,
+            growth_target=self.growth,
+            max_steps=self.max_steps,
+        )
+
+    def realise(self, family: str, word: Word, within: dict) -> Counterexample | None:
+        """Exact counterexample for ``σ = 0``; for ``σ > 0`` the simulated one (or ``None``)."""
+        if not self.triggered:
+            return self.exact(family, word, within)
+        return simulated_counterexample(self, family, word, within)
+
+
+def simulated_counterexample(q: Query, family: str, word: Word, within: dict):
+    """Replay a σ = 0 worst-case word under the static trigger; keep it if it grows."""
+    from ..simulation import StaticTrigger, simulate
+
+    gd, growth = q.gd, q.growth
+    exact = q.exact(family, word, within)
+    periods = max(1, q.max_steps // exact.period) if exact.growth < growth else exact.periods
+    steps = periods * exact.period
+    mask = np.tile(exact.sequence.mask[: exact.period], periods)
+    seq = AttackSequence.from_mask(mask, gd.model.sampling_time)
+    res = simulate(
+        gd.topology,
+        gd.K,
+        trigger=StaticTrigger(q.sigma),
+        attack=(seq, exact.gain_attack()),
+        steps=steps,
+        initial_state=exact.initial_state,
+        spacing=exact.spacing,
+        model=gd.model,
+    )
+    norms = period_norms(res, exact.period)
+    if not np.all(np.isfinite(norms)) or norms[-1] < growth * norms[0]:
+        return None
+    k = int(np.argmax(norms >= growth * norms[0]))
+    norms = norms[: k + 1]
+    mask = np.tile(exact.sequence.mask[: exact.period], k)
+    return Counterexample(
+        family=family,
+        sequence=AttackSequence.from_mask(mask, gd.model.sampling_time),
+        word=exact.word,
+        period=exact.period,
+        periods=k,
+        targets=q.targets,
+        attacked_kv=exact.attacked_kv,
+        K=exact.K,
+        topology=gd.topology,
+        model=gd.model,
+        sigma=float(q.sigma),
+        initial_state=exact.initial_state,
+        spacing=exact.spacing,
+        spectral_radius=exact.spectral_radius,
+        block=exact.block,
+        eigenvalue=exact.eigenvalue,
+        predicted_norms=norms,
+        kind="simulated",
+        within=dict(within),
+    )

@@ -1,0 +1,316 @@
+r"""Results of the bracket: :class:`ToleranceResult` and :class:`ToleranceSweep`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..lmi import SolverStats
+from ..model import PlatoonModel
+from ..topology import Topology
+from .certificates import EpisodeCertificate
+from .search import Counterexample
+
+__all__ = ["ToleranceResult", "ToleranceSweep"]
+
+
+def _opt(x):
+    return None if x is None else float(x)
+
+
+@dataclass(frozen=True, eq=False)
+class ToleranceResult:
+    """The tolerable attack budget, bracketed: ``certified ≤ tolerable < falsified``.
+
+    Attributes
+    ----------
+    family : {"dwell", "average"}
+    query : dict
+        The class asked about (``DwellTime`` or ``AttackBudget`` as a dict).
+    query_budget : float
+        Its budget (``a/(a+g)`` or ``τ₀``).
+    status : {"certified", "falsified", "open"}
+        What is known about the query class.
+    certified_budget, falsified_budget : float or None
+        Ends of the bracket (``None``: nothing certified / nothing falsified).
+    certified_class, falsified_class : dict or None
+        The classes at the two ends (``{"max_attack", "min_gap"}`` or a budget dict).
+    one_step_budget : float or None
+        Best one-step quadratic certificate (mode-wise ``P``, ``σ = 0``) for comparison.
+    one_step_limit : float or None
+        Spectral limit of any one-step quadratic certificate.
+    certificates : tuple of EpisodeCertificate
+        Re-checked certificates of the certified class (one per mode, or one full).
+    counterexamples : tuple of Counterexample
+        Reproducible schedules of the falsified class.
+    sigma : float or ndarray
+        Static trigger threshold (``0``: broadcast every step).
+    attacked_kv : float
+    targets : tuple of int or None
+    method : {"modal", "full"}
+    timings : dict
+        Seconds spent on each bound: ``certificate``, ``search``, ``one_step``.
+    solver_stats : SolverStats
+        Solver name, status of the last solve, number of solves and their wall time.
+    notes : tuple of str
+    """
+
+    family: str
+    query: dict
+    query_budget: float
+    status: str
+    certified_budget: float | None
+    falsified_budget: float | None
+    certified_class: dict | None
+    falsified_class: dict | None
+    one_step_budget: float | None
+    one_step_limit: float | None
+    certificates: tuple[EpisodeCertificate, ...] = field(repr=False)
+    counterexamples: tuple[Counterexample, ...] = field(repr=False)
+    sigma: float | np.ndarray
+    attacked_kv: float
+    targets: tuple[int, ...] | None
+    method: str
+    K: np.ndarray = field(repr=False)
+    topology: Topology = field(repr=False)
+    model: PlatoonModel = field(repr=False)
+    timings: dict = field(repr=False)
+    solver_stats: SolverStats = field(repr=False)
+    notes: tuple[str, ...] = field(repr=False, default=())
+
+    @property
+    def gap(self) -> float | None:
+        """``falsified − certified`` (``None`` when an end is missing)."""
+        if self.certified_budget is None or self.falsified_budget is None:
+            return None
+        return self.falsified_budget - self.certified_budget
+
+    @property
+    def ratio(self) -> float | None:
+        """``falsified / certified``: the bracket closes to within this factor."""
+        if not self.certified_budget or self.falsified_budget is None:
+            return None
+        return self.falsified_budget / self.certified_budget
+
+    def __repr__(self) -> str:
+        def f(x):
+            return "None" if x is None else f"{x:.4g}"
+
+        return (
+            f"ToleranceResult({self.family}, query={self.query}, status={self.status!r}, "
+            f"certified={f(self.certified_budget)}, falsified={f(self.falsified_budget)}, "
+            f"ratio={f(self.ratio)}, one_step={f(self.one_step_budget)}, "
+            f"sigma={self.sigma if isinstance(self.sigma, float) else 'per-vehicle'}, "
+            f"attacked_kv={self.attacked_kv:.6g}, method={self.method!r}, "
+            f"certificates={len(self.certificates)}, counterexamples={len(self.counterexamples)})"
+        )
+
+    def summary(self) -> str:
+        """A few lines of text: bracket, classes, timings."""
+        lines = [repr(self)]
+        lines.append(f"  certified class: {self.certified_class}")
+        lines.append(f"  falsified class: {self.falsified_class}")
+        for ce in self.counterexamples:
+            lines.append(f"  counterexample: {ce!r}")
+        lines.append("  timings (s): " + ", ".join(f"{k}={v:.3g}" for k, v in self.timings.items()))
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+    def replay(self):
+        """Replay every counterexample in the simulator (list of :class:`Replay`)."""
+        return [ce.replay() for ce in self.counterexamples]
+
+    def plot(self, ax=None):
+        """Draw the bracket on the budget axis: certified, open and falsified ranges.
+
+        Returns the matplotlib axes.
+        """
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7.0, 2.0))
+        vals = [
+            v
+            for v in (
+                self.certified_budget,
+                self.falsified_budget,
+                self.query_budget,
+                self.one_step_budget,
+            )
+            if v is not None
+        ]
+        top = min(1.0, 1.3 * max([*vals, 0.05]))
+        c = self.certified_budget or 0.0
+        f = self.falsified_budget
+        ax.axvspan(0.0, c, color="tab:green", alpha=0.35, label=f"certified ≤ {c:.4g}")
+        ax.axvspan(c, top if f is None else f, color="0.85", label="open")
+        if f is not None:
+            ax.axvspan(f, top, color="tab:red", alpha=0.35, label=f"falsified ≥ {f:.4g}")
+        ax.axvline(self.query_budget, color="k", ls="--", label=f"query {self.query_budget:.4g}")
+        if self.one_step_budget is not None:
+            ax.axvline(
+                self.one_step_budget,
+                color="tab:blue",
+                ls=":",
+                label=f"one-step {self.one_step_budget:.3g}",
+            )
+        ax.set_xlim(0.0, top)
+        ax.set_yticks([])
+        ax.set_xlabel("attacked fraction a/(a+g)" if self.family == "dwell" else "τ₀")
+        ax.set_title(
+            f"tolerable budget ({self.family}, σ = {_sigma_text(self.sigma)}, "
+            f"attacked k_v = {self.attacked_kv:.4g}): {self.status}"
+        )
+        ax.legend(loc="upper right", fontsize=7, ncol=2)
+        return ax
+
+    def to_dict(self) -> dict:
+        return {
+            "family": self.family,
+            "query": dict(self.query),
+            "query_budget": self.query_budget,
+            "status": self.status,
+            "certified_budget": self.certified_budget,
+            "falsified_budget": self.falsified_budget,
+            "certified_class": None if self.certified_class is None else dict(self.certified_class),
+            "falsified_class": None if self.falsified_class is None else dict(self.falsified_class),
+            "one_step_budget": self.one_step_budget,
+            "one_step_limit": self.one_step_limit,
+            "certificates": [c.to_dict() for c in self.certificates],
+            "counterexamples": [c.to_dict() for c in self.counterexamples],
+            "sigma": self.sigma.tolist() if isinstance(self.sigma, np.ndarray) else self.sigma,
+            "attacked_kv": self.attacked_kv,
+            "targets": None if self.targets is None else list(self.targets),
+            "method": self.method,
+            "K": self.K.tolist(),
+            "topology": self.topology.to_dict(),
+            "model": self.model.to_dict(),
+            "timings": dict(self.timings),
+            "solver_stats": self.solver_stats.to_dict(),
+            "notes": list(self.notes),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ToleranceResult:
+        sig = data["sigma"]
+        return cls(
+            family=data["family"],
+            query=dict(data["query"]),
+            query_budget=float(data["query_budget"]),
+            status=data["status"],
+            certified_budget=_opt(data["certified_budget"]),
+            falsified_budget=_opt(data["falsified_budget"]),
+            certified_class=None
+            if data["certified_class"] is None
+            else dict(data["certified_class"]),
+            falsified_class=None
+            if data["falsified_class"] is None
+            else dict(data["falsified_class"]),
+            one_step_budget=_opt(data["one_step_budget"]),
+            one_step_limit=_opt(data["one_step_limit"]),
+            certificates=tuple(EpisodeCertificate.from_dict(c) for c in data["certificates"]),
+            counterexamples=tuple(Counterexample.from_dict(c) for c in data["counterexamples"]),
+            sigma=np.asarray(sig, dtype=float) if isinstance(sig, list) else float(sig),
+            attacked_kv=float(data["attacked_kv"]),
+            targets=None if data["targets"] is None else tuple(int(t) for t in data["targets"]),
+            method=data["method"],
+            K=np.asarray(data["K"], dtype=float).reshape(1, 2),
+            topology=Topology.from_dict(data["topology"]),
+            model=PlatoonModel.from_dict(data["model"]),
+            timings=dict(data["timings"]),
+            solver_stats=_stats_from_dict(data["solver_stats"]),
+            notes=tuple(data["notes"]),
+        )
+
+
+def _stats_from_dict(data: dict) -> SolverStats:
+    """:class:`SolverStats` from its dict, or from the ``{"solver", "solves", "solve_time"}``
+    dict written by versions before the split (status then unknown)."""
+    if "num_solves" in data:
+        return SolverStats.from_dict(data)
+    return SolverStats(
+        solver=data["solver"],
+        status="unknown",
+        num_solves=int(data["solves"]),
+        solve_time=float(data["solve_time"]),
+    )
+
+
+def _sigma_text(sigma) -> str:
+    return "per-vehicle" if isinstance(sigma, np.ndarray) else f"{sigma:.3g}"
+
+
+# ---------------------------------------------------------------------------- sweeps
+@dataclass(frozen=True, eq=False)
+class ToleranceSweep:
+    """Brackets versus ``σ`` or versus the attacked ``k_v``.
+
+    Attributes
+    ----------
+    over : {"sigma", "attacked_kv"}
+    values : tuple of float
+    results : tuple of ToleranceResult
+    """
+
+    over: str
+    values: tuple[float, ...]
+    results: tuple[ToleranceResult, ...] = field(repr=False)
+
+    @property
+    def certified(self) -> np.ndarray:
+        return np.array(
+            [np.nan if r.certified_budget is None else r.certified_budget for r in self.results]
+        )
+
+    @property
+    def falsified(self) -> np.ndarray:
+        return np.array(
+            [np.nan if r.falsified_budget is None else r.falsified_budget for r in self.results]
+        )
+
+    def __repr__(self) -> str:
+        rows = ", ".join(
+            f"{v:.4g}: [{c:.4g}, {f:.4g})"
+            for v, c, f in zip(self.values, self.certified, self.falsified, strict=True)
+        )
+        return f"ToleranceSweep(over={self.over!r}, {rows})"
+
+    def plot(self, ax=None):
+        """Certified and falsified budgets versus the swept parameter (open range shaded)."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6.0, 3.5))
+        x = np.asarray(self.values, dtype=float)
+        c, f = self.certified, self.falsified
+        ax.fill_between(x, 0, np.nan_to_num(c), color="tab:green", alpha=0.3, label="certified")
+        top = np.where(np.isnan(f), np.nanmax(np.r_[c, f, 0.05]) * 1.3, f)
+        ax.fill_between(x, np.nan_to_num(c), top, color="0.85", label="open")
+        ax.plot(x, c, "o-", color="tab:green")
+        ax.plot(x, f, "s-", color="tab:red", label="falsified")
+        if self.results:
+            ax.axhline(self.results[0].query_budget, color="k", ls="--", lw=1, label="query")
+        if self.over == "sigma":
+            ax.set_xlabel("σ")
+        else:
+            ax.set_xlabel("attacked k_v")
+        fam = self.results[0].family if self.results else "dwell"
+        ax.set_ylabel("attacked fraction a/(a+g)" if fam == "dwell" else "τ₀")
+        ax.legend(fontsize=8)
+        return ax
+
+    def to_dict(self) -> dict:
+        return {
+            "over": self.over,
+            "values": list(self.values),
+            "results": [r.to_dict() for r in self.results],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> ToleranceSweep:
+        return cls(
+            data["over"],
+            tuple(float(v) for v in data["values"]),
+            tuple(ToleranceResult.from_dict(r) for r in data["results"]),
+        )
