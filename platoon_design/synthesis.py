@@ -44,10 +44,28 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from . import lmi
-from ._checks import as_array, check_choice, check_real, check_type
+from ._checks import check_choice, check_real, check_type
 from .errors import InfeasibleDesignError, SolverError
-from .mare import _as_W, _solve_mare_sdp, mare_closed_form, mare_residual, solve_mare
+from .mare import (
+    _as_W,
+    _solve_mare_sdp,
+    mare_closed_form,
+    mare_residual,
+    solve_mare,
+)
 from .model import PlatoonModel
+from .stability import (  # noqa: F401  (re-exported: synthesis was their home)
+    StabilityRegion,
+    _as_gain,
+    _balance,
+    _model,
+    _rho_at,
+    certified_decay,
+    is_stable,
+    spectral_radius,
+    stability_region,
+    verify_certificate,
+)
 from .topology import Topology
 
 __all__ = [
@@ -67,191 +85,6 @@ __all__ = [
 METHODS = ("riccati", "lmi")
 #: Eigenvalues used by the design conditions (``spectrum=``).
 SPECTRA = ("laplacian", "pinned")
-
-
-# ---------------------------------------------------------------------------- Lemma 1
-@dataclass(frozen=True)
-class StabilityRegion:
-    """Lemma 1: the consensus closed loop is Schur stable iff ``k_p > 0`` and
-    ``T k_p < k_v < 2/(T λ_max) + T k_p / 2``.
-
-    Attributes
-    ----------
-    kp : float
-        The proportional gain the region is drawn for.
-    kv_low, kv_high : float
-        Open interval of stabilising ``k_v``.
-    lambda_max : float
-        ``λ_max(H)`` of the topology.
-    """
-
-    kp: float
-    kv_low: float
-    kv_high: float
-    lambda_max: float
-    sampling_time: float
-
-    def contains(self, kv: float) -> bool:
-        """``True`` when ``kv`` lies strictly inside the region (and ``k_p > 0``)."""
-        return self.kp > 0 and self.kv_low < kv < self.kv_high
-
-    def to_dict(self) -> dict:
-        return {
-            "kp": self.kp,
-            "kv_low": self.kv_low,
-            "kv_high": self.kv_high,
-            "lambda_max": self.lambda_max,
-            "sampling_time": self.sampling_time,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> StabilityRegion:
-        return cls(**data)
-
-
-def _model(model) -> PlatoonModel:
-    if model is None:
-        return PlatoonModel()
-    return check_type("model", model, PlatoonModel)
-
-
-def _lambda_max_of(topology) -> float:
-    if isinstance(topology, Topology):
-        return topology.lambda_max
-    return check_real("lambda_max", topology, low=0.0, low_open=True)
-
-
-def stability_region(
-    topology: Topology | float, model: PlatoonModel | None = None, kp: float = 0.0
-) -> StabilityRegion:
-    """Lemma 1's ``k_v`` interval for a given ``k_p``.
-
-    Parameters
-    ----------
-    topology : Topology or float
-        The topology, or directly its ``λ_max(H)``.
-    model : PlatoonModel, optional
-        Defaults to ``PlatoonModel(0.2)``.
-    kp : float
-        Proportional gain.
-
-    Examples
-    --------
-    >>> r = stability_region(Topology.bidirectional(6), kp=0.1)
-    >>> round(r.kv_low, 6), round(r.kv_high, 5)
-    (0.02, 2.66188)
-    """
-    model = _model(model)
-    kp = check_real("kp", kp)
-    lam = _lambda_max_of(topology)
-    T = model.sampling_time
-    return StabilityRegion(kp, T * kp, 2.0 / (T * lam) + T * kp / 2.0, lam, T)
-
-
-def _as_gain(K) -> np.ndarray:
-    K = as_array("K", K)
-    if K.size != 2:
-        raise ValueError(f"K must have two entries [kp, kv], got shape {K.shape}")
-    return K.reshape(1, 2)
-
-
-def _rho_at(model: PlatoonModel, K: np.ndarray, lam) -> np.ndarray:
-    """Spectral radius of ``A − λBK`` for an array of ``λ`` (vectorised closed form)."""
-    T = model.sampling_time
-    kp, kv = float(K[0, 0]), float(K[0, 1])
-    lam = np.asarray(lam, dtype=float)
-    tr = 2.0 - lam * T * kv
-    det = 1.0 - lam * T * (kv - T * kp)
-    disc = tr * tr - 4.0 * det
-    sq = np.sqrt(np.abs(disc))
-    real = (np.abs(tr) + sq) / 2.0
-    cplx = np.sqrt(np.abs(det))
-    return np.where(disc >= 0, real, cplx)
-
-
-def spectral_radius(
-    topology: Topology, model: PlatoonModel | None, K, *, gain_offset: float = 0.0
-) -> float:
-    """``ρ(I ⊗ A − H ⊗ BK)`` over every eigenvalue of ``H`` (endpoint lemma: two suffice).
-
-    Parameters
-    ----------
-    topology : Topology
-    model : PlatoonModel or None
-        ``None`` means ``PlatoonModel(0.2)``.
-    K : array_like, shape (1, 2) or (2,)
-        Gain ``[k_p, k_v]``.
-    gain_offset : float, default 0
-        Added to ``k_v`` (a gain-modification attack on every vehicle).
-
-    Examples
-    --------
-    >>> round(spectral_radius(Topology.bidirectional(6), None, [[0.2, 2.0]]), 6)
-    0.988544
-    """
-    model = _model(model)
-    check_type("topology", topology, Topology)
-    K = _as_gain(K).copy()
-    K[0, 1] += check_real("gain_offset", gain_offset)
-    return float(_rho_at(model, K, [topology.lambda_min, topology.lambda_max]).max())
-
-
-def is_stable(topology: Topology, model: PlatoonModel | None, K) -> bool:
-    """``True`` when the nominal closed loop ``I ⊗ A − H ⊗ BK`` is Schur stable.
-
-    Parameters
-    ----------
-    topology : Topology
-    model : PlatoonModel or None
-        ``None`` means ``PlatoonModel(0.2)``.
-    K : array_like, shape (1, 2) or (2,)
-        Gain ``[k_p, k_v]``.
-
-    Examples
-    --------
-    >>> is_stable(Topology.bidirectional(6), None, [[0.2, 2.0]])
-    True
-    >>> is_stable(Topology.bidirectional(6), None, [[0.2, 3.0]])
-    False
-    """
-    return spectral_radius(topology, model, K) < 1.0
-
-
-def _balance(P: np.ndarray) -> np.ndarray:
-    """``D = diag(1/√P_ii)``: ``DPD`` has unit diagonal (an exact congruence)."""
-    return np.diag(1.0 / np.sqrt(np.abs(np.diag(P))))
-
-
-def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> float:
-    """Largest ``α`` with ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − α)P`` at ``λ_1`` and ``λ_N`` (numpy).
-
-    By the convexity lemma this certifies ``V(t+1) ≤ (1 − α)V(t)`` for the whole platoon.
-    A negative value means ``P`` certifies no decrease. Computed in balanced coordinates
-    (``P̃ = DPD`` with unit diagonal, ``M̃ = D⁻¹MD``), so an ill-conditioned ``P`` does not
-    spoil the generalized eigenvalue.
-
-    Parameters
-    ----------
-    topology : Topology
-    model : PlatoonModel or None
-        ``None`` means ``PlatoonModel(0.2)``.
-    K : array_like, shape (1, 2) or (2,)
-        Gain ``[k_p, k_v]``.
-    P : array_like, shape (2, 2)
-        Candidate Lyapunov matrix (symmetric positive definite).
-    """
-    model = _model(model)
-    K = _as_gain(K)
-    P = as_array("P", P, shape=(2, 2), symmetric=True)
-    A, B = model.A, model.B
-    D = _balance(P)
-    Di = np.linalg.inv(D)
-    Pt = D @ P @ D
-    worst = -math.inf
-    for lam in (topology.lambda_min, topology.lambda_max):
-        M = Di @ (A - lam * B @ K) @ D
-        worst = max(worst, lmi.generalized_max_eig(M.T @ Pt @ M, Pt))
-    return 1.0 - worst
 
 
 # ---------------------------------------------------------------------------- ξ window
@@ -470,39 +303,6 @@ class GainDesign:
         return isinstance(other, GainDesign) and self.to_dict() == other.to_dict()
 
     __hash__ = None  # type: ignore[assignment]
-
-
-def verify_certificate(topology, model, K, P, decay_rate, *, gain_offsets=(0.0,)) -> dict:
-    """Independent numpy re-check of ``(A − λBK_g)ᵀP(A − λBK_g) ⪯ (1 − α)P``.
-
-    Returns the smallest eigenvalue of ``(1 − α)P̃ − M̃ᵀP̃M̃`` (balanced coordinates, relative
-    to ``‖P̃‖``) for each
-    extreme eigenvalue and each gain offset, and raises
-    :class:`~platoon_design.errors.InfeasibleDesignError` if any is negative beyond rounding.
-    """
-    A, B = model.A, model.B
-    K = _as_gain(K)
-    out = {}
-    if lmi.min_eig(P) <= 0 or np.any(np.diag(P) <= 0):
-        raise InfeasibleDesignError("certificate P is not positive definite", condition="P > 0")
-    D = _balance(P)
-    Di = np.linalg.inv(D)
-    Pt = D @ P @ D  # balanced: unit diagonal, the margin is relative to ‖P̃‖ ≈ 1
-    nP = float(np.linalg.norm(Pt, 2))
-    for g in gain_offsets:
-        Kg = K + np.array([[0.0, g]])
-        for name, lam in (("lambda_min", topology.lambda_min), ("lambda_max", topology.lambda_max)):
-            M = Di @ (A - lam * B @ Kg) @ D
-            m = lmi.min_eig((1 - decay_rate) * Pt - M.T @ Pt @ M) / nP
-            out[f"decay_lmi_{name}" + (f"_g{g:g}" if g else "")] = m
-            if m < -1e-9:
-                raise InfeasibleDesignError(
-                    f"certificate check failed at {name}={lam:.6g} (gain offset {g}): "
-                    f"min eig {m:.3e} < 0",
-                    condition="decay certificate",
-                    details={"min_eig": m, "lambda": lam, "gain_offset": g},
-                )
-    return out
 
 
 def design_gains(
