@@ -33,13 +33,13 @@ def _model(model) -> PlatoonModel:
     return check_type("model", model, PlatoonModel)
 
 
-def _as_W(W) -> np.ndarray:
+def _as_W(W, n: int = 2) -> np.ndarray:
     if W is None:
-        return np.eye(2)
+        return np.eye(n)
     if isinstance(W, (int, float)) and not isinstance(W, bool):
         w = check_real("W", W, low=0.0, low_open=True)
-        return w * np.eye(2)
-    W = as_array("W", W, shape=(2, 2), symmetric=True)
+        return w * np.eye(n)
+    W = as_array("W", W, shape=(n, n), symmetric=True)
     if np.linalg.eigvalsh(W)[0] <= 0:
         raise ValueError("W must be positive definite (eigenvalues > 0)")
     return 0.5 * (W + W.T)
@@ -60,6 +60,13 @@ def mare_closed_form(model: PlatoonModel, xi: float, W) -> np.ndarray:
     W : float, (2, 2) array or None
         Right-hand side ``W ≻ 0`` (``None`` = identity).
     """
+    if not model.is_paper_model:
+        from .errors import NotSupportedError
+
+        raise NotSupportedError(
+            "the closed form of the MARE holds for the paper's Euler double integrator only; "
+            "use solve_mare(model, xi, W, method='sdp') for this model"
+        )
     T = model.sampling_time
     W = _as_W(W)
     g = 1.0 - xi * xi
@@ -85,9 +92,11 @@ def mare_residual(model: PlatoonModel, xi: float, W, P) -> float:
         Candidate solution.
     """
     A, B = model.A, model.B
-    W = _as_W(W)
+    W = _as_W(W, model.n_states)
+    P = np.asarray(P, dtype=float)
     APB = A.T @ P @ B
-    R = P - A.T @ P @ A + (1 - xi * xi) * (APB @ APB.T) / float((B.T @ P @ B).item()) - W
+    G = APB @ np.linalg.solve(B.T @ P @ B, APB.T)
+    R = P - A.T @ P @ A + (1 - xi * xi) * G - W
     return float(np.linalg.norm(R) / np.linalg.norm(P))
 
 
@@ -131,7 +140,7 @@ def solve_mare(
     """
     model = _model(model)
     xi = check_real("xi", xi, low=0.0, high=1.0, low_open=True, high_open=True)
-    W = _as_W(W)
+    W = _as_W(W, model.n_states)
     method = check_choice("method", method, ("sdp", "iteration", "closed_form"))
     if method == "closed_form":
         return mare_closed_form(model, xi, W)
@@ -141,7 +150,7 @@ def solve_mare(
         P = W.copy()
         for _ in range(max_iter):
             APB = A.T @ P @ B
-            Pn = A.T @ P @ A - g * (APB @ APB.T) / float((B.T @ P @ B).item()) + W
+            Pn = A.T @ P @ A - g * (APB @ np.linalg.solve(B.T @ P @ B, APB.T)) + W
             if np.max(np.abs(Pn - P)) <= tol * np.max(np.abs(Pn)):
                 return 0.5 * (Pn + Pn.T)
             P = Pn
@@ -150,8 +159,87 @@ def solve_mare(
             condition="(14) MARE",
             details={"xi": xi},
         )
-    P, _ = _solve_mare_sdp(model, xi, W, lmi.check_solver(solver))
+    solver = lmi.check_solver(solver)
+    if model.is_paper_model:
+        P, _ = _solve_mare_sdp(model, xi, W, solver)
+    else:
+        P, _ = solve_mare_general(model, xi, W, solver)
     return P
+
+
+_MARE_CACHE: dict = {}
+#: Condition number of P above which the SDP's failure is blamed on conditioning.
+_ILL_CONDITIONED = 1e8
+
+
+def _mare_problem(n: int, m: int):
+    """DPP form of the MARE SDP for ``n`` states and ``m`` inputs, compiled once per shape.
+
+    ``P = S P̃ S`` and ``P̃ = Σ_k p_k E_k`` (``E_k`` the symmetric unit basis); the LMI of
+    (14) is linear in ``P``, so after the congruence by ``D`` it reads ``C₀ + Σ_k p_k C_k ⪰ 0``
+    with parameter matrices ``C_k`` that carry every ξ-, ``W``- and scaling-dependent number.
+    Each term is a scalar variable times a parameter: DPP, so cvxpy compiles the problem
+    once and every later solve only rewrites the data.
+    """
+    key = (n, m)
+    if key in _MARE_CACHE:
+        return _MARE_CACHE[key]
+    basis = []
+    for a in range(n):
+        for b in range(a, n):
+            E = np.zeros((n, n))
+            E[a, b] = E[b, a] = 1.0
+            basis.append(E)
+    k = len(basis)
+    p = cp.Variable(k)
+    C = [cp.Parameter((n + m, n + m)) for _ in range(k)]
+    C0 = cp.Parameter((n + m, n + m))
+    M = C0 + sum(p[i] * C[i] for i in range(k))
+    Pt = sum(p[i] * basis[i] for i in range(k))
+    diag = np.array([1.0 if np.trace(E) else 0.0 for E in basis])
+    prob = cp.Problem(cp.Maximize(diag @ p), [0.5 * (M + M.T) >> 0, 0.5 * (Pt + Pt.T) >> 0])
+    _MARE_CACHE[key] = (prob, p, C, C0, basis)
+    return _MARE_CACHE[key]
+
+
+def _mare_blocks(A, B, Nm, g):
+    """The LMI of (14) as a function of ``P``: linear part and the constant ``W`` block."""
+
+    def lin(P):
+        M11 = Nm.T @ P + P @ Nm + Nm.T @ P @ Nm
+        APB = A.T @ P @ B
+        return np.block([[M11, APB], [APB.T, (B.T @ P @ B) / g]])
+
+    return lin
+
+
+def _mare_sdp_once(model, xi, W, solver, P_ref):
+    """One DPP solve, scaled by ``P_ref`` (``None``: unscaled). Returns ``(P, status, dt)``."""
+    A, B = model.A, model.B
+    n, m = model.n_states, model.n_inputs
+    Nm = A - np.eye(n)
+    g = 1.0 - xi * xi
+    lin = _mare_blocks(A, B, Nm, g)
+    if P_ref is None:
+        S = np.eye(n)
+        D = np.eye(n + m)
+    else:
+        S = np.diag(np.sqrt(np.abs(np.diag(P_ref))))
+        R = lin(P_ref)
+        R[:n, :n] += W
+        D = np.diag(1.0 / np.sqrt(np.maximum(np.abs(np.diag(R)), 1e-300)))
+    prob, p, C, C0, basis = _mare_problem(n, m)
+    Wb = np.zeros((n + m, n + m))
+    Wb[:n, :n] = W
+    C0.value = D @ Wb @ D
+    for Ck, E in zip(C, basis, strict=True):
+        Ck.value = D @ lin(S @ E @ S) @ D
+    ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+    if not ok:
+        return None, status, dt
+    Pt = sum(v * E for v, E in zip(p.value, basis, strict=True))
+    Pv = S @ Pt @ S
+    return 0.5 * (Pv + Pv.T), status, dt
 
 
 def _solve_mare_sdp(model, xi, W, solver):
@@ -166,10 +254,9 @@ def _solve_mare_sdp(model, xi, W, solver):
       closed-form point (a congruence).
 
     With these, ξ² → 1 (the window of long platoons is ``(1 − O(1/N²), 1)``) solves to the
-    solver's relative accuracy up to ``cond(P) ≈ 10¹¹`` (BD, N = 1000).
+    solver's relative accuracy up to ``cond(P) ≈ 10¹¹`` (BD, N = 1000). The problem is the
+    DPP problem of :func:`_mare_problem`, compiled once.
     """
-    A, B = model.A, model.B
-    Nm = A - np.eye(2)
     g = 1.0 - xi * xi
     P_cf = mare_closed_form(model, xi, W)
     cond = float(np.linalg.cond(P_cf))
@@ -180,28 +267,48 @@ def _solve_mare_sdp(model, xi, W, solver):
     )
     if cond > _MARE_COND_MAX:
         raise SolverError(advice)
-
-    def blocks(P):
-        M11 = Nm.T @ P + P @ Nm + Nm.T @ P @ Nm + W
-        return M11, A.T @ P @ B, (B.T @ P @ B) / g
-
-    S = np.diag(np.sqrt(np.abs(np.diag(P_cf))))
-    r11, _, r22 = blocks(P_cf)
-    d = np.concatenate([np.abs(np.diag(r11)), np.abs(np.diag(r22))])
-    D = np.diag(1.0 / np.sqrt(np.maximum(d, 1e-300)))
-    Pt = cp.Variable((2, 2), symmetric=True)
-    m11, m12, m22 = blocks(S @ Pt @ S)
-    M = D @ cp.bmat([[m11, m12], [m12.T, m22]]) @ D
-    prob = cp.Problem(cp.Maximize(cp.trace(Pt)), [0.5 * (M + M.T) >> 0, Pt >> 0])
     try:
-        ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+        P, status, dt = _mare_sdp_once(model, xi, W, solver, P_cf)
     except SolverError as exc:
-        raise SolverError(f"{exc}; {advice}") from exc
-    if not ok:
+        if cond > _ILL_CONDITIONED:
+            raise SolverError(f"{exc}; {advice}") from exc
+        raise
+    if P is None:
         raise InfeasibleDesignError(
             f"the MARE (14) has no positive-definite solution for xi={xi:.6g} (solver: {status})",
             condition="(14) MARE",
             details={"xi": xi, "status": status},
         )
-    Pv = S @ Pt.value @ S
-    return 0.5 * (Pv + Pv.T), lmi.SolverStats(solver, status, 1, dt)
+    return P, lmi.SolverStats(solver, status, 1, dt)
+
+
+def solve_mare_general(model, xi, W, solver):
+    """Maximal ``P`` of (14) for any stabilisable ``(A, B)``: two DPP solves.
+
+    The first is unscaled; its answer sets the scalings ``S``, ``D`` of the second (as the
+    closed form does for the paper's model). The relative MARE residual of the result is
+    checked (``<= 1e-6``, else :class:`~platoon_design.errors.SolverError`).
+
+    Returns ``(P, SolverStats)``.
+    """
+    n = model.n_states
+    W = _as_W(W, n)
+    P0, status, dt0 = _mare_sdp_once(model, xi, W, solver, None)
+    if P0 is None:
+        raise InfeasibleDesignError(
+            f"the MARE (14) has no positive-definite solution for xi={xi:.6g} (solver: "
+            f"{status}); for a single input it needs ξ < 1/∏|λᵘ(A)|",
+            condition="(14) MARE",
+            details={"xi": xi, "status": status},
+        )
+    P, status, dt = _mare_sdp_once(model, xi, W, solver, P0)
+    if P is None:
+        P, dt = P0, 0.0
+    res = mare_residual(model, xi, W, P)
+    if not res <= 1e-6:
+        cond = float(np.linalg.cond(P))
+        raise SolverError(
+            f"the MARE (14) SDP answer does not solve the MARE: relative residual {res:.2e} "
+            f"at ξ = {xi:.10g} (cond(P) ≈ {cond:.1e})"
+        )
+    return P, lmi.SolverStats(solver, status, 2, dt0 + dt)
