@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _serial
 from ._checks import check_int, check_real, check_type
 
 __all__ = ["AttackBudget", "AttackSequence", "DwellTime", "GainAttack", "StepBudget"]
@@ -137,11 +138,11 @@ class AttackBudget:
         return self.tau0 + d * self.f0
 
     def to_dict(self) -> dict:
-        return {"zeta0": self.zeta0, "tau0": self.tau0, "F0": self.F0, "f0": self.f0}
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> AttackBudget:
-        return cls(**data)
+        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True)
@@ -230,22 +231,14 @@ class GainAttack:
         return mask
 
     def to_dict(self) -> dict:
-        return {
-            "attacked_kv": self.attacked_kv,
-            "gain_offset": self.gain_offset,
-            "targets": None if self.targets is None else list(self.targets),
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> GainAttack:
-        d = dict(data)
-        if d.get("attacked_kv") is not None:
-            d["gain_offset"] = None
-        return cls(
-            attacked_kv=d.get("attacked_kv"),
-            gain_offset=d.get("gain_offset"),
-            targets=None if d.get("targets") is None else tuple(d["targets"]),
-        )
+        data = dict(data)
+        if data.get("attacked_kv") is not None:
+            data["gain_offset"] = None  # attacked_kv wins, as the constructor requires one
+        return _serial.from_dict(cls, data)
 
 
 def _max_excess(increments: np.ndarray) -> float:
@@ -502,17 +495,11 @@ class AttackSequence:
         return hash((self.intervals, self.steps, self.sampling_time))
 
     def to_dict(self) -> dict:
-        return {
-            "intervals": [list(iv) for iv in self.intervals],
-            "steps": self.steps,
-            "sampling_time": self.sampling_time,
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> AttackSequence:
-        return cls(
-            tuple(tuple(iv) for iv in data["intervals"]), data["steps"], data["sampling_time"]
-        )
+        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True)
@@ -579,8 +566,8 @@ class DwellTime:
         return all(ivs[k + 1][0] - ivs[k][1] >= self.min_gap for k in range(len(ivs) - 1))
 
     def to_dict(self) -> dict:
-        return {"max_attack": self.max_attack, "min_gap": self.min_gap}
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> DwellTime:
-        return cls(int(data["max_attack"]), int(data["min_gap"]))
+        return _serial.from_dict(cls, data)

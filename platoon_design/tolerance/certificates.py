@@ -71,6 +71,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _serial
 from ._loops import pnorm_sq, power
 from .automata import Automaton, bucket_lattice, budget_automaton, dwell_automaton
 
@@ -212,53 +213,11 @@ class EpisodeCertificate:
         )
 
     def to_dict(self) -> dict:
-        return {
-            "family": self.family,
-            "method": self.method,
-            "block": self.block,
-            "eigenvalue": None if math.isnan(self.eigenvalue) else self.eigenvalue,
-            "klass": dict(self.klass),
-            "sigma": _sigma_json(self.sigma),
-            "nodes": list(self.nodes),
-            "edges": [list(e) for e in self.edges],
-            "factors": self.factors.tolist(),
-            "P": self.P.tolist(),
-            "multipliers": None if self.multipliers is None else self.multipliers.tolist(),
-            "S": self.S.tolist(),
-            "G": self.G.tolist(),
-            "ES": self.ES.tolist(),
-            "EG": self.EG.tolist(),
-            "Q": self.Q.tolist(),
-            "launch_rate": self.launch_rate,
-            "contraction": self.contraction.tolist(),
-        }
+        return _serial.to_dict(self, nan_to_none=("eigenvalue",))
 
     @classmethod
     def from_dict(cls, data: dict) -> EpisodeCertificate:
-        sig = data["sigma"]
-        arr = lambda k: np.asarray(data[k], dtype=float)  # noqa: E731
-        return cls(
-            family=data["family"],
-            method=data["method"],
-            block=int(data["block"]),
-            eigenvalue=math.nan if data["eigenvalue"] is None else float(data["eigenvalue"]),
-            klass=dict(data["klass"]),
-            sigma=np.asarray(sig, dtype=float) if isinstance(sig, list) else float(sig),
-            nodes=tuple(data["nodes"]),
-            edges=tuple(
-                (int(s), int(d), str(k), int(n), bool(lch)) for s, d, k, n, lch in data["edges"]
-            ),
-            factors=arr("factors"),
-            P=arr("P"),
-            multipliers=None if data["multipliers"] is None else arr("multipliers"),
-            S=arr("S"),
-            G=arr("G"),
-            ES=arr("ES"),
-            EG=arr("EG"),
-            Q=arr("Q"),
-            launch_rate=None if data["launch_rate"] is None else float(data["launch_rate"]),
-            contraction=arr("contraction"),
-        )
+        return _serial.from_dict(cls, data)
 
 
 def _fmt_sigma(sigma) -> str:

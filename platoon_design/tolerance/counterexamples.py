@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import _serial
 from ..attacks import AttackSequence
 from ..model import PlatoonModel
 from ..topology import Topology
@@ -179,51 +180,11 @@ class Counterexample:
         return Replay(sim, pred, dev, float(sim[-1] / sim[0]), rate)
 
     def to_dict(self) -> dict:
-        return {
-            "family": self.family,
-            "sequence": self.sequence.to_dict(),
-            "word": [list(e) for e in self.word],
-            "period": self.period,
-            "periods": self.periods,
-            "targets": None if self.targets is None else list(self.targets),
-            "attacked_kv": self.attacked_kv,
-            "K": self.K.tolist(),
-            "topology": self.topology.to_dict(),
-            "model": self.model.to_dict(),
-            "sigma": self.sigma,
-            "initial_state": self.initial_state.tolist(),
-            "spacing": self.spacing,
-            "spectral_radius": self.spectral_radius,
-            "block": self.block,
-            "eigenvalue": None if math.isnan(self.eigenvalue) else self.eigenvalue,
-            "predicted_norms": self.predicted_norms.tolist(),
-            "kind": self.kind,
-            "within": dict(self.within),
-        }
+        return _serial.to_dict(self, nan_to_none=("eigenvalue",))
 
     @classmethod
     def from_dict(cls, data: dict) -> Counterexample:
-        return cls(
-            family=data["family"],
-            sequence=AttackSequence.from_dict(data["sequence"]),
-            word=tuple((int(L), int(j)) for L, j in data["word"]),
-            period=int(data["period"]),
-            periods=int(data["periods"]),
-            targets=None if data["targets"] is None else tuple(int(t) for t in data["targets"]),
-            attacked_kv=float(data["attacked_kv"]),
-            K=np.asarray(data["K"], dtype=float).reshape(1, 2),
-            topology=Topology.from_dict(data["topology"]),
-            model=PlatoonModel.from_dict(data["model"]),
-            sigma=float(data["sigma"]),
-            initial_state=np.asarray(data["initial_state"], dtype=float),
-            spacing=float(data["spacing"]),
-            spectral_radius=float(data["spectral_radius"]),
-            block=None if data["block"] is None else int(data["block"]),
-            eigenvalue=math.nan if data["eigenvalue"] is None else float(data["eigenvalue"]),
-            predicted_norms=np.asarray(data["predicted_norms"], dtype=float),
-            kind=data["kind"],
-            within=dict(data["within"]),
-        )
+        return _serial.from_dict(cls, data)
 
 
 def _word_mask(word) -> np.ndarray:

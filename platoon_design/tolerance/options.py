@@ -8,8 +8,9 @@ bounds the multi-episode worst-case search of the average family
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
+from .. import _serial
 from .._checks import check_int, check_real
 
 __all__ = ["ToleranceOptions", "WordSearchOptions"]
@@ -87,15 +88,11 @@ class WordSearchOptions:
         )
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["gaps"] = list(self.gaps)
-        return d
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> WordSearchOptions:
-        d = dict(data)
-        d["gaps"] = tuple(d["gaps"])
-        return cls(**d)
+        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True)
@@ -187,18 +184,11 @@ class ToleranceOptions:
         )
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        d["rho_grid"] = list(self.rho_grid)
-        d["word_search"] = None if self.word_search is None else self.word_search.to_dict()
-        return d
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> ToleranceOptions:
-        d = dict(data)
-        d["rho_grid"] = tuple(d["rho_grid"])
-        if d.get("word_search") is not None:
-            d["word_search"] = WordSearchOptions.from_dict(d["word_search"])
-        return cls(**d)
+        return _serial.from_dict(cls, data)
 
 
 def _floor(x: float) -> int:

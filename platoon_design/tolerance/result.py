@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _serial
 from ..lmi import SolverStats
 from ..model import PlatoonModel
 from ..topology import Topology
@@ -166,62 +167,11 @@ class ToleranceResult:
         return ax
 
     def to_dict(self) -> dict:
-        return {
-            "family": self.family,
-            "query": dict(self.query),
-            "query_budget": self.query_budget,
-            "status": self.status,
-            "certified_budget": self.certified_budget,
-            "falsified_budget": self.falsified_budget,
-            "certified_class": None if self.certified_class is None else dict(self.certified_class),
-            "falsified_class": None if self.falsified_class is None else dict(self.falsified_class),
-            "one_step_budget": self.one_step_budget,
-            "one_step_limit": self.one_step_limit,
-            "certificates": [c.to_dict() for c in self.certificates],
-            "counterexamples": [c.to_dict() for c in self.counterexamples],
-            "sigma": self.sigma.tolist() if isinstance(self.sigma, np.ndarray) else self.sigma,
-            "attacked_kv": self.attacked_kv,
-            "targets": None if self.targets is None else list(self.targets),
-            "method": self.method,
-            "K": self.K.tolist(),
-            "topology": self.topology.to_dict(),
-            "model": self.model.to_dict(),
-            "timings": dict(self.timings),
-            "solver_stats": self.solver_stats.to_dict(),
-            "notes": list(self.notes),
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> ToleranceResult:
-        sig = data["sigma"]
-        return cls(
-            family=data["family"],
-            query=dict(data["query"]),
-            query_budget=float(data["query_budget"]),
-            status=data["status"],
-            certified_budget=_opt(data["certified_budget"]),
-            falsified_budget=_opt(data["falsified_budget"]),
-            certified_class=None
-            if data["certified_class"] is None
-            else dict(data["certified_class"]),
-            falsified_class=None
-            if data["falsified_class"] is None
-            else dict(data["falsified_class"]),
-            one_step_budget=_opt(data["one_step_budget"]),
-            one_step_limit=_opt(data["one_step_limit"]),
-            certificates=tuple(EpisodeCertificate.from_dict(c) for c in data["certificates"]),
-            counterexamples=tuple(Counterexample.from_dict(c) for c in data["counterexamples"]),
-            sigma=np.asarray(sig, dtype=float) if isinstance(sig, list) else float(sig),
-            attacked_kv=float(data["attacked_kv"]),
-            targets=None if data["targets"] is None else tuple(int(t) for t in data["targets"]),
-            method=data["method"],
-            K=np.asarray(data["K"], dtype=float).reshape(1, 2),
-            topology=Topology.from_dict(data["topology"]),
-            model=PlatoonModel.from_dict(data["model"]),
-            timings=dict(data["timings"]),
-            solver_stats=_stats_from_dict(data["solver_stats"]),
-            notes=tuple(data["notes"]),
-        )
+        return _serial.from_dict(cls, data, decode={"solver_stats": _stats_from_dict})
 
 
 def _stats_from_dict(data: dict) -> SolverStats:
@@ -301,16 +251,8 @@ class ToleranceSweep:
         return ax
 
     def to_dict(self) -> dict:
-        return {
-            "over": self.over,
-            "values": list(self.values),
-            "results": [r.to_dict() for r in self.results],
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> ToleranceSweep:
-        return cls(
-            data["over"],
-            tuple(float(v) for v in data["values"]),
-            tuple(ToleranceResult.from_dict(r) for r in data["results"]),
-        )
+        return _serial.from_dict(cls, data)
