@@ -39,9 +39,14 @@ def run(n: int, multipliers: str):
 
 
 def main() -> None:
-    threads = {k: os.environ.get(k, "unset") for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    print(f"# bench_triggering  python {platform.python_version()}  numpy {np.__version__}  "
-          f"cores {os.cpu_count()}  threads {threads}")
+    threads = {
+        k: os.environ.get(k, "unset")
+        for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    }
+    print(
+        f"# bench_triggering  python {platform.python_version()}  numpy {np.__version__}  "
+        f"cores {os.cpu_count()}  threads {threads}"
+    )
     base = run(6, "aggregated")  # warm-up and baseline
     base = run(6, "aggregated")
     rows = [base]
@@ -49,13 +54,17 @@ def main() -> None:
         rows.append(run(n, "aggregated"))
     for n in (6, 20, 50):
         rows.append(run(n, "per_vehicle"))
-    print(f"{'multipliers':>12} {'N':>6} {'time [s]':>9} {'ratio':>8} {'solves':>6} {'s/solve':>8} "
-          f"{'alpha':>10} {'gamma':>9} {'budget':>9} {'eig [s]':>8}")
+    print(
+        f"{'multipliers':>12} {'N':>6} {'time [s]':>9} {'ratio':>8} {'solves':>6} {'s/solve':>8} "
+        f"{'alpha':>10} {'gamma':>9} {'budget':>9} {'eig [s]':>8}"
+    )
     for r in rows:
         d = r["design"]
         ns = d.solver_stats.num_solves
-        print(f"{r['mult']:>12} {r['n']:>6} {r['time']:9.3f} {r['time'] / base['time']:8.2f} {ns:>6} "
-              f"{r['time'] / ns:8.4f} {d.alpha:10.6f} {d.gamma:9.5f} {d.budget:9.6f} {r['eig']:8.4f}")
+        print(
+            f"{r['mult']:>12} {r['n']:>6} {r['time']:9.3f} {r['time'] / base['time']:8.2f} {ns:>6} "
+            f"{r['time'] / ns:8.4f} {d.alpha:10.6f} {d.gamma:9.5f} {d.budget:9.6f} {r['eig']:8.4f}"
+        )
     big = rows[2]
     ok = big["time"] < 5.0
     print(f"target aggregated N=10^4 < 5 s: {'met' if ok else 'NOT met'} ({big['time']:.2f} s)")
@@ -66,8 +75,10 @@ def main() -> None:
             continue
         a_pv = certify(r["gd"], sigma=SIGMA, multipliers="per_vehicle").alpha
         a_ag = certify(r["gd"], sigma=SIGMA, multipliers="aggregated").alpha
-        print(f"  N={r['n']:>3}: per-vehicle {a_pv:.8f}  aggregated {a_ag:.8f}  "
-              f"relative gap {(a_pv - a_ag) / a_pv:+.2e}")
+        print(
+            f"  N={r['n']:>3}: per-vehicle {a_pv:.8f}  aggregated {a_ag:.8f}  "
+            f"relative gap {(a_pv - a_ag) / a_pv:+.2e}"
+        )
     # independent re-check of the N = 10^4 certificate at all 10^4 eigenvalues (banded solver)
     t0 = time.perf_counter()
     cert = certify(big["gd"], sigma=SIGMA, attack=ATTACK, multipliers="aggregated")
@@ -75,8 +86,10 @@ def main() -> None:
     t0 = time.perf_counter()
     chk = recheck(cert, big["gd"], ATTACK, eigenvalues="all")
     t_r = time.perf_counter() - t0
-    print(f"\nN=10^4 re-check at all {chk['num_blocks']} eigenvalues: decay max eig {chk['decay_max_eig']:.2e}, "
-          f"growth max eig {chk['growth_max_eig']:.2e} ({t_r:.2f} s; certify {t_c:.2f} s)")
+    print(
+        f"\nN=10^4 re-check at all {chk['num_blocks']} eigenvalues: decay max eig {chk['decay_max_eig']:.2e}, "
+        f"growth max eig {chk['growth_max_eig']:.2e} ({t_r:.2f} s; certify {t_c:.2f} s)"
+    )
 
 
 if __name__ == "__main__":

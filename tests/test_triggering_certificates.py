@@ -43,7 +43,7 @@ def rho_dense(gd, Kv=None):
         n = gd.topology.n
         BK = np.zeros((2 * n, 2 * n))
         for i in range(n):
-            BK[2 * i:2 * i + 2, 2 * i:2 * i + 2] = gd.model.B @ Kv[i].reshape(1, 2)
+            BK[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = gd.model.B @ Kv[i].reshape(1, 2)
         M = np.kron(np.eye(n), gd.model.A) - BK @ np.kron(gd.topology.H, np.eye(2))
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
@@ -59,7 +59,9 @@ def designs(gd):
     out = {}
     for mult, sig in (("aggregated", 0.0), ("per_vehicle", 1e-6), ("aggregated", 1e-6)):
         out[(mult, sig)] = design_triggering(gd, sigma=sig, multipliers=mult)
-    out["budget"] = design_triggering(gd, sigma=0.0, objective="max_budget", multipliers="aggregated")
+    out["budget"] = design_triggering(
+        gd, sigma=0.0, objective="max_budget", multipliers="aggregated"
+    )
     return out
 
 
@@ -78,7 +80,9 @@ def test_bd_spectral_limits(gd):
     assert abs(lim["budget_max"] - 0.0267) < 5e-5  # notes: "never certify r above 0.0267"
     Kp = np.array([[0.1259, 2.5252]])
     gd_p = design_gains(gd.topology, xi=0.98**0.5)
-    rho_p = float(np.max(np.abs(np.linalg.eigvals(full_closed_loop(gd_p.topology, gd_p.model, Kp)))))
+    rho_p = float(
+        np.max(np.abs(np.linalg.eigvals(full_closed_loop(gd_p.topology, gd_p.model, Kp))))
+    )
     assert abs((1 - rho_p**2) - 0.019948) < 5e-7
 
 
@@ -89,8 +93,9 @@ def test_bd_sigma0_against_brute_force_over_P(gd, designs):
     """
     rng = np.random.default_rng(0)
     Kg = ATTACK.attacked_gain(gd.K)
-    a_bf, r_bf, (a_r, g_r) = O.best_P_rates(gd.model.A, gd.model.B, gd.topology.eigenvalues,
-                                           gd.K, Kg, rng, starts=8)
+    a_bf, r_bf, (a_r, g_r) = O.best_P_rates(
+        gd.model.A, gd.model.B, gd.topology.eigenvalues, gd.K, Kg, rng, starts=8
+    )
     for d in (designs[("aggregated", 0.0)],):
         # max_decay reports α within 10⁻³ (relative) of the best decay rate, and never above it
         assert a_bf * (1 - 1e-3) - 1e-6 <= d.alpha <= a_bf + 1e-9
@@ -191,7 +196,9 @@ def test_monotone_in_sigma(gd):
 
 
 # ----------------------------------------------------------------------------- oracle (a)
-@pytest.mark.parametrize("key", [("aggregated", 0.0), ("per_vehicle", 1e-6), ("aggregated", 1e-6), "budget"])
+@pytest.mark.parametrize(
+    "key", [("aggregated", 0.0), ("per_vehicle", 1e-6), ("aggregated", 1e-6), "budget"]
+)
 def test_oracle_a_dense_recheck(gd, designs, key):
     d = designs[key]
     A, B, H = gd.model.A, gd.model.B, gd.topology.H
@@ -199,10 +206,15 @@ def test_oracle_a_dense_recheck(gd, designs, key):
     Kva = O.gains_per_vehicle(gd.K, ATTACK.attacked_gain(gd.K), np.ones(6, bool), 6)
     assert np.linalg.eigvalsh(d.P)[0] > 0
     assert O.max_eig_equilibrated(dense_kappa(A, B, H, Kv, d, d.multipliers_decay, 1 - d.alpha)) < 0
-    assert O.max_eig_equilibrated(dense_kappa(A, B, H, Kva, d, d.multipliers_growth, 1 + d.gamma)) < 0
+    assert (
+        O.max_eig_equilibrated(dense_kappa(A, B, H, Kva, d, d.multipliers_growth, 1 + d.gamma)) < 0
+    )
     # and it fails just beyond the reported rates (the certificate is tight for its P, κ)
     bump = 1e-5 * max(d.alpha, 1e-3)
-    assert O.max_eig_equilibrated(dense_kappa(A, B, H, Kv, d, d.multipliers_decay, 1 - d.alpha - bump)) > 0
+    assert (
+        O.max_eig_equilibrated(dense_kappa(A, B, H, Kv, d, d.multipliers_decay, 1 - d.alpha - bump))
+        > 0
+    )
     assert d.margins["decay_lmi_max_eig"] < 0 and d.margins["growth_lmi_max_eig"] < 0
 
 
@@ -231,7 +243,9 @@ def test_aggregated_scales_and_holds_at_every_eigenvalue():
 
 
 # ----------------------------------------------------------------------------- oracle (b)
-@pytest.mark.parametrize("key", [("aggregated", 0.0), ("per_vehicle", 1e-6), ("aggregated", 1e-6), "budget"])
+@pytest.mark.parametrize(
+    "key", [("aggregated", 0.0), ("per_vehicle", 1e-6), ("aggregated", 1e-6), "budget"]
+)
 def test_oracle_b_random_admissible_pairs(gd, designs, key):
     d = designs[key]
     rng = np.random.default_rng(3)
@@ -250,8 +264,13 @@ def test_oracle_b_random_admissible_pairs(gd, designs, key):
 
 # ----------------------------------------------------------------------------- oracle (c), (d)
 FAMILY = topology_family()
-CASES = [("BD6", "riccati", 1e-6), ("BDL6", "riccati", 1e-4), ("switched6", "riccati", 1e-4),
-         ("star8", "riccati", 1e-2), ("range3_N10", "riccati", 1e-7)]
+CASES = [
+    ("BD6", "riccati", 1e-6),
+    ("BDL6", "riccati", 1e-4),
+    ("switched6", "riccati", 1e-4),
+    ("star8", "riccati", 1e-2),
+    ("range3_N10", "riccati", 1e-7),
+]
 #: per-vehicle LMIs of wide-band topologies are slow (one dense 40×40 block at N = 10)
 PV_CASES = [c[:2] for c in CASES if FAMILY[c[0]].bandwidth <= 3 and FAMILY[c[0]].n <= 8]
 
@@ -265,7 +284,9 @@ def family_designs():
             gd,
             sig,
             certify(gd, sigma=sig, multipliers="aggregated"),
-            certify(gd, sigma=sig, multipliers="per_vehicle") if (name, method) in PV_CASES else None,
+            certify(gd, sigma=sig, multipliers="per_vehicle")
+            if (name, method) in PV_CASES
+            else None,
         )
     return out
 
@@ -278,8 +299,12 @@ def test_oracle_c_spectral_limits(family_designs, case):
         if c is not None:
             assert 0 < c.alpha <= 1 - rho**2 + 1e-12
     g = certify(gd, sigma=sig, attack=ATTACK, multipliers="aggregated")
-    rho_a = rho_dense(gd, O.gains_per_vehicle(gd.K, ATTACK.attacked_gain(gd.K), np.ones(gd.topology.n, bool),
-                                              gd.topology.n))
+    rho_a = rho_dense(
+        gd,
+        O.gains_per_vehicle(
+            gd.K, ATTACK.attacked_gain(gd.K), np.ones(gd.topology.n, bool), gd.topology.n
+        ),
+    )
     assert g.gamma >= rho_a**2 - 1 - 1e-12
 
 
@@ -311,8 +336,12 @@ def test_partial_attack_per_vehicle(gd):
     Kva = O.gains_per_vehicle(gd.K, att.attacked_gain(gd.K), mask, 6)
     A, B, H = gd.model.A, gd.model.B, gd.topology.H
     assert d.gamma >= rho_dense(gd, Kva) ** 2 - 1 - 1e-12  # (c)
-    assert O.max_eig_equilibrated(O.dense_sprocedure(A, B, H, Kva, d.P, d.multipliers_growth, d.sigma,
-                                                     1 + d.gamma)) < 0  # (a)
+    assert (
+        O.max_eig_equilibrated(
+            O.dense_sprocedure(A, B, H, Kva, d.P, d.multipliers_growth, d.sigma, 1 + d.gamma)
+        )
+        < 0
+    )  # (a)
     rng = np.random.default_rng(5)
     dd, e, _ = O.sample_admissible(H, d.sigma, 100_000, rng)
     V0 = O.V(d.P, dd)
@@ -344,8 +373,12 @@ def test_dynamic_oracles(gd, dynamic_designs, key):
     A, B, H = gd.model.A, gd.model.B, gd.topology.H
     Kv = O.gains_per_vehicle(gd.K, None, None, 6)
     Kva = O.gains_per_vehicle(gd.K, ATTACK.attacked_gain(gd.K), np.ones(6, bool), 6)
-    assert O.max_eig_equilibrated(O.dense_sprocedure(A, B, H, Kv, d.P, d.multipliers_decay, d.sigma,
-                                                     1 - d.alpha)) < 0
+    assert (
+        O.max_eig_equilibrated(
+            O.dense_sprocedure(A, B, H, Kv, d.P, d.multipliers_decay, d.sigma, 1 - d.alpha)
+        )
+        < 0
+    )
     # (b) V = δᵀ(I⊗P)δ + Σμ over random admissible (δ, e, μ), μ updated by (57)
     rng = np.random.default_rng(6)
     dd, e, mu = O.sample_admissible(H, d.sigma, 100_000, rng, theta=th, dynamic=True)
@@ -361,7 +394,10 @@ def test_dynamic_oracles(gd, dynamic_designs, key):
 def test_dynamic_band_costs_decay(gd, designs, dynamic_designs):
     """A narrow multiplier band (small θ) can only lose decay against the static rule."""
     static = designs[("aggregated", 1e-6)].alpha
-    wide, narrow = dynamic_designs[("aggregated", 90.0)].alpha, dynamic_designs[("aggregated", 0.7)].alpha
+    wide, narrow = (
+        dynamic_designs[("aggregated", 90.0)].alpha,
+        dynamic_designs[("aggregated", 0.7)].alpha,
+    )
     assert narrow <= wide * (1 + 1e-3) and wide <= static * (1 + 1e-3)
 
 

@@ -39,7 +39,12 @@ def paper_static(gd):
 
 def test_defaults(gd):
     d = design_triggering(gd)  # static, lmi, max_decay, σ = 0, attack k_v = 3.25, auto multipliers
-    assert (d.scheme, d.certificate, d.objective, d.multipliers) == ("static", "lmi", "max_decay", "per_vehicle")
+    assert (d.scheme, d.certificate, d.objective, d.multipliers) == (
+        "static",
+        "lmi",
+        "max_decay",
+        "per_vehicle",
+    )
     assert d.sigma == 0.0 and d.sound and d.caveat is None
     assert d.attack == GainAttack() and d.attack.attacked_kv == 3.25
     assert math.isclose(d.budget, budget_bound(d.alpha, d.gamma), rel_tol=1e-15)
@@ -49,8 +54,12 @@ def test_defaults(gd):
 
 def test_per_second_rates(lmi_design):
     T = lmi_design.sampling_time
-    assert math.isclose(lmi_design.alpha_per_second, -math.log(1 - lmi_design.alpha) / T, rel_tol=1e-12)
-    assert math.isclose(lmi_design.gamma_per_second, math.log(1 + lmi_design.gamma) / T, rel_tol=1e-12)
+    assert math.isclose(
+        lmi_design.alpha_per_second, -math.log(1 - lmi_design.alpha) / T, rel_tol=1e-12
+    )
+    assert math.isclose(
+        lmi_design.gamma_per_second, math.log(1 + lmi_design.gamma) / T, rel_tol=1e-12
+    )
     # the budget is the same in either unit
     a, g = lmi_design.alpha_per_second, lmi_design.gamma_per_second
     assert math.isclose(lmi_design.budget, a / (a + g), rel_tol=1e-9)
@@ -100,11 +109,15 @@ def test_max_budget_beats_max_decay(gd):
 
 
 def test_max_sigma_meets_required_budget_and_is_tight(gd):
-    d = design_triggering(gd, objective="max_sigma", budget=SMALL, delta_star=0.0, multipliers="aggregated")
+    d = design_triggering(
+        gd, objective="max_sigma", budget=SMALL, delta_star=0.0, multipliers="aggregated"
+    )
     assert d.objective == "max_sigma" and d.budget >= 0.01 * (1 - 1e-9)
     assert 1e-7 < d.sigma < 1.8e-6
     # tightness by perturbation: 5 % more σ cannot meet the budget any more
-    over = design_triggering(gd, sigma=d.sigma * 1.05, objective="max_budget", multipliers="aggregated")
+    over = design_triggering(
+        gd, sigma=d.sigma * 1.05, objective="max_budget", multipliers="aggregated"
+    )
     assert over.budget < 0.01
     v = secure_consensus(d, SMALL, 0.0)
     assert v.holds and v.sound
@@ -113,8 +126,13 @@ def test_max_sigma_meets_required_budget_and_is_tight(gd):
 def test_max_sigma_unreachable_budget_is_typed(gd):
     """The paper's τ0 + Δ*f0 = 0.14 is above any one-step quadratic certificate (0.0267)."""
     with pytest.raises(InfeasibleDesignError, match="not certified even at sigma=0") as ei:
-        design_triggering(gd, objective="max_sigma", budget=AttackBudget.paper_example1(),
-                          delta_star=0.4, multipliers="aggregated")
+        design_triggering(
+            gd,
+            objective="max_sigma",
+            budget=AttackBudget.paper_example1(),
+            delta_star=0.4,
+            multipliers="aggregated",
+        )
     assert ei.value.condition.startswith("required budget")
     assert ei.value.details["required"] == pytest.approx(0.14)
     assert ei.value.details["best_at_sigma0"] < 0.0267 < 0.14
@@ -178,7 +196,11 @@ def test_secure_consensus_paper_is_flagged(gd, paper_static):
         ({"partial": 0.01}, ValueError, "partial applies"),
         ({"budget": SMALL}, ValueError, "budget applies to objective='max_sigma'"),
         ({"objective": "max_sigma"}, ValueError, "needs budget"),
-        ({"objective": "max_sigma", "budget": SMALL, "sigma": 1e-6}, ValueError, "sigma must be None"),
+        (
+            {"objective": "max_sigma", "budget": SMALL, "sigma": 1e-6},
+            ValueError,
+            "sigma must be None",
+        ),
         ({"attack": GainAttack(targets=(3, 8))}, ValueError, "unknown vehicles"),
         ({"attack": "kv=3.25"}, TypeError, "attack"),
         ({"budget": {"tau0": 0.1}, "objective": "max_sigma"}, TypeError, "budget"),
@@ -215,8 +237,17 @@ def test_sigma_zero_is_valid_limit(gd):
 def test_paper_vs_rigorous_rows(gd):
     rows = paper_vs_rigorous(gd)
     by = {r["key"]: r for r in rows}
-    assert set(by) == {"s_values", "sigma", "alpha", "alpha_corrected", "gamma", "budget", "Gamma",
-                       "condition_62", "budget_dynamic"}
+    assert set(by) == {
+        "s_values",
+        "sigma",
+        "alpha",
+        "alpha_corrected",
+        "gamma",
+        "budget",
+        "Gamma",
+        "condition_62",
+        "budget_dynamic",
+    }
     for r in rows:
         assert set(r) == {"key", "quantity", "paper_formula", "rigorous", "limit", "note"}
     assert by["sigma"]["paper_formula"] < 1.35e-13 < 1e-6 < by["sigma"]["rigorous"]

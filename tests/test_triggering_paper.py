@@ -23,7 +23,13 @@ from platoon_design.triggering.paper import (
 )
 
 ATTACK = GainAttack()
-PUBLISHED = {"alpha": 0.0782, "gamma": 0.3414, "ratio25": 0.1864, "Gamma": 0.0750, "ratio64": 0.1801}
+PUBLISHED = {
+    "alpha": 0.0782,
+    "gamma": 0.3414,
+    "ratio25": 0.1864,
+    "Gamma": 0.0750,
+    "ratio64": 0.1801,
+}
 
 
 def dense_s(gd, W1, K=None, mask=None):
@@ -35,7 +41,7 @@ def dense_s(gd, W1, K=None, mask=None):
     mask = np.ones(n, bool) if mask is None else mask
     IBK = np.zeros((2 * n, 2 * n))
     for i in range(n):
-        IBK[2 * i:2 * i + 2, 2 * i:2 * i + 2] = B @ (K if mask[i] else Kn)
+        IBK[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = B @ (K if mask[i] else Kn)
     HBK = IBK @ np.kron(H, np.eye(2))  # = H⊗BK when every follower uses the same gain
     Pb = np.kron(np.eye(n), P)
     Hi = np.linalg.inv(H)
@@ -113,7 +119,9 @@ def test_alpha_gamma_tilde_by_hand(gd):
     assert math.isclose(alpha_tilde(s1, s2, s3, beta, d, 1 - W1, lamN, lamP), a, rel_tol=1e-12)
     assert math.isclose(gamma_tilde(s1, s2a, s3a, beta, d, 1 - W1, lamN, lamP), g, rel_tol=1e-12)
     f = paper_figures(gd, attack=ATTACK, W1=W1, beta=beta)
-    assert math.isclose(f.alpha_tilde, a, rel_tol=1e-9) and math.isclose(f.gamma_tilde, g, rel_tol=1e-9)
+    assert math.isclose(f.alpha_tilde, a, rel_tol=1e-9) and math.isclose(
+        f.gamma_tilde, g, rel_tol=1e-9
+    )
     assert math.isclose(f.ratio, a / (a + g), rel_tol=1e-9)
 
 
@@ -141,8 +149,14 @@ def test_dynamic_conditions_by_hand(gd):
     assert c["(59)-(60) corrected: 1 - rho - vartheta/theta > 0"]["holds"]
     assert c["(61) s2/beta + s3 > vartheta"]["holds"]
     # (62) as printed: −θρ + ϑ = −8.4 can never exceed a positive number
-    assert math.isclose(c["(62) as printed"]["lhs"], -8.4, rel_tol=1e-12) and not c["(62) as printed"]["holds"]
-    assert math.isclose(c["(62) corrected"]["lhs"], 9.6, rel_tol=1e-12) and not c["(62) corrected"]["holds"]
+    assert (
+        math.isclose(c["(62) as printed"]["lhs"], -8.4, rel_tol=1e-12)
+        and not c["(62) as printed"]["holds"]
+    )
+    assert (
+        math.isclose(c["(62) corrected"]["lhs"], 9.6, rel_tol=1e-12)
+        and not c["(62) corrected"]["holds"]
+    )
     assert math.isclose(c["(62) corrected"]["rhs"], k, rel_tol=1e-8)
     assert c["theta_needed"] > 1e10  # notes: θ would need to exceed ~10¹⁰
     assert math.isclose(f.alpha2, 0.1 - (k - 0.6) / 90, rel_tol=1e-8)
@@ -171,10 +185,15 @@ def test_corrected_alpha_is_valid_and_smaller(gd):
 def test_flags_and_design_wrapper(gd):
     d = design_triggering(gd, certificate="paper", attack=ATTACK)
     assert d.sound is False and d.certificate == "paper"
-    assert d.caveat.startswith(PAPER_CAVEAT) and PAPER_CAVEAT == "as published; the derivation is not sound"
+    assert (
+        d.caveat.startswith(PAPER_CAVEAT)
+        and PAPER_CAVEAT == "as published; the derivation is not sound"
+    )
     assert all(f[:30] in d.caveat for f in PAPER_FLAWS) and len(PAPER_FLAWS) == 4
     assert d.sigma == d.paper.sigma and d.alpha == d.paper.alpha_tilde and d.budget == d.paper.ratio
-    assert (d.s1, d.s2, d.s3) == (d.paper.s1, d.paper.s2, d.paper.s3) and math.isclose(d.W1 + d.W2, 1.0)
+    assert (d.s1, d.s2, d.s3) == (d.paper.s1, d.paper.s2, d.paper.s3) and math.isclose(
+        d.W1 + d.W2, 1.0
+    )
     dd = design_triggering(gd, certificate="paper", scheme="dynamic")
     assert (dd.rho, dd.vartheta, dd.theta, dd.mu0) == (0.1, 0.6, 90.0, 20.0) and not dd.sound
     assert "(62) corrected" in dd.conditions and dd.alpha == dd.paper.Gamma_printed

@@ -58,7 +58,7 @@ def sample_admissible(H, sigma, S, rng, *, theta=None, dynamic=False, boundary=0
     _w, U = np.linalg.eigh(H)
     k = rng.integers(0, n, size=S)
     pick = rng.random(S) < 0.5
-    d[pick] = (U[:, k[pick]].T[:, :, None] * rng.standard_normal((pick.sum(), 1, 2)) * scale[pick])
+    d[pick] = U[:, k[pick]].T[:, :, None] * rng.standard_normal((pick.sum(), 1, 2)) * scale[pick]
     eh = rng.standard_normal((S, n, 2)) * rng.choice([0.01, 0.1, 1.0], size=(S, 1, 2))
     eh *= (rng.random((S, n)) < 0.8)[..., None]  # some followers just broadcast: e_i = 0
     mu = None
@@ -81,7 +81,9 @@ def sample_admissible(H, sigma, S, rng, *, theta=None, dynamic=False, boundary=0
     if dynamic:
         assert np.all(theta * lhs <= mu + 1e-9 * (1 + mu)), "sampler produced an inadmissible pair"
     else:
-        assert np.all(lhs <= 1e-12 * (1 + sigma * (q**2).sum(-1))), "sampler produced an inadmissible pair"
+        assert np.all(lhs <= 1e-12 * (1 + sigma * (q**2).sum(-1))), (
+            "sampler produced an inadmissible pair"
+        )
     return d, e, mu
 
 
@@ -94,7 +96,7 @@ def dense_sprocedure(A, B, H, Kv, P, kappa, sigma, rate):
     I2 = np.eye(2)
     BK = np.zeros((2 * n, 2 * n))
     for i in range(n):
-        BK[2 * i:2 * i + 2, 2 * i:2 * i + 2] = B.reshape(2, 1) @ Kv[i].reshape(1, 2)
+        BK[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = B.reshape(2, 1) @ Kv[i].reshape(1, 2)
     HB = BK @ np.kron(H, I2)
     F = np.hstack([np.kron(np.eye(n), A) - HB, -HB])
     Pb = np.kron(np.eye(n), P)
@@ -123,7 +125,9 @@ def max_eig_equilibrated(M):
 def _P_of(x):
     th, s = x
     c, sn, e2 = np.cos(th), np.sin(th), np.exp(s)
-    return np.array([[c * c + e2 * sn * sn, c * sn * (1 - e2)], [c * sn * (1 - e2), sn * sn + e2 * c * c]])
+    return np.array(
+        [[c * c + e2 * sn * sn, c * sn * (1 - e2)], [c * sn * (1 - e2), sn * sn + e2 * c * c]]
+    )
 
 
 def rates_of_P(A, B, lams, K, Kg, P):
@@ -143,6 +147,7 @@ def rates_of_P(A, B, lams, K, Kg, P):
 
 def best_P_rates(A, B, lams, K, Kg, rng, starts=30):
     """Brute force over every 2×2 P (angle, log-eigenvalue ratio): max α and max budget."""
+
     def budget(x):
         a, g = rates_of_P(A, B, lams, K, Kg, _P_of(x))
         if a <= 0:
@@ -155,8 +160,13 @@ def best_P_rates(A, B, lams, K, Kg, rng, starts=30):
 
     opts = {"xatol": 1e-12, "fatol": 1e-15, "maxiter": 4000}
     xs = [np.array([rng.uniform(0, np.pi), rng.uniform(-10, 10)]) for _ in range(starts)]
-    ra = min((minimize(neg_alpha, x, method="Nelder-Mead", options=opts) for x in xs), key=lambda r: r.fun)
-    rb = min((minimize(budget, x, method="Nelder-Mead", options=opts) for x in xs), key=lambda r: r.fun)
+    ra = min(
+        (minimize(neg_alpha, x, method="Nelder-Mead", options=opts) for x in xs),
+        key=lambda r: r.fun,
+    )
+    rb = min(
+        (minimize(budget, x, method="Nelder-Mead", options=opts) for x in xs), key=lambda r: r.fun
+    )
     return -ra.fun, -rb.fun, rates_of_P(A, B, lams, K, Kg, _P_of(rb.x))
 
 
@@ -192,8 +202,13 @@ def no_P_witness(A, B, H, K, sigma, alpha, rng, iters=40, samples=20000):
         A_ub = np.array([*rows, [-1, 2, -1, 0], [-1, -2, -1, 0]])
         b_ub = np.zeros(len(A_ub))
         res = linprog(
-            c=[0, 0, 0, -1], A_ub=A_ub, b_ub=b_ub, A_eq=[[1, 0, 1, 0]], b_eq=[1],
-            bounds=[(0, 1), (-1, 1), (0, 1), (None, 1)], method="highs",
+            c=[0, 0, 0, -1],
+            A_ub=A_ub,
+            b_ub=b_ub,
+            A_eq=[[1, 0, 1, 0]],
+            b_eq=[1],
+            bounds=[(0, 1), (-1, 1), (0, 1), (None, 1)],
+            method="highs",
         )
         lp_val = -res.fun
         if lp_val < -1e-6:
@@ -219,29 +234,37 @@ def _worst_pair(A, B, H, Kv, P, sigma, alpha, rng, grid, starts=4):
     Pb = np.kron(np.eye(n), P)
     BKH = np.zeros((2 * n, 2 * n))
     for i in range(n):
-        BKH[2 * i:2 * i + 2, 2 * i:2 * i + 2] = B.reshape(2, 1) @ Kv[i].reshape(1, 2)
+        BKH[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = B.reshape(2, 1) @ Kv[i].reshape(1, 2)
     BKH = BKH @ np.kron(H, np.eye(2))
     Fd = np.kron(np.eye(n), A) - BKH
     H2 = np.kron(H, np.eye(2))
 
     def obj(z):
-        d, e = z[: 2 * n], z[2 * n:]
+        d, e = z[: 2 * n], z[2 * n :]
         dp = Fd @ d - BKH @ e
         return -(dp @ Pb @ dp - (1 - alpha) * d @ Pb @ d)
 
     def ineq(z):
-        d, e = z[: 2 * n], z[2 * n:]
+        d, e = z[: 2 * n], z[2 * n :]
         q = -(H2 @ (d + e)).reshape(n, 2)
         return sigma * (q**2).sum(1) - (e.reshape(n, 2) ** 2).sum(1)
 
-    cons = [{"type": "eq", "fun": lambda z: z[: 2 * n] @ z[: 2 * n] - 1}, {"type": "ineq", "fun": ineq}]
+    cons = [
+        {"type": "eq", "fun": lambda z: z[: 2 * n] @ z[: 2 * n] - 1},
+        {"type": "ineq", "fun": ineq},
+    ]
     best, best_z = -np.inf, None
     for _ in range(starts):
         d0 = rng.standard_normal(2 * n)
         d0 /= np.linalg.norm(d0)
-        r = minimize(obj, np.concatenate([d0, np.zeros(2 * n)]), constraints=cons, method="SLSQP",
-                     options={"maxiter": 300, "ftol": 1e-14})
-        d, e = r.x[: 2 * n], r.x[2 * n:]
+        r = minimize(
+            obj,
+            np.concatenate([d0, np.zeros(2 * n)]),
+            constraints=cons,
+            method="SLSQP",
+            options={"maxiter": 300, "ftol": 1e-14},
+        )
+        d, e = r.x[: 2 * n], r.x[2 * n :]
         e = _project(H, sigma, d.reshape(n, 2), e.reshape(n, 2), grid).ravel()
         val = -obj(np.concatenate([d, e]))
         if val > best:

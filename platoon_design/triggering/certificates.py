@@ -64,8 +64,13 @@ __all__ = [
 # Names re-exported from their new modules (.limits, .search, .sprocedure) for code that
 # imported them from here before the split.
 _REEXPORTED = (
-    _DECAY_SLACK, _GAMMA_CAP, _T_FEAS, PER_VEHICLE_BANDWIDTH, PER_VEHICLE_MAX,
-    _auto_multipliers, _solve,
+    _DECAY_SLACK,
+    _GAMMA_CAP,
+    _T_FEAS,
+    PER_VEHICLE_BANDWIDTH,
+    PER_VEHICLE_MAX,
+    _auto_multipliers,
+    _solve,
 )
 
 
@@ -142,7 +147,9 @@ class Certificate:
         return cls(**d)
 
 
-def _finish(fam: _Family, search: _Search, sigma: float, sol: dict, solver: str, t0: float) -> Certificate:
+def _finish(
+    fam: _Family, search: _Search, sigma: float, sol: dict, solver: str, t0: float
+) -> Certificate:
     """Exact rates from a solution, numpy re-check, and the Certificate."""
     sp = fam.sigma_params(sigma)
     alpha, gamma, info = fam.certified_rates(sol, sp)
@@ -167,7 +174,9 @@ def _finish(fam: _Family, search: _Search, sigma: float, sol: dict, solver: str,
     margins["alpha_spectral_bound"] = search.limits["alpha_max"]
     if gamma is not None:
         margins["gamma_spectral_bound"] = search.limits["gamma_min"]
-    bad = [k for k in ("decay_lmi_max_eig", "growth_lmi_max_eig") if k in margins and margins[k] >= 0]
+    bad = [
+        k for k in ("decay_lmi_max_eig", "growth_lmi_max_eig") if k in margins and margins[k] >= 0
+    ]
     if bad or margins["P_tilde_min_eig"] <= 0:
         raise InfeasibleDesignError(
             f"numpy re-check of the certificate failed: {bad or 'P not positive definite'} "
@@ -199,13 +208,18 @@ def _finish(fam: _Family, search: _Search, sigma: float, sol: dict, solver: str,
             stacklevel=3,
         )
     return Certificate(
-        sigma=float(sigma), scheme=fam.scheme, multipliers=fam.kind, alpha=float(a_rep),
+        sigma=float(sigma),
+        scheme=fam.scheme,
+        multipliers=fam.kind,
+        alpha=float(a_rep),
         gamma=None if g_rep is None else float(g_rep),
         budget=None if g_rep is None else budget_bound(a_rep, g_rep),
-        P=P, multipliers_decay=kap_d,
+        P=P,
+        multipliers_decay=kap_d,
         multipliers_growth=kap_g,
         mu_weight=None if fam.scheme == "static" else 1.0,
-        margins=margins, solver_stats=_stats(search, solver, t0),
+        margins=margins,
+        solver_stats=_stats(search, solver, t0),
     )
 
 
@@ -319,9 +333,12 @@ def _check_objective(objective, sigma, required_budget, attack):
         if sigma is not None:
             raise ValueError("sigma must be None with objective='max_sigma' (sigma is the result)")
         if required_budget is None:
-            raise ValueError("objective='max_sigma' needs required_budget (or budget=, delta_star=)")
-        required_budget = check_real("required_budget", required_budget, low=0.0, high=1.0,
-                                     low_open=True, high_open=True)
+            raise ValueError(
+                "objective='max_sigma' needs required_budget (or budget=, delta_star=)"
+            )
+        required_budget = check_real(
+            "required_budget", required_budget, low=0.0, high=1.0, low_open=True, high_open=True
+        )
         if attack is None:
             raise ValueError("objective='max_sigma' with a required budget needs an attack")
     else:
@@ -329,7 +346,9 @@ def _check_objective(objective, sigma, required_budget, attack):
         if required_budget is not None:
             raise ValueError("required_budget applies to objective='max_sigma' only")
     if objective == "max_budget" and attack is None:
-        raise ValueError("objective='max_budget' needs an attack (the budget trades alpha against gamma)")
+        raise ValueError(
+            "objective='max_budget' needs an attack (the budget trades alpha against gamma)"
+        )
     return sigma, required_budget
 
 
@@ -343,7 +362,9 @@ def _check_dynamic(scheme, rho, vartheta, theta):
     rho = check_real("rho", rho, low=0.0, high=1.0, low_open=True, high_open=True)
     vartheta = check_real("vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True)
     if rho + vartheta >= 1:
-        raise ValueError(f"rho + vartheta must be < 1 ((58)), got {rho} + {vartheta} = {rho + vartheta}")
+        raise ValueError(
+            f"rho + vartheta must be < 1 ((58)), got {rho} + {vartheta} = {rho + vartheta}"
+        )
     theta = check_real("theta", theta, low=0.0, low_open=True)
     if 1 - rho - vartheta / theta < 0:
         raise ValueError(
@@ -390,8 +411,16 @@ def recheck(
     """
     check_type("certificate", certificate, Certificate)
     eigenvalues = check_choice("eigenvalues", eigenvalues, ("all", "extremes"))
-    fam = _Family(gain_design, attack, certificate.multipliers, certificate.scheme, rho, vartheta, theta,
-                  "CLARABEL")
+    fam = _Family(
+        gain_design,
+        attack,
+        certificate.multipliers,
+        certificate.scheme,
+        rho,
+        vartheta,
+        theta,
+        "CLARABEL",
+    )
     sp = fam.sigma_params(certificate.sigma)
     Pt = fam.Li.T @ certificate.P @ fam.Li
     w = certificate.sigma if certificate.sigma > 0 else 1.0  # κ -> multipliers of the scaled LMI
@@ -399,10 +428,14 @@ def recheck(
     if certificate.multipliers == "aggregated" and eigenvalues == "all":
         lams = np.asarray(gain_design.topology.eigenvalues, dtype=float)
     out = {}
-    Md, _ = fam.blocks_numeric("nom", Pt, w * certificate.multipliers_decay, sp, 1.0 - certificate.alpha, lams)
+    Md, _ = fam.blocks_numeric(
+        "nom", Pt, w * certificate.multipliers_decay, sp, 1.0 - certificate.alpha, lams
+    )
     out["decay_max_eig"] = _rel_max_eig(Md)
     if attack is not None and certificate.gamma is not None:
-        Mg, _ = fam.blocks_numeric("att", Pt, w * certificate.multipliers_growth, sp, 1.0 + certificate.gamma, lams)
+        Mg, _ = fam.blocks_numeric(
+            "att", Pt, w * certificate.multipliers_growth, sp, 1.0 + certificate.gamma, lams
+        )
         out["growth_max_eig"] = _rel_max_eig(Mg)
     out["num_blocks"] = int(Md.shape[0])
     return out

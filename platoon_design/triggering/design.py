@@ -167,22 +167,46 @@ def design_triggering(
         if sigma is not None:
             raise ValueError("sigma must be None with objective='max_sigma' (sigma is the result)")
         if budget is None:
-            raise ValueError("objective='max_sigma' needs budget= (an AttackBudget) and delta_star=")
+            raise ValueError(
+                "objective='max_sigma' needs budget= (an AttackBudget) and delta_star="
+            )
         required = budget.affected_fraction(delta_star)
     elif budget is not None:
-        raise ValueError("budget applies to objective='max_sigma' only; use secure_consensus() to check one")
+        raise ValueError(
+            "budget applies to objective='max_sigma' only; use secure_consensus() to check one"
+        )
     cert = _cert.certify(
-        gain_design, sigma=sigma, attack=attack,
-        scheme=scheme, multipliers=multipliers, objective=objective, required_budget=required,
-        rho=dyn["rho"], vartheta=dyn["vartheta"], theta=dyn["theta"], solver=solver, tol=tol,
+        gain_design,
+        sigma=sigma,
+        attack=attack,
+        scheme=scheme,
+        multipliers=multipliers,
+        objective=objective,
+        required_budget=required,
+        rho=dyn["rho"],
+        vartheta=dyn["vartheta"],
+        theta=dyn["theta"],
+        solver=solver,
+        tol=tol,
     )
     return TriggeringDesign(
-        scheme=scheme, certificate="lmi", objective=objective, sigma=cert.sigma,
-        alpha=cert.alpha, gamma=cert.gamma, budget=cert.budget, P=cert.P,
-        gain_design=gain_design, attack=attack, multipliers=cert.multipliers,
-        sound=True, multipliers_decay=cert.multipliers_decay,
-        multipliers_growth=cert.multipliers_growth, margins=cert.margins,
-        solver_stats=cert.solver_stats, **({} if scheme == "static" else dyn),
+        scheme=scheme,
+        certificate="lmi",
+        objective=objective,
+        sigma=cert.sigma,
+        alpha=cert.alpha,
+        gamma=cert.gamma,
+        budget=cert.budget,
+        P=cert.P,
+        gain_design=gain_design,
+        attack=attack,
+        multipliers=cert.multipliers,
+        sound=True,
+        multipliers_decay=cert.multipliers_decay,
+        multipliers_growth=cert.multipliers_growth,
+        margins=cert.margins,
+        solver_stats=cert.solver_stats,
+        **({} if scheme == "static" else dyn),
     )
 
 
@@ -198,20 +222,45 @@ def _dynamic_parameters(scheme: str, **dyn) -> dict:
     return dyn
 
 
-def _paper_design(gain_design, scheme, attack, objective, partial, W1, beta, dyn) -> TriggeringDesign:
+def _paper_design(
+    gain_design, scheme, attack, objective, partial, W1, beta, dyn
+) -> TriggeringDesign:
     """``certificate="paper"``: the paper's figures as a (flagged unsound) TriggeringDesign."""
     kw = {} if scheme == "static" else {k: dyn[k] for k in ("rho", "vartheta", "theta", "mu0")}
     fig = _paper.paper_figures(
-        gain_design, scheme=scheme, attack=attack, objective=objective,
-        partial=0.01 if partial is None else partial, W1=W1, beta=beta, **kw,
+        gain_design,
+        scheme=scheme,
+        attack=attack,
+        objective=objective,
+        partial=0.01 if partial is None else partial,
+        W1=W1,
+        beta=beta,
+        **kw,
     )
     alpha = fig.alpha_tilde if scheme == "static" else fig.Gamma_printed
     return TriggeringDesign(
-        scheme=scheme, certificate="paper", objective=objective, sigma=fig.sigma,
-        alpha=alpha, gamma=fig.gamma_tilde, budget=fig.ratio, P=gain_design.P,
-        gain_design=gain_design, attack=attack, multipliers=None,
-        s1=fig.s1, s2=fig.s2, s3=fig.s3, beta=fig.beta, W1=fig.W1, W2=fig.W2, partial=fig.partial,
-        sound=False, caveat=fig.caveat, conditions=fig.conditions, paper=fig,
+        scheme=scheme,
+        certificate="paper",
+        objective=objective,
+        sigma=fig.sigma,
+        alpha=alpha,
+        gamma=fig.gamma_tilde,
+        budget=fig.ratio,
+        P=gain_design.P,
+        gain_design=gain_design,
+        attack=attack,
+        multipliers=None,
+        s1=fig.s1,
+        s2=fig.s2,
+        s3=fig.s3,
+        beta=fig.beta,
+        W1=fig.W1,
+        W2=fig.W2,
+        partial=fig.partial,
+        sound=False,
+        caveat=fig.caveat,
+        conditions=fig.conditions,
+        paper=fig,
         margins={"lyapunov_margin_29": fig.lyapunov_margin, "alpha_corrected": fig.alpha_corrected},
         **({} if scheme == "static" else {k: dyn[k] for k in dyn}),
     )
@@ -268,9 +317,17 @@ def paper_vs_rigorous(
     lim = _limits.spectral_limits(gain_design, attack)
     f_sig = _paper.paper_figures(gain_design, attack=attack, objective="max_sigma", partial=partial)
     f_dec = _paper.paper_figures(gain_design, attack=attack, objective="max_decay", partial=partial)
-    f_bud = _paper.paper_figures(gain_design, attack=attack, objective="max_budget", partial=partial)
-    f_dyn = _paper.paper_figures(gain_design, scheme="dynamic", attack=attack, objective="max_sigma",
-                                 partial=partial, **PAPER_DYNAMIC)
+    f_bud = _paper.paper_figures(
+        gain_design, attack=attack, objective="max_budget", partial=partial
+    )
+    f_dyn = _paper.paper_figures(
+        gain_design,
+        scheme="dynamic",
+        attack=attack,
+        objective="max_sigma",
+        partial=partial,
+        **PAPER_DYNAMIC,
+    )
     common = {"attack": attack, "multipliers": multipliers, "solver": solver}
     r_dec = design_triggering(gain_design, sigma=0.0, **common)
     r_bud = design_triggering(gain_design, sigma=0.0, objective="max_budget", **common)
@@ -278,40 +335,67 @@ def paper_vs_rigorous(
     dyn = {k: PAPER_DYNAMIC[k] for k in ("rho", "vartheta", "theta", "mu0")}
     r_dyn = design_triggering(gain_design, scheme="dynamic", sigma=0.0, **common, **dyn)
     sig_max = _search.largest_sigma(gain_design, multipliers=multipliers, solver=solver)
+    return _comparison_rows(
+        lim, f_sig, f_dec, f_bud, f_dyn, r_dec, r_bud, r_paper_sig, r_dyn, sig_max, dyn
+    )
+
+
+def _comparison_rows(
+    lim, f_sig, f_dec, f_bud, f_dyn, r_dec, r_bud, r_paper_sig, r_dyn, sig_max, dyn
+) -> list[dict]:
+    """The rows of :func:`paper_vs_rigorous` from the computed figures (no computation here)."""
     c = f_dyn.conditions
     return [
         {
-            "key": "s_values", "quantity": "s1, s2, s3 of (22)-(24) (W1 maximising sigma)",
-            "paper_formula": (f_sig.s1, f_sig.s2, f_sig.s3), "rigorous": None, "limit": None,
+            "key": "s_values",
+            "quantity": "s1, s2, s3 of (22)-(24) (W1 maximising sigma)",
+            "paper_formula": (f_sig.s1, f_sig.s2, f_sig.s3),
+            "rigorous": None,
+            "limit": None,
             "note": "reading of the module paper.py; B'PA ∝ K makes the nominal matrices symmetric",
         },
         {
-            "key": "sigma", "quantity": "static trigger threshold sigma",
-            "paper_formula": f_sig.sigma, "rigorous": sig_max, "limit": None,
+            "key": "sigma",
+            "quantity": "static trigger threshold sigma",
+            "paper_formula": f_sig.sigma,
+            "rigorous": sig_max,
+            "limit": None,
             "note": "paper: (21) at the best W1 and beta (no larger sigma exists); rigorous: largest "
             "sigma with a certified decay alpha > 0",
         },
         {
-            "key": "alpha", "quantity": "decay per step on safe steps",
-            "paper_formula": f_dec.alpha_tilde, "rigorous": r_dec.alpha, "limit": lim["alpha_max"],
+            "key": "alpha",
+            "quantity": "decay per step on safe steps",
+            "paper_formula": f_dec.alpha_tilde,
+            "rigorous": r_dec.alpha,
+            "limit": lim["alpha_max"],
             "note": "paper: (26) at the W1, beta maximising it; rigorous: sigma = 0 (the paper's sigma "
             f"gives {r_paper_sig.alpha:.6g}); limit 1 - rho(nominal)^2",
         },
         {
-            "key": "alpha_corrected", "quantity": "Theorem 1 decay with a valid lower bound of |q^|",
-            "paper_formula": f_dec.alpha_corrected, "rigorous": r_dec.alpha, "limit": lim["alpha_max"],
+            "key": "alpha_corrected",
+            "quantity": "Theorem 1 decay with a valid lower bound of |q^|",
+            "paper_formula": f_dec.alpha_corrected,
+            "rigorous": r_dec.alpha,
+            "limit": lim["alpha_max"],
             "note": "flaw 1 repaired: |q^| >= lambda1 |delta| / (1 + lambda1 sqrt(sigma)); "
             f"(29) margin {f_dec.lyapunov_margin:.3g} (<= 0: valid)",
         },
         {
-            "key": "gamma", "quantity": "growth per step on attacked steps",
-            "paper_formula": f_dec.gamma_tilde, "rigorous": r_dec.gamma, "limit": lim["gamma_min"],
+            "key": "gamma",
+            "quantity": "growth per step on attacked steps",
+            "paper_formula": f_dec.gamma_tilde,
+            "rigorous": r_dec.gamma,
+            "limit": lim["gamma_min"],
             "note": "paper: (27) is negative whenever defined (it claims decay under a destabilising "
             "gain); rigorous: same P as alpha; limit rho(attacked)^2 - 1",
         },
         {
-            "key": "budget", "quantity": "certified affected fraction r = tau0 + delta*·f0",
-            "paper_formula": f_sig.ratio, "rigorous": r_bud.budget, "limit": lim["budget_max"],
+            "key": "budget",
+            "quantity": "certified affected fraction r = tau0 + delta*·f0",
+            "paper_formula": f_sig.ratio,
+            "rigorous": r_bud.budget,
+            "limit": lim["budget_max"],
             "note": "paper: alpha~/(alpha~ + gamma~) of (25) for the sigma-maximising W1, beta (choosing "
             f"W1, beta to maximise it instead drives it to {f_bud.ratio:.3g}: alpha~ + gamma~ -> 0); "
             f"rigorous: best over the alpha-gamma trade-off at sigma = 0 (alpha {r_bud.alpha:.6g}, "
@@ -319,22 +403,30 @@ def paper_vs_rigorous(
             "valid certificate)",
         },
         {
-            "key": "Gamma", "quantity": "dynamic rule decay Gamma~ (63)",
-            "paper_formula": f_dyn.Gamma_printed, "rigorous": r_dyn.alpha, "limit": min(lim["alpha_max"], dyn["rho"]),
+            "key": "Gamma",
+            "quantity": "dynamic rule decay Gamma~ (63)",
+            "paper_formula": f_dyn.Gamma_printed,
+            "rigorous": r_dyn.alpha,
+            "limit": min(lim["alpha_max"], dyn["rho"]),
             "note": f"printed min{{alpha~, alpha1}} = alpha~; corrected min{{alpha1, alpha2}} = "
             f"{f_dyn.Gamma_corrected:.6g} (alpha2 = {f_dyn.alpha2:.6g}); rigorous: V = delta'(I⊗P)delta "
             "+ sum mu_i at sigma = 0",
         },
         {
-            "key": "condition_62", "quantity": "condition (62) (printed / corrected)",
+            "key": "condition_62",
+            "quantity": "condition (62) (printed / corrected)",
             "paper_formula": (c["(62) as printed"]["holds"], c["(62) corrected"]["holds"]),
-            "rigorous": None, "limit": None,
+            "rigorous": None,
+            "limit": None,
             "note": f"printed -theta*rho + vartheta = {c['(62) as printed']['lhs']:.6g} > s2/beta + s3 = "
             f"{c['(62) as printed']['rhs']:.6g}; corrected needs theta > {c['theta_needed']:.3g}",
         },
         {
-            "key": "budget_dynamic", "quantity": "dynamic-rule budget (64)",
-            "paper_formula": f_dyn.ratio, "rigorous": r_dyn.budget, "limit": lim["budget_max"],
+            "key": "budget_dynamic",
+            "quantity": "dynamic-rule budget (64)",
+            "paper_formula": f_dyn.ratio,
+            "rigorous": r_dyn.budget,
+            "limit": lim["budget_max"],
             "note": "paper: Gamma~/(Gamma~ + gamma~) with the printed Gamma~; rigorous: dynamic certificate",
         },
     ]

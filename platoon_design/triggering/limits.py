@@ -117,4 +117,6 @@ def _dense_closed_loop(gain_design, Kg, mask) -> np.ndarray:
     top, model, K = gain_design.topology, gain_design.model, gain_design.K
     n = top.n
     Kblk = np.kron(np.diag(~mask).astype(float), K) + np.kron(np.diag(mask).astype(float), Kg)
-    return np.kron(np.eye(n), model.A) - np.kron(np.eye(n), model.B) @ Kblk @ np.kron(top.H, np.eye(2))
+    return np.kron(np.eye(n), model.A) - np.kron(np.eye(n), model.B) @ Kblk @ np.kron(
+        top.H, np.eye(2)
+    )

@@ -95,8 +95,7 @@ PAPER_FLAWS: tuple[str, ...] = (
     "the attacked phase (48) assumes (A-λBK_g)ᵀP(A-λBK_g) - P <= -W̃, false when K_g "
     "destabilises a mode; a growth bound divides by λmin(P), not λmax(P), and (49)'s "
     "exponent has the wrong sign",
-    "Theorem 2: (59)-(60) should read ϑ/θ; (62) should read θρ + ϑ > s2/β + s3; "
-    "Γ̃ = min{α1, α2}",
+    "Theorem 2: (59)-(60) should read ϑ/θ; (62) should read θρ + ϑ > s2/β + s3; Γ̃ = min{α1, α2}",
     "continuous-time exponentials are used for a discrete-time system; the exact discrete-time "
     "budget is r < ln(1/(1-α)) / (ln(1/(1-α)) + ln(1+γ))",
 )
@@ -167,7 +166,9 @@ def s_values(
         BK = model.B @ Kuse
         X = (BK.T @ P)[None] @ _blocks(model, Kuse, lam) - (W1 / lam)[:, None, None] * np.eye(2)
         s2 = float(np.linalg.norm(X, ord=2, axis=(1, 2)).max())
-        Y = lam[:, None, None] * ((BK.T @ P)[None] @ (2 * model.A[None] - lam[:, None, None] * BK[None]))
+        Y = lam[:, None, None] * (
+            (BK.T @ P)[None] @ (2 * model.A[None] - lam[:, None, None] * BK[None])
+        )
         Ys = 0.5 * (Y + np.swapaxes(Y, 1, 2))
         s3 = float(np.linalg.eigvalsh(Ys)[:, -1].max()) - W1
         return s1, s2, s3
@@ -270,8 +271,12 @@ def dynamic_conditions(s1, s2, s3, beta, rho, vartheta, theta) -> dict:
         "(58) theta > (1 - vartheta)/rho": _cond(theta, (1 - vartheta) / rho, ">"),
         "(58) vartheta + rho < 1": _cond(vartheta + rho, 1.0, "<"),
         "(58) vartheta < theta*rho": _cond(vartheta, theta * rho, "<"),
-        "(59)-(60) as printed: 1 - rho - theta/vartheta > 0": _cond(1 - rho - theta / vartheta, 0.0, ">"),
-        "(59)-(60) corrected: 1 - rho - vartheta/theta > 0": _cond(1 - rho - vartheta / theta, 0.0, ">"),
+        "(59)-(60) as printed: 1 - rho - theta/vartheta > 0": _cond(
+            1 - rho - theta / vartheta, 0.0, ">"
+        ),
+        "(59)-(60) corrected: 1 - rho - vartheta/theta > 0": _cond(
+            1 - rho - vartheta / theta, 0.0, ">"
+        ),
         "(61) s2/beta + s3 > vartheta": _cond(k, vartheta, ">"),
         "(62) as printed": _cond(-theta * rho + vartheta, k, ">"),
         "(62) corrected": _cond(theta * rho + vartheta, k, ">"),
@@ -340,7 +345,9 @@ class PaperFigures:
     ratio_corrected: float | None = None
     conditions: dict = field(default_factory=dict)
     sound: bool = False
-    caveat: str = PAPER_CAVEAT + ": " + "; ".join(f"({i + 1}) {f}" for i, f in enumerate(PAPER_FLAWS))
+    caveat: str = (
+        PAPER_CAVEAT + ": " + "; ".join(f"({i + 1}) {f}" for i, f in enumerate(PAPER_FLAWS))
+    )
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -422,95 +429,146 @@ def paper_figures(
         beta = check_real("beta", beta, low=0.0, low_open=True)
     if scheme == "dynamic":
         rho = check_real("rho", rho, low=0.0, high=1.0, low_open=True, high_open=True)
-        vartheta = check_real("vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True)
+        vartheta = check_real(
+            "vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True
+        )
         if rho + vartheta >= 1:
-            raise ValueError(f"rho + vartheta must be < 1 ((58)), got {rho} + {vartheta} = {rho + vartheta}")
+            raise ValueError(
+                f"rho + vartheta must be < 1 ((58)), got {rho} + {vartheta} = {rho + vartheta}"
+            )
         theta = check_real("theta", theta, low=0.0, low_open=True)
         mu0 = check_real("mu0", mu0, low=0.0, low_open=True)
 
-    top, P = gain_design.topology, gain_design.P
-    lamN, lam1 = top.lambda_max, top.lambda_min
-    lamP = float(np.linalg.eigvalsh(P)[-1])
-    Kg = mask = None
-    if attack is not None:
-        mask = attack.target_mask(top.n)
-        Kg = attack.attacked_gain(gain_design.K)
-
-    def figures(W1v: float, betav: float | None):
-        s1, s2, s3 = s_values(gain_design, W1v)
-        bound = s1 / s2
-        b = beta_for_max_sigma(s1, s2, s3) if betav is None else betav
-        W2v = w - W1v
-        at = alpha_tilde(s1, s2, s3, b, partial, W2v, lamN, lamP)
-        gt = s2a = s3a = None
-        if attack is not None:
-            _, s2a, s3a = s_values(gain_design, W1v, gain=Kg, targets=mask)
-            gt = gamma_tilde(s1, s2a, s3a, b, partial, W2v, lamN, lamP)
-        return s1, s2, s3, bound, b, W2v, at, gt, s2a, s3a
-
-    def score(W1v, betav):
-        s1, s2, s3, bound, b, _W2v, at, gt, *_ = figures(W1v, betav)
-        if not 0 < b < bound:
-            return 1e300
-        if objective == "max_sigma":
-            v = threshold(s1, s2, s3, b, partial)
-        elif objective == "max_decay":
-            v = at
-        else:  # printed (25) / (64): Γ̃ printed = min{α̃, α1} = α̃
-            v = _ratio(at, gt) if gt is not None else at
-        return -v if math.isfinite(v) else 1e300
-
-    def best_beta(W1v):
-        if beta is not None or objective == "max_sigma":
-            return beta
-        s1, s2, _s3 = s_values(gain_design, W1v)
-        ub = s1 / s2
-        res = minimize_scalar(
-            lambda x: score(W1v, x * ub), bounds=(1e-6, 1 - 1e-6), method="bounded",
-            options={"xatol": 1e-9},
-        )
-        return float(res.x) * ub
-
+    ev = _PaperEval(gain_design, attack, objective, partial, w, beta)
     if W1 is None:
         res = minimize_scalar(
-            lambda x: score(x * w, best_beta(x * w)), bounds=(1e-6, 1 - 1e-6), method="bounded",
+            lambda x: ev.score(x * w, ev.best_beta(x * w)),
+            bounds=(1e-6, 1 - 1e-6),
+            method="bounded",
             options={"xatol": 1e-9},
         )
         W1 = float(res.x) * w
-    beta_v = best_beta(W1)
-    s1, s2, s3, bound, beta_v, W2, at, gt, s2a, s3a = figures(W1, beta_v)
+    beta_v = ev.best_beta(W1)
+    s1, s2, s3, bound, beta_v, W2, at, gt, s2a, s3a = ev.figures(W1, beta_v)
     if not 0 < beta_v < bound:
         raise ValueError(f"beta must satisfy 0 < beta < s1/s2 = {bound:.6g}, got {beta_v}")
     sig = threshold(s1, s2, s3, beta_v, partial)
     sig_a = None if s2a is None else threshold(s1, s2a, s3a, beta_v, partial)
-    # first inequality of (29): (A − λBK)ᵀP(A − λBK) − P + W ⪯ 0 at every eigenvalue
-    lam = np.asarray(top.eigenvalues, dtype=float)
-    M = _blocks(gain_design.model, gain_design.K, lam)
-    L = np.swapaxes(M, 1, 2) @ P[None] @ M - P[None] + w * np.eye(2)[None]
-    lyap = float(np.linalg.eigvalsh(0.5 * (L + np.swapaxes(L, 1, 2)))[:, -1].max())
     conditions = {"(43) s1 - beta*s2 > 0": _cond(s1 - beta_v * s2, 0.0, ">")}
     if s2a is not None:
         conditions["(43) attacked: s1 - beta*s2~ > 0"] = _cond(s1 - beta_v * s2a, 0.0, ">")
     kw: dict = {}
     ratio = None if gt is None else _ratio(at, gt)
     if scheme == "dynamic":
-        dc = dynamic_conditions(s1, s2, s3, beta_v, rho, vartheta, theta)
-        a2 = dc.pop("alpha2")
-        conditions["theta_needed"] = dc.pop("theta_needed")
-        conditions.update(dc)
-        alpha1 = at  # (70)–(71): the V1 coefficient is the expression of (26)
-        G_pr = min(at, alpha1)
-        G_co = min(alpha1, a2)
-        kw = dict(
-            rho=rho, vartheta=vartheta, theta=theta, mu0=mu0, alpha1=alpha1, alpha2=a2,
-            Gamma_printed=G_pr, Gamma_corrected=G_co,
-            ratio_corrected=None if gt is None else _ratio(G_co, gt),
+        kw, ratio = _dynamic_figures(
+            s1, s2, s3, beta_v, at, gt, conditions, rho, vartheta, theta, mu0
         )
-        ratio = None if gt is None else _ratio(G_pr, gt)
+    top = gain_design.topology
     return PaperFigures(
-        scheme=scheme, partial=partial, W=w, W1=W1, W2=W2, beta=beta_v, beta_bound=bound,
-        s1=s1, s2=s2, s3=s3, s2_attacked=s2a, s3_attacked=s3a, sigma=sig, sigma_attacked=sig_a,
-        alpha_tilde=at, gamma_tilde=gt, ratio=ratio,
-        alpha_corrected=alpha_corrected(s1, s2, s3, beta_v, partial, W2, lam1, lamP),
-        lyapunov_margin=lyap, conditions=conditions, **kw,
+        scheme=scheme,
+        partial=partial,
+        W=w,
+        W1=W1,
+        W2=W2,
+        beta=beta_v,
+        beta_bound=bound,
+        s1=s1,
+        s2=s2,
+        s3=s3,
+        s2_attacked=s2a,
+        s3_attacked=s3a,
+        sigma=sig,
+        sigma_attacked=sig_a,
+        alpha_tilde=at,
+        gamma_tilde=gt,
+        ratio=ratio,
+        alpha_corrected=alpha_corrected(s1, s2, s3, beta_v, partial, W2, top.lambda_min, ev.lamP),
+        lyapunov_margin=_lyapunov_margin_29(gain_design, w),
+        conditions=conditions,
+        **kw,
     )
+
+
+class _PaperEval:
+    """The paper's figures as functions of ``W_1`` and ``β`` (the scalar searches' objective)."""
+
+    def __init__(self, gain_design, attack, objective, partial, w, beta):
+        self.gd, self.attack, self.objective = gain_design, attack, objective
+        self.partial, self.w, self.beta = partial, w, beta
+        top = gain_design.topology
+        self.lamN = top.lambda_max
+        self.lamP = float(np.linalg.eigvalsh(gain_design.P)[-1])
+        self.Kg = self.mask = None
+        if attack is not None:
+            self.mask = attack.target_mask(top.n)
+            self.Kg = attack.attacked_gain(gain_design.K)
+
+    def figures(self, W1v: float, betav: float | None):
+        partial, lamN, lamP = self.partial, self.lamN, self.lamP
+        s1, s2, s3 = s_values(self.gd, W1v)
+        bound = s1 / s2
+        b = beta_for_max_sigma(s1, s2, s3) if betav is None else betav
+        W2v = self.w - W1v
+        at = alpha_tilde(s1, s2, s3, b, partial, W2v, lamN, lamP)
+        gt = s2a = s3a = None
+        if self.attack is not None:
+            _, s2a, s3a = s_values(self.gd, W1v, gain=self.Kg, targets=self.mask)
+            gt = gamma_tilde(s1, s2a, s3a, b, partial, W2v, lamN, lamP)
+        return s1, s2, s3, bound, b, W2v, at, gt, s2a, s3a
+
+    def score(self, W1v, betav):
+        s1, s2, s3, bound, b, _W2v, at, gt, *_ = self.figures(W1v, betav)
+        if not 0 < b < bound:
+            return 1e300
+        if self.objective == "max_sigma":
+            v = threshold(s1, s2, s3, b, self.partial)
+        elif self.objective == "max_decay":
+            v = at
+        else:  # printed (25) / (64): Γ̃ printed = min{α̃, α1} = α̃
+            v = _ratio(at, gt) if gt is not None else at
+        return -v if math.isfinite(v) else 1e300
+
+    def best_beta(self, W1v):
+        if self.beta is not None or self.objective == "max_sigma":
+            return self.beta
+        s1, s2, _s3 = s_values(self.gd, W1v)
+        ub = s1 / s2
+        res = minimize_scalar(
+            lambda x: self.score(W1v, x * ub),
+            bounds=(1e-6, 1 - 1e-6),
+            method="bounded",
+            options={"xatol": 1e-9},
+        )
+        return float(res.x) * ub
+
+
+def _lyapunov_margin_29(gain_design, w) -> float:
+    """First inequality of (29): largest eigenvalue of ``(A − λBK)ᵀP(A − λBK) − P + W`` over ``λ``."""
+    P = gain_design.P
+    lam = np.asarray(gain_design.topology.eigenvalues, dtype=float)
+    M = _blocks(gain_design.model, gain_design.K, lam)
+    L = np.swapaxes(M, 1, 2) @ P[None] @ M - P[None] + w * np.eye(2)[None]
+    return float(np.linalg.eigvalsh(0.5 * (L + np.swapaxes(L, 1, 2)))[:, -1].max())
+
+
+def _dynamic_figures(s1, s2, s3, beta_v, at, gt, conditions, rho, vartheta, theta, mu0):
+    """Theorem 2's figures; adds (58)–(62) to ``conditions``; returns ``(fields, ratio)``."""
+    dc = dynamic_conditions(s1, s2, s3, beta_v, rho, vartheta, theta)
+    a2 = dc.pop("alpha2")
+    conditions["theta_needed"] = dc.pop("theta_needed")
+    conditions.update(dc)
+    alpha1 = at  # (70)–(71): the V1 coefficient is the expression of (26)
+    G_pr = min(at, alpha1)
+    G_co = min(alpha1, a2)
+    kw = dict(
+        rho=rho,
+        vartheta=vartheta,
+        theta=theta,
+        mu0=mu0,
+        alpha1=alpha1,
+        alpha2=a2,
+        Gamma_printed=G_pr,
+        Gamma_corrected=G_co,
+        ratio_corrected=None if gt is None else _ratio(G_co, gt),
+    )
+    return kw, None if gt is None else _ratio(G_pr, gt)

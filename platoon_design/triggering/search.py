@@ -38,7 +38,13 @@ class _Search:
 
     def __init__(self, fam: _Family, tol: float):
         self.fam, self.tol = fam, tol
-        self.stats = {"num_solves": 0, "failures": 0, "inaccurate": 0, "solve_time": 0.0, "status": ""}
+        self.stats = {
+            "num_solves": 0,
+            "failures": 0,
+            "inaccurate": 0,
+            "solve_time": 0.0,
+            "status": "",
+        }
         lim = spectral_limits(fam.gd, fam.attack)
         self.alpha_up = lim["alpha_max"]
         if fam.scheme == "dynamic":
@@ -61,7 +67,12 @@ class _Search:
                 f"at alpha=0 (best margin {margin if margin is None else f'{margin:.3e}'}); "
                 "reduce sigma (objective='max_sigma' finds the largest certifiable one)",
                 condition="trigger threshold sigma (decay certificate)",
-                details={"sigma": sigma, "margin": margin, "scheme": fam.scheme, "multipliers": fam.kind},
+                details={
+                    "sigma": sigma,
+                    "margin": margin,
+                    "scheme": fam.scheme,
+                    "multipliers": fam.kind,
+                },
             )
         best_a, best = fam.certified_rates(sol, sp)[0], sol
         lo, hi = max(0.0, best_a), self.alpha_up + 1e-9
@@ -134,14 +145,18 @@ class _Search:
                 cache[a] = (budget_bound(aa, gg) if aa > 0 else 0.0, s)
             return cache[a]
 
-        grid = alpha_star * np.array([0.1, 0.3, 0.5, 0.65, 0.8, 0.9, 0.96, 0.99, 1.0 - _DECAY_SLACK])
+        grid = alpha_star * np.array(
+            [0.1, 0.3, 0.5, 0.65, 0.8, 0.9, 0.96, 0.99, 1.0 - _DECAY_SLACK]
+        )
         vals = [evaluate(float(a))[0] for a in grid]
         k = int(np.argmax(vals))
         lo_b = grid[max(k - 1, 0)]
         hi_b = grid[min(k + 1, len(grid) - 1)]
         if hi_b > lo_b:
             minimize_scalar(
-                lambda a: -evaluate(float(a))[0], bounds=(lo_b, hi_b), method="bounded",
+                lambda a: -evaluate(float(a))[0],
+                bounds=(lo_b, hi_b),
+                method="bounded",
                 options={"xatol": 1e-3 * alpha_star, "maxiter": 12},
             )
         a_best = max(cache, key=lambda a: cache[a][0])
@@ -188,8 +203,12 @@ class _Search:
             margin(f * up)
             if found:
                 return found[0]
-        minimize_scalar(margin, bounds=(1e-3 * up, up * (1 - 1e-6)), method="bounded",
-                        options={"xatol": 1e-4 * up, "maxiter": 14})
+        minimize_scalar(
+            margin,
+            bounds=(1e-3 * up, up * (1 - 1e-6)),
+            method="bounded",
+            options={"xatol": 1e-4 * up, "maxiter": 14},
+        )
         return found[0] if found else None
 
     def max_sigma(self, required_budget: float):
@@ -228,7 +247,8 @@ class _Search:
                 sig *= 10.0
                 if sig > 1e4:
                     raise InfeasibleDesignError(  # pragma: no cover - decay fails long before
-                        "sigma search did not terminate", condition="max_sigma search")
+                        "sigma search did not terminate", condition="max_sigma search"
+                    )
                 s = feas(sig)
                 if s is None:
                     hi_sig = sig
@@ -257,8 +277,11 @@ class _Search:
             f"(best certified budget {best if best is None else f'{best:.6g}'}; the one-step "
             f"quadratic limit is {self.limits.get('budget_max', float('nan')):.6g})",
             condition="required budget (affected fraction r = tau0 + delta_star*f0)",
-            details={"required": required_budget, "best_at_sigma0": best,
-                     "limit": self.limits.get("budget_max")},
+            details={
+                "required": required_budget,
+                "best_at_sigma0": best,
+                "limit": self.limits.get("budget_max"),
+            },
         )
 
 
@@ -318,7 +341,9 @@ def largest_sigma(
         multipliers = _auto_multipliers(gain_design.topology, None)
     if scheme == "dynamic":
         rho = check_real("rho", rho, low=0.0, high=1.0, low_open=True, high_open=True)
-        vartheta = check_real("vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True)
+        vartheta = check_real(
+            "vartheta", vartheta, low=0.0, high=1.0, low_open=True, high_open=True
+        )
         theta = check_real("theta", theta, low=0.0, low_open=True)
     fam = _Family(gain_design, None, multipliers, scheme, rho, vartheta, theta, solver)
     search = _Search(fam, 1e-7)

@@ -97,6 +97,8 @@ def _auto_multipliers(topology, mask) -> str:
     if topology.n <= PER_VEHICLE_MAX and topology.bandwidth <= PER_VEHICLE_BANDWIDTH:
         return "per_vehicle"
     return "aggregated"
+
+
 #: Decision threshold on the LMI margin ``t`` (normalisation ``tr P̃ = 2``).
 _T_FEAS = 1e-10
 
@@ -145,7 +147,9 @@ def _solve(prob: cp.Problem, solver: str, stats: dict):
 class _Family:
     """Block data and compiled DPP problems for one (gain design, attack, multipliers, scheme)."""
 
-    def __init__(self, gd: GainDesign, attack, multipliers: str, scheme: str, rho, vartheta, theta, solver):
+    def __init__(
+        self, gd: GainDesign, attack, multipliers: str, scheme: str, rho, vartheta, theta, solver
+    ):
         self.gd, self.attack, self.kind, self.scheme = gd, attack, multipliers, scheme
         self.rho, self.vartheta, self.theta = rho, vartheta, theta
         self.solver = solver
@@ -198,7 +202,9 @@ class _Family:
             Fd = np.kron(Im, A)[None] - BKH
             out["Fd"][key] = IL[None] @ Fd @ ILi[None]
             out["Fe"][key] = IL[None] @ (-BKH) @ ILi[None]
-        out["rows"] = np.kron(Im, np.ones((2, 1))) if self.kind == "per_vehicle" else np.ones((2, 1))
+        out["rows"] = (
+            np.kron(Im, np.ones((2, 1))) if self.kind == "per_vehicle" else np.ones((2, 1))
+        )
         return out
 
     # -- σ-dependent constants ---------------------------------------------------------
@@ -288,14 +294,19 @@ class _Family:
         sol = {
             "t": float(e["t"].value),
             "P": 0.5 * (e["P"].value + e["P"].value.T),
-            "tau": {k: np.atleast_1d(np.asarray(v.value, dtype=float)).copy() for k, v in e["tau"].items()},
+            "tau": {
+                k: np.atleast_1d(np.asarray(v.value, dtype=float)).copy()
+                for k, v in e["tau"].items()
+            },
             "c": None if e["c"] is None else float(e["c"].value),
             "inaccurate": bool(rec),
         }
         return sol
 
     # -- exact numpy evaluation -------------------------------------------------------
-    def blocks_numeric(self, ph: str, P: np.ndarray, tau: np.ndarray, sp: dict, rate: float, lams=None):
+    def blocks_numeric(
+        self, ph: str, P: np.ndarray, tau: np.ndarray, sp: dict, rate: float, lams=None
+    ):
         """Numeric ``M`` blocks (batched) for phase ``ph`` at rate factor ``rate`` (``1 − α`` or ``1 + γ``)."""
         d, m = self.data, self.m
         if lams is None:
@@ -354,12 +365,16 @@ class _Family:
                 taus[k] = np.maximum(taus[k], self.vartheta * c)  # enforce the band's lower end
         alpha = self.exact_rate("nom", P, taus["nom"], sp)
         if self.scheme == "dynamic":
-            alpha = min(alpha, self.rho - (taus["nom"].max() / sol["c"] - self.vartheta) / self.theta)
+            alpha = min(
+                alpha, self.rho - (taus["nom"].max() / sol["c"] - self.vartheta) / self.theta
+            )
         gamma = None
         if "att" in taus:
             gamma = self.exact_rate("att", P, taus["att"], sp)
             if self.scheme == "dynamic":
-                gamma = max(gamma, (taus["att"].max() / sol["c"] - self.vartheta) / self.theta - self.rho)
+                gamma = max(
+                    gamma, (taus["att"].max() / sol["c"] - self.vartheta) / self.theta - self.rho
+                )
         info["taus"] = taus
         return alpha, gamma, info
 

@@ -118,26 +118,44 @@ def secure_consensus(
     r = budget.affected_fraction(delta_star)
     if d.certificate == "paper":
         basis = (
-            "Theorem 1, condition (25), as published" if d.scheme == "static"
+            "Theorem 1, condition (25), as published"
+            if d.scheme == "static"
             else "Theorem 2, condition (64), as published"
         )
         bound = d.budget
         failed = [
-            k for k, c in d.conditions.items()
-            if isinstance(c, dict) and "holds" in c and not c["holds"]
-            and "corrected" not in k and "attacked" not in k and not k.startswith("(59)")
+            k
+            for k, c in d.conditions.items()
+            if isinstance(c, dict)
+            and "holds" in c
+            and not c["holds"]
+            and "corrected" not in k
+            and "attacked" not in k
+            and not k.startswith("(59)")
         ]
         if not (d.alpha is not None and d.alpha > 0):
             failed.append("alpha~ > 0" if d.scheme == "static" else "(63) Gamma~ > 0")
         holds = bool(bound is not None and math.isfinite(bound) and r < bound and not failed)
         return SecureConsensusVerdict(
-            holds=holds, affected_fraction=r, bound=bound, basis=basis, sound=False,
-            alpha=d.alpha, gamma=d.gamma, decay_per_step=None, decay_per_second=None,
-            constant=None, budget=budget, delta_star=delta_star, caveat=d.caveat,
+            holds=holds,
+            affected_fraction=r,
+            bound=bound,
+            basis=basis,
+            sound=False,
+            alpha=d.alpha,
+            gamma=d.gamma,
+            decay_per_step=None,
+            decay_per_second=None,
+            constant=None,
+            budget=budget,
+            delta_star=delta_star,
+            caveat=d.caveat,
             failed_conditions=tuple(failed),
         )
     if d.gamma is None:
-        raise ValueError("triggering_design: certified without an attack; design it with attack=GainAttack(...)")
+        raise ValueError(
+            "triggering_design: certified without an attack; design it with attack=GainAttack(...)"
+        )
     a = -math.log1p(-d.alpha)
     g = math.log1p(d.gamma)
     T = d.sampling_time
@@ -145,14 +163,24 @@ def secure_consensus(
         kappa, C = a, 1.0
     else:
         kappa = a - r * (a + g)
-        C = math.exp((g + a) * (budget.zeta0 + delta_star * budget.F0) / T)
+        steps = budget.per_step(T)  # c = (ζ₀ + Δ*F₀)/T affected steps of slack
+        C = math.exp((g + a) * (steps.zeta + delta_star * steps.F / T))
     bound = budget_bound(d.alpha, d.gamma)
     basis = (
         f"one-step S-procedure certificate ({d.scheme} rule, {d.multipliers} multipliers, one P), "
         "discrete-time budget r < ln(1/(1-alpha)) / (ln(1/(1-alpha)) + ln(1+gamma))"
     )
     return SecureConsensusVerdict(
-        holds=bool(r < bound), affected_fraction=r, bound=bound, basis=basis, sound=True,
-        alpha=d.alpha, gamma=d.gamma, decay_per_step=kappa, decay_per_second=kappa / T,
-        constant=C, budget=budget, delta_star=delta_star,
+        holds=bool(r < bound),
+        affected_fraction=r,
+        bound=bound,
+        basis=basis,
+        sound=True,
+        alpha=d.alpha,
+        gamma=d.gamma,
+        decay_per_step=kappa,
+        decay_per_second=kappa / T,
+        constant=C,
+        budget=budget,
+        delta_star=delta_star,
     )
