@@ -1,7 +1,7 @@
 """The argument parser of ``platoon-design``, generated from the config schema.
 
 Each flag is one config key: its type, choices and ``nargs`` come from
-:data:`platoon_design.config.SCHEMA`, its help text from :data:`_HELP` below, and the
+:data:`platoon_design.config.SCHEMA`, its help text from :mod:`platoon_design._cli_help`, and the
 default shown in brackets from the API the key feeds (``inspect.signature``) or, for the
 keys the configuration itself defaults, from :data:`platoon_design.config.schema.DEFAULTS`.
 No default is written twice.
@@ -19,372 +19,18 @@ import inspect
 import textwrap
 from collections.abc import Sequence
 
-PROG = "platoon-design"
-
-
-# ---------------------------------------------------------------------------- value parsers
-def _edges(text: str) -> list:
-    """``"0-1,0-2,1-4:0.5"`` → ``[[0, 1], [0, 2], [1, 4, 0.5]]``."""
-    out = []
-    for item in text.replace(" ", "").split(","):
-        if not item:
-            continue
-        link, _, w = item.partition(":")
-        i, sep, j = link.partition("-")
-        try:
-            e = [int(i), int(j)] + ([float(w)] if w else [])
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"edges must look like 0-1,1-2 or 0-1:0.5 (weighted), got {item!r}"
-            ) from None
-        if not sep:
-            raise argparse.ArgumentTypeError(f"an edge is i-j, got {item!r}")
-        out.append(e)
-    return out
-
-
-def _ints(text: str) -> list:
-    try:
-        return [int(v) for v in text.replace(" ", "").split(",") if v]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected integers separated by commas, got {text!r}"
-        ) from None
-
-
-# ---------------------------------------------------------------------------- help text
-#: group → ``(flag, config key, help, extra argparse keywords)``. Types, choices and
-#: defaults are not written here: they come from the schema and the API.
-_HELP: dict[str, list[tuple[str, str, str, dict]]] = {
-    "model": [
-        ("--sampling-time", "model.sampling_time", "sampling period T in seconds", {"metavar": "T"})
-    ],
-    "topology": [
-        ("--topology", "topology.kind", "topology kind", {}),
-        ("--n", "topology.n", "number of followers", {"metavar": "N"}),
-        (
-            "--edges",
-            "topology.edges",
-            "links, 0 = leader, e.g. 0-1,0-2,0-3,1-4,2-5,3-6 (implies --topology edges)",
-            {"type": _edges, "metavar": "I-J,..."},
-        ),
-    ],
-    "design": [
-        (
-            "--method",
-            "design.method",
-            "gain synthesis: the paper's MARE route or direct LMI synthesis",
-            {},
-        ),
-        (
-            "--xi",
-            "design.xi",
-            "Riccati parameter xi (default: the best in the admissible window)",
-            {},
-        ),
-        ("--W", "design.W", "right-hand side W = w*I of the MARE", {}),
-        ("--spectrum", "design.spectrum", "eigenvalues used in (13), (15), (16)", {}),
-        (
-            "--attack-margin",
-            "design.attack_margin",
-            "lmi only: certificate must also hold with kv + margin",
-            {},
-        ),
-        ("--solver", "design.solver", "cvxpy solver", {}),
-        (
-            "--gains",
-            "gains.file",
-            "use the gain design in FILE (JSON from 'design --output') instead of designing",
-            {"metavar": "FILE"},
-        ),
-    ],
-    "bare_gain": [
-        (
-            "--K",
-            "gains.K",
-            "simulate with this bare gain [kp, kv] instead of a design",
-            {"metavar": ("KP", "KV")},
-        )
-    ],
-    "trigger_design": [
-        ("--scheme", "trigger.scheme", "broadcast rule", {}),
-        ("--sigma", "trigger.sigma", "trigger threshold sigma >= 0", {}),
-        ("--objective", "trigger.objective", "co-design objective of design_triggering", {}),
-        (
-            "--certificate",
-            "trigger.certificate",
-            "rigorous S-procedure LMI or the paper's formulas (flagged)",
-            {},
-        ),
-    ],
-    "trigger_options": [
-        (
-            "--multipliers",
-            "trigger.multipliers",
-            "lmi: S-procedure multipliers per vehicle or one aggregated (scalable, more conservative)",
-            {},
-        ),
-        ("--partial", "trigger.partial", "paper: the constant of (21)", {}),
-        ("--W1", "trigger.W1", "paper: split W = W1 + W2 (default: searched)", {}),
-        ("--beta", "trigger.beta", "paper: Young's beta (default: searched)", {}),
-    ],
-    "trigger_dynamic": [
-        ("--rho", "trigger.rho", "dynamic rule: rho in (0, 1)", {}),
-        ("--vartheta", "trigger.vartheta", "dynamic rule: vartheta in (0, 1)", {}),
-        ("--theta", "trigger.theta", "dynamic rule: theta > 0", {}),
-        ("--mu0", "trigger.mu0", "dynamic rule: mu_i(0) > 0", {}),
-    ],
-    "trigger_sim": [
-        (
-            "--design-trigger",
-            "trigger.design",
-            "design the rule with design_triggering, then simulate it",
-            {},
-        )
-    ],
-    "attack_kv": [
-        ("--attacked-kv", "attack.attacked_kv", "kv while attacked", {}),
-        (
-            "--gain-offset",
-            "attack.gain_offset",
-            "added to kv while attacked (instead of --attacked-kv)",
-            {},
-        ),
-    ],
-    "attack_gain": [
-        (
-            "--targets",
-            "attack.targets",
-            "attacked followers (default every follower)",
-            {"type": _ints, "metavar": "I,J,..."},
-        )
-    ],
-    "attack_sequence": [
-        (
-            "--sequence",
-            "attack.sequence",
-            "when the attack is active (reference: 12 steps every 100; random draws from the budget)",
-            {},
-        ),
-        (
-            "--attack-start",
-            "attack.start_step",
-            "persistent attack from this step (implies --sequence persistent)",
-            {"metavar": "STEP"},
-        ),
-    ],
-    "budget": [
-        (
-            "--budget",
-            "budget.preset",
-            "budget preset (zeta0, tau0, F0, f0) of the paper's Example 1",
-            {},
-        ),
-        ("--zeta0", "budget.zeta0", "duration slack zeta0 (s)", {}),
-        ("--tau0", "budget.tau0", "attacked-time fraction tau0 in (0, 1)", {}),
-        ("--F0", "budget.F0", "frequency slack F0", {}),
-        ("--f0", "budget.f0", "attack frequency f0 (1/s)", {}),
-        ("--delta-star", "budget.delta_star", "Delta* (s) for the secure-consensus verdict", {}),
-    ],
-    "simulation": [
-        ("--steps", "simulation.steps", "number of steps", {}),
-        ("--seed", "simulation.seed", "seed of the random draws", {}),
-        ("--spacing", "simulation.spacing", "desired spacing d (m)", {}),
-        ("--hold", "simulation.hold", "estimate held between broadcasts", {}),
-        (
-            "--control",
-            "simulation.control",
-            "recompute u every step, or hold it between own broadcasts",
-            {},
-        ),
-        (
-            "--initial-state",
-            "simulation.initial_state",
-            "initial states (auto: the paper's for N = 6, else random)",
-            {},
-        ),
-        (
-            "--scenarios",
-            "simulation.scenarios",
-            "run a Monte Carlo batch of this many scenarios (simulate_batch)",
-            {},
-        ),
-        (
-            "--envelope",
-            "simulation.envelope",
-            "batch: check V(t) against the certified envelope",
-            {},
-        ),
-    ],
-    "limits": [
-        (
-            "--comm-range",
-            "limits.comm_range",
-            "largest |i - j| of a link (leader at 0)",
-            {"metavar": "R"},
-        ),
-        ("--max-degree", "limits.max_degree", "links per follower, pin included", {}),
-        ("--leader-fanout", "limits.leader_fanout", "followers the leader pins", {}),
-        ("--max-links", "limits.max_links", "total links, pins included", {}),
-    ],
-    "search": [
-        (
-            "--lambda-min-floor",
-            "search.lambda_min_floor",
-            "only topologies with lambda_min(H) >= this",
-            {},
-        ),
-        ("--top", "search.top", "candidates to return", {}),
-        ("--search-method", "search.method", "exact branch and bound or heuristic", {}),
-        ("--time-limit", "search.time_limit", "seconds", {}),
-    ],
-    "search_mitigate": [
-        ("--search-method", "search.method", "exact branch and bound or heuristic", {}),
-        ("--time-limit", "search.time_limit", "seconds", {}),
-    ],
-    "mitigate": [
-        (
-            "--ignore-consensus-window",
-            "mitigate.keep_consensus_window",
-            "do not require the new topology to keep the consensus window (15)",
-            {"action": "store_const", "const": False},
-        )
-    ],
-    "sweep": [
-        ("--task", "sweep.task", "what each point runs", {}),
-        ("--mode", "sweep.mode", "grid (Cartesian product) or random sample", {}),
-        ("--samples", "sweep.samples", "random mode: number of points", {"metavar": "N"}),
-        (
-            "--sweep-seed",
-            "sweep.seed",
-            "seed from which every task's seed is derived",
-            {"metavar": "SEED"},
-        ),
-        ("--repeats", "sweep.repeats", "runs per point, each with its own seed", {"metavar": "R"}),
-    ],
-}
-
-#: Config keys whose default belongs to an API: key → (module, callable, parameter).
-_API_DEFAULTS: dict[str, tuple[str, str, str]] = {
-    "model.sampling_time": ("platoon_design.model", "PlatoonModel", "sampling_time"),
-    **{
-        f"design.{p}": ("platoon_design.synthesis", "design_gains", p)
-        for p in ("method", "W", "spectrum", "attack_margin", "solver")
-    },
-    **{
-        f"trigger.{p}": ("platoon_design.triggering", "design_triggering", p)
-        for p in ("objective", "certificate", "multipliers", "partial")
-    },
-    **{
-        f"simulation.{p}": ("platoon_design.simulation", "simulate", p)
-        for p in ("steps", "spacing", "hold", "control")
-    },
-    "search.top": ("platoon_design.mitigation", "search_topologies", "top"),
-    "search.method": ("platoon_design.mitigation", "search_topologies", "method"),
-    "attack.attacked_kv": ("platoon_design.attacks", "GainAttack", "attacked_kv"),
-}
-
-_TITLES = {
-    "model": "model",
-    "topology": "topology",
-    "design": "gain design",
-    "bare_gain": "gain",
-    "trigger_design": "trigger",
-    "trigger_dynamic": "trigger",
-    "trigger_sim": "trigger",
-    "trigger_options": "trigger design options",
-    "attack_kv": "attack",
-    "attack_gain": "attack",
-    "attack_sequence": "attack sequence",
-    "budget": "attack budget",
-    "simulation": "simulation",
-    "limits": "bandwidth limits",
-    "search": "topology search",
-    "search_mitigate": "topology search",
-    "mitigate": "mitigation",
-    "sweep": "sweep",
-}
-
-COMMANDS: dict[str, dict] = {
-    "design": {
-        "groups": ("model", "topology", "design"),
-        "help": "design a consensus gain K with a Lyapunov certificate (design_gains)",
-        "sections": "[model], [topology], [design]",
-        "example": "platoon-design design --n 6 --xi 0.98995 --output design.json",
-    },
-    "trigger": {
-        "groups": (
-            "model",
-            "topology",
-            "design",
-            "trigger_design",
-            "trigger_options",
-            "trigger_dynamic",
-            "attack_kv",
-            "attack_gain",
-            "budget",
-        ),
-        "help": "design an event-triggering rule and certify it under attack "
-        "(design_triggering; secure_consensus with a budget)",
-        "sections": "[model], [topology], [design] or [gains], [trigger], [attack], [budget]",
-        "example": "platoon-design trigger --gains design.json --sigma 0 --budget paper_example1",
-    },
-    "simulate": {
-        "groups": (
-            "model",
-            "topology",
-            "design",
-            "bare_gain",
-            "trigger_design",
-            "trigger_dynamic",
-            "trigger_sim",
-            "trigger_options",
-            "attack_kv",
-            "attack_gain",
-            "attack_sequence",
-            "budget",
-            "simulation",
-        ),
-        "help": "simulate the platoon under a broadcast rule and an attack (simulate; "
-        "simulate_batch with --scenarios)",
-        "sections": "[model], [topology], [design] or [gains], [trigger], [attack], [budget], "
-        "[simulation]",
-        "example": "platoon-design simulate --sigma 1e-3 --sequence reference --steps 500",
-    },
-    "search": {
-        "groups": ("topology", "limits", "search"),
-        "help": "find the topologies with the smallest lambda_max(H) under bandwidth limits "
-        "(search_topologies)",
-        "sections": "[topology] (n), [limits], [search]",
-        "example": "platoon-design search --n 6 --comm-range 3",
-    },
-    "mitigate": {
-        "groups": (
-            "model",
-            "topology",
-            "design",
-            "attack_kv",
-            "limits",
-            "search_mitigate",
-            "mitigate",
-        ),
-        "help": "find a topology on which the attacked gain satisfies Lemma 1 (mitigate)",
-        "sections": "[model], [topology], [design] or [gains], [attack], [limits], "
-        "[search] (method, time_limit), [mitigate]",
-        "example": "platoon-design mitigate --attacked-kv 3.25 --comm-range 3",
-    },
-}
-
-_SWEEP_HELP = "run or resume a parameter sweep (platoon_design.sweep.run)"
-REPRODUCE_HELP = (
-    "reproduce the paper's tables and figures (examples/reproduce_paper.py's code path)"
+from ._cli_help import (
+    _API_DEFAULTS,
+    _HELP,
+    _TITLES,
+    COMMANDS,
+    IMPLIES,
+    PROG,
+    REPRODUCE_HELP,
+    SWEEP_HELP,
 )
 
-#: A flag that also sets another key (unless that key is given too).
-IMPLIES = {
-    "topology.edges": ("topology.kind", "edges"),
-    "attack.start_step": ("attack.sequence", "persistent"),
-}
+__all__ = ["COMMANDS", "IMPLIES", "PROG", "REPRODUCE_HELP", "build_parser", "top_parser"]
 
 
 # ---------------------------------------------------------------------------- generation
@@ -495,7 +141,7 @@ def top_parser() -> argparse.ArgumentParser:
     parser, sub = _top_parser()
     for name, spec in COMMANDS.items():
         sub.add_parser(name, help=spec["help"], add_help=False)
-    sub.add_parser("sweep", help=_SWEEP_HELP, add_help=False)
+    sub.add_parser("sweep", help=SWEEP_HELP, add_help=False)
     sub.add_parser("reproduce", help=REPRODUCE_HELP, add_help=False)
     return parser
 
@@ -524,15 +170,18 @@ def build_parser(command: str | None, *, add_reproduce) -> argparse.ArgumentPars
     if command in (None, "sweep"):
         _add_sweep(sub, table)
     else:
-        sub.add_parser("sweep", help=_SWEEP_HELP, add_help=False)
-    add_reproduce(sub)
+        sub.add_parser("sweep", help=SWEEP_HELP, add_help=False)
+    if command in (None, "reproduce"):
+        add_reproduce(sub)
+    else:
+        sub.add_parser("reproduce", help=REPRODUCE_HELP, add_help=False)
     return parser
 
 
 def _add_sweep(sub, table) -> None:
     p = sub.add_parser(
         "sweep",
-        help=_SWEEP_HELP,
+        help=SWEEP_HELP,
         description=textwrap.dedent("""\
             Run a grid or a random sample over any config keys, one task per point (and
             repeat), each with a deterministic seed. Rows are appended to a JSON-lines file as

@@ -30,7 +30,7 @@ from platoon_design.simulation import (
 from platoon_design.sweep import derive_seed, evaluate, plan, read_rows, run
 
 XI = math.sqrt(0.98)
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 BASE = {
     "design": {"xi": XI},
