@@ -55,6 +55,7 @@ from .mare import (
 )
 from .model import PlatoonModel
 from .stability import (  # noqa: F401  (re-exported: synthesis was their home)
+    GraphWeighting,
     StabilityRegion,
     _as_gain,
     _balance,
@@ -197,7 +198,8 @@ class GainDesign:
         Lyapunov certificate: ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − decay_rate) P`` for every
         eigenvalue ``λ`` of ``H`` (re-checked with numpy; see ``margins``).
     decay_rate : float
-        Certified decay per step of ``V = δᵀ(I ⊗ P)δ``.
+        Certified decay per step of ``V = δᵀ(I ⊗ P)δ`` (directed topology:
+        ``V = δᵀ(Π ⊗ P)δ`` with the graph weighting ``weighting``).
     spectral_radius : float
         ``ρ(J)`` of (9) over every eigenvalue of ``H``.
     stability_region : StabilityRegion
@@ -205,6 +207,9 @@ class GainDesign:
     margins : dict
         Numbers of the independent re-check (smallest eigenvalues of the certificate LMIs,
         MARE residuals, cross-check differences).
+    weighting : GraphWeighting or None
+        Graph part ``Π`` of the certificate for a directed topology or a model other than the
+        paper's (``None`` for the paper's model on an undirected graph, where ``Π = I``).
     """
 
     K: np.ndarray
@@ -222,6 +227,7 @@ class GainDesign:
     attack_margin: float = 0.0
     margins: dict = field(default_factory=dict, repr=False)
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
+    weighting: GraphWeighting | None = field(default=None, repr=False)
 
     @property
     def kp(self) -> float:
@@ -272,7 +278,7 @@ class GainDesign:
             "attack_margin": self.attack_margin,
             "margins": dict(self.margins),
             "solver_stats": None if self.solver_stats is None else self.solver_stats.to_dict(),
-        }
+        } | ({} if self.weighting is None else {"weighting": self.weighting.to_dict()})
 
     @classmethod
     def from_dict(cls, data: dict) -> GainDesign:
@@ -297,6 +303,9 @@ class GainDesign:
             solver_stats=None
             if data.get("solver_stats") is None
             else lmi.SolverStats.from_dict(data["solver_stats"]),
+            weighting=None
+            if data.get("weighting") is None
+            else GraphWeighting.from_dict(data["weighting"]),
         )
 
     def __eq__(self, other) -> bool:
@@ -371,7 +380,9 @@ def design_gains(
     spectrum = check_choice("spectrum", spectrum, SPECTRA)
     attack_margin = check_real("attack_margin", attack_margin)
     tol = check_real("tol", tol, low=0.0, low_open=True)
-    solver = lmi.check_solver(solver)
+    solver = _check_solver(solver)
+    if topology.directed or not model.is_paper_model:
+        return _design_general(topology, model, method, xi, W, spectrum, attack_margin, solver, tol)
     if method == "riccati":
         if attack_margin:
             raise ValueError("attack_margin is supported by method='lmi' only")
@@ -394,6 +405,45 @@ def design_gains(
 def _riccati_K(model, P, center):
     A, B = model.A, model.B
     return (B.T @ P @ A) / float((B.T @ P @ B).item()) / center
+
+
+_SOLVERS_OK: set = set()
+
+
+def _check_solver(solver) -> str:
+    """:func:`lmi.check_solver`, remembering names already validated (``installed_solvers()``
+    costs about a millisecond a call)."""
+    if isinstance(solver, str) and solver.upper() in _SOLVERS_OK:
+        return solver.upper()
+    name = lmi.check_solver(solver)
+    _SOLVERS_OK.add(name)
+    return name
+
+
+def _design_general(topology, model, method, xi, W, spectrum, g, solver, tol) -> GainDesign:
+    """Directed topology or a model other than the paper's (:mod:`._general_design`)."""
+    from . import _general_design as gen
+
+    if method == "riccati":
+        if g:
+            raise ValueError("attack_margin is supported by method='lmi' only")
+        if xi is not None:
+            xi = check_real("xi", xi)
+        if topology.directed:
+            win = gen.disc_window(topology, model)
+            spectrum = "pinned"
+        else:
+            win = xi_window(topology, spectrum=spectrum)
+            win["high"] = gen.xi_high(model)
+        K, P, w, margins, stats, extra = gen.design_riccati(topology, model, xi, W, win, solver)
+        extra["spectrum"] = spectrum
+    else:
+        if xi is not None or W is not None:
+            raise ValueError("xi and W apply to method='riccati' only")
+        K, P, w, margins, stats, extra = gen.design_lmi(topology, model, g, solver, tol)
+    return _result(
+        topology, model, K, P, w.decay_rate, method, margins, stats, weighting=w, **extra
+    )
 
 
 def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
@@ -487,7 +537,7 @@ def _result(topology, model, K, P, decay, method, margins, stats, **extra) -> Ga
         model=model,
         decay_rate=decay,
         spectral_radius=spectral_radius(topology, model, K),
-        stability_region=stability_region(topology, model, float(K[0, 0])),
+        stability_region=stability_region(topology, model, float(K[0, 0]), gain=K),
         margins=margins,
         solver_stats=stats,
         **extra,

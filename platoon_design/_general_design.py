@@ -1,0 +1,341 @@
+r"""Gain design for directed topologies and general vehicle models (used by ``design_gains``).
+
+Riccati route: the complex consensus disc
+-----------------------------------------
+Let ``P`` solve the MARE (14), ``P = AᵀPA − (1 − ξ²) G + W`` with
+``G = AᵀPB (BᵀPB)⁻¹ BᵀPA``, and ``K = K₀/c`` with ``K₀ = (BᵀPB)⁻¹BᵀPA`` and a real
+``c > 0``. For any complex ``λ`` put ``s = λ/c``; since ``K₀ᵀ(BᵀPB)K₀ = G`` and
+``AᵀPBK₀ = G``,
+
+``(A − λBK)ᴴ P (A − λBK) = AᵀPA − 2Re(s) G + |s|² G = P − W − (ξ² − |1 − s|²) G``.
+
+``G ⪰ 0``, so at every ``λ`` of the disc ``|λ − c| ≤ ξc`` the block is contracting,
+``(A − λBK)ᴴP(A − λBK) ⪯ P − W ≺ P`` (Hengster-Movric, You, Lewis and Xie, Automatica 2013;
+the discrete-time consensus region of Li, Duan and Chen). For a real spectrum this is (15).
+The disc must contain every eigenvalue of ``H``: with ``u = 1/c``,
+``|λ_l − c|²/c² = 1 − 2u Re λ_l + u²|λ_l|²`` is convex in ``u``, so the smallest
+admissible ``ξ`` is ``ξ_min = min_u max_l |1 − uλ_l|`` (a one-dimensional convex problem,
+``< 1`` exactly when every ``Re λ_l > 0``) and the optimal ``u`` gives the centre. The MARE
+needs ``ξ < 1/∏|λᵘ(A)|`` for one input (Sinopoli et al.'s critical value; ``= 1`` for the
+double integrators and the lag model); for several inputs this is only necessary and the
+SDP decides. Window: ``(ξ_min, 1/∏|λᵘ(A)|)``.
+
+LMI route: vertices of a polygon
+--------------------------------
+In ``Q = P⁻¹``, ``Y = KQ``, the decay condition at ``λ`` is, by the Schur complement,
+``L(λ) = [[(1 − α)Q, (AQ − λBY)ᴴ], [AQ − λBY, Q]] ⪰ 0`` (``Q ≻ 0``), equivalent to
+``(A − λBK)ᴴP(A − λBK) ⪯ (1 − α)P``. ``L`` is affine in ``(Re λ, Im λ)`` for fixed
+``(Q, Y, α)``, so ``{λ : L(λ) ⪰ 0}`` is convex: imposing ``L ⪰ 0`` at the vertices of a
+convex polygon imposes it on the whole polygon, in particular at every eigenvalue inside.
+The polygon is the convex hull of the spectrum (its vertices are eigenvalues); with more than
+``_MAX_VERTICES`` hull vertices, a regular polygon circumscribing the spectrum's enclosing
+disc. A complex Hermitian LMI ``X_r + iX_i ⪰ 0`` is solved as the real
+``[[X_r, −X_i], [X_i, X_r]] ⪰ 0``.
+
+Both routes give a per-eigenvalue certificate; for a directed graph the graph weighting of
+:mod:`platoon_design.stability` turns it into a certificate of the whole platoon, which is
+then re-checked on the full closed loop (:func:`~platoon_design.stability.verify_closed_loop`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cvxpy as cp
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from . import lmi
+from .errors import InfeasibleDesignError, SolverError
+from .mare import _as_W, _mare_sdp_once, solve_mare_general
+from .stability import (
+    _block_decay,
+    closed_loop_certificate,
+    distinct_eigenvalues,
+    verify_closed_loop,
+)
+
+#: Most polygon vertices imposed in the LMI route.
+_MAX_VERTICES = 24
+
+
+# ---------------------------------------------------------------------------- disc
+def xi_high(model) -> float:
+    """``1/∏|λᵘ(A)|`` for one input (the MARE's critical ξ), 1 for several inputs (capped)."""
+    mu = np.abs(np.linalg.eigvals(model.A))
+    prod = float(np.prod(mu[mu >= 1.0])) if np.any(mu >= 1.0) else 1.0
+    if model.n_inputs == 1:
+        return min(1.0, 1.0 / prod)
+    return 1.0
+
+
+def disc_window(topology, model) -> dict:
+    """The ξ window and centre of the consensus disc for a directed topology (module docstring)."""
+    lams = distinct_eigenvalues(topology)
+    if np.any(lams.real <= 0):
+        raise InfeasibleDesignError(
+            "an eigenvalue of H has a non-positive real part; no consensus disc excludes 0",
+            condition="consensus disc",
+            details={"min_real": float(lams.real.min())},
+        )
+    mod2 = np.abs(lams) ** 2
+    us = lams.real / mod2
+
+    def f(u):
+        return float(np.max(1.0 - 2.0 * u * lams.real + u * u * mod2))
+
+    lo, hi = float(us.min()), float(us.max())
+    if hi - lo <= 1e-15 * hi:
+        u = 0.5 * (lo + hi)
+    else:
+        u = float(
+            minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-14 * hi}).x
+        )
+    xi_min = math.sqrt(max(f(u), 0.0))
+    return {
+        "low": xi_min,
+        "high": xi_high(model),
+        "low_disc": xi_min,
+        "center": 1.0 / u,
+        "radius": xi_min / u,
+        "spectrum": "pinned",
+        "eigenvalues": (float(lams.real.min()), float(np.abs(lams).max())),
+    }
+
+
+def _riccati_K(model, P, center):
+    A, B = model.A, model.B
+    return np.linalg.solve(B.T @ P @ B, B.T @ P @ A) / center
+
+
+def _certify(topology, model, K, P, *, gain_offsets=(0.0,)):
+    """Graph-weighted certificate at every gain offset; the weakest rate, re-checked."""
+    ws = [closed_loop_certificate(topology, model, K, P, gain_offset=g) for g in gain_offsets]
+    w = min(ws, key=lambda x: x.decay_rate)
+    margins = {}
+    if not w.decay_rate > 0:
+        return w, margins
+    for g, wg in zip(gain_offsets, ws, strict=True):
+        key = "closed_loop_margin" + (f"_g{g:g}" if g else "")
+        margins[key] = verify_closed_loop(
+            topology, model, K, P, wg, decay_rate=w.decay_rate * (1 - 1e-9), gain_offset=g
+        )
+    margins["graph_weight_epsilon"] = w.epsilon
+    margins["block_decay_rate"] = w.block_decay_rate
+    margins["log10_transient_constant"] = w.log10_transient_constant
+    return w, margins
+
+
+def design_riccati(topology, model, xi, W, win, solver):
+    """Riccati route for a general model / directed graph. Returns the GainDesign pieces."""
+    t0 = time.perf_counter()
+    Wm = _as_W(W, model.n_states)
+    lo, hi = win["low"], win["high"]
+    if not lo < hi:
+        raise InfeasibleDesignError(
+            f"the ξ window is empty: the consensus disc needs ξ > {lo:.6g} and the MARE needs "
+            f"ξ < {hi:.6g}",
+            condition="consensus disc ξ window",
+            details={k: v for k, v in win.items() if k != "eigenvalues"},
+        )
+    center = win["center"]
+    lams = (
+        distinct_eigenvalues(topology)
+        if topology.directed
+        else np.array([topology.lambda_min, topology.lambda_max])
+    )
+    if xi is None:
+
+        def neg(x):
+            try:
+                P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
+            except SolverError:
+                return math.inf
+            if P is None or lmi.min_eig(P) <= 0:
+                return math.inf
+            return -float(_block_decay(model, _riccati_K(model, P, center), P, lams).min())
+
+        span = hi - lo
+        top = max(hi - 1e-4, lo + 0.99 * span) if span > 1e-4 else lo + 0.99 * span
+        res = minimize_scalar(
+            neg, bounds=(lo + 1e-9 * span, top), method="bounded", options={"xatol": 1e-6}
+        )
+        xi = float(res.x)
+    elif not lo < xi < hi:
+        which = "consensus disc" if xi <= lo else "(13) MARE ξ bound"
+        raise InfeasibleDesignError(
+            f"xi={xi:.6g} is outside the admissible window ({lo:.6g}, {hi:.6g}); failed "
+            f"condition {which}",
+            condition=which,
+            details={"xi": xi, "low": lo, "high": hi},
+        )
+    P, stats = solve_mare_general(model, xi, Wm, solver)
+    K = _riccati_K(model, P, center)
+    w, margins = _certify(topology, model, K, P)
+    if not w.decay_rate > 0:
+        raise InfeasibleDesignError(
+            f"the Riccati gain is not certified: decay rate {w.decay_rate:.3e} <= 0",
+            condition="decay certificate",
+        )
+    from .mare import mare_residual
+
+    margins["mare_residual"] = mare_residual(model, xi, Wm, P)
+    stats = lmi.SolverStats(stats.solver, stats.status, stats.num_solves, time.perf_counter() - t0)
+    return K, P, w, margins, stats, {"W": Wm, "xi": xi, "xi_window": win}
+
+
+# ---------------------------------------------------------------------------- polygon LMI
+def polygon_vertices(topology) -> np.ndarray:
+    """Vertices (complex) of a convex polygon containing the spectrum of ``H``."""
+    if not topology.directed:
+        return np.array([topology.lambda_min, topology.lambda_max], dtype=complex)
+    lams = distinct_eigenvalues(topology)
+    if np.all(lams.imag == 0):  # a real spectrum: the segment [min λ, max λ] (or a point)
+        r = lams.real
+        return np.unique(np.array([r.min(), r.max()])).astype(complex)
+    pts = np.column_stack([lams.real, lams.imag])
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(pts)
+        verts = lams[hull.vertices]
+    except QhullError:  # collinear: the two ends of the segment
+        t = np.argsort(lams.real + 1e-9 * lams.imag)
+        verts = lams[[t[0], t[-1]]]
+    if verts.size <= _MAX_VERTICES:
+        return verts
+    c = 0.5 * (lams.real.min() + lams.real.max())
+    r = float(np.abs(lams - c).max())
+    m = _MAX_VERTICES
+    return c + (r / math.cos(math.pi / m)) * np.exp(2j * math.pi * np.arange(m) / m)
+
+
+_GLMI_CACHE: dict = {}
+
+
+def _glmi_problem(n: int, m: int, nv: int, cplx: bool, attack: bool):
+    """DPP decay LMI at ``nv`` vertices for an ``n``-state, ``m``-input model (cached)."""
+    key = (n, m, nv, cplx, attack)
+    if key in _GLMI_CACHE:
+        return _GLMI_CACHE[key]
+    Q = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((m, n))
+    alpha = cp.Parameter(nonneg=True)
+    AmI = cp.Parameter((n, n))
+    Br = [cp.Parameter((n, m)) for _ in range(nv)]
+    Bi = [cp.Parameter((n, m)) for _ in range(nv)] if cplx else []
+    Gr_ = [cp.Parameter((n, n)) for _ in range(nv)] if attack else []
+    Gi_ = [cp.Parameter((n, n)) for _ in range(nv)] if attack and cplx else []
+    cons = [Q >> np.eye(n)]
+    Z = np.zeros((n, n))
+    for v in range(nv):
+        variants = [(0, False)] + ([(0, True)] if attack else [])
+        for _, att in variants:
+            Gr = AmI @ Q - Br[v] @ Y - (Gr_[v] @ Q if att else 0)
+            Lr = cp.bmat([[-alpha * Q - Gr - Gr.T, Gr.T], [Gr, Q]])
+            if cplx:
+                Gi = -Bi[v] @ Y - (Gi_[v] @ Q if att else 0)
+                Li = cp.bmat([[-(Gi - Gi.T), -Gi.T], [Gi, Z]])
+                L = cp.bmat([[Lr, -Li], [Li, Lr]])
+            else:
+                L = Lr
+            cons.append(0.5 * (L + L.T) >> 0)
+    prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
+    _GLMI_CACHE[key] = (prob, Q, Y, alpha, AmI, Br, Bi, Gr_, Gi_)
+    return _GLMI_CACHE[key]
+
+
+def design_lmi(topology, model, g, solver, tol):
+    """Polygon-vertex LMI route for a general model / directed graph."""
+    t0 = time.perf_counter()
+    n, m = model.n_states, model.n_inputs
+    verts = polygon_vertices(topology)
+    cplx = bool(np.any(verts.imag != 0))
+    prob, Q, Y, alpha_p, AmI, Br, Bi, Gr_, Gi_ = _glmi_problem(n, m, verts.size, cplx, bool(g))
+    A, B = model.A, model.B
+    E = np.zeros((m, n))
+    E[:, 1] = 1.0
+    AmI.value = A - np.eye(n)
+    for v, lam in enumerate(verts):
+        Br[v].value = lam.real * B
+        if cplx:
+            Bi[v].value = lam.imag * B
+        if g:
+            Gr_[v].value = lam.real * g * (B @ E)
+            if cplx:
+                Gi_[v].value = lam.imag * g * (B @ E)
+    offsets = (0.0, g) if g else (0.0,)
+    n_solves = 0
+    outcome = {}
+
+    best = None
+
+    def feasible(a):
+        nonlocal n_solves
+        alpha_p.value = a
+        n_solves += 1
+        try:
+            ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI", warn=False)
+        except SolverError as exc:
+            outcome[a] = f"solver failure: {exc}"
+            return None
+        outcome[a] = status
+        if not ok or (best is not None and status in lmi.INACCURATE_STATUSES):
+            return None  # once a point is found, an inaccurate one does not move the bracket
+        Qv = 0.5 * (Q.value + Q.value.T)
+        P = np.linalg.inv(Qv)
+        P = 0.5 * (P + P.T)
+        K = Y.value @ P
+        w = min(
+            (closed_loop_certificate(topology, model, K, P, gain_offset=o) for o in offsets),
+            key=lambda x: x.decay_rate,
+        )
+        return (w.block_decay_rate, K, P, status) if w.block_decay_rate > 0 else None
+
+    hi, a = 1.0, 0.5
+    while a > 1e-12:
+        res = feasible(a)
+        if res is not None:
+            best = res
+            break
+        hi, a = a, a * 0.5
+    if best is None:
+        smallest = outcome[min(outcome)]
+        if smallest in lmi.INFEASIBLE_STATUSES:
+            raise InfeasibleDesignError(
+                "no gain K makes (A − λBK)ᴴP(A − λBK) ≺ P at every vertex of the polygon "
+                "enclosing the spectrum of H"
+                + (f" with attack margin {g}" if g else "")
+                + f" (decay LMI infeasible down to α = {min(outcome):.1e})",
+                condition="decay LMI",
+                details={"vertices": [complex(v) for v in verts], "attack_margin": g},
+            )
+        raise SolverError(
+            f"{solver} could not resolve a certified decay rate down to α = {min(outcome):.1e} "
+            f"(last outcome: {smallest})"
+        )
+    lo = a
+    while hi - lo > tol * max(lo, 1e-300):
+        mid = 0.5 * (lo + hi)
+        res = feasible(mid)
+        if res is not None:
+            lo = mid
+            if res[0] > best[0]:
+                best = res
+        else:
+            hi = mid
+    _, K, P, status = best
+    if status in lmi.INACCURATE_STATUSES:
+        lmi.warn_inaccurate(solver, "the decay-rate LMI")
+    w, margins = _certify(topology, model, K, P, gain_offsets=offsets)
+    if not w.decay_rate > 0:
+        raise InfeasibleDesignError(
+            f"the LMI gain is not certified on the whole platoon: decay {w.decay_rate:.3e}",
+            condition="decay certificate",
+        )
+    margins["bisection_lower"] = lo
+    margins["bisection_upper"] = hi
+    margins["polygon_vertices"] = int(verts.size)
+    stats = lmi.SolverStats(solver, status, n_solves, time.perf_counter() - t0)
+    return K, P, w, margins, stats, {"attack_margin": g}
