@@ -26,6 +26,7 @@ import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from .. import _serial
 from .._checks import check_int, check_type
 from ..errors import InfeasibleLimitsError
 from ..topology import Topology
@@ -238,6 +239,12 @@ class BandwidthLimits:
                 condition="max_degree",
                 details={"max_degree": 1, "pinnable": k, "n": n},
             )
+        self._check_required(n)
+        self._check_connected(n, cand)
+        return cand
+
+    def _check_required(self, n: int) -> None:
+        """The required links against the caps (leader fan-out, degree, link count)."""
         req = self.required_links
         deg = [0] * (n + 1)
         for i, j in req:
@@ -261,6 +268,9 @@ class BandwidthLimits:
                 f"{len(req)} required links exceed max_links={self.max_links}",
                 condition="required links vs max_links",
             )
+
+    def _check_connected(self, n: int, cand) -> None:
+        """Every follower is reachable from the leader through the allowed links."""
         # connectivity of every allowed link (union-find, O(len(cand)))
         parent = list(range(n + 1))
 
@@ -281,28 +291,13 @@ class BandwidthLimits:
                 condition="connectivity",
                 details={"unreachable": cut_off},
             )
-        return cand
 
     # ------------------------------------------------------------------ protocol
     def to_dict(self) -> dict:
-        """JSON-serialisable representation."""
-        return {
-            "comm_range": self.comm_range,
-            "max_degree": self.max_degree,
-            "leader_fanout": self.leader_fanout,
-            "max_links": self.max_links,
-            "forbidden_links": [list(p) for p in self.forbidden_links],
-            "required_links": [list(p) for p in self.required_links],
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> BandwidthLimits:
         """Inverse of :meth:`to_dict`."""
-        return cls(
-            data["comm_range"],
-            max_degree=data.get("max_degree"),
-            leader_fanout=data.get("leader_fanout"),
-            max_links=data.get("max_links"),
-            forbidden_links=tuple(tuple(p) for p in data.get("forbidden_links", ())),
-            required_links=tuple(tuple(p) for p in data.get("required_links", ())),
-        )
+        return _serial.from_dict(cls, data)

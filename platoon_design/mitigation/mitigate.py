@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lmi
+from .. import _serial, lmi
 from .._checks import check_real, check_type
 from ..errors import InfeasibleLimitsError, UnmetTargetError
 from ..synthesis import GainDesign, certified_decay, spectral_radius, stability_region
@@ -194,37 +194,13 @@ class MitigationResult:
         )
 
     def to_dict(self) -> dict:
-        return {
-            "topology": self.topology.to_dict(),
-            "lambda_max": self.lambda_max,
-            "lambda_min": self.lambda_min,
-            "lambda_max_target": self.lambda_max_target,
-            "margin": self.margin,
-            "kv_attacked": self.kv_attacked,
-            "kv_high": self.kv_high,
-            "attacked_spectral_radius": self.attacked_spectral_radius,
-            "nominal_spectral_radius": self.nominal_spectral_radius,
-            "original_attacked_spectral_radius": self.original_attacked_spectral_radius,
-            "window": dict(self.window),
-            "search": self.search.to_dict(),
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> MitigationResult:
-        return cls(
-            topology=Topology.from_dict(data["topology"]),
-            lambda_max=float(data["lambda_max"]),
-            lambda_min=float(data["lambda_min"]),
-            lambda_max_target=float(data["lambda_max_target"]),
-            margin=float(data["margin"]),
-            kv_attacked=float(data["kv_attacked"]),
-            kv_high=float(data["kv_high"]),
-            attacked_spectral_radius=float(data["attacked_spectral_radius"]),
-            nominal_spectral_radius=float(data["nominal_spectral_radius"]),
-            original_attacked_spectral_radius=float(data["original_attacked_spectral_radius"]),
-            window=dict(data["window"]),
-            search=TopologySearchResult.from_dict(data["search"]),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)
 
 
 def _window(design: GainDesign, keep: bool) -> dict:
@@ -303,76 +279,16 @@ def mitigate(
     model = gain_design.model
     T = model.sampling_time
     kp, kv = gain_design.kp, gain_design.kv
-    n = gain_design.topology.n
-    if not kp > 0:
-        raise UnmetTargetError(
-            f"Lemma 1 needs k_p > 0 (got {kp:.6g}); no topology can stabilise this gain",
-            condition="Lemma 1 k_p > 0",
-            details={"kp": kp},
-        )
-    for name, value in (("attacked", kv_att), ("nominal", kv)):
-        if not value > T * kp:
-            raise UnmetTargetError(
-                f"the {name} k_v = {value:.6g} is not above Lemma 1's lower end T·k_p = {T * kp:.6g}; "
-                "that end does not depend on the topology, so no switch can help",
-                condition="Lemma 1 lower end",
-                details={"kv": value, "T_kp": T * kp},
-            )
+    _check_lemma1_lower_end(kp, kv, kv_att, T)
     target = min(lemma1_lambda_max_target(kp, kv_att, T), lemma1_lambda_max_target(kp, kv, T))
     win = _window(gain_design, keep_consensus_window)
     ceiling = win["lambda_max_ceiling"]
     limit = target if ceiling is None else min(target, ceiling)
-    try:
-        res = search_topologies(
-            n,
-            limits,
-            lambda_min_floor=win["lambda_min_floor"],
-            top=1,
-            method=method,
-            time_limit=time_limit,
-            progress=progress,
-        )
-    except InfeasibleLimitsError as exc:
-        if win["lambda_min_floor"] is None or exc.condition not in (
-            "lambda_min_floor",
-            "exhaustive search",
-            "heuristic search",
-        ):
-            raise
-        raise UnmetTargetError(
-            f"no admissible topology keeps the design's guarantee ({win['rule']}: λ_min > "
-            f"{win['lambda_min_floor']:.6g}): {exc}; use keep_consensus_window=False to impose "
-            "Lemma 1 only",
-            condition=win["rule"],
-            details={"window": win, **exc.details},
-        ) from exc
+    res = _search_in_window(gain_design.topology.n, limits, win, method, time_limit, progress)
     best = res.best
     floor = win["lambda_min_floor"]
     if not best.lambda_max < limit or (floor is not None and not best.lambda_min > floor):
-        what = "Lemma 1 target" if limit == target else "consensus-window ceiling"
-        if res.proven_optimal:
-            why = f"this is proven optimal under the limits (lower bound {res.lower_bound:.6f})"
-        elif res.lower_bound >= limit:
-            why = f"the certified lower bound {res.lower_bound:.6f} already exceeds it"
-        else:
-            why = (
-                f"not proven impossible: certified lower bound {res.lower_bound:.6f}, "
-                f"search method {res.method!r}"
-            )
-        raise UnmetTargetError(
-            f"no admissible topology has λ_max < {limit:.6f} ({what} for k_v = {kv_att:.6g}): "
-            f"the best achievable λ_max is {best.lambda_max:.6f}; {why}",
-            condition=what,
-            details={
-                "lambda_max_target": target,
-                "lambda_max_limit": limit,
-                "best_lambda_max": best.lambda_max,
-                "best_lambda_min": best.lambda_min,
-                "lower_bound": res.lower_bound,
-                "proven_optimal": res.proven_optimal,
-                "window": win,
-            },
-        )
+        _raise_unmet(res, target, limit, kv_att, win)
     topo = best.topology
     K_att = np.array([[kp, kv_att]])
     region = stability_region(topo, model, kp)
@@ -381,15 +297,7 @@ def mitigate(
     rho_orig = spectral_radius(gain_design.topology, model, K_att)
     win = dict(win)
     win["certified_decay_nominal"] = certified_decay(topo, model, gain_design.K, gain_design.P)
-    if win["rule"] == "(15) consensus window":
-        win["satisfied"] = bool(
-            win["lambda_min_floor"] < best.lambda_min
-            and best.lambda_max < win["lambda_max_ceiling"]
-        )
-    elif win["rule"] == "design certificate":
-        win["satisfied"] = bool(win["certified_decay_nominal"] > 0)
-    else:
-        win["satisfied"] = True
+    win["satisfied"] = _window_satisfied(win, best)
     if not (rho_att < 1.0 and rho_nom < 1.0 and region.contains(kv_att) and win["satisfied"]):
         # cannot happen when Lemma 1 and the window hold; kept as an independent re-check
         raise UnmetTargetError(
@@ -412,3 +320,90 @@ def mitigate(
         window=win,
         search=res,
     )
+
+
+def _check_lemma1_lower_end(kp: float, kv: float, kv_att: float, T: float) -> None:
+    """Lemma 1's topology-independent conditions: ``k_p > 0`` and ``k_v > T k_p``."""
+    if not kp > 0:
+        raise UnmetTargetError(
+            f"Lemma 1 needs k_p > 0 (got {kp:.6g}); no topology can stabilise this gain",
+            condition="Lemma 1 k_p > 0",
+            details={"kp": kp},
+        )
+    for name, value in (("attacked", kv_att), ("nominal", kv)):
+        if not value > T * kp:
+            raise UnmetTargetError(
+                f"the {name} k_v = {value:.6g} is not above Lemma 1's lower end T·k_p = {T * kp:.6g}; "
+                "that end does not depend on the topology, so no switch can help",
+                condition="Lemma 1 lower end",
+                details={"kv": value, "T_kp": T * kp},
+            )
+
+
+def _search_in_window(n, limits, win, method, time_limit, progress) -> TopologySearchResult:
+    """The best topology above the window's floor; an unreachable floor is an unmet target."""
+    try:
+        return search_topologies(
+            n,
+            limits,
+            lambda_min_floor=win["lambda_min_floor"],
+            top=1,
+            method=method,
+            time_limit=time_limit,
+            progress=progress,
+        )
+    except InfeasibleLimitsError as exc:
+        if win["lambda_min_floor"] is None or exc.condition not in (
+            "lambda_min_floor",
+            "exhaustive search",
+            "heuristic search",
+        ):
+            raise
+        raise UnmetTargetError(
+            f"no admissible topology keeps the design's guarantee ({win['rule']}: λ_min > "
+            f"{win['lambda_min_floor']:.6g}): {exc}; use keep_consensus_window=False to impose "
+            "Lemma 1 only",
+            condition=win["rule"],
+            details={"window": win, **exc.details},
+        ) from exc
+
+
+def _raise_unmet(res: TopologySearchResult, target, limit, kv_att, win) -> None:
+    """The best topology misses the target: say by how much and whether that is proven."""
+    best = res.best
+    what = "Lemma 1 target" if limit == target else "consensus-window ceiling"
+    if res.proven_optimal:
+        why = f"this is proven optimal under the limits (lower bound {res.lower_bound:.6f})"
+    elif res.lower_bound >= limit:
+        why = f"the certified lower bound {res.lower_bound:.6f} already exceeds it"
+    else:
+        why = (
+            f"not proven impossible: certified lower bound {res.lower_bound:.6f}, "
+            f"search method {res.method!r}"
+        )
+    raise UnmetTargetError(
+        f"no admissible topology has λ_max < {limit:.6f} ({what} for k_v = {kv_att:.6g}): "
+        f"the best achievable λ_max is {best.lambda_max:.6f}; {why}",
+        condition=what,
+        details={
+            "lambda_max_target": target,
+            "lambda_max_limit": limit,
+            "best_lambda_max": best.lambda_max,
+            "best_lambda_min": best.lambda_min,
+            "lower_bound": res.lower_bound,
+            "proven_optimal": res.proven_optimal,
+            "window": win,
+        },
+    )
+
+
+def _window_satisfied(win: dict, best) -> bool:
+    """Whether the selected topology keeps the design's guarantee (module docstring)."""
+    if win["rule"] == "(15) consensus window":
+        return bool(
+            win["lambda_min_floor"] < best.lambda_min
+            and best.lambda_max < win["lambda_max_ceiling"]
+        )
+    if win["rule"] == "design certificate":
+        return bool(win["certified_decay_nominal"] > 0)
+    return True

@@ -32,7 +32,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from .. import lmi
+from .. import _serial, lmi
 from .._checks import check_int, check_real, check_type
 from .bounds import _safe
 from .limits import BandwidthLimits
@@ -239,25 +239,13 @@ class RelaxationBound:
     details: dict = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict:
-        return {
-            "value": self.value,
-            "certified": self.certified,
-            "status": self.status,
-            "solve_time": self.solve_time,
-            "weights": list(self.weights),
-            "details": dict(self.details),
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> RelaxationBound:
-        return cls(
-            value=float(data["value"]),
-            certified=float(data["certified"]),
-            status=data["status"],
-            solve_time=float(data["solve_time"]),
-            weights=tuple(data["weights"]),
-            details=dict(data.get("details", {})),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)
 
 
 def _incidence(n: int, links):
@@ -323,43 +311,7 @@ def sdp_relaxation(
     solver = lmi.check_solver(solver)
     links = limits.check_feasible(n)
     t0 = time.perf_counter()
-    E = len(links)
-    a, b = _link_arrays(links)
-    w = cp.Variable(E)
-    t = cp.Variable()
-    H = cp.reshape(_incidence(n, links) @ w, (n, n), order="C")
-    req = set(limits.required_links)
-    lo = np.array([1.0 if p in req else 0.0 for p in links])
-    cons = {}
-    cons["Y"] = t * np.eye(n) - H >> 0
-    if f > 0:
-        cons["Z"] = H - f * np.eye(n) >> 0
-    cons["lo"] = w >= lo
-    cons["hi"] = w <= 1
-    # cut c (c = 1..n) separates {0..c-1} from {c..n}; link (i, j) crosses it iff i < c <= j
-    cut_rows = np.concatenate([np.arange(i, j) for i, j in links])
-    cut_cols = np.repeat(np.arange(E), b - a)
-    Cut = sp.csr_matrix((np.ones(len(cut_rows)), (cut_rows, cut_cols)), shape=(n, E))
-    cons["cut"] = Cut @ w >= 1
-    cons["count"] = cp.sum(w) >= n
-    Deg = None
-    if limits.max_degree is not None:
-        fl = a > 0
-        Deg = sp.csr_matrix(
-            (
-                np.ones(E + fl.sum()),
-                (
-                    np.concatenate([b - 1, a[fl] - 1]),
-                    np.concatenate([np.arange(E), np.arange(E)[fl]]),
-                ),
-            ),
-            shape=(n, E),
-        )
-        cons["deg"] = Deg @ w <= limits.max_degree
-    if limits.leader_fanout is not None:
-        cons["fan"] = cp.sum(w[np.flatnonzero(a == 0)]) <= limits.leader_fanout
-    if limits.max_links is not None:
-        cons["links"] = cp.sum(w) <= limits.max_links
+    w, t, cons, lo = _relaxation_constraints(n, limits, links, f)
     prob = cp.Problem(cp.Minimize(t), list(cons.values()))
     ok, status, _ = lmi.solve(prob, solver, what="the link-weight SDP relaxation")
     elapsed = time.perf_counter() - t0
@@ -371,7 +323,11 @@ def sdp_relaxation(
     Z = np.asarray(cons["Z"].dual_value, dtype=float) if "Z" in cons else None
     pi = np.maximum(np.asarray(cons["cut"].dual_value, dtype=float).reshape(n), 0.0)
     sigma = max(float(cons["count"].dual_value), 0.0)
-    nu = None if Deg is None else np.maximum(np.asarray(cons["deg"].dual_value, dtype=float), 0.0)
+    nu = (
+        None
+        if "deg" not in cons
+        else np.maximum(np.asarray(cons["deg"].dual_value, dtype=float), 0.0)
+    )
     mu = 0.0 if "fan" not in cons else max(float(cons["fan"].dual_value), 0.0)
     rho = 0.0 if "links" not in cons else max(float(cons["links"].dual_value), 0.0)
     details = {
@@ -396,6 +352,48 @@ def sdp_relaxation(
         weights=tuple(float(x) for x in np.clip(w.value, 0.0, 1.0)),
         details=details,
     )
+
+
+def _relaxation_constraints(n: int, limits: BandwidthLimits, links, f: float):
+    """Variables ``w`` (link weights), ``t`` and the named constraints of the relaxation, and
+    the lower ends ``lo`` of ``w`` (1 for required links)."""
+    E = len(links)
+    a, b = _link_arrays(links)
+    w = cp.Variable(E)
+    t = cp.Variable()
+    H = cp.reshape(_incidence(n, links) @ w, (n, n), order="C")
+    req = set(limits.required_links)
+    lo = np.array([1.0 if p in req else 0.0 for p in links])
+    cons = {}
+    cons["Y"] = t * np.eye(n) - H >> 0
+    if f > 0:
+        cons["Z"] = H - f * np.eye(n) >> 0
+    cons["lo"] = w >= lo
+    cons["hi"] = w <= 1
+    # cut c (c = 1..n) separates {0..c-1} from {c..n}; link (i, j) crosses it iff i < c <= j
+    cut_rows = np.concatenate([np.arange(i, j) for i, j in links])
+    cut_cols = np.repeat(np.arange(E), b - a)
+    Cut = sp.csr_matrix((np.ones(len(cut_rows)), (cut_rows, cut_cols)), shape=(n, E))
+    cons["cut"] = Cut @ w >= 1
+    cons["count"] = cp.sum(w) >= n
+    if limits.max_degree is not None:
+        fl = a > 0
+        Deg = sp.csr_matrix(
+            (
+                np.ones(E + fl.sum()),
+                (
+                    np.concatenate([b - 1, a[fl] - 1]),
+                    np.concatenate([np.arange(E), np.arange(E)[fl]]),
+                ),
+            ),
+            shape=(n, E),
+        )
+        cons["deg"] = Deg @ w <= limits.max_degree
+    if limits.leader_fanout is not None:
+        cons["fan"] = cp.sum(w[np.flatnonzero(a == 0)]) <= limits.leader_fanout
+    if limits.max_links is not None:
+        cons["links"] = cp.sum(w) <= limits.max_links
+    return w, t, cons, lo
 
 
 def _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo) -> float:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .. import _serial
 from ..topology import Topology
 from .limits import BandwidthLimits
 
@@ -57,19 +58,13 @@ class TopologyCandidate:
         )
 
     def to_dict(self) -> dict:
-        return {
-            "topology": self.topology.to_dict(),
-            "lambda_min": self.lambda_min,
-            "lambda_max": self.lambda_max,
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> TopologyCandidate:
-        return cls(
-            Topology.from_dict(data["topology"]),
-            float(data["lambda_min"]),
-            float(data["lambda_max"]),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True)
@@ -158,39 +153,13 @@ class TopologySearchResult:
         )
 
     def to_dict(self) -> dict:
-        return {
-            "n": self.n,
-            "limits": self.limits.to_dict(),
-            "lambda_min_floor": self.lambda_min_floor,
-            "candidates": [c.to_dict() for c in self.candidates],
-            "lower_bound": self.lower_bound,
-            "bounds": dict(self.bounds),
-            "method": self.method,
-            "nodes_explored": self.nodes_explored,
-            "proven_optimal": self.proven_optimal,
-            "complete": self.complete,
-            "num_candidate_links": self.num_candidate_links,
-            "elapsed": self.elapsed,
-            "time_limit_reached": self.time_limit_reached,
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> TopologySearchResult:
-        return cls(
-            n=int(data["n"]),
-            limits=BandwidthLimits.from_dict(data["limits"]),
-            lambda_min_floor=data.get("lambda_min_floor"),
-            candidates=tuple(TopologyCandidate.from_dict(c) for c in data["candidates"]),
-            lower_bound=float(data["lower_bound"]),
-            bounds=dict(data["bounds"]),
-            method=data["method"],
-            nodes_explored=int(data["nodes_explored"]),
-            proven_optimal=bool(data["proven_optimal"]),
-            complete=bool(data["complete"]),
-            num_candidate_links=int(data["num_candidate_links"]),
-            elapsed=float(data["elapsed"]),
-            time_limit_reached=bool(data.get("time_limit_reached", False)),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True, eq=False)
@@ -218,26 +187,10 @@ class ParetoFront:
         )
 
     def to_dict(self) -> dict:
-        return {
-            "n": self.n,
-            "limits": self.limits.to_dict(),
-            "points": [p.to_dict() for p in self.points],
-            "method": self.method,
-            "proven": self.proven,
-            "nodes_explored": self.nodes_explored,
-            "elapsed": self.elapsed,
-            "time_limit_reached": self.time_limit_reached,
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> ParetoFront:
-        return cls(
-            n=int(data["n"]),
-            limits=BandwidthLimits.from_dict(data["limits"]),
-            points=tuple(TopologyCandidate.from_dict(p) for p in data["points"]),
-            method=data["method"],
-            proven=bool(data["proven"]),
-            nodes_explored=int(data["nodes_explored"]),
-            elapsed=float(data["elapsed"]),
-            time_limit_reached=bool(data.get("time_limit_reached", False)),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)

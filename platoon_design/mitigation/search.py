@@ -338,9 +338,7 @@ def search_topologies(
     pool = _heuristic_pool(
         space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact"
     )
-    nodes = space.evals
-    complete = False
-    timed_out = False
+    nodes, complete, timed_out = space.evals, False, False
     cands: list[TopologyCandidate] = [_candidate(space, x) for x in pool]
     if method == "exact":
         cands, nodes, complete, timed_out, exhaustive = _exact_search(
@@ -367,11 +365,7 @@ def search_topologies(
     best = cands[0].lambda_max
     proven = "exhaustive" in bounds or best <= lb + 1e-8 * (1 + best)
     if (sdp is True) or (sdp == "auto" and not proven):
-        rel = sdp_relaxation(n, limits, lambda_min_floor=floor, solver=solver)
-        bounds["sdp_relaxation"] = rel.value
-        if math.isfinite(rel.certified):
-            bounds["sdp_certified"] = rel.certified
-            lb = max(lb, rel.certified)
+        lb = _add_sdp_bound(bounds, lb, n, limits, floor, solver)
         proven = proven or best <= lb + 1e-8 * (1 + best)
     lb = min(lb, best)  # never above a feasible point (floating-point safety)
     prog("done", nodes, best, lb, final=True)
@@ -390,6 +384,16 @@ def search_topologies(
         elapsed=time.perf_counter() - t0,
         time_limit_reached=timed_out,
     )
+
+
+def _add_sdp_bound(bounds: dict, lb: float, n, limits, floor, solver) -> float:
+    """Add the SDP relaxation's value and certified bound to ``bounds``; the new ``lb``."""
+    rel = sdp_relaxation(n, limits, lambda_min_floor=floor, solver=solver)
+    bounds["sdp_relaxation"] = rel.value
+    if math.isfinite(rel.certified):
+        bounds["sdp_certified"] = rel.certified
+        lb = max(lb, rel.certified)
+    return lb
 
 
 def _exact_search(space: LinkSpace, cands, *, top, deadline, list_time_limit, prog, lb):

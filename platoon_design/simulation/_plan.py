@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import as_array, check_choice, check_int, check_real, check_type
+from .._checks import as_array, check_choice, check_int, check_real, check_same_gain, check_type
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..model import PlatoonModel
 from ..synthesis import GainDesign
@@ -125,13 +125,12 @@ def _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold
     control = check_choice("control", control, ("every_step", "held"))
     trig = as_trigger(trigger, topology.n)
     design_gain = getattr(getattr(trigger, "gain_design", None), "K", None)
-    if design_gain is not None and not np.allclose(
-        np.asarray(design_gain).reshape(1, 2), K, rtol=1e-9, atol=0
-    ):
-        raise ValueError(
-            "the triggering design was certified for "
-            f"K={np.asarray(design_gain).ravel().tolist()}, "
-            f"but gains K={K.ravel().tolist()}"
+    if design_gain is not None:
+        check_same_gain(
+            design_gain,
+            K,
+            name="trigger",
+            message="the triggering design was certified for K={a}, but gains K={b}",
         )
     targets = (
         gain_attack.target_mask(topology.n)

@@ -56,7 +56,7 @@ def masks_tightest(
     launch = m.copy()
     launch[:, 1:] &= ~m[:, :-1]
     k = np.cumsum(launch, axis=1) - 1  # 0-based index of the launch at that step
-    ft = budget.f0 * T * np.arange(steps)
+    ft = budget.per_step(T).f * np.arange(steps)
     w = np.where(launch, k - ft, np.inf)
     v = np.where(launch, k + 1 - ft - np.minimum.accumulate(w, axis=1), -np.inf)
     F = np.maximum(0.0, v.max(axis=1)) if steps else np.zeros(b)
@@ -144,12 +144,13 @@ def random_attack_masks(
     T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
     intensity = check_real("intensity", intensity, low=0.0, low_open=True)
     rng = _rng(rng)
+    sb = budget.per_step(T)
     if max_length is None:
-        max_length = max(1, int(np.floor((budget.zeta0 / T) / (1 - budget.tau0))))
+        max_length = sb.max_length
     max_length = check_int("max_length", max_length, low=1)
-    p = min(1.0, budget.f0 * T * intensity)
-    tau0, fT = budget.tau0, budget.f0 * T
-    zcap = budget.zeta0 / T * (1 + 1e-12) + 1e-12
+    p = min(1.0, sb.f * intensity)
+    tau0, fT = sb.tau, sb.f
+    zcap = sb.zeta * (1 + 1e-12) + 1e-12
     Fcap = budget.F0 * (1 + 1e-12) + 1e-12
     g = np.zeros(B)
     gmin = np.zeros(B)
