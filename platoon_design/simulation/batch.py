@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _serial
 from .._checks import check_int, check_real
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..model import PlatoonModel
@@ -56,10 +57,6 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------------- result
-def _opt(a, dtype=float):
-    return None if a is None else np.asarray(a, dtype=dtype)
-
-
 @dataclass(frozen=True, eq=False)
 class BatchResult:
     """Per-scenario metrics of :func:`simulate_batch` (arrays have ``scenarios`` rows).
@@ -162,50 +159,19 @@ class BatchResult:
         )
 
     def to_dict(self) -> dict:
-        def lst(a):
-            return None if a is None else np.asarray(a).tolist()
-
-        return {
-            "consensus_first": lst(self.consensus_first),
-            "consensus_stays": lst(self.consensus_stays),
-            "counts": lst(self.counts),
-            "attack_masks": lst(self.attack_masks),
-            "affected_fraction": lst(self.affected_fraction),
-            "delta_star": lst(self.delta_star),
-            "final_error": lst(self.final_error),
-            "max_ratio": lst(self.max_ratio),
-            "violations": lst(self.violations),
-            "envelope": None if self.envelope is None else self.envelope.to_dict(),
-            "trigger": self.trigger.to_dict(),
-            "steps": self.steps,
-            "sampling_time": self.sampling_time,
-            "consensus_tol": self.consensus_tol,
-            "hold": self.hold,
-            "control": self.control,
-            "elapsed": self.elapsed,
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> BatchResult:
-        return cls(
-            consensus_first=_opt(data["consensus_first"]),
-            consensus_stays=_opt(data["consensus_stays"]),
-            counts=_opt(data["counts"], np.int64),
-            attack_masks=_opt(data["attack_masks"], bool),
-            affected_fraction=_opt(data["affected_fraction"]),
-            delta_star=_opt(data["delta_star"]),
-            final_error=_opt(data["final_error"]),
-            max_ratio=_opt(data["max_ratio"]),
-            violations=_opt(data["violations"], np.int64),
-            envelope=None if data.get("envelope") is None else Envelope.from_dict(data["envelope"]),
-            trigger=trigger_from_dict(data["trigger"]),
-            steps=int(data["steps"]),
-            sampling_time=float(data["sampling_time"]),
-            consensus_tol=float(data["consensus_tol"]),
-            hold=data["hold"],
-            control=data["control"],
-            elapsed=float(data["elapsed"]),
-        )
+        """Inverse of :meth:`to_dict`."""
+        decode = {
+            "counts": _serial.array(np.int64),
+            "violations": _serial.array(np.int64),
+            "attack_masks": _serial.array(bool),
+            "trigger": trigger_from_dict,
+        }
+        return _serial.from_dict(cls, data, decode=decode)
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, BatchResult):

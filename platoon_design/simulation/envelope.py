@@ -22,7 +22,7 @@ from dataclasses import KW_ONLY, dataclass, field
 
 import numpy as np
 
-from .. import lmi
+from .. import _serial, lmi
 from .._checks import as_array, check_real, check_type
 from ..attacks import GainAttack
 from ..synthesis import GainDesign
@@ -37,6 +37,11 @@ from .triggers import (
 )
 
 __all__ = ["Envelope"]
+
+
+def _read_trigger(data):
+    """A trigger rule (or ``None``) from its JSON data."""
+    return None if data is None else trigger_from_dict(data)
 
 
 def _same_trigger(a, b) -> bool:
@@ -216,30 +221,13 @@ class Envelope:
         )
 
     def to_dict(self) -> dict:
-        return {
-            "P": self.P.tolist(),
-            "alpha": self.alpha,
-            "gamma": self.gamma,
-            "mu_weight": self.mu_weight,
-            "gain_attack": None if self.gain_attack is None else self.gain_attack.to_dict(),
-            "trigger": None if self.trigger is None else self.trigger.to_dict(),
-            "certified": self.certified,
-            "source": self.source,
-        }
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> Envelope:
-        ga, tr = data.get("gain_attack"), data.get("trigger")
-        return cls(
-            np.asarray(data["P"], dtype=float),
-            data["alpha"],
-            data["gamma"],
-            mu_weight=data.get("mu_weight", 0.0),
-            gain_attack=None if ga is None else GainAttack.from_dict(ga),
-            trigger=None if tr is None else trigger_from_dict(tr),
-            certified=data.get("certified", True),
-            source=data.get("source", ""),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data, decode={"trigger": _read_trigger})
 
     def check_run(self, plan, attacked_any: bool) -> None:
         """Raise :class:`ValueError` when this envelope does not apply to the simulated run."""

@@ -22,10 +22,11 @@ Conventions
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .. import _serial
 from .._checks import as_array, check_choice, check_real
 from ..attacks import AttackSequence, GainAttack
 from ..topology import Topology
@@ -101,10 +102,6 @@ def lyapunov_values(delta: np.ndarray, P) -> np.ndarray:
         x = delta.reshape(*delta.shape[:-2], 2 * n)
         return np.einsum("...a,ab,...b->...", x, P, x)
     raise ValueError(f"P must have shape (2, 2) or ({2 * n}, {2 * n}), got {P.shape}")
-
-
-def _arr(a):
-    return None if a is None else np.asarray(a).tolist()
 
 
 @dataclass(frozen=True, eq=False)
@@ -325,66 +322,24 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict:
-        """JSON-serialisable dictionary; :meth:`from_dict` inverts it."""
-        return {
-            "states": _arr(self.states),
-            "tracking_errors": _arr(self.tracking_errors),
-            "triggers": _arr(self.triggers),
-            "mu": _arr(self.mu),
-            "attack_mask": _arr(self.attack_mask),
-            "attacked": _arr(self.attacked),
-            "affected": _arr(self.affected),
-            "delta_star": self.delta_star,
-            "forced_steps": list(self.forced_steps),
-            "topology": self.topology.to_dict(),
-            "switches": [s.to_dict() for s in self.switches],
-            "K": _arr(self.K),
-            "kv_attacked": self.kv_attacked,
-            "trigger": self.trigger.to_dict(),
-            "sequence": None if self.sequence is None else self.sequence.to_dict(),
-            "gain_attack": None if self.gain_attack is None else self.gain_attack.to_dict(),
-            "steps": self.steps,
-            "sampling_time": self.sampling_time,
-            "spacing": self.spacing,
-            "hold": self.hold,
-            "control": self.control,
-        }
+        """JSON-serialisable dictionary (:mod:`platoon_design._serial`); :meth:`from_dict`
+        inverts it. A subclass writes the fields of this class here and adds its own."""
+        d = _serial.to_dict(self)
+        if type(self) is not SimulationResult:
+            d = {k: d[k] for k in _FIELDS}
+        return d
 
     @classmethod
     def from_dict(cls, data: dict) -> SimulationResult:
         """Inverse of :meth:`to_dict`."""
-
-        def arr(key, dtype=float):
-            v = data.get(key)
-            return None if v is None else np.asarray(v, dtype=dtype)
-
-        return cls(
-            states=arr("states"),
-            tracking_errors=arr("tracking_errors"),
-            triggers=arr("triggers", bool),
-            mu=arr("mu"),
-            attack_mask=arr("attack_mask", bool),
-            attacked=arr("attacked", bool),
-            affected=arr("affected", bool),
-            delta_star=float(data["delta_star"]),
-            forced_steps=tuple(int(s) for s in data["forced_steps"]),
-            topology=Topology.from_dict(data["topology"]),
-            switches=tuple(TopologySwitch.from_dict(s) for s in data["switches"]),
-            K=arr("K"),
-            kv_attacked=float(data["kv_attacked"]),
-            trigger=trigger_from_dict(data["trigger"]),
-            sequence=None
-            if data.get("sequence") is None
-            else AttackSequence.from_dict(data["sequence"]),
-            gain_attack=None
-            if data.get("gain_attack") is None
-            else GainAttack.from_dict(data["gain_attack"]),
-            steps=int(data["steps"]),
-            sampling_time=float(data["sampling_time"]),
-            spacing=float(data["spacing"]),
-            hold=data["hold"],
-            control=data["control"],
-        )
+        decode = {
+            "triggers": _serial.array(bool),
+            "attack_mask": _serial.array(bool),
+            "attacked": _serial.array(bool),
+            "affected": _serial.array(bool),
+            "trigger": trigger_from_dict,
+        }
+        return _serial.from_dict(cls, data, decode=decode)
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, SimulationResult):
@@ -392,3 +347,7 @@ class SimulationResult:
         return self.to_dict() == other.to_dict()
 
     __hash__ = None  # type: ignore[assignment]
+
+
+#: The fields :meth:`SimulationResult.to_dict` writes (also for subclasses).
+_FIELDS = tuple(f.name for f in fields(SimulationResult) if f.init)

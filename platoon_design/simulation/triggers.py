@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _serial
 from .._checks import check_int, check_real, check_type
 from ..topology import Topology
 
@@ -86,10 +87,6 @@ def _fmt(value) -> str:
     return f"{value:.6g}" if isinstance(value, float) else np.array2string(value, precision=4)
 
 
-def _jsonable(value):
-    return value if isinstance(value, float) else value.tolist()
-
-
 def _check_size(owner: str, params: dict, n: int) -> None:
     for name, v in params.items():
         s = _size(v)
@@ -143,7 +140,8 @@ class StaticTrigger:
     __hash__ = None  # type: ignore[assignment]
 
     def to_dict(self) -> dict:
-        return {"scheme": "static", "sigma": _jsonable(self.sigma)}
+        """``{"scheme": "static", "sigma": …}``; :func:`trigger_from_dict` inverts it."""
+        return {"scheme": self.scheme, **_serial.to_dict(self)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,7 +239,8 @@ class DynamicTrigger:
     __hash__ = None  # type: ignore[assignment]
 
     def to_dict(self) -> dict:
-        return {"scheme": "dynamic", **{k: _jsonable(v) for k, v in self._params().items()}}
+        """``{"scheme": "dynamic", …}``; :func:`trigger_from_dict` inverts it."""
+        return {"scheme": self.scheme, **_serial.to_dict(self)}
 
 
 @dataclass(frozen=True)
@@ -263,20 +262,18 @@ class PeriodicTrigger:
         """Nothing to check: the periodic rule has no parameters."""
 
     def to_dict(self) -> dict:
-        return {"scheme": "periodic"}
+        """``{"scheme": "periodic"}``; :func:`trigger_from_dict` inverts it."""
+        return {"scheme": self.scheme}
 
 
 def trigger_from_dict(data: dict):
     """Inverse of ``to_dict`` of the three trigger classes."""
-    scheme = data.get("scheme")
-    if scheme == "static":
-        return StaticTrigger(data["sigma"])
-    if scheme == "dynamic":
-        return DynamicTrigger(
-            data["sigma"], data["rho"], data["vartheta"], data["theta"], data["mu0"]
-        )
-    if scheme == "periodic":
-        return PeriodicTrigger()
+    scheme = data.get("scheme") if isinstance(data, dict) else None
+    cls = {"static": StaticTrigger, "dynamic": DynamicTrigger, "periodic": PeriodicTrigger}.get(
+        scheme
+    )
+    if cls is not None:
+        return _serial.from_dict(cls, data, ignore=("scheme",))
     raise ValueError(
         f"unknown trigger scheme {scheme!r}; expected 'static', 'dynamic' or 'periodic'"
     )
@@ -373,8 +370,10 @@ class TopologySwitch:
         check_type("topology", self.topology, Topology)
 
     def to_dict(self) -> dict:
-        return {"at_step": self.at_step, "topology": self.topology.to_dict()}
+        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> TopologySwitch:
-        return cls(int(data["at_step"]), Topology.from_dict(data["topology"]))
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)
