@@ -1,0 +1,106 @@
+"""Speed of the SUMO bridge against the toolbox's simulator, measured in the same process.
+
+Prints steps per second (best of a few repeats, 500 steps) for N = 6 and N = 50 followers,
+static broadcast rule (the shared step function), under
+
+* ``simulate`` (the toolbox's simulator: the baseline),
+* ``run_reference`` (the same per-step controller loop as the SUMO run, with a numpy plant:
+  the cost of stepping the controller one step at a time from Python),
+* ``simulate_sumo`` fidelity (a) (ZOH: ``setAcceleration``) and (b) (CC engine lag),
+
+and the ratios ``simulate / simulate_sumo`` and ``run_reference / simulate_sumo`` (how much
+SUMO itself and libsumo's per-vehicle calls cost). SUMO's start-up (``netconvert``, loading)
+is included in each ``simulate_sumo`` time; it is measured on a 1-step run and the last column
+gives SUMO (a)'s steps per second without it. libsumo sets and reads one vehicle per call, so
+the SUMO step costs one Python call per vehicle (there is no vectorised setter).
+
+Run: ``.venv/bin/python benchmarks/bench_sumo.py`` (``--repeats 1`` for a quick look).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+
+import numpy as np
+
+from platoon_design import Topology, design_gains
+from platoon_design.simulation import StaticTrigger, random_initial_state, simulate
+from platoon_design.sumo import run_reference, simulate_sumo
+
+
+def best_of(repeats: int, fn, *args, **kwargs) -> float:
+    """Best wall time of ``fn(*args, **kwargs)`` over ``repeats`` runs."""
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn(*args, **kwargs)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=500)
+    args = ap.parse_args()
+    import libsumo
+
+    print(
+        "platform:",
+        platform.platform(),
+        "| python",
+        platform.python_version(),
+        "| numpy",
+        np.__version__,
+        "|",
+        libsumo.getVersion()[1],
+    )
+    steps, reps = args.steps, args.repeats
+    header = (
+        "N",
+        "simulate",
+        "controller loop",
+        "SUMO (a) zoh",
+        "SUMO (b) lag",
+        "simulate/SUMO(a)",
+        "loop/SUMO(a)",
+        "SUMO start (s)",
+        "SUMO (a) w/o start",
+    )
+    rows = []
+    for n in (6, 50):
+        topo = Topology.bidirectional(n)
+        gains = design_gains(topo, xi=math.sqrt(0.98)) if n == 6 else design_gains(topo)
+        x0 = None if n == 6 else random_initial_state(n, 0)
+        trig = StaticTrigger(1e-7)
+        kw = {"trigger": trig, "steps": steps, "initial_state": x0}
+        t_sim = best_of(reps, simulate, topo, gains, **kw)
+        t_loop = best_of(reps, run_reference, gains, plant="zoh", **kw)
+        t_a = best_of(reps, simulate_sumo, gains, **kw)
+        t_b = best_of(reps, simulate_sumo, gains, model_lag=0.5, **kw)
+        t_start = best_of(reps, simulate_sumo, gains, trigger=trig, steps=1, initial_state=x0)
+        sps = [steps / t for t in (t_sim, t_loop, t_a, t_b)]
+        rows.append(
+            (
+                n,
+                *(f"{s:,.0f}" for s in sps),
+                f"{t_a / t_sim:.1f}x slower",
+                f"{t_a / t_loop:.1f}x slower",
+                f"{t_start:.3f}",
+                f"{(steps - 1) / max(t_a - t_start, 1e-9):,.0f}",
+            )
+        )
+    cells = [tuple(str(c) for c in r) for r in [header, *rows]]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    print(f"steps per second ({steps} steps, static rule, best of {reps}):")
+    for k, r in enumerate(cells):
+        print("  " + "  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)))
+        if k == 0:
+            print("  " + "  ".join("-" * w for w in widths))
+
+
+if __name__ == "__main__":
+    main()
