@@ -117,7 +117,7 @@ def test_batch_scenarios_equal_single_runs(monkeypatch, bd6, paper_design, trigg
         assert res.delta_star[b] == pytest.approx(one.delta_star)
         assert res.affected_fraction[b] == pytest.approx(one.affected_any.mean())
         # a gemm over 7 columns rounds differently from one over 1 column; the held-input loops
-        # do not converge (see test_simulation) and amplify that to ~1e-5 over 300 steps
+        # do not converge (see tests/simulation/test_engine.py) and amplify that to ~1e-5 over 300 steps
         rel = 1e-3 if control == "held" else 1e-9
         assert res.final_error[b] == pytest.approx(np.abs(one.tracking_errors[-1]).max(), rel=rel)
 
