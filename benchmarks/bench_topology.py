@@ -32,7 +32,8 @@ from platoon_design.mitigation import (
     multi_path,
     search_topologies,
 )
-from platoon_design.mitigation import search as search_mod
+from platoon_design.mitigation._branch_bound import _BranchAndBound
+from platoon_design.mitigation._heuristics import LinkSpace
 
 
 def brute_force_time(n: int, r: int) -> tuple[float, float, int]:
@@ -61,10 +62,11 @@ def brute_force_time(n: int, r: int) -> tuple[float, float, int]:
 
 def bb_only(n: int, lim: BandwidthLimits, floor=None) -> tuple[float, int, float]:
     """Branch and bound without the structural bound and without incumbents."""
-    space = search_mod.LinkSpace(n, lim.candidate_links(n), lim, floor)
+    space = LinkSpace(n, lim.candidate_links(n), lim, floor)
     t0 = time.perf_counter()
-    bb = search_mod._BranchAndBound(space, mode="top", top=1, deadline=math.inf,
-                                    progress=lambda *a, **k: None, lb=0.0)
+    bb = _BranchAndBound(
+        space, mode="top", top=1, deadline=math.inf, progress=lambda *a, **k: None, lb=0.0
+    )
     bb.run()
     return time.perf_counter() - t0, bb.nodes, bb.best[0][0]
 
@@ -72,9 +74,13 @@ def bb_only(n: int, lim: BandwidthLimits, floor=None) -> tuple[float, int, float
 def main() -> int:
     quick = "--quick" in sys.argv
     print("bench_topology: topology search (issue 5)")
-    print(f"  cpu_count={os.cpu_count()}  " + "  ".join(
-        f"{k}={os.environ.get(k, 'unset')}"
-        for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")))
+    print(
+        f"  cpu_count={os.cpu_count()}  "
+        + "  ".join(
+            f"{k}={os.environ.get(k, 'unset')}"
+            for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+        )
+    )
 
     # ------------------------------------------------------------------ baseline
     t6, opt6, e6 = brute_force_time(6, 3)
@@ -82,14 +88,28 @@ def main() -> int:
     per_set = t7 / 2**e7
     for n, opt in ((6, opt6), (7, opt7)):  # the baseline doubles as a cross-check
         assert abs(search_topologies(n, BandwidthLimits(3), top=1).lambda_max - opt) < 1e-9
-    print(f"\nbaseline: brute force N=6 ({2**e6:,} sets) {t6:.3f} s, N=7 ({2**e7:,} sets) "
-          f"{t7:.3f} s -> {per_set * 1e6:.2f} µs per link set")
+    print(
+        f"\nbaseline: brute force N=6 ({2**e6:,} sets) {t6:.3f} s, N=7 ({2**e7:,} sets) "
+        f"{t7:.3f} s -> {per_set * 1e6:.2f} µs per link set"
+    )
 
     # ------------------------------------------------------------------ exact, range 3
     print("\n1. exact search, range 3 (times in s; 'brute est.' = 2^links × per-set baseline)")
-    hdr = ("N", "links", "2^links", "proof (bound)", "B&B-only nodes", "nodes/2^links",
-           "B&B-only time", "top-10 nodes", "top-10 time", "floor nodes", "floor time",
-           "brute est.", "speed-up B&B")
+    hdr = (
+        "N",
+        "links",
+        "2^links",
+        "proof (bound)",
+        "B&B-only nodes",
+        "nodes/2^links",
+        "B&B-only time",
+        "top-10 nodes",
+        "top-10 time",
+        "floor nodes",
+        "floor time",
+        "brute est.",
+        "speed-up B&B",
+    )
     print("  " + " | ".join(hdr))
     ns = range(6, 13) if not quick else (6, 9, 12)
     lim = BandwidthLimits(3)
@@ -113,18 +133,26 @@ def main() -> int:
         assert resf.proven_optimal
         E = res.num_candidate_links
         est = per_set * 2**E
-        print(f"  {n} | {E} | {2**E:.2e} | {t_bound:.3f} | {nodes:,} | {nodes / 2**E:.1e} | "
-              f"{tb:.3f} | {res10.nodes_explored:,} | {t10:.2f} | {resf.nodes_explored:,} | "
-              f"{tf:.3f} | {est:.3g} | {est / tb:.2e}")
+        print(
+            f"  {n} | {E} | {2**E:.2e} | {t_bound:.3f} | {nodes:,} | {nodes / 2**E:.1e} | "
+            f"{tb:.3f} | {res10.nodes_explored:,} | {t10:.2f} | {resf.nodes_explored:,} | "
+            f"{tf:.3f} | {est:.3g} | {est / tb:.2e}"
+        )
         if n == 12:
             target = "met" if t_bound < 10 and tb < 10 else "NOT met"
-            print(f"  target N=12 range 3 proven optimal < 10 s: {target} "
-                  f"(bound {t_bound:.3f} s, branch and bound alone {tb:.3f} s)")
+            print(
+                f"  target N=12 range 3 proven optimal < 10 s: {target} "
+                f"(bound {t_bound:.3f} s, branch and bound alone {tb:.3f} s)"
+            )
 
     # ------------------------------------------------------------------ long platoons
-    print("\n2. long platoons, range 3: heuristic + certified bound "
-          "(ratio = search time / one dense eigvalsh of the N-vehicle H)")
-    print("  N | floor | λmax | certified bound | gap | rel. gap | bounds | time | dense eig | ratio")
+    print(
+        "\n2. long platoons, range 3: heuristic + certified bound "
+        "(ratio = search time / one dense eigvalsh of the N-vehicle H)"
+    )
+    print(
+        "  N | floor | λmax | certified bound | gap | rel. gap | bounds | time | dense eig | ratio"
+    )
     for n in (50, 200, 1000) if not quick else (50, 1000):
         H = multi_path(n, 3).H
         t0 = time.perf_counter()
@@ -137,9 +165,11 @@ def main() -> int:
             r = search_topologies(n, lim, lambda_min_floor=floor, top=1)
             t = time.perf_counter() - t0
             bnames = ",".join(f"{k}={v:.4f}" for k, v in r.bounds.items() if k != "sdp_relaxation")
-            print(f"  {n} | {label if floor is None else f'{floor:.2e}'} | {r.lambda_max:.6f} | "
-                  f"{r.lower_bound:.6f} | {r.gap:.2e} | {r.relative_gap:.1%} | {bnames} | "
-                  f"{t:.2f} | {t_eig:.4f} | {t / t_eig:.0f}")
+            print(
+                f"  {n} | {label if floor is None else f'{floor:.2e}'} | {r.lambda_max:.6f} | "
+                f"{r.lower_bound:.6f} | {r.gap:.2e} | {r.relative_gap:.1%} | {bnames} | "
+                f"{t:.2f} | {t_eig:.4f} | {t / t_eig:.0f}"
+            )
             if n == 1000:
                 ok = "met" if t < 30 and math.isfinite(r.gap) else "NOT met"
                 print(f"  target N=1000 certified gap < 30 s ({label} floor): {ok} ({t:.2f} s)")

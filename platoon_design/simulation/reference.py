@@ -43,6 +43,10 @@ def simulate_reference(
 ) -> dict:
     """Simulate with Python loops.
 
+    Kept as one long function on purpose (over the house limit of ~80 lines): it is the
+    independent oracle, and it reads top to bottom as the paper's equations in the order of
+    operations it checks; helpers shared with the engine would make it less independent.
+
     Returns a dict with ``states`` (steps+1, N+1, 2), ``triggers``, ``mu`` and ``affected``.
 
     ``switches`` is a sequence of ``(at_step, Topology)``; ``targets`` a sequence of follower

@@ -112,8 +112,12 @@ def test_structural_bound_holds_on_random_graphs():
 
 @pytest.mark.parametrize(
     ("n", "r", "kw", "floor"),
-    [(6, 3, {}, None), (6, 2, {"max_degree": 3}, 0.1), (7, 3, {"leader_fanout": 2}, 0.2),
-     (5, 3, {"required_links": ((1, 2),), "max_links": 6}, None)],
+    [
+        (6, 3, {}, None),
+        (6, 2, {"max_degree": 3}, 0.1),
+        (7, 3, {"leader_fanout": 2}, 0.2),
+        (5, 3, {"required_links": ((1, 2),), "max_links": 6}, None),
+    ],
 )
 def test_sdp_relaxation_is_valid_and_certified(n, r, kw, floor):
     lim = BandwidthLimits(r, **kw)

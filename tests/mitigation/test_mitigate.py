@@ -80,8 +80,11 @@ def test_simulator_confirms_stability_under_persistent_attack(paper):
     attack = (AttackSequence(((200, steps),), steps), GainAttack(attacked_kv=3.25))
     kw = dict(trigger=PeriodicTrigger(), attack=attack, steps=steps, initial_state=X0)
     bd = Topology.bidirectional(6)
-    no_switch = simulate(bd, design, **{**kw, "steps": 500,
-                                        "attack": (AttackSequence(((200, 500),), 500), attack[1])})
+    no_switch = simulate(
+        bd,
+        design,
+        **{**kw, "steps": 500, "attack": (AttackSequence(((200, 500),), 500), attack[1])},
+    )
     switched = simulate(bd, design, switch=TopologySwitch(215, res.topology), **kw)
     e0, e1 = no_switch.consensus_error, switched.consensus_error
     assert e0[500] > 1e6 * e0[215]  # BD under kv = 3.25 diverges

@@ -30,13 +30,18 @@ from platoon_design.mitigation.search import ParetoFront, TopologySearchResult
 
 # ----------------------------------------------------------------------------- reference
 @cache
-def brute_force(n, r, max_degree=None, leader_fanout=None, max_links=None, forbidden=(),
-                required=(), floor=None):
+def brute_force(
+    n, r, max_degree=None, leader_fanout=None, max_links=None, forbidden=(), required=(), floor=None
+):
     """Every admissible topology's (λmax, λmin, #links), sorted by the search's ranking."""
     forb = {tuple(sorted(p)) for p in forbidden}
     req = {tuple(sorted(p)) for p in required}
-    links = [(i, j) for i in range(n + 1) for j in range(i + 1, n + 1)
-             if j - i <= r and (i, j) not in forb]
+    links = [
+        (i, j)
+        for i in range(n + 1)
+        for j in range(i + 1, n + 1)
+        if j - i <= r and (i, j) not in forb
+    ]
     E = len(links)
     M = np.zeros((E, n, n))
     inc = np.zeros((E, n + 1))
@@ -72,8 +77,9 @@ def brute_force(n, r, max_degree=None, leader_fanout=None, max_links=None, forbi
         if floor is not None:
             ok &= ev[:, 0] >= floor - 1e-9
         cnt = B.sum(axis=1)
-        out.extend(zip(ev[ok, -1].tolist(), ev[ok, 0].tolist(), cnt[ok].astype(int).tolist(),
-                       strict=True))
+        out.extend(
+            zip(ev[ok, -1].tolist(), ev[ok, 0].tolist(), cnt[ok].astype(int).tolist(), strict=True)
+        )
     out.sort(key=lambda t: (round(t[0], 9), -round(t[1], 9), t[2]))
     return tuple(out)
 
@@ -124,8 +130,14 @@ CASES = [
 
 def _bf(n, r, kw, floor):
     return brute_force(
-        n, r, kw.get("max_degree"), kw.get("leader_fanout"), kw.get("max_links"),
-        tuple(kw.get("forbidden_links", ())), tuple(kw.get("required_links", ())), floor,
+        n,
+        r,
+        kw.get("max_degree"),
+        kw.get("leader_fanout"),
+        kw.get("max_links"),
+        tuple(kw.get("forbidden_links", ())),
+        tuple(kw.get("required_links", ())),
+        floor,
     )
 
 
@@ -240,8 +252,9 @@ def test_exhaustive_proof_without_the_structural_shortcut():
     """The branch and bound proves N = 12, range 3 on its own (bound disabled)."""
     lim = BandwidthLimits(3)
     space = search_mod.LinkSpace(12, lim.candidate_links(12), lim, None)
-    bb = search_mod._BranchAndBound(space, mode="top", top=1, deadline=math.inf,
-                                    progress=lambda *a, **k: None, lb=0.0)
+    bb = search_mod._BranchAndBound(
+        space, mode="top", top=1, deadline=math.inf, progress=lambda *a, **k: None, lb=0.0
+    )
     bb.run()
     assert not bb.timed_out
     assert abs(bb.best[0][0] - multi_path_lambda_max(12, 3)) < 1e-9
@@ -277,8 +290,16 @@ def test_large_platoon_with_floor_reports_an_honest_gap():
         (5, {"comm_range": 2, "max_degree": 1}, "max_degree=1"),
         (5, {"comm_range": 3, "max_links": 4}, "max_links=4"),
         (4, {"comm_range": 1, "forbidden_links": ((2, 3),)}, "cannot be reached"),
-        (4, {"comm_range": 2, "required_links": ((0, 1), (0, 2)), "leader_fanout": 1}, "leader_fanout"),
-        (4, {"comm_range": 2, "required_links": ((1, 2), (1, 3), (0, 1)), "max_degree": 2}, "max_degree"),
+        (
+            4,
+            {"comm_range": 2, "required_links": ((0, 1), (0, 2)), "leader_fanout": 1},
+            "leader_fanout",
+        ),
+        (
+            4,
+            {"comm_range": 2, "required_links": ((1, 2), (1, 3), (0, 1)), "max_degree": 2},
+            "max_degree",
+        ),
         (3, {"comm_range": 2, "required_links": ((2, 4),)}, "beyond N=3"),
     ],
 )
@@ -306,7 +327,9 @@ def test_unreachable_floor_and_exhaustive_infeasibility():
     floor = 0.5 * (best_capped + full)
     assert best_capped < floor < full
     with pytest.raises(InfeasibleLimitsError, match="exhaustive search found none"):
-        search_topologies(6, BandwidthLimits(2, max_degree=2), lambda_min_floor=floor, method="exact")
+        search_topologies(
+            6, BandwidthLimits(2, max_degree=2), lambda_min_floor=floor, method="exact"
+        )
 
 
 # ----------------------------------------------------------------------------- contracts
