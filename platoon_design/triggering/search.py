@@ -18,7 +18,7 @@ from scipy.optimize import minimize_scalar
 
 from .. import lmi
 from .._checks import check_choice, check_real, check_type
-from ..errors import InfeasibleDesignError
+from ..errors import InfeasibleDesignError, SolverError
 from ..synthesis import GainDesign
 from .limits import budget_bound, spectral_limits
 from .sprocedure import _T_FEAS, _auto_multipliers, _Family
@@ -55,12 +55,47 @@ class _Search:
     def _ok(self, sol) -> bool:
         return sol is not None and sol["t"] > _T_FEAS
 
+    def _solve(self, joint: bool, sp: dict, alpha: float, gamma: float | None):
+        """One margin solve plus, for a certifying point, its exact rates (``sol["rates"]``).
+
+        Returns ``None`` on a solver failure (counted in ``stats["failures"]``): inside a
+        bisection that is "not certified at this level", which is conservative; a negative
+        answer that a failure may have caused is raised as :class:`SolverError`
+        (:meth:`_raise_if_failed`).
+        """
+        try:
+            sol = self.fam.solve(joint, sp, alpha, gamma, self.stats)
+        except SolverError:
+            return None
+        if sol["t"] > _T_FEAS:
+            try:
+                sol["rates"] = self.fam.certified_rates(sol, sp)
+            except SolverError as exc:
+                self.stats["failures"] += 1
+                self.stats["last_failure"] = str(exc)
+                return None
+        return sol
+
+    def _raise_if_failed(self, failures_before: int, answer: str) -> None:
+        """Raise :class:`SolverError` when solver failures occurred since ``failures_before``."""
+        n = self.stats["failures"] - failures_before
+        if n > 0:
+            raise SolverError(
+                f"{n} solver failure(s) while establishing that {answer}; the negative answer "
+                f"is not trusted (last failure: {self.stats.get('last_failure')})"
+            )
+
     def max_alpha(self, sigma: float):
         """Largest certified ``α`` (decay LMI only). Raises when not even ``α = 0`` is certified."""
         fam, sp = self.fam, self.fam.sigma_params(sigma)
-        sol = fam.solve(False, sp, 0.0, None, self.stats)
+        sol = self._solve(False, sp, 0.0, None)
+        if sol is None:
+            raise SolverError(
+                f"the decay LMI at sigma={sigma:.6g}, alpha=0 could not be solved "
+                f"({self.stats.get('last_failure')})"
+            )
         if not self._ok(sol):
-            margin = None if sol is None else sol["t"]
+            margin = sol["t"]
             raise InfeasibleDesignError(
                 f"the trigger threshold sigma={sigma:.6g} admits no certified decrease of "
                 f"V ({fam.scheme} rule, {fam.kind} multipliers): the S-procedure LMI is infeasible "
@@ -74,18 +109,24 @@ class _Search:
                     "multipliers": fam.kind,
                 },
             )
-        best_a, best = fam.certified_rates(sol, sp)[0], sol
+        best_a, best = sol["rates"][0], sol
         lo, hi = max(0.0, best_a), self.alpha_up + 1e-9
         while hi - lo > self.tol * max(self.alpha_up, 1e-3):
             mid = 0.5 * (lo + hi)
-            s = fam.solve(False, sp, mid, None, self.stats)
+            s = self._solve(False, sp, mid, None)
             if self._ok(s):
-                a = fam.certified_rates(s, sp)[0]
+                a = s["rates"][0]
                 if a > best_a:
                     best_a, best = a, s
                 lo = min(max(mid, a), hi)
             else:
                 hi = mid
+        if not best_a > -1e-6:  # the alpha = 0 point had margin t > 0: its exact rate is >= 0
+            raise SolverError(
+                f"the solver's point for the decay LMI at sigma={sigma:.6g}, alpha=0 reports the "
+                f"margin t={sol['t']:.3e} > 0, but its exact rate is alpha={best_a:.3e}: the "
+                "returned values are inconsistent"
+            )
         if not best_a > 0:
             raise InfeasibleDesignError(
                 f"the trigger threshold sigma={sigma:.6g} admits no certified decay rate alpha > 0 "
@@ -97,33 +138,35 @@ class _Search:
 
     def min_gamma(self, sigma: float, alpha: float, rel_tol: float | None = None):
         """Smallest certified ``γ`` with decay ``α`` and one ``P``; returns ``(γ, solution)``."""
-        fam, sp = self.fam, self.fam.sigma_params(sigma)
+        sp = self.fam.sigma_params(sigma)
         rtol = self.tol if rel_tol is None else rel_tol
         lo = self.gamma_lo - 1e-9
         hi = max(self.gamma_lo, 0.0) + 1.0
         best = None
+        failures = self.stats["failures"]
         while True:
-            s = fam.solve(True, sp, alpha, hi, self.stats)
+            s = self._solve(True, sp, alpha, hi)
             if self._ok(s):
                 best = s
                 break
             lo = hi
             hi = 2.0 * hi + 1.0
             if hi > _GAMMA_CAP:
+                self._raise_if_failed(failures, "no finite growth rate is certified")
                 raise InfeasibleDesignError(
                     f"no finite growth rate on attacked steps is certified together with decay "
                     f"alpha={alpha:.6g} at sigma={sigma:.6g} (searched gamma up to {_GAMMA_CAP:g})",
                     condition="growth certificate (attacked steps)",
                     details={"sigma": sigma, "alpha": alpha, "gamma_searched": _GAMMA_CAP},
                 )
-        g_best = fam.certified_rates(best, sp)[1]
+        g_best = best["rates"][1]
         hi = max(lo, min(hi, g_best))
         while hi - lo > rtol * max(1.0, abs(hi)):
             mid = 0.5 * (lo + hi)
-            s = fam.solve(True, sp, alpha, mid, self.stats)
+            s = self._solve(True, sp, alpha, mid)
             if self._ok(s):
                 best = s
-                g = fam.certified_rates(s, sp)[1]
+                g = s["rates"][1]
                 hi = max(lo, min(mid, g))
             else:
                 lo = mid
@@ -131,17 +174,17 @@ class _Search:
 
     def budget_at(self, sigma: float, alpha_star: float, rel_tol: float = 1e-4):
         """Maximise ``budget_bound(α, γ_min(α))`` over ``α ∈ (0, α*]``."""
-        fam, sp = self.fam, self.fam.sigma_params(sigma)
         cache: dict = {}
+        failures = self.stats["failures"]
 
         def evaluate(a):
             if a not in cache:
                 try:
                     _, s = self.min_gamma(sigma, a, rel_tol)
-                except InfeasibleDesignError:
+                except (InfeasibleDesignError, SolverError):
                     cache[a] = (0.0, None)
                     return cache[a]
-                aa, gg, _ = fam.certified_rates(s, sp)
+                aa, gg, _ = s["rates"]
                 cache[a] = (budget_bound(aa, gg) if aa > 0 else 0.0, s)
             return cache[a]
 
@@ -164,13 +207,16 @@ class _Search:
         if s is not None:  # polish the winner with the full tolerance
             try:
                 _, s2 = self.min_gamma(sigma, a_best)
-                aa, gg, _ = fam.certified_rates(s2, sp)
+                aa, gg, _ = s2["rates"]
                 r2 = budget_bound(aa, gg) if aa > 0 else 0.0
                 if r2 >= r:
                     r, s = r2, s2
-            except InfeasibleDesignError:
+            except (InfeasibleDesignError, SolverError):
                 pass
         if s is None:
+            self._raise_if_failed(
+                failures, f"no decay/growth pair is certified at sigma={sigma:.6g}"
+            )
             raise InfeasibleDesignError(
                 f"no decay/growth pair is certified at sigma={sigma:.6g}",
                 condition="growth certificate (attacked steps)",
@@ -180,7 +226,7 @@ class _Search:
 
     def feasible_budget(self, sigma: float, r_req: float):
         """A solution with ``budget ≥ r_req`` at ``σ`` (joint LMI at ``γ_allow(α)``), or ``None``."""
-        fam, sp = self.fam, self.fam.sigma_params(sigma)
+        sp = self.fam.sigma_params(sigma)
 
         def g_allow(a):
             la = -math.log1p(-a)
@@ -191,9 +237,9 @@ class _Search:
         def margin(a):
             if found:
                 return 0.0
-            s = fam.solve(True, sp, a, g_allow(a), self.stats)
+            s = self._solve(True, sp, a, g_allow(a))
             if self._ok(s):
-                aa, gg, _ = fam.certified_rates(s, sp)
+                aa, gg, _ = s["rates"]
                 if aa > 0 and budget_bound(aa, gg) >= r_req * (1 - 1e-9):
                     found.append(s)
             return -(s["t"] if s is not None else -1.0)
@@ -216,8 +262,10 @@ class _Search:
 
         Returns ``(σ, solution)``; raises when the budget is not certified even at ``σ = 0``.
         """
+        failures = self.stats["failures"]
         sol0 = self.feasible_budget(0.0, required_budget)
         if sol0 is None:
+            self._raise_if_failed(failures, "the required budget is not certified at sigma=0")
             self._raise_budget_not_certified(required_budget)
 
         def feas(sig):
@@ -270,7 +318,7 @@ class _Search:
         try:
             a0, _ = self.max_alpha(0.0)
             best, _ = self.budget_at(0.0, a0)
-        except InfeasibleDesignError:
+        except (InfeasibleDesignError, SolverError):
             pass
         raise InfeasibleDesignError(
             f"the required budget r={required_budget:.6g} is not certified even at sigma=0 "
@@ -349,8 +397,8 @@ def largest_sigma(
     search = _Search(fam, 1e-7)
 
     def ok(sig):
-        sol = fam.solve(False, fam.sigma_params(sig), 0.0, None, search.stats)
-        return search._ok(sol) and fam.certified_rates(sol, fam.sigma_params(sig))[0] > 0
+        sol = search._solve(False, fam.sigma_params(sig), 0.0, None)
+        return search._ok(sol) and sol["rates"][0] > 0
 
     sig = 1e-6
     if ok(sig):
@@ -369,6 +417,7 @@ def largest_sigma(
                 break
             hi = sig
         if lo == 0.0:
+            search._raise_if_failed(0, "no sigma >= 1e-14 is certified")
             return 0.0
     while hi / lo > 1 + rtol:
         mid = math.sqrt(lo * hi)

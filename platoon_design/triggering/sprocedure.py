@@ -108,39 +108,74 @@ _WHAT = "the triggering S-procedure LMI"
 _RETRY_REGULARISATION = (1e-7, 1e-6, 1e-5)
 
 
-def _solve(prob: cp.Problem, solver: str, stats: dict):
-    """:func:`platoon_design.lmi.solve`, retried with more regularisation on a Clarabel failure.
+def _solve(prob: cp.Problem, solver: str, stats: dict, valid=None):
+    """:func:`platoon_design.lmi.solve` for the margin problem, retried on a Clarabel failure.
 
-    Clarabel occasionally stops at its first iteration with ``NumericalError`` on a dense
-    ``4N×4N`` block that chordal decomposition cannot split (a KKT factorisation failure,
-    not a property of the LMI); the retries raise the static regularisation to ``1e-7``,
-    ``1e-6``, ``1e-5``. The statuses are bucketed by :func:`~platoon_design.lmi.solve`, and
-    every accepted point is re-checked with numpy anyway.
+    The margin problem (maximise ``t`` with ``t ≤ 1``, ``tr P̃ = 2``) is feasible and bounded
+    by construction (``t → −∞`` is always feasible), so every outcome other than a solution
+    is a **solver failure**, never a mathematical answer: an exception, an error status, an
+    ``infeasible``/``unbounded`` status, or a "solution" that ``valid`` rejects (non-finite
+    values, constraints violated). Clarabel occasionally stops at its first iteration with
+    ``NumericalError`` on a dense ``4N×4N`` block that chordal decomposition cannot split (a
+    KKT factorisation failure, not a property of the LMI); the retries raise the static
+    regularisation to ``1e-7``, ``1e-6``, ``1e-5``. Every accepted point is re-checked with
+    numpy anyway.
+
+    Returns ``(status, seconds)``; raises :class:`~platoon_design.errors.SolverError` when
+    every attempt failed.
     """
-    try:
-        return lmi.solve(prob, solver, what=_WHAT)
-    except SolverError as exc:
-        if solver != "CLARABEL":
-            raise
-        err = exc
     t0 = time.perf_counter()
-    for reg in _RETRY_REGULARISATION:
-        stats["retries"] = stats.get("retries", 0) + 1
+    attempts = [None] + (list(_RETRY_REGULARISATION) if solver == "CLARABEL" else [])
+    err = None
+    for k, reg in enumerate(attempts):
+        if k:
+            stats["retries"] = stats.get("retries", 0) + 1
         try:
-            ok, status, _ = lmi.solve(
-                prob,
-                solver,
-                what=_WHAT,
-                options={"static_regularization_constant": reg},
-                warm_start=True,  # cvxpy's default, as the retries always did
-            )
+            if reg is None:
+                ok, status, _ = lmi.solve(prob, solver, what=_WHAT)
+            else:
+                ok, status, _ = lmi.solve(
+                    prob,
+                    solver,
+                    what=_WHAT,
+                    options={"static_regularization_constant": reg},
+                    warm_start=True,  # cvxpy's default, as the retries always did
+                )
         except SolverError as exc:
-            err = exc
+            err = str(exc)
             continue
-        return ok, status, time.perf_counter() - t0
-    raise SolverError(
-        f"{solver} failed while solving {_WHAT} (also with regularisation): {err}"
-    ) from err
+        if not ok:
+            err = (
+                f"{solver} returned status {status!r} for {_WHAT}, whose margin form is feasible "
+                "and bounded by construction"
+            )
+            continue
+        bad = None if valid is None else valid()
+        if bad:
+            err = f"{solver} returned status {status!r} for {_WHAT} but {bad}"
+            continue
+        return status, time.perf_counter() - t0
+    more = " (also with more regularisation)" if len(attempts) > 1 else ""
+    raise SolverError(f"solver failure{more}: {err}")
+
+
+def _invalid(entry: dict) -> str | None:
+    """Why the returned point of a margin problem is not a solution (``None`` if it is one)."""
+    vals = [entry["t"].value, entry["P"].value] + [v.value for v in entry["tau"].values()]
+    if entry["c"] is not None:
+        vals.append(entry["c"].value)
+    if any(v is None for v in vals):
+        return "no values were returned"
+    if not all(np.all(np.isfinite(v)) for v in vals):
+        return "the returned values are not finite"
+    P, t = np.asarray(entry["P"].value, dtype=float), float(entry["t"].value)
+    tr = float(np.trace(P))
+    if abs(tr - 2.0) > 1e-4:
+        return f"the returned P violates its normalisation (trace {tr:.6g}, expected 2)"
+    lam = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
+    if not lam >= min(t, 1.0) - 1e-4:
+        return f"the returned P violates P >= t*I (min eigenvalue {lam:.3e}, t = {t:.3e})"
+    return None
 
 
 # ---------------------------------------------------------------------------- the family
@@ -267,7 +302,11 @@ class _Family:
         return entry
 
     def solve(self, joint: bool, sigma_par: dict, alpha: float, gamma: float | None, stats: dict):
-        """Maximise the margin at fixed rates; returns a solution dict or ``None`` on failure."""
+        """Maximise the margin at fixed rates and return the solution (a dict).
+
+        Raises :class:`~platoon_design.errors.SolverError` on a solver failure (see
+        :func:`_solve`); the searches decide whether a failure is conservative there.
+        """
         e = self.problem(joint)
         par = e["par"]
         for k in ("s", "s2", "wq", "wqs", "wqs2"):
@@ -281,16 +320,15 @@ class _Family:
         with warnings.catch_warnings(record=True) as rec:
             warnings.simplefilter("always", SolverInaccurateWarning)
             try:
-                ok, status, dt = _solve(e["prob"], self.solver, stats)
-            except SolverError:
+                status, dt = _solve(e["prob"], self.solver, stats, lambda: _invalid(e))
+            except SolverError as exc:
                 stats["failures"] += 1
-                return None
+                stats["last_failure"] = str(exc)
+                raise
         stats["solve_time"] += dt
         stats["status"] = status
         if rec:
             stats["inaccurate"] += 1
-        if not ok or e["t"].value is None:
-            return None
         sol = {
             "t": float(e["t"].value),
             "P": 0.5 * (e["P"].value + e["P"].value.T),
@@ -353,7 +391,26 @@ class _Family:
         return float(min(vals)) if ph == "nom" else float(max(vals))
 
     def certified_rates(self, sol: dict, sp: dict) -> tuple[float, float | None, dict]:
-        """Exact ``(α, γ)`` of a solution, including the dynamic multiplier bands."""
+        """Exact ``(α, γ)`` of a solution, including the dynamic multiplier bands.
+
+        A point numpy cannot evaluate (``LinAlgError``, e.g. "SVD did not converge" on
+        garbage values returned with an ``optimal`` status) is a solver failure:
+        :class:`~platoon_design.errors.SolverError`.
+        """
+        try:
+            with np.errstate(all="ignore"):
+                out = self._certified_rates(sol, sp)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise SolverError(
+                f"the solver's point for {_WHAT} cannot be evaluated with numpy "
+                f"({type(exc).__name__}: {exc})"
+            ) from exc
+        a, g = out[0], out[1]
+        if math.isnan(a) or (g is not None and math.isnan(g)):
+            raise SolverError(f"the solver's point for {_WHAT} gives non-finite rates")
+        return out
+
+    def _certified_rates(self, sol: dict, sp: dict) -> tuple[float, float | None, dict]:
         P = sol["P"]
         taus = dict(sol["tau"])
         info = {}

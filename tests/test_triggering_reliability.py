@@ -1,0 +1,123 @@
+"""Solver failures in the triggering certificates are never read as infeasibility (issue 12.7).
+
+cvxpy's ``Problem.solve`` is monkeypatched to fail in each way a solver can: an exception,
+an error status, an ``infeasible``/``unbounded`` status on the margin problem (feasible and
+bounded by construction), NaN values with status ``optimal``, garbage values with status
+``optimal``. Each must give :class:`SolverError`, never the mathematical answer "the trigger
+threshold admits no certified decrease".
+"""
+
+from __future__ import annotations
+
+import math
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from platoon_design import InfeasibleDesignError, SolverError, Topology, design_gains
+from platoon_design.triggering import design_triggering, largest_sigma
+
+REAL_SOLVE = cp.Problem.solve
+
+
+@pytest.fixture(scope="module")
+def gd():
+    return design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
+
+
+def _set(var, value):
+    var.save_value(np.broadcast_to(np.asarray(value, dtype=float), var.shape).copy())
+
+
+def _corrupt(prob, mode):
+    if mode in ("solver_error", "unbounded", "infeasible", "infeasible_inaccurate"):
+        prob._status = mode
+        return
+    for v in prob.variables():
+        name = v.name()
+        if mode == "nan":
+            _set(v, np.nan)
+        elif mode == "huge":
+            _set(v, 1e308)
+        elif mode == "P_not_psd":  # trace 2, margin 0.5 claimed, P indefinite
+            _set(v, [[1.0, 1e3], [1e3, 1.0]] if name == "P" else 0.5)
+        elif mode == "tau_overflow":  # a valid-looking P and t, multipliers that overflow numpy
+            _set(v, np.eye(2) if name == "P" else 0.5 if name == "t" else 1e306)
+
+
+def _patch(monkeypatch, mode, *, fails=lambda n: True):
+    calls = {"n": 0}
+
+    def fake(self, *args, **kwargs):
+        calls["n"] += 1
+        if not fails(calls["n"]):
+            return REAL_SOLVE(self, *args, **kwargs)
+        if mode == "raise":
+            raise cp.error.SolverError("injected failure")
+        out = REAL_SOLVE(self, *args, **kwargs)
+        _corrupt(self, mode)
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+    return calls
+
+
+MODES = [
+    "raise",
+    "solver_error",
+    "unbounded",
+    "infeasible",
+    "infeasible_inaccurate",
+    "nan",
+    "huge",
+    "P_not_psd",
+    "tau_overflow",
+]
+
+
+@pytest.mark.parametrize("multipliers", ["aggregated", "per_vehicle"])
+@pytest.mark.parametrize("mode", MODES)
+def test_every_solver_failure_is_a_solver_error(gd, monkeypatch, mode, multipliers):
+    _patch(monkeypatch, mode)
+    with pytest.raises(SolverError) as ei:
+        design_triggering(gd, sigma=1e-6, multipliers=multipliers)
+    assert "admits no certified decrease" not in str(ei.value)
+    assert not isinstance(ei.value, InfeasibleDesignError)
+
+
+@pytest.mark.parametrize("mode", ["raise", "unbounded", "nan"])
+def test_other_entry_points_raise_solver_error(gd, monkeypatch, mode):
+    _patch(monkeypatch, mode)
+    with pytest.raises(SolverError):
+        largest_sigma(gd, multipliers="aggregated")
+    with pytest.raises(SolverError):
+        design_triggering(gd, sigma=0.0, objective="max_budget", multipliers="aggregated")
+
+
+def test_the_genuine_answer_is_still_infeasibility(gd):
+    """Without injected failures a too large σ is infeasible, with the condition named."""
+    with pytest.raises(InfeasibleDesignError, match="admits no certified decrease") as ei:
+        design_triggering(gd, sigma=1e-2, multipliers="aggregated")
+    assert ei.value.condition == "trigger threshold sigma (decay certificate)"
+
+
+def test_a_failure_is_retried(gd, monkeypatch):
+    """One failed call: the retry with more regularisation recovers, no failure is recorded."""
+    clean = design_triggering(gd, sigma=1e-6, multipliers="aggregated")
+    _patch(monkeypatch, "solver_error", fails=lambda n: n == 5)
+    d = design_triggering(gd, sigma=1e-6, multipliers="aggregated")
+    assert "failures" not in d.solver_stats.status
+    assert d.alpha == pytest.approx(clean.alpha, rel=1e-4)
+
+
+def test_failures_inside_a_bisection_are_conservative(gd, monkeypatch):
+    """Solves 5-12 fail with their retries: the certificate is still valid, never better."""
+    clean = design_triggering(gd, sigma=1e-6, multipliers="aggregated")
+    calls = _patch(monkeypatch, "solver_error", fails=lambda n: 5 <= n <= 12)
+    flaky = design_triggering(gd, sigma=1e-6, multipliers="aggregated")
+    assert calls["n"] > 12
+    assert "2 solver failures treated as not certified" in flaky.solver_stats.status
+    assert 0 < flaky.alpha <= clean.alpha * (1 + 1e-6)
+    assert flaky.gamma >= flaky.margins["gamma_spectral_bound"]  # rho(attacked)^2 - 1
+    assert flaky.margins["decay_lmi_max_eig"] < 0 and flaky.margins["growth_lmi_max_eig"] < 0
