@@ -429,6 +429,7 @@ def co_design(
     # -- 1. screen (topology, gain) pairs by the closed form and the spectral budget limit
     t0 = time.perf_counter()
     pool = []  # (sigma_star, budget_limit, topology index, K)
+    rejected = None  # best spectral budget limit among the pairs that fail it
     for ti, top in enumerate(tops):
         lam = np.sort(np.asarray(top.eigenvalues, dtype=float))
         if gain is not None:
@@ -444,12 +445,31 @@ def co_design(
             Kg = None if attack is None else attack.attacked_gain(K)
             bl = _budget_limit(model, K, Kg, lam)
             if r_req is not None and not bl > r_req:
+                if rejected is None or bl > rejected[0]:
+                    rejected = (bl, ti, K)
                 continue
             pool.append((s_star, bl, ti, K))
     timings["screen"] = time.perf_counter() - t0
     info["screened"] = len(pool)
     if not pool:
+        best, limit = None, None
+        if rejected is not None:
+            limit = rejected[0]
+            try:
+                best = certify_modal(
+                    tops[rejected[1]],
+                    rejected[2],
+                    sigma=min_sigma,
+                    attack=attack,
+                    model=model,
+                    objective="max_budget",
+                    solver=solver,
+                ).budget
+            except InfeasibleDesignError:
+                best = None
         raise InfeasibleDesignError(
+            f"best certified budget found: {best if best is None else f'{best:.6g}'} "
+            f"(spectral limit of any one-step certificate {limit if limit is None else f'{limit:.6g}'}); "
             "no (topology, gain) pair passes the necessary conditions: "
             + (
                 "a certified decay at sigma=min_sigma"
@@ -458,7 +478,12 @@ def co_design(
                 f"at sigma={min_sigma:.6g}"
             ),
             condition="required budget" if r_req is not None else "required decay",
-            details={"required_budget": r_req, "min_sigma": min_sigma, "best_budget": None},
+            details={
+                "required_budget": r_req,
+                "min_sigma": min_sigma,
+                "best_budget": best,
+                "spectral_limit": limit,
+            },
         )
 
     # -- 2. order the pool by the objective's proxy

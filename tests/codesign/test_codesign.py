@@ -1,0 +1,108 @@
+"""co_design: the certificate decides, the simulator ranks; typed errors; JSON round trip."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from platoon_design import AttackBudget, BandwidthLimits, GainAttack, Topology
+from platoon_design.attacks import AttackSequence, DwellTime
+from platoon_design.codesign import CoDesign, co_design
+from platoon_design.errors import InfeasibleDesignError, InfeasibleLimitsError
+from platoon_design.simulation import StaticTrigger, simulate, simulate_batch
+from platoon_design.simulation.batch import Envelope, random_attack_masks
+from platoon_design.triggering.modal import mode_sigma_limit, recheck_modal
+
+SWITCHED = Topology.from_edges(6, [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)])
+K0 = np.array([[0.267, 1.369]])
+
+
+@pytest.fixture(scope="module")
+def fixed():
+    return co_design(
+        None,
+        SWITCHED,
+        attack=GainAttack(),
+        budget=AttackSequence.reference(),
+        objective="max_sigma",
+        gain=K0,
+    )
+
+
+def test_fixed_gain_max_sigma(fixed):
+    d = fixed
+    assert d.required_budget == pytest.approx(0.12)
+    assert d.covered and d.budget > 0.12 and d.sigma > 0
+    # the closed form (KYP) bounds every certified σ from above
+    assert d.sigma <= float(mode_sigma_limit(K0, SWITCHED.eigenvalues).min())
+    r = recheck_modal(d.certificate, SWITCHED, samples=2000, rng=3)
+    assert r["kron_decay_max_eig"] < 0 and r["kron_growth_max_eig"] < 0
+    # broadcasts were measured by simulate at the certified σ
+    run = simulate(SWITCHED, K0, trigger=StaticTrigger(d.sigma), steps=500)
+    assert d.broadcasts["no_attack"] == pytest.approx(run.average_count)
+
+
+def test_batch_of_admissible_attacks_and_the_check_can_fail(fixed):
+    d = fixed
+    b = AttackBudget.paper_example1()  # τ₀ = 0.12 < certified budget
+    assert b.affected_fraction(0.0) < d.budget
+    masks = random_attack_masks(b, 500, 1000, 7)
+    kw = dict(trigger=StaticTrigger(d.sigma), attack=(masks, GainAttack()), rng=1)
+    ok = simulate_batch(SWITCHED, d.K, envelope=d.envelope(), **kw)
+    assert ok.num_violating == 0
+    c = d.certificate
+    optimistic = Envelope(
+        c.P,
+        1 - (1 - c.alpha) / 1.1,
+        c.gamma,
+        gain_attack=GainAttack(),
+        trigger=StaticTrigger(d.sigma),
+    )
+    bad = simulate_batch(SWITCHED, d.K, envelope=optimistic, **kw)
+    assert bad.num_violating > 0
+
+
+def test_min_broadcasts_ranks_certified_designs():
+    d = co_design(
+        None, SWITCHED, attack=GainAttack(), budget=DwellTime(12, 88), grid=4, candidates=2
+    )
+    assert d.covered
+    ranking = d.search["ranking"]
+    assert len(ranking) == d.search["certified"] >= 1
+    means = [np.mean(list(r["broadcasts"].values())) for r in ranking]
+    assert means[0] == pytest.approx(np.mean(list(d.broadcasts.values())))
+    assert all(means[0] <= m + 1e-12 for m in means)
+
+
+def test_max_budget_at_a_required_sigma():
+    d = co_design(
+        None, SWITCHED, attack=GainAttack(), objective="max_budget", gain=K0, min_sigma=1e-3
+    )
+    assert d.sigma == pytest.approx(1e-3)
+    assert d.budget > 0
+
+
+def test_limits_search_and_errors():
+    with pytest.raises(InfeasibleLimitsError):
+        co_design(None, BandwidthLimits(1, max_degree=1), n=4, attack=None)
+    bd = Topology.bidirectional(6)
+    with pytest.raises(InfeasibleDesignError) as info:
+        co_design(None, bd, attack=GainAttack(), budget=0.12, gain=[[0.125942, 2.525188]])
+    assert info.value.condition == "required budget"
+    assert "best certified budget" in str(info.value)
+    with pytest.raises(ValueError, match="min_sigma"):
+        co_design(None, bd, attack=None, min_sigma=-1.0)
+    with pytest.raises(ValueError, match="n "):
+        co_design(None, BandwidthLimits(3), attack=None)
+    with pytest.raises(TypeError, match="topology_or_limits"):
+        co_design(None, "BD", attack=None)
+
+
+def test_json_round_trip(fixed):
+    d2 = CoDesign.from_dict(json.loads(json.dumps(fixed.to_dict())))
+    assert d2 == fixed
+    assert repr(d2).startswith("CoDesign(objective='max_sigma'")
+    assert all(math.isfinite(v) for v in fixed.consensus_time.values())
