@@ -183,8 +183,10 @@ def test_tightest_and_satisfies_agree_with_brute_force(T, seed):
         assert math.isclose(F, brute_F(seq, f0), rel_tol=1e-12, abs_tol=1e-12)
     for _ in range(10):
         b = AttackBudget(
-            zeta0=float(rng.uniform(0, 4)), tau0=float(rng.uniform(0.01, 0.9)),
-            F0=float(rng.uniform(0, 4)), f0=float(rng.uniform(0.001, 1.0)),
+            zeta0=float(rng.uniform(0, 4)),
+            tau0=float(rng.uniform(0.01, 0.9)),
+            F0=float(rng.uniform(0, 4)),
+            f0=float(rng.uniform(0.001, 1.0)),
         )
         assert seq.satisfies(b) == brute_satisfies(seq, b)
 
@@ -211,7 +213,9 @@ def test_duration_and_count_against_mask():
     starts = set(seq.starts.tolist())
     for _ in range(50):
         a, b = sorted(int(x) for x in rng.integers(0, 201, size=2))
-        assert math.isclose(seq.duration(a * 0.2, b * 0.2), seq.mask[a:b].sum() * 0.2, abs_tol=1e-12)
+        assert math.isclose(
+            seq.duration(a * 0.2, b * 0.2), seq.mask[a:b].sum() * 0.2, abs_tol=1e-12
+        )
         assert seq.count(a * 0.2, b * 0.2) == sum(1 for s in range(a, b) if s in starts)
 
 
@@ -298,11 +302,138 @@ def test_random_generator_many_seeds_paper_budget():
     assert (fractions > 0).mean() > 0.9  # the generator does attack
     assert fractions.max() <= b.tau0 + (b.zeta0 / 0.2) / 500 + 1e-12  # implied by Assumption 2
     assert AttackSequence.random(b, 500, 11) == AttackSequence.random(b, 500, 11)
-    assert AttackSequence.random(b, 500, np.random.default_rng(5)) == AttackSequence.random(b, 500, 5)
+    assert AttackSequence.random(b, 500, np.random.default_rng(5)) == AttackSequence.random(
+        b, 500, 5
+    )
 
 
 def test_random_generator_degenerate_budgets():
     # F0 < 1: not even one launch fits a short window; zeta0 = 0 with tau0 < 1: no attack step fits
-    assert AttackSequence.random(AttackBudget(zeta0=5.0, tau0=0.5, F0=0.5, f0=0.1), 300, 0).num_attacks == 0
-    assert AttackSequence.random(AttackBudget(zeta0=0.0, tau0=0.5, F0=3.0, f0=0.1), 300, 0).num_attacks == 0
+    assert (
+        AttackSequence.random(AttackBudget(zeta0=5.0, tau0=0.5, F0=0.5, f0=0.1), 300, 0).num_attacks
+        == 0
+    )
+    assert (
+        AttackSequence.random(AttackBudget(zeta0=0.0, tau0=0.5, F0=3.0, f0=0.1), 300, 0).num_attacks
+        == 0
+    )
     assert AttackSequence.random(AttackBudget.paper_example1(), 0, 0).num_attacks == 0
+
+
+# ----------------------------------------------------------------------------- periodic tiles
+def _tile_drifts(tile: AttackSequence, b: AttackBudget) -> tuple[float, float]:
+    """Per-period growth of the duration and count excess of the infinite repetition."""
+    P, T = tile.steps, tile.sampling_time
+    two = AttackSequence.from_mask(np.tile(tile.mask, 2), T)
+    launches = int(np.count_nonzero(two.starts >= P))
+    return float(tile.mask.sum()) - b.tau0 * P, launches - b.f0 * T * P
+
+
+def test_periodic_admissibility_matches_brute_force_over_many_repetitions():
+    """satisfies_periodic == brute force over R repetitions, wherever R periods can tell."""
+    rng = np.random.default_rng(2024)
+    R = 30
+    agree = {"admissible": 0, "rejected": 0, "drift": 0}
+    for _ in range(160):
+        P = int(rng.integers(4, 24))
+        ivs = list(random_intervals(rng, P, int(rng.integers(1, 4))))
+        if rng.random() < 0.3 and ivs and ivs[0][0] > 0 and ivs[-1][1] < P:  # wrap-around
+            ivs = [(0, ivs[0][1]), *ivs[1:-1], (ivs[-1][0], P)] if len(ivs) > 1 else ivs
+        tile = AttackSequence(tuple(ivs), P, 0.2)
+        A = tile.mask.sum()
+        b = AttackBudget(
+            zeta0=float(rng.uniform(0.0, 1.0)),
+            tau0=float(np.clip(A / P + rng.uniform(-0.3, 0.3), 0.01, 0.99)),
+            F0=float(rng.uniform(0.5, 3.0)),
+            f0=float(rng.uniform(0.05, 2.0)),
+        )
+        d_dur, d_cnt = _tile_drifts(tile, b)
+        slack = b.zeta0 / 0.2 + b.F0 + 2 * P
+        if 0 < max(d_dur, d_cnt) and max(d_dur, d_cnt) * (R - 2) <= slack:
+            agree["drift"] += 1  # too slow a drift to show within R periods: not compared
+            continue
+        brute = brute_satisfies(AttackSequence.from_mask(np.tile(tile.mask, R), 0.2), b)
+        assert tile.satisfies_periodic(b) == brute, (ivs, P, b)
+        agree["admissible" if brute else "rejected"] += 1
+    assert agree["admissible"] >= 20 and agree["rejected"] >= 20, agree
+
+
+def test_periodic_check_rejects_a_tile_whose_repetition_breaks_assumption_3():
+    """The issue's tile (16, 32)(20, 131): fine on its own, 2/199 > f0 T launches per step."""
+    tile = AttackSequence(((0, 16), (48, 68)), 199, 0.2)
+    b = AttackBudget(zeta0=3.0, tau0=0.31, F0=4.0, f0=0.05)
+    assert tile.satisfies(b)
+    assert AttackSequence.from_mask(np.tile(tile.mask, 2), 0.2).satisfies(b)  # 2 periods pass
+    assert not AttackSequence.from_mask(np.tile(tile.mask, 500), 0.2).satisfies(b)  # 500 fail
+    assert not tile.satisfies_periodic(b)
+    assert tile.tightest_periodic(f0=b.f0) == math.inf
+    # one more safe step: 2 launches per 200 steps is the rate itself, and it is admissible
+    longer = AttackSequence(((0, 16), (48, 68)), 200, 0.2)
+    assert longer.satisfies_periodic(b)
+    assert AttackSequence.from_mask(np.tile(longer.mask, 500), 0.2).satisfies(b)
+
+
+def test_periodic_check_counts_a_wrap_around_attack_once_per_period():
+    """A tile whose last attack runs into its first launches once per period fewer."""
+    tile = AttackSequence(((0, 3), (10, 12), (17, 20)), 20, 0.2)  # (17, 20) joins (0, 3)
+    b = AttackBudget(zeta0=2.0, tau0=0.5, F0=1.5, f0=0.5)  # f0 T P = 2 launches per period
+    assert tile.num_attacks == 3 > b.f0 * 0.2 * 20  # counting the tile's launches would reject
+    assert tile.satisfies_periodic(b)
+    assert brute_satisfies(AttackSequence.from_mask(np.tile(tile.mask, 25), 0.2), b)
+    tighter = AttackBudget(zeta0=2.0, tau0=0.5, F0=1.5, f0=0.49)  # 2 > 1.96 launches per period
+    assert not tile.satisfies_periodic(tighter)
+
+
+def test_periodic_check_rejects_a_duration_drift():
+    tile = AttackSequence(((0, 5),), 20, 0.2)  # 25 % attacked
+    b = AttackBudget(zeta0=5.0, tau0=0.24, F0=1.0, f0=0.5)
+    assert tile.satisfies(b) and not tile.satisfies_periodic(b)
+    assert tile.tightest_periodic(tau0=0.24) == math.inf
+    assert tile.tightest_periodic(tau0=0.25) == pytest.approx(5 * 0.75 * 0.2)
+
+
+# ----------------------------------------------------------------------------- bad input, sizes
+@pytest.mark.parametrize(
+    ("mask", "error", "words"),
+    [
+        ("abc", TypeError, "mask"),
+        (["a", "b"], TypeError, "mask"),
+        ([[1, 0], [0, 1]], ValueError, "one-dimensional"),
+        ([1.0, float("nan")], ValueError, "NaN"),
+        ([0, 2, 1], ValueError, "0 and 1"),
+    ],
+)
+def test_from_mask_rejects_bad_masks(mask, error, words):
+    with pytest.raises(error, match=words):
+        AttackSequence.from_mask(mask)
+
+
+def test_from_mask_accepts_booleans_and_zero_one_numbers():
+    ref = AttackSequence(((1, 3),), 4, 0.2)
+    for m in ([0, 1, 1, 0], [False, True, True, False], np.array([0.0, 1.0, 1.0, 0.0])):
+        assert AttackSequence.from_mask(m) == ref
+
+
+def test_huge_horizons_are_refused_before_allocating():
+    from platoon_design.attacks.sequence import MAX_STEPS
+
+    with pytest.raises(ValueError, match="steps"):
+        AttackSequence((), 10**12)
+    with pytest.raises(ValueError, match="steps"):
+        AttackSequence.periodic(100, 12, 10**12)
+    with pytest.raises(ValueError, match="steps"):
+        AttackSequence.random(AttackBudget.paper_example1(), 10**12, 0)
+    assert AttackSequence((), MAX_STEPS // 1000).steps == MAX_STEPS // 1000
+
+
+def test_random_generator_uses_a_small_budget():
+    """A small budget still launches: the first attempt falls inside the horizon."""
+    small = AttackBudget(zeta0=1.0, tau0=0.002, F0=1.0, f0=0.0005)
+    counts = [AttackSequence.random(small, 500, rng=k).num_attacks for k in range(20)]
+    assert min(counts) >= 1
+    for k in range(20):
+        assert brute_satisfies(AttackSequence.random(small, 300, rng=k), small)
+    # with room for several launches over the horizon, it takes several on average
+    roomy = AttackBudget(zeta0=1.0, tau0=0.01, F0=3.0, f0=0.0005)
+    mean = np.mean([AttackSequence.random(roomy, 2000, rng=k).num_attacks for k in range(20)])
+    assert mean >= 2.0

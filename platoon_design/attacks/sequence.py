@@ -6,6 +6,7 @@ Conventions: :mod:`platoon_design.attacks`.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,7 +15,41 @@ from .. import _serial
 from .._checks import check_int, check_real
 from .budget import AttackBudget
 
-__all__ = ["AttackSequence"]
+__all__ = ["MAX_STEPS", "AttackSequence"]
+
+#: Longest horizon an :class:`AttackSequence` may have: its mask takes one byte per step
+#: (10⁹ steps = 1 GB), so larger horizons are refused before anything is allocated.
+MAX_STEPS = 10**9
+
+
+def _check_steps(name: str, steps) -> int:
+    steps = check_int(name, steps, low=0)
+    if steps > MAX_STEPS:
+        raise ValueError(
+            f"{name} = {steps} would need a {steps:.3g}-byte attack mask; at most "
+            f"MAX_STEPS = {MAX_STEPS:.0e} steps are allowed"
+        )
+    return steps
+
+
+def _as_mask(mask) -> np.ndarray:
+    """A 1-D boolean mask from booleans or 0/1 numbers (typed errors naming ``mask``)."""
+    if isinstance(mask, (str, bytes)):
+        raise TypeError(f"mask must be a 1-D array of booleans or 0/1, got a string {mask!r}")
+    try:
+        a = np.asarray(mask)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"mask must be a 1-D array of booleans or 0/1: {exc}") from None
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"mask must hold booleans or 0/1 numbers, got dtype {a.dtype}")
+    if a.ndim != 1:
+        raise ValueError(f"mask must be one-dimensional (one entry per step), got shape {a.shape}")
+    _check_steps("mask length", a.size)
+    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        raise ValueError("mask must not contain NaN or infinite values")
+    if a.dtype.kind != "b" and not np.all((a == 0) | (a == 1)):
+        raise ValueError("mask must hold booleans or the numbers 0 and 1 only")
+    return a.astype(bool)
 
 
 def _max_excess(increments: np.ndarray) -> float:
@@ -53,7 +88,7 @@ class AttackSequence:
     mask: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        steps = check_int("steps", self.steps, low=0)
+        steps = _check_steps("steps", self.steps)
         T = check_real("sampling_time", self.sampling_time, low=0.0, low_open=True)
         ivs = []
         for iv in self.intervals:
@@ -84,8 +119,17 @@ class AttackSequence:
     # ---------------------------------------------------------------- constructors
     @classmethod
     def from_mask(cls, mask, sampling_time: float = 0.2) -> AttackSequence:
-        """Build from a boolean per-step mask."""
-        m = np.asarray(mask, dtype=bool).ravel()
+        """Build from a per-step mask (1-D; booleans or the numbers 0 and 1).
+
+        Raises
+        ------
+        TypeError
+            ``mask`` is a string or holds non-numbers.
+        ValueError
+            ``mask`` is not one-dimensional, holds NaN or values other than 0/1, or is
+            longer than :data:`MAX_STEPS`.
+        """
+        m = _as_mask(mask)
         d = np.diff(np.concatenate(([0], m.astype(np.int8), [0])))
         starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
         return cls(tuple(zip(starts.tolist(), stops.tolist(), strict=True)), m.size, sampling_time)
@@ -104,7 +148,7 @@ class AttackSequence:
         """Attacks of ``length`` steps starting every ``period`` steps from ``offset``."""
         period = check_int("period", period, low=1)
         length = check_int("length", length, low=1)
-        steps = check_int("steps", steps, low=0)
+        steps = _check_steps("steps", steps)
         offset = check_int("offset", offset, low=0)
         count = check_int("count", count, low=0, allow_none=True)
         if length >= period:
@@ -137,9 +181,20 @@ class AttackSequence:
     ) -> AttackSequence:
         """A random sequence that satisfies ``budget`` by construction (and is verified).
 
-        Launch times and lengths are drawn at random; an attack is kept only if the
-        sequence so far still satisfies both assumptions (checked exactly, so every
-        accepted prefix is admissible), otherwise it is shortened or dropped.
+        **Distribution.** Launch *attempts* form a renewal process: the first is uniform on
+        ``[0, μ)``, the next ones follow the end of the previous attack (or the previous
+        attempt) by ``1 + Exp(μ)`` steps (floored), with the mean gap
+
+            ``μ = max(1, min(1/(f₀T), steps / max(1, ⌊F₀ + f₀T·steps⌋)) / intensity)``
+
+        steps: the long-run launch rate ``f₀T``, but never so slow that the launches the
+        count budget allows over the horizon (``⌊F₀ + f₀T·steps⌋``) fall outside it. Each
+        attempt draws a length uniform on ``1 … max_length`` and is kept if the sequence so
+        far still satisfies both assumptions (checked exactly, so every accepted prefix is
+        admissible), otherwise shortened by a third (at least one step) and retried, or
+        dropped. Hence whenever a single one-step attack is admissible (``F₀ ≥ 1`` and
+        ``ζ₀/T ≥ 1 − τ₀``) and ``μ ≤ steps``, the sequence holds at least one attack, however
+        small the budget.
 
         Parameters
         ----------
@@ -156,34 +211,48 @@ class AttackSequence:
             Assumption 2, ``⌊(ζ₀/T)/(1 − τ₀)⌋``).
         intensity : float, default 1
             Scales the mean gap between launches down (larger = more aggressive).
+
+        Examples
+        --------
+        >>> small = AttackBudget(zeta0=1.0, tau0=0.002, F0=1.0, f0=0.0005)
+        >>> [AttackSequence.random(small, 500, rng=k).num_attacks >= 1 for k in range(5)]
+        [True, True, True, True, True]
         """
         if not isinstance(budget, AttackBudget):
             raise TypeError(f"budget must be an AttackBudget, got {type(budget).__name__}")
-        steps = check_int("steps", steps, low=0)
+        steps = _check_steps("steps", steps)
         T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
         intensity = check_real("intensity", intensity, low=0.0, low_open=True)
         rng = np.random.default_rng(rng)
         sb = budget.per_step(T)
         max_len = sb.max_length if max_length is None else max_length
         max_len = check_int("max_length", max_len, low=1)
-        mean_gap = max(1.0, 1.0 / sb.f / intensity)
+        allowed = max(1, int(np.floor(sb.F + sb.f * steps)))
+        mean_gap = max(1.0, min(1.0 / sb.f, steps / allowed) / intensity)
         ivs: list[tuple[int, int]] = []
         t = int(rng.integers(0, max(1, int(mean_gap))))
         while t < steps:
-            length = int(rng.integers(1, max_len + 1))
-            while length >= 1:
-                cand = (t, min(t + length, steps))
-                trial = cls(tuple([*ivs, cand]), steps, T)
-                if trial.satisfies(budget):
-                    ivs.append(cand)
-                    break
-                length -= max(1, length // 3)
+            cand = cls._admissible_attack(
+                ivs, t, int(rng.integers(1, max_len + 1)), steps, T, budget
+            )
+            if cand is not None:
+                ivs.append(cand)
             last_stop = ivs[-1][1] if ivs else t
             t = max(t, last_stop) + 1 + int(rng.exponential(mean_gap))
         seq = cls(tuple(ivs), steps, T)
         if not seq.satisfies(budget):  # pragma: no cover - guaranteed by construction
             raise RuntimeError("random attack generator produced an inadmissible sequence")
         return seq
+
+    @classmethod
+    def _admissible_attack(cls, ivs, t: int, length: int, steps: int, T: float, budget):
+        """The longest of ``length``, shortened by thirds, that keeps ``ivs`` admissible."""
+        while length >= 1:
+            cand = (t, min(t + length, steps))
+            if cls((*ivs, cand), steps, T).satisfies(budget):
+                return cand
+            length -= max(1, length // 3)
+        return None
 
     # ---------------------------------------------------------------- metrics
     @property
@@ -247,6 +316,76 @@ class AttackSequence:
             raise TypeError(f"budget must be an AttackBudget, got {type(budget).__name__}")
         z = self.tightest(tau0=budget.tau0)
         F = self.tightest(f0=budget.f0)
+        return z <= budget.zeta0 * (1 + rtol) + 1e-12 and F <= budget.F0 * (1 + rtol) + 1e-12
+
+    def tightest_periodic(self, *, tau0: float | None = None, f0: float | None = None) -> float:
+        """:meth:`tightest` for the infinite repetition of this sequence (one period = ``steps``).
+
+        Returns ``inf`` when the long-run rate of the repetition exceeds ``tau0`` (attacked
+        steps per period ``A > τ₀P``) or ``f0`` (launches per period ``> f₀TP``); otherwise
+        the supremum over every window of the repetition, which two periods attain (see
+        :meth:`satisfies_periodic` for the bound).
+        """
+        if (tau0 is None) == (f0 is None):
+            raise ValueError("give exactly one of tau0= or f0=")
+        P, T = self.steps, self.sampling_time
+        if P == 0:
+            return 0.0
+        two = AttackSequence.from_mask(np.tile(self.mask, 2), T)
+        if tau0 is not None:
+            tau0 = check_real("tau0", tau0, low=0.0)
+            per_period, rate = float(self.mask.sum()), tau0 * P
+            value = two.tightest(tau0=tau0)
+        else:
+            f0 = check_real("f0", f0, low=0.0)
+            # launches of a period in steady state (a tile whose last attack runs into its
+            # first launches once per period fewer than the tile itself)
+            per_period = float(np.count_nonzero(two.starts >= P))
+            rate = f0 * (P * T)
+            value = two.tightest(f0=f0)
+        if per_period > rate * (1 + 1e-12) + 1e-12:
+            return math.inf
+        return value
+
+    def satisfies_periodic(self, budget: AttackBudget, *, rtol: float = 1e-12) -> bool:
+        """``True`` when the infinite repetition of this sequence satisfies Assumptions 2–3.
+
+        The sequence is one period (``P = steps`` steps) of a schedule repeated forever from
+        step 0; :meth:`satisfies` on the tile alone is not enough (a tile with 2 launches in
+        199 steps passes ``f₀T = 0.01`` on its own, thanks to ``F₀``, yet its repetition
+        launches ``2/199 > 0.01`` per step and breaks Assumption 3 after enough periods).
+
+        **Bound.** Let ``A`` be the attacked steps and ``F_P`` the launches of a period in
+        steady state (the launch pattern is periodic from step 1 on; when the tile's last
+        attack runs into its first, step 0 carries one extra launch). The check is
+        (i) ``A ≤ τ₀P`` and ``F_P ≤ f₀TP`` (otherwise the excess grows without bound), and
+        (ii) :meth:`satisfies` on two periods. (ii) suffices given (i): every ``P``
+        consecutive steps starting at a step ``≥ 1`` hold exactly ``A`` attacked steps and
+        ``F_P`` launches, so removing the last ``P`` steps of a window longer than ``P``
+        does not lower its excess (``A − τ₀P ≤ 0``, ``F_P − f₀TP ≤ 0``), and shifting a
+        window by whole periods towards step 0 does not lower it either (the only launch
+        that is not periodic is the extra one at step 0). So the supremum is attained by a
+        window that starts in the first period and lasts at most ``P`` steps, i.e. inside
+        ``[0, 2P)``; real-valued windows are reduced to step boundaries as in
+        :meth:`tightest`.
+
+        Parameters
+        ----------
+        budget : AttackBudget
+        rtol : float, default 1e-12
+            Relative tolerance on ``ζ₀`` and ``F₀`` (as :meth:`satisfies`).
+
+        Examples
+        --------
+        >>> tile = AttackSequence(((0, 16), (48, 68)), 199)  # episodes (16, 32)(20, 131)
+        >>> b = AttackBudget(zeta0=3.0, tau0=0.31, F0=4.0, f0=0.05)
+        >>> tile.satisfies(b), tile.satisfies_periodic(b)
+        (True, False)
+        """
+        if not isinstance(budget, AttackBudget):
+            raise TypeError(f"budget must be an AttackBudget, got {type(budget).__name__}")
+        z = self.tightest_periodic(tau0=budget.tau0)
+        F = self.tightest_periodic(f0=budget.f0)
         return z <= budget.zeta0 * (1 + rtol) + 1e-12 and F <= budget.F0 * (1 + rtol) + 1e-12
 
     def attacked_fraction(self) -> float:
