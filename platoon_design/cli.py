@@ -87,8 +87,8 @@ def _config_from_args(args: argparse.Namespace):
         merged = dict(cfg.get("sweep.parameters", {}))
         merged.update(values.pop("sweep.parameters"))
         values["sweep.parameters"] = merged
-    if values:
-        cfg = cfg.with_values(values, source="command line")
+    if values:  # a flag overrides its key and clears the keys it excludes
+        cfg = cfg.overridden(values, source="command line")
     return cfg
 
 
@@ -176,6 +176,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         chunksize=args.chunksize,
         progress=not args.no_progress,
         restart=args.restart,
+        allow_outside=args.allow_output_outside,
     )
     print(res.summary())
     if res.errors:
@@ -187,24 +188,26 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
 def _add_reproduce(sub) -> None:
     """The ``reproduce`` subcommand's parser."""
+    from . import paper
+
     fmt = argparse.RawDescriptionHelpFormatter
     p = sub.add_parser(
         "reproduce",
         help=_cli_parser.REPRODUCE_HELP,
         description=textwrap.dedent("""\
-            Runs the code path of examples/reproduce_paper.py: reproduction.design_rows()
-            (--part design: gain design, Section II and the appendix),
-            reproduction_triggering.triggering_rows() (--part triggering: triggering design
-            and Theorems 1-2, Section III) and reproduction_simulation.simulation_rows()
-            (--part simulation: Section V, Table I; figures saved to --figures); --part all
-            runs the three. Prints paper | toolbox | status | why. Needs the source checkout
-            (the examples/ directory next to the package)."""),
+            Prints the tables of platoon_design.paper (the code path of
+            examples/reproduce_paper.py and of the docs page): design_rows() (--part design:
+            gain design, Section II and the appendix), triggering_rows() (--part triggering:
+            triggering design and Theorems 1-2, Section III), tolerance_rows() (--part
+            tolerance: the Example 1 budget, bracketed) and simulation_rows() (--part
+            simulation: Section V, Table I; figures saved to --figures); --part all runs the
+            four. Prints paper | toolbox | status | why."""),
         formatter_class=fmt,
         epilog="example: platoon-design reproduce --part all --figures out/ --output repro.json",
     )
     p.add_argument(
         "--part",
-        choices=("design", "triggering", "simulation", "all"),
+        choices=(*paper.PARTS, "all"),
         default="all",
         help="which tables [all]",
     )
@@ -213,49 +216,23 @@ def _add_reproduce(sub) -> None:
     p.add_argument("--traceback", action="store_true", help="show tracebacks of errors")
 
 
-def _examples_dir() -> pathlib.Path:
-    d = pathlib.Path(__file__).resolve().parents[1] / "examples"
-    if not (d / "reproduction.py").is_file():
-        raise FileNotFoundError(
-            f"'reproduce' needs the source checkout's examples/ directory (looked in {d}); "
-            "run examples/reproduce_paper.py from a clone of the repository"
-        )
-    return d
-
-
 def _run_reproduce(args: argparse.Namespace) -> int:
-    import importlib
+    from . import __version__, paper
 
-    from . import __version__
-
-    d = _examples_dir()
-    if str(d) not in sys.path:
-        sys.path.insert(0, str(d))
-    repro = importlib.import_module("reproduction")
+    parts = paper.PARTS if args.part == "all" else (args.part,)
     tables = {}
-    if args.part in ("design", "all"):
-        tables["design"] = repro.design_rows()
-        print(repro.format_table(tables["design"], title="Gain design (Section II, appendix)"))
-    if args.part in ("triggering", "all"):
-        trig = importlib.import_module("reproduction_triggering")
-        tables["triggering"] = trig.triggering_rows()
-        title = "Triggering design and Theorems 1-2 (Section III)"
-        print()
-        print(repro.format_table(tables["triggering"], title=title))
-    if args.part in ("simulation", "all"):
-        sim = importlib.import_module("reproduction_simulation")
-        if args.figures:
-            pathlib.Path(args.figures).mkdir(parents=True, exist_ok=True)
-        tables["simulation"] = sim.simulation_rows(output_dir=args.figures)
-        print()
-        print(repro.format_table(tables["simulation"], title="Simulations (Section V, Table I)"))
-        if args.figures:
-            print(f"\nfigures saved in {args.figures}")
+    for i, part in enumerate(parts):
+        if i:
+            print()
+        figures = args.figures if part == "simulation" else None
+        if figures:
+            pathlib.Path(figures).mkdir(parents=True, exist_ok=True)
+        tables[part] = paper.part_rows(part, output_dir=figures)
+        print(paper.format_table(tables[part], title=paper.TITLES[part]))
+    if args.figures and "simulation" in parts:
+        print(f"\nfigures saved in {args.figures}")
     if args.output:
-        _write_json(
-            args.output,
-            {"command": "reproduce", "version": __version__, "examples": str(d), "tables": tables},
-        )
+        _write_json(args.output, {"command": "reproduce", "version": __version__, "tables": tables})
         print(f"\nresults written to {args.output}")
     return 0
 
@@ -285,7 +262,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = argv[0] if argv else None
     if command not in (*_COMMANDS, "sweep", "reproduce"):
         _cli_parser.top_parser().parse_args(argv)  # help, version or a usage error: exits
-    args = build_parser(command).parse_args(argv)
+    parser = build_parser(command)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        _cli_parser.reject_unknown(parser, command, extra)  # exits 2, suggesting a flag
     try:
         if args.command == "sweep":
             return _run_sweep(args)
@@ -296,6 +276,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.traceback:
             raise
         print(f"{_PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except RecursionError:  # a structure nested too deeply for Python (user input)
+        if args.traceback:
+            raise
+        print(f"{_PROG} {args.command}: error: input nested too deeply", file=sys.stderr)
         return 2
     except (ValueError, TypeError, RuntimeError, ArithmeticError, ImportError, OSError) as exc:
         if args.traceback:

@@ -2,7 +2,9 @@
 
 Generated once by an AST extraction (the bodies are verbatim, nested ``x.to_dict()`` calls
 become ``legacy(x)``); tests/test_serial.py checks that the codec in ``platoon_design._serial``
-writes exactly the JSON these wrote. Do not edit: it is the reference, not the code under test.
+writes exactly the JSON these wrote. Do not edit: it is the reference, not the code under test. One deliberate change since:
+``ToleranceResult.solver_stats`` is a :class:`SolverStats` (issue 11), written by its own
+``to_dict``.
 """
 
 # ruff: noqa
@@ -377,7 +379,10 @@ def _tolerance_api__ToleranceResult(self):
         "topology": legacy(self.topology),
         "model": legacy(self.model),
         "timings": dict(self.timings),
-        "solver_stats": dict(self.solver_stats),
+        # issue 11 ("SolverStats everywhere"): a SolverStats now, a plain dict at fee8404
+        "solver_stats": legacy(self.solver_stats)
+        if hasattr(self.solver_stats, "to_dict")
+        else dict(self.solver_stats),
         "notes": list(self.notes),
     }
 

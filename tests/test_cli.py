@@ -265,11 +265,8 @@ def test_sweep(tmp_path, capsys):
 
 
 def test_reproduce_design_part(tmp_path):
-    sys.path.insert(0, str(ROOT / "examples"))
-    try:
-        from reproduction import design_rows
-    finally:
-        sys.path.remove(str(ROOT / "examples"))
+    from platoon_design.paper import design_rows
+
     out = tmp_path / "repro.json"
     r = cli("reproduce", "--part", "design", "--output", out)
     assert r.returncode == 0, r.stderr
@@ -308,7 +305,7 @@ def test_help_is_complete(command, capsys):
         ):
             assert flag in text
     else:
-        assert "--part" in text and "reproduction.design_rows()" in text
+        assert "--part" in text and "platoon_design.paper" in text and "tolerance" in text
 
 
 def test_config_errors_name_key_and_file(tmp_path):

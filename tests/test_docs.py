@@ -412,23 +412,10 @@ def _html_table_rows(text: str) -> list[list[str]]:
 
 
 def _example_rows(part: str) -> list[dict]:
-    """Rows of one part of the reproduction, from the example scripts (same code path)."""
-    sys.path.insert(0, str(ROOT / "examples"))
-    if part == "design":
-        from reproduction import design_rows
+    """Rows of one part of the reproduction, from platoon_design.paper (the same code path)."""
+    from platoon_design import paper
 
-        return design_rows()
-    if part == "triggering":
-        from reproduction_triggering import triggering_rows
-
-        return triggering_rows()
-    if part == "tolerance":
-        from reproduction_tolerance import tolerance_rows
-
-        return tolerance_rows()
-    from reproduction_simulation import simulation_rows
-
-    return simulation_rows()
+    return paper.part_rows(part)
 
 
 @pytest.mark.parametrize("part", ["design", "triggering", "tolerance", "simulation"])

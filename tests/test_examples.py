@@ -1,38 +1,37 @@
-"""The example scripts run, and their reproduction rows say what the tests say."""
+"""The example scripts run, and print what :mod:`platoon_design.paper` computes."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import pathlib
 import subprocess
 import sys
 
+from platoon_design import paper
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "examples"))
-
-from reproduction import design_rows, format_table  # noqa: E402
 
 
-def test_design_rows_statuses():
-    rows = {r["quantity"]: r for r in design_rows()}
-    assert rows["K from (16)"]["status"] == "reproduced"
-    assert rows["λ1(H), BD"]["status"] == "reproduced"
-    assert rows["Lemma 1 bound, switched"]["status"] == "differs"  # 3.83225 vs the paper's 3.85
-    assert "1.0313 (H)" in rows["(13) right side"]["toolbox"]
-    assert "1.1099" in rows["(13) right side"]["toolbox"]
-    text = format_table(list(rows.values()), title="t")
-    assert "0.125942" in text
-
-
-def test_reproduce_paper_script_runs(tmp_path):
+def test_reproduce_paper_script_prints_the_package_tables(tmp_path):
     out = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "reproduce_paper.py"), str(tmp_path)],
+        [sys.executable, str(ROOT / "examples" / "reproduce_paper.py"), str(tmp_path / "a")],
         capture_output=True,
         text=True,
         timeout=600,
         env={"MPLBACKEND": "Agg", "PATH": "/usr/bin:/bin"},
     )
     assert out.returncode == 0, out.stderr
+    for title in paper.TITLES.values():
+        assert title in out.stdout
     assert "K from (16)" in out.stdout
+    assert len(list((tmp_path / "a").glob("*.png"))) == 11
+    # the script is paper.main: the same text, table for table (design part checked here,
+    # the others are as deterministic and cost the run above again)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        print(paper.format_table(paper.design_rows(), title=paper.TITLES["design"]))
+    assert out.stdout.startswith(buf.getvalue())
 
 
 def test_optimal_topology_main_job_runs(tmp_path):

@@ -196,6 +196,31 @@ def _same(a, b, where="") -> None:
         assert a == b, (where, a, b)
 
 
+#: Keys that later issues added to a record on purpose (the hand-written methods of fee8404
+#: did not write them); every other key, its position and its text are as they were.
+ADDED_SINCE = {
+    "inputs",  # SweepTask.inputs: SHA-256 of the input files a sweep point names (sweep rows v2)
+}
+
+
+def _extends(old, new, where: str, added: list[str]) -> None:
+    """``new`` is ``old`` plus keys listed in ``added`` (same order, same leaves as JSON text)."""
+    if isinstance(old, dict):
+        assert isinstance(new, dict), where
+        missing = [k for k in old if k not in new]
+        assert not missing, f"{where}: keys {missing} are no longer written"
+        assert [k for k in new if k in old] == list(old), f"{where}: keys in another order"
+        added.extend(k for k in new if k not in old)
+        for k in old:
+            _extends(old[k], new[k], f"{where}.{k}", added)
+    elif isinstance(old, list):
+        assert isinstance(new, list) and len(new) == len(old), where
+        for i, (a, b) in enumerate(zip(old, new, strict=True)):
+            _extends(a, b, f"{where}[{i}]", added)
+    else:
+        assert json.dumps(old) == json.dumps(new), (where, old, new)
+
+
 @pytest.mark.parametrize(
     "name",
     sorted(
@@ -210,7 +235,11 @@ def test_json_unchanged_and_round_trip(instances, name):
         pytest.fail(f"no instance of {name} was built")
     obj = instances[name]
     text = json.dumps(obj.to_dict())
-    assert text == json.dumps(legacy(obj)), "the JSON differs from the hand-written to_dict's"
+    added: list[str] = []
+    _extends(json.loads(json.dumps(legacy(obj))), json.loads(text), name, added)
+    assert set(added) <= ADDED_SINCE, f"new keys {added}: add them to ADDED_SINCE if deliberate"
+    if not added:  # byte for byte
+        assert text == json.dumps(legacy(obj)), "the JSON differs from the hand-written to_dict's"
     if name in WRITE_ONLY:
         return
     data = json.loads(text)

@@ -1,22 +1,17 @@
-"""examples/reproduction_simulation.py: rows computed by the toolbox, honest statuses, figures."""
+"""platoon_design.paper.simulation: rows computed by the toolbox, honest statuses, figures."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "reproduction_simulation.py"
+from platoon_design.paper import simulation, values
 
 
 @pytest.fixture(scope="module")
 def repro():
-    spec = importlib.util.spec_from_file_location("reproduction_simulation", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return simulation
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +39,15 @@ def test_rows_hold_computed_values(repro, rows):
     held = repro.run_example1("dynamic", control="held")
     assert by["case 2 (dynamic): Δ* (s)"]["toolbox"] == round(held.delta_star, 2)
     # the J rows explain the paper's mismatch with numbers computed from its Table I
-    assert "2.736" in by["case 1 (static): J = sum Q_i / (N t_c)"]["why"]
-    assert "2.242" in by["case 2 (dynamic): J = sum Q_i / (N t_c)"]["why"]
+    assert "2.736" in by["case 1 (static): J = sum Q_i / (N t_c)"]["why"]  # 1415 / (6 · 86.2)
+    assert "2.242" in by["case 2 (dynamic): J = sum Q_i / (N t_c)"]["why"]  # 1173 / (6 · 87.2)
+    for case, label in (("static", "case 1 (static)"), ("dynamic", "case 2 (dynamic)")):
+        table = values.printed("simulation", "table_I", case)
+        j_paper = sum(table) / (6 * values.value("simulation", case, "consensus"))
+        assert (
+            f"the paper's own Table I gives {j_paper:.3f}"
+            in by[f"{label}: J = sum Q_i / (N t_c)"]["why"]
+        )
 
 
 def test_example2_rows_are_reproduced(rows):

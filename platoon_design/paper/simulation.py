@@ -1,9 +1,7 @@
-"""The simulation part of the paper's reproduction: Example 1 (cases 1 and 2) and Example 2.
+"""Simulations (Section V, Table I, Example 2): Example 1 (cases 1 and 2) and Example 2.
 
-:func:`simulation_rows` runs the simulations and returns one row per reported quantity,
-``{"quantity", "paper", "toolbox", "status", "why"}``; with ``output_dir`` it also saves the
-figures (PNG). ``examples/reproduce_paper.py`` and the docs call it; run this file directly to
-print the table: ``python examples/reproduction_simulation.py [output_dir]``.
+:func:`simulation_rows` runs the simulations and returns one row per reported quantity; with
+``output_dir`` it also saves the figures (PNG).
 
 Setup (the paper's Section V): N = 6, T = 0.2 s, BD topology, K from (16) with ξ² = 0.98,
 W = I; spacing 20 m; the paper's initial states; attacked k_v = 3.25 on every follower;
@@ -11,7 +9,7 @@ W = I; spacing 20 m; the paper's initial states; attacked k_v = 3.25 on every fo
 t = 0: τ₀ = 0.12, f₀ = 0.05), since the paper's random sequence is not given. Example 2:
 attack from t = 40 s to the end, switch to the appendix topology at t = 43 s.
 
-Modelling choices (``platoon_design.simulation``): predictor hold, ``control="every_step"``
+Modelling choices (:mod:`platoon_design.simulation`): predictor hold, ``control="every_step"``
 (the closed loop (12)), consistent broadcast decisions; Δ* is measured with
 ``control="held"`` (literal (3)/(20)), the only mode in which an attack can outlast itself.
 
@@ -29,36 +27,22 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
+from .. import AttackSequence, Topology, design_gains, spectral_radius
+from ..simulation import DynamicTrigger, StaticTrigger, TopologySwitch, simulate
+from .gains import SWITCHED_EDGES
+from .values import agrees, printed
 
-from platoon_design import AttackSequence, Topology, design_gains, spectral_radius
-from platoon_design.simulation import DynamicTrigger, StaticTrigger, TopologySwitch, simulate
+__all__ = ["DYNAMIC", "SIGMA", "run_example1", "run_example2", "save_figures", "simulation_rows"]
 
 #: Static threshold used for the reproduction (see the module docstring for the reason).
 SIGMA = 1e-3
 #: The paper's dynamic parameters (Example 1, case 2).
 DYNAMIC = {"rho": 0.1, "vartheta": 0.6, "theta": 90.0, "mu0": 20.0}
-#: The appendix's switched topology.
-SWITCHED_EDGES = [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)]
-
-# published values (paper, Section V and Table I), quoted as references
-PAPER_TABLE_I = {
-    "static": [198, 266, 194, 282, 227, 248],
-    "dynamic": [163, 242, 146, 244, 172, 206],
-}
-PAPER = {
-    "static": {"average": 278.8, "consensus": 86.2, "J": 3.23, "delta_star": 0.4},
-    "dynamic": {"average": 221.1, "consensus": 87.2, "J": 2.53, "delta_star": 0.8},
-}
 
 CHAOTIC = (
     "broadcast counts are chaotic in σ and in rounding (±30 per vehicle); the paper's σ is not "
     f"derivable (its formula gives ~1e-13), σ = {SIGMA:g} is a round value, not fitted"
 )
-
-
-def _within(paper: float, value: float, half_unit: float) -> bool:
-    return math.isfinite(value) and abs(value - paper) <= half_unit
 
 
 def _row(quantity, paper, toolbox, ok: bool, why: str) -> dict:
@@ -111,28 +95,29 @@ def simulation_rows(output_dir=None) -> list[dict]:
         ``why`` (the reason when it differs).
     """
     rows: list[dict] = []
+    table_i = printed("simulation", "table_I")
     runs = {case: run_example1(case) for case in ("static", "dynamic")}
     held = {case: run_example1(case, control="held") for case in ("static", "dynamic")}
     for case, res in runs.items():
-        p = PAPER[case]
+        p = printed("simulation", case)
         label = "case 1 (static)" if case == "static" else "case 2 (dynamic)"
         tc = res.consensus_time()
         q = res.counts_until(tc) if math.isfinite(tc) else res.counts
         rows.append(
             _row(
                 f"Table I, {label}: broadcasts per vehicle until consensus",
-                _fmt_counts(PAPER_TABLE_I[case]),
+                _fmt_counts(table_i[case]),
                 _fmt_counts(q),
-                list(q) == PAPER_TABLE_I[case],
+                [int(v) for v in q] == table_i[case],
                 CHAOTIC,
             )
         )
         rows.append(
             _row(
                 f"{label}: average broadcasts per vehicle in 500 steps",
-                p["average"],
+                float(p["average"]),
                 round(res.average_count, 1),
-                _within(p["average"], res.average_count, 0.05),
+                agrees(p["average"], res.average_count),
                 CHAOTIC,
             )
         )
@@ -145,21 +130,21 @@ def simulation_rows(output_dir=None) -> list[dict]:
         rows.append(
             _row(
                 f"{label}: consensus time, first max|v_i - v_0| < 1e-2 (s)",
-                p["consensus"],
+                float(p["consensus"]),
                 round(tc, 1),
-                _within(p["consensus"], tc, 0.05),
+                agrees(p["consensus"], tc),
                 "depends on the unpublished attack sequence and on σ (chaotic, like the counts); "
                 f"the first crossing is a transient dip: {after}",
             )
         )
         J, Jh = res.j_index(), res.j_index(counts="horizon")
-        paper_def = sum(PAPER_TABLE_I[case]) / (6 * p["consensus"])
+        paper_def = sum(table_i[case]) / (6 * float(p["consensus"]))
         rows.append(
             _row(
                 f"{label}: J = sum Q_i / (N t_c)",
-                p["J"],
+                float(p["J"]),
                 round(J, 3),
-                _within(p["J"], J, 0.005),
+                agrees(p["J"], J),
                 f"by its definition; the paper's own Table I gives {paper_def:.3f}: its printed J is "
                 f"the 500-step average over t_c (toolbox, same arithmetic: {Jh:.3f})",
             )
@@ -169,9 +154,9 @@ def simulation_rows(output_dir=None) -> list[dict]:
         rows.append(
             _row(
                 f"{label}: Δ* (s)",
-                p["delta_star"],
+                float(p["delta_star"]),
                 round(h.delta_star, 2),
-                _within(p["delta_star"], h.delta_star, 0.05),
+                agrees(p["delta_star"], h.delta_star),
                 "measured with control='held' (inputs held between own broadcasts); with the default "
                 "control='every_step' Δ* = 0 by construction. The held-input loop with the predictor "
                 "hold does not reach consensus (final max|v_i - v_0| = "
@@ -186,7 +171,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
     rows.append(
         _row(
             "Example 2, no switch: max|v_i - v_0| at 100 s",
-            "diverges (kv = 3.25 > 2.67)",
+            f"diverges (kv = 3.25 > {printed('gains', 'lemma1_bd')})",
             f"{e_free:.2e}",
             e_free > 1e10,
             "kv = 3.25 lies outside Lemma 1's window for BD from t = 40 s on",
@@ -248,24 +233,3 @@ def save_figures(output_dir, runs: dict, free, rec) -> list[Path]:
         plt.close(f)
         paths.append(p)
     return paths
-
-
-def main(argv=None) -> None:
-    import sys
-
-    args = sys.argv[1:] if argv is None else argv
-    rows = simulation_rows(args[0] if args else None)
-    for r in rows:
-        print(
-            f"{r['quantity']}\n    paper: {r['paper']}\n    toolbox: {r['toolbox']}  [{r['status']}]"
-        )
-        if r["why"]:
-            print(f"    why: {r['why']}")
-    if args:
-        print(f"figures saved in {args[0]}")
-    counts = np.array([r["status"] == "reproduced" for r in rows])
-    print(f"{counts.sum()} of {counts.size} rows reproduced")
-
-
-if __name__ == "__main__":
-    main()
