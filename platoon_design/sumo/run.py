@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import check_int, check_real, check_type
+from ..errors import NotSupportedError
 from ..model import PlatoonModel
 from ..simulation import engine as _engine
 from ..simulation.triggers import TopologySwitch
@@ -236,6 +237,17 @@ def _prepare(
     check_type("topology", topology, Topology)
     steps = check_int("steps", steps, low=1)
     rng = _engine._rng(rng)
+    m = gains.model if isinstance(gains, GainDesign) else model
+    m = PlatoonModel() if m is None else m
+    check_type("model", m, PlatoonModel)
+    T = m.sampling_time
+    A = np.asarray(m.A, dtype=float)
+    if A.shape != (2, 2) or not np.allclose(A, [[1.0, T], [0.0, 1.0]], rtol=0, atol=1e-12):
+        raise NotSupportedError(
+            "simulate_sumo drives SUMO vehicles, which are double integrators: the design's "
+            f"model must be one (kind 'euler' or 'zoh'), got {m!r}; an engine lag is "
+            "model_lag= (fidelity (b))"
+        )
     K, model = _engine._gain(gains, model)
     sequence, gain_attack = _engine._attack_single(attack, steps, model.sampling_time, rng)
     plan = _engine._plan(

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from platoon_design import AttackSequence, GainAttack, PlatoonModel, Topology, design_gains
+from platoon_design.errors import NotSupportedError
 from platoon_design.simulation import (
     DynamicTrigger,
     PeriodicTrigger,
@@ -238,6 +239,14 @@ def test_errors_are_typed(gains):
         simulate_sumo(gains, trigger=PeriodicTrigger(), steps=3, model_lag=-1.0)
     with pytest.raises(TypeError, match="topology"):
         simulate_sumo([0.1, 1.0], trigger=PeriodicTrigger(), steps=3)
+    with pytest.raises(NotSupportedError, match="double integrators"):
+        simulate_sumo(
+            [0.1, 1.0, 0.5],
+            topology=BD,
+            model=PlatoonModel.actuator_lag(0.2, tau=0.5),
+            trigger=PeriodicTrigger(),
+            steps=3,
+        )
     with pytest.raises(ValueError, match="output_dir"):
         simulate_sumo(gains, trigger=PeriodicTrigger(), steps=3, fcd=True)
     # a SUMO failure: the unattacked-switch-free attacked BD platoon diverges off the road
