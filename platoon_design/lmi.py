@@ -21,6 +21,8 @@ A returned point is never trusted: callers re-check the certificate with numpy e
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 import warnings
 from dataclasses import asdict, dataclass
@@ -41,6 +43,7 @@ __all__ = [
     "min_eig",
     "solve",
     "sym",
+    "user_stacklevel",
 ]
 
 #: Statuses with an accurate solution.
@@ -181,13 +184,39 @@ def solve(
 
 
 def warn_inaccurate(solver: str, what: str) -> None:
-    """Emit :class:`SolverInaccurateWarning` for an accepted ``optimal_inaccurate`` solution."""
+    """Emit :class:`SolverInaccurateWarning` for an accepted ``optimal_inaccurate`` solution.
+
+    The warning points at the caller's line outside the toolbox (:func:`user_stacklevel`).
+    """
     warnings.warn(
         f"{solver} returned optimal_inaccurate for {what}; the certificate is re-checked "
         "independently",
         SolverInaccurateWarning,
-        stacklevel=4,
+        stacklevel=user_stacklevel(),
     )
+
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def user_stacklevel() -> int:
+    """``stacklevel`` for :func:`warnings.warn` that names the first frame outside the package.
+
+    Counted from the function that calls :func:`warnings.warn` (the caller of this helper), so
+    a warning raised deep inside the toolbox is attributed to the user's call, whatever the
+    depth (Python 3.12's ``skip_file_prefixes`` does the same).
+
+    Examples
+    --------
+    >>> user_stacklevel() >= 1
+    True
+    """
+    frame = sys._getframe(1)  # the function that will call warnings.warn
+    level = 1
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_DIR):
+        frame = frame.f_back
+        level += 1
+    return level
 
 
 def sym(M: np.ndarray) -> np.ndarray:

@@ -121,3 +121,40 @@ def test_failures_inside_a_bisection_are_conservative(gd, monkeypatch):
     assert 0 < flaky.alpha <= clean.alpha * (1 + 1e-6)
     assert flaky.gamma >= flaky.margins["gamma_spectral_bound"]  # rho(attacked)^2 - 1
     assert flaky.margins["decay_lmi_max_eig"] < 0 and flaky.margins["growth_lmi_max_eig"] < 0
+
+
+# ---------------------------------------------------------------------------- issue 16.8
+def test_one_follower_aggregated_equals_per_vehicle_and_the_spectral_oracle():
+    """N = 1: both multiplier forms are the same LMI. At σ = 0 the best one-step quadratic α
+    is 1 − ρ(A − BK)² (a dense eigenvalue computation here, not the package's)."""
+    from platoon_design import GainAttack
+
+    gd1 = design_gains(Topology.bidirectional(1))
+    ag = design_triggering(gd1, multipliers="aggregated")
+    pv = design_triggering(gd1, multipliers="per_vehicle")
+    A, B, K = gd1.model.A, gd1.model.B, gd1.K
+    h = float(gd1.topology.H[0, 0])
+    rho = max(abs(np.linalg.eigvals(A - h * B @ K)))
+    Kg = GainAttack().attacked_gain(K)
+    rho_g = max(abs(np.linalg.eigvals(A - h * B @ Kg)))
+    for d in (ag, pv):
+        assert 1 - rho**2 >= d.alpha >= (1 - rho**2) * (1 - 2e-3)
+        assert d.gamma >= rho_g**2 - 1 - 1e-12
+        assert d.margins["decay_lmi_max_eig"] < 0 and d.margins["growth_lmi_max_eig"] < 0
+    assert ag.alpha == pytest.approx(pv.alpha, rel=1e-5)
+    assert ag.gamma == pytest.approx(pv.gamma, rel=1e-5)
+
+
+def test_inaccurate_warning_points_at_the_callers_line(gd, monkeypatch):
+    def inaccurate(self, *args, **kwargs):
+        out = REAL_SOLVE(self, *args, **kwargs)
+        if self.status == cp.OPTIMAL:
+            self._status = cp.OPTIMAL_INACCURATE
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", inaccurate)
+    from platoon_design import SolverInaccurateWarning
+
+    with pytest.warns(SolverInaccurateWarning) as rec:
+        design_triggering(gd, sigma=1e-6, multipliers="aggregated")
+    assert {w.filename for w in rec} == {__file__}

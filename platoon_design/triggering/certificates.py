@@ -165,10 +165,10 @@ def _finish(
     g_rep = None if gamma is None else gamma + 1e-8 * max(1.0, abs(gamma))
     margins = {}
     Md, _ = fam.blocks_numeric("nom", sol["P"], taus["nom"], sp, 1.0 - a_rep)
-    margins["decay_lmi_max_eig"] = _rel_max_eig(Md)
+    margins["decay_lmi_max_eig"] = _rel_max_eig(fam.decisive(Md, sp))
     if gamma is not None:
         Mg, _ = fam.blocks_numeric("att", sol["P"], taus["att"], sp, 1.0 + g_rep)
-        margins["growth_lmi_max_eig"] = _rel_max_eig(Mg)
+        margins["growth_lmi_max_eig"] = _rel_max_eig(fam.decisive(Mg, sp))
     margins["P_tilde_min_eig"] = float(np.linalg.eigvalsh(sol["P"])[0])
     margins["solver_margin_t"] = sol["t"]
     margins["alpha_spectral_bound"] = search.limits["alpha_max"]
@@ -205,7 +205,7 @@ def _finish(
             "the accepted triggering certificate came from an inaccurate solve; it was re-checked "
             "with numpy eigenvalues",
             SolverInaccurateWarning,
-            stacklevel=3,
+            stacklevel=lmi.user_stacklevel(),
         )
     return Certificate(
         sigma=float(sigma),
@@ -431,11 +431,11 @@ def recheck(
     Md, _ = fam.blocks_numeric(
         "nom", Pt, w * certificate.multipliers_decay, sp, 1.0 - certificate.alpha, lams
     )
-    out["decay_max_eig"] = _rel_max_eig(Md)
+    out["decay_max_eig"] = _rel_max_eig(fam.decisive(Md, sp))
     if attack is not None and certificate.gamma is not None:
         Mg, _ = fam.blocks_numeric(
             "att", Pt, w * certificate.multipliers_growth, sp, 1.0 + certificate.gamma, lams
         )
-        out["growth_max_eig"] = _rel_max_eig(Mg)
+        out["growth_max_eig"] = _rel_max_eig(fam.decisive(Mg, sp))
     out["num_blocks"] = int(Md.shape[0])
     return out

@@ -375,16 +375,35 @@ class _Family:
         G0 = -lams[:, None, None] * Li[None]
         return Fd, Fe, G0
 
+    def e_free(self, sp: dict) -> bool:
+        """Static rule at ``σ = 0``: every step broadcasts, so ``e ≡ 0`` and only the ``δ``
+        block of ``M`` is a condition (its ``e`` block ``−τI`` and coupling ``0`` are not).
+
+        Deciding on the full block there would fail a valid certificate whose multiplier the
+        solver returns as ``τ = 0`` within its tolerance (seen at N = 1).
+        """
+        return self.scheme == "static" and sp["s"] == 0.0
+
+    def decisive(self, M: np.ndarray, sp: dict) -> np.ndarray:
+        """The part of the blocks ``M`` that the certificate needs (see :meth:`e_free`)."""
+        if self.e_free(sp):
+            h = M.shape[1] // 2
+            return M[:, :h, :h]
+        return M
+
     def exact_rate(self, ph: str, P: np.ndarray, tau: np.ndarray, sp: dict, lams=None) -> float:
         """Best ``α`` (phase ``nom``) or ``γ`` (phase ``att``) that ``(P, τ)`` certify (before bands)."""
         C, Pb = self.blocks_numeric(ph, P, tau, sp, 1.0, lams)
         h = C.shape[1] // 2
         vals = []
         for Cb in C:
-            Cee = Cb[h:, h:]
-            if np.linalg.eigvalsh(Cee)[-1] >= 0:
-                return -math.inf if ph == "nom" else math.inf
-            S = Cb[:h, :h] - Cb[:h, h:] @ np.linalg.solve(Cee, Cb[h:, :h])
+            if self.e_free(sp):  # static rule at σ = 0: e ≡ 0, the δ block decides
+                S = Cb[:h, :h]
+            else:
+                Cee = Cb[h:, h:]
+                if np.linalg.eigvalsh(Cee)[-1] >= 0:
+                    return -math.inf if ph == "nom" else math.inf
+                S = Cb[:h, :h] - Cb[:h, h:] @ np.linalg.solve(Cee, Cb[h:, :h])
             S = 0.5 * (S + S.T)
             ev = sla.eigh(S, Pb, eigvals_only=True)
             vals.append(-ev[-1] if ph == "nom" else ev[-1])
