@@ -51,7 +51,8 @@ from .errors import InfeasibleDesignError, SolverError
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
 from .stability import (
     _block_decay,
-    closed_loop_certificate,
+    _certificate,
+    _offset,
     distinct_eigenvalues,
     verify_closed_loop,
 )
@@ -111,15 +112,14 @@ def _riccati_K(model, P, center):
 
 def _certify(topology, model, K, P, *, gain_offsets=(0.0,)):
     """Graph-weighted certificate at every gain offset; the weakest rate, re-checked."""
-    ws = [closed_loop_certificate(topology, model, K, P, gain_offset=g) for g in gain_offsets]
-    w = min(ws, key=lambda x: x.decay_rate)
+    w = _certificate(topology, model, [_offset(K, g) for g in gain_offsets], P)
     margins = {}
     if not w.decay_rate > 0:
         return w, margins
-    for g, wg in zip(gain_offsets, ws, strict=True):
+    for g in gain_offsets:
         key = "closed_loop_margin" + (f"_g{g:g}" if g else "")
         margins[key] = verify_closed_loop(
-            topology, model, K, P, wg, decay_rate=w.decay_rate * (1 - 1e-9), gain_offset=g
+            topology, model, K, P, w, decay_rate=w.decay_rate * (1 - 1e-9), gain_offset=g
         )
     margins["graph_weight_epsilon"] = w.epsilon
     margins["block_decay_rate"] = w.block_decay_rate
@@ -287,10 +287,7 @@ def design_lmi(topology, model, g, solver, tol):
         P = np.linalg.inv(Qv)
         P = 0.5 * (P + P.T)
         K = Y.value @ P
-        w = min(
-            (closed_loop_certificate(topology, model, K, P, gain_offset=o) for o in offsets),
-            key=lambda x: x.decay_rate,
-        )
+        w = _certificate(topology, model, [_offset(K, o) for o in offsets], P)
         return (w.block_decay_rate, K, P, status) if w.block_decay_rate > 0 else None
 
     hi, a = 1.0, 0.5

@@ -80,8 +80,9 @@ __all__ = [
 
 #: Largest ``N·n`` for a dense check of the closed loop.
 _DENSE_CHECK = 600
-#: ``ε`` below which ``Π`` is not formed in original coordinates (underflow).
-_TINY = 1e-200
+#: Largest ``log10 cond(Π)`` for the check in original coordinates (beyond it the scaled,
+#: congruent form is the well-conditioned one).
+_LOG_COND_DENSE = 6.0
 
 
 def _model(model) -> PlatoonModel:
@@ -435,8 +436,7 @@ def _triangular_form(topology: Topology):
             f"certificates for a directed topology with N = {topology.n} > 2000 that is not "
             "lower triangular need a dense Schur form; not supported yet"
         )
-    T, U = sla.schur(topology.H.astype(complex), output="complex")
-    return T, U
+    return topology.schur_form
 
 
 def _scaled(T, eps: float):
@@ -447,6 +447,11 @@ def _scaled(T, eps: float):
         return sp.csr_matrix((C.data * eps**d, (C.row, C.col)), shape=C.shape)
     i, j = np.indices(T.shape)
     return T * eps ** np.abs(i - j).astype(float)
+
+
+def _strict_upper(U: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``U triu(T, 1) U*``: with the diagonal part, ``U T U*`` (split to keep the norm exact)."""
+    return U @ np.triu(T, 1) @ U.conj().T
 
 
 def _offdiag_constant(T) -> float:
@@ -481,6 +486,8 @@ def _hat_closed_loop(model, K, P, Tt):
     R = np.linalg.cholesky(lmi.sym(P)).T
     Ri = np.linalg.inv(R)
     Ah, BKh = R @ model.A @ Ri, R @ model.B @ K @ Ri
+    if Tt is None:
+        return None, BKh
     N = Tt.shape[0]
     if sp.issparse(Tt):
         return (sp.kron(sp.identity(N), Ah) - sp.kron(Tt, BKh)).tocsr(), BKh
@@ -519,38 +526,55 @@ def closed_loop_certificate(
     model = _model(model)
     check_type("topology", topology, Topology)
     K = _offset(_as_gain(K, model), check_real("gain_offset", gain_offset))
-    P = _check_P(P, model)
+    return _certificate(topology, model, [K], _check_P(P, model))
+
+
+def _certificate(topology: Topology, model: PlatoonModel, Ks, P) -> GraphWeighting:
+    """One weighting ``Π`` and rate certified for every gain in ``Ks`` (nominal, attacked)."""
     if lmi.min_eig(P) <= 0:
         raise InfeasibleDesignError("certificate P is not positive definite", condition="P > 0")
     condP = float(np.linalg.cond(P))
     if not topology.directed:
-        a = float(_block_decay(model, K, P, [topology.lambda_min, topology.lambda_max]).min())
+        ends = [topology.lambda_min, topology.lambda_max]
+        a = min(float(_block_decay(model, K, P, ends).min()) for K in Ks)
         return GraphWeighting("identity", 1.0, a, a, 0.5 * math.log10(condP))
-    a0 = float(_block_decay(model, K, P, distinct_eigenvalues(topology)).min())
+    lams = distinct_eigenvalues(topology)
+    a0 = min(float(_block_decay(model, K, P, lams).min()) for K in Ks)
     T, U = _triangular_form(topology)
     kind = "diagonal" if U is None else "schur"
     if not a0 > 0:
         return GraphWeighting(kind, 1.0, a0, a0, math.inf)
+    n = topology.n
     cH = _offdiag_constant(T)
-    _, BKh = _hat_closed_loop(model, K, P, _scaled(T, 1.0))
-    nBK = float(np.linalg.norm(BKh, 2))
+    nBK = max(float(np.linalg.norm(_hat_closed_loop(model, K, P, None)[1], 2)) for K in Ks)
     target = math.sqrt(1.0 - a0 / 2.0) - math.sqrt(1.0 - a0)
     eps = 1.0 if cH * nBK == 0 else min(1.0, target / (cH * nBK))
+    if U is not None:
+        # H = U T U* holds up to the Schur backward error; in the scaled coordinates an error
+        # E in H (or rounding in forming U*JU) is amplified by at most cond(S) = ε^{−(N−1)}
+        u = np.finfo(float).eps
+        Rc = np.linalg.cholesky(lmi.sym(P)).T
+        nA = float(np.linalg.norm(Rc @ model.A @ np.linalg.inv(Rc), 2))
+        nH = float(np.linalg.norm(topology.H, 2))
+        resid = topology.H - (U * np.diag(T)) @ U.conj().T - _strict_upper(U, T)
+        err = float(np.linalg.norm(resid, 2)) * nBK + 16.0 * n * u * (nH * nBK + nA)
+    else:
+        err = 0.0  # a triangular H is used exactly: its zero blocks stay exactly zero
 
     def rate(e: float) -> float:
-        M, _ = _hat_closed_loop(model, K, P, _scaled(T, e))
-        return 1.0 - _norm2_sq(M)
+        Te = _scaled(T, e)
+        worst = max(_norm2_sq(_hat_closed_loop(model, K, P, Te)[0]) for K in Ks)
+        s = math.sqrt(max(worst, 0.0)) + (e ** (-(n - 1)) * err if err else 0.0)
+        return 1.0 - s * s
 
-    alpha = rate(eps)
-    for _ in range(40):
-        if eps >= 1.0:
-            break
-        e2 = min(1.0, 2.0 * eps)
-        a2 = rate(e2)
-        if a2 < a0 / 2.0:
-            break
-        eps, alpha = e2, a2
-    n = topology.n
+    # ε: the largest of ε₀·2^k (k = 0, 1, …, up to 1) keeping α >= α₀/2, else the best α
+    grid = [eps]
+    while grid[-1] < 1.0:
+        grid.append(min(1.0, 2.0 * grid[-1]))
+    rates = [rate(e) for e in grid]
+    ok = [k for k, r in enumerate(rates) if r >= a0 / 2.0]
+    k = max(ok) if ok else int(np.argmax(rates))
+    eps, alpha = grid[k], float(rates[k])
     log_cond_pi = 2.0 * (n - 1) * -math.log10(eps) if eps < 1 else 0.0
     return GraphWeighting(kind, eps, alpha, a0, 0.5 * (log_cond_pi + math.log10(condP)))
 
@@ -635,11 +659,13 @@ def verify_closed_loop(
 ) -> float:
     """Re-check ``Jᵀ(Π ⊗ P)J ⪯ (1 − α)(Π ⊗ P)`` on the full ``nN``-dimensional closed loop.
 
-    Small platoons (``N·n <= 600``, ``ε^{2N}`` representable): ``Π`` and ``J`` are formed
-    densely in the original coordinates and the generalized eigenvalue of
-    ``(Jᵀ(Π⊗P)J, Π⊗P)`` is computed (``scipy.linalg.eigh``). Otherwise the congruent form
-    ``M̂ᵀM̂ ⪯ (1 − α)I`` (module docstring) is tested by a banded Cholesky factorisation of
-    ``(1 − α)I − M̂ᵀM̂`` (a definiteness test, not the bisection that certified ``α``).
+    Small, well-conditioned cases (``N·n <= 600`` and ``cond(Π) <= 10⁶``): ``Π`` and ``J``
+    are formed densely in the original coordinates and the generalized eigenvalue of
+    ``(Jᵀ(Π⊗P)J, Π⊗P)`` is computed (``scipy.linalg.eigh``). Otherwise (``cond(Π)`` grows
+    like ``ε^{−2(N−1)}`` and a dense generalized eigenvalue would drown in rounding) the
+    congruent form ``M̂ᵀM̂ ⪯ (1 − α)I`` is built from ``J`` itself (:func:`_scaled_closed_loop`)
+    and tested by a (banded) Cholesky factorisation of ``(1 − α)I − M̂ᵀM̂``, a definiteness
+    test rather than the bisection that certified ``α``.
 
     Parameters
     ----------
@@ -674,8 +700,9 @@ def verify_closed_loop(
     alpha = weighting.decay_rate if decay_rate is None else float(decay_rate)
     n, nx = topology.n, model.n_states
     eps = weighting.epsilon
-    dense = n * nx <= _DENSE_CHECK and (eps >= 1 or eps ** (2 * n) > _TINY)
-    if dense:
+    log_cond_pi = 2.0 * (n - 1) * -math.log10(eps) if eps < 1 else 0.0
+    if n * nx <= _DENSE_CHECK and log_cond_pi <= _LOG_COND_DENSE:
+        # literal: Π and J in the original coordinates, dense generalized eigenvalue
         Pi = _graph_weight(topology, weighting)
         J = np.kron(np.eye(n), model.A) - np.kron(topology.H, model.B @ K)
         W = np.kron(Pi, P)
@@ -683,14 +710,7 @@ def verify_closed_loop(
         lam = float(sla.eigh(J.T @ W @ J, W, eigvals_only=True)[-1])
         margin = (1.0 - alpha) - lam
     else:
-        if weighting.kind == "schur":
-            T, _ = _triangular_form(topology)
-        elif weighting.kind == "diagonal":
-            T = topology.H_sparse.tocsr().astype(float)
-        else:
-            T = topology.H_sparse.tocsr().astype(float)
-        M, _ = _hat_closed_loop(model, K, P, _scaled(T, eps))
-        margin = _definite_margin(M, alpha)
+        margin = _definite_margin(_scaled_closed_loop(topology, model, K, P, weighting), alpha)
     if margin < -1e-9:
         raise InfeasibleDesignError(
             f"closed-loop certificate check failed: λ_max(Jᵀ(Π⊗P)J, Π⊗P) exceeds 1 − α = "
@@ -699,6 +719,36 @@ def verify_closed_loop(
             details={"margin": margin, "decay_rate": alpha, "kind": weighting.kind},
         )
     return margin
+
+
+def _scaled_closed_loop(topology, model, K, P, weighting):
+    """``M̂`` from the full closed loop ``J`` itself: ``(S U* ⊗ R) J (U S⁻¹ ⊗ R⁻¹)``.
+
+    ``J = I ⊗ A − H ⊗ BK`` is formed (sparse for a triangular ``H``), rotated by the Schur
+    vectors when ``Π`` is a Schur weighting, and every ``n×n`` block ``(r, c)`` is scaled by
+    ``ε^{r−c}`` (diagonal weighting) or ``ε^{c−r}`` (Schur weighting), which is the congruence
+    by ``S`` done entrywise; the blocks that vanish in exact arithmetic keep their rounding,
+    amplified by at most ``ε^{−(N−1)}``. No ``T̃`` from the certification is reused.
+    """
+    n, nx = topology.n, model.n_states
+    eps = weighting.epsilon
+    R = np.linalg.cholesky(lmi.sym(P)).T
+    Ri = np.linalg.inv(R)
+    BK = model.B @ K
+    if weighting.kind != "schur":
+        J = (sp.kron(sp.identity(n), model.A) - sp.kron(topology.H_sparse, BK)).tocoo()
+        rb, cb = J.row // nx, J.col // nx
+        data = J.data * eps ** (rb - cb).astype(float)
+        Jt = sp.csr_matrix((data, (J.row, J.col)), shape=J.shape)
+        return (sp.kron(sp.identity(n), R) @ Jt @ sp.kron(sp.identity(n), Ri)).tocsr()
+    _, U = _triangular_form(topology)
+    J = np.kron(np.eye(n), model.A) - np.kron(topology.H, BK)
+    Uk = np.kron(U, np.eye(nx))
+    Jt = Uk.conj().T @ J @ Uk
+    blk = np.arange(n * nx) // nx
+    Jt = Jt * eps ** (blk[None, :] - blk[:, None]).astype(float)
+    Rk = np.kron(np.eye(n), R)
+    return Rk @ Jt @ np.kron(np.eye(n), Ri)
 
 
 def _graph_weight(topology: Topology, weighting: GraphWeighting) -> np.ndarray:
@@ -719,7 +769,14 @@ def _definite_margin(M, alpha: float) -> float:
     """Margin of ``(1 − α)I − MᵀM ⪰ 0``: decided by a banded Cholesky factorisation (shifted
     by the 1e-9 rounding allowance), the number from :func:`_norm2_sq`."""
     if not sp.issparse(M):
-        return (1.0 - alpha) - float(np.linalg.norm(M, 2) ** 2)
+        G = M.conj().T @ M
+        G = 0.5 * (G + G.conj().T)
+        value = (1.0 - alpha) - float(np.linalg.eigvalsh(G)[-1])
+        try:
+            np.linalg.cholesky(((1.0 - alpha) + 1e-9) * np.eye(G.shape[0]) - G)
+        except np.linalg.LinAlgError:
+            return min(value, -2e-9)
+        return max(value, 0.0)
     G = (M.T @ M).tocsr()
     C = G.tocoo()
     b = int(np.abs(C.row - C.col).max()) if C.nnz else 0

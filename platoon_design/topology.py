@@ -647,6 +647,16 @@ class Topology:
         return ev[np.lexsort((ev.imag, ev.real))]
 
     @cached_property
+    def schur_form(self) -> tuple[np.ndarray, np.ndarray]:
+        """Complex Schur form ``(T, U)`` of ``H``: ``H = U T U*``, ``T`` upper triangular.
+
+        The eigenvalues of ``H`` are the diagonal of ``T``; used by the certificates of a
+        directed topology whose ``H`` is not triangular (dense, ``O(N³)``).
+        """
+        T, U = sla.schur(self.H.astype(complex), output="complex")
+        return _frozen(T), _frozen(U)
+
+    @cached_property
     def laplacian_eigenvalues(self) -> np.ndarray:
         """All eigenvalues of ``L̄`` (``N+1`` values, ascending, the first is 0)."""
         self._undirected_only("laplacian_eigenvalues")
