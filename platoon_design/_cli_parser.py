@@ -226,8 +226,33 @@ def _add_sweep(sub, table) -> None:
     g.add_argument(
         "--restart",
         action="store_true",
-        help="delete the output (and its .meta.json) and start over",
+        help="delete the output (and its .meta.json) and start over; only a sweep output of "
+        "this toolbox is deleted",
     )
+    g.add_argument(
+        "--allow-output-outside",
+        action="store_true",
+        help="accept a sweep.output that leaves the configuration file's folder",
+    )
+
+
+def reject_unknown(parser: argparse.ArgumentParser, command: str, extra: list[str]) -> None:
+    """Exit 2 with "unrecognized arguments", suggesting the closest flag of ``command``."""
+    import difflib
+
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    p = sub.choices.get(command, parser)
+    flags = [o for a in p._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for item in extra:
+        name = item.split("=", 1)[0]
+        if name.startswith("--") and len(name) <= 80:
+            close = difflib.get_close_matches(name, flags, n=1, cutoff=0.6)
+            if close:
+                hints.append(f"did you mean {close[0]}?")
+    shown = " ".join(extra)
+    shown = shown if len(shown) <= 200 else shown[:197] + "..."
+    p.error(f"unrecognized arguments: {shown}" + (f" ({'; '.join(hints)})" if hints else ""))
 
 
 def groups_table() -> dict[str, list[tuple[str, str, dict]]]:

@@ -87,8 +87,8 @@ def _config_from_args(args: argparse.Namespace):
         merged = dict(cfg.get("sweep.parameters", {}))
         merged.update(values.pop("sweep.parameters"))
         values["sweep.parameters"] = merged
-    if values:
-        cfg = cfg.with_values(values, source="command line")
+    if values:  # a flag overrides its key and clears the keys it excludes
+        cfg = cfg.overridden(values, source="command line")
     return cfg
 
 
@@ -176,6 +176,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         chunksize=args.chunksize,
         progress=not args.no_progress,
         restart=args.restart,
+        allow_outside=args.allow_output_outside,
     )
     print(res.summary())
     if res.errors:
@@ -261,7 +262,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = argv[0] if argv else None
     if command not in (*_COMMANDS, "sweep", "reproduce"):
         _cli_parser.top_parser().parse_args(argv)  # help, version or a usage error: exits
-    args = build_parser(command).parse_args(argv)
+    parser = build_parser(command)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        _cli_parser.reject_unknown(parser, command, extra)  # exits 2, suggesting a flag
     try:
         if args.command == "sweep":
             return _run_sweep(args)
@@ -272,6 +276,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.traceback:
             raise
         print(f"{_PROG} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except RecursionError:  # a structure nested too deeply for Python (user input)
+        if args.traceback:
+            raise
+        print(f"{_PROG} {args.command}: error: input nested too deeply", file=sys.stderr)
         return 2
     except (ValueError, TypeError, RuntimeError, ArithmeticError, ImportError, OSError) as exc:
         if args.traceback:

@@ -19,7 +19,7 @@ from ..errors import ConfigError
 from ..model import PlatoonModel
 from ..synthesis import GainDesign, design_gains
 from ..topology import Topology
-from .schema import DEFAULTS, _building
+from .schema import DEFAULTS, _building, _read_bounded
 
 
 class _Builders:
@@ -96,11 +96,31 @@ class _Builders:
                 source=self.source,
             )
         if "file" in gains:
-            return _read_gain_design(self._path(gains["file"]), self.source)
+            gd = _read_gain_design(self._path(gains["file"]), self.source)
+            self._check_design_topology(gd)
+            return gd
         self.topology()  # validate the topology section with its own messages first
         self.model()
         with _building("design", self.source, api=True):
             return _design_cached(self.canonical("model", "topology", "design"))
+
+    def _check_design_topology(self, gd: GainDesign) -> None:
+        """A gain read from a file was designed for a platoon size: the topology must have it.
+
+        (Another topology of the same size is allowed: running a gain on a new topology is
+        what mitigation does.)
+        """
+        topo = self.topology()
+        if gd.topology.n == topo.n:
+            return
+        given = "" if "n" in self.section("topology") else ", the default"
+        raise ConfigError(
+            f"{self.source}: gains.file holds a design for N = {gd.topology.n} followers, the "
+            f"configuration's topology has N = {topo.n} (topology.n{given}); set topology.n = "
+            f"{gd.topology.n}, or design the gain for this topology ([design])",
+            key="gains.file",
+            source=self.source,
+        )
 
     def gains(self):
         """What the simulator needs: the :class:`GainDesign` or, with ``gains.K``, the bare gain."""
@@ -434,23 +454,31 @@ def _design_cached(key: str) -> GainDesign:
 
 
 def _read_gain_design(path: pathlib.Path, source: str) -> GainDesign:
+    """The :class:`GainDesign` in ``path``; errors name the file, never echo its content."""
+    shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
+    raw = _read_bounded(path, f"{source}: gains.file {shown}", key="gains.file")
     try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
+        data = json.loads(raw.decode("utf-8"))
+    except RecursionError:
         raise ConfigError(
-            f"{source}: gains.file cannot be read: {exc}", key="gains.file", source=source
-        ) from exc
-    except ValueError as exc:
+            f"{source}: gains.file {shown} nests too deeply to be read",
+            key="gains.file",
+            source=source,
+        ) from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        where = f" (line {exc.lineno}, column {exc.colno})" if hasattr(exc, "lineno") else ""
         raise ConfigError(
-            f"{source}: gains.file {path} is not JSON: {exc}", key="gains.file", source=source
-        ) from exc
+            f"{source}: gains.file {shown} is not JSON{where}", key="gains.file", source=source
+        ) from None
     if isinstance(data, Mapping) and "result" in data and "command" in data:
         data = data["result"]  # the JSON written by `platoon-design design --output`
     try:
         return GainDesign.from_dict(data)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        missing = f": no field {exc}" if isinstance(exc, KeyError) and len(str(exc)) < 40 else ""
         raise ConfigError(
-            f"{source}: gains.file {path} does not hold a GainDesign ({type(exc).__name__}: {exc})",
+            f"{source}: gains.file {shown} does not hold a GainDesign "
+            f"({type(exc).__name__}{missing})",
             key="gains.file",
             source=source,
-        ) from exc
+        ) from None

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 from ..errors import ConfigError
 from .builders import _Builders
-from .schema import SCHEMA, _plain, _split_key, _validate
+from .schema import SCHEMA, _plain, _split_key, _validate, excluded
 
 __all__ = ["Config"]
 
@@ -44,7 +44,12 @@ class Config(_Builders):
         cls, data: Mapping, *, source: str = "<config>", base_dir: str | None = None
     ) -> Config:
         """Validate a dict of sections (as read from TOML/JSON) into a :class:`Config`."""
-        return cls(_validate(_plain(data), source), source, base_dir)
+        try:
+            return cls(_validate(_plain(data), source), source, base_dir)
+        except RecursionError:
+            raise ConfigError(
+                f"{source}: the configuration nests tables or lists too deeply", source=source
+            ) from None
 
     def to_dict(self) -> dict:
         """The sections and keys given, as plain JSON data (a copy)."""
@@ -91,6 +96,36 @@ class Config(_Builders):
                 table[name] = SCHEMA[section][name].check(_plain(value), key, src)
         combined = self.source if src == self.source else f"{self.source} + {src}"
         return Config(data, combined, self.base_dir)
+
+    def overridden(self, values: Mapping[str, object], *, source: str | None = None) -> Config:
+        """:meth:`with_values`, after clearing the keys the new values exclude.
+
+        The command line's rule: a flag (or ``--set``) overrides its key and clears the keys
+        and sections that give the same thing another way (see
+        :func:`~platoon_design.config.schema.excluded`), e.g. ``gains.file`` clears
+        ``[design]`` and ``attack.attacked_kv`` clears ``attack.gain_offset``. Keys given
+        together in ``values`` are all kept (a conflict among them is still an error).
+
+        Examples
+        --------
+        >>> cfg = Config.from_dict({"design": {"xi": 0.99}, "attack": {"gain_offset": 1.0}})
+        >>> cfg.overridden({"gains.file": "gd.json", "attack.attacked_kv": 6.0}).to_dict()
+        {'attack': {'attacked_kv': 6.0}, 'gains': {'file': 'gd.json'}}
+        """
+        src = self.source if source is None else source
+        for key in values:
+            _split_key(key, src)
+        data = self.to_dict()
+        for key, value in values.items():
+            for gone in excluded(key, value):
+                if gone in values:
+                    continue
+                if "." in gone:
+                    section, name = gone.split(".")
+                    data.get(section, {}).pop(name, None)
+                elif not any(k.split(".")[0] == gone for k in values):
+                    data.pop(gone, None)
+        return Config(data, self.source, self.base_dir).with_values(values, source=src)
 
     def without(self, *sections: str) -> Config:
         """A copy without the given sections."""

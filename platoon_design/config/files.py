@@ -9,6 +9,7 @@ from collections.abc import Callable, Mapping
 
 from ..errors import ConfigError
 from .core import Config
+from .schema import _read_bounded
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -49,26 +50,30 @@ def load_config(path, *, overrides: Mapping[str, object] | None = None) -> Confi
     platoon_design.errors.ConfigError: run.toml: design.xi must be a real number, got str 'high'
     """
     path = pathlib.Path(path)
-    name = path.name
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{name}: cannot read the configuration: {exc}", source=name) from exc
+    name = path.name[:200]
     suffix = path.suffix.lower()
-    loaders: dict[str, Callable] = {
-        ".toml": lambda b: tomllib.loads(b.decode("utf-8")),
-        ".json": lambda b: json.loads(b.decode("utf-8")),
-    }
-    if suffix not in loaders:
+    if suffix not in _LOADERS:
         raise ConfigError(
-            f"{name}: unknown configuration format {suffix!r}; use .toml or .json", source=name
+            f"{name}: unknown configuration format {suffix[:20]!r}; use .toml or .json",
+            source=name,
         )
+    raw = _read_bounded(path, name, noun="the configuration")
     try:
-        data = loaders[suffix](raw)
+        data = _LOADERS[suffix](raw)
+    except RecursionError:
+        raise ConfigError(
+            f"{name}: the configuration nests tables or lists too deeply to be read", source=name
+        ) from None
     except (ValueError, UnicodeDecodeError) as exc:  # TOMLDecodeError, JSONDecodeError
         fmt = "TOML" if suffix == ".toml" else "JSON"
-        raise ConfigError(f"{name}: not valid {fmt}: {exc}", source=name) from exc
+        raise ConfigError(f"{name}: not valid {fmt}: {str(exc)[:300]}", source=name) from exc
     cfg = Config.from_dict(data, source=name, base_dir=str(path.resolve().parent))
     if overrides:
         cfg = cfg.with_values(overrides, source="command line")
     return cfg
+
+
+_LOADERS: dict[str, Callable] = {
+    ".toml": lambda b: tomllib.loads(b.decode("utf-8")),
+    ".json": lambda b: json.loads(b.decode("utf-8")),
+}

@@ -11,6 +11,8 @@ import difflib
 import json
 import math
 import numbers
+import os
+import stat
 import sys
 from collections.abc import Mapping
 
@@ -28,7 +30,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["DEFAULTS", "SCHEMA", "parse_value"]
+__all__ = ["DEFAULTS", "SCHEMA", "excluded", "parse_value"]
 
 
 # ---------------------------------------------------------------------------- value types
@@ -48,7 +50,10 @@ class _Type:
 
 
 def _short(value) -> str:
-    r = repr(value)
+    try:
+        r = repr(value)
+    except (ValueError, RecursionError):  # an int of > 4300 digits, a structure too deep
+        return f"<{type(value).__name__} too large to show>"
     return r if len(r) <= 60 else r[:57] + "..."
 
 
@@ -62,7 +67,10 @@ class _Real(_Type):
     def check(self, value, key, source):
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
             self.fail(value, key, source)
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond the float range
+            v = math.inf
         if not math.isfinite(v):
             self.fail(value, key, source, "a finite real number")
         if self.low is not None and (v < self.low or (self.low_open and v == self.low)):
@@ -76,12 +84,12 @@ class _Int(_Type):
         self.label = "an integer" + ("" if low is None else f" >= {low}")
 
     def check(self, value, key, source):
+        # one rule with the Python API (check_int): an integer is an int, never a float
+        # such as 10.0 (TOML writes integers without a decimal point; so does JSON)
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            # JSON has one number type: accept 3.0 for 3
-            if isinstance(value, float) and value.is_integer():
-                value = int(value)
-            else:
-                self.fail(value, key, source)
+            if isinstance(value, float) and value.is_integer() and abs(value) < 1e15:
+                self.fail(value, key, source, f"{self.label} (write {int(value)}, not {value!r})")
+            self.fail(value, key, source)
         v = int(value)
         if self.low is not None and v < self.low:
             self.fail(value, key, source)
@@ -292,6 +300,78 @@ SCHEMA: dict[str, dict[str, _Type]] = {
 }
 
 
+#: Keys each topology kind reads (besides ``kind``).
+KIND_KEYS = {
+    "bidirectional": ("n",),
+    "bidirectional_leader": ("n",),
+    "edges": ("n", "edges"),
+    "laplacian": ("n", "laplacian"),
+}
+#: Keys each attack sequence reads (besides ``sequence`` and the gain attack's keys).
+SEQUENCE_KEYS = {
+    "none": (),
+    "reference": (),
+    "random": (),
+    "periodic": ("period", "length", "offset", "count"),
+    "intervals": ("intervals",),
+    "persistent": ("start_step",),
+}
+#: Keys each given (not designed) broadcast rule reads.
+RULE_KEYS = {
+    "static": ("sigma",),
+    "dynamic": ("sigma", "rho", "vartheta", "theta", "mu0"),
+    "periodic": (),
+}
+#: Setting the key clears these keys or whole sections (they give the same thing another way).
+_EXCLUSIVE = {
+    "gains.file": ("design", "gains.K"),
+    "gains.K": ("design", "gains.file"),
+    "attack.attacked_kv": ("attack.gain_offset",),
+    "attack.gain_offset": ("attack.attacked_kv",),
+}
+
+
+def excluded(key: str, value) -> tuple[str, ...]:
+    """Keys (``section.key``) and sections that setting ``key`` to ``value`` overrides.
+
+    A flag or ``--set`` on the command line overrides its key and clears these, e.g.
+    ``--gains FILE`` clears ``[design]`` (a design read from a file is not designed) and
+    ``--attacked-kv`` clears ``attack.gain_offset``; a key of ``[design]`` clears
+    ``[gains]``; ``topology.kind``, ``attack.sequence`` and ``trigger.scheme`` clear the keys
+    only other kinds read.
+
+    Examples
+    --------
+    >>> excluded("gains.file", "gd.json")
+    ('design', 'gains.K')
+    >>> excluded("topology.kind", "bidirectional")
+    ('topology.edges', 'topology.laplacian')
+    """
+    section, name = key.split(".", 1)
+    if key in _EXCLUSIVE:
+        return _EXCLUSIVE[key]
+    if section == "design":
+        return ("gains",)
+    for kind_key, keys in _KIND_TABLES.items():
+        if section != kind_key.split(".")[0]:
+            continue
+        if key == kind_key:  # a kind: the keys only the other kinds read
+            owners = {value} if value in keys else set(keys)
+        else:  # a key some kinds read: the keys only the others read
+            owners = {v for v, used in keys.items() if name in used} or set(keys)
+        mine = {k for v in owners for k in keys[v]}
+        others = {k for used in keys.values() for k in used} - mine
+        return tuple(f"{section}.{k}" for k in sorted(others))
+    return ()
+
+
+_KIND_TABLES = {
+    "topology.kind": KIND_KEYS,
+    "attack.sequence": SEQUENCE_KEYS,
+    "trigger.scheme": RULE_KEYS,
+}
+
+
 #: Defaults the configuration itself gives (keys whose default is not an API argument's):
 #: the one place they are written; the builders, the sweep and the CLI's help read them.
 DEFAULTS: dict[str, object] = {
@@ -323,13 +403,30 @@ def _plain(value):
     return value
 
 
+#: Longest key echoed in a message or handed to difflib for a suggestion.
+_MAX_KEY = 80
+
+
+def _suggest(name: str, known) -> str | None:
+    """The closest known name (difflib), skipped for names too long to be a typo."""
+    if len(name) > _MAX_KEY:
+        return None
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.5)
+    return close[0] if close else None
+
+
+def _key_text(key) -> str:
+    text = repr(str(key))
+    return text if len(text) <= _MAX_KEY else text[: _MAX_KEY - 3] + "..."
+
+
 def _unknown(key: str, known, where: str, source: str) -> ConfigError:
     name = key.rsplit(".", 1)[-1]
-    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.5)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    close = _suggest(name, known)
+    hint = f" (did you mean {close!r}?)" if close else ""
     return ConfigError(
-        f"{source}: unknown key {key!r}{hint}; {where} takes: {', '.join(known)}",
-        key=key,
+        f"{source}: unknown key {_key_text(key)}{hint}; {where} takes: {', '.join(known)}",
+        key=key[:_MAX_KEY],
         source=source,
     )
 
@@ -355,11 +452,12 @@ def _validate(data: Mapping, source: str) -> dict:
     out = {}
     for section, table in data.items():
         if section not in SCHEMA:
-            close = difflib.get_close_matches(str(section), list(SCHEMA), n=1)
-            hint = f" (did you mean [{close[0]}]?)" if close else ""
+            close = _suggest(str(section), SCHEMA)
+            hint = f" (did you mean [{close}]?)" if close else ""
+            shown = str(section) if len(str(section)) <= _MAX_KEY else _key_text(section)
             raise ConfigError(
-                f"{source}: unknown section [{section}]{hint}; sections: {', '.join(SCHEMA)}",
-                key=str(section),
+                f"{source}: unknown section [{shown}]{hint}; sections: {', '.join(SCHEMA)}",
+                key=str(section)[:_MAX_KEY],
                 source=source,
             )
         if table is None:
@@ -406,15 +504,16 @@ def parse_value(text: str):
 def _split_key(key: str, source: str) -> tuple[str, str]:
     if not isinstance(key, str) or key.count(".") != 1:
         raise ConfigError(
-            f"{source}: {key!r} is not a config key; give it as section.key, e.g. design.xi",
-            key=str(key),
+            f"{source}: {_key_text(key)} is not a config key; give it as section.key, "
+            "e.g. design.xi",
+            key=str(key)[:_MAX_KEY],
             source=source,
         )
     section, name = key.split(".")
     if section not in SCHEMA:
         raise ConfigError(
-            f"{source}: unknown section in {key!r}; sections: {', '.join(SCHEMA)}",
-            key=key,
+            f"{source}: unknown section in {_key_text(key)}; sections: {', '.join(SCHEMA)}",
+            key=key[:_MAX_KEY],
             source=source,
         )
     if name not in SCHEMA[section]:
@@ -442,3 +541,31 @@ def _building(section: str, source: str, *, api: bool = False):
         raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
+
+
+#: Largest file the configuration reads (a configuration or a gain design is a few kB;
+#: a Laplacian of a long platoon may take a few MB).
+MAX_BYTES = 16 * 2**20
+
+
+def _read_bounded(path, name: str, *, key: str = "", noun: str = "the file") -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_BYTES` (never reads further).
+
+    ``name`` starts the messages (the file, or ``source: key path``).
+    """
+    source = name.split(":")[0]
+    try:
+        with open(path, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise ConfigError(f"{name}: {noun} is not a regular file", key=key, source=source)
+            raw = fh.read(MAX_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{name}: cannot read {noun}: {exc}", key=key, source=source) from exc
+    if len(raw) > MAX_BYTES:
+        raise ConfigError(
+            f"{name}: {noun} is larger than {MAX_BYTES // 2**20} MiB; a configuration holds "
+            "settings, not data",
+            key=key,
+            source=source,
+        )
+    return raw

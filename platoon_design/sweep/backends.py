@@ -15,6 +15,8 @@ import numpy as np
 
 from .._serial import jsonable
 from ..config import Config
+from ..errors import ConfigError
+from . import identity
 from .plan import SweepTask
 from .tasks import evaluate
 
@@ -30,6 +32,8 @@ _ROW_KEYS = (
     "error",
     "warnings",
     "elapsed_s",
+    "params",
+    "inputs",
 )
 #: Exceptions that turn a point into an ``"error"`` row instead of stopping the sweep.
 _POINT_ERRORS = (ValueError, TypeError, ArithmeticError, RuntimeError, np.linalg.LinAlgError)
@@ -38,35 +42,56 @@ _POINT_ERRORS = (ValueError, TypeError, ArithmeticError, RuntimeError, np.linalg
 def _run_chunk(payload: dict) -> list[dict]:
     """Worker side: evaluate a chunk of tasks and return their rows (picklable, top level)."""
     base = Config(payload["config"], payload["source"], payload["base_dir"])
-    task = payload["task"]
     rows = []
     for item in payload["items"]:
         t = SweepTask.from_dict(item)
-        row = {
-            "task_key": t.key,
-            "index": t.index,
-            "repeat": t.repeat,
-            "seed": t.seed,
-            "task": task,
-            "status": "ok",
-            **t.values,
-        }
-        t0 = time.perf_counter()
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                cfg = base.with_values(t.values, source="sweep point")
-                for k, v in evaluate(cfg, task=task, seed=t.seed).metrics.items():
-                    row[f"result_{k}" if k in row or k in _ROW_KEYS else k] = v
-                row["error"] = None
-            except _POINT_ERRORS as exc:
-                row["status"] = "error"
-                row["error"] = f"{type(exc).__name__}: {exc}"
-        msgs = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
-        row["warnings"] = "; ".join(msgs) if msgs else None
-        row["elapsed_s"] = time.perf_counter() - t0
+        cfg = base.with_values(t.values, source="sweep point")
+        params = cfg.without("sweep").to_dict()
+        _check_inputs(t, params, base.base_dir)
+        row = _evaluate_row(t, cfg, payload["task"])
+        _check_inputs(t, params, base.base_dir)  # unchanged while the task read them
+        row["params"], row["inputs"] = params, dict(t.inputs)
         rows.append(jsonable(row))
     return rows
+
+
+def _evaluate_row(t: SweepTask, cfg: Config, task: str) -> dict:
+    row = {
+        "task_key": t.key,
+        "index": t.index,
+        "repeat": t.repeat,
+        "seed": t.seed,
+        "task": task,
+        "status": "ok",
+        **t.values,
+    }
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            for k, v in evaluate(cfg, task=task, seed=t.seed).metrics.items():
+                row[f"result_{k}" if k in row or k in _ROW_KEYS else k] = v
+            row["error"] = None
+        except _POINT_ERRORS as exc:
+            row["status"] = "error"
+            row["error"] = f"{type(exc).__name__}: {exc}"
+    msgs = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
+    row["warnings"] = "; ".join(msgs) if msgs else None
+    row["elapsed_s"] = time.perf_counter() - t0
+    return row
+
+
+def _check_inputs(t: SweepTask, params: dict, base_dir: str | None) -> None:
+    """Stop the sweep when an input file no longer has the content the task was planned with."""
+    now = identity.input_digests(params, base_dir)
+    for key in sorted(set(now) | set(t.inputs)):
+        if now.get(key) != t.inputs.get(key):
+            raise ConfigError(
+                f"{key} changed while the sweep ran (sha256 {str(t.inputs.get(key))[:12]}... "
+                f"when planned, {str(now.get(key))[:12]}... now); rows computed so far are "
+                "kept; re-run to resume (rows of the old content are then refused)",
+                key=key,
+            )
 
 
 class _Progress:

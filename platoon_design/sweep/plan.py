@@ -17,14 +17,13 @@ from .._serial import jsonable
 from ..config import SCHEMA, Config
 from ..config.schema import DEFAULTS
 from ..errors import ConfigError
+from . import identity
 from .tasks import _as_config
 
 __all__ = ["SweepPlan", "SweepTask", "derive_seed", "plan"]
 
-#: Version of the row format (part of the sweep hash).
-_FORMAT = 1
-#: Keys of ``[sweep]`` that change how a sweep runs but not what it computes.
-_RUNTIME_KEYS = ("workers", "chunksize", "output")
+#: Version of the row format (2: rows carry ``params`` and ``inputs``; keys are identities).
+_FORMAT = 2
 
 
 def derive_seed(sweep_seed: int, values: Mapping, repeat: int = 0, index: int | None = None) -> int:
@@ -63,13 +62,20 @@ def derive_seed(sweep_seed: int, values: Mapping, repeat: int = 0, index: int | 
 
 @dataclass(frozen=True)
 class SweepTask:
-    """One run of one point: ``values`` (dotted key → value), ``repeat``, its seed and key."""
+    """One run of one point: ``values`` (dotted key → value), ``repeat``, its seed and key.
+
+    ``index`` numbers the point in an order that does not depend on the order the keys
+    are given (grid: the product over the keys sorted by name; random: the sample drawn);
+    ``inputs`` holds the SHA-256 of every input file the point names; ``key`` is the digest
+    of the task's identity (see :mod:`platoon_design.sweep.identity`).
+    """
 
     index: int
     repeat: int
     values: dict = field(hash=False)
     seed: int
     key: str
+    inputs: dict = field(default_factory=dict, hash=False)
 
     def to_dict(self) -> dict:
         return _serial.to_dict(self)
@@ -81,7 +87,12 @@ class SweepTask:
 
 @dataclass(frozen=True, eq=False)
 class SweepPlan:
-    """The tasks of a sweep, in order, with the hash that identifies the sweep."""
+    """The tasks of a sweep, in order, with the hash that identifies the sweep.
+
+    ``base`` is the resolved configuration every point starts from (without ``[sweep]``),
+    ``inputs`` the digests of the files it names; ``sweep_hash`` is a digest of the set of
+    task keys (so it does not depend on the order of keys or values either).
+    """
 
     config: Config = field(repr=False)
     task: str
@@ -89,6 +100,10 @@ class SweepPlan:
     parameters: tuple[str, ...]
     tasks: tuple[SweepTask, ...] = field(repr=False)
     sweep_hash: str
+    base: dict = field(default_factory=dict, repr=False)
+    inputs: dict = field(default_factory=dict, repr=False)
+    repeats: int = 1
+    _points: dict = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -98,6 +113,16 @@ class SweepPlan:
             f"SweepPlan(task={self.task!r}, mode={self.mode!r}, parameters={list(self.parameters)}, "
             f"tasks={len(self.tasks)}, hash={self.sweep_hash[:12]})"
         )
+
+    def values_of(self, key: str) -> set[str]:
+        """Canonical JSON of the (normalised) values the swept ``key`` takes in this sweep."""
+        section, name = key.split(".")
+        return {identity.canonical(params[section][name]) for params, _ in self._points.values()}
+
+    def point_inputs(self, params: dict) -> dict | None:
+        """Input digests of the point whose resolved configuration is ``params`` (or ``None``)."""
+        hit = self._points.get(identity.canonical(params))
+        return None if hit is None else hit[1]
 
 
 _DIST_KEYS = {"values", "low", "high", "log", "integer", "choices"}
@@ -233,58 +258,114 @@ def plan(config) -> SweepPlan:
         _check_param_key(key, src)
     mode = sw.get("mode", DEFAULTS["sweep.mode"])
     task = sw.get("task", DEFAULTS["sweep.task"])
-    seed = sw.get("seed", DEFAULTS["sweep.seed"])
     repeats = sw.get("repeats", DEFAULTS["sweep.repeats"])
-    points: list[dict] = []
     if mode == "grid":
-        if "samples" in sw:
+        points, order = _grid_points(params, sw, repeats, src)
+    else:
+        points, order = _random_points(params, sw, repeats, src)
+    normalised = [_normalise(point, src) for point in points]
+    base = cfg.without("sweep").to_dict()
+    base_inputs = identity.input_digests(base, cfg.base_dir)
+    tasks, lookup = _tasks(cfg, task, mode, sw, repeats, points, order, normalised, base)
+    sweep_hash = identity.digest([_FORMAT, sorted(t.key for t in tasks)])
+    return SweepPlan(
+        cfg, task, mode, tuple(params), tuple(tasks), sweep_hash, base, base_inputs, repeats, lookup
+    )
+
+
+#: Most tasks one sweep may hold: a plan keeps every task in memory (about
+#: :data:`_BYTES_PER_TASK` each, checked by the tests); split larger studies into several
+#: sweeps (outputs).
+_MAX_TASKS = 2_000_000
+_BYTES_PER_TASK = 2_000
+
+
+def _check_size(count: int, key: str, what: str, src: str) -> None:
+    if count > _MAX_TASKS:
+        raise ConfigError(
+            f"{src}: {what} gives {count:.3g} tasks, more than the {_MAX_TASKS:,} a sweep may "
+            f"hold (a plan keeps each task in memory, about {_BYTES_PER_TASK} bytes: "
+            f"{count * _BYTES_PER_TASK / 2**30:.3g} GiB); split it into several sweeps",
+            key=key,
+            source=src,
+        )
+
+
+def _grid_points(params: dict, sw: dict, repeats: int, src: str) -> tuple[list, list]:
+    """The grid in the order given, and each point's index in the grid of the sorted keys."""
+    if "samples" in sw:
+        raise ConfigError(
+            f"{src}: sweep.samples is used with mode = 'random' only",
+            key="sweep.samples",
+            source=src,
+        )
+    lists = {k: _grid_values(k, v, src) for k, v in params.items()}
+    _check_size(
+        math.prod(len(v) for v in lists.values()) * repeats,
+        "sweep.parameters",
+        "the grid (the product of the value lists, times sweep.repeats)",
+        src,
+    )
+    strides, step = {}, 1
+    for k in sorted(lists, reverse=True):
+        strides[k] = step
+        step *= len(lists[k])
+    points, order, seen = [], [], set()
+    for combo in itertools.product(*(enumerate(v) for v in lists.values())):
+        point = {k: v for k, (_, v) in zip(lists, combo, strict=True)}
+        canon = json.dumps(point, sort_keys=True)
+        if canon in seen:
             raise ConfigError(
-                f"{src}: sweep.samples is used with mode = 'random' only",
-                key="sweep.samples",
+                f"{src}: the grid lists the point {point} twice",
+                key="sweep.parameters",
                 source=src,
             )
-        lists = [_grid_values(k, v, src) for k, v in params.items()]
-        seen = set()
-        for combo in itertools.product(*lists):
-            point = dict(zip(params, combo, strict=True))
-            canon = json.dumps(point, sort_keys=True)
-            if canon in seen:
-                raise ConfigError(
-                    f"{src}: the grid lists the point {point} twice",
-                    key="sweep.parameters",
-                    source=src,
-                )
-            seen.add(canon)
-            points.append(point)
-    else:
-        if "samples" not in sw:
-            raise ConfigError(
-                f"{src}: mode = 'random' needs sweep.samples", key="sweep.samples", source=src
-            )
-        samplers = {k: _sampler(k, v, src) for k, v in params.items()}
-        rng = np.random.default_rng(seed)
-        for _ in range(sw["samples"]):
-            points.append({k: s(rng) for k, s in samplers.items()})
-    # every value must have its key's type (feasibility is each task's business)
-    for point in points:
-        for key, value in point.items():
-            section, name = key.split(".")
-            SCHEMA[section][name].check(value, key, f"{src}: sweep.parameters")
-    # identity: everything but the runtime keys, parameters in their flattened spelling
-    identity = {k: v for k, v in sw.items() if k not in _RUNTIME_KEYS}
-    identity["parameters"] = params
-    ident = {"format": _FORMAT, "config": {**cfg.without("sweep").to_dict(), "sweep": identity}}
-    sweep_hash = hashlib.sha256(
-        json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()
-    ).hexdigest()
-    tasks = []
-    for index, point in enumerate(points):
+        seen.add(canon)
+        points.append(point)
+        order.append(sum(strides[k] * i for k, (i, _) in zip(lists, combo, strict=True)))
+    return points, order
+
+
+def _random_points(params: dict, sw: dict, repeats: int, src: str) -> tuple[list, list]:
+    """``samples`` points drawn with the keys in sorted order (so their order does not matter)."""
+    if "samples" not in sw:
+        raise ConfigError(
+            f"{src}: mode = 'random' needs sweep.samples", key="sweep.samples", source=src
+        )
+    _check_size(sw["samples"] * repeats, "sweep.samples", "sweep.samples x sweep.repeats", src)
+    samplers = {k: _sampler(k, params[k], src) for k in sorted(params)}
+    rng = np.random.default_rng(sw.get("seed", DEFAULTS["sweep.seed"]))
+    drawn = [{k: s(rng) for k, s in samplers.items()} for _ in range(sw["samples"])]
+    points = [{k: d[k] for k in params} for d in drawn]  # columns in the order given
+    return points, list(range(len(points)))
+
+
+def _normalise(point: dict, src: str) -> dict:
+    """Every value checked against its key's type (feasibility is each task's business)."""
+    out = {}
+    for key, value in point.items():
+        section, name = key.split(".")
+        out[key] = SCHEMA[section][name].check(value, key, f"{src}: sweep.parameters")
+    return out
+
+
+def _tasks(cfg, task, mode, sw, repeats, points, order, normalised, base):
+    """The tasks (point-major, repeats inner) and the lookup resolved config → inputs."""
+    seed = sw.get("seed", DEFAULTS["sweep.seed"])
+    tasks, lookup, digests = [], {}, {}
+    for point, index, norm in zip(points, order, normalised, strict=True):
+        params = identity.resolved(base, norm)
+        canon = identity.canonical(params)
+        inputs = digests.get(canon)
+        if inputs is None:
+            inputs = digests[canon] = identity.input_digests(params, cfg.base_dir)
+        lookup[canon] = (params, inputs)
         for r in range(repeats):
             s = (
                 point["simulation.seed"]
                 if "simulation.seed" in point
                 else derive_seed(seed, point, r, None if mode == "grid" else index)
             )
-            key = hashlib.sha256(f"{sweep_hash}:{index}:{r}".encode()).hexdigest()[:20]
-            tasks.append(SweepTask(index, r, point, s, key))
-    return SweepPlan(cfg, task, mode, tuple(params), tuple(tasks), sweep_hash)
+            key = identity.task_key(task, params, inputs, r, s)
+            tasks.append(SweepTask(index, r, point, s, key, inputs))
+    return tasks, lookup

@@ -102,6 +102,7 @@ def run(
     chunksize: int | None = None,
     progress: bool = True,
     restart: bool = False,
+    allow_outside: bool = False,
 ) -> SweepResult:
     """Run (or resume) a sweep, appending one row per task to a JSON-lines file.
 
@@ -126,7 +127,12 @@ def run(
     progress : bool, default True
         Show a progress bar with the estimated time left (tqdm, on stderr).
     restart : bool, default False
-        Delete ``output`` (and its side file) first.
+        Delete ``output`` (and its side file) first; only a sweep output of this toolbox
+        (its side file and rows are checked) is deleted.
+    allow_outside : bool, default False
+        Accept a ``sweep.output`` of a configuration file that points outside the file's
+        folder (absolute, or with ``..``). ``output=`` is taken as given (relative to the
+        working directory).
 
     Returns
     -------
@@ -135,9 +141,11 @@ def run(
     Raises
     ------
     ConfigError
-        The sweep is invalid (see :func:`plan`), or no output is given.
+        The sweep is invalid (see :func:`plan`), no output is given, the output is not a
+        JSON-lines file, ``sweep.output`` leaves the configuration's folder, or ``output``
+        holds rows of another sweep (the message names the key that differs).
     ValueError
-        ``output`` holds rows of another sweep.
+        ``restart`` would delete a file that is not a sweep output.
     RuntimeError
         Another run holds the output's lock.
     """
@@ -145,16 +153,8 @@ def run(
     cfg = p.config
     if client is not None and scheduler is not None:
         raise ValueError("give client or scheduler, not both")
-    out = output if output is not None else cfg.get("sweep.output")
-    if out is None:
-        raise ConfigError(
-            f"{cfg.source}: a sweep needs an output file (output= / --output or sweep.output)",
-            key="sweep.output",
-            source=cfg.source,
-        )
-    path = pathlib.Path(out)
-    if not path.is_absolute() and output is None and cfg.base_dir is not None:
-        path = pathlib.Path(cfg.base_dir) / path
+    check_type("allow_outside", allow_outside, bool)
+    path = _output_path(cfg, output, allow_outside)
     workers = check_int("workers", workers, low=1, allow_none=True)
     workers = workers or cfg.get("sweep.workers") or os.cpu_count() or 1
     chunksize = check_int("chunksize", chunksize, low=1, allow_none=True)
@@ -192,6 +192,43 @@ def run(
         workers=backend.workers,
         sweep_hash=p.sweep_hash,
     )
+
+
+#: Suffixes of a JSON-lines output (rows are appended: no other format can be resumed).
+_SUFFIXES = (".jsonl", ".ndjson", ".jsonlines", ".json")
+
+
+def _output_path(cfg, output, allow_outside: bool) -> pathlib.Path:
+    """The output file: ``output`` as given, else ``sweep.output`` in the config's folder."""
+    out = output if output is not None else cfg.get("sweep.output")
+    key = "output" if output is not None else "sweep.output"
+    if out is None:
+        raise ConfigError(
+            f"{cfg.source}: a sweep needs an output file (output= / --output or sweep.output)",
+            key="sweep.output",
+            source=cfg.source,
+        )
+    path = pathlib.Path(out).expanduser()
+    if path.suffix.lower() not in _SUFFIXES:
+        raise ConfigError(
+            f"{cfg.source}: {key} = {str(out)[:200]!r}: a sweep writes JSON lines, so the "
+            f"output must end in {', '.join(_SUFFIXES)}; convert afterwards, e.g. "
+            "SweepResult.dataframe().to_parquet(...)",
+            key="sweep.output",
+            source=cfg.source,
+        )
+    if output is None and cfg.base_dir is not None:
+        folder = pathlib.Path(cfg.base_dir).resolve()
+        path = (folder / path).resolve()
+        if not allow_outside and not path.is_relative_to(folder):
+            raise ConfigError(
+                f"{cfg.source}: sweep.output = {str(out)[:200]!r} leaves the configuration's "
+                f"folder {folder}; give --output / output= instead, or allow it explicitly "
+                "(--allow-output-outside / allow_outside=True)",
+                key="sweep.output",
+                source=cfg.source,
+            )
+    return path
 
 
 def _execute(p, backend, todo, done, errors, valid, path, chunksize, progress) -> tuple[int, int]:
