@@ -90,6 +90,21 @@ def test_controller_loop_reproduces_simulate(gains, name):
         assert np.abs(ref.mu - tb.mu).max() < 1e-9
 
 
+@pytest.mark.parametrize(("hold", "control"), [("zoh", "every_step"), ("predictor", "held")])
+def test_holds_and_controls_reproduce_simulate(gains, hold, control):
+    """The hold and the control update are the toolbox's too (Δ* included)."""
+    kw = {"trigger": TRIGGERS["static"], **scenario(), "hold": hold, "control": control}
+    ref = run_reference(gains, plant="model", **kw)
+    tb = simulate(BD, gains, **kw)
+    assert np.array_equal(ref.triggers, tb.triggers)
+    assert np.array_equal(ref.affected, tb.affected) and ref.delta_star == tb.delta_star
+    assert np.abs(ref.states - tb.states).max() < 1e-9
+    su = simulate_sumo(gains, **kw)
+    zoh = run_reference(gains, plant="zoh", **kw)
+    assert np.array_equal(su.triggers, zoh.triggers)
+    assert np.abs(su.states - zoh.states).max() < 1e-6
+
+
 @pytest.mark.parametrize("name", list(TRIGGERS))
 def test_fidelity_a_is_the_zoh_double_integrator(gains, name):
     """SUMO (ballistic, speed mode 0, setAcceleration) equals the exact ZOH recurrence driven
@@ -105,7 +120,7 @@ def test_fidelity_a_is_the_zoh_double_integrator(gains, name):
     # the stated difference to the toolbox's model (1): T²u/2 in the position, each step
     T = gains.model.sampling_time
     one = su.states[1:, 1:, 0] - (su.states[:-1, 1:, 0] + T * su.states[:-1, 1:, 1])
-    assert np.abs(one - 0.5 * T * T * su.commanded).max() < 1e-9
+    assert np.abs(one - 0.5 * T * T * su.commanded).max() < 1e-10
     assert np.abs(su.commanded).max() > 1.0  # the difference is not vacuous
 
 
