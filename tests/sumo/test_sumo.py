@@ -272,6 +272,33 @@ def test_errors_are_typed(gains):
     assert not libsumo.simulation.isLoaded()  # closed after the failure
 
 
+def test_sumo_failures_name_their_stage(gains, monkeypatch):
+    """netconvert missing → cause "netconvert"; SUMO rejecting its input → cause "start" with
+    SUMO's own message; libsumo is closed afterwards either way."""
+    from platoon_design.sumo import run as run_mod
+    from platoon_design.sumo import scenario as scenario_mod
+
+    with monkeypatch.context() as m:
+        m.setattr(scenario_mod, "sumo_home", lambda: "/nonexistent/sumo")
+        with pytest.raises(SumoError, match="netconvert") as info:
+            simulate_sumo(gains, trigger=PeriodicTrigger(), steps=3)
+        assert info.value.cause == "netconvert"
+    real = run_mod.write_scenario
+
+    def broken(folder, *args, **kwargs):
+        sc = real(folder, *args, **kwargs)
+        sc.routes.write_text(sc.routes.read_text().replace('departSpeed="', 'departSpeed="x'))
+        return sc
+
+    with monkeypatch.context() as m:
+        m.setattr(run_mod, "write_scenario", broken)
+        with pytest.raises(SumoError, match="departSpeed") as info:
+            simulate_sumo(gains, trigger=PeriodicTrigger(), steps=3)
+        assert info.value.cause == "start"
+    assert not libsumo.simulation.isLoaded()
+    assert simulate_sumo(gains, trigger=PeriodicTrigger(), steps=3).steps == 3
+
+
 def test_one_simulation_per_process(gains, tmp_path):
     net = tmp_path / "n"
     net.mkdir()
