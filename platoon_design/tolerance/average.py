@@ -127,7 +127,7 @@ def _falsify(q: Query, budget: AttackBudget) -> float | None:
     if opts.word_search is not None:
         from .words import search_words
 
-        found = search_words(q.loops, budget, q.T, opts.word_search, below=tau_f)
+        found = search_words(q.loops, budget, q.T, opts.word_search, max_attack=lmax, below=tau_f)
         if found is not None:
             tau_f, word = found
     ce = None
@@ -181,10 +181,14 @@ def average_bracket(q: Query, budget: AttackBudget) -> Bracket:
         status = "falsified"
     else:
         status = "open"
-    if q.options.word_search is None:
-        q.notes.append(
-            "average family: falsification searches single-episode periodic schedules only"
-        )
+    ws = q.options.word_search
+    q.notes.append(
+        "average family: falsification searches single-episode periodic schedules only"
+        if ws is None
+        else "average family: falsification searches single episodes, bursts on a grid and "
+        f"{ws.min_episodes}-{ws.max_episodes}-episode periodic words (beam + local moves), "
+        "each admissible for its infinite repetition"
+    )
     return Bracket(
         certified=tau_c,
         falsified=tau_f,

@@ -32,21 +32,29 @@ def _check_grid(name: str, values) -> tuple[float, ...]:
 class WordSearchOptions:
     """Bounds of the multi-episode periodic-word search (average family).
 
+    See :mod:`platoon_design.tolerance.words` for the search itself.
+
     Parameters
     ----------
     min_episodes, max_episodes : int, default 3 and 5
-        Words of ``min_episodes … max_episodes`` episodes are searched (1- and 2-episode
-        words are covered exhaustively by the grid search).
+        Words of ``min_episodes … max_episodes`` episodes are searched (single episodes and
+        short bursts are covered by the grid search of
+        :func:`~platoon_design.tolerance.search.search_average`).
     beam : int, default 24
-        Words kept per level of the beam search (per mode).
+        Prefixes kept per level of the beam (per mode).
     lengths : int, default 8
-        Attack lengths tried per episode by the beam (spread over ``1 … max_length``).
-    gaps : tuple of int, default (1, 2, 4, 8, 16, 32, 64, 128)
-        Inner gaps tried by the beam.
-    local_rounds : int, default 6
-        Rounds of local moves (shift, lengthen, shorten an episode; move a gap) per seed.
-    seeds : int, default 6
-        Best beam words refined by local moves (per mode).
+        Attack lengths per episode on the beam's grid (spread over ``1 … ⌊Z/(1 − τ)⌋``,
+        plus the three longest).
+    moves : tuple of int, default (1, 2, 4, 8, 16)
+        Step sizes ``δ`` of the local moves.
+    local_rounds : int, default 60
+        Largest number of local moves taken from each seed.
+    seeds : int, default 4
+        Diverging words kept per beam and refined by local moves.
+    resolution : float, default 0.002
+        Relative resolution of the bisection on the trial ``τ`` of the beam.
+    max_gap : int, default 2000
+        Longest gap (or rest) of a word, in steps.
     time_limit : float, default 20
         Wall-clock seconds after which the search stops and returns its best word.
 
@@ -60,29 +68,35 @@ class WordSearchOptions:
     max_episodes: int = 5
     beam: int = 24
     lengths: int = 8
-    gaps: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64, 128)
-    local_rounds: int = 6
-    seeds: int = 6
+    moves: tuple[int, ...] = (1, 2, 4, 8, 16)
+    local_rounds: int = 60
+    seeds: int = 4
+    resolution: float = 0.002
+    max_gap: int = 2000
     time_limit: float = 20.0
 
     def __post_init__(self) -> None:
-        lo = check_int("min_episodes", self.min_episodes, low=1)
+        lo = check_int("min_episodes", self.min_episodes, low=2)
         object.__setattr__(self, "min_episodes", lo)
         object.__setattr__(
             self, "max_episodes", check_int("max_episodes", self.max_episodes, low=lo)
         )
-        for name in ("beam", "lengths", "seeds"):
+        for name in ("beam", "lengths", "seeds", "max_gap"):
             object.__setattr__(self, name, check_int(name, getattr(self, name), low=1))
         object.__setattr__(
             self, "local_rounds", check_int("local_rounds", self.local_rounds, low=0)
         )
-        try:
-            gaps = tuple(check_int("gaps", g, low=1) for g in self.gaps)
-        except TypeError:
-            raise TypeError(f"gaps must be a sequence of ints >= 1, got {self.gaps!r}") from None
-        if not gaps:
-            raise ValueError("gaps must not be empty")
-        object.__setattr__(self, "gaps", gaps)
+        if isinstance(self.moves, (str, bytes)) or not hasattr(self.moves, "__iter__"):
+            raise TypeError(f"moves must be a sequence of ints >= 1, got {self.moves!r}")
+        moves = tuple(check_int("moves", g, low=1) for g in self.moves)
+        if not moves:
+            raise ValueError("moves must not be empty")
+        object.__setattr__(self, "moves", moves)
+        object.__setattr__(
+            self,
+            "resolution",
+            check_real("resolution", self.resolution, low=0.0, high=1.0, low_open=True),
+        )
         object.__setattr__(
             self, "time_limit", check_real("time_limit", self.time_limit, low=0.0, low_open=True)
         )
@@ -93,6 +107,10 @@ class WordSearchOptions:
     @classmethod
     def from_dict(cls, data: dict) -> WordSearchOptions:
         return _serial.from_dict(cls, data)
+
+
+#: The default word search (frozen, so one instance is shared).
+_DEFAULT_WORDS = WordSearchOptions()
 
 
 @dataclass(frozen=True)
@@ -121,9 +139,10 @@ class ToleranceOptions:
         Longest rest (safe steps) of the average-family worst-case search.
     max_burst_episodes : int, default 3
         The grid search of bursts uses ``min(episodes, max_burst_episodes)`` attacks.
-    word_search : WordSearchOptions or None, default None
-        ``None``: no multi-episode word search (the grid search alone, as before);
-        otherwise its bounds (:mod:`platoon_design.tolerance.words`).
+    word_search : WordSearchOptions or None, default WordSearchOptions()
+        Bounds of the multi-episode word search of the average family
+        (:mod:`platoon_design.tolerance.words`); ``None``: the grid search alone (the
+        figures of versions before the word search).
 
     Examples
     --------
@@ -140,7 +159,7 @@ class ToleranceOptions:
     max_search_attack: int = 400
     max_search_gap: int = 1000
     max_burst_episodes: int = 3
-    word_search: WordSearchOptions | None = None
+    word_search: WordSearchOptions | None = _DEFAULT_WORDS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "full_max", check_int("full_max", self.full_max, low=1))

@@ -203,12 +203,14 @@ def exact_min_tau0(word, budget: AttackBudget, T: float, *, periods: int = 4) ->
     """Smallest ``τ₀`` (``ζ₀, F₀, f₀`` of ``budget``) admitting the periodic ``word``.
 
     Exact on ``periods`` periods (windows longer than a period cannot have a larger excess
-    when the long-run rates are within the budget); ``inf`` when the launch constraint
-    fails or no ``τ₀ < 1`` works.
+    when the long-run rates are within the budget); ``inf`` when Assumption 3 fails for the
+    infinite repetition (:meth:`~platoon_design.attacks.AttackSequence.tightest_periodic`:
+    launch rate and windows) or no ``τ₀ < 1`` works.
     """
+    tile = AttackSequence.from_mask(_word_mask(word), T)
+    if tile.tightest_periodic(f0=budget.f0) > budget.F0 * (1 + 1e-12) + 1e-12:
+        return math.inf  # Assumption 3 fails for the repetition (whatever τ₀)
     seq = AttackSequence.from_mask(np.tile(_word_mask(word), periods), T)
-    if seq.tightest(f0=budget.f0) > budget.F0 * (1 + 1e-12) + 1e-12:
-        return math.inf
     lo = 0.0
     hi = 1.0 - 1e-9
     if seq.tightest(tau0=hi) > budget.zeta0 * (1 + 1e-12) + 1e-12:
