@@ -5,6 +5,15 @@ the extreme-eigenvalue computation of the same topology (the cost floor of any d
 uses λ_min and λ_max), and, for the LMI bisection, the same bisection with the cvxpy problem
 rebuilt (and recompiled) at every step instead of the DPP problem compiled once.
 
+Directed topologies and general models (issue 14): predecessor following (PF) for the
+paper's model and the actuator-lag model, N = 10 and 1000, both routes; baseline: the same
+design for BD with the paper's model at the same N (the closed-form fast path). Target: PF,
+N = 1000, design < 5 s.
+
+MARE SDP (issue 16.10): the DPP problem compiled once against a fresh cvxpy problem built and
+compiled at every call (the pre-DPP code path), same ξ; and the warm Riccati design at N = 6
+(target < 8 ms).
+
 Run: ``python benchmarks/bench_design.py``. Thread settings are printed: on a 2-core machine
 BLAS threads competing with another busy process can distort dense linear algebra.
 """
@@ -16,7 +25,11 @@ import statistics
 import time
 import warnings
 
-from platoon_design import SolverError, Topology, design_gains
+import cvxpy as cp
+import numpy as np
+
+from platoon_design import PlatoonModel, SolverError, Topology, design_gains, lmi
+from platoon_design.mare import _mare_sdp_once, mare_closed_form
 from platoon_design.synthesis import _design_lmi
 
 SIZES = (6, 100, 1000, 10_000)
@@ -68,15 +81,88 @@ def main() -> None:
                 print(f"  riccati N={n}: {type(exc).__name__}: {note[:90]}")
             tl = timed(lambda topo=topo: design_gains(topo, method="lmi"))
             tb = timed(
-                lambda topo=topo: _design_lmi(topo, topo_model, 0.0, "CLARABEL", 1e-4, rebuild=True), repeat=1
+                lambda topo=topo: _design_lmi(
+                    topo, topo_model, 0.0, "CLARABEL", 1e-4, rebuild=True
+                ),
+                repeat=1,
             )
             print(
                 f"{name:<9} {n:>6} {1e3 * te:9.2f} {tr} {1e3 * tl:9.1f} {tl / te:8.1f} {tb / tl:12.2f}"
             )
 
 
+def _mare_fresh(model, xi, W):
+    """Baseline: the MARE SDP built (and compiled) from scratch at every call, with the same
+    exact rewritings (N = A − I, S and D scalings) as the DPP problem, as before issue 16.10."""
+    P_cf = mare_closed_form(model, xi, W)
+    A, B = model.A, model.B
+    Nm = A - np.eye(2)
+    g = 1 - xi * xi
+
+    def blocks(P):
+        return Nm.T @ P + P @ Nm + Nm.T @ P @ Nm + W, A.T @ P @ B, (B.T @ P @ B) / g
+
+    S = np.diag(np.sqrt(np.abs(np.diag(P_cf))))
+    r11, _, r22 = blocks(P_cf)
+    D = np.diag(1 / np.sqrt(np.concatenate([np.abs(np.diag(r11)), np.abs(np.diag(r22))])))
+    Pt = cp.Variable((2, 2), symmetric=True)
+    m11, m12, m22 = blocks(S @ Pt @ S)
+    M = D @ cp.bmat([[m11, m12], [m12.T, m22]]) @ D
+    prob = cp.Problem(cp.Maximize(cp.trace(Pt)), [0.5 * (M + M.T) >> 0, Pt >> 0])
+    lmi.solve(prob, "CLARABEL", what="baseline MARE")
+    return S @ Pt.value @ S
+
+
+def main_mare() -> None:
+    model, xi, W = PlatoonModel(), 0.98**0.5, np.eye(2)
+    t_fresh = timed(lambda: _mare_fresh(model, xi, W), repeat=5)
+    t_dpp = timed(
+        lambda: _mare_sdp_once(model, xi, W, "CLARABEL", mare_closed_form(model, xi, W)), repeat=5
+    )
+    P1 = _mare_fresh(model, xi, W)
+    P2 = _mare_sdp_once(model, xi, W, "CLARABEL", mare_closed_form(model, xi, W))[0]
+    diff = float(np.linalg.norm(P1 - P2) / np.linalg.norm(P1))
+    bd6 = Topology.bidirectional(6)
+    t6 = timed(lambda: design_gains(bd6), repeat=20)
+    print(
+        f"MARE SDP: fresh {1e3 * t_fresh:.2f} ms, DPP {1e3 * t_dpp:.2f} ms "
+        f"(ratio {t_fresh / t_dpp:.1f}x, same P to {diff:.1e}); "
+        f"riccati design N=6 warm {1e3 * t6:.2f} ms (target < 8 ms)"
+    )
+
+
+def main_directed() -> None:
+    header = f"{'model':<6} {'N':>5} {'route':<8} {'PF [ms]':>9} {'BD/paper [ms]':>14} {'PF/BD':>7}"
+    print(header)
+    print("-" * len(header))
+    for mname, model in (
+        ("euler", PlatoonModel()),
+        ("lag", PlatoonModel.actuator_lag(0.2, tau=0.5)),
+    ):
+        for n in (10, 1000):
+            pf, bd = Topology.predecessor_following(n), Topology.bidirectional(n)
+            for route in ("riccati", "lmi"):
+                tp = timed(
+                    lambda pf=pf, model=model, route=route: design_gains(pf, model, method=route),
+                    repeat=1,
+                )
+                try:
+                    tb = timed(lambda bd=bd, route=route: design_gains(bd, method=route), repeat=1)
+                    tbs, ratio = f"{1e3 * tb:14.1f}", f"{tp / tb:7.2f}"
+                except SolverError:
+                    tbs, ratio = f"{'error':>14}", f"{'-':>7}"
+                flag = (
+                    "  (target < 5 s: " + ("met" if tp < 5 else "MISSED") + ")" if n == 1000 else ""
+                )
+                print(f"{mname:<6} {n:>5} {route:<8} {1e3 * tp:9.1f} {tbs} {ratio}{flag}")
+
+
 if __name__ == "__main__":
-    from platoon_design import PlatoonModel
+    import sys
 
     topo_model = PlatoonModel()
-    main()
+    if "--directed" in sys.argv or "--all" in sys.argv or len(sys.argv) == 1:
+        main_mare()
+        main_directed()
+    if "--directed" not in sys.argv:
+        main()

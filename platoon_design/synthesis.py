@@ -407,6 +407,20 @@ def _riccati_K(model, P, center):
     return (B.T @ P @ A) / float((B.T @ P @ B).item()) / center
 
 
+def _paper_decay(model, K, P, ends) -> float:
+    """:func:`certified_decay` for the paper's model without argument checks (same operations,
+    same floating-point result), for the ξ search."""
+    A, B = model.A, model.B
+    D = _balance(P)
+    Di = np.linalg.inv(D)
+    Pt = D @ P @ D
+    worst = -math.inf
+    for lam in ends:
+        M = Di @ (A - lam * B @ K) @ D
+        worst = max(worst, lmi.generalized_max_eig(M.T @ Pt @ M, Pt))
+    return 1.0 - worst
+
+
 _SOLVERS_OK: set = set()
 
 
@@ -461,9 +475,11 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
     center = win["center"]
     if xi is None:
 
+        ends = (topology.lambda_min, topology.lambda_max)
+
         def neg_decay(x):
             P = mare_closed_form(model, x, Wm)
-            return -certified_decay(topology, model, _riccati_K(model, P, center), P)
+            return -_paper_decay(model, _riccati_K(model, P, center), P, ends)
 
         # the certified decay vanishes as ξ → 1 while P blows up like (1 − ξ²)⁻²: search
         # up to 1 − 10⁻⁴ (or 99% of the window when it is narrower)
