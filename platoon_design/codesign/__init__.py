@@ -7,6 +7,7 @@
   certificate of :mod:`platoon_design.triggering.modal`), and returns a :class:`CoDesign`.
 """
 
+from .compare import comparison, format_rows
 from .design import OBJECTIVES, CoDesign, co_design
 
-__all__ = ["OBJECTIVES", "CoDesign", "co_design"]
+__all__ = ["OBJECTIVES", "CoDesign", "co_design", "comparison", "format_rows"]

@@ -299,7 +299,7 @@ def co_design(
     required_decay: float = 0.0,
     min_sigma: float = 0.0,
     max_consensus_time: float | None = None,
-    kp_range: tuple[float, float] = (0.02, 3.0),
+    kp_range: tuple[float, float] = (0.02, 10.0),
     grid: int = 14,
     topologies: int = 2,
     candidates: int = 3,

@@ -97,6 +97,7 @@ __all__ = [
     "mode_decay_limit",
     "mode_sigma_limit",
     "recheck_modal",
+    "worst_initial_state",
 ]
 
 #: Frequencies of the dense grid of the H∞ evaluation (refined around the peak).
@@ -1332,3 +1333,59 @@ def largest_sigma_modal(
         else:
             hi = mid
     return best
+
+
+def worst_initial_state(
+    certificate: ModalCertificate,
+    topology: Topology,
+    *,
+    model: PlatoonModel | None = None,
+    scale: float = 10.0,
+    spacing: float = 20.0,
+    leader_velocity: float = 12.0,
+) -> np.ndarray:
+    """Initial state along the direction where a safe step with ``e = 0`` contracts ``V`` least.
+
+    The mode ``j`` and the vector ``v`` maximising ``δ̃ᵀ(A − λ_jBK)ᵀP_j(A − λ_jBK)δ̃ / δ̃ᵀP_jδ̃``
+    (generalised eigenvector), lifted to vehicle coordinates (``δ = (U⊗I₂)δ̃``) and scaled to
+    ``max|δ| = scale``; the leader at ``[0, leader_velocity]`` and follower ``i`` at
+    ``x₀ − [i·spacing, 0] + δ_i``. Every vehicle broadcasts at ``t = 0``, so the first step of a
+    run from this state has ``e = 0``: it is where an envelope more optimistic than the true
+    one-step contraction is refuted first.
+
+    Parameters
+    ----------
+    certificate : ModalCertificate
+    topology : Topology
+    model : PlatoonModel, optional
+    scale, spacing, leader_velocity : float
+
+    Returns
+    -------
+    ndarray, shape (N+1, 2)
+    """
+    check_type("certificate", certificate, ModalCertificate)
+    check_type("topology", topology, Topology)
+    model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
+    scale = check_real("scale", scale, low=0.0, low_open=True)
+    n = topology.n
+    A, B = model.A, model.B
+    lam, U = np.linalg.eigh(np.asarray(topology.H, dtype=float))
+    best, arg = -math.inf, None
+    for j in range(n):
+        S = A - lam[j] * B @ certificate.K
+        Pj = certificate.P_modes[j]
+        w, V = sla.eigh(S.T @ Pj @ S, Pj)
+        if w[-1] > best:
+            best, arg = w[-1], (j, V[:, -1])
+    j, v = arg
+    dm = np.zeros(2 * n)
+    dm[2 * j : 2 * j + 2] = v
+    delta = (np.kron(U, np.eye(2)) @ dm).reshape(n, 2)
+    delta *= scale / np.abs(delta).max()
+    x = np.zeros((n + 1, 2))
+    x[0] = [0.0, leader_velocity]
+    x[1:, 0] = -spacing * np.arange(1, n + 1)
+    x[1:, 1] = leader_velocity
+    x[1:] += delta
+    return x

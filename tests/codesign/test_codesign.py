@@ -8,13 +8,22 @@ import math
 import numpy as np
 import pytest
 
-from platoon_design import AttackBudget, BandwidthLimits, GainAttack, Topology
+from platoon_design import AttackBudget, BandwidthLimits, GainAttack, PlatoonModel, Topology
 from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import CoDesign, co_design
 from platoon_design.errors import InfeasibleDesignError, InfeasibleLimitsError
-from platoon_design.simulation import StaticTrigger, simulate, simulate_batch
+from platoon_design.simulation import (
+    StaticTrigger,
+    random_initial_state,
+    simulate,
+    simulate_batch,
+)
 from platoon_design.simulation.batch import Envelope, random_attack_masks
-from platoon_design.triggering.modal import mode_sigma_limit, recheck_modal
+from platoon_design.triggering.modal import (
+    mode_sigma_limit,
+    recheck_modal,
+    worst_initial_state,
+)
 
 SWITCHED = Topology.from_edges(6, [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)])
 K0 = np.array([[0.267, 1.369]])
@@ -50,16 +59,25 @@ def test_batch_of_admissible_attacks_and_the_check_can_fail(fixed):
     b = AttackBudget.paper_example1()  # τ₀ = 0.12 < certified budget
     assert b.affected_fraction(0.0) < d.budget
     masks = random_attack_masks(b, 500, 1000, 7)
-    kw = dict(trigger=StaticTrigger(d.sigma), attack=(masks, GainAttack()), rng=1)
+    x0 = random_initial_state(6, 7, scenarios=1000)
+    x0[np.flatnonzero(~masks[:, 0])[:20]] = worst_initial_state(d.certificate, SWITCHED)
+    kw = dict(trigger=StaticTrigger(d.sigma), attack=(masks, GainAttack()), initial_state=x0)
     ok = simulate_batch(SWITCHED, d.K, envelope=d.envelope(), **kw)
     assert ok.num_violating == 0
     c = d.certificate
+    # contraction attained on the first step from the worst state (e = 0): an envelope 1 %
+    # below it must be refuted by the runs that start there
+    A, B = PlatoonModel().A, PlatoonModel().B
+    lam = np.linalg.eigvalsh(SWITCHED.H)
+    rho0 = max(
+        np.linalg.eigvals(
+            np.linalg.solve(Pj, (A - l * B @ d.K).T @ Pj @ (A - l * B @ d.K))
+        ).real.max()
+        for l, Pj in zip(lam, c.P_modes, strict=True)
+    )
+    assert rho0 <= 1 - c.alpha
     optimistic = Envelope(
-        c.P,
-        1 - (1 - c.alpha) / 1.1,
-        c.gamma,
-        gain_attack=GainAttack(),
-        trigger=StaticTrigger(d.sigma),
+        c.P, 1 - rho0 / 1.01, c.gamma, gain_attack=GainAttack(), trigger=StaticTrigger(d.sigma)
     )
     bad = simulate_batch(SWITCHED, d.K, envelope=optimistic, **kw)
     assert bad.num_violating > 0

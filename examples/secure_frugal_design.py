@@ -1,0 +1,91 @@
+"""Secure and frugal: the paper's platoon designed from scratch under a communication range of 3.
+
+Run:  MPLBACKEND=Agg .venv/bin/python examples/secure_frugal_design.py [--n 6 10 20] [--range 3]
+
+For each platoon size the table compares
+(a) the paper's design (BD, gain of (16), σ of (21) as published: not a certificate; N = 6),
+(b) today's certified design with the paper's gain on BD (V = δᵀ(I⊗P)δ; N = 6),
+(b′) the paper's gain on BD with the mode-dependent certificate (V = Σ_j δ̃_jᵀP_jδ̃_j),
+(c) the co-design: topology (search under the range), gain (grid over Lemma 1's window) and σ
+    (bisection on the certificate), required to certify the reference attack's dwell class
+    D(12, 88), ranked by simulated broadcasts.
+Then the co-design is checked by 1000 random admissible attacks (simulate_batch) against its
+certified envelope, and the check is shown able to fail. Every number is computed here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import numpy as np
+
+from platoon_design import AttackBudget, BandwidthLimits, GainAttack
+from platoon_design.attacks import AttackSequence, DwellTime
+from platoon_design.codesign import co_design, comparison, format_rows
+from platoon_design.simulation import StaticTrigger, random_initial_state, simulate_batch
+from platoon_design.simulation.batch import Envelope, random_attack_masks
+from platoon_design.triggering.modal import worst_initial_state
+
+
+def batch_check(d, runs: int = 1000, seed: int = 7, worst: int = 20) -> None:
+    """Random admissible attacks of the certified class against the certified envelope.
+
+    ``worst`` of the scenarios start along the certificate's least-contracted direction
+    (:func:`~platoon_design.triggering.modal.worst_initial_state`), the others at random.
+    """
+    b = AttackBudget.paper_example1()  # tau0 = 0.12: covered when the certified budget exceeds it
+    masks = random_attack_masks(b, 500, runs, seed)
+    x0 = random_initial_state(d.topology.n, seed, scenarios=runs)
+    x0[np.flatnonzero(~masks[:, 0])[:worst]] = worst_initial_state(d.certificate, d.topology)
+    kw = dict(trigger=StaticTrigger(d.sigma), attack=(masks, GainAttack()), initial_state=x0)
+    ok = simulate_batch(d.topology, d.K, envelope=d.envelope(), **kw)
+    print(
+        f"  {runs} random admissible attacks (tau0 = {b.tau0:g} < certified budget "
+        f"{d.budget:.4g}; {worst} worst-direction initial states): {ok.num_violating} "
+        f"envelope violations, worst V/envelope {np.max(ok.max_ratio):.6f}, worst final "
+        f"error {np.max(ok.final_error):.3g}"
+    )
+    c = d.certificate
+    for f in (1.01, 1.001):
+        env = Envelope(
+            c.P,
+            1 - (1 - c.alpha) / f,
+            c.gamma,
+            gain_attack=GainAttack(),
+            trigger=StaticTrigger(d.sigma),
+        )
+        bad = simulate_batch(d.topology, d.K, envelope=env, **kw).num_violating
+        print(
+            f"  the check can fail: safe-step factor (1 - alpha)/{f:g} "
+            f"({100 * (f - 1):g} % more optimistic): {bad} runs violate it"
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[6])
+    ap.add_argument("--range", dest="comm_range", type=int, nargs="+", default=[3])
+    args = ap.parse_args()
+    for n in args.n:
+        for r in args.comm_range:
+            t0 = time.perf_counter()
+            print(f"\nN = {n}, communication range {r}, attacked k_v = 3.25 on every follower")
+            print(format_rows(comparison(n, r)))
+            print(f"  ({time.perf_counter() - t0:.1f} s)")
+    d = co_design(
+        None,
+        BandwidthLimits(3),
+        n=6,
+        attack=GainAttack(),
+        budget=DwellTime.from_sequence(AttackSequence.reference()),
+    )
+    print(f"\n{d}")
+    batch_check(d)
+
+
+if __name__ == "__main__":
+    main()

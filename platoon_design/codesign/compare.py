@@ -1,0 +1,274 @@
+r"""One comparison table: the paper's design, today's certified design, the co-design.
+
+:func:`comparison` computes every figure at run time (nothing is typed in):
+
+* **(a) paper** — BD, the gain of (16) (``ξ² = 0.98``, ``W = I``), the threshold of (21)
+  as published (``certificate="paper"``; not a certificate). Only for ``N = 6`` (the
+  paper's platoon).
+* **(b) structured** — BD, the same gain, the largest ``σ`` certified by today's
+  one-step certificate ``V = δᵀ(I⊗P)δ`` (aggregated multiplier) and its best one-step budget.
+  Only for ``N = 6`` (it needs a :class:`~platoon_design.GainDesign`).
+* **(b′) modal, fixed gain** — BD, the same gain (designed for ``N = 6``), the largest ``σ``
+  certified by the mode-dependent certificate (decay only) and the best one-step budget at
+  ``σ = 0``.
+* **(c) co-design** — :func:`~platoon_design.codesign.co_design` under the communication
+  range, the reference attack's dwell class required.
+
+Broadcasts are per vehicle over ``steps`` steps (``t ≥ 1``), without attack and under the
+reference attack (12 attacked steps every 100, ``k_v = 3.25`` on every follower); consensus
+is the first time ``max|v_i − v_0| < 10⁻²`` under the reference attack. Initial state: the
+paper's for ``N = 6``, else one random state (``seed``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .._checks import check_int
+from ..attacks import AttackSequence, DwellTime, GainAttack
+from ..errors import InfeasibleDesignError
+from ..model import PlatoonModel
+from ..topology import Topology
+from .design import _scenarios, co_design
+
+__all__ = ["comparison", "format_rows"]
+
+
+def _sim(topology, K, sigma, x0, steps, model):
+    from ..simulation import StaticTrigger, simulate
+
+    ref = AttackSequence.reference(steps, sampling_time=model.sampling_time)
+    r0 = simulate(
+        topology, K, trigger=StaticTrigger(sigma), steps=steps, initial_state=x0, model=model
+    )
+    r1 = simulate(
+        topology,
+        K,
+        trigger=StaticTrigger(sigma),
+        attack=(ref, GainAttack()),
+        steps=steps,
+        initial_state=x0,
+        model=model,
+    )
+    return float(r0.average_count), float(r1.average_count), float(r1.consensus_time())
+
+
+def comparison(
+    n: int = 6,
+    comm_range: int = 3,
+    *,
+    steps: int = 500,
+    seed: int = 0,
+    grid: int = 14,
+    candidates: int = 3,
+) -> list[dict]:
+    """Rows (a), (b), (b′), (c) of the comparison (module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Followers.
+    comm_range : int
+        Communication range of the co-design's :class:`~platoon_design.BandwidthLimits`.
+    steps : int
+        Simulation horizon (the reference attack is drawn over it).
+    seed : int
+        Random initial state for ``n ≠ 6``.
+    grid, candidates : int
+        Passed to :func:`~platoon_design.codesign.co_design`.
+
+    Returns
+    -------
+    list of dict
+        Keys ``design``, ``topology``, ``lambda_max``, ``K``, ``sigma``, ``certified``
+        (``σ`` carries a decay certificate), ``budget`` (certified one-step budget, ``None``
+        if none), ``covers_reference`` (budget above the reference dwell class's 0.12),
+        ``broadcasts_no_attack``, ``broadcasts_attack``, ``consensus_attack``, ``seconds``,
+        ``note``.
+    """
+    from ..mitigation import BandwidthLimits
+    from ..synthesis import design_gains
+    from ..triggering import design_triggering, largest_sigma
+    from ..triggering.modal import certify_modal, largest_sigma_modal
+
+    n = check_int("n", n, low=1)
+    comm_range = check_int("comm_range", comm_range, low=1)
+    steps = check_int("steps", steps, low=1)
+    model = PlatoonModel()
+    ref_class = DwellTime.from_sequence(AttackSequence.reference(steps))
+    r_ref = ref_class.fraction
+    x0 = _scenarios(n, steps, None, seed, model)[0]
+    gd6 = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
+    K = gd6.K
+    bd = Topology.bidirectional(n)
+    rows = []
+
+    def row(design, top, Kx, sigma, certified, budget, secs, note, name):
+        b0, b1, ct = _sim(top, Kx, sigma, x0, steps, model)
+        rows.append(
+            {
+                "design": design,
+                "topology": name,
+                "lambda_max": float(top.lambda_max),
+                "K": [float(Kx[0, 0]), float(Kx[0, 1])],
+                "sigma": float(sigma),
+                "certified": bool(certified),
+                "budget": budget,
+                "covers_reference": None if budget is None else bool(budget > r_ref),
+                "broadcasts_no_attack": b0,
+                "broadcasts_attack": b1,
+                "consensus_attack": ct,
+                "seconds": secs,
+                "note": note,
+            }
+        )
+
+    if n == 6:
+        t0 = time.perf_counter()
+        p = design_triggering(gd6, certificate="paper", objective="max_sigma")
+        row(
+            "(a) paper, as published",
+            bd,
+            K,
+            p.sigma,
+            False,
+            None,
+            time.perf_counter() - t0,
+            "sigma from (21); not a certificate",
+            f"BD{n}",
+        )
+        t0 = time.perf_counter()
+        s_b = largest_sigma(gd6, multipliers="aggregated")
+        try:
+            tb = design_triggering(gd6, sigma=s_b, objective="max_budget", multipliers="aggregated")
+            b_b = tb.budget
+        except InfeasibleDesignError:
+            b_b = None
+        row(
+            "(b) structured V = δᵀ(I⊗P)δ",
+            bd,
+            K,
+            s_b,
+            True,
+            b_b,
+            time.perf_counter() - t0,
+            "largest certified sigma; one-step budget at it",
+            f"BD{n}",
+        )
+    t0 = time.perf_counter()
+    cm = largest_sigma_modal(bd, K, model=model)
+    try:
+        b_m = certify_modal(
+            bd, K, sigma=0.0, attack=GainAttack(), model=model, objective="max_budget"
+        ).budget
+    except InfeasibleDesignError:
+        b_m = None
+    row(
+        "(b') mode-dependent V, fixed gain",
+        bd,
+        K,
+        cm.sigma,
+        True,
+        None,
+        time.perf_counter() - t0,
+        f"decay only; best one-step budget at sigma=0: {b_m if b_m is None else f'{b_m:.4g}'}",
+        f"BD{n}",
+    )
+    rows[-1]["budget_sigma0"] = b_m
+    t0 = time.perf_counter()
+    try:
+        d = co_design(
+            model,
+            BandwidthLimits(comm_range),
+            n=n,
+            attack=GainAttack(),
+            budget=ref_class,
+            grid=grid,
+            candidates=candidates,
+            seed=seed,
+        )
+        row(
+            "(c) co-design",
+            d.topology,
+            d.K,
+            d.sigma,
+            True,
+            d.budget,
+            time.perf_counter() - t0,
+            f"budget > {r_ref:.3g} required (reference dwell class)",
+            f"range {comm_range}",
+        )
+    except InfeasibleDesignError as exc:
+        best = exc.details.get("best_budget")
+        d = co_design(
+            model,
+            BandwidthLimits(comm_range),
+            n=n,
+            attack=GainAttack(),
+            budget=None,
+            grid=grid,
+            candidates=candidates,
+            seed=seed,
+        )
+        row(
+            "(c) co-design (decay only)",
+            d.topology,
+            d.K,
+            d.sigma,
+            True,
+            None,
+            time.perf_counter() - t0,
+            "reference class not certifiable by one-step certificates: best certified "
+            f"budget {best if best is None else f'{best:.4g}'} < {r_ref:.3g}",
+            f"range {comm_range}",
+        )
+        rows[-1]["budget_sigma0"] = best
+    return rows
+
+
+def format_rows(rows: list[dict]) -> str:
+    """A plain-text table of :func:`comparison` rows."""
+    head = (
+        "design",
+        "topology",
+        "λmax",
+        "K",
+        "σ",
+        "cert.",
+        "budget",
+        "covers ref.",
+        "bcast/veh (no att.)",
+        "bcast/veh (ref. att.)",
+        "consensus (s)",
+    )
+    cells = [head]
+    for r in rows:
+        cells.append(
+            (
+                r["design"],
+                r["topology"],
+                f"{r['lambda_max']:.4g}",
+                f"[{r['K'][0]:.4g}, {r['K'][1]:.4g}]",
+                f"{r['sigma']:.3g}",
+                "yes" if r["certified"] else "no",
+                "-" if r["budget"] is None else f"{r['budget']:.4g}",
+                "-"
+                if r["covers_reference"] is None
+                else ("yes" if r["covers_reference"] else "no"),
+                f"{r['broadcasts_no_attack']:.1f}",
+                f"{r['broadcasts_attack']:.1f}",
+                "not reached"
+                if not np.isfinite(r["consensus_attack"])
+                else f"{r['consensus_attack']:.1f}",
+            )
+        )
+    w = [max(len(c[i]) for c in cells) for i in range(len(head))]
+    lines = []
+    for k, c in enumerate(cells):
+        lines.append("  ".join(x.ljust(w[i]) for i, x in enumerate(c)))
+        if k == 0:
+            lines.append("  ".join("-" * x for x in w))
+    return "\n".join(lines)
