@@ -238,6 +238,13 @@ class GainDesign:
         return float(self.K[0, 1])
 
     @property
+    def kv_margin(self) -> float:
+        """Actual margin in ``k_v``: distance from ``k_v`` up to the stability edge
+        (``attack_threshold_kv − k_v``); a gain attack raising ``k_v`` by less keeps the
+        platoon stable."""
+        return self.stability_region.kv_high - self.kv
+
+    @property
     def attack_threshold_kv(self) -> float:
         """Smallest attacked ``k_v`` that destabilises the platoon (Lemma 1 upper end)."""
         return self.stability_region.kv_high
@@ -325,8 +332,17 @@ def design_gains(
     attack_margin: float = 0.0,
     solver: str = "CLARABEL",
     tol: float = 1e-4,
+    kv_margin: float | None = None,
 ) -> GainDesign:
     """Design a consensus gain ``K`` with a checkable Lyapunov certificate.
+
+    Any topology (undirected or directed) and any :class:`PlatoonModel`. The paper's Euler
+    double integrator on an undirected graph takes the routes below unchanged; a directed
+    graph or another model takes their generalisations (:mod:`platoon_design._general_design`):
+    the Riccati route with the complex consensus disc ``|λ − c| ≤ ξc`` (its ξ window comes
+    from the disc enclosing the spectrum of ``H``), the LMI route at the vertices of a polygon
+    enclosing the spectrum, and for a directed graph a graph-weighted certificate
+    ``V = δᵀ(Π ⊗ P)δ`` (:mod:`platoon_design.stability`), re-checked on the full closed loop.
 
     Parameters
     ----------
@@ -347,13 +363,19 @@ def design_gains(
     W : float or (2, 2) array, optional
         Right-hand side of (14), default identity. ``K`` does not change when ``W`` is scaled.
     spectrum : {"laplacian", "pinned"}
-        Which eigenvalues enter (13), (15), (16) (see the module docstring).
+        Which eigenvalues enter (13), (15), (16) (see the module docstring). A directed
+        topology always uses the spectrum of ``H`` (recorded as ``"pinned"``).
     attack_margin : float, default 0
         ``"lmi"`` only: the same certificate must also hold with ``k_v + attack_margin``.
     solver : str, default "CLARABEL"
         cvxpy solver.
     tol : float, default 1e-4
         Relative tolerance of the decay-rate bisection (``"lmi"``).
+    kv_margin : float, optional
+        Required margin in ``k_v`` (``"lmi"`` only): the certificate (same ``P``, same rate)
+        must also cover ``k_v + kv_margin`` (``attack_margin = kv_margin``), and the design's
+        actual margin :attr:`GainDesign.kv_margin` (distance from ``k_v`` to the stability
+        edge) is checked to be at least ``kv_margin``.
 
     Returns
     -------
@@ -381,6 +403,26 @@ def design_gains(
     attack_margin = check_real("attack_margin", attack_margin)
     tol = check_real("tol", tol, low=0.0, low_open=True)
     solver = _check_solver(solver)
+    if kv_margin is None:
+        return _dispatch(topology, model, method, xi, W, spectrum, attack_margin, solver, tol)
+    kv_margin = check_real("kv_margin", kv_margin, low=0.0, low_open=True)
+    if method != "lmi":
+        raise ValueError(
+            "kv_margin needs method='lmi': the same P must certify k_v and k_v + kv_margin"
+        )
+    if attack_margin and attack_margin != kv_margin:
+        raise ValueError("give kv_margin or attack_margin, not both")
+    d = _dispatch(topology, model, method, xi, W, spectrum, kv_margin, solver, tol)
+    if not d.kv_margin >= kv_margin:  # implied by the certificate; checked, never assumed
+        raise InfeasibleDesignError(
+            f"the design's k_v margin {d.kv_margin:.6g} is below the requested {kv_margin:g}",
+            condition="k_v margin",
+            details={"kv_margin": d.kv_margin, "requested": kv_margin},
+        )
+    return d
+
+
+def _dispatch(topology, model, method, xi, W, spectrum, attack_margin, solver, tol):
     if topology.directed or not model.is_paper_model:
         return _design_general(topology, model, method, xi, W, spectrum, attack_margin, solver, tol)
     if method == "riccati":
@@ -474,7 +516,6 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
         )
     center = win["center"]
     if xi is None:
-
         ends = (topology.lambda_min, topology.lambda_max)
 
         def neg_decay(x):
