@@ -161,7 +161,8 @@ def _finish(
             details={"sigma": sigma, "alpha": alpha},
         )
     # report slightly inside the exact rates and re-check the LMIs there with eigvalsh
-    a_rep = alpha - 1e-8 * max(1.0, abs(alpha))
+    # (relative for a tiny alpha, which an absolute 1e-8 would turn negative: N = 10^4)
+    a_rep = alpha - min(1e-8 * max(1.0, abs(alpha)), 1e-3 * alpha)
     g_rep = None if gamma is None else gamma + 1e-8 * max(1.0, abs(gamma))
     margins = {}
     Md, _ = fam.blocks_numeric("nom", sol["P"], taus["nom"], sp, 1.0 - a_rep)

@@ -259,8 +259,17 @@ class _Family:
         return (sigma if sigma > 0 else 1.0) / c
 
     # -- cvxpy problems ---------------------------------------------------------------
-    def problem(self, joint: bool):
-        key = bool(joint)
+    def problem(self, joint: bool, e_free: bool = False):
+        """The compiled margin problem; ``e_free`` (static rule, ``σ = 0``): the ``δ`` block only.
+
+        At ``σ = 0`` the ``e`` block ``−τE`` would force ``τ ≥ t``, and ``τ`` also multiplies
+        ``|q̂|²`` in the ``δ`` block, whose weight in the coordinates of a badly conditioned gain
+        ``P`` is ``cond(P)·λ²`` (about ``10¹¹`` for BD at N = 1000): the margin of the full LMI
+        collapses below the decision threshold although the ``δ`` block alone (the whole
+        condition when ``e ≡ 0``) has margin ``≈ α`` (issue 12.8). The multipliers are 0
+        there: ``τ|q̂|² ≥ 0`` can only make the ``δ`` block larger.
+        """
+        key = (bool(joint), bool(e_free))
         if key in self._problems:
             return self._problems[key]
         d, m = self.data, self.m
@@ -282,6 +291,8 @@ class _Family:
         for ph in phases:
             tau = cp.Variable(self.nmult, nonneg=True, name=f"tau_{ph}")
             taus[ph] = tau
+            if e_free:
+                cons.append(tau == 0)
             if dyn:
                 hi = par["hi_d"] if ph == "nom" else par["hi_g"]
                 cons += [tau >= self.vartheta * c, tau <= hi * c]
@@ -291,6 +302,10 @@ class _Family:
             for b in range(nb):
                 Fd, Fe, G0 = d["Fd"][ph][b], d["Fe"][ph][b], d["G0"][b]
                 GG = G0.T @ D @ G0
+                if e_free:  # Fᵀ(I⊗P)F − rate·(I⊗P) ⪯ −tI: multipliers 0 (they could only hurt)
+                    a11 = Fd.T @ Pb @ Fd - rate * Pb
+                    cons.append(0.5 * (a11 + a11.T) << -t * np.eye(2 * m))
+                    continue
                 a11 = Fd.T @ Pb @ Fd - rate * Pb + par["wq"] * GG
                 a12 = par["s"] * (Fd.T @ Pb @ Fe) + par["wqs"] * GG
                 a22 = par["s2"] * (Fe.T @ Pb @ Fe) + par["wqs2"] * GG - Ee
@@ -307,7 +322,7 @@ class _Family:
         Raises :class:`~platoon_design.errors.SolverError` on a solver failure (see
         :func:`_solve`); the searches decide whether a failure is conservative there.
         """
-        e = self.problem(joint)
+        e = self.problem(joint, self.e_free(sigma_par))
         par = e["par"]
         for k in ("s", "s2", "wq", "wqs", "wqs2"):
             par[k].value = sigma_par[k]
@@ -339,6 +354,8 @@ class _Family:
             "c": None if e["c"] is None else float(e["c"].value),
             "inaccurate": bool(rec),
         }
+        if self.e_free(sigma_par):  # τ = 0 exactly (the solver returns ≈ 1e-13, times cond(P))
+            sol["tau"] = {k: np.zeros_like(v) for k, v in sol["tau"].items()}
         return sol
 
     # -- exact numpy evaluation -------------------------------------------------------
