@@ -114,6 +114,7 @@ def to_dict(
     nan_to_none: bool | Collection[str] = False,
     finite: bool = False,
     extra: Mapping[str, Any] | None = None,
+    omit_default: Collection[str] = (),
 ) -> dict:
     """JSON-serialisable dictionary of a dataclass instance.
 
@@ -128,6 +129,9 @@ def to_dict(
         Replace every non-finite float of the whole record by ``None`` (:func:`jsonable`).
     extra : dict, optional
         Keys appended after the fields (computed values written for the reader).
+    omit_default : collection of str, optional
+        Fields left out while they hold their default (a key added to a format later, so the
+        records written before stay as they were; :func:`from_dict` restores the default).
 
     Returns
     -------
@@ -135,9 +139,16 @@ def to_dict(
 
     Examples
     --------
-    >>> from platoon_design import Topology
-    >>> to_dict(Topology.bidirectional(2))
-    {'n': 2, 'links': [[0, 1], [1, 2]], 'weights': [1.0, 1.0]}
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class Pair:
+    ...     x: float
+    ...     gain: np.ndarray
+    ...     note: str | None = None
+    >>> to_dict(Pair(float("nan"), np.array([[0.5, 2.0]])), nan_to_none=("x",))
+    {'x': None, 'gain': [[0.5, 2.0]], 'note': None}
+    >>> to_dict(Pair(1.0, np.zeros(0)), omit_default=("note",))
+    {'x': 1.0, 'gain': []}
     """
     if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         raise SerializationError(f"to_dict expects a dataclass instance, got {type(obj).__name__}")
@@ -148,6 +159,8 @@ def to_dict(
         if not f.init:
             continue
         value = getattr(obj, f.name)
+        if f.name in omit_default and _is_default(f, value):
+            continue
         hook = encode.get(f.name)
         value = hook(value) if hook is not None else _plain(value)
         if f.name in nan_fields:
@@ -156,6 +169,14 @@ def to_dict(
     if extra:
         out.update({k: _plain(v) for k, v in extra.items()})
     return jsonable(out) if finite else out
+
+
+def _is_default(f: dataclasses.Field, value) -> bool:
+    if f.default is dataclasses.MISSING:
+        return False
+    if f.default is None or isinstance(f.default, bool):
+        return value is f.default or (isinstance(value, np.bool_) and bool(value) is f.default)
+    return type(value) is type(f.default) and value == f.default
 
 
 def _names(spec: bool | Collection[str], cls: type) -> Collection[str]:
@@ -193,6 +214,7 @@ def from_dict(
     *,
     decode: Mapping[str, Callable[[Any], Any]] | None = None,
     ignore: Collection[str] = (),
+    error: type[Exception] = SerializationError,
 ) -> T:
     """Inverse of :func:`to_dict`: build ``cls`` from its JSON data.
 
@@ -205,6 +227,8 @@ def from_dict(
         Per-field reader replacing the type-driven one.
     ignore : collection of str, optional
         Keys to drop (extras written by ``to_dict(..., extra=...)``).
+    error : exception type, default SerializationError
+        Raised for bad data (a class may name its own, e.g. ``TopologyError``).
 
     Returns
     -------
@@ -213,7 +237,7 @@ def from_dict(
     Raises
     ------
     SerializationError
-        ``data`` is not a mapping, misses a field without default, has an unknown key, or a
+        (or ``error``) ``data`` is not a mapping, misses a field without default, has an unknown key, or a
         value of the wrong kind (the message names the class and the field).
 
     Examples
@@ -224,11 +248,11 @@ def from_dict(
     >>> from_dict(Topology, {"n": 1, "links": [[0, 1]], "wieghts": [2.0]})
     Traceback (most recent call last):
     ...
-    platoon_design.errors.SerializationError: Topology.from_dict: unknown key 'wieghts'; expected n, links, weights
+    platoon_design.errors.SerializationError: Topology.from_dict: unknown key 'wieghts'; expected n, links, weights, directed
     """
     name = getattr(cls, "__name__", repr(cls))
     if not isinstance(data, Mapping):
-        raise SerializationError(
+        raise error(
             f"{name}.from_dict expects a mapping (as written by to_dict), got {type(data).__name__}"
         )
     decode = decode or {}
@@ -236,7 +260,7 @@ def from_dict(
     known = {f.name for f in fields}
     unknown = [k for k in data if k not in known and k not in ignore]
     if unknown:
-        raise SerializationError(
+        raise error(
             f"{name}.from_dict: unknown key {unknown[0]!r}; expected {', '.join(f.name for f in fields)}"
         )
     hints = _hints(cls)
@@ -244,7 +268,7 @@ def from_dict(
     for f in fields:
         if f.name not in data:
             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise SerializationError(f"{name}.from_dict: missing key {f.name!r}")
+                raise error(f"{name}.from_dict: missing key {f.name!r}")
             continue
         hook = decode.get(f.name)
         try:
@@ -252,9 +276,9 @@ def from_dict(
                 hook(data[f.name]) if hook is not None else _read(hints[f.name], data[f.name])
             )
         except SerializationError as exc:
-            raise SerializationError(f"{name}.from_dict: field {f.name!r}: {exc}") from None
+            raise error(f"{name}.from_dict: field {f.name!r}: {exc}") from None
         except (TypeError, ValueError) as exc:
-            raise SerializationError(f"{name}.from_dict: field {f.name!r}: {exc}") from exc
+            raise error(f"{name}.from_dict: field {f.name!r}: {exc}") from exc
     return cls(**kwargs)
 
 

@@ -323,6 +323,35 @@ def test_codec_errors_name_the_field(data, match):
     assert issubclass(SerializationError, ValueError)
 
 
+@dataclasses.dataclass(frozen=True)
+class _Later:
+    x: int
+    flag: bool = False
+    note: str | None = None
+
+
+def test_omit_default_and_own_error_type():
+    assert _serial.to_dict(_Later(1), omit_default=("flag", "note")) == {"x": 1}
+    assert _serial.to_dict(_Later(1, True, "a"), omit_default=("flag", "note")) == {
+        "x": 1,
+        "flag": True,
+        "note": "a",
+    }
+    assert _serial.to_dict(_Later(1, np.bool_(False)), omit_default=("flag",)) == {
+        "x": 1,
+        "note": None,
+    }
+    assert _serial.from_dict(_Later, {"x": 1}) == _Later(1)
+
+    class OwnError(ValueError):
+        pass
+
+    with pytest.raises(OwnError, match=r"_Later.from_dict: field 'x': expected an integer"):
+        _serial.from_dict(_Later, {"x": 1.5}, error=OwnError)
+    with pytest.raises(OwnError, match="missing key 'x'"):
+        _serial.from_dict(_Later, {}, error=OwnError)
+
+
 def test_codec_rejects_non_dataclasses():
     with pytest.raises(SerializationError, match="dataclass instance"):
         _serial.to_dict({"a": 1})
