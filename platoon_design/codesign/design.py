@@ -185,6 +185,25 @@ def _required(budget, attack):
     return r, {"affected_fraction": r}
 
 
+def _gains(gain) -> list[np.ndarray]:
+    """One gain (1, 2) or a list of candidate gains (M, 2) / (M, 1, 2)."""
+    try:
+        arr = np.asarray(gain, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"gain must be a gain [k_p, k_v] or a list of gains, got {gain!r}"
+        ) from None
+    if arr.size == 2:
+        arr = arr.reshape(1, 2)
+    elif arr.ndim in (2, 3) and arr.shape[-1] == 2 and arr.size % 2 == 0:
+        arr = arr.reshape(-1, 2)
+    else:
+        raise ValueError(f"gain must have shape (1, 2) or (M, 2), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("gain must be finite")
+    return [row.reshape(1, 2).copy() for row in arr]
+
+
 def _topologies(topology_or_limits, n, count):
     from ..mitigation import BandwidthLimits, search_topologies
 
@@ -330,8 +349,8 @@ def co_design(
         ``min_sigma``, ``max_consensus_time`` and the topology limits.
     n : int, optional
         Followers (with ``BandwidthLimits``).
-    gain : array_like (1, 2), optional
-        A fixed gain (no gain search).
+    gain : array_like (1, 2) or (M, 2), optional
+        A fixed gain, or the candidate gains to choose among (no grid search).
     required_decay : float, default 0
         Required certified ``α`` per step at ``σ``.
     min_sigma : float, default 0
@@ -408,6 +427,7 @@ def co_design(
     check_type("attack_sequence", attack_sequence, AttackSequence, allow_none=True)
     if objective == "max_budget" and attack is None:
         raise ValueError("objective='max_budget' needs an attack")
+    gains = None if gain is None else _gains(gain)
     r_req, r_class = _required(budget, attack)
     tops, top_info = _topologies(topology_or_limits, n, topologies)
     n = tops[0].n
@@ -433,9 +453,7 @@ def co_design(
     for ti, top in enumerate(tops):
         lam = np.sort(np.asarray(top.eigenvalues, dtype=float))
         if gain is not None:
-            from ..triggering.modal import _gain
-
-            Ks = [_gain(gain)]
+            Ks = gains
         else:
             Ks = [np.array([[kp, kv]]) for kp, kv in _gain_grid(model, lam[-1], kp_range, grid)]
         for K in Ks:

@@ -835,6 +835,7 @@ def _finish(
         "P_modes_min_eig": float(np.linalg.eigvalsh(Pt)[:, 0].min()),
         "solver_margin_t": sol["t"],
         "alpha_frequency_limit": a_star,
+        "inaccurate_solve": float(bool(sol.get("inaccurate"))),
     }
     if g_rep is not None:
         margins["growth_lmi_max_eig"] = _rel_max_eig(
@@ -1223,6 +1224,8 @@ def largest_sigma_modal(
     blocks = _Blocks(model, Kv, Kg, lam)
     a_min = max(required_decay, 0.0)
 
+    last = [None]  # the α fraction of the last success (tried first next time)
+
     def attempt(sig):
         """A certificate at σ meeting the requirements, or None."""
         a_modes = mode_decay_limit(Kv, lam, sigma=sig, model=model)
@@ -1239,8 +1242,10 @@ def largest_sigma_modal(
             return c if c.alpha >= required_decay else None
         prob = blocks.problem(sig, joint=True)
         s = math.sqrt(sig)
-        fr = (0.5, 0.8, 0.3, 0.95, 0.65, 0.15, 0.99)
-        for f in fr:
+        fr = [f for f in (last[0], 0.5, 0.8, 0.25, 0.95, 0.1) if f is not None]
+        for k, f in enumerate(fr):
+            if k and f == last[0]:
+                continue
             a = a_min + f * (a_star - a_min)
             if not a > 0:
                 continue
@@ -1271,9 +1276,50 @@ def largest_sigma_modal(
                 except InfeasibleDesignError:
                     continue
                 if c.budget is not None and c.budget > required_budget:
+                    last[0] = f
                     return c
         return None
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SolverInaccurateWarning)
+        best = _largest_sigma_search(
+            attempt,
+            Kv,
+            lam,
+            model,
+            a_min,
+            sigma_max,
+            rtol,
+            topology,
+            attack,
+            required_budget,
+            required_decay,
+            solver,
+        )
+    if best.margins.get("inaccurate_solve"):
+        warnings.warn(
+            "the accepted modal certificate came from an inaccurate solve; it was re-checked "
+            "with numpy eigenvalues",
+            SolverInaccurateWarning,
+            stacklevel=2,
+        )
+    return best
+
+
+def _largest_sigma_search(
+    attempt,
+    Kv,
+    lam,
+    model,
+    a_min,
+    sigma_max,
+    rtol,
+    topology,
+    attack,
+    required_budget,
+    required_decay,
+    solver,
+):
     c0 = attempt(0.0)
     if c0 is None:
         best = None

@@ -84,8 +84,9 @@ def test_batch_of_admissible_attacks_and_the_check_can_fail(fixed):
 
 
 def test_min_broadcasts_ranks_certified_designs():
+    gains = [[0.267, 1.369], [0.0636, 1.03], [1.06, 1.369]]
     d = co_design(
-        None, SWITCHED, attack=GainAttack(), budget=DwellTime(12, 88), grid=4, candidates=2
+        None, SWITCHED, attack=GainAttack(), budget=DwellTime(12, 88), gain=gains, candidates=2
     )
     assert d.covered
     ranking = d.search["ranking"]
