@@ -277,7 +277,7 @@ def from_dict(
             )
         except SerializationError as exc:
             raise error(f"{name}.from_dict: field {f.name!r}: {exc}") from None
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, ArithmeticError) as exc:
             raise error(f"{name}.from_dict: field {f.name!r}: {exc}") from exc
     return cls(**kwargs)
 

@@ -60,6 +60,7 @@ def instances(tmp_path_factory):
     topo = Topology.bidirectional(3)
     gd = design_gains(topo, xi=XI)
     gd_lmi = design_gains(topo, method="lmi")
+    gd_dir = design_gains(Topology.predecessor_following(3))  # directed: a GraphWeighting
     td = design_triggering(gd)
     td_paper = design_triggering(gd, certificate="paper")
     td_dyn = design_triggering(gd, scheme="dynamic")
@@ -111,6 +112,8 @@ def instances(tmp_path_factory):
         "GainDesign": gd,
         "GainDesign(lmi)": gd_lmi,
         "SolverStats": gd_lmi.solver_stats,
+        "GainDesign(directed)": gd_dir,
+        "GraphWeighting": gd_dir.weighting,
         "AttackBudget": budget,
         "GainAttack": GainAttack(attacked_kv=3.0, targets=(1, 2)),
         "GainAttack(offset)": GainAttack(gain_offset=0.5),
@@ -154,6 +157,8 @@ def instances(tmp_path_factory):
 
 # the types whose JSON has no ``from_dict`` of its own (written only, or read by a dispatcher)
 WRITE_ONLY = {"Evaluation"}
+# result types added after fee8404 (no hand-written to_dict to compare with: round trip only)
+NEW_TYPES = {"GraphWeighting"}
 TRIGGERS = {"StaticTrigger", "DynamicTrigger", "PeriodicTrigger"}
 
 ALL_TYPES = {
@@ -164,6 +169,7 @@ ALL_TYPES = {
     "SecureConsensusVerdict", "SimulationResult", "SolverStats", "StabilityRegion",
     "StaticTrigger", "SweepResult", "SweepTask", "TopologyCandidate", "TopologySearchResult",
     "TopologySwitch", "Topology", "ToleranceResult", "ToleranceSweep", "TriggeringDesign",
+    "GraphWeighting",
 }  # fmt: skip
 
 
@@ -200,6 +206,8 @@ def _same(a, b, where="") -> None:
 #: did not write them); every other key, its position and its text are as they were.
 ADDED_SINCE = {
     "inputs",  # SweepTask.inputs: SHA-256 of the input files a sweep point names (sweep rows v2)
+    "directed",  # Topology.directed, written when true (directed topologies)
+    "weighting",  # GainDesign.weighting, written when set (directed topologies)
 }
 
 
@@ -227,7 +235,7 @@ def _extends(old, new, where: str, added: list[str]) -> None:
         ALL_TYPES
         | {"GainDesign(lmi)", "GainAttack(offset)", "TriggeringDesign(paper)"}
         | {"TriggeringDesign(dynamic)", "SecureConsensusVerdict(paper)", "StaticTrigger(array)"}
-        | {"ToleranceResult(average)"}
+        | {"ToleranceResult(average)", "GainDesign(directed)"}
     ),
 )
 def test_json_unchanged_and_round_trip(instances, name):
@@ -236,12 +244,19 @@ def test_json_unchanged_and_round_trip(instances, name):
     obj = instances[name]
     text = json.dumps(obj.to_dict())
     added: list[str] = []
+    if type(obj).__name__ in NEW_TYPES:
+        _round_trip(obj, name, text)
+        return
     _extends(json.loads(json.dumps(legacy(obj))), json.loads(text), name, added)
     assert set(added) <= ADDED_SINCE, f"new keys {added}: add them to ADDED_SINCE if deliberate"
     if not added:  # byte for byte
         assert text == json.dumps(legacy(obj)), "the JSON differs from the hand-written to_dict's"
     if name in WRITE_ONLY:
         return
+    _round_trip(obj, name, text)
+
+
+def _round_trip(obj, name: str, text: str) -> None:
     data = json.loads(text)
     if type(obj).__name__ in TRIGGERS:
         from platoon_design.simulation.triggers import trigger_from_dict
