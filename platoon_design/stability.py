@@ -476,7 +476,7 @@ def _norm2_sq(M) -> float:
     G = (M.T @ M).tocsr()
     C = G.tocoo()
     b = int(np.abs(C.row - C.col).max()) if C.nnz else 0
-    if G.shape[0] <= _DENSE_CHECK:
+    if b > 64 or G.shape[0] <= 4 * (b + 1):
         return float(np.linalg.eigvalsh(G.toarray())[-1])
     return float(_max_eig_banded(G, b))
 
