@@ -64,6 +64,7 @@ def comparison(
     seed: int = 0,
     grid: int = 14,
     candidates: int = 3,
+    design=None,
 ) -> list[dict]:
     """Rows (a), (b), (b′), (c) of the comparison (module docstring).
 
@@ -79,6 +80,9 @@ def comparison(
         Random initial state for ``n ≠ 6``.
     grid, candidates : int
         Passed to :func:`~platoon_design.codesign.co_design`.
+    design : CoDesign, optional
+        A co-design already computed for these ``n``, ``comm_range`` and the reference class
+        (row (c) is then not searched again).
 
     Returns
     -------
@@ -179,6 +183,22 @@ def comparison(
     )
     rows[-1]["budget_sigma0"] = b_m
     t0 = time.perf_counter()
+    if design is not None:
+        if design.topology.n != n:
+            raise ValueError(f"design is for {design.topology.n} followers, not n={n}")
+        d = design
+        row(
+            "(c) co-design",
+            d.topology,
+            d.K,
+            d.sigma,
+            True,
+            d.budget,
+            d.search.get("timings", {}).get("total", math.nan),
+            f"budget > {r_ref:.3g} required (reference dwell class)",
+            f"range {comm_range}",
+        )
+        return rows
     try:
         d = co_design(
             model,

@@ -1222,6 +1222,7 @@ def largest_sigma_modal(
     Kg = _attack_gain(attack, Kv, n)
     lam = np.sort(np.asarray(topology.eigenvalues, dtype=float))
     blocks = _Blocks(model, Kv, Kg, lam)
+    blocks_dec = blocks if Kg is None else _Blocks(model, Kv, None, lam)
     a_min = max(required_decay, 0.0)
 
     last = [None]  # the α fraction of the last success (tried first next time)
@@ -1233,9 +1234,16 @@ def largest_sigma_modal(
         if not a_star > a_min:
             return None
         if required_budget is None:
-            try:
+            try:  # the decay alone decides σ; the growth is added at the end
                 c = _certify(
-                    topology, blocks, sig, "max_decay", None, solver, 1e-4, time.perf_counter()
+                    topology,
+                    blocks_dec,
+                    sig,
+                    "max_decay",
+                    None,
+                    solver,
+                    1e-4,
+                    time.perf_counter(),
                 )
             except InfeasibleDesignError:
                 return None
@@ -1295,6 +1303,11 @@ def largest_sigma_modal(
             required_budget,
             required_decay,
             solver,
+        )
+    if required_budget is None and Kg is not None:
+        # growth at the σ found (decay within 10⁻³ of the certified one, as certify_modal)
+        best = _certify(
+            topology, blocks, best.sigma, "max_decay", None, solver, 1e-4, time.perf_counter()
         )
     if best.margins.get("inaccurate_solve"):
         warnings.warn(
