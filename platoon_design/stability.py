@@ -67,12 +67,14 @@ from .model import PlatoonModel
 from .topology import Topology, _max_eig_banded
 
 __all__ = [
+    "CandidateRank",
     "GraphWeighting",
     "StabilityRegion",
     "certified_decay",
     "closed_loop_certificate",
     "distinct_eigenvalues",
     "is_stable",
+    "rank_topologies",
     "spectral_radius",
     "stability_region",
     "verify_closed_loop",
@@ -789,3 +791,90 @@ def _definite_margin(M, alpha: float) -> float:
     except np.linalg.LinAlgError:
         return (1.0 - alpha) - _norm2_sq(M)  # fails: report by how much
     return max(0.0, (1.0 - alpha) - _norm2_sq(M))
+
+
+# ---------------------------------------------------------------------------- ranking
+@dataclass(frozen=True)
+class CandidateRank:
+    """One ranked candidate of :func:`rank_topologies`.
+
+    Attributes
+    ----------
+    index : int
+        Position of the candidate in the given list.
+    topology : Topology
+        The candidate.
+    spectral_radius : float
+        ``ρ`` of the nominal closed loop (exact test).
+    attacked_spectral_radius : float or None
+        ``ρ`` with the velocity gain replaced by ``attacked_kv`` (when given).
+    kv_threshold : float
+        Upper end of the stabilising ``k_v`` interval around ``K`` (exact, bisection).
+    """
+
+    index: int
+    topology: Topology
+    spectral_radius: float
+    attacked_spectral_radius: float | None
+    kv_threshold: float
+
+
+def rank_topologies(
+    candidates, model: PlatoonModel | None, K, *, attacked_kv: float | None = None
+) -> tuple[CandidateRank, ...]:
+    """Rank a given list of topologies (directed or not) for a fixed gain by the exact test.
+
+    :func:`~platoon_design.mitigation.search_topologies` generates undirected candidates from
+    bandwidth limits; for directed candidates (PF, PLF, TPF, TPLF, ... or any list) this ranks
+    them instead: by the attacked spectral radius when ``attacked_kv`` is given (smallest
+    first), else by the ``k_v`` threshold (largest first, the widest margin against a gain
+    attack), ties by the nominal spectral radius.
+
+    Parameters
+    ----------
+    candidates : sequence of Topology
+        Candidates with the same number of followers.
+    model : PlatoonModel or None
+        ``None`` means ``PlatoonModel(0.2)``.
+    K : array_like, shape (m, n)
+        The gain, fixed for every candidate.
+    attacked_kv : float, optional
+        Velocity gain under attack.
+
+    Returns
+    -------
+    tuple of CandidateRank
+
+    Examples
+    --------
+    >>> ts = [Topology.predecessor_following(6), Topology.predecessor_leader_following(6)]
+    >>> [r.index for r in rank_topologies(ts, None, [[0.5, 1.5]], attacked_kv=3.0)]
+    [0, 1]
+    """
+    model = _model(model)
+    cands = list(candidates) if not isinstance(candidates, Topology) else [candidates]
+    if not cands:
+        raise ValueError("candidates must contain at least one Topology")
+    for k, t in enumerate(cands):
+        if not isinstance(t, Topology):
+            raise TypeError(f"candidates[{k}] must be a Topology, got {type(t).__name__}")
+    sizes = {t.n for t in cands}
+    if len(sizes) > 1:
+        raise ValueError(f"candidates must have the same number of followers, got {sorted(sizes)}")
+    K = _as_gain(K, model)
+    if attacked_kv is not None:
+        attacked_kv = check_real("attacked_kv", attacked_kv)
+    rows = []
+    for k, t in enumerate(cands):  # one exact test per candidate (vectorised inside)
+        lams = distinct_eigenvalues(t)
+        rho = float(_rho_blocks(model, K, lams).max())
+        rho_a = None
+        if attacked_kv is not None:
+            rho_a = float(_rho_blocks(model, _offset(K, attacked_kv - float(K[0, 1])), lams).max())
+        kv_hi = _region_exact(t, model, K).kv_high
+        rows.append(CandidateRank(k, t, rho, rho_a, kv_hi))
+    if attacked_kv is not None:
+        rows.sort(key=lambda r: (r.attacked_spectral_radius, r.spectral_radius))
+    else:
+        rows.sort(key=lambda r: (-r.kv_threshold, r.spectral_radius))
+    return tuple(rows)
