@@ -1,0 +1,134 @@
+"""What a new user trips over on the command line (issue 16.1, 16.8; 12.3, 12.5, 12.6 CLI).
+
+Flags come from the config schema (one type, one choice list, one default); a misspelt flag
+gets a suggestion; ``sweep --help`` shows readable placeholders; ``--help`` builds without
+the toolbox's configuration layer; user input never ends in a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from platoon_design.cli import _COMMANDS, _GROUPS, main
+
+K = "[0.3, 1.4]"
+
+
+def _cli(*args, timeout=120):
+    cmd = [sys.executable, "-m", "platoon_design.cli", *map(str, args)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def test_misspelt_flag_gets_a_suggestion(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["design", "--metod", "lmi"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: platoon-design design" in err  # the subcommand's usage, not the top's
+    assert "unrecognized arguments: --metod lmi (did you mean --method?)" in err
+
+
+def test_sweep_help_has_readable_placeholders(capsys):
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    assert "CFG:" not in text and "--samples N" in text and "--sweep-seed SEED" in text
+    assert "--allow-output-outside" in text
+
+
+def test_flags_follow_the_schema_and_the_api():
+    """Choices are the API's constants, types the schema's, defaults read from the API."""
+    import inspect
+
+    from platoon_design import design_gains, simulate
+    from platoon_design.config import SCHEMA
+    from platoon_design.simulation.engine import HOLDS
+    from platoon_design.synthesis import METHODS
+
+    flags = {flag: (key, kw) for rows in _GROUPS.values() for flag, key, kw in rows}
+    assert flags["--method"][1]["choices"] == METHODS == SCHEMA["design"]["method"].choices
+    assert flags["--hold"][1]["choices"] == HOLDS
+    assert flags["--n"][1]["type"] is int and flags["--sigma"][1]["type"] is float
+    method = inspect.signature(design_gains).parameters["method"].default
+    steps = inspect.signature(simulate).parameters["steps"].default
+    assert f"[{method}] (design.method)" in flags["--method"][1]["help"]
+    assert f"[{steps}] (simulation.steps)" in flags["--steps"][1]["help"]
+    for group in _COMMANDS["simulate"]["groups"]:
+        for flag, key, _ in _GROUPS[group]:
+            section, name = key.split(".")
+            assert name in SCHEMA[section], flag
+
+
+def test_top_level_help_does_not_load_the_configuration_layer():
+    """16.1: ``platoon-design --help`` builds its parser without the config schema (and
+    therefore without the API modules the schema imports); timings: benchmarks/bench_cli.py."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from platoon_design import cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n"
+        "        cli.main(['--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print('platoon_design.config' in sys.modules, 'platoon_design.sweep' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "False"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["design", "--config", "/dev/zero"], "unknown configuration format"),
+        (["design", "--set", "topology.n=1e300"], "topology.n must be an integer >= 1"),
+        (["design", "--set", "topology.n=10.0"], "(write 10, not 10.0)"),
+        (
+            [
+                "sweep",
+                "--set",
+                f"gains.K={K}",
+                "--grid",
+                "simulation.steps=3",
+                "--set",
+                "sweep.mode=random",
+                "--set",
+                "sweep.samples=100000000",
+                "--grid",
+                "topology.n=3",
+            ],
+            "sweep.samples x sweep.repeats gives 1e+08 tasks",
+        ),
+    ],
+)
+def test_user_input_exits_2_with_a_message(argv, fragment, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    r = _cli(*argv, "--output", "rows.jsonl") if argv[0] == "sweep" else _cli(*argv, timeout=30)
+    assert r.returncode == 2, r.stderr
+    assert fragment in r.stderr and "Traceback" not in r.stderr
+
+
+def test_restart_through_the_cli_keeps_foreign_files(tmp_path, capsys):
+    notes = tmp_path / "notes.jsonl"
+    notes.write_text(json.dumps({"mine": True}) + "\n")
+    argv = [
+        "sweep",
+        "--set",
+        f"gains.K={K}",
+        "--set",
+        "topology.n=3",
+        "--grid",
+        "simulation.steps=3,4",
+        "--output",
+        str(notes),
+        "--restart",
+        "--workers",
+        "1",
+    ]
+    assert main(argv) == 1
+    assert "refusing to delete" in capsys.readouterr().err
+    assert json.loads(notes.read_text()) == {"mine": True}
