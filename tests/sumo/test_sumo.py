@@ -124,6 +124,26 @@ def test_fidelity_a_is_the_zoh_double_integrator(gains, name):
     assert np.abs(su.commanded).max() > 1.0  # the difference is not vacuous
 
 
+@pytest.mark.parametrize("name", ["periodic", "static"])
+def test_fidelity_a_equals_the_toolbox_zoh_simulator(name):
+    """The toolbox's simulator of the ZOH model (simulate_general: static and periodic rules,
+    no attack or switch yet) and SUMO agree to 1e-6 m over 500 steps, on a gain designed for
+    the ZOH model."""
+    from platoon_design.simulation import paper_initial_state
+    from platoon_design.simulation.general import simulate_general
+
+    model = PlatoonModel.zoh_double_integrator(0.2)
+    gz = design_gains(BD, model, xi=math.sqrt(0.98))
+    tb = simulate_general(
+        BD, gz, trigger=TRIGGERS[name], steps=STEPS, initial_state=paper_initial_state()
+    )
+    su = simulate_sumo(gz, trigger=TRIGGERS[name], steps=STEPS)
+    assert np.array_equal(su.triggers, tb.triggers)
+    assert np.abs(su.states - tb.states).max() < 1e-6
+    if name == "static":
+        assert su.counts.sum() < 6 * (STEPS - 1) - 30
+
+
 def _simulate_supports_zoh() -> str | None:
     """``None`` when :func:`simulate` integrates the ZOH model, else the reason it does not."""
     model = PlatoonModel.zoh_double_integrator(0.2)
