@@ -31,6 +31,16 @@ quadratic matrix function (its second derivative is ``2(BK)ᵀP(BK) ⪰ 0``). So
 particular at every eigenvalue of ``H``. In the variables ``Q = P⁻¹``, ``Y = KQ`` the same
 condition is the LMI ``[[(1 − α)Q, (AQ − λBY)ᵀ], [AQ − λBY, Q]] ⪰ 0`` (Schur complement), so
 direct synthesis imposes it at the two extreme eigenvalues only.
+
+Directed topologies and general models
+--------------------------------------
+The two lemmas above are for the paper's model on an undirected graph, and the routes of this
+module keep that case bit for bit. A directed topology (``H`` not symmetric, complex
+eigenvalues, not diagonalisable in general) or another :class:`PlatoonModel` goes through
+:mod:`platoon_design._general_design`: the Riccati route with the complex consensus disc
+(Hengster-Movric, You, Lewis and Xie, 2013), the LMI route at the vertices of a polygon
+enclosing the spectrum, and the graph-weighted certificates and exact stability test of
+:mod:`platoon_design.stability` (Lemma 1 generalised), each re-checked on the full closed loop.
 """
 
 from __future__ import annotations
@@ -39,13 +49,12 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import cvxpy as cp
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from . import lmi
+from . import _paper_lmi, lmi
 from ._checks import check_choice, check_real, check_type
-from .errors import InfeasibleDesignError, SolverError
+from .errors import InfeasibleDesignError
 from .mare import (
     _as_W,
     _solve_mare_sdp,
@@ -139,46 +148,6 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
         "eigenvalues": (la, lb),
         "spectrum": spectrum,
     }
-
-
-# ---------------------------------------------------------------------------- LMI synthesis
-_LMI_CACHE: dict = {}
-
-
-def _lmi_problem(with_attack: bool):
-    r"""DPP problem: decay ``α`` at ``λ_min`` and ``λ_max``, compiled once and re-solved.
-
-    Numerically the synthesis is multi-scale: for long platoons ``λ_min`` is tiny (``2.5e-8``
-    for BD with N = 10⁴) and the certified decay is ``O(λ_min)``. Two exact reformulations keep
-    the SDP well conditioned:
-
-    * state scaling ``x̃ = S x`` with ``S = diag(s, 1)``, ``s = √(λ_min/λ_max)``; the
-      closed loop ``S(A − λBK)S⁻¹`` has the same spectrum and ``P = S P̃ S``, ``K = K̃ S``;
-    * the congruence ``[[I, −I], [0, I]]`` applied to ``[[(1−α)Q, (MQ)ᵀ], [MQ, Q]]`` with
-      ``MQ = Q + G``, ``G = (Ã − I)Q − λB̃Y``, giving ``[[−αQ − G − Gᵀ, Gᵀ], [G, Q]] ⪰ 0``:
-      the ``O(1)`` identity part cancels in the data instead of inside the solver.
-
-    Parameters: ``α``, ``Ã − I`` and ``λB̃`` (and ``λgB̃`` for the attack margin).
-    """
-    if with_attack in _LMI_CACHE:
-        return _LMI_CACHE[with_attack]
-    Q = cp.Variable((2, 2), symmetric=True)
-    Y = cp.Variable((1, 2))
-    alpha = cp.Parameter(nonneg=True)
-    AmI = cp.Parameter((2, 2))
-    lamB = [cp.Parameter((2, 1)) for _ in range(2)]
-    lamBg = [cp.Parameter((2, 1)) for _ in range(2)] if with_attack else []
-    cons = [Q >> np.eye(2)]
-    for k in range(2):
-        Gs = [AmI @ Q - lamB[k] @ Y]
-        if with_attack:
-            Gs.append(AmI @ Q - lamB[k] @ Y - lamBg[k] @ Q[1:2, :])
-        for G in Gs:
-            L = cp.bmat([[-alpha * Q - G - G.T, G.T], [G, Q]])
-            cons.append(0.5 * (L + L.T) >> 0)
-    prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
-    _LMI_CACHE[with_attack] = (prob, Q, Y, alpha, AmI, lamB, lamBg)
-    return _LMI_CACHE[with_attack]
 
 
 # ---------------------------------------------------------------------------- result
@@ -602,98 +571,8 @@ def _result(topology, model, K, P, decay, method, margins, stats, **extra) -> Ga
 
 
 def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign:
-    t0 = time.perf_counter()
-    if rebuild:  # benchmark baseline: a fresh problem (and compilation) at every step
-        _LMI_CACHE.pop(bool(g), None)
-    prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
-    T = model.sampling_time
-    lams = (topology.lambda_min, topology.lambda_max)
-    s = math.sqrt(lams[0] / lams[1])
-    S = np.diag([s, 1.0])
-    At = S @ model.A @ np.linalg.inv(S)
-    Bt = S @ model.B
-
-    def set_data():
-        AmI.value = At - np.eye(2)
-        for k in range(2):
-            lamB[k].value = lams[k] * Bt
-            if g:
-                lamBg[k].value = lams[k] * g * Bt
-
-    set_data()
-    n_solves = 0
-    outcome = {}
-
-    def feasible(alpha):
-        nonlocal n_solves, prob, Q, Y, alpha_p, AmI, lamB, lamBg
-        if rebuild:
-            _LMI_CACHE.pop(bool(g), None)
-            prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
-            set_data()
-        alpha_p.value = alpha
-        n_solves += 1
-        try:
-            ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI", warn=False)
-        except SolverError as exc:
-            outcome[alpha] = f"solver failure: {exc}"
-            return None  # a failed step certifies nothing: treat as not certified
-        outcome[alpha] = status
-        if not ok:
-            return None
-        Qv = 0.5 * (Q.value + Q.value.T)
-        Pt = np.linalg.inv(Qv)
-        P = S @ (0.5 * (Pt + Pt.T)) @ S
-        K = (Y.value @ Pt) @ S
-        decay = certified_decay(topology, model, K, P)
-        if g:
-            decay = min(decay, certified_decay(topology, model, K + np.array([[0.0, g]]), P))
-        return (decay, K, P, status) if decay > 0 else None
-
-    # No quadratic certificate beats 1 − ρ(A − λ_min BK)² = λ_min T (k_v − T k_p) for complex
-    # roots, and Lemma 1 keeps k_v below 2/(T λ_max) + T k_p/2: start the bracket there and
-    # halve until a certificate passes the numpy re-check.
-    best = None
-    hi = 1.0
-    lo_alpha = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + T))
-    while lo_alpha > 1e-15:
-        res = feasible(lo_alpha)
-        if res is not None:
-            best = res
-            break
-        hi = lo_alpha
-        lo_alpha *= 0.5
-    if best is None:
-        smallest = outcome[min(outcome)]
-        if smallest in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            raise InfeasibleDesignError(
-                "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
-                + (f" with attack margin {g}" if g else "")
-                + f" (decay LMI infeasible down to α = {min(outcome):.1e})",
-                condition="decay LMI",
-                details={"lambda_min": lams[0], "lambda_max": lams[1], "attack_margin": g},
-            )
-        raise SolverError(
-            f"{solver} could not resolve a certified decay rate: no certificate for α down to "
-            f"{min(outcome):.1e} passed the numpy re-check (last outcome: {smallest}; λ_min = "
-            f"{lams[0]:.3e}, λ_max = {lams[1]:.3e})"
-        )
-    lo = lo_alpha
-    while hi - lo > tol * max(lo, 1e-300):
-        mid = 0.5 * (lo + hi)
-        res = feasible(mid)
-        if res is not None:
-            lo = mid
-            if res[0] > best[0]:
-                best = res
-        else:
-            hi = mid
-    decay, K, P, last_status = best
-    if last_status == cp.OPTIMAL_INACCURATE:
-        lmi.warn_inaccurate(solver, "the decay-rate LMI")
-    margins = verify_certificate(
-        topology, model, K, P, decay * (1 - 1e-9), gain_offsets=(0.0, g) if g else (0.0,)
+    """The paper model's LMI route (:mod:`platoon_design._paper_lmi`), assembled."""
+    K, P, decay, margins, stats = _paper_lmi.design_lmi(
+        topology, model, g, solver, tol, rebuild=rebuild
     )
-    margins["bisection_lower"] = lo
-    margins["bisection_upper"] = hi
-    stats = lmi.SolverStats(solver, last_status, n_solves, time.perf_counter() - t0)
     return _result(topology, model, K, P, decay, "lmi", margins, stats, attack_margin=g)
