@@ -3,8 +3,9 @@ r"""``platoon-design``: the command line, a thin layer over :mod:`platoon_design
 
 Every subcommand reads an optional configuration file (``--config FILE``, TOML or JSON, see
 :mod:`platoon_design.config`), applies its flags and any ``--set section.key=value`` on top
-(flags win over the file), runs the API, prints a readable table and, with ``--output``,
-writes the results as JSON (``{"command", "version", "config", "task", "seed", "metrics",
+(a flag overrides its key in the file and clears the keys it excludes, e.g. ``--gains FILE``
+clears the file's ``[design]``; see :meth:`platoon_design.config.Config.overridden`), runs
+the API, prints a readable table and, with ``--output``, writes the results as JSON (``{"command", "version", "config", "task", "seed", "metrics",
 "result", "extra"}``; ``result`` is the API result's ``to_dict()``, readable back with its
 ``from_dict``). ``sweep`` writes JSON lines instead.
 

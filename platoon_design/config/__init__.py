@@ -7,6 +7,19 @@ whose message names the file and the dotted key, e.g. ``run.toml: design.xi must
 number, got str 'abc'``. JSON ``null`` means "not given". Relative paths (``gains.file``)
 are resolved against the directory of the configuration file.
 
+Rules that keep hostile input bounded and the command line consistent:
+
+* an integer key takes an integer, never a float such as ``10.0`` (the Python API's rule:
+  ``Topology.bidirectional(6.0)`` is a ``TypeError`` too);
+* files are read only with a ``.toml``/``.json`` suffix, only if regular, and never past
+  16 MiB (``gains.file`` likewise); nesting too deep for Python is a ``ConfigError``
+  naming the file; messages echo at most a short prefix of an unknown key;
+* a design read from ``gains.file`` must be for the platoon size of ``[topology]``;
+* :meth:`Config.overridden` (what command-line flags use) sets keys and clears the keys
+  they exclude (``gains.file`` clears ``[design]``, ``attack.attacked_kv`` clears
+  ``attack.gain_offset``, a topology kind clears the keys only other kinds read, ...; see
+  :func:`platoon_design.config.schema.excluded`).
+
 Sections and keys (defaults in brackets)
 ----------------------------------------
 ``[model]``
