@@ -5,9 +5,9 @@ Every subcommand reads an optional configuration file (``--config FILE``, TOML o
 :mod:`platoon_design.config`), applies its flags and any ``--set section.key=value`` on top
 (a flag overrides its key in the file and clears the keys it excludes, e.g. ``--gains FILE``
 clears the file's ``[design]``; see :meth:`platoon_design.config.Config.overridden`), runs
-the API, prints a readable table and, with ``--output``, writes the results as JSON (``{"command", "version", "config", "task", "seed", "metrics",
-"result", "extra"}``; ``result`` is the API result's ``to_dict()``, readable back with its
-``from_dict``). ``sweep`` writes JSON lines instead.
+the API, prints a readable table and, with ``--output``, writes the results as JSON
+(``{"command", "version", "config", "task", "seed", "metrics", "result", "extra"}``;
+``result`` is the API result's ``to_dict()``, readable back with its ``from_dict``). ``sweep`` writes JSON lines instead.
 
 Exit status: 0 success; 2 bad usage or configuration (the message names the key and the
 file); 1 the computation failed (infeasible design, solver failure, missing optional
