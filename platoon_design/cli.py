@@ -7,7 +7,8 @@ Every subcommand reads an optional configuration file (``--config FILE``, TOML o
 clears the file's ``[design]``; see :meth:`platoon_design.config.Config.overridden`), runs
 the API, prints a readable table and, with ``--output``, writes the results as JSON
 (``{"command", "version", "config", "task", "seed", "metrics", "result", "extra"}``;
-``result`` is the API result's ``to_dict()``, readable back with its ``from_dict``). ``sweep`` writes JSON lines instead.
+``result`` is the API result's ``to_dict()``, readable back with its ``from_dict``).
+``sweep`` writes JSON lines instead.
 
 Exit status: 0 success; 2 bad usage or configuration (the message names the key and the
 file); 1 the computation failed (infeasible design, solver failure, missing optional
