@@ -10,11 +10,13 @@ counterexamples to it.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..attacks import AttackSequence, GainAttack
+from ..errors import SolverError, SolverInaccurateWarning
 from ..lmi import SolverStats
 from ..synthesis import GainDesign
 from ._loops import Loops, full_loops, modal_loops
@@ -58,11 +60,34 @@ class Stats:
     solves: int = 0
     seconds: float = 0.0
     status: str = "none"
+    failures: list = field(default_factory=list)
 
     def add(self, sdp) -> None:
         self.solves += sdp.solves
         self.seconds += sdp.seconds
         self.status = getattr(sdp, "last_status", self.status)
+        self.failures += getattr(sdp, "failures", [])
+
+    def check_failures(self, solver: str, notes: list) -> None:
+        """Act on the solves that failed (the bounds went on without them).
+
+        Every solve failed: raise :class:`SolverError` (nothing was learnt from the solver).
+        Some failed: :class:`SolverInaccurateWarning` and a note; those classes count as
+        *not certified* (no certificate was found), which only lowers the certified end
+        (a lower bound; no failure is read as infeasibility or as a counterexample).
+        """
+        if not self.failures:
+            return
+        first = self.failures[0]
+        if len(self.failures) >= self.solves:
+            raise SolverError(f"every solve failed ({len(self.failures)}); first: {first}")
+        msg = (
+            f"{solver} failed on {len(self.failures)} of {self.solves} certificate solves "
+            f"(first: {first}); those classes count as not certified, so the certified end "
+            "is what the successful solves show"
+        )
+        warnings.warn(msg, SolverInaccurateWarning, stacklevel=3)
+        notes.append(msg)
 
     def solver_stats(self, solver: str) -> SolverStats:
         return SolverStats(

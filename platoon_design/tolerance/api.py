@@ -190,8 +190,16 @@ def attack_tolerance(
     TypeError, ValueError
         Bad input, named; ``method="modal"`` with a subset of targets; a dynamic trigger.
     SolverError
-        When the solver fails (an error, or a status that is neither a solution nor a
-        proof of infeasibility): a failure is never read as "not certified".
+        When every certificate solve fails (an error, a status that is neither a solution
+        nor a proof of infeasibility, or a "solution" with non-finite values).
+
+    Warns
+    -----
+    SolverInaccurateWarning
+        When some solves fail: those classes count as not certified (no certificate was
+        found for them; the certified end is a lower bound either way), the bisection goes
+        on, and ``notes`` says how many failed and where. A failure is never read as
+        infeasibility or as a counterexample.
 
     Examples
     --------
@@ -250,6 +258,7 @@ def attack_tolerance(
     one = _one_step_loops(loops) if one_step and not q.triggered else (None, None)
     q.timings["one_step"] = time.perf_counter() - t0
     br = dwell_bracket(q, klass) if family == "dwell" else average_bracket(q, klass)
+    q.stats.check_failures(solver, q.notes)
     if method == "modal" and q.triggered:
         q.notes.append(
             "modal form with sigma > 0 uses the aggregated rule ||e||^2 <= "
@@ -309,7 +318,16 @@ def _check_trigger_gain(triggering, gd: GainDesign) -> None:
 def _parse_initial_state(initial_state, n: int):
     if initial_state is None:
         return None
-    initial_state = np.asarray(initial_state, dtype=float)
+    if isinstance(initial_state, (str, bytes)):
+        raise TypeError(
+            f"initial_state must be an array of shape ({n + 1}, 2), got a string {initial_state!r}"
+        )
+    try:
+        initial_state = np.asarray(initial_state, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"initial_state must be a numeric array of shape ({n + 1}, 2): {exc}"
+        ) from None
     if initial_state.shape != (n + 1, 2) or not np.all(np.isfinite(initial_state)):
         raise ValueError(
             f"initial_state must be a finite array of shape ({n + 1}, 2), got {initial_state.shape}"

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from ..attacks import AttackBudget
+from ..errors import SolverError
 from ._context import Query, groups
 from .certificates import budget_automaton
 from .dwell import Bracket
@@ -60,9 +61,12 @@ def _certify_average(
         )
         sdp = AutomatonSDP(loops, grp[gi], aut, np.ones(len(aut.edges)), sigma, solver)
         certs = None
-        for rho in opts.rho_grid:
+        for rho in opts.rho_grid:  # a failed solve is retried with the next step factor
             kap2 = opts.launch_factor(rho, fT)
-            certs = sdp.solve(c_step=rho * rho, c_launch=kap2, klass=klass, launch_rate=fT)
+            try:
+                certs = sdp.solve(c_step=rho * rho, c_launch=kap2, klass=klass, launch_rate=fT)
+            except SolverError:
+                continue  # counted in stats: warned about, or raised if nothing else ran
             if certs is not None:
                 break
         stats.add(sdp)

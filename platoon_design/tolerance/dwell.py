@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..attacks import DwellTime
+from ..errors import SolverError
 from ._context import Query, groups
 from .certificates import THETA, any_sigma, dwell_automaton
 from .sdp import AutomatonSDP
@@ -83,9 +84,12 @@ def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, segment, 
         aut = dwell_automaton(a, g, lift, segment=seg)
         const = (1.0 - THETA) ** np.array([e[3] for e in aut.edges], dtype=float)
         sdp = AutomatonSDP(loops, group, aut, const, sigma, solver)
-        certs = sdp.solve(klass={"max_attack": a, "min_gap": g, "lift": lift})
-        stats.add(sdp)
-        return certs
+        try:
+            return sdp.solve(klass={"max_attack": a, "min_gap": g, "lift": lift})
+        except SolverError:
+            return None  # counted in stats: warned about, or raised if nothing else ran
+        finally:
+            stats.add(sdp)
 
     worst, certs_all = 0, []
     for group in groups(loops, sigma):

@@ -67,6 +67,7 @@ class AutomatonSDP:
         self.solves = 0
         self.seconds = 0.0
         self.last_status = "none"
+        self.failures: list[str] = []
 
     def _node_variables(self, b: int) -> tuple[list, list]:
         d = self.loops.dim
@@ -163,6 +164,19 @@ class AutomatonSDP:
         cons.append(cp.SOC(A1 + D1, cp.vstack([A1 - D1, 2 * B1]), axis=0))
         return cons
 
+    def _check_values(self, what: str) -> None:
+        """A solution status with missing or non-finite values is a solver failure."""
+        variables = [v for b in self.blocks for v in self._variables(b)] + list(self.tau or [])
+        for v in variables:
+            if v.value is None or not np.all(np.isfinite(v.value)):
+                raise lmi.SolverError(
+                    f"{self.solver} returned status {self.last_status!r} for {what} "
+                    "but its solution holds missing or non-finite values"
+                )
+
+    def _variables(self, b: int) -> list:
+        return [self.P[b]] if self.vector else list(self.P[b])
+
     def _values(self, b: int) -> np.ndarray:
         if self.vector:
             v = np.asarray(self.P[b].value, dtype=float)
@@ -174,16 +188,27 @@ class AutomatonSDP:
     def solve(
         self, *, c_step: float = 1.0, c_launch: float = 1.0, klass: dict, launch_rate=None
     ) -> list[EpisodeCertificate] | None:
-        """Solve, re-check; ``None`` if infeasible, failed, or rejected by the re-check."""
+        """Solve, re-check; ``None`` if infeasible or rejected by the re-check.
+
+        Raises
+        ------
+        SolverError
+            When the solver fails (an exception, a status that is neither a solution nor a
+            proof of infeasibility, or a "solution" with missing or non-finite values): a
+            failure is never read as "not certified".
+        """
         self.c_step.value = float(c_step)
         self.c_launch.value = float(c_launch)
         t0 = time.perf_counter()
+        what = f"{self.aut.family} episode certificate"
         try:
-            ok, self.last_status, _dt = lmi.solve(
-                self.problem, self.solver, what=f"{self.aut.family} episode certificate"
-            )
-        except lmi.SolverError:
-            ok = False  # numerical failure near the feasibility boundary: not certified
+            ok, self.last_status, _dt = lmi.solve(self.problem, self.solver, what=what)
+            if ok:
+                self._check_values(what)
+        except lmi.SolverError as exc:
+            self.last_status = "solver_error"
+            self.failures.append(f"{exc} ({_describe(klass)})")
+            raise
         finally:
             self.solves += 1
             self.seconds += time.perf_counter() - t0
@@ -228,3 +253,10 @@ class AutomatonSDP:
                 return None
             certs.append(cert)
         return certs
+
+
+def _describe(klass: dict) -> str:
+    """The class of a failed solve, for messages: ``D(a, g)`` or ``tau0 = …``."""
+    if "min_gap" in klass:
+        return f"D({klass['max_attack']}, {klass['min_gap']})"
+    return f"tau0 = {klass.get('tau0', float('nan')):.6g}"

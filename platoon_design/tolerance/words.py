@@ -55,6 +55,7 @@ from .search import Word
 __all__: list[str] = []
 
 _TOL = 1e-9  # ρ must exceed 1 + _TOL
+_clock = time.perf_counter  # the deadline's clock (one name, so a test can move it)
 _EPS = 1e-9  # slack of the integer roundings of the greedy gaps
 
 
@@ -225,7 +226,7 @@ def _descend(maps: _Maps, start, sb: StepBudget, opts: WordSearchOptions, deadli
     """Local descent on ``(τ_min, −log ρ)`` keeping ``ρ > 1``; returns the best word found."""
     t, L, J, lr, b = start
     for _ in range(opts.local_rounds):
-        if time.perf_counter() > deadline:
+        if _clock() > deadline:
             break
         NL, NJ = _neighbours(L, J, opts.moves)
         nlr = maps.log_rho(NL, NJ)
@@ -272,7 +273,7 @@ def search_words(
         :func:`~platoon_design.tolerance.search.exact_min_tau0`), re-checked with
         :meth:`~platoon_design.attacks.AttackSequence.satisfies_periodic`.
     """
-    deadline = time.perf_counter() + opts.time_limit
+    deadline = _clock() + opts.time_limit
     sb = budget.per_step(T)
     tables = [_Maps(loops.S[b], loops.G[b], max_attack, opts.max_gap) for b in range(loops.blocks)]
     hi = min(below, 1.0 - 1e-6)
@@ -282,7 +283,7 @@ def search_words(
     pool = list(found)
     lo = 0.0
     hi = min(hi, min(f[0] for f in found))
-    while hi - lo > opts.resolution * hi and time.perf_counter() < deadline:
+    while hi - lo > opts.resolution * hi and _clock() < deadline:
         mid = 0.5 * (lo + hi)
         found = _diverging_at(tables, mid, sb, opts)
         if found:
@@ -293,6 +294,8 @@ def search_words(
     pool.sort(key=lambda f: (f[0], -f[3]))
     best = pool[0]
     for start in _distinct(pool, opts.seeds):
+        if _clock() > deadline:
+            break
         cand = _descend(tables[start[4]], start, sb, opts, deadline)
         if cand[0] < best[0]:
             best = cand

@@ -81,3 +81,84 @@ def test_module_does_not_import_the_simulator_at_import_time():
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 names = [getattr(node, "module", "") or ""] + [a.name for a in node.names]
                 assert not any("simulation" in x for x in names), (path.name, names)
+
+
+def test_bad_initial_state_and_options_are_named(bd3):
+    _, gd = bd3
+    ref = AttackSequence.reference()
+    with pytest.raises(TypeError, match="initial_state"):
+        attack_tolerance(gd, attack=ref, initial_state="abc")
+    with pytest.raises(TypeError, match="initial_state"):
+        attack_tolerance(gd, attack=ref, initial_state=[["a", "b"]] * 4)
+    with pytest.raises(TypeError, match="options"):
+        attack_tolerance(gd, attack=ref, options={"full_max": 3})
+
+
+def _fake_solve(status, *, values):
+    """A stand-in for cvxpy.Problem.solve that reports ``status`` (and leaves values unset)."""
+
+    def solve(self, *args, **kwargs):
+        self._status = status
+        if values is not None:
+            for v in self.variables():
+                v._value = np.full(v.shape, values)  # bypass the setter: garbage on purpose
+        return 0.0
+
+    return solve
+
+
+@pytest.mark.parametrize(
+    ("status", "values"),
+    [("solver_error", None), ("unbounded_inaccurate_or_unknown", None), ("optimal", np.nan)],
+    ids=["solver_error", "unknown status", "optimal with NaN"],
+)
+@pytest.mark.parametrize("family", ["dwell", "average"])
+def test_solver_failure_raises_instead_of_reading_as_open(bd3, monkeypatch, status, values, family):
+    import cvxpy as cp
+
+    from platoon_design.errors import SolverError
+
+    _, gd = bd3
+    attack = DwellTime(12, 88) if family == "dwell" else AttackBudget.paper_example1()
+    monkeypatch.setattr(cp.Problem, "solve", _fake_solve(status, values=values))
+    with pytest.raises(SolverError, match="episode certificate"):
+        attack_tolerance(gd, attack=attack, family=family, one_step=False)
+
+
+def test_infeasible_status_is_still_not_certified(bd3, monkeypatch):
+    """The check is not a blanket error: 'infeasible' keeps meaning 'not certified'."""
+    import cvxpy as cp
+
+    _, gd = bd3
+    monkeypatch.setattr(cp.Problem, "solve", _fake_solve("infeasible", values=None))
+    res = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False, max_gap=64)
+    assert res.certified_budget is None and res.status in ("open", "falsified")
+    assert res.solver_stats.status == "infeasible" and res.solver_stats.num_solves > 0
+
+
+def test_some_failed_solves_warn_and_are_noted(bd3, monkeypatch):
+    """Every other solve fails: the bracket goes on, warns, and says so in its notes."""
+    import cvxpy as cp
+
+    from platoon_design.errors import SolverInaccurateWarning
+
+    _, gd = bd3
+    real = cp.Problem.solve
+    calls = {"n": 0}
+
+    def flaky(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] % 2 == 0:
+            self._status = "solver_error"
+            return 0.0
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", flaky)
+    with pytest.warns(SolverInaccurateWarning, match="not certified"):
+        res = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False)
+    assert any("failed on" in n for n in res.notes)
+    monkeypatch.setattr(cp.Problem, "solve", real)
+    clean = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False)
+    assert not any("failed on" in n for n in clean.notes)
+    if res.certified_budget is not None:  # what was certified is certified (re-checked)
+        assert all(c.valid for c in res.certificates)
