@@ -48,14 +48,9 @@ from scipy.optimize import minimize_scalar
 
 from . import lmi
 from .errors import InfeasibleDesignError, SolverError
+from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
-from .stability import (
-    _block_decay,
-    _certificate,
-    _offset,
-    distinct_eigenvalues,
-    verify_closed_loop,
-)
+from .stability import _block_decay, _offset, distinct_eigenvalues
 
 #: Most polygon vertices imposed in the LMI route.
 _MAX_VERTICES = 24

@@ -55,6 +55,7 @@ from scipy.optimize import minimize_scalar
 from . import _paper_lmi, lmi
 from ._checks import check_choice, check_real, check_type
 from .errors import InfeasibleDesignError
+from .graph_certificates import GraphWeighting
 from .mare import (
     _as_W,
     _solve_mare_sdp,
@@ -64,7 +65,6 @@ from .mare import (
 )
 from .model import PlatoonModel
 from .stability import (  # noqa: F401  (re-exported: synthesis was their home)
-    GraphWeighting,
     StabilityRegion,
     _as_gain,
     _balance,

@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._checks import check_real
-from .stability import _norm2_sq, _scaled, _triangular_form
+from .graph_certificates import _norm2_sq, _scaled, _triangular_form
 
 __all__ = ["StaticTriggerBound", "static_trigger_bound"]
 
@@ -110,7 +110,7 @@ def static_trigger_bound(gain_design, *, decay_fraction: float = 0.5) -> StaticT
     >>> b.sigma > 0 and b.decay_rate > 0
     True
     """
-    from .stability import GraphWeighting
+    from .graph_certificates import GraphWeighting
     from .synthesis import GainDesign
 
     if not isinstance(gain_design, GainDesign):

@@ -25,12 +25,8 @@ from platoon_design import (
     spectral_radius,
     stability_region,
 )
-from platoon_design.stability import (
-    _region_exact,
-    closed_loop_certificate,
-    distinct_eigenvalues,
-    verify_closed_loop,
-)
+from platoon_design.graph_certificates import closed_loop_certificate, verify_closed_loop
+from platoon_design.stability import _region_exact, distinct_eigenvalues
 
 MODELS = {
     "euler": PlatoonModel(0.2),
