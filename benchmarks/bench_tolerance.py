@@ -8,6 +8,8 @@ absolute wall time (best of ``--repeats``) and the figure each bound produces, f
 * dwell-time worst-case search, σ = 0 (beam search + bisection)          — upper end;
 * average-class certificate, σ = 0 (budget-dependent Lyapunov functions, bisection on τ₀);
 * average-class worst-case search (single episodes + bursts);
+* average-class word search, 3–5 episodes (beam + local moves, every word admissible for
+  its infinite repetition);
 * dwell-time certificate with σ = 10⁻⁶ (lifted S-procedure edges; one run, ``--quick`` skips);
 * full 2N form of the dwell certificate (subset-capable, 12×12 node matrices);
 * replay of a counterexample in ``simulate``;
@@ -34,7 +36,9 @@ from platoon_design.tolerance._context import Stats as _Stats
 from platoon_design.tolerance._loops import full_loops, modal_loops
 from platoon_design.tolerance.average import _certify_average
 from platoon_design.tolerance.dwell import _certify_dwell
+from platoon_design.tolerance.options import WordSearchOptions
 from platoon_design.tolerance.search import largest_falsified_gap, search_average
+from platoon_design.tolerance.words import search_words
 
 
 def best_of(fn, repeats: int) -> tuple[float, object]:
@@ -46,36 +50,8 @@ def best_of(fn, repeats: int) -> tuple[float, object]:
     return best, out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args()
-
-    print(f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} cores")
-    print(
-        "threads: OPENBLAS_NUM_THREADS="
-        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, OMP_NUM_THREADS="
-        f"{os.environ.get('OMP_NUM_THREADS', 'unset')}"
-    )
-    topo = Topology.bidirectional(6)
-    gd = design_gains(topo, xi=0.98**0.5)
-    Kg = gd.K.copy()
-    Kg[0, 1] = 3.25
-    loops = modal_loops(topo, gd.model, gd.K, Kg)
-    ref = AttackSequence.reference()
-    budget = AttackBudget.paper_example1()
-
-    def baseline():
-        return simulate(topo, gd, trigger=PeriodicTrigger(), attack=ref, steps=500)
-
-    rows = []
-
-    def bench(name, fn, show, repeats=args.repeats):
-        t, out = best_of(fn, repeats)
-        tb, _ = best_of(baseline, max(3, repeats))
-        rows.append((name, t, t / tb, show(out)))
-
+def _core_rows(bench, gd, loops, budget, ref) -> None:
+    """The bounds of the bracket one by one on the paper's platoon (σ = 0)."""
     bench(
         "one-step quadratic budget",
         lambda: one_step_budget(gd),
@@ -122,6 +98,14 @@ def main() -> None:
         lambda: search_average(loops, budget, 0.2, max_attack=400, max_gap=1000, episodes=3),
         lambda o: f"tau0 >= {o[0]:.4f} falsified, word {list(o[1].episodes)}",
     )
+    grid_tau = search_average(loops, budget, 0.2, max_attack=400, max_gap=1000, episodes=3)[0]
+    bench(
+        "average word search, 3-5 episodes (beam + local moves)",
+        lambda: search_words(
+            loops, budget, 0.2, WordSearchOptions(), max_attack=400, below=grid_tau
+        ),
+        lambda o: f"tau0 >= {o[0]:.4f} falsified, word {list(o[1].episodes)}, rho {o[1].rho:.4f}",
+    )
     bench(
         "attack_tolerance, dwell (all bounds)",
         lambda: attack_tolerance(gd, attack=ref),
@@ -137,29 +121,67 @@ def main() -> None:
             f"{ce.periods} periods, growth {o.growth:.3g}, deviation {o.max_rel_deviation:.1e}"
         ),
     )
+
+
+def _slow_rows(bench, gd, topo, Kg) -> None:
+    """σ > 0 and the full 2N form (skipped with --quick)."""
+    bench(
+        "dwell certificate, sigma = 1e-6 (modal, lifted)",
+        lambda: attack_tolerance(gd, 1e-6, attack=DwellTime(12, 88), one_step=False),
+        lambda o: f"[{o.certified_budget:.4f}, {o.falsified_budget:.4f})",
+        repeats=1,
+    )
+    bench(
+        "dwell certificate, sigma = 0, full 2N form",
+        lambda: _certify_dwell(
+            full_loops(topo, gd.model, gd.K, Kg, np.ones(6, dtype=bool)),
+            12,
+            88,
+            lift=1,
+            sigma=0.0,
+            solver="CLARABEL",
+            max_gap=4096,
+            segment=8,
+            stats=_Stats(),
+        ),
+        lambda o: f"D(12, {o[0]})",
+        repeats=1,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+
+    print(f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} cores")
+    print(
+        "threads: OPENBLAS_NUM_THREADS="
+        f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, OMP_NUM_THREADS="
+        f"{os.environ.get('OMP_NUM_THREADS', 'unset')}"
+    )
+    topo = Topology.bidirectional(6)
+    gd = design_gains(topo, xi=0.98**0.5)
+    Kg = gd.K.copy()
+    Kg[0, 1] = 3.25
+    loops = modal_loops(topo, gd.model, gd.K, Kg)
+    ref = AttackSequence.reference()
+    budget = AttackBudget.paper_example1()
+
+    def baseline():
+        return simulate(topo, gd, trigger=PeriodicTrigger(), attack=ref, steps=500)
+
+    rows = []
+
+    def bench(name, fn, show, repeats=args.repeats):
+        t, out = best_of(fn, repeats)
+        tb, _ = best_of(baseline, max(3, repeats))
+        rows.append((name, t, t / tb, show(out)))
+
+    _core_rows(bench, gd, loops, budget, ref)
     if not args.quick:
-        bench(
-            "dwell certificate, sigma = 1e-6 (modal, lifted)",
-            lambda: attack_tolerance(gd, 1e-6, attack=DwellTime(12, 88), one_step=False),
-            lambda o: f"[{o.certified_budget:.4f}, {o.falsified_budget:.4f})",
-            repeats=1,
-        )
-        bench(
-            "dwell certificate, sigma = 0, full 2N form",
-            lambda: _certify_dwell(
-                full_loops(topo, gd.model, gd.K, Kg, np.ones(6, dtype=bool)),
-                12,
-                88,
-                lift=1,
-                sigma=0.0,
-                solver="CLARABEL",
-                max_gap=4096,
-                segment=8,
-                stats=_Stats(),
-            ),
-            lambda o: f"D(12, {o[0]})",
-            repeats=1,
-        )
+        _slow_rows(bench, gd, topo, Kg)
 
     tb, _ = best_of(baseline, 5)
     print(f"\nbaseline: simulate(reference, 500 steps, periodic) = {tb * 1e3:.2f} ms\n")

@@ -198,25 +198,27 @@ def _diverging_at(tables: list[_Maps], tau: float, sb: StepBudget, opts: WordSea
 
 
 # ---------------------------------------------------------------------------- local moves
+def _gap_moves(k: int, dlt: int) -> list[np.ndarray]:
+    """Changes of the gaps by one move of size ``dlt``: one gap ``±dlt``, or ``dlt`` safe
+    steps moved from one gap to another (between neighbours: an attack shifted)."""
+    eye = np.eye(k, dtype=np.int64)
+    moves = [sgn * dlt * eye[i] for i in range(k) for sgn in (1, -1)]
+    moves += [dlt * (eye[i] - eye[i2]) for i in range(k) for i2 in range(k) if i != i2]
+    return moves
+
+
 def _neighbours(L: np.ndarray, J: np.ndarray, moves) -> tuple[np.ndarray, np.ndarray]:
     """Every word one local move away from ``(L, J)`` (1-D arrays of one word)."""
     k = L.size
+    eye = np.eye(k, dtype=np.int64)
     rows_L, rows_J = [], []
     for dlt in moves:
-        for i in range(k):
-            for sgn in (1, -1):
-                e = np.zeros(k, dtype=np.int64)
-                e[i] = sgn * dlt
-                rows_L.append(L + e)  # lengthen / shorten attack i
-                rows_J.append(J)
-                rows_L.append(L)  # change gap i
-                rows_J.append(J + e)
-                for i2 in range(k):  # move dlt safe steps from gap i2 to gap i (shift if adjacent)
-                    if i2 != i:
-                        e2 = e.copy()
-                        e2[i2] -= sgn * dlt
-                        rows_L.append(L)
-                        rows_J.append(J + e2)
+        for e in [sgn * dlt * eye[i] for i in range(k) for sgn in (1, -1)]:
+            rows_L.append(L + e)  # lengthen / shorten one attack
+            rows_J.append(J)
+        for e in _gap_moves(k, dlt):
+            rows_L.append(L)
+            rows_J.append(J + e)
     NL, NJ = np.array(rows_L), np.array(rows_J)
     ok = (NL.min(1) >= 1) & (NJ.min(1) >= 1)
     return NL[ok], NJ[ok]
