@@ -20,7 +20,7 @@ _REASONS = {
         "its episode certificates and worst-case searches use the symmetric H and the "
         "two-state double integrator",
         "the graph-weighted certificate of the design (GainDesign.weighting) with "
-        "platoon_design.stability.closed_loop_certificate(..., gain_offset=g)",
+        "platoon_design.graph_certificates.closed_loop_certificate(..., gain_offset=g)",
     ),
     "mitigate": (
         "its bounds and topology search are for undirected topologies and Lemma 1's closed "

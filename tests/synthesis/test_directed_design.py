@@ -101,6 +101,30 @@ def check_certificate(topology, model, K, P, weighting, rng, g=0.0, steps=8):
     return lam
 
 
+def check_trigger_bound(topology, model, d, rng):
+    """V(Jδ − (H⊗BK)e) ≤ (1 − α_σ)V(δ) for errors meeting every ‖e_i‖² ≤ σ‖(H(δ+e))_i‖²."""
+    from platoon_design.trigger_bound import static_trigger_bound
+
+    b = static_trigger_bound(d)
+    n, nx = topology.n, model.n_states
+    J = closed_loop(topology, model, d.K)
+    G = np.kron(topology.H, model.B @ d.K)
+    Hk = np.kron(topology.H, np.eye(nx))
+    F = _real_if_possible(weight_factor(topology, d.weighting, d.P))
+    delta = rng.standard_normal((n * nx, 200))
+    e = rng.standard_normal(delta.shape) * np.sqrt(b.sigma) * 4 * np.linalg.norm(Hk, 2)
+    for _ in range(200):  # shrink the violating samples until the rule holds for every vehicle
+        q = (Hk @ (delta + e)).reshape(n, nx, -1)
+        bad = np.any((np.abs(e.reshape(n, nx, -1)) ** 2).sum(1) > b.sigma * (q**2).sum(1), 0)
+        if not bad.any():
+            break
+        e[:, bad] *= 0.7
+    assert not bad.any()
+    V0 = np.sum(np.abs(F @ delta) ** 2, axis=0)
+    V1 = np.sum(np.abs(F @ (J @ delta - G @ e)) ** 2, axis=0)
+    assert np.all(V1 <= (1 - b.decay_rate) * V0 * (1 + 1e-7))
+
+
 def dense_rho(J) -> float:
     return float(np.abs(np.linalg.eigvals(J)).max())
 
@@ -127,7 +151,7 @@ def test_random_directed_graphs_against_dense_closed_loop(name):
     model = MODELS[name]
     rng = np.random.default_rng(123)
     agree = {True: 0, False: 0}
-    for topo in GRAPHS:
+    for k, topo in enumerate(GRAPHS):
         from platoon_design._general_design import disc_window
 
         win = disc_window(topo, model)
@@ -139,6 +163,8 @@ def test_random_directed_graphs_against_dense_closed_loop(name):
         assert d.decay_rate > 0 and d.weighting.kind in ("diagonal", "schur")
         assert (d.weighting.kind == "diagonal") == topo.is_lower_triangular
         assert abs(d.spectral_radius - dense_rho(closed_loop(topo, model, d.K))) <= tol
+        if k < 20:  # the static trigger bound, against adversarial admissible errors
+            check_trigger_bound(topo, model, d, rng)
         # is_stable against dense eigenvalues, for gains scattered around the design
         for s in rng.uniform(0.1, 4.0, 4):
             K = d.K * s + rng.normal(0, 0.05, d.K.shape)
