@@ -175,3 +175,47 @@ def simulate_general(
         hold="predictor",
         control="every_step",
     )
+
+
+def _from_simulate(
+    topology,
+    gains,
+    *,
+    trigger,
+    attack,
+    steps,
+    initial_state,
+    spacing,
+    switch,
+    hold,
+    control,
+    rng,
+    model,
+):
+    """:func:`~platoon_design.simulation.simulate` for a model other than the paper's: the
+    options this module supports go to :func:`simulate_general`, the others raise."""
+    from ..synthesis import GainDesign
+
+    if not isinstance(gains, GainDesign):
+        raise NotSupportedError(
+            "simulate with a plain gain array supports the paper's model only; for the model "
+            f"{model!r} pass the GainDesign (it fixes A and B)"
+        )
+    if model is not None and model != gains.model:
+        raise ValueError(
+            f"model {model} differs from the model the gains were designed for ({gains.model})"
+        )
+    for name, value, default in (
+        ("attack", attack, None),
+        ("switch", switch, None),
+        ("hold", hold, "predictor"),
+        ("control", control, "every_step"),
+    ):
+        if value is not default and value != default:
+            raise _not_supported(f"simulate(..., {name}={value!r})")
+    if hasattr(trigger, "scheme") and hasattr(trigger, "gain_design"):
+        raise _not_supported("a TriggeringDesign as trigger")
+    _ = rng  # used by the engine only to draw attacks, which are not supported here
+    return simulate_general(
+        topology, gains, trigger=trigger, steps=steps, initial_state=initial_state, spacing=spacing
+    )
