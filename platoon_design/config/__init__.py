@@ -18,7 +18,7 @@ Rules that keep hostile input bounded and the command line consistent:
 * :meth:`Config.overridden` (what command-line flags use) sets keys and clears the keys
   they exclude (``gains.file`` clears ``[design]``, ``attack.attacked_kv`` clears
   ``attack.gain_offset``, a topology kind clears the keys only other kinds read, ...; see
-  :func:`platoon_design.config.schema.excluded`).
+  :func:`platoon_design.config.overrides.excluded`).
 
 Sections and keys (defaults in brackets)
 ----------------------------------------
@@ -94,7 +94,8 @@ platoon_design.errors.ConfigError: run.toml: unknown key 'design.xii' (did you m
 
 from .core import Config
 from .files import load_config
-from .schema import SCHEMA, parse_value
+from .parsing import parse_value
+from .schema import SCHEMA
 
 __all__ = [
     "SCHEMA",

@@ -19,7 +19,8 @@ from ..errors import ConfigError
 from ..model import PlatoonModel
 from ..synthesis import GainDesign, design_gains
 from ..topology import Topology
-from .schema import DEFAULTS, _building, _read_bounded
+from .parsing import _read_bounded
+from .schema import DEFAULTS, KIND_KEYS, RULE_KEYS, SEQUENCE_KEYS, _building
 
 
 class _Builders:
@@ -147,11 +148,7 @@ class _Builders:
                 source=self.source,
             )
         scheme = t.get("scheme", DEFAULTS["trigger.scheme"])
-        names = {
-            "static": ("sigma",),
-            "dynamic": ("sigma", "rho", "vartheta", "theta", "mu0"),
-            "periodic": (),
-        }[scheme]
+        names = RULE_KEYS[scheme]
         self._only(
             "trigger",
             t,
@@ -241,14 +238,7 @@ class _Builders:
         steps = self.get("simulation.steps", 500) if steps is None else steps
         T = self.model().sampling_time
         kind = a.get("sequence", DEFAULTS["attack.sequence"])
-        used = {
-            "none": (),
-            "reference": (),
-            "random": (),
-            "periodic": ("period", "length", "offset", "count"),
-            "intervals": ("intervals",),
-            "persistent": ("start_step",),
-        }[kind]
+        used = SEQUENCE_KEYS[kind]
         self._only(
             "attack",
             a,
@@ -392,12 +382,7 @@ def _topology_cached(key: str, where: str, source: str) -> Topology:
 
 def _build_topology(spec: dict, where: str, source: str) -> Topology:
     kind = spec.get("kind", DEFAULTS["topology.kind"])
-    used = {
-        "bidirectional": ("n",),
-        "bidirectional_leader": ("n",),
-        "edges": ("n", "edges"),
-        "laplacian": ("n", "laplacian"),
-    }[kind]
+    used = KIND_KEYS[kind]
     extra = [k for k in spec if k not in (*used, "kind")]
     if extra:
         raise ConfigError(

@@ -10,7 +10,9 @@ from dataclasses import dataclass, field
 
 from ..errors import ConfigError
 from .builders import _Builders
-from .schema import SCHEMA, _plain, _split_key, _validate, excluded
+from .overrides import excluded
+from .parsing import _split_key, _validate
+from .schema import SCHEMA, _plain
 
 __all__ = ["Config"]
 
@@ -102,7 +104,7 @@ class Config(_Builders):
 
         The command line's rule: a flag (or ``--set``) overrides its key and clears the keys
         and sections that give the same thing another way (see
-        :func:`~platoon_design.config.schema.excluded`), e.g. ``gains.file`` clears
+        :func:`~platoon_design.config.overrides.excluded`), e.g. ``gains.file`` clears
         ``[design]`` and ``attack.attacked_kv`` clears ``attack.gain_offset``. Keys given
         together in ``values`` are all kept (a conflict among them is still an error).
 

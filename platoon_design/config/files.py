@@ -9,7 +9,7 @@ from collections.abc import Callable, Mapping
 
 from ..errors import ConfigError
 from .core import Config
-from .schema import _read_bounded
+from .parsing import _read_bounded
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -8,11 +8,8 @@ from __future__ import annotations
 
 import contextlib
 import difflib
-import json
 import math
 import numbers
-import os
-import stat
 import sys
 from collections.abc import Mapping
 
@@ -26,11 +23,11 @@ from ..synthesis import METHODS, SPECTRA
 from ..triggering.design import CERTIFICATES, MULTIPLIERS, OBJECTIVES
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib
+    pass
 
-__all__ = ["DEFAULTS", "SCHEMA", "excluded", "parse_value"]
+__all__ = ["DEFAULTS", "SCHEMA"]
 
 
 # ---------------------------------------------------------------------------- value types
@@ -322,56 +319,6 @@ RULE_KEYS = {
     "dynamic": ("sigma", "rho", "vartheta", "theta", "mu0"),
     "periodic": (),
 }
-#: Setting the key clears these keys or whole sections (they give the same thing another way).
-_EXCLUSIVE = {
-    "gains.file": ("design", "gains.K"),
-    "gains.K": ("design", "gains.file"),
-    "attack.attacked_kv": ("attack.gain_offset",),
-    "attack.gain_offset": ("attack.attacked_kv",),
-}
-
-
-def excluded(key: str, value) -> tuple[str, ...]:
-    """Keys (``section.key``) and sections that setting ``key`` to ``value`` overrides.
-
-    A flag or ``--set`` on the command line overrides its key and clears these, e.g.
-    ``--gains FILE`` clears ``[design]`` (a design read from a file is not designed) and
-    ``--attacked-kv`` clears ``attack.gain_offset``; a key of ``[design]`` clears
-    ``[gains]``; ``topology.kind``, ``attack.sequence`` and ``trigger.scheme`` clear the keys
-    only other kinds read.
-
-    Examples
-    --------
-    >>> excluded("gains.file", "gd.json")
-    ('design', 'gains.K')
-    >>> excluded("topology.kind", "bidirectional")
-    ('topology.edges', 'topology.laplacian')
-    """
-    section, name = key.split(".", 1)
-    if key in _EXCLUSIVE:
-        return _EXCLUSIVE[key]
-    if section == "design":
-        return ("gains",)
-    for kind_key, keys in _KIND_TABLES.items():
-        if section != kind_key.split(".")[0]:
-            continue
-        if key == kind_key:  # a kind: the keys only the other kinds read
-            owners = {value} if value in keys else set(keys)
-        else:  # a key some kinds read: the keys only the others read
-            owners = {v for v, used in keys.items() if name in used} or set(keys)
-        mine = {k for v in owners for k in keys[v]}
-        others = {k for used in keys.values() for k in used} - mine
-        return tuple(f"{section}.{k}" for k in sorted(others))
-    return ()
-
-
-_KIND_TABLES = {
-    "topology.kind": KIND_KEYS,
-    "attack.sequence": SEQUENCE_KEYS,
-    "trigger.scheme": RULE_KEYS,
-}
-
-
 #: Defaults the configuration itself gives (keys whose default is not an API argument's):
 #: the one place they are written; the builders, the sweep and the CLI's help read them.
 DEFAULTS: dict[str, object] = {
@@ -443,84 +390,6 @@ def _check_table(table: Mapping, keys: dict[str, _Type], prefix: str, source: st
     return out
 
 
-def _validate(data: Mapping, source: str) -> dict:
-    if not isinstance(data, Mapping):
-        raise ConfigError(
-            f"{source}: a configuration must be a table of sections, got {type(data).__name__}",
-            source=source,
-        )
-    out = {}
-    for section, table in data.items():
-        if section not in SCHEMA:
-            close = _suggest(str(section), SCHEMA)
-            hint = f" (did you mean [{close}]?)" if close else ""
-            shown = str(section) if len(str(section)) <= _MAX_KEY else _key_text(section)
-            raise ConfigError(
-                f"{source}: unknown section [{shown}]{hint}; sections: {', '.join(SCHEMA)}",
-                key=str(section)[:_MAX_KEY],
-                source=source,
-            )
-        if table is None:
-            continue
-        if not isinstance(table, Mapping):
-            raise ConfigError(
-                f"{source}: [{section}] must be a table of keys, got {type(table).__name__} "
-                f"{_short(table)}",
-                key=str(section),
-                source=source,
-            )
-        out[section] = _check_table(table, SCHEMA[section], section, source)
-    return out
-
-
-def parse_value(text: str):
-    """Parse a command-line value: JSON or a TOML value if it parses, else the plain string.
-
-    Parameters
-    ----------
-    text : str
-        The value as typed (``--set key=TEXT``).
-
-    Returns
-    -------
-    object
-        A number, bool, list, table or string.
-
-    Examples
-    --------
-    >>> parse_value("0.5"), parse_value("[[0, 1], [1, 2]]"), parse_value("edges"), parse_value("true")
-    (0.5, [[0, 1], [1, 2]], 'edges', True)
-    """
-    try:
-        return json.loads(text)
-    except ValueError:
-        pass
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
-def _split_key(key: str, source: str) -> tuple[str, str]:
-    if not isinstance(key, str) or key.count(".") != 1:
-        raise ConfigError(
-            f"{source}: {_key_text(key)} is not a config key; give it as section.key, "
-            "e.g. design.xi",
-            key=str(key)[:_MAX_KEY],
-            source=source,
-        )
-    section, name = key.split(".")
-    if section not in SCHEMA:
-        raise ConfigError(
-            f"{source}: unknown section in {_key_text(key)}; sections: {', '.join(SCHEMA)}",
-            key=key[:_MAX_KEY],
-            source=source,
-        )
-    if name not in SCHEMA[section]:
-        raise _unknown(key, SCHEMA[section], f"[{section}]", source)
-    return section, name
-
-
 @contextlib.contextmanager
 def _building(section: str, source: str, *, api: bool = False):
     """Turn a ValueError/TypeError into a ConfigError naming the section.
@@ -541,31 +410,3 @@ def _building(section: str, source: str, *, api: bool = False):
         raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{source}: [{section}] {exc}", key=section, source=source) from exc
-
-
-#: Largest file the configuration reads (a configuration or a gain design is a few kB;
-#: a Laplacian of a long platoon may take a few MB).
-MAX_BYTES = 16 * 2**20
-
-
-def _read_bounded(path, name: str, *, key: str = "", noun: str = "the file") -> bytes:
-    """The bytes of a regular file of at most :data:`MAX_BYTES` (never reads further).
-
-    ``name`` starts the messages (the file, or ``source: key path``).
-    """
-    source = name.split(":")[0]
-    try:
-        with open(path, "rb") as fh:
-            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-                raise ConfigError(f"{name}: {noun} is not a regular file", key=key, source=source)
-            raw = fh.read(MAX_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"{name}: cannot read {noun}: {exc}", key=key, source=source) from exc
-    if len(raw) > MAX_BYTES:
-        raise ConfigError(
-            f"{name}: {noun} is larger than {MAX_BYTES // 2**20} MiB; a configuration holds "
-            "settings, not data",
-            key=key,
-            source=source,
-        )
-    return raw

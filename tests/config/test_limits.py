@@ -39,7 +39,7 @@ def test_dev_zero_is_refused_without_reading(tmp_path):
 
 
 def test_files_over_the_cap_are_refused(tmp_path):
-    from platoon_design.config.schema import MAX_BYTES
+    from platoon_design.config.parsing import MAX_BYTES
 
     big = tmp_path / "big.toml"
     big.write_bytes(b"#" * (MAX_BYTES + 1))
@@ -136,7 +136,7 @@ def test_gains_file_for_another_platoon_size_is_an_error(tmp_path):
 
 # ---------------------------------------------------------------------------- overrides
 def test_excluded_keys():
-    from platoon_design.config.schema import excluded
+    from platoon_design.config.overrides import excluded
 
     assert excluded("gains.file", "gd.json") == ("design", "gains.K")
     assert excluded("design.xi", 0.99) == ("gains",)
