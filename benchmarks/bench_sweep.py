@@ -36,7 +36,7 @@ import time
 
 import numpy as np
 
-from platoon_design.sweep import read_rows, run
+from platoon_design.sweep import plan, read_rows, run
 
 
 def config(tasks: int) -> dict:
@@ -211,6 +211,16 @@ def main() -> None:
         "(Dask workers are not children of this process: not counted)"
     )
     print(f"resume with every task done ({args.tasks} rows read, nothing run): {t_resume:.2f} s")
+    t0 = time.perf_counter()
+    n_plan = len(plan(cfg))
+    t_plan = time.perf_counter() - t0
+    print(
+        f"planning (points, seeds, task identities): {t_plan:.2f} s for {n_plan} tasks, "
+        f"{1e6 * t_plan / n_plan:.0f} us/task, {1e3 * t_plan / results['1 process'][0]:.1f} ms "
+        "per s of the 1-process run"
+    )
+    size = (tmp / "inline.jsonl").stat().st_size
+    print(f"output size: {size / args.tasks:.0f} bytes/row (each row carries params and inputs)")
     print(
         f"paired rounds ({args.rounds} x {args.block} tasks, alternating): 2 workers / 1 process "
         f"median {np.median(ratios):.2f}x (min {min(ratios):.2f}, max {max(ratios):.2f})"
