@@ -32,37 +32,45 @@ from platoon_design.triggering.modal import worst_initial_state
 
 
 def batch_check(d, runs: int = 1000, seed: int = 7, worst: int = 20) -> None:
-    """Random admissible attacks of the certified class against the certified envelope.
+    """Random admissible attacks of the certified class against the certified envelopes.
 
-    ``worst`` of the scenarios start along the certificate's least-contracted direction
-    (:func:`~platoon_design.triggering.modal.worst_initial_state`), the others at random.
+    ``worst`` of the scenarios start along the static certificate's least-contracted
+    direction (:func:`~platoon_design.triggering.modal.worst_initial_state`), the others at
+    random. Checked: the static rule with its certificate and, when the design has one, the
+    dynamic rule with its own; then envelopes 1 % and 0.1 % more optimistic.
     """
     b = AttackBudget.paper_example1()  # tau0 = 0.12: covered when the certified budget exceeds it
     masks = random_attack_masks(b, 500, runs, seed)
     x0 = random_initial_state(d.topology.n, seed, scenarios=runs)
     x0[np.flatnonzero(~masks[:, 0])[:worst]] = worst_initial_state(d.certificate, d.topology)
-    kw = dict(trigger=StaticTrigger(d.sigma), attack=(masks, GainAttack()), initial_state=x0)
-    ok = simulate_batch(d.topology, d.K, envelope=d.envelope(), **kw)
-    print(
-        f"  {runs} random admissible attacks (tau0 = {b.tau0:g} < certified budget "
-        f"{d.budget:.4g}; {worst} worst-direction initial states): {ok.num_violating} "
-        f"envelope violations, worst V/envelope {np.max(ok.max_ratio):.6f}, worst final "
-        f"error {np.max(ok.final_error):.3g}"
-    )
     c = d.certificate
-    for f in (1.01, 1.001):
-        env = Envelope(
-            c.P,
-            1 - (1 - c.alpha) / f,
-            c.gamma,
-            gain_attack=GainAttack(),
-            trigger=StaticTrigger(d.sigma),
-        )
-        bad = simulate_batch(d.topology, d.K, envelope=env, **kw).num_violating
+    cases = [("static", StaticTrigger(c.sigma), c.envelope(GainAttack()), c.budget)]
+    if d.dynamic is not None:
+        cases.append(("dynamic", d.trigger, d.envelope(), d.dynamic.budget))
+    for name, trig, env0, budget in cases:
+        kw = dict(trigger=trig, attack=(masks, GainAttack()), initial_state=x0)
+        ok = simulate_batch(d.topology, d.K, envelope=env0, **kw)
         print(
-            f"  the check can fail: safe-step factor (1 - alpha)/{f:g} "
-            f"({100 * (f - 1):g} % more optimistic): {bad} runs violate it"
+            f"  {name} rule: {runs} random admissible attacks (tau0 = {b.tau0:g} < certified "
+            f"budget {budget:.4g}; {worst} worst-direction initial states): "
+            f"{ok.num_violating} envelope violations, worst V/envelope "
+            f"{np.max(ok.max_ratio):.6f}, worst final error {np.max(ok.final_error):.3g}, "
+            f"mean broadcasts/vehicle {ok.counts.mean():.1f}"
         )
+        for f in (1.01, 1.001):
+            env = Envelope(
+                env0.P,
+                1 - (1 - env0.alpha) / f,
+                env0.gamma,
+                mu_weight=env0.mu_weight,
+                gain_attack=GainAttack(),
+                trigger=trig,
+            )
+            bad = simulate_batch(d.topology, d.K, envelope=env, **kw).num_violating
+            print(
+                f"    the check can fail: safe-step factor (1 - alpha)/{f:g} "
+                f"({100 * (f - 1):g} % more optimistic): {bad} runs violate it"
+            )
 
 
 def main() -> None:
@@ -70,21 +78,28 @@ def main() -> None:
     ap.add_argument("--n", type=int, nargs="+", default=[6])
     ap.add_argument("--range", dest="comm_range", type=int, nargs="+", default=[3])
     args = ap.parse_args()
+    ref = DwellTime.from_sequence(AttackSequence.reference())
     for n in args.n:
         for r in args.comm_range:
             t0 = time.perf_counter()
             print(f"\nN = {n}, communication range {r}, attacked k_v = 3.25 on every follower")
-            print(format_rows(comparison(n, r)))
+            d = None
+            if n == 6 and r == 3:  # the acceptance case: also the dynamic rule, consensus by 86 s
+                d = co_design(
+                    None,
+                    BandwidthLimits(3),
+                    n=6,
+                    attack=GainAttack(),
+                    budget=ref,
+                    scheme="dynamic",
+                    max_consensus_time=86.0,
+                )
+            print(format_rows(comparison(n, r, design=d)))
             print(f"  ({time.perf_counter() - t0:.1f} s)")
-    d = co_design(
-        None,
-        BandwidthLimits(3),
-        n=6,
-        attack=GainAttack(),
-        budget=DwellTime.from_sequence(AttackSequence.reference()),
-    )
-    print(f"\n{d}")
-    batch_check(d)
+            if d is not None:
+                print(f"\n{d}")
+                print(f"  search: {d.search['timings']}")
+                batch_check(d)
 
 
 if __name__ == "__main__":

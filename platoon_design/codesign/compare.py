@@ -12,7 +12,8 @@ r"""One comparison table: the paper's design, today's certified design, the co-d
   certified by the mode-dependent certificate (decay only) and the best one-step budget at
   ``σ = 0``.
 * **(c) co-design** — :func:`~platoon_design.codesign.co_design` under the communication
-  range, the reference attack's dwell class required.
+  range, the reference attack's dwell class required; **(c′)** its dynamic rule (56)–(57)
+  at the same ``σ`` when ``scheme="dynamic"`` found one that broadcasts less.
 
 Broadcasts are per vehicle over ``steps`` steps (``t ≥ 1``), without attack and under the
 reference attack (12 attacked steps every 100, ``k_v = 3.25`` on every follower); consensus
@@ -40,14 +41,13 @@ __all__ = ["comparison", "format_rows"]
 def _sim(topology, K, sigma, x0, steps, model):
     from ..simulation import StaticTrigger, simulate
 
+    trig = StaticTrigger(sigma) if isinstance(sigma, float | int) else sigma
     ref = AttackSequence.reference(steps, sampling_time=model.sampling_time)
-    r0 = simulate(
-        topology, K, trigger=StaticTrigger(sigma), steps=steps, initial_state=x0, model=model
-    )
+    r0 = simulate(topology, K, trigger=trig, steps=steps, initial_state=x0, model=model)
     r1 = simulate(
         topology,
         K,
-        trigger=StaticTrigger(sigma),
+        trigger=trig,
         attack=(ref, GainAttack()),
         steps=steps,
         initial_state=x0,
@@ -64,6 +64,8 @@ def comparison(
     seed: int = 0,
     grid: int = 14,
     candidates: int = 3,
+    scheme: str = "static",
+    max_consensus_time: float | None = None,
     design=None,
 ) -> list[dict]:
     """Rows (a), (b), (b′), (c) of the comparison (module docstring).
@@ -79,6 +81,10 @@ def comparison(
     seed : int
         Random initial state for ``n ≠ 6``.
     grid, candidates : int
+        Passed to :func:`~platoon_design.codesign.co_design`.
+    scheme : {"static", "dynamic"}
+        Passed to :func:`~platoon_design.codesign.co_design` (``"dynamic"`` adds row (c′)).
+    max_consensus_time : float, optional
         Passed to :func:`~platoon_design.codesign.co_design`.
     design : CoDesign, optional
         A co-design already computed for these ``n``, ``comm_range`` and the reference class
@@ -110,11 +116,11 @@ def comparison(
     bd = Topology.bidirectional(n)
     rows = []
 
-    def row(design, top, Kx, sigma, certified, budget, secs, note, name):
-        b0, b1, ct = _sim(top, Kx, sigma, x0, steps, model)
+    def row(label, top, Kx, sigma, certified, budget, secs, note, name, trigger=None):
+        b0, b1, ct = _sim(top, Kx, sigma if trigger is None else trigger, x0, steps, model)
         rows.append(
             {
-                "design": design,
+                "design": label,
                 "topology": name,
                 "lambda_max": float(top.lambda_max),
                 "K": [float(Kx[0, 0]), float(Kx[0, 1])],
@@ -183,69 +189,77 @@ def comparison(
     )
     rows[-1]["budget_sigma0"] = b_m
     t0 = time.perf_counter()
-    if design is not None:
-        if design.topology.n != n:
-            raise ValueError(f"design is for {design.topology.n} followers, not n={n}")
-        d = design
+    if design is None:
+        try:
+            design = co_design(
+                model,
+                BandwidthLimits(comm_range),
+                n=n,
+                attack=GainAttack(),
+                budget=ref_class,
+                grid=grid,
+                candidates=candidates,
+                seed=seed,
+                scheme=scheme,
+                max_consensus_time=max_consensus_time,
+            )
+        except InfeasibleDesignError as exc:
+            best = exc.details.get("best_budget")
+            design = co_design(
+                model,
+                BandwidthLimits(comm_range),
+                n=n,
+                attack=GainAttack(),
+                budget=None,
+                grid=grid,
+                candidates=candidates,
+                seed=seed,
+                objective="max_sigma",
+            )
+            row(
+                "(c) co-design (decay only)",
+                design.topology,
+                design.K,
+                design.sigma,
+                True,
+                None,
+                time.perf_counter() - t0,
+                "reference class not certifiable by one-step certificates: best certified "
+                f"budget {best if best is None else f'{best:.4g}'} < {r_ref:.3g}",
+                f"range {comm_range}",
+            )
+            rows[-1]["budget_sigma0"] = best
+            return rows
+    elif design.topology.n != n:
+        raise ValueError(f"design is for {design.topology.n} followers, not n={n}")
+    secs = design.search.get("timings", {}).get("total", math.nan)
+    c = design.certificate
+    row(
+        "(c) co-design, static rule",
+        design.topology,
+        design.K,
+        c.sigma,
+        True,
+        c.budget,
+        secs,
+        f"budget > {r_ref:.3g} required (reference dwell class)",
+        f"range {comm_range}",
+    )
+    if design.dynamic is not None:
+        dc = design.dynamic
         row(
-            "(c) co-design",
-            d.topology,
-            d.K,
-            d.sigma,
+            "(c') co-design, dynamic rule",
+            design.topology,
+            design.K,
+            dc.sigma,
             True,
-            d.budget,
-            d.search.get("timings", {}).get("total", math.nan),
-            f"budget > {r_ref:.3g} required (reference dwell class)",
+            dc.budget,
+            secs,
+            f"rho={dc.rho:.3g}, vartheta={dc.vartheta:.3g}, theta={dc.theta:.4g}, "
+            f"mu0={design.mu0:g}",
             f"range {comm_range}",
+            trigger=dc.trigger(design.mu0),
         )
-        return rows
-    try:
-        d = co_design(
-            model,
-            BandwidthLimits(comm_range),
-            n=n,
-            attack=GainAttack(),
-            budget=ref_class,
-            grid=grid,
-            candidates=candidates,
-            seed=seed,
-        )
-        row(
-            "(c) co-design",
-            d.topology,
-            d.K,
-            d.sigma,
-            True,
-            d.budget,
-            time.perf_counter() - t0,
-            f"budget > {r_ref:.3g} required (reference dwell class)",
-            f"range {comm_range}",
-        )
-    except InfeasibleDesignError as exc:
-        best = exc.details.get("best_budget")
-        d = co_design(
-            model,
-            BandwidthLimits(comm_range),
-            n=n,
-            attack=GainAttack(),
-            budget=None,
-            grid=grid,
-            candidates=candidates,
-            seed=seed,
-        )
-        row(
-            "(c) co-design (decay only)",
-            d.topology,
-            d.K,
-            d.sigma,
-            True,
-            None,
-            time.perf_counter() - t0,
-            "reference class not certifiable by one-step certificates: best certified "
-            f"budget {best if best is None else f'{best:.4g}'} < {r_ref:.3g}",
-            f"range {comm_range}",
-        )
-        rows[-1]["budget_sigma0"] = best
     return rows
 
 

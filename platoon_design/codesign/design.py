@@ -50,7 +50,9 @@ from ..model import PlatoonModel
 from ..topology import Topology
 from ..triggering.modal import (
     ModalCertificate,
+    ModalDynamicCertificate,
     certify_modal,
+    dynamic_certificate,
     largest_sigma_modal,
     mode_sigma_limit,
     recheck_modal,
@@ -97,11 +99,18 @@ class CoDesign:
     consensus_time : dict
         First consensus time (s) in each scenario (``nan``: not reached).
     certificate : ModalCertificate
+        The static certificate (for ``scheme="dynamic"`` the base of ``dynamic``).
     recheck : dict
         :func:`~platoon_design.triggering.modal.recheck_modal` of the certificate (full
         ``4N×4N`` matrix with ``np.kron``, adversarial per-vehicle samples).
     search : dict
         What was searched: topologies, gains screened/simulated/certified, timings (s).
+    scheme : {"static", "dynamic"}
+        The rule chosen; ``alpha``, ``gamma``, ``budget`` and ``broadcasts`` are those of it.
+    dynamic : ModalDynamicCertificate or None
+        ``ρ, ϑ, θ`` and the certificate of the dynamic rule (``V = ϑσ·δᵀPδ + Σμ_i``).
+    mu0 : float or None
+        ``μ_i(0)`` of the dynamic rule's simulations.
     """
 
     objective: str
@@ -121,6 +130,9 @@ class CoDesign:
     certificate: ModalCertificate = field(repr=False)
     recheck: dict = field(repr=False)
     search: dict = field(repr=False)
+    scheme: str = "static"
+    dynamic: ModalDynamicCertificate | None = field(default=None, repr=False)
+    mu0: float | None = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         def f(v):
@@ -155,14 +167,18 @@ class CoDesign:
 
     @property
     def trigger(self):
-        """The certified :class:`~platoon_design.simulation.StaticTrigger`."""
+        """The certified rule (:class:`~platoon_design.simulation.StaticTrigger` or dynamic)."""
         from ..simulation import StaticTrigger
 
+        if self.dynamic is not None:
+            return self.dynamic.trigger(self.mu0)
         return StaticTrigger(self.sigma)
 
     def envelope(self):
         """The certified one-step envelope for :func:`~platoon_design.simulate_batch`."""
         ga = None if self.attacked_kv is None else GainAttack(attacked_kv=self.attacked_kv)
+        if self.dynamic is not None:
+            return self.dynamic.envelope(ga, mu0=self.mu0)
         return self.certificate.envelope(ga)
 
 
@@ -279,8 +295,13 @@ def _scenarios(n, steps, initial_states, seed, model):
 
 
 def _run(topology, K, sigma, x0s, steps, seq, attack, model):
-    """Mean broadcasts per vehicle and worst first-consensus time for each scenario."""
+    """Mean broadcasts per vehicle and worst first-consensus time for each scenario.
+
+    ``sigma`` is a static threshold or a trigger object.
+    """
     from ..simulation import StaticTrigger, simulate
+
+    trig = StaticTrigger(sigma) if isinstance(sigma, float | int) else sigma
 
     out_b, out_t = {}, {}
     cases = [("no_attack", None)]
@@ -292,7 +313,7 @@ def _run(topology, K, sigma, x0s, steps, seq, attack, model):
             r = simulate(
                 topology,
                 K,
-                trigger=StaticTrigger(sigma),
+                trigger=trig,
                 attack=atk,
                 steps=steps,
                 initial_state=x0,
@@ -327,6 +348,8 @@ def co_design(
     initial_states=None,
     attack_sequence: AttackSequence | None = None,
     seed: int = 0,
+    scheme: str = "static",
+    mu0: float = 1.0,
     solver: str = "CLARABEL",
 ) -> CoDesign:
     r"""Search topology, gain and static trigger together; certify and rank the designs.
@@ -376,6 +399,14 @@ def co_design(
     attack_sequence : AttackSequence, optional
         The admissible attack of the ranking scenario (default: ``AttackSequence.reference``).
     seed : int
+    scheme : {"static", "dynamic"}
+        ``"dynamic"``: after the static design, the dynamic rule (56)–(57) at the same ``σ``
+        is tried for ``ϑ`` in (0.05, 0.1, 0.2, 0.4), ``ρ`` at the certified ``α`` and the
+        smallest ``θ`` whose certificate still meets the requirements (bisection on the
+        certificate, :func:`~platoon_design.triggering.modal.dynamic_certificate`); it
+        replaces the static rule when it broadcasts less in the ranking scenarios.
+    mu0 : float
+        ``μ_i(0)`` of the dynamic rule (not part of the certificate's rates).
     solver : str
 
     Returns
@@ -418,6 +449,8 @@ def co_design(
     steps = check_int("steps", steps, low=1)
     n = check_int("n", n, low=1, allow_none=True)
     seed = check_int("seed", seed, low=0)
+    scheme = check_choice("scheme", scheme, ("static", "dynamic"))
+    mu0 = check_real("mu0", mu0, low=0.0, low_open=True)
     if (
         not isinstance(kp_range, tuple | list)
         or len(kp_range) != 2
@@ -617,6 +650,14 @@ def co_design(
         }
         for _, c, _, k, bb, cc in ranked
     ]
+    dyn, dyn_info = None, []
+    if scheme == "dynamic" and cert.sigma > 0:
+        t0 = time.perf_counter()
+        dyn, b, ct, dyn_info = _dynamic(
+            cert, top, K, b, ct, r_req, required_decay, max_ct, mu0, x0s, steps, seq, attack, model
+        )
+        timings["dynamic"] = time.perf_counter() - t0
+        info["dynamic"] = dyn_info
     g0 = certify_modal(top, K, sigma=0.0, model=model, solver=solver)
     rc = recheck_modal(cert, top, model=model, samples=4000, rng=seed) if n <= 60 else {}
     info["timings"] = {**timings, "total": time.perf_counter() - t_start}
@@ -627,15 +668,85 @@ def co_design(
         attacked_kv=None if attack is None else float(attack.attacked_gain(K)[0, 1]),
         sigma=cert.sigma,
         gain_decay=g0.alpha,
-        alpha=cert.alpha,
-        gamma=cert.gamma,
-        budget=cert.budget,
+        alpha=cert.alpha if dyn is None else dyn.alpha,
+        gamma=cert.gamma if dyn is None else dyn.gamma,
+        budget=cert.budget if dyn is None else dyn.budget,
         required_budget=r_req,
         required_class=r_class,
-        covered=None if r_req is None else bool(cert.budget is not None and cert.budget > r_req),
+        covered=None
+        if r_req is None
+        else bool(
+            (cert.budget if dyn is None else dyn.budget) is not None
+            and (cert.budget if dyn is None else dyn.budget) > r_req
+        ),
         broadcasts=b,
         consensus_time=ct,
         certificate=cert,
         recheck=rc,
         search=info,
+        scheme="static" if dyn is None else "dynamic",
+        dynamic=dyn,
+        mu0=None if dyn is None else mu0,
     )
+
+
+def _dynamic(
+    cert,
+    top,
+    K,
+    b_static,
+    ct_static,
+    r_req,
+    required_decay,
+    max_ct,
+    mu0,
+    x0s,
+    steps,
+    seq,
+    attack,
+    model,
+):
+    """Best certified dynamic rule at the static design's σ, or the static rule if it wins."""
+    tried = []
+    best = (float(np.mean(list(b_static.values()))), None, b_static, ct_static)
+    for vt in (0.05, 0.1, 0.2, 0.4):
+        rho = min(cert.alpha * (1 + 1e-9), 1.0 - vt - 1e-9)
+        if not rho > 0:
+            continue
+
+        def ok(th, vt=vt, rho=rho):
+            dc = dynamic_certificate(cert, rho=rho, vartheta=vt, theta=th, model=model)
+            good = dc.alpha >= required_decay and (
+                r_req is None or (dc.budget is not None and dc.budget > r_req)
+            )
+            return dc if good else None
+
+        lo = vt / (1.0 - rho) * (1 + 1e-9)  # μ ≥ 0 needs θ ≥ ϑ/(1 − ρ)
+        dc = ok(lo)
+        if dc is None:  # smallest θ meeting the budget: bisection on the certificate
+            hi = 2 * lo
+            while ok(hi) is None and hi < 1e9:
+                lo, hi = hi, 4 * hi
+            if hi >= 1e9:
+                continue
+            while hi / lo > 1.01:
+                mid = math.sqrt(lo * hi)
+                lo, hi = (lo, mid) if ok(mid) is not None else (mid, hi)
+            dc = ok(hi)
+        bb, cc = _run(top, K, dc.trigger(mu0), x0s, steps, seq, attack, model)
+        good = all(math.isfinite(v) and (max_ct is None or v <= max_ct) for v in cc.values())
+        mean = float(np.mean(list(bb.values())))
+        tried.append(
+            {
+                "rho": dc.rho,
+                "vartheta": vt,
+                "theta": dc.theta,
+                "budget": dc.budget,
+                "broadcasts": bb,
+                "consensus_time": cc,
+            }
+        )
+        if good and mean < best[0]:
+            best = (mean, dc, bb, cc)
+    _, dc, bb, cc = best
+    return dc, bb, cc, tried

@@ -125,3 +125,27 @@ def test_json_round_trip(fixed):
     assert d2 == fixed
     assert repr(d2).startswith("CoDesign(objective='max_sigma'")
     assert all(math.isfinite(v) for v in fixed.consensus_time.values())
+
+
+def test_dynamic_scheme_keeps_the_budget_and_survives_a_batch():
+    d = co_design(
+        None,
+        SWITCHED,
+        attack=GainAttack(),
+        budget=DwellTime(12, 88),
+        gain=[[0.08392, 0.779]],
+        scheme="dynamic",
+    )
+    assert d.covered
+    tried = d.search["dynamic"]
+    assert tried and all(t["budget"] > 0.12 for t in tried)
+    if d.scheme == "dynamic":
+        assert np.mean(list(d.broadcasts.values())) <= min(
+            np.mean(list(r["broadcasts"].values())) for r in d.search["ranking"]
+        )
+    masks = random_attack_masks(AttackBudget.paper_example1(), 500, 300, 3)
+    res = simulate_batch(
+        SWITCHED, d.K, trigger=d.trigger, attack=(masks, GainAttack()), envelope=d.envelope(), rng=3
+    )
+    assert res.num_violating == 0
+    assert CoDesign.from_dict(json.loads(json.dumps(d.to_dict()))) == d

@@ -24,7 +24,9 @@ from platoon_design.simulation import StaticTrigger, simulate
 from platoon_design.triggering import largest_sigma
 from platoon_design.triggering.modal import (
     ModalCertificate,
+    ModalDynamicCertificate,
     certify_modal,
+    dynamic_certificate,
     largest_sigma_modal,
     lifted_sigma_limit,
     modal_sigma,
@@ -172,3 +174,24 @@ def test_json_round_trip(paper):
     c2 = ModalCertificate.from_dict(json.loads(json.dumps(c.to_dict())))
     assert c2 == c
     assert "ModalCertificate(sigma=1e-05" in repr(c)
+
+
+def test_dynamic_rule_certificate_along_trajectories():
+    top = Topology.from_edges(6, SWITCHED)
+    K = np.array([[0.267, 1.369]])
+    c = certify_modal(top, K, sigma=2e-3, attack=GainAttack(), objective="max_budget")
+    d = dynamic_certificate(c, rho=max(c.alpha, 0.01), vartheta=0.2, theta=50.0)
+    assert d.alpha == pytest.approx(c.alpha)
+    assert d.gamma >= c.gamma - 1e-12  # the μ term can only add growth
+    ref = AttackSequence.reference()
+    run = simulate(top, K, trigger=d.trigger(1.0), attack=(ref, GainAttack()), steps=500)
+    V = run.lyapunov(d.P) + run.mu.sum(axis=1)
+    ratio = V[1:] / V[:-1]
+    att = ref.mask[:500]
+    assert ratio[~att].max() <= 1 - d.alpha + 1e-9
+    assert ratio[att].max() <= 1 + d.gamma + 1e-9
+    assert ModalDynamicCertificate.from_dict(json.loads(json.dumps(d.to_dict()))) == d
+    with pytest.raises(ValueError, match="theta"):
+        dynamic_certificate(c, rho=0.5, vartheta=0.4, theta=0.5)
+    with pytest.raises(ValueError, match="sigma > 0"):
+        dynamic_certificate(certify_modal(top, K, sigma=0.0), rho=0.1, vartheta=0.2, theta=50.0)
