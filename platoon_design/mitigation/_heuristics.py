@@ -20,6 +20,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
+from scipy.linalg.lapack import dpbtrf as _dpbtrf
 
 _TOL = 1e-9
 
@@ -41,10 +42,22 @@ class LinkSpace:
         self.cap = limits.follower_cap()
         self.fanout = math.inf if limits.leader_fanout is None else limits.leader_fanout
         self.max_links = math.inf if limits.max_links is None else limits.max_links
-        req = set(limits.required_links)
-        self.required = np.array([p in req for p in self.links], dtype=bool)
-        self.index = {p: e for e, p in enumerate(self.links)}
+        # candidate links are sorted (i, j): their codes i·(n+1) + j are increasing
+        self._codes = self.a * (n + 1) + self.b
+        self.required = np.zeros(self.E, dtype=bool)
+        if limits.required_links:
+            self.required[self.lookup(limits.required_links)] = True
         self.evals = 0
+
+    def lookup(self, pairs) -> np.ndarray:
+        """Indices of the links ``pairs`` (``(i, j)``, ``i < j``) in the candidate set, ``-1``
+        where a pair is not a candidate; vectorised (no per-link Python)."""
+        ij = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        codes = ij[:, 0] * (self.n + 1) + ij[:, 1]
+        pos = np.searchsorted(self._codes, codes)
+        pos = np.minimum(pos, max(self.E - 1, 0))
+        hit = self.E > 0 and (self._codes[pos] == codes)
+        return np.where(hit, pos, -1)
 
     # ------------------------------------------------------------------ assembly
     def band(self, x: np.ndarray) -> np.ndarray:
@@ -75,14 +88,7 @@ class LinkSpace:
                 return float(w[0]), float(w[-1])
             return float(w[0]), float(w[-1]), V[:, 0], V[:, max(0, n - q) :]
         ab = self.band(x)
-        lo = float(
-            sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))[0]
-        )
-        hi = float(
-            sla.eig_banded(
-                ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1)
-            )[0]
-        )
+        lo, hi = banded_extremes(ab)
         if not vectors:
             return lo, hi
         # eigenvectors by (block) inverse iteration with banded Cholesky solves, O(N b²) each:
@@ -160,12 +166,62 @@ class LinkSpace:
         """``k`` interleaved balanced paths ``j, j+k, j+2k, …`` pinned at ``j = 1..k``
         (links not in the candidate set are dropped, required links added)."""
         x = np.zeros(self.E, dtype=bool)
-        for j in range(1, k + 1):
-            for u, w in [(0, j)] + [(v, v + k) for v in range(j, self.n + 1 - k, k)]:
-                e = self.index.get((u, w))
-                if e is not None:
-                    x[e] = True
+        pins = np.arange(1, k + 1)
+        v = np.arange(1, self.n + 1 - k)
+        pairs = np.concatenate(
+            [np.stack([np.zeros(k, np.int64), pins], 1), np.stack([v, v + k], 1)]
+        )
+        e = self.lookup(pairs)
+        x[e[e >= 0]] = True
         return x | self.required
+
+
+#: Absolute accuracy of :func:`banded_extremes` inside the search (eigenvalues are
+#: ``O(degree)``; the search resolves ``λ`` to ``1e-9``).
+SEARCH_ATOL = 1e-12
+
+
+def _definite_edge(
+    ab: np.ndarray, lo: float, hi: float, *, upper: bool, atol: float, rtol: float
+) -> float:
+    """An end of the spectrum of the banded symmetric ``H`` (lower storage ``ab``) by bisection
+    on definiteness: ``σI − H ≻ 0`` iff ``σ > λ_max`` (``upper``), ``H − σI ≻ 0`` iff
+    ``σ < λ_min``. Each test is one banded Cholesky factorisation (LAPACK ``dpbtrf``,
+    ``O(N b²)``, backward stable); ``[lo, hi]`` must bracket the eigenvalue. Stops when
+    ``hi − lo ≤ atol + rtol·hi``."""
+    M = -ab if upper else ab.copy()
+    d0 = M[0].copy()
+    while hi - lo > atol + rtol * abs(hi):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        M[0] = d0 + mid if upper else d0 - mid
+        definite = _dpbtrf(M, lower=1)[1] == 0
+        if definite == upper:
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+def banded_extremes(
+    ab: np.ndarray, *, atol: float = SEARCH_ATOL, rtol: float = 0.0
+) -> tuple[float, float]:
+    """``(λ_min, λ_max)`` of a grounded Laplacian ``H`` in lower band storage ``ab``.
+
+    Bisection on banded Cholesky factorisations (:func:`_definite_edge`), ``O(N b²)`` per
+    step, about 42 steps per end at the default ``atol``; ``rtol=4·eps`` gives both ends to a
+    few ulps (as :attr:`Topology.lambda_max <platoon_design.topology.Topology.lambda_max>`
+    does). It replaces ``scipy.linalg.eig_banded(select="i")``, which allocates an ``N×N``
+    work matrix (``O(N²)`` time and memory). Brackets: ``0 ≤ λ_min ≤ min_i H_ii`` and
+    ``max_i H_ii ≤ λ_max ≤ 2 max_i H_ii`` (Gershgorin: the off-diagonal row sum of ``H`` is
+    the follower degree, at most the degree ``H_ii``).
+    """
+    d = ab[0]
+    dmax = float(d.max())
+    lo = _definite_edge(ab, 0.0, float(d.min()), upper=False, atol=atol, rtol=rtol)
+    hi = _definite_edge(ab, dmax, 2.0 * dmax, upper=True, atol=atol, rtol=rtol)
+    return lo, hi
 
 
 def _inverse_iteration(ab: np.ndarray, sigma: float, q: int, *, upper_end: bool, iters: int = 4):
@@ -198,9 +254,17 @@ class LocalSearch:
     """Repair + improvement moves on a :class:`LinkSpace`."""
 
     def __init__(
-        self, space: LinkSpace, deadline: float, shortlist: int = 8, tick=None, kicks: bool = True
+        self,
+        space: LinkSpace,
+        deadline: float,
+        shortlist: int = 8,
+        tick=None,
+        kicks: bool = True,
+        target: float = -math.inf,
     ):
         self.kicks = kicks
+        #: certified lower bound on the optimal λ_max: once met, swaps cannot help
+        self.target = target
         self.s = space
         self.deadline = deadline
         self.S = shortlist
@@ -361,6 +425,8 @@ class LocalSearch:
                     break
             if improved:
                 continue
+            if lmax <= self.target + 1e-8 * (1.0 + abs(self.target)):
+                break  # λ_max meets the certified bound (the search's own test of optimality)
             # 2) swap: drop a high-sensitivity link, add the best repairing link
             h = s.sens(z)
             for e in cand:

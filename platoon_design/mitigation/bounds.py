@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg.lapack import dpttrf as _dpttrf
 
 from .._checks import check_int
 from .limits import BandwidthLimits
@@ -155,20 +155,52 @@ def simple_path_bound(n: int, k: int) -> float:
 
 
 def _beta(m: int) -> float:
-    """``min_p λ_max(L(P_m) + e_p e_pᵀ)`` by a tridiagonal solve for each ``p`` (by symmetry,
-    ``p`` in the first half)."""
+    """``β(m) = min_p λ_max(L(P_m) + e_p e_pᵀ)`` over every pinned vertex ``p`` at once, ``O(m)``
+    per bisection step.
+
+    ``σI − T_p`` (``T_p = L(P_m) + e_p e_pᵀ``) differs from ``σI − L(P_m)`` only in entry
+    ``(p, p)``, so its twisted ``LDLᵀ`` factorisation at ``p`` reuses the forward pivots
+    ``f_i`` (rows ``< p``) and the backward pivots ``g_i`` (rows ``> p``) of ``σI − L(P_m)``:
+    by Sylvester's law of inertia ``σI − T_p ≻ 0`` iff ``f_1..f_{p−1} > 0``,
+    ``g_{p+1}..g_m > 0`` and ``γ_p = σ − a_p − 1 − 1/f_{p−1} − 1/g_{p+1} > 0``. Two
+    tridiagonal factorisations (LAPACK ``dpttrf``) test every ``p``; ``β(m)`` is the smallest
+    ``σ`` at which some ``σI − T_p`` is definite, found by bisection (no assumption on where
+    the minimum is attained).
+    """
     if m == 1:
         return 1.0
-    off = -np.ones(m - 1)
-    base = np.full(m, 2.0)
-    base[0] = base[-1] = 1.0
-    best = math.inf
-    for p in range((m + 1) // 2):
-        d = base.copy()
-        d[p] += 1.0
-        lam = sla.eigvalsh_tridiagonal(d, off, select="i", select_range=(m - 1, m - 1))[0]
-        best = min(best, float(lam))
-    return best
+    a = np.full(m, 2.0)
+    a[0] = a[-1] = 1.0
+    ones = np.ones(m - 1)
+    idx = np.arange(m)
+    lo, hi = 2.0, 5.0  # λ_max(L(P_m)) ≥ 2; Gershgorin row sums of T_p are at most 5
+    while hi - lo > 4 * np.finfo(float).eps * hi:
+        mid = 0.5 * (lo + hi)
+        if _some_pinned_path_definite(mid - a, ones, idx):
+            hi = mid
+        else:
+            lo = mid
+    return 0.5 * (lo + hi)
+
+
+def _some_pinned_path_definite(D: np.ndarray, E: np.ndarray, idx: np.ndarray) -> bool:
+    """Whether ``tridiag(E, D, E) − e_p e_pᵀ`` is positive definite for some ``p`` (twisted
+    factorisations, see :func:`_beta`)."""
+    m = D.size
+    f, _, info_f = _dpttrf(D, E)
+    g, _, info_b = _dpttrf(D[::-1].copy(), E)
+    g = g[::-1]
+    # f_i > 0 for every i < p (0-based) and g_i > 0 for every i > p
+    p_hi = m - 1 if info_f == 0 else info_f - 1
+    p_lo = 0 if info_b == 0 else m - info_b
+    if p_lo > p_hi:
+        return False
+    p = idx[p_lo : p_hi + 1]
+    gamma = D[p] - 1.0
+    left, right = p > 0, p < m - 1
+    gamma[left] -= 1.0 / f[p[left] - 1]
+    gamma[right] -= 1.0 / g[p[right] + 1]
+    return bool((gamma > 0).any())
 
 
 def structural_lower_bound(n: int, limits: BandwidthLimits | int) -> float:

@@ -22,9 +22,14 @@ topologies that lack them. Because adding a link adds a positive semi-definite t
 
 from __future__ import annotations
 
+import functools
 import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 
 from .. import _serial
 from .._checks import check_int, check_type
@@ -133,15 +138,7 @@ class BandwidthLimits:
     # ------------------------------------------------------------------ queries
     def candidate_links(self, n: int) -> tuple[tuple[int, int], ...]:
         """All links ``(i, j)`` on ``n`` followers allowed by the range and not forbidden."""
-        n = check_int("n", n, low=1)
-        r = self.comm_range
-        forb = set(self.forbidden_links)
-        return tuple(
-            (i, j)
-            for i in range(n + 1)
-            for j in range(i + 1, min(n, i + r) + 1)
-            if (i, j) not in forb
-        )
+        return _candidate_links(self, check_int("n", n, low=1))
 
     def follower_cap(self) -> float:
         """Degree cap of a follower (``inf`` when unlimited)."""
@@ -149,7 +146,9 @@ class BandwidthLimits:
 
     def effective_fanout(self, n: int) -> int:
         """Largest number of pins a topology on ``n`` followers can have under these limits."""
-        pins = sum(1 for i, _ in self.candidate_links(n) if i == 0)
+        n = check_int("n", n, low=1)
+        forb = set(self.forbidden_links)
+        pins = sum(1 for j in range(1, min(n, self.comm_range) + 1) if (0, j) not in forb)
         return pins if self.leader_fanout is None else min(pins, self.leader_fanout)
 
     def violations(self, topology: Topology) -> list[str]:
@@ -271,19 +270,11 @@ class BandwidthLimits:
 
     def _check_connected(self, n: int, cand) -> None:
         """Every follower is reachable from the leader through the allowed links."""
-        # connectivity of every allowed link (union-find, O(len(cand)))
-        parent = list(range(n + 1))
-
-        def find(a):
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            return a
-
-        for i, j in cand:
-            parent[find(i)] = find(j)
-        root = find(0)
-        cut_off = [v for v in range(1, n + 1) if find(v) != root]
+        # connectivity of every allowed link (sparse connected components, O(len(cand)))
+        ij = np.asarray(cand, dtype=np.int64).reshape(-1, 2)
+        A = sp.coo_matrix((np.ones(len(ij)), (ij[:, 0], ij[:, 1])), shape=(n + 1, n + 1))
+        labels = csgraph.connected_components(A, directed=False)[1]
+        cut_off = [int(v) for v in np.flatnonzero(labels != labels[0])]
         if cut_off:
             raise InfeasibleLimitsError(
                 f"followers {cut_off[:20]} cannot be reached from the leader with the allowed "
@@ -301,3 +292,17 @@ class BandwidthLimits:
     def from_dict(cls, data: dict) -> BandwidthLimits:
         """Inverse of :meth:`to_dict`."""
         return _serial.from_dict(cls, data)
+
+
+@functools.lru_cache(maxsize=16)
+def _candidate_links(limits: BandwidthLimits, n: int) -> tuple[tuple[int, int], ...]:
+    """The candidate links of :meth:`BandwidthLimits.candidate_links` (cached: the searches
+    ask for them several times, and long platoons have ``O(N r)`` of them)."""
+    r = limits.comm_range
+    forb = set(limits.forbidden_links)
+    return tuple(
+        (i, j)
+        for i in range(n + 1)
+        for j in range(i + 1, min(n, i + r) + 1)
+        if not forb or (i, j) not in forb
+    )

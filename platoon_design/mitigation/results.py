@@ -4,7 +4,7 @@ Conventions
 -----------
 * Candidates are ranked by ``λ_max`` (smaller first), ties (within ``1e-9``) by larger
   ``λ_min``, then by fewer links (:func:`rank_key`).
-* Eigenvalues are those of ``H`` (numpy/LAPACK), re-computed from the topology.
+* Eigenvalues are those of ``H``, re-computed from the link set (:class:`TopologyCandidate`).
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ class TopologyCandidate:
     ----------
     topology : Topology
     lambda_min, lambda_max : float
-        Extreme eigenvalues of ``H`` (numpy/LAPACK, re-computed from the topology).
+        Extreme eigenvalues of ``H``, re-computed from the link set: LAPACK ``eigh`` for
+        ``N ≤ 400``, else bisection on banded Cholesky factorisations to a few ulps.
     """
 
     topology: Topology

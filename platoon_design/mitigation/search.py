@@ -41,7 +41,7 @@ from ..errors import InfeasibleLimitsError
 from ..topology import Topology
 from . import bounds as _bounds
 from ._branch_bound import _BranchAndBound
-from ._heuristics import LinkSpace, LocalSearch, seeds
+from ._heuristics import LinkSpace, LocalSearch, banded_extremes, seeds
 from .limits import BandwidthLimits
 from .relaxation import sdp_relaxation
 from .results import (
@@ -155,12 +155,24 @@ def _print_progress(p: SearchProgress) -> None:
 
 # ----------------------------------------------------------------------------- front ends
 def _candidate(space: LinkSpace, x: np.ndarray) -> TopologyCandidate:
-    links = [space.links[e] for e in np.flatnonzero(x)]
-    topo = Topology.from_edges(space.n, links)
-    ev = topo.eigenvalues if space.n <= 400 else None
-    if ev is not None:
+    links = tuple(space.links[e] for e in np.flatnonzero(x))
+    topo = Topology(space.n, links, (1.0,) * len(links))
+    if space.n <= 400:
+        ev = topo.eigenvalues
         return TopologyCandidate(topo, float(ev[0]), float(ev[-1]))
-    return TopologyCandidate(topo, topo.lambda_min, topo.lambda_max)
+    # both ends to a few ulps by bisection on banded Cholesky factorisations, O(N b²) a step
+    lmin, lmax = banded_extremes(space.band(x), atol=0.0, rtol=4 * np.finfo(float).eps)
+    return TopologyCandidate(topo, lmin, lmax)
+
+
+def _candidates(space: LinkSpace, pool, deadline: float) -> list[TopologyCandidate]:
+    """Candidates of the ranked ``pool``, the first always, the others until the deadline."""
+    out = []
+    for x in pool:
+        if out and time.perf_counter() > deadline:
+            break
+        out.append(_candidate(space, x))
+    return out
 
 
 def _heuristic_budget(n: int) -> float:
@@ -170,7 +182,7 @@ def _heuristic_budget(n: int) -> float:
 
 
 def _key_of(space: LinkSpace, c: TopologyCandidate) -> tuple:
-    return tuple(sorted(space.index[p] for p in c.links))
+    return tuple(sorted(int(e) for e in space.lookup(c.links)))
 
 
 def _candidate_from_key(space: LinkSpace, key) -> TopologyCandidate:
@@ -217,7 +229,7 @@ def _heuristic_pool(
             best = min(min((v[0] for v in pool.values()), default=math.inf), current)
             prog("heuristic", space.evals, best, lb)
 
-    ls = LocalSearch(space, deadline, tick=tick, kicks=kicks)
+    ls = LocalSearch(space, deadline, tick=tick, kicks=kicks, target=lb)
     k_eff = space.limits.effective_fanout(space.n)
     proven = False
     for x0 in seeds(space, k_eff):
@@ -284,8 +296,10 @@ def search_topologies(
     method : {"auto", "exact", "heuristic"}
         ``"auto"``: exact for ``n ≤ 14`` with at most 44 candidate links, else heuristic.
     time_limit : float, optional
-        Seconds for the whole search; an exact search that hits it returns its incumbents,
-        not proven.
+        Seconds for the search: the local search and the branch and bound look at the clock
+        inside their loops and stop at it, returning their incumbents, not proven
+        (``time_limit_reached``); the ``O(N)`` set-up and the final eigenvalue re-check of
+        the returned candidates are not interrupted (about 3 s for ``N = 10⁵``).
     list_time_limit : float or None, default 10
         Exact search only. The optimum is proven first (phase 1, limited only by
         ``time_limit``); completing the exact ranked list of ``top`` candidates (phase 2)
@@ -297,8 +311,8 @@ def search_topologies(
         second; a callable receives a :class:`SearchProgress` at the same pace.
     sdp : {"auto", True, False}
         Compute the SDP relaxation bound: ``"auto"`` only when the result is not proven
-        otherwise. It runs after the search and is not limited by ``time_limit`` (about 3 s
-        for N = 1000 with range 3).
+        otherwise and the time limit is not spent. It runs after the search and cannot be
+        interrupted (about 3 s for N = 1000 with range 3).
     solver : str, default "CLARABEL"
         Solver of the SDP relaxation.
 
@@ -338,8 +352,9 @@ def search_topologies(
     pool = _heuristic_pool(
         space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact"
     )
-    nodes, complete, timed_out = space.evals, False, False
-    cands: list[TopologyCandidate] = [_candidate(space, x) for x in pool]
+    nodes, complete = space.evals, False
+    timed_out = time.perf_counter() > deadline  # the local search stopped at the deadline
+    cands: list[TopologyCandidate] = _candidates(space, pool, deadline)
     if method == "exact":
         cands, nodes, complete, timed_out, exhaustive = _exact_search(
             space,
@@ -364,7 +379,9 @@ def search_topologies(
     cands = sorted(uniq.values(), key=rank_key)
     best = cands[0].lambda_max
     proven = "exhaustive" in bounds or best <= lb + 1e-8 * (1 + best)
-    if (sdp is True) or (sdp == "auto" and not proven):
+    # "auto" skips the relaxation once the time limit is spent (it cannot be interrupted)
+    late = time.perf_counter() > deadline
+    if (sdp is True) or (sdp == "auto" and not proven and not late):
         lb = _add_sdp_bound(bounds, lb, n, limits, floor, solver)
         proven = proven or best <= lb + 1e-8 * (1 + best)
     lb = min(lb, best)  # never above a feasible point (floating-point safety)

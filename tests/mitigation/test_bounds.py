@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -178,3 +179,50 @@ def test_bound_inputs_are_checked():
         pinned_path_lambda_max(3, ends=3)
     with pytest.raises(ValueError, match="solver"):
         sdp_relaxation(6, lim, solver="NOPE")
+
+
+@pytest.mark.parametrize("m", [*range(1, 41), 97])
+def test_beta_is_the_minimum_over_every_pin_position(m):
+    # independent reference: a dense eigvalsh for each pinned vertex p (fact 3, β(m))
+    from platoon_design.mitigation.bounds import _beta
+
+    L = 2 * np.eye(m) - np.eye(m, k=1) - np.eye(m, k=-1)
+    L[0, 0] = L[-1, -1] = 1.0
+    if m == 1:
+        L[0, 0] = 0.0
+    ref = min(np.linalg.eigvalsh(L + np.diag(np.eye(m)[p]))[-1] for p in range(m))
+    assert abs(_beta(m) - ref) < 1e-12
+
+
+def test_structural_bound_of_a_million_followers():
+    # issue 12.4: one tridiagonal solve per pin position made the bound O(N²) (hours here);
+    # the twisted factorisations test every position at once, O(N) per bisection step
+    n = 10**6
+    t0 = time.perf_counter()
+    lb = structural_lower_bound(n, BandwidthLimits(3))
+    assert time.perf_counter() - t0 < 20.0
+    m = -(-n // 3)
+    exact = 2.0 + 2.0 * math.cos(2.0 * math.pi / (2 * m + 1))  # fact 2, attained (fact 3)
+    assert exact - 1e-8 <= lb <= exact
+
+
+@pytest.mark.parametrize("n", [49, 120, 300])
+def test_banded_extremes_against_eigvalsh(n):
+    from platoon_design.mitigation._heuristics import banded_extremes
+
+    rng = np.random.default_rng(n)
+    edges = [
+        (i, j)
+        for i in range(n + 1)
+        for j in range(i + 1, min(n, i + 3) + 1)
+        if j == i + 1 or rng.random() < 0.4
+    ]
+    H = Topology.from_edges(n, edges).H
+    ab = np.zeros((4, n))
+    for k in range(4):
+        ab[k, : n - k] = np.diagonal(H, -k)
+    w = np.linalg.eigvalsh(H)
+    lo, hi = banded_extremes(ab)
+    assert abs(lo - w[0]) < 1e-11 and abs(hi - w[-1]) < 1e-11
+    lo, hi = banded_extremes(ab, atol=0.0, rtol=4 * np.finfo(float).eps)
+    assert abs(lo - w[0]) < 1e-12 * max(1.0, w[0]) + 1e-14 and abs(hi - w[-1]) < 1e-13

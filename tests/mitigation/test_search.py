@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import time
 from functools import cache
 
 import numpy as np
@@ -152,17 +153,21 @@ def test_exact_search_matches_brute_force(case):
     ref = _bf(n, r, kw, floor)
     assert ref, "every case here is feasible"
     lim = BandwidthLimits(r, **kw)
-    res = search_topologies(n, lim, lambda_min_floor=floor, top=5, method="exact")
+    top = 20
+    res = search_topologies(
+        n, lim, lambda_min_floor=floor, top=top, method="exact", list_time_limit=None
+    )
     opt = ref[0][0]
     assert res.method == "exact" and res.proven_optimal and res.complete
     assert abs(res.lambda_max - opt) < 1e-9
     assert res.lower_bound <= opt + 1e-12
     assert res.gap < 1e-8  # the true gap is 0: the optimum is known
-    # the whole ranked list agrees (values, not the non-unique argmins)
+    # the whole ranked list agrees at every rank (values, not the non-unique argmins, so ties
+    # may come in any order): a list reported complete is exactly the top-20 of brute force
     got = [(c.lambda_max, c.lambda_min, c.num_links) for c in res.candidates]
-    assert len(got) == min(5, len(ref))
-    for (gm, gn, gl), (bm, bn, bl) in zip(got, ref, strict=False):
-        assert abs(gm - bm) < 1e-9 and abs(gn - bn) < 1e-9 and gl == bl
+    assert len(got) == min(top, len(ref))
+    for rank, ((gm, gn, gl), (bm, bn, bl)) in enumerate(zip(got, ref, strict=False), start=1):
+        assert abs(gm - bm) < 1e-9 and abs(gn - bn) < 1e-9 and gl == bl, f"rank {rank}"
     # every candidate is admissible and its eigenvalues are re-computed correctly
     for c in res.candidates:
         assert lim.admits(c.topology)
@@ -266,6 +271,19 @@ def test_large_platoon_structural_bound_closes_the_gap():
     assert res.method == "heuristic" and res.proven_optimal
     assert abs(res.lambda_max - multi_path_lambda_max(300, 3)) < 1e-9
     assert res.gap < 1e-8
+
+
+def test_time_limit_is_honoured_by_long_platoons():
+    # issue 12.4: the structural bound was O(N²) and every eigenvalue evaluation allocated an
+    # N×N work matrix (eig_banded(select="i")), so N = 2·10⁴ ran for minutes whatever the
+    # time limit; now the bound is O(N) per bisection step and the search stops at the clock
+    n, limit = 20_000, 2.0
+    t0 = time.perf_counter()
+    res = search_topologies(n, BandwidthLimits(3), time_limit=limit)
+    wall = time.perf_counter() - t0
+    assert wall < limit + 8.0, wall  # set-up and the final re-check are O(N), not interrupted
+    assert res.proven_optimal and res.gap < 1e-8
+    assert abs(res.lambda_max - multi_path_lambda_max(n, 3)) < 1e-9
 
 
 def test_large_platoon_with_floor_reports_an_honest_gap():
