@@ -82,12 +82,18 @@ def disc_window(topology, model) -> dict:
         return float(np.max(1.0 - 2.0 * u * lams.real + u * u * mod2))
 
     lo, hi = float(us.min()), float(us.max())
-    if hi - lo <= 1e-15 * hi:
+    # f is the maximum of convex quadratics and its minimiser lies in [min u_l, max u_l]:
+    # bisection on the sign of the active quadratic's derivative, to machine precision
+    for _ in range(200):
         u = 0.5 * (lo + hi)
-    else:
-        u = float(
-            minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-14 * hi}).x
-        )
+        if not lo < u < hi:
+            break
+        j = int(np.argmax(1.0 - 2.0 * u * lams.real + u * u * mod2))
+        if lams.real[j] < u * mod2[j]:
+            hi = u
+        else:
+            lo = u
+    u = 0.5 * (lo + hi)
     xi_min = math.sqrt(max(f(u), 0.0))
     return {
         "low": xi_min,

@@ -118,6 +118,11 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     interlacing, ``H`` being a principal submatrix of ``L̄``), so both lower ends are below 1;
     it does become very thin for long platoons, ``(1 − O(1/N²), 1)``.
 
+    A directed topology gets the window of the complex consensus disc instead
+    (:mod:`platoon_design._general_design`): ``low`` is the smallest ``ξ`` of a disc
+    ``|λ − c| ≤ ξc`` containing every eigenvalue of ``H``, ``center`` its ``c`` (keys
+    ``low``, ``high``, ``low_disc``, ``center``, ``radius``, ``spectrum``, ``eigenvalues``).
+
     Parameters
     ----------
     topology : Topology
@@ -132,6 +137,10 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     """
     check_type("topology", topology, Topology)
     spectrum = check_choice("spectrum", spectrum, SPECTRA)
+    if topology.directed:
+        from ._general_design import disc_window
+
+        return disc_window(topology, PlatoonModel())
     la, lb = _spectrum_pair(topology, spectrum)
     r = la / lb
     rhs13 = (1 + r) / (1 - r) if r < 1 else math.inf

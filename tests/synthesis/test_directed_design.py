@@ -299,3 +299,28 @@ def test_xi_outside_disc_window_is_typed():
     topo = GRAPHS[0]
     with pytest.raises(InfeasibleDesignError, match="outside the admissible window"):
         design_gains(topo, MODELS["zoh"], xi=1.5)
+
+
+@pytest.mark.parametrize("r", [1, 2, 3])
+def test_disc_window_closed_form_for_real_spectra(r):
+    """Real spectrum [a, b]: the optimal disc has c = (a + b)/2 and ξ = (b − a)/(b + a)."""
+    from platoon_design import xi_window
+
+    t = Topology.predecessor_leader_following(7, r=r)
+    a, b = 1.0, float(r + 1)
+    w = xi_window(t)
+    assert w["center"] == pytest.approx((a + b) / 2, rel=1e-14)
+    assert w["low"] == pytest.approx((b - a) / (b + a), rel=1e-14, abs=1e-15)
+
+
+def test_disc_window_complex_spectrum_against_brute_force():
+    from platoon_design import xi_window
+
+    topo = next(t for t in GRAPHS if np.ptp(np.asarray(t.eigenvalues).imag) > 0.1)
+    lams = distinct_eigenvalues(topo)
+    c = np.linspace(0.05, 3 * np.abs(lams).max(), 200_001)
+    ratio = np.max(np.abs(lams[None, :] - c[:, None]), axis=1) / c
+    w = xi_window(topo)
+    assert w["low"] <= ratio.min() + 1e-12  # never worse than the grid's best
+    assert w["low"] >= ratio.min() - 1e-6  # and the grid resolves it to ~1e-6
+    assert np.max(np.abs(lams - w["center"])) <= w["low"] * w["center"] * (1 + 1e-12)
