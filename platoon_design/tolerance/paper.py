@@ -78,7 +78,7 @@ def paper_budget_row(
 
     Examples
     --------
-    On the paper's BD platoon (``paper_budget_row()``, about 7 s) the status is
+    On the paper's BD platoon (``paper_budget_row()``, a few tens of seconds) the status is
     ``"falsified"``; a smaller platoon runs in a few seconds:
 
     >>> from platoon_design import Topology, design_gains
