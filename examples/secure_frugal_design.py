@@ -94,7 +94,7 @@ def main() -> None:
                     scheme="dynamic",
                     max_consensus_time=86.0,
                 )
-            print(format_rows(comparison(n, r, design=d)))
+            print(format_rows(comparison(n, r, design=d, decay_only=n != 6)))
             print(f"  ({time.perf_counter() - t0:.1f} s)")
             if d is not None:
                 print(f"\n{d}")

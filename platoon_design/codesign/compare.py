@@ -67,6 +67,7 @@ def comparison(
     scheme: str = "static",
     max_consensus_time: float | None = None,
     design=None,
+    decay_only: bool = False,
 ) -> list[dict]:
     """Rows (a), (b), (b′), (c) of the comparison (module docstring).
 
@@ -86,6 +87,9 @@ def comparison(
         Passed to :func:`~platoon_design.codesign.co_design` (``"dynamic"`` adds row (c′)).
     max_consensus_time : float, optional
         Passed to :func:`~platoon_design.codesign.co_design`.
+    decay_only : bool, default False
+        Add row (d): the co-design without a required attack class (decay certified, the
+        attack budget whatever it comes out).
     design : CoDesign, optional
         A co-design already computed for these ``n``, ``comm_range`` and the reference class
         (row (c) is then not searched again).
@@ -245,6 +249,30 @@ def comparison(
         f"budget > {r_ref:.3g} required (reference dwell class)",
         f"range {comm_range}",
     )
+    if decay_only:
+        t1 = time.perf_counter()
+        d0 = co_design(
+            model,
+            BandwidthLimits(comm_range),
+            n=n,
+            attack=GainAttack(),
+            budget=None,
+            grid=grid,
+            candidates=candidates,
+            seed=seed,
+            max_consensus_time=max_consensus_time,
+        )
+        row(
+            "(d) co-design, decay only",
+            d0.topology,
+            d0.K,
+            d0.sigma,
+            True,
+            d0.budget,
+            time.perf_counter() - t1,
+            "no attack class required",
+            f"range {comm_range}",
+        )
     if design.dynamic is not None:
         dc = design.dynamic
         row(

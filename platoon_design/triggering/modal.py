@@ -52,6 +52,17 @@ certificate is one SDP with ``2N`` blocks of ``4×4`` coupled by that one scalar
 **Partial attacks** (a strict subset of followers) couple the modes: this module raises and
 the per-vehicle certificates of :mod:`.certificates` (or a full ``2N×2N`` ``P``) apply.
 
+**Episode (dwell-time and average-class) certificates** with ``σ > 0`` on the same kind of
+``V`` are those of :func:`~platoon_design.tolerance.attack_tolerance` with
+``method="modal"``: one ``2×2`` block per mode and per automaton node, the per-vehicle rules
+aggregated, one multiplier per edge shared by the modes (homogeneity fixes only one of them,
+so there the modes stay coupled). They need every follower attacked, like this module.
+
+**Dynamic rule** (:func:`dynamic_certificate`): with ``V = ϑσ·δᵀPδ + Σ_iμ_i`` and ``P`` of
+the static certificate at the same ``σ``, the decay is ``min(α, ρ)`` and the growth
+``max(γ_P(t), ϑ(t − 1)/θ − ρ)`` over multiplier ratios ``t ≥ 1`` (class docstring of
+:class:`ModalDynamicCertificate`).
+
 **Lifted (m-step) S-procedure** (:func:`lifted_sigma_limit`): ``V(δ(t+m)) ≤ (1−α)^m V(δ(t))``
 over ``[δ; ẽ(t); …; ẽ(t+m−1)]`` with one aggregated multiplier per step (shared by the
 modes; their sum normalised to 1). It contains the one-step certificate (``m = 1``) and is

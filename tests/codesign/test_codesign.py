@@ -149,3 +149,16 @@ def test_dynamic_scheme_keeps_the_budget_and_survives_a_batch():
     )
     assert res.num_violating == 0
     assert CoDesign.from_dict(json.loads(json.dumps(d.to_dict()))) == d
+
+
+def test_comparison_rows(fixed):
+    from platoon_design.codesign import comparison, format_rows
+
+    rows = comparison(6, 3, design=fixed)
+    by = {r["design"][:4]: r for r in rows}
+    assert not by["(a) "]["certified"]
+    assert by["(b') "[:4]]["sigma"] > by["(b) "]["sigma"]  # mode-dependent V certifies more
+    assert by["(b) "]["covers_reference"] is False
+    assert by["(c) "]["covers_reference"] is True
+    assert by["(c) "]["sigma"] == fixed.certificate.sigma
+    assert "co-design" in format_rows(rows)
