@@ -125,12 +125,19 @@ def _rho_at(model: PlatoonModel, K: np.ndarray, lam) -> np.ndarray:
     T = model.sampling_time
     kp, kv = float(K[0, 0]), float(K[0, 1])
     lam = np.asarray(lam, dtype=float)
-    tr = 2.0 - lam * T * kv
-    det = 1.0 - lam * T * (kv - T * kp)
-    disc = tr * tr - 4.0 * det
+    # Eigenvalues μ = 1 − z with z² − bz + aT = 0, b = λT·k_v, a = λT·k_p. The discriminant
+    # is formed as b² − 4aT, not as tr² − 4·det: both of those are ≈ 4 for small λ, and their
+    # difference would lose every digit of a margin 1 − ρ = O(λ) (long platoons, λ ~ 1/N²).
+    b = lam * T * kv
+    aT = lam * T * T * kp
+    disc = b * b - 4.0 * aT
     sq = np.sqrt(np.abs(disc))
-    real = (np.abs(tr) + sq) / 2.0
-    cplx = np.sqrt(np.abs(det))
+    # real roots: the small z without cancellation (2aT / (b + √disc)), the large one directly
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z_small = np.where(b + sq != 0, 2.0 * aT / (b + sq), 0.0)
+    real = np.maximum(np.abs(1.0 - z_small), np.abs(1.0 - (b + sq) / 2.0))
+    # complex pair: |μ|² = det = 1 − λT(k_v − T·k_p)
+    cplx = np.sqrt(np.abs(1.0 - (b - aT)))
     return np.where(disc >= 0, real, cplx)
 
 
@@ -240,7 +247,10 @@ class StabilityRegion:
 
     @classmethod
     def from_dict(cls, data: dict) -> StabilityRegion:
-        return cls(**data)
+        from ._support import check_record
+
+        keys = ("kp", "kv_low", "kv_high", "lambda_max", "sampling_time")
+        return cls(**check_record("StabilityRegion", data, keys))
 
 
 def _lambda_max_of(topology) -> float:
@@ -375,6 +385,7 @@ def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> flo
         Candidate Lyapunov matrix (symmetric positive definite).
     """
     model = _model(model)
+    check_type("topology", topology, Topology)
     if topology.directed or not model.is_paper_model:
         from .graph_certificates import closed_loop_certificate
 
