@@ -1,0 +1,497 @@
+#!/usr/bin/env python
+"""Mutation probe: can the tests fail? (issue 12, "The checks must be able to fail").
+
+Each mutation is one plausible bug: an exact source snippet of ``platoon_design/`` (it must
+occur exactly once in its file) replaced by a wrong variant, and the test files (or ids)
+that should catch it. For every mutation the script
+
+1. copies the repository's package, tests and examples into a temporary directory (the
+   working-tree files as they are now, or ``--head`` for the last commit), so the files in
+   the repository are never modified, whatever happens to this process;
+2. runs the listed tests once on the unmutated copy (``baseline``; a mutant is only
+   meaningful when its tests pass without it);
+3. applies the mutation to the copy, runs
+   ``python -m pytest -x -q -p no:cacheprovider <tests>`` there (``PYTHONPATH`` = the copy,
+   checked to be the package that is imported) with a time limit, and records the mutant as
+   ``killed`` (a test failed), ``survived`` (all passed), ``timeout`` or ``invalid`` (the
+   mutant does not even import: no evidence about the tests);
+4. restores the copy's file byte for byte (``try``/``finally``, checked by its SHA-256).
+
+It prints a table and exits with status 1 when a mutant survived or could not be run
+(snippet not found exactly once, baseline failing, timeout, invalid). Run by hand, not by
+``make test``::
+
+    .venv/bin/python tools/mutate.py               # every mutation
+    .venv/bin/python tools/mutate.py --list        # names, files, tests
+    .venv/bin/python tools/mutate.py -k trigger    # mutations whose name contains "trigger"
+    .venv/bin/python tools/mutate.py --head        # mutate the last commit instead
+
+``tests/test_mutate_tool.py`` checks the machinery (every snippet found exactly once in the
+current package, apply/restore byte-identical) without running the mutants.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import hashlib
+import os
+import pathlib
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+#: What a copy holds (relative to the repository root).
+COPIED = ("platoon_design", "tests", "examples", "pyproject.toml")
+
+
+@dataclasses.dataclass(frozen=True)
+class Mutation:
+    """One plausible bug: replace ``find`` (exactly once in ``path``) by ``replace``."""
+
+    name: str
+    path: str  # relative to the repository root
+    find: str
+    replace: str
+    tests: tuple[str, ...]  # pytest arguments: files or node ids, relative to the root
+    why: str = ""
+
+
+_TRIG = ("tests/test_triggering_forgery.py", "tests/test_triggering_certificates.py")
+_MODAL = ("tests/codesign/test_modal.py",)
+_BB = ("tests/mitigation/test_search.py::test_exact_search_matches_brute_force",)
+_ENGINE = ("tests/simulation/test_engine.py",)
+_GAIN = ("tests/test_synthesis.py",)
+_TOL = (
+    "tests/tolerance/test_dwell.py",
+    "tests/tolerance/test_average.py",
+    "tests/tolerance/test_words.py",
+)
+_SWEEP = ("tests/sweep/test_identity.py", "tests/sweep/test_resume_property.py")
+
+MUTATIONS: tuple[Mutation, ...] = (
+    # 1. trigger certificate re-checks: decay factor 1 − α → 1 + α
+    Mutation(
+        "trigger-recheck-decay",
+        "platoon_design/triggering/certificates.py",
+        "sp, 1.0 - c.alpha, lams)",
+        "sp, 1.0 + c.alpha, lams)",
+        _TRIG,
+        "recheck: decay factor 1 - alpha -> 1 + alpha (accepted a forged alpha = 0.5)",
+    ),
+    Mutation(
+        "trigger-recheck-growth",
+        "platoon_design/triggering/certificates.py",
+        "sp, 1.0 + c.gamma, lams)",
+        "sp, 1.0 + 1.5 * c.gamma, lams)",
+        _TRIG,
+        "recheck: growth factor 1 + gamma loosened to 1 + 1.5 gamma",
+    ),
+    Mutation(
+        "modal-recheck-decay",
+        "platoon_design/triggering/modal.py",
+        'phases = [("decay", certificate.K, 1.0 - certificate.alpha, certificate.tau_decay)]',
+        'phases = [("decay", certificate.K, 1.0 + certificate.alpha, certificate.tau_decay)]',
+        _MODAL,
+        "recheck_modal: decay factor 1 - alpha -> 1 + alpha",
+    ),
+    Mutation(
+        "modal-finish-decay",
+        "platoon_design/triggering/modal.py",
+        'blocks.numeric("nom", Pt, tau_d, s, 1.0 - a_rep)',
+        'blocks.numeric("nom", Pt, tau_d, s, 1.0 + a_rep)',
+        _MODAL,
+        "certify_modal's numpy re-check of the solution: 1 - alpha -> 1 + alpha",
+    ),
+    # 2. branch and bound pruning: > → >=
+    Mutation(
+        "bb-structure-size",
+        "platoon_design/mitigation/_branch_bound.py",
+        "if size[c] > ell:",
+        "if size[c] >= ell:",
+        _BB,
+        "_structure_ok: a pinned component of exactly ell vehicles pruned",
+    ),
+    Mutation(
+        "bb-structure-fragment",
+        "platoon_design/mitigation/_branch_bound.py",
+        "if sz + extra > ell:",
+        "if sz + extra >= ell:",
+        _BB,
+        "_structure_ok: a fragment that just fits pruned",
+    ),
+    Mutation(
+        "bb-structure-room",
+        "platoon_design/mitigation/_branch_bound.py",
+        "if need > cap_room:",
+        "if need >= cap_room:",
+        _BB,
+        "_structure_ok: vehicles that exactly fill the room pruned",
+    ),
+    Mutation(
+        "bb-structure-fragments",
+        "platoon_design/mitigation/_branch_bound.py",
+        "if future_pins == 0 and len(frags) > n - v:",
+        "if future_pins == 0 and len(frags) >= n - v:",
+        _BB,
+        "_structure_ok: as many fragments as undecided vehicles pruned",
+    ),
+    # 3. the static rule ‖e‖² ≥ σ‖q̂‖² → >
+    Mutation(
+        "static-rule-engine",
+        "platoon_design/simulation/engine.py",
+        "return ne >= tmp",
+        "return ne > tmp",
+        _ENGINE,
+        "simulate: broadcast when e > sigma q (never broadcasts from an equilibrium at 0)",
+    ),
+    Mutation(
+        "static-rule-general",
+        "platoon_design/simulation/general.py",
+        "(np.sum(e * e, axis=1) >= sigma * np.sum(q * q, axis=1))",
+        "(np.sum(e * e, axis=1) > sigma * np.sum(q * q, axis=1))",
+        ("tests/synthesis/test_general_simulation.py", "tests/simulation/test_engine.py"),
+        "simulate_general (other models): the same rule, >= -> >",
+    ),
+    # 4. the gain certificate re-check
+    Mutation(
+        "gain-recheck-decay",
+        "platoon_design/stability.py",
+        "m = lmi.min_eig((1 - decay_rate) * Pt - M.T @ Pt @ M) / nP",
+        "m = lmi.min_eig((1 + decay_rate) * Pt - M.T @ Pt @ M) / nP",
+        _GAIN,
+        "verify_certificate: decay factor 1 - alpha -> 1 + alpha",
+    ),
+    Mutation(
+        "gain-recheck-margin",
+        "platoon_design/stability.py",
+        "if m < -1e-9:",
+        "if m < -1e-2:",
+        _GAIN,
+        "verify_certificate: the rounding margin 1e-9 loosened to 1e-2",
+    ),
+    # 5. Lemma 1: 2/(T λmax) + T kp/2 → + T kp
+    Mutation(
+        "lemma1-upper",
+        "platoon_design/stability.py",
+        "2.0 / (T * lam) + T * kp / 2.0, lam, T)",
+        "2.0 / (T * lam) + T * kp, lam, T)",
+        ("tests/test_synthesis.py",),
+        "stability_region: Lemma 1's upper end with T kp instead of T kp / 2",
+    ),
+    # 6. tolerance episode certificates
+    Mutation(
+        "tolerance-valid-dwell",
+        "platoon_design/tolerance/certificates.py",
+        "return self.margin > MARGIN",
+        "return self.margin > MARGIN - 0.5",
+        _TOL,
+        "EpisodeCertificate.valid (dwell): max mu < 1 loosened to max mu < 1.5",
+    ),
+    Mutation(
+        "tolerance-valid-average",
+        "platoon_design/tolerance/certificates.py",
+        "return self.rate < -MARGIN",
+        "return self.rate < 0.2",
+        _TOL,
+        "EpisodeCertificate.valid (average): rate < 0 loosened to rate < 0.2",
+    ),
+    Mutation(
+        "tolerance-recheck-sprocedure",
+        "platoon_design/tolerance/certificates.py",
+        "mus[k] = min_mu(base, R0.T @ P[s] @ R0)",
+        "mus[k] = min_mu(base, R0.T @ P[s] @ R0) / 1.5",
+        _TOL,
+        "recheck (sigma > 0): every contraction mu_e understated by 1.5",
+    ),
+    Mutation(
+        "tolerance-recheck-sigma0",
+        "platoon_design/tolerance/certificates.py",
+        "mus[sel] = pnorm_sq(M[None], P[dst[sel]], P[src[sel]])",
+        "mus[sel] = pnorm_sq(M[None], P[dst[sel]], P[src[sel]]) / 1.5",
+        _TOL,
+        "recheck (sigma = 0): the contraction of the S^l edges understated by 1.5",
+    ),
+    # 7. sweep resume identity
+    Mutation(
+        "sweep-key-by-position",
+        "platoon_design/sweep/plan.py",
+        "key = identity.task_key(task, params, inputs, r, s)",
+        'key = identity.task_key(task, {"position": len(tasks)}, inputs, r, s)',
+        _SWEEP,
+        "tasks matched by their position in the given order, not by their parameters",
+    ),
+    Mutation(
+        "sweep-key-without-inputs",
+        "platoon_design/sweep/identity.py",
+        'ident = {"task": task, "params": params, "inputs": inputs, "repeat": repeat, "seed": seed}',
+        'ident = {"task": task, "params": params, "inputs": {}, "repeat": repeat, "seed": seed}',
+        _SWEEP,
+        "input files identified by name only (their content left out of the key)",
+    ),
+    Mutation(
+        "sweep-resume-no-identity-check",
+        "platoon_design/sweep/store.py",
+        "if k not in keys:",
+        "if False:",
+        _SWEEP,
+        "resume accepts rows that are no task of this sweep",
+    ),
+)
+
+
+# ---------------------------------------------------------------------------- machinery
+def sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def count(m: Mutation, root: pathlib.Path = ROOT) -> int:
+    """How often the mutation's snippet occurs in its file under ``root``."""
+    return (root / m.path).read_text(encoding="utf-8").count(m.find)
+
+
+def apply(m: Mutation, root: pathlib.Path) -> bytes:
+    """Apply ``m`` to the file under ``root``; return the original bytes (for :func:`restore`)."""
+    f = root / m.path
+    original = f.read_bytes()
+    text = original.decode("utf-8")
+    n = text.count(m.find)
+    if n != 1:
+        raise LookupError(f"{m.name}: the snippet occurs {n} times in {m.path}, not once")
+    f.write_bytes(text.replace(m.find, m.replace).encode("utf-8"))
+    return original
+
+
+def restore(m: Mutation, root: pathlib.Path, original: bytes) -> None:
+    """Write the original bytes back and check them."""
+    f = root / m.path
+    f.write_bytes(original)
+    if sha(f.read_bytes()) != sha(original):  # pragma: no cover - a failing disk
+        raise RuntimeError(f"{f} was not restored byte for byte")
+
+
+def _worktree_files() -> list[str]:
+    out = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard", "--", *COPIED],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    return [p for p in out.splitlines() if p and (ROOT / p).is_file()]
+
+
+def make_copy(dest: pathlib.Path, *, head: bool = False) -> pathlib.Path:
+    """Copy the package, tests, examples and pyproject into ``dest`` (working tree or HEAD)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    if head:
+        arch = subprocess.run(
+            ["git", "archive", "--format=tar", "HEAD", *COPIED],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=arch, check=True)
+        return dest
+    for rel in _worktree_files():
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, target)
+    return dest
+
+
+def _env(copy: pathlib.Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(copy) + (
+        os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else ""
+    )
+    env["MPLBACKEND"] = "Agg"
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    env.pop("PYTEST_ADDOPTS", None)
+    return env
+
+
+def check_import(copy: pathlib.Path, python: str) -> None:
+    """The copy, not the editable install of the repository, must be what is imported."""
+    r = subprocess.run(
+        [python, "-c", "import platoon_design, sys; sys.stdout.write(platoon_design.__file__)"],
+        cwd=copy,
+        env=_env(copy),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    got = pathlib.Path(r.stdout.strip() or "?").resolve()
+    if r.returncode or copy.resolve() not in got.parents:
+        raise RuntimeError(f"the copy is not what gets imported: {got} ({r.stderr.strip()[-300:]})")
+
+
+@dataclasses.dataclass
+class Run:
+    status: str  # passed / failed / timeout / error (collection, usage, interrupted)
+    seconds: float
+    failed: str  # first failing test id or error line
+    tail: str
+
+
+_FAILED = re.compile(r"^(FAILED|ERROR) (\S+)", re.M)
+
+
+def run_tests(copy: pathlib.Path, tests, python: str, timeout: float) -> Run:
+    cmd = [python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd,
+        cwd=copy,
+        env=_env(copy),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        _kill(proc)
+        out = proc.communicate()[0] or ""
+        return Run("timeout", time.perf_counter() - t0, f"> {timeout:g} s", out[-2000:])
+    except BaseException:  # Ctrl-C: stop the tests, then let the caller restore the file
+        _kill(proc)
+        raise
+    dt = time.perf_counter() - t0
+    hit = _FAILED.search(out)
+    first = hit.group(2) if hit else ""
+    if proc.returncode == 0:
+        return Run("passed", dt, "", out[-2000:])
+    if proc.returncode == 1:
+        return Run("failed", dt, first, out[-4000:])
+    last = next((ln for ln in reversed(out.splitlines()) if ln.strip()), "")
+    return Run("error", dt, first or last[:120], out[-4000:])
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(Exception):
+        proc.wait(timeout=10)
+
+
+@dataclasses.dataclass
+class Outcome:
+    mutation: Mutation
+    verdict: str  # killed / survived / timeout / invalid / not-found / baseline-failed
+    seconds: float = 0.0
+    by: str = ""
+
+
+def probe(
+    mutations, *, head: bool, python: str, timeout: float, baseline: bool, keep: bool, verbose: bool
+) -> list[Outcome]:
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="platoon-mutate-"))
+    outcomes: list[Outcome] = []
+    try:
+        copy = make_copy(tmp / "repo", head=head)
+        check_import(copy, python)
+        base_runs: dict[tuple, Run] = {}
+        for m in mutations:
+            n = count(m, copy)
+            if n != 1:
+                outcomes.append(Outcome(m, "not-found", by=f"snippet occurs {n} times"))
+                _say(outcomes[-1])
+                continue
+            if baseline and m.tests not in base_runs:
+                base_runs[m.tests] = run_tests(copy, m.tests, python, timeout)
+                if verbose or base_runs[m.tests].status != "passed":
+                    b = base_runs[m.tests]
+                    print(f"  baseline {' '.join(m.tests)}: {b.status} in {b.seconds:.1f} s")
+            b = base_runs.get(m.tests)
+            if b is not None and b.status != "passed":
+                outcomes.append(Outcome(m, "baseline-failed", b.seconds, b.failed))
+                _say(outcomes[-1])
+                continue
+            original = apply(m, copy)
+            try:
+                r = run_tests(copy, m.tests, python, timeout)
+            finally:
+                restore(m, copy, original)
+            verdict = {
+                "failed": "killed",
+                "passed": "survived",
+                "timeout": "timeout",
+                "error": "invalid",
+            }[r.status]
+            outcomes.append(Outcome(m, verdict, r.seconds, r.failed))
+            _say(outcomes[-1])
+            if verbose and verdict != "killed":
+                print(r.tail)
+    finally:
+        if keep:
+            print(f"copy kept in {tmp}")
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return outcomes
+
+
+def _say(o: Outcome) -> None:
+    print(f"  {o.mutation.name:32s} {o.verdict:15s} {o.seconds:7.1f} s  {o.by}", flush=True)
+
+
+def table(outcomes) -> str:
+    w = max([len(o.mutation.name) for o in outcomes] + [8])
+    lines = [f"{'mutation':{w}s}  {'verdict':15s} {'time':>8s}  killed by / note", "-" * (w + 60)]
+    for o in outcomes:
+        lines.append(f"{o.mutation.name:{w}s}  {o.verdict:15s} {o.seconds:7.1f}s  {o.by}")
+    killed = sum(o.verdict == "killed" for o in outcomes)
+    lines.append(f"{killed} of {len(outcomes)} mutants killed")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-k", dest="pattern", help="only mutations whose name contains this")
+    ap.add_argument("--list", action="store_true", help="list the mutations and exit")
+    ap.add_argument("--head", action="store_true", help="mutate the last commit (git archive)")
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds per pytest run")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated runs")
+    ap.add_argument("--keep", action="store_true", help="keep the temporary copy")
+    ap.add_argument("-v", "--verbose", action="store_true", help="show pytest output tails")
+    ap.add_argument("--python", default=str(ROOT / ".venv" / "bin" / "python"))
+    a = ap.parse_args(argv)
+    sel = [m for m in MUTATIONS if not a.pattern or a.pattern in m.name]
+    if not sel:
+        print(f"no mutation matches {a.pattern!r}", file=sys.stderr)
+        return 2
+    if a.list:
+        for m in sel:
+            print(
+                f"{m.name}\n    {m.path}: {m.find!r}\n    -> {m.replace!r}\n    tests: {' '.join(m.tests)}\n    {m.why}"
+            )
+        return 0
+    t0 = time.perf_counter()
+    try:
+        outcomes = probe(
+            sel,
+            head=a.head,
+            python=a.python,
+            timeout=a.timeout,
+            baseline=not a.no_baseline,
+            keep=a.keep,
+            verbose=a.verbose,
+        )
+    except KeyboardInterrupt:
+        print("interrupted (the repository was never modified; the copy is removed)")
+        return 130
+    print()
+    print(table(outcomes))
+    print(f"total {time.perf_counter() - t0:.0f} s ({'HEAD' if a.head else 'working tree'})")
+    return 0 if all(o.verdict == "killed" for o in outcomes) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
