@@ -143,13 +143,38 @@ def test_notes_pair_needs_two_lyapunov_functions(gd):
     assert budget_bound(0.01975, 1.093) < lim["budget_max"]
 
 
-def test_bd_sigma_1e6(designs):
-    """σ = 10⁻⁶: α = 0.00474, same for both multiplier structures (computed, cross-checked below)."""
+def test_bd_sigma_1e6(gd, designs):
+    """σ = 10⁻⁶: α = 0.004741, γ = 1.2334 for both multiplier structures, from references
+    computed here with the oracles' own S-procedure (numpy, original coordinates):
+
+    * the best α over every 2×2 ``P`` and ``τ`` by brute force (0.0047464): ``max_decay``
+      reports the exact α of the joint solution at ``α_best·(1 − 10⁻³)`` (solver accuracy
+      aside), so it lies in ``[α_best(1 − 1.1·10⁻³), α_best]``;
+    * γ of the reported ``P`` (best multiplier by an exact 1-D search) equals the reported γ,
+      and no nearby ``P`` with the same decay has a smaller γ (local optimality; a 4-parameter
+      brute force over ``P`` and both ``τ``, about a minute, gave 1.233353).
+    """
+    A, B, K = gd.model.A, gd.model.B, gd.K
+    Kg = ATTACK.attacked_gain(K)
+    lams = [gd.topology.lambda_min, gd.topology.lambda_max]
+    a_best, _, _ = O.best_sprocedure_alpha(A, B, lams, K, 1e-6, np.random.default_rng(0))
+    assert abs(a_best * (1 - 1e-3) - 0.004741) < 5e-6  # the pinned figure, from the oracle
     pv, ag = designs[("per_vehicle", 1e-6)], designs[("aggregated", 1e-6)]
     for d in (pv, ag):
-        assert abs(d.alpha - 0.004741) < 5e-6
-        assert abs(d.gamma - 1.2334) < 5e-4
+        assert a_best * (1 - 1.1e-3) <= d.alpha <= a_best + 1e-9
         assert abs(d.budget - budget_bound(d.alpha, d.gamma)) < 1e-15
+    d = ag
+    a_P = O.best_tau_rate(A, B, lams, K, d.P, 1e-6)
+    g_P = O.best_tau_rate(A, B, lams, Kg, d.P, 1e-6, growth=True)
+    assert a_P >= d.alpha - 1e-9 and abs(g_P - d.gamma) < 2e-5 * d.gamma
+    assert abs(g_P - 1.2334) < 5e-4  # the pinned figure, from the oracle
+    assert abs(pv.gamma - g_P) < 5e-4
+    rng = np.random.default_rng(3)
+    for _ in range(6):  # nearby P with at least the same decay do not grow less
+        Q = rng.standard_normal((2, 2))
+        Pn = d.P + 1e-3 * np.linalg.norm(d.P) * (Q + Q.T)
+        if O.best_tau_rate(A, B, lams, K, Pn, 1e-6) >= d.alpha:
+            assert O.best_tau_rate(A, B, lams, Kg, Pn, 1e-6, growth=True) >= g_P * (1 - 1e-5)
 
 
 @pytest.mark.parametrize("multipliers", ["per_vehicle", "aggregated"])

@@ -158,3 +158,47 @@ def test_inaccurate_warning_points_at_the_callers_line(gd, monkeypatch):
     with pytest.warns(SolverInaccurateWarning) as rec:
         design_triggering(gd, sigma=1e-6, multipliers="aggregated")
     assert {w.filename for w in rec} == {__file__}
+
+
+# ---------------------------------------------------------------------------- issue 12.8
+@pytest.mark.parametrize("n", [1000, 3000])
+def test_long_bd_platoon_certifies_the_gains_decay_at_sigma_zero(n):
+    """BD, N ≥ 1000, Riccati gain (cond P ≈ 1e11 at N = 1000): the aggregated certificate at
+    σ = 0 exists and reaches the spectral limit 1 − ρ² (computed here from H's tridiagonal
+    eigenvalues with scipy and 2×2 eigenvalues with numpy, not with the package's solvers)."""
+    import scipy.linalg as sla
+
+    from platoon_design import GainAttack
+
+    gdn = design_gains(Topology.bidirectional(n))
+    H = gdn.topology.H
+    H = H.toarray() if hasattr(H, "toarray") else np.asarray(H)
+    lam = sla.eigh_tridiagonal(np.diag(H), np.diag(H, 1), eigvals_only=True)
+    A, B, K = gdn.model.A, gdn.model.B, gdn.K
+    Kg = GainAttack().attacked_gain(K)
+    rho = max(max(abs(np.linalg.eigvals(A - x * B @ K))) for x in (lam[0], lam[-1]))
+    rho_g = max(max(abs(np.linalg.eigvals(A - x * B @ Kg))) for x in (lam[0], lam[-1]))
+    d = design_triggering(gdn, multipliers="aggregated")
+    assert d.sigma == 0.0
+    assert (1 - rho**2) * 0.99 <= d.alpha <= 1 - rho**2
+    assert d.gamma >= rho_g**2 - 1 - 1e-12
+    from platoon_design.triggering import recheck
+
+    chk = recheck(_certificate_of(d), gdn, GainAttack())
+    assert chk["num_blocks"] == n and chk["decay_max_eig"] < 0 and chk["growth_max_eig"] < 0
+
+
+def _certificate_of(d):
+    from platoon_design.triggering import Certificate
+
+    return Certificate(
+        sigma=d.sigma,
+        scheme=d.scheme,
+        multipliers=d.multipliers,
+        alpha=d.alpha,
+        gamma=d.gamma,
+        budget=d.budget,
+        P=d.P,
+        multipliers_decay=d.multipliers_decay,
+        multipliers_growth=d.multipliers_growth,
+    )

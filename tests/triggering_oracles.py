@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linprog, minimize
+from scipy.optimize import linprog, minimize, minimize_scalar
 
 
 def gains_per_vehicle(K, Kg, mask, n):
@@ -270,3 +270,87 @@ def _worst_pair(A, B, H, Kv, P, sigma, alpha, rng, grid, starts=4):
         if val > best:
             best, best_z = val, (d.reshape(n, 2), e.reshape(n, 2))
     return best_z
+
+
+def sprocedure_rate(A, B, lams, Kk, P, tau, sigma, *, growth=False):
+    """Exact rate of the aggregated S-procedure for one ``P`` and one multiplier ``τ > 0``.
+
+    Built here from its definition, in original coordinates ``ζ = [δ; e]`` (no scaling): the
+    ``4×4`` blocks ``C(λ) = F_λᵀPF_λ − diag(P, 0) + τ(σλ²[I, I]ᵀ[I, I] − diag(0, I))`` with
+    ``F_λ = [A − λBK, −λBK]``; the LMI ``C + α·diag(P, 0) ⪯ 0`` (decay) or
+    ``C − γ·diag(P, 0) ⪯ 0`` (growth) holds iff the ``e`` block is negative definite and the
+    Schur complement ``S ⪯ −αP`` (``⪯ γP``). Returns the best ``α`` (``-inf`` if none) or
+    the least ``γ`` (``inf``).
+    """
+    Lc = np.linalg.cholesky(P)
+    Li = np.linalg.inv(Lc)
+    BK = B @ np.asarray(Kk, float).reshape(1, 2)
+    I2 = np.eye(2)
+    vals = []
+    for lam in lams:
+        F = np.hstack([A - lam * BK, -lam * BK])
+        J = np.hstack([I2, I2])
+        C = F.T @ P @ F + tau * sigma * lam**2 * (J.T @ J)
+        C[:2, :2] -= P
+        C[2:, 2:] -= tau * I2
+        Cee = C[2:, 2:]
+        if np.linalg.eigvalsh(Cee)[-1] >= 0:
+            return np.inf if growth else -np.inf
+        S = C[:2, :2] - C[:2, 2:] @ np.linalg.solve(Cee, C[2:, :2])
+        vals.append(np.linalg.eigvalsh(Li @ (0.5 * (S + S.T)) @ Li.T)[-1])
+    return max(vals) if growth else -max(vals)
+
+
+def best_sprocedure_alpha(A, B, lams, K, sigma, rng, starts=12):
+    """Brute force over ``P`` (angle, log-eigenvalue ratio) and ``log τ``: the best ``α`` of
+    the aggregated S-procedure at ``σ``; returns ``(α, P, τ)``."""
+
+    def neg(x):
+        a = sprocedure_rate(A, B, lams, K, _P_of(x[:2]), np.exp(x[2]), sigma)
+        return -a if np.isfinite(a) else 1e3
+
+    best = _multistart(neg, rng, starts, [(0, np.pi), (-8, 8), (-6, 6)])
+    return -best.fun, _P_of(best.x[:2]), float(np.exp(best.x[2]))
+
+
+def _multistart(f, rng, starts, box):
+    """Nelder-Mead from random starts in ``box``, the best one restarted until it stalls."""
+    opts = {"xatol": 1e-10, "fatol": 1e-14, "maxiter": 1500, "adaptive": True}
+    best = None
+    for _ in range(starts):
+        x0 = [rng.uniform(lo, hi) for lo, hi in box]
+        r = minimize(f, x0, method="Nelder-Mead", options=opts)
+        if best is None or r.fun < best.fun:
+            best = r
+    for _ in range(5):  # restarts shake a simplex collapsed on a kink of the max
+        r = minimize(f, best.x, method="Nelder-Mead", options=opts)
+        if r.fun >= best.fun - 1e-15:
+            break
+        best = r
+    return best
+
+
+def best_tau_rate(A, B, lams, Kk, P, sigma, *, growth=False):
+    """Best rate of one ``P`` over the multiplier ``τ``: for fixed ``P`` the LMI is affine in
+    ``(rate, τ)``, so the best rate is concave in ``τ`` (unimodal in ``log τ``): bounded Brent."""
+    sign = 1.0 if growth else -1.0
+
+    def f(u):
+        r = sprocedure_rate(A, B, lams, Kk, P, np.exp(u), sigma, growth=growth)
+        return sign * r if np.isfinite(r) else 1e3
+
+    r = minimize_scalar(f, bounds=(-25.0, 15.0), method="bounded", options={"xatol": 1e-9})
+    return sign * r.fun
+
+
+def best_sprocedure_gamma(A, B, lams, K, Kg, sigma, alpha, rng, starts=8):
+    """Brute force: least ``γ`` with one ``P`` whose decay is at least ``alpha`` (own ``τ``'s);
+    outer Nelder-Mead over ``P``, inner exact search over each ``τ`` (:func:`best_tau_rate`)."""
+
+    def pen(x):
+        P = _P_of(x)
+        a = best_tau_rate(A, B, lams, K, P, sigma)
+        g = best_tau_rate(A, B, lams, Kg, P, sigma, growth=True)
+        return g + 1e4 * max(0.0, alpha - a)
+
+    return _multistart(pen, rng, starts, [(0, np.pi), (-8, 8)]).fun

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import lmi
-from .._checks import check_choice, check_real, check_type
+from .._checks import as_array, check_choice, check_real, check_type
 from ..attacks import GainAttack
 from ..errors import InfeasibleDesignError, SolverInaccurateWarning
 from ..synthesis import GainDesign
@@ -385,11 +385,14 @@ def recheck(
     vartheta: float | None = None,
     theta: float | None = None,
 ) -> dict:
-    """Re-check an aggregated certificate at every eigenvalue of ``H`` (or the extremes).
+    """Re-check a certificate with numpy, independently of the solver that produced it.
 
-    Rebuilds the ``4×4`` blocks ``M(λ)`` with numpy for ``λ`` in ``Topology.eigenvalues``
-    (banded solver) and returns the largest eigenvalue over all blocks (negative = holds).
-    Per-vehicle certificates are re-checked on the full ``4N×4N`` matrix.
+    Aggregated certificates: rebuilds the ``4×4`` blocks ``M(λ)`` for ``λ`` in
+    ``Topology.eigenvalues`` (banded solver), or only ``λ_min``, ``λ_max``; per-vehicle
+    certificates: the full ``4N×4N`` matrix. Every claim is checked: both LMIs at the stated
+    rates ``1 − α`` and ``1 + γ``, ``P ≻ 0``, multipliers ``κ ≥ 0`` (for the dynamic rule,
+    inside the band ``[ϑ, ϑ + θ(ρ − α)]`` / ``[ϑ, ϑ + θ(ρ + γ)]`` when ``ρ, ϑ, θ`` are given),
+    ``0 < α < 1``, ``γ > −1`` and ``budget ≤ budget_bound(α, γ)``.
 
     Parameters
     ----------
@@ -402,41 +405,79 @@ def recheck(
     eigenvalues : {"all", "extremes"}
         Aggregated certificates: every eigenvalue of ``H`` or only ``λ_min``, ``λ_max``.
     rho, vartheta, theta : float, optional
-        Dynamic rule parameters (not needed for the matrices; accepted for symmetry).
+        Dynamic rule parameters: when given, the multipliers' band is checked too.
 
     Returns
     -------
     dict
         ``decay_max_eig`` and (with an attack) ``growth_max_eig``, each relative to the block
-        norms, and ``num_blocks``.
+        norms (negative = holds), ``P_min_eig``, ``multipliers_ok``, ``rates_ok``,
+        ``budget_ok``, ``num_blocks`` and ``holds`` (every check passed).
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from platoon_design import GainAttack, Topology, design_gains
+    >>> gd = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
+    >>> c = certify(gd, sigma=1e-6, attack=GainAttack(), multipliers="aggregated")
+    >>> recheck(c, gd, GainAttack())["holds"]
+    True
+    >>> recheck(dataclasses.replace(c, alpha=0.5), gd, GainAttack())["holds"]  # forged
+    False
     """
     check_type("certificate", certificate, Certificate)
     eigenvalues = check_choice("eigenvalues", eigenvalues, ("all", "extremes"))
-    fam = _Family(
-        gain_design,
-        attack,
-        certificate.multipliers,
-        certificate.scheme,
-        rho,
-        vartheta,
-        theta,
-        "CLARABEL",
-    )
-    sp = fam.sigma_params(certificate.sigma)
-    Pt = fam.Li.T @ certificate.P @ fam.Li
-    w = certificate.sigma if certificate.sigma > 0 else 1.0  # κ -> multipliers of the scaled LMI
+    c = certificate
+    P = as_array("certificate.P", c.P, shape=(2, 2), symmetric=True)
+    kap_d = as_array("certificate.multipliers_decay", c.multipliers_decay)
+    check_real("certificate.sigma", c.sigma, low=0.0)
+    check_real("certificate.alpha", c.alpha)
+    fam = _Family(gain_design, attack, c.multipliers, c.scheme, rho, vartheta, theta, "CLARABEL")
+    sp = fam.sigma_params(c.sigma)
+    Li = fam.Li
+    Pt = Li.T @ P @ Li
+    w = c.sigma if c.sigma > 0 else 1.0  # κ -> multipliers of the scaled LMI
     lams = None
-    if certificate.multipliers == "aggregated" and eigenvalues == "all":
+    if c.multipliers == "aggregated" and eigenvalues == "all":
         lams = np.asarray(gain_design.topology.eigenvalues, dtype=float)
     out = {}
-    Md, _ = fam.blocks_numeric(
-        "nom", Pt, w * certificate.multipliers_decay, sp, 1.0 - certificate.alpha, lams
-    )
+    Md, _ = fam.blocks_numeric("nom", Pt, w * kap_d, sp, 1.0 - c.alpha, lams)
     out["decay_max_eig"] = _rel_max_eig(fam.decisive(Md, sp))
-    if attack is not None and certificate.gamma is not None:
-        Mg, _ = fam.blocks_numeric(
-            "att", Pt, w * certificate.multipliers_growth, sp, 1.0 + certificate.gamma, lams
-        )
+    kaps = [("decay", kap_d, c.alpha)]
+    growth = attack is not None and c.gamma is not None
+    if growth:
+        kap_g = as_array("certificate.multipliers_growth", c.multipliers_growth)
+        check_real("certificate.gamma", c.gamma)
+        Mg, _ = fam.blocks_numeric("att", Pt, w * kap_g, sp, 1.0 + c.gamma, lams)
         out["growth_max_eig"] = _rel_max_eig(fam.decisive(Mg, sp))
+        kaps.append(("growth", kap_g, -c.gamma))
+    out["P_min_eig"] = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
+    out["multipliers_ok"] = _multipliers_ok(c, kaps, rho, vartheta, theta)
+    out["rates_ok"] = bool(0 < c.alpha < 1 and (c.gamma is None or c.gamma > -1))
+    out["budget_ok"] = bool(
+        c.budget is None
+        or c.gamma is None
+        or (out["rates_ok"] and c.budget <= budget_bound(c.alpha, c.gamma) * (1 + 1e-12))
+    )
     out["num_blocks"] = int(Md.shape[0])
+    out["holds"] = bool(
+        out["decay_max_eig"] < 0
+        and (not growth or out["growth_max_eig"] < 0)
+        and out["P_min_eig"] > 0
+        and out["multipliers_ok"]
+        and out["rates_ok"]
+        and out["budget_ok"]
+    )
     return out
+
+
+def _multipliers_ok(c: Certificate, kaps, rho, vartheta, theta) -> bool:
+    """``κ ≥ 0`` (static) or inside the dynamic band ``[ϑ, ϑ + θ(ρ − rate)]`` (``μ`` weight 1)."""
+    for _, kap, a in kaps:
+        if kap.size == 0 or not np.all(kap >= 0):
+            return False
+        if c.scheme == "dynamic" and None not in (rho, vartheta, theta):
+            lo, hi = vartheta, vartheta + theta * (rho - a)
+            if not np.all((kap >= lo * (1 - 1e-9)) & (kap <= hi * (1 + 1e-9) + 1e-12)):
+                return False
+    return True
