@@ -11,6 +11,7 @@ __all__ = [
     "ConfigError",
     "InfeasibleDesignError",
     "InfeasibleLimitsError",
+    "MissingDependencyError",
     "ModelError",
     "NotSupportedError",
     "PlatoonDesignError",
@@ -99,3 +100,8 @@ class ConfigError(PlatoonDesignError, ValueError):
 class SerializationError(PlatoonDesignError, ValueError):
     """JSON data handed to a ``from_dict`` does not describe the class (missing or unknown key,
     value of the wrong kind); the message names the class and the field."""
+
+
+class MissingDependencyError(PlatoonDesignError, ImportError):
+    """An optional package a method needs is not installed (e.g. pandas for ``to_frame``);
+    the message names the method and the package to install."""
