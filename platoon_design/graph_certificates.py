@@ -91,7 +91,10 @@ class GraphWeighting:
 
     @classmethod
     def from_dict(cls, data: dict) -> GraphWeighting:
-        return cls(**data)
+        from ._support import check_record
+
+        keys = ("kind", "epsilon", "decay_rate", "block_decay_rate", "log10_transient_constant")
+        return cls(**check_record("GraphWeighting", data, keys))
 
 
 def _triangular_form(topology: Topology):

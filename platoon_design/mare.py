@@ -17,7 +17,7 @@ import cvxpy as cp
 import numpy as np
 
 from . import lmi
-from ._checks import as_array, check_choice, check_real, check_type
+from ._checks import as_array, check_choice, check_int, check_real, check_type
 from .errors import InfeasibleDesignError, SolverError
 from .model import PlatoonModel
 
@@ -140,6 +140,8 @@ def solve_mare(
     """
     model = _model(model)
     xi = check_real("xi", xi, low=0.0, high=1.0, low_open=True, high_open=True)
+    tol = check_real("tol", tol, low=0.0, low_open=True)
+    max_iter = check_int("max_iter", max_iter, low=1, high=10**9)
     W = _as_W(W, model.n_states)
     method = check_choice("method", method, ("sdp", "iteration", "closed_form"))
     if method == "closed_form":

@@ -267,6 +267,32 @@ class GainDesign:
 
     @classmethod
     def from_dict(cls, data: dict) -> GainDesign:
+        from ._support import check_record
+
+        check_record(
+            "GainDesign",
+            data,
+            (
+                "K",
+                "P",
+                "method",
+                "topology",
+                "model",
+                "decay_rate",
+                "spectral_radius",
+                "stability_region",
+            ),
+            (
+                "W",
+                "xi",
+                "xi_window",
+                "spectrum",
+                "attack_margin",
+                "margins",
+                "solver_stats",
+                "weighting",
+            ),
+        )
         xw = data.get("xi_window")
         if xw is not None:
             xw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in xw.items()}

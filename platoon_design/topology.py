@@ -121,6 +121,7 @@ class Topology:
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
         n = check_int("n", self.n, low=1)
+        _check_size("n", n, n)  # the reachability test allocates O(N) arrays
         object.__setattr__(self, "n", n)
         if not isinstance(self.directed, bool):
             raise TypeError(f"directed must be a bool, got {type(self.directed).__name__}")

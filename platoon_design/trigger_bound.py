@@ -80,7 +80,10 @@ class StaticTriggerBound:
 
     @classmethod
     def from_dict(cls, data: dict) -> StaticTriggerBound:
-        return cls(**data)
+        from ._support import check_record
+
+        keys = ("sigma", "decay_rate", "nominal_decay_rate", "kappa", "h", "weighting")
+        return cls(**check_record("StaticTriggerBound", data, keys))
 
 
 def _norm2(M) -> float:
