@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lmi
+from .. import _serial, lmi
 from .._checks import as_array, check_choice, check_real, check_type
 from ..attacks import GainAttack
 from ..errors import InfeasibleDesignError, SolverInaccurateWarning
@@ -75,10 +75,6 @@ _REEXPORTED = (
 
 
 # ---------------------------------------------------------------------------- result
-def _arr(a):
-    return None if a is None else np.asarray(a, dtype=float).tolist()
-
-
 @dataclass(frozen=True, eq=False)
 class Certificate:
     """A re-checked one-step certificate (see the module docstring).
@@ -120,31 +116,11 @@ class Certificate:
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        return {
-            "sigma": self.sigma,
-            "scheme": self.scheme,
-            "multipliers": self.multipliers,
-            "alpha": self.alpha,
-            "gamma": self.gamma,
-            "budget": self.budget,
-            "P": _arr(self.P),
-            "multipliers_decay": _arr(self.multipliers_decay),
-            "multipliers_growth": _arr(self.multipliers_growth),
-            "mu_weight": self.mu_weight,
-            "margins": dict(self.margins),
-            "solver_stats": None if self.solver_stats is None else self.solver_stats.to_dict(),
-        }
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> Certificate:
-        d = dict(data)
-        d["P"] = np.asarray(d["P"], dtype=float)
-        d["multipliers_decay"] = np.asarray(d["multipliers_decay"], dtype=float)
-        if d.get("multipliers_growth") is not None:
-            d["multipliers_growth"] = np.asarray(d["multipliers_growth"], dtype=float)
-        if d.get("solver_stats") is not None:
-            d["solver_stats"] = lmi.SolverStats.from_dict(d["solver_stats"])
-        return cls(**d)
+        return _serial.from_dict(cls, data)
 
 
 def _finish(

@@ -61,11 +61,12 @@ obtained from (21)–(27).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from .. import _serial
 from .._checks import check_choice, check_real, check_type
 from ..attacks import GainAttack
 from ..synthesis import GainDesign
@@ -350,16 +351,11 @@ class PaperFigures:
     )
 
     def to_dict(self) -> dict:
-        d = asdict(self)
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+        return _serial.to_dict(self, nan_to_none=True)
 
     @classmethod
     def from_dict(cls, data: dict) -> PaperFigures:
-        d = dict(data)
-        for k, v in d.items():
-            if v is None and k in ("alpha_tilde", "sigma", "alpha_corrected"):
-                d[k] = math.nan
-        return cls(**d)
+        return _serial.from_dict(cls, data)
 
 
 def paper_figures(

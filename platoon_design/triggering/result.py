@@ -11,34 +11,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import lmi
+from .. import _serial, lmi
 from ..attacks import GainAttack
 from ..synthesis import GainDesign
 from . import paper as _paper
 
 __all__ = ["TriggeringDesign"]
-
-
-def _jsonable(v):
-    """Replace non-finite floats by ``None`` and numpy scalars/arrays by Python objects (recursive)."""
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, (np.floating, float)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
-
-
-def _arr(a):
-    return None if a is None else np.asarray(a, dtype=float).tolist()
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,57 +117,18 @@ class TriggeringDesign:
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
         """JSON-serialisable dictionary (non-finite numbers become ``None``)."""
-        d = {
-            "scheme": self.scheme,
-            "certificate": self.certificate,
-            "objective": self.objective,
-            "sigma": self.sigma,
-            "alpha": self.alpha,
-            "gamma": self.gamma,
-            "budget": self.budget,
-            "P": _arr(self.P),
-            "gain_design": self.gain_design.to_dict(),
-            "attack": None if self.attack is None else self.attack.to_dict(),
-            "multipliers": self.multipliers,
-            "s1": self.s1,
-            "s2": self.s2,
-            "s3": self.s3,
-            "beta": self.beta,
-            "W1": self.W1,
-            "W2": self.W2,
-            "partial": self.partial,
-            "rho": self.rho,
-            "vartheta": self.vartheta,
-            "theta": self.theta,
-            "mu0": self.mu0,
-            "sound": self.sound,
-            "caveat": self.caveat,
-            "conditions": self.conditions,
-            "paper": None if self.paper is None else self.paper.to_dict(),
-            "multipliers_decay": _arr(self.multipliers_decay),
-            "multipliers_growth": _arr(self.multipliers_growth),
-            "margins": self.margins,
-            "solver_stats": None if self.solver_stats is None else self.solver_stats.to_dict(),
-            "alpha_per_second": self.alpha_per_second,
-            "gamma_per_second": self.gamma_per_second,
-        }
-        return _jsonable(d)
+        return _serial.to_dict(
+            self,
+            finite=True,
+            extra={
+                "alpha_per_second": self.alpha_per_second,
+                "gamma_per_second": self.gamma_per_second,
+            },
+        )
 
     @classmethod
     def from_dict(cls, data: dict) -> TriggeringDesign:
-        d = dict(data)
-        d.pop("alpha_per_second", None)
-        d.pop("gamma_per_second", None)
-        d["P"] = np.asarray(d["P"], dtype=float)
-        d["gain_design"] = GainDesign.from_dict(d["gain_design"])
-        d["attack"] = None if d.get("attack") is None else GainAttack.from_dict(d["attack"])
-        d["paper"] = None if d.get("paper") is None else _paper.PaperFigures.from_dict(d["paper"])
-        for k in ("multipliers_decay", "multipliers_growth"):
-            if d.get(k) is not None:
-                d[k] = np.asarray(d[k], dtype=float)
-        if d.get("solver_stats") is not None:
-            d["solver_stats"] = lmi.SolverStats.from_dict(d["solver_stats"])
-        return cls(**d)
+        return _serial.from_dict(cls, data, ignore=("alpha_per_second", "gamma_per_second"))
 
     def __eq__(self, other) -> bool:
         return isinstance(other, TriggeringDesign) and self.to_dict() == other.to_dict()

@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .. import _serial
 from .._checks import check_real, check_type
 from ..attacks import AttackBudget
 from .limits import budget_bound
-from .result import TriggeringDesign, _jsonable
+from .result import TriggeringDesign
 
 __all__ = ["SecureConsensusVerdict", "secure_consensus"]
 
@@ -67,16 +68,11 @@ class SecureConsensusVerdict:
         return self.bound
 
     def to_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        d["budget"] = self.budget.to_dict()
-        return _jsonable(d)
+        return _serial.to_dict(self, finite=True)
 
     @classmethod
     def from_dict(cls, data: dict) -> SecureConsensusVerdict:
-        d = dict(data)
-        d["budget"] = AttackBudget.from_dict(d["budget"])
-        d["failed_conditions"] = tuple(d.get("failed_conditions", ()))
-        return cls(**d)
+        return _serial.from_dict(cls, data)
 
 
 def secure_consensus(
