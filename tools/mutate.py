@@ -344,7 +344,7 @@ _FAILED = re.compile(r"^(FAILED|ERROR) (\S+)", re.M)
 
 
 def run_tests(copy: pathlib.Path, tests, python: str, timeout: float) -> Run:
-    cmd = [python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    cmd = [python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-rfEs", *tests]
     t0 = time.perf_counter()
     proc = subprocess.Popen(
         cmd,
@@ -407,9 +407,12 @@ def probe(
                 continue
             if baseline and m.tests not in base_runs:
                 base_runs[m.tests] = run_tests(copy, m.tests, python, timeout)
-                if verbose or base_runs[m.tests].status != "passed":
-                    b = base_runs[m.tests]
-                    print(f"  baseline {' '.join(m.tests)}: {b.status} in {b.seconds:.1f} s")
+                b = base_runs[m.tests]
+                print(
+                    f"  baseline {b.status} in {b.seconds:.1f} s: {' '.join(m.tests)}", flush=True
+                )
+                if verbose and b.status != "passed":
+                    print(b.tail)
             b = base_runs.get(m.tests)
             if b is not None and b.status != "passed":
                 outcomes.append(Outcome(m, "baseline-failed", b.seconds, b.failed))
@@ -452,6 +455,10 @@ def table(outcomes) -> str:
     return "\n".join(lines)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("-k", dest="pattern", help="only mutations whose name contains this")
@@ -461,9 +468,17 @@ def main(argv=None) -> int:
     ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated runs")
     ap.add_argument("--keep", action="store_true", help="keep the temporary copy")
     ap.add_argument("-v", "--verbose", action="store_true", help="show pytest output tails")
+    ap.add_argument(
+        "-t",
+        "--tests",
+        nargs="+",
+        help="run these pytest arguments instead of each mutation's own tests (to try a killer)",
+    )
     ap.add_argument("--python", default=str(ROOT / ".venv" / "bin" / "python"))
     a = ap.parse_args(argv)
     sel = [m for m in MUTATIONS if not a.pattern or a.pattern in m.name]
+    if a.tests:
+        sel = [dataclasses.replace(m, tests=tuple(a.tests)) for m in sel]
     if not sel:
         print(f"no mutation matches {a.pattern!r}", file=sys.stderr)
         return 2
@@ -474,6 +489,7 @@ def main(argv=None) -> int:
             )
         return 0
     t0 = time.perf_counter()
+    signal.signal(signal.SIGTERM, _interrupt)  # kill <pid>: stop the tests, remove the copy
     try:
         outcomes = probe(
             sel,
