@@ -292,7 +292,17 @@ def comparison(
 
 
 def format_rows(rows: list[dict]) -> str:
-    """A plain-text table of :func:`comparison` rows."""
+    """A plain-text table of :func:`comparison` rows.
+
+    Parameters
+    ----------
+    rows : list of dict
+        From :func:`comparison`.
+
+    Returns
+    -------
+    str
+    """
     head = (
         "design",
         "topology",
