@@ -8,7 +8,7 @@ import pathlib
 import time
 from dataclasses import dataclass
 
-from .. import _serial
+from .. import _frames, _serial
 from .._checks import check_int, check_type
 from ..errors import ConfigError
 from .backends import _DaskBackend, _InlineBackend, _LocalBackend, _Progress
@@ -20,7 +20,7 @@ __all__ = ["SweepResult", "run"]
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Summary of a sweep run; the rows are in ``output`` (:meth:`rows`, :meth:`dataframe`).
+    """Summary of a sweep run; the rows are in ``output`` (:meth:`rows`, :meth:`to_frame`).
 
     Attributes
     ----------
@@ -63,15 +63,41 @@ class SweepResult:
         """Every row of the sweep (see :func:`read_rows`)."""
         return read_rows(self.output)
 
-    def dataframe(self):
-        """The rows as a ``pandas.DataFrame`` (needs pandas).
+    def to_frame(self):
+        """The rows as a tidy table: one row per task, one column per row key.
 
-        Reads with ``precise_float=True``: pandas' default JSON float parser may change the
-        last digit.
+        Returns
+        -------
+        pandas.DataFrame
+            Built from :meth:`rows` (Python's JSON reader: floats exact to the last digit,
+            no column guessed to be a date), columns in the order the keys first appear:
+            ``task_key``, ``index``, ``repeat``, ``seed``, the swept keys, ``status``, then
+            the task's outputs (``error`` on error rows).
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+
+        Examples
+        --------
+        >>> import pathlib, tempfile
+        >>> from platoon_design.sweep import run
+        >>> cfg = {"sweep": {"task": "design", "parameters": {"topology.n": [3, 4]}}}
+        >>> out = pathlib.Path(tempfile.mkdtemp()) / "rows.jsonl"
+        >>> res = run(cfg, output=out, workers=1, progress=False)
+        >>> df = res.to_frame()
+        >>> list(df["topology.n"]), list(df["status"])
+        ([3, 4], ['ok', 'ok'])
+        >>> df["kv"].tolist() == [row["kv"] for row in res.rows()]
+        True
         """
-        import pandas as pd
+        pd = _frames.import_pandas("SweepResult.to_frame")
+        return pd.DataFrame(self.rows())
 
-        return pd.read_json(self.output, lines=True, precise_float=True)
+    def dataframe(self):
+        """The rows as a ``pandas.DataFrame``: the former name of :meth:`to_frame`."""
+        return self.to_frame()
 
     def summary(self) -> str:
         """A small text table."""

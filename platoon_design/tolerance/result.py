@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _serial
+from .. import _frames, _serial
+from ..attacks import DwellTime
 from ..lmi import SolverStats
 from ..model import PlatoonModel
 from ..topology import Topology
@@ -18,6 +19,17 @@ __all__ = ["ToleranceResult", "ToleranceSweep"]
 
 def _opt(x):
     return None if x is None else float(x)
+
+
+#: The keys of a class in each family (the columns of :meth:`ToleranceResult.to_frame`).
+CLASS_KEYS = {"dwell": ("max_attack", "min_gap"), "average": ("zeta0", "tau0", "F0", "f0")}
+
+
+def _class_budget(family: str, klass: dict) -> float:
+    """The budget of a class: ``a/(a + g)`` (dwell) or ``τ₀`` (average)."""
+    if family == "dwell":
+        return DwellTime(klass["max_attack"], klass["min_gap"]).fraction
+    return float(klass["tau0"])
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,12 +178,92 @@ class ToleranceResult:
         ax.legend(loc="upper right", fontsize=7, ncol=2)
         return ax
 
+    def to_frame(self):
+        """The evidence as a tidy table: one row per certificate, then per counterexample.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns: ``evidence`` (``"certificate"`` or ``"counterexample"``), ``status``
+            (``"certified"`` or ``"falsified"``: what the row proves about its class),
+            ``budget`` (the budget of the row's class: ``a/(a+g)`` or ``τ₀``), the class
+            keys (``max_attack, min_gap`` or ``zeta0, tau0, F0, f0``: the certificate's
+            ``klass``, the counterexample's ``within``), ``block`` and ``eigenvalue`` (the
+            mode), then the certificate's ``margin``, ``rate`` and ``valid`` and the
+            counterexample's ``kind``, ``spectral_radius``, ``growth`` and
+            ``attacked_fraction`` (``NaN``/``None`` where a column does not apply).
+            ``attrs`` holds the bracket: ``family``, ``query``, ``query_budget``,
+            ``status``, ``certified_budget``, ``falsified_budget``, ``ratio``,
+            ``attacked_kv``, ``method``.
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.tolerance import DwellTime, attack_tolerance
+        >>> gd = design_gains(Topology.bidirectional(3), xi=0.98 ** 0.5)
+        >>> res = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False)
+        >>> df = res.to_frame()
+        >>> len(df) == len(res.certificates) + len(res.counterexamples)
+        True
+        >>> bool(df.loc[df.evidence == "certificate", "valid"].all())
+        True
+        >>> df.attrs["certified_budget"] == res.certified_budget
+        True
+        """
+        rows = [_evidence_row(self.family, "certificate", c) for c in self.certificates]
+        rows += [_evidence_row(self.family, "counterexample", ce) for ce in self.counterexamples]
+        names = ["evidence", "status", "budget", *CLASS_KEYS[self.family], *_EVIDENCE_COLUMNS]
+        cols = {name: [row[name] for row in rows] for name in names}
+        attrs = {
+            "family": self.family,
+            "query": dict(self.query),
+            "query_budget": self.query_budget,
+            "status": self.status,
+            "certified_budget": self.certified_budget,
+            "falsified_budget": self.falsified_budget,
+            "ratio": self.ratio,
+            "attacked_kv": self.attacked_kv,
+            "method": self.method,
+        }
+        return _frames.frame("ToleranceResult.to_frame", cols, attrs=attrs)
+
     def to_dict(self) -> dict:
         return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> ToleranceResult:
         return _serial.from_dict(cls, data, decode={"solver_stats": _stats_from_dict})
+
+
+#: The columns of :meth:`ToleranceResult.to_frame` after the class keys.
+_EVIDENCE_COLUMNS = ("block", "eigenvalue", "margin", "rate", "valid", "kind")
+_EVIDENCE_COLUMNS += ("spectral_radius", "growth", "attacked_fraction")
+
+
+def _evidence_row(family: str, evidence: str, item) -> dict:
+    """One row of :meth:`ToleranceResult.to_frame` for a certificate or a counterexample."""
+    cert = evidence == "certificate"
+    klass = item.klass if cert else item.within
+    return {
+        "evidence": evidence,
+        "status": "certified" if cert else "falsified",
+        "budget": _class_budget(family, klass),
+        **{key: klass[key] for key in CLASS_KEYS[family]},
+        "block": item.block,
+        "eigenvalue": item.eigenvalue,
+        "margin": item.margin if cert else np.nan,
+        "rate": item.rate if cert else np.nan,
+        "valid": item.valid if cert else None,
+        "kind": None if cert else item.kind,
+        "spectral_radius": np.nan if cert else item.spectral_radius,
+        "growth": np.nan if cert else item.growth,
+        "attacked_fraction": np.nan if cert else item.attacked_fraction,
+    }
 
 
 def _stats_from_dict(data: dict) -> SolverStats:
@@ -249,6 +341,52 @@ class ToleranceSweep:
         ax.set_ylabel("attacked fraction a/(a+g)" if fam == "dwell" else "τ₀")
         ax.legend(fontsize=8)
         return ax
+
+    @property
+    def ratios(self) -> np.ndarray:
+        """``falsified / certified`` per value (``NaN`` where an end is missing)."""
+        return np.array([np.nan if r.ratio is None else r.ratio for r in self.results])
+
+    def to_frame(self):
+        """One row per swept value: the value, both ends of the bracket and the status.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns: the swept parameter (named by ``over``: ``sigma`` or ``attacked_kv``),
+            ``certified``, ``falsified`` (``NaN``: no end), ``ratio`` (``falsified /
+            certified``), ``status`` and ``query_budget`` of each result. ``attrs`` holds
+            ``over`` and ``family``.
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.tolerance import DwellTime, tolerance_sweep
+        >>> gd = design_gains(Topology.bidirectional(3), xi=0.98 ** 0.5)
+        >>> sw = tolerance_sweep(gd, attack=DwellTime(12, 88), over="attacked_kv",
+        ...                      values=[3.0, 3.5])
+        >>> df = sw.to_frame()
+        >>> list(df.columns[:4])
+        ['attacked_kv', 'certified', 'falsified', 'ratio']
+        >>> bool((df.certified.to_numpy() == sw.certified).all())
+        True
+        """
+        cols = {
+            self.over: list(self.values),
+            "certified": list(self.certified),
+            "falsified": list(self.falsified),
+            "ratio": list(self.ratios),
+            "status": [r.status for r in self.results],
+            "query_budget": [r.query_budget for r in self.results],
+        }
+        fam = self.results[0].family if self.results else None
+        attrs = {"over": self.over, "family": fam}
+        return _frames.frame("ToleranceSweep.to_frame", cols, attrs=attrs)
 
     def to_dict(self) -> dict:
         return _serial.to_dict(self)
