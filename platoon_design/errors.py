@@ -15,6 +15,7 @@ __all__ = [
     "ModelError",
     "NotSupportedError",
     "PlatoonDesignError",
+    "ResourceLimitError",
     "SerializationError",
     "SolverError",
     "SolverInaccurateWarning",
@@ -105,3 +106,8 @@ class SerializationError(PlatoonDesignError, ValueError):
 class MissingDependencyError(PlatoonDesignError, ImportError):
     """An optional package a method needs is not installed (e.g. pandas for ``to_frame``);
     the message names the method and the package to install."""
+
+
+class ResourceLimitError(PlatoonDesignError, ValueError):
+    """An input would need more memory than is available (checked before allocating); the
+    message names the argument and gives the estimate."""

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .. import _serial
+from .. import _frames, _serial
 from ..topology import Topology
 from .limits import BandwidthLimits
 
@@ -153,6 +153,46 @@ class TopologySearchResult:
             f"candidates={len(self.candidates)}, nodes={self.nodes_explored}, elapsed={self.elapsed:.3g}s)"
         )
 
+    def to_frame(self):
+        """The ranked candidates as a tidy table: one row per candidate, best first.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns: ``rank`` (1 = best), ``lambda_max``, ``lambda_min``, ``num_links``,
+            ``gap`` (``λ_max`` minus the certified lower bound), ``pins`` and ``links``
+            (tuples). ``attrs`` holds ``n``, ``method``, ``lower_bound``, ``bounds``,
+            ``proven_optimal``, ``complete``, ``nodes_explored``, ``elapsed`` and
+            ``time_limit_reached``.
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+
+        Examples
+        --------
+        >>> from platoon_design.mitigation import search_topologies
+        >>> df = search_topologies(6, BandwidthLimits(3), top=3).to_frame()
+        >>> list(df["rank"]), round(float(df.lambda_max[0]), 6), df.attrs["proven_optimal"]
+        ([1, 2, 3], 2.618034, True)
+        """
+        return _frames.frame(
+            "TopologySearchResult.to_frame",
+            _candidate_columns(self.candidates, self.lower_bound),
+            attrs={
+                "n": self.n,
+                "method": self.method,
+                "lower_bound": self.lower_bound,
+                "bounds": dict(self.bounds),
+                "proven_optimal": self.proven_optimal,
+                "complete": self.complete,
+                "nodes_explored": self.nodes_explored,
+                "elapsed": self.elapsed,
+                "time_limit_reached": self.time_limit_reached,
+            },
+        )
+
     def to_dict(self) -> dict:
         """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
         return _serial.to_dict(self)
@@ -187,6 +227,32 @@ class ParetoFront:
             f"proven={self.proven}, elapsed={self.elapsed:.3g}s)"
         )
 
+    def to_frame(self):
+        """The front as a tidy table: one row per point, by increasing ``λ_max``.
+
+        Columns as :meth:`TopologySearchResult.to_frame` without ``gap``; ``attrs`` holds
+        ``n``, ``method``, ``proven``, ``nodes_explored``, ``elapsed``,
+        ``time_limit_reached``.
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+        """
+        cols = _candidate_columns(self.points, None)
+        return _frames.frame(
+            "ParetoFront.to_frame",
+            cols,
+            attrs={
+                "n": self.n,
+                "method": self.method,
+                "proven": self.proven,
+                "nodes_explored": self.nodes_explored,
+                "elapsed": self.elapsed,
+                "time_limit_reached": self.time_limit_reached,
+            },
+        )
+
     def to_dict(self) -> dict:
         """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
         return _serial.to_dict(self)
@@ -195,3 +261,18 @@ class ParetoFront:
     def from_dict(cls, data: dict) -> ParetoFront:
         """Inverse of :meth:`to_dict`."""
         return _serial.from_dict(cls, data)
+
+
+def _candidate_columns(cands, lower_bound: float | None) -> dict:
+    """Columns of the candidate tables (one entry per candidate)."""
+    cols: dict = {
+        "rank": list(range(1, len(cands) + 1)),
+        "lambda_max": [c.lambda_max for c in cands],
+        "lambda_min": [c.lambda_min for c in cands],
+        "num_links": [c.num_links for c in cands],
+    }
+    if lower_bound is not None:
+        cols["gap"] = [max(0.0, c.lambda_max - lower_bound) for c in cands]
+    cols["pins"] = [tuple(c.topology.pins) for c in cands]
+    cols["links"] = [tuple(c.links) for c in cands]
+    return cols

@@ -17,9 +17,10 @@ import numpy as np
 
 from .._checks import as_array, check_choice, check_int, check_real, check_same_gain, check_type
 from ..attacks import AttackBudget, AttackSequence, GainAttack
+from ..errors import ResourceLimitError, TopologyError
 from ..model import PlatoonModel
 from ..synthesis import GainDesign
-from ..topology import Topology
+from ..topology import Topology, _memory_budget
 from .triggers import TopologySwitch, as_trigger
 
 
@@ -190,3 +191,47 @@ def _rng(rng):
     ):
         return np.random.default_rng(rng)
     raise TypeError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
+
+
+def check_memory(arguments: str, nbytes: float, what: str) -> None:
+    """Refuse a run whose arrays would not fit: ``nbytes`` (estimated before allocating) above
+    half the physical memory available now.
+
+    Raises
+    ------
+    ResourceLimitError
+        Naming ``arguments`` (e.g. ``"steps=10**12"``) and the estimate.
+    """
+    budget = _memory_budget()
+    if nbytes > budget:
+        raise ResourceLimitError(
+            f"{arguments} needs about {nbytes / 2**30:.3g} GiB for {what}, more than half the "
+            f"available memory ({budget / 2**30:.3g} GiB); use fewer steps or scenarios"
+        )
+
+
+def simulate_bytes(n: int, steps: int) -> int:
+    """Memory of one :func:`~platoon_design.simulation.simulate` run: states, errors, ``μ``
+    (float64, ``(steps+1)`` rows), broadcasts, attacks, affected (bool, ``steps`` rows)."""
+    return (steps + 1) * (2 * (n + 1) + 3 * n) * 8 + steps * (3 * n + 2)
+
+
+def batch_bytes(n: int, steps: int, scenarios: int, chunk: int) -> int:
+    """Memory of :func:`~platoon_design.simulation.simulate_batch`: the attack masks and the
+    draws that make them (``steps × scenarios``: bool, float64, int32), the consensus and
+    affected traces, the initial states and the state of one chunk (about 30 arrays of
+    ``N × chunk``)."""
+    per_step = scenarios * (1 + 8 + 4 + 1 + 8 + 1)
+    return per_step * (steps + 1) + scenarios * (n + 1) * 2 * 8 * 3 + 30 * n * chunk * 8
+
+
+def check_design_size(gains, topology) -> None:
+    """A :class:`GainDesign` is for a platoon size: simulating it on another is an error (as a
+    different sampling time is); a plain gain array is used on any topology."""
+    check_type("topology", topology, Topology)
+    design_topo = getattr(gains, "topology", None) if isinstance(gains, GainDesign) else None
+    if isinstance(design_topo, Topology) and design_topo.n != topology.n:
+        raise TopologyError(
+            f"gains were designed for a platoon of {design_topo.n} followers but topology has "
+            f"{topology.n}; pass gains=design.K to use the gain on another platoon size"
+        )

@@ -24,18 +24,19 @@ Conventions
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _serial
+from .. import _frames, _serial
 from .._checks import check_int, check_real
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..model import PlatoonModel
 from ..topology import Topology
-from ._plan import _gain, _plan, _rng
+from ._plan import _gain, _plan, _rng, batch_bytes, check_design_size, check_memory
 from .engine import _h_operator, _Stepper
 from .envelope import Envelope
 from .initial import _initial, random_initial_state
@@ -158,6 +159,61 @@ class BatchResult:
             f"trigger={self.trigger!r}, "
             f"mean_count={self.counts.mean():.1f}{env})"
         )
+
+    def to_frame(self):
+        """Per-scenario metrics as a tidy table: one row per scenario.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns: ``scenario``, ``consensus_first``, ``consensus_stays`` (s, NaN when not
+            reached), ``affected_fraction``, ``delta_star`` (s), ``final_error``,
+            ``mean_count`` (broadcasts per follower) and ``count_1`` … ``count_N``, then
+            ``max_ratio`` and ``violations`` when an envelope was checked. ``attrs`` holds
+            ``steps``, ``sampling_time``, ``consensus_tol``, ``hold``, ``control``,
+            ``trigger``, ``envelope`` (its source) and ``elapsed``.
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.simulation import StaticTrigger
+        >>> topo = Topology.bidirectional(6)
+        >>> res = simulate_batch(topo, design_gains(topo, xi=0.98 ** 0.5),
+        ...                      trigger=StaticTrigger(1e-3), scenarios=5, steps=80, rng=0)
+        >>> df = res.to_frame()
+        >>> len(df), list(df.columns[:3]), bool((df.count_2 == res.counts[:, 1]).all())
+        (5, ['scenario', 'consensus_first', 'consensus_stays'], True)
+        """
+        cols = {
+            "scenario": np.arange(self.scenarios),
+            "consensus_first": self.consensus_first,
+            "consensus_stays": self.consensus_stays,
+            "affected_fraction": self.affected_fraction,
+            "delta_star": self.delta_star,
+            "final_error": self.final_error,
+            "mean_count": self.counts.mean(axis=1),
+        }
+        for i in range(self.n):
+            cols[f"count_{i + 1}"] = self.counts[:, i]
+        if self.max_ratio is not None:
+            cols["max_ratio"] = self.max_ratio
+            cols["violations"] = self.violations
+        attrs = {
+            "steps": self.steps,
+            "sampling_time": self.sampling_time,
+            "consensus_tol": self.consensus_tol,
+            "hold": self.hold,
+            "control": self.control,
+            "trigger": repr(self.trigger),
+            "envelope": None if self.envelope is None else self.envelope.source,
+            "elapsed": self.elapsed,
+        }
+        return _frames.frame("BatchResult.to_frame", cols, attrs=attrs)
 
     def to_dict(self) -> dict:
         """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
@@ -313,16 +369,21 @@ def simulate_batch(
     """
     rng = _rng(rng)
     K, model = _gain(gains, model)
+    check_design_size(gains, topology)
     steps = check_int("steps", steps, low=1)
     scenarios = check_int("scenarios", scenarios, low=1, allow_none=True)
     T = model.sampling_time
     tol = check_real("consensus_tol", consensus_tol, low=0.0, low_open=True)
     rtol = check_real("rtol", rtol, low=0.0)
+    if scenarios is not None:
+        _check_batch_memory(topology.n, steps, scenarios)
     masks, gain_attack, b_att = _batch_attack(attack, steps, T, scenarios, rng)
     plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
     B = scenarios if scenarios is not None else b_att
+    if B is not None and scenarios is None:
+        _check_batch_memory(plan.n, steps, B)
     x0 = _batch_initial(initial_state, B, plan.n, rng, plan.spacing)
-    env = None if envelope is None else Envelope.from_design(envelope)
+    env = _envelope_of(envelope)
     if env is not None:
         env.check_run(plan, masks is not None and bool(plan.targets.any()) and bool(masks.any()))
     run = _BatchLoop(plan, masks, x0, env, rtol)
@@ -349,6 +410,27 @@ def simulate_batch(
         control=plan.control,
         elapsed=elapsed,
     )
+
+
+def _check_batch_memory(n: int, steps: int, B: int) -> None:
+    chunk = max(1, _BATCH_CHUNK // max(1, n // 6))
+    check_memory(
+        f"scenarios={B} × steps={steps} (N={n})",
+        batch_bytes(n, steps, B, min(B, chunk)),
+        "the attack masks, traces and states of the batch",
+    )
+
+
+def _envelope_of(envelope) -> Envelope | None:
+    """``envelope`` of :func:`simulate_batch` as an :class:`Envelope` (argument named)."""
+    if envelope is None or isinstance(envelope, Envelope):
+        return envelope
+    if isinstance(envelope, (str, bytes, numbers.Number)) or getattr(envelope, "P", None) is None:
+        raise TypeError(
+            "envelope must be an Envelope or a triggering design (with a certificate P and a "
+            f"decay rate alpha); {type(envelope).__name__} has no certificate matrix P"
+        )
+    return Envelope.from_design(envelope)
 
 
 def _batch_initial(initial_state, B: int | None, n: int, rng, spacing: float) -> np.ndarray:

@@ -31,7 +31,16 @@ import numpy as np
 from .._checks import check_int
 from ..model import PlatoonModel
 from ..topology import Topology
-from ._plan import _attack_single, _gain, _Plan, _plan, _rng
+from ._plan import (
+    _attack_single,
+    _gain,
+    _Plan,
+    _plan,
+    _rng,
+    check_design_size,
+    check_memory,
+    simulate_bytes,
+)
 from .initial import _initial, paper_initial_state, random_initial_state
 from .lti import _simulate_periodic
 from .masks import stop_steps
@@ -342,7 +351,9 @@ def simulate(
     steps : int, default 500
         Number of steps (``≥ 1``).
     initial_state : array_like, shape (N+1, 2), optional
-        Absolute ``[p, v]`` of the leader (row 0) and followers. Default: the paper's (N = 6).
+        Absolute ``[p, v]`` of the leader (row 0) and followers. Default:
+        :func:`paper_initial_state` ``(N)``, the paper's state (N = 6), its pattern repeated
+        for other sizes; :func:`random_initial_state` draws random ones.
     spacing : float, default 20
         Desired spacing ``d`` (m).
     switch : TopologySwitch or sequence of them, optional
@@ -366,6 +377,10 @@ def simulate(
     TypeError, ValueError
         Bad input (wrong shapes, non-finite values, ``steps < 1``, a switch outside the
         horizon, a trigger or switch of another platoon size, ...), with the argument named.
+    TopologyError
+        ``gains`` is a :class:`GainDesign` for another number of followers.
+    ResourceLimitError
+        The trajectories of ``steps`` steps would not fit in memory (estimated first).
 
     Notes
     -----
@@ -412,9 +427,14 @@ def simulate(
 
     rng = _rng(rng)
     K, model = _gain(gains, model)
-    sequence, gain_attack = _attack_single(
-        attack, check_int("steps", steps, low=1), model.sampling_time, rng
+    check_design_size(gains, topology)
+    steps = check_int("steps", steps, low=1)
+    check_memory(
+        f"steps={steps} (N={topology.n})",
+        simulate_bytes(topology.n, steps),
+        "the trajectories of one run",
     )
+    sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
     plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
     x0 = _initial(initial_state, plan.n)[0]  # (N+1, 2)
     T, n = plan.model.sampling_time, plan.n

@@ -1,4 +1,4 @@
-"""Initial states: the paper's 6-follower state and random states around the formation.
+"""Initial states: the paper's state (extended to any platoon size) and random states.
 
 Conventions
 -----------
@@ -18,26 +18,55 @@ __all__ = [
 ]
 
 
-def paper_initial_state() -> np.ndarray:
-    """Initial states of the paper's simulations, rows ``x_0, …, x_6`` (shape (7, 2)).
+#: The paper's initial states, rows ``x_0, …, x_6`` (its simulations, N = 6, spacing 20 m).
+_PAPER_STATE = (
+    (100.0, 12.0),
+    (65.0, 10.0),
+    (40.0, 8.0),
+    (11.0, 6.0),
+    (0.0, 4.0),
+    (-20.0, 2.0),
+    (-25.0, 0.0),
+)
+
+
+def paper_initial_state(n: int = 6) -> np.ndarray:
+    """Initial states of the paper's simulations, extended to any platoon size (shape (n+1, 2)).
+
+    For ``n = 6`` the paper's rows ``x_0, …, x_6``. For other ``n`` the paper's pattern is
+    repeated: follower ``i`` has the state of follower ``k = ((i − 1) mod 6) + 1`` moved back
+    by ``120·⌊(i − 1)/6⌋`` m (six followers at the paper's 20 m spacing), so every block of
+    six followers starts with the same errors as the paper's platoon; ``n < 6`` keeps the
+    first ``n`` followers. This is the default ``initial_state`` of
+    :func:`~platoon_design.simulation.simulate`.
+
+    Parameters
+    ----------
+    n : int, default 6
+        Number of followers.
+
+    Returns
+    -------
+    ndarray, shape (n+1, 2)
+        Absolute ``[p, v]``, leader first.
 
     Examples
     --------
     >>> paper_initial_state()[[0, 6]]
     array([[100.,  12.],
            [-25.,   0.]])
+    >>> paper_initial_state(8)[7:]
+    array([[-55.,  10.],
+           [-80.,   8.]])
     """
-    return np.array(
-        [
-            [100.0, 12.0],
-            [65.0, 10.0],
-            [40.0, 8.0],
-            [11.0, 6.0],
-            [0.0, 4.0],
-            [-20.0, 2.0],
-            [-25.0, 0.0],
-        ]
-    )
+    n = check_int("n", n, low=1)
+    base = np.array(_PAPER_STATE)
+    i = np.arange(1, n + 1)
+    x = np.empty((n + 1, 2))
+    x[0] = base[0]
+    x[1:] = base[(i - 1) % 6 + 1]
+    x[1:, 0] -= 120.0 * ((i - 1) // 6)
+    return x
 
 
 def random_initial_state(
@@ -94,11 +123,7 @@ def random_initial_state(
 def _initial(initial_state, n: int, *, scenarios: int | None = None) -> np.ndarray:
     """Initial absolute states, shape ``(B, n+1, 2)``."""
     if initial_state is None:
-        if n != 6:
-            raise ValueError(
-                f"initial_state is required for N={n} (the default is the paper's 6-follower state)"
-            )
-        initial_state = paper_initial_state()
+        initial_state = paper_initial_state(n)
     x = as_array("initial_state", initial_state)
     b = 1 if scenarios is None else scenarios
     if x.shape == (n + 1, 2):

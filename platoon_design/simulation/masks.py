@@ -15,7 +15,7 @@ import numpy as np
 
 from .._checks import check_int, check_real, check_type
 from ..attacks import AttackBudget, AttackSequence  # noqa: F401  (AttackSequence: doctests)
-from ._plan import _rng
+from ._plan import _rng, check_memory
 
 __all__ = [
     "masks_satisfy",
@@ -144,6 +144,11 @@ def random_attack_masks(
     T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
     intensity = check_real("intensity", intensity, low=0.0, low_open=True)
     rng = _rng(rng)
+    check_memory(
+        f"scenarios={B} × steps={steps}",
+        B * steps * (1 + 8 + 4 + 1 + 1),
+        "the random attack masks and their draws",
+    )
     sb = budget.per_step(T)
     if max_length is None:
         max_length = sb.max_length

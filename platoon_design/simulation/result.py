@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .. import _serial
+from .. import _frames, _serial
 from .._checks import as_array, check_choice, check_real
 from ..attacks import AttackSequence, GainAttack
 from ..topology import Topology
@@ -319,6 +319,82 @@ class SimulationResult:
         from .plots import plot_thresholds
 
         return plot_thresholds(self, ax=ax)
+
+    # ------------------------------------------------------------------ tables
+    def to_frame(self):
+        """The run as a tidy table: one row per time step and vehicle (leader included).
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``(steps + 1)·(N + 1)`` rows ordered by ``step``, then ``vehicle`` (0 = leader).
+            Columns: ``step``, ``time`` (s), ``vehicle``, ``position``, ``velocity``
+            (absolute), ``spacing_error`` and ``velocity_error`` (``δ_i``; NaN for the
+            leader), ``broadcast``, ``attacked``, ``affected`` (nullable booleans of step
+            ``t``: ``<NA>`` for the leader and at ``t = steps``, which starts no step) and
+            ``mu`` (dynamic rule, NaN otherwise). ``attrs`` holds ``sampling_time``,
+            ``spacing``, ``steps``, ``hold``, ``control``, ``trigger``, ``K``,
+            ``kv_attacked`` and ``delta_star``.
+
+        Raises
+        ------
+        MissingDependencyError
+            pandas is not installed (an :class:`ImportError`).
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.simulation import simulate, StaticTrigger
+        >>> topo = Topology.bidirectional(6)
+        >>> res = simulate(topo, design_gains(topo, xi=0.98 ** 0.5),
+        ...                trigger=StaticTrigger(1e-3), steps=50)
+        >>> df = res.to_frame()
+        >>> df.shape, int(df.broadcast.sum()) == int(res.triggers.sum())
+        ((357, 11), True)
+        >>> bool((df[df.vehicle == 3].velocity_error.to_numpy() == res.velocity_errors[:, 2]).all())
+        True
+        """
+        pd = _frames.import_pandas("SimulationResult.to_frame")
+        steps, n = self.steps, self.n
+        rows, V = steps + 1, n + 1
+        follower = np.zeros((rows, V), dtype=bool)
+        follower[:steps, 1:] = True  # where the per-step booleans are defined
+
+        def per_vehicle(a, fill=np.nan):
+            out = np.full((rows, V), fill, dtype=float)
+            out[: a.shape[0], 1:] = a
+            return out.ravel()
+
+        def flags(a):
+            values = np.zeros((rows, V), dtype=bool)
+            values[:steps, 1:] = a
+            return pd.arrays.BooleanArray(values.ravel(), ~follower.ravel())
+
+        cols = {
+            "step": np.repeat(np.arange(rows), V),
+            "time": np.repeat(self.times, V),
+            "vehicle": np.tile(np.arange(V), rows),
+            "position": self.states[:, :, 0].ravel(),
+            "velocity": self.states[:, :, 1].ravel(),
+            "spacing_error": per_vehicle(self.spacing_errors),
+            "velocity_error": per_vehicle(self.velocity_errors),
+            "broadcast": flags(self.triggers),
+            "attacked": flags(self.attacked),
+            "affected": flags(self.affected),
+            "mu": per_vehicle(self.mu) if self.mu is not None else np.full(rows * V, np.nan),
+        }
+        attrs = {
+            "sampling_time": self.sampling_time,
+            "spacing": self.spacing,
+            "steps": steps,
+            "hold": self.hold,
+            "control": self.control,
+            "trigger": repr(self.trigger),
+            "K": self.K.ravel().tolist(),
+            "kv_attacked": self.kv_attacked,
+            "delta_star": self.delta_star,
+        }
+        return _frames.frame("SimulationResult.to_frame", cols, attrs=attrs)
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict:

@@ -418,3 +418,15 @@ def test_multi_path_requires_valid_k():
         multi_path(5, 6)
     with pytest.raises(TopologyError):
         Topology.from_edges(3, [(0, 1), (2, 3)])  # sanity of the core: 2, 3 unreachable
+
+
+def test_tidy_tables_of_search_results():
+    pytest.importorskip("pandas")
+    res = search_topologies(7, BandwidthLimits(3), top=6, method="exact", list_time_limit=None)
+    df = res.to_frame()
+    assert list(df["rank"]) == list(range(1, 7)) and df.attrs["complete"]
+    assert list(df.lambda_max) == [c.lambda_max for c in res.candidates]
+    assert list(df.links) == [c.links for c in res.candidates]
+    assert (df.gap >= 0).all() and df.gap[0] == res.gap
+    front = pareto_topologies(4, BandwidthLimits(2)).to_frame()
+    assert front.lambda_min.is_monotonic_increasing and front.attrs["proven"]

@@ -17,6 +17,7 @@ import pytest
 from conftest import SWITCHED_EDGES, full_closed_loop, topology_family
 
 from platoon_design import (
+    AttackBudget,
     AttackSequence,
     GainAttack,
     PlatoonModel,
@@ -24,6 +25,7 @@ from platoon_design import (
     spectral_radius,
     stability_region,
 )
+from platoon_design.errors import ResourceLimitError, TopologyError
 from platoon_design.simulation import (
     DynamicTrigger,
     PeriodicTrigger,
@@ -32,8 +34,10 @@ from platoon_design.simulation import (
     TopologySwitch,
     consensus_times,
     paper_initial_state,
+    random_attack_masks,
     random_initial_state,
     simulate,
+    simulate_batch,
 )
 from platoon_design.simulation import engine as sim_engine
 from platoon_design.simulation.reference import simulate_reference
@@ -560,8 +564,9 @@ def test_bad_inputs_outside_simulate(bd6, paper_design):
         simulate("BD", paper_design, trigger=StaticTrigger(1e-3))
     with pytest.raises(ValueError, match="gains must have two entries"):
         simulate(bd6, [1.0, 2.0, 3.0], trigger=StaticTrigger(1e-3))
-    with pytest.raises(ValueError, match="initial_state is required for N=5"):
-        simulate(Topology.bidirectional(5), [0.1, 2.0], trigger=StaticTrigger(1e-3))
+    # issue 16.4: N ≠ 6 no longer demands initial_state (the default is tested below)
+    five = simulate(Topology.bidirectional(5), [0.1, 2.0], trigger=StaticTrigger(1e-3), steps=5)
+    np.testing.assert_array_equal(five.states[0], paper_initial_state(5))
     with pytest.raises(TypeError):
         simulate(bd6, paper_design, trigger=StaticTrigger(1e-3), hold_mode="zoh")  # misspelt option
     with pytest.raises(ValueError, match="sigma must be >= 0"):
@@ -599,3 +604,85 @@ def test_held_inputs_with_predictor_do_not_converge(bd6, paper_design):
         bd6, paper_design, trigger=StaticTrigger(1e-3), control="held", hold="zoh", steps=1000
     )
     assert zoh.consensus_error[-1] < 1e-3
+
+
+# ----------------------------------------------------------------------------- issues 12, 16
+#: The initial states printed in the paper (rows x_0 … x_6), typed from the paper's text.
+PAPER_X0 = [[100, 12], [65, 10], [40, 8], [11, 6], [0, 4], [-20, 2], [-25, 0]]
+
+
+@pytest.mark.parametrize("n", [1, 3, 6, 7, 13])
+def test_default_initial_state_for_any_platoon_size(n):
+    x0 = paper_initial_state(n)
+    assert x0.shape == (n + 1, 2)
+    # the paper's rows where they exist, then the six-follower pattern 120 m further back
+    for i in range(n + 1):
+        k = 0 if i == 0 else (i - 1) % 6 + 1
+        back = 0 if i == 0 else 120.0 * ((i - 1) // 6)
+        assert x0[i].tolist() == [PAPER_X0[k][0] - back, PAPER_X0[k][1]]
+    res = simulate(Topology.bidirectional(n), [0.1, 2.0], trigger=StaticTrigger(1e-3), steps=3)
+    np.testing.assert_array_equal(res.states[0], x0)
+
+
+def test_sigma_zero_broadcasts_every_step_from_an_exact_equilibrium(bd6, paper_design):
+    # σ = 0 boundary of the static rule ‖e‖² ≥ σ‖q̂‖²: at an exact equilibrium both sides are
+    # 0, and 0 ≥ 0 broadcasts (a strict ">" would never broadcast: 0 against 6·299)
+    x0 = np.array([[100.0, 12.0]] + [[100.0 - 20.0 * i, 12.0] for i in range(1, 7)])
+    res = simulate(bd6, paper_design, trigger=StaticTrigger(0.0), initial_state=x0, steps=300)
+    assert res.triggers.all() and res.counts.sum() == 6 * 299
+    assert not res.tracking_errors.any()  # the formation is kept exactly
+    ref = simulate_reference(bd6, paper_design.K, x0, trigger=StaticTrigger(0.0), steps=300)
+    np.testing.assert_array_equal(res.triggers, ref["triggers"])
+    batch = simulate_batch(
+        bd6, paper_design, trigger=StaticTrigger(0.0), initial_state=x0, scenarios=3, steps=300
+    )
+    assert (batch.counts == 299).all()
+
+
+def test_gains_of_another_platoon_size_are_a_typed_error(paper_design):
+    # issue 16.3: a design for 6 followers on a 5-follower topology, like a sampling-time
+    # mismatch, is refused; the bare gain array may be used on any size
+    five = Topology.bidirectional(5)
+    with pytest.raises(TopologyError, match="designed for a platoon of 6 followers"):
+        simulate(five, paper_design, trigger=StaticTrigger(1e-3), steps=5)
+    with pytest.raises(TopologyError, match="designed for a platoon of 6 followers"):
+        simulate_batch(five, paper_design, trigger=StaticTrigger(1e-3), scenarios=2, steps=5)
+    assert simulate(five, paper_design.K, trigger=StaticTrigger(1e-3), steps=5).n == 5
+
+
+def test_memory_is_estimated_before_allocating(bd6, paper_design):
+    # issue 12.5: these used to die in numpy ("Unable to allocate …") or run for minutes
+    trig = StaticTrigger(1e-3)
+    with pytest.raises(ResourceLimitError, match=r"steps=1000000000000 .*GiB"):
+        simulate(bd6, paper_design, trigger=trig, steps=10**12)
+    with pytest.raises(ResourceLimitError, match=r"scenarios=1000000000 .*GiB"):
+        simulate_batch(bd6, paper_design, trigger=trig, scenarios=10**9)
+    with pytest.raises(ResourceLimitError, match=r"scenarios=1000000 × steps=1000000"):
+        random_attack_masks(AttackBudget.paper_example1(), 10**6, 10**6)
+    assert issubclass(ResourceLimitError, ValueError)
+
+
+def test_envelope_of_the_wrong_kind_names_the_argument(bd6, paper_design):
+    with pytest.raises(TypeError, match="envelope must be an Envelope"):
+        simulate_batch(
+            bd6, paper_design, trigger=StaticTrigger(1e-3), scenarios=2, steps=5, envelope="x"
+        )
+
+
+def test_tidy_tables_of_runs_and_batches(bd6, paper_design):
+    pd = pytest.importorskip("pandas")
+    seq = AttackSequence.reference(120)
+    res = simulate(bd6, paper_design, trigger=DYN, attack=seq, steps=120)
+    df = res.to_frame()
+    assert len(df) == 121 * 7 and df.attrs["steps"] == 120
+    one = df[(df.step == 40) & (df.vehicle == 4)].iloc[0]
+    assert one.position == res.states[40, 4, 0] and one.velocity_error == res.velocity_errors[40, 3]
+    assert bool(one.broadcast) == bool(res.triggers[40, 3]) and one.mu == res.mu[40, 3]
+    assert df[df.vehicle == 0].broadcast.isna().all() and df[df.step == 120].affected.isna().all()
+    wide = df[df.vehicle > 0].pivot(index="step", columns="vehicle", values="spacing_error")
+    np.testing.assert_array_equal(wide.to_numpy(), res.spacing_errors)
+    assert isinstance(df, pd.DataFrame)
+    batch = simulate_batch(bd6, paper_design, trigger=StaticTrigger(1e-3), scenarios=4, steps=60)
+    bf = batch.to_frame()
+    assert len(bf) == 4 and (bf.count_6 == batch.counts[:, 5]).all()
+    np.testing.assert_array_equal(bf.consensus_first, batch.consensus_first)
