@@ -109,6 +109,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         _MODAL,
         "certify_modal's numpy re-check of the solution: 1 - alpha -> 1 + alpha",
     ),
+    Mutation(
+        "modal-finish-growth",
+        "platoon_design/triggering/modal.py",
+        'blocks.numeric("att", Pt, tau_g, s, 1.0 + g_rep)',
+        'blocks.numeric("att", Pt, tau_g, s, 1.0 + 2 * g_rep)',
+        _MODAL,
+        "certify_modal's numpy re-check of the solution: 1 + gamma -> 1 + 2 gamma",
+    ),
     # 2. branch and bound pruning: > → >=
     Mutation(
         "bb-structure-size",
