@@ -623,11 +623,33 @@ def co_design(
             },
         )
 
-    # -- 4. final ranking (simulated at the certified σ) and the winner's re-checks
+    # -- 4. final ranking (simulated at the certified σ; with scheme="dynamic" each certified
+    #       design also tries its dynamic rule) and the winner's re-checks
     t0 = time.perf_counter()
     ranked = []
+    t_dyn = 0.0
     for cert, ti, K in certified:
         b, ct = _run(tops[ti], K, cert.sigma, x0s, steps, seq, attack, model)
+        dyn, dyn_info = None, []
+        if scheme == "dynamic" and cert.sigma > 0:
+            t1 = time.perf_counter()
+            dyn, b, ct, dyn_info = _dynamic(
+                cert,
+                tops[ti],
+                K,
+                b,
+                ct,
+                r_req,
+                required_decay,
+                max_ct,
+                mu0,
+                x0s,
+                steps,
+                seq,
+                attack,
+                model,
+            )
+            t_dyn += time.perf_counter() - t1
         ok = all(math.isfinite(v) and (max_ct is None or v <= max_ct) for v in ct.values())
         if objective == "min_broadcasts":
             key = (0 if ok else 1, float(np.mean(list(b.values()))))
@@ -635,28 +657,25 @@ def co_design(
             key = (0, -cert.sigma)
         else:
             key = (0, -(cert.budget or 0.0))
-        ranked.append((key, cert, ti, K, b, ct))
-    timings["simulate"] += time.perf_counter() - t0
+        ranked.append((key, cert, ti, K, b, ct, dyn, dyn_info))
+    timings["simulate"] += time.perf_counter() - t0 - t_dyn
+    if scheme == "dynamic":
+        timings["dynamic"] = t_dyn
     ranked.sort(key=lambda x: x[0])
-    _, cert, ti, K, b, ct = ranked[0]
+    _, cert, ti, K, b, ct, dyn, dyn_info = ranked[0]
     top = tops[ti]
     info["ranking"] = [
         {
             "K": k.ravel().tolist(),
             "sigma": c.sigma,
-            "budget": c.budget,
+            "budget": c.budget if dd is None else dd.budget,
+            "scheme": "static" if dd is None else "dynamic",
             "broadcasts": bb,
             "consensus_time": cc,
         }
-        for _, c, _, k, bb, cc in ranked
+        for _, c, _, k, bb, cc, dd, _ in ranked
     ]
-    dyn, dyn_info = None, []
-    if scheme == "dynamic" and cert.sigma > 0:
-        t0 = time.perf_counter()
-        dyn, b, ct, dyn_info = _dynamic(
-            cert, top, K, b, ct, r_req, required_decay, max_ct, mu0, x0s, steps, seq, attack, model
-        )
-        timings["dynamic"] = time.perf_counter() - t0
+    if scheme == "dynamic":
         info["dynamic"] = dyn_info
     g0 = certify_modal(top, K, sigma=0.0, model=model, solver=solver)
     rc = recheck_modal(cert, top, model=model, samples=4000, rng=seed) if n <= 60 else {}
