@@ -13,6 +13,11 @@ Prints absolute times and ratios against baselines measured in the same process:
 2. Long platoons N ∈ {50, 200, 1000}: heuristic search with a certified lower bound and its
    gap, without and with a λ_min floor. Baseline: one dense λ_max evaluation (numpy eigvalsh)
    of an N-vehicle topology.
+3. Scaling without a floor (issues 12.4, 16.11), N ∈ {300, 1000, 3000, 10⁴, 3·10⁴}: time and the
+   fitted exponent; per-call baselines in the same process: the extreme eigenvalues by
+   ``scipy.linalg.eig_banded(select="i")`` (what the search used) against the banded-Cholesky
+   bisection, and the structural bound by one tridiagonal solve per pin position against the
+   twisted factorisations. Targets: N = 3000 < 1.5 s, exponent ≤ 1.2.
 
 The machine's BLAS threads matter (2 shared cores): the settings are printed, not changed.
 """
@@ -173,7 +178,82 @@ def main() -> int:
             if n == 1000:
                 ok = "met" if t < 30 and math.isfinite(r.gap) else "NOT met"
                 print(f"  target N=1000 certified gap < 30 s ({label} floor): {ok} ({t:.2f} s)")
+    scaling(quick)
     return 0
+
+
+def _old_beta(m: int) -> float:
+    """The structural bound as it was: one tridiagonal eigenvalue solve per pin position."""
+    import scipy.linalg as sla
+
+    off, base = -np.ones(m - 1), np.full(m, 2.0)
+    base[0] = base[-1] = 1.0
+    best = math.inf
+    for p in range((m + 1) // 2):
+        d = base.copy()
+        d[p] += 1.0
+        lam = sla.eigvalsh_tridiagonal(d, off, select="i", select_range=(m - 1, m - 1))[0]
+        best = min(best, float(lam))
+    return best
+
+
+def scaling(quick: bool) -> None:
+    import scipy.linalg as sla
+
+    from platoon_design.mitigation import bounds
+    from platoon_design.mitigation._heuristics import banded_extremes
+
+    print("\n3. scaling without a floor, range 3 (heuristic; the structural bound closes the gap)")
+    print("  N | time [s] | proven | λmax − closed form")
+    lim = BandwidthLimits(3)
+    ns = (300, 1000, 3000, 10_000) if quick else (300, 1000, 3000, 10_000, 30_000)
+    times = {}
+    for n in ns:
+        t0 = time.perf_counter()
+        r = search_topologies(n, lim, top=1)
+        times[n] = time.perf_counter() - t0
+        err = r.lambda_max - multi_path(n, 3).lambda_max
+        print(f"  {n} | {times[n]:.3f} | {r.proven_optimal} | {err:.1e}")
+    big = [n for n in ns if n >= 1000]
+    slope = np.polyfit(np.log(big), np.log([times[n] for n in big]), 1)[0]
+    ok = times[3000] < 1.5 and slope <= 1.2
+    print(
+        f"  target N=3000 < 1.5 s and exponent <= 1.2 (fit over N >= 1000): "
+        f"{times[3000]:.3f} s, N^{slope:.2f} -> {'met' if ok else 'NOT met'}"
+    )
+    # per-call baselines at N = 3000
+    n = 3000
+    x_links = multi_path(n, 3)
+    H = x_links.H_sparse
+    ab = np.zeros((4, n))
+    for k in range(4):
+        ab[k, : n - k] = H.diagonal(-k)
+    reps = 3
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))
+        sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1))
+    t_old = (time.perf_counter() - t0) / reps
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        banded_extremes(ab)
+    t_new = (time.perf_counter() - t0) / reps
+    print(
+        f"  extreme eigenvalues at N={n}: eig_banded(select) {t_old * 1e3:.1f} ms, banded "
+        f"Cholesky bisection {t_new * 1e3:.1f} ms -> {t_old / t_new:.0f}x"
+    )
+    m = n // 3
+    t0 = time.perf_counter()
+    b_old = _old_beta(m)
+    t_old = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    b_new = bounds._beta(m)
+    t_new = time.perf_counter() - t0
+    print(
+        f"  structural bound at N={n} (m={m}): per-pin tridiagonal solves {t_old * 1e3:.1f} ms, "
+        f"twisted factorisations {t_new * 1e3:.1f} ms -> {t_old / t_new:.0f}x "
+        f"(values differ by {abs(b_old - b_new):.1e})"
+    )
 
 
 if __name__ == "__main__":
