@@ -9,7 +9,10 @@ Prints vehicle-steps per second (followers × steps / wall time, best of a few r
   ``scipy.signal.dlsim`` on the periodic closed loop ``I ⊗ A − H ⊗ BK``;
 
 and the ratios against the targets of issue 4: batch ≥ 2·10⁷ vehicle-steps/s, batch ≥ 100×
-the plain loop, periodic single scenario no slower than ``dlsim``.
+the plain loop, periodic single scenario no slower than ``dlsim``; and of issue 16.13: batch
+≥ 10⁸ vehicle-steps/s on one core (its fraction of the one-core matmul limit for the same
+update, ``x ← M x`` with the 2N×2N closed loop on all scenarios, measured here too), and a
+single N = 6 static run no slower than the plain loop.
 
 Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (``--quick`` for a smaller batch).
 """
@@ -131,6 +134,7 @@ def main() -> None:
         rates[("periodic", n)] = n * steps / t_per
         rows.append((f"simulate, periodic, N={n}", t_per, n * steps / t_per))
         rows.append((f"simulate, static 1e-3, N={n}", t_static, n * steps / t_static))
+        rates[("static", n)] = n * steps / t_static
         if n <= 100:
             rows.append((f"scipy.signal.dlsim, periodic LTI, N={n}", t_dl, n * steps / t_dl))
 
@@ -165,6 +169,21 @@ def main() -> None:
         )
     )
 
+    # the one-core matmul limit: the bare closed-loop update x ← M x on all scenarios
+    M = closed_loop_matrix(topo6, PlatoonModel(), gd6.K).toarray()
+    X = np.ascontiguousarray(np.random.default_rng(0).standard_normal((12, B)))
+    Y = np.empty_like(X)
+
+    def bare():
+        a, b = X.copy(), Y
+        for _ in range(steps):
+            np.matmul(M, a, out=b)
+            a, b = b, a
+
+    t_mm = best_of(bare, 3)
+    rates["matmul"] = B * 6 * steps / t_mm
+    rows.append((f"bare matmul x <- M x, {B} x N=6 x {steps} (limit)", t_mm, rates["matmul"]))
+
     w = max(len(r[0]) for r in rows)
     print(f"{'run':<{w}}  {'seconds':>10}  {'vehicle-steps/s':>16}")
     for name, t, r in rows:
@@ -175,6 +194,15 @@ def main() -> None:
     print(f"  batch >= 2e7 vehicle-steps/s: {rates['batch']:.3e}  -> {'met' if ok else 'NOT met'}")
     ratio = rates["batch"] / rates["loop"]
     print(f"  batch / plain loop >= 100: {ratio:.0f}x  -> {'met' if ratio >= 100 else 'NOT met'}")
+    print("targets (issue 16.13), measured in this run:")
+    ok = rates["batch"] >= 1e8
+    print(
+        f"  batch >= 1e8 vehicle-steps/s: {rates['batch']:.3e} "
+        f"({rates['batch'] / rates['matmul']:.1%} of the matmul limit "
+        f"{rates['matmul']:.3e}) -> {'met' if ok else 'NOT met'}"
+    )
+    r = rates[("static", 6)] / rates["loop"]
+    print(f"  single static N=6 / plain loop >= 1: {r:.2f}x -> {'met' if r >= 1 else 'NOT met'}")
     for n in (6, 100):
         r = rates[("periodic", n)] / rates[("dlsim", n)]
         print(

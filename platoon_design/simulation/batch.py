@@ -44,9 +44,8 @@ from .masks import masks_satisfy, masks_tightest, random_attack_masks, stop_step
 from .result import consensus_times
 from .triggers import trigger_from_dict
 
-#: Scenarios per chunk for N = 6 (scaled down for larger N): large enough that the fixed cost
-#: of each vectorised call is amortised (measured: 8192 is 1.5x faster than 2048 for N = 6).
-_BATCH_CHUNK = 8192
+#: Scenarios per chunk for N = 6 (scaled down for larger N): arrays of a chunk stay in cache.
+_BATCH_CHUNK = 2048
 
 __all__ = [
     "BatchResult",

@@ -67,20 +67,14 @@ def _h_operator(topology: Topology):
 
 # ---------------------------------------------------------------------------- the step
 class _Stepper:
-    """State arrays of shape ``(N, 2B)`` (vehicles × [position | velocity] × scenarios) and the
-    one step function.
+    """State arrays of shape ``(N, B)`` (vehicles × scenarios) and the one step function.
 
-    ``Z = [δ_p | δ_v]`` is the state, ``E = [e_p | e_v]`` the estimate error ``e = δ̂ − δ``
-    and ``G = [(Hδ̂)_p | (Hδ̂)_v]`` the neighbour sums, so ``q̂ = −G``; ``Dp``, ``Dv`` (and
-    ``Ep`` … ``Gv``) are views of the halves. A broadcast sets ``e_i = 0`` by multiplying
-    with a 0/1 mask, which is exact and branch-free. Between broadcasts ``e⁺ = Ae − Bu``
-    (predictor) or ``e⁺ = e + δ − Δx_0 − δ⁺`` (zoh), the recursions of ``x̂ − x`` under the
-    two holds; the estimate itself moves as ``δ̂⁺ = Aδ̂`` (predictor) or
-    ``δ̂⁺ = δ̂ − Δx_0`` (zoh), and since ``H`` acts on vehicles and ``A`` on the state of
-    each vehicle, ``G`` moves the same way (``G_p ← G_p + T G_v``, resp.
-    ``G_p ← G_p − T v_0 H1``): a product with ``H`` is needed only for the scenarios in
-    which some vehicle broadcast (after the first steps, a few per cent of them), and for
-    every scenario at forced steps. The order of operations is stated in :func:`simulate`.
+    The state is ``δ`` (``Dp``, ``Dv``: position and velocity components, separate contiguous
+    arrays) and the estimate error ``e = δ̂ − δ`` (``Ep``, ``Ev``); the estimate in force is
+    ``δ̂ = δ + e``. A broadcast sets ``e_i = 0`` by multiplying with a 0/1 mask, which is exact
+    and branch-free. Between broadcasts ``e⁺ = Ae − Bu`` (predictor) or
+    ``e⁺ = e + δ − Δx_0 − δ⁺`` (zoh), the recursions of ``x̂ − x`` under the two holds.
+    The order of operations is stated in :func:`simulate`.
     """
 
     def __init__(self, plan: _Plan, delta0: np.ndarray, v0: np.ndarray):
@@ -89,14 +83,10 @@ class _Stepper:
         self.plan, self.n, self.b = plan, n, b
         self.T = plan.model.sampling_time
         self.kp, self.kv, self.kvg = plan.kp, plan.kv, plan.kv_attacked
-        self.Z = np.empty((n, 2 * b))
-        self.Z[:, :b] = delta0[:, :, 0].T
-        self.Z[:, b:] = delta0[:, :, 1].T
-        self.E = np.zeros((n, 2 * b))
-        self.G = np.zeros((n, 2 * b))
-        self.Dp, self.Dv = self.Z[:, :b], self.Z[:, b:]
-        self.Ep, self.Ev = self.E[:, :b], self.E[:, b:]
-        self.Gp, self.Gv = self.G[:, :b], self.G[:, b:]
+        self.Dp = np.ascontiguousarray(delta0[:, :, 0].T)
+        self.Dv = np.ascontiguousarray(delta0[:, :, 1].T)
+        self.Ep = np.zeros((n, b))
+        self.Ev = np.zeros((n, b))
         self.U = np.zeros((n, b))
         self.aff = np.zeros((n, b), dtype=bool)
         self.latched_stop = np.zeros((n, b), dtype=np.int64)
@@ -113,105 +103,40 @@ class _Stepper:
             self.mu = np.broadcast_to(_pv(trig.mu0, n), (n, b)).copy()
         self.held = plan.control == "held"
         self.predictor = plan.hold == "predictor"
-        # work buffers
-        self._w = np.empty((n, 2 * b))
-        self.ne, self.nq, self._t, self._u, self._s = (np.zeros((n, b)) for _ in range(5))
+        # work buffers, all (n, b) and contiguous
+        self.Xp, self.Xv, self.HXp, self.HXv = (np.empty((n, b)) for _ in range(4))
+        self.ne, self.nq, self._t, self._keep, self._u = (np.zeros((n, b)) for _ in range(5))
         self._all = np.ones((n, b), dtype=bool)
         self._no = np.zeros((n, b), dtype=bool)
-        self._h1: dict = {}  # H·1 per operator (zoh)
 
     @property
     def D(self) -> np.ndarray:
         """``δ`` as ``(N, 2, B)``."""
         return np.stack([self.Dp, self.Dv], axis=1)
 
-    # ------------------------------------------------------------------ the rule
-    @staticmethod
-    def _sq_norms(A: np.ndarray, w: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``‖·‖²`` per vehicle of ``A = [A_p | A_v]`` (``w``: work array of A's shape)."""
-        b = out.shape[1]
-        np.multiply(A, A, out=w)
-        return np.add(w[:, :b], w[:, b:], out=out)
-
-    def _violated(self, ne, nq, mu) -> np.ndarray:
-        """Where the rule is violated (a broadcast is needed), from ``ne``, ``nq`` and ``μ``."""
-        tmp = np.multiply(self.sigma, nq, out=self._s if nq.shape == self._s.shape else None)
-        if self.dynamic:
-            np.subtract(ne, tmp, out=tmp)
-            tmp *= self.theta
-            return tmp > mu
-        return ne >= tmp
-
-    def _refresh(self, H, cols=None) -> None:
-        """``G = H(δ + e)`` afresh: for every scenario, or for the scenario columns ``cols``."""
-        if cols is None:
-            np.add(self.Z, self.E, out=self._w)
-            self.G[...] = H @ self._w
+    def _norms(self, H) -> None:
+        """``HX = H(δ + e)`` (so ``q̂ = −HX``) and ``nq = ‖q̂_i‖²``, in place."""
+        np.add(self.Dp, self.Ep, out=self.Xp)
+        np.add(self.Dv, self.Ev, out=self.Xv)
+        if isinstance(H, np.ndarray):
+            np.matmul(H, self.Xp, out=self.HXp)
+            np.matmul(H, self.Xv, out=self.HXv)
         else:
-            cc = np.concatenate([cols, cols + self.b])
-            self.G[:, cc] = H @ (self.Z[:, cc] + self.E[:, cc])
-        self._sq_norms(self.G, self._w, self.nq)
+            self.HXp[...] = H @ self.Xp
+            self.HXv[...] = H @ self.Xv
+        np.multiply(self.HXp, self.HXp, out=self.nq)
+        np.multiply(self.HXv, self.HXv, out=self._t)
+        self.nq += self._t
 
-    def _decide(self, H, forced: bool) -> np.ndarray:
-        """Broadcast set ``S`` of this step (steps 1–3 of the Notes of :func:`simulate`): reset
-        the broadcasters' errors and leave ``G``, ``nq``, ``ne`` of the estimates in force.
+    def _violated(self) -> np.ndarray:
+        """Where the rule is violated (a broadcast is needed), from ``ne``, ``nq`` and ``μ``."""
+        tmp = np.multiply(self.sigma, self.nq, out=self._t)
+        if self.dynamic:
+            np.subtract(self.ne, tmp, out=tmp)
+            tmp *= self.theta
+            return tmp > self.mu
+        return self.ne >= tmp
 
-        Round 0 evaluates the rule on the predicted estimates (``G`` carried over, no
-        product with ``H``); round 1 resets the violators and recomputes ``G`` for every
-        scenario (one product); later rounds run only in the scenarios with a new violator.
-        """
-        if forced or self.periodic:
-            self.E.fill(0.0)
-            self.ne.fill(0.0)
-            self._refresh(H)
-            return self._all
-        ne = self._sq_norms(self.E, self._w, self.ne)
-        nq = self._sq_norms(self.G, self._w, self.nq)
-        mu = self.mu if self.dynamic else None
-        S = self._violated(ne, nq, mu)
-        if not S.any():
-            return S
-        quiet = ~S
-        self.Ep *= quiet
-        self.Ev *= quiet
-        ne *= quiet
-        self._refresh(H)
-        new = self._violated(ne, self.nq, mu)
-        new &= quiet
-        cols = np.flatnonzero(new.any(axis=0))
-        if cols.size:
-            S |= new
-            self._consistent(H, S, cols)
-        return S
-
-    def _consistent(self, H, S: np.ndarray, cols: np.ndarray) -> None:
-        """Rounds 2, 3, … of the consistent decision, in the scenarios ``cols`` that have a
-        new violator: the quiet vehicles re-evaluate with the broadcasts in force, until no
-        new violator."""
-        b = self.b
-        cc = np.concatenate([cols, cols + b])
-        Sc = S[:, cols]
-        mu = self.mu[:, cols] if self.dynamic else None
-        while True:
-            quiet = ~Sc
-            keep = np.concatenate([quiet, quiet], axis=1)
-            Ec = self.E[:, cc] * keep
-            self.E[:, cc] = Ec
-            ne = self.ne[:, cols] * quiet
-            self.ne[:, cols] = ne
-            Gc = H @ (self.Z[:, cc] + Ec)
-            self.G[:, cc] = Gc
-            Gc *= Gc
-            nq = Gc[:, : cols.size] + Gc[:, cols.size :]
-            self.nq[:, cols] = nq
-            new = self._violated(ne, nq, mu)
-            new &= quiet
-            if not new.any():
-                break
-            Sc |= new
-        S[:, cols] = Sc
-
-    # ------------------------------------------------------------------ the step
     def step(self, t: int, H, forced: bool, attacked: np.ndarray | None, stop_t: np.ndarray | None):
         """Advance one step; returns the broadcast mask ``S`` and the affected mask, ``(N, B)``."""
         S = self._decide(H, forced)
@@ -222,21 +147,53 @@ class _Stepper:
             tmp *= self.vartheta
             self.mu += tmp
         self._control(t, S, attacked, stop_t)
-        self._propagate(H)
+        self._propagate()
         return S, self.aff
 
+    def _decide(self, H, forced: bool) -> np.ndarray:
+        """Broadcast set ``S`` of this step (steps 1–3 of the Notes of :func:`simulate`): reset
+        the broadcasters' errors and leave ``HX``, ``nq``, ``ne`` of the estimates in force."""
+        Ep, Ev, ne = self.Ep, self.Ev, self.ne
+        if forced or self.periodic:
+            Ep.fill(0.0)
+            Ev.fill(0.0)
+            ne.fill(0.0)
+            self._norms(H)
+            return self._all
+        np.multiply(Ep, Ep, out=ne)
+        np.multiply(Ev, Ev, out=self._t)
+        ne += self._t
+        self._norms(H)
+        S = self._violated()
+        if not S.any():
+            return S
+        # consistent decision: the quiet vehicles re-evaluate with the broadcasts in force
+        keep = self._keep
+        while True:
+            quiet = ~S
+            np.copyto(keep, quiet)
+            Ep *= keep
+            Ev *= keep
+            ne *= keep
+            self._norms(H)
+            new = self._violated()
+            new &= quiet
+            if not new.any():
+                return S
+            S |= new
+
     def _control(self, t: int, S, attacked, stop_t) -> None:
-        """Inputs ``u_i = K_i q̂_i`` with ``q̂ = −G`` (the attacked gain selected exactly), held
+        """Inputs ``u_i = K_i q̂_i`` with ``q̂ = −HX`` (the attacked gain selected exactly), held
         between own broadcasts for ``control="held"``; the affected mask and Δ*."""
         u = self._u if self.held else self.U
-        # u = −(k_p G_p + k_v G_v), written as (−k_p) G_p + (−k_v) G_v (the same floats)
-        np.multiply(self.Gp, -self.kp, out=u)
+        np.multiply(self.HXp, self.kp, out=u)
         if attacked is None:
             attacked = self._no
-            np.multiply(self.Gv, -self.kv, out=self._t)
+            np.multiply(self.HXv, self.kv, out=self._t)
         else:
-            np.multiply(self.Gv, np.where(attacked, -self.kvg, -self.kv), out=self._t)
+            np.multiply(self.HXv, np.where(attacked, self.kvg, self.kv), out=self._t)
         u += self._t
+        np.negative(u, out=u)
         if not self.held:
             self.aff = attacked
             return
@@ -250,33 +207,22 @@ class _Stepper:
             over = np.where(self.aff, t + 1 - self.latched_stop, 0).max(axis=0)
             np.maximum(self.lag, over, out=self.lag)
 
-    def _propagate(self, H) -> None:
-        """``δ⁺ = Aδ + Bu``, the estimate errors by the hold rule, and ``G`` with the estimate
-        (class docstring)."""
+    def _propagate(self) -> None:
+        """``δ⁺ = Aδ + Bu`` and the estimate errors by the hold rule."""
+        Ep, Ev = self.Ep, self.Ev
         T, tmp = self.T, self._t
-        if self.predictor:  # e⁺ = A e − B u;  G⁺ = A G
-            np.multiply(self.Ev, T, out=tmp)
-            self.Ep += tmp
-            np.multiply(self.Gv, T, out=tmp)
-            self.Gp += tmp
-        else:  # e⁺_p = e_p − T(v_0 + δ_v);  G⁺_p = G_p − T v_0 H1
+        if self.predictor:  # e⁺ = A e − B u
+            np.multiply(Ev, T, out=tmp)
+            Ep += tmp
+        else:  # e⁺_p = e_p − T(v_0 + δ_v)
             np.multiply(self.Dv, T, out=tmp)
-            self.Ep -= tmp
-            self.Ep -= self.Tv0
-            self.Gp -= self._ones(H) * self.Tv0
+            Ep -= tmp
+            Ep -= self.Tv0
         np.multiply(self.Dv, T, out=tmp)
         self.Dp += tmp
         np.multiply(self.U, T, out=tmp)
-        self.Ev -= tmp
+        Ev -= tmp
         self.Dv += tmp
-
-    def _ones(self, H) -> np.ndarray:
-        """``H·1`` as a column (the leader's link weights), per operator."""
-        key = id(H)
-        h = self._h1.get(key)
-        if h is None:
-            h = self._h1[key] = np.asarray(H @ np.ones(self.n)).reshape(self.n, 1)
-        return h
 
 
 def _pv(value, n: int) -> np.ndarray:
