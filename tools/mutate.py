@@ -64,11 +64,15 @@ class Mutation:
 
 
 _TRIG = ("tests/test_triggering_forgery.py", "tests/test_triggering_certificates.py")
-_MODAL = ("tests/codesign/test_modal.py",)
-_BB = ("tests/mitigation/test_search.py::test_exact_search_matches_brute_force",)
-_ENGINE = ("tests/simulation/test_engine.py",)
-_GAIN = ("tests/test_synthesis.py",)
+_MODAL = ("tests/codesign/test_modal_certify_recheck.py", "tests/codesign/test_modal.py")
+_BB = (
+    "tests/mitigation/test_search.py::test_exact_search_matches_brute_force",
+    "tests/mitigation/test_search_every_list_length.py",
+)
+_ENGINE = ("tests/simulation/test_static_rule_boundary.py", "tests/simulation/test_engine.py")
+_GAIN = ("tests/test_synthesis.py", "tests/synthesis/test_gain_certificate_forgery.py")
 _TOL = (
+    "tests/tolerance/test_episode_certificate_forgery.py",
     "tests/tolerance/test_dwell.py",
     "tests/tolerance/test_average.py",
     "tests/tolerance/test_words.py",
@@ -164,7 +168,10 @@ MUTATIONS: tuple[Mutation, ...] = (
         "platoon_design/simulation/general.py",
         "(np.sum(e * e, axis=1) >= sigma * np.sum(q * q, axis=1))",
         "(np.sum(e * e, axis=1) > sigma * np.sum(q * q, axis=1))",
-        ("tests/synthesis/test_general_simulation.py", "tests/simulation/test_engine.py"),
+        (
+            "tests/simulation/test_static_rule_boundary.py",
+            "tests/synthesis/test_general_simulation.py",
+        ),
         "simulate_general (other models): the same rule, >= -> >",
     ),
     # 4. the gain certificate re-check
