@@ -201,7 +201,7 @@ def scaling(quick: bool) -> None:
     import scipy.linalg as sla
 
     from platoon_design.mitigation import bounds
-    from platoon_design.mitigation._heuristics import banded_extremes
+    from platoon_design.mitigation._banded import banded_extremes
 
     print("\n3. scaling without a floor, range 3 (heuristic; the structural bound closes the gap)")
     print("  N | time [s] | proven | λmax − closed form")

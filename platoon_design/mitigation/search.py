@@ -40,8 +40,9 @@ from .._checks import check_choice, check_int, check_real, check_type
 from ..errors import InfeasibleLimitsError
 from ..topology import Topology
 from . import bounds as _bounds
+from ._banded import banded_extremes
 from ._branch_bound import _BranchAndBound
-from ._heuristics import LinkSpace, LocalSearch, banded_extremes, seeds
+from ._heuristics import LinkSpace, LocalSearch, seeds
 from .limits import BandwidthLimits
 from .relaxation import sdp_relaxation
 from .results import (

@@ -38,7 +38,7 @@ from ..model import PlatoonModel
 from ..topology import Topology
 from ._plan import _gain, _plan, _rng, batch_bytes, check_design_size, check_memory
 from .engine import _h_operator, _Stepper
-from .envelope import Envelope
+from .envelope import Envelope, _EnvelopeCheck
 from .initial import _initial, random_initial_state
 from .masks import masks_satisfy, masks_tightest, random_attack_masks, stop_steps
 from .result import consensus_times
@@ -505,47 +505,3 @@ class _BatchLoop:
         self.final[sl] = np.maximum(np.abs(st.Dp).max(axis=0), np.abs(st.Dv).max(axis=0))
         if check is not None:
             check.finish()
-
-
-class _EnvelopeCheck:
-    """``V(t)`` against the envelope along a chunk, tracked online in log form:
-    ``log V(t) − log bound(t)``; ``max_ratio`` and ``violations`` per scenario."""
-
-    def __init__(self, env: Envelope, n: int, B: int, rtol: float):
-        self.env, self.n, self.rtol = env, n, rtol
-        self.P = env.P
-        self.full_P = self.P.shape != (2, 2)
-        self.max_ratio, self.violations = np.empty(B), np.zeros(B, dtype=np.int64)
-        self.log_safe = math.log1p(-env.alpha)
-        self.log_aff = math.inf if env.gamma is None else math.log1p(env.gamma)
-
-    def lyap(self, st) -> np.ndarray:
-        P = self.P
-        if self.full_P:
-            X = st.D.reshape(2 * self.n, -1)
-            V = np.einsum("ab,ab->b", X, P @ X)
-        else:
-            p, v = st.Dp, st.Dv
-            V = np.einsum("ib,ib->b", p, P[0, 0] * p + 2.0 * P[0, 1] * v)
-            V += P[1, 1] * np.einsum("ib,ib->b", v, v)
-        if self.env.mu_weight:
-            V += self.env.mu_weight * st.mu.sum(axis=0)
-        return V
-
-    def start(self, st, sl: slice) -> None:
-        with np.errstate(divide="ignore"):
-            self.log_bound = np.log(self.lyap(st))
-        self.worst = np.zeros(sl.stop - sl.start)
-        self.viol = self.violations[sl]
-        self.sl = sl
-
-    def step(self, st, a_t: np.ndarray) -> None:
-        self.log_bound += np.where(a_t, self.log_aff, self.log_safe)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gap = np.log(self.lyap(st)) - self.log_bound
-        gap = np.nan_to_num(gap, nan=-np.inf)  # V ≡ 0 when V(0) = 0
-        np.maximum(self.worst, gap, out=self.worst)
-        self.viol += gap > math.log1p(self.rtol)
-
-    def finish(self) -> None:
-        self.max_ratio[self.sl] = np.exp(self.worst)

@@ -208,7 +208,7 @@ def test_structural_bound_of_a_million_followers():
 
 @pytest.mark.parametrize("n", [49, 120, 300])
 def test_banded_extremes_against_eigvalsh(n):
-    from platoon_design.mitigation._heuristics import banded_extremes
+    from platoon_design.mitigation._banded import banded_extremes
 
     rng = np.random.default_rng(n)
     edges = [
