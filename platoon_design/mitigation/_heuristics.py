@@ -1,9 +1,10 @@
 """Structured constructions and local search for the topology problem (private).
 
 A topology is a boolean vector ``x`` over the candidate links (the order of
-:meth:`BandwidthLimits.candidate_links`). ``H(x)`` is assembled directly in LAPACK's lower band storage, and extreme eigenpairs come
-from :mod:`~platoon_design.mitigation._banded` (bisection on banded Cholesky factorisations,
-inverse iteration): ``O(N b²)`` per step, no dense ``N×N`` matrix for large ``N``.
+:meth:`BandwidthLimits.candidate_links`). ``H(x)`` is assembled directly in LAPACK's lower
+band storage, and extreme eigenpairs come from :mod:`~platoon_design.mitigation._banded`
+(bisection on banded Cholesky factorisations, inverse iteration): ``O(N b²)`` per step, no
+dense ``N×N`` matrix for large ``N``.
 
 Moves are ranked by first-order eigenvalue sensitivities — adding link ``(i, j)`` changes a
 simple eigenvalue with unit eigenvector ``u`` by about ``(u_i − u_j)²`` (``u_j²`` for a pin) —
