@@ -258,6 +258,30 @@ MUTATIONS: tuple[Mutation, ...] = (
         _SWEEP,
         "resume accepts rows that are no task of this sweep",
     ),
+    Mutation(
+        "sweep-mismatch-skips-base-keys",
+        "platoon_design/sweep/identity.py",
+        "if canonical(now.get(k)) != canonical(was.get(k)):",
+        "if False:",
+        _SWEEP,
+        "a refused resume no longer names a differing non-swept key",
+    ),
+    Mutation(
+        "sweep-truncated-line-kept",
+        "platoon_design/sweep/store.py",
+        "if os.fstat(self.fd).st_size > valid_length:",
+        "if False:",
+        (*_SWEEP, "tests/sweep/test_sweep.py"),
+        "a line cut short by a kill is not dropped before appending",
+    ),
+    Mutation(
+        "sweep-duplicate-row-accepted",
+        "platoon_design/sweep/store.py",
+        "        if k in done:",
+        "        if False:",
+        ("tests/sweep/test_resume_duplicates.py", *_SWEEP),
+        "a file holding one task twice is resumed",
+    ),
 )
 
 
