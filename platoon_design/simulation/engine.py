@@ -181,6 +181,39 @@ class _Stepper:
             if not new.any():
                 return S
             S |= new
+            cols = np.flatnonzero(new.any(axis=0))
+            if 4 * cols.size <= self.b:  # few scenarios go on: only their columns
+                self._rounds_on(H, S, cols)
+                return S
+
+    def _rounds_on(self, H, S: np.ndarray, cols: np.ndarray) -> None:
+        """The remaining rounds of the consistent decision in the scenarios ``cols`` only (the
+        others have no new violator: another round would leave them unchanged)."""
+        Ep, Ev, ne = self.Ep[:, cols], self.Ev[:, cols], self.ne[:, cols]
+        Dp, Dv, Sc = self.Dp[:, cols], self.Dv[:, cols], S[:, cols]
+        mu = self.mu[:, cols] if self.dynamic else None
+        while True:
+            quiet = ~Sc
+            Ep *= quiet
+            Ev *= quiet
+            ne *= quiet
+            HXp, HXv = H @ (Dp + Ep), H @ (Dv + Ev)
+            nq = np.multiply(HXp, HXp)
+            nq += np.multiply(HXv, HXv)
+            tmp = np.multiply(self.sigma, nq)
+            if self.dynamic:
+                np.subtract(ne, tmp, out=tmp)
+                tmp *= self.theta
+                new = tmp > mu
+            else:
+                new = ne >= tmp
+            new &= quiet
+            if not new.any():
+                break
+            Sc |= new
+        self.Ep[:, cols], self.Ev[:, cols], self.ne[:, cols] = Ep, Ev, ne
+        self.HXp[:, cols], self.HXv[:, cols], self.nq[:, cols] = HXp, HXv, nq
+        S[:, cols] = Sc
 
     def _control(self, t: int, S, attacked, stop_t) -> None:
         """Inputs ``u_i = K_i q̂_i`` with ``q̂ = −HX`` (the attacked gain selected exactly), held
