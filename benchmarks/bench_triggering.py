@@ -8,7 +8,12 @@ bisection, then growth bisection with the same P). Times are wall-clock seconds 
 ``design_triggering`` alone (gain design excluded); ratios are against the aggregated N = 6
 run in this process. Target: aggregated N = 10⁴ under 5 s.
 
-Run: ``.venv/bin/python benchmarks/bench_triggering.py``
+Second part (``multipliers="auto"``, issue 13.4): per-vehicle against aggregated on the same
+designs, BDL with N ∈ {8, 12, 20, 30} (LMI and Riccati gains) and BD with N = 6 (Riccati) at
+σ = 10⁻⁶ and the attack above: the certified α, γ and budget of both, their relative
+differences, and the speed-up ``time(per_vehicle) / time(aggregated)``.
+
+Run: ``.venv/bin/python benchmarks/bench_triggering.py`` (``--auto`` for the second part only)
 """
 
 from __future__ import annotations
@@ -36,6 +41,39 @@ def run(n: int, multipliers: str):
     d = design_triggering(gd, sigma=SIGMA, attack=ATTACK, multipliers=multipliers)
     t = time.perf_counter() - t0
     return {"n": n, "mult": multipliers, "time": t, "eig": t_eig, "design": d, "gd": gd, "lam": lam}
+
+
+def auto_choice() -> None:
+    """Per-vehicle vs aggregated multipliers: same figures? how much faster?"""
+    sigma = 1e-6
+    print(f"\nauto choice: per-vehicle vs aggregated, sigma = {sigma:g}, attacked k_v = 3.25")
+    print(
+        f"{'topology':>10} {'gain':>8} {'N':>4} {'alpha pv':>12} {'alpha ag':>12} {'rel':>9} "
+        f"{'gamma pv':>11} {'gamma ag':>11} {'rel':>9} {'budget rel':>10} {'t pv':>7} "
+        f"{'t ag':>6} {'speed-up':>8}"
+    )
+    cases = [("BD", "riccati", 6)] + [
+        ("BDL", g, n) for g in ("lmi", "riccati") for n in (8, 12, 20, 30)
+    ]
+    for name, method, n in cases:
+        top = Topology.bidirectional(n) if name == "BD" else Topology.bidirectional_leader(n)
+        gd = design_gains(top, method=method)
+        out = {}
+        for mult in ("aggregated", "per_vehicle"):
+            t0 = time.perf_counter()
+            d = design_triggering(gd, sigma=sigma, attack=ATTACK, multipliers=mult)
+            out[mult] = (d, time.perf_counter() - t0)
+        (pv, tp), (ag, ta) = out["per_vehicle"], out["aggregated"]
+
+        def rel(a, b):
+            return (a - b) / abs(a)
+
+        print(
+            f"{name:>10} {method:>8} {n:>4} {pv.alpha:12.8f} {ag.alpha:12.8f} "
+            f"{rel(pv.alpha, ag.alpha):+9.1e} {pv.gamma:11.7f} {ag.gamma:11.7f} "
+            f"{rel(pv.gamma, ag.gamma):+9.1e} {rel(pv.budget, ag.budget):+10.1e} {tp:7.2f} "
+            f"{ta:6.2f} {tp / ta:8.1f}"
+        )
 
 
 def main() -> None:
@@ -93,4 +131,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    if "--auto" in sys.argv:
+        auto_choice()
+    else:
+        main()
+        auto_choice()

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import triggering_oracles as O
 
 from platoon_design import AttackBudget, AttackSequence, GainAttack, InfeasibleDesignError
 from platoon_design.triggering import (
@@ -14,6 +15,7 @@ from platoon_design.triggering import (
     TriggeringDesign,
     budget_bound,
     design_triggering,
+    largest_sigma,
     paper_vs_rigorous,
     secure_consensus,
     spectral_limits,
@@ -38,18 +40,39 @@ def paper_static(gd):
 
 
 def test_defaults(gd):
-    d = design_triggering(gd)  # static, lmi, max_decay, σ = 0, attack k_v = 3.25, auto multipliers
+    """No options: static rule, LMI certificate, attacked k_v = 3.25, aggregated multipliers
+    (every follower has the same gain), and the largest certified σ (issue 13.4)."""
+    d = design_triggering(gd)
     assert (d.scheme, d.certificate, d.objective, d.multipliers) == (
         "static",
         "lmi",
-        "max_decay",
-        "per_vehicle",
+        "max_sigma",
+        "aggregated",
     )
-    assert d.sigma == 0.0 and d.sound and d.caveat is None
+    assert d.sound and d.caveat is None and d.sigma > 0
     assert d.attack == GainAttack() and d.attack.attacked_kv == 3.25
     assert math.isclose(d.budget, budget_bound(d.alpha, d.gamma), rel_tol=1e-15)
-    assert d.multipliers_decay.shape == (6,) and d.multipliers_growth.shape == (6,)
+    assert d.multipliers_decay.shape == (1,) and d.multipliers_growth.shape == (1,)
     assert d.solver_stats.num_solves > 0 and d.solver_stats.solver == "CLARABEL"
+    # "largest": the same as objective="max_sigma" without a budget, and the decay-only
+    # largest σ (the growth does not bind here); 1 % more σ has no certificate at all
+    assert design_triggering(gd, objective="max_sigma").sigma == d.sigma
+    assert math.isclose(d.sigma, largest_sigma(gd, multipliers="aggregated"), rel_tol=2e-3)
+    with pytest.raises(InfeasibleDesignError):
+        design_triggering(gd, sigma=1.01 * d.sigma)
+    # and a certificate, re-checked independently with np.kron (tests/triggering_oracles.py)
+    A, B, H = gd.model.A, gd.model.B, gd.topology.H
+    Kv = O.gains_per_vehicle(gd.K, None, None, 6)
+    Kva = O.gains_per_vehicle(gd.K, d.attack.attacked_gain(gd.K), np.ones(6, bool), 6)
+    Md = O.dense_sprocedure(A, B, H, Kv, d.P, d.multipliers_decay, d.sigma, 1 - d.alpha)
+    Mg = O.dense_sprocedure(A, B, H, Kva, d.P, d.multipliers_growth, d.sigma, 1 + d.gamma)
+    assert O.max_eig_equilibrated(Md) < 0 and O.max_eig_equilibrated(Mg) < 0
+
+
+def test_given_sigma_keeps_max_decay(gd):
+    d = design_triggering(gd, sigma=0.0)
+    assert d.objective == "max_decay" and d.sigma == 0.0
+    assert design_triggering(gd, certificate="paper").objective == "max_decay"
 
 
 def test_per_second_rates(lmi_design):
@@ -194,8 +217,12 @@ def test_secure_consensus_paper_is_flagged(gd, paper_static):
         ({"beta": 1e-7}, ValueError, "beta applies to certificate='paper'"),
         ({"W1": 0.5}, ValueError, "W1 applies"),
         ({"partial": 0.01}, ValueError, "partial applies"),
-        ({"budget": SMALL}, ValueError, "budget applies to objective='max_sigma'"),
-        ({"objective": "max_sigma"}, ValueError, "needs budget"),
+        (
+            {"budget": SMALL, "objective": "max_decay"},
+            ValueError,
+            "budget applies to objective='max_sigma'",
+        ),
+        ({"budget": SMALL, "sigma": 1e-6}, ValueError, "budget applies to objective='max_sigma'"),
         (
             {"objective": "max_sigma", "budget": SMALL, "sigma": 1e-6},
             ValueError,

@@ -130,8 +130,8 @@ def test_one_follower_aggregated_equals_per_vehicle_and_the_spectral_oracle():
     from platoon_design import GainAttack
 
     gd1 = design_gains(Topology.bidirectional(1))
-    ag = design_triggering(gd1, multipliers="aggregated")
-    pv = design_triggering(gd1, multipliers="per_vehicle")
+    ag = design_triggering(gd1, sigma=0.0, multipliers="aggregated")
+    pv = design_triggering(gd1, sigma=0.0, multipliers="per_vehicle")
     A, B, K = gd1.model.A, gd1.model.B, gd1.K
     h = float(gd1.topology.H[0, 0])
     rho = max(abs(np.linalg.eigvals(A - h * B @ K)))
@@ -178,7 +178,7 @@ def test_long_bd_platoon_certifies_the_gains_decay_at_sigma_zero(n):
     Kg = GainAttack().attacked_gain(K)
     rho = max(max(abs(np.linalg.eigvals(A - x * B @ K))) for x in (lam[0], lam[-1]))
     rho_g = max(max(abs(np.linalg.eigvals(A - x * B @ Kg))) for x in (lam[0], lam[-1]))
-    d = design_triggering(gdn, multipliers="aggregated")
+    d = design_triggering(gdn, sigma=0.0, multipliers="aggregated")
     assert d.sigma == 0.0
     assert (1 - rho**2) * 0.99 <= d.alpha <= 1 - rho**2
     assert d.gamma >= rho_g**2 - 1 - 1e-12

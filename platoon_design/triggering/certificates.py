@@ -44,8 +44,6 @@ from .limits import budget_bound, spectral_limits
 from .search import _DECAY_SLACK, _GAMMA_CAP, _Search, _stats, largest_sigma
 from .sprocedure import (
     _T_FEAS,
-    PER_VEHICLE_BANDWIDTH,
-    PER_VEHICLE_MAX,
     _auto_multipliers,
     _Family,
     _rel_max_eig,
@@ -67,8 +65,6 @@ _REEXPORTED = (
     _DECAY_SLACK,
     _GAMMA_CAP,
     _T_FEAS,
-    PER_VEHICLE_BANDWIDTH,
-    PER_VEHICLE_MAX,
     _auto_multipliers,
     _solve,
 )
@@ -227,22 +223,25 @@ def certify(
         Attacked gain; ``None`` certifies the decay only.
     scheme : {"static", "dynamic"}
     multipliers : {"auto", "per_vehicle", "aggregated"}
-        ``"auto"``: per-vehicle for a partial attack, or up to :data:`PER_VEHICLE_MAX`
-        followers when the topology's bandwidth is at most :data:`PER_VEHICLE_BANDWIDTH`;
-        aggregated otherwise. The aggregated variant is more conservative (module docstring),
-        scales to any ``N``, and on every example in the tests agrees with the per-vehicle one
-        to about ``10⁻⁶`` (relative).
+        ``"auto"``: aggregated whenever every follower uses the same gain, per-vehicle for a
+        partial attack. The aggregated variant can only be more conservative (module
+        docstring) and scales to any ``N``; measured against the per-vehicle one in
+        ``benchmarks/bench_triggering.py`` (same figures to ≤ 2·10⁻⁷ on BDL with LMI gains,
+        up to 7·10⁻⁴ less α with ill-conditioned Riccati gains).
     objective : {"max_decay", "max_budget", "max_sigma"}
         ``"max_decay"``: largest ``α``, then the smallest ``γ`` among certificates within a
         relative ``10⁻³`` of it. ``"max_budget"``: maximise ``budget_bound(α, γ)`` over the
         ``α``–``γ`` trade-off at this ``σ`` (grid, then bounded scalar search).
         ``"max_sigma"``: largest ``σ`` (bisection in ``log σ``, relative ``10⁻³``) whose
-        certificate meets ``required_budget``. Certified rates and budget are monotone in
+        certificate meets ``required_budget``; without it, the largest ``σ`` with any
+        certificate (``α > 0`` and, with an attack, a finite ``γ``), certified there by
+        ``"max_decay"``. Certified rates and budget are monotone in
         ``σ`` (the trigger set grows with ``σ``, and the S-procedure matrix is non-decreasing in
         ``σ`` for fixed multipliers), which makes the bisection valid and ``σ = 0`` the optimum
         of the first two objectives.
     required_budget : float, optional
-        Required affected fraction ``r = τ₀ + Δ*f₀`` for ``"max_sigma"``.
+        Required affected fraction ``r = τ₀ + Δ*f₀`` for ``"max_sigma"`` (``None``: no budget
+        constraint).
     rho, vartheta, theta : float
         Dynamic rule parameters (required for ``scheme="dynamic"``).
     solver : str
@@ -300,8 +299,27 @@ def certify(
         alpha, _ = search.max_alpha(sigma)
         _, sol = search.budget_at(sigma, alpha)
         return _finish(fam, search, sigma, sol, solver, t0)
+    if required_budget is None:  # the largest σ with any certificate, then max_decay there
+        sigma = search.max_sigma_free()
+        alpha, sol = search.max_alpha(sigma)
+        if attack is not None:
+            sol = _growth_at_the_edge(search, sigma, alpha)
+        return _finish(fam, search, sigma, sol, solver, t0)
     lo_sig, lo_sol = search.max_sigma(required_budget)
     return _finish(fam, search, lo_sig, lo_sol, solver, t0)
+
+
+def _growth_at_the_edge(search: _Search, sigma: float, alpha: float) -> dict:
+    """``min_gamma`` at ``α(1 − 10⁻³)``, or at a smaller decay where one ``P`` cannot serve
+    both (at the largest ``σ`` the decay-optimal ``P`` may admit no growth bound; the joint
+    LMI at ``α = 0`` was feasible there, so the last level always has a solution)."""
+    for f in (1 - _DECAY_SLACK, 0.5, 0.1, 0.0):
+        try:
+            return search.min_gamma(sigma, alpha * f)[1]
+        except InfeasibleDesignError:
+            if f == 0.0:
+                raise
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _check_objective(objective, sigma, required_budget, attack):
@@ -309,15 +327,17 @@ def _check_objective(objective, sigma, required_budget, attack):
     if objective == "max_sigma":
         if sigma is not None:
             raise ValueError("sigma must be None with objective='max_sigma' (sigma is the result)")
-        if required_budget is None:
-            raise ValueError(
-                "objective='max_sigma' needs required_budget (or budget=, delta_star=)"
+        if required_budget is not None:  # None: no budget constraint
+            required_budget = check_real(
+                "required_budget",
+                required_budget,
+                low=0.0,
+                high=1.0,
+                low_open=True,
+                high_open=True,
             )
-        required_budget = check_real(
-            "required_budget", required_budget, low=0.0, high=1.0, low_open=True, high_open=True
-        )
-        if attack is None:
-            raise ValueError("objective='max_sigma' with a required budget needs an attack")
+            if attack is None:
+                raise ValueError("objective='max_sigma' with a required budget needs an attack")
     else:
         sigma = check_real("sigma", 0.0 if sigma is None else sigma, low=0.0)
         if required_budget is not None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 from .._checks import check_choice, check_real, check_type
+from .._support import require_supported
 from ..attacks import AttackBudget, GainAttack
 from ..synthesis import GainDesign
 from . import certificates as _cert
@@ -57,7 +58,7 @@ def design_triggering(
     *,
     scheme: str = "static",
     attack: GainAttack | None = _DEFAULT_ATTACK,
-    objective: str = "max_decay",
+    objective: str | None = None,
     certificate: str = "lmi",
     sigma: float | None = None,
     multipliers: str = "auto",
@@ -83,23 +84,29 @@ def design_triggering(
         Trigger (21) or (56)–(57).
     attack : GainAttack or None, default ``GainAttack()`` (attacked ``k_v = 3.25``, all followers)
         ``None`` certifies the decay only (no ``γ``, no budget).
-    objective : {"max_decay", "max_budget", "max_sigma"}
-        ``"lmi"``: maximise the decay ``α`` (then minimise ``γ`` at it), maximise the certified
-        budget over the ``α``–``γ`` trade-off, or maximise ``σ`` (fewest broadcasts) subject
-        to the required budget ``budget.affected_fraction(delta_star)``. Rates and budget are
-        non-increasing in ``σ``, so without ``sigma`` the first two use ``σ = 0`` (the optimum
-        over ``σ``; broadcast every step). ``"paper"``: what ``W_1`` and ``β`` maximise — the
-        threshold (21), ``α̃`` (26) or the printed ratio (25)/(64).
+    objective : {"max_sigma", "max_decay", "max_budget"}, optional
+        ``"lmi"``: maximise ``σ`` (fewest broadcasts), maximise the decay ``α`` (then minimise
+        ``γ`` at it), or maximise the certified budget over the ``α``–``γ`` trade-off.
+        ``"max_sigma"`` without ``budget``: the largest ``σ`` with any certificate (decay
+        ``α > 0`` and, with an attack, a finite growth ``γ``; bisection in ``log σ``, relative
+        ``10⁻³``), certified there by ``"max_decay"``; with ``budget``: the largest ``σ`` whose
+        certificate meets ``budget.affected_fraction(delta_star)``. Rates and budget are
+        non-increasing in ``σ``, so without ``sigma`` the other two use ``σ = 0`` (the optimum
+        over ``σ``; broadcast every step). Default: ``"max_sigma"``, or ``"max_decay"`` when
+        ``sigma`` is given. ``"paper"``: what ``W_1`` and ``β`` maximise — the threshold (21),
+        ``α̃`` (26) or the printed ratio (25)/(64) (default ``"max_decay"``).
     certificate : {"lmi", "paper"}
     sigma : float, optional
         Trigger threshold ``σ ≥ 0`` (``"lmi"``; ``σ = 0`` is the broadcast-every-step limit).
         Not allowed with ``objective="max_sigma"`` or ``certificate="paper"`` (there ``σ``
         comes from (21)).
     multipliers : {"auto", "per_vehicle", "aggregated"}
-        ``"lmi"`` only. The aggregated LMI is more conservative but decouples into ``4×4``
-        blocks at ``λ_min(H)``, ``λ_max(H)`` (any ``N``).
+        ``"lmi"`` only. The aggregated LMI decouples into ``4×4`` blocks at ``λ_min(H)``,
+        ``λ_max(H)`` (any ``N``); it can only be more conservative than the per-vehicle one.
+        ``"auto"``: aggregated whenever every follower uses the same gain, per-vehicle for a
+        partial attack (see :func:`~platoon_design.triggering.certify`).
     budget : AttackBudget, optional
-        Required budget for ``objective="max_sigma"``.
+        Required budget for ``objective="max_sigma"`` (``None``: no budget constraint).
     delta_star : float, default 0
         ``Δ*`` in seconds for the required affected fraction ``τ₀ + Δ*f₀``.
     partial, W1, beta : float, optional
@@ -133,18 +140,24 @@ def design_triggering(
     --------
     >>> from platoon_design import Topology, design_gains
     >>> gd = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
-    >>> d = design_triggering(gd, multipliers="aggregated")
-    >>> d.sound, round(d.alpha, 4), d.budget < 0.0267
-    (True, 0.0199, True)
+    >>> d = design_triggering(gd)  # the largest certified sigma for this gain and attack
+    >>> d.objective, d.multipliers, d.sound, 1e-6 < d.sigma < 1e-5, d.alpha > 0
+    ('max_sigma', 'aggregated', True, True, True)
+    >>> d0 = design_triggering(gd, sigma=0.0)  # broadcast every step: the fastest decay
+    >>> d0.objective, round(d0.alpha, 4), d0.budget < 0.0267
+    ('max_decay', 0.0199, True)
     >>> p = design_triggering(gd, certificate="paper")
     >>> p.sound, p.sigma < 1e-12
     (False, True)
     """
     check_type("gain_design", gain_design, GainDesign)
+    require_supported("design_triggering", gain_design.topology, gain_design.model)
     scheme = check_choice("scheme", scheme, ("static", "dynamic"))
     check_type("attack", attack, GainAttack, allow_none=True)
-    objective = check_choice("objective", objective, OBJECTIVES)
     certificate = check_choice("certificate", certificate, CERTIFICATES)
+    if objective is None:
+        objective = "max_sigma" if certificate == "lmi" and sigma is None else "max_decay"
+    objective = check_choice("objective", objective, OBJECTIVES)
     check_type("budget", budget, AttackBudget, allow_none=True)
     delta_star = check_real("delta_star", delta_star, low=0.0)
     if attack is not None:
@@ -166,11 +179,8 @@ def design_triggering(
     if objective == "max_sigma":
         if sigma is not None:
             raise ValueError("sigma must be None with objective='max_sigma' (sigma is the result)")
-        if budget is None:
-            raise ValueError(
-                "objective='max_sigma' needs budget= (an AttackBudget) and delta_star="
-            )
-        required = budget.affected_fraction(delta_star)
+        if budget is not None:  # None: no budget constraint
+            required = budget.affected_fraction(delta_star)
     elif budget is not None:
         raise ValueError(
             "budget applies to objective='max_sigma' only; use secure_consensus() to check one"

@@ -282,6 +282,41 @@ class _Search:
                     hi_sig = mid
         return lo_sig, lo_sol
 
+    def max_sigma_free(self) -> float:
+        """Largest ``σ`` with a certificate and no budget constraint: decay ``α > 0`` and, with
+        an attack, a finite growth rate (the joint LMI at ``α = 0`` and the growth levels
+        ``γ₀, 2γ₀ + 1, …`` up to ``10⁶`` of :meth:`min_gamma`).
+
+        Bisection in ``log σ`` (relative ``10⁻³``); ``0.0`` when no ``σ ≥ 10⁻¹⁴`` is certified.
+        """
+        joint = self.fam.attack is not None
+        failures = self.stats["failures"]
+
+        def feas(sig):
+            sp = self.fam.sigma_params(sig)
+            if not joint:
+                s = self._solve(False, sp, 0.0, None)
+                return s if self._ok(s) and s["rates"][0] > 0 else None
+            g = max(self.gamma_lo, 0.0) + 1.0  # the growth levels of min_gamma's first loop
+            while g <= _GAMMA_CAP:  # (one huge γ is numerically poor: 1 + γ scales P)
+                s = self._solve(True, sp, 0.0, g)
+                if self._ok(s):
+                    return s if s["rates"][0] > 0 else None
+                g = 2.0 * g + 1.0
+            return None
+
+        lo_sig, _, hi_sig = self._bracket_sigma(feas, None)
+        if lo_sig == 0.0:
+            self._raise_if_failed(failures, "no sigma >= 1e-14 is certified")
+            return 0.0
+        while hi_sig / lo_sig > 1 + 1e-3:
+            mid = math.sqrt(lo_sig * hi_sig)
+            if feas(mid) is not None:
+                lo_sig = mid
+            else:
+                hi_sig = mid
+        return lo_sig
+
     @staticmethod
     def _bracket_sigma(feas, sol0):
         """Decades ``lo < hi`` with ``feas(lo)`` and not ``feas(hi)``, starting at ``10⁻⁶``."""

@@ -78,23 +78,21 @@ from ..synthesis import GainDesign
 
 __all__: list[str] = []
 
-#: Auto choice of multipliers: per-vehicle up to this many followers (and bandwidth <= 2).
-PER_VEHICLE_MAX = 30
-#: Largest topology bandwidth for which "auto" picks per-vehicle multipliers.
-PER_VEHICLE_BANDWIDTH = 2
-
 
 def _auto_multipliers(topology, mask) -> str:
-    """Per-vehicle multipliers for a partial attack (required) or a small, narrow-band platoon.
+    """Aggregated multipliers whenever every follower uses the same gain, per-vehicle for a
+    partial attack (the only case the aggregated LMI cannot express).
 
-    The per-vehicle LMI is one ``4N×4N`` block whose sparsity follows ``H²``; Clarabel's
-    chordal decomposition splits it into cliques of ``4(2b + 1)`` rows for bandwidth ``b``, so
-    it is fast for chains (about 25 ms per solve at N = 6 and 0.3 s at N = 50 for ``b = 1``)
-    and slow for wide bands (about 2 s per solve at N = 10, ``b = 3``).
+    The aggregated LMI is two ``4×4`` blocks whatever ``N``; the per-vehicle one is a
+    ``4N×4N`` block (Clarabel's chordal decomposition splits it into cliques of
+    ``4(2b + 1)`` rows for bandwidth ``b``). Measured in ``benchmarks/bench_triggering.py``
+    (σ = 10⁻⁶, attacked ``k_v = 3.25``): on BDL with LMI gains, N = 8–30, the two give the same
+    α, γ and budget to ≤ 2·10⁻⁷ (relative) and the aggregated one is 14–70× faster; with
+    Riccati gains (ill-conditioned ``P``) the per-vehicle LMI certifies α up to 7·10⁻⁴
+    (relative) more at N = 12 — ask for ``multipliers="per_vehicle"`` where those digits
+    matter.
     """
     if mask is not None and mask.any() and not mask.all():
-        return "per_vehicle"
-    if topology.n <= PER_VEHICLE_MAX and topology.bandwidth <= PER_VEHICLE_BANDWIDTH:
         return "per_vehicle"
     return "aggregated"
 

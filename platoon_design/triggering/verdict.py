@@ -102,7 +102,7 @@ def secure_consensus(
     --------
     >>> from platoon_design import AttackBudget, Topology, design_gains, design_triggering
     >>> gd = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
-    >>> d = design_triggering(gd, multipliers="aggregated")
+    >>> d = design_triggering(gd, sigma=0.0)
     >>> v = secure_consensus(d, AttackBudget.paper_example1(), 0.4)
     >>> v.holds, round(v.affected_fraction, 2)
     (False, 0.14)
