@@ -99,7 +99,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "modal-recheck-decay",
-        "platoon_design/triggering/modal.py",
+        "platoon_design/triggering/modal/recheck.py",
         'phases = [("decay", certificate.K, 1.0 - certificate.alpha, certificate.tau_decay)]',
         'phases = [("decay", certificate.K, 1.0 + certificate.alpha, certificate.tau_decay)]',
         _MODAL,
@@ -107,7 +107,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "modal-finish-decay",
-        "platoon_design/triggering/modal.py",
+        "platoon_design/triggering/modal/certify.py",
         'blocks.numeric("nom", Pt, tau_d, s, 1.0 - a_rep)',
         'blocks.numeric("nom", Pt, tau_d, s, 1.0 + a_rep)',
         _MODAL,
@@ -115,7 +115,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "modal-finish-growth",
-        "platoon_design/triggering/modal.py",
+        "platoon_design/triggering/modal/certify.py",
         'blocks.numeric("att", Pt, tau_g, s, 1.0 + g_rep)',
         'blocks.numeric("att", Pt, tau_g, s, 1.0 + 2 * g_rep)',
         _MODAL,
@@ -158,8 +158,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
         "static-rule-engine",
         "platoon_design/simulation/engine.py",
-        "return ne >= tmp",
-        "return ne > tmp",
+        "return self.ne >= tmp",
+        "return self.ne > tmp",
         _ENGINE,
         "simulate: broadcast when e > sigma q (never broadcasts from an equilibrium at 0)",
     ),

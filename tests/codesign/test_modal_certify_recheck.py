@@ -15,13 +15,17 @@ past the truth by independent references:
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
 from platoon_design import GainAttack, InfeasibleDesignError, Topology, design_gains
-from platoon_design.triggering import modal
 from platoon_design.triggering.modal import certify_modal
+
+#: The module that defines certify_modal, its solution pipeline and the re-check ``_finish``.
+CERTIFY = sys.modules[certify_modal.__module__]
 
 
 @pytest.fixture(scope="module")
@@ -51,14 +55,14 @@ def least_growth(gd, attack) -> float:
 
 def _forge(monkeypatch, alpha=None, gamma=None):
     """Hand the re-check other rates than the solver's (``P``, multipliers unchanged)."""
-    real = modal._finish
+    real = CERTIFY._finish
 
     def forged(topology, blocks, sigma, sol, alpha_c, gamma_c, *rest):
         a = alpha_c if alpha is None else alpha(alpha_c)
         g = gamma_c if gamma is None else gamma(gamma_c)
         return real(topology, blocks, sigma, sol, a, g, *rest)
 
-    monkeypatch.setattr(modal, "_finish", forged)
+    monkeypatch.setattr(CERTIFY, "_finish", forged)
 
 
 def test_genuine_sigma0_certificate_claims_no_more_than_its_matrices(paper):
