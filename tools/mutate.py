@@ -200,6 +200,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/test_synthesis.py",),
         "stability_region: Lemma 1's upper end with T kp instead of T kp / 2",
     ),
+    Mutation(
+        "lemma1-mitigation-target",
+        "platoon_design/mitigation/mitigate.py",
+        "d = kv - T * kp / 2.0",
+        "d = kv - T * kp",
+        ("tests/mitigation/test_mitigate.py",),
+        "lemma1_lambda_max_target: the inverse of Lemma 1 with T kp instead of T kp / 2",
+    ),
     # 6. tolerance episode certificates
     Mutation(
         "tolerance-valid-dwell",
