@@ -18,12 +18,18 @@ import math
 import time
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
 from ._banded import _inverse_iteration, banded_extremes
 
 _TOL = 1e-9
+#: Up to this N, ``eig_banded(select="i")`` (LAPACK ``dsbevx``) is faster than the bisection of
+#: :func:`~platoon_design.mitigation._banded.banded_extremes`; above, its ``N×N`` work matrix
+#: makes it ``O(N²)`` (measured: 0.25 vs 0.47 ms at N = 50, 1.1 vs 0.56 ms at N = 200,
+#: 48 vs 3.4 ms at N = 1600).
+_SELECT_MAX = 150
 
 
 class LinkSpace:
@@ -89,7 +95,19 @@ class LinkSpace:
                 return float(w[0]), float(w[-1])
             return float(w[0]), float(w[-1]), V[:, 0], V[:, max(0, n - q) :]
         ab = self.band(x)
-        lo, hi = banded_extremes(ab)
+        if n <= _SELECT_MAX:
+            lo = float(
+                sla.eig_banded(ab, lower=True, eigvals_only=True, select="i", select_range=(0, 0))[
+                    0
+                ]
+            )
+            hi = float(
+                sla.eig_banded(
+                    ab, lower=True, eigvals_only=True, select="i", select_range=(n - 1, n - 1)
+                )[0]
+            )
+        else:
+            lo, hi = banded_extremes(ab)
         if not vectors:
             return lo, hi
         # eigenvectors by (block) inverse iteration with banded Cholesky solves, O(N b²) each:
