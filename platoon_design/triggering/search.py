@@ -25,6 +25,10 @@ from .sprocedure import _T_FEAS, _auto_multipliers, _Family
 
 __all__ = ["largest_sigma"]
 
+#: A margin ``t`` in ``(−_T_UNDECIDED, _T_FEAS]`` is within the solver's accuracy of 0: an
+#: answer of infeasibility there would read numerical noise as mathematics (measured: the
+#: margins of BD, N = 6 just past its largest σ are −4·10⁻⁹ at +0.1 %, −6·10⁻⁸ at +1 %).
+_T_UNDECIDED = 1e-9
 #: ``"max_decay"`` minimises γ among certificates within this relative slack of the best α.
 _DECAY_SLACK = 1e-3
 #: Largest growth rate searched before declaring "no finite growth bound".
@@ -93,6 +97,13 @@ class _Search:
             raise SolverError(
                 f"the decay LMI at sigma={sigma:.6g}, alpha=0 could not be solved "
                 f"({self.stats.get('last_failure')})"
+            )
+        if not self._ok(sol) and sol["t"] > -_T_UNDECIDED:
+            raise SolverError(
+                f"the decay LMI at sigma={sigma:.6g}, alpha=0 is numerically undecided: its best "
+                f"margin t={sol['t']:.3e} is within the solver's accuracy ({_T_UNDECIDED:g}) of "
+                f"0 ({fam.kind} multipliers; a badly conditioned gain P, cond "
+                f"{np.linalg.cond(fam.gd.P):.2g}, scales the trigger terms of the LMI)"
             )
         if not self._ok(sol):
             margin = sol["t"]
