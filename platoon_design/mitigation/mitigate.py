@@ -270,6 +270,9 @@ def mitigate(
     (3.08889, 3.83225, True)
     """
     check_type("gain_design", gain_design, GainDesign)
+    from .._support import require_supported  # issue 14: directed / general models
+
+    require_supported("mitigate", gain_design.topology, gain_design.model)
     kv_att = check_real("attacked_kv", attacked_kv)
     check_type("limits", limits, BandwidthLimits)
     if not isinstance(keep_consensus_window, bool):

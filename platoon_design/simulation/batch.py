@@ -366,6 +366,9 @@ def simulate_batch(
     >>> res.num_violating, bool(np.max(res.max_ratio) <= 1 + 1e-9)
     (0, True)
     """
+    from .._support import require_supported  # issue 14: typed error for other models
+
+    require_supported("simulate_batch", model=getattr(gains, "model", model))
     rng = _rng(rng)
     K, model = _gain(gains, model)
     check_design_size(gains, topology)

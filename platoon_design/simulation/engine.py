@@ -404,6 +404,14 @@ def simulate(
     """
     from .result import SimulationResult
 
+    if not getattr(getattr(gains, "model", model), "is_paper_model", True):
+        from .general import _from_simulate  # any other vehicle model (issue 14)
+
+        return _from_simulate(
+            topology, gains, trigger=trigger, attack=attack, steps=steps,
+            initial_state=initial_state, spacing=spacing, switch=switch, hold=hold,
+            control=control, rng=rng, model=model,
+        )  # fmt: skip
     rng = _rng(rng)
     K, model = _gain(gains, model)
     check_design_size(gains, topology)

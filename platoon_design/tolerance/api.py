@@ -213,6 +213,9 @@ def attack_tolerance(
     True
     """
     check_type("gain_design", gain_design, GainDesign)
+    from .._support import require_supported  # issue 14: directed / general models
+
+    require_supported("attack_tolerance", gain_design.topology, gain_design.model)
     family = check_choice("family", family, FAMILIES)
     method = check_choice("method", method, METHODS)
     settings = _parse_settings(
