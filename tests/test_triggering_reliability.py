@@ -202,3 +202,11 @@ def _certificate_of(d):
         multipliers_decay=d.multipliers_decay,
         multipliers_growth=d.multipliers_growth,
     )
+
+
+def test_undecided_margin_is_not_infeasibility():
+    """BD, N = 100, Riccati gain (cond P ≈ 1e7): at σ = 1e-15 the best margin is ≈ −1e-13,
+    numerical noise next to the solver's accuracy; the answer is "undecided", a SolverError."""
+    gd100 = design_gains(Topology.bidirectional(100))
+    with pytest.raises(SolverError, match="numerically undecided"):
+        design_triggering(gd100, sigma=1e-15, attack=None, multipliers="aggregated")
