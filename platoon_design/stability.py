@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import lmi
+from . import _serial, lmi
 from ._checks import as_array, check_real, check_type
 from .errors import InfeasibleDesignError
 from .model import PlatoonModel
@@ -237,20 +237,13 @@ class StabilityRegion:
         return self.kp > 0 and self.kv_low < kv < self.kv_high
 
     def to_dict(self) -> dict:
-        return {
-            "kp": self.kp,
-            "kv_low": self.kv_low,
-            "kv_high": self.kv_high,
-            "lambda_max": self.lambda_max,
-            "sampling_time": self.sampling_time,
-        }
+        """JSON-serialisable representation; :meth:`from_dict` inverts it."""
+        return _serial.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> StabilityRegion:
-        from ._support import check_record
-
-        keys = ("kp", "kv_low", "kv_high", "lambda_max", "sampling_time")
-        return cls(**check_record("StabilityRegion", data, keys))
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data)
 
 
 def _lambda_max_of(topology) -> float:

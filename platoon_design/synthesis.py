@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from . import _paper_lmi, lmi
+from . import _paper_lmi, _serial, lmi
 from ._checks import check_choice, check_real, check_type
 from .errors import InfeasibleDesignError
 from .graph_certificates import GraphWeighting
@@ -160,8 +160,11 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
 
 
 # ---------------------------------------------------------------------------- result
-def _arr(a):
-    return None if a is None else np.asarray(a, dtype=float).tolist()
+def _xi_window(data):
+    """``xi_window`` read back from JSON: its pairs as tuples again."""
+    if data is None:
+        return None
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,79 +248,12 @@ class GainDesign:
 
     def to_dict(self) -> dict:
         """JSON-serialisable dictionary; :meth:`from_dict` inverts it."""
-        return {
-            "K": _arr(self.K),
-            "P": _arr(self.P),
-            "method": self.method,
-            "topology": self.topology.to_dict(),
-            "model": self.model.to_dict(),
-            "decay_rate": self.decay_rate,
-            "spectral_radius": self.spectral_radius,
-            "stability_region": self.stability_region.to_dict(),
-            "W": _arr(self.W),
-            "xi": self.xi,
-            "xi_window": None
-            if self.xi_window is None
-            else {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.xi_window.items()},
-            "spectrum": self.spectrum,
-            "attack_margin": self.attack_margin,
-            "margins": dict(self.margins),
-            "solver_stats": None if self.solver_stats is None else self.solver_stats.to_dict(),
-        } | ({} if self.weighting is None else {"weighting": self.weighting.to_dict()})
+        return _serial.to_dict(self, omit_default=("weighting",))
 
     @classmethod
     def from_dict(cls, data: dict) -> GainDesign:
-        from ._support import check_record
-
-        check_record(
-            "GainDesign",
-            data,
-            (
-                "K",
-                "P",
-                "method",
-                "topology",
-                "model",
-                "decay_rate",
-                "spectral_radius",
-                "stability_region",
-            ),
-            (
-                "W",
-                "xi",
-                "xi_window",
-                "spectrum",
-                "attack_margin",
-                "margins",
-                "solver_stats",
-                "weighting",
-            ),
-        )
-        xw = data.get("xi_window")
-        if xw is not None:
-            xw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in xw.items()}
-        return cls(
-            K=np.asarray(data["K"], dtype=float),
-            P=np.asarray(data["P"], dtype=float),
-            method=data["method"],
-            topology=Topology.from_dict(data["topology"]),
-            model=PlatoonModel.from_dict(data["model"]),
-            decay_rate=float(data["decay_rate"]),
-            spectral_radius=float(data["spectral_radius"]),
-            stability_region=StabilityRegion.from_dict(data["stability_region"]),
-            W=None if data.get("W") is None else np.asarray(data["W"], dtype=float),
-            xi=data.get("xi"),
-            xi_window=xw,
-            spectrum=data.get("spectrum"),
-            attack_margin=float(data.get("attack_margin", 0.0)),
-            margins=dict(data.get("margins", {})),
-            solver_stats=None
-            if data.get("solver_stats") is None
-            else lmi.SolverStats.from_dict(data["solver_stats"]),
-            weighting=None
-            if data.get("weighting") is None
-            else GraphWeighting.from_dict(data["weighting"]),
-        )
+        """Inverse of :meth:`to_dict`."""
+        return _serial.from_dict(cls, data, decode={"xi_window": _xi_window})
 
     def __eq__(self, other) -> bool:
         return isinstance(other, GainDesign) and self.to_dict() == other.to_dict()

@@ -61,6 +61,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
+from . import _serial
 from ._checks import as_array, check_int
 from .errors import NotSupportedError, TopologyError
 
@@ -779,40 +780,13 @@ class Topology:
         )
 
     def to_dict(self) -> dict:
-        """JSON-serialisable representation (links include the pins)."""
-        out = {
-            "n": self.n,
-            "links": [list(ij) for ij in self.links],
-            "weights": list(self.weights),
-        }
-        if self.directed:
-            out["directed"] = True
-        return out
+        """JSON-serialisable representation (links include the pins; ``directed`` when true)."""
+        return _serial.to_dict(self, omit_default=("directed",))
 
     @classmethod
     def from_dict(cls, data: dict) -> Topology:
-        """Inverse of :meth:`to_dict`."""
-        if not isinstance(data, dict):
-            raise TypeError(f"data must be a dict, got {type(data).__name__}")
-        missing = [k for k in ("n", "links", "weights") if k not in data]
-        if missing:
-            raise TopologyError(
-                "Topology.from_dict: missing key(s) "
-                + ", ".join(repr(k) for k in missing)
-                + "; expected n, links, weights (and optionally directed)"
-            )
-        unknown = sorted(set(data) - {"n", "links", "weights", "directed"})
-        if unknown:
-            raise TopologyError(
-                f"Topology.from_dict: unknown key(s) {', '.join(map(repr, unknown))}; expected "
-                "n, links, weights (and optionally directed)"
-            )
-        return cls(
-            data["n"],
-            data["links"],
-            data["weights"],
-            directed=data.get("directed", False),
-        )
+        """Inverse of :meth:`to_dict` (bad data: :class:`TopologyError` naming the key)."""
+        return _serial.from_dict(cls, data, error=TopologyError)
 
 
 def _fmt_list(vs) -> str:
