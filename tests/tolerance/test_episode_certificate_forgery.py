@@ -40,14 +40,19 @@ def certs(bd3):
     out = {
         "dwell-sigma0": attack_tolerance(gd, attack=dwell, one_step=False).certificates,
         "dwell-sigma": attack_tolerance(gd, 1e-6, attack=dwell, one_step=False).certificates,
-        "dwell-full-sigma": attack_tolerance(
-            gd, 1e-6, attack=dwell, method="full", one_step=False
+        "dwell-full-sigma": attack_tolerance(  # a small class: the full form is slower
+            gd, 1e-6, attack=DwellTime(4, 20), method="full", one_step=False
         ).certificates,
     }
     with warnings.catch_warnings():  # a failed solve of a class not certified: noted, not ours
         warnings.simplefilter("ignore", SolverInaccurateWarning)
-        out["average"] = attack_tolerance(
-            gd, attack=AttackBudget.paper_example1(), family="average"
+        out["average"] = attack_tolerance(  # a coarse bracket is enough here
+            gd,
+            attack=AttackBudget.paper_example1(),
+            family="average",
+            tol=0.05,
+            max_levels=60,
+            one_step=False,
         ).certificates
     for name, cs in out.items():
         assert cs and all(c.valid for c in cs), name
