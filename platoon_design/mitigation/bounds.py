@@ -49,6 +49,8 @@ import numpy as np
 from scipy.linalg.lapack import dpttrf as _dpttrf
 
 from .._checks import check_int
+from ..errors import ResourceLimitError
+from ..topology import _memory_budget
 from .limits import BandwidthLimits
 
 __all__ = [
@@ -230,4 +232,11 @@ def structural_lower_bound(n: int, limits: BandwidthLimits | int) -> float:
         k = check_int("limits", limits, low=1)
     if k < 1:
         return 0.0
-    return _safe(_beta(-(-n // min(k, n))))
+    m = -(-n // min(k, n))
+    need, budget = 10 * 8 * m, _memory_budget()  # about ten float arrays of length m
+    if need > budget:
+        raise ResourceLimitError(
+            f"n={n} (paths of m={m} followers) needs about {need / 2**30:.3g} GiB for the "
+            f"bound, more than half the available memory ({budget / 2**30:.3g} GiB)"
+        )
+    return _safe(_beta(m))

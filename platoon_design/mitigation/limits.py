@@ -33,8 +33,8 @@ import scipy.sparse.csgraph as csgraph
 
 from .. import _serial
 from .._checks import check_int, check_type
-from ..errors import InfeasibleLimitsError
-from ..topology import Topology
+from ..errors import InfeasibleLimitsError, ResourceLimitError
+from ..topology import Topology, _memory_budget
 
 __all__ = ["BandwidthLimits"]
 
@@ -306,3 +306,26 @@ def _candidate_links(limits: BandwidthLimits, n: int) -> tuple[tuple[int, int], 
         for j in range(i + 1, min(n, i + r) + 1)
         if not forb or (i, j) not in forb
     )
+
+
+#: Memory per candidate link of a search (the link tuple, its index arrays, the band), bytes.
+_BYTES_PER_LINK = 400
+
+
+def check_search_size(n: int, limits: BandwidthLimits) -> None:
+    """Refuse a search whose candidate links would not fit in memory (estimated first).
+
+    Raises
+    ------
+    ResourceLimitError
+        Naming ``n`` and the estimate.
+    """
+    links = n * min(limits.comm_range, n)
+    need = links * _BYTES_PER_LINK
+    budget = _memory_budget()
+    if need > budget:
+        raise ResourceLimitError(
+            f"n={n} followers with comm_range={limits.comm_range} have about {links} candidate "
+            f"links and need about {need / 2**30:.3g} GiB, more than half the available memory "
+            f"({budget / 2**30:.3g} GiB)"
+        )

@@ -43,7 +43,7 @@ from . import bounds as _bounds
 from ._banded import banded_extremes
 from ._branch_bound import _BranchAndBound
 from ._heuristics import LinkSpace, LocalSearch, seeds
-from .limits import BandwidthLimits
+from .limits import BandwidthLimits, check_search_size
 from .relaxation import sdp_relaxation
 from .results import (
     ParetoFront,
@@ -200,6 +200,7 @@ def _setup(n, limits, lambda_min_floor, method, time_limit):
         floor = None
     method = check_choice("method", method, METHODS)
     time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True, allow_none=True)
+    check_search_size(n, limits)
     links = limits.check_feasible(n)
     space = LinkSpace(n, links, limits, floor)
     if floor is not None:

@@ -186,6 +186,8 @@ def _attack_single(
 
 
 def _rng(rng):
+    if isinstance(rng, numbers.Integral) and not isinstance(rng, bool) and rng < 0:
+        raise ValueError(f"rng must be a non-negative int seed, got {rng}")
     if rng is None or (
         isinstance(rng, (np.random.Generator, numbers.Integral)) and not isinstance(rng, bool)
     ):
