@@ -33,7 +33,8 @@ from ..attacks import AttackSequence, DwellTime, GainAttack
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology
-from .design import _scenarios, co_design
+from ._inputs import _scenarios
+from .design import co_design
 
 __all__ = ["comparison", "format_rows"]
 
@@ -105,122 +106,56 @@ def comparison(
     """
     from ..mitigation import BandwidthLimits
     from ..synthesis import design_gains
-    from ..triggering import design_triggering, largest_sigma
-    from ..triggering.modal import certify_modal, largest_sigma_modal
 
     n = check_int("n", n, low=1)
     comm_range = check_int("comm_range", comm_range, low=1)
     steps = check_int("steps", steps, low=1)
     model = PlatoonModel()
     ref_class = DwellTime.from_sequence(AttackSequence.reference(steps))
-    r_ref = ref_class.fraction
-    x0 = _scenarios(n, steps, None, seed, model)[0]
+    table = _Table(_scenarios(n, steps, None, seed, model)[0], steps, model, ref_class.fraction)
     gd6 = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
-    K = gd6.K
     bd = Topology.bidirectional(n)
-    rows = []
-
-    def row(label, top, Kx, sigma, certified, budget, secs, note, name, trigger=None):
-        b0, b1, ct = _sim(top, Kx, sigma if trigger is None else trigger, x0, steps, model)
-        rows.append(
-            {
-                "design": label,
-                "topology": name,
-                "lambda_max": float(top.lambda_max),
-                "K": [float(Kx[0, 0]), float(Kx[0, 1])],
-                "sigma": float(sigma),
-                "certified": bool(certified),
-                "budget": budget,
-                "covers_reference": None if budget is None else bool(budget > r_ref),
-                "broadcasts_no_attack": b0,
-                "broadcasts_attack": b1,
-                "consensus_attack": ct,
-                "seconds": secs,
-                "note": note,
-            }
-        )
-
     if n == 6:
-        t0 = time.perf_counter()
-        p = design_triggering(gd6, certificate="paper", objective="max_sigma")
-        row(
-            "(a) paper, as published",
-            bd,
-            K,
-            p.sigma,
-            False,
-            None,
-            time.perf_counter() - t0,
-            "sigma from (21); not a certificate",
-            f"BD{n}",
+        _paper_rows(table, gd6, bd)
+    _modal_row(table, gd6.K, bd, model)
+
+    def search(**options):
+        return co_design(
+            model,
+            BandwidthLimits(comm_range),
+            n=n,
+            attack=GainAttack(),
+            grid=grid,
+            candidates=candidates,
+            seed=seed,
+            **options,
         )
-        t0 = time.perf_counter()
-        s_b = largest_sigma(gd6, multipliers="aggregated")
-        try:
-            tb = design_triggering(gd6, sigma=s_b, objective="max_budget", multipliers="aggregated")
-            b_b = tb.budget
-        except InfeasibleDesignError:
-            b_b = None
-        row(
-            "(b) structured V = δᵀ(I⊗P)δ",
-            bd,
-            K,
-            s_b,
-            True,
-            b_b,
-            time.perf_counter() - t0,
-            "largest certified sigma; one-step budget at it",
-            f"BD{n}",
-        )
-    t0 = time.perf_counter()
-    cm = largest_sigma_modal(bd, K, model=model)
-    try:
-        b_m = certify_modal(
-            bd, K, sigma=0.0, attack=GainAttack(), model=model, objective="max_budget"
-        ).budget
-    except InfeasibleDesignError:
-        b_m = None
-    row(
-        "(b') mode-dependent V, fixed gain",
-        bd,
-        K,
-        cm.sigma,
-        True,
-        None,
-        time.perf_counter() - t0,
-        f"decay only; best one-step budget at sigma=0: {b_m if b_m is None else f'{b_m:.4g}'}",
-        f"BD{n}",
+
+    if design is not None and design.topology.n != n:
+        raise ValueError(f"design is for {design.topology.n} followers, not n={n}")
+    _codesign_rows(
+        table,
+        search,
+        design,
+        f"range {comm_range}",
+        ref_class,
+        scheme,
+        max_consensus_time,
+        decay_only,
     )
-    rows[-1]["budget_sigma0"] = b_m
+    return table.rows
+
+
+def _codesign_rows(table, search, design, where, ref_class, scheme, max_ct, decay_only) -> None:
+    """Rows (c), (d), (c′): the co-design (searched unless ``design`` is given)."""
     t0 = time.perf_counter()
     if design is None:
         try:
-            design = co_design(
-                model,
-                BandwidthLimits(comm_range),
-                n=n,
-                attack=GainAttack(),
-                budget=ref_class,
-                grid=grid,
-                candidates=candidates,
-                seed=seed,
-                scheme=scheme,
-                max_consensus_time=max_consensus_time,
-            )
+            design = search(budget=ref_class, scheme=scheme, max_consensus_time=max_ct)
         except InfeasibleDesignError as exc:
             best = exc.details.get("best_budget")
-            design = co_design(
-                model,
-                BandwidthLimits(comm_range),
-                n=n,
-                attack=GainAttack(),
-                budget=None,
-                grid=grid,
-                candidates=candidates,
-                seed=seed,
-                objective="max_sigma",
-            )
-            row(
+            design = search(budget=None, objective="max_sigma")
+            table.add(
                 "(c) co-design (decay only)",
                 design.topology,
                 design.K,
@@ -229,16 +164,14 @@ def comparison(
                 None,
                 time.perf_counter() - t0,
                 "reference class not certifiable by one-step certificates: best certified "
-                f"budget {best if best is None else f'{best:.4g}'} < {r_ref:.3g}",
-                f"range {comm_range}",
+                f"budget {best if best is None else f'{best:.4g}'} < {table.r_ref:.3g}",
+                where,
             )
-            rows[-1]["budget_sigma0"] = best
-            return rows
-    elif design.topology.n != n:
-        raise ValueError(f"design is for {design.topology.n} followers, not n={n}")
+            table.rows[-1]["budget_sigma0"] = best
+            return
     secs = design.search.get("timings", {}).get("total", math.nan)
     c = design.certificate
-    row(
+    table.add(
         "(c) co-design, static rule",
         design.topology,
         design.K,
@@ -246,23 +179,13 @@ def comparison(
         True,
         c.budget,
         secs,
-        f"budget > {r_ref:.3g} required (reference dwell class)",
-        f"range {comm_range}",
+        f"budget > {table.r_ref:.3g} required (reference dwell class)",
+        where,
     )
     if decay_only:
         t1 = time.perf_counter()
-        d0 = co_design(
-            model,
-            BandwidthLimits(comm_range),
-            n=n,
-            attack=GainAttack(),
-            budget=None,
-            grid=grid,
-            candidates=candidates,
-            seed=seed,
-            max_consensus_time=max_consensus_time,
-        )
-        row(
+        d0 = search(budget=None, max_consensus_time=max_ct)
+        table.add(
             "(d) co-design, decay only",
             d0.topology,
             d0.K,
@@ -271,11 +194,11 @@ def comparison(
             d0.budget,
             time.perf_counter() - t1,
             "no attack class required",
-            f"range {comm_range}",
+            where,
         )
     if design.dynamic is not None:
         dc = design.dynamic
-        row(
+        table.add(
             "(c') co-design, dynamic rule",
             design.topology,
             design.K,
@@ -285,10 +208,99 @@ def comparison(
             secs,
             f"rho={dc.rho:.3g}, vartheta={dc.vartheta:.3g}, theta={dc.theta:.4g}, "
             f"mu0={design.mu0:g}",
-            f"range {comm_range}",
+            where,
             trigger=dc.trigger(design.mu0),
         )
-    return rows
+
+
+class _Table:
+    """The comparison's rows: each design simulated on the same scenario."""
+
+    def __init__(self, x0, steps, model, r_ref):
+        self.x0, self.steps, self.model, self.r_ref = x0, steps, model, r_ref
+        self.rows: list[dict] = []
+
+    def add(self, label, top, Kx, sigma, certified, budget, secs, note, name, trigger=None):
+        b0, b1, ct = _sim(
+            top, Kx, sigma if trigger is None else trigger, self.x0, self.steps, self.model
+        )
+        self.rows.append(
+            {
+                "design": label,
+                "topology": name,
+                "lambda_max": float(top.lambda_max),
+                "K": [float(Kx[0, 0]), float(Kx[0, 1])],
+                "sigma": float(sigma),
+                "certified": bool(certified),
+                "budget": budget,
+                "covers_reference": None if budget is None else bool(budget > self.r_ref),
+                "broadcasts_no_attack": b0,
+                "broadcasts_attack": b1,
+                "consensus_attack": ct,
+                "seconds": secs,
+                "note": note,
+            }
+        )
+
+
+def _paper_rows(table: _Table, gd6, bd) -> None:
+    """Rows (a) and (b): the paper's threshold and the structured certificate (``N = 6``)."""
+    from ..triggering import design_triggering, largest_sigma
+
+    K, name = gd6.K, f"BD{bd.n}"
+    t0 = time.perf_counter()
+    p = design_triggering(gd6, certificate="paper", objective="max_sigma")
+    table.add(
+        "(a) paper, as published",
+        bd,
+        K,
+        p.sigma,
+        False,
+        None,
+        time.perf_counter() - t0,
+        "sigma from (21); not a certificate",
+        name,
+    )
+    t0 = time.perf_counter()
+    s_b = largest_sigma(gd6, multipliers="aggregated")
+    try:
+        tb = design_triggering(gd6, sigma=s_b, objective="max_budget", multipliers="aggregated")
+        b_b = tb.budget
+    except InfeasibleDesignError:
+        b_b = None
+    table.add(
+        "(b) structured V = δᵀ(I⊗P)δ",
+        bd,
+        K,
+        s_b,
+        True,
+        b_b,
+        time.perf_counter() - t0,
+        "largest certified sigma; one-step budget at it",
+        name,
+    )
+
+
+def _modal_row(table: _Table, K, bd, model) -> None:
+    """Row (b′): the paper's gain under the mode-dependent certificate."""
+    from ..triggering.modal import largest_sigma_modal
+    from ..triggering.modal.certify import _best_budget
+
+    t0 = time.perf_counter()
+    cm = largest_sigma_modal(bd, K, model=model)
+    b_m = _best_budget(bd, K, sigma=0.0, attack=GainAttack(), model=model, solver="CLARABEL")
+    table.add(
+        "(b') mode-dependent V, fixed gain",
+        bd,
+        K,
+        cm.sigma,
+        True,
+        None,
+        time.perf_counter() - t0,
+        f"decay only; best one-step budget at sigma=0: {b_m if b_m is None else f'{b_m:.4g}'}",
+        f"BD{bd.n}",
+    )
+    table.rows[-1]["budget_sigma0"] = b_m
 
 
 def format_rows(rows: list[dict]) -> str:

@@ -1,0 +1,159 @@
+"""Ranking by simulation in :func:`~platoon_design.codesign.co_design`.
+
+**The certificate decides admissibility; the simulator ranks.** Broadcasts are counted for
+``t ≥ 1`` over ``steps`` steps, averaged over the followers; consensus time is the first time
+``max_i |v_i − v_0| < 10⁻²`` (s), the worst over the scenarios.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .._bisect import log_bisect
+from ..triggering.modal import dynamic_certificate
+from ._inputs import _Setup
+
+
+def _run(topology, K, sigma, setup: _Setup):
+    """Mean broadcasts per vehicle and worst first-consensus time for each scenario.
+
+    ``sigma`` is a static threshold or a trigger object.
+    """
+    from ..simulation import StaticTrigger, simulate
+
+    trig = StaticTrigger(sigma) if isinstance(sigma, float | int) else sigma
+
+    out_b, out_t = {}, {}
+    cases = [("no_attack", None)]
+    if setup.attack is not None and setup.seq is not None:
+        cases.append(("attack", (setup.seq, setup.attack)))
+    for name, atk in cases:
+        b, t = [], []
+        for x0 in setup.x0s:
+            r = simulate(
+                topology,
+                K,
+                trigger=trig,
+                attack=atk,
+                steps=setup.steps,
+                initial_state=x0,
+                model=setup.model,
+            )
+            b.append(float(r.average_count))
+            t.append(float(r.consensus_time()))
+        out_b[name] = float(np.mean(b))
+        out_t[name] = float(np.max(t)) if np.all(np.isfinite(t)) else math.nan
+    return out_b, out_t
+
+
+def _in_time(ct: dict, max_ct) -> bool:
+    """Consensus reached in every scenario (by ``max_ct`` when given)."""
+    return all(math.isfinite(v) and (max_ct is None or v <= max_ct) for v in ct.values())
+
+
+def _mean(b: dict) -> float:
+    return float(np.mean(list(b.values())))
+
+
+def _proxy_scores(pool, tops, setup: _Setup) -> list:
+    """``"min_broadcasts"`` proxy: ``(late, broadcasts, index)`` at ``provisional · σ*``, sorted."""
+    scores = []
+    for i, (s_star, _bl, ti, K) in enumerate(pool):
+        sig = max(setup.min_sigma, setup.provisional * s_star)
+        b, ct = _run(tops[ti], K, sig, setup)
+        scores.append((0 if _in_time(ct, setup.max_ct) else 1, _mean(b), i))
+    scores.sort()
+    return scores
+
+
+def _rank(certified, tops, setup: _Setup, timings: dict) -> tuple[list, list]:
+    """Certified designs simulated at their ``σ`` (and their dynamic rule), best first."""
+    t0 = time.perf_counter()
+    ranked = []
+    t_dyn = 0.0
+    for cert, ti, K in certified:
+        b, ct = _run(tops[ti], K, cert.sigma, setup)
+        dyn, dyn_info = None, []
+        if setup.scheme == "dynamic" and cert.sigma > 0:
+            t1 = time.perf_counter()
+            dyn, b, ct, dyn_info = _dynamic(cert, tops[ti], K, b, ct, setup)
+            t_dyn += time.perf_counter() - t1
+        if setup.objective == "min_broadcasts":
+            key = (0 if _in_time(ct, setup.max_ct) else 1, _mean(b))
+        elif setup.objective == "max_sigma":
+            key = (0, -cert.sigma)
+        else:
+            key = (0, -(cert.budget or 0.0))
+        ranked.append((key, cert, ti, K, b, ct, dyn, dyn_info))
+    timings["simulate"] += time.perf_counter() - t0 - t_dyn
+    if setup.scheme == "dynamic":
+        timings["dynamic"] = t_dyn
+    ranked.sort(key=lambda x: x[0])
+    rows = [
+        {
+            "K": k.ravel().tolist(),
+            "sigma": c.sigma,
+            "budget": c.budget if dd is None else dd.budget,
+            "scheme": "static" if dd is None else "dynamic",
+            "broadcasts": bb,
+            "consensus_time": cc,
+        }
+        for _, c, _, k, bb, cc, dd, _ in ranked
+    ]
+    return ranked, rows
+
+
+def _dynamic(cert, top, K, b_static, ct_static, setup: _Setup):
+    """Best certified dynamic rule at the static design's σ, or the static rule if it wins."""
+    tried = []
+    best = (_mean(b_static), None, b_static, ct_static)
+    for vt in (0.05, 0.1, 0.2, 0.4):
+        rho = min(cert.alpha * (1 + 1e-9), 1.0 - vt - 1e-9)
+        if not rho > 0:
+            continue
+        dc = _smallest_theta(cert, vt, rho, setup)
+        if dc is None:
+            continue
+        bb, cc = _run(top, K, dc.trigger(setup.mu0), setup)
+        mean = _mean(bb)
+        tried.append(
+            {
+                "rho": dc.rho,
+                "vartheta": vt,
+                "theta": dc.theta,
+                "budget": dc.budget,
+                "broadcasts": bb,
+                "consensus_time": cc,
+            }
+        )
+        if _in_time(cc, setup.max_ct) and mean < best[0]:
+            best = (mean, dc, bb, cc)
+    _, dc, bb, cc = best
+    return dc, bb, cc, tried
+
+
+def _smallest_theta(cert, vt, rho, setup: _Setup):
+    """The dynamic certificate at the smallest ``θ`` meeting the requirements (or ``None``)."""
+    r_req = setup.r_req
+
+    def ok(th):
+        dc = dynamic_certificate(cert, rho=rho, vartheta=vt, theta=th, model=setup.model)
+        good = dc.alpha >= setup.required_decay and (
+            r_req is None or (dc.budget is not None and dc.budget > r_req)
+        )
+        return dc if good else None
+
+    lo = vt / (1.0 - rho) * (1 + 1e-9)  # μ ≥ 0 needs θ ≥ ϑ/(1 − ρ)
+    dc = ok(lo)
+    if dc is None:  # smallest θ meeting the budget: bisection on the certificate
+        hi = 2 * lo
+        while ok(hi) is None and hi < 1e9:
+            lo, hi = hi, 4 * hi
+        if hi >= 1e9:
+            return None
+        lo, hi, _ = log_bisect(ok, lo, hi, 0.01, keep="hi")
+        dc = ok(hi)
+    return dc

@@ -1,0 +1,131 @@
+"""The result of :func:`~platoon_design.codesign.co_design`: :class:`CoDesign`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import _serial
+from ..attacks import GainAttack
+from ..topology import Topology
+from ..triggering.modal import ModalCertificate, ModalDynamicCertificate
+from ..triggering.modal.result import _g6
+
+__all__ = ["CoDesign"]
+
+
+@dataclass(frozen=True, eq=False)
+class CoDesign:
+    """A co-designed topology, gain and static trigger with every certificate.
+
+    Attributes
+    ----------
+    objective : str
+    topology : Topology
+    K : ndarray (1, 2)
+        Gain of every follower.
+    attacked_kv : float or None
+        ``k_v`` on attacked steps (``None``: no attack considered).
+    sigma : float
+        Certified static threshold (21).
+    gain_decay : float
+        Certified decay per step at ``σ = 0`` (broadcast every step), mode-dependent ``V``.
+    alpha : float
+        Certified decay per safe step at ``σ`` (trigger decay).
+    gamma : float or None
+        Certified growth per attacked step at ``σ`` (same ``V``).
+    budget : float or None
+        Certified affected fraction ``r``.
+    required_budget : float or None
+        The fraction the design had to exceed (from ``budget``).
+    required_class : dict or None
+        The attack class asked for (``DwellTime`` / ``AttackBudget`` as a dict).
+    covered : bool or None
+        ``budget > required_budget``.
+    broadcasts : dict
+        Mean broadcasts per vehicle over ``steps`` steps in each ranking scenario
+        (``"no_attack"``, ``"attack"``), at the certified ``σ``.
+    consensus_time : dict
+        First consensus time (s) in each scenario (``nan``: not reached).
+    certificate : ModalCertificate
+        The static certificate (for ``scheme="dynamic"`` the base of ``dynamic``).
+    recheck : dict
+        :func:`~platoon_design.triggering.modal.recheck_modal` of the certificate (full
+        ``4N×4N`` matrix with ``np.kron``, adversarial per-vehicle samples).
+    search : dict
+        What was searched: topologies, gains screened/simulated/certified, timings (s).
+    scheme : {"static", "dynamic"}
+        The rule chosen; ``alpha``, ``gamma``, ``budget`` and ``broadcasts`` are those of it.
+    dynamic : ModalDynamicCertificate or None
+        ``ρ, ϑ, θ`` and the certificate of the dynamic rule (``V = ϑσ·δᵀPδ + Σμ_i``).
+    mu0 : float or None
+        ``μ_i(0)`` of the dynamic rule's simulations.
+    """
+
+    objective: str
+    topology: Topology = field(repr=False)
+    K: np.ndarray
+    attacked_kv: float | None
+    sigma: float
+    gain_decay: float
+    alpha: float
+    gamma: float | None
+    budget: float | None
+    required_budget: float | None
+    required_class: dict | None = field(repr=False)
+    covered: bool | None
+    broadcasts: dict
+    consensus_time: dict
+    certificate: ModalCertificate = field(repr=False)
+    recheck: dict = field(repr=False)
+    search: dict = field(repr=False)
+    scheme: str = "static"
+    dynamic: ModalDynamicCertificate | None = field(default=None, repr=False)
+    mu0: float | None = field(default=None, repr=False)
+
+    def __repr__(self) -> str:
+        f = _g6
+        b = ", ".join(f"{k}={v:.1f}" for k, v in self.broadcasts.items())
+        return (
+            f"CoDesign(objective={self.objective!r}, N={self.topology.n}, "
+            f"lambda_max={self.topology.lambda_max:.4g}, K=[{self.K[0, 0]:.4g}, {self.K[0, 1]:.4g}], "
+            f"sigma={f(self.sigma)}, alpha={f(self.alpha)}, gamma={f(self.gamma)}, "
+            f"budget={f(self.budget)}, required={f(self.required_budget)}, "
+            f"broadcasts/vehicle: {b})"
+        )
+
+    def to_dict(self) -> dict:
+        return _serial.to_dict(self, finite=True)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> CoDesign:
+        d = dict(data)
+        d["consensus_time"] = {
+            k: (math.nan if v is None else float(v)) for k, v in d["consensus_time"].items()
+        }
+        out = _serial.from_dict(cls, d)
+        object.__setattr__(out, "K", np.asarray(out.K, dtype=float).reshape(1, 2))
+        return out
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, CoDesign) and self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def trigger(self):
+        """The certified rule (:class:`~platoon_design.simulation.StaticTrigger` or dynamic)."""
+        from ..simulation import StaticTrigger
+
+        if self.dynamic is not None:
+            return self.dynamic.trigger(self.mu0)
+        return StaticTrigger(self.sigma)
+
+    def envelope(self):
+        """The certified one-step envelope for :func:`~platoon_design.simulate_batch`."""
+        ga = None if self.attacked_kv is None else GainAttack(attacked_kv=self.attacked_kv)
+        if self.dynamic is not None:
+            return self.dynamic.envelope(ga, mu0=self.mu0)
+        return self.certificate.envelope(ga)

@@ -1,0 +1,200 @@
+"""The search of :func:`~platoon_design.codesign.co_design`: screen (topology, gain) pairs, certify.
+
+* :func:`_screen`: the closed form ``σ*(K) = min_j σ*(λ_j)`` and the spectral limit of any
+  one-step budget keep the pairs that can meet the requirements (cheap, vectorised);
+* :func:`_certify_pool`: the mode-dependent certificate (``σ`` by bisection on it) in the
+  order of a proxy, until ``candidates`` designs are certified.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..errors import InfeasibleDesignError
+from ..triggering.modal import certify_modal, largest_sigma_modal, mode_sigma_limit
+from ..triggering.modal.certify import _best_budget
+from ._inputs import _Setup
+
+
+def _gain_grid(model, lam_max, kp_range, grid):
+    """Gains inside Lemma 1's window ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2``."""
+    T = model.sampling_time
+    kps = np.geomspace(kp_range[0], kp_range[1], grid)
+    out = []
+    for kp in kps:
+        lo, hi = T * kp, 2.0 / (T * lam_max) + T * kp / 2.0
+        if hi <= lo:
+            continue
+        for f in np.linspace(0.0, 1.0, grid + 2)[1:-1]:
+            out.append((kp, lo + f * (hi - lo)))
+    return np.array(out)
+
+
+def _budget_limit(model, K, Kg, lam):
+    """Spectral limit of any one-step budget (α ≤ 1 − ρ², γ ≥ ρ_g² − 1), vectorised over modes."""
+    A, B = model.A, model.B
+
+    def rho(Kx):
+        M = A[None] - lam[:, None, None] * (B @ Kx)[None]
+        return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+    rn = rho(K)
+    if rn >= 1:
+        return 0.0
+    if Kg is None:
+        return 1.0
+    rg = rho(Kg)
+    a, g = -2 * math.log(rn), 2 * math.log(rg)
+    return 1.0 if g <= 0 else a / (a + g)
+
+
+def _screen(tops, gains, kp_range, grid, setup: _Setup) -> list:
+    """``[(σ*, budget limit, topology index, K)]`` passing the necessary conditions."""
+    model, attack, r_req = setup.model, setup.attack, setup.r_req
+    pool = []
+    rejected = None  # best spectral budget limit among the pairs that fail it
+    for ti, top in enumerate(tops):
+        lam = np.sort(np.asarray(top.eigenvalues, dtype=float))
+        if gains is not None:
+            Ks = gains
+        else:
+            Ks = [np.array([[kp, kv]]) for kp, kv in _gain_grid(model, lam[-1], kp_range, grid)]
+        for K in Ks:
+            s_star = float(mode_sigma_limit(K, lam, model=model, alpha=setup.required_decay).min())
+            if not s_star > setup.min_sigma:
+                continue
+            Kg = None if attack is None else attack.attacked_gain(K)
+            bl = _budget_limit(model, K, Kg, lam)
+            if r_req is not None and not bl > r_req:
+                if rejected is None or bl > rejected[0]:
+                    rejected = (bl, ti, K)
+                continue
+            pool.append((s_star, bl, ti, K))
+    if not pool:
+        _raise_empty_pool(tops, rejected, setup)
+    return pool
+
+
+def _raise_empty_pool(tops, rejected, setup: _Setup):
+    best, limit = None, None
+    r_req, min_sigma = setup.r_req, setup.min_sigma
+    if rejected is not None:
+        limit = rejected[0]
+        best = _best_budget(
+            tops[rejected[1]],
+            rejected[2],
+            sigma=min_sigma,
+            attack=setup.attack,
+            model=setup.model,
+            solver=setup.solver,
+        )
+    raise InfeasibleDesignError(
+        f"best certified budget found: {best if best is None else f'{best:.6g}'} "
+        f"(spectral limit of any one-step certificate {limit if limit is None else f'{limit:.6g}'}); "
+        "no (topology, gain) pair passes the necessary conditions: "
+        + (
+            "a certified decay at sigma=min_sigma"
+            if r_req is None
+            else f"a one-step budget above {r_req:.6g} (spectral limit) with a certified decay "
+            f"at sigma={min_sigma:.6g}"
+        ),
+        condition=setup.what,
+        details={
+            "required_budget": r_req,
+            "min_sigma": min_sigma,
+            "best_budget": best,
+            "spectral_limit": limit,
+        },
+    )
+
+
+def _certify_one(top, K, s_star, setup: _Setup):
+    """The certificate of one screened pair, ``(certificate, budget seen)``; ``None`` if it fails."""
+    model, attack, solver, r_req = setup.model, setup.attack, setup.solver, setup.r_req
+    try:
+        if setup.objective == "max_budget":
+            cert = certify_modal(
+                top,
+                K,
+                sigma=setup.min_sigma,
+                attack=attack,
+                model=model,
+                objective="max_budget",
+                solver=solver,
+            )
+            if setup.required_decay and cert.alpha < setup.required_decay:
+                return None, None
+            if r_req is not None and not cert.budget > r_req:
+                return None, cert.budget
+        else:
+            cert = largest_sigma_modal(
+                top,
+                K,
+                attack=attack,
+                required_budget=r_req,
+                required_decay=setup.required_decay,
+                model=model,
+                solver=solver,
+                sigma_max=s_star,
+            )
+            if cert.sigma < setup.min_sigma:
+                return None, None
+    except InfeasibleDesignError as exc:
+        return None, exc.details.get("best_budget_sigma0")
+    return cert, None
+
+
+def _certify_pool(pool, order, tops, setup: _Setup, info: dict) -> list:
+    """Certify in the proxy's order (``σ`` by bisection), keep ``candidates``: ``[(cert, ti, K)]``."""
+    certified = []
+    best_budget = None
+    tried = 0
+    for i in order:
+        if len(certified) >= setup.candidates or tried >= 4 * setup.candidates:
+            break
+        tried += 1
+        s_star, _bl, ti, K = pool[i]
+        cert, seen = _certify_one(tops[ti], K, s_star, setup)
+        if seen is not None:
+            best_budget = max(best_budget or 0.0, seen)
+        if cert is not None:
+            certified.append((cert, ti, K))
+    info["certify_attempts"] = tried
+    info["certified"] = len(certified)
+    if not certified:
+        what, r_req = setup.what, setup.r_req
+        raise InfeasibleDesignError(
+            f"no screened design certifies the {what} "
+            f"(required budget {r_req}, required decay {setup.required_decay:.6g}, min sigma "
+            f"{setup.min_sigma:.6g}; best certified budget found: {best_budget}; "
+            f"{tried} designs certified in the order of the proxy)",
+            condition=what,
+            details={
+                "required_budget": r_req,
+                "required_decay": setup.required_decay,
+                "min_sigma": setup.min_sigma,
+                "best_budget": best_budget,
+                "tried": tried,
+            },
+        )
+    return certified
+
+
+def _order(pool, tops, setup: _Setup, info: dict, timings: dict) -> list[int]:
+    """Indices of the pool in the order of the objective's proxy."""
+    from .rank import _proxy_scores
+
+    if setup.objective == "max_sigma":
+        info["proxy"] = "closed-form sigma*(K)"
+        return sorted(range(len(pool)), key=lambda i: -pool[i][0])
+    if setup.objective == "max_budget":
+        info["proxy"] = "spectral limit of the one-step budget"
+        return sorted(range(len(pool)), key=lambda i: -pool[i][1])
+    t0 = time.perf_counter()
+    scores = _proxy_scores(pool, tops, setup)
+    timings["simulate"] += time.perf_counter() - t0
+    info["proxy"] = f"broadcasts simulated at {setup.provisional:g} * sigma*(K)"
+    return [i for _, _, i in scores]

@@ -1,0 +1,167 @@
+"""Per-mode LMI blocks: numeric data in block coordinates and the compiled DPP problem.
+
+One ``4×4`` block per eigenvalue of ``H`` (decay, and growth on attacked steps), each written
+in the coordinates of the Lyapunov solution of its own nominal map; the exact rate certified
+by a solution is recomputed with numpy (:meth:`_Blocks.exact_rate`). Conventions:
+:mod:`platoon_design.triggering.modal`.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from ... import lmi
+from ...errors import SolverError, SolverInaccurateWarning
+from ._inputs import _T_FEAS
+from .frequency import _rho
+
+
+class _Blocks:
+    """Per-mode numeric data in block coordinates (one block per eigenvalue)."""
+
+    def __init__(self, model, K, Kg, lam):
+        self.model, self.K, self.Kg, self.lam = model, K, Kg, lam
+        A, B = model.A, model.B
+        n = lam.size
+        self.L = np.empty((n, 2, 2))
+        self.Li = np.empty((n, 2, 2))
+        for j, lj in enumerate(lam):
+            Al = A - lj * B @ K
+            if _rho(model, K, np.array([lj]))[0] < 1:
+                P0 = sla.solve_discrete_lyapunov(Al.T, np.eye(2))
+            else:
+                P0 = np.eye(2)
+            P0 = 0.5 * (P0 + P0.T)
+            P0 /= np.linalg.eigvalsh(P0)[-1]
+            L = np.linalg.cholesky(P0).T  # P0 = LᵀL
+            self.L[j], self.Li[j] = L, np.linalg.inv(L)
+        self._problems: dict = {}
+        self.maps = {"nom": self._maps(K)}
+        if Kg is not None:
+            self.maps["att"] = self._maps(Kg)
+
+    def problem(self, sigma: float, joint: bool) -> _Problem:
+        """The compiled problem for ``σ > 0`` or ``σ = 0`` (cached: compiled once)."""
+        key = (sigma > 0, bool(joint))
+        if key not in self._problems:
+            self._problems[key] = _Problem(self, *key)
+        return self._problems[key]
+
+    def _maps(self, Kx):
+        A, B = self.model.A, self.model.B
+        lam = self.lam[:, None, None]
+        BK = (B @ Kx)[None]
+        Fd = self.L @ (A[None] - lam * BK) @ self.Li
+        Fe = self.L @ (-lam * BK)
+        Q = -lam * self.Li  # q̂ part of δ' (δ = Li δ')
+        return Fd, Fe, Q
+
+    def numeric(self, ph, Pt, tau, s, rate):
+        """``M_j`` (n, 4, 4) for block-coordinate ``P̃_j`` (n, 2, 2), scaled multiplier ``τ``."""
+        Fd, Fe, Q = self.maps[ph]
+        lam = self.lam[:, None, None]
+        I2 = np.eye(2)[None]
+        FdT = np.swapaxes(Fd, 1, 2)
+        QT = np.swapaxes(Q, 1, 2)
+        a11 = FdT @ Pt @ Fd - rate * Pt + tau * (QT @ Q)
+        a12 = s * (FdT @ Pt @ Fe) + tau * s * (QT @ (-lam * I2))
+        a22 = s * s * (np.swapaxes(Fe, 1, 2) @ Pt @ Fe) + tau * (s * s * lam**2 * I2 - I2)
+        if s == 0:
+            a22 = -np.broadcast_to(I2, a11.shape).copy()
+            a12 = np.zeros_like(a11)
+        top = np.concatenate([a11, a12], 2)
+        bot = np.concatenate([np.swapaxes(a12, 1, 2), a22], 2)
+        M = np.concatenate([top, bot], 1)
+        return 0.5 * (M + np.swapaxes(M, 1, 2))
+
+    def exact_rate(self, ph, Pt, tau, s) -> float:
+        """Best ``1 − α`` (``nom``) or ``1 + γ`` (``att``) certified by ``(P̃, τ)`` (max over modes)."""
+        C = self.numeric(ph, Pt, tau, s, 0.0)
+        worst = -math.inf
+        for j in range(C.shape[0]):
+            Cb = C[j]
+            if s == 0:
+                S = Cb[:2, :2]
+            else:
+                Cee = Cb[2:, 2:]
+                if np.linalg.eigvalsh(Cee)[-1] >= 0:
+                    return math.inf
+                S = Cb[:2, :2] - Cb[:2, 2:] @ np.linalg.solve(Cee, Cb[2:, :2])
+            S = 0.5 * (S + S.T)
+            worst = max(worst, float(sla.eigh(S, Pt[j], eigvals_only=True)[-1]))
+        return worst
+
+
+class _Problem:
+    """Compiled DPP problem: decay (and growth) blocks of every mode, rates as parameters."""
+
+    def __init__(self, blocks: _Blocks, positive: bool, joint: bool):
+        self.blocks, self.positive, self.joint = blocks, positive, joint
+        n = blocks.lam.size
+        self.sp = cp.Parameter(nonneg=True, name="sqrt_sigma")
+        self.s2p = cp.Parameter(nonneg=True, name="sigma")
+        sp, s2p = self.sp, self.s2p
+        self.P = [cp.Variable((2, 2), symmetric=True, name=f"P{j}") for j in range(n)]
+        self.t = cp.Variable(name="t")
+        self.oma = cp.Parameter(name="one_minus_alpha")
+        self.opg = cp.Parameter(name="one_plus_gamma")
+        self.tau_g = cp.Variable(nonneg=True, name="tau_g") if (joint and positive) else None
+        cons = [self.t <= 1]
+        phases = [("nom", 1.0, self.oma)]
+        if joint:
+            phases.append(("att", self.tau_g, self.opg))
+        lam = blocks.lam
+        I2 = np.eye(2)
+        for j in range(n):
+            Pj = self.P[j]
+            cons.append(Pj >> (self.t if positive else 1.0) * I2)
+            for ph, tau, rate in phases:
+                Fd, Fe, Q = (m[j] for m in blocks.maps[ph])
+                a11 = Fd.T @ Pj @ Fd - rate * Pj
+                if positive:
+                    # e = √σ ẽ; multiplier of λ²‖δ + √σẽ‖² − ‖ẽ‖² (τ = 1 on safe steps)
+                    a11 = a11 + tau * (Q.T @ Q)
+                    a12 = sp * (Fd.T @ Pj @ Fe) + tau * (sp * (Q.T @ (-lam[j] * I2)))
+                    a22 = s2p * (Fe.T @ Pj @ Fe) + tau * (s2p * (lam[j] ** 2 * I2)) - tau * I2
+                    M = cp.bmat([[a11, a12], [a12.T, a22]])
+                    cons.append(0.5 * (M + M.T) << -self.t * np.eye(4))
+                else:
+                    cons.append(0.5 * (a11 + a11.T) << -self.t * I2)
+        self.prob = cp.Problem(cp.Maximize(self.t), cons)
+        self.solves = 0
+        self.seconds = 0.0
+        self.inaccurate = 0
+        self.failures = 0
+        self.status = ""
+
+    def solve(self, sigma: float, alpha: float, gamma: float | None, solver: str):
+        self.sp.value = math.sqrt(sigma)
+        self.s2p.value = sigma
+        self.oma.value = 1.0 - alpha
+        self.opg.value = 1.0 + (0.0 if gamma is None else gamma)
+        self.solves += 1
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always", SolverInaccurateWarning)
+            try:
+                ok, status, dt = lmi.solve(self.prob, solver, what="the modal trigger LMI")
+            except SolverError:
+                self.failures += 1
+                return None
+        self.seconds += dt
+        self.status = status
+        if rec:
+            self.inaccurate += 1
+        if not ok or self.t.value is None or self.t.value <= _T_FEAS:
+            return None
+        Pt = np.stack([0.5 * (P.value + P.value.T) for P in self.P])
+        if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:
+            return None
+        tg = 0.0 if self.joint else None
+        if self.tau_g is not None:
+            tg = 0.0 if self.tau_g.value is None else max(0.0, float(self.tau_g.value))
+        return {"Pt": Pt, "tau_g": tg, "t": float(self.t.value), "inaccurate": bool(rec)}

@@ -1,0 +1,156 @@
+"""The lifted (``m``-step) S-procedure with mode-dependent ``P``: :func:`lifted_sigma_limit`."""
+
+from __future__ import annotations
+
+import math
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from ... import lmi
+from ..._bisect import log_bisect
+from ..._checks import check_int, check_type
+from ...errors import SolverError
+from ...model import PlatoonModel
+from ...topology import Topology
+from ._inputs import _T_FEAS, _gain, _model
+from .frequency import _rho, mode_sigma_limit
+
+__all__ = ["lifted_sigma_limit"]
+
+
+def lifted_sigma_limit(
+    topology: Topology,
+    K,
+    *,
+    steps: int = 2,
+    model: PlatoonModel | None = None,
+    solver: str = "CLARABEL",
+    rtol: float = 1e-3,
+    sigma_hi: float | None = None,
+) -> float:
+    r"""Largest ``σ`` certified by the lifted ``m``-step S-procedure with mode-dependent ``P``.
+
+    ``V(δ(t+m)) < V(δ(t))`` for every ``ẽ(t), …, ẽ(t+m−1)`` satisfying the aggregated rule at
+    each of the ``m`` steps, one multiplier per step shared by the modes (their sum fixed
+    to 1 by homogeneity), ``V = Σ_j δ̃_jᵀP_jδ̃_j``. ``steps=1`` is the one-step certificate.
+    Bisection in ``log σ`` from ``sigma_hi`` (default ``10 ×`` the one-step closed form).
+
+    Parameters
+    ----------
+    topology : Topology
+    K : array_like (1, 2) or GainDesign
+    steps : int, default 2
+    model : PlatoonModel, optional
+    solver : str
+    rtol : float
+    sigma_hi : float, optional
+
+    Returns
+    -------
+    float
+    """
+    check_type("topology", topology, Topology)
+    model = _model(model, K)
+    Kv = _gain(K)
+    m = check_int("steps", steps, low=1)
+    solver = lmi.check_solver(solver)
+    lam = np.sort(np.asarray(topology.eigenvalues, dtype=float))
+    prob, s_par, t = _lifted_problem(model, Kv, lam, m)
+
+    def ok(sig):
+        s_par.value = math.sqrt(sig)
+        try:
+            good, _st, _dt = lmi.solve(
+                prob, solver, what="the lifted modal trigger LMI", warn=False
+            )
+        except SolverError:
+            return False
+        return bool(good and t.value is not None and t.value > _T_FEAS)
+
+    one = float(mode_sigma_limit(Kv, lam, model=model).min())
+    hi = 10.0 * one if sigma_hi is None else float(sigma_hi)
+    lo = one * 0.5
+    while not ok(lo):
+        lo *= 0.5
+        if lo < 1e-14:
+            return 0.0
+    while ok(hi):
+        lo, hi = hi, hi * 4
+    lo, _, _ = log_bisect(ok, lo, hi, rtol)
+    return float(lo)
+
+
+def _selector(k: int, dim: int) -> np.ndarray:
+    """``E_k``: picks ``ẽ(t+k)`` out of ``[δ; ẽ(t); …; ẽ(t+m−1)]``."""
+    Ek = np.zeros((2, dim))
+    Ek[:, 2 + 2 * k : 4 + 2 * k] = np.eye(2)
+    return Ek
+
+
+def _lifted_problem(model, Kv, lam, m):
+    """The compiled lifted LMI (``√σ`` a parameter): ``(problem, √σ parameter, margin t)``."""
+    s_par = cp.Parameter(nonneg=True, name="sqrt_sigma")
+    Ps = [cp.Variable((2, 2), symmetric=True) for _ in range(lam.size)]
+    taus = cp.Variable(m, nonneg=True)
+    t = cp.Variable()
+    cons = [t <= 1, cp.sum(taus) == 1]
+    for j, lj in enumerate(lam):
+        cons += _lifted_block(model, Kv, lj, m, Ps[j], taus, t, s_par)
+    return cp.Problem(cp.Maximize(t), cons), s_par, t
+
+
+def _lifted_block(model, Kv, lj, m, Pj, taus, t, s_par) -> list:
+    """The two constraints of mode ``λ_j`` (``P_j ⪰ tI`` and the ``m``-step Schur complement)."""
+    A, B = model.A, model.B
+    BK = B @ Kv
+    dim = 2 + 2 * m
+    Al = A - lj * BK
+    Be = -lj * BK
+    # state after k steps: X_k [δ; ẽ_0..ẽ_{m-1}] (ẽ scaled: e = √σ ẽ); keep the σ-free
+    # and the √σ-linear parts separate so that the constraint is affine in s_par
+    X0 = np.zeros((2, dim))
+    X0[:, :2] = np.eye(2)
+    Xs = [X0]
+    Ys = [np.zeros((2, dim))]  # coefficient of √σ
+    for k in range(m):
+        Xs.append(Al @ Xs[-1])
+        Ys.append(Al @ Ys[-1] + Be @ _selector(k, dim))
+    P0 = (
+        sla.solve_discrete_lyapunov(Al.T, np.eye(2))
+        if _rho(model, Kv, np.array([lj]))[0] < 1
+        else np.eye(2)
+    )
+    L = np.linalg.cholesky(P0 / np.linalg.eigvalsh(P0)[-1]).T
+    Li = np.linalg.inv(L)
+    T_ = np.eye(dim)
+    T_[:2, :2] = Li  # δ = Li δ'
+    cons = [Pj >> t * np.eye(2)]
+    # V(δ_m) − V(δ_0) + Σ_k τ_k(‖q̂_k‖² − ‖ẽ_k‖²) ⪯ −tI as a Schur complement (affine in √σ):
+    # [[diag(P,0) + Σ τ_k E_kᵀE_k − tI,  ZᵀP,  (τ_kQ_k)ᵀ],
+    #  [PZ,                             P,    0        ],
+    #  [τ_kQ_k,                         0,    τ_k I    ]]  ⪰ 0
+    Zx, Zy = L @ Xs[m] @ T_, L @ Ys[m] @ T_
+    Z = Zx + s_par * Zy
+    Dm = cp.bmat(
+        [[Pj, np.zeros((2, dim - 2))], [np.zeros((dim - 2, 2)), np.zeros((dim - 2, dim - 2))]]
+    )
+    Eterm = 0
+    qrows, qtaus = [], []
+    for k in range(m):
+        Ek = _selector(k, dim)
+        Eterm = Eterm + taus[k] * (Ek.T @ Ek)
+        Qk = lj * (Xs[k] @ T_) + s_par * (lj * (Ys[k] + Ek) @ T_)
+        qrows.append(taus[k] * Qk)
+        qtaus.append(taus[k])
+    top = Dm + Eterm - t * np.eye(dim)
+    blocks_row0 = [top, Z.T @ Pj] + [r.T for r in qrows]
+    rows = [blocks_row0, [Pj @ Z, Pj] + [np.zeros((2, 2)) for _ in range(m)]]
+    for k in range(m):
+        row = [qrows[k], np.zeros((2, 2))]
+        row += [qtaus[k] * np.eye(2) if k2 == k else np.zeros((2, 2)) for k2 in range(m)]
+        rows.append(row)
+    Mbig = cp.bmat(rows)
+    cons.append(0.5 * (Mbig + Mbig.T) >> 0)
+    return cons
