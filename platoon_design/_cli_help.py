@@ -253,6 +253,27 @@ _HELP: dict[str, list[tuple[str, str, str, dict]]] = {
     ],
 }
 
+_HELP["sumo"] = [
+    (
+        "--model-lag",
+        "sumo.model_lag",
+        "CC engine lag tau (s): fidelity (b); absent: the exact ZOH double integrator (a)",
+        {"metavar": "TAU"},
+    ),
+    ("--max-accel", "sumo.max_accel", "engine acceleration limit (m/s^2), with --model-lag", {}),
+    ("--max-decel", "sumo.max_decel", "engine deceleration limit (m/s^2), with --model-lag", {}),
+    ("--vehicle-length", "sumo.vehicle_length", "vehicle length (m), gaps bumper to bumper", {}),
+    ("--emergency-decel", "sumo.emergency_decel", "deceleration counted as emergency braking", {}),
+    ("--stop-at-collision", "sumo.stop_at_collision", "end the run at the first collision", {}),
+    (
+        "--sumo-dir",
+        "sumo.output_dir",
+        "keep the SUMO scenario (network, routes, sumo-gui config) in DIR",
+        {"metavar": "DIR"},
+    ),
+    ("--fcd", "sumo.fcd", "write the SUMO trace platoon.fcd.xml into --sumo-dir", {}),
+]
+
 #: Config keys whose default belongs to an API: key → (module, callable, parameter).
 _API_DEFAULTS: dict[str, tuple[str, str, str]] = {
     "model.sampling_time": ("platoon_design.model", "PlatoonModel", "sampling_time"),
@@ -272,6 +293,13 @@ _API_DEFAULTS: dict[str, tuple[str, str, str]] = {
     "search.method": ("platoon_design.mitigation", "search_topologies", "method"),
     "attack.attacked_kv": ("platoon_design.attacks", "GainAttack", "attacked_kv"),
 }
+
+_API_DEFAULTS.update(
+    {
+        f"sumo.{p}": ("platoon_design.sumo", "simulate_sumo", p)
+        for p in ("vehicle_length", "emergency_decel")
+    }
+)
 
 _TITLES = {
     "model": "model",
@@ -362,6 +390,16 @@ COMMANDS: dict[str, dict] = {
         "[search] (method, time_limit), [mitigate]",
         "example": "platoon-design mitigate --attacked-kv 3.25 --comm-range 3",
     },
+}
+
+_TITLES["sumo"] = "SUMO"
+COMMANDS["sumo"] = {
+    "groups": (*COMMANDS["simulate"]["groups"], "sumo"),
+    "help": "run the platoon in SUMO through libsumo: the toolbox's broadcast rule, hold and "
+    "attack drive SUMO's vehicles (platoon_design.sumo.simulate_sumo; needs the sumo extra)",
+    "sections": COMMANDS["simulate"]["sections"] + ", [sumo]",
+    "example": "platoon-design sumo --sigma 1e-7 --sequence persistent --attack-start 200 "
+    "--model-lag 0.5 --steps 500",
 }
 
 SWEEP_HELP = "run or resume a parameter sweep (platoon_design.sweep.run)"

@@ -133,7 +133,7 @@ def _write_json(path: str, data: dict) -> None:
 def _details(ev) -> str:
     """Extra text printed below the metrics table."""
     res = ev.result
-    if ev.task == "simulate" and hasattr(res, "summary"):
+    if ev.task in ("simulate", "sumo") and hasattr(res, "summary"):
         return res.summary()
     if ev.task == "search":
         rows = [f"{'rank':>4}  {'lambda_max':>10}  {'lambda_min':>10}  links"]

@@ -73,6 +73,12 @@ Sections and keys (defaults in brackets)
 ``[mitigate]``
     ``keep_consensus_window`` [true] → the option of ``mitigate`` (the attacked gain is
     ``[attack]``'s).
+``[sumo]``
+    The ``sumo`` task (``platoon-design sumo``): the sections of ``simulate`` run in SUMO by
+    ``platoon_design.sumo.simulate_sumo``; ``model_lag`` (s; absent: fidelity (a), the
+    exact ZOH double integrator), ``max_accel``, ``max_decel`` (engine limits, with
+    ``model_lag``), ``vehicle_length`` [4], ``emergency_decel`` [9], ``stop_at_collision``
+    [false], ``output_dir`` (keep the SUMO scenario there), ``fcd`` [false].
 ``[sweep]``
     ``task`` ["simulate"], ``mode`` ["grid"], ``samples``, ``seed`` [0], ``repeats`` [1],
     ``workers``, ``chunksize``, ``output`` and the table ``parameters`` (dotted key → list of

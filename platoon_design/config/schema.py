@@ -191,7 +191,7 @@ BUDGET_PRESETS = ("paper_example1",)
 #: Named initial states (``simulation.initial_state``; a matrix is accepted too).
 INITIAL_STATES = ("auto", "paper", "random")
 #: The tasks a configuration can run (``sweep.task`` / the CLI subcommands).
-TASKS = ("design", "trigger", "simulate", "search", "mitigate")
+TASKS = ("design", "trigger", "simulate", "search", "mitigate", "sumo")
 #: How a sweep chooses its points (``sweep.mode``).
 SWEEP_MODES = ("grid", "random")
 
@@ -283,6 +283,16 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "time_limit": _POS,
     },
     "mitigate": {"keep_consensus_window": _BOOL},
+    "sumo": {  # platoon_design.sumo.simulate_sumo (the sumo task)
+        "model_lag": _NONNEG,
+        "max_accel": _POS,
+        "max_decel": _POS,
+        "vehicle_length": _POS,
+        "emergency_decel": _POS,
+        "stop_at_collision": _BOOL,
+        "output_dir": _STR,
+        "fcd": _BOOL,
+    },
     "sweep": {
         "task": _Str(TASKS),
         "mode": _Str(SWEEP_MODES),

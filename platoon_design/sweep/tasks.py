@@ -168,9 +168,9 @@ def _task_trigger(cfg: Config, seed: int) -> Evaluation:
     return Evaluation("trigger", metrics, td, seed, extra)
 
 
-def _task_simulate(cfg: Config, seed: int) -> Evaluation:
-    from ..simulation import Envelope, simulate, simulate_batch
-
+def _gains_and_trigger(cfg: Config) -> tuple:
+    """``(topology, gains, trigger, extra)`` of a simulation task: the gains designed or given,
+    the trigger rule designed (then also in ``extra["triggering"]``) or given."""
     topo = cfg.topology()
     designed = cfg.get("trigger.design", DEFAULTS["trigger.design"])
     gains = cfg.gain_design() if designed else cfg.gains()
@@ -180,68 +180,83 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
         extra["triggering"] = trigger
     else:
         trigger = cfg.trigger_rule()
+    return topo, gains, trigger, extra
+
+
+def _task_simulate(cfg: Config, seed: int) -> Evaluation:
+    topo, gains, trigger, extra = _gains_and_trigger(cfg)
     rng = np.random.default_rng(seed)
     opts = cfg.simulation_options()
     attack = cfg.attack(opts.get("steps", 500))
     K = np.asarray(getattr(gains, "K", gains), dtype=float).reshape(1, 2)
-    model = cfg.model()
+    common = dict(trigger=trigger, attack=attack, rng=rng, model=cfg.model(), **opts)
     tol = cfg.get("simulation.consensus_tol", DEFAULTS["simulation.consensus_tol"])
     scenarios = cfg.get("simulation.scenarios")
     head = {"kp": float(K[0, 0]), "kv": float(K[0, 1])}
     if scenarios is None:
-        if cfg.get("simulation.envelope", DEFAULTS["simulation.envelope"]):
-            raise ConfigError(
-                f"{cfg.source}: simulation.envelope needs simulation.scenarios (a batch)",
-                key="simulation.envelope",
-                source=cfg.source,
-            )
-        x0 = cfg.initial_state(topo.n, rng)
-        with _building("simulation", cfg.source, api=True):
-            res = simulate(
-                topo,
-                gains,
-                trigger=trigger,
-                attack=attack,
-                initial_state=x0,
-                rng=rng,
-                model=model,
-                **opts,
-            )
-        return Evaluation("simulate", {**head, **_simulation_metrics(res, tol)}, res, seed, extra)
+        res = _simulate_one(cfg, topo, gains, common)
+        metrics = _simulation_metrics(res, tol)
+    else:
+        res = _simulate_many(cfg, topo, gains, common, scenarios, tol, extra)
+        metrics = _batch_metrics(res)
+    return Evaluation("simulate", {**head, **metrics}, res, seed, extra)
+
+
+def _simulate_one(cfg: Config, topo, gains, common: dict):
+    """One run of :func:`~platoon_design.simulation.simulate` (``common``: shared options)."""
+    from ..simulation import simulate
+
+    if cfg.get("simulation.envelope", DEFAULTS["simulation.envelope"]):
+        raise ConfigError(
+            f"{cfg.source}: simulation.envelope needs simulation.scenarios (a batch)",
+            key="simulation.envelope",
+            source=cfg.source,
+        )
+    x0 = cfg.initial_state(topo.n, common["rng"])
+    with _building("simulation", cfg.source, api=True):
+        return simulate(topo, gains, initial_state=x0, **common)
+
+
+def _simulate_many(cfg: Config, topo, gains, common: dict, scenarios: int, tol, extra: dict):
+    """A :func:`~platoon_design.simulation.simulate_batch` of ``scenarios`` runs."""
+    from ..simulation import simulate_batch
+
     init = cfg.get("simulation.initial_state", DEFAULTS["simulation.initial_state"])
     if init == "random" or (init == "auto" and topo.n != 6):
         x0 = None  # simulate_batch draws one initial state per scenario with rng
     else:
-        x0 = cfg.initial_state(topo.n, rng)
+        x0 = cfg.initial_state(topo.n, common["rng"])
+    attack = common["attack"]
     envelope = None
     if cfg.get("simulation.envelope", DEFAULTS["simulation.envelope"]):
-        if "triggering" in extra:
-            envelope = Envelope.from_design(extra["triggering"])
-        elif hasattr(gains, "P"):
-            envelope = Envelope.from_gains(topo, gains, None if attack is None else attack[1])
-        else:
-            raise ConfigError(
-                f"{cfg.source}: simulation.envelope needs a certified gain, not gains.K",
-                key="simulation.envelope",
-                source=cfg.source,
-            )
+        envelope = _envelope(cfg, topo, gains, attack, extra)
     if attack is not None and isinstance(attack[0], AttackSequence):
         attack = ([attack[0]] * scenarios, attack[1])  # the same sequence in every scenario
     with _building("simulation", cfg.source, api=True):
-        res = simulate_batch(
+        return simulate_batch(
             topo,
             gains,
-            trigger=trigger,
-            attack=attack,
             scenarios=scenarios,
             initial_state=x0,
             envelope=envelope,
             consensus_tol=tol,
-            rng=rng,
-            model=model,
-            **opts,
+            **{**common, "attack": attack},
         )
-    return Evaluation("simulate", {**head, **_batch_metrics(res)}, res, seed, extra)
+
+
+def _envelope(cfg: Config, topo, gains, attack, extra: dict):
+    """The certified envelope of a batch: from the designed trigger, else from the gains."""
+    from ..simulation import Envelope
+
+    if "triggering" in extra:
+        return Envelope.from_design(extra["triggering"])
+    if hasattr(gains, "P"):
+        return Envelope.from_gains(topo, gains, None if attack is None else attack[1])
+    raise ConfigError(
+        f"{cfg.source}: simulation.envelope needs a certified gain, not gains.K",
+        key="simulation.envelope",
+        source=cfg.source,
+    )
 
 
 def _search_metrics(res) -> dict:
@@ -298,12 +313,19 @@ def _task_mitigate(cfg: Config, seed: int) -> Evaluation:
     return Evaluation("mitigate", metrics, res, seed, {"gain_design": gd})
 
 
+def _task_sumo(cfg: Config, seed: int) -> Evaluation:
+    from ..sumo.task import task_sumo
+
+    return task_sumo(cfg, seed)
+
+
 _RUNNERS = {
     "design": _task_design,
     "trigger": _task_trigger,
     "simulate": _task_simulate,
     "search": _task_search,
     "mitigate": _task_mitigate,
+    "sumo": _task_sumo,
 }
 
 
@@ -314,7 +336,7 @@ def evaluate(config, *, task: str | None = None, seed: int | None = None) -> Eva
     ----------
     config : Config, dict or path
         The configuration (a path is read with :func:`~platoon_design.config.load_config`).
-    task : {"design", "trigger", "simulate", "search", "mitigate"}, optional
+    task : {"design", "trigger", "simulate", "search", "mitigate", "sumo"}, optional
         Default: ``sweep.task``, else ``"simulate"``.
 
         * ``design``: :func:`~platoon_design.design_gains` (metrics: ``kp``, ``kv``, ``xi``,
@@ -327,7 +349,9 @@ def evaluate(config, *, task: str | None = None, seed: int | None = None) -> Eva
           set (metrics: broadcasts, consensus times, J, attacked/affected steps, Δ*, final
           error; batch: their distribution and the envelope check);
         * ``search``: ``search_topologies`` for ``topology.n`` under ``[limits]``;
-        * ``mitigate``: ``mitigate`` of the gain design against ``[attack]``'s ``k_v``.
+        * ``mitigate``: ``mitigate`` of the gain design against ``[attack]``'s ``k_v``;
+        * ``sumo``: ``platoon_design.sumo.simulate_sumo`` on the ``simulate`` sections plus
+          ``[sumo]`` (metrics of ``simulate`` plus SUMO's gaps, collisions, braking).
     seed : int, optional
         Seed of the random draws (random initial states, attack sequences drawn from a
         budget). Default: ``simulation.seed``, else 0.
