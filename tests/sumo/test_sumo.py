@@ -25,6 +25,7 @@ from platoon_design.simulation import (
     PeriodicTrigger,
     StaticTrigger,
     TopologySwitch,
+    paper_initial_state,
     simulate,
 )
 from platoon_design.sumo import (
@@ -124,59 +125,39 @@ def test_fidelity_a_is_the_zoh_double_integrator(gains, name):
     assert np.abs(su.commanded).max() > 1.0  # the difference is not vacuous
 
 
-@pytest.mark.parametrize("name", ["periodic", "static"])
-def test_fidelity_a_equals_the_toolbox_zoh_simulator(name):
-    """The toolbox's simulator of the ZOH model (simulate_general: static and periodic rules,
-    no attack or switch yet) and SUMO agree to 1e-6 m over 500 steps, on a gain designed for
-    the ZOH model."""
-    from platoon_design.simulation import paper_initial_state
-    from platoon_design.simulation.general import simulate_general
+@pytest.fixture(scope="module")
+def zoh_gains():
+    return design_gains(BD, PlatoonModel.zoh_double_integrator(0.2), xi=math.sqrt(0.98))
 
-    model = PlatoonModel.zoh_double_integrator(0.2)
-    gz = design_gains(BD, model, xi=math.sqrt(0.98))
-    tb = simulate_general(
-        BD, gz, trigger=TRIGGERS[name], steps=STEPS, initial_state=paper_initial_state()
-    )
-    su = simulate_sumo(gz, trigger=TRIGGERS[name], steps=STEPS)
+
+@pytest.mark.parametrize("name", ["periodic", "static"])
+def test_fidelity_a_equals_simulate_on_the_zoh_model(zoh_gains, name):
+    """:func:`simulate` on a gain designed for the ZOH model and SUMO agree to 1e-6 m over
+    500 steps, broadcast for broadcast."""
+    x0 = paper_initial_state()  # simulate's default for the paper's model only
+    tb = simulate(BD, zoh_gains, trigger=TRIGGERS[name], steps=STEPS, initial_state=x0)
+    su = simulate_sumo(zoh_gains, trigger=TRIGGERS[name], steps=STEPS)
     assert np.array_equal(su.triggers, tb.triggers)
     assert np.abs(su.states - tb.states).max() < 1e-6
+    T = 0.2  # and simulate really integrates B = [T²/2, T]: the position carries T²u/2
+    one = tb.states[1:, 1:, 0] - tb.states[:-1, 1:, 0] - T * tb.states[:-1, 1:, 1]
+    dv = tb.states[1:, 1:, 1] - tb.states[:-1, 1:, 1]
+    assert np.abs(one - 0.5 * T * dv).max() < 1e-9 and np.abs(dv).max() > 0.1
     if name == "static":
         assert su.counts.sum() < 6 * (STEPS - 1) - 30
 
 
-def _simulate_supports_zoh() -> str | None:
-    """``None`` when :func:`simulate` integrates the ZOH model, else the reason it does not."""
-    model = PlatoonModel.zoh_double_integrator(0.2)
-    x0 = np.array([[0.0, 10.0], [-19.0, 11.0]])
-    try:
-        r = simulate(
-            Topology.bidirectional(1),
-            [0.5, 1.0],
-            model=model,
-            trigger=PeriodicTrigger(),
-            steps=1,
-            initial_state=x0,
-        )
-    except Exception as exc:  # NotSupportedError, ValueError, ...
-        return f"simulate rejects the ZOH model: {type(exc).__name__}: {exc}"
-    u = -(0.5 * (x0[1, 0] - x0[0, 0] + 20.0) + 1.0 * (x0[1, 1] - x0[0, 1]))
-    want = x0[1, 0] + 0.2 * x0[1, 1] + 0.02 * u
-    if abs(r.states[1, 1, 0] - want) > 1e-12:
-        return "simulate accepts the ZOH model but integrates B = [0, T] (no T²u/2 term)"
-    return None
-
-
 @pytest.mark.parametrize("name", list(TRIGGERS))
-def test_fidelity_a_equals_simulate_with_the_zoh_model(name):
-    """Once the toolbox simulates the ZOH model: SUMO equals :func:`simulate` to 1e-6 m."""
-    reason = _simulate_supports_zoh()
-    if reason is not None:
-        pytest.skip(reason)
-    model = PlatoonModel.zoh_double_integrator(0.2)
-    K = design_gains(BD, xi=math.sqrt(0.98)).K.ravel()
+def test_fidelity_a_equals_simulate_on_the_zoh_model_attacked_and_switched(zoh_gains, name):
+    """The same with the attack bursts and the switch, once simulate runs them on the ZOH
+    model (until then a visible skip naming simulate's NotSupportedError; the ZOH reference
+    loop above covers these cases)."""
     kw = {"trigger": TRIGGERS[name], **scenario()}
-    tb = simulate(BD, K, model=model, **kw)
-    su = simulate_sumo(K, topology=BD, model=model, **kw)
+    try:
+        tb = simulate(BD, zoh_gains, initial_state=paper_initial_state(), **kw)
+    except NotSupportedError as exc:
+        pytest.skip(f"simulate does not run this case on the ZOH model yet: {exc}")
+    su = simulate_sumo(zoh_gains, **kw)
     assert np.array_equal(su.triggers, tb.triggers)
     assert np.abs(su.states - tb.states).max() < 1e-6
 
