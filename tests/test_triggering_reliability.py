@@ -210,3 +210,22 @@ def test_undecided_margin_is_not_infeasibility():
     gd100 = design_gains(Topology.bidirectional(100))
     with pytest.raises(SolverError, match="numerically undecided"):
         design_triggering(gd100, sigma=1e-15, attack=None, multipliers="aggregated")
+
+
+def test_huge_sigma_is_infeasible_by_the_e_block(gd):
+    """σλ_min(H)² ≥ 1: no P, κ make the e block negative definite (λ_min from numpy here);
+    just below, the same argument does not apply and the LMI decides."""
+    lam1 = float(np.linalg.eigvalsh(np.asarray(gd.topology.H, dtype=float))[0])
+    for s in (1.0 / lam1**2, 1e12):
+        with pytest.raises(InfeasibleDesignError, match=r"lambda_min\(H\)\^2") as ei:
+            design_triggering(gd, sigma=s, multipliers="aggregated")
+        assert ei.value.details["sigma_lambda_min_sq"] >= 1.0
+
+
+def test_secure_consensus_with_a_huge_slack(gd):
+    from platoon_design import AttackBudget
+    from platoon_design.triggering import secure_consensus
+
+    d = design_triggering(gd, sigma=0.0, multipliers="aggregated")
+    v = secure_consensus(d, AttackBudget.paper_example1(), 1e12)
+    assert v.constant == math.inf and not v.holds

@@ -92,6 +92,17 @@ class _Search:
     def max_alpha(self, sigma: float):
         """Largest certified ``α`` (decay LMI only). Raises when not even ``α = 0`` is certified."""
         fam, sp = self.fam, self.fam.sigma_params(sigma)
+        lam1 = fam.gd.topology.lambda_min
+        if sigma * lam1 * lam1 >= 1.0:
+            raise InfeasibleDesignError(
+                f"the trigger threshold sigma={sigma:.6g} admits no certified decrease of V: "
+                f"sigma*lambda_min(H)^2 = {sigma * lam1 * lam1:.6g} >= 1, so the e block of the "
+                "S-procedure LMI, lambda^2 (BK)'P(BK) + kappa (sigma lambda^2 - 1) I, cannot be "
+                "negative definite at lambda_min for any P > 0, kappa >= 0 (for per-vehicle "
+                "multipliers take e = H^-1 u at the vehicle of the largest kappa)",
+                condition="trigger threshold sigma (decay certificate)",
+                details={"sigma": sigma, "sigma_lambda_min_sq": sigma * lam1 * lam1},
+            )
         sol = self._solve(False, sp, 0.0, None)
         if sol is None:
             raise SolverError(

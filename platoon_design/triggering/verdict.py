@@ -160,7 +160,8 @@ def secure_consensus(
     else:
         kappa = a - r * (a + g)
         steps = budget.per_step(T)  # c = (ζ₀ + Δ*F₀)/T affected steps of slack
-        C = math.exp((g + a) * (steps.zeta + delta_star * steps.F / T))
+        log_c = (g + a) * (steps.zeta + delta_star * steps.F / T)
+        C = math.exp(log_c) if log_c < 709.0 else math.inf  # beyond: overflows a float
     bound = budget_bound(d.alpha, d.gamma)
     basis = (
         f"one-step S-procedure certificate ({d.scheme} rule, {d.multipliers} multipliers, one P), "
