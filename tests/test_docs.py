@@ -42,6 +42,9 @@ TUTORIALS = (
     "03_attacks",
     "04_mitigation",
     "05_monte_carlo",
+    "06_codesign",
+    "07_sumo",
+    "08_directed",
 )
 TUTORIAL_SECONDS = 60.0
 BUILD_SECONDS = 600.0
@@ -376,7 +379,7 @@ def test_site_has_every_page():
 def test_notebooks_executed_within_budget(report):
     assert report["execution_mode"] == "force", "the site must be built with fresh execution"
     notebooks = report["notebooks"]
-    for doc in [f"tutorials/{t}" for t in TUTORIALS] + ["reproduction"]:
+    for doc in [f"tutorials/{t}" for t in TUTORIALS] + ["reproduction", "cli"]:
         assert doc in notebooks, f"{doc} was not executed at build time"
         assert notebooks[doc]["succeeded"], f"{doc} failed to execute"
     for doc, data in notebooks.items():
