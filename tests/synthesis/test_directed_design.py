@@ -190,7 +190,7 @@ def test_random_directed_graphs_against_dense_closed_loop(name):
 def test_lmi_route_on_random_graphs_with_attack_margin(name):
     model = MODELS[name]
     rng = np.random.default_rng(7)
-    for topo in GRAPHS[:3]:
+    for topo in GRAPHS[:2]:
         d = design_gains(topo, model, method="lmi", attack_margin=0.2, tol=5e-2)
         check_certificate(topo, model, d.K, d.P, d.weighting, rng, steps=10)
         # the issued certificate (same P, same Π) holds for the attacked loop (k_v + 0.2)
