@@ -798,6 +798,13 @@ def _parse_links(links, n: int) -> tuple[tuple[int, int], ...]:
     """Validate the direct constructor's ``links``: pairs of integer vehicle labels."""
     if isinstance(links, (str, bytes)) or not isinstance(links, Iterable):
         raise TypeError(f"links must be a sequence of pairs (i, j), got {type(links).__name__}")
+    if isinstance(links, (tuple, list)) and links:
+        try:  # fast path: a rectangular sequence of integer pairs (one C loop, no Python loop)
+            arr = np.asarray(links)
+        except (ValueError, TypeError):
+            arr = None
+        if arr is not None and arr.ndim == 2 and arr.shape[1] == 2 and arr.dtype.kind in "iu":
+            return tuple(map(tuple, arr.tolist()))
     out = []
     for ij in links:
         if isinstance(ij, (str, bytes)) or not isinstance(ij, Iterable):
@@ -818,6 +825,13 @@ def _parse_links(links, n: int) -> tuple[tuple[int, int], ...]:
 def _parse_weights(weights) -> tuple[float, ...]:
     if isinstance(weights, (str, bytes)) or not isinstance(weights, Iterable):
         raise TypeError(f"weights must be a sequence of real numbers, got {type(weights).__name__}")
+    if isinstance(weights, (tuple, list)) and weights:
+        try:  # fast path: numbers only (no bool), one C loop
+            arr = np.asarray(weights)
+        except (ValueError, TypeError):
+            arr = None
+        if arr is not None and arr.ndim == 1 and arr.dtype.kind in "iuf":
+            return tuple(arr.astype(float).tolist())
     out = []
     for w in weights:
         if isinstance(w, bool) or not isinstance(w, numbers.Real):
