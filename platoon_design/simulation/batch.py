@@ -480,6 +480,13 @@ class _BatchLoop:
 
     def run(self) -> None:
         B, n = self.x0.shape[0], self.plan.n
+        from . import _kernel
+
+        if self.check is None and _kernel.enabled():  # fused kernel, all scenarios at once
+            _kernel.run_batch(
+                self.plan, self.masks_T, self.stops, self.delta0, self.x0[:, 0, 1], self
+            )
+            return
         chunk = max(1, _BATCH_CHUNK // max(1, n // 6))
         for lo in range(0, B, chunk):
             self._chunk(slice(lo, min(B, lo + chunk)))

@@ -265,6 +265,10 @@ def _pv(value, n: int) -> np.ndarray:
 
 def _run_single(plan: _Plan, delta0, v0: float, att_mask, attacked, forced):
     """One scenario through the shared step: ``(δ, triggers, affected, μ or None, lag)``."""
+    from . import _kernel
+
+    if _kernel.enabled():  # the fused kernel: same operations, compiled (numba)
+        return _kernel.run_single(plan, delta0, v0, att_mask)
     n, steps = plan.n, plan.steps
     st = _Stepper(plan, delta0[None], np.array([v0]))
     topos, idx = plan.topology_schedule()

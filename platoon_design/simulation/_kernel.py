@@ -1,0 +1,529 @@
+r"""Fused per-step kernel (numba), used by :func:`simulate` and :func:`simulate_batch` when numba
+is importable (extra ``fast``); the numpy step of :class:`.engine._Stepper` is the fallback and
+the reference.
+
+The kernel runs scenario by scenario (the outer loop, compiled), and inside a scenario step by
+step the very operations of :class:`.engine._Stepper` in the same order (the consistent
+decision in rounds, the dynamic ``μ`` update, the inputs, the hold rule), on vectors of length
+``N`` that stay in registers / L1. ``H`` is applied row by row from its CSR form (the nonzeros
+of row ``i`` in column order). The only difference from the numpy path is the summation order
+of ``(H x)_i`` (BLAS may block and fuse it): results agree to rounding (tested to 1e-12
+relative), and a broadcast decision can only differ when ``‖e_i‖²`` and ``σ‖q̂_i‖²`` agree to the
+last bits — exact ties (e.g. ``0 ≥ 0`` when a vehicle and its neighbours have just broadcast and
+the state is exactly at consensus) are computed exactly by both paths, since ``0·h`` sums are
+exact.
+
+Hot cases only: static, dynamic and periodic rules, both holds, both control modes, attacks
+as masks, switches, the paper's double integrator, no envelope check. Everything else keeps the
+numpy path. ``PLATOON_DESIGN_NO_NUMBA=1`` in the environment, or setting :data:`ENABLED` to
+``False``, forces the fallback.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+try:  # numba is optional (extra "fast")
+    from numba import njit
+
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised by the fallback test via ENABLED
+    AVAILABLE = False
+
+#: Whether the kernel is used (when numba is importable); tests switch it off to cover numpy.
+ENABLED = AVAILABLE and os.environ.get("PLATOON_DESIGN_NO_NUMBA", "") in ("", "0")
+
+
+def enabled() -> bool:
+    """True when the compiled kernel is available and switched on."""
+    return AVAILABLE and ENABLED
+
+
+def csr_stack(topologies) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The CSR forms of ``H`` of several topologies, stacked: ``indptr (K, N+1)`` (into the
+    shared ``indices`` and ``data``)."""
+    ptrs, inds, vals, off = [], [], [], 0
+    for tp in topologies:
+        Hs = tp.H_sparse.tocsr()
+        Hs.sort_indices()
+        ptrs.append(Hs.indptr.astype(np.int64) + off)
+        inds.append(Hs.indices.astype(np.int64))
+        vals.append(Hs.data.astype(float))
+        off += Hs.indices.size
+    return np.stack(ptrs), np.concatenate(inds), np.concatenate(vals)
+
+
+def _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq):
+    for i in range(n):
+        sp = 0.0
+        sv = 0.0
+        for q in range(ptr[k, i], ptr[k, i + 1]):
+            j = ind[q]
+            h = val[q]
+            sp += h * (Dp[j] + Ep[j])
+            sv += h * (Dv[j] + Ev[j])
+        HXp[i] = sp
+        HXv[i] = sv
+        a = sp * sp
+        b = sv * sv
+        nq[i] = a + b
+
+
+def _violated(i, ne, nq, sigma, dynamic, theta, mu):
+    tmp = sigma[i] * nq[i]
+    if dynamic:
+        return (ne[i] - tmp) * theta[i] > mu[i]
+    return ne[i] >= tmp
+
+
+def _run(
+    ptr, ind, val, idx, forced, periodic, dynamic, predictor, held,
+    kp, kv, kvg, T, sigma, rho, vartheta, theta, mu0,
+    delta0, v0, mask, targets, stops, has_att, has_stops, record,
+    E, aff_any, counts, lag, final, rec_d, rec_s, rec_a, rec_mu,
+):  # fmt: skip
+    """All scenarios: ``delta0 (B, N, 2)``, ``mask (B, steps)`` and ``targets (N,)`` (vehicle ``i`` is
+    attacked at ``t`` when both hold), ``stops (B, steps)``; outputs ``E (B, steps+1)``, ``aff_any (B, steps)``,
+    ``counts (B, N)``, ``lag``, ``final (B,)``; with ``record`` the traces of scenario 0."""
+    nb, n, _ = delta0.shape
+    steps = idx.shape[0]
+    Dp = np.empty(n)
+    Dv = np.empty(n)
+    Ep = np.empty(n)
+    Ev = np.empty(n)
+    U = np.empty(n)
+    HXp = np.empty(n)
+    HXv = np.empty(n)
+    nq = np.empty(n)
+    ne = np.empty(n)
+    mu = np.empty(n)
+    S = np.empty(n, dtype=np.bool_)
+    new = np.empty(n, dtype=np.bool_)
+    aff = np.empty(n, dtype=np.bool_)
+    latched = np.empty(n, dtype=np.int64)
+    for b in range(nb):
+        for i in range(n):
+            Dp[i] = delta0[b, i, 0]
+            Dv[i] = delta0[b, i, 1]
+            Ep[i] = 0.0
+            Ev[i] = 0.0
+            U[i] = 0.0
+            aff[i] = False
+            latched[i] = 0
+            mu[i] = mu0[i]
+        tv0 = T * v0[b]
+        lg = 0
+        if record:
+            for i in range(n):
+                rec_d[0, i, 0] = Dp[i]
+                rec_d[0, i, 1] = Dv[i]
+                if dynamic:
+                    rec_mu[0, i] = mu[i]
+        for t in range(steps):
+            m = 0.0
+            for i in range(n):
+                a = abs(Dv[i])
+                if a > m or a != a:
+                    m = a
+            E[b, t] = m
+            k = idx[t]
+            # --- the consistent decision
+            if forced[t] or periodic:
+                for i in range(n):
+                    Ep[i] = 0.0
+                    Ev[i] = 0.0
+                    ne[i] = 0.0
+                    S[i] = True
+                _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+            else:
+                for i in range(n):
+                    a = Ep[i] * Ep[i]
+                    c = Ev[i] * Ev[i]
+                    ne[i] = a + c
+                _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+                anyv = False
+                for i in range(n):
+                    S[i] = _violated(i, ne, nq, sigma, dynamic, theta, mu)
+                    anyv = anyv or S[i]
+                while anyv:
+                    for i in range(n):
+                        if S[i]:
+                            Ep[i] = 0.0
+                            Ev[i] = 0.0
+                            ne[i] = 0.0
+                    _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+                    anyv = False
+                    for i in range(n):
+                        new[i] = (not S[i]) and _violated(i, ne, nq, sigma, dynamic, theta, mu)
+                        anyv = anyv or new[i]
+                    for i in range(n):
+                        S[i] = S[i] or new[i]
+            # --- dynamic variable
+            if dynamic:
+                for i in range(n):
+                    tmp = sigma[i] * nq[i]
+                    tmp = tmp - ne[i]
+                    tmp = tmp * vartheta[i]
+                    mu[i] = mu[i] * (1.0 - rho[i]) + tmp
+            # --- inputs, affected mask, Δ*
+            over = 0
+            for i in range(n):
+                attacked = has_att and mask[b, t] and targets[i]
+                u = HXp[i] * kp
+                g = kvg if attacked else kv
+                u = -(u + HXv[i] * g)
+                if not held:
+                    U[i] = u
+                    aff[i] = attacked
+                else:
+                    if S[i]:
+                        U[i] = u
+                        aff[i] = attacked
+                    if has_stops:
+                        if S[i]:
+                            latched[i] = stops[b, t]
+                        if aff[i]:
+                            o = t + 1 - latched[i]
+                            if o > over:
+                                over = o
+            if over > lg:
+                lg = over
+            anya = False
+            for i in range(n):
+                anya = anya or aff[i]
+                if t > 0 and S[i]:
+                    counts[b, i] += 1
+            aff_any[b, t] = anya
+            if record:
+                for i in range(n):
+                    rec_s[t, i] = S[i]
+                    rec_a[t, i] = aff[i]
+            # --- propagate
+            for i in range(n):
+                if predictor:
+                    Ep[i] = Ep[i] + Ev[i] * T
+                else:
+                    Ep[i] = Ep[i] - Dv[i] * T
+                    Ep[i] = Ep[i] - tv0
+                Dp[i] = Dp[i] + Dv[i] * T
+                tmp = U[i] * T
+                Ev[i] = Ev[i] - tmp
+                Dv[i] = Dv[i] + tmp
+            if record:
+                for i in range(n):
+                    rec_d[t + 1, i, 0] = Dp[i]
+                    rec_d[t + 1, i, 1] = Dv[i]
+                    if dynamic:
+                        rec_mu[t + 1, i] = mu[i]
+        m = 0.0
+        f = 0.0
+        for i in range(n):
+            a = abs(Dv[i])
+            if a > m or a != a:
+                m = a
+            c = abs(Dp[i])
+            if c > f or c != c:
+                f = c
+        E[b, steps] = m
+        final[b] = max(f, m) if f == f and m == m else np.nan
+        lag[b] = lg
+
+
+def _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq):
+    for i in range(n):
+        for b in range(c):
+            HXp[i, b] = 0.0
+            HXv[i, b] = 0.0
+        for q in range(ptr[k, i], ptr[k, i + 1]):
+            j = ind[q]
+            h = val[q]
+            for b in range(c):
+                HXp[i, b] += h * (Dp[j, b] + Ep[j, b])
+                HXv[i, b] += h * (Dv[j, b] + Ev[j, b])
+        for b in range(c):
+            a = HXp[i, b] * HXp[i, b]
+            d = HXv[i, b] * HXv[i, b]
+            nq[i, b] = a + d
+
+
+def _norms_col(ptr, ind, val, k, n, b, Dp, Dv, Ep, Ev, HXp, HXv, nq):
+    for i in range(n):
+        sp = 0.0
+        sv = 0.0
+        for q in range(ptr[k, i], ptr[k, i + 1]):
+            j = ind[q]
+            h = val[q]
+            sp += h * (Dp[j, b] + Ep[j, b])
+            sv += h * (Dv[j, b] + Ev[j, b])
+        HXp[i, b] = sp
+        HXv[i, b] = sv
+        a = sp * sp
+        d = sv * sv
+        nq[i, b] = a + d
+
+
+def _viol(ne, nq, sigma, dynamic, theta, mu):
+    tmp = sigma * nq
+    if dynamic:
+        return (ne - tmp) * theta > mu
+    return ne >= tmp
+
+
+def _run_vec(
+    ptr, ind, val, idx, forced, periodic, dynamic, predictor, held,
+    kp, kv, kvg, T, sigma, rho, vartheta, theta, mu0,
+    Dp0, Dv0, tv0, maskT, targets, stopsT, has_att, has_stops, chunk,
+    E, aff_any, counts, lag, final,
+):  # fmt: skip
+    """All scenarios of a batch, vectorised over chunks of ``chunk`` scenarios (arrays
+    ``(N, chunk)``, the layout of the numpy path): ``Dp0, Dv0 (N, B)``, ``maskT, stopsT
+    (steps, B)``; outputs ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``."""
+    n, nb = Dp0.shape
+    steps = idx.shape[0]
+    for lo in range(0, nb, chunk):
+        hi = min(nb, lo + chunk)
+        c = hi - lo
+        Dp = np.empty((n, c))
+        Dv = np.empty((n, c))
+        Ep = np.zeros((n, c))
+        Ev = np.zeros((n, c))
+        U = np.zeros((n, c))
+        HXp = np.empty((n, c))
+        HXv = np.empty((n, c))
+        nq = np.empty((n, c))
+        ne = np.empty((n, c))
+        mu = np.empty((n, c))
+        S = np.empty((n, c), dtype=np.bool_)
+        new = np.empty((n, c), dtype=np.bool_)
+        aff = np.zeros((n, c), dtype=np.bool_)
+        latched = np.zeros((n, c), dtype=np.int64)
+        lg = np.zeros(c, dtype=np.int64)
+        col = np.empty(c, dtype=np.bool_)
+        for i in range(n):
+            for b in range(c):
+                Dp[i, b] = Dp0[i, lo + b]
+                Dv[i, b] = Dv0[i, lo + b]
+                mu[i, b] = mu0[i]
+        for t in range(steps + 1):
+            for b in range(c):
+                E[t, lo + b] = 0.0
+            for i in range(n):
+                for b in range(c):
+                    a = abs(Dv[i, b])
+                    e = E[t, lo + b]
+                    if a > e or a != a:
+                        E[t, lo + b] = a
+            if t == steps:
+                break
+            k = idx[t]
+            # --- the consistent decision
+            if forced[t] or periodic:
+                for i in range(n):
+                    for b in range(c):
+                        Ep[i, b] = 0.0
+                        Ev[i, b] = 0.0
+                        ne[i, b] = 0.0
+                        S[i, b] = True
+                _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+            else:
+                for i in range(n):
+                    for b in range(c):
+                        a = Ep[i, b] * Ep[i, b]
+                        d = Ev[i, b] * Ev[i, b]
+                        ne[i, b] = a + d
+                _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+                anyv = False
+                for i in range(n):
+                    for b in range(c):
+                        v = _viol(ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b])
+                        S[i, b] = v
+                        anyv |= v
+                if anyv:
+                    # second round on every column (a column without broadcaster is unchanged)
+                    for i in range(n):
+                        for b in range(c):
+                            if S[i, b]:
+                                Ep[i, b] = 0.0
+                                Ev[i, b] = 0.0
+                                ne[i, b] = 0.0
+                    _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+                    for b in range(c):
+                        col[b] = False
+                    for i in range(n):
+                        for b in range(c):
+                            v = (not S[i, b]) and _viol(
+                                ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b]
+                            )
+                            new[i, b] = v
+                            col[b] |= v
+                    # further rounds, column by column, where some vehicle went on
+                    for b in range(c):
+                        while col[b]:
+                            for i in range(n):
+                                if new[i, b]:
+                                    S[i, b] = True
+                                    Ep[i, b] = 0.0
+                                    Ev[i, b] = 0.0
+                                    ne[i, b] = 0.0
+                            _norms_col(ptr, ind, val, k, n, b, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+                            col[b] = False
+                            for i in range(n):
+                                v = (not S[i, b]) and _viol(
+                                    ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b]
+                                )
+                                new[i, b] = v
+                                col[b] |= v
+            # --- dynamic variable
+            if dynamic:
+                for i in range(n):
+                    for b in range(c):
+                        tmp = sigma[i] * nq[i, b]
+                        tmp = tmp - ne[i, b]
+                        tmp = tmp * vartheta[i]
+                        mu[i, b] = mu[i, b] * (1.0 - rho[i]) + tmp
+            # --- inputs, affected mask, Δ*
+            for i in range(n):
+                for b in range(c):
+                    attacked = has_att and maskT[t, lo + b] and targets[i]
+                    g = kvg if attacked else kv
+                    u = -(HXp[i, b] * kp + HXv[i, b] * g)
+                    if not held:
+                        U[i, b] = u
+                        aff[i, b] = attacked
+                    elif S[i, b]:
+                        U[i, b] = u
+                        aff[i, b] = attacked
+                        if has_stops:
+                            latched[i, b] = stopsT[t, lo + b]
+            if has_stops:
+                for i in range(n):
+                    for b in range(c):
+                        if aff[i, b]:
+                            o = t + 1 - latched[i, b]
+                            if o > lg[b]:
+                                lg[b] = o
+            for b in range(c):
+                aff_any[t, lo + b] = False
+            for i in range(n):
+                for b in range(c):
+                    aff_any[t, lo + b] |= aff[i, b]
+                    if t > 0 and S[i, b]:
+                        counts[i, lo + b] += 1
+            # --- propagate
+            for i in range(n):
+                for b in range(c):
+                    if predictor:
+                        Ep[i, b] = Ep[i, b] + Ev[i, b] * T
+                    else:
+                        Ep[i, b] = Ep[i, b] - Dv[i, b] * T
+                        Ep[i, b] = Ep[i, b] - tv0[lo + b]
+                    Dp[i, b] = Dp[i, b] + Dv[i, b] * T
+                    tmp = U[i, b] * T
+                    Ev[i, b] = Ev[i, b] - tmp
+                    Dv[i, b] = Dv[i, b] + tmp
+        for b in range(c):
+            f = 0.0
+            m = E[steps, lo + b]
+            for i in range(n):
+                a = abs(Dp[i, b])
+                if a > f or a != a:
+                    f = a
+            final[lo + b] = max(f, m) if f == f and m == m else np.nan
+            lag[lo + b] = lg[b]
+
+
+if AVAILABLE:
+    _norms = njit(cache=True, inline="always")(_norms)
+    _violated = njit(cache=True, inline="always")(_violated)
+    _run = njit(cache=True)(_run)
+    _norms_all = njit(cache=True, inline="always")(_norms_all)
+    _norms_col = njit(cache=True, inline="always")(_norms_col)
+    _viol = njit(cache=True, inline="always")(_viol)
+    _run_vec = njit(cache=True)(_run_vec)
+
+
+# ---------------------------------------------------------------------------- front ends
+def _params(plan):
+    """Rule, hold and gain parameters of ``plan`` in the kernel's form."""
+    from .triggers import DynamicTrigger, PeriodicTrigger
+
+    n, trig = plan.n, plan.trigger
+    periodic = isinstance(trig, PeriodicTrigger)
+    dynamic = isinstance(trig, DynamicTrigger)
+
+    def pv(value):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float), (n,)))
+
+    zero = np.zeros(n)
+    sigma = zero if periodic else pv(trig.sigma)
+    rho, vartheta, theta, mu0 = (
+        (pv(trig.rho), pv(trig.vartheta), pv(trig.theta), pv(trig.mu0))
+        if dynamic
+        else (zero, zero, zero, zero)
+    )
+    topos, idx = plan.topology_schedule()
+    ptr, ind, val = csr_stack(topos)
+    forced = np.zeros(plan.steps, dtype=np.bool_)
+    forced[plan.forced_steps()] = True
+    return (
+        ptr, ind, val, idx, forced, periodic, dynamic, plan.hold == "predictor",
+        plan.control == "held", plan.kp, plan.kv, plan.kv_attacked,
+        float(plan.model.sampling_time), sigma, rho, vartheta, theta, mu0,
+    )  # fmt: skip
+
+
+def run_single(plan, delta0: np.ndarray, v0: float, att_mask):
+    """One scenario: ``(δ (steps+1, N, 2), triggers, affected (steps, N), μ or None, lag)``,
+    as :func:`.engine._run_single`."""
+    from .masks import stop_steps
+
+    n, steps = plan.n, plan.steps
+    has_att = att_mask is not None and bool(plan.targets.any())
+    mask = (
+        np.ascontiguousarray(np.asarray(att_mask, dtype=np.bool_)[None, :steps])
+        if has_att
+        else np.zeros((1, 1), dtype=np.bool_)
+    )
+    has_stops = has_att and plan.control == "held"
+    stops = np.ascontiguousarray(stop_steps(mask.T).T) if has_stops else np.zeros((1, 1), np.int64)
+    p = _params(plan)
+    dynamic = p[6]
+    E = np.empty((1, steps + 1))
+    aff_any = np.empty((1, steps), dtype=np.bool_)
+    counts = np.zeros((1, n), dtype=np.int64)
+    lag = np.zeros(1, dtype=np.int64)
+    final = np.empty(1)
+    rec_d = np.empty((steps + 1, n, 2))
+    rec_s = np.empty((steps, n), dtype=np.bool_)
+    rec_a = np.empty((steps, n), dtype=np.bool_)
+    rec_mu = np.empty((steps + 1, n)) if dynamic else np.empty((1, 1))
+    targets = np.ascontiguousarray(plan.targets, dtype=np.bool_)
+    d0 = np.ascontiguousarray(np.asarray(delta0, dtype=float)[None])
+    _run(
+        *p, d0, np.array([float(v0)]), mask, targets, stops, has_att, has_stops, True,
+        E, aff_any, counts, lag, final, rec_d, rec_s, rec_a, rec_mu,
+    )  # fmt: skip
+    return rec_d, rec_s, rec_a, (rec_mu if dynamic else None), int(lag[0])
+
+
+def run_batch(plan, masks_T, stops_T, delta0: np.ndarray, v0: np.ndarray, out) -> None:
+    """All scenarios of a batch; ``masks_T``/``stops_T`` ``(steps, B)`` or None as in
+    ``_BatchLoop``; fills ``out.E (steps+1, B)``, ``out.aff_any (steps, B)``,
+    ``out.counts (N, B)``, ``out.lag``, ``out.final``."""
+    has_att = masks_T is not None
+    mask = np.ascontiguousarray(masks_T) if has_att else np.zeros((1, 1), dtype=np.bool_)
+    has_stops = stops_T is not None
+    stops = np.ascontiguousarray(stops_T) if has_stops else np.zeros((1, 1), np.int64)
+    T = float(plan.model.sampling_time)
+    _run_vec(
+        *_params(plan), np.ascontiguousarray(delta0[:, :, 0].T),
+        np.ascontiguousarray(delta0[:, :, 1].T), T * np.ascontiguousarray(v0, dtype=float),
+        mask, np.ascontiguousarray(plan.targets, dtype=np.bool_), stops, has_att, has_stops,
+        CHUNK, out.E, out.aff_any, out.counts, out.lag, out.final,
+    )  # fmt: skip
+
+
+#: Scenarios per chunk of the batch kernel (arrays (N, CHUNK) stay in L1/L2 for small N).
+CHUNK = 128
