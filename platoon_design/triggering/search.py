@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from .. import lmi
+from .._bisect import log_bisect
 from .._checks import check_choice, check_real, check_type
 from ..errors import InfeasibleDesignError, SolverError
 from ..synthesis import GainDesign
@@ -295,13 +296,7 @@ class _Search:
 
         lo_sig, lo_sol, hi_sig = self._bracket_sigma(feas, sol0)
         if lo_sig > 0:
-            while hi_sig / lo_sig > 1 + 1e-3:
-                mid = math.sqrt(lo_sig * hi_sig)
-                s = feas(mid)
-                if s is not None:
-                    lo_sig, lo_sol = mid, s
-                else:
-                    hi_sig = mid
+            lo_sig, _, lo_sol = log_bisect(feas, lo_sig, hi_sig, 1e-3, value=lo_sol)
         return lo_sig, lo_sol
 
     def max_sigma_free(self) -> float:
@@ -331,13 +326,7 @@ class _Search:
         if lo_sig == 0.0:
             self._raise_if_failed(failures, "no sigma >= 1e-14 is certified")
             return 0.0
-        while hi_sig / lo_sig > 1 + 1e-3:
-            mid = math.sqrt(lo_sig * hi_sig)
-            if feas(mid) is not None:
-                lo_sig = mid
-            else:
-                hi_sig = mid
-        return lo_sig
+        return log_bisect(feas, lo_sig, hi_sig, 1e-3)[0]
 
     @staticmethod
     def _bracket_sigma(feas, sol0):
@@ -476,10 +465,4 @@ def largest_sigma(
         if lo == 0.0:
             search._raise_if_failed(0, "no sigma >= 1e-14 is certified")
             return 0.0
-    while hi / lo > 1 + rtol:
-        mid = math.sqrt(lo * hi)
-        if ok(mid):
-            lo = mid
-        else:
-            hi = mid
-    return float(lo)
+    return float(log_bisect(ok, lo, hi, rtol)[0])
