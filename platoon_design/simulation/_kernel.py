@@ -233,19 +233,21 @@ def _run(
 
 def _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq):
     for i in range(n):
+        hp, hv, nqi = HXp[i], HXv[i], nq[i]
         for b in range(c):
-            HXp[i, b] = 0.0
-            HXv[i, b] = 0.0
+            hp[b] = 0.0
+            hv[b] = 0.0
         for q in range(ptr[k, i], ptr[k, i + 1]):
             j = ind[q]
             h = val[q]
+            dp, dv, ep, ev = Dp[j], Dv[j], Ep[j], Ev[j]
             for b in range(c):
-                HXp[i, b] += h * (Dp[j, b] + Ep[j, b])
-                HXv[i, b] += h * (Dv[j, b] + Ev[j, b])
+                hp[b] += h * (dp[b] + ep[b])
+                hv[b] += h * (dv[b] + ev[b])
         for b in range(c):
-            a = HXp[i, b] * HXp[i, b]
-            d = HXv[i, b] * HXv[i, b]
-            nq[i, b] = a + d
+            a = hp[b] * hp[b]
+            d = hv[b] * hv[b]
+            nqi[b] = a + d
 
 
 def _norms_col(ptr, ind, val, k, n, b, Dp, Dv, Ep, Ev, HXp, HXv, nq):
@@ -279,7 +281,9 @@ def _run_vec(
 ):  # fmt: skip
     """All scenarios of a batch, vectorised over chunks of ``chunk`` scenarios (arrays
     ``(N, chunk)``, the layout of the numpy path): ``Dp0, Dv0 (N, B)``, ``maskT, stopsT
-    (steps, B)``; outputs ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``."""
+    (steps, B)``; outputs ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``.
+    Branches on the run's options are hoisted out of the loops over scenarios, so that
+    those loops are branch-free (selects) and vectorise."""
     n, nb = Dp0.shape
     steps = idx.shape[0]
     for lo in range(0, nb, chunk):
@@ -301,31 +305,31 @@ def _run_vec(
         latched = np.zeros((n, c), dtype=np.int64)
         lg = np.zeros(c, dtype=np.int64)
         col = np.empty(c, dtype=np.bool_)
+        anyc = np.empty(c, dtype=np.bool_)
         for i in range(n):
             for b in range(c):
                 Dp[i, b] = Dp0[i, lo + b]
                 Dv[i, b] = Dv0[i, lo + b]
                 mu[i, b] = mu0[i]
         for t in range(steps + 1):
+            Et = E[t, lo:hi]
             for b in range(c):
-                E[t, lo + b] = 0.0
+                Et[b] = 0.0
             for i in range(n):
+                Dvi = Dv[i]
                 for b in range(c):
-                    a = abs(Dv[i, b])
-                    e = E[t, lo + b]
-                    if a > e or a != a:
-                        E[t, lo + b] = a
+                    a = abs(Dvi[b])
+                    e = Et[b]
+                    Et[b] = a if (a > e) | (a != a) else e
             if t == steps:
                 break
             k = idx[t]
             # --- the consistent decision
             if forced[t] or periodic:
-                for i in range(n):
-                    for b in range(c):
-                        Ep[i, b] = 0.0
-                        Ev[i, b] = 0.0
-                        ne[i, b] = 0.0
-                        S[i, b] = True
+                Ep[:, :] = 0.0
+                Ev[:, :] = 0.0
+                ne[:, :] = 0.0
+                S[:, :] = True
                 _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
             else:
                 for i in range(n):
@@ -334,95 +338,133 @@ def _run_vec(
                         d = Ev[i, b] * Ev[i, b]
                         ne[i, b] = a + d
                 _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-                anyv = False
+                nv = 0
                 for i in range(n):
-                    for b in range(c):
-                        v = _viol(ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b])
-                        S[i, b] = v
-                        anyv |= v
-                if anyv:
+                    si, thi = sigma[i], theta[i]
+                    Si, nei, nqi, mui = S[i], ne[i], nq[i], mu[i]
+                    if dynamic:
+                        for b in range(c):
+                            v = (nei[b] - si * nqi[b]) * thi > mui[b]
+                            Si[b] = v
+                            nv += v
+                    else:
+                        for b in range(c):
+                            v = nei[b] >= si * nqi[b]
+                            Si[b] = v
+                            nv += v
+                if nv:
                     # second round on every column (a column without broadcaster is unchanged)
                     for i in range(n):
+                        Si, Epi, Evi, nei = S[i], Ep[i], Ev[i], ne[i]
                         for b in range(c):
-                            if S[i, b]:
-                                Ep[i, b] = 0.0
-                                Ev[i, b] = 0.0
-                                ne[i, b] = 0.0
+                            s_ = Si[b]
+                            Epi[b] = 0.0 if s_ else Epi[b]
+                            Evi[b] = 0.0 if s_ else Evi[b]
+                            nei[b] = 0.0 if s_ else nei[b]
                     _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-                    for b in range(c):
-                        col[b] = False
+                    col[:] = False
+                    nnew = 0
                     for i in range(n):
-                        for b in range(c):
-                            v = (not S[i, b]) and _viol(
-                                ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b]
-                            )
-                            new[i, b] = v
-                            col[b] |= v
-                    # further rounds, column by column, where some vehicle went on
-                    for b in range(c):
-                        while col[b]:
-                            for i in range(n):
-                                if new[i, b]:
-                                    S[i, b] = True
-                                    Ep[i, b] = 0.0
-                                    Ev[i, b] = 0.0
-                                    ne[i, b] = 0.0
-                            _norms_col(ptr, ind, val, k, n, b, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-                            col[b] = False
-                            for i in range(n):
-                                v = (not S[i, b]) and _viol(
-                                    ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b]
-                                )
-                                new[i, b] = v
+                        si, thi = sigma[i], theta[i]
+                        Si, nei, nqi, mui, newi = S[i], ne[i], nq[i], mu[i], new[i]
+                        if dynamic:
+                            for b in range(c):
+                                v = (~Si[b]) & ((nei[b] - si * nqi[b]) * thi > mui[b])
+                                newi[b] = v
                                 col[b] |= v
+                                nnew += v
+                        else:
+                            for b in range(c):
+                                v = (~Si[b]) & (nei[b] >= si * nqi[b])
+                                newi[b] = v
+                                col[b] |= v
+                                nnew += v
+                    # further rounds, column by column, where some vehicle went on
+                    if nnew:
+                        for b in range(c):
+                            while col[b]:
+                                for i in range(n):
+                                    if new[i, b]:
+                                        S[i, b] = True
+                                        Ep[i, b] = 0.0
+                                        Ev[i, b] = 0.0
+                                        ne[i, b] = 0.0
+                                _norms_col(ptr, ind, val, k, n, b, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+                                col[b] = False
+                                for i in range(n):
+                                    v = (not S[i, b]) and _viol(
+                                        ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b]
+                                    )
+                                    new[i, b] = v
+                                    col[b] |= v
             # --- dynamic variable
             if dynamic:
                 for i in range(n):
+                    si, vi, ri = sigma[i], vartheta[i], 1.0 - rho[i]
+                    mui, nqi, nei = mu[i], nq[i], ne[i]
                     for b in range(c):
-                        tmp = sigma[i] * nq[i, b]
-                        tmp = tmp - ne[i, b]
-                        tmp = tmp * vartheta[i]
-                        mu[i, b] = mu[i, b] * (1.0 - rho[i]) + tmp
+                        tmp = si * nqi[b]
+                        tmp = tmp - nei[b]
+                        tmp = tmp * vi
+                        mui[b] = mui[b] * ri + tmp
             # --- inputs, affected mask, Δ*
+            mt = maskT[t, lo:hi] if has_att else maskT[0, 0:0]
             for i in range(n):
-                for b in range(c):
-                    attacked = has_att and maskT[t, lo + b] and targets[i]
-                    g = kvg if attacked else kv
-                    u = -(HXp[i, b] * kp + HXv[i, b] * g)
-                    if not held:
-                        U[i, b] = u
-                        aff[i, b] = attacked
-                    elif S[i, b]:
-                        U[i, b] = u
-                        aff[i, b] = attacked
-                        if has_stops:
-                            latched[i, b] = stopsT[t, lo + b]
+                Ui, HXpi, HXvi, affi, Si = U[i], HXp[i], HXv[i], aff[i], S[i]
+                tg = has_att and targets[i]
+                if not tg and not held:
+                    for b in range(c):
+                        Ui[b] = -(HXpi[b] * kp + HXvi[b] * kv)
+                        affi[b] = False
+                elif not held:
+                    for b in range(c):
+                        g = kvg if mt[b] else kv
+                        Ui[b] = -(HXpi[b] * kp + HXvi[b] * g)
+                        affi[b] = mt[b]
+                else:
+                    for b in range(c):
+                        att = tg and mt[b]
+                        g = kvg if att else kv
+                        u = -(HXpi[b] * kp + HXvi[b] * g)
+                        s_ = Si[b]
+                        Ui[b] = u if s_ else Ui[b]
+                        affi[b] = att if s_ else affi[b]
+                    if has_stops:
+                        st_ = stopsT[t, lo:hi]
+                        Li = latched[i]
+                        for b in range(c):
+                            Li[b] = st_[b] if Si[b] else Li[b]
             if has_stops:
                 for i in range(n):
+                    affi, Li = aff[i], latched[i]
                     for b in range(c):
-                        if aff[i, b]:
-                            o = t + 1 - latched[i, b]
-                            if o > lg[b]:
-                                lg[b] = o
-            for b in range(c):
-                aff_any[t, lo + b] = False
+                        o = t + 1 - Li[b]
+                        if affi[b] and o > lg[b]:
+                            lg[b] = o
+            anyc[:] = False
             for i in range(n):
+                affi, Si, ci = aff[i], S[i], counts[i, lo:hi]
                 for b in range(c):
-                    aff_any[t, lo + b] |= aff[i, b]
-                    if t > 0 and S[i, b]:
-                        counts[i, lo + b] += 1
+                    anyc[b] |= affi[b]
+                if t > 0:
+                    for b in range(c):
+                        ci[b] += Si[b]
+            aff_any[t, lo:hi] = anyc
             # --- propagate
             for i in range(n):
+                Epi, Evi, Dpi, Dvi, Ui = Ep[i], Ev[i], Dp[i], Dv[i], U[i]
+                if predictor:
+                    for b in range(c):
+                        Epi[b] = Epi[b] + Evi[b] * T
+                else:
+                    for b in range(c):
+                        a = Epi[b] - Dvi[b] * T
+                        Epi[b] = a - tv0[lo + b]
                 for b in range(c):
-                    if predictor:
-                        Ep[i, b] = Ep[i, b] + Ev[i, b] * T
-                    else:
-                        Ep[i, b] = Ep[i, b] - Dv[i, b] * T
-                        Ep[i, b] = Ep[i, b] - tv0[lo + b]
-                    Dp[i, b] = Dp[i, b] + Dv[i, b] * T
-                    tmp = U[i, b] * T
-                    Ev[i, b] = Ev[i, b] - tmp
-                    Dv[i, b] = Dv[i, b] + tmp
+                    Dpi[b] = Dpi[b] + Dvi[b] * T
+                    tmp = Ui[b] * T
+                    Evi[b] = Evi[b] - tmp
+                    Dvi[b] = Dvi[b] + tmp
         for b in range(c):
             f = 0.0
             m = E[steps, lo + b]
@@ -435,12 +477,12 @@ def _run_vec(
 
 
 if AVAILABLE:
-    _norms = njit(cache=True, inline="always")(_norms)
-    _violated = njit(cache=True, inline="always")(_violated)
+    _norms = njit(cache=True)(_norms)
+    _violated = njit(cache=True)(_violated)
     _run = njit(cache=True)(_run)
-    _norms_all = njit(cache=True, inline="always")(_norms_all)
-    _norms_col = njit(cache=True, inline="always")(_norms_col)
-    _viol = njit(cache=True, inline="always")(_viol)
+    _norms_all = njit(cache=True)(_norms_all)
+    _norms_col = njit(cache=True)(_norms_col)
+    _viol = njit(cache=True)(_viol)
     _run_vec = njit(cache=True)(_run_vec)
 
 
