@@ -487,7 +487,14 @@ def rank_topologies(
     [0, 1]
     """
     model = _model(model)
-    cands = list(candidates) if not isinstance(candidates, Topology) else [candidates]
+    if isinstance(candidates, Topology):
+        cands = [candidates]
+    elif isinstance(candidates, (str, bytes)) or not hasattr(candidates, "__iter__"):
+        raise TypeError(
+            f"candidates must be a sequence of Topology, got {type(candidates).__name__}"
+        )
+    else:
+        cands = list(candidates)
     if not cands:
         raise ValueError("candidates must contain at least one Topology")
     for k, t in enumerate(cands):
