@@ -135,7 +135,6 @@ def _kron_check(model, H, P, Kx, rate, kap, sigma):
 
 def _worst_directions(certificate, H, model, names, rng):
     """Worst directions of each mode of the certificate, lifted to vehicle coordinates."""
-    A, B = model.A, model.B
     n = H.shape[0]
     s = math.sqrt(certificate.sigma)
     lam, U = np.linalg.eigh(H)
@@ -143,15 +142,12 @@ def _worst_directions(certificate, H, model, names, rng):
     extra_d, extra_e = [], []
     for name in names:
         Kx = certificate.K if name == "decay" else certificate.Kg
-        for j in range(n):
-            Al = A - lam[j] * B @ Kx
-            Pj = certificate.P_modes[j]
-            _w, V = sla.eigh(Al.T @ Pj @ Al, Pj)
+        for j, (_w, v) in enumerate(_mode_worst(model, lam, Kx, certificate.P_modes)):
             for c in (0.0, 0.5, 1.0):
                 dm = np.zeros(2 * n)
-                dm[2 * j : 2 * j + 2] = V[:, -1]
+                dm[2 * j : 2 * j + 2] = v
                 em = np.zeros(2 * n)
-                em[2 * j : 2 * j + 2] = -c * V[:, -1] * (s / (1 + s) if s > 0 else 0.0)
+                em[2 * j : 2 * j + 2] = -c * v * (s / (1 + s) if s > 0 else 0.0)
                 extra_d.append(UI @ dm)
                 extra_e.append(UI @ em + 1e-3 * rng.standard_normal(2 * n) * s)
     return np.array(extra_d), np.array(extra_e)
@@ -191,15 +187,11 @@ def worst_initial_state(
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
     scale = check_real("scale", scale, low=0.0, low_open=True)
     n = topology.n
-    A, B = model.A, model.B
     lam, U = np.linalg.eigh(np.asarray(topology.H, dtype=float))
     best, arg = -math.inf, None
-    for j in range(n):
-        S = A - lam[j] * B @ certificate.K
-        Pj = certificate.P_modes[j]
-        w, V = sla.eigh(S.T @ Pj @ S, Pj)
-        if w[-1] > best:
-            best, arg = w[-1], (j, V[:, -1])
+    for j, (w, v) in enumerate(_mode_worst(model, lam, certificate.K, certificate.P_modes)):
+        if w > best:
+            best, arg = w, (j, v)
     j, v = arg
     dm = np.zeros(2 * n)
     dm[2 * j : 2 * j + 2] = v
@@ -211,3 +203,14 @@ def worst_initial_state(
     x[1:, 1] = leader_velocity
     x[1:] += delta
     return x
+
+
+def _mode_worst(model, lam, Kx, P_modes) -> list:
+    """Per mode: the largest generalised eigenpair ``(w, v)`` of ``(A_jᵀP_jA_j, P_j)``, ``A_j = A − λ_jBK``."""
+    A, B = model.A, model.B
+    out = []
+    for lj, Pj in zip(lam, P_modes, strict=True):
+        S = A - lj * B @ Kx
+        w, V = sla.eigh(S.T @ Pj @ S, Pj)
+        out.append((w[-1], V[:, -1]))
+    return out
