@@ -39,6 +39,7 @@ from platoon_design import (
 from platoon_design.simulation import (
     PeriodicTrigger,
     StaticTrigger,
+    _kernel,
     random_attack_masks,
     random_initial_state,
     simulate,
@@ -102,6 +103,16 @@ def main() -> None:
     }
     load = os.getloadavg() if hasattr(os, "getloadavg") else ("n/a",)
     print(f"cpus: {os.cpu_count()} | thread settings: {threads} | load average: {load}")
+    # first call: numba compiles the kernels (or loads them from its cache)
+    t0 = time.perf_counter()
+    t6 = Topology.bidirectional(6)
+    simulate(t6, [[0.5, 2.0]], trigger=StaticTrigger(1e-3), steps=5)
+    simulate_batch(t6, [[0.5, 2.0]], trigger=StaticTrigger(1e-3), steps=5, scenarios=2, rng=0)
+    first = time.perf_counter() - t0
+    print(
+        f"fused kernel: {'on (numba)' if _kernel.enabled() else 'OFF (numba missing)'}; "
+        f"first call (compile or cache load) {first:.2f} s"
+    )
     print()
 
     rows = []
@@ -158,9 +169,29 @@ def main() -> None:
         3,
     )
     rates["loop"] = 6 * steps / t_loop
+    # the numpy step (fallback and reference), same inputs, same process
+    on = _kernel.ENABLED
+    _kernel.ENABLED = False
+    t_np = best_of(
+        lambda: simulate_batch(
+            topo6, gd6, trigger=StaticTrigger(1e-3), attack=masks, initial_state=x0b
+        ),
+        2,
+    )
+    t_np1 = best_of(
+        lambda: simulate(
+            topo6, gd6.K, trigger=StaticTrigger(1e-3), attack=seq, steps=steps, initial_state=x06
+        ),
+        7,
+    )
+    _kernel.ENABLED = on
+    rates["batch_numpy"] = B * 6 * steps / t_np
+    rates["static_numpy_6"] = 6 * steps / t_np1
     rates["batch"] = B * 6 * steps / t_batch
     rows.append(("plain per-vehicle Python loop, static 1e-3, N=6", t_loop, rates["loop"]))
     rows.append((f"simulate_batch, static 1e-3, {B} x N=6 x {steps}", t_batch, rates["batch"]))
+    rows.append((f"simulate_batch, numpy step (fallback), {B} x N=6", t_np, rates["batch_numpy"]))
+    rows.append(("simulate, numpy step (fallback), static 1e-3, N=6", t_np1, 6 * steps / t_np1))
     rows.append(
         (
             f"random_attack_masks, {B} x {steps} (not in the batch time)",
@@ -203,6 +234,11 @@ def main() -> None:
     )
     r = rates[("static", 6)] / rates["loop"]
     print(f"  single static N=6 / plain loop >= 1: {r:.2f}x -> {'met' if r >= 1 else 'NOT met'}")
+    print(
+        f"  fused kernel / numpy step: batch {rates['batch'] / rates['batch_numpy']:.2f}x, "
+        f"single static N=6 {rates[('static', 6)] / rates['static_numpy_6']:.2f}x; "
+        f"numpy step single N=6 / plain loop {rates['static_numpy_6'] / rates['loop']:.2f}x"
+    )
     for n in (6, 100):
         r = rates[("periodic", n)] / rates[("dlsim", n)]
         print(

@@ -568,4 +568,4 @@ def run_batch(plan, masks_T, stops_T, delta0: np.ndarray, v0: np.ndarray, out) -
 
 
 #: Scenarios per chunk of the batch kernel (arrays (N, CHUNK) stay in L1/L2 for small N).
-CHUNK = 128
+CHUNK = 256
