@@ -65,10 +65,12 @@ def test_apply_and_restore_are_byte_identical_on_a_copy(m, tmp_path):
     dst = tmp_path / m.path
     dst.parent.mkdir(parents=True)
     dst.write_bytes(src.read_bytes())
+    text = src.read_text(encoding="utf-8")
     original = mutate.apply(m, tmp_path)
-    mutated = dst.read_bytes().decode()
-    assert mutated.count(m.replace) == src.read_text().count(m.replace) + 1
-    assert m.find not in mutated or m.replace.count(m.find) == 1
+    mutated = dst.read_bytes().decode("utf-8")
+    assert mutated == text.replace(m.find, m.replace) != text
+    if "njit" in text:  # numba's cache of a compiled file is keyed by (mtime, size)
+        assert len(mutated.encode()) != len(original)
     mutate.restore(m, tmp_path, original)
     assert dst.read_bytes() == src.read_bytes()
     assert _sha(src) == before  # the repository's file is untouched

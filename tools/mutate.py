@@ -17,6 +17,10 @@ that should catch it. For every mutation the script
    mutant does not even import: no evidence about the tests);
 4. restores the copy's file byte for byte (``try``/``finally``, checked by its SHA-256).
 
+A replacement in a numba-compiled file (``njit(cache=True)``, ``simulation/_kernel.py``)
+changes the file's size: numba's on-disk cache is invalidated by the source file's size and
+modification time.
+
 It prints a table and exits with status 1 when a mutant survived or could not be run
 (snippet not found exactly once, baseline failing, timeout, invalid). Run by hand, not by
 ``make test``::
@@ -161,13 +165,29 @@ MUTATIONS: tuple[Mutation, ...] = (
         "return self.ne >= tmp",
         "return self.ne > tmp",
         _ENGINE,
-        "simulate: broadcast when e > sigma q (never broadcasts from an equilibrium at 0)",
+        "numpy step of simulate (the kernel's fallback): never broadcasts from an equilibrium",
+    ),
+    Mutation(
+        "static-rule-kernel",
+        "platoon_design/simulation/_kernel.py",
+        "return ne[i] >= tmp",
+        "return ne[i] > tmp",
+        _ENGINE,
+        "the compiled step (numba) of simulate: >= -> >",
+    ),
+    Mutation(
+        "static-rule-kernel-batch",
+        "platoon_design/simulation/_kernel.py",
+        "v = nei[b] >= si * nqi[b]",
+        "v = nei[b] > si * nqi[b]",
+        _ENGINE,
+        "the compiled step (numba) of simulate_batch, first round: >= -> >",
     ),
     Mutation(
         "static-rule-general",
         "platoon_design/simulation/general.py",
-        "(np.sum(e * e, axis=1) >= sigma * np.sum(q * q, axis=1))",
-        "(np.sum(e * e, axis=1) > sigma * np.sum(q * q, axis=1))",
+        "return ne >= tmp",
+        "return ne > tmp",
         (
             "tests/simulation/test_static_rule_boundary.py",
             "tests/synthesis/test_general_simulation.py",

@@ -4,6 +4,10 @@ The rule (21) broadcasts when ``‖e_i‖² ≥ σ‖q̂_i‖²``; with ``σ = 0
 the left side is ``≥ 0``, so by the definition alone every follower broadcasts at every step,
 whatever the state — in particular from an exact equilibrium, where ``e = q̂ = 0`` and only
 the ``≥`` (not ``>``) makes the rule fire. The trajectory is then the periodic one.
+
+Both implementations of the step are checked: the compiled kernel (numba, when importable)
+and the numpy step it falls back to (``_kernel.ENABLED = False``), for :func:`simulate` and
+:func:`simulate_batch`.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from platoon_design import (
     design_gains,
     simulate,
 )
-from platoon_design.simulation import paper_initial_state
+from platoon_design.simulation import _kernel, paper_initial_state, simulate_batch
 from platoon_design.simulation.general import simulate_general
 
 STEPS = 40
@@ -33,6 +37,18 @@ def equilibrium(n: int, nx: int = 2, *, speed: float = 0.0, spacing: float = 20.
     return x
 
 
+@pytest.fixture(params=["numpy", "kernel"])
+def path(request, monkeypatch):
+    """Which step implementation runs."""
+    if request.param == "kernel":
+        if not _kernel.AVAILABLE:
+            pytest.skip("numba is not installed: the kernel path does not exist here")
+        monkeypatch.setattr(_kernel, "ENABLED", True)
+    else:
+        monkeypatch.setattr(_kernel, "ENABLED", False)
+    return request.param
+
+
 @pytest.fixture(scope="module")
 def bd6():
     topo = Topology.bidirectional(6)
@@ -41,7 +57,7 @@ def bd6():
 
 @pytest.mark.parametrize("hold", ["predictor", "zoh"])
 @pytest.mark.parametrize("control", ["every_step", "held"])
-def test_sigma_zero_broadcasts_every_step_from_an_exact_equilibrium(bd6, hold, control):
+def test_sigma_zero_broadcasts_every_step_from_an_exact_equilibrium(bd6, path, hold, control):
     topo, gd = bd6
     res = simulate(
         topo,
@@ -58,7 +74,7 @@ def test_sigma_zero_broadcasts_every_step_from_an_exact_equilibrium(bd6, hold, c
     assert np.all(res.tracking_errors == 0.0)  # the equilibrium is kept exactly
 
 
-def test_sigma_zero_broadcasts_every_step_from_a_moving_equilibrium(bd6):
+def test_sigma_zero_broadcasts_every_step_from_a_moving_equilibrium(bd6, path):
     topo, gd = bd6
     res = simulate(
         topo, gd, trigger=StaticTrigger(0.0), steps=STEPS, initial_state=equilibrium(6, speed=10.0)
@@ -67,13 +83,23 @@ def test_sigma_zero_broadcasts_every_step_from_a_moving_equilibrium(bd6):
 
 
 @pytest.mark.parametrize("hold", ["predictor", "zoh"])
-def test_sigma_zero_is_the_periodic_rule_from_the_papers_state(bd6, hold):
+def test_sigma_zero_is_the_periodic_rule_from_the_papers_state(bd6, path, hold):
     topo, gd = bd6
     kw = {"steps": STEPS, "initial_state": paper_initial_state(), "hold": hold}
     a = simulate(topo, gd, trigger=StaticTrigger(0.0), **kw)
     b = simulate(topo, gd, trigger=PeriodicTrigger(), **kw)
     assert a.triggers.all() and b.triggers.all()
     np.testing.assert_allclose(a.states, b.states, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("hold", ["predictor", "zoh"])
+def test_sigma_zero_batch_broadcasts_every_step(bd6, path, hold):
+    topo, gd = bd6
+    x0 = np.stack([equilibrium(6), equilibrium(6, speed=10.0), paper_initial_state()])
+    res = simulate_batch(
+        topo, gd, trigger=StaticTrigger(0.0), steps=STEPS, initial_state=x0, hold=hold
+    )
+    np.testing.assert_array_equal(res.counts, np.full((3, topo.n), STEPS - 1))
 
 
 def test_sigma_zero_broadcasts_every_step_for_a_general_model():
