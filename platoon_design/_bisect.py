@@ -1,4 +1,5 @@
-"""Bisection in ``log x``, shared by the threshold searches (``σ``, ``θ``)."""
+"""Bisection in ``log x``, shared by the threshold searches (``σ``, ``θ``), and on integers
+(the gap searches of :mod:`platoon_design.tolerance`)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["log_bisect"]
+__all__ = ["int_bisect", "log_bisect"]
 
 
 def log_bisect(
@@ -40,6 +41,40 @@ def log_bisect(
     """
     while hi / lo > 1 + rtol:
         mid = math.sqrt(lo * hi)
+        w = holds(mid)
+        ok = w is not None and w is not False
+        if ok:
+            value = w
+        if ok == (keep == "lo"):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi, value
+
+
+def int_bisect(
+    holds: Callable[[int], Any],
+    lo: int,
+    hi: int,
+    *,
+    keep: str = "lo",
+    value: Any = None,
+) -> tuple[int, int, Any]:
+    """Shrink the integer bracket ``[lo, hi]`` at ``(lo + hi) // 2`` until ``hi − lo ≤ 1``.
+
+    The conventions of :func:`log_bisect`: ``holds(x)`` returns a witness (anything but
+    ``None`` or ``False``) where the condition holds; ``keep="lo"``: it holds at ``lo`` and
+    fails at ``hi``; ``keep="hi"``: the reverse. ``value`` is the witness at the holding end.
+
+    Examples
+    --------
+    >>> int_bisect(lambda g: g * g <= 50 or None, 1, 100)
+    (7, 8, True)
+    >>> int_bisect(lambda g: [g] if g >= 13 else None, 1, 100, keep="hi", value=[100])
+    (12, 13, [13])
+    """
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
         w = holds(mid)
         ok = w is not None and w is not False
         if ok:

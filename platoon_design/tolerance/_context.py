@@ -9,6 +9,7 @@ counterexamples to it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from ..synthesis import GainDesign
 from ._loops import Loops, full_loops, modal_loops
 from .certificates import any_sigma
 from .options import ToleranceOptions
-from .search import Counterexample, Word, make_counterexample, period_norms
+from .search import Counterexample, Word, make_counterexample
 
 __all__: list[str] = []
 
@@ -173,48 +174,21 @@ class Query:
 
 def simulated_counterexample(q: Query, family: str, word: Word, within: dict):
     """Replay a σ = 0 worst-case word under the static trigger; keep it if it grows."""
-    from ..simulation import StaticTrigger, simulate
+    from ..simulation import StaticTrigger
 
-    gd, growth = q.gd, q.growth
+    growth = q.growth
     exact = q.exact(family, word, within)
     periods = max(1, q.max_steps // exact.period) if exact.growth < growth else exact.periods
-    steps = periods * exact.period
-    mask = np.tile(exact.sequence.mask[: exact.period], periods)
-    seq = AttackSequence.from_mask(mask, gd.model.sampling_time)
-    res = simulate(
-        gd.topology,
-        gd.K,
-        trigger=StaticTrigger(q.sigma),
-        attack=(seq, exact.gain_attack()),
-        steps=steps,
-        initial_state=exact.initial_state,
-        spacing=exact.spacing,
-        model=gd.model,
-    )
-    norms = period_norms(res, exact.period)
+    norms = exact.simulate_periods(periods, StaticTrigger(q.sigma))
     if not np.all(np.isfinite(norms)) or norms[-1] < growth * norms[0]:
         return None
     k = int(np.argmax(norms >= growth * norms[0]))
-    norms = norms[: k + 1]
     mask = np.tile(exact.sequence.mask[: exact.period], k)
-    return Counterexample(
-        family=family,
-        sequence=AttackSequence.from_mask(mask, gd.model.sampling_time),
-        word=exact.word,
-        period=exact.period,
+    return dataclasses.replace(
+        exact,
+        sequence=AttackSequence.from_mask(mask, q.T),
         periods=k,
-        targets=q.targets,
-        attacked_kv=exact.attacked_kv,
-        K=exact.K,
-        topology=gd.topology,
-        model=gd.model,
         sigma=float(q.sigma),
-        initial_state=exact.initial_state,
-        spacing=exact.spacing,
-        spectral_radius=exact.spectral_radius,
-        block=exact.block,
-        eigenvalue=exact.eigenvalue,
-        predicted_norms=norms,
+        predicted_norms=norms[: k + 1],
         kind="simulated",
-        within=dict(within),
     )

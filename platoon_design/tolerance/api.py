@@ -23,6 +23,7 @@ Conventions
 
 from __future__ import annotations
 
+import inspect
 import numbers
 import time
 
@@ -212,24 +213,14 @@ def attack_tolerance(
     >>> res.falsified_class["min_gap"] < res.certified_class["min_gap"]
     True
     """
+    args = dict(locals())  # the arguments as given (the numeric settings are read from it)
     check_type("gain_design", gain_design, GainDesign)
     from .._support import require_supported  # issue 14: directed / general models
 
     require_supported("attack_tolerance", gain_design.topology, gain_design.model)
     family = check_choice("family", family, FAMILIES)
     method = check_choice("method", method, METHODS)
-    settings = _parse_settings(
-        lift=lift,
-        segment=segment,
-        episodes=episodes,
-        beam=beam,
-        extra_gap=extra_gap,
-        max_gap=max_gap,
-        max_levels=max_levels,
-        tol=tol,
-        growth=growth,
-        max_steps=max_steps,
-    )
+    settings = _parse_settings(args)
     if not isinstance(one_step, bool):
         raise TypeError(f"one_step must be a bool, got {type(one_step).__name__}")
     from .. import lmi
@@ -270,8 +261,8 @@ def attack_tolerance(
     return _result(family, q, br, one)
 
 
-def _parse_settings(**kw) -> dict:
-    """The numeric options of :func:`attack_tolerance`, validated (names as given)."""
+def _parse_settings(kw: dict) -> dict:
+    """The numeric options of :func:`attack_tolerance` (from its arguments ``kw``), validated."""
     ints = {"lift": 1, "segment": 1, "episodes": 1, "beam": 1, "extra_gap": 1, "max_gap": 1}
     out = {name: check_int(name, kw[name], low=low) for name, low in ints.items()}
     out["max_levels"] = check_int("max_levels", kw["max_levels"], low=2)
@@ -392,6 +383,7 @@ def tolerance_sweep(
     >>> bool(sw.certified[0] >= sw.certified[1])
     True
     """
+    forwarded = {name: value for name, value in locals().items() if name in _FORWARDED}
     over = check_choice("over", over, ("sigma", "attacked_kv"))
     try:
         vals = tuple(float(v) for v in values)
@@ -409,26 +401,15 @@ def tolerance_sweep(
         else:
             trig = triggering
             atk = (klass, GainAttack(attacked_kv=check_real("values", v), targets=ga.targets))
-        out.append(
-            attack_tolerance(
-                gain_design,
-                trig,
-                attack=atk,
-                family=family,
-                method=method,
-                lift=lift,
-                segment=segment,
-                episodes=episodes,
-                beam=beam,
-                extra_gap=extra_gap,
-                max_gap=max_gap,
-                max_levels=max_levels,
-                tol=tol,
-                growth=growth,
-                max_steps=max_steps,
-                one_step=False,
-                solver=solver,
-                options=options,
-            )
-        )
+        out.append(attack_tolerance(gain_design, trig, attack=atk, one_step=False, **forwarded))
     return ToleranceSweep(over, vals, tuple(out))
+
+
+#: The options :func:`tolerance_sweep` hands to every :func:`attack_tolerance` call unchanged.
+_FORWARDED = frozenset(inspect.signature(attack_tolerance).parameters) - {
+    "gain_design",
+    "triggering",
+    "attack",
+    "initial_state",
+    "one_step",
+}

@@ -151,7 +151,7 @@ class Counterexample:
         steps : int, optional
             Shorter horizon (a multiple of the period); default the stored one.
         """
-        from ..simulation import PeriodicTrigger, StaticTrigger, simulate
+        from ..simulation import PeriodicTrigger, StaticTrigger
 
         total = self.sequence.steps if steps is None else int(steps)
         if total % self.period or total <= 0 or total > self.sequence.steps:
@@ -160,24 +160,32 @@ class Counterexample:
                 f"up to {self.sequence.steps}, got {steps}"
             )
         trig = PeriodicTrigger() if self.sigma == 0 else StaticTrigger(self.sigma)
-        seq = AttackSequence.from_mask(self.sequence.mask[:total], self.sequence.sampling_time)
-        res = simulate(
-            self.topology,
-            self.K,
-            trigger=trig,
-            attack=(seq, self.gain_attack()),
-            steps=total,
-            initial_state=self.initial_state,
-            spacing=self.spacing,
-            model=self.model,
-        )
-        sim = period_norms(res, self.period)
+        sim = self.simulate_periods(total // self.period, trig)
         pred = self.predicted_norms[: sim.size]
         dev = float(np.max(np.abs(sim - pred) / pred))
         half = sim.size // 2
         k = sim.size - 1 - half
         rate = float((sim[-1] / sim[half]) ** (1.0 / k)) if k > 0 else math.nan
         return Replay(sim, pred, dev, float(sim[-1] / sim[0]), rate)
+
+    def simulate_periods(self, periods: int, trigger) -> np.ndarray:
+        """``‖δ‖`` at the period boundaries of ``periods`` repetitions of the word, simulated
+        by :func:`~platoon_design.simulation.simulate` under ``trigger``."""
+        from ..simulation import simulate
+
+        mask = np.tile(self.sequence.mask[: self.period], periods)
+        seq = AttackSequence.from_mask(mask, self.sequence.sampling_time)
+        res = simulate(
+            self.topology,
+            self.K,
+            trigger=trigger,
+            attack=(seq, self.gain_attack()),
+            steps=periods * self.period,
+            initial_state=self.initial_state,
+            spacing=self.spacing,
+            model=self.model,
+        )
+        return period_norms(res, self.period)
 
     def to_dict(self) -> dict:
         return _serial.to_dict(self, nan_to_none=("eigenvalue",))

@@ -16,12 +16,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._bisect import int_bisect
 from ..attacks import DwellTime
 from ..errors import SolverError
 from ._context import Query, groups
 from .certificates import THETA, any_sigma, dwell_automaton
 from .sdp import AutomatonSDP
-from .search import largest_falsified_gap, search_dwell
+from .search import largest_falsified_gap, largest_found, search_dwell
 
 __all__: list[str] = []
 
@@ -45,13 +46,7 @@ def _bisect_gap(attempt, group, lo, hi, certs):
 
     Returns the smallest certified gap and its certificates.
     """
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        cm = attempt(group, mid)
-        if cm is not None:
-            hi, certs = mid, cm
-        else:
-            lo = mid
+    _, hi, certs = int_bisect(lambda g: attempt(group, g), lo, hi, keep="hi", value=certs)
     return hi, certs
 
 
@@ -135,23 +130,7 @@ def _falsify_dwell_triggered(q: Query, a: int, g_hi: int):
             return None
         return q.realise("dwell", w, {"max_attack": a, "min_gap": g})
 
-    if g_hi <= 1:
-        return None, None
-    top = found(g_hi - 1)
-    if top is not None:
-        return g_hi - 1, top
-    low = found(1)
-    if low is None:
-        return None, None
-    lo, hi, best = 1, g_hi - 1, low
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        ce = found(mid)
-        if ce is not None:
-            lo, best = mid, ce
-        else:
-            hi = mid
-    return lo, best
+    return largest_found(found, g_hi)
 
 
 def _falsify(q: Query, a: int, g_hi: int):

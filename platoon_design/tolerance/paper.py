@@ -96,32 +96,7 @@ def paper_budget_row(
     avg = attack_tolerance(gd, attack=affected, family="average", solver=solver)
     dw = attack_tolerance(gd, attack=dwell, family="dwell", solver=solver, one_step=False)
     status = avg.status
-    strong = [ce for ce in avg.counterexamples if ce.within == affected.to_dict()]
-    if status == "certified":
-        evidence = (
-            f"episode certificate (budget-dependent Lyapunov functions, every mode) holds for "
-            f"the affected class up to tau0 = {avg.certified_budget:.4f} >= {r:.2f}"
-        )
-    elif status == "falsified":
-        evidence = (
-            f"admissible periodic schedules of the paper's class diverge from tau0 = "
-            f"{avg.falsified_budget:.4f} <= {r:.2f} on"
-        )
-        if strong:
-            ce = strong[0]
-            lmax = b.per_step(T).max_length + extra
-            evidence += (
-                f"; at tau0 = {r:.2f} itself the schedule {[list(e) for e in ce.word]} "
-                f"(attacked, safe steps per period) has per-period spectral radius "
-                f"{ce.spectral_radius:.4f}. Its {max(L for L, _ in ce.word)}-step attack is "
-                f"longer than the attack budget allows even with latching ({lmax} steps): "
-                f"what fails is the reduction of Theorem 1 to the affected budget"
-            )
-    else:
-        evidence = (
-            f"no certificate at tau0 = {r:.2f} and no diverging schedule found below "
-            f"{avg.falsified_budget}"
-        )
+    evidence = _average_evidence(avg, b, affected, r, extra, T)
     evidence += (
         f"; the dwell reading D({dwell.max_attack}, {dwell.min_gap}) is {dw.status} "
         f"(tolerable fraction in [{dw.certified_budget:.4f}, {dw.falsified_budget:.4f})); "
@@ -155,3 +130,33 @@ def paper_budget_row(
         "dwell": _reading(dw),
         "attack_budget": _reading(base),
     }
+
+
+def _average_evidence(avg, b: AttackBudget, affected: AttackBudget, r: float, extra: int, T):
+    """The sentence on the average reading of :func:`paper_budget_row` (by its status)."""
+    if avg.status == "certified":
+        return (
+            f"episode certificate (budget-dependent Lyapunov functions, every mode) holds for "
+            f"the affected class up to tau0 = {avg.certified_budget:.4f} >= {r:.2f}"
+        )
+    if avg.status != "falsified":
+        return (
+            f"no certificate at tau0 = {r:.2f} and no diverging schedule found below "
+            f"{avg.falsified_budget}"
+        )
+    evidence = (
+        f"admissible periodic schedules of the paper's class diverge from tau0 = "
+        f"{avg.falsified_budget:.4f} <= {r:.2f} on"
+    )
+    strong = [ce for ce in avg.counterexamples if ce.within == affected.to_dict()]
+    if strong:
+        ce = strong[0]
+        lmax = b.per_step(T).max_length + extra
+        evidence += (
+            f"; at tau0 = {r:.2f} itself the schedule {[list(e) for e in ce.word]} "
+            f"(attacked, safe steps per period) has per-period spectral radius "
+            f"{ce.spectral_radius:.4f}. Its {max(L for L, _ in ce.word)}-step attack is "
+            f"longer than the attack budget allows even with latching ({lmax} steps): "
+            f"what fails is the reduction of Theorem 1 to the affected budget"
+        )
+    return evidence

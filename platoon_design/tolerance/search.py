@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._bisect import int_bisect
 from ..attacks import AttackBudget, AttackSequence
 from ._loops import power, powers, spectral_radius
 from .counterexamples import (
@@ -156,23 +157,27 @@ def largest_falsified_gap(
         w = search_dwell(loops, a, g, episodes=episodes, beam=beam, extra_gap=extra_gap)
         return w if w.rho > 1.0 + tol else None
 
+    g_f, word = largest_found(found, g_hi)
+    return g_f, word, n
+
+
+def largest_found(found, g_hi: int):
+    """Largest gap ``g < g_hi`` with ``found(g)`` not ``None`` (``found`` monotone: a class
+    with a diverging word at ``g`` holds one at every smaller gap).
+
+    Tests ``g_hi − 1`` first (the tight case), then ``1``, then bisects on ``[1, g_hi − 1]``.
+    Returns ``(g, found(g))``, or ``(None, None)`` when ``g_hi ≤ 1`` or ``found(1)`` is ``None``.
+    """
     if g_hi <= 1:
-        return None, None, n
+        return None, None
     top = found(g_hi - 1)
     if top is not None:
-        return g_hi - 1, top, n
-    low = found(1)
-    if low is None:
-        return None, None, n
-    lo, hi, wlo = 1, g_hi - 1, low  # found(lo), not found(hi)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        w = found(mid)
-        if w is not None:
-            lo, wlo = mid, w
-        else:
-            hi = mid
-    return lo, wlo, n
+        return g_hi - 1, top
+    best = found(1)
+    if best is None:
+        return None, None
+    lo, _, best = int_bisect(found, 1, g_hi - 1, keep="lo", value=best)  # found(1), not g_hi-1
+    return lo, best
 
 
 # ---------------------------------------------------------------------------- average search

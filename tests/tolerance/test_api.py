@@ -162,3 +162,20 @@ def test_some_failed_solves_warn_and_are_noted(bd3, monkeypatch):
     assert not any("failed on" in n for n in clean.notes)
     if res.certified_budget is not None:  # what was certified is certified (re-checked)
         assert all(c.valid for c in res.certificates)
+
+
+def test_sweep_forwards_every_option_of_attack_tolerance():
+    """tolerance_sweep hands its options to attack_tolerance by name: same names, same
+    defaults, and nothing but the swept inputs of its own."""
+    import inspect
+
+    from platoon_design.tolerance import attack_tolerance, tolerance_sweep
+    from platoon_design.tolerance.api import _FORWARDED
+
+    one = inspect.signature(attack_tolerance).parameters
+    sweep = inspect.signature(tolerance_sweep).parameters
+    own = {"gain_design", "triggering", "attack", "over", "values"}
+    assert set(sweep) == _FORWARDED | own
+    for name in _FORWARDED:
+        assert sweep[name].default == one[name].default, name
+        assert sweep[name].kind is inspect.Parameter.KEYWORD_ONLY, name
