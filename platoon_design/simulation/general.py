@@ -1,19 +1,32 @@
-r"""Simulation of a general vehicle model (any sampled ``(A, B)``), static or periodic rule.
+r"""Simulation of a general vehicle model (any sampled ``(A, B)``): every broadcast rule,
+attacks and topology switches.
 
 The engine of :mod:`.engine` is written for the two-state double integrator (one array per
 component ``p``, ``v``). This module runs the same closed loop for any :class:`PlatoonModel`
-(the ZOH double integrator, the actuator-lag model, ...) with the same conventions:
+(the ZOH double integrator, the actuator-lag model, ...) with the engine's conventions and its
+validation (:mod:`._plan`: the plan, the attack, the switches, the memory check):
 
-* error coordinates ``δ_i = x_i − x_0 − d_i`` (exact when ``A e_1 = e_1``,
-  :attr:`PlatoonModel.offsets_invariant`), predictor hold ``δ̂_i(t+1) = A δ̂_i(t)`` between
-  broadcasts, ``e = δ̂ − δ``, ``q̂ = −(H ⊗ I) δ̂``, ``u_i = K q̂_i`` recomputed every step;
-* the static rule ``‖e_i‖² ≥ σ‖q̂_i‖²`` decided consistently: violators broadcast, the others
-  re-evaluate with the estimates now in force, until no new violator (at most ``N`` rounds);
-  every vehicle broadcasts at ``t = 0``.
+* error coordinates ``δ_i = x_i − x_0 − d_i``, ``d_i = [−i·d, 0, …]`` (exact when
+  ``A e_1 = e_1``, :attr:`PlatoonModel.offsets_invariant`), predictor hold
+  ``x̂_i(t) = A^{t−t_k} x_i(t_k)``, so the estimate error ``e = δ̂ − δ`` obeys
+  ``e⁺ = A e − B u`` between broadcasts; ``q̂ = −(H ⊗ I) δ̂``, ``u_i = K_i q̂_i`` recomputed
+  every step (the closed loop (12));
+* the order of operations of :func:`~platoon_design.simulation.simulate` (its Notes): forced
+  broadcasts at ``t = 0`` and at every switch step; otherwise the static rule
+  ``‖e_i‖² ≥ σ‖q̂_i‖²`` or the dynamic rule ``θ_i(‖e_i‖² − σ‖q̂_i‖²) > μ_i`` decided
+  consistently (violators broadcast, the others re-evaluate with the estimates now in force,
+  until no new violator); ``μ_i(t+1) = (1 − ρ)μ_i + ϑ(σ‖q̂_i‖² − ‖e_i‖²)`` with the values in
+  force;
+* the attack (20) acts on the **velocity component** of ``K`` (column 1, the state ``v``):
+  ``K_g = K`` with ``K_g[0, 1]`` replaced by :attr:`GainAttack.attacked_kv` or shifted by
+  :attr:`GainAttack.gain_offset`; every other entry is unchanged. For the actuator-lag model
+  ``K = [k_p, k_v, k_a]`` and ``K_g = [k_p, k_v', k_a]``. Models with more than one input are
+  refused with an attack (which row is "the" ``k_v`` is then not defined);
+* default initial state: :func:`~platoon_design.simulation.paper_initial_state` ``(N)`` with the
+  further states (acceleration, ...) at 0; a two-column state is extended the same way.
 
-Not supported here yet (typed :class:`~platoon_design.errors.NotSupportedError` from
-:func:`simulate_general`): attacks, topology switches, the dynamic rule, ``hold="zoh"`` and
-``control="held"`` — their engine code is specific to the two-state model.
+Not supported here (typed :class:`~platoon_design.errors.NotSupportedError`): ``hold="zoh"``
+and ``control="held"``.
 """
 
 from __future__ import annotations
@@ -23,9 +36,11 @@ import numpy as np
 from .._checks import as_array, check_int
 from ..errors import NotSupportedError
 from ..topology import Topology
-from .triggers import PeriodicTrigger, StaticTrigger
+from ._plan import _attack_single, _plan, _rng, check_design_size, check_memory
+from .initial import paper_initial_state
+from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, _per_vehicle
 
-__all__ = ["simulate_general"]
+__all__ = ["general_bytes", "general_initial_state", "simulate_general"]
 
 
 def _not_supported(what: str) -> NotSupportedError:
@@ -35,36 +50,109 @@ def _not_supported(what: str) -> NotSupportedError:
     )
 
 
+def general_bytes(n: int, steps: int, n_states: int) -> int:
+    """Memory of one :func:`simulate_general` run: states ``(steps+1, N+1, n)``, errors
+    ``(steps+1, N, n)`` and ``μ`` ``(steps+1, N)`` (float64); broadcasts, attacked, affected
+    ``(steps, N)`` and the attack mask (bool). For ``n = 2`` this is
+    :func:`~platoon_design.simulation._plan.simulate_bytes`.
+
+    Examples
+    --------
+    >>> from platoon_design.simulation._plan import simulate_bytes
+    >>> general_bytes(6, 500, 2) == simulate_bytes(6, 500)
+    True
+    """
+    return (steps + 1) * (n_states * (2 * n + 1) + n) * 8 + steps * (3 * n + 2)
+
+
+def general_initial_state(initial_state, n: int, n_states: int) -> np.ndarray:
+    """Absolute initial states ``(N+1, n_states)``, leader first.
+
+    ``None`` gives :func:`paper_initial_state` ``(N)``; a state with the two columns
+    ``[p, v]`` is extended with zeros (acceleration, ...); otherwise the shape must be
+    ``(N+1, n_states)``.
+
+    Examples
+    --------
+    >>> general_initial_state(None, 2, 3)
+    array([[100.,  12.,   0.],
+           [ 65.,  10.,   0.],
+           [ 40.,   8.,   0.]])
+    """
+    x0 = (
+        paper_initial_state(n)
+        if initial_state is None
+        else as_array("initial_state", initial_state)
+    )
+    if x0.shape == (n + 1, 2) and n_states > 2:
+        x0 = np.hstack([x0, np.zeros((n + 1, n_states - 2))])
+    if x0.shape != (n + 1, n_states):
+        raise ValueError(
+            f"initial_state must have shape ({n + 1}, {n_states}) or ({n + 1}, 2) (leader "
+            f"first), got {x0.shape}"
+        )
+    return x0
+
+
+def _attacked_gain(K: np.ndarray, gain_attack) -> np.ndarray:
+    """``K_g``: the attack (20) on the velocity entry ``K[0, 1]``, the others unchanged."""
+    Kg = K.copy()
+    Kg[0, 1] = gain_attack.attacked_gain(K[:, :2])[0, 1]
+    return Kg
+
+
 def simulate_general(
     topology: Topology,
     gains,
     *,
     trigger,
+    attack=None,
     steps: int = 500,
     initial_state=None,
     spacing: float = 20.0,
+    switch=None,
+    rng=None,
 ):
-    """Simulate a platoon of general LTI vehicles under a static or periodic rule.
+    """Simulate a platoon of general LTI vehicles under a broadcast rule, an attack and
+    topology switches.
 
     Parameters
     ----------
     topology : Topology
-        Undirected or directed.
+        Topology at ``t = 0`` (undirected or directed).
     gains : GainDesign
         A design for the model (its ``model`` fixes ``A``, ``B``; ``K`` is ``m×n``).
-    trigger : StaticTrigger or PeriodicTrigger
-        The broadcast rule (a scalar ``σ`` or one per follower).
+    trigger : StaticTrigger, DynamicTrigger, PeriodicTrigger or a triggering design
+        The broadcast rule (scalar parameters or one per follower).
+    attack : AttackSequence, AttackBudget or (sequence or budget, GainAttack), optional
+        As in :func:`~platoon_design.simulation.simulate`; the gain attack acts on the
+        velocity entry ``K[0, 1]`` (module docstring).
     steps : int, default 500
         Number of steps.
-    initial_state : array_like, shape (N+1, n) or (N+1, 2)
+    initial_state : array_like, shape (N+1, n) or (N+1, 2), optional
         Absolute states, leader first; with two columns the further states start at 0.
+        Default: :func:`paper_initial_state` ``(N)`` extended by zeros.
     spacing : float, default 20
         Desired spacing ``d`` (m).
+    switch : TopologySwitch or sequence of them, optional
+        Topology switches (each forces every vehicle to broadcast).
+    rng : int or numpy.random.Generator, optional
+        Used only to draw an attack sequence from a budget.
 
     Returns
     -------
     SimulationResult
-        ``tracking_errors`` and ``states`` have ``n`` state columns.
+        ``tracking_errors`` and ``states`` have ``n`` state columns; ``kv_attacked`` is the
+        attacked velocity gain.
+
+    Raises
+    ------
+    TypeError, ValueError
+        Bad input, with the argument named (validation shared with ``simulate``).
+    NotSupportedError
+        ``A e_1 ≠ e_1``, an attack on a model with several inputs, or an unknown trigger.
+    ResourceLimitError
+        The trajectories would not fit in memory (estimated before allocating).
 
     Examples
     --------
@@ -78,6 +166,7 @@ def simulate_general(
     ((301, 3, 3), True)
     """
     from ..synthesis import GainDesign
+    from .engine import _h_operator
     from .result import SimulationResult
 
     if not isinstance(gains, GainDesign):
@@ -87,64 +176,105 @@ def simulate_general(
         )
     if not isinstance(topology, Topology):
         raise TypeError(f"topology must be a Topology, got {type(topology).__name__}")
+    check_design_size(gains, topology)
     model = gains.model
-    n, nx = topology.n, model.n_states
-    if topology.n != gains.topology.n:
-        raise ValueError(
-            f"topology has {topology.n} followers but the gains were designed for "
-            f"{gains.topology.n}"
-        )
+    n, nx, T = topology.n, model.n_states, model.sampling_time
     if not model.offsets_invariant:
         raise NotSupportedError(
             "simulation in error coordinates needs A e_1 = e_1 (the position integrates, "
             "nothing feeds back on it), so that the spacing offsets pass through the dynamics"
         )
-    steps = check_int("steps", steps, low=1)
-    if isinstance(trigger, PeriodicTrigger):
-        sigma = np.zeros(n)
-        periodic = True
-    elif isinstance(trigger, StaticTrigger):
-        sigma = np.broadcast_to(np.asarray(trigger.sigma, dtype=float), (n,)).copy()
-        periodic = False
-    else:
+    if not isinstance(trigger, (StaticTrigger, DynamicTrigger, PeriodicTrigger)) and not hasattr(
+        trigger, "scheme"
+    ):
         raise _not_supported(f"trigger {type(trigger).__name__}")
-    if initial_state is None:
-        raise ValueError(f"initial_state is required: shape ({n + 1}, {nx}) or ({n + 1}, 2)")
-    x0 = as_array("initial_state", initial_state)
-    if x0.shape == (n + 1, 2) and nx > 2:
-        x0 = np.hstack([x0, np.zeros((n + 1, nx - 2))])
-    if x0.shape != (n + 1, nx):
-        raise ValueError(
-            f"initial_state must have shape ({n + 1}, {nx}) or ({n + 1}, 2), got {x0.shape}"
-        )
+    steps = check_int("steps", steps, low=1)
+    check_memory(
+        f"steps={steps} (N={n}, n_states={nx})",
+        general_bytes(n, steps, nx),
+        "the trajectories of one run",
+    )
     A, B, K = model.A, model.B, np.asarray(gains.K, dtype=float)
-    H = topology.H if n <= 400 else topology.H_sparse
+    sequence, gain_attack = _attack_single(attack, steps, T, _rng(rng))
+    if gain_attack is not None and K.shape[0] != 1:
+        raise NotSupportedError(
+            f"attack on a model with {K.shape[0]} inputs: the gain attack (20) modifies the "
+            "single velocity gain k_v, which is not defined for several inputs"
+        )
+    plan = _plan(
+        topology, K, model, trigger, gain_attack, steps, spacing, switch, "predictor", "every_step"
+    )
+    trig = plan.trigger
+    periodic = isinstance(trig, PeriodicTrigger)
+    dynamic = isinstance(trig, DynamicTrigger)
+    sigma = None if periodic else _per_vehicle(trig.sigma, n)[:, 0]
+    if dynamic:
+        rho, vartheta, theta = (
+            _per_vehicle(p, n)[:, 0] for p in (trig.rho, trig.vartheta, trig.theta)
+        )
+        mu_t = _per_vehicle(trig.mu0, n)[:, 0]
+    Kg = K if gain_attack is None else _attacked_gain(K, gain_attack)
+    att_mask = None if sequence is None else np.asarray(sequence.mask[:steps])
+    attacked = (
+        np.zeros((steps, n), dtype=bool)
+        if att_mask is None
+        else att_mask[:, None] & plan.targets[None, :]
+    )
+    topos, idx = plan.topology_schedule()
+    Hs = [_h_operator(tp) for tp in topos]
+    forced = plan.forced_steps()
+    is_forced = np.zeros(steps, dtype=bool)
+    is_forced[forced] = True
+
+    x0 = general_initial_state(initial_state, n, nx)
     offsets = np.zeros((n, nx))
-    offsets[:, 0] = -float(spacing) * np.arange(1, n + 1)
-    d = x0[1:] - x0[0] - offsets  # (N, n)
-    dh = d.copy()
+    offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
+    D = x0[1:] - x0[0] - offsets  # δ, (N, n)
+    E = np.zeros_like(D)  # e = δ̂ − δ
     delta = np.empty((steps + 1, n, nx))
-    delta[0] = d
-    triggers = np.zeros((steps, n), dtype=bool)
+    delta[0] = D
+    triggers = np.empty((steps, n), dtype=bool)
+    mu = None
+    if dynamic:
+        mu = np.empty((steps + 1, n))
+        mu[0] = mu_t
+
+    def violated(ne, nq):
+        tmp = sigma * nq
+        if dynamic:
+            return theta * (ne - tmp) > mu_t
+        return ne >= tmp
+
     for t in range(steps):
-        if t == 0 or periodic:
+        H = Hs[idx[t]]
+        if periodic or is_forced[t]:
+            E[:] = 0.0
             S = np.ones(n, dtype=bool)
-            dh = d.copy()
-        else:
-            S = np.zeros(n, dtype=bool)
-            for _ in range(n):  # consistent decision: at most N rounds
-                q = -(H @ dh)
-                e = dh - d
-                viol = ~S & (np.sum(e * e, axis=1) >= sigma * np.sum(q * q, axis=1))
-                if not viol.any():
-                    break
-                S |= viol
-                dh[viol] = d[viol]
+            HX = H @ D
+            nq, ne = np.sum(HX * HX, axis=1), np.zeros(n)
+        else:  # the consistent decision of simulate (Notes, step 2)
+            ne = np.sum(E * E, axis=1)
+            HX = H @ (D + E)
+            nq = np.sum(HX * HX, axis=1)
+            S = violated(ne, nq)
+            new = S
+            while new.any():
+                E[S] = 0.0
+                ne[S] = 0.0
+                HX = H @ (D + E)
+                nq = np.sum(HX * HX, axis=1)
+                new = violated(ne, nq) & ~S
+                S = S | new
         triggers[t] = S
-        u = (-(H @ dh)) @ K.T  # u_i = K q̂_i, shape (N, m)
-        d = d @ A.T + u @ B.T
-        dh = dh @ A.T
-        delta[t + 1] = d
+        if dynamic:
+            mu_t = (1.0 - rho) * mu_t + vartheta * (sigma * nq - ne)
+            mu[t + 1] = mu_t
+        att = attacked[t]
+        U = -np.where(att[:, None], HX @ Kg.T, HX @ K.T)  # u_i = K_i q̂_i, q̂ = −HX
+        BU = U @ B.T
+        D = D @ A.T + BU
+        E = E @ A.T - BU
+        delta[t + 1] = D
     x_lead = np.empty((steps + 1, nx))
     x_lead[0] = x0[0]
     for t in range(steps):
@@ -156,22 +286,22 @@ def simulate_general(
         states=states,
         tracking_errors=delta,
         triggers=triggers,
-        mu=None,
-        attack_mask=np.zeros(steps, dtype=bool),
-        attacked=np.zeros((steps, n), dtype=bool),
-        affected=np.zeros((steps, n), dtype=bool),
+        mu=mu,
+        attack_mask=np.zeros(steps, dtype=bool) if att_mask is None else att_mask.copy(),
+        attacked=attacked,
+        affected=attacked.copy(),
         delta_star=0.0,
-        forced_steps=(0,),
-        topology=topology,
-        switches=(),
+        forced_steps=tuple(int(s) for s in forced),
+        topology=plan.topology,
+        switches=plan.switches,
         K=K.copy(),
-        kv_attacked=float(K[0, 1]),
-        trigger=trigger,
-        sequence=None,
-        gain_attack=None,
+        kv_attacked=float(Kg[0, 1]),
+        trigger=trig,
+        sequence=sequence,
+        gain_attack=gain_attack,
         steps=steps,
-        sampling_time=model.sampling_time,
-        spacing=float(spacing),
+        sampling_time=T,
+        spacing=plan.spacing,
         hold="predictor",
         control="every_step",
     )
@@ -205,17 +335,17 @@ def _from_simulate(
         raise ValueError(
             f"model {model} differs from the model the gains were designed for ({gains.model})"
         )
-    for name, value, default in (
-        ("attack", attack, None),
-        ("switch", switch, None),
-        ("hold", hold, "predictor"),
-        ("control", control, "every_step"),
-    ):
-        if value is not default and value != default:
+    for name, value, default in (("hold", hold, "predictor"), ("control", control, "every_step")):
+        if value != default:
             raise _not_supported(f"simulate(..., {name}={value!r})")
-    if hasattr(trigger, "scheme") and hasattr(trigger, "gain_design"):
-        raise _not_supported("a TriggeringDesign as trigger")
-    _ = rng  # used by the engine only to draw attacks, which are not supported here
     return simulate_general(
-        topology, gains, trigger=trigger, steps=steps, initial_state=initial_state, spacing=spacing
+        topology,
+        gains,
+        trigger=trigger,
+        attack=attack,
+        steps=steps,
+        initial_state=initial_state,
+        spacing=spacing,
+        switch=switch,
+        rng=rng,
     )
