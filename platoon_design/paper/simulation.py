@@ -19,7 +19,9 @@ state. We take **σ = 1e-3**, the round decade at the (logarithmic) centre of th
 [1.6e-4, 6.3e-3] where an independent simulation puts the broadcast count in the paper's
 range; it is not fitted to any published number. Case 2 uses the paper's ρ = 0.1, ϑ = 0.6,
 θ = 90, μ₀ = 20 with the same σ. Broadcast counts are chaotic in σ and even in the rounding
-of the arithmetic (±30 per vehicle), so they are reported, never matched.
+of the arithmetic, so they are reported, never matched: :func:`sensitivity` measures how much
+they move when the initial positions move by ``PERTURBATION`` metres (a few runs), and the rows
+say so with the measured range.
 """
 
 from __future__ import annotations
@@ -27,22 +29,69 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from .. import AttackSequence, Topology, design_gains, spectral_radius
-from ..simulation import DynamicTrigger, StaticTrigger, TopologySwitch, simulate
+from ..simulation import (
+    DynamicTrigger,
+    StaticTrigger,
+    TopologySwitch,
+    paper_initial_state,
+    simulate,
+)
 from .gains import SWITCHED_EDGES
 from .values import agrees, printed
 
-__all__ = ["DYNAMIC", "SIGMA", "run_example1", "run_example2", "save_figures", "simulation_rows"]
+__all__ = [
+    "DYNAMIC",
+    "SIGMA",
+    "run_example1",
+    "run_example2",
+    "save_figures",
+    "sensitivity",
+    "simulation_rows",
+]
 
 #: Static threshold used for the reproduction (see the module docstring for the reason).
 SIGMA = 1e-3
 #: The paper's dynamic parameters (Example 1, case 2).
 DYNAMIC = {"rho": 0.1, "vartheta": 0.6, "theta": 90.0, "mu0": 20.0}
 
-CHAOTIC = (
-    "broadcast counts are chaotic in σ and in rounding (±30 per vehicle); the paper's σ is not "
-    f"derivable (its formula gives ~1e-13), σ = {SIGMA:g} is a round value, not fitted"
-)
+#: Size (m) of the initial-position perturbations of :func:`sensitivity`, and how many runs.
+PERTURBATION, ENSEMBLE = 1e-9, 8
+
+
+def _chaotic(spread: dict) -> str:
+    return (
+        "broadcast counts are chaotic in σ and in rounding: moving the initial positions by "
+        f"{PERTURBATION:g} m ({ENSEMBLE} runs) moves the average over "
+        f"[{spread['average'][0]:.1f}, {spread['average'][1]:.1f}] and first consensus over "
+        f"[{spread['consensus'][0]:.1f}, {spread['consensus'][1]:.1f}] s; the paper's σ is not "
+        f"derivable (its formula gives ~1e-13), σ = {SIGMA:g} is a round value, not fitted"
+    )
+
+
+def sensitivity(case: str, *, runs: int = ENSEMBLE, size: float = PERTURBATION, seed: int = 0):
+    """Range of the average broadcasts and first consensus time over perturbed initial states.
+
+    Each run moves every initial position of :func:`~platoon_design.paper_initial_state` by
+    ``size`` metres times a standard normal draw (seeded), then runs :func:`run_example1`.
+
+    Returns
+    -------
+    dict
+        ``{"average": (min, max), "consensus": (min, max)}``.
+    """
+    rng = np.random.default_rng(seed)
+    x0 = paper_initial_state()
+    avg, tc = [], []
+    for _ in range(runs):
+        x = x0.copy()
+        x[:, 0] += size * rng.standard_normal(x.shape[0])
+        res = run_example1(case, initial_state=x)
+        avg.append(res.average_count)
+        tc.append(res.consensus_time())
+    return {"average": (min(avg), max(avg)), "consensus": (min(tc), max(tc))}
 
 
 def _row(quantity, paper, toolbox, ok: bool, why: str) -> dict:
@@ -55,13 +104,21 @@ def _row(quantity, paper, toolbox, ok: bool, why: str) -> dict:
     }
 
 
-def run_example1(case: str, *, control: str = "every_step", hold: str = "predictor"):
+def run_example1(
+    case: str, *, control: str = "every_step", hold: str = "predictor", initial_state=None
+):
     """Example 1, ``case`` ``"static"`` or ``"dynamic"``, under the reference attack."""
     topo = Topology.bidirectional(6)
     gains = design_gains(topo, xi=0.98**0.5)
     trig = StaticTrigger(SIGMA) if case == "static" else DynamicTrigger(SIGMA, **DYNAMIC)
     return simulate(
-        topo, gains, trigger=trig, attack=AttackSequence.reference(), control=control, hold=hold
+        topo,
+        gains,
+        trigger=trig,
+        attack=AttackSequence.reference(),
+        control=control,
+        hold=hold,
+        initial_state=initial_state,
     )
 
 
@@ -99,6 +156,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
     runs = {case: run_example1(case) for case in ("static", "dynamic")}
     held = {case: run_example1(case, control="held") for case in ("static", "dynamic")}
     for case, res in runs.items():
+        chaotic = _chaotic(sensitivity(case))
         p = printed("simulation", case)
         label = "case 1 (static)" if case == "static" else "case 2 (dynamic)"
         tc = res.consensus_time()
@@ -109,7 +167,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
                 _fmt_counts(table_i[case]),
                 _fmt_counts(q),
                 [int(v) for v in q] == table_i[case],
-                CHAOTIC,
+                chaotic,
             )
         )
         rows.append(
@@ -118,7 +176,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
                 float(p["average"]),
                 round(res.average_count, 1),
                 agrees(p["average"], res.average_count),
-                CHAOTIC,
+                chaotic,
             )
         )
         stays = res.consensus_time(rule="stays")
