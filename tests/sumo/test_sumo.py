@@ -149,17 +149,22 @@ def test_fidelity_a_equals_simulate_on_the_zoh_model(zoh_gains, name):
 
 @pytest.mark.parametrize("name", list(TRIGGERS))
 def test_fidelity_a_equals_simulate_on_the_zoh_model_attacked_and_switched(zoh_gains, name):
-    """The same with the attack bursts and the switch, once simulate runs them on the ZOH
-    model (until then a visible skip naming simulate's NotSupportedError; the ZOH reference
-    loop above covers these cases)."""
+    """The same with the attack bursts and the switch: :func:`simulate` on the ZOH model (its
+    general-model path) and SUMO agree broadcast for broadcast and to 1e-6 m over 500 steps;
+    the comparison is well posed on this model too (a 1e-12 m perturbation moves simulate's
+    run by < 1e-7 m) and the triggered rules do skip broadcasts."""
     kw = {"trigger": TRIGGERS[name], **scenario()}
-    try:
-        tb = simulate(BD, zoh_gains, initial_state=paper_initial_state(), **kw)
-    except NotSupportedError as exc:
-        pytest.skip(f"simulate does not run this case on the ZOH model yet: {exc}")
+    x0 = paper_initial_state()
+    tb = simulate(BD, zoh_gains, initial_state=x0, **kw)
+    x0[1, 0] += 1e-12
+    assert np.abs(simulate(BD, zoh_gains, initial_state=x0, **kw).states - tb.states).max() < 1e-7
     su = simulate_sumo(zoh_gains, **kw)
     assert np.array_equal(su.triggers, tb.triggers)
+    assert np.array_equal(su.affected, tb.affected) and tb.attacked.sum() == 18 * 6
+    assert su.forced_steps == tb.forced_steps == (0, 215)
     assert np.abs(su.states - tb.states).max() < 1e-6
+    if name != "periodic":  # skipped broadcasts at these σ: 25 static, 217 dynamic
+        assert tb.counts.sum() < 6 * (STEPS - 1) - 20
 
 
 def test_fidelity_b_is_the_stated_engine_model(gains):
