@@ -42,6 +42,12 @@ def _ints(text: str) -> list:
 
 
 # ---------------------------------------------------------------------------- help text
+#: The search's algorithm and time limit (also offered by ``mitigate``).
+_SEARCH_ALGORITHM = (
+    ("--search-method", "search.method", "exact branch and bound or heuristic", {}),
+    ("--time-limit", "search.time_limit", "seconds", {}),
+)
+
 #: group → ``(flag, config key, help, extra argparse keywords)``. Types, choices and
 #: defaults are not written here: they come from the schema and the API.
 _HELP: dict[str, list[tuple[str, str, str, dict]]] = {
@@ -224,13 +230,9 @@ _HELP: dict[str, list[tuple[str, str, str, dict]]] = {
             {},
         ),
         ("--top", "search.top", "candidates to return", {}),
-        ("--search-method", "search.method", "exact branch and bound or heuristic", {}),
-        ("--time-limit", "search.time_limit", "seconds", {}),
+        *_SEARCH_ALGORITHM,
     ],
-    "search_mitigate": [
-        ("--search-method", "search.method", "exact branch and bound or heuristic", {}),
-        ("--time-limit", "search.time_limit", "seconds", {}),
-    ],
+    "search_mitigate": list(_SEARCH_ALGORITHM),
     "mitigate": [
         (
             "--ignore-consensus-window",
