@@ -14,7 +14,7 @@ the state is exactly at consensus) are computed exactly by both paths, since ``0
 exact.
 
 Hot cases only: static, dynamic and periodic rules, both holds, both control modes, attacks
-as masks, switches, the paper's double integrator, no envelope check. Everything else keeps the
+as masks, switches, the paper's double integrator, no envelope check, ``N ≤`` :data:`MAX_N`. Everything else keeps the
 numpy path. ``PLATOON_DESIGN_NO_NUMBA=1`` in the environment, or setting :data:`ENABLED` to
 ``False``, forces the fallback.
 """
@@ -36,9 +36,14 @@ except ImportError:  # pragma: no cover - exercised by the fallback test via ENA
 ENABLED = AVAILABLE and os.environ.get("PLATOON_DESIGN_NO_NUMBA", "") in ("", "0")
 
 
-def enabled() -> bool:
-    """True when the compiled kernel is available and switched on."""
-    return AVAILABLE and ENABLED
+#: Largest platoon the kernel is used for: above it the numpy step (sparse ``H`` products)
+#: is faster for large N (sparse products; N = 10⁴ was measured when the kernel was written).
+MAX_N = 256
+
+
+def enabled(n: int = 1) -> bool:
+    """True when the compiled kernel is available, switched on, and used for ``n`` followers."""
+    return AVAILABLE and ENABLED and n <= MAX_N
 
 
 def csr_stack(topologies) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -482,7 +482,7 @@ class _BatchLoop:
         B, n = self.x0.shape[0], self.plan.n
         from . import _kernel
 
-        if self.check is None and _kernel.enabled():  # fused kernel, all scenarios at once
+        if self.check is None and _kernel.enabled(n):  # fused kernel, all scenarios at once
             _kernel.run_batch(
                 self.plan, self.masks_T, self.stops, self.delta0, self.x0[:, 0, 1], self
             )

@@ -267,7 +267,7 @@ def _run_single(plan: _Plan, delta0, v0: float, att_mask, attacked, forced):
     """One scenario through the shared step: ``(δ, triggers, affected, μ or None, lag)``."""
     from . import _kernel
 
-    if _kernel.enabled():  # the fused kernel: same operations, compiled (numba)
+    if _kernel.enabled(plan.n):  # the fused kernel: same operations, compiled (numba)
         return _kernel.run_single(plan, delta0, v0, att_mask)
     n, steps = plan.n, plan.steps
     st = _Stepper(plan, delta0[None], np.array([v0]))
