@@ -2,20 +2,25 @@ r"""Fused per-step kernel (numba), used by :func:`simulate` and :func:`simulate_
 is importable (extra ``fast``); the numpy step of :class:`.engine._Stepper` is the fallback and
 the reference.
 
-The kernel runs scenario by scenario (the outer loop, compiled), and inside a scenario step by
-step the very operations of :class:`.engine._Stepper` in the same order (the consistent
-decision in rounds, the dynamic ``μ`` update, the inputs, the hold rule), on vectors of length
-``N`` that stay in registers / L1. ``H`` is applied row by row from its CSR form (the nonzeros
-of row ``i`` in column order). The only difference from the numpy path is the summation order
-of ``(H x)_i`` (BLAS may block and fuse it): results agree to rounding (tested to 1e-12
-relative), and a broadcast decision can only differ when ``‖e_i‖²`` and ``σ‖q̂_i‖²`` agree to the
-last bits — exact ties (e.g. ``0 ≥ 0`` when a vehicle and its neighbours have just broadcast and
-the state is exactly at consensus) are computed exactly by both paths, since ``0·h`` sums are
-exact.
+Two compiled functions run the very operations of :class:`.engine._Stepper` in the same order
+(the consistent decision in rounds, the dynamic ``μ`` update, the inputs, the hold rule):
+:func:`_run` for one scenario (step by step on vectors of length ``N``, recording the traces
+of :func:`simulate`), and :func:`_run_vec` for a batch, in chunks of :data:`CHUNK` scenarios
+with arrays ``(N, CHUNK)`` (the numpy layout): each pass over a chunk is one branch-free loop
+over scenarios that the compiler vectorises; the second decision round runs on all columns,
+further rounds column by column where a vehicle went on. ``H`` is applied row by row from its
+CSR form (the nonzeros of row ``i`` in column order). The only difference from the numpy path
+is the summation order of ``(H x)_i`` (BLAS may block it differently): results agree to
+rounding (tested to 1e-12 of the run's scale), and a broadcast decision can only differ when
+``‖e_i‖²`` and ``σ‖q̂_i‖²`` agree to the last bits — exact ties (e.g. ``0 ≥ 0`` when a vehicle
+and its neighbours have just broadcast and the state is exactly at consensus) are computed
+exactly by both paths, since the terms are formed by the same products and ``0·h`` sums are
+exact. On a diverging run rounding is amplified and decisions can part after many steps
+(both paths are then equally accurate).
 
 Hot cases only: static, dynamic and periodic rules, both holds, both control modes, attacks
-as masks, switches, the paper's double integrator, no envelope check, ``N ≤`` :data:`MAX_N`. Everything else keeps the
-numpy path. ``PLATOON_DESIGN_NO_NUMBA=1`` in the environment, or setting :data:`ENABLED` to
+as masks, switches, the paper's double integrator, no envelope check, ``N ≤`` :data:`MAX_N`.
+Everything else keeps the numpy path. ``PLATOON_DESIGN_NO_NUMBA=1`` in the environment, or setting :data:`ENABLED` to
 ``False``, forces the fallback.
 """
 
