@@ -95,11 +95,14 @@ def test_sigma_zero_is_the_periodic_rule_from_the_papers_state(bd6, path, hold):
 @pytest.mark.parametrize("hold", ["predictor", "zoh"])
 def test_sigma_zero_batch_broadcasts_every_step(bd6, path, hold):
     topo, gd = bd6
-    x0 = np.stack([equilibrium(6), equilibrium(6, speed=10.0), paper_initial_state()])
-    res = simulate_batch(
-        topo, gd, trigger=StaticTrigger(0.0), steps=STEPS, initial_state=x0, hold=hold
-    )
-    np.testing.assert_array_equal(res.counts, np.full((3, topo.n), STEPS - 1))
+    # equilibria only: a scenario away from it would start a second round of the decision in
+    # the whole chunk, and that round alone would already make the others broadcast
+    x0 = np.stack([equilibrium(6, speed=v) for v in (0.0, 10.0, 12.0)])
+    for start in (x0, np.stack([paper_initial_state(), *x0])):
+        res = simulate_batch(
+            topo, gd, trigger=StaticTrigger(0.0), steps=STEPS, initial_state=start, hold=hold
+        )
+        np.testing.assert_array_equal(res.counts, np.full((len(start), topo.n), STEPS - 1))
 
 
 def test_sigma_zero_broadcasts_every_step_for_a_general_model():
