@@ -50,7 +50,13 @@ def sections() -> list[Section]:
         if not info.ispkg:
             continue
         mod = importlib.import_module(f"{PACKAGE}.{info.name}")
-        names = _public(getattr(mod, "__all__", ()))
+        # a name another subpackage re-exports (tolerance's DwellTime is attacks') is
+        # documented once, on the first (alphabetical) subpackage that exports it
+        names = tuple(
+            n
+            for n in _public(getattr(mod, "__all__", ()))
+            if id(getattr(mod, n)) not in in_subpackage
+        )
         if names:
             subpackages.append(Section(mod.__name__, tuple(sorted(names)), mod.__name__))
             in_subpackage.update(id(getattr(mod, n)) for n in names)
