@@ -321,18 +321,17 @@ def _run_vec(
                 Dp[i, b] = Dp0[i, lo + b]
                 Dv[i, b] = Dv0[i, lo + b]
                 mu[i, b] = mu0[i]
-        for t in range(steps + 1):
-            Et = E[t, lo:hi]
+        Et = E[0, lo:hi]
+        for b in range(c):
+            Et[b] = 0.0
+        for i in range(n):
+            Dvi, nei = Dv[i], ne[i]
             for b in range(c):
-                Et[b] = 0.0
-            for i in range(n):
-                Dvi = Dv[i]
-                for b in range(c):
-                    a = abs(Dvi[b])
-                    e = Et[b]
-                    Et[b] = a if (a > e) | (a != a) else e
-            if t == steps:
-                break
+                a = abs(Dvi[b])
+                e = Et[b]
+                Et[b] = a if (a > e) | (a != a) else e
+                nei[b] = 0.0
+        for t in range(steps):
             k = idx[t]
             # --- the consistent decision
             if forced[t] or periodic:
@@ -341,12 +340,7 @@ def _run_vec(
                 ne[:, :] = 0.0
                 S[:, :] = True
                 _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-            else:
-                for i in range(n):
-                    for b in range(c):
-                        a = Ep[i, b] * Ep[i, b]
-                        d = Ev[i, b] * Ev[i, b]
-                        ne[i, b] = a + d
+            else:  # ne = ‖e‖² was computed at the end of the previous step
                 _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
                 nv = 0
                 for i in range(n):
@@ -460,9 +454,12 @@ def _run_vec(
                     for b in range(c):
                         ci[b] += Si[b]
             aff_any[t, lo:hi] = anyc
-            # --- propagate
+            # --- propagate; then ‖e‖² and max |δ_v| of the next step
+            Et = E[t + 1, lo:hi]
+            for b in range(c):
+                Et[b] = 0.0
             for i in range(n):
-                Epi, Evi, Dpi, Dvi, Ui = Ep[i], Ev[i], Dp[i], Dv[i], U[i]
+                Epi, Evi, Dpi, Dvi, Ui, nei = Ep[i], Ev[i], Dp[i], Dv[i], U[i], ne[i]
                 if predictor:
                     for b in range(c):
                         Epi[b] = Epi[b] + Evi[b] * T
@@ -473,8 +470,17 @@ def _run_vec(
                 for b in range(c):
                     Dpi[b] = Dpi[b] + Dvi[b] * T
                     tmp = Ui[b] * T
-                    Evi[b] = Evi[b] - tmp
-                    Dvi[b] = Dvi[b] + tmp
+                    ev = Evi[b] - tmp
+                    dv = Dvi[b] + tmp
+                    Evi[b] = ev
+                    Dvi[b] = dv
+                    ep = Epi[b]
+                    a = ep * ep
+                    d = ev * ev
+                    nei[b] = a + d
+                    a = abs(dv)
+                    e = Et[b]
+                    Et[b] = a if (a > e) | (a != a) else e
         for b in range(c):
             f = 0.0
             m = E[steps, lo + b]
