@@ -284,3 +284,13 @@ def test_paper_vs_rigorous_rows(gd):
     assert by["budget"]["paper_formula"] > 1  # (25) as printed is not even a fraction
     assert by["condition_62"]["paper_formula"] == (False, False)
     assert json.dumps(rows, allow_nan=False)  # docs can serialise it
+
+
+def test_repr_without_a_growth_rate_says_none_once():
+    # issue 16.8: "gamma=None/step (None/s)" in the repr of a decay-only design
+    from platoon_design import Topology, design_gains, design_triggering
+
+    td = design_triggering(design_gains(Topology.bidirectional(3)), attack=None, sigma=1e-6)
+    text = repr(td)
+    assert td.gamma is None and "gamma=None," in text and "None/step" not in text
+    assert f"alpha={td.alpha:.6g}/step" in text

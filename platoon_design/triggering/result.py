@@ -106,12 +106,15 @@ class TriggeringDesign:
         def f(v):
             return "None" if v is None else f"{v:.6g}"
 
+        def rate(v, per_second):  # "None", not "None/step (None/s)", when there is no rate
+            return "None" if v is None else f"{f(v)}/step ({f(per_second)}/s)"
+
         extra = "" if self.sound else ", sound=False (as published)"
         mult = "" if self.multipliers is None else f", multipliers={self.multipliers!r}"
         return (
             f"TriggeringDesign(scheme={self.scheme!r}, certificate={self.certificate!r}{mult}, "
-            f"sigma={f(self.sigma)}, alpha={f(self.alpha)}/step ({f(self.alpha_per_second)}/s), "
-            f"gamma={f(self.gamma)}/step ({f(self.gamma_per_second)}/s), budget={f(self.budget)}{extra})"
+            f"sigma={f(self.sigma)}, alpha={rate(self.alpha, self.alpha_per_second)}, "
+            f"gamma={rate(self.gamma, self.gamma_per_second)}, budget={f(self.budget)}{extra})"
         )
 
     # ------------------------------------------------------------------ JSON
