@@ -187,7 +187,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
         )
         rows.append(
             _row(
-                f"{label}: consensus time, first max|v_i - v_0| < 1e-2 (s)",
+                f"{label}: consensus time, first max|vᵢ − v₀| < 10⁻² (s)",
                 float(p["consensus"]),
                 round(tc, 1),
                 agrees(p["consensus"], tc),
@@ -217,7 +217,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
                 agrees(p["delta_star"], h.delta_star),
                 "measured with control='held' (inputs held between own broadcasts); with the default "
                 "control='every_step' Δ* = 0 by construction. The held-input loop with the predictor "
-                "hold does not reach consensus (final max|v_i - v_0| = "
+                "hold does not reach consensus (final max|vᵢ − v₀| = "
                 f"{h.consensus_error[-1]:.2g}), so this Δ* comes from a different loop than the "
                 f"counts; with the literal zoh hold the held loop converges but broadcasts "
                 f"{hz.average_count:.0f} times per vehicle and Δ* = {hz.delta_star:.2g} s",
@@ -228,7 +228,7 @@ def simulation_rows(output_dir=None) -> list[dict]:
     e_free = float(free.consensus_error[-1])
     rows.append(
         _row(
-            "Example 2, no switch: max|v_i - v_0| at 100 s",
+            "Example 2, no switch: max|vᵢ − v₀| at 100 s",
             f"diverges (kv = 3.25 > {printed('gains', 'lemma1_bd')})",
             f"{e_free:.2e}",
             e_free > 1e10,
@@ -241,11 +241,11 @@ def simulation_rows(output_dir=None) -> list[dict]:
     e43, e100 = float(rec.consensus_error[215]), float(rec.consensus_error[-1])
     rows.append(
         _row(
-            "Example 2, switch at 43 s: max|v_i - v_0| at 43 s -> 100 s",
+            "Example 2, switch at 43 s: max|vᵢ − v₀| at 43 s → 100 s",
             "stable",
-            f"{e43:.3g} -> {e100:.3g} (rho = {rho:.5f})",
+            f"{e43:.3g} → {e100:.3g} (ρ = {rho:.5f})",
             e100 < e43 and rho < 1,
-            "kv = 3.25 lies inside the switched topology's window; slow decay (rho close to 1)",
+            "k_v = 3.25 lies inside the switched topology's window; slow decay (ρ close to 1)",
         )
     )
 
