@@ -30,7 +30,8 @@ test: $(STAMP)
 	MPLBACKEND=Agg $(PY) -m pytest -rs
 
 lint: $(STAMP)
-	$(PY) -m ruff check platoon_design tests examples benchmarks
+	$(PY) -m ruff check platoon_design tests examples benchmarks tools docs/_ext
+	$(PY) -m ruff format --check platoon_design tests examples benchmarks tools docs/_ext
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do echo "== $$b"; MPLBACKEND=Agg $(PY) $$b || exit 1; done

@@ -49,7 +49,10 @@ def table(rows: list[tuple], header: tuple) -> None:
     cells = [tuple(str(c) for c in r) for r in [header, *rows]]
     widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
     for k, r in enumerate(cells):
-        print("  " + "  ".join(c.rjust(w) if k else c.ljust(w) for c, w in zip(r, widths, strict=True)))
+        print(
+            "  "
+            + "  ".join(c.rjust(w) if k else c.ljust(w) for c, w in zip(r, widths, strict=True))
+        )
         if k == 0:
             print("  " + "  ".join("-" * w for w in widths))
 
@@ -66,13 +69,26 @@ def draw_topology(topology: Topology, ax, title: str) -> None:
             ax.plot(xs, -ys, color="tab:red", lw=1.4)
         else:
             ax.plot(xs, ys, color="tab:blue", lw=1.4)
-    ax.scatter(np.arange(1, n + 1), np.zeros(n), s=90 if n <= 20 else 20, color="white",
-               edgecolor="black", zorder=3)
+    ax.scatter(
+        np.arange(1, n + 1),
+        np.zeros(n),
+        s=90 if n <= 20 else 20,
+        color="white",
+        edgecolor="black",
+        zorder=3,
+    )
     ax.scatter([0], [0], s=140 if n <= 20 else 40, color="black", zorder=3)
     if n <= 20:
         for v in range(n + 1):
-            ax.annotate(str(v), (v, 0), ha="center", va="center", fontsize=7,
-                        color="white" if v == 0 else "black", zorder=4)
+            ax.annotate(
+                str(v),
+                (v, 0),
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if v == 0 else "black",
+                zorder=4,
+            )
     ax.set_title(
         f"{title}\nλmin = {topology.lambda_min:.6f}, λmax = {topology.lambda_max:.6f}, "
         f"{topology.num_links} links",
@@ -92,38 +108,61 @@ def part1() -> dict:
     bd = Topology.bidirectional(6)
     design = design_gains(bd, xi=0.98**0.5)
     kv_att = 3.25
-    print(f"  gain (16), ξ² = 0.98, W = I:  K = [{design.kp:.6f}, {design.kv:.6f}]"
-          "   (paper: [0.1259, 2.5252])")
+    print(
+        f"  gain (16), ξ² = 0.98, W = I:  K = [{design.kp:.6f}, {design.kv:.6f}]"
+        "   (paper: [0.1259, 2.5252])"
+    )
     rho_bd = spectral_radius(bd, design.model, [[design.kp, kv_att]])
     lim = BandwidthLimits(3)
     res = mitigate(design, kv_att, lim, progress=True)
     top = search_topologies(6, lim, top=5, progress=True)
     table(
         [
-            ("BD (before)", f"{bd.lambda_max:.6f}", f"{design.attack_threshold_kv:.5f}",
-             f"{rho_bd:.5f}", "unstable" if rho_bd >= 1 else "stable"),
-            ("switched (found)", f"{res.lambda_max:.6f}", f"{res.kv_high:.5f}",
-             f"{res.attacked_spectral_radius:.5f}",
-             "stable" if res.stable_under_attack else "unstable"),
+            (
+                "BD (before)",
+                f"{bd.lambda_max:.6f}",
+                f"{design.attack_threshold_kv:.5f}",
+                f"{rho_bd:.5f}",
+                "unstable" if rho_bd >= 1 else "stable",
+            ),
+            (
+                "switched (found)",
+                f"{res.lambda_max:.6f}",
+                f"{res.kv_high:.5f}",
+                f"{res.attacked_spectral_radius:.5f}",
+                "stable" if res.stable_under_attack else "unstable",
+            ),
         ],
         ("topology", "λmax", "Lemma 1 kv_high", "ρ at kv=3.25", "under attack"),
     )
-    print(f"  Lemma 1 target: λmax < 2/(T(kv − T·kp/2)) = {res.lambda_max_target:.6f}; "
-          f"margin {res.margin:.6f}")
-    print(f"  paper: 2.67 (BD) and 3.85 (switched); the switched value computes to "
-          f"{res.kv_high:.5f} — the paper's 3.85 is a slip")
+    print(
+        f"  Lemma 1 target: λmax < 2/(T(kv − T·kp/2)) = {res.lambda_max_target:.6f}; "
+        f"margin {res.margin:.6f}"
+    )
+    print(
+        f"  paper: 2.67 (BD) and 3.85 (switched); the switched value computes to "
+        f"{res.kv_high:.5f} — the paper's 3.85 is a slip"
+    )
     s = res.search
-    print(f"  search: {s.method}, candidate links {s.num_candidate_links} "
-          f"(2^{s.num_candidate_links} link sets), nodes {s.nodes_explored}, "
-          f"lower bound {s.lower_bound:.6f}, gap {s.gap:.2e}, proven optimal: {s.proven_optimal}")
-    print(f"  window kept: {res.window['rule']}, λmin > {res.window['lambda_min_floor']:.6f} "
-          f"(switched λmin = {res.lambda_min:.6f}), satisfied: {res.window['satisfied']}")
+    print(
+        f"  search: {s.method}, candidate links {s.num_candidate_links} "
+        f"(2^{s.num_candidate_links} link sets), nodes {s.nodes_explored}, "
+        f"lower bound {s.lower_bound:.6f}, gap {s.gap:.2e}, proven optimal: {s.proven_optimal}"
+    )
+    print(
+        f"  window kept: {res.window['rule']}, λmin > {res.window['lambda_min_floor']:.6f} "
+        f"(switched λmin = {res.lambda_min:.6f}), satisfied: {res.window['satisfied']}"
+    )
     print(f"  found links: {list(res.topology.links)}")
-    print("  the five best topologies within range 3 (exact list: "
-          f"{top.complete}, {top.nodes_explored} nodes, {top.elapsed:.2f} s):")
+    print(
+        "  the five best topologies within range 3 (exact list: "
+        f"{top.complete}, {top.nodes_explored} nodes, {top.elapsed:.2f} s):"
+    )
     table(
-        [(k + 1, f"{c.lambda_max:.6f}", f"{c.lambda_min:.6f}", c.num_links, list(c.links))
-         for k, c in enumerate(top.candidates)],
+        [
+            (k + 1, f"{c.lambda_max:.6f}", f"{c.lambda_min:.6f}", c.num_links, list(c.links))
+            for k, c in enumerate(top.candidates)
+        ],
         ("rank", "λmax", "λmin", "#links", "link set"),
     )
 
@@ -133,19 +172,36 @@ def part1() -> dict:
     attack = (AttackSequence(((200, steps),), steps), GainAttack(attacked_kv=kv_att))
     trig = PeriodicTrigger()
     no_switch = simulate(bd, design, trigger=trig, attack=attack, steps=steps, initial_state=x0)
-    switched = simulate(bd, design, trigger=trig, attack=attack, steps=steps, initial_state=x0,
-                        switch=TopologySwitch(215, res.topology))
+    switched = simulate(
+        bd,
+        design,
+        trigger=trig,
+        attack=attack,
+        steps=steps,
+        initial_state=x0,
+        switch=TopologySwitch(215, res.topology),
+    )
     long_steps = 1500
     attack_long = (AttackSequence(((200, long_steps),), long_steps), GainAttack(attacked_kv=kv_att))
-    switched_long = simulate(bd, design, trigger=trig, attack=attack_long, steps=long_steps,
-                             initial_state=x0, switch=TopologySwitch(215, res.topology))
+    switched_long = simulate(
+        bd,
+        design,
+        trigger=trig,
+        attack=attack_long,
+        steps=long_steps,
+        initial_state=x0,
+        switch=TopologySwitch(215, res.topology),
+    )
     print("  simulation (time-triggered broadcasts, control every step), max_i |v_i − v_0| (m/s):")
     at = [40, 43, 60, 80, 100]
     table(
         [
             ("no switch", *(f"{no_switch.consensus_error[int(t / 0.2)]:.3e}" for t in at), "—"),
-            ("switch at 43 s", *(f"{switched.consensus_error[int(t / 0.2)]:.3e}" for t in at),
-             f"{switched_long.consensus_error[-1]:.3e}"),
+            (
+                "switch at 43 s",
+                *(f"{switched.consensus_error[int(t / 0.2)]:.3e}" for t in at),
+                f"{switched_long.consensus_error[-1]:.3e}",
+            ),
         ],
         ("", *(f"t = {t} s" for t in at), "t = 300 s"),
     )
@@ -159,7 +215,9 @@ def part1() -> dict:
     fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.0), layout="constrained")
     t = no_switch.times
     for i in range(6):
-        axes[0].semilogy(t, np.abs(no_switch.velocity_errors[:, i]) + 1e-12, lw=1, label=f"vehicle {i + 1}")
+        axes[0].semilogy(
+            t, np.abs(no_switch.velocity_errors[:, i]) + 1e-12, lw=1, label=f"vehicle {i + 1}"
+        )
         axes[1].plot(t, switched.velocity_errors[:, i], lw=1, label=f"vehicle {i + 1}")
     for ax in axes:
         ax.axvline(40, color="tab:red", ls=":", lw=1)
@@ -184,33 +242,71 @@ def part2() -> None:
     lim = BandwidthLimits(2, max_degree=3)
     free = search_topologies(n, lim, top=1, progress=True)
     floor = 1.01 * free.lambda_min  # ask for a platoon 1 % faster to converge than the optimum
-    exact = search_topologies(n, lim, lambda_min_floor=floor, top=1, method="exact",
-                              time_limit=20, progress=True)
-    heur = search_topologies(n, lim, lambda_min_floor=floor, top=1, method="heuristic",
-                             progress=True)
-    front = pareto_topologies(n, lim, lambda_min_floor=floor, method="exact", time_limit=20,
-                              progress=True)
+    exact = search_topologies(
+        n, lim, lambda_min_floor=floor, top=1, method="exact", time_limit=20, progress=True
+    )
+    heur = search_topologies(
+        n, lim, lambda_min_floor=floor, top=1, method="heuristic", progress=True
+    )
+    front = pareto_topologies(
+        n, lim, lambda_min_floor=floor, method="exact", time_limit=20, progress=True
+    )
     rows = []
-    for name, r in (("no floor", free), (f"λmin ≥ {floor:.6f}", exact),
-                    (f"λmin ≥ {floor:.6f}", heur)):
-        rows.append((name, r.method, f"{r.lambda_max:.6f}", f"{r.lambda_min:.6f}",
-                     r.best.num_links, f"{r.lower_bound:.6f}", f"{r.gap:.2e}", r.proven_optimal,
-                     f"{r.elapsed:.2f}"))
-    table(rows, ("constraint", "method", "λmax", "λmin", "links", "lower bound", "gap",
-                 "proven", "time (s)"))
-    print(f"  Pareto front above the floor: {len(front.points)} points, proven: {front.proven}, "
-          f"{front.nodes_explored} nodes, {front.elapsed:.2f} s")
+    for name, r in (
+        ("no floor", free),
+        (f"λmin ≥ {floor:.6f}", exact),
+        (f"λmin ≥ {floor:.6f}", heur),
+    ):
+        rows.append(
+            (
+                name,
+                r.method,
+                f"{r.lambda_max:.6f}",
+                f"{r.lambda_min:.6f}",
+                r.best.num_links,
+                f"{r.lower_bound:.6f}",
+                f"{r.gap:.2e}",
+                r.proven_optimal,
+                f"{r.elapsed:.2f}",
+            )
+        )
+    table(
+        rows,
+        (
+            "constraint",
+            "method",
+            "λmax",
+            "λmin",
+            "links",
+            "lower bound",
+            "gap",
+            "proven",
+            "time (s)",
+        ),
+    )
+    print(
+        f"  Pareto front above the floor: {len(front.points)} points, proven: {front.proven}, "
+        f"{front.nodes_explored} nodes, {front.elapsed:.2f} s"
+    )
     sel = front.points[:: max(1, len(front.points) // 8)]
-    table([(f"{p.lambda_max:.6f}", f"{p.lambda_min:.6f}", p.num_links) for p in sel],
-          ("λmax", "λmin", "links"))
+    table(
+        [(f"{p.lambda_max:.6f}", f"{p.lambda_min:.6f}", p.num_links) for p in sel],
+        ("λmax", "λmin", "links"),
+    )
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2), layout="constrained")
     lm = [p.lambda_max for p in front.points]
     ln = [p.lambda_min for p in front.points]
     ax.step(lm, ln, where="post", color="tab:blue", lw=1)
     ax.scatter(lm, ln, s=14, color="tab:blue", label=f"Pareto front (exact, {len(lm)} points)")
-    ax.scatter([free.lambda_max], [free.lambda_min], marker="*", s=120, color="tab:green",
-               label="smallest λmax, no floor (2 balanced paths)")
+    ax.scatter(
+        [free.lambda_max],
+        [free.lambda_min],
+        marker="*",
+        s=120,
+        color="tab:green",
+        label="smallest λmax, no floor (2 balanced paths)",
+    )
     ax.axhline(floor, color="tab:red", ls=":", label=f"λmin floor {floor:.5f}")
     ax.set_xlabel("λmax(H)   (smaller: larger Lemma 1 bound on k_v)")
     ax.set_ylabel("λmin(H)   (larger: faster consensus)")
@@ -236,10 +332,21 @@ def part3() -> None:
         lim = BandwidthLimits(3)
         floor = None if floor_factor is None else floor_factor * pinned_path_lambda_min(-(-n // 3))
         r = search_topologies(n, lim, lambda_min_floor=floor, top=1, progress=True)
-        rows.append((n, "—" if floor is None else f"{floor:.3e}", r.method, f"{r.lambda_max:.6f}",
-                     f"{r.lower_bound:.6f}", f"{r.gap:.2e}", r.proven_optimal, f"{r.elapsed:.2f}"))
-    table(rows, ("N", "λmin floor", "method", "λmax", "certified bound", "gap", "proven",
-                 "time (s)"))
+        rows.append(
+            (
+                n,
+                "—" if floor is None else f"{floor:.3e}",
+                r.method,
+                f"{r.lambda_max:.6f}",
+                f"{r.lower_bound:.6f}",
+                f"{r.gap:.2e}",
+                r.proven_optimal,
+                f"{r.elapsed:.2f}",
+            )
+        )
+    table(
+        rows, ("N", "λmin floor", "method", "λmax", "certified bound", "gap", "proven", "time (s)")
+    )
 
 
 def main() -> int:
@@ -249,7 +356,10 @@ def main() -> int:
     part2()
     part3()
     print()
-    print(f"figures in {OUT}: " + ", ".join(sorted(p.name for p in OUT.glob("optimal_topology_*.png"))))
+    print(
+        f"figures in {OUT}: "
+        + ", ".join(sorted(p.name for p in OUT.glob("optimal_topology_*.png")))
+    )
     print(f"total {time.perf_counter() - T0:.1f} s")
     return 0
 

@@ -87,6 +87,19 @@ def check_int(
     return value
 
 
+def check_rng(name: str, rng) -> np.random.Generator:
+    """A ``numpy.random.Generator`` from ``None``, a non-negative int seed or a Generator."""
+    if isinstance(rng, numbers.Integral) and not isinstance(rng, bool):
+        if rng < 0:
+            raise ValueError(f"{name} must be a non-negative int seed, got {rng}")
+        return np.random.default_rng(int(rng))
+    if rng is None or isinstance(rng, np.random.Generator):
+        return np.random.default_rng(rng)
+    raise TypeError(
+        f"{name} must be None, an int seed or a numpy Generator, got {type(rng).__name__}"
+    )
+
+
 def check_choice(name: str, value, choices: Iterable[str]) -> str:
     """Validate that ``value`` is one of the string ``choices``."""
     choices = tuple(choices)

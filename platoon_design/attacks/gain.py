@@ -3,7 +3,7 @@ r"""The gain-modification attack of eq. (20). Conventions: :mod:`platoon_design.
 from __future__ import annotations
 
 import numbers
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,6 +104,8 @@ class GainAttack:
 
     @classmethod
     def from_dict(cls, data: dict) -> GainAttack:
+        if not isinstance(data, Mapping):
+            return _serial.from_dict(cls, data)  # the codec's typed error for a non-mapping
         data = dict(data)
         if data.get("attacked_kv") is not None:
             data["gain_offset"] = None  # attacked_kv wins, as the constructor requires one

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _serial
-from .._checks import check_int, check_real
+from .._checks import check_int, check_real, check_rng
 from .budget import AttackBudget
 
 __all__ = ["MAX_STEPS", "AttackSequence"]
@@ -91,11 +91,18 @@ class AttackSequence:
         steps = _check_steps("steps", self.steps)
         T = check_real("sampling_time", self.sampling_time, low=0.0, low_open=True)
         ivs = []
+        if isinstance(self.intervals, (str, bytes)) or not hasattr(self.intervals, "__iter__"):
+            raise TypeError(
+                "intervals must be a sequence of (start, stop) pairs, got "
+                f"{type(self.intervals).__name__}"
+            )
         for iv in self.intervals:
             try:
                 a, b = iv
             except (TypeError, ValueError):
-                raise TypeError(f"each interval must be a pair (start, stop), got {iv!r}") from None
+                raise TypeError(
+                    f"intervals: each interval must be a pair (start, stop), got {iv!r}"
+                ) from None
             a = check_int("interval start", a, low=0)
             b = check_int("interval stop", b, low=0)
             if not a < b <= steps:
@@ -223,7 +230,7 @@ class AttackSequence:
         steps = _check_steps("steps", steps)
         T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
         intensity = check_real("intensity", intensity, low=0.0, low_open=True)
-        rng = np.random.default_rng(rng)
+        rng = check_rng("rng", rng)
         sb = budget.per_step(T)
         max_len = sb.max_length if max_length is None else max_length
         max_len = check_int("max_length", max_len, low=1)

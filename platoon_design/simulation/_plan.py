@@ -9,13 +9,20 @@ masks is checked here once, with the argument named in the error, and frozen int
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import as_array, check_choice, check_int, check_real, check_same_gain, check_type
+from .._checks import (
+    as_array,
+    check_choice,
+    check_int,
+    check_real,
+    check_rng,
+    check_same_gain,
+    check_type,
+)
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..errors import ResourceLimitError, TopologyError
 from ..model import PlatoonModel
@@ -186,13 +193,7 @@ def _attack_single(
 
 
 def _rng(rng):
-    if isinstance(rng, numbers.Integral) and not isinstance(rng, bool) and rng < 0:
-        raise ValueError(f"rng must be a non-negative int seed, got {rng}")
-    if rng is None or (
-        isinstance(rng, (np.random.Generator, numbers.Integral)) and not isinstance(rng, bool)
-    ):
-        return np.random.default_rng(rng)
-    raise TypeError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
+    return check_rng("rng", rng)
 
 
 def check_memory(arguments: str, nbytes: float, what: str) -> None:

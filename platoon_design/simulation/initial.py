@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import as_array, check_int, check_real
+from .._checks import as_array, check_int, check_real, check_rng
+from ._plan import check_memory
 
 __all__ = [
     "paper_initial_state",
@@ -60,6 +61,7 @@ def paper_initial_state(n: int = 6) -> np.ndarray:
            [-80.,   8.]])
     """
     n = check_int("n", n, low=1)
+    check_memory(f"n={n}", 4 * 8 * (n + 1) * 2, "the initial state")
     base = np.array(_PAPER_STATE)
     i = np.arange(1, n + 1)
     x = np.empty((n + 1, 2))
@@ -111,8 +113,9 @@ def random_initial_state(
     sp_ = check_real("position_spread", position_spread, low=0.0)
     sv = check_real("velocity_spread", velocity_spread, low=0.0)
     v0 = check_real("leader_velocity", leader_velocity)
-    rng = np.random.default_rng(rng)
+    rng = check_rng("rng", rng)
     b = 1 if scenarios is None else scenarios
+    check_memory(f"n={n}, scenarios={scenarios}", 3 * 8 * b * (n + 1) * 2, "the initial states")
     x = np.empty((b, n + 1, 2))
     x[:, 0] = [0.0, v0]
     x[:, 1:, 0] = -spacing * np.arange(1, n + 1) + rng.uniform(-sp_, sp_, (b, n))

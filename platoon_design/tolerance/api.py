@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from .._checks import check_choice, check_int, check_real, check_type
+from .._checks import check_choice, check_int, check_real, check_same_gain, check_type
 from ..attacks import AttackBudget, AttackSequence, DwellTime, GainAttack
 from ..synthesis import GainDesign
 from ._context import Query, loops_for
@@ -161,7 +161,8 @@ def attack_tolerance(
     segment : int
         ``σ > 0``: safe steps per lifted S-procedure edge of the dwell automaton.
     episodes, beam, extra_gap : int
-        Worst-case search: episodes per periodic word, beam width, gaps ``g … g+extra−1``.
+        Worst-case search: episodes per periodic word (at most ``MAX_EPISODES`` = 32), beam
+        width, gaps ``g … g+extra−1``.
     max_gap : int
         Largest gap tried by the dwell certificate.
     max_levels : int
@@ -261,10 +262,16 @@ def attack_tolerance(
     return _result(family, q, br, one)
 
 
+#: Largest ``episodes`` per periodic word of the worst-case search (its cost grows with it).
+MAX_EPISODES = 32
+
+
 def _parse_settings(kw: dict) -> dict:
     """The numeric options of :func:`attack_tolerance` (from its arguments ``kw``), validated."""
     ints = {"lift": 1, "segment": 1, "episodes": 1, "beam": 1, "extra_gap": 1, "max_gap": 1}
     out = {name: check_int(name, kw[name], low=low) for name, low in ints.items()}
+    # the worst-case word search grows with the number of episodes per word: a bounded range
+    out["episodes"] = check_int("episodes", kw["episodes"], low=1, high=MAX_EPISODES)
     out["max_levels"] = check_int("max_levels", kw["max_levels"], low=2)
     out["tol"] = check_real("tol", kw["tol"], low=0.0, high=0.5, low_open=True)
     out["growth"] = check_real("growth", kw["growth"], low=1.0, low_open=True)
@@ -302,10 +309,12 @@ def _result(family: str, q: Query, br, one_step: tuple) -> ToleranceResult:
 
 def _check_trigger_gain(triggering, gd: GainDesign) -> None:
     tgd = getattr(triggering, "gain_design", None)
-    if isinstance(tgd, GainDesign) and not np.allclose(tgd.K, gd.K, rtol=1e-12, atol=0.0):
-        raise ValueError(
-            f"triggering was designed for the gain {tgd.K.ravel().tolist()}, "
-            f"not for gain_design's {gd.K.ravel().tolist()}"
+    if isinstance(tgd, GainDesign):
+        check_same_gain(
+            tgd.K,
+            gd.K,
+            name="triggering",
+            message="{name} was designed for the gain {a}, not for gain_design's {b}",
         )
 
 
