@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import re
 import resource
 import signal
 import sys
@@ -327,9 +328,12 @@ def _from_dict_cases(f: dict) -> list[tuple[str, object, dict]]:
 
 
 def _names_argument(message: str, entry: str, arg: str) -> bool:
+    """The message names the argument (or an alias) as a word, not as a letter inside one."""
     text = message.lower()
     words = (arg.lower(), *ALIASES.get(arg, ()))
-    return any(w.lower() in text for w in words)
+    return any(
+        re.search(rf"(?<![a-z0-9_]){re.escape(w.lower())}(?![a-z0-9_])", text) for w in words
+    )
 
 
 def judge(entry: str, arg: str, value, outcome: BaseException | None) -> str | None:

@@ -58,19 +58,23 @@ def test_public_api_fuzz(tmp_path):
 
 
 # The harness itself must be able to fail.
-def _sloppy(n):
-    return np.zeros(n)
+def _sloppy(count):
+    return np.zeros(count)
 
 
-def _careful(n):
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 < n <= 10**6:
-        raise ValueError(f"n must be an integer in [1, 10**6], got {n!r}")
-    return np.zeros(n)
+def _careful(count):
+    if (
+        isinstance(count, bool)
+        or not isinstance(count, (int, np.integer))
+        or not 0 < count <= 10**6
+    ):
+        raise ValueError(f"count must be an integer in [1, 10**6], got {count!r}")
+    return np.zeros(count)
 
 
 @pytest.mark.parametrize(("fn", "expect_failures"), [(_sloppy, True), (_careful, False)])
 def test_harness_tells_sloppy_from_careful(fn, expect_failures):
-    rows = fuzz_api.probe("f", fn, {"n": 3}, seconds=5)
+    rows = fuzz_api.probe("f", fn, {"count": 3}, seconds=5)
     problems = [r for r in rows if r["problem"]]
     assert bool(problems) is expect_failures
     if expect_failures:
@@ -86,3 +90,9 @@ def test_judge_rules():
     assert "untyped" in fuzz_api.judge("f", "n", 1, ZeroDivisionError("boom"))
     assert fuzz_api.judge("f", "n", 1, ValueError("n must be positive")) is None
     assert "does not name" in fuzz_api.judge("f", "n", 1, ValueError("bad value"))
+
+
+def test_a_one_letter_argument_is_named_as_a_word():
+    err = ValueError("'str' object cannot be interpreted as an integer")
+    assert "does not name" in fuzz_api.judge("f", "n", "x", err)
+    assert fuzz_api.judge("f", "n", -1, ValueError("n must be >= 1, got -1")) is None
