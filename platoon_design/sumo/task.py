@@ -61,18 +61,10 @@ def task_sumo(cfg, seed: int):
         ``emergency_braking``, ``max_abs_acceleration``, ``standstill_steps``.
     """
     from ..config.schema import DEFAULTS, SCHEMA, _building
-    from ..sweep.tasks import Evaluation, _simulation_metrics, _triggering
+    from ..sweep.tasks import Evaluation, _gains_and_trigger, _simulation_metrics
     from .run import simulate_sumo
 
-    topo = cfg.topology()
-    designed = cfg.get("trigger.design", DEFAULTS["trigger.design"])
-    gains = cfg.gain_design() if designed else cfg.gains()
-    extra: dict = {}
-    if designed:
-        trigger = _triggering(cfg, gains)
-        extra["triggering"] = trigger
-    else:
-        trigger = cfg.trigger_rule()
+    topo, gains, trigger, extra = _gains_and_trigger(cfg)
     if cfg.get("simulation.scenarios") is not None:
         raise ConfigError(
             f"{cfg.source}: simulation.scenarios (a batch) is not supported by the sumo task; "
