@@ -67,7 +67,10 @@ class Mutation:
     why: str = ""
 
 
-_TRIG = ("tests/test_triggering_forgery.py", "tests/test_triggering_certificates.py")
+_TRIG = (
+    "tests/triggering/test_triggering_forgery.py",
+    "tests/triggering/test_triggering_certificates.py",
+)
 _MODAL = ("tests/codesign/test_modal_certify_recheck.py", "tests/codesign/test_modal.py")
 _BB = (
     "tests/mitigation/test_search.py::test_exact_search_matches_brute_force",
