@@ -2,8 +2,10 @@
 
 Prints absolute times and ratios against two baselines measured in the same process:
 the extreme-eigenvalue computation of the same topology (the cost floor of any design that
-uses λ_min and λ_max), and, for the LMI bisection, the same bisection with the cvxpy problem
-rebuilt (and recompiled) at every step instead of the DPP problem compiled once.
+uses λ_min and λ_max), and, for the LMI bisection, the same number of bisection steps with the
+cvxpy problem rebuilt (and recompiled) at every step instead of the DPP problem compiled once
+(one fresh build, compilation and solve of the same problem, timed, times the design's number
+of solves).
 
 Directed topologies and general models (issue 14): predecessor following (PF) for the
 paper's model and the actuator-lag model, N = 10 and 1000, both routes; baseline: the same
@@ -28,9 +30,8 @@ import warnings
 import cvxpy as cp
 import numpy as np
 
-from platoon_design import PlatoonModel, SolverError, Topology, design_gains, lmi
+from platoon_design import PlatoonModel, SolverError, Topology, _paper_lmi, design_gains, lmi
 from platoon_design.mare import _mare_sdp_once, mare_closed_form
-from platoon_design.synthesis import _design_lmi
 
 SIZES = (6, 100, 1000, 10_000)
 
@@ -80,15 +81,25 @@ def main() -> None:
                 note = str(exc).split(";")[-1].strip()
                 print(f"  riccati N={n}: {type(exc).__name__}: {note[:90]}")
             tl = timed(lambda topo=topo: design_gains(topo, method="lmi"))
-            tb = timed(
-                lambda topo=topo: _design_lmi(
-                    topo, topo_model, 0.0, "CLARABEL", 1e-4, rebuild=True
-                ),
-                repeat=1,
-            )
+            steps = design_gains(topo, method="lmi").solver_stats.num_solves
+            tb = steps * timed(lambda topo=topo: _lmi_fresh_step(topo, topo_model), repeat=3)
             print(
                 f"{name:<9} {n:>6} {1e3 * te:9.2f} {tr} {1e3 * tl:9.1f} {tl / te:8.1f} {tb / tl:12.2f}"
             )
+
+
+def _lmi_fresh_step(topo, model) -> None:
+    """Baseline step: the decay LMI of :mod:`platoon_design._paper_lmi` built, compiled and
+    solved afresh (no attack margin, same scaled data, α at the start of the bisection)."""
+    _paper_lmi._LMI_CACHE.pop(False, None)
+    prob, _, _, alpha, AmI, lamB, _ = _paper_lmi._lmi_problem(False)
+    lams = (topo.lambda_min, topo.lambda_max)
+    S = np.diag([(lams[0] / lams[1]) ** 0.5, 1.0])
+    AmI.value = S @ model.A @ np.linalg.inv(S) - np.eye(2)
+    for k in range(2):
+        lamB[k].value = lams[k] * (S @ model.B)
+    alpha.value = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + model.sampling_time))
+    lmi.solve(prob, "CLARABEL", what="baseline decay LMI", warn=False)
 
 
 def _mare_fresh(model, xi, W):

@@ -54,11 +54,9 @@ def _lmi_problem(with_attack: bool):
     return _LMI_CACHE[with_attack]
 
 
-def design_lmi(topology, model, g, solver, tol, *, rebuild=False):
+def design_lmi(topology, model, g, solver, tol):
     """Bisection on the decay rate; returns ``(K, P, decay, margins, stats)``."""
     t0 = time.perf_counter()
-    if rebuild:  # benchmark baseline: a fresh problem (and compilation) at every step
-        _LMI_CACHE.pop(bool(g), None)
     prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
     T = model.sampling_time
     lams = (topology.lambda_min, topology.lambda_max)
@@ -79,11 +77,7 @@ def design_lmi(topology, model, g, solver, tol, *, rebuild=False):
     outcome = {}
 
     def feasible(alpha):
-        nonlocal n_solves, prob, Q, Y, alpha_p, AmI, lamB, lamBg
-        if rebuild:
-            _LMI_CACHE.pop(bool(g), None)
-            prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
-            set_data()
+        nonlocal n_solves
         alpha_p.value = alpha
         n_solves += 1
         try:

@@ -541,9 +541,7 @@ def _result(topology, model, K, P, decay, method, margins, stats, **extra) -> Ga
     )
 
 
-def _design_lmi(topology, model, g, solver, tol, *, rebuild=False) -> GainDesign:
+def _design_lmi(topology, model, g, solver, tol) -> GainDesign:
     """The paper model's LMI route (:mod:`platoon_design._paper_lmi`), assembled."""
-    K, P, decay, margins, stats = _paper_lmi.design_lmi(
-        topology, model, g, solver, tol, rebuild=rebuild
-    )
+    K, P, decay, margins, stats = _paper_lmi.design_lmi(topology, model, g, solver, tol)
     return _result(topology, model, K, P, decay, "lmi", margins, stats, attack_margin=g)
