@@ -1,0 +1,164 @@
+"""The plants of :mod:`platoon_design.sumo.run`: SUMO through ``libsumo`` and the numpy references.
+
+A plant has ``start() -> x0`` and ``advance(u) -> x`` (absolute ``[p, v]`` of every vehicle,
+leader first), ``collisions``, ``version`` and ``stop`` (end the run after this step).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import SumoError
+from .scenario import Scenario
+
+#: libsumo variable ids of the subscription.
+_VAR_LANEPOSITION = 0x56
+_VAR_SPEED = 0x40
+
+
+class _SumoPlant:
+    """SUMO as the plant: ``advance(u)`` commands one step and returns the absolute states."""
+
+    def __init__(self, libsumo, scenario: Scenario, *, lag: bool, log: Path):
+        self.ls = libsumo
+        self.sc = scenario
+        self.lag = lag
+        self.ids = scenario.vehicle_ids
+        self.log = log
+        self.step = 0
+        self.collisions: list[tuple[int, int, int]] = []
+        self.version = ""
+        self.stop = False
+        self.stop_at_collision = False
+
+    def _fail(self, what: str, exc: Exception) -> SumoError:
+        tail = ""
+        if self.log.exists():
+            tail = self.log.read_text(errors="replace").strip()[-400:]
+        msg = f"SUMO failed at {what}: {exc}" + (f" (SUMO log: {tail})" if tail else "")
+        return SumoError(msg, cause="start" if what == "start" else "step")
+
+    def start(self) -> np.ndarray:
+        ls = self.ls
+        cmd = [
+            "sumo",
+            "-c",
+            str(self.sc.config),
+            "--no-step-log",
+            "true",
+            "--no-warnings",
+            "true",
+            "--log",
+            str(self.log),
+            "--seed",
+            "0",
+        ]
+        try:
+            ls.start(cmd)
+            self.version = str(ls.getVersion()[1])
+            ls.simulationStep()  # inserts every vehicle at its departPos / departSpeed
+            present = set(ls.vehicle.getIDList())
+            missing = [v for v in self.ids if v not in present]
+            if missing:
+                raise SumoError(f"SUMO did not insert vehicles {missing} at t = 0", cause="start")
+            for v in self.ids:
+                ls.vehicle.subscribe(v, [_VAR_LANEPOSITION, _VAR_SPEED])
+                if self.lag:
+                    ls.vehicle.setParameter(v, "carFollowModel.ccac", "1")  # ACC, fixed accel
+                else:
+                    ls.vehicle.setSpeedMode(v, 0)
+        except SumoError:
+            raise
+        except Exception as exc:  # libsumo.TraCIException, FatalTraCIError, ...
+            raise self._fail("start", exc) from exc
+        return self._read(direct=True)
+
+    def _read(self, *, direct: bool = False) -> np.ndarray:
+        ls = self.ls
+        if direct:
+            res = {
+                v: {
+                    _VAR_LANEPOSITION: ls.vehicle.getLanePosition(v),
+                    _VAR_SPEED: ls.vehicle.getSpeed(v),
+                }
+                for v in self.ids
+            }
+        else:
+            res = ls.vehicle.getAllSubscriptionResults()
+        x = np.empty((len(self.ids), 2))
+        for i, v in enumerate(self.ids):
+            r = res.get(v)
+            if r is None:
+                raise SumoError(
+                    f"vehicle {v} is no longer in the SUMO simulation at step {self.step} "
+                    f"(it left the {self.sc.road_length:g} m road or was removed)",
+                    cause="left road",
+                )
+            x[i, 0] = r[_VAR_LANEPOSITION] - self.sc.offset
+            x[i, 1] = r[_VAR_SPEED]
+        return x
+
+    def advance(self, u: np.ndarray) -> np.ndarray:
+        ls, T = self.ls, self.T
+        try:
+            if self.lag:
+                for v, a in zip(self.ids, u, strict=True):
+                    ls.vehicle.setParameter(v, "carFollowModel.ccfa", f"1:{float(a)!r}")
+            else:
+                for v, a in zip(self.ids, u, strict=True):
+                    ls.vehicle.setAcceleration(v, float(a), T)
+            ls.simulationStep()
+            self.step += 1
+            for c in ls.simulation.getCollisions():
+                self.collisions.append((self.step, _label(c.collider), _label(c.victim)))
+            if self.collisions and self.stop_at_collision:
+                self.stop = True
+        except SumoError:
+            raise
+        except Exception as exc:
+            raise self._fail(f"step {self.step}", exc) from exc
+        return self._read()
+
+
+class _ReferencePlant:
+    """The plants SUMO is checked against, in numpy (tests and docs).
+
+    ``kind="zoh"``: the exact ZOH double integrator with SUMO's engine model (lag ``tau``,
+    clamp to ``[−max_decel, max_accel]``); ``kind="model"``: the toolbox's model (1),
+    ``p⁺ = p + Tv``, ``v⁺ = v + Tu``.
+    """
+
+    def __init__(self, x0, T, *, kind="zoh", tau=0.0, max_accel=math.inf, max_decel=math.inf):
+        self.x = np.array(x0, dtype=float)
+        self.T, self.kind = T, kind
+        self.alpha = T / (tau + T)
+        self.a = np.zeros(len(self.x))
+        self.lo, self.hi = -max_decel, max_accel
+        self.collisions: list = []
+        self.version = "numpy reference"
+        self.stop = False
+
+    def start(self) -> np.ndarray:
+        return self.x.copy()
+
+    def advance(self, u: np.ndarray) -> np.ndarray:
+        T, x = self.T, self.x
+        if self.kind == "model":
+            x[:, 0] += T * x[:, 1]
+            x[:, 1] += T * u
+            return x.copy()
+        u = np.minimum(u, self.hi)  # SUMO caps the speed it plans by accel before the engine
+        self.a = np.clip(self.alpha * u + (1.0 - self.alpha) * self.a, self.lo, self.hi)
+        x[:, 0] += T * x[:, 1] + 0.5 * T * T * self.a
+        x[:, 1] += T * self.a
+        return x.copy()
+
+
+def _label(vehicle_id: str) -> int:
+    try:
+        return int(vehicle_id.lstrip("v"))
+    except ValueError:
+        return -1
