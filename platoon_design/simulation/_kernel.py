@@ -22,6 +22,11 @@ Hot cases only: static, dynamic and periodic rules, both holds, both control mod
 as masks, switches, the paper's double integrator, no envelope check, ``N ≤`` :data:`MAX_N`.
 Everything else keeps the numpy path. ``PLATOON_DESIGN_NO_NUMBA=1`` in the environment, or setting :data:`ENABLED` to
 ``False``, forces the fallback.
+
+:func:`_run` and :func:`._kernel_batch._run_vec` are long (about 140 and 200 lines, loops
+nested up to 7 and 9 deep) on purpose: each is one fused pass per step over vehicles and
+scenarios, and the phases (decision rounds, ``μ``, inputs, propagation) share the loop
+state; they are kept in the order of :class:`.engine._Stepper` so the two read side by side.
 """
 
 from __future__ import annotations
