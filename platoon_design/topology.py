@@ -47,8 +47,6 @@ band is narrow (``O(N b²)`` per step), else Lanczos.
 
 from __future__ import annotations
 
-import math
-import numbers
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -58,11 +56,13 @@ import networkx as nx
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
-import scipy.sparse.linalg as spla
 
-from . import _serial
-from ._checks import as_array, check_int
+from . import _eigen, _serial
+from . import _topology_parse as _parse
+from ._checks import check_int
+from ._eigen import _BANDED_MAX, _DENSE_MAX, _band_lower, _extreme_eig, _frozen
+from ._eigen import _max_eig_banded as _max_eig_banded  # re-exported (graph_certificates)
+from ._topology_parse import _fmt_list
 from .errors import NotSupportedError, TopologyError
 
 __all__ = ["Topology"]
@@ -71,16 +71,6 @@ __all__ = ["Topology"]
 _BYTES_PER_LINK = 400
 #: Largest N for a dense eigendecomposition of a general (not triangular) directed H.
 _DIRECTED_DENSE_MAX = 3000
-
-#: Bandwidth up to which the banded eigensolver is used for large N.
-_BANDED_MAX = 64
-#: Size up to which a dense eigendecomposition is used when the band is wide.
-_DENSE_MAX = 400
-
-
-def _fmt_vehicles(vs: Iterable[int]) -> str:
-    vs = sorted(set(int(v) for v in vs))
-    return ", ".join(str(v) for v in vs[:20]) + (", ..." if len(vs) > 20 else "")
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,73 +114,9 @@ class Topology:
         n = check_int("n", self.n, low=1)
         _check_size("n", n, n)  # the reachability test allocates O(N) arrays
         object.__setattr__(self, "n", n)
-        if not isinstance(self.directed, bool):
-            raise TypeError(f"directed must be a bool, got {type(self.directed).__name__}")
-        links = _parse_links(self.links, n)
-        weights = _parse_weights(self.weights)
-        if len(links) != len(weights):
-            raise ValueError(
-                f"links and weights must have the same length, got {len(links)} links and "
-                f"{len(weights)} weights"
-            )
-        order = sorted(range(len(links)), key=lambda k: links[k])
-        links = tuple(links[k] for k in order)
-        weights = tuple(weights[k] for k in order)
-        bad = [v for ij in links for v in ij if not 0 <= v <= n]
-        if bad:
-            raise TopologyError(
-                f"vehicle labels must be integers 0..{n} (0 = leader); found {_fmt_vehicles(bad)}"
-            )
-        loops = [i for i, j in links if i == j]
-        if loops:
-            raise TopologyError(f"self-loops are not allowed; at vehicles {_fmt_vehicles(loops)}")
-        if self.directed:
-            into = [i for i, j in links if j == 0]
-            if into:
-                raise TopologyError(
-                    "the leader (vehicle 0) receives no information: arcs into it are not "
-                    f"allowed; found arcs from vehicles {_fmt_vehicles(into)} to 0"
-                )
-        elif any(i > j for i, j in links):
-            raise ValueError("links must be given as (i, j) with i < j")
-        if len(set(links)) != len(links):
-            seen, dup = set(), set()
-            for ij in links:
-                (dup if ij in seen else seen).add(ij)
-            raise TopologyError(f"duplicate {'arcs' if self.directed else 'links'} {sorted(dup)}")
-        badw = [
-            ij for ij, w in zip(links, weights, strict=True) if not (w > 0 and math.isfinite(w))
-        ]
-        if badw:
-            raise TopologyError(
-                "link weights must be positive and finite; offending links "
-                + ", ".join(f"{i}-{j}" for i, j in badw[:20])
-            )
+        links, weights = _parse.validate_links(n, self.links, self.weights, self.directed)
         object.__setattr__(self, "links", links)
         object.__setattr__(self, "weights", weights)
-        # reachability from the leader (vectorised, no Python loop over vehicles)
-        if links:
-            ij = np.asarray(links, dtype=np.int64)
-            adj = sp.coo_matrix((np.ones(len(links)), (ij[:, 0], ij[:, 1])), shape=(n + 1, n + 1))
-            if self.directed:
-                order = csgraph.breadth_first_order(
-                    adj.tocsr(), 0, directed=True, return_predecessors=False
-                )
-                seen = np.zeros(n + 1, dtype=bool)
-                seen[order] = True
-                unreached = np.flatnonzero(~seen)
-            else:
-                _, labels = csgraph.connected_components(adj, directed=False)
-                unreached = np.flatnonzero(labels != labels[0])
-        else:
-            unreached = np.arange(1, n + 1)
-        if unreached.size:
-            how = " along arcs (a spanning tree rooted at the leader)" if self.directed else ""
-            raise TopologyError(
-                f"every follower must be reachable from the leader (vehicle 0){how}; "
-                f"unreachable followers: {_fmt_vehicles(unreached)}"
-                + ("; the leader reaches no one (no pin)" if unreached.size == n else "")
-            )
 
     @classmethod
     def bidirectional(cls, n: int) -> Topology:
@@ -287,14 +213,7 @@ class Topology:
     def _predecessors(cls, n: int, r: int, *, leader: bool) -> Topology:
         r = min(r, n)
         _check_size("n", n, n * (r + (1 if leader else 0)))
-        j = np.arange(1, n + 1)
-        arcs = set()
-        for k in range(1, r + 1):  # loop over the r predecessor offsets, not over vehicles
-            ok = j - k >= 0
-            arcs.update(zip((j[ok] - k).tolist(), j[ok].tolist(), strict=True))
-        if leader:
-            arcs.update((0, int(v)) for v in j)
-        arcs = sorted(arcs)
+        arcs = _parse.predecessor_arcs(n, r, leader=leader)
         return cls(n, tuple(arcs), (1.0,) * len(arcs), directed=True)
 
     @classmethod
@@ -318,36 +237,8 @@ class Topology:
         >>> Topology.from_edges(3, [(0, 1), (1, 2), (2, 3)], directed=True).is_lower_triangular
         True
         """
-        n = check_int("n", n, low=1)
-        if not isinstance(directed, bool):
-            raise TypeError(f"directed must be a bool, got {type(directed).__name__}")
-        if isinstance(edges, (str, bytes)) or not isinstance(edges, Iterable):
-            raise TypeError(
-                f"edges must be an iterable of (i, j) or (i, j, w), got {type(edges).__name__}"
-            )
-        links, weights = [], []
-        for e in edges:
-            try:
-                e = tuple(e)
-            except TypeError:
-                raise TypeError(
-                    f"each edge must be a tuple (i, j) or (i, j, w), got {e!r}"
-                ) from None
-            if len(e) not in (2, 3):
-                raise TypeError(f"each edge must be (i, j) or (i, j, w), got {e!r}")
-            i, j = e[0], e[1]
-            for v in (i, j):
-                if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-                    raise TopologyError(
-                        f"vehicle labels must be integers 0..{n} (0 = leader); found {v!r}"
-                    )
-            w = e[2] if len(e) == 3 else 1.0
-            if isinstance(w, bool) or not isinstance(w, numbers.Real):
-                raise TypeError(f"edge weight must be a real number, got {w!r} in {e!r}")
-            i, j = int(i), int(j)
-            links.append((i, j) if directed else (min(i, j), max(i, j)))
-            weights.append(float(w))
-        return cls(n, tuple(links), tuple(weights), directed=directed)
+        n, links, weights, directed = _parse.from_edges(n, edges, directed)
+        return cls(n, links, weights, directed=directed)
 
     @classmethod
     def from_laplacian(cls, Lbar, *, directed: bool = False) -> Topology:
@@ -361,63 +252,7 @@ class Topology:
         directed : bool, default False
             Read ``Lbar`` as the Laplacian of a directed graph.
         """
-        Lbar = as_array("Lbar", Lbar, shape=(None, None))
-        m = Lbar.shape[0]
-        if Lbar.shape[1] != m or m < 2:
-            raise ValueError(
-                f"Lbar must be a square matrix of size N+1 >= 2, got shape {Lbar.shape}"
-            )
-        if directed is True:
-            return cls._from_directed_laplacian(Lbar)
-        if directed is not False:
-            raise TypeError(f"directed must be a bool, got {type(directed).__name__}")
-        asym = np.argwhere(np.abs(Lbar - Lbar.T) > 1e-12 * max(1.0, np.abs(Lbar).max()))
-        if asym.size:
-            raise TopologyError(
-                "Lbar must be symmetric (undirected graph); asymmetric between vehicles "
-                + _fmt_vehicles(asym.ravel())
-            )
-        off = -np.triu(Lbar, 1)
-        neg = np.argwhere(off < 0)
-        if neg.size:
-            raise TopologyError(
-                "off-diagonal entries of Lbar must be <= 0 (non-negative link weights); "
-                "offending links " + ", ".join(f"{i}-{j}" for i, j in neg[:20])
-            )
-        rows = np.abs(Lbar.sum(axis=1)) > 1e-9 * max(1.0, np.abs(Lbar).max())
-        if np.any(rows):
-            raise TopologyError(
-                "rows of Lbar must sum to zero (diagonal = weighted degree); offending vehicles "
-                + _fmt_vehicles(np.flatnonzero(rows))
-            )
-        ii, jj = np.nonzero(off > 0)
-        return cls(
-            m - 1, tuple(zip(ii.tolist(), jj.tolist(), strict=True)), tuple(off[ii, jj].tolist())
-        )
-
-    @classmethod
-    def _from_directed_laplacian(cls, Lbar: np.ndarray) -> Topology:
-        scale = max(1.0, float(np.abs(Lbar).max()))
-        off = -(Lbar - np.diag(np.diag(Lbar)))
-        neg = np.argwhere(off < 0)
-        if neg.size:
-            raise TopologyError(
-                "off-diagonal entries of Lbar must be <= 0 (non-negative arc weights); "
-                "offending entries " + ", ".join(f"({j}, {i})" for j, i in neg[:20])
-            )
-        rows = np.abs(Lbar.sum(axis=1)) > 1e-9 * scale
-        if np.any(rows):
-            raise TopologyError(
-                "rows of Lbar must sum to zero (diagonal = weighted in-degree); offending "
-                "vehicles " + _fmt_vehicles(np.flatnonzero(rows))
-            )
-        jj, ii = np.nonzero(off > 0)  # L̄_ji = −w for the arc i → j
-        return cls(
-            Lbar.shape[0] - 1,
-            tuple(zip(ii.tolist(), jj.tolist(), strict=True)),
-            tuple(off[jj, ii].tolist()),
-            directed=True,
-        )
+        return cls(*_parse.from_laplacian(Lbar, directed))
 
     @classmethod
     def from_graph(cls, G: nx.Graph, *, weight: str = "weight") -> Topology:
@@ -439,34 +274,8 @@ class Topology:
         >>> Topology.from_graph(nx.DiGraph([(0, 1), (1, 2), (2, 3)])).pins
         (1,)
         """
-        if not isinstance(G, nx.Graph):
-            raise TypeError(f"G must be a networkx.Graph, got {type(G).__name__}")
-        if G.is_multigraph():
-            raise TopologyError("multigraphs are not supported; merge parallel links first")
-        nodes = list(G.nodes)
-        bad = [v for v in nodes if isinstance(v, bool) or not isinstance(v, numbers.Integral)]
-        if bad:
-            raise TopologyError(
-                f"node labels must be integers 0..N (0 = leader); found {bad[:10]!r}"
-            )
-        n = max(nodes) if nodes else 0
-        expected = set(range(n + 1))
-        if set(nodes) != expected or n < 1:
-            missing = sorted(expected - set(nodes))
-            raise TopologyError(
-                "node labels must be exactly 0..N with 0 the leader"
-                + (f"; missing {_fmt_vehicles(missing)}" if missing else "")
-            )
-        loops = [u for u, v in G.edges if u == v]
-        if loops:
-            raise TopologyError(f"self-loops are not allowed; at vehicles {_fmt_vehicles(loops)}")
-        edges = []
-        for u, v, data in G.edges(data=True):
-            w = data.get(weight, 1.0)
-            if isinstance(w, bool) or not isinstance(w, numbers.Real):
-                raise TopologyError(f"weight of link {u}-{v} must be a real number, got {w!r}")
-            edges.append((u, v, w))
-        return cls.from_edges(n, edges, directed=G.is_directed())
+        n, edges, directed = _parse.graph_edges(G, weight)
+        return cls.from_edges(n, edges, directed=directed)
 
     # ------------------------------------------------------------------ structure
     @property
@@ -574,13 +383,7 @@ class Topology:
     # ------------------------------------------------------------------ spectra
     def _band(self) -> np.ndarray:
         """Lower band storage of H for :func:`scipy.linalg.eig_banded`."""
-        b, n = self.bandwidth, self.n
-        ab = np.zeros((b + 1, n))
-        Hc = self.H_sparse.tocoo()
-        low = Hc.row >= Hc.col
-        r, c, v = Hc.row[low], Hc.col[low], Hc.data[low]
-        ab[r - c, c] = v
-        return ab
+        return _band_lower(self.H_sparse, self.bandwidth)
 
     def _extreme(self, which: str) -> float:
         return _extreme_eig(
@@ -685,74 +488,7 @@ class Topology:
           if it does not converge; ``spectrum="pinned"`` in the synthesis avoids ``L̄``).
         """
         self._undirected_only("laplacian_extremes")
-        if "laplacian_eigenvalues" in self.__dict__ or (
-            self.n + 1 <= _DENSE_MAX and self.laplacian_bandwidth > 1
-        ):
-            ev = self.laplacian_eigenvalues
-            return float(ev[1]), float(ev[-1])
-        Ls = self.Lbar_sparse
-        hi = _extreme_eig(Ls, self.laplacian_bandwidth, "max")
-        if self.laplacian_bandwidth <= 1:
-            return _tridiag_eig(Ls, 1), hi
-        if self.bandwidth <= 1 and self.n >= 2:
-            return self._secular_lambda2(), hi
-        if self.n + 1 <= 2000:
-            ev = self.laplacian_eigenvalues
-            return float(ev[1]), float(ev[-1])
-        try:
-            vals = spla.eigsh(
-                Ls.tocsc(),
-                k=2,
-                sigma=-0.5 * self.lambda_min,
-                which="LM",
-                return_eigenvectors=False,
-                tol=1e-12,
-                maxiter=2000,
-            )
-        except spla.ArpackNoConvergence as exc:
-            from .errors import SolverError
-
-            raise SolverError(
-                f"Lanczos did not converge for λ̄_2 of this {self.n}-follower topology (clustered "
-                "spectrum); use spectrum='pinned' (H's eigenvalues) in the synthesis"
-            ) from exc
-        return float(np.sort(vals)[1]), hi
-
-    def _secular_lambda2(self) -> float:
-        """λ̄₂ from the secular equation when ``H`` is tridiagonal (see :meth:`laplacian_extremes`).
-
-        With ``H v_k = λ_k v_k`` and ``c_k = (bᵀv_k)²``, ``f(μ) = d₀ − μ − Σ c_k/(λ_k − μ)``.
-        If ``c_1 = 0``, ``λ_1`` itself is an eigenvalue of ``L̄`` (eigenvector ``(0, v_1)``) and
-        ``λ̄_2 = λ_1``; if ``c_2 = 0`` and ``f`` has no root below ``λ_2``, ``λ̄_2 = λ_2``
-        (e.g. BDL, where ``b`` is constant and orthogonal to every ``v_k`` but ``v_1``).
-        """
-        from scipy.optimize import brentq
-
-        H = self.H_sparse
-        d, e = H.diagonal(), H.diagonal(1)
-        (lam1, lam2), V = sla.eigh_tridiagonal(d, e, select="i", select_range=(0, 1))
-        b = np.zeros(self.n)
-        pins = [(j - 1, w) for (i, j), w in zip(self.links, self.weights, strict=True) if i == 0]
-        np.add.at(b, [k for k, _ in pins], [w for _, w in pins])
-        d0 = float(b.sum())
-        c = (b @ V) ** 2
-        tiny = 1e-20 * float(b @ b)
-        if c[0] <= tiny:
-            return float(lam1)
-        Hc = H.tocsc()
-        eye = sp.identity(self.n, format="csc")
-
-        def f(mu):
-            return d0 - mu - float(b @ spla.spsolve(Hc - mu * eye, b))
-
-        gap = lam2 - lam1
-        lo = lam1 + 1e-9 * gap
-        up = lam2 - (1e-9 * gap if c[1] > tiny else 0.0)
-        if gap <= 0 or f(up) >= 0:
-            return float(lam2)
-        return float(
-            brentq(f, lo, up, xtol=1e-15 * max(1.0, abs(lam2)), rtol=4 * np.finfo(float).eps)
-        )
+        return _eigen.laplacian_extremes(self)
 
     # ------------------------------------------------------------------ protocol
     def _key(self):
@@ -789,57 +525,6 @@ class Topology:
         return _serial.from_dict(cls, data, error=TopologyError)
 
 
-def _fmt_list(vs) -> str:
-    vs = list(vs)
-    return "[" + ", ".join(map(str, vs[:20])) + (", ...]" if len(vs) > 20 else "]")
-
-
-def _parse_links(links, n: int) -> tuple[tuple[int, int], ...]:
-    """Validate the direct constructor's ``links``: pairs of integer vehicle labels."""
-    if isinstance(links, (str, bytes)) or not isinstance(links, Iterable):
-        raise TypeError(f"links must be a sequence of pairs (i, j), got {type(links).__name__}")
-    if isinstance(links, (tuple, list)) and links:
-        try:  # fast path: a rectangular sequence of integer pairs (one C loop, no Python loop)
-            arr = np.asarray(links)
-        except (ValueError, TypeError):
-            arr = None
-        if arr is not None and arr.ndim == 2 and arr.shape[1] == 2 and arr.dtype.kind in "iu":
-            return tuple(map(tuple, arr.tolist()))
-    out = []
-    for ij in links:
-        if isinstance(ij, (str, bytes)) or not isinstance(ij, Iterable):
-            raise TypeError(f"each link must be a pair (i, j), got {ij!r}")
-        ij = tuple(ij)
-        if len(ij) != 2:
-            raise TypeError(f"each link must be a pair (i, j), got {ij!r}; weights go in `weights`")
-        for v in ij:
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-                raise TopologyError(
-                    f"vehicle labels must be integers 0..{n} (0 = leader); found {v!r} in link "
-                    f"{ij!r}"
-                )
-        out.append((int(ij[0]), int(ij[1])))
-    return tuple(out)
-
-
-def _parse_weights(weights) -> tuple[float, ...]:
-    if isinstance(weights, (str, bytes)) or not isinstance(weights, Iterable):
-        raise TypeError(f"weights must be a sequence of real numbers, got {type(weights).__name__}")
-    if isinstance(weights, (tuple, list)) and weights:
-        try:  # fast path: numbers only (no bool), one C loop
-            arr = np.asarray(weights)
-        except (ValueError, TypeError):
-            arr = None
-        if arr is not None and arr.ndim == 1 and arr.dtype.kind in "iuf":
-            return tuple(arr.astype(float).tolist())
-    out = []
-    for w in weights:
-        if isinstance(w, bool) or not isinstance(w, numbers.Real):
-            raise TypeError(f"each weight must be a real number, got {w!r}")
-        out.append(float(w))
-    return tuple(out)
-
-
 def _memory_budget() -> int:
     """Half the physical memory available now (bytes), or 4 GiB when unknown."""
     try:
@@ -860,76 +545,3 @@ def _check_size(name: str, n, n_links: int) -> int:
             f"({budget / 2**30:.3g} GiB)"
         )
     return n
-
-
-def _tridiag_eig(M: sp.spmatrix, k: int) -> float:
-    """``k``-th smallest eigenvalue (0-based) of a symmetric tridiagonal sparse matrix (LAPACK stebz)."""
-    d = M.diagonal()
-    e = M.diagonal(1) if M.shape[0] > 1 else np.zeros(0)
-    return float(sla.eigvalsh_tridiagonal(d, e, select="i", select_range=(k, k))[0])
-
-
-def _band_lower(M: sp.spmatrix, b: int) -> np.ndarray:
-    """Lower band storage ``ab[i - j, j] = M[i, j]`` of a symmetric sparse matrix."""
-    C = M.tocoo()
-    low = C.row >= C.col
-    ab = np.zeros((b + 1, M.shape[0]))
-    ab[C.row[low] - C.col[low], C.col[low]] = C.data[low]
-    return ab
-
-
-def _max_eig_banded(M: sp.spmatrix, b: int) -> float:
-    """Largest eigenvalue of a symmetric banded matrix by bisection on definiteness.
-
-    ``σI − M ≻ 0`` exactly when ``σ > λ_max``; each test is a banded Cholesky
-    factorisation, ``O(N b²)``, and is backward stable, so about 55 halvings of the
-    Gershgorin bracket give ``λ_max`` to a few ulps of ``‖M‖``. No dense matrix, no
-    iteration whose speed depends on eigenvalue gaps (Lanczos stalls on the clustered top
-    of the spectrum of long platoons).
-    """
-    ab = -_band_lower(M, b)
-    diag = M.diagonal()
-    absrow = np.asarray(abs(M).sum(axis=1)).ravel()
-    lo = float(diag.max())
-    hi = float((diag + (absrow - np.abs(diag))).max())  # Gershgorin
-    hi = max(hi, lo)
-    for _ in range(200):
-        if hi - lo <= 4 * np.finfo(float).eps * max(abs(hi), 1.0):
-            break
-        mid = 0.5 * (lo + hi)
-        ab[0] = mid - diag
-        try:
-            sla.cholesky_banded(ab, lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
-def _extreme_eig(M, bandwidth: int, which: str, *, shift: float = 0.0) -> float:
-    """Smallest (``which="min"``) or largest eigenvalue of a symmetric matrix.
-
-    Tridiagonal: bisection on the Sturm sequence, ``O(N)``. Dense (small N): ``eigvalsh``.
-    Banded (``b <= 64``), largest: bisection on banded Cholesky (:func:`_max_eig_banded`).
-    Otherwise ARPACK: shift-invert Lanczos at ``shift`` for the smallest (the matrix minus
-    ``shift`` must be non-singular, true for positive definite ``H``), Lanczos for the largest.
-    """
-    n = M.shape[0]
-    if bandwidth <= 1 and sp.issparse(M):
-        return _tridiag_eig(M, 0 if which == "min" else n - 1)
-    if not sp.issparse(M) or n <= _DENSE_MAX:
-        ev = np.linalg.eigvalsh(M.toarray() if sp.issparse(M) else M)
-        return float(ev[0] if which == "min" else ev[-1])
-    if which == "max":
-        if bandwidth <= _BANDED_MAX:
-            return _max_eig_banded(M, bandwidth)
-        return float(spla.eigsh(M, k=1, which="LA", return_eigenvectors=False, tol=1e-14)[0])
-    return float(
-        spla.eigsh(M.tocsc(), k=1, sigma=shift, which="LM", return_eigenvectors=False, tol=0)[0]
-    )
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a.setflags(write=False)
-    return a
