@@ -14,12 +14,50 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import SolverError
+from .errors import NotSupportedError, SolverError
 
 #: Bandwidth up to which the banded eigensolver is used for large N.
 _BANDED_MAX = 64
 #: Size up to which a dense eigendecomposition is used when the band is wide.
 _DENSE_MAX = 400
+#: Largest N for a dense eigendecomposition of a general (not triangular) directed H.
+_DIRECTED_DENSE_MAX = 3000
+
+
+def h_extreme(topo, which: str) -> float:
+    """Smallest (``"min"``) or largest eigenvalue of the symmetric ``H`` of ``topo``."""
+    return _extreme_eig(
+        topo.H_sparse if topo.n > _DENSE_MAX or topo.bandwidth <= 1 else topo.H,
+        topo.bandwidth,
+        which,
+        shift=0.0,
+    )
+
+
+def h_eigenvalues(topo) -> np.ndarray:
+    """All eigenvalues of ``H`` (:attr:`Topology.eigenvalues`), not yet frozen."""
+    if topo.directed:
+        return _directed_eigenvalues(topo)
+    if topo.bandwidth <= _BANDED_MAX and topo.n > _DENSE_MAX:
+        ab = _band_lower(topo.H_sparse, topo.bandwidth)
+        ev = sla.eig_banded(ab, lower=True, eigvals_only=True)
+    else:
+        ev = np.linalg.eigvalsh(topo.H)
+    return np.sort(ev)
+
+
+def _directed_eigenvalues(topo) -> np.ndarray:
+    if topo.is_lower_triangular:
+        ev = topo.H_sparse.diagonal().astype(complex)
+    elif topo.n <= _DIRECTED_DENSE_MAX:
+        ev = np.linalg.eigvals(topo.H).astype(complex)
+    else:
+        raise NotSupportedError(
+            f"the eigenvalues of a directed H with N = {topo.n} > {_DIRECTED_DENSE_MAX} "
+            "followers that is not lower triangular need a dense eigendecomposition; "
+            "not supported yet"
+        )
+    return ev[np.lexsort((ev.imag, ev.real))]
 
 
 def laplacian_extremes(topo) -> tuple[float, float]:

@@ -38,11 +38,8 @@ Directed topologies (``directed=True``; :meth:`Topology.predecessor_following` a
   part accordingly, see there).
 
 Large platoons: :attr:`Topology.lambda_min` and :attr:`Topology.lambda_max` never form a
-dense matrix. A chain (every link between neighbours, ``H`` tridiagonal)
-uses Sturm-sequence bisection, ``O(N)``. Other large graphs: ``λ_1`` by shift-invert
-Lanczos at 0 (ARPACK, converges to machine precision even when ``λ_1`` is tiny, ``2.5·10⁻⁸``
-for BD with ``N = 10⁴``); ``λ_N`` by bisection on banded Cholesky factorisations when the
-band is narrow (``O(N b²)`` per step), else Lanczos.
+dense matrix (Sturm bisection, banded Cholesky bisection or Lanczos: ``platoon_design._eigen``).
+Input validation and parsing live in ``platoon_design._topology_parse``.
 """
 
 from __future__ import annotations
@@ -60,7 +57,7 @@ import scipy.sparse as sp
 from . import _eigen, _serial
 from . import _topology_parse as _parse
 from ._checks import check_int
-from ._eigen import _BANDED_MAX, _DENSE_MAX, _band_lower, _extreme_eig, _frozen
+from ._eigen import _frozen
 from ._eigen import _max_eig_banded as _max_eig_banded  # re-exported (graph_certificates)
 from ._topology_parse import _fmt_list
 from .errors import NotSupportedError, TopologyError
@@ -69,8 +66,6 @@ __all__ = ["Topology"]
 
 #: Rough memory of one stored link (tuple of two ints, a float, sparse-matrix entries), bytes.
 _BYTES_PER_LINK = 400
-#: Largest N for a dense eigendecomposition of a general (not triangular) directed H.
-_DIRECTED_DENSE_MAX = 3000
 
 
 @dataclass(frozen=True, eq=False)
@@ -381,17 +376,8 @@ class Topology:
         return _frozen(self.H - self.D)
 
     # ------------------------------------------------------------------ spectra
-    def _band(self) -> np.ndarray:
-        """Lower band storage of H for :func:`scipy.linalg.eig_banded`."""
-        return _band_lower(self.H_sparse, self.bandwidth)
-
     def _extreme(self, which: str) -> float:
-        return _extreme_eig(
-            self.H_sparse if self.n > _DENSE_MAX or self.bandwidth <= 1 else self.H,
-            self.bandwidth,
-            which,
-            shift=0.0,
-        )
+        return _eigen.h_extreme(self, which)
 
     def _undirected_only(self, what: str) -> None:
         if self.directed:
@@ -430,26 +416,7 @@ class Topology:
         sorted by real then imaginary part; the diagonal of ``H`` when it is lower triangular
         (``O(N)``), else a dense eigendecomposition (``N <= 3000``).
         """
-        if self.directed:
-            return _frozen(self._directed_eigenvalues())
-        if self.bandwidth <= _BANDED_MAX and self.n > _DENSE_MAX:
-            ev = sla.eig_banded(self._band(), lower=True, eigvals_only=True)
-        else:
-            ev = np.linalg.eigvalsh(self.H)
-        return _frozen(np.sort(ev))
-
-    def _directed_eigenvalues(self) -> np.ndarray:
-        if self.is_lower_triangular:
-            ev = self.H_sparse.diagonal().astype(complex)
-        elif self.n <= _DIRECTED_DENSE_MAX:
-            ev = np.linalg.eigvals(self.H).astype(complex)
-        else:
-            raise NotSupportedError(
-                f"the eigenvalues of a directed H with N = {self.n} > {_DIRECTED_DENSE_MAX} "
-                "followers that is not lower triangular need a dense eigendecomposition; "
-                "not supported yet"
-            )
-        return ev[np.lexsort((ev.imag, ev.real))]
+        return _frozen(_eigen.h_eigenvalues(self))
 
     @cached_property
     def schur_form(self) -> tuple[np.ndarray, np.ndarray]:
