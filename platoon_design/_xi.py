@@ -1,0 +1,79 @@
+"""The admissible ``ξ`` window of conditions (13) and (15) (:func:`platoon_design.xi_window`).
+
+For an undirected topology, from the extreme eigenvalues of ``L̄`` (``spectrum="laplacian"``,
+as written in the paper) or of ``H`` (``"pinned"``); for a directed one, the complex
+consensus disc of :mod:`platoon_design._general_design`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ._checks import check_choice, check_type
+from .model import PlatoonModel
+from .topology import Topology
+
+#: Eigenvalues used by the design conditions (``spectrum=``).
+SPECTRA = ("laplacian", "pinned")
+
+
+# ---------------------------------------------------------------------------- ξ window
+def _spectrum_pair(topology: Topology, spectrum: str) -> tuple[float, float]:
+    if spectrum == "laplacian":
+        return topology.laplacian_extremes()
+    return topology.lambda_min, topology.lambda_max
+
+
+def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
+    """Admissible ``ξ`` from (13) and (15), with each condition's own bound.
+
+    (13): ``∏|λ_j^u(A)| < ξ⁻¹ < (1 + r)/(1 − r)`` with ``r = λ_a/λ_b``; for the double
+    integrator ``∏|λ^u(A)| = 1`` so ``ξ < 1``.
+    (15): ``(1 − ξ)c < λ_i < (1 + ξ)c`` for every ``i``, with ``c = (λ_a + λ_b)/2``, i.e.
+    ``ξ > max(1 − λ_1/c, λ_N/c − 1)``.
+    Here ``(λ_a, λ_b) = (λ̄_2, λ̄_{N+1})`` for ``spectrum="laplacian"`` (as written) and
+    ``(λ_1, λ_N)`` for ``spectrum="pinned"``.
+
+    The window is never empty: ``λ_1 > 0`` and ``λ_N ≤ λ̄_{N+1} < λ̄_2 + λ̄_{N+1}`` (Cauchy
+    interlacing, ``H`` being a principal submatrix of ``L̄``), so both lower ends are below 1;
+    it does become very thin for long platoons, ``(1 − O(1/N²), 1)``.
+
+    A directed topology gets the window of the complex consensus disc instead
+    (:mod:`platoon_design._general_design`): ``low`` is the smallest ``ξ`` of a disc
+    ``|λ − c| ≤ ξc`` containing every eigenvalue of ``H``, ``center`` its ``c`` (keys
+    ``low``, ``high``, ``low_disc``, ``center``, ``radius``, ``spectrum``, ``eigenvalues``).
+
+    Parameters
+    ----------
+    topology : Topology
+    spectrum : {"laplacian", "pinned"}
+        Which eigenvalues enter (13) and (15) (:mod:`platoon_design.synthesis`).
+
+    Returns
+    -------
+    dict
+        ``low``, ``high`` (the open window), ``low_13``, ``low_15``, ``rhs_13`` (the right
+        side of (13)), ``center`` ``c`` and the eigenvalues used.
+    """
+    check_type("topology", topology, Topology)
+    spectrum = check_choice("spectrum", spectrum, SPECTRA)
+    if topology.directed:
+        from ._general_design import disc_window
+
+        return disc_window(topology, PlatoonModel())
+    la, lb = _spectrum_pair(topology, spectrum)
+    r = la / lb
+    rhs13 = (1 + r) / (1 - r) if r < 1 else math.inf
+    low13 = 1.0 / rhs13
+    c = (la + lb) / 2.0
+    low15 = max(1 - topology.lambda_min / c, topology.lambda_max / c - 1)
+    return {
+        "low": max(low13, low15, 0.0),
+        "high": 1.0,
+        "low_13": low13,
+        "low_15": low15,
+        "rhs_13": rhs13,
+        "center": c,
+        "eigenvalues": (la, lb),
+        "spectrum": spectrum,
+    }
