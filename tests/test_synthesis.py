@@ -45,6 +45,45 @@ def test_paper_gain(paper_design):
     assert paper_design.xi == XI_PAPER
 
 
+def _mare_fixed_point(T: float, xi2: float, iters: int = 400_000) -> np.ndarray:
+    """The MARE (14) by plain fixed-point iteration, written here (independent of the package)."""
+    A = np.array([[1.0, T], [0.0, 1.0]])
+    B = np.array([[0.0], [T]])
+    P = np.eye(2)
+    for _ in range(iters):
+        APB = A.T @ P @ B
+        P_new = A.T @ P @ A - (1 - xi2) * APB @ APB.T / (B.T @ P @ B).item() + np.eye(2)
+        if np.max(np.abs(P_new - P)) <= 1e-10 * np.max(np.abs(P_new)):
+            return P_new
+        P = P_new
+    return P
+
+
+def test_paper_P_equals_an_independent_fixed_point_iteration(paper_design):
+    # the notes' P = [[100.252, 992.519], [992.519, 19701.87]], recomputed here
+    P_ref = _mare_fixed_point(0.2, 0.98)
+    np.testing.assert_allclose(paper_design.P, P_ref, rtol=1e-6)
+    np.testing.assert_allclose(P_ref, [[100.252, 992.519], [992.519, 19701.87]], atol=5e-3)
+
+
+def test_paper_xi_window_closed_forms(bd6):
+    # BD with N followers: λ_j(H) = 2 − 2cos((2j − 1)π/(2N + 1)); L̄ (a path of N + 1 nodes):
+    # λ̄_k = 2 − 2cos((k − 1)π/(N + 1)). (15) binds at the smallest λ(H): ξ > 1 − λ_1/2.
+    n = 6
+    lam1 = 2 - 2 * math.cos(math.pi / (2 * n + 1))
+    lamN = 2 - 2 * math.cos((2 * n - 1) * math.pi / (2 * n + 1))
+    lb2, lbN = 2 - 2 * math.cos(math.pi / (n + 1)), 2 - 2 * math.cos(n * math.pi / (n + 1))
+    win = xi_window(bd6)
+    assert win["low_15"] == pytest.approx(max(1 - lam1 / 2, lamN / 2 - 1), rel=1e-12)
+    assert win["low_15"] == pytest.approx(math.cos(math.pi / 13), rel=1e-12)  # = 0.970942
+    r = lb2 / lbN
+    assert win["rhs_13"] == pytest.approx((1 + r) / (1 - r), rel=1e-12)  # = 1.1099
+    r = lam1 / lamN
+    assert xi_window(bd6, spectrum="pinned")["rhs_13"] == pytest.approx(
+        (1 + r) / (1 - r), rel=1e-12
+    )
+
+
 def test_paper_xi_window(bd6):
     win = xi_window(bd6)
     assert abs(win["low"] - 0.970942) < 5e-7 and win["high"] == 1.0

@@ -143,7 +143,15 @@ def test_envelope_from_gains_against_hard_limits(bd6, paper_design):
     env = Envelope.from_gains(bd6, paper_design)
     assert env.alpha == pytest.approx(paper_design.decay_rate, rel=1e-9)
     # notes §3: any quadratic certificate has α ≤ 1 − ρ(nominal)² and γ ≥ ρ(attacked)² − 1
-    assert env.alpha <= 1 - 0.989972**2 + 1e-6
+    T, (kp, kv) = 0.2, paper_design.K.ravel()
+    rho_nominal = max(  # dense eigenvalues of the full 2N×2N nominal loop (0.989972)
+        abs(
+            np.linalg.eigvals(
+                np.kron(np.eye(6), [[1, T], [0, 1]]) - np.kron(bd6.H, [[0, 0], [T * kp, T * kv]])
+            )
+        )
+    )
+    assert env.alpha <= 1 - rho_nominal**2 + 1e-12
     assert env.gamma >= 1.4433**2 - 1 - 1e-3
     # a subset attack: growth on the full 2N×2N loop, checked by sampling
     sub = Envelope.from_gains(bd6, paper_design, GainAttack(targets=(5, 6)))
