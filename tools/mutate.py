@@ -180,7 +180,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "static-rule-kernel-batch",
-        "platoon_design/simulation/_kernel.py",
+        "platoon_design/simulation/_kernel_batch.py",
         "v = nei[b] >= si * nqi[b]",
         "v = nei[b] > si * nqi[b]",
         _ENGINE,
