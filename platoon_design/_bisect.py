@@ -7,7 +7,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["int_bisect", "log_bisect"]
+__all__ = ["bisect_best", "int_bisect", "log_bisect"]
 
 
 def log_bisect(
@@ -84,3 +84,32 @@ def int_bisect(
         else:
             hi = mid
     return lo, hi, value
+
+
+def bisect_best(
+    feasible: Callable[[float], Any], lo: float, hi: float, best: tuple, *, tol: float
+) -> tuple[float, float, tuple]:
+    """The largest feasible ``x`` in ``[lo, hi]`` by halving, keeping the best result.
+
+    ``feasible(x)`` returns ``None`` (infeasible) or a tuple whose first item is the value
+    certified at ``x`` (it may differ from ``x``, e.g. after a re-check); ``best`` is the
+    result known at ``lo``. Halving stops when ``hi − lo ≤ tol·lo``. Returns the final bracket
+    ``lo, hi`` and the result with the largest first item (the decay-rate searches of the
+    gain LMIs).
+
+    Examples
+    --------
+    >>> lo, hi, best = bisect_best(lambda x: (x, "ok") if x * x < 2 else None, 1.0, 2.0, (1.0, "ok"), tol=1e-9)
+    >>> round(lo, 6), round(best[0], 6)
+    (1.414214, 1.414214)
+    """
+    while hi - lo > tol * max(lo, 1e-300):
+        mid = 0.5 * (lo + hi)
+        res = feasible(mid)
+        if res is not None:
+            lo = mid
+            if res[0] > best[0]:
+                best = res
+        else:
+            hi = mid
+    return lo, hi, best

@@ -47,6 +47,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from . import lmi
+from ._bisect import bisect_best
 from .errors import InfeasibleDesignError, SolverError
 from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
@@ -313,16 +314,7 @@ def design_lmi(topology, model, g, solver, tol):
             f"{solver} could not resolve a certified decay rate down to α = {min(outcome):.1e} "
             f"(last outcome: {smallest})"
         )
-    lo = a
-    while hi - lo > tol * max(lo, 1e-300):
-        mid = 0.5 * (lo + hi)
-        res = feasible(mid)
-        if res is not None:
-            lo = mid
-            if res[0] > best[0]:
-                best = res
-        else:
-            hi = mid
+    lo, hi, best = bisect_best(feasible, a, hi, best, tol=tol)
     _, K, P, status = best
     if status in lmi.INACCURATE_STATUSES:
         lmi.warn_inaccurate(solver, "the decay-rate LMI")

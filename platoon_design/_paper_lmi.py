@@ -12,6 +12,7 @@ import cvxpy as cp
 import numpy as np
 
 from . import lmi
+from ._bisect import bisect_best
 from .errors import InfeasibleDesignError, SolverError
 from .stability import certified_decay, verify_certificate
 
@@ -125,16 +126,7 @@ def design_lmi(topology, model, g, solver, tol):
             f"{min(outcome):.1e} passed the numpy re-check (last outcome: {smallest}; λ_min = "
             f"{lams[0]:.3e}, λ_max = {lams[1]:.3e})"
         )
-    lo = lo_alpha
-    while hi - lo > tol * max(lo, 1e-300):
-        mid = 0.5 * (lo + hi)
-        res = feasible(mid)
-        if res is not None:
-            lo = mid
-            if res[0] > best[0]:
-                best = res
-        else:
-            hi = mid
+    lo, hi, best = bisect_best(feasible, lo_alpha, hi, best, tol=tol)
     decay, K, P, last_status = best
     if last_status == cp.OPTIMAL_INACCURATE:
         lmi.warn_inaccurate(solver, "the decay-rate LMI")
