@@ -1,13 +1,13 @@
 """One JSON codec for the frozen result dataclasses.
 
-Every result class writes ::
+Every result class inherits :class:`Record`, which gives it ``to_dict`` and ``from_dict`` through
+this codec; a class whose format needs options names them in two class attributes (not
+dataclass fields)::
 
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Self:
-        return _serial.from_dict(cls, data)
+    @dataclass(frozen=True)
+    class Result(_serial.Record):
+        _codec_write = _serial.codec(finite=True)  # keywords of :func:`to_dict`
+        _codec_read = _serial.codec(decode={"x": array(np.int64)})  # of :func:`from_dict`
 
 Conventions (they are the formats the hand-written methods used, kept byte for byte):
 
@@ -47,7 +47,7 @@ import numpy as np
 
 from .errors import SerializationError
 
-__all__ = ["array", "from_dict", "jsonable", "nan_to_none", "to_dict"]
+__all__ = ["Record", "array", "codec", "from_dict", "jsonable", "nan_to_none", "to_dict"]
 
 T = TypeVar("T")
 
@@ -341,3 +341,42 @@ def _read(tp, value):
         own = getattr(tp, "from_dict", None)
         return own(value) if own is not None else from_dict(tp, value)
     raise SerializationError(f"no reader for the type {tp}")
+
+
+# ----------------------------------------------------------------------------------- mixin
+def codec(**options) -> Mapping[str, Any]:
+    """The keywords a :class:`Record` passes to :func:`to_dict` or :func:`from_dict` (read-only)."""
+    return types.MappingProxyType(options)
+
+
+class Record:
+    """Mixin giving a frozen dataclass ``to_dict`` / ``from_dict`` through this codec.
+
+    The keywords of :func:`to_dict` and :func:`from_dict` come from the class attributes
+    ``_codec_write`` and ``_codec_read`` (empty by default).
+
+    Examples
+    --------
+    >>> from dataclasses import dataclass
+    >>> @dataclass(frozen=True)
+    ... class Pair(Record):
+    ...     a: float
+    ...     b: np.ndarray
+    >>> Pair(1.0, np.arange(2.0)).to_dict()
+    {'a': 1.0, 'b': [0.0, 1.0]}
+    >>> Pair.from_dict({"a": 2, "b": [1]}).b
+    array([1.])
+    """
+
+    __slots__ = ()
+    _codec_write: typing.ClassVar[Mapping[str, Any]] = types.MappingProxyType({})
+    _codec_read: typing.ClassVar[Mapping[str, Any]] = types.MappingProxyType({})
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable representation; :meth:`from_dict` inverts it."""
+        return to_dict(self, **self._codec_write)
+
+    @classmethod
+    def from_dict(cls: type[T], data: Mapping) -> T:
+        """Inverse of :meth:`to_dict` (bad data: a typed error naming the key)."""
+        return from_dict(cls, data, **cls._codec_read)

@@ -121,7 +121,7 @@ def is_stable(topology: Topology, model: PlatoonModel | None, K) -> bool:
 
 # ---------------------------------------------------------------------------- Lemma 1
 @dataclass(frozen=True)
-class StabilityRegion:
+class StabilityRegion(_serial.Record):
     """Lemma 1: the consensus closed loop is Schur stable iff ``k_p > 0`` and
     ``T k_p < k_v < 2/(T λ_max) + T k_p / 2`` (paper's model, undirected graph).
 
@@ -156,15 +156,6 @@ class StabilityRegion:
             Velocity gain.
         """
         return self.kp > 0 and self.kv_low < kv < self.kv_high
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation; :meth:`from_dict` inverts it."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> StabilityRegion:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
 
 
 def _lambda_max_of(topology) -> float:

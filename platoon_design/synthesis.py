@@ -105,7 +105,7 @@ def _xi_window(data):
 
 
 @dataclass(frozen=True, eq=False)
-class GainDesign:
+class GainDesign(_serial.Record):
     """A certified consensus gain ``K = [k_p, k_v]``.
 
     Attributes
@@ -147,6 +147,9 @@ class GainDesign:
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
     weighting: GraphWeighting | None = field(default=None, repr=False)
 
+    _codec_write = _serial.codec(omit_default=("weighting",))
+    _codec_read = _serial.codec(decode={"xi_window": _xi_window})
+
     @property
     def kp(self) -> float:
         return float(self.K[0, 0])
@@ -182,15 +185,6 @@ class GainDesign:
             f"decay_rate={self.decay_rate:.6g}, spectral_radius={self.spectral_radius:.6g}, "
             f"kv_stable=({self.stability_region.kv_low:.6g}, {self.stability_region.kv_high:.6g}))"
         )
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable dictionary; :meth:`from_dict` inverts it."""
-        return _serial.to_dict(self, omit_default=("weighting",))
-
-    @classmethod
-    def from_dict(cls, data: dict) -> GainDesign:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data, decode={"xi_window": _xi_window})
 
     def __eq__(self, other) -> bool:
         return isinstance(other, GainDesign) and self.to_dict() == other.to_dict()

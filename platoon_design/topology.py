@@ -69,7 +69,7 @@ _BYTES_PER_LINK = 400
 
 
 @dataclass(frozen=True, eq=False)
-class Topology:
+class Topology(_serial.Record):
     """Platoon topology with leader pinning (node 0 = leader), undirected or directed.
 
     Build one with a constructor: :meth:`bidirectional`, :meth:`bidirectional_leader`,
@@ -103,6 +103,9 @@ class Topology:
     links: tuple[tuple[int, int], ...]
     weights: tuple[float, ...] = field(repr=False)
     directed: bool = False
+
+    _codec_write = _serial.codec(omit_default=("directed",))  # links include the pins
+    _codec_read = _serial.codec(error=TopologyError)
 
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
@@ -481,15 +484,6 @@ class Topology:
             f"Topology(n={self.n}, links={self.num_links}, pins={list(self.pins)}{wt}, "
             f"lambda_min={self.lambda_min:.6g}, lambda_max={self.lambda_max:.6g})"
         )
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (links include the pins; ``directed`` when true)."""
-        return _serial.to_dict(self, omit_default=("directed",))
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Topology:
-        """Inverse of :meth:`to_dict` (bad data: :class:`TopologyError` naming the key)."""
-        return _serial.from_dict(cls, data, error=TopologyError)
 
 
 def _memory_budget() -> int:

@@ -54,7 +54,7 @@ class StepBudget:
 
 
 @dataclass(frozen=True)
-class AttackBudget:
+class AttackBudget(_serial.Record):
     """Attack duration and frequency budget of Assumptions 2 and 3.
 
     Parameters
@@ -117,16 +117,9 @@ class AttackBudget:
         d = check_real("delta_star", delta_star, low=0.0)
         return self.tau0 + d * self.f0
 
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> AttackBudget:
-        return _serial.from_dict(cls, data)
-
 
 @dataclass(frozen=True)
-class DwellTime:
+class DwellTime(_serial.Record):
     """Dwell-time attack class ``D(a, g)``: attacks of at most ``a`` steps, gaps of at least ``g``.
 
     Parameters
@@ -192,10 +185,3 @@ class DwellTime:
         if any(b - a > self.max_attack for a, b in ivs):
             return False
         return all(ivs[k + 1][0] - ivs[k][1] >= self.min_gap for k in range(len(ivs) - 1))
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> DwellTime:
-        return _serial.from_dict(cls, data)

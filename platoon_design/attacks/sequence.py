@@ -60,7 +60,7 @@ def _max_excess(increments: np.ndarray) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class AttackSequence:
+class AttackSequence(_serial.Record):
     """A sequence of attack intervals on a discrete horizon.
 
     Parameters
@@ -415,10 +415,3 @@ class AttackSequence:
 
     def __hash__(self) -> int:
         return hash((self.intervals, self.steps, self.sampling_time))
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> AttackSequence:
-        return _serial.from_dict(cls, data)

@@ -63,7 +63,7 @@ def _pairs(name: str, value) -> tuple[tuple[int, int], ...]:
 
 
 @dataclass(frozen=True)
-class BandwidthLimits:
+class BandwidthLimits(_serial.Record):
     """Communication limits for the topology search.
 
     Parameters
@@ -284,14 +284,6 @@ class BandwidthLimits:
             )
 
     # ------------------------------------------------------------------ protocol
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> BandwidthLimits:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
 
 
 @functools.lru_cache(maxsize=16)

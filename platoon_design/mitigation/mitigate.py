@@ -137,7 +137,7 @@ def certificate_interval(design: GainDesign) -> tuple[float, float]:
 
 
 @dataclass(frozen=True, eq=False)
-class MitigationResult:
+class MitigationResult(_serial.Record):
     """Result of :func:`mitigate`.
 
     Attributes
@@ -192,15 +192,6 @@ class MitigationResult:
             f"rho_attacked={self.attacked_spectral_radius:.6g}, links={list(self.topology.links)}, "
             f"proven_optimal={self.search.proven_optimal})"
         )
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> MitigationResult:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
 
 
 def _window(design: GainDesign, keep: bool) -> dict:

@@ -210,7 +210,7 @@ def lagrangian_bound(
 
 # ----------------------------------------------------------------------------- SDP relaxation
 @dataclass(frozen=True)
-class RelaxationBound:
+class RelaxationBound(_serial.Record):
     """Result of :func:`sdp_relaxation`.
 
     Attributes
@@ -237,15 +237,6 @@ class RelaxationBound:
     solve_time: float
     weights: tuple[float, ...] = field(repr=False)
     details: dict = field(default_factory=dict, repr=False)
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> RelaxationBound:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
 
 
 def _incidence(n: int, links):

@@ -29,7 +29,7 @@ def rank_key(c: TopologyCandidate):
 
 
 @dataclass(frozen=True, eq=False)
-class TopologyCandidate:
+class TopologyCandidate(_serial.Record):
     """One admissible topology with its extreme eigenvalues.
 
     Attributes
@@ -58,15 +58,6 @@ class TopologyCandidate:
             f"links={self.num_links}, pins={list(self.topology.pins)})"
         )
 
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TopologyCandidate:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
-
 
 @dataclass(frozen=True)
 class SearchProgress:
@@ -81,7 +72,7 @@ class SearchProgress:
 
 
 @dataclass(frozen=True, eq=False)
-class TopologySearchResult:
+class TopologySearchResult(_serial.Record):
     """Result of :func:`search_topologies`.
 
     Attributes
@@ -193,18 +184,9 @@ class TopologySearchResult:
             },
         )
 
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TopologySearchResult:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
-
 
 @dataclass(frozen=True, eq=False)
-class ParetoFront:
+class ParetoFront(_serial.Record):
     """Result of :func:`pareto_topologies`: non-dominated ``(λ_max, λ_min)`` topologies.
 
     ``points`` are sorted by increasing ``λ_max``; ``λ_min`` then increases strictly. With
@@ -252,15 +234,6 @@ class ParetoFront:
                 "time_limit_reached": self.time_limit_reached,
             },
         )
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ParetoFront:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)
 
 
 def _candidate_columns(cands, lower_bound: float | None) -> dict:

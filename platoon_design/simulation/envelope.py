@@ -58,7 +58,7 @@ def _same_trigger(a, b) -> bool:
 
 
 @dataclass(frozen=True, eq=False)
-class Envelope:
+class Envelope(_serial.Record):
     """A certified per-step bound of ``V``: ``1 − α`` on safe, ``1 + γ`` on affected steps.
 
     ``V = δᵀPδ + w·Σ_i μ_i`` (``w = mu_weight``; the ``μ`` term belongs to certificates of the
@@ -103,6 +103,8 @@ class Envelope:
     trigger: object = field(default=None, repr=False)
     certified: bool = True
     source: str = ""
+
+    _codec_read = _serial.codec(decode={"trigger": _read_trigger})
 
     def __post_init__(self) -> None:
         P = as_array("P", self.P, symmetric=True)
@@ -219,15 +221,6 @@ class Envelope:
             certified=sound,
             source=f"{type(design).__name__}" + ("" if sound else " (as published, not sound)"),
         )
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Envelope:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data, decode={"trigger": _read_trigger})
 
     def check_run(self, plan, attacked_any: bool) -> None:
         """Raise :class:`ValueError` when this envelope does not apply to the simulated run."""

@@ -345,7 +345,7 @@ def as_trigger(trigger, n: int):
 
 
 @dataclass(frozen=True)
-class TopologySwitch:
+class TopologySwitch(_serial.Record):
     """Switch to ``topology`` at step ``at_step``; every vehicle broadcasts at that step (6).
 
     Parameters
@@ -368,12 +368,3 @@ class TopologySwitch:
     def __post_init__(self) -> None:
         object.__setattr__(self, "at_step", check_int("at_step", self.at_step, low=0))
         check_type("topology", self.topology, Topology)
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TopologySwitch:
-        """Inverse of :meth:`to_dict`."""
-        return _serial.from_dict(cls, data)

@@ -61,7 +61,7 @@ def derive_seed(sweep_seed: int, values: Mapping, repeat: int = 0, index: int | 
 
 
 @dataclass(frozen=True)
-class SweepTask:
+class SweepTask(_serial.Record):
     """One run of one point: ``values`` (dotted key → value), ``repeat``, its seed and key.
 
     ``index`` numbers the point in an order that does not depend on the order the keys
@@ -76,13 +76,6 @@ class SweepTask:
     seed: int
     key: str
     inputs: dict = field(default_factory=dict, hash=False)
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> SweepTask:
-        return _serial.from_dict(cls, data)
 
 
 @dataclass(frozen=True, eq=False)

@@ -19,7 +19,7 @@ __all__ = ["SweepResult", "run"]
 
 
 @dataclass(frozen=True)
-class SweepResult:
+class SweepResult(_serial.Record):
     """Summary of a sweep run; the rows are in ``output`` (:meth:`rows`, :meth:`to_frame`).
 
     Attributes
@@ -109,13 +109,6 @@ class SweepResult:
             f"rows: {self.output} (pandas.read_json(path, lines=True, precise_float=True))",
         ]
         return "\n".join(lines)
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> SweepResult:
-        return _serial.from_dict(cls, data)
 
 
 def run(

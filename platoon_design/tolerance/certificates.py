@@ -87,7 +87,7 @@ _AUTOMATA = (Automaton, bucket_lattice, budget_automaton, dwell_automaton)
 
 # ---------------------------------------------------------------------------- certificate
 @dataclass(frozen=True, eq=False)
-class EpisodeCertificate:
+class EpisodeCertificate(_serial.Record):
     """A re-checked path-complete certificate for one block (mode of ``H`` or full loop).
 
     Attributes
@@ -139,6 +139,8 @@ class EpisodeCertificate:
     contraction: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     # ------------------------------------------------------------ derived
+    _codec_write = _serial.codec(nan_to_none=("eigenvalue",))
+
     def _split(self) -> tuple[float, float]:
         launch = np.array([e[4] for e in self.edges], dtype=bool)
         mu = self.contraction
@@ -211,13 +213,6 @@ class EpisodeCertificate:
             f"sigma={_fmt_sigma(self.sigma)}, nodes={len(self.nodes)}, {extra}, "
             f"rate={self.rate:.4g})"
         )
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self, nan_to_none=("eigenvalue",))
-
-    @classmethod
-    def from_dict(cls, data: dict) -> EpisodeCertificate:
-        return _serial.from_dict(cls, data)
 
 
 def _fmt_sigma(sigma) -> str:

@@ -64,7 +64,7 @@ class Replay:
 
 
 @dataclass(frozen=True, eq=False)
-class Counterexample:
+class Counterexample(_serial.Record):
     """A reproducible attack schedule that breaks consensus.
 
     Attributes
@@ -119,6 +119,8 @@ class Counterexample:
     predicted_norms: np.ndarray = field(repr=False)
     kind: str
     within: dict
+
+    _codec_write = _serial.codec(nan_to_none=("eigenvalue",))
 
     @property
     def growth(self) -> float:
@@ -186,13 +188,6 @@ class Counterexample:
             model=self.model,
         )
         return period_norms(res, self.period)
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self, nan_to_none=("eigenvalue",))
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Counterexample:
-        return _serial.from_dict(cls, data)
 
 
 def _word_mask(word) -> np.ndarray:

@@ -29,7 +29,7 @@ def _check_grid(name: str, values) -> tuple[float, ...]:
 
 
 @dataclass(frozen=True)
-class WordSearchOptions:
+class WordSearchOptions(_serial.Record):
     """Bounds of the multi-episode periodic-word search (average family).
 
     See :mod:`platoon_design.tolerance.words` for the search itself.
@@ -101,20 +101,13 @@ class WordSearchOptions:
             self, "time_limit", check_real("time_limit", self.time_limit, low=0.0, low_open=True)
         )
 
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> WordSearchOptions:
-        return _serial.from_dict(cls, data)
-
 
 #: The default word search (frozen, so one instance is shared).
 _DEFAULT_WORDS = WordSearchOptions()
 
 
 @dataclass(frozen=True)
-class ToleranceOptions:
+class ToleranceOptions(_serial.Record):
     """Internal constants of the bracket (defaults reproduce the published figures).
 
     Parameters
@@ -201,13 +194,6 @@ class ToleranceOptions:
             self.launch_factor_cap,
             rho ** (2.0 * (1.0 - 1.0 / launch_rate)) * (1.0 - self.launch_factor_shrink),
         )
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ToleranceOptions:
-        return _serial.from_dict(cls, data)
 
 
 def _floor(x: float) -> int:

@@ -32,8 +32,21 @@ def _class_budget(family: str, klass: dict) -> float:
     return float(klass["tau0"])
 
 
+def _stats_from_dict(data: dict) -> SolverStats:
+    """:class:`SolverStats` from its dict, or from the ``{"solver", "solves", "solve_time"}``
+    dict written by versions before the split (status then unknown)."""
+    if "num_solves" in data:
+        return SolverStats.from_dict(data)
+    return SolverStats(
+        solver=data["solver"],
+        status="unknown",
+        num_solves=int(data["solves"]),
+        solve_time=float(data["solve_time"]),
+    )
+
+
 @dataclass(frozen=True, eq=False)
-class ToleranceResult:
+class ToleranceResult(_serial.Record):
     """The tolerable attack budget, bracketed: ``certified ≤ tolerable < falsified``.
 
     Attributes
@@ -91,6 +104,8 @@ class ToleranceResult:
     timings: dict = field(repr=False)
     solver_stats: SolverStats = field(repr=False)
     notes: tuple[str, ...] = field(repr=False, default=())
+
+    _codec_read = _serial.codec(decode={"solver_stats": _stats_from_dict})
 
     @property
     def gap(self) -> float | None:
@@ -232,13 +247,6 @@ class ToleranceResult:
         }
         return _frames.frame("ToleranceResult.to_frame", cols, attrs=attrs)
 
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ToleranceResult:
-        return _serial.from_dict(cls, data, decode={"solver_stats": _stats_from_dict})
-
 
 #: The columns of :meth:`ToleranceResult.to_frame` after the class keys.
 _EVIDENCE_COLUMNS = ("block", "eigenvalue", "margin", "rate", "valid", "kind")
@@ -266,26 +274,13 @@ def _evidence_row(family: str, evidence: str, item) -> dict:
     }
 
 
-def _stats_from_dict(data: dict) -> SolverStats:
-    """:class:`SolverStats` from its dict, or from the ``{"solver", "solves", "solve_time"}``
-    dict written by versions before the split (status then unknown)."""
-    if "num_solves" in data:
-        return SolverStats.from_dict(data)
-    return SolverStats(
-        solver=data["solver"],
-        status="unknown",
-        num_solves=int(data["solves"]),
-        solve_time=float(data["solve_time"]),
-    )
-
-
 def _sigma_text(sigma) -> str:
     return "per-vehicle" if isinstance(sigma, np.ndarray) else f"{sigma:.3g}"
 
 
 # ---------------------------------------------------------------------------- sweeps
 @dataclass(frozen=True, eq=False)
-class ToleranceSweep:
+class ToleranceSweep(_serial.Record):
     """Brackets versus ``σ`` or versus the attacked ``k_v``.
 
     Attributes
@@ -387,10 +382,3 @@ class ToleranceSweep:
         fam = self.results[0].family if self.results else None
         attrs = {"over": self.over, "family": fam}
         return _frames.frame("ToleranceSweep.to_frame", cols, attrs=attrs)
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ToleranceSweep:
-        return _serial.from_dict(cls, data)

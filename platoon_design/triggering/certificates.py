@@ -72,7 +72,7 @@ _REEXPORTED = (
 
 # ---------------------------------------------------------------------------- result
 @dataclass(frozen=True, eq=False)
-class Certificate:
+class Certificate(_serial.Record):
     """A re-checked one-step certificate (see the module docstring).
 
     Attributes
@@ -110,13 +110,6 @@ class Certificate:
     mu_weight: float | None = field(default=None, repr=False)
     margins: dict = field(default_factory=dict, repr=False)
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> Certificate:
-        return _serial.from_dict(cls, data)
 
 
 def _finish(

@@ -123,7 +123,7 @@ def _ratio(a: float, g: float) -> float:
 
 
 @dataclass(frozen=True)
-class PaperFigures:
+class PaperFigures(_serial.Record):
     """Every number of the paper's triggering design, computed from its formulas.
 
     ``sound`` is always ``False`` and ``caveat`` says why; see the module docstring.
@@ -180,10 +180,6 @@ class PaperFigures:
 
     def to_dict(self) -> dict:
         return _serial.to_dict(self, nan_to_none=True)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> PaperFigures:
-        return _serial.from_dict(cls, data)
 
 
 def paper_figures(

@@ -20,7 +20,7 @@ __all__ = ["SecureConsensusVerdict", "secure_consensus"]
 
 
 @dataclass(frozen=True)
-class SecureConsensusVerdict:
+class SecureConsensusVerdict(_serial.Record):
     """Both sides of a secure-consensus condition and what it rests on.
 
     Attributes
@@ -59,6 +59,8 @@ class SecureConsensusVerdict:
     caveat: str | None = None
     failed_conditions: tuple[str, ...] = ()
 
+    _codec_write = _serial.codec(finite=True)
+
     @property
     def lhs(self) -> float:
         return self.affected_fraction
@@ -66,13 +68,6 @@ class SecureConsensusVerdict:
     @property
     def rhs(self) -> float | None:
         return self.bound
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self, finite=True)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> SecureConsensusVerdict:
-        return _serial.from_dict(cls, data)
 
 
 def secure_consensus(

@@ -44,7 +44,7 @@ def _growth_rate_modes(model, Kg, lam, Pm, t, sigma) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class ModalDynamicCertificate:
+class ModalDynamicCertificate(_serial.Record):
     r"""Certificate of the dynamic rule (56)–(57) built on a static :class:`ModalCertificate`.
 
     ``V = (ϑσ)·δᵀPδ + Σ_i μ_i`` with ``P`` of the static certificate at the same ``σ``
@@ -87,13 +87,6 @@ class ModalDynamicCertificate:
             f"vartheta={f(self.vartheta)}, theta={f(self.theta)}, alpha={f(self.alpha)}, "
             f"gamma={f(self.gamma)}, budget={f(self.budget)})"
         )
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ModalDynamicCertificate:
-        return _serial.from_dict(cls, data)
 
     def __eq__(self, other) -> bool:
         return isinstance(other, ModalDynamicCertificate) and self.to_dict() == other.to_dict()

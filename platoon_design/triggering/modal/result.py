@@ -24,7 +24,7 @@ def _margins(data: dict) -> dict:
 
 
 @dataclass(frozen=True, eq=False)
-class ModalCertificate:
+class ModalCertificate(_serial.Record):
     """A re-checked mode-dependent one-step certificate (module docstring).
 
     Attributes
@@ -69,6 +69,9 @@ class ModalCertificate:
     margins: dict = field(default_factory=dict, repr=False)
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
 
+    _codec_write = _serial.codec(finite=True)
+    _codec_read = _serial.codec(decode={"margins": _margins})
+
     @property
     def scheme(self) -> str:
         return "static"
@@ -79,13 +82,6 @@ class ModalCertificate:
             f"ModalCertificate(sigma={f(self.sigma)}, alpha={f(self.alpha)}, "
             f"gamma={f(self.gamma)}, budget={f(self.budget)}, modes={self.eigenvalues.size})"
         )
-
-    def to_dict(self) -> dict:
-        return _serial.to_dict(self, finite=True)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ModalCertificate:
-        return _serial.from_dict(cls, data, decode={"margins": _margins})
 
     def __eq__(self, other) -> bool:
         return isinstance(other, ModalCertificate) and self.to_dict() == other.to_dict()
