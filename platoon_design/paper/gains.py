@@ -7,6 +7,7 @@ appendix's switched topology (leader → 1, 2, 3; 1–4, 2–5, 3–6).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from .. import (
     PlatoonModel,
@@ -16,7 +17,7 @@ from .. import (
     stability_region,
     xi_window,
 )
-from .rows import fmt, row
+from .rows import fill, row
 from .values import agrees, printed, value
 
 __all__ = ["ATTACKED_KV", "SWITCHED_EDGES", "design_rows", "paper_setup"]
@@ -36,8 +37,142 @@ def paper_setup():
     return model, bd, switched, design
 
 
-def _status(text: str, x, otherwise: str = "differs") -> str:
-    return "reproduced" if agrees(text, x) else otherwise
+@dataclass(frozen=True)
+class _Row:
+    """One row of :func:`design_rows`: templates filled from :func:`_figures` (see :func:`.rows.fill`)."""
+
+    quantity: str
+    toolbox: str
+    paper: str = "–"
+    #: The status; with ``check`` (a boolean of :func:`_figures`) the status when it fails.
+    status: str = "computed"
+    check: str = ""
+    why: str = ""
+
+
+#: The rows of :func:`design_rows`, in order.
+_ROWS = (
+    _Row("λ1(H), BD", "{l1}", paper="{P[lambda_min_bd]}", status="differs", check="l1_ok"),
+    _Row("λN(H), BD", "{lN}", paper="{P[lambda_max_bd]}", status="differs", check="lN_ok"),
+    _Row("λ̄2(L̄), BD", "{lb2}", why="not printed in the paper"),
+    _Row("λ̄N+1(L̄), BD", "{lbN}", why="not printed; λ̄2 + λ̄N+1 = {lb_sum}"),
+    _Row(
+        "(13) right side",
+        "{rhs_13:.4f} (L̄, as written); {rhs_13_H:.4f} (H)",
+        paper="{P[rhs_13]}",
+        status="differs as written",
+        why="the paper evaluated (13) with H's λ1, λN instead of L̄'s λ̄2, λ̄N+1",
+    ),
+    _Row(
+        "(15) window on λi",
+        "{window_low:.4f} < λi < {window_high:.4f} (ξ² = 0.98)",
+        paper="{P[window_15][0]} < λi < {P[window_15][1]}",
+        status="inconsistent in the paper",
+        why="(15) is (c(1−ξ), c(1+ξ)) with c = {c:.4g}; {P[window_15][0]} implies ξ = "
+        "{xi_low:.2f}, {P[window_15][1]} implies ξ = {xi_high:.2f}",
+    ),
+    _Row("admissible ξ", "({xi_min:.6f}, {xi_max:g})", why="(15) binds for BD"),
+    _Row(
+        "K from (16)",
+        "{K}",
+        paper="[{P[K][0]}, {P[K][1]}]",
+        status="differs",
+        check="K_ok",
+        why="ξ² = 0.98, W = I; K does not depend on the scale of W",
+    ),
+    _Row("P from (14)", "{Pmat}", why="MARE solved as an SDP, cross-checked"),
+    _Row(
+        "Lemma 1 bound, BD",
+        "{bound}",
+        paper="{P[lemma1_bd]}",
+        status="rounding",
+        check="bound_ok",
+        why="2/(Tλmax) + Tkp/2; the paper rounds up (and says 'more than {P[lemma1_bd_said]}')",
+    ),
+    _Row(
+        "attacked kv",
+        "{kvg:g} needs g̃v = {offset_needed:.4f}; {P[K][1]} + {P[gain_offset]} = {kv_printed:.4f}",
+        paper="{P[K][1]} + {P[gain_offset]} = {P[attacked_kv]}",
+        status="arithmetic slip",
+        why="we use kv = {kvg:g} as Example 2 does; both values destabilise BD",
+    ),
+    _Row(
+        "ρ at kv = {kvg:g}, BD",
+        "{rho_bd}",
+        paper="> 1 (unstable)",
+        status="differs",
+        check="rho_bd_ok",
+        why="eigenvalues λ5, λ6 leave the region",
+    ),
+    _Row("λmax(H), switched", "{lmax_sw}", why="(3 + √5)/2"),
+    _Row(
+        "Lemma 1 bound, switched",
+        "{bound_sw}",
+        paper="{P[lemma1_switched]}",
+        status="differs",
+        check="bound_sw_ok",
+        why="2/(Tλmax) + Tkp/2 with λmax = {lmax_sw:.3f}; the paper's {P[lemma1_switched]} is a slip",
+    ),
+    _Row(
+        "ρ at kv = {kvg:g}, switched",
+        "{rho_sw}",
+        paper="< 1 (stable)",
+        status="differs",
+        check="rho_sw_ok",
+    ),
+)
+
+
+def _figures(model, bd, switched, d) -> dict:
+    """Every number of :func:`design_rows`, the published figures ``P`` and the checks ``*_ok``."""
+    P = printed("gains")
+    win, win_h = xi_window(bd), xi_window(bd, spectrum="pinned")
+    xi, c, (lo, hi) = d.xi, win["center"], P["window_15"]
+    lb2, lbN = bd.laplacian_extremes()
+    K = d.K.ravel()
+    Kg = d.K.copy()
+    Kg[0, 1] = ATTACKED_KV
+    f = {
+        "P": P,
+        "l1": bd.lambda_min,
+        "lN": bd.lambda_max,
+        "lb2": lb2,
+        "lbN": lbN,
+        "lb_sum": lb2 + lbN,
+        "rhs_13": win["rhs_13"],
+        "rhs_13_H": win_h["rhs_13"],
+        "c": c,
+        "window_low": (1 - xi) * c,
+        "window_high": (1 + xi) * c,
+        "xi_low": 1 - float(lo) / c,
+        "xi_high": float(hi) / c - 1,
+        "xi_min": win["low"],
+        "xi_max": win["high"],
+        "K": K,
+        "Pmat": d.P,
+        "bound": d.attack_threshold_kv,
+        "kvg": ATTACKED_KV,
+        "offset_needed": ATTACKED_KV - d.kv,
+        "kv_printed": d.kv + value("gains", "gain_offset"),
+        "rho_bd": spectral_radius(bd, model, Kg),
+        "lmax_sw": switched.lambda_max,
+        "bound_sw": stability_region(switched, model, d.kp).kv_high,
+        "rho_sw": spectral_radius(switched, model, Kg),
+    }
+    f["l1_ok"] = agrees(P["lambda_min_bd"], f["l1"])
+    f["lN_ok"] = agrees(P["lambda_max_bd"], f["lN"])
+    f["K_ok"] = agrees(P["K"][0], K[0]) and agrees(P["K"][1], K[1])
+    f["bound_ok"] = agrees(P["lemma1_bd"], f["bound"])
+    f["bound_sw_ok"] = agrees(P["lemma1_switched"], f["bound_sw"])
+    f["rho_bd_ok"] = f["rho_bd"] > 1
+    f["rho_sw_ok"] = f["rho_sw"] < 1
+    return f
+
+
+def _row(spec: _Row, f: dict) -> dict:
+    status = "reproduced" if spec.check and f[spec.check] else spec.status
+    cells = (spec.quantity, spec.paper, spec.toolbox)
+    return row(*(fill(t, f) for t in cells), status, fill(spec.why, f))
 
 
 def design_rows() -> list[dict]:
@@ -49,118 +184,5 @@ def design_rows() -> list[dict]:
         Rows ``{"quantity", "paper", "toolbox", "status", "why"}``; *reproduced* when the
         toolbox's value rounds to the printed figure.
     """
-    model, bd, switched, d = paper_setup()
-    P = lambda *k: printed("gains", *k)  # noqa: E731
-    rows = []
-    l1, lN = bd.lambda_min, bd.lambda_max
-    rows.append(row("λ1(H), BD", P("lambda_min_bd"), fmt(l1), _status(P("lambda_min_bd"), l1)))
-    rows.append(row("λN(H), BD", P("lambda_max_bd"), fmt(lN), _status(P("lambda_max_bd"), lN)))
-    lb2, lbN = bd.laplacian_extremes()
-    rows.append(row("λ̄2(L̄), BD", "–", fmt(lb2), "computed", "not printed in the paper"))
-    rows.append(
-        row("λ̄N+1(L̄), BD", "–", fmt(lbN), "computed", "not printed; λ̄2 + λ̄N+1 = " + fmt(lb2 + lbN))
-    )
-    win = xi_window(bd)
-    win_h = xi_window(bd, spectrum="pinned")
-    rows.append(
-        row(
-            "(13) right side",
-            P("rhs_13"),
-            f"{win['rhs_13']:.4f} (L̄, as written); {win_h['rhs_13']:.4f} (H)",
-            "differs as written",
-            "the paper evaluated (13) with H's λ1, λN instead of L̄'s λ̄2, λ̄N+1",
-        )
-    )
-    xi = d.xi
-    c = win["center"]
-    lo, hi = P("window_15")
-    rows.append(
-        row(
-            "(15) window on λi",
-            f"{lo} < λi < {hi}",
-            f"{(1 - xi) * c:.4f} < λi < {(1 + xi) * c:.4f} (ξ² = 0.98)",
-            "inconsistent in the paper",
-            f"(15) is (c(1−ξ), c(1+ξ)) with c = {c:.4g}; {lo} implies ξ = {1 - float(lo) / c:.2f}, "
-            f"{hi} implies ξ = {float(hi) / c - 1:.2f}",
-        )
-    )
-    rows.append(
-        row(
-            "admissible ξ",
-            "–",
-            f"({win['low']:.6f}, {win['high']:g})",
-            "computed",
-            "(15) binds for BD",
-        )
-    )
-    K = d.K.ravel()
-    kp_text, kv_text = P("K")
-    ok = agrees(kp_text, K[0]) and agrees(kv_text, K[1])
-    rows.append(
-        row(
-            "K from (16)",
-            f"[{kp_text}, {kv_text}]",
-            fmt(K),
-            "reproduced" if ok else "differs",
-            "ξ² = 0.98, W = I; K does not depend on the scale of W",
-        )
-    )
-    rows.append(
-        row("P from (14)", "–", fmt(d.P), "computed", "MARE solved as an SDP, cross-checked")
-    )
-    bound = d.attack_threshold_kv
-    rows.append(
-        row(
-            "Lemma 1 bound, BD",
-            P("lemma1_bd"),
-            fmt(bound),
-            _status(P("lemma1_bd"), bound, "rounding"),
-            f"2/(Tλmax) + Tkp/2; the paper rounds up (and says 'more than {P('lemma1_bd_said')}')",
-        )
-    )
-    kvg = ATTACKED_KV
-    offset = value("gains", "gain_offset")
-    rows.append(
-        row(
-            "attacked kv",
-            f"{kv_text} + {P('gain_offset')} = {P('attacked_kv')}",
-            f"{kvg:g} needs g̃v = {kvg - d.kv:.4f}; {kv_text} + {P('gain_offset')} = "
-            f"{d.kv + offset:.4f}",
-            "arithmetic slip",
-            f"we use kv = {kvg:g} as Example 2 does; both values destabilise BD",
-        )
-    )
-    Kg = d.K.copy()
-    Kg[0, 1] = kvg
-    rho_bd = spectral_radius(bd, model, Kg)
-    rows.append(
-        row(
-            f"ρ at kv = {kvg:g}, BD",
-            "> 1 (unstable)",
-            fmt(rho_bd),
-            "reproduced" if rho_bd > 1 else "differs",
-            "eigenvalues λ5, λ6 leave the region",
-        )
-    )
-    rows.append(row("λmax(H), switched", "–", fmt(switched.lambda_max), "computed", "(3 + √5)/2"))
-    sb = stability_region(switched, model, d.kp).kv_high
-    rows.append(
-        row(
-            "Lemma 1 bound, switched",
-            P("lemma1_switched"),
-            fmt(sb),
-            _status(P("lemma1_switched"), sb),
-            f"2/(Tλmax) + Tkp/2 with λmax = {switched.lambda_max:.3f}; the paper's "
-            f"{P('lemma1_switched')} is a slip",
-        )
-    )
-    rho_sw = spectral_radius(switched, model, Kg)
-    rows.append(
-        row(
-            f"ρ at kv = {kvg:g}, switched",
-            "< 1 (stable)",
-            fmt(rho_sw),
-            "reproduced" if rho_sw < 1 else "differs",
-        )
-    )
-    return rows
+    f = _figures(*paper_setup())
+    return [_row(spec, f) for spec in _ROWS]

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import string
+
 import numpy as np
 
-__all__ = ["COLUMNS", "format_table", "markdown_table", "row"]
+__all__ = ["COLUMNS", "fill", "format_table", "markdown_table", "row"]
 
 #: The columns of every reproduction table.
 COLUMNS = ("quantity", "paper", "toolbox", "status", "why")
@@ -22,6 +24,34 @@ def fmt(x, digits: int = 6) -> str:
     if isinstance(x, (tuple, list, np.ndarray)):
         return "[" + ", ".join(fmt(v, digits) for v in np.ravel(x)) + "]"
     return f"{x:.{digits}g}"
+
+
+class _Cells(string.Formatter):
+    """``str.format`` with bare and digits-only fields written by a number formatter."""
+
+    def __init__(self, number):
+        super().__init__()
+        self._number = number
+
+    def format_field(self, value, format_spec):
+        if not format_spec:
+            return self._number(value)
+        if format_spec.isdigit():
+            return self._number(value, int(format_spec))
+        return format(value, format_spec)
+
+
+def fill(template: str, values: dict, *, number=fmt) -> str:
+    """``template`` filled from ``values``: ``{x}`` is ``number(x)``, ``{x:3}`` is ``number(x, 3)``.
+
+    Any other format spec (``{x:.4f}``) is the built-in one; ``{{`` and ``}}`` are literal braces.
+
+    Examples
+    --------
+    >>> fill("{a}; {a:2}; {a:.1f}; {b}; {{b}}", {"a": 3.14159, "b": "text"})
+    '3.14159; 3.1; 3.1; text; {b}'
+    """
+    return _Cells(number).vformat(template, (), values)
 
 
 def format_table(rows: list[dict], *, title: str = "") -> str:

@@ -136,6 +136,109 @@ def _fmt_counts(c) -> str:
     return " ".join(str(v) for v in c) + f" (total {sum(c)})"
 
 
+#: The rows of each Example 1 case after Table I: (quantity, printed figure, digits of the
+#: toolbox value, why); ``why`` is filled from the measurements of :func:`_case_rows`.
+_CASE_FIGURES = (
+    ("average broadcasts per vehicle in 500 steps", "average", 1, "{chaotic}"),
+    (
+        "consensus time, first max|vᵢ − v₀| < 10⁻² (s)",
+        "consensus",
+        1,
+        "depends on the unpublished attack sequence and on σ (chaotic, like the counts); "
+        "the first crossing is a transient dip: {after}",
+    ),
+    (
+        "J = sum Q_i / (N t_c)",
+        "J",
+        3,
+        "by its definition; the paper's own Table I gives {paper_J:.3f}: its printed J is "
+        "the 500-step average over t_c (toolbox, same arithmetic: {horizon_J:.3f})",
+    ),
+    (
+        "Δ* (s)",
+        "delta_star",
+        2,
+        "measured with control='held' (inputs held between own broadcasts); with the default "
+        "control='every_step' Δ* = 0 by construction. The held-input loop with the predictor "
+        "hold does not reach consensus (final max|vᵢ − v₀| = {held_error:.2g}), so this Δ* "
+        "comes from a different loop than the counts; with the literal zoh hold the held loop "
+        "converges but broadcasts {zoh_average:.0f} times per vehicle and Δ* = "
+        "{zoh_delta_star:.2g} s",
+    ),
+)
+
+
+def _case_rows(case: str, res, held) -> list[dict]:
+    """Table I and the :data:`_CASE_FIGURES` rows of Example 1's ``case`` (runs ``res``, ``held``)."""
+    chaotic = _chaotic(sensitivity(case))
+    table_i = printed("simulation", "table_I", case)
+    p = printed("simulation", case)
+    label = "case 1 (static)" if case == "static" else "case 2 (dynamic)"
+    tc = res.consensus_time()
+    q = res.counts_until(tc) if math.isfinite(tc) else res.counts
+    stays = res.consensus_time(rule="stays")
+    zoh = run_example1(case, control="held", hold="zoh")
+    measured = {
+        "average": res.average_count,
+        "consensus": tc,
+        "J": res.j_index(),
+        "delta_star": held.delta_star,
+    }
+    notes = {
+        "chaotic": chaotic,
+        "after": (
+            f"it stays below 1e-2 only from {stays:.1f} s"
+            if math.isfinite(stays)
+            else "it does not stay below 1e-2 within the 500 steps"
+        ),
+        "paper_J": sum(table_i) / (6 * float(p["consensus"])),
+        "horizon_J": res.j_index(counts="horizon"),
+        "held_error": held.consensus_error[-1],
+        "zoh_average": zoh.average_count,
+        "zoh_delta_star": zoh.delta_star,
+    }
+    rows = [
+        _row(
+            f"Table I, {label}: broadcasts per vehicle until consensus",
+            _fmt_counts(table_i),
+            _fmt_counts(q),
+            [int(v) for v in q] == table_i,
+            chaotic,
+        )
+    ]
+    for quantity, key, digits, why in _CASE_FIGURES:
+        x = measured[key]
+        ok = agrees(p[key], x)
+        rows.append(
+            _row(f"{label}: {quantity}", float(p[key]), round(x, digits), ok, why.format(**notes))
+        )
+    return rows
+
+
+def _example2_rows(free, rec) -> list[dict]:
+    """Example 2 without and with the switch at 43 s (runs ``free``, ``rec``)."""
+    e_free = float(free.consensus_error[-1])
+    sw6 = Topology.from_edges(6, SWITCHED_EDGES)
+    gains = design_gains(Topology.bidirectional(6), xi=0.98**0.5)
+    rho = spectral_radius(sw6, None, gains.K, gain_offset=3.25 - gains.kv)
+    e43, e100 = float(rec.consensus_error[215]), float(rec.consensus_error[-1])
+    diverges = _row(
+        "Example 2, no switch: max|vᵢ − v₀| at 100 s",
+        f"diverges (kv = 3.25 > {printed('gains', 'lemma1_bd')})",
+        f"{e_free:.2e}",
+        e_free > 1e10,
+        "kv = 3.25 lies outside Lemma 1's window for BD from t = 40 s on",
+    )
+    recovers = _row(
+        "Example 2, switch at 43 s: max|vᵢ − v₀| at 43 s → 100 s",
+        "stable",
+        f"{e43:.3g} → {e100:.3g} (ρ = {rho:.5f})",
+        e100 < e43 and rho < 1,
+        "k_v = 3.25 lies inside the switched topology's window; slow decay (ρ close to 1)",
+    )
+    return [diverges, recovers]
+
+
 def simulation_rows(output_dir=None) -> list[dict]:
     """Run the paper's simulations and compare with its published numbers.
 
@@ -151,104 +254,11 @@ def simulation_rows(output_dir=None) -> list[dict]:
         toolbox value agrees within the paper's printed digits, else ``"differs"``) and
         ``why`` (the reason when it differs).
     """
-    rows: list[dict] = []
-    table_i = printed("simulation", "table_I")
     runs = {case: run_example1(case) for case in ("static", "dynamic")}
     held = {case: run_example1(case, control="held") for case in ("static", "dynamic")}
-    for case, res in runs.items():
-        chaotic = _chaotic(sensitivity(case))
-        p = printed("simulation", case)
-        label = "case 1 (static)" if case == "static" else "case 2 (dynamic)"
-        tc = res.consensus_time()
-        q = res.counts_until(tc) if math.isfinite(tc) else res.counts
-        rows.append(
-            _row(
-                f"Table I, {label}: broadcasts per vehicle until consensus",
-                _fmt_counts(table_i[case]),
-                _fmt_counts(q),
-                [int(v) for v in q] == table_i[case],
-                chaotic,
-            )
-        )
-        rows.append(
-            _row(
-                f"{label}: average broadcasts per vehicle in 500 steps",
-                float(p["average"]),
-                round(res.average_count, 1),
-                agrees(p["average"], res.average_count),
-                chaotic,
-            )
-        )
-        stays = res.consensus_time(rule="stays")
-        after = (
-            f"it stays below 1e-2 only from {stays:.1f} s"
-            if math.isfinite(stays)
-            else "it does not stay below 1e-2 within the 500 steps"
-        )
-        rows.append(
-            _row(
-                f"{label}: consensus time, first max|vᵢ − v₀| < 10⁻² (s)",
-                float(p["consensus"]),
-                round(tc, 1),
-                agrees(p["consensus"], tc),
-                "depends on the unpublished attack sequence and on σ (chaotic, like the counts); "
-                f"the first crossing is a transient dip: {after}",
-            )
-        )
-        J, Jh = res.j_index(), res.j_index(counts="horizon")
-        paper_def = sum(table_i[case]) / (6 * float(p["consensus"]))
-        rows.append(
-            _row(
-                f"{label}: J = sum Q_i / (N t_c)",
-                float(p["J"]),
-                round(J, 3),
-                agrees(p["J"], J),
-                f"by its definition; the paper's own Table I gives {paper_def:.3f}: its printed J is "
-                f"the 500-step average over t_c (toolbox, same arithmetic: {Jh:.3f})",
-            )
-        )
-        h = held[case]
-        hz = run_example1(case, control="held", hold="zoh")
-        rows.append(
-            _row(
-                f"{label}: Δ* (s)",
-                float(p["delta_star"]),
-                round(h.delta_star, 2),
-                agrees(p["delta_star"], h.delta_star),
-                "measured with control='held' (inputs held between own broadcasts); with the default "
-                "control='every_step' Δ* = 0 by construction. The held-input loop with the predictor "
-                "hold does not reach consensus (final max|vᵢ − v₀| = "
-                f"{h.consensus_error[-1]:.2g}), so this Δ* comes from a different loop than the "
-                f"counts; with the literal zoh hold the held loop converges but broadcasts "
-                f"{hz.average_count:.0f} times per vehicle and Δ* = {hz.delta_star:.2g} s",
-            )
-        )
-
+    rows = [r for case, res in runs.items() for r in _case_rows(case, res, held[case])]
     free, rec = run_example2(switch=False), run_example2(switch=True)
-    e_free = float(free.consensus_error[-1])
-    rows.append(
-        _row(
-            "Example 2, no switch: max|vᵢ − v₀| at 100 s",
-            f"diverges (kv = 3.25 > {printed('gains', 'lemma1_bd')})",
-            f"{e_free:.2e}",
-            e_free > 1e10,
-            "kv = 3.25 lies outside Lemma 1's window for BD from t = 40 s on",
-        )
-    )
-    sw6 = Topology.from_edges(6, SWITCHED_EDGES)
-    gains = design_gains(Topology.bidirectional(6), xi=0.98**0.5)
-    rho = spectral_radius(sw6, None, gains.K, gain_offset=3.25 - gains.kv)
-    e43, e100 = float(rec.consensus_error[215]), float(rec.consensus_error[-1])
-    rows.append(
-        _row(
-            "Example 2, switch at 43 s: max|vᵢ − v₀| at 43 s → 100 s",
-            "stable",
-            f"{e43:.3g} → {e100:.3g} (ρ = {rho:.5f})",
-            e100 < e43 and rho < 1,
-            "k_v = 3.25 lies inside the switched topology's window; slow decay (ρ close to 1)",
-        )
-    )
-
+    rows += _example2_rows(free, rec)
     if output_dir is not None:
         save_figures(output_dir, runs, free, rec)
     return rows
