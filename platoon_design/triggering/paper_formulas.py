@@ -135,26 +135,30 @@ def beta_for_max_sigma(s1: float, s2: float, s3: float) -> float:
     return s1 / (s2 + math.sqrt(s2 * s2 + s1 * s3))
 
 
-def alpha_tilde(s1, s2, s3, beta, partial, W2, lambda_max_H, lambda_max_P) -> float:
-    """(26) as published (``nan`` when ``λ_N⁻¹ ≤ √σ``, where the formula is undefined)."""
+def _decay_26_27(s1, s2, s3, beta, partial, W2, lambda_max_H, lambda_max_P) -> float | None:
+    """``[(1 − ∂)(s1 − βs2)/(λ_N⁻¹ − √σ)² + W_2]/λ_max(P)``, the magnitude of (26) and (27).
+
+    ``None`` where the formula is undefined: ``σ < 0`` or ``λ_N⁻¹ ≤ √σ``.
+    """
     sig = threshold(s1, s2, s3, beta, partial)
     if sig < 0:
-        return math.nan
+        return None
     d = 1.0 / lambda_max_H - math.sqrt(sig)
     if d <= 0:
-        return math.nan
+        return None
     return ((1 - partial) * (s1 - beta * s2) / d**2 + W2) / lambda_max_P
+
+
+def alpha_tilde(s1, s2, s3, beta, partial, W2, lambda_max_H, lambda_max_P) -> float:
+    """(26) as published (``nan`` when ``λ_N⁻¹ ≤ √σ``, where the formula is undefined)."""
+    rate = _decay_26_27(s1, s2, s3, beta, partial, W2, lambda_max_H, lambda_max_P)
+    return math.nan if rate is None else rate
 
 
 def gamma_tilde(s1, s2a, s3a, beta, partial, W2, lambda_max_H, lambda_max_P) -> float:
     """(27) as published, with the attacked ``s̃2, s̃3`` (``nan`` when ``σ̃ < 0``)."""
-    sig = threshold(s1, s2a, s3a, beta, partial)
-    if sig < 0:
-        return math.nan
-    d = 1.0 / lambda_max_H - math.sqrt(sig)
-    if d <= 0:
-        return math.nan
-    return -((1 - partial) * (s1 - beta * s2a) / d**2 + W2) / lambda_max_P
+    rate = _decay_26_27(s1, s2a, s3a, beta, partial, W2, lambda_max_H, lambda_max_P)
+    return math.nan if rate is None else -rate
 
 
 def alpha_corrected(s1, s2, s3, beta, partial, W2, lambda_min_H, lambda_max_P) -> float:
