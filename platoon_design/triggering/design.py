@@ -350,93 +350,108 @@ def paper_vs_rigorous(
     )
 
 
+#: The rows of :func:`paper_vs_rigorous`, in order: (key, quantity, note); the note is a
+#: ``str.format`` template over the figures named in :func:`_comparison_rows`.
+_COMPARISON = (
+    (
+        "s_values",
+        "s1, s2, s3 of (22)-(24) (W1 maximising sigma)",
+        "reading of the module paper.py; B'PA ∝ K makes the nominal matrices symmetric",
+    ),
+    (
+        "sigma",
+        "static trigger threshold sigma",
+        "paper: (21) at the best W1 and beta (no larger sigma exists); rigorous: largest "
+        "sigma with a certified decay alpha > 0",
+    ),
+    (
+        "alpha",
+        "decay per step on safe steps",
+        "paper: (26) at the W1, beta maximising it; rigorous: sigma = 0 (the paper's sigma "
+        "gives {alpha_at_paper_sigma:.6g}); limit 1 - rho(nominal)^2",
+    ),
+    (
+        "alpha_corrected",
+        "Theorem 1 decay with a valid lower bound of |q^|",
+        "flaw 1 repaired: |q^| >= lambda1 |delta| / (1 + lambda1 sqrt(sigma)); "
+        "(29) margin {lyapunov_margin:.3g} (<= 0: valid)",
+    ),
+    (
+        "gamma",
+        "growth per step on attacked steps",
+        "paper: (27) is negative whenever defined (it claims decay under a destabilising "
+        "gain); rigorous: same P as alpha; limit rho(attacked)^2 - 1",
+    ),
+    (
+        "budget",
+        "certified affected fraction r = tau0 + delta*·f0",
+        "paper: alpha~/(alpha~ + gamma~) of (25) for the sigma-maximising W1, beta (choosing "
+        "W1, beta to maximise it instead drives it to {max_budget_ratio:.3g}: alpha~ + gamma~ -> 0); "
+        "rigorous: best over the alpha-gamma trade-off at sigma = 0 (alpha {budget_alpha:.6g}, "
+        "gamma {budget_gamma:.6g}); limit: separate Lyapunov functions for the two phases (not a "
+        "valid certificate)",
+    ),
+    (
+        "Gamma",
+        "dynamic rule decay Gamma~ (63)",
+        "printed min{{alpha~, alpha1}} = alpha~; corrected min{{alpha1, alpha2}} = "
+        "{Gamma_corrected:.6g} (alpha2 = {alpha2:.6g}); rigorous: V = delta'(I⊗P)delta "
+        "+ sum mu_i at sigma = 0",
+    ),
+    (
+        "condition_62",
+        "condition (62) (printed / corrected)",
+        "printed -theta*rho + vartheta = {lhs_62:.6g} > s2/beta + s3 = "
+        "{rhs_62:.6g}; corrected needs theta > {theta_needed:.3g}",
+    ),
+    (
+        "budget_dynamic",
+        "dynamic-rule budget (64)",
+        "paper: Gamma~/(Gamma~ + gamma~) with the printed Gamma~; rigorous: dynamic certificate",
+    ),
+)
+
+
 def _comparison_rows(
     lim, f_sig, f_dec, f_bud, f_dyn, r_dec, r_bud, r_paper_sig, r_dyn, sig_max, dyn
 ) -> list[dict]:
     """The rows of :func:`paper_vs_rigorous` from the computed figures (no computation here)."""
     c = f_dyn.conditions
-    return [
-        {
-            "key": "s_values",
-            "quantity": "s1, s2, s3 of (22)-(24) (W1 maximising sigma)",
-            "paper_formula": (f_sig.s1, f_sig.s2, f_sig.s3),
-            "rigorous": None,
-            "limit": None,
-            "note": "reading of the module paper.py; B'PA ∝ K makes the nominal matrices symmetric",
-        },
-        {
-            "key": "sigma",
-            "quantity": "static trigger threshold sigma",
-            "paper_formula": f_sig.sigma,
-            "rigorous": sig_max,
-            "limit": None,
-            "note": "paper: (21) at the best W1 and beta (no larger sigma exists); rigorous: largest "
-            "sigma with a certified decay alpha > 0",
-        },
-        {
-            "key": "alpha",
-            "quantity": "decay per step on safe steps",
-            "paper_formula": f_dec.alpha_tilde,
-            "rigorous": r_dec.alpha,
-            "limit": lim["alpha_max"],
-            "note": "paper: (26) at the W1, beta maximising it; rigorous: sigma = 0 (the paper's sigma "
-            f"gives {r_paper_sig.alpha:.6g}); limit 1 - rho(nominal)^2",
-        },
-        {
-            "key": "alpha_corrected",
-            "quantity": "Theorem 1 decay with a valid lower bound of |q^|",
-            "paper_formula": f_dec.alpha_corrected,
-            "rigorous": r_dec.alpha,
-            "limit": lim["alpha_max"],
-            "note": "flaw 1 repaired: |q^| >= lambda1 |delta| / (1 + lambda1 sqrt(sigma)); "
-            f"(29) margin {f_dec.lyapunov_margin:.3g} (<= 0: valid)",
-        },
-        {
-            "key": "gamma",
-            "quantity": "growth per step on attacked steps",
-            "paper_formula": f_dec.gamma_tilde,
-            "rigorous": r_dec.gamma,
-            "limit": lim["gamma_min"],
-            "note": "paper: (27) is negative whenever defined (it claims decay under a destabilising "
-            "gain); rigorous: same P as alpha; limit rho(attacked)^2 - 1",
-        },
-        {
-            "key": "budget",
-            "quantity": "certified affected fraction r = tau0 + delta*·f0",
-            "paper_formula": f_sig.ratio,
-            "rigorous": r_bud.budget,
-            "limit": lim["budget_max"],
-            "note": "paper: alpha~/(alpha~ + gamma~) of (25) for the sigma-maximising W1, beta (choosing "
-            f"W1, beta to maximise it instead drives it to {f_bud.ratio:.3g}: alpha~ + gamma~ -> 0); "
-            f"rigorous: best over the alpha-gamma trade-off at sigma = 0 (alpha {r_bud.alpha:.6g}, "
-            f"gamma {r_bud.gamma:.6g}); limit: separate Lyapunov functions for the two phases (not a "
-            "valid certificate)",
-        },
-        {
-            "key": "Gamma",
-            "quantity": "dynamic rule decay Gamma~ (63)",
-            "paper_formula": f_dyn.Gamma_printed,
-            "rigorous": r_dyn.alpha,
-            "limit": min(lim["alpha_max"], dyn["rho"]),
-            "note": f"printed min{{alpha~, alpha1}} = alpha~; corrected min{{alpha1, alpha2}} = "
-            f"{f_dyn.Gamma_corrected:.6g} (alpha2 = {f_dyn.alpha2:.6g}); rigorous: V = delta'(I⊗P)delta "
-            "+ sum mu_i at sigma = 0",
-        },
-        {
-            "key": "condition_62",
-            "quantity": "condition (62) (printed / corrected)",
-            "paper_formula": (c["(62) as printed"]["holds"], c["(62) corrected"]["holds"]),
-            "rigorous": None,
-            "limit": None,
-            "note": f"printed -theta*rho + vartheta = {c['(62) as printed']['lhs']:.6g} > s2/beta + s3 = "
-            f"{c['(62) as printed']['rhs']:.6g}; corrected needs theta > {c['theta_needed']:.3g}",
-        },
-        {
-            "key": "budget_dynamic",
-            "quantity": "dynamic-rule budget (64)",
-            "paper_formula": f_dyn.ratio,
-            "rigorous": r_dyn.budget,
-            "limit": lim["budget_max"],
-            "note": "paper: Gamma~/(Gamma~ + gamma~) with the printed Gamma~; rigorous: dynamic certificate",
-        },
-    ]
+    printed_62 = c["(62) as printed"]
+    figures = {  # key: (paper_formula, rigorous, limit)
+        "s_values": ((f_sig.s1, f_sig.s2, f_sig.s3), None, None),
+        "sigma": (f_sig.sigma, sig_max, None),
+        "alpha": (f_dec.alpha_tilde, r_dec.alpha, lim["alpha_max"]),
+        "alpha_corrected": (f_dec.alpha_corrected, r_dec.alpha, lim["alpha_max"]),
+        "gamma": (f_dec.gamma_tilde, r_dec.gamma, lim["gamma_min"]),
+        "budget": (f_sig.ratio, r_bud.budget, lim["budget_max"]),
+        "Gamma": (f_dyn.Gamma_printed, r_dyn.alpha, min(lim["alpha_max"], dyn["rho"])),
+        "condition_62": ((printed_62["holds"], c["(62) corrected"]["holds"]), None, None),
+        "budget_dynamic": (f_dyn.ratio, r_dyn.budget, lim["budget_max"]),
+    }
+    notes = {
+        "alpha_at_paper_sigma": r_paper_sig.alpha,
+        "lyapunov_margin": f_dec.lyapunov_margin,
+        "max_budget_ratio": f_bud.ratio,
+        "budget_alpha": r_bud.alpha,
+        "budget_gamma": r_bud.gamma,
+        "Gamma_corrected": f_dyn.Gamma_corrected,
+        "alpha2": f_dyn.alpha2,
+        "lhs_62": printed_62["lhs"],
+        "rhs_62": printed_62["rhs"],
+        "theta_needed": c["theta_needed"],
+    }
+    rows = []
+    for key, quantity, note in _COMPARISON:
+        paper_formula, rigorous, limit = figures[key]
+        rows.append(
+            {
+                "key": key,
+                "quantity": quantity,
+                "paper_formula": paper_formula,
+                "rigorous": rigorous,
+                "limit": limit,
+                "note": note.format(**notes),
+            }
+        )
+    return rows
