@@ -75,6 +75,26 @@ class _Plan:
         """Steps at which every vehicle broadcasts: 0 and each switch step."""
         return np.unique(np.array([0] + [s.at_step for s in self.switches], dtype=np.int64))
 
+    def forced_mask(self) -> np.ndarray:
+        """:meth:`forced_steps` as a boolean mask over the steps."""
+        is_forced = np.zeros(self.steps, dtype=bool)
+        is_forced[self.forced_steps()] = True
+        return is_forced
+
+    def offsets(self, n_states: int = 2) -> np.ndarray:
+        """Desired offsets ``d_i = [−i·d, 0, …]`` of followers ``1..N``, shape ``(N, n_states)``."""
+        offsets = np.zeros((self.n, n_states))
+        offsets[:, 0] = -self.spacing * np.arange(1, self.n + 1)
+        return offsets
+
+    def attack_mask(self, sequence: AttackSequence | None) -> np.ndarray | None:
+        """The attack sequence's mask on the horizon, ``(steps,)`` (``None`` without attack)."""
+        return None if sequence is None else np.asarray(sequence.mask[: self.steps])
+
+    def attacked(self, att_mask: np.ndarray | None) -> np.ndarray | None:
+        """Attacked followers per step, ``(steps, N)``: the mask and the gain attack's targets."""
+        return None if att_mask is None else att_mask[:, None] & self.targets[None, :]
+
 
 def _gain(gains, model) -> tuple[np.ndarray, PlatoonModel]:
     if isinstance(gains, GainDesign):

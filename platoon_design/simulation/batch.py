@@ -37,7 +37,7 @@ from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..model import PlatoonModel
 from ..topology import Topology
 from ._plan import _gain, _plan, _rng, batch_bytes, check_design_size, check_memory
-from .engine import _h_operator, _Stepper
+from .engine import _Drive, _Stepper
 from .envelope import Envelope, _EnvelopeCheck
 from .initial import _initial, random_initial_state
 from .masks import masks_satisfy, masks_tightest, random_attack_masks, stop_steps
@@ -459,18 +459,11 @@ class _BatchLoop:
     def __init__(self, plan, masks, x0: np.ndarray, env: Envelope | None, rtol: float):
         n, steps, B = plan.n, plan.steps, x0.shape[0]
         self.plan, self.x0 = plan, x0
-        offsets = np.zeros((n, 2))
-        offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
-        self.delta0 = x0[:, 1:] - x0[:, :1] - offsets[None]
-        topos, self.idx = plan.topology_schedule()
-        self.Hs = [_h_operator(tp) for tp in topos]
-        self.is_forced = np.zeros(steps, dtype=bool)
-        self.is_forced[plan.forced_steps()] = True
+        self.delta0 = x0[:, 1:] - x0[:, :1] - plan.offsets()[None]
         targeted = masks is not None and plan.targets.any()
         self.masks_T = np.ascontiguousarray(masks.T) if targeted else None
         held = self.masks_T is not None and plan.control == "held"
         self.stops = stop_steps(self.masks_T) if held else None
-        self.tgt = plan.targets[:, None]
         self.E = np.empty((steps + 1, B))
         self.aff_any = np.empty((steps, B), dtype=bool)
         self.counts = np.zeros((n, B), dtype=np.int64)
@@ -496,15 +489,13 @@ class _BatchLoop:
         st = _Stepper(self.plan, self.delta0[sl], self.x0[sl, 0, 1])
         mT = None if self.masks_T is None else np.ascontiguousarray(self.masks_T[:, sl])
         sT = None if self.stops is None else np.ascontiguousarray(self.stops[:, sl])
+        drive = _Drive(self.plan, mT, sT)
         cnt = self.counts[:, sl]
         if check is not None:
             check.start(st, sl)
         for t in range(steps):
             np.abs(st.Dv).max(axis=0, out=E[t, sl])
-            att = None if mT is None else self.tgt & mT[t][None, :]
-            S, aff = st.step(
-                t, self.Hs[self.idx[t]], bool(self.is_forced[t]), att, None if sT is None else sT[t]
-            )
+            S, aff = drive.step(st, t)
             if t:
                 cnt += S
             a_t = aff.any(axis=0, out=self.aff_any[t, sl])

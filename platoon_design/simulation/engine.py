@@ -17,7 +17,10 @@ Conventions
   (dense ``H`` for small ``N``, :attr:`Topology.H_sparse` for large ``N``); no Python loop over
   vehicles or scenarios inside a step.
 
-The order of operations within one step is stated in :func:`simulate` (Notes).
+The order of operations within one step is stated in :func:`simulate` (Notes). One scenario
+is advanced a step at a time by :class:`StepRun` (the per-step API: :func:`simulate`, the general
+vehicle model of :mod:`.general` and the SUMO bridge drive their loops with it); a batch drives
+the same step over many scenarios (:mod:`.batch`).
 
 With ``PeriodicTrigger`` every vehicle broadcasts every step and the loop is simulated as the
 switched linear system it then is (:mod:`.lti`). Validation of the inputs is in
@@ -240,6 +243,11 @@ class _Stepper:
             over = np.where(self.aff, t + 1 - self.latched_stop, 0).max(axis=0)
             np.maximum(self.lag, over, out=self.lag)
 
+    def write_state(self, out: np.ndarray) -> None:
+        """Write ``δ`` of the first scenario into ``out`` ``(N, 2)``."""
+        out[:, 0] = self.Dp[:, 0]
+        out[:, 1] = self.Dv[:, 0]
+
     def _propagate(self) -> None:
         """``δ⁺ = Aδ + Bu`` and the estimate errors by the hold rule."""
         Ep, Ev = self.Ep, self.Ev
@@ -263,39 +271,165 @@ def _pv(value, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=float), (n,)).reshape(n, 1).copy()
 
 
-def _run_single(plan: _Plan, delta0, v0: float, att_mask, attacked, forced):
+class _Drive:
+    """What step ``t`` of the step function takes from the plan and the attack: the ``H`` in
+    force, whether every vehicle broadcasts (forced), the attacked followers ``(N, B)`` and,
+    for ``control="held"``, the steps at which the latched attack intervals stop.
+
+    ``masks_T`` and ``stops_T`` are ``(steps, B)`` (one column per scenario) or ``None``.
+    """
+
+    def __init__(self, plan: _Plan, masks_T: np.ndarray | None, stops_T: np.ndarray | None):
+        topos, self._idx = plan.topology_schedule()
+        self._Hs = [_h_operator(tp) for tp in topos]
+        self._forced = plan.forced_mask()
+        self._tgt = plan.targets[:, None]
+        self._masks, self._stops = masks_T, stops_T
+
+    def step(self, st, t: int):
+        """Step ``t`` of ``st`` (a :class:`_Stepper` or an object with its ``step``); returns
+        the broadcast mask ``S`` and the affected mask, ``(N, B)``."""
+        att = None if self._masks is None else self._tgt & self._masks[t][None, :]
+        stop = None if self._stops is None else self._stops[t]
+        return st.step(t, self._Hs[self._idx[t]], bool(self._forced[t]), att, stop)
+
+
+class StepRun:
+    """One scenario of a plan, a step at a time: the per-step API of the engine.
+
+    :meth:`step` runs step ``t`` of :func:`simulate` (its Notes) and records the broadcasts,
+    the affected mask and ``μ``; :meth:`run` runs every step and records ``δ``. A loop that
+    drives a plant instead of the model (the SUMO bridge) calls :meth:`step`, commands
+    :attr:`u` and hands the plant's state back with :meth:`replace_state`.
+
+    Parameters
+    ----------
+    plan : _Plan
+        The validated inputs (:mod:`._plan`).
+    stepper : _Stepper or object
+        The step function's state for one scenario: a :class:`_Stepper` (see
+        :meth:`double_integrator`) or an object with its ``step(t, H, forced, attacked,
+        stop_t) -> (S, affected)`` (arrays ``(N, 1)``), ``dynamic``, ``mu`` ``(N, 1)`` and
+        ``write_state(out)``.
+    att_mask : ndarray of bool, shape (steps,), optional
+        When the attack is active.
+
+    Attributes
+    ----------
+    triggers, affected : ndarray of bool, shape (steps, N)
+        Broadcasts and affected followers of the steps run so far.
+    mu : ndarray, shape (steps+1, N), or None
+        ``μ`` of the dynamic rule (``None`` for the other rules).
+    """
+
+    def __init__(self, plan: _Plan, stepper, att_mask: np.ndarray | None):
+        n, steps = plan.n, plan.steps
+        masks = None if att_mask is None else att_mask[:, None]
+        held = masks is not None and plan.control == "held"
+        self.plan, self.stepper = plan, stepper
+        self._drive = _Drive(plan, masks, stop_steps(masks) if held else None)
+        self.triggers = np.empty((steps, n), dtype=bool)
+        self.affected = np.empty((steps, n), dtype=bool)
+        self.mu = None
+        if stepper.dynamic:
+            self.mu = np.empty((steps + 1, n))
+            self.mu[0] = stepper.mu[:, 0]
+
+    @classmethod
+    def double_integrator(cls, plan: _Plan, delta0: np.ndarray, v0: float, att_mask) -> StepRun:
+        """The run of the engine's own step (:class:`_Stepper`) from ``δ(0)`` ``(N, 2)`` and the
+        leader's velocity ``v0``."""
+        return cls(plan, _Stepper(plan, delta0[None], np.array([v0])), att_mask)
+
+    @property
+    def u(self) -> np.ndarray:
+        """The inputs ``u_i`` in force after the last step, ``(N,)``."""
+        return self.stepper.U[:, 0]
+
+    @property
+    def lag(self) -> int:
+        """Δ* in steps so far (``control="held"``; 0 otherwise)."""
+        return int(self.stepper.lag[0])
+
+    def step(self, t: int) -> None:
+        """Run step ``t`` and record its broadcasts, affected mask and ``μ(t+1)``."""
+        S, aff = self._drive.step(self.stepper, t)
+        self.triggers[t] = S[:, 0]
+        self.affected[t] = aff[:, 0]
+        if self.mu is not None:
+            self.mu[t + 1] = self.stepper.mu[:, 0]
+
+    def run(self, delta0: np.ndarray) -> np.ndarray:
+        """Run every step from ``δ(0)``; returns ``δ`` ``(steps+1, N, n)``."""
+        delta = np.empty((self.plan.steps + 1, *delta0.shape))
+        delta[0] = delta0
+        for t in range(self.plan.steps):
+            self.step(t)
+            self.stepper.write_state(delta[t + 1])
+        return delta
+
+    def replace_state(self, delta: np.ndarray) -> None:
+        """Replace the propagated ``δ`` ``(N, 2)`` by a plant's: the estimates ``δ̂ = δ + e``
+        stay those of the hold, so ``e`` absorbs the difference."""
+        st = self.stepper
+        st.Ep[:, 0] += st.Dp[:, 0] - delta[:, 0]
+        st.Ev[:, 0] += st.Dv[:, 0] - delta[:, 1]
+        st.Dp[:, 0] = delta[:, 0]
+        st.Dv[:, 0] = delta[:, 1]
+
+
+def _run_periodic(plan: _Plan, delta0, att_mask):
+    """The periodic rule as the switched linear system it is (:mod:`.lti`): ``(δ, triggers,
+    affected, None, 0)`` as :func:`_run_single`."""
+    targeted = att_mask is not None and plan.targets.any()
+    delta = _simulate_periodic(plan, delta0, att_mask if targeted else None)
+    attacked = plan.attacked(att_mask)
+    triggers = np.ones((plan.steps, plan.n), dtype=bool)
+    affected = np.zeros((plan.steps, plan.n), dtype=bool) if attacked is None else attacked.copy()
+    return delta, triggers, affected, None, 0
+
+
+def _run_single(plan: _Plan, delta0, v0: float, att_mask):
     """One scenario through the shared step: ``(δ, triggers, affected, μ or None, lag)``."""
     from . import _kernel
 
     if _kernel.enabled(plan.n):  # the fused kernel: same operations, compiled (numba)
         return _kernel.run_single(plan, delta0, v0, att_mask)
-    n, steps = plan.n, plan.steps
-    st = _Stepper(plan, delta0[None], np.array([v0]))
-    topos, idx = plan.topology_schedule()
-    Hs = [_h_operator(tp) for tp in topos]
-    delta = np.empty((steps + 1, n, 2))
-    delta[0] = delta0
-    triggers = np.empty((steps, n), dtype=bool)
-    affected = np.empty((steps, n), dtype=bool)
-    mu = None
-    if st.dynamic:
-        mu = np.empty((steps + 1, n))
-        mu[0] = st.mu[:, 0]
-    stops = None if att_mask is None else stop_steps(att_mask[:, None])
-    is_forced = np.zeros(steps, dtype=bool)
-    is_forced[forced] = True
-    for t in range(steps):
-        att_t = None if attacked is None else attacked[t][:, None]
-        S, aff = st.step(
-            t, Hs[idx[t]], bool(is_forced[t]), att_t, None if stops is None else stops[t]
-        )
-        triggers[t] = S[:, 0]
-        affected[t] = aff[:, 0]
-        delta[t + 1, :, 0] = st.Dp[:, 0]
-        delta[t + 1, :, 1] = st.Dv[:, 0]
-        if mu is not None:
-            mu[t + 1] = st.mu[:, 0]
-    return delta, triggers, affected, mu, int(st.lag[0])
+    run = StepRun.double_integrator(plan, delta0, v0, att_mask)
+    delta = run.run(delta0)
+    return delta, run.triggers, run.affected, run.mu, run.lag
+
+
+def _result_fields(plan: _Plan, sequence, *, steps=None, lag: int = 0, kv_attacked=None) -> dict:
+    """The fields of a :class:`SimulationResult` that come from the plan and the attack, for a
+    run of ``steps`` steps (default: the plan's; the SUMO bridge stops at a collision)."""
+    T = plan.model.sampling_time
+    done = plan.steps if steps is None else steps
+    att_mask = plan.attack_mask(sequence)
+    attacked = plan.attacked(att_mask)
+    forced = plan.forced_steps()
+    return {
+        "attack_mask": (
+            np.zeros(plan.steps, dtype=bool) if att_mask is None else att_mask[:done].copy()
+        ),
+        "attacked": (
+            np.zeros((plan.steps, plan.n), dtype=bool) if attacked is None else attacked[:done]
+        ),
+        "delta_star": lag * T,
+        "forced_steps": tuple(int(s) for s in forced[forced < done]),
+        "topology": plan.topology,
+        "switches": tuple(s for s in plan.switches if s.at_step < done),
+        "K": plan.K.copy(),
+        "kv_attacked": plan.kv_attacked if kv_attacked is None else kv_attacked,
+        "trigger": plan.trigger,
+        "sequence": sequence,
+        "gain_attack": plan.gain_attack,
+        "steps": done,
+        "sampling_time": T,
+        "spacing": plan.spacing,
+        "hold": plan.hold,
+        "control": plan.control,
+    }
 
 
 # ---------------------------------------------------------------------------- simulate
@@ -428,53 +562,29 @@ def simulate(
     sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
     plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
     x0 = _initial(initial_state, plan.n)[0]  # (N+1, 2)
-    T, n = plan.model.sampling_time, plan.n
-    offsets = np.zeros((n, 2))
-    offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
+    offsets = plan.offsets()
     delta0 = x0[1:] - x0[0] - offsets  # (N, 2)
-    att_mask = None if sequence is None else np.asarray(sequence.mask[:steps])
-    attacked = None if att_mask is None else att_mask[:, None] & plan.targets[None, :]  # (steps, N)
-    forced = plan.forced_steps()
-
+    att_mask = plan.attack_mask(sequence)
     if isinstance(plan.trigger, PeriodicTrigger):
-        delta = _simulate_periodic(
-            plan, delta0, None if att_mask is None or not plan.targets.any() else att_mask
-        )
-        triggers = np.ones((steps, n), dtype=bool)
-        affected = np.zeros((steps, n), dtype=bool) if attacked is None else attacked.copy()
-        mu = None
-        lag = 0
+        delta, triggers, affected, mu, lag = _run_periodic(plan, delta0, att_mask)
     else:
-        delta, triggers, affected, mu, lag = _run_single(
-            plan, delta0, x0[0, 1], att_mask, attacked, forced
-        )
+        delta, triggers, affected, mu, lag = _run_single(plan, delta0, x0[0, 1], att_mask)
+    return SimulationResult(
+        states=_absolute_states(x0, delta, offsets, plan.model.sampling_time),
+        tracking_errors=delta,
+        triggers=triggers,
+        mu=mu,
+        affected=affected,
+        **_result_fields(plan, sequence, lag=lag),
+    )
 
-    # absolute states: x_i = δ_i + x_0 + d_i, x_0(t) = A^t x_0(0)
+
+def _absolute_states(x0: np.ndarray, delta: np.ndarray, offsets: np.ndarray, T: float):
+    """Absolute states ``x_i = δ_i + x_0 + d_i`` with ``x_0(t) = Aᵗ x_0(0)`` (the leader)."""
+    steps, n = delta.shape[0] - 1, delta.shape[1]
     tt = np.arange(steps + 1)
     states = np.empty((steps + 1, n + 1, 2))
     states[:, 0, 0] = x0[0, 0] + tt * T * x0[0, 1]
     states[:, 0, 1] = x0[0, 1]
     states[:, 1:] = delta + states[:, :1] + offsets[None]
-    return SimulationResult(
-        states=states,
-        tracking_errors=delta,
-        triggers=triggers,
-        mu=mu,
-        attack_mask=np.zeros(steps, dtype=bool) if att_mask is None else att_mask.copy(),
-        attacked=np.zeros((steps, n), dtype=bool) if attacked is None else attacked,
-        affected=affected,
-        delta_star=lag * T,
-        forced_steps=tuple(int(s) for s in forced),
-        topology=plan.topology,
-        switches=plan.switches,
-        K=plan.K.copy(),
-        kv_attacked=plan.kv_attacked,
-        trigger=plan.trigger,
-        sequence=sequence,
-        gain_attack=gain_attack,
-        steps=steps,
-        sampling_time=T,
-        spacing=plan.spacing,
-        hold=plan.hold,
-        control=plan.control,
-    )
+    return states

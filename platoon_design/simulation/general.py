@@ -37,6 +37,7 @@ from .._checks import as_array, check_int
 from ..errors import NotSupportedError
 from ..topology import Topology
 from ._plan import _attack_single, _plan, _rng, check_design_size, check_memory
+from .engine import StepRun, _result_fields
 from .initial import paper_initial_state
 from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, _per_vehicle
 
@@ -165,9 +166,21 @@ def simulate_general(
     >>> r.tracking_errors.shape, bool(abs(r.tracking_errors[-1]).max() < 1e-3)
     ((301, 3, 3), True)
     """
+    steps = _check_general(topology, gains, trigger, steps)
+    plan, sequence, Kg = _general_plan(
+        topology, gains, trigger, attack, steps, spacing, switch, rng
+    )
+    x0 = general_initial_state(initial_state, plan.n, plan.model.n_states)
+    offsets = plan.offsets(plan.model.n_states)
+    delta0 = x0[1:] - x0[0] - offsets  # δ, (N, n)
+    run = StepRun(plan, _GeneralStepper(plan, delta0, Kg), plan.attack_mask(sequence))
+    delta = run.run(delta0)
+    return _general_result(plan, sequence, x0, offsets, delta, run, Kg)
+
+
+def _check_general(topology, gains, trigger, steps) -> int:
+    """The checks of :func:`simulate_general` before the plan; returns ``steps``."""
     from ..synthesis import GainDesign
-    from .engine import _h_operator
-    from .result import SimulationResult
 
     if not isinstance(gains, GainDesign):
         raise TypeError(
@@ -178,7 +191,6 @@ def simulate_general(
         raise TypeError(f"topology must be a Topology, got {type(topology).__name__}")
     check_design_size(gains, topology)
     model = gains.model
-    n, nx, T = topology.n, model.n_states, model.sampling_time
     if not model.offsets_invariant:
         raise NotSupportedError(
             "simulation in error coordinates needs A e_1 = e_1 (the position integrates, "
@@ -189,13 +201,20 @@ def simulate_general(
     ):
         raise _not_supported(f"trigger {type(trigger).__name__}")
     steps = check_int("steps", steps, low=1)
+    n, nx = topology.n, model.n_states
     check_memory(
         f"steps={steps} (N={n}, n_states={nx})",
         general_bytes(n, steps, nx),
         "the trajectories of one run",
     )
-    A, B, K = model.A, model.B, np.asarray(gains.K, dtype=float)
-    sequence, gain_attack = _attack_single(attack, steps, T, _rng(rng))
+    return steps
+
+
+def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng):
+    """``(plan, attack sequence, K_g)`` of :func:`simulate_general` (the attack validated)."""
+    model = gains.model
+    K = np.asarray(gains.K, dtype=float)
+    sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, _rng(rng))
     if gain_attack is not None and K.shape[0] != 1:
         raise NotSupportedError(
             f"attack on a model with {K.shape[0]} inputs: the gain attack (20) modifies the "
@@ -204,106 +223,100 @@ def simulate_general(
     plan = _plan(
         topology, K, model, trigger, gain_attack, steps, spacing, switch, "predictor", "every_step"
     )
-    trig = plan.trigger
-    periodic = isinstance(trig, PeriodicTrigger)
-    dynamic = isinstance(trig, DynamicTrigger)
-    sigma = None if periodic else _per_vehicle(trig.sigma, n)[:, 0]
-    if dynamic:
-        rho, vartheta, theta = (
-            _per_vehicle(p, n)[:, 0] for p in (trig.rho, trig.vartheta, trig.theta)
-        )
-        mu_t = _per_vehicle(trig.mu0, n)[:, 0]
     Kg = K if gain_attack is None else _attacked_gain(K, gain_attack)
-    att_mask = None if sequence is None else np.asarray(sequence.mask[:steps])
-    attacked = (
-        np.zeros((steps, n), dtype=bool)
-        if att_mask is None
-        else att_mask[:, None] & plan.targets[None, :]
-    )
-    topos, idx = plan.topology_schedule()
-    Hs = [_h_operator(tp) for tp in topos]
-    forced = plan.forced_steps()
-    is_forced = np.zeros(steps, dtype=bool)
-    is_forced[forced] = True
+    return plan, sequence, Kg
 
-    x0 = general_initial_state(initial_state, n, nx)
-    offsets = np.zeros((n, nx))
-    offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
-    D = x0[1:] - x0[0] - offsets  # δ, (N, n)
-    E = np.zeros_like(D)  # e = δ̂ − δ
-    delta = np.empty((steps + 1, n, nx))
-    delta[0] = D
-    triggers = np.empty((steps, n), dtype=bool)
-    mu = None
-    if dynamic:
-        mu = np.empty((steps + 1, n))
-        mu[0] = mu_t
 
-    def violated(ne, nq):
-        tmp = sigma * nq
-        if dynamic:
-            return theta * (ne - tmp) > mu_t
+class _GeneralStepper:
+    """The step of :func:`simulate` for any ``(A, B)``: ``δ`` and ``e = δ̂ − δ`` as ``(N, n)``
+    arrays, the predictor hold and ``u_i = K_i q̂_i`` every step (the module docstring). It has
+    the step protocol of :class:`~.engine.StepRun` (one scenario, masks ``(N, 1)``)."""
+
+    def __init__(self, plan, delta0: np.ndarray, Kg: np.ndarray):
+        n, trig = plan.n, plan.trigger
+        self.A, self.B, self.K, self.Kg = plan.model.A, plan.model.B, plan.K, Kg
+        self.D, self.E = delta0, np.zeros_like(delta0)
+        self.periodic = isinstance(trig, PeriodicTrigger)
+        self.dynamic = isinstance(trig, DynamicTrigger)
+        self.sigma = None if self.periodic else _per_vehicle(trig.sigma, n)[:, 0]
+        if self.dynamic:
+            self.rho, self.vartheta, self.theta = (
+                _per_vehicle(p, n)[:, 0] for p in (trig.rho, trig.vartheta, trig.theta)
+            )
+            self._mu = _per_vehicle(trig.mu0, n)[:, 0]
+        self._no = np.zeros((n, 1), dtype=bool)
+
+    @property
+    def mu(self) -> np.ndarray:
+        """``μ`` as ``(N, 1)``."""
+        return self._mu[:, None]
+
+    def write_state(self, out: np.ndarray) -> None:
+        """Write ``δ`` ``(N, n)`` into ``out``."""
+        out[...] = self.D
+
+    def step(self, t: int, H, forced: bool, attacked, stop_t):
+        """Advance one step; returns the broadcast mask ``S`` and the affected mask ``(N, 1)``."""
+        S, HX, nq, ne = self._decide(H, forced)
+        if self.dynamic:
+            self._mu = (1.0 - self.rho) * self._mu + self.vartheta * (self.sigma * nq - ne)
+        att = self._no if attacked is None else attacked
+        U = -np.where(att, HX @ self.Kg.T, HX @ self.K.T)  # u_i = K_i q̂_i, q̂ = −HX
+        BU = U @ self.B.T
+        self.D = self.D @ self.A.T + BU
+        self.E = self.E @ self.A.T - BU
+        return S[:, None], att
+
+    def _violated(self, ne, nq):
+        tmp = self.sigma * nq
+        if self.dynamic:
+            return self.theta * (ne - tmp) > self._mu
         return ne >= tmp
 
-    for t in range(steps):
-        H = Hs[idx[t]]
-        if periodic or is_forced[t]:
+    def _decide(self, H, forced: bool):
+        """The broadcast set ``S`` (forced, or the consistent decision of :func:`simulate`) and
+        ``HX``, ``‖q̂_i‖²``, ``‖e_i‖²`` of the estimates in force."""
+        D, E = self.D, self.E
+        if self.periodic or forced:
             E[:] = 0.0
-            S = np.ones(n, dtype=bool)
             HX = H @ D
-            nq, ne = np.sum(HX * HX, axis=1), np.zeros(n)
-        else:  # the consistent decision of simulate (Notes, step 2)
-            ne = np.sum(E * E, axis=1)
+            return np.ones(D.shape[0], dtype=bool), HX, np.sum(HX * HX, axis=1), np.zeros(len(D))
+        ne = np.sum(E * E, axis=1)
+        HX = H @ (D + E)
+        nq = np.sum(HX * HX, axis=1)
+        S = self._violated(ne, nq)
+        new = S
+        while new.any():
+            E[S] = 0.0
+            ne[S] = 0.0
             HX = H @ (D + E)
             nq = np.sum(HX * HX, axis=1)
-            S = violated(ne, nq)
-            new = S
-            while new.any():
-                E[S] = 0.0
-                ne[S] = 0.0
-                HX = H @ (D + E)
-                nq = np.sum(HX * HX, axis=1)
-                new = violated(ne, nq) & ~S
-                S = S | new
-        triggers[t] = S
-        if dynamic:
-            mu_t = (1.0 - rho) * mu_t + vartheta * (sigma * nq - ne)
-            mu[t + 1] = mu_t
-        att = attacked[t]
-        U = -np.where(att[:, None], HX @ Kg.T, HX @ K.T)  # u_i = K_i q̂_i, q̂ = −HX
-        BU = U @ B.T
-        D = D @ A.T + BU
-        E = E @ A.T - BU
-        delta[t + 1] = D
+            new = self._violated(ne, nq) & ~S
+            S = S | new
+        return S, HX, nq, ne
+
+
+def _general_result(plan, sequence, x0, offsets, delta, run, Kg):
+    """The :class:`SimulationResult` of :func:`simulate_general`: the leader by ``A``, the
+    followers ``x_i = δ_i + x_0 + d_i``."""
+    from .result import SimulationResult
+
+    steps, nx, A = plan.steps, plan.model.n_states, plan.model.A
     x_lead = np.empty((steps + 1, nx))
     x_lead[0] = x0[0]
     for t in range(steps):
         x_lead[t + 1] = A @ x_lead[t]
-    states = np.empty((steps + 1, n + 1, nx))
+    states = np.empty((steps + 1, plan.n + 1, nx))
     states[:, 0] = x_lead
     states[:, 1:] = delta + x_lead[:, None, :] + offsets[None]
+    fields = _result_fields(plan, sequence, kv_attacked=float(Kg[0, 1]))
     return SimulationResult(
         states=states,
         tracking_errors=delta,
-        triggers=triggers,
-        mu=mu,
-        attack_mask=np.zeros(steps, dtype=bool) if att_mask is None else att_mask.copy(),
-        attacked=attacked,
-        affected=attacked.copy(),
-        delta_star=0.0,
-        forced_steps=tuple(int(s) for s in forced),
-        topology=plan.topology,
-        switches=plan.switches,
-        K=K.copy(),
-        kv_attacked=float(Kg[0, 1]),
-        trigger=trig,
-        sequence=sequence,
-        gain_attack=gain_attack,
-        steps=steps,
-        sampling_time=T,
-        spacing=plan.spacing,
-        hold="predictor",
-        control="every_step",
+        triggers=run.triggers,
+        mu=run.mu,
+        affected=run.affected,
+        **fields,
     )
 
 

@@ -1,6 +1,7 @@
 """The closed loop of :mod:`platoon_design.sumo.run`: validation like
-:func:`~platoon_design.simulation.simulate`, the
-toolbox's step function driving a plant, and the :class:`~platoon_design.sumo.SumoResult` assembled from its arrays."""
+:func:`~platoon_design.simulation.simulate`, the toolbox's step function driving a plant (the
+engine's per-step API :class:`~platoon_design.simulation.engine.StepRun`), and the
+:class:`~platoon_design.sumo.SumoResult` assembled from its arrays."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ import numpy as np
 from .._checks import check_int, check_type
 from ..errors import NotSupportedError
 from ..model import PlatoonModel
-from ..simulation import engine as _engine
+from ..simulation._plan import _attack_single, _gain, _plan, _rng
+from ..simulation.engine import StepRun, _result_fields
+from ..simulation.initial import _initial
 from ..synthesis import GainDesign
 from ..topology import Topology
 from .result import SumoResult
@@ -40,7 +43,7 @@ def _prepare(
         )
     check_type("topology", topology, Topology)
     steps = check_int("steps", steps, low=1)
-    rng = _engine._rng(rng)
+    rng = _rng(rng)
     m = gains.model if isinstance(gains, GainDesign) else model
     m = PlatoonModel() if m is None else m
     check_type("model", m, PlatoonModel)
@@ -52,82 +55,45 @@ def _prepare(
             f"model must be one (kind 'euler' or 'zoh'), got {m!r}; an engine lag is "
             "model_lag= (fidelity (b))"
         )
-    K, model = _engine._gain(gains, model)
-    sequence, gain_attack = _engine._attack_single(attack, steps, model.sampling_time, rng)
-    plan = _engine._plan(
-        topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control
-    )
-    x0 = _engine._initial(initial_state, plan.n)[0]
+    K, model = _gain(gains, model)
+    sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
+    plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
+    x0 = _initial(initial_state, plan.n)[0]
     return plan, x0, sequence
 
 
 def _closed_loop(plan, x0: np.ndarray, sequence, plant):
-    """Drive ``plant`` with the toolbox's step function; returns the arrays of a result."""
+    """Drive ``plant`` with the toolbox's step function (:class:`StepRun`); returns the arrays
+    and the fields of a result."""
     n, steps = plan.n, plan.steps
-    offsets = np.zeros((n, 2))
-    offsets[:, 0] = -plan.spacing * np.arange(1, n + 1)
+    offsets = plan.offsets()
     X = np.empty((steps + 1, n + 1, 2))
     X[0] = plant.start()
-    delta0 = X[0, 1:] - X[0, 0] - offsets
-    st = _engine._Stepper(plan, delta0[None], np.array([X[0, 0, 1]]))
-    topos, idx = plan.topology_schedule()
-    Hs = [_engine._h_operator(tp) for tp in topos]
-    att_mask = None if sequence is None else np.asarray(sequence.mask[:steps])
-    attacked = None if att_mask is None else att_mask[:, None] & plan.targets[None, :]
-    stops = None if att_mask is None else _engine.stop_steps(att_mask[:, None])
-    forced = plan.forced_steps()
-    is_forced = np.zeros(steps, dtype=bool)
-    is_forced[forced] = True
-    triggers = np.empty((steps, n), dtype=bool)
-    affected = np.empty((steps, n), dtype=bool)
+    run = StepRun.double_integrator(
+        plan, X[0, 1:] - X[0, 0] - offsets, X[0, 0, 1], plan.attack_mask(sequence)
+    )
     U = np.empty((steps, n))
-    mu = None
-    if st.dynamic:
-        mu = np.empty((steps + 1, n))
-        mu[0] = st.mu[:, 0]
     u_all = np.zeros(n + 1)  # the leader (row 0) is commanded a = 0
     done = 0
     for t in range(steps):
-        att_t = None if attacked is None else attacked[t][:, None]
-        S, aff = st.step(
-            t, Hs[idx[t]], bool(is_forced[t]), att_t, None if stops is None else stops[t]
-        )
-        triggers[t] = S[:, 0]
-        affected[t] = aff[:, 0]
-        U[t] = st.U[:, 0]
+        run.step(t)
+        U[t] = run.u
         u_all[1:] = U[t]
         X[t + 1] = plant.advance(u_all)
         done = t + 1
-        # the plant's state replaces the step function's own propagation; the estimates
-        # (δ̂ = δ + e) are those of the hold, so e absorbs the difference
-        d = X[t + 1, 1:] - X[t + 1, 0] - offsets
-        st.Ep[:, 0] += st.Dp[:, 0] - d[:, 0]
-        st.Ev[:, 0] += st.Dv[:, 0] - d[:, 1]
-        st.Dp[:, 0] = d[:, 0]
-        st.Dv[:, 0] = d[:, 1]
-        if mu is not None:
-            mu[t + 1] = st.mu[:, 0]
+        # the plant's state replaces the step function's own propagation
+        run.replace_state(X[t + 1, 1:] - X[t + 1, 0] - offsets)
         if plant.stop:
             break
-    if done < steps:  # stopped at a collision: keep steps 0..done
-        X, triggers, affected, U = X[: done + 1], triggers[:done], affected[:done], U[:done]
-        mu = None if mu is None else mu[: done + 1]
-        att_mask = None if att_mask is None else att_mask[:done]
-        attacked = None if attacked is None else attacked[:done]
-        forced = forced[forced < done]
-    delta = X[:, 1:] - X[:, :1] - offsets[None]
+    mu = None if run.mu is None else run.mu[: done + 1]
     return {
-        "steps": done,
-        "states": X,
-        "tracking_errors": delta,
-        "triggers": triggers,
+        "states": X[: done + 1],
+        "tracking_errors": X[: done + 1, 1:] - X[: done + 1, :1] - offsets[None],
+        "triggers": run.triggers[:done],
         "mu": mu,
-        "attack_mask": np.zeros(steps, dtype=bool) if att_mask is None else att_mask.copy(),
-        "attacked": np.zeros((steps, n), dtype=bool) if attacked is None else attacked,
-        "affected": affected,
-        "delta_star": int(st.lag[0]) * plan.model.sampling_time,
-        "forced_steps": tuple(int(s) for s in forced),
-        "commanded": U,
+        "affected": run.affected[:done],
+        "commanded": U[:done],
+        **_result_fields(plan, sequence, steps=done, lag=run.lag),
     }
 
 
@@ -144,34 +110,15 @@ def _build_result(
     emergency_decel,
     vehicle_length,
 ) -> SumoResult:
+    """The :class:`SumoResult` of a run: the fields of :func:`_closed_loop` (``arrays``, which
+    already hold ``sequence``) and the plant's gaps, accelerations and collisions."""
     T = plan.model.sampling_time
     X = arrays["states"]
     gaps = X[:, :-1, 0] - X[:, 1:, 0] - vehicle_length
     acc = np.diff(X[:, 1:, 1], axis=0) / T
     return SumoResult(
-        states=X,
-        tracking_errors=arrays["tracking_errors"],
-        triggers=arrays["triggers"],
-        mu=arrays["mu"],
-        attack_mask=arrays["attack_mask"],
-        attacked=arrays["attacked"],
-        affected=arrays["affected"],
-        delta_star=arrays["delta_star"],
-        forced_steps=arrays["forced_steps"],
-        topology=plan.topology,
-        switches=tuple(s for s in plan.switches if s.at_step < arrays["steps"]),
-        K=plan.K.copy(),
-        kv_attacked=plan.kv_attacked,
-        trigger=plan.trigger,
-        sequence=sequence,
-        gain_attack=plan.gain_attack,
-        steps=arrays["steps"],
-        sampling_time=T,
-        spacing=plan.spacing,
-        hold=plan.hold,
-        control=plan.control,
+        **arrays,
         gaps=gaps,
-        commanded=arrays["commanded"],
         accelerations=acc,
         collisions=tuple(plant.collisions),
         emergency_braking=acc < -emergency_decel,
