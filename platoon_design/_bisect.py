@@ -1,5 +1,7 @@
-"""Bisection in ``log x``, shared by the threshold searches (``σ``, ``θ``), and on integers
-(the gap searches of :mod:`platoon_design.tolerance`)."""
+"""Bisection: one loop (:func:`bisect`) for the bracket searches in ``log x`` (the threshold
+searches, ``σ``, ``θ``), on integers (the gap searches of :mod:`platoon_design.tolerance`) and
+on the reals (the certificate interval of :mod:`platoon_design.mitigation`); and the
+decay-rate bisection of the gain LMIs (:func:`bisect_best`)."""
 
 from __future__ import annotations
 
@@ -7,7 +9,53 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["bisect_best", "int_bisect", "log_bisect"]
+__all__ = ["bisect", "bisect_best", "int_bisect", "log_bisect"]
+
+
+def bisect(
+    holds: Callable[[Any], Any],
+    lo,
+    hi,
+    *,
+    split: Callable[[Any, Any], Any],
+    more: Callable[[Any, Any], bool],
+    keep: str = "lo",
+    value: Any = None,
+    max_steps: int | None = None,
+) -> tuple[Any, Any, Any]:
+    """Shrink ``[lo, hi]`` at ``split(lo, hi)`` while ``more(lo, hi)``: the loop of every bisection.
+
+    ``holds(x)`` returns a witness (anything but ``None`` or ``False``) where the condition
+    holds. ``keep="lo"``: it holds at ``lo`` and fails at ``hi`` (the largest ``x`` that holds
+    is sought); ``keep="hi"``: the reverse (the smallest). ``value`` is the witness at the
+    holding end on entry. ``max_steps`` caps the number of midpoints tried (none by default).
+
+    Returns
+    -------
+    lo, hi
+        The final bracket.
+    value
+        The witness at the holding end (``value`` if no midpoint held).
+
+    Examples
+    --------
+    >>> bisect(lambda x: x < 0.3, 0.0, 1.0, split=lambda a, b: 0.5 * (a + b),
+    ...        more=lambda a, b: b - a > 0.1)
+    (0.25, 0.3125, True)
+    """
+    steps = 0
+    while more(lo, hi) and (max_steps is None or steps < max_steps):
+        steps += 1
+        mid = split(lo, hi)
+        w = holds(mid)
+        ok = w is not None and w is not False
+        if ok:
+            value = w
+        if ok == (keep == "lo"):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi, value
 
 
 def log_bisect(
@@ -21,10 +69,10 @@ def log_bisect(
 ) -> tuple[float, float, Any]:
     """Shrink ``[lo, hi]`` at geometric midpoints until ``hi/lo ≤ 1 + rtol``.
 
-    ``holds(x)`` returns a witness (anything but ``None`` or ``False``) where the condition
-    holds. ``keep="lo"``: it holds at ``lo`` and fails at ``hi`` (the largest ``x`` that holds
-    is sought); ``keep="hi"``: the reverse (the smallest). ``value`` is the witness at the
-    holding end on entry.
+    The conventions of :func:`bisect`: ``holds(x)`` returns a witness (anything but ``None``
+    or ``False``) where the condition holds; ``keep="lo"``: it holds at ``lo`` and fails at
+    ``hi`` (the largest ``x`` that holds is sought); ``keep="hi"``: the reverse (the
+    smallest). ``value`` is the witness at the holding end on entry.
 
     Returns
     -------
@@ -39,17 +87,15 @@ def log_bisect(
     >>> round(lo, 6), w
     (1.414214, True)
     """
-    while hi / lo > 1 + rtol:
-        mid = math.sqrt(lo * hi)
-        w = holds(mid)
-        ok = w is not None and w is not False
-        if ok:
-            value = w
-        if ok == (keep == "lo"):
-            lo = mid
-        else:
-            hi = mid
-    return lo, hi, value
+    return bisect(
+        holds,
+        lo,
+        hi,
+        split=lambda a, b: math.sqrt(a * b),
+        more=lambda a, b: b / a > 1 + rtol,
+        keep=keep,
+        value=value,
+    )
 
 
 def int_bisect(
@@ -62,7 +108,7 @@ def int_bisect(
 ) -> tuple[int, int, Any]:
     """Shrink the integer bracket ``[lo, hi]`` at ``(lo + hi) // 2`` until ``hi − lo ≤ 1``.
 
-    The conventions of :func:`log_bisect`: ``holds(x)`` returns a witness (anything but
+    The conventions of :func:`bisect`: ``holds(x)`` returns a witness (anything but
     ``None`` or ``False``) where the condition holds; ``keep="lo"``: it holds at ``lo`` and
     fails at ``hi``; ``keep="hi"``: the reverse. ``value`` is the witness at the holding end.
 
@@ -73,17 +119,15 @@ def int_bisect(
     >>> int_bisect(lambda g: [g] if g >= 13 else None, 1, 100, keep="hi", value=[100])
     (12, 13, [13])
     """
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        w = holds(mid)
-        ok = w is not None and w is not False
-        if ok:
-            value = w
-        if ok == (keep == "lo"):
-            lo = mid
-        else:
-            hi = mid
-    return lo, hi, value
+    return bisect(
+        holds,
+        lo,
+        hi,
+        split=lambda a, b: (a + b) // 2,
+        more=lambda a, b: b - a > 1,
+        keep=keep,
+        value=value,
+    )
 
 
 def bisect_best(

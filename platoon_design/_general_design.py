@@ -44,10 +44,11 @@ import time
 
 import cvxpy as cp
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from . import lmi
 from ._bisect import bisect_best
+from ._decay_lmi import DecayProbe, first_feasible
+from ._xi import require_window, search_xi
 from .errors import InfeasibleDesignError, SolverError
 from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
@@ -133,14 +134,11 @@ def design_riccati(topology, model, xi, W, win, solver):
     """Riccati route for a general model / directed graph. Returns the GainDesign pieces."""
     t0 = time.perf_counter()
     Wm = _as_W(W, model.n_states)
-    lo, hi = win["low"], win["high"]
-    if not lo < hi:
-        raise InfeasibleDesignError(
-            f"the ξ window is empty: the consensus disc needs ξ > {lo:.6g} and the MARE needs "
-            f"ξ < {hi:.6g}",
-            condition="consensus disc ξ window",
-            details={k: v for k, v in win.items() if k != "eigenvalues"},
-        )
+    lo, hi = require_window(
+        win,
+        "the consensus disc needs ξ > {low:.6g} and the MARE needs ξ < {high:.6g}",
+        condition="consensus disc ξ window",
+    )
     center = win["center"]
     lams = (
         distinct_eigenvalues(topology)
@@ -158,12 +156,7 @@ def design_riccati(topology, model, xi, W, win, solver):
                 return math.inf
             return -float(_block_decay(model, _riccati_K(model, P, center), P, lams).min())
 
-        span = hi - lo
-        top = max(hi - 1e-4, lo + 0.99 * span) if span > 1e-4 else lo + 0.99 * span
-        res = minimize_scalar(
-            neg, bounds=(lo + 1e-9 * span, top), method="bounded", options={"xatol": 1e-6}
-        )
-        xi = float(res.x)
+        xi = search_xi(neg, lo, hi, xatol=1e-6)
     elif not lo < xi < hi:
         which = "consensus disc" if xi <= lo else "(13) MARE ξ bound"
         raise InfeasibleDesignError(
@@ -268,22 +261,13 @@ def design_lmi(topology, model, g, solver, tol):
             if cplx:
                 Gi_[v].value = lam.imag * g * (B @ E)
     offsets = (0.0, g) if g else (0.0,)
-    n_solves = 0
-    outcome = {}
+    probe = DecayProbe(prob, alpha_p, solver)
 
     best = None
 
     def feasible(a):
-        nonlocal n_solves
-        alpha_p.value = a
-        n_solves += 1
-        try:
-            ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI", warn=False)
-        except SolverError as exc:
-            outcome[a] = f"solver failure: {exc}"
-            return None
-        outcome[a] = status
-        if not ok or (best is not None and status in lmi.INACCURATE_STATUSES):
+        status = probe(a)
+        if status is None or (best is not None and status in lmi.INACCURATE_STATUSES):
             return None  # once a point is found, an inaccurate one does not move the bracket
         Qv = 0.5 * (Q.value + Q.value.T)
         P = np.linalg.inv(Qv)
@@ -292,26 +276,20 @@ def design_lmi(topology, model, g, solver, tol):
         w = _certificate(topology, model, [_offset(K, o) for o in offsets], P)
         return (w.block_decay_rate, K, P, status) if w.block_decay_rate > 0 else None
 
-    hi, a = 1.0, 0.5
-    while a > 1e-12:
-        res = feasible(a)
-        if res is not None:
-            best = res
-            break
-        hi, a = a, a * 0.5
+    a, hi, best = first_feasible(feasible, 0.5, floor=1e-12)
     if best is None:
-        smallest = outcome[min(outcome)]
+        alpha_min, smallest = probe.smallest()
         if smallest in lmi.INFEASIBLE_STATUSES:
             raise InfeasibleDesignError(
                 "no gain K makes (A − λBK)ᴴP(A − λBK) ≺ P at every vertex of the polygon "
                 "enclosing the spectrum of H"
                 + (f" with attack margin {g}" if g else "")
-                + f" (decay LMI infeasible down to α = {min(outcome):.1e})",
+                + f" (decay LMI infeasible down to α = {alpha_min:.1e})",
                 condition="decay LMI",
                 details={"vertices": [complex(v) for v in verts], "attack_margin": g},
             )
         raise SolverError(
-            f"{solver} could not resolve a certified decay rate down to α = {min(outcome):.1e} "
+            f"{solver} could not resolve a certified decay rate down to α = {alpha_min:.1e} "
             f"(last outcome: {smallest})"
         )
     lo, hi, best = bisect_best(feasible, a, hi, best, tol=tol)
@@ -327,5 +305,5 @@ def design_lmi(topology, model, g, solver, tol):
     margins["bisection_lower"] = lo
     margins["bisection_upper"] = hi
     margins["polygon_vertices"] = int(verts.size)
-    stats = lmi.SolverStats(solver, status, n_solves, time.perf_counter() - t0)
+    stats = lmi.SolverStats(solver, status, probe.num_solves, time.perf_counter() - t0)
     return K, P, w, margins, stats, {"attack_margin": g}

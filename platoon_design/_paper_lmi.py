@@ -13,6 +13,7 @@ import numpy as np
 
 from . import lmi
 from ._bisect import bisect_best
+from ._decay_lmi import DecayProbe, first_feasible
 from .errors import InfeasibleDesignError, SolverError
 from .stability import certified_decay, verify_certificate
 
@@ -74,20 +75,11 @@ def design_lmi(topology, model, g, solver, tol):
                 lamBg[k].value = lams[k] * g * Bt
 
     set_data()
-    n_solves = 0
-    outcome = {}
+    probe = DecayProbe(prob, alpha_p, solver)
 
     def feasible(alpha):
-        nonlocal n_solves
-        alpha_p.value = alpha
-        n_solves += 1
-        try:
-            ok, status, _ = lmi.solve(prob, solver, what="the decay-rate LMI", warn=False)
-        except SolverError as exc:
-            outcome[alpha] = f"solver failure: {exc}"
-            return None  # a failed step certifies nothing: treat as not certified
-        outcome[alpha] = status
-        if not ok:
+        status = probe(alpha)
+        if status is None:
             return None
         Qv = 0.5 * (Q.value + Q.value.T)
         Pt = np.linalg.inv(Qv)
@@ -101,29 +93,21 @@ def design_lmi(topology, model, g, solver, tol):
     # No quadratic certificate beats 1 − ρ(A − λ_min BK)² = λ_min T (k_v − T k_p) for complex
     # roots, and Lemma 1 keeps k_v below 2/(T λ_max) + T k_p/2: start the bracket there and
     # halve until a certificate passes the numpy re-check.
-    best = None
-    hi = 1.0
-    lo_alpha = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + T))
-    while lo_alpha > 1e-15:
-        res = feasible(lo_alpha)
-        if res is not None:
-            best = res
-            break
-        hi = lo_alpha
-        lo_alpha *= 0.5
+    start = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + T))
+    lo_alpha, hi, best = first_feasible(feasible, start, floor=1e-15)
     if best is None:
-        smallest = outcome[min(outcome)]
+        alpha_min, smallest = probe.smallest()
         if smallest in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             raise InfeasibleDesignError(
                 "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
                 + (f" with attack margin {g}" if g else "")
-                + f" (decay LMI infeasible down to α = {min(outcome):.1e})",
+                + f" (decay LMI infeasible down to α = {alpha_min:.1e})",
                 condition="decay LMI",
                 details={"lambda_min": lams[0], "lambda_max": lams[1], "attack_margin": g},
             )
         raise SolverError(
             f"{solver} could not resolve a certified decay rate: no certificate for α down to "
-            f"{min(outcome):.1e} passed the numpy re-check (last outcome: {smallest}; λ_min = "
+            f"{alpha_min:.1e} passed the numpy re-check (last outcome: {smallest}; λ_min = "
             f"{lams[0]:.3e}, λ_max = {lams[1]:.3e})"
         )
     lo, hi, best = bisect_best(feasible, lo_alpha, hi, best, tol=tol)
@@ -135,5 +119,5 @@ def design_lmi(topology, model, g, solver, tol):
     )
     margins["bisection_lower"] = lo
     margins["bisection_upper"] = hi
-    stats = lmi.SolverStats(solver, last_status, n_solves, time.perf_counter() - t0)
+    stats = lmi.SolverStats(solver, last_status, probe.num_solves, time.perf_counter() - t0)
     return K, P, decay, margins, stats

@@ -2,14 +2,19 @@
 
 For an undirected topology, from the extreme eigenvalues of ``L̄`` (``spectrum="laplacian"``,
 as written in the paper) or of ``H`` (``"pinned"``); for a directed one, the complex
-consensus disc of :mod:`platoon_design._general_design`.
+consensus disc of :mod:`platoon_design._general_design`. Both Riccati routes check the window
+(:func:`require_window`) and search it for the best ``ξ`` (:func:`search_xi`) alike.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+
+from scipy.optimize import minimize_scalar
 
 from ._checks import check_choice, check_type
+from .errors import InfeasibleDesignError
 from .model import PlatoonModel
 from .topology import Topology
 
@@ -77,3 +82,46 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
         "eigenvalues": (la, lb),
         "spectrum": spectrum,
     }
+
+
+def require_window(win: dict, message: str, *, condition: str) -> tuple[float, float]:
+    """``(low, high)`` of the ξ window ``win``, or an error when it is empty.
+
+    Parameters
+    ----------
+    win : dict
+        A window of :func:`xi_window` (or of the consensus disc).
+    message : str
+        What each end needs, formatted with the keys of ``win`` (``"ξ > {low:.6g}"``) after
+        ``"the ξ window is empty: "``.
+    condition : str
+        The failed condition named by the error.
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``not low < high``; ``details`` holds the window without its eigenvalues.
+    """
+    lo, hi = win["low"], win["high"]
+    if not lo < hi:
+        raise InfeasibleDesignError(
+            "the ξ window is empty: " + message.format(**win),
+            condition=condition,
+            details={k: v for k, v in win.items() if k != "eigenvalues"},
+        )
+    return lo, hi
+
+
+def search_xi(neg_decay: Callable[[float], float], lo: float, hi: float, *, xatol: float) -> float:
+    """The ``ξ`` of the open window ``(lo, hi)`` that minimises ``neg_decay`` (bounded search).
+
+    The certified decay vanishes as ``ξ → 1`` while ``P`` blows up like ``(1 − ξ²)⁻²``: the
+    search runs over ``[lo + 10⁻⁹·span, hi − 10⁻⁴]`` (or up to 99% of the window when it is
+    narrower), ``xatol`` its tolerance.
+    """
+    span = hi - lo
+    top = max(hi - 1e-4, lo + 0.99 * span) if span > 1e-4 else lo + 0.99 * span
+    res = minimize_scalar(
+        neg_decay, bounds=(lo + 1e-9 * span, top), method="bounded", options={"xatol": xatol}
+    )
+    return float(res.x)

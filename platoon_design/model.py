@@ -50,6 +50,14 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _sampling_time(value) -> float:
+    """``sampling_time`` checked: finite, ``> 0`` and at most :data:`MAX_SAMPLING_TIME`."""
+    T = check_real("sampling_time", value, low=0.0, low_open=True)
+    if T > MAX_SAMPLING_TIME:
+        raise ValueError(f"sampling_time must be <= {MAX_SAMPLING_TIME:g} s, got {T:g}")
+    return T
+
+
 def _zoh(Ac: np.ndarray, Bc: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: ``expm([[A_c, B_c], [0, 0]] T)``."""
     n, m = Bc.shape
@@ -189,9 +197,7 @@ class PlatoonModel:
         sampling_time : float, default 0.2
             Sampling period ``T`` (s).
         """
-        T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
-        if T > MAX_SAMPLING_TIME:
-            raise ValueError(f"sampling_time must be <= {MAX_SAMPLING_TIME:g} s, got {T:g}")
+        T = _sampling_time(sampling_time)
         return cls(T, A=[[1.0, T], [0.0, 1.0]], B=[[T * T / 2.0], [T]], kind="zoh")
 
     @classmethod
@@ -233,9 +239,7 @@ class PlatoonModel:
         >>> m.B.ravel().round(6)
         array([0.02, 0.2 ])
         """
-        T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
-        if T > MAX_SAMPLING_TIME:
-            raise ValueError(f"sampling_time must be <= {MAX_SAMPLING_TIME:g} s, got {T:g}")
+        T = _sampling_time(sampling_time)
         Ac = as_array("A", A)
         Bc = as_array("B", B)
         if Ac.ndim != 2 or Ac.shape[0] != Ac.shape[1] or Ac.shape[0] < 1:

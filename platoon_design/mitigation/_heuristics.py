@@ -351,6 +351,19 @@ class LocalSearch:
             x[best] = True
         return None
 
+    def _move(self, x: np.ndarray, e: int, on: bool):
+        """``x`` with link ``e`` set to ``on`` and its extremes ``(y, λ_min, λ_max)``;
+        ``None`` when the move disconnects the platoon or drops ``λ_min`` below the floor."""
+        s = self.s
+        y = x.copy()
+        y[e] = on
+        if not s.connected(y):
+            return None
+        l1, l2 = s.extremes(y)
+        if s.floor is not None and l1 < s.floor - _TOL:
+            return None
+        return y, l1, l2
+
     def improve(self, x: np.ndarray, *, rounds: int = 50) -> np.ndarray:
         """Removal and swap moves that lower ``λ_max`` while staying admissible."""
         s = self.s
@@ -366,13 +379,10 @@ class LocalSearch:
             cand = np.flatnonzero(x & ~s.required)
             cand = cand[np.argsort(-g[cand])][: self.S]
             for e in cand:
-                y = x.copy()
-                y[e] = False
-                if not s.connected(y):
+                move = self._move(x, e, False)
+                if move is None:
                     continue
-                l1, l2 = s.extremes(y)
-                if s.floor is not None and l1 < s.floor - _TOL:
-                    continue
+                y, l1, l2 = move
                 if l2 < lmax - _TOL or (l2 <= lmax + _TOL and l1 >= lmin - _TOL):
                     x, lmin, lmax, improved = y, l1, l2, True
                     break
@@ -400,13 +410,10 @@ class LocalSearch:
                 for f in order:
                     if not np.isfinite(score[f]):
                         break
-                    yy = y.copy()
-                    yy[f] = True
-                    if not s.connected(yy):
+                    move = self._move(y, f, True)
+                    if move is None:
                         continue
-                    l1, l2 = s.extremes(yy)
-                    if s.floor is not None and l1 < s.floor - _TOL:
-                        continue
+                    yy, l1, l2 = move
                     if l2 < lmax - _TOL:
                         x, lmin, lmax, improved = yy, l1, l2, True
                         break

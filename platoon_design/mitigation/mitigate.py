@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _serial, lmi
+from .._bisect import bisect
 from .._checks import check_real, check_type
 from ..errors import InfeasibleLimitsError, UnmetTargetError
 from ..synthesis import GainDesign, certified_decay, spectral_radius, stability_region
@@ -108,32 +109,31 @@ def certificate_interval(design: GainDesign) -> tuple[float, float]:
         M = A - lam * B @ K
         return lmi.generalized_max_eig(M.T @ P @ M, P)
 
+    def edge(lo: float, hi: float, keep: str) -> float:
+        # halve [lo, hi] (certified at the ``keep`` end) until it is shorter than
+        # 1e-12·max(1, that end); returns that end
+        lo, hi, _ = bisect(
+            lambda lam: bool(g(lam) < 1.0),
+            lo,
+            hi,
+            split=lambda a, b: 0.5 * (a + b),
+            more=lambda a, b: not b - a <= 1e-12 * max(1.0, b if keep == "hi" else a),
+            keep=keep,
+            max_steps=200,
+        )
+        return hi if keep == "hi" else lo
+
     inside = 0.5 * (design.topology.lambda_min + design.topology.lambda_max)
     if not g(inside) < 1.0:
         inside = design.topology.lambda_min
     lo_out, lo_in = 0.0, inside
     if g(0.0) < 1.0:  # cannot happen for the double integrator (A has eigenvalue 1)
         lo_in = 0.0
-    for _ in range(200):
-        if lo_in - lo_out <= 1e-12 * max(1.0, lo_in):
-            break
-        mid = 0.5 * (lo_out + lo_in)
-        if g(mid) < 1.0:
-            lo_in = mid
-        else:
-            lo_out = mid
+    lam_lo = edge(lo_out, lo_in, "hi")
     hi_in, hi_out = inside, 2.0 * inside
     while g(hi_out) < 1.0:
         hi_in, hi_out = hi_out, 2.0 * hi_out
-    for _ in range(200):
-        if hi_out - hi_in <= 1e-12 * max(1.0, hi_in):
-            break
-        mid = 0.5 * (hi_in + hi_out)
-        if g(mid) < 1.0:
-            hi_in = mid
-        else:
-            hi_out = mid
-    return lo_in * (1 + 1e-12), hi_in * (1 - 1e-12)
+    return lam_lo * (1 + 1e-12), edge(hi_in, hi_out, "lo") * (1 - 1e-12)
 
 
 @dataclass(frozen=True, eq=False)

@@ -70,6 +70,22 @@ def _band_psd_shift(M: np.ndarray, b: int) -> float:
     return float(np.linalg.eigvalsh(blocks)[:, 0].min())
 
 
+def _band_psd(M: np.ndarray, b: int, n: int) -> np.ndarray:
+    """``M`` shifted by ``−_band_psd_shift(M, b)·I`` when that shift is negative."""
+    shift = _band_psd_shift(M, b)
+    if shift < 0:
+        M = M + (-shift) * np.eye(n)
+    return M
+
+
+def _square(name: str, M, n: int) -> np.ndarray:
+    """``M`` as a float array of shape ``(n, n)`` (``ValueError`` otherwise)."""
+    M = np.array(M, dtype=float)
+    if M.shape != (n, n):
+        raise ValueError(f"{name} must have shape ({n}, {n}), got {M.shape}")
+    return M
+
+
 def _kruskal_min_connected(n: int, links, cost: np.ndarray, forced: np.ndarray) -> float:
     """Exact minimum of ``Σ cost`` over link sets that connect vehicles ``0..n`` and contain
     every ``forced`` link: forced and negative links are all taken, Kruskal adds the rest."""
@@ -157,12 +173,7 @@ def lagrangian_bound(
     check_type("limits", limits, BandwidthLimits)
     links = limits.check_feasible(n)
     b = max(j - i for i, j in links if i > 0) if any(i > 0 for i, _ in links) else 0
-    Y = np.array(Y, dtype=float)
-    if Y.shape != (n, n):
-        raise ValueError(f"Y must have shape ({n}, {n}), got {Y.shape}")
-    shift = _band_psd_shift(Y, b)
-    if shift < 0:
-        Y = Y + (-shift) * np.eye(n)
+    Y = _band_psd(_square("Y", Y, n), b, n)
     trY = float(np.trace(Y))
     if not trY > 0:
         return 0.0
@@ -171,12 +182,7 @@ def lagrangian_bound(
     cost = _pair_costs(Y, links)
     const = 0.0
     if Z is not None and f > 0:
-        Z = np.array(Z, dtype=float)
-        if Z.shape != (n, n):
-            raise ValueError(f"Z must have shape ({n}, {n}), got {Z.shape}")
-        shift = _band_psd_shift(Z, b)
-        if shift < 0:
-            Z = Z + (-shift) * np.eye(n)
+        Z = _band_psd(_square("Z", Z, n), b, n)
         cost = cost - _pair_costs(Z, links)
         const += f * float(np.trace(Z))
     a, bb = _link_arrays(links)
@@ -391,16 +397,12 @@ def _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo) -> float:
     """The relaxation's own Lagrangian, minimised exactly over the box ``lo ≤ w ≤ 1``."""
     a, b = _link_arrays(links)
     bw = int((b - a)[a > 0].max()) if np.any(a > 0) else 0
-    shift = _band_psd_shift(Y, bw)
-    if shift < 0:
-        Y = Y + (-shift) * np.eye(n)
+    Y = _band_psd(Y, bw, n)
     Y = Y / float(np.trace(Y))
     cost = _pair_costs(Y, links)
     const = 0.0
     if Z is not None:
-        shift = _band_psd_shift(Z, bw)
-        if shift < 0:
-            Z = Z + (-shift) * np.eye(n)
+        Z = _band_psd(Z, bw, n)
         cost = cost - _pair_costs(Z, links)
         const += f * float(np.trace(Z))
     # cut multipliers: link (i, j) crosses cuts i+1..j (indices i..j-1)
