@@ -39,87 +39,73 @@ def paper_setup():
 
 @dataclass(frozen=True)
 class _Row:
-    """One row of :func:`design_rows`: templates filled from :func:`_figures` (see :func:`.rows.fill`)."""
+    """One row of :func:`design_rows`: templates filled from :func:`_figures` (:func:`.rows.fill`).
+
+    Without ``check`` the status is ``status``; with it (a boolean of :func:`_figures`) the
+    status is *reproduced* when the check holds, else ``fails``.
+    """
 
     quantity: str
     toolbox: str
     paper: str = "–"
-    #: The status; with ``check`` (a boolean of :func:`_figures`) the status when it fails.
-    status: str = "computed"
     check: str = ""
+    fails: str = "differs"
+    status: str = "computed"
     why: str = ""
 
 
+_RHS_13 = "{rhs_13:.4f} (L̄, as written); {rhs_13_H:.4f} (H)"
+_RHS_13_WHY = "the paper evaluated (13) with H's λ1, λN instead of L̄'s λ̄2, λ̄N+1"
+_WINDOW = "{window_low:.4f} < λi < {window_high:.4f} (ξ² = 0.98)"
+_WINDOW_PAPER = "{P[window_15][0]} < λi < {P[window_15][1]}"
+_WINDOW_WHY = (
+    "(15) is (c(1−ξ), c(1+ξ)) with c = {c:.4g}; {P[window_15][0]} implies ξ = {xi_low:.2f}, "
+    "{P[window_15][1]} implies ξ = {xi_high:.2f}"
+)
+_K_WHY = "ξ² = 0.98, W = I; K does not depend on the scale of W"
+_LEMMA1_WHY = "2/(Tλmax) + Tkp/2; the paper rounds up (and says 'more than {P[lemma1_bd_said]}')"
+_KV = "{kvg:g} needs g̃v = {offset_needed:.4f}; {P[K][1]} + {P[gain_offset]} = {kv_printed:.4f}"
+_KV_PAPER = "{P[K][1]} + {P[gain_offset]} = {P[attacked_kv]}"
+_KV_WHY = "we use kv = {kvg:g} as Example 2 does; both values destabilise BD"
+_LEMMA1_SW_WHY = (
+    "2/(Tλmax) + Tkp/2 with λmax = {lmax_sw:.3f}; the paper's {P[lemma1_switched]} is a slip"
+)
+
 #: The rows of :func:`design_rows`, in order.
 _ROWS = (
-    _Row("λ1(H), BD", "{l1}", paper="{P[lambda_min_bd]}", status="differs", check="l1_ok"),
-    _Row("λN(H), BD", "{lN}", paper="{P[lambda_max_bd]}", status="differs", check="lN_ok"),
+    _Row("λ1(H), BD", "{l1}", "{P[lambda_min_bd]}", "l1_ok"),
+    _Row("λN(H), BD", "{lN}", "{P[lambda_max_bd]}", "lN_ok"),
     _Row("λ̄2(L̄), BD", "{lb2}", why="not printed in the paper"),
     _Row("λ̄N+1(L̄), BD", "{lbN}", why="not printed; λ̄2 + λ̄N+1 = {lb_sum}"),
-    _Row(
-        "(13) right side",
-        "{rhs_13:.4f} (L̄, as written); {rhs_13_H:.4f} (H)",
-        paper="{P[rhs_13]}",
-        status="differs as written",
-        why="the paper evaluated (13) with H's λ1, λN instead of L̄'s λ̄2, λ̄N+1",
-    ),
+    _Row("(13) right side", _RHS_13, "{P[rhs_13]}", status="differs as written", why=_RHS_13_WHY),
     _Row(
         "(15) window on λi",
-        "{window_low:.4f} < λi < {window_high:.4f} (ξ² = 0.98)",
-        paper="{P[window_15][0]} < λi < {P[window_15][1]}",
+        _WINDOW,
+        _WINDOW_PAPER,
         status="inconsistent in the paper",
-        why="(15) is (c(1−ξ), c(1+ξ)) with c = {c:.4g}; {P[window_15][0]} implies ξ = "
-        "{xi_low:.2f}, {P[window_15][1]} implies ξ = {xi_high:.2f}",
+        why=_WINDOW_WHY,
     ),
     _Row("admissible ξ", "({xi_min:.6f}, {xi_max:g})", why="(15) binds for BD"),
-    _Row(
-        "K from (16)",
-        "{K}",
-        paper="[{P[K][0]}, {P[K][1]}]",
-        status="differs",
-        check="K_ok",
-        why="ξ² = 0.98, W = I; K does not depend on the scale of W",
-    ),
+    _Row("K from (16)", "{K}", "[{P[K][0]}, {P[K][1]}]", "K_ok", why=_K_WHY),
     _Row("P from (14)", "{Pmat}", why="MARE solved as an SDP, cross-checked"),
-    _Row(
-        "Lemma 1 bound, BD",
-        "{bound}",
-        paper="{P[lemma1_bd]}",
-        status="rounding",
-        check="bound_ok",
-        why="2/(Tλmax) + Tkp/2; the paper rounds up (and says 'more than {P[lemma1_bd_said]}')",
-    ),
-    _Row(
-        "attacked kv",
-        "{kvg:g} needs g̃v = {offset_needed:.4f}; {P[K][1]} + {P[gain_offset]} = {kv_printed:.4f}",
-        paper="{P[K][1]} + {P[gain_offset]} = {P[attacked_kv]}",
-        status="arithmetic slip",
-        why="we use kv = {kvg:g} as Example 2 does; both values destabilise BD",
-    ),
+    _Row("Lemma 1 bound, BD", "{bound}", "{P[lemma1_bd]}", "bound_ok", "rounding", why=_LEMMA1_WHY),
+    _Row("attacked kv", _KV, _KV_PAPER, status="arithmetic slip", why=_KV_WHY),
     _Row(
         "ρ at kv = {kvg:g}, BD",
         "{rho_bd}",
-        paper="> 1 (unstable)",
-        status="differs",
-        check="rho_bd_ok",
+        "> 1 (unstable)",
+        "rho_bd_ok",
         why="eigenvalues λ5, λ6 leave the region",
     ),
     _Row("λmax(H), switched", "{lmax_sw}", why="(3 + √5)/2"),
     _Row(
         "Lemma 1 bound, switched",
         "{bound_sw}",
-        paper="{P[lemma1_switched]}",
-        status="differs",
-        check="bound_sw_ok",
-        why="2/(Tλmax) + Tkp/2 with λmax = {lmax_sw:.3f}; the paper's {P[lemma1_switched]} is a slip",
+        "{P[lemma1_switched]}",
+        "bound_sw_ok",
+        why=_LEMMA1_SW_WHY,
     ),
-    _Row(
-        "ρ at kv = {kvg:g}, switched",
-        "{rho_sw}",
-        paper="< 1 (stable)",
-        status="differs",
-        check="rho_sw_ok",
-    ),
+    _Row("ρ at kv = {kvg:g}, switched", "{rho_sw}", "< 1 (stable)", "rho_sw_ok"),
 )
 
 
@@ -170,7 +156,10 @@ def _figures(model, bd, switched, d) -> dict:
 
 
 def _row(spec: _Row, f: dict) -> dict:
-    status = "reproduced" if spec.check and f[spec.check] else spec.status
+    if spec.check:
+        status = "reproduced" if f[spec.check] else spec.fails
+    else:
+        status = spec.status
     cells = (spec.quantity, spec.paper, spec.toolbox)
     return row(*(fill(t, f) for t in cells), status, fill(spec.why, f))
 
