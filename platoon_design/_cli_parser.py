@@ -72,10 +72,17 @@ def _default_text(key: str) -> str:
     return f" [{value:g}]" if isinstance(value, float) else f" [{value}]"
 
 
-def _groups() -> dict[str, list[tuple[str, str, dict]]]:
-    """group → ``(flag, key, argparse keywords)``, help text with its default and key."""
+def _groups(names: Sequence[str] | None = None) -> dict[str, list[tuple[str, str, dict]]]:
+    """group → ``(flag, key, argparse keywords)``, help text with its default and key.
+
+    ``names``: only these groups (default all). A command's parser builds its own groups
+    only, so that the defaults it shows import the API modules it runs and no others
+    (``design`` does not import :mod:`platoon_design.sumo` for the ``[sumo]`` defaults).
+    """
     out: dict[str, list[tuple[str, str, dict]]] = {}
     for group, flags in _HELP.items():
+        if names is not None and group not in names:
+            continue
         rows = []
         for flag, key, help_text, extra in flags:
             kw = {**_schema_kwargs(key), **extra}
@@ -152,7 +159,12 @@ def build_parser(command: str | None, *, add_reproduce) -> argparse.ArgumentPars
     ``add_reproduce(subparsers)`` adds the ``reproduce`` subcommand (defined in the CLI).
     """
     parser, sub = _top_parser()
-    table = _groups()
+    if command is None:
+        table = _groups()
+    elif command == "sweep":
+        table = _groups(("sweep",))
+    else:
+        table = _groups(COMMANDS[command]["groups"] if command in COMMANDS else ())
     fmt = argparse.RawDescriptionHelpFormatter
     for name, spec in COMMANDS.items():
         if command not in (None, name):

@@ -40,6 +40,8 @@ __all__ = [
     "check_solver",
     "classify",
     "generalized_max_eig",
+    "generalized_max_eigs",
+    "installed_solvers",
     "min_eig",
     "solve",
     "sym",
@@ -73,8 +75,21 @@ class SolverStats:
         return cls(**data)
 
 
+_INSTALLED: list[str] | None = None
+
+
+def installed_solvers() -> list[str]:
+    """``cvxpy.installed_solvers()``, asked once per process (it costs about a millisecond)."""
+    global _INSTALLED
+    if _INSTALLED is None:
+        _INSTALLED = list(cp.installed_solvers())
+    return _INSTALLED
+
+
 def check_solver(solver) -> str:
     """Validate a cvxpy solver name (case-insensitive) and return it upper-cased.
+
+    The list of installed solvers is read once per process (:func:`installed_solvers`).
 
     Parameters
     ----------
@@ -86,7 +101,7 @@ def check_solver(solver) -> str:
             f"solver must be a string naming a cvxpy solver, got {type(solver).__name__}"
         )
     name = solver.upper()
-    installed = cp.installed_solvers()
+    installed = installed_solvers()
     if name not in installed:
         raise ValueError(
             f"solver must be one of the installed cvxpy solvers {installed}, got {solver!r}"
@@ -254,9 +269,25 @@ def generalized_max_eig(M: np.ndarray, P: np.ndarray) -> float:
     P : array_like
         Symmetric positive definite matrix of the same size.
     """
+    return generalized_max_eigs((M,), P)[0]
+
+
+def generalized_max_eigs(Ms, P: np.ndarray) -> list[float]:
+    """:func:`generalized_max_eig` of each ``M`` in ``Ms`` against one ``P``.
+
+    ``P`` is factored once; each value is the same floating-point number as
+    ``generalized_max_eig(M, P)``.
+
+    Parameters
+    ----------
+    Ms : iterable of array_like
+        Symmetric matrices.
+    P : array_like
+        Symmetric positive definite matrix of their size.
+    """
     Lc = np.linalg.cholesky(sym(P))
     Li = np.linalg.inv(Lc)
-    return float(np.linalg.eigvalsh(sym(Li @ sym(M) @ Li.T))[-1])
+    return [float(np.linalg.eigvalsh(sym(Li @ sym(M) @ Li.T))[-1]) for M in Ms]
 
 
 def _asdict_stats(stats: SolverStats | None) -> dict | None:

@@ -67,8 +67,11 @@ def mare_closed_form(model: PlatoonModel, xi: float, W) -> np.ndarray:
             "the closed form of the MARE holds for the paper's Euler double integrator only; "
             "use solve_mare(model, xi, W, method='sdp') for this model"
         )
-    T = model.sampling_time
-    W = _as_W(W)
+    return _closed_form(model.sampling_time, xi, _as_W(W))
+
+
+def _closed_form(T: float, xi: float, W: np.ndarray) -> np.ndarray:
+    """:func:`mare_closed_form` without argument checks (``W`` already through ``_as_W``)."""
     g = 1.0 - xi * xi
     w11, w12, w22 = W[0, 0], W[0, 1], W[1, 1]
     b = w11 * T * (2.0 - g)
@@ -91,9 +94,11 @@ def mare_residual(model: PlatoonModel, xi: float, W, P) -> float:
     P : ndarray
         Candidate solution.
     """
-    A, B = model.A, model.B
-    W = _as_W(W, model.n_states)
-    P = np.asarray(P, dtype=float)
+    return _residual(model.A, model.B, xi, _as_W(W, model.n_states), np.asarray(P, dtype=float))
+
+
+def _residual(A, B, xi: float, W: np.ndarray, P: np.ndarray) -> float:
+    """:func:`mare_residual` without argument checks."""
     APB = A.T @ P @ B
     G = APB @ np.linalg.solve(B.T @ P @ B, APB.T)
     R = P - A.T @ P @ A + (1 - xi * xi) * G - W
@@ -207,12 +212,28 @@ def _mare_problem(n: int, m: int):
 def _mare_blocks(A, B, Nm, g):
     """The LMI of (14) as a function of ``P``: linear part and the constant ``W`` block."""
 
+    n, m = B.shape
+
     def lin(P):
-        M11 = Nm.T @ P + P @ Nm + Nm.T @ P @ Nm
         APB = A.T @ P @ B
-        return np.block([[M11, APB], [APB.T, (B.T @ P @ B) / g]])
+        out = np.empty((n + m, n + m))  # np.block's values, without its generality
+        out[:n, :n] = Nm.T @ P + P @ Nm + Nm.T @ P @ Nm
+        out[:n, n:] = APB
+        out[n:, :n] = APB.T
+        out[n:, n:] = (B.T @ P @ B) / g
+        return out
 
     return lin
+
+
+def _set_value(param: cp.Parameter, value: np.ndarray) -> None:
+    """``param.value = value`` for a finite float array of the parameter's shape, without
+    cvxpy's attribute projection (the parameters of :func:`_mare_problem` have no attributes:
+    the projection is the identity, about 20 µs a call)."""
+    if value.shape == param.shape and value.dtype == np.float64 and np.isfinite(value).all():
+        param.save_value(value)
+    else:
+        param.value = value
 
 
 def _mare_sdp_once(model, xi, W, solver, P_ref):
@@ -233,9 +254,9 @@ def _mare_sdp_once(model, xi, W, solver, P_ref):
     prob, p, C, C0, basis = _mare_problem(n, m)
     Wb = np.zeros((n + m, n + m))
     Wb[:n, :n] = W
-    C0.value = D @ Wb @ D
+    _set_value(C0, D @ Wb @ D)
     for Ck, E in zip(C, basis, strict=True):
-        Ck.value = D @ lin(S @ E @ S) @ D
+        _set_value(Ck, D @ lin(S @ E @ S) @ D)
     ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
     if not ok:
         return None, status, dt
@@ -244,7 +265,7 @@ def _mare_sdp_once(model, xi, W, solver, P_ref):
     return 0.5 * (Pv + Pv.T), status, dt
 
 
-def _solve_mare_sdp(model, xi, W, solver):
+def _solve_mare_sdp(model, xi, W, solver, P_cf=None):
     """Maximal P of the LMI form of (14), written so that it stays well conditioned.
 
     Three exact rewritings (the SDP's answer does not depend on them):
@@ -257,23 +278,28 @@ def _solve_mare_sdp(model, xi, W, solver):
 
     With these, ξ² → 1 (the window of long platoons is ``(1 − O(1/N²), 1)``) solves to the
     solver's relative accuracy up to ``cond(P) ≈ 10¹¹`` (BD, N = 1000). The problem is the
-    DPP problem of :func:`_mare_problem`, compiled once.
+    DPP problem of :func:`_mare_problem`, compiled once. ``P_cf``: the closed form at this
+    ``ξ`` and ``W`` when the caller has it already (else computed here).
     """
     g = 1.0 - xi * xi
-    P_cf = mare_closed_form(model, xi, W)
+    if P_cf is None:
+        P_cf = mare_closed_form(model, xi, W)
     cond = float(np.linalg.cond(P_cf))
-    advice = (
-        f"the MARE (14) is numerically ill-conditioned at ξ = {xi:.10g} (1 − ξ² = "
-        f"{g:.3e}, cond(P) ≈ {cond:.1e}); the ξ window of long platoons shrinks to "
-        "(1 − O(1/N²), 1): use method='lmi'"
-    )
+
+    def advice() -> str:
+        return (
+            f"the MARE (14) is numerically ill-conditioned at ξ = {xi:.10g} (1 − ξ² = "
+            f"{g:.3e}, cond(P) ≈ {cond:.1e}); the ξ window of long platoons shrinks to "
+            "(1 − O(1/N²), 1): use method='lmi'"
+        )
+
     if cond > _MARE_COND_MAX:
-        raise SolverError(advice)
+        raise SolverError(advice())
     try:
         P, status, dt = _mare_sdp_once(model, xi, W, solver, P_cf)
     except SolverError as exc:
         if cond > _ILL_CONDITIONED:
-            raise SolverError(f"{exc}; {advice}") from exc
+            raise SolverError(f"{exc}; {advice()}") from exc
         raise
     if P is None:
         raise InfeasibleDesignError(

@@ -59,9 +59,11 @@ from .errors import InfeasibleDesignError
 from .graph_certificates import GraphWeighting
 from .mare import (
     _as_W,
+    _closed_form,
+    _residual,
     _solve_mare_sdp,
     mare_closed_form,
-    mare_residual,
+    mare_residual,  # noqa: F401  (re-exported)
     solve_mare,
 )
 from .model import PlatoonModel
@@ -273,7 +275,7 @@ def design_gains(
     spectrum = check_choice("spectrum", spectrum, SPECTRA)
     attack_margin = check_real("attack_margin", attack_margin)
     tol = check_real("tol", tol, low=0.0, low_open=True)
-    solver = _check_solver(solver)
+    solver = lmi.check_solver(solver)
     if kv_margin is None:
         return _dispatch(topology, model, method, xi, W, spectrum, attack_margin, solver, tol)
     kv_margin = check_real("kv_margin", kv_margin, low=0.0, low_open=True)
@@ -327,24 +329,11 @@ def _paper_decay(model, K, P, ends) -> float:
     D = _balance(P)
     Di = np.linalg.inv(D)
     Pt = D @ P @ D
+    Ms = [Di @ (A - lam * B @ K) @ D for lam in ends]
     worst = -math.inf
-    for lam in ends:
-        M = Di @ (A - lam * B @ K) @ D
-        worst = max(worst, lmi.generalized_max_eig(M.T @ Pt @ M, Pt))
+    for mu in lmi.generalized_max_eigs([M.T @ Pt @ M for M in Ms], Pt):
+        worst = max(worst, mu)
     return 1.0 - worst
-
-
-_SOLVERS_OK: set = set()
-
-
-def _check_solver(solver) -> str:
-    """:func:`lmi.check_solver`, remembering names already validated (``installed_solvers()``
-    costs about a millisecond a call)."""
-    if isinstance(solver, str) and solver.upper() in _SOLVERS_OK:
-        return solver.upper()
-    name = lmi.check_solver(solver)
-    _SOLVERS_OK.add(name)
-    return name
 
 
 def _design_general(topology, model, method, xi, W, spectrum, g, solver, tol) -> GainDesign:
@@ -386,11 +375,12 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
             details={k: v for k, v in win.items() if k != "eigenvalues"},
         )
     center = win["center"]
+    T = model.sampling_time
+    ends = (topology.lambda_min, topology.lambda_max)
     if xi is None:
-        ends = (topology.lambda_min, topology.lambda_max)
 
         def neg_decay(x):
-            P = mare_closed_form(model, x, Wm)
+            P = _closed_form(T, x, Wm)
             return -_paper_decay(model, _riccati_K(model, P, center), P, ends)
 
         # the certified decay vanishes as ξ → 1 while P blows up like (1 − ξ²)⁻²: search
@@ -417,12 +407,12 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
                 condition=which,
                 details={"xi": xi, "low": lo, "high": hi},
             )
-    P, stats = _solve_mare_sdp(model, xi, Wm, solver)
-    P_ref = mare_closed_form(model, xi, Wm)
+    P_ref = _closed_form(T, xi, Wm)
+    P, stats = _solve_mare_sdp(model, xi, Wm, solver, P_ref)
     K = _riccati_K(model, P, center)
-    decay = certified_decay(topology, model, K, P)
+    decay = _paper_decay(model, K, P, ends)  # certified_decay's numbers, checks skipped
     margins = {
-        "mare_residual": mare_residual(model, xi, Wm, P),
+        "mare_residual": _residual(model.A, model.B, xi, Wm, P),
         "sdp_vs_closed_form": float(np.linalg.norm(P - P_ref) / np.linalg.norm(P_ref)),
     }
     if margins["sdp_vs_closed_form"] > 1e-5:
