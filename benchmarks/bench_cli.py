@@ -1,11 +1,15 @@
 """Start-up time of the command line: ``platoon-design --help`` and a small ``design``.
 
 Each command runs ``--repeats`` times as a fresh process (``python -m platoon_design.cli``,
-what the ``platoon-design`` script runs); the baseline, ``python -c pass``, runs as often in
-the same session, interleaved, so background load affects both alike. Printed: the median
-wall time of each, its ratio to the baseline, and the target of issue 16.1
-(``--help`` < 0.5 s, a small ``design`` < 1.5 s), with the import-time share of the heaviest
-packages for ``--help`` (``python -X importtime``).
+what the ``platoon-design`` script runs); the baseline, ``python -c pass``, and
+``python -c "import cvxpy"`` (the floor of any command that solves an SDP through cvxpy) run
+as often in the same session, interleaved, so background load affects all alike. Printed: the
+minimum and the median wall time of each, the minimum's ratio to the baseline's, and the
+targets of issue 16.1 (``--help`` < 0.5 s, a small ``design`` < 1.5 s), judged on the minimum
+(the figure least disturbed by the other processes of a shared machine). Then the import-time
+breakdown of ``design --n 6`` (``python -X importtime``): each module's own time charged to the
+outermost third-party package whose import pulled it in (``scipy.stats`` under ``cvxpy``), the
+toolbox's own modules to ``platoon_design``.
 
 Run: ``.venv/bin/python benchmarks/bench_cli.py [--repeats 7]``.
 """
@@ -20,6 +24,7 @@ import time
 
 COMMANDS = {
     "python -c pass (baseline)": [sys.executable, "-c", "pass"],
+    'python -c "import cvxpy"': [sys.executable, "-c", "import cvxpy"],
     "platoon-design --help": [sys.executable, "-m", "platoon_design.cli", "--help"],
     "platoon-design --version": [sys.executable, "-m", "platoon_design.cli", "--version"],
     "platoon-design design --help": [
@@ -39,8 +44,20 @@ COMMANDS = {
         "--xi",
         "0.99",
     ],
+    "platoon-design design --n 6": [
+        sys.executable,
+        "-m",
+        "platoon_design.cli",
+        "design",
+        "--n",
+        "6",
+    ],
 }
-TARGETS = {"platoon-design --help": 0.5, "platoon-design design --n 4 --xi 0.99": 1.5}
+TARGETS = {
+    "platoon-design --help": 0.5,
+    "platoon-design design --n 4 --xi 0.99": 1.5,
+    "platoon-design design --n 6": 1.5,
+}
 
 
 def _time(cmd: list[str]) -> float:
@@ -52,16 +69,45 @@ def _time(cmd: list[str]) -> float:
     return dt
 
 
-def _heaviest_imports(cmd: list[str], k: int = 5) -> list[tuple[str, float]]:
+def _importtime(cmd: list[str]) -> list[tuple[int, str, float, float]]:
+    """``(depth, module, self s, cumulative s)`` rows of ``python -X importtime``, in order."""
     r = subprocess.run([cmd[0], "-X", "importtime", *cmd[1:]], capture_output=True, text=True)
     rows = []
     for line in r.stderr.splitlines():
-        if not line.startswith("import time:") or "|" not in line:
+        if not line.startswith("import time:") or line.count("|") != 2:
             continue
-        _, cum, raw = line[len("import time:") :].split("|")
-        if cum.strip().isdigit() and not raw[1:].startswith(" "):  # top-level imports only
-            rows.append((raw.strip(), int(cum) / 1e6))
+        own, cum, raw = line[len("import time:") :].split("|")
+        if not own.strip().isdigit():
+            continue
+        depth = (len(raw) - len(raw.lstrip(" ")) - 1) // 2
+        rows.append((depth, raw.strip(), int(own) / 1e6, int(cum) / 1e6))
+    return rows
+
+
+def _heaviest_imports(cmd: list[str], k: int = 5) -> list[tuple[str, float]]:
+    rows = [(name, cum) for depth, name, _, cum in _importtime(cmd) if depth == 0]
     return sorted(rows, key=lambda r: -r[1])[:k]
+
+
+def _import_breakdown(cmd: list[str]) -> tuple[dict[str, float], float]:
+    """Own import time charged to the outermost third-party package that pulled each module
+    in (the toolbox's own modules to ``platoon_design``); and the total."""
+    rows = _importtime(cmd)
+    out: dict[str, float] = {}
+    # importtime prints a module after its children: walk backwards to know the parents
+    stack: list[tuple[int, str]] = []
+    for depth, name, own, _ in reversed(rows):
+        while stack and stack[-1][0] >= depth:
+            stack.pop()
+        chain = [n for _, n in stack] + [name]
+        third = [n for n in chain if not n.startswith("platoon_design")]
+        top = third[0] if third else name
+        key = top.split(".")[0]
+        if key == "scipy":
+            key = ".".join(top.split(".")[:2])
+        out[key] = out.get(key, 0.0) + own
+        stack.append((depth, name))
+    return dict(sorted(out.items(), key=lambda kv: -kv[1])), sum(out.values())
 
 
 def main() -> None:
@@ -72,16 +118,25 @@ def main() -> None:
     for _ in range(args.repeats):
         for name, cmd in COMMANDS.items():  # interleaved: same background load
             times[name].append(_time(cmd))
-    base = statistics.median(times["python -c pass (baseline)"])
-    print(f"{'command':<40} {'median s':>9} {'x baseline':>11} {'target s':>9}")
+    base = min(times["python -c pass (baseline)"])
+    print(f"{'command':<40} {'min s':>7} {'median s':>9} {'min/baseline':>13} {'target s':>9}")
     for name, ts in times.items():
-        med = statistics.median(ts)
         target = TARGETS.get(name)
-        mark = "" if target is None else f"{target:>9.2f} {'ok' if med < target else 'MISSED'}"
-        print(f"{name:<40} {med:>9.3f} {med / base:>11.1f} {mark}")
+        mark = "" if target is None else f"{target:>9.2f} {'met' if min(ts) < target else 'MISSED'}"
+        print(
+            f"{name:<40} {min(ts):>7.3f} {statistics.median(ts):>9.3f} "
+            f"{min(ts) / base:>13.1f} {mark}"
+        )
     print("\nheaviest top-level imports of 'platoon-design --help' (cumulative s):")
     for name, s in _heaviest_imports(COMMANDS["platoon-design --help"]):
         print(f"  {name:<30} {s:.3f}")
+    by, total = _import_breakdown(COMMANDS["platoon-design design --n 6"])
+    print(
+        f"\nimport time of 'platoon-design design --n 6' by the package that pulled it in "
+        f"(own time, one run, total {total:.3f} s):"
+    )
+    for name, s in list(by.items())[:10]:
+        print(f"  {name:<30} {s:.3f}  {100 * s / total:5.1f} %")
 
 
 if __name__ == "__main__":

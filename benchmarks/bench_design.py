@@ -16,7 +16,7 @@ MARE SDP (issue 16.10): the DPP problem compiled once against a fresh cvxpy prob
 compiled at every call (the pre-DPP code path), same ξ; and the warm Riccati design at N = 6
 (target < 8 ms).
 
-Run: ``python benchmarks/bench_design.py``. Thread settings are printed: on a 2-core machine
+Run: ``python benchmarks/bench_design.py`` (``--riccati``: the warm N = 6 line only). Thread settings are printed: on a 2-core machine
 BLAS threads competing with another busy process can distort dense linear algebra.
 """
 
@@ -133,12 +133,52 @@ def main_mare() -> None:
     P1 = _mare_fresh(model, xi, W)
     P2 = _mare_sdp_once(model, xi, W, "CLARABEL", mare_closed_form(model, xi, W))[0]
     diff = float(np.linalg.norm(P1 - P2) / np.linalg.norm(P1))
-    bd6 = Topology.bidirectional(6)
-    t6 = timed(lambda: design_gains(bd6), repeat=20)
     print(
         f"MARE SDP: fresh {1e3 * t_fresh:.2f} ms, DPP {1e3 * t_dpp:.2f} ms "
-        f"(ratio {t_fresh / t_dpp:.1f}x, same P to {diff:.1e}); "
-        f"riccati design N=6 warm {1e3 * t6:.2f} ms (target < 8 ms)"
+        f"(ratio {t_fresh / t_dpp:.1f}x, same P to {diff:.1e})"
+    )
+    main_riccati_warm()
+
+
+def timed_min(fn, repeat: int) -> tuple[float, float]:
+    """``(min, median)`` wall time of ``repeat`` warm calls (one warm-up call first); the
+    minimum is the figure least disturbed by other processes on a shared machine."""
+    fn()
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out), statistics.median(out)
+
+
+def main_riccati_warm(repeat: int = 200) -> None:
+    """Issue 16.10: the warm Riccati design at N = 6 (second and later calls in a process),
+    against scipy's DARE (and python-control's ``dlqr`` when installed) on the same model,
+    timed interleaved in this process. Target: < 8 ms (minimum of ``repeat`` calls)."""
+    import scipy.linalg
+
+    model = PlatoonModel()
+    bd6 = Topology.bidirectional(6)
+    Q, R = np.eye(2), np.eye(1)
+    cases = {
+        "riccati N=6": lambda: design_gains(bd6),
+        "scipy solve_discrete_are": lambda: scipy.linalg.solve_discrete_are(model.A, model.B, Q, R),
+    }
+    try:
+        import control
+
+        cases["control.dlqr"] = lambda: control.dlqr(model.A, model.B, Q, R)
+    except ImportError:
+        print("  (python-control not installed: no dlqr baseline)")
+    res = {name: timed_min(fn, repeat) for name, fn in cases.items()}
+    t_min, t_med = res["riccati N=6"]
+    for name, (mn, med) in res.items():
+        ratio = "" if name == "riccati N=6" else f"  riccati/this {t_min / mn:6.1f}x"
+        print(f"  {name:<26} min {1e3 * mn:7.3f} ms  median {1e3 * med:7.3f} ms{ratio}")
+    print(
+        f"riccati design N=6 warm: min {1e3 * t_min:.2f} ms (median {1e3 * t_med:.2f} ms) "
+        f"-- target < 8 ms: {'met' if t_min < 8e-3 else 'MISSED'}"
     )
 
 
@@ -172,6 +212,9 @@ if __name__ == "__main__":
     import sys
 
     topo_model = PlatoonModel()
+    if "--riccati" in sys.argv:
+        main_riccati_warm()
+        raise SystemExit
     if "--directed" in sys.argv or "--all" in sys.argv or len(sys.argv) == 1:
         main_mare()
         main_directed()

@@ -173,3 +173,34 @@ def test_generalized_max_eig_against_scipy():
 def test_solver_stats_round_trip():
     s = lmi.SolverStats("CLARABEL", "optimal", 3, 0.5)
     assert lmi.SolverStats.from_dict(s.to_dict()) == s
+
+
+def test_installed_solvers_read_once(monkeypatch):
+    """check_solver asks cvxpy for the installed solvers once per process (issue 16.10)."""
+    monkeypatch.setattr(lmi, "_INSTALLED", None)
+    calls = []
+    real = cp.installed_solvers
+
+    def counting():
+        calls.append(1)
+        return real()
+
+    monkeypatch.setattr(cp, "installed_solvers", counting)
+    for _ in range(3):
+        assert lmi.check_solver("clarabel") == "CLARABEL"
+    with pytest.raises(ValueError, match="installed cvxpy solvers"):
+        lmi.check_solver("NO_SUCH_SOLVER")
+    assert len(calls) == 1
+    assert lmi.installed_solvers() == real()
+
+
+def test_generalized_max_eigs_is_generalized_max_eig_bitwise():
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((3, 3))
+    P = X @ X.T + 3 * np.eye(3)
+    Ms = [lmi.sym(rng.standard_normal((3, 3))) for _ in range(4)]
+    got = lmi.generalized_max_eigs(Ms, P)
+    assert got == [lmi.generalized_max_eig(M, P) for M in Ms]
+    # against an independent reference: scipy's generalized symmetric eigensolver
+    ref = [sla.eigh(M, P, eigvals_only=True)[-1] for M in Ms]
+    assert np.allclose(got, ref, rtol=1e-12, atol=1e-12)

@@ -132,3 +132,26 @@ def test_restart_through_the_cli_keeps_foreign_files(tmp_path, capsys):
     assert main(argv) == 1
     assert "refusing to delete" in capsys.readouterr().err
     assert json.loads(notes.read_text()) == {"mine": True}
+
+
+def test_command_parser_imports_only_what_the_command_runs():
+    """A command's parser builds its own flag groups only (issue 16.1): ``design`` does not
+    import the SUMO front end to show the ``[sumo]`` defaults, and its help is the same as
+    when every group is built."""
+    code = (
+        "import sys\n"
+        "from platoon_design import _cli_parser, cli\n"
+        "p = cli.build_parser('design')\n"
+        "print('platoon_design.sumo' in sys.modules)\n"
+        "sub = next(a for a in p._actions if a.__class__.__name__ == '_SubParsersAction')\n"
+        "h = sub.choices['design'].format_help()\n"
+        "orig = _cli_parser._groups\n"
+        "_cli_parser._groups = lambda names=None: orig()\n"
+        "p = cli.build_parser('design')\n"
+        "sub = next(a for a in p._actions if a.__class__.__name__ == '_SubParsersAction')\n"
+        "print(sub.choices['design'].format_help() == h)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out == ["False", "True"]
