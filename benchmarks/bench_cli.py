@@ -137,6 +137,18 @@ def main() -> None:
     )
     for name, s in list(by.items())[:10]:
         print(f"  {name:<30} {s:.3f}  {100 * s / total:5.1f} %")
+    # what cvxpy does not import itself (cvxpy pulls scipy.optimize, .linalg, .stats anyway)
+    floor = {name for _, name, _, _ in _importtime(COMMANDS['python -c "import cvxpy"'])}
+    extra: dict[str, float] = {}
+    for _, name, own, _ in _importtime(COMMANDS["platoon-design design --n 6"]):
+        if name not in floor:
+            key = ".".join(name.split(".")[:2]) if name.startswith("platoon_design") else name
+            key = key.split(".")[0] if not key.startswith("platoon_design") else key
+            extra[key] = extra.get(key, 0.0) + own
+    rest = sum(extra.values())
+    print(f"imported by 'design --n 6' beyond 'import cvxpy' (own time, one run): {rest:.3f} s")
+    for name, s in sorted(extra.items(), key=lambda kv: -kv[1])[:8]:
+        print(f"  {name:<30} {s:.3f}")
 
 
 if __name__ == "__main__":
