@@ -13,7 +13,16 @@ designs, BDL with N ∈ {8, 12, 20, 30} (LMI and Riccati gains) and BD with N = 
 σ = 10⁻⁶ and the attack above: the certified α, γ and budget of both, their relative
 differences, and the speed-up ``time(per_vehicle) / time(aggregated)``.
 
-Run: ``.venv/bin/python benchmarks/bench_triggering.py`` (``--auto`` for the second part only)
+Third part (issue 16.12, ``--per-vehicle`` for it only): the per-vehicle certificate of the
+first part (BDL, LMI gain, σ = 10⁻⁴, attacked k_v = 3.25, "max_decay") at N ∈ {6, 20, 50} by
+the default (warm) route of ``certify`` against the plain bisection route
+(``certificates._certify(..., warm=False)``, the route before issue 16.12) in the same
+process: times, ratio old/new, the fitted exponent of time in N for both, the number of
+solves, the relative differences of α, γ and budget, and the numpy re-check of the new
+certificate (``recheck(...)["holds"]``).
+
+Run: ``.venv/bin/python benchmarks/bench_triggering.py`` (``--auto`` or ``--per-vehicle`` for
+one part only)
 """
 
 from __future__ import annotations
@@ -76,6 +85,60 @@ def auto_choice() -> None:
         )
 
 
+def per_vehicle_routes(ns=(6, 20, 50)) -> None:
+    """Per-vehicle certificate: warm route (default) against the plain bisection route."""
+    from platoon_design.triggering import certificates as C
+
+    print(
+        f"\nper-vehicle certificate, warm route vs plain bisection (BDL, LMI gain, sigma = "
+        f"{SIGMA:g}, attacked k_v = 3.25, max_decay)"
+    )
+    print(
+        f"{'N':>4} {'t old [s]':>10} {'t new [s]':>10} {'old/new':>8} {'solves old':>10} "
+        f"{'solves new':>10} {'rel alpha':>10} {'rel gamma':>10} {'rel budget':>10} {'recheck':>8}"
+    )
+    kw = dict(
+        sigma=SIGMA,
+        attack=ATTACK,
+        scheme="static",
+        multipliers="per_vehicle",
+        objective="max_decay",
+        required_budget=None,
+        rho=None,
+        vartheta=None,
+        theta=None,
+        solver="CLARABEL",
+        tol=1e-6,
+    )
+    t_old, t_new = [], []
+    for n in ns:
+        gd = design_gains(Topology.bidirectional_leader(n), method="lmi")
+        res = {}
+        for warm in (False, True):
+            t0 = time.perf_counter()
+            res[warm] = (C._certify(gd, warm=warm, **kw), time.perf_counter() - t0)
+        (old, to), (new, tn) = res[False], res[True]
+        t_old.append(to)
+        t_new.append(tn)
+
+        def rel(a, b):
+            return abs(a - b) / abs(b)
+
+        holds = recheck(new, gd, ATTACK)["holds"]
+        print(
+            f"{n:>4} {to:10.2f} {tn:10.2f} {to / tn:8.2f} {old.solver_stats.num_solves:>10} "
+            f"{new.solver_stats.num_solves:>10} {rel(new.alpha, old.alpha):10.1e} "
+            f"{rel(new.gamma, old.gamma):10.1e} {rel(new.budget, old.budget):10.1e} {holds!s:>8}"
+        )
+    ln = np.log(np.asarray(ns, dtype=float))
+    e_old = float(np.polyfit(ln, np.log(t_old), 1)[0])
+    e_new = float(np.polyfit(ln, np.log(t_new), 1)[0])
+    print(
+        f"fitted exponent of time in N ({', '.join(map(str, ns))}): old {e_old:.2f}, new {e_new:.2f}"
+        "  (solves count the aggregated hints of the new route too)"
+    )
+
+
 def main() -> None:
     threads = {
         k: os.environ.get(k, "unset")
@@ -135,6 +198,9 @@ if __name__ == "__main__":
 
     if "--auto" in sys.argv:
         auto_choice()
+    elif "--per-vehicle" in sys.argv:
+        per_vehicle_routes()
     else:
         main()
         auto_choice()
+        per_vehicle_routes()

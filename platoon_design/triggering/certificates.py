@@ -264,6 +264,41 @@ def certify(
     >>> round(c.alpha, 4)
     0.02
     """
+    return _certify(
+        gain_design,
+        sigma=sigma,
+        attack=attack,
+        scheme=scheme,
+        multipliers=multipliers,
+        objective=objective,
+        required_budget=required_budget,
+        rho=rho,
+        vartheta=vartheta,
+        theta=theta,
+        solver=solver,
+        tol=tol,
+        warm=True,
+    )
+
+
+def _certify(
+    gain_design: GainDesign,
+    *,
+    sigma: float | None,
+    attack: GainAttack | None,
+    scheme: str,
+    multipliers: str,
+    objective: str,
+    required_budget: float | None,
+    rho: float | None,
+    vartheta: float | None,
+    theta: float | None,
+    solver: str,
+    tol: float,
+    warm: bool,
+) -> Certificate:
+    """:func:`certify`; ``warm=False`` is the plain bisection route for per-vehicle
+    multipliers (:mod:`.search`, kept for comparison), ``warm=True`` the default one."""
     t0 = time.perf_counter()
     check_type("gain_design", gain_design, GainDesign)
     check_type("attack", attack, GainAttack, allow_none=True)
@@ -280,7 +315,7 @@ def certify(
         multipliers = _auto_multipliers(gain_design.topology, mask)
 
     fam = _Family(gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
-    search = _Search(fam, tol)
+    search = _Search(fam, tol, warm=warm)
 
     if objective == "max_decay":
         alpha, sol = search.max_alpha(sigma)

@@ -6,6 +6,31 @@ monotone in ``σ`` (the trigger set grows with ``σ``, and the S-procedure matri
 non-decreasing in ``σ`` for fixed multipliers), which makes the bisections in ``σ`` valid.
 A solver failure inside a bisection counts as "not certified at this level" (conservative)
 and is recorded in the statistics.
+
+Warm route (per-vehicle multipliers, issue 16.12)
+-------------------------------------------------
+The per-vehicle LMI is one ``4N×4N`` block per rate (Clarabel's chordal decomposition), so
+its cost is the number of solves. With ``warm=True`` (what :func:`.certify` uses) a
+per-vehicle search
+
+* takes its starting brackets from the **aggregated** certificate of the same design (two
+  ``4×4`` blocks; milliseconds): with every follower on the same gain, an aggregated solution
+  is a per-vehicle one with all ``τ_i`` equal (the aggregated LMI is the per-vehicle LMI on the
+  slice ``τ_1 = … = τ_N``, in the eigenbasis of ``H``), so the level at which the aggregated
+  LMI was certified (``α``, ``γ``, ``σ``) is certified by the per-vehicle LMI too. Each such
+  level is **solved again** with the per-vehicle LMI (a hint is never trusted); for a partial
+  attack only the decay (nominal gain on every follower) has a hint;
+* shrinks each bracket by safeguarded secant steps on the solver's margin ``t`` (the step
+  lands half a tolerance past the estimated root, so that one more solve usually closes the
+  bracket; a bisection step whenever the bracket did not halve in two steps). The stopping
+  rules are those of the bisections (``hi − lo ≤ tol·…``), so the figures agree with the
+  plain bisection to its tolerance;
+* in the largest-``σ`` search solves the decay LMI before the joint one (the joint LMI
+  contains it, so an infeasible decay LMI settles "not certified" in one solve) and skips the
+  growth levels that failed at a smaller ``σ`` (the feasible set shrinks as ``σ`` grows).
+
+``warm=False`` is the plain bisection route (kept for comparison:
+``benchmarks/bench_triggering.py``); aggregated searches always take it.
 """
 
 from __future__ import annotations
@@ -36,13 +61,103 @@ _DECAY_SLACK = 1e-3
 _GAMMA_CAP = 1e6
 
 
-# ---------------------------------------------------------------------------- searches
+#: Gallop factor exponent of the warm largest-``σ`` bracket (``(1 + rtol)^(4^k)``).
+_GALLOP = 4
+
+
+def _parabola_root(pts, lo: float, hi: float) -> float | None:
+    """Root in ``[lo, hi]`` of the parabola through three margins ``(x, t)`` (or ``None``)."""
+    x = np.array([p[0] for p in pts], dtype=float)
+    t = np.array([p[1] for p in pts], dtype=float)
+    if len(set(x.tolist())) < 3:
+        return None
+    c = x.mean()
+    with np.errstate(all="ignore"):
+        coef = np.polyfit(x - c, t, 2)
+        roots = np.roots(coef) + c
+    roots = [float(r.real) for r in roots if abs(r.imag) < 1e-12 and lo <= r.real <= hi]
+    if not roots:
+        return None
+    return min(roots, key=lambda r: abs(r - x[-1]))
+
+
+def _shrink(probe, lo: float, hi: float, width, pts: list, last: str | None = None, *, secant=True):
+    """Shrink ``[lo, hi]`` (certified at ``lo``, not at ``hi``) until ``hi − lo ≤ width(lo, hi)``.
+
+    ``probe(x)`` returns ``None`` (solver failure: "not certified at ``x``") or
+    ``(ok, t, x_cert)``: whether ``x`` is certified, the solver's margin ``t`` there (decreasing
+    in ``x``) and, when certified, the end ``x_cert ≥ x`` the returned point certifies
+    exactly. ``pts`` are margins ``(x, t, ok)`` measured before, ``last`` the side that moved
+    last (``"ok"``/``"no"``).
+
+    Steps: with ``secant`` (a margin that is smooth across the root, as the decay LMI's), the
+    root of the parabola through the last three uncertified margins, else of the chord through
+    the last two uncertified margins, the last margin on each side or the last two certified
+    margins, moved half a tolerance toward the end that did not move last (so that the next
+    solve usually closes the bracket). A joint LMI's margin saturates on the certified side at
+    that of its other block, so its searches gallop instead: while no solve has failed
+    since a certified start (``last="ok"``), a gallop from the certified end (``lo + w/2·4^k``,
+    at most the midpoint), then bisection; bisection also whenever the bracket did not halve
+    in the last two steps. Every guess is clipped into the bracket; the stopping rule is that
+    of a bisection.
+    """
+    ok_pts = [(x, t) for x, t, ok in pts if ok]
+    no_pts = [(x, t) for x, t, ok in pts if not ok]
+    gaps = [hi - lo]
+    galloping, k = last == "ok", 0
+    while hi - lo > width(lo, hi):
+        w = width(lo, hi)
+        stalled = not galloping and len(gaps) >= 3 and gaps[-1] > 0.5 * gaps[-3]
+        x = None
+        if secant and not stalled:
+            if len(no_pts) >= 3:  # the uncertified margin is curved: a parabola
+                x = _parabola_root(no_pts[-3:], lo, hi)
+            pair = None
+            if len(no_pts) >= 2:
+                pair = no_pts[-2], no_pts[-1]
+            elif no_pts and ok_pts:
+                pair = ok_pts[-1], no_pts[-1]
+            elif len(ok_pts) >= 2:
+                pair = ok_pts[-2], ok_pts[-1]
+            if x is None and pair is not None:
+                (x1, t1), (x2, t2) = pair
+                if x1 != x2 and t1 != t2:
+                    slope = (t2 - t1) / (x2 - x1)
+                    if slope < 0 and math.isfinite(slope):
+                        x = x2 - t2 / slope
+            if x is not None:
+                x += 0.5 * w if last == "ok" else -0.5 * w
+        if x is None:
+            mid = 0.5 * (lo + hi)
+            x = min(lo + 0.5 * w * _GALLOP**k, mid) if galloping else mid
+            k += 1
+        x = min(max(x, lo + 0.25 * w), hi - 0.25 * w)
+        out = probe(x)
+        if out is None or not out[0]:
+            galloping = False
+        if out is None:
+            hi, last = x, "no"
+        else:
+            ok, t, x_cert = out
+            if ok:
+                ok_pts.append((x, t))
+                lo, last = min(max(x, x_cert), hi), "ok"
+            else:
+                no_pts.append((x, t))
+                hi, last = x, "no"
+        gaps.append(hi - lo)
+    return lo, hi
+
+
 # ---------------------------------------------------------------------------- searches
 class _Search:
     """Bisections and scalar searches over one compiled family."""
 
-    def __init__(self, fam: _Family, tol: float):
+    def __init__(self, fam: _Family, tol: float, *, warm: bool = False):
         self.fam, self.tol = fam, tol
+        #: warm route (module docstring): per-vehicle families only
+        self.warm = bool(warm) and fam.kind == "per_vehicle"
+        self._levels: dict = {}  # σ -> index of the growth level certified there
         self.stats = {
             "num_solves": 0,
             "failures": 0,
@@ -56,6 +171,36 @@ class _Search:
             self.alpha_up = min(self.alpha_up, fam.rho)
         self.gamma_lo = lim.get("gamma_min")
         self.limits = lim
+        self.hint = self._hint_search() if self.warm else None
+
+    # -- aggregated hints (warm route) ----------------------------------------------------
+    def _hint_search(self):
+        """The plain aggregated search of the same design (decay only for a partial attack)."""
+        fam = self.fam
+        attack = fam.attack
+        if attack is not None:
+            mask = attack.target_mask(fam.gd.topology.n)
+            if mask.any() and not mask.all():
+                attack = None  # the growth has no aggregated form; the decay (gain K) does
+        agg = _Family(
+            fam.gd, attack, "aggregated", fam.scheme, fam.rho, fam.vartheta, fam.theta, fam.solver
+        )
+        return _Search(agg, self.tol)
+
+    def _hint(self, what: str, *args, growth: bool = True):
+        """``getattr(aggregated search, what)(*args)``, or ``None`` (no hint, or it failed)."""
+        h = self.hint
+        if h is None or (growth and self.fam.attack is not None and h.fam.attack is None):
+            return None
+        try:
+            return getattr(h, what)(*args)
+        except (InfeasibleDesignError, SolverError):
+            return None
+
+    @property
+    def num_solves(self) -> int:
+        """Solves of this search and of its aggregated hints."""
+        return self.stats["num_solves"] + (0 if self.hint is None else self.hint.num_solves)
 
     def _ok(self, sol) -> bool:
         return sol is not None and sol["t"] > _T_FEAS
@@ -72,6 +217,7 @@ class _Search:
             sol = self.fam.solve(joint, sp, alpha, gamma, self.stats)
         except SolverError:
             return None
+        sol["at"] = (alpha, gamma)  # the level solved at (the warm route's hints)
         if sol["t"] > _T_FEAS:
             try:
                 sol["rates"] = self.fam.certified_rates(sol, sp)
@@ -104,6 +250,78 @@ class _Search:
                 condition="trigger threshold sigma (decay certificate)",
                 details={"sigma": sigma, "sigma_lambda_min_sq": sigma * lam1 * lam1},
             )
+        width = self.tol * max(self.alpha_up, 1e-3)
+        hi = self.alpha_up + 1e-9
+        sol, pts = self._warm_alpha_start(sigma, sp, width) if self.warm else (None, [])
+        if sol is None:
+            sol = self._alpha_zero(sigma, sp)
+        hi = min([hi] + [x for x, _, _ in pts])
+        best_a, best = sol["rates"][0], sol
+        lo = max(sol["at"][0], best_a)
+        if self.warm:
+
+            def probe(x):
+                nonlocal best_a, best
+                s = self._solve(False, sp, x, None)
+                if s is None:
+                    return None
+                if not self._ok(s):
+                    return False, s["t"], x
+                if s["rates"][0] > best_a:
+                    best_a, best = s["rates"][0], s
+                return True, s["t"], s["rates"][0]
+
+            pts.append((sol["at"][0], sol["t"], True))
+            _shrink(probe, min(lo, hi), hi, lambda a, b: width, pts, "ok")
+        while not self.warm and hi - lo > width:
+            mid = 0.5 * (lo + hi)
+            s = self._solve(False, sp, mid, None)
+            if self._ok(s):
+                a = s["rates"][0]
+                if a > best_a:
+                    best_a, best = a, s
+                lo = min(max(mid, a), hi)
+            else:
+                hi = mid
+        if not best_a > -1e-6:  # the alpha = 0 point had margin t > 0: its exact rate is >= 0
+            raise SolverError(
+                f"the solver's point for the decay LMI at sigma={sigma:.6g}, alpha=0 reports the "
+                f"margin t={sol['t']:.3e} > 0, but its exact rate is alpha={best_a:.3e}: the "
+                "returned values are inconsistent"
+            )
+        if not best_a > 0:
+            raise InfeasibleDesignError(
+                f"the trigger threshold sigma={sigma:.6g} admits no certified decay rate alpha > 0 "
+                f"(best {best_a:.3e})",
+                condition="trigger threshold sigma (decay certificate)",
+                details={"sigma": sigma, "alpha": best_a},
+            )
+        return best_a, best
+
+    def _warm_alpha_start(self, sigma: float, sp: dict, width: float):
+        """The per-vehicle decay LMI solved at the aggregated certificate's ``α``, or below it
+        in steps ``width·4^k`` (``k < 7``) where the solver does not confirm it (accuracy of
+        the ``4N×4N`` LMI). Returns the certified solution (or ``None``) and the uncertified
+        margins ``(α, t, False)``."""
+        h = self._hint("max_alpha", sigma, growth=False)
+        if h is None:
+            return None, []
+        a, pts = h[1]["at"][0], []
+        for k in range(7):
+            if not a > 0:
+                break
+            s = self._solve(False, sp, a, None)
+            if s is None:
+                break
+            if self._ok(s) and s["rates"][0] > 0:
+                return s, pts
+            pts.append((a, s["t"], False))
+            a -= width * _GALLOP**k
+        return None, pts
+
+    def _alpha_zero(self, sigma: float, sp: dict):
+        """The decay LMI at ``α = 0``; raises when it is not certified (or undecided)."""
+        fam = self.fam
         sol = self._solve(False, sp, 0.0, None)
         if sol is None:
             raise SolverError(
@@ -132,32 +350,7 @@ class _Search:
                     "multipliers": fam.kind,
                 },
             )
-        best_a, best = sol["rates"][0], sol
-        lo, hi = max(0.0, best_a), self.alpha_up + 1e-9
-        while hi - lo > self.tol * max(self.alpha_up, 1e-3):
-            mid = 0.5 * (lo + hi)
-            s = self._solve(False, sp, mid, None)
-            if self._ok(s):
-                a = s["rates"][0]
-                if a > best_a:
-                    best_a, best = a, s
-                lo = min(max(mid, a), hi)
-            else:
-                hi = mid
-        if not best_a > -1e-6:  # the alpha = 0 point had margin t > 0: its exact rate is >= 0
-            raise SolverError(
-                f"the solver's point for the decay LMI at sigma={sigma:.6g}, alpha=0 reports the "
-                f"margin t={sol['t']:.3e} > 0, but its exact rate is alpha={best_a:.3e}: the "
-                "returned values are inconsistent"
-            )
-        if not best_a > 0:
-            raise InfeasibleDesignError(
-                f"the trigger threshold sigma={sigma:.6g} admits no certified decay rate alpha > 0 "
-                f"(best {best_a:.3e})",
-                condition="trigger threshold sigma (decay certificate)",
-                details={"sigma": sigma, "alpha": best_a},
-            )
-        return best_a, best
+        return sol
 
     def min_gamma(self, sigma: float, alpha: float, rel_tol: float | None = None):
         """Smallest certified ``γ`` with decay ``α`` and one ``P``; returns ``(γ, solution)``."""
@@ -165,13 +358,22 @@ class _Search:
         rtol = self.tol if rel_tol is None else rel_tol
         lo = self.gamma_lo - 1e-9
         hi = max(self.gamma_lo, 0.0) + 1.0
-        best = None
+        best, pts = (None, [])  # margins (−γ, t, ok) of the warm route
+        if self.warm:
+            best, pts = self._warm_gamma_start(sp, sigma, alpha, rtol)
+            lo = max([lo] + [-y for y, _, _ in pts])
+        if best is not None:
+            hi = best["at"][1]
         failures = self.stats["failures"]
-        while True:
+        while best is None and hi <= lo:  # warm: levels below an uncertified γ fail too
+            hi = 2.0 * hi + 1.0
+        while best is None:
             s = self._solve(True, sp, alpha, hi)
             if self._ok(s):
                 best = s
                 break
+            if s is not None:
+                pts.append((-hi, s["t"], False))
             lo = hi
             hi = 2.0 * hi + 1.0
             if hi > _GAMMA_CAP:
@@ -184,6 +386,23 @@ class _Search:
                 )
         g_best = best["rates"][1]
         hi = max(lo, min(hi, g_best))
+        if self.warm:  # secant steps on y = −γ (certified at y ≤ −γ*)
+
+            def probe(y):
+                nonlocal best
+                s = self._solve(True, sp, alpha, -y)
+                if s is None:
+                    return None
+                if not self._ok(s):
+                    return False, s["t"], y
+                if s["rates"][1] < best["rates"][1]:
+                    best = s
+                return True, s["t"], -s["rates"][1]
+
+            pts.append((-best["at"][1], best["t"], True))
+            wid = lambda a, b: rtol * max(1.0, abs(a))  # noqa: E731
+            y_lo, _ = _shrink(probe, -hi, -lo, wid, pts, "ok", secant=False)
+            return -y_lo, best
         while hi - lo > rtol * max(1.0, abs(hi)):
             mid = 0.5 * (lo + hi)
             s = self._solve(True, sp, alpha, mid)
@@ -194,6 +413,25 @@ class _Search:
             else:
                 lo = mid
         return hi, best
+
+    def _warm_gamma_start(self, sp: dict, sigma: float, alpha: float, rtol: float):
+        """The per-vehicle joint LMI solved at the aggregated certificate's ``γ``, or above it
+        in steps ``rtol·max(1, γ)·4^k`` (``k < 7``) where the solver does not confirm it.
+        Returns the certified solution (or ``None``) and the uncertified margins
+        ``(−γ, t, False)``."""
+        h = self._hint("min_gamma", sigma, alpha, rtol)
+        if h is None:
+            return None, []
+        g, pts = h[1]["at"][1], []
+        for k in range(7):
+            s = self._solve(True, sp, alpha, g)
+            if s is None:
+                break
+            if self._ok(s):
+                return s, pts
+            pts.append((-g, s["t"], False))
+            g += rtol * max(1.0, abs(g)) * _GALLOP**k
+        return None, pts
 
     def budget_at(self, sigma: float, alpha_star: float, rel_tol: float = 1e-4):
         """Maximise ``budget_bound(α, γ_min(α))`` over ``α ∈ (0, α*]``."""
@@ -267,6 +505,12 @@ class _Search:
                     found.append(s)
             return -(s["t"] if s is not None else -1.0)
 
+        if self.warm:  # the α at which the aggregated LMI meets the budget first
+            h = self._hint("feasible_budget", sigma, r_req)
+            if h is not None:
+                margin(h["at"][0])
+                if found:
+                    return found[0]
         up = self.alpha_up
         for f in (0.5, 0.8, 0.3, 0.95, 0.65, 0.1, 0.99):
             margin(f * up)
@@ -286,13 +530,20 @@ class _Search:
         Returns ``(σ, solution)``; raises when the budget is not certified even at ``σ = 0``.
         """
         failures = self.stats["failures"]
+
+        def feas(sig):
+            return self.feasible_budget(sig, required_budget)
+
+        if self.warm:
+            h = self._hint("max_sigma", required_budget)
+            got = None if h is None else self._warm_sigma_bracket(feas, h[0])
+            if got is not None:
+                lo_sig, _, lo_sol = log_bisect(feas, got[0], got[2], 1e-3, value=got[1])
+                return lo_sig, lo_sol
         sol0 = self.feasible_budget(0.0, required_budget)
         if sol0 is None:
             self._raise_if_failed(failures, "the required budget is not certified at sigma=0")
             self._raise_budget_not_certified(required_budget)
-
-        def feas(sig):
-            return self.feasible_budget(sig, required_budget)
 
         lo_sig, lo_sol, hi_sig = self._bracket_sigma(feas, sol0)
         if lo_sig > 0:
@@ -308,25 +559,57 @@ class _Search:
         """
         joint = self.fam.attack is not None
         failures = self.stats["failures"]
+        levels = []  # the growth levels of min_gamma's first loop
+        g = max(self.gamma_lo, 0.0) + 1.0 if joint else _GAMMA_CAP + 1.0
+        while g <= _GAMMA_CAP:  # (one huge γ is numerically poor: 1 + γ scales P)
+            levels.append(g)
+            g = 2.0 * g + 1.0
 
         def feas(sig):
             sp = self.fam.sigma_params(sig)
-            if not joint:
+            if not joint or self.warm:  # warm: the joint LMI contains the decay LMI
                 s = self._solve(False, sp, 0.0, None)
-                return s if self._ok(s) and s["rates"][0] > 0 else None
-            g = max(self.gamma_lo, 0.0) + 1.0  # the growth levels of min_gamma's first loop
-            while g <= _GAMMA_CAP:  # (one huge γ is numerically poor: 1 + γ scales P)
-                s = self._solve(True, sp, 0.0, g)
+                if not (self._ok(s) and s["rates"][0] > 0):
+                    return None
+                if not joint:
+                    return s
+            # warm: the levels that failed at a smaller σ fail here too
+            k0 = max((k for sg, k in self._levels.items() if sg <= sig), default=0)
+            for k in range(k0, len(levels)):
+                s = self._solve(True, sp, 0.0, levels[k])
                 if self._ok(s):
+                    if self.warm:
+                        self._levels[sig] = k
                     return s if s["rates"][0] > 0 else None
-                g = 2.0 * g + 1.0
             return None
 
+        if self.warm:
+            got = self._warm_sigma_bracket(feas, self._hint("max_sigma_free"))
+            if got is not None:
+                return log_bisect(feas, got[0], got[2], 1e-3)[0]
         lo_sig, _, hi_sig = self._bracket_sigma(feas, None)
         if lo_sig == 0.0:
             self._raise_if_failed(failures, "no sigma >= 1e-14 is certified")
             return 0.0
         return log_bisect(feas, lo_sig, hi_sig, 1e-3)[0]
+
+    @staticmethod
+    def _warm_sigma_bracket(feas, sigma_hint):
+        """``(lo, witness, hi)`` with ``feas(lo)`` and not ``feas(hi)`` from the aggregated
+        ``σ`` (a per-vehicle ``σ`` too): ``lo·(1 + 10⁻³)^(4^k)``, ``k = 0, 1, …``; ``None``
+        when there is no hint or the per-vehicle LMI does not confirm it."""
+        if not sigma_hint:
+            return None
+        w = feas(sigma_hint)
+        if w is None:
+            return None
+        lo, f = sigma_hint, 1.0 + 0.999e-3
+        while lo * f <= 1e4:
+            s = feas(lo * f)
+            if s is None:
+                return lo, w, lo * f
+            lo, w, f = lo * f, s, f**_GALLOP
+        return None
 
     @staticmethod
     def _bracket_sigma(feas, sol0):
@@ -384,7 +667,7 @@ def _stats(search: _Search, solver: str, t0: float) -> lmi.SolverStats:
     status = st["status"] or "n/a"
     if st["failures"]:
         status += f" ({st['failures']} solver failures treated as not certified)"
-    return lmi.SolverStats(solver, status, st["num_solves"], time.perf_counter() - t0)
+    return lmi.SolverStats(solver, status, search.num_solves, time.perf_counter() - t0)
 
 
 def largest_sigma(
