@@ -362,6 +362,7 @@ class _Search:
         if self.warm:
             best, pts = self._warm_gamma_start(sp, sigma, alpha, rtol)
             lo = max([lo] + [-y for y, _, _ in pts])
+        hinted = best is not None  # without a hint the warm route bisects as the plain one
         if best is not None:
             hi = best["at"][1]
         failures = self.stats["failures"]
@@ -386,7 +387,7 @@ class _Search:
                 )
         g_best = best["rates"][1]
         hi = max(lo, min(hi, g_best))
-        if self.warm:  # secant steps on y = −γ (certified at y ≤ −γ*)
+        if hinted:  # gallop from the hint on y = −γ (certified at y ≤ −γ*), then bisect
 
             def probe(y):
                 nonlocal best
