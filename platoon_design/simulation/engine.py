@@ -280,18 +280,27 @@ class _Drive:
     """
 
     def __init__(self, plan: _Plan, masks_T: np.ndarray | None, stops_T: np.ndarray | None):
-        topos, self._idx = plan.topology_schedule()
-        self._Hs = [_h_operator(tp) for tp in topos]
-        self._forced = plan.forced_mask()
+        topos, idx = plan.topology_schedule()
+        Hs = [_h_operator(tp) for tp in topos]
+        self._H = [Hs[k] for k in idx.tolist()]  # per step, as the forced flags
+        self._forced = plan.forced_mask().tolist()
         self._tgt = plan.targets[:, None]
         self._masks, self._stops = masks_T, stops_T
+        # one scenario: the attacked followers of every step, (steps, N, 1), made once
+        one = masks_T is not None and masks_T.shape[1] == 1
+        self._attacked = masks_T[:, None, :] & self._tgt[None] if one else None
 
     def step(self, st, t: int):
         """Step ``t`` of ``st`` (a :class:`_Stepper` or an object with its ``step``); returns
         the broadcast mask ``S`` and the affected mask, ``(N, B)``."""
-        att = None if self._masks is None else self._tgt & self._masks[t][None, :]
+        if self._masks is None:
+            att = None
+        elif self._attacked is not None:
+            att = self._attacked[t]
+        else:
+            att = self._tgt & self._masks[t][None, :]
         stop = None if self._stops is None else self._stops[t]
-        return st.step(t, self._Hs[self._idx[t]], bool(self._forced[t]), att, stop)
+        return st.step(t, self._H[t], self._forced[t], att, stop)
 
 
 class StepRun:
@@ -363,9 +372,10 @@ class StepRun:
         """Run every step from ``δ(0)``; returns ``δ`` ``(steps+1, N, n)``."""
         delta = np.empty((self.plan.steps + 1, *delta0.shape))
         delta[0] = delta0
+        step, write_state = self.step, self.stepper.write_state
         for t in range(self.plan.steps):
-            self.step(t)
-            self.stepper.write_state(delta[t + 1])
+            step(t)
+            write_state(delta[t + 1])
         return delta
 
     def replace_state(self, delta: np.ndarray) -> None:

@@ -73,7 +73,8 @@ class _Platoon:
     def violated(self, i: int) -> bool:
         """The rule of follower ``i``: static (6) ``‖e_i‖² ≥ σ‖q̂_i‖²``, dynamic (56)
         ``θ(‖e_i‖² − σ‖q̂_i‖²) > μ_i``."""
-        ep, ev = self.xh[i][0] - self.x[i][0], self.xh[i][1] - self.x[i][1]
+        xh, x = self.xh[i], self.x[i]
+        ep, ev = xh[0] - x[0], xh[1] - x[1]
         ne = ep * ep + ev * ev
         qp, qv = self.qhat(i)
         nq = qp * qp + qv * qv
@@ -109,21 +110,22 @@ class _Platoon:
         """(3)/(20): ``u_i = k_p q̂_p,i + k_v,i q̂_v,i`` with the attacked ``k_v`` on the targets
         while the attack is active, held between own broadcasts for ``control="held"`` (the
         affected flags with it); the dynamic variable by (57) with the same values."""
-        u = [0.0] * (self.n + 1)
+        u, u_held, aff = [0.0] * (self.n + 1), self.u_held, self.aff
+        kp, kv, kv_attacked, held = self.kp, self.kv, self.kv_attacked, self.control == "held"
         new_mu = list(self.mu)
         for i in range(1, self.n + 1):
             qp, qv = self.qhat(i)
             attacked = active and i in self.tg
-            gain_v = self.kv_attacked if attacked else self.kv
-            ui = self.kp * qp + gain_v * qv
-            if self.control == "held":
+            gain_v = kv_attacked if attacked else kv
+            ui = kp * qp + gain_v * qv
+            if held:
                 if S[i]:
-                    self.u_held[i] = ui
-                    self.aff[i] = attacked
-                u[i] = self.u_held[i]
+                    u_held[i] = ui
+                    aff[i] = attacked
+                u[i] = u_held[i]
             else:
                 u[i] = ui
-                self.aff[i] = attacked
+                aff[i] = attacked
             if self.dynamic:
                 new_mu[i] = self.mu_next(i, qp, qv)
         self.mu = new_mu
@@ -138,12 +140,12 @@ class _Platoon:
 
     def propagate(self, u: list[float]) -> None:
         """(1): ``x⁺ = A x + B u`` (the leader with ``u_0 = 0``); the estimates by the hold."""
-        T = self.T
+        T, x, xh, predictor = self.T, self.x, self.xh, self.hold == "predictor"
         for i in range(self.n + 1):
-            p, v = self.x[i]
-            self.x[i] = [p + T * v, v + T * u[i]]
-            if self.hold == "predictor" and i > 0:
-                self.xh[i] = [self.xh[i][0] + T * self.xh[i][1], self.xh[i][1]]
+            p, v = x[i]
+            x[i] = [p + T * v, v + T * u[i]]
+            if predictor and i > 0:
+                xh[i] = [xh[i][0] + T * xh[i][1], xh[i][1]]
 
 
 def simulate_reference(
