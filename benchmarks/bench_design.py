@@ -99,7 +99,10 @@ def _lmi_fresh_step(topo, model) -> None:
     for k in range(2):
         lamB[k].value = lams[k] * (S @ model.B)
     alpha.value = min(0.5, 2.0 * lams[0] * (2.0 / lams[1] + model.sampling_time))
-    lmi.solve(prob, "CLARABEL", what="baseline decay LMI", warn=False)
+    try:
+        lmi.solve(prob, "CLARABEL", what="baseline decay LMI", warn=False)
+    except SolverError:  # the design's probe halves α on a failure; the attempt is timed alike
+        pass
 
 
 def _mare_fresh(model, xi, W):
