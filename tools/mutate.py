@@ -17,7 +17,7 @@ that should catch it. For every mutation the script
    mutant does not even import: no evidence about the tests);
 4. restores the copy's file byte for byte (``try``/``finally``, checked by its SHA-256).
 
-A replacement in a numba-compiled file (``njit(cache=True)``, ``simulation/_kernel.py``)
+A replacement in a numba-compiled file (``njit(cache=True)``, ``simulation/_kernel_jit.py``)
 changes the file's size: numba's on-disk cache is invalidated by the source file's size and
 modification time.
 
@@ -172,15 +172,15 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "static-rule-kernel",
-        "platoon_design/simulation/_kernel.py",
-        "return ne[i] >= tmp",
-        "return ne[i] > tmp",
+        "platoon_design/simulation/_kernel_jit.py",
+        "return ne >= tmp",
+        "return ne > tmp",
         _ENGINE,
-        "the compiled step (numba) of simulate: >= -> >",
+        "the compiled rule (numba) of simulate, and of simulate_batch's further rounds: >= -> >",
     ),
     Mutation(
         "static-rule-kernel-batch",
-        "platoon_design/simulation/_kernel_batch.py",
+        "platoon_design/simulation/_kernel_jit.py",
         "v = nei[b] >= si * nqi[b]",
         "v = nei[b] > si * nqi[b]",
         _ENGINE,

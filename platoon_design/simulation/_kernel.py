@@ -2,31 +2,33 @@ r"""Fused per-step kernel (numba), used by :func:`simulate` and :func:`simulate_
 is importable (extra ``fast``); the numpy step of :class:`.engine._Stepper` is the fallback and
 the reference.
 
-Two compiled functions run the very operations of :class:`.engine._Stepper` in the same order
-(the consistent decision in rounds, the dynamic ``μ`` update, the inputs, the hold rule):
-:func:`_run` for one scenario (step by step on vectors of length ``N``, recording the traces
-of :func:`simulate`), and :func:`._kernel_batch._run_vec` for a batch, in chunks of :data:`CHUNK` scenarios
-with arrays ``(N, CHUNK)`` (the numpy layout): each pass over a chunk is one branch-free loop
-over scenarios that the compiler vectorises; the second decision round runs on all columns,
-further rounds column by column where a vehicle went on. ``H`` is applied row by row from its
-CSR form (the nonzeros of row ``i`` in column order). The only difference from the numpy path
-is the summation order of ``(H x)_i`` (BLAS may block it differently): results agree to
-rounding (tested to 1e-12 of the run's scale), and a broadcast decision can only differ when
-``‖e_i‖²`` and ``σ‖q̂_i‖²`` agree to the last bits — exact ties (e.g. ``0 ≥ 0`` when a vehicle
-and its neighbours have just broadcast and the state is exactly at consensus) are computed
-exactly by both paths, since the terms are formed by the same products and ``0·h`` sums are
-exact. On a diverging run rounding is amplified and decisions can part after many steps
-(both paths are then equally accurate).
+Two compiled functions (:mod:`._kernel_jit`) run the very operations of :class:`.engine._Stepper`
+in the same order (the consistent decision in rounds, the dynamic ``μ`` update, the inputs,
+the hold rule): :func:`._kernel_jit._run` for one scenario (step by step on vectors of length
+``N``, recording the traces of :func:`simulate`), and :func:`._kernel_jit._run_vec` for a
+batch, in chunks of :data:`CHUNK` scenarios with arrays ``(N, CHUNK)`` (the numpy layout):
+each pass over a chunk is one branch-free loop over scenarios that the compiler vectorises;
+the second decision round runs on all columns, further rounds column by column where a
+vehicle went on. Each is a short driver over phase helpers (decision, ``μ``, inputs and
+tallies, propagation), in the order of :class:`.engine._Stepper`. ``H`` is applied row by row
+from its CSR form (the nonzeros of row ``i`` in column order), by one row product shared by
+both kernels. The only difference from the numpy path is the summation order of
+``(H x)_i`` (BLAS may block it differently): results agree to rounding (tested to 1e-12 of
+the run's scale), and a broadcast decision can only differ when ``‖e_i‖²`` and ``σ‖q̂_i‖²``
+agree to the last bits — exact ties (e.g. ``0 ≥ 0`` when a vehicle and its neighbours have
+just broadcast and the state is exactly at consensus) are computed exactly by both paths,
+since the terms are formed by the same products and ``0·h`` sums are exact. On a diverging
+run rounding is amplified and decisions can part after many steps (both paths are then
+equally accurate).
 
 Hot cases only: static, dynamic and periodic rules, both holds, both control modes, attacks
 as masks, switches, the paper's double integrator, no envelope check, ``N ≤`` :data:`MAX_N`.
 Everything else keeps the numpy path. ``PLATOON_DESIGN_NO_NUMBA=1`` in the environment, or setting :data:`ENABLED` to
 ``False``, forces the fallback.
 
-:func:`_run` and :func:`._kernel_batch._run_vec` are long (about 140 and 200 lines, loops
-nested up to 7 and 9 deep) on purpose: each is one fused pass per step over vehicles and
-scenarios, and the phases (decision rounds, ``μ``, inputs, propagation) share the loop
-state; they are kept in the order of :class:`.engine._Stepper` so the two read side by side.
+This module holds the front ends (plain Python: the plan's parameters in the kernels' form);
+all compiled code is in :mod:`._kernel_jit`, in one file because numba's cache is checked
+against the source file of the cached function only (see there).
 """
 
 from __future__ import annotations
@@ -35,14 +37,10 @@ import os
 
 import numpy as np
 
-from ._kernel_batch import _run_vec
+from ._kernel_jit import _run, _run_vec, njit
 
-try:  # numba is optional (extra "fast")
-    from numba import njit
-
-    AVAILABLE = True
-except ImportError:  # pragma: no cover - exercised by the fallback test via ENABLED
-    AVAILABLE = False
+#: Whether numba is importable (extra "fast"); without it the kernels stay plain Python.
+AVAILABLE = njit is not None
 
 #: Whether the kernel is used (when numba is importable); tests switch it off to cover numpy.
 ENABLED = AVAILABLE and os.environ.get("PLATOON_DESIGN_NO_NUMBA", "") in ("", "0")
@@ -70,188 +68,6 @@ def csr_stack(topologies) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         vals.append(Hs.data.astype(float))
         off += Hs.indices.size
     return np.stack(ptrs), np.concatenate(inds), np.concatenate(vals)
-
-
-def _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq):
-    for i in range(n):
-        sp = 0.0
-        sv = 0.0
-        for q in range(ptr[k, i], ptr[k, i + 1]):
-            j = ind[q]
-            h = val[q]
-            sp += h * (Dp[j] + Ep[j])
-            sv += h * (Dv[j] + Ev[j])
-        HXp[i] = sp
-        HXv[i] = sv
-        a = sp * sp
-        b = sv * sv
-        nq[i] = a + b
-
-
-def _violated(i, ne, nq, sigma, dynamic, theta, mu):
-    tmp = sigma[i] * nq[i]
-    if dynamic:
-        return (ne[i] - tmp) * theta[i] > mu[i]
-    return ne[i] >= tmp
-
-
-def _run(
-    ptr, ind, val, idx, forced, periodic, dynamic, predictor, held,
-    kp, kv, kvg, T, sigma, rho, vartheta, theta, mu0,
-    delta0, v0, mask, targets, stops, has_att, has_stops, record,
-    E, aff_any, counts, lag, final, rec_d, rec_s, rec_a, rec_mu,
-):  # fmt: skip
-    """All scenarios: ``delta0 (B, N, 2)``, ``mask (B, steps)`` and ``targets (N,)`` (vehicle ``i`` is
-    attacked at ``t`` when both hold), ``stops (B, steps)``; outputs ``E (B, steps+1)``, ``aff_any (B, steps)``,
-    ``counts (B, N)``, ``lag``, ``final (B,)``; with ``record`` the traces of scenario 0."""
-    nb, n, _ = delta0.shape
-    steps = idx.shape[0]
-    Dp = np.empty(n)
-    Dv = np.empty(n)
-    Ep = np.empty(n)
-    Ev = np.empty(n)
-    U = np.empty(n)
-    HXp = np.empty(n)
-    HXv = np.empty(n)
-    nq = np.empty(n)
-    ne = np.empty(n)
-    mu = np.empty(n)
-    S = np.empty(n, dtype=np.bool_)
-    new = np.empty(n, dtype=np.bool_)
-    aff = np.empty(n, dtype=np.bool_)
-    latched = np.empty(n, dtype=np.int64)
-    for b in range(nb):
-        for i in range(n):
-            Dp[i] = delta0[b, i, 0]
-            Dv[i] = delta0[b, i, 1]
-            Ep[i] = 0.0
-            Ev[i] = 0.0
-            U[i] = 0.0
-            aff[i] = False
-            latched[i] = 0
-            mu[i] = mu0[i]
-        tv0 = T * v0[b]
-        lg = 0
-        if record:
-            for i in range(n):
-                rec_d[0, i, 0] = Dp[i]
-                rec_d[0, i, 1] = Dv[i]
-                if dynamic:
-                    rec_mu[0, i] = mu[i]
-        for t in range(steps):
-            m = 0.0
-            for i in range(n):
-                a = abs(Dv[i])
-                if a > m or a != a:
-                    m = a
-            E[b, t] = m
-            k = idx[t]
-            # --- the consistent decision
-            if forced[t] or periodic:
-                for i in range(n):
-                    Ep[i] = 0.0
-                    Ev[i] = 0.0
-                    ne[i] = 0.0
-                    S[i] = True
-                _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-            else:
-                for i in range(n):
-                    a = Ep[i] * Ep[i]
-                    c = Ev[i] * Ev[i]
-                    ne[i] = a + c
-                _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-                anyv = False
-                for i in range(n):
-                    S[i] = _violated(i, ne, nq, sigma, dynamic, theta, mu)
-                    anyv = anyv or S[i]
-                while anyv:
-                    for i in range(n):
-                        if S[i]:
-                            Ep[i] = 0.0
-                            Ev[i] = 0.0
-                            ne[i] = 0.0
-                    _norms(ptr, ind, val, k, n, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-                    anyv = False
-                    for i in range(n):
-                        new[i] = (not S[i]) and _violated(i, ne, nq, sigma, dynamic, theta, mu)
-                        anyv = anyv or new[i]
-                    for i in range(n):
-                        S[i] = S[i] or new[i]
-            # --- dynamic variable
-            if dynamic:
-                for i in range(n):
-                    tmp = sigma[i] * nq[i]
-                    tmp = tmp - ne[i]
-                    tmp = tmp * vartheta[i]
-                    mu[i] = mu[i] * (1.0 - rho[i]) + tmp
-            # --- inputs, affected mask, Δ*
-            over = 0
-            for i in range(n):
-                attacked = has_att and mask[b, t] and targets[i]
-                u = HXp[i] * kp
-                g = kvg if attacked else kv
-                u = -(u + HXv[i] * g)
-                if not held:
-                    U[i] = u
-                    aff[i] = attacked
-                else:
-                    if S[i]:
-                        U[i] = u
-                        aff[i] = attacked
-                    if has_stops:
-                        if S[i]:
-                            latched[i] = stops[b, t]
-                        if aff[i]:
-                            o = t + 1 - latched[i]
-                            if o > over:
-                                over = o
-            if over > lg:
-                lg = over
-            anya = False
-            for i in range(n):
-                anya = anya or aff[i]
-                if t > 0 and S[i]:
-                    counts[b, i] += 1
-            aff_any[b, t] = anya
-            if record:
-                for i in range(n):
-                    rec_s[t, i] = S[i]
-                    rec_a[t, i] = aff[i]
-            # --- propagate
-            for i in range(n):
-                if predictor:
-                    Ep[i] = Ep[i] + Ev[i] * T
-                else:
-                    Ep[i] = Ep[i] - Dv[i] * T
-                    Ep[i] = Ep[i] - tv0
-                Dp[i] = Dp[i] + Dv[i] * T
-                tmp = U[i] * T
-                Ev[i] = Ev[i] - tmp
-                Dv[i] = Dv[i] + tmp
-            if record:
-                for i in range(n):
-                    rec_d[t + 1, i, 0] = Dp[i]
-                    rec_d[t + 1, i, 1] = Dv[i]
-                    if dynamic:
-                        rec_mu[t + 1, i] = mu[i]
-        m = 0.0
-        f = 0.0
-        for i in range(n):
-            a = abs(Dv[i])
-            if a > m or a != a:
-                m = a
-            c = abs(Dp[i])
-            if c > f or c != c:
-                f = c
-        E[b, steps] = m
-        final[b] = max(f, m) if f == f and m == m else np.nan
-        lag[b] = lg
-
-
-if AVAILABLE:
-    _norms = njit(cache=True)(_norms)
-    _violated = njit(cache=True)(_violated)
-    _run = njit(cache=True)(_run)
 
 
 # ---------------------------------------------------------------------------- front ends
