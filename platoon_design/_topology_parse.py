@@ -13,7 +13,6 @@ import math
 import numbers
 from collections.abc import Iterable
 
-import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
@@ -210,6 +209,8 @@ def from_directed_laplacian(Lbar: np.ndarray) -> tuple:
 
 def graph_edges(G, weight) -> tuple:
     """``(n, edges, directed)`` of a networkx graph for :meth:`Topology.from_graph`."""
+    import networkx as nx  # only here: importing the package does not load networkx
+
     if not isinstance(G, nx.Graph):
         raise TypeError(f"G must be a networkx.Graph, got {type(G).__name__}")
     if G.is_multigraph():

@@ -48,8 +48,8 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
@@ -61,6 +61,9 @@ from ._eigen import _frozen
 from ._eigen import _max_eig_banded as _max_eig_banded  # re-exported (graph_certificates)
 from ._topology_parse import _fmt_list
 from .errors import NotSupportedError, TopologyError
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["Topology"]
 
@@ -310,6 +313,8 @@ class Topology(_serial.Record):
     @cached_property
     def graph(self) -> nx.Graph:
         """The whole communication graph (leader included): a networkx Graph, or DiGraph."""
+        import networkx as nx  # only here: importing the package does not load networkx
+
         G = nx.DiGraph() if self.directed else nx.Graph()
         G.add_nodes_from(range(self.n + 1))
         G.add_weighted_edges_from(
