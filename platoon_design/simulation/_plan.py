@@ -3,7 +3,8 @@
 Every argument of :func:`~platoon_design.simulation.simulate` and
 :func:`~platoon_design.simulation.simulate_batch` except the initial state and the attack
 masks is checked here once, with the argument named in the error, and frozen into a
-:class:`_Plan`.
+:class:`_Plan`; the plan also answers what every run derives from it (offsets, forced steps,
+the attacked followers, the result fields that do not depend on the trajectories).
 """
 
 from __future__ import annotations
@@ -29,6 +30,12 @@ from ..model import PlatoonModel
 from ..synthesis import GainDesign
 from ..topology import Topology, _memory_budget
 from .triggers import TopologySwitch, as_trigger
+
+#: Estimates held between broadcasts (``hold=`` of :func:`~platoon_design.simulation.simulate`).
+HOLDS = ("predictor", "zoh")
+#: When the control input is recomputed (``control=`` of
+#: :func:`~platoon_design.simulation.simulate`).
+CONTROLS = ("every_step", "held")
 
 
 @dataclass(frozen=True)
@@ -95,6 +102,38 @@ class _Plan:
         """Attacked followers per step, ``(steps, N)``: the mask and the gain attack's targets."""
         return None if att_mask is None else att_mask[:, None] & self.targets[None, :]
 
+    def result_fields(self, sequence, *, steps=None, lag: int = 0, kv_attacked=None) -> dict:
+        """The fields of a :class:`~platoon_design.simulation.SimulationResult` that come from
+        the plan and the attack ``sequence``, for a run of ``steps`` steps (default: the plan's;
+        the SUMO bridge stops at a collision) whose Δ* is ``lag`` steps."""
+        T = self.model.sampling_time
+        done = self.steps if steps is None else steps
+        att_mask = self.attack_mask(sequence)
+        attacked = self.attacked(att_mask)
+        forced = self.forced_steps()
+        return {
+            "attack_mask": (
+                np.zeros(self.steps, dtype=bool) if att_mask is None else att_mask[:done].copy()
+            ),
+            "attacked": (
+                np.zeros((self.steps, self.n), dtype=bool) if attacked is None else attacked[:done]
+            ),
+            "delta_star": lag * T,
+            "forced_steps": tuple(int(s) for s in forced[forced < done]),
+            "topology": self.topology,
+            "switches": tuple(s for s in self.switches if s.at_step < done),
+            "K": self.K.copy(),
+            "kv_attacked": self.kv_attacked if kv_attacked is None else kv_attacked,
+            "trigger": self.trigger,
+            "sequence": sequence,
+            "gain_attack": self.gain_attack,
+            "steps": done,
+            "sampling_time": T,
+            "spacing": self.spacing,
+            "hold": self.hold,
+            "control": self.control,
+        }
+
 
 def _gain(gains, model) -> tuple[np.ndarray, PlatoonModel]:
     if isinstance(gains, GainDesign):
@@ -149,8 +188,8 @@ def _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold
     check_type("topology", topology, Topology)
     steps = check_int("steps", steps, low=1)
     spacing = check_real("spacing", spacing)
-    hold = check_choice("hold", hold, ("predictor", "zoh"))
-    control = check_choice("control", control, ("every_step", "held"))
+    hold = check_choice("hold", hold, HOLDS)
+    control = check_choice("control", control, CONTROLS)
     trig = as_trigger(trigger, topology.n)
     design_gain = getattr(getattr(trigger, "gain_design", None), "K", None)
     if design_gain is not None:

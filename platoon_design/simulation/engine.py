@@ -18,9 +18,9 @@ Conventions
   vehicles or scenarios inside a step.
 
 The order of operations within one step is stated in :func:`simulate` (Notes). One scenario
-is advanced a step at a time by :class:`StepRun` (the per-step API: :func:`simulate`, the general
-vehicle model of :mod:`.general` and the SUMO bridge drive their loops with it); a batch drives
-the same step over many scenarios (:mod:`.batch`).
+is advanced a step at a time by :class:`~._drive.StepRun` (the per-step API: :func:`simulate`,
+the general vehicle model of :mod:`.general` and the SUMO bridge drive their loops with it); a
+batch drives the same step over many scenarios (:mod:`.batch`).
 
 With ``PeriodicTrigger`` every vehicle broadcasts every step and the loop is simulated as the
 switched linear system it then is (:mod:`.lti`). Validation of the inputs is in
@@ -34,6 +34,8 @@ import numpy as np
 from .._checks import check_int
 from ..model import PlatoonModel
 from ..topology import Topology
+from ._plan import CONTROLS as CONTROLS  # the choice lists, re-exported for the API
+from ._plan import HOLDS as HOLDS
 from ._plan import (
     _attack_single,
     _gain,
@@ -46,7 +48,6 @@ from ._plan import (
 )
 from .initial import _initial, paper_initial_state, random_initial_state
 from .lti import _simulate_periodic
-from .masks import stop_steps
 from .triggers import DynamicTrigger, PeriodicTrigger
 
 __all__ = [
@@ -54,11 +55,6 @@ __all__ = [
     "random_initial_state",
     "simulate",
 ]
-
-#: Estimates held between broadcasts (``hold=`` of :func:`simulate`).
-HOLDS = ("predictor", "zoh")
-#: When the control input is recomputed (``control=`` of :func:`simulate`).
-CONTROLS = ("every_step", "held")
 
 #: Largest N for which H is applied as a dense matrix (above: sparse CSR).
 _DENSE_MAX = 256
@@ -271,123 +267,6 @@ def _pv(value, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=float), (n,)).reshape(n, 1).copy()
 
 
-class _Drive:
-    """What step ``t`` of the step function takes from the plan and the attack: the ``H`` in
-    force, whether every vehicle broadcasts (forced), the attacked followers ``(N, B)`` and,
-    for ``control="held"``, the steps at which the latched attack intervals stop.
-
-    ``masks_T`` and ``stops_T`` are ``(steps, B)`` (one column per scenario) or ``None``.
-    """
-
-    def __init__(self, plan: _Plan, masks_T: np.ndarray | None, stops_T: np.ndarray | None):
-        topos, idx = plan.topology_schedule()
-        Hs = [_h_operator(tp) for tp in topos]
-        self._H = [Hs[k] for k in idx.tolist()]  # per step, as the forced flags
-        self._forced = plan.forced_mask().tolist()
-        self._tgt = plan.targets[:, None]
-        self._masks, self._stops = masks_T, stops_T
-        # one scenario: the attacked followers of every step, (steps, N, 1), made once
-        one = masks_T is not None and masks_T.shape[1] == 1
-        self._attacked = masks_T[:, None, :] & self._tgt[None] if one else None
-
-    def step(self, st, t: int):
-        """Step ``t`` of ``st`` (a :class:`_Stepper` or an object with its ``step``); returns
-        the broadcast mask ``S`` and the affected mask, ``(N, B)``."""
-        if self._masks is None:
-            att = None
-        elif self._attacked is not None:
-            att = self._attacked[t]
-        else:
-            att = self._tgt & self._masks[t][None, :]
-        stop = None if self._stops is None else self._stops[t]
-        return st.step(t, self._H[t], self._forced[t], att, stop)
-
-
-class StepRun:
-    """One scenario of a plan, a step at a time: the per-step API of the engine.
-
-    :meth:`step` runs step ``t`` of :func:`simulate` (its Notes) and records the broadcasts,
-    the affected mask and ``μ``; :meth:`run` runs every step and records ``δ``. A loop that
-    drives a plant instead of the model (the SUMO bridge) calls :meth:`step`, commands
-    :attr:`u` and hands the plant's state back with :meth:`replace_state`.
-
-    Parameters
-    ----------
-    plan : _Plan
-        The validated inputs (:mod:`._plan`).
-    stepper : _Stepper or object
-        The step function's state for one scenario: a :class:`_Stepper` (see
-        :meth:`double_integrator`) or an object with its ``step(t, H, forced, attacked,
-        stop_t) -> (S, affected)`` (arrays ``(N, 1)``), ``dynamic``, ``mu`` ``(N, 1)`` and
-        ``write_state(out)``.
-    att_mask : ndarray of bool, shape (steps,), optional
-        When the attack is active.
-
-    Attributes
-    ----------
-    triggers, affected : ndarray of bool, shape (steps, N)
-        Broadcasts and affected followers of the steps run so far.
-    mu : ndarray, shape (steps+1, N), or None
-        ``μ`` of the dynamic rule (``None`` for the other rules).
-    """
-
-    def __init__(self, plan: _Plan, stepper, att_mask: np.ndarray | None):
-        n, steps = plan.n, plan.steps
-        masks = None if att_mask is None else att_mask[:, None]
-        held = masks is not None and plan.control == "held"
-        self.plan, self.stepper = plan, stepper
-        self._drive = _Drive(plan, masks, stop_steps(masks) if held else None)
-        self.triggers = np.empty((steps, n), dtype=bool)
-        self.affected = np.empty((steps, n), dtype=bool)
-        self.mu = None
-        if stepper.dynamic:
-            self.mu = np.empty((steps + 1, n))
-            self.mu[0] = stepper.mu[:, 0]
-
-    @classmethod
-    def double_integrator(cls, plan: _Plan, delta0: np.ndarray, v0: float, att_mask) -> StepRun:
-        """The run of the engine's own step (:class:`_Stepper`) from ``δ(0)`` ``(N, 2)`` and the
-        leader's velocity ``v0``."""
-        return cls(plan, _Stepper(plan, delta0[None], np.array([v0])), att_mask)
-
-    @property
-    def u(self) -> np.ndarray:
-        """The inputs ``u_i`` in force after the last step, ``(N,)``."""
-        return self.stepper.U[:, 0]
-
-    @property
-    def lag(self) -> int:
-        """Δ* in steps so far (``control="held"``; 0 otherwise)."""
-        return int(self.stepper.lag[0])
-
-    def step(self, t: int) -> None:
-        """Run step ``t`` and record its broadcasts, affected mask and ``μ(t+1)``."""
-        S, aff = self._drive.step(self.stepper, t)
-        self.triggers[t] = S[:, 0]
-        self.affected[t] = aff[:, 0]
-        if self.mu is not None:
-            self.mu[t + 1] = self.stepper.mu[:, 0]
-
-    def run(self, delta0: np.ndarray) -> np.ndarray:
-        """Run every step from ``δ(0)``; returns ``δ`` ``(steps+1, N, n)``."""
-        delta = np.empty((self.plan.steps + 1, *delta0.shape))
-        delta[0] = delta0
-        step, write_state = self.step, self.stepper.write_state
-        for t in range(self.plan.steps):
-            step(t)
-            write_state(delta[t + 1])
-        return delta
-
-    def replace_state(self, delta: np.ndarray) -> None:
-        """Replace the propagated ``δ`` ``(N, 2)`` by a plant's: the estimates ``δ̂ = δ + e``
-        stay those of the hold, so ``e`` absorbs the difference."""
-        st = self.stepper
-        st.Ep[:, 0] += st.Dp[:, 0] - delta[:, 0]
-        st.Ev[:, 0] += st.Dv[:, 0] - delta[:, 1]
-        st.Dp[:, 0] = delta[:, 0]
-        st.Dv[:, 0] = delta[:, 1]
-
-
 def _run_periodic(plan: _Plan, delta0, att_mask):
     """The periodic rule as the switched linear system it is (:mod:`.lti`): ``(δ, triggers,
     affected, None, 0)`` as :func:`_run_single`."""
@@ -405,41 +284,11 @@ def _run_single(plan: _Plan, delta0, v0: float, att_mask):
 
     if _kernel.enabled(plan.n):  # the fused kernel: same operations, compiled (numba)
         return _kernel.run_single(plan, delta0, v0, att_mask)
+    from ._drive import StepRun  # the driver of this module's step (it imports the step)
+
     run = StepRun.double_integrator(plan, delta0, v0, att_mask)
     delta = run.run(delta0)
     return delta, run.triggers, run.affected, run.mu, run.lag
-
-
-def _result_fields(plan: _Plan, sequence, *, steps=None, lag: int = 0, kv_attacked=None) -> dict:
-    """The fields of a :class:`SimulationResult` that come from the plan and the attack, for a
-    run of ``steps`` steps (default: the plan's; the SUMO bridge stops at a collision)."""
-    T = plan.model.sampling_time
-    done = plan.steps if steps is None else steps
-    att_mask = plan.attack_mask(sequence)
-    attacked = plan.attacked(att_mask)
-    forced = plan.forced_steps()
-    return {
-        "attack_mask": (
-            np.zeros(plan.steps, dtype=bool) if att_mask is None else att_mask[:done].copy()
-        ),
-        "attacked": (
-            np.zeros((plan.steps, plan.n), dtype=bool) if attacked is None else attacked[:done]
-        ),
-        "delta_star": lag * T,
-        "forced_steps": tuple(int(s) for s in forced[forced < done]),
-        "topology": plan.topology,
-        "switches": tuple(s for s in plan.switches if s.at_step < done),
-        "K": plan.K.copy(),
-        "kv_attacked": plan.kv_attacked if kv_attacked is None else kv_attacked,
-        "trigger": plan.trigger,
-        "sequence": sequence,
-        "gain_attack": plan.gain_attack,
-        "steps": done,
-        "sampling_time": T,
-        "spacing": plan.spacing,
-        "hold": plan.hold,
-        "control": plan.control,
-    }
 
 
 # ---------------------------------------------------------------------------- simulate
@@ -585,7 +434,7 @@ def simulate(
         triggers=triggers,
         mu=mu,
         affected=affected,
-        **_result_fields(plan, sequence, lag=lag),
+        **plan.result_fields(sequence, lag=lag),
     )
 
 

@@ -36,8 +36,8 @@ import numpy as np
 from .._checks import as_array, check_int
 from ..errors import NotSupportedError
 from ..topology import Topology
+from ._drive import StepRun
 from ._plan import _attack_single, _plan, _rng, check_design_size, check_memory
-from .engine import StepRun, _result_fields
 from .initial import paper_initial_state
 from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, _per_vehicle
 
@@ -230,7 +230,7 @@ def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng)
 class _GeneralStepper:
     """The step of :func:`simulate` for any ``(A, B)``: ``δ`` and ``e = δ̂ − δ`` as ``(N, n)``
     arrays, the predictor hold and ``u_i = K_i q̂_i`` every step (the module docstring). It has
-    the step protocol of :class:`~.engine.StepRun` (one scenario, masks ``(N, 1)``)."""
+    the step protocol of :class:`~._drive.StepRun` (one scenario, masks ``(N, 1)``)."""
 
     def __init__(self, plan, delta0: np.ndarray, Kg: np.ndarray):
         n, trig = plan.n, plan.trigger
@@ -309,7 +309,7 @@ def _general_result(plan, sequence, x0, offsets, delta, run, Kg):
     states = np.empty((steps + 1, plan.n + 1, nx))
     states[:, 0] = x_lead
     states[:, 1:] = delta + x_lead[:, None, :] + offsets[None]
-    fields = _result_fields(plan, sequence, kv_attacked=float(Kg[0, 1]))
+    fields = plan.result_fields(sequence, kv_attacked=float(Kg[0, 1]))
     return SimulationResult(
         states=states,
         tracking_errors=delta,

@@ -1,6 +1,6 @@
 """The closed loop of :mod:`platoon_design.sumo.run`: validation like
 :func:`~platoon_design.simulation.simulate`, the toolbox's step function driving a plant (the
-engine's per-step API :class:`~platoon_design.simulation.engine.StepRun`), and the
+engine's per-step API :class:`~platoon_design.simulation._drive.StepRun`), and the
 :class:`~platoon_design.sumo.SumoResult` assembled from its arrays."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import numpy as np
 from .._checks import check_int, check_type
 from ..errors import NotSupportedError
 from ..model import PlatoonModel
+from ..simulation._drive import StepRun
 from ..simulation._plan import _attack_single, _gain, _plan, _rng
-from ..simulation.engine import StepRun, _result_fields
 from ..simulation.initial import _initial
 from ..synthesis import GainDesign
 from ..topology import Topology
@@ -93,7 +93,7 @@ def _closed_loop(plan, x0: np.ndarray, sequence, plant):
         "mu": mu,
         "affected": run.affected[:done],
         "commanded": U[:done],
-        **_result_fields(plan, sequence, steps=done, lag=run.lag),
+        **plan.result_fields(sequence, steps=done, lag=run.lag),
     }
 
 
