@@ -50,11 +50,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from . import _paper_lmi, _serial, lmi
 from ._checks import check_choice, check_real, check_type
-from ._xi import SPECTRA, xi_window
+from ._xi import SPECTRA, require_window, search_xi, xi_window
 from .errors import InfeasibleDesignError
 from .graph_certificates import GraphWeighting
 from .mare import (
@@ -366,14 +365,11 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
     t0 = time.perf_counter()
     Wm = _as_W(W)
     win = xi_window(topology, spectrum=spectrum)
-    lo, hi = win["low"], win["high"]
-    if not lo < hi:
-        raise InfeasibleDesignError(
-            f"the ξ window is empty: (13) needs ξ > {win['low_13']:.6g}, (15) needs ξ > "
-            f"{win['low_15']:.6g}, and ξ < 1",
-            condition="(13)/(15) ξ window",
-            details={k: v for k, v in win.items() if k != "eigenvalues"},
-        )
+    lo, hi = require_window(
+        win,
+        "(13) needs ξ > {low_13:.6g}, (15) needs ξ > {low_15:.6g}, and ξ < 1",
+        condition="(13)/(15) ξ window",
+    )
     center = win["center"]
     T = model.sampling_time
     ends = (topology.lambda_min, topology.lambda_max)
@@ -383,17 +379,7 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
             P = _closed_form(T, x, Wm)
             return -_paper_decay(model, _riccati_K(model, P, center), P, ends)
 
-        # the certified decay vanishes as ξ → 1 while P blows up like (1 − ξ²)⁻²: search
-        # up to 1 − 10⁻⁴ (or 99% of the window when it is narrower)
-        span = hi - lo
-        top = max(hi - 1e-4, lo + 0.99 * span) if span > 1e-4 else lo + 0.99 * span
-        res = minimize_scalar(
-            neg_decay,
-            bounds=(lo + 1e-9 * span, top),
-            method="bounded",
-            options={"xatol": 1e-10},
-        )
-        xi = float(res.x)
+        xi = search_xi(neg_decay, lo, hi, xatol=1e-10)
     else:
         xi = check_real("xi", xi)
         if not lo < xi < hi:
