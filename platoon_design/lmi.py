@@ -43,6 +43,7 @@ __all__ = [
     "generalized_max_eigs",
     "installed_solvers",
     "min_eig",
+    "rel_max_eig",
     "solve",
     "sym",
     "user_stacklevel",
@@ -292,3 +293,26 @@ def generalized_max_eigs(Ms, P: np.ndarray) -> list[float]:
 
 def _asdict_stats(stats: SolverStats | None) -> dict | None:
     return None if stats is None else stats.to_dict()
+
+
+def rel_max_eig(M: np.ndarray) -> float:
+    """Sign-exact, scale-aware largest eigenvalue of a symmetric matrix or stack of blocks.
+
+    Each block is first equilibrated by the congruence ``D M D`` with ``D = diag(|M_ii|^(-1/2))``
+    (Sylvester's law of inertia: the sign of every eigenvalue is unchanged), so that blocks of
+    very different magnitude (a large multiplier next to a small ``P``) do not hide the sign
+    of the largest eigenvalue in rounding; the value is then relative to the spectral norm,
+    maximised over the blocks of a stack ``(..., n, n)``.
+
+    Examples
+    --------
+    >>> float(rel_max_eig(np.diag([-1e-12, -1.0])))
+    -1.0
+    >>> float(rel_max_eig(np.array([[[-2.0, 0.0], [0.0, 1.0]], [[-1.0, 0.0], [0.0, -3.0]]])))
+    1.0
+    """
+    d = np.abs(np.diagonal(M, axis1=-2, axis2=-1))
+    d = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
+    Ms = d[..., :, None] * M * d[..., None, :]
+    ev = np.linalg.eigvalsh(Ms)
+    return float((ev[..., -1] / np.abs(ev).max(axis=-1)).max())

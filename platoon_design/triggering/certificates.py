@@ -46,7 +46,6 @@ from .sprocedure import (
     _T_FEAS,
     _auto_multipliers,
     _Family,
-    _rel_max_eig,
     _solve,
 )
 
@@ -131,10 +130,10 @@ def _finish(
     g_rep = None if gamma is None else gamma + 1e-8 * max(1.0, abs(gamma))
     margins = {}
     Md, _ = fam.blocks_numeric("nom", sol["P"], taus["nom"], sp, 1.0 - a_rep)
-    margins["decay_lmi_max_eig"] = _rel_max_eig(fam.decisive(Md, sp))
+    margins["decay_lmi_max_eig"] = lmi.rel_max_eig(fam.decisive(Md, sp))
     if gamma is not None:
         Mg, _ = fam.blocks_numeric("att", sol["P"], taus["att"], sp, 1.0 + g_rep)
-        margins["growth_lmi_max_eig"] = _rel_max_eig(fam.decisive(Mg, sp))
+        margins["growth_lmi_max_eig"] = lmi.rel_max_eig(fam.decisive(Mg, sp))
     margins["P_tilde_min_eig"] = float(np.linalg.eigvalsh(sol["P"])[0])
     margins["solver_margin_t"] = sol["t"]
     margins["alpha_spectral_bound"] = search.limits["alpha_max"]
@@ -469,14 +468,14 @@ def recheck(
         lams = np.asarray(gain_design.topology.eigenvalues, dtype=float)
     out = {}
     Md, _ = fam.blocks_numeric("nom", Pt, w * kap_d, sp, 1.0 - c.alpha, lams)
-    out["decay_max_eig"] = _rel_max_eig(fam.decisive(Md, sp))
+    out["decay_max_eig"] = lmi.rel_max_eig(fam.decisive(Md, sp))
     kaps = [("decay", kap_d, c.alpha)]
     growth = attack is not None and c.gamma is not None
     if growth:
         kap_g = as_array("certificate.multipliers_growth", c.multipliers_growth)
         check_real("certificate.gamma", c.gamma)
         Mg, _ = fam.blocks_numeric("att", Pt, w * kap_g, sp, 1.0 + c.gamma, lams)
-        out["growth_max_eig"] = _rel_max_eig(fam.decisive(Mg, sp))
+        out["growth_max_eig"] = lmi.rel_max_eig(fam.decisive(Mg, sp))
         kaps.append(("growth", kap_g, -c.gamma))
     out["P_min_eig"] = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
     out["multipliers_ok"] = _multipliers_ok(c, kaps, rho, vartheta, theta)

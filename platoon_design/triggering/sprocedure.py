@@ -468,19 +468,3 @@ class _Family:
                 )
         info["taus"] = taus
         return alpha, gamma, info
-
-
-def _rel_max_eig(M: np.ndarray) -> float:
-    """Sign-exact, scale-aware largest eigenvalue of each symmetric block (max over blocks).
-
-    Each block is first equilibrated by the congruence ``D M D`` with ``D = diag(|M_ii|^(-1/2))``
-    (Sylvester's law of inertia: the sign of every eigenvalue is unchanged), so that blocks of
-    very different magnitude (a large multiplier next to a small ``P``) do not hide the sign
-    of the largest eigenvalue in rounding; the value is then relative to the spectral norm.
-    """
-    d = np.abs(np.diagonal(M, axis1=1, axis2=2))
-    d = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    Ms = d[:, :, None] * M * d[:, None, :]
-    ev = np.linalg.eigvalsh(Ms)
-    nrm = np.abs(ev).max(axis=1)
-    return float((ev[:, -1] / nrm).max())

@@ -38,14 +38,6 @@ def _full_P(topology: Topology, Pm: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def _rel_max_eig(M: np.ndarray) -> float:
-    d = np.abs(np.diagonal(M, axis1=-2, axis2=-1))
-    d = np.where(d > 0, 1.0 / np.sqrt(np.where(d > 0, d, 1.0)), 1.0)
-    Ms = d[..., :, None] * M * d[..., None, :]
-    ev = np.linalg.eigvalsh(Ms)
-    return float((ev[..., -1] / np.abs(ev).max(axis=-1)).max())
-
-
 def certify_modal(
     topology: Topology,
     K,
@@ -265,14 +257,14 @@ def _recheck_margins(blocks, sigma, sol, a_rep, g_rep, ctx) -> dict:
     s = math.sqrt(sigma)
     Pt, tau_d, tau_g = sol["Pt"], ctx.tau_d, ctx.tau_g
     margins = {
-        "decay_lmi_max_eig": _rel_max_eig(blocks.numeric("nom", Pt, tau_d, s, 1.0 - a_rep)),
+        "decay_lmi_max_eig": lmi.rel_max_eig(blocks.numeric("nom", Pt, tau_d, s, 1.0 - a_rep)),
         "P_modes_min_eig": float(np.linalg.eigvalsh(Pt)[:, 0].min()),
         "solver_margin_t": sol["t"],
         "alpha_frequency_limit": ctx.a_star,
         "inaccurate_solve": float(bool(sol.get("inaccurate"))),
     }
     if g_rep is not None:
-        margins["growth_lmi_max_eig"] = _rel_max_eig(
+        margins["growth_lmi_max_eig"] = lmi.rel_max_eig(
             blocks.numeric("att", Pt, tau_g, s, 1.0 + g_rep)
         )
     bad = [k for k in ("decay_lmi_max_eig", "growth_lmi_max_eig") if margins.get(k, -1) >= 0]

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import scipy.linalg as sla
 
+from ... import lmi
 from ..._checks import check_int, check_real, check_type
 from ...model import PlatoonModel
 from ...topology import Topology
-from .certify import _rel_max_eig
 from .result import ModalCertificate
 
 __all__ = ["recheck_modal", "worst_initial_state"]
@@ -130,7 +130,7 @@ def _kron_check(model, H, P, Kx, rate, kap, sigma):
         )
     else:
         M = Fd.T @ P @ Fd - rate * P
-    return (Fd, Fe), _rel_max_eig(0.5 * (M + M.T))
+    return (Fd, Fe), lmi.rel_max_eig(0.5 * (M + M.T))
 
 
 def _worst_directions(certificate, H, model, names, rng):
