@@ -108,20 +108,23 @@ class _Plan:
         the SUMO bridge stops at a collision) whose Δ* is ``lag`` steps."""
         T = self.model.sampling_time
         done = self.steps if steps is None else steps
-        att_mask = self.attack_mask(sequence)
+        att_mask, forced, switches = self.attack_mask(sequence), self.forced_steps(), self.switches
+        if done < self.steps:  # a run stopped early (the SUMO bridge, at a collision)
+            att_mask = None if att_mask is None else att_mask[:done]
+            forced = forced[forced < done]
+            switches = tuple(s for s in switches if s.at_step < done)
         attacked = self.attacked(att_mask)
-        forced = self.forced_steps()
         return {
             "attack_mask": (
-                np.zeros(self.steps, dtype=bool) if att_mask is None else att_mask[:done].copy()
+                np.zeros(self.steps, dtype=bool) if att_mask is None else att_mask.copy()
             ),
             "attacked": (
-                np.zeros((self.steps, self.n), dtype=bool) if attacked is None else attacked[:done]
+                np.zeros((self.steps, self.n), dtype=bool) if attacked is None else attacked
             ),
             "delta_star": lag * T,
-            "forced_steps": tuple(int(s) for s in forced[forced < done]),
+            "forced_steps": tuple(int(s) for s in forced),
             "topology": self.topology,
-            "switches": tuple(s for s in self.switches if s.at_step < done),
+            "switches": switches,
             "K": self.K.copy(),
             "kv_attacked": self.kv_attacked if kv_attacked is None else kv_attacked,
             "trigger": self.trigger,
