@@ -1,6 +1,6 @@
 r"""The compiled code of :mod:`._kernel` (numba): :func:`_run` (one scenario at a time) and
 :func:`_run_vec` (a batch in chunks of scenarios), each a short driver over phase helpers in
-the order of :class:`.engine._Stepper` (decision, ``μ``, inputs and tallies, propagation).
+the order of :class:`._stepper._Stepper` (decision, ``μ``, inputs and tallies, propagation).
 See :mod:`._kernel` for what is compiled, when it is used and how it agrees with numpy.
 
 Every ``njit`` function lives in this one file, on purpose: numba's on-disk cache
@@ -13,7 +13,7 @@ option: every process would compile both kernels again at its first call (second
 The kernels share the CSR row products :func:`_norms` (the batch's further decision rounds
 call it on one column of a chunk), the rule :func:`_viol` and :func:`_maxabs`;
 :func:`_norms_all` is the batch's vectorised pass over a whole chunk. State arrays are those
-of :class:`.engine._Stepper` (``(N,)`` for one scenario, ``(N, c)`` for a chunk); tuples:
+of :class:`._stepper._Stepper` (``(N,)`` for one scenario, ``(N, c)`` for a chunk); tuples:
 ``csr = (ptr, ind, val)``, ``rule = (sigma, dynamic, theta)``, ``gains = (kp, kv, kvg)``.
 """
 
@@ -187,7 +187,6 @@ def _run(
     HXp, HXv, nq, ne, mu = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     S, new, aff = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_), np.empty(n, np.bool_)
     latched = np.empty(n, dtype=np.int64)
-    gains = (kp, kv, kvg)
     for b in range(nb):
         Dp[:] = delta0[b, :, 0]
         Dv[:] = delta0[b, :, 1]
@@ -206,7 +205,7 @@ def _run(
             if dynamic:
                 _s_mu(n, sigma, rho, vartheta, nq, ne, mu)
             over = _s_inputs(
-                b, t, n, gains, held, has_att, mask, targets, has_stops, stops,
+                b, t, n, (kp, kv, kvg), held, has_att, mask, targets, has_stops, stops,
                 HXp, HXv, U, S, aff, latched,
             )  # fmt: skip
             lg = max(lg, over)
@@ -214,8 +213,7 @@ def _run(
             _s_propagate(n, T, tv0, predictor, Dp, Dv, Ep, Ev, U)
             if record:
                 _s_record(t + 1, n, dynamic, Dp, Dv, mu, rec_d, rec_mu)
-        m = _maxabs(Dv, n)
-        f = _maxabs(Dp, n)
+        m, f = _maxabs(Dv, n), _maxabs(Dp, n)
         E[b, steps] = m
         final[b] = max(f, m) if f == f and m == m else np.nan
         lag[b] = lg
@@ -306,6 +304,10 @@ def _v_further(csr, k, n, c, rule, dec, S, new, col):
     sigma, dynamic, theta = rule
     Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, mu = dec
     for b in range(c):
+        if not col[b]:
+            continue
+        Dpb, Dvb, Epb, Evb = Dp[:, b], Dv[:, b], Ep[:, b], Ev[:, b]  # column views, once
+        HXpb, HXvb, nqb = HXp[:, b], HXv[:, b], nq[:, b]
         while col[b]:
             for i in range(n):
                 if new[i, b]:
@@ -313,8 +315,7 @@ def _v_further(csr, k, n, c, rule, dec, S, new, col):
                     Ep[i, b] = 0.0
                     Ev[i, b] = 0.0
                     ne[i, b] = 0.0
-            _norms(ptr, ind, val, k, n, Dp[:, b], Dv[:, b], Ep[:, b], Ev[:, b],
-                   HXp[:, b], HXv[:, b], nq[:, b])  # fmt: skip
+            _norms(ptr, ind, val, k, n, Dpb, Dvb, Epb, Evb, HXpb, HXvb, nqb)
             col[b] = False
             for i in range(n):
                 on = _viol(ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b])
@@ -444,8 +445,7 @@ def _v_chunk(
     aff, latched = np.zeros((n, c), dtype=np.bool_), np.zeros((n, c), dtype=np.int64)
     lg = np.zeros(c, dtype=np.int64)
     col, anyc = np.empty(c, dtype=np.bool_), np.empty(c, dtype=np.bool_)
-    tgs = targets & has_att
-    rule = (sigma, dynamic, theta)
+    tgs, rule = targets & has_att, (sigma, dynamic, theta)
     for i in range(n):
         for b in range(c):
             Dp[i, b] = Dp0[i, lo + b]
