@@ -1,11 +1,11 @@
 r"""The per-step driver of the simulator's step (private).
 
-:class:`_Drive` supplies what step ``t`` of :class:`~.engine._Stepper` takes from the plan and
+:class:`_Drive` supplies what step ``t`` of :class:`~._stepper._Stepper` takes from the plan and
 the attack (the ``H`` in force, forced broadcasts, attacked followers, stop steps);
 :class:`StepRun` runs one scenario step by step and records it: the per-step API used by
 :func:`~platoon_design.simulation.simulate`,
 :func:`~platoon_design.simulation.general.simulate_general` and the SUMO bridge. The batch
-loop (:mod:`.batch`) drives :class:`~.engine._Stepper` over many scenarios with
+loop (:mod:`.batch`) drives :class:`~._stepper._Stepper` over many scenarios with
 :class:`_Drive`.
 """
 
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._plan import _Plan
-from .engine import _h_operator, _Stepper
+from ._stepper import _h_operator, _Stepper
 from .masks import stop_steps
 
 

@@ -1,8 +1,8 @@
 r"""Fused per-step kernel (numba), used by :func:`simulate` and :func:`simulate_batch` when numba
-is importable (extra ``fast``); the numpy step of :class:`.engine._Stepper` is the fallback and
+is importable (extra ``fast``); the numpy step of :class:`._stepper._Stepper` is the fallback and
 the reference.
 
-Two compiled functions (:mod:`._kernel_jit`) run the very operations of :class:`.engine._Stepper`
+Two compiled functions (:mod:`._kernel_jit`) run the very operations of :class:`._stepper._Stepper`
 in the same order (the consistent decision in rounds, the dynamic ``μ`` update, the inputs,
 the hold rule): :func:`._kernel_jit._run` for one scenario (step by step on vectors of length
 ``N``, recording the traces of :func:`simulate`), and :func:`._kernel_jit._run_vec` for a
@@ -10,7 +10,7 @@ batch, in chunks of :data:`CHUNK` scenarios with arrays ``(N, CHUNK)`` (the nump
 each pass over a chunk is one branch-free loop over scenarios that the compiler vectorises;
 the second decision round runs on all columns, further rounds column by column where a
 vehicle went on. Each is a short driver over phase helpers (decision, ``μ``, inputs and
-tallies, propagation), in the order of :class:`.engine._Stepper`. ``H`` is applied row by row
+tallies, propagation), in the order of :class:`._stepper._Stepper`. ``H`` is applied row by row
 from its CSR form (the nonzeros of row ``i`` in column order), by one row product shared by
 both kernels. The only difference from the numpy path is the summation order of
 ``(H x)_i`` (BLAS may block it differently): results agree to rounding (tested to 1e-12 of

@@ -38,7 +38,7 @@ from ..model import PlatoonModel
 from ..topology import Topology
 from ._drive import _Drive
 from ._plan import _gain, _plan, _rng, batch_bytes, check_design_size, check_memory
-from .engine import _Stepper
+from ._stepper import _Stepper
 from .envelope import Envelope, _EnvelopeCheck
 from .initial import _initial, random_initial_state
 from .masks import masks_satisfy, masks_tightest, random_attack_masks, stop_steps

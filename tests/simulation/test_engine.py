@@ -39,7 +39,7 @@ from platoon_design.simulation import (
     simulate,
     simulate_batch,
 )
-from platoon_design.simulation import engine as sim_engine
+from platoon_design.simulation import _stepper as sim_stepper
 from platoon_design.simulation.reference import simulate_reference
 
 MODEL = PlatoonModel(0.2)
@@ -255,7 +255,7 @@ def test_sparse_and_dense_operators_agree(monkeypatch):
         attack=AttackSequence.periodic(50, 5, 120),
     )
     dense = simulate(topo, K, **kw)
-    monkeypatch.setattr(sim_engine, "_DENSE_MAX", 10)
+    monkeypatch.setattr(sim_stepper, "_DENSE_MAX", 10)
     sparse = simulate(topo, K, **kw)
     np.testing.assert_array_equal(dense.triggers[:60], sparse.triggers[:60])
     np.testing.assert_allclose(dense.tracking_errors[:60], sparse.tracking_errors[:60], atol=1e-9)
