@@ -14,12 +14,10 @@ from collections.abc import Callable
 from scipy.optimize import minimize_scalar
 
 from ._checks import check_choice, check_type
+from ._choices import SPECTRA as SPECTRA
 from .errors import InfeasibleDesignError
 from .model import PlatoonModel
 from .topology import Topology
-
-#: Eigenvalues used by the design conditions (``spectrum=``).
-SPECTRA = ("laplacian", "pinned")
 
 
 # ---------------------------------------------------------------------------- ξ window

@@ -53,6 +53,7 @@ import numpy as np
 
 from . import _paper_lmi, _serial, lmi
 from ._checks import check_choice, check_real, check_type
+from ._choices import SYNTHESIS_METHODS as METHODS
 from ._xi import SPECTRA, require_window, search_xi, xi_window
 from .errors import InfeasibleDesignError
 from .graph_certificates import GraphWeighting
@@ -92,9 +93,6 @@ __all__ = [
     "stability_region",
     "xi_window",
 ]
-
-#: Gain synthesis routes of :func:`design_gains` (``method=``).
-METHODS = ("riccati", "lmi")
 
 
 # ---------------------------------------------------------------------------- result

@@ -15,12 +15,18 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .._choices import (
+    CERTIFICATES,
+    CONTROLS,
+    HOLDS,
+    MULTIPLIERS,
+    SCHEMES,
+    SEARCH_METHODS,
+    SPECTRA,
+)
+from .._choices import SYNTHESIS_METHODS as METHODS
+from .._choices import TRIGGER_OBJECTIVES as OBJECTIVES
 from ..errors import ConfigError, PlatoonDesignError
-from ..mitigation.search import METHODS as SEARCH_METHODS
-from ..simulation.engine import CONTROLS, HOLDS
-from ..simulation.triggers import SCHEMES
-from ..synthesis import METHODS, SPECTRA
-from ..triggering.design import CERTIFICATES, MULTIPLIERS, OBJECTIVES
 
 if sys.version_info >= (3, 11):
     pass

@@ -37,6 +37,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .._checks import check_choice, check_int, check_real, check_type
+from .._choices import SEARCH_METHODS as METHODS
 from ..errors import InfeasibleLimitsError
 from ..topology import Topology
 from . import bounds as _bounds
@@ -62,8 +63,6 @@ __all__ = [
     "search_topologies",
 ]
 
-#: Search methods of :func:`search_topologies` (``method=``).
-METHODS = ("auto", "exact", "heuristic")
 
 _TOL = 1e-9
 #: Seconds a search runs before ``progress`` is first called.

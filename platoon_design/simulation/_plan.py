@@ -24,18 +24,14 @@ from .._checks import (
     check_same_gain,
     check_type,
 )
+from .._choices import CONTROLS as CONTROLS
+from .._choices import HOLDS as HOLDS
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..errors import ResourceLimitError, TopologyError
 from ..model import PlatoonModel
 from ..synthesis import GainDesign
 from ..topology import Topology, _memory_budget
 from .triggers import TopologySwitch, as_trigger
-
-#: Estimates held between broadcasts (``hold=`` of :func:`~platoon_design.simulation.simulate`).
-HOLDS = ("predictor", "zoh")
-#: When the control input is recomputed (``control=`` of
-#: :func:`~platoon_design.simulation.simulate`).
-CONTROLS = ("every_step", "held")
 
 
 @dataclass(frozen=True)

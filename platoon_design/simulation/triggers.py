@@ -32,6 +32,7 @@ import numpy as np
 
 from .. import _serial
 from .._checks import check_int, check_real, check_type
+from .._choices import SCHEMES as SCHEMES
 from ..topology import Topology
 
 __all__ = [
@@ -41,9 +42,6 @@ __all__ = [
     "TopologySwitch",
     "as_trigger",
 ]
-
-#: The broadcast rules a triggering design or configuration names (``scheme``).
-SCHEMES = ("static", "dynamic", "periodic")
 
 
 def _param(name: str, value, *, low=None, high=None, low_open=False, high_open=False):

@@ -21,6 +21,9 @@ from __future__ import annotations
 import math
 
 from .._checks import check_choice, check_real, check_type
+from .._choices import CERTIFICATES as CERTIFICATES
+from .._choices import MULTIPLIERS as MULTIPLIERS
+from .._choices import TRIGGER_OBJECTIVES as OBJECTIVES
 from .._support import require_supported
 from ..attacks import AttackBudget, GainAttack
 from ..synthesis import GainDesign
@@ -39,12 +42,6 @@ __all__ = [
     "secure_consensus",
 ]
 
-#: Co-design objectives of :func:`design_triggering` (``objective=``).
-OBJECTIVES = ("max_decay", "max_budget", "max_sigma")
-#: Certificates of :func:`design_triggering` (``certificate=``).
-CERTIFICATES = ("lmi", "paper")
-#: S-procedure multipliers of the LMI certificate (``multipliers=``).
-MULTIPLIERS = ("auto", "per_vehicle", "aggregated")
 
 #: The paper's Example 1, Case 2 dynamic-rule parameters (ρ, ϑ, θ, μ₀).
 PAPER_DYNAMIC = {"rho": 0.1, "vartheta": 0.6, "theta": 90.0, "mu0": 20.0}
