@@ -14,8 +14,10 @@ shown by ``--help``, the API modules it runs anyway).
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import inspect
+import pathlib
 import textwrap
 from collections.abc import Sequence
 
@@ -55,6 +57,80 @@ def _schema_kwargs(key: str) -> dict:
     return {}
 
 
+_MISSING = object()
+
+
+def _api_default(module: str, name: str, param: str):
+    """The default of ``param`` of ``module.name`` (a function, or a dataclass field).
+
+    Read from the source with :mod:`ast` when it is a literal, following the module's own
+    ``from .x import name`` re-exports, so that ``--help`` loads no solver; anything else
+    (a computed default, a name not found) is read from the imported object's signature.
+    """
+    value = _literal_default(module, name, param, depth=0)
+    if value is not _MISSING:
+        return value
+    fn = getattr(importlib.import_module(module), name)
+    return inspect.signature(fn).parameters[param].default
+
+
+def _literal_default(module: str, name: str, param: str, *, depth: int):
+    if depth > 4 or not module.startswith(__package__ + "."):
+        return _MISSING
+    parts = module.split(".")[1:]
+    root = pathlib.Path(__file__).parent
+    for path in (root.joinpath(*parts).with_suffix(".py"), root.joinpath(*parts, "__init__.py")):
+        if path.is_file():
+            break
+    else:
+        return _MISSING
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.FunctionDef) and node.name == name:
+            return _arg_default(node.args, param)
+        if isinstance(node, ast.ClassDef) and node.name == name:
+            return _field_default(node, param)
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.level
+            and any((a.asname or a.name) == name and a.name == name for a in node.names)
+        ):
+            base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+            target = ".".join(base + ([node.module] if node.module else []))
+            return _literal_default(target, name, param, depth=depth + 1)
+    return _MISSING
+
+
+def _arg_default(args: ast.arguments, param: str):
+    pos = args.posonlyargs + args.args
+    pairs = list(zip(pos[len(pos) - len(args.defaults) :], args.defaults, strict=True))
+    kw = zip(args.kwonlyargs, args.kw_defaults, strict=True)
+    pairs += [(a, d) for a, d in kw if d is not None]
+    for arg, default in pairs:
+        if arg.arg == param:
+            return _literal(default)
+    return _MISSING
+
+
+def _field_default(cls: ast.ClassDef, param: str):
+    for node in cls.body:
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and node.target.id == param
+            and node.value is not None
+        ):
+            return _literal(node.value)
+    return _MISSING
+
+
+def _literal(node: ast.expr):
+    try:
+        return ast.literal_eval(node)
+    except ValueError:
+        return _MISSING
+
+
 def _default_text(key: str) -> str:
     """`` [value]`` of the default a key takes when not given, or ``""`` when it has none."""
     from .config.schema import DEFAULTS
@@ -62,9 +138,7 @@ def _default_text(key: str) -> str:
     if key in DEFAULTS:
         value = DEFAULTS[key]
     elif key in _API_DEFAULTS:
-        module, name, param = _API_DEFAULTS[key]
-        fn = getattr(importlib.import_module(module), name)
-        value = inspect.signature(fn).parameters[param].default
+        value = _api_default(*_API_DEFAULTS[key])
     else:
         return ""
     if value is None or value is inspect.Parameter.empty:

@@ -11,16 +11,19 @@ import functools
 import json
 import pathlib
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..errors import ConfigError
-from ..model import PlatoonModel
-from ..synthesis import GainDesign, design_gains
-from ..topology import Topology
 from .parsing import _read_bounded
 from .schema import DEFAULTS, KIND_KEYS, RULE_KEYS, SEQUENCE_KEYS, _building
+
+if TYPE_CHECKING:
+    from ..attacks import AttackBudget, GainAttack
+    from ..model import PlatoonModel
+    from ..synthesis import GainDesign
+    from ..topology import Topology
 
 
 class _Builders:
@@ -29,6 +32,8 @@ class _Builders:
     # ---------------------------------------------------------------- builders
     def model(self) -> PlatoonModel:
         """:class:`~platoon_design.PlatoonModel` of ``[model]``."""
+        from ..model import PlatoonModel
+
         with _building("model", self.source):
             return PlatoonModel(**self.section("model"))
 
@@ -196,6 +201,8 @@ class _Builders:
 
     def gain_attack(self) -> GainAttack:
         """:class:`~platoon_design.GainAttack` of ``[attack]`` (``k_v = 3.25`` by default)."""
+        from ..attacks import GainAttack
+
         a = self.section("attack")
         with _building("attack", self.source):
             return GainAttack(
@@ -206,6 +213,8 @@ class _Builders:
 
     def budget(self) -> AttackBudget | None:
         """:class:`~platoon_design.AttackBudget` of ``[budget]`` (``None`` when absent)."""
+        from ..attacks import AttackBudget
+
         if not self.has("budget"):
             return None
         b = self.section("budget")
@@ -232,6 +241,8 @@ class _Builders:
         ``sequence = "random"`` returns the budget: the simulator draws the sequence with its
         ``rng`` (so it follows the run's seed).
         """
+        from ..attacks import AttackSequence
+
         if not self.has("attack"):
             return None
         a = self.section("attack")
@@ -381,6 +392,8 @@ def _topology_cached(key: str, where: str, source: str) -> Topology:
 
 
 def _build_topology(spec: dict, where: str, source: str) -> Topology:
+    from ..topology import Topology
+
     kind = spec.get("kind", DEFAULTS["topology.kind"])
     used = KIND_KEYS[kind]
     extra = [k for k in spec if k not in (*used, "kind")]
@@ -432,6 +445,7 @@ def _build_topology(spec: dict, where: str, source: str) -> Topology:
 
 @functools.lru_cache(maxsize=64)
 def _design_cached(key: str) -> GainDesign:
+    from ..synthesis import design_gains
     from .core import Config
 
     cfg = Config.from_dict(json.loads(key))
@@ -440,6 +454,8 @@ def _design_cached(key: str) -> GainDesign:
 
 def _read_gain_design(path: pathlib.Path, source: str) -> GainDesign:
     """The :class:`GainDesign` in ``path``; errors name the file, never echo its content."""
+    from ..synthesis import GainDesign
+
     shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
     raw = _read_bounded(path, f"{source}: gains.file {shown}", key="gains.file")
     try:

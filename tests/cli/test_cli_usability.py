@@ -155,3 +155,42 @@ def test_command_parser_imports_only_what_the_command_runs():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout.split()
     assert out == ["False", "True"]
+
+
+@pytest.mark.parametrize("command", ["design", "trigger", "simulate", "mitigate", "sweep"])
+def test_command_help_loads_no_solver(command):
+    """16.1: a command's ``--help`` reads the API defaults from the source (``ast``), so it
+    imports neither cvxpy nor scipy.linalg (timings: benchmarks/bench_cli.py)."""
+    code = (
+        "import sys, contextlib, io\n"
+        "from platoon_design import cli\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n"
+        f"        cli.main([{command!r}, '--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print('cvxpy' in sys.modules, 'scipy.linalg' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "False"]
+
+
+def test_help_defaults_read_from_source_equal_the_signatures():
+    """The ``ast`` reading of every API default shown in help equals ``inspect.signature``
+    of the imported object (a second method), value and type."""
+    import importlib
+    import inspect
+
+    from platoon_design import _cli_help, _cli_parser
+
+    read = 0
+    for key, (module, name, param) in _cli_help._API_DEFAULTS.items():
+        fn = getattr(importlib.import_module(module), name)
+        expected = inspect.signature(fn).parameters[param].default
+        got = _cli_parser._literal_default(module, name, param, depth=0)
+        if got is _cli_parser._MISSING:
+            continue
+        read += 1
+        assert got == expected and type(got) is type(expected), key
+    assert read == len(_cli_help._API_DEFAULTS)  # every default is a literal today
