@@ -55,6 +55,7 @@ COMMANDS = {
 }
 TARGETS = {
     "platoon-design --help": 0.5,
+    "platoon-design design --help": 0.5,
     "platoon-design design --n 4 --xi 0.99": 1.5,
     "platoon-design design --n 6": 1.5,
 }
