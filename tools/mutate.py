@@ -164,7 +164,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     # 3. the static rule ‖e‖² ≥ σ‖q̂‖² → >
     Mutation(
         "static-rule-engine",
-        "platoon_design/simulation/engine.py",
+        "platoon_design/simulation/_stepper.py",
         "return self.ne >= tmp",
         "return self.ne > tmp",
         _ENGINE,
