@@ -47,21 +47,3 @@ def require_supported(what: str, topology=None, model=None) -> None:
         raise NotSupportedError(
             f"{what} is not supported yet for the vehicle model {model!r}, because {reason}{hint}"
         )
-
-
-def check_record(cls_name: str, data, required, optional=()) -> dict:
-    """Validate the ``data`` of a ``from_dict``: a dict with the ``required`` keys, no others."""
-    if not isinstance(data, dict):
-        raise TypeError(f"{cls_name}.from_dict: data must be a dict, got {type(data).__name__}")
-    missing = [k for k in required if k not in data]
-    if missing:
-        raise ValueError(
-            f"{cls_name}.from_dict: data is missing the key(s) "
-            + ", ".join(repr(k) for k in missing)
-        )
-    unknown = sorted(set(data) - set(required) - set(optional))
-    if unknown:
-        raise ValueError(
-            f"{cls_name}.from_dict: data has unknown key(s) " + ", ".join(map(repr, unknown))
-        )
-    return data

@@ -39,7 +39,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from . import lmi
+from . import _serial, lmi
 from ._checks import check_real, check_type
 from .errors import InfeasibleDesignError
 from .model import PlatoonModel
@@ -56,7 +56,7 @@ _LOG_COND_DENSE = 6.0
 
 
 @dataclass(frozen=True)
-class GraphWeighting:
+class GraphWeighting(_serial.Record):
     """The graph part ``Π`` of a certificate ``V = δᵀ(Π ⊗ P)δ`` (module docstring).
 
     Attributes
@@ -79,22 +79,6 @@ class GraphWeighting:
     decay_rate: float
     block_decay_rate: float
     log10_transient_constant: float
-
-    def to_dict(self) -> dict:
-        return {
-            "kind": self.kind,
-            "epsilon": self.epsilon,
-            "decay_rate": self.decay_rate,
-            "block_decay_rate": self.block_decay_rate,
-            "log10_transient_constant": self.log10_transient_constant,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> GraphWeighting:
-        from ._support import check_record
-
-        keys = ("kind", "epsilon", "decay_rate", "block_decay_rate", "log10_transient_constant")
-        return cls(**check_record("GraphWeighting", data, keys))
 
 
 def _triangular_form(topology: Topology):

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from . import _serial
 from ._checks import check_real
 from .graph_certificates import _norm2_sq, _scaled, _triangular_form
 
@@ -42,7 +43,7 @@ __all__ = ["StaticTriggerBound", "static_trigger_bound"]
 
 
 @dataclass(frozen=True)
-class StaticTriggerBound:
+class StaticTriggerBound(_serial.Record):
     """A certified static threshold: under ``‖e_i‖² ≤ σ‖q̂_i‖²``, ``V(t+1) ≤ (1 − α_σ)V(t)``.
 
     Attributes
@@ -67,23 +68,6 @@ class StaticTriggerBound:
     kappa: float
     h: float
     weighting: str
-
-    def to_dict(self) -> dict:
-        return {
-            "sigma": self.sigma,
-            "decay_rate": self.decay_rate,
-            "nominal_decay_rate": self.nominal_decay_rate,
-            "kappa": self.kappa,
-            "h": self.h,
-            "weighting": self.weighting,
-        }
-
-    @classmethod
-    def from_dict(cls, data: dict) -> StaticTriggerBound:
-        from ._support import check_record
-
-        keys = ("sigma", "decay_rate", "nominal_decay_rate", "kappa", "h", "weighting")
-        return cls(**check_record("StaticTriggerBound", data, keys))
 
 
 def _norm2(M) -> float:

@@ -58,13 +58,8 @@ class _Plan:
     def kv_attacked(self) -> float:
         return float(self.gain_attack.attacked_gain(self.K)[0, 1]) if self.gain_attack else self.kv
 
-    @property
-    def kp(self) -> float:
-        return float(self.K[0, 0])
-
-    @property
-    def kv(self) -> float:
-        return float(self.K[0, 1])
+    kp = GainDesign.kp  # ``float(K[0, 0])``: the same accessors as the gain design's
+    kv = GainDesign.kv
 
     def topology_schedule(self) -> tuple[list[Topology], np.ndarray]:
         """Topologies in use and, per step, the index of the one in force."""
