@@ -4,7 +4,8 @@
 * :mod:`.certificates` — rigorous S-procedure certificates (per-vehicle and aggregated
   multipliers, static and dynamic rules): :func:`certify`, :func:`recheck`;
 * :mod:`.sprocedure` — the S-procedure LMIs, compiled once per family;
-* :mod:`.search` — bisections over them, :func:`largest_sigma`;
+* :mod:`.search` — bisections over them (warm starts: :mod:`._warm`), and :mod:`.largest` —
+  :func:`largest_sigma`;
 * :mod:`.limits` — the discrete-time attack budget and the spectral limits;
 * :mod:`.design` — :func:`design_triggering`, :class:`TriggeringDesign`,
   :func:`secure_consensus`, :func:`paper_vs_rigorous`.
@@ -19,9 +20,9 @@ from .design import (
     paper_vs_rigorous,
     secure_consensus,
 )
+from .largest import largest_sigma
 from .limits import budget_bound, spectral_limits
 from .paper import PAPER_CAVEAT, PAPER_FLAWS, PaperFigures, paper_figures
-from .search import largest_sigma
 
 __all__ = [
     "PAPER_CAVEAT",

@@ -40,8 +40,9 @@ from .._checks import as_array, check_choice, check_real, check_type
 from ..attacks import GainAttack
 from ..errors import InfeasibleDesignError, SolverInaccurateWarning
 from ..synthesis import GainDesign
+from .largest import largest_sigma
 from .limits import budget_bound, spectral_limits
-from .search import _DECAY_SLACK, _GAMMA_CAP, _Search, _stats, largest_sigma
+from .search import _DECAY_SLACK, _GAMMA_CAP, _Search, _stats
 from .sprocedure import (
     _T_FEAS,
     _auto_multipliers,

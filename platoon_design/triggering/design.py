@@ -28,9 +28,9 @@ from .._support import require_supported
 from ..attacks import AttackBudget, GainAttack
 from ..synthesis import GainDesign
 from . import certificates as _cert
+from . import largest as _largest
 from . import limits as _limits
 from . import paper as _paper
-from . import search as _search
 from .result import TriggeringDesign
 from .verdict import SecureConsensusVerdict, secure_consensus
 
@@ -341,7 +341,7 @@ def paper_vs_rigorous(
     r_paper_sig = design_triggering(gain_design, sigma=f_sig.sigma, **common)
     dyn = {k: PAPER_DYNAMIC[k] for k in ("rho", "vartheta", "theta", "mu0")}
     r_dyn = design_triggering(gain_design, scheme="dynamic", sigma=0.0, **common, **dyn)
-    sig_max = _search.largest_sigma(gain_design, multipliers=multipliers, solver=solver)
+    sig_max = _largest.largest_sigma(gain_design, multipliers=multipliers, solver=solver)
     return _comparison_rows(
         lim, f_sig, f_dec, f_bud, f_dyn, r_dec, r_bud, r_paper_sig, r_dyn, sig_max, dyn
     )

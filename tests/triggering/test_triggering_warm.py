@@ -17,6 +17,7 @@ from platoon_design import GainAttack, Topology, design_gains
 from platoon_design.triggering import certificates as C
 from platoon_design.triggering import recheck, spectral_limits
 from platoon_design.triggering import search as S
+from platoon_design.triggering._warm import _shrink
 
 ATTACK = GainAttack()  # attacked k_v = 3.25, every follower
 
@@ -171,7 +172,7 @@ def test_shrink_brackets_the_root(secant, root):
     """Invariants of the bisection: certified at lo, not at hi, hi − lo within the width."""
     calls: list = []
     w = 1e-7
-    lo, hi = S._shrink(
+    lo, hi = _shrink(
         _probe_linear(root, calls, 1e-9),
         0.0,
         1.0,
@@ -188,7 +189,7 @@ def test_shrink_secant_is_fast_on_a_smooth_margin():
     """A smooth margin (decay LMI): a few solves where bisection needs log2(1/w) = 24."""
     calls: list = []
     root = 0.3141592
-    lo, hi = S._shrink(
+    lo, hi = _shrink(
         _probe_linear(root, calls), 0.3, 1.0, lambda a, b: 1e-7, [(0.3, root - 0.3, True)], "ok"
     )
     assert lo < root <= hi and hi - lo <= 1e-7
@@ -200,7 +201,7 @@ def test_shrink_gallop_finds_a_close_root_in_few_solves():
     calls: list = []
     w = 1e-7
     root = 0.2 + 5 * w
-    lo, hi = S._shrink(
+    lo, hi = _shrink(
         _probe_linear(root, calls, 1e-12),
         0.2,
         1.0,
