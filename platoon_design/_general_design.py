@@ -48,7 +48,9 @@ import numpy as np
 from . import lmi
 from ._bisect import bisect_best
 from ._decay_lmi import DecayProbe, first_feasible
+from ._xi import disc_window as disc_window  # re-exported: the window lives in _xi
 from ._xi import require_window, search_xi
+from ._xi import xi_high as xi_high
 from .errors import InfeasibleDesignError, SolverError
 from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
@@ -59,55 +61,6 @@ _MAX_VERTICES = 24
 
 
 # ---------------------------------------------------------------------------- disc
-def xi_high(model) -> float:
-    """``1/∏|λᵘ(A)|`` for one input (the MARE's critical ξ), 1 for several inputs (capped)."""
-    mu = np.abs(np.linalg.eigvals(model.A))
-    prod = float(np.prod(mu[mu >= 1.0])) if np.any(mu >= 1.0) else 1.0
-    if model.n_inputs == 1:
-        return min(1.0, 1.0 / prod)
-    return 1.0
-
-
-def disc_window(topology, model) -> dict:
-    """The ξ window and centre of the consensus disc for a directed topology (module docstring)."""
-    lams = distinct_eigenvalues(topology)
-    if np.any(lams.real <= 0):
-        raise InfeasibleDesignError(
-            "an eigenvalue of H has a non-positive real part; no consensus disc excludes 0",
-            condition="consensus disc",
-            details={"min_real": float(lams.real.min())},
-        )
-    mod2 = np.abs(lams) ** 2
-    us = lams.real / mod2
-
-    def f(u):
-        return float(np.max(1.0 - 2.0 * u * lams.real + u * u * mod2))
-
-    lo, hi = float(us.min()), float(us.max())
-    # f is the maximum of convex quadratics and its minimiser lies in [min u_l, max u_l]:
-    # bisection on the sign of the active quadratic's derivative, to machine precision
-    for _ in range(200):
-        u = 0.5 * (lo + hi)
-        if not lo < u < hi:
-            break
-        j = int(np.argmax(1.0 - 2.0 * u * lams.real + u * u * mod2))
-        if lams.real[j] < u * mod2[j]:
-            hi = u
-        else:
-            lo = u
-    u = 0.5 * (lo + hi)
-    xi_min = math.sqrt(max(f(u), 0.0))
-    return {
-        "low": xi_min,
-        "high": xi_high(model),
-        "low_disc": xi_min,
-        "center": 1.0 / u,
-        "radius": xi_min / u,
-        "spectrum": "pinned",
-        "eigenvalues": (float(lams.real.min()), float(np.abs(lams).max())),
-    }
-
-
 def _riccati_K(model, P, center):
     A, B = model.A, model.B
     return np.linalg.solve(B.T @ P @ B, B.T @ P @ A) / center

@@ -11,10 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ._checks import check_choice, check_type
 from ._choices import SPECTRA as SPECTRA
+from ._closed_loop import distinct_eigenvalues
 from .errors import InfeasibleDesignError
 from .model import PlatoonModel
 from .topology import Topology
@@ -61,8 +63,6 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     check_type("topology", topology, Topology)
     spectrum = check_choice("spectrum", spectrum, SPECTRA)
     if topology.directed:
-        from ._general_design import disc_window
-
         return disc_window(topology, PlatoonModel())
     la, lb = _spectrum_pair(topology, spectrum)
     r = la / lb
@@ -123,3 +123,52 @@ def search_xi(neg_decay: Callable[[float], float], lo: float, hi: float, *, xato
         neg_decay, bounds=(lo + 1e-9 * span, top), method="bounded", options={"xatol": xatol}
     )
     return float(res.x)
+
+
+def xi_high(model) -> float:
+    """``1/∏|λᵘ(A)|`` for one input (the MARE's critical ξ), 1 for several inputs (capped)."""
+    mu = np.abs(np.linalg.eigvals(model.A))
+    prod = float(np.prod(mu[mu >= 1.0])) if np.any(mu >= 1.0) else 1.0
+    if model.n_inputs == 1:
+        return min(1.0, 1.0 / prod)
+    return 1.0
+
+
+def disc_window(topology, model) -> dict:
+    """The ξ window and centre of the consensus disc for a directed topology (module docstring)."""
+    lams = distinct_eigenvalues(topology)
+    if np.any(lams.real <= 0):
+        raise InfeasibleDesignError(
+            "an eigenvalue of H has a non-positive real part; no consensus disc excludes 0",
+            condition="consensus disc",
+            details={"min_real": float(lams.real.min())},
+        )
+    mod2 = np.abs(lams) ** 2
+    us = lams.real / mod2
+
+    def f(u):
+        return float(np.max(1.0 - 2.0 * u * lams.real + u * u * mod2))
+
+    lo, hi = float(us.min()), float(us.max())
+    # f is the maximum of convex quadratics and its minimiser lies in [min u_l, max u_l]:
+    # bisection on the sign of the active quadratic's derivative, to machine precision
+    for _ in range(200):
+        u = 0.5 * (lo + hi)
+        if not lo < u < hi:
+            break
+        j = int(np.argmax(1.0 - 2.0 * u * lams.real + u * u * mod2))
+        if lams.real[j] < u * mod2[j]:
+            hi = u
+        else:
+            lo = u
+    u = 0.5 * (lo + hi)
+    xi_min = math.sqrt(max(f(u), 0.0))
+    return {
+        "low": xi_min,
+        "high": xi_high(model),
+        "low_disc": xi_min,
+        "center": 1.0 / u,
+        "radius": xi_min / u,
+        "spectrum": "pinned",
+        "eigenvalues": (float(lams.real.min()), float(np.abs(lams).max())),
+    }
