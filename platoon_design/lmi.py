@@ -304,6 +304,17 @@ def rel_max_eig(M: np.ndarray) -> float:
     of the largest eigenvalue in rounding; the value is then relative to the spectral norm,
     maximised over the blocks of a stack ``(..., n, n)``.
 
+    Parameters
+    ----------
+    M : ndarray, shape (n, n) or (..., n, n)
+        A symmetric matrix or a stack of symmetric blocks.
+
+    Returns
+    -------
+    float
+        ``max_b λ_max(D_b M_b D_b) / ‖D_b M_b D_b‖₂``: its sign is that of the largest
+        eigenvalue of the worst block.
+
     Examples
     --------
     >>> float(rel_max_eig(np.diag([-1e-12, -1.0])))
