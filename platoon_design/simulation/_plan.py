@@ -107,10 +107,10 @@ class _Plan:
         attacked = self.attacked(att_mask)
         return {
             "attack_mask": (
-                np.zeros(self.steps, dtype=bool) if att_mask is None else att_mask.copy()
+                np.zeros(done, dtype=bool) if att_mask is None else att_mask.copy()
             ),
             "attacked": (
-                np.zeros((self.steps, self.n), dtype=bool) if attacked is None else attacked
+                np.zeros((done, self.n), dtype=bool) if attacked is None else attacked
             ),
             "delta_star": lag * T,
             "forced_steps": tuple(int(s) for s in forced),

@@ -242,6 +242,24 @@ def test_collisions_are_sumo_reports_of_overlaps(gains):
     assert r.num_emergency_braking > 0  # the oscillation brakes harder than 9 m/s²
 
 
+def test_a_run_stopped_at_a_collision_has_every_record_cut_to_its_steps(gains):
+    """Without an attack too, a run stopped at a collision cuts the attack records to the steps
+    run, like the triggers (they kept the whole horizon before)."""
+    x0 = [[100, 10], [92, 30], [40, 8], [11, 6], [0, 4], [-20, 2], [-25, 0]]
+    r = simulate_sumo(
+        gains,
+        trigger=PeriodicTrigger(),
+        steps=150,
+        initial_state=x0,
+        max_decel=1.0,
+        model_lag=0.5,
+        stop_at_collision=True,
+    )
+    assert r.collided and r.steps < 150
+    assert r.attack_mask.shape == (r.steps,) and r.attacked.shape == (r.steps, 6)
+    assert r.triggers.shape == (r.steps, 6) and r.tracking_errors.shape == (r.steps + 1, 6, 2)
+
+
 def test_errors_are_typed(gains):
     with pytest.raises(ValueError, match="sampling_time"):
         simulate_sumo(
