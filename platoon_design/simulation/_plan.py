@@ -106,12 +106,8 @@ class _Plan:
             switches = tuple(s for s in switches if s.at_step < done)
         attacked = self.attacked(att_mask)
         return {
-            "attack_mask": (
-                np.zeros(done, dtype=bool) if att_mask is None else att_mask.copy()
-            ),
-            "attacked": (
-                np.zeros((done, self.n), dtype=bool) if attacked is None else attacked
-            ),
+            "attack_mask": (np.zeros(done, dtype=bool) if att_mask is None else att_mask.copy()),
+            "attacked": (np.zeros((done, self.n), dtype=bool) if attacked is None else attacked),
             "delta_star": lag * T,
             "forced_steps": tuple(int(s) for s in forced),
             "topology": self.topology,
