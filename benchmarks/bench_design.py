@@ -43,13 +43,7 @@ def range_k(n: int, k: int = 3) -> Topology:
 
 def timed(fn, repeat: int = 3) -> float:
     """Median wall time of ``repeat`` warm calls (one warm-up call first)."""
-    fn()
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+    return timed_min(fn, repeat)[1]
 
 
 def eig_time(make) -> float:
