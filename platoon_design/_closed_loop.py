@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import lmi
 from ._checks import as_array, check_type
 from .model import PlatoonModel
 from .topology import Topology
@@ -101,3 +102,28 @@ def _rho_at(model: PlatoonModel, K: np.ndarray, lam) -> np.ndarray:
     # complex pair: |μ|² = det = 1 − λT(k_v − T·k_p)
     cplx = np.sqrt(np.abs(1.0 - (b - aT)))
     return np.where(disc >= 0, real, cplx)
+
+
+def _balance(P: np.ndarray) -> np.ndarray:
+    """``D = diag(1/√P_ii)``: ``DPD`` has unit diagonal (an exact congruence)."""
+    return np.diag(1.0 / np.sqrt(np.abs(np.diag(P))))
+
+
+def _block_decay(model: PlatoonModel, K: np.ndarray, P: np.ndarray, lams) -> np.ndarray:
+    """``1 − λ_max(F_lᴴ P F_l, P)`` per (complex) ``λ_l``: batched, balanced coordinates."""
+    lams = np.atleast_1d(np.asarray(lams, dtype=complex))
+    D = _balance(P)
+    Di = np.linalg.inv(D)
+    Pt = D @ P @ D
+    R = np.linalg.cholesky(lmi.sym(Pt)).T  # Pt = RᵀR
+    Ri = np.linalg.inv(R)
+    At = R @ Di @ model.A @ D @ Ri
+    BKt = R @ Di @ model.B @ K @ D @ Ri
+    F = At[None] - lams[:, None, None] * BKt[None]
+    s = np.linalg.norm(F, ord=2, axis=(1, 2))
+    return 1.0 - s * s
+
+
+def _check_P(P, model: PlatoonModel) -> np.ndarray:
+    n = model.n_states
+    return as_array("P", P, shape=(n, n), symmetric=True)

@@ -47,6 +47,7 @@ import numpy as np
 
 from . import lmi
 from ._bisect import bisect_best
+from ._closed_loop import _block_decay, _offset, distinct_eigenvalues
 from ._decay_lmi import DecayProbe, first_feasible
 from ._xi import disc_window as disc_window  # re-exported: the window lives in _xi
 from ._xi import require_window, search_xi
@@ -54,7 +55,6 @@ from ._xi import xi_high as xi_high
 from .errors import InfeasibleDesignError, SolverError
 from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
-from .stability import _block_decay, _offset, distinct_eigenvalues
 
 #: Most polygon vertices imposed in the LMI route.
 _MAX_VERTICES = 24

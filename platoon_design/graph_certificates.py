@@ -41,9 +41,16 @@ import scipy.sparse as sp
 
 from . import _serial, lmi
 from ._checks import check_real, check_type
+from ._closed_loop import (
+    _as_gain,
+    _block_decay,
+    _check_P,
+    _model,
+    _offset,
+    distinct_eigenvalues,
+)
 from .errors import InfeasibleDesignError
 from .model import PlatoonModel
-from .stability import _as_gain, _block_decay, _check_P, _model, _offset, distinct_eigenvalues
 from .topology import Topology, _max_eig_banded
 
 __all__ = ["GraphWeighting", "closed_loop_certificate", "verify_closed_loop"]

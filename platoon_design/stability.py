@@ -39,6 +39,7 @@ from . import _serial, lmi
 from ._checks import as_array, check_real, check_type
 from ._closed_loop import (
     _as_gain,
+    _balance,
     _fast,
     _model,
     _offset,
@@ -47,6 +48,7 @@ from ._closed_loop import (
     distinct_eigenvalues,
 )
 from .errors import InfeasibleDesignError
+from .graph_certificates import closed_loop_certificate
 from .model import PlatoonModel
 from .topology import Topology
 
@@ -244,31 +246,6 @@ def _region_exact(topology: Topology, model: PlatoonModel, K: np.ndarray) -> Sta
 
 
 # ---------------------------------------------------------------------------- certificates
-def _balance(P: np.ndarray) -> np.ndarray:
-    """``D = diag(1/√P_ii)``: ``DPD`` has unit diagonal (an exact congruence)."""
-    return np.diag(1.0 / np.sqrt(np.abs(np.diag(P))))
-
-
-def _block_decay(model: PlatoonModel, K: np.ndarray, P: np.ndarray, lams) -> np.ndarray:
-    """``1 − λ_max(F_lᴴ P F_l, P)`` per (complex) ``λ_l``: batched, balanced coordinates."""
-    lams = np.atleast_1d(np.asarray(lams, dtype=complex))
-    D = _balance(P)
-    Di = np.linalg.inv(D)
-    Pt = D @ P @ D
-    R = np.linalg.cholesky(lmi.sym(Pt)).T  # Pt = RᵀR
-    Ri = np.linalg.inv(R)
-    At = R @ Di @ model.A @ D @ Ri
-    BKt = R @ Di @ model.B @ K @ D @ Ri
-    F = At[None] - lams[:, None, None] * BKt[None]
-    s = np.linalg.norm(F, ord=2, axis=(1, 2))
-    return 1.0 - s * s
-
-
-def _check_P(P, model: PlatoonModel) -> np.ndarray:
-    n = model.n_states
-    return as_array("P", P, shape=(n, n), symmetric=True)
-
-
 def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> float:
     """Largest ``α`` with ``V(δ(t+1)) ≤ (1 − α)V(δ(t))`` certified by ``P`` (numpy).
 
@@ -292,8 +269,6 @@ def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> flo
     model = _model(model)
     check_type("topology", topology, Topology)
     if topology.directed or not model.is_paper_model:
-        from .graph_certificates import closed_loop_certificate
-
         return closed_loop_certificate(topology, model, K, P).decay_rate
     K = _as_gain(K)
     P = as_array("P", P, shape=(2, 2), symmetric=True)
