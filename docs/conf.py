@@ -111,5 +111,14 @@ def _write_report(app, exception) -> None:
     (Path(app.outdir) / "_build_report.json").write_text(json.dumps(report, indent=2))
 
 
+def _public_bases(app, name, obj, options, bases):
+    """Hide private mixins (the JSON codec's ``_serial.Record``) from "Bases:"; the methods they
+    give (``to_dict``/``from_dict``) are documented on the class itself."""
+    bases[:] = [
+        b for b in bases if not any(p.startswith("_") for p in b.__module__.split("."))
+    ] or [object]
+
+
 def setup(app):
     app.connect("build-finished", _write_report)
+    app.connect("autodoc-process-bases", _public_bases)
