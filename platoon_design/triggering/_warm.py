@@ -9,8 +9,9 @@ per-vehicle search
   is a per-vehicle one with all ``τ_i`` equal (the aggregated LMI is the per-vehicle LMI on the
   slice ``τ_1 = … = τ_N``, in the eigenbasis of ``H``), so the level at which the aggregated
   LMI was certified (``α``, ``γ``, ``σ``) is certified by the per-vehicle LMI too. Each such
-  level is **solved again** with the per-vehicle LMI (a hint is never trusted); for a partial
-  attack only the decay (nominal gain on every follower) has a hint;
+  level is **solved again** with the per-vehicle LMI (a hint is never trusted). A partial
+  attack takes the plain route: only its decay (nominal gain on every follower) would have a
+  hint, and that measured slower than the bisection (:func:`.certify`);
 * shrinks each bracket by safeguarded secant steps on the solver's margin ``t`` (the step
   lands half a tolerance past the estimated root, so that one more solve usually closes the
   bracket; a bisection step whenever the bracket did not halve in two steps). The stopping
