@@ -137,6 +137,9 @@ def per_vehicle_routes(ns=(6, 20, 50)) -> None:
         f"fitted exponent of time in N ({', '.join(map(str, ns))}): old {e_old:.2f}, new {e_new:.2f}"
         "  (solves count the aggregated hints of the new route too)"
     )
+    tail_old = float(np.log(t_old[-1] / t_old[-2]) / (ln[-1] - ln[-2]))
+    tail_new = float(np.log(t_new[-1] / t_new[-2]) / (ln[-1] - ln[-2]))
+    print(f"exponent between N = {ns[-2]} and {ns[-1]}: old {tail_old:.2f}, new {tail_new:.2f}")
 
 
 def main() -> None:
