@@ -42,7 +42,6 @@ from __future__ import annotations
 import math
 import time
 
-import cvxpy as cp
 import numpy as np
 
 from . import lmi
@@ -164,6 +163,8 @@ _GLMI_CACHE: dict = {}
 
 def _glmi_problem(n: int, m: int, nv: int, cplx: bool, attack: bool):
     """DPP decay LMI at ``nv`` vertices for an ``n``-state, ``m``-input model (cached)."""
+    import cvxpy as cp
+
     key = (n, m, nv, cplx, attack)
     if key in _GLMI_CACHE:
         return _GLMI_CACHE[key]

@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import time
 
-import cvxpy as cp
 import numpy as np
 
 from . import lmi
@@ -35,6 +34,8 @@ def _lmi_problem(with_attack: bool):
 
     Parameters: ``α``, ``Ã − I`` and ``λB̃`` (and ``λgB̃`` for the attack margin).
     """
+    import cvxpy as cp
+
     if with_attack in _LMI_CACHE:
         return _LMI_CACHE[with_attack]
     Q = cp.Variable((2, 2), symmetric=True)
@@ -58,6 +59,8 @@ def _lmi_problem(with_attack: bool):
 
 def design_lmi(topology, model, g, solver, tol):
     """Bisection on the decay rate; returns ``(K, P, decay, margins, stats)``."""
+    import cvxpy as cp
+
     t0 = time.perf_counter()
     prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
     T = model.sampling_time

@@ -26,11 +26,14 @@ import sys
 import time
 import warnings
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from .errors import SolverError, SolverInaccurateWarning
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 __all__ = [
     "INACCURATE_STATUSES",
@@ -49,13 +52,15 @@ __all__ = [
     "user_stacklevel",
 ]
 
+# cvxpy's status strings (``cvxpy.OPTIMAL`` etc.), written out so that this module imports
+# cvxpy only when a problem is solved (tests/test_lmi.py compares them with cvxpy's).
 #: Statuses with an accurate solution.
-OPTIMAL_STATUSES: frozenset[str] = frozenset({cp.OPTIMAL})
+OPTIMAL_STATUSES: frozenset[str] = frozenset({"optimal"})
 #: Statuses with a solution the solver flags as inaccurate (accepted with a warning; re-checked).
-INACCURATE_STATUSES: frozenset[str] = frozenset({cp.OPTIMAL_INACCURATE})
+INACCURATE_STATUSES: frozenset[str] = frozenset({"optimal_inaccurate"})
 #: Statuses that claim infeasibility or unboundedness (accurate or not): no solution.
 INFEASIBLE_STATUSES: frozenset[str] = frozenset(
-    {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE}
+    {"infeasible", "infeasible_inaccurate", "unbounded", "unbounded_inaccurate"}
 )
 
 
@@ -83,8 +88,26 @@ def installed_solvers() -> list[str]:
     """``cvxpy.installed_solvers()``, asked once per process (it costs about a millisecond)."""
     global _INSTALLED
     if _INSTALLED is None:
+        import cvxpy as cp
+
         _INSTALLED = list(cp.installed_solvers())
     return _INSTALLED
+
+
+def _clarabel_installed() -> bool:
+    """Whether Clarabel imports (what puts ``"CLARABEL"`` in cvxpy's installed solvers)."""
+    global _CLARABEL
+    if _CLARABEL is None:
+        try:
+            import clarabel  # noqa: F401
+        except ImportError:
+            _CLARABEL = False
+        else:
+            _CLARABEL = True
+    return _CLARABEL
+
+
+_CLARABEL: bool | None = None
 
 
 def check_solver(solver) -> str:
@@ -102,6 +125,8 @@ def check_solver(solver) -> str:
             f"solver must be a string naming a cvxpy solver, got {type(solver).__name__}"
         )
     name = solver.upper()
+    if name == "CLARABEL" and _clarabel_installed():  # no cvxpy import for the default
+        return name
     installed = installed_solvers()
     if name not in installed:
         raise ValueError(
@@ -177,6 +202,8 @@ def solve(
         On a solver exception or a status that is neither a solution nor a proof of
         infeasibility.
     """
+    import cvxpy as cp
+
     t0 = time.perf_counter()
     try:
         with warnings.catch_warnings():

@@ -7,19 +7,29 @@ Kept apart from the designs that use it (as python-control keeps ``mateqn.py`` a
 
 and its maximal solution is the largest ``P`` of the LMI
 ``[[AᵀPA − P + W, AᵀPB], [BᵀPA, BᵀPB/γ]] ⪰ 0`` (Schur complement).
+
+With Clarabel (the default solver) the SDP is handed to Clarabel directly, in the very data
+layout cvxpy's interface produces for the DPP problem of :func:`_mare_problem` (entry by
+entry, signs of zeros included), with cvxpy's settings and status table: the solution is the
+cvxpy route's to the bit (``tests/synthesis/test_mare_clarabel.py``), and the Riccati design
+imports no cvxpy (about 1 s of start-up, issue 16.1). Other solvers go through cvxpy.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from . import lmi
 from ._checks import as_array, check_choice, check_int, check_real, check_type
 from .errors import InfeasibleDesignError, SolverError
 from .model import PlatoonModel
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 __all__ = ["mare_closed_form", "mare_residual", "solve_mare"]
 
@@ -179,6 +189,113 @@ _MARE_CACHE: dict = {}
 _ILL_CONDITIONED = 1e8
 
 
+def _basis(n: int) -> list[np.ndarray]:
+    """The symmetric unit basis ``E_k`` of ``n×n`` matrices (``(a, b)``, ``a ≤ b``, row-wise)."""
+    basis = []
+    for a in range(n):
+        for b in range(a, n):
+            E = np.zeros((n, n))
+            E[a, b] = E[b, a] = 1.0
+            basis.append(E)
+    return basis
+
+
+#: cvxpy's status for each Clarabel status (its Clarabel interface's ``STATUS_MAP``).
+_CLARABEL_STATUS = {
+    "Solved": "optimal",
+    "PrimalInfeasible": "infeasible",
+    "DualInfeasible": "unbounded",
+    "AlmostSolved": "optimal_inaccurate",
+    "AlmostPrimalInfeasible": "infeasible_inaccurate",
+    "AlmostDualInfeasible": "unbounded_inaccurate",
+    "MaxIterations": "user_limit",
+    "MaxTime": "user_limit",
+    "NumericalError": "solver_error",
+    "InsufficientProgress": "solver_error",
+    "Unsolved": "solver_error",
+}
+_HALF_SQRT2 = math.sqrt(0.5)
+#: Solve with Clarabel directly (``False``: through cvxpy; the tests compare the two).
+_DIRECT = True
+
+
+def _svec_rows(Ms: list[np.ndarray]) -> np.ndarray:
+    """``svec`` of each symmetric part ``(M + Mᵀ)/2`` as columns: the upper triangle column by
+    column, off-diagonal entries times ``√2`` (Clarabel's ``PSDTriangleConeT``), computed as
+    cvxpy computes them (``√½·M_ij + √½·M_ji``), so the data are cvxpy's to the bit."""
+    k = Ms[0].shape[0]
+    rows = []
+    for j in range(k):
+        for i in range(j + 1):
+            if i == j:
+                rows.append([M[i, i] for M in Ms])
+            else:
+                rows.append([_HALF_SQRT2 * M[i, j] + _HALF_SQRT2 * M[j, i] for M in Ms])
+    return np.array(rows, dtype=float)
+
+
+def _clarabel_data(M0: np.ndarray, Ms: list[np.ndarray], basis: list[np.ndarray]):
+    """``(A, b, q, cones)`` of ``max tr P̃ s.t. M0 + Σ p_k M_k ⪰ 0, Σ p_k E_k ⪰ 0`` in the form
+    ``min qᵀx, b − Ax ∈ K`` with the layout cvxpy's Clarabel interface produces for the DPP
+    problem of :func:`_mare_problem` (checked entry by entry, signs of zeros included, in
+    ``tests/synthesis/test_mare_clarabel.py``)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    k = len(basis)
+    top = -_svec_rows(Ms)  # every LMI entry depends on every p_k: a dense block
+    b_top = _svec_rows([M0])[:, 0]
+    low = -_svec_rows(basis)
+    low_rows, low_cols = np.nonzero(low)
+    n_top = top.shape[0]
+    rows = np.concatenate([np.tile(np.arange(n_top), k), n_top + low_rows])
+    cols = np.concatenate([np.repeat(np.arange(k), n_top), low_cols])
+    vals = np.concatenate([top.T.ravel(), low[low_rows, low_cols]])
+    A = sp.csc_array((vals, (rows, cols)), shape=(n_top + low.shape[0], k))
+    A.sort_indices()
+    b = np.concatenate([b_top, np.zeros(low.shape[0])])
+    q = np.array([-1.0 if np.trace(E) else 0.0 for E in basis])
+    n = basis[0].shape[0]
+    cones = [clarabel.PSDTriangleConeT(Ms[0].shape[0]), clarabel.PSDTriangleConeT(n)]
+    return A, b, q, cones
+
+
+def _solve_clarabel(M0, Ms, basis, *, what: str):
+    """The MARE SDP through Clarabel directly (no cvxpy import): the data, settings and status
+    of :func:`lmi.solve` on the DPP problem, so ``p`` is the same to the bit.
+
+    Returns ``(ok, status, seconds, p)`` as :func:`lmi.solve` (plus the solution)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    t0 = time.perf_counter()
+    A, b, q, cones = _clarabel_data(M0, Ms, basis)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    k = q.size
+    P = sp.triu(sp.csc_array((k, k))).tocsc()
+    try:
+        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    except Exception as exc:  # what cvxpy would report as a solver failure
+        raise SolverError(f"CLARABEL failed while solving {what}: {exc}") from exc
+    status = _CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    dt = time.perf_counter() - t0
+    if status == "solver_error":
+        raise SolverError(
+            f"CLARABEL failed while solving {what}: Solver 'CLARABEL' failed. Try another "
+            "solver, or solve with verbose=True for more information."
+        )
+    bucket = lmi.classify(status)
+    if bucket == "optimal":
+        return True, status, dt, np.asarray(sol.x, dtype=float)
+    if bucket == "inaccurate":
+        lmi.warn_inaccurate("CLARABEL", what)
+        return True, status, dt, np.asarray(sol.x, dtype=float)
+    if bucket == "infeasible":
+        return False, status, dt, None
+    raise SolverError(f"CLARABEL returned status {status!r} for {what}")
+
+
 def _mare_problem(n: int, m: int):
     """DPP form of the MARE SDP for ``n`` states and ``m`` inputs, compiled once per shape.
 
@@ -188,15 +305,12 @@ def _mare_problem(n: int, m: int):
     Each term is a scalar variable times a parameter: DPP, so cvxpy compiles the problem
     once and every later solve only rewrites the data.
     """
+    import cvxpy as cp
+
     key = (n, m)
     if key in _MARE_CACHE:
         return _MARE_CACHE[key]
-    basis = []
-    for a in range(n):
-        for b in range(a, n):
-            E = np.zeros((n, n))
-            E[a, b] = E[b, a] = 1.0
-            basis.append(E)
+    basis = _basis(n)
     k = len(basis)
     p = cp.Variable(k)
     C = [cp.Parameter((n + m, n + m)) for _ in range(k)]
@@ -251,16 +365,23 @@ def _mare_sdp_once(model, xi, W, solver, P_ref):
         R = lin(P_ref)
         R[:n, :n] += W
         D = np.diag(1.0 / np.sqrt(np.maximum(np.abs(np.diag(R)), 1e-300)))
-    prob, p, C, C0, basis = _mare_problem(n, m)
+    basis = _basis(n)
     Wb = np.zeros((n + m, n + m))
     Wb[:n, :n] = W
-    _set_value(C0, D @ Wb @ D)
-    for Ck, E in zip(C, basis, strict=True):
-        _set_value(Ck, D @ lin(S @ E @ S) @ D)
-    ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+    M0 = D @ Wb @ D
+    Ms = [D @ lin(S @ E @ S) @ D for E in basis]
+    if solver == "CLARABEL" and _DIRECT:
+        ok, status, dt, pv = _solve_clarabel(M0, Ms, basis, what="the MARE (14) SDP")
+    else:
+        prob, p, C, C0, _ = _mare_problem(n, m)
+        _set_value(C0, M0)
+        for Ck, Mk in zip(C, Ms, strict=True):
+            _set_value(Ck, Mk)
+        ok, status, dt = lmi.solve(prob, solver, what="the MARE (14) SDP")
+        pv = p.value
     if not ok:
         return None, status, dt
-    Pt = sum(v * E for v, E in zip(p.value, basis, strict=True))
+    Pt = sum(v * E for v, E in zip(pv, basis, strict=True))
     Pv = S @ Pt @ S
     return 0.5 * (Pv + Pv.T), status, dt
 

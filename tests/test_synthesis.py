@@ -386,20 +386,26 @@ def test_solver_failure_is_typed(bd6, monkeypatch):
         design_gains(bd6, method="lmi")
 
 
-def test_solver_inaccurate_warns(bd6, monkeypatch):
+@pytest.mark.parametrize("route", ["cvxpy", "clarabel_direct"])
+def test_solver_inaccurate_warns(bd6, monkeypatch, route):
     import cvxpy as cp
 
-    from platoon_design import SolverInaccurateWarning
+    from platoon_design import SolverInaccurateWarning, mare
 
-    real = cp.Problem.solve
+    if route == "cvxpy":  # the route of other solvers
+        real = cp.Problem.solve
 
-    def inaccurate(self, *a, **k):
-        out = real(self, *a, **k)
-        if self.status == cp.OPTIMAL:
-            self._status = cp.OPTIMAL_INACCURATE
-        return out
+        def inaccurate(self, *a, **k):
+            out = real(self, *a, **k)
+            if self.status == cp.OPTIMAL:
+                self._status = cp.OPTIMAL_INACCURATE
+            return out
 
-    monkeypatch.setattr(cp.Problem, "solve", inaccurate)
+        monkeypatch.setattr(mare, "_DIRECT", False)
+        monkeypatch.setattr(cp.Problem, "solve", inaccurate)
+    else:  # Clarabel called directly (no cvxpy): its "Solved" read as "AlmostSolved"
+        table = {**mare._CLARABEL_STATUS, "Solved": cp.OPTIMAL_INACCURATE}
+        monkeypatch.setattr(mare, "_CLARABEL_STATUS", table)
     with pytest.warns(SolverInaccurateWarning):
         d = design_gains(bd6, xi=XI_PAPER)
     np.testing.assert_allclose(d.K, [[0.125942, 2.525188]], atol=5e-7)

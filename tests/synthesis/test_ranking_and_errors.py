@@ -48,12 +48,13 @@ def test_rank_errors():
 
 
 def test_riccati_solver_error_mentions_long_platoons_only_when_ill_conditioned(monkeypatch):
-    from platoon_design import lmi
+    from platoon_design import lmi, mare
 
     def boom(*a, **k):
         raise SolverError("CLARABEL failed while solving the MARE (14) SDP: mocked")
 
-    monkeypatch.setattr(lmi, "solve", boom)
+    monkeypatch.setattr(lmi, "solve", boom)  # the cvxpy route (other solvers)
+    monkeypatch.setattr(mare, "_solve_clarabel", boom)  # Clarabel's direct route
     with pytest.raises(SolverError) as exc:
         design_gains(Topology.bidirectional(6), xi=0.98**0.5)
     assert "long platoons" not in str(exc.value) and "mocked" in str(exc.value)
