@@ -2,7 +2,8 @@
 
 Each command runs ``--repeats`` times as a fresh process (``python -m platoon_design.cli``,
 what the ``platoon-design`` script runs); the baseline, ``python -c pass``, and
-``python -c "import cvxpy"`` (the floor of any command that solves an SDP through cvxpy) run
+``python -c "import cvxpy"`` (the floor of any command that solves an SDP through cvxpy; the
+Riccati ``design`` hands its SDP to Clarabel directly and does not import cvxpy) run
 as often in the same session, interleaved, so background load affects all alike. Printed: the
 minimum and the median wall time of each, the minimum's ratio to the baseline's, and the
 targets of issue 16.1 (``--help`` < 0.5 s, a small ``design`` < 1.5 s), judged on the minimum
