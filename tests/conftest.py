@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -56,3 +58,27 @@ def full_closed_loop(topology: Topology, model: PlatoonModel, K) -> np.ndarray:
     """Dense 2N×2N closed loop I⊗A − H⊗BK (independent reference, small N only)."""
     K = np.asarray(K, dtype=float).reshape(1, 2)
     return np.kron(np.eye(topology.n), model.A) - np.kron(topology.H, model.B @ K)
+
+
+@pytest.fixture
+def loaded_after():
+    """``loaded_after(code, modules)``: run ``code`` in a fresh interpreter (stdout silenced,
+    ``SystemExit`` caught, as after ``--help``) and return which of ``modules`` it imported."""
+
+    def run(code: str, modules: list[str]) -> list[bool]:
+        script = (
+            "import contextlib, io, sys\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    try:\n"
+            + "".join(f"        {line}\n" for line in code.splitlines())
+            + "    except SystemExit:\n"
+            "        pass\n"
+            f"print(*[m in sys.modules for m in {modules!r}])\n"
+        )
+        r = subprocess.run(
+            [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+        )
+        assert r.returncode == 0, r.stderr
+        return [w == "True" for w in r.stdout.split()]
+
+    return run

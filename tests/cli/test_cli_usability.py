@@ -63,22 +63,11 @@ def test_flags_follow_the_schema_and_the_api():
             assert name in SCHEMA[section], flag
 
 
-def test_top_level_help_does_not_load_the_configuration_layer():
+def test_top_level_help_does_not_load_the_configuration_layer(loaded_after):
     """16.1: ``platoon-design --help`` builds its parser without the config schema (and
     therefore without the API modules the schema imports); timings: benchmarks/bench_cli.py."""
-    code = (
-        "import sys, contextlib, io\n"
-        "from platoon_design import cli\n"
-        "with contextlib.redirect_stdout(io.StringIO()):\n"
-        "    try:\n"
-        "        cli.main(['--help'])\n"
-        "    except SystemExit:\n"
-        "        pass\n"
-        "print('platoon_design.config' in sys.modules, 'platoon_design.sweep' in sys.modules)\n"
-    )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["False", "False"]
+    code = "from platoon_design import cli\ncli.main(['--help'])"
+    assert loaded_after(code, ["platoon_design.config", "platoon_design.sweep"]) == [False] * 2
 
 
 @pytest.mark.parametrize(
@@ -158,22 +147,11 @@ def test_command_parser_imports_only_what_the_command_runs():
 
 
 @pytest.mark.parametrize("command", ["design", "trigger", "simulate", "mitigate", "sweep"])
-def test_command_help_loads_no_solver(command):
+def test_command_help_loads_no_solver(command, loaded_after):
     """16.1: a command's ``--help`` reads the API defaults from the source (``ast``), so it
     imports neither cvxpy nor scipy.linalg (timings: benchmarks/bench_cli.py)."""
-    code = (
-        "import sys, contextlib, io\n"
-        "from platoon_design import cli\n"
-        "with contextlib.redirect_stdout(io.StringIO()):\n"
-        "    try:\n"
-        f"        cli.main([{command!r}, '--help'])\n"
-        "    except SystemExit:\n"
-        "        pass\n"
-        "print('cvxpy' in sys.modules, 'scipy.linalg' in sys.modules)\n"
-    )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["False", "False"]
+    code = f"from platoon_design import cli\ncli.main([{command!r}, '--help'])"
+    assert loaded_after(code, ["cvxpy", "scipy.linalg"]) == [False, False]
 
 
 def test_help_defaults_read_from_source_equal_the_signatures():

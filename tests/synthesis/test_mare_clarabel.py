@@ -10,7 +10,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from platoon_design import PlatoonModel, lmi, mare
+from platoon_design import PlatoonModel, mare
 
 
 def _cvxpy_data(M0, Ms, n, m):
@@ -66,28 +66,12 @@ def test_solution_equals_the_cvxpy_route_to_the_bit(model, xi, W, monkeypatch):
 def test_status_table_is_cvxpys():
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
-    assert mare._CLARABEL_STATUS == CLARABEL.STATUS_MAP
-    assert lmi.OPTIMAL_STATUSES == {cp.OPTIMAL}
-    assert lmi.INACCURATE_STATUSES == {cp.OPTIMAL_INACCURATE}
-    assert lmi.INFEASIBLE_STATUSES == {
-        cp.INFEASIBLE,
-        cp.INFEASIBLE_INACCURATE,
-        cp.UNBOUNDED,
-        cp.UNBOUNDED_INACCURATE,
-    }
+    assert mare._CLARABEL_STATUS == CLARABEL.STATUS_MAP  # lmi's buckets: tests/test_lmi.py
 
 
-def test_design_imports_no_cvxpy():
+def test_design_imports_no_cvxpy(loaded_after):
     """The Riccati design of the paper's model loads neither cvxpy nor its solver chain."""
-    import subprocess
-    import sys
-
     code = (
-        "import sys\n"
-        "from platoon_design import Topology, design_gains\n"
-        "gd = design_gains(Topology.bidirectional(6))\n"
-        "print('cvxpy' in sys.modules, gd.kv > 0)\n"
+        "from platoon_design import Topology, design_gains\ndesign_gains(Topology.bidirectional(6))"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["False", "True"]
+    assert loaded_after(code, ["cvxpy", "clarabel"]) == [False, True]
