@@ -48,8 +48,8 @@ def fill(template: str, values: dict, *, number=fmt) -> str:
 
     Examples
     --------
-    >>> fill("{a}; {a:2}; {a:.1f}; {b}; {{b}}", {"a": 3.14159, "b": "text"})
-    '3.14159; 3.1; 3.1; text; {b}'
+    >>> fill("{a}; {a:2}; {a:.1f}; {b}; {{b}}", {"a": 2 / 3, "b": "text"})
+    '0.666667; 0.67; 0.7; text; {b}'
     """
     return _Cells(number).vformat(template, (), values)
 
