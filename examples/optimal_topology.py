@@ -167,31 +167,18 @@ def part1() -> dict:
     )
 
     # simulation: attack from 40 s (step 200), switch at 43 s (step 215), 100 s
-    steps = 500
-    x0 = np.array([[100, 12], [65, 10], [40, 8], [11, 6], [0, 4], [-20, 2], [-25, 0]], float)
-    attack = (AttackSequence(((200, steps),), steps), GainAttack(attacked_kv=kv_att))
+    # simulate's default initial state is the paper's (paper_initial_state())
     trig = PeriodicTrigger()
-    no_switch = simulate(bd, design, trigger=trig, attack=attack, steps=steps, initial_state=x0)
-    switched = simulate(
-        bd,
-        design,
-        trigger=trig,
-        attack=attack,
-        steps=steps,
-        initial_state=x0,
-        switch=TopologySwitch(215, res.topology),
-    )
-    long_steps = 1500
-    attack_long = (AttackSequence(((200, long_steps),), long_steps), GainAttack(attacked_kv=kv_att))
-    switched_long = simulate(
-        bd,
-        design,
-        trigger=trig,
-        attack=attack_long,
-        steps=long_steps,
-        initial_state=x0,
-        switch=TopologySwitch(215, res.topology),
-    )
+    switch = TopologySwitch(215, res.topology)
+
+    def run(horizon: int, switch=None):
+        attack = (AttackSequence(((200, horizon),), horizon), GainAttack(attacked_kv=kv_att))
+        return simulate(bd, design, trigger=trig, attack=attack, steps=horizon, switch=switch)
+
+    steps, long_steps = 500, 1500
+    no_switch = run(steps)
+    switched = run(steps, switch=switch)
+    switched_long = run(long_steps, switch=switch)
     print("  simulation (time-triggered broadcasts, control every step), max_i |v_i − v_0| (m/s):")
     at = [40, 43, 60, 80, 100]
     table(
