@@ -50,6 +50,21 @@ def best_of(fn, repeats: int) -> tuple[float, object]:
     return best, out
 
 
+def dwell_12(loops):
+    """The dwell certificate of the class D(12, ·) at σ = 0 (the benchmarks' fixed options)."""
+    return _certify_dwell(
+        loops,
+        12,
+        88,
+        lift=1,
+        sigma=0.0,
+        solver="CLARABEL",
+        max_gap=4096,
+        segment=8,
+        stats=_Stats(),
+    )
+
+
 def _core_rows(bench, gd, loops, budget, ref) -> None:
     """The bounds of the bracket one by one on the paper's platoon (σ = 0)."""
     bench(
@@ -59,17 +74,7 @@ def _core_rows(bench, gd, loops, budget, ref) -> None:
     )
     bench(
         "dwell certificate, sigma = 0",
-        lambda: _certify_dwell(
-            loops,
-            12,
-            88,
-            lift=1,
-            sigma=0.0,
-            solver="CLARABEL",
-            max_gap=4096,
-            segment=8,
-            stats=_Stats(),
-        ),
+        lambda: dwell_12(loops),
         lambda o: f"D(12, {o[0]}): budget {12 / (12 + o[0]):.4f}",
     )
     bench(
@@ -133,17 +138,7 @@ def _slow_rows(bench, gd, topo, Kg) -> None:
     )
     bench(
         "dwell certificate, sigma = 0, full 2N form",
-        lambda: _certify_dwell(
-            full_loops(topo, gd.model, gd.K, Kg, np.ones(6, dtype=bool)),
-            12,
-            88,
-            lift=1,
-            sigma=0.0,
-            solver="CLARABEL",
-            max_gap=4096,
-            segment=8,
-            stats=_Stats(),
-        ),
+        lambda: dwell_12(full_loops(topo, gd.model, gd.K, Kg, np.ones(6, dtype=bool))),
         lambda o: f"D(12, {o[0]})",
         repeats=1,
     )

@@ -40,6 +40,7 @@ __all__ = [
     "INFEASIBLE_STATUSES",
     "OPTIMAL_STATUSES",
     "SolverStats",
+    "act_on",
     "check_solver",
     "classify",
     "generalized_max_eig",
@@ -213,16 +214,39 @@ def solve(
     except cp.error.SolverError as exc:
         raise SolverError(f"{solver} failed while solving {what}: {exc}") from exc
     dt = time.perf_counter() - t0
-    status = problem.status
+    return act_on(problem.status, solver, what=what, warn=warn), problem.status, dt
+
+
+def act_on(status: str | None, solver: str, *, what: str, warn: bool = True) -> bool:
+    """What a status means for the caller: ``True`` with a solution (an inaccurate one with a
+    :class:`SolverInaccurateWarning` when ``warn``), ``False`` for a proof of infeasibility or
+    unboundedness; :class:`SolverError` for anything else.
+
+    Parameters
+    ----------
+    status : str or None
+        A cvxpy status string.
+    solver : str
+        Solver name, for the messages.
+    what : str
+        Human-readable name of the problem.
+    warn : bool, default True
+        Warn on an inaccurate solution.
+
+    Examples
+    --------
+    >>> act_on("optimal", "CLARABEL", what="a test"), act_on("infeasible", "CLARABEL", what="a test")
+    (True, False)
+    """
     bucket = classify(status)
     if bucket == "optimal":
-        return True, status, dt
+        return True
     if bucket == "inaccurate":
         if warn:
             warn_inaccurate(solver, what)
-        return True, status, dt
+        return True
     if bucket == "infeasible":
-        return False, status, dt
+        return False
     raise SolverError(f"{solver} returned status {status!r} for {what}")
 
 

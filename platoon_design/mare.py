@@ -285,15 +285,8 @@ def _solve_clarabel(M0, Ms, basis, *, what: str):
             f"CLARABEL failed while solving {what}: Solver 'CLARABEL' failed. Try another "
             "solver, or solve with verbose=True for more information."
         )
-    bucket = lmi.classify(status)
-    if bucket == "optimal":
-        return True, status, dt, np.asarray(sol.x, dtype=float)
-    if bucket == "inaccurate":
-        lmi.warn_inaccurate("CLARABEL", what)
-        return True, status, dt, np.asarray(sol.x, dtype=float)
-    if bucket == "infeasible":
-        return False, status, dt, None
-    raise SolverError(f"CLARABEL returned status {status!r} for {what}")
+    ok = lmi.act_on(status, "CLARABEL", what=what)
+    return ok, status, dt, np.asarray(sol.x, dtype=float) if ok else None
 
 
 def _mare_problem(n: int, m: int):

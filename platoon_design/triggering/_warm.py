@@ -131,25 +131,26 @@ class _WarmStarts:
     the search)."""
 
     def _hint_search(self):
-        """The plain aggregated search of the same design (decay only for a partial attack)."""
+        """The plain aggregated search of the same design (no attack, or a full one)."""
         fam = self.fam
-        attack = fam.attack
-        if attack is not None:
-            mask = attack.target_mask(fam.gd.topology.n)
-            if mask.any() and not mask.all():
-                attack = None  # the growth has no aggregated form; the decay (gain K) does
         agg = _Family(
-            fam.gd, attack, "aggregated", fam.scheme, fam.rho, fam.vartheta, fam.theta, fam.solver
+            fam.gd,
+            fam.attack,
+            "aggregated",
+            fam.scheme,
+            fam.rho,
+            fam.vartheta,
+            fam.theta,
+            fam.solver,
         )
         return type(self)(agg, self.tol)
 
-    def _hint(self, what: str, *args, growth: bool = True):
+    def _hint(self, what: str, *args):
         """``getattr(aggregated search, what)(*args)``, or ``None`` (no hint, or it failed)."""
-        h = self.hint
-        if h is None or (growth and self.fam.attack is not None and h.fam.attack is None):
+        if self.hint is None:
             return None
         try:
-            return getattr(h, what)(*args)
+            return getattr(self.hint, what)(*args)
         except (InfeasibleDesignError, SolverError):
             return None
 
@@ -158,7 +159,7 @@ class _WarmStarts:
         in steps ``width·4^k`` (``k < 7``) where the solver does not confirm it (accuracy of
         the ``4N×4N`` LMI). Returns the certified solution (or ``None``) and the uncertified
         margins ``(α, t, False)``."""
-        h = self._hint("max_alpha", sigma, growth=False)
+        h = self._hint("max_alpha", sigma)
         if h is None:
             return None, []
         a, pts = h[1]["at"][0], []

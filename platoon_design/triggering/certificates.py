@@ -315,10 +315,7 @@ def _certify(
         multipliers = _auto_multipliers(gain_design.topology, mask)
 
     fam = _Family(gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
-    # the aggregated hints bracket a full attack's searches; a partial attack has only the decay
-    # hint, which measured slower than the plain bisection (2.7 -> 3.5 s on BDL N = 6)
-    full = mask is None or bool(mask.all())
-    search = _Search(fam, tol, warm=warm and full)
+    search = _Search(fam, tol, warm=warm)
 
     if objective == "max_decay":
         alpha, sol = search.max_alpha(sigma)

@@ -43,8 +43,11 @@ class _Search(_WarmStarts):
 
     def __init__(self, fam: _Family, tol: float, *, warm: bool = False):
         self.fam, self.tol = fam, tol
-        #: warm route (module docstring): per-vehicle families only
-        self.warm = bool(warm) and fam.kind == "per_vehicle"
+        #: warm route (:mod:`._warm`): per-vehicle families under no attack or a full one (a
+        #: partial attack has only a decay hint, which measured slower: 2.7 -> 3.5 s, BDL N = 6)
+        n = fam.gd.topology.n
+        full = fam.attack is None or bool(fam.attack.target_mask(n).all())
+        self.warm = bool(warm) and fam.kind == "per_vehicle" and full
         self._levels: dict = {}  # σ -> index of the growth level certified there
         self.stats = {
             "num_solves": 0,
