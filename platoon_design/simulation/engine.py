@@ -47,7 +47,6 @@ from ._plan import (
     check_memory,
     simulate_bytes,
 )
-from ._stepper import _Stepper as _Stepper  # re-exported: the step lives in _stepper
 from .initial import _initial, paper_initial_state, random_initial_state
 from .lti import _simulate_periodic
 from .triggers import PeriodicTrigger

@@ -19,7 +19,7 @@ from platoon_design.simulation import (
     StaticTrigger,
     TopologySwitch,
     _kernel,
-    engine,
+    _stepper,
     random_initial_state,
     simulate,
     simulate_batch,
@@ -153,13 +153,13 @@ def test_kernel_is_used_and_fallback_covered(monkeypatch):
     topo = Topology.bidirectional(6)
     K = design_gains(topo, xi=0.98**0.5).K
     calls = []
-    real = engine._Stepper.step
+    real = _stepper._Stepper.step
 
     def spy(self, *args):
         calls.append(1)
         return real(self, *args)
 
-    monkeypatch.setattr(engine._Stepper, "step", spy)
+    monkeypatch.setattr(_stepper._Stepper, "step", spy)
     monkeypatch.setattr(_kernel, "ENABLED", True)
     simulate(topo, K, trigger=StaticTrigger(1e-3), steps=20)
     simulate_batch(topo, K, trigger=StaticTrigger(1e-3), steps=20, scenarios=4, rng=0)
