@@ -44,7 +44,6 @@ Input validation and parsing live in ``platoon_design._topology_parse``.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -54,13 +53,13 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from . import _eigen, _serial
+from . import _eigen, _memory, _serial
 from . import _topology_parse as _parse
 from ._checks import check_int
 from ._eigen import _frozen
 from ._eigen import _max_eig_banded as _max_eig_banded  # re-exported (graph_certificates)
 from ._topology_parse import _fmt_list
-from .errors import NotSupportedError, TopologyError
+from .errors import NotSupportedError, ResourceLimitError, TopologyError
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -300,6 +299,46 @@ class Topology(_serial.Record):
             return all(i < j for i, j in self.links)
         return not any(i != 0 for i, _ in self.links)
 
+    @cached_property
+    def topological_order(self) -> tuple[int, ...] | None:
+        """Rows of ``H`` in an order that makes it lower triangular, or ``None`` (a cycle).
+
+        Directed topologies: a topological order of the follower graph (Kahn's algorithm,
+        the smallest label first), as 0-based indices into ``H`` (follower ``j`` is index
+        ``j − 1``): with ``o`` this tuple, ``H[o][:, o]`` is lower triangular. It is the
+        identity exactly when :attr:`is_lower_triangular`, and PF, PLF, TPF and TPLF with
+        any labelling get back their natural labelling (their order is unique). ``None``
+        when the follower graph has a cycle. An undirected topology: the identity when ``H``
+        is diagonal, else ``None``.
+
+        Examples
+        --------
+        >>> Topology.from_edges(3, [(0, 2), (2, 3), (3, 1)], directed=True).topological_order
+        (1, 2, 0)
+        """
+        import heapq
+
+        n = self.n
+        if not self.directed:
+            return tuple(range(n)) if self.is_lower_triangular else None
+        succ: list[list[int]] = [[] for _ in range(n)]
+        indeg = [0] * n
+        for i, j in self.links:
+            if i:
+                succ[i - 1].append(j - 1)
+                indeg[j - 1] += 1
+        ready = [k for k in range(n) if not indeg[k]]
+        heapq.heapify(ready)
+        order = []
+        while ready:
+            k = heapq.heappop(ready)
+            order.append(k)
+            for s in succ[k]:
+                indeg[s] -= 1
+                if not indeg[s]:
+                    heapq.heappush(ready, s)
+        return tuple(order) if len(order) == n else None
+
     @property
     def follower_links(self) -> tuple[tuple[int, int], ...]:
         """Links between followers only."""
@@ -491,12 +530,16 @@ class Topology(_serial.Record):
         )
 
 
+class _TopologySizeError(ResourceLimitError, TopologyError):
+    """A topology too large for the memory this process may use: a
+    :class:`~platoon_design.errors.ResourceLimitError` (the documented type), and still a
+    :class:`~platoon_design.errors.TopologyError` for callers who caught that before."""
+
+
 def _memory_budget() -> int:
-    """Half the physical memory available now (bytes), or 4 GiB when unknown."""
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")) // 2
-    except (ValueError, OSError, AttributeError):
-        return 4 << 30
+    """Half the memory this process may still allocate (bytes): physical memory, its own
+    ``RLIMIT_AS``/``RLIMIT_DATA`` and its cgroup's limit (:mod:`platoon_design._memory`)."""
+    return _memory.memory_budget()
 
 
 def _check_size(name: str, n, n_links: int) -> int:
@@ -505,7 +548,7 @@ def _check_size(name: str, n, n_links: int) -> int:
     need = int(n_links) * _BYTES_PER_LINK
     budget = _memory_budget()
     if need > budget:
-        raise TopologyError(
+        raise _TopologySizeError(
             f"{name}={n} followers need about {need / 2**30:.3g} GiB for {n_links} links "
             f"(≈ {_BYTES_PER_LINK} B each), more than half the available memory "
             f"({budget / 2**30:.3g} GiB)"
