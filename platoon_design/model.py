@@ -24,13 +24,14 @@ Conventions
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as sla
 
 from ._checks import as_array, check_real
-from .errors import ModelError
+from .errors import ModelError, SerializationError
 
 __all__ = ["KINDS", "MAX_SAMPLING_TIME", "PlatoonModel"]
 
@@ -85,6 +86,51 @@ def _check_stabilisable(A: np.ndarray, B: np.ndarray) -> None:
             )
 
 
+def _reference(kind: str, T: float, tau: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The matrices that define the family ``kind`` at ``T`` (and ``tau`` for ``"lag"``)."""
+    if kind == "euler":
+        return np.array([[1.0, T], [0.0, 1.0]]), np.array([[0.0], [T]])
+    if kind == "zoh":
+        return np.array([[1.0, T], [0.0, 1.0]]), np.array([[T * T / 2.0], [T]])
+    tau = float(tau)
+    Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau]])
+    Bc = np.array([[0.0], [0.0], [1.0 / tau]])
+    return _zoh(Ac, Bc, T)
+
+
+def _family_matrices(kind: str, T: float, tau, A: np.ndarray, B: np.ndarray):
+    """The family's own matrices when ``(A, B)`` are them (to rounding), a typed error otherwise.
+
+    A ``kind`` label is never taken on trust: the closed forms of the paper hold for the Euler
+    double integrator only, so a label that does not match its matrices is refused.
+    """
+    RA, RB = _reference(kind, T, tau)
+    rtol = 1e-12 if kind != "lag" else 1e-9
+    if A.shape == RA.shape and B.shape == RB.shape:
+        scale = max(1.0, float(np.abs(RA).max()), float(np.abs(RB).max()))
+        gap = max(float(np.abs(A - RA).max()), float(np.abs(B - RB).max()))
+        if gap <= rtol * scale:
+            return RA, RB
+        detail = f"largest entry difference {gap:.3g}"
+    else:
+        detail = f"shapes A {A.shape}, B {B.shape} instead of {RA.shape}, {RB.shape}"
+    extra = f", tau={tau:g}" if kind == "lag" else ""
+    raise ModelError(
+        f"kind={kind!r} does not match the given A and B ({detail} from the {kind!r} model at "
+        f"sampling_time={T:g}{extra}); use kind='custom' (PlatoonModel.from_matrices) for "
+        "other matrices"
+    )
+
+
+def _compact(a: np.ndarray) -> str:
+    """``[[1, 0.2], [0, 1]]``: a matrix in a few characters (6 significant digits)."""
+    return "[" + ", ".join("[" + ", ".join(f"{x:.6g}" for x in row) + "]" for row in a) + "]"
+
+
+#: Keys of :meth:`PlatoonModel.to_dict`.
+_KEYS = ("sampling_time", "kind", "A", "B", "tau")
+
+
 @dataclass(frozen=True, eq=False)
 class PlatoonModel:
     """Sampled LTI vehicle ``x(t+1) = A x(t) + B u(t)`` shared by every vehicle.
@@ -101,14 +147,17 @@ class PlatoonModel:
     B : array_like, shape (n, m), optional
         Input matrix (a 1-D array is one input column).
     kind : {"euler", "zoh", "lag", "custom"}, optional
-        Family label (set by the constructors; ``"custom"`` when ``A``, ``B`` are given).
+        Family label (set by the constructors; ``"custom"`` when ``A``, ``B`` are given
+        without it). With ``A`` and ``B``, a family other than ``"custom"`` is checked against
+        them: the matrices must be that family's at ``sampling_time`` (and ``tau``).
     tau : float, optional
         Actuator time constant of the ``"lag"`` family (seconds).
 
     Raises
     ------
     ModelError
-        Wrong shapes, non-finite entries, or ``(A, B)`` not stabilisable.
+        Wrong shapes, non-finite entries, ``(A, B)`` not stabilisable, or ``kind`` not the
+        family of the given ``A`` and ``B``.
 
     Examples
     --------
@@ -169,6 +218,8 @@ class PlatoonModel:
             check_real("tau", self.tau, low=0.0, low_open=True)
         elif self.tau is not None:
             raise ValueError("tau applies to kind='lag' only")
+        if kind != "custom" and (self.A is not None or self.B is not None):
+            A, B = _family_matrices(kind, T, self.tau, A, B)
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
             raise ModelError("A and B must be finite (sampling_time too large for the model?)")
         _check_stabilisable(A, B)
@@ -326,13 +377,24 @@ class PlatoonModel:
         if self.kind == "euler":
             return f"PlatoonModel(sampling_time={self.sampling_time!r})"
         extra = f", tau={self.tau!r}" if self.tau is not None else ""
+        if self.kind == "custom":  # a general model: its matrices define it
+            if self.A.size + self.B.size <= 30:
+                extra += f", A={_compact(self.A)}, B={_compact(self.B)}"
+            else:
+                extra += (
+                    f", A=<{self.n_states}x{self.n_states}>, B=<{self.B.shape[0]}x{self.n_inputs}>"
+                )
         return (
-            f"PlatoonModel(sampling_time={self.sampling_time!r}, kind={self.kind!r}{extra}, "
-            f"n_states={self.n_states}, n_inputs={self.n_inputs})"
+            f"PlatoonModel(sampling_time={self.sampling_time!r}, kind={self.kind!r}, "
+            f"n_states={self.n_states}, n_inputs={self.n_inputs}{extra})"
         )
 
     def to_dict(self) -> dict:
-        """JSON-serialisable representation (the paper's model: the sampling time only)."""
+        """JSON-serialisable representation: everything that defines the model.
+
+        The paper's model is its sampling time alone (``{"sampling_time": T}``, the format
+        every version wrote); any other family adds ``kind``, ``A``, ``B`` (and ``tau``).
+        """
         if self.kind == "euler":
             return {"sampling_time": self.sampling_time}
         out = {
@@ -347,14 +409,53 @@ class PlatoonModel:
 
     @classmethod
     def from_dict(cls, data: dict) -> PlatoonModel:
-        """Inverse of :meth:`to_dict`."""
-        if not isinstance(data, dict):
-            raise TypeError(f"data must be a dict, got {type(data).__name__}")
+        """Inverse of :meth:`to_dict`, reading back only what is consistent.
+
+        Parameters
+        ----------
+        data : dict
+            As written by :meth:`to_dict`. Without ``A`` and ``B`` it is the paper's model
+            (``kind`` absent or ``"euler"``); with them, ``kind`` absent means ``"custom"``
+            and any other ``kind`` is checked against the matrices.
+
+        Raises
+        ------
+        SerializationError
+            ``data`` is not a mapping, misses ``sampling_time`` (or one of ``A``, ``B``), or
+            has a key :meth:`to_dict` does not write (the message names the key).
+        ModelError
+            ``kind`` is not the family of ``A`` and ``B``, or the matrices are invalid.
+        """
+        if not isinstance(data, Mapping):
+            raise SerializationError(
+                f"PlatoonModel.from_dict: data must be a mapping (as written by to_dict), "
+                f"got {type(data).__name__}"
+            )
+        unknown = [k for k in data if k not in _KEYS]
+        if unknown:
+            raise SerializationError(
+                f"PlatoonModel.from_dict: unknown key {unknown[0]!r}; expected {', '.join(_KEYS)}"
+            )
         if "sampling_time" not in data:
-            raise ValueError("data is missing the key 'sampling_time'")
-        kind = data.get("kind", "euler")
-        if kind == "euler" and "A" not in data:
+            raise SerializationError("PlatoonModel.from_dict: missing key 'sampling_time'")
+        kind = data.get("kind")
+        if "A" not in data and "B" not in data:
+            if kind not in (None, "euler"):
+                raise SerializationError(
+                    f"PlatoonModel.from_dict: kind={kind!r} needs the keys 'A' and 'B'"
+                )
+            if "tau" in data:
+                raise SerializationError(
+                    "PlatoonModel.from_dict: key 'tau' belongs to kind='lag' only"
+                )
             return cls(sampling_time=data["sampling_time"])
-        if "A" not in data or "B" not in data:
-            raise ValueError(f"data for kind={kind!r} needs the keys 'A' and 'B'")
-        return cls(data["sampling_time"], A=data["A"], B=data["B"], kind=kind, tau=data.get("tau"))
+        for key in ("A", "B"):
+            if key not in data:
+                raise SerializationError(f"PlatoonModel.from_dict: missing key {key!r}")
+        return cls(
+            data["sampling_time"],
+            A=data["A"],
+            B=data["B"],
+            kind=kind if kind is not None else "custom",
+            tau=data.get("tau"),
+        )
