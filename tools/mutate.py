@@ -28,6 +28,7 @@ It prints a table and exits with status 1 when a mutant survived or could not be
     .venv/bin/python tools/mutate.py               # every mutation
     .venv/bin/python tools/mutate.py --list        # names, files, tests
     .venv/bin/python tools/mutate.py -k trigger    # mutations whose name contains "trigger"
+    .venv/bin/python tools/mutate.py -k lifted -k polygon   # ... "lifted" or "polygon"
     .venv/bin/python tools/mutate.py --head        # mutate the last commit instead
 
 ``tests/test_mutate_tool.py`` checks the machinery (every snippet found exactly once in the
@@ -313,6 +314,55 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/sweep/test_resume_duplicates.py", *_SWEEP),
         "a file holding one task twice is resumed",
     ),
+    # 8. issue 23: single-line bugs that passed the whole suite
+    Mutation(
+        "codesign-max-budget-no-cover",
+        "platoon_design/codesign/search.py",
+        "if r_req is not None and not cert.budget > r_req:",
+        "if False:",
+        ("tests/codesign/test_codesign_requirements.py",),
+        "co_design(objective='max_budget'): a design below the required budget is accepted",
+    ),
+    Mutation(
+        "codesign-budget-limit-swapped",
+        "platoon_design/codesign/search.py",
+        "return 1.0 if g <= 0 else a / (a + g)",
+        "return 1.0 if g <= 0 else g / (a + g)",
+        ("tests/codesign/test_codesign_requirements.py",),
+        "_budget_limit: the spectral budget limit computed as g/(a+g) instead of a/(a+g)",
+    ),
+    Mutation(
+        "codesign-max-consensus-time-ignored",
+        "platoon_design/codesign/rank.py",
+        "key = (0 if _in_time(ct, setup.max_ct) else 1, _mean(b))",
+        "key = (0 if _in_time(ct, None) else 1, _mean(b))",
+        ("tests/codesign/test_codesign_requirements.py",),
+        "co_design's max_consensus_time no longer ranks the designs in time first",
+    ),
+    Mutation(
+        "block-decay-drops-imaginary",
+        "platoon_design/_closed_loop.py",
+        "F = At[None] - lams[:, None, None] * BKt[None]",
+        "F = At[None] - lams.real[:, None, None] * BKt[None]",
+        ("tests/synthesis/test_block_decay_polygon.py",),
+        "_block_decay: the imaginary part of a directed H's complex eigenvalues dropped",
+    ),
+    Mutation(
+        "polygon-inscribed",
+        "platoon_design/_general_design.py",
+        "return c + (r / math.cos(math.pi / m)) * np.exp(2j * math.pi * np.arange(m) / m)",
+        "return c + r * np.exp(2j * math.pi * np.arange(m) / m)",
+        ("tests/synthesis/test_block_decay_polygon.py",),
+        "polygon_vertices (> 24 hull vertices): inscribed instead of circumscribed polygon",
+    ),
+    Mutation(
+        "lifted-drops-current-error",
+        "platoon_design/triggering/modal/lifted.py",
+        "Qk = lj * (Xs[k] @ T_) + s_par * (lj * (Ys[k] + Ek) @ T_)",
+        "Qk = lj * (Xs[k] @ T_) + s_par * (lj * Ys[k] @ T_)",
+        ("tests/codesign/test_lifted_dense.py",),
+        "lifted_sigma_limit: q-hat_k loses the current e_k term",
+    ),
 )
 
 
@@ -531,7 +581,12 @@ def _interrupt(signum, frame):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("-k", dest="pattern", help="only mutations whose name contains this")
+    ap.add_argument(
+        "-k",
+        dest="pattern",
+        action="append",
+        help="only mutations whose name contains this (repeat -k for any of several)",
+    )
     ap.add_argument("--list", action="store_true", help="list the mutations and exit")
     ap.add_argument("--head", action="store_true", help="mutate the last commit (git archive)")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per pytest run")
@@ -546,7 +601,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--python", default=str(ROOT / ".venv" / "bin" / "python"))
     a = ap.parse_args(argv)
-    sel = [m for m in MUTATIONS if not a.pattern or a.pattern in m.name]
+    sel = [m for m in MUTATIONS if not a.pattern or any(p in m.name for p in a.pattern)]
     if a.tests:
         sel = [dataclasses.replace(m, tests=tuple(a.tests)) for m in sel]
     if not sel:
