@@ -149,6 +149,22 @@ class GainDesign(_serial.Record):
     _codec_write = _serial.codec(omit_default=("weighting",))
     _codec_read = _serial.codec(decode={"xi_window": _xi_window})
 
+    @classmethod
+    def from_dict(cls, data) -> GainDesign:
+        """Inverse of :meth:`to_dict`; the certificate is re-checked, never trusted.
+
+        Raises
+        ------
+        SerializationError
+            Bad data, or a stored ``K``, ``P``, rate, spectral radius or stability region
+            that the numpy re-check of :func:`platoon_design._recheck.gain_design` refuses.
+        """
+        from . import _recheck
+
+        gd = _serial.from_dict(cls, data, **cls._codec_read)
+        _recheck.gain_design(gd)
+        return gd
+
     @property
     def kp(self) -> float:
         return float(self.K[0, 0])
