@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -52,11 +52,46 @@ def _as_mask(mask) -> np.ndarray:
     return a.astype(bool)
 
 
-def _max_excess(increments: np.ndarray) -> float:
-    """``max_{a<b} Σ_{a<=k<b} increments[k]`` (0 for an empty window), vectorised."""
-    g = np.concatenate(([0.0], np.cumsum(increments)))
-    run_min = np.minimum.accumulate(g)
-    return float(np.max(g - run_min))
+def _duration_excess(intervals, tau0: float) -> float:
+    """``max`` over step windows of (attacked steps − ``τ₀``·length), in steps; O(attacks).
+
+    With ``g(k)`` = attacked steps before ``k`` − ``τ₀k``, a window ``[u, w)`` has excess
+    ``g(w) − g(u)``; ``g`` falls on safe steps and (``τ₀ ≤ 1``) does not fall on attacked
+    ones, so the best window starts at a launch and ends where an attack ends (``τ₀ > 1``:
+    every window's excess is ``≤ 0``). 0 for the empty window.
+    """
+    if not intervals:
+        return 0.0
+    iv = np.asarray(intervals, dtype=np.int64).reshape(-1, 2)
+    a, b = iv[:, 0], iv[:, 1]
+    attacked = np.cumsum(b - a)  # attacked steps up to the end of each attack
+    before = attacked - (b - a)
+    g_start = before - tau0 * a
+    run_min = np.minimum.accumulate(g_start)
+    # the launch i <= j where the running minimum sits, then the excess from integer
+    # differences (τ₀·a with a ~ 10⁹ would cost nine digits)
+    idx = np.maximum.accumulate(np.where(g_start == run_min, np.arange(a.size), 0))
+    excess = (attacked - before[idx]) - tau0 * (b - a[idx])
+    return max(0.0, float(np.max(excess)))
+
+
+def _count_excess(starts: np.ndarray, fT: float) -> float:
+    """``max`` over windows of (launches − ``f₀T``·length): from one launch to just after another."""
+    s = np.asarray(starts, dtype=float)
+    if s.size == 0:
+        return 0.0
+    k = np.arange(s.size, dtype=float)
+    # window from launch j to just after launch k: (k - j + 1) launches, length (s_k - s_j)T
+    vals = (k + 1 - fT * s) - np.minimum.accumulate(k - fT * s)
+    return max(0.0, float(vals.max()))
+
+
+def _mask_of(intervals, steps: int) -> np.ndarray:
+    mask = np.zeros(steps, dtype=bool)
+    for a, b in intervals:
+        mask[a:b] = True
+    mask.setflags(write=False)
+    return mask
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,7 +120,6 @@ class AttackSequence(_serial.Record):
     intervals: tuple[tuple[int, int], ...]
     steps: int
     sampling_time: float = 0.2
-    mask: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         steps = _check_steps("steps", self.steps)
@@ -114,14 +148,27 @@ class AttackSequence(_serial.Record):
         for (a0, b0), (a1, b1) in itertools.pairwise(ivs):
             if a1 <= b0:
                 raise ValueError(f"intervals ({a0}, {b0}) and ({a1}, {b1}) overlap or touch")
-        mask = np.zeros(steps, dtype=bool)
-        for a, b in ivs:
-            mask[a:b] = True
-        mask.setflags(write=False)
         object.__setattr__(self, "intervals", tuple(ivs))
         object.__setattr__(self, "steps", steps)
         object.__setattr__(self, "sampling_time", T)
-        object.__setattr__(self, "mask", mask)
+
+    @property
+    def mask(self) -> np.ndarray:
+        """Per-step attack mask (read-only), built on first use (one byte per step).
+
+        The window metrics (:meth:`tightest`, :meth:`satisfies`, their periodic forms) work
+        on the intervals and never build it.
+        """
+        m = self.__dict__.get("_mask")
+        if m is None:
+            m = _mask_of(self.intervals, self.steps)
+            object.__setattr__(self, "_mask", m)
+        return m
+
+    @property
+    def attacked_steps(self) -> int:
+        """Number of attacked steps."""
+        return int(sum(b - a for a, b in self.intervals))
 
     # ---------------------------------------------------------------- constructors
     @classmethod
@@ -306,21 +353,15 @@ class AttackSequence(_serial.Record):
         T = self.sampling_time
         if tau0 is not None:
             tau0 = check_real("tau0", tau0, low=0.0)
-            inc = self.mask.astype(float) - tau0
-            return max(0.0, _max_excess(inc) * T)
+            return _duration_excess(self.intervals, tau0) * T
         f0 = check_real("f0", f0, low=0.0)
-        s = self.starts.astype(float)
-        if s.size == 0:
-            return 0.0
-        k = np.arange(s.size, dtype=float)
-        # window from launch j to just after launch k: (k - j + 1) launches, length (s_k - s_j)T
-        vals = (k + 1 - f0 * T * s) - np.minimum.accumulate(k - f0 * T * s)
-        return max(0.0, float(vals.max()))
+        return _count_excess(self.starts, f0 * T)
 
     def satisfies(self, budget: AttackBudget, *, rtol: float = 1e-12) -> bool:
         """``True`` when Assumptions 2 and 3 hold over every window."""
         if not isinstance(budget, AttackBudget):
             raise TypeError(f"budget must be an AttackBudget, got {type(budget).__name__}")
+        rtol = check_real("rtol", rtol, low=0.0)
         z = self.tightest(tau0=budget.tau0)
         F = self.tightest(f0=budget.f0)
         return z <= budget.zeta0 * (1 + rtol) + 1e-12 and F <= budget.F0 * (1 + rtol) + 1e-12
@@ -338,18 +379,26 @@ class AttackSequence(_serial.Record):
         P, T = self.steps, self.sampling_time
         if P == 0:
             return 0.0
-        two = AttackSequence.from_mask(np.tile(self.mask, 2), T)
+        # two periods as intervals (O(attacks), no mask): a tile whose last attack runs into
+        # its first joins them into one attack across the period boundary
+        ivs = list(self.intervals)
+        shifted = [(a + P, b + P) for a, b in ivs]
+        wraps = bool(ivs) and ivs[-1][1] == P and ivs[0][0] == 0
+        if wraps:
+            two = [*ivs[:-1], (ivs[-1][0], shifted[0][1]), *shifted[1:]]
+        else:
+            two = ivs + shifted
         if tau0 is not None:
             tau0 = check_real("tau0", tau0, low=0.0)
-            per_period, rate = float(self.mask.sum()), tau0 * P
-            value = two.tightest(tau0=tau0)
+            per_period, rate = float(self.attacked_steps), tau0 * P
+            value = _duration_excess(two, tau0) * T
         else:
             f0 = check_real("f0", f0, low=0.0)
             # launches of a period in steady state (a tile whose last attack runs into its
             # first launches once per period fewer than the tile itself)
-            per_period = float(np.count_nonzero(two.starts >= P))
+            per_period = float(len(ivs) - wraps)
             rate = f0 * (P * T)
-            value = two.tightest(f0=f0)
+            value = _count_excess(np.array([a for a, _ in two], dtype=np.int64), f0 * T)
         if per_period > rate * (1 + 1e-12) + 1e-12:
             return math.inf
         return value
@@ -391,17 +440,18 @@ class AttackSequence(_serial.Record):
         """
         if not isinstance(budget, AttackBudget):
             raise TypeError(f"budget must be an AttackBudget, got {type(budget).__name__}")
+        rtol = check_real("rtol", rtol, low=0.0)
         z = self.tightest_periodic(tau0=budget.tau0)
         F = self.tightest_periodic(f0=budget.f0)
         return z <= budget.zeta0 * (1 + rtol) + 1e-12 and F <= budget.F0 * (1 + rtol) + 1e-12
 
     def attacked_fraction(self) -> float:
         """Fraction of the horizon under attack."""
-        return float(self.mask.mean()) if self.steps else 0.0
+        return self.attacked_steps / self.steps if self.steps else 0.0
 
     def __repr__(self) -> str:
         return (
-            f"AttackSequence(attacks={self.num_attacks}, attacked_steps={int(self.mask.sum())}, "
+            f"AttackSequence(attacks={self.num_attacks}, attacked_steps={self.attacked_steps}, "
             f"steps={self.steps}, sampling_time={self.sampling_time})"
         )
 
