@@ -42,8 +42,11 @@ import numpy as np
 
 from .._checks import check_choice, check_int, check_real, check_type
 from ..attacks import AttackSequence, GainAttack
+from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
 from ..triggering.modal import certify_modal, recheck_modal
+from ..triggering.modal._inputs import _symmetric_modes
+from ..triggering.modal.recheck import recheck_failures
 from ._inputs import (
     _check_full_attack,
     _check_kp_range,
@@ -156,7 +159,15 @@ def co_design(
     InfeasibleDesignError
         No screened design certifies the requirements (condition ``"required budget"`` or
         ``"required decay"``; ``details["best_budget"]`` holds the best certified budget
-        found at ``σ = min_sigma``).
+        found at ``σ = min_sigma``); or the winner's independent re-check
+        (:func:`~platoon_design.triggering.modal.recheck_modal`, every ``N``) refutes its
+        certificate (condition ``"certificate re-check"``).
+    NotSupportedError
+        A topology with a non-symmetric ``H`` (directed): the mode-dependent certificate
+        needs the orthonormal eigenbasis of a symmetric ``H``, and no trigger certificate
+        for a directed topology exists in the package yet
+        (:func:`~platoon_design.graph_certificates.closed_loop_certificate` certifies the
+        decay of a directed closed loop without a trigger).
     ValueError, TypeError
         Bad input (``σ < 0``, a partial attack, ...).
 
@@ -194,6 +205,8 @@ def co_design(
     gains = None if gain is None else _gains(gain)
     r_req, r_class = _required(budget, attack)
     tops, top_info = _topologies(topology_or_limits, n, topologies)
+    for top in tops:
+        _symmetric_modes(top, "co_design")
     n = tops[0].n
     _check_full_attack(attack, n)
     seq = attack_sequence
@@ -244,9 +257,17 @@ def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t
     """The winner's σ = 0 decay and re-check, and the :class:`CoDesign`."""
     model, attack, r_req = setup.model, setup.attack, setup.r_req
     g0 = certify_modal(top, K, sigma=0.0, model=model, solver=setup.solver)
-    rc = {}
-    if top.n <= 60:
-        rc = recheck_modal(cert, top, model=model, samples=4000, rng=setup.seed)
+    # every N: recheck_modal checks block by block where the dense 4N×4N matrix is too big
+    samples = 4000 if top.n <= 60 else 200
+    rc = recheck_modal(cert, top, model=model, samples=samples, rng=setup.seed)
+    bad = recheck_failures(rc)
+    if bad:
+        raise InfeasibleDesignError(
+            f"co_design: the independent re-check refutes the winner's certificate "
+            f"(sigma={cert.sigma:.6g}, alpha={cert.alpha:.6g}, gamma={cert.gamma}): {bad}",
+            condition="certificate re-check",
+            details={k: v for k, v in rc.items() if isinstance(v, float)},
+        )
     info["timings"] = {**timings, "total": time.perf_counter() - t_start}
     budget = cert.budget if dyn is None else dyn.budget
     return CoDesign(

@@ -53,7 +53,9 @@ class CoDesign:
         The static certificate (for ``scheme="dynamic"`` the base of ``dynamic``).
     recheck : dict
         :func:`~platoon_design.triggering.modal.recheck_modal` of the certificate (full
-        ``4N×4N`` matrix with ``np.kron``, adversarial per-vehicle samples).
+        ``4N×4N`` matrix with ``np.kron``, or block by block beyond ``N = 60``; the worst
+        admissible ``e`` searched for each sampled ``δ``). :func:`co_design` refuses a
+        design whose re-check fails.
     search : dict
         What was searched: topologies, gains screened/simulated/certified, timings (s).
     scheme : {"static", "dynamic"}
@@ -88,9 +90,16 @@ class CoDesign:
     def __repr__(self) -> str:
         f = _g6
         b = ", ".join(f"{k}={v:.1f}" for k, v in self.broadcasts.items())
+        top = self.topology
+        # a directed H has no lambda_max (NotSupportedError): show the largest |eigenvalue|
+        lam = (
+            f"lambda_max={top.lambda_max:.4g}"
+            if not top.directed
+            else f"max|lambda|={float(np.abs(top.eigenvalues).max()):.4g} (directed)"
+        )
         return (
-            f"CoDesign(objective={self.objective!r}, N={self.topology.n}, "
-            f"lambda_max={self.topology.lambda_max:.4g}, K=[{self.K[0, 0]:.4g}, {self.K[0, 1]:.4g}], "
+            f"CoDesign(objective={self.objective!r}, N={top.n}, "
+            f"{lam}, K=[{self.K[0, 0]:.4g}, {self.K[0, 1]:.4g}], "
             f"sigma={f(self.sigma)}, alpha={f(self.alpha)}, gamma={f(self.gamma)}, "
             f"budget={f(self.budget)}, required={f(self.required_budget)}, "
             f"broadcasts/vehicle: {b})"

@@ -6,8 +6,10 @@ import numpy as np
 
 from ..._checks import check_real, check_type
 from ...attacks import GainAttack
+from ...errors import NotSupportedError
 from ...model import PlatoonModel
 from ...synthesis import GainDesign
+from ...topology import Topology
 
 #: Decision threshold on the LMI margin.
 _T_FEAS = 1e-9
@@ -31,7 +33,15 @@ def _model(model, K) -> PlatoonModel:
 
 
 def _lams(lambdas) -> np.ndarray:
-    lam = np.atleast_1d(np.asarray(lambdas, dtype=float))
+    raw = np.atleast_1d(np.asarray(lambdas))
+    if np.iscomplexobj(raw):
+        if not np.all(np.isfinite(raw)) or np.any(raw.imag != 0):
+            raise NotSupportedError(
+                "lambdas must be real eigenvalues of a symmetric H (got complex values): the "
+                "mode-dependent certificate needs an undirected topology"
+            )
+        raw = raw.real
+    lam = np.atleast_1d(np.asarray(raw, dtype=float))
     if lam.ndim != 1 or lam.size == 0 or not np.all(np.isfinite(lam)) or np.any(lam <= 0):
         raise ValueError("lambdas must be a non-empty 1-D array of positive eigenvalues of H")
     return lam
@@ -56,3 +66,27 @@ def _open_unit(name: str, value, *, allow_none: bool = False):
     return check_real(
         name, value, low=0.0, high=1.0, low_open=True, high_open=True, allow_none=allow_none
     )
+
+
+def _symmetric_modes(topology: Topology, where: str) -> np.ndarray:
+    """Ascending real eigenvalues of a symmetric ``H``; :class:`NotSupportedError` otherwise.
+
+    The mode-dependent certificate is block diagonal in an *orthonormal* eigenbasis of ``H``;
+    a non-symmetric ``H`` (a directed topology, e.g. predecessor following) has none, and
+    reading its eigenvalues as if it had one certifies the wrong closed loop.
+    """
+    check_type("topology", topology, Topology)
+    if topology.directed:
+        Hs = topology.H_sparse
+        asym = abs(Hs - Hs.T)
+        if asym.nnz and asym.max() != 0:
+            raise NotSupportedError(
+                f"{where}: topology is directed and its H is not symmetric; the "
+                "mode-dependent certificate is block diagonal only in the orthonormal "
+                "eigenbasis of a symmetric H (a directed H is not normal: its eigenvalues "
+                "do not describe the closed loop). Use an undirected topology, or "
+                "graph_certificates.closed_loop_certificate for the decay of a directed one"
+            )
+        H = np.asarray(topology.H, dtype=float)
+        return np.sort(np.linalg.eigvalsh(0.5 * (H + H.T)))
+    return np.sort(np.asarray(topology.eigenvalues, dtype=float))

@@ -10,21 +10,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from ... import lmi
-from ..._checks import check_choice, check_real, check_type
+from ..._checks import check_choice, check_real
 from ...attacks import GainAttack
 from ...errors import InfeasibleDesignError, SolverInaccurateWarning
 from ...model import PlatoonModel
 from ...topology import Topology
 from ..limits import budget_bound
-from ._inputs import _attack_gain, _gain, _model
+from ._inputs import _attack_gain, _gain, _model, _symmetric_modes
 from .blocks import _Blocks
 from .frequency import mode_decay_limit, mode_sigma_limit
+from .recheck import _kron_check, _mode_check
 from .result import ModalCertificate
 
 __all__ = ["certify_modal"]
 
 #: Relative back-off of a rate below its frequency-domain limit before it is certified.
 _BACKOFF = 1e-4
+#: Largest ``N`` for which the assembled ``2N×2N`` ``P`` is also checked densely (``np.kron``).
+_DENSE_FINISH = 30
 
 
 def _full_P(topology: Topology, Pm: np.ndarray) -> np.ndarray:
@@ -55,7 +58,8 @@ def certify_modal(
     Parameters
     ----------
     topology : Topology
-        Undirected topology (``H`` symmetric).
+        Topology with a symmetric ``H`` (undirected; a directed one raises
+        :class:`~platoon_design.errors.NotSupportedError`).
     K : array_like (1, 2) or GainDesign
         Gain used by every follower.
     sigma : float
@@ -81,6 +85,8 @@ def certify_modal(
     InfeasibleDesignError
         No decay certificate at ``σ`` (condition ``"trigger threshold sigma (modal decay
         certificate)"``), or no finite growth.
+    NotSupportedError
+        ``H`` is not symmetric (directed topology).
     ValueError, TypeError
         Bad input; a partial attack; ``σ < 0``.
 
@@ -93,7 +99,7 @@ def certify_modal(
     0.0048
     """
     t0 = time.perf_counter()
-    check_type("topology", topology, Topology)
+    lam = _symmetric_modes(topology, "certify_modal")
     model = _model(model, K)
     Kv = _gain(K)
     sigma = check_real("sigma", sigma, low=0.0)
@@ -105,7 +111,6 @@ def certify_modal(
     solver = lmi.check_solver(solver)
     n = topology.n
     Kg = _attack_gain(attack, Kv, n)
-    lam = np.sort(np.asarray(topology.eigenvalues, dtype=float))
     blocks = _Blocks(model, Kv, Kg, lam)
     return _certify(topology, blocks, sigma, objective, alpha_req, solver, tol, t0)
 
@@ -277,6 +282,39 @@ def _recheck_margins(blocks, sigma, sol, a_rep, g_rep, ctx) -> dict:
     return margins
 
 
+def _recheck_original(blocks, topology, sigma, Pm, P, kap, a_rep, g_rep, ctx, margins) -> None:
+    """The certificate as stored (``P_j``, multipliers ``κ``) re-checked in original coordinates.
+
+    Block by block in ``H``'s eigenbasis (exact for a symmetric ``H``, every ``N``) and, for
+    ``N ≤`` :data:`_DENSE_FINISH`, the assembled ``P`` on the dense ``np.kron`` closed loop.
+    Raises :class:`InfeasibleDesignError` (condition ``"certificate re-check"``) if one fails.
+    """
+    model, lam = blocks.model, blocks.lam
+    kg = None if ctx.tau_g is None else ctx.tau_g * kap
+    phases = [("decay", blocks.K, 1.0 - a_rep, ctx.tau_d * kap)]
+    if g_rep is not None:
+        phases.append(("growth", blocks.Kg, 1.0 + g_rep, kg))
+    dense = P.size and topology.n <= _DENSE_FINISH
+    H = np.asarray(topology.H, dtype=float) if dense else None
+    bad = []
+    for name, Kx, rate, k in phases:
+        eig = _mode_check(model, lam, Pm, Kx, rate, k, sigma)
+        margins[f"{name}_modes_max_eig"] = eig
+        if not eig < 0:
+            bad.append(f"{name}_modes_max_eig")
+        if dense:
+            eig = _kron_check(model, H, P, Kx, rate, k, sigma)[1]
+            margins[f"{name}_kron_max_eig"] = eig
+            if not eig < 0:
+                bad.append(f"{name}_kron_max_eig")
+    if bad:
+        raise InfeasibleDesignError(
+            f"numpy re-check of the modal certificate in vehicle coordinates failed: {bad}",
+            condition="certificate re-check",
+            details=dict(margins),
+        )
+
+
 def _warn_inaccurate(stacklevel: int = 3) -> None:
     warnings.warn(
         "the accepted modal certificate came from an inaccurate solve; it was re-checked "
@@ -298,6 +336,7 @@ def _finish(topology, blocks, sigma, sol, alpha_c, gamma_c, ctx: _Context) -> Mo
     Pm = 0.5 * (Pm + np.swapaxes(Pm, 1, 2))
     P = _full_P(topology, Pm) if n <= 400 else np.zeros((0, 0))
     kap = 1.0 / sigma if sigma > 0 else 0.0
+    _recheck_original(blocks, topology, sigma, Pm, P, kap, a_rep, g_rep, ctx, margins)
     if sol.get("inaccurate"):
         _warn_inaccurate()
     stats = lmi.SolverStats(ctx.solver, ctx.status, ctx.nsolves, time.perf_counter() - ctx.t0)

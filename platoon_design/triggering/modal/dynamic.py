@@ -11,8 +11,10 @@ import scipy.linalg as sla
 from ... import _serial
 from ..._checks import check_real, check_type
 from ...attacks import GainAttack
+from ...errors import InfeasibleDesignError
 from ...model import PlatoonModel
 from ..limits import budget_bound
+from .recheck import _mode_check
 from .result import ModalCertificate, _g6
 
 __all__ = ["ModalDynamicCertificate", "dynamic_certificate"]
@@ -138,6 +140,12 @@ def dynamic_certificate(
     -------
     ModalDynamicCertificate
 
+    Raises
+    ------
+    InfeasibleDesignError
+        The static certificate does not hold for ``model`` (its per-mode inequalities at
+        ``1 − α`` and ``1 + γ``, re-checked with numpy; condition ``"certificate re-check"``).
+
     Examples
     --------
     >>> from platoon_design import Topology, design_gains
@@ -164,6 +172,7 @@ def dynamic_certificate(
         raise ValueError(
             "certificate: the dynamic-rule certificate needs a static one at sigma > 0"
         )
+    _check_static(certificate, model)
     sigma = certificate.sigma
     alpha = min(certificate.alpha, rho * (1 - 1e-12))
     gamma, t_best = None, None
@@ -183,6 +192,32 @@ def dynamic_certificate(
         ratio=t_best,
         static=certificate,
     )
+
+
+def _check_static(certificate: ModalCertificate, model: PlatoonModel) -> None:
+    """The static certificate's per-mode inequalities with numpy; raises if one fails."""
+    c = certificate
+    Pm = np.asarray(c.P_modes, dtype=float)
+    lam = np.asarray(c.eigenvalues, dtype=float)
+    bad = []
+    if Pm.shape != (lam.size, 2, 2) or not np.all(np.isfinite(Pm)):
+        bad.append("P_modes shape/finiteness")
+    elif np.linalg.eigvalsh(0.5 * (Pm + np.swapaxes(Pm, 1, 2)))[:, 0].min() <= 0:
+        bad.append("P_modes not positive definite")
+    else:
+        eig = _mode_check(model, lam, Pm, c.K, 1.0 - c.alpha, c.tau_decay, c.sigma)
+        if not eig < 0:
+            bad.append(f"decay inequality max eig {eig:.3g} >= 0")
+        if c.Kg is not None and c.gamma is not None:
+            eig = _mode_check(model, lam, Pm, c.Kg, 1.0 + c.gamma, c.tau_growth, c.sigma)
+            if not eig < 0:
+                bad.append(f"growth inequality max eig {eig:.3g} >= 0")
+    if bad:
+        raise InfeasibleDesignError(
+            f"certificate: the static modal certificate does not hold (numpy re-check): {bad}",
+            condition="certificate re-check",
+            details={"sigma": c.sigma, "alpha": c.alpha, "gamma": c.gamma},
+        )
 
 
 def _best_ratio(certificate, model, rho, vartheta, theta) -> tuple[float, float]:

@@ -10,10 +10,10 @@ import math
 
 import numpy as np
 
-from ..._checks import check_real, check_type
+from ..._checks import check_real
 from ...model import PlatoonModel
 from ...topology import Topology
-from ._inputs import _gain, _lams, _model
+from ._inputs import _gain, _lams, _model, _symmetric_modes
 
 __all__ = ["modal_sigma", "mode_decay_limit", "mode_sigma_limit"]
 
@@ -186,9 +186,13 @@ def modal_sigma(K, topology: Topology, *, model: PlatoonModel | None = None, alp
     Returns
     -------
     sigma, lam : float
+
+    Raises
+    ------
+    NotSupportedError
+        ``H`` is not symmetric (directed topology).
     """
-    check_type("topology", topology, Topology)
-    lam = np.asarray(topology.eigenvalues, dtype=float)
+    lam = _symmetric_modes(topology, "modal_sigma")
     s = mode_sigma_limit(K, lam, model=model, alpha=alpha)
     j = int(np.argmin(s))
     return float(s[j]), float(lam[j])

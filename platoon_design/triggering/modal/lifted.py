@@ -10,11 +10,11 @@ import scipy.linalg as sla
 
 from ... import lmi
 from ..._bisect import log_bisect
-from ..._checks import check_int, check_type
+from ..._checks import check_int
 from ...errors import SolverError
 from ...model import PlatoonModel
 from ...topology import Topology
-from ._inputs import _T_FEAS, _gain, _model
+from ._inputs import _T_FEAS, _gain, _model, _symmetric_modes
 from .frequency import _rho, mode_sigma_limit
 
 __all__ = ["lifted_sigma_limit"]
@@ -50,13 +50,17 @@ def lifted_sigma_limit(
     Returns
     -------
     float
+
+    Raises
+    ------
+    NotSupportedError
+        ``H`` is not symmetric (directed topology).
     """
-    check_type("topology", topology, Topology)
+    lam = _symmetric_modes(topology, "lifted_sigma_limit")
     model = _model(model, K)
     Kv = _gain(K)
     m = check_int("steps", steps, low=1)
     solver = lmi.check_solver(solver)
-    lam = np.sort(np.asarray(topology.eigenvalues, dtype=float))
     prob, s_par, t = _lifted_problem(model, Kv, lam, m)
 
     def ok(sig):

@@ -10,13 +10,13 @@ import numpy as np
 
 from ... import lmi
 from ..._bisect import log_bisect
-from ..._checks import check_real, check_type
+from ..._checks import check_real
 from ...attacks import GainAttack
 from ...errors import InfeasibleDesignError, SolverInaccurateWarning
 from ...model import PlatoonModel
 from ...topology import Topology
 from ..limits import budget_bound
-from ._inputs import _attack_gain, _gain, _model, _open_unit
+from ._inputs import _attack_gain, _gain, _model, _open_unit, _symmetric_modes
 from .blocks import _Blocks
 from .certify import _best_budget, _certify, _Context, _finish, _rates, _warn_inaccurate
 from .frequency import mode_decay_limit, mode_sigma_limit
@@ -78,6 +78,8 @@ def largest_sigma_modal(
     InfeasibleDesignError
         Not certified even at ``σ = 0`` (condition names the requirement), with the best
         certified budget at ``σ = 0`` in ``details``.
+    NotSupportedError
+        ``H`` is not symmetric (directed topology).
 
     Examples
     --------
@@ -87,7 +89,7 @@ def largest_sigma_modal(
     >>> bool(1.5e-4 < c.sigma < 1.75e-4)
     True
     """
-    check_type("topology", topology, Topology)
+    _symmetric_modes(topology, "largest_sigma_modal")
     model = _model(model, K)
     Kv = _gain(K)
     required_decay = check_real("required_decay", required_decay, low=0.0, high=1.0, high_open=True)
@@ -128,7 +130,7 @@ class _SigmaSearch:
             solver,
         )
         Kg = _attack_gain(attack, Kv, topology.n)
-        self.lam = np.sort(np.asarray(topology.eigenvalues, dtype=float))
+        self.lam = _symmetric_modes(topology, "largest_sigma_modal")
         self.blocks = _Blocks(model, Kv, Kg, self.lam)
         self.blocks_dec = self.blocks if Kg is None else _Blocks(model, Kv, None, self.lam)
         self.a_min = max(required_decay, 0.0)
