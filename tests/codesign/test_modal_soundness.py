@@ -128,7 +128,7 @@ def confirm(cert, topology, model, *, attack=None):
 
 
 def test_issue_false_co_design_certificate_on_pf8_is_refused():
-    with pytest.raises(NotSupportedError, match="co_design.*not symmetric"):
+    with pytest.raises(NotSupportedError, match=r"co_design.*not symmetric"):
         co_design(
             None,
             Topology.predecessor_following(8),

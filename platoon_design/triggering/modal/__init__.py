@@ -74,9 +74,18 @@ Numerics and re-checks
 solution of its own nominal map (congruences: exact). Each LMI is "maximise the margin
 ``t``" (always feasible); certified iff ``t > 0``. Every reported rate is **recomputed from
 the returned** ``(P_j, τ)`` by an exact numpy formula (Schur complement on the ``ẽ`` block,
-generalised eigenvalue against ``P_j``), and :func:`recheck_modal` rebuilds the full
-``4N×4N`` inequality with ``np.kron`` in vehicle coordinates, samples admissible
-``(δ, e)`` (per-vehicle rule) adversarially, and checks ``V`` along simulated trajectories.
+generalised eigenvalue against ``P_j``); before a certificate is returned the stored ``P_j``
+(and, for small ``N``, the assembled ``P``) are re-checked in vehicle coordinates, and a
+failed re-check raises. :func:`recheck_modal` rebuilds the full ``4N×4N`` inequality with
+``np.kron`` in vehicle coordinates (block by block in ``H``'s eigenbasis for large ``N``:
+exact) and, for sampled ``δ``, **searches the worst admissible** ``e`` (the exact maximiser
+under the aggregated rule, S-lemma dual per sample), so a rate claimed 1 % too good is
+refuted by the samples alone; :func:`~.recheck.recheck_failures` lists what fails.
+
+Only a **symmetric** ``H`` has the orthonormal eigenbasis the certificate lives in: every
+entry point raises :class:`~platoon_design.errors.NotSupportedError` for a directed topology
+whose ``H`` is not symmetric (its eigenvalues do not describe the closed loop; for
+predecessor following they are all 1).
 
 Modules
 -------
