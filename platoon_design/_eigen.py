@@ -47,7 +47,7 @@ def h_eigenvalues(topo) -> np.ndarray:
 
 
 def _directed_eigenvalues(topo) -> np.ndarray:
-    if topo.is_lower_triangular:
+    if topo.topological_order is not None:  # permutation-similar to a triangular H
         ev = topo.H_sparse.diagonal().astype(complex)
     elif topo.n <= _DIRECTED_DENSE_MAX:
         ev = np.linalg.eigvals(topo.H).astype(complex)

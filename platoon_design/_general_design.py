@@ -51,7 +51,7 @@ from ._decay_lmi import DecayProbe, first_feasible
 from ._xi import disc_window as disc_window  # re-exported: the window lives in _xi
 from ._xi import require_window, search_xi
 from ._xi import xi_high as xi_high
-from .errors import InfeasibleDesignError, SolverError
+from .errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
 
@@ -82,6 +82,42 @@ def _certify(topology, model, K, P, *, gain_offsets=(0.0,)):
     return w, margins
 
 
+def _gave_up(route, topology, K, P, w) -> CertificateSearchError:
+    """The error for a gain whose graph-weighted certificate of the whole platoon failed.
+
+    Each block ``A − λ_l BK`` is certified (the Riccati disc guarantees it, the LMI route
+    checks it): the closed loop is Schur stable and has a quadratic Lyapunov function, so a
+    design exists; what gave up is the search for a structured one, ``Π ⊗ P`` (and with
+    ``α₀ <= 0`` the solver's ``P`` lost the disc's guarantee numerically).
+    """
+    details = {
+        "K": np.asarray(K).tolist(),
+        "P": np.asarray(P).tolist(),
+        "decay_rate": w.decay_rate,
+        "block_decay_rate": w.block_decay_rate,
+        "kind": w.kind,
+        "epsilon": w.epsilon,
+    }
+    if w.block_decay_rate > 0:
+        why = (
+            f"every eigenvalue block is certified (rate {w.block_decay_rate:.3e}), so the "
+            "closed loop is stable, but the search for a graph weighting of the whole "
+            f"platoon ({w.kind!r}, ε down to {w.epsilon:.3g}) gave up at decay "
+            f"{w.decay_rate:.3e}"
+        )
+    else:
+        why = (
+            "the solver's P does not certify the eigenvalue blocks "
+            f"(rate {w.block_decay_rate:.3e}) at the limit of its accuracy"
+        )
+    return CertificateSearchError(
+        f"certificate search gave up for the {route} gain: {why}; this is a limit of the "
+        "certificate search, not a proof that no design exists",
+        condition="decay certificate",
+        details=details,
+    )
+
+
 def design_riccati(topology, model, xi, W, win, solver):
     """Riccati route for a general model / directed graph. Returns the GainDesign pieces."""
     t0 = time.perf_counter()
@@ -100,10 +136,8 @@ def design_riccati(topology, model, xi, W, win, solver):
     if xi is None:
 
         def neg(x):
-            try:
-                P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
-            except SolverError:
-                return math.inf
+            # a solver failure proves nothing about ξ: raised (SolverError), not scored
+            P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
             if P is None or lmi.min_eig(P) <= 0:
                 return math.inf
             return -float(_block_decay(model, _riccati_K(model, P, center), P, lams).min())
@@ -121,10 +155,7 @@ def design_riccati(topology, model, xi, W, win, solver):
     K = _riccati_K(model, P, center)
     w, margins = _certify(topology, model, K, P)
     if not w.decay_rate > 0:
-        raise InfeasibleDesignError(
-            f"the Riccati gain is not certified: decay rate {w.decay_rate:.3e} <= 0",
-            condition="decay certificate",
-        )
+        raise _gave_up("Riccati", topology, K, P, w)
     from .mare import mare_residual
 
     margins["mare_residual"] = mare_residual(model, xi, Wm, P)
@@ -220,7 +251,7 @@ def design_lmi(topology, model, g, solver, tol):
     best = None
 
     def feasible(a):
-        status = probe(a)
+        status = probe.undecided(a)  # a failed solve: undecided, warned about below
         if status is None or (best is not None and status in lmi.INACCURATE_STATUSES):
             return None  # once a point is found, an inaccurate one does not move the bracket
         Qv = 0.5 * (Q.value + Q.value.T)
@@ -252,12 +283,10 @@ def design_lmi(topology, model, g, solver, tol):
         lmi.warn_inaccurate(solver, "the decay-rate LMI")
     w, margins = _certify(topology, model, K, P, gain_offsets=offsets)
     if not w.decay_rate > 0:
-        raise InfeasibleDesignError(
-            f"the LMI gain is not certified on the whole platoon: decay {w.decay_rate:.3e}",
-            condition="decay certificate",
-        )
+        raise _gave_up("LMI", topology, K, P, w)
     margins["bisection_lower"] = lo
     margins["bisection_upper"] = hi
+    probe.report_failures(margins)
     margins["polygon_vertices"] = int(verts.size)
     stats = lmi.SolverStats(solver, status, probe.num_solves, time.perf_counter() - t0)
     return K, P, w, margins, stats, {"attack_margin": g}

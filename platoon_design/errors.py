@@ -8,6 +8,7 @@ know the toolbox's own types.
 from __future__ import annotations
 
 __all__ = [
+    "CertificateSearchError",
     "ConfigError",
     "InfeasibleDesignError",
     "InfeasibleLimitsError",
@@ -72,6 +73,18 @@ class UnmetTargetError(InfeasibleDesignError):
 
 class SolverError(PlatoonDesignError, RuntimeError):
     """The numerical solver failed (status other than optimal / infeasible)."""
+
+
+class CertificateSearchError(SolverError, InfeasibleDesignError):
+    """A certificate search gave up at a solver or numerical limit: *not* a proof that no
+    design exists.
+
+    For example a gain whose every eigenvalue block is certified while the graph weighting of
+    a directed topology with cycles certifies no decrease of the whole platoon. A
+    :class:`SolverError` (what failed is the search, not the design problem), and an
+    :class:`InfeasibleDesignError` for callers that skip candidates with no certified design;
+    ``condition`` and ``details`` say where the search stopped.
+    """
 
 
 class SolverInaccurateWarning(UserWarning):

@@ -11,7 +11,11 @@ certificate ``F_lᴴ P F_l ⪯ (1 − α₀) P`` (``F_l = A − λ_l BK``) plus 
 * ``H`` lower triangular (every follower listens to vehicles ahead only: PF, PLF, TPF,
   TPLF): ``Π = diag(ε^{2j})``, ``j = 1..N``. With ``S = diag(ε^j)``,
   ``(S ⊗ I) J (S⁻¹ ⊗ I) = I ⊗ A − H̃ ⊗ BK``, ``H̃_ji = ε^{j−i} H_ji``: the coupling below
-  the diagonal shrinks with ``ε``.
+  the diagonal shrinks with ``ε``. An acyclic follower graph with any labelling is first put
+  in a topological order ``o`` (:attr:`Topology.topological_order`, a permutation that makes
+  ``H[o][:, o]`` lower triangular); ``j`` is then the position of a vehicle in ``o`` and
+  ``Π`` is that diagonal, permuted back to the vehicles' labels. Relabelling the vehicles
+  never changes the weighting's kind, ``ε`` or the certified rate.
 * otherwise: ``Π = Re(U S² U*)`` with ``S = diag(ε^{−i})`` and ``T̃ = S T S⁻¹``,
   ``T̃_ij = ε^{j−i} T_ij``. ``U S² U*`` is Hermitian positive definite; for real ``δ``,
   ``δᴴ(US²U* ⊗ P)δ = δᵀ(Re(US²U*) ⊗ P)δ`` (the imaginary part is skew), so ``Π`` is real.
@@ -69,8 +73,9 @@ class GraphWeighting(_serial.Record):
     Attributes
     ----------
     kind : {"identity", "diagonal", "schur"}
-        ``Π = I`` (undirected), ``diag(ε^{2j})`` (lower-triangular ``H``) or
-        ``Re(U S² U*)`` (complex Schur form of ``H``).
+        ``Π = I`` (undirected), ``diag(ε^{2j})`` (acyclic follower graph; ``j`` the position
+        of a vehicle in :attr:`Topology.topological_order`) or ``Re(U S² U*)`` (complex
+        Schur form of ``H``, a follower graph with a cycle).
     epsilon : float
         The ``ε`` of the weighting (1 for ``"identity"``).
     decay_rate : float
@@ -89,9 +94,14 @@ class GraphWeighting(_serial.Record):
 
 
 def _triangular_form(topology: Topology):
-    """``(T, U)``: ``H`` itself (lower triangular, ``U = None``) or its complex Schur form."""
+    """``(T, U)``: ``H`` in topological order (lower triangular, ``U = None``; ``H`` itself
+    when it is already lower triangular) or its complex Schur form (a cycle)."""
     if topology.is_lower_triangular:
         return topology.H_sparse.tocsr().astype(float), None
+    order = topology.topological_order
+    if order is not None:
+        o = np.asarray(order)
+        return topology.H_sparse.tocsr().astype(float)[o][:, o].tocsr(), None
     if topology.n > 2000:
         from .errors import NotSupportedError
 
@@ -100,6 +110,19 @@ def _triangular_form(topology: Topology):
             "lower triangular need a dense Schur form; not supported yet"
         )
     return topology.schur_form
+
+
+def _positions(topology: Topology) -> np.ndarray:
+    """``pos[k]``: the place of row ``k`` of ``H`` in its topological order (0-based)."""
+    order = topology.topological_order
+    if order is None:
+        raise InfeasibleDesignError(
+            "a diagonal graph weighting needs an acyclic follower graph; this one has a cycle",
+            condition="graph weighting kind",
+        )
+    pos = np.empty(topology.n, dtype=np.int64)
+    pos[np.asarray(order, dtype=np.int64)] = np.arange(topology.n)
+    return pos
 
 
 def _scaled(T, eps: float):
@@ -319,7 +342,8 @@ def verify_closed_loop(
 def _scaled_closed_loop(topology, model, K, P, weighting):
     """``M̂`` from the full closed loop ``J`` itself: ``(S U* ⊗ R) J (U S⁻¹ ⊗ R⁻¹)``.
 
-    ``J = I ⊗ A − H ⊗ BK`` is formed (sparse for a triangular ``H``), rotated by the Schur
+    ``J = I ⊗ A − H ⊗ BK`` is formed (sparse for an acyclic graph, with the vehicles in
+    topological order: a permutation similarity), rotated by the Schur
     vectors when ``Π`` is a Schur weighting, and every ``n×n`` block ``(r, c)`` is scaled by
     ``ε^{r−c}`` (diagonal weighting) or ``ε^{c−r}`` (Schur weighting), which is the congruence
     by ``S`` done entrywise; the blocks that vanish in exact arithmetic keep their rounding,
@@ -331,7 +355,13 @@ def _scaled_closed_loop(topology, model, K, P, weighting):
     Ri = np.linalg.inv(R)
     BK = model.B @ K
     if weighting.kind != "schur":
-        J = (sp.kron(sp.identity(n), model.A) - sp.kron(topology.H_sparse, BK)).tocoo()
+        Hs = topology.H_sparse.tocsr()
+        if weighting.kind == "diagonal" and not topology.is_lower_triangular:
+            # relabel the vehicles in topological order (an exact permutation similarity of J;
+            # it keeps the band of a relabelled PF narrow)
+            o = np.argsort(_positions(topology))
+            Hs = Hs[o][:, o]
+        J = (sp.kron(sp.identity(n), model.A) - sp.kron(Hs, BK)).tocoo()
         rb, cb = J.row // nx, J.col // nx
         data = J.data * eps ** (rb - cb).astype(float)
         Jt = sp.csr_matrix((data, (J.row, J.col)), shape=J.shape)
@@ -352,7 +382,7 @@ def _graph_weight(topology: Topology, weighting: GraphWeighting) -> np.ndarray:
     if weighting.kind == "identity":
         return np.eye(n)
     if weighting.kind == "diagonal":
-        return np.diag(eps ** (2.0 * np.arange(1, n + 1)))
+        return np.diag(eps ** (2.0 * (_positions(topology) + 1)))
     _, U = _triangular_form(topology)
     s2 = eps ** (-2.0 * np.arange(1, n + 1))
     W = (U * s2) @ U.conj().T

@@ -115,8 +115,8 @@ def static_trigger_bound(gain_design, *, decay_fraction: float = 0.5) -> StaticT
     BK = model.B @ K
     if w.kind in ("identity", "diagonal"):
         Ht = topo.H_sparse.tocsr().astype(float)
-        if w.kind == "diagonal":
-            Ht = _scaled(Ht, w.epsilon)
+        if w.kind == "diagonal":  # H in topological order: the weighting's coordinates
+            Ht = _scaled(_triangular_form(topo)[0], w.epsilon)
         h = _norm2(Ht)
         kappa = h * float(np.linalg.norm(R @ BK, 2)) * float(np.linalg.norm(Ri, 2))
     else:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 
+import networkx as nx
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -67,10 +68,20 @@ def weight_factor(topology, weighting, P) -> np.ndarray:
     j = np.arange(1, n + 1)
     if weighting.kind == "identity":
         return np.kron(np.eye(n), R)
-    if weighting.kind == "diagonal":
-        return np.kron(np.diag(eps ** (j - 1.0)), R)
+    if weighting.kind == "diagonal":  # diag(ε^{2·position}) in the topological order
+        pos = np.empty(n)
+        pos[list(nx.lexicographical_topological_sort(follower_graph(topology)))] = np.arange(n)
+        return np.kron(np.diag(eps**pos), R)
     _, U = sla.schur(topology.H.astype(complex), output="complex")
     return np.kron(np.diag(eps ** (n - j * 1.0)) @ U.conj().T, R)
+
+
+def follower_graph(topology) -> nx.DiGraph:
+    """The arcs between followers (0-based: row ``j − 1`` of ``H`` is follower ``j``)."""
+    G = nx.DiGraph()
+    G.add_nodes_from(range(topology.n))
+    G.add_edges_from((a - 1, b - 1) for a, b in topology.links if a)
+    return G
 
 
 def _real_if_possible(F):
@@ -161,7 +172,9 @@ def test_random_directed_graphs_against_dense_closed_loop(name):
         # the issued certificate, re-checked on the full closed loop and along trajectories
         check_certificate(topo, model, d.K, d.P, d.weighting, rng)
         assert d.decay_rate > 0 and d.weighting.kind in ("diagonal", "schur")
-        assert (d.weighting.kind == "diagonal") == topo.is_lower_triangular
+        assert (d.weighting.kind == "diagonal") == nx.is_directed_acyclic_graph(
+            follower_graph(topo)
+        )
         assert abs(d.spectral_radius - dense_rho(closed_loop(topo, model, d.K))) <= tol
         if k < 20:  # the static trigger bound, against adversarial admissible errors
             check_trigger_bound(topo, model, d, rng)
