@@ -1,0 +1,8 @@
+"""Safety in traffic: string stability of designed platoons, and string-stable synthesis.
+
+This stage reads designs (:class:`~platoon_design.GainDesign`) and never writes them.
+"""
+
+from .analysis import StringStability, error_system, string_growth, string_stability
+
+__all__ = ["StringStability", "error_system", "string_growth", "string_stability"]

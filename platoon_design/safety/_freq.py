@@ -1,0 +1,108 @@
+"""Batched frequency responses and impulse responses of an :class:`ErrorSystem`."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._loop import ErrorSystem
+
+__all__ = ["frequency_response", "impulse_l1", "sweep"]
+
+#: Largest number of complex entries of one batch of resolvents ``(zI − A)``.
+_BATCH_ENTRIES = 4_000_000
+
+
+def frequency_response(system: ErrorSystem, theta: np.ndarray) -> np.ndarray:
+    """``T(e^{jθ}) = C (e^{jθ} I − A)⁻¹ B`` for every ``θ`` (rad/sample), shape ``(F, N)``.
+
+    One batched :func:`numpy.linalg.solve` per chunk of frequencies (no loop over vehicles).
+    """
+    theta = np.asarray(theta, dtype=float)
+    A, B, C = system.A, system.B, system.C
+    nx = A.shape[0]
+    out = np.empty((theta.size, C.shape[0]), dtype=complex)
+    if nx == 0:
+        out[:] = 0.0
+        return out
+    chunk = max(1, _BATCH_ENTRIES // (nx * nx))
+    eye = np.eye(nx)
+    rhs = B.astype(complex)
+    for start in range(0, theta.size, chunk):
+        z = np.exp(1j * theta[start : start + chunk])
+        M = z[:, None, None] * eye[None] - A[None]
+        X = np.linalg.solve(M, np.broadcast_to(rhs, (z.size, nx, 1)))
+        out[start : start + chunk] = (C @ X)[..., 0]
+    return out
+
+
+def _ratios(T: np.ndarray) -> np.ndarray:
+    """``|T_1|`` and ``|T_i / T_{i−1}|`` (``i ≥ 2``), shape like ``T``."""
+    mag = np.abs(T)
+    R = np.empty_like(mag)
+    R[:, 0] = mag[:, 0]
+    tiny = 1e-12 * max(float(mag.max()), 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R[:, 1:] = mag[:, 1:] / mag[:, :-1]
+    R[~np.isfinite(R)] = np.inf
+    R[:, 1:][mag[:, 1:] <= tiny] = 0.0  # e_i vanishes: nothing propagates
+    return R
+
+
+def sweep(system: ErrorSystem, *, n_freq: int = 400, rounds: int = 3):
+    """Peaks of ``|T_i|`` (norms) and of the link ratios over ``θ ∈ (0, π]``, refined locally.
+
+    Returns
+    -------
+    norms, norm_theta, links, link_theta : ndarray, shape (N,)
+        ``sup_θ |T_i|`` and ``sup_θ |T_i/T_{i−1}|`` (``i = 1``: ``|T_1|``) with their ``θ``.
+    """
+    theta = np.unique(
+        np.r_[np.logspace(-5, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]
+    )
+    T = frequency_response(system, theta)
+    mag, R = np.abs(T), _ratios(T)
+    best = [mag.max(0), theta[mag.argmax(0)], R.max(0), theta[R.argmax(0)]]
+    grid = theta
+    for _ in range(rounds):
+        idx = np.unique(np.r_[np.searchsorted(grid, best[1]), np.searchsorted(grid, best[3])])
+        lo = grid[np.clip(idx - 1, 0, grid.size - 1)]
+        hi = grid[np.clip(idx + 1, 0, grid.size - 1)]
+        fine = np.unique(np.clip(np.linspace(lo, hi, 25).ravel(), 1e-7, math.pi))
+        Tf = frequency_response(system, fine)
+        mf, Rf = np.abs(Tf), _ratios(Tf)
+        for val, at, new in ((0, 1, mf), (2, 3, Rf)):
+            k = new.argmax(0)
+            better = new[k, np.arange(new.shape[1])] > best[val]
+            best[val] = np.where(better, new[k, np.arange(new.shape[1])], best[val])
+            best[at] = np.where(better, fine[k], best[at])
+        grid = np.unique(np.r_[grid, fine])
+    return tuple(best)
+
+
+def impulse_l1(system: ErrorSystem, *, rtol: float = 1e-10, max_steps: int = 200_000):
+    """ℓ1 norms ``Σ_k |h_i[k]|`` of the impulse responses ``w → e_i`` (loop over time only),
+    and the number of steps summed."""
+    A, B, C = system.A, system.B, system.C
+    N = C.shape[0]
+    if A.shape[0] == 0:
+        return np.zeros(N), 0
+    nx = A.shape[0]
+    total = np.zeros(N)
+    x = B[:, 0].copy()
+    block = int(max(1, min(64, 4_000_000 // max(1, N * nx))))
+    Apow = [np.eye(nx)]
+    for _ in range(block - 1):
+        Apow.append(A @ Apow[-1])
+    CA = np.stack([C @ P for P in Apow])  # (block, N, nx): h[k + j + 1] = C A^j A^k B
+    Ab = A @ Apow[-1]
+    k = 0
+    while k < max_steps:
+        part = np.abs(CA @ x).sum(axis=0)
+        total += part
+        x = Ab @ x
+        k += block
+        if part.max() <= rtol * max(total.max(), 1e-300) and k >= 4 * block:
+            break
+    return total, k
