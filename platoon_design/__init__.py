@@ -68,6 +68,9 @@ _LAZY = {
     "spectral_radius": ".synthesis",
     "stability_region": ".synthesis",
     "xi_window": ".synthesis",
+    "StringStability": ".safety",
+    "string_growth": ".safety",
+    "string_stability": ".safety",
     "ToleranceResult": ".tolerance",
     "attack_tolerance": ".tolerance",
     "Topology": ".topology",
@@ -129,6 +132,7 @@ if TYPE_CHECKING:  # the static view of the same names
         stability_region,
         xi_window,
     )
+    from .safety import StringStability, string_growth, string_stability
     from .tolerance import ToleranceResult, attack_tolerance
     from .topology import Topology
     from .trigger_bound import StaticTriggerBound, static_trigger_bound
@@ -169,6 +173,7 @@ __all__ = [
     "StabilityRegion",
     "StaticTrigger",
     "StaticTriggerBound",
+    "StringStability",
     "ToleranceResult",
     "Topology",
     "TopologyError",
@@ -196,6 +201,8 @@ __all__ = [
     "spectral_radius",
     "stability_region",
     "static_trigger_bound",
+    "string_growth",
+    "string_stability",
     "xi_window",
 ]
 
