@@ -4,5 +4,13 @@ This stage reads designs (:class:`~platoon_design.GainDesign`) and never writes 
 """
 
 from .analysis import StringStability, error_system, string_growth, string_stability
+from .plots import link_gains, plot_link_gains
 
-__all__ = ["StringStability", "error_system", "string_growth", "string_stability"]
+__all__ = [
+    "StringStability",
+    "error_system",
+    "link_gains",
+    "plot_link_gains",
+    "string_growth",
+    "string_stability",
+]

@@ -11,7 +11,14 @@ from scipy import signal
 
 from platoon_design import PlatoonModel, Topology, design_gains
 from platoon_design.errors import InfeasibleDesignError, NotSupportedError, SerializationError
-from platoon_design.safety import StringStability, error_system, string_growth, string_stability
+from platoon_design.safety import (
+    StringStability,
+    error_system,
+    link_gains,
+    plot_link_gains,
+    string_growth,
+    string_stability,
+)
 from platoon_design.safety._kyp import KYPCertificate
 
 from ._brute import pf_euler_link, simulate_absolute
@@ -157,3 +164,14 @@ def test_unstable_loop_is_refused():
 def test_resize(pf_design):
     res = string_stability(pf_design, n=8, certify="none")
     assert res.n == 8
+
+
+def test_link_gains_and_plot(pf_design):
+    omega, gains = link_gains(pf_design, n_freq=300)
+    gamma, W = pf_euler_link(pf_design.K, 0.2, omega * 0.2)
+    np.testing.assert_allclose(gains[:, 1:], np.abs(gamma)[:, None] * np.ones((1, 4)), rtol=1e-9)
+    np.testing.assert_allclose(gains[:, 0], np.abs(W), rtol=1e-9)
+    fig = plot_link_gains(pf_design, links=[2, 3])
+    assert len(fig.axes[0].lines) == 3  # two links and the line |Γ| = 1
+    with pytest.raises(ValueError, match="links"):
+        plot_link_gains(pf_design, links=[9])
