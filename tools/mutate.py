@@ -301,8 +301,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
         "sweep-truncated-line-kept",
         "platoon_design/sweep/store.py",
-        "if os.fstat(self.fd).st_size > valid_length:",
-        "if False:",
+        "    if valid < len(data):  # a torn row of this output (proven above): drop it",
+        "    if False:",
         (*_SWEEP, "tests/sweep/test_sweep.py"),
         "a line cut short by a kill is not dropped before appending",
     ),

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import pathlib
+import stat
 
 from ..errors import ConfigError
 
@@ -40,11 +42,22 @@ def resolved(base: dict, point: dict) -> dict:
     return out
 
 
+#: What :func:`file_digest` returns for a path that is not a regular file (never opened).
+NOT_REGULAR = "not a regular file"
+
+
 def file_digest(path: pathlib.Path) -> str:
-    """SHA-256 of a file's content, or ``"missing"`` when it cannot be read."""
+    """SHA-256 of a file's content, ``"missing"`` when it cannot be read, or
+    :data:`NOT_REGULAR` when it is not a regular file (a FIFO, a device: not opened, or
+    opened without blocking when it turned into one after the check)."""
     h = hashlib.sha256()
     try:
-        with open(path, "rb") as fh:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return NOT_REGULAR
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                return NOT_REGULAR
             for block in iter(lambda: fh.read(1 << 20), b""):
                 h.update(block)
     except OSError:
@@ -53,7 +66,13 @@ def file_digest(path: pathlib.Path) -> str:
 
 
 def input_digests(params: dict, base_dir: str | None) -> dict:
-    """``{file key: sha256 of its content}`` for every file the configuration names."""
+    """``{file key: sha256 of its content}`` for every file the configuration names.
+
+    Raises
+    ------
+    ConfigError
+        A file key names a path that is not a regular file (it is not opened).
+    """
     out = {}
     for key in FILE_KEYS:
         section, name = key.split(".")
@@ -64,13 +83,69 @@ def input_digests(params: dict, base_dir: str | None) -> dict:
         if not p.is_absolute() and base_dir is not None:
             p = pathlib.Path(base_dir) / p
         out[key] = file_digest(p)
+        if out[key] == NOT_REGULAR:
+            raise ConfigError(
+                f"{key} {str(value)[:200]!r}: {p} is not a regular file (a FIFO, a device or "
+                "a directory); it is not read",
+                key=key,
+            )
     return out
 
 
+def key_params(params: dict) -> dict:
+    """``params`` without the values of :data:`FILE_KEYS` (a file counts by its content)."""
+    out = dict(params)
+    for key in FILE_KEYS:
+        section, name = key.split(".")
+        if isinstance(out.get(section), dict) and name in out[section]:
+            out[section] = {k: v for k, v in out[section].items() if k != name}
+    return out
+
+
+def seed_point(point: dict, inputs: dict) -> dict:
+    """The point a seed is derived from: a swept file key stands for its file's digest."""
+    return {k: (f"sha256:{inputs.get(k)}" if k in FILE_KEYS else v) for k, v in point.items()}
+
+
 def task_key(task: str, params: dict, inputs: dict, repeat: int, seed: int) -> str:
-    """The ``task_key`` of a row: a digest of everything the task's result depends on."""
-    ident = {"task": task, "params": params, "inputs": inputs, "repeat": repeat, "seed": seed}
+    """The ``task_key`` of a row: a digest of everything the task's result depends on.
+
+    The names given to file keys are left out (:func:`key_params`); their content is in
+    ``inputs``.
+    """
+    ident = {
+        "task": task,
+        "params": key_params(params),
+        "inputs": inputs,
+        "repeat": repeat,
+        "seed": seed,
+    }
     return digest(ident)[:32]
+
+
+def row_key(row, keys) -> str | None:
+    """The key in ``keys`` of the task that ``row`` is a row of, or ``None``.
+
+    A row's ``task_key`` when it is one of ``keys``, else the key recomputed from the row's
+    own ``task``, ``params``, ``inputs``, ``repeat`` and ``seed`` (a row written when the
+    key still depended on a file's name, or under another name of the same file).
+    """
+    if not isinstance(row, dict):
+        return None
+    if row.get("task_key") in keys:
+        return row["task_key"]
+    parts = [row.get(k) for k in ("task", "params", "inputs", "repeat", "seed")]
+    task, params, inputs, repeat, seed = parts
+    if not (
+        isinstance(task, str)
+        and isinstance(params, dict)
+        and all(isinstance(t, dict) for t in params.values())
+        and isinstance(inputs, dict)
+        and all(isinstance(x, int) and not isinstance(x, bool) for x in (repeat, seed))
+    ):
+        return None
+    key = task_key(task, params, inputs, repeat, seed)
+    return key if key in keys else None
 
 
 def _flat(params: dict) -> dict:
@@ -100,7 +175,7 @@ def _why(row: dict, p) -> tuple[str, str]:
         return "sweep.task", f"sweep.task is {p.task!r} now, {row.get('task')!r} in the file"
     swept = set(p.parameters)
     now, was = _flat(p.base), _flat(row["params"])
-    for k in sorted((set(now) | set(was)) - swept):
+    for k in sorted((set(now) | set(was)) - swept - set(FILE_KEYS)):  # files: by content
         if canonical(now.get(k)) != canonical(was.get(k)):
             return k, f"{k} is {_show(now.get(k))} now, {_show(was.get(k))} in the file"
     for k in sorted(set(p.inputs) | set(row["inputs"])):
@@ -110,13 +185,14 @@ def _why(row: dict, p) -> tuple[str, str]:
                 f"the content of {k} changed (sha256 {str(b)[:12]}... in the file, "
                 f"{str(a)[:12]}... now)"
             )
-    for k in sorted(swept):
+    for k in sorted(swept - set(FILE_KEYS)):
         values = p.values_of(k)
         if canonical(was.get(k)) not in values:
             return k, f"{k} = {_show(was.get(k))} in the file is not a value of this sweep"
-    found = p.point_inputs(row["params"])
-    if found is None:
+    candidates = p.inputs_of(row["params"])
+    if not candidates:
         return "sweep.parameters", "the row's point is not a point of this sweep"
+    found = row["inputs"] if row["inputs"] in candidates else candidates[0]
     for k in sorted(set(found) | set(row["inputs"])):
         if found.get(k) != row["inputs"].get(k):
             return k, f"the content of {k} changed since the row was computed"

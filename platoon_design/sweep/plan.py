@@ -110,12 +110,28 @@ class SweepPlan:
     def values_of(self, key: str) -> set[str]:
         """Canonical JSON of the (normalised) values the swept ``key`` takes in this sweep."""
         section, name = key.split(".")
-        return {identity.canonical(params[section][name]) for params, _ in self._points.values()}
+        return {
+            identity.canonical(params[section][name])
+            for hits in self._points.values()
+            for params, _ in hits
+        }
 
     def point_inputs(self, params: dict) -> dict | None:
-        """Input digests of the point whose resolved configuration is ``params`` (or ``None``)."""
-        hit = self._points.get(identity.canonical(params))
-        return None if hit is None else hit[1]
+        """Input digests of the point whose resolved configuration is ``params`` (or ``None``).
+
+        A file key's value may be another name of the same file (see :meth:`inputs_of`).
+        """
+        hits = self._points.get(identity.canonical(identity.key_params(params)), ())
+        for given, inputs in hits:
+            if identity.canonical(given) == identity.canonical(params):
+                return inputs
+        return hits[0][1] if hits else None
+
+    def inputs_of(self, params: dict) -> list[dict]:
+        """Input digests of every point whose configuration is ``params`` but for the files'
+        names (:func:`~platoon_design.sweep.identity.key_params`)."""
+        hits = self._points.get(identity.canonical(identity.key_params(params)), ())
+        return [inputs for _, inputs in hits]
 
 
 _DIST_KEYS = {"values", "low", "high", "log", "integer", "choices"}
@@ -345,20 +361,35 @@ def _normalise(point: dict, src: str) -> dict:
 def _tasks(cfg, task, mode, sw, repeats, points, order, normalised, base):
     """The tasks (point-major, repeats inner) and the lookup resolved config → inputs."""
     seed = sw.get("seed", DEFAULTS["sweep.seed"])
-    tasks, lookup, digests = [], {}, {}
+    tasks, lookup, digests, seen = [], {}, {}, set()
     for point, index, norm in zip(points, order, normalised, strict=True):
         params = identity.resolved(base, norm)
         canon = identity.canonical(params)
         inputs = digests.get(canon)
         if inputs is None:
             inputs = digests[canon] = identity.input_digests(params, cfg.base_dir)
-        lookup[canon] = (params, inputs)
+            hits = lookup.setdefault(identity.canonical(identity.key_params(params)), [])
+            hits.append((params, inputs))
         for r in range(repeats):
             s = (
                 point["simulation.seed"]
                 if "simulation.seed" in point
-                else derive_seed(seed, point, r, None if mode == "grid" else index)
+                else derive_seed(
+                    seed,
+                    identity.seed_point(point, inputs),
+                    r,
+                    None if mode == "grid" else index,
+                )
             )
             key = identity.task_key(task, params, inputs, r, s)
+            if mode == "grid" and key in seen:  # grid points differ: only a file's name did
+                other = next(t.values for t in tasks if t.key == key)
+                raise ConfigError(
+                    f"{cfg.source}: the points {other} and {point} are the same task: they "
+                    "differ only in the names of files with the same content",
+                    key="sweep.parameters",
+                    source=cfg.source,
+                )
+            seen.add(key)
             tasks.append(SweepTask(index, r, point, s, key, inputs))
     return tasks, lookup

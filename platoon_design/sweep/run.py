@@ -147,7 +147,7 @@ def run(
         Show a progress bar with the estimated time left (tqdm, on stderr).
     restart : bool, default False
         Delete ``output`` (and its side file) first; only a sweep output of this toolbox
-        (its side file and rows are checked) is deleted.
+        is deleted: its side file must vouch for every byte of it (size and SHA-256).
     allow_outside : bool, default False
         Accept a ``sweep.output`` of a configuration file that points outside the file's
         folder (absolute, or with ``..``). ``output=`` is taken as given (relative to the
@@ -161,10 +161,11 @@ def run(
     ------
     ConfigError
         The sweep is invalid (see :func:`plan`), no output is given, the output is not a
-        JSON-lines file, ``sweep.output`` leaves the configuration's folder, or ``output``
-        holds rows of another sweep (the message names the key that differs).
-    ValueError
-        ``restart`` would delete a file that is not a sweep output.
+        JSON-lines file, ``sweep.output`` leaves the configuration's folder, ``output``
+        holds rows of another sweep (the message names the key that differs), ``output``
+        was not written by this sweep or ends with a line that is not a torn row of it
+        (the file is left as it is), ``restart`` would delete a file the side file does not
+        vouch for, or ``output``, its side file or its lock file is not a regular file.
     RuntimeError
         Another run holds the output's lock.
     """
@@ -183,7 +184,7 @@ def run(
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with _locked(path):
-        done, errors, valid = _prepare_output(path, p, restart)
+        done, errors, out = _prepare_output(path, p, restart)
         todo = [t for t in p.tasks if t.key not in done]
         t_start = time.perf_counter()
         if client is not None or scheduler is not None:
@@ -197,9 +198,7 @@ def run(
             backend = _InlineBackend()
         else:
             backend = _LocalBackend(min(workers, len(todo)))
-        computed, errors = _execute(
-            p, backend, todo, done, errors, valid, path, chunksize, progress
-        )
+        computed, errors = _execute(p, backend, todo, done, errors, out, chunksize, progress)
     return SweepResult(
         output=str(path),
         total=len(p.tasks),
@@ -250,7 +249,7 @@ def _output_path(cfg, output, allow_outside: bool) -> pathlib.Path:
     return path
 
 
-def _execute(p, backend, todo, done, errors, valid, path, chunksize, progress) -> tuple[int, int]:
+def _execute(p, backend, todo, done, errors, out, chunksize, progress) -> tuple[int, int]:
     """Submit chunks (a bounded window in flight), append their rows as they finish."""
     nw = backend.workers
     if chunksize is None:
@@ -263,7 +262,7 @@ def _execute(p, backend, todo, done, errors, valid, path, chunksize, progress) -
         "task": p.task,
     }
     window = 4 * nw if backend.name != "inline" else 1
-    writer = _Writer(path, valid)
+    writer = _Writer(out)
     bar = _Progress(len(p.tasks), len(done), progress and bool(todo), f"sweep {p.task}")
     computed = 0
     pending: set = set()

@@ -118,7 +118,7 @@ def test_restart_through_the_cli_keeps_foreign_files(tmp_path, capsys):
         "--workers",
         "1",
     ]
-    assert main(argv) == 1
+    assert main(argv) == 2  # a refused output is a ConfigError (usage), exit 2
     assert "refusing to delete" in capsys.readouterr().err
     assert json.loads(notes.read_text()) == {"mine": True}
 

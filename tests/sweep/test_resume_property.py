@@ -2,23 +2,26 @@
 uninterrupted run, or the resume is refused naming the key that differs.
 
 Random grids (1-3 swept keys, 1-3 values each, 1-2 repeats), the keys given in another
-random order on resume, a random kill point (the output truncated at any byte, mid-line
-included) and a random edit of the input file (``gains.file`` replaced by another design)
-between the runs. The task is the cheapest there is: N = 3 for a few steps.
+random order on resume, a random kill point (the run stopped as it writes any byte of its
+output, mid-line included, leaving its side file as a kill would) and a random edit of the
+input file (``gains.file`` replaced by another design) between the runs. The task is the
+cheapest there is: N = 3 for a few steps.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pathlib
 import tempfile
+from unittest import mock
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from platoon_design import Topology, design_gains
 from platoon_design.errors import ConfigError
-from platoon_design.sweep import read_rows, run
+from platoon_design.sweep import read_rows, run, store
 
 DESIGNS = [
     json.dumps(design_gains(Topology.bidirectional(3), xi=xi).to_dict()) for xi in (0.99, 0.995)
@@ -61,6 +64,26 @@ def _config(grid: dict, order, repeats: int) -> dict:
     }
 
 
+class Killed(BaseException):
+    """The run stopped here, as a kill would (not an ``Exception``: nothing handles it)."""
+
+
+@contextlib.contextmanager
+def killed_at(budget: int):
+    """Runs inside stop once they have appended ``budget`` bytes (part of a batch included)."""
+    real, left = store._Writer._append, [budget]
+
+    def append(self, data):
+        if len(data) > left[0]:
+            real(self, data[: left[0]])
+            raise Killed
+        left[0] -= len(data)
+        real(self, data)
+
+    with mock.patch.object(store._Writer, "_append", append):
+        yield
+
+
 def _strip(rows):
     return {r["task_key"]: {k: v for k, v in r.items() if k != "elapsed_s"} for r in rows}
 
@@ -83,11 +106,12 @@ def test_resume_equals_an_uninterrupted_run_or_is_refused(case):
         folder = pathlib.Path(d)
         (folder / "gd.json").write_text(DESIGNS[0])
         first = _config(case["grid"], list(case["grid"]), case["repeats"])
-        _run(folder, first, "first")
+        full = run(first, output=folder / "full.jsonl", workers=1, progress=False)
+        size = pathlib.Path(full.output).stat().st_size
+        with contextlib.suppress(Killed), killed_at(int(case["cut"] * size)):
+            _run(folder, first, "first")  # killed at this byte
         out = folder / "rows.jsonl"
-        data = out.read_bytes()
-        cut = data[: int(case["cut"] * len(data))]  # killed at this byte
-        out.write_bytes(cut)
+        cut = out.read_bytes()
         kept = cut.count(b"\n")  # complete rows left
         if case["edit"]:
             (folder / "gd.json").write_text(DESIGNS[1])

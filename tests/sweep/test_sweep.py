@@ -7,7 +7,6 @@ import json
 import math
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
 import sys
@@ -204,12 +203,28 @@ def test_processes_and_chunks_equal_inline(tmp_path, reference_rows):
 def test_resume_after_truncated_last_line(tmp_path, reference_rows):
     """A run cut off after k rows and half a line resumes: the k rows are kept as they are,
     the half line is dropped, the rest is computed once."""
-    full = tmp_path / "full.jsonl"
-    run(BASE, output=full, workers=1, progress=False)
-    lines = full.read_bytes().splitlines(keepends=True)
+    from unittest import mock
+
+    from platoon_design.sweep import store
+
+    class Killed(BaseException):
+        pass
+
+    real = store._Writer._append
+    written = []
+
+    def append(self, data):  # the run stops 25 bytes into its fourth row, as a kill would
+        if len(written) == 3:
+            real(self, data[:25])
+            raise Killed
+        written.append(data)
+        real(self, data)
+
     cut = tmp_path / "cut.jsonl"
-    cut.write_bytes(b"".join(lines[:3]) + lines[3][:25])
-    shutil.copy(f"{full}.meta.json", f"{cut}.meta.json")
+    with mock.patch.object(store._Writer, "_append", append), pytest.raises(Killed):
+        run(BASE, output=cut, workers=1, progress=False)
+    lines = cut.read_bytes().splitlines(keepends=True)
+    assert len(lines) == 4 and not lines[3].endswith(b"\n") and len(lines[3]) == 25
     res = run(BASE, output=cut, workers=1, progress=False)
     assert (res.skipped, res.computed, res.total) == (3, 5, 8)
     new = cut.read_bytes()
