@@ -105,11 +105,17 @@ MAX_BYTES = 16 * 2**20
 def _read_bounded(path, name: str, *, key: str = "", noun: str = "the file") -> bytes:
     """The bytes of a regular file of at most :data:`MAX_BYTES` (never reads further).
 
-    ``name`` starts the messages (the file, or ``source: key path``).
+    ``name`` starts the messages (the file, or ``source: key path``). A path that is not a
+    regular file (a FIFO, a device, a directory) is refused before it is opened; the open
+    does not block (``O_NONBLOCK``) should the path turn into a FIFO after the check, and the
+    descriptor is checked again.
     """
     source = name.split(":")[0]
     try:
-        with open(path, "rb") as fh:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise ConfigError(f"{name}: {noun} is not a regular file", key=key, source=source)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
             if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
                 raise ConfigError(f"{name}: {noun} is not a regular file", key=key, source=source)
             raw = fh.read(MAX_BYTES + 1)
