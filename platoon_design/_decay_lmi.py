@@ -5,16 +5,24 @@
 parameter ``α`` and search it the same way: halve ``α`` from a start until a certificate
 passes the numpy re-check (:func:`first_feasible`), then bisect
 (:func:`~platoon_design._bisect.bisect_best`). :class:`DecayProbe` is the solve at one ``α``:
-it counts the solves and records each outcome, a solver failure counting as "not certified".
+it counts the solves and records each outcome; a solver failure (an exception, an error or
+inaccurate-infeasible status, non-finite values), after the retries of
+:func:`~platoon_design.lmi.solve_retried`, is raised as
+:class:`~platoon_design.errors.SolverError` (issue 24.3). The two searches call
+:meth:`DecayProbe.undecided`, which lets them go on past a failed ``α`` and then warns
+(:meth:`DecayProbe.report_failures`); a search with no certified ``α`` ends in
+:class:`~platoon_design.errors.InfeasibleDesignError` only when the smallest ``α`` was
+*proved* infeasible, else in :class:`~platoon_design.errors.SolverError`.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from typing import Any
 
 from . import lmi
-from .errors import SolverError
+from .errors import SolverError, SolverInaccurateWarning
 
 __all__ = ["DecayProbe", "first_feasible"]
 
@@ -37,6 +45,8 @@ class DecayProbe:
         Solves so far.
     outcome : dict
         ``α`` → the solver status, or ``"solver failure: …"``.
+    failures : int
+        Failures absorbed by :meth:`undecided`.
     """
 
     def __init__(self, prob, alpha, solver: str):
@@ -45,18 +55,54 @@ class DecayProbe:
         self.solver = solver
         self.num_solves = 0
         self.outcome: dict[float, str] = {}
+        self.failures = 0
 
     def __call__(self, a: float) -> str | None:
-        """Solve at ``α = a``: the solver status when it reports a solution, else ``None``."""
+        """Solve at ``α = a``: the solver status when it reports a solution, ``None`` when it
+        proves the LMI infeasible; :class:`~platoon_design.errors.SolverError` (recorded in
+        :attr:`outcome`) on a solver failure, which proves nothing either way."""
         self.alpha.value = a
         self.num_solves += 1
         try:
-            ok, status, _ = lmi.solve(self.prob, self.solver, what="the decay-rate LMI", warn=False)
+            ok, status, _ = lmi.solve_retried(
+                self.prob, self.solver, what="the decay-rate LMI", warn=False
+            )
         except SolverError as exc:
             self.outcome[a] = f"solver failure: {exc}"
-            return None  # a failed step certifies nothing: treat as not certified
+            raise
         self.outcome[a] = status
         return status if ok else None
+
+    def undecided(self, a: float) -> str | None:
+        """:meth:`__call__` for a search step that can go on without an answer at ``a``.
+
+        A solver failure (after the retries) proves nothing at ``a``: it is counted in
+        :attr:`failures` and ``None`` is returned, so the search moves on as if ``a`` were not
+        certified; every point it returns is still re-checked with numpy, and
+        :meth:`report_failures` says that the bracket's upper end is then no proof.
+        """
+        try:
+            return self(a)
+        except SolverError:
+            self.failures += 1
+            return None
+
+    def report_failures(self, margins: dict) -> None:
+        """After a search through :meth:`undecided`: when solves failed, record their number
+        in ``margins["solver_failures"]`` and emit
+        :class:`~platoon_design.errors.SolverInaccurateWarning` (the certified decay is
+        re-checked; only ``bisection_upper`` may be below the true limit)."""
+        if not self.failures:
+            return
+        margins["solver_failures"] = self.failures
+        first = next(v for v in self.outcome.values() if v.startswith("solver failure"))
+        warnings.warn(
+            f"{self.solver} failed on {self.failures} of {self.num_solves} solves of the "
+            f"decay-rate LMI ({first}); those decay rates count as undecided, so the certified "
+            "decay (re-checked with numpy) holds but the bisection's upper end is no proof",
+            SolverInaccurateWarning,
+            stacklevel=lmi.user_stacklevel(),
+        )
 
     def smallest(self) -> tuple[float, str]:
         """The smallest ``α`` tried and its outcome."""

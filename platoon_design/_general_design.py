@@ -136,10 +136,8 @@ def design_riccati(topology, model, xi, W, win, solver):
     if xi is None:
 
         def neg(x):
-            try:
-                P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
-            except SolverError:
-                return math.inf
+            # a solver failure proves nothing about ξ: raised (SolverError), not scored
+            P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
             if P is None or lmi.min_eig(P) <= 0:
                 return math.inf
             return -float(_block_decay(model, _riccati_K(model, P, center), P, lams).min())
@@ -253,7 +251,7 @@ def design_lmi(topology, model, g, solver, tol):
     best = None
 
     def feasible(a):
-        status = probe(a)
+        status = probe.undecided(a)  # a failed solve: undecided, warned about below
         if status is None or (best is not None and status in lmi.INACCURATE_STATUSES):
             return None  # once a point is found, an inaccurate one does not move the bracket
         Qv = 0.5 * (Q.value + Q.value.T)
@@ -288,6 +286,7 @@ def design_lmi(topology, model, g, solver, tol):
         raise _gave_up("LMI", topology, K, P, w)
     margins["bisection_lower"] = lo
     margins["bisection_upper"] = hi
+    probe.report_failures(margins)
     margins["polygon_vertices"] = int(verts.size)
     stats = lmi.SolverStats(solver, status, probe.num_solves, time.perf_counter() - t0)
     return K, P, w, margins, stats, {"attack_margin": g}

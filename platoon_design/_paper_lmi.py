@@ -81,7 +81,7 @@ def design_lmi(topology, model, g, solver, tol):
     probe = DecayProbe(prob, alpha_p, solver)
 
     def feasible(alpha):
-        status = probe(alpha)
+        status = probe.undecided(alpha)  # a failed solve: undecided, warned about below
         if status is None:
             return None
         Qv = 0.5 * (Q.value + Q.value.T)
@@ -100,7 +100,7 @@ def design_lmi(topology, model, g, solver, tol):
     lo_alpha, hi, best = first_feasible(feasible, start, floor=1e-15)
     if best is None:
         alpha_min, smallest = probe.smallest()
-        if smallest in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        if smallest in lmi.INFEASIBLE_STATUSES:
             raise InfeasibleDesignError(
                 "no gain K makes (A − λBK)ᵀP(A − λBK) ≺ P at both λ_min and λ_max"
                 + (f" with attack margin {g}" if g else "")
@@ -122,5 +122,6 @@ def design_lmi(topology, model, g, solver, tol):
     )
     margins["bisection_lower"] = lo
     margins["bisection_upper"] = hi
+    probe.report_failures(margins)
     stats = lmi.SolverStats(solver, last_status, probe.num_solves, time.perf_counter() - t0)
     return K, P, decay, margins, stats

@@ -7,11 +7,15 @@ module keeps its own copy:
 * :data:`OPTIMAL_STATUSES` (``optimal``) → solution present;
 * :data:`INACCURATE_STATUSES` (``optimal_inaccurate``) → solution present, with a
   :class:`~platoon_design.errors.SolverInaccurateWarning`;
-* :data:`INFEASIBLE_STATUSES` (``infeasible`` / ``unbounded``, also inaccurate) → reported to
-  the caller, who raises :class:`~platoon_design.errors.InfeasibleDesignError` naming the
-  failed condition (or, for a problem that is feasible and bounded by construction, a
+* :data:`INFEASIBLE_STATUSES` (``infeasible`` / ``unbounded``) → reported to the caller, who
+  raises :class:`~platoon_design.errors.InfeasibleDesignError` naming the failed condition
+  (or, for a problem that is feasible and bounded by construction, a
   :class:`~platoon_design.errors.SolverError`);
-* anything else, or an exception inside the solver → :class:`~platoon_design.errors.SolverError`.
+* anything else — an *inaccurate* infeasibility (:data:`INACCURATE_INFEASIBLE_STATUSES`: the
+  solver stopped short of a proof), an error status, an exception inside the solver, or a
+  solution status whose variables hold missing or non-finite values →
+  :class:`~platoon_design.errors.SolverError`: a solver fault is never read as a
+  mathematical answer (issue 24.3).
 
 :func:`classify` maps a status string to its bucket.
 
@@ -36,11 +40,14 @@ if TYPE_CHECKING:
     import cvxpy as cp
 
 __all__ = [
+    "INACCURATE_INFEASIBLE_STATUSES",
     "INACCURATE_STATUSES",
     "INFEASIBLE_STATUSES",
     "OPTIMAL_STATUSES",
+    "RETRY_REGULARISATION",
     "SolverStats",
     "act_on",
+    "check_finite",
     "check_solver",
     "classify",
     "generalized_max_eig",
@@ -49,6 +56,7 @@ __all__ = [
     "min_eig",
     "rel_max_eig",
     "solve",
+    "solve_retried",
     "sym",
     "user_stacklevel",
 ]
@@ -59,9 +67,12 @@ __all__ = [
 OPTIMAL_STATUSES: frozenset[str] = frozenset({"optimal"})
 #: Statuses with a solution the solver flags as inaccurate (accepted with a warning; re-checked).
 INACCURATE_STATUSES: frozenset[str] = frozenset({"optimal_inaccurate"})
-#: Statuses that claim infeasibility or unboundedness (accurate or not): no solution.
-INFEASIBLE_STATUSES: frozenset[str] = frozenset(
-    {"infeasible", "infeasible_inaccurate", "unbounded", "unbounded_inaccurate"}
+#: Statuses that prove infeasibility or unboundedness: no solution.
+INFEASIBLE_STATUSES: frozenset[str] = frozenset({"infeasible", "unbounded"})
+#: Infeasibility or unboundedness claimed *inaccurately*: no proof of anything, a solver
+#: failure (bucket ``"error"``, :class:`~platoon_design.errors.SolverError`).
+INACCURATE_INFEASIBLE_STATUSES: frozenset[str] = frozenset(
+    {"infeasible_inaccurate", "unbounded_inaccurate"}
 )
 
 
@@ -148,8 +159,8 @@ def classify(status: str | None) -> str:
     --------
     >>> classify("optimal"), classify("optimal_inaccurate"), classify("unbounded")
     ('optimal', 'inaccurate', 'infeasible')
-    >>> classify("solver_error"), classify(None)
-    ('error', 'error')
+    >>> classify("solver_error"), classify("infeasible_inaccurate"), classify(None)
+    ('error', 'error', 'error')
     """
     if status in OPTIMAL_STATUSES:
         return "optimal"
@@ -191,7 +202,8 @@ def solve(
     Returns
     -------
     ok : bool
-        ``True`` when a solution is present (optimal or optimal_inaccurate).
+        ``True`` when a solution is present (optimal or optimal_inaccurate) and every
+        variable of ``problem`` holds finite values.
     status : str
         The cvxpy status string.
     seconds : float
@@ -200,8 +212,9 @@ def solve(
     Raises
     ------
     SolverError
-        On a solver exception or a status that is neither a solution nor a proof of
-        infeasibility.
+        On a solver exception, a status that is neither a solution nor a proof of
+        infeasibility (an inaccurate infeasibility included), or a solution status whose
+        variables hold missing or non-finite values.
     """
     import cvxpy as cp
 
@@ -214,13 +227,104 @@ def solve(
     except cp.error.SolverError as exc:
         raise SolverError(f"{solver} failed while solving {what}: {exc}") from exc
     dt = time.perf_counter() - t0
-    return act_on(problem.status, solver, what=what, warn=warn), problem.status, dt
+    ok = act_on(problem.status, solver, what=what, warn=warn)
+    if ok:
+        check_finite(problem.variables(), solver, status=problem.status, what=what)
+    return ok, problem.status, dt
+
+
+#: Clarabel static regularisation of the retries after a solver failure (:func:`solve_retried`).
+RETRY_REGULARISATION: tuple[float, ...] = (1e-7, 1e-6, 1e-5)
+
+
+def solve_retried(
+    problem: cp.Problem,
+    solver: str,
+    *,
+    what: str,
+    warn: bool = True,
+    regularisation: tuple[float, ...] = RETRY_REGULARISATION,
+) -> tuple[bool, str, float]:
+    """:func:`solve`, retried with more Clarabel static regularisation after a solver failure.
+
+    Clarabel occasionally stops with ``NumericalError`` (a KKT factorisation failure) or an
+    inaccurate status on a problem it solves once regularised a little more; each value of
+    ``regularisation`` is tried in turn (other solvers are not retried). A proof of
+    infeasibility is an answer, not retried.
+
+    Parameters
+    ----------
+    problem : cvxpy.Problem
+        The problem.
+    solver : str
+        cvxpy solver name.
+    what : str
+        Human-readable name of the problem, used in messages.
+    warn : bool, default True
+        As in :func:`solve`.
+    regularisation : tuple of float, default :data:`RETRY_REGULARISATION`
+        Clarabel's ``static_regularization_constant`` of the retries.
+
+    Returns
+    -------
+    tuple
+        ``(ok, status, seconds)`` as :func:`solve` (the seconds of every attempt).
+
+    Raises
+    ------
+    SolverError
+        When every attempt failed (the message holds the first and the last failure).
+    """
+    t0 = time.perf_counter()
+    try:
+        ok, status, _ = solve(problem, solver, what=what, warn=warn)
+        return ok, status, time.perf_counter() - t0
+    except SolverError as exc:
+        if solver != "CLARABEL" or not regularisation:
+            raise
+        first = exc
+    last = first
+    for reg in regularisation:
+        opts = {"static_regularization_constant": reg}
+        try:
+            ok, status, _ = solve(problem, solver, what=what, warn=warn, options=opts)
+        except SolverError as exc:
+            last = exc
+            continue
+        return ok, status, time.perf_counter() - t0
+    raise SolverError(
+        f"{first} (also with static regularisation up to {max(regularisation):g}: {last})"
+    ) from last
+
+
+def check_finite(variables, solver: str, *, status: str | None, what: str) -> None:
+    """Raise :class:`SolverError` when a variable of a reported solution is missing or not
+    finite (a solver fault, never a certificate).
+
+    Parameters
+    ----------
+    variables : iterable of cvxpy.Variable
+        The problem's variables after the solve.
+    solver : str
+        Solver name, for the message.
+    status : str or None
+        The status the solver reported.
+    what : str
+        Human-readable name of the problem.
+    """
+    for v in variables:
+        val = v.value
+        if val is None or not np.all(np.isfinite(val)):
+            raise SolverError(
+                f"{solver} returned status {status!r} for {what} but its solution holds "
+                f"missing or non-finite values (variable {v.name()})"
+            )
 
 
 def act_on(status: str | None, solver: str, *, what: str, warn: bool = True) -> bool:
     """What a status means for the caller: ``True`` with a solution (an inaccurate one with a
     :class:`SolverInaccurateWarning` when ``warn``), ``False`` for a proof of infeasibility or
-    unboundedness; :class:`SolverError` for anything else.
+    unboundedness; :class:`SolverError` for anything else (an inaccurate infeasibility too).
 
     Parameters
     ----------
@@ -247,6 +351,11 @@ def act_on(status: str | None, solver: str, *, what: str, warn: bool = True) -> 
         return True
     if bucket == "infeasible":
         return False
+    if status in INACCURATE_INFEASIBLE_STATUSES:
+        raise SolverError(
+            f"{solver} returned status {status!r} for {what}: an inaccurate infeasibility is "
+            "no proof, so the answer is unknown"
+        )
     raise SolverError(f"{solver} returned status {status!r} for {what}")
 
 

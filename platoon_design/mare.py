@@ -286,7 +286,15 @@ def _solve_clarabel(M0, Ms, basis, *, what: str):
             "solver, or solve with verbose=True for more information."
         )
     ok = lmi.act_on(status, "CLARABEL", what=what)
-    return ok, status, dt, np.asarray(sol.x, dtype=float) if ok else None
+    if not ok:
+        return ok, status, dt, None
+    x = np.asarray(sol.x, dtype=float)
+    if x.shape != q.shape or not np.isfinite(x).all():
+        raise SolverError(
+            f"CLARABEL returned status {status!r} for {what} but its solution holds missing "
+            "or non-finite values"
+        )
+    return ok, status, dt, x
 
 
 def _mare_problem(n: int, m: int):
@@ -421,7 +429,35 @@ def _solve_mare_sdp(model, xi, W, solver, P_cf=None):
             condition="(14) MARE",
             details={"xi": xi, "status": status},
         )
+    _recheck(model, xi, W, P, P_cf)
     return P, lmi.SolverStats(solver, status, 1, dt)
+
+
+#: Largest relative MARE residual of an accepted SDP answer (measured: ≤ 3e-9 for
+#: 1 − ξ² from 0.5 down to 1e-6 on the paper's model).
+_RESIDUAL_MAX = 1e-6
+#: Largest relative distance of an accepted SDP answer from the closed form (measured:
+#: ≤ 6e-8 on the same range).
+_CLOSED_FORM_MAX = 1e-5
+
+
+def _recheck(model, xi: float, W: np.ndarray, P: np.ndarray, P_cf=None) -> None:
+    """Re-check an SDP answer of (14) with numpy: the relative MARE residual (and, when the
+    closed form ``P_cf`` is known, the distance to it); a solver answer that fails is a
+    :class:`~platoon_design.errors.SolverError`, never returned."""
+    with np.errstate(all="ignore"):
+        try:
+            res = mare_residual(model, xi, W, P)
+        except np.linalg.LinAlgError:
+            res = math.inf
+        dist = 0.0 if P_cf is None else float(np.linalg.norm(P - P_cf) / np.linalg.norm(P_cf))
+    if not (res <= _RESIDUAL_MAX and dist <= _CLOSED_FORM_MAX):
+        cond = float(np.linalg.cond(P)) if np.isfinite(P).all() else math.inf
+        cf = "" if P_cf is None else f", relative distance to the closed form {dist:.2e}"
+        raise SolverError(
+            f"the MARE (14) SDP answer does not solve the MARE: relative residual {res:.2e}"
+            f"{cf} at ξ = {xi:.10g} (cond(P) ≈ {cond:.1e})"
+        )
 
 
 def solve_mare_general(model, xi, W, solver):
@@ -446,11 +482,5 @@ def solve_mare_general(model, xi, W, solver):
     P, status, dt = _mare_sdp_once(model, xi, W, solver, P0)
     if P is None:
         P, dt = P0, 0.0
-    res = mare_residual(model, xi, W, P)
-    if not res <= 1e-6:
-        cond = float(np.linalg.cond(P))
-        raise SolverError(
-            f"the MARE (14) SDP answer does not solve the MARE: relative residual {res:.2e} "
-            f"at ξ = {xi:.10g} (cond(P) ≈ {cond:.1e})"
-        )
+    _recheck(model, xi, W, P)
     return P, lmi.SolverStats(solver, status, 2, dt0 + dt)

@@ -55,7 +55,7 @@ from . import _paper_lmi, _serial, lmi
 from ._checks import check_choice, check_real, check_type
 from ._choices import SYNTHESIS_METHODS as METHODS
 from ._xi import SPECTRA, require_window, search_xi, xi_window
-from .errors import InfeasibleDesignError
+from .errors import InfeasibleDesignError, SolverError
 from .graph_certificates import GraphWeighting
 from .mare import (
     _as_W,
@@ -415,12 +415,10 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
         "mare_residual": _residual(model.A, model.B, xi, Wm, P),
         "sdp_vs_closed_form": float(np.linalg.norm(P - P_ref) / np.linalg.norm(P_ref)),
     }
-    if margins["sdp_vs_closed_form"] > 1e-5:
-        raise InfeasibleDesignError(
+    if not margins["sdp_vs_closed_form"] <= 1e-5:  # a solver fault, not an infeasibility
+        raise SolverError(
             "the SDP solution of (14) disagrees with the closed form by "
-            f"{margins['sdp_vs_closed_form']:.2e} (relative)",
-            condition="(14) cross-check",
-            details=margins,
+            f"{margins['sdp_vs_closed_form']:.2e} (relative)"
         )
     if not decay > 0:
         raise InfeasibleDesignError(

@@ -7,7 +7,7 @@ import pytest
 
 from platoon_design import lmi
 from platoon_design._decay_lmi import DecayProbe, first_feasible
-from platoon_design.errors import SolverError
+from platoon_design.errors import SolverError, SolverInaccurateWarning
 
 
 def _problem():
@@ -27,7 +27,8 @@ def test_the_probe_counts_the_solves_and_records_each_outcome():
     assert probe.smallest() == (0.1, probe.outcome[0.1])
 
 
-def test_a_solver_failure_certifies_nothing(monkeypatch):
+def test_a_solver_failure_is_raised_not_counted_as_not_certified(monkeypatch):
+    """A failure proves nothing either way: SolverError, recorded (issue 24.3)."""
     prob, a = _problem()
 
     def fail(*args, **kw):
@@ -35,8 +36,29 @@ def test_a_solver_failure_certifies_nothing(monkeypatch):
 
     monkeypatch.setattr(lmi, "solve", fail)
     probe = DecayProbe(prob, a, "CLARABEL")
-    assert probe(0.1) is None
-    assert probe.outcome == {0.1: "solver failure: boom"} and probe.num_solves == 1
+    with pytest.raises(SolverError, match="boom"):
+        probe(0.1)
+    assert list(probe.outcome) == [0.1] and probe.outcome[0.1].startswith("solver failure: boom")
+    assert probe.num_solves == 1 and probe.failures == 0
+
+
+def test_undecided_absorbs_a_failure_and_the_report_warns(monkeypatch):
+    """A search step may go on past a failure, but the result then says so (issue 24.3)."""
+    prob, a = _problem()
+    probe = DecayProbe(prob, a, "CLARABEL")
+    assert probe.undecided(0.1) in lmi.OPTIMAL_STATUSES  # no failure: the plain answer
+    margins = {}
+    probe.report_failures(margins)
+    assert margins == {}
+
+    def fail(*args, **kw):
+        raise SolverError("boom")
+
+    monkeypatch.setattr(lmi, "solve", fail)
+    assert probe.undecided(0.2) is None and probe.failures == 1
+    with pytest.warns(SolverInaccurateWarning, match="1 of 2 solves"):
+        probe.report_failures(margins)
+    assert margins == {"solver_failures": 1}
 
 
 @pytest.mark.parametrize(("limit", "expected"), [(0.1, (0.0625, 0.125)), (0.7, (0.5, 1.0))])

@@ -34,12 +34,10 @@ def test_buckets_are_disjoint_frozensets_of_cvxpy_statuses():
     assert not (buckets[0] & buckets[1] or buckets[0] & buckets[2] or buckets[1] & buckets[2])
     assert lmi.OPTIMAL_STATUSES == {cp.OPTIMAL}
     assert lmi.INACCURATE_STATUSES == {cp.OPTIMAL_INACCURATE}
-    assert lmi.INFEASIBLE_STATUSES == {
-        cp.INFEASIBLE,
-        cp.UNBOUNDED,
-        cp.INFEASIBLE_INACCURATE,
-        cp.UNBOUNDED_INACCURATE,
-    }
+    assert lmi.INFEASIBLE_STATUSES == {cp.INFEASIBLE, cp.UNBOUNDED}
+    # an inaccurate infeasibility proves nothing: a solver failure (issue 24.3)
+    assert lmi.INACCURATE_INFEASIBLE_STATUSES == {cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED_INACCURATE}
+    assert not lmi.INACCURATE_INFEASIBLE_STATUSES & (buckets[0] | buckets[1] | buckets[2])
     # cvxpy's "infeasible_or_unbounded" proves neither: it is a solver failure here
     assert "infeasible_or_unbounded" in cp.settings.INF_OR_UNB
     assert lmi.classify("infeasible_or_unbounded") == "error"
@@ -57,8 +55,7 @@ def test_classify_every_status(status):
         else "inaccurate"
         if status == cp.OPTIMAL_INACCURATE
         else "infeasible"
-        if status
-        in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE, cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE)
+        if status in (cp.INFEASIBLE, cp.UNBOUNDED)
         else "error"
     )
     assert lmi.classify(status) == expected
@@ -85,7 +82,9 @@ def test_solve_infeasible_is_reported_not_raised():
     assert not ok and status in lmi.INFEASIBLE_STATUSES
 
 
-def _fake_status(monkeypatch, status, *, raise_exc=False):
+def _fake_status(monkeypatch, status, *, raise_exc=False, value=0.0):
+    """``Problem.solve`` replaced: it reports ``status`` and fills every variable with
+    ``value`` (``None``: leaves them unset)."""
     calls = []
 
     def fake_solve(self, *args, **kwargs):
@@ -93,6 +92,8 @@ def _fake_status(monkeypatch, status, *, raise_exc=False):
         if raise_exc:
             raise cp.error.SolverError("injected failure")
         self._status = status
+        for v in self.variables():
+            v.save_value(None if value is None else np.full(v.shape, value))
         return 0.0
 
     monkeypatch.setattr(cp.Problem, "solve", fake_solve)
@@ -101,13 +102,31 @@ def _fake_status(monkeypatch, status, *, raise_exc=False):
 
 
 @pytest.mark.parametrize(
-    "status", [cp.SOLVER_ERROR, cp.USER_LIMIT, "infeasible_or_unbounded", None]
+    "status",
+    [
+        cp.SOLVER_ERROR,
+        cp.USER_LIMIT,
+        "infeasible_or_unbounded",
+        None,
+        cp.INFEASIBLE_INACCURATE,
+        cp.UNBOUNDED_INACCURATE,
+    ],
 )
 def test_solve_error_statuses_raise_solver_error(monkeypatch, status):
     prob, _ = _psd_problem(4.0)
     _fake_status(monkeypatch, status)
     with pytest.raises(SolverError, match="a 2x2 test LMI"):
         lmi.solve(prob, "CLARABEL", what="a 2x2 test LMI")
+
+
+@pytest.mark.parametrize("status", [cp.OPTIMAL, cp.OPTIMAL_INACCURATE])
+@pytest.mark.parametrize("value", [np.nan, np.inf, None])
+def test_solution_with_non_finite_values_is_a_solver_error(monkeypatch, status, value):
+    """A solution status whose values are missing or not finite is a solver fault (24.3)."""
+    prob, _ = _psd_problem(4.0)
+    _fake_status(monkeypatch, status, value=value)
+    with pytest.raises(SolverError, match="non-finite values"):
+        lmi.solve(prob, "CLARABEL", what="a 2x2 test LMI", warn=False)
 
 
 def test_solve_exception_becomes_solver_error(monkeypatch):

@@ -34,6 +34,7 @@ import scipy.sparse as sp
 
 from .. import _serial, lmi
 from .._checks import check_int, check_real, check_type
+from ..errors import SolverError
 from .bounds import _safe
 from .limits import BandwidthLimits
 
@@ -316,6 +317,13 @@ def sdp_relaxation(
         # an infeasible relaxation proves that no topology exists; report +inf
         # the solver claims infeasibility; that claim is not certified, so no bound is used
         return RelaxationBound(math.inf, -math.inf, status, elapsed, (), {"infeasible": True})
+    for name, con in cons.items():  # the bounds are built from the duals: a fault, not a bound
+        dv = con.dual_value
+        if dv is None or not np.all(np.isfinite(np.asarray(dv, dtype=float))):
+            raise SolverError(
+                f"{solver} returned status {status!r} for the link-weight SDP relaxation but "
+                f"the dual of constraint {name!r} is missing or not finite"
+            )
     Y = np.asarray(cons["Y"].dual_value, dtype=float)
     Z = np.asarray(cons["Z"].dual_value, dtype=float) if "Z" in cons else None
     pi = np.maximum(np.asarray(cons["cut"].dual_value, dtype=float).reshape(n), 0.0)

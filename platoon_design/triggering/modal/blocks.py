@@ -97,6 +97,9 @@ class _Blocks:
         return worst
 
 
+_WHAT = "the modal trigger LMI"
+
+
 class _Problem:
     """Compiled DPP problem: decay (and growth) blocks of every mode, rates as parameters."""
 
@@ -140,6 +143,17 @@ class _Problem:
         self.status = ""
 
     def solve(self, sigma: float, alpha: float, gamma: float | None, solver: str):
+        """Maximise the margin ``t`` at fixed rates: the solution (a dict), or ``None`` when
+        the rates are not certified (``t`` at most ``_T_FEAS``, or ``P̃`` not positive
+        definite by numpy).
+
+        The margin problem is feasible and bounded by construction (``t → −∞``), so every
+        outcome other than a finite solution — an exception, an error status, an
+        ``infeasible``/``unbounded`` status, missing or non-finite values — is a solver
+        failure: retried (:func:`~platoon_design.lmi.solve_retried`), then counted in
+        ``failures`` and raised as
+        :class:`~platoon_design.errors.SolverError`, never read as "not certified".
+        """
         self.sp.value = math.sqrt(sigma)
         self.s2p.value = sigma
         self.oma.value = 1.0 - alpha
@@ -148,15 +162,20 @@ class _Problem:
         with warnings.catch_warnings(record=True) as rec:
             warnings.simplefilter("always", SolverInaccurateWarning)
             try:
-                ok, status, dt = lmi.solve(self.prob, solver, what="the modal trigger LMI")
+                ok, status, dt = lmi.solve_retried(self.prob, solver, what=_WHAT)
+                if not ok:
+                    raise SolverError(
+                        f"{solver} returned status {status!r} for {_WHAT}, whose margin form "
+                        "is feasible and bounded by construction"
+                    )
             except SolverError:
                 self.failures += 1
-                return None
+                raise
         self.seconds += dt
         self.status = status
         if rec:
             self.inaccurate += 1
-        if not ok or self.t.value is None or self.t.value <= _T_FEAS:
+        if self.t.value <= _T_FEAS:
             return None
         Pt = np.stack([0.5 * (P.value + P.value.T) for P in self.P])
         if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:

@@ -87,6 +87,9 @@ def certify_modal(
         certificate)"``), or no finite growth.
     NotSupportedError
         ``H`` is not symmetric (directed topology).
+    SolverError
+        A solve failed (exception, error or inaccurate status, non-finite values): never
+        read as "not certified".
     ValueError, TypeError
         Bad input; a partial attack; ``σ < 0``.
 
@@ -248,10 +251,7 @@ def _certify(topology, blocks, sigma, objective, alpha_req, solver, tol, t0):
             f"re-check: the certificate gives alpha={alpha_c:.3e} <= 0",
             condition="modal decay certificate re-check",
         )
-    status = probs[-1].status
-    fails = sum(p.failures for p in probs)
-    if fails:
-        status += f" ({fails} solver failures treated as not certified)"
+    status = probs[-1].status  # a solver failure raised SolverError (blocks._Problem.solve)
     nsolves = sum(p.solves - n0 for p, n0 in zip(probs, solves0, strict=True))
     ctx = _Context(tau_d, tau_g, a_star, binding, solver, status, nsolves, t0)
     return _finish(topology, blocks, sigma, sol, alpha_c, gamma_c, ctx)

@@ -55,6 +55,9 @@ def lifted_sigma_limit(
     ------
     NotSupportedError
         ``H`` is not symmetric (directed topology).
+    SolverError
+        When a solve fails (an exception, a status other than a solution, non-finite values):
+        a failure is never read as "not certified" inside the bisection.
     """
     lam = _symmetric_modes(topology, "lifted_sigma_limit")
     model = _model(model, K)
@@ -64,14 +67,17 @@ def lifted_sigma_limit(
     prob, s_par, t = _lifted_problem(model, Kv, lam, m)
 
     def ok(sig):
+        # the margin form is feasible and bounded by construction (t → −∞): any outcome
+        # but a finite solution is a solver failure, raised, never "not certified"
         s_par.value = math.sqrt(sig)
-        try:
-            good, _st, _dt = lmi.solve(
-                prob, solver, what="the lifted modal trigger LMI", warn=False
+        what = "the lifted modal trigger LMI"
+        good, status, _dt = lmi.solve_retried(prob, solver, what=what, warn=False)
+        if not good:
+            raise SolverError(
+                f"{solver} returned status {status!r} for {what}, whose margin form is "
+                "feasible and bounded by construction"
             )
-        except SolverError:
-            return False
-        return bool(good and t.value is not None and t.value > _T_FEAS)
+        return bool(t.value > _T_FEAS)
 
     one = float(mode_sigma_limit(Kv, lam, model=model).min())
     hi = 10.0 * one if sigma_hi is None else float(sigma_hi)
