@@ -148,3 +148,154 @@ def test_gains_file_with_a_forged_certificate_is_a_config_error(tmp_path):
     cfg = Config.from_dict({"gains": {"file": "d.json"}}, base_dir=str(tmp_path))
     with pytest.raises(ConfigError, match=r"gains\.file"):
         cfg.gain_design()
+
+
+# ------------------------------------------------------------------------- TriggeringDesign
+def budget_ref(alpha: float, gamma: float) -> float:
+    """Largest attacked fraction r with (1 − α)^(1−r)(1 + γ)^r < 1: r < ln(1/(1−α))/ln((1+γ)/(1−α))."""
+    return float(np.log(1 / (1 - alpha)) / np.log((1 + gamma) / (1 - alpha)))
+
+
+@pytest.fixture(scope="module")
+def gd_paper():
+    return design_gains(T6, xi=0.98**0.5)
+
+
+@pytest.fixture(scope="module", params=["static", "dynamic"])
+def trig(request, gd_paper):
+    from platoon_design import GainAttack
+    from platoon_design.triggering import design_triggering
+
+    return design_triggering(gd_paper, attack=GainAttack(), scheme=request.param)
+
+
+def test_genuine_triggering_design_loads(trig):
+    from platoon_design.triggering import TriggeringDesign
+
+    assert TriggeringDesign.from_dict(reload(trig.to_dict())) == trig
+
+
+@pytest.mark.parametrize("field", ["alpha", "sigma", "gamma", "budget", "P", "kappa"])
+def test_forged_trigger_certificate_is_refused(trig, field):
+    from platoon_design.triggering import TriggeringDesign
+
+    data = reload(trig.to_dict())
+    if field == "alpha":
+        data["alpha"] = 1 - (1 - trig.alpha) ** 1.5  # a faster decay than certified
+    elif field == "sigma":
+        data["sigma"] = trig.sigma * 4.0
+    elif field == "gamma":
+        data["gamma"] = trig.gamma * 0.5
+        data["budget"] = budget_ref(trig.alpha, data["gamma"])  # consistent with the forgery
+        assert data["budget"] > trig.budget
+    elif field == "budget":
+        data["budget"] = budget_ref(trig.alpha, trig.gamma) * 1.5
+    elif field == "P":
+        P = np.array(data["P"])
+        data["P"] = (P * np.array([[1.0, 1.2], [1.2, 1.0]])).tolist()
+    else:
+        data["multipliers_decay"] = (-np.array(data["multipliers_decay"])).tolist()
+    with pytest.raises(SerializationError, match=r"TriggeringDesign\.from_dict: field"):
+        TriggeringDesign.from_dict(data)
+
+
+def test_paper_figures_cannot_claim_to_be_sound(gd_paper):
+    from platoon_design import GainAttack
+    from platoon_design.triggering import TriggeringDesign, design_triggering
+
+    p = design_triggering(gd_paper, attack=GainAttack(), certificate="paper")
+    assert TriggeringDesign.from_dict(reload(p.to_dict())) == p
+    data = reload(p.to_dict())
+    data["sound"] = True
+    with pytest.raises(SerializationError, match="field 'sound'"):
+        TriggeringDesign.from_dict(data)
+
+
+def test_triggering_design_with_a_forged_gain_is_refused(trig):
+    from platoon_design.triggering import TriggeringDesign
+
+    data = reload(trig.to_dict())
+    data["gain_design"]["decay_rate"] = 0.5
+    with pytest.raises(SerializationError, match="GainDesign.from_dict: field 'decay_rate'"):
+        TriggeringDesign.from_dict(data)
+
+
+# ------------------------------------------------------------------------------- CoDesign
+@pytest.fixture(scope="module")
+def codesigns():
+    """A static co-design (N = 3, fixed gain) and the dynamic rule built on its certificate."""
+    import dataclasses
+
+    from platoon_design import GainAttack
+    from platoon_design.codesign import co_design
+    from platoon_design.triggering.modal import dynamic_certificate
+
+    s = co_design(None, Topology.bidirectional(3), attack=GainAttack(), gain=[[0.267, 1.369]])
+    dyn = dynamic_certificate(s.certificate, rho=0.1, vartheta=0.6, theta=90.0)
+    d = dataclasses.replace(
+        s,
+        scheme="dynamic",
+        dynamic=dyn,
+        alpha=dyn.alpha,
+        gamma=dyn.gamma,
+        budget=dyn.budget,
+        mu0=20.0,
+    )
+    return s, d
+
+
+def test_empty_codesign_json_names_the_missing_key():
+    from platoon_design.codesign import CoDesign
+
+    with pytest.raises(SerializationError, match="missing key 'objective'"):
+        CoDesign.from_dict({})
+    with pytest.raises(SerializationError, match="mapping"):
+        CoDesign.from_dict([])
+
+
+def test_genuine_codesign_loads(codesigns):
+    from platoon_design.codesign import CoDesign
+
+    for cd in codesigns:
+        back = CoDesign.from_dict(reload(cd.to_dict()))
+        assert back == cd and back.model == cd.model
+
+
+def _forge_codesign(cd, field):
+    data = reload(cd.to_dict())
+    if field == "alpha":
+        data["alpha"] = cd.alpha * 2.0
+    elif field == "sigma":
+        data["sigma"] = cd.sigma * 2.0
+    elif field == "budget":
+        data["budget"] = min(0.99, cd.budget * 10.0)
+    elif field == "K":
+        data["K"] = [[cd.K[0, 0], cd.K[0, 1] * 1.5]]
+    elif field == "gain_decay":
+        rho = rho_ref(cd.topology, PlatoonModel(0.2), cd.K)
+        data["gain_decay"] = (1 - rho * rho) * 1.5  # past the exact supremum 1 − ρ²
+    elif field == "certificate":  # the certificate itself edited, the design's figures too
+        c = data["certificate"]
+        c["alpha"] = 1 - (1 - c["alpha"]) ** 3
+        data["alpha"] = c["alpha"]
+    return data
+
+
+@pytest.mark.parametrize("field", ["alpha", "sigma", "budget", "K", "gain_decay", "certificate"])
+def test_forged_codesign_is_refused(codesigns, field):
+    from platoon_design.codesign import CoDesign
+
+    for cd in codesigns:
+        with pytest.raises(SerializationError, match=r"CoDesign\.from_dict: field"):
+            CoDesign.from_dict(_forge_codesign(cd, field))
+
+
+def test_forged_dynamic_certificate_is_refused(codesigns):
+    from platoon_design.codesign import CoDesign
+
+    _, d = codesigns
+    data = reload(d.to_dict())
+    data["dynamic"]["alpha"] = d.alpha * 1.5
+    data["alpha"] = data["dynamic"]["alpha"]
+    with pytest.raises(SerializationError, match="field 'dynamic.alpha'"):
+        CoDesign.from_dict(data)

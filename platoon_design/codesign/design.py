@@ -291,4 +291,5 @@ def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t
         scheme="static" if dyn is None else "dynamic",
         dynamic=dyn,
         mu0=None if dyn is None else setup.mu0,
+        model=model,
     )

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .. import _serial
 from ..attacks import GainAttack
+from ..errors import SerializationError
+from ..model import PlatoonModel
 from ..topology import Topology
 from ..triggering.modal import ModalCertificate, ModalDynamicCertificate
 from ..triggering.modal.result import _g6
@@ -64,6 +67,8 @@ class CoDesign:
         ``ρ, ϑ, θ`` and the certificate of the dynamic rule (``V = ϑσ·δᵀPδ + Σμ_i``).
     mu0 : float or None
         ``μ_i(0)`` of the dynamic rule's simulations.
+    model : PlatoonModel or None
+        The vehicle model the certificates are for (``None``: the paper's, ``T = 0.2``).
     """
 
     objective: str
@@ -86,6 +91,7 @@ class CoDesign:
     scheme: str = "static"
     dynamic: ModalDynamicCertificate | None = field(default=None, repr=False)
     mu0: float | None = field(default=None, repr=False)
+    model: PlatoonModel | None = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         f = _g6
@@ -106,16 +112,46 @@ class CoDesign:
         )
 
     def to_dict(self) -> dict:
-        return _serial.to_dict(self, finite=True)
+        return _serial.to_dict(self, finite=True, omit_default=("model",))
 
     @classmethod
     def from_dict(cls, data: dict) -> CoDesign:
+        """Inverse of :meth:`to_dict`; the certificates are re-checked, never trusted.
+
+        Raises
+        ------
+        SerializationError
+            ``data`` is not a mapping, misses a key or holds a value of the wrong kind (the
+            message names it), or a certificate the numpy re-check of
+            :func:`platoon_design._recheck.co_design` refuses.
+        """
+        from .. import _recheck
+
+        if not isinstance(data, Mapping):
+            raise SerializationError(
+                "CoDesign.from_dict expects a mapping (as written by to_dict), got "
+                f"{type(data).__name__}"
+            )
         d = dict(data)
-        d["consensus_time"] = {
-            k: (math.nan if v is None else float(v)) for k, v in d["consensus_time"].items()
-        }
+        ct = d.get("consensus_time")
+        if isinstance(ct, Mapping):
+            try:
+                d["consensus_time"] = {
+                    k: (math.nan if v is None else float(v)) for k, v in ct.items()
+                }
+            except (TypeError, ValueError) as exc:
+                raise SerializationError(
+                    f"CoDesign.from_dict: field 'consensus_time': {exc}"
+                ) from None
         out = _serial.from_dict(cls, d)
-        object.__setattr__(out, "K", np.asarray(out.K, dtype=float).reshape(1, 2))
+        try:
+            K = np.asarray(out.K, dtype=float).reshape(1, 2)
+        except ValueError:
+            raise SerializationError(
+                f"CoDesign.from_dict: field 'K': expected [[kp, kv]], got shape {out.K.shape}"
+            ) from None
+        object.__setattr__(out, "K", K)
+        _recheck.co_design(out)
         return out
 
     def __eq__(self, other) -> bool:

@@ -131,7 +131,19 @@ class TriggeringDesign:
 
     @classmethod
     def from_dict(cls, data: dict) -> TriggeringDesign:
-        return _serial.from_dict(cls, data, ignore=("alpha_per_second", "gamma_per_second"))
+        """Inverse of :meth:`to_dict`; the certificate is re-checked, never trusted.
+
+        Raises
+        ------
+        SerializationError
+            Bad data, or a certificate the numpy re-check of
+            :func:`platoon_design._recheck.triggering_design` refuses.
+        """
+        from .. import _recheck
+
+        td = _serial.from_dict(cls, data, ignore=("alpha_per_second", "gamma_per_second"))
+        _recheck.triggering_design(td)
+        return td
 
     def __eq__(self, other) -> bool:
         return isinstance(other, TriggeringDesign) and self.to_dict() == other.to_dict()

@@ -9,6 +9,7 @@ import numpy as np
 
 from ... import _serial, lmi
 from ...attacks import GainAttack
+from ...errors import InfeasibleDesignError
 
 __all__ = ["ModalCertificate"]
 
@@ -21,6 +22,56 @@ def _g6(value) -> str:
 def _margins(data: dict) -> dict:
     """The re-check margins as written (``null``: a non-finite value, read back as NaN)."""
     return {k: (math.nan if v is None else v) for k, v in data.items()}
+
+
+def _check_structure(c) -> None:
+    """What a certificate can be checked for without the model: refuse to exist otherwise.
+
+    Rates in range, ``P_j`` symmetric positive definite, and the full ``P`` (when stored) an
+    orthogonal congruence of ``blkdiag(P_j)``: same trace and Frobenius norm (and, for small
+    ``N``, the same eigenvalues). The inequalities themselves need the model and ``H``: they
+    are re-checked before a certificate is built (``certify._finish``) and by
+    :func:`~platoon_design.triggering.modal.recheck_modal`.
+    """
+
+    def fail(field_name: str, why: str):
+        raise InfeasibleDesignError(
+            f"ModalCertificate: {field_name} {why}; the certificate does not hold",
+            condition="certificate re-check",
+            details={"field": field_name},
+        )
+
+    if not (isinstance(c.sigma, float | int) and math.isfinite(c.sigma) and c.sigma >= 0):
+        fail("sigma", f"must be a finite number >= 0, got {c.sigma!r}")
+    if not (isinstance(c.alpha, float | int) and 0.0 < c.alpha < 1.0):
+        fail("alpha", f"must lie in (0, 1), got {c.alpha!r}")
+    if c.gamma is not None and not (
+        isinstance(c.gamma, float | int) and math.isfinite(c.gamma) and c.gamma > -1.0
+    ):
+        fail("gamma", f"must be a finite number > -1, got {c.gamma!r}")
+    Pm = np.asarray(c.P_modes, dtype=float)
+    lam = np.asarray(c.eigenvalues, dtype=float)
+    n = lam.size
+    if lam.ndim != 1 or Pm.shape != (n, 2, 2) or not np.all(np.isfinite(Pm)):
+        fail("P_modes", f"must be finite with shape ({n}, 2, 2), got {Pm.shape}")
+    if not np.allclose(Pm, np.swapaxes(Pm, 1, 2), rtol=0.0, atol=1e-12 * np.abs(Pm).max()):
+        fail("P_modes", "are not symmetric")
+    w = np.linalg.eigvalsh(Pm)
+    if not w[:, 0].min() > 0:
+        fail("P_modes", f"are not positive definite (smallest eigenvalue {w[:, 0].min():.3g})")
+    P = np.asarray(c.P, dtype=float)
+    if P.shape == (0, 0):
+        return
+    if P.shape != (2 * n, 2 * n) or not np.all(np.isfinite(P)):
+        fail("P", f"must be finite with shape ({2 * n}, {2 * n}) or (0, 0), got {P.shape}")
+    scale = float(w.max())
+    tol = 1e-8 * scale * max(1, n)
+    if not np.allclose(P, P.T, rtol=0.0, atol=tol):
+        fail("P", "is not symmetric")
+    if abs(np.trace(P) - w.sum()) > tol or abs(np.sum(P * P) - np.sum(w * w)) > tol * scale:
+        fail("P", "is not an orthogonal congruence of blkdiag(P_modes) (trace or norm differs)")
+    if n <= 60 and not np.allclose(np.linalg.eigvalsh(P), np.sort(w.ravel()), rtol=0, atol=tol):
+        fail("P", "is not an orthogonal congruence of blkdiag(P_modes) (eigenvalues differ)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +122,9 @@ class ModalCertificate(_serial.Record):
 
     _codec_write = _serial.codec(finite=True)
     _codec_read = _serial.codec(decode={"margins": _margins})
+
+    def __post_init__(self) -> None:
+        _check_structure(self)
 
     @property
     def scheme(self) -> str:
