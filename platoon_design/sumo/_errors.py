@@ -13,8 +13,8 @@ class SumoError(PlatoonDesignError, RuntimeError):
     Attributes
     ----------
     cause : str
-        ``"netconvert"``, ``"start"``, ``"step"``, ``"left road"``, ``"busy"`` or
-        ``"not installed"``.
+        ``"netconvert"``, ``"start"``, ``"step"``, ``"left road"``, ``"busy"``,
+        ``"time limit"``, ``"output_dir"`` or ``"not installed"``.
     """
 
     def __init__(self, message: str, *, cause: str = ""):

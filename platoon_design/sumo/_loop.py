@@ -5,17 +5,35 @@ engine's per-step API :class:`~platoon_design.simulation._drive.StepRun`), and t
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .._checks import check_int, check_type
 from ..errors import NotSupportedError
 from ..model import PlatoonModel
 from ..simulation._drive import StepRun
-from ..simulation._plan import _attack_single, _gain, _plan, _rng
+from ..simulation._plan import _attack_single, _gain, _plan, _rng, check_memory, simulate_bytes
 from ..simulation.initial import _initial
 from ..synthesis import GainDesign
 from ..topology import Topology
+from ._errors import SumoError
 from .result import SumoResult
+
+#: Memory SUMO itself needs per vehicle (measured: about 8 KiB; twice that), bytes.
+_SUMO_BYTES_PER_VEHICLE = 16 * 1024
+
+
+def run_bytes(n: int, steps: int) -> int:
+    """Memory of one SUMO (or reference) run, estimated before allocating: the arrays of
+    :func:`~platoon_design.simulation.simulate`, the absolute states, commands, gaps,
+    accelerations and flags of the :class:`SumoResult` (about ten ``(steps+1) × (N+1)``
+    float64 arrays in all) and SUMO's own vehicles."""
+    return (
+        simulate_bytes(n, steps)
+        + (steps + 1) * (n + 1) * (2 * 8 + 5 * 8 + 2)
+        + (n + 1) * _SUMO_BYTES_PER_VEHICLE
+    )
 
 
 def _prepare(
@@ -56,15 +74,21 @@ def _prepare(
             "model_lag= (fidelity (b))"
         )
     K, model = _gain(gains, model)
+    check_memory(
+        f"steps={steps} (N={topology.n})",
+        run_bytes(topology.n, steps),
+        "the trajectories of one SUMO run",
+    )
     sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
     plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
     x0 = _initial(initial_state, plan.n)[0]
     return plan, x0, sequence
 
 
-def _closed_loop(plan, x0: np.ndarray, sequence, plant):
+def _closed_loop(plan, x0: np.ndarray, sequence, plant, *, deadline: float | None = None):
     """Drive ``plant`` with the toolbox's step function (:class:`StepRun`); returns the arrays
-    and the fields of a result."""
+    and the fields of a result. Past ``deadline`` (a :func:`time.perf_counter` value) the run
+    stops with a :class:`~platoon_design.sumo.SumoError` (``cause="time limit"``)."""
     n, steps = plan.n, plan.steps
     offsets = plan.offsets()
     X = np.empty((steps + 1, n + 1, 2))
@@ -85,6 +109,12 @@ def _closed_loop(plan, x0: np.ndarray, sequence, plant):
         run.replace_state(X[t + 1, 1:] - X[t + 1, 0] - offsets)
         if plant.stop:
             break
+        if deadline is not None and t % 64 == 63 and time.perf_counter() > deadline:
+            raise SumoError(
+                f"the run passed its time limit after {done} of {steps} steps; nothing is "
+                "returned (give a larger time_limit, or None, or fewer steps)",
+                cause="time limit",
+            )
     mu = None if run.mu is None else run.mu[: done + 1]
     return {
         "states": X[: done + 1],

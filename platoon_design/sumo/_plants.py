@@ -60,6 +60,7 @@ class _SumoPlant:
             ls.start(cmd)
             self.version = str(ls.getVersion()[1])
             ls.simulationStep()  # inserts every vehicle at its departPos / departSpeed
+            self.t0 = float(ls.simulation.getTime())  # SUMO's clock after the insertion step
             present = set(ls.vehicle.getIDList())
             missing = [v for v in self.ids if v not in present]
             if missing:
@@ -101,6 +102,18 @@ class _SumoPlant:
             x[i, 1] = r[_VAR_SPEED]
         return x
 
+    def _check_clock(self, now: float) -> None:
+        """SUMO's clock must have moved by exactly one step: a simulation closed (or closed
+        and restarted) from elsewhere mid-run is an error, not a trajectory."""
+        want = self.t0 + self.step * self.T
+        if not abs(now - want) <= 5e-4:
+            raise SumoError(
+                f"SUMO's clock reads {now:g} s after step {self.step}, expected {want:g} s: the "
+                "simulation was closed or restarted outside this run (another thread called "
+                "libsumo.close() or libsumo.start()); nothing is returned",
+                cause="step",
+            )
+
     def advance(self, u: np.ndarray) -> np.ndarray:
         ls, T = self.ls, self.T
         try:
@@ -112,6 +125,7 @@ class _SumoPlant:
                     ls.vehicle.setAcceleration(v, float(a), T)
             ls.simulationStep()
             self.step += 1
+            self._check_clock(ls.simulation.getTime())
             for c in ls.simulation.getCollisions():
                 self.collisions.append((self.step, _label(c.collider), _label(c.victim)))
             if self.collisions and self.stop_at_collision:

@@ -34,17 +34,19 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 
 from .._checks import check_real
+from ..errors import ResourceLimitError
 from ..model import PlatoonModel
 from ..simulation.triggers import TopologySwitch
 from ..topology import Topology
 from ._errors import SumoBusyError, _import_libsumo
+from ._folders import RunFolder
 from ._loop import _build_result, _closed_loop, _prepare
 from ._plants import _ReferencePlant, _SumoPlant
 from .result import SumoResult
@@ -58,9 +60,88 @@ _LOCK = threading.Lock()
 _NO_LIMIT = 1e4
 #: SUMO tracks time in milliseconds.
 _TIME_RESOLUTION = 1e-3
+#: Rough cost of a run (measured with libsumo 1.28 on a 2-core VM, rounded up): start-up,
+#: SUMO's insertion of N vehicles on one lane (quadratic in N: 2·10⁴ vehicles ≈ 5 s,
+#: 4·10⁴ ≈ 30 s) and one vehicle-step (≈ 10–16 µs with the controller).
+_SECONDS_START = 0.5
+_SECONDS_PER_VEHICLE_SQUARED = 2e-8
+_SECONDS_PER_VEHICLE_STEP = 2e-5
+
+
+def estimated_seconds(n: int, steps: int) -> float:
+    """Rough wall time of :func:`simulate_sumo` for ``n`` followers and ``steps`` steps (s)."""
+    v = n + 1
+    return (
+        _SECONDS_START
+        + _SECONDS_PER_VEHICLE_SQUARED * v * v
+        + _SECONDS_PER_VEHICLE_STEP * v * steps
+    )
 
 
 # ---------------------------------------------------------------------------- checks, session
+def _check_start(x0: np.ndarray, vehicle_length: float, spacing: float) -> None:
+    """Vehicles must start in platoon order without overlapping, and the desired formation
+    must leave room for them (SUMO's road holds them in order)."""
+    if not spacing > vehicle_length:
+        raise ValueError(
+            f"spacing must be > vehicle_length={vehicle_length:g} m (the desired formation "
+            f"puts follower i at i*spacing behind the leader), got {spacing!r}"
+        )
+    ahead = x0[:-1, 0] - x0[1:, 0]  # front-to-front distance to the vehicle ahead
+    bad = np.flatnonzero(~(ahead >= vehicle_length)) + 1
+    if bad.size:
+        shown = ", ".join(
+            f"{i} (p={x0[i, 0]:g} m, {x0[i - 1, 0] - x0[i, 0]:g} m behind vehicle {i - 1})"
+            for i in bad[:5].tolist()
+        )
+        raise ValueError(
+            "initial_state must have the vehicles in platoon order (leader first, positions "
+            f"decreasing) without overlapping (at least vehicle_length={vehicle_length:g} m "
+            f"front to front); {bad.size} follower(s) are not: {shown}"
+            + (", ..." if bad.size > 5 else "")
+        )
+
+
+def _check_output_dir(output_dir) -> Path | None:
+    """``output_dir`` as a writable folder (created if missing), or a ValueError naming it."""
+    if output_dir is None:
+        return None
+    if not isinstance(output_dir, (str, os.PathLike)):
+        raise TypeError(f"output_dir must be a path, got {type(output_dir).__name__}")
+    folder = Path(output_dir)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"output_dir={str(output_dir)!r} exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".platoon_design_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(
+            f"output_dir={str(output_dir)!r} is not a folder this process can write to: "
+            f"{exc.strerror or exc}"
+        ) from None
+    return folder
+
+
+def _check_time(n: int, steps: int, time_limit) -> float | None:
+    """``time_limit`` checked; refuses up front a run whose estimated time exceeds it."""
+    time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True, allow_none=True)
+    if time_limit is None:
+        return None
+    est = estimated_seconds(n, steps)
+    if est > time_limit:
+        insert = _SECONDS_PER_VEHICLE_SQUARED * (n + 1) ** 2
+        which = f"N={n} followers (steps={steps})" if insert > est / 2 else f"steps={steps} (N={n})"
+        raise ResourceLimitError(
+            f"{which}: SUMO would need about {est:.3g} s, more than "
+            f"time_limit={time_limit:g} s (SUMO inserts vehicles on one lane in O(N²) and "
+            "advances them one call per vehicle and step); use fewer steps or vehicles, or "
+            "time_limit=None to run anyway"
+        )
+    return time_limit
+
+
 def _check_options(
     T,
     x0,
@@ -73,6 +154,7 @@ def _check_options(
     stop_at_collision,
     output_dir,
     fcd,
+    spacing,
 ):
     """Validate :func:`simulate_sumo`'s own options; returns
     ``(model_lag, max_accel, max_decel, vehicle_length, emergency_decel)`` checked."""
@@ -104,6 +186,7 @@ def _check_options(
         raise ValueError("fcd=True writes a trace to keep: give output_dir as well")
     if output_dir is not None and not isinstance(output_dir, (str, os.PathLike)):
         raise TypeError(f"output_dir must be a path, got {type(output_dir).__name__}")
+    _check_start(x0, vehicle_length, spacing)
     return model_lag, max_accel, max_decel, vehicle_length, emergency_decel
 
 
@@ -120,6 +203,7 @@ def _run_in_sumo(
     stop_at_collision,
     output_dir,
     fcd,
+    deadline=None,
 ):
     """Hold the lock, write the scenario, run the closed loop in SUMO and close it;
     returns ``(arrays, plant)``."""
@@ -138,9 +222,8 @@ def _run_in_sumo(
                 "close it (libsumo.close()) first",
                 cause="busy",
             )
-        with tempfile.TemporaryDirectory(prefix="platoon_sumo_") as tmp:
-            folder = Path(tmp) if output_dir is None else Path(output_dir)
-            folder.mkdir(parents=True, exist_ok=True)
+        with RunFolder() as tmp:
+            folder = tmp if output_dir is None else Path(output_dir)
             scenario = write_scenario(
                 folder,
                 x0,
@@ -157,7 +240,7 @@ def _run_in_sumo(
             plant.T = T
             plant.stop_at_collision = stop_at_collision
             try:
-                arrays = _closed_loop(plan, x0, sequence, plant)
+                arrays = _closed_loop(plan, x0, sequence, plant, deadline=deadline)
             finally:
                 if libsumo.simulation.isLoaded():
                     libsumo.close()
@@ -189,6 +272,7 @@ def simulate_sumo(
     stop_at_collision: bool = False,
     output_dir=None,
     fcd: bool = False,
+    time_limit: float | None = 120.0,
 ) -> SumoResult:
     """Run a design in SUMO (``libsumo``, headless) and return what SUMO's vehicles did.
 
@@ -251,6 +335,11 @@ def simulate_sumo(
         opens in ``sumo-gui``, ``sumo.log``) in this folder instead of a temporary one.
     fcd : bool, default False
         Also write SUMO's floating-car-data trace ``platoon.fcd.xml`` (needs ``output_dir``).
+    time_limit : float or None, default 120
+        Seconds the run may take: refused up front
+        (:class:`~platoon_design.errors.ResourceLimitError` naming ``steps`` or ``N``) when SUMO's estimated time exceeds it (SUMO inserts the
+        vehicles of one lane in ``O(N²)``), stopped with a :class:`SumoError`
+        (``cause="time limit"``) when the run takes longer after all; ``None``: no limit.
 
     Returns
     -------
@@ -261,7 +350,12 @@ def simulate_sumo(
     Raises
     ------
     TypeError, ValueError
-        Bad input, with the argument named (as :func:`~platoon_design.simulation.simulate`).
+        Bad input, with the argument named (as :func:`~platoon_design.simulation.simulate`);
+        also vehicles that start out of platoon order or overlapping, ``spacing`` not above
+        ``vehicle_length``, and an ``output_dir`` that is a file or cannot be written.
+    ResourceLimitError
+        The run's arrays would not fit in the memory this process may use, or its estimated
+        time exceeds ``time_limit`` (message names the argument and the estimate).
     SumoBusyError
         Another ``libsumo`` simulation is running in this process.
     SumoError
@@ -299,8 +393,12 @@ def simulate_sumo(
         stop_at_collision=stop_at_collision,
         output_dir=output_dir,
         fcd=fcd,
+        spacing=plan.spacing,
     )
+    time_limit = _check_time(plan.n, plan.steps, time_limit)
+    _check_output_dir(output_dir)
     lag = model_lag is not None
+    started = time.perf_counter()
     arrays, plant = _run_in_sumo(
         _import_libsumo(),
         plan,
@@ -313,6 +411,7 @@ def simulate_sumo(
         stop_at_collision=stop_at_collision,
         output_dir=output_dir,
         fcd=fcd,
+        deadline=None if time_limit is None else started + time_limit,
     )
     return _build_result(
         plan,
