@@ -222,7 +222,17 @@ class PlatoonModel:
             A, B = _family_matrices(kind, T, self.tau, A, B)
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
             raise ModelError("A and B must be finite (sampling_time too large for the model?)")
-        _check_stabilisable(A, B)
+        try:
+            _check_stabilisable(A, B)
+        except ModelError as exc:
+            if kind not in ("euler", "zoh", "lag"):
+                raise
+            # these families are stabilisable for every T > 0 (and τ > 0) in exact arithmetic:
+            # B vanished against A in double precision
+            what = f"sampling_time = {T:g} s is too small"
+            if kind == "lag":
+                what += f" or tau = {self.tau:g} s too large"
+            raise ModelError(f"{what} for the {kind!r} model in double precision: {exc}") from None
         object.__setattr__(self, "A", _frozen(A))
         object.__setattr__(self, "B", _frozen(B))
         object.__setattr__(self, "kind", kind)
@@ -266,9 +276,15 @@ class PlatoonModel:
         tau = check_real("tau", tau, low=0.0, low_open=True)
         if T > MAX_SAMPLING_TIME:
             raise ValueError(f"sampling_time must be <= {MAX_SAMPLING_TIME:g} s, got {T:g}")
-        Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau]])
-        Bc = np.array([[0.0], [0.0], [1.0 / tau]])
-        A, B = _zoh(Ac, Bc, T)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            Ac = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -1.0 / tau]])
+            Bc = np.array([[0.0], [0.0], [1.0 / tau]])
+            A, B = _zoh(Ac, Bc, T) if np.all(np.isfinite(Ac)) else (Ac, Bc)
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise ModelError(
+                f"tau = {tau:g} s is too small against sampling_time = {T:g} s: the exact "
+                f"discretisation of the lag (T/tau = {T / tau:.3g}) overflows"
+            )
         return cls(T, A=A, B=B, kind="lag", tau=tau)
 
     @classmethod

@@ -40,11 +40,11 @@ class _Setup:
 
 
 def _check_kp_range(kp_range) -> None:
-    if (
-        not isinstance(kp_range, tuple | list)
-        or len(kp_range) != 2
-        or not 0 < float(kp_range[0]) < float(kp_range[1])
-    ):
+    if not isinstance(kp_range, tuple | list) or len(kp_range) != 2:
+        raise TypeError(f"kp_range must be a pair (low, high), got {kp_range!r}")
+    lo = check_real("kp_range[0]", kp_range[0], low=0.0, low_open=True)
+    hi = check_real("kp_range[1]", kp_range[1], low=0.0, low_open=True)  # finite: a grid
+    if not lo < hi:
         raise ValueError(f"kp_range must be (low, high) with 0 < low < high, got {kp_range!r}")
 
 
@@ -68,6 +68,14 @@ def _required(budget, attack):
             "budget: a required attack budget needs an attack (attack=GainAttack(...))"
         )
     if isinstance(budget, AttackSequence):
+        if budget.num_attacks < 2:  # no gap to read a dwell-time class from
+            full = budget.steps > 0 and budget.attacked_steps == budget.steps
+            raise ValueError(
+                "budget: an AttackSequence is read as its dwell-time class (longest attack, "
+                "shortest gap), which needs at least two attacks; this one holds "
+                f"{budget.num_attacks}{' (every step attacked)' if full else ''}: give "
+                "budget=DwellTime(...), a number or None instead"
+            )
         budget = DwellTime.from_sequence(budget)
     if isinstance(budget, DwellTime):
         return float(budget.fraction), {"max_attack": budget.max_attack, "min_gap": budget.min_gap}
@@ -127,7 +135,12 @@ def _scenarios(n, steps, initial_states, seed, model):
     if initial_states is None:
         x0 = paper_initial_state() if n == 6 else random_initial_state(n, seed, spacing=20.0)
         return [np.asarray(x0, dtype=float)]
-    arr = np.asarray(initial_states, dtype=float)
+    if isinstance(initial_states, str | bytes):
+        raise TypeError(f"initial_states must be an array of numbers, got {initial_states!r}")
+    try:
+        arr = np.asarray(initial_states, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"initial_states must be an array of numbers: {exc}") from None
     if arr.ndim == 2:
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[1:] != (n + 1, 2) or not np.all(np.isfinite(arr)):
