@@ -186,7 +186,7 @@ class LeaderProfile(_serial.Record):
             lo, hi = np.arange(steps) * T, np.arange(1, steps + 1) * T
             end = self.start + self.duration
             inside = np.minimum(hi, end) - np.maximum(lo, self.start)
-            return -self.decel * np.clip(inside / (hi - lo), 0.0, 1.0)
+            return 0.0 - self.decel * np.clip(inside / (hi - lo), 0.0, 1.0)
         if self.kind == "trace" and math.isclose(T, self.sampling_time, rel_tol=1e-12):
             out = np.zeros(steps)
             k = min(steps, self.accelerations.size)
