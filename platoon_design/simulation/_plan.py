@@ -27,11 +27,14 @@ from .._checks import (
 from .._choices import CONTROLS as CONTROLS
 from .._choices import HOLDS as HOLDS
 from ..attacks import AttackBudget, AttackSequence, GainAttack
-from ..errors import ResourceLimitError, TopologyError
+from ..errors import NotSupportedError, ResourceLimitError, TopologyError
 from ..model import PlatoonModel
 from ..synthesis import GainDesign
 from ..topology import Topology, _memory_budget
 from .triggers import TopologySwitch, as_trigger
+
+#: The feed-forward choices: the received acceleration added to ``u_i``.
+FEEDFORWARDS = ("none", "predecessor", "leader")
 
 
 @dataclass(frozen=True)
@@ -49,10 +52,24 @@ class _Plan:
     switches: tuple[TopologySwitch, ...]
     hold: str
     control: str
+    #: The leader's acceleration over each step, ``(steps,)`` (``None``: constant speed).
+    leader_acc: np.ndarray | None = None
+    #: Time headway ``h`` (s) of the spacing policy ``d + h v_i`` (0: constant distance).
+    headway: float = 0.0
+    #: Received acceleration added to ``u_i``: ``"none"``, ``"predecessor"`` or ``"leader"``.
+    feedforward: str = "none"
+    #: The profile ``leader_acc`` was sampled from (``None``: constant speed).
+    leader: object = None
 
     @property
     def n(self) -> int:
         return self.topology.n
+
+    @property
+    def standard(self) -> bool:
+        """True for the paper's setting (constant-speed leader, constant distance, no
+        feed-forward): the code paths of the paper's figures, compiled kernels included."""
+        return self.leader_acc is None and self.headway == 0.0 and self.feedforward == "none"
 
     @property
     def kv_attacked(self) -> float:
@@ -122,6 +139,9 @@ class _Plan:
             "spacing": self.spacing,
             "hold": self.hold,
             "control": self.control,
+            "leader": self.leader,
+            "headway": self.headway,
+            "feedforward": self.feedforward,
         }
 
 
@@ -173,13 +193,40 @@ def _switches(switch, topology: Topology, steps: int) -> tuple[TopologySwitch, .
     return tuple(out)
 
 
-def _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control) -> _Plan:
+def _plan(
+    topology,
+    K,
+    model,
+    trigger,
+    gain_attack,
+    steps,
+    spacing,
+    switch,
+    hold,
+    control,
+    *,
+    leader=None,
+    headway=0.0,
+    feedforward="none",
+) -> _Plan:
     """Validate everything but the gains (``K``, ``model`` come from :func:`_gain`)."""
+    from .leader import as_leader
+
     check_type("topology", topology, Topology)
     steps = check_int("steps", steps, low=1)
     spacing = check_real("spacing", spacing)
     hold = check_choice("hold", hold, HOLDS)
     control = check_choice("control", control, CONTROLS)
+    profile = as_leader(leader)
+    headway = check_real("headway", 0.0 if headway is None else headway, low=0.0)
+    feedforward = check_choice("feedforward", feedforward, FEEDFORWARDS)
+    if feedforward != "none" and control == "held":
+        raise NotSupportedError(
+            f"feedforward={feedforward!r} with control='held': the received acceleration is "
+            "added to the input every step, which a held input does not do; use "
+            "control='every_step'"
+        )
+    leader_acc = None if profile is None else profile.acceleration(steps, model.sampling_time)
     trig = as_trigger(trigger, topology.n)
     design_gain = getattr(getattr(trigger, "gain_design", None), "K", None)
     if design_gain is not None:
@@ -206,6 +253,10 @@ def _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold
         _switches(switch, topology, steps),
         hold,
         control,
+        leader_acc,
+        headway,
+        feedforward,
+        profile,
     )
 
 

@@ -65,6 +65,14 @@ class _Stepper:
         self.ne, self.nq, self._t, self._keep, self._u = (np.zeros((n, b)) for _ in range(5))
         self._all = np.ones((n, b), dtype=bool)
         self._no = np.zeros((n, b), dtype=bool)
+        # leader manoeuvre, time headway, feed-forward (issue 21); None/0/"none" leave the
+        # operations of the paper's setting untouched (bit-identical runs)
+        self.acc = plan.leader_acc
+        self.h = plan.headway
+        self.ff = plan.feedforward
+        self.v0 = np.array(np.asarray(v0, dtype=float)[None, :])  # (1, B), the leader's speed
+        self._g: dict[int, np.ndarray] = {}
+        self._now = 0
 
     @property
     def D(self) -> np.ndarray:
@@ -81,9 +89,20 @@ class _Stepper:
         else:
             self.HXp[...] = H @ self.Xp
             self.HXv[...] = H @ self.Xv
+        if self.h:
+            self.HXp += self._headway_term(H, self.Xv)
         np.multiply(self.HXp, self.HXp, out=self.nq)
         np.multiply(self.HXv, self.HXv, out=self._t)
         self.nq += self._t
+
+    def _headway_term(self, H, Xv: np.ndarray, v0: np.ndarray | None = None) -> np.ndarray:
+        """``h g_i (v_0 + δ̂_{i,v})`` with ``g = H·[1..N]``: what the time headway adds to
+        ``(HX)_p`` (so ``q̂_p,i = Σ_j a_ij(p̂_j − p̂_i − (i − j)(d + h v̂_i)) + …``, the
+        leader a neighbour at index 0; the module docstring of :mod:`.engine`)."""
+        g = self._g.get(id(H))
+        if g is None:
+            g = self._g[id(H)] = np.asarray(H @ np.arange(1.0, self.n + 1.0)).reshape(-1, 1)
+        return self.h * g * (Xv + (self.v0 if v0 is None else v0))
 
     def _violated(self) -> np.ndarray:
         """Where the rule is violated (a broadcast is needed), from ``ne``, ``nq`` and ``μ``."""
@@ -96,6 +115,7 @@ class _Stepper:
 
     def step(self, t: int, H, forced: bool, attacked: np.ndarray | None, stop_t: np.ndarray | None):
         """Advance one step; returns the broadcast mask ``S`` and the affected mask, ``(N, B)``."""
+        self._now = t
         S = self._decide(H, forced)
         if self.dynamic:
             self.mu *= 1.0 - self.rho
@@ -155,6 +175,8 @@ class _Stepper:
             Ev *= quiet
             ne *= quiet
             HXp, HXv = H @ (Dp + Ep), H @ (Dv + Ev)
+            if self.h:
+                HXp += self._headway_term(H, Dv + Ev, self.v0[:, cols])
             nq = np.multiply(HXp, HXp)
             nq += np.multiply(HXv, HXv)
             tmp = np.multiply(self.sigma, nq)
@@ -184,6 +206,11 @@ class _Stepper:
             np.multiply(self.HXv, np.where(attacked, self.kvg, self.kv), out=self._t)
         u += self._t
         np.negative(u, out=u)
+        if self.ff != "none":  # the received acceleration (issue 21), every step
+            a0 = 0.0 if self.acc is None else float(self.acc[t])
+            if self.ff == "predecessor":  # u_i += u_{i−1}, u_0 = a_0: a running sum
+                np.cumsum(u, axis=0, out=u)
+            u += a0
         if not self.held:
             self.aff = attacked
             return
@@ -218,6 +245,12 @@ class _Stepper:
         np.multiply(self.U, T, out=tmp)
         Ev -= tmp
         self.Dv += tmp
+        if self.acc is not None:  # the leader accelerates: δ_v⁺ = δ_v + T(u − a_0), v_0⁺
+            a0T = T * float(self.acc[self._now])
+            self.Dv -= a0T
+            self.v0 += a0T
+            if not self.predictor:
+                self.Tv0 = T * self.v0
 
 
 def _pv(value, n: int) -> np.ndarray:

@@ -96,6 +96,9 @@ def simulate(
     control: str = "every_step",
     rng=None,
     model: PlatoonModel | None = None,
+    leader=None,
+    headway: float = 0.0,
+    feedforward: str = "none",
 ):
     """Simulate the platoon under a broadcast rule, an attack and topology switches.
 
@@ -133,6 +136,18 @@ def simulate(
         Used only to draw an attack sequence from a budget.
     model : PlatoonModel, optional
         Needed only when ``gains`` is a plain array and ``T ≠ 0.2``.
+    leader : LeaderProfile, optional
+        The leader's acceleration profile (:mod:`.leader`: braking, sinusoid, a recorded
+        trace); default: constant speed. Sampled by :meth:`LeaderProfile.acceleration`.
+    headway : float, default 0
+        Constant time headway ``h ≥ 0`` (s): follower ``i`` keeps the gap ``d + h v_i`` to
+        vehicle ``i − 1``, so its spacing error is ``p_{i−1} − p_i − d − h v_i`` and its
+        measurement ``q̂_i`` uses the desired gap ``(i − j)(d + h v̂_i)`` to neighbour ``j``
+        (module docstring of :mod:`.engine`). ``0``: constant distance (the paper's).
+    feedforward : {"none", "predecessor", "leader"}, default "none"
+        The received acceleration added to the input every step, as CACC does:
+        ``u_i = K q̂_i + u_{i−1}`` (``u_0`` the leader's acceleration) or
+        ``u_i = K q̂_i + a_0``. Not with ``control="held"``.
 
     Returns
     -------
@@ -197,7 +212,8 @@ def simulate(
         return _from_simulate(
             topology, gains, trigger=trigger, attack=attack, steps=steps,
             initial_state=initial_state, spacing=spacing, switch=switch, hold=hold,
-            control=control, rng=rng, model=model,
+            control=control, rng=rng, model=model, leader=leader, headway=headway,
+            feedforward=feedforward,
         )  # fmt: skip
     rng = _rng(rng)
     K, model = _gain(gains, model)
@@ -209,17 +225,24 @@ def simulate(
         "the trajectories of one run",
     )
     sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
-    plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
+    plan = _plan(
+        topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control,
+        leader=leader, headway=headway, feedforward=feedforward,
+    )  # fmt: skip
     x0 = _initial(initial_state, plan.n)[0]  # (N+1, 2)
     offsets = plan.offsets()
     delta0 = x0[1:] - x0[0] - offsets  # (N, 2)
     att_mask = plan.attack_mask(sequence)
-    if isinstance(plan.trigger, PeriodicTrigger):
+    if not plan.standard:  # leader manoeuvre, headway, feed-forward: the numpy step
+        run = StepRun.double_integrator(plan, delta0, x0[0, 1], att_mask)
+        delta = run.run(delta0)
+        triggers, affected, mu, lag = run.triggers, run.affected, run.mu, run.lag
+    elif isinstance(plan.trigger, PeriodicTrigger):
         delta, triggers, affected, mu, lag = _run_periodic(plan, delta0, att_mask)
     else:
         delta, triggers, affected, mu, lag = _run_single(plan, delta0, x0[0, 1], att_mask)
     return SimulationResult(
-        states=_absolute_states(x0, delta, offsets, plan.model.sampling_time),
+        states=_absolute_states(x0, delta, offsets, plan.model.sampling_time, plan.leader_acc),
         tracking_errors=delta,
         triggers=triggers,
         mu=mu,
@@ -228,12 +251,26 @@ def simulate(
     )
 
 
-def _absolute_states(x0: np.ndarray, delta: np.ndarray, offsets: np.ndarray, T: float):
-    """Absolute states ``x_i = δ_i + x_0 + d_i`` with ``x_0(t) = Aᵗ x_0(0)`` (the leader)."""
+def _absolute_states(
+    x0: np.ndarray, delta: np.ndarray, offsets: np.ndarray, T: float, acc=None
+) -> np.ndarray:
+    """Absolute states ``x_i = δ_i + x_0 + d_i`` with ``x_0(t) = Aᵗ x_0(0)`` (the leader), or,
+    with the leader's accelerations ``acc`` ``(steps,)``, ``x_0⁺ = A x_0 + B a_0``."""
     steps, n = delta.shape[0] - 1, delta.shape[1]
     tt = np.arange(steps + 1)
     states = np.empty((steps + 1, n + 1, 2))
-    states[:, 0, 0] = x0[0, 0] + tt * T * x0[0, 1]
-    states[:, 0, 1] = x0[0, 1]
+    if acc is None:
+        states[:, 0, 0] = x0[0, 0] + tt * T * x0[0, 1]
+        states[:, 0, 1] = x0[0, 1]
+    else:
+        states[:, 0, :] = leader_states(x0[0], acc, T)
     states[:, 1:] = delta + states[:, :1] + offsets[None]
     return states
+
+
+def leader_states(x0: np.ndarray, acc: np.ndarray, T: float) -> np.ndarray:
+    """The leader's ``[p, v]`` ``(steps+1, 2)`` from ``x_0(0)`` under the accelerations ``acc``
+    (the Euler model: ``v⁺ = v + T a``, ``p⁺ = p + T v``), by cumulative sums."""
+    v = x0[1] + T * np.concatenate([[0.0], np.cumsum(acc)])
+    p = x0[0] + T * np.concatenate([[0.0], np.cumsum(v[:-1])])
+    return np.stack([p, v], axis=1)

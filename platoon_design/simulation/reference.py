@@ -20,8 +20,9 @@ __all__ = ["simulate_reference"]
 def _neighbours(topology: Topology) -> list[list[tuple[int, float]]]:
     nb: list[list[tuple[int, float]]] = [[] for _ in range(topology.n + 1)]
     for (i, j), w in zip(topology.links, topology.weights, strict=True):
-        nb[i].append((j, w))
-        nb[j].append((i, w))
+        nb[j].append((i, w))  # j receives from i (an arc i → j, or one side of a link)
+        if not topology.directed:
+            nb[i].append((j, w))
     return nb
 
 
@@ -36,6 +37,7 @@ class _Platoon:
 
     def __init__(self, topology, K, x0, trigger, T, spacing, targets, kv_attacked, hold, control):
         n = self.n = topology.n
+        self.h, self.ff = 0.0, "none"  # time headway, feed-forward (set by the caller)
         self.kp, self.kv = float(np.ravel(K)[0]), float(np.ravel(K)[1])
         self.kv_attacked, self.T, self.hold, self.control = kv_attacked, T, hold, control
         self.x = [[float(a), float(b)] for a, b in np.asarray(x0, dtype=float)]
@@ -62,11 +64,13 @@ class _Platoon:
         x, xh, d = self.x, self.xh, self.d
         qp = qv = 0.0
         for j, w in self.nb[i]:
+            # the time headway: the desired gap to j grows by (i − j) h v̂_i
+            extra = (i - j) * self.h * xh[i][1]
             if j == 0:
-                qp += w * (x[0][0] - (xh[i][0] - d[i]))
+                qp += w * (x[0][0] - (xh[i][0] - d[i]) - extra)
                 qv += w * (x[0][1] - xh[i][1])
             else:
-                qp += w * ((xh[j][0] - d[j]) - (xh[i][0] - d[i]))
+                qp += w * ((xh[j][0] - d[j]) - (xh[i][0] - d[i]) - extra)
                 qv += w * (xh[j][1] - xh[i][1])
         return qp, qv
 
@@ -106,11 +110,11 @@ class _Platoon:
                 self.xh[i] = list(self.x[i])
         return S
 
-    def inputs(self, S: list[bool], active: bool) -> list[float]:
+    def inputs(self, S: list[bool], active: bool, a0: float = 0.0) -> list[float]:
         """(3)/(20): ``u_i = k_p q̂_p,i + k_v,i q̂_v,i`` with the attacked ``k_v`` on the targets
         while the attack is active, held between own broadcasts for ``control="held"`` (the
         affected flags with it); the dynamic variable by (57) with the same values."""
-        u, u_held, aff = [0.0] * (self.n + 1), self.u_held, self.aff
+        u, u_held, aff = [a0] + [0.0] * self.n, self.u_held, self.aff
         kp, kv, kv_attacked, held = self.kp, self.kv, self.kv_attacked, self.control == "held"
         new_mu = list(self.mu)
         for i in range(1, self.n + 1):
@@ -129,6 +133,11 @@ class _Platoon:
             if self.dynamic:
                 new_mu[i] = self.mu_next(i, qp, qv)
         self.mu = new_mu
+        for i in range(1, self.n + 1):  # the received acceleration, front to back
+            if self.ff == "leader":
+                u[i] += u[0]
+            elif self.ff == "predecessor":
+                u[i] += u[i - 1]
         return u
 
     def mu_next(self, i: int, qp: float, qv: float) -> float:
@@ -139,7 +148,7 @@ class _Platoon:
         )
 
     def propagate(self, u: list[float]) -> None:
-        """(1): ``x⁺ = A x + B u`` (the leader with ``u_0 = 0``); the estimates by the hold."""
+        """(1): ``x⁺ = A x + B u`` (the leader with ``u_0 = a_0``); the estimates by the hold."""
         T, x, xh, predictor = self.T, self.x, self.xh, self.hold == "predictor"
         for i in range(self.n + 1):
             p, v = x[i]
@@ -163,6 +172,9 @@ def simulate_reference(
     switches=(),
     hold: str = "predictor",
     control: str = "every_step",
+    leader_acc=None,
+    headway: float = 0.0,
+    feedforward: str = "none",
 ) -> dict:
     """Simulate with Python loops.
 
@@ -173,9 +185,13 @@ def simulate_reference(
     Returns a dict with ``states`` (steps+1, N+1, 2), ``triggers``, ``mu`` and ``affected``.
 
     ``switches`` is a sequence of ``(at_step, Topology)``; ``targets`` a sequence of follower
-    labels (default all); ``attack_mask`` a boolean sequence of length ``steps``.
+    labels (default all); ``attack_mask`` a boolean sequence of length ``steps``;
+    ``leader_acc`` the leader's acceleration per step (default 0); ``headway`` the time
+    headway ``h`` (desired gap ``d + h v̂_i`` per vehicle ahead); ``feedforward`` adds the
+    leader's (``"leader"``) or the predecessor's (``"predecessor"``) input to ``u_i``.
     """
     p = _Platoon(topology, K, x0, trigger, T, spacing, targets, kv_attacked, hold, control)
+    p.h, p.ff = float(headway), feedforward
     switch_at = {int(s): topo for s, topo in switches}
     out_states = [[list(r) for r in p.x]]
     out_trig, out_mu, out_aff = [], [p.mu[1:]], []
@@ -183,7 +199,8 @@ def simulate_reference(
         if t in switch_at:
             p.nb = _neighbours(switch_at[t])
         S = p.decide(forced=t == 0 or t in switch_at)
-        u = p.inputs(S, attack_mask is not None and bool(attack_mask[t]))
+        a0 = 0.0 if leader_acc is None else float(leader_acc[t])
+        u = p.inputs(S, attack_mask is not None and bool(attack_mask[t]), a0)
         out_trig.append(S[1:])
         out_aff.append(p.aff[1:])
         p.propagate(u)

@@ -30,6 +30,7 @@ from .. import _frames, _serial
 from .._checks import as_array, check_choice, check_real
 from ..attacks import AttackSequence, GainAttack
 from ..topology import Topology
+from .leader import LeaderProfile
 from .triggers import TopologySwitch, trigger_from_dict
 
 __all__ = [
@@ -130,6 +131,13 @@ class SimulationResult:
         attack interval it came from (0 with ``control="every_step"``).
     forced_steps : tuple of int
         Steps at which every vehicle was forced to broadcast (0 and switch steps).
+    leader : LeaderProfile or None
+        The leader's manoeuvre (``None``: constant speed).
+    headway : float
+        Time headway ``h`` of the spacing policy (s; 0: constant distance).
+    feedforward : str
+        The received acceleration added to the inputs (``"none"``, ``"predecessor"``,
+        ``"leader"``).
     """
 
     states: np.ndarray = field(repr=False)
@@ -153,6 +161,9 @@ class SimulationResult:
     spacing: float = 20.0
     hold: str = "predictor"
     control: str = "every_step"
+    leader: LeaderProfile | None = field(default=None, repr=False)
+    headway: float = 0.0
+    feedforward: str = "none"
 
     def __post_init__(self) -> None:
         for name in (
@@ -189,6 +200,27 @@ class SimulationResult:
     def spacing_errors(self) -> np.ndarray:
         """``p_i − p_0 + i·d``, shape (steps+1, N)."""
         return self.tracking_errors[:, :, 0]
+
+    @property
+    def gaps(self) -> np.ndarray:
+        """Bumper-to-bumper reference gaps ``p_{i−1} − p_i`` from the absolute positions,
+        shape (steps+1, N) (column ``i`` the gap in front of follower ``i+1``)."""
+        p = self.states[:, :, 0]
+        return p[:, :-1] - p[:, 1:]
+
+    @property
+    def min_gap(self) -> float:
+        """The smallest gap over the run and the platoon (m)."""
+        return float(self.gaps.min())
+
+    @property
+    def policy_spacing_errors(self) -> np.ndarray:
+        """Spacing errors of the policy, ``p_{i−1} − p_i − d − h v_i``, shape (steps+1, N)
+        (with ``h = 0`` the errors of the constant-distance policy)."""
+        gaps = self.gaps
+        if self.headway == 0.0:
+            return gaps - self.spacing
+        return gaps - self.spacing - self.headway * self.states[:, 1:, 1]
 
     @property
     def consensus_error(self) -> np.ndarray:
@@ -403,6 +435,9 @@ class SimulationResult:
         d = _serial.to_dict(self)
         if type(self) is not SimulationResult:
             d = {k: d[k] for k in _FIELDS}
+        for name, default in _NEW_DEFAULTS.items():  # the paper's runs keep their format
+            if d.get(name, default) == default:
+                d.pop(name, None)
         return d
 
     @classmethod
@@ -424,6 +459,10 @@ class SimulationResult:
 
     __hash__ = None  # type: ignore[assignment]
 
+
+#: Fields added by issue 21, written only when they differ from the default (so a run of the
+#: paper's setting has the format it always had).
+_NEW_DEFAULTS = {"leader": None, "headway": 0.0, "feedforward": "none"}
 
 #: The fields :meth:`SimulationResult.to_dict` writes (also for subclasses).
 _FIELDS = tuple(f.name for f in fields(SimulationResult) if f.init)
