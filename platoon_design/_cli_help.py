@@ -52,11 +52,46 @@ _SEARCH_ALGORITHM = (
 #: defaults are not written here: they come from the schema and the API.
 _HELP: dict[str, list[tuple[str, str, str, dict]]] = {
     "model": [
-        ("--sampling-time", "model.sampling_time", "sampling period T in seconds", {"metavar": "T"})
+        (
+            "--model",
+            "model.kind",
+            "vehicle model: Euler or exact (ZOH) double integrator, actuator lag, or "
+            "matrices A, B (discrete, or continuous and sampled) given with --set",
+            {},
+        ),
+        (
+            "--sampling-time",
+            "model.sampling_time",
+            "sampling period T in seconds",
+            {"metavar": "T"},
+        ),
+        (
+            "--tau",
+            "model.tau",
+            "actuator time constant tau (s) of the lag model (implies --model lag)",
+            {"metavar": "TAU"},
+        ),
     ],
     "topology": [
-        ("--topology", "topology.kind", "topology kind", {}),
+        (
+            "--topology",
+            "topology.kind",
+            "topology kind (pf, plf, tpf, tplf: directed predecessor(-leader) following)",
+            {},
+        ),
         ("--n", "topology.n", "number of followers", {"metavar": "N"}),
+        (
+            "--r",
+            "topology.r",
+            "pf, plf: number of predecessors each follower listens to",
+            {"metavar": "R"},
+        ),
+        (
+            "--directed",
+            "topology.directed",
+            "edges, laplacian: read the pairs as arcs i -> j / the in-degree Laplacian",
+            {},
+        ),
         (
             "--edges",
             "topology.edges",
@@ -241,6 +276,33 @@ _HELP: dict[str, list[tuple[str, str, str, dict]]] = {
             {"action": "store_const", "const": False},
         )
     ],
+    "codesign": [
+        ("--objective", "codesign.objective", "what the co-design optimises", {}),
+        (
+            "--required-budget",
+            "codesign.budget",
+            "affected fraction r the certificate must exceed (needs an [attack])",
+            {"metavar": "R"},
+        ),
+        ("--required-decay", "codesign.required_decay", "certified decay per step at sigma", {}),
+        ("--min-sigma", "codesign.min_sigma", "smallest admissible sigma", {}),
+        (
+            "--max-consensus-time",
+            "codesign.max_consensus_time",
+            "min_broadcasts: drop designs whose simulated consensus is later (s)",
+            {},
+        ),
+        (
+            "--kp-range",
+            "codesign.kp_range",
+            "kp range of the gain grid (log-spaced)",
+            {"metavar": ("LOW", "HIGH")},
+        ),
+        ("--kp-grid", "codesign.grid", "grid points per gain axis", {"metavar": "G"}),
+        ("--candidates", "codesign.candidates", "certified designs ranked", {}),
+        ("--rule", "codesign.scheme", "static rule, or also try the dynamic one", {}),
+        ("--codesign-steps", "codesign.steps", "horizon of the ranking simulations", {}),
+    ],
     "sweep": [
         ("--task", "sweep.task", "what each point runs", {}),
         ("--mode", "sweep.mode", "grid (Cartesian product) or random sample", {}),
@@ -300,6 +362,21 @@ _API_DEFAULTS.update(
     {
         f"sumo.{p}": ("platoon_design.sumo", "simulate_sumo", p)
         for p in ("vehicle_length", "emergency_decel")
+    }
+)
+_API_DEFAULTS.update(
+    {
+        f"codesign.{p}": ("platoon_design.codesign", "co_design", p)
+        for p in (
+            "objective",
+            "required_decay",
+            "min_sigma",
+            "kp_range",
+            "grid",
+            "candidates",
+            "scheme",
+            "steps",
+        )
     }
 )
 
@@ -395,6 +472,16 @@ COMMANDS: dict[str, dict] = {
 }
 
 _TITLES["sumo"] = "SUMO"
+_TITLES["codesign"] = "co-design"
+COMMANDS["codesign"] = {
+    "groups": ("model", "topology", "codesign", "attack_kv", "attack_gain", "budget", "limits"),
+    "help": "co-design topology, gain and trigger with every certificate (co_design); "
+    "--output writes the CoDesign, read back (and re-checked) by CoDesign.from_dict",
+    "sections": "[model], [topology] or [limits], [codesign], [attack] (absent: decay "
+    "only), [budget]",
+    "example": "platoon-design codesign --topology plf --n 8 --tau 0.5 --objective max_sigma "
+    "--output codesign.json",
+}
 COMMANDS["sumo"] = {
     "groups": (*COMMANDS["simulate"]["groups"], "sumo"),
     "help": "run the platoon in SUMO through libsumo: the toolbox's broadcast rule, hold and "
@@ -411,6 +498,7 @@ REPRODUCE_HELP = (
 
 #: A flag that also sets another key (unless that key is given too).
 IMPLIES = {
+    "model.tau": ("model.kind", "lag"),
     "topology.edges": ("topology.kind", "edges"),
     "attack.start_step": ("attack.sequence", "persistent"),
 }

@@ -145,12 +145,41 @@ def _details(ev) -> str:
 
 
 # ---------------------------------------------------------------------------- commands
+def _codesign(cfg):
+    """The ``codesign`` command: :func:`~platoon_design.codesign.co_design` on the config."""
+    import numpy as np
+
+    from .codesign import co_design
+    from .config.schema import _building
+    from .sweep import Evaluation
+
+    model, topology, opts = cfg.codesign_arguments()
+    with _building("codesign", cfg.source, api=True):
+        res = co_design(model, topology, **opts)
+    K = np.asarray(res.K, dtype=float)
+    metrics = {
+        "n": res.topology.n,
+        "directed": res.topology.directed,
+        "K": " ".join(f"{v:.6g}" for v in K.ravel()),
+        "sigma": res.sigma,
+        "gain_decay": res.gain_decay,
+        "alpha": res.alpha,
+        "gamma": res.gamma,
+        "budget": res.budget,
+        "required_budget": res.required_budget,
+        "covered": res.covered,
+        "scheme": res.scheme,
+        **{f"broadcasts_{k}": v for k, v in res.broadcasts.items()},
+    }
+    return Evaluation("codesign", metrics, res, opts.get("seed", 0))
+
+
 def _run_task(command: str, args: argparse.Namespace) -> int:
     from . import __version__
     from .sweep import evaluate
 
     cfg = _config_from_args(args)
-    ev = evaluate(cfg, task=command)
+    ev = _codesign(cfg) if command == "codesign" else evaluate(cfg, task=command)
     print(format_table(ev.metrics, title=f"{_PROG} {command}"))
     print()
     print(_details(ev))

@@ -14,7 +14,8 @@ Rules that keep hostile input bounded and the command line consistent:
 * files are read only with a ``.toml``/``.json`` suffix, only if regular, and never past
   16 MiB (``gains.file`` likewise); nesting too deep for Python is a ``ConfigError``
   naming the file; messages echo at most a short prefix of an unknown key;
-* a design read from ``gains.file`` must be for the platoon size of ``[topology]``;
+* a design read from ``gains.file`` brings its topology and model: a ``[topology]`` or
+  ``[model]`` that builds another one is refused by name;
 * :meth:`Config.overridden` (what command-line flags use) sets keys and clears the keys
   they exclude (``gains.file`` clears ``[design]``, ``attack.attacked_kv`` clears
   ``attack.gain_offset``, a topology kind clears the keys only other kinds read, ...; see
@@ -23,12 +24,20 @@ Rules that keep hostile input bounded and the command line consistent:
 Sections and keys (defaults in brackets)
 ----------------------------------------
 ``[model]``
-    ``sampling_time`` [0.2] → :class:`~platoon_design.PlatoonModel`.
+    ``kind`` ["euler"]: ``"euler"`` (the paper's), ``"zoh"`` (exact double integrator),
+    ``"lag"`` (actuator lag with ``tau`` [0.5] s), ``"matrices"`` (discrete ``A``, ``B``) or
+    ``"continuous"`` (``A``, ``B`` of ``ẋ = Ax + Bu``, sampled by ZOH); ``sampling_time``
+    [0.2] (required with ``A``, ``B``) → :class:`~platoon_design.PlatoonModel`. With
+    ``gains.file`` and no ``[model]``: the design's model (another one is refused).
 ``[topology]``
-    ``kind`` ["bidirectional"]: ``"bidirectional"``, ``"bidirectional_leader"``, ``"edges"``
-    or ``"laplacian"``; ``n`` [6] followers; ``edges`` (list of ``[i, j]`` or ``[i, j, w]``,
-    ``0`` = leader) for ``kind = "edges"``; ``laplacian`` (``(N+1)×(N+1)`` matrix) for
-    ``kind = "laplacian"`` → :class:`~platoon_design.Topology`.
+    ``kind`` ["bidirectional"]: ``"bidirectional"``, ``"bidirectional_leader"``, ``"pf"``,
+    ``"plf"`` (``r`` [1] predecessors (and the leader), directed), ``"tpf"``, ``"tplf"``
+    (``r = 2``), ``"edges"`` or ``"laplacian"``; ``n`` [6] followers; ``edges`` (list of
+    ``[i, j]`` or ``[i, j, w]``, ``0`` = leader) for ``kind = "edges"``; ``laplacian``
+    (``(N+1)×(N+1)`` matrix) for ``kind = "laplacian"``; ``directed`` [false]: the edges
+    are arcs ``i → j`` / the Laplacian is the in-degree one → :class:`~platoon_design.Topology`.
+    With ``gains.file`` and no ``[topology]``: the design's topology (another one is
+    refused by name).
 ``[design]``
     ``method`` ["riccati"], ``xi``, ``W`` (number or 2×2 matrix), ``spectrum`` ["laplacian"],
     ``attack_margin`` [0], ``solver`` ["CLARABEL"], ``tol`` [1e-4] → the keyword arguments of
@@ -73,6 +82,17 @@ Sections and keys (defaults in brackets)
 ``[mitigate]``
     ``keep_consensus_window`` [true] → the option of ``mitigate`` (the attacked gain is
     ``[attack]``'s).
+``[codesign]``
+    The ``codesign`` command (``platoon-design codesign``): the options of
+    ``platoon_design.codesign.co_design`` — ``objective`` ["min_broadcasts"], ``gain`` (a
+    fixed gain or candidate gains, one row each), ``budget`` (required affected fraction;
+    a ``[budget]`` section instead gives an attack budget), ``required_decay`` [0],
+    ``min_sigma`` [0], ``max_consensus_time``, ``kp_range`` [[0.02, 10]], ``grid`` [14],
+    ``topologies`` [2], ``candidates`` [3], ``provisional`` [0.5], ``steps`` [500],
+    ``seed`` [0], ``scheme`` ["static"], ``mu0`` [1], ``solver``; the model is
+    ``[model]``'s, the topology ``[topology]``'s (or, with ``[limits]``, the search's), the
+    attack ``[attack]``'s gain attack (absent: decay only) and its ``sequence`` the ranking
+    scenario's.
 ``[sumo]``
     The ``sumo`` task (``platoon-design sumo``): the sections of ``simulate`` run in SUMO by
     ``platoon_design.sumo.simulate_sumo``; ``model_lag`` (s; absent: fidelity (a), the

@@ -8,8 +8,10 @@ The methods read the validated sections with ``self.section``/``self.get`` (defi
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import pathlib
+import warnings
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
@@ -17,7 +19,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from .parsing import _read_bounded
-from .schema import DEFAULTS, KIND_KEYS, RULE_KEYS, SEQUENCE_KEYS, _building
+from .schema import DEFAULTS, KIND_KEYS, MODEL_KIND_KEYS, RULE_KEYS, SEQUENCE_KEYS, _building
 
 if TYPE_CHECKING:
     from ..attacks import AttackBudget, GainAttack
@@ -31,15 +33,62 @@ class _Builders:
 
     # ---------------------------------------------------------------- builders
     def model(self) -> PlatoonModel:
-        """:class:`~platoon_design.PlatoonModel` of ``[model]``."""
-        from ..model import PlatoonModel
+        """:class:`~platoon_design.PlatoonModel` of ``[model]``.
 
-        with _building("model", self.source):
-            return PlatoonModel(**self.section("model"))
+        ``kind`` ["euler"]: ``"euler"``, ``"zoh"``, ``"lag"`` (with ``tau``), ``"matrices"``
+        (discrete ``A``, ``B`` at ``sampling_time``) or ``"continuous"`` (ZOH of ``A``,
+        ``B``). With ``gains.file`` and no ``[model]`` section, the design's model; a
+        ``[model]`` that builds another model is refused, naming both.
+        """
+        gd = self._file_design()
+        if gd is not None and not self.has("model"):
+            return gd.model
+        m = _build_model(self.section("model"), self.source)
+        if gd is not None and m != gd.model:
+            raise ConfigError(
+                f"{self.source}: gains.file holds a design for the model {gd.model!r}, the "
+                f"configuration's [model] is {m!r}; drop [model] to use the design's, or "
+                "design the gain for this model ([design])",
+                key="model",
+                source=self.source,
+            )
+        return m
 
     def topology(self) -> Topology:
-        """:class:`~platoon_design.Topology` of ``[topology]`` (default: BD with N = 6)."""
-        return _topology(self.section("topology"), "topology", self.source)
+        """:class:`~platoon_design.Topology` of ``[topology]`` (default: BD with N = 6).
+
+        With ``gains.file``, a ``[topology]`` that gives no more than ``n`` means the design's
+        topology (``n`` must be its size). A topology given explicitly (a ``kind``, edges,
+        a Laplacian) that differs from the design's is run as asked — running a gain on a
+        new topology is what mitigation does — with a warning naming both, since the
+        design's certificates are for its own topology.
+        """
+        gd = self._file_design()
+        spec = self.section("topology")
+        if gd is not None and set(spec) <= {"n"}:
+            if spec.get("n", gd.topology.n) != gd.topology.n:
+                self._design_size_mismatch(gd, spec["n"])
+            return gd.topology
+        topo = _topology(spec, "topology", self.source)
+        if gd is not None and topo != gd.topology:
+            if topo.n != gd.topology.n:
+                self._design_size_mismatch(gd, topo.n)
+            warnings.warn(
+                f"{self.source}: gains.file holds a design for the topology "
+                f"{_topology_name(gd.topology)}; it runs on the configuration's [topology] "
+                f"{_topology_name(topo)}, for which its certificates do not speak (drop "
+                "[topology] to use the design's)",
+                UserWarning,
+                stacklevel=2,
+            )
+        return topo
+
+    def _file_design(self) -> GainDesign | None:
+        """The design of ``gains.file`` (read and re-checked once per file version), or None."""
+        file = self.get("gains.file")
+        if file is None:
+            return None
+        return _read_gain_design(self._path(file), self.source)
 
     def switches(self) -> tuple:
         """``simulation.switch`` as ``TopologySwitch`` objects."""
@@ -102,28 +151,23 @@ class _Builders:
                 source=self.source,
             )
         if "file" in gains:
-            gd = _read_gain_design(self._path(gains["file"]), self.source)
-            self._check_design_topology(gd)
+            gd = self._file_design()
+            self.topology()  # the design's, or refused when [topology] builds another
+            self.model()
             return gd
         self.topology()  # validate the topology section with its own messages first
         self.model()
         with _building("design", self.source, api=True):
             return _design_cached(self.canonical("model", "topology", "design"))
 
-    def _check_design_topology(self, gd: GainDesign) -> None:
-        """A gain read from a file was designed for a platoon size: the topology must have it.
-
-        (Another topology of the same size is allowed: running a gain on a new topology is
-        what mitigation does.)
-        """
-        topo = self.topology()
-        if gd.topology.n == topo.n:
-            return
+    def _design_size_mismatch(self, gd: GainDesign, n: int) -> None:
+        """Refuse a ``[topology]`` of another platoon size than the file's design."""
         given = "" if "n" in self.section("topology") else ", the default"
         raise ConfigError(
-            f"{self.source}: gains.file holds a design for N = {gd.topology.n} followers, the "
-            f"configuration's topology has N = {topo.n} (topology.n{given}); set topology.n = "
-            f"{gd.topology.n}, or design the gain for this topology ([design])",
+            f"{self.source}: gains.file holds a design for N = {gd.topology.n} followers "
+            f"({_topology_name(gd.topology)}), the configuration's topology has N = {n} "
+            f"(topology.n{given}); drop [topology] to use the design's, or design the gain "
+            "for this topology ([design])",
             key="gains.file",
             source=self.source,
         )
@@ -366,6 +410,55 @@ class _Builders:
             )
         return {**self.section("mitigate"), **search}
 
+    def codesign_arguments(self) -> tuple:
+        """``(model, topology or limits, keyword arguments)`` of ``co_design``.
+
+        ``[codesign]`` gives the options (``budget`` is the required affected fraction; a
+        ``[budget]`` section gives an :class:`~platoon_design.AttackBudget` instead); the
+        topology is ``[topology]``'s, or with ``[limits]`` the search's (``n`` =
+        ``topology.n``); the attack is ``[attack]``'s gain attack (absent, or ``sequence =
+        "none"``: decay only) and a given ``attack.sequence`` is the ranking scenario's.
+        """
+        from ..attacks import AttackSequence
+
+        opts = self.section("codesign")
+        if "budget" in opts and self.has("budget"):
+            raise ConfigError(
+                f"{self.source}: give codesign.budget (a required fraction) or [budget], not both",
+                key="codesign.budget",
+                source=self.source,
+            )
+        if self.has("budget"):
+            opts["budget"] = self.budget()
+        if "kp_range" in opts:
+            opts["kp_range"] = tuple(opts["kp_range"])
+        if "gain" in opts:
+            opts["gain"] = np.asarray(opts["gain"], dtype=float)
+        attack = None
+        if self.has("attack"):
+            steps = opts.get("steps", 500)
+            a = self.attack(steps) if "sequence" in self.section("attack") else ()
+            if a is None:  # sequence = "none"
+                attack = None
+            else:
+                attack = self.gain_attack()
+                if a and not isinstance(a[0], AttackSequence):
+                    raise ConfigError(
+                        f"{self.source}: codesign ranks on one attack sequence; "
+                        "attack.sequence = 'random' is not used",
+                        key="attack.sequence",
+                        source=self.source,
+                    )
+                if a:
+                    opts["attack_sequence"] = a[0]
+        opts["attack"] = attack
+        if self.has("limits"):
+            topo = self.limits()
+            opts["n"] = self.get("topology.n", DEFAULTS["topology.n"])
+        else:
+            topo = self.topology()
+        return self.model(), topo, opts
+
     def attacked_kv(self, gain_design: GainDesign) -> float:
         """The attacked ``k_v`` of ``[attack]`` for ``gain_design`` (``k_v + gain_offset``)."""
         return float(self.gain_attack().attacked_gain(gain_design.K)[0, 1])
@@ -381,6 +474,60 @@ class _Builders:
 
 
 # ---------------------------------------------------------------------------- helpers
+def _build_model(spec: dict, source: str) -> PlatoonModel:
+    """The :class:`PlatoonModel` of a ``[model]`` section (its ``kind`` and the keys it reads)."""
+    from ..model import PlatoonModel
+
+    kind = spec.pop("kind", DEFAULTS["model.kind"])
+    extra = [k for k in spec if k not in MODEL_KIND_KEYS[kind]]
+    if extra:
+        raise ConfigError(
+            f"{source}: model.{extra[0]} is not used with kind = {kind!r}",
+            key=f"model.{extra[0]}",
+            source=source,
+        )
+    if kind in ("matrices", "continuous"):
+        missing = [k for k in ("A", "B", "sampling_time") if k not in spec]
+        if missing:
+            raise ConfigError(
+                f"{source}: model.kind = {kind!r} needs model.A, model.B and "
+                f"model.sampling_time (missing model.{missing[0]})",
+                key=f"model.{missing[0]}",
+                source=source,
+            )
+    with _building("model", source):
+        if kind == "zoh":
+            return PlatoonModel.zoh_double_integrator(**spec)
+        if kind == "lag":
+            return PlatoonModel.actuator_lag(**spec)
+        if kind == "matrices":
+            return PlatoonModel.from_matrices(spec["A"], spec["B"], spec["sampling_time"])
+        if kind == "continuous":
+            return PlatoonModel.from_continuous(spec["A"], spec["B"], spec["sampling_time"])
+        return PlatoonModel(**spec)
+
+
+def _topology_name(topo: Topology) -> str:
+    """``PF(N = 8)``, ``BD(N = 8)``, ... or the links of another topology (for messages)."""
+    from ..topology import Topology
+
+    names = {
+        "BD": Topology.bidirectional,
+        "BDL": Topology.bidirectional_leader,
+        "PF": Topology.predecessor_following,
+        "PLF": Topology.predecessor_leader_following,
+        "TPF": Topology.two_predecessor_following,
+        "TPLF": Topology.two_predecessor_leader_following,
+    }
+    for name, build in names.items():
+        if build(topo.n) == topo:
+            return f"{name}(N = {topo.n})"
+    kind = "directed, arcs" if topo.directed else "links"
+    links = " ".join(f"{i}-{j}" for i, j in topo.links[:12])
+    more = " ..." if len(topo.links) > 12 else ""
+    return f"the topology with N = {topo.n} ({kind} {links}{more})"
+
+
 def _topology(spec: dict, where: str, source: str) -> Topology:
     """Build (and cache per process: topologies are immutable) the topology of ``spec``."""
     return _topology_cached(json.dumps(spec, sort_keys=True), where, source)
@@ -403,11 +550,22 @@ def _build_topology(spec: dict, where: str, source: str) -> Topology:
             key=f"{where}.{extra[0]}",
             source=source,
         )
+    n = spec.get("n", DEFAULTS["topology.n"])
     with _building(where, source):
         if kind == "bidirectional":
-            return Topology.bidirectional(spec.get("n", DEFAULTS["topology.n"]))
+            return Topology.bidirectional(n)
         if kind == "bidirectional_leader":
-            return Topology.bidirectional_leader(spec.get("n", DEFAULTS["topology.n"]))
+            return Topology.bidirectional_leader(n)
+        if kind in ("pf", "plf"):
+            r = spec.get("r", 1)
+            if kind == "pf":
+                return Topology.predecessor_following(n, r=r)
+            return Topology.predecessor_leader_following(n, r=r)
+        if kind == "tpf":
+            return Topology.two_predecessor_following(n)
+        if kind == "tplf":
+            return Topology.two_predecessor_leader_following(n)
+        directed = spec.get("directed", False)
         if kind == "edges":
             if "edges" not in spec or "n" not in spec:
                 raise ConfigError(
@@ -426,14 +584,16 @@ def _build_topology(spec: dict, where: str, source: str) -> Topology:
                     key=f"{where}.edges",
                     source=source,
                 )
-            return Topology.from_edges(spec["n"], edges)
+            return Topology.from_edges(spec["n"], edges, directed=directed)
         if "laplacian" not in spec:
             raise ConfigError(
                 f"{source}: {where} with kind = 'laplacian' needs {where}.laplacian",
                 key=f"{where}.laplacian",
                 source=source,
             )
-        topo = Topology.from_laplacian(np.asarray(spec["laplacian"], dtype=float))
+        topo = Topology.from_laplacian(
+            np.asarray(spec["laplacian"], dtype=float), directed=directed
+        )
         if "n" in spec and spec["n"] != topo.n:
             raise ConfigError(
                 f"{source}: {where}.n = {spec['n']} but the Laplacian has N = {topo.n}",
@@ -453,11 +613,28 @@ def _design_cached(key: str) -> GainDesign:
 
 
 def _read_gain_design(path: pathlib.Path, source: str) -> GainDesign:
-    """The :class:`GainDesign` in ``path``; errors name the file, never echo its content."""
-    from ..synthesis import GainDesign
+    """The :class:`GainDesign` in ``path``; errors name the file, never echo its content.
 
+    The file's bytes are read (bounded) every time; the parse and the numpy re-check of
+    ``GainDesign.from_dict`` are cached on the bytes' digest.
+    """
     shown = str(path) if len(str(path)) <= 200 else str(path)[:197] + "..."
     raw = _read_bounded(path, f"{source}: gains.file {shown}", key="gains.file")
+    digest = hashlib.sha256(raw).hexdigest()
+    if digest not in _FILE_DESIGNS:
+        if len(_FILE_DESIGNS) >= 8:
+            _FILE_DESIGNS.pop(next(iter(_FILE_DESIGNS)))
+        _FILE_DESIGNS[digest] = _parse_gain_design(raw, shown, source)
+    return _FILE_DESIGNS[digest]
+
+
+#: Gain designs read from files, by the SHA-256 of the file's bytes (at most 8 kept).
+_FILE_DESIGNS: dict[str, GainDesign] = {}
+
+
+def _parse_gain_design(raw: bytes, shown: str, source: str) -> GainDesign:
+    from ..synthesis import GainDesign
+
     try:
         data = json.loads(raw.decode("utf-8"))
     except RecursionError:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .schema import KIND_KEYS, RULE_KEYS, SEQUENCE_KEYS
+from .schema import KIND_KEYS, MODEL_KIND_KEYS, RULE_KEYS, SEQUENCE_KEYS
 
 __all__ = ["excluded"]
 
@@ -22,15 +22,17 @@ def excluded(key: str, value) -> tuple[str, ...]:
     A flag or ``--set`` on the command line overrides its key and clears these, e.g.
     ``--gains FILE`` clears ``[design]`` (a design read from a file is not designed) and
     ``--attacked-kv`` clears ``attack.gain_offset``; a key of ``[design]`` clears
-    ``[gains]``; ``topology.kind``, ``attack.sequence`` and ``trigger.scheme`` clear the keys
-    only other kinds read.
+    ``[gains]``; ``model.kind``, ``topology.kind``, ``attack.sequence`` and
+    ``trigger.scheme`` clear the keys only other kinds read.
 
     Examples
     --------
     >>> excluded("gains.file", "gd.json")
     ('design', 'gains.K')
     >>> excluded("topology.kind", "bidirectional")
-    ('topology.edges', 'topology.laplacian')
+    ('topology.directed', 'topology.edges', 'topology.laplacian', 'topology.r')
+    >>> excluded("model.tau", 0.5)
+    ('model.A', 'model.B')
     """
     section, name = key.split(".", 1)
     if key in _EXCLUSIVE:
@@ -51,6 +53,7 @@ def excluded(key: str, value) -> tuple[str, ...]:
 
 
 _KIND_TABLES = {
+    "model.kind": MODEL_KIND_KEYS,
     "topology.kind": KIND_KEYS,
     "attack.sequence": SEQUENCE_KEYS,
     "trigger.scheme": RULE_KEYS,

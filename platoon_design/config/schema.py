@@ -188,14 +188,28 @@ _PAIRS = _List(_PAIR, label="a list of pairs [i, j]")
 _EDGE = _List(_NONNEG, lengths=(2, 3), label="an edge [i, j] or [i, j, weight]")
 _EDGES = _List(_EDGE, label="a list of edges [i, j] or [i, j, weight]")
 
-#: Topology kinds of ``[topology]`` (the :class:`~platoon_design.Topology` constructors).
-TOPOLOGY_KINDS = ("bidirectional", "bidirectional_leader", "edges", "laplacian")
+#: Topology kinds of ``[topology]`` (the :class:`~platoon_design.Topology` constructors):
+#: ``pf``/``plf`` are ``r``-predecessor(-leader) following, ``tpf``/``tplf`` their ``r = 2``.
+TOPOLOGY_KINDS = (
+    "bidirectional",
+    "bidirectional_leader",
+    "pf",
+    "plf",
+    "tpf",
+    "tplf",
+    "edges",
+    "laplacian",
+)
+#: Vehicle model kinds of ``[model]`` (the :class:`~platoon_design.PlatoonModel` constructors).
+MODEL_KINDS = ("euler", "zoh", "lag", "matrices", "continuous")
 #: When an ``[attack]`` is active (``attack.sequence``).
 ATTACK_SEQUENCES = ("none", "reference", "periodic", "intervals", "persistent", "random")
 #: Named attack budgets (``budget.preset``).
 BUDGET_PRESETS = ("paper_example1",)
 #: Named initial states (``simulation.initial_state``; a matrix is accepted too).
 INITIAL_STATES = ("auto", "paper", "random")
+#: Objectives of ``platoon_design.codesign.co_design`` (``codesign.objective``).
+CODESIGN_OBJECTIVES = ("min_broadcasts", "max_sigma", "max_budget")
 #: The tasks a configuration can run (``sweep.task`` / the CLI subcommands).
 TASKS = ("design", "trigger", "simulate", "search", "mitigate", "sumo")
 #: How a sweep chooses its points (``sweep.mode``).
@@ -204,13 +218,21 @@ SWEEP_MODES = ("grid", "random")
 _TOPOLOGY_KEYS: dict[str, _Type] = {
     "kind": _Str(TOPOLOGY_KINDS),
     "n": _INT1,
+    "r": _INT1,
     "edges": _EDGES,
     "laplacian": _MATRIX,
+    "directed": _BOOL,
 }
 
 #: The schema: section → key → value type. ``SCHEMA[s].keys()`` are the allowed keys.
 SCHEMA: dict[str, dict[str, _Type]] = {
-    "model": {"sampling_time": _POS},
+    "model": {
+        "kind": _Str(MODEL_KINDS),
+        "sampling_time": _POS,
+        "tau": _POS,
+        "A": _MATRIX,
+        "B": _MATRIX,
+    },
     "topology": _TOPOLOGY_KEYS,
     "design": {
         "method": _Str(METHODS),
@@ -289,6 +311,24 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "time_limit": _POS,
     },
     "mitigate": {"keep_consensus_window": _BOOL},
+    "codesign": {  # platoon_design.codesign.co_design (the codesign command)
+        "objective": _Str(CODESIGN_OBJECTIVES),
+        "gain": _MATRIX,
+        "budget": _NONNEG,
+        "required_decay": _NONNEG,
+        "min_sigma": _NONNEG,
+        "max_consensus_time": _POS,
+        "kp_range": _List(_POS, lengths=(2,), label="a pair [low, high]"),
+        "grid": _Int(2),
+        "topologies": _INT1,
+        "candidates": _INT1,
+        "provisional": _POS,
+        "steps": _INT1,
+        "seed": _INT0,
+        "scheme": _Str(("static", "dynamic")),
+        "mu0": _POS,
+        "solver": _STR,
+    },
     "sumo": {  # platoon_design.sumo.simulate_sumo (the sumo task)
         "model_lag": _NONNEG,
         "max_accel": _POS,
@@ -317,8 +357,20 @@ SCHEMA: dict[str, dict[str, _Type]] = {
 KIND_KEYS = {
     "bidirectional": ("n",),
     "bidirectional_leader": ("n",),
-    "edges": ("n", "edges"),
-    "laplacian": ("n", "laplacian"),
+    "pf": ("n", "r"),
+    "plf": ("n", "r"),
+    "tpf": ("n",),
+    "tplf": ("n",),
+    "edges": ("n", "edges", "directed"),
+    "laplacian": ("n", "laplacian", "directed"),
+}
+#: Keys each model kind reads (besides ``kind``).
+MODEL_KIND_KEYS = {
+    "euler": ("sampling_time",),
+    "zoh": ("sampling_time",),
+    "lag": ("sampling_time", "tau"),
+    "matrices": ("sampling_time", "A", "B"),
+    "continuous": ("sampling_time", "A", "B"),
 }
 #: Keys each attack sequence reads (besides ``sequence`` and the gain attack's keys).
 SEQUENCE_KEYS = {
@@ -338,6 +390,7 @@ RULE_KEYS = {
 #: Defaults the configuration itself gives (keys whose default is not an API argument's):
 #: the one place they are written; the builders, the sweep and the CLI's help read them.
 DEFAULTS: dict[str, object] = {
+    "model.kind": "euler",
     "topology.kind": "bidirectional",
     "topology.n": 6,
     "trigger.scheme": "static",

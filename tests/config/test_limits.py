@@ -121,14 +121,17 @@ def test_gains_file_errors_do_not_echo_the_content(tmp_path, content):
 
 
 def test_gains_file_for_another_platoon_size_is_an_error(tmp_path):
-    """Issue 16.3: 6-follower gains are not simulated on 4 followers (nor on the default)."""
+    """Issue 16.3: 4-follower gains are not simulated on 6 followers; issue 20.4: without a
+    [topology] the design's own topology is used."""
     gd = design_gains(Topology.bidirectional(4))
     (tmp_path / "gd4.json").write_text(json.dumps(gd.to_dict()))
     cfg = Config.from_dict({"gains": {"file": "gd4.json"}}, base_dir=str(tmp_path))
+    assert cfg.topology() == Topology.bidirectional(4) and cfg.gains().kp == gd.kp
+    bad = cfg.with_values({"topology.n": 6})
     with pytest.raises(
-        ConfigError, match=r"design for N = 4 followers.*N = 6 \(topology.n, the default\)"
+        ConfigError, match=r"design for N = 4 followers.*N = 6 \(topology.n\)"
     ) as exc:
-        cfg.gains()
+        bad.gains()
     assert exc.value.key == "gains.file"
     ok = cfg.with_values({"topology.n": 4})
     assert ok.gains().kp == gd.kp
@@ -141,7 +144,7 @@ def test_excluded_keys():
     assert excluded("gains.file", "gd.json") == ("design", "gains.K")
     assert excluded("design.xi", 0.99) == ("gains",)
     assert excluded("attack.attacked_kv", 6.0) == ("attack.gain_offset",)
-    assert excluded("topology.edges", [[0, 1]]) == ("topology.laplacian",)
+    assert excluded("topology.edges", [[0, 1]]) == ("topology.laplacian", "topology.r")
     assert excluded("attack.start_step", 0) == (
         "attack.count",
         "attack.intervals",
