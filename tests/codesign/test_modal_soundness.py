@@ -281,7 +281,11 @@ def test_co_design_refuses_a_forged_certificate(monkeypatch, forge):
         if forge == "alpha":
             return dataclasses.replace(c, alpha=1.05 * c.alpha)
         D = np.diag(np.linspace(1.0, 3.0, c.P.shape[0]))
-        return dataclasses.replace(c, P=D @ c.P @ D)
+        # ModalCertificate refuses such a P at construction (no orthogonal congruence of
+        # its P_modes); bypass that guard so that co_design's own re-check is what fails
+        forged_c = dataclasses.replace(c)
+        object.__setattr__(forged_c, "P", D @ c.P @ D)
+        return forged_c
 
     monkeypatch.setattr(search, "largest_sigma_modal", forged)
     with pytest.raises(InfeasibleDesignError, match="re-check"):
