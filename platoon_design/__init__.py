@@ -51,6 +51,7 @@ _LAZY = {
     "search_topologies": ".mitigation",
     "PlatoonModel": ".model",
     "BatchResult": ".simulation",
+    "LeaderProfile": ".simulation",
     "DynamicTrigger": ".simulation",
     "PeriodicTrigger": ".simulation",
     "SimulationResult": ".simulation",
@@ -69,6 +70,8 @@ _LAZY = {
     "stability_region": ".synthesis",
     "xi_window": ".synthesis",
     "StringStability": ".safety",
+    "BrakingTest": ".safety",
+    "braking_test": ".safety",
     "string_growth": ".safety",
     "string_stability": ".safety",
     "ToleranceResult": ".tolerance",
@@ -108,9 +111,17 @@ if TYPE_CHECKING:  # the static view of the same names
         search_topologies,
     )
     from .model import PlatoonModel
+    from .safety import (
+        BrakingTest,
+        StringStability,
+        braking_test,
+        string_growth,
+        string_stability,
+    )
     from .simulation import (
         BatchResult,
         DynamicTrigger,
+        LeaderProfile,
         PeriodicTrigger,
         SimulationResult,
         StaticTrigger,
@@ -132,7 +143,6 @@ if TYPE_CHECKING:  # the static view of the same names
         stability_region,
         xi_window,
     )
-    from .safety import StringStability, string_growth, string_stability
     from .tolerance import ToleranceResult, attack_tolerance
     from .topology import Topology
     from .trigger_bound import StaticTriggerBound, static_trigger_bound
@@ -148,6 +158,7 @@ __all__ = [
     "AttackSequence",
     "BandwidthLimits",
     "BatchResult",
+    "BrakingTest",
     "CoDesign",
     "ConfigError",
     "DwellTime",
@@ -156,6 +167,7 @@ __all__ = [
     "GainDesign",
     "InfeasibleDesignError",
     "InfeasibleLimitsError",
+    "LeaderProfile",
     "MissingDependencyError",
     "MitigationResult",
     "ModelError",
@@ -183,6 +195,7 @@ __all__ = [
     "UnmetTargetError",
     "__version__",
     "attack_tolerance",
+    "braking_test",
     "certified_decay",
     "co_design",
     "design_gains",
