@@ -70,9 +70,20 @@ def test_structural_bound_is_the_closed_form(m):
 
 
 def test_simple_bound_is_weaker_for_every_m():
-    m = np.arange(1, 2001)
-    closed = 2 + 2 * np.cos(2 * np.pi / (2 * m + 1))
-    assert np.all(4 - 3 / m <= closed + 1e-12)
+    """``simple_path_bound`` (4 − 3/m) never exceeds the exact pinned-path value, which is
+    checked against numpy eigenvalues of the path Laplacian pinned at one end."""
+    from platoon_design.mitigation.bounds import multi_path_lambda_max, simple_path_bound
+
+    for m in (*range(1, 41), 97, 250, 1000, 2000):
+        exact = multi_path_lambda_max(m, 1)  # one path of m followers pinned at one end
+        assert simple_path_bound(m, 1) <= exact + 1e-12
+        if m <= 250:
+            # vehicle 1: the leader (pin) and vehicle 2; the last vehicle: one neighbour
+            H = np.diag(np.r_[np.full(m - 1, 2.0), 1.0]) if m > 1 else np.ones((1, 1))
+            H -= np.diag(np.ones(m - 1), 1) + np.diag(np.ones(m - 1), -1)
+            assert np.linalg.eigvalsh(H)[-1] == pytest.approx(exact, abs=1e-9)
+    ms = np.arange(1, 2001)
+    assert np.all(4 - 3 / ms <= 2 + 2 * np.cos(2 * np.pi / (2 * ms + 1)) + 1e-12)
 
 
 def _random_topology(rng, n, k, extra):

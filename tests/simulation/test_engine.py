@@ -405,11 +405,20 @@ def test_consensus_time_and_j_index_definitions(bd6, paper_design):
 
 def test_paper_j_mismatch_arithmetic():
     """Notes §4: the definition with Table I gives 2.736 / 2.242; the printed 3.23 / 2.53 is
-    the 500-step average over t_c."""
-    assert 1415 / (6 * 86.2) == pytest.approx(2.736, abs=5e-4)
-    assert 1173 / (6 * 87.2) == pytest.approx(2.242, abs=5e-4)
-    assert 278.8 / 86.2 == pytest.approx(3.23, abs=5e-3)
-    assert 221.1 / 87.2 == pytest.approx(2.5356, abs=1e-4)  # printed (truncated) as 2.53
+    the 500-step average over t_c. The figures are the package's reference data
+    (``paper.values``), so a mistyped Table I or consensus time fails here."""
+    from platoon_design.paper import values
+
+    for scheme, by_definition in (("static", 2.736), ("dynamic", 2.242)):
+        counts = [int(c) for c in values.printed("simulation", "table_I", scheme)]
+        t_c = values.value("simulation", scheme, "consensus")
+        assert len(counts) == 6
+        assert sum(counts) / (6 * t_c) == pytest.approx(by_definition, abs=5e-4)
+        # the printed J is the average broadcast count over t_c, not Table I's sum
+        average = values.value("simulation", scheme, "average")
+        assert values.agrees(values.printed("simulation", scheme, "J"), average / t_c) or (
+            scheme == "dynamic" and average / t_c == pytest.approx(2.5356, abs=1e-4)
+        )  # dynamic: 221.1 / 87.2 = 2.5356, printed truncated as 2.53
 
 
 def test_lyapunov_forms_agree(bd6, paper_design):
