@@ -43,6 +43,11 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     interlacing, ``H`` being a principal submatrix of ``L̄``), so both lower ends are below 1;
     it does become very thin for long platoons, ``(1 − O(1/N²), 1)``.
 
+    The ``λ_N`` term of (15) never binds: interlacing gives ``λ_1 + λ_N ≤ λ̄_2 + λ̄_{N+1} = 2c``
+    (``spectrum="laplacian"``), i.e. ``λ_N/c − 1 ≤ 1 − λ_1/c``, with equality by definition of
+    ``c`` for ``spectrum="pinned"``. The code keeps the term, so ``low_15`` is (15) as printed;
+    ``tests/test_synthesis.py`` checks on random graphs that it equals ``1 − λ_1/c``.
+
     A directed topology gets the window of the complex consensus disc instead
     (:mod:`platoon_design._general_design`): ``low`` is the smallest ``ξ`` of a disc
     ``|λ − c| ≤ ξc`` containing every eigenvalue of ``H``, ``center`` its ``c`` (keys

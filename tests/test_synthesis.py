@@ -358,9 +358,21 @@ def test_xi_window_never_empty(seed):
     )
     w = np.exp(rng.uniform(-3, 3, len(links)))
     topo = Topology.from_edges(n, [(a, b, float(c)) for (a, b), c in zip(links, w, strict=True)])
+    H = topo.H
+    Lbar = np.zeros((n + 1, n + 1))  # the Laplacian of leader + followers, built here
+    for (a, b), c in zip(links, w, strict=True):
+        Lbar[a, b] -= c
+        Lbar[b, a] -= c
+    Lbar -= np.diag(Lbar.sum(axis=1))
+    lam, lbar = np.linalg.eigvalsh(H), np.linalg.eigvalsh(Lbar)
     for spectrum in ("laplacian", "pinned"):
         win = xi_window(topo, spectrum=spectrum)
         assert win["low"] < win["high"] == 1.0
+        # the λ_N term of (15) never binds (interlacing; docstring of xi_window)
+        c = (lbar[1] + lbar[-1]) / 2 if spectrum == "laplacian" else (lam[0] + lam[-1]) / 2
+        assert win["center"] == pytest.approx(c, rel=1e-9)
+        assert lam[-1] / c - 1 <= 1 - lam[0] / c + 1e-12
+        assert win["low_15"] == pytest.approx(1 - lam[0] / c, rel=1e-9, abs=1e-12)
 
 
 def test_thin_window_is_a_typed_outcome():
