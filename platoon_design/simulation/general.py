@@ -113,6 +113,9 @@ def simulate_general(
     spacing: float = 20.0,
     switch=None,
     rng=None,
+    leader=None,
+    headway: float = 0.0,
+    feedforward: str = "none",
 ):
     """Simulate a platoon of general LTI vehicles under a broadcast rule, an attack and
     topology switches.
@@ -139,6 +142,15 @@ def simulate_general(
         Topology switches (each forces every vehicle to broadcast).
     rng : int or numpy.random.Generator, optional
         Used only to draw an attack sequence from a budget.
+    leader : LeaderProfile, optional
+        The leader's input ``w`` (its acceleration command: ``x_0⁺ = A x_0 + B w``; with an
+        actuator lag the leader's acceleration follows it with the lag). Default: ``w = 0``.
+    headway : float, default 0
+        Time headway ``h`` (s): the desired gap to neighbour ``j`` is ``(i − j)(d + h v̂_i)``
+        and its derivatives (``(i − j) h â_i`` for the velocity, when the model has an
+        acceleration state), as :mod:`platoon_design.safety` analyses it.
+    feedforward : {"none", "predecessor", "leader"}, default "none"
+        ``u_i = K q̂_i + u_{i−1}`` (``u_0 = w``) or ``u_i = K q̂_i + w`` (one input only).
 
     Returns
     -------
@@ -168,12 +180,14 @@ def simulate_general(
     """
     steps = _check_general(topology, gains, trigger, steps)
     plan, sequence, Kg = _general_plan(
-        topology, gains, trigger, attack, steps, spacing, switch, rng
-    )
+        topology, gains, trigger, attack, steps, spacing, switch, rng,
+        leader=leader, headway=headway, feedforward=feedforward,
+    )  # fmt: skip
     x0 = general_initial_state(initial_state, plan.n, plan.model.n_states)
     offsets = plan.offsets(plan.model.n_states)
     delta0 = x0[1:] - x0[0] - offsets  # δ, (N, n)
-    run = StepRun(plan, _GeneralStepper(plan, delta0, Kg), plan.attack_mask(sequence))
+    stepper = _GeneralStepper(plan, delta0, Kg, x0[0])
+    run = StepRun(plan, stepper, plan.attack_mask(sequence))
     delta = run.run(delta0)
     return _general_result(plan, sequence, x0, offsets, delta, run, Kg)
 
@@ -210,8 +224,9 @@ def _check_general(topology, gains, trigger, steps) -> int:
     return steps
 
 
-def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng):
-    """``(plan, attack sequence, K_g)`` of :func:`simulate_general` (the attack validated)."""
+def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng, **options):
+    """``(plan, attack sequence, K_g)`` of :func:`simulate_general` (the attack validated);
+    ``options``: ``leader``, ``headway``, ``feedforward`` of :func:`_plan`."""
     model = gains.model
     K = np.asarray(gains.K, dtype=float)
     sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, _rng(rng))
@@ -221,8 +236,14 @@ def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng)
             "single velocity gain k_v, which is not defined for several inputs"
         )
     plan = _plan(
-        topology, K, model, trigger, gain_attack, steps, spacing, switch, "predictor", "every_step"
-    )
+        topology, K, model, trigger, gain_attack, steps, spacing, switch, "predictor",
+        "every_step", **options,
+    )  # fmt: skip
+    if plan.feedforward != "none" and K.shape[0] != 1:
+        raise NotSupportedError(
+            f"feedforward={plan.feedforward!r} on a model with {K.shape[0]} inputs: the "
+            "received acceleration is one input"
+        )
     Kg = K if gain_attack is None else _attacked_gain(K, gain_attack)
     return plan, sequence, Kg
 
@@ -232,10 +253,16 @@ class _GeneralStepper:
     arrays, the predictor hold and ``u_i = K_i q̂_i`` every step (the module docstring). It has
     the step protocol of :class:`~._drive.StepRun` (one scenario, masks ``(N, 1)``)."""
 
-    def __init__(self, plan, delta0: np.ndarray, Kg: np.ndarray):
+    def __init__(self, plan, delta0: np.ndarray, Kg: np.ndarray, x_lead=None):
         n, trig = plan.n, plan.trigger
         self.A, self.B, self.K, self.Kg = plan.model.A, plan.model.B, plan.K, Kg
         self.D, self.E = delta0, np.zeros_like(delta0)
+        # leader manoeuvre, time headway, feed-forward (issue 21); off: the operations of
+        # the constant-speed, constant-distance loop, unchanged
+        self.acc, self.h, self.ff = plan.leader_acc, plan.headway, plan.feedforward
+        nx = delta0.shape[1]
+        self.x_lead = np.zeros(nx) if x_lead is None else np.array(x_lead, dtype=float)
+        self._g: dict[int, np.ndarray] = {}
         self.periodic = isinstance(trig, PeriodicTrigger)
         self.dynamic = isinstance(trig, DynamicTrigger)
         self.sigma = None if self.periodic else _per_vehicle(trig.sigma, n)[:, 0]
@@ -262,10 +289,36 @@ class _GeneralStepper:
             self._mu = (1.0 - self.rho) * self._mu + self.vartheta * (self.sigma * nq - ne)
         att = self._no if attacked is None else attacked
         U = -np.where(att, HX @ self.Kg.T, HX @ self.K.T)  # u_i = K_i q̂_i, q̂ = −HX
+        w = 0.0 if self.acc is None else float(self.acc[t])
+        if self.ff != "none":  # the received acceleration: u_i += u_{i−1} (u_0 = w) or w
+            if self.ff == "predecessor":
+                U = np.cumsum(U, axis=0)
+            U = U + w
         BU = U @ self.B.T
         self.D = self.D @ self.A.T + BU
         self.E = self.E @ self.A.T - BU
+        if self.acc is not None:  # δ⁺ = Aδ + B(u − w), x_0⁺ = A x_0 + B w
+            Bw = self.B[:, 0] * w
+            self.D -= Bw
+            self.x_lead = self.A @ self.x_lead + Bw
+        elif self.h:
+            self.x_lead = self.A @ self.x_lead
         return S[:, None], att
+
+    def _hx(self, H, X: np.ndarray) -> np.ndarray:
+        """``HX`` (so ``q̂ = −HX``) with the time headway: ``+ h g_i (Ĵ x̂_i)`` with
+        ``g = H·[1..N]`` and ``(Ĵx)_k = x_{k+1}`` (velocity into the position row, the
+        acceleration into the velocity row), ``x̂_i = x_0 + d_i + δ̂_i``."""
+        HX = H @ X
+        if not self.h:
+            return HX
+        g = self._g.get(id(H))
+        if g is None:
+            n = X.shape[0]
+            g = self._g[id(H)] = np.asarray(H @ np.arange(1.0, n + 1.0)).reshape(-1, 1)
+        shifted = np.zeros_like(X)
+        shifted[:, :-1] = X[:, 1:] + self.x_lead[None, 1:]
+        return HX + self.h * g * shifted
 
     def _violated(self, ne, nq):
         tmp = self.sigma * nq
@@ -279,17 +332,17 @@ class _GeneralStepper:
         D, E = self.D, self.E
         if self.periodic or forced:
             E[:] = 0.0
-            HX = H @ D
+            HX = self._hx(H, D)
             return np.ones(D.shape[0], dtype=bool), HX, np.sum(HX * HX, axis=1), np.zeros(len(D))
         ne = np.sum(E * E, axis=1)
-        HX = H @ (D + E)
+        HX = self._hx(H, D + E)
         nq = np.sum(HX * HX, axis=1)
         S = self._violated(ne, nq)
         new = S
         while new.any():
             E[S] = 0.0
             ne[S] = 0.0
-            HX = H @ (D + E)
+            HX = self._hx(H, D + E)
             nq = np.sum(HX * HX, axis=1)
             new = self._violated(ne, nq) & ~S
             S = S | new
@@ -301,11 +354,16 @@ def _general_result(plan, sequence, x0, offsets, delta, run, Kg):
     followers ``x_i = δ_i + x_0 + d_i``."""
     from .result import SimulationResult
 
-    steps, nx, A = plan.steps, plan.model.n_states, plan.model.A
+    steps, nx, A, B = plan.steps, plan.model.n_states, plan.model.A, plan.model.B
     x_lead = np.empty((steps + 1, nx))
     x_lead[0] = x0[0]
-    for t in range(steps):
-        x_lead[t + 1] = A @ x_lead[t]
+    if plan.leader_acc is None:
+        for t in range(steps):
+            x_lead[t + 1] = A @ x_lead[t]
+    else:  # the leader's input w: x_0⁺ = A x_0 + B w
+        Bw = plan.leader_acc[:, None] * B[:, 0]
+        for t in range(steps):
+            x_lead[t + 1] = A @ x_lead[t] + Bw[t]
     states = np.empty((steps + 1, plan.n + 1, nx))
     states[:, 0] = x_lead
     states[:, 1:] = delta + x_lead[:, None, :] + offsets[None]
@@ -334,6 +392,9 @@ def _from_simulate(
     control,
     rng,
     model,
+    leader=None,
+    headway=0.0,
+    feedforward="none",
 ):
     """:func:`~platoon_design.simulation.simulate` for a model other than the paper's: the
     options this module supports go to :func:`simulate_general`, the others raise."""
@@ -361,4 +422,7 @@ def _from_simulate(
         spacing=spacing,
         switch=switch,
         rng=rng,
+        leader=leader,
+        headway=headway,
+        feedforward=feedforward,
     )
