@@ -10,9 +10,11 @@ Prints vehicle-steps per second (followers × steps / wall time, best of a few r
 
 and the ratios against the targets of issue 4: batch ≥ 2·10⁷ vehicle-steps/s, batch ≥ 100×
 the plain loop, periodic single scenario no slower than ``dlsim``; and of issue 16.13: batch
-≥ 10⁸ vehicle-steps/s on one core (its fraction of the one-core matmul limit for the same
-update, ``x ← M x`` with the 2N×2N closed loop on all scenarios, measured here too), and a
-single N = 6 static run no slower than the plain loop.
+≥ 10⁸ vehicle-steps/s on one core and a single N = 6 static run no slower than the plain
+loop; and of issue 23: the batch kernel as a fraction of three limits of the same update
+``x ← M x`` (the 2N×2N closed loop on all scenarios), each measured here on ONE core — numpy
+matmul with BLAS held to one thread (a child process), a compiled sparse CSR update (numba),
+and the flop roofline (2·nnz(M) flops per scenario-step at the one-core dgemm rate).
 
 Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (``--quick`` for a smaller batch).
 """
@@ -20,8 +22,12 @@ Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (``--quick`` for a smalle
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import platform
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -80,6 +86,74 @@ def range_topology(n: int) -> Topology:
     """Links between vehicles at most 2 apart, leader pins 1 and 2 (bounded bandwidth)."""
     edges = [(i, j) for i in range(n + 1) for j in (i + 1, i + 2) if j <= n]
     return Topology.from_edges(n, edges)
+
+
+_CHILD = """
+import json, sys, time
+import numpy as np
+M = np.array(json.loads(sys.argv[1])); B, steps = int(sys.argv[2]), int(sys.argv[3])
+X = np.ascontiguousarray(np.random.default_rng(0).standard_normal((M.shape[0], B)))
+Y = np.empty_like(X)
+def bare():
+    a, b = X.copy(), Y
+    for _ in range(steps):
+        np.matmul(M, a, out=b)
+        a, b = b, a
+ts = []
+for _ in range(3):
+    t0 = time.perf_counter(); bare(); ts.append(time.perf_counter() - t0)
+n = 1024
+A1 = np.random.default_rng(1).standard_normal((n, n)); A2 = A1.copy()
+A1 @ A2
+tg = []
+for _ in range(3):
+    t0 = time.perf_counter(); A1 @ A2; tg.append(time.perf_counter() - t0)
+print(json.dumps({"matmul_seconds": min(ts), "dgemm_flops": 2.0 * n**3 / min(tg)}))
+"""
+
+
+def _one_core_limits(M: np.ndarray, B: int, steps: int) -> dict:
+    """The bare matmul update and the dgemm flop rate with every BLAS held to one thread."""
+    env = dict(os.environ)
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env[k] = "1"
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(M.tolist()), str(B), str(steps)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout)
+
+
+def _compiled_sparse_seconds(Ms, B: int, steps: int) -> float | None:
+    """Best time of ``steps`` compiled CSR updates ``x <- M x`` on ``B`` scenarios, 1 thread."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is in the test extra
+        print("numba missing: no compiled sparse floor")
+        return None
+
+    @numba.njit(cache=False, fastmath=False)
+    def run(indptr, indices, data, X, Y, steps):
+        n, nb = X.shape
+        for _ in range(steps):
+            for i in range(n):
+                for b in range(nb):
+                    Y[i, b] = 0.0
+                for k in range(indptr[i], indptr[i + 1]):
+                    j, a = indices[k], data[k]
+                    for b in range(nb):
+                        Y[i, b] += a * X[j, b]
+            X, Y = Y, X
+        return X
+
+    X = np.ascontiguousarray(np.random.default_rng(0).standard_normal((Ms.shape[0], B)))
+    Y = np.empty_like(X)
+    args = (Ms.indptr, Ms.indices, Ms.data)
+    run(*args, X.copy(), Y, 2)  # compile
+    return best_of(lambda: run(*args, X.copy(), Y, steps), 3)
 
 
 def main() -> None:
@@ -200,20 +274,37 @@ def main() -> None:
         )
     )
 
-    # the one-core matmul limit: the bare closed-loop update x ← M x on all scenarios
-    M = closed_loop_matrix(topo6, PlatoonModel(), gd6.K).toarray()
-    X = np.ascontiguousarray(np.random.default_rng(0).standard_normal((12, B)))
-    Y = np.empty_like(X)
-
-    def bare():
-        a, b = X.copy(), Y
-        for _ in range(steps):
-            np.matmul(M, a, out=b)
-            a, b = b, a
-
-    t_mm = best_of(bare, 3)
-    rates["matmul"] = B * 6 * steps / t_mm
-    rows.append((f"bare matmul x <- M x, {B} x N=6 x {steps} (limit)", t_mm, rates["matmul"]))
+    # Limits of the same update x <- M x on all scenarios, each on ONE core (issue 23):
+    # (a) numpy matmul with BLAS held to one thread: a child process, because OpenBLAS fixes
+    #     its thread count at import; (b) a compiled sparse update (numba, CSR of M, one
+    #     thread); (c) the flop roofline: 2 nnz(M) flops per scenario-step at the one-core
+    #     dgemm rate measured in the same child.
+    Ms = closed_loop_matrix(topo6, PlatoonModel(), gd6.K).tocsr()
+    one = _one_core_limits(Ms.toarray(), B, steps)
+    rates["matmul"] = B * 6 * steps / one["matmul_seconds"]
+    rows.append(
+        (
+            f"bare matmul x <- M x, {B} x N=6 x {steps}, 1 BLAS thread",
+            one["matmul_seconds"],
+            rates["matmul"],
+        )
+    )
+    t_sp = _compiled_sparse_seconds(Ms, B, steps)
+    if t_sp is not None:
+        rates["sparse"] = B * 6 * steps / t_sp
+        rows.append(
+            (f"compiled sparse update (numba CSR), {B} x N=6, 1 thread", t_sp, rates["sparse"])
+        )
+    flops_per_vehicle_step = 2.0 * Ms.nnz / 6
+    rates["roofline"] = one["dgemm_flops"] / flops_per_vehicle_step
+    rows.append(
+        (
+            f"flop roofline: {one['dgemm_flops']:.3e} flop/s (1-core dgemm) / "
+            f"{flops_per_vehicle_step:.1f} flop per vehicle-step",
+            math.nan,
+            rates["roofline"],
+        )
+    )
 
     w = max(len(r[0]) for r in rows)
     print(f"{'run':<{w}}  {'seconds':>10}  {'vehicle-steps/s':>16}")
@@ -227,11 +318,21 @@ def main() -> None:
     print(f"  batch / plain loop >= 100: {ratio:.0f}x  -> {'met' if ratio >= 100 else 'NOT met'}")
     print("targets (issue 16.13), measured in this run:")
     ok = rates["batch"] >= 1e8
-    print(
-        f"  batch >= 1e8 vehicle-steps/s: {rates['batch']:.3e} "
-        f"({rates['batch'] / rates['matmul']:.1%} of the matmul limit "
-        f"{rates['matmul']:.3e}) -> {'met' if ok else 'NOT met'}"
-    )
+    print(f"  batch >= 1e8 vehicle-steps/s: {rates['batch']:.3e} -> {'met' if ok else 'NOT met'}")
+    print("  the batch kernel as a fraction of each one-core limit (issue 23: >= 50 % of the")
+    print("  compiled sparse update):")
+    for key, label in (
+        ("matmul", "numpy matmul, 1 BLAS thread"),
+        ("sparse", "compiled sparse update"),
+        ("roofline", "flop roofline"),
+    ):
+        if key in rates:
+            print(
+                f"    {label:<30} {rates[key]:.3e} vehicle-steps/s: "
+                f"{rates['batch'] / rates[key]:.1%}"
+            )
+    ok = "sparse" in rates and rates["batch"] >= 0.5 * rates["sparse"]
+    print(f"  kernel >= 50 % of the compiled sparse update: {'met' if ok else 'NOT met'}")
     r = rates[("static", 6)] / rates["loop"]
     print(f"  single static N=6 / plain loop >= 1: {r:.2f}x -> {'met' if r >= 1 else 'NOT met'}")
     print(
