@@ -149,11 +149,16 @@ def _codesign(cfg):
     """The ``codesign`` command: :func:`~platoon_design.codesign.co_design` on the config."""
     import numpy as np
 
+    from ._support import require_supported
     from .codesign import co_design
     from .config.schema import _building
     from .sweep import Evaluation
 
     model, topology, opts = cfg.codesign_arguments()
+    if hasattr(topology, "directed"):  # a Topology (BandwidthLimits search undirected ones)
+        require_supported("co_design", topology, model, attack=opts["attack"])
+    else:
+        require_supported("co_design", None, model, attack=opts["attack"])
     with _building("codesign", cfg.source, api=True):
         res = co_design(model, topology, **opts)
     K = np.asarray(res.K, dtype=float)

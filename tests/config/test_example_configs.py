@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import pathlib
 import shlex
@@ -41,6 +42,9 @@ def test_example_config_runs(path, tmp_path, monkeypatch, capsys):
     shutil.copy(path, local)
     argv[argv.index("--config") + 1] = str(local)
     monkeypatch.chdir(tmp_path)
+    if argv[0] == "codesign":
+        _check_codesign(argv, local, capsys)
+        return
     assert main(argv) == 0, capsys.readouterr().err
     out = capsys.readouterr().out
     table = _table(out)
@@ -56,3 +60,34 @@ def test_example_config_runs(path, tmp_path, monkeypatch, capsys):
         assert table["scenarios"] == "200" and table["envelope_violating"] == "0"
     else:
         assert table, out
+
+
+def _check_codesign(argv, config, capsys):
+    """A codesign example runs and writes JSON that CoDesign.from_dict reads back — or, when
+    the support matrix refuses its cell, exits 1 with that cell's typed refusal (issue 20's
+    acceptance line: an 8-follower PLF platoon with 0.5 s lag)."""
+    from platoon_design import _support
+    from platoon_design.codesign import CoDesign
+    from platoon_design.config import load_config
+
+    cfg = load_config(config)
+    model, topology, opts = cfg.codesign_arguments()
+    c = _support.cell(
+        "co_design",
+        _support.topology_class(topology),
+        _support.model_class(model),
+        _support.attack_shape(opts["attack"], topology.n),
+    )
+    rc = main(argv)
+    captured = capsys.readouterr()
+    out = pathlib.Path(argv[argv.index("--output") + 1])
+    if c.supported:
+        assert rc == 0, captured.err
+        back = CoDesign.from_dict(json.loads(out.read_text())["result"])  # re-checked
+        assert back.topology == topology and back.model in (None, model)
+        assert _table(captured.out)["sigma"] == f"{back.sigma:.6g}"
+    else:
+        assert rc == 1 and not out.exists()
+        assert "NotSupportedError" in captured.err and c.reason in captured.err
+        cell_text = f"co_design × {c.topology} × {c.model} × {c.attack} attack"
+        assert cell_text in captured.err.replace("no attack", "none attack")
