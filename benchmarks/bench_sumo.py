@@ -3,12 +3,14 @@
 Prints steps per second (best of a few repeats, 500 steps) for N = 6 and N = 50 followers,
 static broadcast rule (the shared step function), under
 
-* ``simulate`` (the toolbox's simulator: the baseline),
+* ``simulate`` (the toolbox's simulator: the baseline, its compiled kernel warmed up first),
+  and the same with the kernel off (``_kernel.ENABLED = False``: the numpy step), both
+  reported so that neither comparison is hidden,
 * ``run_reference`` (the same per-step controller loop as the SUMO run, with a numpy plant:
   the cost of stepping the controller one step at a time from Python),
 * ``simulate_sumo`` fidelity (a) (ZOH: ``setAcceleration``) and (b) (CC engine lag),
 
-and the ratios ``simulate / simulate_sumo`` and ``run_reference / simulate_sumo`` (how much
+and the ratios ``simulate_sumo / simulate`` (default and numpy step) and ``run_reference / simulate_sumo`` (how much
 SUMO itself and libsumo's per-vehicle calls cost). SUMO's start-up (``netconvert``, loading)
 is included in each ``simulate_sumo`` time; it is measured on a 1-step run and the last column
 gives SUMO (a)'s steps per second without it. libsumo sets and reads one vehicle per call, so
@@ -27,7 +29,7 @@ import time
 import numpy as np
 
 from platoon_design import Topology, design_gains
-from platoon_design.simulation import StaticTrigger, random_initial_state, simulate
+from platoon_design.simulation import StaticTrigger, _kernel, random_initial_state, simulate
 from platoon_design.sumo import run_reference, simulate_sumo
 
 
@@ -62,10 +64,12 @@ def main() -> None:
     header = (
         "N",
         "simulate",
+        "simulate (numpy)",
         "controller loop",
         "SUMO (a) zoh",
         "SUMO (b) lag",
-        "simulate/SUMO(a)",
+        "SUMO(a)/simulate",
+        "SUMO(a)/numpy",
         "loop/SUMO(a)",
         "SUMO start (s)",
         "SUMO (a) w/o start",
@@ -77,17 +81,25 @@ def main() -> None:
         x0 = None if n == 6 else random_initial_state(n, 0)
         trig = StaticTrigger(1e-7)
         kw = {"trigger": trig, "steps": steps, "initial_state": x0}
+        simulate(topo, gains, **{**kw, "steps": 2})  # compile (or load) the kernel first
         t_sim = best_of(reps, simulate, topo, gains, **kw)
+        on = _kernel.ENABLED
+        _kernel.ENABLED = False
+        try:
+            t_np = best_of(reps, simulate, topo, gains, **kw)
+        finally:
+            _kernel.ENABLED = on
         t_loop = best_of(reps, run_reference, gains, plant="zoh", **kw)
         t_a = best_of(reps, simulate_sumo, gains, **kw)
         t_b = best_of(reps, simulate_sumo, gains, model_lag=0.5, **kw)
         t_start = best_of(reps, simulate_sumo, gains, trigger=trig, steps=1, initial_state=x0)
-        sps = [steps / t for t in (t_sim, t_loop, t_a, t_b)]
+        sps = [steps / t for t in (t_sim, t_np, t_loop, t_a, t_b)]
         rows.append(
             (
                 n,
                 *(f"{s:,.0f}" for s in sps),
                 f"{t_a / t_sim:.1f}x slower",
+                f"{t_a / t_np:.1f}x slower",
                 f"{t_a / t_loop:.1f}x slower",
                 f"{t_start:.3f}",
                 f"{(steps - 1) / max(t_a - t_start, 1e-9):,.0f}",

@@ -80,11 +80,16 @@ def random_initial_state(
     position_spread: float = 20.0,
     velocity_spread: float = 6.0,
     leader_velocity: float = 12.0,
+    min_gap: float = 4.0,
 ) -> np.ndarray:
-    """Random initial states around the formation.
+    """Random initial states around the formation, vehicles in order and not overlapping.
 
     The leader starts at ``[0, leader_velocity]``; follower ``i`` at position
-    ``−i·spacing + U(−s_p, s_p)`` and velocity ``leader_velocity + U(−s_v, s_v)``.
+    ``−i·spacing + U(−s, s)`` with ``s = min(s_p, (spacing − min_gap)/2)``, and velocity
+    ``leader_velocity + U(−s_v, s_v)``. The cap on ``s`` keeps every vehicle behind its
+    predecessor by at least ``min_gap`` front to front (SUMO's default vehicle length,
+    4 m), so a drawn state is one a real platoon (and :func:`~platoon_design.sumo.simulate_sumo`)
+    can start from.
 
     Parameters
     ----------
@@ -96,6 +101,9 @@ def random_initial_state(
         Draw this many independent initial states.
     spacing, position_spread, velocity_spread, leader_velocity : float
         ``d``, ``s_p``, ``s_v`` and the leader's velocity.
+    min_gap : float, default 4
+        Smallest front-to-front distance between consecutive vehicles (m); needs
+        ``spacing >= min_gap``.
 
     Returns
     -------
@@ -113,12 +121,19 @@ def random_initial_state(
     sp_ = check_real("position_spread", position_spread, low=0.0)
     sv = check_real("velocity_spread", velocity_spread, low=0.0)
     v0 = check_real("leader_velocity", leader_velocity)
+    gap = check_real("min_gap", min_gap, low=0.0)
+    if not spacing >= gap:
+        raise ValueError(
+            f"spacing must be >= min_gap = {gap:g} m (vehicles in order, not overlapping), "
+            f"got spacing = {spacing:g}"
+        )
     rng = check_rng("rng", rng)
     b = 1 if scenarios is None else scenarios
     check_memory(f"n={n}, scenarios={scenarios}", 3 * 8 * b * (n + 1) * 2, "the initial states")
+    s = min(sp_, 0.5 * (spacing - gap))
     x = np.empty((b, n + 1, 2))
     x[:, 0] = [0.0, v0]
-    x[:, 1:, 0] = -spacing * np.arange(1, n + 1) + rng.uniform(-sp_, sp_, (b, n))
+    x[:, 1:, 0] = -spacing * np.arange(1, n + 1) + rng.uniform(-s, s, (b, n))
     x[:, 1:, 1] = v0 + rng.uniform(-sv, sv, (b, n))
     return x[0] if scenarios is None else x
 
