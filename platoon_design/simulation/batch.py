@@ -34,6 +34,7 @@ import numpy as np
 from .. import _frames, _serial
 from .._checks import check_int, check_real
 from ..attacks import AttackBudget, AttackSequence, GainAttack
+from ..errors import NotSupportedError
 from ..model import PlatoonModel
 from ..topology import Topology
 from ._drive import _Drive
@@ -41,6 +42,7 @@ from ._plan import _gain, _plan, _rng, batch_bytes, check_design_size, check_mem
 from ._stepper import _Stepper
 from .envelope import Envelope, _EnvelopeCheck
 from .initial import _initial, random_initial_state
+from .leader import LeaderProfile
 from .masks import masks_satisfy, masks_tightest, random_attack_masks, stop_steps
 from .result import consensus_times
 from .triggers import trigger_from_dict
@@ -82,6 +84,11 @@ class BatchResult:
         ``max_t V(t)/envelope(t)`` (≤ 1 means inside the certified envelope).
     violations : ndarray of int (B,) or None
         Steps with ``V(t) > (1 + rtol)·envelope(t)``.
+    min_gap : ndarray (B,) or None
+        The smallest gap ``p_{i−1} − p_i`` over the run and the platoon, per scenario (m);
+        recorded with a leader manoeuvre, a headway, a feed-forward or ``gaps=True``.
+    leader, headway, feedforward
+        As in :func:`~platoon_design.simulation.simulate`.
     elapsed : float
         Wall time of the simulation loop (s): validation, drawing attack masks and initial
         states, and the final metrics are not included.
@@ -104,6 +111,10 @@ class BatchResult:
     hold: str = "predictor"
     control: str = "every_step"
     elapsed: float = 0.0
+    min_gap: np.ndarray | None = field(default=None, repr=False)
+    leader: LeaderProfile | None = field(default=None, repr=False)
+    headway: float = 0.0
+    feedforward: str = "none"
 
     @property
     def scenarios(self) -> int:
@@ -216,8 +227,13 @@ class BatchResult:
         return _frames.frame("BatchResult.to_frame", cols, attrs=attrs)
 
     def to_dict(self) -> dict:
-        """JSON-serialisable representation (:mod:`platoon_design._serial`)."""
-        return _serial.to_dict(self)
+        """JSON-serialisable representation (:mod:`platoon_design._serial`); the fields of
+        issue 21 are written only when they differ from their defaults."""
+        d = _serial.to_dict(self)
+        for name, default in _NEW_DEFAULTS.items():
+            if d.get(name, default) == default:
+                d.pop(name, None)
+        return d
 
     @classmethod
     def from_dict(cls, data: dict) -> BatchResult:
@@ -236,6 +252,10 @@ class BatchResult:
         return _json_equal(self.to_dict(), other.to_dict())
 
     __hash__ = None  # type: ignore[assignment]
+
+
+#: Fields added by issue 21, written only when set (the format of other runs is unchanged).
+_NEW_DEFAULTS = {"min_gap": None, "leader": None, "headway": 0.0, "feedforward": "none"}
 
 
 def _json_equal(a, b) -> bool:
@@ -322,6 +342,10 @@ def simulate_batch(
     rtol: float = 1e-9,
     rng=None,
     model: PlatoonModel | None = None,
+    leader=None,
+    headway: float = 0.0,
+    feedforward: str = "none",
+    gaps: bool = False,
 ) -> BatchResult:
     """Run many scenarios at once with the step function of :func:`simulate`.
 
@@ -343,6 +367,14 @@ def simulate_batch(
     rtol : float
         Relative slack of the envelope check (rounding).
     rng : int or Generator, optional
+    leader, headway, feedforward
+        The leader's manoeuvre (shared by the scenarios, each from its own initial speed),
+        the time headway and the feed-forward, as in
+        :func:`~platoon_design.simulation.simulate`; no envelope with them (the certificates
+        are for a constant-speed leader and constant distance).
+    gaps : bool, default False
+        Record the smallest gap per scenario (:attr:`BatchResult.min_gap`); always recorded
+        with a leader manoeuvre, a headway or a feed-forward.
 
     Returns
     -------
@@ -381,7 +413,17 @@ def simulate_batch(
     if scenarios is not None:
         _check_batch_memory(topology.n, steps, scenarios)
     masks, gain_attack, b_att = _batch_attack(attack, steps, T, scenarios, rng)
-    plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
+    plan = _plan(
+        topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control,
+        leader=leader, headway=headway, feedforward=feedforward,
+    )  # fmt: skip
+    if not isinstance(gaps, (bool, np.bool_)):
+        raise TypeError(f"gaps must be a bool, got {type(gaps).__name__}")
+    if envelope is not None and not plan.standard:
+        raise NotSupportedError(
+            "envelope: the certificates bound V for a constant-speed leader, constant distance "
+            "and no feed-forward; drop the envelope, or leader/headway/feedforward"
+        )
     B = scenarios if scenarios is not None else b_att
     if B is not None and scenarios is None:
         _check_batch_memory(plan.n, steps, B)
@@ -389,7 +431,7 @@ def simulate_batch(
     env = _envelope_of(envelope)
     if env is not None:
         env.check_run(plan, masks is not None and bool(plan.targets.any()) and bool(masks.any()))
-    run = _BatchLoop(plan, masks, x0, env, rtol)
+    run = _BatchLoop(plan, masks, x0, env, rtol, gaps=bool(gaps) or not plan.standard)
     t_start = time.perf_counter()
     run.run()
     elapsed = time.perf_counter() - t_start
@@ -412,6 +454,10 @@ def simulate_batch(
         hold=plan.hold,
         control=plan.control,
         elapsed=elapsed,
+        min_gap=run.min_gap,
+        leader=plan.leader,
+        headway=plan.headway,
+        feedforward=plan.feedforward,
     )
 
 
@@ -457,8 +503,11 @@ class _BatchLoop:
     ``E`` (consensus index), ``aff_any``, ``counts``, ``lag``, ``final`` and the envelope
     check."""
 
-    def __init__(self, plan, masks, x0: np.ndarray, env: Envelope | None, rtol: float):
+    def __init__(
+        self, plan, masks, x0: np.ndarray, env: Envelope | None, rtol: float, *, gaps=False
+    ):
         n, steps, B = plan.n, plan.steps, x0.shape[0]
+        self.min_gap = np.full(B, np.inf) if gaps else None
         self.plan, self.x0 = plan, x0
         self.delta0 = x0[:, 1:] - x0[:, :1] - plan.offsets()[None]
         targeted = masks is not None and plan.targets.any()
@@ -476,7 +525,7 @@ class _BatchLoop:
         B, n = self.x0.shape[0], self.plan.n
         from . import _kernel
 
-        if self.check is None and _kernel.enabled(n):  # fused kernel, all scenarios at once
+        if self.check is None and self.min_gap is None and _kernel.enabled(n):  # fused kernel
             _kernel.run_batch(
                 self.plan, self.masks_T, self.stops, self.delta0, self.x0[:, 0, 1], self
             )
@@ -494,8 +543,11 @@ class _BatchLoop:
         cnt = self.counts[:, sl]
         if check is not None:
             check.start(st, sl)
+        gap = None if self.min_gap is None else _GapTracker(self.plan.spacing, st, self.min_gap, sl)
         for t in range(steps):
             np.abs(st.Dv).max(axis=0, out=E[t, sl])
+            if gap is not None:
+                gap.update()
             S, aff = drive.step(st, t)
             if t:
                 cnt += S
@@ -503,7 +555,25 @@ class _BatchLoop:
             if check is not None:
                 check.step(st, a_t)
         np.abs(st.Dv).max(axis=0, out=E[steps, sl])
+        if gap is not None:
+            gap.update()
         self.lag[sl] = st.lag
         self.final[sl] = np.maximum(np.abs(st.Dp).max(axis=0), np.abs(st.Dv).max(axis=0))
         if check is not None:
             check.finish()
+
+
+class _GapTracker:
+    """The running minimum of the gaps ``p_{i−1} − p_i = δ_{i−1,p} − δ_{i,p} + d`` (``δ_0 = 0``)
+    of a chunk, into ``out[sl]``: one vectorised pass over ``(N, B)`` per step."""
+
+    def __init__(self, spacing: float, st, out: np.ndarray, sl: slice):
+        self.d, self.st, self.out, self.sl = spacing, st, out, sl
+        self._g = np.empty_like(st.Dp)
+
+    def update(self) -> None:
+        Dp, g = self.st.Dp, self._g
+        np.negative(Dp[0], out=g[0])
+        np.subtract(Dp[:-1], Dp[1:], out=g[1:])
+        low = g.min(axis=0) + self.d
+        np.minimum(self.out[self.sl], low, out=self.out[self.sl])
