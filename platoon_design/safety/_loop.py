@@ -54,7 +54,8 @@ FEEDFORWARD = ("none", "predecessor", "leader")
 @dataclass(frozen=True, eq=False)
 class ErrorSystem:
     """``X⁺ = A X + B w``, ``e = C X`` (spacing errors ``e_1..e_N``); ``n_vehicle`` states per
-    follower come first (vehicle by vehicle), then the shared states (leader)."""
+    follower come first (vehicle by vehicle), then the shared states (leader). ``u = Cu X + Du w``
+    are the followers' inputs (when built by :func:`build_error_system`)."""
 
     A: np.ndarray
     B: np.ndarray
@@ -62,6 +63,8 @@ class ErrorSystem:
     n: int
     n_vehicle: int
     sampling_time: float
+    Cu: np.ndarray | None = None
+    Du: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:
@@ -84,6 +87,8 @@ class ErrorSystem:
             k,
             nv,
             self.sampling_time,
+            None if self.Cu is None else self.Cu[:k][:, keep],
+            None if self.Du is None else self.Du[:k],
         )
 
 
@@ -271,4 +276,6 @@ def build_error_system(
     Bf = Bf[order]
     C = C[:, order]
     nv = n + f + dz
-    return ErrorSystem(Af, Bf, C, N, nv, float(sampling_time))
+    return ErrorSystem(
+        Af, Bf, C, N, nv, float(sampling_time), U_x[:, order], np.asarray(U_w, dtype=float)
+    )

@@ -1,0 +1,750 @@
+r"""String-stable synthesis: gains, the smallest headway, and certificates of decay and input.
+
+:func:`design_string_stable` searches the gain ``K`` of ``u_i = K q̂_i + ff`` (the controller of
+:mod:`platoon_design.safety._loop`: time headway ``h``, acceleration feed-forward, a delay of
+``d`` steps) that minimises the worst per-link peak ``sup_ω |Γ_i(e^{jωT})|`` of the
+string-stability sweep subject to a decay rate, and returns a :class:`StringStableDesign`
+carrying three certificates, each re-checked with numpy on construction (also when read back
+from JSON, so a forged file is refused):
+
+* **decay**: a Lyapunov matrix ``P ≻ 0`` with ``AᵀPA − ρ̄²P ≺ 0`` for the error system
+  ``X⁺ = AX + Bw`` of the string, so every error state decays at least like ``ρ̄ᵗ``
+  (``‖X(t)‖_P ≤ ρ̄ᵗ ‖X(0)‖_P`` for ``w = 0``);
+* **string stability**: the KYP certificate of the worst link, ``|T_i| ≤ γ |T_{i−1}|`` at every
+  frequency with ``γ ≤ 1 + tolerance`` (:func:`~platoon_design.safety.string_stability`);
+* **input bound**: for ``‖X(0)‖₂ ≤ r₀`` (initial error, in the coordinates of
+  :func:`~platoon_design.safety.error_system`) and a leader acceleration ``|w(t)| ≤ w̄``, every
+  follower's input obeys, for all ``t ≥ 0``,
+
+  ``|u_i(t)| ≤ β_i r₀ + ℓ1_i w̄``,
+
+  with ``c_i`` the row of ``u_i = c_i X + D_i w``. The free response:
+  ``β_i = max(max_{t<K} ‖c_i A^t‖₂, √(c_i P⁻¹ c_iᵀ) ‖P^½ A^K‖₂)`` (for ``t ≥ K``,
+  ``|c_i A^t y| ≤ √(c_i P⁻¹ c_iᵀ) ‖A^t y‖_P`` and ``‖A^t y‖_P ≤ ‖A^K y‖_P`` since
+  ``‖A x‖_P ≤ ρ̄ ‖x‖_P``). The forced response: ``ℓ1_i``, an upper bound of the ℓ1 norm of
+  the impulse response ``w → u_i``, ``|D_i| + Σ_{k<K} |c_i A^k B|`` plus the tail
+  ``√(c_i P⁻¹ c_iᵀ) ‖A^K B‖_P / (1 − ρ̄)``.
+
+What is certified about the headway
+-----------------------------------
+With ``headway=None`` the smallest headway is searched by bisection on ``h`` (each probe runs
+the gain search). The returned ``h`` is string stable with the certificates above. Smaller
+headways are those at which *the search found no gain*; this is not a proof that none exists
+(the gain search is local), except where the module states a proof (below).
+
+PLF with headway: a structural obstruction
+------------------------------------------
+With the spacing policy of :mod:`~platoon_design.safety._loop` (desired gap to neighbour ``j``
+``(i − j)(r + h v_i)``) and any acceleration feed-forward, a constant leader acceleration ``w``
+leaves ``e_1 → 0`` while, in steady state (every ``a_k = w``, so ``v_{k−1} − v_k = h w``), the
+leader term of vehicle 2 equals ``e_1 + e_2 + h(v_1 − v_2) = e_2 + h² w``; ``K q̂_2 = 0`` with
+``k_p > 0`` then gives ``e_2 = −h² w / 2``. So ``T_2(1) ≠ 0 = T_1(1)`` and the link
+``|T_2 / T_1|`` is unbounded near ``ω = 0``: for ``h > 0`` no gain makes a
+predecessor–leader-following string link-wise string stable under this policy; the search
+reports it as :class:`~platoon_design.errors.CertificateSearchError`.
+
+References: Ploeg, van de Wouw, Nijmeijer, "Lp string stability of cascaded systems",
+IEEE TCST 2014; Ploeg, Scheepers, van Nunen, van de Wouw, Nijmeijer, "Design and experimental
+evaluation of cooperative adaptive cruise control", IEEE ITSC 2011.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from .. import _serial
+from .._checks import check_choice, check_int, check_real
+from ..errors import CertificateSearchError, InfeasibleDesignError
+from ..model import PlatoonModel
+from ..topology import Topology
+from . import _freq
+from ._kyp import KYPCertificate, solve_kyp
+from ._loop import FEEDFORWARD, ErrorSystem
+from .analysis import _resize, analyse_system, error_system
+
+__all__ = [
+    "StringStableDesign",
+    "design_string_stable",
+    "input_bound",
+    "input_link_peaks",
+    "lyapunov_decay",
+    "smallest_string_stable_headway",
+]
+
+#: Relative slack of a stored bound against its recomputation on load.
+_RTOL = 1e-9
+#: Spectral radius the gain search stays below when no ``decay`` is asked for (without a bound
+#: the search drifts to ``K → 0``, where ``|Γ| → 1`` and nothing decays).
+_DEFAULT_DECAY = 0.98
+
+
+# ------------------------------------------------------------------------ certificates (numpy)
+def lyapunov_decay(A: np.ndarray, *, slack: float = 0.5) -> tuple[float, np.ndarray]:
+    """A decay certificate ``(ρ̄, P)`` of ``X⁺ = AX``: ``P ≻ 0``, ``AᵀPA − ρ̄²P ≺ 0``.
+
+    ``ρ̄ = ρ + s (1 − ρ)`` with ``ρ`` the spectral radius and ``s = slack`` (then 0.7, 0.85 if
+    the re-check fails: a string's error system is far from normal, and ``P`` of a rate close
+    to ``ρ`` is too ill-conditioned to pass a numpy re-check); ``P`` solves the Stein equation
+    ``(A/ρ̄)ᵀ P (A/ρ̄) − P + I = 0``.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Schur stable.
+    slack : float, default 0.5
+        First fraction of ``1 − ρ`` added to ``ρ``.
+
+    Returns
+    -------
+    rate : float
+    P : ndarray, shape (n, n)
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``A`` is not Schur stable, or no tried rate passes the numpy re-check.
+    """
+    A = np.asarray(A, dtype=float)
+    rho = float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
+    if not rho < 1.0:
+        raise InfeasibleDesignError(
+            f"A: not Schur stable (spectral radius {rho:.6g})", condition="closed-loop stability"
+        )
+    error = None
+    for s in (slack, 0.7, 0.85):
+        if s < slack:
+            continue
+        rate = rho + s * (1.0 - rho)
+        P = sla.solve_discrete_lyapunov((A / rate).T, np.eye(A.shape[0]))
+        P = 0.5 * (P + P.T)
+        try:
+            check_decay(A, P, rate)
+        except InfeasibleDesignError as exc:
+            error = exc
+            continue
+        return rate, P
+    raise error
+
+
+def check_decay(A: np.ndarray, P: np.ndarray, rate: float) -> float:
+    """Numpy re-check of ``P ≻ 0`` and ``AᵀPA − rate²P ≺ 0``; the largest eigenvalue of the
+    latter scaled by ``λmax(P)`` (``< 0``), or :class:`InfeasibleDesignError`."""
+    A = np.asarray(A, dtype=float)
+    P = np.asarray(P, dtype=float)
+    if P.shape != A.shape or not np.all(np.isfinite(P)) or not np.allclose(P, P.T, atol=0):
+        raise InfeasibleDesignError(
+            f"decay certificate: P must be a finite symmetric {A.shape} matrix",
+            condition="decay re-check",
+        )
+    if not 0.0 < rate < 1.0:
+        raise InfeasibleDesignError(
+            f"decay certificate: rate must be in (0, 1), got {rate!r}", condition="decay re-check"
+        )
+    lp = np.linalg.eigvalsh(P)
+    M = A.T @ P @ A - rate**2 * P
+    top = float(np.linalg.eigvalsh(0.5 * (M + M.T)).max()) / float(lp.max())
+    if not (lp.min() > 0.0 and top < 0.0):
+        raise InfeasibleDesignError(
+            f"decay certificate fails its numpy re-check: lambda_min(P) = {lp.min():.3e}, "
+            f"lambda_max(A'PA - rate^2 P)/lambda_max(P) = {top:.3e} (rate {rate:.6g})",
+            condition="decay re-check",
+            details={"lambda_min_P": float(lp.min()), "max_eig": top},
+        )
+    return top
+
+
+def input_bound(
+    system: ErrorSystem,
+    P: np.ndarray,
+    rate: float,
+    *,
+    initial_radius: float,
+    leader_accel: float,
+    steps: int = 2000,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Certified ``sup_t |u_i(t)|`` (module docstring) for every follower.
+
+    Parameters
+    ----------
+    system : ErrorSystem
+        With ``Cu``, ``Du`` (the inputs).
+    P, rate
+        A decay certificate (:func:`check_decay` is called).
+    initial_radius : float
+        ``r₀ ≥ 0``: ``‖X(0)‖₂ ≤ r₀``.
+    leader_accel : float
+        ``w̄ ≥ 0``: ``|w(t)| ≤ w̄``.
+    steps : int, default 2000
+        Terms of the impulse response summed before the tail bound.
+
+    Returns
+    -------
+    bound : ndarray, shape (N,)
+        ``β_i r₀ + ℓ1_i w̄``.
+    beta : ndarray, shape (N,)
+        ``sup_t ‖c_i A^t‖₂`` bounded as in the module docstring.
+    l1 : ndarray, shape (N,)
+        Upper bounds of the ℓ1 norms ``w → u_i`` (partial sum plus tail).
+    """
+    check_decay(system.A, P, rate)
+    A, B = system.A, system.B[:, 0]
+    Cu, Du = system.Cu, system.Du
+    Pinv_c = np.linalg.solve(P, Cu.T)
+    gain = np.sqrt(np.maximum(np.einsum("ij,ji->i", Cu, Pinv_c), 0.0))  # √(c P⁻¹ cᵀ)
+    total = np.abs(Du).astype(float)
+    free = np.zeros(Cu.shape[0])
+    x = B.copy()
+    R = Cu.copy()  # rows c_i A^t
+    for _ in range(steps):  # loop over time only
+        free = np.maximum(free, np.linalg.norm(R, axis=1))
+        total += np.abs(R @ B)
+        R = R @ A
+        x = A @ x
+    # t >= steps: |c A^t y| <= √(c P⁻¹ cᵀ) ‖A^steps y‖_P and ‖A^steps y‖_P <= ‖P^½ A^steps‖ ‖y‖
+    Ak = np.linalg.matrix_power(A, steps)
+    w, V = np.linalg.eigh(P)
+    half = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+    beta = np.maximum(free, gain * float(np.linalg.norm(half @ Ak, 2)))
+    tail = gain * math.sqrt(max(float(x @ P @ x), 0.0)) / (1.0 - rate)
+    l1 = total + tail
+    return beta * initial_radius + l1 * leader_accel, beta, l1
+
+
+# ------------------------------------------------------------------------------- the result
+def _system(design) -> ErrorSystem:
+    return error_system(
+        design.topology,
+        design.model,
+        design.K,
+        headway=design.headway,
+        feedforward=design.feedforward,
+        delay_steps=design.delay_steps,
+        filtered=design.filtered,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class StringStableDesign(_serial.Record):
+    """A string-stable controller with its certificates (:func:`design_string_stable`).
+
+    Duck-types :class:`~platoon_design.GainDesign` for
+    :func:`~platoon_design.safety.string_stability` (``topology``, ``model``, ``K``) and carries
+    its spacing policy (``headway``, ``feedforward``, ``delay_steps``, ``filtered``). Every
+    certificate is re-checked with numpy on construction; a failed re-check raises
+    :class:`~platoon_design.errors.InfeasibleDesignError` and no object exists.
+
+    Attributes
+    ----------
+    topology : Topology
+    model : PlatoonModel
+    K : ndarray, shape (1, n)
+    headway : float
+        Time headway ``h`` (s).
+    feedforward : str
+    delay_steps : int
+    filtered : bool
+    decay : float
+        Certified rate ``ρ̄``: ``AᵀPA − ρ̄²P ≺ 0`` on the error system of the string.
+    lyapunov : ndarray
+        ``P``.
+    link_certificate : KYPCertificate
+        KYP certificate of the worst *input* link ``|U_j| ≤ γ|U_{j−1}|`` (``U_0 = w``),
+        ``γ ≤ 1 + tolerance`` (module docstring: for PF it is the spacing link ``j + 1``).
+    link_peak : float
+        The swept worst input-link peak (``≤ link_certificate.gamma``).
+    worst_link : int
+        ``j`` of the certified input link.
+    spacing_link_peak : float
+        The swept worst spacing link ``sup |T_i/T_{i−1}|``, ``i ≥ 2`` (``≤ 1 + tolerance``).
+    tolerance : float
+    initial_radius, leader_accel : float
+        ``r₀`` and ``w̄`` of the input bound.
+    input_bounds : ndarray, shape (N,)
+        Certified ``sup_t |u_i(t)|`` per follower (module docstring).
+    headway_probes : tuple of (float, bool)
+        The headways tried by the bisection and whether a certified gain was found
+        (empty when the headway was given).
+    """
+
+    topology: Topology
+    model: PlatoonModel
+    K: np.ndarray
+    headway: float
+    feedforward: str
+    delay_steps: int
+    filtered: bool
+    decay: float
+    lyapunov: np.ndarray = field(repr=False)
+    link_certificate: KYPCertificate = field(repr=False)
+    link_peak: float
+    worst_link: int
+    spacing_link_peak: float
+    tolerance: float
+    initial_radius: float
+    leader_accel: float
+    input_bounds: np.ndarray = field(repr=False)
+    headway_probes: tuple[tuple[float, bool], ...] = ()
+
+    def __post_init__(self) -> None:
+        K = np.asarray(self.K, dtype=float).reshape(1, -1)
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "lyapunov", np.asarray(self.lyapunov, dtype=float))
+        object.__setattr__(self, "input_bounds", np.asarray(self.input_bounds, dtype=float))
+        check_choice("feedforward", self.feedforward, FEEDFORWARD)
+        system = _system(self)
+        check_decay(system.A, self.lyapunov, self.decay)
+        self._check_link(system)
+        bound, _, _ = input_bound(
+            system,
+            self.lyapunov,
+            self.decay,
+            initial_radius=self.initial_radius,
+            leader_accel=self.leader_accel,
+        )
+        ok = self.input_bounds.shape == bound.shape and np.all(
+            self.input_bounds >= bound * (1 - _RTOL)
+        )
+        if not ok:
+            raise InfeasibleDesignError(
+                "input bound fails its numpy re-check: the stored bounds "
+                f"{np.round(self.input_bounds, 6).tolist()} are below the certified "
+                f"{np.round(bound, 6).tolist()}",
+                condition="input-bound re-check",
+            )
+
+    def _check_link(self, system: ErrorSystem) -> None:
+        c = self.link_certificate
+        j = self.worst_link
+        N = system.n
+        if not 1 <= j <= N:
+            raise InfeasibleDesignError(
+                f"worst_link must be in [1, {N}], got {j}", condition="KYP re-check"
+            )
+        sub, F1, F2 = _input_link(system, j, self.topology.is_lower_triangular)
+        same = (
+            c.A.shape == sub.A.shape
+            and np.allclose(c.A, sub.A, rtol=0, atol=1e-12)
+            and np.allclose(np.ravel(c.B), sub.B[:, 0], rtol=0, atol=1e-12)
+            and np.allclose(c.F1, F1, rtol=0, atol=1e-12)
+            and np.allclose(c.F2, F2, rtol=0, atol=1e-12)
+        )
+        if not same:
+            raise InfeasibleDesignError(
+                f"the KYP certificate is not the one of input link {j} of this design's error "
+                "system",
+                condition="KYP re-check",
+            )
+        if not c.gamma <= 1.0 + self.tolerance:
+            raise InfeasibleDesignError(
+                f"input link {j}: certified gamma = {c.gamma:.8g} > 1 + tolerance; not string "
+                "stable",
+                condition="string stability",
+            )
+        if not c.gamma >= self.link_peak * (1 - 1e-6):
+            raise InfeasibleDesignError(
+                f"input link {j}: certificate {c.gamma:.8g} below the swept peak "
+                f"{self.link_peak:.8g}",
+                condition="KYP re-check",
+            )
+        if not self.spacing_link_peak <= 1.0 + self.tolerance:
+            raise InfeasibleDesignError(
+                f"spacing links: swept peak {self.spacing_link_peak:.8g} > 1 + tolerance",
+                condition="string stability",
+            )
+
+    @property
+    def max_input(self) -> float:
+        """``max_i`` of :attr:`input_bounds`."""
+        return float(self.input_bounds.max())
+
+    def __repr__(self) -> str:
+        k = ", ".join(f"{v:.4g}" for v in self.K.ravel())
+        return (
+            f"StringStableDesign(n={self.topology.n}, K=[{k}], headway={self.headway:g}, "
+            f"feedforward={self.feedforward!r}, delay_steps={self.delay_steps}, "
+            f"filtered={self.filtered}, decay={self.decay:.6g}, "
+            f"link_gamma={self.link_certificate.gamma:.6g}, max_input={self.max_input:.4g})"
+        )
+
+
+# ----------------------------------------------------------------------------- the searches
+def _peak(system: ErrorSystem, decay_target: float, n_freq: int) -> float:
+    """Search objective: the worst link peak (``i ≥ 2``), or ``10 + ρ`` past the decay target."""
+    rho = system.spectral_radius()
+    if not rho < decay_target:
+        return 10.0 + rho
+    _, _, links, _ = _freq.sweep(system, n_freq=n_freq, rounds=2)
+    top = float(links[1:].max()) if system.n > 1 else float(links[0])
+    return top if math.isfinite(top) else 1e6
+
+
+def _search_gains(top, model, h, ff, d, filtered, decay_target, seeds, maxfev):
+    from scipy.optimize import minimize
+
+    def f(k):
+        try:
+            s = error_system(
+                top, model, k, headway=h, feedforward=ff, delay_steps=d, filtered=filtered
+            )
+        except ValueError:
+            return 1e6
+        return _peak(s, decay_target, 96) + 0.1 * s.spectral_radius()
+
+    # a coarse grid first (cheap: small strings), then Nelder–Mead from the two best points
+    scored = sorted(((f(x), i) for i, x in enumerate(seeds)), key=lambda t: t[0])
+    best = None
+    for _, i in scored[:2]:
+        r = minimize(
+            f,
+            np.asarray(seeds[i], dtype=float),
+            method="Nelder-Mead",
+            options={"maxfev": maxfev, "xatol": 1e-4, "fatol": 1e-7},
+        )
+        if best is None or r.fun < best[1]:
+            best = (np.asarray(r.x, dtype=float), float(r.fun))
+    return best
+
+
+def _default_seeds(n_states: int) -> list[np.ndarray]:
+    """The starting grid: ``k_p ∈ {0.1, 0.3, 1, 3}``, ``k_v ∈ {0.3, 1, 3}`` and, for a third
+    state (acceleration), ``k_a ∈ {−1, −0.5, 0, 0.5}``; further gains start at 0."""
+    import itertools
+
+    axes = [[0.1, 0.3, 1.0, 3.0], [0.3, 1.0, 3.0]]
+    if n_states >= 3:
+        axes.append([-1.0, -0.5, 0.0, 0.5])
+    extra = [0.0] * (n_states - len(axes))
+    return [np.array([*p, *extra]) for p in itertools.product(*axes)]
+
+
+def _input_link(system: ErrorSystem, j: int, lower_triangular: bool):
+    """The system and outputs of the input link ``|U_j| ≤ γ |U_{j−1}|`` (``U_0 = w``)."""
+    sub = system.truncated(j) if lower_triangular else system
+    F1 = np.r_[sub.Cu[j - 1], sub.Du[j - 1]]
+    if j == 1:
+        F2 = np.r_[np.zeros(sub.n_states), 1.0]
+    else:
+        F2 = np.r_[sub.Cu[j - 2], sub.Du[j - 2]]
+    return sub, F1, F2
+
+
+def input_link_peaks(system: ErrorSystem, *, n_freq: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """Swept ``sup_θ |U_j/U_{j−1}|`` (``U_0 = w``) for ``j = 1..N`` and where (rad/sample)."""
+    theta = np.unique(
+        np.r_[np.logspace(-5, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]
+    )
+    as_out = ErrorSystem(system.A, system.B, system.Cu, system.n, system.n_vehicle, 1.0)
+    U = _freq.frequency_response(as_out, theta) + system.Du[None, :]
+    U = np.c_[np.ones(theta.size), U]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = np.abs(U[:, 1:]) / np.abs(U[:, :-1])
+    R[~np.isfinite(R)] = np.inf
+    k = R.argmax(axis=0)
+    return R[k, np.arange(R.shape[1])], theta[k]
+
+
+def _certify(topology, model, K, h, ff, d, filtered, tolerance, decay_target, r0, wbar):
+    """The certified design at ``K`` or :class:`InfeasibleDesignError` saying what failed."""
+    system = error_system(
+        topology, model, K, headway=h, feedforward=ff, delay_steps=d, filtered=filtered
+    )
+    res = analyse_system(
+        system,
+        headway=h,
+        feedforward=ff,
+        delay_steps=d,
+        filtered=filtered,
+        certify="none",
+        lower_triangular=topology.is_lower_triangular,
+        tolerance=tolerance,
+    )
+    spacing = res.max_link_peak if system.n > 1 else 0.0
+    if not spacing <= 1.0 + tolerance:
+        raise InfeasibleDesignError(
+            f"link {res.worst_link}: spacing-link peak {spacing:.6g} > 1 + {tolerance:g}",
+            condition="string stability",
+            details={"link_peak": spacing},
+        )
+    peaks, _ = input_link_peaks(system)
+    # the first link within 1e-6 of the worst (for PF every link is the same transfer)
+    j = int(np.flatnonzero(peaks >= peaks.max() * (1 - 1e-6))[0] + 1)
+    if not peaks[j - 1] <= 1.0 + tolerance:
+        raise InfeasibleDesignError(
+            f"input link {j}: peak {peaks[j - 1]:.6g} > 1 + {tolerance:g}",
+            condition="string stability",
+            details={"input_link_peak": float(peaks[j - 1])},
+        )
+    sub, F1, F2 = _input_link(system, j, topology.is_lower_triangular)
+    cert = solve_kyp(sub.A, sub.B, F1, F2, what=f"input link {j}: |U_{j}| <= gamma |U_{j - 1}|")
+    rate, P = lyapunov_decay(system.A)
+    if decay_target is not None and not rate <= decay_target:
+        raise InfeasibleDesignError(
+            f"decay: certified rate {rate:.6g} > decay = {decay_target:.6g}",
+            condition="decay",
+        )
+    bound, _, _ = input_bound(system, P, rate, initial_radius=r0, leader_accel=wbar)
+    return dict(
+        decay=rate,
+        lyapunov=P,
+        link_certificate=cert,
+        link_peak=float(peaks[j - 1]),
+        worst_link=j,
+        spacing_link_peak=float(spacing),
+        input_bounds=bound,
+    )
+
+
+def design_string_stable(
+    topology: Topology,
+    model: PlatoonModel,
+    *,
+    headway: float | None = None,
+    feedforward: str = "predecessor",
+    delay_steps: int = 0,
+    filtered: bool = False,
+    decay: float | None = None,
+    max_input: float | None = None,
+    initial_radius: float = 1.0,
+    leader_accel: float = 1.0,
+    tolerance: float = 1e-3,
+    K0=None,
+    search_n: int = 3,
+    max_headway: float = 2.0,
+    headway_resolution: float = 0.01,
+    maxfev: int = 200,
+) -> StringStableDesign:
+    """A string-stable gain (and, with ``headway=None``, the smallest headway found).
+
+    Parameters
+    ----------
+    topology : Topology
+    model : PlatoonModel
+        One input; state 0 position, state 1 velocity (e.g. ``PlatoonModel.actuator_lag``).
+    headway : float, optional
+        Time headway ``h ≥ 0`` (s); ``None`` searches the smallest (module docstring).
+    feedforward : {"predecessor", "leader", "none"}, default "predecessor"
+    delay_steps : int, default 0
+        Communication delay of the feed-forward (steps), e.g. ``round(0.1 / T)``.
+    filtered : bool, default False
+        Ploeg's filtered CACC form (:func:`~platoon_design.safety.error_system`).
+    decay : float, optional
+        Required certified decay rate per step ``ρ̄ < 1``. Default: the search keeps the
+        spectral radius below 0.98 and the certified ``ρ̄`` is reported, not required.
+    max_input : float, optional
+        Required bound on every ``|u_i|`` (m/s²) for ``‖X(0)‖ ≤ initial_radius`` and
+        ``|w| ≤ leader_accel``; a design above it is an :class:`InfeasibleDesignError`.
+    initial_radius, leader_accel : float, default 1.0
+        ``r₀`` and ``w̄`` of the input bound.
+    tolerance : float, default 1e-3
+        String stable means every link ``≤ 1 + tolerance`` (certified).
+    K0 : array_like, optional
+        Starting gain of the search (default: three seeds).
+    search_n : int, default 3
+        Followers of the string the search evaluates (the same family resized; the
+        certificates are on ``topology`` itself).
+    max_headway : float, default 2.0
+        Upper end of the headway bisection.
+    headway_resolution : float, default 0.01
+        Width (s) at which the bisection stops.
+    maxfev : int, default 200
+        Nelder–Mead evaluations per seed.
+
+    Returns
+    -------
+    StringStableDesign
+
+    Raises
+    ------
+    CertificateSearchError
+        The search found no certified gain (not a proof that none exists).
+    InfeasibleDesignError
+        The certified input bound exceeds ``max_input``.
+    ValueError, TypeError
+        Bad arguments (the message names the argument).
+    """
+    if not isinstance(topology, Topology):
+        raise TypeError(f"topology must be a Topology, got {type(topology).__name__}")
+    if not isinstance(model, PlatoonModel):
+        raise TypeError(f"model must be a PlatoonModel, got {type(model).__name__}")
+    check_choice("feedforward", feedforward, FEEDFORWARD)
+    d = check_int("delay_steps", delay_steps, low=0, high=10_000)
+    if not isinstance(filtered, bool):
+        raise TypeError(f"filtered must be a bool, got {type(filtered).__name__}")
+    h_given = check_real("headway", headway, low=0.0, allow_none=True)
+    rate_target = check_real("decay", decay, low=0.0, high=1.0, low_open=True, allow_none=True)
+    umax = check_real("max_input", max_input, low=0.0, low_open=True, allow_none=True)
+    r0 = check_real("initial_radius", initial_radius, low=0.0)
+    wbar = check_real("leader_accel", leader_accel, low=0.0)
+    tolerance = check_real("tolerance", tolerance, low=0.0)
+    sn = check_int("search_n", search_n, low=2)
+    hmax = check_real("max_headway", max_headway, low=0.0, low_open=True)
+    hres = check_real("headway_resolution", headway_resolution, low=0.0, low_open=True)
+    maxfev = check_int("maxfev", maxfev, low=10)
+    if K0 is not None:
+        K0 = np.asarray(K0, dtype=float).ravel()
+        if K0.size != model.n_states or not np.all(np.isfinite(K0)):
+            raise ValueError(f"K0 must hold {model.n_states} finite gains, got {K0.shape}")
+    try:
+        search_top = _resize(topology, min(sn, topology.n))
+    except ValueError:
+        search_top = topology
+    target = _DEFAULT_DECAY if rate_target is None else rate_target
+    seeds = [K0] if K0 is not None else _default_seeds(model.n_states)
+
+    def attempt(h, seeds):
+        if filtered and h <= 0.0:
+            return None, seeds
+        K, _ = _search_gains(search_top, model, h, feedforward, d, filtered, target, seeds, maxfev)
+        try:
+            cert = _certify(
+                topology, model, K, h, feedforward, d, filtered, tolerance, rate_target, r0, wbar
+            )
+        except InfeasibleDesignError:
+            return None, [K, *seeds]
+        return (K, cert), [K]
+
+    probes: list[tuple[float, bool]] = []
+    if h_given is not None:
+        found, _ = attempt(h_given, seeds)
+        h_best = h_given
+        if found is None:
+            raise CertificateSearchError(
+                f"headway: the gain search found no certified string-stable gain at "
+                f"h = {h_given:g} s ({feedforward} feed-forward, delay {d} steps); this is "
+                "not a proof that none exists",
+                condition="string stability",
+                details={"headway": h_given},
+            )
+    else:
+        found, seeds = attempt(hmax, seeds)
+        probes.append((hmax, found is not None))
+        if found is None:
+            raise CertificateSearchError(
+                f"headway: no certified string-stable gain found even at max_headway = "
+                f"{hmax:g} s; this is not a proof that none exists",
+                condition="string stability",
+                details={"max_headway": hmax},
+            )
+        lo, hi, h_best = 0.0, hmax, hmax
+        first = True
+        while hi - lo > hres:
+            mid = lo if first else 0.5 * (lo + hi)
+            first = False
+            got, new_seeds = attempt(mid, seeds)
+            probes.append((mid, got is not None))
+            if got is not None:
+                found, h_best, hi, seeds = got, mid, mid, new_seeds
+                if mid == lo:
+                    break
+            else:
+                lo = mid
+                seeds = [found[0]]
+    K, cert = found
+    design = StringStableDesign(
+        topology=topology,
+        model=model,
+        K=K,
+        headway=float(h_best),
+        feedforward=feedforward,
+        delay_steps=d,
+        filtered=filtered,
+        tolerance=float(tolerance),
+        initial_radius=float(r0),
+        leader_accel=float(wbar),
+        headway_probes=tuple(probes),
+        **cert,
+    )
+    if umax is not None and not design.max_input <= umax:
+        raise InfeasibleDesignError(
+            f"max_input: the certified input bound {design.max_input:.6g} m/s^2 exceeds "
+            f"max_input = {umax:g}",
+            condition="input bound",
+            details={"input_bound": design.max_input},
+        )
+    return design
+
+
+def smallest_string_stable_headway(
+    topology: Topology,
+    model: PlatoonModel,
+    K,
+    *,
+    feedforward: str = "predecessor",
+    delay_steps: int = 0,
+    filtered: bool = False,
+    max_headway: float = 5.0,
+    resolution: float = 1e-3,
+    tolerance: float = 1e-3,
+    n_freq: int = 400,
+) -> tuple[float, float]:
+    """Bisection on ``h`` of the sweep's string-stability verdict for a fixed gain ``K``.
+
+    Assumes the verdict is monotone in ``h`` (string stable above a threshold, as for Ploeg's
+    CACC); the bracket returned holds the threshold under that assumption.
+
+    Parameters
+    ----------
+    topology, model, K
+        The string and the gain (``u_i = K q̂_i + ff``).
+    feedforward, delay_steps, filtered
+        As in :func:`~platoon_design.safety.string_stability`.
+    max_headway : float, default 5.0
+        Must be string stable.
+    resolution : float, default 1e-3
+        Width of the returned bracket (s).
+    tolerance : float, default 1e-3
+        String stable means every link peak ``≤ 1 + tolerance``.
+    n_freq : int, default 400
+
+    Returns
+    -------
+    (unstable, stable) : tuple of float
+        ``h`` not string stable (or ``0``) and ``h`` string stable, ``stable − unstable ≤
+        resolution``.
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``max_headway`` is not string stable.
+    """
+    check_choice("feedforward", feedforward, FEEDFORWARD)
+    hi = check_real("max_headway", max_headway, low=0.0, low_open=True)
+    res = check_real("resolution", resolution, low=0.0, low_open=True)
+    tolerance = check_real("tolerance", tolerance, low=0.0)
+
+    def stable(h):
+        if filtered and h <= 0.0:
+            return False
+        s = error_system(
+            topology,
+            model,
+            K,
+            headway=h,
+            feedforward=feedforward,
+            delay_steps=delay_steps,
+            filtered=filtered,
+        )
+        if not s.spectral_radius() < 1.0:
+            return False
+        links = _freq.sweep(s, n_freq=n_freq)[2]
+        return bool(np.all(links[1:] <= 1.0 + tolerance))
+
+    if not stable(hi):
+        raise InfeasibleDesignError(
+            f"max_headway: h = {hi:g} s is not string stable for K = {np.ravel(K).tolist()}",
+            condition="string stability",
+        )
+    lo = 0.0
+    if stable(lo):
+        return 0.0, 0.0
+    while hi - lo > res:
+        mid = 0.5 * (lo + hi)
+        if stable(mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo, hi
