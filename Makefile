@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed-test
 DOCS_STAMP := $(VENV)/.installed-docs
 CHROMIUM ?= /usr/bin/chromium
 
-.PHONY: demo test lint bench docs clean venv
+.PHONY: demo test lint bench docs clean venv notebooks
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ $(DOCS_STAMP): pyproject.toml $(STAMP)
 	touch $(DOCS_STAMP)
 
 venv: $(STAMP)
+
+# The tutorials as Jupyter notebooks (docs/install.md): Jupyter, the docs stack, notebooks/*.ipynb
+notebooks: $(DOCS_STAMP)
+	$(PY) -m pip install 'jupyterlab>=4'
+	$(PY) tools/notebooks.py notebooks
 
 demo: $(STAMP)
 	MPLBACKEND=Agg $(PY) examples/optimal_topology.py

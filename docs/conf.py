@@ -119,6 +119,21 @@ def _public_bases(app, name, obj, options, bases):
     ] or [object]
 
 
+def _write_notebooks(app, exception) -> None:
+    """Offer every tutorial as a Jupyter notebook: ``notebooks/<name>.ipynb`` in the site."""
+    if exception is not None or app.builder.format != "html":
+        return
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "_notebooks", Path(__file__).resolve().parent.parent / "tools" / "notebooks.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.write_notebooks(Path(app.outdir) / "notebooks")
+
+
 def setup(app):
     app.connect("build-finished", _write_report)
+    app.connect("build-finished", _write_notebooks)
     app.connect("autodoc-process-bases", _public_bases)

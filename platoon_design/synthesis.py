@@ -195,10 +195,11 @@ class GainDesign(_serial.Record):
 
     def __repr__(self) -> str:
         xi = "" if self.xi is None else f", xi={self.xi:.10g}"
+        r = self.stability_region
         return (
             f"GainDesign(method={self.method!r}, K=[{self.kp:.6g}, {self.kv:.6g}]{xi}, "
             f"decay_rate={self.decay_rate:.6g}, spectral_radius={self.spectral_radius:.6g}, "
-            f"kv_stable=({self.stability_region.kv_low:.6g}, {self.stability_region.kv_high:.6g}))"
+            f"stability_region=(kv_low={r.kv_low:.6g}, kv_high={r.kv_high:.6g}))"
         )
 
     def __eq__(self, other) -> bool:

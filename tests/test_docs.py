@@ -388,6 +388,21 @@ def test_notebooks_executed_within_budget(report):
     assert report["build_seconds"] < BUILD_SECONDS, f"docs build {report['build_seconds']:.0f} s"
 
 
+def test_every_tutorial_downloads_as_a_notebook():
+    """Each tutorial is offered as ``notebooks/<stem>.ipynb`` (linked from the tutorials index)
+    whose code cells are the tutorial's ``{code-cell}`` blocks, in order (issue 23)."""
+    index = (DOCS / "tutorials" / "index.md").read_text()
+    for stem in TUTORIALS:
+        assert f"../notebooks/{stem}.ipynb" in index, f"no download link for {stem}"
+    _built()
+    for stem in TUTORIALS:
+        nb = json.loads((HTML / "notebooks" / f"{stem}.ipynb").read_text())
+        code = ["".join(c["source"]).strip() for c in nb["cells"] if c["cell_type"] == "code"]
+        src = (DOCS / "tutorials" / f"{stem}.md").read_text()
+        blocks = [b.strip() for b in re.findall(r"```\{code-cell\}[^\n]*\n(.*?)```", src, re.S)]
+        assert code == blocks, f"{stem}.ipynb differs from its tutorial"
+
+
 def _page_text(page: pathlib.Path) -> str:
     return page.read_text(encoding="utf-8")
 
