@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _serial, lmi
-from ..errors import InfeasibleDesignError
+from ..errors import CertificateSearchError, InfeasibleDesignError
 
 __all__ = ["KYPCertificate", "kyp_matrix", "solve_kyp"]
 
@@ -114,7 +114,8 @@ def solve_kyp(
     InfeasibleDesignError
         No finite bound (``y₂`` vanishes where ``y₁`` does not).
     SolverError
-        The solver failed.
+        The solver failed, or its point fails the numpy re-check
+        (:class:`~platoon_design.errors.CertificateSearchError`).
     """
     import cvxpy as cp
 
@@ -155,6 +156,16 @@ def solve_kyp(
             )
         except InfeasibleDesignError:
             continue
-    return KYPCertificate(
-        what, g, Pn, A, B, np.asarray(F1, float), np.asarray(F2, float), status=status
-    )
+    try:
+        return KYPCertificate(
+            what, g, Pn, A, B, np.asarray(F1, float), np.asarray(F2, float), status=status
+        )
+    except InfeasibleDesignError as exc:
+        # the solver reported a solution that is none: a solver fault, not a proof that no
+        # bound exists (issue 24.3)
+        raise CertificateSearchError(
+            f"{solver} returned status {status!r} for the KYP LMI of {what}, but its point "
+            f"fails the numpy re-check: {exc}",
+            condition="KYP re-check",
+            details=exc.details,
+        ) from exc

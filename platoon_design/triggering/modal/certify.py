@@ -12,7 +12,7 @@ import numpy as np
 from ... import lmi
 from ..._checks import check_choice, check_real
 from ...attacks import GainAttack
-from ...errors import InfeasibleDesignError, SolverInaccurateWarning
+from ...errors import CertificateSearchError, InfeasibleDesignError, SolverInaccurateWarning
 from ...model import PlatoonModel
 from ...topology import Topology
 from ..limits import budget_bound
@@ -89,7 +89,8 @@ def certify_modal(
         ``H`` is not symmetric (directed topology).
     SolverError
         A solve failed (exception, error or inaccurate status, non-finite values): never
-        read as "not certified".
+        read as "not certified"; a reported solution that fails the numpy re-check is a
+        :class:`~platoon_design.errors.CertificateSearchError`.
     ValueError, TypeError
         Bad input; a partial attack; ``σ < 0``.
 
@@ -247,9 +248,12 @@ def _certify(topology, blocks, sigma, objective, alpha_req, solver, tol, t0):
         alpha_c, gamma_c = _rates(blocks, sol, s)
         tau_g = sol["tau_g"] if s > 0 else 0.0
     if not alpha_c > 0:
-        raise InfeasibleDesignError(  # pragma: no cover - the LMI demanded alpha > 0
-            f"re-check: the certificate gives alpha={alpha_c:.3e} <= 0",
+        # the LMI demanded alpha > 0: a solution that gives none is a solver fault (issue 24.3)
+        raise CertificateSearchError(
+            f"{solver} returned status {probs[-1].status!r} for the modal trigger LMI but its "
+            f"point fails the numpy re-check: the certificate gives alpha={alpha_c:.3e} <= 0",
             condition="modal decay certificate re-check",
+            details={"alpha": alpha_c, "sigma": sigma},
         )
     status = probs[-1].status  # a solver failure raised SolverError (blocks._Problem.solve)
     nsolves = sum(p.solves - n0 for p, n0 in zip(probs, solves0, strict=True))
@@ -274,7 +278,8 @@ def _recheck_margins(blocks, sigma, sol, a_rep, g_rep, ctx) -> dict:
         )
     bad = [k for k in ("decay_lmi_max_eig", "growth_lmi_max_eig") if margins.get(k, -1) >= 0]
     if bad or margins["P_modes_min_eig"] <= 0:
-        raise InfeasibleDesignError(
+        # the solver reported a point meeting the LMI at these rates: a solver fault
+        raise CertificateSearchError(
             f"numpy re-check of the modal certificate failed: {bad or 'P_j not positive definite'}",
             condition="certificate re-check",
             details=margins,
@@ -287,7 +292,8 @@ def _recheck_original(blocks, topology, sigma, Pm, P, kap, a_rep, g_rep, ctx, ma
 
     Block by block in ``H``'s eigenbasis (exact for a symmetric ``H``, every ``N``) and, for
     ``N ≤`` :data:`_DENSE_FINISH`, the assembled ``P`` on the dense ``np.kron`` closed loop.
-    Raises :class:`InfeasibleDesignError` (condition ``"certificate re-check"``) if one fails.
+    Raises :class:`~platoon_design.errors.CertificateSearchError` (condition
+    ``"certificate re-check"``) if one fails: the solver's point is no certificate.
     """
     model, lam = blocks.model, blocks.lam
     kg = None if ctx.tau_g is None else ctx.tau_g * kap
@@ -308,7 +314,7 @@ def _recheck_original(blocks, topology, sigma, Pm, P, kap, a_rep, g_rep, ctx, ma
             if not eig < 0:
                 bad.append(f"{name}_kron_max_eig")
     if bad:
-        raise InfeasibleDesignError(
+        raise CertificateSearchError(
             f"numpy re-check of the modal certificate in vehicle coordinates failed: {bad}",
             condition="certificate re-check",
             details=dict(margins),

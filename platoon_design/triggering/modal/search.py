@@ -12,7 +12,7 @@ from ... import lmi
 from ..._bisect import log_bisect
 from ..._checks import check_real
 from ...attacks import GainAttack
-from ...errors import InfeasibleDesignError, SolverInaccurateWarning
+from ...errors import CertificateSearchError, InfeasibleDesignError, SolverInaccurateWarning
 from ...model import PlatoonModel
 from ...topology import Topology
 from ..limits import budget_bound
@@ -80,6 +80,10 @@ def largest_sigma_modal(
         certified budget at ``σ = 0`` in ``details``.
     NotSupportedError
         ``H`` is not symmetric (directed topology).
+    SolverError
+        A solve failed; :class:`~platoon_design.errors.CertificateSearchError` when a solver
+        fault (a reported point that fails the numpy re-check) stands where a certificate or
+        a proof of its absence should be.
 
     Examples
     --------
@@ -135,6 +139,9 @@ class _SigmaSearch:
         self.blocks_dec = self.blocks if Kg is None else _Blocks(model, Kv, None, self.lam)
         self.a_min = max(required_decay, 0.0)
         self.last = None  # the α fraction of the last success (tried first next time)
+        #: solver faults absorbed as "not certified at this σ" (CertificateSearchError)
+        self.failures = 0
+        self.last_failure: CertificateSearchError | None = None
 
     def attempt(self, sig: float) -> ModalCertificate | None:
         """A certificate at σ meeting the requirements, or None."""
@@ -154,7 +161,8 @@ class _SigmaSearch:
                     1e-4,
                     time.perf_counter(),
                 )
-            except InfeasibleDesignError:
+            except InfeasibleDesignError as exc:
+                self._absorb(exc)
                 return None
             return c if c.alpha >= self.required_decay else None
         binding = float(self.lam[int(np.argmin(a_modes))]) if sig > 0 else math.nan
@@ -191,15 +199,30 @@ class _SigmaSearch:
             )
             try:
                 c = _finish(self.topology, self.blocks, sig, sol, aa, gg, ctx)
-            except InfeasibleDesignError:
+            except InfeasibleDesignError as exc:
+                self._absorb(exc)
                 continue
             if c.budget is not None and c.budget > r_req:
                 self.last = f
                 return c
         return None
 
+    def _absorb(self, exc: InfeasibleDesignError) -> None:
+        """Count a solver fault (a :class:`CertificateSearchError`) read as "not certified"."""
+        if isinstance(exc, CertificateSearchError):
+            self.failures += 1
+            self.last_failure = exc
+
     def _raise_at_sigma0(self):
-        """The requirement fails even at ``σ = 0``: say so, with the best budget there."""
+        """The requirement fails even at ``σ = 0``: say so, with the best budget there; a
+        :class:`CertificateSearchError` when a solver fault may have caused the failure."""
+        if self.failures:
+            raise CertificateSearchError(
+                f"{self.failures} solver fault(s) while certifying K={self.Kv.ravel().tolist()} "
+                f"at sigma=0; the negative answer is not trusted (last: {self.last_failure})",
+                condition="certificate re-check",
+                details={"solver_failures": self.failures},
+            ) from self.last_failure
         best = None
         if self.attack is not None:
             best = _best_budget(
