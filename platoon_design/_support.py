@@ -136,7 +136,7 @@ _RULES: tuple[_Rule, ...] = (
     _Rule(
         "co_design",
         "not supported",
-        "its mode-dependent certificate is block diagonal only in the orthonormal eigenbasis "
+        "the mode-dependent certificate is block diagonal only in the orthonormal eigenbasis "
         "of a symmetric H",
         _CODESIGN_INSTEAD,
         topologies=_DIRECTED,
@@ -370,7 +370,7 @@ def require_supported(what: str, topology=None, model=None, *, attack=_UNSET) ->
     ...                   PlatoonModel.actuator_lag(tau=0.5), attack=None)
     Traceback (most recent call last):
     ...
-    platoon_design.errors.NotSupportedError: co_design is not supported yet for a directed topology, because its mode-dependent certificate is block diagonal only in the orthonormal eigenbasis of a symmetric H; use design_gains and platoon_design.graph_certificates.closed_loop_certificate for the decay (support matrix: co_design × acyclic directed × lag × no attack)
+    platoon_design.errors.NotSupportedError: co_design is not supported yet for a directed topology, because the mode-dependent certificate is block diagonal only in the orthonormal eigenbasis of a symmetric H; use design_gains and platoon_design.graph_certificates.closed_loop_certificate for the decay (support matrix: co_design × acyclic directed × lag × no attack)
     """
     _check("what", what, FUNCTIONS)
     rules = [r for r in _RULES if r.function == what and r.status == "not supported"]
