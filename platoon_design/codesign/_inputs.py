@@ -104,7 +104,7 @@ def _gains(gain) -> list[np.ndarray]:
     return [row.reshape(1, 2).copy() for row in arr]
 
 
-def _topologies(topology_or_limits, n, count):
+def _topologies(topology_or_limits, n, count, time_limit=None):
     from ..mitigation import BandwidthLimits, search_topologies
 
     if isinstance(topology_or_limits, Topology):
@@ -116,12 +116,14 @@ def _topologies(topology_or_limits, n, count):
     if isinstance(topology_or_limits, BandwidthLimits):
         if n is None:
             raise ValueError("n (number of followers) is required with BandwidthLimits")
-        res = search_topologies(n, topology_or_limits, top=count)  # InfeasibleLimitsError if none
+        # InfeasibleLimitsError if none
+        res = search_topologies(n, topology_or_limits, top=count, time_limit=time_limit)
         tops = [c.topology for c in res.candidates[:count]]
         return tops, {
             "given": False,
             "lambda_max": [float(c.lambda_max) for c in res.candidates[:count]],
             "proven_optimal": bool(res.proven_optimal),
+            "time_limit_reached": bool(res.time_limit_reached),
         }
     raise TypeError(
         "topology_or_limits must be a Topology or BandwidthLimits, "

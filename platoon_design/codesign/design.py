@@ -44,6 +44,7 @@ from .._checks import check_choice, check_int, check_real, check_type
 from ..attacks import AttackSequence, GainAttack
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
+from ..topology import Topology
 from ..triggering.modal import certify_modal, recheck_modal
 from ..triggering.modal._inputs import _symmetric_modes
 from ..triggering.modal.recheck import recheck_failures
@@ -56,9 +57,10 @@ from ._inputs import (
     _Setup,
     _topologies,
 )
+from ._limits import Bar, Clock, check_resources
 from .rank import _rank
 from .result import CoDesign
-from .search import _certify_pool, _order, _screen
+from .search import _certify_pool, _gain_grid, _order, _screen
 
 __all__ = ["OBJECTIVES", "CoDesign", "co_design"]
 
@@ -90,6 +92,8 @@ def co_design(
     scheme: str = "static",
     mu0: float = 1.0,
     solver: str = "CLARABEL",
+    time_limit: float | None = None,
+    progress: bool = False,
 ) -> CoDesign:
     r"""Search topology, gain and static trigger together; certify and rank the designs.
 
@@ -147,6 +151,19 @@ def co_design(
     mu0 : float
         ``μ_i(0)`` of the dynamic rule (not part of the certificate's rates).
     solver : str
+    time_limit : float, optional
+        Seconds for the whole call, counted from the call (set-up and topology search
+        included). When it runs out, the best design certified so far is returned (its
+        certificate re-checked as always) with :attr:`CoDesign.time_limit_reached` true and
+        what was skipped in ``search["time_limit"]``; when nothing is certified by then,
+        :class:`~platoon_design.errors.CertificateSearchError` (``condition="time_limit"``,
+        not a proof that no design exists). The final re-check is never cut short, so the
+        call can overrun by about one certificate's re-check; stage shares and the
+        estimates are in :mod:`platoon_design.codesign._limits`. ``None``: no limit, but a
+        call whose estimated work exceeds 600 s is refused up front.
+    progress : bool, default False
+        Show a progress bar per stage (screen, simulate, certify) on stderr (tqdm when
+        installed, else a line per second).
 
     Returns
     -------
@@ -154,6 +171,14 @@ def co_design(
 
     Raises
     ------
+    ResourceLimitError
+        Checked before anything is allocated or solved: the gain pool (``grid``,
+        ``topologies``, ``gain``) or one simulation (``steps``) would not fit in memory, the
+        estimated work exceeds 600 s without a ``time_limit`` (the message names the
+        argument that dominates: ``grid``, ``topologies``, ``gain``, ``candidates``,
+        ``steps`` or ``n``), or ``time_limit`` cannot pay for a single design.
+    CertificateSearchError
+        ``time_limit`` ran out before any design was certified (``condition="time_limit"``).
     InfeasibleLimitsError
         The limits admit no topology.
     InfeasibleDesignError
@@ -181,6 +206,8 @@ def co_design(
     (True, True)
     """
     t_start = time.perf_counter()
+    time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True, allow_none=True)
+    check_type("progress", progress, bool)
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
     check_type("attack", attack, GainAttack, allow_none=True)
     objective = check_choice("objective", objective, OBJECTIVES)
@@ -204,10 +231,26 @@ def co_design(
         raise ValueError("objective='max_budget' needs an attack")
     gains = None if gain is None else _gains(gain)
     r_req, r_class = _required(budget, attack)
-    tops, top_info = _topologies(topology_or_limits, n, topologies)
+    n = _followers(topology_or_limits, n)
+    x0s = _scenarios(n, steps, initial_states, seed, model)
+    given = isinstance(topology_or_limits, Topology)
+    estimate = check_resources(
+        n=n,
+        pairs_per_topology=len(gains) if gains is not None else grid * grid,
+        pairs_arg=f"gain (M={len(gains)} candidate gains)" if gains is not None else f"grid={grid}",
+        topologies=1 if given else topologies,
+        topologies_arg="a fixed topology" if given else f"topologies={topologies}",
+        candidates=candidates,
+        steps=steps,
+        scenarios=len(x0s),
+        attacked=attack is not None,
+        objective=objective,
+        time_limit=time_limit,
+    )
+    clock = Clock(t_start, time_limit, n, steps)
+    tops, top_info = _topologies(topology_or_limits, n, topologies, clock.search_limit())
     for top in tops:
         _symmetric_modes(top, "co_design")
-    n = tops[0].n
     _check_full_attack(attack, n)
     seq = attack_sequence
     if seq is None and attack is not None:
@@ -223,7 +266,7 @@ def co_design(
         provisional=provisional,
         candidates=candidates,
         steps=steps,
-        x0s=_scenarios(n, steps, initial_states, seed, model),
+        x0s=x0s,
         seq=seq,
         scheme=scheme,
         mu0=mu0,
@@ -233,24 +276,65 @@ def co_design(
     info = {"topologies": top_info, "objective": objective}
     timings = {"screen": 0.0, "simulate": 0.0, "certify": 0.0}
 
+    info["estimate"] = estimate
+    npairs = sum(
+        len(gains) if gains is not None else len(_gain_grid(model, _lam_max(t), kp_range, grid))
+        for t in tops
+    )
+
     # -- 1. screen (topology, gain) pairs by the closed form and the spectral budget limit
     t0 = time.perf_counter()
-    pool = _screen(tops, gains, kp_range, grid, setup)
+    bar = Bar(progress, npairs, "co_design: screen")
+    try:
+        pool = _screen(tops, gains, kp_range, grid, setup, clock=clock, bar=bar)
+    finally:
+        bar.close()
     timings["screen"] = time.perf_counter() - t0
     info["screened"] = len(pool)
     # -- 2. order the pool by the objective's proxy
-    order = _order(pool, tops, setup, info, timings)
+    bar = Bar(progress and objective == "min_broadcasts", len(pool), "co_design: simulate")
+    try:
+        order = _order(pool, tops, setup, info, timings, clock=clock, bar=bar)
+    finally:
+        bar.close()
     # -- 3. certify in that order (σ by bisection on the certificate), keep `candidates`
     t0 = time.perf_counter()
-    certified = _certify_pool(pool, order, tops, setup, info)
+    bar = Bar(progress, min(len(pool), 4 * candidates), "co_design: certify")
+    try:
+        certified = _certify_pool(pool, order, tops, setup, info, clock=clock, bar=bar)
+    finally:
+        bar.close()
     timings["certify"] = time.perf_counter() - t0
     # -- 4. final ranking (simulated at the certified σ; with scheme="dynamic" each certified
     #       design also tries its dynamic rule) and the winner's re-checks
-    ranked, info["ranking"] = _rank(certified, tops, setup, timings)
+    ranked, info["ranking"] = _rank(certified, tops, setup, timings, clock=clock)
     _, cert, ti, K, b, ct, dyn, dyn_info = ranked[0]
     if scheme == "dynamic":
         info["dynamic"] = dyn_info
+    info["time_limit_reached"] = bool(clock.reached)
+    if time_limit is not None:
+        info["time_limit"] = clock.report()
     return _assemble(tops[ti], K, cert, dyn, b, ct, r_class, setup, info, timings, t_start)
+
+
+def _followers(topology_or_limits, n) -> int:
+    """``N`` before the topology search (the resource estimates need it)."""
+    if isinstance(topology_or_limits, Topology):
+        return topology_or_limits.n
+    if n is None:
+        from ..mitigation import BandwidthLimits
+
+        if isinstance(topology_or_limits, BandwidthLimits):
+            raise ValueError("n (number of followers) is required with BandwidthLimits")
+        raise TypeError(
+            "topology_or_limits must be a Topology or BandwidthLimits, "
+            f"got {type(topology_or_limits).__name__}"
+        )
+    return n
+
+
+def _lam_max(top) -> float:
+    return float(np.max(np.asarray(top.eigenvalues, dtype=float)))
 
 
 def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t_start):

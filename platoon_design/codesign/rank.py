@@ -15,6 +15,7 @@ import numpy as np
 from .._bisect import log_bisect
 from ..triggering.modal import dynamic_certificate
 from ._inputs import _Setup
+from ._limits import _PROXY_SHARE
 
 
 def _run(topology, K, sigma, setup: _Setup):
@@ -58,10 +59,22 @@ def _mean(b: dict) -> float:
     return float(np.mean(list(b.values())))
 
 
-def _proxy_scores(pool, tops, setup: _Setup) -> list:
-    """``"min_broadcasts"`` proxy: ``(late, broadcasts, index)`` at ``provisional · σ*``, sorted."""
+def _proxy_scores(pool, tops, setup: _Setup, *, clock=None, bar=None) -> list:
+    """``"min_broadcasts"`` proxy: ``(late, broadcasts, index)`` at ``provisional · σ*``, sorted.
+
+    With a ``clock`` the simulations stop at their share of ``time_limit``; the pairs not
+    simulated follow, in the order of the closed-form ``σ*`` (largest first).
+    """
     scores = []
+    t_stop = math.inf if clock is None else clock.until(_PROXY_SHARE)
     for i, (s_star, _bl, ti, K) in enumerate(pool):
+        if scores and clock is not None and clock.past(t_stop):
+            rest = sorted(range(i, len(pool)), key=lambda j: -pool[j][0])
+            clock.skip("simulate", len(rest))
+            scores.sort()
+            return scores + [(2, math.inf, j) for j in rest]
+        if bar is not None:
+            bar.update()
         sig = max(setup.min_sigma, setup.provisional * s_star)
         b, ct = _run(tops[ti], K, sig, setup)
         scores.append((0 if _in_time(ct, setup.max_ct) else 1, _mean(b), i))
@@ -69,15 +82,25 @@ def _proxy_scores(pool, tops, setup: _Setup) -> list:
     return scores
 
 
-def _rank(certified, tops, setup: _Setup, timings: dict) -> tuple[list, list]:
-    """Certified designs simulated at their ``σ`` (and their dynamic rule), best first."""
+def _rank(certified, tops, setup: _Setup, timings: dict, clock=None) -> tuple[list, list]:
+    """Certified designs simulated at their ``σ`` (and their dynamic rule), best first.
+
+    With a ``clock`` the first design is always ranked, the others (and the dynamic rules)
+    only while the winner's re-check still fits.
+    """
     t0 = time.perf_counter()
     ranked = []
     t_dyn = 0.0
-    for cert, ti, K in certified:
+    for k, (cert, ti, K) in enumerate(certified):
+        if ranked and clock is not None and not clock.can_certify():
+            clock.skip("rank", len(certified) - k)
+            break
         b, ct = _run(tops[ti], K, cert.sigma, setup)
         dyn, dyn_info = None, []
-        if setup.scheme == "dynamic" and cert.sigma > 0:
+        late = setup.scheme == "dynamic" and clock is not None and not clock.can_certify()
+        if late:
+            clock.skip("dynamic", 1)
+        if setup.scheme == "dynamic" and cert.sigma > 0 and not late:
             t1 = time.perf_counter()
             dyn, b, ct, dyn_info = _dynamic(cert, tops[ti], K, b, ct, setup)
             t_dyn += time.perf_counter() - t1

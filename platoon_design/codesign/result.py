@@ -108,8 +108,17 @@ class CoDesign:
             f"{lam}, K=[{self.K[0, 0]:.4g}, {self.K[0, 1]:.4g}], "
             f"sigma={f(self.sigma)}, alpha={f(self.alpha)}, gamma={f(self.gamma)}, "
             f"budget={f(self.budget)}, required={f(self.required_budget)}, "
-            f"broadcasts/vehicle: {b})"
+            f"broadcasts/vehicle: {b}"
+            + (", time limit reached" if self.time_limit_reached else "")
+            + ")"
         )
+
+    @property
+    def time_limit_reached(self) -> bool:
+        """``co_design``'s ``time_limit`` ran out: this is the best design certified by then
+        (certified and re-checked like any other), not necessarily the best of the search
+        (``search["time_limit"]`` says what was skipped)."""
+        return bool(self.search.get("time_limit_reached", False))
 
     def to_dict(self) -> dict:
         return _serial.to_dict(self, finite=True, omit_default=("model",))

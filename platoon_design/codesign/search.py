@@ -17,6 +17,7 @@ from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ..triggering.modal import certify_modal, largest_sigma_modal, mode_sigma_limit
 from ..triggering.modal.certify import _best_budget
 from ._inputs import _Setup
+from ._limits import _SCREEN_SHARE
 
 
 def _gain_grid(model, lam_max, kp_range, grid):
@@ -51,18 +52,31 @@ def _budget_limit(model, K, Kg, lam):
     return 1.0 if g <= 0 else a / (a + g)
 
 
-def _screen(tops, gains, kp_range, grid, setup: _Setup) -> list:
-    """``[(σ*, budget limit, topology index, K)]`` passing the necessary conditions."""
+def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) -> list:
+    """``[(σ*, budget limit, topology index, K)]`` passing the necessary conditions.
+
+    With a ``clock`` the screening stops at its share of ``time_limit`` (what is left is
+    counted in ``clock.skipped["screen"]``); ``bar`` is advanced once per pair.
+    """
     model, attack, r_req = setup.model, setup.attack, setup.r_req
     pool = []
     rejected = None  # best spectral budget limit among the pairs that fail it
+    t_stop = math.inf if clock is None else clock.until(_SCREEN_SHARE)
+    done = 0
     for ti, top in enumerate(tops):
         lam = np.sort(np.asarray(top.eigenvalues, dtype=float))
         if gains is not None:
             Ks = gains
         else:
             Ks = [np.array([[kp, kv]]) for kp, kv in _gain_grid(model, lam[-1], kp_range, grid)]
-        for K in Ks:
+        for k, K in enumerate(Ks):
+            # at least one pair is screened, then the clock decides
+            if done and clock is not None and clock.past(t_stop):
+                clock.skip("screen", len(Ks) - k)
+                break
+            done += 1
+            if bar is not None:
+                bar.update()
             s_star = float(mode_sigma_limit(K, lam, model=model, alpha=setup.required_decay).min())
             if not s_star > setup.min_sigma:
                 continue
@@ -74,6 +88,8 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup) -> list:
                 continue
             pool.append((s_star, bl, ti, K))
     if not pool:
+        if clock is not None and clock.skipped.get("screen"):
+            raise clock.nothing_certified(setup.what, 0)
         _raise_empty_pool(tops, rejected, setup)
     return pool
 
@@ -153,8 +169,11 @@ def _certify_one(top, K, s_star, setup: _Setup, faults: list | None = None):
     return cert, None
 
 
-def _certify_pool(pool, order, tops, setup: _Setup, info: dict) -> list:
-    """Certify in the proxy's order (``σ`` by bisection), keep ``candidates``: ``[(cert, ti, K)]``."""
+def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=None) -> list:
+    """Certify in the proxy's order (``σ`` by bisection), keep ``candidates``: ``[(cert, ti, K)]``.
+
+    With a ``clock`` a certification starts only while it and the final re-check fit.
+    """
     certified = []
     best_budget = None
     tried = 0
@@ -162,6 +181,11 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict) -> list:
     for i in order:
         if len(certified) >= setup.candidates or tried >= 4 * setup.candidates:
             break
+        if clock is not None and not clock.can_certify():
+            clock.skip("certify", min(len(order), 4 * setup.candidates) - tried)
+            break
+        if bar is not None:
+            bar.update()
         tried += 1
         s_star, _bl, ti, K = pool[i]
         cert, seen = _certify_one(tops[ti], K, s_star, setup, faults)
@@ -173,6 +197,8 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict) -> list:
     info["certified"] = len(certified)
     if faults:
         info["solver_failures"] = len(faults)
+    if not certified and clock is not None and clock.skipped.get("certify"):
+        raise clock.nothing_certified(setup.what, tried)
     if not certified:
         what, r_req = setup.what, setup.r_req
         if faults:  # a solver fault may have hidden a design: no proof of infeasibility
@@ -199,7 +225,7 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict) -> list:
     return certified
 
 
-def _order(pool, tops, setup: _Setup, info: dict, timings: dict) -> list[int]:
+def _order(pool, tops, setup: _Setup, info: dict, timings: dict, clock=None, bar=None) -> list[int]:
     """Indices of the pool in the order of the objective's proxy."""
     from .rank import _proxy_scores
 
@@ -210,7 +236,7 @@ def _order(pool, tops, setup: _Setup, info: dict, timings: dict) -> list[int]:
         info["proxy"] = "spectral limit of the one-step budget"
         return sorted(range(len(pool)), key=lambda i: -pool[i][1])
     t0 = time.perf_counter()
-    scores = _proxy_scores(pool, tops, setup)
+    scores = _proxy_scores(pool, tops, setup, clock=clock, bar=bar)
     timings["simulate"] += time.perf_counter() - t0
     info["proxy"] = f"broadcasts simulated at {setup.provisional:g} * sigma*(K)"
     return [i for _, _, i in scores]
