@@ -177,3 +177,43 @@ def test_gains_file_refuses_another_model_by_name(tmp_path):
     assert exc.value.key == "model"
     ok = cfg.with_values({"model.kind": "zoh", "model.sampling_time": 0.2})
     assert ok.gain_design().kp == gd.kp
+
+
+# ---------------------------------------------------------------------------- [codesign]
+def test_codesign_arguments():
+    from platoon_design import AttackBudget, GainAttack
+    from platoon_design.attacks import AttackSequence
+    from platoon_design.mitigation import BandwidthLimits
+
+    cfg = Config.from_dict(
+        {
+            "model": {"kind": "lag", "tau": 0.5},
+            "topology": {"kind": "plf", "n": 8},
+            "attack": {"attacked_kv": 3.25},
+            "codesign": {"objective": "max_sigma", "kp_range": [0.1, 2.0], "gain": [[1, 2, 3]]},
+        }
+    )
+    model, topo, opts = cfg.codesign_arguments()
+    assert model == PlatoonModel.actuator_lag(0.2, tau=0.5)
+    assert topo == Topology.predecessor_leader_following(8)
+    assert opts["attack"] == GainAttack(attacked_kv=3.25) and opts["kp_range"] == (0.1, 2.0)
+    np.testing.assert_array_equal(opts["gain"], [[1.0, 2.0, 3.0]])
+    assert "attack_sequence" not in opts  # co_design's default ranking scenario
+    # a given sequence is the ranking scenario's; "none" means decay only
+    seq = cfg.with_values({"attack.sequence": "persistent", "attack.start_step": 5})
+    _, _, opts = seq.codesign_arguments()
+    assert opts["attack_sequence"] == AttackSequence(((5, 500),), 500, 0.2)
+    _, _, opts = cfg.with_values({"attack.sequence": "none"}).codesign_arguments()
+    assert opts["attack"] is None
+    # no [attack]: decay only; [limits]: the search's topologies for topology.n followers
+    lim = Config.from_dict({"topology": {"n": 5}, "limits": {"comm_range": 2}})
+    _, topo, opts = lim.codesign_arguments()
+    assert topo == BandwidthLimits(2) and opts == {"attack": None, "n": 5}
+    # [budget] is the attack budget the certificate must cover
+    b = cfg.with_values({"budget.preset": "paper_example1"})
+    assert b.codesign_arguments()[2]["budget"] == AttackBudget.paper_example1()
+    with pytest.raises(ConfigError, match=r"codesign\.budget.*\[budget\], not both") as exc:
+        b.with_values({"codesign.budget": 0.1}).codesign_arguments()
+    assert exc.value.key == "codesign.budget"
+    with pytest.raises(ConfigError, match=r"attack\.sequence = 'random' is not used"):
+        b.with_values({"attack.sequence": "random"}).codesign_arguments()
