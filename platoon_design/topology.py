@@ -213,8 +213,40 @@ class Topology(_serial.Record):
     def _predecessors(cls, n: int, r: int, *, leader: bool) -> Topology:
         r = min(r, n)
         _check_size("n", n, n * (r + (1 if leader else 0)))
-        arcs = _parse.predecessor_arcs(n, r, leader=leader)
-        return cls(n, tuple(arcs), (1.0,) * len(arcs), directed=True)
+        # vectorised, O(N r) (no set of tuples, no re-validation): arc (j − k, j) for the r
+        # offsets k, plus (0, j) for every j when the leader is heard; j − k = 0 is the pin
+        j = np.arange(1, n + 1, dtype=np.int64)
+        src = [j[k - 1 :] - k for k in range(1, r + 1)]  # j − k ≥ 0 needs j ≥ k
+        dst = [j[k - 1 :] for k in range(1, r + 1)]
+        if leader:
+            src.append(np.zeros(n, dtype=np.int64))
+            dst.append(j)
+        i_all, j_all = np.concatenate(src), np.concatenate(dst)
+        keep = np.ones(i_all.size, dtype=bool)
+        if leader:  # (0, j) for j ≤ r is already an offset arc: drop the duplicate
+            keep[-n:] = j > r
+        i_all, j_all = i_all[keep], j_all[keep]
+        order = np.lexsort((j_all, i_all))
+        arcs = tuple(zip(i_all[order].tolist(), j_all[order].tolist(), strict=True))
+        return cls._trusted(n, arcs, (1.0,) * len(arcs), directed=True)
+
+    @classmethod
+    def _trusted(cls, n: int, links: tuple, weights: tuple, *, directed: bool = False) -> Topology:
+        """A topology from links the package generated itself: sorted ``(i, j)`` tuples of
+        Python ints, unique, in range, positive float weights, every follower reachable.
+
+        No re-validation (``O(N)`` Python work that dominates large constructors, e.g. 20 s
+        for ``predecessor_leader_following(10**6, r=2)``); the size is still checked. The
+        callers guarantee the invariants: the vectorised predecessor arcs, the link sets of
+        the topology search (feasible by construction).
+        """
+        n = _check_size("n", n, len(links))
+        top = object.__new__(cls)
+        object.__setattr__(top, "n", n)
+        object.__setattr__(top, "links", links)
+        object.__setattr__(top, "weights", weights)
+        object.__setattr__(top, "directed", directed)
+        return top
 
     @classmethod
     def from_edges(cls, n: int, edges: Iterable, *, directed: bool = False) -> Topology:
