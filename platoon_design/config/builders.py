@@ -79,7 +79,7 @@ class _Builders:
                 f"{_topology_name(topo)}, for which its certificates do not speak (drop "
                 "[topology] to use the design's)",
                 UserWarning,
-                stacklevel=2,
+                stacklevel=1,  # one location: shown once however often it is built
             )
         return topo
 
