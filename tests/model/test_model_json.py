@@ -8,6 +8,7 @@ matrices written out from their definitions (Euler ``B = [0, T]ᵀ``, ZOH ``B = 
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -153,3 +154,71 @@ def test_repr_of_a_general_model_shows_its_matrices():
         "A=[[1, 0.2], [0, 1]], B=[[0.04], [0.4]])"
     )
     assert repr(PlatoonModel(0.2)) == "PlatoonModel(sampling_time=0.2)"
+
+
+#: every way to build a model: the class constructors above, the defaults and ``__init__``
+#: with matrices (a family label checked against them, or none: "custom")
+EVERY_CONSTRUCTOR = {
+    **CONSTRUCTORS,
+    "default": lambda: PlatoonModel(),
+    "init_custom": lambda: PlatoonModel(0.1, A=[[1.0, 0.1], [0.0, 0.95]], B=[[0.005], [0.1]]),
+    "init_zoh": lambda: PlatoonModel(
+        0.2, A=[[1.0, 0.2], [0.0, 1.0]], B=[[0.2 * 0.2 / 2], [0.2]], kind="zoh"
+    ),
+    "euler_default": lambda: PlatoonModel.euler_double_integrator(),
+    "continuous_3": lambda: PlatoonModel.from_continuous(
+        [[0, 1, 0], [0, 0, 1], [0, 0, -1 / 0.4]], [[0], [0], [1 / 0.4]], 0.1
+    ),
+}
+
+
+def _bits(a) -> tuple:
+    a = np.asarray(a)
+    assert a.dtype == np.float64
+    return a.shape, a.tobytes()
+
+
+@pytest.mark.parametrize("method", ["riccati", "lmi"])
+@pytest.mark.parametrize("name", list(EVERY_CONSTRUCTOR))
+def test_every_constructor_round_trips_to_identical_matrices_and_designs(name, method):
+    """``from_dict(json(to_dict()))``: A, B, T, kind, tau bit for bit, the JSON a fixed point,
+    and the Riccati and LMI designs on both models identical (K, P, decay, the whole record)."""
+    m = EVERY_CONSTRUCTOR[name]()
+    back = PlatoonModel.from_dict(_json(m))
+    assert _bits(back.A) == _bits(m.A) and _bits(back.B) == _bits(m.B)
+    assert back.sampling_time.hex() == m.sampling_time.hex()
+    assert (back.kind, back.tau, back.is_paper_model) == (m.kind, m.tau, m.is_paper_model)
+    assert _json(back) == _json(m)
+    top = Topology.bidirectional(3)
+    d0, d1 = design_gains(top, m, method=method), design_gains(top, back, method=method)
+    assert _bits(d1.K) == _bits(d0.K) and _bits(d1.P) == _bits(d0.P)
+    assert d1.decay_rate.hex() == d0.decay_rate.hex()
+    strip = ("solver_stats",)  # wall-clock solve times differ run to run
+    assert {k: v for k, v in d1.to_dict().items() if k not in strip} == {
+        k: v for k, v in d0.to_dict().items() if k not in strip
+    }
+    # the design is of this model, not of a model the JSON lost: its closed loop, from scratch
+    assert d0.spectral_radius == pytest.approx(rho_ref(top, m, d0.K), abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("forged", "message"),
+    [
+        ({"kind": "bogus"}, "kind must be one of"),  # no such family
+        ({"kind": "euler"}, "kind='euler' does not match"),  # ZOH matrices labelled Euler
+        ({"kind": "lag", "tau": 0.5}, "kind='lag' does not match"),  # not an actuator lag
+        ({"kind": "custom"}, None),  # relabelled custom: accepted, same matrices
+        ({"kind": "zoh", "tau": 0.5}, "tau applies to kind='lag' only"),
+    ],
+)
+def test_a_forged_kind_in_json_is_refused(forged, message):
+    """A ``kind`` (or ``tau``) that is not the family of the stored A and B is refused, naming
+    it; ``"custom"`` is no claim about the family, so it keeps the matrices as they are."""
+    z = PlatoonModel.zoh_double_integrator(0.2)
+    data = {**_json(z), **forged}
+    if message is None:
+        m = PlatoonModel.from_dict(data)
+        assert m.kind == "custom" and _bits(m.A) == _bits(z.A) and _bits(m.B) == _bits(z.B)
+        return
+    with pytest.raises(ValueError, match=re.escape(message)):
+        PlatoonModel.from_dict(data)
