@@ -27,10 +27,8 @@ import numpy as np
 
 from .. import _serial
 from .._checks import check_choice, check_int, check_real
-from ..errors import NotSupportedError
 from ..simulation.leader import LeaderProfile
 from ..simulation.result import consensus_times
-from ..topology import Topology
 
 __all__ = ["BrakingTest", "braking_test"]
 
@@ -51,6 +49,10 @@ class BrakingTest(_serial.Record):
         Time headway ``h`` (s).
     feedforward : str
         The feed-forward of the followers.
+    delay_steps : int
+        Communication delay (steps).
+    filtered : bool
+        Ploeg's CACC input filter.
     decel, duration, start, speed, spacing : float
         The manoeuvre (m/s², s, s), the initial speed (m/s) and the standstill spacing (m).
     sampling_time, horizon : float
@@ -88,6 +90,8 @@ class BrakingTest(_serial.Record):
     max_abs_u: float
     settling_time: float
     tol: float = 0.1
+    delay_steps: int = 0
+    filtered: bool = False
 
     def __post_init__(self) -> None:
         for name in ("K", "compression", "max_spacing_error"):
@@ -113,7 +117,9 @@ class BrakingTest(_serial.Record):
         )
         return (
             f"BrakingTest(n={self.n}, brake {self.decel:g} m/s² for {self.duration:g} s from "
-            f"{self.speed:g} m/s, headway={self.headway:g} s, feedforward={self.feedforward!r}: "
+            f"{self.speed:g} m/s, headway={self.headway:g} s, feedforward={self.feedforward!r}"
+            f"{f', delay {self.delay_steps} steps' if self.delay_steps else ''}"
+            f"{', filtered' if self.filtered else ''}: "
             f"max compression {self.max_compression:.3f} m (gap {self.worst_vehicle}), "
             f"min gap {self.min_gap:.3f} m, max|u| {self.max_abs_u:.3g} m/s², "
             f"settling to {self.tol:g} m {settle})"
@@ -146,6 +152,8 @@ def braking_test(
     spacing: float = 20.0,
     headway: float | None = None,
     feedforward: str | None = None,
+    delay_steps: int | None = None,
+    filtered: bool | None = None,
     horizon: float = 300.0,
     tol: float = 0.1,
     trigger=None,
@@ -169,6 +177,11 @@ def braking_test(
         Time headway ``h`` (default: the design's, else 0).
     feedforward : {"none", "predecessor", "leader"}, optional
         Default: the design's, else ``"none"``.
+    delay_steps : int, optional
+        Communication delay of the feed-forward and the leader's state, in steps (default:
+        the design's, else 0).
+    filtered : bool, optional
+        Ploeg's CACC input filter (default: the design's, else False).
     horizon : float, default 300
         Simulated time (s).
     tol : float, default 0.1
@@ -185,8 +198,8 @@ def braking_test(
     TypeError, ValueError
         Bad input, with the argument named.
     NotSupportedError
-        A design with a communication delay or Ploeg's input filter (the simulator has
-        neither yet), or ``n`` for a topology outside the standard families.
+        ``n`` for a topology outside the standard families, or options the simulator does
+        not run for the model (several inputs with a feed-forward, ...).
 
     Examples
     --------
@@ -212,42 +225,29 @@ def braking_test(
     ff = check_choice(
         "feedforward", _design_option(design, "feedforward", feedforward, "none"), _FEEDFORWARD
     )
-    for name, none in (("delay_steps", 0), ("filtered", False)):
-        value = getattr(design, name, none)
-        if value not in (None, none):
-            raise NotSupportedError(
-                f"design.{name}={value!r}: the simulator has no communication delay or input "
-                "filter yet; analyse this design with safety.string_stability"
-            )
+    delay = check_int("delay_steps", _design_option(design, "delay_steps", delay_steps, 0), low=0)
+    filtered = _design_option(design, "filtered", filtered, False)
+    if not isinstance(filtered, (bool, np.bool_)):
+        raise TypeError(f"filtered must be a bool, got {type(filtered).__name__}")
     topo = _resize(topology, n)
-    if not isinstance(topo, Topology):  # pragma: no cover - _resize returns a Topology
-        raise TypeError("design.topology must be a Topology")
     T = model.sampling_time
     steps = max(1, round(horizon / T))
     x0 = np.zeros((n + 1, model.n_states))
     x0[:, 0] = -(spacing + h * speed) * np.arange(n + 1)
     x0[:, 1] = speed
-    gains = K
-    if not model.is_paper_model:
-        from ..synthesis import GainDesign
-
-        gains = design if isinstance(design, GainDesign) and topo.n == topology.n else None
-        if gains is None:
-            raise NotSupportedError(
-                f"n={n}: a design for the model {model!r} is simulated on its own platoon only "
-                f"({topology.n} followers); pass n={topology.n}"
-            )
     res = simulate(
         topo,
-        gains,
+        K,
         trigger=PeriodicTrigger() if trigger is None else trigger,
         steps=steps,
         initial_state=x0 if model.n_states > 2 else x0[:, :2],
         spacing=spacing,
-        model=model if model.is_paper_model else None,
+        model=model,
         leader=LeaderProfile.braking(decel=decel, duration=duration, start=start),
         headway=h,
         feedforward=ff,
+        delay_steps=delay,
+        filtered=filtered,
     )
     gaps = res.gaps
     errors = np.abs(res.policy_spacing_errors)
@@ -272,4 +272,6 @@ def braking_test(
         max_abs_u=float(np.abs(np.diff(v, axis=0)).max() / T),
         settling_time=float(stays) + k0 * T - start if math.isfinite(stays) else math.nan,
         tol=tol,
+        delay_steps=delay,
+        filtered=bool(filtered),
     )

@@ -60,6 +60,11 @@ class _Plan:
     feedforward: str = "none"
     #: The profile ``leader_acc`` was sampled from (``None``: constant speed).
     leader: object = None
+    #: Communication delay (steps) of the feed-forward and of the leader's state received by
+    #: pinned followers ``i ≥ 2`` (the general stepper only).
+    delay_steps: int = 0
+    #: Ploeg's CACC input filter ``h u̇ = −u + K q̂ + ff`` (the general stepper only).
+    filtered: bool = False
 
     @property
     def n(self) -> int:
@@ -69,7 +74,17 @@ class _Plan:
     def standard(self) -> bool:
         """True for the paper's setting (constant-speed leader, constant distance, no
         feed-forward): the code paths of the paper's figures, compiled kernels included."""
-        return self.leader_acc is None and self.headway == 0.0 and self.feedforward == "none"
+        return (
+            self.leader_acc is None
+            and self.headway == 0.0
+            and self.feedforward == "none"
+            and not self.delayed_or_filtered
+        )
+
+    @property
+    def delayed_or_filtered(self) -> bool:
+        """A communication delay or Ploeg's input filter: only the general stepper runs it."""
+        return self.delay_steps > 0 or self.filtered
 
     @property
     def kv_attacked(self) -> float:
@@ -142,6 +157,8 @@ class _Plan:
             "leader": self.leader,
             "headway": self.headway,
             "feedforward": self.feedforward,
+            "delay_steps": self.delay_steps,
+            "filtered": self.filtered,
         }
 
 
@@ -208,6 +225,8 @@ def _plan(
     leader=None,
     headway=0.0,
     feedforward="none",
+    delay_steps=0,
+    filtered=False,
 ) -> _Plan:
     """Validate everything but the gains (``K``, ``model`` come from :func:`_gain`)."""
     from .leader import as_leader
@@ -227,6 +246,14 @@ def _plan(
             "control='every_step'"
         )
     leader_acc = None if profile is None else profile.acceleration(steps, model.sampling_time)
+    delay_steps = check_int("delay_steps", delay_steps, low=0)
+    if not isinstance(filtered, (bool, np.bool_)):
+        raise TypeError(f"filtered must be a bool, got {type(filtered).__name__}")
+    filtered = bool(filtered)
+    if filtered and headway <= 0.0:
+        raise ValueError("filtered=True needs headway > 0 (the filter h u' = -u + K q + ff)")
+    if (delay_steps or filtered) and control == "held":
+        raise NotSupportedError("delay_steps or filtered with control='held'")
     trig = as_trigger(trigger, topology.n)
     design_gain = getattr(getattr(trigger, "gain_design", None), "K", None)
     if design_gain is not None:
@@ -257,6 +284,8 @@ def _plan(
         headway,
         feedforward,
         profile,
+        delay_steps,
+        filtered,
     )
 
 

@@ -99,6 +99,8 @@ def simulate(
     leader=None,
     headway: float = 0.0,
     feedforward: str = "none",
+    delay_steps: int = 0,
+    filtered: bool = False,
 ):
     """Simulate the platoon under a broadcast rule, an attack and topology switches.
 
@@ -148,6 +150,13 @@ def simulate(
         The received acceleration added to the input every step, as CACC does:
         ``u_i = K q̂_i + u_{i−1}`` (``u_0`` the leader's acceleration) or
         ``u_i = K q̂_i + a_0``. Not with ``control="held"``.
+    delay_steps : int, default 0
+        Communication delay (steps) of the feed-forward and of the leader's state received
+        by pinned followers ``i ≥ 2`` (predicted over the delay with the model); see
+        :func:`~platoon_design.simulation.general.simulate_general`, which runs it.
+    filtered : bool, default False
+        Ploeg et al.'s CACC input filter ``h u̇ = −u + K q̂ + ff`` (needs ``headway > 0``);
+        run by :func:`~platoon_design.simulation.general.simulate_general`.
 
     Returns
     -------
@@ -206,14 +215,15 @@ def simulate(
     """
     from .result import SimulationResult
 
-    if not getattr(getattr(gains, "model", model), "is_paper_model", True):
+    paper = getattr(getattr(gains, "model", model), "is_paper_model", True)
+    if not paper or delay_steps != 0 or (filtered is not False):
         from .general import _from_simulate  # any other vehicle model (issue 14)
 
         return _from_simulate(
             topology, gains, trigger=trigger, attack=attack, steps=steps,
             initial_state=initial_state, spacing=spacing, switch=switch, hold=hold,
             control=control, rng=rng, model=model, leader=leader, headway=headway,
-            feedforward=feedforward,
+            feedforward=feedforward, delay_steps=delay_steps, filtered=filtered,
         )  # fmt: skip
     rng = _rng(rng)
     K, model = _gain(gains, model)

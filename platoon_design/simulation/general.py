@@ -31,9 +31,12 @@ and ``control="held"``.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
-from .._checks import as_array, check_int
+from .._checks import as_array, check_int, check_type
 from ..errors import NotSupportedError
 from ..topology import Topology
 from ._drive import StepRun
@@ -116,6 +119,8 @@ def simulate_general(
     leader=None,
     headway: float = 0.0,
     feedforward: str = "none",
+    delay_steps: int = 0,
+    filtered: bool = False,
 ):
     """Simulate a platoon of general LTI vehicles under a broadcast rule, an attack and
     topology switches.
@@ -151,6 +156,15 @@ def simulate_general(
         acceleration state), as :mod:`platoon_design.safety` analyses it.
     feedforward : {"none", "predecessor", "leader"}, default "none"
         ``u_i = K q̂_i + u_{i−1}`` (``u_0 = w``) or ``u_i = K q̂_i + w`` (one input only).
+    delay_steps : int, default 0
+        Communication delay ``d`` (steps) of the feed-forward (``u_{i−1}(t − d)``,
+        ``w(t − d)``) and of the leader's state received by pinned followers ``i ≥ 2``, which
+        predict it over the delay with the model (``x̂_0(t) = A^d x_0(t − d)``); the other
+        neighbours' states are not delayed. As :mod:`platoon_design.safety._loop` states it.
+    filtered : bool, default False
+        Ploeg et al.'s CACC form: the applied input is the state of ``h u̇ = −u + K q̂ + ff``
+        (exact ZOH, ``u⁺ = a u + (1 − a)(K q̂ + ff)``, ``a = e^{−T/h}``, ``u(0) = 0``); needs
+        ``headway > 0``.
 
     Returns
     -------
@@ -181,7 +195,8 @@ def simulate_general(
     steps = _check_general(topology, gains, trigger, steps)
     plan, sequence, Kg = _general_plan(
         topology, gains, trigger, attack, steps, spacing, switch, rng,
-        leader=leader, headway=headway, feedforward=feedforward,
+        leader=leader, headway=headway, feedforward=feedforward, delay_steps=delay_steps,
+        filtered=filtered,
     )  # fmt: skip
     x0 = general_initial_state(initial_state, plan.n, plan.model.n_states)
     offsets = plan.offsets(plan.model.n_states)
@@ -192,11 +207,20 @@ def simulate_general(
     return _general_result(plan, sequence, x0, offsets, delta, run, Kg)
 
 
+@dataclass(frozen=True)
+class _FixedGain:
+    """A plain gain array with its model: :func:`simulate` on the paper's model with a delay
+    or Ploeg's filter, which only this module runs."""
+
+    K: np.ndarray
+    model: object
+
+
 def _check_general(topology, gains, trigger, steps) -> int:
     """The checks of :func:`simulate_general` before the plan; returns ``steps``."""
     from ..synthesis import GainDesign
 
-    if not isinstance(gains, GainDesign):
+    if not isinstance(gains, (GainDesign, _FixedGain)):
         raise TypeError(
             "gains must be a GainDesign for a general vehicle model (it fixes A and B), got "
             f"{type(gains).__name__}"
@@ -239,10 +263,11 @@ def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng,
         topology, K, model, trigger, gain_attack, steps, spacing, switch, "predictor",
         "every_step", **options,
     )  # fmt: skip
-    if plan.feedforward != "none" and K.shape[0] != 1:
+    if (plan.feedforward != "none" or plan.delayed_or_filtered) and K.shape[0] != 1:
         raise NotSupportedError(
-            f"feedforward={plan.feedforward!r} on a model with {K.shape[0]} inputs: the "
-            "received acceleration is one input"
+            f"feedforward={plan.feedforward!r}, delay_steps={plan.delay_steps}, "
+            f"filtered={plan.filtered} on a model with {K.shape[0]} inputs: the received "
+            "acceleration and the input filter are for one input"
         )
     Kg = K if gain_attack is None else _attacked_gain(K, gain_attack)
     return plan, sequence, Kg
@@ -263,6 +288,19 @@ class _GeneralStepper:
         nx = delta0.shape[1]
         self.x_lead = np.zeros(nx) if x_lead is None else np.array(x_lead, dtype=float)
         self._g: dict[int, np.ndarray] = {}
+        # communication delay and Ploeg's filter (the error system of platoon_design.safety):
+        # histories u(t−1..t−d), w(t−1..t−d) (row k−1 holds t−k), zero before the start
+        self.dly, self.filtered = plan.delay_steps, plan.filtered
+        if self.dly:
+            self._u_hist = np.zeros((self.dly, n))
+            self._w_hist = np.zeros(self.dly)
+            pw = [self.B[:, 0]]
+            for _ in range(self.dly - 1):
+                pw.append(self.A @ pw[-1])
+            self._pw = np.array(pw)  # A^{k−1} B, k = 1..d
+        if self.filtered:
+            self._a = math.exp(-plan.model.sampling_time / self.h)
+            self._uf = np.zeros(n)
         self.periodic = isinstance(trig, PeriodicTrigger)
         self.dynamic = isinstance(trig, DynamicTrigger)
         self.sigma = None if self.periodic else _per_vehicle(trig.sigma, n)[:, 0]
@@ -290,7 +328,9 @@ class _GeneralStepper:
         att = self._no if attacked is None else attacked
         U = -np.where(att, HX @ self.Kg.T, HX @ self.K.T)  # u_i = K_i q̂_i, q̂ = −HX
         w = 0.0 if self.acc is None else float(self.acc[t])
-        if self.ff != "none":  # the received acceleration: u_i += u_{i−1} (u_0 = w) or w
+        if self.dly or self.filtered:
+            U = self._delayed_input(U[:, 0], w)[:, None]
+        elif self.ff != "none":  # the received acceleration: u_i += u_{i−1} (u_0 = w) or w
             if self.ff == "predecessor":
                 U = np.cumsum(U, axis=0)
             U = U + w
@@ -305,20 +345,57 @@ class _GeneralStepper:
             self.x_lead = self.A @ self.x_lead
         return S[:, None], att
 
+    def _delayed_input(self, base: np.ndarray, w: float) -> np.ndarray:
+        """The applied inputs ``(N,)`` with the delayed feed-forward and the filter, from
+        ``K q̂`` (``base``) and the leader's input ``w(t)``; updates the histories."""
+        d = self.dly
+        w_d = w if d == 0 else self._w_hist[d - 1]  # w(t − d)
+        if self.ff == "leader":
+            ffv = np.full_like(base, w_d)
+        elif self.ff == "predecessor" and d > 0:  # u_{i−1}(t − d), u_0 = w
+            ffv = np.concatenate([[w_d], self._u_hist[d - 1][:-1]])
+        elif self.ff == "predecessor" and self.filtered:  # the predecessor's filter state
+            ffv = np.concatenate([[w], self._uf[:-1]])
+        else:
+            ffv = np.zeros_like(base)
+        if self.filtered:  # u is the state of h u' = −u + K q̂ + ff (exact ZOH)
+            u = self._uf.copy()
+            self._uf = self._a * self._uf + (1.0 - self._a) * (base + ffv)
+        elif self.ff == "predecessor" and d == 0:
+            u = np.cumsum(base) + w
+        else:
+            u = base + ffv
+        if d:
+            self._u_hist = np.roll(self._u_hist, 1, axis=0)
+            self._u_hist[0] = u
+            self._w_hist = np.roll(self._w_hist, 1)
+            self._w_hist[0] = w
+        return u
+
     def _hx(self, H, X: np.ndarray) -> np.ndarray:
         """``HX`` (so ``q̂ = −HX``) with the time headway: ``+ h g_i (Ĵ x̂_i)`` with
         ``g = H·[1..N]`` and ``(Ĵx)_k = x_{k+1}`` (velocity into the position row, the
         acceleration into the velocity row), ``x̂_i = x_0 + d_i + δ̂_i``."""
         HX = H @ X
-        if not self.h:
+        if not self.h and not self.dly:
             return HX
-        g = self._g.get(id(H))
-        if g is None:
+        key = id(H)
+        if key not in self._g:
             n = X.shape[0]
-            g = self._g[id(H)] = np.asarray(H @ np.arange(1.0, n + 1.0)).reshape(-1, 1)
-        shifted = np.zeros_like(X)
-        shifted[:, :-1] = X[:, 1:] + self.x_lead[None, 1:]
-        return HX + self.h * g * shifted
+            idx = np.arange(1.0, n + 1.0)
+            g = np.asarray(H @ idx).reshape(-1, 1)
+            # pins of followers i ≥ 2 are communicated: delayed by d steps, and predicted
+            comm = np.asarray(H @ np.ones(n)).reshape(-1, 1) * (idx >= 2)[:, None]
+            comm[np.abs(comm) <= 1e-15] = 0.0
+            self._g[key] = (g, comm)
+        g, comm = self._g[key]
+        if self.h:
+            shifted = np.zeros_like(X)
+            shifted[:, :-1] = X[:, 1:] + self.x_lead[None, 1:]
+            HX = HX + self.h * g * shifted
+        if self.dly:  # x̂_0 − x_0 = −Σ_k A^{k−1} B w(t − k) in the pinned term of q̂
+            HX = HX + comm * (self._w_hist @ self._pw)[None, :]
+        return HX
 
     def _violated(self, ne, nq):
         tmp = self.sigma * nq
@@ -395,16 +472,28 @@ def _from_simulate(
     leader=None,
     headway=0.0,
     feedforward="none",
+    delay_steps=0,
+    filtered=False,
 ):
-    """:func:`~platoon_design.simulation.simulate` for a model other than the paper's: the
+    """:func:`~platoon_design.simulation.simulate` for a model other than the paper's (or for
+    a delay or Ploeg's filter, which only this module runs): the
     options this module supports go to :func:`simulate_general`, the others raise."""
+    from ..model import PlatoonModel
     from ..synthesis import GainDesign
+    from ._plan import _gain
 
     if not isinstance(gains, GainDesign):
-        raise NotSupportedError(
-            "simulate with a plain gain array supports the paper's model only; for the model "
-            f"{model!r} pass the GainDesign (it fixes A and B)"
-        )
+        if model is None or model.is_paper_model:
+            gains = _FixedGain(*_gain(gains, model))
+        else:  # a plain gain for the model given: K is (inputs, states)
+            check_type("model", model, PlatoonModel)
+            K = as_array("gains", gains)
+            shape = (model.B.shape[1], model.n_states)
+            if K.size != shape[0] * shape[1]:
+                raise ValueError(
+                    f"gains must have shape {shape} for the model {model!r}, got {K.shape}"
+                )
+            gains = _FixedGain(K.reshape(shape), model)
     if model is not None and model != gains.model:
         raise ValueError(
             f"model {model} differs from the model the gains were designed for ({gains.model})"
@@ -425,4 +514,6 @@ def _from_simulate(
         leader=leader,
         headway=headway,
         feedforward=feedforward,
+        delay_steps=delay_steps,
+        filtered=filtered,
     )

@@ -138,6 +138,10 @@ class SimulationResult:
     feedforward : str
         The received acceleration added to the inputs (``"none"``, ``"predecessor"``,
         ``"leader"``).
+    delay_steps : int
+        Communication delay (steps) of the feed-forward and the leader's state.
+    filtered : bool
+        Ploeg's CACC input filter.
     """
 
     states: np.ndarray = field(repr=False)
@@ -164,6 +168,8 @@ class SimulationResult:
     leader: LeaderProfile | None = field(default=None, repr=False)
     headway: float = 0.0
     feedforward: str = "none"
+    delay_steps: int = 0
+    filtered: bool = False
 
     def __post_init__(self) -> None:
         for name in (
@@ -462,7 +468,13 @@ class SimulationResult:
 
 #: Fields added by issue 21, written only when they differ from the default (so a run of the
 #: paper's setting has the format it always had).
-_NEW_DEFAULTS = {"leader": None, "headway": 0.0, "feedforward": "none"}
+_NEW_DEFAULTS = {
+    "leader": None,
+    "headway": 0.0,
+    "feedforward": "none",
+    "delay_steps": 0,
+    "filtered": False,
+}
 
 #: The fields :meth:`SimulationResult.to_dict` writes (also for subclasses).
 _FIELDS = tuple(f.name for f in fields(SimulationResult) if f.init)

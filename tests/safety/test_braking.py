@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from platoon_design import PlatoonModel, Topology, design_gains
-from platoon_design.errors import NotSupportedError
 from platoon_design.safety import string_stability
 from platoon_design.safety._loop import build_error_system
 from platoon_design.safety.braking import BrakingTest, braking_test
@@ -130,11 +129,49 @@ def test_bad_input_names_the_argument(kwargs, error, name):
         braking_test(gd, **kwargs)
 
 
-def test_delayed_design_is_refused():
-    d = types.SimpleNamespace(
-        topology=Topology.predecessor_following(3), model=MODEL, K=[[1.0, 2.0]], delay_steps=1
+def test_delayed_filtered_lag_design_matches_the_error_system():
+    # a CACC of Ploeg's form on actuator-lag vehicles with a 0.1 s delay (1 step at T = 0.1):
+    # the options are read from the design, the gaps from simulate
+    model = PlatoonModel.actuator_lag(0.1, tau=0.5)
+    topo = Topology.predecessor_leader_following(6)
+    K = np.array([[0.5, 1.0, 0.1]])
+    design = types.SimpleNamespace(
+        topology=topo, model=model, K=K, headway=0.5, feedforward="predecessor",
+        delay_steps=1, filtered=True,
+    )  # fmt: skip
+    res = braking_test(design, n=6, horizon=60.0)
+    es = build_error_system(
+        topo.H, model.A, model.B, K, 0.1, headway=0.5, feedforward="predecessor",
+        delay_steps=1, filtered=True,
+    )  # fmt: skip
+    steps = 600
+    w = np.zeros(steps)
+    w[10:30] = -1.0
+    X = np.zeros(es.n_states)
+    E = np.empty((steps + 1, 6))
+    DV = np.empty((steps + 1, 6))
+    vel = np.arange(6) * es.n_vehicle + 1
+    for t in range(steps + 1):
+        E[t], DV[t] = es.C @ X, X[vel]
+        if t < steps:
+            X = es.A @ X + es.B[:, 0] * w[t]
+    x_lead = np.array([0.0, 20.0, 0.0])  # the leader: x_0⁺ = A x_0 + B w (its speed lags w)
+    v0 = np.empty(steps + 1)
+    for t in range(steps + 1):
+        v0[t] = x_lead[1]
+        if t < steps:
+            x_lead = model.A @ x_lead + model.B[:, 0] * w[t]
+    v = v0[:, None] + DV
+    gaps = 20.0 + 0.5 * v + E
+    np.testing.assert_allclose(res.max_spacing_error, np.abs(E).max(axis=0), atol=1e-9)
+    np.testing.assert_allclose(
+        res.compression, np.maximum((gaps[0] - gaps).max(axis=0), 0), atol=1e-9
     )
-    with pytest.raises(NotSupportedError, match="delay_steps"):
-        braking_test(d, n=3)
+    assert res.min_gap == pytest.approx(gaps.min(), abs=1e-9)
+    assert res.max_abs_u == pytest.approx(np.abs(np.diff(v, axis=0)).max() / 0.1, rel=1e-9)
+    assert res.delay_steps == 1 and res.filtered
+
+
+def test_bad_design():
     with pytest.raises(TypeError, match="design"):
         braking_test(object())
