@@ -19,10 +19,12 @@ solve, ``problem.solve``)
                                                ``solve_mare(method="sdp")`` (``riccati``,
                                                ``riccati_search``, ``mare_sdp``)
 ``mare._mare_sdp_once`` → ``lmi.solve``        ``design_gains(model=zoh, "riccati")``,
-(general model, cvxpy)                         ``solve_mare(zoh)`` (``riccati_general``,
-                                               ``mare_sdp_general``)
+(general model, cvxpy)                         ``solve_mare(zoh)``, a directed topology
+                                               (``riccati_general``, ``mare_sdp_general``,
+                                               ``riccati_directed``)
 ``_decay_lmi.DecayProbe`` (*retried*), from    ``design_gains(method="lmi")`` paper model
-``_paper_lmi`` and ``_general_design``         (``lmi``) and general model (``lmi_general``)
+``_paper_lmi`` and ``_general_design``         (``lmi``), general model (``lmi_general``),
+                                               directed topology (``lmi_directed``)
 ``triggering/sprocedure.py`` margin problem    ``design_triggering`` static and dynamic
 (own Clarabel retry)                           (``trig_static``, ``trig_dynamic``)
 ``triggering/modal/blocks._Problem.solve``     ``certify_modal`` (``certify_modal``),
@@ -191,6 +193,7 @@ def inject(mode: str, *, first: int = 1, count: int | None = None):
 
 # --------------------------------------------------------------- independent numpy checks
 T3 = Topology.bidirectional(3)
+PF3 = Topology.predecessor_following(3)
 PAPER = PlatoonModel(0.2)
 ZOH = PlatoonModel.zoh_double_integrator(0.2)
 XI = 0.98**0.5
@@ -211,12 +214,15 @@ def check_gain(d) -> None:
     spectral radius of the whole platoon (``np.kron``) below 1."""
     A, B, K, P = d.model.A, d.model.B, np.asarray(d.K), np.asarray(d.P)
     assert d.decay_rate > 0 and np.linalg.eigvalsh(0.5 * (P + P.T))[0] > 0
-    for lam in _eig_H(d.topology):
-        Acl = A - lam * B @ K
-        assert _max_eig(Acl.T @ P @ Acl - (1 - d.decay_rate) * P) <= 1e-9
+    if not d.topology.directed:
+        for lam in _eig_H(d.topology):
+            Acl = A - lam * B @ K
+            assert _max_eig(Acl.T @ P @ Acl - (1 - d.decay_rate) * P) <= 1e-9
     H = np.asarray(d.topology.H, dtype=float)
     J = np.kron(np.eye(H.shape[0]), A) - np.kron(H, B @ K)
-    assert np.abs(np.linalg.eigvals(J)).max() < 1
+    rho = np.abs(np.linalg.eigvals(J)).max()
+    # any quadratic V that decays by (1 − α) per step (directed: V = δᵀ(Π ⊗ P)δ) needs ρ² ≤ 1 − α
+    assert rho < 1 and rho**2 <= (1 - d.decay_rate) * (1 + 1e-9)
 
 
 def check_mare(model: PlatoonModel, xi: float, P: np.ndarray) -> None:
@@ -305,7 +311,7 @@ def check_kyp(res) -> None:
 def ref():
     """Fault-free references: designs, a brute-force topology optimum, a counterexample."""
     gd = design_gains(T3, xi=XI)
-    pf = design_gains(Topology.predecessor_following(3), PAPER)
+    pf = design_gains(PF3, PAPER)
     exact = search_topologies(
         4, BandwidthLimits(2), lambda_min_floor=0.1, top=1, method="exact", sdp=False
     )
@@ -355,6 +361,11 @@ CASES = {
     "lmi": (lambda ref: design_gains(T3, method="lmi"), lambda r, ref: check_gain(r)),
     "lmi_general": (
         lambda ref: design_gains(T3, ZOH, method="lmi"),
+        lambda r, ref: check_gain(r),
+    ),
+    "riccati_directed": (lambda ref: design_gains(PF3), lambda r, ref: check_gain(r)),
+    "lmi_directed": (
+        lambda ref: design_gains(PF3, method="lmi"),
         lambda r, ref: check_gain(r),
     ),
     "mare_sdp": (
