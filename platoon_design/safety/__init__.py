@@ -6,14 +6,24 @@ This stage reads designs (:class:`~platoon_design.GainDesign`) and never writes 
 from .analysis import StringStability, error_system, string_growth, string_stability
 from .braking import BrakingTest, braking_test
 from .plots import link_gains, plot_link_gains
+from .synthesis import (
+    StringStableDesign,
+    design_string_stable,
+    ploeg_minimum_headway,
+    smallest_string_stable_headway,
+)
 
 __all__ = [
     "BrakingTest",
     "StringStability",
+    "StringStableDesign",
     "braking_test",
+    "design_string_stable",
     "error_system",
     "link_gains",
+    "ploeg_minimum_headway",
     "plot_link_gains",
+    "smallest_string_stable_headway",
     "string_growth",
     "string_stability",
 ]

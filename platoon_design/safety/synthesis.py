@@ -43,6 +43,22 @@ leader term of vehicle 2 equals ``e_1 + e_2 + h(v_1 − v_2) = e_2 + h² w``; ``
 predecessor–leader-following string link-wise string stable under this policy; the search
 reports it as :class:`~platoon_design.errors.CertificateSearchError`.
 
+Ploeg et al.'s CACC, reproduced
+-------------------------------
+:func:`ploeg_minimum_headway` runs the same analysis on Ploeg et al.'s CACC: engine lag
+``τ = 0.1 s``, ``k_p = 0.2``, ``k_d = 0.7`` (also the defaults ``ploegKp``, ``ploegKd`` of SUMO's
+``MSCFModel_CC``, whose ``_ploeg`` integrates ``h u̇ = −u + k_p e + k_d ė + u_{i−1}``: the
+``filtered=True`` form with ``K = [k_p, k_d, 0]``; SUMO's default ``ploegH`` is 0.5 s), the
+predecessor's input received after ``θ``. Their analysis is in continuous time,
+``Γ(s) = (K G + e^{−θs}) / ((1 + hs)(1 + K G))``; its closed form gives the smallest
+string-stable headway ``h_min = 0.2248 s`` for ``θ = 0.02 s`` and ``0.6650 s`` for
+``θ = 0.15 s`` (bisection on a 40 000-point grid, in the tests). The sampled analysis here
+converges to it as ``T → 0``: ``0.2563 s`` (``T = 0.01``), ``0.2313 s`` (``T = 0.002``),
+``0.2283 s`` (``T = 0.001``) for ``θ = 0.02 s``; ``0.678 s`` (``T = 0.01``) for ``θ = 0.15 s``.
+The gap is ``O(T)``: the zero-order hold and the one-step feed-forward add about a sample of
+delay. (The published figure itself was not retrieved when this was written, so the comparison
+with the paper's number is left open; nothing here is tuned to any published value.)
+
 References: Ploeg, van de Wouw, Nijmeijer, "Lp string stability of cascaded systems",
 IEEE TCST 2014; Ploeg, Scheepers, van Nunen, van de Wouw, Nijmeijer, "Design and experimental
 evaluation of cooperative adaptive cruise control", IEEE ITSC 2011.
@@ -72,6 +88,7 @@ __all__ = [
     "input_bound",
     "input_link_peaks",
     "lyapunov_decay",
+    "ploeg_minimum_headway",
     "smallest_string_stable_headway",
 ]
 
@@ -748,3 +765,45 @@ def smallest_string_stable_headway(
         else:
             lo = mid
     return lo, hi
+
+
+def ploeg_minimum_headway(
+    theta: float,
+    *,
+    tau: float = 0.1,
+    kp: float = 0.2,
+    kd: float = 0.7,
+    sampling_time: float = 0.002,
+    resolution: float = 1e-3,
+) -> tuple[float, float]:
+    """Smallest string-stable headway of Ploeg et al.'s CACC by :func:`string_stability`'s sweep.
+
+    Parameters
+    ----------
+    theta : float
+        Communication delay ``θ ≥ 0`` (s), rounded to whole samples.
+    tau : float, default 0.1
+        Engine lag (s).
+    kp, kd : float, default 0.2, 0.7
+        PD gains on the spacing error and its derivative.
+    sampling_time : float, default 0.002
+        ``T`` of the sampled loop (the module docstring gives the ``O(T)`` gap to continuous
+        time).
+    resolution : float, default 1e-3
+
+    Returns
+    -------
+    (unstable, stable) : tuple of float
+        As :func:`smallest_string_stable_headway`.
+    """
+    theta = check_real("theta", theta, low=0.0)
+    model = PlatoonModel.actuator_lag(sampling_time, tau=tau)
+    d = round(theta / model.sampling_time)
+    return smallest_string_stable_headway(
+        Topology.predecessor_following(2),
+        model,
+        [check_real("kp", kp), check_real("kd", kd), 0.0],
+        delay_steps=d,
+        filtered=True,
+        resolution=resolution,
+    )

@@ -17,6 +17,7 @@ from platoon_design.safety.synthesis import (
     StringStableDesign,
     design_string_stable,
     input_bound,
+    ploeg_minimum_headway,
     smallest_string_stable_headway,
 )
 
@@ -230,6 +231,8 @@ def test_ploeg_cacc_minimum_headway_against_continuous_closed_form(T, d):
     # the gap shrinks like O(T)
     assert ref <= hi <= ref + 4 * T
     assert hi - lo <= 1e-3
+    if T == 0.002:
+        assert ploeg_minimum_headway(d * T, sampling_time=T) == (lo, hi)
 
 
 def test_bad_inputs_are_typed():
