@@ -40,8 +40,8 @@ solve, ``problem.solve``)
 
 Fault modes (:data:`MODES`): ``raise`` (``cvxpy.error.SolverError`` / a Clarabel exception),
 ``solver_error`` (status, values cleared), ``infeasible_inaccurate`` (status, values
-cleared), ``nan`` (status kept, every variable NaN) and ``perturbed`` (status kept, every
-variable ``v·(1 + 10⁻³) + 10⁻³``: a plausible but wrong point).
+cleared), ``nan`` (status kept, every variable and dual NaN) and ``perturbed`` (status kept,
+every variable and dual ``v·(1 + 10⁻³) + 10⁻³``: a plausible but wrong point).
 
 The rule checked for every (entry point, mode): the call raises
 :class:`~platoon_design.errors.SolverError` — an ``InfeasibleDesignError`` only as its
@@ -144,12 +144,13 @@ def inject(mode: str, *, first: int = 1, count: int | None = None):
         if mode == "raise":
             raise cp.error.SolverError("injected fault")
         out = run_cvxpy(problem, *args, **kwargs)
+        duals = [d for c in problem.constraints for d in c.dual_variables]
         if mode in ("solver_error", "infeasible_inaccurate"):
             problem._status = mode
-            for v in problem.variables():
+            for v in problem.variables() + duals:
                 v.save_value(None)
         elif problem.status in _SOLUTION:
-            for v in problem.variables():
+            for v in problem.variables() + duals:  # the duals too (bounds built from them)
                 if v.value is not None:
                     v.save_value(_doctor(v.value, mode))
         return out
