@@ -25,8 +25,10 @@ solve, ``problem.solve``)
 ``_decay_lmi.DecayProbe`` (*retried*), from    ``design_gains(method="lmi")`` paper model
 ``_paper_lmi`` and ``_general_design``         (``lmi``), general model (``lmi_general``),
                                                directed topology (``lmi_directed``)
-``triggering/sprocedure.py`` margin problem    ``design_triggering`` static and dynamic
-(own Clarabel retry)                           (``trig_static``, ``trig_dynamic``)
+``triggering/sprocedure.py`` margin problem    ``design_triggering`` static (aggregated and
+(own Clarabel retry)                           per-vehicle multipliers) and dynamic
+                                               (``trig_static``, ``trig_per_vehicle``,
+                                               ``trig_dynamic``)
 ``triggering/modal/blocks._Problem.solve``     ``certify_modal`` (``certify_modal``),
 (*retried*)                                    ``largest_sigma_modal`` (``largest_sigma``),
                                                ``co_design`` (``co_design``)
@@ -255,12 +257,42 @@ def _trigger_block(A, B, K, lam, P, kappa, sigma, rate) -> np.ndarray:
     return F.T @ P @ F - rate * np.block([[P, Z], [Z, Z]]) + kappa * (sigma * G.T @ G - E.T @ E)
 
 
+def _trigger_full(A, B, K, H, P, taus, sigma, rate) -> np.ndarray:
+    """The per-vehicle S-procedure matrix on the whole platoon (``np.kron``):
+    ``Fᵀ(I⊗P)F − rate·diag(I⊗P, 0) + Σ_i τ_i(σ G_iᵀG_i − E_iᵀE_i)`` with
+    ``F = [I⊗A − H⊗BK, −H⊗BK]``, ``q̂_i = G_i[δ; e]`` (row ``i`` of ``(H⊗I)(δ + e)``)."""
+    N, n = H.shape[0], A.shape[0]
+    In = np.eye(n)
+    F = np.hstack([np.kron(np.eye(N), A) - np.kron(H, B @ K), -np.kron(H, B @ K)])
+    Pb = np.kron(np.eye(N), P)
+    Z = np.zeros_like(Pb)
+    M = F.T @ Pb @ F - rate * np.block([[Pb, Z], [Z, Z]])
+    both = np.hstack([np.eye(N * n), np.eye(N * n)])
+    for i in range(N):
+        ei = np.eye(N)[i : i + 1]
+        G = np.kron(ei @ H, In) @ both
+        E = np.hstack([np.zeros((n, N * n)), np.kron(ei, In)])
+        M = M + taus[i] * (sigma * G.T @ G - E.T @ E)
+    return M
+
+
 def check_triggering(t) -> None:
-    """The aggregated S-procedure LMI at every eigenvalue of ``H`` (decay and growth), and for
-    the dynamic rule the multiplier band ``κ ∈ [ϑ, ϑ + θ(ρ − α)]``."""
+    """The aggregated S-procedure LMI at every eigenvalue of ``H`` (decay and growth), or the
+    per-vehicle one on the whole platoon, and for the dynamic rule the multiplier band
+    ``κ ∈ [ϑ, ϑ + θ(ρ − α)]``."""
     gd = t.gain_design
     A, B, K, P = gd.model.A, gd.model.B, np.asarray(gd.K), np.asarray(t.P)
     assert t.alpha > 0 and np.linalg.eigvalsh(P)[0] > 0
+    if t.multipliers == "per_vehicle":
+        H = np.asarray(gd.topology.H, dtype=float)
+        taus = np.ravel(t.multipliers_decay)
+        assert taus.min() >= 0
+        assert _max_eig(_trigger_full(A, B, K, H, P, taus, t.sigma, 1 - t.alpha)) <= 1e-12
+        if t.gamma is not None:
+            Kg, tg = t.attack.attacked_gain(K), np.ravel(t.multipliers_growth)
+            assert tg.min() >= 0
+            assert _max_eig(_trigger_full(A, B, Kg, H, P, tg, t.sigma, 1 + t.gamma)) <= 1e-12
+        return
     assert t.multipliers == "aggregated"
     kd = float(np.ravel(t.multipliers_decay)[0])
     for lam in _eig_H(gd.topology):
@@ -379,6 +411,10 @@ CASES = {
     ),
     "trig_static": (
         lambda ref: design_triggering(ref["gd"], sigma=1e-6, multipliers="aggregated"),
+        lambda r, ref: check_triggering(r),
+    ),
+    "trig_per_vehicle": (
+        lambda ref: design_triggering(ref["gd"], sigma=1e-6, multipliers="per_vehicle"),
         lambda r, ref: check_triggering(r),
     ),
     "trig_dynamic": (
@@ -502,9 +538,12 @@ def test_the_checks_reject_a_doctored_result(ref):
     P = solve_mare(None, XI, method="closed_form")
     with pytest.raises(AssertionError):
         check_mare(PAPER, XI, P * (1 + 1e-3))
-    t = design_triggering(gd, sigma=1e-6, multipliers="aggregated")
-    with pytest.raises(AssertionError):
-        check_triggering(_doctored(t, alpha=t.alpha * 1.5))
+    for mult in ("aggregated", "per_vehicle"):
+        t = design_triggering(gd, sigma=1e-6, multipliers=mult)
+        with pytest.raises(AssertionError):
+            check_triggering(_doctored(t, alpha=t.alpha * 1.5))
+        with pytest.raises(AssertionError):
+            check_triggering(_doctored(t, gamma=t.gamma * 0.5))
     c = certify_modal(T3, gd, sigma=1e-5, attack=GainAttack())
     with pytest.raises(AssertionError):
         check_modal(_doctored(c, alpha=c.alpha * 1.5))
