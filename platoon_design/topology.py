@@ -432,21 +432,27 @@ class Topology(_serial.Record):
 
     @cached_property
     def Lbar(self) -> np.ndarray:
-        """Dense Laplacian ``L̄`` with the leader as row/column 0."""
+        """Dense Laplacian ``L̄`` with the leader as row/column 0 (a
+        :class:`~platoon_design.errors.ResourceLimitError` when it would not fit)."""
+        _check_dense("Lbar", self.n + 1, 8)
         return _frozen(self.Lbar_sparse.toarray())
 
     @cached_property
     def H(self) -> np.ndarray:
-        """Dense ``H = L + D``; use :attr:`H_sparse` for large platoons."""
+        """Dense ``H = L + D``; use :attr:`H_sparse` for large platoons (a
+        :class:`~platoon_design.errors.ResourceLimitError` when it would not fit)."""
+        _check_dense("H", self.n, 8)
         return _frozen(self.H_sparse.toarray())
 
     @cached_property
     def D(self) -> np.ndarray:
         """Dense diagonal pinning matrix (pin weights)."""
+        _check_dense("D", self.n, 8)
         d = np.zeros(self.n)
-        for (i, j), w in zip(self.links, self.weights, strict=True):
-            if i == 0:
-                d[j - 1] += w
+        if self.links:  # vectorised over the links
+            ij = np.asarray(self.links, dtype=np.int64)
+            pin = ij[:, 0] == 0
+            np.add.at(d, ij[pin, 1] - 1, np.asarray(self.weights, dtype=float)[pin])
         return _frozen(np.diag(d))
 
     @cached_property
@@ -504,6 +510,7 @@ class Topology(_serial.Record):
         The eigenvalues of ``H`` are the diagonal of ``T``; used by the certificates of a
         directed topology whose ``H`` is not triangular (dense, ``O(N³)``).
         """
+        _check_dense("schur_form", self.n, 16 * 4)  # T, U, the complex copy, LAPACK work
         T, U = sla.schur(self.H.astype(complex), output="complex")
         return _frozen(T), _frozen(U)
 
@@ -511,6 +518,7 @@ class Topology(_serial.Record):
     def laplacian_eigenvalues(self) -> np.ndarray:
         """All eigenvalues of ``L̄`` (``N+1`` values, ascending, the first is 0)."""
         self._undirected_only("laplacian_eigenvalues")
+        _check_dense("laplacian_eigenvalues", self.n + 1, 8 * 2)
         return _frozen(np.sort(np.linalg.eigvalsh(self.Lbar)))
 
     @cached_property
@@ -572,6 +580,20 @@ def _memory_budget() -> int:
     """Half the memory this process may still allocate (bytes): physical memory, its own
     ``RLIMIT_AS``/``RLIMIT_DATA`` and its cgroup's limit (:mod:`platoon_design._memory`)."""
     return _memory.memory_budget()
+
+
+def _check_dense(what: str, m: int, bytes_per_entry: int) -> None:
+    """Refuse an ``m×m`` dense matrix (``bytes_per_entry`` per entry, work arrays included)
+    that would not fit, before allocating it."""
+    need = m * m * bytes_per_entry
+    budget = _memory_budget()
+    if need > budget:
+        raise _TopologySizeError(
+            f"n={m if what in ('H', 'D', 'schur_form') else m - 1} followers: the dense "
+            f"{what} ({m}×{m}) needs about {need / 2**30:.3g} GiB, more than half the available "
+            f"memory ({budget / 2**30:.3g} GiB); use the sparse H_sparse / Lbar_sparse or "
+            "lambda_min / lambda_max (no dense matrix)"
+        )
 
 
 def _check_size(name: str, n, n_links: int) -> int:
