@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from platoon_design import GainAttack, PlatoonModel, Topology, design_gains
+from platoon_design import PlatoonModel, Topology, design_gains
 from platoon_design.cli import _config_from_args, build_parser, main
 from platoon_design.codesign import OBJECTIVES, CoDesign, co_design
 from platoon_design.config.schema import CODESIGN_OBJECTIVES, SCHEMA
@@ -53,9 +53,10 @@ def test_model_and_topology_flags():
 
 
 def test_codesign_writes_json_that_from_dict_reads_back(tmp_path, capsys):
+    """Decay only (no [attack]): the CLI's design is the API's, and its JSON reads back."""
     out = tmp_path / "cd.json"
-    argv = ["codesign", "--n", "3", "--objective", "max_sigma", "--attacked-kv", "3.25"]
-    argv += ["--set", "codesign.gain=[[0.9, 1.1]]", "--codesign-steps", "100"]
+    argv = ["codesign", "--n", "3", "--objective", "max_sigma", "--codesign-steps", "50"]
+    argv += ["--set", "codesign.gain=[[0.9, 1.1]]"]
     assert main([*argv, "--output", str(out)]) == 0, capsys.readouterr().err
     table = _table(capsys.readouterr().out)
     data = json.loads(out.read_text())
@@ -64,24 +65,29 @@ def test_codesign_writes_json_that_from_dict_reads_back(tmp_path, capsys):
     ref = co_design(
         None,
         Topology.bidirectional(3),
-        attack=GainAttack(attacked_kv=3.25),
+        attack=None,
         objective="max_sigma",
         gain=[[0.9, 1.1]],
-        steps=100,
+        steps=50,
     )
-    assert back.sigma == ref.sigma and back.alpha == ref.alpha
+    assert back.sigma == ref.sigma and back.alpha == ref.alpha and back.gamma is None
     assert table["sigma"] == f"{ref.sigma:.6g}" and table["K"] == "0.9 1.1"
+    assert table["gamma"] == "None" and table["budget"] == "None"
     forged = json.loads(out.read_text())["result"]
     forged["sigma"] *= 4.0  # a threshold the certificate does not cover
     with pytest.raises(SerializationError):
         CoDesign.from_dict(forged)
 
 
-def test_codesign_decay_only_without_attack(capsys):
-    argv = ["codesign", "--n", "3", "--objective", "max_sigma", "--codesign-steps", "50"]
-    assert main([*argv, "--set", "codesign.gain=[[0.9, 1.1]]"]) == 0
+def test_codesign_under_attack_reads_back(tmp_path, capsys):
+    out = tmp_path / "cd.json"
+    argv = ["codesign", "--n", "3", "--objective", "max_sigma", "--attacked-kv", "3.25"]
+    argv += ["--set", "codesign.gain=[[0.9, 1.1]]", "--codesign-steps", "50"]
+    assert main([*argv, "--output", str(out)]) == 0, capsys.readouterr().err
     table = _table(capsys.readouterr().out)
-    assert table["gamma"] == "None" and table["budget"] == "None"
+    back = CoDesign.from_dict(json.loads(out.read_text())["result"])
+    assert back.attacked_kv == 3.25 and back.gamma is not None and back.gamma > 1.0
+    assert table["gamma"] == f"{back.gamma:.6g}" and table["budget"] == f"{back.budget:.6g}"
 
 
 def test_codesign_option_errors_name_the_key(capsys):
