@@ -35,13 +35,15 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from scipy.linalg.lapack import dpbtrf as _dpbtrf
 
 from .._checks import check_choice, check_int, check_real, check_type
 from .._choices import SEARCH_METHODS as METHODS
+from .._topology_parse import check_reachable
 from ..errors import InfeasibleLimitsError
 from ..topology import Topology
 from . import bounds as _bounds
-from ._banded import banded_extremes
+from ._banded import _definite_edge, banded_extremes
 from ._branch_bound import _BranchAndBound
 from ._heuristics import LinkSpace, LocalSearch, seeds
 from .limits import BandwidthLimits, check_search_size
@@ -154,25 +156,94 @@ def _print_progress(p: SearchProgress) -> None:
 
 
 # ----------------------------------------------------------------------------- front ends
-def _candidate(space: LinkSpace, x: np.ndarray) -> TopologyCandidate:
-    links = tuple(space.links[e] for e in np.flatnonzero(x))
-    topo = Topology(space.n, links, (1.0,) * len(links))
+def _candidate(space: LinkSpace, x: np.ndarray, known=None) -> TopologyCandidate:
+    """The topology of the link set ``x`` with both ends of its spectrum re-computed.
+
+    ``known``: ``(λ_min, λ_max)`` the search found (to :data:`_banded.SEARCH_ATOL`); beyond
+    ``N = 400`` the re-check then starts from a bracket ``±1e-10`` around them, which two
+    banded Cholesky factorisations prove before the bisection narrows it to a few ulps
+    (a wrong value falls back to the Gershgorin bracket), half the factorisations of a
+    bisection from scratch.
+    """
+    idx = np.flatnonzero(x)
+    links = tuple(space.links[e] for e in idx)  # candidate links are sorted (i, j)
     if space.n <= 400:
+        topo = Topology(space.n, links, (1.0,) * len(links))
         ev = topo.eigenvalues
         return TopologyCandidate(topo, float(ev[0]), float(ev[-1]))
+    # links the search generated: sorted, unique, in range; reachability checked here
+    # (vectorised) rather than by the O(N) Python validation of the constructor
+    check_reachable(space.n, links, False)
+    topo = Topology._trusted(space.n, links, (1.0,) * len(links))
     # both ends to a few ulps by bisection on banded Cholesky factorisations, O(N b²) a step
-    lmin, lmax = banded_extremes(space.band(x), atol=0.0, rtol=4 * np.finfo(float).eps)
+    ab = space.band(x)
+    if known is None:
+        lmin, lmax = banded_extremes(ab, atol=0.0, rtol=4 * np.finfo(float).eps)
+    else:
+        lmin, lmax = _bracketed_extremes(ab, *known)
     return TopologyCandidate(topo, lmin, lmax)
 
 
-def _candidates(space: LinkSpace, pool, deadline: float) -> list[TopologyCandidate]:
+def _is_definite(ab: np.ndarray, shift: float, *, upper: bool) -> bool:
+    """``σI − H ≻ 0`` (``upper``) or ``H − σI ≻ 0``: one banded Cholesky factorisation."""
+    M = -ab if upper else ab.copy()
+    M[0] += shift if upper else -shift
+    return _dpbtrf(M, lower=1)[1] == 0
+
+
+def _bracketed_extremes(ab: np.ndarray, lmin0: float, lmax0: float) -> tuple[float, float]:
+    """Both ends of the spectrum of ``H`` (band ``ab``) to a few ulps, starting from brackets
+    around the search's values that are proven by definiteness before they are used."""
+    rtol = 4 * np.finfo(float).eps
+    d = ab[0]
+    out = []
+    for val, upper, full in (
+        (lmin0, False, (0.0, float(d.min()))),
+        (lmax0, True, (float(d.max()), 2.0 * float(d.max()))),
+    ):
+        delta = 1e-10 * (1.0 + abs(val))
+        lo, hi = max(val - delta, 0.0), val + delta
+        # λ_min in (lo, hi) iff H − lo·I ≻ 0 and not H − hi·I ≻ 0 (mirror for λ_max)
+        if upper:
+            proven = _is_definite(ab, hi, upper=True) and not _is_definite(ab, lo, upper=True)
+        else:
+            proven = _is_definite(ab, lo, upper=False) and not _is_definite(ab, hi, upper=False)
+        if not proven:
+            lo, hi = full
+        out.append(_definite_edge(ab, lo, hi, upper=upper, atol=0.0, rtol=rtol))
+    return out[0], out[1]
+
+
+def _candidates(
+    space: LinkSpace, pool, deadline: float, known: dict | None = None
+) -> list[TopologyCandidate]:
     """Candidates of the ranked ``pool``, the first always, the others until the deadline."""
     out = []
+    known = known or {}
     for x in pool:
         if out and time.perf_counter() > deadline:
             break
-        out.append(_candidate(space, x))
+        out.append(_candidate(space, x, known.get(x.tobytes())))
     return out
+
+
+def _recheck_seconds(space: LinkSpace) -> float:
+    """Seconds to keep for the end of a search beyond ``N = 400``: the local search may overrun
+    its deadline by one evaluation of a link set (about 84 banded Cholesky factorisations,
+    two bisections) and the first candidate's re-check needs about 48 more (one is timed
+    here), plus its link tuples."""
+    if space.n <= 400:
+        return 0.0
+    ab = space.band(np.ones(space.E, dtype=bool))
+    t0 = time.perf_counter()
+    _is_definite(ab, 0.0, upper=False)
+    return 130 * (time.perf_counter() - t0) + 1e-6 * space.E
+
+
+def _sdp_seconds(n: int, limits: BandwidthLimits) -> float:
+    """Rough seconds of the SDP relaxation (about 3 s at N = 1000 with range 3, linear in
+    ``N`` and quadratic in the range)."""
+    return 3.0 * (n / 1000.0) * (min(limits.comm_range, n) / 3.0) ** 2
 
 
 def _heuristic_budget(n: int) -> float:
@@ -218,10 +289,18 @@ def _setup(n, limits, lambda_min_floor, method, time_limit):
 
 
 def _heuristic_pool(
-    space: LinkSpace, deadline: float, keep: int, prog=None, lb=0.0, kicks: bool = True
+    space: LinkSpace,
+    deadline: float,
+    keep: int,
+    prog=None,
+    lb=0.0,
+    kicks: bool = True,
+    known: dict | None = None,
 ) -> list[np.ndarray]:
     """Structured seeds repaired and improved by local search; when ``keep > 1`` also the
-    admissible one-link additions and removals of the best one (incumbents for the list)."""
+    admissible one-link additions and removals of the best one (incumbents for the list).
+
+    ``known`` (optional) receives ``x.tobytes() → (λ_min, λ_max)`` of the returned sets."""
     pool: dict[bytes, tuple[float, float, np.ndarray]] = {}
 
     def tick(current: float) -> None:
@@ -266,6 +345,8 @@ def _heuristic_pool(
         ranked = sorted(
             pool.values(), key=lambda t: (round(t[0], 9), round(t[1], 9), int(t[2].sum()))
         )
+    if known is not None:
+        known.update({t[2].tobytes(): (-t[1], t[0]) for t in ranked[:keep]})
     return [t[2] for t in ranked[:keep]]
 
 
@@ -299,8 +380,13 @@ def search_topologies(
     time_limit : float, optional
         Seconds for the search: the local search and the branch and bound look at the clock
         inside their loops and stop at it, returning their incumbents, not proven
-        (``time_limit_reached``); the ``O(N)`` set-up and the final eigenvalue re-check of
-        the returned candidates are not interrupted (about 3 s for ``N = 10⁵``).
+        (``time_limit_reached``). The limit counts from the call, set-up included: the
+        local search stops early enough for the first candidate's eigenvalue re-check
+        (its cost is timed on one banded Cholesky factorisation), later candidates are
+        re-checked only while time is left, and ``sdp="auto"`` skips the relaxation when its
+        estimate (about 3 s at ``N = 1000``, range 3) does not fit. Not interruptible: the
+        ``O(N)`` set-up and the repair of the first seed (together about 2 s at
+        ``N = 10⁵``), so a limit below them is overrun by them.
     list_time_limit : float or None, default 10
         Exact search only. The optimum is proven first (phase 1, limited only by
         ``time_limit``); completing the exact ranked list of ``top`` candidates (phase 2)
@@ -347,15 +433,21 @@ def search_topologies(
     prog = _Progress(progress, t0)
     bounds = {"structural": _bounds.structural_lower_bound(n, limits)}
     lb = bounds["structural"]
-    # incumbents from the structured constructions and local search
-    heur_deadline = min(deadline, t0 + (5.0 if method == "exact" else _heuristic_budget(n)))
+    # incumbents from the structured constructions and local search; with a time limit the
+    # search stops early enough for the first candidate's re-check (timed, not guessed)
+    reserve = 0.0 if time_limit is None else _recheck_seconds(space)
+    heur_deadline = min(
+        deadline - reserve, t0 + (5.0 if method == "exact" else _heuristic_budget(n))
+    )
     # the exact search needs incumbents, not polished ones: no iterated kicks there
+    known: dict = {}
     pool = _heuristic_pool(
-        space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact"
+        space, heur_deadline, keep=top, prog=prog, lb=lb, kicks=method != "exact", known=known
     )
     nodes, complete = space.evals, False
-    timed_out = time.perf_counter() > deadline  # the local search stopped at the deadline
-    cands: list[TopologyCandidate] = _candidates(space, pool, deadline)
+    # the local search stopped at the deadline (the re-check's reserve counts as reached)
+    timed_out = time.perf_counter() > deadline - reserve
+    cands: list[TopologyCandidate] = _candidates(space, pool, deadline - reserve, known)
     if method == "exact":
         cands, nodes, complete, timed_out, exhaustive = _exact_search(
             space,
@@ -380,8 +472,9 @@ def search_topologies(
     cands = sorted(uniq.values(), key=rank_key)
     best = cands[0].lambda_max
     proven = "exhaustive" in bounds or best <= lb + 1e-8 * (1 + best)
-    # "auto" skips the relaxation once the time limit is spent (it cannot be interrupted)
-    late = time.perf_counter() > deadline
+    # "auto" skips the relaxation when it would not end by the time limit (it cannot be
+    # interrupted)
+    late = time.perf_counter() + (0.0 if time_limit is None else _sdp_seconds(n, limits)) > deadline
     if (sdp is True) or (sdp == "auto" and not proven and not late):
         lb = _add_sdp_bound(bounds, lb, n, limits, floor, solver)
         proven = proven or best <= lb + 1e-8 * (1 + best)
