@@ -48,9 +48,10 @@ every variable and dual ``v·(1 + 10⁻³) + 10⁻³``: a plausible but wrong po
 The rule checked for every (entry point, mode): the call raises
 :class:`~platoon_design.errors.SolverError` — an ``InfeasibleDesignError`` only as its
 :class:`~platoon_design.errors.CertificateSearchError` subclass — or returns a result that an
-independent numpy check *written in this module* accepts (a Lyapunov inequality at every
-eigenvalue of ``H``, a Riccati residual, a KYP matrix and a frequency sweep, a brute-force
-optimum, or a simulated counterexample). Each check is shown to reject a doctored result
+independent numpy check *written in this module* accepts (a Lyapunov or S-procedure
+inequality at every eigenvalue of ``H`` or on the whole platoon, a Riccati residual and a
+fixed-point iteration, the dwell graph's edge inequalities with the maps rebuilt here, a KYP
+matrix and a frequency sweep, or a brute-force optimum). Each check is shown to reject a doctored result
 (``test_the_checks_reject_a_doctored_result``), so none of them can pass vacuously.
 
 Measured on 2026-12-24 before the fixes of this commit: ``string_stability`` with a perturbed
@@ -70,6 +71,7 @@ import clarabel
 import cvxpy as cp
 import numpy as np
 import pytest
+import scipy.linalg
 
 from platoon_design import (
     BandwidthLimits,
@@ -342,18 +344,16 @@ def check_kyp(res) -> None:
 
 @pytest.fixture(scope="module")
 def ref():
-    """Fault-free references: designs, a brute-force topology optimum, a counterexample."""
+    """Fault-free references: designs, a brute-force topology optimum, the lifted σ."""
     gd = design_gains(T3, xi=XI)
     pf = design_gains(PF3, PAPER)
     exact = search_topologies(
         4, BandwidthLimits(2), lambda_min_floor=0.1, top=1, method="exact", sdp=False
     )
-    tol = attack_tolerance(gd, attack=DwellTime(2, 10))
     return {
         "gd": gd,
         "pf": pf,
         "lambda_max_opt": float(exact.candidates[0].lambda_max),
-        "falsified": tol.falsified_budget,
         "lifted": lifted_sigma_limit(T3, gd, rtol=0.2),
     }
 
@@ -371,9 +371,38 @@ def _check_search(s, ref) -> None:
 
 
 def _check_tolerance(r, ref) -> None:
-    # the certified budget never exceeds what a simulated worst case falsifies
-    if r.certified_budget is not None and ref["falsified"] is not None:
-        assert r.certified_budget < ref["falsified"]
+    """The dwell certificate of the certified class, edge by edge, with the block maps rebuilt
+    here (``S = A − λBK``, ``G = A − λBK_g`` at every distinct eigenvalue of ``H``):
+    ``λ_max(MᵀP_dst M, P_src) ≤ c_e < 1`` for each edge map ``M`` of a class containing the
+    certified one; the budget ``a/(a + g)``."""
+    if r.certified_budget is None:
+        assert r.status != "certified"
+        return
+    gd = ref["gd"]
+    A, B, K = gd.model.A, gd.model.B, np.asarray(gd.K)
+    Kg = K.copy()
+    Kg[0, 1] = r.attacked_kv
+    a, g = r.certified_class["max_attack"], r.certified_class["min_gap"]
+    assert r.certified_budget == pytest.approx(a / (a + g), rel=1e-12)
+    # a block's certificate of D(a', g') with a' >= a, g' <= g covers D(a, g) (more words)
+    certs = [
+        c
+        for c in r.certificates
+        if c.klass.get("max_attack", -1) >= a and c.klass.get("min_gap", math.inf) <= g
+    ]
+    lam = np.unique(np.round(_eig_H(gd.topology), 9))
+    assert set(lam) <= {round(c.eigenvalue, 9) for c in certs}  # every mode covered
+    for c in certs:
+        assert c.method == "modal" and float(np.max(c.sigma)) == 0.0
+        S, G = A - c.eigenvalue * B @ K, A - c.eigenvalue * B @ Kg
+        np.testing.assert_allclose(c.S, S, atol=1e-12)
+        np.testing.assert_allclose(c.G, G, atol=1e-12)
+        P = np.asarray(c.P)
+        assert np.linalg.eigvalsh(P)[:, 0].min() > 0
+        for (src, dst, kind, length, _launch), factor in zip(c.edges, c.factors, strict=True):
+            M = np.linalg.matrix_power(S if kind == "S" else G, length)
+            mu = scipy.linalg.eigh(M.T @ P[dst] @ M, P[src], eigvals_only=True)[-1]
+            assert factor < 1 and mu <= factor * (1 + 1e-9)
 
 
 def _check_lifted(sigma, ref) -> None:
@@ -553,6 +582,13 @@ def test_the_checks_reject_a_doctored_result(ref):
     bad = _doctored(s.certificate, gamma=s.certificate.gamma * 0.99)
     with pytest.raises(AssertionError):
         check_kyp(_doctored(s, certificate=bad))
+    r = attack_tolerance(gd, attack=DwellTime(2, 10))
+    c0 = r.certificates[0]
+    with pytest.raises(AssertionError):
+        _check_tolerance(_doctored(r, certified_budget=0.7), ref)
+    with pytest.raises(AssertionError):
+        bad = _doctored(c0, P=np.asarray(c0.P) * np.array([1.0, 1.0, 1.2])[:, None, None])
+        _check_tolerance(_doctored(r, certificates=(bad, *r.certificates[1:])), ref)
     r = sdp_relaxation(4, BandwidthLimits(2), lambda_min_floor=0.1)
     with pytest.raises(AssertionError):
         _check_relaxation(_doctored(r, certified=ref["lambda_max_opt"] * 1.01), ref)
