@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import _serial
 from .._checks import check_choice, check_int, check_real
+from ..errors import NotSupportedError
 from ..simulation.leader import LeaderProfile
 from ..simulation.result import consensus_times
 
@@ -53,6 +54,8 @@ class BrakingTest(_serial.Record):
         Communication delay (steps).
     filtered : bool
         Ploeg's CACC input filter.
+    engine : str
+        ``"simulate"`` or ``"sumo"``.
     decel, duration, start, speed, spacing : float
         The manoeuvre (m/s², s, s), the initial speed (m/s) and the standstill spacing (m).
     sampling_time, horizon : float
@@ -92,6 +95,7 @@ class BrakingTest(_serial.Record):
     tol: float = 0.1
     delay_steps: int = 0
     filtered: bool = False
+    engine: str = "simulate"
 
     def __post_init__(self) -> None:
         for name in ("K", "compression", "max_spacing_error"):
@@ -119,7 +123,8 @@ class BrakingTest(_serial.Record):
             f"BrakingTest(n={self.n}, brake {self.decel:g} m/s² for {self.duration:g} s from "
             f"{self.speed:g} m/s, headway={self.headway:g} s, feedforward={self.feedforward!r}"
             f"{f', delay {self.delay_steps} steps' if self.delay_steps else ''}"
-            f"{', filtered' if self.filtered else ''}: "
+            f"{', filtered' if self.filtered else ''}"
+            f"{', in SUMO' if self.engine == 'sumo' else ''}: "
             f"max compression {self.max_compression:.3f} m (gap {self.worst_vehicle}), "
             f"min gap {self.min_gap:.3f} m, max|u| {self.max_abs_u:.3g} m/s², "
             f"settling to {self.tol:g} m {settle})"
@@ -157,6 +162,8 @@ def braking_test(
     horizon: float = 300.0,
     tol: float = 0.1,
     trigger=None,
+    engine: str = "simulate",
+    model_lag: float | None = None,
 ) -> BrakingTest:
     """The leader brakes; measure the gaps of the string in the time domain.
 
@@ -188,6 +195,13 @@ def braking_test(
         Settling tolerance on the spacing errors (m).
     trigger : broadcast rule, optional
         Default :class:`~platoon_design.simulation.PeriodicTrigger` (every step).
+    engine : {"simulate", "sumo"}, default "simulate"
+        The toolbox's simulator, or SUMO (:func:`~platoon_design.sumo.simulate_sumo`: SUMO's
+        vehicles, the leader commanded its braking; gaps still between reference points,
+        SUMO's bumper gaps are these minus the vehicle length). SUMO runs double-integrator
+        designs without delay or filter.
+    model_lag : float, optional
+        SUMO only: the engine lag of fidelity (b) (``None``: fidelity (a), no lag).
 
     Returns
     -------
@@ -235,9 +249,8 @@ def braking_test(
     x0 = np.zeros((n + 1, model.n_states))
     x0[:, 0] = -(spacing + h * speed) * np.arange(n + 1)
     x0[:, 1] = speed
-    res = simulate(
-        topo,
-        K,
+    engine = check_choice("engine", engine, ("simulate", "sumo"))
+    common = dict(
         trigger=PeriodicTrigger() if trigger is None else trigger,
         steps=steps,
         initial_state=x0 if model.n_states > 2 else x0[:, :2],
@@ -246,10 +259,22 @@ def braking_test(
         leader=LeaderProfile.braking(decel=decel, duration=duration, start=start),
         headway=h,
         feedforward=ff,
-        delay_steps=delay,
-        filtered=filtered,
     )
-    gaps = res.gaps
+    if engine == "sumo":
+        if delay or filtered:
+            raise NotSupportedError(
+                f"engine='sumo' with delay_steps={delay}, filtered={bool(filtered)}: the SUMO "
+                "bridge runs neither; use engine='simulate'"
+            )
+        from ..sumo import simulate_sumo
+
+        res = simulate_sumo(K, topology=topo, model_lag=model_lag, **common)
+    else:
+        if model_lag is not None:
+            raise ValueError("model_lag is for engine='sumo' only")
+        res = simulate(topo, K, delay_steps=delay, filtered=filtered, **common)
+    p = res.states[:, :, 0]
+    gaps = p[:, :-1] - p[:, 1:]  # reference points, whatever the engine
     errors = np.abs(res.policy_spacing_errors)
     v = res.states[:, 1:, 1]
     k0 = min(steps, math.floor(start / T))
@@ -274,4 +299,5 @@ def braking_test(
         tol=tol,
         delay_steps=delay,
         filtered=bool(filtered),
+        engine=engine,
     )

@@ -126,10 +126,14 @@ class StepRun:
             write_state(delta[t + 1])
         return delta
 
-    def replace_state(self, delta: np.ndarray) -> None:
+    def replace_state(self, delta: np.ndarray, v0: float | None = None) -> None:
         """Replace the propagated ``δ`` ``(N, 2)`` by a plant's: the estimates ``δ̂ = δ + e``
-        stay those of the hold, so ``e`` absorbs the difference."""
+        stay those of the hold, so ``e`` absorbs the difference. ``v0``: the plant's leader
+        speed (used by the time headway and the zoh hold), when given."""
         st = self.stepper
+        if v0 is not None:
+            st.v0[:] = v0
+            st.Tv0 = st.T * st.v0
         st.Ep[:, 0] += st.Dp[:, 0] - delta[:, 0]
         st.Ev[:, 0] += st.Dv[:, 0] - delta[:, 1]
         st.Dp[:, 0] = delta[:, 0]

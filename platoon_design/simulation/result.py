@@ -209,8 +209,9 @@ class SimulationResult:
 
     @property
     def gaps(self) -> np.ndarray:
-        """Bumper-to-bumper reference gaps ``p_{i−1} − p_i`` from the absolute positions,
-        shape (steps+1, N) (column ``i`` the gap in front of follower ``i+1``)."""
+        """Gaps ``p_{i−1} − p_i`` between the vehicles' reference points, from the absolute
+        positions, shape (steps+1, N) (column ``i`` the gap in front of follower ``i+1``;
+        a :class:`~platoon_design.sumo.SumoResult` has SUMO's bumper-to-bumper gaps here)."""
         p = self.states[:, :, 0]
         return p[:, :-1] - p[:, 1:]
 
@@ -223,7 +224,8 @@ class SimulationResult:
     def policy_spacing_errors(self) -> np.ndarray:
         """Spacing errors of the policy, ``p_{i−1} − p_i − d − h v_i``, shape (steps+1, N)
         (with ``h = 0`` the errors of the constant-distance policy)."""
-        gaps = self.gaps
+        p = self.states[:, :, 0]  # reference points (a subclass's gaps may be bumper gaps)
+        gaps = p[:, :-1] - p[:, 1:]
         if self.headway == 0.0:
             return gaps - self.spacing
         return gaps - self.spacing - self.headway * self.states[:, 1:, 1]

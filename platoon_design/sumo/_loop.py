@@ -49,6 +49,10 @@ def _prepare(
     hold,
     control,
     rng,
+    *,
+    leader=None,
+    headway=0.0,
+    feedforward="none",
 ):
     """Validate like :func:`simulate`; returns ``(plan, x0, sequence)``."""
     gains = getattr(design, "gain_design", design)
@@ -80,7 +84,10 @@ def _prepare(
         "the trajectories of one SUMO run",
     )
     sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
-    plan = _plan(topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control)
+    plan = _plan(
+        topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control,
+        leader=leader, headway=headway, feedforward=feedforward,
+    )  # fmt: skip
     x0 = _initial(initial_state, plan.n)[0]
     return plan, x0, sequence
 
@@ -97,16 +104,23 @@ def _closed_loop(plan, x0: np.ndarray, sequence, plant, *, deadline: float | Non
         plan, X[0, 1:] - X[0, 0] - offsets, X[0, 0, 1], plan.attack_mask(sequence)
     )
     U = np.empty((steps, n))
-    u_all = np.zeros(n + 1)  # the leader (row 0) is commanded a = 0
+    u_all = np.zeros(n + 1)  # the leader (row 0) is commanded its manoeuvre (default a = 0)
+    acc = plan.leader_acc
+    v0 = None
     done = 0
     for t in range(steps):
         run.step(t)
         U[t] = run.u
         u_all[1:] = U[t]
+        if acc is not None:
+            u_all[0] = acc[t]
         X[t + 1] = plant.advance(u_all)
         done = t + 1
-        # the plant's state replaces the step function's own propagation
-        run.replace_state(X[t + 1, 1:] - X[t + 1, 0] - offsets)
+        # the plant's state replaces the step function's own propagation (and, when the
+        # leader manoeuvres or the spacing has a headway, the leader's speed)
+        if not plan.standard:
+            v0 = X[t + 1, 0, 1]
+        run.replace_state(X[t + 1, 1:] - X[t + 1, 0] - offsets, v0)
         if plant.stop:
             break
         if deadline is not None and t % 64 == 63 and time.perf_counter() > deadline:

@@ -273,6 +273,9 @@ def simulate_sumo(
     output_dir=None,
     fcd: bool = False,
     time_limit: float | None = 120.0,
+    leader=None,
+    headway: float = 0.0,
+    feedforward: str = "none",
 ) -> SumoResult:
     """Run a design in SUMO (``libsumo``, headless) and return what SUMO's vehicles did.
 
@@ -340,6 +343,13 @@ def simulate_sumo(
         (:class:`~platoon_design.errors.ResourceLimitError` naming ``steps`` or ``N``) when SUMO's estimated time exceeds it (SUMO inserts the
         vehicles of one lane in ``O(N²)``), stopped with a :class:`SumoError`
         (``cause="time limit"``) when the run takes longer after all; ``None``: no limit.
+    leader : LeaderProfile, optional
+        The leader's manoeuvre: its acceleration is commanded to SUMO each step (through
+        the engine model with fidelity (b)); default: constant speed (``a = 0``).
+    headway, feedforward
+        Time headway and feed-forward of the controller, as for
+        :func:`~platoon_design.simulation.simulate` (the headway term and the zoh hold use
+        SUMO's leader speed).
 
     Returns
     -------
@@ -379,7 +389,7 @@ def simulate_sumo(
     """
     plan, x0, sequence = _prepare(
         design, topology, model, trigger, attack, switch, steps, initial_state, spacing, hold,
-        control, rng,
+        control, rng, leader=leader, headway=headway, feedforward=feedforward,
     )  # fmt: skip
     T = plan.model.sampling_time
     model_lag, max_accel, max_decel, vehicle_length, emergency_decel = _check_options(
@@ -447,6 +457,9 @@ def run_reference(
     rng=None,
     vehicle_length: float = 4.0,
     emergency_decel: float = 9.0,
+    leader=None,
+    headway: float = 0.0,
+    feedforward: str = "none",
 ) -> SumoResult:
     """The same closed loop with a numpy plant instead of SUMO (the reference SUMO is checked against).
 
@@ -463,7 +476,7 @@ def run_reference(
         Engine lag ``τ`` (s) of the ``"zoh"`` plant.
     max_accel, max_decel : float, optional
         Engine limits of the ``"zoh"`` plant.
-    vehicle_length, emergency_decel : float
+    vehicle_length, emergency_decel, leader, headway, feedforward
         As for :func:`simulate_sumo`.
 
     Returns
@@ -487,7 +500,7 @@ def run_reference(
         raise ValueError(f"plant must be 'zoh' or 'model', got {plant!r}")
     plan, x0, sequence = _prepare(
         design, topology, model, trigger, attack, switch, steps, initial_state, spacing, hold,
-        control, rng,
+        control, rng, leader=leader, headway=headway, feedforward=feedforward,
     )  # fmt: skip
     model_lag = check_real("model_lag", model_lag, low=0.0)
     ma = math.inf if max_accel is None else check_real("max_accel", max_accel, low=0.0)

@@ -121,6 +121,10 @@ def test_resized_family_and_json():
         ({"feedforward": "ahead"}, ValueError, "feedforward"),
         ({"horizon": 0.0}, ValueError, "horizon"),
         ({"tol": 0.0}, ValueError, "tol"),
+        ({"engine": "carla"}, ValueError, "engine"),
+        ({"model_lag": 0.5}, ValueError, "model_lag"),
+        ({"delay_steps": -1}, ValueError, "delay_steps"),
+        ({"filtered": 1}, TypeError, "filtered"),
     ],
 )
 def test_bad_input_names_the_argument(kwargs, error, name):
