@@ -24,7 +24,8 @@ Conventions
 
 from __future__ import annotations
 
-from .budget import AttackBudget, DwellTime, StepBudget
+from .budget import AttackBudget, StepBudget
+from .dwell import DwellTime
 from .gain import GainAttack
 from .sequence import AttackSequence
 

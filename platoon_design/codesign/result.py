@@ -132,9 +132,9 @@ class CoDesign:
         SerializationError
             ``data`` is not a mapping, misses a key or holds a value of the wrong kind (the
             message names it), or a certificate the numpy re-check of
-            :func:`platoon_design._recheck.co_design` refuses.
+            :func:`platoon_design.codesign._recheck.co_design` refuses.
         """
-        from .. import _recheck
+        from . import _recheck
 
         if not isinstance(data, Mapping):
             raise SerializationError(

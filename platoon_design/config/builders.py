@@ -158,7 +158,7 @@ class _Builders:
         self.topology()  # validate the topology section with its own messages first
         self.model()
         with _building("design", self.source, api=True):
-            return _design_cached(self.canonical("model", "topology", "design"))
+            return _design_cached(type(self), self.canonical("model", "topology", "design"))
 
     def _design_size_mismatch(self, gd: GainDesign, n: int) -> None:
         """Refuse a ``[topology]`` of another platoon size than the file's design."""
@@ -604,11 +604,13 @@ def _build_topology(spec: dict, where: str, source: str) -> Topology:
 
 
 @functools.lru_cache(maxsize=64)
-def _design_cached(key: str) -> GainDesign:
+def _design_cached(config_class, key: str) -> GainDesign:
+    """The design of the canonical sections ``key``, rebuilt as a ``config_class`` (the
+    :class:`~platoon_design.config.Config` of the caller: passed in, so that this module
+    does not import the one above it)."""
     from ..synthesis import design_gains
-    from .core import Config
 
-    cfg = Config.from_dict(json.loads(key))
+    cfg = config_class.from_dict(json.loads(key))
     return design_gains(cfg.topology(), cfg.model(), **cfg.design_options())
 
 

@@ -60,8 +60,8 @@ def task_sumo(cfg, seed: int):
         ``model_lag``, ``min_gap``, ``collisions``, ``first_collision_step``,
         ``emergency_braking``, ``max_abs_acceleration``, ``standstill_steps``.
     """
+    from .._evaluation import Evaluation, _gains_and_trigger, _simulation_metrics
     from ..config.schema import DEFAULTS, SCHEMA, _building
-    from ..sweep.tasks import Evaluation, _gains_and_trigger, _simulation_metrics
     from .run import simulate_sumo
 
     topo, gains, trigger, extra = _gains_and_trigger(cfg)

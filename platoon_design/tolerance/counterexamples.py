@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,10 +23,24 @@ from ..model import PlatoonModel
 from ..topology import Topology
 from ._loops import full_maps, power
 
-if TYPE_CHECKING:
-    from .search import Word
-
 __all__ = ["Counterexample", "Replay"]
+
+
+@dataclass(frozen=True)
+class Word:
+    """A periodic word of episodes and its period map's spectral radius (one block)."""
+
+    episodes: tuple[tuple[int, int], ...]
+    rho: float
+    block: int
+
+    @property
+    def length(self) -> int:
+        return int(sum(L + j for L, j in self.episodes))
+
+    @property
+    def growth_per_step(self) -> float:
+        return math.log(self.rho) / self.length if self.rho > 0 else -math.inf
 
 
 def period_norms(result, period: int) -> np.ndarray:

@@ -26,7 +26,6 @@ Counterexamples (:class:`Counterexample`, :class:`Replay`) live in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,6 +35,7 @@ from ._loops import power, powers, spectral_radius
 from .counterexamples import (
     Counterexample,
     Replay,
+    Word,
     _word_mask,
     dominant_initial_state,
     make_counterexample,
@@ -50,21 +50,6 @@ _COUNTEREXAMPLES = (dominant_initial_state, make_counterexample, period_map, per
 
 
 # ---------------------------------------------------------------------------- dwell search
-@dataclass(frozen=True)
-class Word:
-    """A periodic word of episodes and its period map's spectral radius (one block)."""
-
-    episodes: tuple[tuple[int, int], ...]
-    rho: float
-    block: int
-
-    @property
-    def length(self) -> int:
-        return int(sum(L + j for L, j in self.episodes))
-
-    @property
-    def growth_per_step(self) -> float:
-        return math.log(self.rho) / self.length if self.rho > 0 else -math.inf
 
 
 def _episode_maps(S: np.ndarray, G: np.ndarray, a: int, g: int, extra_gap: int):

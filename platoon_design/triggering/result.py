@@ -137,9 +137,9 @@ class TriggeringDesign:
         ------
         SerializationError
             Bad data, or a certificate the numpy re-check of
-            :func:`platoon_design._recheck.triggering_design` refuses.
+            :func:`platoon_design.triggering._recheck.triggering_design` refuses.
         """
-        from .. import _recheck
+        from . import _recheck
 
         td = _serial.from_dict(cls, data, ignore=("alpha_per_second", "gamma_per_second"))
         _recheck.triggering_design(td)
