@@ -121,3 +121,15 @@ def _gains_and_trigger(cfg: Config) -> tuple:
     else:
         trigger = cfg.trigger_rule()
     return topo, gains, trigger, extra
+
+
+def _gain_metrics(gains) -> dict:
+    """``kp``, ``kv`` (and ``k2``, ``k3``, ... for an n-state model's further entries) of a gain."""
+    K = np.atleast_2d(np.asarray(getattr(gains, "K", gains), dtype=float))
+    out = {"kp": float(K[0, 0]), "kv": float(K[0, 1])}
+    out.update({f"k{j}": float(K[0, j]) for j in range(2, K.shape[1])})
+    if K.shape[0] > 1:  # a multi-input model: every entry, row by row
+        out.update(
+            {f"K{i}{j}": float(K[i, j]) for i in range(K.shape[0]) for j in range(K.shape[1])}
+        )
+    return out

@@ -60,7 +60,7 @@ def task_sumo(cfg, seed: int):
         ``model_lag``, ``min_gap``, ``collisions``, ``first_collision_step``,
         ``emergency_braking``, ``max_abs_acceleration``, ``standstill_steps``.
     """
-    from .._evaluation import Evaluation, _gains_and_trigger, _simulation_metrics
+    from .._evaluation import Evaluation, _gain_metrics, _gains_and_trigger, _simulation_metrics
     from ..config.schema import DEFAULTS, SCHEMA, _building
     from .run import simulate_sumo
 
@@ -75,7 +75,6 @@ def task_sumo(cfg, seed: int):
     rng = np.random.default_rng(seed)
     opts = cfg.simulation_options()
     attack = cfg.attack(opts.get("steps", 500))
-    K = np.asarray(getattr(gains, "K", gains), dtype=float).reshape(1, 2)
     tol = cfg.get("simulation.consensus_tol", DEFAULTS["simulation.consensus_tol"])
     sumo_opts = cfg.section("sumo") if "sumo" in SCHEMA else {}
     x0 = cfg.initial_state(topo.n, rng)
@@ -92,8 +91,7 @@ def task_sumo(cfg, seed: int):
             **sumo_opts,
         )
     metrics = {
-        "kp": float(K[0, 0]),
-        "kv": float(K[0, 1]),
+        **_gain_metrics(gains),
         **_simulation_metrics(res, tol),
         **sumo_metrics(res),
     }

@@ -11,6 +11,7 @@ import numpy as np
 from .._checks import check_int
 from .._evaluation import (
     Evaluation,
+    _gain_metrics,
     _gains_and_trigger,
     _scalars,
     _simulation_metrics,
@@ -26,17 +27,25 @@ __all__ = ["TASKS", "Evaluation", "evaluate"]
 
 
 def _design_metrics(gd) -> dict:
-    return {
-        "kp": gd.kp,
-        "kv": gd.kv,
+    """Flat metrics of a design, for every topology and model: the extreme eigenvalues of a
+    directed ``H`` are complex, so a directed design reports the smallest and largest real
+    part (``re_lambda_min``, ``re_lambda_max``) instead of ``lambda_min``/``lambda_max``."""
+    region = gd.stability_region
+    out = {
+        **_gain_metrics(gd),
         "xi": gd.xi,
         "decay_rate": gd.decay_rate,
         "spectral_radius": gd.spectral_radius,
-        "kv_low": gd.stability_region.kv_low,
-        "kv_high": gd.stability_region.kv_high,
-        "lambda_min": gd.topology.lambda_min,
-        "lambda_max": gd.topology.lambda_max,
+        "kv_low": None if region is None else region.kv_low,
+        "kv_high": None if region is None else region.kv_high,
     }
+    topo = gd.topology
+    if topo.directed:
+        re = np.real(topo.eigenvalues)
+        out.update(directed=True, re_lambda_min=float(re.min()), re_lambda_max=float(re.max()))
+    else:
+        out.update(lambda_min=topo.lambda_min, lambda_max=topo.lambda_max)
+    return out
 
 
 def _batch_metrics(br) -> dict:
@@ -89,11 +98,10 @@ def _task_simulate(cfg: Config, seed: int) -> Evaluation:
     rng = np.random.default_rng(seed)
     opts = cfg.simulation_options()
     attack = cfg.attack(opts.get("steps", 500))
-    K = np.asarray(getattr(gains, "K", gains), dtype=float).reshape(1, 2)
     common = dict(trigger=trigger, attack=attack, rng=rng, model=cfg.model(), **opts)
     tol = cfg.get("simulation.consensus_tol", DEFAULTS["simulation.consensus_tol"])
     scenarios = cfg.get("simulation.scenarios")
-    head = {"kp": float(K[0, 0]), "kv": float(K[0, 1])}
+    head = _gain_metrics(gains)
     if scenarios is None:
         res = _simulate_one(cfg, topo, gains, common)
         metrics = _simulation_metrics(res, tol)
