@@ -85,8 +85,9 @@ def _required(budget, attack):
     return r, {"affected_fraction": r}
 
 
-def _gains(gain) -> list[np.ndarray]:
-    """One gain (1, 2) or a list of candidate gains (M, 2) / (M, 1, 2)."""
+def _gains(gain) -> np.ndarray:
+    """One gain (1, 2) or candidate gains (M, 2) / (M, 1, 2), as an ``(M, 2)`` array (the
+    list of ``(1, 2)`` gains is made after the resource check: :func:`_gain_list`)."""
     try:
         arr = np.asarray(gain, dtype=float)
     except (TypeError, ValueError):
@@ -101,6 +102,11 @@ def _gains(gain) -> list[np.ndarray]:
         raise ValueError(f"gain must have shape (1, 2) or (M, 2), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError("gain must be finite")
+    return arr
+
+
+def _gain_list(arr: np.ndarray) -> list[np.ndarray]:
+    """The candidate gains as ``(1, 2)`` arrays."""
     return [row.reshape(1, 2).copy() for row in arr]
 
 

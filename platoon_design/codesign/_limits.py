@@ -22,9 +22,9 @@ The clock
 ---------
 ``time_limit`` (seconds) counts from the call, set-up and the topology search included. The
 stages look at the clock in their loops: screening may use up to 35 % of the limit, the proxy
-simulations up to 55 %, and a certification starts only when its estimate plus the winner's
-final re-check still fits; the final re-check always runs (a design is never returned
-unchecked). When the clock runs out the best design certified so far is returned, with
+simulations up to 55 %; the first certification is always attempted, a later one only when the
+slowest certification so far (measured) plus the winner's final re-check (estimate) still
+fits; the final re-check always runs (a design is never returned unchecked). When the clock runs out the best design certified so far is returned, with
 ``CoDesign.time_limit_reached`` true (``search["time_limit_reached"]``; what was skipped is in
 ``search["time_limit"]``); when nothing is certified by then a
 :class:`~platoon_design.errors.CertificateSearchError` with ``condition="time_limit"`` is
@@ -164,6 +164,7 @@ class Clock:
         self.deadline = math.inf if time_limit is None else t_start + time_limit
         self.t_cert = certify_seconds(n)
         self.t_final = final_seconds(n)
+        self.cert_times: list[float] = []
         self.reached = False
         self.skipped: dict[str, int] = {}
 
@@ -184,11 +185,27 @@ class Clock:
             return True
         return False
 
+    def record_certification(self, seconds: float) -> None:
+        """The measured cost of a certification: later decisions use it, not the estimate."""
+        self.cert_times.append(float(seconds))
+
     def can_certify(self) -> bool:
-        """A certification and the winner's re-check still fit (estimates)."""
+        """A certification and the winner's re-check still fit: the first certification is
+        always attempted (the up-front check made sure one design fits), later ones only
+        while the slowest measured one and the re-check's estimate fit."""
+        if self.limit is None or not self.cert_times:
+            return True
+        if self.left() < max(self.cert_times) + self.t_final:
+            self.reached = True
+            return False
+        return True
+
+    def can_finish(self) -> bool:
+        """The winner's final re-check (estimate) still fits after one more cheap step (a
+        ranking simulation, a dynamic rule)."""
         if self.limit is None:
             return True
-        if self.left() < self.t_cert + self.t_final:
+        if self.left() < self.t_final:
             self.reached = True
             return False
         return True

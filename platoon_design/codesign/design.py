@@ -51,6 +51,7 @@ from ..triggering.modal.recheck import recheck_failures
 from ._inputs import (
     _check_full_attack,
     _check_kp_range,
+    _gain_list,
     _gains,
     _required,
     _scenarios,
@@ -229,15 +230,17 @@ def co_design(
     check_type("attack_sequence", attack_sequence, AttackSequence, allow_none=True)
     if objective == "max_budget" and attack is None:
         raise ValueError("objective='max_budget' needs an attack")
-    gains = None if gain is None else _gains(gain)
+    gain_arr = None if gain is None else _gains(gain)
     r_req, r_class = _required(budget, attack)
     n = _followers(topology_or_limits, n)
     x0s = _scenarios(n, steps, initial_states, seed, model)
     given = isinstance(topology_or_limits, Topology)
     estimate = check_resources(
         n=n,
-        pairs_per_topology=len(gains) if gains is not None else grid * grid,
-        pairs_arg=f"gain (M={len(gains)} candidate gains)" if gains is not None else f"grid={grid}",
+        pairs_per_topology=len(gain_arr) if gain_arr is not None else grid * grid,
+        pairs_arg=(
+            f"gain (M={len(gain_arr)} candidate gains)" if gain_arr is not None else f"grid={grid}"
+        ),
         topologies=1 if given else topologies,
         topologies_arg="a fixed topology" if given else f"topologies={topologies}",
         candidates=candidates,
@@ -247,6 +250,7 @@ def co_design(
         objective=objective,
         time_limit=time_limit,
     )
+    gains = None if gain_arr is None else _gain_list(gain_arr)
     clock = Clock(t_start, time_limit, n, steps)
     tops, top_info = _topologies(topology_or_limits, n, topologies, clock.search_limit())
     for top in tops:

@@ -92,12 +92,12 @@ def _rank(certified, tops, setup: _Setup, timings: dict, clock=None) -> tuple[li
     ranked = []
     t_dyn = 0.0
     for k, (cert, ti, K) in enumerate(certified):
-        if ranked and clock is not None and not clock.can_certify():
+        if ranked and clock is not None and not clock.can_finish():
             clock.skip("rank", len(certified) - k)
             break
         b, ct = _run(tops[ti], K, cert.sigma, setup)
         dyn, dyn_info = None, []
-        late = setup.scheme == "dynamic" and clock is not None and not clock.can_certify()
+        late = setup.scheme == "dynamic" and clock is not None and not clock.can_finish()
         if late:
             clock.skip("dynamic", 1)
         if setup.scheme == "dynamic" and cert.sigma > 0 and not late:

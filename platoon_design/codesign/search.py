@@ -188,7 +188,10 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
             bar.update()
         tried += 1
         s_star, _bl, ti, K = pool[i]
+        t_cert = time.perf_counter()
         cert, seen = _certify_one(tops[ti], K, s_star, setup, faults)
+        if clock is not None:
+            clock.record_certification(time.perf_counter() - t_cert)
         if seen is not None:
             best_budget = max(best_budget or 0.0, seen)
         if cert is not None:

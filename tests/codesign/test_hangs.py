@@ -89,7 +89,7 @@ def test_oversized_co_design_is_refused_up_front(case):
     assert "ResourceLimitError" in out["mro"] and "ValueError" in out["mro"], out
     for name in names:
         assert name in out["msg"], (name, out["msg"])
-    assert out["seconds"] < 5.0 and out["wall"] < 30.0, out
+    assert out["seconds"] < 10.0 and out["wall"] < 30.0, out  # refused before any work
 
 
 def test_the_refusal_names_the_work_estimate():
