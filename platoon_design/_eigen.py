@@ -10,11 +10,13 @@ factorisations when the band is narrow (``O(N b²)`` per step), else Lanczos.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
+from ._lazy import lazy_module
 from .errors import NotSupportedError, SolverError
+
+sla = lazy_module("scipy.linalg")  # imported on first use: start-up time (issue 23)
+spla = lazy_module("scipy.sparse.linalg")
 
 #: Bandwidth up to which the banded eigensolver is used for large N.
 _BANDED_MAX = 64

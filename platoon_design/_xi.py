@@ -12,8 +12,8 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
+from ._brent import fminbound
 from ._checks import check_choice, check_type
 from ._choices import SPECTRA as SPECTRA
 from ._closed_loop import distinct_eigenvalues
@@ -124,10 +124,8 @@ def search_xi(neg_decay: Callable[[float], float], lo: float, hi: float, *, xato
     """
     span = hi - lo
     top = max(hi - 1e-4, lo + 0.99 * span) if span > 1e-4 else lo + 0.99 * span
-    res = minimize_scalar(
-        neg_decay, bounds=(lo + 1e-9 * span, top), method="bounded", options={"xatol": xatol}
-    )
-    return float(res.x)
+    # SciPy's bounded Brent method, ported (_brent): no scipy.optimize import at start-up
+    return fminbound(neg_decay, lo + 1e-9 * span, top, xatol=xatol)
 
 
 def xi_high(model) -> float:

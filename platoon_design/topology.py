@@ -50,7 +50,6 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from . import _eigen, _memory, _serial
@@ -511,6 +510,8 @@ class Topology(_serial.Record):
         directed topology whose ``H`` is not triangular (dense, ``O(N³)``).
         """
         _check_dense("schur_form", self.n, 16 * 4)  # T, U, the complex copy, LAPACK work
+        import scipy.linalg as sla  # only here: importing it costs start-up (issue 23)
+
         T, U = sla.schur(self.H.astype(complex), output="complex")
         return _frozen(T), _frozen(U)
 
