@@ -5,6 +5,7 @@ This stage reads designs (:class:`~platoon_design.GainDesign`) and never writes 
 
 from .analysis import StringStability, error_system, string_growth, string_stability
 from .braking import BrakingTest, braking_test
+from .heterogeneous import HeterogeneousDesign, design_heterogeneous
 from .plots import link_gains, plot_link_gains
 from .synthesis import (
     StringStableDesign,
@@ -15,9 +16,11 @@ from .synthesis import (
 
 __all__ = [
     "BrakingTest",
+    "HeterogeneousDesign",
     "StringStability",
     "StringStableDesign",
     "braking_test",
+    "design_heterogeneous",
     "design_string_stable",
     "error_system",
     "link_gains",
