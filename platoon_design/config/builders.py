@@ -349,15 +349,8 @@ class _Builders:
         x = self.get("simulation.initial_state", DEFAULTS["simulation.initial_state"])
         if x == "auto":
             x = "paper" if n == 6 else "random"
-        if x == "paper":
-            if n != 6:
-                raise ConfigError(
-                    f"{self.source}: simulation.initial_state = 'paper' is for N = 6, "
-                    f"the topology has N = {n}",
-                    key="simulation.initial_state",
-                    source=self.source,
-                )
-            return paper_initial_state()
+        if x == "paper":  # the paper's six rows; for N != 6 its pattern repeated, as the API
+            return paper_initial_state(n)
         if x == "random":
             spacing = self.get("simulation.spacing", 20.0)
             return random_initial_state(n, rng, spacing=spacing)

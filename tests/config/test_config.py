@@ -215,8 +215,15 @@ def test_switches_and_initial_state():
     # auto: random for N != 6, drawn with the generator given
     x = cfg.initial_state(4, np.random.default_rng(3))
     np.testing.assert_array_equal(x, random_initial_state(4, np.random.default_rng(3)))
-    with pytest.raises(ConfigError, match=r"initial_state = 'paper' is for N = 6"):
-        Config.from_dict({"simulation": {"initial_state": "paper"}}).initial_state(5, 0)
+    # 'paper' for N != 6: the paper's pattern repeated, as paper_initial_state(n) does
+    # (issue 23); a 6-block of followers starts exactly as the paper's six
+    for n in (5, 8, 13):
+        x = Config.from_dict({"simulation": {"initial_state": "paper"}}).initial_state(n, 0)
+        np.testing.assert_array_equal(x, paper_initial_state(n))
+        six = paper_initial_state()
+        np.testing.assert_array_equal(x[1 : min(n, 6) + 1], six[1 : min(n, 6) + 1])
+        if n > 6:  # follower 7 is follower 1 moved back by 120 m, same speed
+            np.testing.assert_array_equal(x[7], six[1] - [120.0, 0.0])
 
 
 def test_gains_file_round_trip(tmp_path, paper_design):
