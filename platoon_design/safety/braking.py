@@ -27,7 +27,6 @@ import numpy as np
 
 from .. import _serial
 from .._checks import check_choice, check_int, check_real
-from ..errors import NotSupportedError
 from ..simulation.leader import LeaderProfile
 from ..simulation.result import consensus_times
 
@@ -199,7 +198,7 @@ def braking_test(
         The toolbox's simulator, or SUMO (:func:`~platoon_design.sumo.simulate_sumo`: SUMO's
         vehicles, the leader commanded its braking; gaps still between reference points,
         SUMO's bumper gaps are these minus the vehicle length). SUMO runs double-integrator
-        designs without delay or filter.
+        designs (a lag is ``model_lag``).
     model_lag : float, optional
         SUMO only: the engine lag of fidelity (b) (``None``: fidelity (a), no lag).
 
@@ -261,14 +260,11 @@ def braking_test(
         feedforward=ff,
     )
     if engine == "sumo":
-        if delay or filtered:
-            raise NotSupportedError(
-                f"engine='sumo' with delay_steps={delay}, filtered={bool(filtered)}: the SUMO "
-                "bridge runs neither; use engine='simulate'"
-            )
         from ..sumo import simulate_sumo
 
-        res = simulate_sumo(K, topology=topo, model_lag=model_lag, **common)
+        res = simulate_sumo(
+            K, topology=topo, model_lag=model_lag, delay_steps=delay, filtered=filtered, **common
+        )
     else:
         if model_lag is not None:
             raise ValueError("model_lag is for engine='sumo' only")

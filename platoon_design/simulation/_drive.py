@@ -126,11 +126,15 @@ class StepRun:
             write_state(delta[t + 1])
         return delta
 
-    def replace_state(self, delta: np.ndarray, v0: float | None = None) -> None:
+    def replace_state(self, delta: np.ndarray, v0=None) -> None:
         """Replace the propagated ``δ`` ``(N, 2)`` by a plant's: the estimates ``δ̂ = δ + e``
         stay those of the hold, so ``e`` absorbs the difference. ``v0``: the plant's leader
-        speed (used by the time headway and the zoh hold), when given."""
+        speed (used by the time headway and the zoh hold), when given; a stepper with its own
+        ``replace_state`` (the general model's) gets the leader's whole state instead."""
         st = self.stepper
+        if hasattr(st, "replace_state"):  # a stepper with its own state layout
+            st.replace_state(delta, v0)
+            return
         if v0 is not None:
             st.v0[:] = v0
             st.Tv0 = st.T * st.v0

@@ -310,6 +310,8 @@ class _GeneralStepper:
             )
             self._mu = _per_vehicle(trig.mu0, n)[:, 0]
         self._no = np.zeros((n, 1), dtype=bool)
+        self.U = np.zeros((n, self.B.shape[1]))
+        self.lag = np.zeros(1, dtype=np.int64)  # Δ* (every_step control only: 0)
 
     @property
     def mu(self) -> np.ndarray:
@@ -334,6 +336,7 @@ class _GeneralStepper:
             if self.ff == "predecessor":
                 U = np.cumsum(U, axis=0)
             U = U + w
+        self.U = U  # the applied inputs (N, m), read by StepRun.u
         BU = U @ self.B.T
         self.D = self.D @ self.A.T + BU
         self.E = self.E @ self.A.T - BU
@@ -344,6 +347,14 @@ class _GeneralStepper:
         elif self.h:
             self.x_lead = self.A @ self.x_lead
         return S[:, None], att
+
+    def replace_state(self, delta: np.ndarray, x_lead=None) -> None:
+        """Replace the propagated ``δ`` by a plant's (the estimates ``δ̂ = δ + e`` stay those
+        of the hold, so ``e`` absorbs the difference); ``x_lead``: the plant's leader state."""
+        self.E = self.E + self.D - delta
+        self.D = np.array(delta, dtype=float)
+        if x_lead is not None:
+            self.x_lead = np.array(x_lead, dtype=float)
 
     def _delayed_input(self, base: np.ndarray, w: float) -> np.ndarray:
         """The applied inputs ``(N,)`` with the delayed feed-forward and the filter, from

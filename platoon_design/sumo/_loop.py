@@ -53,6 +53,8 @@ def _prepare(
     leader=None,
     headway=0.0,
     feedforward="none",
+    delay_steps=0,
+    filtered=False,
 ):
     """Validate like :func:`simulate`; returns ``(plan, x0, sequence)``."""
     gains = getattr(design, "gain_design", design)
@@ -86,8 +88,14 @@ def _prepare(
     sequence, gain_attack = _attack_single(attack, steps, model.sampling_time, rng)
     plan = _plan(
         topology, K, model, trigger, gain_attack, steps, spacing, switch, hold, control,
-        leader=leader, headway=headway, feedforward=feedforward,
+        leader=leader, headway=headway, feedforward=feedforward, delay_steps=delay_steps,
+        filtered=filtered,
     )  # fmt: skip
+    if plan.delayed_or_filtered and plan.hold != "predictor":
+        raise NotSupportedError(
+            f"hold={plan.hold!r} with delay_steps or filtered: the delayed loop runs with the "
+            "predictor hold"
+        )
     x0 = _initial(initial_state, plan.n)[0]
     return plan, x0, sequence
 
@@ -100,9 +108,16 @@ def _closed_loop(plan, x0: np.ndarray, sequence, plant, *, deadline: float | Non
     offsets = plan.offsets()
     X = np.empty((steps + 1, n + 1, 2))
     X[0] = plant.start()
-    run = StepRun.double_integrator(
-        plan, X[0, 1:] - X[0, 0] - offsets, X[0, 0, 1], plan.attack_mask(sequence)
-    )
+    delta0 = X[0, 1:] - X[0, 0] - offsets
+    general = plan.delayed_or_filtered  # a delay or Ploeg's filter: the general model's step
+    if general:
+        from ..simulation.general import _attacked_gain, _GeneralStepper
+
+        Kg = plan.K if plan.gain_attack is None else _attacked_gain(plan.K, plan.gain_attack)
+        stepper = _GeneralStepper(plan, delta0.copy(), Kg, X[0, 0])
+        run = StepRun(plan, stepper, plan.attack_mask(sequence))
+    else:
+        run = StepRun.double_integrator(plan, delta0, X[0, 0, 1], plan.attack_mask(sequence))
     U = np.empty((steps, n))
     u_all = np.zeros(n + 1)  # the leader (row 0) is commanded its manoeuvre (default a = 0)
     acc = plan.leader_acc
@@ -118,7 +133,9 @@ def _closed_loop(plan, x0: np.ndarray, sequence, plant, *, deadline: float | Non
         done = t + 1
         # the plant's state replaces the step function's own propagation (and, when the
         # leader manoeuvres or the spacing has a headway, the leader's speed)
-        if not plan.standard:
+        if general:
+            v0 = X[t + 1, 0]  # the leader's whole state
+        elif not plan.standard:
             v0 = X[t + 1, 0, 1]
         run.replace_state(X[t + 1, 1:] - X[t + 1, 0] - offsets, v0)
         if plant.stop:

@@ -276,6 +276,8 @@ def simulate_sumo(
     leader=None,
     headway: float = 0.0,
     feedforward: str = "none",
+    delay_steps: int = 0,
+    filtered: bool = False,
 ) -> SumoResult:
     """Run a design in SUMO (``libsumo``, headless) and return what SUMO's vehicles did.
 
@@ -346,10 +348,10 @@ def simulate_sumo(
     leader : LeaderProfile, optional
         The leader's manoeuvre: its acceleration is commanded to SUMO each step (through
         the engine model with fidelity (b)); default: constant speed (``a = 0``).
-    headway, feedforward
-        Time headway and feed-forward of the controller, as for
-        :func:`~platoon_design.simulation.simulate` (the headway term and the zoh hold use
-        SUMO's leader speed).
+    headway, feedforward, delay_steps, filtered
+        Time headway, feed-forward, communication delay and Ploeg's input filter of the
+        controller, as for :func:`~platoon_design.simulation.simulate` (the headway term and
+        the zoh hold use SUMO's leader state; a delay or the filter needs the predictor hold).
 
     Returns
     -------
@@ -390,6 +392,7 @@ def simulate_sumo(
     plan, x0, sequence = _prepare(
         design, topology, model, trigger, attack, switch, steps, initial_state, spacing, hold,
         control, rng, leader=leader, headway=headway, feedforward=feedforward,
+        delay_steps=delay_steps, filtered=filtered,
     )  # fmt: skip
     T = plan.model.sampling_time
     model_lag, max_accel, max_decel, vehicle_length, emergency_decel = _check_options(
@@ -460,6 +463,8 @@ def run_reference(
     leader=None,
     headway: float = 0.0,
     feedforward: str = "none",
+    delay_steps: int = 0,
+    filtered: bool = False,
 ) -> SumoResult:
     """The same closed loop with a numpy plant instead of SUMO (the reference SUMO is checked against).
 
@@ -476,7 +481,7 @@ def run_reference(
         Engine lag ``τ`` (s) of the ``"zoh"`` plant.
     max_accel, max_decel : float, optional
         Engine limits of the ``"zoh"`` plant.
-    vehicle_length, emergency_decel, leader, headway, feedforward
+    vehicle_length, emergency_decel, leader, headway, feedforward, delay_steps, filtered
         As for :func:`simulate_sumo`.
 
     Returns
@@ -501,6 +506,7 @@ def run_reference(
     plan, x0, sequence = _prepare(
         design, topology, model, trigger, attack, switch, steps, initial_state, spacing, hold,
         control, rng, leader=leader, headway=headway, feedforward=feedforward,
+        delay_steps=delay_steps, filtered=filtered,
     )  # fmt: skip
     model_lag = check_real("model_lag", model_lag, low=0.0)
     ma = math.inf if max_accel is None else check_real("max_accel", max_accel, low=0.0)

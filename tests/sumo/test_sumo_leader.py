@@ -88,10 +88,50 @@ def test_braking_in_sumo_default_bd_design_at_n40():
     assert res.max_compression > 19.0  # the issue's 19.8 m: the gap nearly closes
 
 
-def test_sumo_refuses_a_delay():
-    d = types.SimpleNamespace(
-        topology=Topology.predecessor_following(3), model=PlatoonModel(0.2), K=CTH_K,
-        headway=0.5, feedforward="predecessor", delay_steps=1,
+@pytest.mark.parametrize(("ff", "d", "filtered"), [("predecessor", 2, False), ("leader", 1, True)])
+def test_sumo_with_a_delay_and_the_filter(ff, d, filtered):
+    n = 5
+    topo = Topology.predecessor_leader_following(n)
+    x0 = _equilibrium(n, 0.5)
+    x0[1:, 0] += np.linspace(1.0, -1.0, n)
+    kw = dict(
+        topology=topo, trigger=PeriodicTrigger(), steps=200, initial_state=x0,
+        leader=LeaderProfile.braking(), headway=0.5, feedforward=ff, delay_steps=d,
+        filtered=filtered,
     )  # fmt: skip
-    with pytest.raises(NotSupportedError, match="engine='sumo'"):
-        braking_test(d, n=3, engine="sumo")
+    K = np.array([[0.3, 1.0]])
+    sumo = simulate_sumo(K, **kw)
+    zoh = run_reference(K, plant="zoh", **kw)
+    np.testing.assert_allclose(sumo.states, zoh.states, rtol=0, atol=1e-8)
+    assert sumo.delay_steps == d and sumo.filtered == filtered
+    # the toolbox's model as plant: the loop is simulate's (periodic rule: no decisions)
+    model = run_reference(K, plant="model", **kw)
+    own = simulate(topo, K, **{k: v for k, v in kw.items() if k != "topology"})
+    np.testing.assert_allclose(model.states, own.states, rtol=0, atol=1e-9)
+    # and the delay matters
+    nodelay = run_reference(K, plant="zoh", **{**kw, "delay_steps": 0})
+    assert np.abs(nodelay.states - zoh.states).max() > 1e-3
+    with pytest.raises(NotSupportedError, match="hold"):
+        simulate_sumo(K, hold="zoh", **kw)
+
+
+@pytest.fixture(scope="module")
+def cacc_design():
+    # issue 21.3's synthesis: PF, time headway 0.5 s, predecessor feed-forward delayed 0.2 s
+    from platoon_design.safety import design_string_stable
+
+    return design_string_stable(
+        Topology.predecessor_following(10), PlatoonModel(0.2), headway=0.5,
+        feedforward="predecessor", delay_steps=1,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("engine", ["simulate", "sumo"])
+def test_designed_cacc_compresses_less_than_2m_at_n40(cacc_design, engine):
+    assert string_stability(
+        cacc_design, certify="none"
+    ).string_stable  # PF: the same links at any N
+    res = braking_test(cacc_design, n=40, engine=engine)
+    assert res.delay_steps == 1 and res.feedforward == "predecessor" and res.headway == 0.5
+    assert res.max_compression <= 2.0
+    assert res.min_gap >= 20.0 + 0.5 * 20.0 - 2.0
