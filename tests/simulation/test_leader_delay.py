@@ -1,12 +1,14 @@
 """simulate with a communication delay and Ploeg's CACC input filter: against the dense
 recursion of the string's error system (:mod:`platoon_design.safety._loop`), written out here."""
 
+import json
+
 import numpy as np
 import pytest
 
 from platoon_design import PlatoonModel, Topology
 from platoon_design.safety._loop import build_error_system
-from platoon_design.simulation import LeaderProfile, PeriodicTrigger, simulate
+from platoon_design.simulation import LeaderProfile, PeriodicTrigger, SimulationResult, simulate
 
 
 def _error_system_run(topo, model, K, w, **options):
@@ -59,6 +61,8 @@ def test_delay_and_filter_match_the_error_system(kind, family, K, h, ff, d, filt
     assert np.abs(E).max() > 1e-3  # the manoeuvre does disturb the string
     np.testing.assert_allclose(res.policy_spacing_errors, E, rtol=0, atol=1e-10)
     assert res.delay_steps == d and res.filtered == filtered
+    back = SimulationResult.from_dict(json.loads(json.dumps(res.to_dict())))
+    assert back == res and back.delay_steps == d and back.filtered == filtered
 
 
 def test_delay_changes_the_run():

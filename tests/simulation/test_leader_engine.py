@@ -43,19 +43,28 @@ CASES = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("name", "trigger", "hold", "leader", "h", "ff"), CASES)
-def test_matches_the_per_vehicle_loop(name, trigger, hold, leader, h, ff):
+HELD = [
+    ("bd", StaticTrigger(1e-3), "predictor", LeaderProfile.braking(), 0.5, "none", "held"),
+    ("pf", StaticTrigger(1e-3), "zoh", LeaderProfile.sinusoid(0.5, 6.0), 0.0, "none", "held"),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "trigger", "hold", "leader", "h", "ff", "control"),
+    [(*case, "every_step") for case in CASES] + HELD,
+)
+def test_matches_the_per_vehicle_loop(name, trigger, hold, leader, h, ff, control):
     n, steps = 5, 120
     topo = Topology.predecessor_following(n) if name == "pf" else Topology.bidirectional(n)
     x0 = _x0(n, headway=h, jitter=0.5)
     res = simulate(
         topo, K, trigger=trigger, steps=steps, initial_state=x0, hold=hold, leader=leader,
-        headway=h, feedforward=ff,
+        headway=h, feedforward=ff, control=control,
     )  # fmt: skip
     acc = None if leader is None else leader.acceleration(steps, T)
     ref = simulate_reference(
         topo, K, x0, trigger=trigger, steps=steps, T=T, hold=hold, leader_acc=acc,
-        headway=h, feedforward=ff,
+        headway=h, feedforward=ff, control=control,
     )  # fmt: skip
     np.testing.assert_array_equal(res.triggers, ref["triggers"])
     scale = np.abs(ref["states"]).max()
