@@ -399,7 +399,22 @@ def _peak(system: ErrorSystem, decay_target: float, n_freq: int) -> float:
     return top if math.isfinite(top) else 1e6
 
 
-def _search_gains(top, model, h, ff, d, filtered, decay_target, seeds, maxfev):
+def _input_estimate(s: ErrorSystem, r0: float, wbar: float, steps: int = 400) -> float:
+    """Search estimate of ``max_i sup_t |u_i|`` (truncated sums, no tail: not a certificate)."""
+    R = s.Cu.copy()
+    free = np.zeros(s.n)
+    total = np.abs(s.Du).astype(float)
+    B = s.B[:, 0]
+    for _ in range(steps):
+        free = np.maximum(free, np.linalg.norm(R, axis=1))
+        total += np.abs(R @ B)
+        R = R @ s.A
+    return float((free * r0 + total * wbar).max())
+
+
+def _search_gains(
+    top, model, h, ff, d, filtered, decay_target, seeds, maxfev, umax=None, r0=1.0, wbar=1.0
+):
     from scipy.optimize import minimize
 
     def f(k):
@@ -409,7 +424,10 @@ def _search_gains(top, model, h, ff, d, filtered, decay_target, seeds, maxfev):
             )
         except ValueError:
             return 1e6
-        return _peak(s, decay_target, 96) + 0.1 * s.spectral_radius()
+        value = _peak(s, decay_target, 96) + 0.1 * s.spectral_radius()
+        if umax is not None and value < 10.0:
+            value += 10.0 * max(0.0, _input_estimate(s, r0, wbar) / umax - 1.0)
+        return value
 
     # a coarse grid first (cheap: small strings), then Nelder–Mead from the two best points
     scored = sorted(((f(x), i) for i, x in enumerate(seeds)), key=lambda t: t[0])
@@ -552,8 +570,10 @@ def design_string_stable(
         Required certified decay rate per step ``ρ̄ < 1``. Default: the search keeps the
         spectral radius below 0.98 and the certified ``ρ̄`` is reported, not required.
     max_input : float, optional
-        Required bound on every ``|u_i|`` (m/s²) for ``‖X(0)‖ ≤ initial_radius`` and
-        ``|w| ≤ leader_accel``; a design above it is an :class:`InfeasibleDesignError`.
+        Required certified bound on every ``|u_i|`` (m/s²) for ``‖X(0)‖ ≤ initial_radius`` and
+        ``|w| ≤ leader_accel``: the search penalises gains above it, a certified design above
+        it counts as not found (a headway probe fails; with a given headway,
+        :class:`CertificateSearchError`).
     initial_radius, leader_accel : float, default 1.0
         ``r₀`` and ``w̄`` of the input bound.
     tolerance : float, default 1e-3
@@ -615,12 +635,16 @@ def design_string_stable(
     def attempt(h, seeds):
         if filtered and h <= 0.0:
             return None, seeds
-        K, _ = _search_gains(search_top, model, h, feedforward, d, filtered, target, seeds, maxfev)
+        K, _ = _search_gains(
+            search_top, model, h, feedforward, d, filtered, target, seeds, maxfev, umax, r0, wbar
+        )
         try:
             cert = _certify(
                 topology, model, K, h, feedforward, d, filtered, tolerance, rate_target, r0, wbar
             )
         except InfeasibleDesignError:
+            return None, [K, *seeds]
+        if umax is not None and not float(cert["input_bounds"].max()) <= umax:
             return None, [K, *seeds]
         return (K, cert), [K]
 
@@ -631,7 +655,8 @@ def design_string_stable(
         if found is None:
             raise CertificateSearchError(
                 f"headway: the gain search found no certified string-stable gain at "
-                f"h = {h_given:g} s ({feedforward} feed-forward, delay {d} steps); this is "
+                f"h = {h_given:g} s ({feedforward} feed-forward, delay {d} steps"
+                f"{'' if umax is None else f', max_input = {umax:g} m/s^2'}); this is "
                 "not a proof that none exists",
                 condition="string stability",
                 details={"headway": h_given},
