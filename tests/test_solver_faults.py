@@ -50,8 +50,9 @@ The rule checked for every (entry point, mode): the call raises
 :class:`~platoon_design.errors.CertificateSearchError` subclass — or returns a result that an
 independent numpy check *written in this module* accepts (a Lyapunov or S-procedure
 inequality at every eigenvalue of ``H`` or on the whole platoon, a Riccati residual and a
-fixed-point iteration, the dwell graph's edge inequalities with the maps rebuilt here, a KYP
-matrix and a frequency sweep, or a brute-force optimum). Each check is shown to reject a doctored result
+fixed-point iteration, the dwell graph's edge inequalities with the maps rebuilt here, a dense
+lifted LMI solved outside the injector, a KYP matrix and a frequency sweep, or a brute-force
+optimum). Each check is shown to reject a doctored result
 (``test_the_checks_reject_a_doctored_result``), so none of them can pass vacuously.
 
 Measured on 2026-12-24 before the fixes of this commit: ``string_stability`` with a perturbed
@@ -91,6 +92,7 @@ from platoon_design.errors import (
     CertificateSearchError,
     InfeasibleDesignError,
     SolverError,
+    SolverInaccurateWarning,
 )
 from platoon_design.mitigation.relaxation import sdp_relaxation
 from platoon_design.triggering.modal import (
@@ -130,7 +132,7 @@ def _doctor(x: np.ndarray, mode: str) -> np.ndarray:
 @contextlib.contextmanager
 def inject(mode: str, *, first: int = 1, count: int | None = None):
     """Fault solves ``first`` … (all later ones when ``count`` is None) in ``mode``."""
-    assert mode in MODES
+    assert mode in (*MODES, "inaccurate")
     inj = _Injector(mode, first, count)
     real_solve = cp.Problem.solve
     real_clarabel = clarabel.DefaultSolver
@@ -149,6 +151,10 @@ def inject(mode: str, *, first: int = 1, count: int | None = None):
             raise cp.error.SolverError("injected fault")
         out = run_cvxpy(problem, *args, **kwargs)
         duals = [d for c in problem.constraints for d in c.dual_variables]
+        if mode == "inaccurate":
+            if problem.status == "optimal":
+                problem._status = "optimal_inaccurate"
+            return out
         if mode in ("solver_error", "infeasible_inaccurate"):
             problem._status = mode
             for v in problem.variables() + duals:
@@ -177,6 +183,9 @@ def inject(mode: str, *, first: int = 1, count: int | None = None):
             if mode == "raise":
                 raise RuntimeError("injected fault")
             sol = self._solver.solve()
+            if mode == "inaccurate":
+                status = "AlmostSolved" if str(sol.status) == "Solved" else sol.status
+                return _Solution(sol, status, np.asarray(sol.x, dtype=float))
             x = np.asarray(sol.x, dtype=float)
             if mode == "solver_error":
                 return _Solution(sol, "NumericalError", x)
@@ -344,7 +353,7 @@ def check_kyp(res) -> None:
 
 @pytest.fixture(scope="module")
 def ref():
-    """Fault-free references: designs, a brute-force topology optimum, the lifted σ."""
+    """Fault-free references: designs and a brute-force topology optimum."""
     gd = design_gains(T3, xi=XI)
     pf = design_gains(PF3, PAPER)
     exact = search_topologies(
@@ -354,7 +363,6 @@ def ref():
         "gd": gd,
         "pf": pf,
         "lambda_max_opt": float(exact.candidates[0].lambda_max),
-        "lifted": lifted_sigma_limit(T3, gd, rtol=0.2),
     }
 
 
@@ -405,9 +413,40 @@ def _check_tolerance(r, ref) -> None:
             assert factor < 1 and mu <= factor * (1 + 1e-9)
 
 
+def lifted_feasible(model, K, lams, m: int, sigma: float) -> bool:
+    """The ``m``-step S-procedure written directly in the unscaled errors
+    ``z = [δ; e_0; …; e_{m−1}]`` (as ``tests/codesign/test_lifted_dense.py``), one ``P_j`` per
+    mode and multipliers ``τ_k`` shared by the modes: ``Φ_mᵀP_jΦ_m − E_δᵀP_jE_δ +
+    Σ_k τ_k(σλ_j²(Φ_k + E_k)ᵀ(Φ_k + E_k) − E_kᵀE_k) ⪯ −tI`` with ``t > 0``."""
+    A, BK = model.A, model.B @ np.asarray(K, dtype=float).reshape(1, -1)
+    dim = 2 + 2 * m
+    Ed = np.eye(2, dim)
+    E = [np.roll(Ed, 2 + 2 * k, axis=1) for k in range(m)]
+    tau = cp.Variable(m, nonneg=True)
+    t = cp.Variable()
+    cons = [cp.sum(tau) == 1, t <= 1]
+    for lam in lams:
+        Phi = [Ed]
+        for k in range(m):
+            Phi.append((A - lam * BK) @ Phi[-1] - lam * BK @ E[k])
+        P = cp.Variable((2, 2), symmetric=True)
+        M = Phi[m].T @ P @ Phi[m] - Ed.T @ P @ Ed
+        for k in range(m):
+            Q = lam * (Phi[k] + E[k])
+            M = M + tau[k] * (sigma * Q.T @ Q - E[k].T @ E[k])
+        cons += [P >> t * np.eye(2), 0.5 * (M + M.T) << -t * np.eye(dim)]
+    prob = cp.Problem(cp.Maximize(t), cons)
+    prob.solve(solver="CLARABEL")
+    return prob.status == "optimal" and t.value is not None and t.value > 0
+
+
 def _check_lifted(sigma, ref) -> None:
-    # no independent multi-step check exists here: a fault may only lose σ (bisection rtol)
-    assert 0 <= sigma <= ref["lifted"] * 1.2
+    """The σ returned is certified by the independent dense lifted LMI (checked just inside,
+    at ``0.999 σ``: the bisection's lower end may sit on the boundary)."""
+    assert sigma >= 0
+    if sigma > 0:
+        gd = ref["gd"]
+        assert lifted_feasible(gd.model, gd.K, _eig_H(T3), 2, 0.999 * sigma)
 
 
 def _check_codesign(d, ref) -> None:
@@ -582,6 +621,11 @@ def test_the_checks_reject_a_doctored_result(ref):
     bad = _doctored(s.certificate, gamma=s.certificate.gamma * 0.99)
     with pytest.raises(AssertionError):
         check_kyp(_doctored(s, certificate=bad))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SolverInaccurateWarning)
+        sigma = lifted_sigma_limit(T3, gd, rtol=0.2)
+    with pytest.raises(AssertionError):
+        _check_lifted(sigma * 1.5, ref)
     r = attack_tolerance(gd, attack=DwellTime(2, 10))
     c0 = r.certificates[0]
     with pytest.raises(AssertionError):
@@ -592,3 +636,21 @@ def test_the_checks_reject_a_doctored_result(ref):
     r = sdp_relaxation(4, BandwidthLimits(2), lambda_min_floor=0.1)
     with pytest.raises(AssertionError):
         _check_relaxation(_doctored(r, certified=ref["lambda_max_opt"] * 1.01), ref)
+
+
+def test_lifted_certifies_the_point_not_the_solver_margin(ref, monkeypatch):
+    """A solver that reports a positive margin ``t`` at a point that does not meet the lifted
+    LMI (every scalar variable set to 0.5 after a real solve) is caught by the numpy
+    re-check: ``SolverError``, not a larger σ."""
+    real = cp.Problem.solve
+
+    def lying(problem, *args, **kwargs):
+        out = real(problem, *args, **kwargs)
+        for v in problem.variables():
+            if v.shape == ():
+                v.save_value(np.array(0.5))
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", lying)
+    with pytest.raises(SolverError, match="fails the numpy re-check"):
+        lifted_sigma_limit(T3, ref["gd"], rtol=0.2)

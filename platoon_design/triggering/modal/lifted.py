@@ -56,15 +56,22 @@ def lifted_sigma_limit(
     NotSupportedError
         ``H`` is not symmetric (directed topology).
     SolverError
-        When a solve fails (an exception, a status other than a solution, non-finite values):
-        a failure is never read as "not certified" inside the bisection.
+        When a solve fails (an exception, a status other than a solution, non-finite values)
+        or a point with a positive margin fails the numpy re-check of the ``m``-step
+        decrease: a failure is never read as "not certified" inside the bisection.
+
+    Warns
+    -----
+    SolverInaccurateWarning
+        A certified ``σ`` came from an inaccurate solve (its point was re-checked).
     """
     lam = _symmetric_modes(topology, "lifted_sigma_limit")
     model = _model(model, K)
     Kv = _gain(K)
     m = check_int("steps", steps, low=1)
     solver = lmi.check_solver(solver)
-    prob, s_par, t = _lifted_problem(model, Kv, lam, m)
+    prob, s_par, t, Ps, taus, forms = _lifted_problem(model, Kv, lam, m)
+    inaccurate = []
 
     def ok(sig):
         # the margin form is feasible and bounded by construction (t → −∞): any outcome
@@ -77,7 +84,20 @@ def lifted_sigma_limit(
                 f"{solver} returned status {status!r} for {what}, whose margin form is "
                 "feasible and bounded by construction"
             )
-        return bool(t.value > _T_FEAS)
+        if not t.value > _T_FEAS:
+            return False
+        # a certified σ is re-checked with numpy: the m-step decrease form of every mode at
+        # the returned (P_j, τ) (issue 24.3: the solver's margin t alone is no proof)
+        worst = _recheck(forms, [P.value for P in Ps], taus.value, math.sqrt(sig))
+        if not worst < 0:
+            raise SolverError(
+                f"{solver} returned status {status!r} and margin t = {float(t.value):.3e} for "
+                f"{what} at sigma={sig:.6g}, but its point fails the numpy re-check (largest "
+                f"eigenvalue of the m-step decrease form {worst:.3e} >= 0)"
+            )
+        if status in lmi.INACCURATE_STATUSES:
+            inaccurate.append(sig)
+        return True
 
     one = float(mode_sigma_limit(Kv, lam, model=model).min())
     hi = 10.0 * one if sigma_hi is None else float(sigma_hi)
@@ -89,7 +109,33 @@ def lifted_sigma_limit(
     while ok(hi):
         lo, hi = hi, hi * 4
     lo, _, _ = log_bisect(ok, lo, hi, rtol)
+    if inaccurate:
+        lmi.warn_inaccurate(solver, "the lifted modal trigger LMI")
     return float(lo)
+
+
+def _recheck(forms: dict, P_values, tau_values, s: float) -> float:
+    """Largest relative eigenvalue over the modes of ``V(δ_m) − V(δ_0) + Σ_k τ_k(‖q̂_k‖² −
+    ‖ẽ_k‖²)`` (the Schur complement of the lifted LMI, in numpy, all modes at once) at
+    ``√σ = s``; ``+inf`` when a value is missing or not finite, or a ``P_j`` is not positive
+    definite."""
+    if tau_values is None or any(P is None for P in P_values):
+        return math.inf
+    tau = np.asarray(tau_values, dtype=float)
+    P = np.stack([np.asarray(v, dtype=float) for v in P_values])
+    P = 0.5 * (P + np.swapaxes(P, 1, 2))
+    if not (np.isfinite(tau).all() and tau.min() >= 0 and np.isfinite(P).all()):
+        return math.inf
+    if np.linalg.eigvalsh(P)[:, 0].min() <= 0:
+        return math.inf
+    Z = forms["Zx"] + s * forms["Zy"]  # (modes, 2, dim)
+    N = np.swapaxes(Z, 1, 2) @ P @ Z
+    N[:, :2, :2] -= P
+    Q = forms["QX"] + s * forms["QY"]  # (modes, m, 2, dim)
+    N += np.einsum("k,jkai,jkab->jib", tau, Q, Q) - np.einsum(
+        "k,kai,kab->ib", tau, *[forms["E"]] * 2
+    )
+    return lmi.rel_max_eig(0.5 * (N + np.swapaxes(N, 1, 2)))
 
 
 def _selector(k: int, dim: int) -> np.ndarray:
@@ -100,19 +146,26 @@ def _selector(k: int, dim: int) -> np.ndarray:
 
 
 def _lifted_problem(model, Kv, lam, m):
-    """The compiled lifted LMI (``√σ`` a parameter): ``(problem, √σ parameter, margin t)``."""
+    """The compiled lifted LMI (``√σ`` a parameter): ``(problem, √σ parameter, margin t, the
+    P_j, the multipliers τ, the stacked numbers of every mode for the numpy re-check)``."""
     s_par = cp.Parameter(nonneg=True, name="sqrt_sigma")
     Ps = [cp.Variable((2, 2), symmetric=True) for _ in range(lam.size)]
     taus = cp.Variable(m, nonneg=True)
     t = cp.Variable()
     cons = [t <= 1, cp.sum(taus) == 1]
+    parts = []
     for j, lj in enumerate(lam):
-        cons += _lifted_block(model, Kv, lj, m, Ps[j], taus, t, s_par)
-    return cp.Problem(cp.Maximize(t), cons), s_par, t
+        block, part = _lifted_block(model, Kv, lj, m, Ps[j], taus, t, s_par)
+        cons += block
+        parts.append(part)
+    forms = {key: np.stack([p[key] for p in parts]) for key in ("Zx", "Zy", "QX", "QY")}
+    forms["E"] = np.stack([_selector(k, 2 + 2 * m) for k in range(m)])
+    return cp.Problem(cp.Maximize(t), cons), s_par, t, Ps, taus, forms
 
 
 def _lifted_block(model, Kv, lj, m, Pj, taus, t, s_par) -> list:
-    """The two constraints of mode ``λ_j`` (``P_j ⪰ tI`` and the ``m``-step Schur complement)."""
+    """The two constraints of mode ``λ_j`` (``P_j ⪰ tI`` and the ``m``-step Schur complement)
+    and the numbers of the second's Schur complement (for :func:`_recheck`)."""
     A, B = model.A, model.B
     BK = B @ Kv
     dim = 2 + 2 * m
@@ -163,4 +216,12 @@ def _lifted_block(model, Kv, lj, m, Pj, taus, t, s_par) -> list:
         rows.append(row)
     Mbig = cp.bmat(rows)
     cons.append(0.5 * (Mbig + Mbig.T) >> 0)
-    return cons
+    # the numbers of the Schur complement, for the numpy re-check (:func:`_recheck`):
+    # Z = Zx + √σ Zy, q̂_k = (QX_k + √σ QY_k) [δ'; ẽ]
+    part = {
+        "Zx": Zx,
+        "Zy": Zy,
+        "QX": np.stack([lj * (Xs[k] @ T_) for k in range(m)]),
+        "QY": np.stack([lj * (Ys[k] + _selector(k, dim)) @ T_ for k in range(m)]),
+    }
+    return cons, part
