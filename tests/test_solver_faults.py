@@ -43,7 +43,9 @@ solve, ``problem.solve``)
 Fault modes (:data:`MODES`): ``raise`` (``cvxpy.error.SolverError`` / a Clarabel exception),
 ``solver_error`` (status, values cleared), ``infeasible_inaccurate`` (status, values
 cleared), ``nan`` (status kept, every variable and dual NaN) and ``perturbed`` (status kept,
-every variable and dual ``v·(1 + 10⁻³) + 10⁻³``: a plausible but wrong point).
+every variable and dual ``v·(1 + 10⁻³) + 10⁻³``: a plausible but wrong point); and, apart,
+``inaccurate`` (an ``optimal`` status reported as ``optimal_inaccurate``, values kept): a
+``SolverInaccurateWarning`` and a checked result.
 
 The rule checked for every (entry point, mode): the call raises
 :class:`~platoon_design.errors.SolverError` — an ``InfeasibleDesignError`` only as its
@@ -654,3 +656,20 @@ def test_lifted_certifies_the_point_not_the_solver_margin(ref, monkeypatch):
     monkeypatch.setattr(cp.Problem, "solve", lying)
     with pytest.raises(SolverError, match="fails the numpy re-check"):
         lifted_sigma_limit(T3, ref["gd"], rtol=0.2)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_an_inaccurate_solution_is_warned_about_and_checked(ref, name):
+    """Every solve ``optimal_inaccurate`` (values kept): a ``SolverInaccurateWarning`` and a
+    result the independent check accepts (or a ``SolverError``)."""
+    call, check = CASES[name]
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        with inject("inaccurate") as inj:
+            try:
+                result = call(ref)
+            except SolverError:
+                return
+    assert inj.faults >= 1
+    assert any(issubclass(w.category, SolverInaccurateWarning) for w in rec)
+    check(result, ref)
