@@ -33,7 +33,10 @@ triangular. Hence
   certified**: on a dense grid of pairs (uniform in ``τ^{−1/2}``) and frequencies, re-checked on
   construction and load. (A common KYP matrix over the pairs was tried: the ratio form
   ``|a_i| ≤ γ|a_{i−1}|`` needs an indefinite ``P`` — measured on single pairs — and the
-  vertex argument below needs ``P ⪰ 0``; left open.)
+  vertex argument below needs ``P ⪰ 0``; left open.) The spacing-error links
+  ``|e_i/e_{i−1}|`` are *not* ``≤ 1`` for heterogeneous strings (they depend on three lags;
+  measured on 1000 sampled 20-follower strings with the searched gain at ``h = 0.6`` s: up to
+  2.41), while ``‖w → e_20‖∞ / ‖w → e_1‖∞ ≤ 0.35`` on the same strings.
 
 Why the decay certificate holds on the whole interval
 -----------------------------------------------------
