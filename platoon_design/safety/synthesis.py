@@ -10,8 +10,15 @@ from JSON, so a forged file is refused):
 * **decay**: a Lyapunov matrix ``P ≻ 0`` with ``AᵀPA − ρ̄²P ≺ 0`` for the error system
   ``X⁺ = AX + Bw`` of the string, so every error state decays at least like ``ρ̄ᵗ``
   (``‖X(t)‖_P ≤ ρ̄ᵗ ‖X(0)‖_P`` for ``w = 0``);
-* **string stability**: the KYP certificate of the worst link, ``|T_i| ≤ γ |T_{i−1}|`` at every
-  frequency with ``γ ≤ 1 + tolerance`` (:func:`~platoon_design.safety.string_stability`);
+* **string stability**: the sweep of the spacing links ``|T_i/T_{i−1}|`` (``i ≥ 2``) of
+  :func:`~platoon_design.safety.string_stability` is ``≤ 1 + tolerance``, and a KYP certificate
+  bounds the worst *input* link, ``|U_j| ≤ γ |U_{j−1}|`` at every frequency (``U_0 = w``),
+  ``γ ≤ 1 + tolerance``. For PF the two are the same transfer: with ``e_i = F(z) u_{i−1}`` and
+  ``u_i = Γ(z) u_{i−1}`` for every follower, ``T_i/T_{i−1} = U_{i−1}/U_{i−2} = Γ``. The
+  spacing link itself is not certified by KYP here: with feed-forward, ``T_1`` and ``T_2``
+  both vanish at ``z = 1`` and the strict KYP LMI of their ratio has no solution (Clarabel
+  also fails on it once the common zero is factored out, ``B → (I − A)⁻¹B``); the input
+  link, ``U_0 = w``, is a bounded-real certificate with no such degeneracy;
 * **input bound**: for ``‖X(0)‖₂ ≤ r₀`` (initial error, in the coordinates of
   :func:`~platoon_design.safety.error_system`) and a leader acceleration ``|w(t)| ≤ w̄``, every
   follower's input obeys, for all ``t ≥ 0``,
