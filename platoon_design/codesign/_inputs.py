@@ -110,7 +110,7 @@ def _gain_list(arr: np.ndarray) -> list[np.ndarray]:
     return [row.reshape(1, 2).copy() for row in arr]
 
 
-def _topologies(topology_or_limits, n, count, time_limit=None):
+def _topologies(topology_or_limits, n, count, time_limit=None, progress=False):
     from ..mitigation import BandwidthLimits, search_topologies
 
     if isinstance(topology_or_limits, Topology):
@@ -123,7 +123,9 @@ def _topologies(topology_or_limits, n, count, time_limit=None):
         if n is None:
             raise ValueError("n (number of followers) is required with BandwidthLimits")
         # InfeasibleLimitsError if none
-        res = search_topologies(n, topology_or_limits, top=count, time_limit=time_limit)
+        res = search_topologies(
+            n, topology_or_limits, top=count, time_limit=time_limit, progress=progress or None
+        )
         tops = [c.topology for c in res.candidates[:count]]
         return tops, {
             "given": False,

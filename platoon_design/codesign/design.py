@@ -164,7 +164,7 @@ def co_design(
         call whose estimated work exceeds 600 s is refused up front.
     progress : bool, default False
         Show a progress bar per stage (screen, simulate, certify) on stderr (tqdm when
-        installed, else a line per second).
+        installed, else a line per second), and the topology search's progress lines.
 
     Returns
     -------
@@ -252,7 +252,9 @@ def co_design(
     )
     gains = None if gain_arr is None else _gain_list(gain_arr)
     clock = Clock(t_start, time_limit, n, steps)
-    tops, top_info = _topologies(topology_or_limits, n, topologies, clock.search_limit())
+    tops, top_info = _topologies(
+        topology_or_limits, n, topologies, clock.search_limit(), progress=progress
+    )
     for top in tops:
         _symmetric_modes(top, "co_design")
     _check_full_attack(attack, n)
