@@ -263,8 +263,11 @@ def _run_reproduce(args: argparse.Namespace) -> int:
         figures = args.figures if part == "simulation" else None
         if figures:
             pathlib.Path(figures).mkdir(parents=True, exist_ok=True)
+        print(f"[{i + 1}/{len(parts)}] {paper.TITLES[part]} ...", file=sys.stderr, flush=True)
         tables[part] = paper.part_rows(part, output_dir=figures)
         print(paper.format_table(tables[part], title=paper.TITLES[part]))
+    print()
+    print(paper.summary(tables))
     if args.figures and "simulation" in parts:
         print(f"\nfigures saved in {args.figures}")
     if args.output:

@@ -30,7 +30,7 @@ from __future__ import annotations
 import pathlib
 
 from .gains import design_rows
-from .rows import format_table, markdown_table
+from .rows import format_table, markdown_table, summary
 from .simulation import simulation_rows
 from .tolerance import tolerance_rows
 from .triggering import triggering_rows
@@ -46,6 +46,7 @@ __all__ = [
     "part_rows",
     "published",
     "simulation_rows",
+    "summary",
     "tolerance_rows",
     "triggering_rows",
 ]
@@ -113,5 +114,7 @@ def main(output_dir) -> dict[str, list[dict]]:
             print()
         tables[part] = part_rows(part, output_dir=out)
         print(format_table(tables[part], title=TITLES[part]))
+    print()
+    print(summary(tables))
     print(f"\nfigures saved in {out}")
     return tables

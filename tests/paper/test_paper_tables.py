@@ -91,3 +91,28 @@ def test_part_rows_rejects_an_unknown_part():
     with pytest.raises(ValueError, match="part must be one of 'design', 'triggering'"):
         paper.part_rows("tables")
     assert paper.PARTS == tuple(paper.TITLES)
+
+
+def test_tables_fit_a_screen_and_the_summary_counts_every_row():
+    """No printed line is wider than 100 characters; the summary's counts add up to the rows
+    and every status is classified (issue 23: lines reached 885 characters)."""
+    import re
+
+    tables = {p: paper.part_rows(p) for p in ("design", "triggering")}
+    for part, rows in tables.items():
+        text = paper.format_table(rows, title=paper.TITLES[part])
+        assert max(len(line) for line in text.splitlines()) <= 100
+        for r in rows:  # nothing is cut: every word of every cell is printed
+            for word in str(r["why"]).split():
+                assert word in text
+    text = paper.summary(tables)
+    assert max(len(line) for line in text.splitlines()) <= 100
+    from platoon_design.paper.rows import status_class
+
+    assert all(status_class(r["status"]) != "other" for rows in tables.values() for r in rows)
+    flat = " ".join(text.split())
+    for part, rows in tables.items():
+        counted = sum(
+            int(k) for k in re.findall(r" (\d+)[),]", flat.split(f"{part}:")[1].split(":")[0])
+        )
+        assert counted == len(rows), (part, counted, len(rows))
