@@ -222,6 +222,13 @@ class HeterogeneousDesign(_serial.Record):
         """Numpy re-check of the decay certificate on every segment and of the link peaks on
         the pair grid; returns the decay margin (``> 0``)."""
         T, h, d, K = self.sampling_time, self.headway, self.delay_steps, self.K
+        check_real("tolerance", self.tolerance, low=0.0, high=0.05)
+        check_real("sampling_time", T, low=0.0, low_open=True)
+        if self.tau_lo < T / 3:
+            raise InfeasibleDesignError(
+                f"tau_lo must be >= sampling_time/3 (the curvature bounds), got {self.tau_lo:g}",
+                condition="heterogeneous re-check",
+            )
         if self.K.size != 3 or not 0.0 < self.tau_lo < self.tau_hi:
             raise InfeasibleDesignError(
                 "K must hold 3 gains and 0 < tau_lo < tau_hi", condition="heterogeneous re-check"
@@ -312,7 +319,7 @@ def design_heterogeneous(
     link_cells : int, default 60
         Cells per axis of the checked grid of lag pairs.
     tolerance : float, default 1e-3
-        The acceleration links must peak at ``≤ 1 + tolerance``.
+        The acceleration links must peak at ``≤ 1 + tolerance`` (at most 0.05).
 
     Returns
     -------
@@ -334,7 +341,7 @@ def design_heterogeneous(
     d = check_int("delay_steps", delay_steps, low=0, high=50)
     M = check_int("grid_cells", grid_cells, low=1, high=5000)
     Ml = check_int("link_cells", link_cells, low=1, high=400)
-    tolerance = check_real("tolerance", tolerance, low=0.0)
+    tolerance = check_real("tolerance", tolerance, low=0.0, high=0.05)
     if K is None:
         K = _search(T, lo, hi, h, d)
     K = np.asarray(K, dtype=float).ravel()

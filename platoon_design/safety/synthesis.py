@@ -104,6 +104,8 @@ _RTOL = 1e-9
 #: Spectral radius the gain search stays below when no ``decay`` is asked for (without a bound
 #: the search drifts to ``K → 0``, where ``|Γ| → 1`` and nothing decays).
 _DEFAULT_DECAY = 0.98
+#: Largest slack of "string stable" (``sup |Γ| ≤ 1 + tolerance``) a design may carry.
+_MAX_TOLERANCE = 0.05
 
 
 # ------------------------------------------------------------------------ certificates (numpy)
@@ -319,6 +321,7 @@ class StringStableDesign(_serial.Record):
         object.__setattr__(self, "lyapunov", np.asarray(self.lyapunov, dtype=float))
         object.__setattr__(self, "input_bounds", np.asarray(self.input_bounds, dtype=float))
         check_choice("feedforward", self.feedforward, FEEDFORWARD)
+        check_real("tolerance", self.tolerance, low=0.0, high=_MAX_TOLERANCE)
         system = _system(self)
         check_decay(system.A, self.lyapunov, self.decay)
         self._check_link(system)
@@ -584,7 +587,7 @@ def design_string_stable(
     initial_radius, leader_accel : float, default 1.0
         ``r₀`` and ``w̄`` of the input bound.
     tolerance : float, default 1e-3
-        String stable means every link ``≤ 1 + tolerance`` (certified).
+        String stable means every link ``≤ 1 + tolerance`` (certified); at most 0.05.
     K0 : array_like, optional
         Starting gain of the search (default: three seeds).
     search_n : int, default 3
@@ -623,7 +626,7 @@ def design_string_stable(
     umax = check_real("max_input", max_input, low=0.0, low_open=True, allow_none=True)
     r0 = check_real("initial_radius", initial_radius, low=0.0)
     wbar = check_real("leader_accel", leader_accel, low=0.0)
-    tolerance = check_real("tolerance", tolerance, low=0.0)
+    tolerance = check_real("tolerance", tolerance, low=0.0, high=_MAX_TOLERANCE)
     sn = check_int("search_n", search_n, low=2)
     hmax = check_real("max_headway", max_headway, low=0.0, low_open=True)
     hres = check_real("headway_resolution", headway_resolution, low=0.0, low_open=True)

@@ -53,7 +53,12 @@ def test_designed_within_budget_and_round_trip(design):
     assert repr(back) == repr(d)
     assert back.margin == d.margin > 0
     data = d.to_dict()
-    for key, value in (("decay", d.decay * 0.9), ("K", [v * 3 for v in d.K]), ("tau_lo", 0.05)):
+    for key, value in (
+        ("decay", d.decay * 0.9),
+        ("K", [v * 3 for v in d.K]),
+        ("tau_lo", 0.02),
+        ("tolerance", 1.0),
+    ):
         with pytest.raises((InfeasibleDesignError, ValueError)):
             HeterogeneousDesign.from_dict({**data, key: value})
 

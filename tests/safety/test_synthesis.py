@@ -158,8 +158,9 @@ def test_json_round_trip_rechecks_and_refuses_forgeries(pf):
         ("decay", pf.decay * 0.5),
         ("K", (np.asarray(pf.K) * 1.3).tolist()),
         ("headway", 0.05),
+        ("tolerance", 0.5),
     ):
-        with pytest.raises(InfeasibleDesignError):
+        with pytest.raises((InfeasibleDesignError, ValueError)):
             StringStableDesign.from_dict({**data, key: value})
 
 
