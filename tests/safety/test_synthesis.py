@@ -254,3 +254,20 @@ def test_bad_inputs_are_typed():
         design_string_stable(
             top, LAG, headway=0.6, delay_steps=1, max_input=1e-3, K0=[5.6, 3.0, -0.9], maxfev=40
         )
+
+
+def test_max_input_shapes_the_search_and_is_certified(pf):
+    # the unconstrained h = 0.6 s design needs a larger bound than 12 m/s^2 (r0 = 1, w = 1)
+    assert pf.max_input > 12.0
+    d = design_string_stable(
+        Topology.predecessor_following(3),
+        LAG,
+        headway=0.6,
+        delay_steps=DELAY,
+        max_input=12.0,
+        K0=pf.K,
+        maxfev=80,
+    )
+    assert d.max_input <= 12.0
+    theta = np.linspace(1e-6, np.pi, 100_001)
+    assert np.abs(lag_link(LAG, d.K, 0.6, 1, theta)).max() <= 1.0 + 1e-3
