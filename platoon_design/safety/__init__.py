@@ -5,6 +5,7 @@ This stage reads designs (:class:`~platoon_design.GainDesign`) and never writes 
 
 from .analysis import StringStability, error_system, string_growth, string_stability
 from .braking import BrakingTest, braking_test
+from .gaps import GapCertificate, GapSearch, certified_gaps, worst_case_gaps
 from .heterogeneous import HeterogeneousDesign, design_heterogeneous
 from .plots import link_gains, plot_link_gains
 from .synthesis import (
@@ -16,10 +17,13 @@ from .synthesis import (
 
 __all__ = [
     "BrakingTest",
+    "GapCertificate",
+    "GapSearch",
     "HeterogeneousDesign",
     "StringStability",
     "StringStableDesign",
     "braking_test",
+    "certified_gaps",
     "design_heterogeneous",
     "design_string_stable",
     "error_system",
@@ -29,4 +33,5 @@ __all__ = [
     "smallest_string_stable_headway",
     "string_growth",
     "string_stability",
+    "worst_case_gaps",
 ]
