@@ -99,14 +99,6 @@ _RULES: tuple[_Rule, ...] = (
         topologies=_DIRECTED,
         subject="a directed topology",
     ),
-    _Rule(
-        "design_triggering",
-        "not supported",
-        "its S-procedure certificates are written for the two-state Euler double integrator",
-        _TRIGGER_INSTEAD,
-        models=_NOT_EULER,
-        subject="the vehicle model",
-    ),
     # -- attack_tolerance
     _Rule(
         "attack_tolerance",

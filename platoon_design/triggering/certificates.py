@@ -452,7 +452,8 @@ def recheck(
     check_type("certificate", certificate, Certificate)
     eigenvalues = check_choice("eigenvalues", eigenvalues, ("all", "extremes"))
     c = certificate
-    P = as_array("certificate.P", c.P, shape=(2, 2), symmetric=True)
+    nx = int(gain_design.model.A.shape[0])
+    P = as_array("certificate.P", c.P, shape=(nx, nx), symmetric=True)
     kap_d = as_array("certificate.multipliers_decay", c.multipliers_decay)
     check_real("certificate.sigma", c.sigma, low=0.0)
     check_real("certificate.alpha", c.alpha)

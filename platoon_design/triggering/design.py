@@ -26,6 +26,7 @@ from .._choices import MULTIPLIERS as MULTIPLIERS
 from .._choices import TRIGGER_OBJECTIVES as OBJECTIVES
 from .._support import require_supported
 from ..attacks import AttackBudget, GainAttack
+from ..errors import NotSupportedError
 from ..synthesis import GainDesign
 from . import certificates as _cert
 from . import largest as _largest
@@ -80,7 +81,10 @@ def design_triggering(
     scheme : {"static", "dynamic"}
         Trigger (21) or (56)–(57).
     attack : GainAttack or None, default ``GainAttack()`` (attacked ``k_v = 3.25``, all followers)
-        ``None`` certifies the decay only (no ``γ``, no budget).
+        ``None`` certifies the decay only (no ``γ``, no budget). For every vehicle model the
+        attack overwrites (or offsets) the **velocity gain** ``K[0, 1]`` only (state 1 is the
+        velocity): ``[k_p, k_v]`` of the double integrators, ``[k_p, k_v, k_a]`` of the
+        actuator-lag model become ``[k_p, k_v', …]``; the other entries keep their values.
     objective : {"max_sigma", "max_decay", "max_budget"}, optional
         ``"lmi"``: maximise ``σ`` (fewest broadcasts), maximise the decay ``α`` (then minimise
         ``γ`` at it), or maximise the certified budget over the ``α``–``γ`` trade-off.
@@ -93,6 +97,9 @@ def design_triggering(
         ``sigma`` is given. ``"paper"``: what ``W_1`` and ``β`` maximise — the threshold (21),
         ``α̃`` (26) or the printed ratio (25)/(64) (default ``"max_decay"``).
     certificate : {"lmi", "paper"}
+        ``"lmi"`` works on every vehicle model (``n`` states: the blocks are ``2n×2n``, ``K``
+        is ``m×n``) and undirected topology; ``"paper"`` is the paper's Euler double
+        integrator only (its formulas (21)–(27) are written for it).
     sigma : float, optional
         Trigger threshold ``σ ≥ 0`` (``"lmi"``; ``σ = 0`` is the broadcast-every-step limit).
         Not allowed with ``objective="max_sigma"`` or ``certificate="paper"`` (there ``σ``
@@ -132,6 +139,9 @@ def design_triggering(
     ValueError, TypeError
         Bad input (negative ``σ``, ``β ≥ s1/s2``, ``ρ + ϑ ≥ 1``, unknown vehicles in the
         attack, misspelt options, options of the other certificate, ...).
+    NotSupportedError
+        A cell the support matrix refuses (a directed topology), or ``certificate="paper"``
+        for a model other than the Euler double integrator.
 
     Examples
     --------
@@ -167,6 +177,12 @@ def design_triggering(
             raise ValueError("budget applies to certificate='lmi', objective='max_sigma' only")
         if multipliers != "auto":
             raise ValueError("multipliers applies to certificate='lmi' only")
+        if not gain_design.model.is_paper_model:
+            raise NotSupportedError(
+                "certificate='paper' is not supported for the vehicle model "
+                f"{gain_design.model!r}: the paper's formulas (21)-(27), (58)-(64) are written "
+                "for its Euler double integrator; use certificate='lmi' (any model)"
+            )
         return _paper_design(gain_design, scheme, attack, objective, partial, W1, beta, dyn)
 
     for name, v in (("partial", partial), ("W1", W1), ("beta", beta)):

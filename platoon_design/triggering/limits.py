@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from .._checks import check_real, check_type
+from .._closed_loop import _rho_blocks
 from ..attacks import GainAttack
 from ..synthesis import GainDesign, _rho_at
 
@@ -59,6 +60,25 @@ def budget_bound(alpha: float, gamma: float | None) -> float:
     return min(1.0, a / (a + g))
 
 
+def _attacked_gain(attack, K: np.ndarray) -> np.ndarray:
+    """The attacked gain ``K_g`` of an ``m×n`` gain ``K`` for any vehicle model.
+
+    The attack overwrites (``attacked_kv``) or offsets (``gain_offset``) the **velocity gain**
+    ``K[0, 1]`` (state 1 is the velocity in every :class:`~platoon_design.PlatoonModel`), the
+    paper's ``k_v`` of (20); every other entry (position gain ``K[0, 0]``, acceleration gain
+    ``K[0, 2]`` of the lag model, further inputs' rows) keeps its nominal value. For the
+    ``1×2`` gain of the double integrators this is :meth:`GainAttack.attacked_gain`.
+    """
+    K = np.asarray(K, dtype=float)
+    if K.ndim != 2 or K.shape[1] < 2:
+        raise ValueError(
+            f"K: a gain attack overwrites the velocity gain K[0, 1]; got a gain of shape {K.shape}"
+        )
+    Kg = K.copy()
+    Kg[0, 1] = attack.attacked_gain(K[:1, :2])[0, 1]
+    return Kg
+
+
 def spectral_limits(gain_design: GainDesign, attack: GainAttack | None = None) -> dict:
     """Hard limits every one-step quadratic certificate obeys (independent oracle).
 
@@ -91,13 +111,13 @@ def spectral_limits(gain_design: GainDesign, attack: GainAttack | None = None) -
     check_type("attack", attack, GainAttack, allow_none=True)
     top, model, K = gain_design.topology, gain_design.model, gain_design.K
     ends = [top.lambda_min, top.lambda_max]
-    rho = float(_rho_at(model, K, ends).max())
+    rho = float(_rho_ends(model, K, ends).max())
     out = {"rho_nominal": rho, "alpha_max": 1.0 - rho * rho}
     if attack is not None:
         mask = attack.target_mask(top.n)
-        Kg = attack.attacked_gain(K)
+        Kg = _attacked_gain(attack, K)
         if mask.all():
-            rho_a = float(_rho_at(model, Kg, ends).max())
+            rho_a = float(_rho_ends(model, Kg, ends).max())
         elif not mask.any():
             rho_a = rho
         else:
@@ -113,10 +133,18 @@ def spectral_limits(gain_design: GainDesign, attack: GainAttack | None = None) -
     return out
 
 
+def _rho_ends(model, K: np.ndarray, lams) -> np.ndarray:
+    """``ρ(A − λBK)`` at real ``λ``: the Euler closed form (every digit of ``1 − ρ = O(λ)``
+    for long platoons), batched eigenvalues for any other model."""
+    if model.is_paper_model:
+        return _rho_at(model, K, lams)
+    return _rho_blocks(model, K, np.asarray(lams, dtype=float))
+
+
 def _dense_closed_loop(gain_design, Kg, mask) -> np.ndarray:
     top, model, K = gain_design.topology, gain_design.model, gain_design.K
-    n = top.n
+    n, nx = top.n, model.A.shape[0]
     Kblk = np.kron(np.diag(~mask).astype(float), K) + np.kron(np.diag(mask).astype(float), Kg)
     return np.kron(np.eye(n), model.A) - np.kron(np.eye(n), model.B) @ Kblk @ np.kron(
-        top.H, np.eye(2)
+        top.H, np.eye(nx)
     )

@@ -20,9 +20,10 @@ in the coordinates of the gain design's ``P`` (both are congruences: exact).
 S-procedure for the single constraint ``Σ_i(σ|q̂_i|² − |e_i|²) ≥ 0``. It is **more
 conservative** than the per-vehicle LMI (its feasible set is the slice ``τ_1 = … = τ_N``), so
 its certified ``α`` is never larger and its ``γ`` never smaller; in exchange it decouples: with
-``H = UΛUᵀ`` and the orthogonal change ``δ = (U⊗I₂)δ̂``, ``e = (U⊗I₂)ê`` every term is a
-Kronecker product with a function of ``H``, so the ``4N×4N`` LMI is block diagonal with the
-``4×4`` blocks
+``H = UΛUᵀ`` and the orthogonal change ``δ = (U⊗I_n)δ̂``, ``e = (U⊗I_n)ê`` every term is a
+Kronecker product with a function of ``H``, so the ``2nN×2nN`` LMI is block diagonal with the
+``2n×2n`` blocks (``n`` states per vehicle: 2 for the double integrators, 3 with actuator lag,
+any ``n`` for ``PlatoonModel.from_matrices``; ``K`` is ``m×n``)
 
 ``M(λ) = F_λᵀPF_λ − (1 − α)·diag(P, 0) + τ(σλ²[I, I]ᵀ[I, I] − diag(0, I))``,
 ``F_λ = [A − λBK, −λBK]``, one per eigenvalue ``λ`` of ``H``.
@@ -34,8 +35,8 @@ vector ``v``, ``vᵀM(λ)v`` is a convex quadratic in ``λ``, so its maximum ove
 ``[λ_min, λ_max]`` is attained at an end point. The same holds for ``K_g`` and for the dynamic
 rule (the multiplier bounds do not depend on ``λ``). The two end points are themselves
 eigenvalues, so imposing the LMI there is exact, not a relaxation: the aggregated certificate
-needs only ``λ_min`` and ``λ_max`` (banded/sparse solvers) and two ``4×4`` LMIs per rate,
-whatever ``N``; it never builds a ``2N×2N`` matrix. It requires every follower to use the same
+needs only ``λ_min`` and ``λ_max`` (banded/sparse solvers) and two ``2n×2n`` LMIs per rate,
+whatever ``N``; it never builds an ``nN×nN`` matrix. It requires every follower to use the same
 gain (``targets=None``, or all followers).
 
 *Dynamic rule.* With ``V = δᵀ(I⊗P)δ + Σ_i μ_i`` and the constraints
@@ -51,7 +52,7 @@ Numerics
 --------
 For a fixed rate each LMI is solved as "maximise the margin ``t``" (always feasible, so the
 interior-point method never has to prove infeasibility): ``M ⪯ −tI``, ``P̃ ⪰ tI``,
-``tr P̃ = 2``, ``t ≤ 1``; certified iff ``t > 0``. The rates are found by bisection on DPP
+``tr P̃ = n``, ``t ≤ 1``; certified iff ``t > 0``. The rates are found by bisection on DPP
 problems compiled once per topology and gain (``σ`` enters as parameters ``√σ``, ``σ``). A
 solver failure inside a bisection counts as "not certified at this level" (conservative) and
 is recorded; every reported rate is then **recomputed from the returned** ``(P, τ)`` by an
@@ -75,6 +76,7 @@ import scipy.linalg as sla
 from .. import lmi
 from ..errors import SolverError, SolverInaccurateWarning
 from ..synthesis import GainDesign
+from .limits import _attacked_gain
 
 __all__: list[str] = []
 
@@ -83,9 +85,9 @@ def _auto_multipliers(topology, mask) -> str:
     """Aggregated multipliers whenever every follower uses the same gain, per-vehicle for a
     partial attack (the only case the aggregated LMI cannot express).
 
-    The aggregated LMI is two ``4×4`` blocks whatever ``N``; the per-vehicle one is a
-    ``4N×4N`` block (Clarabel's chordal decomposition splits it into cliques of
-    ``4(2b + 1)`` rows for bandwidth ``b``). Measured in ``benchmarks/bench_triggering.py``
+    The aggregated LMI is two ``2n×2n`` blocks whatever ``N`` (``n`` states per vehicle); the
+    per-vehicle one is a ``2nN×2nN`` block (Clarabel's chordal decomposition splits it into
+    cliques of ``2n(2b + 1)`` rows for bandwidth ``b``). Measured in ``benchmarks/bench_triggering.py``
     (σ = 10⁻⁶, attacked ``k_v = 3.25``): on BDL with LMI gains, N = 8–30, the two give the same
     α, γ and budget to ≤ 2·10⁻⁷ (relative) and the aggregated one is 14–70× faster; with
     Riccati gains (ill-conditioned ``P``) the per-vehicle LMI certifies α up to 7·10⁻⁴
@@ -97,7 +99,7 @@ def _auto_multipliers(topology, mask) -> str:
     return "aggregated"
 
 
-#: Decision threshold on the LMI margin ``t`` (normalisation ``tr P̃ = 2``).
+#: Decision threshold on the LMI margin ``t`` (normalisation ``tr P̃ = n``).
 _T_FEAS = 1e-10
 
 # ---------------------------------------------------------------------------- solving
@@ -109,12 +111,12 @@ _RETRY_REGULARISATION = (1e-7, 1e-6, 1e-5)
 def _solve(prob: cp.Problem, solver: str, stats: dict, valid=None):
     """:func:`platoon_design.lmi.solve` for the margin problem, retried on a Clarabel failure.
 
-    The margin problem (maximise ``t`` with ``t ≤ 1``, ``tr P̃ = 2``) is feasible and bounded
+    The margin problem (maximise ``t`` with ``t ≤ 1``, ``tr P̃ = n``) is feasible and bounded
     by construction (``t → −∞`` is always feasible), so every outcome other than a solution
     is a **solver failure**, never a mathematical answer: an exception, an error status, an
     ``infeasible``/``unbounded`` status, or a "solution" that ``valid`` rejects (non-finite
     values, constraints violated). Clarabel occasionally stops at its first iteration with
-    ``NumericalError`` on a dense ``4N×4N`` block that chordal decomposition cannot split (a
+    ``NumericalError`` on a dense ``2nN×2nN`` block that chordal decomposition cannot split (a
     KKT factorisation failure, not a property of the LMI); the retries raise the static
     regularisation to ``1e-7``, ``1e-6``, ``1e-5``. Every accepted point is re-checked with
     numpy anyway.
@@ -167,9 +169,9 @@ def _invalid(entry: dict) -> str | None:
     if not all(np.all(np.isfinite(v)) for v in vals):
         return "the returned values are not finite"
     P, t = np.asarray(entry["P"].value, dtype=float), float(entry["t"].value)
-    tr = float(np.trace(P))
-    if abs(tr - 2.0) > 1e-4:
-        return f"the returned P violates its normalisation (trace {tr:.6g}, expected 2)"
+    tr, nx = float(np.trace(P)), P.shape[0]
+    if abs(tr - nx) > 1e-4:
+        return f"the returned P violates its normalisation (trace {tr:.6g}, expected {nx})"
     lam = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
     if not lam >= min(t, 1.0) - 1e-4:
         return f"the returned P violates P >= t*I (min eigenvalue {lam:.3e}, t = {t:.3e})"
@@ -188,13 +190,15 @@ class _Family:
         self.solver = solver
         top, model = gd.topology, gd.model
         A, B, K = model.A, model.B, gd.K
+        #: states per vehicle (``n × n`` blocks; ``K`` is ``m × n``)
+        self.nx = int(A.shape[0])
         Pref = 0.5 * (gd.P + gd.P.T)
         Pref = Pref / float(np.linalg.eigvalsh(Pref)[-1])
         L = np.linalg.cholesky(Pref).T  # Pref = LᵀL
         self.L, self.Li = L, np.linalg.inv(L)
         n = top.n
         mask = None if attack is None else attack.target_mask(n)
-        Kg = None if attack is None else attack.attacked_gain(K)
+        Kg = None if attack is None else _attacked_gain(attack, K)
         self.gains = {"nom": K} if attack is None else {"nom": K, "att": Kg}
         if multipliers == "aggregated":
             if mask is not None and not mask.all() and mask.any():
@@ -205,7 +209,7 @@ class _Family:
                 )
             self.lams = np.array([top.lambda_min, top.lambda_max])
             self.m, self.nmult = 1, 1
-            Hb = self.lams[:, None, None]  # (2, 1, 1)
+            Hb = self.lams[:, None, None]  # (2, 1, 1): λ_min, λ_max
             masks = {k: np.ones(1, bool) for k in self.gains}
             if mask is not None and not mask.any():
                 self.gains["att"] = K
@@ -222,21 +226,21 @@ class _Family:
 
     # -- numeric block data (batched over blocks) ---------------------------------------
     def _block_data(self, A, B, K, Hb, masks):
-        m = self.m
-        nb = Hb.shape[0]
+        m, nx = self.m, self.nx
         Im = np.eye(m)
         IL, ILi = np.kron(Im, self.L), np.kron(Im, self.Li)
-        HI = np.stack([np.kron(Hb[b], np.eye(2)) for b in range(nb)])  # (nb, 2m, 2m)
+        # (nb, n·m, n·m): H⊗I_n, batched over the blocks (no loop over vehicles or blocks)
+        HI = np.einsum("bij,kl->bikjl", Hb, np.eye(nx)).reshape(Hb.shape[0], m * nx, m * nx)
         out = {"ILi": ILi, "G0": -HI @ ILi[None], "Fd": {}, "Fe": {}}
         for key, Kk in self.gains.items():
             mk = masks[key]
             Kblk = np.kron(np.diag(~mk).astype(float), K) + np.kron(np.diag(mk).astype(float), Kk)
-            BKH = (np.kron(Im, B) @ Kblk)[None] @ HI  # (nb, 2m, 2m): (I⊗B)·blockdiag(K_i)·(H⊗I)
+            BKH = (np.kron(Im, B) @ Kblk)[None] @ HI  # (I⊗B)·blockdiag(K_i)·(H⊗I_n)
             Fd = np.kron(Im, A)[None] - BKH
             out["Fd"][key] = IL[None] @ Fd @ ILi[None]
             out["Fe"][key] = IL[None] @ (-BKH) @ ILi[None]
         out["rows"] = (
-            np.kron(Im, np.ones((2, 1))) if self.kind == "per_vehicle" else np.ones((2, 1))
+            np.kron(Im, np.ones((nx, 1))) if self.kind == "per_vehicle" else np.ones((nx, 1))
         )
         return out
 
@@ -270,8 +274,8 @@ class _Family:
         key = (bool(joint), bool(e_free))
         if key in self._problems:
             return self._problems[key]
-        d, m = self.data, self.m
-        Pt = cp.Variable((2, 2), symmetric=True, name="P")
+        d, m, nx = self.data, self.m, self.nx
+        Pt = cp.Variable((nx, nx), symmetric=True, name="P")
         t = cp.Variable(name="t")
         par = {k: cp.Parameter(name=k) for k in ("s", "s2", "wq", "wqs", "wqs2")}
         par["oma"] = cp.Parameter(name="one_minus_alpha")
@@ -283,7 +287,7 @@ class _Family:
             c = cp.Variable(nonneg=True, name="c")
         Pb = cp.kron(np.eye(m), Pt)
         nb = d["G0"].shape[0]
-        cons = [cp.trace(Pt) == 2, t <= 1, Pt >> t * np.eye(2)]
+        cons = [cp.trace(Pt) == nx, t <= 1, Pt >> t * np.eye(nx)]
         taus = {}
         phases = ["nom", "att"] if joint else ["nom"]
         for ph in phases:
@@ -302,13 +306,13 @@ class _Family:
                 GG = G0.T @ D @ G0
                 if e_free:  # Fᵀ(I⊗P)F − rate·(I⊗P) ⪯ −tI: multipliers 0 (they could only hurt)
                     a11 = Fd.T @ Pb @ Fd - rate * Pb
-                    cons.append(0.5 * (a11 + a11.T) << -t * np.eye(2 * m))
+                    cons.append(0.5 * (a11 + a11.T) << -t * np.eye(nx * m))
                     continue
                 a11 = Fd.T @ Pb @ Fd - rate * Pb + par["wq"] * GG
                 a12 = par["s"] * (Fd.T @ Pb @ Fe) + par["wqs"] * GG
                 a22 = par["s2"] * (Fe.T @ Pb @ Fe) + par["wqs2"] * GG - Ee
                 M = cp.bmat([[a11, a12], [a12.T, a22]])
-                cons.append(0.5 * (M + M.T) << -t * np.eye(4 * m))
+                cons.append(0.5 * (M + M.T) << -t * np.eye(2 * nx * m))
         prob = cp.Problem(cp.Maximize(t), cons)
         entry = {"prob": prob, "P": Pt, "t": t, "par": par, "tau": taus, "c": c if dyn else None}
         self._problems[key] = entry
