@@ -226,8 +226,9 @@ def _max_eig(M: np.ndarray) -> float:
 
 
 def check_gain(d) -> None:
-    """``(A − λBK)ᵀP(A − λBK) ⪯ (1 − decay)P`` at every eigenvalue of ``H``, ``P ≻ 0``, and the
-    spectral radius of the whole platoon (``np.kron``) below 1."""
+    """``(A − λBK)ᵀP(A − λBK) ⪯ (1 − decay)P`` at every eigenvalue of ``H`` (directed:
+    ``Jᵀ(Π⊗P)J ⪯ (1 − decay)(Π⊗P)`` on the whole platoon ``J = I⊗A − H⊗BK``), ``P ≻ 0``, and
+    the spectral radius of ``J`` below 1."""
     A, B, K, P = d.model.A, d.model.B, np.asarray(d.K), np.asarray(d.P)
     assert d.decay_rate > 0 and np.linalg.eigvalsh(0.5 * (P + P.T))[0] > 0
     if not d.topology.directed:
@@ -236,6 +237,16 @@ def check_gain(d) -> None:
             assert _max_eig(Acl.T @ P @ Acl - (1 - d.decay_rate) * P) <= 1e-9
     H = np.asarray(d.topology.H, dtype=float)
     J = np.kron(np.eye(H.shape[0]), A) - np.kron(H, B @ K)
+    w = d.weighting
+    if d.topology.directed:
+        # acyclic follower graph: Π = diag(ε^{2j}), j the position in the topological order;
+        # V = δᵀ(Π ⊗ P)δ must decay by (1 − α) on the whole platoon
+        assert w is not None and w.kind == "diagonal"
+        pos = np.empty(H.shape[0])
+        pos[np.asarray(d.topology.topological_order)] = np.arange(H.shape[0])
+        Wt = np.kron(np.diag(w.epsilon ** (2 * pos)), P)
+        mu = scipy.linalg.eigh(J.T @ Wt @ J, Wt, eigvals_only=True)[-1]
+        assert mu <= (1 - d.decay_rate) * (1 + 1e-9)
     rho = np.abs(np.linalg.eigvals(J)).max()
     # any quadratic V that decays by (1 − α) per step (directed: V = δᵀ(Π ⊗ P)δ) needs ρ² ≤ 1 − α
     assert rho < 1 and rho**2 <= (1 - d.decay_rate) * (1 + 1e-9)
@@ -547,16 +558,26 @@ def _run(name: str, ref, mode: str, *, first: int = 1, count: int | None = None)
     return result, inj
 
 
+@pytest.fixture(scope="module")
+def clean(ref):
+    """Every entry point without a fault: ``name → (result, solves seen by the injector)``."""
+    out = {}
+    for name, (call, _check) in CASES.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with inject("perturbed", first=10**9) as inj:
+                result = call(ref)
+        assert inj.faults == 0
+        out[name] = (result, inj.calls)
+    return out
+
+
 @pytest.mark.parametrize("name", list(CASES))
-def test_the_fault_free_result_passes_the_independent_check(ref, name):
+def test_the_fault_free_result_passes_the_independent_check(ref, clean, name):
     """The references themselves: every check accepts the unfaulted result."""
-    call, check = CASES[name]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        with inject("perturbed", first=10**9) as inj:
-            result = call(ref)
-    assert inj.calls >= 1 and inj.faults == 0  # the injector sees this entry point's solves
-    check(result, ref)
+    result, calls = clean[name]
+    assert calls >= 1  # the injector sees this entry point's solves
+    CASES[name][1](result, ref)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -600,44 +621,62 @@ def _doctored(obj, **changes):
     return out
 
 
-def test_the_checks_reject_a_doctored_result(ref):
-    """None of the checks can pass vacuously: each rejects a result with a wrong number."""
-    gd = ref["gd"]
-    with pytest.raises(AssertionError):
-        check_gain(_doctored(gd, decay_rate=gd.decay_rate * 1.5))
-    P = solve_mare(None, XI, method="closed_form")
-    with pytest.raises(AssertionError):
-        check_mare(PAPER, XI, P * (1 + 1e-3))
-    for mult in ("aggregated", "per_vehicle"):
-        t = design_triggering(gd, sigma=1e-6, multipliers=mult)
-        with pytest.raises(AssertionError):
-            check_triggering(_doctored(t, alpha=t.alpha * 1.5))
-        with pytest.raises(AssertionError):
-            check_triggering(_doctored(t, gamma=t.gamma * 0.5))
-    c = certify_modal(T3, gd, sigma=1e-5, attack=GainAttack())
-    with pytest.raises(AssertionError):
-        check_modal(_doctored(c, alpha=c.alpha * 1.5))
-    with pytest.raises(AssertionError):
-        check_modal(_doctored(c, gamma=c.gamma * 0.5))
-    s = string_stability(ref["pf"])
-    bad = _doctored(s.certificate, gamma=s.certificate.gamma * 0.99)
-    with pytest.raises(AssertionError):
-        check_kyp(_doctored(s, certificate=bad))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SolverInaccurateWarning)
-        sigma = lifted_sigma_limit(T3, gd, rtol=0.2)
-    with pytest.raises(AssertionError):
-        _check_lifted(sigma * 1.5, ref)
-    r = attack_tolerance(gd, attack=DwellTime(2, 10))
+def _worse_gain(d):
+    return [_doctored(d, decay_rate=d.decay_rate * 1.5)]
+
+
+def _worse_tolerance(r):
     c0 = r.certificates[0]
-    with pytest.raises(AssertionError):
-        _check_tolerance(_doctored(r, certified_budget=0.7), ref)
-    with pytest.raises(AssertionError):
-        bad = _doctored(c0, P=np.asarray(c0.P) * np.array([1.0, 1.0, 1.2])[:, None, None])
-        _check_tolerance(_doctored(r, certificates=(bad, *r.certificates[1:])), ref)
-    r = sdp_relaxation(4, BandwidthLimits(2), lambda_min_floor=0.1)
-    with pytest.raises(AssertionError):
-        _check_relaxation(_doctored(r, certified=ref["lambda_max_opt"] * 1.01), ref)
+    bad = _doctored(c0, P=np.asarray(c0.P) * np.array([1.0, 1.0, 1.2])[:, None, None])
+    return [
+        _doctored(r, certified_budget=0.7),
+        _doctored(r, certificates=(bad, *r.certificates[1:])),
+    ]
+
+
+def _worse_kyp(res):
+    bad = _doctored(res.certificate, gamma=res.certificate.gamma * 0.99)
+    return [_doctored(res, certificate=bad)]
+
+
+def _worse_rates(c):
+    return [_doctored(c, alpha=c.alpha * 1.5), _doctored(c, gamma=c.gamma * 0.5)]
+
+
+#: name → the doctored versions of its clean result that its check must reject
+DOCTORS = {
+    **{k: _worse_gain for k in CASES if k.startswith(("riccati", "lmi"))},
+    "mare_sdp": lambda P: [P * (1 + 1e-3)],
+    "mare_sdp_general": lambda P: [P * (1 + 1e-3)],
+    "trig_static": _worse_rates,
+    "trig_per_vehicle": _worse_rates,
+    "trig_dynamic": lambda t: [_doctored(t, alpha=t.alpha * 1.5)],
+    "certify_modal": _worse_rates,
+    "largest_sigma": lambda c: [_doctored(c, alpha=c.alpha * 1.5)],
+    "lifted": lambda sigma: [sigma * 1.5],
+    "co_design": lambda d: [
+        _doctored(d, certificate=_doctored(d.certificate, alpha=d.certificate.alpha * 1.5))
+    ],
+    "tolerance": _worse_tolerance,
+    "relaxation": lambda r: [_doctored(r, certified=r.certified * 1.5 + 1.0)],
+    "search": lambda r: [_doctored(r, lower_bound=r.candidates[0].lambda_max * 1.01)],
+    "string_link": _worse_kyp,
+    "string_e2e": _worse_kyp,
+}
+
+
+def test_every_case_has_a_doctor():
+    assert set(DOCTORS) == set(CASES)
+
+
+@pytest.mark.parametrize("name", list(DOCTORS))
+def test_the_checks_reject_a_doctored_result(ref, clean, name):
+    """None of the checks can pass vacuously: each rejects its clean result with a wrong
+    number (a larger decay or budget, a smaller growth or gain bound, a perturbed matrix)."""
+    check = CASES[name][1]
+    for bad in DOCTORS[name](clean[name][0]):
+        with pytest.raises(AssertionError):
+            check(bad, ref)
 
 
 def test_lifted_certifies_the_point_not_the_solver_margin(ref, monkeypatch):
