@@ -98,6 +98,7 @@ def fixtures() -> dict:
         "limits": pd.BandwidthLimits(2),
         "trigger": pd.StaticTrigger(1e-4),
         "x0": np.zeros((4, 2)),
+        "pf": pd.design_gains(pd.Topology.predecessor_following(3)),
     }
 
 
@@ -266,6 +267,41 @@ def cases(f: dict) -> list[tuple[str, object, dict]]:
             {"n": 3, "rng": 0, "scenarios": 2, "spacing": 20.0},
         ),
         ("DwellTime", pd.DwellTime, {"max_attack": 12, "min_gap": 40}),
+        ("PeriodicTrigger", pd.PeriodicTrigger, {}),
+        (
+            "LeaderProfile",
+            pd.LeaderProfile,
+            {"kind": "braking", "decel": 1.0, "duration": 2.0, "start": 1.0},
+        ),
+        (
+            "LeaderProfile.braking",
+            pd.LeaderProfile.braking,
+            {"decel": 1.0, "duration": 2.0, "start": 1.0},
+        ),
+        (
+            "string_stability",
+            pd.string_stability,
+            {"design": f["pf"], "headway": 0.5, "n": 4, "certify": "none", "n_freq": 64},
+        ),
+        ("string_growth", pd.string_growth, {"design": f["pf"], "ns": [2, 4], "n_freq": 64}),
+        (
+            "braking_test",
+            pd.braking_test,
+            {"design": f["pf"], "n": 4, "decel": 1.0, "duration": 2.0, "horizon": 20.0},
+        ),
+        (
+            "design_string_stable",
+            pd.design_string_stable,
+            {
+                "topology": pd.Topology.predecessor_following(3),
+                "model": f["model"],
+                "headway": 0.5,
+                "delay_steps": 1,
+                "K0": [1.9, -0.285],
+                "search_n": 2,
+                "maxfev": 10,
+            },
+        ),
         (
             "rank_topologies",
             pd.rank_topologies,

@@ -33,7 +33,9 @@ def test_every_public_entry_point_is_covered():
     results = {
         n
         for n in callables
-        if n.endswith(("Result", "Design", "Verdict", "Region", "Stats", "Bound"))
+        if n.endswith(
+            ("Result", "Design", "Verdict", "Region", "Stats", "Bound", "Stability", "Test")
+        )
     }
     assert callables - results - covered == set()
 

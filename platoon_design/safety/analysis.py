@@ -39,6 +39,11 @@ from ._loop import FEEDFORWARD, ErrorSystem, build_error_system
 
 __all__ = ["StringStability", "error_system", "string_growth", "string_stability"]
 
+#: Largest time headway accepted (s): beyond it a "platoon" is no longer one.
+MAX_HEADWAY = 60.0
+#: Largest platoon of the string analyses (dense error systems).
+_MAX_N = 5000
+
 CERTIFY = ("worst_link", "end_to_end", "none")
 
 _FAMILIES = (
@@ -116,7 +121,7 @@ def error_system(
         raise TypeError(f"topology must be a Topology, got {type(topology).__name__}")
     if not isinstance(model, PlatoonModel):
         raise TypeError(f"model must be a PlatoonModel, got {type(model).__name__}")
-    h = check_real("headway", headway, low=0.0)
+    h = check_real("headway", headway, low=0.0, high=MAX_HEADWAY)
     check_choice("feedforward", feedforward, FEEDFORWARD)
     d = check_int("delay_steps", delay_steps, low=0, high=10_000)
     if not isinstance(filtered, bool):
@@ -454,9 +459,13 @@ def string_growth(
     headway, feedforward, delay_steps, filtered = _options(
         design, headway, feedforward, delay_steps, filtered
     )
+    n_freq = check_int("n_freq", n_freq, low=16, high=100_000)
+    if isinstance(ns, str | bytes) or not isinstance(ns, Iterable):
+        raise TypeError(f"ns must be an iterable of platoon sizes, got {ns!r}")
+    ns = [check_int("ns", N, low=1, high=_MAX_N) for N in ns]
     out = []
     for N in ns:
-        top = _resize(topology, check_int("ns", N, low=1))
+        top = _resize(topology, N)
         system = error_system(
             top,
             model,

@@ -27,8 +27,12 @@ import numpy as np
 
 from .. import _serial
 from .._checks import check_choice, check_int, check_real
+from ..errors import ResourceLimitError
 from ..simulation.leader import LeaderProfile
 from ..simulation.result import consensus_times
+
+#: Longest braking test (steps of the model): a bound on time and memory.
+_MAX_STEPS = 10**7
 
 __all__ = ["BrakingTest", "braking_test"]
 
@@ -230,9 +234,20 @@ def braking_test(
     decel = check_real("decel", decel, low=0.0)
     duration = check_real("duration", duration, low=0.0)
     start = check_real("start", start, low=0.0)
-    speed = check_real("speed", speed, low=decel * duration)
+    speed = check_real("speed", speed, low=0.0)
+    if decel * duration > speed:
+        raise ValueError(
+            f"decel * duration = {decel * duration:g} m/s must not exceed speed = {speed:g} "
+            "m/s (the leader would stop and reverse): give a smaller decel or duration, or a "
+            "larger speed"
+        )
     spacing = check_real("spacing", spacing)
     horizon = check_real("horizon", horizon, low=0.0, low_open=True)
+    if horizon / model.sampling_time > _MAX_STEPS:
+        raise ResourceLimitError(
+            f"horizon = {horizon:g} s is {horizon / model.sampling_time:.3g} steps of "
+            f"T = {model.sampling_time:g} s, more than {_MAX_STEPS:.0e}: give a shorter horizon"
+        )
     tol = check_real("tol", tol, low=0.0, low_open=True)
     h = check_real("headway", _design_option(design, "headway", headway, 0.0), low=0.0)
     ff = check_choice(

@@ -632,7 +632,10 @@ def design_string_stable(
     hres = check_real("headway_resolution", headway_resolution, low=0.0, low_open=True)
     maxfev = check_int("maxfev", maxfev, low=10)
     if K0 is not None:
-        K0 = np.asarray(K0, dtype=float).ravel()
+        try:
+            K0 = np.asarray(K0, dtype=float).ravel()
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"K0 must be an array of {model.n_states} numbers: {exc}") from None
         if K0.size != model.n_states or not np.all(np.isfinite(K0)):
             raise ValueError(f"K0 must hold {model.n_states} finite gains, got {K0.shape}")
     try:
