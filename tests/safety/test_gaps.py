@@ -304,3 +304,49 @@ def test_json_round_trip_rechecks(cert):
         GapCertificate.from_dict(json.loads(json.dumps(forged.to_dict())))
     with pytest.raises(InfeasibleDesignError, match="re-check"):
         GapCertificate(**{**cert.__dict__, "min_gap": 19.0})
+
+
+# ----------------------------------------------------------------------------- other classes and sources
+def test_average_budget_never_undercut(paper, cert):
+    """Example 1's budget (τ₀ = 0.12, ζ₀ = 3 s: a first burst of up to 17 steps): 1000 random
+    admissible masks (masks_satisfy) never go below the certified gap."""
+    b = AttackBudget.paper_example1()
+    c = certified_gaps(paper, b, initial_states=paper_initial_state(6))
+    # ζ = 3/0.2 = 15 steps, τ = 3/25: at most min(n, ⌊(375 + 3n)/25⌋) attacked in n steps
+    # (exact integers); the worst is past the first 17-step burst (18 attacked in 25 steps)
+    worst = max(
+        (1 + c.gamma) ** (m := min(n, (375 + 3 * n) // 25)) * (1 - c.alpha) ** (n - m)
+        for n in range(5000)
+    )
+    assert c.growth == pytest.approx(worst, rel=1e-12) and c.growth > (1 + c.gamma) ** 17
+    s = worst_case_gaps(c, paper, scenarios=1000, steps=300, rng=3)
+    assert s.undercut == 0 and s.min_gap >= c.min_gap
+    assert s.compression >= math.sqrt(c.initial_level / c.level) * c.compression * (1 - 1e-9)
+    assert s.ratio >= 1.0  # measured 2.33 = sqrt(growth): the worst found is the t = 0 extreme
+
+
+def test_triggering_design_source():
+    """A TriggeringDesign (I⊗P, aggregated multipliers) on BD(4) over D(1, 60)."""
+    from platoon_design import Topology, design_gains
+    from platoon_design.triggering import design_triggering
+
+    top = Topology.bidirectional(4)
+    td = design_triggering(design_gains(top, xi=0.98**0.5), sigma=1e-6)
+    cls = DwellTime(1, 60)
+    assert (1 + td.gamma) * (1 - td.alpha) ** 60 < 1
+    c = certified_gaps(td, cls, initial_error_bound=(1.0, 0.5))
+    np.testing.assert_allclose(c.P, np.kron(np.eye(4), td.P))
+    s = worst_case_gaps(c, td, scenarios=200, steps=120, rng=4)
+    assert s.undercut == 0 and 1.0 <= s.ratio
+    assert GapCertificate.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+    with pytest.raises(InfeasibleDesignError, match="not covered"):
+        certified_gaps(td, DwellTime(1, 30), initial_error_bound=1.0)
+
+
+def test_modal_certificate_source(paper, cert):
+    c = certified_gaps(paper.certificate, REF, initial_states=paper_initial_state(6))
+    assert c.source == "ModalCertificate" and c.min_gap == pytest.approx(cert.min_gap, rel=1e-12)
+    with pytest.raises(ValueError, match="topology"):
+        worst_case_gaps(c, paper.certificate, scenarios=5)
+    s = worst_case_gaps(c, paper.certificate, scenarios=40, rng=5, topology=paper.topology)
+    assert s.undercut == 0
