@@ -336,6 +336,12 @@ def test_triggering_design_source():
     assert (1 + td.gamma) * (1 - td.alpha) ** 60 < 1
     c = certified_gaps(td, cls, initial_error_bound=(1.0, 0.5))
     np.testing.assert_allclose(c.P, np.kron(np.eye(4), td.P))
+    # I⊗P: c_iᵀ(I⊗P⁻¹)c_i = (P⁻¹)_pp for the first follower, 2(P⁻¹)_pp behind it
+    ppinv = np.linalg.inv(td.P)[0, 0]
+    ref = np.sqrt(c.level * ppinv * np.array([1.0, 2.0, 2.0, 2.0]))
+    np.testing.assert_allclose(c.error_bounds, ref, rtol=1e-10)
+    b = np.array([1.0, 0.5])  # the box's V(0) bound: 4·bᵀ|P|b
+    assert c.initial_level == pytest.approx(4 * b @ np.abs(td.P) @ b, rel=1e-12)
     s = worst_case_gaps(c, td, scenarios=200, steps=120, rng=4)
     assert s.undercut == 0 and 1.0 <= s.ratio
     assert GapCertificate.from_dict(json.loads(json.dumps(c.to_dict()))) == c
