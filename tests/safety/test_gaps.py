@@ -356,3 +356,18 @@ def test_modal_certificate_source(paper, cert):
         worst_case_gaps(c, paper.certificate, scenarios=5)
     s = worst_case_gaps(c, paper.certificate, scenarios=40, rng=5, topology=paper.topology)
     assert s.undercut == 0
+
+
+def test_paper_gains_do_not_cover_the_reference_class():
+    """The paper's gains (ξ² = 0.98) with a one-step certificate: V may grow over D(12, 88)
+    (12 ln(1+γ) + 88 ln(1−α) > 0), so no gap is certified; the co-design above is needed."""
+    from platoon_design import Topology, design_gains
+    from platoon_design.triggering import design_triggering
+
+    top = Topology.bidirectional(6)
+    td = design_triggering(design_gains(top, xi=0.98**0.5), sigma=1e-6, attack=GainAttack())
+    per = 12 * math.log(1 + td.gamma) + 88 * math.log(1 - td.alpha)
+    assert per > 0
+    with pytest.raises(InfeasibleDesignError, match="not covered") as ei:
+        certified_gaps(td, REF, initial_states=paper_initial_state(6))
+    assert ei.value.details["log_growth_per_period"] == pytest.approx(per, rel=1e-12)
