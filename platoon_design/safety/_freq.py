@@ -14,10 +14,13 @@ __all__ = ["frequency_response", "impulse_l1", "sweep"]
 _BATCH_ENTRIES = 4_000_000
 
 
-def frequency_response(system: ErrorSystem, theta: np.ndarray) -> np.ndarray:
+def frequency_response(system: ErrorSystem, theta: np.ndarray, *, return_scale: bool = False):
     """``T(e^{jθ}) = C (e^{jθ} I − A)⁻¹ B`` for every ``θ`` (rad/sample), shape ``(F, N)``.
 
     One batched :func:`numpy.linalg.solve` per chunk of frequencies (no loop over vehicles).
+    With ``return_scale``, also ``‖C‖₂ · max_θ ‖(e^{jθ}I − A)⁻¹B‖``: the size of the terms
+    each ``T_i`` is summed from, against which a computed ``|T_i|`` far below it is rounding
+    (:func:`noise_floor`).
     """
     theta = np.asarray(theta, dtype=float)
     A, B, C = system.A, system.B, system.C
@@ -25,28 +28,50 @@ def frequency_response(system: ErrorSystem, theta: np.ndarray) -> np.ndarray:
     out = np.empty((theta.size, C.shape[0]), dtype=complex)
     if nx == 0:
         out[:] = 0.0
-        return out
+        return (out, 0.0) if return_scale else out
     chunk = max(1, _BATCH_ENTRIES // (nx * nx))
     eye = np.eye(nx)
     rhs = B.astype(complex)
+    state = 0.0
     for start in range(0, theta.size, chunk):
         z = np.exp(1j * theta[start : start + chunk])
         M = z[:, None, None] * eye[None] - A[None]
         X = np.linalg.solve(M, np.broadcast_to(rhs, (z.size, nx, 1)))
         out[start : start + chunk] = (C @ X)[..., 0]
+        if return_scale:
+            state = max(state, float(np.linalg.norm(X[..., 0], axis=1).max(initial=0.0)))
+    if return_scale:
+        return out, state * float(np.linalg.norm(C, 2)) if C.size else 0.0
     return out
 
 
-def _ratios(T: np.ndarray) -> np.ndarray:
-    """``|T_1|`` and ``|T_i / T_{i−1}|`` (``i ≥ 2``), shape like ``T``."""
+#: A transfer whose computed magnitude is below this fraction of the scale of its terms
+#: (:func:`frequency_response` ``return_scale``) is zero up to rounding.
+NOISE = 1e-10
+
+
+def noise_floor(scale: float) -> float:
+    """Magnitudes at or below this are rounding of a structurally zero transfer."""
+    return NOISE * scale
+
+
+def _ratios(T: np.ndarray, floor: float | None = None) -> np.ndarray:
+    """``|T_1|`` and ``|T_i / T_{i−1}|`` (``i ≥ 2``), shape like ``T``.
+
+    Magnitudes at or below ``floor`` are zero (default: ``10⁻¹²·max|T|``): a vanishing
+    ``e_i`` propagates nothing (ratio 0, also when ``e_{i−1}`` vanishes too, 0/0); a
+    non-vanishing ``e_i`` behind a vanishing ``e_{i−1}`` is an infinite link gain.
+    """
     mag = np.abs(T)
+    tiny = 1e-12 * max(float(mag.max()), 1e-300) if floor is None else float(floor)
+    zero = mag <= tiny
     R = np.empty_like(mag)
-    R[:, 0] = mag[:, 0]
-    tiny = 1e-12 * max(float(mag.max()), 1e-300)
+    R[:, 0] = np.where(zero[:, 0], 0.0, mag[:, 0])
     with np.errstate(divide="ignore", invalid="ignore"):
         R[:, 1:] = mag[:, 1:] / mag[:, :-1]
     R[~np.isfinite(R)] = np.inf
-    R[:, 1:][mag[:, 1:] <= tiny] = 0.0  # e_i vanishes: nothing propagates
+    R[:, 1:][zero[:, :-1]] = np.inf
+    R[:, 1:][zero[:, 1:]] = 0.0  # e_i vanishes: nothing propagates
     return R
 
 
@@ -61,8 +86,9 @@ def sweep(system: ErrorSystem, *, n_freq: int = 400, rounds: int = 3):
     theta = np.unique(
         np.r_[np.logspace(-5, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]
     )
-    T = frequency_response(system, theta)
-    mag, R = np.abs(T), _ratios(T)
+    T, scale = frequency_response(system, theta, return_scale=True)
+    floor = noise_floor(scale)
+    mag, R = np.abs(T), _ratios(T, floor)
     best = [mag.max(0), theta[mag.argmax(0)], R.max(0), theta[R.argmax(0)]]
     grid = theta
     for _ in range(rounds):
@@ -71,13 +97,14 @@ def sweep(system: ErrorSystem, *, n_freq: int = 400, rounds: int = 3):
         hi = grid[np.clip(idx + 1, 0, grid.size - 1)]
         fine = np.unique(np.clip(np.linspace(lo, hi, 25).ravel(), 1e-7, math.pi))
         Tf = frequency_response(system, fine)
-        mf, Rf = np.abs(Tf), _ratios(Tf)
+        mf, Rf = np.abs(Tf), _ratios(Tf, floor)
         for val, at, new in ((0, 1, mf), (2, 3, Rf)):
             k = new.argmax(0)
             better = new[k, np.arange(new.shape[1])] > best[val]
             best[val] = np.where(better, new[k, np.arange(new.shape[1])], best[val])
             best[at] = np.where(better, fine[k], best[at])
         grid = np.unique(np.r_[grid, fine])
+    best[0] = np.where(best[0] <= floor, 0.0, best[0])  # rounding of a zero transfer
     return tuple(best)
 
 

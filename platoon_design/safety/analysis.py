@@ -291,6 +291,7 @@ def analyse_system(
     N = system.n
     with np.errstate(divide="ignore", invalid="ignore"):
         e2e = norms / norms[0]
+    e2e = np.where(norms == 0.0, 0.0, e2e)  # a structurally zero e_i (sweep's noise floor)
     stable = bool(np.all(links[1:] <= 1.0 + tolerance))
     linf = bool(np.all(l1[1:] <= (1.0 + tolerance) * l1[:-1]))
     cert = None

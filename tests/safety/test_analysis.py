@@ -175,3 +175,38 @@ def test_link_gains_and_plot(pf_design):
     assert len(fig.axes[0].lines) == 3  # two links and the line |Γ| = 1
     with pytest.raises(ValueError, match="links"):
         plot_link_gains(pf_design, links=[9])
+
+
+def test_a_structurally_zero_error_is_string_stable_not_infinite():
+    """PF with h = 0.5 s and k_v = 1/h: ė_i = v_{i−1} − v_i − h u_i cancels the relative speed,
+    so no spacing error is ever excited by the leader (0/0 link ratios are rounding, not an
+    infinite gain). Reference: a time-domain braking run, whose policy errors stay at zero."""
+    from platoon_design import LeaderProfile, PlatoonModel, Topology, simulate
+    from platoon_design.simulation import PeriodicTrigger
+
+    class Design:  # a bare gain on PF(5), Euler model
+        topology = Topology.predecessor_following(5)
+        model = PlatoonModel(0.2)
+        K = np.array([[0.5, 2.0]])
+
+    s = string_stability(Design(), headway=0.5, certify="none")
+    assert s.string_stable and np.all(s.link_peaks == 0.0) and np.all(s.norms == 0.0)
+    n = 5
+    x0 = np.zeros((n + 1, 2))
+    x0[:, 0] = -(20.0 + 0.5 * 20.0) * np.arange(n + 1)
+    x0[:, 1] = 20.0
+    res = simulate(
+        Design.topology,
+        Design.K,
+        trigger=PeriodicTrigger(),
+        steps=200,
+        initial_state=x0,
+        model=Design.model,
+        leader=LeaderProfile.braking(decel=1.0, duration=2.0, start=1.0),
+        headway=0.5,
+    )
+    assert np.abs(res.policy_spacing_errors).max() < 1e-9
+    # a gain off the cancellation is excited, and the sweep sees finite link gains
+    Design.K = np.array([[0.5, 2.1]])
+    s2 = string_stability(Design(), headway=0.5, certify="none")
+    assert np.all(np.isfinite(s2.link_peaks)) and s2.norms[0] > 1e-6
