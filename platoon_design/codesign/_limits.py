@@ -9,26 +9,30 @@ Estimates (before anything is allocated or solved)
   its own ``RLIMIT_AS`` and cgroup included). Too much is a
   :class:`~platoon_design.errors.ResourceLimitError` naming the argument.
 * **Work** (seconds, rough; measured on a 2-core machine under load, so an over-estimate on a
-  fast idle one): screening ``≈ 10 ms + 1.5 ms · N`` per (topology, gain) pair (the closed form
-  ``σ*(K)`` costs a frequency sweep per mode), a ranking simulation ``≈ 5 ms + 20 ns · steps ·
-  (N + 1)``, a certification (bisection on the mode-dependent certificate)
-  ``≈ 2 s + 2 s · √N`` and the winner's ``σ = 0`` certificate and re-check ``≈ 1 s + 0.5 s · √N``. Without a
-  ``time_limit`` a call whose estimate exceeds :data:`UNLIMITED_WORK` seconds is refused up
-  front (``ResourceLimitError`` naming the argument that dominates, with the estimate); with a
-  ``time_limit`` that cannot pay for a single design (one screen, one simulation, one
-  certification and the re-check) the call is refused naming ``time_limit``.
+  fast idle one): screening ``≈ 10 ms + 1.5 ms · N`` per (topology, gain) pair (the closed
+  form ``σ*(K)`` costs a frequency sweep per mode), a ranking simulation
+  ``≈ 5 ms + 20 ns · steps · (N + 1)``, a certification (bisection on the mode-dependent
+  certificate) ``≈ 2 s + 0.4 s · N`` (measured for multi-path topologies: 3.3 s at N = 6,
+  14 s at 30, 24 s at 100, 134 s at 300) and the winner's ``σ = 0`` certificate and re-check
+  ``≈ 1 s + 0.1 s · N``. Without a ``time_limit`` a call whose estimate exceeds
+  :data:`UNLIMITED_WORK` seconds is refused up front (``ResourceLimitError`` naming the
+  argument that dominates, with the estimate); with a ``time_limit`` that cannot pay for a
+  single design (one screen, one simulation, one certification and the re-check) the call is
+  refused naming ``time_limit``.
 
 The clock
 ---------
 ``time_limit`` (seconds) counts from the call, set-up and the topology search included. The
 stages look at the clock in their loops: screening may use up to 35 % of the limit, the proxy
-simulations up to 55 %; the first certification is always attempted, a later one only when the
-slowest certification so far (measured) plus the winner's final re-check (estimate) still
-fits; the final re-check always runs (a design is never returned unchecked). When the clock runs out the best design certified so far is returned, with
-``CoDesign.time_limit_reached`` true (``search["time_limit_reached"]``; what was skipped is in
-``search["time_limit"]``); when nothing is certified by then a
-:class:`~platoon_design.errors.CertificateSearchError` with ``condition="time_limit"`` is
-raised (not a proof that no design exists).
+simulations up to 55 % (both stop earlier when one certification and the final re-check
+would not fit after them, estimates); the first certification is always attempted, a later one only when
+the slowest certification so far (measured) plus the winner's final re-check (estimate) still
+fits; the final re-check always runs (a design is never returned unchecked). When the clock
+runs out the best design certified so far is returned, with ``CoDesign.time_limit_reached``
+true (``search["time_limit_reached"]``; what was skipped is in ``search["time_limit"]``);
+when nothing is certified by then a :class:`~platoon_design.errors.CertificateSearchError`
+with ``condition="time_limit"`` is raised (not a proof that no design exists). Measured:
+``N = 8`` with ``BandwidthLimits(3)``, ``time_limit=12`` → 11.8 s, ``20`` → 18.0 s.
 """
 
 from __future__ import annotations
@@ -62,12 +66,12 @@ def simulate_seconds(n: int, steps: int) -> float:
 
 def certify_seconds(n: int) -> float:
     """Estimated seconds of one certification (bisection on the certificate)."""
-    return 2.0 + 2.0 * math.sqrt(n)
+    return 2.0 + 0.4 * n
 
 
 def final_seconds(n: int) -> float:
     """Estimated seconds of the winner's ``σ = 0`` certificate and independent re-check."""
-    return 1.0 + 0.5 * math.sqrt(n)
+    return 1.0 + 0.1 * n
 
 
 def _fmt_s(s: float) -> str:
@@ -172,8 +176,11 @@ class Clock:
         return self.deadline - time.perf_counter()
 
     def until(self, share: float) -> float:
-        """Absolute time at which a stage allowed ``share`` of the limit must stop."""
-        return math.inf if self.limit is None else self.t0 + share * self.limit
+        """Absolute time at which a stage allowed ``share`` of the limit must stop: at that
+        share, and early enough for one certification and the final re-check (estimates)."""
+        if self.limit is None:
+            return math.inf
+        return min(self.t0 + share * self.limit, self.deadline - self.t_cert - self.t_final)
 
     def search_limit(self) -> float | None:
         """``time_limit`` handed to the topology search."""
