@@ -45,7 +45,10 @@ partial product a window, ``√V(t) ≤ √(sup G)·√V(0) + w̄·S`` with ``S 
 static rule is evaluated at every step before the control is computed, as
 :func:`~platoon_design.simulate` does, so the certificate's inequality holds for the error
 the rule admits at that step; the manoeuvre adds to ``δ`` only through ``B``. It is
-conservative (the triangle inequality aligns every disturbance with the worst direction).
+conservative: the triangle inequality aligns every disturbance with the worst direction, and
+``S`` takes the worst window for every lag, so it grows like ``1/(1 − √(per-period growth))``
+when the class is barely covered (for the paper's co-design over D(12, 88) the bound is
+thousands of times the compression a braking leader causes in simulation).
 
 **Spacing errors.** On ``{δᵀPδ ≤ V̄}``, ``|e_i| ≤ √(V̄·c_iᵀP⁻¹c_i)`` (support function of
 the ellipsoid, attained by ``δ = ±√V̄·P⁻¹c_i/√(c_iᵀP⁻¹c_i)``), for every ``i`` at once. The
@@ -383,7 +386,10 @@ class GapCertificate(_serial.Record):
 
     Re-checked with numpy on construction (``P`` symmetric positive definite, every derived
     figure recomputed from ``P, α, γ``, the class, ``V(0)`` and ``a_max``) and, on
-    :meth:`from_dict`, also the source design through its own ``from_dict``: a certificate
+    :meth:`from_dict`, also the source design through its own ``from_dict`` (the full
+    certificate re-check of a ``CoDesign`` or ``TriggeringDesign``; the structure only of a
+    bare ``ModalCertificate``, which carries no topology), whose ``P, α, γ`` must be the
+    stored ones: a certificate
     whose re-check fails does not exist (:class:`~platoon_design.errors.InfeasibleDesignError`,
     ``condition="gap re-check"``; :class:`~platoon_design.errors.SerializationError` on load).
 
