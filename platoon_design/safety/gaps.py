@@ -885,7 +885,21 @@ def _check_admissible(masks, cls, T) -> None:
 def _worst_initial_states(masks, safe, att, P, V0, n, spacing) -> np.ndarray:
     """Per schedule, the initial state on ``{δᵀPδ = V0}`` that maximises the linear loop's
     largest compression ``−c_iᵀΦ_kδ(0)`` over steps ``k`` and followers ``i`` (vectorised over
-    schedules; a loop over steps)."""
+    schedules in chunks of at most 2·10⁶ matrix entries; a loop over steps)."""
+    S = masks.shape[0]
+    chunk = max(1, 2_000_000 // (2 * n) ** 2)
+    d0 = np.concatenate(
+        [_worst_errors(masks[lo : lo + chunk], safe, att, P, V0, n) for lo in range(0, S, chunk)]
+    )
+    x0 = np.zeros((S, n + 1, 2))
+    x0[:, 0] = [0.0, 12.0]
+    x0[:, 1:] = d0.reshape(S, n, 2) + x0[:, :1]
+    x0[:, 1:, 0] -= spacing * np.arange(1, n + 1)
+    return x0
+
+
+def _worst_errors(masks, safe, att, P, V0, n) -> np.ndarray:
+    """The stacked ``δ(0)`` ``(S, 2N)`` of :func:`_worst_initial_states` for one chunk."""
     S, steps = masks.shape
     C = spacing_rows(n)
     Linv = np.linalg.inv(np.linalg.cholesky(P))
@@ -904,9 +918,4 @@ def _worst_initial_states(masks, safe, att, P, V0, n, spacing) -> np.ndarray:
         if t == steps:
             break
         Phi = np.where(masks[:, t, None, None], att[None], safe[None]) @ Phi
-    d0 = -np.sqrt(V0) * np.linalg.solve(P, best_row.T).T / np.sqrt(best)[:, None]
-    x0 = np.zeros((S, n + 1, 2))
-    x0[:, 0] = [0.0, 12.0]
-    x0[:, 1:] = d0.reshape(S, n, 2) + x0[:, :1]
-    x0[:, 1:, 0] -= spacing * np.arange(1, n + 1)
-    return x0
+    return -np.sqrt(V0) * np.linalg.solve(P, best_row.T).T / np.sqrt(best)[:, None]
