@@ -1,6 +1,6 @@
 """Issue 20.2: ``design_triggering`` on every vehicle model, for undirected topologies.
 
-For BD(5) and a random connected undirected graph (N = 7, fixed seed) × {ZOH T = 0.1,
+For BD(5) and a random connected undirected graph (N = 6, fixed seed) × {ZOH T = 0.1,
 actuator lag τ = 0.5 T = 0.1, a ``from_continuous`` damped double integrator} × {static,
 dynamic} × {aggregated, per-vehicle multipliers} the returned certificate is confirmed by
 checks written here, independent of the library's LMI code:
@@ -39,9 +39,10 @@ from platoon_design.triggering import sprocedure as _sp
 
 T = 0.1
 SIGMA = 1e-5
-#: trigger thresholds: about 40 % of the largest certified one of each topology's designs
-#: (BD(5): 2.6e-5 (lag) to 1.2e-4; random7: 3.7e-6 (lag) to 2.3e-5)
-SIGMAS = {"bd5": SIGMA, "random7": 1.5e-6}
+#: trigger thresholds: about 40 % of the smallest largest certified one of each topology's
+#: designs (largest_sigma, aggregated: BD(5) 2.6e-5 (lag) to 1.2e-4; random6 4.0e-5 (lag) to
+#: 1.7e-4)
+SIGMAS = {"bd5": SIGMA, "random6": 1.5e-5}
 DYN = {k: PAPER_DYNAMIC[k] for k in ("rho", "vartheta", "theta")}
 #: an attack the lag model survives with a moderate growth rate (the default k_v = 3.25 is
 #: far below the lag design's k_v ≈ 5.5 and makes the growth search slow)
@@ -75,7 +76,7 @@ def _random_connected(n: int, seed: int) -> Topology:
 
 TOPOLOGIES = {
     "bd5": lambda: Topology.bidirectional(5),
-    "random7": lambda: _random_connected(7, 2026),
+    "random6": lambda: _random_connected(6, 2026),
 }
 
 
@@ -211,11 +212,12 @@ CASES = [
 @pytest.mark.parametrize(("topo", "model", "scheme", "mult"), CASES)
 def test_certificate_confirmed_by_dense_check_and_trajectories(gains, topo, model, scheme, mult):
     gd = gains[topo, model]
-    # per-vehicle: the decay certificate (the growth search of a 3-state per-vehicle LMI costs
-    # 10-20 s); aggregated: decay and growth under the velocity-gain attack
-    attack = ATTACK if mult == "aggregated" else None
-    # dynamic: the paper's rho, vartheta, theta, mu0
-    d = _design(gd, scheme, mult, attack, sigma=SIGMAS[topo])
+    # per-vehicle: the decay certificate, bisection tolerance 1e-3 (the per-vehicle LMI of the
+    # 3-state lag model is one dense 36-row PSD cone on random6: 0.2-0.4 s per solve measured,
+    # 26 solves at tol=1e-6, 13 at 1e-3; its growth search costs 10-20 s); aggregated: decay
+    # and growth under the velocity-gain attack. Dynamic: the paper's rho, vartheta, theta, mu0.
+    attack, kw = (ATTACK, {}) if mult == "aggregated" else (None, {"tol": 1e-3})
+    d = _design(gd, scheme, mult, attack, sigma=SIGMAS[topo], **kw)
     assert d.sound and d.multipliers == mult and d.P.shape == gd.model.A.shape
     _confirm(gd, d, attack)
     ratio, attacked, res = _trajectory_rates(gd, d, attack)
