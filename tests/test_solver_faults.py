@@ -60,7 +60,12 @@ optimum). Each check is shown to reject a doctored result
 Measured on 2026-12-24 before the fixes of this commit: ``string_stability`` with a perturbed
 KYP point raised a plain ``InfeasibleDesignError`` ("fails its numpy re-check"), and
 ``co_design`` with perturbed modal points raised ``InfeasibleDesignError`` ("no screened
-design certifies …", via ``certify._certify``'s ``alpha <= 0`` re-check).
+design certifies …", via ``certify._certify``'s ``alpha <= 0`` re-check); and
+``lifted_sigma_limit`` certified a σ on the solver's margin ``t`` alone, with no numpy
+re-check (``test_lifted_certifies_the_point_not_the_solver_margin`` fails there).
+
+The brute-force optimum of the topology cases is ``search_topologies(method="exact",
+sdp=False)``: an enumeration that solves no SDP, so a fault cannot reach it.
 """
 
 from __future__ import annotations
