@@ -133,7 +133,79 @@ def _write_notebooks(app, exception) -> None:
     mod.write_notebooks(Path(app.outdir) / "notebooks")
 
 
+def _constant_docs(app, what, name, obj, options, lines) -> None:
+    """A re-exported constant (``platoon_design.codesign.OBJECTIVES``) gets the ``#:`` comment
+    of the module that defines it, not the docstring of its type ("Built-in immutable
+    sequence"): autodoc looks for the comment in the re-exporting module only."""
+    if what not in ("data", "attribute") or obj is None:
+        return
+    builtin = (type(obj).__doc__ or "").strip().splitlines()
+    if lines and [ln.strip() for ln in lines if ln.strip()][:1] != builtin[:1]:
+        return
+    import importlib
+    import pkgutil
+
+    from sphinx.pycode import ModuleAnalyzer
+
+    attr = name.rsplit(".", 1)[-1]
+    for info in pkgutil.walk_packages(platoon_design.__path__, "platoon_design."):
+        try:
+            mod = importlib.import_module(info.name)
+            if getattr(mod, attr, None) is not obj:
+                continue
+            docs = ModuleAnalyzer.for_module(info.name).find_attr_docs()
+        except Exception:  # a module that cannot be analysed has no comment
+            continue
+        if ("", attr) in docs:
+            lines[:] = [ln for ln in docs[("", attr)] if ln is not None]
+            return
+
+
+def _fix_viewcode_backlinks(app, exception) -> None:
+    """Point viewcode's "[docs]" links at the anchor the API page really has.
+
+    viewcode builds a backlink's anchor from the name an object is re-exported under
+    (``platoon_design.solve``) while the API page documents it under its module
+    (``platoon_design.lmi.solve``); such a link lands at the top of the page. Each broken
+    anchor is replaced by the page's object id with the same last name component, when
+    there is exactly one (``tests/test_docs.py`` checks that no internal anchor is broken).
+    """
+    if exception is not None or app.builder.format != "html":
+        return
+    import html as _html
+    import re
+
+    out = Path(app.outdir)
+    ids: dict[Path, set[str]] = {}
+
+    def page_ids(page: Path) -> set[str]:
+        if page not in ids:
+            text = page.read_text(encoding="utf-8") if page.exists() else ""
+            ids[page] = set(re.findall(r'id="([^"]+)"', text))
+        return ids[page]
+
+    link = re.compile(r'href="([^"#:]*\.html)#([^"]+)"')
+    for src in (out / "_modules").rglob("*.html"):
+        text = src.read_text(encoding="utf-8")
+
+        def fix(m, src=src):
+            page, anchor = m.group(1), _html.unescape(m.group(2))
+            target = (src.parent / page).resolve()
+            known = page_ids(target)
+            if not known or anchor in known:
+                return m.group(0)
+            last = anchor.rsplit(".", 1)[-1]
+            same = [i for i in known if i.rsplit(".", 1)[-1] == last]
+            return f'href="{page}#{same[0]}"' if len(same) == 1 else m.group(0)
+
+        new = link.sub(fix, text)
+        if new != text:
+            src.write_text(new, encoding="utf-8")
+
+
 def setup(app):
+    app.connect("autodoc-process-docstring", _constant_docs)
     app.connect("build-finished", _write_report)
     app.connect("build-finished", _write_notebooks)
+    app.connect("build-finished", _fix_viewcode_backlinks)
     app.connect("autodoc-process-bases", _public_bases)

@@ -269,6 +269,17 @@ def cases(f: dict) -> list[tuple[str, object, dict]]:
         ("DwellTime", pd.DwellTime, {"max_attack": 12, "min_gap": 40}),
         ("PeriodicTrigger", pd.PeriodicTrigger, {}),
         (
+            "certified_gaps",
+            pd.certified_gaps,
+            {
+                "design": f["td"],
+                "attack_class": pd.DwellTime(1, 400),
+                "initial_error_bound": 1.0,
+                "spacing": 20.0,
+                "vehicle_length": 4.0,
+            },
+        ),
+        (
             "LeaderProfile",
             pd.LeaderProfile,
             {"kind": "braking", "decel": 1.0, "duration": 2.0, "start": 1.0},

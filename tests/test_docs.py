@@ -45,6 +45,7 @@ TUTORIALS = (
     "06_codesign",
     "07_sumo",
     "08_directed",
+    "09_safe_platoons",
 )
 TUTORIAL_SECONDS = 60.0
 BUILD_SECONDS = 600.0
@@ -401,6 +402,26 @@ def test_every_tutorial_downloads_as_a_notebook():
         src = (DOCS / "tutorials" / f"{stem}.md").read_text()
         blocks = [b.strip() for b in re.findall(r"```\{code-cell\}[^\n]*\n(.*?)```", src, re.S)]
         assert code == blocks, f"{stem}.ipynb differs from its tutorial"
+
+
+def test_no_broken_internal_anchor_and_no_builtin_docstring():
+    """Every ``page.html#anchor`` link of the site lands on an element with that id (viewcode
+    backlinks included), and no constant is documented by its type's docstring."""
+    _built()
+    ids: dict[pathlib.Path, set[str]] = {}
+    broken = []
+    for page in HTML.rglob("*.html"):
+        text = page.read_text(encoding="utf-8", errors="replace")
+        assert "Built-in immutable sequence" not in text, page.name
+        for target, anchor in re.findall(r'href="([^"#:]*\.html)?#([^"]+)"', text):
+            dest = (page.parent / target).resolve() if target else page.resolve()
+            if not dest.exists():
+                continue
+            if dest not in ids:
+                ids[dest] = set(re.findall(r'id="([^"]+)"', dest.read_text(errors="replace")))
+            if html.unescape(anchor) not in ids[dest]:
+                broken.append(f"{page.relative_to(HTML)} -> {target}#{anchor}")
+    assert not broken, broken[:10]
 
 
 def _page_text(page: pathlib.Path) -> str:

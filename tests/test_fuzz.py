@@ -34,7 +34,17 @@ def test_every_public_entry_point_is_covered():
         n
         for n in callables
         if n.endswith(
-            ("Result", "Design", "Verdict", "Region", "Stats", "Bound", "Stability", "Test")
+            (
+                "Result",
+                "Design",
+                "Verdict",
+                "Region",
+                "Stats",
+                "Bound",
+                "Stability",
+                "Test",
+                "Certificate",
+            )
         )
     }
     assert callables - results - covered == set()

@@ -339,7 +339,10 @@ def _initial_level(P, n, initial_states, initial_error_bound, spacing) -> tuple[
     if isinstance(initial_error_bound, numbers.Real) and not isinstance(initial_error_bound, bool):
         r = check_real("initial_error_bound", initial_error_bound, low=0.0)
         return r * r * float(np.linalg.eigvalsh(P)[-1]), f"||δ(0)||_2 <= {r:g}"
-    b = np.asarray(initial_error_bound, dtype=float)
+    try:
+        b = np.asarray(initial_error_bound, dtype=float)
+    except (TypeError, ValueError):
+        b = np.full(3, np.nan)  # refused below, with the argument named
     if b.shape != (2,) or not np.all(np.isfinite(b)) or np.any(b < 0):
         raise ValueError(
             "initial_error_bound must be a number r >= 0 (||δ(0)||_2 <= r) or a pair "
