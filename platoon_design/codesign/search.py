@@ -21,17 +21,16 @@ from ._limits import _SCREEN_SHARE
 
 
 def _gain_grid(model, lam_max, kp_range, grid):
-    """Gains inside Lemma 1's window ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2``."""
+    """Gains inside Lemma 1's window ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2``: ``(M, 2)``,
+    ``k_p``-major (``grid`` interior ``k_v`` points per ``k_p``), vectorised."""
     T = model.sampling_time
     kps = np.geomspace(kp_range[0], kp_range[1], grid)
-    out = []
-    for kp in kps:
-        lo, hi = T * kp, 2.0 / (T * lam_max) + T * kp / 2.0
-        if hi <= lo:
-            continue
-        for f in np.linspace(0.0, 1.0, grid + 2)[1:-1]:
-            out.append((kp, lo + f * (hi - lo)))
-    return np.array(out)
+    lo, hi = T * kps, 2.0 / (T * lam_max) + T * kps / 2.0
+    ok = hi > lo
+    f = np.linspace(0.0, 1.0, grid + 2)[1:-1]
+    kv = lo[ok, None] + f[None, :] * (hi - lo)[ok, None]
+    kp = np.broadcast_to(kps[ok, None], kv.shape)
+    return np.column_stack([kp.ravel(), kv.ravel()]).reshape(-1, 2)
 
 
 def _budget_limit(model, K, Kg, lam):
@@ -68,7 +67,8 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) ->
         if gains is not None:
             Ks = gains
         else:
-            Ks = [np.array([[kp, kv]]) for kp, kv in _gain_grid(model, lam[-1], kp_range, grid)]
+            # (1, 2) gains made one at a time (a list of them is ~10× the grid's memory)
+            Ks = _GridGains(_gain_grid(model, lam[-1], kp_range, grid))
         for k, K in enumerate(Ks):
             # at least one pair is screened, then the clock decides
             if done and clock is not None and clock.past(t_stop):
@@ -92,6 +92,20 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) ->
             raise clock.nothing_certified(setup.what, 0)
         _raise_empty_pool(tops, rejected, setup)
     return pool
+
+
+class _GridGains:
+    """The rows of an ``(M, 2)`` grid as ``(1, 2)`` gains (each a fresh array)."""
+
+    def __init__(self, grid: np.ndarray):
+        self.grid = grid
+
+    def __len__(self) -> int:
+        return len(self.grid)
+
+    def __iter__(self):
+        for row in self.grid:
+            yield row.reshape(1, 2).copy()
 
 
 def _raise_empty_pool(tops, rejected, setup: _Setup):

@@ -178,3 +178,24 @@ def test_bad_time_limit_and_progress_are_named(kwargs, name):
     top = Topology.bidirectional(3)
     with pytest.raises((TypeError, ValueError), match=name):
         co_design(None, top, attack=GainAttack(), **kwargs)
+
+
+@pytest.mark.parametrize("lam_max", [0.5, 2.618, 40.0, 400.0])
+@pytest.mark.parametrize("grid", [2, 5, 14])
+def test_vectorised_gain_grid_is_the_window_of_lemma_1(lam_max, grid):
+    """The vectorised grid equals the definition, point by point: ``grid`` log-spaced
+    ``k_p``; for each one whose window ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2`` is not empty,
+    ``grid`` interior points of it."""
+    from platoon_design import PlatoonModel
+    from platoon_design.codesign.search import _gain_grid
+
+    model = PlatoonModel()
+    T = model.sampling_time
+    want = []
+    for kp in np.geomspace(0.02, 10.0, grid):
+        lo, hi = T * kp, 2.0 / (T * lam_max) + T * kp / 2.0
+        if hi > lo:
+            want += [(kp, lo + f * (hi - lo)) for f in np.linspace(0.0, 1.0, grid + 2)[1:-1]]
+    got = _gain_grid(model, lam_max, (0.02, 10.0), grid)
+    assert got.shape == (len(want), 2)
+    assert np.allclose(got, np.array(want).reshape(-1, 2), rtol=1e-15, atol=0.0)
