@@ -152,8 +152,16 @@ def _gains(gd, attack, phase):
     return [_attacked(K, attack) if mask[i] else K for i in range(N)]
 
 
-def _confirm(gd, d, attack):
-    """Every claim of ``d`` against the dense oracle (raises AssertionError when one fails)."""
+def _confirm(gd, d, attack, *, tight=True):
+    """Every claim of ``d`` against the dense oracle (raises AssertionError when one fails).
+
+    ``tight``: the rates are also the best ones ``(P, κ)`` certify (the design reports the
+    exact rates of its ``P`` and multipliers, ``min(10⁻⁸, 10⁻³α)`` inside): a little further
+    (``3·10⁻³`` relative plus ``2·10⁻⁸`` for ``α``, ``10⁻³`` for ``γ``) the dense matrix
+    (or, for the dynamic rule, the multiplier band) fails. A certificate computed for the
+    wrong closed loop (another attacked entry, another ``H``) is told apart this way even
+    when it happens to hold.
+    """
     H, P = gd.topology.H, np.asarray(d.P)
     assert P.shape == gd.model.A.shape
     assert np.linalg.eigvalsh(P)[0] > 0
@@ -169,6 +177,11 @@ def _confirm(gd, d, attack):
     if d.scheme == "dynamic":
         assert np.all(kd >= d.vartheta * (1 - 1e-9))
         assert np.all(kd <= (d.vartheta + d.theta * (d.rho - d.alpha)) * (1 + 1e-9))
+    if tight:
+        a2 = d.alpha * (1 + 3e-3) + 2e-8  # reported min(1e-8, 1e-3 α) inside the exact rate
+        Md2 = _dense_sprocedure(gd.model, H, _gains(gd, attack, "nom"), P, kd, d.sigma, 1 - a2)
+        band = d.scheme == "dynamic" and kd.max() > d.vartheta + d.theta * (d.rho - a2)
+        assert _max_eig_equilibrated(Md2) > 0 or band, "alpha is not the rate of (P, kappa)"
     if attack is None:
         assert d.gamma is None
         return
@@ -180,6 +193,11 @@ def _confirm(gd, d, attack):
     assert 1 + d.gamma >= np.abs(np.linalg.eigvals(Fg)).max() ** 2 - 1e-12
     if d.scheme == "dynamic":
         assert np.all(kg <= (d.vartheta + d.theta * (d.rho + d.gamma)) * (1 + 1e-9))
+    if tight:
+        g2 = d.gamma - 1e-3 * max(1.0, abs(d.gamma))
+        Mg2 = _dense_sprocedure(gd.model, H, _gains(gd, attack, "att"), P, kg, d.sigma, 1 + g2)
+        band = d.scheme == "dynamic" and kg.max() > d.vartheta + d.theta * (d.rho + g2)
+        assert _max_eig_equilibrated(Mg2) > 0 or band, "gamma is not the rate of (P, kappa)"
     a, g = -np.log1p(-d.alpha), np.log1p(d.gamma)
     assert d.budget <= (1.0 if a + g <= 0 else a / (a + g)) * (1 + 1e-12)
 
