@@ -225,7 +225,8 @@ class Clock:
     def nothing_certified(self, what: str, tried: int):
         """The error when the clock ran out before anything was certified."""
         return CertificateSearchError(
-            f"co_design: time_limit={self.limit:g} s ran out before a design certified the "
+            f"co_design: time_limit={self.limit if self.limit is None else f'{self.limit:g} s'} "
+            "ran out before a design certified the "
             f"{what} ({tried} certifications tried, {time.perf_counter() - self.t0:.3g} s "
             "used); this is not a proof that no design exists: raise time_limit",
             condition="time_limit",

@@ -199,3 +199,42 @@ def test_vectorised_gain_grid_is_the_window_of_lemma_1(lam_max, grid):
     got = _gain_grid(model, lam_max, (0.02, 10.0), grid)
     assert got.shape == (len(want), 2)
     assert np.allclose(got, np.array(want).reshape(-1, 2), rtol=1e-15, atol=0.0)
+
+
+def test_the_topology_search_gets_a_share_of_the_time_limit(monkeypatch):
+    """With limits, the search runs under the call's clock (its time_limit is a share of what
+    is left, at most 20 %), and progress reaches it; without a time_limit it gets none."""
+    import platoon_design.mitigation as mit
+    from platoon_design.mitigation import BandwidthLimits
+
+    seen = []
+    real = mit.search_topologies
+
+    def spy(*args, **kwargs):
+        seen.append((kwargs.get("time_limit"), kwargs.get("progress")))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(mit, "search_topologies", spy)
+    monkeypatch.setattr(_limits.Clock, "can_certify", lambda self: False)  # stop after it
+    with pytest.raises(CertificateSearchError):
+        co_design(
+            None,
+            BandwidthLimits(3),
+            n=6,
+            attack=GainAttack(),
+            gain=[[0.267, 1.369]],
+            time_limit=50.0,
+            progress=False,
+        )
+    with pytest.raises(CertificateSearchError):
+        co_design(
+            None,
+            BandwidthLimits(3),
+            n=6,
+            attack=GainAttack(),
+            gain=[[0.267, 1.369]],
+            time_limit=None,
+            progress=True,
+        )
+    assert 0 < seen[0][0] <= 0.2 * 50.0 and seen[0][1] is None
+    assert seen[1] == (None, True)
