@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import _serial, lmi
 from .._checks import as_array, check_choice, check_real, check_type
+from .._support import require_supported
 from ..attacks import GainAttack
 from ..errors import InfeasibleDesignError, SolverInaccurateWarning
 from ..synthesis import GainDesign
@@ -301,6 +302,7 @@ def _certify(
     multipliers (:mod:`.search`, kept for comparison), ``warm=True`` the default one."""
     t0 = time.perf_counter()
     check_type("gain_design", gain_design, GainDesign)
+    require_supported("design_triggering", gain_design.topology, gain_design.model)
     check_type("attack", attack, GainAttack, allow_none=True)
     scheme = check_choice("scheme", scheme, ("static", "dynamic"))
     multipliers = check_choice("multipliers", multipliers, ("auto", "per_vehicle", "aggregated"))
@@ -450,6 +452,8 @@ def recheck(
     False
     """
     check_type("certificate", certificate, Certificate)
+    check_type("gain_design", gain_design, GainDesign)
+    require_supported("design_triggering", gain_design.topology, gain_design.model)
     eigenvalues = check_choice("eigenvalues", eigenvalues, ("all", "extremes"))
     c = certificate
     nx = int(gain_design.model.A.shape[0])

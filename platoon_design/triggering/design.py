@@ -335,6 +335,12 @@ def paper_vs_rigorous(
 
         gain_design = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
     check_type("gain_design", gain_design, GainDesign)
+    if not gain_design.model.is_paper_model:
+        raise NotSupportedError(
+            "paper_vs_rigorous is not supported for the vehicle model "
+            f"{gain_design.model!r}: the paper's formulas are written for its Euler double "
+            "integrator; use design_triggering(..., certificate='lmi') (any model)"
+        )
     check_type("attack", attack, GainAttack)
     multipliers = check_choice("multipliers", multipliers, ("aggregated", "per_vehicle"))
     lim = _limits.spectral_limits(gain_design, attack)

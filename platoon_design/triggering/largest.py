@@ -5,6 +5,7 @@ from __future__ import annotations
 from .. import lmi
 from .._bisect import log_bisect
 from .._checks import check_choice, check_real, check_type
+from .._support import require_supported
 from ..synthesis import GainDesign
 from .search import _Search
 from .sprocedure import _auto_multipliers, _Family
@@ -52,6 +53,7 @@ def largest_sigma(
     True
     """
     check_type("gain_design", gain_design, GainDesign)
+    require_supported("design_triggering", gain_design.topology, gain_design.model)
     scheme = check_choice("scheme", scheme, ("static", "dynamic"))
     multipliers = check_choice("multipliers", multipliers, ("auto", "per_vehicle", "aggregated"))
     rtol = check_real("rtol", rtol, low=0.0, low_open=True)

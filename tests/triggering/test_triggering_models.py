@@ -30,11 +30,18 @@ import warnings
 import numpy as np
 import pytest
 
-from platoon_design import GainAttack, PlatoonModel, Topology, design_gains
+from platoon_design import GainAttack, PlatoonModel, Topology, _support, design_gains
 from platoon_design.attacks import AttackSequence
 from platoon_design.errors import InfeasibleDesignError, NotSupportedError, SerializationError
 from platoon_design.simulation.general import simulate_general
-from platoon_design.triggering import PAPER_DYNAMIC, TriggeringDesign, design_triggering
+from platoon_design.triggering import (
+    PAPER_DYNAMIC,
+    TriggeringDesign,
+    certify,
+    design_triggering,
+    largest_sigma,
+    paper_vs_rigorous,
+)
 from platoon_design.triggering import sprocedure as _sp
 
 T = 0.1
@@ -329,3 +336,18 @@ def test_a_failed_recheck_raises_inside_the_design(gains, monkeypatch, model):
 def test_paper_certificate_refused_for_other_models(gains):
     with pytest.raises(NotSupportedError, match=r"certificate='paper'.*Euler"):
         design_triggering(gains["bd5", "zoh"], certificate="paper")
+    with pytest.raises(NotSupportedError, match=r"paper_vs_rigorous.*Euler"):
+        paper_vs_rigorous(gains["bd5", "lag"])
+
+
+def test_certify_refuses_a_directed_topology_by_the_matrix():
+    """The public certificate functions read the support matrix too (PF: H not symmetric)."""
+    gd = design_gains(Topology.predecessor_following(3), MODELS["lag"]())
+    reason = _support.cell("design_triggering", "acyclic directed", "lag", "none").reason
+    for call in (
+        lambda: certify(gd, sigma=1e-6, multipliers="per_vehicle"),
+        lambda: largest_sigma(gd),
+    ):
+        with pytest.raises(NotSupportedError, match=r"design_triggering.*directed") as exc:
+            call()
+        assert reason in str(exc.value)
