@@ -1,11 +1,11 @@
 r"""The warm route of the per-vehicle certificate searches (issue 16.12).
 
-The per-vehicle LMI is one ``4N×4N`` block per rate (Clarabel's chordal decomposition), so
+The per-vehicle LMI is one ``2nN×2nN`` block per rate (Clarabel's chordal decomposition), so
 its cost is the number of solves. With ``warm=True`` (what :func:`.certify` uses) a
 per-vehicle search
 
 * takes its starting brackets from the **aggregated** certificate of the same design (two
-  ``4×4`` blocks; milliseconds): with every follower on the same gain, an aggregated solution
+  ``2n×2n`` blocks; milliseconds): with every follower on the same gain, an aggregated solution
   is a per-vehicle one with all ``τ_i`` equal (the aggregated LMI is the per-vehicle LMI on the
   slice ``τ_1 = … = τ_N``, in the eigenbasis of ``H``), so the level at which the aggregated
   LMI was certified (``α``, ``γ``, ``σ``) is certified by the per-vehicle LMI too. Each such

@@ -3,10 +3,13 @@ r"""Rigorous one-step certificates for event-triggered platoons: :func:`certify`
 Conventions
 -----------
 * ``δ`` is the stacked tracking error, ``e = x̂ − x`` the stacked broadcast error, both in
-  ``R^{2N}``; ``ζ = [δ; e]``. One step of the closed loop (12) is
+  ``R^{nN}`` (``n`` states per vehicle: 2 for the Euler and ZOH double integrators, 3 with
+  actuator lag, any ``n`` for ``PlatoonModel.from_matrices``/``from_continuous``; ``K`` is
+  ``m×n``); ``ζ = [δ; e]``. One step of the closed loop (12) is
   ``δ⁺ = Fζ``, ``F = [I⊗A − H⊗BK, −H⊗BK]``, and the combined measurement of (4) is
-  ``q̂ = −(H⊗I₂)(δ + e)``. On an attacked step the targeted followers use ``K_g`` of (20):
-  ``H⊗BK`` becomes ``(I⊗B)·blockdiag(K_i)·(H⊗I₂)``. The certificate is about this compact
+  ``q̂ = −(H⊗I_n)(δ + e)``. On an attacked step the targeted followers use ``K_g`` of (20),
+  ``K`` with its velocity gain ``K[0, 1]`` overwritten (every other entry nominal):
+  ``H⊗BK`` becomes ``(I⊗B)·blockdiag(K_i)·(H⊗I_n)``. The certificate is about this compact
   form (control recomputed every step, the paper's (12)).
 * **Static rule** (21): between broadcasts ``|e_i|² ≤ σ|q̂_i|²`` for every follower ``i``
   (a broadcast resets ``e_i = 0``, which satisfies it too), so each step starts in the set
@@ -85,7 +88,7 @@ class Certificate(_serial.Record):
         without an attack).
     budget : float or None
         ``budget_bound(alpha, gamma)``.
-    P : ndarray (2, 2)
+    P : ndarray (n, n)
         ``V = δᵀ(I⊗P)δ`` (``+ Σμ_i`` for the dynamic rule).
     multipliers_decay, multipliers_growth : ndarray
         S-procedure multipliers ``κ_i`` (one per follower, or one for ``"aggregated"``) for
@@ -413,9 +416,9 @@ def recheck(
 ) -> dict:
     """Re-check a certificate with numpy, independently of the solver that produced it.
 
-    Aggregated certificates: rebuilds the ``4×4`` blocks ``M(λ)`` for ``λ`` in
-    ``Topology.eigenvalues`` (banded solver), or only ``λ_min``, ``λ_max``; per-vehicle
-    certificates: the full ``4N×4N`` matrix. Every claim is checked: both LMIs at the stated
+    Aggregated certificates: rebuilds the ``2n×2n`` blocks ``M(λ)`` (``n`` states per
+    vehicle) for ``λ`` in ``Topology.eigenvalues`` (banded solver), or only ``λ_min``,
+    ``λ_max``; per-vehicle certificates: the full ``2nN×2nN`` matrix. Every claim is checked: both LMIs at the stated
     rates ``1 − α`` and ``1 + γ``, ``P ≻ 0``, multipliers ``κ ≥ 0`` (for the dynamic rule,
     inside the band ``[ϑ, ϑ + θ(ρ − α)]`` / ``[ϑ, ϑ + θ(ρ + γ)]`` when ``ρ, ϑ, θ`` are given),
     ``0 < α < 1``, ``γ > −1`` and ``budget ≤ budget_bound(α, γ)``.

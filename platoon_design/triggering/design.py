@@ -105,7 +105,8 @@ def design_triggering(
         Not allowed with ``objective="max_sigma"`` or ``certificate="paper"`` (there ``σ``
         comes from (21)).
     multipliers : {"auto", "per_vehicle", "aggregated"}
-        ``"lmi"`` only. The aggregated LMI decouples into ``4×4`` blocks at ``λ_min(H)``,
+        ``"lmi"`` only. The aggregated LMI decouples into ``2n×2n`` blocks (``n`` states per
+        vehicle) at ``λ_min(H)``,
         ``λ_max(H)`` (any ``N``); it can only be more conservative than the per-vehicle one.
         ``"auto"``: aggregated whenever every follower uses the same gain, per-vehicle for a
         partial attack (see :func:`~platoon_design.triggering.certify`).
