@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._lazy import lazy_module
-from .errors import NotSupportedError, SolverError
+from .errors import ResourceLimitError, SolverError
 
 sla = lazy_module("scipy.linalg")  # imported on first use: start-up time (issue 23)
 spla = lazy_module("scipy.sparse.linalg")
@@ -54,10 +54,11 @@ def _directed_eigenvalues(topo) -> np.ndarray:
     elif topo.n <= _DIRECTED_DENSE_MAX:
         ev = np.linalg.eigvals(topo.H).astype(complex)
     else:
-        raise NotSupportedError(
-            f"the eigenvalues of a directed H with N = {topo.n} > {_DIRECTED_DENSE_MAX} "
-            "followers that is not lower triangular need a dense eigendecomposition; "
-            "not supported yet"
+        raise ResourceLimitError(
+            f"topology: the eigenvalues of a directed H with n={topo.n} > "
+            f"{_DIRECTED_DENSE_MAX} followers whose follower graph has a cycle need a dense "
+            f"O(N^3) eigendecomposition ({8 * 2 * topo.n**2 / 2**30:.3g} GiB for complex H); "
+            "use fewer followers or an acyclic topology (its eigenvalues are H's diagonal)"
         )
     return ev[np.lexsort((ev.imag, ev.real))]
 

@@ -32,3 +32,20 @@ def test_small_dense_matrices_unchanged():
             d[j - 1] += w
     assert np.array_equal(t.D, np.diag(d))
     assert np.allclose(t.H - t.D, t.L) and np.allclose(t.L.sum(axis=1), 0.0)
+
+
+def test_directed_cyclic_eigenvalues_beyond_the_dense_limit_are_a_resource_error():
+    """A directed H with a cycle and N > 3000 needs a dense eigendecomposition: a
+    ResourceLimitError naming the topology, raised before any O(N^2) array is made."""
+    import time
+
+    from platoon_design import Topology
+    from platoon_design.errors import ResourceLimitError
+
+    n = 3001
+    arcs = [(i, i + 1) for i in range(n)] + [(n, 1)]  # a ring through the followers
+    topo = Topology.from_edges(n, arcs, directed=True)
+    t0 = time.perf_counter()
+    with pytest.raises(ResourceLimitError, match=r"topology: .*n=3001"):
+        topo.eigenvalues
+    assert time.perf_counter() - t0 < 1.0
