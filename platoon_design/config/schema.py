@@ -328,6 +328,8 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "scheme": _Str(("static", "dynamic")),
         "mu0": _POS,
         "solver": _STR,
+        "time_limit": _POS,
+        "progress": _BOOL,
     },
     "sumo": {  # platoon_design.sumo.simulate_sumo (the sumo task)
         "model_lag": _NONNEG,

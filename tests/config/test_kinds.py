@@ -212,6 +212,12 @@ def test_codesign_arguments():
     # [budget] is the attack budget the certificate must cover
     b = cfg.with_values({"budget.preset": "paper_example1"})
     assert b.codesign_arguments()[2]["budget"] == AttackBudget.paper_example1()
+    # co_design's time limit and progress bar reach it from the configuration
+    tl = cfg.with_values({"codesign.time_limit": 30.0, "codesign.progress": True})
+    opts = tl.codesign_arguments()[2]
+    assert opts["time_limit"] == 30.0 and opts["progress"] is True
+    with pytest.raises(ConfigError, match=r"codesign\.time_limit"):
+        cfg.with_values({"codesign.time_limit": -1.0}).codesign_arguments()
     with pytest.raises(ConfigError, match=r"codesign\.budget.*\[budget\], not both") as exc:
         b.with_values({"codesign.budget": 0.1}).codesign_arguments()
     assert exc.value.key == "codesign.budget"
