@@ -84,7 +84,9 @@ def design_triggering(
         ``None`` certifies the decay only (no ``γ``, no budget). For every vehicle model the
         attack overwrites (or offsets) the **velocity gain** ``K[0, 1]`` only (state 1 is the
         velocity): ``[k_p, k_v]`` of the double integrators, ``[k_p, k_v, k_a]`` of the
-        actuator-lag model become ``[k_p, k_v', …]``; the other entries keep their values.
+        actuator-lag model become ``[k_p, k_v', …]``; the other entries keep their values. A
+        model with several inputs takes ``attack=None`` only (which row holds ``k_v`` is not
+        defined: ``NotSupportedError``).
     objective : {"max_sigma", "max_decay", "max_budget"}, optional
         ``"lmi"``: maximise ``σ`` (fewest broadcasts), maximise the decay ``α`` (then minimise
         ``γ`` at it), or maximise the certified budget over the ``α``–``γ`` trade-off.
@@ -141,8 +143,9 @@ def design_triggering(
         Bad input (negative ``σ``, ``β ≥ s1/s2``, ``ρ + ϑ ≥ 1``, unknown vehicles in the
         attack, misspelt options, options of the other certificate, ...).
     NotSupportedError
-        A cell the support matrix refuses (a directed topology), or ``certificate="paper"``
-        for a model other than the Euler double integrator.
+        A cell the support matrix refuses (a directed topology), ``certificate="paper"``
+        for a model other than the Euler double integrator, or an attack on a model with
+        several inputs.
 
     Examples
     --------

@@ -19,6 +19,7 @@ import numpy as np
 from .._checks import check_real, check_type
 from .._closed_loop import _rho_blocks
 from ..attacks import GainAttack
+from ..errors import NotSupportedError
 from ..synthesis import GainDesign, _rho_at
 
 __all__ = ["budget_bound", "spectral_limits"]
@@ -66,13 +67,21 @@ def _attacked_gain(attack, K: np.ndarray) -> np.ndarray:
     The attack overwrites (``attacked_kv``) or offsets (``gain_offset``) the **velocity gain**
     ``K[0, 1]`` (state 1 is the velocity in every :class:`~platoon_design.PlatoonModel`), the
     paper's ``k_v`` of (20); every other entry (position gain ``K[0, 0]``, acceleration gain
-    ``K[0, 2]`` of the lag model, further inputs' rows) keeps its nominal value. For the
-    ``1×2`` gain of the double integrators this is :meth:`GainAttack.attacked_gain`.
+    ``K[0, 2]`` of the lag model) keeps its nominal value. For the ``1×2`` gain of the double
+    integrators this is :meth:`GainAttack.attacked_gain`. A model with several inputs is
+    refused (:class:`~platoon_design.errors.NotSupportedError`): which row holds "the" ``k_v``
+    is not defined there (as in :func:`~platoon_design.simulation.general.simulate_general`).
     """
     K = np.asarray(K, dtype=float)
     if K.ndim != 2 or K.shape[1] < 2:
         raise ValueError(
             f"K: a gain attack overwrites the velocity gain K[0, 1]; got a gain of shape {K.shape}"
+        )
+    if K.shape[0] != 1:
+        raise NotSupportedError(
+            f"attack: a GainAttack overwrites the velocity gain k_v of a single-input gain; this "
+            f"model has {K.shape[0]} inputs (K is {K.shape[0]}x{K.shape[1]}), so which row holds "
+            "k_v is not defined (attack=None certifies the decay)"
         )
     Kg = K.copy()
     Kg[0, 1] = attack.attacked_gain(K[:1, :2])[0, 1]

@@ -279,6 +279,23 @@ def test_partial_attack_overwrites_one_velocity_gain(gains):
     assert Kg[0, 0] == gd.K[0, 0] and Kg[0, 1] == gd.K[0, 1] - 1.0
 
 
+def test_two_input_model_decay_only():
+    """``from_matrices`` with two inputs (K is 2×3): the decay certificate holds densely and
+    along a trajectory; an attack is refused by name (no single velocity gain)."""
+    lag = PlatoonModel.actuator_lag(T, tau=0.5)
+    B2 = np.hstack([np.asarray(lag.B), [[0.0], [0.05], [0.0]]])
+    gd = design_gains(Topology.bidirectional(4), PlatoonModel.from_matrices(lag.A, B2, T))
+    assert gd.K.shape == (2, 3)
+    d = _design(gd, "static", "aggregated", None)
+    _confirm(gd, d, None)
+    ratio, _, res = _trajectory_rates(gd, d, None)
+    # (this gain's predictor error outgrows the threshold at once: every vehicle broadcasts
+    # every step, even at the largest certified sigma 2.1e-4 — measured)
+    assert np.all(ratio <= (1 - d.alpha) * (1 + 1e-9)) and res.triggers.all()
+    with pytest.raises(NotSupportedError, match=r"attack: .*2 inputs"):
+        _design(gd, "static", "aggregated", ATTACK)
+
+
 def test_lag_attack_keeps_position_and_acceleration_gains():
     K = np.array([[1.0, 5.5, 2.5]])
     Kg = _sp._attacked_gain(GainAttack(attacked_kv=3.25), K)
