@@ -277,6 +277,11 @@ def test_partial_attack_overwrites_one_velocity_gain(gains):
     _confirm(gd, d, att)
     Kg = _attacked(np.asarray(gd.K), att)
     assert Kg[0, 0] == gd.K[0, 0] and Kg[0, 1] == gd.K[0, 1] - 1.0
+    ratio, attacked, res = _trajectory_rates(gd, d, att)
+    assert np.array_equal(res.attacked.any(axis=0), att.target_mask(5))  # follower 2 only
+    assert attacked.sum() == 30
+    assert np.all(ratio[~attacked] <= (1 - d.alpha) * (1 + 1e-9))
+    assert np.all(ratio[attacked] <= (1 + d.gamma) * (1 + 1e-9))
 
 
 def test_two_input_model_decay_only():
