@@ -195,7 +195,7 @@ def _fix_viewcode_backlinks(app, exception) -> None:
             if not known or anchor in known:
                 return m.group(0)
             last = anchor.rsplit(".", 1)[-1]
-            same = [i for i in known if i.rsplit(".", 1)[-1] == last]
+            same = [i for i in known if "." in i and i.rsplit(".", 1)[-1] == last]
             return f'href="{page}#{same[0]}"' if len(same) == 1 else m.group(0)
 
         new = link.sub(fix, text)
