@@ -67,11 +67,14 @@ def test_simulate_general_model_dispatches(designs, name):
 def test_unsupported_analyses_say_why(designs, name):
     d = designs[name]
     what = "directed topology" if d.topology.directed else "vehicle model"
-    with pytest.raises(
-        NotSupportedError,
-        match=f"design_triggering is not supported yet for .*{what}.*static_trigger_bound",
-    ):
-        design_triggering(d)
+    if d.topology.directed:  # every model is supported on undirected topologies (issue 20.2)
+        with pytest.raises(
+            NotSupportedError,
+            match=f"design_triggering is not supported yet for .*{what}.*static_trigger_bound",
+        ):
+            design_triggering(d)
+    else:
+        assert design_triggering(d).sound
     with pytest.raises(
         NotSupportedError, match=f"attack_tolerance is not supported yet for .*{what}"
     ):
