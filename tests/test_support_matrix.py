@@ -47,16 +47,9 @@ MODELS = {
 }
 ATTACKS = {"none": None, "full": GainAttack(), "partial": GainAttack(targets=(1,))}
 
-#: co_design has no matrix guard at its entry yet (codesign/ is another engineer's): for a
-#: model other than Euler it fails inside (numpy broadcast, a leaked simulate message) and a
-#: partial attack is a ValueError. The CLI's codesign command guards with the matrix.
-#: Strict: when co_design calls require_supported("co_design", ...), these pass and the
-#: marker must go.
-UNGUARDED = {
-    ("co_design", "undirected", m, a)
-    for m in ("zoh", "lag", "general")
-    for a in ("none", "full", "partial")
-} | {("co_design", "undirected", "euler", "partial")}
+#: Cells whose entry point does not guard with the matrix (each would be a strict xfail):
+#: none — co_design calls require_supported("co_design", ...) at its entry.
+UNGUARDED: set[tuple[str, str, str, str]] = set()
 
 
 @pytest.fixture(scope="module")

@@ -41,6 +41,7 @@ import time
 import numpy as np
 
 from .._checks import check_choice, check_int, check_real, check_type
+from .._support import require_supported
 from ..attacks import AttackSequence, GainAttack
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
@@ -230,6 +231,10 @@ def co_design(
     check_type("attack_sequence", attack_sequence, AttackSequence, allow_none=True)
     if objective == "max_budget" and attack is None:
         raise ValueError("objective='max_budget' needs an attack")
+    # the support matrix (platoon_design._support) refuses what co_design cannot certify,
+    # by name, before any gain of another model's shape reaches the screening
+    given_topology = topology_or_limits if isinstance(topology_or_limits, Topology) else None
+    require_supported("co_design", given_topology, model, attack=attack)
     gain_arr = None if gain is None else _gains(gain)
     r_req, r_class = _required(budget, attack)
     n = _followers(topology_or_limits, n)
