@@ -188,10 +188,10 @@ class PlatoonModel:
         object.__setattr__(self, "sampling_time", T)
         kind = self.kind
         if kind is not None and kind not in KINDS:
-            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+            raise ModelError(f"kind must be one of {KINDS}, got {kind!r}")
         if self.A is None and self.B is None:
             if kind not in (None, "euler"):
-                raise ValueError(f"kind={kind!r} needs A and B (use the class constructors)")
+                raise ModelError(f"kind={kind!r} needs A and B (use the class constructors)")
             A = np.array([[1.0, T], [0.0, 1.0]])
             B = np.array([[0.0], [T]])
             kind = "euler"
@@ -217,7 +217,9 @@ class PlatoonModel:
         if kind == "lag":
             check_real("tau", self.tau, low=0.0, low_open=True)
         elif self.tau is not None:
-            raise ValueError("tau applies to kind='lag' only")
+            raise ModelError(
+                f"tau applies to kind='lag' only, got tau={self.tau!r} with kind={kind!r}"
+            )
         if kind != "custom" and (self.A is not None or self.B is not None):
             A, B = _family_matrices(kind, T, self.tau, A, B)
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
