@@ -89,7 +89,9 @@ Sections and keys (defaults in brackets)
     a ``[budget]`` section instead gives an attack budget), ``required_decay`` [0],
     ``min_sigma`` [0], ``max_consensus_time``, ``kp_range`` [[0.02, 10]], ``grid`` [14],
     ``topologies`` [2], ``candidates`` [3], ``provisional`` [0.5], ``steps`` [500],
-    ``seed`` [0], ``scheme`` ["static"], ``mu0`` [1], ``solver``; the model is
+    ``seed`` [0], ``scheme`` ["static"], ``mu0`` [1], ``solver``, ``time_limit`` (s,
+    set-up included: the best certified design found by then, flagged), ``progress``
+    [false]; the model is
     ``[model]``'s, the topology ``[topology]``'s (or, with ``[limits]``, the search's), the
     attack ``[attack]``'s gain attack (absent: decay only) and its ``sequence`` the ranking
     scenario's.
