@@ -20,7 +20,7 @@ def frequency_response(system: ErrorSystem, theta: np.ndarray, *, return_scale: 
     One batched :func:`numpy.linalg.solve` per chunk of frequencies (no loop over vehicles).
     With ``return_scale``, also ``‖C‖₂ · max_θ ‖(e^{jθ}I − A)⁻¹B‖``: the size of the terms
     each ``T_i`` is summed from, against which a computed ``|T_i|`` far below it is rounding
-    (:func:`noise_floor`).
+    (:func:`noise_floor`); per output ``i`` (an array) for a block lower-triangular string.
     """
     theta = np.asarray(theta, dtype=float)
     A, B, C = system.A, system.B, system.C
@@ -29,6 +29,9 @@ def frequency_response(system: ErrorSystem, theta: np.ndarray, *, return_scale: 
     if nx == 0:
         out[:] = 0.0
         return (out, 0.0) if return_scale else out
+    coupling = _lower_blocks(system)
+    if coupling is not None and system.n > 8:
+        return _triangular_response(system, theta, coupling, return_scale)
     chunk = max(1, _BATCH_ENTRIES // (nx * nx))
     eye = np.eye(nx)
     rhs = B.astype(complex)
@@ -45,14 +48,68 @@ def frequency_response(system: ErrorSystem, theta: np.ndarray, *, return_scale: 
     return out
 
 
+def _lower_blocks(system: ErrorSystem):
+    """The nonzero vehicle-to-vehicle blocks ``(N, N)`` of a block lower-triangular ``A``
+    (shared states first, then vehicle by vehicle), or ``None`` when ``A`` is not."""
+    A, n, nv = system.A, system.n, system.n_vehicle
+    k = n * nv
+    if k == 0 or nv == 0:
+        return None
+    blk = np.arange(A.shape[0]) // nv
+    blk[k:] = -1
+    if np.any(A[blk[:, None] < blk[None, :]]):
+        return None
+    return np.any(A[:k, :k].reshape(n, nv, n, nv) != 0, axis=(1, 3))
+
+
+def _triangular_response(system: ErrorSystem, theta, coupling, return_scale: bool):
+    """:func:`frequency_response` of a block lower-triangular string by block forward
+    substitution, ``X_i = (zI − A_ii)⁻¹ (B_i + A_is X_s + Σ_{j<i} A_ij X_j)``: every
+    frequency at once, a recursion over the vehicles (each one depends on those ahead of
+    it), ``O(N·nv³)`` per frequency instead of ``O((N·nv)³)``."""
+    A, B, C = system.A, system.B, system.C
+    n, nv = system.n, system.n_vehicle
+    k = n * nv
+    s = A.shape[0] - k
+    z = np.exp(1j * theta)
+    F = z.size
+    Av = A[:k, :k].reshape(n, nv, n, nv)
+    Bv = B[:k, 0].reshape(n, nv).astype(complex)
+    eye = np.eye(nv)
+    if s:
+        Ms = z[:, None, None] * np.eye(s)[None] - A[None, k:, k:]
+        Xs = np.linalg.solve(Ms, np.broadcast_to(B[k:].astype(complex), (F, s, 1)))[..., 0]
+        lead = np.einsum("ias,fs->fia", A[:k, k:].reshape(n, nv, s), Xs)
+    else:
+        Xs = np.zeros((F, 0), dtype=complex)
+        lead = np.zeros((F, n, nv), dtype=complex)
+    X = np.zeros((F, n, nv), dtype=complex)
+    for i in range(n):  # the recursion runs down the string (vectorised over frequencies)
+        rhs = Bv[i][None] + lead[:, i]
+        js = np.flatnonzero(coupling[i, :i])
+        if js.size:
+            rhs = rhs + np.einsum("ajb,fjb->fa", Av[i][:, js, :], X[:, js])
+        M = z[:, None, None] * eye[None] - Av[i, :, i, :][None]
+        X[:, i] = np.linalg.solve(M, rhs[..., None])[..., 0]
+    out = X.reshape(F, k) @ C[:, :k].T + (Xs @ C[:, k:].T if s else 0.0)
+    if return_scale:
+        # per output: e_i is summed from the states of the vehicles up to i and the shared
+        # ones, so its rounding floor scales with those (a string whose far errors grow by
+        # 10⁶⁰ must not drown e_1 in the floor of e_N)
+        upto = np.cumsum((np.abs(X) ** 2).sum(2), axis=1) + (np.abs(Xs) ** 2).sum(1)[:, None]
+        return out, np.sqrt(upto).max(0) * np.linalg.norm(C, axis=1)
+    return out
+
+
 #: A transfer whose computed magnitude is below this fraction of the scale of its terms
 #: (:func:`frequency_response` ``return_scale``) is zero up to rounding.
 NOISE = 1e-10
 
 
-def noise_floor(scale: float) -> float:
-    """Magnitudes at or below this are rounding of a structurally zero transfer."""
-    return NOISE * scale
+def noise_floor(scale):
+    """Magnitudes at or below this are rounding of a structurally zero transfer (a number,
+    or one per output)."""
+    return NOISE * np.asarray(scale, dtype=float)
 
 
 def _ratios(T: np.ndarray, floor: float | None = None) -> np.ndarray:
@@ -63,7 +120,7 @@ def _ratios(T: np.ndarray, floor: float | None = None) -> np.ndarray:
     non-vanishing ``e_i`` behind a vanishing ``e_{i−1}`` is an infinite link gain.
     """
     mag = np.abs(T)
-    tiny = 1e-12 * max(float(mag.max()), 1e-300) if floor is None else float(floor)
+    tiny = 1e-12 * max(float(mag.max()), 1e-300) if floor is None else np.asarray(floor)
     zero = mag <= tiny
     R = np.empty_like(mag)
     R[:, 0] = np.where(zero[:, 0], 0.0, mag[:, 0])

@@ -71,9 +71,26 @@ class ErrorSystem:
         return self.A.shape[0]
 
     def spectral_radius(self) -> float:
-        if self.A.shape[0] == 0:
+        """``ρ(A)``; block by block when ``A`` is block lower triangular (shared states first,
+        then vehicle by vehicle: a predecessor-following string), whose spectrum is that of
+        its diagonal blocks. A dense eigensolver on such an ``A`` sees a defective eigenvalue
+        of multiplicity ``N`` and errs by ``ε^(1/N)`` (ρ = 1.12 for a loop whose every block
+        has ρ = 0.85 at ``N = 100``)."""
+        A = self.A
+        m = A.shape[0]
+        if m == 0:
             return 0.0
-        return float(np.abs(np.linalg.eigvals(self.A)).max())
+        n, nv = self.n, self.n_vehicle
+        k = n * nv
+        blk = np.arange(m) // max(nv, 1)
+        blk[k:] = -1  # the shared states (leader) come first in the block order
+        if k and not np.any(A[blk[:, None] < blk[None, :]]):
+            V = A[:k, :k].reshape(n, nv, n, nv)[np.arange(n), :, np.arange(n), :]
+            r = float(np.abs(np.linalg.eigvals(V)).max())
+            if m > k:
+                r = max(r, float(np.abs(np.linalg.eigvals(A[k:, k:])).max()))
+            return r
+        return float(np.abs(np.linalg.eigvals(A)).max())
 
     def truncated(self, k: int) -> ErrorSystem:
         """The first ``k`` followers (exact for a lower-triangular topology: vehicle ``i``

@@ -210,3 +210,34 @@ def test_a_structurally_zero_error_is_string_stable_not_infinite():
     Design.K = np.array([[0.5, 2.1]])
     s2 = string_stability(Design(), headway=0.5, certify="none")
     assert np.all(np.isfinite(s2.link_peaks)) and s2.norms[0] > 1e-6
+
+
+@pytest.mark.parametrize("family", ["predecessor_following", "predecessor_leader_following"])
+@pytest.mark.parametrize(
+    "policy", [{}, {"headway": 0.5, "feedforward": "predecessor", "delay_steps": 1}]
+)
+def test_block_triangular_response_and_radius_equal_the_dense_ones(family, policy):
+    """A predecessor string's A is block lower triangular: its frequency response by forward
+    substitution equals the dense solve (written here), and its spectral radius is its
+    diagonal blocks' — where a dense eigensolver errs by ε^(1/N) at N = 100."""
+    from platoon_design import PlatoonModel, Topology, design_gains
+    from platoon_design.safety import _freq, error_system
+
+    m = PlatoonModel(0.2)
+    top = getattr(Topology, family)(12)
+    gd = design_gains(top, m)
+    s = error_system(top, m, gd.K, **policy)
+    theta = np.linspace(1e-3, np.pi, 40)
+    nx = s.A.shape[0]
+    M = np.exp(1j * theta)[:, None, None] * np.eye(nx)[None] - s.A[None]
+    X = np.linalg.solve(M, np.broadcast_to(s.B.astype(complex), (theta.size, nx, 1)))
+    dense = (s.C @ X)[..., 0]
+    fast = _freq.frequency_response(s, theta)
+    assert _freq._lower_blocks(s) is not None
+    np.testing.assert_allclose(fast, dense, rtol=1e-9, atol=1e-12 * np.abs(dense).max())
+    # ρ at N = 100: each vehicle's block (A − BK with the loop's own feedback) against the
+    # whole-string figure; the Euler PF closed loop is the design's own spectral radius
+    if not policy and family == "predecessor_following":
+        big = error_system(getattr(Topology, family)(100), m, gd.K)
+        assert big.spectral_radius() == pytest.approx(gd.spectral_radius, rel=1e-9)
+        assert np.abs(np.linalg.eigvals(big.A)).max() > big.spectral_radius() + 1e-3  # dense errs
