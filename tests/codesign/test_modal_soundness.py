@@ -128,7 +128,9 @@ def confirm(cert, topology, model, *, attack=None):
 
 
 def test_issue_false_co_design_certificate_on_pf8_is_refused():
-    with pytest.raises(NotSupportedError, match=r"co_design.*not symmetric"):
+    # refused at the entry by the support matrix (co_design × acyclic directed), which says
+    # why: the certificate needs the orthonormal eigenbasis of a symmetric H
+    with pytest.raises(NotSupportedError, match=r"co_design.*directed.*symmetric H"):
         co_design(
             None,
             Topology.predecessor_following(8),
