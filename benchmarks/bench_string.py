@@ -13,6 +13,9 @@ T = 0.2 s):
 The dense baseline is run where it fits in a few seconds (N ≤ 100); at N = 1000 its cost is
 extrapolated from the N = 100 run (``O(N³)`` per frequency) and labelled so.
 
+Synthesis at N = 1000 is run only with ``--synthesis-max-n 1000``: it did not finish within
+500 s here (its certificates re-check the whole string).
+
 Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 100 only).
 """
 
@@ -48,6 +51,13 @@ def dense_response(system, theta):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N = 10 and 100 only")
+    ap.add_argument(
+        "--synthesis-max-n",
+        type=int,
+        default=100,
+        help="largest N whose synthesis is run (default 100: at N = 1000 the search did not "
+        "finish within 500 s on a loaded 2-core machine)",
+    )
     args = ap.parse_args()
     print("platform:", platform.platform(), "| numpy", np.__version__, flush=True)
     model = PlatoonModel(0.2)
@@ -70,12 +80,15 @@ def main() -> None:
             t0, n0 = per_freq_dense
             t_dense = t0 * (n / n0) ** 3
             dense = f"~{t_dense:.1f} (extrapolated)"
-        t0 = time.perf_counter()
-        d = design_string_stable(top, model, headway=0.5, delay_steps=1)
-        t_syn = time.perf_counter() - t0
+        if n <= args.synthesis_max_n:
+            t0 = time.perf_counter()
+            d = design_string_stable(top, model, headway=0.5, delay_steps=1)
+            syn = f"{time.perf_counter() - t0:.2f}"
+            K = np.array2string(np.asarray(d.K).ravel(), precision=3)
+        else:
+            syn, K = "not run (--synthesis-max-n)", "-"
         rows.append(
-            (n, f"{t_an:.3f}", f"{t_fast:.4f}", dense, f"{t_dense / t_fast:.0f}x", f"{t_syn:.2f}",
-             np.array2string(np.asarray(d.K).ravel(), precision=3))
+            (n, f"{t_an:.3f}", f"{t_fast:.4f}", dense, f"{t_dense / t_fast:.0f}x", syn, K)
         )  # fmt: skip
         print(f"N={n} done", flush=True)
     header = ("N", "analysis (s)", "response, 64 freq (s)", "dense baseline (s)", "speed-up",

@@ -96,3 +96,20 @@ def test_forged_growth_below_the_spectral_limit_is_refused(paper, monkeypatch, s
     _forge(monkeypatch, gamma=lambda g: 0.9 * g_min)
     with pytest.raises(InfeasibleDesignError, match="re-check"):
         certify_modal(paper.topology, paper, sigma=sigma, attack=att)
+
+
+@pytest.mark.parametrize("forge", ["decay", "growth"])
+def test_the_block_recheck_alone_refuses_a_forged_rate(paper, monkeypatch, forge):
+    """The numpy re-check of the transformed blocks must hold on its own: with the second
+    re-check (original coordinates) switched off, a forged rate is still refused (a mutant
+    that weakens the block re-check passed the suite while the second one caught it)."""
+    att = GainAttack()
+    c = certify_modal(paper.topology, paper, sigma=1e-4, attack=att)
+    monkeypatch.setattr(CERTIFY, "_recheck_original", lambda *a, **k: None)
+    if forge == "decay":
+        a_star = exact_decay(paper, c.P_modes)
+        _forge(monkeypatch, alpha=lambda a: a_star * 1.5)
+    else:
+        _forge(monkeypatch, gamma=lambda g: 0.6 * g)  # a weakened check (1 + 2γ) passes it
+    with pytest.raises(InfeasibleDesignError, match="re-check"):
+        certify_modal(paper.topology, paper, sigma=1e-4, attack=att)
