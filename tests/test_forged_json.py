@@ -216,7 +216,7 @@ def test_triggering_design_with_a_forged_gain_is_refused(trig):
 
     data = reload(trig.to_dict())
     data["gain_design"]["decay_rate"] = 0.5
-    with pytest.raises(SerializationError, match="GainDesign.from_dict: field 'decay_rate'"):
+    with pytest.raises(SerializationError, match=r"GainDesign\.from_dict: field 'decay_rate'"):
         TriggeringDesign.from_dict(data)
 
 
@@ -297,5 +297,5 @@ def test_forged_dynamic_certificate_is_refused(codesigns):
     data = reload(d.to_dict())
     data["dynamic"]["alpha"] = d.alpha * 1.5
     data["alpha"] = data["dynamic"]["alpha"]
-    with pytest.raises(SerializationError, match="field 'dynamic.alpha'"):
+    with pytest.raises(SerializationError, match=r"field 'dynamic\.alpha'"):
         CoDesign.from_dict(data)

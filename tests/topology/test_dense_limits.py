@@ -47,5 +47,5 @@ def test_directed_cyclic_eigenvalues_beyond_the_dense_limit_are_a_resource_error
     topo = Topology.from_edges(n, arcs, directed=True)
     t0 = time.perf_counter()
     with pytest.raises(ResourceLimitError, match=r"topology: .*n=3001"):
-        topo.eigenvalues
+        _ = topo.eigenvalues
     assert time.perf_counter() - t0 < 1.0
