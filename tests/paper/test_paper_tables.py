@@ -101,8 +101,16 @@ def test_tables_fit_a_screen_and_the_summary_counts_every_row():
     # the design part (fast) is wide enough to need the record layout; a synthetic second
     # part holds every status label the paper modules use
     tables = {"design": paper.part_rows("design")}
-    labels = ["reproduced", "not reproducible", "printed swapped", "arithmetic only",
-              "holds, on other grounds", "not supported", "computed", "differs as written"]
+    labels = [
+        "reproduced",
+        "not reproducible",
+        "printed swapped",
+        "arithmetic only",
+        "holds, on other grounds",
+        "not supported",
+        "computed",
+        "differs as written",
+    ]
     tables["triggering"] = [paper.rows.row(f"q{i}", "1", "2", s, "w " * 60) for i, s in
                             enumerate(labels)]  # fmt: skip
     for part, rows in tables.items():
