@@ -5,15 +5,12 @@ This stage reads designs (:class:`~platoon_design.GainDesign`) and never writes 
 
 from .analysis import StringStability, error_system, string_growth, string_stability
 from .braking import BrakingTest, braking_test
-from .gaps import GapCertificate, GapSearch, certified_gaps, worst_case_gaps
+from .gap_search import GapSearch, worst_case_gaps
+from .gaps import GapCertificate, certified_gaps
+from .headway import ploeg_minimum_headway, smallest_string_stable_headway
 from .heterogeneous import HeterogeneousDesign, design_heterogeneous
 from .plots import link_gains, plot_link_gains
-from .synthesis import (
-    StringStableDesign,
-    design_string_stable,
-    ploeg_minimum_headway,
-    smallest_string_stable_headway,
-)
+from .synthesis import StringStableDesign, design_string_stable
 
 __all__ = [
     "BrakingTest",

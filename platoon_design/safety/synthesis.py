@@ -50,21 +50,8 @@ leader term of vehicle 2 equals ``e_1 + e_2 + h(v_1 − v_2) = e_2 + h² w``; ``
 predecessor–leader-following string link-wise string stable under this policy; the search
 reports it as :class:`~platoon_design.errors.CertificateSearchError`.
 
-Ploeg et al.'s CACC, reproduced
--------------------------------
-:func:`ploeg_minimum_headway` runs the same analysis on Ploeg et al.'s CACC: engine lag
-``τ = 0.1 s``, ``k_p = 0.2``, ``k_d = 0.7`` (also the defaults ``ploegKp``, ``ploegKd`` of SUMO's
-``MSCFModel_CC``, whose ``_ploeg`` integrates ``h u̇ = −u + k_p e + k_d ė + u_{i−1}``: the
-``filtered=True`` form with ``K = [k_p, k_d, 0]``; SUMO's default ``ploegH`` is 0.5 s), the
-predecessor's input received after ``θ``. Their analysis is in continuous time,
-``Γ(s) = (K G + e^{−θs}) / ((1 + hs)(1 + K G))``; its closed form gives the smallest
-string-stable headway ``h_min = 0.2248 s`` for ``θ = 0.02 s`` and ``0.6650 s`` for
-``θ = 0.15 s`` (bisection on a 40 000-point grid, in the tests). The sampled analysis here
-converges to it as ``T → 0``: ``0.2563 s`` (``T = 0.01``), ``0.2313 s`` (``T = 0.002``),
-``0.2283 s`` (``T = 0.001``) for ``θ = 0.02 s``; ``0.678 s`` (``T = 0.01``) for ``θ = 0.15 s``.
-The gap is ``O(T)``: the zero-order hold and the one-step feed-forward add about a sample of
-delay. (The published figure itself was not retrieved when this was written, so the comparison
-with the paper's number is left open; nothing here is tuned to any published value.)
+The smallest headway of a fixed gain and Ploeg et al.'s CACC are in
+:mod:`platoon_design.safety.headway`.
 
 References: Ploeg, van de Wouw, Nijmeijer, "Lp string stability of cascaded systems",
 IEEE TCST 2014; Ploeg, Scheepers, van Nunen, van de Wouw, Nijmeijer, "Design and experimental
@@ -77,7 +64,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 from .. import _serial
 from .._checks import check_choice, check_int, check_real
@@ -85,6 +71,7 @@ from ..errors import CertificateSearchError, InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology
 from . import _freq
+from ._bounds import check_decay, input_bound, lyapunov_decay
 from ._kyp import KYPCertificate, solve_kyp
 from ._loop import FEEDFORWARD, ErrorSystem
 from .analysis import _resize, analyse_system, error_system
@@ -95,8 +82,6 @@ __all__ = [
     "input_bound",
     "input_link_peaks",
     "lyapunov_decay",
-    "ploeg_minimum_headway",
-    "smallest_string_stable_headway",
 ]
 
 #: Relative slack of a stored bound against its recomputation on load.
@@ -106,138 +91,6 @@ _RTOL = 1e-9
 _DEFAULT_DECAY = 0.98
 #: Largest slack of "string stable" (``sup |Γ| ≤ 1 + tolerance``) a design may carry.
 _MAX_TOLERANCE = 0.05
-
-
-# ------------------------------------------------------------------------ certificates (numpy)
-def lyapunov_decay(A: np.ndarray, *, slack: float = 0.5) -> tuple[float, np.ndarray]:
-    """A decay certificate ``(ρ̄, P)`` of ``X⁺ = AX``: ``P ≻ 0``, ``AᵀPA − ρ̄²P ≺ 0``.
-
-    ``ρ̄ = ρ + s (1 − ρ)`` with ``ρ`` the spectral radius and ``s = slack`` (then 0.7, 0.85 if
-    the re-check fails: a string's error system is far from normal, and ``P`` of a rate close
-    to ``ρ`` is too ill-conditioned to pass a numpy re-check); ``P`` solves the Stein equation
-    ``(A/ρ̄)ᵀ P (A/ρ̄) − P + I = 0``.
-
-    Parameters
-    ----------
-    A : ndarray, shape (n, n)
-        Schur stable.
-    slack : float, default 0.5
-        First fraction of ``1 − ρ`` added to ``ρ``.
-
-    Returns
-    -------
-    rate : float
-    P : ndarray, shape (n, n)
-
-    Raises
-    ------
-    InfeasibleDesignError
-        ``A`` is not Schur stable, or no tried rate passes the numpy re-check.
-    """
-    A = np.asarray(A, dtype=float)
-    rho = float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
-    if not rho < 1.0:
-        raise InfeasibleDesignError(
-            f"A: not Schur stable (spectral radius {rho:.6g})", condition="closed-loop stability"
-        )
-    error = None
-    for s in (slack, 0.7, 0.85):
-        if s < slack:
-            continue
-        rate = rho + s * (1.0 - rho)
-        P = sla.solve_discrete_lyapunov((A / rate).T, np.eye(A.shape[0]))
-        P = 0.5 * (P + P.T)
-        try:
-            check_decay(A, P, rate)
-        except InfeasibleDesignError as exc:
-            error = exc
-            continue
-        return rate, P
-    raise error
-
-
-def check_decay(A: np.ndarray, P: np.ndarray, rate: float) -> float:
-    """Numpy re-check of ``P ≻ 0`` and ``AᵀPA − rate²P ≺ 0``; the largest eigenvalue of the
-    latter scaled by ``λmax(P)`` (``< 0``), or :class:`InfeasibleDesignError`."""
-    A = np.asarray(A, dtype=float)
-    P = np.asarray(P, dtype=float)
-    if P.shape != A.shape or not np.all(np.isfinite(P)) or not np.allclose(P, P.T, atol=0):
-        raise InfeasibleDesignError(
-            f"decay certificate: P must be a finite symmetric {A.shape} matrix",
-            condition="decay re-check",
-        )
-    if not 0.0 < rate < 1.0:
-        raise InfeasibleDesignError(
-            f"decay certificate: rate must be in (0, 1), got {rate!r}", condition="decay re-check"
-        )
-    lp = np.linalg.eigvalsh(P)
-    M = A.T @ P @ A - rate**2 * P
-    top = float(np.linalg.eigvalsh(0.5 * (M + M.T)).max()) / float(lp.max())
-    if not (lp.min() > 0.0 and top < 0.0):
-        raise InfeasibleDesignError(
-            f"decay certificate fails its numpy re-check: lambda_min(P) = {lp.min():.3e}, "
-            f"lambda_max(A'PA - rate^2 P)/lambda_max(P) = {top:.3e} (rate {rate:.6g})",
-            condition="decay re-check",
-            details={"lambda_min_P": float(lp.min()), "max_eig": top},
-        )
-    return top
-
-
-def input_bound(
-    system: ErrorSystem,
-    P: np.ndarray,
-    rate: float,
-    *,
-    initial_radius: float,
-    leader_accel: float,
-    steps: int = 2000,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Certified ``sup_t |u_i(t)|`` (module docstring) for every follower.
-
-    Parameters
-    ----------
-    system : ErrorSystem
-        With ``Cu``, ``Du`` (the inputs).
-    P, rate
-        A decay certificate (:func:`check_decay` is called).
-    initial_radius : float
-        ``r₀ ≥ 0``: ``‖X(0)‖₂ ≤ r₀``.
-    leader_accel : float
-        ``w̄ ≥ 0``: ``|w(t)| ≤ w̄``.
-    steps : int, default 2000
-        Terms of the impulse response summed before the tail bound.
-
-    Returns
-    -------
-    bound : ndarray, shape (N,)
-        ``β_i r₀ + ℓ1_i w̄``.
-    beta : ndarray, shape (N,)
-        ``sup_t ‖c_i A^t‖₂`` bounded as in the module docstring.
-    l1 : ndarray, shape (N,)
-        Upper bounds of the ℓ1 norms ``w → u_i`` (partial sum plus tail).
-    """
-    check_decay(system.A, P, rate)
-    A, B = system.A, system.B[:, 0]
-    Cu, Du = system.Cu, system.Du
-    Pinv_c = np.linalg.solve(P, Cu.T)
-    gain = np.sqrt(np.maximum(np.einsum("ij,ji->i", Cu, Pinv_c), 0.0))  # √(c P⁻¹ cᵀ)
-    total = np.abs(Du).astype(float)
-    free = np.zeros(Cu.shape[0])
-    x = B.copy()
-    R = Cu.copy()  # rows c_i A^t
-    for _ in range(steps):  # loop over time only
-        free = np.maximum(free, np.linalg.norm(R, axis=1))
-        total += np.abs(R @ B)
-        R = R @ A
-        x = A @ x
-    # t >= steps: |c A^t y| <= √(c P⁻¹ cᵀ) ‖A^steps y‖_P and ‖A^steps y‖_P <= ‖P^½ A^steps‖ ‖y‖
-    Ak = np.linalg.matrix_power(A, steps)
-    w, V = np.linalg.eigh(P)
-    half = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
-    beta = np.maximum(free, gain * float(np.linalg.norm(half @ Ak, 2)))
-    tail = gain * math.sqrt(max(float(x @ P @ x), 0.0)) / (1.0 - rate)
-    l1 = total + tail
-    return beta * initial_radius + l1 * leader_accel, beta, l1
 
 
 # ------------------------------------------------------------------------------- the result
@@ -721,127 +574,3 @@ def design_string_stable(
             details={"input_bound": design.max_input},
         )
     return design
-
-
-def smallest_string_stable_headway(
-    topology: Topology,
-    model: PlatoonModel,
-    K,
-    *,
-    feedforward: str = "predecessor",
-    delay_steps: int = 0,
-    filtered: bool = False,
-    max_headway: float = 5.0,
-    resolution: float = 1e-3,
-    tolerance: float = 1e-3,
-    n_freq: int = 400,
-) -> tuple[float, float]:
-    """Bisection on ``h`` of the sweep's string-stability verdict for a fixed gain ``K``.
-
-    Assumes the verdict is monotone in ``h`` (string stable above a threshold, as for Ploeg's
-    CACC); the bracket returned holds the threshold under that assumption.
-
-    Parameters
-    ----------
-    topology, model, K
-        The string and the gain (``u_i = K q̂_i + ff``).
-    feedforward, delay_steps, filtered
-        As in :func:`~platoon_design.safety.string_stability`.
-    max_headway : float, default 5.0
-        Must be string stable.
-    resolution : float, default 1e-3
-        Width of the returned bracket (s).
-    tolerance : float, default 1e-3
-        String stable means every link peak ``≤ 1 + tolerance``.
-    n_freq : int, default 400
-
-    Returns
-    -------
-    (unstable, stable) : tuple of float
-        ``h`` not string stable (or ``0``) and ``h`` string stable, ``stable − unstable ≤
-        resolution``.
-
-    Raises
-    ------
-    InfeasibleDesignError
-        ``max_headway`` is not string stable.
-    """
-    check_choice("feedforward", feedforward, FEEDFORWARD)
-    hi = check_real("max_headway", max_headway, low=0.0, low_open=True)
-    res = check_real("resolution", resolution, low=0.0, low_open=True)
-    tolerance = check_real("tolerance", tolerance, low=0.0)
-
-    def stable(h):
-        if filtered and h <= 0.0:
-            return False
-        s = error_system(
-            topology,
-            model,
-            K,
-            headway=h,
-            feedforward=feedforward,
-            delay_steps=delay_steps,
-            filtered=filtered,
-        )
-        if not s.spectral_radius() < 1.0:
-            return False
-        links = _freq.sweep(s, n_freq=n_freq)[2]
-        return bool(np.all(links[1:] <= 1.0 + tolerance))
-
-    if not stable(hi):
-        raise InfeasibleDesignError(
-            f"max_headway: h = {hi:g} s is not string stable for K = {np.ravel(K).tolist()}",
-            condition="string stability",
-        )
-    lo = 0.0
-    if stable(lo):
-        return 0.0, 0.0
-    while hi - lo > res:
-        mid = 0.5 * (lo + hi)
-        if stable(mid):
-            hi = mid
-        else:
-            lo = mid
-    return lo, hi
-
-
-def ploeg_minimum_headway(
-    theta: float,
-    *,
-    tau: float = 0.1,
-    kp: float = 0.2,
-    kd: float = 0.7,
-    sampling_time: float = 0.002,
-    resolution: float = 1e-3,
-) -> tuple[float, float]:
-    """Smallest string-stable headway of Ploeg et al.'s CACC by :func:`string_stability`'s sweep.
-
-    Parameters
-    ----------
-    theta : float
-        Communication delay ``θ ≥ 0`` (s), rounded to whole samples.
-    tau : float, default 0.1
-        Engine lag (s).
-    kp, kd : float, default 0.2, 0.7
-        PD gains on the spacing error and its derivative.
-    sampling_time : float, default 0.002
-        ``T`` of the sampled loop (the module docstring gives the ``O(T)`` gap to continuous
-        time).
-    resolution : float, default 1e-3
-
-    Returns
-    -------
-    (unstable, stable) : tuple of float
-        As :func:`smallest_string_stable_headway`.
-    """
-    theta = check_real("theta", theta, low=0.0)
-    model = PlatoonModel.actuator_lag(sampling_time, tau=tau)
-    d = round(theta / model.sampling_time)
-    return smallest_string_stable_headway(
-        Topology.predecessor_following(2),
-        model,
-        [check_real("kp", kp), check_real("kd", kd), 0.0],
-        delay_steps=d,
-        filtered=True,
-        resolution=resolution,
-    )

@@ -27,13 +27,9 @@ from platoon_design import AttackBudget, GainAttack
 from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import CoDesign
 from platoon_design.errors import InfeasibleDesignError, NotSupportedError, SerializationError
-from platoon_design.safety.gaps import (
-    GapCertificate,
-    certified_gaps,
-    growth_bounds,
-    window_growth,
-    worst_case_gaps,
-)
+from platoon_design.safety.gap_search import worst_case_gaps
+from platoon_design.safety.gaps import GapCertificate, certified_gaps
+from platoon_design.safety.growth import growth_bounds, window_growth
 from platoon_design.simulation import LeaderProfile, paper_initial_state, simulate_batch
 from platoon_design.simulation.masks import masks_satisfy
 

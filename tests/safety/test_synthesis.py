@@ -13,13 +13,9 @@ from scipy import signal
 from platoon_design import PlatoonModel, Topology
 from platoon_design.errors import CertificateSearchError, InfeasibleDesignError
 from platoon_design.safety import error_system
-from platoon_design.safety.synthesis import (
-    StringStableDesign,
-    design_string_stable,
-    input_bound,
-    ploeg_minimum_headway,
-    smallest_string_stable_headway,
-)
+from platoon_design.safety._bounds import input_bound
+from platoon_design.safety.headway import ploeg_minimum_headway, smallest_string_stable_headway
+from platoon_design.safety.synthesis import StringStableDesign, design_string_stable
 
 from ._brute import simulate_absolute
 
