@@ -363,6 +363,47 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_lifted_dense.py",),
         "lifted_sigma_limit: q-hat_k loses the current e_k term",
     ),
+    # 7. this round's new code (issues 21, 23): a flipped comparison, a dropped term or cap
+    Mutation(
+        "brent-accepts-ties-differently",
+        "platoon_design/_brent.py",
+        "        if fu <= fx:",
+        "        if fu < fx:",
+        ("tests/test_brent.py",),
+        "fminbound: a tie no longer moves the best point (not SciPy's method any more)",
+    ),
+    Mutation(
+        "robustness-min-instead-of-max",
+        "platoon_design/robustness.py",
+        "r = np.maximum(reach[proper], sub[outside[proper]])",
+        "r = np.minimum(reach[proper], sub[outside[proper]])",
+        ("tests/topology/test_robustness.py",),
+        "r_robustness: 'one of the two sets is r-reachable' read as 'both'",
+    ),
+    Mutation(
+        "initial-state-spread-uncapped",
+        "platoon_design/simulation/initial.py",
+        "s = min(sp_, 0.5 * (spacing - gap))",
+        "s = sp_",
+        ("tests/simulation/test_initial_order.py",),
+        "random_initial_state: the spread no longer keeps vehicles in order",
+    ),
+    Mutation(
+        "string-response-drops-coupling",
+        "platoon_design/safety/_freq.py",
+        'rhs = rhs + np.einsum("ajb,fjb->fa", Av[i][:, js, :], X[:, js])',
+        "rhs = rhs",
+        ("tests/safety/test_analysis.py",),
+        "block forward substitution: a vehicle no longer hears the vehicles ahead of it",
+    ),
+    Mutation(
+        "string-noise-floor-lost",
+        "platoon_design/safety/_freq.py",
+        "NOISE = 1e-10",
+        "NOISE = 1e-30",
+        ("tests/safety/test_analysis.py",),
+        "rounding of a structurally zero spacing error read as a real (infinite) link gain",
+    ),
 )
 
 
