@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import pathlib
 import subprocess
 import sys
+import threading
+import time
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -82,3 +86,32 @@ def loaded_after():
         return [w == "True" for w in r.stdout.split()]
 
     return run
+
+
+@contextlib.contextmanager
+def unblocker(fifo: pathlib.Path, after: float = 2.0):
+    """Open the other end of ``fifo`` should anything block on it for ``after`` s (so a
+    regression fails instead of hanging); the list yielded says whether it had to."""
+    stop, fired = threading.Event(), []
+
+    def loop():
+        if stop.wait(after):
+            return
+        while not stop.is_set():
+            for flags in (os.O_RDONLY | os.O_NONBLOCK, os.O_WRONLY | os.O_NONBLOCK):
+                try:
+                    fd = os.open(fifo, flags)
+                except OSError:
+                    continue
+                fired.append(flags)
+                time.sleep(0.05)
+                os.close(fd)
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield fired
+    finally:
+        stop.set()
+        thread.join()

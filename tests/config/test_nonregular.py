@@ -7,14 +7,11 @@ before the regular-file check. Now ``os.stat`` comes first and the open does not
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import pathlib
-import threading
-import time
 
 import pytest
+from conftest import unblocker
 
 from platoon_design.cli import main
 from platoon_design.config import Config, load_config
@@ -24,39 +21,10 @@ from platoon_design.sweep import plan
 pytestmark = pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
 
 
-@contextlib.contextmanager
-def _unblocker(fifo: pathlib.Path, after: float = 2.0):
-    """Open the other end of ``fifo`` should anything block on it for ``after`` s (so a
-    regression fails instead of hanging); the list yielded says whether it had to."""
-    stop, fired = threading.Event(), []
-
-    def loop():
-        if stop.wait(after):
-            return
-        while not stop.is_set():
-            for flags in (os.O_RDONLY | os.O_NONBLOCK, os.O_WRONLY | os.O_NONBLOCK):
-                try:
-                    fd = os.open(fifo, flags)
-                except OSError:
-                    continue
-                fired.append(flags)
-                time.sleep(0.05)
-                os.close(fd)
-            time.sleep(0.05)
-
-    thread = threading.Thread(target=loop, daemon=True)
-    thread.start()
-    try:
-        yield fired
-    finally:
-        stop.set()
-        thread.join()
-
-
 def test_a_fifo_as_config_is_refused_without_blocking(tmp_path, capsys):
     fifo = tmp_path / "run.toml"
     os.mkfifo(fifo)
-    with _unblocker(fifo) as fired:
+    with unblocker(fifo) as fired:
         with pytest.raises(ConfigError, match=r"run\.toml: the configuration is not a regular"):
             load_config(fifo)
         assert main(["design", "--config", str(fifo)]) == 2
@@ -72,7 +40,7 @@ def test_a_fifo_as_gains_file_is_refused_without_blocking(tmp_path):
     sweep["sweep"] = {"task": "simulate", "parameters": {"simulation.steps": [3]}}
     conf = tmp_path / "sweep.json"
     conf.write_text(json.dumps(sweep))
-    with _unblocker(fifo) as fired:
+    with unblocker(fifo) as fired:
         with pytest.raises(ConfigError, match=r"gains\.file .*gd\.json.* not a regular file") as e:
             cfg.gain_design()
         assert e.value.key == "gains.file"

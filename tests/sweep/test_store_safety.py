@@ -9,15 +9,13 @@ that are not regular files are refused before they are opened (never blocking on
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import pathlib
 import shutil
-import threading
-import time
 
 import pytest
+from conftest import unblocker
 
 from platoon_design.cli import main
 from platoon_design.errors import ConfigError
@@ -131,33 +129,6 @@ def test_the_side_file_records_the_rows_it_vouches_for(tmp_path):
 
 
 # ---------------------------------------------------------------------------- FIFOs
-@contextlib.contextmanager
-def _unblocker(fifo: pathlib.Path, after: float = 2.0):
-    """Open the other end of ``fifo`` should anything block on it for ``after`` s (so a
-    regression fails instead of hanging); the list yielded says whether it had to."""
-    stop, fired = threading.Event(), []
-
-    def loop():
-        if stop.wait(after):
-            return
-        while not stop.is_set():
-            for flags in (os.O_RDONLY | os.O_NONBLOCK, os.O_WRONLY | os.O_NONBLOCK):
-                try:
-                    fd = os.open(fifo, flags)
-                except OSError:
-                    continue
-                fired.append(flags)
-                time.sleep(0.05)
-                os.close(fd)
-            time.sleep(0.05)
-
-    thread = threading.Thread(target=loop, daemon=True)
-    thread.start()
-    try:
-        yield fired
-    finally:
-        stop.set()
-        thread.join()
 
 
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
@@ -172,7 +143,7 @@ def _unblocker(fifo: pathlib.Path, after: float = 2.0):
 def test_a_fifo_among_the_outputs_is_refused_without_opening_it(tmp_path, name, role):
     fifo = tmp_path / name
     os.mkfifo(fifo)
-    with _unblocker(fifo) as fired:
+    with unblocker(fifo) as fired:
         with pytest.raises(ConfigError, match=f"{name}: the {role} is not a regular file") as e:
             run(_cfg(), output=tmp_path / "rows.jsonl", workers=1, progress=False)
         if name == "rows.jsonl":
