@@ -18,13 +18,13 @@ import functools
 import json
 import pathlib
 import tempfile
-from unittest import mock
 
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from test_resume_property import Killed, killed_at  # the one kill simulation
 
 from platoon_design.errors import ConfigError
-from platoon_design.sweep import read_rows, run, store
+from platoon_design.sweep import read_rows, run
 
 K = [0.3, 1.4]  # a bare gain on N = 3 for a few steps: milliseconds per task
 
@@ -63,26 +63,6 @@ def _pool() -> dict:
     legacy.pop("rows", None)  # a side file of the previous release: no identity of the rows
     out["legacy_meta"] = json.dumps(legacy).encode()
     return out
-
-
-class Killed(BaseException):
-    """The run stopped here, as a kill would (not an ``Exception``: nothing handles it)."""
-
-
-@contextlib.contextmanager
-def killed_at(budget: int):
-    """Runs inside stop once they have appended ``budget`` bytes (part of a batch included)."""
-    real, left = store._Writer._append, [budget]
-
-    def append(self, data):
-        if len(data) > left[0]:
-            real(self, data[: left[0]])
-            raise Killed
-        left[0] -= len(data)
-        real(self, data)
-
-    with mock.patch.object(store._Writer, "_append", append):
-        yield
 
 
 _PIECES = [b'{"mine": 1}', b"not json", b'{"task_key": "x"}', b"[1, 2]", b'{"task_key":"', b""]
