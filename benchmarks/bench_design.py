@@ -30,8 +30,9 @@ import warnings
 import cvxpy as cp
 import numpy as np
 
-from platoon_design import PlatoonModel, SolverError, Topology, _paper_lmi, design_gains, lmi
-from platoon_design.mare import _mare_sdp_once, mare_closed_form
+from platoon_design import PlatoonModel, SolverError, Topology, design_gains, lmi
+from platoon_design.gains import _paper_lmi
+from platoon_design.gains.mare import _mare_sdp_once, mare_closed_form
 
 SIZES = (6, 100, 1000, 10_000)
 
@@ -83,7 +84,7 @@ def main() -> None:
 
 
 def _lmi_fresh_step(topo, model) -> None:
-    """Baseline step: the decay LMI of :mod:`platoon_design._paper_lmi` built, compiled and
+    """Baseline step: the decay LMI of :mod:`platoon_design.gains._paper_lmi` built, compiled and
     solved afresh (no attack margin, same scaled data, α at the start of the bisection)."""
     _paper_lmi._LMI_CACHE.pop(False, None)
     prob, _, _, alpha, AmI, lamB, _ = _paper_lmi._lmi_problem(False)

@@ -28,7 +28,7 @@ _LAZY = {
     "ResourceLimitError": ".errors",
     "MissingDependencyError": ".errors",
     "SerializationError": ".errors",
-    "rank_topologies": ".stability",
+    "rank_topologies": ".gains.stability",
     "StaticTriggerBound": ".trigger_bound",
     "static_trigger_bound": ".trigger_bound",
     "random_initial_state": ".simulation",
@@ -60,15 +60,15 @@ _LAZY = {
     "paper_initial_state": ".simulation",
     "simulate": ".simulation",
     "simulate_batch": ".simulation",
-    "GainDesign": ".synthesis",
-    "StabilityRegion": ".synthesis",
-    "certified_decay": ".synthesis",
-    "design_gains": ".synthesis",
-    "is_stable": ".synthesis",
-    "solve_mare": ".synthesis",
-    "spectral_radius": ".synthesis",
-    "stability_region": ".synthesis",
-    "xi_window": ".synthesis",
+    "GainDesign": ".gains.synthesis",
+    "StabilityRegion": ".gains.synthesis",
+    "certified_decay": ".gains.synthesis",
+    "design_gains": ".gains.synthesis",
+    "is_stable": ".gains.synthesis",
+    "solve_mare": ".gains.synthesis",
+    "spectral_radius": ".gains.synthesis",
+    "stability_region": ".gains.synthesis",
+    "xi_window": ".gains.synthesis",
     "StringStability": ".safety",
     "StringStableDesign": ".safety",
     "design_string_stable": ".safety",
@@ -105,6 +105,18 @@ if TYPE_CHECKING:  # the static view of the same names
         TopologyError,
         UnmetTargetError,
     )
+    from .gains.stability import rank_topologies
+    from .gains.synthesis import (
+        GainDesign,
+        StabilityRegion,
+        certified_decay,
+        design_gains,
+        is_stable,
+        solve_mare,
+        spectral_radius,
+        stability_region,
+        xi_window,
+    )
     from .lmi import SolverStats
     from .mitigation import (
         BandwidthLimits,
@@ -138,18 +150,6 @@ if TYPE_CHECKING:  # the static view of the same names
         random_initial_state,
         simulate,
         simulate_batch,
-    )
-    from .stability import rank_topologies
-    from .synthesis import (
-        GainDesign,
-        StabilityRegion,
-        certified_decay,
-        design_gains,
-        is_stable,
-        solve_mare,
-        spectral_radius,
-        stability_region,
-        xi_window,
     )
     from .tolerance import ToleranceResult, attack_tolerance
     from .topology import Topology

@@ -342,7 +342,7 @@ _HELP["sumo"] = [
 _API_DEFAULTS: dict[str, tuple[str, str, str]] = {
     "model.sampling_time": ("platoon_design.model", "PlatoonModel", "sampling_time"),
     **{
-        f"design.{p}": ("platoon_design.synthesis", "design_gains", p)
+        f"design.{p}": ("platoon_design.gains.synthesis", "design_gains", p)
         for p in ("method", "W", "spectrum", "attack_margin", "solver")
     },
     **{

@@ -44,7 +44,7 @@ def _fail(cls: str, field: str, why: str, exc: Exception | None = None) -> Seria
 
 
 def gain_design(gd) -> None:
-    """Re-check a :class:`~platoon_design.synthesis.GainDesign` read from JSON.
+    """Re-check a :class:`~platoon_design.gains.synthesis.GainDesign` read from JSON.
 
     The checks of the design routes, on the stored numbers: ``K`` has the model's shape,
     ``P`` is symmetric positive definite, the stored ``spectral_radius`` is ``ρ(I ⊗ A − H ⊗ BK)``
@@ -63,8 +63,8 @@ def gain_design(gd) -> None:
     SerializationError
         A check fails (the message names the field).
     """
-    from .graph_certificates import verify_closed_loop
-    from .stability import _as_gain, spectral_radius, stability_region, verify_certificate
+    from .gains.graph_certificates import verify_closed_loop
+    from .gains.stability import _as_gain, spectral_radius, stability_region, verify_certificate
 
     name = "GainDesign"
     topo, model = gd.topology, gd.model

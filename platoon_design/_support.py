@@ -78,12 +78,12 @@ _TRIGGER_INSTEAD = (
 )
 _TOLERANCE_INSTEAD = (
     "the graph-weighted certificate of the design (GainDesign.weighting) with "
-    "platoon_design.graph_certificates.closed_loop_certificate(..., gain_offset=g)"
+    "platoon_design.gains.graph_certificates.closed_loop_certificate(..., gain_offset=g)"
 )
-_MITIGATE_INSTEAD = "platoon_design.stability.rank_topologies for a given list of candidates"
+_MITIGATE_INSTEAD = "platoon_design.gains.stability.rank_topologies for a given list of candidates"
 _BATCH_INSTEAD = "platoon_design.simulation.general.simulate_general for one run"
 _CODESIGN_INSTEAD = (
-    "design_gains and platoon_design.graph_certificates.closed_loop_certificate for the decay"
+    "design_gains and platoon_design.gains.graph_certificates.closed_loop_certificate for the decay"
 )
 
 #: The matrix, as rules: the first rule that covers a cell decides it; a cell no rule covers
@@ -362,7 +362,7 @@ def require_supported(what: str, topology=None, model=None, *, attack=_UNSET) ->
     ...                   PlatoonModel.actuator_lag(tau=0.5), attack=None)
     Traceback (most recent call last):
     ...
-    platoon_design.errors.NotSupportedError: co_design is not supported yet for a directed topology, because the mode-dependent certificate is block diagonal only in the orthonormal eigenbasis of a symmetric H; use design_gains and platoon_design.graph_certificates.closed_loop_certificate for the decay (support matrix: co_design × acyclic directed × lag × no attack)
+    platoon_design.errors.NotSupportedError: co_design is not supported yet for a directed topology, because the mode-dependent certificate is block diagonal only in the orthonormal eigenbasis of a symmetric H; use design_gains and platoon_design.gains.graph_certificates.closed_loop_certificate for the decay (support matrix: co_design × acyclic directed × lag × no attack)
     """
     _check("what", what, FUNCTIONS)
     rules = [r for r in _RULES if r.function == what and r.status == "not supported"]

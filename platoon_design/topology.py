@@ -34,7 +34,7 @@ Directed topologies (``directed=True``; :meth:`Topology.predecessor_following` a
   block triangular (Schur form of ``H``) rather than block diagonal: its eigenvalues are
   still those of ``A − λ_l BK`` (stability is still ``max_l ρ(A − λ_l BK) < 1``), but a
   Lyapunov function ``δᵀ(I ⊗ P)δ`` no longer decouples, and transients can grow with ``N``
-  before they decay (the certificates of :mod:`platoon_design.synthesis` weight the graph
+  before they decay (the certificates of :mod:`platoon_design.gains.synthesis` weight the graph
   part accordingly, see there).
 
 Large platoons: :attr:`Topology.lambda_min` and :attr:`Topology.lambda_max` never form a

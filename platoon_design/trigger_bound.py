@@ -3,7 +3,7 @@ r"""A static trigger threshold certified for any topology and vehicle model (sma
 The S-procedure certificates of :mod:`platoon_design.triggering` are written for a symmetric
 ``H`` and the paper's double integrator. This module certifies the static rule (21),
 ``‖e_i‖² ≤ σ‖q̂_i‖²`` (every vehicle, every step; broadcasters have ``e_i = 0``), for any
-design of :func:`~platoon_design.synthesis.design_gains`, directed graphs and general models
+design of :func:`~platoon_design.gains.synthesis.design_gains`, directed graphs and general models
 included, by a small-gain argument on the design's own certificate ``V = ‖Fδ‖²``.
 
 Derivation
@@ -11,7 +11,7 @@ Derivation
 With ``e = x̂ − x`` the tracking error obeys ``δ(t+1) = Jδ − (H ⊗ BK)e`` and the rule gives,
 summed over the vehicles, ``‖e‖ ≤ √σ ‖(H ⊗ I)(δ + e)‖``.
 
-* Diagonal weighting (lower-triangular ``H``, :mod:`platoon_design.stability`): scale vehicle
+* Diagonal weighting (lower-triangular ``H``, :mod:`platoon_design.gains.stability`): scale vehicle
   ``j`` by ``ε^j`` (``δ̃ = (S ⊗ I)δ``, ``ẽ = (S ⊗ I)e``). Each vehicle's rule is homogeneous in
   its own ``e_j`` and ``q̂_j``, so it survives the scaling: ``‖ẽ‖ ≤ √σ‖(H̃ ⊗ I)(δ̃ + ẽ)‖`` with
   ``H̃ = SHS⁻¹``. With ``P = RᵀR`` and ``z = (I ⊗ R)δ̃`` (so ``V = ‖z‖²``):
@@ -37,7 +37,7 @@ import scipy.sparse as sp
 
 from . import _serial
 from ._checks import check_real
-from .graph_certificates import _norm2_sq, _scaled, _triangular_form
+from .gains.graph_certificates import _norm2_sq, _scaled, _triangular_form
 
 __all__ = ["StaticTriggerBound", "static_trigger_bound"]
 
@@ -82,7 +82,7 @@ def static_trigger_bound(gain_design, *, decay_fraction: float = 0.5) -> StaticT
     Parameters
     ----------
     gain_design : GainDesign
-        Any design of :func:`~platoon_design.synthesis.design_gains`.
+        Any design of :func:`~platoon_design.gains.synthesis.design_gains`.
     decay_fraction : float, default 0.5
         ``f`` in ``(0, 1)``: the share of the design's decay rate kept under the rule.
 
@@ -97,8 +97,8 @@ def static_trigger_bound(gain_design, *, decay_fraction: float = 0.5) -> StaticT
     >>> b.sigma > 0 and b.decay_rate > 0
     True
     """
-    from .graph_certificates import GraphWeighting
-    from .synthesis import GainDesign
+    from .gains.graph_certificates import GraphWeighting
+    from .gains.synthesis import GainDesign
 
     if not isinstance(gain_design, GainDesign):
         raise TypeError(f"gain_design must be a GainDesign, got {type(gain_design).__name__}")

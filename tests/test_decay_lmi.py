@@ -1,4 +1,4 @@
-"""``platoon_design._decay_lmi``: the decay-rate LMI probed at ``α`` and the halving start."""
+"""``platoon_design.gains._decay_lmi``: the decay-rate LMI probed at ``α`` and the halving start."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import cvxpy as cp
 import pytest
 
 from platoon_design import lmi
-from platoon_design._decay_lmi import DecayProbe, first_feasible
 from platoon_design.errors import SolverError, SolverInaccurateWarning
+from platoon_design.gains._decay_lmi import DecayProbe, first_feasible
 
 
 def _problem():

@@ -19,7 +19,7 @@ import scipy.linalg as sla
 from platoon_design import PlatoonModel, Topology, design_gains
 from platoon_design.config import Config
 from platoon_design.errors import ConfigError, SerializationError
-from platoon_design.synthesis import GainDesign
+from platoon_design.gains.synthesis import GainDesign
 
 T6 = Topology.bidirectional(6)
 
@@ -74,7 +74,7 @@ def test_destabilising_K_with_the_old_fields_is_refused(gain):
 
 def test_stable_K_that_P_does_not_certify_is_refused(gain):
     """A changed K with its own (recomputed) spectral radius: the old P no longer holds."""
-    from platoon_design.stability import spectral_radius
+    from platoon_design.gains.stability import spectral_radius
 
     data = reload(gain.to_dict())
     K = [[gain.kp * 1.5, gain.kv * 0.8]]

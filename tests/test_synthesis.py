@@ -24,7 +24,7 @@ from platoon_design import (
     stability_region,
     xi_window,
 )
-from platoon_design.synthesis import mare_residual, verify_certificate
+from platoon_design.gains.synthesis import mare_residual, verify_certificate
 
 XI_PAPER = math.sqrt(0.98)
 FAMILY = topology_family()
@@ -402,7 +402,8 @@ def test_solver_failure_is_typed(bd6, monkeypatch):
 def test_solver_inaccurate_warns(bd6, monkeypatch, route):
     import cvxpy as cp
 
-    from platoon_design import SolverInaccurateWarning, mare
+    from platoon_design import SolverInaccurateWarning
+    from platoon_design.gains import mare
 
     if route == "cvxpy":  # the route of other solvers
         real = cp.Problem.solve

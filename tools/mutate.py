@@ -201,7 +201,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     # 4. the gain certificate re-check
     Mutation(
         "gain-recheck-decay",
-        "platoon_design/stability.py",
+        "platoon_design/gains/stability.py",
         "m = lmi.min_eig((1 - decay_rate) * Pt - M.T @ Pt @ M) / nP",
         "m = lmi.min_eig((1 + decay_rate) * Pt - M.T @ Pt @ M) / nP",
         _GAIN,
@@ -209,7 +209,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "gain-recheck-margin",
-        "platoon_design/stability.py",
+        "platoon_design/gains/stability.py",
         "if m < -1e-9:",
         "if m < -1e-2:",
         _GAIN,
@@ -218,7 +218,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     # 5. Lemma 1: 2/(T λmax) + T kp/2 → + T kp
     Mutation(
         "lemma1-upper",
-        "platoon_design/stability.py",
+        "platoon_design/gains/stability.py",
         "2.0 / (T * lam) + T * kp / 2.0, lam, T)",
         "2.0 / (T * lam) + T * kp, lam, T)",
         ("tests/test_synthesis.py",),
@@ -341,7 +341,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "block-decay-drops-imaginary",
-        "platoon_design/_closed_loop.py",
+        "platoon_design/gains/_closed_loop.py",
         "F = At[None] - lams[:, None, None] * BKt[None]",
         "F = At[None] - lams.real[:, None, None] * BKt[None]",
         ("tests/synthesis/test_block_decay_polygon.py",),
@@ -349,7 +349,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "polygon-inscribed",
-        "platoon_design/_general_design.py",
+        "platoon_design/gains/_general_design.py",
         "return c + (r / math.cos(math.pi / m)) * np.exp(2j * math.pi * np.arange(m) / m)",
         "return c + r * np.exp(2j * math.pi * np.arange(m) / m)",
         ("tests/synthesis/test_block_decay_polygon.py",),

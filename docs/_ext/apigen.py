@@ -3,7 +3,7 @@
 One definition of "public" for both: every name in ``platoon_design.__all__``; every name in
 the ``__all__`` of each subpackage (``platoon_design.simulation``, ``.triggering``,
 ``.mitigation``, ...); and the names in the ``__all__`` of a top-level public module
-(``platoon_design.tolerance``, ``platoon_design.synthesis``, ...) that the package does not
+(``platoon_design.tolerance``, ``platoon_design.gains.synthesis``, ...) that the package does not
 re-export. :func:`write_api_pages` turns that list into the API reference's source pages.
 """
 
@@ -61,17 +61,24 @@ def sections() -> list[Section]:
             subpackages.append(Section(mod.__name__, tuple(sorted(names)), mod.__name__))
             in_subpackage.update(id(getattr(mod, n)) for n in names)
     core = tuple(sorted(n for n in top if id(getattr(pkg, n)) not in in_subpackage))
-    for info in infos:
-        if info.ispkg:
-            continue
-        mod = importlib.import_module(f"{PACKAGE}.{info.name}")
+    # top-level modules, and the modules of the gain-design floor (``platoon_design.gains``:
+    # the old flat modules, whose extra public names keep their own pages)
+    flat = [f"{PACKAGE}.{i.name}" for i in infos if not i.ispkg]
+    gains = importlib.import_module(f"{PACKAGE}.gains")
+    flat += [
+        f"{PACKAGE}.gains.{i.name}"
+        for i in pkgutil.iter_modules(gains.__path__)
+        if not i.ispkg and not i.name.startswith("_")
+    ]
+    for name in flat:
+        mod = importlib.import_module(name)
         names = _public(getattr(mod, "__all__", ()))
         extra = tuple(
             sorted(n for n in names if n not in top and id(getattr(mod, n)) not in in_subpackage)
         )
         if extra:
             modules.append(Section(mod.__name__, extra, mod.__name__))
-    order = ["synthesis", "attacks", "triggering", "simulation", "mitigation", "tolerance"]
+    order = ["gains", "synthesis", "attacks", "triggering", "simulation", "mitigation", "tolerance"]
 
     def rank(s: Section) -> tuple[int, str]:
         last = s.module.rsplit(".", 1)[-1]

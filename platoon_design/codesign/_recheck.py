@@ -35,8 +35,8 @@ def co_design(cd) -> None:
         A check fails (the message names the field).
     """
     from ..errors import PlatoonDesignError
+    from ..gains.stability import spectral_radius
     from ..model import PlatoonModel
-    from ..stability import spectral_radius
     from ..triggering.modal import dynamic_certificate, recheck_modal
     from ..triggering.modal.recheck import recheck_failures
 

@@ -104,8 +104,8 @@ def comparison(
         ``broadcasts_no_attack``, ``broadcasts_attack``, ``consensus_attack``, ``seconds``,
         ``note``.
     """
+    from ..gains.synthesis import design_gains
     from ..mitigation import BandwidthLimits
-    from ..synthesis import design_gains
 
     n = check_int("n", n, low=1)
     comm_range = check_int("comm_range", comm_range, low=1)

@@ -27,7 +27,7 @@ For the double integrator ``K = [k_p, k_v]`` has two parameters and ``σ*(K)`` c
 millisecond (vectorised frequency response), so a grid over the Lemma 1 stability window plus
 a local refinement is cheap and global. An LMI route exists for the decay alone
 (``Q = P⁻¹``, ``Y = KQ`` makes ``[[(1−α)Q, (AQ − λBY)ᵀ], [·, Q]] ⪰ 0`` linear, see
-:mod:`platoon_design.synthesis`), but the trigger term ``σλ²‖δ + e‖²`` and the common ``P``
+:mod:`platoon_design.gains.synthesis`), but the trigger term ``σλ²‖δ + e‖²`` and the common ``P``
 of the nominal and attacked steps (``K_g = K + [0, g̃_v]`` shares ``Y``'s first entry, not its
 second, when ``k_v`` is overwritten) are bilinear in ``(P, K)`` after that change of
 variables; only alternating ``P``/``K`` steps (local) remain. The grid is global over the
@@ -193,7 +193,7 @@ def co_design(
         A topology with a non-symmetric ``H`` (directed): the mode-dependent certificate
         needs the orthonormal eigenbasis of a symmetric ``H``, and no trigger certificate
         for a directed topology exists in the package yet
-        (:func:`~platoon_design.graph_certificates.closed_loop_certificate` certifies the
+        (:func:`~platoon_design.gains.graph_certificates.closed_loop_certificate` certifies the
         decay of a directed closed loop without a trigger).
     ValueError, TypeError
         Bad input (``σ < 0``, a partial attack, ...).

@@ -23,8 +23,8 @@ from .schema import DEFAULTS, KIND_KEYS, MODEL_KIND_KEYS, RULE_KEYS, SEQUENCE_KE
 
 if TYPE_CHECKING:
     from ..attacks import AttackBudget, GainAttack
+    from ..gains.synthesis import GainDesign
     from ..model import PlatoonModel
-    from ..synthesis import GainDesign
     from ..topology import Topology
 
 
@@ -601,7 +601,7 @@ def _design_cached(config_class, key: str) -> GainDesign:
     """The design of the canonical sections ``key``, rebuilt as a ``config_class`` (the
     :class:`~platoon_design.config.Config` of the caller: passed in, so that this module
     does not import the one above it)."""
-    from ..synthesis import design_gains
+    from ..gains.synthesis import design_gains
 
     cfg = config_class.from_dict(json.loads(key))
     return design_gains(cfg.topology(), cfg.model(), **cfg.design_options())
@@ -628,7 +628,7 @@ _FILE_DESIGNS: dict[str, GainDesign] = {}
 
 
 def _parse_gain_design(raw: bytes, shown: str, source: str) -> GainDesign:
-    from ..synthesis import GainDesign
+    from ..gains.synthesis import GainDesign
 
     try:
         data = json.loads(raw.decode("utf-8"))

@@ -27,7 +27,7 @@ topology:
 
 ``keep_consensus_window=False`` imposes Lemma 1 only. In every case the result re-checks the
 attacked and nominal closed loops with the closed-form spectral radius of
-:func:`~platoon_design.synthesis.spectral_radius`.
+:func:`~platoon_design.gains.synthesis.spectral_radius`.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from .. import _serial, lmi
 from .._bisect import bisect
 from .._checks import check_real, check_type
 from ..errors import InfeasibleLimitsError, UnmetTargetError
-from ..synthesis import GainDesign, certified_decay, spectral_radius, stability_region
+from ..gains.synthesis import GainDesign, certified_decay, spectral_radius, stability_region
 from ..topology import Topology
 from .limits import BandwidthLimits
 from .search import SearchProgress, TopologySearchResult, search_topologies

@@ -28,8 +28,8 @@ from .._choices import CONTROLS as CONTROLS
 from .._choices import HOLDS as HOLDS
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..errors import NotSupportedError, ResourceLimitError, TopologyError
+from ..gains.synthesis import GainDesign
 from ..model import PlatoonModel
-from ..synthesis import GainDesign
 from ..topology import Topology, _memory_budget
 from .triggers import TopologySwitch, as_trigger
 

@@ -25,7 +25,7 @@ import numpy as np
 from .. import _serial, lmi
 from .._checks import as_array, check_real, check_type
 from ..attacks import GainAttack
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from ..topology import Topology
 from .lti import closed_loop_matrix
 from .triggers import (
@@ -136,7 +136,7 @@ class Envelope(_serial.Record):
 
         ``α = 1 − max_λ λmax((A − λBK)ᵀP(A − λBK), P)`` and
         ``γ = max_λ λmax((A − λBK_g)ᵀP(A − λBK_g), P) − 1`` over ``λ ∈ {λ_1, λ_N}`` of ``topology``
-        (the convexity lemma of :mod:`platoon_design.synthesis` makes the two ends enough).
+        (the convexity lemma of :mod:`platoon_design.gains.synthesis` makes the two ends enough).
         When the attack targets only some followers the growth is computed on the full
         ``2N×2N`` closed loop instead (generalised eigenvalue against ``I ⊗ P``).
 

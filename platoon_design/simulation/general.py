@@ -218,7 +218,7 @@ class _FixedGain:
 
 def _check_general(topology, gains, trigger, steps) -> int:
     """The checks of :func:`simulate_general` before the plan; returns ``steps``."""
-    from ..synthesis import GainDesign
+    from ..gains.synthesis import GainDesign
 
     if not isinstance(gains, (GainDesign, _FixedGain)):
         raise TypeError(
@@ -489,8 +489,8 @@ def _from_simulate(
     """:func:`~platoon_design.simulation.simulate` for a model other than the paper's (or for
     a delay or Ploeg's filter, which only this module runs): the
     options this module supports go to :func:`simulate_general`, the others raise."""
+    from ..gains.synthesis import GainDesign
     from ..model import PlatoonModel
-    from ..synthesis import GainDesign
     from ._plan import _gain
 
     if not isinstance(gains, GainDesign):

@@ -11,11 +11,11 @@ import numpy as np
 
 from .._checks import check_int, check_type
 from ..errors import NotSupportedError
+from ..gains.synthesis import GainDesign
 from ..model import PlatoonModel
 from ..simulation._drive import StepRun
 from ..simulation._plan import _attack_single, _gain, _plan, _rng, check_memory, simulate_bytes
 from ..simulation.initial import _initial
-from ..synthesis import GainDesign
 from ..topology import Topology
 from ._errors import SumoError
 from .result import SumoResult

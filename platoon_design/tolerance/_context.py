@@ -18,8 +18,8 @@ import numpy as np
 
 from ..attacks import AttackSequence, GainAttack
 from ..errors import SolverError, SolverInaccurateWarning
+from ..gains.synthesis import GainDesign
 from ..lmi import SolverStats
-from ..synthesis import GainDesign
 from ._loops import Loops, full_loops, modal_loops
 from .certificates import any_sigma
 from .options import ToleranceOptions

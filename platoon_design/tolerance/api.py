@@ -31,7 +31,7 @@ import numpy as np
 
 from .._checks import check_choice, check_int, check_real, check_same_gain, check_type
 from ..attacks import AttackBudget, AttackSequence, DwellTime, GainAttack
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from ._context import Query, loops_for
 from .average import average_bracket
 from .dwell import dwell_bracket

@@ -13,7 +13,7 @@ import numpy as np
 
 from .._checks import check_type
 from ..attacks import GainAttack
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from ._context import loops_for
 from ._loops import Loops, pnorm_sq, spectral_radius
 

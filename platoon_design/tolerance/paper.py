@@ -18,7 +18,7 @@ of every event-triggering certificate) and control recomputed every step. Two re
 from __future__ import annotations
 
 from ..attacks import AttackBudget
-from ..synthesis import GainDesign, design_gains
+from ..gains.synthesis import GainDesign, design_gains
 from ..topology import Topology
 from .api import attack_tolerance
 from .classes import DwellTime

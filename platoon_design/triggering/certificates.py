@@ -43,7 +43,7 @@ from .._checks import as_array, check_choice, check_real, check_type
 from .._support import require_supported
 from ..attacks import GainAttack
 from ..errors import InfeasibleDesignError, SolverInaccurateWarning
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from .largest import largest_sigma
 from .limits import budget_bound, spectral_limits
 from .search import _DECAY_SLACK, _GAMMA_CAP, _Search, _stats

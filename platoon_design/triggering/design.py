@@ -27,7 +27,7 @@ from .._choices import TRIGGER_OBJECTIVES as OBJECTIVES
 from .._support import require_supported
 from ..attacks import AttackBudget, GainAttack
 from ..errors import NotSupportedError
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from . import certificates as _cert
 from . import largest as _largest
 from . import limits as _limits
@@ -335,7 +335,7 @@ def paper_vs_rigorous(
     from ..topology import Topology
 
     if gain_design is None:
-        from ..synthesis import design_gains
+        from ..gains.synthesis import design_gains
 
         gain_design = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
     check_type("gain_design", gain_design, GainDesign)

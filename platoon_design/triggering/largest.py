@@ -6,7 +6,7 @@ from .. import lmi
 from .._bisect import log_bisect
 from .._checks import check_choice, check_real, check_type
 from .._support import require_supported
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from .search import _Search
 from .sprocedure import _auto_multipliers, _Family
 

@@ -17,10 +17,10 @@ import math
 import numpy as np
 
 from .._checks import check_real, check_type
-from .._closed_loop import _rho_blocks
 from ..attacks import GainAttack
 from ..errors import NotSupportedError
-from ..synthesis import GainDesign, _rho_at
+from ..gains._closed_loop import _rho_blocks
+from ..gains.synthesis import GainDesign, _rho_at
 
 __all__ = ["budget_bound", "spectral_limits"]
 

@@ -69,7 +69,7 @@ from scipy.optimize import minimize_scalar
 from .. import _serial
 from .._checks import check_choice, check_real, check_type
 from ..attacks import GainAttack
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from .paper_formulas import (  # the paper's formulas, re-exported here
     _blocks,
     _cond,

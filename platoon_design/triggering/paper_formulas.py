@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .._checks import check_real, check_type
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 
 __all__ = [
     "alpha_corrected",

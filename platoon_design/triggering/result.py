@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _serial, lmi
 from ..attacks import GainAttack
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from . import paper as _paper
 
 __all__ = ["TriggeringDesign"]

@@ -75,7 +75,7 @@ import scipy.linalg as sla
 
 from .. import lmi
 from ..errors import SolverError, SolverInaccurateWarning
-from ..synthesis import GainDesign
+from ..gains.synthesis import GainDesign
 from .limits import _attacked_gain
 
 __all__: list[str] = []

@@ -46,8 +46,8 @@ def test_flags_follow_the_schema_and_the_api():
 
     from platoon_design import design_gains, simulate
     from platoon_design.config import SCHEMA
+    from platoon_design.gains.synthesis import METHODS
     from platoon_design.simulation.engine import HOLDS
-    from platoon_design.synthesis import METHODS
 
     flags = {flag: (key, kw) for rows in _GROUPS.values() for flag, key, kw in rows}
     assert flags["--method"][1]["choices"] == METHODS == SCHEMA["design"]["method"].choices

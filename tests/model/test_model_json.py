@@ -15,7 +15,7 @@ import pytest
 
 from platoon_design import PlatoonModel, Topology, design_gains
 from platoon_design.errors import ModelError, SerializationError
-from platoon_design.stability import is_stable, stability_region
+from platoon_design.gains.stability import is_stable, stability_region
 
 T6 = Topology.bidirectional(6)
 

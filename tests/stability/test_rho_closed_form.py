@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from platoon_design import PlatoonModel, Topology, spectral_radius
-from platoon_design.stability import _rho_at
+from platoon_design.gains.stability import _rho_at
 
 
 def _rho_exact(T: float, kp: float, kv: float, lam: float) -> float:

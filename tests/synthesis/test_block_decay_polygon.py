@@ -18,9 +18,9 @@ import pytest
 import scipy.linalg as sla
 
 from platoon_design import PlatoonModel, Topology
-from platoon_design._closed_loop import _block_decay
-from platoon_design._general_design import polygon_vertices
-from platoon_design.graph_certificates import closed_loop_certificate
+from platoon_design.gains._closed_loop import _block_decay
+from platoon_design.gains._general_design import polygon_vertices
+from platoon_design.gains.graph_certificates import closed_loop_certificate
 
 
 def ring(n: int) -> tuple[Topology, np.ndarray]:

@@ -26,8 +26,8 @@ from platoon_design import (
     spectral_radius,
     stability_region,
 )
-from platoon_design.graph_certificates import closed_loop_certificate, verify_closed_loop
-from platoon_design.stability import _region_exact, distinct_eigenvalues
+from platoon_design.gains.graph_certificates import closed_loop_certificate, verify_closed_loop
+from platoon_design.gains.stability import _region_exact, distinct_eigenvalues
 
 MODELS = {
     "euler": PlatoonModel(0.2),
@@ -163,7 +163,7 @@ def test_random_directed_graphs_against_dense_closed_loop(name):
     rng = np.random.default_rng(123)
     agree = {True: 0, False: 0}
     for k, topo in enumerate(GRAPHS):
-        from platoon_design._general_design import disc_window
+        from platoon_design.gains._general_design import disc_window
 
         win = disc_window(topo, model)
         xi = 0.5 * (win["low"] + win["high"])
@@ -218,7 +218,7 @@ def test_vertices_suffice_inside_the_polygon():
     topo = next(t for t in GRAPHS if np.ptp(np.asarray(t.eigenvalues).imag) > 0.1)
     model = MODELS["lag"]
     d = design_gains(topo, model, method="lmi", tol=1e-3)
-    from platoon_design._general_design import polygon_vertices
+    from platoon_design.gains._general_design import polygon_vertices
 
     V = polygon_vertices(topo)
     rng = np.random.default_rng(0)
@@ -279,7 +279,7 @@ def test_pf_n1000(name):
 
 def test_fast_path_agrees_with_exact_test():
     """Paper's model, undirected: closed forms (endpoint lemma, Lemma 1) = exact test."""
-    from platoon_design.stability import _rho_blocks
+    from platoon_design.gains.stability import _rho_blocks
 
     model = MODELS["euler"]
     rng = np.random.default_rng(5)

@@ -1,6 +1,6 @@
 """The gain certificate's numpy re-check rejects forgeries past its stated margin (issue 12).
 
-:func:`~platoon_design.stability.verify_certificate` states: it raises when the smallest
+:func:`~platoon_design.gains.stability.verify_certificate` states: it raises when the smallest
 eigenvalue of ``(1 − α)P̃ − M̃ᵀP̃M̃`` (balanced coordinates ``P̃ = DPD``, ``D = diag(P)^(-1/2)``,
 relative to ``‖P̃‖``) is below ``−10⁻⁹`` at ``λ_min`` or ``λ_max``. The reference here is
 built independently: the exact decay ``α* = 1 − max_λ λ_max(MᵀPM, P)`` by scipy's
@@ -18,7 +18,7 @@ import pytest
 import scipy.linalg as sla
 
 from platoon_design import InfeasibleDesignError, PlatoonModel, Topology, design_gains
-from platoon_design.stability import verify_certificate
+from platoon_design.gains.stability import verify_certificate
 
 MARGIN = 1e-9  # the margin verify_certificate states
 

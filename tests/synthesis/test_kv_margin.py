@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from platoon_design import PlatoonModel, Topology, design_gains
-from platoon_design.synthesis import verify_certificate
+from platoon_design.gains.synthesis import verify_certificate
 
 
 def rho(topology, model, K, g=0.0):

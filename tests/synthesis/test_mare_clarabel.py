@@ -10,7 +10,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from platoon_design import PlatoonModel, mare
+from platoon_design import PlatoonModel
+from platoon_design.gains import mare
 
 
 def _cvxpy_data(M0, Ms, n, m):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from platoon_design import PlatoonModel, SolverError, Topology, design_gains
-from platoon_design.stability import rank_topologies
+from platoon_design.gains.stability import rank_topologies
 
 
 def dense_rho(t, m, K):
@@ -48,7 +48,8 @@ def test_rank_errors():
 
 
 def test_riccati_solver_error_mentions_long_platoons_only_when_ill_conditioned(monkeypatch):
-    from platoon_design import lmi, mare
+    from platoon_design import lmi
+    from platoon_design.gains import mare
 
     def boom(*a, **k):
         raise SolverError("CLARABEL failed while solving the MARE (14) SDP: mocked")

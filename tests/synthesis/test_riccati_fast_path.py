@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from platoon_design import PlatoonModel, Topology, certified_decay, design_gains, lmi, synthesis
-from platoon_design import mare as mare_mod
-from platoon_design.mare import mare_closed_form, mare_residual
+from platoon_design import PlatoonModel, Topology, certified_decay, design_gains, lmi
+from platoon_design.gains import mare as mare_mod
+from platoon_design.gains import synthesis
+from platoon_design.gains.mare import mare_closed_form, mare_residual
 
 CASES = [
     (Topology.bidirectional(1), PlatoonModel()),

@@ -11,7 +11,7 @@ import pytest
 
 from platoon_design import Topology, design_gains
 from platoon_design.attacks import AttackSequence, GainAttack
-from platoon_design.synthesis import spectral_radius as synth_rho
+from platoon_design.gains.synthesis import spectral_radius as synth_rho
 from platoon_design.tolerance import (
     Counterexample,
     DwellTime,

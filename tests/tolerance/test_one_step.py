@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from platoon_design.synthesis import spectral_radius as synth_rho
+from platoon_design.gains.synthesis import spectral_radius as synth_rho
 from platoon_design.tolerance import (
     one_step_budget,
 )

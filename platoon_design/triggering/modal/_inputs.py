@@ -7,8 +7,8 @@ import numpy as np
 from ..._checks import check_real, check_type
 from ...attacks import GainAttack
 from ...errors import NotSupportedError
+from ...gains.synthesis import GainDesign
 from ...model import PlatoonModel
-from ...synthesis import GainDesign
 from ...topology import Topology
 
 #: Decision threshold on the LMI margin.

@@ -1,7 +1,7 @@
 """The decay-rate LMI of both gain-LMI routes, solved at a given decay rate ``α``.
 
-:mod:`platoon_design._paper_lmi` (the paper's model, ``λ_min`` and ``λ_max``) and
-:mod:`platoon_design._general_design` (the polygon vertices) compile one DPP problem with a
+:mod:`platoon_design.gains._paper_lmi` (the paper's model, ``λ_min`` and ``λ_max``) and
+:mod:`platoon_design.gains._general_design` (the polygon vertices) compile one DPP problem with a
 parameter ``α`` and search it the same way: halve ``α`` from a start until a certificate
 passes the numpy re-check (:func:`first_feasible`), then bisect
 (:func:`~platoon_design._bisect.bisect_best`). :class:`DecayProbe` is the solve at one ``α``:
@@ -21,8 +21,8 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
-from . import lmi
-from .errors import SolverError, SolverInaccurateWarning
+from .. import lmi
+from ..errors import SolverError, SolverInaccurateWarning
 
 __all__ = ["DecayProbe", "first_feasible"]
 

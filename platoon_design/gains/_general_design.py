@@ -33,8 +33,8 @@ disc. A complex Hermitian LMI ``X_r + iX_i ⪰ 0`` is solved as the real
 ``[[X_r, −X_i], [X_i, X_r]] ⪰ 0``.
 
 Both routes give a per-eigenvalue certificate; for a directed graph the graph weighting of
-:mod:`platoon_design.stability` turns it into a certificate of the whole platoon, which is
-then re-checked on the full closed loop (:func:`~platoon_design.stability.verify_closed_loop`).
+:mod:`platoon_design.gains.stability` turns it into a certificate of the whole platoon, which is
+then re-checked on the full closed loop (:func:`~platoon_design.gains.stability.verify_closed_loop`).
 """
 
 from __future__ import annotations
@@ -44,14 +44,14 @@ import time
 
 import numpy as np
 
-from . import lmi
-from ._bisect import bisect_best
+from .. import lmi
+from .._bisect import bisect_best
+from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ._closed_loop import _block_decay, _offset, distinct_eigenvalues
 from ._decay_lmi import DecayProbe, first_feasible
 from ._xi import disc_window as disc_window  # re-exported: the window lives in _xi
 from ._xi import require_window, search_xi
 from ._xi import xi_high as xi_high
-from .errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from .graph_certificates import _certificate, verify_closed_loop
 from .mare import _as_W, _mare_sdp_once, solve_mare_general
 

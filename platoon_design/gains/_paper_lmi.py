@@ -1,6 +1,6 @@
 r"""Direct LMI synthesis for the paper's model on an undirected graph (``design_gains``,
 ``method="lmi"``): the decay LMI at ``λ_min`` and ``λ_max`` (convexity lemma of
-:mod:`platoon_design.synthesis`), bisection on the decay rate of a DPP problem compiled once.
+:mod:`platoon_design.gains.synthesis`), bisection on the decay rate of a DPP problem compiled once.
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import time
 
 import numpy as np
 
-from . import lmi
-from ._bisect import bisect_best
+from .. import lmi
+from .._bisect import bisect_best
+from ..errors import InfeasibleDesignError, SolverError
 from ._decay_lmi import DecayProbe, first_feasible
-from .errors import InfeasibleDesignError, SolverError
 from .stability import certified_decay, verify_certificate
 
 _LMI_CACHE: dict = {}

@@ -37,10 +37,10 @@ Directed topologies and general models
 The two lemmas above are for the paper's model on an undirected graph, and the routes of this
 module keep that case bit for bit. A directed topology (``H`` not symmetric, complex
 eigenvalues, not diagonalisable in general) or another :class:`PlatoonModel` goes through
-:mod:`platoon_design._general_design`: the Riccati route with the complex consensus disc
+:mod:`platoon_design.gains._general_design`: the Riccati route with the complex consensus disc
 (Hengster-Movric, You, Lewis and Xie, 2013), the LMI route at the vertices of a polygon
 enclosing the spectrum, and the graph-weighted certificates and exact stability test of
-:mod:`platoon_design.stability` (Lemma 1 generalised), each re-checked on the full closed loop.
+:mod:`platoon_design.gains.stability` (Lemma 1 generalised), each re-checked on the full closed loop.
 """
 
 from __future__ import annotations
@@ -51,11 +51,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _paper_lmi, _serial, lmi
-from ._checks import check_choice, check_real, check_type
-from ._choices import SYNTHESIS_METHODS as METHODS
+from .. import _serial, lmi
+from .._checks import check_choice, check_real, check_type
+from .._choices import SYNTHESIS_METHODS as METHODS
+from ..errors import InfeasibleDesignError, SolverError
+from ..model import PlatoonModel
+from ..topology import Topology
+from . import _paper_lmi
 from ._xi import SPECTRA, require_window, search_xi, xi_window
-from .errors import InfeasibleDesignError, SolverError
 from .graph_certificates import GraphWeighting
 from .mare import (
     _as_W,
@@ -66,7 +69,6 @@ from .mare import (
     mare_residual,  # noqa: F401  (re-exported)
     solve_mare,
 )
-from .model import PlatoonModel
 from .stability import (  # noqa: F401  (re-exported: synthesis was their home)
     StabilityRegion,
     _as_gain,
@@ -79,7 +81,6 @@ from .stability import (  # noqa: F401  (re-exported: synthesis was their home)
     stability_region,
     verify_certificate,
 )
-from .topology import Topology
 
 __all__ = [
     "GainDesign",
@@ -159,7 +160,7 @@ class GainDesign(_serial.Record):
             Bad data, or a stored ``K``, ``P``, rate, spectral radius or stability region
             that the numpy re-check of :func:`platoon_design._recheck.gain_design` refuses.
         """
-        from . import _recheck
+        from .. import _recheck
 
         gd = _serial.from_dict(cls, data, **cls._codec_read)
         _recheck.gain_design(gd)
@@ -225,11 +226,11 @@ def design_gains(
 
     Any topology (undirected or directed) and any :class:`PlatoonModel`. The paper's Euler
     double integrator on an undirected graph takes the routes below unchanged; a directed
-    graph or another model takes their generalisations (:mod:`platoon_design._general_design`):
+    graph or another model takes their generalisations (:mod:`platoon_design.gains._general_design`):
     the Riccati route with the complex consensus disc ``|λ − c| ≤ ξc`` (its ξ window comes
     from the disc enclosing the spectrum of ``H``), the LMI route at the vertices of a polygon
     enclosing the spectrum, and for a directed graph a graph-weighted certificate
-    ``V = δᵀ(Π ⊗ P)δ`` (:mod:`platoon_design.stability`), re-checked on the full closed loop.
+    ``V = δᵀ(Π ⊗ P)δ`` (:mod:`platoon_design.gains.stability`), re-checked on the full closed loop.
 
     Parameters
     ----------
@@ -462,6 +463,6 @@ def _result(topology, model, K, P, decay, method, margins, stats, **extra) -> Ga
 
 
 def _design_lmi(topology, model, g, solver, tol) -> GainDesign:
-    """The paper model's LMI route (:mod:`platoon_design._paper_lmi`), assembled."""
+    """The paper model's LMI route (:mod:`platoon_design.gains._paper_lmi`), assembled."""
     K, P, decay, margins, stats = _paper_lmi.design_lmi(topology, model, g, solver, tol)
     return _result(topology, model, K, P, decay, "lmi", margins, stats, attack_margin=g)

@@ -1,6 +1,6 @@
 r"""Graph-weighted Lyapunov certificates for directed topologies (issue 14).
 
-Conventions as in :mod:`platoon_design.stability`: ``J = I_N ⊗ A − H ⊗ BK``, decay ``α`` per
+Conventions as in :mod:`platoon_design.gains.stability`: ``J = I_N ⊗ A − H ⊗ BK``, decay ``α`` per
 step, ``gain_offset`` added to the velocity gain.
 
 *Directed graph*: ``H`` is not normal, ``I ⊗ P`` does not decouple and is in general no
@@ -43,8 +43,11 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from . import _serial, lmi
-from ._checks import check_real, check_type
+from .. import _serial, lmi
+from .._checks import check_real, check_type
+from ..errors import InfeasibleDesignError
+from ..model import PlatoonModel
+from ..topology import Topology, _max_eig_banded
 from ._closed_loop import (
     _as_gain,
     _block_decay,
@@ -53,9 +56,6 @@ from ._closed_loop import (
     _offset,
     distinct_eigenvalues,
 )
-from .errors import InfeasibleDesignError
-from .model import PlatoonModel
-from .topology import Topology, _max_eig_banded
 
 __all__ = ["GraphWeighting", "closed_loop_certificate", "verify_closed_loop"]
 
@@ -103,7 +103,7 @@ def _triangular_form(topology: Topology):
         o = np.asarray(order)
         return topology.H_sparse.tocsr().astype(float)[o][:, o].tocsr(), None
     if topology.n > 2000:
-        from .errors import NotSupportedError
+        from ..errors import NotSupportedError
 
         raise NotSupportedError(
             f"certificates for a directed topology with N = {topology.n} > 2000 that is not "

@@ -1,4 +1,4 @@
-"""Closed-loop building blocks of :mod:`platoon_design.stability`: gains, ``H``'s spectrum, ``ρ(A − λBK)``.
+"""Closed-loop building blocks of :mod:`platoon_design.gains.stability`: gains, ``H``'s spectrum, ``ρ(A − λBK)``.
 
 The model and gain arguments (``K`` as an ``m×n`` array, the velocity-gain offset of a gain
 modification attack), the distinct eigenvalues of ``H`` and the spectral radius of the
@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import lmi
-from ._checks import as_array, check_type
-from .model import PlatoonModel
-from .topology import Topology
+from .. import lmi
+from .._checks import as_array, check_type
+from ..model import PlatoonModel
+from ..topology import Topology
 
 
 def _model(model) -> PlatoonModel:

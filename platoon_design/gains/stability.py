@@ -15,7 +15,7 @@ is block upper triangular with diagonal blocks ``A − λ_l BK``: ``J`` is Schur
 ``ρ(A − λ_l BK) < 1`` at every eigenvalue ``λ_l`` of ``H``, complex or not, diagonalisable or
 not. :func:`spectral_radius` evaluates exactly this, vectorised over the distinct eigenvalues
 (one batched ``eigvals`` of ``n×n`` blocks). For the paper's Euler double integrator on an
-undirected graph the endpoint lemma of :mod:`platoon_design.synthesis` reduces it to
+undirected graph the endpoint lemma of :mod:`platoon_design.gains.synthesis` reduces it to
 ``λ_1`` and ``λ_N`` and a closed form (the fast path, cross-checked in the tests).
 
 Certificates
@@ -25,7 +25,7 @@ and by the convexity lemma (``λ ↦ (A − λBK)ᵀP(A − λBK)`` is a convex 
 ``A, B, K``) the two extreme eigenvalues suffice.
 
 *Directed graph*: a graph weighting ``V = δᵀ(Π ⊗ P)δ``, derived and checked in
-:mod:`platoon_design.graph_certificates`.
+:mod:`platoon_design.gains.graph_certificates`.
 """
 
 from __future__ import annotations
@@ -35,8 +35,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _serial, lmi
-from ._checks import as_array, check_real, check_type
+from .. import _serial, lmi
+from .._checks import as_array, check_real, check_type
+from ..errors import InfeasibleDesignError
+from ..model import PlatoonModel
+from ..topology import Topology
 from ._closed_loop import (
     _as_gain,
     _balance,
@@ -47,10 +50,7 @@ from ._closed_loop import (
     _rho_blocks,
     distinct_eigenvalues,
 )
-from .errors import InfeasibleDesignError
 from .graph_certificates import closed_loop_certificate
-from .model import PlatoonModel
-from .topology import Topology
 
 __all__ = [
     "CandidateRank",
@@ -251,7 +251,7 @@ def certified_decay(topology: Topology, model: PlatoonModel | None, K, P) -> flo
 
     Undirected: ``V = δᵀ(I ⊗ P)δ``, i.e. ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − α)P`` at ``λ_1`` and
     ``λ_N`` (convexity lemma). Directed: ``V = δᵀ(Π ⊗ P)δ`` with the graph weighting of
-    :func:`~platoon_design.graph_certificates.closed_loop_certificate`. A negative value means ``P`` certifies no decrease.
+    :func:`~platoon_design.gains.graph_certificates.closed_loop_certificate`. A negative value means ``P`` certifies no decrease.
     Computed in balanced coordinates (``P̃ = DPD`` with unit diagonal, ``M̃ = D⁻¹MD``), so
     an ill-conditioned ``P`` does not spoil the generalized eigenvalue.
 

@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import lmi
-from ._checks import as_array, check_choice, check_int, check_real, check_type
-from .errors import InfeasibleDesignError, SolverError
-from .model import PlatoonModel
+from .. import lmi
+from .._checks import as_array, check_choice, check_int, check_real, check_type
+from ..errors import InfeasibleDesignError, SolverError
+from ..model import PlatoonModel
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -71,7 +71,7 @@ def mare_closed_form(model: PlatoonModel, xi: float, W) -> np.ndarray:
         Right-hand side ``W ≻ 0`` (``None`` = identity).
     """
     if not model.is_paper_model:
-        from .errors import NotSupportedError
+        from ..errors import NotSupportedError
 
         raise NotSupportedError(
             "the closed form of the MARE holds for the paper's Euler double integrator only; "

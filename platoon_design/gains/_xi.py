@@ -2,7 +2,7 @@
 
 For an undirected topology, from the extreme eigenvalues of ``L̄`` (``spectrum="laplacian"``,
 as written in the paper) or of ``H`` (``"pinned"``); for a directed one, the complex
-consensus disc of :mod:`platoon_design._general_design`. Both Riccati routes check the window
+consensus disc of :mod:`platoon_design.gains._general_design`. Both Riccati routes check the window
 (:func:`require_window`) and search it for the best ``ξ`` (:func:`search_xi`) alike.
 """
 
@@ -13,13 +13,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ._brent import fminbound
-from ._checks import check_choice, check_type
-from ._choices import SPECTRA as SPECTRA
+from .._brent import fminbound
+from .._checks import check_choice, check_type
+from .._choices import SPECTRA as SPECTRA
+from ..errors import InfeasibleDesignError
+from ..model import PlatoonModel
+from ..topology import Topology
 from ._closed_loop import distinct_eigenvalues
-from .errors import InfeasibleDesignError
-from .model import PlatoonModel
-from .topology import Topology
 
 
 # ---------------------------------------------------------------------------- ξ window
@@ -49,7 +49,7 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     ``tests/test_synthesis.py`` checks on random graphs that it equals ``1 − λ_1/c``.
 
     A directed topology gets the window of the complex consensus disc instead
-    (:mod:`platoon_design._general_design`): ``low`` is the smallest ``ξ`` of a disc
+    (:mod:`platoon_design.gains._general_design`): ``low`` is the smallest ``ξ`` of a disc
     ``|λ − c| ≤ ξc`` containing every eigenvalue of ``H``, ``center`` its ``c`` (keys
     ``low``, ``high``, ``low_disc``, ``center``, ``radius``, ``spectrum``, ``eigenvalues``).
 
@@ -57,7 +57,7 @@ def xi_window(topology: Topology, *, spectrum: str = "laplacian") -> dict:
     ----------
     topology : Topology
     spectrum : {"laplacian", "pinned"}
-        Which eigenvalues enter (13) and (15) (:mod:`platoon_design.synthesis`).
+        Which eigenvalues enter (13) and (15) (:mod:`platoon_design.gains.synthesis`).
 
     Returns
     -------
