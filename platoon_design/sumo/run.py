@@ -27,7 +27,8 @@ backward-Euler discretisation of ``τ ȧ + a = u``. The toolbox's model has neit
 the limits: this is the robustness check, and it can fail.
 
 In both levels SUMO vehicles never reverse (speed ``≥ 0``); :attr:`SumoResult.standstill`
-flags where a speed reached ``0``, after which the run is no longer a double integrator.
+flags where a speed reached ``0``, and :attr:`SumoResult.speed_clamped` where SUMO's floor
+changed a step (a commanded negative speed: there the run is no longer a double integrator).
 """
 
 from __future__ import annotations
@@ -286,7 +287,10 @@ def simulate_sumo(
     and the attack and computes ``u_i(t)`` from the positions and speeds SUMO reported;
     ``u_i(t)`` is commanded to SUMO for one step. The road (one straight lane, built by
     ``netconvert``), the vehicles (SUMO's ``CC`` model) and SUMO's log live in a temporary
-    folder that is removed afterwards, unless ``output_dir`` is given.
+    folder that is removed afterwards, unless ``output_dir`` is given. ``netconvert`` runs
+    once per road: its network is cached, content-addressed, in the user's cache folder and
+    copied by later runs (:mod:`platoon_design.sumo._netcache`;
+    ``PLATOON_DESIGN_SUMO_NET_CACHE=0`` switches that off).
 
     Fidelity, stated: ``model_lag=None`` is (a) the exact ZOH double integrator (ballistic
     update, speed mode 0, ``setAcceleration`` each step; it differs from the toolbox's model

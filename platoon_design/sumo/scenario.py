@@ -15,7 +15,9 @@ Conventions
 
 from __future__ import annotations
 
+import math
 import os
+import re
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +25,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from . import _netcache
 from ._errors import SumoError, sumo_home
 
 __all__ = ["Scenario", "write_scenario"]
@@ -56,30 +59,44 @@ class Scenario:
     vehicle_ids: tuple[str, ...]
 
 
+#: ``netconvert``'s header comment (date and folders of the build).
+_HEADER = re.compile(rb"<!-- generated on .*?-->\s*", re.DOTALL)
+#: Arguments of ``netconvert`` besides the files.
+_NETCONVERT_ARGS = ("--no-turnarounds", "--no-warnings")
+
+
+def _netconvert_identity(exe: str) -> str:
+    """What identifies the ``netconvert`` binary in the cache key (path, size, mtime); a
+    missing binary is a :class:`SumoError` (``cause="netconvert"``), cache or not."""
+    try:
+        st = os.stat(exe)
+    except OSError as exc:
+        raise SumoError(f"netconvert could not run ({exe}): {exc}", cause="netconvert") from exc
+    return f"{exe}|{st.st_size}|{st.st_mtime_ns}"
+
+
 def _run_netconvert(folder: Path, length: float, speed: float) -> Path:
+    """Write the plain node and edge files and ``road.net.xml`` in ``folder``: copied from the
+    network cache (:mod:`._netcache`) when the same inputs were built before, else built by
+    ``netconvert`` and stored."""
     nodes, edges, net = folder / "road.nod.xml", folder / "road.edg.xml", folder / "road.net.xml"
-    nodes.write_text(
+    nodes_text = (
         '<nodes>\n  <node id="start" x="0" y="0"/>\n'
         f'  <node id="end" x="{length!r}" y="0"/>\n</nodes>\n'
     )
-    edges.write_text(
+    edges_text = (
         '<edges>\n  <edge id="road" from="start" to="end" numLanes="1" '
         f'speed="{speed!r}"/>\n</edges>\n'
     )
+    nodes.write_text(nodes_text)
+    edges.write_text(edges_text)
     exe = os.path.join(sumo_home(), "bin", "netconvert")
+    digest = _netcache.key(nodes_text, edges_text, *_NETCONVERT_ARGS, _netconvert_identity(exe))
+    if _netcache.cached_net(digest, net):
+        return net
     try:
         proc = subprocess.run(
-            [
-                exe,
-                "-n",
-                str(nodes),
-                "-e",
-                str(edges),
-                "-o",
-                str(net),
-                "--no-turnarounds",
-                "--no-warnings",
-            ],
+            [exe, "-n", str(nodes), "-e", str(edges), "-o", str(net), *_NETCONVERT_ARGS],
             capture_output=True,
             text=True,
             timeout=60,
@@ -92,7 +109,21 @@ def _run_netconvert(folder: Path, length: float, speed: float) -> Path:
             f"netconvert failed with exit code {proc.returncode}: {proc.stderr.strip()[-500:]}",
             cause="netconvert",
         )
+    # netconvert's header comment holds the build's date and folders: dropped, so that a
+    # network is the same bytes whoever built it and whenever (the cache stores those bytes)
+    text = net.read_bytes()
+    net.write_bytes(_HEADER.sub(b"", text, count=1))
+    _netcache.store(digest, net)
     return net
+
+
+def road_length(need: float) -> float:
+    """The road's length for a run that needs ``need`` metres: the next ``1000·2^k`` m
+    (``k ≥ 0``), so that runs of similar length share one cached network (a longer road
+    changes nothing else: positions are lane positions from its start)."""
+    k = max(0, math.ceil(math.log2(max(float(need), 1000.0) / 1000.0)))
+    length = 1000.0 * 2.0**k
+    return length if length >= need else 2.0 * length
 
 
 def write_scenario(
@@ -108,7 +139,8 @@ def write_scenario(
     emergency_decel: float = 1e3,
     fcd: bool = False,
 ) -> Scenario:
-    """Write the road (via ``netconvert``), the vehicles and a ``sumo-gui``-ready config.
+    """Write the road (via ``netconvert``, or its cached copy), the vehicles and a
+    ``sumo-gui``-ready config.
 
     Parameters
     ----------
@@ -138,9 +170,9 @@ def write_scenario(
     n1 = x0.shape[0]
     offset = float(-x0[:, 0].min() + vehicle_length + 10.0)
     reach = steps * sampling_time * (float(np.abs(x0[:, 1]).max()) + 50.0)
-    road_length = float(np.ceil(offset + x0[:, 0].max() + reach + 1000.0))
+    length = road_length(offset + x0[:, 0].max() + reach + 1000.0)
     vmax = 1000.0
-    net = _run_netconvert(folder, road_length, vmax)
+    net = _run_netconvert(folder, length, vmax)
     ids = tuple(f"v{i}" for i in range(n1))
     vtype = (
         f'  <vType id="platoon" carFollowModel="CC" lanesCount="1" length={quoteattr(repr(float(vehicle_length)))} '
@@ -177,4 +209,4 @@ def write_scenario(
         f"  <output>\n{out}  </output>\n"
         "</configuration>\n"
     )
-    return Scenario(folder, net, routes, config, offset, road_length, ids)
+    return Scenario(folder, net, routes, config, offset, length, ids)
