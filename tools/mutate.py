@@ -404,6 +404,63 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/safety/test_analysis.py",),
         "rounding of a structurally zero spacing error read as a real (infinite) link gain",
     ),
+    Mutation(
+        "netcache-key-ignores-length",
+        "platoon_design/sumo/scenario.py",
+        "digest = _netcache.key(nodes_text, edges_text,",
+        "digest = _netcache.key(edges_text,",
+        ("tests/sumo/test_netcache.py",),
+        "SUMO network cache: a road of another length reuses the wrong network",
+    ),
+    Mutation(
+        "netcache-trusts-damaged-entry",
+        "platoon_design/sumo/_netcache.py",
+        "    if not _complete(target):  # a damaged entry: removed, and the run builds its own\n"
+        "        _unlink(entry)\n        return False\n",
+        "",
+        ("tests/sumo/test_netcache.py",),
+        "SUMO network cache: a torn entry is copied into the run",
+    ),
+    Mutation(
+        "netcache-evicts-newest",
+        "platoon_design/sumo/_netcache.py",
+        "entries.sort(reverse=True)",
+        "entries.sort()",
+        ("tests/sumo/test_netcache.py",),
+        "SUMO network cache: eviction removes the most recently used networks",
+    ),
+    Mutation(
+        "netcache-trusts-shared-folder",
+        "platoon_design/sumo/_netcache.py",
+        "st.st_mode & 0o022",
+        "st.st_mode & 0",
+        ("tests/sumo/test_netcache.py",),
+        "SUMO network cache: a folder others can write to is trusted",
+    ),
+    Mutation(
+        "speed-clamp-ignores-applied",
+        "platoon_design/sumo/result.py",
+        "out = (asked < -tol_v) & (acc > a_hat + tol_a)",
+        "out = asked < -tol_v",
+        ("tests/sumo/test_speed_clamp.py",),
+        "speed_clamped: a negative commanded speed read as a clamp without looking at SUMO",
+    ),
+    Mutation(
+        "speed-clamp-no-engine-floor",
+        "platoon_design/sumo/result.py",
+        "asked = np.minimum(v + T * U, v + T * a_hat)",
+        "asked = v + T * U",
+        ("tests/sumo/test_speed_clamp.py",),
+        "speed_clamped: the lag engine's output floored at 0 is missed",
+    ),
+    Mutation(
+        "speed-clamp-engine-forgets",
+        "platoon_design/sumo/result.py",
+        "prev = np.vstack([np.zeros((1, U.shape[1])), acc[:-1]])",
+        "prev = np.zeros_like(U)",
+        ("tests/sumo/test_speed_clamp.py",),
+        "speed_clamped: the lag engine's state (last applied acceleration) dropped",
+    ),
 )
 
 

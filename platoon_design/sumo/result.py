@@ -12,13 +12,16 @@ column ``i`` of per-follower arrays is follower ``i+1``); in addition
   ``0`` = leader; ``step`` is the ``t+1`` at whose state SUMO detected the overlap);
 * ``emergency_braking[t, i]``: follower ``i+1`` decelerated harder than ``emergency_decel``
   over step ``t``; ``standstill[t, i]``: its speed was ``0`` at ``tT`` (SUMO vehicles do not
-  reverse, so from there on the run is no longer the double integrator).
+  reverse, so from there on the run is no longer the double integrator);
+* ``speed_clamped[t, i]``: SUMO's speed floor ``v ≥ 0`` changed follower ``i+1``'s step
+  ``t`` (see :attr:`SumoResult.speed_clamped`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -115,6 +118,54 @@ class SumoResult(SimulationResult):
         """Vehicle-steps with an emergency braking."""
         return int(self.emergency_braking.sum())
 
+    @cached_property
+    def speed_clamped(self) -> np.ndarray:
+        r"""Where SUMO's speed floor ``v ≥ 0`` acted: ``(steps, N)`` bool, follower ``i+1`` at step ``t``.
+
+        SUMO vehicles do not reverse: SUMO plans the speed ``v + T u`` and, when that is
+        negative, brakes to ``0`` instead (``u`` replaced by ``−v/T``); with the engine lag
+        (fidelity ``"lag"``) the engine's output speed ``v + T a`` is floored at ``0`` too.
+        Computed by comparing what was commanded with what SUMO applied: the step is clamped
+        when the speed the command asks for is negative — the planned ``v + T u`` or the
+        engine's ``v + T â``, ``â = clip(α min(u, max_accel) + (1 − α) a₋, −max_decel,
+        max_accel)`` with ``α = T/(τ + T)`` and ``a₋`` the acceleration SUMO applied over the
+        step before (``â = u`` for ``"zoh"``) — and the applied acceleration
+        :attr:`accelerations` is above ``â`` (beyond rounding). A plant without the floor
+        (:func:`~platoon_design.sumo.run_reference`) is never flagged. The leader is not
+        included (its manoeuvre is not a controller command).
+        """
+        U = np.asarray(self.commanded, dtype=float)
+        acc = np.asarray(self.accelerations, dtype=float)
+        if U.shape[0] == 0:
+            return np.zeros(U.shape, dtype=bool)
+        T = float(self.sampling_time)
+        v = np.asarray(self.states, dtype=float)[: U.shape[0], 1:, 1]
+        if self.fidelity == "lag":
+            hi = math.inf if self.max_accel is None else float(self.max_accel)
+            lo = -math.inf if self.max_decel is None else -float(self.max_decel)
+            alpha = T / (float(self.model_lag) + T)
+            prev = np.vstack([np.zeros((1, U.shape[1])), acc[:-1]])
+            a_hat = np.clip(alpha * np.minimum(U, hi) + (1.0 - alpha) * prev, lo, hi)
+        else:
+            a_hat = U
+        asked = np.minimum(v + T * U, v + T * a_hat)
+        tol_v = 1e-12 * (1.0 + np.abs(v))
+        tol_a = 1e-9 * (1.0 + np.abs(a_hat) + np.abs(v) / T)
+        out = (asked < -tol_v) & (acc > a_hat + tol_a)
+        out.setflags(write=False)
+        return out
+
+    @property
+    def num_speed_clamped(self) -> int:
+        """Vehicle-steps where SUMO's speed floor acted (:attr:`speed_clamped`)."""
+        return int(self.speed_clamped.sum())
+
+    @property
+    def first_speed_clamp(self) -> tuple[int, int] | None:
+        """``(step, follower)`` (follower ``1..N``) of the first clamped step, or ``None``."""
+        hit = np.argwhere(self.speed_clamped)
+        return None if hit.size == 0 else (int(hit[0, 0]), int(hit[0, 1]) + 1)
+
     @property
     def max_abs_acceleration(self) -> float:
         """Largest ``|a|`` SUMO applied (m/s²)."""
@@ -127,7 +178,8 @@ class SumoResult(SimulationResult):
             f"average_count={self.average_count:.1f}, "
             f"consensus_time={self.consensus_time():.4g}, min_gap={self.min_gap:.4g}, "
             f"collisions={len(self.collisions)}, "
-            f"emergency_braking={self.num_emergency_braking})"
+            f"emergency_braking={self.num_emergency_braking}, "
+            f"speed_clamped={self.num_speed_clamped})"
         )
 
     def summary(self) -> str:
@@ -145,6 +197,13 @@ class SumoResult(SimulationResult):
             f"emergency braking (< -{self.emergency_decel:g} m/s^2) "
             f"{self.num_emergency_braking} vehicle-steps, max |a| "
             f"{self.max_abs_acceleration:.3f} m/s^2",
+            "speed floor v >= 0 acted on "
+            + (
+                "no step"
+                if self.first_speed_clamp is None
+                else f"{self.num_speed_clamped} vehicle-steps (first: step "
+                f"{self.first_speed_clamp[0]}, follower {self.first_speed_clamp[1]})"
+            ),
         ]
         return "\n".join(lines)
 
