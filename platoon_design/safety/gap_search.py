@@ -20,6 +20,7 @@ from ..attacks import AttackSequence, DwellTime, GainAttack
 from .gaps import (
     GapCertificate,
     _class_object,
+    _errors_of_states,
     _leader_bound,
     _Source,
     _source,
@@ -131,6 +132,7 @@ def worst_case_gaps(
     rng=0,
     topology=None,
     leader=None,
+    initial_state=None,
 ) -> GapSearch:
     r"""Search admissible attacks and initial states for the smallest gap, in simulation.
 
@@ -142,8 +144,10 @@ def worst_case_gaps(
     (the first scenario of each draw attacks from step 0 as long as allowed). For each schedule
     the initial state is chosen on the certificate's initial ellipsoid ``{δᵀPδ = V(0)}`` to
     maximise the compression of the linear loop (broadcasts every step) at the step and follower
-    where that schedule compresses most: ``δ(0) = −√V(0)·P⁻¹Φ_kᵀc_i/√(c_iᵀΦ_kP⁻¹Φ_kᵀc_i)``.
-    The gaps themselves are measured by the simulator with the real trigger.
+    where that schedule compresses most: ``δ(0) = −√V(0)·P⁻¹Φ_kᵀc_i/√(c_iᵀΦ_kP⁻¹Φ_kᵀc_i)``;
+    or, with ``initial_state``, every schedule starts from that one state (a search over the
+    schedules only, from a state the certificate covers). The gaps themselves are measured by
+    the simulator with the real trigger.
 
     Parameters
     ----------
@@ -159,6 +163,10 @@ def worst_case_gaps(
     leader : LeaderProfile, optional
         A leader manoeuvre shared by every run (its ``|a_0|`` must not exceed the
         certificate's ``leader_bound``).
+    initial_state : array_like (N+1, 2), optional
+        Absolute initial state (leader first) shared by every run instead of the adversarial
+        ones; its ``V`` must not exceed the certificate's ``V(0)`` (else ``ValueError``: the
+        certificate says nothing about it).
 
     Returns
     -------
@@ -202,6 +210,10 @@ def worst_case_gaps(
         greedy = [_greedy_dwell(safe, att, P, a, g, steps, -Pinv_c[:, i]) for i in range(n)] + [
             _greedy_dwell(safe, att, P, a, g, steps, Pinv_c[:, i]) for i in range(n)
         ]
+        if initial_state is not None:  # and greedy from the given state itself
+            d_given = _given_initial_states(initial_state, 1, P, V0, n, certificate.spacing)
+            d_given = _errors_of_states(d_given, n, certificate.spacing)[0]
+            greedy.append(_greedy_dwell(safe, att, P, a, g, steps, d_given))
         rest = max(0, scenarios - len(periodic) - len(front) - len(greedy))
         parts = [np.array(x, dtype=bool).reshape(-1, steps) for x in (periodic, front, greedy)]
         parts.append(_dwell_random(a, g, steps, rest, gen))
@@ -216,7 +228,10 @@ def worst_case_gaps(
         masks[0, :L] = True
         kinds = {"random": scenarios - 1, "front": 1}
     _check_admissible(masks, cls, src.model.T)
-    x0 = _worst_initial_states(masks, safe, att, P, V0, n, certificate.spacing)
+    if initial_state is None:
+        x0 = _worst_initial_states(masks, safe, att, P, V0, n, certificate.spacing)
+    else:
+        x0 = _given_initial_states(initial_state, masks.shape[0], P, V0, n, certificate.spacing)
     res = simulate_batch(
         src.topology, src.K, trigger=src.trigger,
         attack=(masks, src.attack if src.attack is not None else GainAttack()),
@@ -249,6 +264,20 @@ def _check_admissible(masks, cls, T) -> None:
         ok = bool(masks_satisfy(masks, _class_object(cls), T).all())
     if not ok:
         raise RuntimeError("worst_case_gaps built a schedule outside the attack class (a bug)")
+
+
+def _given_initial_states(x, count, P, V0, n, spacing) -> np.ndarray:
+    """``initial_state`` checked (shape, finite, ``V ≤ V(0)``) and repeated for every run."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != (n + 1, 2) or not np.all(np.isfinite(x)):
+        raise ValueError(f"initial_state must be a finite ({n + 1}, 2) array, got {x.shape}")
+    d = _errors_of_states(x[None], n, spacing)[0]
+    v = float(d @ P @ d)
+    if v > V0 * (1 + 1e-9) + 1e-12:
+        raise ValueError(
+            f"initial_state: V = {v:.6g} exceeds the certificate's initial level {V0:.6g}"
+        )
+    return np.broadcast_to(x, (count, n + 1, 2)).copy()
 
 
 def _worst_initial_states(masks, safe, att, P, V0, n, spacing) -> np.ndarray:
