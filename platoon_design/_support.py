@@ -137,15 +137,6 @@ _RULES: tuple[_Rule, ...] = (
     _Rule(
         "co_design",
         "not supported",
-        "its gain screening (Lemma 1's window, the closed-form spectral budget) and ranking "
-        "simulations are written for the two-state Euler double integrator",
-        _CODESIGN_INSTEAD,
-        models=_NOT_EULER,
-        subject="the vehicle model",
-    ),
-    _Rule(
-        "co_design",
-        "not supported",
         "a partial attack couples the modes its block-diagonal certificate separates",
         "design_triggering(gain_design, attack=..., multipliers='per_vehicle')",
         attacks=("partial",),

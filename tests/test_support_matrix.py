@@ -71,8 +71,7 @@ def _call(function, gd, attack):
     if function == "attack_tolerance":
         return attack_tolerance(gd, attack=(AttackSequence.reference(), attack), one_step=False)
     if function == "co_design":
-        gain = gd.K if gd.K.shape == (1, 2) else None  # co_design takes [kp, kv] gains
-        return co_design(model, topo, attack=attack, objective="max_sigma", gain=gain, steps=40)
+        return co_design(model, topo, attack=attack, objective="max_sigma", gain=gd.K, steps=40)
     if function == "mitigate":  # an attacked k_v that a link more can absorb (Lemma 1)
         return mitigate(gd, float(gd.K[0, 1]) + 0.5, BandwidthLimits(3))
     if function == "simulate_batch":

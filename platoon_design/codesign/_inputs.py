@@ -32,6 +32,7 @@ class _Setup:
     mu0: float
     solver: str
     seed: int
+    hold: str = "predictor"  # how receivers extrapolate a broadcast (ranking simulations)
 
     @property
     def what(self) -> str:
@@ -85,29 +86,61 @@ def _required(budget, attack):
     return r, {"affected_fraction": r}
 
 
-def _gains(gain) -> np.ndarray:
-    """One gain (1, 2) or candidate gains (M, 2) / (M, 1, 2), as an ``(M, 2)`` array (the
-    list of ``(1, 2)`` gains is made after the resource check: :func:`_gain_list`)."""
+def _gains(gain, nx: int = 2) -> np.ndarray:
+    """One gain (1, n) or candidate gains (M, n) / (M, 1, n), as an ``(M, n)`` array (``n``
+    the model's states; the list of ``(1, n)`` gains is made after the resource check:
+    :func:`_gain_list`)."""
+    what = "[k_p, k_v]" if nx == 2 else f"of the {nx}-state model (1x{nx})"
     try:
         arr = np.asarray(gain, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(
-            f"gain must be a gain [k_p, k_v] or a list of gains, got {gain!r}"
-        ) from None
-    if arr.size == 2:
-        arr = arr.reshape(1, 2)
-    elif arr.ndim in (2, 3) and arr.shape[-1] == 2 and arr.size % 2 == 0:
-        arr = arr.reshape(-1, 2)
+        raise TypeError(f"gain must be a gain {what} or a list of gains, got {gain!r}") from None
+    if arr.size == nx:
+        arr = arr.reshape(1, nx)
+    elif arr.ndim in (2, 3) and arr.shape[-1] == nx and (arr.ndim == 2 or arr.shape[1] == 1):
+        arr = arr.reshape(-1, nx)
     else:
-        raise ValueError(f"gain must have shape (1, 2) or (M, 2), got {arr.shape}")
+        raise ValueError(
+            f"gain must have shape (1, {nx}) or (M, {nx}) (a gain {what}), got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError("gain must be finite")
     return arr
 
 
 def _gain_list(arr: np.ndarray) -> list[np.ndarray]:
-    """The candidate gains as ``(1, 2)`` arrays."""
-    return [row.reshape(1, 2).copy() for row in arr]
+    """The candidate gains as ``(1, n)`` arrays."""
+    return [row.reshape(1, -1).copy() for row in arr]
+
+
+#: Range of the factors applied to ``K₀[1:]`` by :func:`_model_gain_grid`.
+_SCALE_RANGE = (0.25, 4.0)
+
+
+def _model_gain_grid(model, tops, kp_range, grid) -> np.ndarray:
+    """Candidate gains ``(M, n)`` of a model other than the Euler double integrator.
+
+    Lemma 1's window is the Euler closed form; for any other model the grid is built around
+    ``K₀ = design_gains(topology, model).K`` (one per topology): ``k_p`` log-spaced over
+    ``kp_range`` (``grid`` points) times ``K₀[1:]`` (the velocity, acceleration, ... gains)
+    scaled by ``grid`` factors log-spaced over :data:`_SCALE_RANGE`, plus ``K₀`` itself. The
+    screening keeps the stabilising ones (``σ*(K) = 0`` otherwise). Vectorised; duplicates
+    removed.
+    """
+    from ..gains.synthesis import design_gains
+
+    kps = np.geomspace(kp_range[0], kp_range[1], grid)
+    f = np.geomspace(_SCALE_RANGE[0], _SCALE_RANGE[1], grid)
+    rows = []
+    for top in tops:
+        K0 = np.asarray(design_gains(top, model).K, dtype=float).reshape(1, -1)
+        rest = f[:, None] * K0[:, 1:]  # (grid, n−1)
+        g = np.concatenate(
+            [np.repeat(kps, grid)[:, None], np.tile(rest, (grid, 1))], axis=1
+        )  # k_p-major, (grid², n)
+        rows.append(K0)
+        rows.append(g)
+    return np.unique(np.concatenate(rows), axis=0)
 
 
 def _topologies(topology_or_limits, n, count, time_limit=None, progress=False):
@@ -153,9 +186,17 @@ def _scenarios(n, steps, initial_states, seed, model):
         raise TypeError(f"initial_states must be an array of numbers: {exc}") from None
     if arr.ndim == 2:
         arr = arr[None]
-    if arr.ndim != 3 or arr.shape[1:] != (n + 1, 2) or not np.all(np.isfinite(arr)):
+    nx = model.n_states
+    cols = (2,) if nx == 2 else (2, nx)  # two columns: the further states start at 0
+    if (
+        arr.ndim != 3
+        or arr.shape[1] != n + 1
+        or arr.shape[2] not in cols
+        or not np.all(np.isfinite(arr))
+    ):
         raise ValueError(
-            f"initial_states must be finite with shape ({n + 1}, 2) or (B, {n + 1}, 2), "
-            f"got {np.shape(initial_states)}"
+            f"initial_states must be finite with shape ({n + 1}, {nx}) or (B, {n + 1}, {nx})"
+            + ("" if nx == 2 else " (or 2 columns: p, v)")
+            + f", got {np.shape(initial_states)}"
         )
     return list(arr)

@@ -44,7 +44,9 @@ def co_design(cd) -> None:
     model = cd.model if cd.model is not None else PlatoonModel()
     cert, top = cd.certificate, cd.topology
     K = np.asarray(cd.K, dtype=float)
-    if K.shape != (1, 2) or not np.array_equal(np.asarray(cert.K, dtype=float).reshape(K.shape), K):
+    if K.shape != (1, model.n_states) or not np.array_equal(
+        np.asarray(cert.K, dtype=float).reshape(K.shape), K
+    ):
         raise _fail(name, "K", "not the gain of the stored certificate")
     if (cd.attacked_kv is None) != (cert.Kg is None):
         raise _fail(name, "attacked_kv", "an attacked gain goes with an attacked certificate")

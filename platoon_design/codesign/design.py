@@ -2,8 +2,9 @@ r"""Co-design of topology, gain and event trigger: :func:`co_design`, :class:`Co
 
 Conventions
 -----------
-* Certificates are those of :mod:`platoon_design.triggering.modal`: one ``2×2`` quadratic
-  per eigen-mode of ``H``, the static rule (21) (``‖e_i‖² ≤ σ‖q̂_i‖²``), control recomputed
+* Certificates are those of :mod:`platoon_design.triggering.modal`: one ``n×n`` quadratic
+  per eigen-mode of ``H`` (``n`` the model's states: ``2×2`` for the Euler and ZOH double
+  integrators, ``3×3`` for the actuator-lag model, ``n×n`` for ``from_matrices``), the static rule (21) (``‖e_i‖² ≤ σ‖q̂_i‖²``), control recomputed
   every step (12), every follower attacked with ``K_g`` on attacked steps. Rates are per
   step: decay ``α`` on safe steps, growth ``γ`` on attacked steps, one ``V`` for both; the
   certified affected fraction is ``r < ln(1/(1−α))/(ln(1/(1−α)) + ln(1+γ))``.
@@ -32,6 +33,14 @@ of the nominal and attacked steps (``K_g = K + [0, g̃_v]`` shares ``Y``'s first
 second, when ``k_v`` is overwritten) are bilinear in ``(P, K)`` after that change of
 variables; only alternating ``P``/``K`` steps (local) remain. The grid is global over the
 window and is what :func:`co_design` uses.
+
+Any other model (ZOH, actuator lag, ``from_matrices`` / ``from_continuous``): Lemma 1's
+window is the Euler closed form, so the grid is built around ``K₀ = design_gains(topology,
+model).K``: ``k_p`` log-spaced over ``kp_range`` times ``K₀[1:]`` scaled by ``grid`` factors
+in ``[1/4, 4]``, plus ``K₀`` (:func:`~platoon_design.codesign._inputs._model_gain_grid`); the
+closed form ``σ*(K)`` of the ``n×n`` blocks screens it, the ranking simulations run
+:func:`~platoon_design.simulation.general.simulate_general`. A gain attack overwrites the
+velocity gain ``K[0, 1]``; the other entries keep their values.
 """
 
 from __future__ import annotations
@@ -46,6 +55,7 @@ from ..attacks import AttackSequence, GainAttack
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology
+from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, recheck_modal
 from ..triggering.modal._inputs import _symmetric_modes
 from ..triggering.modal.recheck import recheck_failures
@@ -54,6 +64,7 @@ from ._inputs import (
     _check_kp_range,
     _gain_list,
     _gains,
+    _model_gain_grid,
     _required,
     _scenarios,
     _Setup,
@@ -96,6 +107,7 @@ def co_design(
     solver: str = "CLARABEL",
     time_limit: float | None = None,
     progress: bool = False,
+    hold: str = "predictor",
 ) -> CoDesign:
     r"""Search topology, gain and static trigger together; certify and rank the designs.
 
@@ -117,8 +129,9 @@ def co_design(
         ``min_sigma``, ``max_consensus_time`` and the topology limits.
     n : int, optional
         Followers (with ``BandwidthLimits``).
-    gain : array_like (1, 2) or (M, 2), optional
-        A fixed gain, or the candidate gains to choose among (no grid search).
+    gain : array_like (1, n) or (M, n), optional
+        A fixed gain, or the candidate gains to choose among (no grid search); ``n`` the
+        model's states (``[k_p, k_v, k_a]`` for the actuator-lag model).
     required_decay : float, default 0
         Required certified ``α`` per step at ``σ``.
     min_sigma : float, default 0
@@ -163,6 +176,14 @@ def co_design(
         call can overrun by about one certificate's re-check; stage shares and the
         estimates are in :mod:`platoon_design.codesign._limits`. ``None``: no limit, but a
         call whose estimated work exceeds 600 s is refused up front.
+    hold : {"predictor", "zoh"}, default "predictor"
+        How receivers extrapolate a broadcast in the ranking simulations (the proxy and the
+        final ranking: :func:`~platoon_design.simulation.simulate`'s ``hold``), so the search
+        optimises the broadcasts of the hold the user runs. The certificate is the same for
+        both: its S-procedure bounds every error ``e`` in the trigger set
+        ``‖e_i‖² ≤ σ‖q̂_i‖²`` whatever produced it. Recorded in ``search["hold"]``. The
+        savings depend on it: under ``"zoh"`` a held state drifts from the vehicle's and the
+        rule fires almost every step (``benchmarks/bench_codesign.py --holds``).
     progress : bool, default False
         Show a progress bar per stage (screen, simulate, certify) on stderr (tqdm when
         installed, else a line per second), and the topology search's progress lines.
@@ -191,10 +212,10 @@ def co_design(
         certificate (condition ``"certificate re-check"``).
     NotSupportedError
         A topology with a non-symmetric ``H`` (directed): the mode-dependent certificate
-        needs the orthonormal eigenbasis of a symmetric ``H``, and no trigger certificate
-        for a directed topology exists in the package yet
+        needs the orthonormal eigenbasis of a symmetric ``H``
         (:func:`~platoon_design.gains.graph_certificates.closed_loop_certificate` certifies the
-        decay of a directed closed loop without a trigger).
+        decay of a directed closed loop without a trigger); a partial attack (it couples the
+        modes). Both are cells of the support matrix (:mod:`platoon_design._support`).
     ValueError, TypeError
         Bad input (``σ < 0``, a partial attack, ...).
 
@@ -206,11 +227,25 @@ def co_design(
     ...               gain=[[0.267, 1.369]])
     >>> d.sigma > 1e-3, d.budget > 0.05
     (True, True)
+    >>> from platoon_design import PlatoonModel, design_gains
+    >>> lag, bd = PlatoonModel.actuator_lag(0.2, tau=0.5), Topology.bidirectional(3)
+    >>> d = co_design(lag, bd, attack=None, objective="max_sigma",
+    ...               gain=design_gains(bd, lag).K, steps=40)
+    >>> d.K.shape, d.certificate.P_modes.shape, d.sigma > 0
+    ((1, 3), (3, 3, 3), True)
     """
     t_start = time.perf_counter()
     time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True, allow_none=True)
     check_type("progress", progress, bool)
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
+    hold = check_choice("hold", hold, ("predictor", "zoh"))
+    if hold != "predictor" and not model.is_paper_model:
+        from ..errors import NotSupportedError
+
+        raise NotSupportedError(
+            f"co_design: hold={hold!r} is simulated for the Euler double integrator only (the "
+            "ranking simulations of any other model run simulate_general, predictor hold)"
+        )
     check_type("attack", attack, GainAttack, allow_none=True)
     objective = check_choice("objective", objective, OBJECTIVES)
     required_decay = check_real("required_decay", required_decay, low=0.0, high=1.0, high_open=True)
@@ -235,7 +270,7 @@ def co_design(
     # by name, before any gain of another model's shape reaches the screening
     given_topology = topology_or_limits if isinstance(topology_or_limits, Topology) else None
     require_supported("co_design", given_topology, model, attack=attack)
-    gain_arr = None if gain is None else _gains(gain)
+    gain_arr = None if gain is None else _gains(gain, model.n_states)
     r_req, r_class = _required(budget, attack)
     n = _followers(topology_or_limits, n)
     x0s = _scenarios(n, steps, initial_states, seed, model)
@@ -262,6 +297,9 @@ def co_design(
     )
     for top in tops:
         _symmetric_modes(top, "co_design")
+    if gains is None and not model.is_paper_model:
+        # Lemma 1's window is the Euler closed form: a grid around design_gains' K instead
+        gains = _gain_list(_model_gain_grid(model, tops, kp_range, grid))
     _check_full_attack(attack, n)
     seq = attack_sequence
     if seq is None and attack is not None:
@@ -283,8 +321,9 @@ def co_design(
         mu0=mu0,
         solver=solver,
         seed=seed,
+        hold=hold,
     )
-    info = {"topologies": top_info, "objective": objective}
+    info = {"topologies": top_info, "objective": objective, "hold": hold}
     timings = {"screen": 0.0, "simulate": 0.0, "certify": 0.0}
 
     info["estimate"] = estimate
@@ -368,8 +407,8 @@ def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t
     return CoDesign(
         objective=setup.objective,
         topology=top,
-        K=np.asarray(K, dtype=float).reshape(1, 2),
-        attacked_kv=None if attack is None else float(attack.attacked_gain(K)[0, 1]),
+        K=np.asarray(K, dtype=float).reshape(1, -1),
+        attacked_kv=None if attack is None else float(_attacked_gain(attack, K)[0, 1]),
         sigma=cert.sigma,
         gain_decay=g0.alpha,
         alpha=cert.alpha if dyn is None else dyn.alpha,

@@ -24,8 +24,22 @@ def _run(topology, K, sigma, setup: _Setup):
     ``sigma`` is a static threshold or a trigger object.
     """
     from ..simulation import StaticTrigger, simulate
+    from ..simulation.general import _FixedGain, simulate_general
 
     trig = StaticTrigger(sigma) if isinstance(sigma, float | int) else sigma
+    model = setup.model
+
+    def sim(atk, x0):
+        if model.is_paper_model:
+            return simulate(
+                topology, K, trigger=trig, attack=atk, steps=setup.steps, initial_state=x0,
+                model=model, hold=setup.hold,
+            )  # fmt: skip
+        # any other model (ZOH, lag, from_matrices): the general engine, same conventions
+        return simulate_general(
+            topology, _FixedGain(np.asarray(K, dtype=float), model), trigger=trig, attack=atk,
+            steps=setup.steps, initial_state=x0,
+        )  # fmt: skip
 
     out_b, out_t = {}, {}
     cases = [("no_attack", None)]
@@ -34,15 +48,7 @@ def _run(topology, K, sigma, setup: _Setup):
     for name, atk in cases:
         b, t = [], []
         for x0 in setup.x0s:
-            r = simulate(
-                topology,
-                K,
-                trigger=trig,
-                attack=atk,
-                steps=setup.steps,
-                initial_state=x0,
-                model=setup.model,
-            )
+            r = sim(atk, x0)
             b.append(float(r.average_count))
             t.append(float(r.consensus_time()))
         out_b[name] = float(np.mean(b))

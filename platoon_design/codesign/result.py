@@ -27,10 +27,12 @@ class CoDesign:
     ----------
     objective : str
     topology : Topology
-    K : ndarray (1, 2)
-        Gain of every follower.
+    K : ndarray (1, n)
+        Gain of every follower (``n`` states of the model: ``[k_p, k_v]``, ``[k_p, k_v, k_a]``
+        for the actuator-lag model).
     attacked_kv : float or None
-        ``k_v`` on attacked steps (``None``: no attack considered).
+        ``k_v`` (the velocity entry ``K[0, 1]``, the others unchanged) on attacked steps
+        (``None``: no attack considered).
     sigma : float
         Certified static threshold (21).
     gain_decay : float
@@ -105,7 +107,7 @@ class CoDesign:
         )
         return (
             f"CoDesign(objective={self.objective!r}, N={top.n}, "
-            f"{lam}, K=[{self.K[0, 0]:.4g}, {self.K[0, 1]:.4g}], "
+            f"{lam}, K=[{', '.join(f'{k:.4g}' for k in np.ravel(self.K))}], "
             f"sigma={f(self.sigma)}, alpha={f(self.alpha)}, gamma={f(self.gamma)}, "
             f"budget={f(self.budget)}, required={f(self.required_budget)}, "
             f"broadcasts/vehicle: {b}"
@@ -153,11 +155,13 @@ class CoDesign:
                     f"CoDesign.from_dict: field 'consensus_time': {exc}"
                 ) from None
         out = _serial.from_dict(cls, d)
+        nx = 2 if out.model is None else out.model.n_states
         try:
-            K = np.asarray(out.K, dtype=float).reshape(1, 2)
+            K = np.asarray(out.K, dtype=float).reshape(1, nx)
         except ValueError:
             raise SerializationError(
-                f"CoDesign.from_dict: field 'K': expected [[kp, kv]], got shape {out.K.shape}"
+                f"CoDesign.from_dict: field 'K': expected a 1x{nx} gain (the model's "
+                f"{nx} states), got shape {np.shape(out.K)}"
             ) from None
         object.__setattr__(out, "K", K)
         _recheck.co_design(out)

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
+from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, largest_sigma_modal, mode_sigma_limit
 from ..triggering.modal.certify import _best_budget
 from ._inputs import _Setup
@@ -80,7 +81,7 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) ->
             s_star = float(mode_sigma_limit(K, lam, model=model, alpha=setup.required_decay).min())
             if not s_star > setup.min_sigma:
                 continue
-            Kg = None if attack is None else attack.attacked_gain(K)
+            Kg = None if attack is None else _attacked_gain(attack, K)  # K[0, 1] of a 1×n K
             bl = _budget_limit(model, K, Kg, lam)
             if r_req is not None and not bl > r_req:
                 if rejected is None or bl > rejected[0]:

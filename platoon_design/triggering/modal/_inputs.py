@@ -10,18 +10,24 @@ from ...errors import NotSupportedError
 from ...gains.synthesis import GainDesign
 from ...model import PlatoonModel
 from ...topology import Topology
+from ..limits import _attacked_gain
 
 #: Decision threshold on the LMI margin.
 _T_FEAS = 1e-9
 
 
-def _gain(K) -> np.ndarray:
+def _gain(K, nx: int = 2) -> np.ndarray:
+    """The single-input gain as ``(1, nx)`` (``nx``: the model's states; 2 for the double
+    integrators, 3 for the actuator-lag model ``[k_p, k_v, k_a]``)."""
     if isinstance(K, GainDesign):
-        return np.asarray(K.K, dtype=float).reshape(1, 2)
+        K = K.K
     K = np.asarray(K, dtype=float)
-    if K.size != 2 or not np.all(np.isfinite(K)):
-        raise ValueError(f"K must be a finite gain [k_p, k_v] (2 numbers), got shape {K.shape}")
-    return K.reshape(1, 2)
+    if K.size != nx or not np.all(np.isfinite(K)):
+        what = "[k_p, k_v]" if nx == 2 else f"of the {nx}-state model (1x{nx})"
+        raise ValueError(
+            f"K must be a finite single-input gain {what} ({nx} numbers), got shape {K.shape}"
+        )
+    return K.reshape(1, nx)
 
 
 def _model(model, K) -> PlatoonModel:
@@ -58,7 +64,7 @@ def _attack_gain(attack, K, n):
             "(targets=None); an attack on a subset couples the modes of H — use "
             "triggering.certify(..., multipliers='per_vehicle') or a full 2N×2N P"
         )
-    return attack.attacked_gain(K)
+    return _attacked_gain(attack, K)
 
 
 def _open_unit(name: str, value, *, allow_none: bool = False):

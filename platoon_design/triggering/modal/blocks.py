@@ -1,6 +1,6 @@
 """Per-mode LMI blocks: numeric data in block coordinates and the compiled DPP problem.
 
-One ``4×4`` block per eigenvalue of ``H`` (decay, and growth on attacked steps), each written
+One ``2n×2n`` block per eigenvalue (``n`` states per vehicle: 4×4 for the double integrators) of ``H`` (decay, and growth on attacked steps), each written
 in the coordinates of the Lyapunov solution of its own nominal map; the exact rate certified
 by a solution is recomputed with numpy (:meth:`_Blocks.exact_rate`). Conventions:
 :mod:`platoon_design.triggering.modal`.
@@ -28,14 +28,15 @@ class _Blocks:
         self.model, self.K, self.Kg, self.lam = model, K, Kg, lam
         A, B = model.A, model.B
         n = lam.size
-        self.L = np.empty((n, 2, 2))
-        self.Li = np.empty((n, 2, 2))
+        self.nx = nx = A.shape[0]  # states per vehicle: n×n blocks
+        self.L = np.empty((n, nx, nx))
+        self.Li = np.empty((n, nx, nx))
         for j, lj in enumerate(lam):
             Al = A - lj * B @ K
             if _rho(model, K, np.array([lj]))[0] < 1:
-                P0 = sla.solve_discrete_lyapunov(Al.T, np.eye(2))
+                P0 = sla.solve_discrete_lyapunov(Al.T, np.eye(nx))
             else:
-                P0 = np.eye(2)
+                P0 = np.eye(nx)
             P0 = 0.5 * (P0 + P0.T)
             P0 /= np.linalg.eigvalsh(P0)[-1]
             L = np.linalg.cholesky(P0).T  # P0 = LᵀL
@@ -62,10 +63,10 @@ class _Blocks:
         return Fd, Fe, Q
 
     def numeric(self, ph, Pt, tau, s, rate):
-        """``M_j`` (n, 4, 4) for block-coordinate ``P̃_j`` (n, 2, 2), scaled multiplier ``τ``."""
+        """``M_j`` (n, 2nx, 2nx) for block-coordinate ``P̃_j`` (n, nx, nx), scaled multiplier ``τ``."""
         Fd, Fe, Q = self.maps[ph]
         lam = self.lam[:, None, None]
-        I2 = np.eye(2)[None]
+        I2 = np.eye(self.nx)[None]
         FdT = np.swapaxes(Fd, 1, 2)
         QT = np.swapaxes(Q, 1, 2)
         a11 = FdT @ Pt @ Fd - rate * Pt + tau * (QT @ Q)
@@ -85,13 +86,14 @@ class _Blocks:
         worst = -math.inf
         for j in range(C.shape[0]):
             Cb = C[j]
+            k = self.nx
             if s == 0:
-                S = Cb[:2, :2]
+                S = Cb[:k, :k]
             else:
-                Cee = Cb[2:, 2:]
+                Cee = Cb[k:, k:]
                 if np.linalg.eigvalsh(Cee)[-1] >= 0:
                     return math.inf
-                S = Cb[:2, :2] - Cb[:2, 2:] @ np.linalg.solve(Cee, Cb[2:, :2])
+                S = Cb[:k, :k] - Cb[:k, k:] @ np.linalg.solve(Cee, Cb[k:, :k])
             S = 0.5 * (S + S.T)
             worst = max(worst, float(sla.eigh(S, Pt[j], eigvals_only=True)[-1]))
         return worst
@@ -109,7 +111,8 @@ class _Problem:
         self.sp = cp.Parameter(nonneg=True, name="sqrt_sigma")
         self.s2p = cp.Parameter(nonneg=True, name="sigma")
         sp, s2p = self.sp, self.s2p
-        self.P = [cp.Variable((2, 2), symmetric=True, name=f"P{j}") for j in range(n)]
+        nx = blocks.nx
+        self.P = [cp.Variable((nx, nx), symmetric=True, name=f"P{j}") for j in range(n)]
         self.t = cp.Variable(name="t")
         self.oma = cp.Parameter(name="one_minus_alpha")
         self.opg = cp.Parameter(name="one_plus_gamma")
@@ -119,7 +122,7 @@ class _Problem:
         if joint:
             phases.append(("att", self.tau_g, self.opg))
         lam = blocks.lam
-        I2 = np.eye(2)
+        I2 = np.eye(nx)
         for j in range(n):
             Pj = self.P[j]
             cons.append(Pj >> (self.t if positive else 1.0) * I2)
@@ -132,7 +135,7 @@ class _Problem:
                     a12 = sp * (Fd.T @ Pj @ Fe) + tau * (sp * (Q.T @ (-lam[j] * I2)))
                     a22 = s2p * (Fe.T @ Pj @ Fe) + tau * (s2p * (lam[j] ** 2 * I2)) - tau * I2
                     M = cp.bmat([[a11, a12], [a12.T, a22]])
-                    cons.append(0.5 * (M + M.T) << -self.t * np.eye(4))
+                    cons.append(0.5 * (M + M.T) << -self.t * np.eye(2 * nx))
                 else:
                     cons.append(0.5 * (a11 + a11.T) << -self.t * I2)
         self.prob = cp.Problem(cp.Maximize(self.t), cons)

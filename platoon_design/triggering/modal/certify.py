@@ -32,11 +32,12 @@ _DENSE_FINISH = 30
 
 def _full_P(topology: Topology, Pm: np.ndarray) -> np.ndarray:
     lam, U = np.linalg.eigh(np.asarray(topology.H, dtype=float))
-    UI = np.kron(U, np.eye(2))
+    k = Pm.shape[1]  # states per vehicle
+    UI = np.kron(U, np.eye(k))
     n = lam.size
-    D = np.zeros((2 * n, 2 * n))
+    D = np.zeros((k * n, k * n))
     for j in range(n):
-        D[2 * j : 2 * j + 2, 2 * j : 2 * j + 2] = Pm[j]
+        D[k * j : k * j + k, k * j : k * j + k] = Pm[j]
     P = UI @ D @ UI.T
     return 0.5 * (P + P.T)
 
@@ -53,19 +54,23 @@ def certify_modal(
     solver: str = "CLARABEL",
     tol: float = 1e-4,
 ) -> ModalCertificate:
-    r"""Certify decay (and growth under attack) with one ``2×2`` quadratic per mode of ``H``.
+    r"""Certify decay (and growth under attack) with one ``n×n`` quadratic per mode of ``H``.
+
+    ``n`` is the model's number of states (``2×2`` blocks for the double integrators,
+    ``3×3`` for the actuator-lag model, ``n×n`` for ``from_matrices``).
 
     Parameters
     ----------
     topology : Topology
         Topology with a symmetric ``H`` (undirected; a directed one raises
         :class:`~platoon_design.errors.NotSupportedError`).
-    K : array_like (1, 2) or GainDesign
-        Gain used by every follower.
+    K : array_like (1, n) or GainDesign
+        Single-input gain used by every follower (``[k_p, k_v]``, ``[k_p, k_v, k_a]``, ...).
     sigma : float
         Static threshold ``σ ≥ 0``.
     attack : GainAttack, optional
-        Attack on **every** follower; ``None``: decay only.
+        Attack on **every** follower (it overwrites the velocity gain ``K[0, 1]``, the other
+        entries keep their values); ``None``: decay only.
     model : PlatoonModel, optional
     objective : {"max_decay", "max_budget"}
         ``"max_decay"``: the largest ``α`` (to ``tol``), then the smallest ``γ`` at it.
@@ -105,7 +110,7 @@ def certify_modal(
     t0 = time.perf_counter()
     lam = _symmetric_modes(topology, "certify_modal")
     model = _model(model, K)
-    Kv = _gain(K)
+    Kv = _gain(K, model.n_states)
     sigma = check_real("sigma", sigma, low=0.0)
     objective = check_choice("objective", objective, ("max_decay", "max_budget"))
     alpha_req = check_real(

@@ -30,17 +30,19 @@ def _growth_rate_modes(model, Kg, lam, Pm, t, sigma) -> float:
     A, B = model.A, model.B
     s = math.sqrt(sigma)
     worst = -math.inf
-    I2 = np.eye(2)
+    k = A.shape[0]  # states per vehicle
+    I2 = np.eye(k)
+    sel = np.diag(np.r_[np.zeros(k), np.ones(k)])
     for lj, Pj in zip(lam, Pm, strict=True):
         Fd = A - lj * B @ Kg
         Fe = -lj * B @ Kg
         Q = lj * np.hstack([I2, s * I2])
         F = np.hstack([Fd, s * Fe])
-        C = F.T @ Pj @ F + t * (Q.T @ Q - np.diag([0.0, 0.0, 1.0, 1.0]))
-        Cee = C[2:, 2:]
+        C = F.T @ Pj @ F + t * (Q.T @ Q - sel)
+        Cee = C[k:, k:]
         if np.linalg.eigvalsh(Cee)[-1] >= 0:
             return math.inf
-        S = C[:2, :2] - C[:2, 2:] @ np.linalg.solve(Cee, C[2:, :2])
+        S = C[:k, :k] - C[:k, k:] @ np.linalg.solve(Cee, C[k:, :k])
         worst = max(worst, float(sla.eigh(0.5 * (S + S.T), Pj, eigvals_only=True)[-1]))
     return worst - 1.0
 
@@ -200,7 +202,8 @@ def _check_static(certificate: ModalCertificate, model: PlatoonModel) -> None:
     Pm = np.asarray(c.P_modes, dtype=float)
     lam = np.asarray(c.eigenvalues, dtype=float)
     bad = []
-    if Pm.shape != (lam.size, 2, 2) or not np.all(np.isfinite(Pm)):
+    k = model.n_states
+    if Pm.shape != (lam.size, k, k) or not np.all(np.isfinite(Pm)):
         bad.append("P_modes shape/finiteness")
     elif np.linalg.eigvalsh(0.5 * (Pm + np.swapaxes(Pm, 1, 2)))[:, 0].min() <= 0:
         bad.append("P_modes not positive definite")

@@ -14,6 +14,7 @@ from ..._checks import check_real
 from ...model import PlatoonModel
 from ...topology import Topology
 from ._inputs import _gain, _lams, _model, _symmetric_modes
+from ._nstate import _rho_n, _smax_n
 
 __all__ = ["modal_sigma", "mode_decay_limit", "mode_sigma_limit"]
 
@@ -23,6 +24,8 @@ _GRID = 1024
 
 def _smax(model, K, lam, z) -> np.ndarray:
     """Largest singular value of ``G_λ(z)`` for arrays ``lam`` (n, 1) and ``z`` (n, w)."""
+    if K.shape[1] != 2:  # the lag model, a general (A, B): n×n blocks
+        return _smax_n(model, K, lam, z)
     A, B = model.A, model.B
     BK = B @ K  # 2×2, first row zero
     # (zI − A_λ)⁻¹ with A_λ = A − λBK, closed-form 2×2 inverse
@@ -45,6 +48,8 @@ def _smax(model, K, lam, z) -> np.ndarray:
 
 def _rho(model, K, lam) -> np.ndarray:
     """Spectral radius of ``A − λBK`` (vectorised, closed form for 2×2)."""
+    if K.shape[1] != 2:
+        return _rho_n(model, K, lam)
     A, B = model.A, model.B
     M = A[None] - lam[:, None, None] * (B @ K)[None]
     tr = M[:, 0, 0] + M[:, 1, 1]
@@ -112,7 +117,7 @@ def mode_sigma_limit(K, lambdas, *, model: PlatoonModel | None = None, alpha: fl
     (True, 5)
     """
     model = _model(model, K)
-    K = _gain(K)
+    K = _gain(K, model.n_states)
     lam = _lams(lambdas)
     alpha = check_real("alpha", alpha, low=0.0, high=1.0, high_open=True)
     c = math.sqrt(1.0 - alpha)
@@ -149,7 +154,7 @@ def mode_decay_limit(K, lambdas, *, sigma: float, model: PlatoonModel | None = N
     0.0152
     """
     model = _model(model, K)
-    K = _gain(K)
+    K = _gain(K, model.n_states)
     lam = _lams(lambdas)
     sigma = check_real("sigma", sigma, low=0.0)
     rho = _rho(model, K, lam)

@@ -11,7 +11,7 @@ import scipy.linalg as sla
 from ... import lmi
 from ..._bisect import log_bisect
 from ..._checks import check_int
-from ...errors import SolverError
+from ...errors import NotSupportedError, SolverError
 from ...model import PlatoonModel
 from ...topology import Topology
 from ._inputs import _T_FEAS, _gain, _model, _symmetric_modes
@@ -67,7 +67,13 @@ def lifted_sigma_limit(
     """
     lam = _symmetric_modes(topology, "lifted_sigma_limit")
     model = _model(model, K)
-    Kv = _gain(K)
+    if model.n_states != 2:
+        raise NotSupportedError(
+            f"lifted_sigma_limit: the lifted (m-step) S-procedure is written for 2×2 blocks "
+            f"(the double integrators); this model has {model.n_states} states — use "
+            "certify_modal or largest_sigma_modal (n×n blocks)"
+        )
+    Kv = _gain(K, model.n_states)
     m = check_int("steps", steps, low=1)
     solver = lmi.check_solver(solver)
     prob, s_par, t, Ps, taus, forms = _lifted_problem(model, Kv, lam, m)

@@ -20,7 +20,7 @@ __all__ = ["recheck_failures", "recheck_modal", "worst_initial_state"]
 _DENSE = 60
 
 
-def _admissible_scale(H2, d, e, sigma):
+def _admissible_scale(H2, d, e, sigma, k=2):
     """Largest ``s ∈ [0, 1]`` with ``‖s e_i‖² ≤ σ‖q̂_i(d + s e)‖²`` for every vehicle (batched)."""
     lo = np.zeros(d.shape[0])
     hi = np.ones(d.shape[0])
@@ -28,9 +28,9 @@ def _admissible_scale(H2, d, e, sigma):
     def ok(sc):
         ee = sc[:, None] * e
         q = (d + ee) @ H2.T
-        n = e.shape[1] // 2
-        ne = (ee.reshape(-1, n, 2) ** 2).sum(-1)
-        nq = (q.reshape(-1, n, 2) ** 2).sum(-1)
+        n = e.shape[1] // k
+        ne = (ee.reshape(-1, n, k) ** 2).sum(-1)
+        nq = (q.reshape(-1, n, k) ** 2).sum(-1)
         return np.all(ne <= sigma * nq, axis=1)
 
     good = ok(hi)
@@ -104,14 +104,20 @@ def recheck_modal(
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
     rng = np.random.default_rng(rng)
     n = topology.n
-    if certificate.P_modes.shape != (n, 2, 2) or certificate.P.shape not in (
-        (2 * n, 2 * n),
+    k = model.n_states
+    if np.asarray(certificate.K).size != k:
+        raise ValueError(
+            f"model: the certificate's gain has {np.asarray(certificate.K).size} entries, the "
+            f"model {k} states (re-check it with the model it was certified for)"
+        )
+    if certificate.P_modes.shape != (n, k, k) or certificate.P.shape not in (
+        (k * n, k * n),
         (0, 0),
     ):
         raise ValueError(
             f"certificate is for {certificate.P_modes.shape[0]} followers, not {n} (topology)"
         )
-    dense = certificate.P.shape == (2 * n, 2 * n) and n <= _DENSE
+    dense = certificate.P.shape == (k * n, k * n) and n <= _DENSE
     H = np.asarray(topology.H, dtype=float) if dense else None
     P = certificate.P
     sigma = certificate.sigma
@@ -127,7 +133,7 @@ def recheck_modal(
         else:
             eig = _mode_check(model, lam_top, Pm, Kx, rate, kap, sigma)
         out[f"kron_{name}_max_eig"] = eig
-    UI = np.kron(np.linalg.eigh(H)[1], np.eye(2)) if dense else None
+    UI = np.kron(np.linalg.eigh(H)[1], np.eye(k)) if dense else None
     for name, Kx, _rate, _kap in phases:
         Fd, Fe = _mode_maps(model, lam_top, Kx)
         worst, tau_w = _worst_ratio(Fd, Fe, Pm, lam_top, sigma)
@@ -138,8 +144,8 @@ def recheck_modal(
         e_pv = e
         if sigma > 0:
             if dense:
-                H2 = np.kron(H, np.eye(2))
-                sc = _admissible_scale(H2, _to_vehicle(d, UI), _to_vehicle(e, UI), sigma)
+                H2 = np.kron(H, np.eye(k))
+                sc = _admissible_scale(H2, _to_vehicle(d, UI), _to_vehicle(e, UI), sigma, k)
                 e_pv = sc[:, None, None] * e
             else:
                 e_pv = np.zeros_like(e)  # the per-vehicle rule needs H's eigenvectors
@@ -199,7 +205,8 @@ def _mode_check(model, lam, Pm, Kx, rate, kap, sigma) -> float:
     Fd, Fe = _mode_maps(model, lam, Kx)
     s = math.sqrt(sigma)
     worst = -math.inf
-    I2, Z = np.eye(2), np.zeros((2, 2))
+    k = Pm.shape[1]
+    I2, Z = np.eye(k), np.zeros((k, k))
     for j, lj in enumerate(lam):
         if s > 0:
             F = np.hstack([Fd[j], s * Fe[j]])
@@ -220,7 +227,7 @@ def _schur_rates(Fd, Fe, Pm, lam, sigma, tau) -> np.ndarray:
     """Per mode: ``sup V_j⁺/V_j`` of the Lagrangian with multiplier ``τ`` (``inf``: unbounded)."""
     n = lam.size
     out = np.empty(n)
-    I2 = np.eye(2)
+    I2 = np.eye(Pm.shape[1])
     for j in range(n):
         P = Pm[j]
         a = sigma * lam[j] ** 2
@@ -287,7 +294,7 @@ def _top_direction(Fd, Fe, Pm, lam, sigma, tau, j) -> np.ndarray:
     """Top generalised eigenvector of mode ``j``'s Schur complement at ``τ`` (``V_j = 1``)."""
     P = Pm[j]
     a = sigma * lam[j] ** 2
-    I2 = np.eye(2)
+    I2 = np.eye(P.shape[0])
     S = Fd[j].T @ P @ Fd[j] + tau * a * I2
     if sigma > 0:
         C12 = Fd[j].T @ P @ Fe[j] + tau * a * I2
@@ -300,20 +307,20 @@ def _top_direction(Fd, Fe, Pm, lam, sigma, tau, j) -> np.ndarray:
 
 def _sample_directions(Fd, Fe, Pm, lam, sigma, tau_w, samples, rng) -> np.ndarray:
     """``δ`` in modal coordinates ``(S, N, 2)``: random, each mode's worst, the binding pair's."""
-    n = lam.size
-    d = [rng.standard_normal((samples, n, 2))]
+    n, nx = lam.size, Pm.shape[1]
+    d = [rng.standard_normal((samples, n, nx))]
     if not math.isfinite(tau_w):
         return d[0]
     rates = _schur_rates(Fd, Fe, Pm, lam, sigma, tau_w)
     top = [_top_direction(Fd, Fe, Pm, lam, sigma, tau_w, j) for j in range(n)]
-    single = np.zeros((n, n, 2))
+    single = np.zeros((n, n, nx))
     for j in range(n):
         single[j, j] = top[j]
     d.append(single)
     if n > 1:
         j, k = np.argsort(rates)[-2:][::-1]
         th = np.linspace(0.0, 0.5 * math.pi, 65)
-        mix = np.zeros((th.size, n, 2))
+        mix = np.zeros((th.size, n, nx))
         mix[:, j] = np.cos(th)[:, None] * top[j]
         mix[:, k] = np.sin(th)[:, None] * top[k]
         d.append(mix)
@@ -335,10 +342,17 @@ class _Lagrangian:
         self.c0 = np.einsum("snb,nab,sna->s", d, np.swapaxes(Fd, 1, 2) @ Pm @ Fd, d)
         self.dd = np.einsum("n,sna,sna->s", self.a, d, d)
         self.d = d
+        if self.G0.shape[1] != 2:  # n×n blocks: (G0_j + gI)⁻¹ through G0_j = V diag(μ) Vᵀ
+            self.mu, self.V = np.linalg.eigh(0.5 * (self.G0 + np.swapaxes(self.G0, 1, 2)))
 
     def __call__(self, tau):
         t = tau[:, None]
         g = t * (self.a[None] - 1.0)  # (S, N)
+        if self.G0.shape[1] != 2:  # n×n blocks, in each G0_j's eigenbasis (exact)
+            h = self.hd + (t * self.a[None])[..., None] * self.d
+            hv = (h[:, :, None, :] @ self.V)[:, :, 0, :] / (self.mu[None] + g[..., None])
+            e = -(self.V @ hv[..., None])[..., 0]
+            return self.c0 + tau * self.dd + (h * e).sum((1, 2)), e
         g00 = self.G0[None, :, 0, 0] + g
         g11 = self.G0[None, :, 1, 1] + g
         g01 = np.broadcast_to(self.G0[None, :, 0, 1], g00.shape)
@@ -418,7 +432,7 @@ def _ratio(d, e, Fd, Fe, Pm, lam, model, Kx, H, P, UI, sigma) -> float:
         x1 = dv @ (np.kron(np.eye(n), model.A) - BK).T - ev @ BK.T
         V0 = np.einsum("ba,ac,bc->b", dv, P, dv)
         V1 = np.einsum("ba,ac,bc->b", x1, P, x1)
-        q = (dv + ev) @ np.kron(H, np.eye(2)).T
+        q = (dv + ev) @ np.kron(H, np.eye(P.shape[0] // n)).T
         ok = sigma * (q * q).sum(1) - (ev * ev).sum(1) >= -1e-12 * (q * q).sum(1)
     else:
         x1 = np.einsum("nab,snb->sna", Fd, d) + np.einsum("nab,snb->sna", Fe, e)
@@ -435,17 +449,17 @@ def _ratio(d, e, Fd, Fe, Pm, lam, model, Kx, H, P, UI, sigma) -> float:
 def _kron_check(model, H, P, Kx, rate, kap, sigma):
     """The ``4N×4N`` S-procedure matrix with ``np.kron``: ``((F_δ, F_e), relative max eig)``."""
     A, B = model.A, model.B
-    n = H.shape[0]
+    n, k = H.shape[0], A.shape[0]
     s = math.sqrt(sigma)
-    I2n = np.eye(2 * n)
+    I2n = np.eye(k * n)
     BK = np.kron(H, B @ Kx)
     Fd = np.kron(np.eye(n), A) - BK
     Fe = -BK
     if s > 0:
         # scaled e = √σ ẽ: multiplier of (‖q̃‖² − ‖ẽ‖²) is κσ
         F = np.hstack([Fd, s * Fe])
-        Q = -np.kron(H, np.eye(2)) @ np.hstack([I2n, s * I2n])
-        E = np.hstack([np.zeros((2 * n, 2 * n)), I2n])
+        Q = -np.kron(H, np.eye(k)) @ np.hstack([I2n, s * I2n])
+        E = np.hstack([np.zeros((k * n, k * n)), I2n])
         M = (
             F.T @ P @ F
             - rate * np.block([[P, 0 * P], [0 * P, 0 * P]])
@@ -483,7 +497,8 @@ def worst_initial_state(
 
     Returns
     -------
-    ndarray, shape (N+1, 2)
+    ndarray, shape (N+1, n)
+        ``n`` states per vehicle (the further states of a lag model start at their error).
     """
     check_type("certificate", certificate, ModalCertificate)
     _symmetric_modes(topology, "worst_initial_state")
@@ -496,12 +511,13 @@ def worst_initial_state(
         if w > best:
             best, arg = w, (j, v)
     j, v = arg
-    dm = np.zeros(2 * n)
-    dm[2 * j : 2 * j + 2] = v
-    delta = (np.kron(U, np.eye(2)) @ dm).reshape(n, 2)
+    k = v.size  # states per vehicle
+    dm = np.zeros(k * n)
+    dm[k * j : k * j + k] = v
+    delta = (np.kron(U, np.eye(k)) @ dm).reshape(n, k)
     delta *= scale / np.abs(delta).max()
-    x = np.zeros((n + 1, 2))
-    x[0] = [0.0, leader_velocity]
+    x = np.zeros((n + 1, k))
+    x[0, :2] = [0.0, leader_velocity]
     x[1:, 0] = -spacing * np.arange(1, n + 1)
     x[1:, 1] = leader_velocity
     x[1:] += delta

@@ -52,8 +52,9 @@ def _check_structure(c) -> None:
     Pm = np.asarray(c.P_modes, dtype=float)
     lam = np.asarray(c.eigenvalues, dtype=float)
     n = lam.size
-    if lam.ndim != 1 or Pm.shape != (n, 2, 2) or not np.all(np.isfinite(Pm)):
-        fail("P_modes", f"must be finite with shape ({n}, 2, 2), got {Pm.shape}")
+    k = np.asarray(c.K).size  # states per vehicle (the single-input gain is 1×k)
+    if lam.ndim != 1 or Pm.shape != (n, k, k) or not np.all(np.isfinite(Pm)):
+        fail("P_modes", f"must be finite with shape ({n}, {k}, {k}), got {Pm.shape}")
     if not np.allclose(Pm, np.swapaxes(Pm, 1, 2), rtol=0.0, atol=1e-12 * np.abs(Pm).max()):
         fail("P_modes", "are not symmetric")
     w = np.linalg.eigvalsh(Pm)
@@ -62,8 +63,8 @@ def _check_structure(c) -> None:
     P = np.asarray(c.P, dtype=float)
     if P.shape == (0, 0):
         return
-    if P.shape != (2 * n, 2 * n) or not np.all(np.isfinite(P)):
-        fail("P", f"must be finite with shape ({2 * n}, {2 * n}) or (0, 0), got {P.shape}")
+    if P.shape != (k * n, k * n) or not np.all(np.isfinite(P)):
+        fail("P", f"must be finite with shape ({k * n}, {k * n}) or (0, 0), got {P.shape}")
     scale = float(w.max())
     tol = 1e-8 * scale * max(1, n)
     if not np.allclose(P, P.T, rtol=0.0, atol=tol):
@@ -88,14 +89,15 @@ class ModalCertificate(_serial.Record):
         Certified growth per attacked step (every follower attacked), same ``V``.
     budget : float or None
         ``budget_bound(alpha, gamma)``: certified affected fraction.
-    K, Kg : ndarray (1, 2)
-        Nominal and attacked gains (``Kg`` is ``None`` without an attack).
+    K, Kg : ndarray (1, n)
+        Nominal and attacked gains (``Kg`` is ``None`` without an attack); ``n`` states per
+        vehicle.
     eigenvalues : ndarray (N,)
         ``λ_j`` of ``H``, one block per eigenvalue.
-    P_modes : ndarray (N, 2, 2)
+    P_modes : ndarray (N, n, n)
         ``P_j`` (original scale of ``δ̃_j``).
-    P : ndarray (2N, 2N)
-        ``(U⊗I₂) blkdiag(P_j) (U⊗I₂)ᵀ`` in vehicle coordinates.
+    P : ndarray (nN, nN)
+        ``(U⊗I_n) blkdiag(P_j) (U⊗I_n)ᵀ`` in vehicle coordinates.
     tau_decay, tau_growth : float
         Multipliers of ``σ‖q̂‖² − ‖e‖²`` for ``P`` (``tau_growth`` ``None`` without attack).
     binding_eigenvalue : float

@@ -95,7 +95,7 @@ def largest_sigma_modal(
     """
     _symmetric_modes(topology, "largest_sigma_modal")
     model = _model(model, K)
-    Kv = _gain(K)
+    Kv = _gain(K, model.n_states)
     required_decay = check_real("required_decay", required_decay, low=0.0, high=1.0, high_open=True)
     required_budget = _open_unit("required_budget", required_budget, allow_none=True)
     rtol = check_real("rtol", rtol, low=0.0, low_open=True)
