@@ -81,7 +81,6 @@ _TOLERANCE_INSTEAD = (
     "platoon_design.gains.graph_certificates.closed_loop_certificate(..., gain_offset=g)"
 )
 _MITIGATE_INSTEAD = "platoon_design.gains.stability.rank_topologies for a given list of candidates"
-_BATCH_INSTEAD = "platoon_design.simulation.general.simulate_general for one run"
 _CODESIGN_INSTEAD = (
     "design_gains and platoon_design.gains.graph_certificates.closed_loop_certificate for the decay"
 )
@@ -89,16 +88,8 @@ _CODESIGN_INSTEAD = (
 #: The matrix, as rules: the first rule that covers a cell decides it; a cell no rule covers
 #: is supported. Order within a function: not-applicable inputs, then topology, model, attack.
 _RULES: tuple[_Rule, ...] = (
-    # -- design_triggering
-    _Rule(
-        "design_triggering",
-        "not supported",
-        "its S-procedure certificates are written for a symmetric H (extreme eigenvalues, "
-        "the convexity lemma)",
-        _TRIGGER_INSTEAD,
-        topologies=_DIRECTED,
-        subject="a directed topology",
-    ),
+    # -- design_triggering: every cell supported (a directed H: the graph-weighted per-vehicle
+    # S-procedure, V = δᵀ(Π ⊗ P)δ; issue 20.2)
     # -- attack_tolerance
     _Rule(
         "attack_tolerance",
@@ -167,15 +158,8 @@ _RULES: tuple[_Rule, ...] = (
         models=_NOT_EULER,
         subject="the vehicle model",
     ),
-    # -- simulate_batch
-    _Rule(
-        "simulate_batch",
-        "not supported",
-        "the batched engine integrates the two states (p, v) of the Euler double integrator",
-        _BATCH_INSTEAD,
-        models=_NOT_EULER,
-        subject="the vehicle model",
-    ),
+    # -- simulate_batch: every cell supported (a model other than the Euler one: each
+    # scenario through simulate_general, platoon_design.simulation._batch_general)
 )
 
 

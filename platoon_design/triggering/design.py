@@ -100,8 +100,12 @@ def design_triggering(
         ``α̃`` (26) or the printed ratio (25)/(64) (default ``"max_decay"``).
     certificate : {"lmi", "paper"}
         ``"lmi"`` works on every vehicle model (``n`` states: the blocks are ``2n×2n``, ``K``
-        is ``m×n``) and undirected topology; ``"paper"`` is the paper's Euler double
-        integrator only (its formulas (21)–(27) are written for it).
+        is ``m×n``) and topology. On a directed topology it is the per-vehicle S-procedure
+        on the whole error system with the graph-weighted ``V = δᵀ(Π ⊗ P)δ`` (``Π`` the gain
+        design's weighting, :attr:`TriggeringDesign.graph_weights`), one ``2nN×2nN`` block
+        (``n·N ≤ 96``; beyond it ``ResourceLimitError``). ``"paper"`` is the paper's Euler
+        double integrator on an undirected topology only (its formulas (21)–(27) are written
+        for it).
     sigma : float, optional
         Trigger threshold ``σ ≥ 0`` (``"lmi"``; ``σ = 0`` is the broadcast-every-step limit).
         Not allowed with ``objective="max_sigma"`` or ``certificate="paper"`` (there ``σ``
@@ -111,7 +115,9 @@ def design_triggering(
         vehicle) at ``λ_min(H)``,
         ``λ_max(H)`` (any ``N``); it can only be more conservative than the per-vehicle one.
         ``"auto"``: aggregated whenever every follower uses the same gain, per-vehicle for a
-        partial attack (see :func:`~platoon_design.triggering.certify`).
+        partial attack (see :func:`~platoon_design.triggering.certify`) and for a directed
+        topology (the aggregated LMI needs the eigenbasis of a symmetric ``H``; asking for it
+        there is a ``NotSupportedError``).
     budget : AttackBudget, optional
         Required budget for ``objective="max_sigma"`` (``None``: no budget constraint).
     delta_star : float, default 0
@@ -143,9 +149,11 @@ def design_triggering(
         Bad input (negative ``σ``, ``β ≥ s1/s2``, ``ρ + ϑ ≥ 1``, unknown vehicles in the
         attack, misspelt options, options of the other certificate, ...).
     NotSupportedError
-        A cell the support matrix refuses (a directed topology), ``certificate="paper"``
-        for a model other than the Euler double integrator, or an attack on a model with
-        several inputs.
+        ``certificate="paper"`` for a directed topology or a model other than the Euler
+        double integrator, ``multipliers="aggregated"`` on a directed topology, or an attack
+        on a model with several inputs.
+    ResourceLimitError
+        A directed topology with ``n·N > 96`` (the dense graph-weighted block).
 
     Examples
     --------
@@ -181,6 +189,12 @@ def design_triggering(
             raise ValueError("budget applies to certificate='lmi', objective='max_sigma' only")
         if multipliers != "auto":
             raise ValueError("multipliers applies to certificate='lmi' only")
+        if gain_design.topology.directed:
+            raise NotSupportedError(
+                "certificate='paper' is not supported for a directed topology: the paper's "
+                "formulas (21)-(27), (58)-(64) use the extreme eigenvalues of a symmetric H; "
+                "use certificate='lmi' (the graph-weighted S-procedure)"
+            )
         if not gain_design.model.is_paper_model:
             raise NotSupportedError(
                 "certificate='paper' is not supported for the vehicle model "

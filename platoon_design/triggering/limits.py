@@ -119,6 +119,8 @@ def spectral_limits(gain_design: GainDesign, attack: GainAttack | None = None) -
     check_type("gain_design", gain_design, GainDesign)
     check_type("attack", attack, GainAttack, allow_none=True)
     top, model, K = gain_design.topology, gain_design.model, gain_design.K
+    if top.directed:
+        return _directed_limits(gain_design, attack)
     ends = [top.lambda_min, top.lambda_max]
     rho = float(_rho_ends(model, K, ends).max())
     out = {"rho_nominal": rho, "alpha_max": 1.0 - rho * rho}
@@ -157,3 +159,40 @@ def _dense_closed_loop(gain_design, Kg, mask) -> np.ndarray:
     return np.kron(np.eye(n), model.A) - np.kron(np.eye(n), model.B) @ Kblk @ np.kron(
         top.H, np.eye(nx)
     )
+
+
+def _directed_limits(gain_design, attack) -> dict:
+    """:func:`spectral_limits` of a directed topology: the eigenvalues of ``H`` are complex.
+
+    Acyclic follower graph: the closed loop is block triangular in a topological order, so
+    its spectrum is that of the diagonal blocks ``A − H_ii B K_i`` (``O(N)``, any ``N``,
+    partial attacks included); with a cycle: the dense closed loop (complex eigenvalues,
+    never cast to float).
+    """
+    top, model, K = gain_design.topology, gain_design.model, gain_design.K
+
+    def rho_of(Kg, mask):
+        if top.topological_order is None:
+            return float(
+                np.max(np.abs(np.linalg.eigvals(_dense_closed_loop(gain_design, Kg, mask))))
+            )
+        d = np.asarray(top.H_sparse.diagonal(), dtype=float)
+        pairs = np.unique(np.stack([d, mask.astype(float)], 1), axis=0)
+        BK = {False: model.B @ K, True: model.B @ Kg}
+        blocks = np.stack([model.A - h * BK[bool(a)] for h, a in pairs])
+        return float(np.max(np.abs(np.linalg.eigvals(blocks))))
+
+    n = top.n
+    rho = rho_of(K, np.zeros(n, bool))
+    out = {"rho_nominal": rho, "alpha_max": 1.0 - rho * rho}
+    if attack is not None:
+        mask = attack.target_mask(n)
+        rho_a = rho_of(_attacked_gain(attack, K), mask) if mask.any() else rho
+        out.update(
+            rho_attacked=rho_a,
+            gamma_min=rho_a * rho_a - 1.0,
+            budget_max=budget_bound(out["alpha_max"], rho_a * rho_a - 1.0)
+            if out["alpha_max"] > 0
+            else 0.0,
+        )
+    return out

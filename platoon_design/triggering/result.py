@@ -35,8 +35,10 @@ class TriggeringDesign:
         an attack. For ``"paper"`` these are ``α̃`` (26) and ``γ̃`` (27) as published.
     budget : float or None
         Certified affected fraction (``"lmi"``), or the printed ratio of (25)/(64).
-    P : ndarray (2, 2)
-        ``V = δᵀ(I⊗P)δ`` (``+ Σμ_i`` for the dynamic rule).
+    P : ndarray (n, n)
+        ``V = δᵀ(Π⊗P)δ`` (``+ Σ w_i μ_i`` for the dynamic rule); ``Π`` is
+        :attr:`graph_weights` (``I`` for an undirected topology), ``w``
+        :attr:`multiplier_weights`.
     sound : bool
         ``False`` for the paper-faithful figures.
     caveat : str or None
@@ -116,6 +118,39 @@ class TriggeringDesign:
             f"sigma={f(self.sigma)}, alpha={rate(self.alpha, self.alpha_per_second)}, "
             f"gamma={rate(self.gamma, self.gamma_per_second)}, budget={f(self.budget)}{extra})"
         )
+
+    @property
+    def graph_weights(self) -> np.ndarray:
+        """``Π`` (``N×N``) of ``V = δᵀ(Π ⊗ P)δ``: ``I`` for an undirected topology; for a
+        directed one the gain design's graph weighting (``GainDesign.weighting``):
+        ``diag(ε^{2·pos_i})`` for an acyclic follower graph (``pos_i`` the place of vehicle
+        ``i`` in ``Topology.topological_order``, 0-based; may underflow for a long platoon),
+        the dense Schur weighting with a cycle.
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.triggering import design_triggering
+        >>> td = design_triggering(design_gains(Topology.predecessor_following(3)), sigma=0.0)
+        >>> w = td.graph_weights
+        >>> bool(w[0, 0] > w[1, 1] > w[2, 2] > 0), td.multipliers
+        (True, 'per_vehicle')
+        """
+        from .sprocedure import graph_weights
+
+        return graph_weights(self.gain_design)
+
+    @property
+    def multiplier_weights(self) -> np.ndarray:
+        """``w`` (length ``N``): the S-procedure multiplier of follower ``i`` is
+        ``w_i·multipliers_decay[i]`` (growth likewise) and the dynamic rule's
+        ``V = δᵀ(Π ⊗ P)δ + Σ_i w_i μ_i``. ``w_i = Π_ii`` for a diagonal graph weighting
+        (the multipliers are stored per unit weight: no underflow), else ``1``."""
+        W = self.graph_weights
+        n = W.shape[0]
+        if self.gain_design.topology.directed and np.count_nonzero(W - np.diag(np.diag(W))) == 0:
+            return np.diag(W).copy()
+        return np.ones(n)
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:

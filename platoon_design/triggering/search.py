@@ -47,7 +47,9 @@ class _Search(_WarmStarts):
         #: partial attack has only a decay hint, which measured slower: 2.7 -> 3.5 s, BDL N = 6)
         n = fam.gd.topology.n
         full = fam.attack is None or bool(fam.attack.target_mask(n).all())
-        self.warm = bool(warm) and fam.kind == "per_vehicle" and full
+        #: a directed topology has no aggregated hint (it needs the eigenbasis of a symmetric H)
+        directed = fam.gd.topology.directed
+        self.warm = bool(warm) and fam.kind == "per_vehicle" and full and not directed
         self._levels: dict = {}  # σ -> index of the growth level certified there
         self.stats = {
             "num_solves": 0,
@@ -106,8 +108,9 @@ class _Search(_WarmStarts):
     def max_alpha(self, sigma: float):
         """Largest certified ``α`` (decay LMI only). Raises when not even ``α = 0`` is certified."""
         fam, sp = self.fam, self.fam.sigma_params(sigma)
-        lam1 = fam.gd.topology.lambda_min
-        if sigma * lam1 * lam1 >= 1.0:
+        top = fam.gd.topology
+        lam1 = math.inf if top.directed else top.lambda_min  # directed: the LMI decides
+        if not top.directed and sigma * lam1 * lam1 >= 1.0:
             raise InfeasibleDesignError(
                 f"the trigger threshold sigma={sigma:.6g} admits no certified decrease of V: "
                 f"sigma*lambda_min(H)^2 = {sigma * lam1 * lam1:.6g} >= 1, so the e block of the "

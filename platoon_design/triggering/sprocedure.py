@@ -74,11 +74,83 @@ import numpy as np
 import scipy.linalg as sla
 
 from .. import lmi
-from ..errors import SolverError, SolverInaccurateWarning
+from ..errors import NotSupportedError, ResourceLimitError, SolverError, SolverInaccurateWarning
 from ..gains.synthesis import GainDesign
 from .limits import _attacked_gain
 
 __all__: list[str] = []
+
+
+#: Largest ``n·N`` of the dense per-vehicle LMI on a directed topology (``2nN×2nN`` blocks).
+_DIRECTED_DENSE_NX = 96
+
+
+def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
+    """The graph weighting ``Π`` of ``V = δᵀ(Π ⊗ P)δ`` for the triggering certificate.
+
+    Undirected: ``Π = I``. Directed (issue 20.2): the weighting the gain design certified
+    (:class:`~platoon_design.gains.graph_certificates.GraphWeighting`, from
+    ``GainDesign.weighting`` or recomputed by ``closed_loop_certificate``): an acyclic
+    follower graph takes ``Π = diag(ε^{2·pos_i})`` (``pos_i`` the place of vehicle ``i`` in
+    :attr:`Topology.topological_order`, 0-based), a graph with a cycle the dense Schur
+    weighting ``Π = Re(U S² U*)``. ``epsilon``/``matrix``: a stored weighting (re-check).
+
+    Returns a dict: ``kind`` (``"identity"``, ``"diagonal"``, ``"dense"``), ``epsilon``,
+    ``matrix`` (``Π`` for ``"dense"``), ``H`` (the ``H`` the blocks use: for ``"diagonal"``
+    the scaled ``H̃ = SHS⁻¹``, ``S = diag(ε^{pos})``, whose entries ``ε^{pos_i − pos_j}H_ij``
+    never over- or underflow) and ``C`` (``Π = CᵀC`` for ``"dense"``, else ``None``).
+    """
+    top = gd.topology
+    if not top.directed:
+        if epsilon is not None or matrix is not None:
+            raise ValueError("weighting: an undirected topology takes the identity weighting")
+        return {"kind": "identity", "epsilon": None, "matrix": None, "H": top.H, "C": None}
+    if epsilon is None and matrix is None:
+        w = gd.weighting
+        if w is None or w.kind == "identity":
+            from ..gains.graph_certificates import closed_loop_certificate
+
+            w = closed_loop_certificate(top, gd.model, gd.K, gd.P)
+        if w.kind == "schur":
+            from ..gains.graph_certificates import _graph_weight
+
+            matrix = _graph_weight(top, w)
+        else:
+            epsilon = float(w.epsilon)
+    if matrix is not None:
+        Pi = np.asarray(matrix, dtype=float)
+        if Pi.shape != (top.n, top.n) or not np.all(np.isfinite(Pi)):
+            raise ValueError(f"weighting_matrix: expected a finite {top.n}x{top.n} matrix")
+        Pi = 0.5 * (Pi + Pi.T)
+        try:
+            C = np.linalg.cholesky(Pi).T
+        except np.linalg.LinAlgError as exc:
+            raise ValueError("weighting_matrix: not positive definite") from exc
+        return {"kind": "dense", "epsilon": None, "matrix": Pi, "H": top.H, "C": C}
+    eps = float(epsilon)
+    if not (math.isfinite(eps) and 0 < eps <= 1):
+        raise ValueError(f"weighting_epsilon: expected 0 < epsilon <= 1, got {epsilon!r}")
+    order = top.topological_order
+    if order is None:
+        raise ValueError(
+            "weighting_epsilon: a diagonal graph weighting needs an acyclic follower graph"
+        )
+    pos = np.empty(top.n, dtype=float)
+    pos[np.asarray(order, dtype=np.int64)] = np.arange(top.n)
+    H = top.H
+    lag = np.where(H != 0, pos[:, None] - pos[None, :], 0.0)  # >= 0 on the nonzeros of H
+    Hs = H * eps**lag  # ε^{pos_i − pos_j} H_ij: no overflow (zero entries keep exponent 0)
+    return {"kind": "diagonal", "epsilon": eps, "matrix": None, "H": Hs, "C": None, "pos": pos}
+
+
+def graph_weights(gd: GainDesign, epsilon=None, matrix=None) -> np.ndarray:
+    """``Π`` (dense ``N×N``) of a stored weighting; the diagonal one may underflow at large ``N``."""
+    g = _graph_part(gd, epsilon, matrix)
+    if g["kind"] == "identity":
+        return np.eye(gd.topology.n)
+    if g["kind"] == "dense":
+        return g["matrix"]
+    return np.diag(g["epsilon"] ** (2.0 * g["pos"]))
 
 
 def _auto_multipliers(topology, mask) -> str:
@@ -94,6 +166,8 @@ def _auto_multipliers(topology, mask) -> str:
     (relative) more at N = 12 — ask for ``multipliers="per_vehicle"`` where those digits
     matter.
     """
+    if getattr(topology, "directed", False):
+        return "per_vehicle"  # the aggregated LMI needs the eigenbasis of a symmetric H
     if mask is not None and mask.any() and not mask.all():
         return "per_vehicle"
     return "aggregated"
@@ -183,7 +257,17 @@ class _Family:
     """Block data and compiled DPP problems for one (gain design, attack, multipliers, scheme)."""
 
     def __init__(
-        self, gd: GainDesign, attack, multipliers: str, scheme: str, rho, vartheta, theta, solver
+        self,
+        gd: GainDesign,
+        attack,
+        multipliers: str,
+        scheme: str,
+        rho,
+        vartheta,
+        theta,
+        solver,
+        *,
+        weighting: tuple | None = None,
     ):
         self.gd, self.attack, self.kind, self.scheme = gd, attack, multipliers, scheme
         self.rho, self.vartheta, self.theta = rho, vartheta, theta
@@ -200,6 +284,21 @@ class _Family:
         mask = None if attack is None else attack.target_mask(n)
         Kg = None if attack is None else _attacked_gain(attack, K)
         self.gains = {"nom": K} if attack is None else {"nom": K, "att": Kg}
+        if top.directed and multipliers == "aggregated":
+            raise NotSupportedError(
+                "multipliers: the aggregated certificate decouples in the orthonormal "
+                "eigenbasis of a symmetric H; a directed topology takes "
+                "multipliers='per_vehicle' (the graph-weighted S-procedure, "
+                "V = delta'(Pi ⊗ P)delta)"
+            )
+        if top.directed and n * self.nx > _DIRECTED_DENSE_NX:
+            raise ResourceLimitError(
+                f"topology: the graph-weighted per-vehicle S-procedure LMI of a directed "
+                f"topology is one {2 * n * self.nx}x{2 * n * self.nx} block; this route is "
+                f"limited to n*N <= {_DIRECTED_DENSE_NX} (here {n}x{self.nx}); use fewer "
+                "vehicles, or platoon_design.trigger_bound.static_trigger_bound"
+            )
+        self.graph = _graph_part(gd, *(weighting or (None, None)))
         if multipliers == "aggregated":
             if mask is not None and not mask.all() and mask.any():
                 raise ValueError(
@@ -216,7 +315,7 @@ class _Family:
         else:
             self.lams = None
             self.m, self.nmult = n, n
-            Hb = top.H[None]
+            Hb = self.graph["H"][None]
             masks = {"nom": np.zeros(n, bool)}
             if mask is not None:
                 masks["att"] = mask
@@ -228,7 +327,11 @@ class _Family:
     def _block_data(self, A, B, K, Hb, masks):
         m, nx = self.m, self.nx
         Im = np.eye(m)
-        IL, ILi = np.kron(Im, self.L), np.kron(Im, self.Li)
+        C = self.graph["C"] if self.kind == "per_vehicle" else None
+        if C is None:  # Π = I, or diagonal (then Hb is the scaled H̃ already)
+            IL, ILi = np.kron(Im, self.L), np.kron(Im, self.Li)
+        else:  # dense Π = CᵀC: the state and e in the coordinates (C ⊗ L)
+            IL, ILi = np.kron(C, self.L), np.kron(np.linalg.inv(C), self.Li)
         # (nb, n·m, n·m): H⊗I_n, batched over the blocks (no loop over vehicles or blocks)
         HI = np.einsum("bij,kl->bikjl", Hb, np.eye(nx)).reshape(Hb.shape[0], m * nx, m * nx)
         out = {"ILi": ILi, "G0": -HI @ ILi[None], "Fd": {}, "Fe": {}}

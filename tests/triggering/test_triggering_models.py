@@ -41,6 +41,7 @@ from platoon_design.triggering import (
     design_triggering,
     largest_sigma,
     paper_vs_rigorous,
+    recheck,
 )
 from platoon_design.triggering import sprocedure as _sp
 
@@ -362,14 +363,13 @@ def test_paper_certificate_refused_for_other_models(gains):
         paper_vs_rigorous(gains["bd5", "lag"])
 
 
-def test_certify_refuses_a_directed_topology_by_the_matrix():
-    """The public certificate functions read the support matrix too (PF: H not symmetric)."""
+def test_certify_runs_on_a_directed_topology():
+    """Issue 20.2: the public certificate functions accept a directed H (PF): the
+    graph-weighted per-vehicle certificate re-checks, a forged rate does not (the dense
+    confirmation is tests/triggering/test_directed_acceptance.py)."""
     gd = design_gains(Topology.predecessor_following(3), MODELS["lag"]())
-    reason = _support.cell("design_triggering", "acyclic directed", "lag", "none").reason
-    for call in (
-        lambda: certify(gd, sigma=1e-6, multipliers="per_vehicle"),
-        lambda: largest_sigma(gd),
-    ):
-        with pytest.raises(NotSupportedError, match=r"design_triggering.*directed") as exc:
-            call()
-        assert reason in str(exc.value)
+    assert _support.cell("design_triggering", "acyclic directed", "lag", "none").supported
+    c = certify(gd, sigma=1e-6, multipliers="auto", tol=1e-2)
+    assert c.multipliers == "per_vehicle" and recheck(c, gd)["holds"]
+    assert not recheck(dataclasses.replace(c, alpha=min(0.99, 2 * c.alpha)), gd)["holds"]
+    assert largest_sigma(gd, rtol=0.5) > 1e-6
