@@ -23,17 +23,36 @@ for the actuator-lag model — so the leader's position and velocity integrators
 Controller (the toolbox's ``u_i = K q̂_i`` of :mod:`platoon_design.simulation`, with headway
 and feed-forward)
 --------------------------------------------------------------------------------------------
-``q̂_i = Σ_j a_ij (x_j − x_i − desired) + d_i (x_0 − x_i − desired)``, where the desired
-gap to neighbour ``j`` is ``(i − j)(r + h v_i)`` and its derivatives (``(i − j) h a_i`` for
-the velocity when the model has an acceleration state, as in the derivative of the spacing
-error of Ploeg et al.'s CACC); in error coordinates ``q̂ = −(H ⊗ I) δ − h (diag(g) ⊗ J) δ``
-with ``J`` the shift ``e_k e_{k+1}ᵀ`` and ``g_i = Σ_j a_ij (i − j) + d_i i = (H·[1..N])_i``. With
+``q̂_i = Σ_j a_ij (x_j − x_i − desired) + d_i (x_0 − x_i − desired)``. The desired gap to
+neighbour ``j`` (the spacing policy, ``spacing``):
+
+* ``"cumulative"`` (default): the sum of the constant-time-headway gaps of the vehicles in
+  between, ``Σ_{k=j+1..i} (r + h v_k)`` (negated for ``j > i``, a follower behind), i.e. the
+  desired position of follower ``i`` is ``p_0 − Σ_{k≤i} (r + h v_k)`` from every neighbour.
+  This is the CTH policy chained along the string (the spacing error to ``j`` is the sum of
+  the link errors ``e_{j+1} + … + e_i``, so it is consistent with the predecessor links); it
+  needs the speeds of the vehicles in between (or their errors), taken here as known without
+  delay. A constant leader acceleration leaves
+  every spacing error at zero. In error coordinates the position part is
+  ``−(H y)_i`` with ``y_i = δ_{i,p} + h Σ_{k≤i} δ_{k,v}``, so
+  ``q̂ = −(H ⊗ I) δ − h ((H·tril(1)) ⊗ J) δ``;
+* ``"own"``: ``(i − j)(r + h v_i)``, the follower's own speed for every neighbour (what
+  :func:`~platoon_design.simulate` implements); ``q̂ = −(H ⊗ I) δ − h (diag(g) ⊗ J) δ`` with
+  ``g_i = Σ_j a_ij (i − j) + d_i i = (H·[1..N])_i``. A constant leader acceleration leaves
+  ``e_2 ≠ 0`` on PLF (:mod:`platoon_design.safety.synthesis`).
+
+Both agree on predecessor following (``H·tril(1) = I = diag(g)``). The derivative terms
+follow the same rule (``h a_k`` for the velocity when the model has an acceleration state, as
+in the derivative of the spacing error of Ploeg et al.'s CACC); ``J`` is the shift
+``e_k e_{k+1}ᵀ``. With
 ``feedforward="predecessor"`` the follower adds ``u_{i−1}(t − d)`` (``u_0 = w``) to its input,
 with ``"leader"`` it adds ``w(t − d)``; ``d = delay_steps`` delays the communicated
 quantities: the feed-forward signal, and the leader's state received by a pinned follower
-``i ≥ 2`` (which predicts it over the delay with the model, ``x̂_0(t) = A^d x_0(t − d)``, so
-``x̂_0 − x_0 = −Σ_{k=1..d} A^{k−1} B w(t − k)``); relative positions and speeds of the
-other neighbours are measured on board, without delay.
+``i ≥ 2`` with the leader's input (which it predicts over the delay with the model and the
+received input held, ``x̂_0(t) = A^d x_0(t − d) + Σ_{k=1..d} A^{k−1} B w(t − d)``, so
+``x̂_0 − x_0 = Σ_{k=1..d−1} A^{k−1} B (w(t − d) − w(t − k))``: exact for ``d = 1`` and for a
+constant ``w``, so a constant leader acceleration leaves no spacing error); relative positions
+and speeds of the other neighbours are measured on board, without delay.
 Every matrix is built with Kronecker products (no loop over vehicles).
 """
 
@@ -49,6 +68,7 @@ from ..errors import ModelError, NotSupportedError
 __all__ = ["ErrorSystem", "build_error_system"]
 
 FEEDFORWARD = ("none", "predecessor", "leader")
+SPACING = ("cumulative", "own")
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,6 +157,7 @@ def build_error_system(
     feedforward: str = "none",
     delay_steps: int = 0,
     filtered: bool = False,
+    spacing: str = "cumulative",
 ) -> ErrorSystem:
     """The error system of the string (module docstring) as dense matrices.
 
@@ -157,6 +178,8 @@ def build_error_system(
     filtered : bool
         Ploeg's CACC form: the input is the state of ``h u̇ = −u + K q̂ + ff`` (exact ZOH,
         ``u⁺ = a u + (1 − a)(K q̂ + ff)``, ``a = e^{−T/h}``); needs ``h > 0``.
+    spacing : {"cumulative", "own"}
+        The desired gap to a non-adjacent neighbour (module docstring).
     """
     N = H.shape[0]
     n = A.shape[0]
@@ -181,7 +204,12 @@ def build_error_system(
     g = H @ idx
     # u = Kq δ + ff (or the state of the filter h u̇ = −u + K q̂ + ff)
     J = np.eye(n, k=1)  # state k+1 is the derivative of state k (p, v, a)
-    Kq = -np.kron(H, K) - h * np.kron(np.diag(g), K @ J)  # (N, N n)
+    if spacing not in SPACING:
+        raise ValueError(f"spacing must be one of {SPACING}, got {spacing!r}")
+    # the headway terms: h Σ_k W_ik (J δ_k); "cumulative": W = H·tril(1) (the desired position
+    # of j is the sum of the gaps r + h v_k, k ≤ j), "own": W = diag(g) ((i − j) h v_i)
+    W = H @ np.tril(np.ones((N, N))) if spacing == "cumulative" else np.diag(g)
+    Kq = -np.kron(H, K) - h * np.kron(W, K @ J)  # (N, N n)
     # the leader enters through v_0⁺ − v_0 (row c) and, in the derivative terms of the
     # spacing policy, through K J' x_0 (J' = J without its position row: a_0 for the lag model)
     Jp = J.copy()
@@ -224,12 +252,15 @@ def build_error_system(
         Af[o_l:o_r, o_l:o_r] = np.eye(d, k=-1)
         Bf[o_l, 0] = 1.0
         if np.any(comm != 0.0):
-            # a communicated pin uses the leader's state predicted over the delay,
-            # x̂_0(t) = A^d x_0(t − d), so x̂_0 − x_0 = −Σ_k A^{k−1} B w(t − k)
+            # a communicated pin uses the leader's state predicted over the delay with its
+            # received input held, x̂_0(t) = A^d x_0(t − d) + Σ_k A^{k−1} B w(t − d), so
+            # x̂_0 − x_0 = Σ_{k<d} A^{k−1} B (w(t − d) − w(t − k)) (exact for a constant w)
             pw = [B[:, 0]]
             for _ in range(d - 1):
                 pw.append(A @ pw[-1])
-            Kx[:, o_l:o_r] -= np.outer(comm, K[0] @ np.array(pw).T)
+            coef = -np.array(pw)
+            coef[-1] = np.sum(pw[:-1], axis=0) if d > 1 else 0.0
+            Kx[:, o_l:o_r] += np.outer(comm, K[0] @ coef.T)
     if feedforward == "leader":
         if d == 0:
             F_w[:] = 1.0

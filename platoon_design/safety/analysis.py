@@ -35,7 +35,7 @@ from ..model import PlatoonModel
 from ..topology import Topology
 from . import _freq
 from ._kyp import KYPCertificate, solve_kyp
-from ._loop import FEEDFORWARD, ErrorSystem, build_error_system
+from ._loop import FEEDFORWARD, SPACING, ErrorSystem, build_error_system
 
 __all__ = ["StringStability", "error_system", "string_growth", "string_stability"]
 
@@ -93,6 +93,7 @@ def error_system(
     feedforward: str = "none",
     delay_steps: int = 0,
     filtered: bool = False,
+    spacing: str = "cumulative",
 ) -> ErrorSystem:
     """The closed loop of the string as an error system ``X⁺ = AX + Bw``, ``e = CX``.
 
@@ -112,6 +113,10 @@ def error_system(
     filtered : bool, default False
         Ploeg et al.'s CACC form: the input is the state of the filter
         ``h u̇ = −u + K q̂ + ff`` (needs ``headway > 0``).
+    spacing : {"cumulative", "own"}, default "cumulative"
+        Desired gap to a neighbour ``j`` that is not adjacent (:mod:`~platoon_design.safety._loop`):
+        the sum ``Σ_{k=j+1..i} (r + h v_k)`` of the gaps in between, or ``(i − j)(r + h v_i)``
+        (what :func:`~platoon_design.simulate` implements). Equal for predecessor following.
 
     Returns
     -------
@@ -126,6 +131,7 @@ def error_system(
     d = check_int("delay_steps", delay_steps, low=0, high=10_000)
     if not isinstance(filtered, bool):
         raise TypeError(f"filtered must be a bool, got {type(filtered).__name__}")
+    check_choice("spacing", spacing, SPACING)
     if filtered and h <= 0.0:
         raise ValueError("filtered=True needs headway > 0 (the filter's time constant is h)")
     K = np.asarray(K, dtype=float)
@@ -148,6 +154,7 @@ def error_system(
         feedforward=feedforward,
         delay_steps=d,
         filtered=filtered,
+        spacing=spacing,
     )
 
 
@@ -249,8 +256,36 @@ class StringStability(_serial.Record):
         )
 
 
-def _certify(system: ErrorSystem, which: str, link: int, *, lower_triangular: bool, solver: str):
+def is_predecessor_string(H: np.ndarray) -> bool:
+    """``H = I − S``: every follower hears only its predecessor (the leader for vehicle 1)."""
+    N = H.shape[0]
+    return bool(np.array_equal(np.asarray(H, dtype=float), np.eye(N) - np.eye(N, k=-1)))
+
+
+def _certify(
+    system: ErrorSystem,
+    which: str,
+    link: int,
+    *,
+    lower_triangular: bool,
+    solver: str,
+    predecessor: bool = False,
+):
     N = system.n
+    if which == "worst_link" and predecessor and system.Cu is not None:
+        # a predecessor string: U_i = Γ U_{i−1} (U_0 = w) and e_i = F U_{i−1} for every
+        # follower, so T_i/T_{i−1} = Γ = U_1/w for every link i ≥ 2 — certified by the
+        # bounded-real lemma on the first follower alone (N-free, and well conditioned: the
+        # ratio LMI of T_i/T_{i−1} has almost no slack where both roll off, nor at z = 1
+        # where both vanish with an acceleration feed-forward)
+        sub = system.truncated(1)
+        F1 = np.r_[sub.Cu[0], sub.Du[0]]
+        F2 = np.r_[np.zeros(sub.n_states), 1.0]
+        what = (
+            f"link {link}: |T_{link}| <= gamma |T_{link - 1}| (predecessor following: "
+            "T_i/T_(i-1) = U_1/w, bounded-real lemma on follower 1)"
+        )
+        return solve_kyp(sub.A, sub.B, F1, F2, what=what, solver=solver)
     if which == "end_to_end":
         sub = system
         F1 = np.r_[system.C[N - 1], 0.0]
@@ -276,8 +311,10 @@ def analyse_system(
     tolerance: float = 1e-3,
     n_freq: int = 400,
     solver: str = "CLARABEL",
+    predecessor: bool = False,
 ) -> StringStability:
-    """:func:`string_stability` on a built error system."""
+    """:func:`string_stability` on a built error system (``predecessor``: the topology is a
+    predecessor string, :func:`is_predecessor_string`)."""
     rho = system.spectral_radius()
     if not rho < 1.0:
         raise InfeasibleDesignError(
@@ -303,7 +340,14 @@ def analyse_system(
             top = float(links[1:].max())
             link = int(np.flatnonzero(links[1:] >= top * (1 - 1e-6))[0] + 2)
             swept = float(links[link - 1])
-        cert = _certify(system, certify, link, lower_triangular=lower_triangular, solver=solver)
+        cert = _certify(
+            system,
+            certify,
+            link,
+            lower_triangular=lower_triangular,
+            solver=solver,
+            predecessor=predecessor and swept > 0.0,
+        )
         if certify == "worst_link":
             stable = stable and cert.gamma <= 1.0 + tolerance
     return StringStability(
@@ -340,6 +384,13 @@ def _options(design, headway, feedforward, delay_steps, filtered):
     return headway, feedforward, delay_steps, filtered
 
 
+def _spacing(design, spacing):
+    """The spacing policy: the argument, else the design's, else ``"cumulative"``."""
+    if spacing is None:
+        spacing = getattr(design, "spacing", "cumulative")
+    return check_choice("spacing", spacing, SPACING)
+
+
 def string_stability(
     design,
     *,
@@ -347,6 +398,7 @@ def string_stability(
     feedforward: str | None = None,
     delay_steps: int | None = None,
     filtered: bool | None = None,
+    spacing: str | None = None,
     n: int | None = None,
     certify: str = "worst_link",
     tolerance: float = 1e-3,
@@ -370,6 +422,9 @@ def string_stability(
     filtered : bool, optional
         Ploeg's CACC form, the input filtered by ``h u̇ = −u + K q̂ + ff`` (default: the
         design's, else False).
+    spacing : {"cumulative", "own"}, optional
+        Desired gap to a non-adjacent neighbour (:func:`error_system`; default: the design's,
+        else ``"cumulative"``).
     n : int, optional
         Analyse the same topology family with ``n`` followers (default: the design's).
     certify : {"worst_link", "end_to_end", "none"}, default "worst_link"
@@ -403,6 +458,7 @@ def string_stability(
     headway, feedforward, delay_steps, filtered = _options(
         design, headway, feedforward, delay_steps, filtered
     )
+    spacing = _spacing(design, spacing)
     check_choice("certify", certify, CERTIFY)
     tolerance = check_real("tolerance", tolerance, low=0.0)
     n_freq = check_int("n_freq", n_freq, low=16, high=100_000)
@@ -416,6 +472,7 @@ def string_stability(
         feedforward=feedforward,
         delay_steps=delay_steps,
         filtered=filtered,
+        spacing=spacing,
     )
     return analyse_system(
         system,
@@ -428,6 +485,7 @@ def string_stability(
         tolerance=tolerance,
         n_freq=n_freq,
         solver=solver,
+        predecessor=is_predecessor_string(topology.H),
     )
 
 
@@ -439,6 +497,7 @@ def string_growth(
     feedforward: str | None = None,
     delay_steps: int | None = None,
     filtered: bool | None = None,
+    spacing: str | None = None,
     n_freq: int = 400,
 ) -> np.ndarray:
     """End-to-end gains ``‖w → e_N‖∞ / ‖w → e_1‖∞`` of the design's family for every ``N``.
@@ -448,7 +507,7 @@ def string_growth(
     design : GainDesign or StringStableDesign
     ns : iterable of int
         Platoon sizes.
-    headway, feedforward, delay_steps, filtered : optional
+    headway, feedforward, delay_steps, filtered, spacing : optional
         As in :func:`string_stability`.
     n_freq : int, default 400
 
@@ -460,6 +519,7 @@ def string_growth(
     headway, feedforward, delay_steps, filtered = _options(
         design, headway, feedforward, delay_steps, filtered
     )
+    spacing = _spacing(design, spacing)
     n_freq = check_int("n_freq", n_freq, low=16, high=100_000)
     if isinstance(ns, str | bytes) or not isinstance(ns, Iterable):
         raise TypeError(f"ns must be an iterable of platoon sizes, got {ns!r}")
@@ -475,6 +535,7 @@ def string_growth(
             feedforward=feedforward,
             delay_steps=delay_steps,
             filtered=filtered,
+            spacing=spacing,
         )
         rho = system.spectral_radius()
         if not rho < 1.0:

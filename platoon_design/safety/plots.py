@@ -11,7 +11,7 @@ import numpy as np
 
 from .._checks import check_int
 from . import _freq
-from .analysis import _options, _parts, error_system
+from .analysis import _options, _parts, _spacing, error_system
 
 __all__ = ["link_gains", "plot_link_gains"]
 
@@ -23,6 +23,7 @@ def link_gains(
     feedforward: str | None = None,
     delay_steps: int | None = None,
     filtered: bool | None = None,
+    spacing: str | None = None,
     n_freq: int = 400,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``|Γ_i(e^{jωT})|`` on a logarithmic grid of ``ω`` (``Γ_1 = T_1``, ``Γ_i = T_i/T_{i−1}``).
@@ -30,7 +31,7 @@ def link_gains(
     Parameters
     ----------
     design : GainDesign or StringStableDesign
-    headway, feedforward, delay_steps, filtered : optional
+    headway, feedforward, delay_steps, filtered, spacing : optional
         As in :func:`~platoon_design.safety.string_stability`.
     n_freq : int, default 400
         Grid points, ``ωT`` from ``10⁻³`` to ``π``.
@@ -46,6 +47,7 @@ def link_gains(
     headway, feedforward, delay_steps, filtered = _options(
         design, headway, feedforward, delay_steps, filtered
     )
+    spacing = _spacing(design, spacing)
     n_freq = check_int("n_freq", n_freq, low=2, high=100_000)
     system = error_system(
         topology,
@@ -55,6 +57,7 @@ def link_gains(
         feedforward=feedforward,
         delay_steps=delay_steps,
         filtered=filtered,
+        spacing=spacing,
     )
     theta = np.logspace(-3, math.log10(math.pi), n_freq)
     T = _freq.frequency_response(system, theta)
@@ -73,7 +76,8 @@ def plot_link_gains(design, *, links=None, ax=None, n_freq: int = 400, **options
         Draw into it (default: a new figure).
     n_freq : int, default 400
     **options
-        ``headway``, ``feedforward``, ``delay_steps``, ``filtered`` of :func:`link_gains`.
+        ``headway``, ``feedforward``, ``delay_steps``, ``filtered``, ``spacing`` of
+        :func:`link_gains`.
 
     Returns
     -------

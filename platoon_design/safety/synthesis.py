@@ -39,16 +39,22 @@ the gain search). The returned ``h`` is string stable with the certificates abov
 headways are those at which *the search found no gain*; this is not a proof that none exists
 (the gain search is local), except where the module states a proof (below).
 
-PLF with headway: a structural obstruction
-------------------------------------------
-With the spacing policy of :mod:`~platoon_design.safety._loop` (desired gap to neighbour ``j``
-``(i − j)(r + h v_i)``) and any acceleration feed-forward, a constant leader acceleration ``w``
-leaves ``e_1 → 0`` while, in steady state (every ``a_k = w``, so ``v_{k−1} − v_k = h w``), the
-leader term of vehicle 2 equals ``e_1 + e_2 + h(v_1 − v_2) = e_2 + h² w``; ``K q̂_2 = 0`` with
-``k_p > 0`` then gives ``e_2 = −h² w / 2``. So ``T_2(1) ≠ 0 = T_1(1)`` and the link
-``|T_2 / T_1|`` is unbounded near ``ω = 0``: for ``h > 0`` no gain makes a
-predecessor–leader-following string link-wise string stable under this policy; the search
-reports it as :class:`~platoon_design.errors.CertificateSearchError`.
+PLF and BD: the spacing policy, and what the search finds
+---------------------------------------------------------
+The desired gap to a neighbour ``j`` that is not adjacent is, by default
+(``spacing="cumulative"``, :mod:`~platoon_design.safety._loop`), the sum of the gaps in
+between, ``Σ_{k=j+1..i} (r + h v_k)``: the desired position of follower ``i`` is
+``p_0 − Σ_{k≤i} (r + h v_k)`` whichever neighbour it is measured from, so a constant leader
+acceleration leaves every spacing error at zero. Under the policy ``(i − j)(r + h v_i)``
+(``spacing="own"``) a constant leader acceleration ``w`` leaves ``e_1 → 0`` while, in steady
+state (every ``a_k = w``, so ``v_{k−1} − v_k = h w``), the leader term of vehicle 2 equals
+``e_1 + e_2 + h(v_1 − v_2) = e_2 + h² w``; ``K q̂_2 = 0`` with ``k_p > 0`` then gives
+``e_2 = −h² w / 2``. So ``T_2(1) ≠ 0 = T_1(1)`` and the link ``|T_2 / T_1|`` is unbounded
+near ``ω = 0``: for ``h > 0`` no gain makes a predecessor–leader-following string link-wise
+string stable under that policy. Under the cumulative policy the DC obstruction is gone, but
+the gain search (one ``K`` for every neighbour) does not find a string-stable PLF or BD gain
+for the actuator-lag model at ``h ≤ 0.6 s``; the search reports it as
+:class:`~platoon_design.errors.CertificateSearchError` (not a proof).
 
 The smallest headway of a fixed gain and Ploeg et al.'s CACC are in
 :mod:`platoon_design.safety.headway`.
@@ -73,7 +79,7 @@ from ..topology import Topology
 from . import _freq
 from ._bounds import check_decay, input_bound, lyapunov_decay
 from ._kyp import KYPCertificate, solve_kyp
-from ._loop import FEEDFORWARD, ErrorSystem
+from ._loop import FEEDFORWARD, SPACING, ErrorSystem
 from .analysis import _resize, analyse_system, error_system
 
 __all__ = [
@@ -103,6 +109,7 @@ def _system(design) -> ErrorSystem:
         feedforward=design.feedforward,
         delay_steps=design.delay_steps,
         filtered=design.filtered,
+        spacing=design.spacing,
     )
 
 
@@ -147,6 +154,8 @@ class StringStableDesign(_serial.Record):
     headway_probes : tuple of (float, bool)
         The headways tried by the bisection and whether a certified gain was found
         (empty when the headway was given).
+    spacing : str
+        Desired gap to a non-adjacent neighbour (:func:`~platoon_design.safety.error_system`).
     """
 
     topology: Topology
@@ -167,6 +176,7 @@ class StringStableDesign(_serial.Record):
     leader_accel: float
     input_bounds: np.ndarray = field(repr=False)
     headway_probes: tuple[tuple[float, bool], ...] = ()
+    spacing: str = "cumulative"
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=float).reshape(1, -1)
@@ -174,6 +184,7 @@ class StringStableDesign(_serial.Record):
         object.__setattr__(self, "lyapunov", np.asarray(self.lyapunov, dtype=float))
         object.__setattr__(self, "input_bounds", np.asarray(self.input_bounds, dtype=float))
         check_choice("feedforward", self.feedforward, FEEDFORWARD)
+        check_choice("spacing", self.spacing, SPACING)
         check_real("tolerance", self.tolerance, low=0.0, high=_MAX_TOLERANCE)
         system = _system(self)
         check_decay(system.A, self.lyapunov, self.decay)
@@ -276,14 +287,33 @@ def _input_estimate(s: ErrorSystem, r0: float, wbar: float, steps: int = 400) ->
 
 
 def _search_gains(
-    top, model, h, ff, d, filtered, decay_target, seeds, maxfev, umax=None, r0=1.0, wbar=1.0
+    top,
+    model,
+    h,
+    ff,
+    d,
+    filtered,
+    decay_target,
+    seeds,
+    maxfev,
+    umax=None,
+    r0=1.0,
+    wbar=1.0,
+    spacing="cumulative",
 ):
     from scipy.optimize import minimize
 
     def f(k):
         try:
             s = error_system(
-                top, model, k, headway=h, feedforward=ff, delay_steps=d, filtered=filtered
+                top,
+                model,
+                k,
+                headway=h,
+                feedforward=ff,
+                delay_steps=d,
+                filtered=filtered,
+                spacing=spacing,
             )
         except ValueError:
             return 1e6
@@ -345,10 +375,19 @@ def input_link_peaks(system: ErrorSystem, *, n_freq: int = 400) -> tuple[np.ndar
     return R[k, np.arange(R.shape[1])], theta[k]
 
 
-def _certify(topology, model, K, h, ff, d, filtered, tolerance, decay_target, r0, wbar):
+def _certify(
+    topology, model, K, h, ff, d, filtered, tolerance, decay_target, r0, wbar, spacing="cumulative"
+):
     """The certified design at ``K`` or :class:`InfeasibleDesignError` saying what failed."""
     system = error_system(
-        topology, model, K, headway=h, feedforward=ff, delay_steps=d, filtered=filtered
+        topology,
+        model,
+        K,
+        headway=h,
+        feedforward=ff,
+        delay_steps=d,
+        filtered=filtered,
+        spacing=spacing,
     )
     res = analyse_system(
         system,
@@ -404,6 +443,7 @@ def design_string_stable(
     feedforward: str = "predecessor",
     delay_steps: int = 0,
     filtered: bool = False,
+    spacing: str = "cumulative",
     decay: float | None = None,
     max_input: float | None = None,
     initial_radius: float = 1.0,
@@ -429,6 +469,8 @@ def design_string_stable(
         Communication delay of the feed-forward (steps), e.g. ``round(0.1 / T)``.
     filtered : bool, default False
         Ploeg's filtered CACC form (:func:`~platoon_design.safety.error_system`).
+    spacing : {"cumulative", "own"}, default "cumulative"
+        Desired gap to a non-adjacent neighbour (module docstring).
     decay : float, optional
         Required certified decay rate per step ``ρ̄ < 1``. Default: the search keeps the
         spectral radius below 0.98 and the certified ``ρ̄`` is reported, not required.
@@ -471,6 +513,7 @@ def design_string_stable(
     if not isinstance(model, PlatoonModel):
         raise TypeError(f"model must be a PlatoonModel, got {type(model).__name__}")
     check_choice("feedforward", feedforward, FEEDFORWARD)
+    check_choice("spacing", spacing, SPACING)
     d = check_int("delay_steps", delay_steps, low=0, high=10_000)
     if not isinstance(filtered, bool):
         raise TypeError(f"filtered must be a bool, got {type(filtered).__name__}")
@@ -502,11 +545,34 @@ def design_string_stable(
         if filtered and h <= 0.0:
             return None, seeds
         K, _ = _search_gains(
-            search_top, model, h, feedforward, d, filtered, target, seeds, maxfev, umax, r0, wbar
+            search_top,
+            model,
+            h,
+            feedforward,
+            d,
+            filtered,
+            target,
+            seeds,
+            maxfev,
+            umax,
+            r0,
+            wbar,
+            spacing=spacing,
         )
         try:
             cert = _certify(
-                topology, model, K, h, feedforward, d, filtered, tolerance, rate_target, r0, wbar
+                topology,
+                model,
+                K,
+                h,
+                feedforward,
+                d,
+                filtered,
+                tolerance,
+                rate_target,
+                r0,
+                wbar,
+                spacing=spacing,
             )
         except InfeasibleDesignError:
             return None, [K, *seeds]
@@ -564,6 +630,7 @@ def design_string_stable(
         initial_radius=float(r0),
         leader_accel=float(wbar),
         headway_probes=tuple(probes),
+        spacing=spacing,
         **cert,
     )
     if umax is not None and not design.max_input <= umax:

@@ -8,9 +8,13 @@ import math
 import numpy as np
 
 
-def simulate_absolute(top, model, K, w, *, h=0.0, ff="none", d=0, filtered=False, r=5.0, v0=20.0):
+def simulate_absolute(
+    top, model, K, w, *, h=0.0, ff="none", d=0, filtered=False, r=5.0, v0=20.0, spacing="own"
+):
     """Spacing errors ``e_i(t) = p_{i−1} − p_i − r − h v_i`` of the string driven by the leader's
-    input ``w`` (absolute states, loops over vehicles and neighbours)."""
+    input ``w`` (absolute states, loops over vehicles and neighbours). ``spacing="own"``: the
+    desired gap to neighbour ``j`` is ``(i − j)(r + h v_i)``; ``"cumulative"``: the sum of the
+    gaps in between, ``Σ_{k=j+1..i} (r + h v_k)`` (negated for ``j > i``)."""
     N = top.n
     A = np.asarray(model.A)
     B = np.asarray(model.B)[:, 0]
@@ -34,7 +38,11 @@ def simulate_absolute(top, model, K, w, *, h=0.0, ff="none", d=0, filtered=False
             if i == 1 or d == 0:
                 return x[0]
             past = X0[t - d] if t >= d else np.linalg.matrix_power(Ainv, d - t) @ X0[0]
-            return np.linalg.matrix_power(A, d) @ past
+            held = w[t - d] if t >= d else 0.0  # the received input, held over the delay
+            pred = np.linalg.matrix_power(A, d) @ past
+            for k in range(1, d + 1):
+                pred = pred + np.linalg.matrix_power(A, k - 1) @ B * held
+            return pred
 
         def qhat(i, x=x):
             q = np.zeros(n)
@@ -45,9 +53,16 @@ def simulate_absolute(top, model, K, w, *, h=0.0, ff="none", d=0, filtered=False
                 if aij == 0:
                     continue
                 diff = (x[j] if j > 0 else leader_seen(i, x)) - x[i]
-                diff[0] -= (i - j) * (r + h * x[i, 1])
-                if n >= 3:
-                    diff[1] -= (i - j) * h * x[i, 2]
+                if spacing == "own":
+                    diff[0] -= (i - j) * (r + h * x[i, 1])
+                    if n >= 3:
+                        diff[1] -= (i - j) * h * x[i, 2]
+                else:
+                    sign = 1.0 if j < i else -1.0
+                    for k in range(min(i, j) + 1, max(i, j) + 1):
+                        diff[0] -= sign * (r + h * x[k, 1])
+                        if n >= 3:
+                            diff[1] -= sign * h * x[k, 2]
                 q += aij * diff
             return q
 

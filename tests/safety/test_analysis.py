@@ -3,6 +3,7 @@ predecessor-following figures against closed forms, certificates and typed error
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -57,12 +58,14 @@ CASES = [
 )
 def test_error_system_matches_absolute_simulation(top, model, K):
     w = np.random.default_rng(3).normal(size=40)
-    for h, ff, d, filt in CASES:
-        s = error_system(top, model, K, headway=h, feedforward=ff, delay_steps=d, filtered=filt)
-        ref = simulate_absolute(top, model, K, w, h=h, ff=ff, d=d, filtered=filt)
+    for (h, ff, d, filt), sp in itertools.product(CASES, ("cumulative", "own")):
+        s = error_system(
+            top, model, K, headway=h, feedforward=ff, delay_steps=d, filtered=filt, spacing=sp
+        )
+        ref = simulate_absolute(top, model, K, w, h=h, ff=ff, d=d, filtered=filt, spacing=sp)
         sys = (s.A, s.B, s.C, np.zeros((s.n, 1)), model.sampling_time)
         _, y, _ = signal.dlsim(sys, w)
-        np.testing.assert_allclose(y, ref, rtol=0, atol=1e-9, err_msg=f"{h, ff, d, filt}")
+        np.testing.assert_allclose(y, ref, rtol=0, atol=1e-9, err_msg=f"{h, ff, d, filt, sp}")
 
 
 @pytest.fixture(scope="module")
@@ -214,7 +217,8 @@ def test_a_structurally_zero_error_is_string_stable_not_infinite():
 
 @pytest.mark.parametrize("family", ["predecessor_following", "predecessor_leader_following"])
 @pytest.mark.parametrize(
-    "policy", [{}, {"headway": 0.5, "feedforward": "predecessor", "delay_steps": 1}]
+    "policy",
+    [{}, {"headway": 0.5, "feedforward": "predecessor", "delay_steps": 1, "spacing": "own"}],
 )
 def test_block_triangular_response_and_radius_equal_the_dense_ones(family, policy):
     """A predecessor string's A is block lower triangular: its frequency response by forward

@@ -267,3 +267,42 @@ def test_max_input_shapes_the_search_and_is_certified(pf):
     assert d.max_input <= 12.0
     theta = np.linspace(1e-6, np.pi, 100_001)
     assert np.abs(lag_link(LAG, d.K, 0.6, 1, theta)).max() <= 1.0 + 1e-3
+
+
+def _dense_link_peak(s, link, theta):
+    """``sup_θ |T_link / T_{link−1}|`` by one dense solve per frequency (no structure used)."""
+    nx = s.A.shape[0]
+    M = np.exp(1j * theta)[:, None, None] * np.eye(nx)[None] - s.A[None]
+    X = np.linalg.solve(M, np.broadcast_to(s.B.astype(complex), (theta.size, nx, 1)))[..., 0]
+    T = X @ s.C.T
+    return float(np.abs(T[:, link - 1] / T[:, link - 2]).max())
+
+
+def test_default_worst_link_certificate_on_feedforward_designs(pf):
+    """``certify="worst_link"`` (the default) on CACC designs: the designed PF controller and
+    Ploeg's filtered CACC; the KYP γ equals an independent dense sweep to 1 %."""
+    from platoon_design.safety import string_stability
+
+    theta = np.linspace(1e-5, np.pi, 20_001)
+    r = string_stability(pf)
+    s = error_system(
+        pf.topology, LAG, pf.K, headway=pf.headway, feedforward="predecessor", delay_steps=1
+    )
+    ref = _dense_link_peak(s, r.worst_link, theta)
+    assert r.string_stable and r.certificate.max_eig <= 0.0
+    assert ref * (1 - 1e-6) <= r.certificate.gamma <= ref * 1.01
+
+    class Ploeg:  # Ploeg's CACC, T = 0.01 s, θ = 0.02 s, h = 0.5 s (above its h_min)
+        topology = Topology.predecessor_following(4)
+        model = PlatoonModel.actuator_lag(0.01, tau=0.1)
+        K = np.array([[0.2, 0.7, 0.0]])
+        headway, feedforward, delay_steps, filtered = 0.5, "predecessor", 2, True
+
+    r = string_stability(Ploeg())
+    s = error_system(
+        Ploeg.topology, Ploeg.model, Ploeg.K, headway=0.5, feedforward="predecessor",
+        delay_steps=2, filtered=True,
+    )  # fmt: skip
+    ref = _dense_link_peak(s, r.worst_link, np.geomspace(1e-5, np.pi, 20_001))
+    assert r.string_stable and ref <= 1.0 + 1e-3
+    assert ref * (1 - 1e-6) <= r.certificate.gamma <= ref * 1.01
