@@ -184,11 +184,11 @@ def test_guard_names_the_cell():
 def test_guard_reads_the_data(monkeypatch, designs):
     gd = designs["undirected", "zoh"]
     with pytest.raises(NotSupportedError):
-        _support.require_supported("simulate_batch", model=gd.model)
-    kept = tuple(r for r in _support._RULES if r.function != "simulate_batch")
+        _support.require_supported("mitigate", model=gd.model)
+    kept = tuple(r for r in _support._RULES if r.function != "mitigate")
     monkeypatch.setattr(_support, "_RULES", kept)
-    _support.require_supported("simulate_batch", model=gd.model)  # no rule: no refusal
-    assert _support.cell("simulate_batch", "undirected", "zoh", "none").supported
+    _support.require_supported("mitigate", model=gd.model)  # no rule: no refusal
+    assert _support.cell("mitigate", "undirected", "zoh", "full").supported
 
 
 def test_classes_of_inputs():

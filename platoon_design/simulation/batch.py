@@ -403,7 +403,11 @@ def simulate_batch(
 
     require_supported("simulate_batch", model=getattr(gains, "model", model))
     rng = _rng(rng)
-    K, model = _gain(gains, model)
+    design = None  # another model than the Euler one: the general engine per scenario
+    if not getattr(getattr(gains, "model", model), "is_paper_model", True):
+        K, model, design = _general_gain(gains, model)
+    else:
+        K, model = _gain(gains, model)
     check_design_size(gains, topology)
     steps = check_int("steps", steps, low=1)
     scenarios = check_int("scenarios", scenarios, low=1, allow_none=True)
@@ -427,25 +431,38 @@ def simulate_batch(
     B = scenarios if scenarios is not None else b_att
     if B is not None and scenarios is None:
         _check_batch_memory(plan.n, steps, B)
-    x0 = _batch_initial(initial_state, B, plan.n, rng, plan.spacing)
+    nx = 2 if design is None else model.n_states
+    x0 = _batch_initial(initial_state, B, plan.n, rng, plan.spacing, nx)
     env = _envelope_of(envelope)
     if env is not None:
         env.check_run(plan, masks is not None and bool(plan.targets.any()) and bool(masks.any()))
-    run = _BatchLoop(plan, masks, x0, env, rtol, gaps=bool(gaps) or not plan.standard)
-    t_start = time.perf_counter()
-    run.run()
-    elapsed = time.perf_counter() - t_start
+    if design is not None:
+        from ._batch_general import run_general_batch
+
+        m, elapsed = run_general_batch(
+            plan, design, masks, gain_attack, x0, env, rtol, gaps=bool(gaps) or not plan.standard
+        )
+        run = _GeneralRun(**m)
+    else:
+        run = _BatchLoop(plan, masks, x0, env, rtol, gaps=bool(gaps) or not plan.standard)
+        t_start = time.perf_counter()
+        run.run()
+        elapsed = time.perf_counter() - t_start
     first, stays = consensus_times(run.E, tol, T)
     return BatchResult(
         consensus_first=first,
         consensus_stays=stays,
-        counts=run.counts.T.copy(),
+        counts=run.counts if design is not None else run.counts.T.copy(),
         attack_masks=masks,
         affected_fraction=run.aff_any.mean(axis=0),
-        delta_star=run.lag * T,
+        delta_star=run.lag * T if design is None else run.lag,
         final_error=run.final,
-        max_ratio=None if run.check is None else run.check.max_ratio,
-        violations=None if run.check is None else run.check.violations,
+        max_ratio=run.max_ratio
+        if design is not None
+        else (None if run.check is None else run.check.max_ratio),
+        violations=run.violations
+        if design is not None
+        else (None if run.check is None else run.check.violations),
         envelope=env,
         trigger=plan.trigger,
         steps=steps,
@@ -459,6 +476,44 @@ def simulate_batch(
         headway=plan.headway,
         feedforward=plan.feedforward,
     )
+
+
+@dataclass(frozen=True)
+class _GeneralRun:
+    """The per-scenario metrics of :func:`._batch_general.run_general_batch`."""
+
+    E: np.ndarray
+    aff_any: np.ndarray
+    counts: np.ndarray  # (B, N)
+    lag: np.ndarray  # Δ* in seconds
+    final: np.ndarray
+    min_gap: np.ndarray | None
+    max_ratio: np.ndarray | None
+    violations: np.ndarray | None
+
+
+def _general_gain(gains, model):
+    """``(K, model, design)`` for a model other than the Euler double integrator: a
+    :class:`GainDesign`, or a plain ``1×n`` gain with ``model`` (the general engine's input)."""
+    from ..gains.synthesis import GainDesign
+    from .general import _FixedGain
+
+    if isinstance(gains, GainDesign):
+        if model is not None and model != gains.model:
+            raise ValueError(
+                f"model {model} differs from the model the gains were designed for ({gains.model})"
+            )
+        return np.asarray(gains.K, dtype=float), gains.model, gains
+    if isinstance(gains, (str, bytes)) or gains is None:
+        raise TypeError(f"gains must be a GainDesign or a gain array, got {type(gains).__name__}")
+    K = np.asarray(gains, dtype=float)
+    nx = model.n_states
+    if K.size != nx * model.n_inputs or not np.all(np.isfinite(K)):
+        raise ValueError(
+            f"gains must be a finite {model.n_inputs}x{nx} gain for this model, got shape {K.shape}"
+        )
+    K = K.reshape(model.n_inputs, nx)
+    return K, model, _FixedGain(K, model)
 
 
 def _check_batch_memory(n: int, steps: int, B: int) -> None:
@@ -482,8 +537,11 @@ def _envelope_of(envelope) -> Envelope | None:
     return Envelope.from_design(envelope)
 
 
-def _batch_initial(initial_state, B: int | None, n: int, rng, spacing: float) -> np.ndarray:
-    """Initial states ``(B, N+1, 2)``: given, or random (the batch size must be fixed)."""
+def _batch_initial(
+    initial_state, B: int | None, n: int, rng, spacing: float, nx: int = 2
+) -> np.ndarray:
+    """Initial states ``(B, N+1, 2)`` (or ``(B, N+1, nx)`` given for an ``nx``-state model):
+    given, or random (the batch size must be fixed)."""
     need = "scenarios is required when neither attack nor initial_state fixes the batch size"
     if initial_state is None:
         if B is None:
@@ -494,6 +552,15 @@ def _batch_initial(initial_state, B: int | None, n: int, rng, spacing: float) ->
         B = arr.shape[0]
     if B is None:
         raise ValueError(need)
+    if nx != 2 and arr.ndim in (2, 3) and arr.shape[-1] == nx:
+        x = np.asarray(arr, dtype=float)
+        x = np.broadcast_to(x, (B, *x.shape)) if x.ndim == 2 else x
+        if x.shape != (B, n + 1, nx) or not np.all(np.isfinite(x)):
+            raise ValueError(
+                f"initial_state must be finite with shape ({n + 1}, {nx}) or ({B}, {n + 1}, "
+                f"{nx}), got {arr.shape}"
+            )
+        return np.array(x)
     return _initial(initial_state, n, scenarios=B)
 
 

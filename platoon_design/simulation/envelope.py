@@ -108,8 +108,8 @@ class Envelope(_serial.Record):
 
     def __post_init__(self) -> None:
         P = as_array("P", self.P, symmetric=True)
-        if P.ndim != 2 or P.shape[0] % 2:
-            raise ValueError(f"P must be 2×2 or 2N×2N, got shape {P.shape}")
+        if P.ndim != 2 or P.shape[0] != P.shape[1]:
+            raise ValueError(f"P must be n×n or nN×nN (n states per vehicle), got shape {P.shape}")
         if lmi.min_eig(P) <= 0:
             raise ValueError("P must be positive definite")
         P = 0.5 * (P + P.T)
@@ -224,10 +224,10 @@ class Envelope(_serial.Record):
 
     def check_run(self, plan, attacked_any: bool) -> None:
         """Raise :class:`ValueError` when this envelope does not apply to the simulated run."""
-        n = plan.n
-        if self.P.shape not in ((2, 2), (2 * n, 2 * n)):
+        n, k = plan.n, plan.model.n_states
+        if self.P.shape not in ((k, k), (k * n, k * n)):
             raise ValueError(
-                f"envelope.P must be 2×2 or {2 * n}×{2 * n} for N={n}, got {self.P.shape}"
+                f"envelope.P must be {k}×{k} or {k * n}×{k * n} for N={n}, got {self.P.shape}"
             )
         if plan.switches:
             raise ValueError(
@@ -253,8 +253,9 @@ class Envelope(_serial.Record):
                     "the envelope has no growth rate (gamma=None) but the batch is attacked"
                 )
             if self.gain_attack is not None:
-                kv = float(self.gain_attack.attacked_gain(plan.K)[0, 1])
-                same = math.isclose(kv, plan.kv_attacked, rel_tol=1e-12) and np.array_equal(
+                kv = float(self.gain_attack.attacked_gain(plan.K[:, :2])[0, 1])
+                kv_run = float(plan.gain_attack.attacked_gain(plan.K[:, :2])[0, 1])
+                same = math.isclose(kv, kv_run, rel_tol=1e-12) and np.array_equal(
                     self.gain_attack.target_mask(n), plan.targets
                 )
                 if not same:
