@@ -50,9 +50,21 @@ conservative: the triangle inequality aligns every disturbance with the worst di
 when the class is barely covered (for the paper's co-design over D(12, 88) the bound is
 thousands of times the compression a braking leader causes in simulation).
 
-**Spacing errors.** On ``{δᵀPδ ≤ V̄}``, ``|e_i| ≤ √(V̄·c_iᵀP⁻¹c_i)`` (support function of
-the ellipsoid, attained by ``δ = ±√V̄·P⁻¹c_i/√(c_iᵀP⁻¹c_i)``), for every ``i`` at once. The
-certified minimum gap is ``d − max_i √(V̄ c_iᵀP⁻¹c_i)``; the verdict ``collision_free`` is
+**Spacing errors: the level bound.** On ``{δᵀPδ ≤ V̄}``, ``|e_i| ≤ √(V̄·c_iᵀP⁻¹c_i)``
+(support function of the ellipsoid, attained by ``δ = ±√V̄·P⁻¹c_i/√(c_iᵀP⁻¹c_i)``), for every
+``i`` at once. It is loose by up to ``√(sup G)``: ``V`` may grow by ``sup G`` over the class,
+but the spacing errors of a well-damped loop need not.
+
+**The window bound** (:mod:`platoon_design.safety._gap_windows`, for a dwell class or no
+attack, when the design carries its loop): every spacing error at ``t < K`` is unrolled
+exactly from ``δ(0)`` over every admissible prefix, and at ``t ≥ K`` from ``δ(t − K)`` in the
+level set over every admissible window of ``K`` steps; the trigger errors (``‖e‖ ≤ κ‖δ‖`` by
+the static rule) and the leader's input enter as Cauchy–Schwarz terms. Each certified
+``|e_i|`` is the smaller of the two bounds. For the paper's scenario co-design over
+``D(12, 88)`` the window bound is attained at ``t = 0`` (measured by the tests: the worst
+searched attack reaches it), where the level bound is ``√(sup G)`` larger.
+
+The certified minimum gap is ``d − max_i |e_i|``; the verdict ``collision_free`` is
 ``min_gap > vehicle_length``.
 
 :func:`~platoon_design.safety.gap_search.worst_case_gaps` (its own module: a search in
@@ -72,6 +84,7 @@ from .._checks import check_real
 from ..attacks import AttackBudget, AttackSequence, DwellTime, GainAttack
 from ..errors import InfeasibleDesignError, NotSupportedError, SerializationError
 from ..model import PlatoonModel
+from ._gap_windows import choose_window, trigger_gain, window_bounds
 from .growth import growth_bounds
 
 __all__ = [
@@ -79,6 +92,11 @@ __all__ = [
     "certified_gaps",
     "spacing_rows",
 ]
+
+#: Relative allowance for floating-point rounding added to every certified ``|e_i|``: the
+#: window bound is attained (at ``t = 0`` for the paper's co-design), so without it a bound
+#: evaluated in floating point may sit an ulp below the gap a simulation computes.
+_ROUNDING = 1e-9
 
 
 # ---------------------------------------------------------------------------- JSON of a class
@@ -275,17 +293,51 @@ def _leader_bound(leader) -> float:
 
 
 # ---------------------------------------------------------------------------- the certificate
-def _evaluate(P, alpha, gamma, attack_class, T, V0, a_max, b_vec, spacing, length):
-    """Every derived figure of a :class:`GapCertificate` (the construction and its re-check)."""
+def _evaluate(P, alpha, gamma, attack_class, T, V0, a_max, b_vec, spacing, length, loop):
+    """Every derived figure of a :class:`GapCertificate` (the construction and its re-check).
+
+    ``loop`` is ``(window, safe, attacked, state_matrix, trigger_gain)`` (``window = 0``: the
+    level bound only)."""
     n = P.shape[0] // 2
     sup, s = growth_bounds(alpha, gamma, attack_class, T)
     bb = np.kron(np.ones(n), b_vec)
     w = a_max * math.sqrt(max(float(bb @ P @ bb), 0.0))
     root = math.sqrt(V0 * sup) + w * s
     level = root * root
-    bounds = np.sqrt(level * _support(P, n))
+    level_bounds = np.sqrt(level * _support(P, n))
+    K, safe, att, drift, kappa = loop
+    if K > 0:
+        R = math.sqrt(level / float(np.linalg.eigvalsh(P)[0]))
+        a = 0 if attack_class is None else int(attack_class["max_attack"])
+        wb = window_bounds(P, safe, att, drift, b_vec, kappa, R, V0, level, a_max, a, K)
+        bounds = np.minimum(level_bounds, wb) * (1 + _ROUNDING)
+    else:
+        wb = np.zeros(0)
+        bounds = level_bounds * (1 + _ROUNDING)
     min_gap = spacing - float(bounds.max())
-    return sup, s, w, level, bounds, min_gap, bool(min_gap > length)
+    return sup, s, w, level, level_bounds, wb, bounds, min_gap, bool(min_gap > length)
+
+
+def _loop_of(src: _Source, attack_class: dict | None, n: int):
+    """``(window, safe, attacked, state_matrix, κ)`` of a source design (``window = 0`` when the
+    window bound does not apply: no topology, a budget class, ``√σ‖H‖ ≥ 1``)."""
+    empty = (0, np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)), 0.0)
+    if src.topology is None or src.trigger is None:
+        return empty
+    H = np.asarray(src.topology.H, dtype=float)
+    kappa = trigger_gain(float(np.max(src.trigger.sigma)), H)
+    K = choose_window(attack_class, n)
+    if K == 0 or not math.isfinite(kappa):
+        return empty
+    A = np.asarray(src.model.A, dtype=float)
+    B = np.asarray(src.model.B, dtype=float)
+    K_ = src.K
+    Kg = K_ if src.attack is None else src.attack.attacked_gain(K_)
+    tmask = np.ones(n, bool) if src.attack is None else src.attack.target_mask(n)
+    D = np.diag(tmask.astype(float))
+    safe = np.kron(np.eye(n), A) - np.kron(H, B @ K_)
+    att = np.kron(np.eye(n), A) - np.kron(D @ H, B @ Kg) - np.kron((np.eye(n) - D) @ H, B @ K_)
+    return K, safe, att, A, kappa
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,8 +380,23 @@ class GapCertificate(_serial.Record):
         ``w̄ = a_max·√((1⊗B)ᵀP(1⊗B))``.
     level : float
         ``V̄``: every reachable ``δ`` has ``δᵀPδ ≤ V̄``.
+    level_bounds : ndarray (N,)
+        ``√(V̄ c_iᵀP⁻¹c_i)``: the level bound on ``|e_i|`` (m).
+    window_bounds : ndarray (N,) or (0,)
+        The window bound on ``|e_i|`` (m) (:mod:`platoon_design.safety._gap_windows`);
+        empty when it does not apply (``window = 0``).
     error_bounds : ndarray (N,)
-        ``√(V̄ c_iᵀP⁻¹c_i)``: certified ``|e_i|`` (m), every step, every admissible attack.
+        ``min(level_bounds, window_bounds)·(1 + 10⁻⁹)`` (a rounding allowance): certified
+        ``|e_i|`` (m), every step, every admissible attack.
+    window : int
+        ``K``, the length of the windows of the window bound (``0``: not used).
+    loop_safe, loop_attacked : ndarray (2N, 2N)
+        The closed loop on safe and attacked steps (broadcast every step) the window bound
+        unrolls; ``(0, 0)`` without a window bound.
+    state_matrix : ndarray (2, 2)
+        ``A`` of the vehicle model (``(0, 0)`` without a window bound).
+    trigger_gain : float
+        ``κ``: the static rule keeps ``‖e‖ ≤ κ‖δ‖``.
     spacing, vehicle_length : float
         Desired gap ``d`` and the length the gap must exceed (m).
     min_gap : float
@@ -354,7 +421,14 @@ class GapCertificate(_serial.Record):
     growth_sum: float = field(repr=False)
     leader_term: float = field(repr=False)
     level: float = field(repr=False)
+    level_bounds: np.ndarray = field(repr=False)
+    window_bounds: np.ndarray = field(repr=False)
     error_bounds: np.ndarray = field(repr=False)
+    window: int = field(repr=False)
+    loop_safe: np.ndarray = field(repr=False)
+    loop_attacked: np.ndarray = field(repr=False)
+    state_matrix: np.ndarray = field(repr=False)
+    trigger_gain: float = field(repr=False)
     spacing: float
     vehicle_length: float
     min_gap: float
@@ -411,17 +485,25 @@ class GapCertificate(_serial.Record):
             v = getattr(self, name)
             if not (isinstance(v, numbers.Real) and math.isfinite(v) and v >= 0):
                 self._fail(f"{name} must be a finite number >= 0, got {v!r}")
+        loop = self._loop()
         try:
             got = _evaluate(
                 P, self.alpha, self.gamma, self.attack_class, self.sampling_time,
                 self.initial_level, self.leader_bound, np.asarray(self.input_vector, float),
-                self.spacing, self.vehicle_length,
+                self.spacing, self.vehicle_length, loop,
             )  # fmt: skip
         except InfeasibleDesignError as exc:
             self._fail(str(exc))
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, np.linalg.LinAlgError) as exc:
             self._fail(f"cannot recompute the bound ({exc})")
-        sup, s, w, level, bounds, min_gap, free = got
+        sup, s, w, level, level_bounds, wb, bounds, min_gap, free = got
+        for name, mine, ref in (
+            ("level_bounds", self.level_bounds, level_bounds),
+            ("window_bounds", self.window_bounds, wb),
+        ):
+            mine = np.asarray(mine, dtype=float)
+            if mine.shape != ref.shape or not np.allclose(mine, ref, rtol=1e-9, atol=1e-12):
+                self._fail(f"{name} differ from their re-computation")
         stored = (self.growth, self.growth_sum, self.leader_term, self.level, self.min_gap)
         for name, a, b in zip(
             ("growth", "growth_sum", "leader_term", "level", "min_gap"),
@@ -433,9 +515,35 @@ class GapCertificate(_serial.Record):
                 self._fail(f"{name} is {a!r}, the re-check gives {b!r}")
         eb = np.asarray(self.error_bounds, dtype=float)
         if eb.shape != bounds.shape or not np.allclose(eb, bounds, rtol=1e-9, atol=1e-12):
-            self._fail("error_bounds differ from sqrt(level * c_i' P^-1 c_i)")
+            self._fail("error_bounds differ from min(level bound, window bound)")
         if bool(self.collision_free) != free:
             self._fail(f"collision_free is {self.collision_free}, the re-check gives {free}")
+
+    def _loop(self):
+        """The stored loop of the window bound, checked for shape and range."""
+        K = self.window
+        if not isinstance(K, numbers.Integral) or isinstance(K, bool) or K < 0:
+            self._fail(f"window must be an integer >= 0, got {K!r}")
+        n = self.n
+        if K == 0:
+            return 0, None, None, None, 0.0
+        if K != choose_window(self.attack_class, n):
+            self._fail(
+                f"window is {K}, the class and N admit {choose_window(self.attack_class, n)} "
+                "(a longer window may hold two attacks the bound does not enumerate)"
+            )
+        safe, att, drift = (
+            np.asarray(x, dtype=float)
+            for x in (self.loop_safe, self.loop_attacked, self.state_matrix)
+        )
+        if safe.shape != (2 * n, 2 * n) or att.shape != (2 * n, 2 * n) or drift.shape != (2, 2):
+            self._fail("loop_safe, loop_attacked or state_matrix have the wrong shape")
+        kappa = self.trigger_gain
+        if not (isinstance(kappa, numbers.Real) and math.isfinite(kappa) and kappa >= 0):
+            self._fail(f"trigger_gain must be a finite number >= 0, got {kappa!r}")
+        if not (np.all(np.isfinite(safe)) and np.all(np.isfinite(att))):
+            self._fail("the stored loop is not finite")
+        return K, safe, att, drift, float(kappa)
 
     @classmethod
     def from_dict(cls, data: dict) -> GapCertificate:
@@ -470,6 +578,20 @@ class GapCertificate(_serial.Record):
             raise SerializationError(
                 "GapCertificate.from_dict: P, alpha or gamma differ from the source design's"
             )
+        if out.window:
+            K, safe, att, drift, kappa = _loop_of(src, out.attack_class, out.n)
+            loop_same = (
+                K == out.window
+                and np.allclose(safe, out.loop_safe, rtol=1e-12, atol=1e-15)
+                and np.allclose(att, out.loop_attacked, rtol=1e-12, atol=1e-15)
+                and np.allclose(drift, out.state_matrix, rtol=1e-12, atol=0)
+                and math.isclose(kappa, out.trigger_gain, rel_tol=1e-12)
+            )
+            if not loop_same:
+                raise SerializationError(
+                    "GapCertificate.from_dict: the stored loop (window bound) differs from the "
+                    "source design's"
+                )
         return out
 
     def __eq__(self, other) -> bool:
@@ -488,6 +610,7 @@ def certified_gaps(
     spacing: float = 20.0,
     vehicle_length: float = 0.0,
     model: PlatoonModel | None = None,
+    topology=None,
 ) -> GapCertificate:
     r"""A certified bound on every spacing error over an attack class: the minimum gap.
 
@@ -517,6 +640,9 @@ def certified_gaps(
         The gap (centre to centre) must stay above it for ``collision_free``.
     model : PlatoonModel, optional
         For a :class:`ModalCertificate` (the others carry theirs); default ``T = 0.2``.
+    topology : Topology, optional
+        For a :class:`ModalCertificate` (which carries no topology): its loop, for the
+        window bound; without it only the level bound is given.
 
     Returns
     -------
@@ -543,6 +669,16 @@ def certified_gaps(
     (1.0, True, True)
     """
     src = _source(design, model)
+    if topology is not None:
+        from ..topology import Topology
+
+        if not isinstance(topology, Topology):
+            raise TypeError(f"topology must be a Topology, got {type(topology).__name__}")
+        if topology.n != src.P.shape[0] // 2:
+            raise ValueError(
+                f"topology has {topology.n} followers, the design {src.P.shape[0] // 2}"
+            )
+        src = _Source(**{**src.__dict__, "topology": topology})
     spacing = check_real("spacing", spacing, low=0.0, low_open=True)
     vehicle_length = check_real("vehicle_length", vehicle_length, low=0.0)
     record = _class_record(attack_class)
@@ -555,13 +691,16 @@ def certified_gaps(
             f"design: certified gaps need a 2-state vehicle model, got {b_vec.size} states"
         )
     T = src.model.sampling_time
-    sup, s, w, level, bounds, min_gap, free = _evaluate(
-        src.P, src.alpha, src.gamma, record, T, V0, a_max, b_vec, spacing, vehicle_length
+    loop = _loop_of(src, record, n)
+    sup, s, w, level, level_bounds, wb, bounds, min_gap, free = _evaluate(
+        src.P, src.alpha, src.gamma, record, T, V0, a_max, b_vec, spacing, vehicle_length, loop
     )
     return GapCertificate(
         source=src.kind, attack_class=record, sampling_time=T, P=src.P, alpha=src.alpha,
         gamma=src.gamma, initial_level=V0, initial_set=how, leader_bound=a_max,
         input_vector=b_vec, growth=sup, growth_sum=s, leader_term=w, level=level,
-        error_bounds=bounds, spacing=spacing, vehicle_length=vehicle_length,
+        level_bounds=level_bounds, window_bounds=wb, error_bounds=bounds, window=loop[0],
+        loop_safe=loop[1], loop_attacked=loop[2], state_matrix=loop[3],
+        trigger_gain=loop[4], spacing=spacing, vehicle_length=vehicle_length,
         min_gap=min_gap, collision_free=free, design=src.data,
     )  # fmt: skip

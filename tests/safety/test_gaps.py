@@ -23,7 +23,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from platoon_design import AttackBudget, GainAttack
+from platoon_design import AttackBudget, GainAttack, Topology
 from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import CoDesign
 from platoon_design.errors import InfeasibleDesignError, NotSupportedError, SerializationError
@@ -139,11 +139,14 @@ def test_error_bounds_are_the_support_function(cert):
         if i:
             C[i, 2 * (i - 1)] = 1.0
     ref = np.sqrt(level) * np.linalg.norm((Q.T @ C.T) / np.sqrt(w)[:, None], axis=0)
-    np.testing.assert_allclose(cert.error_bounds, ref, rtol=1e-10)
+    np.testing.assert_allclose(cert.level_bounds, ref, rtol=1e-10)
     d = Q @ ((Q.T @ C[5]) / w) * np.sqrt(level) / np.linalg.norm((Q.T @ C[5]) / np.sqrt(w))
     assert d @ P @ d == pytest.approx(level, rel=1e-10)
-    assert C[5] @ d == pytest.approx(cert.error_bounds[5], rel=1e-10)
-    assert cert.min_gap == pytest.approx(20.0 - ref.max(), rel=1e-12)
+    assert C[5] @ d == pytest.approx(cert.level_bounds[5], rel=1e-10)
+    # the certified bound is the smaller of the level and the window bound (+ rounding)
+    both = np.minimum(ref, cert.window_bounds) * (1 + 1e-9)
+    np.testing.assert_allclose(cert.error_bounds, both, rtol=1e-10)
+    assert cert.min_gap == pytest.approx(20.0 - both.max(), rel=1e-12)
     assert cert.collision_free == (cert.min_gap > 0)
 
 
@@ -161,14 +164,22 @@ def test_initial_level_from_the_paper_states(paper, cert):
 def test_paper_scenario_never_undercut_and_within_two(cert, search):
     """1000 admissible schedules of D(12, 88) (random, periodic at every phase, attacks from
     step 0, greedy on V), each from the initial state on {V = V(0)} that the linear loop
-    compresses most: never below the certified gap, and the certificate within 2×."""
+    compresses most: never below the certified gap, and the certificate within 2× (the window
+    bound: 1 + 10⁻⁹, the rounding allowance; the level bound alone: √(sup G) = 1.81)."""
     assert search.scenarios == 1000 and search.undercut == 0
     assert search.min_gaps.min() >= cert.min_gap
-    assert 1.0 <= search.ratio <= 2.0
-    # the search is not vacuous: it reaches the initial ellipsoid's own support (t = 0) ...
-    assert search.compression >= math.sqrt(cert.initial_level / cert.level) * cert.compression * (
-        1 - 1e-9
-    )
+    assert 1.0 <= search.ratio <= 1.0 + 1e-6
+    # the certified compression is the initial ellipsoid's own support (t = 0), computed
+    # here by an eigendecomposition, and the search reaches it
+    w, Q = np.linalg.eigh(cert.P)
+    c6 = np.zeros(12)
+    c6[8], c6[10] = 1.0, -1.0  # e_6 = δ_5p − δ_6p
+    h0 = math.sqrt(cert.initial_level) * np.linalg.norm((Q.T @ c6) / np.sqrt(w))
+    assert cert.compression == pytest.approx(h0, rel=1e-8)
+    assert search.compression == pytest.approx(h0, rel=1e-8)
+    # the level bound alone is √(sup G) looser
+    assert cert.level_bounds.max() == pytest.approx(math.sqrt(cert.growth) * h0, rel=1e-8)
+    assert cert.window == 31
     # ... and its worst schedule is admissible
     assert REF.contains(AttackSequence.from_mask(search.worst_mask, sampling_time=0.2))
 
@@ -224,7 +235,7 @@ def test_leader_braking_never_undercut(paper):
     c = certified_gaps(paper, REF, initial_error_bound=0.0, leader=1.0)
     s = worst_case_gaps(c, paper, scenarios=100, rng=2, leader=lp)
     assert s.undercut == 0 and s.compression > 0.5
-    assert s.ratio >= 1.0
+    assert s.ratio >= 1.0 and s.min_gaps.min() >= c.min_gap
     blind = certified_gaps(paper, REF, initial_error_bound=0.0)
     assert blind.compression == 0.0
     assert s.min_gap < blind.min_gap  # the same runs undercut a leader-blind certificate
@@ -300,6 +311,22 @@ def test_json_round_trip_rechecks(cert):
         GapCertificate.from_dict(json.loads(json.dumps(forged.to_dict())))
     with pytest.raises(InfeasibleDesignError, match="re-check"):
         GapCertificate(**{**cert.__dict__, "min_gap": 19.0})
+    # the window bound: a stored bound, window or loop the re-check refutes
+    for key, value in [
+        ("window_bounds", (np.asarray(cert.window_bounds) * 0.5).tolist()),
+        ("level_bounds", (np.asarray(cert.level_bounds) * 0.5).tolist()),
+        ("window", 89),  # a window of D(12, 88) may hold two attacks beyond 89 steps
+        ("window", -1),
+        ("trigger_gain", -1.0),
+        ("loop_safe", np.zeros((3, 3)).tolist()),
+    ]:
+        with pytest.raises(SerializationError):
+            GapCertificate.from_dict({**data, key: value})
+    # a loop consistent with its own bounds (κ = 0: no trigger error) that is not the
+    # design's: the source design disagrees
+    loose = dataclasses.replace(cert, trigger_gain=0.0)
+    with pytest.raises(SerializationError, match="loop"):
+        GapCertificate.from_dict(json.loads(json.dumps(loose.to_dict())))
 
 
 # ----------------------------------------------------------------------------- other classes and sources
@@ -323,7 +350,7 @@ def test_average_budget_never_undercut(paper, cert):
 
 def test_triggering_design_source():
     """A TriggeringDesign (I⊗P, aggregated multipliers) on BD(4) over D(1, 60)."""
-    from platoon_design import Topology, design_gains
+    from platoon_design import design_gains
     from platoon_design.triggering import design_triggering
 
     top = Topology.bidirectional(4)
@@ -335,21 +362,31 @@ def test_triggering_design_source():
     # I⊗P: c_iᵀ(I⊗P⁻¹)c_i = (P⁻¹)_pp for the first follower, 2(P⁻¹)_pp behind it
     ppinv = np.linalg.inv(td.P)[0, 0]
     ref = np.sqrt(c.level * ppinv * np.array([1.0, 2.0, 2.0, 2.0]))
-    np.testing.assert_allclose(c.error_bounds, ref, rtol=1e-10)
+    np.testing.assert_allclose(c.level_bounds, ref, rtol=1e-10)
+    assert c.window == 32 and np.all(c.error_bounds <= ref * (1 + 1e-9))
     b = np.array([1.0, 0.5])  # the box's V(0) bound: 4·bᵀ|P|b
     assert c.initial_level == pytest.approx(4 * b @ np.abs(td.P) @ b, rel=1e-12)
     s = worst_case_gaps(c, td, scenarios=200, steps=120, rng=4)
-    assert s.undercut == 0 and 1.0 <= s.ratio
+    assert s.undercut == 0 and 1.0 <= s.ratio and s.min_gaps.min() >= c.min_gap
     assert GapCertificate.from_dict(json.loads(json.dumps(c.to_dict()))) == c
     with pytest.raises(InfeasibleDesignError, match="not covered"):
         certified_gaps(td, DwellTime(1, 30), initial_error_bound=1.0)
 
 
 def test_modal_certificate_source(paper, cert):
-    c = certified_gaps(paper.certificate, REF, initial_states=paper_initial_state(6))
+    x0 = paper_initial_state(6)
+    c = certified_gaps(paper.certificate, REF, initial_states=x0, topology=paper.topology)
     assert c.source == "ModalCertificate" and c.min_gap == pytest.approx(cert.min_gap, rel=1e-12)
+    # without its topology a ModalCertificate has no loop: the level bound only
+    bare = certified_gaps(paper.certificate, REF, initial_states=x0)
+    assert bare.window == 0 and bare.window_bounds.size == 0
+    np.testing.assert_allclose(bare.error_bounds, cert.level_bounds * (1 + 1e-9), rtol=1e-12)
     with pytest.raises(ValueError, match="topology"):
-        worst_case_gaps(c, paper.certificate, scenarios=5)
+        certified_gaps(
+            paper.certificate, REF, initial_states=x0, topology=Topology.bidirectional(5)
+        )
+    with pytest.raises(ValueError, match="topology"):
+        worst_case_gaps(bare, paper.certificate, scenarios=5)
     s = worst_case_gaps(c, paper.certificate, scenarios=40, rng=5, topology=paper.topology)
     assert s.undercut == 0
 
@@ -357,7 +394,7 @@ def test_modal_certificate_source(paper, cert):
 def test_paper_gains_do_not_cover_the_reference_class():
     """The paper's gains (ξ² = 0.98) with a one-step certificate: V may grow over D(12, 88)
     (12 ln(1+γ) + 88 ln(1−α) > 0), so no gap is certified; the co-design above is needed."""
-    from platoon_design import Topology, design_gains
+    from platoon_design import design_gains
     from platoon_design.triggering import design_triggering
 
     top = Topology.bidirectional(6)

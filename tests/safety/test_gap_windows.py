@@ -1,0 +1,167 @@
+"""The window bound of certified gaps (``safety._gap_windows``) against brute force.
+
+References written here: every admissible window enumerated with its own dwell check, the
+loop matrices multiplied out step by step and the sums of the bound taken term by term; and
+the theorem itself on a small platoon (BD, N = 2) without trigger error or leader, where the
+exact worst spacing error over every admissible schedule of 24 steps and every initial error
+of the level set is ``√V(0)·‖Φ(t,0)ᵀc_i‖_{P⁻¹}``, enumerated.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from platoon_design.safety._gap_windows import choose_window, trigger_gain, window_bounds
+from platoon_design.safety.gaps import spacing_rows
+from platoon_design.safety.growth import growth_bounds
+
+T = 0.2
+A = np.array([[1.0, T], [0.0, 1.0]])
+B = np.array([[0.0], [T]])
+H = np.array([[2.0, -1.0], [-1.0, 1.0]])  # BD, N = 2
+K_SAFE = np.array([[1.0, 1.6]])
+K_ATT = np.array([[1.0, 0.3]])  # the attack lowers k_v: less damping
+
+
+def _loops():
+    drift = np.kron(np.eye(2), A)
+    return drift - np.kron(H, B @ K_SAFE), drift - np.kron(H, B @ K_ATT)
+
+
+def _lyapunov(S):
+    """P = Σ_k (Sᵀ)^k S^k (+ I), by summation."""
+    P, M = np.eye(4), np.eye(4)
+    for _ in range(3000):
+        M = S @ M
+        P += M.T @ M
+    return 0.5 * (P + P.T)
+
+
+def _dwell_ok(mask, a, g) -> bool:
+    runs = [(v, len(list(r))) for v, r in itertools.groupby(mask)]
+    for k, (v, n) in enumerate(runs):
+        if v and n > a:
+            return False
+        if not v and 0 < k < len(runs) - 1 and n < g:
+            return False
+    return True
+
+
+def _masks(n, a, g):
+    return [m for m in itertools.product((0, 1), repeat=n) if _dwell_ok(m, a, g)]
+
+
+def _long_masks(n, a, g):
+    """Every admissible mask of n steps, built run by run (2ⁿ is too many to filter)."""
+    out = []
+
+    def rec(prefix, lead, run, gap):
+        if len(prefix) == n:
+            out.append(tuple(prefix))
+            return
+        rec([*prefix, 0], lead, 0, gap + 1)  # a safe step
+        if (run and run < a) or (not run and (lead or gap >= g)):
+            rec([*prefix, 1], False, run + 1, 0)
+
+    rec([], True, 0, 0)
+    return out
+
+
+def _rates(P, S, Aa):
+    """Exact one-step rates of V = δᵀPδ for the linear loops (generalised eigenvalues)."""
+    L = np.linalg.cholesky(P)
+    Li = np.linalg.inv(L)
+    f = [np.linalg.eigvalsh(Li @ M.T @ P @ M @ Li.T)[-1] for M in (S, Aa)]
+    return 1 - f[0], f[1] - 1
+
+
+def _psi_brute(P, S, Aa, drift, b, kappa, R, V0, Vbar, a_max, a, g, K):
+    """max Ψ_i over every admissible window (enumerated), each term written out."""
+    n = P.shape[0] // 2
+    C = spacing_rows(n)
+    Pinv = np.linalg.inv(P)
+    E = {0: S - np.kron(np.eye(n), drift), 1: Aa - np.kron(np.eye(n), drift)}
+    M = {0: S, 1: Aa}
+    bb = np.kron(np.ones(n), b)
+    best = np.zeros(n)
+    for length in range(K + 1):
+        level = V0 if length < K else Vbar
+        for w in _masks(length, a, g):
+            for i in range(n):
+                Phi = np.eye(2 * n)
+                for s in range(length):
+                    Phi = M[w[s]] @ Phi
+                val = math.sqrt(level * C[i] @ Phi @ Pinv @ Phi.T @ C[i])
+                for s in range(length):
+                    after = np.eye(2 * n)
+                    for r in range(s + 1, length):
+                        after = M[w[r]] @ after
+                    row = C[i] @ after
+                    val += kappa * R * np.linalg.norm(row @ E[w[s]])
+                    val += a_max * abs(row @ bb)
+                best[i] = max(best[i], val)
+    return best
+
+
+@pytest.mark.parametrize("a, g, K", [(1, 3, 4), (2, 3, 4), (2, 5, 3)])
+def test_window_bound_is_its_formula_over_every_enumerated_window(a, g, K):
+    S, Aa = _loops()
+    P = _lyapunov(S)
+    args = (P, S, Aa, A, B.ravel(), 0.07, 3.0, 2.0, 5.0, 0.4)
+    got = window_bounds(*args, a, K)
+    ref = _psi_brute(*args, a, g, K)
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+
+
+def test_no_attack_windows():
+    S, Aa = _loops()
+    P = _lyapunov(S)
+    args = (P, S, Aa, A, B.ravel(), 0.05, 2.0, 1.5, 4.0, 0.3)
+    np.testing.assert_allclose(window_bounds(*args, 0, 6), _psi_brute(*args, 0, 1, 6), rtol=1e-12)
+
+
+def test_window_bound_is_sound_and_exact_before_K():
+    """σ = 0, no leader: the exact worst |e_i(t)| over every admissible D(2, 10) schedule of
+    30 steps and the level set {V ≤ V(0)}: never above the window bound, and equal to it when
+    the first K steps hold the worst (K = g + 1 = 11)."""
+    a, g, K, V0 = 2, 10, 11, 1.0
+    S, Aa = _loops()
+    P = _lyapunov(S)
+    alpha, gamma = _rates(P, S, Aa)
+    cls = {"kind": "dwell", "max_attack": a, "min_gap": g}
+    sup, _ = growth_bounds(alpha, gamma, cls, T)
+    Vbar = V0 * sup
+    Pinv = np.linalg.inv(P)
+    C = spacing_rows(2)
+    masks = _long_masks(30, a, g)
+    assert set(_long_masks(12, a, g)) == set(_masks(12, a, g))  # the generator is complete
+    worst = np.zeros((31, 2))
+    for w in masks:
+        Phi = np.eye(4)
+        for t in range(31):
+            R = C @ Phi
+            worst[t] = np.maximum(worst[t], np.sqrt(V0 * np.einsum("ij,jk,ik->i", R, Pinv, R)))
+            if t < 30:
+                Phi = (Aa if w[t] else S) @ Phi
+    bound = window_bounds(P, S, Aa, A, B.ravel(), 0.0, 0.0, V0, Vbar, 0.0, a, K)
+    assert np.all(worst.max(axis=0) <= bound * (1 + 1e-12))
+    # the early windows dominate here, and then the bound is attained
+    np.testing.assert_allclose(bound, worst[:K].max(axis=0), rtol=1e-9)
+    # the level bound alone is √(sup G) looser than the attained worst here
+    level = np.sqrt(Vbar * np.diag(C @ Pinv @ C.T))
+    assert np.all(level > bound)
+
+
+def test_trigger_gain_and_window_choice():
+    # ‖e‖ ≤ √σ‖H‖(‖δ‖ + ‖e‖): κ = r/(1 − r), r = √σ‖H‖
+    r = math.sqrt(1e-4) * np.linalg.norm(H, 2)
+    assert trigger_gain(1e-4, H) == pytest.approx(r / (1 - r), rel=1e-12)
+    assert trigger_gain(1.0, H) == math.inf
+    assert choose_window({"kind": "dwell", "max_attack": 12, "min_gap": 88}, 6) == 31
+    assert choose_window({"kind": "dwell", "max_attack": 2, "min_gap": 3}, 6) == 4  # g + 1
+    assert choose_window(None, 2) == 32
+    assert choose_window({"kind": "budget"}, 6) == 0
