@@ -16,6 +16,7 @@ from .batch import (
     simulate_batch,
 )
 from .engine import paper_initial_state, random_initial_state, simulate
+from .fleet import Fleet
 from .leader import LeaderProfile
 from .result import SimulationResult, consensus_times, lyapunov_values
 from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, TopologySwitch, as_trigger
@@ -24,6 +25,7 @@ __all__ = [
     "BatchResult",
     "DynamicTrigger",
     "Envelope",
+    "Fleet",
     "LeaderProfile",
     "PeriodicTrigger",
     "SimulationResult",

@@ -35,8 +35,11 @@ def _initial_states(x0: np.ndarray, nx: int) -> np.ndarray:
     return out
 
 
-def run_general_batch(plan, design, masks, gain_attack, x0, env, rtol, *, gaps: bool):
-    """Every scenario through :func:`simulate_general`: ``(metrics dict, elapsed seconds)``."""
+def run_general_batch(
+    plan, design, masks, gain_attack, x0, env, rtol, *, gaps: bool, vehicles=None
+):
+    """Every scenario through :func:`simulate_general`: ``(metrics dict, elapsed seconds)``
+    (``vehicles``: per-vehicle models, passed on)."""
     from .general import simulate_general
 
     if plan.hold != "predictor" or plan.control != "every_step":
@@ -68,6 +71,7 @@ def run_general_batch(plan, design, masks, gain_attack, x0, env, rtol, *, gaps: 
             plan.topology, design, trigger=plan.trigger, attack=attack, steps=steps,
             initial_state=x0[b], spacing=plan.spacing, switch=plan.switches or None,
             leader=plan.leader, headway=plan.headway, feedforward=plan.feedforward,
+            vehicles=vehicles,
         )  # fmt: skip
         d = r.tracking_errors  # (steps+1, N, nx)
         counts[b] = r.triggers[1:].sum(axis=0)

@@ -33,8 +33,9 @@ from ..model import PlatoonModel
 from ..topology import Topology, _memory_budget
 from .triggers import TopologySwitch, as_trigger
 
-#: The feed-forward choices: the received acceleration added to ``u_i``.
-FEEDFORWARDS = ("none", "predecessor", "leader")
+#: The feed-forward choices: the received acceleration added to ``u_i`` (the predecessor's
+#: or the leader's command, or the predecessor's acceleration *state*: models with one).
+FEEDFORWARDS = ("none", "predecessor", "leader", "predecessor_acceleration")
 
 
 @dataclass(frozen=True)
@@ -245,6 +246,12 @@ def _plan(
             "added to the input every step, which a held input does not do; use "
             "control='every_step'"
         )
+    if feedforward == "predecessor_acceleration" and model.n_states < 3:
+        raise NotSupportedError(
+            "feedforward='predecessor_acceleration' feeds the predecessor's acceleration state "
+            f"forward: the model needs one (state 2), but {model!r} has {model.n_states} "
+            "states; use feedforward='predecessor' (its command)"
+        )
     leader_acc = None if profile is None else profile.acceleration(steps, model.sampling_time)
     delay_steps = check_int("delay_steps", delay_steps, low=0)
     if not isinstance(filtered, (bool, np.bool_)):
@@ -252,6 +259,8 @@ def _plan(
     filtered = bool(filtered)
     if filtered and headway <= 0.0:
         raise ValueError("filtered=True needs headway > 0 (the filter h u' = -u + K q + ff)")
+    if filtered and feedforward == "predecessor_acceleration":
+        raise NotSupportedError("filtered=True with feedforward='predecessor_acceleration'")
     if (delay_steps or filtered) and control == "held":
         raise NotSupportedError("delay_steps or filtered with control='held'")
     trig = as_trigger(trigger, topology.n)

@@ -346,6 +346,7 @@ def simulate_batch(
     headway: float = 0.0,
     feedforward: str = "none",
     gaps: bool = False,
+    vehicles=None,
 ) -> BatchResult:
     """Run many scenarios at once with the step function of :func:`simulate`.
 
@@ -375,6 +376,9 @@ def simulate_batch(
     gaps : bool, default False
         Record the smallest gap per scenario (:attr:`BatchResult.min_gap`); always recorded
         with a leader manoeuvre, a headway or a feed-forward.
+    vehicles : Fleet, optional
+        Per-vehicle models, leader first, as in :func:`~platoon_design.simulation.simulate`
+        (each scenario through the general engine); ``model`` is then not given.
 
     Returns
     -------
@@ -404,7 +408,14 @@ def simulate_batch(
     require_supported("simulate_batch", model=getattr(gains, "model", model))
     rng = _rng(rng)
     design = None  # another model than the Euler one: the general engine per scenario
-    if not getattr(getattr(gains, "model", model), "is_paper_model", True):
+    if vehicles is not None:  # per-vehicle models (issue 21.5): the general engine too
+        from .general import check_fleet
+
+        if model is not None:
+            raise ValueError("give either model or vehicles (the fleet fixes every model)")
+        K, model, design = _general_gain(gains, getattr(gains, "model", vehicles.leader))
+        check_fleet(vehicles, model, topology.n)
+    elif not getattr(getattr(gains, "model", model), "is_paper_model", True):
         K, model, design = _general_gain(gains, model)
     else:
         K, model = _gain(gains, model)
@@ -440,8 +451,9 @@ def simulate_batch(
         from ._batch_general import run_general_batch
 
         m, elapsed = run_general_batch(
-            plan, design, masks, gain_attack, x0, env, rtol, gaps=bool(gaps) or not plan.standard
-        )
+            plan, design, masks, gain_attack, x0, env, rtol,
+            gaps=bool(gaps) or not plan.standard, vehicles=vehicles,
+        )  # fmt: skip
         run = _GeneralRun(**m)
     else:
         run = _BatchLoop(plan, masks, x0, env, rtol, gaps=bool(gaps) or not plan.standard)

@@ -101,6 +101,7 @@ def simulate(
     feedforward: str = "none",
     delay_steps: int = 0,
     filtered: bool = False,
+    vehicles=None,
 ):
     """Simulate the platoon under a broadcast rule, an attack and topology switches.
 
@@ -146,10 +147,12 @@ def simulate(
         vehicle ``i − 1``, so its spacing error is ``p_{i−1} − p_i − d − h v_i`` and its
         measurement ``q̂_i`` uses the desired gap ``(i − j)(d + h v̂_i)`` to neighbour ``j``
         (module docstring of :mod:`.engine`). ``0``: constant distance (the paper's).
-    feedforward : {"none", "predecessor", "leader"}, default "none"
+    feedforward : {"none", "predecessor", "leader", "predecessor_acceleration"}, default "none"
         The received acceleration added to the input every step, as CACC does:
         ``u_i = K q̂_i + u_{i−1}`` (``u_0`` the leader's acceleration) or
-        ``u_i = K q̂_i + a_0``. Not with ``control="held"``.
+        ``u_i = K q̂_i + a_0``; ``"predecessor_acceleration"`` (models with an acceleration
+        state): ``u_i = K q̂_i + a_{i−1}``, the predecessor's acceleration state. Not with
+        ``control="held"``.
     delay_steps : int, default 0
         Communication delay (steps) of the feed-forward and of the leader's state received
         by pinned followers ``i ≥ 2`` (predicted over the delay with the model); see
@@ -157,6 +160,12 @@ def simulate(
     filtered : bool, default False
         Ploeg et al.'s CACC input filter ``h u̇ = −u + K q̂ + ff`` (needs ``headway > 0``);
         run by :func:`~platoon_design.simulation.general.simulate_general`.
+    vehicles : Fleet, optional
+        Per-vehicle models, leader first (:class:`~platoon_design.simulation.fleet.Fleet`:
+        each follower its own lag, mass, ...); run by
+        :func:`~platoon_design.simulation.general.simulate_general`. ``gains`` then only
+        fixes ``K`` (its model must have the fleet's states, inputs and sampling time), and
+        ``model`` is not given.
 
     Returns
     -------
@@ -216,7 +225,7 @@ def simulate(
     from .result import SimulationResult
 
     paper = getattr(getattr(gains, "model", model), "is_paper_model", True)
-    if not paper or delay_steps != 0 or (filtered is not False):
+    if not paper or delay_steps != 0 or (filtered is not False) or vehicles is not None:
         from .general import _from_simulate  # any other vehicle model (issue 14)
 
         return _from_simulate(
@@ -224,6 +233,7 @@ def simulate(
             initial_state=initial_state, spacing=spacing, switch=switch, hold=hold,
             control=control, rng=rng, model=model, leader=leader, headway=headway,
             feedforward=feedforward, delay_steps=delay_steps, filtered=filtered,
+            vehicles=vehicles,
         )  # fmt: skip
     rng = _rng(rng)
     K, model = _gain(gains, model)

@@ -23,7 +23,17 @@ validation (:mod:`._plan`: the plan, the attack, the switches, the memory check)
   ``K = [k_p, k_v, k_a]`` and ``K_g = [k_p, k_v', k_a]``. Models with more than one input are
   refused with an attack (which row is "the" ``k_v`` is then not defined);
 * default initial state: :func:`~platoon_design.simulation.paper_initial_state` ``(N)`` with the
-  further states (acceleration, ...) at 0; a two-column state is extended the same way.
+  further states (acceleration, ...) at 0; a two-column state is extended the same way;
+* per-vehicle models (``vehicles=``, a :class:`~.fleet.Fleet`): vehicle ``i`` obeys its own
+  ``(A_i, B_i)``, the leader its ``(A_0, B_0)``, so
+  ``δ_i⁺ = A_i δ_i + B_i u_i + (A_i − A_0) x_0 − B_0 w`` and, under the predictor hold (each
+  receiver predicts a broadcast with the sender's model), ``e_i⁺ = A_i e_i − B_i u_i``; the
+  matrices are stacked ``(N, n, n)``, ``(N, n, m)`` and applied by one batched product per
+  step;
+* ``feedforward="predecessor_acceleration"``: ``u_i = K q̂_i + a_{i−1}(t − d)`` with
+  ``a_{i−1}`` the predecessor's acceleration *state* (state 2; ``a_0`` the leader's), zero
+  before the start — the CACC of :mod:`platoon_design.safety.heterogeneous`, whose
+  feed-forward is the acceleration, not the command.
 
 Not supported here (typed :class:`~platoon_design.errors.NotSupportedError`): ``hold="zoh"``
 and ``control="held"``.
@@ -41,6 +51,7 @@ from ..errors import NotSupportedError
 from ..topology import Topology
 from ._drive import StepRun
 from ._plan import _attack_single, _plan, _rng, check_design_size, check_memory
+from .fleet import Fleet
 from .initial import paper_initial_state
 from .triggers import DynamicTrigger, PeriodicTrigger, StaticTrigger, _per_vehicle
 
@@ -121,6 +132,7 @@ def simulate_general(
     feedforward: str = "none",
     delay_steps: int = 0,
     filtered: bool = False,
+    vehicles: Fleet | None = None,
 ):
     """Simulate a platoon of general LTI vehicles under a broadcast rule, an attack and
     topology switches.
@@ -154,8 +166,10 @@ def simulate_general(
         Time headway ``h`` (s): the desired gap to neighbour ``j`` is ``(i − j)(d + h v̂_i)``
         and its derivatives (``(i − j) h â_i`` for the velocity, when the model has an
         acceleration state), as :mod:`platoon_design.safety` analyses it.
-    feedforward : {"none", "predecessor", "leader"}, default "none"
-        ``u_i = K q̂_i + u_{i−1}`` (``u_0 = w``) or ``u_i = K q̂_i + w`` (one input only).
+    feedforward : {"none", "predecessor", "leader", "predecessor_acceleration"}, default "none"
+        ``u_i = K q̂_i + u_{i−1}`` (``u_0 = w``), ``u_i = K q̂_i + w`` or
+        ``u_i = K q̂_i + a_{i−1}`` (the predecessor's acceleration state; models with one)
+        (one input only); delayed by ``delay_steps``.
     delay_steps : int, default 0
         Communication delay ``d`` (steps) of the feed-forward (``u_{i−1}(t − d)``,
         ``w(t − d)``) and of the leader's state received by pinned followers ``i ≥ 2``, which
@@ -165,12 +179,16 @@ def simulate_general(
         Ploeg et al.'s CACC form: the applied input is the state of ``h u̇ = −u + K q̂ + ff``
         (exact ZOH, ``u⁺ = a u + (1 − a)(K q̂ + ff)``, ``a = e^{−T/h}``, ``u(0) = 0``); needs
         ``headway > 0``.
+    vehicles : Fleet, optional
+        One model per vehicle, leader first (module docstring): a heterogeneous string. The
+        models must have the states, inputs and sampling time of ``gains``'s model (which
+        then only shapes ``K``). Default: every vehicle is ``gains.model``.
 
     Returns
     -------
     SimulationResult
         ``tracking_errors`` and ``states`` have ``n`` state columns; ``kv_attacked`` is the
-        attacked velocity gain.
+        attacked velocity gain; ``vehicles`` the fleet.
 
     Raises
     ------
@@ -191,8 +209,19 @@ def simulate_general(
     ...                      initial_state=x0)
     >>> r.tracking_errors.shape, bool(abs(r.tracking_errors[-1]).max() < 1e-3)
     ((301, 3, 3), True)
+
+    Every follower its own lag (a :class:`~.fleet.Fleet`), the leader braking:
+
+    >>> from platoon_design.simulation import LeaderProfile
+    >>> from platoon_design.simulation.fleet import Fleet
+    >>> fleet = Fleet.actuator_lag(0.2, tau=[0.5, 0.3, 0.7, 0.5])
+    >>> x0 = [[0, 20], [-20, 20], [-40, 20], [-60, 20]]
+    >>> r = simulate_general(t, design_gains(t, m), trigger=PeriodicTrigger(), steps=300,
+    ...                      initial_state=x0, vehicles=fleet, leader=LeaderProfile.braking())
+    >>> r.vehicles.n, round(r.min_gap, 2), bool(abs(r.tracking_errors[-1]).max() < 1e-9)
+    (3, 19.71, True)
     """
-    steps = _check_general(topology, gains, trigger, steps)
+    steps = _check_general(topology, gains, trigger, steps, vehicles)
     plan, sequence, Kg = _general_plan(
         topology, gains, trigger, attack, steps, spacing, switch, rng,
         leader=leader, headway=headway, feedforward=feedforward, delay_steps=delay_steps,
@@ -201,10 +230,10 @@ def simulate_general(
     x0 = general_initial_state(initial_state, plan.n, plan.model.n_states)
     offsets = plan.offsets(plan.model.n_states)
     delta0 = x0[1:] - x0[0] - offsets  # δ, (N, n)
-    stepper = _GeneralStepper(plan, delta0, Kg, x0[0])
+    stepper = _GeneralStepper(plan, delta0, Kg, x0[0], vehicles=vehicles)
     run = StepRun(plan, stepper, plan.attack_mask(sequence))
     delta = run.run(delta0)
-    return _general_result(plan, sequence, x0, offsets, delta, run, Kg)
+    return _general_result(plan, sequence, x0, offsets, delta, run, Kg, vehicles)
 
 
 @dataclass(frozen=True)
@@ -216,7 +245,27 @@ class _FixedGain:
     model: object
 
 
-def _check_general(topology, gains, trigger, steps) -> int:
+def check_fleet(vehicles, model, n: int) -> Fleet | None:
+    """``vehicles`` checked against the gains' ``model`` and the platoon size ``n``."""
+    if vehicles is None:
+        return None
+    check_type("vehicles", vehicles, Fleet)
+    if vehicles.n != n:
+        raise ValueError(
+            f"vehicles has {vehicles.n} followers (models for {vehicles.n + 1} vehicles, "
+            f"leader first) but the topology has {n}"
+        )
+    m0 = vehicles.leader
+    if m0.sampling_time != model.sampling_time or m0.B.shape != model.B.shape:
+        raise ValueError(
+            f"vehicles: the models have sampling_time={m0.sampling_time:g}, {m0.n_states} "
+            f"states and {m0.n_inputs} inputs, but the gains are for sampling_time="
+            f"{model.sampling_time:g}, {model.n_states} states and {model.n_inputs} inputs"
+        )
+    return vehicles
+
+
+def _check_general(topology, gains, trigger, steps, vehicles=None) -> int:
     """The checks of :func:`simulate_general` before the plan; returns ``steps``."""
     from ..gains.synthesis import GainDesign
 
@@ -229,6 +278,7 @@ def _check_general(topology, gains, trigger, steps) -> int:
         raise TypeError(f"topology must be a Topology, got {type(topology).__name__}")
     check_design_size(gains, topology)
     model = gains.model
+    check_fleet(vehicles, model, topology.n)
     if not model.offsets_invariant:
         raise NotSupportedError(
             "simulation in error coordinates needs A e_1 = e_1 (the position integrates, "
@@ -276,11 +326,18 @@ def _general_plan(topology, gains, trigger, attack, steps, spacing, switch, rng,
 class _GeneralStepper:
     """The step of :func:`simulate` for any ``(A, B)``: ``δ`` and ``e = δ̂ − δ`` as ``(N, n)``
     arrays, the predictor hold and ``u_i = K_i q̂_i`` every step (the module docstring). It has
-    the step protocol of :class:`~._drive.StepRun` (one scenario, masks ``(N, 1)``)."""
+    the step protocol of :class:`~._drive.StepRun` (one scenario, masks ``(N, 1)``).
+    With ``vehicles`` (a :class:`~.fleet.Fleet`) each follower has its own ``(A_i, B_i)``
+    (stacked ``(N, n, n)``, ``(N, n, m)``) and the leader the fleet's ``(A_0, B_0)``."""
 
-    def __init__(self, plan, delta0: np.ndarray, Kg: np.ndarray, x_lead=None):
+    def __init__(self, plan, delta0: np.ndarray, Kg: np.ndarray, x_lead=None, *, vehicles=None):
         n, trig = plan.n, plan.trigger
         self.A, self.B, self.K, self.Kg = plan.model.A, plan.model.B, plan.K, Kg
+        self.fleet = vehicles is not None
+        if self.fleet:  # per-vehicle models: the leader's (A_0, B_0), the followers' stacked
+            self.A, self.B = vehicles.leader.A, vehicles.leader.B
+            self.Af, self.Bf = vehicles.follower_matrices()
+            self.dA = self.Af - self.A[None]  # (A_i − A_0): how the leader's state enters δ_i
         self.D, self.E = delta0, np.zeros_like(delta0)
         # leader manoeuvre, time headway, feed-forward (issue 21); off: the operations of
         # the constant-speed, constant-distance loop, unchanged
@@ -312,6 +369,9 @@ class _GeneralStepper:
         self._no = np.zeros((n, 1), dtype=bool)
         self.U = np.zeros((n, self.B.shape[1]))
         self.lag = np.zeros(1, dtype=np.int64)  # Δ* (every_step control only: 0)
+        self.acc_ff = self.ff == "predecessor_acceleration"
+        if self.acc_ff:  # a_{i−1}(t−1..t−d), row k−1 holds t−k; zero before the start
+            self._a_hist = np.zeros((max(self.dly, 1), n))
 
     @property
     def mu(self) -> np.ndarray:
@@ -330,13 +390,24 @@ class _GeneralStepper:
         att = self._no if attacked is None else attacked
         U = -np.where(att, HX @ self.Kg.T, HX @ self.K.T)  # u_i = K_i q̂_i, q̂ = −HX
         w = 0.0 if self.acc is None else float(self.acc[t])
-        if self.dly or self.filtered:
+        if self.acc_ff:
+            U = U + self._acceleration_feedforward(w)[:, None]
+        elif self.dly or self.filtered:
             U = self._delayed_input(U[:, 0], w)[:, None]
         elif self.ff != "none":  # the received acceleration: u_i += u_{i−1} (u_0 = w) or w
             if self.ff == "predecessor":
                 U = np.cumsum(U, axis=0)
             U = U + w
         self.U = U  # the applied inputs (N, m), read by StepRun.u
+        if self.fleet:  # δ_i⁺ = A_i δ_i + B_i u_i + (A_i − A_0) x_0 − B_0 w, e⁺ = A_i e − B_i u
+            BU = np.einsum("nij,nj->ni", self.Bf, U)
+            lead = np.einsum("nij,j->ni", self.dA, self.x_lead)
+            self.D = np.einsum("nij,nj->ni", self.Af, self.D) + BU + lead
+            self.E = np.einsum("nij,nj->ni", self.Af, self.E) - BU
+            Bw = self.B[:, 0] * w
+            self.D -= Bw
+            self.x_lead = self.A @ self.x_lead + Bw
+            return S[:, None], att
         BU = U @ self.B.T
         self.D = self.D @ self.A.T + BU
         self.E = self.E @ self.A.T - BU
@@ -355,6 +426,23 @@ class _GeneralStepper:
         self.D = np.array(delta, dtype=float)
         if x_lead is not None:
             self.x_lead = np.array(x_lead, dtype=float)
+
+    def _acceleration_feedforward(self, w: float) -> np.ndarray:
+        """``a_{i−1}(t − d)`` ``(N,)``: the predecessors' acceleration states (state 2 of
+        ``x_{i−1} = δ_{i−1} + x_0 + d_{i−1}``, the offsets 0 there; ``a_0`` the leader's),
+        delayed by ``d`` steps (zero before the start); updates the histories (also the
+        leader's input, for the delayed pinned term of :meth:`_hx`)."""
+        a0 = self.x_lead[2]
+        now = np.concatenate([[a0], self.D[:-1, 2] + a0])  # a_{i−1}(t), i = 1..N
+        d = self.dly
+        if d == 0:
+            return now
+        out = self._a_hist[d - 1].copy()
+        self._a_hist = np.roll(self._a_hist, 1, axis=0)
+        self._a_hist[0] = now
+        self._w_hist = np.roll(self._w_hist, 1)
+        self._w_hist[0] = w
+        return out
 
     def _delayed_input(self, base: np.ndarray, w: float) -> np.ndarray:
         """The applied inputs ``(N,)`` with the delayed feed-forward and the filter, from
@@ -437,12 +525,14 @@ class _GeneralStepper:
         return S, HX, nq, ne
 
 
-def _general_result(plan, sequence, x0, offsets, delta, run, Kg):
-    """The :class:`SimulationResult` of :func:`simulate_general`: the leader by ``A``, the
-    followers ``x_i = δ_i + x_0 + d_i``."""
+def _general_result(plan, sequence, x0, offsets, delta, run, Kg, vehicles=None):
+    """The :class:`SimulationResult` of :func:`simulate_general`: the leader by ``A`` (the
+    fleet's ``A_0``), the followers ``x_i = δ_i + x_0 + d_i``."""
     from .result import SimulationResult
 
     steps, nx, A, B = plan.steps, plan.model.n_states, plan.model.A, plan.model.B
+    if vehicles is not None:
+        A, B = vehicles.leader.A, vehicles.leader.B
     x_lead = np.empty((steps + 1, nx))
     x_lead[0] = x0[0]
     if plan.leader_acc is None:
@@ -462,6 +552,7 @@ def _general_result(plan, sequence, x0, offsets, delta, run, Kg):
         triggers=run.triggers,
         mu=run.mu,
         affected=run.affected,
+        vehicles=vehicles,
         **fields,
     )
 
@@ -485,14 +576,23 @@ def _from_simulate(
     feedforward="none",
     delay_steps=0,
     filtered=False,
+    vehicles=None,
 ):
     """:func:`~platoon_design.simulation.simulate` for a model other than the paper's (or for
-    a delay or Ploeg's filter, which only this module runs): the
+    a delay, Ploeg's filter or per-vehicle models, which only this module runs): the
     options this module supports go to :func:`simulate_general`, the others raise."""
     from ..gains.synthesis import GainDesign
     from ..model import PlatoonModel
     from ._plan import _gain
 
+    if vehicles is not None:
+        check_type("vehicles", vehicles, Fleet)
+        if model is not None:
+            raise ValueError(
+                "give either model or vehicles: with vehicles, every vehicle's model is the fleet's"
+            )
+        if not isinstance(gains, GainDesign):
+            model = vehicles.leader  # a plain gain: shaped by the fleet's models
     if not isinstance(gains, GainDesign):
         if model is None or model.is_paper_model:
             gains = _FixedGain(*_gain(gains, model))
@@ -505,7 +605,7 @@ def _from_simulate(
                     f"gains must have shape {shape} for the model {model!r}, got {K.shape}"
                 )
             gains = _FixedGain(K.reshape(shape), model)
-    if model is not None and model != gains.model:
+    if vehicles is None and model is not None and model != gains.model:
         raise ValueError(
             f"model {model} differs from the model the gains were designed for ({gains.model})"
         )
@@ -527,4 +627,5 @@ def _from_simulate(
         feedforward=feedforward,
         delay_steps=delay_steps,
         filtered=filtered,
+        vehicles=vehicles,
     )

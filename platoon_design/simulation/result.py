@@ -30,6 +30,7 @@ from .. import _frames, _serial
 from .._checks import as_array, check_choice, check_real
 from ..attacks import AttackSequence, GainAttack
 from ..topology import Topology
+from .fleet import Fleet
 from .leader import LeaderProfile
 from .triggers import TopologySwitch, trigger_from_dict
 
@@ -142,6 +143,8 @@ class SimulationResult:
         Communication delay (steps) of the feed-forward and the leader's state.
     filtered : bool
         Ploeg's CACC input filter.
+    vehicles : Fleet or None
+        The per-vehicle models of a heterogeneous run (``None``: every vehicle the same).
     """
 
     states: np.ndarray = field(repr=False)
@@ -170,6 +173,7 @@ class SimulationResult:
     feedforward: str = "none"
     delay_steps: int = 0
     filtered: bool = False
+    vehicles: Fleet | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         for name in (
@@ -476,6 +480,7 @@ _NEW_DEFAULTS = {
     "feedforward": "none",
     "delay_steps": 0,
     "filtered": False,
+    "vehicles": None,
 }
 
 #: The fields :meth:`SimulationResult.to_dict` writes (also for subclasses).

@@ -12,6 +12,7 @@ Needs the optional extra: ``pip install 'platoon_design[sumo]'`` (``eclipse-sumo
 """
 
 from ._errors import SumoBusyError, SumoError, SumoNotInstalledError
+from ._plants import engine_model
 from .result import SumoResult
 from .run import run_reference, simulate_sumo
 from .scenario import Scenario, write_scenario
@@ -22,6 +23,7 @@ __all__ = [
     "SumoError",
     "SumoNotInstalledError",
     "SumoResult",
+    "engine_model",
     "run_reference",
     "simulate_sumo",
     "write_scenario",

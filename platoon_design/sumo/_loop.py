@@ -15,6 +15,7 @@ from ..gains.synthesis import GainDesign
 from ..model import PlatoonModel
 from ..simulation._drive import StepRun
 from ..simulation._plan import _attack_single, _gain, _plan, _rng, check_memory, simulate_bytes
+from ..simulation.fleet import Fleet
 from ..simulation.initial import _initial
 from ..topology import Topology
 from ._errors import SumoError
@@ -55,8 +56,11 @@ def _prepare(
     feedforward="none",
     delay_steps=0,
     filtered=False,
+    vehicles=None,
 ):
-    """Validate like :func:`simulate`; returns ``(plan, x0, sequence)``."""
+    """Validate like :func:`simulate`; returns ``(plan, x0, sequence)``. With ``vehicles`` and
+    a gain for the actuator-lag model (three entries), the plan's model is the leader's
+    :func:`~._plants.engine_model` (the controller reads ``[p, v, a]``)."""
     gains = getattr(design, "gain_design", design)
     if isinstance(gains, GainDesign):
         topology = gains.topology if topology is None else topology
@@ -73,13 +77,38 @@ def _prepare(
     check_type("model", m, PlatoonModel)
     T = m.sampling_time
     A = np.asarray(m.A, dtype=float)
-    if A.shape != (2, 2) or not np.allclose(A, [[1.0, T], [0.0, 1.0]], rtol=0, atol=1e-12):
+    three = vehicles is not None and (
+        m.n_states == 3 if isinstance(gains, GainDesign) else np.size(gains) == 3
+    )
+    if three:  # a controller of the lag model: it reads SUMO's [p, v, a]
+        engines = engine_fleet(vehicles, vehicles.sampling_time)
+        if isinstance(gains, GainDesign) and m.sampling_time != engines.sampling_time:
+            raise ValueError(
+                f"vehicles have sampling_time={engines.sampling_time:g} but the design "
+                f"{m.sampling_time:g}"
+            )
+        if model is not None:
+            raise ValueError("give either model or vehicles (the fleet fixes the models)")
+        K, model = np.asarray(getattr(gains, "K", gains), dtype=float).reshape(1, 3), engines.leader
+    elif A.shape != (2, 2) or not np.allclose(A, [[1.0, T], [0.0, 1.0]], rtol=0, atol=1e-12):
         raise NotSupportedError(
             "simulate_sumo drives SUMO vehicles, which are double integrators: the design's "
             f"model must be one (kind 'euler' or 'zoh'), got {m!r}; an engine lag is "
-            "model_lag= (fidelity (b))"
+            "model_lag= (fidelity (b)), per-vehicle lags and a controller of the lag model "
+            "are vehicles= (a Fleet)"
         )
-    K, model = _gain(gains, model)
+    else:
+        K, model = _gain(gains, model)
+    if vehicles is not None:
+        if vehicles.n != topology.n:
+            raise ValueError(
+                f"vehicles has {vehicles.n} followers but the topology has {topology.n}"
+            )
+        if vehicles.sampling_time != model.sampling_time:
+            raise ValueError(
+                f"vehicles have sampling_time={vehicles.sampling_time:g} but the design "
+                f"{model.sampling_time:g} (SUMO's step)"
+            )
     check_memory(
         f"steps={steps} (N={topology.n})",
         run_bytes(topology.n, steps),
@@ -100,21 +129,42 @@ def _prepare(
     return plan, x0, sequence
 
 
-def _closed_loop(plan, x0: np.ndarray, sequence, plant, *, deadline: float | None = None):
+def engine_fleet(vehicles: Fleet, T: float) -> Fleet:
+    """The fleet as SUMO drives it: each vehicle the :func:`~._plants.engine_model` of its lag
+    (``tauEngine``: ``τ_i`` of a ``"lag"`` model, ``0`` for a double integrator), the SUMO
+    parameters kept. Other models are a :class:`NotSupportedError` (SUMO's vehicles are
+    these)."""
+    from ._plants import engine_model
+    from ._vtypes import fleet_lags
+
+    return Fleet(
+        tuple(engine_model(T, t) for t in fleet_lags(vehicles)),
+        length=vehicles.length, max_accel=vehicles.max_accel, max_decel=vehicles.max_decel,
+    )  # fmt: skip
+
+
+def _closed_loop(
+    plan, x0: np.ndarray, sequence, plant, *, deadline: float | None = None, vehicles=None
+):
     """Drive ``plant`` with the toolbox's step function (:class:`StepRun`); returns the arrays
     and the fields of a result. Past ``deadline`` (a :func:`time.perf_counter` value) the run
-    stops with a :class:`~platoon_design.sumo.SumoError` (``cause="time limit"``)."""
+    stops with a :class:`~platoon_design.sumo.SumoError` (``cause="time limit"``).
+    ``vehicles``: the fleet the controller predicts with (its models of SUMO's vehicles)
+    when the plan's model has three states ``[p, v, a]``."""
     n, steps = plan.n, plan.steps
-    offsets = plan.offsets()
-    X = np.empty((steps + 1, n + 1, 2))
+    nx = plan.model.n_states
+    offsets = plan.offsets(nx)
+    X = np.empty((steps + 1, n + 1, nx))
     X[0] = plant.start()
     delta0 = X[0, 1:] - X[0, 0] - offsets
-    general = plan.delayed_or_filtered  # a delay or Ploeg's filter: the general model's step
+    # a delay, Ploeg's filter or the lag model's controller: the general model's step
+    general = plan.delayed_or_filtered or nx != 2
     if general:
         from ..simulation.general import _attacked_gain, _GeneralStepper
 
         Kg = plan.K if plan.gain_attack is None else _attacked_gain(plan.K, plan.gain_attack)
-        stepper = _GeneralStepper(plan, delta0.copy(), Kg, X[0, 0])
+        fleet = vehicles if nx != 2 else None
+        stepper = _GeneralStepper(plan, delta0.copy(), Kg, X[0, 0], vehicles=fleet)
         run = StepRun(plan, stepper, plan.attack_mask(sequence))
     else:
         run = StepRun.double_integrator(plan, delta0, X[0, 0, 1], plan.attack_mask(sequence))
@@ -175,7 +225,9 @@ def _build_result(
     already hold ``sequence``) and the plant's gaps, accelerations and collisions."""
     T = plan.model.sampling_time
     X = arrays["states"]
-    gaps = X[:, :-1, 0] - X[:, 1:, 0] - vehicle_length
+    fleet = arrays.get("vehicles")
+    lengths = vehicle_length if fleet is None or fleet.length is None else fleet.length[:-1]
+    gaps = X[:, :-1, 0] - X[:, 1:, 0] - lengths  # the rear of the vehicle ahead
     acc = np.diff(X[:, 1:, 1], axis=0) / T
     return SumoResult(
         **arrays,

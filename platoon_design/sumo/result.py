@@ -70,7 +70,8 @@ class SumoResult(SimulationResult):
         ``"zoh"``: zero actuator lag, ballistic update (the exact ZOH double integrator);
         ``"lag"``: the ``CC`` model's first-order engine lag and acceleration limits.
     model_lag : float
-        Engine time constant ``τ`` (s); ``0`` for ``"zoh"``.
+        Engine time constant ``τ`` (s); ``0`` for ``"zoh"``; when each vehicle has its own
+        (``vehicles``: its models' lags, lengths and limits as run), the largest.
     max_accel, max_decel : float or None
         Acceleration limits of the engine model (``None`` for ``"zoh"``).
     emergency_decel : float
@@ -140,10 +141,18 @@ class SumoResult(SimulationResult):
             return np.zeros(U.shape, dtype=bool)
         T = float(self.sampling_time)
         v = np.asarray(self.states, dtype=float)[: U.shape[0], 1:, 1]
-        if self.fidelity == "lag":
+        fleet = self.vehicles
+        if self.fidelity == "lag" and fleet is not None:  # per-vehicle lags and limits
+            from ._vtypes import fleet_lags
+
+            hi = math.inf if fleet.max_accel is None else fleet.max_accel[1:]
+            lo = -math.inf if fleet.max_decel is None else -fleet.max_decel[1:]
+            alpha = T / (fleet_lags(fleet)[1:] + T)
+        if self.fidelity == "lag" and fleet is None:
             hi = math.inf if self.max_accel is None else float(self.max_accel)
             lo = -math.inf if self.max_decel is None else -float(self.max_decel)
             alpha = T / (float(self.model_lag) + T)
+        if self.fidelity == "lag":
             prev = np.vstack([np.zeros((1, U.shape[1])), acc[:-1]])
             a_hat = np.clip(alpha * np.minimum(U, hi) + (1.0 - alpha) * prev, lo, hi)
         else:

@@ -26,6 +26,16 @@ SUMO matches this recurrence to rounding, ``tests/sumo``). ``α = T/(τ+T)`` is 
 backward-Euler discretisation of ``τ ȧ + a = u``. The toolbox's model has neither the lag nor
 the limits: this is the robustness check, and it can fail.
 
+Per-vehicle parameters (``vehicles=``, a :class:`~platoon_design.simulation.Fleet`): each
+vehicle gets its own ``vType`` — ``length``, ``accel``, ``decel`` and ``tauEngine`` (the lag
+``τ_i`` of a ``"lag"`` model, ``0`` for a double integrator) — with fidelity (b)'s engine
+for every vehicle (``α_i = T/(τ_i + T)``; the lengths, accels and decels SUMO reports are
+read back and checked at the start). A double-integrator design keeps its controller; a
+design for the actuator-lag model (``K = [k_p, k_v, k_a]``) reads each vehicle's applied
+acceleration from SUMO as its third state and predicts with the model SUMO's vehicles obey
+(:func:`~platoon_design.sumo.engine_model` of each ``τ_i``), so the run equals
+:func:`~platoon_design.simulation.simulate` with the fleet of those models to rounding.
+
 In both levels SUMO vehicles never reverse (speed ``≥ 0``); :attr:`SumoResult.standstill`
 flags where a speed reached ``0``, and :attr:`SumoResult.speed_clamped` where SUMO's floor
 changed a step (a commanded negative speed: there the run is no longer a double integrator).
@@ -191,6 +201,33 @@ def _check_options(
     return model_lag, max_accel, max_decel, vehicle_length, emergency_decel
 
 
+def _fleet_options(vehicles, plan, *, model_lag, max_accel, max_decel, vehicle_length):
+    """The per-vehicle SUMO parameters of ``vehicles`` (the scalars fill what the fleet leaves
+    ``None``): ``(taus, lengths, accels, decels, fleet as run)``, arrays ``(N+1,)`` (``None``
+    accel/decel: no limit)."""
+    from ..simulation.fleet import Fleet
+    from ._vtypes import fleet_lags
+
+    if model_lag is not None:
+        raise ValueError(
+            "model_lag with vehicles: each vehicle's lag is its model's (vehicles.models[i].tau)"
+        )
+    n1 = plan.n + 1
+    taus = fleet_lags(vehicles)
+
+    def fill(own, scalar, name, *, low_open=True):
+        if own is not None:
+            return np.asarray(own, dtype=float)
+        scalar = check_real(name, scalar, low=0.0, low_open=low_open, allow_none=True)
+        return None if scalar is None else np.full(n1, scalar)
+
+    lengths = fill(vehicles.length, vehicle_length, "vehicle_length")
+    acc = fill(vehicles.max_accel, max_accel, "max_accel")
+    dec = fill(vehicles.max_decel, max_decel, "max_decel")
+    run = Fleet(vehicles.models, length=lengths, max_accel=acc, max_decel=dec)
+    return taus, lengths, acc, dec, run
+
+
 def _run_in_sumo(
     libsumo,
     plan,
@@ -205,11 +242,14 @@ def _run_in_sumo(
     output_dir,
     fcd,
     deadline=None,
+    controller=None,
 ):
     """Hold the lock, write the scenario, run the closed loop in SUMO and close it;
-    returns ``(arrays, plant)``."""
+    returns ``(arrays, plant)``. Per-vehicle parameters are arrays ``(N+1,)``;
+    ``controller``: the fleet a three-state controller predicts with."""
     T = plan.model.sampling_time
     lag = model_lag is not None
+    per_vehicle = np.ndim(vehicle_length) > 0 or np.ndim(model_lag) > 0
     if not _LOCK.acquire(blocking=False):
         raise SumoBusyError(
             "a SUMO simulation is already running in this process (libsumo allows one at a "
@@ -237,11 +277,24 @@ def _run_in_sumo(
                 emergency_decel=_NO_LIMIT,
                 fcd=fcd,
             )
-            plant = _SumoPlant(libsumo, scenario, lag=lag, log=folder / "sumo.log")
+            expect = None
+            if per_vehicle:  # read back from SUMO at the start: each vehicle got its type
+                n1 = plan.n + 1
+                expect = {
+                    "length": np.broadcast_to(vehicle_length, (n1,)),
+                    "accel": np.broadcast_to(_NO_LIMIT if max_accel is None else max_accel, (n1,)),
+                    "decel": np.broadcast_to(_NO_LIMIT if max_decel is None else max_decel, (n1,)),
+                }
+            plant = _SumoPlant(
+                libsumo, scenario, lag=lag, log=folder / "sumo.log",
+                accel_state=plan.model.n_states == 3, expect=expect,
+            )  # fmt: skip
             plant.T = T
             plant.stop_at_collision = stop_at_collision
             try:
-                arrays = _closed_loop(plan, x0, sequence, plant, deadline=deadline)
+                arrays = _closed_loop(
+                    plan, x0, sequence, plant, deadline=deadline, vehicles=controller
+                )
             finally:
                 if libsumo.simulation.isLoaded():
                     libsumo.close()
@@ -279,6 +332,7 @@ def simulate_sumo(
     feedforward: str = "none",
     delay_steps: int = 0,
     filtered: bool = False,
+    vehicles=None,
 ) -> SumoResult:
     """Run a design in SUMO (``libsumo``, headless) and return what SUMO's vehicles did.
 
@@ -302,7 +356,9 @@ def simulate_sumo(
     ----------
     design : GainDesign, TriggeringDesign or array_like [kp, kv]
         The gain (and its model, ``T`` = SUMO's step length) and, by default, the topology;
-        a plain gain needs ``topology`` (and ``model`` when ``T ≠ 0.2``).
+        a plain gain needs ``topology`` (and ``model`` when ``T ≠ 0.2``). With ``vehicles``
+        also a gain ``[k_p, k_v, k_a]`` of the actuator-lag model (a design for it or a plain
+        array; ``T`` is then the fleet's).
     trigger : StaticTrigger, DynamicTrigger, PeriodicTrigger or a triggering design
         The broadcast rule, as for :func:`~platoon_design.simulation.simulate`.
     attack : AttackSequence, AttackBudget or (sequence or budget, GainAttack), optional
@@ -356,6 +412,13 @@ def simulate_sumo(
         Time headway, feed-forward, communication delay and Ploeg's input filter of the
         controller, as for :func:`~platoon_design.simulation.simulate` (the headway term and
         the zoh hold use SUMO's leader state; a delay or the filter needs the predictor hold).
+    vehicles : Fleet, optional
+        Per-vehicle models and SUMO parameters, leader first
+        (:class:`~platoon_design.simulation.Fleet`): each vehicle its own ``vType`` with its
+        lag (``tauEngine``), ``length``, ``accel`` and ``decel`` (the fleet's, or the scalar
+        ``vehicle_length``, ``max_accel``, ``max_decel`` where it gives none); fidelity (b)
+        for every vehicle (``model_lag`` is not given). Module docstring of
+        :mod:`platoon_design.sumo.run`.
 
     Returns
     -------
@@ -396,16 +459,22 @@ def simulate_sumo(
     plan, x0, sequence = _prepare(
         design, topology, model, trigger, attack, switch, steps, initial_state, spacing, hold,
         control, rng, leader=leader, headway=headway, feedforward=feedforward,
-        delay_steps=delay_steps, filtered=filtered,
+        delay_steps=delay_steps, filtered=filtered, vehicles=vehicles,
     )  # fmt: skip
     T = plan.model.sampling_time
+    fleet = None
+    if vehicles is not None:
+        taus, lengths, acc, dec, fleet = _fleet_options(
+            vehicles, plan, model_lag=model_lag, max_accel=max_accel, max_decel=max_decel,
+            vehicle_length=vehicle_length,
+        )  # fmt: skip
     model_lag, max_accel, max_decel, vehicle_length, emergency_decel = _check_options(
         T,
         x0,
-        model_lag=model_lag,
+        model_lag=model_lag if fleet is None else 0.0,
         max_accel=max_accel,
         max_decel=max_decel,
-        vehicle_length=vehicle_length,
+        vehicle_length=vehicle_length if fleet is None else float(lengths.max()),
         emergency_decel=emergency_decel,
         stop_at_collision=stop_at_collision,
         output_dir=output_dir,
@@ -416,20 +485,29 @@ def simulate_sumo(
     _check_output_dir(output_dir)
     lag = model_lag is not None
     started = time.perf_counter()
+    controller = None
+    if fleet is not None:
+        from ._loop import engine_fleet
+
+        controller = engine_fleet(fleet, T) if plan.model.n_states == 3 else None
     arrays, plant = _run_in_sumo(
         _import_libsumo(),
         plan,
         x0,
         sequence,
-        model_lag=model_lag,
-        max_accel=max_accel,
-        max_decel=max_decel,
-        vehicle_length=vehicle_length,
+        model_lag=model_lag if fleet is None else taus,
+        max_accel=max_accel if fleet is None else acc,
+        max_decel=max_decel if fleet is None else dec,
+        vehicle_length=vehicle_length if fleet is None else lengths,
         stop_at_collision=stop_at_collision,
         output_dir=output_dir,
         fcd=fcd,
         deadline=None if time_limit is None else started + time_limit,
+        controller=controller,
     )
+    if fleet is not None:  # the lags and limits are per vehicle: the result's fleet has them
+        arrays["vehicles"] = fleet
+        vehicle_length, model_lag = float(np.asarray(vehicle_length).max()), float(taus.max())
     return _build_result(
         plan,
         sequence,

@@ -21,12 +21,12 @@ import re
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from . import _netcache
 from ._errors import SumoError, sumo_home
+from ._vtypes import vtypes_xml
 
 __all__ = ["Scenario", "write_scenario"]
 
@@ -152,12 +152,13 @@ def write_scenario(
         Horizon in steps (the road is long enough for it).
     sampling_time : float
         ``T`` (s), the SUMO step length.
-    vehicle_length : float
+    vehicle_length : float or ndarray, shape (N+1,)
         Length of every vehicle (m).
-    model_lag : float
+    model_lag : float or ndarray, shape (N+1,)
         The ``CC`` model's engine time constant ``tauEngine`` (s).
-    max_accel, max_decel, emergency_decel : float
-        The vehicle type's ``accel``, ``decel`` and ``emergencyDecel`` (m/s²).
+    max_accel, max_decel, emergency_decel : float or ndarray, shape (N+1,)
+        The vehicle type's ``accel``, ``decel`` and ``emergencyDecel`` (m/s²). Any
+        parameter given per vehicle (leader first) gives each vehicle its own ``vType``.
     fcd : bool
         Make the config write a floating-car-data trace ``platoon.fcd.xml``.
 
@@ -168,21 +169,18 @@ def write_scenario(
     folder = Path(folder)
     x0 = np.asarray(x0, dtype=float)
     n1 = x0.shape[0]
-    offset = float(-x0[:, 0].min() + vehicle_length + 10.0)
+    offset = float(-x0[:, 0].min() + np.max(vehicle_length) + 10.0)
     reach = steps * sampling_time * (float(np.abs(x0[:, 1]).max()) + 50.0)
     length = road_length(offset + x0[:, 0].max() + reach + 1000.0)
     vmax = 1000.0
     net = _run_netconvert(folder, length, vmax)
     ids = tuple(f"v{i}" for i in range(n1))
-    vtype = (
-        f'  <vType id="platoon" carFollowModel="CC" lanesCount="1" length={quoteattr(repr(float(vehicle_length)))} '
-        f'minGap="0" maxSpeed="{vmax!r}" accel={quoteattr(repr(float(max_accel)))} '
-        f"decel={quoteattr(repr(float(max_decel)))} "
-        f"emergencyDecel={quoteattr(repr(float(emergency_decel)))} "
-        f'tauEngine={quoteattr(repr(float(model_lag)))} speedFactor="1" speedDev="0"/>\n'
-    )
+    vtype, types = vtypes_xml(
+        n1, vehicle_length=vehicle_length, model_lag=model_lag, max_accel=max_accel,
+        max_decel=max_decel, emergency_decel=emergency_decel, vmax=vmax,
+    )  # fmt: skip
     vehicles = "".join(
-        f'  <vehicle id="{vid}" type="platoon" route="r" depart="0" '
+        f'  <vehicle id="{vid}" type="{types[i]}" route="r" depart="0" '
         f'departPos="{float(x0[i, 0] + offset)!r}" departSpeed="{float(x0[i, 1])!r}" '
         'departLane="0" insertionChecks="none"/>\n'
         for i, vid in enumerate(ids)
