@@ -261,3 +261,28 @@ def test_batch_runs_each_scenario_with_the_fleet(taus):
     assert np.abs(homogeneous.tracking_errors[-1]).max() != res.final_error[0]
     with pytest.raises(ValueError, match="either model or vehicles"):
         simulate_batch(topo, K, initial_state=x0s, vehicles=fleet, model=fleet.leader, **kw)
+
+
+def test_simulated_links_stay_under_the_heterogeneous_link_peaks():
+    """Time domain against frequency domain: from the equilibrium (zero initial conditions of
+    the error system) a causal link ``a_{i−1} → a_i`` cannot amplify the ℓ2 norm of the
+    truncated signal by more than its peak ``sup|Γ(τ_{i−1}, τ_i)|`` of
+    :mod:`platoon_design.safety.heterogeneous` — on a string of 20 drawn lags."""
+    from platoon_design.safety.heterogeneous import pair_link_peaks
+
+    n, h, d = 20, 0.6, 1
+    K = np.array([13.45, 1.788, 0.8489])  # a PF CACC gain of the lag model (peaks below)
+    lags = np.random.default_rng(11).uniform(0.1, 0.6, n + 1)
+    x0 = np.zeros((n + 1, 3))
+    x0[:, 1] = 20.0
+    x0[:, 0] = -(20.0 + h * 20.0) * np.arange(n + 1)
+    r = simulate(
+        Topology.predecessor_following(n), K, trigger=PeriodicTrigger(), steps=600,
+        vehicles=Fleet.actuator_lag(T, tau=lags), initial_state=x0, headway=h,
+        leader=LeaderProfile.braking(), feedforward="predecessor_acceleration", delay_steps=d,
+    )  # fmt: skip
+    norms = np.sqrt(np.sum(r.states[:, :, 2] ** 2, axis=0))  # ‖a_i‖₂, leader first
+    ratio = norms[1:] / norms[:-1]
+    peaks = pair_link_peaks(K, h, d, lags[:-1], lags[1:], T, n_freq=1024)
+    assert np.all(ratio <= peaks * (1 + 1e-9)) and peaks.max() <= 1 + 1e-3
+    assert ratio.min() < 0.9  # the bound is not met trivially by a vanishing response

@@ -20,7 +20,7 @@ from platoon_design.sumo import SumoError, SumoResult, engine_model, simulate_su
 T, N, H = 0.1, 6, 0.6
 TAUS = np.random.default_rng(3).uniform(0.1, 0.6, N + 1)
 LENGTHS = np.linspace(4.0, 16.0, N + 1)  # cars to trucks
-K3 = np.array([13.45, 1.788, 0.8489])  # a PF CACC gain of the lag model (stable on TAUS)
+K3 = np.array([13.45, 1.788, 0.8489])  # a PF CACC gain of the lag model
 
 
 def sumo_vehicle(tau):
