@@ -47,7 +47,9 @@ def sections() -> list[Section]:
     in_subpackage: set[int] = set()
     infos = [i for i in pkgutil.iter_modules(pkg.__path__) if not i.name.startswith("_")]
     for info in infos:
-        if not info.ispkg:
+        # the gain-design floor's public names are the core's (``platoon_design.design_gains``);
+        # only its modules' extra names get pages (below)
+        if not info.ispkg or info.name == "gains":
             continue
         mod = importlib.import_module(f"{PACKAGE}.{info.name}")
         # a name another subpackage re-exports (tolerance's DwellTime is attacks') is
