@@ -88,6 +88,81 @@ _TOL = (
 _SWEEP = ("tests/sweep/test_identity.py", "tests/sweep/test_resume_property.py")
 
 MUTATIONS: tuple[Mutation, ...] = (
+    # issue 21.4: certified gaps under attack — the window bound and the search from a state
+    Mutation(
+        "gap-window-tail-at-initial-level",
+        "platoon_design/safety/_gap_windows.py",
+        "best_tail = np.maximum(best_tail, math.sqrt(Vbar) * start[pmax] + val[pmax])",
+        "best_tail = np.maximum(best_tail, math.sqrt(V0) * start[pmax] + val[pmax])",
+        ("tests/safety/test_gap_windows.py",),
+        "window bound: the last-K-steps windows start from V(0) instead of the level set V̄",
+    ),
+    Mutation(
+        "gap-window-holds-two-attacks",
+        "platoon_design/safety/_gap_windows.py",
+        'min(_MAX_WINDOW, attack_class["min_gap"] + 1)',
+        'min(_MAX_WINDOW, attack_class["min_gap"] + 30)',
+        ("tests/safety/test_gap_windows.py",),
+        "window bound: a window longer than g + 1 may hold two attacks it does not enumerate",
+    ),
+    Mutation(
+        "gap-window-early-attacks-dropped",
+        "platoon_design/safety/_gap_windows.py",
+        "early = p < pmax",
+        "early = p < 0",
+        ("tests/safety/test_gap_windows.py",),
+        "window bound: the attacked prefixes shorter than K are left out",
+    ),
+    Mutation(
+        "gap-window-no-trigger-error",
+        "platoon_design/safety/_gap_windows.py",
+        "out += kappa * R * np.sqrt",
+        "out += 0.0 * kappa * R * np.sqrt",
+        ("tests/safety/test_gap_windows.py",),
+        "window bound: the trigger errors' term is dropped",
+    ),
+    Mutation(
+        "gap-trigger-gain-linearised",
+        "platoon_design/safety/_gap_windows.py",
+        "else r / (1 - r)",
+        "else r",
+        ("tests/safety/test_gap_windows.py",),
+        "window bound: ‖e‖ ≤ √σ‖H‖‖δ‖ (ignores that q̂ holds e too)",
+    ),
+    Mutation(
+        "gap-bound-below-attained",
+        "platoon_design/safety/gaps.py",
+        "bounds = np.minimum(level_bounds, wb) * (1 + _ROUNDING)",
+        "bounds = np.minimum(level_bounds, wb) * (1 - 1e-6)",
+        ("tests/safety/test_gaps.py::test_paper_scenario_never_undercut_and_within_two",),
+        "certified gaps: a bound 1e-6 below the attained worst (the search must undercut it)",
+    ),
+    Mutation(
+        "gap-from-dict-trusts-trigger-gain",
+        "platoon_design/safety/gaps.py",
+        "and math.isclose(kappa, out.trigger_gain, rel_tol=1e-12)",
+        "",
+        ("tests/safety/test_gaps.py::test_json_round_trip_rechecks",),
+        "certified gaps: from_dict accepts a stored κ the source design does not give",
+    ),
+    Mutation(
+        "gap-search-uncovered-state",
+        "platoon_design/safety/gap_search.py",
+        "if v > V0 * (1 + 1e-9) + 1e-12:",
+        "if False:",
+        ("tests/safety/test_gaps_sumo.py::test_given_initial_state_must_be_covered",),
+        "worst_case_gaps: an initial_state outside the certificate's level set is searched",
+    ),
+    Mutation(
+        "gap-search-ignores-given-state",
+        "platoon_design/safety/gap_search.py",
+        "x0 = _given_initial_states(initial_state, masks.shape[0], P, V0, n, certificate.spacing)",
+        "x0 = _worst_initial_states(masks, safe, att, P, V0, n, certificate.spacing)",
+        (
+            "tests/safety/test_gaps_sumo.py::test_a_design_the_bound_does_not_clear_collides_in_sumo",
+        ),
+        "worst_case_gaps: initial_state is ignored (the adversarial states are used)",
+    ),
     # 1. trigger certificate re-checks: decay factor 1 − α → 1 + α
     Mutation(
         "trigger-recheck-decay",

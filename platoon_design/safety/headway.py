@@ -48,6 +48,7 @@ def smallest_string_stable_headway(
     feedforward: str = "predecessor",
     delay_steps: int = 0,
     filtered: bool = False,
+    spacing: str = "cumulative",
     max_headway: float = 5.0,
     resolution: float = 1e-3,
     tolerance: float = 1e-3,
@@ -62,7 +63,7 @@ def smallest_string_stable_headway(
     ----------
     topology, model, K
         The string and the gain (``u_i = K q̂_i + ff``).
-    feedforward, delay_steps, filtered
+    feedforward, delay_steps, filtered, spacing
         As in :func:`~platoon_design.safety.string_stability`.
     max_headway : float, default 5.0
         Must be string stable.
@@ -99,6 +100,7 @@ def smallest_string_stable_headway(
             feedforward=feedforward,
             delay_steps=delay_steps,
             filtered=filtered,
+            spacing=spacing,
         )
         if not s.spectral_radius() < 1.0:
             return False
