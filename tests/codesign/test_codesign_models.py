@@ -85,6 +85,12 @@ def test_certificate_holds_on_the_dense_closed_loop(designs, name, attacked):
     assert d.sigma > 0 and 0 < d.alpha < 1
     c = d.certificate
     assert _dense_max_eig(d, model, d.K, 1.0 - d.alpha, c.tau_decay) < 1e-7
+    # co_design's own re-check: the worst admissible e found for sampled δ reaches the exact
+    # supremum of V⁺/V for this P (its search works for n×n blocks), below 1 − α
+    rc = d.recheck
+    assert rc["dense_check"] == 1.0
+    assert rc["sampled_decay_ratio"] == pytest.approx(rc["worst_decay_ratio"], rel=1e-8)
+    assert rc["worst_decay_ratio"] <= (1.0 - d.alpha) * (1 + 1e-9)
     # a rate 1 % better than claimed is refuted by the same check (it can fail)
     assert _dense_max_eig(d, model, d.K, 1.0 - 1.01 * d.alpha, c.tau_decay) > 0
     if attacked:
@@ -143,6 +149,11 @@ def test_mode_sigma_limit_matches_a_brute_force_sweep(designs, name):
         ref.append(1.0 / np.linalg.svd(G, compute_uv=False)[:, 0].max() ** 2)
     got = mode_sigma_limit(d.K, lam, model=model)
     assert np.allclose(got, ref, rtol=1e-6)
+    # a gain that destabilises some modes: σ* = 0 exactly there (ρ by numpy eigenvalues)
+    K5 = 5.0 * d.K
+    rho = [np.abs(np.linalg.eigvals(A - lj * model.B @ K5)).max() for lj in lam]
+    s5 = mode_sigma_limit(K5, lam, model=model)
+    assert any(r >= 1 for r in rho) and np.all((s5 == 0) == (np.array(rho) >= 1))
     assert d.sigma <= got.min() * (1 + 1e-6)  # the LMI never certifies beyond the closed form
 
 

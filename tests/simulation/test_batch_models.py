@@ -76,12 +76,29 @@ def test_envelope_of_a_lag_certificate_holds_and_a_forged_one_is_caught():
     assert cert.P.shape == (3 * N, 3 * N)
     rng = np.random.default_rng(2)
     masks = rng.random((B, STEPS)) < 0.15
-    kw = dict(trigger=StaticTrigger(cert.sigma), attack=(masks, atk), steps=STEPS, rng=0)
+    x0 = _states(3, rng)
+    kw = dict(trigger=StaticTrigger(cert.sigma), attack=(masks, atk), steps=STEPS, initial_state=x0)
     res = simulate_batch(top, gd, envelope=cert.envelope(atk), **kw)
     assert res.num_violating == 0 and np.all(res.max_ratio <= 1 + 1e-9)
     # an envelope claiming a decay 50 times too fast is refuted by the same runs
-    forged = Envelope(cert.P, min(0.5, 50 * cert.alpha), cert.gamma)
-    bad = simulate_batch(top, gd, envelope=forged, **kw)
+    a_bad = min(0.5, 50 * cert.alpha)
+    bad = simulate_batch(top, gd, envelope=Envelope(cert.P, a_bad, cert.gamma), **kw)
     assert bad.num_violating > 0 and np.max(bad.max_ratio) > 1
+    # both ratios V(t)/envelope(t) recomputed from simulate_general's trajectories
+    for b in range(B):
+        seq = AttackSequence.from_mask(masks[b], sampling_time=0.2)
+        r = simulate_general(
+            top, gd, trigger=StaticTrigger(cert.sigma), attack=(seq, atk), steps=STEPS,
+            initial_state=x0[b],
+        )  # fmt: skip
+        x = r.tracking_errors.reshape(STEPS + 1, -1)
+        V = np.einsum("ta,ab,tb->t", x, cert.P, x)
+        hit = r.affected.any(axis=1)
+        for out, alpha in ((res, cert.alpha), (bad, a_bad)):
+            f = np.where(hit, 1.0 + cert.gamma, 1.0 - alpha)
+            env = V[0] * np.concatenate([[1.0], np.cumprod(f)])
+            ratio = V[1:] / env[1:]
+            assert out.max_ratio[b] == pytest.approx(max(1.0, ratio.max()), rel=1e-9)
+            assert out.violations[b] == np.count_nonzero(ratio > 1 + 1e-9)
     with pytest.raises(ValueError, match=r"envelope\.P"):
         simulate_batch(top, gd, envelope=Envelope(np.eye(2 * N), 0.1, 1.0), **kw)
