@@ -1,74 +1,173 @@
-"""Benchmark: co-design of topology, gain and trigger against one ``design_triggering`` call.
+"""Benchmark: ``co_design`` at N = 6 and N = 100, and ``attack_tolerance`` on the paper's example.
 
-For N ∈ {6, 20, 100}: ``co_design`` under a communication range of 3 (topology search, gain
-grid over Lemma 1's window, σ by bisection on the mode-dependent certificate), attacked
-k_v = 3.25 on every follower. N = 6 requires the reference attack's dwell class D(12, 88)
-(budget > 0.12) and ranks by simulated broadcasts (the acceptance case of issue 13); N = 20
-and 100 certify the decay only (one-step certificates cannot reach 0.12 there, see the
-tutorial) with ``objective="max_sigma"``. The baseline, run in the same process, is one
-``design_triggering(gd, sigma=1e-6, multipliers="aggregated")`` on BD with the paper's gain
-(ξ² = 0.98), decay and growth. Wall-clock seconds; ratios against the baseline.
-Target: N = 6 co-design < 60 s.
+* **N = 6**: ``co_design(None, BandwidthLimits(3), n=6, attack=GainAttack(), budget=D(12, 88))``
+  (the reference attack's dwell class, ranked by simulated broadcasts: issue 13's acceptance
+  case, defaults ``grid=14, candidates=3``). Target < 10 s (issue 22).
+* **N = 100**: range 3, decay only, ``objective="max_sigma", candidates=1``. Target < 30 s.
+* **attack_tolerance** on the paper's example (BD, N = 6, ξ² = 0.98, the reference attack's
+  dwell class, σ = 0). Target < 1 s.
 
-Run: ``.venv/bin/python benchmarks/bench_codesign.py``
+Each co-design is run under cProfile and its time is split into groups (cumulative seconds of
+the entry points, so the groups do not overlap): the frequency-domain H∞ search
+(``triggering/modal/frequency.py``: ``_hinf_of`` and the former ``_hinf_golden``), cvxpy's
+compile (``Problem.get_problem_data``), Clarabel's solve, cvxpy's unpacking, the simulations
+(``simulate``), and the rest. The former frequency-domain route (24 golden-section steps per
+H∞ norm, 34 bisection steps per decay limit, one gain at a time in the screening) is kept in
+``frequency.py`` and run here in the same process on N = 6 (``--no-old`` skips it): the
+designs must be identical, and the ratio is printed. Timings depend on the load (printed).
+
+``--holds``: the N = 6 design's broadcasts under the predictor hold and the paper's literal
+zero-order hold of broadcast states, and the co-design optimised for each hold.
+
+Run: ``.venv/bin/python benchmarks/bench_codesign.py [--no-old] [--holds] [--skip-100]``
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import cProfile
 import math
 import os
 import platform
+import pstats
 import time
+import warnings
 
 import numpy as np
 
 from platoon_design import BandwidthLimits, GainAttack, Topology, design_gains
 from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import co_design
-from platoon_design.triggering import design_triggering
+from platoon_design.codesign import search as _search
+from platoon_design.tolerance import attack_tolerance
+from platoon_design.triggering.modal import certify as _certify
+from platoon_design.triggering.modal import frequency as F
+from platoon_design.triggering.modal import search as _msearch
+from platoon_design.triggering.modal._inputs import _gain, _lams
+
+#: Profile groups: name → predicate on pstats' (file, line, function) keys.
+GROUPS = {
+    "H-inf search": lambda f, n: (
+        f.endswith("modal/frequency.py") and n in ("_hinf_of", "_hinf_golden")
+    ),
+    "cvxpy compile": lambda f, n: (
+        f.endswith("cvxpy/problems/problem.py") and n == "get_problem_data"
+    ),
+    "Clarabel solve": lambda f, n: "DefaultSolver" in n and "solve" in n,
+    "cvxpy unpack": lambda f, n: f.endswith("cvxpy/problems/problem.py") and n == "unpack_results",
+    "simulation": lambda f, n: f.endswith("simulation/engine.py") and n == "simulate",
+}
+
+
+def shares(prof: cProfile.Profile, total: float) -> dict:
+    """Seconds per group (cumulative time of the matching entry points) and the rest."""
+    st = pstats.Stats(prof).stats
+    out = {}
+    for g, pred in GROUPS.items():
+        out[g] = sum(v[3] for (f, _l, n), v in st.items() if pred(f, n))
+    out["rest"] = max(0.0, total - sum(out.values()))
+    return out
+
+
+@contextlib.contextmanager
+def former_route():
+    """The former frequency-domain route: golden-section H∞, bisection decay limits, one gain
+    at a time in the screening."""
+
+    def decay(K, lambdas, *, sigma, model=None):
+        return F._decay_limit_bisect(model, _gain(K), _lams(lambdas), sigma)
+
+    def stars(model, Ks, lam, alpha=0.0):
+        return np.stack(
+            [F.mode_sigma_limit(k.reshape(1, 2), lam, model=model, alpha=alpha) for k in Ks]
+        )
+
+    saved = (F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit, _search._sigma_limits)
+    F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit = F._hinf_golden, decay, decay
+    _search._sigma_limits = stars
+    try:
+        yield
+    finally:
+        F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit, _search._sigma_limits = saved
+
+
+def run(label: str, **kw):
+    F._cache.clear()
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        prof.enable()
+        d = co_design(None, BandwidthLimits(3), attack=GainAttack(), **kw)
+        prof.disable()
+    t = time.perf_counter() - t0
+    sh = shares(prof, t)
+    parts = "  ".join(f"{g} {s:.2f} s ({100 * s / t:.0f} %)" for g, s in sh.items())
+    print(f"{label}: {t:.2f} s  [{parts}]")
+    b = d.broadcasts
+    print(
+        f"    K = {np.round(d.K.ravel(), 4).tolist()}, sigma = {d.sigma:.4g}, budget = "
+        f"{d.budget if d.budget is None else round(d.budget, 4)}, broadcasts/vehicle "
+        f"no attack {b.get('no_attack', math.nan):.1f}, attacked {b.get('attack', math.nan):.1f}"
+    )
+    return t, d
 
 
 def main() -> None:
-    threads = {
-        k: os.environ.get(k, "unset")
-        for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-    }
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--no-old", action="store_true", help="skip the former route at N = 6")
+    ap.add_argument("--holds", action="store_true", help="predictor vs zero-order hold at N = 6")
+    ap.add_argument("--skip-100", action="store_true", help="skip N = 100")
+    args = ap.parse_args()
+    threads = {k: os.environ.get(k, "unset") for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     print(
         f"# bench_codesign  python {platform.python_version()}  numpy {np.__version__}  "
         f"cores {os.cpu_count()}  load {load:.1f}  threads {threads}"
     )
-    gd = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
-    design_triggering(gd, sigma=1e-6, multipliers="aggregated")  # warm-up
-    t0 = time.perf_counter()
-    design_triggering(gd, sigma=1e-6, multipliers="aggregated")
-    base = time.perf_counter() - t0
-    print(f"baseline design_triggering (BD, N = 6, sigma = 1e-6): {base:.3f} s")
     ref = DwellTime.from_sequence(AttackSequence.reference())
-    rows = []
-    for n in (6, 20, 100):
-        kw = (
-            {"budget": ref, "objective": "min_broadcasts"}
-            if n == 6
-            else {"budget": None, "objective": "max_sigma", "candidates": 1}
-        )
-        t0 = time.perf_counter()
-        d = co_design(None, BandwidthLimits(3), n=n, attack=GainAttack(), **kw)
-        t = time.perf_counter() - t0
-        tm = d.search["timings"]
-        rows.append((n, kw["objective"], t, t / base, d, tm))
+    kw6 = {"n": 6, "budget": ref, "objective": "min_broadcasts"}
+    co_design(
+        None, Topology.bidirectional(3), attack=None, objective="max_sigma", grid=2
+    )  # warm-up
+    t6, d6 = run("N = 6, D(12, 88), min_broadcasts", **kw6)
+    if not args.no_old:
+        with former_route():
+            t6_old, d6_old = run("N = 6, former frequency route", **kw6)
+        same = np.array_equal(d6.K, d6_old.K) and d6.sigma == d6_old.sigma
+        print(f"    former / new: {t6_old / t6:.2f}x; same design: {same}")
+    print(f"target N = 6 < 10 s: {'met' if t6 < 10 else 'NOT met'} ({t6:.1f} s at load {load:.1f})")
+    if not args.skip_100:
+        kw100 = {"n": 100, "budget": None, "objective": "max_sigma", "candidates": 1}
+        t100, _ = run("N = 100, decay only, max_sigma", **kw100)
+        print(f"target N = 100 < 30 s: {'met' if t100 < 30 else 'NOT met'} ({t100:.1f} s)")
+    gd = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))
+    seq = AttackSequence.reference()
+    attack_tolerance(gd, attack=seq)  # warm-up (imports)
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    r = attack_tolerance(gd, attack=seq)
+    prof.disable()
+    tt = time.perf_counter() - t0
+    sh = shares(prof, tt)
     print(
-        f"{'N':>4} {'objective':>15} {'time [s]':>9} {'ratio':>8} {'screen':>7} {'sim':>7} "
-        f"{'certify':>8} {'sigma':>10} {'budget':>8} {'bcast(att)':>10}"
+        f"attack_tolerance (paper's example, D(12, 88), sigma = 0): {tt:.2f} s  ["
+        + "  ".join(f"{g} {s:.2f} s" for g, s in sh.items())
+        + f"]; certified {r.certified:.4g}, falsified {r.falsified:.4g}"
     )
-    for n, obj, t, r, d, tm in rows:
-        budget = "-" if d.budget is None else f"{d.budget:.4f}"
-        print(
-            f"{n:>4} {obj:>15} {t:>9.2f} {r:>8.1f} {tm['screen']:>7.2f} {tm['simulate']:>7.2f} "
-            f"{tm['certify']:>8.2f} {d.sigma:>10.3g} {budget:>8} {d.broadcasts.get('attack', math.nan):>10.1f}"
-        )
-    t6 = rows[0][2]
-    print(f"target N = 6 co-design < 60 s: {'met' if t6 < 60 else 'NOT met'} ({t6:.1f} s)")
+    print(f"target attack_tolerance < 1 s: {'met' if tt < 1 else 'NOT met'} ({tt:.2f} s)")
+    if args.holds:
+        from platoon_design.simulation import StaticTrigger, simulate
+
+        for hold in ("predictor", "zoh"):
+            run_ = simulate(
+                d6.topology, d6.K, trigger=StaticTrigger(d6.sigma), attack=seq, hold=hold
+            )
+            print(f"N = 6 design under hold={hold!r}: {run_.average_count:.1f} broadcasts/vehicle")
+        _, dz = run("N = 6, co-design for hold='zoh'", hold="zoh", **kw6)
+        print(f"    zoh-optimised design: attacked broadcasts {dz.broadcasts['attack']:.1f}")
 
 
 if __name__ == "__main__":

@@ -17,21 +17,45 @@ from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, largest_sigma_modal, mode_sigma_limit
 from ..triggering.modal.certify import _best_budget
+from ..triggering.modal.frequency import _sigma_limits
 from ._inputs import _Setup
 from ._limits import _SCREEN_SHARE
 
 
-def _gain_grid(model, lam_max, kp_range, grid):
+def _positions(g: int, *, closed: bool) -> np.ndarray:
+    """The first ``g`` points of the nested sequence ``0, 1, 1/2, 1/4, 3/4, 1/8, 3/8, …``
+    (``closed=False``: without ``0, 1``): every prefix is contained in the longer ones, and at
+    ``g = 2^L + 1`` (closed) or ``2^L − 1`` (open) they are the uniform grid."""
+    seq = [0.0, 1.0] if closed else []
+    d = 2
+    while len(seq) < g:
+        seq += [k / d for k in range(1, d, 2)]
+        d *= 2
+    return np.array(seq[:g])
+
+
+def _gain_grid(model, lam_max, kp_range, grid, *, levels: bool = False):
     """Gains inside Lemma 1's window ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2``: ``(M, 2)``,
-    ``k_p``-major (``grid`` interior ``k_v`` points per ``k_p``), vectorised."""
+    ``k_p``-major (``grid`` interior ``k_v`` points per ``k_p``), vectorised.
+
+    Nested in ``grid`` (issue 22.2): ``k_p`` at the first ``grid`` points of
+    :func:`_positions` on the log scale of ``kp_range``, ``k_v`` at the first ``grid`` interior
+    points of the window, so a finer grid contains every point of a coarser one, bit for bit.
+    With ``levels``: also each row's level, the smallest ``grid`` that contains it."""
     T = model.sampling_time
-    kps = np.geomspace(kp_range[0], kp_range[1], grid)
+    pk = _positions(grid, closed=True)
+    kps = kp_range[0] * (kp_range[1] / kp_range[0]) ** pk
     lo, hi = T * kps, 2.0 / (T * lam_max) + T * kps / 2.0
     ok = hi > lo
-    f = np.linspace(0.0, 1.0, grid + 2)[1:-1]
+    f = _positions(grid, closed=False)
     kv = lo[ok, None] + f[None, :] * (hi - lo)[ok, None]
     kp = np.broadcast_to(kps[ok, None], kv.shape)
-    return np.column_stack([kp.ravel(), kv.ravel()]).reshape(-1, 2)
+    out = np.column_stack([kp.ravel(), kv.ravel()]).reshape(-1, 2)
+    if not levels:
+        return out
+    ia = np.broadcast_to(np.arange(grid)[ok, None], kv.shape)
+    ib = np.broadcast_to(np.arange(grid)[None, :], kv.shape)
+    return out, np.maximum(np.maximum(ia, ib) + 1, 2).ravel().astype(int)
 
 
 def _budget_limit(model, K, Kg, lam):
@@ -59,17 +83,19 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) ->
     counted in ``clock.skipped["screen"]``); ``bar`` is advanced once per pair.
     """
     model, attack, r_req = setup.model, setup.attack, setup.r_req
-    pool = []
+    pool = _Pool()
     rejected = None  # best spectral budget limit among the pairs that fail it
     t_stop = math.inf if clock is None else clock.until(_SCREEN_SHARE)
     done = 0
     for ti, top in enumerate(tops):
         lam = np.sort(np.asarray(top.eigenvalues, dtype=float))
         if gains is not None:
-            Ks = gains
+            Ks, lv = gains, None
         else:
             # (1, 2) gains made one at a time (a list of them is ~10× the grid's memory)
-            Ks = _GridGains(_gain_grid(model, lam[-1], kp_range, grid))
+            arr, lv = _gain_grid(model, lam[-1], kp_range, grid, levels=True)
+            Ks = _GridGains(arr)
+        stars = _Stars(model, Ks, lam, setup.required_decay)
         for k, K in enumerate(Ks):
             # at least one pair is screened, then the clock decides
             if done and clock is not None and clock.past(t_stop):
@@ -78,7 +104,7 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) ->
             done += 1
             if bar is not None:
                 bar.update()
-            s_star = float(mode_sigma_limit(K, lam, model=model, alpha=setup.required_decay).min())
+            s_star = stars[k]
             if not s_star > setup.min_sigma:
                 continue
             Kg = None if attack is None else _attacked_gain(attack, K)  # K[0, 1] of a 1×n K
@@ -88,11 +114,53 @@ def _screen(tops, gains, kp_range, grid, setup: _Setup, clock=None, bar=None) ->
                     rejected = (bl, ti, K)
                 continue
             pool.append((s_star, bl, ti, K))
+            pool.levels.append(grid if lv is None else int(lv[k]))
     if not pool:
         if clock is not None and clock.skipped.get("screen"):
             raise clock.nothing_certified(setup.what, 0)
         _raise_empty_pool(tops, rejected, setup)
     return pool
+
+
+class _Pool(list):
+    """The screened ``[(σ*, budget limit, topology index, K)]`` and, in ``levels``, each
+    entry's grid level (the smallest ``grid`` whose lattice holds it; ``grid`` for given
+    gains)."""
+
+    def __init__(self):
+        super().__init__()
+        self.levels: list[int] = []
+
+
+class _Stars:
+    """``σ*(K) = min_j σ*(λ_j)`` of the ``k``-th gain, computed for :data:`_STAR_CHUNK` gains
+    at a time (:func:`~platoon_design.triggering.modal.frequency._sigma_limits`, the same
+    numbers as :func:`mode_sigma_limit` gain by gain) when first asked for: a clock that stops
+    the screening wastes at most one chunk."""
+
+    def __init__(self, model, Ks, lam, alpha):
+        self.model, self.Ks, self.lam, self.alpha = model, Ks, lam, alpha
+        self.grid = Ks.grid if isinstance(Ks, _GridGains) else None
+        self.batched = model.n_states == 2
+        self.lo, self.values = 0, np.zeros(0)
+
+    def __getitem__(self, k: int) -> float:
+        if not self.batched:
+            K = self.Ks[k] if self.grid is None else self.grid[k].reshape(1, -1)
+            return float(mode_sigma_limit(K, self.lam, model=self.model, alpha=self.alpha).min())
+        if not self.lo <= k < self.lo + self.values.size:
+            hi = min(len(self.Ks), k + _STAR_CHUNK)
+            if self.grid is not None:
+                rows = self.grid[k:hi]
+            else:
+                rows = np.stack([np.asarray(K, dtype=float).reshape(2) for K in self.Ks[k:hi]])
+            self.lo = k
+            self.values = _sigma_limits(self.model, rows, self.lam, self.alpha).min(axis=1)
+        return float(self.values[k - self.lo])
+
+
+#: Gains per batch of the screening's closed form.
+_STAR_CHUNK = 64
 
 
 class _GridGains:
@@ -187,30 +255,52 @@ def _certify_one(top, K, s_star, setup: _Setup, faults: list | None = None):
 def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=None) -> list:
     """Certify in the proxy's order (``σ`` by bisection), keep ``candidates``: ``[(cert, ti, K)]``.
 
+    Monotone in ``grid`` (issue 22.2): the lattice is nested (:func:`_gain_grid`) and the
+    proxy's scores do not depend on the rest of the pool, so the certifications a coarser
+    ``grid = ℓ`` would make are known here: for every level ``ℓ`` of the pool, in increasing
+    order, the proxy's order restricted to the points of level ``≤ ℓ`` is certified until
+    ``candidates`` pass or ``4·candidates`` were tried, each pair certified once (memo). The
+    certified designs of every level are ranked together, so the winner is never worse than
+    the winner of any coarser grid (same other arguments, no ``time_limit``).
+
     With a ``clock`` a certification starts only while it and the final re-check fit.
     """
-    certified = []
+    memo: dict[int, tuple] = {}
     best_budget = None
-    tried = 0
     faults: list = []
-    for i in order:
-        if len(certified) >= setup.candidates or tried >= 4 * setup.candidates:
+    levels = getattr(pool, "levels", None) or [0] * len(pool)
+    keep: list[int] = []
+    stop = False
+    for lev in sorted(set(levels)):
+        sub = [i for i in order if levels[i] <= lev]
+        n_ok = n_try = 0
+        for i in sub:
+            if n_ok >= setup.candidates or n_try >= 4 * setup.candidates:
+                break
+            n_try += 1
+            if i not in memo:
+                if clock is not None and not clock.can_certify():
+                    clock.skip("certify", min(len(sub), 4 * setup.candidates) - n_try + 1)
+                    stop = True
+                    break
+                if bar is not None:
+                    bar.update()
+                s_star, _bl, ti, K = pool[i]
+                t_cert = time.perf_counter()
+                memo[i] = _certify_one(tops[ti], K, s_star, setup, faults)
+                if clock is not None:
+                    clock.record_certification(time.perf_counter() - t_cert)
+                seen = memo[i][1]
+                if seen is not None:
+                    best_budget = max(best_budget or 0.0, seen)
+            if memo[i][0] is not None:
+                n_ok += 1
+                if i not in keep:
+                    keep.append(i)
+        if stop:
             break
-        if clock is not None and not clock.can_certify():
-            clock.skip("certify", min(len(order), 4 * setup.candidates) - tried)
-            break
-        if bar is not None:
-            bar.update()
-        tried += 1
-        s_star, _bl, ti, K = pool[i]
-        t_cert = time.perf_counter()
-        cert, seen = _certify_one(tops[ti], K, s_star, setup, faults)
-        if clock is not None:
-            clock.record_certification(time.perf_counter() - t_cert)
-        if seen is not None:
-            best_budget = max(best_budget or 0.0, seen)
-        if cert is not None:
-            certified.append((cert, ti, K))
+    tried = len(memo)
+    certified = [(memo[i][0], pool[i][2], pool[i][3]) for i in keep]
     info["certify_attempts"] = tried
     info["certified"] = len(certified)
     if faults:
@@ -249,12 +339,19 @@ def _order(pool, tops, setup: _Setup, info: dict, timings: dict, clock=None, bar
 
     if setup.objective == "max_sigma":
         info["proxy"] = "closed-form sigma*(K)"
-        return sorted(range(len(pool)), key=lambda i: -pool[i][0])
+        return sorted(range(len(pool)), key=lambda i: (-pool[i][0], *_tie(pool, i)))
     if setup.objective == "max_budget":
         info["proxy"] = "spectral limit of the one-step budget"
-        return sorted(range(len(pool)), key=lambda i: -pool[i][1])
+        return sorted(range(len(pool)), key=lambda i: (-pool[i][1], *_tie(pool, i)))
     t0 = time.perf_counter()
     scores = _proxy_scores(pool, tops, setup, clock=clock, bar=bar)
     timings["simulate"] += time.perf_counter() - t0
     info["proxy"] = f"broadcasts simulated at {setup.provisional:g} * sigma*(K)"
+    # ties broken by the pair itself, not by its index (which depends on the grid)
+    scores = sorted(scores, key=lambda x: (x[0], x[1], *_tie(pool, x[2])))
     return [i for _, _, i in scores]
+
+
+def _tie(pool, i) -> tuple:
+    """Tie-break of the proxy orders: the gain, then the topology index."""
+    return (*np.asarray(pool[i][3], dtype=float).ravel().tolist(), pool[i][2])

@@ -91,7 +91,7 @@ Sections and keys (defaults in brackets)
     ``topologies`` [2], ``candidates`` [3], ``provisional`` [0.5], ``steps`` [500],
     ``seed`` [0], ``scheme`` ["static"], ``mu0`` [1], ``solver``, ``time_limit`` (s,
     set-up included: the best certified design found by then, flagged), ``progress``
-    [false]; the model is
+    [false], ``hold`` ["predictor"] (of the ranking simulations); the model is
     ``[model]``'s, the topology ``[topology]``'s (or, with ``[limits]``, the search's), the
     attack ``[attack]``'s gain attack (absent: decay only) and its ``sequence`` the ranking
     scenario's.

@@ -330,6 +330,7 @@ SCHEMA: dict[str, dict[str, _Type]] = {
         "solver": _STR,
         "time_limit": _POS,
         "progress": _BOOL,
+        "hold": _Str(("predictor", "zoh")),
     },
     "sumo": {  # platoon_design.sumo.simulate_sumo (the sumo task)
         "model_lag": _NONNEG,

@@ -180,25 +180,45 @@ def test_bad_time_limit_and_progress_are_named(kwargs, name):
         co_design(None, top, attack=GainAttack(), **kwargs)
 
 
+def _dyadic(g, closed):
+    """First g of 0, 1 (closed), then the odd multiples of 1/2, 1/4, 1/8, ... in order."""
+    from fractions import Fraction
+
+    pts = [Fraction(0), Fraction(1)] if closed else []
+    d = 2
+    while len(pts) < g:
+        pts += [Fraction(k, d) for k in range(1, d, 2)]
+        d *= 2
+    return [float(x) for x in pts[:g]]
+
+
 @pytest.mark.parametrize("lam_max", [0.5, 2.618, 40.0, 400.0])
 @pytest.mark.parametrize("grid", [2, 5, 14])
 def test_vectorised_gain_grid_is_the_window_of_lemma_1(lam_max, grid):
-    """The vectorised grid equals the definition, point by point: ``grid`` log-spaced
-    ``k_p``; for each one whose window ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2`` is not empty,
-    ``grid`` interior points of it."""
+    """The vectorised grid equals the definition, point by point: ``grid`` ``k_p`` at the
+    nested dyadic positions of the log range; for each one whose window
+    ``T·k_p < k_v < 2/(Tλ_max) + T·k_p/2`` is not empty, ``grid`` interior points of it at the
+    nested dyadic fractions (issue 22.2: a finer grid holds every coarser grid's points)."""
     from platoon_design import PlatoonModel
     from platoon_design.codesign.search import _gain_grid
 
     model = PlatoonModel()
     T = model.sampling_time
     want = []
-    for kp in np.geomspace(0.02, 10.0, grid):
+    for p in _dyadic(grid, True):
+        kp = 0.02 * (10.0 / 0.02) ** p
         lo, hi = T * kp, 2.0 / (T * lam_max) + T * kp / 2.0
         if hi > lo:
-            want += [(kp, lo + f * (hi - lo)) for f in np.linspace(0.0, 1.0, grid + 2)[1:-1]]
-    got = _gain_grid(model, lam_max, (0.02, 10.0), grid)
+            want += [(kp, lo + f * (hi - lo)) for f in _dyadic(grid, False)]
+    got, lev = _gain_grid(model, lam_max, (0.02, 10.0), grid, levels=True)
     assert got.shape == (len(want), 2)
     assert np.allclose(got, np.array(want).reshape(-1, 2), rtol=1e-15, atol=0.0)
+    # nested, bit for bit, and the level of a row is the smallest grid holding it
+    finer = {tuple(r) for r in _gain_grid(model, lam_max, (0.02, 10.0), grid + 3)}
+    assert {tuple(r) for r in got} <= finer
+    for g in range(2, grid + 1):
+        rows = {tuple(r) for r in _gain_grid(model, lam_max, (0.02, 10.0), g)}
+        assert rows == {tuple(r) for r, lv in zip(got, lev, strict=True) if lv <= g}
 
 
 def test_the_topology_search_gets_a_share_of_the_time_limit(monkeypatch):

@@ -216,6 +216,10 @@ def test_codesign_arguments():
     tl = cfg.with_values({"codesign.time_limit": 30.0, "codesign.progress": True})
     opts = tl.codesign_arguments()[2]
     assert opts["time_limit"] == 30.0 and opts["progress"] is True
+    # ... and the hold of the ranking simulations (issue 22.3), validated by name
+    assert cfg.with_values({"codesign.hold": "zoh"}).codesign_arguments()[2]["hold"] == "zoh"
+    with pytest.raises(ConfigError, match=r"codesign\.hold"):
+        cfg.with_values({"codesign.hold": "first_order"}).codesign_arguments()
     with pytest.raises(ConfigError, match=r"codesign\.time_limit"):
         cfg.with_values({"codesign.time_limit": -1.0}).codesign_arguments()
     with pytest.raises(ConfigError, match=r"codesign\.budget.*\[budget\], not both") as exc:
