@@ -98,21 +98,15 @@ _RULES: tuple[_Rule, ...] = (
         attacks=("none",),
         subject="no attack",
     ),
+    # a directed H takes the full form (node matrices on the whole 2N-state error system);
+    # two-state single-input models (Euler, ZOH, a 2-state from_matrices) run as they are
     _Rule(
         "attack_tolerance",
         "not supported",
-        "its episode certificates and worst-case searches use the symmetric H",
+        "its episode certificates and worst-case searches are written for two-state, "
+        "single-input vehicles (K is 1x2; a general model must have 2 states and 1 input)",
         _TOLERANCE_INSTEAD,
-        topologies=_DIRECTED,
-        subject="a directed topology",
-    ),
-    _Rule(
-        "attack_tolerance",
-        "not supported",
-        "its episode certificates and worst-case searches use the two-state Euler double "
-        "integrator",
-        _TOLERANCE_INSTEAD,
-        models=_NOT_EULER,
+        models=("lag",),
         subject="the vehicle model",
     ),
     # -- co_design

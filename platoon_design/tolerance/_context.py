@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..attacks import AttackSequence, GainAttack
-from ..errors import SolverError, SolverInaccurateWarning
+from ..errors import NotSupportedError, ResourceLimitError, SolverError, SolverInaccurateWarning
 from ..gains.synthesis import GainDesign
 from ..lmi import SolverStats
 from ._loops import Loops, full_loops, modal_loops
@@ -33,15 +33,22 @@ def loops_for(gd: GainDesign, ga: GainAttack, method: str, sigma, full_max: int)
     n = gd.topology.n
     mask = ga.target_mask(n)
     Kg = ga.attacked_gain(gd.K)
-    if method == "auto":
-        method = "modal" if mask.all() else "full"
+    directed = bool(gd.topology.directed)
+    if method == "auto":  # a directed H has no orthonormal eigenbasis: the full form
+        method = "modal" if mask.all() and not directed else "full"
+    if method == "modal" and directed:
+        raise NotSupportedError(
+            "method: the modal form decouples in the orthonormal eigenbasis of a symmetric H; "
+            "a directed topology takes method='full' (node matrices on the whole 2N-state "
+            "error system, valid for any H)"
+        )
     if method == "modal" and not mask.all():
         raise ValueError(
             "method='modal' needs every follower attacked (GainAttack targets=None): an "
             "attack on a subset does not decouple in the eigenbasis of H; use method='full'"
         )
     if method == "full" and n > full_max:
-        raise ValueError(
+        raise ResourceLimitError(
             f"method='full' builds 2N x 2N node matrices; N = {n} exceeds FULL_MAX = {full_max}"
         )
     if method == "modal" and isinstance(sigma, np.ndarray):

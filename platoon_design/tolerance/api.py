@@ -155,7 +155,10 @@ def attack_tolerance(
     family : {"dwell", "average"}
     method : {"auto", "modal", "full"}
         ``"modal"``: one 2×2 block per eigenvalue of ``H`` (every follower attacked);
-        ``"full"``: ``2N``-dimensional maps (any targets, ``N ≤ 12``); ``"auto"`` picks.
+        ``"full"``: ``2N``-dimensional maps (any targets, ``N ≤ 12``); ``"auto"`` picks
+        (modal when every follower is attacked and ``H`` is symmetric; a directed topology
+        always takes the full form, whose node matrices hold for any ``H``; ``"modal"`` there
+        is a ``NotSupportedError``).
     lift : int
         Clock lift ``m`` of the dwell automaton's ready nodes.
     segment : int
@@ -219,6 +222,15 @@ def attack_tolerance(
     from .._support import require_supported  # issue 14: directed / general models
 
     require_supported("attack_tolerance", gain_design.topology, gain_design.model)
+    mdl = gain_design.model
+    if mdl.n_states != 2 or mdl.n_inputs != 1:  # a from_matrices model of another size
+        from ..errors import NotSupportedError
+
+        raise NotSupportedError(
+            f"attack_tolerance is not supported yet for the vehicle model {mdl!r}: its episode "
+            "certificates and worst-case searches are written for two-state, single-input "
+            f"vehicles (K is 1x2); this one has {mdl.n_states} states and {mdl.n_inputs} inputs"
+        )
     family = check_choice("family", family, FAMILIES)
     method = check_choice("method", method, METHODS)
     settings = _parse_settings(args)

@@ -67,29 +67,17 @@ def test_simulate_general_model_dispatches(designs, name):
 def test_unsupported_analyses_say_why(designs, name):
     d = designs[name]
     what = "directed topology" if d.topology.directed else "vehicle model"
-    if d.topology.directed:  # every model is supported on undirected topologies (issue 20.2)
+    # issue 20.2: design_triggering runs on every model and topology (a directed H: the
+    # graph-weighted S-procedure), attack_tolerance on directed topologies (full form) and
+    # two-state models; the lag model stays refused by attack_tolerance
+    assert design_triggering(d, sigma=0.0).sound
+    if d.model.kind == "lag":
         with pytest.raises(
-            NotSupportedError,
-            match=f"design_triggering is not supported yet for .*{what}.*static_trigger_bound",
+            NotSupportedError, match=r"attack_tolerance is not supported yet for .*vehicle model"
         ):
-            design_triggering(d)
-    else:
-        assert design_triggering(d).sound
-    with pytest.raises(
-        NotSupportedError, match=f"attack_tolerance is not supported yet for .*{what}"
-    ):
-        attack_tolerance(d, attack=DwellTime(2, 10))
+            attack_tolerance(d, attack=DwellTime(2, 10))
     with pytest.raises(
         NotSupportedError, match=f"mitigate is not supported yet for .*{what}.*rank_topologies"
     ):
         mitigate(d, d.kv * 1.5, BandwidthLimits(2))
-    if not d.model.is_paper_model:
-        with pytest.raises(NotSupportedError, match="simulate_batch is not supported yet"):
-            simulate_batch(
-                d.topology,
-                d,
-                trigger=StaticTrigger(1e-3),
-                steps=5,
-                initial_state=x0(6, 3),
-                scenarios=2,
-            )
+    # simulate_batch runs every model since 5541191 (issue 20.2): no refusal left here
