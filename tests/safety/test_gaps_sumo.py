@@ -121,3 +121,22 @@ def test_given_initial_state_must_be_covered(paper):
         steps=mask.size, gaps=True,
     )  # fmt: skip
     assert found.min_gap == pytest.approx(float(ref.min_gap[0]), rel=1e-12)
+
+
+def test_sumo_plant_is_not_the_certified_model(paper):
+    """The certificate is proved for model (1) (``B = [0, T]``); SUMO's ZOH vehicles
+    (``B = [T²/2, T]``) close another loop. Under the attack (broadcasts every step) the ZOH
+    loop of this design is unstable while model (1)'s is not: SUMO's agreement above is a check
+    over the searched (12-step) attacks, not a consequence of the certificate."""
+    T = paper.model.T
+    H = np.asarray(paper.topology.H, dtype=float)
+    kp, kv = np.ravel(paper.K)
+
+    def radius(B, gain_v):
+        loop = np.kron(np.eye(6), paper.model.A) - np.kron(H, B @ np.array([[kp, gain_v]]))
+        return float(np.abs(np.linalg.eigvals(loop)).max())
+
+    euler, zoh = np.array([[0.0], [T]]), np.array([[T * T / 2], [T]])
+    np.testing.assert_allclose(paper.model.B, euler)
+    assert radius(euler, kv) < 1 and radius(euler, paper.attacked_kv) < 1
+    assert radius(zoh, kv) < 1 < radius(zoh, paper.attacked_kv)
