@@ -14,7 +14,8 @@ N = 1000, design < 5 s.
 
 MARE SDP (issue 16.10): the DPP problem compiled once against a fresh cvxpy problem built and
 compiled at every call (the pre-DPP code path), same ξ; and the warm Riccati design at N = 6
-(target < 8 ms).
+(target < 8 ms; issue 23: ≤ 2× scipy's DARE on the same model, timed interleaved; the
+``verify="sdp"`` design, which also solves (14) as an SDP, is printed beside it).
 
 Run: ``python benchmarks/bench_design.py`` (``--riccati``: the warm N = 6 line only). Thread settings are printed: on a 2-core machine
 BLAS threads competing with another busy process can distort dense linear algebra.
@@ -162,6 +163,7 @@ def main_riccati_warm(repeat: int = 200) -> None:
     cases = {
         "riccati N=6": lambda: design_gains(bd6),
         "scipy solve_discrete_are": lambda: scipy.linalg.solve_discrete_are(model.A, model.B, Q, R),
+        "riccati N=6 verify='sdp'": lambda: design_gains(bd6, verify="sdp"),
     }
     try:
         import control
@@ -171,12 +173,14 @@ def main_riccati_warm(repeat: int = 200) -> None:
         print("  (python-control not installed: no dlqr baseline)")
     res = {name: timed_min(fn, repeat) for name, fn in cases.items()}
     t_min, t_med = res["riccati N=6"]
+    dare = res["scipy solve_discrete_are"][0]
     for name, (mn, med) in res.items():
         ratio = "" if name == "riccati N=6" else f"  riccati/this {t_min / mn:6.1f}x"
         print(f"  {name:<26} min {1e3 * mn:7.3f} ms  median {1e3 * med:7.3f} ms{ratio}")
     print(
         f"riccati design N=6 warm: min {1e3 * t_min:.2f} ms (median {1e3 * t_med:.2f} ms) "
-        f"-- target < 8 ms: {'met' if t_min < 8e-3 else 'MISSED'}"
+        f"-- target < 8 ms: {'met' if t_min < 8e-3 else 'MISSED'}; "
+        f"{t_min / dare:.2f}x DARE -- target <= 2x: {'met' if t_min <= 2 * dare else 'MISSED'}"
     )
 
 

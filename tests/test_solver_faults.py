@@ -15,7 +15,7 @@ call site                                      public entry point (case below)
 ``lmi.solve`` (the wrapper of every cvxpy      all of the below
 solve, ``problem.solve``)
 ``lmi.solve_retried`` (retry on a failure)     the callers below marked *retried*
-``mare._solve_clarabel`` (Clarabel direct)     ``design_gains(method="riccati")`` paper model,
+``mare._solve_clarabel`` (Clarabel direct)     ``design_gains(verify="sdp")`` paper model,
                                                ``solve_mare(method="sdp")`` (``riccati``,
                                                ``riccati_search``, ``mare_sdp``)
 ``mare._mare_sdp_once`` → ``lmi.solve``        ``design_gains(model=zoh, "riccati")``,
@@ -474,8 +474,8 @@ def _check_codesign(d, ref) -> None:
 
 # name → (call, check)
 CASES = {
-    "riccati": (lambda ref: design_gains(T3, xi=XI), lambda r, ref: check_gain(r)),
-    "riccati_search": (lambda ref: design_gains(T3), lambda r, ref: check_gain(r)),
+    "riccati": (lambda ref: design_gains(T3, xi=XI, verify="sdp"), lambda r, ref: check_gain(r)),
+    "riccati_search": (lambda ref: design_gains(T3, verify="sdp"), lambda r, ref: check_gain(r)),
     "riccati_general": (lambda ref: design_gains(T3, ZOH), lambda r, ref: check_gain(r)),
     "lmi": (lambda ref: design_gains(T3, method="lmi"), lambda r, ref: check_gain(r)),
     "lmi_general": (

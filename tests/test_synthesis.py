@@ -420,7 +420,7 @@ def test_solver_inaccurate_warns(bd6, monkeypatch, route):
         table = {**mare._CLARABEL_STATUS, "Solved": cp.OPTIMAL_INACCURATE}
         monkeypatch.setattr(mare, "_CLARABEL_STATUS", table)
     with pytest.warns(SolverInaccurateWarning):
-        d = design_gains(bd6, xi=XI_PAPER)
+        d = design_gains(bd6, xi=XI_PAPER, verify="sdp")
     np.testing.assert_allclose(d.K, [[0.125942, 2.525188]], atol=5e-7)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -82,6 +82,9 @@ from .stability import (  # noqa: F401  (re-exported: synthesis was their home)
     verify_certificate,
 )
 
+#: Checks of the paper model's Riccati design (``design_gains(verify=...)``).
+VERIFY = ("numpy", "sdp")
+
 __all__ = [
     "GainDesign",
     "StabilityRegion",
@@ -221,6 +224,7 @@ def design_gains(
     solver: str = "CLARABEL",
     tol: float = 1e-4,
     kv_margin: float | None = None,
+    verify: str = "numpy",
 ) -> GainDesign:
     """Design a consensus gain ``K`` with a checkable Lyapunov certificate.
 
@@ -239,8 +243,9 @@ def design_gains(
     model : PlatoonModel, optional
         Vehicle model; default ``PlatoonModel(sampling_time=0.2)``.
     method : {"riccati", "lmi"}
-        ``"riccati"``: the paper's route (13)–(16): ``P`` from the MARE (14) solved as an SDP
-        (cross-checked against the closed form of :func:`mare_closed_form`), ``K`` from (16).
+        ``"riccati"``: the paper's route (13)–(16): ``P`` the maximal solution of the MARE
+        (14) (for the paper's model in the closed form of :func:`mare_closed_form`, its
+        residual re-checked; ``verify="sdp"`` also solves (14) as an SDP), ``K`` from (16).
         ``"lmi"``: direct synthesis in ``Q = P⁻¹``, ``Y = KQ`` imposed at ``λ_min(H)`` and
         ``λ_max(H)`` (convexity lemma in the module docstring), bisection on the decay rate of
         a DPP-parametrised problem compiled once.
@@ -264,6 +269,15 @@ def design_gains(
         must also cover ``k_v + kv_margin`` (``attack_margin = kv_margin``), and the design's
         actual margin :attr:`GainDesign.kv_margin` (distance from ``k_v`` to the stability
         edge) is checked to be at least ``kv_margin``.
+    verify : {"numpy", "sdp"}, default "numpy"
+        How the paper model's Riccati design (undirected graph) is checked. Always: the MARE
+        residual of the closed-form ``P`` (``margins["mare_residual"]``) and the decay
+        certificate ``(A − λBK)ᵀP(A − λBK) ⪯ (1 − α)P`` at ``λ_min`` and ``λ_max``, which by
+        the convexity lemma covers every eigenvalue of ``H`` (numpy,
+        :func:`~platoon_design.gains.stability.verify_certificate`): a full certificate.
+        ``"sdp"`` also solves (14) as an SDP and refuses the design when the two differ by
+        more than ``1e-5`` (relative; ``margins["sdp_vs_closed_form"]``). Other routes solve
+        SDPs anyway and take ``"numpy"`` only.
 
     Returns
     -------
@@ -291,8 +305,16 @@ def design_gains(
     attack_margin = check_real("attack_margin", attack_margin)
     tol = check_real("tol", tol, low=0.0, low_open=True)
     solver = lmi.check_solver(solver)
+    verify = check_choice("verify", verify, VERIFY)
+    if verify == "sdp" and (method != "riccati" or topology.directed or not model.is_paper_model):
+        raise ValueError(
+            "verify='sdp' applies to method='riccati' with the paper's model on an undirected "
+            "topology (the closed-form route); the other routes solve their SDPs anyway"
+        )
     if kv_margin is None:
-        return _dispatch(topology, model, method, xi, W, spectrum, attack_margin, solver, tol)
+        return _dispatch(
+            topology, model, method, xi, W, spectrum, attack_margin, solver, tol, verify
+        )
     kv_margin = check_real("kv_margin", kv_margin, low=0.0, low_open=True)
     if method != "lmi":
         raise ValueError(
@@ -300,7 +322,7 @@ def design_gains(
         )
     if attack_margin and attack_margin != kv_margin:
         raise ValueError("give kv_margin or attack_margin, not both")
-    d = _dispatch(topology, model, method, xi, W, spectrum, kv_margin, solver, tol)
+    d = _dispatch(topology, model, method, xi, W, spectrum, kv_margin, solver, tol, verify)
     if not d.kv_margin >= kv_margin:  # implied by the certificate; checked, never assumed
         raise InfeasibleDesignError(
             f"the design's k_v margin {d.kv_margin:.6g} is below the requested {kv_margin:g}",
@@ -310,13 +332,13 @@ def design_gains(
     return d
 
 
-def _dispatch(topology, model, method, xi, W, spectrum, attack_margin, solver, tol):
+def _dispatch(topology, model, method, xi, W, spectrum, attack_margin, solver, tol, verify):
     if topology.directed or not model.is_paper_model:
         return _design_general(topology, model, method, xi, W, spectrum, attack_margin, solver, tol)
     if method == "riccati":
         if attack_margin:
             raise ValueError("attack_margin is supported by method='lmi' only")
-        return _design_riccati(topology, model, xi, W, spectrum, solver)
+        return _design_riccati(topology, model, xi, W, spectrum, solver, verify)
     if xi is not None or W is not None:
         raise ValueError("xi and W apply to method='riccati' only")
     # Lemma 1 with both k_v and k_v + g stabilising needs |g| < 2/(T λ_max): no LMI needed
@@ -339,7 +361,7 @@ def _riccati_K(model, P, center):
 
 def _paper_decay(model, K, P, ends) -> float:
     """:func:`certified_decay` for the paper's model without argument checks (same operations,
-    same floating-point result), for the ξ search."""
+    same floating-point result): the Riccati design's reported decay."""
     A, B = model.A, model.B
     D = _balance(P)
     Di = np.linalg.inv(D)
@@ -347,6 +369,45 @@ def _paper_decay(model, K, P, ends) -> float:
     Ms = [Di @ (A - lam * B @ K) @ D for lam in ends]
     worst = -math.inf
     for mu in lmi.generalized_max_eigs([M.T @ Pt @ M for M in Ms], Pt):
+        worst = max(worst, mu)
+    return 1.0 - worst
+
+
+def _search_decay(model, xi: float, W: np.ndarray, center: float, ends) -> float:
+    """The decay rate of the Riccati design at ``ξ``, for the ξ search only: the closed-form
+    ``P`` (:func:`~platoon_design.gains.mare._closed_form`), ``K`` of (16) and the decay at
+    both ends, in scalar arithmetic on the balanced ``2×2`` blocks (no numpy calls).
+
+    The operations of :func:`_paper_decay` written out for ``2×2``: with
+    ``D = diag(p₁, p₃)^{-1/2}``, ``P̃ = DPD = [[1, r], [r, 1]] = LLᵀ`` and ``F̃ = D⁻¹FD``
+    (``F = A − λBK``), the largest eigenvalue of the symmetric ``C = L⁻¹F̃ᵀP̃F̃L⁻ᵀ`` is
+    ``(c₁₁ + c₂₂)/2 + hypot((c₁₁ − c₂₂)/2, c₁₂)`` (no cancellation when the two eigenvalues
+    are close, as they are for long platoons). It agrees with :func:`_paper_decay` to
+    rounding (``tests/synthesis/test_riccati_warm.py``); the design's decay is
+    :func:`_paper_decay`'s, and is re-checked by
+    :func:`~platoon_design.gains.stability.verify_certificate`.
+    """
+    P = _closed_form(model.sampling_time, xi, W)
+    (a11, a12), (a21, a22) = model.A.tolist()
+    b1, b2 = model.B[:, 0].tolist()
+    p1, p2, p3 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+    u1, u2 = b1 * p1 + b2 * p2, b1 * p2 + b2 * p3
+    den = (u1 * b1 + u2 * b2) * center
+    k1, k2 = (u1 * a11 + u2 * a21) / den, (u1 * a12 + u2 * a22) / den
+    d1, d2 = 1.0 / math.sqrt(abs(p1)), 1.0 / math.sqrt(abs(p3))
+    r = p2 * d1 * d2
+    t = math.sqrt(1.0 - r * r)  # L = [[1, 0], [r, t]]
+    worst = -math.inf
+    for lam in ends:
+        f11, f12 = a11 - lam * b1 * k1, a12 - lam * b1 * k2
+        f21, f22 = a21 - lam * b2 * k1, a22 - lam * b2 * k2
+        g12, g21 = f12 * d2 / d1, f21 * d1 / d2  # F̃
+        m11 = f11 * (f11 + r * g21) + g21 * (r * f11 + g21)  # F̃ᵀP̃F̃
+        m12 = f11 * (g12 + r * f22) + g21 * (r * g12 + f22)
+        m22 = g12 * (g12 + r * f22) + f22 * (r * g12 + f22)
+        c12 = (m12 - r * m11) / t  # L⁻¹ M L⁻ᵀ, L⁻¹ = [[1, 0], [−r/t, 1/t]]
+        c22 = ((m22 - r * m12) - r * (m12 - r * m11)) / (t * t)
+        mu = 0.5 * (m11 + c22) + math.hypot(0.5 * (m11 - c22), c12)
         worst = max(worst, mu)
     return 1.0 - worst
 
@@ -377,7 +438,7 @@ def _design_general(topology, model, method, xi, W, spectrum, g, solver, tol) ->
     )
 
 
-def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
+def _design_riccati(topology, model, xi, W, spectrum, solver, verify) -> GainDesign:
     t0 = time.perf_counter()
     Wm = _as_W(W)
     win = xi_window(topology, spectrum=spectrum)
@@ -392,8 +453,7 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
     if xi is None:
 
         def neg_decay(x):
-            P = _closed_form(T, x, Wm)
-            return -_paper_decay(model, _riccati_K(model, P, center), P, ends)
+            return -_search_decay(model, x, Wm, center, ends)
 
         xi = search_xi(neg_decay, lo, hi, xatol=1e-10)
     else:
@@ -409,26 +469,26 @@ def _design_riccati(topology, model, xi, W, spectrum, solver) -> GainDesign:
                 condition=which,
                 details={"xi": xi, "low": lo, "high": hi},
             )
-    P_ref = _closed_form(T, xi, Wm)
-    P, stats = _solve_mare_sdp(model, xi, Wm, solver, P_ref)
+    P = _closed_form(T, xi, Wm)
+    margins = {"mare_residual": _residual(model.A, model.B, xi, Wm, P)}
+    stats = lmi.SolverStats("closed form", "optimal", 0, 0.0)
+    if verify == "sdp":  # the SDP of (14) solved too, as a cross-check of the closed form
+        P_sdp, stats = _solve_mare_sdp(model, xi, Wm, solver, P)
+        margins["sdp_vs_closed_form"] = float(np.linalg.norm(P_sdp - P) / np.linalg.norm(P))
+        if not margins["sdp_vs_closed_form"] <= 1e-5:  # a solver fault, not an infeasibility
+            raise SolverError(
+                "the SDP solution of (14) disagrees with the closed form by "
+                f"{margins['sdp_vs_closed_form']:.2e} (relative)"
+            )
     K = _riccati_K(model, P, center)
     decay = _paper_decay(model, K, P, ends)  # certified_decay's numbers, checks skipped
-    margins = {
-        "mare_residual": _residual(model.A, model.B, xi, Wm, P),
-        "sdp_vs_closed_form": float(np.linalg.norm(P - P_ref) / np.linalg.norm(P_ref)),
-    }
-    if not margins["sdp_vs_closed_form"] <= 1e-5:  # a solver fault, not an infeasibility
-        raise SolverError(
-            "the SDP solution of (14) disagrees with the closed form by "
-            f"{margins['sdp_vs_closed_form']:.2e} (relative)"
-        )
     if not decay > 0:
         raise InfeasibleDesignError(
             f"the Riccati gain is not certified: decay rate {decay:.3e} <= 0",
             condition="decay certificate",
         )
     margins.update(verify_certificate(topology, model, K, P, decay * (1 - 1e-9)))
-    stats = lmi.SolverStats(stats.solver, stats.status, 1, time.perf_counter() - t0)
+    stats = lmi.SolverStats(stats.solver, stats.status, stats.num_solves, time.perf_counter() - t0)
     return _result(
         topology,
         model,

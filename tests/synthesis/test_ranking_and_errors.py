@@ -57,8 +57,8 @@ def test_riccati_solver_error_mentions_long_platoons_only_when_ill_conditioned(m
     monkeypatch.setattr(lmi, "solve", boom)  # the cvxpy route (other solvers)
     monkeypatch.setattr(mare, "_solve_clarabel", boom)  # Clarabel's direct route
     with pytest.raises(SolverError) as exc:
-        design_gains(Topology.bidirectional(6), xi=0.98**0.5)
+        design_gains(Topology.bidirectional(6), xi=0.98**0.5, verify="sdp")
     assert "long platoons" not in str(exc.value) and "mocked" in str(exc.value)
     with pytest.raises(SolverError) as exc:
-        design_gains(Topology.bidirectional(600), xi=1 - 1e-7)
+        design_gains(Topology.bidirectional(600), xi=1 - 1e-7, verify="sdp")
     assert "long platoons" in str(exc.value)

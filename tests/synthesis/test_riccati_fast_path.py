@@ -34,8 +34,8 @@ def test_design_numbers_equal_the_checked_functions(topo, model, W):
     assert d.margins["mare_residual"] == mare_residual(model, d.xi, W, d.P)
     P_cf = mare_closed_form(model, d.xi, W)
     assert np.array_equal(mare_mod._closed_form(model.sampling_time, d.xi, Wm), P_cf)
-    rel = float(np.linalg.norm(d.P - P_cf) / np.linalg.norm(P_cf))
-    assert d.margins["sdp_vs_closed_form"] == rel
+    assert np.array_equal(d.P, P_cf)  # P is the closed form (the SDP: verify="sdp")
+    assert "sdp_vs_closed_form" not in d.margins
     # the certificate is re-checked: every margin of the decay LMI is present and >= -1e-9
     lmi_margins = [v for k, v in d.margins.items() if k.startswith("decay_lmi_")]
     assert len(lmi_margins) == 2 and min(lmi_margins) >= -1e-9
