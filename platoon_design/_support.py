@@ -82,7 +82,9 @@ _TOLERANCE_INSTEAD = (
 )
 _MITIGATE_INSTEAD = "platoon_design.gains.stability.rank_topologies for a given list of candidates"
 _CODESIGN_INSTEAD = (
-    "design_gains and platoon_design.gains.graph_certificates.closed_loop_certificate for the decay"
+    "design_triggering(design_gains(topology, model), attack=..., objective='max_sigma'), whose "
+    "per-vehicle S-procedure on the whole error system (the gain design's graph weighting "
+    "V = δᵀ(Π ⊗ P)δ, n·N ≤ 96) certifies a directed topology and a partial attack"
 )
 
 #: The matrix, as rules: the first rule that covers a cell decides it; a cell no rule covers
@@ -123,7 +125,7 @@ _RULES: tuple[_Rule, ...] = (
         "co_design",
         "not supported",
         "a partial attack couples the modes its block-diagonal certificate separates",
-        "design_triggering(gain_design, attack=..., multipliers='per_vehicle')",
+        _CODESIGN_INSTEAD,
         attacks=("partial",),
         subject="a partial attack",
     ),
