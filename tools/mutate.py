@@ -673,6 +673,74 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/sumo/test_sumo_fleet.py",),
         "a follower's bumper gap measured with its own length, not the vehicle's ahead",
     ),
+    # issue 20.2 (D1): triggering and attack tolerance on directed topologies
+    Mutation(
+        "trigger-directed-unweighted",
+        "platoon_design/triggering/sprocedure.py",
+        'Hb = self.graph["H"][None]',
+        "Hb = top.H[None]",
+        ("tests/triggering/test_directed_acceptance.py",),
+        "a directed H certified with I ⊗ P while the design reports the graph weighting Π ⊗ P",
+    ),
+    Mutation(
+        "trigger-directed-weight-sign",
+        "platoon_design/triggering/sprocedure.py",
+        "lag = np.where(H != 0, pos[:, None] - pos[None, :], 0.0)",
+        "lag = np.where(H != 0, pos[None, :] - pos[:, None], 0.0)",
+        ("tests/triggering/test_directed_acceptance.py",),
+        "the scaled H̃ = S⁻¹HS instead of SHS⁻¹: the coupling grows down the chain",
+    ),
+    Mutation(
+        "tolerance-directed-modal",
+        "platoon_design/tolerance/_context.py",
+        'method = "modal" if mask.all() and not directed else "full"',
+        'method = "modal" if mask.all() else "full"',
+        ("tests/tolerance/test_directed_tolerance.py",),
+        "a directed H analysed in the modal form (float eigenvalues of a non-normal H)",
+    ),
+    # 9. issue 22.2-22.3: the vectorised frequency limits, the nested gain search, the hold
+    Mutation(
+        "freq-decay-infeasible-grid-point",
+        "platoon_design/triggering/modal/frequency.py",
+        "g1[inside], g1[inside] + width[inside])",
+        "g1[inside], g1[inside])",
+        ("tests/codesign/test_frequency_fast.py",),
+        "the decay limit returns the grid point above lo even when it fails the predicate",
+    ),
+    Mutation(
+        "freq-cache-brackets-swapped",
+        "platoon_design/triggering/modal/frequency.py",
+        'for sel, end in ((~feas, "lo"), (feas, "hi")):',
+        'for sel, end in ((feas, "lo"), (~feas, "hi")):',
+        ("tests/codesign/test_frequency_fast.py",),
+        "cached evaluations start the bracket on the wrong sides (answers depend on history)",
+    ),
+    Mutation(
+        "codesign-coarse-levels-skipped",
+        "platoon_design/codesign/search.py",
+        "    for lev in sorted(set(levels)):",
+        "    for lev in sorted(set(levels))[-1:]:",
+        (
+            "tests/codesign/test_codesign_search.py::test_certify_pool_keeps_what_every_coarser_grid_certifies",
+        ),
+        "only the finest level certified: a finer grid may lose the coarser grid's winner",
+    ),
+    Mutation(
+        "codesign-grid-not-nested",
+        "platoon_design/codesign/search.py",
+        "    f = _positions(grid, closed=False)",
+        "    f = np.linspace(0.0, 1.0, grid + 2)[1:-1]",
+        ("tests/codesign/test_hangs.py::test_vectorised_gain_grid_is_the_window_of_lemma_1",),
+        "k_v fractions of the former uniform grid: a finer grid misses a coarser one's points",
+    ),
+    Mutation(
+        "codesign-hold-ignored",
+        "platoon_design/codesign/rank.py",
+        "model=model, hold=setup.hold,",
+        "model=model,",
+        ("tests/codesign/test_codesign_search.py::test_the_hold_is_a_design_input",),
+        "the ranking simulations run the predictor hold whatever co_design(hold=) says",
+    ),
 )
 
 

@@ -89,7 +89,9 @@ class Certificate(_serial.Record):
     budget : float or None
         ``budget_bound(alpha, gamma)``.
     P : ndarray (n, n)
-        ``V = δᵀ(I⊗P)δ`` (``+ Σμ_i`` for the dynamic rule).
+        ``V = δᵀ(I⊗P)δ`` (``+ Σμ_i`` for the dynamic rule); on a directed topology
+        ``V = δᵀ(Π⊗P)δ`` with the gain design's graph weighting ``Π`` and multipliers per
+        unit weight (:mod:`.sprocedure`, :attr:`TriggeringDesign.graph_weights`).
     multipliers_decay, multipliers_growth : ndarray
         S-procedure multipliers ``κ_i`` (one per follower, or one for ``"aggregated"``) for
         the reported ``P``, in original coordinates ``ζ = [δ; e]``:
@@ -418,7 +420,9 @@ def recheck(
 
     Aggregated certificates: rebuilds the ``2n×2n`` blocks ``M(λ)`` (``n`` states per
     vehicle) for ``λ`` in ``Topology.eigenvalues`` (banded solver), or only ``λ_min``,
-    ``λ_max``; per-vehicle certificates: the full ``2nN×2nN`` matrix. Every claim is checked: both LMIs at the stated
+    ``λ_max``; per-vehicle certificates: the full ``2nN×2nN`` matrix (on a directed topology
+    with the gain design's graph weighting ``Π``, in the congruent coordinates of
+    :mod:`.sprocedure`). Every claim is checked: both LMIs at the stated
     rates ``1 − α`` and ``1 + γ``, ``P ≻ 0``, multipliers ``κ ≥ 0`` (for the dynamic rule,
     inside the band ``[ϑ, ϑ + θ(ρ − α)]`` / ``[ϑ, ϑ + θ(ρ + γ)]`` when ``ρ, ϑ, θ`` are given),
     ``0 < α < 1``, ``γ > −1`` and ``budget ≤ budget_bound(α, γ)``.

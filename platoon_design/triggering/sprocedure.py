@@ -39,6 +39,18 @@ needs only ``λ_min`` and ``λ_max`` (banded/sparse solvers) and two ``2n×2n`` 
 whatever ``N``; it never builds an ``nN×nN`` matrix. It requires every follower to use the same
 gain (``targets=None``, or all followers).
 
+*Directed topologies* (issue 20.2). ``H`` is not symmetric: no orthonormal eigenbasis, so
+only the per-vehicle LMI applies, with the graph-weighted ``V = δᵀ(Π ⊗ P)δ`` (``Π`` the
+gain design's :class:`~platoon_design.gains.graph_certificates.GraphWeighting`, see
+:func:`_graph_part`). For an acyclic follower graph ``Π = S²``, ``S = diag(ε^{pos_i})``, and
+the congruence ``δ̃ = (S⊗I)δ``, ``ẽ = (S⊗I)e`` turns the LMI into the per-vehicle LMI above
+with ``H̃ = SHS⁻¹`` (entries ``ε^{pos_i − pos_j}H_ij``, lower triangular in topological
+order) and ``I ⊗ P``; the constraint of follower ``i`` scales by ``Π_ii``, so the stored
+multipliers are per unit weight (``κ_i = Π_ii κ̃_i``, the dynamic rule's
+``V = … + Σ Π_ii μ_i``). With a cycle ``Π`` is the dense Schur weighting and the LMI is
+written in the coordinates ``(C ⊗ L)`` with ``Π = CᵀC``. Nothing else changes, and nothing
+assumes a symmetric ``H``; the block is ``2nN×2nN`` (``n·N ≤ 96``).
+
 *Dynamic rule.* With ``V = δᵀ(I⊗P)δ + Σ_i μ_i`` and the constraints
 ``c_i = μ_i/θ + σ|q̂_i|² − |e_i|² ≥ 0``, ``μ_i ≥ 0``, the S-procedure with multipliers
 ``τ_i ≥ 0`` on ``c_i`` gives: ``α`` is certified when

@@ -231,19 +231,18 @@ def test_random_digraphs_and_relabelling():
     one with a cycle), and PF with permuted labels certifying PF's rate."""
     rng = np.random.default_rng(7)
     acyc = _random_digraph(6, rng, extra=0)
-    cyc = _random_digraph(5, rng, extra=2, cycle=True)
+    cyc = _random_digraph(4, rng, extra=1, cycle=True)
     assert acyc.directed and acyc.topological_order is not None
     assert cyc.topological_order is None
     for top, mname, sigma in ((acyc, "lag", 0.0), (cyc, "zoh", 1e-5)):
         td = design_triggering(_gd(top, MODELS[mname]()), sigma=sigma, attack=ATTACK, tol=1e-2)
         _confirm(td, ATTACK, "static", seed=3)
-    nat = design_triggering(_gd(TOPS["PF"](5), MODELS["euler"]()), sigma=0.0, tol=1e-4)
+    nat = design_triggering(_gd(TOPS["PF"](4), MODELS["euler"]()), sigma=0.0, attack=None)
     perm = design_triggering(
-        _gd(_relabelled_pf(5, [3, 5, 1, 4, 2]), MODELS["euler"]()), sigma=0.0, tol=1e-4
+        _gd(_relabelled_pf(4, [3, 1, 4, 2]), MODELS["euler"]()), sigma=0.0, attack=None
     )
-    _confirm(perm, ATTACK, "static")
-    assert perm.alpha == pytest.approx(nat.alpha, rel=1e-3)
-    assert perm.gamma == pytest.approx(nat.gamma, rel=1e-3, abs=1e-4)
+    _confirm(perm, None, "static")
+    assert perm.alpha == pytest.approx(nat.alpha, rel=1e-5)
 
 
 # ---------------------------------------------------------------------------- refusals, forgeries

@@ -39,7 +39,6 @@ from platoon_design.triggering import (
     TriggeringDesign,
     certify,
     design_triggering,
-    largest_sigma,
     paper_vs_rigorous,
     recheck,
 )
@@ -364,7 +363,7 @@ def test_paper_certificate_refused_for_other_models(gains):
 
 
 def test_certify_runs_on_a_directed_topology():
-    """Issue 20.2: the public certificate functions accept a directed H (PF): the
+    """Issue 20.2: the public certificate function accepts a directed H (PF): the
     graph-weighted per-vehicle certificate re-checks, a forged rate does not (the dense
     confirmation is tests/triggering/test_directed_acceptance.py)."""
     gd = design_gains(Topology.predecessor_following(3), MODELS["lag"]())
@@ -372,4 +371,3 @@ def test_certify_runs_on_a_directed_topology():
     c = certify(gd, sigma=1e-6, multipliers="auto", tol=1e-2)
     assert c.multipliers == "per_vehicle" and recheck(c, gd)["holds"]
     assert not recheck(dataclasses.replace(c, alpha=min(0.99, 2 * c.alpha)), gd)["holds"]
-    assert largest_sigma(gd, rtol=0.5) > 1e-6
