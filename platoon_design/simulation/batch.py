@@ -19,6 +19,12 @@ Conventions
   ``gain_attack``) refuses any other rule, attack, ``control="held"`` or a topology switch. A
   bare ``Envelope(P, α, γ)`` is checked along the affected mask whatever the run.
 * A violation is a step with ``V(t) > (1 + rtol)·envelope(t)`` (``rtol`` absorbs rounding).
+* **Other vehicle models** (ZOH, actuator lag, ``from_matrices`` / ``from_continuous``): the
+  batched engine is written for the two arrays ``p``, ``v``; each scenario runs through
+  :func:`~platoon_design.simulation.general.simulate_general` (same closed loop, rule and
+  attack on ``K[0, 1]``; ``hold="predictor"``, ``control="every_step"``) and the metrics and
+  the envelope (``P`` ``n×n`` or ``nN×nN``) are computed from its trajectories
+  (:mod:`._batch_general`): a Python loop over scenarios, none over vehicles.
 """
 
 from __future__ import annotations
@@ -360,7 +366,9 @@ def simulate_batch(
     scenarios : int, optional
         Number of scenarios; needed when neither the attack nor the initial state fixes it.
     initial_state : array_like (N+1, 2) or (B, N+1, 2), optional
-        Default: :func:`random_initial_state` per scenario (drawn with ``rng``).
+        Default: :func:`random_initial_state` per scenario (drawn with ``rng``). For an
+        ``n``-state model also ``(N+1, n)`` or ``(B, N+1, n)``; two columns leave the further
+        states at 0.
     envelope : Envelope or triggering design, optional
         Certificate ``(P, α, γ)`` to compare ``V(t)`` against (see the module docstring).
     consensus_tol : float
