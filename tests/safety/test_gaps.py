@@ -8,8 +8,10 @@ paper's states by hand, and every gap by :func:`simulate_batch` with the design'
 The paper's scenario (BD, N = 6, T = 0.2, attacked ``k_v = 3.25`` on every follower, the
 reference attack's class D(12, 88)) uses the design that
 ``co_design(None, Topology.bidirectional(6), attack=GainAttack(), budget=DwellTime(12, 88),
-objective="max_sigma")`` returns (60 s here), stored as JSON in ``data/paper_codesign.json``
-and re-checked by ``CoDesign.from_dict`` on load.
+objective="max_sigma")`` returned before the nested gain lattice (commit 878107e; 60 s then),
+stored as JSON in ``data/paper_codesign.json`` and re-checked by ``CoDesign.from_dict`` on
+load. What it returns now (K = [10, 3.03]) is ``data/paper_codesign_current.json``, tested in
+``test_gaps_sumo.py``.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@ the certified minimum, and a design the bound does not clear collides in SUMO.
 
 The design is the paper's scenario co-design of ``test_gaps.py`` (BD, N = 6, T = 0.2, every
 follower attacked with ``k_v = 3.25``, the reference attack's class D(12, 88)), loaded from
-``data/paper_codesign.json`` and re-checked on load. SUMO's vehicles are the exact ZOH double
+``data/paper_codesign.json`` and re-checked on load; the last test takes what ``co_design``
+returns today (``data/paper_codesign_current.json``). SUMO's vehicles are the exact ZOH double
 integrator (``p⁺ = p + Tv + T²u/2``), not the toolbox's model (1) the certificate is proved
 for (``p⁺ = p + Tv``): SUMO is the independent check here, not the proof. Gaps below are centre
 to centre (the certificate's convention), read from the states SUMO reported; SUMO's own
@@ -140,3 +141,28 @@ def test_sumo_plant_is_not_the_certified_model(paper):
     np.testing.assert_allclose(paper.model.B, euler)
     assert radius(euler, kv) < 1 and radius(euler, paper.attacked_kv) < 1
     assert radius(zoh, kv) < 1 < radius(zoh, paper.attacked_kv)
+
+
+def test_current_codesign_is_certified_on_the_model_and_departs_in_sumo():
+    """What ``co_design`` returns for the paper's scenario since the nested gain lattice
+    (``data/paper_codesign_current.json``, K = [10, 3.03], re-checked on load): its certified
+    gap over D(12, 88) holds against 1000 searched attacks within 2× on model (1); SUMO's ZOH
+    loop of that gain is unstable even without attack, and SUMO's platoon collides below the
+    certified minimum — the obstruction to confirming this design in SUMO is the plant, not
+    the certificate."""
+    from platoon_design.simulation import paper_initial_state
+
+    cur = CoDesign.from_dict(json.loads((DATA.parent / "paper_codesign_current.json").read_text()))
+    cert = certified_gaps(cur, REF, initial_states=paper_initial_state(6))
+    found = worst_case_gaps(cert, cur, scenarios=1000, rng=0)
+    assert found.undercut == 0 and found.min_gaps.min() >= cert.min_gap
+    assert 1.0 <= found.ratio <= 2.0
+    small = certified_gaps(cur, REF, initial_error_bound=1.0, vehicle_length=LENGTH)
+    assert small.collision_free
+    T = cur.model.T
+    H = np.asarray(cur.topology.H, dtype=float)
+    zoh = np.kron(np.eye(6), cur.model.A) - np.kron(H, np.array([[T * T / 2], [T]]) @ cur.K)
+    assert np.abs(np.linalg.eigvals(zoh)).max() > 1
+    x0 = worst_case_gaps(small, cur, scenarios=20, rng=0).worst_initial_state
+    run = _sumo(cur, np.zeros(300, dtype=bool), x0, small.spacing)
+    assert run.collided and _centre_gaps(run.states).min() < small.min_gap
