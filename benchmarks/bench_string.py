@@ -4,7 +4,9 @@ Prints, for predecessor-following platoons of N = 10, 100, 1000 followers (Euler
 T = 0.2 s):
 
 * ``string_stability(design, certify="none")`` of the default ``design_gains`` (frequency
-  sweep with refinement, ℓ1 norms, spectral radius), and the same frequency response computed
+  sweep with refinement, ℓ1 norms, spectral radius), the same with the default
+  ``certify="worst_link"`` (the KYP certificate of a predecessor string is the bounded-real
+  lemma on follower 1: its size does not grow with N), and the same frequency response computed
   by the baseline — one dense batched solve ``C (zI − A)⁻¹ B`` on the whole string (what the
   analysis did before it used the block lower-triangular structure) — with the ratio;
 * ``design_string_stable`` (PF, time headway 0.5 s, predecessor feed-forward, one-step delay):
@@ -14,7 +16,12 @@ The dense baseline is run where it fits in a few seconds (N ≤ 100); at N = 100
 extrapolated from the N = 100 run (``O(N³)`` per frequency) and labelled so.
 
 Synthesis at N = 1000 is run only with ``--synthesis-max-n 1000``: it did not finish within
-500 s here (its certificates re-check the whole string).
+500 s here. The gain search and the link certificate do not depend on N (a 3-follower search
+string; the bounded-real lemma on follower 1); N enters through the whole-string certificates
+of :mod:`platoon_design.safety._bounds`: the dense Stein equation of the decay certificate
+(``lyapunov_decay``, O(n³) in the n = N·(states + delay) + leader states of the string), its
+dense eigenvalue re-checks (``check_decay``), and the input bound's 2000 steps of
+``(N × n)·(n × n)`` products (``input_bound``, O(N³) per step).
 
 Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 100 only).
 """
@@ -70,6 +77,7 @@ def main() -> None:
         gd = design_gains(top, model)
         reps = 3 if n <= 100 else 1
         t_an = best_of(lambda gd=gd: string_stability(gd, certify="none"), reps)
+        t_cert = best_of(lambda gd=gd: string_stability(gd), reps)
         s = error_system(top, model, gd.K)
         t_fast = best_of(lambda s=s: _freq.frequency_response(s, theta), reps)
         if n <= 100:
@@ -88,11 +96,12 @@ def main() -> None:
         else:
             syn, K = "not run (--synthesis-max-n)", "-"
         rows.append(
-            (n, f"{t_an:.3f}", f"{t_fast:.4f}", dense, f"{t_dense / t_fast:.0f}x", syn, K)
+            (n, f"{t_an:.3f}", f"{t_cert:.3f}", f"{t_fast:.4f}", dense,
+             f"{t_dense / t_fast:.0f}x", syn, K)
         )  # fmt: skip
         print(f"N={n} done", flush=True)
-    header = ("N", "analysis (s)", "response, 64 freq (s)", "dense baseline (s)", "speed-up",
-              "synthesis (s)", "K (synthesis)")  # fmt: skip
+    header = ("N", "analysis (s)", "with KYP (s)", "response, 64 freq (s)",
+              "dense baseline (s)", "speed-up", "synthesis (s)", "K (synthesis)")  # fmt: skip
     cells = [tuple(str(c) for c in r) for r in [header, *rows]]
     widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
     for k, r in enumerate(cells):

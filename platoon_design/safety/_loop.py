@@ -48,10 +48,13 @@ in the derivative of the spacing error of Ploeg et al.'s CACC); ``J`` is the shi
 ``feedforward="predecessor"`` the follower adds ``u_{i−1}(t − d)`` (``u_0 = w``) to its input,
 with ``"leader"`` it adds ``w(t − d)``; ``d = delay_steps`` delays the communicated
 quantities: the feed-forward signal, and the leader's state received by a pinned follower
-``i ≥ 2`` with the leader's input (which it predicts over the delay with the model and the
-received input held, ``x̂_0(t) = A^d x_0(t − d) + Σ_{k=1..d} A^{k−1} B w(t − d)``, so
+``i ≥ 2``, which it predicts over the delay with the model: ``prediction="model"``
+(what :func:`~platoon_design.simulate` does), ``x̂_0(t) = A^d x_0(t − d)``, so
+``x̂_0 − x_0 = −Σ_{k=1..d} A^{k−1} B w(t − k)``; ``prediction="held"`` (with the leader's
+received input held over the delay, the safety analyses' choice with the cumulative policy),
+``x̂_0(t) = A^d x_0(t − d) + Σ_{k=1..d} A^{k−1} B w(t − d)``, so
 ``x̂_0 − x_0 = Σ_{k=1..d−1} A^{k−1} B (w(t − d) − w(t − k))``: exact for ``d = 1`` and for a
-constant ``w``, so a constant leader acceleration leaves no spacing error); relative positions
+constant ``w``, so a constant leader acceleration leaves no spacing error. Relative positions
 and speeds of the other neighbours are measured on board, without delay.
 Every matrix is built with Kronecker products (no loop over vehicles).
 """
@@ -157,7 +160,8 @@ def build_error_system(
     feedforward: str = "none",
     delay_steps: int = 0,
     filtered: bool = False,
-    spacing: str = "cumulative",
+    spacing: str = "own",
+    prediction: str = "model",
 ) -> ErrorSystem:
     """The error system of the string (module docstring) as dense matrices.
 
@@ -178,8 +182,12 @@ def build_error_system(
     filtered : bool
         Ploeg's CACC form: the input is the state of ``h u̇ = −u + K q̂ + ff`` (exact ZOH,
         ``u⁺ = a u + (1 − a)(K q̂ + ff)``, ``a = e^{−T/h}``); needs ``h > 0``.
-    spacing : {"cumulative", "own"}
-        The desired gap to a non-adjacent neighbour (module docstring).
+    spacing : {"own", "cumulative"}, default "own"
+        The desired gap to a non-adjacent neighbour (module docstring); the default is what
+        :func:`~platoon_design.simulate` implements (the safety analyses pass "cumulative").
+    prediction : {"model", "held"}, default "model"
+        How a pinned follower predicts the delayed leader: ``x̂_0 = A^d x_0(t − d)`` (as
+        :func:`~platoon_design.simulate`), or with the received input held (module docstring).
     """
     N = H.shape[0]
     n = A.shape[0]
@@ -206,6 +214,8 @@ def build_error_system(
     J = np.eye(n, k=1)  # state k+1 is the derivative of state k (p, v, a)
     if spacing not in SPACING:
         raise ValueError(f"spacing must be one of {SPACING}, got {spacing!r}")
+    if prediction not in ("model", "held"):
+        raise ValueError(f"prediction must be 'model' or 'held', got {prediction!r}")
     # the headway terms: h Σ_k W_ik (J δ_k); "cumulative": W = H·tril(1) (the desired position
     # of j is the sum of the gaps r + h v_k, k ≤ j), "own": W = diag(g) ((i − j) h v_i)
     W = H @ np.tril(np.ones((N, N))) if spacing == "cumulative" else np.diag(g)
@@ -259,7 +269,8 @@ def build_error_system(
             for _ in range(d - 1):
                 pw.append(A @ pw[-1])
             coef = -np.array(pw)
-            coef[-1] = np.sum(pw[:-1], axis=0) if d > 1 else 0.0
+            if prediction == "held":
+                coef[-1] = np.sum(pw[:-1], axis=0) if d > 1 else 0.0
             Kx[:, o_l:o_r] += np.outer(comm, K[0] @ coef.T)
     if feedforward == "leader":
         if d == 0:

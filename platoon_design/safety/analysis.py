@@ -117,6 +117,9 @@ def error_system(
         Desired gap to a neighbour ``j`` that is not adjacent (:mod:`~platoon_design.safety._loop`):
         the sum ``Σ_{k=j+1..i} (r + h v_k)`` of the gaps in between, or ``(i − j)(r + h v_i)``
         (what :func:`~platoon_design.simulate` implements). Equal for predecessor following.
+        A pinned follower predicts the delayed leader with its received input held
+        (``"cumulative"``) or with the model alone, as :func:`~platoon_design.simulate` does
+        (``"own"``) (:mod:`~platoon_design.safety._loop`).
 
     Returns
     -------
@@ -155,6 +158,7 @@ def error_system(
         delay_steps=d,
         filtered=filtered,
         spacing=spacing,
+        prediction="held" if spacing == "cumulative" else "model",
     )
 
 

@@ -14,7 +14,8 @@ def simulate_absolute(
     """Spacing errors ``e_i(t) = p_{i−1} − p_i − r − h v_i`` of the string driven by the leader's
     input ``w`` (absolute states, loops over vehicles and neighbours). ``spacing="own"``: the
     desired gap to neighbour ``j`` is ``(i − j)(r + h v_i)``; ``"cumulative"``: the sum of the
-    gaps in between, ``Σ_{k=j+1..i} (r + h v_k)`` (negated for ``j > i``)."""
+    gaps in between, ``Σ_{k=j+1..i} (r + h v_k)`` (negated for ``j > i``), and a pinned
+    follower predicts the delayed leader with its received input held."""
     N = top.n
     A = np.asarray(model.A)
     B = np.asarray(model.B)[:, 0]
@@ -38,7 +39,8 @@ def simulate_absolute(
             if i == 1 or d == 0:
                 return x[0]
             past = X0[t - d] if t >= d else np.linalg.matrix_power(Ainv, d - t) @ X0[0]
-            held = w[t - d] if t >= d else 0.0  # the received input, held over the delay
+            # "cumulative": the received input held over the delay; "own": the model alone
+            held = w[t - d] if (t >= d and spacing == "cumulative") else 0.0
             pred = np.linalg.matrix_power(A, d) @ past
             for k in range(1, d + 1):
                 pred = pred + np.linalg.matrix_power(A, k - 1) @ B * held

@@ -162,17 +162,17 @@ def test_json_round_trip_rechecks_and_refuses_forgeries(pf):
 
 def test_plf_spacing_policies_at_dc_and_the_search_outcome():
     # independent steady state of the absolute simulation under a constant leader acceleration
-    # (predecessor feed-forward delayed one step, the leader's state predicted with its held
-    # input): under the policy (i − j)(r + h v_i) e_1 -> 0 while e_2 -> −h² w / 2, so
-    # |T_2/T_1| is unbounded near DC; under the cumulative policy every e_i -> 0
+    # (predecessor feed-forward): under the policy (i − j)(r + h v_i) e_1 -> 0 while
+    # e_2 -> −h² w / 2, so |T_2/T_1| is unbounded near DC; under the cumulative policy (with
+    # a one-step delay, the leader predicted with its held input) every e_i -> 0
     top = Topology.predecessor_leader_following(3)
     h, w = 0.6, 0.5
     K = [1.0, 1.5, -0.3]
-    kw = dict(h=h, ff="predecessor", d=DELAY)
-    E = simulate_absolute(top, LAG, K, np.full(4000, w), spacing="own", **kw)
+    E = simulate_absolute(top, LAG, K, np.full(4000, w), h=h, ff="predecessor", spacing="own")
     np.testing.assert_allclose(E[-1, 0], 0.0, atol=1e-6)
     np.testing.assert_allclose(E[-1, 1], -(h**2) * w / 2, rtol=1e-6)
-    E = simulate_absolute(top, LAG, K, np.full(4000, w), spacing="cumulative", **kw)
+    kw = dict(h=h, ff="predecessor", d=DELAY, spacing="cumulative")
+    E = simulate_absolute(top, LAG, K, np.full(4000, w), **kw)
     np.testing.assert_allclose(E[-1], 0.0, atol=1e-6)
     # the DC obstruction is gone, yet the gain search finds no string-stable PLF or BD gain
     # at h = 0.6 s (a search outcome, not a proof: the message says so)
