@@ -2,6 +2,7 @@ r"""Results of the bracket: :class:`ToleranceResult` and :class:`ToleranceSweep`
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,6 +16,49 @@ from .certificates import EpisodeCertificate
 from .search import Counterexample
 
 __all__ = ["ToleranceResult", "ToleranceSweep"]
+
+
+def _recheck_certificates(res) -> None:
+    """Refuse a :class:`ToleranceResult` whose certificates fail the numpy re-check or were
+    computed for another closed loop (moved to another ``H``, gain or attack)."""
+    from .._recheck import _fail
+    from ._loops import full_loops, modal_loops
+    from .certificates import recheck
+
+    name = "ToleranceResult"
+    if not res.certificates:
+        return
+    try:
+        from ..attacks import GainAttack
+
+        ga = GainAttack(attacked_kv=res.attacked_kv, targets=res.targets)
+        Kg = ga.attacked_gain(res.K)
+        mask = ga.target_mask(res.topology.n)
+        if res.method == "full":
+            loops = full_loops(res.topology, res.model, res.K, Kg, mask)
+        else:
+            loops = modal_loops(res.topology, res.model, res.K, Kg)
+    except (TypeError, ValueError) as exc:
+        raise _fail(name, "certificates", f"the closed loop cannot be rebuilt: {exc}", exc) from exc
+    for k, c in enumerate(res.certificates):
+        b = 0 if res.method == "full" else int(c.block)
+        if not 0 <= b < loops.blocks:
+            raise _fail(name, "certificates", f"certificate {k}: no block {b} in this loop")
+        for key in ("S", "G", "ES", "EG", "Q"):
+            want = getattr(loops, key)[b]
+            got = np.asarray(getattr(c, key), dtype=float)
+            if got.shape != want.shape or not np.allclose(
+                got, want, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(want).max()))
+            ):
+                raise _fail(
+                    name,
+                    "certificates",
+                    f"certificate {k}: its map {key} is not the stored closed loop's "
+                    "(topology, model, gain or attack differ)",
+                )
+        mu = recheck(c)
+        if not dataclasses.replace(c, contraction=mu).valid:
+            raise _fail(name, "certificates", f"certificate {k}: the numpy re-check fails")
 
 
 def _opt(x):
@@ -106,6 +150,25 @@ class ToleranceResult(_serial.Record):
     notes: tuple[str, ...] = field(repr=False, default=())
 
     _codec_read = _serial.codec(decode={"solver_stats": _stats_from_dict})
+
+    @classmethod
+    def from_dict(cls, data) -> ToleranceResult:
+        """Inverse of :meth:`to_dict`; every episode certificate is re-checked, never trusted.
+
+        Each certificate's maps must be those of the stored topology, model, gain and attack
+        (rebuilt here: the full ``2N`` maps of any ``H``, or ``A − λ_l B K`` of the modes of a
+        symmetric ``H``) and its contractions are recomputed with numpy
+        (:func:`~platoon_design.tolerance.certificates.recheck`); a certificate that fails
+        either is refused.
+
+        Raises
+        ------
+        SerializationError
+            Bad data, or a certificate that does not hold for the stored closed loop.
+        """
+        res = _serial.from_dict(cls, data, **cls._codec_read)
+        _recheck_certificates(res)
+        return res
 
     @property
     def gap(self) -> float | None:

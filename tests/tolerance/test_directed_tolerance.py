@@ -11,6 +11,8 @@ refused by the support matrix with its reason.
 
 from __future__ import annotations
 
+import copy
+import json
 import warnings
 
 import numpy as np
@@ -19,8 +21,8 @@ import scipy.linalg as sla
 
 from platoon_design import GainAttack, PlatoonModel, Topology, _support, design_gains
 from platoon_design.attacks import AttackSequence
-from platoon_design.errors import NotSupportedError
-from platoon_design.tolerance import attack_tolerance
+from platoon_design.errors import NotSupportedError, SerializationError
+from platoon_design.tolerance import ToleranceResult, attack_tolerance
 
 ATTACK = GainAttack(attacked_kv=3.25)
 
@@ -127,3 +129,26 @@ def test_two_state_zoh_on_bd_is_confirmed_and_lag_refused():
     with pytest.raises(NotSupportedError, match="attack_tolerance is not supported") as exc:
         attack_tolerance(lag, attack=(seq, ATTACK), one_step=False)
     assert reason in str(exc.value)
+
+
+def test_forged_directed_tolerance_results_are_refused():
+    """from_dict re-checks every certificate: a forged node matrix, the certificate moved to
+    another directed H, and a forged attacked gain are refused."""
+    gd = _gd(Topology.predecessor_following(3), PlatoonModel(0.2))
+    res = attack_tolerance(gd, attack=(AttackSequence.reference(), ATTACK), one_step=False)
+    d = json.loads(json.dumps(res.to_dict()))
+    back = ToleranceResult.from_dict(d)
+    assert back.certified_budget == res.certified_budget
+    forged = copy.deepcopy(d)
+    P = np.asarray(forged["certificates"][0]["P"])
+    P[1] = 0.2 * P[1]  # edges out of node 1 no longer contract
+    forged["certificates"][0]["P"] = P.tolist()
+    with pytest.raises(SerializationError, match="re-check fails"):
+        ToleranceResult.from_dict(forged)
+    moved = copy.deepcopy(d)
+    moved["topology"] = Topology.predecessor_leader_following(3).to_dict()
+    with pytest.raises(SerializationError, match="not the stored closed loop"):
+        ToleranceResult.from_dict(moved)
+    kv = dict(copy.deepcopy(d), attacked_kv=5.0)
+    with pytest.raises(SerializationError, match="not the stored closed loop"):
+        ToleranceResult.from_dict(kv)
