@@ -189,6 +189,14 @@ class SimulationResult:
             a = getattr(self, name)
             if a is not None:
                 a.setflags(write=False)
+        fleet = self.vehicles
+        if fleet is not None and (
+            not isinstance(fleet, Fleet) or fleet.n != self.tracking_errors.shape[1]
+        ):
+            raise ValueError(
+                f"vehicles must be a Fleet of the run's {self.tracking_errors.shape[1]} "
+                f"followers, got {fleet!r}"
+            )
 
     # ------------------------------------------------------------------ basic views
     @property

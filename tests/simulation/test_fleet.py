@@ -215,6 +215,10 @@ def test_json_round_trip_and_typed_errors(taus):
                  initial_state=equilibrium(3, 0.0))  # fmt: skip
     back = SimulationResult.from_dict(json.loads(json.dumps(r.to_dict())))
     assert back == r and back.vehicles == fleet
+    forged = r.to_dict()
+    forged["vehicles"] = Fleet.actuator_lag(T, tau=taus[:3]).to_dict()
+    with pytest.raises(ValueError, match="vehicles must be a Fleet of the run's 3 followers"):
+        SimulationResult.from_dict(forged)
     np.testing.assert_array_equal(back.vehicles.length, [4.0, 12.0, 4.5, 16.0])
     assert (
         "vehicles" not in simulate(topo, [1.0, 1.5], trigger=PeriodicTrigger(), steps=5).to_dict()
