@@ -741,6 +741,26 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_codesign_search.py::test_the_hold_is_a_design_input",),
         "the ranking simulations run the predictor hold whatever co_design(hold=) says",
     ),
+    Mutation(
+        "heterogeneous-controller-feeds-command",
+        "platoon_design/safety/heterogeneous.py",
+        '"feedforward": "predecessor_acceleration",',
+        '"feedforward": "predecessor",',
+        (
+            "tests/safety/test_heterogeneous.py::test_the_design_brakes_a_sampled_string_in_simulate",
+        ),
+        "the design's controller run with the command feed-forward, not the acceleration",
+    ),
+    Mutation(
+        "heterogeneous-fleet-accepts-any-lag",
+        "platoon_design/safety/heterogeneous.py",
+        "out = ~((taus >= self.tau_lo) & (taus <= self.tau_hi))",
+        "out = np.zeros(taus.shape, dtype=bool)",
+        (
+            "tests/safety/test_heterogeneous.py::test_the_design_brakes_a_sampled_string_in_simulate",
+        ),
+        "a fleet with lags outside the certified interval accepted",
+    ),
 )
 
 

@@ -265,6 +265,53 @@ class HeterogeneousDesign(_serial.Record):
             )
         return m
 
+    @property
+    def controller(self) -> dict:
+        """The options of :func:`~platoon_design.simulation.simulate` (and
+        :func:`~platoon_design.sumo.simulate_sumo`) that run this design's CACC:
+        ``headway``, ``feedforward="predecessor_acceleration"`` (``a_{i−1}``) and
+        ``delay_steps``."""
+        return {
+            "headway": self.headway,
+            "feedforward": "predecessor_acceleration",
+            "delay_steps": self.delay_steps,
+        }
+
+    def fleet(self, tau, *, length=None, max_accel=None, max_decel=None):
+        """Vehicles of the certified family: the actuator-lag model with the lags ``tau``
+        (leader first, each in ``[tau_lo, tau_hi]``), as a
+        :class:`~platoon_design.simulation.Fleet` for ``simulate(..., vehicles=)``.
+
+        Parameters
+        ----------
+        tau : array_like, shape (N+1,)
+            The lags (s), leader first.
+        length, max_accel, max_decel : float or array_like, optional
+            SUMO vehicle-type parameters (:class:`~platoon_design.simulation.Fleet`).
+
+        Returns
+        -------
+        Fleet
+
+        Raises
+        ------
+        ValueError
+            A lag outside the interval the certificate covers (named).
+        """
+        from ..simulation.fleet import Fleet
+
+        taus = np.asarray(tau, dtype=float)
+        out = ~((taus >= self.tau_lo) & (taus <= self.tau_hi))
+        if taus.ndim != 1 or np.any(out):
+            bad = taus[out].tolist() if taus.ndim == 1 else taus.shape
+            raise ValueError(
+                f"tau must hold lags in [{self.tau_lo:g}, {self.tau_hi:g}] s (the interval the "
+                f"certificate covers), one per vehicle; outside: {bad}"
+            )
+        return Fleet.actuator_lag(
+            self.sampling_time, taus, length=length, max_accel=max_accel, max_decel=max_decel
+        )
+
     def __repr__(self) -> str:
         k = ", ".join(f"{v:.4g}" for v in self.K)
         return (

@@ -113,3 +113,32 @@ def test_zero_string_stability_violations_over_sampled_strings(design, strings):
     violations = int(np.sum(np.any(link > 1.0 + d.tolerance, axis=1)))
     assert violations == 0
     assert float(link.max()) <= d.link_peak * (1 + 1e-3)
+
+
+def test_the_design_brakes_a_sampled_string_in_simulate(design):
+    """Issue 21.5: the designed gain on 20 followers with sampled lags, in ``simulate`` with
+    per-vehicle models: from the equilibrium, the leader braking 1 m/s² for 2 s, every gap
+    closes by the headway's ``h Δv`` (the desired gap shrinks) and no more, and the spacing
+    errors shrink down the string."""
+    from platoon_design import Topology
+    from platoon_design.simulation import LeaderProfile, PeriodicTrigger, simulate
+
+    d, _ = design
+    taus = np.random.default_rng(7).uniform(*TAU, N + 1)
+    x0 = np.zeros((N + 1, 3))
+    x0[:, 1] = 20.0
+    x0[:, 0] = -(20.0 + d.headway * 20.0) * np.arange(N + 1)
+    leader = LeaderProfile.braking()
+    r = simulate(
+        Topology.predecessor_following(N), d.K, trigger=PeriodicTrigger(), steps=400,
+        vehicles=d.fleet(taus), initial_state=x0, leader=leader, **d.controller,
+    )  # fmt: skip
+    dv = -leader.acceleration(400, T).sum() * T  # the leader's speed change
+    p = r.states[:, :, 0]
+    gaps = p[:, :-1] - p[:, 1:]
+    compression = (gaps[0] - gaps).max()
+    assert abs(compression - d.headway * dv) < 0.01
+    e = np.abs(r.policy_spacing_errors).max(axis=0)
+    assert e[-1] < 0.5 * e[0]
+    with pytest.raises(ValueError, match="tau must hold lags in"):
+        d.fleet([0.3, 0.7])
