@@ -742,6 +742,22 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the ranking simulations run the predictor hold whatever co_design(hold=) says",
     ),
     Mutation(
+        "modal-direct-sigma0-bound-sign",
+        "platoon_design/triggering/modal/_direct.py",
+        "            b_parts.append(-svI_p)",
+        "            b_parts.append(svI_p.copy())",
+        ("tests/codesign/test_modal_direct.py",),
+        "the direct Clarabel data of P_j >= I (sigma = 0) written as P_j >= -I",
+    ),
+    Mutation(
+        "modal-direct-tau-column-dropped",
+        "platoon_design/triggering/modal/_direct.py",
+        "                cols += [1] * d_lmi",
+        "                cols += [0] * d_lmi",
+        ("tests/codesign/test_modal_direct.py",),
+        "the growth multiplier's column of the direct data added to t's",
+    ),
+    Mutation(
         "heterogeneous-controller-feeds-command",
         "platoon_design/safety/heterogeneous.py",
         '"feedforward": "predecessor_acceleration",',

@@ -17,6 +17,7 @@ import scipy.linalg as sla
 
 from ... import lmi
 from ...errors import SolverError, SolverInaccurateWarning
+from . import _direct
 from ._inputs import _T_FEAS
 from .frequency import _rho
 
@@ -162,6 +163,10 @@ class _Problem:
         self.oma.value = 1.0 - alpha
         self.opg.value = 1.0 + (0.0 if gamma is None else gamma)
         self.solves += 1
+        if solver == "CLARABEL" and _direct.ENABLED:  # no cvxpy compile (issue 22.3)
+            got = _direct.solve(self, sigma, alpha, gamma)
+            if got is not None:
+                return self._result(*got)
         with warnings.catch_warnings(record=True) as rec:
             warnings.simplefilter("always", SolverInaccurateWarning)
             try:
@@ -187,3 +192,17 @@ class _Problem:
         if self.tau_g is not None:
             tg = 0.0 if self.tau_g.value is None else max(0.0, float(self.tau_g.value))
         return {"Pt": Pt, "tau_g": tg, "t": float(self.t.value), "inaccurate": bool(rec)}
+
+    def _result(self, t: float, Pt: np.ndarray, tau, dt: float):
+        """The solution of :func:`._direct.solve` (status ``Solved``) as :meth:`solve`'s."""
+        self.seconds += dt
+        self.status = "optimal"
+        if t <= _T_FEAS:
+            return None
+        Pt = 0.5 * (Pt + np.swapaxes(Pt, 1, 2))
+        if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:
+            return None
+        tg = 0.0 if self.joint else None
+        if self.tau_g is not None:
+            tg = 0.0 if tau is None else tau
+        return {"Pt": Pt, "tau_g": tg, "t": float(t), "inaccurate": False}

@@ -1,0 +1,165 @@
+r"""The modal trigger LMI of :class:`~platoon_design.triggering.modal.blocks._Problem` handed to
+Clarabel directly (issue 22.3), without cvxpy's compile.
+
+The problem is the margin form of :mod:`.blocks`: ``max t`` subject to ``t ≤ 1``, ``τ_g ≥ 0``
+(jointly, ``σ > 0``), per mode ``P̃_j ⪰ t·I`` (``⪰ I`` at ``σ = 0``) and, per phase,
+``−M_j(P̃_j, τ) ⪰ t·I``. Every ``M_j`` is affine in ``(P̃_j, τ)``, so its coefficients are
+read off :meth:`_Blocks.numeric` (the same numpy expression the re-check uses) at the basis
+of symmetric matrices, all modes at once; the cone data are assembled as sparse arrays in
+Clarabel's form ``min qᵀx, b − Ax ∈ K`` (``PSDTriangleConeT``: upper triangle by columns,
+off-diagonal entries times ``√2``, as :func:`platoon_design.gains.mare._svec_rows`).
+
+Only a ``Solved`` status is used here; any other outcome (``AlmostSolved``, a failure, an
+exception) returns ``None`` and the caller solves the same rates through cvxpy, whose
+retries, warnings and typed errors then apply unchanged. What is returned is re-checked
+with numpy like any solution (:func:`.certify._recheck_margins`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+__all__: list[str] = []
+
+#: Hand the modal LMI to Clarabel directly (``False``: always through cvxpy).
+ENABLED = True
+_R2 = math.sqrt(2.0)
+
+
+def _sym_basis(nx: int) -> np.ndarray:
+    """``E_k`` (k, nx, nx): ``E_ii`` and ``E_ij + E_ji`` (i < j), in svec order."""
+    out = []
+    for j in range(nx):
+        for i in range(j + 1):
+            E = np.zeros((nx, nx))
+            E[i, j] = E[j, i] = 1.0
+            out.append(E)
+    return np.array(out)
+
+
+def _svec(M: np.ndarray) -> np.ndarray:
+    """``svec`` of the symmetric part of ``M`` (..., k, k) → (..., k(k+1)/2)."""
+    k = M.shape[-1]
+    iu, ju = [], []
+    for j in range(k):
+        for i in range(j + 1):
+            iu.append(i)
+            ju.append(j)
+    iu, ju = np.array(iu), np.array(ju)
+    S = 0.5 * (M + np.swapaxes(M, -1, -2))
+    scale = np.where(iu == ju, 1.0, _R2)
+    return S[..., iu, ju] * scale
+
+
+def solve(problem, sigma: float, alpha: float, gamma: float | None):
+    """``(t, P̃ (n, nx, nx), τ_g, seconds)`` of the margin problem, or ``None`` (use cvxpy)."""
+    try:
+        import clarabel
+        import scipy.sparse as sp
+    except ImportError:  # pragma: no cover - clarabel is cvxpy's default solver
+        return None
+    t0 = time.perf_counter()
+    blocks, positive, joint = problem.blocks, problem.positive, problem.joint
+    n, nx = blocks.lam.size, blocks.nx
+    s = math.sqrt(sigma) if positive else 0.0
+    basis = _sym_basis(nx)
+    nb = basis.shape[0]
+    has_tau = joint and positive
+    off = 2 if has_tau else 1  # x = [t, (τ_g), P̃_0 (nb), P̃_1, ...]
+    nvar = off + n * nb
+    phases = [("nom", 1.0 - alpha)]
+    if joint:
+        phases.append(("att", 1.0 + (0.0 if gamma is None else gamma)))
+    k_lmi = 2 * nx if positive else nx
+    d_lmi, d_p = k_lmi * (k_lmi + 1) // 2, nb
+    rows, cols, vals, b_parts, cones = [], [], [], [], []
+    r0 = 0
+    # t ≤ 1, τ_g ≥ 0
+    rows += [0]
+    cols += [0]
+    vals += [1.0]
+    b_parts.append(np.array([1.0]))
+    if has_tau:
+        rows += [1]
+        cols += [1]
+        vals += [-1.0]
+        b_parts.append(np.array([0.0]))
+    r0 = len(b_parts)
+    cones.append(clarabel.NonnegativeConeT(r0))
+    svI_lmi = _svec(np.eye(k_lmi))
+    svI_p = _svec(np.eye(nx))
+    sv_basis = _svec(basis)  # (nb, d_p)
+    zeros = np.zeros((n, nx, nx))
+    # per phase: the linear part per basis element and the τ part, every mode at once
+    lin, tau_part = [], []
+    for ph, rate in phases:
+        Ls = []
+        for E in basis:
+            M = blocks.numeric(ph, np.broadcast_to(E, (n, nx, nx)), 0.0, s, rate)
+            Ls.append(_svec(M if positive else M[:, :nx, :nx]))  # (n, d_lmi)
+        lin.append(np.stack(Ls, axis=1))  # (n, nb, d_lmi)
+        C = blocks.numeric(ph, zeros, 1.0, s, rate) if positive else None
+        tau_part.append(None if C is None else _svec(C))  # (n, d_lmi)
+    for j in range(n):
+        pc = off + j * nb + np.arange(nb)
+        # P̃_j − t·I ⪰ 0 (σ > 0) or P̃_j − I ⪰ 0 (σ = 0): b − A x
+        for e in range(nb):
+            nz = np.flatnonzero(sv_basis[e])
+            rows += (r0 + nz).tolist()
+            cols += [pc[e]] * nz.size
+            vals += (-sv_basis[e][nz]).tolist()
+        if positive:
+            nz = np.flatnonzero(svI_p)
+            rows += (r0 + nz).tolist()
+            cols += [0] * nz.size
+            vals += svI_p[nz].tolist()
+            b_parts.append(np.zeros(d_p))
+        else:
+            b_parts.append(-svI_p)
+        cones.append(clarabel.PSDTriangleConeT(nx))
+        r0 += d_p
+        # −M_j − t·I ⪰ 0 per phase
+        for k, (ph, _rate) in enumerate(phases):
+            Lj = lin[k][j]  # (nb, d_lmi)
+            for e in range(nb):
+                rows += list(range(r0, r0 + d_lmi))
+                cols += [pc[e]] * d_lmi
+                vals += Lj[e].tolist()
+            rows += list(range(r0, r0 + d_lmi))
+            cols += [0] * d_lmi
+            vals += svI_lmi.tolist()
+            if positive and ph == "nom":
+                b_parts.append(-tau_part[k][j])  # τ = 1 on safe steps: a constant
+            elif positive:
+                rows += list(range(r0, r0 + d_lmi))
+                cols += [1] * d_lmi
+                vals += tau_part[k][j].tolist()
+                b_parts.append(np.zeros(d_lmi))
+            else:
+                b_parts.append(np.zeros(d_lmi))
+            cones.append(clarabel.PSDTriangleConeT(k_lmi))
+            r0 += d_lmi
+    b = np.concatenate(b_parts)
+    A = sp.csc_array((np.array(vals), (np.array(rows), np.array(cols))), shape=(r0, nvar))
+    A.sum_duplicates()
+    A.sort_indices()
+    q = np.zeros(nvar)
+    q[0] = -1.0
+    P = sp.csc_array((nvar, nvar))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    try:
+        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    except Exception:  # the cvxpy route reports it, typed
+        return None
+    if str(sol.status) != "Solved":
+        return None
+    x = np.asarray(sol.x, dtype=float)
+    if x.shape != (nvar,) or not np.isfinite(x).all():
+        return None
+    Pt = np.einsum("jk,kab->jab", x[off:].reshape(n, nb), basis)
+    tau = max(0.0, float(x[1])) if has_tau else None
+    return float(x[0]), Pt, tau, time.perf_counter() - t0

@@ -1,0 +1,59 @@
+"""The modal LMI handed to Clarabel directly (issue 22.3) against the cvxpy route.
+
+Same problem, two routes: the margin ``t`` agrees to solver precision on decay-only and
+joint problems, at ``σ > 0`` and ``σ = 0`` (feasible and infeasible rates), and a solution of
+the direct route passes the numpy re-check of the blocks it came from.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from platoon_design import GainAttack, PlatoonModel, Topology
+from platoon_design.triggering.modal import _direct
+from platoon_design.triggering.modal.blocks import _Blocks
+
+K = np.array([[0.267, 1.369]])
+LAM = np.sort(Topology.bidirectional(3).eigenvalues)
+CASES = [  # sigma, alpha, gamma, joint
+    (1e-4, 0.004, None, False),
+    (1e-4, 0.5, None, False),  # AlmostSolved (cvxpy: optimal_inaccurate): handed back
+    (1e-4, 0.05, None, False),  # not certified: t < 0
+    (0.0, 0.01, None, False),
+    (1e-4, 0.003, 0.4, True),
+    (0.0, 0.01, 0.3, True),
+]
+
+
+@pytest.fixture(scope="module")
+def blocks():
+    Kg = GainAttack().attacked_gain(K)
+    return _Blocks(PlatoonModel(), K, Kg, LAM)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_direct_route_matches_cvxpy(blocks, case, monkeypatch):
+    sigma, alpha, gamma, joint = case
+    prob = blocks.problem(sigma, joint)
+    got = _direct.solve(prob, sigma, alpha, gamma)
+    monkeypatch.setattr(_direct, "ENABLED", False)
+    ref = prob.solve(sigma, alpha, gamma, "CLARABEL")
+    t_ref = float(prob.t.value)
+    if got is None:  # only a status other than Solved is handed back to the cvxpy route
+        assert prob.prob.status != "optimal"
+        return
+    t_direct, Pt, tau, _ = got
+    assert t_direct == pytest.approx(t_ref, rel=1e-6, abs=1e-7)
+    if ref is not None and t_direct > 1e-6:  # a certificate: its LMIs hold by numpy
+        s = math.sqrt(sigma)
+        tau_d = 1.0 if sigma > 0 else 0.0
+        M = blocks.numeric("nom", Pt, tau_d, s, 1.0 - alpha)
+        k = M.shape[1] if sigma > 0 else blocks.nx
+        assert np.linalg.eigvalsh(M[:, :k, :k]).max() < 0
+        assert np.linalg.eigvalsh(Pt).min() > 0
+        if joint:
+            Mg = blocks.numeric("att", Pt, tau if sigma > 0 else 0.0, s, 1.0 + gamma)
+            assert np.linalg.eigvalsh(Mg[:, :k, :k]).max() < 0
