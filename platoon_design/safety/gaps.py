@@ -60,9 +60,14 @@ attack, when the design carries its loop): every spacing error at ``t < K`` is u
 exactly from ``δ(0)`` over every admissible prefix, and at ``t ≥ K`` from ``δ(t − K)`` in the
 level set over every admissible window of ``K`` steps; the trigger errors (``‖e‖ ≤ κ‖δ‖`` by
 the static rule) and the leader's input enter as Cauchy–Schwarz terms. Each certified
-``|e_i|`` is the smaller of the two bounds. For the paper's scenario co-design over
-``D(12, 88)`` the window bound is attained at ``t = 0`` (measured by the tests: the worst
-searched attack reaches it), where the level bound is ``√(sup G)`` larger.
+``|e_i|`` is the smaller of the two bounds (times ``1 + 10⁻⁹``, a rounding allowance: the
+window bound can be attained, at ``t = 0``). ``tests/safety/test_gaps.py`` and
+``test_gaps_sumo.py`` measure both against 1000 searched attacks on the paper's scenario
+co-designs. With a leader manoeuvre the windows of the last ``K`` steps still start from the
+level set, whose leader term sums the one-step rates over every window length, so that case
+stays conservative: a ``K``-step contraction of ``V`` would need the loop's contraction over
+``K`` steps plus the trigger-error term (in ``P``'s geometry) below 1, which the paper's
+co-design does not reach for ``K ≤ 64``.
 
 The certified minimum gap is ``d − max_i |e_i|``; the verdict ``collision_free`` is
 ``min_gap > vehicle_length``.
