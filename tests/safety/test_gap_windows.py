@@ -165,3 +165,29 @@ def test_trigger_gain_and_window_choice():
     assert choose_window({"kind": "dwell", "max_attack": 2, "min_gap": 3}, 6) == 4  # g + 1
     assert choose_window(None, 2) == 32
     assert choose_window({"kind": "budget"}, 6) == 0
+
+
+def test_no_k_step_contraction_of_v_for_the_paper_codesign():
+    """Why the leader case stays conservative (gaps module docstring): for the paper's
+    co-design even the attack-free window of K ≤ 64 steps has ‖S^K‖_P plus its trigger-error
+    term (‖e‖ ≤ κ_P‖δ‖_P, summed through the loop in P's geometry) above 1, so no K-step
+    contraction of V absorbs the trigger errors."""
+    import json
+    import pathlib
+
+    from platoon_design.codesign import CoDesign
+
+    data = pathlib.Path(__file__).parent / "data" / "paper_codesign.json"
+    p = CoDesign.from_dict(json.loads(data.read_text()))
+    Hp = np.asarray(p.topology.H, dtype=float)
+    S = np.kron(np.eye(6), p.model.A) - np.kron(Hp, p.model.B @ p.K)
+    E = S - np.kron(np.eye(6), p.model.A)
+    Lt = np.linalg.cholesky(p.certificate.P).T
+    Lti = np.linalg.inv(Lt)
+    r = math.sqrt(p.sigma) * np.linalg.norm(Hp, 2)
+    k_P = math.sqrt(p.sigma) * np.linalg.norm(np.kron(Hp, np.eye(2)) @ Lti, 2) / (1 - r)
+    M, G = np.eye(12), 0.0
+    for _ in range(64):
+        G += k_P * np.linalg.norm(Lt @ M @ E, 2)
+        M = S @ M
+        assert np.linalg.norm(Lt @ M @ Lti, 2) + G > 1
