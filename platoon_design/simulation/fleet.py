@@ -135,6 +135,7 @@ class Fleet(_serial.Record):
         sampling_time: float,
         tau,
         *,
+        input_gain=None,
         length=None,
         max_accel=None,
         max_decel=None,
@@ -147,6 +148,11 @@ class Fleet(_serial.Record):
             ``T`` (s).
         tau : array_like, shape (N+1,)
             The lags, leader first (each ``> 0``; :meth:`PlatoonModel.actuator_lag`).
+        input_gain : float or array_like, shape (N+1,), optional
+            ``b_i > 0``: ``τ_i ȧ = b_i u − a``, so ``B_i = b_i B(τ_i)`` (a ``"custom"`` model
+            when ``b_i ≠ 1``). A vehicle of mass ``m_i`` driven by a force command scaled to
+            a reference mass ``m_ref`` has ``b_i = m_ref / m_i``. Default: 1 (``u`` is the
+            commanded acceleration).
         length, max_accel, max_decel : float or array_like, optional
             SUMO vehicle-type parameters (class docstring).
 
@@ -158,6 +164,9 @@ class Fleet(_serial.Record):
         --------
         >>> Fleet.actuator_lag(0.1, tau=[0.2, 0.4]).models[1].tau
         0.4
+        >>> heavy = Fleet.actuator_lag(0.1, tau=[0.2, 0.4], input_gain=[1.0, 0.5])
+        >>> bool(np.allclose(heavy.models[1].B, 0.5 * Fleet.actuator_lag(0.1, [0.2, 0.4]).models[1].B))
+        True
         """
         T = check_real("sampling_time", sampling_time, low=0.0, low_open=True)
         taus = as_array("tau", tau)
@@ -168,8 +177,14 @@ class Fleet(_serial.Record):
             )
         if not np.all(taus > 0):
             raise ValueError(f"tau must be > 0 for every vehicle, got {taus.tolist()}")
-        models = tuple(PlatoonModel.actuator_lag(T, tau=float(t)) for t in taus)
-        return cls(models, length=length, max_accel=max_accel, max_decel=max_decel)
+        models = [PlatoonModel.actuator_lag(T, tau=float(t)) for t in taus]
+        gains = _per_vehicle("input_gain", input_gain, taus.size, positive=True)
+        if gains is not None:
+            models = [
+                m if b == 1.0 else PlatoonModel.from_matrices(m.A, b * m.B, T)
+                for m, b in zip(models, gains.tolist(), strict=True)
+            ]
+        return cls(tuple(models), length=length, max_accel=max_accel, max_decel=max_decel)
 
     # ------------------------------------------------------------------ views
     @property

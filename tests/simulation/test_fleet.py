@@ -124,8 +124,12 @@ def test_bd_with_lags_and_input_gains_matches_the_dense_string(taus):
     n, steps = 8, 300
     gains = np.random.default_rng(5).uniform(0.6, 1.4, n + 1)
     topo = Topology.bidirectional(n)
-    K = np.array([1.0, 1.5, 0.3])  # stable on this fleet (ρ = 0.9987, dense eigenvalues)
+    K = np.array([1.0, 1.5, 0.3])  # a plain gain (no design for a fleet of input gains)
     fleet = fleet_of(taus, gains)
+    for a, b in zip(
+        Fleet.actuator_lag(T, taus, input_gain=gains).models, fleet.models, strict=True
+    ):
+        np.testing.assert_allclose(np.hstack([a.A, a.B]), np.hstack([b.A, b.B]), atol=1e-14)
     x0 = equilibrium(n, 0.0)
     leader = LeaderProfile.braking(decel=2.0, duration=1.0)
     r = simulate(topo, K, trigger=PeriodicTrigger(), vehicles=fleet, steps=steps,
