@@ -561,6 +561,17 @@ MUTATIONS: tuple[Mutation, ...] = (
         "pinned follower predicts the delayed leader without its received input",
     ),
     Mutation(
+        "string-input-bound-sparse-untransposed",
+        "platoon_design/safety/_bounds.py",
+        "        At = sparse.csr_matrix(At)",
+        "        At = sparse.csr_matrix(A)",
+        (
+            "tests/safety/test_synthesis.py::"
+            "test_input_bound_of_a_long_string_matches_the_impulse_sum_and_free_peak",
+        ),
+        "the input bound's sparse branch propagates c_i A^t with A instead of Aᵀ",
+    ),
+    Mutation(
         "netcache-key-ignores-length",
         "platoon_design/sumo/scenario.py",
         "digest = _netcache.key(nodes_text, edges_text,",

@@ -128,11 +128,18 @@ def input_bound(
     total = np.abs(Du).astype(float)
     free = np.zeros(Cu.shape[0])
     x = B.copy()
-    R = Cu.copy()  # rows c_i A^t
+    # columns of Rt are (c_i A^t)ᵀ; a string's A is sparse (each vehicle hears a few others),
+    # so Aᵀ is applied as a sparse matrix: O(nnz(A)·N) per step instead of O(n²·N)
+    At = A.T
+    if A.shape[0] > 64 and np.count_nonzero(A) < 0.1 * A.size:
+        from scipy import sparse
+
+        At = sparse.csr_matrix(At)
+    Rt = np.ascontiguousarray(Cu.T)
     for _ in range(steps):  # loop over time only
-        free = np.maximum(free, np.linalg.norm(R, axis=1))
-        total += np.abs(R @ B)
-        R = R @ A
+        free = np.maximum(free, np.linalg.norm(Rt, axis=0))
+        total += np.abs(B @ Rt)
+        Rt = At @ Rt
         x = A @ x
     # t >= steps: |c A^t y| <= √(c P⁻¹ cᵀ) ‖A^steps y‖_P and ‖A^steps y‖_P <= ‖P^½ A^steps‖ ‖y‖
     Ak = np.linalg.matrix_power(A, steps)

@@ -315,3 +315,25 @@ def test_default_worst_link_certificate_on_feedforward_designs(pf):
     ref = _dense_link_peak(s, r.worst_link, np.geomspace(1e-5, np.pi, 20_001))
     assert r.string_stable and ref <= 1.0 + 1e-3
     assert ref * (1 - 1e-6) <= r.certificate.gamma <= ref * 1.01
+
+
+def test_input_bound_of_a_long_string_matches_the_impulse_sum_and_free_peak(pf):
+    """N = 25 (101 states: the sparse branch of the input bound) against dense references: the
+    ℓ1 norms of the impulse responses w → u_i and the free-response peak ‖c_i A^t‖₂ summed
+    and maximised with dense numpy, written here."""
+    from platoon_design.safety._bounds import lyapunov_decay
+
+    s = error_system(
+        Topology.predecessor_following(25), LAG, pf.K, headway=pf.headway,
+        feedforward="predecessor", delay_steps=1,
+    )  # fmt: skip
+    assert s.n_states > 64 and np.count_nonzero(s.A) < 0.1 * s.A.size
+    rate, P = lyapunov_decay(s.A)
+    _, beta, l1 = input_bound(s, P, rate, initial_radius=1.0, leader_accel=1.0)
+    R, ref_l1, ref_free = s.Cu.copy(), np.abs(s.Du).astype(float), np.zeros(s.n)
+    for _ in range(3000):
+        ref_free = np.maximum(ref_free, np.linalg.norm(R, axis=1))
+        ref_l1 += np.abs(R @ s.B[:, 0])
+        R = R @ s.A
+    assert np.all(l1 >= ref_l1 * (1 - 1e-12)) and np.all(beta >= ref_free * (1 - 1e-12))
+    np.testing.assert_allclose(l1, ref_l1, rtol=1e-6)
