@@ -13,8 +13,9 @@ the entry points, so the groups do not overlap): the frequency-domain H∞ searc
 compile (``Problem.get_problem_data``), Clarabel's solve, cvxpy's unpacking, the simulations
 (``simulate``), and the rest. The former frequency-domain route (24 golden-section steps per
 H∞ norm, 34 bisection steps per decay limit, one gain at a time in the screening) is kept in
-``frequency.py`` and run here in the same process on N = 6 (``--no-old`` skips it): the
-designs must be identical, and the ratio is printed. Timings depend on the load (printed).
+``frequency.py``, and the modal LMI's cvxpy route behind ``_direct.ENABLED``; both are run
+here in the same process on N = 6 (``--no-old`` skips it) and the ratio is printed (the
+designs agree up to the solvers' last digits). Timings depend on the load (printed).
 
 ``--holds``: the N = 6 design's broadcasts under the predictor hold and the paper's literal
 zero-order hold of broadcast states, and the co-design optimised for each hold.
@@ -41,6 +42,7 @@ from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import co_design
 from platoon_design.codesign import search as _search
 from platoon_design.tolerance import attack_tolerance
+from platoon_design.triggering.modal import _direct
 from platoon_design.triggering.modal import certify as _certify
 from platoon_design.triggering.modal import frequency as F
 from platoon_design.triggering.modal import search as _msearch
@@ -72,8 +74,8 @@ def shares(prof: cProfile.Profile, total: float) -> dict:
 
 @contextlib.contextmanager
 def former_route():
-    """The former frequency-domain route: golden-section H∞, bisection decay limits, one gain
-    at a time in the screening."""
+    """The former route: golden-section H∞, bisection decay limits, one gain at a time in the
+    screening, every modal LMI compiled by cvxpy (the nested grid is the same)."""
 
     def decay(K, lambdas, *, sigma, model=None):
         return F._decay_limit_bisect(model, _gain(K), _lams(lambdas), sigma)
@@ -86,10 +88,12 @@ def former_route():
     saved = (F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit, _search._sigma_limits)
     F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit = F._hinf_golden, decay, decay
     _search._sigma_limits = stars
+    _direct.ENABLED = False  # every modal LMI through cvxpy (compiled per gain)
     try:
         yield
     finally:
         F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit, _search._sigma_limits = saved
+        _direct.ENABLED = True
 
 
 def run(label: str, **kw):

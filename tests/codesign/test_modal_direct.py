@@ -23,6 +23,7 @@ CASES = [  # sigma, alpha, gamma, joint
     (1e-4, 0.5, None, False),  # AlmostSolved (cvxpy: optimal_inaccurate): handed back
     (1e-4, 0.05, None, False),  # not certified: t < 0
     (0.0, 0.01, None, False),
+    (0.0, 0.2, None, False),  # beyond the σ = 0 decay limit: t < 0, P̃ ⪰ I binds
     (1e-4, 0.003, 0.4, True),
     (0.0, 0.01, 0.3, True),
 ]
@@ -46,6 +47,9 @@ def test_direct_route_matches_cvxpy(blocks, case, monkeypatch):
         assert prob.prob.status != "optimal"
         return
     t_direct, Pt, tau, _ = got
+    # the normalisation of the margin form holds: P̃_j ⪰ I at σ = 0, P̃_j ⪰ t·I at σ > 0
+    floor = 1.0 if sigma == 0 else min(t_direct, 1.0)
+    assert np.linalg.eigvalsh(Pt).min() >= floor - 1e-6
     assert t_direct == pytest.approx(t_ref, rel=1e-6, abs=1e-7)
     if ref is not None and t_direct > 1e-6:  # a certificate: its LMIs hold by numpy
         s = math.sqrt(sigma)
