@@ -12,7 +12,13 @@ leader's integrators never appear), checks that it is Schur stable, and reports
 * the verdict ``string_stable`` (every link ``i ≥ 2`` has ``sup |Γ_i| ≤ 1 + tolerance``), and a
   KYP certificate (:mod:`platoon_design.safety._kyp`) of the worst link, ``|T_i| ≤ γ |T_{i−1}|``
   at every frequency, or of the end-to-end bound ``‖w → e_N‖∞ ≤ γ``, re-checked with numpy and
-  cross-checked against the sweep (a certificate below the swept peak is refused).
+  cross-checked against the sweep (a certificate below the swept peak is refused). On a
+  predecessor string every link is the same transfer, ``T_i/T_{i−1} = Γ = U_1/w``, so the
+  worst link is certified by the bounded-real lemma of ``w → u_1`` on follower 1 alone (its
+  size does not grow with ``N``, and it has slack where the ratio LMI has none: both
+  ``T_i`` roll off together, and vanish together at ``z = 1`` with a feed-forward). Other
+  topologies use the ratio LMI, which a solver may fail on when ``T_{i−1}`` nearly vanishes
+  (:class:`~platoon_design.errors.SolverError`, never a verdict).
 
 References: Ploeg, van de Wouw, Nijmeijer, "Lp string stability of cascaded systems",
 IEEE TCST 2014; Seiler, Pant, Hedrick, "Disturbance propagation in vehicle strings",
