@@ -31,8 +31,14 @@ read backwards are ``CS^k``, ``CS^qA^j`` and ``CS^qA^ℓS^k`` (``S``, ``A``: saf
 loop), computed once for every ``(q, ℓ, k)``; the sums over ``s`` are prefix sums. At
 ``t < K`` the bound is attained by the linear loop (``σ = 0``, no leader), so the window
 bound is exact there; beyond, it is the contraction of the last ``K`` steps applied to the
-level set. It is never looser than needed to be a proof, and :func:`~platoon_design.safety.
-gaps.certified_gaps` keeps the smaller of it and the level bound for each follower.
+level set. :func:`~platoon_design.safety.gaps.certified_gaps` keeps the smaller of it and
+the level bound for each follower.
+
+For an average budget (Assumption 2 in steps) the windows are enumerated instead
+(:func:`budget_masks`: all ``2^K`` masks filtered by the count of every sub-window, a
+superset of the windows of admissible schedules; ``K ≤ 10``); every admissible shorter
+prefix is a prefix of one of them (zeros appended keep every count), so the early windows are
+their prefixes.
 """
 
 from __future__ import annotations
@@ -56,7 +62,7 @@ def choose_window(attack_class: dict | None, n: int) -> int:
     elif attack_class["kind"] == "dwell":
         a, k = attack_class["max_attack"], min(_MAX_WINDOW, attack_class["min_gap"] + 1)
     else:
-        return 0
+        return budget_window(attack_class, n)
     fit = math.isqrt(_MAX_ENTRIES // ((a + 1) * 2 * n * n)) - 1
     return max(0, min(k, fit))
 
@@ -146,3 +152,69 @@ def window_bounds(
                 )
             best_tail = np.maximum(best_tail, math.sqrt(Vbar) * start[pmax] + val[pmax])
     return np.maximum(best_early, best_tail)
+
+
+#: Largest ``2^K · K² · N³`` of the enumerated (budget-class) window bound.
+_MAX_ENUMERATED = 300_000_000
+#: Longest enumerated window.
+_MAX_ENUMERATED_WINDOW = 10
+
+
+def budget_window(attack_class: dict, n: int) -> int:
+    """``K`` of the enumerated window bound for a budget class (``0``: not used)."""
+    k = _MAX_ENUMERATED_WINDOW
+    while k >= 1 and (2**k) * k * k * n**3 > _MAX_ENUMERATED:
+        k -= 1
+    return max(k, 0)
+
+
+def budget_masks(attack_class: dict, sampling_time: float, K: int) -> np.ndarray:
+    """Every mask of ``K`` steps whose every sub-window of ``m`` steps holds at most
+    ``⌊ζ + τm⌋`` attacked steps (Assumption 2 in steps, as :func:`.growth.window_growth`
+    counts them). Every window of an admissible schedule is one (its sub-windows are the
+    schedule's); Assumption 3 is not imposed (a window may cut an attack, which creates a
+    launch), so this is a superset of the windows, as the bound needs."""
+    from ..attacks import AttackBudget
+
+    sb = AttackBudget.from_dict({k: v for k, v in attack_class.items() if k != "kind"}).per_step(
+        sampling_time
+    )
+    bits = (np.arange(2**K)[:, None] >> np.arange(K)[None]) & 1
+    cs = np.concatenate([np.zeros((2**K, 1), dtype=int), np.cumsum(bits, axis=1)], axis=1)
+    ok = np.ones(2**K, dtype=bool)
+    for m in range(1, K + 1):
+        cap = math.floor(sb.zeta + sb.tau * m + 1e-9)
+        ok &= (cs[:, m:] - cs[:, :-m]).max(axis=1) <= cap
+    return bits[ok].astype(bool)
+
+
+def enumerated_window_bounds(P, safe, att, drift, b_vec, kappa, R, V0, Vbar, a_max, masks):
+    """The bound of the module docstring over the given masks of ``K`` steps and their
+    prefixes (every mask enumerated: the rows ``c_iᵀΦ_w(n, s+1)`` are built backwards from
+    each prefix end, vectorised over the masks)."""
+    from .gaps import spacing_rows
+
+    n = P.shape[0] // 2
+    C = spacing_rows(n)
+    Linv_T = np.linalg.inv(np.linalg.cholesky(P)).T
+    I_A = np.kron(np.eye(n), drift)
+    E_s, E_a = safe - I_A, att - I_A
+    bb = np.kron(np.ones(n), b_vec)
+    M, K = masks.shape
+    best = np.zeros(n)
+    for length in range(K + 1):
+        rows = np.broadcast_to(C, (M, n, 2 * n)).copy()
+        acc = np.zeros((M, n))
+        for s in range(length - 1, -1, -1):
+            on = masks[:, s, None, None]
+            if kappa > 0:
+                W = np.where(on, rows @ E_a, rows @ E_s)
+                acc += kappa * R * np.sqrt(np.einsum("mij,mij->mi", W, W))
+            if a_max > 0:
+                acc += a_max * np.abs(rows @ bb)
+            rows = np.where(on, rows @ att, rows @ safe)
+        W = rows @ Linv_T
+        start = np.sqrt(np.einsum("mij,mij->mi", W, W))
+        level = V0 if length < K else Vbar
+        best = np.maximum(best, (math.sqrt(level) * start + acc).max(axis=0))
+    return best

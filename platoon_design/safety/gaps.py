@@ -55,8 +55,8 @@ thousands of times the compression a braking leader causes in simulation).
 ``i`` at once. It is loose by up to ``√(sup G)``: ``V`` may grow by ``sup G`` over the class,
 but the spacing errors of a well-damped loop need not.
 
-**The window bound** (:mod:`platoon_design.safety._gap_windows`, for a dwell class or no
-attack, when the design carries its loop): every spacing error at ``t < K`` is unrolled
+**The window bound** (:mod:`platoon_design.safety._gap_windows`, for a dwell class, an
+average budget (windows enumerated) or no attack, when the design carries its loop): every spacing error at ``t < K`` is unrolled
 exactly from ``δ(0)`` over every admissible prefix, and at ``t ≥ K`` from ``δ(t − K)`` in the
 level set over every admissible window of ``K`` steps; the trigger errors (``‖e‖ ≤ κ‖δ‖`` by
 the static rule) and the leader's input enter as Cauchy–Schwarz terms. Each certified
@@ -89,7 +89,13 @@ from .._checks import check_real
 from ..attacks import AttackBudget, AttackSequence, DwellTime, GainAttack
 from ..errors import InfeasibleDesignError, NotSupportedError, SerializationError
 from ..model import PlatoonModel
-from ._gap_windows import choose_window, trigger_gain, window_bounds
+from ._gap_windows import (
+    budget_masks,
+    choose_window,
+    enumerated_window_bounds,
+    trigger_gain,
+    window_bounds,
+)
 from .growth import growth_bounds
 
 __all__ = [
@@ -313,8 +319,14 @@ def _evaluate(P, alpha, gamma, attack_class, T, V0, a_max, b_vec, spacing, lengt
     K, safe, att, drift, kappa = loop
     if K > 0:
         R = math.sqrt(level / float(np.linalg.eigvalsh(P)[0]))
-        a = 0 if attack_class is None else int(attack_class["max_attack"])
-        wb = window_bounds(P, safe, att, drift, b_vec, kappa, R, V0, level, a_max, a, K)
+        if attack_class is not None and attack_class["kind"] == "budget":
+            masks = budget_masks(attack_class, T, K)
+            wb = enumerated_window_bounds(
+                P, safe, att, drift, b_vec, kappa, R, V0, level, a_max, masks
+            )
+        else:
+            a = 0 if attack_class is None else int(attack_class["max_attack"])
+            wb = window_bounds(P, safe, att, drift, b_vec, kappa, R, V0, level, a_max, a, K)
         bounds = np.minimum(level_bounds, wb) * (1 + _ROUNDING)
     else:
         wb = np.zeros(0)

@@ -15,7 +15,13 @@ import math
 import numpy as np
 import pytest
 
-from platoon_design.safety._gap_windows import choose_window, trigger_gain, window_bounds
+from platoon_design.safety._gap_windows import (
+    budget_masks,
+    choose_window,
+    enumerated_window_bounds,
+    trigger_gain,
+    window_bounds,
+)
 from platoon_design.safety.gaps import spacing_rows
 from platoon_design.safety.growth import growth_bounds
 
@@ -164,7 +170,40 @@ def test_trigger_gain_and_window_choice():
     assert choose_window({"kind": "dwell", "max_attack": 12, "min_gap": 88}, 6) == 31
     assert choose_window({"kind": "dwell", "max_attack": 2, "min_gap": 3}, 6) == 4  # g + 1
     assert choose_window(None, 2) == 32
-    assert choose_window({"kind": "budget"}, 6) == 0
+    assert choose_window({"kind": "budget"}, 6) == 10
+    assert choose_window({"kind": "budget"}, 40) == 6  # the largest K with 2^K K² N³ ≤ 3·10⁸
+
+
+def test_enumerated_windows_equal_the_structured_ones_on_a_dwell_class():
+    """The two implementations of the bound (single-run tables for D(a, g), every mask
+    enumerated for a budget) agree on the same window set."""
+    S, Aa = _loops()
+    P = _lyapunov(S)
+    args = (P, S, Aa, A, B.ravel(), 0.07, 3.0, 2.0, 5.0, 0.4)
+    masks = np.array(_masks(4, 2, 3), dtype=bool)
+    got = enumerated_window_bounds(*args, masks)
+    np.testing.assert_allclose(got, window_bounds(*args, 2, 4), rtol=1e-12)
+    np.testing.assert_allclose(got, _psi_brute(*args, 2, 3, 4), rtol=1e-12)
+
+
+def test_budget_masks_are_the_sub_window_counts():
+    """Example 1's budget at T = 0.2 (ζ = 15 steps, τ = 0.12) admits every mask of ≤ 17 steps;
+    a tight one (ζ = 1 step, τ = 0.25) is checked against its counts written out."""
+    from platoon_design import AttackBudget
+
+    ex1 = {"kind": "budget", **AttackBudget.paper_example1().to_dict()}
+    assert budget_masks(ex1, 0.2, 8).shape == (256, 8)
+    tight = {"kind": "budget", **AttackBudget(zeta0=0.2, tau0=0.25, F0=1.0, f0=0.01).to_dict()}
+    got = {tuple(m) for m in budget_masks(tight, 0.2, 8).astype(int)}
+    ref = set()
+    for m in itertools.product((0, 1), repeat=8):
+        if all(
+            sum(m[i : i + w]) <= math.floor(1 + 0.25 * w + 1e-9)
+            for w in range(1, 9)
+            for i in range(9 - w)
+        ):
+            ref.add(m)
+    assert got == ref and (1, 0, 0, 0, 1, 0, 0, 0) in got and (1, 1) + (0,) * 6 not in got
 
 
 def test_no_k_step_contraction_of_v_for_the_paper_codesign():

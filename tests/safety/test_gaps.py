@@ -346,8 +346,10 @@ def test_average_budget_never_undercut(paper, cert):
     assert c.growth == pytest.approx(worst, rel=1e-12) and c.growth > (1 + c.gamma) ** 17
     s = worst_case_gaps(c, paper, scenarios=1000, steps=300, rng=3)
     assert s.undercut == 0 and s.min_gap >= c.min_gap
-    assert s.compression >= math.sqrt(c.initial_level / c.level) * c.compression * (1 - 1e-9)
-    assert s.ratio >= 1.0  # measured 2.33 = sqrt(growth): the worst found is the t = 0 extreme
+    # the enumerated window bound (K = 10) reaches the worst found (the t = 0 extreme); the
+    # level bound alone is √(sup G) above it
+    assert c.window == 10 and 1.0 <= s.ratio <= 1.0 + 1e-6
+    assert c.level_bounds.max() / s.compression == pytest.approx(math.sqrt(c.growth), rel=1e-6)
 
 
 def test_triggering_design_source():
