@@ -163,6 +163,22 @@ MUTATIONS: tuple[Mutation, ...] = (
         ),
         "worst_case_gaps: initial_state is ignored (the adversarial states are used)",
     ),
+    Mutation(
+        "gap-budget-windows-too-few",
+        "platoon_design/safety/_gap_windows.py",
+        "cap = math.floor(sb.zeta + sb.tau * m + 1e-9)",
+        "cap = math.floor(sb.zeta + sb.tau * m + 1e-9) - 1",
+        ("tests/safety/test_gap_windows.py",),
+        "budget window bound: admissible windows left out of the enumeration",
+    ),
+    Mutation(
+        "gap-budget-windows-attack-free",
+        "platoon_design/safety/gaps.py",
+        "masks = budget_masks(attack_class, T, K)",
+        "masks = budget_masks(attack_class, T, K)[:1]",
+        ("tests/safety/test_gaps.py::test_budget_windows_contain_the_single_attacks",),
+        "budget window bound: only the attack-free window is taken",
+    ),
     # 1. trigger certificate re-checks: decay factor 1 − α → 1 + α
     Mutation(
         "trigger-recheck-decay",
@@ -787,6 +803,22 @@ MUTATIONS: tuple[Mutation, ...] = (
             "tests/safety/test_heterogeneous.py::test_the_design_brakes_a_sampled_string_in_simulate",
         ),
         "a fleet with lags outside the certified interval accepted",
+    ),
+    Mutation(
+        "batch-range-offset",
+        "platoon_design/simulation/_kernel_jit.py",
+        "        lo = k * chunk\n",
+        "        lo = (k - first) * chunk\n",
+        ("tests/simulation/test_kernel_threads.py",),
+        "the batch kernel's chunk ranges: a range starting at chunk k > 0 writes chunk 0's columns",
+    ),
+    Mutation(
+        "batch-threads-skip-first-range",
+        "platoon_design/simulation/_kernel.py",
+        "part(bounds[0], bounds[1])",
+        "part(bounds[0], bounds[0])",
+        ("tests/simulation/test_kernel_threads.py",),
+        "the batch on threads: the calling thread's own range of chunks is never run",
     ),
 )
 

@@ -408,3 +408,24 @@ def test_paper_gains_do_not_cover_the_reference_class():
     with pytest.raises(InfeasibleDesignError, match="not covered") as ei:
         certified_gaps(td, REF, initial_states=paper_initial_state(6))
     assert ei.value.details["log_growth_per_period"] == pytest.approx(per, rel=1e-12)
+
+
+def test_budget_windows_contain_the_single_attacks(paper):
+    """Every window of D(1, 9) over K = 10 steps is admissible for Example 1's budget, so the
+    budget's enumerated window bound is at least the single-run bound of D(1, 9) at the same
+    level (a leader manoeuvre from the formation: only the windows' sums count)."""
+    from platoon_design.safety._gap_windows import window_bounds
+
+    c = certified_gaps(paper, AttackBudget.paper_example1(), initial_error_bound=0.0, leader=1.0)
+    assert c.window == 10
+    R = math.sqrt(c.level / np.linalg.eigvalsh(c.P)[0])
+    single = window_bounds(
+        c.P, c.loop_safe, c.loop_attacked, c.state_matrix, c.input_vector, c.trigger_gain, R,
+        c.initial_level, c.level, 1.0, 1, 10,
+    )  # fmt: skip
+    free = window_bounds(
+        c.P, c.loop_safe, c.loop_attacked, c.state_matrix, c.input_vector, c.trigger_gain, R,
+        c.initial_level, c.level, 1.0, 0, 10,
+    )  # fmt: skip
+    assert np.all(c.window_bounds >= single * (1 - 1e-12))
+    assert np.any(single > free * (1 + 1e-6))  # the attacked windows do count here
