@@ -55,6 +55,15 @@ _MAX_ENTRIES = 1_000_000
 _MAX_WINDOW = 32
 
 
+def spacing_rows(n: int) -> np.ndarray:
+    """``C`` (``N × 2N``) with ``e = Cδ``: row ``i`` is ``c_i``, ``e_i = δ_{i−1,p} − δ_{i,p}``."""
+    C = np.zeros((n, 2 * n))
+    idx = np.arange(n)
+    C[idx, 2 * idx] = -1.0
+    C[idx[1:], 2 * idx[:-1]] = 1.0
+    return C
+
+
 def choose_window(attack_class: dict | None, n: int) -> int:
     """The window length ``K`` used for a class and ``N`` followers (``0``: no window bound)."""
     if attack_class is None:
@@ -77,7 +86,6 @@ def window_bounds(
     P, safe, att, drift, b_vec, kappa, R, V0, Vbar, a_max, max_attack, K
 ) -> np.ndarray:
     """``max`` of ``Ψ_i`` over the windows of the module docstring, for every follower."""
-    from .gaps import spacing_rows
 
     n = P.shape[0] // 2
     C = spacing_rows(n)
@@ -192,7 +200,6 @@ def enumerated_window_bounds(P, safe, att, drift, b_vec, kappa, R, V0, Vbar, a_m
     """The bound of the module docstring over the given masks of ``K`` steps and their
     prefixes (every mask enumerated: the rows ``c_iᵀΦ_w(n, s+1)`` are built backwards from
     each prefix end, vectorised over the masks)."""
-    from .gaps import spacing_rows
 
     n = P.shape[0] // 2
     C = spacing_rows(n)

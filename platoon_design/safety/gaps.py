@@ -93,6 +93,7 @@ from ._gap_windows import (
     budget_masks,
     choose_window,
     enumerated_window_bounds,
+    spacing_rows,
     trigger_gain,
     window_bounds,
 )
@@ -230,15 +231,6 @@ def _source_from_record(kind: str, data: dict):
 
 
 # ---------------------------------------------------------------------------- geometry
-def spacing_rows(n: int) -> np.ndarray:
-    """``C`` (``N × 2N``) with ``e = Cδ``: row ``i`` is ``c_i``, ``e_i = δ_{i−1,p} − δ_{i,p}``."""
-    C = np.zeros((n, 2 * n))
-    idx = np.arange(n)
-    C[idx, 2 * idx] = -1.0
-    C[idx[1:], 2 * idx[:-1]] = 1.0
-    return C
-
-
 def _support(P: np.ndarray, n: int) -> np.ndarray:
     """``c_iᵀP⁻¹c_i`` for every follower (one Cholesky solve, no loop)."""
     C = spacing_rows(n)
