@@ -14,7 +14,12 @@ the plain loop, periodic single scenario no slower than ``dlsim``; and of issue 
 loop; and of issue 23: the batch kernel as a fraction of three limits of the same update
 ``x ← M x`` (the 2N×2N closed loop on all scenarios), each measured here on ONE core — numpy
 matmul with BLAS held to one thread (a child process), a compiled sparse CSR update (numba),
-and the flop roofline (2·nnz(M) flops per scenario-step at the one-core dgemm rate).
+and the flop roofline (2·nnz(M) flops per scenario-step at the one-core dgemm rate) — with the
+kernel on one thread (``PLATOON_DESIGN_THREADS=1``), and the arithmetic ceiling: the kernel's
+floating-point operations per scenario-step (two decision rounds, counted from the code and
+``nnz(H)``) against the sparse update's ``2·nnz(M)``, i.e. the fraction reachable at the
+sparse update's own flop rate; and the batch on all the process's CPUs (threads over ranges
+of chunks, ``nogil``) against one thread, timed alternately, with the load average.
 
 Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (``--quick`` for a smaller batch).
 """
@@ -156,6 +161,28 @@ def _compiled_sparse_seconds(Ms, B: int, steps: int) -> float | None:
     return best_of(lambda: run(*args, X.copy(), Y, steps), 3)
 
 
+def one_thread(fn):
+    """``fn()`` with the batch kernel on one thread."""
+    old = os.environ.get("PLATOON_DESIGN_THREADS")
+    os.environ["PLATOON_DESIGN_THREADS"] = "1"
+    try:
+        return fn()
+    finally:
+        if old is None:
+            del os.environ["PLATOON_DESIGN_THREADS"]
+        else:
+            os.environ["PLATOON_DESIGN_THREADS"] = old
+
+
+def kernel_flops(n: int, nnz_h: int, rounds: int = 2) -> int:
+    """Floating-point operations of one scenario-step of the batch kernel
+    (``simulation/_kernel_jit.py``), counted from its code: per decision round the row
+    products ``H(δ + e)`` (per nonzero 2 additions ``δ + e``, 2 products, 2 sums: 6) and per
+    row ``‖q̂‖²`` (3) and the rule ``σ‖q̂‖²`` vs ``‖e‖²`` (2); per row the input (3) and the
+    propagation with ``‖e‖²`` and ``max |δ_v|`` of the next step (12)."""
+    return rounds * (6 * nnz_h + 5 * n) + 15 * n
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="batch of 2000 scenarios instead of 10^4")
@@ -233,15 +260,24 @@ def main() -> None:
     masks = random_attack_masks(budget, steps, B, 1)
     t_masks = time.perf_counter() - t0
     x0b = random_initial_state(6, 2, scenarios=B)
+
+    def batch():
+        return simulate_batch(
+            topo6, gd6, trigger=StaticTrigger(1e-3), attack=masks, initial_state=x0b
+        )
+
     t_loop, t_batch = best_of_pair(
         lambda: simulate_reference(
             topo6, gd6.K, x06, trigger=StaticTrigger(1e-3), steps=steps, attack_mask=seq.mask
         ),
-        lambda: simulate_batch(
-            topo6, gd6, trigger=StaticTrigger(1e-3), attack=masks, initial_state=x0b
-        ),
+        lambda: one_thread(batch),
         3,
     )
+    # the same batch on every CPU of the process (threads over chunks) and on one thread
+    cpus = _kernel.threads()
+    t_one, t_all = best_of_pair(lambda: one_thread(batch), batch, 3)
+    rates["batch_threads"] = B * 6 * steps / t_all
+    broadcast_rate = float(batch().counts.sum()) / (B * 6 * (steps - 1))
     rates["loop"] = 6 * steps / t_loop
     # the numpy step (fallback and reference), same inputs, same process
     on = _kernel.ENABLED
@@ -263,7 +299,16 @@ def main() -> None:
     rates["static_numpy_6"] = 6 * steps / t_np1
     rates["batch"] = B * 6 * steps / t_batch
     rows.append(("plain per-vehicle Python loop, static 1e-3, N=6", t_loop, rates["loop"]))
-    rows.append((f"simulate_batch, static 1e-3, {B} x N=6 x {steps}", t_batch, rates["batch"]))
+    rows.append(
+        (f"simulate_batch, static 1e-3, {B} x N=6 x {steps}, 1 thread", t_batch, rates["batch"])
+    )
+    rows.append(
+        (
+            f"simulate_batch, same, {cpus} threads (1 thread alternately: {t_one:.4f} s)",
+            t_all,
+            rates["batch_threads"],
+        )
+    )
     rows.append((f"simulate_batch, numpy step (fallback), {B} x N=6", t_np, rates["batch_numpy"]))
     rows.append(("simulate, numpy step (fallback), static 1e-3, N=6", t_np1, 6 * steps / t_np1))
     rows.append(
@@ -333,6 +378,22 @@ def main() -> None:
             )
     ok = "sparse" in rates and rates["batch"] >= 0.5 * rates["sparse"]
     print(f"  kernel >= 50 % of the compiled sparse update: {'met' if ok else 'NOT met'}")
+    nnz_h = topo6.H_sparse.nnz
+    kernel_ops = kernel_flops(6, nnz_h)
+    print(
+        f"  arithmetic ceiling: the kernel's step has {kernel_ops} flops per scenario "
+        f"(2 decision rounds; {broadcast_rate:.0%} of vehicle-steps broadcast, so the second "
+        f"round runs almost always), the sparse update {2 * Ms.nnz}: at the sparse update's "
+        f"flop rate the kernel reaches {2 * Ms.nnz / kernel_ops:.1%} of it (kernel's flop "
+        f"rate now {rates['batch'] / 6 * kernel_ops / (rates['sparse'] / 6 * 2 * Ms.nnz):.1%}"
+        " of the sparse update's)"
+        if "sparse" in rates
+        else ""
+    )
+    print(
+        f"  batch on {cpus} threads / 1 thread: {rates['batch_threads'] / rates['batch']:.2f}x "
+        f"(ideal {cpus}x; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)"
+    )
     r = rates[("static", 6)] / rates["loop"]
     print(f"  single static N=6 / plain loop >= 1: {r:.2f}x -> {'met' if r >= 1 else 'NOT met'}")
     print(

@@ -816,7 +816,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         "batch-threads-skip-first-range",
         "platoon_design/simulation/_kernel.py",
         "part(bounds[0], bounds[1])",
-        "part(bounds[0], bounds[0])",
+        "part(0, 0)",
         ("tests/simulation/test_kernel_threads.py",),
         "the batch on threads: the calling thread's own range of chunks is never run",
     ),

@@ -6,7 +6,8 @@ Two compiled functions (:mod:`._kernel_jit`) run the very operations of :class:`
 in the same order (the consistent decision in rounds, the dynamic ``μ`` update, the inputs,
 the hold rule): :func:`._kernel_jit._run` for one scenario (step by step on vectors of length
 ``N``, recording the traces of :func:`simulate`), and :func:`._kernel_jit._run_vec` for a
-batch, in chunks of :data:`CHUNK` scenarios with arrays ``(N, CHUNK)`` (the numpy layout):
+batch, in chunks of :data:`CHUNK` scenarios with arrays ``(N, CHUNK)`` (the numpy layout;
+ranges of chunks run on :func:`threads` threads, same bits whatever the split):
 each pass over a chunk is one branch-free loop over scenarios that the compiler vectorises;
 the second decision round runs on all columns, further rounds column by column where a
 vehicle went on. Each is a short driver over phase helpers (decision, ``μ``, inputs and
@@ -143,12 +144,57 @@ def run_batch(plan, masks_T, stops_T, delta0: np.ndarray, v0: np.ndarray, out) -
     has_stops = stops_T is not None
     stops = np.ascontiguousarray(stops_T) if has_stops else np.zeros((1, 1), np.int64)
     T = float(plan.model.sampling_time)
-    _run_vec(
+    args = (
         *_params(plan), np.ascontiguousarray(delta0[:, :, 0].T),
         np.ascontiguousarray(delta0[:, :, 1].T), T * np.ascontiguousarray(v0, dtype=float),
         mask, np.ascontiguousarray(plan.targets, dtype=np.bool_), stops, has_att, has_stops,
         CHUNK, out.E, out.aff_any, out.counts, out.lag, out.final,
     )  # fmt: skip
+    nchunks = -(-delta0.shape[0] // CHUNK)
+    k = min(threads(), nchunks)
+    if k <= 1 or delta0.shape[0] * plan.n * plan.steps < MIN_PARALLEL_WORK:
+        _run_vec(*args)
+        return
+    # ranges of chunks on k threads (the compiled driver releases the GIL); threads are
+    # joined before returning, so none outlives the call (a later fork stays safe)
+    import threading
+
+    bounds = [nchunks * r // k for r in range(k + 1)]
+    errors: list[BaseException] = []
+
+    def part(a: int, b: int) -> None:
+        try:
+            _run_vec(*args, a, b)
+        except BaseException as exc:  # pragma: no cover - re-raised below
+            errors.append(exc)
+
+    pool = [
+        threading.Thread(target=part, args=(bounds[r], bounds[r + 1]), daemon=True)
+        for r in range(1, k)
+    ]
+    for th in pool:
+        th.start()
+    part(bounds[0], bounds[1])
+    for th in pool:
+        th.join()
+    if errors:
+        raise errors[0]
+
+
+#: Vehicle-steps (scenarios × N × steps) below which a batch runs on one thread.
+MIN_PARALLEL_WORK = 2_000_000
+
+
+def threads() -> int:
+    """Threads of the batch kernel: ``PLATOON_DESIGN_THREADS`` from the environment, else the
+    CPUs this process may run on."""
+    env = os.environ.get("PLATOON_DESIGN_THREADS", "")
+    if env.strip().isdigit() and int(env) >= 1:
+        return int(env)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 #: Scenarios per chunk of the batch kernel (arrays (N, CHUNK) stay in L1/L2 for small N).

@@ -474,15 +474,22 @@ def _run_vec(
     ptr, ind, val, idx, forced, periodic, dynamic, predictor, held,
     kp, kv, kvg, T, sigma, rho, vartheta, theta, mu0,
     Dp0, Dv0, tv0, maskT, targets, stopsT, has_att, has_stops, chunk,
-    E, aff_any, counts, lag, final,
+    E, aff_any, counts, lag, final, first=0, last=-1,
 ):  # fmt: skip
-    """All scenarios of a batch, vectorised over chunks of ``chunk`` scenarios (arrays
-    ``(N, chunk)``, the layout of the numpy path): ``Dp0, Dv0 (N, B)``, ``maskT, stopsT
-    (steps, B)``; outputs ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``.
-    Branches on the run's options are hoisted out of the loops over scenarios, so that
-    those loops are branch-free (selects) and vectorise."""
+    """All scenarios of a batch — or only its chunks ``first ≤ k < last`` (``last = −1``: to
+    the end) — vectorised over chunks of ``chunk`` scenarios (arrays ``(N, chunk)``, the
+    layout of the numpy path): ``Dp0, Dv0 (N, B)``, ``maskT, stopsT (steps, B)``; outputs
+    ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``. Branches on the run's
+    options are hoisted out of the loops over scenarios, so that those loops are branch-free
+    (selects) and vectorise. Chunk ``k`` is scenarios ``k·chunk …`` whatever the range, and
+    chunks are independent and write disjoint columns, so any split of the chunks among
+    threads gives the same bits; compiled ``nogil`` (:func:`._kernel.run_batch` runs ranges
+    of chunks on threads)."""
     nb = Dp0.shape[1]
-    for lo in range(0, nb, chunk):
+    nchunks = (nb + chunk - 1) // chunk
+    stop = nchunks if last < 0 else min(last, nchunks)
+    for k in range(first, stop):
+        lo = k * chunk
         _v_chunk(
             lo, min(nb, lo + chunk), (ptr, ind, val), idx, forced, periodic, dynamic, predictor,
             held, (kp, kv, kvg), T, sigma, rho, vartheta, theta, mu0, Dp0, Dv0, tv0, maskT,
@@ -492,8 +499,10 @@ def _run_vec(
 
 if njit is not None:  # compiled in place: the kernels call the compiled helpers by name
     for _f in (_norms, _viol, _maxabs, _run, _norms_all, _v_first, _v_second, _v_further,
-               _v_decide, _v_mu, _v_inputs, _v_tally, _v_propagate, _v_chunk, _run_vec):  # fmt: skip
+               _v_decide, _v_mu, _v_inputs, _v_tally, _v_propagate, _v_chunk):  # fmt: skip
         globals()[_f.__name__] = njit(cache=True)(_f)
+    # the batch driver releases the GIL: ranges of chunks run on threads, in parallel
+    _run_vec = njit(cache=True, nogil=True)(_run_vec)
     # the phases of one scenario's step are short (N vehicles): inlined in numba's IR, so that
     # no call boundary (and no reference counting of its array arguments) is paid per step
     for _f in (_s_decide, _s_mu, _s_inputs, _s_tally, _s_propagate, _s_record):
