@@ -6,9 +6,11 @@ For each platoon size the table compares
 (a) the paper's design (BD, gain of (16), σ of (21) as published: not a certificate; N = 6),
 (b) today's certified design with the paper's gain on BD (V = δᵀ(I⊗P)δ; N = 6),
 (b′) the paper's gain on BD with the mode-dependent certificate (V = Σ_j δ̃_jᵀP_jδ̃_j),
-(c) the co-design: topology (search under the range), gain (grid over Lemma 1's window) and σ
-    (bisection on the certificate), required to certify the reference attack's dwell class
-    D(12, 88), ranked by simulated broadcasts.
+(c) the co-design: topology (search under the range), gain (nested grid over Lemma 1's window:
+    a finer grid never returns a worse design) and σ (bisection on the certificate), required
+    to certify the reference attack's dwell class D(12, 88), ranked by simulated broadcasts
+    under the predictor hold (``hold="zoh"`` ranks for the paper's zero-order hold). Tutorial 6
+    makes the same call, so it prints the same design.
 Then the co-design is checked by 1000 random admissible attacks (simulate_batch) against its
 certified envelope, and the check is shown able to fail. Every number is computed here.
 """

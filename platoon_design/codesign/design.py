@@ -141,7 +141,10 @@ def co_design(
     kp_range : (float, float)
         ``k_p`` range of the grid (log-spaced); ``k_v`` spans Lemma 1's window.
     grid : int
-        Grid points per axis.
+        Grid points per axis. The lattice is nested (a finer grid holds every point of a
+        coarser one) and the certifications every coarser grid would make are made too, so
+        without ``time_limit`` a larger ``grid`` never returns a worse design (same other
+        arguments; ``codesign.search._certify_pool``).
     topologies : int
         Candidate topologies taken from the search.
     candidates : int

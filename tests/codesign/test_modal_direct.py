@@ -20,7 +20,7 @@ K = np.array([[0.267, 1.369]])
 LAM = np.sort(Topology.bidirectional(3).eigenvalues)
 CASES = [  # sigma, alpha, gamma, joint
     (1e-4, 0.004, None, False),
-    (1e-4, 0.5, None, False),  # AlmostSolved (cvxpy: optimal_inaccurate): handed back
+    (1e-4, 0.5, None, False),  # AlmostSolved (cvxpy: optimal_inaccurate)
     (1e-4, 0.05, None, False),  # not certified: t < 0
     (0.0, 0.01, None, False),
     (0.0, 0.2, None, False),  # beyond the σ = 0 decay limit: t < 0, P̃ ⪰ I binds
@@ -43,14 +43,14 @@ def test_direct_route_matches_cvxpy(blocks, case, monkeypatch):
     monkeypatch.setattr(_direct, "ENABLED", False)
     ref = prob.solve(sigma, alpha, gamma, "CLARABEL")
     t_ref = float(prob.t.value)
-    if got is None:  # only a status other than Solved is handed back to the cvxpy route
-        assert prob.prob.status != "optimal"
-        return
-    t_direct, Pt, tau, _ = got
+    assert got is not None
+    t_direct, Pt, tau, _, status = got
+    assert status in ("optimal", "optimal_inaccurate")
     # the normalisation of the margin form holds: P̃_j ⪰ I at σ = 0, P̃_j ⪰ t·I at σ > 0
     floor = 1.0 if sigma == 0 else min(t_direct, 1.0)
     assert np.linalg.eigvalsh(Pt).min() >= floor - 1e-6
-    assert t_direct == pytest.approx(t_ref, rel=1e-6, abs=1e-7)
+    exact = status == "optimal" and prob.prob.status == "optimal"
+    assert t_direct == pytest.approx(t_ref, rel=1e-6 if exact else 1e-4, abs=1e-7)
     if ref is not None and t_direct > 1e-6:  # a certificate: its LMIs hold by numpy
         s = math.sqrt(sigma)
         tau_d = 1.0 if sigma > 0 else 0.0

@@ -9,9 +9,10 @@ of symmetric matrices, all modes at once; the cone data are assembled as sparse 
 Clarabel's form ``min qᵀx, b − Ax ∈ K`` (``PSDTriangleConeT``: upper triangle by columns,
 off-diagonal entries times ``√2``, as :func:`platoon_design.gains.mare._svec_rows`).
 
-Only a ``Solved`` status is used here; any other outcome (``AlmostSolved``, a failure, an
-exception) returns ``None`` and the caller solves the same rates through cvxpy, whose
-retries, warnings and typed errors then apply unchanged. What is returned is re-checked
+Only ``Solved`` and ``AlmostSolved`` (cvxpy's ``optimal_inaccurate``: flagged inaccurate, as
+the cvxpy route flags it) are used here; any other outcome (a failure, an exception) returns
+``None`` and the caller solves the same rates through cvxpy, whose retries and typed errors
+then apply unchanged. What is returned is re-checked
 with numpy like any solution (:func:`.certify._recheck_margins`).
 """
 
@@ -27,6 +28,9 @@ __all__: list[str] = []
 #: Hand the modal LMI to Clarabel directly (``False``: always through cvxpy).
 ENABLED = True
 _R2 = math.sqrt(2.0)
+#: The Clarabel statuses used here, as cvxpy names them (``AlmostSolved`` is cvxpy's
+#: ``optimal_inaccurate``: accepted with the inaccurate flag, as the cvxpy route does).
+_STATUS = {"Solved": "optimal", "AlmostSolved": "optimal_inaccurate"}
 
 
 def _sym_basis(nx: int) -> np.ndarray:
@@ -55,7 +59,8 @@ def _svec(M: np.ndarray) -> np.ndarray:
 
 
 def solve(problem, sigma: float, alpha: float, gamma: float | None):
-    """``(t, P̃ (n, nx, nx), τ_g, seconds)`` of the margin problem, or ``None`` (use cvxpy)."""
+    """``(t, P̃ (n, nx, nx), τ_g, seconds, status)`` of the margin problem, or ``None`` (use
+    cvxpy)."""
     try:
         import clarabel
         import scipy.sparse as sp
@@ -155,11 +160,12 @@ def solve(problem, sigma: float, alpha: float, gamma: float | None):
         sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
     except Exception:  # the cvxpy route reports it, typed
         return None
-    if str(sol.status) != "Solved":
+    status = _STATUS.get(str(sol.status))
+    if status is None:
         return None
     x = np.asarray(sol.x, dtype=float)
     if x.shape != (nvar,) or not np.isfinite(x).all():
         return None
     Pt = np.einsum("jk,kab->jab", x[off:].reshape(n, nb), basis)
     tau = max(0.0, float(x[1])) if has_tau else None
-    return float(x[0]), Pt, tau, time.perf_counter() - t0
+    return float(x[0]), Pt, tau, time.perf_counter() - t0, status

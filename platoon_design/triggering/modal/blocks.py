@@ -193,10 +193,12 @@ class _Problem:
             tg = 0.0 if self.tau_g.value is None else max(0.0, float(self.tau_g.value))
         return {"Pt": Pt, "tau_g": tg, "t": float(self.t.value), "inaccurate": bool(rec)}
 
-    def _result(self, t: float, Pt: np.ndarray, tau, dt: float):
-        """The solution of :func:`._direct.solve` (status ``Solved``) as :meth:`solve`'s."""
+    def _result(self, t: float, Pt: np.ndarray, tau, dt: float, status: str):
+        """The solution of :func:`._direct.solve` as :meth:`solve`'s."""
         self.seconds += dt
-        self.status = "optimal"
+        self.status = status
+        inaccurate = status != "optimal"
+        self.inaccurate += int(inaccurate)
         if t <= _T_FEAS:
             return None
         Pt = 0.5 * (Pt + np.swapaxes(Pt, 1, 2))
@@ -205,4 +207,4 @@ class _Problem:
         tg = 0.0 if self.joint else None
         if self.tau_g is not None:
             tg = 0.0 if tau is None else tau
-        return {"Pt": Pt, "tau_g": tg, "t": float(t), "inaccurate": False}
+        return {"Pt": Pt, "tau_g": tg, "t": float(t), "inaccurate": inaccurate}
