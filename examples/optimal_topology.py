@@ -114,7 +114,7 @@ def part1() -> dict:
     )
     rho_bd = spectral_radius(bd, design.model, [[design.kp, kv_att]])
     lim = BandwidthLimits(3)
-    res = mitigate(design, kv_att, lim, progress=True)
+    res = mitigate(design, lim, attack=GainAttack(attacked_kv=kv_att), progress=True)
     top = search_topologies(6, lim, top=5, progress=True)
     table(
         [

@@ -41,7 +41,9 @@ import numpy as np
 from .. import _serial, lmi
 from .._bisect import bisect
 from .._checks import check_real, check_type
-from ..errors import InfeasibleLimitsError, UnmetTargetError
+from .._deprecation import accepts_legacy, mitigate_rewrite
+from ..attacks import GainAttack
+from ..errors import InfeasibleLimitsError, NotSupportedError, UnmetTargetError
 from ..gains.synthesis import GainDesign, certified_decay, spectral_radius, stability_region
 from ..topology import Topology
 from .limits import BandwidthLimits
@@ -211,11 +213,16 @@ def _window(design: GainDesign, keep: bool) -> dict:
     return {"rule": "design certificate", "lambda_min_floor": lo, "lambda_max_ceiling": hi}
 
 
+#: The attack of every design entry point when ``attack=`` is omitted (the paper's).
+_DEFAULT_ATTACK = GainAttack()
+
+
+@accepts_legacy(mitigate_rewrite)
 def mitigate(
     gain_design: GainDesign,
-    attacked_kv: float,
     limits: BandwidthLimits,
     *,
+    attack: GainAttack = _DEFAULT_ATTACK,
     keep_consensus_window: bool = True,
     method: str = "auto",
     time_limit: float | None = None,
@@ -227,10 +234,14 @@ def mitigate(
     ----------
     gain_design : GainDesign
         The nominal design (its ``K``, model and topology; ``N`` is its topology's).
-    attacked_kv : float
-        ``k_v`` under attack.
     limits : BandwidthLimits
         What the new topology may use.
+    attack : GainAttack, default ``GainAttack()`` (attacked ``k_v = 3.25``, all followers)
+        The attack to mitigate: ``k_v`` under attack is ``attack.attacked_gain(K)[0, 1]``
+        (``attacked_kv`` or ``k_v + gain_offset``). It must target every follower
+        (``targets=None``); ``None`` is refused (nothing to mitigate). The former spelling
+        ``mitigate(gain_design, attacked_kv, limits)`` still works with a ``FutureWarning``
+        (``docs/api_conventions.md``).
     keep_consensus_window : bool, default True
         Also keep the design's own guarantee (see the module docstring for exactly what is
         imposed for Riccati and for LMI designs).
@@ -252,9 +263,9 @@ def mitigate(
 
     Examples
     --------
-    >>> from platoon_design import Topology, design_gains
+    >>> from platoon_design import GainAttack, Topology, design_gains
     >>> d = design_gains(Topology.bidirectional(6), xi=0.98 ** 0.5)
-    >>> res = mitigate(d, 3.25, BandwidthLimits(3))
+    >>> res = mitigate(d, BandwidthLimits(3), attack=GainAttack(attacked_kv=3.25))
     >>> res.topology.links
     ((0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6))
     >>> round(res.lambda_max_target, 5), round(res.kv_high, 5), res.attacked_spectral_radius < 1
@@ -264,7 +275,7 @@ def mitigate(
     from .._support import require_supported  # issue 14: directed / general models
 
     require_supported("mitigate", gain_design.topology, gain_design.model)
-    kv_att = check_real("attacked_kv", attacked_kv)
+    kv_att = _attacked_kv(attack, gain_design)
     check_type("limits", limits, BandwidthLimits)
     if not isinstance(keep_consensus_window, bool):
         raise TypeError(
@@ -314,6 +325,22 @@ def mitigate(
         window=win,
         search=res,
     )
+
+
+def _attacked_kv(attack, gain_design: GainDesign) -> float:
+    """``k_v`` under ``attack`` (a :class:`GainAttack` on every follower)."""
+    if attack is None:
+        raise TypeError(
+            "attack=None: mitigate needs the attack to mitigate, a GainAttack "
+            "(e.g. attack=GainAttack(attacked_kv=3.25))"
+        )
+    check_type("attack", attack, GainAttack)
+    if attack.targets is not None:
+        raise NotSupportedError(
+            f"attack.targets={attack.targets}: mitigate stabilises an attack on every follower "
+            "(Lemma 1 on the whole spectrum); give targets=None"
+        )
+    return check_real("attacked_kv", float(attack.attacked_gain(gain_design.K[:, :2])[0, 1]))
 
 
 def _check_lemma1_lower_end(kp: float, kv: float, kv_att: float, T: float) -> None:

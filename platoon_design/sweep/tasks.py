@@ -196,6 +196,7 @@ def _task_search(cfg: Config, seed: int) -> Evaluation:
 
 
 def _task_mitigate(cfg: Config, seed: int) -> Evaluation:
+    from ..attacks import GainAttack
     from ..mitigation import mitigate
 
     if cfg.get("attack.targets") is not None:
@@ -209,7 +210,7 @@ def _task_mitigate(cfg: Config, seed: int) -> Evaluation:
     kv_att = cfg.attacked_kv(gd)
     limits, opts = cfg.limits(), cfg.mitigate_options()
     with _building("mitigate", cfg.source, api=True):
-        res = mitigate(gd, kv_att, limits, **opts)
+        res = mitigate(gd, limits, attack=GainAttack(attacked_kv=kv_att), **opts)
     metrics = {
         "kp": gd.kp,
         "kv": gd.kv,

@@ -1,0 +1,114 @@
+"""API conventions (issue 23, ``docs/api_conventions.md``): the object analysed first, options
+keyword-only, ``attack=`` a :class:`GainAttack` (or ``None``); former spellings keep working
+with exactly one ``FutureWarning`` naming the new spelling, and give the same result."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from platoon_design import (
+    BandwidthLimits,
+    GainAttack,
+    Topology,
+    design_gains,
+    mitigate,
+)
+from platoon_design._deprecation import accepts_legacy, warn_deprecated
+
+XI = math.sqrt(0.98)
+
+
+def _call(fn, *args, **kwargs):
+    """``(result, [warnings])`` of one call, every warning recorded."""
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        out = fn(*args, **kwargs)
+    return out, w
+
+
+def _one_future_warning(w, new: str):
+    assert len(w) == 1, [str(x.message) for x in w]
+    assert w[0].category is FutureWarning
+    assert new in str(w[0].message)
+    assert w[0].filename == __file__  # points at the caller's line
+
+
+# --- the helper ----------------------------------------------------------------------------
+
+
+def test_helper_rewrites_once_and_keeps_signature():
+    import inspect
+
+    def rewrite(args, kwargs):
+        if len(args) == 2:
+            return (args[0],), {**kwargs, "s": args[1]}, "f(x, s)", "f(x, s=...)"
+        return args, kwargs, None, None
+
+    @accepts_legacy(rewrite)
+    def f(x, *, s=1.0):
+        """doc"""
+        return x * s
+
+    old, w_old = _call(f, 2.0, 3.0)
+    new, w_new = _call(f, 2.0, s=3.0)
+    assert old == new == 6.0
+    _one_future_warning(w_old, "f(x, s=...)")
+    assert "f(x, s) is deprecated" in str(w_old[0].message)
+    assert w_new == []
+    assert str(inspect.signature(f)) == "(x, *, s=1.0)" and f.__doc__ == "doc"
+
+
+def test_warn_deprecated_is_a_future_warning():
+    _, w = _call(lambda: warn_deprecated("a()", "b()", stacklevel=2))
+    _one_future_warning(w, "use b()")
+
+
+# --- mitigate: attack=GainAttack(...), limits second --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_design():
+    return design_gains(Topology.bidirectional(4), xi=XI)
+
+
+def test_mitigate_old_float_equals_new_attack(small_design):
+    new, w_new = _call(
+        mitigate, small_design, BandwidthLimits(2), attack=GainAttack(attacked_kv=3.5)
+    )
+    old, w_old = _call(mitigate, small_design, 3.5, BandwidthLimits(2))
+    kw, w_kw = _call(mitigate, small_design, 3.5, limits=BandwidthLimits(2))
+    assert w_new == []
+    _one_future_warning(w_old, "attack=GainAttack(attacked_kv=attacked_kv)")
+    _one_future_warning(w_kw, "attack=GainAttack(attacked_kv=attacked_kv)")
+    strip = [{k: v for k, v in r.to_dict().items() if k != "search"} for r in (old, new, kw)]
+    assert strip[0] == strip[1] == strip[2]  # the search record also holds its timings
+    assert old.search.best.topology == new.search.best.topology == kw.search.best.topology
+    assert new.kv_attacked == 3.5
+
+
+def test_mitigate_offset_and_default(small_design):
+    kv = small_design.kv
+    off = mitigate(small_design, BandwidthLimits(2), attack=GainAttack(gain_offset=3.5 - kv))
+    assert off.kv_attacked == pytest.approx(3.5, abs=1e-12)
+    dflt, w = _call(mitigate, small_design, BandwidthLimits(3))
+    assert w == [] and dflt.kv_attacked == GainAttack().attacked_kv == 3.25
+
+
+def test_mitigate_attack_errors(small_design):
+    from platoon_design.errors import NotSupportedError
+
+    with pytest.raises(TypeError, match="attack=None"):
+        mitigate(small_design, BandwidthLimits(2), attack=None)
+    with pytest.raises(TypeError, match="attack"):
+        mitigate(small_design, BandwidthLimits(2), attack=3.5)
+    with pytest.raises(NotSupportedError, match="attack.targets"):
+        mitigate(small_design, BandwidthLimits(2), attack=GainAttack(targets=(1,)))
+    with pytest.raises(TypeError, match="twice"):
+        mitigate(small_design, 3.5, BandwidthLimits(2), attack=GainAttack())
+    with pytest.raises(ValueError, match="attacked_kv"):
+        mitigate(small_design, math.nan, BandwidthLimits(2))
+    assert np.isfinite(small_design.kv)
