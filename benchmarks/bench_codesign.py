@@ -159,7 +159,7 @@ def main() -> None:
     print(
         f"attack_tolerance (paper's example, D(12, 88), sigma = 0): {tt:.2f} s  ["
         + "  ".join(f"{g} {s:.2f} s" for g, s in sh.items())
-        + f"]; certified {r.certified:.4g}, falsified {r.falsified:.4g}"
+        + f"]; certified {r.certified_budget:.4g}, falsified {r.falsified_budget:.4g}"
     )
     print(f"target attack_tolerance < 1 s: {'met' if tt < 1 else 'NOT met'} ({tt:.2f} s)")
     if args.holds:
