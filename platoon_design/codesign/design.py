@@ -50,6 +50,7 @@ import time
 import numpy as np
 
 from .._checks import check_choice, check_int, check_real, check_type
+from .._deprecation import accepts_legacy, co_design_rewrite
 from .._support import require_supported
 from ..attacks import AttackSequence, GainAttack
 from ..errors import InfeasibleDesignError
@@ -80,12 +81,16 @@ __all__ = ["OBJECTIVES", "CoDesign", "co_design"]
 #: Objectives of :func:`co_design`.
 OBJECTIVES = ("min_broadcasts", "max_sigma", "max_budget")
 
+#: The attack of every design entry point when ``attack=`` is omitted (the paper's).
+_DEFAULT_ATTACK = GainAttack()
 
+
+@accepts_legacy(co_design_rewrite)
 def co_design(
-    model: PlatoonModel | None,
     topology_or_limits,
     *,
-    attack: GainAttack | None,
+    model: PlatoonModel | None = None,
+    attack: GainAttack | None = _DEFAULT_ATTACK,
     budget=None,
     objective: str = "min_broadcasts",
     n: int | None = None,
@@ -113,12 +118,14 @@ def co_design(
 
     Parameters
     ----------
-    model : PlatoonModel or None
-        ``None``: ``T = 0.2``.
     topology_or_limits : Topology or BandwidthLimits
         A fixed topology, or limits for :func:`~platoon_design.search_topologies` (its
         ``topologies`` best candidates by ``λ_max`` are tried; needs ``n``).
-    attack : GainAttack or None
+    model : PlatoonModel, optional
+        Vehicle model; default ``PlatoonModel(sampling_time=0.2)``. The former spelling
+        ``co_design(model, topology_or_limits, ...)`` still works with a ``FutureWarning``
+        (``docs/api_conventions.md``).
+    attack : GainAttack or None, default ``GainAttack()`` (attacked ``k_v = 3.25``, all followers)
         The gain attack (every follower). ``None``: decay only.
     budget : None, float, DwellTime, AttackSequence or AttackBudget
         Attack class the certificate must cover (module docstring: the required fraction).
@@ -226,13 +233,13 @@ def co_design(
     --------
     >>> from platoon_design import Topology, GainAttack
     >>> top = Topology.from_edges(6, [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)])
-    >>> d = co_design(None, top, attack=GainAttack(), budget=0.05, objective="max_sigma",
+    >>> d = co_design(top, attack=GainAttack(), budget=0.05, objective="max_sigma",
     ...               gain=[[0.267, 1.369]])
     >>> d.sigma > 1e-3, d.budget > 0.05
     (True, True)
     >>> from platoon_design import PlatoonModel, design_gains
     >>> lag, bd = PlatoonModel.actuator_lag(0.2, tau=0.5), Topology.bidirectional(3)
-    >>> d = co_design(lag, bd, attack=None, objective="max_sigma",
+    >>> d = co_design(bd, model=lag, attack=None, objective="max_sigma",
     ...               gain=design_gains(bd, lag).K, steps=40)
     >>> d.K.shape, d.certificate.P_modes.shape, d.sigma > 0
     ((1, 3), (3, 3, 3), True)

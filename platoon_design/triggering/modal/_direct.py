@@ -108,46 +108,53 @@ def solve(problem, sigma: float, alpha: float, gamma: float | None):
         lin.append(np.stack(Ls, axis=1))  # (n, nb, d_lmi)
         C = blocks.numeric(ph, zeros, 1.0, s, rate) if positive else None
         tau_part.append(None if C is None else _svec(C))  # (n, d_lmi)
-    for j in range(n):
-        pc = off + j * nb + np.arange(nb)
-        # P̃_j − t·I ⪰ 0 (σ > 0) or P̃_j − I ⪰ 0 (σ = 0): b − A x
+    # every mode has the same pattern: [P̃_j cone (d_p rows)] + [−M_j cone (d_lmi rows)] per
+    # phase; entries built for all modes at once (numpy), offsets by mode
+    nph = len(phases)
+    R = d_p + nph * d_lmi
+    j = np.arange(n)
+    base = r0 + j * R  # first row of mode j
+    pcol = off + j[:, None] * nb + np.arange(nb)[None, :]  # (n, nb) columns of P̃_j
+    R_, C_, V_ = [], [], []
+    # P̃_j − t·I ⪰ 0 (σ > 0) or P̃_j − I ⪰ 0 (σ = 0): b − A x
+    for e in range(nb):
+        nz = np.flatnonzero(sv_basis[e])
+        R_.append((base[:, None] + nz[None, :]).ravel())
+        C_.append(np.repeat(pcol[:, e], nz.size))
+        V_.append(np.tile(-sv_basis[e][nz], n))
+    b_modes = np.zeros((n, R))
+    if positive:
+        nz = np.flatnonzero(svI_p)
+        R_.append((base[:, None] + nz[None, :]).ravel())
+        C_.append(np.zeros(n * nz.size, dtype=int))
+        V_.append(np.tile(svI_p[nz], n))
+    else:
+        b_modes[:, :d_p] = -svI_p
+    rr = np.arange(d_lmi)
+    for k, (ph, _rate) in enumerate(phases):
+        r1 = base + d_p + k * d_lmi  # (n,)
+        rows_k = r1[:, None] + rr[None, :]  # (n, d_lmi)
         for e in range(nb):
-            nz = np.flatnonzero(sv_basis[e])
-            rows += (r0 + nz).tolist()
-            cols += [pc[e]] * nz.size
-            vals += (-sv_basis[e][nz]).tolist()
-        if positive:
-            nz = np.flatnonzero(svI_p)
-            rows += (r0 + nz).tolist()
-            cols += [0] * nz.size
-            vals += svI_p[nz].tolist()
-            b_parts.append(np.zeros(d_p))
-        else:
-            b_parts.append(-svI_p)
+            R_.append(rows_k.ravel())
+            C_.append(np.repeat(pcol[:, e], d_lmi))
+            V_.append(lin[k][:, e, :].ravel())
+        R_.append(rows_k.ravel())
+        C_.append(np.zeros(n * d_lmi, dtype=int))
+        V_.append(np.tile(svI_lmi, n))
+        if positive and ph == "nom":  # τ = 1 on safe steps: a constant
+            b_modes[:, d_p + k * d_lmi : d_p + (k + 1) * d_lmi] = -tau_part[k]
+        elif positive:
+            R_.append(rows_k.ravel())
+            C_.append(np.ones(n * d_lmi, dtype=int))
+            V_.append(tau_part[k].ravel())
+    for _ in range(n):
         cones.append(clarabel.PSDTriangleConeT(nx))
-        r0 += d_p
-        # −M_j − t·I ⪰ 0 per phase
-        for k, (ph, _rate) in enumerate(phases):
-            Lj = lin[k][j]  # (nb, d_lmi)
-            for e in range(nb):
-                rows += list(range(r0, r0 + d_lmi))
-                cols += [pc[e]] * d_lmi
-                vals += Lj[e].tolist()
-            rows += list(range(r0, r0 + d_lmi))
-            cols += [0] * d_lmi
-            vals += svI_lmi.tolist()
-            if positive and ph == "nom":
-                b_parts.append(-tau_part[k][j])  # τ = 1 on safe steps: a constant
-            elif positive:
-                rows += list(range(r0, r0 + d_lmi))
-                cols += [1] * d_lmi
-                vals += tau_part[k][j].tolist()
-                b_parts.append(np.zeros(d_lmi))
-            else:
-                b_parts.append(np.zeros(d_lmi))
-            cones.append(clarabel.PSDTriangleConeT(k_lmi))
-            r0 += d_lmi
-    b = np.concatenate(b_parts)
+        cones += [clarabel.PSDTriangleConeT(k_lmi)] * nph
+    rows = np.concatenate([np.array(rows, dtype=int), *R_])
+    cols = np.concatenate([np.array(cols, dtype=int), *C_])
+    vals = np.concatenate([np.array(vals, dtype=float), *V_])
+    r0 = r0 + n * R
+    b = np.concatenate([*b_parts, b_modes.ravel()])
     A = sp.csc_array((np.array(vals), (np.array(rows), np.array(cols))), shape=(r0, nvar))
     A.sum_duplicates()
     A.sort_indices()
