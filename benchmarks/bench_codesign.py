@@ -1,6 +1,6 @@
 """Benchmark: ``co_design`` at N = 6 and N = 100, and ``attack_tolerance`` on the paper's example.
 
-* **N = 6**: ``co_design(None, BandwidthLimits(3), n=6, attack=GainAttack(), budget=D(12, 88))``
+* **N = 6**: ``co_design(BandwidthLimits(3), n=6, attack=GainAttack(), budget=D(12, 88))``
   (the reference attack's dwell class, ranked by simulated broadcasts: issue 13's acceptance
   case, defaults ``grid=14, candidates=3``). Target < 10 s (issue 22).
 * **N = 100**: range 3, decay only, ``objective="max_sigma", candidates=1``. Target < 30 s.
@@ -103,7 +103,7 @@ def run(label: str, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prof.enable()
-        d = co_design(None, BandwidthLimits(3), attack=GainAttack(), **kw)
+        d = co_design(BandwidthLimits(3), attack=GainAttack(), **kw)
         prof.disable()
     t = time.perf_counter() - t0
     sh = shares(prof, t)
@@ -132,9 +132,7 @@ def main() -> None:
     )
     ref = DwellTime.from_sequence(AttackSequence.reference())
     kw6 = {"n": 6, "budget": ref, "objective": "min_broadcasts"}
-    co_design(
-        None, Topology.bidirectional(3), attack=None, objective="max_sigma", grid=2
-    )  # warm-up
+    co_design(Topology.bidirectional(3), attack=None, objective="max_sigma", grid=2)  # warm-up
     t6, d6 = run("N = 6, D(12, 88), min_broadcasts", **kw6)
     if not args.no_old:
         with former_route():

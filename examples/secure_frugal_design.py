@@ -88,7 +88,6 @@ def main() -> None:
             d = None
             if n == 6 and r == 3:  # the acceptance case: also the dynamic rule, consensus by 86 s
                 d = co_design(
-                    None,
                     BandwidthLimits(3),
                     n=6,
                     attack=GainAttack(),

@@ -107,11 +107,14 @@ def co_design_rewrite(args: tuple, kwargs: dict):
     """Former ``co_design(model, topology_or_limits, ...)`` (first positional a
     :class:`~platoon_design.PlatoonModel` or ``None``) → ``co_design(topology_or_limits,
     model=model, ...)``."""
-    if len(args) == 2 and _is_model(args[0]):
+    legacy_kw = len(args) == 1 and "topology_or_limits" in kwargs  # co_design(model, t=...)
+    if (len(args) == 2 or legacy_kw) and _is_model(args[0]):
         if "model" in kwargs:
             raise TypeError("co_design() got model twice (positionally and as model=)")
+        kwargs = dict(kwargs)
+        target = kwargs.pop("topology_or_limits") if legacy_kw else args[1]
         return (
-            (args[1],),
+            (target,),
             {**kwargs, "model": args[0]},
             "co_design(model, topology_or_limits, ...)",
             "co_design(topology_or_limits, model=model, ...)",

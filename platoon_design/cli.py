@@ -160,7 +160,7 @@ def _codesign(cfg):
     else:
         require_supported("co_design", None, model, attack=opts["attack"])
     with _building("codesign", cfg.source, api=True):
-        res = co_design(model, topology, **opts)
+        res = co_design(topology, model=model, **opts)
     K = np.asarray(res.K, dtype=float)
     metrics = {
         "n": res.topology.n,

@@ -112,3 +112,43 @@ def test_mitigate_attack_errors(small_design):
     with pytest.raises(ValueError, match="attacked_kv"):
         mitigate(small_design, math.nan, BandwidthLimits(2))
     assert np.isfinite(small_design.kv)
+
+
+# --- co_design: the topology (or limits) first, model= keyword ----------------------------
+
+
+def _untimed(x):
+    """A JSON record without its wall-clock entries (``*_time``, ``timings``)."""
+    if isinstance(x, dict):
+        return {
+            k: _untimed(v) for k, v in x.items() if not (k.endswith("_time") or k == "timings")
+        }
+    if isinstance(x, list):
+        return [_untimed(v) for v in x]
+    return x
+
+
+def _design_fields(d) -> dict:
+    """A co-design's record without its wall-clock timings."""
+    return _untimed(d.to_dict())
+
+
+def test_co_design_old_order_equals_new():
+    from platoon_design import PlatoonModel, co_design
+
+    top = Topology.bidirectional(3)
+    opts = dict(objective="max_sigma", gain=[[0.267, 1.369]], steps=20)
+    new, w_new = _call(co_design, top, attack=GainAttack(), **opts)
+    old, w_old = _call(co_design, None, top, attack=GainAttack(), **opts)
+    dflt, w_dflt = _call(co_design, top, **opts)  # attack omitted: the paper's GainAttack()
+    assert w_new == w_dflt == []
+    _one_future_warning(w_old, "co_design(topology_or_limits, model=model, ...)")
+    assert _design_fields(old) == _design_fields(new) == _design_fields(dflt)
+    assert new.model == PlatoonModel() and new.attacked_kv == 3.25
+    # a model given positionally (the target by keyword) moves to model=
+    zoh = PlatoonModel.zoh_double_integrator(0.2)
+    old_m, w_old_m = _call(co_design, zoh, topology_or_limits=top, attack=None, **opts)
+    _one_future_warning(w_old_m, "model=model")
+    assert old_m.model == zoh and old_m.attacked_kv is None
+    with pytest.raises(TypeError, match="model twice"):
+        co_design(zoh, top, model=zoh, **opts)

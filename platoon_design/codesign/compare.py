@@ -121,8 +121,8 @@ def comparison(
 
     def search(**options):
         return co_design(
-            model,
             BandwidthLimits(comm_range),
+            model=model,
             n=n,
             attack=GainAttack(),
             grid=grid,
