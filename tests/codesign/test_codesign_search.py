@@ -80,9 +80,7 @@ def test_a_finer_grid_never_returns_a_worse_design(name):
     top, kw, grids = SCENARIOS[name]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        coarse, fine = (
-            co_design(None, top, grid=g, candidates=1, topologies=1, **kw) for g in grids
-        )
+        coarse, fine = (co_design(top, grid=g, candidates=1, topologies=1, **kw) for g in grids)
     assert _score(fine) <= _score(coarse)
     if coarse.objective == "min_broadcasts":  # the score is what simulate says
         x0 = _scenarios(top.n, kw["steps"], None, 0, PlatoonModel())[0]  # co_design's
@@ -94,10 +92,7 @@ def test_a_finer_grid_never_returns_a_worse_design(name):
 
 def test_the_hold_is_a_design_input():
     K = [[0.4472136, 1.33385255]]
-    d = {
-        h: co_design(None, STAR2, attack=None, gain=K, steps=120, hold=h)
-        for h in ("predictor", "zoh")
-    }
+    d = {h: co_design(STAR2, attack=None, gain=K, steps=120, hold=h) for h in ("predictor", "zoh")}
     for h, dh in d.items():
         assert dh.search["hold"] == h
         x0 = _scenarios(2, 120, None, 0, PlatoonModel())[0]
@@ -109,7 +104,7 @@ def test_the_hold_is_a_design_input():
     assert d["zoh"].sigma == d["predictor"].sigma and d["zoh"].alpha == d["predictor"].alpha
     assert d["zoh"].broadcasts["no_attack"] > d["predictor"].broadcasts["no_attack"]
     with pytest.raises(ValueError, match="hold"):
-        co_design(None, STAR2, attack=None, gain=K, hold="first_order")
+        co_design(STAR2, attack=None, gain=K, hold="first_order")
 
 
 def _co_design_call(source: str):
