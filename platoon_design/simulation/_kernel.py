@@ -186,11 +186,16 @@ MIN_PARALLEL_WORK = 2_000_000
 
 
 def threads() -> int:
-    """Threads of the batch kernel: ``PLATOON_DESIGN_THREADS`` from the environment, else the
-    CPUs this process may run on."""
+    """Threads of the batch kernel: ``PLATOON_DESIGN_THREADS`` from the environment, else 1 in
+    a worker process of a pool (a sweep's workers already share the CPUs), else the CPUs this
+    process may run on."""
     env = os.environ.get("PLATOON_DESIGN_THREADS", "")
     if env.strip().isdigit() and int(env) >= 1:
         return int(env)
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:
+        return 1
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # pragma: no cover - not Linux

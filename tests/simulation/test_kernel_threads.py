@@ -127,3 +127,22 @@ def test_thread_count_from_the_environment(monkeypatch):
     for bad in ("", "0", "-2", "x"):
         monkeypatch.setenv("PLATOON_DESIGN_THREADS", bad)
         assert _kernel.threads() >= 1
+
+
+def _threads_in_child(q):  # pragma: no cover - runs in the child
+    q.put(_kernel.threads())
+
+
+def test_a_pool_worker_stays_on_one_thread(monkeypatch):
+    """A sweep's worker processes already share the CPUs: one thread each (unless told)."""
+    import multiprocessing
+
+    monkeypatch.delenv("PLATOON_DESIGN_THREADS", raising=False)
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_threads_in_child, args=(q,))
+    p.start()
+    try:
+        assert q.get(timeout=60) == 1
+    finally:
+        p.join(timeout=60)
