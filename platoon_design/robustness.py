@@ -15,10 +15,23 @@ Why it matters: with ``F``-local malicious neighbours, resilient consensus rules
 The computation is exact: ``reach(S)`` for all ``2^{N+1}`` sets, then the smallest ``reach``
 over the nonempty subsets of each set by a subset-minimum recursion, ``O((N+1)·2^{N+1})``
 (about a second at ``N + 1 = 22``); larger platoons are refused with
-:class:`~platoon_design.errors.ResourceLimitError`.
+:class:`~platoon_design.errors.ResourceLimitError` unless the bounds below meet.
+
+Bounds for any size (:func:`robustness_bounds`, ``O(links)``):
+
+* *lower* ``1``: every :class:`~platoon_design.Topology` has a path from the leader to each
+  follower. Of two disjoint nonempty sets at least one, ``S``, misses the leader; the first
+  node of ``S`` on a path from the leader hears its predecessor, outside ``S``: ``S`` is
+  1-reachable.
+* *upper* ``min_i max(h_i, o_i)``, ``h_i`` the number of nodes ``i`` hears and ``o_i = 1`` when
+  some node hears ``i``: of the pair ``({i}, V∖{i})`` the first reaches ``h_i`` nodes, the
+  second at most ``o_i``. For an undirected graph this is the minimum degree, so a tree (a
+  leaf has degree 1) is exactly 1-robust at any size.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +39,7 @@ from ._checks import check_int, check_type
 from .errors import ResourceLimitError
 from .topology import Topology
 
-__all__ = ["MAX_NODES", "r_robustness"]
+__all__ = ["MAX_NODES", "Robustness", "r_robustness", "robustness", "robustness_bounds"]
 
 #: Largest graph (leader included) of the exact computation.
 MAX_NODES = 22
@@ -41,6 +54,109 @@ def _heard(topology: Topology) -> np.ndarray:
         if not topology.directed:
             heard[i] |= np.int64(1) << j
     return heard
+
+
+def robustness_bounds(topology: Topology) -> tuple[int, int]:
+    """``(lower, upper)`` on :func:`r_robustness` for a topology of any size (module
+    docstring): ``1`` and ``min_i max(h_i, o_i)``; vectorised over the links.
+
+    Parameters
+    ----------
+    topology : Topology
+
+    Returns
+    -------
+    tuple of int
+
+    Examples
+    --------
+    >>> robustness_bounds(Topology.bidirectional(10**5))  # a path: exactly 1
+    (1, 1)
+    """
+    check_type("topology", topology, Topology)
+    m = topology.n + 1
+    ij = np.asarray(topology.links, dtype=np.int64).reshape(-1, 2)
+    if topology.directed:
+        heard = np.bincount(ij[:, 1], minlength=m)  # j hears i for the arc i → j
+        heard_by = np.bincount(ij[:, 0], minlength=m) > 0
+    else:
+        heard = np.bincount(ij.ravel(), minlength=m)
+        heard_by = heard > 0
+    upper = int(np.maximum(heard, heard_by.astype(np.int64)).min())
+    return 1, max(upper, 1)
+
+
+@dataclass(frozen=True)
+class Robustness:
+    """What is known of a topology's r-robustness (:func:`robustness`).
+
+    Attributes
+    ----------
+    lower, upper : int
+        Certified bounds; equal when the value is known.
+    reason : str
+        How the bounds were obtained.
+    """
+
+    lower: int
+    upper: int
+    reason: str
+
+    @property
+    def exact(self) -> bool:
+        return self.lower == self.upper
+
+    @property
+    def value(self) -> int | None:
+        """The r-robustness when known, else ``None`` (see :attr:`reason`)."""
+        return self.lower if self.exact else None
+
+    def __repr__(self) -> str:
+        r = f"r={self.lower}" if self.exact else f"{self.lower}<=r<={self.upper}"
+        return f"Robustness({r}, {self.reason!r})"
+
+
+def robustness(topology: Topology, *, max_nodes: int = MAX_NODES) -> Robustness:
+    """The r-robustness when it can be had (the bounds meet, or ``N + 1 <= max_nodes``:
+    :func:`r_robustness`), else the certified bounds of :func:`robustness_bounds`.
+
+    Parameters
+    ----------
+    topology : Topology
+    max_nodes : int, default 22
+        Largest graph of the exact computation.
+
+    Returns
+    -------
+    Robustness
+
+    Examples
+    --------
+    >>> robustness(Topology.bidirectional(6)).value
+    1
+    >>> links = [(i, j) for i in range(41) for j in range(i + 1, min(i + 3, 40) + 1)]
+    >>> rb = robustness(Topology.from_edges(40, links))  # 41 nodes: bounds only
+    >>> rb.lower, rb.upper, rb.value
+    (1, 3, None)
+    """
+    check_type("topology", topology, Topology)
+    lo, hi = robustness_bounds(topology)
+    m = topology.n + 1
+    if lo == hi:
+        return Robustness(
+            lo,
+            hi,
+            "bounds meet (1: the leader reaches every follower; a node hears only one other)",
+        )
+    if m <= max_nodes:
+        r = r_robustness(topology, max_nodes=max_nodes)
+        return Robustness(r, r, f"exact over the 2^{m} node sets")
+    return Robustness(
+        lo,
+        hi,
+        f"N + 1 = {m} > {max_nodes} nodes: bounds only (1: the leader reaches every follower; "
+        "upper: the smallest degree)",
+    )
 
 
 def r_robustness(topology: Topology, *, max_nodes: int = MAX_NODES) -> int:

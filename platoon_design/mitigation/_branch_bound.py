@@ -58,9 +58,24 @@ class _BranchAndBound:
     """
 
     def __init__(
-        self, space: LinkSpace, *, mode: str, top: int, deadline: float, progress, lb: float
+        self,
+        space: LinkSpace,
+        *,
+        mode: str,
+        top: int,
+        deadline: float,
+        progress,
+        lb: float,
+        accept=None,
+        min_degree: int = 0,
     ):
         s = self.s = space
+        #: optional predicate on a complete link-index tuple (e.g. r-robustness): a topology
+        #: it rejects is never recorded
+        self.accept = accept
+        #: every node (leader included) must end with at least this degree: a node whose
+        #: degree plus its partners still undecided falls short is pruned
+        self.min_degree = min_degree
         n = self.n = s.n
         self.mode = mode
         self.top = top
@@ -156,6 +171,8 @@ class _BranchAndBound:
         if self.floor is not None and lmin < self.floor - _TOL:
             return
         if x_links in self.found:
+            return
+        if self.accept is not None and not self.accept(x_links):
             return
         self.found[x_links] = (lmin, lmax, len(x_links))
         if self.mode == "top":
@@ -369,6 +386,10 @@ class _BranchAndBound:
                 return False
         if self.max_links != math.inf and not new_links + len(fr) + (n - v) <= self.max_links:
             return False
+        if self.min_degree:  # partners of u still undecided: vehicles v+1..last_partner[u]
+            fut = np.maximum(self.last_partner[: v + 1] - v, 0)
+            if np.any(self.deg[: v + 1] + fut < self.min_degree):
+                return False
         if self.mode == "top" and tau + _TOL < 4.0:
             return self._structure_ok(v, sz, fr, pr, new_pins, tau)
         return True

@@ -10,8 +10,11 @@ Conventions
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 from .. import _frames, _serial
+from ..robustness import Robustness
+from ..robustness import robustness as _robustness
 from ..topology import Topology
 from .limits import BandwidthLimits
 
@@ -38,11 +41,25 @@ class TopologyCandidate(_serial.Record):
     lambda_min, lambda_max : float
         Extreme eigenvalues of ``H``, re-computed from the link set: LAPACK ``eigh`` for
         ``N ≤ 400``, else bisection on banded Cholesky factorisations to a few ulps.
+    robustness : Robustness
+        r-robustness of the leader-and-followers graph (:mod:`platoon_design.robustness`),
+        computed from the links on first use: exact for ``N + 1 ≤ 22`` or when the bounds
+        meet (a tree: 1), else certified bounds with the reason.
+    r_robustness : int or None
+        ``robustness.value``.
     """
 
     topology: Topology
     lambda_min: float
     lambda_max: float
+
+    @cached_property
+    def robustness(self) -> Robustness:
+        return _robustness(self.topology)
+
+    @property
+    def r_robustness(self) -> int | None:
+        return self.robustness.value
 
     @property
     def links(self) -> tuple[tuple[int, int], ...]:
@@ -96,6 +113,12 @@ class TopologySearchResult(_serial.Record):
     num_candidate_links : int
         Size of the admissible link set; the search space has ``2**num_candidate_links``
         link sets.
+    min_robustness : int or None
+        The r-robustness every candidate was required to have (``search_topologies``).
+    robustness_cost : float or None
+        With ``min_robustness``: ``λ_max`` of the best candidate minus the optimal ``λ_max``
+        without the constraint (``bounds["unconstrained"]``); ``0`` when the optimum is
+        already robust enough.
     """
 
     n: int
@@ -111,6 +134,11 @@ class TopologySearchResult(_serial.Record):
     num_candidate_links: int
     elapsed: float
     time_limit_reached: bool = False
+    min_robustness: int | None = None
+    robustness_cost: float | None = None
+
+    # written only when set: a search without min_robustness writes the JSON it always did
+    _codec_write = _serial.codec(omit_default=("min_robustness", "robustness_cost"))
 
     @property
     def best(self) -> TopologyCandidate:
@@ -151,10 +179,11 @@ class TopologySearchResult(_serial.Record):
         -------
         pandas.DataFrame
             Columns: ``rank`` (1 = best), ``lambda_max``, ``lambda_min``, ``num_links``,
-            ``gap`` (``λ_max`` minus the certified lower bound), ``pins`` and ``links``
-            (tuples). ``attrs`` holds ``n``, ``method``, ``lower_bound``, ``bounds``,
-            ``proven_optimal``, ``complete``, ``nodes_explored``, ``elapsed`` and
-            ``time_limit_reached``.
+            ``r_robustness`` (exact, or ``None`` beyond 22 nodes unless the bounds meet),
+            ``r_robustness_lower`` (certified), ``gap`` (``λ_max`` minus the certified lower
+            bound), ``pins`` and ``links`` (tuples). ``attrs`` holds ``n``, ``method``,
+            ``lower_bound``, ``bounds``, ``proven_optimal``, ``complete``, ``nodes_explored``,
+            ``elapsed``, ``time_limit_reached``, ``min_robustness`` and ``robustness_cost``.
 
         Raises
         ------
@@ -181,6 +210,8 @@ class TopologySearchResult(_serial.Record):
                 "nodes_explored": self.nodes_explored,
                 "elapsed": self.elapsed,
                 "time_limit_reached": self.time_limit_reached,
+                "min_robustness": self.min_robustness,
+                "robustness_cost": self.robustness_cost,
             },
         )
 
@@ -243,6 +274,8 @@ def _candidate_columns(cands, lower_bound: float | None) -> dict:
         "lambda_max": [c.lambda_max for c in cands],
         "lambda_min": [c.lambda_min for c in cands],
         "num_links": [c.num_links for c in cands],
+        "r_robustness": [c.r_robustness for c in cands],
+        "r_robustness_lower": [c.robustness.lower for c in cands],
     }
     if lower_bound is not None:
         cols["gap"] = [max(0.0, c.lambda_max - lower_bound) for c in cands]

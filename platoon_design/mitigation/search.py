@@ -40,7 +40,9 @@ from scipy.linalg.lapack import dpbtrf as _dpbtrf
 from .._checks import check_choice, check_int, check_real, check_type
 from .._choices import SEARCH_METHODS as METHODS
 from .._topology_parse import check_reachable
-from ..errors import InfeasibleLimitsError
+from ..errors import InfeasibleLimitsError, NotSupportedError, ResourceLimitError
+from ..robustness import MAX_NODES as _ROBUST_MAX_NODES
+from ..robustness import r_robustness
 from ..topology import Topology
 from . import bounds as _bounds
 from ._banded import _definite_edge, banded_extremes
@@ -362,6 +364,7 @@ def search_topologies(
     list_time_limit: float | None = 10.0,
     sdp: str | bool = "auto",
     solver: str = "CLARABEL",
+    min_robustness: int | None = None,
 ) -> TopologySearchResult:
     """Admissible topologies with the smallest ``λ_max(H)``, with a certified lower bound.
 
@@ -402,6 +405,15 @@ def search_topologies(
         interrupted (about 3 s for N = 1000 with range 3).
     solver : str, default "CLARABEL"
         Solver of the SDP relaxation.
+    min_robustness : int, optional
+        Only topologies whose leader-and-followers graph is ``r``-robust for
+        ``r ≥ min_robustness`` (:mod:`platoon_design.robustness`; ``2F + 1`` tolerates ``F``
+        malicious neighbours with W-MSR). ``1`` holds for every topology. Above 1 it needs
+        the exact search and ``N + 1 ≤ 22`` (the exact r-robustness): the exact ranked list
+        is grown (``4·top``, ×4 each round) until ``top`` of its candidates are robust
+        enough or every admissible topology is listed; with the list complete the first
+        robust candidate is the proven constrained optimum. ``robustness_cost`` is its
+        ``λ_max`` minus the unconstrained optimum (``bounds["unconstrained"]``).
 
     Returns
     -------
@@ -429,6 +441,7 @@ def search_topologies(
     if sdp not in ("auto", True, False):
         raise ValueError(f"sdp must be 'auto', True or False, got {sdp!r}")
     n, floor, method, time_limit, space = _setup(n, limits, lambda_min_floor, method, time_limit)
+    min_r = _check_min_robustness(min_robustness, n, method)
     deadline = math.inf if time_limit is None else t0 + time_limit
     prog = _Progress(progress, t0)
     bounds = {"structural": _bounds.structural_lower_bound(n, limits)}
@@ -448,7 +461,32 @@ def search_topologies(
     # the local search stopped at the deadline (the re-check's reserve counts as reached)
     timed_out = time.perf_counter() > deadline - reserve
     cands: list[TopologyCandidate] = _candidates(space, pool, deadline - reserve, known)
-    if method == "exact":
+    robust_cost = None
+    if method == "exact" and min_r > 1:
+        cands, nodes, complete, timed_out, unconstrained = _robust_search(
+            space,
+            cands,
+            min_r,
+            top=top,
+            deadline=deadline,
+            list_time_limit=list_time_limit,
+            prog=prog,
+            lb=lb,
+        )
+        bounds["unconstrained"] = unconstrained
+        if cands:
+            robust_cost = cands[0].lambda_max - unconstrained
+        if complete and cands:  # the first robust one of an exact ranked list: the optimum
+            bounds["exhaustive"] = cands[0].lambda_max - _TOL * (1 + cands[0].lambda_max)
+            lb = max(lb, bounds["exhaustive"])
+        elif complete:
+            raise InfeasibleLimitsError(
+                f"no admissible topology is {min_r}-robust (every admissible topology listed) "
+                + _why_none(space),
+                condition="min_robustness",
+                details={"n": n, "limits": limits.to_dict(), "min_robustness": min_r},
+            )
+    elif method == "exact":
         cands, nodes, complete, timed_out, exhaustive = _exact_search(
             space,
             cands,
@@ -461,6 +499,13 @@ def search_topologies(
         if exhaustive is not None:
             bounds["exhaustive"] = exhaustive
             lb = max(lb, exhaustive)
+    if not cands and min_r > 1:
+        raise InfeasibleLimitsError(
+            f"no {min_r}-robust topology found before the time limit (not a proof of "
+            "infeasibility) " + _why_none(space),
+            condition="min_robustness",
+            details={"n": n, "limits": limits.to_dict(), "min_robustness": min_r},
+        )
     if not cands:
         raise InfeasibleLimitsError(
             "no admissible topology found (heuristic search, not a proof of infeasibility) "
@@ -472,10 +517,12 @@ def search_topologies(
     cands = sorted(uniq.values(), key=rank_key)
     best = cands[0].lambda_max
     proven = "exhaustive" in bounds or best <= lb + 1e-8 * (1 + best)
+    if min_r > 1:  # the unconstrained bounds say nothing of the robust optimum
+        proven = "exhaustive" in bounds
     # "auto" skips the relaxation when it would not end by the time limit (it cannot be
     # interrupted)
     late = time.perf_counter() + (0.0 if time_limit is None else _sdp_seconds(n, limits)) > deadline
-    if (sdp is True) or (sdp == "auto" and not proven and not late):
+    if (sdp is True) or (sdp == "auto" and not proven and not late and min_r <= 1):
         lb = _add_sdp_bound(bounds, lb, n, limits, floor, solver)
         proven = proven or best <= lb + 1e-8 * (1 + best)
     lb = min(lb, best)  # never above a feasible point (floating-point safety)
@@ -494,7 +541,115 @@ def search_topologies(
         num_candidate_links=space.E,
         elapsed=time.perf_counter() - t0,
         time_limit_reached=timed_out,
+        min_robustness=min_robustness if min_robustness is None else min_r,
+        robustness_cost=robust_cost,
     )
+
+
+def _check_min_robustness(min_robustness, n: int, method: str) -> int:
+    """``min_robustness`` checked: 1 when ``None``; above 1 only where it can be certified."""
+    if min_robustness is None:
+        return 1
+    r = check_int("min_robustness", min_robustness, low=1)
+    if r <= 1:
+        return r  # every topology is 1-robust (the leader reaches every follower)
+    if n + 1 > _ROBUST_MAX_NODES:
+        raise ResourceLimitError(
+            f"min_robustness={r}: r-robustness is computed exactly only for N + 1 <= "
+            f"{_ROBUST_MAX_NODES} nodes (2^(N+1) node sets); N + 1 = {n + 1}"
+        )
+    if method != "exact":
+        raise NotSupportedError(
+            f"min_robustness={r} needs method='exact' (the heuristic search does not aim at "
+            "robustness; method='auto' is exact for n <= 14 with at most 44 candidate links)"
+        )
+    return r
+
+
+def _robust_search(
+    space: LinkSpace, cands, min_r: int, *, top, deadline, list_time_limit, prog, lb
+):
+    """The exact search restricted to ``min_r``-robust topologies (the branch and bound records
+    only link sets whose exact r-robustness is at least ``min_r``; a minimum degree below
+    ``min_r`` rejects a set at once), after the unconstrained optimum (phase 1 alone).
+
+    Returns ``(candidates, nodes, complete, timed_out, unconstrained optimum λ_max)``.
+    """
+    bb = _BranchAndBound(space, mode="top", top=1, deadline=deadline, progress=prog, lb=lb)
+    for c in cands:
+        bb.record(_key_of(space, c), c.lambda_min, c.lambda_max)
+    bb.run()
+    nodes = bb.nodes
+    if bb.timed_out or not bb.best:
+        return [], nodes, False, True, math.nan
+    unconstrained = bb.best[0][0]
+    links = space.links
+    n = space.n
+
+    def robust(key) -> bool:
+        sel = [links[e] for e in key]
+        deg = np.bincount(np.asarray(sel, dtype=np.int64).ravel(), minlength=n + 1)
+        if deg.min() < min_r:  # the pair ({i}, rest): r ≤ the degree of i
+            return False
+        topo = Topology._trusted(n, tuple(sel), (1.0,) * len(sel))
+        return r_robustness(topo) >= min_r
+
+    found = _robust_incumbents(space, cands, robust)
+    out = {}
+    for phase_top, budget in ((1, None), (top, list_time_limit)):
+        now = time.perf_counter()
+        d = deadline if budget is None else min(deadline, now + budget)
+        bb = _BranchAndBound(
+            space,
+            mode="top",
+            top=phase_top,
+            deadline=d,
+            progress=prog,
+            lb=-math.inf,
+            accept=robust,
+            min_degree=min_r,
+        )
+        for c in cands + found:
+            bb.record(_key_of(space, c), c.lambda_min, c.lambda_max)
+        bb.run()
+        nodes += bb.nodes
+        found = [_candidate_from_key(space, k[3]) for k in bb.best]
+        out[phase_top] = (found, not bb.timed_out)
+        if bb.timed_out or top == 1:
+            break
+    found, complete = out[max(out)]
+    proven = out[1][1]
+    timed_out = not complete
+    return found, nodes, proven and complete, timed_out, unconstrained
+
+
+def _robust_incumbents(space: LinkSpace, cands, robust) -> list[TopologyCandidate]:
+    """Robust incumbents for the constrained branch and bound: each seed (the heuristic's
+    candidates) with links added greedily (the admissible link of least ``λ_max``, low-degree
+    ends first) until it is robust; the threshold they set prunes the search."""
+    out = []
+    for c in cands[:3]:
+        x = np.zeros(space.E, dtype=bool)
+        x[list(_key_of(space, c))] = True
+        while True:
+            key = tuple(np.flatnonzero(x).tolist())
+            if robust(key):
+                out.append(_candidate(space, x))
+                break
+            deg = space.degrees(x)
+            ok = np.flatnonzero(space.can_add(x, deg))
+            if ok.size == 0:
+                break
+            low = ok[np.minimum(deg[space.a[ok]], deg[space.b[ok]]) == deg.min()]
+            best, best_l = None, math.inf
+            for e in low if low.size else ok:  # one link per step: at most E evaluations
+                x[e] = True
+                lmax = space.extremes(x)[1]
+                x[e] = False
+                if lmax < best_l:
+                    best, best_l = e, lmax
+            x[best] = True
+    return out
 
 
 def _add_sdp_bound(bounds: dict, lb: float, n, limits, floor, solver) -> float:

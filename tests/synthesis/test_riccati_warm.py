@@ -127,3 +127,15 @@ def test_verify_argument_errors():
         design_gains(bd6, method="lmi", verify="sdp")
     with pytest.raises(ValueError, match="verify"):
         design_gains(Topology.predecessor_following(4), verify="sdp")
+
+
+def test_a_long_platoon_reports_the_exact_decay():
+    """BD(10⁵): the floating-point 1 − μ over-states the decay (α ≈ 9.3e-11) by 3e-6
+    relative; the design reports the exact decay of its floats, certified exactly at
+    α(1 − 10⁻⁹) and tight (α(1 + 10⁻⁷) fails)."""
+    topo = Topology.bidirectional(10**5)
+    d = design_gains(topo, spectrum="pinned")
+    ends = (topo.lambda_min, topo.lambda_max)
+    assert d.decay_rate < synthesis._paper_decay(d.model, d.K, d.P, ends) * (1 - 1e-6)
+    assert all(_exact_psd(d, lam, 1 - Fraction(1, 10**9)) for lam in ends)
+    assert not all(_exact_psd(d, lam, 1 + Fraction(1, 10**7)) for lam in ends)
