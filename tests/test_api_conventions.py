@@ -105,7 +105,7 @@ def test_mitigate_attack_errors(small_design):
         mitigate(small_design, BandwidthLimits(2), attack=None)
     with pytest.raises(TypeError, match="attack"):
         mitigate(small_design, BandwidthLimits(2), attack=3.5)
-    with pytest.raises(NotSupportedError, match="attack.targets"):
+    with pytest.raises(NotSupportedError, match=r"attack\.targets"):
         mitigate(small_design, BandwidthLimits(2), attack=GainAttack(targets=(1,)))
     with pytest.raises(TypeError, match="twice"):
         mitigate(small_design, 3.5, BandwidthLimits(2), attack=GainAttack())
@@ -120,9 +120,7 @@ def test_mitigate_attack_errors(small_design):
 def _untimed(x):
     """A JSON record without its wall-clock entries (``*_time``, ``timings``)."""
     if isinstance(x, dict):
-        return {
-            k: _untimed(v) for k, v in x.items() if not (k.endswith("_time") or k == "timings")
-        }
+        return {k: _untimed(v) for k, v in x.items() if not (k.endswith("_time") or k == "timings")}
     if isinstance(x, list):
         return [_untimed(v) for v in x]
     return x
@@ -152,3 +150,52 @@ def test_co_design_old_order_equals_new():
     assert old_m.model == zoh and old_m.attacked_kv is None
     with pytest.raises(TypeError, match="model twice"):
         co_design(zoh, top, model=zoh, **opts)
+
+
+# --- simulate / simulate_batch: the design first (as simulate_sumo), or (topology, gains) ---
+
+
+def test_simulate_takes_the_design_first():
+    from platoon_design import design_triggering, simulate, simulate_batch
+    from platoon_design.simulation import StaticTrigger
+
+    top = Topology.bidirectional(4)
+    gd = design_gains(top, xi=XI)
+    trig = StaticTrigger(1e-3)
+    a, w_a = _call(simulate, gd, trigger=trig, steps=30)
+    b, w_b = _call(simulate, top, gd, trigger=trig, steps=30)
+    c = simulate(top, gd.K, trigger=trig, steps=30, model=gd.model)  # a plain gain array
+    assert w_a == w_b == []
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.states, c.states)
+    gd2 = design_gains(top)  # ξ searched: a decay the static rule can certify
+    td = design_triggering(gd2, attack=None)
+    d = simulate(td, steps=30)  # the triggering design: topology, gain and rule
+    e = simulate(top, gd2, trigger=td, steps=30)
+    assert np.array_equal(d.states, e.states) and np.array_equal(d.triggers, e.triggers)
+    ba = simulate_batch(gd, trigger=trig, scenarios=2, steps=20, rng=1)
+    bb = simulate_batch(top, gd, trigger=trig, scenarios=2, steps=20, rng=1)
+    assert np.array_equal(ba.final_error, bb.final_error) and np.array_equal(ba.counts, bb.counts)
+    with pytest.raises(TypeError, match=r"gains: simulate\(design"):
+        simulate(gd, gd, trigger=trig, steps=5)
+    with pytest.raises(TypeError, match=r"gains: simulate\(topology, gains"):
+        simulate(top, trigger=trig, steps=5)
+    with pytest.raises(TypeError, match="trigger: simulate needs"):
+        simulate(gd, steps=5)
+    with pytest.raises(TypeError, match="design: simulate_batch's first argument"):
+        simulate_batch("BD", trigger=trig, scenarios=1, steps=5)
+    with pytest.raises(TypeError, match="topology must be Topology"):
+        simulate("BD", gd, trigger=trig, steps=5)
+
+
+def test_simulate_takes_a_co_design():
+    from platoon_design import PlatoonModel, co_design, simulate
+
+    top = Topology.bidirectional(3)
+    cd = co_design(top, attack=None, objective="max_sigma", gain=[[0.267, 1.369]], steps=20)
+    a = simulate(cd, steps=25)  # its topology, K, model and static rule at its sigma
+    from platoon_design.simulation import StaticTrigger
+
+    b = simulate(top, np.asarray(cd.K), trigger=StaticTrigger(cd.sigma), steps=25)
+    assert np.array_equal(a.states, b.states) and np.array_equal(a.triggers, b.triggers)
+    with pytest.raises(ValueError, match="differs from the model the design"):
+        simulate(cd, steps=5, model=PlatoonModel.zoh_double_integrator(0.2))

@@ -163,6 +163,58 @@ class _Plan:
         }
 
 
+def split_design(design, gains, model, trigger, where: str = "simulate"):
+    """The two spellings of the simulators' first arguments (``docs/api_conventions.md``).
+
+    ``where(design, *, ...)`` with a design (:class:`GainDesign`, a triggering design with
+    ``.gain_design``, or a co-design with ``.topology``, ``.K`` and ``.model``): the topology,
+    gain and model come from it, and a design with a broadcast rule (``scheme``) is the
+    default ``trigger``. ``where(topology, gains, *, ...)``: as given. Returns
+    ``(topology, gains, model, trigger)``.
+    """
+    if isinstance(design, Topology):
+        if gains is None:
+            raise TypeError(
+                f"gains: {where}(topology, gains, ...) needs the gain, or pass the design "
+                f"first: {where}(design, ...)"
+            )
+        topology = design
+    else:
+        is_design = hasattr(design, "gain_design") or hasattr(design, "K")
+        if gains is not None and not is_design:  # simulate(topology, gains): a bad topology
+            check_type("topology", design, Topology)
+        if gains is not None:
+            raise TypeError(
+                f"gains: {where}(design, ...) takes the gain from the design; give either "
+                f"{where}(design, ...) or {where}(topology, gains, ...)"
+            )
+        inner = getattr(design, "gain_design", design)
+        if isinstance(inner, GainDesign):
+            topology, gains = inner.topology, inner
+        elif isinstance(getattr(design, "topology", None), Topology) and hasattr(design, "K"):
+            topology, gains = design.topology, np.asarray(design.K, dtype=float)
+            own = getattr(design, "model", None)
+            if model is not None and own is not None and model != own:
+                raise ValueError(
+                    f"model {model} differs from the model the design was made for ({own})"
+                )
+            model = own if model is None else model
+        else:
+            raise TypeError(
+                f"design: {where}'s first argument must be a GainDesign, a triggering design, a "
+                f"co-design or a Topology (then with gains), got {type(design).__name__}"
+            )
+    if trigger is None:
+        if getattr(design, "scheme", None) is None:
+            raise TypeError(
+                f"trigger: {where} needs the broadcast rule (a StaticTrigger, DynamicTrigger, "
+                "PeriodicTrigger or a triggering design); it defaults to the design's own rule "
+                "only when the first argument is a triggering design or a co-design"
+            )
+        trigger = design
+    return topology, gains, model, trigger
+
+
 def _gain(gains, model) -> tuple[np.ndarray, PlatoonModel]:
     if isinstance(gains, GainDesign):
         if model is not None and model != gains.model:

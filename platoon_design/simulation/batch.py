@@ -42,9 +42,16 @@ from .._checks import check_int, check_real
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..errors import NotSupportedError
 from ..model import PlatoonModel
-from ..topology import Topology
 from ._drive import _Drive
-from ._plan import _gain, _plan, _rng, batch_bytes, check_design_size, check_memory
+from ._plan import (
+    _gain,
+    _plan,
+    _rng,
+    batch_bytes,
+    check_design_size,
+    check_memory,
+    split_design,
+)
 from ._stepper import _Stepper
 from .envelope import Envelope, _EnvelopeCheck
 from .initial import _initial, random_initial_state
@@ -331,10 +338,10 @@ def _batch_attack(attack, steps, T, scenarios, rng):
 
 
 def simulate_batch(
-    topology: Topology,
-    gains,
+    design,
+    gains=None,
     *,
-    trigger,
+    trigger=None,
     attack=None,
     scenarios: int | None = None,
     steps: int = 500,
@@ -358,7 +365,7 @@ def simulate_batch(
 
     Parameters
     ----------
-    topology, gains, trigger, steps, spacing, switch, hold, control, model
+    design, gains, trigger, steps, spacing, switch, hold, control, model
         As in :func:`~platoon_design.simulation.simulate`.
     attack : AttackBudget, list of AttackSequence, bool array (B, steps), or (that, GainAttack)
         A budget draws ``scenarios`` random admissible masks with :func:`random_attack_masks`.
@@ -405,7 +412,7 @@ def simulate_batch(
     >>> from platoon_design.simulation import PeriodicTrigger
     >>> topo = Topology.bidirectional(6)
     >>> gd = design_gains(topo, xi=0.98 ** 0.5)
-    >>> res = simulate_batch(topo, gd, trigger=PeriodicTrigger(),
+    >>> res = simulate_batch(gd, trigger=PeriodicTrigger(),
     ...                      attack=AttackBudget.paper_example1(), scenarios=50, steps=200,
     ...                      envelope=Envelope.from_gains(topo, gd), rng=0)
     >>> res.num_violating, bool(np.max(res.max_ratio) <= 1 + 1e-9)
@@ -413,6 +420,7 @@ def simulate_batch(
     """
     from .._support import require_supported  # issue 14: typed error for other models
 
+    topology, gains, model, trigger = split_design(design, gains, model, trigger, "simulate_batch")
     require_supported("simulate_batch", model=getattr(gains, "model", model))
     rng = _rng(rng)
     design = None  # another model than the Euler one: the general engine per scenario

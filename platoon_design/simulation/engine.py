@@ -33,7 +33,6 @@ import numpy as np
 
 from .._checks import check_int
 from ..model import PlatoonModel
-from ..topology import Topology
 from ._drive import StepRun
 from ._plan import CONTROLS as CONTROLS  # the choice lists, re-exported for the API
 from ._plan import HOLDS as HOLDS
@@ -46,6 +45,7 @@ from ._plan import (
     check_design_size,
     check_memory,
     simulate_bytes,
+    split_design,
 )
 from .initial import _initial, paper_initial_state, random_initial_state
 from .lti import _simulate_periodic
@@ -83,10 +83,10 @@ def _run_single(plan: _Plan, delta0, v0: float, att_mask):
 
 # ---------------------------------------------------------------------------- simulate
 def simulate(
-    topology: Topology,
-    gains,
+    design,
+    gains=None,
     *,
-    trigger,
+    trigger=None,
     attack=None,
     steps: int = 500,
     initial_state=None,
@@ -110,12 +110,18 @@ def simulate(
 
     Parameters
     ----------
-    topology : Topology
-        Topology at ``t = 0``.
-    gains : GainDesign or array_like
-        The gain ``K = [k_p, k_v]`` (a :class:`GainDesign` also fixes the model).
-    trigger : StaticTrigger, DynamicTrigger, PeriodicTrigger or a triggering design
-        The broadcast rule; a ``TriggeringDesign`` is accepted directly (its ``scheme``,
+    design : GainDesign, TriggeringDesign, CoDesign or Topology
+        The design simulated (as :func:`~platoon_design.sumo.simulate_sumo`): its topology
+        (at ``t = 0``), gain and model. A :class:`~platoon_design.topology.Topology` takes
+        the gain as ``gains`` (the spelling ``simulate(topology, gains, ...)``, also
+        supported; ``docs/api_conventions.md``).
+    gains : GainDesign or array_like, optional
+        With a topology first only: the gain ``K = [k_p, k_v]`` (a :class:`GainDesign`
+        also fixes the model).
+    trigger : StaticTrigger, DynamicTrigger, PeriodicTrigger or a triggering design, optional
+        The broadcast rule (default: the design's own, when ``design`` is a triggering
+        design or a co-design; required otherwise); a ``TriggeringDesign`` is accepted
+        directly (its ``scheme``,
         ``sigma`` and dynamic parameters are used; its gain must equal ``gains``).
     attack : AttackSequence, AttackBudget or (sequence or budget, GainAttack), optional
         When the attack is active. A budget draws one random admissible sequence with
@@ -216,14 +222,18 @@ def simulate(
     >>> from platoon_design.simulation import StaticTrigger
     >>> topo = Topology.bidirectional(6)
     >>> gd = design_gains(topo, xi=0.98 ** 0.5)
-    >>> res = simulate(topo, gd, trigger=StaticTrigger(1e-3), steps=100)
+    >>> res = simulate(gd, trigger=StaticTrigger(1e-3), steps=100)
     >>> res.states.shape, res.triggers.shape
     ((101, 7, 2), (100, 6))
+    >>> same = simulate(topo, gd, trigger=StaticTrigger(1e-3), steps=100)  # topology, gains
+    >>> bool((same.states == res.states).all())
+    True
     >>> bool(res.counts.sum() < 6 * 99)
     True
     """
     from .result import SimulationResult
 
+    topology, gains, model, trigger = split_design(design, gains, model, trigger)
     paper = getattr(getattr(gains, "model", model), "is_paper_model", True)
     if not paper or delay_steps != 0 or (filtered is not False) or vehicles is not None:
         from .general import _from_simulate  # any other vehicle model (issue 14)
