@@ -4,7 +4,10 @@ with exactly one ``FutureWarning`` naming the new spelling, and give the same re
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import math
+import pathlib
 import warnings
 
 import numpy as np
@@ -41,8 +44,6 @@ def _one_future_warning(w, new: str):
 
 
 def test_helper_rewrites_once_and_keeps_signature():
-    import inspect
-
     def rewrite(args, kwargs):
         if len(args) == 2:
             return (args[0],), {**kwargs, "s": args[1]}, "f(x, s)", "f(x, s=...)"
@@ -199,3 +200,125 @@ def test_simulate_takes_a_co_design():
     assert np.array_equal(a.states, b.states) and np.array_equal(a.triggers, b.triggers)
     with pytest.raises(ValueError, match="differs from the model the design"):
         simulate(cd, steps=5, model=PlatoonModel.zoh_double_integrator(0.2))
+
+
+# --- docs/api_conventions.md: its signature table is generated from inspect.signature ------
+
+PAGE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "api_conventions.md"
+START, END = "<!-- signatures: start (generated) -->", "<!-- signatures: end -->"
+
+#: (module, name) of the public entry points the page lists, in pipeline order
+ENTRY_POINTS = (
+    ("platoon_design", "design_gains"),
+    ("platoon_design", "co_design"),
+    ("platoon_design", "search_topologies"),
+    ("platoon_design", "pareto_topologies"),
+    ("platoon_design", "mitigate"),
+    ("platoon_design", "design_triggering"),
+    ("platoon_design", "secure_consensus"),
+    ("platoon_design", "static_trigger_bound"),
+    ("platoon_design", "attack_tolerance"),
+    ("platoon_design", "simulate"),
+    ("platoon_design", "simulate_batch"),
+    ("platoon_design.sumo", "simulate_sumo"),
+    ("platoon_design", "string_stability"),
+    ("platoon_design", "string_growth"),
+    ("platoon_design", "design_string_stable"),
+    ("platoon_design", "braking_test"),
+    ("platoon_design", "certified_gaps"),
+    ("platoon_design", "stability_region"),
+    ("platoon_design", "spectral_radius"),
+    ("platoon_design", "is_stable"),
+    ("platoon_design", "certified_decay"),
+    ("platoon_design", "rank_topologies"),
+)
+
+#: the design entry points whose ``attack=`` is a GainAttack (or None) with the paper's default
+GAIN_ATTACK_DESIGNS = ("co_design", "mitigate", "design_triggering")
+
+
+def _signature(module: str, name: str) -> inspect.Signature:
+    return inspect.signature(getattr(importlib.import_module(module), name))
+
+
+def _attack_cell(sig: inspect.Signature) -> str:
+    p = sig.parameters.get("attack")
+    if p is None:
+        return "—"
+    kind = "keyword" if p.kind is p.KEYWORD_ONLY else "positional"
+    if p.default is p.empty:
+        return f"{kind}, required"
+    return f"{kind}, default `{p.default!r}`"
+
+
+def render_table() -> str:
+    """The page's signature table, from ``inspect.signature`` of each entry point."""
+    rows = [
+        "| function | first argument (the object) | further positional | `attack=` | `model=` |",
+        "|---|---|---|---|---|",
+    ]
+    for module, name in ENTRY_POINTS:
+        sig = _signature(module, name)
+        pos = [
+            p.name
+            for p in sig.parameters.values()
+            if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)
+        ]
+        model = sig.parameters.get("model")
+        model_cell = (
+            "—"
+            if model is None
+            else ("keyword" if model.kind is model.KEYWORD_ONLY else "positional")
+        )
+        rest = ", ".join(f"`{p}`" for p in pos[1:]) or "—"
+        rows.append(f"| `{name}` | `{pos[0]}` | {rest} | {_attack_cell(sig)} | {model_cell} |")
+    return "\n".join(rows)
+
+
+def write_page() -> None:
+    """Regenerate the table of ``docs/api_conventions.md`` (``python tests/test_api_conventions.py``)."""
+    text = PAGE.read_text()
+    head, rest = text.split(START)
+    _, tail = rest.split(END)
+    PAGE.write_text(f"{head}{START}\n{render_table()}\n{END}{tail}")
+
+
+def test_page_table_is_the_signatures():
+    text = PAGE.read_text()
+    assert text.count(START) == 1 and text.count(END) == 1
+    table = text.split(START)[1].split(END)[0].strip()
+    assert table == render_table(), "regenerate: python tests/test_api_conventions.py"
+
+
+def test_page_is_in_the_docs_toctree():
+    index = (PAGE.parent / "index.md").read_text()
+    assert any(line.strip() == "api_conventions" for line in index.splitlines())
+
+
+def test_the_convention_holds():
+    """The object first; options keyword-only; ``attack=`` keyword-only everywhere; the design
+    entry points take a GainAttack with the same documented default (the paper's)."""
+    from platoon_design import GainAttack as GA
+
+    for module, name in ENTRY_POINTS:
+        sig = _signature(module, name)
+        attack = sig.parameters.get("attack")
+        assert attack is None or attack.kind is attack.KEYWORD_ONLY, name
+    for name in GAIN_ATTACK_DESIGNS:
+        sig = _signature("platoon_design", name)
+        assert sig.parameters["attack"].default == GA(), name
+        doc = getattr(importlib.import_module("platoon_design"), name).__doc__
+        assert "attack : GainAttack" in doc and (
+            "default ``GainAttack()`` (attacked ``k_v = 3.25``, all followers)" in doc
+        ), name
+    for name in ("co_design", "design_gains", "design_string_stable"):
+        first = next(iter(_signature("platoon_design", name).parameters))
+        assert first in ("topology", "topology_or_limits"), name
+    for name in ("simulate", "simulate_batch", "string_stability", "braking_test"):
+        first = next(iter(_signature("platoon_design", name).parameters))
+        assert first == "design", name
+    assert next(iter(_signature("platoon_design.sumo", "simulate_sumo").parameters)) == "design"
+
+
+if __name__ == "__main__":  # regenerate the page's table
+    write_page()
