@@ -92,6 +92,8 @@ def main() -> None:
                     n=6,
                     attack=GainAttack(),
                     budget=ref,
+                    grid=6,
+                    candidates=2,
                     scheme="dynamic",
                     max_consensus_time=86.0,
                 )
