@@ -106,6 +106,22 @@ MUTATIONS: tuple[Mutation, ...] = (
         "window bound: a window longer than g + 1 may hold two attacks it does not enumerate",
     ),
     Mutation(
+        "gap-window-dwell-short-cap",
+        "platoon_design/safety/_gap_windows.py",
+        'min(_MAX_WINDOW, attack_class["min_gap"] + 1)',
+        'min(_MAX_FREE_WINDOW, attack_class["min_gap"] + 1)',
+        ("tests/safety/test_gaps_zoh.py",),
+        "window bound: a dwell class capped at 32 steps (the ZOH co-design's gap is then 2.16×)",
+    ),
+    Mutation(
+        "gap-window-loop-euler-input",
+        "platoon_design/safety/gaps.py",
+        "B = np.asarray(src.model.B, dtype=float)",
+        "B = np.array([[0.0], [src.model.T]])",
+        ("tests/safety/test_gaps_zoh.py",),
+        "certified gaps: the window bound unrolls model (1)'s loop whatever the design's model",
+    ),
+    Mutation(
         "gap-window-early-attacks-dropped",
         "platoon_design/safety/_gap_windows.py",
         "early = p < pmax",

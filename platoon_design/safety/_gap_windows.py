@@ -49,10 +49,13 @@ import numpy as np
 
 __all__: list[str] = []
 
-#: Largest number of matrix entries of the window tables (memory and time of one bound).
-_MAX_ENTRIES = 1_000_000
-#: Longest window tried.
-_MAX_WINDOW = 32
+#: Largest number of matrix entries of the window tables (memory and time of one bound):
+#: ``D(3, 88)`` at ``N = 6`` gets its full ``g + 1 = 89`` steps, ``D(12, 88)`` 49.
+_MAX_ENTRIES = 2_400_000
+#: Longest window tried for a dwell class (a window of ``g + 1`` steps holds at most one attack).
+_MAX_WINDOW = 128
+#: Longest window tried without attack.
+_MAX_FREE_WINDOW = 32
 
 
 def spacing_rows(n: int) -> np.ndarray:
@@ -67,7 +70,7 @@ def spacing_rows(n: int) -> np.ndarray:
 def choose_window(attack_class: dict | None, n: int) -> int:
     """The window length ``K`` used for a class and ``N`` followers (``0``: no window bound)."""
     if attack_class is None:
-        a, k = 0, _MAX_WINDOW
+        a, k = 0, _MAX_FREE_WINDOW
     elif attack_class["kind"] == "dwell":
         a, k = attack_class["max_attack"], min(_MAX_WINDOW, attack_class["min_gap"] + 1)
     else:

@@ -28,14 +28,15 @@ from platoon_design.safety.growth import growth_bounds
 T = 0.2
 A = np.array([[1.0, T], [0.0, 1.0]])
 B = np.array([[0.0], [T]])
+B_ZOH = np.array([[T * T / 2], [T]])  # the exact ZOH double integrator (SUMO's vehicle)
 H = np.array([[2.0, -1.0], [-1.0, 1.0]])  # BD, N = 2
 K_SAFE = np.array([[1.0, 1.6]])
 K_ATT = np.array([[1.0, 0.3]])  # the attack lowers k_v: less damping
 
 
-def _loops():
+def _loops(b=B):
     drift = np.kron(np.eye(2), A)
-    return drift - np.kron(H, B @ K_SAFE), drift - np.kron(H, B @ K_ATT)
+    return drift - np.kron(H, b @ K_SAFE), drift - np.kron(H, b @ K_ATT)
 
 
 def _lyapunov(S):
@@ -130,12 +131,14 @@ def test_no_attack_windows():
     np.testing.assert_allclose(window_bounds(*args, 0, 6), _psi_brute(*args, 0, 1, 6), rtol=1e-12)
 
 
-def test_window_bound_is_sound_and_exact_before_K():
+@pytest.mark.parametrize("b", [B, B_ZOH], ids=["euler", "zoh"])
+def test_window_bound_is_sound_and_exact_before_K(b):
     """σ = 0, no leader: the exact worst |e_i(t)| over every admissible D(2, 10) schedule of
     30 steps and the level set {V ≤ V(0)}: never above the window bound, and equal to it when
-    the first K steps hold the worst (K = g + 1 = 11)."""
+    the first K steps hold the worst (K = g + 1 = 11); for model (1) and for the ZOH vehicle
+    (the bound reads only the loop matrices, so it is the same proof for either)."""
     a, g, K, V0 = 2, 10, 11, 1.0
-    S, Aa = _loops()
+    S, Aa = _loops(b)
     P = _lyapunov(S)
     alpha, gamma = _rates(P, S, Aa)
     cls = {"kind": "dwell", "max_attack": a, "min_gap": g}
@@ -153,7 +156,7 @@ def test_window_bound_is_sound_and_exact_before_K():
             worst[t] = np.maximum(worst[t], np.sqrt(V0 * np.einsum("ij,jk,ik->i", R, Pinv, R)))
             if t < 30:
                 Phi = (Aa if w[t] else S) @ Phi
-    bound = window_bounds(P, S, Aa, A, B.ravel(), 0.0, 0.0, V0, Vbar, 0.0, a, K)
+    bound = window_bounds(P, S, Aa, A, b.ravel(), 0.0, 0.0, V0, Vbar, 0.0, a, K)
     assert np.all(worst.max(axis=0) <= bound * (1 + 1e-12))
     # the early windows dominate here, and then the bound is attained
     np.testing.assert_allclose(bound, worst[:K].max(axis=0), rtol=1e-9)
@@ -167,7 +170,10 @@ def test_trigger_gain_and_window_choice():
     r = math.sqrt(1e-4) * np.linalg.norm(H, 2)
     assert trigger_gain(1e-4, H) == pytest.approx(r / (1 - r), rel=1e-12)
     assert trigger_gain(1.0, H) == math.inf
-    assert choose_window({"kind": "dwell", "max_attack": 12, "min_gap": 88}, 6) == 31
+    # the table of (K + 1)²(a + 1) matrices of N × 2N within 2.4·10⁶ entries, at most g + 1
+    assert choose_window({"kind": "dwell", "max_attack": 12, "min_gap": 88}, 6) == 49
+    assert math.isqrt(2_400_000 // (13 * 72)) - 1 == 49
+    assert choose_window({"kind": "dwell", "max_attack": 3, "min_gap": 88}, 6) == 89  # g + 1
     assert choose_window({"kind": "dwell", "max_attack": 2, "min_gap": 3}, 6) == 4  # g + 1
     assert choose_window(None, 2) == 32
     assert choose_window({"kind": "budget"}, 6) == 10

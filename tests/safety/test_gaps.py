@@ -181,7 +181,7 @@ def test_paper_scenario_never_undercut_and_within_two(cert, search):
     assert search.compression == pytest.approx(h0, rel=1e-8)
     # the level bound alone is √(sup G) looser
     assert cert.level_bounds.max() == pytest.approx(math.sqrt(cert.growth) * h0, rel=1e-8)
-    assert cert.window == 31
+    assert cert.window == math.isqrt(2_400_000 // (13 * 72)) - 1 == 49  # table size, < g + 1
     # ... and its worst schedule is admissible
     assert REF.contains(AttackSequence.from_mask(search.worst_mask, sampling_time=0.2))
 
@@ -367,7 +367,9 @@ def test_triggering_design_source():
     ppinv = np.linalg.inv(td.P)[0, 0]
     ref = np.sqrt(c.level * ppinv * np.array([1.0, 2.0, 2.0, 2.0]))
     np.testing.assert_allclose(c.level_bounds, ref, rtol=1e-10)
-    assert c.window == 32 and np.all(c.error_bounds <= ref * (1 + 1e-9))
+    assert c.window == 61 and np.all(  # g + 1
+        c.error_bounds <= ref * (1 + 1e-9)
+    )
     b = np.array([1.0, 0.5])  # the box's V(0) bound: 4·bᵀ|P|b
     assert c.initial_level == pytest.approx(4 * b @ np.abs(td.P) @ b, rel=1e-12)
     s = worst_case_gaps(c, td, scenarios=200, steps=120, rng=4)
