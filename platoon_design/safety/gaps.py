@@ -63,7 +63,10 @@ the static rule) and the leader's input enter as Cauchy–Schwarz terms. Each ce
 ``|e_i|`` is the smaller of the two bounds (times ``1 + 10⁻⁹``, a rounding allowance: the
 window bound can be attained, at ``t = 0``). ``tests/safety/test_gaps.py`` and
 ``test_gaps_sumo.py`` measure both against 1000 searched attacks on the paper's scenario
-co-designs. With a leader manoeuvre the windows of the last ``K`` steps still start from the
+co-designs. The bound reads only the design's own loop matrices (``A``, ``B`` of the model it
+carries), so it is the same proof for model (1) and for the ZOH double integrator SUMO's
+vehicles follow (``test_gap_windows.py`` checks it by brute force on both;
+``test_gaps_zoh.py`` confirms a ZOH co-design's certified gap in SUMO). With a leader manoeuvre the windows of the last ``K`` steps still start from the
 level set, whose leader term sums the one-step rates over every window length, so that case
 stays conservative: a ``K``-step contraction of ``V`` would need the loop's contraction over
 ``K`` steps plus the trigger-error term (in ``P``'s geometry) below 1, which the paper's
