@@ -44,6 +44,7 @@ from .._support import require_supported
 from ..attacks import GainAttack
 from ..errors import InfeasibleDesignError, SolverInaccurateWarning
 from ..gains.synthesis import GainDesign
+from . import chain as _chain
 from .largest import largest_sigma
 from .limits import budget_bound, spectral_limits
 from .search import _DECAY_SLACK, _GAMMA_CAP, _Search, _stats
@@ -172,6 +173,9 @@ def _finish(
     kap = ps / (sigma if sigma > 0 else 1.0)
     kap_d = kap * taus["nom"]
     kap_g = None if "att" not in taus else kap * taus["att"]
+    if getattr(fam, "chain", False):  # uniform κ for every follower; banded whole-string check
+        kap_d, kap_g, extra = fam.finish(P, kap_d, kap_g, sigma, a_rep, g_rep)
+        margins.update(extra)
     if search.stats["inaccurate"] and sol.get("inaccurate"):
         warnings.warn(
             "the accepted triggering certificate came from an inaccurate solve; it was re-checked "
@@ -302,9 +306,12 @@ def _certify(
     solver: str,
     tol: float,
     warm: bool,
+    chain: bool | None = None,
 ) -> Certificate:
     """:func:`certify`; ``warm=False`` is the plain bisection route for per-vehicle
-    multipliers (:mod:`.search`, kept for comparison), ``warm=True`` the default one."""
+    multipliers (:mod:`.search`, kept for comparison), ``warm=True`` the default one;
+    ``chain``: force (``True``) or forbid (``False``) the string's chain certificate of
+    :mod:`.chain` (default: where the dense directed block is beyond its limit)."""
     t0 = time.perf_counter()
     check_type("gain_design", gain_design, GainDesign)
     require_supported("design_triggering", gain_design.topology, gain_design.model)
@@ -321,7 +328,10 @@ def _certify(
     if multipliers == "auto":
         multipliers = _auto_multipliers(gain_design.topology, mask)
 
-    fam = _Family(gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
+    if chain is None:  # a string beyond the dense block's limit: the N-independent chain
+        chain = _chain.use_chain(gain_design, attack, multipliers)
+    family = _chain._ChainFamily if chain else _Family
+    fam = family(gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
     search = _Search(fam, tol, warm=warm)
 
     if objective == "max_decay":
@@ -468,6 +478,15 @@ def recheck(
     kap_d = as_array("certificate.multipliers_decay", c.multipliers_decay)
     check_real("certificate.sigma", c.sigma, low=0.0)
     check_real("certificate.alpha", c.alpha)
+    if _chain.banded_recheck_applies(gain_design, c.multipliers):
+        out = _chain.recheck_string(gain_design, attack, c, c.sigma, rho, vartheta, theta)
+        growth = "growth_max_eig" in out
+        kaps = [("decay", kap_d, c.alpha)]
+        if growth:
+            kap_g = as_array("certificate.multipliers_growth", c.multipliers_growth)
+            check_real("certificate.gamma", c.gamma)
+            kaps.append(("growth", kap_g, -c.gamma))
+        return _recheck_tail(out, c, P, kaps, growth, rho, vartheta, theta)
     fam = _Family(gain_design, attack, c.multipliers, c.scheme, rho, vartheta, theta, "CLARABEL")
     sp = fam.sigma_params(c.sigma)
     Li = fam.Li
@@ -487,6 +506,12 @@ def recheck(
         Mg, _ = fam.blocks_numeric("att", Pt, w * kap_g, sp, 1.0 + c.gamma, lams)
         out["growth_max_eig"] = lmi.rel_max_eig(fam.decisive(Mg, sp))
         kaps.append(("growth", kap_g, -c.gamma))
+    out["num_blocks"] = int(Md.shape[0])
+    return _recheck_tail(out, c, P, kaps, growth, rho, vartheta, theta)
+
+
+def _recheck_tail(out, c, P, kaps, growth, rho, vartheta, theta) -> dict:
+    """The checks of :func:`recheck` that do not depend on how the LMI was evaluated."""
     out["P_min_eig"] = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
     out["multipliers_ok"] = _multipliers_ok(c, kaps, rho, vartheta, theta)
     out["rates_ok"] = bool(0 < c.alpha < 1 and (c.gamma is None or c.gamma > -1))
@@ -495,7 +520,6 @@ def recheck(
         or c.gamma is None
         or (out["rates_ok"] and c.budget <= budget_bound(c.alpha, c.gamma) * (1 + 1e-12))
     )
-    out["num_blocks"] = int(Md.shape[0])
     out["holds"] = bool(
         out["decay_max_eig"] < 0
         and (not growth or out["growth_max_eig"] < 0)

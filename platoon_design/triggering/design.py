@@ -103,9 +103,14 @@ def design_triggering(
         is ``m×n``) and topology. On a directed topology it is the per-vehicle S-procedure
         on the whole error system with the graph-weighted ``V = δᵀ(Π ⊗ P)δ`` (``Π`` the gain
         design's weighting, :attr:`TriggeringDesign.graph_weights`), one ``2nN×2nN`` block
-        (``n·N ≤ 96``; beyond it ``ResourceLimitError``). ``"paper"`` is the paper's Euler
-        double integrator on an undirected topology only (its formulas (21)–(27) are written
-        for it).
+        (``n·N ≤ 96``). Beyond it a string (PF, PLF: ``H`` lower bidiagonal in topological
+        order, every follower with the same gain) takes the ``N``-independent chain
+        certificate of :mod:`platoon_design.triggering.chain` (a ``4n×4n`` LMI with a
+        storage term, uniform multipliers, re-checked on the whole string by a banded
+        factorisation; its ``α`` is never larger than the dense route's); any other directed
+        topology, or a partial attack on a string, raises ``ResourceLimitError``. ``"paper"``
+        is the paper's Euler double integrator on an undirected topology only (its formulas
+        (21)–(27) are written for it).
     sigma : float, optional
         Trigger threshold ``σ ≥ 0`` (``"lmi"``; ``σ = 0`` is the broadcast-every-step limit).
         Not allowed with ``objective="max_sigma"`` or ``certificate="paper"`` (there ``σ``
@@ -153,7 +158,8 @@ def design_triggering(
         double integrator, ``multipliers="aggregated"`` on a directed topology, or an attack
         on a model with several inputs.
     ResourceLimitError
-        A directed topology with ``n·N > 96`` (the dense graph-weighted block).
+        A directed topology with ``n·N > 96`` (the dense graph-weighted block) that is not a
+        string with one gain for every follower (see ``certificate``).
 
     Examples
     --------

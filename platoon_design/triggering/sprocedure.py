@@ -307,8 +307,10 @@ class _Family:
             raise ResourceLimitError(
                 f"topology: the graph-weighted per-vehicle S-procedure LMI of a directed "
                 f"topology is one {2 * n * self.nx}x{2 * n * self.nx} block; this route is "
-                f"limited to n*N <= {_DIRECTED_DENSE_NX} (here {n}x{self.nx}); use fewer "
-                "vehicles, or platoon_design.trigger_bound.static_trigger_bound"
+                f"limited to n*N <= {_DIRECTED_DENSE_NX} (here {n}x{self.nx}); a string "
+                "(PF, PLF: lower bidiagonal H, one gain) takes the N-independent chain "
+                "certificate instead; otherwise use fewer vehicles, or "
+                "platoon_design.trigger_bound.static_trigger_bound"
             )
         self.graph = _graph_part(gd, *(weighting or (None, None)))
         if multipliers == "aggregated":

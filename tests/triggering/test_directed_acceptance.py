@@ -252,7 +252,7 @@ def test_directed_refusals_are_typed():
         design_triggering(gd, sigma=0.0, multipliers="aggregated")
     with pytest.raises(NotSupportedError, match=r"certificate='paper'.*directed"):
         design_triggering(gd, certificate="paper")
-    big = _gd(TOPS["PF"](1000), MODELS["euler"]())
+    big = _gd(TOPS["TPF"](1000), MODELS["euler"]())  # PF: the chain certificate (test_chain_*)
     with pytest.raises(ResourceLimitError, match=r"topology:.*n\*N <= 96"):
         design_triggering(big, sigma=0.0)
 
