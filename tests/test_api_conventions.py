@@ -132,12 +132,23 @@ def _design_fields(d) -> dict:
     return _untimed(d.to_dict())
 
 
-def test_co_design_old_order_equals_new():
+CO_OPTS = dict(objective="max_sigma", gain=[[0.267, 1.369]], steps=20)
+
+
+@pytest.fixture(scope="module")
+def co3():
+    """``(co-design, warnings)`` of a fixed gain on BD(3), in the current spelling."""
+    from platoon_design import co_design
+
+    return _call(co_design, Topology.bidirectional(3), attack=GainAttack(), **CO_OPTS)
+
+
+def test_co_design_old_order_equals_new(co3):
     from platoon_design import PlatoonModel, co_design
 
     top = Topology.bidirectional(3)
-    opts = dict(objective="max_sigma", gain=[[0.267, 1.369]], steps=20)
-    new, w_new = _call(co_design, top, attack=GainAttack(), **opts)
+    opts = CO_OPTS
+    new, w_new = co3
     old, w_old = _call(co_design, None, top, attack=GainAttack(), **opts)
     dflt, w_dflt = _call(co_design, top, **opts)  # attack omitted: the paper's GainAttack()
     assert w_new == w_dflt == []
@@ -188,11 +199,11 @@ def test_simulate_takes_the_design_first():
         simulate("BD", gd, trigger=trig, steps=5)
 
 
-def test_simulate_takes_a_co_design():
-    from platoon_design import PlatoonModel, co_design, simulate
+def test_simulate_takes_a_co_design(co3):
+    from platoon_design import PlatoonModel, simulate
 
     top = Topology.bidirectional(3)
-    cd = co_design(top, attack=None, objective="max_sigma", gain=[[0.267, 1.369]], steps=20)
+    cd = co3[0]
     a = simulate(cd, steps=25)  # its topology, K, model and static rule at its sigma
     from platoon_design.simulation import StaticTrigger
 

@@ -908,6 +908,57 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/simulation/test_kernel_threads.py",),
         "the batch on threads: the calling thread's own range of chunks is never run",
     ),
+    Mutation(
+        "api-conventions-legacy-call-warns-nothing",
+        "platoon_design/_deprecation.py",
+        "warn_deprecated(old, new, stacklevel=3)",
+        "pass",
+        (
+            "tests/test_api_conventions.py::test_helper_rewrites_once_and_keeps_signature",
+            "tests/test_api_conventions.py::test_mitigate_old_float_equals_new_attack",
+        ),
+        "a former spelling is rewritten silently (no FutureWarning naming the new one)",
+    ),
+    Mutation(
+        "api-conventions-co-design-legacy-model-dropped",
+        "platoon_design/_deprecation.py",
+        '{**kwargs, "model": args[0]},',
+        "dict(kwargs),",
+        (
+            "tests/test_api_conventions.py::test_co_design_old_order_equals_new",
+        ),
+        "co_design(model, topology) runs the default model instead of the one given",
+    ),
+    Mutation(
+        "api-conventions-mitigate-legacy-kv-dropped",
+        "platoon_design/_deprecation.py",
+        "attack = GainAttack(attacked_kv=kv)",
+        "attack = GainAttack()",
+        (
+            "tests/test_api_conventions.py::test_mitigate_old_float_equals_new_attack",
+        ),
+        "mitigate(d, kv, limits) mitigates the paper's k_v = 3.25 instead of the kv given",
+    ),
+    Mutation(
+        "api-conventions-mitigate-partial-attack-accepted",
+        "platoon_design/mitigation/mitigate.py",
+        "if attack.targets is not None:",
+        "if False:",
+        (
+            "tests/test_api_conventions.py::test_mitigate_attack_errors",
+        ),
+        "a GainAttack on some followers is mitigated as if every follower were attacked",
+    ),
+    Mutation(
+        "api-conventions-simulate-design-model-mismatch-ignored",
+        "platoon_design/simulation/_plan.py",
+        "if model is not None and own is not None and model != own:",
+        "if False:",
+        (
+            "tests/test_api_conventions.py::test_simulate_takes_a_co_design",
+        ),
+        "simulate(co_design, model=other) silently simulates another model than the design's",
+    ),
 )
 
 
