@@ -81,11 +81,6 @@ _TOLERANCE_INSTEAD = (
     "platoon_design.gains.graph_certificates.closed_loop_certificate(..., gain_offset=g)"
 )
 _MITIGATE_INSTEAD = "platoon_design.gains.stability.rank_topologies for a given list of candidates"
-_CODESIGN_INSTEAD = (
-    "design_triggering(design_gains(topology, model), attack=..., objective='max_sigma'), whose "
-    "per-vehicle S-procedure on the whole error system (the gain design's graph weighting "
-    "V = δᵀ(Π ⊗ P)δ, n·N ≤ 96) certifies a directed topology and a partial attack"
-)
 
 #: The matrix, as rules: the first rule that covers a cell decides it; a cell no rule covers
 #: is supported. Order within a function: not-applicable inputs, then topology, model, attack.
@@ -111,24 +106,9 @@ _RULES: tuple[_Rule, ...] = (
         models=("lag",),
         subject="the vehicle model",
     ),
-    # -- co_design
-    _Rule(
-        "co_design",
-        "not supported",
-        "the mode-dependent certificate is block diagonal only in the orthonormal eigenbasis "
-        "of a symmetric H",
-        _CODESIGN_INSTEAD,
-        topologies=_DIRECTED,
-        subject="a directed topology",
-    ),
-    _Rule(
-        "co_design",
-        "not supported",
-        "a partial attack couples the modes its block-diagonal certificate separates",
-        _CODESIGN_INSTEAD,
-        attacks=("partial",),
-        subject="a partial attack",
-    ),
+    # -- co_design: every cell supported. A directed H or a partial attack takes the route of
+    # platoon_design.codesign.directed (candidate gains of design_gains certified by the
+    # graph-weighted per-vehicle S-procedure of design_triggering, n·N ≤ 96: _LIMITS)
     # -- mitigate
     _Rule(
         "mitigate",
@@ -156,6 +136,19 @@ _RULES: tuple[_Rule, ...] = (
     ),
     # -- simulate_batch: every cell supported (a model other than the Euler one: each
     # scenario through simulate_general, platoon_design.simulation._batch_general)
+)
+
+
+#: Size limits of supported cells: ``(function, scope, limit, reason)``; beyond the limit the
+#: entry point raises ``ResourceLimitError`` before anything is solved (rendered under the table).
+_LIMITS: tuple[tuple[str, str, str, str], ...] = (
+    (
+        "co_design",
+        "a directed topology or a partial attack",
+        "n·N ≤ 96 (n states per vehicle, N followers)",
+        "the certificate is one dense 2nN×2nN S-procedure block (graph-weighted V = δᵀ(Π ⊗ P)δ, "
+        "one multiplier per follower) per rate and bisection step, so each interior-point solve grows polynomially in n·N",
+    ),
 )
 
 
@@ -245,7 +238,7 @@ def cell(function: str, topology: str, model: str, attack: str) -> SupportCell:
     --------
     >>> cell("design_triggering", "undirected", "euler", "full").status
     'supported'
-    >>> cell("co_design", "acyclic directed", "lag", "none").status
+    >>> cell("mitigate", "acyclic directed", "lag", "full").status
     'not supported'
     """
     _check("function", function, FUNCTIONS)
@@ -327,13 +320,13 @@ def require_supported(what: str, topology=None, model=None, *, attack=_UNSET) ->
 
     Examples
     --------
-    >>> from platoon_design import PlatoonModel, Topology
+    >>> from platoon_design import GainAttack, PlatoonModel, Topology
     >>> require_supported("co_design", Topology.bidirectional(3), PlatoonModel())
-    >>> require_supported("co_design", Topology.predecessor_leader_following(8),
-    ...                   PlatoonModel.actuator_lag(tau=0.5), attack=None)
+    >>> require_supported("mitigate", Topology.predecessor_leader_following(8),
+    ...                   PlatoonModel.actuator_lag(tau=0.5), attack=GainAttack())
     Traceback (most recent call last):
     ...
-    platoon_design.errors.NotSupportedError: co_design is not supported yet for a directed topology, because the mode-dependent certificate is block diagonal only in the orthonormal eigenbasis of a symmetric H; use design_gains and platoon_design.gains.graph_certificates.closed_loop_certificate for the decay (support matrix: co_design × acyclic directed × lag × no attack)
+    platoon_design.errors.NotSupportedError: mitigate is not supported yet for a directed topology, because its bounds and topology search are for undirected topologies; use platoon_design.gains.stability.rank_topologies for a given list of candidates (support matrix: mitigate × acyclic directed × lag × full attack)
     """
     _check("what", what, FUNCTIONS)
     rules = [r for r in _RULES if r.function == what and r.status == "not supported"]
@@ -411,6 +404,12 @@ def support_markdown() -> str:
     for k, (f, reason, instead) in enumerate(notes, 1):
         use = f" Instead: {instead}." if instead else ""
         lines.append(f"{k}. `{f}`: {reason}.{use}")
+    if _LIMITS:
+        lines.append("")
+        lines.append("Size limits (beyond them `ResourceLimitError`, before anything is solved):")
+        lines.append("")
+        for f, scope, limit, reason in _LIMITS:
+            lines.append(f"- `{f}` on {scope}: {limit}; {reason}.")
     na = sorted({(c.function, c.attack, c.reason) for c in support_matrix() if c.status == "n/a"})
     if na:
         lines.append("")

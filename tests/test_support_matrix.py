@@ -67,7 +67,7 @@ def _call(function, gd, attack):
     """The entry point on a tiny case (one call per cell)."""
     topo, model = gd.topology, gd.model
     if function == "design_triggering":
-        return design_triggering(gd, attack=attack, sigma=0.0)
+        return _sigma0(gd, attack)
     if function == "attack_tolerance":
         return attack_tolerance(gd, attack=(AttackSequence.reference(), attack), one_step=False)
     if function == "co_design":
@@ -87,6 +87,30 @@ def _call(function, gd, attack):
             model=model,
         )
     raise AssertionError(function)
+
+
+#: design_triggering(gd, attack=attack, sigma=0.0) of each cell, shared with co_design's cells.
+_SIGMA0: dict = {}
+
+
+def _sigma0(gd, attack, solver="CLARABEL"):
+    key = (json.dumps(gd.topology.to_dict()), repr(gd.model), repr(attack), solver)
+    if key not in _SIGMA0:
+        _SIGMA0[key] = design_triggering(gd, attack=attack, sigma=0.0, solver=solver)
+    return _SIGMA0[key]
+
+
+def _sigma0_certificates(monkeypatch):
+    """co_design's directed / partial-attack route with each candidate certified at σ = 0
+    (design_triggering's own cell call, shared) instead of its largest-σ bisection, which
+    costs 5-80 s a cell under load; the route, the result and its dense numpy re-check run
+    as they are (tests/codesign/test_codesign_directed.py runs the σ search itself)."""
+    from platoon_design.codesign import directed
+
+    def certify(gd, attack, solver):
+        return _sigma0(gd, attack, solver)
+
+    monkeypatch.setattr(directed, "_certify", certify)
 
 
 def _cells(status):
@@ -148,8 +172,9 @@ def test_every_refusal_is_raised_by_the_entry_point(c, designs):
 
 
 @pytest.mark.parametrize("c", _cells("supported"))
-def test_every_supported_cell_runs(c, designs):
+def test_every_supported_cell_runs(c, designs, monkeypatch):
     gd = designs[c.topology, c.model]
+    _sigma0_certificates(monkeypatch)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # solver accuracy notes are not the point here
         res = _call(c.function, gd, ATTACKS[c.attack])
@@ -168,11 +193,12 @@ def test_guard_names_the_cell():
     top = Topology.predecessor_leader_following(8)
     lag = PlatoonModel.actuator_lag(0.2, tau=0.5)
     with pytest.raises(NotSupportedError) as exc:
-        _support.require_supported("co_design", top, lag, attack=GainAttack())
-    c = _support.cell("co_design", "acyclic directed", "lag", "full")
+        _support.require_supported("mitigate", top, lag, attack=GainAttack())
+    c = _support.cell("mitigate", "acyclic directed", "lag", "full")
     msg = str(exc.value)
     assert c.reason in msg and c.instead in msg
-    assert "(support matrix: co_design × acyclic directed × lag × full attack)" in msg
+    assert "(support matrix: mitigate × acyclic directed × lag × full attack)" in msg
+    _support.require_supported("co_design", top, lag, attack=GainAttack())  # issue 20.3
     cyc = TOPOLOGIES["directed with cycles"]()
     with pytest.raises(NotSupportedError, match="× directed with cycles × any model"):
         _support.require_supported("mitigate", cyc)

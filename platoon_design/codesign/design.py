@@ -60,6 +60,7 @@ from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, recheck_modal
 from ..triggering.modal._inputs import _symmetric_modes
 from ..triggering.modal.recheck import recheck_failures
+from . import directed as _directed
 from ._inputs import (
     _check_full_attack,
     _check_kp_range,
@@ -72,11 +73,12 @@ from ._inputs import (
     _topologies,
 )
 from ._limits import Bar, Clock, check_resources
+from .directed import DirectedCoDesign, directed_route
 from .rank import _rank
 from .result import CoDesign
 from .search import _certify_pool, _gain_grid, _order, _screen
 
-__all__ = ["OBJECTIVES", "CoDesign", "co_design"]
+__all__ = ["OBJECTIVES", "CoDesign", "DirectedCoDesign", "co_design"]
 
 #: Objectives of :func:`co_design`.
 OBJECTIVES = ("min_broadcasts", "max_sigma", "max_budget")
@@ -200,7 +202,8 @@ def co_design(
 
     Returns
     -------
-    CoDesign
+    CoDesign or DirectedCoDesign
+        ``DirectedCoDesign`` on a directed topology or under a partial attack (Notes).
 
     Raises
     ------
@@ -221,11 +224,27 @@ def co_design(
         (:func:`~platoon_design.triggering.modal.recheck_modal`, every ``N``) refutes its
         certificate (condition ``"certificate re-check"``).
     NotSupportedError
-        A topology with a non-symmetric ``H`` (directed): the mode-dependent certificate
-        needs the orthonormal eigenbasis of a symmetric ``H``
-        (:func:`~platoon_design.gains.graph_certificates.closed_loop_certificate` certifies the
-        decay of a directed closed loop without a trigger); a partial attack (it couples the
-        modes). Both are cells of the support matrix (:mod:`platoon_design._support`).
+        On the directed / partial-attack route (below): ``scheme="dynamic"``,
+        ``BandwidthLimits`` with a partial attack (the search returns undirected
+        topologies; give a Topology), or a ``gain`` that is none of its ``design_gains``
+        candidates. Other combinations: the cells of the support matrix
+        (:mod:`platoon_design._support`).
+
+    Notes
+    -----
+    **Directed topologies and partial attacks** (PF, PLF, TPF, TPLF, any digraph with a
+    spanning tree from the leader; ``GainAttack(targets=...)``): the modal certificate does
+    not apply (no orthonormal eigenbasis; a partial attack couples the modes), so
+    :func:`co_design` takes the route of :mod:`platoon_design.codesign.directed` and returns a
+    :class:`~platoon_design.codesign.directed.DirectedCoDesign`: ``candidates`` gains of
+    :func:`~platoon_design.design_gains` (Riccati, LMI, Riccati at neighbouring ``ξ``), each
+    certified by :func:`~platoon_design.triggering.design_triggering` (``objective=
+    "max_sigma"``: the graph-weighted per-vehicle S-procedure on the whole error system,
+    ``V = δᵀ(Π ⊗ P)δ``, one dense ``2nN×2nN`` block, ``n·N ≤ 96`` else
+    ``ResourceLimitError``), ranked by ``objective`` (simulated broadcasts for
+    ``"min_broadcasts"``), re-checked by a dense numpy rebuild of the closed loop on
+    construction and in ``from_dict``. ``grid``, ``kp_range``, ``topologies``,
+    ``provisional``, ``time_limit`` and ``progress`` do not apply there.
     ValueError, TypeError
         Bad input (``σ < 0``, a partial attack, ...).
 
@@ -243,6 +262,10 @@ def co_design(
     ...               gain=design_gains(bd, lag).K, steps=40)
     >>> d.K.shape, d.certificate.P_modes.shape, d.sigma > 0
     ((1, 3), (3, 3, 3), True)
+    >>> d = co_design(Topology.predecessor_following(3), attack=None, objective="max_sigma",
+    ...               candidates=1, steps=40)  # directed: the graph-weighted route
+    >>> type(d).__name__, d.recheck["holds"], d.sigma > 0
+    ('DirectedCoDesign', True, True)
     """
     t_start = time.perf_counter()
     time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True, allow_none=True)
@@ -280,6 +303,30 @@ def co_design(
     # by name, before any gain of another model's shape reaches the screening
     given_topology = topology_or_limits if isinstance(topology_or_limits, Topology) else None
     require_supported("co_design", given_topology, model, attack=attack)
+    partial_attack = attack is not None and attack.targets is not None
+    if directed_route(given_topology, attack) or (given_topology is None and partial_attack):
+        # a directed H or a partial attack: the graph-weighted per-vehicle S-procedure
+        # (platoon_design.codesign.directed), candidate gains of design_gains ranked by simulation
+        _directed.refuse_options(scheme=scheme, hold=hold, given_topology=given_topology)
+        _directed.check_size(given_topology, model)
+        r_req, _ = _required(budget, attack)
+        x0s = _scenarios(given_topology.n, steps, initial_states, seed, model)
+        seq = attack_sequence
+        if seq is None and attack is not None:
+            seq = AttackSequence.reference(steps, sampling_time=model.sampling_time)
+        setup = _Setup(
+            model=model, attack=attack, objective=objective, r_req=r_req,
+            required_decay=required_decay, min_sigma=min_sigma, max_ct=max_ct,
+            provisional=provisional, candidates=candidates, steps=steps, x0s=x0s, seq=seq,
+            scheme=scheme, mu0=mu0, solver=solver, seed=seed, hold=hold,
+        )  # fmt: skip
+        timings = {}
+        out = _directed.run(
+            given_topology, setup, r_req=r_req, candidates=candidates, timings=timings,
+            gain=None if gain is None else _gains(gain, model.n_states),
+        )  # fmt: skip
+        out.search["timings"]["total"] = time.perf_counter() - t_start
+        return out
     gain_arr = None if gain is None else _gains(gain, model.n_states)
     r_req, r_class = _required(budget, attack)
     n = _followers(topology_or_limits, n)

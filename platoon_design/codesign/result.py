@@ -129,6 +129,9 @@ class CoDesign:
     def from_dict(cls, data: dict) -> CoDesign:
         """Inverse of :meth:`to_dict`; the certificates are re-checked, never trusted.
 
+        The JSON of a directed / partial-attack co-design (``"kind": "directed"``) is read
+        as a :class:`~platoon_design.codesign.directed.DirectedCoDesign`.
+
         Raises
         ------
         SerializationError
@@ -143,6 +146,10 @@ class CoDesign:
                 "CoDesign.from_dict expects a mapping (as written by to_dict), got "
                 f"{type(data).__name__}"
             )
+        if data.get("kind") == "directed":  # written by DirectedCoDesign.to_dict
+            from .directed import DirectedCoDesign
+
+            return DirectedCoDesign.from_dict(dict(data))
         d = dict(data)
         ct = d.get("consensus_time")
         if isinstance(ct, Mapping):

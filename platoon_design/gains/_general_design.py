@@ -133,6 +133,33 @@ def design_riccati(topology, model, xi, W, win, solver):
         if topology.directed
         else np.array([topology.lambda_min, topology.lambda_max])
     )
+    try:
+        return _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0)
+    except SolverError as exc:
+        raise SolverError(f"{exc}; {_mare_limit_hint(win)}") from exc
+    except InfeasibleDesignError as exc:
+        # Inside the window a single-input MARE has its maximal solution (ξ below the critical
+        # value 1/∏|λᵘ(A)|): an SDP that finds none hit its accuracy limit; no design is refuted
+        if exc.condition != "(14) MARE" or model.n_inputs != 1:
+            raise
+        raise SolverError(
+            f"{exc}; but for one input the MARE (14) has a solution for every ξ < "
+            f"{hi:.10g}, so this is a solver limit, not the absence of a design; "
+            f"{_mare_limit_hint(win)}"
+        ) from exc
+
+
+def _mare_limit_hint(win) -> str:
+    lo, hi = win["low"], win["high"]
+    return (
+        f"the admissible ξ window is ({lo:.8g}, {hi:.8g}) (width {hi - lo:.3e}): the MARE SDP "
+        "is ill-conditioned this close to ξ = 1 (long platoons: 1 − O(1/N²)); "
+        "use design_gains(..., method='lmi')"
+    )
+
+
+def _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0):
+    """:func:`design_riccati` after the window check (its MARE failures are typed there)."""
     if xi is None:
 
         def neg(x):

@@ -197,11 +197,16 @@ def test_gain_grid_of_a_lag_model_contains_the_designed_gain():
     assert _dense_max_eig(d, model, d.K, 1.0 - d.alpha, d.certificate.tau_decay) < 1e-7
 
 
-def test_partial_attacks_and_directed_topologies_stay_refused():
+def test_partial_attacks_take_the_graph_weighted_route():
+    # issue 20.3: a partial attack takes the dense per-vehicle route (its certificates are
+    # tested in test_codesign_directed.py); a gain that is no design_gains candidate of it
+    # is refused by name there, not certified with the modal blocks
     model = MODELS["lag"]()
     top = Topology.bidirectional(N)
-    K = design_gains(top, model).K
-    with pytest.raises(NotSupportedError, match="partial attack"):
-        co_design(model, top, attack=GainAttack(targets=(1,)), objective="max_sigma", gain=K)
+    with pytest.raises(NotSupportedError, match="gain= only as a selection"):
+        co_design(
+            model, top, attack=GainAttack(targets=(1,)), objective="max_sigma",
+            gain=[[0.3, 1.2, 0.1]],
+        )  # fmt: skip
     with pytest.raises(ValueError, match=r"\(1, 3\)"):
         co_design(model, top, attack=None, objective="max_sigma", gain=[[0.3, 1.2]])

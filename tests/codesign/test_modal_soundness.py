@@ -128,9 +128,10 @@ def confirm(cert, topology, model, *, attack=None):
 
 
 def test_issue_false_co_design_certificate_on_pf8_is_refused():
-    # refused at the entry by the support matrix (co_design × acyclic directed), which says
-    # why: the certificate needs the orthonormal eigenbasis of a symmetric H
-    with pytest.raises(NotSupportedError, match=r"co_design.*directed.*symmetric H"):
+    # issue 20.3: a directed topology takes the graph-weighted route, whose candidates are
+    # design_gains designs; the issue's gain is none of them and is refused by name (never
+    # certified with the modal blocks of a symmetric H)
+    with pytest.raises(NotSupportedError, match=r"directed topology.*gain= only as a selection"):
         co_design(
             None,
             Topology.predecessor_following(8),
