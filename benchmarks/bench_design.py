@@ -17,7 +17,9 @@ compiled at every call (the pre-DPP code path), same ξ; and the warm Riccati de
 (target < 8 ms; issue 23: ≤ 2× scipy's DARE on the same model, timed interleaved; the
 ``verify="sdp"`` design, which also solves (14) as an SDP, is printed beside it).
 
-Run: ``python benchmarks/bench_design.py`` (``--riccati``: the warm N = 6 line only). Thread settings are printed: on a 2-core machine
+Run: ``python benchmarks/bench_design.py`` (``--riccati``: the warm N = 6 line only;
+``--large``: the LMI and Riccati designs of BD at N = 10⁵ and 10⁶, certificates re-checked
+in exact arithmetic). Thread settings are printed: on a 2-core machine
 BLAS threads competing with another busy process can distort dense linear algebra.
 """
 
@@ -210,12 +212,59 @@ def main_directed() -> None:
                 print(f"{mname:<6} {n:>5} {route:<8} {1e3 * tp:9.1f} {tbs} {ratio}{flag}")
 
 
+def main_large_lmi(sizes=(10**5, 10**6)) -> None:
+    """Issue 23: the LMI design of BD at N = 10⁵ and 10⁶ (it raised SolverError from N = 5·10⁴
+    on), with the Riccati design on the same topology; the baseline is the topology's extreme
+    eigenvalues (computed once, shared). Each certificate is re-checked here in exact
+    rational arithmetic at ``α(1 − 10⁻⁹)`` at both ends (the convexity lemma covers the
+    eigenvalues between)."""
+    from fractions import Fraction
+
+    def exact_ok(d, lams) -> bool:
+        a = Fraction(d.decay_rate) * (1 - Fraction(1, 10**9))
+        A = [[Fraction(v) for v in r] for r in d.model.A.tolist()]
+        b = [Fraction(v) for v in d.model.B[:, 0].tolist()]
+        k = [Fraction(v) for v in d.K[0].tolist()]
+        P = [[Fraction(v) for v in r] for r in d.P.tolist()]
+        for lam in map(Fraction, lams):
+            F = [[A[i][j] - lam * b[i] * k[j] for j in range(2)] for i in range(2)]
+            M = [
+                [
+                    (1 - a) * P[i][j]
+                    - sum(F[m][i] * P[m][q] * F[q][j] for m in range(2) for q in range(2))
+                    for j in range(2)
+                ]
+                for i in range(2)
+            ]
+            if not (M[0][0] >= 0 and M[1][1] >= 0 and M[0][0] * M[1][1] >= M[0][1] ** 2):
+                return False
+        return True
+
+    print(f"load average: {os.getloadavg()}")
+    print(f"{'N':>8} {'eig [s]':>8} {'route':<8} {'design [s]':>10} {'decay':>11} {'exact':>6}")
+    for n in sizes:
+        t0 = time.perf_counter()
+        topo = Topology.bidirectional(n)
+        lams = (topo.lambda_min, topo.lambda_max)
+        te = time.perf_counter() - t0
+        for route, kw in (("lmi", {"method": "lmi"}), ("riccati", {"spectrum": "pinned"})):
+            t0 = time.perf_counter()
+            d = design_gains(topo, **kw)
+            td = time.perf_counter() - t0
+            ok = exact_ok(d, lams)
+            print(f"{n:>8} {te:8.2f} {route:<8} {td:10.2f} {d.decay_rate:11.4e} {ok!s:>6}")
+
+
 if __name__ == "__main__":
     import sys
 
     topo_model = PlatoonModel()
     if "--riccati" in sys.argv:
         main_riccati_warm()
+        raise SystemExit
+    if "--large" in sys.argv:
+        warnings.simplefilter("ignore")
+        main_large_lmi()
         raise SystemExit
     if "--directed" in sys.argv or "--all" in sys.argv or len(sys.argv) == 1:
         main_mare()

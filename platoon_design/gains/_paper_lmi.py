@@ -17,6 +17,58 @@ from ._decay_lmi import DecayProbe, first_feasible
 from .stability import certified_decay, verify_certificate
 
 _LMI_CACHE: dict = {}
+#: Below this ``λ_min/λ_max`` the LMI is solved in the large-N scaling of
+#: :func:`_lmi_problem_scaled` (N ≳ 3·10⁴ for BD) and certified by :func:`rational_decay`.
+SCALED_BELOW = 1e-9
+
+
+#: Below this decay the floating-point ``1 − μ`` of :func:`~platoon_design.gains.synthesis._paper_decay` is replaced by the
+#: exact rational decay of the stored floats (:func:`rational_decay`).
+RATIONAL_BELOW = 1e-6
+
+
+def rational_decay(model, K, P, ends) -> float:
+    """``min_λ λ_min(P − FᵀPF, P)`` for the stored floats ``K``, ``P``, ``λ`` in exact rational
+    arithmetic (``fractions``), the root to 40 digits (``decimal``), rounded down.
+
+    For a long platoon ``μ = λ_max(FᵀPF, P) = 1 − O(λ_min)`` at both ends (the best ξ
+    balances them), so ``1 − μ`` in floating point keeps only ``ε/α`` relative accuracy: at
+    N = 10⁵ (``α ≈ 9.3e-11``) it over-states the decay by ``2.4e-6`` relative, and no
+    reformulation in ``E = F − I`` helps at ``λ_max``, where ``F`` is near a reflection.
+    With ``G = P − FᵀPF`` exact, ``α`` is the smaller root of
+    ``det P·α² − (g₁₁p₂₂ + g₂₂p₁₁ − 2g₁₂p₁₂)α + det G = 0``, taken as ``2c/(b + √(b² − 4ac))``.
+    """
+    from decimal import Decimal, localcontext
+    from fractions import Fraction
+
+    A = [[Fraction(v) for v in row] for row in model.A.tolist()]
+    b = [Fraction(v) for v in model.B[:, 0].tolist()]
+    k = [Fraction(v) for v in K[0].tolist()]
+    p11, p12, p22 = Fraction(P[0, 0]), Fraction(P[0, 1]), Fraction(P[1, 1])
+    Pm = ((p11, p12), (p12, p22))
+    worst = None
+    with localcontext() as ctx:
+        ctx.prec = 40
+        for lam in ends:
+            lam = Fraction(lam)
+            F = [[A[i][j] - lam * b[i] * k[j] for j in range(2)] for i in range(2)]
+            PF = [[Pm[i][0] * F[0][j] + Pm[i][1] * F[1][j] for j in range(2)] for i in range(2)]
+            g = [
+                [Pm[i][j] - (F[0][i] * PF[0][j] + F[1][i] * PF[1][j]) for j in range(2)]
+                for i in range(2)
+            ]
+            qa = p11 * p22 - p12 * p12
+            qb = g[0][0] * p22 + g[1][1] * p11 - 2 * g[0][1] * p12
+            qc = g[0][0] * g[1][1] - g[0][1] * g[1][0]
+
+            def dec(x):
+                return Decimal(x.numerator) / Decimal(x.denominator)
+
+            disc = dec(qb * qb - 4 * qa * qc).max(Decimal(0)).sqrt()
+            den = dec(qb) + disc
+            alpha = 2 * dec(qc) / den if den > 0 else (dec(qb) - disc) / (2 * dec(qa))
+            worst = alpha if worst is None else min(worst, alpha)
+    return math.nextafter(float(worst), -math.inf)
 
 
 def _lmi_problem(with_attack: bool):
@@ -57,28 +109,113 @@ def _lmi_problem(with_attack: bool):
     return _LMI_CACHE[with_attack]
 
 
+def _lmi_problem_scaled(with_attack: bool):
+    r"""The decay LMI for long platoons: each end ``k`` gets its own congruence factor ``c_k``.
+
+    With ``λ_min/λ_max → 0`` the block at ``λ_min`` is ``I + Ẽ`` with ``Ẽ = O(λ_min)`` once the
+    state is scaled by ``S = diag(2λ_min, 1)`` (it balances ``Ẽ₁₂ = σT`` against
+    ``Ẽ₂₁ = −λ_min T k_p/σ`` for ``k_p = O(λ_min)``), so ``−αQ − G − Gᵀ`` and ``G`` are
+    ``O(λ_min)`` while ``Q = O(1)``. The congruence ``diag(c I, I)`` with ``c = λ_min^{-1/2}``
+    gives ``[[c²(−αQ − G − Gᵀ), c Gᵀ], [c G, Q]] ⪰ 0`` (same feasible set), every block
+    ``O(1)``; at ``λ_max`` ``c = 1``. Parameters per end: ``c²α``, ``c²(Ã − I)``, ``c²λB̃``,
+    ``c(Ã − I)``, ``cλB̃`` (and ``c²λgB̃``, ``cλgB̃``).
+    """
+    import cvxpy as cp
+
+    key = ("scaled", with_attack)
+    if key in _LMI_CACHE:
+        return _LMI_CACHE[key]
+    Q = cp.Variable((2, 2), symmetric=True)
+    Y = cp.Variable((1, 2))
+    ends = []
+    cons = [Q >> np.eye(2)]
+    for _ in range(2):
+        p = {
+            "c2alpha": cp.Parameter(nonneg=True),
+            "c2AmI": cp.Parameter((2, 2)),
+            "c2lamB": cp.Parameter((2, 1)),
+            "cAmI": cp.Parameter((2, 2)),
+            "clamB": cp.Parameter((2, 1)),
+        }
+        pairs = [(p["c2AmI"] @ Q - p["c2lamB"] @ Y, p["cAmI"] @ Q - p["clamB"] @ Y)]
+        if with_attack:
+            p["c2lamBg"], p["clamBg"] = cp.Parameter((2, 1)), cp.Parameter((2, 1))
+            pairs.append(
+                (pairs[0][0] - p["c2lamBg"] @ Q[1:2, :], pairs[0][1] - p["clamBg"] @ Q[1:2, :])
+            )
+        for G2, G1 in pairs:
+            L = cp.bmat([[-p["c2alpha"] * Q - G2 - G2.T, G1.T], [G1, Q]])
+            cons.append(0.5 * (L + L.T) >> 0)
+        ends.append(p)
+    prob = cp.Problem(cp.Minimize(cp.trace(Q)), cons)
+    _LMI_CACHE[key] = (prob, Q, Y, ends)
+    return _LMI_CACHE[key]
+
+
+class _EndAlphas:
+    """The decay parameter of :class:`~._decay_lmi.DecayProbe` for the scaled problem:
+    setting ``value = α`` sets ``c_k²α`` at both ends."""
+
+    def __init__(self, params, cs):
+        self.params, self.cs = params, cs
+
+    @property
+    def value(self):
+        return self.params[0].value / self.cs[0] ** 2
+
+    @value.setter
+    def value(self, a):
+        for p, c in zip(self.params, self.cs, strict=True):
+            p.value = c * c * a
+
+
+def _scaled_setup(topology, model, g):
+    """The scaled problem with its data set: ``(prob, Q, Y, α parameter, S)``."""
+    prob, Q, Y, ends = _lmi_problem_scaled(bool(g))
+    lams = (topology.lambda_min, topology.lambda_max)
+    S = np.diag([2.0 * lams[0], 1.0])
+    At = S @ model.A @ np.linalg.inv(S)
+    Bt = S @ model.B
+    cs = (1.0 / math.sqrt(lams[0]), 1.0)
+    for p, lam, c in zip(ends, lams, cs, strict=True):
+        p["c2AmI"].value = c * c * (At - np.eye(2))
+        p["c2lamB"].value = c * c * lam * Bt
+        p["cAmI"].value = c * (At - np.eye(2))
+        p["clamB"].value = c * lam * Bt
+        if g:
+            p["c2lamBg"].value = c * c * lam * g * Bt
+            p["clamBg"].value = c * lam * g * Bt
+    return prob, Q, Y, _EndAlphas([p["c2alpha"] for p in ends], cs), S
+
+
 def design_lmi(topology, model, g, solver, tol):
     """Bisection on the decay rate; returns ``(K, P, decay, margins, stats)``."""
     import cvxpy as cp
 
     t0 = time.perf_counter()
-    prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
     T = model.sampling_time
     lams = (topology.lambda_min, topology.lambda_max)
-    s = math.sqrt(lams[0] / lams[1])
-    S = np.diag([s, 1.0])
-    At = S @ model.A @ np.linalg.inv(S)
-    Bt = S @ model.B
-
-    def set_data():
+    scaled = lams[0] / lams[1] < SCALED_BELOW
+    if scaled:
+        prob, Q, Y, alpha_p, S = _scaled_setup(topology, model, g)
+    else:
+        prob, Q, Y, alpha_p, AmI, lamB, lamBg = _lmi_problem(bool(g))
+        s = math.sqrt(lams[0] / lams[1])
+        S = np.diag([s, 1.0])
+        At = S @ model.A @ np.linalg.inv(S)
+        Bt = S @ model.B
         AmI.value = At - np.eye(2)
         for k in range(2):
             lamB[k].value = lams[k] * Bt
             if g:
                 lamBg[k].value = lams[k] * g * Bt
-
-    set_data()
     probe = DecayProbe(prob, alpha_p, solver)
+    # the float 1 − μ of certified_decay keeps ε/α relative accuracy: exact for long platoons
+    decay_of = (
+        (lambda K, P: rational_decay(model, K, P, lams))
+        if scaled
+        else (lambda K, P: certified_decay(topology, model, K, P))
+    )
 
     def feasible(alpha):
         status = probe.undecided(alpha)  # a failed solve: undecided, warned about below
@@ -88,9 +225,9 @@ def design_lmi(topology, model, g, solver, tol):
         Pt = np.linalg.inv(Qv)
         P = S @ (0.5 * (Pt + Pt.T)) @ S
         K = (Y.value @ Pt) @ S
-        decay = certified_decay(topology, model, K, P)
+        decay = decay_of(K, P)
         if g:
-            decay = min(decay, certified_decay(topology, model, K + np.array([[0.0, g]]), P))
+            decay = min(decay, decay_of(K + np.array([[0.0, g]]), P))
         return (decay, K, P, status) if decay > 0 else None
 
     # No quadratic certificate beats 1 − ρ(A − λ_min BK)² = λ_min T (k_v − T k_p) for complex

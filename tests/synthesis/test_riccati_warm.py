@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from platoon_design import PlatoonModel, SolverError, Topology, design_gains
-from platoon_design.gains import mare, synthesis
+from platoon_design.gains import _paper_lmi, mare, synthesis
 
 RANGE3 = Topology.from_edges(8, [(i, j) for i in range(9) for j in range(i + 1, min(i + 3, 8) + 1)])
 CASES = [
@@ -129,13 +129,42 @@ def test_verify_argument_errors():
         design_gains(Topology.predecessor_following(4), verify="sdp")
 
 
-def test_a_long_platoon_reports_the_exact_decay():
-    """BD(10⁵): the floating-point 1 − μ over-states the decay (α ≈ 9.3e-11) by 3e-6
-    relative; the design reports the exact decay of its floats, certified exactly at
+@pytest.fixture(scope="module")
+def bd_1e5():
+    return Topology.bidirectional(10**5)
+
+
+def test_a_long_platoon_reports_the_exact_decay(bd_1e5):
+    """BD(10⁵), Riccati: the floating-point 1 − μ over-states the decay (α ≈ 9.3e-11) by
+    3e-6 relative; the design reports the exact decay of its floats, certified exactly at
     α(1 − 10⁻⁹) and tight (α(1 + 10⁻⁷) fails)."""
-    topo = Topology.bidirectional(10**5)
+    topo = bd_1e5
     d = design_gains(topo, spectrum="pinned")
     ends = (topo.lambda_min, topo.lambda_max)
     assert d.decay_rate < synthesis._paper_decay(d.model, d.K, d.P, ends) * (1 - 1e-6)
     assert all(_exact_psd(d, lam, 1 - Fraction(1, 10**9)) for lam in ends)
     assert not all(_exact_psd(d, lam, 1 + Fraction(1, 10**7)) for lam in ends)
+
+
+def test_lmi_design_of_a_long_platoon_is_certified_exactly(bd_1e5):
+    """BD(10⁵), LMI (it raised SolverError, user_limit, from N = 5·10⁴ on): the large-N
+    scaling of the decay LMI solves, and the returned K, P hold the decay LMI at both ends at
+    α(1 − 10⁻⁹) in exact arithmetic; α(1 + 10⁻³) fails (the rate is the certificate's own)."""
+    import warnings
+
+    topo = bd_1e5
+    assert topo.lambda_min / topo.lambda_max < _paper_lmi.SCALED_BELOW
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a solve above the feasible rates may fail
+        d = design_gains(topo, method="lmi")
+    ends = (topo.lambda_min, topo.lambda_max)
+    assert d.decay_rate > 0 and d.method == "lmi"
+    assert all(_exact_psd(d, lam, 1 - Fraction(1, 10**9)) for lam in ends)
+    assert not all(_exact_psd(d, lam, 1 + Fraction(1, 1000)) for lam in ends)
+    # no quadratic certificate beats 1 − ρ² at λ_min: within the bound λ_min·T·(k_v − T k_p)
+    assert d.decay_rate <= topo.lambda_min * 0.2 * (d.kv - 0.2 * d.kp) * (1 + 1e-6)
+    # conservative against the Riccati design on the same graph (measured 0.46×), not
+    # degenerate: without the per-end congruence the rate falls to 0.07× (and N = 5·10⁴, 10⁶
+    # fail again)
+    ric = design_gains(topo, spectrum="pinned")
+    assert d.decay_rate >= 0.25 * ric.decay_rate
