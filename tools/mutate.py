@@ -591,6 +591,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "a long platoon's decay from the floating-point 1 - mu (over-stated by 3e-6 at N = 1e5)",
     ),
     Mutation(
+        "lmi-large-n-congruence-dropped",
+        "platoon_design/gains/_paper_lmi.py",
+        "cs = (1.0 / math.sqrt(lams[0]), 1.0)",
+        "cs = (1.0, 1.0)",
+        ("tests/synthesis/test_riccati_warm.py::test_lmi_design_of_a_long_platoon_is_certified_exactly",),
+        "the large-N LMI without the per-end congruence (the SolverError of N >= 5e4 returns)",
+    ),
+    Mutation(
         "initial-state-spread-uncapped",
         "platoon_design/simulation/initial.py",
         "s = min(sp_, 0.5 * (spacing - gap))",
