@@ -1,0 +1,92 @@
+"""``tools/acceptance_matrix.py`` (issue 20, first acceptance point): a few cells of the
+matrix run through the script's own dense checker, and its checker can fail — a doctored
+``P`` or rate comes out as ``FALSE CERTIFICATE``.
+
+The cells are drawn at random (seeded, printed in the test id) from cheap ones (N = 3; the
+co_design cells cost ~5 s each and run with the whole matrix by hand:
+``tools/acceptance_matrix.py --help``).
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def am():
+    spec = importlib.util.spec_from_file_location(
+        "_acceptance_matrix", ROOT / "tools" / "acceptance_matrix.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+#: cheap cells (function, topology, N, model, seed of a random digraph)
+POOL = [
+    ("dt_static", "PF", 3, "euler", None),
+    ("dt_static", "random", 3, "zoh", 1003),
+    ("dt_dynamic", "TPLF", 3, "euler", None),
+    ("dt_static", "BD", 3, "lag", None),
+    ("tol_dwell", "PLF", 3, "euler", None),
+    ("tol_dwell", "BD", 3, "zoh", None),
+    ("dt_static", "random", 3, "euler", 1001),
+]
+_PICK = [POOL[i] for i in sorted(np.random.default_rng(20).choice(len(POOL), 3, replace=False))]
+
+
+@pytest.mark.parametrize("cell", _PICK, ids=[f"{c[0]}-{c[1]}{c[2]}-{c[3]}" for c in _PICK])
+def test_random_cells_are_confirmed_by_the_dense_checker(am, cell):
+    fn, tname, n, mname, seed = cell
+    cls = "random" if tname == "random" else "structured"
+    rec = am.run_cell(fn, cls, tname, n, mname, seed, 60)
+    assert rec["outcome"] == "confirmed", rec
+    # the margins are measured, not defaulted: the closed-loop decrease is strictly inside
+    m = rec["margins"]
+    key = "edge_contraction" if fn == "tol_dwell" else "decay_closed_loop"
+    assert m[key] < 0, m
+
+
+def test_a_refusal_is_recorded_with_the_support_matrix_reason(am):
+    from platoon_design import _support
+
+    rec = am.run_cell("tol_dwell", "structured", "PF", 3, "lag", None, 60)
+    reason = _support.cell("attack_tolerance", "acyclic directed", "lag", "full").reason
+    assert rec["outcome"] == "refused" and rec["listed"] is True
+    assert rec["reason"] == reason and reason in rec["detail"]
+
+
+def test_a_doctored_P_is_a_false_certificate(am):
+    """The mutant the checker must kill: the returned certificate with P doctored (and,
+    separately, a rate 3x the certified one) must fail the dense check."""
+    from platoon_design import GainAttack
+    from platoon_design.triggering import design_triggering
+
+    gd = am._gain_design(am.make_topology("PF", 3), am.make_model("euler"))
+    atk = GainAttack(attacked_kv=3.25)
+    td = design_triggering(gd, sigma=1e-4, attack=atk, tol=1e-2)
+    H, A, B, K = gd.topology.H, gd.model.A, gd.model.B, np.asarray(gd.K)
+    kw = {"H": H, "A": A, "B": B, "K": K}
+    chk = am.triggering_check(td, atk, "static", **kw)
+    assert am.verdict(chk, None) == {}
+    forged = copy.copy(td)  # bypasses the result's own re-check on purpose
+    P = np.array(td.P, dtype=float)
+    P[0, 0] *= 0.2
+    object.__setattr__(forged, "P", P)
+    bad = am.verdict(am.triggering_check(forged, atk, "static", **kw), None)
+    assert bad and any(k.startswith(("decay", "growth", "P_")) for k in bad), bad
+    fast = copy.copy(td)
+    object.__setattr__(fast, "alpha", min(0.99, 3 * td.alpha))
+    chk3 = am.triggering_check(fast, atk, "static", **kw)
+    assert chk3["decay_closed_loop"] > 0 or chk3["decay_sprocedure"] > 0
+    traj = am.triggering_trajectory(fast, atk, "static", rng=np.random.default_rng(0), **kw)
+    assert am.verdict(chk3, traj)

@@ -1,0 +1,663 @@
+#!/usr/bin/env python
+"""Issue 20's first acceptance point, measured cell by cell.
+
+Runs ``design_triggering`` (static, dynamic), ``co_design`` (``max_sigma``, without and with a
+full attack) and ``attack_tolerance`` (dwell) on PF, PLF, TPF, TPLF and BD (N = 5, 10, 30,
+1000) and on random digraphs with a spanning tree from the leader (N ≤ 12) × the Euler, ZOH
+and lag models, and confirms every returned certificate with a dense check written here (it
+never calls the package's own re-check):
+
+* the Lyapunov decrease of the full closed loop ``J = I⊗A − (I⊗B)K_blk(H⊗I)`` with the
+  returned ``P`` (``W = Π ⊗ P`` for a graph-weighted certificate, the full ``P`` of a modal
+  co-design): ``λ_max(JᵀWJ, W) ≤ 1 − α`` (and ``≤ 1 + γ`` with the attacked gain);
+* the per-vehicle S-procedure matrix with the returned multipliers, ``λ_max ≤ 0``
+  (the aggregated one for a modal co-design);
+* a triggered (and attacked) trajectory with ``V`` computed here: ``V(t+1) ≤ rate·V(t)``;
+* for ``attack_tolerance``: the safe/attacked maps rebuilt from ``A, B, K, H``, every edge's
+  ``λ_max(MᵀP_dst M, P_src) < 1`` and random walks through the automaton.
+
+Each cell ends as ``confirmed``, ``refused`` (a ``NotSupportedError``; whether the support
+matrix lists the cell, with its reason), ``resource limit`` (``ResourceLimitError``),
+``no certificate`` (a result that certifies nothing), ``FALSE CERTIFICATE`` (the dense check
+disagrees), ``timeout`` (the per-cell time limit) or ``crash`` (any other exception).
+
+Usage::
+
+    nice .venv/bin/python tools/acceptance_matrix.py --out matrix.json
+    .venv/bin/python tools/acceptance_matrix.py --quick --out quick.json
+    .venv/bin/python tools/acceptance_matrix.py --digraphs 50 --digraphs-rest 10 \
+        --sizes 5 10 30 1000 --time-limit 120 --out matrix.json
+    .venv/bin/python tools/acceptance_matrix.py --table matrix.json   # counts of a run
+
+The JSON is rewritten after every cell, so an interrupted run keeps what it measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import signal
+import sys
+import time
+import traceback
+import warnings
+
+import numpy as np
+import scipy.linalg as sla
+
+TOL = 1e-9  # relative slack of every dense inequality
+DYN = {"rho": 0.1, "vartheta": 0.6, "theta": 90.0, "mu0": 1e-3}
+FUNCTIONS = ("dt_static", "dt_dynamic", "cd_none", "cd_full", "tol_dwell")
+STRUCTURED = ("PF", "PLF", "TPF", "TPLF", "BD")
+MODELS = ("euler", "zoh", "lag")
+
+
+class CellTimeout(Exception):
+    """The per-cell time limit was reached."""
+
+
+class FalseCertificate(Exception):
+    """The dense check refutes the returned certificate."""
+
+
+# ---------------------------------------------------------------------------- inputs
+def make_model(name):
+    from platoon_design import PlatoonModel
+
+    if name == "euler":
+        return PlatoonModel(0.2)
+    if name == "zoh":
+        return PlatoonModel.zoh_double_integrator(0.2)
+    return PlatoonModel.actuator_lag(0.2, tau=0.5)
+
+
+def make_topology(kind, n, seed=None):
+    from platoon_design import Topology
+
+    if kind == "random":
+        return random_digraph(n, np.random.default_rng(seed))
+    return {
+        "PF": Topology.predecessor_following,
+        "PLF": Topology.predecessor_leader_following,
+        "TPF": Topology.two_predecessor_following,
+        "TPLF": Topology.two_predecessor_leader_following,
+        "BD": Topology.bidirectional,
+    }[kind](n)
+
+
+def random_digraph(n, rng):
+    """A spanning tree from the leader (each follower, in a random order, hears a random
+    earlier vertex) plus 0..n random follower links (they may close cycles)."""
+    from platoon_design import Topology
+
+    order = [0, *rng.permutation(np.arange(1, n + 1)).tolist()]
+    edges = {(order[int(rng.integers(0, k))], order[k]) for k in range(1, n + 1)}
+    extra = int(rng.integers(0, n + 1))
+    for _ in range(extra):
+        i, j = (int(x) for x in rng.choice(np.arange(1, n + 1), 2, replace=False))
+        edges.add((i, j))
+    return Topology.from_edges(n, sorted(edges), directed=True)
+
+
+def attacked_gain(K, atk):
+    """The attacked gain written here: ``k_v = K[0, 1]`` overwritten or offset."""
+    Kg = np.array(K, dtype=float).copy()
+    if atk.attacked_kv is not None:
+        Kg[0, 1] = atk.attacked_kv
+    else:
+        Kg[0, 1] += atk.gain_offset
+    return Kg
+
+
+def target_mask(atk, n):
+    if atk is None:
+        return np.zeros(n, bool)
+    if atk.targets is None:
+        return np.ones(n, bool)
+    m = np.zeros(n, bool)
+    m[np.asarray(atk.targets, int) - 1] = True
+    return m
+
+
+# ---------------------------------------------------------------------------- dense checks
+def _block_gain(K_rows):
+    """``blkdiag(K_1, ..., K_N)`` from a list of (1, n) rows."""
+    return sla.block_diag(*[np.asarray(k, float).reshape(1, -1) for k in K_rows])
+
+
+def _gen_eig_max(M, W):
+    """``λ_max(M, W)`` for symmetric ``M`` and positive definite ``W`` (scaled first)."""
+    d = 1.0 / np.sqrt(np.abs(np.diag(W)))
+    Ws = d[:, None] * W * d[None, :]
+    Ms = d[:, None] * M * d[None, :]
+    try:
+        return float(sla.eigh(0.5 * (Ms + Ms.T), 0.5 * (Ws + Ws.T), eigvals_only=True)[-1])
+    except np.linalg.LinAlgError:  # W not positive definite: no Lyapunov function
+        return float("inf")
+
+
+def triggering_check(td, attack, scheme, *, H, A, B, K):
+    """Dense check of a graph-weighted per-vehicle triggering certificate.
+
+    Returns a dict of margins, each ``<= 0`` when the certificate holds (relative units)."""
+    n, nx = H.shape[0], A.shape[0]
+    P = np.asarray(td.P, float)
+    Pi = td.graph_weights
+    Pi = np.eye(n) if Pi is None else np.asarray(Pi, float)
+    if P.shape == (n * nx, n * nx):  # a full P: V = δᵀPδ
+        W = P
+    else:
+        W = np.kron(Pi, P)
+    out = {"P_posdef": -float(np.linalg.eigvalsh(0.5 * (W + W.T))[0])}
+    w = td.multiplier_weights
+    w = np.ones(n) if w is None else np.asarray(w, float).reshape(-1)
+    HI = np.kron(H, np.eye(nx))
+    sig = float(td.sigma)
+    phases = [("decay", np.zeros(n, bool), 1.0 - td.alpha, td.multipliers_decay)]
+    if attack is not None:
+        phases.append(("growth", target_mask(attack, n), 1.0 + td.gamma, td.multipliers_growth))
+    Kg = attacked_gain(K, attack) if attack is not None else K
+    for name, mask, rate, kt in phases:
+        Kb = _block_gain([Kg if a else K for a in mask])
+        BKH = np.kron(np.eye(n), B) @ Kb @ HI
+        J = np.kron(np.eye(n), A) - BKH
+        out[name + "_closed_loop"] = (_gen_eig_max(J.T @ W @ J, W) - rate) / rate
+        kt = np.broadcast_to(np.asarray(kt, float).reshape(-1), (n,)) if kt is not None else None
+        if kt is None:
+            out[name + "_multipliers"] = 1.0  # a certificate without its multipliers
+            continue
+        kap = w * kt
+        out[name + "_multipliers_nonneg"] = -float(kap.min())
+        if scheme == "dynamic":
+            lo = DYN["vartheta"]
+            grow = DYN["rho"] - td.alpha if name == "decay" else DYN["rho"] + td.gamma
+            hi = DYN["vartheta"] + DYN["theta"] * grow
+            out[name + "_multiplier_range"] = float(
+                max(lo * (1 - 1e-9) - kt.min(), kt.max() - hi * (1 + 1e-9), 0.0)
+            )
+        Kap = np.kron(np.diag(kap), np.eye(nx))
+        F = np.hstack([J, -BKH])
+        G = -np.hstack([HI, HI])
+        Z = np.zeros_like(W)
+        M = F.T @ W @ F - rate * np.block([[W, Z], [Z, Z]])
+        M += sig * G.T @ Kap @ G - np.block([[Z, Z], [Z, Kap]])
+        if scheme == "static" and sig == 0.0:
+            M = M[: n * nx, : n * nx]
+        d = np.abs(np.diag(M))
+        d = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+        ev = np.linalg.eigvalsh(
+            0.5 * (d[:, None] * M * d[None, :] + (d[:, None] * M * d[None, :]).T)
+        )
+        out[name + "_sprocedure"] = float(ev[-1] / max(1.0, np.abs(ev).max()))
+    return out
+
+
+def triggering_trajectory(td, attack, scheme, *, H, A, B, K, rng, steps=120):
+    """Triggered (and attacked on 30 % of the steps) loop simulated here; the worst ratio
+    ``V(t+1) / (rate·V(t))`` with ``V = δᵀWδ (+ Σ w_i μ_i)``."""
+    n, nx = H.shape[0], A.shape[0]
+    P = np.asarray(td.P, float)
+    Pi = td.graph_weights
+    Pi = np.eye(n) if Pi is None else np.asarray(Pi, float)
+    W = P if P.shape == (n * nx, n * nx) else np.kron(Pi, P)
+    w = td.multiplier_weights
+    w = np.ones(n) if w is None else np.asarray(w, float).reshape(-1)
+    s = (
+        1.0 / np.sqrt(np.diag(Pi))
+        if np.count_nonzero(Pi - np.diag(np.diag(Pi))) == 0
+        else np.ones(n)
+    )
+    S = np.kron(s, np.ones(nx))
+    HI = np.kron(H, np.eye(nx))
+    sig = float(td.sigma)
+    delta = S * rng.standard_normal(n * nx)
+    xhat = delta + 0.05 * S * rng.standard_normal(n * nx)
+    mu = np.full(n, DYN["mu0"]) * s**2 if scheme == "dynamic" else np.zeros(n)
+    attacked = rng.random(steps) < (0.3 if attack is not None else 0.0)
+    Kg = attacked_gain(K, attack) if attack is not None else K
+    mask = target_mask(attack, n)
+    AI, BI = np.kron(np.eye(n), A), np.kron(np.eye(n), B)
+    Kb_safe = _block_gain([K] * n)
+    Kb_att = _block_gain([Kg if a else K for a in mask])
+    worst = 0.0
+    for t in range(steps):
+        for _ in range(n + 1):
+            e = xhat - delta
+            q = -(HI @ xhat)
+            en = (e.reshape(n, nx) ** 2).sum(1)
+            qn = (q.reshape(n, nx) ** 2).sum(1)
+            viol = en > sig * qn if scheme == "static" else DYN["theta"] * (en - sig * qn) > mu
+            if not viol.any():
+                break
+            idx = np.repeat(viol, nx)
+            xhat[idx] = delta[idx]
+        V0 = delta @ W @ delta + w @ mu
+        Kb = Kb_att if attacked[t] else Kb_safe
+        delta = AI @ delta + BI @ (Kb @ q)
+        if scheme == "dynamic":
+            mu = (1 - DYN["rho"]) * mu + DYN["vartheta"] * (sig * qn - en)
+        V1 = delta @ W @ delta + w @ mu
+        rate = (1.0 + td.gamma) if attacked[t] else (1.0 - td.alpha)
+        if V0 > 1e-250:
+            worst = max(worst, V1 / (rate * V0))
+    return worst
+
+
+def modal_codesign_check(d, *, H, A, B):
+    """Dense check of a modal co-design: the aggregated S-procedure on the full closed loop
+    with the returned ``P`` (``e = √σ ẽ``), decay and (attacked) growth."""
+    n, k = H.shape[0], A.shape[0]
+    c = d.certificate
+    P, s2 = np.asarray(c.P, float), float(d.sigma)
+    s = np.sqrt(s2)
+    out = {"P_posdef": -float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])}
+    phases = [("decay", np.asarray(d.K, float), 1.0 - d.alpha, c.tau_decay)]
+    if d.gamma is not None:
+        phases.append(("growth", np.asarray(c.Kg, float), 1.0 + d.gamma, c.tau_growth))
+        if d.attack is not None:
+            out["attacked_gain_is_the_attack"] = float(
+                np.abs(np.asarray(c.Kg) - attacked_gain(d.K, d.attack)).max() > 1e-12
+            )
+    for name, Kx, rate, kap in phases:
+        BK = np.kron(H, B @ Kx)
+        Fd = np.kron(np.eye(n), A) - BK
+        out[name + "_closed_loop"] = (_gen_eig_max(Fd.T @ P @ Fd, P) - rate) / rate
+        F = np.hstack([Fd, -s * BK])
+        Ik = np.eye(k * n)
+        Q = -np.kron(H, np.eye(k)) @ np.hstack([Ik, s * Ik])
+        E = np.hstack([np.zeros((k * n, k * n)), Ik])
+        Z = np.zeros_like(P)
+        M = F.T @ P @ F - rate * np.block([[P, Z], [Z, Z]]) + float(kap) * s2 * (Q.T @ Q - E.T @ E)
+        M = 0.5 * (M + M.T)
+        dg = np.abs(np.diag(M))
+        dg = 1.0 / np.sqrt(np.where(dg > 0, dg, 1.0))
+        out[name + "_sprocedure"] = float(np.linalg.eigvalsh(dg[:, None] * M * dg[None, :])[-1])
+        out[name + "_multiplier_nonneg"] = -float(kap)
+    return out
+
+
+def modal_codesign_trajectory(d, gd, rng, steps=60):
+    """``simulate_general`` under the certified static rule (attacked every 5th step when the
+    design has an attack); worst ``V(t+1)/(rate·V(t))`` with ``V = δᵀPδ`` computed here."""
+    from platoon_design.attacks import AttackSequence
+    from platoon_design.simulation import StaticTrigger
+    from platoon_design.simulation.general import simulate_general
+
+    n, k = d.topology.n, gd.model.n_states
+    x0 = np.zeros((n + 1, k))
+    x0[0, 1] = 12.0
+    x0[1:, 0] = -20.0 * np.arange(1, n + 1)
+    x0[1:, 1] = 12.0
+    x0[1:] += rng.normal(0.0, 2.0, (n, k))
+    attack = None
+    if d.gamma is not None:
+        seq = AttackSequence.from_mask(np.arange(steps) % 5 == 2, sampling_time=0.2)
+        attack = (seq, d.attack)
+    r = simulate_general(
+        d.topology, gd, trigger=StaticTrigger(d.sigma), attack=attack, steps=steps, initial_state=x0
+    )
+    delta = np.asarray(r.tracking_errors).reshape(steps + 1, -1)
+    P = np.asarray(d.certificate.P, float)
+    V = np.einsum("ta,ab,tb->t", delta, P, delta)
+    hit = np.asarray(r.attacked).any(axis=1) if attack is not None else np.zeros(steps, bool)
+    bound = np.where(hit, 1.0 + (d.gamma or 0.0), 1.0 - d.alpha)
+    ok = V[:-1] > 1e-250
+    return float((V[1:][ok] / (bound[ok] * V[:-1][ok])).max()) if ok.any() else 0.0
+
+
+def tolerance_check(res, *, H, A, B, K, atk, rng):
+    """Dense check of a dwell certificate: maps rebuilt here, every edge's contraction by
+    ``scipy.linalg.eigh`` and random walks through the automaton."""
+    n = H.shape[0]
+    Kg = attacked_gain(K, atk)
+    mask = target_mask(atk, n)
+    out = {}
+    if res.method == "modal":
+        lam = np.unique(np.round(np.linalg.eigvalsh(0.5 * (H + H.T)), 10))
+        blocks = [(A - lj * B @ K, A - lj * B @ Kg) for lj in lam]
+        out["modes_count"] = float(len(res.certificates) != lam.size)
+    else:
+        AI, BI, HI = np.kron(np.eye(n), A), np.kron(np.eye(n), B), np.kron(H, np.eye(A.shape[0]))
+        blocks = [
+            (
+                AI - BI @ _block_gain([K] * n) @ HI,
+                AI - BI @ _block_gain([Kg if a else K for a in mask]) @ HI,
+            )
+        ]
+        out["modes_count"] = float(len(res.certificates) != 1)
+    worst_map, worst_edge, worst_walk = 0.0, 0.0, 0.0
+    for cert, (S, G) in zip(res.certificates, blocks, strict=False):
+        worst_map = max(
+            worst_map,
+            float(np.abs(np.asarray(cert.S) - S).max()),
+            float(np.abs(np.asarray(cert.G) - G).max()),
+        )
+        P = np.asarray(cert.P, float)
+        mus = []
+        for src, dst, kind, length, _ in cert.edges:
+            M = np.linalg.matrix_power(G if kind == "G" else S, int(length))
+            Ps, Pd = 0.5 * (P[src] + P[src].T), 0.5 * (P[dst] + P[dst].T)
+            try:
+                mus.append(float(sla.eigh(M.T @ Pd @ M, Ps, eigvals_only=True)[-1]))
+            except np.linalg.LinAlgError:  # a node matrix that is not positive definite
+                mus.append(float("inf"))
+        worst_edge = max(worst_edge, max(mus) if mus else 0.0)
+        outs = {}
+        for e, (src, *_r) in enumerate(cert.edges):
+            outs.setdefault(src, []).append(e)
+        for _ in range(3):
+            if not outs:
+                break
+            q = int(rng.choice(list(outs)))
+            x = rng.standard_normal(S.shape[0])
+            for _s in range(40):
+                e = int(rng.choice(outs[q]))
+                src, dst, kind, length, _ = cert.edges[e]
+                V0 = x @ P[src] @ x
+                x = np.linalg.matrix_power(G if kind == "G" else S, int(length)) @ x
+                if V0 > 1e-250:
+                    worst_walk = max(worst_walk, (x @ P[dst] @ x) / V0 - 1.0)
+                q = dst
+                if q not in outs:
+                    break
+                nrm = np.linalg.norm(x)
+                if nrm > 0:
+                    x = x / nrm
+    out["maps_are_the_closed_loop"] = 0.0 if worst_map <= 1e-9 else worst_map
+    out["edge_contraction"] = worst_edge - 1.0  # must be < 0
+    out["walk_contraction"] = worst_walk
+    return out
+
+
+# ---------------------------------------------------------------------------- one cell
+_GD_CACHE: dict = {}
+
+
+def _gain_design(top, model, key=None):
+    """``design_gains`` (cached by ``key``, a failure too: the five functions of a cell share
+    it)."""
+    from platoon_design import design_gains
+
+    if key is not None and key in _GD_CACHE:
+        got = _GD_CACHE[key]
+        if isinstance(got, BaseException):
+            raise got
+        return got
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            gd = design_gains(top, model)
+    except BaseException as exc:
+        if key is not None:
+            _GD_CACHE.clear()
+            _GD_CACHE[key] = exc
+        raise
+    if key is not None:
+        _GD_CACHE.clear()
+        _GD_CACHE[key] = gd
+    return gd
+
+
+def run_function(fn, gd, seed=0):
+    """Call ``fn`` on the gain design; return ``(result, margins, trajectory ratio)``."""
+    from platoon_design import GainAttack
+    from platoon_design.codesign import co_design
+    from platoon_design.tolerance import attack_tolerance
+    from platoon_design.triggering import design_triggering
+
+    top, model = gd.topology, gd.model
+    H = np.asarray(top.H, float)
+    A, B, K = np.asarray(model.A), np.asarray(model.B), np.asarray(gd.K, float)
+    rng = np.random.default_rng(seed)
+    full = GainAttack(attacked_kv=3.25)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if fn in ("dt_static", "dt_dynamic"):
+            scheme = fn[3:]
+            kw = {k: DYN[k] for k in ("rho", "vartheta", "theta")} if scheme == "dynamic" else {}
+            td = design_triggering(gd, scheme=scheme, sigma=1e-4, attack=full, tol=1e-2, **kw)
+            chk = triggering_check(td, full, scheme, H=H, A=A, B=B, K=K)
+            traj = triggering_trajectory(td, full, scheme, H=H, A=A, B=B, K=K, rng=rng)
+            return td, chk, traj
+        if fn in ("cd_none", "cd_full"):
+            atk = None if fn == "cd_none" else full
+            d = co_design(
+                top, model=model, attack=atk, objective="max_sigma", gain=K, candidates=1, steps=40
+            )
+            td = getattr(d, "design", None)
+            if td is not None:  # the graph-weighted route: a TriggeringDesign inside
+                Kd = np.asarray(d.K, float)
+                chk = triggering_check(td, d.attack, "static", H=H, A=A, B=B, K=Kd)
+                traj = triggering_trajectory(td, d.attack, "static", H=H, A=A, B=B, K=Kd, rng=rng)
+            else:
+                chk = modal_codesign_check(d, H=H, A=A, B=B)
+                traj = modal_codesign_trajectory(d, gd, rng)
+            chk["gain_is_the_given_gain"] = float(np.abs(np.asarray(d.K) - K).max() > 1e-12)
+            chk["attack_shape"] = float((d.gamma is None) != (atk is None))
+            return d, chk, traj
+        if fn == "tol_dwell":
+            from platoon_design.attacks import AttackSequence
+
+            seq = AttackSequence.reference(sampling_time=model.sampling_time)
+            res = attack_tolerance(gd, attack=(seq, full), one_step=False)
+            if res.status != "certified":
+                return res, None, None
+            chk = tolerance_check(res, H=H, A=A, B=B, K=K, atk=full, rng=rng)
+            return res, chk, 0.0
+    raise ValueError(f"fn: unknown function {fn!r}")
+
+
+_SUPPORT_NAME = {
+    "dt_static": "design_triggering",
+    "dt_dynamic": "design_triggering",
+    "cd_none": "co_design",
+    "cd_full": "co_design",
+    "tol_dwell": "attack_tolerance",
+}
+
+
+def verdict(chk, traj, *, tol=TOL):
+    """``True`` when every margin is ``<= tol`` and the trajectory ratio ``<= 1 + tol``
+    (the edge contraction of a dwell certificate must be strictly below 1)."""
+    bad = {k: v for k, v in chk.items() if not (v <= (tol if k != "edge_contraction" else 0.0))}
+    if traj is not None and not traj <= 1.0 + tol:
+        bad["trajectory"] = traj - 1.0
+    return bad
+
+
+_SOLVER = ("SolverError", "CertificateSearchError")
+_INFEASIBLE = ("InfeasibleDesignError", "InfeasibleLimitsError", "UnmetTargetError")
+
+
+def classify_error(name):
+    """The outcome of an exception other than a refusal or a resource limit, by its type:
+    a solver failure (``SolverError``: the certificate search gave up), ``infeasible`` (a
+    typed ``InfeasibleDesignError``), another typed error of ``platoon_design.errors``, or
+    ``crash`` (an untyped exception)."""
+    from platoon_design import errors
+
+    if name in _SOLVER:
+        return "solver failure"
+    if name in _INFEASIBLE:
+        return "infeasible"
+    obj = getattr(errors, name, None)
+    if isinstance(obj, type) and issubclass(obj, errors.PlatoonDesignError):
+        return "typed error"
+    return "crash"
+
+
+def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
+    from platoon_design import _support
+    from platoon_design.errors import NotSupportedError, ResourceLimitError
+
+    rec = {"function": fn, "class": tclass, "topology": tname, "N": n, "model": mname}
+    t0 = time.perf_counter()
+
+    def _alarm(*_):
+        raise CellTimeout
+
+    old = signal.signal(signal.SIGALRM, _alarm)
+    # design_gains has its own limit (4x, spent once: the cell's functions share it)
+    signal.alarm(max(1, int(4 * time_limit)))
+    try:
+        top = make_topology(tname, n, seed)
+        rec["topology_class"] = _support.topology_class(top)
+        try:
+            gd = _gain_design(top, make_model(mname), key=(tname, n, mname, seed))
+        except CellTimeout:
+            rec["detail"] = f"design_gains exceeded {4 * time_limit:.0f} s"
+            raise
+        rec["gain_design_seconds"] = round(time.perf_counter() - t0, 3)
+        signal.alarm(max(1, int(time_limit)))
+        res, chk, traj = run_function(fn, gd, seed=seed or 0)
+        if chk is None:
+            rec["outcome"] = "no certificate"
+            rec["detail"] = f"status={getattr(res, 'status', None)!r}"
+        else:
+            bad = verdict(chk, traj)
+            rec["margins"] = {k: float(v) for k, v in chk.items()}
+            rec["trajectory_ratio"] = None if traj is None else float(traj)
+            rec["outcome"] = "FALSE CERTIFICATE" if bad else "confirmed"
+            if bad:
+                rec["detail"] = json.dumps({k: float(v) for k, v in bad.items()})
+    except CellTimeout:
+        rec["outcome"] = "timeout"
+    except NotSupportedError as exc:
+        rec["outcome"] = "refused"
+        rec["detail"] = str(exc)[:400]
+        try:
+            c = _support.cell(
+                _SUPPORT_NAME[fn],
+                rec.get("topology_class", "undirected"),
+                mname,
+                "none" if fn in ("cd_none",) else "full",
+            )
+            rec["listed"] = c.status != "supported"
+            rec["reason"] = c.reason
+        except Exception as e2:
+            rec["listed"] = False
+            rec["reason"] = f"support lookup failed: {e2!r}"
+    except ResourceLimitError as exc:
+        rec["outcome"] = "resource limit"
+        rec["detail"] = str(exc)[:300]
+    except Exception as exc:
+        rec["outcome"] = classify_error(type(exc).__name__)
+        rec["detail"] = f"{type(exc).__name__}: {exc}"[:400]
+        rec["traceback"] = traceback.format_exc()[-1500:]
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)
+    rec["seconds"] = round(time.perf_counter() - t0, 3)
+    return rec
+
+
+# ---------------------------------------------------------------------------- the matrix
+def cells(*, sizes, digraphs, digraphs_rest, functions=FUNCTIONS, models=MODELS, only=None):
+    """Every cell in run order (``sizes`` in the order given; the random digraphs after the
+    first size). ``only``: ``"structured"`` or ``"random"``."""
+    rng = np.random.default_rng(20)
+    rand = [(int(rng.integers(3, 13)), 1000 + k) for k in range(digraphs)]
+    out = []
+    for n in sizes:
+        if only != "random":
+            for tname in STRUCTURED:
+                for mname in models:
+                    for fn in functions:
+                        out.append((fn, "structured", tname, n, mname, None))
+        if n == sizes[0] and only != "structured":
+            for k, (nr, seed) in enumerate(rand):
+                for mname in models:
+                    for fn in functions:
+                        if fn == "dt_static" or k < digraphs_rest:
+                            out.append((fn, "random", "random", nr, mname, seed))
+    return out
+
+
+def table(records):
+    cnt = collections.Counter()
+    for r in records:
+        if r["outcome"] == "crash":  # records of an older run: classify by the type's name
+            r["outcome"] = classify_error(r.get("detail", "").split(":")[0])
+        cls = r["topology"] if r["class"] == "structured" else "random"
+        cnt[(r["function"], cls, r["model"], r["outcome"])] += 1
+    keys = sorted({k[:3] for k in cnt})
+    outcomes = [
+        "confirmed",
+        "refused",
+        "resource limit",
+        "no certificate",
+        "solver failure",
+        "infeasible",
+        "typed error",
+        "timeout",
+        "FALSE CERTIFICATE",
+        "crash",
+    ]
+    head = f"{'function':<11}{'topology':<9}{'model':<7}" + "".join(
+        f"{o[:10]:>11}" for o in outcomes
+    )
+    lines = [head, "-" * len(head)]
+    for k in keys:
+        lines.append(
+            f"{k[0]:<11}{k[1]:<9}{k[2]:<7}" + "".join(f"{cnt[(*k, o)]:>11}" for o in outcomes)
+        )
+    tot = collections.Counter(r["outcome"] for r in records)
+    lines.append("-" * len(head))
+    lines.append(f"{'total':<27}" + "".join(f"{tot[o]:>11}" for o in outcomes))
+    unlisted = [r for r in records if r["outcome"] == "refused" and not r.get("listed")]
+    lines.append(f"refusals not listed in the support matrix: {len(unlisted)}")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default=None, help="JSON file (rewritten after every cell)")
+    ap.add_argument("--quick", action="store_true", help="N = 5 only, 3 random digraphs")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 10, 30, 1000])
+    ap.add_argument("--digraphs", type=int, default=50, help="random digraphs for dt_static")
+    ap.add_argument("--digraphs-rest", type=int, default=50, help="... for the other functions")
+    ap.add_argument("--functions", nargs="+", default=list(FUNCTIONS), choices=FUNCTIONS)
+    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
+    ap.add_argument("--only", choices=("structured", "random"), default=None)
+    ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per cell")
+    ap.add_argument("--table", default=None, help="print the counts of a JSON written before")
+    a = ap.parse_args(argv)
+    if a.table:
+        recs = []
+        for path in a.table.split(","):
+            with open(path) as fh:
+                recs += json.load(fh)["cells"]
+        print(table(recs))
+        return 0
+    if a.quick:
+        a.sizes, a.digraphs, a.digraphs_rest = [5], 3, 3
+    todo = cells(
+        sizes=a.sizes,
+        digraphs=a.digraphs,
+        digraphs_rest=a.digraphs_rest,
+        functions=tuple(a.functions),
+        models=tuple(a.models),
+        only=a.only,
+    )
+    records = []
+    meta = {"argv": sys.argv[1:], "cells_planned": len(todo), "time_limit": a.time_limit}
+    for i, c in enumerate(todo):
+        rec = run_cell(*c, a.time_limit)
+        records.append(rec)
+        print(
+            f"[{i + 1}/{len(todo)}] {rec['function']} {rec['topology']}{rec['N']} {rec['model']}: "
+            f"{rec['outcome']} ({rec['seconds']:.1f} s)"
+            + (f" {rec.get('detail', '')[:160]}" if rec["outcome"] not in ("confirmed",) else ""),
+            flush=True,
+        )
+        if a.out:
+            with open(a.out, "w") as fh:
+                json.dump({"meta": meta, "cells": records}, fh, indent=1)
+    print(table(records))
+    bad = sum(r["outcome"] in ("FALSE CERTIFICATE", "crash") for r in records)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
