@@ -15,13 +15,17 @@ T = 0.2 s):
 The dense baseline is run where it fits in a few seconds (N ≤ 100); at N = 1000 its cost is
 extrapolated from the N = 100 run (``O(N³)`` per frequency) and labelled so.
 
-Synthesis at N = 1000 is run only with ``--synthesis-max-n 1000``: it did not finish within
-500 s here. The gain search and the link certificate do not depend on N (a 3-follower search
-string; the bounded-real lemma on follower 1); N enters through the whole-string certificates
-of :mod:`platoon_design.safety._bounds`: the dense Stein equation of the decay certificate
-(``lyapunov_decay``, O(n³) in the n = N·(states + delay) + leader states of the string), its
-dense eigenvalue re-checks (``check_decay``), and the input bound's 2000 steps of
-``(N × n)·(n × n)`` products (``input_bound``, O(N³) per step).
+Synthesis at N = 1000 is run only with ``--synthesis-max-n 1000`` (it did not finish within
+500 s here). The gain search and the link certificate do not depend on N (a 3-follower search
+string; the bounded-real lemma on follower 1), so the second table times, at every N, the
+N-dependent parts of the synthesis' certification at the synthesised K: the string's analysis
+(``certify="none"``), the input-link sweep, the KYP link certificate, and the whole-string
+decay certificate by both routes — the dense Stein equation (``lyapunov_decay``, O(n³), run
+for N ≤ 100) and the structured one (``block_decay``: the rescaled block-diagonal certificate,
+banded re-check, O(N)) — with their certified rates. What still blocks N = 1000 is the input
+bound (``input_bound``): its tail ``√(c P⁻¹ cᵀ)‖P^½ A^K‖`` needs ``A^K`` dense and a dense
+``P``; with the structured certificate the tail's conversion from ``‖·‖_P`` to ``‖·‖₂`` costs a
+factor ``weight^−N`` against ``rate^K`` (printed as ``log10 tail factor``), useless at N = 1000.
 
 Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 100 only).
 """
@@ -29,6 +33,7 @@ Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 10
 from __future__ import annotations
 
 import argparse
+import math
 import platform
 import time
 
@@ -36,6 +41,10 @@ import numpy as np
 
 from platoon_design import PlatoonModel, Topology, design_gains
 from platoon_design.safety import _freq, design_string_stable, error_system, string_stability
+from platoon_design.safety._bounds import block_decay, check_block_decay, lyapunov_decay
+from platoon_design.safety._kyp import solve_kyp
+from platoon_design.safety.analysis import analyse_system
+from platoon_design.safety.synthesis import _input_link, input_link_peaks
 
 
 def best_of(fn, repeats: int) -> float:
@@ -100,8 +109,52 @@ def main() -> None:
              f"{t_dense / t_fast:.0f}x", syn, K)
         )  # fmt: skip
         print(f"N={n} done", flush=True)
-    header = ("N", "analysis (s)", "with KYP (s)", "response, 64 freq (s)",
-              "dense baseline (s)", "speed-up", "synthesis (s)", "K (synthesis)")  # fmt: skip
+    print_table(rows, ("N", "analysis (s)", "with KYP (s)", "response, 64 freq (s)",
+              "dense baseline (s)", "speed-up", "synthesis (s)", "K (synthesis)"))  # fmt: skip
+    synthesis_parts(model, sizes)
+
+
+def synthesis_parts(model, sizes) -> None:
+    """The N-dependent certification steps of design_string_stable at its K, every N."""
+    d10 = design_string_stable(Topology.predecessor_following(10), model, headway=0.5,
+                               delay_steps=1)  # fmt: skip
+    opts = dict(headway=0.5, feedforward="predecessor", delay_steps=1)
+    rows = []
+    for n in sizes:
+        s = error_system(Topology.predecessor_following(n), model, d10.K, **opts)
+        t0 = time.perf_counter()
+        analyse_system(s, **opts, certify="none", lower_triangular=True)
+        t_an = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        peaks, _ = input_link_peaks(s)
+        j = int(np.flatnonzero(peaks >= peaks.max() * (1 - 1e-6))[0] + 1)
+        sub, F1, F2 = _input_link(s, j, True)
+        gamma = solve_kyp(sub.A, sub.B, F1, F2, what="link").gamma
+        t_link = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rate_b, weight, vehicle, shared = block_decay(s)
+        check_block_decay(s, rate_b, weight, vehicle, shared)
+        t_block = time.perf_counter() - t0
+        if n <= 100:
+            t0 = time.perf_counter()
+            rate_d, _ = lyapunov_decay(s.A)
+            t_dense = time.perf_counter() - t0
+            dense = (f"{t_dense:.3f}", f"{rate_d:.6f}", f"{t_dense / t_block:.2g}x")
+        else:
+            dense = ("not run (O(n^3))", "-", "-")
+        tail = -n * math.log10(weight) + 2000 * math.log10(rate_b)
+        rows.append(
+            (n, s.n_states, f"{t_an:.2f}", f"{t_link:.2f}", f"{gamma:.6f}", *dense,
+             f"{t_block:.3f}", f"{rate_b:.6f}", f"{weight:.3g}", f"{tail:.0f}")
+        )  # fmt: skip
+        print(f"synthesis parts N={n} done", flush=True)
+    print(f"synthesis parts at K = {np.round(d10.K.ravel(), 4).tolist()} (headway 0.5, delay 1):")
+    print_table(rows, ("N", "states", "analysis (s)", "link sweep+KYP (s)", "gamma",
+                       "dense decay (s)", "dense rate", "speed-up", "block decay (s)",
+                       "block rate", "weight", "log10 tail factor"))  # fmt: skip
+
+
+def print_table(rows, header) -> None:
     cells = [tuple(str(c) for c in r) for r in [header, *rows]]
     widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
     for k, r in enumerate(cells):

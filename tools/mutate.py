@@ -647,6 +647,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "structured decay check: the Schur complement of the shared (leader) states skipped",
     ),
     Mutation(
+        "string-l1-sparse-transposed",
+        "platoon_design/safety/_freq.py",
+        "                x = As @ x\n",
+        "                x = As.T @ x\n",
+        ("tests/safety/test_impulse_sparse.py",),
+        "sparse impulse sums of a long string propagated with Aᵀ instead of A",
+    ),
+    Mutation(
         "string-link-certificate-wrong-reference",
         "platoon_design/safety/analysis.py",
         "        F2 = np.r_[np.zeros(sub.n_states), 1.0]\n        what = (",

@@ -175,6 +175,23 @@ def impulse_l1(system: ErrorSystem, *, rtol: float = 1e-10, max_steps: int = 200
     nx = A.shape[0]
     total = np.zeros(N)
     x = B[:, 0].copy()
+    if nx > 64 and np.count_nonzero(A) < 0.1 * A.size:
+        # a long string's A and C are sparse (each vehicle hears a few others): one sparse
+        # step h[k] = C A^k B costs O(nnz) instead of the dense block's O(N·nx) per step
+        from scipy import sparse
+
+        As, Cs = sparse.csr_matrix(A), sparse.csr_matrix(C)
+        k = 0
+        while k < max_steps:
+            part = np.zeros(N)
+            for _ in range(64):  # the same stopping rule as the dense blocks of 64 steps
+                part += np.abs(Cs @ x)
+                x = As @ x
+            total += part
+            k += 64
+            if part.max() <= rtol * max(total.max(), 1e-300) and k >= 256:
+                break
+        return total, k
     block = int(max(1, min(64, 4_000_000 // max(1, N * nx))))
     Apow = [np.eye(nx)]
     for _ in range(block - 1):
