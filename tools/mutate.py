@@ -829,6 +829,31 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/tolerance/test_directed_tolerance.py",),
         "a directed H analysed in the modal form (float eigenvalues of a non-normal H)",
     ),
+    # issue 20.2 (D4): the N-independent chain certificate of a predecessor string
+    Mutation(
+        "chain-string-previous-vehicle-dropped",
+        "platoon_design/triggering/chain.py",
+        "diagb[:-1] += aa[1:]",
+        "diagb[:-1] += 0.0 * aa[1:]",
+        ("tests/triggering/test_chain_certificate.py",),
+        "the banded string matrix forgets that x_i is also the predecessor of follower i + 1",
+    ),
+    Mutation(
+        "chain-string-coupling-transposed",
+        "platoon_design/triggering/chain.py",
+        "band[(Ro - Co).ravel(), Co.ravel()] = ba[1:].ravel()",
+        "band[(Ro - Co).ravel(), Co.ravel()] = np.swapaxes(ba[1:], 1, 2).ravel()",
+        ("tests/triggering/test_chain_certificate.py",),
+        "the coupling block (i, i-1) of the banded string matrix stored transposed",
+    ),
+    Mutation(
+        "chain-recheck-growth-lenient",
+        "platoon_design/triggering/chain.py",
+        "c.multipliers_growth, c.sigma, 1.0 + c.gamma, gains=gains",
+        "c.multipliers_growth, c.sigma, 2.0 + c.gamma, gains=gains",
+        ("tests/triggering/test_chain_certificate.py",),
+        "the banded re-check of a stored growth rate checks a larger rate than the claimed one",
+    ),
     # 9. issue 22.2-22.3: the vectorised frequency limits, the nested gain search, the hold
     Mutation(
         "freq-decay-infeasible-grid-point",

@@ -209,3 +209,28 @@ def test_other_directed_graphs_keep_the_limit():
     assert _chain.string_rows(gd) is None
     with pytest.raises(ResourceLimitError, match=r"topology:.*n\*N <= 96"):
         design_triggering(gd, sigma=0.0)
+
+
+def test_chain_lmi_telescopes_for_every_length():
+    """The argument itself: the solver's point (P̃, τ, R) satisfies the chain and head LMIs
+    with a storage R ⪰ 0, and then the whole string's matrix is negative definite at every N
+    (dense, N = 1, 2, 5, 40) with the same P, κ — no re-solve per N."""
+    from platoon_design.triggering.sprocedure import _T_FEAS
+
+    gd = _gd(Topology.predecessor_leader_following(40), PlatoonModel(0.2))
+    fam = _chain._ChainFamily(gd, None, "per_vehicle", "static", None, None, None, "CLARABEL")
+    spar = fam.sigma_params(1e-4)
+    stats = {"num_solves": 0, "failures": 0, "inaccurate": 0, "solve_time": 0.0}
+    sol = fam.solve(False, spar, 0.05, None, stats)
+    assert sol["t"] > _T_FEAS
+    R = sol["R"]["nom"]
+    assert np.linalg.eigvalsh(R)[0] >= -1e-9 * np.abs(R).max()
+    alpha, _, _ = fam.certified_rates(sol, spar)
+    assert alpha >= 0.05 * (1 - 1e-6)
+    P = fam.L.T @ sol["P"] @ fam.L
+    kap = sol["tau"]["nom"][0] / 1e-4
+    for N in (1, 2, 5, 40):
+        gN = _gd(Topology.predecessor_leader_following(N), PlatoonModel(0.2))
+        gN = dataclasses.replace(gN, K=gd.K, P=gd.P, weighting=gd.weighting)
+        M = _string_matrix(gN, P, kap, 1e-4, 1 - 0.05, attacked=False, e_free=False)
+        assert np.linalg.eigvalsh(M.toarray())[-1] < 0

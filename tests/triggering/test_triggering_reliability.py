@@ -206,9 +206,13 @@ def _certificate_of(d):
 
 def test_undecided_margin_is_not_infeasibility():
     """BD, N = 100, Riccati gain (cond P ≈ 1e7): at σ = 1e-15 the best margin is ≈ −1e-13,
-    numerical noise next to the solver's accuracy; the answer is "undecided", a SolverError."""
+    numerical noise next to the solver's accuracy; the answer is "undecided", a SolverError.
+
+    Since the warm Riccati route takes the MARE's closed-form P (not the SDP's), Clarabel fails
+    outright on this LMI instead of returning the −1e-13 margin: either way a SolverError that
+    says the LMI could not be decided, never an InfeasibleDesignError."""
     gd100 = design_gains(Topology.bidirectional(100))
-    with pytest.raises(SolverError, match="numerically undecided"):
+    with pytest.raises(SolverError, match="numerically undecided|could not be solved"):
         design_triggering(gd100, sigma=1e-15, attack=None, multipliers="aggregated")
 
 
