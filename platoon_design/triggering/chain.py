@@ -63,7 +63,17 @@ __all__: list[str] = []
 # ---------------------------------------------------------------------------- structure
 def string_rows(gd: GainDesign):
     """``(order, diag, sub)`` of the scaled ``H̃`` in topological order when the topology is
-    a string (lower bidiagonal there), else ``None``. ``sub[0] = 0`` (the leader)."""
+    a string (lower bidiagonal there), else ``None``. ``sub[0] = 0`` (the leader).
+
+    Examples
+    --------
+    >>> from platoon_design import Topology, design_gains
+    >>> order, diag, sub = string_rows(design_gains(Topology.predecessor_leader_following(3)))
+    >>> order.tolist(), diag.tolist(), bool(sub[0] == 0 and (sub[1:] < 0).all())
+    ([0, 1, 2], [1.0, 2.0, 2.0], True)
+    >>> string_rows(design_gains(Topology.two_predecessor_following(4))) is None
+    True
+    """
     top = gd.topology
     if not top.directed or top.topological_order is None:
         return None
