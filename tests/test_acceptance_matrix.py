@@ -84,6 +84,13 @@ def test_a_doctored_P_is_a_false_certificate(am):
     object.__setattr__(forged, "P", P)
     bad = am.verdict(am.triggering_check(forged, atk, "static", **kw), None)
     assert bad and any(k.startswith(("decay", "growth", "P_")) for k in bad), bad
+    # a graph weight that underflowed to 0 (V singular as stored) is refused as well
+    flat = copy.copy(td)
+    Pi = np.array(td.graph_weights, dtype=float)
+    Pi[-1, -1] = 0.0
+    object.__setattr__(flat, "graph_weights", Pi)
+    chk0 = am.triggering_check(flat, atk, "static", **kw)
+    assert chk0["graph_weights_positive"] > 0 and am.verdict(chk0, None)
     fast = copy.copy(td)
     object.__setattr__(fast, "alpha", min(0.99, 3 * td.alpha))
     chk3 = am.triggering_check(fast, atk, "static", **kw)

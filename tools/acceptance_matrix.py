@@ -128,7 +128,10 @@ def _block_gain(K_rows):
 
 def _gen_eig_max(M, W):
     """``λ_max(M, W)`` for symmetric ``M`` and positive definite ``W`` (scaled first)."""
-    d = 1.0 / np.sqrt(np.abs(np.diag(W)))
+    dw = np.diag(W)
+    if not np.all(dw > 0) or not np.all(np.isfinite(M)):  # no Lyapunov function as stored
+        return float("inf")
+    d = 1.0 / np.sqrt(dw)
     Ws = d[:, None] * W * d[None, :]
     Ms = d[:, None] * M * d[None, :]
     try:
@@ -150,6 +153,9 @@ def triggering_check(td, attack, scheme, *, H, A, B, K):
     else:
         W = np.kron(Pi, P)
     out = {"P_posdef": -float(np.linalg.eigvalsh(0.5 * (W + W.T))[0])}
+    # the stored graph weights themselves: a weight that underflowed to 0 leaves V singular
+    pd = np.diag(Pi)
+    out["graph_weights_positive"] = 1.0 if not np.all(pd > 0) else -float(pd.min() / pd.max())
     w = td.multiplier_weights
     w = np.ones(n) if w is None else np.asarray(w, float).reshape(-1)
     HI = np.kron(H, np.eye(nx))
@@ -204,7 +210,7 @@ def triggering_trajectory(td, attack, scheme, *, H, A, B, K, rng, steps=120):
     w = td.multiplier_weights
     w = np.ones(n) if w is None else np.asarray(w, float).reshape(-1)
     s = (
-        1.0 / np.sqrt(np.diag(Pi))
+        1.0 / np.sqrt(np.maximum(np.diag(Pi), 1e-300))
         if np.count_nonzero(Pi - np.diag(np.diag(Pi))) == 0
         else np.ones(n)
     )
@@ -399,8 +405,14 @@ def _gain_design(top, model, key=None):
     return gd
 
 
+#: which part of a cell runs: ``"call"`` (the package) or ``"check"`` (the checker here), so
+#: that an exception of the checker is never reported as the package's crash
+_STAGE = ["call"]
+
+
 def run_function(fn, gd, seed=0):
     """Call ``fn`` on the gain design; return ``(result, margins, trajectory ratio)``."""
+    _STAGE[0] = "call"
     from platoon_design import GainAttack
     from platoon_design.codesign import co_design
     from platoon_design.tolerance import attack_tolerance
@@ -417,6 +429,7 @@ def run_function(fn, gd, seed=0):
             scheme = fn[3:]
             kw = {k: DYN[k] for k in ("rho", "vartheta", "theta")} if scheme == "dynamic" else {}
             td = design_triggering(gd, scheme=scheme, sigma=1e-4, attack=full, tol=1e-2, **kw)
+            _STAGE[0] = "check"
             chk = triggering_check(td, full, scheme, H=H, A=A, B=B, K=K)
             traj = triggering_trajectory(td, full, scheme, H=H, A=A, B=B, K=K, rng=rng)
             return td, chk, traj
@@ -428,9 +441,11 @@ def run_function(fn, gd, seed=0):
             td = getattr(d, "design", None)
             if td is not None:  # the graph-weighted route: a TriggeringDesign inside
                 Kd = np.asarray(d.K, float)
+                _STAGE[0] = "check"
                 chk = triggering_check(td, d.attack, "static", H=H, A=A, B=B, K=Kd)
                 traj = triggering_trajectory(td, d.attack, "static", H=H, A=A, B=B, K=Kd, rng=rng)
             else:
+                _STAGE[0] = "check"
                 chk = modal_codesign_check(d, H=H, A=A, B=B)
                 traj = modal_codesign_trajectory(d, gd, rng)
             chk["gain_is_the_given_gain"] = float(np.abs(np.asarray(d.K) - K).max() > 1e-12)
@@ -443,6 +458,7 @@ def run_function(fn, gd, seed=0):
             res = attack_tolerance(gd, attack=(seq, full), one_step=False)
             if res.status != "certified":
                 return res, None, None
+            _STAGE[0] = "check"
             chk = tolerance_check(res, H=H, A=A, B=B, K=K, atk=full, rng=rng)
             return res, chk, 0.0
     raise ValueError(f"fn: unknown function {fn!r}")
@@ -497,6 +513,7 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
     def _alarm(*_):
         raise CellTimeout
 
+    _STAGE[0] = "call"
     old = signal.signal(signal.SIGALRM, _alarm)
     # design_gains has its own limit (4x, spent once: the cell's functions share it)
     signal.alarm(max(1, int(4 * time_limit)))
@@ -523,6 +540,7 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
                 rec["detail"] = json.dumps({k: float(v) for k, v in bad.items()})
     except CellTimeout:
         rec["outcome"] = "timeout"
+        rec["stage"] = _STAGE[0]
     except NotSupportedError as exc:
         rec["outcome"] = "refused"
         rec["detail"] = str(exc)[:400]
@@ -542,7 +560,9 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
         rec["outcome"] = "resource limit"
         rec["detail"] = str(exc)[:300]
     except Exception as exc:
-        rec["outcome"] = classify_error(type(exc).__name__)
+        rec["outcome"] = (
+            "checker error" if _STAGE[0] == "check" else classify_error(type(exc).__name__)
+        )
         rec["detail"] = f"{type(exc).__name__}: {exc}"[:400]
         rec["traceback"] = traceback.format_exc()[-1500:]
     finally:
@@ -591,6 +611,7 @@ def table(records):
         "infeasible",
         "typed error",
         "timeout",
+        "checker error",
         "FALSE CERTIFICATE",
         "crash",
     ]
