@@ -51,6 +51,7 @@ acyclic digraph); a failure raises :class:`~platoon_design.errors.InfeasibleDesi
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -373,13 +374,13 @@ class DirectedCoDesign:
         """
         from ..triggering import TriggeringDesign
 
-        if not isinstance(data, dict):
+        if not isinstance(data, Mapping):
             raise SerializationError(
                 f"DirectedCoDesign.from_dict expects a mapping, got {type(data).__name__}"
             )
         d = {k: v for k, v in data.items() if k not in ("kind", "recheck")}
         ct = d.get("consensus_time")
-        if isinstance(ct, dict):
+        if isinstance(ct, Mapping):
             d["consensus_time"] = {k: (math.nan if v is None else v) for k, v in ct.items()}
         try:
             design = TriggeringDesign.from_dict(d.pop("design"))
@@ -394,7 +395,9 @@ class DirectedCoDesign:
             )  # fmt: skip
         except SerializationError:
             raise
-        except (PlatoonDesignError, KeyError, TypeError, ValueError) as exc:
+        except KeyError as exc:
+            raise SerializationError(f"DirectedCoDesign.from_dict: missing key {exc}") from None
+        except (PlatoonDesignError, TypeError, ValueError) as exc:
             raise SerializationError(
                 f"DirectedCoDesign.from_dict: the stored design is refused: {exc}"
             ) from exc
