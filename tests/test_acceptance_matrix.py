@@ -85,10 +85,16 @@ def test_a_doctored_P_is_a_false_certificate(am):
     bad = am.verdict(am.triggering_check(forged, atk, "static", **kw), None)
     assert bad and any(k.startswith(("decay", "growth", "P_")) for k in bad), bad
     # a graph weight that underflowed to 0 (V singular as stored) is refused as well
-    flat = copy.copy(td)
     Pi = np.array(td.graph_weights, dtype=float)
     Pi[-1, -1] = 0.0
-    object.__setattr__(flat, "graph_weights", Pi)
+
+    class _Flat:  # graph_weights is a property of the design: a stand-in with a zero weight
+        graph_weights = Pi
+
+        def __getattr__(self, name):
+            return getattr(td, name)
+
+    flat = _Flat()
     chk0 = am.triggering_check(flat, atk, "static", **kw)
     assert chk0["graph_weights_positive"] > 0 and am.verdict(chk0, None)
     fast = copy.copy(td)
