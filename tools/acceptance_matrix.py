@@ -415,6 +415,7 @@ def run_function(fn, gd, seed=0):
     _STAGE[0] = "call"
     from platoon_design import GainAttack
     from platoon_design.codesign import co_design
+    from platoon_design.errors import InfeasibleDesignError
     from platoon_design.tolerance import attack_tolerance
     from platoon_design.triggering import design_triggering
 
@@ -428,7 +429,10 @@ def run_function(fn, gd, seed=0):
         if fn in ("dt_static", "dt_dynamic"):
             scheme = fn[3:]
             kw = {k: DYN[k] for k in ("rho", "vartheta", "theta")} if scheme == "dynamic" else {}
-            td = design_triggering(gd, scheme=scheme, sigma=1e-4, attack=full, tol=1e-2, **kw)
+            try:
+                td = design_triggering(gd, scheme=scheme, sigma=1e-4, attack=full, tol=1e-2, **kw)
+            except InfeasibleDesignError:  # σ = 1e-4 beyond this graph's limit: the largest σ
+                td = design_triggering(gd, scheme=scheme, attack=full, tol=1e-2, **kw)
             _STAGE[0] = "check"
             chk = triggering_check(td, full, scheme, H=H, A=A, B=B, K=K)
             traj = triggering_trajectory(td, full, scheme, H=H, A=A, B=B, K=K, rng=rng)
@@ -538,6 +542,9 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
             rec["outcome"] = "FALSE CERTIFICATE" if bad else "confirmed"
             if bad:
                 rec["detail"] = json.dumps({k: float(v) for k, v in bad.items()})
+        for key in ("sigma", "alpha", "gamma"):
+            v = getattr(res, key, None)
+            rec[key] = v if v is None or isinstance(v, str) else float(v)
     except CellTimeout:
         rec["outcome"] = "timeout"
         rec["stage"] = _STAGE[0]
