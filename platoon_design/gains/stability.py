@@ -50,6 +50,7 @@ from ._closed_loop import (
     _rho_blocks,
     distinct_eigenvalues,
 )
+from ._exact import RATIONAL_BELOW, rational_decay
 from .graph_certificates import closed_loop_certificate
 
 __all__ = [
@@ -289,10 +290,19 @@ def verify_certificate(topology, model, K, P, decay_rate, *, gain_offsets=(0.0,)
     Returns the smallest eigenvalue of ``(1 − α)P̃ − M̃ᵀP̃M̃`` (balanced coordinates, relative
     to ``‖P̃‖``) for each extreme eigenvalue and each gain offset, and raises
     :class:`~platoon_design.errors.InfeasibleDesignError` if any is negative beyond rounding.
+
+    The rounding allowance is ``1e-9`` relative, shrunk in proportion to ``α`` below
+    ``α = 10⁻⁶`` (long platoons): a fixed allowance would accept a claimed rate several times
+    the true one there. For a two-state single-input model and ``α < 10⁻⁶`` the rate is checked
+    in exact rational arithmetic on the stored floats
+    (:func:`~platoon_design.gains._exact.rational_decay`), since the floating-point margin
+    keeps only ``ε/α`` relative accuracy.
     """
     A, B = model.A, model.B
     K = _as_gain(K, model)
     out = {}
+    exact = decay_rate < RATIONAL_BELOW and A.shape == (2, 2) and B.shape == (2, 1)
+    tol = 1e-9 * min(1.0, max(decay_rate, 0.0) / RATIONAL_BELOW)
     if lmi.min_eig(P) <= 0 or np.any(np.diag(P) <= 0):
         raise InfeasibleDesignError("certificate P is not positive definite", condition="P > 0")
     D = _balance(P)
@@ -305,7 +315,13 @@ def verify_certificate(topology, model, K, P, decay_rate, *, gain_offsets=(0.0,)
             M = Di @ (A - lam * B @ Kg) @ D
             m = lmi.min_eig((1 - decay_rate) * Pt - M.T @ Pt @ M) / nP
             out[f"decay_lmi_{name}" + (f"_g{g:g}" if g else "")] = m
-            if m < -1e-9:
+            if exact:
+                true = rational_decay(model, Kg, P, (lam,))
+                out[f"exact_decay_{name}" + (f"_g{g:g}" if g else "")] = true
+                failed = decay_rate > true * (1 + 1e-9)
+            else:
+                failed = m < -tol
+            if failed:
                 raise InfeasibleDesignError(
                     f"certificate check failed at {name}={lam:.6g} (gain offset {g}): "
                     f"min eig {m:.3e} < 0",

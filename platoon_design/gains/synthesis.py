@@ -58,6 +58,8 @@ from ..errors import InfeasibleDesignError, SolverError
 from ..model import PlatoonModel
 from ..topology import Topology
 from . import _paper_lmi
+from ._exact import RATIONAL_BELOW as _RATIONAL_BELOW
+from ._exact import rational_decay
 from ._xi import SPECTRA, require_window, search_xi, xi_window
 from .graph_certificates import GraphWeighting
 from .mare import (
@@ -482,10 +484,9 @@ def _design_riccati(topology, model, xi, W, spectrum, solver, verify) -> GainDes
             )
     K = _riccati_K(model, P, center)
     decay = _paper_decay(model, K, P, ends)  # certified_decay's numbers, checks skipped
-    if (
-        decay < _paper_lmi.RATIONAL_BELOW
-    ):  # 1 − μ keeps ε/α relative accuracy: the exact decay instead
-        decay = min(decay, _paper_lmi.rational_decay(model, K, P, ends))
+    # 1 − μ keeps ε/α relative accuracy: the exact decay instead
+    if decay < _RATIONAL_BELOW:
+        decay = min(decay, rational_decay(model, K, P, ends))
     if not decay > 0:
         raise InfeasibleDesignError(
             f"the Riccati gain is not certified: decay rate {decay:.3e} <= 0",
