@@ -135,6 +135,8 @@ def design_riccati(topology, model, xi, W, win, solver):
     )
     try:
         return _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0)
+    except CertificateSearchError:
+        raise  # the graph weighting gave up (the MARE was solved): its own message and type
     except SolverError as exc:
         raise SolverError(f"{exc}; {_mare_limit_hint(win)}") from exc
     except InfeasibleDesignError as exc:
