@@ -250,7 +250,7 @@ def triggering_trajectory(td, attack, scheme, *, H, A, B, K, rng, steps=120):
     return worst
 
 
-def modal_codesign_check(d, *, H, A, B):
+def modal_codesign_check(d, *, H, A, B, attack=None):
     """Dense check of a modal co-design: the aggregated S-procedure on the full closed loop
     with the returned ``P`` (``e = √σ ẽ``), decay and (attacked) growth."""
     n, k = H.shape[0], A.shape[0]
@@ -261,9 +261,9 @@ def modal_codesign_check(d, *, H, A, B):
     phases = [("decay", np.asarray(d.K, float), 1.0 - d.alpha, c.tau_decay)]
     if d.gamma is not None:
         phases.append(("growth", np.asarray(c.Kg, float), 1.0 + d.gamma, c.tau_growth))
-        if d.attack is not None:
+        if attack is not None:  # the attack asked for (a CoDesign stores its attacked k_v)
             out["attacked_gain_is_the_attack"] = float(
-                np.abs(np.asarray(c.Kg) - attacked_gain(d.K, d.attack)).max() > 1e-12
+                np.abs(np.asarray(c.Kg) - attacked_gain(d.K, attack)).max() > 1e-12
             )
     for name, Kx, rate, kap in phases:
         BK = np.kron(H, B @ Kx)
@@ -283,7 +283,7 @@ def modal_codesign_check(d, *, H, A, B):
     return out
 
 
-def modal_codesign_trajectory(d, gd, rng, steps=60):
+def modal_codesign_trajectory(d, gd, rng, steps=60, *, attack=None):
     """``simulate_general`` under the certified static rule (attacked every 5th step when the
     design has an attack); worst ``V(t+1)/(rate·V(t))`` with ``V = δᵀPδ`` computed here."""
     from platoon_design.attacks import AttackSequence
@@ -296,10 +296,10 @@ def modal_codesign_trajectory(d, gd, rng, steps=60):
     x0[1:, 0] = -20.0 * np.arange(1, n + 1)
     x0[1:, 1] = 12.0
     x0[1:] += rng.normal(0.0, 2.0, (n, k))
-    attack = None
+    atk, attack = attack, None
     if d.gamma is not None:
         seq = AttackSequence.from_mask(np.arange(steps) % 5 == 2, sampling_time=0.2)
-        attack = (seq, d.attack)
+        attack = (seq, atk)
     r = simulate_general(
         d.topology, gd, trigger=StaticTrigger(d.sigma), attack=attack, steps=steps, initial_state=x0
     )
@@ -450,8 +450,8 @@ def run_function(fn, gd, seed=0):
                 traj = triggering_trajectory(td, d.attack, "static", H=H, A=A, B=B, K=Kd, rng=rng)
             else:
                 _STAGE[0] = "check"
-                chk = modal_codesign_check(d, H=H, A=A, B=B)
-                traj = modal_codesign_trajectory(d, gd, rng)
+                chk = modal_codesign_check(d, H=H, A=A, B=B, attack=atk)
+                traj = modal_codesign_trajectory(d, gd, rng, attack=atk)
             chk["gain_is_the_given_gain"] = float(np.abs(np.asarray(d.K) - K).max() > 1e-12)
             chk["attack_shape"] = float((d.gamma is None) != (atk is None))
             return d, chk, traj
