@@ -229,6 +229,8 @@ def co_design(
         topologies; give a Topology), or a ``gain`` that is none of its ``design_gains``
         candidates. Other combinations: the cells of the support matrix
         (:mod:`platoon_design._support`).
+    ValueError, TypeError
+        Bad input (``σ < 0``, ...).
 
     Notes
     -----
@@ -245,8 +247,6 @@ def co_design(
     ``"min_broadcasts"``), re-checked by a dense numpy rebuild of the closed loop on
     construction and in ``from_dict``. ``grid``, ``kp_range``, ``topologies``,
     ``provisional``, ``time_limit`` and ``progress`` do not apply there.
-    ValueError, TypeError
-        Bad input (``σ < 0``, a partial attack, ...).
 
     Examples
     --------
