@@ -141,6 +141,32 @@ class TriggeringDesign:
         return graph_weights(self.gain_design)
 
     @property
+    def log_graph_weights(self) -> np.ndarray | None:
+        """``log Π_ii = 2·pos_i·log ε`` (length ``N``) of a diagonal graph weighting, ``None``
+        for a dense one; ``0`` for an undirected topology. The stored certificate in a form
+        that never underflows: at PF(1000) with ``ε² = 0.17`` most ``Π_ii`` of
+        :attr:`graph_weights` are ``0.0`` in floating point, while ``V = Σ_i Π_ii δ_iᵀPδ_i``
+        is positive definite; check it in the scaled state ``y_i = ε^{pos_i}δ_i`` (the
+        package's re-check) or with these logarithms.
+
+        Examples
+        --------
+        >>> from platoon_design import Topology, design_gains
+        >>> from platoon_design.triggering import design_triggering
+        >>> td = design_triggering(design_gains(Topology.predecessor_following(3)), sigma=0.0)
+        >>> bool(np.allclose(np.exp(td.log_graph_weights), np.diag(td.graph_weights)))
+        True
+        """
+        from .sprocedure import _graph_part
+
+        g = _graph_part(self.gain_design)
+        if g["kind"] == "identity":
+            return np.zeros(self.gain_design.topology.n)
+        if g["kind"] == "dense":
+            return None
+        return 2.0 * np.asarray(g["pos"], dtype=float) * np.log(g["epsilon"])
+
+    @property
     def multiplier_weights(self) -> np.ndarray:
         """``w`` (length ``N``): the S-procedure multiplier of follower ``i`` is
         ``w_i·multipliers_decay[i]`` (growth likewise) and the dynamic rule's
