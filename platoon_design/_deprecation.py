@@ -127,6 +127,23 @@ def mitigate_rewrite(args: tuple, kwargs: dict):
     → ``mitigate(gain_design, limits, attack=GainAttack(attacked_kv=attacked_kv), ...)``."""
     import numbers
 
+    if "attacked_kv" in kwargs:  # former mitigate(gain_design, attacked_kv=..., limits=...)
+        if "attack" in kwargs:
+            raise TypeError("mitigate() got the attack twice (attacked_kv= and attack=)")
+        kwargs = dict(kwargs)
+        kv = kwargs.pop("attacked_kv")
+        from .attacks import GainAttack
+
+        try:
+            attack = GainAttack(attacked_kv=kv)
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(f"attacked_kv (mitigate's former keyword): {exc}") from None
+        return (
+            args,
+            {**kwargs, "attack": attack},
+            "mitigate(gain_design, attacked_kv=..., ...)",
+            "mitigate(gain_design, limits, attack=GainAttack(attacked_kv=attacked_kv), ...)",
+        )
     if len(args) >= 2 and isinstance(args[1], numbers.Real) and not isinstance(args[1], bool):
         if "attack" in kwargs:
             raise TypeError("mitigate() got the attack twice (a positional k_v and attack=)")
@@ -144,3 +161,22 @@ def mitigate_rewrite(args: tuple, kwargs: dict):
             "mitigate(gain_design, limits, attack=GainAttack(attacked_kv=attacked_kv), ...)",
         )
     return args, kwargs, None, None
+
+
+def topology_keyword_rewrite(name: str) -> Rewrite:
+    """Former ``name(topology=..., gains=...)`` (the first argument by its former keyword)
+    → ``name(design, gains, ...)``: ``simulate``/``simulate_batch`` call their first
+    argument ``design`` (a design, or a topology with ``gains``)."""
+
+    def rewrite(args: tuple, kwargs: dict):
+        if "topology" in kwargs and not args and "design" not in kwargs:
+            kwargs = dict(kwargs)
+            return (
+                (kwargs.pop("topology"),),
+                kwargs,
+                f"{name}(topology=..., gains=...)",
+                f"{name}(topology, gains, ...) or {name}(design, ...)",
+            )
+        return args, kwargs, None, None
+
+    return rewrite

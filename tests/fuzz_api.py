@@ -198,7 +198,7 @@ def cases(f: dict) -> list[tuple[str, object, dict]]:
             "simulate",
             pd.simulate,
             {
-                "topology": f["topo"],
+                "design": f["topo"],
                 "gains": f["gd"],
                 "trigger": f["trigger"],
                 "attack": (f["seq"], f["attack"]),
@@ -215,7 +215,7 @@ def cases(f: dict) -> list[tuple[str, object, dict]]:
             "simulate_batch",
             pd.simulate_batch,
             {
-                "topology": f["topo"],
+                "design": f["topo"],
                 "gains": f["gd"],
                 "trigger": f["trigger"],
                 "attack": (f["budget"], f["attack"]),

@@ -199,6 +199,27 @@ def test_simulate_takes_the_design_first():
         simulate("BD", gd, trigger=trig, steps=5)
 
 
+def test_simulate_former_topology_keyword_warns_once_and_agrees():
+    """``simulate(topology=..., gains=...)`` (the first argument's former keyword) still
+    works, with one FutureWarning, and runs the same platoon; ``design=`` gives none."""
+    from platoon_design import simulate, simulate_batch
+    from platoon_design.simulation import StaticTrigger
+
+    top = Topology.bidirectional(4)
+    gd = design_gains(top, xi=XI)
+    trig = StaticTrigger(1e-3)
+    a, w_a = _call(simulate, topology=top, gains=gd, trigger=trig, steps=30)
+    _one_future_warning(w_a, "simulate(topology, gains, ...)")
+    b, w_b = _call(simulate, design=top, gains=gd, trigger=trig, steps=30)
+    assert w_b == [] and np.array_equal(a.states, b.states)
+    c, w_c = _call(
+        simulate_batch, topology=top, gains=gd, trigger=trig, scenarios=2, steps=20, rng=1
+    )
+    _one_future_warning(w_c, "simulate_batch(topology, gains, ...)")
+    d = simulate_batch(top, gd, trigger=trig, scenarios=2, steps=20, rng=1)
+    assert np.array_equal(c.final_error, d.final_error)
+
+
 def test_simulate_takes_a_co_design(co3):
     from platoon_design import PlatoonModel, simulate
 

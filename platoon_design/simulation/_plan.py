@@ -182,7 +182,10 @@ def split_design(design, gains, model, trigger, where: str = "simulate"):
     else:
         is_design = hasattr(design, "gain_design") or hasattr(design, "K")
         if gains is not None and not is_design:  # simulate(topology, gains): a bad topology
-            check_type("topology", design, Topology)
+            raise TypeError(
+                f"design: with gains, {where}'s first argument is the topology; topology must "
+                f"be Topology, got {type(design).__name__}"
+            )
         if gains is not None:
             raise TypeError(
                 f"gains: {where}(design, ...) takes the gain from the design; give either "

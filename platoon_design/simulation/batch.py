@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _frames, _serial
+from .. import _deprecation, _frames, _serial
 from .._checks import check_int, check_real
 from ..attacks import AttackBudget, AttackSequence, GainAttack
 from ..errors import NotSupportedError
@@ -337,6 +337,7 @@ def _batch_attack(attack, steps, T, scenarios, rng):
     return np.ascontiguousarray(masks), gain, masks.shape[0]
 
 
+@_deprecation.accepts_legacy(_deprecation.topology_keyword_rewrite("simulate_batch"))
 def simulate_batch(
     design,
     gains=None,

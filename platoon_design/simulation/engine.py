@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _deprecation
 from .._checks import check_int
 from ..model import PlatoonModel
 from ._drive import StepRun
@@ -82,6 +83,7 @@ def _run_single(plan: _Plan, delta0, v0: float, att_mask):
 
 
 # ---------------------------------------------------------------------------- simulate
+@_deprecation.accepts_legacy(_deprecation.topology_keyword_rewrite("simulate"))
 def simulate(
     design,
     gains=None,
