@@ -31,8 +31,9 @@ notebooks: $(DOCS_STAMP)
 demo: $(STAMP)
 	MPLBACKEND=Agg $(PY) examples/optimal_topology.py
 
+# the suite on every core (at most 4 workers: pytest-xdist); `pytest -rs` alone runs it serially
 test: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m pytest -rs
+	MPLBACKEND=Agg $(PY) -m pytest -rs -n auto --maxprocesses=4
 
 lint: $(STAMP)
 	$(PY) -m ruff check platoon_design tests examples benchmarks tools docs/_ext
