@@ -212,7 +212,7 @@ def test_undecided_margin_is_not_infeasibility():
     outright on this LMI instead of returning the −1e-13 margin: either way a SolverError that
     says the LMI could not be decided, never an InfeasibleDesignError."""
     gd100 = design_gains(Topology.bidirectional(100))
-    with pytest.raises(SolverError, match="numerically undecided|could not be solved"):
+    with pytest.raises(SolverError, match=r"numerically undecided|could not be solved"):
         design_triggering(gd100, sigma=1e-15, attack=None, multipliers="aggregated")
 
 
