@@ -115,3 +115,27 @@ def unblocker(fifo: pathlib.Path, after: float = 2.0):
     finally:
         stop.set()
         thread.join()
+
+
+def brute_r_robustness(m: int, links, directed: bool = False) -> int:
+    """r-robustness by its definition, literally: every pair of nonempty disjoint sets of the
+    ``m`` nodes (``links``: ``(i, j)`` arcs, ``j`` hears ``i``; both ways when undirected)."""
+    import itertools
+    import math
+
+    hears = [set() for _ in range(m)]
+    for i, j in links:
+        hears[j].add(i)
+        if not directed:
+            hears[i].add(j)
+
+    def reach(S):
+        return max(len(hears[i] - S) for i in S)
+
+    best = math.inf
+    for labels in itertools.product((0, 1, 2), repeat=m):
+        S1 = {k for k, v in enumerate(labels) if v == 1}
+        S2 = {k for k, v in enumerate(labels) if v == 2}
+        if S1 and S2:
+            best = min(best, max(reach(S1), reach(S2)))
+    return int(best)

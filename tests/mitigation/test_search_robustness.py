@@ -4,10 +4,10 @@ minimum r as a constraint, against a brute force over every link set written her
 from __future__ import annotations
 
 import itertools
-import math
 
 import numpy as np
 import pytest
+from conftest import brute_r_robustness
 
 from platoon_design import Topology
 from platoon_design.errors import InfeasibleLimitsError, NotSupportedError, ResourceLimitError
@@ -16,22 +16,7 @@ from platoon_design.robustness import robustness, robustness_bounds
 
 
 def _brute_r(m: int, links) -> int:
-    """The definition: every pair of nonempty disjoint node sets (undirected)."""
-    hears = [set() for _ in range(m)]
-    for i, j in links:
-        hears[i].add(j)
-        hears[j].add(i)
-
-    def reach(S):
-        return max(len(hears[i] - S) for i in S)
-
-    best = math.inf
-    for labels in itertools.product((0, 1, 2), repeat=m):
-        S1 = {k for k, v in enumerate(labels) if v == 1}
-        S2 = {k for k, v in enumerate(labels) if v == 2}
-        if S1 and S2:
-            best = min(best, max(reach(S1), reach(S2)))
-    return int(best)
+    return brute_r_robustness(m, links)
 
 
 def _connected(m: int, links) -> bool:

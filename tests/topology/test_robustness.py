@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 import pytest
+from conftest import brute_r_robustness
 
 from platoon_design import Topology
 from platoon_design.errors import ResourceLimitError
@@ -15,23 +15,7 @@ from platoon_design.robustness import r_robustness
 
 def _brute(topology: Topology) -> int:
     """The definition, literally: every pair of nonempty disjoint sets of nodes."""
-    m = topology.n + 1
-    hears = [set() for _ in range(m)]
-    for i, j in topology.links:
-        hears[j].add(i)
-        if not topology.directed:
-            hears[i].add(j)
-
-    def reach(S):
-        return max(len(hears[i] - S) for i in S)
-
-    best = math.inf
-    for labels in itertools.product((0, 1, 2), repeat=m):
-        S1 = {k for k, v in enumerate(labels) if v == 1}
-        S2 = {k for k, v in enumerate(labels) if v == 2}
-        if S1 and S2:
-            best = min(best, max(reach(S1), reach(S2)))
-    return int(best)
+    return brute_r_robustness(topology.n + 1, topology.links, topology.directed)
 
 
 def _complete(n):
