@@ -131,11 +131,11 @@ def mitigate_rewrite(args: tuple, kwargs: dict):
         if "attack" in kwargs:
             raise TypeError("mitigate() got the attack twice (attacked_kv= and attack=)")
         kwargs = dict(kwargs)
-        kv = kwargs.pop("attacked_kv")
+        kv_kw = kwargs.pop("attacked_kv")
         from .attacks import GainAttack
 
         try:
-            attack = GainAttack(attacked_kv=kv)
+            attack = GainAttack(attacked_kv=kv_kw)
         except (TypeError, ValueError) as exc:
             raise type(exc)(f"attacked_kv (mitigate's former keyword): {exc}") from None
         return (

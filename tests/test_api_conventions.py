@@ -82,11 +82,14 @@ def test_mitigate_old_float_equals_new_attack(small_design):
     )
     old, w_old = _call(mitigate, small_design, 3.5, BandwidthLimits(2))
     kw, w_kw = _call(mitigate, small_design, 3.5, limits=BandwidthLimits(2))
+    by_kw, w_by_kw = _call(mitigate, small_design, attacked_kv=3.5, limits=BandwidthLimits(2))
     assert w_new == []
     _one_future_warning(w_old, "attack=GainAttack(attacked_kv=attacked_kv)")
     _one_future_warning(w_kw, "attack=GainAttack(attacked_kv=attacked_kv)")
-    strip = [{k: v for k, v in r.to_dict().items() if k != "search"} for r in (old, new, kw)]
-    assert strip[0] == strip[1] == strip[2]  # the search record also holds its timings
+    _one_future_warning(w_by_kw, "attack=GainAttack(attacked_kv=attacked_kv)")
+    runs = (old, new, kw, by_kw)
+    strip = [{k: v for k, v in r.to_dict().items() if k != "search"} for r in runs]
+    assert strip[0] == strip[1] == strip[2] == strip[3]  # the search record holds timings
     assert old.search.best.topology == new.search.best.topology == kw.search.best.topology
     assert new.kv_attacked == 3.5
 

@@ -1021,6 +1021,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "co_design(model, topology) runs the default model instead of the one given",
     ),
     Mutation(
+        "api-conventions-mitigate-kv-keyword-dropped",
+        "platoon_design/_deprecation.py",
+        "attack = GainAttack(attacked_kv=kv_kw)",
+        "attack = GainAttack()",
+        ("tests/test_api_conventions.py::test_mitigate_old_float_equals_new_attack",),
+        "mitigate(d, attacked_kv=kv, ...) mitigates the paper's k_v = 3.25 instead of the kv given",
+    ),
+    Mutation(
         "api-conventions-mitigate-legacy-kv-dropped",
         "platoon_design/_deprecation.py",
         "attack = GainAttack(attacked_kv=kv)",
