@@ -576,7 +576,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "search-robust-accept-off-by-one",
-        "platoon_design/mitigation/search.py",
+        "platoon_design/mitigation/_robust.py",
         "return r_robustness(topo) >= min_r",
         "return r_robustness(topo) >= min_r - 1",
         ("tests/mitigation/test_search_robustness.py",),

@@ -35,19 +35,16 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg.lapack import dpbtrf as _dpbtrf
 
 from .._checks import check_choice, check_int, check_real, check_type
 from .._choices import SEARCH_METHODS as METHODS
-from .._topology_parse import check_reachable
-from ..errors import InfeasibleLimitsError, NotSupportedError, ResourceLimitError
-from ..robustness import MAX_NODES as _ROBUST_MAX_NODES
-from ..robustness import r_robustness
+from ..errors import InfeasibleLimitsError
 from ..topology import Topology
 from . import bounds as _bounds
-from ._banded import _definite_edge, banded_extremes
 from ._branch_bound import _BranchAndBound
+from ._candidates import _candidate, _candidate_from_key, _is_definite, _key_of
 from ._heuristics import LinkSpace, LocalSearch, seeds
+from ._robust import _check_min_robustness, _robust_search
 from .limits import BandwidthLimits, check_search_size
 from .relaxation import sdp_relaxation
 from .results import (
@@ -157,65 +154,6 @@ def _print_progress(p: SearchProgress) -> None:
     )
 
 
-# ----------------------------------------------------------------------------- front ends
-def _candidate(space: LinkSpace, x: np.ndarray, known=None) -> TopologyCandidate:
-    """The topology of the link set ``x`` with both ends of its spectrum re-computed.
-
-    ``known``: ``(λ_min, λ_max)`` the search found (to :data:`_banded.SEARCH_ATOL`); beyond
-    ``N = 400`` the re-check then starts from a bracket ``±1e-10`` around them, which two
-    banded Cholesky factorisations prove before the bisection narrows it to a few ulps
-    (a wrong value falls back to the Gershgorin bracket), half the factorisations of a
-    bisection from scratch.
-    """
-    idx = np.flatnonzero(x)
-    links = tuple(space.links[e] for e in idx)  # candidate links are sorted (i, j)
-    if space.n <= 400:
-        topo = Topology(space.n, links, (1.0,) * len(links))
-        ev = topo.eigenvalues
-        return TopologyCandidate(topo, float(ev[0]), float(ev[-1]))
-    # links the search generated: sorted, unique, in range; reachability checked here
-    # (vectorised) rather than by the O(N) Python validation of the constructor
-    check_reachable(space.n, links, False)
-    topo = Topology._trusted(space.n, links, (1.0,) * len(links))
-    # both ends to a few ulps by bisection on banded Cholesky factorisations, O(N b²) a step
-    ab = space.band(x)
-    if known is None:
-        lmin, lmax = banded_extremes(ab, atol=0.0, rtol=4 * np.finfo(float).eps)
-    else:
-        lmin, lmax = _bracketed_extremes(ab, *known)
-    return TopologyCandidate(topo, lmin, lmax)
-
-
-def _is_definite(ab: np.ndarray, shift: float, *, upper: bool) -> bool:
-    """``σI − H ≻ 0`` (``upper``) or ``H − σI ≻ 0``: one banded Cholesky factorisation."""
-    M = -ab if upper else ab.copy()
-    M[0] += shift if upper else -shift
-    return _dpbtrf(M, lower=1)[1] == 0
-
-
-def _bracketed_extremes(ab: np.ndarray, lmin0: float, lmax0: float) -> tuple[float, float]:
-    """Both ends of the spectrum of ``H`` (band ``ab``) to a few ulps, starting from brackets
-    around the search's values that are proven by definiteness before they are used."""
-    rtol = 4 * np.finfo(float).eps
-    d = ab[0]
-    out = []
-    for val, upper, full in (
-        (lmin0, False, (0.0, float(d.min()))),
-        (lmax0, True, (float(d.max()), 2.0 * float(d.max()))),
-    ):
-        delta = 1e-10 * (1.0 + abs(val))
-        lo, hi = max(val - delta, 0.0), val + delta
-        # λ_min in (lo, hi) iff H − lo·I ≻ 0 and not H − hi·I ≻ 0 (mirror for λ_max)
-        if upper:
-            proven = _is_definite(ab, hi, upper=True) and not _is_definite(ab, lo, upper=True)
-        else:
-            proven = _is_definite(ab, lo, upper=False) and not _is_definite(ab, hi, upper=False)
-        if not proven:
-            lo, hi = full
-        out.append(_definite_edge(ab, lo, hi, upper=upper, atol=0.0, rtol=rtol))
-    return out[0], out[1]
-
-
 def _candidates(
     space: LinkSpace, pool, deadline: float, known: dict | None = None
 ) -> list[TopologyCandidate]:
@@ -252,16 +190,6 @@ def _heuristic_budget(n: int) -> float:
     """Seconds the local search may use when no ``time_limit`` is given: ``2 + n/100``, at
     most 15."""
     return min(15.0, 2.0 + n / 100.0)
-
-
-def _key_of(space: LinkSpace, c: TopologyCandidate) -> tuple:
-    return tuple(sorted(int(e) for e in space.lookup(c.links)))
-
-
-def _candidate_from_key(space: LinkSpace, key) -> TopologyCandidate:
-    x = np.zeros(space.E, dtype=bool)
-    x[list(key)] = True
-    return _candidate(space, x)
 
 
 def _setup(n, limits, lambda_min_floor, method, time_limit):
@@ -544,112 +472,6 @@ def search_topologies(
         min_robustness=min_robustness if min_robustness is None else min_r,
         robustness_cost=robust_cost,
     )
-
-
-def _check_min_robustness(min_robustness, n: int, method: str) -> int:
-    """``min_robustness`` checked: 1 when ``None``; above 1 only where it can be certified."""
-    if min_robustness is None:
-        return 1
-    r = check_int("min_robustness", min_robustness, low=1)
-    if r <= 1:
-        return r  # every topology is 1-robust (the leader reaches every follower)
-    if n + 1 > _ROBUST_MAX_NODES:
-        raise ResourceLimitError(
-            f"min_robustness={r}: r-robustness is computed exactly only for N + 1 <= "
-            f"{_ROBUST_MAX_NODES} nodes (2^(N+1) node sets); N + 1 = {n + 1}"
-        )
-    if method != "exact":
-        raise NotSupportedError(
-            f"min_robustness={r} needs method='exact' (the heuristic search does not aim at "
-            "robustness; method='auto' is exact for n <= 14 with at most 44 candidate links)"
-        )
-    return r
-
-
-def _robust_search(
-    space: LinkSpace, cands, min_r: int, *, top, deadline, list_time_limit, prog, lb
-):
-    """The exact search restricted to ``min_r``-robust topologies (the branch and bound records
-    only link sets whose exact r-robustness is at least ``min_r``; a minimum degree below
-    ``min_r`` rejects a set at once), after the unconstrained optimum (phase 1 alone).
-
-    Returns ``(candidates, nodes, complete, timed_out, unconstrained optimum λ_max)``.
-    """
-    bb = _BranchAndBound(space, mode="top", top=1, deadline=deadline, progress=prog, lb=lb)
-    for c in cands:
-        bb.record(_key_of(space, c), c.lambda_min, c.lambda_max)
-    bb.run()
-    nodes = bb.nodes
-    if bb.timed_out or not bb.best:
-        return [], nodes, False, True, math.nan
-    unconstrained = bb.best[0][0]
-    links = space.links
-    n = space.n
-
-    def robust(key) -> bool:
-        sel = [links[e] for e in key]
-        deg = np.bincount(np.asarray(sel, dtype=np.int64).ravel(), minlength=n + 1)
-        if deg.min() < min_r:  # the pair ({i}, rest): r ≤ the degree of i
-            return False
-        topo = Topology._trusted(n, tuple(sel), (1.0,) * len(sel))
-        return r_robustness(topo) >= min_r
-
-    found = _robust_incumbents(space, cands, robust)
-    out = {}
-    for phase_top, budget in ((1, None), (top, list_time_limit)):
-        now = time.perf_counter()
-        d = deadline if budget is None else min(deadline, now + budget)
-        bb = _BranchAndBound(
-            space,
-            mode="top",
-            top=phase_top,
-            deadline=d,
-            progress=prog,
-            lb=-math.inf,
-            accept=robust,
-            min_degree=min_r,
-        )
-        for c in cands + found:
-            bb.record(_key_of(space, c), c.lambda_min, c.lambda_max)
-        bb.run()
-        nodes += bb.nodes
-        found = [_candidate_from_key(space, k[3]) for k in bb.best]
-        out[phase_top] = (found, not bb.timed_out)
-        if bb.timed_out or top == 1:
-            break
-    found, complete = out[max(out)]
-    proven = out[1][1]
-    timed_out = not complete
-    return found, nodes, proven and complete, timed_out, unconstrained
-
-
-def _robust_incumbents(space: LinkSpace, cands, robust) -> list[TopologyCandidate]:
-    """Robust incumbents for the constrained branch and bound: each seed (the heuristic's
-    candidates) with links added greedily (the admissible link of least ``λ_max``, low-degree
-    ends first) until it is robust; the threshold they set prunes the search."""
-    out = []
-    for c in cands[:3]:
-        x = np.zeros(space.E, dtype=bool)
-        x[list(_key_of(space, c))] = True
-        while True:
-            key = tuple(np.flatnonzero(x).tolist())
-            if robust(key):
-                out.append(_candidate(space, x))
-                break
-            deg = space.degrees(x)
-            ok = np.flatnonzero(space.can_add(x, deg))
-            if ok.size == 0:
-                break
-            low = ok[np.minimum(deg[space.a[ok]], deg[space.b[ok]]) == deg.min()]
-            best, best_l = None, math.inf
-            for e in low if low.size else ok:  # one link per step: at most E evaluations
-                x[e] = True
-                lmax = space.extremes(x)[1]
-                x[e] = False
-                if lmax < best_l:
-                    best, best_l = e, lmax
-            x[best] = True
-    return out
 
 
 def _add_sdp_bound(bounds: dict, lb: float, n, limits, floor, solver) -> float:
