@@ -17,15 +17,8 @@ import numpy as np
 from .. import _serial
 from .._checks import check_int, check_type
 from ..attacks import AttackSequence, DwellTime, GainAttack
-from .gaps import (
-    GapCertificate,
-    _class_object,
-    _errors_of_states,
-    _leader_bound,
-    _Source,
-    _source,
-    spacing_rows,
-)
+from ._gap_source import _class_object, _Source, _source
+from .gaps import GapCertificate, _errors_of_states, _leader_bound, spacing_rows
 
 __all__ = ["GapSearch", "worst_case_gaps"]
 
