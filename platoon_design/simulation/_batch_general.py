@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -119,3 +120,41 @@ def _envelope_gap(env, d, mu, aff, log_safe, log_aff, rtol):
     gap = np.nan_to_num(gap, nan=-np.inf)  # V ≡ 0 when V(0) = 0
     worst = max(0.0, float(gap[1:].max())) if steps1 > 1 else 0.0
     return math.exp(worst), int(np.count_nonzero(gap[1:] > math.log1p(rtol)))
+
+
+@dataclass(frozen=True)
+class _GeneralRun:
+    """The per-scenario metrics of :func:`run_general_batch`."""
+
+    E: np.ndarray
+    aff_any: np.ndarray
+    counts: np.ndarray  # (B, N)
+    lag: np.ndarray  # Δ* in seconds
+    final: np.ndarray
+    min_gap: np.ndarray | None
+    max_ratio: np.ndarray | None
+    violations: np.ndarray | None
+
+
+def _general_gain(gains, model):
+    """``(K, model, design)`` for a model other than the Euler double integrator: a
+    :class:`GainDesign`, or a plain ``1×n`` gain with ``model`` (the general engine's input)."""
+    from ..gains.synthesis import GainDesign
+    from .general import _FixedGain
+
+    if isinstance(gains, GainDesign):
+        if model is not None and model != gains.model:
+            raise ValueError(
+                f"model {model} differs from the model the gains were designed for ({gains.model})"
+            )
+        return np.asarray(gains.K, dtype=float), gains.model, gains
+    if isinstance(gains, (str, bytes)) or gains is None:
+        raise TypeError(f"gains must be a GainDesign or a gain array, got {type(gains).__name__}")
+    K = np.asarray(gains, dtype=float)
+    nx = model.n_states
+    if K.size != nx * model.n_inputs or not np.all(np.isfinite(K)):
+        raise ValueError(
+            f"gains must be a finite {model.n_inputs}x{nx} gain for this model, got shape {K.shape}"
+        )
+    K = K.reshape(model.n_inputs, nx)
+    return K, model, _FixedGain(K, model)
