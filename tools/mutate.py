@@ -351,7 +351,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "static-rule-general",
-        "platoon_design/simulation/general.py",
+        "platoon_design/simulation/_general_step.py",
         "return ne >= tmp",
         "return ne > tmp",
         (
@@ -760,7 +760,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "fleet-drops-leader-coupling",
-        "platoon_design/simulation/general.py",
+        "platoon_design/simulation/_general_step.py",
         'self.D = np.einsum("nij,nj->ni", self.Af, self.D) + BU + lead',
         'self.D = np.einsum("nij,nj->ni", self.Af, self.D) + BU',
         ("tests/simulation/test_fleet.py",),
@@ -768,7 +768,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "fleet-estimates-with-leader-model",
-        "platoon_design/simulation/general.py",
+        "platoon_design/simulation/_general_step.py",
         'self.E = np.einsum("nij,nj->ni", self.Af, self.E) - BU',
         "self.E = self.E @ self.A.T - BU",
         ("tests/simulation/test_fleet.py",),
@@ -776,7 +776,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "acceleration-feedforward-relative",
-        "platoon_design/simulation/general.py",
+        "platoon_design/simulation/_general_step.py",
         "now = np.concatenate([[a0], self.D[:-1, 2] + a0])",
         "now = np.concatenate([[a0], self.D[:-1, 2]])",
         ("tests/simulation/test_fleet.py",),
@@ -784,7 +784,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "acceleration-feedforward-undelayed",
-        "platoon_design/simulation/general.py",
+        "platoon_design/simulation/_general_step.py",
         "out = self._a_hist[d - 1].copy()",
         "out = now.copy()",
         ("tests/simulation/test_fleet.py",),

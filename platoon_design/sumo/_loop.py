@@ -160,7 +160,8 @@ def _closed_loop(
     # a delay, Ploeg's filter or the lag model's controller: the general model's step
     general = plan.delayed_or_filtered or nx != 2
     if general:
-        from ..simulation.general import _attacked_gain, _GeneralStepper
+        from ..simulation._general_step import _GeneralStepper
+        from ..simulation.general import _attacked_gain
 
         Kg = plan.K if plan.gain_attack is None else _attacked_gain(plan.K, plan.gain_attack)
         fleet = vehicles if nx != 2 else None
