@@ -816,6 +816,17 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     # issue 20.2 (D1): triggering and attack tolerance on directed topologies
     Mutation(
+        "trigger-decrease-block-drops-trigger-set",
+        "platoon_design/triggering/sprocedure.py",
+        'a22 = c["s2"] * (Fe.T @ V @ Fe) + c["wqs2"] * GG - Ee',
+        'a22 = c["s2"] * (Fe.T @ V @ Fe) + c["wqs2"] * GG',
+        (
+            "tests/triggering/test_directed_acceptance.py",
+            "tests/triggering/test_chain_certificate.py",
+        ),
+        "the shared S-procedure block without the trigger set's multiplier term −Ee (directed and chain LMIs)",
+    ),
+    Mutation(
         "trigger-directed-unweighted",
         "platoon_design/triggering/sprocedure.py",
         'Hb = self.graph["H"][None]',

@@ -55,7 +55,7 @@ import scipy.linalg as sla
 from ..errors import InfeasibleDesignError, ResourceLimitError, SolverError
 from ..gains.synthesis import GainDesign
 from .limits import _attacked_gain
-from .sprocedure import _DIRECTED_DENSE_NX, _Family, _graph_part
+from .sprocedure import _DIRECTED_DENSE_NX, _Family, _graph_part, decrease_block
 
 __all__: list[str] = []
 
@@ -348,13 +348,7 @@ class _ChainFamily(_Family):
             for b in range(2):
                 Fd, Fe, G0 = d["Fd"][ph][b], d["Fe"][ph][b], d["G0"][b]
                 GG = G0.T @ D @ G0
-                if e_free:
-                    M = Fd.T @ W @ Fd - rate * W
-                else:
-                    a11 = Fd.T @ W @ Fd - rate * W + par["wq"] * GG
-                    a12 = par["s"] * (Fd.T @ W @ Fe) + par["wqs"] * GG
-                    a22 = par["s2"] * (Fe.T @ W @ Fe) + par["wqs2"] * GG - Ee
-                    M = cp.bmat([[a11, a12], [a12.T, a22]])
+                M = decrease_block(Fd, Fe, GG, Ee, W, rate, par, e_free=e_free, bmat=cp.bmat)
                 if b == 0:
                     M = M + Sb.T @ R @ Sb - Sa.T @ R @ Sa
                     k = M.shape[0]
@@ -402,13 +396,7 @@ class _ChainFamily(_Family):
         for b in range(2):
             Fd, Fe, G0 = d["Fd"][ph][b], d["Fe"][ph][b], d["G0"][b]
             GG = G0.T @ Dm @ G0
-            if ef:
-                M = Fd.T @ W @ Fd - rate * W
-            else:
-                a11 = Fd.T @ W @ Fd - rate * W + sp["wq"] * GG
-                a12 = sp["s"] * (Fd.T @ W @ Fe) + sp["wqs"] * GG
-                a22 = sp["s2"] * (Fe.T @ W @ Fe) + sp["wqs2"] * GG - Ee
-                M = np.block([[a11, a12], [a12.T, a22]])
+            M = decrease_block(Fd, Fe, GG, Ee, W, rate, sp, e_free=ef, bmat=np.block)
             if b == 0:
                 M = M.copy()
                 M[np.ix_(ib, ib)] += R

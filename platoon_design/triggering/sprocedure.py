@@ -165,6 +165,22 @@ def graph_weights(gd: GainDesign, epsilon=None, matrix=None) -> np.ndarray:
     return np.diag(g["epsilon"] ** (2.0 * g["pos"]))
 
 
+def decrease_block(Fd, Fe, GG, Ee, V, rate, c: dict, *, e_free: bool, bmat):
+    """The S-procedure matrix of one step of ``V = δᵀVδ`` (cvxpy expressions or numpy arrays).
+
+    ``[[FdᵀVFd − rate·V + wq·GG, s·FdᵀVFe + wqs·GG], [·ᵀ, s²·FeᵀVFe + wqs2·GG − Ee]]`` with the
+    coefficients ``c`` (``s``, ``s2``, ``wq``, ``wqs``, ``wqs2``: parameters or floats), or its
+    top-left ``FdᵀVFd − rate·V`` alone when the trigger error is free (``e_free``: σ = 0, no
+    multipliers). ``bmat``: ``cp.bmat`` or ``np.block``. Not symmetrised.
+    """
+    if e_free:
+        return Fd.T @ V @ Fd - rate * V
+    a11 = Fd.T @ V @ Fd - rate * V + c["wq"] * GG
+    a12 = c["s"] * (Fd.T @ V @ Fe) + c["wqs"] * GG
+    a22 = c["s2"] * (Fe.T @ V @ Fe) + c["wqs2"] * GG - Ee
+    return bmat([[a11, a12], [a12.T, a22]])
+
+
 def _auto_multipliers(topology, mask) -> str:
     """Aggregated multipliers whenever every follower uses the same gain, per-vehicle for a
     partial attack (the only case the aggregated LMI cannot express).
@@ -421,15 +437,10 @@ class _Family:
             for b in range(nb):
                 Fd, Fe, G0 = d["Fd"][ph][b], d["Fe"][ph][b], d["G0"][b]
                 GG = G0.T @ D @ G0
-                if e_free:  # Fᵀ(I⊗P)F − rate·(I⊗P) ⪯ −tI: multipliers 0 (they could only hurt)
-                    a11 = Fd.T @ Pb @ Fd - rate * Pb
-                    cons.append(0.5 * (a11 + a11.T) << -t * np.eye(nx * m))
-                    continue
-                a11 = Fd.T @ Pb @ Fd - rate * Pb + par["wq"] * GG
-                a12 = par["s"] * (Fd.T @ Pb @ Fe) + par["wqs"] * GG
-                a22 = par["s2"] * (Fe.T @ Pb @ Fe) + par["wqs2"] * GG - Ee
-                M = cp.bmat([[a11, a12], [a12.T, a22]])
-                cons.append(0.5 * (M + M.T) << -t * np.eye(2 * nx * m))
+                # e_free: Fᵀ(I⊗P)F − rate·(I⊗P) ⪯ −tI, multipliers 0 (they could only hurt)
+                M = decrease_block(Fd, Fe, GG, Ee, Pb, rate, par, e_free=e_free, bmat=cp.bmat)
+                k = nx * m if e_free else 2 * nx * m
+                cons.append(0.5 * (M + M.T) << -t * np.eye(k))
         prob = cp.Problem(cp.Maximize(t), cons)
         entry = {"prob": prob, "P": Pt, "t": t, "par": par, "tau": taus, "c": c if dyn else None}
         self._problems[key] = entry
