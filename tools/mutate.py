@@ -1032,6 +1032,16 @@ MUTATIONS: tuple[Mutation, ...] = (
         "co_design(model, topology) runs the default model instead of the one given",
     ),
     Mutation(
+        "api-conventions-simulate-topology-keyword-dropped",
+        "platoon_design/_deprecation.py",
+        'if "topology" in kwargs and not args and "design" not in kwargs:',
+        "if False:",
+        (
+            "tests/test_api_conventions.py::test_simulate_former_topology_keyword_warns_once_and_agrees",
+        ),
+        "simulate(topology=..., gains=...) no longer rewritten: the former keyword breaks",
+    ),
+    Mutation(
         "api-conventions-mitigate-kv-keyword-dropped",
         "platoon_design/_deprecation.py",
         "attack = GainAttack(attacked_kv=kv_kw)",
