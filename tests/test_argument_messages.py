@@ -31,7 +31,7 @@ TOP = Topology.bidirectional(3)
 )
 def test_co_design_names_the_bad_argument(kwargs, exc, name):
     with pytest.raises(exc, match=name):
-        co_design(None, TOP, attack=None, **kwargs)
+        co_design(TOP, attack=None, **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -44,7 +44,7 @@ def test_co_design_names_the_bad_argument(kwargs, exc, name):
 )
 def test_co_design_names_budget_for_a_sequence_without_a_dwell_class(seq, held):
     with pytest.raises(ValueError, match=f"^budget: .*{held}"):
-        co_design(None, TOP, attack=GainAttack(attacked_kv=5.0), budget=seq)
+        co_design(TOP, attack=GainAttack(attacked_kv=5.0), budget=seq)
 
 
 @pytest.mark.parametrize(

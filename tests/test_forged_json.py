@@ -230,7 +230,7 @@ def codesigns():
     from platoon_design.codesign import co_design
     from platoon_design.triggering.modal import dynamic_certificate
 
-    s = co_design(None, Topology.bidirectional(3), attack=GainAttack(), gain=[[0.267, 1.369]])
+    s = co_design(Topology.bidirectional(3), attack=GainAttack(), gain=[[0.267, 1.369]])
     dyn = dynamic_certificate(s.certificate, rho=0.1, vartheta=0.6, theta=90.0)
     d = dataclasses.replace(
         s,

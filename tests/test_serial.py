@@ -95,7 +95,11 @@ def instances(tmp_path_factory):
     lim = BandwidthLimits(2, max_degree=3, forbidden_links=[(0, 3)], required_links=[(0, 1)])
     search = search_topologies(4, BandwidthLimits(2), lambda_min_floor=0.1, top=2)
     front = pareto_topologies(4, BandwidthLimits(2))
-    mit = mitigate(design_gains(Topology.bidirectional(4), xi=XI), 3.5, BandwidthLimits(2))
+    mit = mitigate(
+        design_gains(Topology.bidirectional(4), xi=XI),
+        BandwidthLimits(2),
+        attack=GainAttack(attacked_kv=3.5),
+    )
     cfg = {
         "design": {"xi": XI},
         "trigger": {"scheme": "static", "sigma": 1e-3},

@@ -517,7 +517,7 @@ CASES = {
     ),
     "lifted": (lambda ref: lifted_sigma_limit(T3, ref["gd"], rtol=0.2), _check_lifted),
     "co_design": (
-        lambda ref: co_design(None, T3, attack=GainAttack(), gain=CD_GAIN),
+        lambda ref: co_design(T3, attack=GainAttack(), gain=CD_GAIN),
         _check_codesign,
     ),
     "tolerance": (

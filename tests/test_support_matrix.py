@@ -71,9 +71,12 @@ def _call(function, gd, attack):
     if function == "attack_tolerance":
         return attack_tolerance(gd, attack=(AttackSequence.reference(), attack), one_step=False)
     if function == "co_design":
-        return co_design(model, topo, attack=attack, objective="max_sigma", gain=gd.K, steps=40)
+        return co_design(
+            topo, model=model, attack=attack, objective="max_sigma", gain=gd.K, steps=40
+        )
     if function == "mitigate":  # an attacked k_v that a link more can absorb (Lemma 1)
-        return mitigate(gd, float(gd.K[0, 1]) + 0.5, BandwidthLimits(3))
+        kv = float(gd.K[0, 1]) + 0.5
+        return mitigate(gd, BandwidthLimits(3), attack=GainAttack(attacked_kv=kv))
     if function == "simulate_batch":
         seq = AttackSequence.reference(40, sampling_time=model.sampling_time)
         return simulate_batch(

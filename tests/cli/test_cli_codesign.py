@@ -63,7 +63,6 @@ def test_codesign_writes_json_that_from_dict_reads_back(tmp_path, capsys):
     assert data["command"] == "codesign" and data["config"]["codesign"]["objective"] == "max_sigma"
     back = CoDesign.from_dict(data["result"])  # re-checks every certificate with numpy
     ref = co_design(
-        None,
         Topology.bidirectional(3),
         attack=None,
         objective="max_sigma",

@@ -32,7 +32,6 @@ K0 = np.array([[0.267, 1.369]])
 @pytest.fixture(scope="module")
 def fixed():
     return co_design(
-        None,
         SWITCHED,
         attack=GainAttack(),
         budget=AttackSequence.reference(),
@@ -85,9 +84,7 @@ def test_batch_of_admissible_attacks_and_the_check_can_fail(fixed):
 
 def test_min_broadcasts_ranks_certified_designs():
     gains = [[0.267, 1.369], [0.0636, 1.03], [1.06, 1.369]]
-    d = co_design(
-        None, SWITCHED, attack=GainAttack(), budget=DwellTime(12, 88), gain=gains, candidates=2
-    )
+    d = co_design(SWITCHED, attack=GainAttack(), budget=DwellTime(12, 88), gain=gains, candidates=2)
     assert d.covered
     ranking = d.search["ranking"]
     assert len(ranking) == d.search["certified"] >= 1
@@ -97,27 +94,25 @@ def test_min_broadcasts_ranks_certified_designs():
 
 
 def test_max_budget_at_a_required_sigma():
-    d = co_design(
-        None, SWITCHED, attack=GainAttack(), objective="max_budget", gain=K0, min_sigma=1e-3
-    )
+    d = co_design(SWITCHED, attack=GainAttack(), objective="max_budget", gain=K0, min_sigma=1e-3)
     assert d.sigma == pytest.approx(1e-3)
     assert d.budget > 0
 
 
 def test_limits_search_and_errors():
     with pytest.raises(InfeasibleLimitsError):
-        co_design(None, BandwidthLimits(1, max_degree=1), n=4, attack=None)
+        co_design(BandwidthLimits(1, max_degree=1), n=4, attack=None)
     bd = Topology.bidirectional(6)
     with pytest.raises(InfeasibleDesignError) as info:
-        co_design(None, bd, attack=GainAttack(), budget=0.12, gain=[[0.125942, 2.525188]])
+        co_design(bd, attack=GainAttack(), budget=0.12, gain=[[0.125942, 2.525188]])
     assert info.value.condition == "required budget"
     assert "best certified budget" in str(info.value)
     with pytest.raises(ValueError, match="min_sigma"):
-        co_design(None, bd, attack=None, min_sigma=-1.0)
+        co_design(bd, attack=None, min_sigma=-1.0)
     with pytest.raises(ValueError, match="n "):
-        co_design(None, BandwidthLimits(3), attack=None)
+        co_design(BandwidthLimits(3), attack=None)
     with pytest.raises(TypeError, match="topology_or_limits"):
-        co_design(None, "BD", attack=None)
+        co_design("BD", attack=None)
 
 
 def test_json_round_trip(fixed):
@@ -129,7 +124,6 @@ def test_json_round_trip(fixed):
 
 def test_dynamic_scheme_keeps_the_budget_and_survives_a_batch():
     d = co_design(
-        None,
         SWITCHED,
         attack=GainAttack(),
         budget=DwellTime(12, 88),

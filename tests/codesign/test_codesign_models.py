@@ -47,7 +47,13 @@ def designs():
             gd = design_gains(top, model)
             atk = GainAttack(gain_offset=0.3) if attacked else None
             d = co_design(
-                model, top, attack=atk, objective="max_sigma", gain=gd.K, candidates=1, steps=40
+                top,
+                model=model,
+                attack=atk,
+                objective="max_sigma",
+                gain=gd.K,
+                candidates=1,
+                steps=40,
             )
             out[name] = (d, gd, atk)
     return out
@@ -188,7 +194,7 @@ def test_gain_grid_of_a_lag_model_contains_the_designed_gain():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         d = co_design(
-            model, top, attack=None, objective="max_sigma", grid=3, candidates=1, steps=40
+            top, model=model, attack=None, objective="max_sigma", grid=3, candidates=1, steps=40
         )
     assert d.K.shape == (1, 3) and d.search["screened"] >= 1
     s_win = mode_sigma_limit(d.K, top.eigenvalues, model=model).min()
@@ -205,8 +211,8 @@ def test_partial_attacks_take_the_graph_weighted_route():
     top = Topology.bidirectional(N)
     with pytest.raises(NotSupportedError, match="gain= only as a selection"):
         co_design(
-            model, top, attack=GainAttack(targets=(1,)), objective="max_sigma",
+            top, model=model, attack=GainAttack(targets=(1,)), objective="max_sigma",
             gain=[[0.3, 1.2, 0.1]],
         )  # fmt: skip
     with pytest.raises(ValueError, match=r"\(1, 3\)"):
-        co_design(model, top, attack=None, objective="max_sigma", gain=[[0.3, 1.2]])
+        co_design(top, model=model, attack=None, objective="max_sigma", gain=[[0.3, 1.2]])

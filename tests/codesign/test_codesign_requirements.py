@@ -70,10 +70,10 @@ def test_max_budget_never_returns_a_design_below_the_required_budget():
     r = 0.5 * (best_b + best_limit)
     assert best_b < r < best_limit
     with pytest.raises(InfeasibleDesignError, match="required budget"):
-        co_design(None, TOP, attack=ATTACK, budget=r, objective="max_budget", gain=GAINS)
+        co_design(TOP, attack=ATTACK, budget=r, objective="max_budget", gain=GAINS)
     # a requirement that some candidates meet: the winner covers it and is the best of them
     r2 = 0.5 * sorted(b for b, _ in certified.values())[0]
-    d = co_design(None, TOP, attack=ATTACK, budget=r2, objective="max_budget", gain=GAINS, steps=50)
+    d = co_design(TOP, attack=ATTACK, budget=r2, objective="max_budget", gain=GAINS, steps=50)
     assert d.covered and d.budget > r2
     assert d.budget == pytest.approx(best_b, rel=1e-6)
 
@@ -84,7 +84,6 @@ def test_max_consensus_time_prefers_the_designs_in_time():
     x0 = np.array([[0.0, 20.0], [-22.0, 18.0], [-41.0, 23.0], [-60.0, 20.0]])
     max_ct = 20.0
     d = co_design(
-        None,
         TOP,
         attack=None,
         gain=gains,

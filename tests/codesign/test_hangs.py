@@ -29,7 +29,7 @@ from platoon_design.mitigation import BandwidthLimits
 top = %s
 t0 = time.perf_counter()
 try:
-    co_design(None, %s, attack=GainAttack(), %s)
+    co_design(%s, attack=GainAttack(), %s)
     out = {"status": "returned"}
 except Exception as exc:
     out = {"status": "raised", "mro": [c.__name__ for c in type(exc).__mro__], "msg": str(exc)}
@@ -97,13 +97,13 @@ def test_the_refusal_names_the_work_estimate():
     and the limit it exceeded."""
     top = Topology.from_edges(6, [(0, 1), (0, 2), (0, 3), (1, 4), (2, 5), (3, 6)])
     with pytest.raises(ResourceLimitError, match="grid=3000") as info:
-        co_design(None, top, attack=GainAttack(), grid=3000)
+        co_design(top, attack=GainAttack(), grid=3000)
     msg = str(info.value)
     for part in ("screen", "simulate", "certify", "recheck", f"{_limits.UNLIMITED_WORK:g} s"):
         assert part in msg
     # the same call with a time limit is not refused for its size
     with pytest.raises(ResourceLimitError, match=r"time_limit=0\.5 s is less than"):
-        co_design(None, top, attack=GainAttack(), grid=3000, time_limit=0.5)
+        co_design(top, attack=GainAttack(), grid=3000, time_limit=0.5)
 
 
 @pytest.mark.filterwarnings("ignore::platoon_design.errors.SolverInaccurateWarning")
@@ -126,7 +126,6 @@ def test_time_limit_returns_the_best_certified_design_so_far(monkeypatch, capsys
 
     monkeypatch.setattr(_limits.Clock, "past", past)
     d = co_design(
-        None,
         top,
         attack=GainAttack(),
         gain=gains,
@@ -155,7 +154,6 @@ def test_time_limit_with_nothing_certified_is_a_typed_error(monkeypatch):
     monkeypatch.setattr(_limits.Clock, "can_certify", lambda self: False)
     with pytest.raises(CertificateSearchError, match="time_limit=30 s ran out") as info:
         co_design(
-            None,
             top,
             attack=GainAttack(),
             gain=[[0.267, 1.369]],
@@ -177,7 +175,7 @@ def test_time_limit_with_nothing_certified_is_a_typed_error(monkeypatch):
 def test_bad_time_limit_and_progress_are_named(kwargs, name):
     top = Topology.bidirectional(3)
     with pytest.raises((TypeError, ValueError), match=name):
-        co_design(None, top, attack=GainAttack(), **kwargs)
+        co_design(top, attack=GainAttack(), **kwargs)
 
 
 def _dyadic(g, closed):
@@ -238,7 +236,6 @@ def test_the_topology_search_gets_a_share_of_the_time_limit(monkeypatch):
     monkeypatch.setattr(_limits.Clock, "can_certify", lambda self: False)  # stop after it
     with pytest.raises(CertificateSearchError):
         co_design(
-            None,
             BandwidthLimits(3),
             n=6,
             attack=GainAttack(),
@@ -248,7 +245,6 @@ def test_the_topology_search_gets_a_share_of_the_time_limit(monkeypatch):
         )
     with pytest.raises(CertificateSearchError):
         co_design(
-            None,
             BandwidthLimits(3),
             n=6,
             attack=GainAttack(),

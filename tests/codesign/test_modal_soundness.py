@@ -133,7 +133,6 @@ def test_issue_false_co_design_certificate_on_pf8_is_refused():
     # certified with the modal blocks of a symmetric H)
     with pytest.raises(NotSupportedError, match=r"directed topology.*gain= only as a selection"):
         co_design(
-            None,
             Topology.predecessor_following(8),
             attack=None,
             objective="max_sigma",
@@ -210,7 +209,7 @@ def test_largest_sigma_modal_is_confirmed_by_the_dense_check():
 
 
 def test_co_design_is_confirmed_by_the_dense_check():
-    d = co_design(None, SWITCHED, attack=None, objective="max_sigma", gain=K0, steps=100)
+    d = co_design(SWITCHED, attack=None, objective="max_sigma", gain=K0, steps=100)
     confirm(d.certificate, SWITCHED, PlatoonModel())
     assert recheck_failures(d.recheck) == []
     assert "CoDesign(" in repr(d) and "lambda_max" in str(d)
@@ -292,7 +291,7 @@ def test_co_design_refuses_a_forged_certificate(monkeypatch, forge):
 
     monkeypatch.setattr(search, "largest_sigma_modal", forged)
     with pytest.raises(InfeasibleDesignError, match="re-check"):
-        co_design(None, SWITCHED, attack=None, objective="max_sigma", gain=K0, steps=50)
+        co_design(SWITCHED, attack=None, objective="max_sigma", gain=K0, steps=50)
 
 
 def test_largest_sigma_modal_refuses_forged_rates(paper, monkeypatch):
@@ -318,7 +317,7 @@ def test_dynamic_certificate_refuses_a_forged_static_one(attacked):
 
 
 def test_codesign_repr_never_raises_for_a_directed_topology():
-    d = co_design(None, SWITCHED, attack=None, objective="max_sigma", gain=K0, steps=50)
+    d = co_design(SWITCHED, attack=None, objective="max_sigma", gain=K0, steps=50)
     pf = Topology.predecessor_following(6)
     forged = dataclasses.replace(d, topology=pf)
     text = repr(forged)

@@ -38,7 +38,7 @@ def rho_closed_loop(topology, model, K):
 @pytest.fixture(scope="module")
 def paper():
     design = design_gains(Topology.bidirectional(6), xi=np.sqrt(0.98))
-    return design, mitigate(design, 3.25, BandwidthLimits(3))
+    return design, mitigate(design, BandwidthLimits(3), attack=GainAttack(attacked_kv=3.25))
 
 
 def test_paper_example_target_and_topology(paper):
@@ -98,7 +98,9 @@ def test_simulator_confirms_stability_under_persistent_attack(paper):
 def test_target_unmet_reports_best_achievable(paper):
     design, _ = paper
     with pytest.raises(UnmetTargetError, match=r"best achievable λ_max is 3\.770912") as ei:
-        mitigate(design, 3.25, BandwidthLimits(1))  # range 1: only BD reaches everyone
+        mitigate(
+            design, BandwidthLimits(1), attack=GainAttack(attacked_kv=3.25)
+        )  # range 1: only BD reaches everyone
     assert ei.value.details["proven_optimal"] is True
     assert ei.value.details["best_lambda_max"] == pytest.approx(3.7709121, abs=5e-8)
 
@@ -107,17 +109,28 @@ def test_strong_attack_needs_the_star(paper):
     design, _ = paper
     target = lemma1_lambda_max_target(design.kp, 10.0, 0.2)
     assert 1.0 < target < 1.1
-    res = mitigate(design, 10.0, BandwidthLimits(6), keep_consensus_window=False)
+    res = mitigate(
+        design, BandwidthLimits(6), attack=GainAttack(attacked_kv=10.0), keep_consensus_window=False
+    )
     assert res.topology == Topology.from_edges(6, [(0, i) for i in range(1, 7)])
     assert res.lambda_max == pytest.approx(1.0) and res.stable_under_attack
     with pytest.raises(UnmetTargetError, match="lower bound"):
-        mitigate(design, 10.0, BandwidthLimits(3), keep_consensus_window=False)
+        mitigate(
+            design,
+            BandwidthLimits(3),
+            attack=GainAttack(attacked_kv=10.0),
+            keep_consensus_window=False,
+        )
 
 
 def test_lemma1_lower_end_cannot_be_fixed_by_a_topology(paper):
     design, _ = paper
     with pytest.raises(UnmetTargetError, match="lower end"):
-        mitigate(design, 0.5 * design.model.sampling_time * design.kp, BandwidthLimits(3))
+        mitigate(
+            design,
+            BandwidthLimits(3),
+            attack=GainAttack(attacked_kv=0.5 * design.model.sampling_time * design.kp),
+        )
 
 
 def test_unreachable_window_is_an_unmet_target():
@@ -127,8 +140,10 @@ def test_unreachable_window_is_an_unmet_target():
     assert dense.lambda_min < floor  # no range-3 topology keeps this design's window
     kv = design.attack_threshold_kv + 0.2
     with pytest.raises(UnmetTargetError, match="keep_consensus_window=False"):
-        mitigate(design, kv, BandwidthLimits(3))
-    res = mitigate(design, kv, BandwidthLimits(3), keep_consensus_window=False)
+        mitigate(design, BandwidthLimits(3), attack=GainAttack(attacked_kv=kv))
+    res = mitigate(
+        design, BandwidthLimits(3), attack=GainAttack(attacked_kv=kv), keep_consensus_window=False
+    )
     assert res.window["rule"] == "lemma1" and res.stable_under_attack
     # Lemma 1 only: the design's own certificate is not kept on the new topology
     assert res.window["certified_decay_nominal"] < 0
@@ -148,7 +163,7 @@ def test_lmi_design_keeps_its_certificate():
     assert g(lo * (1 + 1e-6)) < 1 <= g(lo * (1 - 1e-3))
     assert g(hi * (1 - 1e-6)) < 1 <= g(hi * (1 + 1e-3))
     assert lo < design.topology.lambda_min and design.topology.lambda_max < hi
-    res = mitigate(design, 3.25, BandwidthLimits(3))
+    res = mitigate(design, BandwidthLimits(3), attack=GainAttack(attacked_kv=3.25))
     assert res.window["rule"] == "design certificate" and res.window["satisfied"]
     assert res.window["certified_decay_nominal"] > 0
     assert lo < res.lambda_min and res.lambda_max < hi
@@ -165,12 +180,19 @@ def test_result_round_trip_and_repr(paper):
 def test_bad_arguments(paper):
     design, _ = paper
     with pytest.raises(TypeError, match="gain_design"):
-        mitigate("K", 3.25, BandwidthLimits(3))
+        mitigate("K", BandwidthLimits(3), attack=GainAttack(attacked_kv=3.25))
     with pytest.raises(ValueError, match="attacked_kv"):
-        mitigate(design, math.nan, BandwidthLimits(3))
+        mitigate(design, BandwidthLimits(3), attack=GainAttack(attacked_kv=math.nan))
     with pytest.raises(TypeError, match="keep_consensus_window"):
-        mitigate(design, 3.25, BandwidthLimits(3), keep_consensus_window="yes")
+        mitigate(
+            design,
+            BandwidthLimits(3),
+            attack=GainAttack(attacked_kv=3.25),
+            keep_consensus_window="yes",
+        )
     with pytest.raises(TypeError, match="limits"):
-        mitigate(design, 3.25, 3)
+        mitigate(design, limits=3, attack=GainAttack(attacked_kv=3.25))
     with pytest.raises(TypeError):
-        mitigate(design, 3.25, BandwidthLimits(3), keep_window=True)  # misspelt option
+        mitigate(
+            design, BandwidthLimits(3), attack=GainAttack(attacked_kv=3.25), keep_window=True
+        )  # misspelt option

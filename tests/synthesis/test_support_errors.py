@@ -8,6 +8,7 @@ import pytest
 
 from platoon_design import (
     BandwidthLimits,
+    GainAttack,
     PlatoonModel,
     StaticTrigger,
     Topology,
@@ -79,5 +80,5 @@ def test_unsupported_analyses_say_why(designs, name):
     with pytest.raises(
         NotSupportedError, match=f"mitigate is not supported yet for .*{what}.*rank_topologies"
     ):
-        mitigate(d, d.kv * 1.5, BandwidthLimits(2))
+        mitigate(d, BandwidthLimits(2), attack=GainAttack(attacked_kv=d.kv * 1.5))
     # simulate_batch runs every model since 5541191 (issue 20.2): no refusal left here
