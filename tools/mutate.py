@@ -1073,6 +1073,31 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/test_api_conventions.py::test_simulate_takes_a_co_design",),
         "simulate(co_design, model=other) silently simulates another model than the design's",
     ),
+    # issue 20.1: the Riccati route's numpy Newton continuation of the MARE (long platoons)
+    Mutation(
+        "mare-newton-jacobian-sign",
+        "platoon_design/gains/mare.py",
+        "- g * (np.kron(BK.T, At.T) + np.kron(At.T, BK.T) - np.kron(BK.T, BK.T))",
+        "- g * (np.kron(BK.T, At.T) + np.kron(At.T, BK.T) + np.kron(BK.T, BK.T))",
+        ("tests/synthesis/test_long_platoon_mare_limit.py",),
+        "MareNewtonPath: the (BK)ᵀΔBK term of G's derivative with the wrong sign",
+    ),
+    Mutation(
+        "mare-newton-indefinite-accepted",
+        "platoon_design/gains/mare.py",
+        "        if not pd:\n            raise SolverError(",
+        "        if False:\n            raise SolverError(",
+        ("tests/synthesis/test_long_platoon_mare_limit.py",),
+        "MareNewtonPath: an indefinite P beyond double precision returned as the MARE's solution",
+    ),
+    Mutation(
+        "mare-newton-fallback-skipped",
+        "platoon_design/gains/_general_design.py",
+        "K, P, w, margins, stats, extra = _riccati_solve(*args, mare=MareNewtonPath(model, Wm))",
+        "raise err",
+        ("tests/synthesis/test_long_platoon_mare_limit.py",),
+        "design_riccati: the SDP's accuracy limit is final again (BD(100) ZOH/lag SolverError)",
+    ),
 )
 
 

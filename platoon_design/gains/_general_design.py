@@ -53,7 +53,7 @@ from ._xi import disc_window as disc_window  # re-exported: the window lives in 
 from ._xi import require_window, search_xi
 from ._xi import xi_high as xi_high
 from .graph_certificates import _certificate, verify_closed_loop
-from .mare import _as_W, _mare_sdp_once, solve_mare_general
+from .mare import MareNewtonPath, _as_W, _mare_sdp_once, solve_mare_general
 
 #: Most polygon vertices imposed in the LMI route.
 _MAX_VERTICES = 24
@@ -133,22 +133,41 @@ def design_riccati(topology, model, xi, W, win, solver):
         if topology.directed
         else np.array([topology.lambda_min, topology.lambda_max])
     )
+    args = (topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0)
     try:
-        return _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0)
+        return _riccati_solve(*args)
     except CertificateSearchError:
         raise  # the graph weighting gave up (the MARE was solved): its own message and type
     except SolverError as exc:
-        raise SolverError(f"{exc}; {_mare_limit_hint(win)}") from exc
+        first = exc
+        err = SolverError(f"{exc}; {_mare_limit_hint(win)}")
     except InfeasibleDesignError as exc:
         # Inside the window a single-input MARE has its maximal solution (ξ below the critical
         # value 1/∏|λᵘ(A)|): an SDP that finds none hit its accuracy limit; no design is refuted
         if exc.condition != "(14) MARE" or model.n_inputs != 1:
             raise
-        raise SolverError(
+        first = exc
+        err = SolverError(
             f"{exc}; but for one input the MARE (14) has a solution for every ξ < "
             f"{hi:.10g}, so this is a solver limit, not the absence of a design; "
             f"{_mare_limit_hint(win)}"
-        ) from exc
+        )
+    # the SDP hit its accuracy limit: the same design with the MARE solved by numpy Newton
+    # continuation (MareNewtonPath), re-checked as the SDP's answer is; says so in margins
+    try:
+        K, P, w, margins, stats, extra = _riccati_solve(*args, mare=MareNewtonPath(model, Wm))
+    except CertificateSearchError:
+        raise
+    except SolverError as exc2:
+        raise SolverError(f"{err}; the numpy Newton continuation failed too: {exc2}") from first
+    margins["mare_newton_fallback"] = 1.0  # 1: the SDP failed, numpy Newton solved (14)
+    stats = lmi.SolverStats(
+        f"numpy Newton continuation of the MARE ({solver} SDP failed: {type(first).__name__})",
+        stats.status,
+        stats.num_solves,
+        stats.solve_time,
+    )
+    return K, P, w, margins, stats, extra
 
 
 def _mare_limit_hint(win) -> str:
@@ -160,13 +179,21 @@ def _mare_limit_hint(win) -> str:
     )
 
 
-def _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0):
-    """:func:`design_riccati` after the window check (its MARE failures are typed there)."""
+def _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t0, mare=None):
+    """:func:`design_riccati` after the window check (its MARE failures are typed there).
+
+    ``mare``: ``None`` (the SDP) or a :class:`~platoon_design.gains.mare.MareNewtonPath`."""
     if xi is None:
 
         def neg(x):
             # a solver failure proves nothing about ξ: raised (SolverError), not scored
-            P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
+            if mare is None:
+                P, _, _ = _mare_sdp_once(model, x, Wm, solver, None)
+            else:
+                try:
+                    P = mare.solve(x)
+                except SolverError:  # beyond double precision at this ξ: not a candidate
+                    P = None
             if P is None or lmi.min_eig(P) <= 0:
                 return math.inf
             return -float(_block_decay(model, _riccati_K(model, P, center), P, lams).min())
@@ -180,7 +207,11 @@ def _riccati_solve(topology, model, xi, Wm, win, solver, lo, hi, center, lams, t
             condition=which,
             details={"xi": xi, "low": lo, "high": hi},
         )
-    P, stats = solve_mare_general(model, xi, Wm, solver)
+    if mare is None:
+        P, stats = solve_mare_general(model, xi, Wm, solver)
+    else:
+        P = mare.solve(xi)
+        stats = lmi.SolverStats("numpy Newton (MARE continuation)", "optimal", mare.steps, 0.0)
     K = _riccati_K(model, P, center)
     w, margins = _certify(topology, model, K, P)
     if not w.decay_rate > 0:

@@ -484,3 +484,141 @@ def solve_mare_general(model, xi, W, solver):
         P, dt = P0, 0.0
     _recheck(model, xi, W, P)
     return P, lmi.SolverStats(solver, status, 2, dt0 + dt)
+
+
+#: Continuation factor of :class:`MareNewtonPath`: each stage divides ``1 − ξ²`` by at most this.
+_NEWTON_STAGE = 4.0
+#: Newton stops once a step changes no entry of the scaled ``P̃`` by more than this.
+_NEWTON_STEP = 1e-12
+_NEWTON_MAXIT = 60
+
+
+def _newton(A, B, g: float, W, P):
+    r"""Newton's method on (14) at ``γ = 1 − ξ² = g`` from ``P`` (numpy; any number of inputs).
+
+    Each step works in the scaled coordinates ``P = S P̃ S``, ``S = diag(√p_ii)`` (the MARE of
+    ``SAS⁻¹, SB, S⁻¹WS⁻¹``: entries of ``P̃`` are O(1) whatever ``cond P``), and solves the
+    linearisation exactly: with ``K₀ = (BᵀPB)⁻¹BᵀPA``, the derivative of
+    ``G(P) = AᵀPB(BᵀPB)⁻¹BᵀPA`` is ``AᵀΔBK₀ + (BK₀)ᵀΔA − (BK₀)ᵀΔBK₀``, an ``n²×n²`` linear
+    system. Returns ``(P, steps)`` or ``(None, steps)`` when the iteration leaves the cone.
+    """
+    n = A.shape[0]
+    eye = np.eye(n * n)
+    best = math.inf
+    for it in range(1, _NEWTON_MAXIT + 1):
+        d = np.sqrt(np.abs(np.diag(P)))
+        if not np.all(np.isfinite(d)) or not np.all(d > 0):
+            return None, it
+        At = (d[:, None] * A) / d[None, :]
+        Bt = d[:, None] * B
+        Wt = W / np.outer(d, d)
+        Pt = P / np.outer(d, d)
+        APB = At.T @ Pt @ Bt
+        try:
+            K0 = np.linalg.solve(Bt.T @ Pt @ Bt, APB.T)
+        except np.linalg.LinAlgError:
+            return None, it
+        F = At.T @ Pt @ At - g * (APB @ K0) + Wt - Pt
+        BK = Bt @ K0
+        L = (
+            np.kron(At.T, At.T)
+            - g * (np.kron(BK.T, At.T) + np.kron(At.T, BK.T) - np.kron(BK.T, BK.T))
+            - eye
+        )
+        try:
+            D = np.linalg.solve(L, -F.reshape(-1, order="F")).reshape(n, n, order="F")
+        except np.linalg.LinAlgError:
+            return None, it
+        D = 0.5 * (D + D.T)
+        step = float(np.abs(D).max())
+        if not np.isfinite(step):
+            return None, it
+        P = np.outer(d, d) * (Pt + D)
+        P = 0.5 * (P + P.T)
+        if step <= _NEWTON_STEP or (step >= best and step <= 1e-8):
+            return P, it  # converged (or at rounding: the step stopped shrinking)
+        best = min(best, step)
+    return P, _NEWTON_MAXIT
+
+
+class MareNewtonPath:
+    r"""The maximal solution of (14) by numpy continuation in ``γ = 1 − ξ²`` (no SDP).
+
+    The MARE SDP loses its accuracy as ``ξ → 1`` (the window of a long undirected platoon is
+    ``(1 − O(1/N²), 1)``, ``cond P`` grows like ``(1 − ξ²)⁻³``). This path starts at
+    ``γ = 1/2``, where the fixed-point iteration ``P ← AᵀPA − γG(P) + W`` from ``P = W``
+    converges fast (from below, to the maximal solution), and follows the maximal branch
+    down to the ``γ`` asked for, dividing ``γ`` by at most 4 per stage with Newton's method
+    (:func:`_newton`) from the nearest ``γ`` solved before (the ξ search asks many). Every
+    answer is re-checked with numpy: positive definite and relative residual ``≤ 1e-6``
+    (:func:`_recheck`), else a :class:`~platoon_design.errors.SolverError`.
+
+    Examples
+    --------
+    >>> m = PlatoonModel(0.2)
+    >>> path = MareNewtonPath(m, np.eye(2))
+    >>> P = path.solve(0.9999)
+    >>> bool(np.linalg.norm(P - mare_closed_form(m, 0.9999, None)) <= 1e-9 * np.linalg.norm(P))
+    True
+    """
+
+    def __init__(self, model, W):
+        self.model = model
+        self.W = _as_W(W, model.n_states)
+        self.solved: dict[float, np.ndarray] = {}
+        self.steps = 0
+
+    def _start(self) -> tuple[float, np.ndarray]:
+        A, B, W = self.model.A, self.model.B, self.W
+        g0 = 0.5
+        P = W.copy()
+        for _ in range(100_000):
+            APB = A.T @ P @ B
+            Pn = A.T @ P @ A - g0 * (APB @ np.linalg.solve(B.T @ P @ B, APB.T)) + W
+            done = np.max(np.abs(Pn - P)) <= 1e-15 * np.max(np.abs(Pn))
+            P = 0.5 * (Pn + Pn.T)
+            if done:
+                break
+        else:
+            raise SolverError(
+                "the MARE (14) fixed-point iteration at 1 − ξ² = 1/2 did not converge"
+            )
+        P, _ = _newton(A, B, g0, W, P)
+        if P is None:
+            raise SolverError("Newton's method on the MARE (14) failed at 1 − ξ² = 1/2")
+        self.solved[g0] = P
+        return g0, P
+
+    def solve(self, xi: float) -> np.ndarray:
+        """``P`` at ``ξ`` (re-checked), or :class:`~platoon_design.errors.SolverError`."""
+        g = 1.0 - xi * xi
+        if g in self.solved:
+            return self.solved[g]
+        if not self.solved:
+            self._start()
+        gk = min(self.solved, key=lambda s: abs(math.log(s / g)))
+        P = self.solved[gk]
+        A, B = self.model.A, self.model.B
+        while gk != g:
+            gk = max(g, gk / _NEWTON_STAGE) if gk > g else min(g, gk * _NEWTON_STAGE)
+            P, it = _newton(A, B, gk, self.W, P)
+            self.steps += it
+            if P is None:
+                raise SolverError(
+                    f"Newton's method on the MARE (14) left the positive-definite cone at "
+                    f"1 − ξ² = {gk:.3e} (double precision: cond P grows like (1 − ξ²)⁻³)"
+                )
+        d = np.sqrt(np.abs(np.diag(P)))
+        try:  # positive definite, decided on the scaled P̃ (its entries are O(1))
+            np.linalg.cholesky(P / np.outer(d, d))
+            pd = bool(np.all(np.diag(P) > 0))
+        except np.linalg.LinAlgError:
+            pd = False
+        if not pd:
+            raise SolverError(
+                f"Newton's method on the MARE (14) returned an indefinite P at ξ = {xi:.10g} "
+                f"(1 − ξ² = {g:.3e}): beyond double precision"
+            )
+        _recheck(self.model, xi, self.W, P)
+        self.solved[g] = P
+        return P
