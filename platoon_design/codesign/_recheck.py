@@ -9,7 +9,55 @@ import numpy as np
 
 from .._recheck import _RTOL, _fail, _same
 
-__all__ = ["co_design"]
+__all__ = ["co_design", "episode"]
+
+
+def episode(cd) -> None:
+    """Re-check a :class:`~platoon_design.codesign.CoDesign`'s episode certificate (numpy).
+
+    It must be of the design's ``sigma``, gain ``K``, attacked gain, model and the distinct
+    eigenvalues of its topology, for the required class, with ``period_decay`` its own
+    (its construction already recomputed every edge's contraction and refused a factor
+    ``≥ 1``). Raises :class:`~platoon_design.errors.SerializationError` naming the field.
+    """
+    from ..model import PlatoonModel
+    from ._episode import _distinct
+
+    name = "CoDesign"
+    ep = cd.episode
+    if ep is None:
+        if cd.period_decay is not None:
+            raise _fail(name, "period_decay", "a certified decay per period needs its episode")
+        return
+    model = cd.model if cd.model is not None else PlatoonModel()
+    _same(name, "episode.sigma", ep.sigma, cd.sigma)
+    if cd.period_decay is None:
+        raise _fail(name, "period_decay", "missing: the episode certificate's decay per period")
+    _same(name, "period_decay", cd.period_decay, ep.period_decay)
+    K = np.asarray(cd.K, dtype=float).reshape(1, -1)
+    if not np.array_equal(np.asarray(ep.K).reshape(K.shape), K):
+        raise _fail(name, "episode.K", "not the design's gain")
+    if cd.attacked_kv is None:
+        raise _fail(name, "episode", "an episode certificate needs an attack")
+    Kg = K.copy()
+    Kg[0, 1] = cd.attacked_kv
+    if not np.allclose(np.asarray(ep.Kg).reshape(Kg.shape), Kg, rtol=_RTOL, atol=0.0):
+        raise _fail(name, "episode.Kg", "not the design's attacked gain")
+    if not (np.array_equal(ep.A, model.A) and np.array_equal(ep.B, model.B)):
+        raise _fail(name, "episode", "not of the design's vehicle model")
+    lam = _distinct(cd.topology.eigenvalues)
+    if ep.lambdas.shape != lam.shape or not np.allclose(ep.lambdas, lam, rtol=1e-9, atol=1e-12):
+        raise _fail(name, "episode.lambdas", "not the distinct eigenvalues of the topology's H")
+    rc = cd.required_class
+    if not (isinstance(rc, dict) and "max_attack" in rc):
+        raise _fail(name, "episode", "an episode certificate needs a required dwell class")
+    if (ep.max_attack, ep.min_gap) != (int(rc["max_attack"]), int(rc["min_gap"])):
+        raise _fail(
+            name,
+            "episode",
+            f"certifies D({ep.max_attack}, {ep.min_gap}), not the required "
+            f"D({rc['max_attack']}, {rc['min_gap']})",
+        )
 
 
 def co_design(cd) -> None:
@@ -94,6 +142,8 @@ def co_design(cd) -> None:
             f"{cd.gain_decay!r} exceeds 1 − ρ² = {limit:.6g} (ρ = {rho:.6g}, spectral radius)",
         )
     if cd.required_budget is not None:
-        covered = cd.budget is not None and cd.budget > cd.required_budget
+        covered = cd.episode is not None or (
+            cd.budget is not None and cd.budget > cd.required_budget
+        )
         if cd.covered is not covered:
             raise _fail(name, "covered", f"{cd.covered!r}, but budget > required is {covered}")

@@ -46,6 +46,7 @@ velocity gain ``K[0, 1]``; the other entries keep their values.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -60,6 +61,7 @@ from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, recheck_modal
 from ..triggering.modal._inputs import _symmetric_modes
 from ..triggering.modal.recheck import recheck_failures
+from . import _episode_search as _es
 from . import directed as _directed
 from ._inputs import (
     _check_full_attack,
@@ -115,6 +117,7 @@ def co_design(
     time_limit: float | None = None,
     progress: bool = False,
     hold: str = "predictor",
+    certificate: str = "one_step",
 ) -> CoDesign:
     r"""Search topology, gain and static trigger together; certify and rank the designs.
 
@@ -196,6 +199,22 @@ def co_design(
         ``‖e_i‖² ≤ σ‖q̂_i‖²`` whatever produced it. Recorded in ``search["hold"]``. The
         savings depend on it: under ``"zoh"`` a held state drifts from the vehicle's and the
         rule fires almost every step (``benchmarks/bench_codesign.py --holds``).
+    certificate : {"one_step", "episode", "auto"}, default "one_step"
+        How the attack class ``budget`` is certified. ``"episode"``: the clock-automaton
+        certificate of the triggered loop over the dwell class ``D(a, g)`` (one quadratic per
+        mode and attack phase/clock value, :mod:`platoon_design.codesign._episode`), ``σ``
+        maximised by bisection on it; the certified decay per period is
+        :attr:`CoDesign.period_decay`. It contains the one-step form, and each pair's
+        one-step ``σ`` is taken when larger, so it never certifies a smaller ``σ`` for a
+        pair. ``"one_step"``: the one-step ``(α, γ)`` fraction bound (module docstring).
+        ``"auto"``: ``"episode"`` for a dwell class (``DwellTime`` or ``AttackSequence``)
+        with ``scheme="static"`` and ``objective`` other than ``"max_budget"``, else
+        ``"one_step"``. Recorded in ``search["certificate"]``. The default stays
+        ``"one_step"``: the episode route costs 10–20× the time (one Clarabel solve of
+        ``(2a + g)·m`` LMIs per bisection step, ``m`` distinct eigenvalues) and the consumers
+        of a design's one-step rates (:func:`~platoon_design.codesign.comparison`, the
+        envelope) read ``budget``, which on the episode route is the one-step fraction at
+        the episode's ``σ`` (below the required one; ``covered`` is the episode's).
     progress : bool, default False
         Show a progress bar per stage (screen, simulate, certify) on stderr (tqdm when
         installed, else a line per second), and the topology search's progress lines.
@@ -272,6 +291,7 @@ def co_design(
     check_type("progress", progress, bool)
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
     hold = check_choice("hold", hold, ("predictor", "zoh"))
+    certificate = check_choice("certificate", certificate, ("auto", "episode", "one_step"))
     if hold != "predictor" and not model.is_paper_model:
         from ..errors import NotSupportedError
 
@@ -380,7 +400,8 @@ def co_design(
         seed=seed,
         hold=hold,
     )
-    info = {"topologies": top_info, "objective": objective, "hold": hold}
+    form = _certificate_form(certificate, r_class, attack, scheme, objective)
+    info = {"topologies": top_info, "objective": objective, "hold": hold, "certificate": form}
     timings = {"screen": 0.0, "simulate": 0.0, "certify": 0.0}
 
     info["estimate"] = estimate
@@ -392,8 +413,13 @@ def co_design(
     # -- 1. screen (topology, gain) pairs by the closed form and the spectral budget limit
     t0 = time.perf_counter()
     bar = Bar(progress, npairs, "co_design: screen")
+    episode = form == "episode"
     try:
-        pool = _screen(tops, gains, kp_range, grid, setup, clock=clock, bar=bar)
+        # the episode route needs no one-step budget: screen by the decay limit alone
+        screen_setup = replace(setup, r_req=None) if episode else setup
+        pool = _screen(tops, gains, kp_range, grid, screen_setup, clock=clock, bar=bar)
+        if episode:
+            pool = _period_screen(pool, tops, setup, r_class)
     finally:
         bar.close()
     timings["screen"] = time.perf_counter() - t0
@@ -407,8 +433,14 @@ def co_design(
     # -- 3. certify in that order (σ by bisection on the certificate), keep `candidates`
     t0 = time.perf_counter()
     bar = Bar(progress, min(len(pool), 4 * candidates), "co_design: certify")
+    episodes: dict = {}
     try:
-        certified = _certify_pool(pool, order, tops, setup, info, clock=clock, bar=bar)
+        if episode:
+            certified, episodes = _es.certify_pool(
+                pool, order, tops, setup, info, r_class, clock=clock, bar=bar
+            )
+        else:
+            certified = _certify_pool(pool, order, tops, setup, info, clock=clock, bar=bar)
     finally:
         bar.close()
     timings["certify"] = time.perf_counter() - t0
@@ -421,7 +453,45 @@ def co_design(
     info["time_limit_reached"] = bool(clock.reached)
     if time_limit is not None:
         info["time_limit"] = clock.report()
-    return _assemble(tops[ti], K, cert, dyn, b, ct, r_class, setup, info, timings, t_start)
+    ep = episodes.get(id(cert))
+    return _assemble(tops[ti], K, cert, dyn, b, ct, r_class, setup, info, timings, t_start, ep)
+
+
+def _certificate_form(certificate, r_class, attack, scheme, objective) -> str:
+    """``"episode"`` or ``"one_step"`` for ``certificate`` (docstring of :func:`co_design`)."""
+    dwell = attack is not None and r_class is not None and "max_attack" in r_class
+    fits = dwell and scheme == "static" and objective != "max_budget"
+    if certificate == "episode" and not fits:
+        from ..errors import NotSupportedError
+
+        raise NotSupportedError(
+            "co_design: certificate='episode' certifies a dwell class (budget=DwellTime or an "
+            "AttackSequence) under an attack with scheme='static' and objective "
+            "'min_broadcasts' or 'max_sigma'; use certificate='one_step' otherwise"
+        )
+    if certificate == "auto":
+        return "episode" if fits else "one_step"
+    return certificate
+
+
+def _period_screen(pool, tops, setup, r_class):
+    """The pool without the pairs that no certificate of the class can certify at ``σ = 0``."""
+    from .search import _Pool
+
+    keep = _es.screen_period(pool, tops, setup, r_class["max_attack"], r_class["min_gap"])
+    out = _Pool()
+    for i in keep:
+        out.append(pool[i])
+        out.levels.append(pool.levels[i])
+    if not out:
+        raise InfeasibleDesignError(
+            f"no screened (topology, gain) pair has a stable worst period map S^g G^k "
+            f"(k <= a) of every mode for D({r_class['max_attack']}, {r_class['min_gap']}): no "
+            "certificate of the class exists for them (even at sigma = 0)",
+            condition="required budget",
+            details={"required_budget": setup.r_req, "best_budget": None},
+        )
+    return out
 
 
 def _followers(topology_or_limits, n) -> int:
@@ -444,7 +514,7 @@ def _lam_max(top) -> float:
     return float(np.max(np.asarray(top.eigenvalues, dtype=float)))
 
 
-def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t_start):
+def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t_start, ep=None):
     """The winner's σ = 0 decay and re-check, and the :class:`CoDesign`."""
     model, attack, r_req = setup.model, setup.attack, setup.r_req
     g0 = certify_modal(top, K, sigma=0.0, model=model, solver=setup.solver)
@@ -473,7 +543,9 @@ def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t
         budget=budget,
         required_budget=r_req,
         required_class=r_class,
-        covered=None if r_req is None else bool(budget is not None and budget > r_req),
+        covered=None
+        if r_req is None
+        else bool(ep is not None or (budget is not None and budget > r_req)),
         broadcasts=b,
         consensus_time=ct,
         certificate=cert,
@@ -483,4 +555,6 @@ def _assemble(top, K, cert, dyn, b, ct, r_class, setup: _Setup, info, timings, t
         dynamic=dyn,
         mu0=None if dyn is None else setup.mu0,
         model=model,
+        episode=ep,
+        period_decay=None if ep is None else ep.period_decay,
     )

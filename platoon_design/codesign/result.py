@@ -15,6 +15,7 @@ from ..model import PlatoonModel
 from ..topology import Topology
 from ..triggering.modal import ModalCertificate, ModalDynamicCertificate
 from ..triggering.modal.result import _g6
+from ._episode import DwellEpisodeCertificate
 
 __all__ = ["CoDesign"]
 
@@ -42,12 +43,15 @@ class CoDesign:
     gamma : float or None
         Certified growth per attacked step at ``σ`` (same ``V``).
     budget : float or None
-        Certified affected fraction ``r``.
+        Certified affected fraction ``r`` of the one-step certificate at ``sigma`` (on the
+        episode route it may be below ``required_budget``: the class is then certified by
+        ``episode``, see ``covered``).
     required_budget : float or None
         The fraction the design had to exceed (from ``budget``).
     required_class : dict or None
         The attack class asked for (``DwellTime`` / ``AttackBudget`` as a dict).
     covered : bool or None
+        The required class is certified: by ``episode`` when present, else
         ``budget > required_budget``.
     broadcasts : dict
         Mean broadcasts per vehicle over ``steps`` steps in each ranking scenario
@@ -71,6 +75,14 @@ class CoDesign:
         ``μ_i(0)`` of the dynamic rule's simulations.
     model : PlatoonModel or None
         The vehicle model the certificates are for (``None``: the paper's, ``T = 0.2``).
+    episode : DwellEpisodeCertificate or None
+        ``certificate="episode"``: the clock-automaton certificate of the required dwell
+        class at ``sigma`` (:mod:`platoon_design.codesign._episode`); ``None`` when the class
+        is certified by the one-step form (``budget > required_budget``).
+    period_decay : float or None
+        Certified factor of ``V`` over a period of the worst length (``a`` attacked and ``g``
+        safe steps): ``episode.period_decay``. Re-checked with numpy on construction (also
+        from :meth:`from_dict`); a design whose re-check fails refuses to exist.
     """
 
     objective: str
@@ -94,6 +106,13 @@ class CoDesign:
     dynamic: ModalDynamicCertificate | None = field(default=None, repr=False)
     mu0: float | None = field(default=None, repr=False)
     model: PlatoonModel | None = field(default=None, repr=False)
+    episode: DwellEpisodeCertificate | None = field(default=None, repr=False)
+    period_decay: float | None = None
+
+    def __post_init__(self) -> None:
+        from . import _recheck
+
+        _recheck.episode(self)
 
     def __repr__(self) -> str:
         f = _g6
@@ -110,7 +129,8 @@ class CoDesign:
             f"{lam}, K=[{', '.join(f'{k:.4g}' for k in np.ravel(self.K))}], "
             f"sigma={f(self.sigma)}, alpha={f(self.alpha)}, gamma={f(self.gamma)}, "
             f"budget={f(self.budget)}, required={f(self.required_budget)}, "
-            f"broadcasts/vehicle: {b}"
+            + ("" if self.period_decay is None else f"period_decay={f(self.period_decay)}, ")
+            + f"broadcasts/vehicle: {b}"
             + (", time limit reached" if self.time_limit_reached else "")
             + ")"
         )
@@ -123,7 +143,7 @@ class CoDesign:
         return bool(self.search.get("time_limit_reached", False))
 
     def to_dict(self) -> dict:
-        return _serial.to_dict(self, finite=True, omit_default=("model",))
+        return _serial.to_dict(self, finite=True, omit_default=("model", "episode", "period_decay"))
 
     @classmethod
     def from_dict(cls, data: dict) -> CoDesign:
