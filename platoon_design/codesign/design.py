@@ -13,6 +13,14 @@ Conventions
   its dwell class) → ``a/(a + g)`` (in every window of ``n`` steps at most ``a + n·a/(a+g)``
   steps are attacked), :class:`AttackBudget` → ``τ₀`` (``Δ* = 0``: control every step), a
   number → itself.
+* ``certificate="episode"`` (issue 22.1) certifies a dwell class ``D(a, g)`` itself, not a
+  fraction: the clock-automaton certificate of the triggered loop of
+  :mod:`platoon_design.codesign._episode` (a quadratic per mode and attack phase/clock
+  node, the jumps at the phase switches being its edges), ``σ`` maximised by
+  log-bisection on it (:mod:`platoon_design.codesign._episode_search`); the pairs are
+  screened by the decay limit and the stability of every worst period map ``S^g G^k``
+  instead of the one-step budget limit, and the certified decay per period is reported
+  (:attr:`CoDesign.period_decay`).
 * **The certificate decides admissibility; the simulator ranks.** Gains are screened by the
   closed form ``σ*(K) = min_j σ*(λ_j)`` (:func:`~platoon_design.triggering.modal.modal_sigma`)
   and the spectral limits of one-step certificates; ``"min_broadcasts"`` ranks the screened

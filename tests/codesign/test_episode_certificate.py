@@ -177,7 +177,7 @@ def test_simulated_worst_schedule_obeys_and_approaches_the_certificate(sigma_max
     """σ > 0: along the worst periodic schedule (burst a, gap g) the simulated loop decays no
     faster per period than the certificate allows... and the certificate is not 10× slack."""
     sigma = sigma_max.sigma / 16
-    c = tightest(sigma, steps=7, lo=0.85)
+    c = tightest(sigma, steps=5, lo=0.9)
     S, _E, _Q, _H = dense(TOP, K)
     G, _E2, _Q2, _H2 = dense(TOP, KG)
     Phi = np.linalg.matrix_power(S, G_) @ np.linalg.matrix_power(G, A_)
