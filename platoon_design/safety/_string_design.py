@@ -16,7 +16,8 @@ from .._checks import check_choice, check_real
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology
-from ._bounds import check_decay, input_bound
+from ._bounds import check_block_decay, check_decay, input_bound
+from ._chain_bounds import chain_input_bound, is_shift_invariant
 from ._kyp import KYPCertificate
 from ._loop import FEEDFORWARD, SPACING, ErrorSystem
 from .analysis import error_system
@@ -65,8 +66,12 @@ class StringStableDesign(_serial.Record):
     filtered : bool
     decay : float
         Certified rate ``ρ̄``: ``AᵀPA − ρ̄²P ≺ 0`` on the error system of the string.
-    lyapunov : ndarray
-        ``P``.
+    lyapunov : ndarray or None
+        ``P`` (dense route), or ``None`` for the structured route of a long predecessor
+        string (:mod:`~platoon_design.safety.synthesis`): then ``P = S P̃ S`` with
+        ``S = diag(decay_weight^pos)`` and ``P̃ = blockdiag(decay_blocks, decay_shared)``
+        (:func:`~platoon_design.safety._bounds.block_decay`), and the input bound is that of
+        :mod:`~platoon_design.safety._chain_bounds`.
     link_certificate : KYPCertificate
         KYP certificate of the worst *input* link ``|U_j| ≤ γ|U_{j−1}|`` (``U_0 = w``),
         ``γ ≤ 1 + tolerance`` (module docstring: for PF it is the spacing link ``j + 1``).
@@ -86,6 +91,12 @@ class StringStableDesign(_serial.Record):
         (empty when the headway was given).
     spacing : str
         Desired gap to a non-adjacent neighbour (:func:`~platoon_design.safety.error_system`).
+    decay_weight : float or None
+        Structured route only: the weight of the block certificate.
+    decay_blocks : ndarray or None, shape (N, nv, nv)
+        Structured route only: the followers' blocks ``P_b``.
+    decay_shared : ndarray or None
+        Structured route only: the block of the shared (leader) states.
     """
 
     topology: Topology
@@ -96,7 +107,7 @@ class StringStableDesign(_serial.Record):
     delay_steps: int
     filtered: bool
     decay: float
-    lyapunov: np.ndarray = field(repr=False)
+    lyapunov: np.ndarray | None = field(repr=False)
     link_certificate: KYPCertificate = field(repr=False)
     link_peak: float
     worst_link: int
@@ -107,25 +118,27 @@ class StringStableDesign(_serial.Record):
     input_bounds: np.ndarray = field(repr=False)
     headway_probes: tuple[tuple[float, bool], ...] = ()
     spacing: str = "cumulative"
+    decay_weight: float | None = None
+    decay_blocks: np.ndarray | None = field(default=None, repr=False)
+    decay_shared: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=float).reshape(1, -1)
         object.__setattr__(self, "K", K)
-        object.__setattr__(self, "lyapunov", np.asarray(self.lyapunov, dtype=float))
+        for name in ("lyapunov", "decay_blocks", "decay_shared"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.asarray(value, dtype=float)
+                if name == "decay_shared" and value.size == 0:
+                    value = np.zeros((0, 0))  # JSON writes a (0, 0) block as []
+                object.__setattr__(self, name, value)
         object.__setattr__(self, "input_bounds", np.asarray(self.input_bounds, dtype=float))
         check_choice("feedforward", self.feedforward, FEEDFORWARD)
         check_choice("spacing", self.spacing, SPACING)
         check_real("tolerance", self.tolerance, low=0.0, high=_MAX_TOLERANCE)
         system = _system(self)
-        check_decay(system.A, self.lyapunov, self.decay)
+        bound = self._recheck_decay_and_bound(system)
         self._check_link(system)
-        bound, _, _ = input_bound(
-            system,
-            self.lyapunov,
-            self.decay,
-            initial_radius=self.initial_radius,
-            leader_accel=self.leader_accel,
-        )
         ok = self.input_bounds.shape == bound.shape and np.all(
             self.input_bounds >= bound * (1 - _RTOL)
         )
@@ -136,6 +149,45 @@ class StringStableDesign(_serial.Record):
                 f"{np.round(bound, 6).tolist()}",
                 condition="input-bound re-check",
             )
+
+    def _recheck_decay_and_bound(self, system: ErrorSystem) -> np.ndarray:
+        """Re-check the decay certificate (dense or structured) and recompute the input bound."""
+        blocks = (self.decay_weight, self.decay_blocks, self.decay_shared)
+        if self.lyapunov is not None:
+            if any(b is not None for b in blocks):
+                raise InfeasibleDesignError(
+                    "decay certificate: give either lyapunov or the block certificate "
+                    "(decay_weight, decay_blocks, decay_shared), not both",
+                    condition="decay re-check",
+                )
+            check_decay(system.A, self.lyapunov, self.decay)
+            bound, _, _ = input_bound(
+                system,
+                self.lyapunov,
+                self.decay,
+                initial_radius=self.initial_radius,
+                leader_accel=self.leader_accel,
+            )
+            return bound
+        if any(b is None for b in blocks) or not is_shift_invariant(system):
+            raise InfeasibleDesignError(
+                "decay certificate: without lyapunov the design needs the block certificate "
+                "(decay_weight, decay_blocks, decay_shared) of a shift-invariant predecessor "
+                "string",
+                condition="decay re-check",
+            )
+        weight = float(self.decay_weight)
+        check_block_decay(system, self.decay, weight, self.decay_blocks, self.decay_shared)
+        bound, _, _, _ = chain_input_bound(
+            system,
+            self.decay,
+            weight,
+            self.decay_blocks,
+            self.decay_shared,
+            initial_radius=self.initial_radius,
+            leader_accel=self.leader_accel,
+        )
+        return bound
 
     def _check_link(self, system: ErrorSystem) -> None:
         c = self.link_certificate

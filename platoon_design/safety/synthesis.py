@@ -32,6 +32,22 @@ from JSON, so a forged file is refused):
   the impulse response ``w → u_i``, ``|D_i| + Σ_{k<K} |c_i A^k B|`` plus the tail
   ``√(c_i P⁻¹ c_iᵀ) ‖A^K B‖_P / (1 − ρ̄)``.
 
+Long predecessor strings (the structured route)
+-----------------------------------------------
+A dense ``P`` and ``A^K`` cost ``O(n³)`` (``N = 1000`` did not finish in 500 s). When the
+error system has more than ``_DENSE_STATES`` (400) states and is *shift invariant*
+(:func:`~platoon_design.safety._chain_bounds.is_shift_invariant`: predecessor following with
+identical followers), the certificates are taken on the link and the head, as
+:mod:`platoon_design.triggering.chain` does for the trigger: every spacing link and input
+link is the same transfer ``Γ``, so the sweeps run on the first three followers and the KYP
+certificate on follower 1; the decay certificate is the weighted block-diagonal one of
+:func:`~platoon_design.safety._bounds.block_decay` (``O(N)``, banded re-check), stored as
+``decay_weight``/``decay_blocks``/``decay_shared`` with ``lyapunov=None``; the input bound
+is :func:`~platoon_design.safety._chain_bounds.chain_input_bound` (the same quantity,
+``|u_i| ≤ β_i r₀ + ℓ1_i w̄``, with ``β_i`` split over the source vehicles by Cauchy–Schwarz
+— looser by at most ``√(Σ_{j≤i} β_j² + β_i²)/β_i`` — and the exact ℓ1 sums up to tails below
+``10⁻⁶``). Smaller strings keep the dense route unchanged.
+
 What is certified about the headway
 -----------------------------------
 With ``headway=None`` the smallest headway is searched by bisection on ``h`` (each probe runs
@@ -75,7 +91,8 @@ from ..errors import CertificateSearchError, InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology
 from . import _freq
-from ._bounds import input_bound, lyapunov_decay
+from ._bounds import block_decay, input_bound, lyapunov_decay
+from ._chain_bounds import chain_input_bound, is_shift_invariant
 from ._kyp import solve_kyp
 from ._loop import FEEDFORWARD, SPACING, ErrorSystem
 from ._string_design import _MAX_TOLERANCE, StringStableDesign, _input_link
@@ -88,6 +105,10 @@ __all__ = [
     "input_link_peaks",
     "lyapunov_decay",
 ]
+
+#: Error systems with more states than this, when shift invariant (a predecessor string of
+#: identical followers), are certified by the structured route (module docstring).
+_DENSE_STATES = 400
 
 #: Spectral radius the gain search stays below when no ``decay`` is asked for (without a bound
 #: the search drifts to ``K → 0``, where ``|Γ| → 1`` and nothing decays).
@@ -210,8 +231,12 @@ def _certify(
         filtered=filtered,
         spacing=spacing,
     )
+    structured = system.n_states > _DENSE_STATES and is_shift_invariant(system)
+    # a shift-invariant string has one link transfer (every T_i/T_{i-1} and U_j/U_{j-1} is Γ):
+    # its sweeps are taken on the first three followers
+    head = system.truncated(min(system.n, 3)) if structured else system
     res = analyse_system(
-        system,
+        head,
         headway=h,
         feedforward=ff,
         delay_steps=d,
@@ -227,7 +252,7 @@ def _certify(
             condition="string stability",
             details={"link_peak": spacing},
         )
-    peaks, _ = input_link_peaks(system)
+    peaks, _ = input_link_peaks(head)
     # the first link within 1e-6 of the worst (for PF every link is the same transfer)
     j = int(np.flatnonzero(peaks >= peaks.max() * (1 - 1e-6))[0] + 1)
     if not peaks[j - 1] <= 1.0 + tolerance:
@@ -238,13 +263,24 @@ def _certify(
         )
     sub, F1, F2 = _input_link(system, j, topology.is_lower_triangular)
     cert = solve_kyp(sub.A, sub.B, F1, F2, what=f"input link {j}: |U_{j}| <= gamma |U_{j - 1}|")
-    rate, P = lyapunov_decay(system.A)
+    blocks = {}
+    if structured:
+        rate, weight, vehicle, shared = block_decay(system)
+        P = None
+        blocks = dict(decay_weight=weight, decay_blocks=vehicle, decay_shared=shared)
+    else:
+        rate, P = lyapunov_decay(system.A)
     if decay_target is not None and not rate <= decay_target:
         raise InfeasibleDesignError(
             f"decay: certified rate {rate:.6g} > decay = {decay_target:.6g}",
             condition="decay",
         )
-    bound, _, _ = input_bound(system, P, rate, initial_radius=r0, leader_accel=wbar)
+    if structured:
+        bound = chain_input_bound(
+            system, rate, weight, vehicle, shared, initial_radius=r0, leader_accel=wbar
+        )[0]
+    else:
+        bound, _, _ = input_bound(system, P, rate, initial_radius=r0, leader_accel=wbar)
     return dict(
         decay=rate,
         lyapunov=P,
@@ -253,6 +289,7 @@ def _certify(
         worst_link=j,
         spacing_link_peak=float(spacing),
         input_bounds=bound,
+        **blocks,
     )
 
 
