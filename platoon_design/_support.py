@@ -31,11 +31,14 @@ __all__ = [
     "MARKERS",
     "MODEL_CLASSES",
     "TOPOLOGY_CLASSES",
+    "SizeLimit",
     "SupportCell",
     "attack_shape",
     "cell",
     "model_class",
     "require_supported",
+    "require_within_limits",
+    "size_limit",
     "support_markdown",
     "support_matrix",
     "topology_class",
@@ -108,7 +111,7 @@ _RULES: tuple[_Rule, ...] = (
     ),
     # -- co_design: every cell supported. A directed H or a partial attack takes the route of
     # platoon_design.codesign.directed (candidate gains of design_gains certified by the
-    # graph-weighted per-vehicle S-procedure of design_triggering, n·N ≤ 96: _LIMITS)
+    # graph-weighted per-vehicle S-procedure of design_triggering; its size limit: _LIMITS)
     # -- mitigate
     _Rule(
         "mitigate",
@@ -139,17 +142,136 @@ _RULES: tuple[_Rule, ...] = (
 )
 
 
-#: Size limits of supported cells: ``(function, scope, limit, reason)``; beyond the limit the
-#: entry point raises ``ResourceLimitError`` before anything is solved (rendered under the table).
-_LIMITS: tuple[tuple[str, str, str, str], ...] = (
-    (
-        "co_design",
-        "a directed topology or a partial attack",
-        "n·N ≤ 96 (n states per vehicle, N followers)",
-        "the certificate is one dense 2nN×2nN S-procedure block (graph-weighted V = δᵀ(Π ⊗ P)δ, "
-        "one multiplier per follower) per rate and bisection step, so each interior-point solve grows polynomially in n·N",
+@dataclass(frozen=True)
+class SizeLimit(_serial.Record):
+    """A size limit of supported cells: beyond ``limit`` the entry point raises
+    :class:`~platoon_design.errors.ResourceLimitError` before anything is solved.
+
+    Attributes
+    ----------
+    function : str
+        One of :data:`FUNCTIONS`.
+    scope : str
+        The inputs it applies to, in words (rendered).
+    quantity : {"n·N", "N"}
+        What is limited: states per vehicle times followers, or followers.
+    limit : int
+        The largest admitted value of ``quantity``.
+    reason : str
+        Why (rendered).
+    topologies, attacks : tuple of str or None
+        The classes it covers (``None``: every class of that axis).
+    exempt : str
+        Inputs of the scope that take another route without the limit (rendered; empty:
+        none).
+    """
+
+    function: str
+    scope: str
+    quantity: str
+    limit: int
+    reason: str
+    topologies: tuple[str, ...] | None = None
+    attacks: tuple[str, ...] | None = None
+    exempt: str = ""
+
+    def covers(self, topology: str | None, attack: str | None) -> bool:
+        """Whether the limit applies to these classes (``None``: unknown, not covered)."""
+        return all(
+            classes is None or (value is not None and value in classes)
+            for classes, value in ((self.topologies, topology), (self.attacks, attack))
+        )
+
+    def size(self, topology, model) -> int:
+        """``quantity`` of these inputs."""
+        n = int(topology.n)
+        return n * int(model.n_states) if self.quantity == "n·N" else n
+
+
+_DENSE_PV = (
+    "the certificate is one dense 2nN×2nN S-procedure block (graph-weighted V = δᵀ(Π ⊗ P)δ, "
+    "one multiplier per follower) per rate and bisection step, so each interior-point solve "
+    "grows polynomially in n·N"
+)
+#: The size axis of the matrix (rendered under the table; :func:`require_within_limits`).
+_LIMITS: tuple[SizeLimit, ...] = (
+    SizeLimit("co_design", "a directed topology", "n·N", 96, _DENSE_PV, topologies=_DIRECTED),
+    SizeLimit("co_design", "a partial attack", "n·N", 96, _DENSE_PV, attacks=("partial",)),
+    SizeLimit(
+        "design_triggering",
+        "a directed topology",
+        "n·N",
+        96,
+        _DENSE_PV,
+        topologies=_DIRECTED,
+        exempt="a string (PF, PLF: H lower bidiagonal in topological order) with one gain and "
+        "no partial attack takes the N-independent chain certificate, at any N",
+    ),
+    SizeLimit(
+        "attack_tolerance",
+        "a directed topology or a partial attack (method='full')",
+        "N",
+        12,
+        "the full form builds nN×nN node matrices of the whole error system (raise it with "
+        "ToleranceOptions(full_max=...))",
+        topologies=_DIRECTED,
+    ),
+    SizeLimit(
+        "attack_tolerance",
+        "a directed topology or a partial attack (method='full')",
+        "N",
+        12,
+        "the full form builds nN×nN node matrices of the whole error system (raise it with "
+        "ToleranceOptions(full_max=...))",
+        attacks=("partial",),
     ),
 )
+
+
+def size_limit(function: str, topology: str, attack: str) -> SizeLimit | None:
+    """The size limit of a (supported) cell, or ``None``.
+
+    Examples
+    --------
+    >>> size_limit("co_design", "acyclic directed", "none").limit
+    96
+    >>> size_limit("co_design", "undirected", "full") is None
+    True
+    """
+    _check("function", function, FUNCTIONS)
+    _check("topology", topology, TOPOLOGY_CLASSES)
+    _check("attack", attack, ATTACK_SHAPES)
+    return next((r for r in _LIMITS if r.function == function and r.covers(topology, attack)), None)
+
+
+def require_within_limits(what: str, topology, model, *, attack=None) -> None:
+    """Raise :class:`~platoon_design.errors.ResourceLimitError` when the inputs exceed the
+    size limit of their cell (:data:`_LIMITS`); the message names the limit and the cell.
+
+    Examples
+    --------
+    >>> from platoon_design import PlatoonModel, Topology
+    >>> require_within_limits("co_design", Topology.predecessor_following(32), PlatoonModel())
+    >>> require_within_limits("co_design", Topology.predecessor_following(49), PlatoonModel())
+    Traceback (most recent call last):
+    ...
+    platoon_design.errors.ResourceLimitError: co_design: N = 49 followers of a 2-state model, n·N = 98 > 96 for a directed topology: the certificate is one dense 2nN×2nN S-procedure block (graph-weighted V = δᵀ(Π ⊗ P)δ, one multiplier per follower) per rate and bisection step, so each interior-point solve grows polynomially in n·N (support matrix size limit: co_design × acyclic directed × no attack)
+    """
+    from .errors import ResourceLimitError
+
+    _check("what", what, FUNCTIONS)
+    t = topology_class(topology)
+    a = attack_shape(attack, getattr(topology, "n", None))
+    lim = size_limit(what, t, a)
+    if lim is None:
+        return
+    size = lim.size(topology, model)
+    if size > lim.limit:
+        raise ResourceLimitError(
+            f"{what}: N = {topology.n} followers of a {model.n_states}-state model, "
+            f"{lim.quantity} = {size} > {lim.limit} for {lim.scope}: {lim.reason} "
+            f"(support matrix size limit: {what} × {t} × {_attack(a)})"
+        )
 
 
 @dataclass(frozen=True)
@@ -408,8 +530,18 @@ def support_markdown() -> str:
         lines.append("")
         lines.append("Size limits (beyond them `ResourceLimitError`, before anything is solved):")
         lines.append("")
-        for f, scope, limit, reason in _LIMITS:
-            lines.append(f"- `{f}` on {scope}: {limit}; {reason}.")
+        seen = set()
+        for lim in _LIMITS:
+            key = (lim.function, lim.scope, lim.quantity, lim.limit, lim.reason, lim.exempt)
+            if key in seen:  # one limit over several classes: one line
+                continue
+            seen.add(key)
+            q = {"n·N": "n·N (n states per vehicle, N followers)", "N": "N followers"}
+            ex = f" Exempt: {lim.exempt}." if lim.exempt else ""
+            lines.append(
+                f"- `{lim.function}` for {lim.scope}: {q[lim.quantity]} ≤ {lim.limit}; "
+                f"{lim.reason}.{ex}"
+            )
     na = sorted({(c.function, c.attack, c.reason) for c in support_matrix() if c.status == "n/a"})
     if na:
         lines.append("")

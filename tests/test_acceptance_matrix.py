@@ -56,13 +56,30 @@ def test_random_cells_are_confirmed_by_the_dense_checker(am, cell):
     assert m[key] < 0, m
 
 
-def test_a_refusal_is_recorded_with_the_support_matrix_reason(am):
+def test_a_refusal_is_recorded_with_the_support_matrix_reason(am, monkeypatch):
+    """The matrix's functions refuse no cell the tool runs today: a rule is added for the
+    test (attack_tolerance × lag), read by the entry point's guard and by the tool."""
     from platoon_design import _support
 
+    rule = _support._Rule(
+        "attack_tolerance",
+        "not supported",
+        "a refusal added by this test",
+        models=("lag",),
+        subject="the vehicle model",
+    )
+    monkeypatch.setattr(_support, "_RULES", (rule, *_support._RULES))
     rec = am.run_cell("tol_dwell", "structured", "PF", 3, "lag", None, 60)
     reason = _support.cell("attack_tolerance", "acyclic directed", "lag", "full").reason
     assert rec["outcome"] == "refused" and rec["listed"] is True
-    assert rec["reason"] == reason and reason in rec["detail"]
+    assert rec["reason"] == reason == rule.reason and reason in rec["detail"]
+
+
+def test_a_resource_limit_is_recorded_with_the_size_axis(am):
+    """A directed co-design beyond n·N = 96 (PF(33) × lag): listed with its size limit."""
+    rec = am.run_cell("cd_none", "structured", "PF", 33, "lag", None, 60)
+    assert rec["outcome"] == "resource limit" and rec["listed"] is True
+    assert rec["reason"].startswith("n·N = 99 > 96")
 
 
 def test_a_doctored_P_is_a_false_certificate(am):

@@ -566,6 +566,17 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
     except ResourceLimitError as exc:
         rec["outcome"] = "resource limit"
         rec["detail"] = str(exc)[:300]
+        # the support matrix's size axis: is this limit listed, and is the cell beyond it?
+        lim = _support.size_limit(
+            _SUPPORT_NAME[fn],
+            rec.get("topology_class", "undirected"),
+            "none" if fn in ("cd_none", "dt_none") else "full",
+        )
+        rec["listed"] = False
+        if lim is not None:
+            size = n * make_model(mname).n_states if lim.quantity == "n·N" else n
+            rec["listed"] = bool(size > lim.limit)
+            rec["reason"] = f"{lim.quantity} = {size} > {lim.limit}: {lim.reason}"
     except Exception as exc:
         rec["outcome"] = (
             "checker error" if _STAGE[0] == "check" else classify_error(type(exc).__name__)
@@ -580,15 +591,25 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
 
 
 # ---------------------------------------------------------------------------- the matrix
-def cells(*, sizes, digraphs, digraphs_rest, functions=FUNCTIONS, models=MODELS, only=None):
+def cells(
+    *,
+    sizes,
+    digraphs,
+    digraphs_rest,
+    functions=FUNCTIONS,
+    models=MODELS,
+    only=None,
+    topologies=STRUCTURED,
+):
     """Every cell in run order (``sizes`` in the order given; the random digraphs after the
-    first size). ``only``: ``"structured"`` or ``"random"``."""
+    first size). ``only``: ``"structured"`` or ``"random"``; ``topologies``: the structured
+    families run."""
     rng = np.random.default_rng(20)
     rand = [(int(rng.integers(3, 13)), 1000 + k) for k in range(digraphs)]
     out = []
     for n in sizes:
         if only != "random":
-            for tname in STRUCTURED:
+            for tname in topologies:
                 for mname in models:
                     for fn in functions:
                         out.append((fn, "structured", tname, n, mname, None))
@@ -635,6 +656,8 @@ def table(records):
     lines.append(f"{'total':<27}" + "".join(f"{tot[o]:>11}" for o in outcomes))
     unlisted = [r for r in records if r["outcome"] == "refused" and not r.get("listed")]
     lines.append(f"refusals not listed in the support matrix: {len(unlisted)}")
+    beyond = [r for r in records if r["outcome"] == "resource limit" and not r.get("listed")]
+    lines.append(f"resource limits not listed in the support matrix's size axis: {len(beyond)}")
     return "\n".join(lines)
 
 
@@ -648,6 +671,7 @@ def main(argv=None):
     ap.add_argument("--functions", nargs="+", default=list(FUNCTIONS), choices=FUNCTIONS)
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     ap.add_argument("--only", choices=("structured", "random"), default=None)
+    ap.add_argument("--topologies", nargs="+", default=list(STRUCTURED), choices=STRUCTURED)
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per cell")
     ap.add_argument("--table", default=None, help="print the counts of a JSON written before")
     a = ap.parse_args(argv)
@@ -667,6 +691,7 @@ def main(argv=None):
         functions=tuple(a.functions),
         models=tuple(a.models),
         only=a.only,
+        topologies=tuple(a.topologies),
     )
     records = []
     meta = {"argv": sys.argv[1:], "cells_planned": len(todo), "time_limit": a.time_limit}

@@ -1156,6 +1156,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_directed_grid.py",),
         "directed co_design with an attack returns the decay-only certificate",
     ),
+    Mutation(
+        "support-size-limit-ignored",
+        "platoon_design/_support.py",
+        "    if size > lim.limit:",
+        "    if False:",
+        ("tests/codesign/test_directed_size_limit.py",),
+        "the support matrix's size axis is data only: require_within_limits never refuses",
+    ),
 )
 
 

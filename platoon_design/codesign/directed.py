@@ -56,13 +56,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _serial
+from .. import _serial, _support
 from ..attacks import GainAttack
 from ..errors import (
     InfeasibleDesignError,
     NotSupportedError,
     PlatoonDesignError,
-    ResourceLimitError,
     SerializationError,
 )
 from ..model import PlatoonModel
@@ -70,8 +69,9 @@ from ..topology import Topology
 
 __all__ = ["MAX_DENSE_STATES", "DirectedCoDesign", "dense_recheck", "directed_route"]
 
-#: Largest ``n·N`` of the dense graph-weighted S-procedure (that of ``design_triggering``).
-MAX_DENSE_STATES = 96
+#: Largest ``n·N`` of the dense graph-weighted S-procedure: the support matrix's size limit
+#: of this route (:data:`platoon_design._support._LIMITS`).
+MAX_DENSE_STATES = _support.size_limit("co_design", "acyclic directed", "none").limit
 
 #: ``1 − ξ`` factors of the Riccati candidates after the first two (module docstring).
 _XI_FACTORS = (0.5, 2.0, 0.25, 4.0)
@@ -89,16 +89,10 @@ def directed_route(topology, attack) -> bool:
     return attack is not None and not bool(attack.target_mask(topology.n).all())
 
 
-def check_size(topology: Topology, model: PlatoonModel) -> None:
-    """``ResourceLimitError`` when ``n·N`` exceeds :data:`MAX_DENSE_STATES`."""
-    nn = model.n_states * topology.n
-    if nn > MAX_DENSE_STATES:
-        raise ResourceLimitError(
-            f"co_design: topology has N={topology.n} followers of a {model.n_states}-state "
-            f"model, n·N = {nn} > {MAX_DENSE_STATES}: on a directed topology or under a "
-            "partial attack the certificate is one dense 2nN×2nN S-procedure block "
-            "(design_triggering's per-vehicle LMI), whose solves grow polynomially in n·N"
-        )
+def check_size(topology: Topology, model: PlatoonModel, attack=None) -> None:
+    """``ResourceLimitError`` beyond the support matrix's size limit of this route
+    (``n·N`` > :data:`MAX_DENSE_STATES`; :func:`platoon_design._support.require_within_limits`)."""
+    _support.require_within_limits("co_design", topology, model, attack=attack)
 
 
 # ---------------------------------------------------------------------------- re-check
@@ -496,7 +490,7 @@ def run(top, setup, *, r_req, candidates, timings, gain=None) -> DirectedCoDesig
 
     from .rank import _mean, _run
 
-    check_size(top, setup.model)
+    check_size(top, setup.model, setup.attack)
     t0 = time.perf_counter()
     wanted = None
     if gain is not None:
