@@ -120,3 +120,19 @@ def test_a_doctored_P_is_a_false_certificate(am):
     assert chk3["decay_closed_loop"] > 0 or chk3["decay_sprocedure"] > 0
     traj = am.triggering_trajectory(fast, atk, "static", rng=np.random.default_rng(0), **kw)
     assert am.verdict(chk3, traj)
+
+
+def test_causes_group_cells_by_message_without_numbers(am):
+    recs = [
+        {"outcome": "solver failure", "detail": "SolverError: LMI at sigma=0.001 failed",
+         "function": "dt_static", "class": "random", "topology": "random", "N": 7,
+         "model": "zoh"},
+        {"outcome": "solver failure", "detail": "SolverError: LMI at sigma=2.5e-07 failed",
+         "function": "cd_none", "class": "random", "topology": "random", "N": 9,
+         "model": "euler"},
+        {"outcome": "confirmed", "function": "dt_static", "class": "structured",
+         "topology": "PF", "N": 5, "model": "lag"},
+    ]  # fmt: skip
+    out = am.causes(recs).splitlines()
+    assert len(out) == 2 and out[0].split()[0] == "2" and "sigma=#" in out[0]
+    assert "cd_none,dt_static" in out[1] and "euler,zoh" in out[1]

@@ -661,6 +661,39 @@ def table(records):
     return "\n".join(lines)
 
 
+def _cause(r) -> str:
+    """A cell's cause, for grouping: the outcome, where it stopped and the message with its
+    numbers replaced by ``#`` (the first 90 characters)."""
+    import re
+
+    if r["outcome"] == "timeout":
+        where = r.get("detail") or f"stage {r.get('stage', '?')}"
+        return f"timeout: {r['function']} on {r.get('topology_class', '?')}, {where}"
+    msg = re.sub(r"[-+]?\d[\d.e+-]*", "#", r.get("detail", ""))
+    return f"{r['outcome']}: {msg[:90]}"
+
+
+def causes(records) -> str:
+    """Every cell that is not ``confirmed``, grouped by cause (:func:`_cause`): the count, the
+    functions, topology families and models it hits."""
+    groups: dict = collections.defaultdict(list)
+    for r in records:
+        if r["outcome"] != "confirmed":
+            groups[_cause(r)].append(r)
+    lines = []
+    for cause, rs in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        fns = sorted({r["function"] for r in rs})
+        tops = sorted(
+            {f"{r['topology']}{r['N']}" if r["class"] == "structured" else "random" for r in rs}
+        )
+        mods = sorted({r["model"] for r in rs})
+        lines.append(f"{len(rs):4d}  {cause}")
+        lines.append(
+            f"      functions {','.join(fns)}; topologies {','.join(tops)}; models {','.join(mods)}"
+        )
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=None, help="JSON file (rewritten after every cell)")
@@ -674,6 +707,7 @@ def main(argv=None):
     ap.add_argument("--topologies", nargs="+", default=list(STRUCTURED), choices=STRUCTURED)
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per cell")
     ap.add_argument("--table", default=None, help="print the counts of a JSON written before")
+    ap.add_argument("--causes", action="store_true", help="with --table: group by cause too")
     a = ap.parse_args(argv)
     if a.table:
         recs = []
@@ -681,6 +715,8 @@ def main(argv=None):
             with open(path) as fh:
                 recs += json.load(fh)["cells"]
         print(table(recs))
+        if a.causes:
+            print(causes(recs))
         return 0
     if a.quick:
         a.sizes, a.digraphs, a.digraphs_rest = [5], 3, 3
