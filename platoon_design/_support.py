@@ -79,10 +79,6 @@ _TRIGGER_INSTEAD = (
     "platoon_design.trigger_bound.static_trigger_bound (a small-gain static threshold for any "
     "topology and model)"
 )
-_TOLERANCE_INSTEAD = (
-    "the graph-weighted certificate of the design (GainDesign.weighting) with "
-    "platoon_design.gains.graph_certificates.closed_loop_certificate(..., gain_offset=g)"
-)
 _MITIGATE_INSTEAD = "platoon_design.gains.stability.rank_topologies for a given list of candidates"
 
 #: The matrix, as rules: the first rule that covers a cell decides it; a cell no rule covers
@@ -98,17 +94,8 @@ _RULES: tuple[_Rule, ...] = (
         attacks=("none",),
         subject="no attack",
     ),
-    # a directed H takes the full form (node matrices on the whole 2N-state error system);
-    # two-state single-input models (Euler, ZOH, a 2-state from_matrices) run as they are
-    _Rule(
-        "attack_tolerance",
-        "not supported",
-        "its episode certificates and worst-case searches are written for two-state, "
-        "single-input vehicles (K is 1x2; a general model must have 2 states and 1 input)",
-        _TOLERANCE_INSTEAD,
-        models=("lag",),
-        subject="the vehicle model",
-    ),
+    # a directed H takes the full form (node matrices on the whole nN-state error system);
+    # every model runs: n-state blocks, the attack on the velocity gain K[0, 1] (issue 20.2)
     # -- co_design: every cell supported. A directed H or a partial attack takes the route of
     # platoon_design.codesign.directed (candidate gains of design_gains certified by the
     # graph-weighted per-vehicle S-procedure of design_triggering; its size limit: _LIMITS)

@@ -20,7 +20,7 @@ from ..attacks import AttackSequence, GainAttack
 from ..errors import NotSupportedError, ResourceLimitError, SolverError, SolverInaccurateWarning
 from ..gains.synthesis import GainDesign
 from ..lmi import SolverStats
-from ._loops import Loops, full_loops, modal_loops
+from ._loops import Loops, attacked_gain, full_loops, gain_matrix, modal_loops
 from .certificates import any_sigma
 from .options import ToleranceOptions
 from .search import Counterexample, Word, make_counterexample
@@ -32,14 +32,14 @@ def loops_for(gd: GainDesign, ga: GainAttack, method: str, sigma, full_max: int)
     """Closed-loop maps of the query: ``(loops, method, K_g, σ)`` (σ aggregated if modal)."""
     n = gd.topology.n
     mask = ga.target_mask(n)
-    Kg = ga.attacked_gain(gd.K)
+    Kg = attacked_gain(gain_matrix(gd.K, gd.model), ga)
     directed = bool(gd.topology.directed)
     if method == "auto":  # a directed H has no orthonormal eigenbasis: the full form
         method = "modal" if mask.all() and not directed else "full"
     if method == "modal" and directed:
         raise NotSupportedError(
             "method: the modal form decouples in the orthonormal eigenbasis of a symmetric H; "
-            "a directed topology takes method='full' (node matrices on the whole 2N-state "
+            "a directed topology takes method='full' (node matrices on the whole nN-state "
             "error system, valid for any H)"
         )
     if method == "modal" and not mask.all():
@@ -49,7 +49,8 @@ def loops_for(gd: GainDesign, ga: GainAttack, method: str, sigma, full_max: int)
         )
     if method == "full" and n > full_max:
         raise ResourceLimitError(
-            f"method='full' builds 2N x 2N node matrices; N = {n} exceeds FULL_MAX = {full_max}"
+            f"method='full' builds nN x nN node matrices (n = {gd.model.n_states} states per "
+            f"vehicle); N = {n} exceeds FULL_MAX = {full_max}"
         )
     if method == "modal" and isinstance(sigma, np.ndarray):
         sigma = float(np.max(sigma))  # the aggregated rule with the largest threshold

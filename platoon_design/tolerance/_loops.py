@@ -2,18 +2,24 @@ r"""Closed-loop maps of the safe and attacked steps, modal or full, and small ma
 
 Conventions (shared by the whole :mod:`platoon_design.tolerance` package)
 -------------------------------------------------------------------------
-* Tracking error ``δ ∈ R^{2N}`` (vehicle-major: ``δ = [δ_1; …; δ_N]``, ``δ_i = [p, v]``),
-  broadcast error ``e = x̂ − x`` and ``q̂ = −(H ⊗ I₂)(δ + e)``; control every step,
+* Vehicles of ``n`` states and ``m`` inputs (``n = 2, m = 1`` for the double integrators,
+  ``n = 3`` for the actuator-lag model, any ``from_matrices``/``from_continuous`` model),
+  gain ``K`` of shape ``m×n``; the attacked gain ``K_g`` is ``K`` with its velocity entry
+  ``K[0, 1]`` overwritten (or offset) by the :class:`~platoon_design.attacks.GainAttack`,
+  every other entry nominal (:func:`attacked_gain`, as
+  :func:`~platoon_design.simulation.general.simulate_general` applies it).
+* Tracking error ``δ ∈ R^{nN}`` (vehicle-major: ``δ = [δ_1; …; δ_N]``, ``δ_i ∈ R^n``),
+  broadcast error ``e = x̂ − x`` and ``q̂ = −(H ⊗ I_n)(δ + e)``; control every step,
   ``u_i = K_i q̂_i`` with ``K_i = K_g`` for an attacked follower, else ``K``.
-  So ``δ⁺ = M δ + E e`` with ``M = I ⊗ A − 𝔅 (H ⊗ I₂)``, ``E = −𝔅 (H ⊗ I₂)``,
+  So ``δ⁺ = M δ + E e`` with ``M = I ⊗ A − 𝔅 (H ⊗ I_n)``, ``E = −𝔅 (H ⊗ I_n)``,
   ``𝔅 = blkdiag(B K_i)``.
 * **Modal form** (every follower attacked together): with ``H = U Λ Uᵀ`` (orthogonal ``U``)
-  and ``δ̃ = (Uᵀ ⊗ I₂) δ``, ``ẽ = (Uᵀ ⊗ I₂) e``, both steps are block diagonal:
+  and ``δ̃ = (Uᵀ ⊗ I_n) δ``, ``ẽ = (Uᵀ ⊗ I_n) e``, both steps are block diagonal:
   ``δ̃_l⁺ = (A − λ_l B K_•) δ̃_l − λ_l B K_• ẽ_l`` with ``K_• ∈ {K, K_g}``, and
   ``‖q̂‖² = Σ_l λ_l² ‖δ̃_l + ẽ_l‖²``, ``‖e‖² = Σ_l ‖ẽ_l‖²``. A schedule acts on every mode
   identically, so the platoon is stable under a class of schedules iff every mode is.
   Attacks on a strict subset of the followers do not decouple: the **full form** keeps the
-  ``2N``-dimensional maps.
+  ``nN``-dimensional maps.
 """
 
 from __future__ import annotations
@@ -35,7 +41,8 @@ class Loops:
     Attributes
     ----------
     modal : bool
-        ``True``: one 2×2 block per distinct eigenvalue of ``H``; ``False``: one ``2N`` block.
+        ``True``: one ``n×n`` block per distinct eigenvalue of ``H``; ``False``: one ``nN``
+        block.
     lambdas : ndarray, shape (m,)
         Eigenvalue of each block (modal) or ``[nan]`` (full).
     S, G : ndarray, shape (m, d, d)
@@ -43,7 +50,11 @@ class Loops:
     ES, EG : ndarray, shape (m, d, d)
         Maps of the broadcast error ``e`` (safe, attacked).
     Q : ndarray, shape (m, d, d)
-        ``q̂ = Q (δ + e)``: ``−λ_l I₂`` per mode, ``−(H ⊗ I₂)`` full.
+        ``q̂ = Q (δ + e)``: ``−λ_l I_n`` per mode, ``−(H ⊗ I_n)`` full.
+    n : int
+        Followers ``N``.
+    states : int
+        States per vehicle ``n`` (the size of ``e_i`` and ``q̂_i`` in the trigger rule).
     """
 
     modal: bool
@@ -54,6 +65,7 @@ class Loops:
     EG: np.ndarray
     Q: np.ndarray
     n: int
+    states: int = 2
 
     @property
     def dim(self) -> int:
@@ -72,45 +84,66 @@ def distinct_eigenvalues(topology: Topology, *, rtol: float = 1e-10) -> np.ndarr
     return lam[keep]
 
 
+def gain_matrix(K, model: PlatoonModel) -> np.ndarray:
+    """``K`` as the ``m×n`` array of ``model`` (a flat ``[k_p, k_v]`` is read as ``1×2``)."""
+    return np.asarray(K, dtype=float).reshape(model.n_inputs, model.n_states)
+
+
+def attacked_gain(K, gain_attack) -> np.ndarray:
+    """``K_g``: ``K`` (``m×n``) with its velocity entry ``K[0, 1]`` attacked, the rest nominal.
+
+    Examples
+    --------
+    >>> from platoon_design.attacks import GainAttack
+    >>> attacked_gain(np.array([[0.5, 1.0, 0.2]]), GainAttack(attacked_kv=3.25)).tolist()
+    [[0.5, 3.25, 0.2]]
+    """
+    K = np.asarray(K, dtype=float)
+    Kg = K.copy()
+    Kg[0, 1] = gain_attack.attacked_gain(K[:1, :2])[0, 1]
+    return Kg
+
+
 def modal_loops(topology: Topology, model: PlatoonModel, K, Kg) -> Loops:
-    """2×2 blocks ``A − λ_l B K`` and ``A − λ_l B K_g`` for every distinct ``λ_l`` of ``H``."""
+    """``n×n`` blocks ``A − λ_l B K`` and ``A − λ_l B K_g`` for every distinct ``λ_l`` of ``H``."""
     A, B = model.A, model.B
-    K = np.asarray(K, dtype=float).reshape(1, 2)
-    Kg = np.asarray(Kg, dtype=float).reshape(1, 2)
+    K, Kg = gain_matrix(K, model), gain_matrix(Kg, model)
+    nx = A.shape[0]
     lam = distinct_eigenvalues(topology)
     BK, BKg = B @ K, B @ Kg
     S = A[None] - lam[:, None, None] * BK[None]
     G = A[None] - lam[:, None, None] * BKg[None]
     ES = -lam[:, None, None] * BK[None]
     EG = -lam[:, None, None] * BKg[None]
-    Q = -lam[:, None, None] * np.eye(2)[None]
-    return Loops(True, lam, S, G, ES, EG, Q, topology.n)
+    Q = -lam[:, None, None] * np.eye(nx)[None]
+    return Loops(True, lam, S, G, ES, EG, Q, topology.n, nx)
 
 
 def full_maps(topology: Topology, model: PlatoonModel, K, Kg, attacked) -> tuple:
     """``(M, E)`` of one step in full coordinates with the followers ``attacked`` (bool (N,))."""
     n = topology.n
     A, B = model.A, model.B
-    K = np.asarray(K, dtype=float).reshape(1, 2)
-    Kg = np.asarray(Kg, dtype=float).reshape(1, 2)
+    nx = A.shape[0]
+    K, Kg = gain_matrix(K, model), gain_matrix(Kg, model)
     attacked = np.asarray(attacked, dtype=bool).reshape(n)
-    Ks = np.where(attacked[:, None], Kg, K)  # (N, 2)
-    # blkdiag(B K_i) (H ⊗ I2): block (i, j) = H_ij B K_i  (B K_i is 2×2)
-    BKi = B[None, :, :] @ Ks[:, None, :]  # (N, 2, 2)
+    Ks = np.where(attacked[:, None, None], Kg[None], K[None])  # (N, m, n)
+    # blkdiag(B K_i) (H ⊗ I_n): block (i, j) = H_ij B K_i  (B K_i is n×n)
+    BKi = B[None, :, :] @ Ks  # (N, n, n)
     H = np.asarray(topology.H, dtype=float)
-    blocks = H[:, :, None, None] * BKi[:, None, :, :]  # (N, N, 2, 2)
-    E = -blocks.transpose(0, 2, 1, 3).reshape(2 * n, 2 * n)
+    blocks = H[:, :, None, None] * BKi[:, None, :, :]  # (N, N, n, n)
+    E = -blocks.transpose(0, 2, 1, 3).reshape(nx * n, nx * n)
     M = np.kron(np.eye(n), A) + E
     return M, E
 
 
 def full_loops(topology: Topology, model: PlatoonModel, K, Kg, targets_mask) -> Loops:
-    """The ``2N``-dimensional safe and attacked maps (attack on ``targets_mask``)."""
+    """The ``nN``-dimensional safe and attacked maps (attack on ``targets_mask``)."""
     n = topology.n
+    nx = model.n_states
     S, ES = full_maps(topology, model, K, Kg, np.zeros(n, dtype=bool))
     G, EG = full_maps(topology, model, K, Kg, targets_mask)
-    Q = -np.kron(np.asarray(topology.H, dtype=float), np.eye(2))
-    return Loops(False, np.array([np.nan]), S[None], G[None], ES[None], EG[None], Q[None], n)
+    Q = -np.kron(np.asarray(topology.H, dtype=float), np.eye(nx))
+    return Loops(False, np.array([np.nan]), S[None], G[None], ES[None], EG[None], Q[None], n, nx)
 
 
 # ---------------------------------------------------------------------------- matrix helpers

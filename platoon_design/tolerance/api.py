@@ -53,7 +53,7 @@ __all__ = [
 FAMILIES = ("dwell", "average")
 #: Forms of the closed loop (``"auto"`` picks modal when every follower is attacked).
 METHODS = ("auto", "modal", "full")
-#: Largest platoon for the full ``2N``-dimensional certificates (``ToleranceOptions.full_max``).
+#: Largest platoon for the full ``nN``-dimensional certificates (``ToleranceOptions.full_max``).
 FULL_MAX = ToleranceOptions().full_max
 
 
@@ -154,8 +154,8 @@ def attack_tolerance(
         ``k_v = 3.25`` on every follower) fixes the attacked gain and the targets.
     family : {"dwell", "average"}
     method : {"auto", "modal", "full"}
-        ``"modal"``: one 2×2 block per eigenvalue of ``H`` (every follower attacked);
-        ``"full"``: ``2N``-dimensional maps (any targets, ``N ≤ 12``); ``"auto"`` picks
+        ``"modal"``: one ``n×n`` block per eigenvalue of ``H`` (every follower attacked);
+        ``"full"``: ``nN``-dimensional maps (any targets, ``N ≤ 12``); ``"auto"`` picks
         (modal when every follower is attacked and ``H`` is symmetric; a directed topology
         always takes the full form, whose node matrices hold for any ``H``; ``"modal"`` there
         is a ``NotSupportedError``).
@@ -172,9 +172,9 @@ def attack_tolerance(
         Largest number of bucket levels of the average automaton.
     tol : float
         Resolution of the bisection on ``τ₀`` (average family).
-    initial_state : array_like, shape (N+1, 2), optional
-        Initial state of the counterexamples (default: along the dominant eigenvector of
-        the one-period map, leader at ``[0, 12]``).
+    initial_state : array_like, shape (N+1, n), optional
+        Initial state of the counterexamples, ``n`` states per vehicle (default: along the
+        dominant eigenvector of the one-period map, leader at ``[0, 12, 0, …]``).
     growth : float
         Counterexamples are run until ``‖δ‖`` has grown by this factor (or ``max_steps``).
     max_steps : int
@@ -222,15 +222,6 @@ def attack_tolerance(
     from .._support import require_supported  # issue 14: directed / general models
 
     require_supported("attack_tolerance", gain_design.topology, gain_design.model)
-    mdl = gain_design.model
-    if mdl.n_states != 2 or mdl.n_inputs != 1:  # a from_matrices model of another size
-        from ..errors import NotSupportedError
-
-        raise NotSupportedError(
-            f"attack_tolerance is not supported yet for the vehicle model {mdl!r}: its episode "
-            "certificates and worst-case searches are written for two-state, single-input "
-            f"vehicles (K is 1x2); this one has {mdl.n_states} states and {mdl.n_inputs} inputs"
-        )
     family = check_choice("family", family, FAMILIES)
     method = check_choice("method", method, METHODS)
     settings = _parse_settings(args)
@@ -258,7 +249,7 @@ def attack_tolerance(
         sigma=sigma,
         solver=solver,
         options=opts,
-        initial_state=_parse_initial_state(initial_state, n),
+        initial_state=_parse_initial_state(initial_state, n, gd.model.n_states),
         **settings,
     )
     t0 = time.perf_counter()
@@ -330,22 +321,24 @@ def _check_trigger_gain(triggering, gd: GainDesign) -> None:
         )
 
 
-def _parse_initial_state(initial_state, n: int):
+def _parse_initial_state(initial_state, n: int, nx: int = 2):
     if initial_state is None:
         return None
     if isinstance(initial_state, (str, bytes)):
         raise TypeError(
-            f"initial_state must be an array of shape ({n + 1}, 2), got a string {initial_state!r}"
+            f"initial_state must be an array of shape ({n + 1}, {nx}), got a string "
+            f"{initial_state!r}"
         )
     try:
         initial_state = np.asarray(initial_state, dtype=float)
     except (TypeError, ValueError) as exc:
         raise TypeError(
-            f"initial_state must be a numeric array of shape ({n + 1}, 2): {exc}"
+            f"initial_state must be a numeric array of shape ({n + 1}, {nx}): {exc}"
         ) from None
-    if initial_state.shape != (n + 1, 2) or not np.all(np.isfinite(initial_state)):
+    if initial_state.shape != (n + 1, nx) or not np.all(np.isfinite(initial_state)):
         raise ValueError(
-            f"initial_state must be a finite array of shape ({n + 1}, 2), got {initial_state.shape}"
+            f"initial_state must be a finite array of shape ({n + 1}, {nx}), got "
+            f"{initial_state.shape}"
         )
     return initial_state
 

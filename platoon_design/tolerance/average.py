@@ -22,7 +22,7 @@ from ._context import Query, groups
 from .certificates import budget_automaton
 from .dwell import Bracket
 from .options import ToleranceOptions
-from .sdp import AutomatonSDP
+from .sdp import automaton_sdp
 from .search import search_average, strongest_average
 
 __all__: list[str] = []
@@ -59,7 +59,7 @@ def _certify_average(
         klass = dict(
             bud.to_dict(), **{k: aut.info[k] for k in ("a", "u", "h", "levels", "tau_eff")}
         )
-        sdp = AutomatonSDP(loops, grp[gi], aut, np.ones(len(aut.edges)), sigma, solver)
+        sdp = automaton_sdp(loops, grp[gi], aut, np.ones(len(aut.edges)), sigma, solver)
         certs = None
         for rho in opts.rho_grid:  # a failed solve is retried with the next step factor
             kap2 = opts.launch_factor(rho, fT)

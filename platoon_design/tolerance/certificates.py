@@ -59,7 +59,7 @@ With every follower attacked each eigen-mode of ``H`` sees the same schedule, an
 ``Σ_l δ̃_lᵀP_{q,l}δ̃_l`` is a quadratic Lyapunov function of ``δ`` (block diagonal in the
 eigenbasis): a certificate per mode certifies the platoon. A single ``P`` shared by all
 modes would be the special case ``I ⊗ P`` (more conservative). Attacks on a subset of the
-followers couple the modes: the full ``2N`` maps are used. For conditioning, a modal
+followers couple the modes: the full ``nN`` maps are used (``n`` states per vehicle). For conditioning, a modal
 ``σ = 0`` problem is solved in the eigenbasis of the block's safe map (a congruence; the
 stored ``P`` are in the original coordinates).
 """
@@ -117,6 +117,9 @@ class EpisodeCertificate(_serial.Record):
         ``f₀T`` (average class).
     contraction : ndarray, shape (edges,)
         Re-checked ``μ_e``.
+    states : int
+        States per vehicle ``n`` (``2`` for the double integrators, ``3`` for the lag
+        model): the per-vehicle rows of the full form's trigger rule ``‖e_i‖² ≤ σ‖q̂_i‖²``.
     """
 
     family: str
@@ -137,6 +140,7 @@ class EpisodeCertificate(_serial.Record):
     Q: np.ndarray = field(repr=False)
     launch_rate: float | None = None
     contraction: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    states: int = 2
 
     # ------------------------------------------------------------ derived
     _codec_write = _serial.codec(nan_to_none=("eigenvalue",))
@@ -230,8 +234,11 @@ def any_sigma(sigma) -> bool:
 
 
 # ---------------------------------------------------------------------------- S-procedure
-def lifted(kind: str, length: int, S, G, ES, EG, Q, sigma, method: str):
+def lifted(kind: str, length: int, S, G, ES, EG, Q, sigma, method: str, *, states: int = 2):
     """Lifted S-procedure data of an edge of ``length`` steps of one kind.
+
+    ``states``: states per vehicle (full form: the rows ``n·i … n·i + n − 1`` of vehicle
+    ``i`` form its rule ``‖e_i‖² ≤ σ_i‖q̂_i‖²``).
 
     With ``z = (δ, ê₁, …, ê_ℓ)`` (``e_k = √σ ê_k``; per vehicle in full form), returns
     ``R0`` (``δ = R0 z``), ``Rend`` (``δ_ℓ = Rend z``) and the constraint matrices ``C`` of
@@ -246,10 +253,13 @@ def lifted(kind: str, length: int, S, G, ES, EG, Q, sigma, method: str):
         scale = np.full(d, math.sqrt(float(np.max(np.asarray(sigma, dtype=float)))))
         rows = [np.arange(d)]
     else:
-        n = d // 2
+        nx = int(states)
+        if nx < 1 or d % nx:
+            raise ValueError(f"states: {nx} does not divide the full form's dimension {d}")
+        n = d // nx
         sv = np.broadcast_to(np.asarray(sigma, dtype=float), (n,))
-        scale = np.repeat(np.sqrt(sv), 2)
-        rows = [np.arange(2 * i, 2 * i + 2) for i in range(n)]
+        scale = np.repeat(np.sqrt(sv), nx)
+        rows = [np.arange(nx * i, nx * i + nx) for i in range(n)]
     R0 = np.zeros((d, D))
     R0[:, :d] = np.eye(d)
     R = R0.copy()
@@ -293,8 +303,9 @@ def recheck(cert: EpisodeCertificate) -> np.ndarray:
     for k, (s, t, kind, length, _launch) in enumerate(cert.edges):
         if (kind, length) not in cache:
             cache[(kind, length)] = lifted(
-                kind, length, cert.S, cert.G, cert.ES, cert.EG, cert.Q, cert.sigma, cert.method
-            )
+                kind, length, cert.S, cert.G, cert.ES, cert.EG, cert.Q, cert.sigma, cert.method,
+                states=cert.states,
+            )  # fmt: skip
         R0, Rend, Cs = cache[(kind, length)]
         base = Rend.T @ P[t] @ Rend + np.tensordot(tau[k, : Cs.shape[0]], Cs, axes=1)
         mus[k] = min_mu(base, R0.T @ P[s] @ R0)

@@ -6,8 +6,12 @@ A :class:`Counterexample` stores everything needed to replay it in
 :func:`platoon_design.simulation.simulate`: the attack schedule as an
 :class:`~platoon_design.attacks.AttackSequence` over whole periods, the attacked followers,
 the gains, the topology, the trigger threshold and the initial state, together with the
-predicted norms ``‖δ‖`` at the period boundaries (exact products of the full ``2N``
-closed-loop maps for ``σ = 0``; the simulated values for ``σ > 0``).
+predicted norms ``‖δ‖`` at the period boundaries (exact products of the full ``nN``
+closed-loop maps for ``σ = 0``; the simulated values for ``σ > 0``). Any vehicle model of
+``n`` states runs (:func:`~platoon_design.simulation.simulate` hands it to
+:func:`~platoon_design.simulation.general.simulate_general`); a model whose ``A`` moves
+position offsets (``A e₁ ≠ e₁``) is replayed with zero spacing, where the tracking error
+``δ_i = x_i − x_0`` obeys the error dynamics exactly.
 """
 
 from __future__ import annotations
@@ -92,16 +96,17 @@ class Counterexample(_serial.Record):
         Attacked followers (``None``: all).
     attacked_kv : float
         ``k_v`` while attacked.
-    K : ndarray, shape (1, 2)
+    K : ndarray, shape (m, n)
+        The nominal gain (``1×2`` for the double integrators, ``1×3`` for the lag model).
     topology : Topology
     model : PlatoonModel
     sigma : float
         Static trigger threshold of the replay (``0``: :class:`PeriodicTrigger`).
-    initial_state : ndarray, shape (N+1, 2)
-        Absolute ``[p, v]`` of leader and followers.
+    initial_state : ndarray, shape (N+1, n)
+        Absolute states (``[p, v, …]``) of leader and followers.
     spacing : float
     spectral_radius : float
-        ``ρ`` of the full ``2N`` one-period map for ``σ = 0`` (``> 1``: instability proof).
+        ``ρ`` of the full ``nN`` one-period map for ``σ = 0`` (``> 1``: instability proof).
     block : int or None
         The mode in which the search found it (``None`` for the full form).
     eigenvalue : float
@@ -211,7 +216,7 @@ def _word_mask(word) -> np.ndarray:
 
 
 def period_map(topology, model, K, Kg, targets_mask, word) -> np.ndarray:
-    """Full ``2N`` one-period map ``Π S^{j} G^{L}`` (episodes applied in order)."""
+    """Full ``nN`` one-period map ``Π S^{j} G^{L}`` (episodes applied in order)."""
     S, _ = full_maps(topology, model, K, Kg, np.zeros(topology.n, dtype=bool))
     G, _ = full_maps(topology, model, K, Kg, targets_mask)
     d = S.shape[0]
@@ -221,22 +226,24 @@ def period_map(topology, model, K, Kg, targets_mask, word) -> np.ndarray:
     return Phi
 
 
-def _offsets(n: int, spacing: float) -> np.ndarray:
-    off = np.zeros((n, 2))
+def _offsets(n: int, spacing: float, states: int = 2) -> np.ndarray:
+    off = np.zeros((n, states))
     off[:, 0] = -spacing * np.arange(1, n + 1)
     return off
 
 
-def dominant_initial_state(Phi: np.ndarray, n: int, spacing: float, *, scale: float = 10.0):
-    """Leader at ``[0, 12]``; tracking errors along the dominant eigenvector of ``Phi``
-    (real part, largest entry ``scale``)."""
+def dominant_initial_state(
+    Phi: np.ndarray, n: int, spacing: float, *, scale: float = 10.0, states: int = 2
+):
+    """Leader at ``[0, 12, 0, …]``; tracking errors along the dominant eigenvector of ``Phi``
+    (real part, largest entry ``scale``); ``states`` per vehicle."""
     w, V = np.linalg.eig(Phi)
     v = V[:, int(np.argmax(np.abs(w)))]
     v = np.real(v) if np.linalg.norm(np.real(v)) > 1e-8 else np.imag(v)
     v = scale * v / np.max(np.abs(v))
-    x = np.zeros((n + 1, 2))
-    x[0] = [0.0, 12.0]
-    x[1:] = v.reshape(n, 2) + x[0] + _offsets(n, spacing)
+    x = np.zeros((n + 1, states))
+    x[0, :2] = [0.0, 12.0]
+    x[1:] = v.reshape(n, states) + x[0] + _offsets(n, spacing, states)
     return x
 
 
@@ -256,19 +263,25 @@ def make_counterexample(
     growth_target: float = 1e2,
     max_steps: int = 20000,
 ) -> Counterexample:
-    """Exact (``σ = 0``) counterexample from a diverging word: full-state prediction."""
+    """Exact (``σ = 0``) counterexample from a diverging word: full-state prediction.
+
+    A model with ``A e₁ ≠ e₁`` is run with zero spacing (module docstring).
+    """
     n = topology.n
+    nx, nu = model.n_states, model.n_inputs
+    if not model.offsets_invariant:
+        spacing = 0.0
     mask_t = np.ones(n, dtype=bool) if targets is None else np.isin(np.arange(1, n + 1), targets)
-    K = np.asarray(K, dtype=float).reshape(1, 2)
-    Kg = np.asarray(Kg, dtype=float).reshape(1, 2)
+    K = np.asarray(K, dtype=float).reshape(nu, nx)
+    Kg = np.asarray(Kg, dtype=float).reshape(nu, nx)
     Phi = period_map(topology, model, K, Kg, mask_t, word.episodes)
     rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
     x0 = (
-        dominant_initial_state(Phi, n, spacing)
+        dominant_initial_state(Phi, n, spacing, states=nx)
         if initial_state is None
-        else np.asarray(initial_state, dtype=float).reshape(n + 1, 2)
+        else np.asarray(initial_state, dtype=float).reshape(n + 1, nx)
     )
-    delta = (x0[1:] - x0[0] - _offsets(n, spacing)).reshape(-1)
+    delta = (x0[1:] - x0[0] - _offsets(n, spacing, nx)).reshape(-1)
     period = word.length
     max_periods = max(1, max_steps // period)
     norms = [float(np.linalg.norm(delta))]

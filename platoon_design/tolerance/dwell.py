@@ -21,7 +21,7 @@ from ..attacks import DwellTime
 from ..errors import SolverError
 from ._context import Query, groups
 from .certificates import THETA, any_sigma, dwell_automaton
-from .sdp import AutomatonSDP
+from .sdp import automaton_sdp
 from .search import largest_falsified_gap, largest_found, search_dwell
 
 __all__: list[str] = []
@@ -78,7 +78,7 @@ def _certify_dwell(loops, a, g_query, *, lift, sigma, solver, max_gap, segment, 
     def attempt(group, g):
         aut = dwell_automaton(a, g, lift, segment=seg)
         const = (1.0 - THETA) ** np.array([e[3] for e in aut.edges], dtype=float)
-        sdp = AutomatonSDP(loops, group, aut, const, sigma, solver)
+        sdp = automaton_sdp(loops, group, aut, const, sigma, solver)
         try:
             return sdp.solve(klass={"max_attack": a, "min_gap": g, "lift": lift})
         except SolverError:

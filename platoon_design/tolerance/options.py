@@ -113,7 +113,7 @@ class ToleranceOptions(_serial.Record):
     Parameters
     ----------
     full_max : int, default 12
-        Largest platoon for the full ``2N``-dimensional certificates.
+        Largest platoon for the full ``nN``-dimensional certificates (``n`` states each).
     rho_grid : tuple of float, default (0.995, 0.99, 0.998, 0.9995)
         Step factors ``ρ₁`` tried by the average-class certificate (first success wins).
     launch_factor_cap : float, default 1e6

@@ -22,7 +22,7 @@ def _recheck_certificates(res) -> None:
     """Refuse a :class:`ToleranceResult` whose certificates fail the numpy re-check or were
     computed for another closed loop (moved to another ``H``, gain or attack)."""
     from .._recheck import _fail
-    from ._loops import full_loops, modal_loops
+    from ._loops import attacked_gain, full_loops, gain_matrix, modal_loops
     from .certificates import recheck
 
     name = "ToleranceResult"
@@ -32,18 +32,32 @@ def _recheck_certificates(res) -> None:
         from ..attacks import GainAttack
 
         ga = GainAttack(attacked_kv=res.attacked_kv, targets=res.targets)
-        Kg = ga.attacked_gain(res.K)
+        K = gain_matrix(res.K, res.model)
+        Kg = attacked_gain(K, ga)
         mask = ga.target_mask(res.topology.n)
         if res.method == "full":
-            loops = full_loops(res.topology, res.model, res.K, Kg, mask)
+            loops = full_loops(res.topology, res.model, K, Kg, mask)
         else:
-            loops = modal_loops(res.topology, res.model, res.K, Kg)
+            loops = modal_loops(res.topology, res.model, K, Kg)
     except (TypeError, ValueError) as exc:
         raise _fail(name, "certificates", f"the closed loop cannot be rebuilt: {exc}", exc) from exc
     for k, c in enumerate(res.certificates):
         b = 0 if res.method == "full" else int(c.block)
         if not 0 <= b < loops.blocks:
             raise _fail(name, "certificates", f"certificate {k}: no block {b} in this loop")
+        if c.method != res.method:
+            raise _fail(
+                name,
+                "certificates",
+                f"certificate {k}: method {c.method!r} is not the result's {res.method!r}",
+            )
+        if c.states != loops.states:
+            raise _fail(
+                name,
+                "certificates",
+                f"certificate {k}: written for {c.states}-state vehicles, the stored model "
+                f"has {loops.states}",
+            )
         for key in ("S", "G", "ES", "EG", "Q"):
             want = getattr(loops, key)[b]
             got = np.asarray(getattr(c, key), dtype=float)
@@ -156,7 +170,7 @@ class ToleranceResult(_serial.Record):
         """Inverse of :meth:`to_dict`; every episode certificate is re-checked, never trusted.
 
         Each certificate's maps must be those of the stored topology, model, gain and attack
-        (rebuilt here: the full ``2N`` maps of any ``H``, or ``A − λ_l B K`` of the modes of a
+        (rebuilt here: the full ``nN`` maps of any ``H``, or ``A − λ_l B K`` of the modes of a
         symmetric ``H``) and its contractions are recomputed with numpy
         (:func:`~platoon_design.tolerance.certificates.recheck`); a certificate that fails
         either is refused.

@@ -12,6 +12,7 @@ import cvxpy as cp
 import numpy as np
 
 from .. import lmi
+from . import _clarabel
 from ._loops import Loops, power
 from .automata import Automaton
 from .certificates import EpisodeCertificate, any_sigma, lifted, recheck
@@ -103,7 +104,7 @@ class AutomatonSDP:
             if key not in cache:
                 cache[key] = lifted(
                     kind, length, lo.S[b], lo.G[b], lo.ES[b], lo.EG[b], lo.Q[b], self.sigma,
-                    self.method,
+                    self.method, states=lo.states,
                 )  # fmt: skip
             R0, Rend, Cs = cache[key]
             par = self.c_launch if launch else self.c_step
@@ -214,45 +215,192 @@ class AutomatonSDP:
             self.seconds += time.perf_counter() - t0
         if not ok:
             return None
-        launch = np.array([e[4] for e in self.aut.edges], dtype=bool)
-        factors = self.const * np.where(launch, c_launch, c_step)
         mult = None
         if self.tau is not None:
-            width = max(v.size for v in self.tau)
-            mult = np.zeros((len(self.tau), width))
-            for k, v in enumerate(self.tau):
-                mult[k, : v.size] = np.maximum(np.asarray(v.value, dtype=float), 0.0)
-        certs = []
+            mult = _pad([np.asarray(v.value, dtype=float) for v in self.tau])
+        return _certificates(self, {b: self._values(b) for b in self.blocks}, mult, c_step,
+                             c_launch, klass, launch_rate)  # fmt: skip
+
+
+class DirectSDP:
+    """The LMIs of :class:`AutomatonSDP`, assembled for Clarabel directly (no cvxpy compile).
+
+    Same variables (the upper entries of every node matrix, the multipliers), constraints,
+    bases (the eigenbasis of a two-state block's safe map at ``σ = 0``) and re-check as
+    the cvxpy route; see :mod:`platoon_design.tolerance._clarabel`. The data of an
+    automaton are built once; :meth:`solve` only rescales the factors ``c_e``.
+    """
+
+    def __init__(self, loops: Loops, blocks, aut: Automaton, const, sigma, solver: str):
+        self.loops, self.blocks, self.aut = loops, list(blocks), aut
+        self.sigma, self.solver = sigma, solver
+        self.method = "modal" if loops.modal else "full"
+        self.triggered = any_sigma(sigma)
+        self.const = np.asarray(const, dtype=float)
+        self.vector = loops.dim == 2 and not self.triggered
+        self.T: dict[int, np.ndarray] = {}
+        d = loops.dim
+        t = d * (d + 1) // 2
+        nn = len(aut.nodes)
+        self._cols: dict[int, np.ndarray] = {}
+        off = 0
         for b in self.blocks:
-            Pt = self._values(b)
-            if not self.triggered:
-                Ti = np.linalg.inv(self.T[b])
-                Pt = Ti.T[None] @ Pt @ Ti[None]
-            P = 0.5 * (Pt + np.swapaxes(Pt, -1, -2))
-            cert = EpisodeCertificate(
-                family=self.aut.family,
-                method=self.method,
-                block=int(b),
-                eigenvalue=float(self.loops.lambdas[b]),
-                klass=dict(klass),
-                sigma=self.sigma if isinstance(self.sigma, np.ndarray) else float(self.sigma),
-                nodes=self.aut.nodes,
-                edges=self.aut.edges,
-                factors=factors,
-                P=P,
-                multipliers=mult,
-                S=self.loops.S[b].copy(),
-                G=self.loops.G[b].copy(),
-                ES=self.loops.ES[b].copy(),
-                EG=self.loops.EG[b].copy(),
-                Q=self.loops.Q[b].copy(),
-                launch_rate=launch_rate,
-            )
-            cert = replace(cert, contraction=recheck(cert))
-            if not cert.valid:
-                return None
-            certs.append(cert)
-        return certs
+            self._cols[b] = off + np.arange(nn * t).reshape(nn, t)
+            off += nn * t
+        self._tau: list[np.ndarray] | None = None
+        tau0 = off
+        if self.triggered:
+            per_step = 1 if self.method == "modal" else loops.n
+            self._tau = []
+            for e in aut.edges:
+                self._tau.append(off + np.arange(e[3] * per_step))
+                off += e[3] * per_step
+        self.data = _clarabel.Data(off, vector=self.vector)
+        for b in self.blocks:
+            self._block(b)
+        if self.triggered:
+            self.data.add_nonneg(np.arange(tau0, off))
+        self.solves = 0
+        self.seconds = 0.0
+        self.last_status = "none"
+        self.failures: list[str] = []
+
+    def _block(self, b: int) -> None:
+        lo, data, d = self.loops, self.data, self.loops.dim
+        S, G = lo.S[b], lo.G[b]
+        T = _basis(S) if self.vector else np.eye(d)
+        if self.vector:
+            Ti = np.linalg.inv(T)
+            S, G = Ti @ S @ T, Ti @ G @ T
+        self.T[b] = T
+        cone = _clarabel.cone_rows(d, self.vector)
+        cols = self._cols[b]
+        edges = self.aut.edges
+        src = np.array([e[0] for e in edges])
+        dst = np.array([e[1] for e in edges])
+        if not self.vector:
+            data.add_nodes(cols, d)
+        keys = [(e[2], e[3]) for e in edges]
+        if self.triggered:  # few edges of different sizes: one call per edge
+            cache: dict = {}
+            for k, key in enumerate(keys):
+                if key not in cache:
+                    R0, Rend, Cs = lifted(
+                        key[0], key[1], S, G, lo.ES[b], lo.EG[b], lo.Q[b], self.sigma,
+                        self.method, states=lo.states,
+                    )  # fmt: skip
+                    TD = _clarabel.cone_rows(R0.shape[1], False)
+                    cache[key] = (
+                        TD @ _clarabel.congruence(R0),
+                        -(TD @ _clarabel.congruence(Rend)),
+                        -(TD @ _clarabel.sym_entries(Cs).T),
+                    )
+                src_c, dst_c, tau_c = cache[key]
+                data.add_edges(
+                    [k], cols[src[[k]]], src_c[None], cols[dst[[k]]], dst_c[None],
+                    self._tau[k][None], tau_c[None],
+                )  # fmt: skip
+        else:  # every edge the same size: all at once, one coefficient block per map
+            distinct = sorted(set(keys))
+            coef = {}
+            for kind, length in distinct:
+                M = G if kind == "G" else power(S[None], length)[0]
+                coef[(kind, length)] = -(cone @ _clarabel.congruence(M))
+            which = np.array([distinct.index(key) for key in keys])
+            dst_c = np.stack([coef[key] for key in distinct])[which]
+            src_c = np.broadcast_to(cone, (len(edges), *cone.shape))
+            data.add_edges(np.arange(len(edges)), cols[src], src_c, cols[dst], dst_c)
+        if self.vector:
+            data.add_nodes(cols, d)
+
+    def _values(self, x: np.ndarray, b: int) -> np.ndarray:
+        d = self.loops.dim
+        i, j = _clarabel.upper(d)
+        p = x[self._cols[b]]  # (nodes, t)
+        P = np.zeros((p.shape[0], d, d))
+        P[:, i, j] = p
+        P[:, j, i] = p
+        return P
+
+    def solve(
+        self, *, c_step: float = 1.0, c_launch: float = 1.0, klass: dict, launch_rate=None
+    ) -> list[EpisodeCertificate] | None:
+        """As :meth:`AutomatonSDP.solve` (same statuses, errors and re-check)."""
+        launch = np.array([e[4] for e in self.aut.edges], dtype=bool)
+        factors = self.const * np.where(launch, float(c_launch), float(c_step))
+        t0 = time.perf_counter()
+        what = f"{self.aut.family} episode certificate"
+        try:
+            ok, self.last_status, x = self.data.solve(factors, what=what)
+        except lmi.SolverError as exc:
+            self.last_status = "solver_error"
+            self.failures.append(f"{exc} ({_describe(klass)})")
+            raise
+        finally:
+            self.solves += 1
+            self.seconds += time.perf_counter() - t0
+        if not ok:
+            return None
+        mult = None if self._tau is None else _pad([x[c] for c in self._tau])
+        values = {b: self._values(x, b) for b in self.blocks}
+        return _certificates(self, values, mult, c_step, c_launch, klass, launch_rate)
+
+
+def automaton_sdp(loops: Loops, blocks, aut: Automaton, const, sigma, solver: str):
+    """The certificate LMIs of ``aut``: Clarabel directly (:class:`DirectSDP`) for the default
+    solver, else through cvxpy (:class:`AutomatonSDP`)."""
+    if solver == "CLARABEL" and _clarabel.ENABLED:
+        return DirectSDP(loops, blocks, aut, const, sigma, solver)
+    return AutomatonSDP(loops, blocks, aut, const, sigma, solver)
+
+
+def _pad(values: list[np.ndarray]) -> np.ndarray:
+    """Multipliers per edge (ragged) as rows of one array, clipped at 0 and zero-padded."""
+    width = max(v.size for v in values)
+    mult = np.zeros((len(values), width))
+    for k, v in enumerate(values):
+        mult[k, : v.size] = np.maximum(v, 0.0)
+    return mult
+
+
+def _certificates(sdp, values: dict, mult, c_step, c_launch, klass, launch_rate):
+    """Re-checked certificates of every block of ``sdp`` from the solver's node matrices
+    ``values[b]`` (in the solve's basis); ``None`` if one fails its re-check."""
+    launch = np.array([e[4] for e in sdp.aut.edges], dtype=bool)
+    factors = sdp.const * np.where(launch, c_launch, c_step)
+    certs = []
+    for b in sdp.blocks:
+        Pt = values[b]
+        if not sdp.triggered:
+            Ti = np.linalg.inv(sdp.T[b])
+            Pt = Ti.T[None] @ Pt @ Ti[None]
+        P = 0.5 * (Pt + np.swapaxes(Pt, -1, -2))
+        lo = sdp.loops
+        cert = EpisodeCertificate(
+            family=sdp.aut.family,
+            method=sdp.method,
+            block=int(b),
+            eigenvalue=float(lo.lambdas[b]),
+            klass=dict(klass),
+            sigma=sdp.sigma if isinstance(sdp.sigma, np.ndarray) else float(sdp.sigma),
+            nodes=sdp.aut.nodes,
+            edges=sdp.aut.edges,
+            factors=factors,
+            P=P,
+            multipliers=mult,
+            S=lo.S[b].copy(),
+            G=lo.G[b].copy(),
+            ES=lo.ES[b].copy(),
+            EG=lo.EG[b].copy(),
+            Q=lo.Q[b].copy(),
+            launch_rate=launch_rate,
+            states=lo.states,
+        )
+        cert = replace(cert, contraction=recheck(cert))
+        if not cert.valid:
+            return None
+        certs.append(cert)
+    return certs
 
 
 def _describe(klass: dict) -> str:

@@ -107,43 +107,97 @@ def _fake_solve(status, *, values):
     return solve
 
 
+#: The Clarabel status standing for each cvxpy status of the fakes (direct route).
+_CLARABEL_NAME = {
+    "solver_error": "NumericalError",
+    "unbounded_inaccurate_or_unknown": "MaxIterations",
+    "optimal": "Solved",
+    "infeasible": "PrimalInfeasible",
+}
+
+
+def _fake_clarabel(status, *, values, real=None, every=None):
+    """A stand-in for ``clarabel.DefaultSolver`` reporting ``status`` (cvxpy's name) with the
+    solution ``values`` (``real``/``every``: only every ``every``-th solve is faked)."""
+    calls = {"n": 0}
+
+    class Fake:
+        def __init__(self, P, q, A, b, cones, settings):
+            calls["n"] += 1
+            self.args = (P, q, A, b, cones, settings)
+            self.n = q.size
+            self.fake = every is None or calls["n"] % every == 0
+
+        def solve(self):
+            if not self.fake:
+                return real(*self.args).solve()
+
+            class Sol:
+                pass
+
+            sol = Sol()
+            sol.status = _CLARABEL_NAME[status]
+            sol.x = np.full(self.n, np.nan if values is None else values)
+            return sol
+
+    return Fake
+
+
+def _inject(monkeypatch, route, status, values):
+    """Fault every solve of the route: cvxpy's ``Problem.solve`` or Clarabel directly."""
+    import clarabel
+    import cvxpy as cp
+
+    from platoon_design.tolerance import _clarabel
+
+    if route == "cvxpy":
+        monkeypatch.setattr(_clarabel, "ENABLED", False)
+        monkeypatch.setattr(cp.Problem, "solve", _fake_solve(status, values=values))
+    else:
+        monkeypatch.setattr(clarabel, "DefaultSolver", _fake_clarabel(status, values=values))
+
+
 @pytest.mark.parametrize(
     ("status", "values"),
     [("solver_error", None), ("unbounded_inaccurate_or_unknown", None), ("optimal", np.nan)],
     ids=["solver_error", "unknown status", "optimal with NaN"],
 )
 @pytest.mark.parametrize("family", ["dwell", "average"])
-def test_solver_failure_raises_instead_of_reading_as_open(bd3, monkeypatch, status, values, family):
-    import cvxpy as cp
-
+@pytest.mark.parametrize("route", ["cvxpy", "clarabel"])
+def test_solver_failure_raises_instead_of_reading_as_open(
+    bd3, monkeypatch, status, values, family, route
+):
     from platoon_design.errors import SolverError
 
     _, gd = bd3
     attack = DwellTime(12, 88) if family == "dwell" else AttackBudget.paper_example1()
-    monkeypatch.setattr(cp.Problem, "solve", _fake_solve(status, values=values))
+    _inject(monkeypatch, route, status, values)
     with pytest.raises(SolverError, match="episode certificate"):
         attack_tolerance(gd, attack=attack, family=family, one_step=False)
 
 
-def test_infeasible_status_is_still_not_certified(bd3, monkeypatch):
+@pytest.mark.parametrize("route", ["cvxpy", "clarabel"])
+def test_infeasible_status_is_still_not_certified(bd3, monkeypatch, route):
     """The check is not a blanket error: 'infeasible' keeps meaning 'not certified'."""
-    import cvxpy as cp
-
     _, gd = bd3
-    monkeypatch.setattr(cp.Problem, "solve", _fake_solve("infeasible", values=None))
+    _inject(monkeypatch, route, "infeasible", None)
     res = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False, max_gap=64)
     assert res.certified_budget is None and res.status in ("open", "falsified")
     assert res.solver_stats.status == "infeasible" and res.solver_stats.num_solves > 0
 
 
-def test_some_failed_solves_warn_and_are_noted(bd3, monkeypatch):
+@pytest.mark.parametrize("route", ["cvxpy", "clarabel"])
+def test_some_failed_solves_warn_and_are_noted(bd3, monkeypatch, route):
     """Every other solve fails: the bracket goes on, warns, and says so in its notes."""
+    import clarabel
     import cvxpy as cp
 
     from platoon_design.errors import SolverInaccurateWarning
+    from platoon_design.tolerance import _clarabel
 
     _, gd = bd3
     real = cp.Problem.solve
+    real_clarabel = clarabel.DefaultSolver
     calls = {"n": 0}
 
     def flaky(self, *args, **kwargs):
@@ -153,11 +207,17 @@ def test_some_failed_solves_warn_and_are_noted(bd3, monkeypatch):
             return 0.0
         return real(self, *args, **kwargs)
 
-    monkeypatch.setattr(cp.Problem, "solve", flaky)
+    if route == "cvxpy":
+        monkeypatch.setattr(_clarabel, "ENABLED", False)
+        monkeypatch.setattr(cp.Problem, "solve", flaky)
+    else:
+        fake = _fake_clarabel("solver_error", values=None, real=real_clarabel, every=2)
+        monkeypatch.setattr(clarabel, "DefaultSolver", fake)
     with pytest.warns(SolverInaccurateWarning, match="not certified"):
         res = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False)
     assert any("failed on" in n for n in res.notes)
     monkeypatch.setattr(cp.Problem, "solve", real)
+    monkeypatch.setattr(clarabel, "DefaultSolver", real_clarabel)
     clean = attack_tolerance(gd, attack=DwellTime(12, 88), one_step=False)
     assert not any("failed on" in n for n in clean.notes)
     if res.certified_budget is not None:  # what was certified is certified (re-checked)

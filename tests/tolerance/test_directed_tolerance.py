@@ -5,8 +5,8 @@ A directed ``H`` takes the full form (node matrices on the whole ``2N``-state er
 valid for any ``H``). The check rebuilds the safe and attacked maps from ``A, B, K, H``,
 recomputes every edge's ``λ_max(M_eᵀP_{q'}M_e, P_q)`` with ``scipy.linalg.eigh`` and walks
 random paths of the automaton (each path is an admissible schedule of the certified
-class), checking that the node function contracts along every edge. The lag model is
-refused by the support matrix with its reason.
+class), checking that the node function contracts along every edge. The n-state models
+(lag, 3-state ``from_continuous``) are checked in ``test_models.py``.
 """
 
 from __future__ import annotations
@@ -116,19 +116,17 @@ def test_directed_dwell_certificate_confirmed(top, model):
         attack_tolerance(gd, attack=(seq, ATTACK), one_step=False, method="modal")
 
 
-def test_two_state_zoh_on_bd_is_confirmed_and_lag_refused():
+def test_two_state_zoh_on_bd_is_confirmed_and_lag_supported():
     """A two-state non-Euler model on an undirected topology (modal form: one certificate
-    per eigenvalue, each block rebuilt here); the lag model is refused with the matrix's
-    reason."""
+    per eigenvalue, each block rebuilt here); the lag model is no longer refused (the
+    support matrix has no attack_tolerance rule for it; its certificates are confirmed in
+    ``test_models.py``)."""
     gd = _gd(Topology.bidirectional(3), PlatoonModel.zoh_double_integrator(0.2))
     seq = AttackSequence.reference(sampling_time=0.2)
     res = attack_tolerance(gd, attack=(seq, ATTACK), one_step=False)
     _confirm(res, gd, np.random.default_rng(2), method="modal")
-    lag = _gd(Topology.predecessor_following(3), PlatoonModel.actuator_lag(0.2, tau=0.5))
-    reason = _support.cell("attack_tolerance", "acyclic directed", "lag", "full").reason
-    with pytest.raises(NotSupportedError, match="attack_tolerance is not supported") as exc:
-        attack_tolerance(lag, attack=(seq, ATTACK), one_step=False)
-    assert reason in str(exc.value)
+    for topo in ("undirected", "acyclic directed", "directed with cycles"):
+        assert _support.cell("attack_tolerance", topo, "lag", "full").status == "supported"
 
 
 def test_forged_directed_tolerance_results_are_refused():
