@@ -3,11 +3,15 @@
 Each command runs ``--repeats`` times as a fresh process (``python -m platoon_design.cli``,
 what the ``platoon-design`` script runs); the baseline, ``python -c pass``, and
 ``python -c "import cvxpy"`` (the floor of any command that solves an SDP through cvxpy; the
-Riccati ``design`` hands its SDP to Clarabel directly and does not import cvxpy) run
-as often in the same session, interleaved, so background load affects all alike. Printed: the
-minimum and the median wall time of each, the minimum's ratio to the baseline's, and the
-targets of issue 16.1 (``--help`` < 0.5 s, a small ``design`` < 1.5 s), judged on the minimum
-(the figure least disturbed by the other processes of a shared machine). Then the import-time
+Riccati ``design`` hands its SDP to Clarabel directly and does not import cvxpy) and
+``python -c "import numpy"`` (the floor of every command) run as often in the same session,
+interleaved, so background load affects all alike. Printed: the load average, the minimum and
+the median wall time of each, the minimum's ratio to the baseline's, and the targets of issue
+16.1 (``--help`` < 0.5 s, ``design --n 4`` < 1.5 s) and issue 23 (``design --n 6`` < 0.4 s),
+judged on the minimum (the figure least disturbed by the other processes of a shared machine);
+then the SciPy modules ``design --n 6`` imports (issue 23: a small platoon's matrices are dense,
+no :mod:`scipy.sparse`; its Sturm bisection is LAPACK's ``dstebz`` from SciPy's ``_flapack``
+extension, without :mod:`scipy.linalg`). Then the import-time
 breakdown of ``design --n 6`` (``python -X importtime``): each module's own time charged to the
 outermost third-party package whose import pulled it in (``scipy.stats`` under ``cvxpy``), the
 toolbox's own modules to ``platoon_design``.
@@ -18,6 +22,7 @@ Run: ``.venv/bin/python benchmarks/bench_cli.py [--repeats 7]``.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -25,6 +30,7 @@ import time
 
 COMMANDS = {
     "python -c pass (baseline)": [sys.executable, "-c", "pass"],
+    'python -c "import numpy"': [sys.executable, "-c", "import numpy"],
     'python -c "import cvxpy"': [sys.executable, "-c", "import cvxpy"],
     "platoon-design --help": [sys.executable, "-m", "platoon_design.cli", "--help"],
     "platoon-design --version": [sys.executable, "-m", "platoon_design.cli", "--version"],
@@ -58,8 +64,16 @@ TARGETS = {
     "platoon-design --help": 0.5,
     "platoon-design design --help": 0.5,
     "platoon-design design --n 4 --xi 0.99": 1.5,
-    "platoon-design design --n 6": 1.5,
+    "platoon-design design --n 6": 0.4,  # issue 23 (was 1.5, issue 16.1)
 }
+
+_SCIPY_MODULES = (
+    "import sys, io, contextlib\n"
+    "from platoon_design.cli import main\n"
+    "with contextlib.redirect_stdout(io.StringIO()):\n"
+    "    main(['design', '--n', '6'])\n"
+    "print(' '.join(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.'))))\n"
+)
 
 
 def _time(cmd: list[str]) -> float:
@@ -121,6 +135,8 @@ def main() -> None:
         for name, cmd in COMMANDS.items():  # interleaved: same background load
             times[name].append(_time(cmd))
     base = min(times["python -c pass (baseline)"])
+    load = os.getloadavg()
+    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} ({os.cpu_count()} CPUs)")
     print(f"{'command':<40} {'min s':>7} {'median s':>9} {'min/baseline':>13} {'target s':>9}")
     for name, ts in times.items():
         target = TARGETS.get(name)
@@ -129,6 +145,8 @@ def main() -> None:
             f"{name:<40} {min(ts):>7.3f} {statistics.median(ts):>9.3f} "
             f"{min(ts) / base:>13.1f} {mark}"
         )
+    r = subprocess.run([sys.executable, "-c", _SCIPY_MODULES], capture_output=True, text=True)
+    print(f"\nSciPy modules imported by 'design --n 6': {r.stdout.strip() or 'none'}")
     print("\nheaviest top-level imports of 'platoon-design --help' (cumulative s):")
     for name, s in _heaviest_imports(COMMANDS["platoon-design --help"]):
         print(f"  {name:<30} {s:.3f}")

@@ -146,12 +146,16 @@ def _default_text(key: str) -> str:
     return f" [{value:g}]" if isinstance(value, float) else f" [{value}]"
 
 
-def _groups(names: Sequence[str] | None = None) -> dict[str, list[tuple[str, str, dict]]]:
+def _groups(
+    names: Sequence[str] | None = None, *, defaults: bool = True
+) -> dict[str, list[tuple[str, str, dict]]]:
     """group → ``(flag, key, argparse keywords)``, help text with its default and key.
 
     ``names``: only these groups (default all). A command's parser builds its own groups
     only, so that the defaults it shows import the API modules it runs and no others
     (``design`` does not import :mod:`platoon_design.sumo` for the ``[sumo]`` defaults).
+    ``defaults=False``: the help text without the defaults, for a parser that will not
+    print its help (reading them parses API sources: a fifth of ``design --n 6``).
     """
     out: dict[str, list[tuple[str, str, dict]]] = {}
     for group, flags in _HELP.items():
@@ -160,7 +164,8 @@ def _groups(names: Sequence[str] | None = None) -> dict[str, list[tuple[str, str
         rows = []
         for flag, key, help_text, extra in flags:
             kw = {**_schema_kwargs(key), **extra}
-            kw["help"] = f"{help_text}{_default_text(key)} ({key})"
+            shown = _default_text(key) if defaults else ""
+            kw["help"] = f"{help_text}{shown} ({key})"
             if "choices" not in kw and kw.get("action") is None:
                 kw.setdefault("metavar", flag.lstrip("-").upper().replace("-", "_"))
             rows.append((flag, key, kw))
@@ -227,18 +232,23 @@ def top_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def build_parser(command: str | None, *, add_reproduce) -> argparse.ArgumentParser:
+def build_parser(
+    command: str | None, *, add_reproduce, help_defaults: bool = True
+) -> argparse.ArgumentParser:
     """The parser of ``platoon-design``: every subcommand (``command=None``) or ``command``'s.
 
     ``add_reproduce(subparsers)`` adds the ``reproduce`` subcommand (defined in the CLI).
+    ``help_defaults=False``: the flags' help leaves out their defaults (a parser that parses
+    and does not print its help; the parsed values are the same).
     """
     parser, sub = _top_parser()
+    d = help_defaults
     if command is None:
-        table = _groups()
+        table = _groups(defaults=d)
     elif command == "sweep":
-        table = _groups(("sweep",))
+        table = _groups(("sweep",), defaults=d)
     else:
-        table = _groups(COMMANDS[command]["groups"] if command in COMMANDS else ())
+        table = _groups(COMMANDS[command]["groups"] if command in COMMANDS else (), defaults=d)
     fmt = argparse.RawDescriptionHelpFormatter
     for name, spec in COMMANDS.items():
         if command not in (None, name):
@@ -339,6 +349,11 @@ def reject_unknown(parser: argparse.ArgumentParser, command: str, extra: list[st
     shown = " ".join(extra)
     shown = shown if len(shown) <= 200 else shown[:197] + "..."
     p.error(f"unrecognized arguments: {shown}" + (f" ({'; '.join(hints)})" if hints else ""))
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """Whether ``argv`` asks for a help text (``-h``, ``--help`` or a prefix of it)."""
+    return any(a == "-h" or (len(a) >= 3 and "--help".startswith(a)) for a in argv)
 
 
 def groups_table() -> dict[str, list[tuple[str, str, dict]]]:

@@ -5,17 +5,21 @@ Used by :class:`~platoon_design.topology.Topology`. A chain (every link between 
 shift-invert Lanczos at 0 (ARPACK, converges to machine precision even when ``λ_1`` is tiny,
 ``2.5·10⁻⁸`` for BD with ``N = 10⁴``); ``λ_N`` by bisection on banded Cholesky
 factorisations when the band is narrow (``O(N b²)`` per step), else Lanczos.
+
+Small platoons (``N <= 400``) are computed from the dense ``H`` and ``L̄`` (the same entries
+as the sparse ones, bit for bit) and never import :mod:`scipy.sparse`; a tridiagonal ``H``
+still goes to the same LAPACK Sturm bisection, so its eigenvalues keep their bits.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from ._lazy import lazy_module
 from .errors import ResourceLimitError, SolverError
 
 sla = lazy_module("scipy.linalg")  # imported on first use: start-up time (issue 23)
+sp = lazy_module("scipy.sparse")
 spla = lazy_module("scipy.sparse.linalg")
 
 #: Bandwidth up to which the banded eigensolver is used for large N.
@@ -28,12 +32,9 @@ _DIRECTED_DENSE_MAX = 3000
 
 def h_extreme(topo, which: str) -> float:
     """Smallest (``"min"``) or largest eigenvalue of the symmetric ``H`` of ``topo``."""
-    return _extreme_eig(
-        topo.H_sparse if topo.n > _DENSE_MAX or topo.bandwidth <= 1 else topo.H,
-        topo.bandwidth,
-        which,
-        shift=0.0,
-    )
+    if topo.n <= _DENSE_MAX:  # dense H (Sturm bisection when tridiagonal, else eigvalsh)
+        return _extreme_eig(topo.H, topo.bandwidth, which, shift=0.0)
+    return _extreme_eig(topo.H_sparse, topo.bandwidth, which, shift=0.0)
 
 
 def h_eigenvalues(topo) -> np.ndarray:
@@ -50,7 +51,8 @@ def h_eigenvalues(topo) -> np.ndarray:
 
 def _directed_eigenvalues(topo) -> np.ndarray:
     if topo.topological_order is not None:  # permutation-similar to a triangular H
-        ev = topo.H_sparse.diagonal().astype(complex)
+        H = topo.H if topo.n <= _DENSE_MAX else topo.H_sparse
+        ev = H.diagonal().astype(complex)
     elif topo.n <= _DIRECTED_DENSE_MAX:
         ev = np.linalg.eigvals(topo.H).astype(complex)
     else:
@@ -70,7 +72,7 @@ def laplacian_extremes(topo) -> tuple[float, float]:
     ):
         ev = topo.laplacian_eigenvalues
         return float(ev[1]), float(ev[-1])
-    Ls = topo.Lbar_sparse
+    Ls = topo.Lbar if topo.n + 1 <= _DENSE_MAX else topo.Lbar_sparse
     hi = _extreme_eig(Ls, topo.laplacian_bandwidth, "max")
     if topo.laplacian_bandwidth <= 1:
         return _tridiag_eig(Ls, 1), hi
@@ -131,11 +133,78 @@ def secular_lambda2(H: sp.spmatrix, n: int, links, weights) -> float:
     return float(brentq(f, lo, up, xtol=1e-15 * max(1.0, abs(lam2)), rtol=4 * np.finfo(float).eps))
 
 
-def _tridiag_eig(M: sp.spmatrix, k: int) -> float:
-    """``k``-th smallest eigenvalue (0-based) of a symmetric tridiagonal sparse matrix (LAPACK stebz)."""
+def _tridiag_eig(M, k: int) -> float:
+    """``k``-th smallest eigenvalue (0-based) of a symmetric tridiagonal matrix, sparse or
+    dense (LAPACK stebz)."""
     d = M.diagonal()
     e = M.diagonal(1) if M.shape[0] > 1 else np.zeros(0)
-    return float(sla.eigvalsh_tridiagonal(d, e, select="i", select_range=(k, k))[0])
+    return _tridiag_eig_de(d, e, k)
+
+
+def _tridiag_eig_de(d: np.ndarray, e: np.ndarray, k: int) -> float:
+    """``k``-th smallest eigenvalue of the tridiagonal with diagonal ``d``, off-diagonal
+    ``e``: what ``scipy.linalg.eigvalsh_tridiagonal(d, e, select="i", select_range=(k, k))``
+    returns, bit for bit (the same LAPACK call)."""
+    stebz = _dstebz()
+    if stebz is None or d.size < 2 or not (np.isfinite(d).all() and np.isfinite(e).all()):
+        return float(sla.eigvalsh_tridiagonal(d, e, select="i", select_range=(k, k))[0])
+    # SciPy's call: range 2 (by index), il = iu = k + 1, tol 0, eigenvalues in matrix order
+    d = np.asarray(d, dtype=float)
+    e = np.asarray(e, dtype=float)
+    m, w, _, _, info = stebz(d, e, 2, 0.0, 1.0, k + 1, k + 1, 0.0, "E")
+    if info != 0 or m != 1:
+        return float(sla.eigvalsh_tridiagonal(d, e, select="i", select_range=(k, k))[0])
+    return float(w[0])
+
+
+_STEBZ: list = []
+
+
+def _dstebz():
+    """LAPACK ``dstebz`` (Sturm bisection) from SciPy's own ``scipy.linalg._flapack``, the
+    extension :func:`scipy.linalg.eigvalsh_tridiagonal` calls, loaded without importing
+    :mod:`scipy.linalg` (about 0.25 s of the command line's start-up, issue 23): the same
+    binary routine with the same arguments, so the same bits. ``None`` when the file is not
+    where SciPy keeps it, or does not load; then :mod:`scipy.linalg` is used.
+    """
+    if not _STEBZ:
+        _STEBZ.append(_load_dstebz())
+    return _STEBZ[0]
+
+
+def _load_dstebz():
+    import sys
+
+    if "scipy.linalg" in sys.modules:  # already paid for: the documented route
+        return sys.modules["scipy.linalg"].lapack.dstebz
+    return _dstebz_from_file()
+
+
+def _dstebz_from_file():
+    """``dstebz`` of the ``_flapack`` extension file next to SciPy's ``linalg`` package."""
+    import importlib.machinery
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec("scipy")  # locates the package, imports nothing
+        if spec is None or not spec.submodule_search_locations:
+            return None
+        for base in spec.submodule_search_locations:
+            for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+                path = f"{base}/linalg/_flapack{suffix}"
+                try:
+                    with open(path, "rb"):
+                        pass
+                except OSError:
+                    continue
+                loader = importlib.machinery.ExtensionFileLoader("scipy.linalg._flapack", path)
+                ext = importlib.util.spec_from_file_location(
+                    "scipy.linalg._flapack", path, loader=loader
+                )
+                return importlib.util.module_from_spec(ext).dstebz
+    except Exception:  # any failure (a moved file, an ABI change): use scipy.linalg
+        return None
+    return None
 
 
 def _band_lower(M: sp.spmatrix, b: int) -> np.ndarray:
@@ -185,10 +254,11 @@ def _extreme_eig(M, bandwidth: int, which: str, *, shift: float = 0.0) -> float:
     ``shift`` must be non-singular, true for positive definite ``H``), Lanczos for the largest.
     """
     n = M.shape[0]
-    if bandwidth <= 1 and sp.issparse(M):
+    dense = isinstance(M, np.ndarray)
+    if bandwidth <= 1:
         return _tridiag_eig(M, 0 if which == "min" else n - 1)
-    if not sp.issparse(M) or n <= _DENSE_MAX:
-        ev = np.linalg.eigvalsh(M.toarray() if sp.issparse(M) else M)
+    if dense or n <= _DENSE_MAX:
+        ev = np.linalg.eigvalsh(M if dense else M.toarray())
         return float(ev[0] if which == "min" else ev[-1])
     if which == "max":
         if bandwidth <= _BANDED_MAX:

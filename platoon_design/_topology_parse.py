@@ -14,11 +14,17 @@ import numbers
 from collections.abc import Iterable
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
 
 from ._checks import as_array, check_int
+from ._lazy import lazy_module
 from .errors import TopologyError
+
+#: imported on first use: small platoons test reachability dense (start-up time, issue 23)
+sp = lazy_module("scipy.sparse")
+csgraph = lazy_module("scipy.sparse.csgraph")
+
+#: Largest ``N`` whose reachability is tested on a dense adjacency (repeated squaring).
+_DENSE_REACH_MAX = 64
 
 
 def _fmt_vehicles(vs: Iterable[int]) -> str:
@@ -75,7 +81,16 @@ def validate_links(n: int, links, weights, directed) -> tuple[tuple, tuple]:
 def check_reachable(n: int, links, directed: bool) -> None:
     """Every follower reachable from the leader (arcs when directed), else TopologyError."""
     # reachability from the leader (vectorised, no Python loop over vehicles)
-    if links:
+    if links and n <= _DENSE_REACH_MAX:  # closure by ⌈log₂(N+1)⌉ squarings, no scipy
+        ij = np.asarray(links, dtype=np.int64)
+        R = np.eye(n + 1)
+        R[ij[:, 0], ij[:, 1]] = 1.0
+        if not directed:
+            R = np.maximum(R, R.T)
+        for _ in range(max(1, (n + 1).bit_length())):
+            R = np.minimum(R @ R, 1.0)
+        unreached = np.flatnonzero(R[0] == 0.0)
+    elif links:
         ij = np.asarray(links, dtype=np.int64)
         adj = sp.coo_matrix((np.ones(len(links)), (ij[:, 0], ij[:, 1])), shape=(n + 1, n + 1))
         if directed:

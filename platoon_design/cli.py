@@ -50,9 +50,17 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The argument parser of ``platoon-design``: every subcommand, or only ``command``'s."""
-    return _cli_parser.build_parser(command, add_reproduce=_add_reproduce)
+def build_parser(
+    command: str | None = None, *, help_defaults: bool = True
+) -> argparse.ArgumentParser:
+    """The argument parser of ``platoon-design``: every subcommand, or only ``command``'s.
+
+    ``help_defaults=False`` leaves the defaults out of the flags' help (they are read from
+    the API sources, a fifth of the start-up of ``design --n 6``); parsing is the same.
+    """
+    return _cli_parser.build_parser(
+        command, add_reproduce=_add_reproduce, help_defaults=help_defaults
+    )
 
 
 # ---------------------------------------------------------------------------- configuration
@@ -301,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = argv[0] if argv else None
     if command not in (*_COMMANDS, "sweep", "reproduce"):
         _cli_parser.top_parser().parse_args(argv)  # help, version or a usage error: exits
-    parser = build_parser(command)
+    parser = build_parser(command, help_defaults=_cli_parser.wants_help(argv))
     args, extra = parser.parse_known_args(argv)
     if extra:
         _cli_parser.reject_unknown(parser, command, extra)  # exits 2, suggesting a flag

@@ -28,10 +28,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 from ._checks import as_array, check_real
+from ._lazy import lazy_module
 from .errors import ModelError, SerializationError
+
+sla = lazy_module("scipy.linalg")  # expm of the ZOH models, on first use (start-up, issue 23)
 
 __all__ = ["KINDS", "MAX_SAMPLING_TIME", "PlatoonModel"]
 

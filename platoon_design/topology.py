@@ -50,13 +50,13 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from . import _eigen, _memory, _serial
 from . import _topology_parse as _parse
 from ._checks import check_int
 from ._eigen import _frozen
 from ._eigen import _max_eig_banded as _max_eig_banded  # re-exported (graph_certificates)
+from ._lazy import lazy_module
 from ._topology_parse import _fmt_list
 from .errors import NotSupportedError, ResourceLimitError, TopologyError
 
@@ -64,6 +64,13 @@ if TYPE_CHECKING:
     import networkx as nx
 
 __all__ = ["Topology"]
+
+#: scipy.sparse is imported on first use: small platoons build their matrices dense and never
+#: need it (``platoon-design design --n 6`` start-up, issue 23)
+sp = lazy_module("scipy.sparse")
+
+#: Largest ``N`` whose dense ``L̄``/``H`` are built from the links directly (no sparse matrix).
+_DENSE_BUILD_MAX = 400
 
 #: Rough memory of one stored link (tuple of two ints, a float, sparse-matrix entries), bytes.
 _BYTES_PER_LINK = 400
@@ -434,6 +441,8 @@ class Topology(_serial.Record):
         """Dense Laplacian ``L̄`` with the leader as row/column 0 (a
         :class:`~platoon_design.errors.ResourceLimitError` when it would not fit)."""
         _check_dense("Lbar", self.n + 1, 8)
+        if self.n <= _DENSE_BUILD_MAX:
+            return _frozen(_dense_laplacian(self))
         return _frozen(self.Lbar_sparse.toarray())
 
     @cached_property
@@ -441,6 +450,8 @@ class Topology(_serial.Record):
         """Dense ``H = L + D``; use :attr:`H_sparse` for large platoons (a
         :class:`~platoon_design.errors.ResourceLimitError` when it would not fit)."""
         _check_dense("H", self.n, 8)
+        if self.n <= _DENSE_BUILD_MAX:
+            return _frozen(self.Lbar[1:, 1:].copy())
         return _frozen(self.H_sparse.toarray())
 
     @cached_property
@@ -575,6 +586,35 @@ class _TopologySizeError(ResourceLimitError, TopologyError):
     """A topology too large for the memory this process may use: a
     :class:`~platoon_design.errors.ResourceLimitError` (the documented type), and still a
     :class:`~platoon_design.errors.TopologyError` for callers who caught that before."""
+
+
+def _dense_laplacian(topo: Topology) -> np.ndarray:
+    """Dense ``L̄`` built from the links, entry for entry the same floats as
+    ``Lbar_sparse.toarray()`` (so every eigenvalue computed from it keeps its bits).
+
+    The degrees are the sparse route's row sums: SciPy reduces each CSR row's stored values
+    (the nonzero weights in increasing column order) with :func:`numpy.add.reduceat`, whose
+    pairwise grouping depends on the number of terms; the same call on the same compacted
+    values repeats it (a dense row sum would group the zeros in too).
+    """
+    m = topo.n + 1
+    W = np.zeros((m, m))
+    if topo.links:
+        ij = np.asarray(topo.links, dtype=np.int64)
+        w = np.asarray(topo.weights, dtype=float)
+        if topo.directed:  # in-degree Laplacian: row j collects the arcs i → j
+            np.add.at(W, (ij[:, 1], ij[:, 0]), w)
+        else:
+            np.add.at(W, (ij[:, 0], ij[:, 1]), w)
+            W = W + W.T
+    nz = W != 0.0
+    counts = nz.sum(axis=1)
+    deg = np.zeros(m)
+    rows = np.flatnonzero(counts)
+    if rows.size:
+        starts = np.cumsum(counts) - counts
+        deg[rows] = np.add.reduceat(W[nz], starts[rows])
+    return np.diag(deg) - W
 
 
 def _memory_budget() -> int:

@@ -40,11 +40,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
 
 from .. import _serial, lmi
 from .._checks import check_real, check_type
+from .._lazy import lazy_module
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology, _max_eig_banded
@@ -56,6 +55,10 @@ from ._closed_loop import (
     _offset,
     distinct_eigenvalues,
 )
+
+#: imported on first use (start-up time of the command line, issue 23)
+sla = lazy_module("scipy.linalg")
+sp = lazy_module("scipy.sparse")
 
 __all__ = ["GraphWeighting", "closed_loop_certificate", "verify_closed_loop"]
 

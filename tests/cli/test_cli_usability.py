@@ -135,7 +135,7 @@ def test_command_parser_imports_only_what_the_command_runs():
         "sub = next(a for a in p._actions if a.__class__.__name__ == '_SubParsersAction')\n"
         "h = sub.choices['design'].format_help()\n"
         "orig = _cli_parser._groups\n"
-        "_cli_parser._groups = lambda names=None: orig()\n"
+        "_cli_parser._groups = lambda names=None, **kw: orig(**kw)\n"
         "p = cli.build_parser('design')\n"
         "sub = next(a for a in p._actions if a.__class__.__name__ == '_SubParsersAction')\n"
         "print(sub.choices['design'].format_help() == h)\n"
