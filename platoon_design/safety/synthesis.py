@@ -72,6 +72,21 @@ the gain search (one ``K`` for every neighbour) does not find a string-stable PL
 for the actuator-lag model at ``h ≤ 0.6 s``; the search reports it as
 :class:`~platoon_design.errors.CertificateSearchError` (not a proof).
 
+What the leader term does at low frequency (an idealisation, not this class): in continuous
+time with the exact leader, an ideal derivative ``C(s) = k_p + k_v s + k_a s²`` on the
+spacing error, ``G = 1/(s²(τs + 1))``, ``H = 1 + hs`` and the predecessor's input received
+after ``θ``, write ``e_i = G V_i``. Follower 1 hears the leader only, follower ``i ≥ 2`` the
+predecessor and (cumulatively) the leader, ``u_i = C(2e_i + Σ_{k<i} e_k) + e^{−θs}u_{i−1}``,
+so with ``L = 1/(1 + 2CGH) → s²/(2k_p)`` and ``a = 1 − e^{−θs}H → −(h − θ)s``,
+``V_i ≈ aL(U_{i−1} − 1) − ½ Σ_{2≤k<i} V_k`` to leading order. ``U_{i−1} − 1 ≈ −(i − 1)hs``
+gives ``V_i ≈ −hs·aL·c_i`` with ``c_2 = 1``, ``c_i = 1 + c_{i−1}/2 = 2 − 2^{2−i}``, hence
+``|T_i/T_{i−1}| → c_i/c_{i−1} = (2^{i−1} − 1)/(2^{i−1} − 2) > 1`` as ``ω → 0`` for every
+``i ≥ 3`` (``3/2`` at link 3), for every gain with ``k_p ≠ 0`` and every ``h ≠ θ``: that
+idealised PLF is never string stable (``test_synthesis.py`` checks these limits). The
+toolbox's sampled controller differs in the derivative terms (``h a_i`` only in the velocity
+channel), the zero-order hold and the delayed, predicted leader, so the argument is no proof
+for this class.
+
 The smallest headway of a fixed gain and Ploeg et al.'s CACC are in
 :mod:`platoon_design.safety.headway`.
 

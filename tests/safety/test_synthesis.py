@@ -337,3 +337,36 @@ def test_input_bound_of_a_long_string_matches_the_impulse_sum_and_free_peak(pf):
         R = R @ s.A
     assert np.all(l1 >= ref_l1 * (1 - 1e-12)) and np.all(beta >= ref_free * (1 - 1e-12))
     np.testing.assert_allclose(l1, ref_l1, rtol=1e-6)
+
+
+def test_idealised_plf_has_the_closed_form_dc_link_gains():
+    # synthesis' docstring: continuous time, exact leader, ideal derivative C(s) on the
+    # spacing error; |T_i/T_{i-1}| -> (2^{i-1} - 1)/(2^{i-1} - 2) at ω -> 0 for every k_p != 0,
+    # h != θ. Checked by solving the string's Laplace-domain equations as one linear system
+    # (independent of the docstring's recursion), in V = E/G (e_i = G V_i) to keep the
+    # digits: U_i = (U_{i-1} - V_i)/H gives U = h0 - Lh V (h0_i = H^-i, Lh_ik = H^-(i-k+1)),
+    # and u = C G W V + D (S u + e_1) (U_0 = 1; W: the predecessor and the cumulative leader
+    # term, follower 1 the leader once) gives [C G W + (I - D S) Lh] V = (I - D S) h0 - D e_1
+    rng = np.random.default_rng(7)
+    n = 5
+    S = np.eye(n, k=-1)
+    W = np.eye(n) + np.tril(np.ones((n, n)))
+    W[0] = np.eye(n)[0]
+    e1 = np.eye(n)[0]
+    lag = np.subtract.outer(np.arange(n), np.arange(n))
+    expected = np.array([(2.0 ** (i - 1) - 1) / (2.0 ** (i - 1) - 2) for i in range(3, n + 1)])
+    for _ in range(4):
+        kp, kv, ka = rng.uniform([0.1, 0.2, -0.3], [3.0, 3.0, 0.3])
+        tau, theta, h = rng.uniform([0.05, 0.0, 0.2], [0.6, 0.15, 1.2])
+        s = 1j * 1e-4
+        G = 1 / (s**2 * (tau * s + 1))
+        C = kp + kv * s + ka * s**2
+        H = 1 + h * s
+        D = np.exp(-theta * s)
+        h0 = H ** -np.arange(1.0, n + 1)
+        Lh = np.where(lag >= 0, H ** (-(lag + 1.0)), 0.0)
+        ID = np.eye(n) - D * S
+        V = np.linalg.solve(C * G * W + ID @ Lh, ID @ h0 - D * e1)
+        ratio = np.abs(V[2:] / V[1:-1])
+        np.testing.assert_allclose(ratio, expected, rtol=1e-2)
+        assert np.all(ratio > 1.0)
