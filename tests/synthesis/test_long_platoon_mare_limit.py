@@ -135,3 +135,20 @@ def test_newton_path_refuses_beyond_double_precision():
     model = MODELS["lag"]()
     with pytest.raises(SolverError, match=r"indefinite|positive-definite cone"):
         MareNewtonPath(model, np.eye(3)).solve(float(np.sqrt(1 - 1e-6)))
+
+
+def test_fallback_design_round_trips_through_json():
+    """The fallback's design is an ordinary GainDesign: from_dict re-checks and reads it back;
+    a decay claimed 2x the certified one is refused there."""
+    import json
+
+    from platoon_design.errors import SerializationError
+    from platoon_design.gains.synthesis import GainDesign
+
+    d = design_gains(Topology.bidirectional(100), MODELS["zoh"]())
+    data = json.loads(json.dumps(d.to_dict()))
+    back = GainDesign.from_dict(data)
+    assert back == d and back.margins["mare_newton_fallback"] == 1.0
+    data["decay_rate"] = 2 * d.decay_rate
+    with pytest.raises((SerializationError, InfeasibleDesignError)):
+        GainDesign.from_dict(data)
