@@ -17,6 +17,13 @@ absolute wall time (best of ``--repeats``) and the figure each bound produces, f
 and each time as a ratio of the baseline: one ``simulate`` run of the reference schedule
 (500 steps, periodic broadcasting), measured alternately with the bounds.
 
+Issue 22.3 (``attack_tolerance`` on the paper's example under 1 s): the first rows time the
+whole call (dwell class of the reference attack, σ = 0, one-step bound included) on the
+current route — episode SDPs handed to Clarabel directly, the two-state one-step bound in
+closed form — and on the former one (every SDP compiled by cvxpy, the one-step bound by
+Cholesky + SVD), alternately in this process, with their ratio; the two brackets must be the
+same (checked here, and in ``tests/tolerance/test_clarabel_route.py``).
+
 Run: ``.venv/bin/python benchmarks/bench_tolerance.py`` (``--quick``: skip the σ > 0 and full runs).
 """
 
@@ -31,7 +38,8 @@ import numpy as np
 
 from platoon_design import AttackBudget, AttackSequence, Topology, design_gains
 from platoon_design.simulation import PeriodicTrigger, simulate
-from platoon_design.tolerance import DwellTime, attack_tolerance, one_step_budget
+from platoon_design.tolerance import DwellTime, _clarabel, attack_tolerance, one_step_budget
+from platoon_design.tolerance import one_step as _one_step
 from platoon_design.tolerance._context import Stats as _Stats
 from platoon_design.tolerance._loops import full_loops, modal_loops
 from platoon_design.tolerance.average import _certify_average
@@ -63,6 +71,48 @@ def dwell_12(loops):
         segment=8,
         stats=_Stats(),
     )
+
+
+def former_route(fn):
+    """``fn`` run on the former route: cvxpy compiles every SDP, one-step bound by SVD."""
+
+    def run():
+        _clarabel.ENABLED, _one_step.CLOSED_FORM = False, False
+        try:
+            return fn()
+        finally:
+            _clarabel.ENABLED, _one_step.CLOSED_FORM = True, True
+
+    return run
+
+
+def route_rows(gd, ref, repeats: int) -> None:
+    """Issue 22.3: the whole ``attack_tolerance`` call, current route against the former."""
+    call = lambda: attack_tolerance(gd, attack=ref)  # noqa: E731
+    new = old = np.inf
+    res_new = res_old = None
+    for _ in range(max(2, repeats)):  # alternately, so that the load hits both alike
+        t0 = time.perf_counter()
+        res_new = call()
+        new = min(new, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        res_old = former_route(call)()
+        old = min(old, time.perf_counter() - t0)
+    same = (res_new.certified_class, res_new.falsified_class) == (
+        res_old.certified_class,
+        res_old.falsified_class,
+    )
+    print("attack_tolerance(BD6, reference attack's class D(12, 88), sigma = 0), best of "
+          f"{max(2, repeats)}:")  # fmt: skip
+    print(f"  current route (Clarabel direct, closed-form one-step): {new:7.3f} s  "
+          f"(target < 1 s: {'met' if new < 1.0 else 'NOT met'})")  # fmt: skip
+    print(f"  former route (cvxpy compile, SVD one-step):           {old:7.3f} s")
+    print(f"  speed-up {old / new:.1f}x; brackets identical: {same} "
+          f"({res_new.certified_class['min_gap']}, {res_new.falsified_class['min_gap']}); "
+          f"solves {res_new.solver_stats.num_solves}, solver time "
+          f"{res_new.solver_stats.solve_time:.3f} s, one-step {res_new.timings['one_step']:.3f} s")  # fmt: skip
+    if not same:
+        raise SystemExit("the two routes disagree on the bracket")
 
 
 def _core_rows(bench, gd, loops, budget, ref) -> None:
@@ -167,6 +217,9 @@ def main() -> None:
     def baseline():
         return simulate(topo, gd, trigger=PeriodicTrigger(), attack=ref, steps=500)
 
+    with open("/proc/loadavg") as f:
+        print(f"load average: {f.read().split()[0]} (1 min)")
+    route_rows(gd, ref, args.repeats)
     rows = []
 
     def bench(name, fn, show, repeats=args.repeats):

@@ -84,6 +84,45 @@ def _one_step_block(S: np.ndarray, G: np.ndarray) -> float:
     return float(max(R.flat[k], -res.fun))
 
 
+def _one_step_block_svd(S: np.ndarray, G: np.ndarray) -> float:
+    """The former route of :func:`_one_step_block`: ``μ`` by Cholesky factors and an SVD
+    (:func:`~platoon_design.tolerance._loops.pnorm_sq`) at every point; kept as the
+    reference of the closed form (tests) and as the benchmark's baseline."""
+    from scipy.optimize import minimize
+
+    def budget(x, y):
+        L = np.zeros((*np.broadcast(x, y).shape, 2, 2))
+        L[..., 0, 0] = 1.0
+        L[..., 1, 0] = x
+        L[..., 1, 1] = np.exp(y)
+        P = L @ np.swapaxes(L, -1, -2)
+        muS = pnorm_sq(S, P, P)
+        muG = pnorm_sq(G, P, P)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = -np.log(muS)
+            r = np.where(muG <= 1.0, 1.0, a / (a + np.log(muG)))
+        return np.where(muS < 1.0, r, 0.0)
+
+    xs = np.concatenate([-np.logspace(-2, 3, 60)[::-1], [0.0], np.logspace(-2, 3, 60)])
+    ys = np.linspace(-8.0, 8.0, 81)
+    X, Y = np.meshgrid(xs, ys)
+    R = budget(X, Y)
+    k = int(np.argmax(R))
+    x0 = np.array([X.flat[k], Y.flat[k]])
+    res = minimize(
+        lambda z: -float(budget(z[0], z[1])),
+        x0,
+        method="Nelder-Mead",
+        options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 2000},
+    )
+    return float(max(R.flat[k], -res.fun))
+
+
+#: The two-state one-step bound in closed form (``False``: the former SVD route, the
+#: benchmark's baseline).
+CLOSED_FORM = True
+
+
 def _one_step_general(S: np.ndarray, G: np.ndarray) -> float:
     """Best one-step budget over ``n×n`` ``P`` (any ``n``): Nelder–Mead on ``P = LLᵀ``.
 
@@ -195,6 +234,9 @@ def _one_step_loops(loops: Loops) -> tuple[float | None, float | None]:
         if rg > 1.0:  # G Schur: no spectral limit from this mode
             a = -2.0 * math.log(rs)
             limit = min(limit, a / (a + 2.0 * math.log(rg)))
-        block = _one_step_block if S.shape[0] == 2 else _one_step_general
+        if S.shape[0] == 2:
+            block = _one_step_block if CLOSED_FORM else _one_step_block_svd
+        else:
+            block = _one_step_general
         best = min(best, block(S, G))
     return best, limit
