@@ -248,6 +248,11 @@ def design_gains(
         ``"riccati"``: the paper's route (13)–(16): ``P`` the maximal solution of the MARE
         (14) (for the paper's model in the closed form of :func:`mare_closed_form`, its
         residual re-checked; ``verify="sdp"`` also solves (14) as an SDP), ``K`` from (16).
+        Other models and directed topologies solve (14) as an SDP; where it hits its accuracy
+        limit (long undirected platoons: the ξ window is ``(1 − O(1/N²), 1)``) the route
+        falls back to a numpy Newton continuation of (14)
+        (:class:`~platoon_design.gains.mare.MareNewtonPath`, re-checked alike) and says so:
+        ``solver_stats.solver`` names it, ``margins["mare_newton_fallback"] == 1``.
         ``"lmi"``: direct synthesis in ``Q = P⁻¹``, ``Y = KQ`` imposed at ``λ_min(H)`` and
         ``λ_max(H)`` (convexity lemma in the module docstring), bisection on the decay rate of
         a DPP-parametrised problem compiled once.
