@@ -15,10 +15,12 @@ Then, for the episode design:
   eigenvector of the σ = 0 period map; the certificate's ``V_R`` (dense, vehicle
   coordinates) at the period starts gives the simulated decay per period, compared with
   ``period_decay``;
-* **obstruction**: the largest ``σ`` (doubling, then bisection on a log scale) for which
-  that simulated loop still converges (``‖δ‖`` over 3000 steps shrinks by 10⁻³), and the
-  broadcasts of the reference attack at it: what no certificate of this design's gain can
-  beat.
+* **obstruction**: the largest ``σ`` (×4 steps, then bisection on a log scale) for which
+  that simulated loop still converges (``‖δ‖²`` at the period starts shrinking on average
+  over periods 10–30 of 3000 steps), and the broadcasts of the reference attack at it: what
+  no certificate of this design's gain can beat (the gain fixed).
+
+Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
 Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,20:2,20:3,100:3]
 [--candidates 3] [--no-one-step]``
@@ -27,6 +29,7 @@ Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import time
@@ -95,13 +98,20 @@ def tightness(d):
 
 
 def converges(d, sigma) -> bool:
+    """The worst periodic schedule's triggered loop converges at ``σ``: ``‖δ‖²`` at the period
+    starts shrinks on average over periods 10–30 (geometric mean of the ratios below one)."""
     r = periodic_run(d, sigma, 3000)
-    e = np.asarray(r.tracking_errors)
-    n0, n1 = np.abs(e[0]).max(), np.abs(e[-200:]).max()
-    return bool(np.isfinite(n1) and n1 < 1e-3 * n0)
+    e = np.asarray(r.tracking_errors).reshape(r.tracking_errors.shape[0], -1)
+    v = np.array([e[p * 100] @ e[p * 100] for p in range(10, 31)])
+    if not np.all(np.isfinite(v)) or np.any(v <= 0):
+        return bool(np.all(np.isfinite(v)))  # reached exactly zero: converged
+    return bool(np.mean(np.diff(np.log(v))) < 0.0)
 
 
 def obstruction(d, sigma0):
+    """Largest ``σ`` (×4 steps, then 6 log-bisection steps) at which :func:`converges`."""
+    if not converges(d, sigma0):
+        return 0.0, sigma0
     lo, hi = sigma0, None
     s = sigma0
     while hi is None:
@@ -139,6 +149,8 @@ def main() -> None:
                   f"sigma={d.sigma:.4g} period_decay={d.period_decay} covered={d.covered} "
                   f"broadcasts/vehicle no_attack={b['no_attack']:.1f} attack={b['attack']:.1f} "
                   f"time={dt:.0f}s ({load()})", flush=True)  # fmt: skip
+            with open(f"/tmp/codesign_{form}_{N}_{R}.json", "w") as fh:
+                json.dump(d.to_dict(), fh)
             if form != "episode" or args.no_obstruction:
                 continue
             ratios = tightness(d)
