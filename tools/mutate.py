@@ -892,6 +892,45 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/tolerance/test_directed_tolerance.py",),
         "a directed H analysed in the modal form (float eigenvalues of a non-normal H)",
     ),
+    # issue 20.2 / 22.3 (T1): attack_tolerance on n-state models, the direct Clarabel route
+    Mutation(
+        "tolerance-nstate-trigger-rows",
+        "platoon_design/tolerance/certificates.py",
+        "rows = [np.arange(nx * i, nx * i + nx) for i in range(n)]",
+        "rows = [np.arange(nx * i, nx * i + 2) for i in range(n)]",
+        (
+            "tests/tolerance/test_models.py::"
+            "test_triggered_certificate_holds_on_the_dense_lifted_loop",
+        ),
+        "the per-vehicle trigger rule of an n-state vehicle over its first 2 states only",
+    ),
+    Mutation(
+        "tolerance-nstate-spectral-radius",
+        "platoon_design/tolerance/_loops.py",
+        "    if M.shape[-1] == 2:\n        tr = M[..., 0, 0] + M[..., 1, 1]",
+        "    if M.shape[-1] >= 2:\n        tr = M[..., 0, 0] + M[..., 1, 1]",
+        (
+            "tests/tolerance/test_models.py::"
+            "test_sigma0_counterexample_diverges_on_the_dense_loop_and_in_simulate",
+        ),
+        "the worst-case search's spectral radius of an n×n map from its first 2×2 block",
+    ),
+    Mutation(
+        "tolerance-clarabel-factors-dropped",
+        "platoon_design/tolerance/_clarabel.py",
+        "*((r, c, factors[e] * v) for r, c, v, e in self.scaled)",
+        "*((r, c, v) for r, c, v, e in self.scaled)",
+        ("tests/tolerance/test_clarabel_route.py",),
+        "the direct Clarabel route ignores the edge factors c_e (every edge asks mu <= 1)",
+    ),
+    Mutation(
+        "tolerance-one-step-closed-form",
+        "platoon_design/tolerance/one_step.py",
+        "y12 = (b + x * d - x * y11) / e",
+        "y12 = (b + x * d) / e",
+        ("tests/tolerance/test_clarabel_route.py",),
+        "the closed-form one-step contraction with an entry of L^T M L^-T dropped",
+    ),
     # issue 20.2 (D4): the N-independent chain certificate of a predecessor string
     Mutation(
         "chain-string-previous-vehicle-dropped",
