@@ -15,17 +15,18 @@ T = 0.2 s):
 The dense baseline is run where it fits in a few seconds (N ≤ 100); at N = 1000 its cost is
 extrapolated from the N = 100 run (``O(N³)`` per frequency) and labelled so.
 
-Synthesis at N = 1000 is run only with ``--synthesis-max-n 1000`` (it did not finish within
-500 s here). The gain search and the link certificate do not depend on N (a 3-follower search
-string; the bounded-real lemma on follower 1), so the second table times, at every N, the
-N-dependent parts of the synthesis' certification at the synthesised K: the string's analysis
-(``certify="none"``), the input-link sweep, the KYP link certificate, and the whole-string
-decay certificate by both routes — the dense Stein equation (``lyapunov_decay``, O(n³), run
-for N ≤ 100) and the structured one (``block_decay``: the rescaled block-diagonal certificate,
-banded re-check, O(N)) — with their certified rates. What still blocks N = 1000 is the input
-bound (``input_bound``): its tail ``√(c P⁻¹ cᵀ)‖P^½ A^K‖`` needs ``A^K`` dense and a dense
-``P``; with the structured certificate the tail's conversion from ``‖·‖_P`` to ``‖·‖₂`` costs a
-factor ``weight^−N`` against ``rate^K`` (printed as ``log10 tail factor``), useless at N = 1000.
+Synthesis runs at every N (``--synthesis-max-n`` lowers it). Past 400 error states a
+shift-invariant predecessor string is certified by the structured route of
+:mod:`platoon_design.safety.synthesis` (sweeps on the head, KYP on follower 1, the O(N) block
+decay certificate, the structured input bound of ``safety/_chain_bounds.py``); before it,
+N = 1000 did not finish within 500 s (dense ``P`` and ``A^K``). The synthesis time includes the
+design's own re-check on construction (every certificate recomputed once more). The second
+table times, at every N, the N-dependent certification steps at the N = 10 design's K: the
+string's analysis (``certify="none"``), the input-link sweep and KYP link certificate, the
+whole-string decay certificate by both routes — the dense Stein equation (``lyapunov_decay``,
+O(n³), run for N ≤ 100) and the structured one (``block_decay``, banded re-check, O(N)) —
+and the structured input bound (``chain_input_bound``) with the steps it summed and the
+certified ``max_i |u_i|`` for ``‖X(0)‖ ≤ 1``, ``|w| ≤ 1``.
 
 Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 100 only).
 """
@@ -33,7 +34,7 @@ Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 10
 from __future__ import annotations
 
 import argparse
-import math
+import os
 import platform
 import time
 
@@ -42,6 +43,7 @@ import numpy as np
 from platoon_design import PlatoonModel, Topology, design_gains
 from platoon_design.safety import _freq, design_string_stable, error_system, string_stability
 from platoon_design.safety._bounds import block_decay, check_block_decay, lyapunov_decay
+from platoon_design.safety._chain_bounds import chain_input_bound
 from platoon_design.safety._kyp import solve_kyp
 from platoon_design.safety.analysis import analyse_system
 from platoon_design.safety.synthesis import _input_link, input_link_peaks
@@ -70,12 +72,12 @@ def main() -> None:
     ap.add_argument(
         "--synthesis-max-n",
         type=int,
-        default=100,
-        help="largest N whose synthesis is run (default 100: at N = 1000 the search did not "
-        "finish within 500 s on a loaded 2-core machine)",
+        default=1000,
+        help="largest N whose synthesis is run (default 1000, every N)",
     )
     args = ap.parse_args()
     print("platform:", platform.platform(), "| numpy", np.__version__, flush=True)
+    print("load average at start:", " ".join(f"{x:.2f}" for x in os.getloadavg()), flush=True)
     model = PlatoonModel(0.2)
     sizes = (10, 100) if args.quick else (10, 100, 1000)
     theta = np.linspace(1e-3, np.pi, 64)
@@ -111,6 +113,7 @@ def main() -> None:
         print(f"N={n} done", flush=True)
     print_table(rows, ("N", "analysis (s)", "with KYP (s)", "response, 64 freq (s)",
               "dense baseline (s)", "speed-up", "synthesis (s)", "K (synthesis)"))  # fmt: skip
+    print("load average after synthesis:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
     synthesis_parts(model, sizes)
 
 
@@ -142,16 +145,22 @@ def synthesis_parts(model, sizes) -> None:
             dense = (f"{t_dense:.3f}", f"{rate_d:.6f}", f"{t_dense / t_block:.2g}x")
         else:
             dense = ("not run (O(n^3))", "-", "-")
-        tail = -n * math.log10(weight) + 2000 * math.log10(rate_b)
+        t0 = time.perf_counter()
+        bound, _, _, steps = chain_input_bound(
+            s, rate_b, weight, vehicle, shared, initial_radius=1.0, leader_accel=1.0
+        )
+        t_bound = time.perf_counter() - t0
         rows.append(
             (n, s.n_states, f"{t_an:.2f}", f"{t_link:.2f}", f"{gamma:.6f}", *dense,
-             f"{t_block:.3f}", f"{rate_b:.6f}", f"{weight:.3g}", f"{tail:.0f}")
+             f"{t_block:.3f}", f"{rate_b:.6f}", f"{weight:.3g}", f"{t_bound:.2f}", steps,
+             f"{bound.max():.4g}")
         )  # fmt: skip
         print(f"synthesis parts N={n} done", flush=True)
     print(f"synthesis parts at K = {np.round(d10.K.ravel(), 4).tolist()} (headway 0.5, delay 1):")
     print_table(rows, ("N", "states", "analysis (s)", "link sweep+KYP (s)", "gamma",
                        "dense decay (s)", "dense rate", "speed-up", "block decay (s)",
-                       "block rate", "weight", "log10 tail factor"))  # fmt: skip
+                       "block rate", "weight", "input bound (s)", "steps K",
+                       "max |u| bound"))  # fmt: skip
 
 
 def print_table(rows, header) -> None:
