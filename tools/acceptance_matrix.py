@@ -215,7 +215,9 @@ def triggering_trajectory(td, attack, scheme, *, H, A, B, K, rng, steps=120):
         else np.ones(n)
     )
     S = np.kron(s, np.ones(nx))
-    HI = np.kron(H, np.eye(nx))
+    import scipy.sparse as sps  # the loop below is matrix-vector products: sparse at N = 1000
+
+    HI = sps.csr_matrix(np.kron(H, np.eye(nx))) if n > 60 else np.kron(H, np.eye(nx))
     sig = float(td.sigma)
     delta = S * rng.standard_normal(n * nx)
     xhat = delta + 0.05 * S * rng.standard_normal(n * nx)
@@ -226,6 +228,10 @@ def triggering_trajectory(td, attack, scheme, *, H, A, B, K, rng, steps=120):
     AI, BI = np.kron(np.eye(n), A), np.kron(np.eye(n), B)
     Kb_safe = _block_gain([K] * n)
     Kb_att = _block_gain([Kg if a else K for a in mask])
+    if n > 60:
+        AI, BI = sps.csr_matrix(AI), sps.csr_matrix(BI)
+        Kb_safe, Kb_att = sps.csr_matrix(Kb_safe), sps.csr_matrix(Kb_att)
+        W = sps.csr_matrix(W) if np.count_nonzero(W) < 0.05 * W.size else W
     worst = 0.0
     for t in range(steps):
         for _ in range(n + 1):
