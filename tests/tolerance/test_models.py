@@ -274,3 +274,56 @@ def test_forged_lag_results_are_refused(top, model):
     moved["model"] = PlatoonModel.actuator_lag(0.2, tau=0.4).to_dict()
     with pytest.raises(SerializationError, match="not the stored closed loop"):
         ToleranceResult.from_dict(moved)
+
+
+# ---------------------------------------------------------------------------- average class
+def test_average_class_on_the_lag_modes_is_confirmed():
+    """The average family (budget-dependent node functions) on BD5 × lag: every mode's
+    node inequalities recomputed with maps written here, the certified rate recomputed
+    from them, and the falsifying word diverging on the dense loop inside its class."""
+    from platoon_design.attacks import AttackBudget, AttackSequence
+    from platoon_design.tolerance import ToleranceOptions
+    from platoon_design.tolerance.counterexamples import _word_mask
+
+    gd = _gd("BD5", "lag")
+    budget = AttackBudget(0.6, 0.1, 2.0, 0.05)
+    opts = ToleranceOptions(word_search=None, max_search_gap=200, max_search_attack=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = attack_tolerance(
+            gd,
+            attack=(budget, GainAttack(attacked_kv=KV)),
+            family="average",
+            tol=0.05,
+            max_levels=40,
+            one_step=False,
+            options=opts,
+        )
+    assert res.method == "modal" and res.certified_budget is not None
+    K = np.asarray(gd.K, dtype=float)
+    Kg = K.copy()
+    Kg[0, 1] = KV
+    A, B = gd.model.A, gd.model.B
+    lam = np.linalg.eigvalsh(gd.topology.H)
+    fT = budget.f0 * gd.model.sampling_time
+    for cert, lam_l in zip(res.certificates, lam, strict=True):
+        assert cert.klass["tau0"] >= res.certified_budget  # a class containing the certified
+        assert cert.launch_rate == pytest.approx(fT)
+        S, G = A - lam_l * B @ K, A - lam_l * B @ Kg
+        P = np.asarray(cert.P)
+        mu = np.array(
+            [
+                sla.eigh((G if kind == "G" else S).T @ P[t] @ (G if kind == "G" else S), P[s],
+                         eigvals_only=True)[-1]
+                for s, t, kind, _length, _launch in cert.edges
+            ]
+        )  # fmt: skip
+        launch = np.array([e[4] for e in cert.edges], dtype=bool)
+        rho1, kappa = np.sqrt(mu[~launch].max()), np.sqrt(mu[launch].max())
+        rate = np.log(rho1) + fT * max(0.0, np.log(kappa / rho1))
+        assert rate < 0 and rate == pytest.approx(cert.rate, rel=1e-6, abs=1e-9)
+    S, G, _, _ = dense_maps(gd)
+    (ce,) = res.counterexamples[:1]
+    assert rho(word_map(S, G, ce.word)) > 1.0
+    tile = AttackSequence.from_mask(_word_mask(ce.word), gd.model.sampling_time)
+    assert tile.satisfies_periodic(AttackBudget(0.6, res.falsified_budget, 2.0, 0.05))
