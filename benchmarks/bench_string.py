@@ -15,7 +15,7 @@ T = 0.2 s):
 The dense baseline is run where it fits in a few seconds (N ≤ 100); at N = 1000 its cost is
 extrapolated from the N = 100 run (``O(N³)`` per frequency) and labelled so.
 
-Synthesis runs at every N (``--synthesis-max-n`` lowers it). Past 400 error states a
+Synthesis runs at every N (``--synthesis-max-n`` lowers it). Past 60 error states a
 shift-invariant predecessor string is certified by the structured route of
 :mod:`platoon_design.safety.synthesis` (sweeps on the head, KYP on follower 1, the O(N) block
 decay certificate, the structured input bound of ``safety/_chain_bounds.py``); before it,
@@ -104,15 +104,17 @@ def main() -> None:
             d = design_string_stable(top, model, headway=0.5, delay_steps=1)
             syn = f"{time.perf_counter() - t0:.2f}"
             K = np.array2string(np.asarray(d.K).ravel(), precision=3)
+            umax = f"{d.max_input:.4g} ({'dense' if d.lyapunov is not None else 'structured'})"
         else:
-            syn, K = "not run (--synthesis-max-n)", "-"
+            syn, K, umax = "not run (--synthesis-max-n)", "-", "-"
         rows.append(
             (n, f"{t_an:.3f}", f"{t_cert:.3f}", f"{t_fast:.4f}", dense,
-             f"{t_dense / t_fast:.0f}x", syn, K)
+             f"{t_dense / t_fast:.0f}x", syn, K, umax)
         )  # fmt: skip
         print(f"N={n} done", flush=True)
     print_table(rows, ("N", "analysis (s)", "with KYP (s)", "response, 64 freq (s)",
-              "dense baseline (s)", "speed-up", "synthesis (s)", "K (synthesis)"))  # fmt: skip
+              "dense baseline (s)", "speed-up", "synthesis (s)", "K (synthesis)",
+              "certified max |u| (route)"))  # fmt: skip
     print("load average after synthesis:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
     synthesis_parts(model, sizes)
 

@@ -35,7 +35,7 @@ from JSON, so a forged file is refused):
 Long predecessor strings (the structured route)
 -----------------------------------------------
 A dense ``P`` and ``A^K`` cost ``O(n³)`` (``N = 1000`` did not finish in 500 s). When the
-error system has more than ``_DENSE_STATES`` (400) states and is *shift invariant*
+error system has more than ``_DENSE_STATES`` (60) states and is *shift invariant*
 (:func:`~platoon_design.safety._chain_bounds.is_shift_invariant`: predecessor following with
 identical followers), the certificates are taken on the link and the head, as
 :mod:`platoon_design.triggering.chain` does for the trigger: every spacing link and input
@@ -46,7 +46,9 @@ certificate on follower 1; the decay certificate is the weighted block-diagonal 
 is :func:`~platoon_design.safety._chain_bounds.chain_input_bound` (the same quantity,
 ``|u_i| ≤ β_i r₀ + ℓ1_i w̄``, with ``β_i`` split over the source vehicles by Cauchy–Schwarz
 — looser by at most ``√(Σ_{j≤i} β_j² + β_i²)/β_i`` — and the exact ℓ1 sums up to tails below
-``10⁻⁶``). Smaller strings keep the dense route unchanged.
+``10⁻⁶``). Smaller strings keep the dense route unchanged; past 60 states the dense route's certified
+rate degrades (a dense Stein solve of a nearly defective ``A``) and its input bound with it,
+so the structured one is both faster and tighter there.
 
 What is certified about the headway
 -----------------------------------
@@ -122,8 +124,11 @@ __all__ = [
 ]
 
 #: Error systems with more states than this, when shift invariant (a predecessor string of
-#: identical followers), are certified by the structured route (module docstring).
-_DENSE_STATES = 400
+#: identical followers), are certified by the structured route (module docstring). Where the
+#: dense route stops paying: ``test_chain_bounds.py`` compares both at N = 20 (60 states,
+#: the dense bound tighter) and ``benchmarks/bench_string.py`` prints the certified max |u|
+#: and route at N = 10, 100, 1000 (at N = 100 the dense Stein rate makes its tail vacuous).
+_DENSE_STATES = 60
 
 #: Spectral radius the gain search stays below when no ``decay`` is asked for (without a bound
 #: the search drifts to ``K → 0``, where ``|Γ| → 1`` and nothing decays).
