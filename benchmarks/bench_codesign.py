@@ -15,12 +15,18 @@ compile (``Problem.get_problem_data``), Clarabel's solve, cvxpy's unpacking, the
 H∞ norm, 34 bisection steps per decay limit, one gain at a time in the screening) is kept in
 ``frequency.py``, and the modal LMI's cvxpy route behind ``_direct.ENABLED``; both are run
 here in the same process on N = 6 (``--no-old`` skips it) and the ratio is printed (the
-designs agree up to the solvers' last digits). Timings depend on the load (printed).
+designs agree up to the solvers' last digits). Also switched back there: the compiled
+``s_max(G_λ)`` kernel (``_hinf_jit.ENABLED``) and the batched ranking simulations
+(``rank._run_batched``). Timings depend on the load (printed).
 
 ``--holds``: the N = 6 design's broadcasts under the predictor hold and the paper's literal
 zero-order hold of broadcast states, and the co-design optimised for each hold.
 
-Run: ``.venv/bin/python benchmarks/bench_codesign.py [--no-old] [--holds] [--skip-100]``
+``--episode``: also N = 6 with ``co_design``'s default ``certificate`` (the cases above pass
+``certificate="one_step"`` when ``co_design`` has that option).
+
+Run: ``.venv/bin/python benchmarks/bench_codesign.py [--no-old] [--holds] [--skip-100]
+[--episode]``
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import inspect
 import math
 import os
 import platform
@@ -40,9 +47,10 @@ import numpy as np
 from platoon_design import BandwidthLimits, GainAttack, Topology, design_gains
 from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import co_design
+from platoon_design.codesign import rank as _rank
 from platoon_design.codesign import search as _search
 from platoon_design.tolerance import attack_tolerance
-from platoon_design.triggering.modal import _direct
+from platoon_design.triggering.modal import _direct, _hinf_jit
 from platoon_design.triggering.modal import certify as _certify
 from platoon_design.triggering.modal import frequency as F
 from platoon_design.triggering.modal import search as _msearch
@@ -58,7 +66,10 @@ GROUPS = {
     ),
     "Clarabel solve": lambda f, n: "DefaultSolver" in n and "solve" in n,
     "cvxpy unpack": lambda f, n: f.endswith("cvxpy/problems/problem.py") and n == "unpack_results",
-    "simulation": lambda f, n: f.endswith("simulation/engine.py") and n == "simulate",
+    "simulation": lambda f, n: (
+        (f.endswith("simulation/engine.py") and n == "simulate")
+        or (f.endswith("simulation/batch.py") and n == "simulate_batch")
+    ),
 }
 
 
@@ -74,8 +85,9 @@ def shares(prof: cProfile.Profile, total: float) -> dict:
 
 @contextlib.contextmanager
 def former_route():
-    """The former route: golden-section H∞, bisection decay limits, one gain at a time in the
-    screening, every modal LMI compiled by cvxpy (the nested grid is the same)."""
+    """The former route: golden-section H∞ in numpy, bisection decay limits, one gain at a
+    time in the screening, every modal LMI compiled by cvxpy, the ranking simulated one
+    scenario at a time (the nested grid is the same)."""
 
     def decay(K, lambdas, *, sigma, model=None):
         return F._decay_limit_bisect(model, _gain(K), _lams(lambdas), sigma)
@@ -89,11 +101,23 @@ def former_route():
     F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit = F._hinf_golden, decay, decay
     _search._sigma_limits = stars
     _direct.ENABLED = False  # every modal LMI through cvxpy (compiled per gain)
+    _hinf_jit.ENABLED = False  # s_max(G) in numpy
+    batched, _rank._run_batched = _rank._run_batched, lambda *a: None  # one simulate per run
     try:
         yield
     finally:
         F._hinf, _msearch.mode_decay_limit, _certify.mode_decay_limit, _search._sigma_limits = saved
         _direct.ENABLED = True
+        _hinf_jit.ENABLED = True
+        _rank._run_batched = batched
+
+
+#: ``co_design``'s ``certificate`` option, when it has one: the benchmark's cases are the
+#: one-step certificate's (the route this benchmark has timed since issue 13); ``--episode``
+#: also times the default (``"auto"``: the episode certificate for a dwell class).
+_ONE_STEP = (
+    {"certificate": "one_step"} if "certificate" in inspect.signature(co_design).parameters else {}
+)
 
 
 def run(label: str, **kw):
@@ -123,6 +147,9 @@ def main() -> None:
     ap.add_argument("--no-old", action="store_true", help="skip the former route at N = 6")
     ap.add_argument("--holds", action="store_true", help="predictor vs zero-order hold at N = 6")
     ap.add_argument("--skip-100", action="store_true", help="skip N = 100")
+    ap.add_argument(
+        "--episode", action="store_true", help="also N = 6 with co_design's default certificate"
+    )
     args = ap.parse_args()
     threads = {k: os.environ.get(k, "unset") for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
@@ -131,7 +158,7 @@ def main() -> None:
         f"cores {os.cpu_count()}  load {load:.1f}  threads {threads}"
     )
     ref = DwellTime.from_sequence(AttackSequence.reference())
-    kw6 = {"n": 6, "budget": ref, "objective": "min_broadcasts"}
+    kw6 = {"n": 6, "budget": ref, "objective": "min_broadcasts", **_ONE_STEP}
     co_design(Topology.bidirectional(3), attack=None, objective="max_sigma", grid=2)  # warm-up
     t6, d6 = run("N = 6, D(12, 88), min_broadcasts", **kw6)
     if not args.no_old:
@@ -140,8 +167,12 @@ def main() -> None:
         same = np.array_equal(d6.K, d6_old.K) and d6.sigma == d6_old.sigma
         print(f"    former / new: {t6_old / t6:.2f}x; same design: {same}")
     print(f"target N = 6 < 10 s: {'met' if t6 < 10 else 'NOT met'} ({t6:.1f} s at load {load:.1f})")
+    if args.episode and _ONE_STEP:
+        kw6e = {k: v for k, v in kw6.items() if k != "certificate"}
+        te, _ = run("N = 6, D(12, 88), min_broadcasts, default certificate", **kw6e)
+        print(f"    default certificate / one-step: {te / t6:.2f}x")
     if not args.skip_100:
-        kw100 = {"n": 100, "budget": None, "objective": "max_sigma", "candidates": 1}
+        kw100 = {"n": 100, "budget": None, "objective": "max_sigma", "candidates": 1, **_ONE_STEP}
         t100, _ = run("N = 100, decay only, max_sigma", **kw100)
         print(f"target N = 100 < 30 s: {'met' if t100 < 30 else 'NOT met'} ({t100:.1f} s)")
     gd = design_gains(Topology.bidirectional(6), xi=math.sqrt(0.98))

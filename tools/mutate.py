@@ -1002,16 +1002,16 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
         "modal-direct-sigma0-bound-sign",
         "platoon_design/triggering/modal/_direct.py",
-        "        b_modes[:, :d_p] = -svI_p",
-        "        b_modes[:, :d_p] = svI_p",
+        "b_modes[:, :d_p] = -svI_p  # P̃_j − I ⪰ 0 at σ = 0",
+        "b_modes[:, :d_p] = svI_p  # P̃_j − I ⪰ 0 at σ = 0",
         ("tests/codesign/test_modal_direct.py",),
         "the direct Clarabel data of P_j >= I (sigma = 0) written as P_j >= -I",
     ),
     Mutation(
         "modal-direct-tau-column-dropped",
         "platoon_design/triggering/modal/_direct.py",
-        "            C_.append(np.ones(n * d_lmi, dtype=int))",
-        "            C_.append(np.zeros(n * d_lmi, dtype=int))",
+        "C_.append(np.ones(n * d_lmi, dtype=int))  # τ_g: column 1",
+        "C_.append(np.zeros(n * d_lmi, dtype=int))  # τ_g: column 1",
         ("tests/codesign/test_modal_direct.py",),
         "the growth multiplier's column of the direct data added to t's",
     ),
@@ -1153,6 +1153,62 @@ MUTATIONS: tuple[Mutation, ...] = (
         "if False:",
         ("tests/test_api_conventions.py::test_simulate_takes_a_co_design",),
         "simulate(co_design, model=other) silently simulates another model than the design's",
+    ),
+    # issue 22.3: the co-design's fast paths (compiled s_max, kept Clarabel data, deferred
+    # budget, batched ranking, cached eigenbasis) against their references
+    Mutation(
+        "modal-kernel-unfused-det",
+        "platoon_design/triggering/modal/_hinf_jit.py",
+        "detr = _fma(ar, dr, -(ai * di)) - bb * cc",
+        "detr = (ar * dr - ai * di) - bb * cc",
+        (
+            "tests/codesign/test_modal_fast_paths.py::test_kernel_is_the_numpy_expression_bit_for_bit",
+        ),
+        "the compiled s_max rounds a complex product twice where numpy's loop fuses it",
+    ),
+    Mutation(
+        "modal-kernel-refinement-forgets-grid-max",
+        "platoon_design/triggering/modal/_hinf_jit.py",
+        "best = max(best, bq)",
+        "best = bq",
+        (
+            "tests/codesign/test_modal_fast_paths.py::test_compiled_hinf_is_the_numpy_grid_and_refinement",
+        ),
+        "the compiled H-inf search keeps the last refinement round's maximum, not the best seen",
+    ),
+    Mutation(
+        "modal-layout-tau-column-stale",
+        "platoon_design/triggering/modal/_direct.py",
+        "                    vals[lo : lo + C.size] = C.ravel()",
+        "                    pass",
+        (
+            "tests/codesign/test_modal_fast_paths.py::test_layout_gives_the_former_assembly_bit_for_bit",
+        ),
+        "the kept Clarabel data never fill the growth multiplier's column for the current sigma",
+    ),
+    Mutation(
+        "codesign-deferred-budget-dropped",
+        "platoon_design/codesign/search.py",
+        "seen = seen() if isinstance(seen, _Deferred) else seen",
+        "seen = None if isinstance(seen, _Deferred) else seen",
+        ("tests/codesign/test_modal_fast_paths.py::test_deferred_best_budget_is_the_eager_one",),
+        "co_design's error drops the best budget at sigma = 0 it deferred",
+    ),
+    Mutation(
+        "codesign-batched-ranking-attack-dropped",
+        "platoon_design/codesign/rank.py",
+        "attack = None if atk is None else (np.stack(masks), atk)",
+        "attack = None",
+        ("tests/codesign/test_modal_fast_paths.py::test_batched_ranking_runs_are_the_single_runs",),
+        "the batched ranking simulates the attacked case without the attack",
+    ),
+    Mutation(
+        "modal-eigenbasis-cache-key",
+        "platoon_design/triggering/modal/certify.py",
+        "key = (H.shape, H.tobytes(), k)",
+        "key = (H.shape, k)",
+        ("tests/codesign/test_modal_fast_paths.py::test_cached_eigenbasis_follows_the_topology",),
+        "the cached eigenbasis of one topology assembles the P of another of the same size",
     ),
     # issue 20.1: the Riccati route's numpy Newton continuation of the MARE (long platoons)
     Mutation(

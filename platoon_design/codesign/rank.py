@@ -45,12 +45,53 @@ def _run(topology, K, sigma, setup: _Setup):
     cases = [("no_attack", None)]
     if setup.attack is not None and setup.seq is not None:
         cases.append(("attack", (setup.seq, setup.attack)))
+    if model.is_paper_model and isinstance(trig, StaticTrigger):
+        batched = _run_batched(topology, K, trig, cases, setup)
+        if batched is not None:
+            return batched
     for name, atk in cases:
         b, t = [], []
         for x0 in setup.x0s:
             r = sim(atk, x0)
             b.append(float(r.average_count))
             t.append(float(r.consensus_time()))
+        out_b[name] = float(np.mean(b))
+        out_t[name] = float(np.max(t)) if np.all(np.isfinite(t)) else math.nan
+    return out_b, out_t
+
+
+def _run_batched(topology, K, trig, cases, setup: _Setup):
+    """:func:`_run` as one :func:`~platoon_design.simulation.simulate_batch` call (issue 22.3):
+    every (case, initial state) a scenario, the cases' attack masks stacked (no attack: an
+    empty mask). The counts and consensus times are :func:`simulate`'s, bit for bit (the same
+    step; ``tests/codesign/test_modal_fast_paths.py``); ``None`` when the attack sequence's
+    horizon is not ``steps`` (then :func:`_run` simulates one by one)."""
+    from ..simulation import simulate_batch
+
+    steps, x0s = setup.steps, list(setup.x0s)
+    masks, atk = [], None
+    for _name, case in cases:
+        if case is None:
+            m = np.zeros(steps, dtype=bool)
+        else:
+            seq, atk = case
+            m = np.asarray(seq.mask, dtype=bool)
+            if m.shape != (steps,):
+                return None
+        masks += [m] * len(x0s)
+    x = np.stack([np.asarray(x0, dtype=float) for _ in cases for x0 in x0s])
+    attack = None if atk is None else (np.stack(masks), atk)
+    r = simulate_batch(
+        topology, K, trigger=trig, attack=attack, steps=steps, initial_state=x,
+        model=setup.model, hold=setup.hold,
+    )  # fmt: skip
+    counts = np.asarray(r.counts, dtype=float)
+    first = np.asarray(r.consensus_first, dtype=float)
+    out_b, out_t = {}, {}
+    for c, (name, _case) in enumerate(cases):
+        sl = slice(c * len(x0s), (c + 1) * len(x0s))
+        b = [float(row.mean()) for row in counts[sl]]
+        t = [float(v) for v in first[sl]]
         out_b[name] = float(np.mean(b))
         out_t[name] = float(np.max(t)) if np.all(np.isfinite(t)) else math.nan
     return out_b, out_t

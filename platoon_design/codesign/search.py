@@ -242,14 +242,31 @@ def _certify_one(top, K, s_star, setup: _Setup, faults: list | None = None):
                 model=model,
                 solver=solver,
                 sigma_max=s_star,
+                explain_failure=False,  # the best budget at σ = 0 only if nothing certifies
             )
             if cert.sigma < setup.min_sigma:
                 return None, None
     except InfeasibleDesignError as exc:
         if isinstance(exc, SolverError) and faults is not None:
             faults.append(exc)
+        if exc.details.get("best_budget_deferred"):
+            return None, _Deferred(top, K, setup)
         return None, exc.details.get("best_budget_sigma0")
     return cert, None
+
+
+class _Deferred:
+    """The best certified budget at ``σ = 0`` of a pair that failed there, computed only when
+    the error that reports it is raised (:func:`_certify_pool`; issue 22.3)."""
+
+    def __init__(self, top, K, setup: _Setup):
+        self.top, self.K, self.setup = top, K, setup
+
+    def __call__(self) -> float | None:
+        s = self.setup
+        return _best_budget(
+            self.top, self.K, sigma=0.0, attack=s.attack, model=s.model, solver=s.solver
+        )
 
 
 def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=None) -> list:
@@ -290,9 +307,6 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
                 memo[i] = _certify_one(tops[ti], K, s_star, setup, faults)
                 if clock is not None:
                     clock.record_certification(time.perf_counter() - t_cert)
-                seen = memo[i][1]
-                if seen is not None:
-                    best_budget = max(best_budget or 0.0, seen)
             if memo[i][0] is not None:
                 n_ok += 1
                 if i not in keep:
@@ -316,6 +330,12 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
                 condition=what,
                 details={"solver_failures": len(faults), "tried": tried},
             ) from faults[-1]
+        # the best budget seen, folded in the order of the certifications (deferred ones
+        # computed now: only this message reports them)
+        for _cert, seen in memo.values():
+            seen = seen() if isinstance(seen, _Deferred) else seen
+            if seen is not None:
+                best_budget = max(best_budget or 0.0, seen)
         raise InfeasibleDesignError(
             f"no screened design certifies the {what} "
             f"(required budget {r_req}, required decay {setup.required_decay:.6g}, min sigma "

@@ -7,7 +7,11 @@ The problem is the margin form of :mod:`.blocks`: ``max t`` subject to ``t ≤ 1
 read off :meth:`_Blocks.numeric` (the same numpy expression the re-check uses) at the basis
 of symmetric matrices, all modes at once; the cone data are assembled as sparse arrays in
 Clarabel's form ``min qᵀx, b − Ax ∈ K`` (``PSDTriangleConeT``: upper triangle by columns,
-off-diagonal entries times ``√2``, as :func:`platoon_design.gains.mare._svec_rows`).
+off-diagonal entries times ``√2``, as :func:`platoon_design.gains.mare._svec_rows`). What
+does not change between the solves of one problem (the sparsity pattern in CSC order, the
+cones, the constant entries) is kept in a :class:`_Layout`; each solve recomputes only the
+entries that depend on ``σ`` and the rates, with the arithmetic of the former per-solve
+assembly (:func:`_assemble_reference`, the same arrays bit for bit).
 
 Only ``Solved`` and ``AlmostSolved`` (cvxpy's ``optimal_inaccurate``: flagged inaccurate, as
 the cvxpy route flags it) are used here; any other outcome (a failure, an exception) returns
@@ -63,10 +67,184 @@ def solve(problem, sigma: float, alpha: float, gamma: float | None):
     cvxpy)."""
     try:
         import clarabel
-        import scipy.sparse as sp
     except ImportError:  # pragma: no cover - clarabel is cvxpy's default solver
         return None
     t0 = time.perf_counter()
+    lay = getattr(problem, "_layout", None)
+    if lay is None:
+        lay = problem._layout = _Layout(problem)
+    P, q, A, b, cones = lay.data(sigma, alpha, gamma)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    try:
+        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    except Exception:  # the cvxpy route reports it, typed
+        return None
+    status = _STATUS.get(str(sol.status))
+    if status is None:
+        return None
+    x = np.asarray(sol.x, dtype=float)
+    if x.shape != (lay.nvar,) or not np.isfinite(x).all():
+        return None
+    off, n, nb = lay.off, lay.n, lay.nb
+    Pt = np.einsum("jk,kab->jab", x[off:].reshape(n, nb), lay.basis)
+    tau = max(0.0, float(x[1])) if lay.has_tau else None
+    return float(x[0]), Pt, tau, time.perf_counter() - t0, status
+
+
+class _Layout:
+    """What the Clarabel data of one :class:`~.blocks._Problem` keep between solves (issue
+    22.3): the sparsity pattern of ``A`` in CSC order, the cones, ``P``, ``q`` and the constant
+    entries; only the entries that depend on ``σ`` and the rates (the blocks' coefficients
+    :meth:`_Blocks.numeric` and the multiplier terms) are recomputed per solve, with the
+    arithmetic of :func:`_assemble_reference` (the same arrays, bit for bit)."""
+
+    def __init__(self, problem):
+        import clarabel
+        import scipy.sparse as sp
+
+        blocks, positive, joint = problem.blocks, problem.positive, problem.joint
+        self.blocks, self.positive, self.joint = blocks, positive, joint
+        self.n, self.nx = n, nx = blocks.lam.size, blocks.nx
+        self.basis = _sym_basis(nx)
+        self.nb = nb = self.basis.shape[0]
+        self.has_tau = has_tau = joint and positive
+        self.off = off = 2 if has_tau else 1  # x = [t, (τ_g), P̃_0 (nb), P̃_1, ...]
+        self.nvar = nvar = off + n * nb
+        self.phases = ["nom", "att"] if joint else ["nom"]
+        nph = len(self.phases)
+        self.k_lmi = k_lmi = 2 * nx if positive else nx
+        self.d_lmi = d_lmi = k_lmi * (k_lmi + 1) // 2
+        self.d_p = d_p = nb
+        self.sv_idx = {k: _svec_index(k) for k in {nx, k_lmi}}
+        svI_lmi, svI_p = _svec(np.eye(k_lmi)), _svec(np.eye(nx))
+        sv_basis = _svec(self.basis)
+        r0 = 2 if has_tau else 1
+        R = d_p + nph * d_lmi
+        j = np.arange(n)
+        base = r0 + j * R
+        pcol = off + j[:, None] * nb + np.arange(nb)[None, :]
+        # (rows, cols, values) in the order of _assemble_reference; None: filled per solve
+        R_, C_, V_ = [np.arange(r0)], [np.arange(r0)], [np.array([1.0, -1.0][:r0])]
+        for e in range(nb):
+            nz = np.flatnonzero(sv_basis[e])
+            R_.append((base[:, None] + nz[None, :]).ravel())
+            C_.append(np.repeat(pcol[:, e], nz.size))
+            V_.append(np.tile(-sv_basis[e][nz], n))
+        b_modes = np.zeros((n, R))
+        if positive:
+            nz = np.flatnonzero(svI_p)
+            R_.append((base[:, None] + nz[None, :]).ravel())
+            C_.append(np.zeros(n * nz.size, dtype=int))
+            V_.append(np.tile(svI_p[nz], n))
+        else:
+            b_modes[:, :d_p] = -svI_p  # P̃_j − I ⪰ 0 at σ = 0
+        rr = np.arange(d_lmi)
+        self.lin_at, self.tau_at = [], []  # value slices filled per solve
+        for k, ph in enumerate(self.phases):
+            rows_k = (base + d_p + k * d_lmi)[:, None] + rr[None, :]
+            at = []
+            for e in range(nb):
+                R_.append(rows_k.ravel())
+                C_.append(np.repeat(pcol[:, e], d_lmi))
+                at.append(len(V_))
+                V_.append(None)
+            self.lin_at.append(at)
+            R_.append(rows_k.ravel())
+            C_.append(np.zeros(n * d_lmi, dtype=int))
+            V_.append(np.tile(svI_lmi, n))
+            if positive and ph != "nom":
+                R_.append(rows_k.ravel())
+                C_.append(np.ones(n * d_lmi, dtype=int))  # τ_g: column 1
+                self.tau_at.append(len(V_))
+                V_.append(None)
+            else:
+                self.tau_at.append(None)
+        sizes = [r.size for r in R_]
+        self.bounds = np.concatenate([[0], np.cumsum(sizes)])
+        self.vals = np.concatenate(
+            [np.zeros(z) if v is None else v for v, z in zip(V_, sizes, strict=True)]
+        )
+        rows, cols = np.concatenate(R_), np.concatenate(C_)
+        self.nrows = nrows = r0 + n * R
+        # the CSC order of the entries (no duplicates: each (row, column) is set once)
+        ids = np.arange(1, rows.size + 1, dtype=float)
+        pat = sp.csc_array((ids, (rows, cols)), shape=(nrows, nvar))
+        pat.sum_duplicates()
+        pat.sort_indices()
+        if pat.nnz != rows.size:  # pragma: no cover - the pattern above has no duplicates
+            raise AssertionError("modal direct route: duplicate entries in the LMI data")
+        self.perm = pat.data.astype(np.intp) - 1
+        self.indices, self.indptr = pat.indices.copy(), pat.indptr.copy()
+        self.b0 = np.concatenate([np.array([1.0, 0.0][:r0]), b_modes.ravel()])
+        self.b_base = base
+        self.cones = [clarabel.NonnegativeConeT(r0)]
+        for _ in range(n):
+            self.cones.append(clarabel.PSDTriangleConeT(nx))
+            self.cones += [clarabel.PSDTriangleConeT(k_lmi)] * nph
+        self.q = np.zeros(nvar)
+        self.q[0] = -1.0
+        self.P = sp.csc_array((nvar, nvar))
+        self.zeros = np.zeros((n, nx, nx))
+        self.R = R
+
+    def data(self, sigma: float, alpha: float, gamma: float | None):
+        """``(P, q, A, b, cones)`` at ``σ`` and the rates."""
+        import scipy.sparse as sp
+
+        blocks, positive, n, nx = self.blocks, self.positive, self.n, self.nx
+        s = math.sqrt(sigma) if positive else 0.0
+        rates = {"nom": 1.0 - alpha, "att": 1.0 + (0.0 if gamma is None else gamma)}
+        vals = self.vals.copy()
+        b = self.b0.copy()
+        iu, ju, scale = self.sv_idx[self.k_lmi]
+        for k, ph in enumerate(self.phases):
+            rate = rates[ph]
+            for e, E in enumerate(self.basis):
+                M = blocks.numeric(ph, np.broadcast_to(E, (n, nx, nx)), 0.0, s, rate)
+                v = _svec_at(M if positive else M[:, :nx, :nx], iu, ju, scale)
+                lo = self.bounds[self.lin_at[k][e]]
+                vals[lo : lo + v.size] = v.ravel()
+            if positive:
+                C = _svec_at(blocks.numeric(ph, self.zeros, 1.0, s, rate), iu, ju, scale)
+                if ph == "nom":  # τ = 1 on safe steps: a constant
+                    first = self.b0.size - n * self.R + self.d_p + k * self.d_lmi
+                    rows = first + np.arange(n)[:, None] * self.R + np.arange(self.d_lmi)
+                    b[rows] = -C
+                else:
+                    lo = self.bounds[self.tau_at[k]]
+                    vals[lo : lo + C.size] = C.ravel()
+        A = sp.csc_array(
+            (vals[self.perm], self.indices.copy(), self.indptr.copy()),
+            shape=(self.nrows, self.nvar),
+        )
+        return self.P, self.q, A, b, list(self.cones)
+
+
+def _svec_index(k: int):
+    """Row/column indices of the upper triangle by columns and the ``√2`` scale (svec order)."""
+    iu, ju = [], []
+    for j in range(k):
+        for i in range(j + 1):
+            iu.append(i)
+            ju.append(j)
+    iu, ju = np.array(iu), np.array(ju)
+    return iu, ju, np.where(iu == ju, 1.0, _R2)
+
+
+def _svec_at(M: np.ndarray, iu, ju, scale) -> np.ndarray:
+    """:func:`_svec` with its indices precomputed (the same arithmetic)."""
+    S = 0.5 * (M + np.swapaxes(M, -1, -2))
+    return S[..., iu, ju] * scale
+
+
+def _assemble_reference(problem, sigma: float, alpha: float, gamma: float | None):
+    """The former per-solve assembly ``(P, q, A, b, cones)``, every part rebuilt at each call:
+    the reference of ``tests/codesign/test_modal_direct.py`` (the cached :class:`_Layout` gives
+    the same arrays bit for bit)."""
+    import clarabel
+    import scipy.sparse as sp
+
     blocks, positive, joint = problem.blocks, problem.positive, problem.joint
     n, nx = blocks.lam.size, blocks.nx
     s = math.sqrt(sigma) if positive else 0.0
@@ -161,18 +339,4 @@ def solve(problem, sigma: float, alpha: float, gamma: float | None):
     q = np.zeros(nvar)
     q[0] = -1.0
     P = sp.csc_array((nvar, nvar))
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    try:
-        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-    except Exception:  # the cvxpy route reports it, typed
-        return None
-    status = _STATUS.get(str(sol.status))
-    if status is None:
-        return None
-    x = np.asarray(sol.x, dtype=float)
-    if x.shape != (nvar,) or not np.isfinite(x).all():
-        return None
-    Pt = np.einsum("jk,kab->jab", x[off:].reshape(n, nb), basis)
-    tau = max(0.0, float(x[1])) if has_tau else None
-    return float(x[0]), Pt, tau, time.perf_counter() - t0, status
+    return P, q, A, b, cones

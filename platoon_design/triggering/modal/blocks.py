@@ -108,6 +108,111 @@ class _Problem:
 
     def __init__(self, blocks: _Blocks, positive: bool, joint: bool):
         self.blocks, self.positive, self.joint = blocks, positive, joint
+        self._cvx = None  # the cvxpy problem, built when first needed (issue 22.3)
+        self.solves = 0
+        self.seconds = 0.0
+        self.inaccurate = 0
+        self.failures = 0
+        self.status = ""
+
+    def _build(self) -> _CvxProblem:
+        """The cvxpy problem (the route of a non-Clarabel solver, and the fallback of the
+        direct route), built on first use: on the direct route it is never needed, and its
+        construction costs about as much as the solves (``O(N)`` expressions)."""
+        if self._cvx is None:
+            self._cvx = _CvxProblem(self.blocks, self.positive, self.joint)
+        return self._cvx
+
+    @property
+    def prob(self):
+        """The cvxpy ``Problem`` (built on first access)."""
+        return self._build().prob
+
+    @property
+    def t(self):
+        """The margin variable of the cvxpy problem (built on first access)."""
+        return self._build().t
+
+    @property
+    def P(self):
+        """The per-mode variables ``P̃_j`` of the cvxpy problem (built on first access)."""
+        return self._build().P
+
+    @property
+    def tau_g(self):
+        """The growth multiplier of the cvxpy problem (``None`` unless joint with ``σ > 0``)."""
+        return self._build().tau_g
+
+    def solve(self, sigma: float, alpha: float, gamma: float | None, solver: str):
+        """Maximise the margin ``t`` at fixed rates: the solution (a dict), or ``None`` when
+        the rates are not certified (``t`` at most ``_T_FEAS``, or ``P̃`` not positive
+        definite by numpy).
+
+        The margin problem is feasible and bounded by construction (``t → −∞``), so every
+        outcome other than a finite solution — an exception, an error status, an
+        ``infeasible``/``unbounded`` status, missing or non-finite values — is a solver
+        failure: retried (:func:`~platoon_design.lmi.solve_retried`), then counted in
+        ``failures`` and raised as
+        :class:`~platoon_design.errors.SolverError`, never read as "not certified".
+        """
+        self.solves += 1
+        if solver == "CLARABEL" and _direct.ENABLED:  # no cvxpy compile (issue 22.3)
+            got = _direct.solve(self, sigma, alpha, gamma)
+            if got is not None:
+                return self._result(*got)
+        cvx = self._build()
+        cvx.sp.value = math.sqrt(sigma)
+        cvx.s2p.value = sigma
+        cvx.oma.value = 1.0 - alpha
+        cvx.opg.value = 1.0 + (0.0 if gamma is None else gamma)
+        with warnings.catch_warnings(record=True) as rec:
+            warnings.simplefilter("always", SolverInaccurateWarning)
+            try:
+                ok, status, dt = lmi.solve_retried(cvx.prob, solver, what=_WHAT)
+                if not ok:
+                    raise SolverError(
+                        f"{solver} returned status {status!r} for {_WHAT}, whose margin form "
+                        "is feasible and bounded by construction"
+                    )
+            except SolverError:
+                self.failures += 1
+                raise
+        self.seconds += dt
+        self.status = status
+        if rec:
+            self.inaccurate += 1
+        if cvx.t.value <= _T_FEAS:
+            return None
+        Pt = np.stack([0.5 * (P.value + P.value.T) for P in cvx.P])
+        if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:
+            return None
+        tg = 0.0 if self.joint else None
+        if cvx.tau_g is not None:
+            tg = 0.0 if cvx.tau_g.value is None else max(0.0, float(cvx.tau_g.value))
+        return {"Pt": Pt, "tau_g": tg, "t": float(self.t.value), "inaccurate": bool(rec)}
+
+    def _result(self, t: float, Pt: np.ndarray, tau, dt: float, status: str):
+        """The solution of :func:`._direct.solve` as :meth:`solve`'s."""
+        self.seconds += dt
+        self.status = status
+        inaccurate = status != "optimal"
+        self.inaccurate += int(inaccurate)
+        if t <= _T_FEAS:
+            return None
+        Pt = 0.5 * (Pt + np.swapaxes(Pt, 1, 2))
+        if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:
+            return None
+        tg = 0.0 if self.joint else None
+        if self.joint and self.positive:
+            tg = 0.0 if tau is None else tau
+        return {"Pt": Pt, "tau_g": tg, "t": float(t), "inaccurate": inaccurate}
+
+
+class _CvxProblem:
+    """The cvxpy DPP problem of a :class:`_Problem`: decay (and growth) blocks of every mode,
+    ``σ`` and the rates as parameters."""
+
+    def __init__(self, blocks: _Blocks, positive: bool, joint: bool):
         n = blocks.lam.size
         self.sp = cp.Parameter(nonneg=True, name="sqrt_sigma")
         self.s2p = cp.Parameter(nonneg=True, name="sigma")
@@ -140,71 +245,3 @@ class _Problem:
                 else:
                     cons.append(0.5 * (a11 + a11.T) << -self.t * I2)
         self.prob = cp.Problem(cp.Maximize(self.t), cons)
-        self.solves = 0
-        self.seconds = 0.0
-        self.inaccurate = 0
-        self.failures = 0
-        self.status = ""
-
-    def solve(self, sigma: float, alpha: float, gamma: float | None, solver: str):
-        """Maximise the margin ``t`` at fixed rates: the solution (a dict), or ``None`` when
-        the rates are not certified (``t`` at most ``_T_FEAS``, or ``P̃`` not positive
-        definite by numpy).
-
-        The margin problem is feasible and bounded by construction (``t → −∞``), so every
-        outcome other than a finite solution — an exception, an error status, an
-        ``infeasible``/``unbounded`` status, missing or non-finite values — is a solver
-        failure: retried (:func:`~platoon_design.lmi.solve_retried`), then counted in
-        ``failures`` and raised as
-        :class:`~platoon_design.errors.SolverError`, never read as "not certified".
-        """
-        self.sp.value = math.sqrt(sigma)
-        self.s2p.value = sigma
-        self.oma.value = 1.0 - alpha
-        self.opg.value = 1.0 + (0.0 if gamma is None else gamma)
-        self.solves += 1
-        if solver == "CLARABEL" and _direct.ENABLED:  # no cvxpy compile (issue 22.3)
-            got = _direct.solve(self, sigma, alpha, gamma)
-            if got is not None:
-                return self._result(*got)
-        with warnings.catch_warnings(record=True) as rec:
-            warnings.simplefilter("always", SolverInaccurateWarning)
-            try:
-                ok, status, dt = lmi.solve_retried(self.prob, solver, what=_WHAT)
-                if not ok:
-                    raise SolverError(
-                        f"{solver} returned status {status!r} for {_WHAT}, whose margin form "
-                        "is feasible and bounded by construction"
-                    )
-            except SolverError:
-                self.failures += 1
-                raise
-        self.seconds += dt
-        self.status = status
-        if rec:
-            self.inaccurate += 1
-        if self.t.value <= _T_FEAS:
-            return None
-        Pt = np.stack([0.5 * (P.value + P.value.T) for P in self.P])
-        if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:
-            return None
-        tg = 0.0 if self.joint else None
-        if self.tau_g is not None:
-            tg = 0.0 if self.tau_g.value is None else max(0.0, float(self.tau_g.value))
-        return {"Pt": Pt, "tau_g": tg, "t": float(self.t.value), "inaccurate": bool(rec)}
-
-    def _result(self, t: float, Pt: np.ndarray, tau, dt: float, status: str):
-        """The solution of :func:`._direct.solve` as :meth:`solve`'s."""
-        self.seconds += dt
-        self.status = status
-        inaccurate = status != "optimal"
-        self.inaccurate += int(inaccurate)
-        if t <= _T_FEAS:
-            return None
-        Pt = 0.5 * (Pt + np.swapaxes(Pt, 1, 2))
-        if np.linalg.eigvalsh(Pt)[:, 0].min() <= 0:
-            return None
-        tg = 0.0 if self.joint else None
-        if self.tau_g is not None:
-            tg = 0.0 if tau is None else tau
-        return {"Pt": Pt, "tau_g": tg, "t": float(t), "inaccurate": inaccurate}

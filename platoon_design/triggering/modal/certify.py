@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,15 +32,37 @@ _DENSE_FINISH = 30
 
 
 def _full_P(topology: Topology, Pm: np.ndarray) -> np.ndarray:
-    lam, U = np.linalg.eigh(np.asarray(topology.H, dtype=float))
     k = Pm.shape[1]  # states per vehicle
-    UI = np.kron(U, np.eye(k))
+    lam, UI = _eigenbasis(topology, k)
     n = lam.size
     D = np.zeros((k * n, k * n))
     for j in range(n):
         D[k * j : k * j + k, k * j : k * j + k] = Pm[j]
     P = UI @ D @ UI.T
     return 0.5 * (P + P.T)
+
+
+#: ``(H bytes, k) → (λ, U ⊗ I_k)`` of the last few topologies (the σ search finishes many
+#: certificates of one topology; ``np.linalg.eigh`` of the same ``H`` gives the same bits).
+_EIGENBASES: OrderedDict = OrderedDict()
+
+
+def _eigenbasis(topology: Topology, k: int):
+    """``(λ, U ⊗ I_k)`` of the symmetric ``H`` (``np.linalg.eigh``), cached."""
+    H = np.asarray(topology.H, dtype=float)
+    key = (H.shape, H.tobytes(), k)
+    hit = _EIGENBASES.get(key)
+    if hit is None:
+        lam, U = np.linalg.eigh(H)
+        hit = (lam, np.kron(U, np.eye(k)))
+        for a in hit:
+            a.setflags(write=False)
+        _EIGENBASES[key] = hit
+        while len(_EIGENBASES) > 4:
+            _EIGENBASES.popitem(last=False)
+    else:
+        _EIGENBASES.move_to_end(key)
+    return hit
 
 
 def certify_modal(

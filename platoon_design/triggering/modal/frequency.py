@@ -2,6 +2,9 @@ r"""Closed form of the per-mode threshold (KYP lemma): ``σ*(λ) = 1/‖G_λ(c·
 
 Search values only (the frequency grid gives a lower estimate of the H∞ norm); certificates
 are decided by the LMI blocks of :mod:`.blocks`. Conventions: :mod:`platoon_design.triggering.modal`.
+For the ``2×2`` blocks ``s_max(G_λ(z))`` is evaluated by the compiled kernel of
+:mod:`._hinf_jit` when numba is installed (numpy's arithmetic, the same bits as
+:func:`_smax2_numpy`).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import numpy as np
 from ..._checks import check_real
 from ...model import PlatoonModel
 from ...topology import Topology
+from . import _hinf_jit
 from ._inputs import _gain, _lams, _model, _symmetric_modes
 from ._nstate import _rho_n, _smax_n
 
@@ -33,7 +37,17 @@ def _smax(model, K, lam, z) -> np.ndarray:
 
 def _smax2(A, bk, lam, z) -> np.ndarray:
     """:func:`_smax` for a ``2×2`` ``A``; ``bk`` the four entries of ``BK`` (scalars, or
-    arrays broadcasting with ``lam``: one gain per row)."""
+    arrays broadcasting with ``lam``: one gain per row). Through the compiled kernel of
+    :mod:`._hinf_jit` when numba is installed (numpy's arithmetic, the same bits as
+    :func:`_smax2_numpy`), else :func:`_smax2_numpy`."""
+    z = np.asarray(z)
+    if z.ndim == 2 and _hinf_jit.enabled():
+        return _hinf_jit.smax2(A, bk, lam, z)
+    return _smax2_numpy(A, bk, lam, z)
+
+
+def _smax2_numpy(A, bk, lam, z) -> np.ndarray:
+    """:func:`_smax2` in numpy (the reference of the kernel)."""
     b00, b01, b10, b11 = bk
     # (zI − A_λ)⁻¹ with A_λ = A − λBK, closed-form 2×2 inverse
     a = z - (A[0, 0] - lam * b00)
@@ -68,8 +82,17 @@ def _rho(model, K, lam) -> np.ndarray:
 
 def _hinf(model, K, lam, c) -> np.ndarray:
     """``sup_ω s_max(G_λ(c e^{iω}))`` per ``λ`` (grid of :data:`_GRID` points + refinement)."""
+    if K.shape[1] == 2 and _hinf_jit.enabled():  # the compiled grid and refinement
+        BK = model.B @ K
+        return _hinf2_jit(model.A, (BK[0, 0], BK[0, 1], BK[1, 0], BK[1, 1]), lam, c)
     lam = lam[:, None]
     return _hinf_of(lambda z: _smax(model, K, lam, z), lam.shape[0], c)
+
+
+def _hinf2_jit(A, bk, lam, c) -> np.ndarray:
+    """:func:`_hinf_of` of :func:`_smax2` in the compiled kernel (:func:`._hinf_jit.hinf2`:
+    the same bits)."""
+    return _hinf_jit.hinf2(A, bk, lam, c, _GRID, _REFINE_POINTS, _REFINE_ROUNDS)
 
 
 #: Local refinement of the grid maximum: rounds of this many points each (the bracket
@@ -149,7 +172,10 @@ def _sigma_limits(model, Ks, lam, alpha: float = 0.0) -> np.ndarray:
         if st.size:
             lr = lam_r[sl][st][:, None]
             bs = tuple(x[st][:, None] for x in bks)
-            h = _hinf_of(lambda z, lr=lr, bs=bs: _smax2(A, bs, lr, z), st.size, c)
+            if _hinf_jit.enabled():
+                h = _hinf2_jit(A, bs, lr, c)
+            else:
+                h = _hinf_of(lambda z, lr=lr, bs=bs: _smax2(A, bs, lr, z), st.size, c)
             out[lo + st] = 1.0 / h**2
     return out.reshape(M, n)
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from ... import lmi
 from ..._bisect import log_bisect
-from ..._checks import check_real
+from ..._checks import check_real, check_type
 from ...attacks import GainAttack
 from ...errors import CertificateSearchError, InfeasibleDesignError, SolverInaccurateWarning
 from ...model import PlatoonModel
@@ -42,6 +42,7 @@ def largest_sigma_modal(
     solver: str = "CLARABEL",
     rtol: float = 1e-2,
     sigma_max: float | None = None,
+    explain_failure: bool = True,
 ) -> ModalCertificate:
     r"""The largest ``σ`` whose mode-dependent certificate meets the requirements.
 
@@ -67,6 +68,12 @@ def largest_sigma_modal(
         Relative resolution of ``σ``.
     sigma_max : float, optional
         Upper end of the search (default: the closed form).
+    explain_failure : bool, default True
+        When the requirement fails at ``σ = 0``, compute the best certified budget there for
+        the error's ``details["best_budget_sigma0"]`` (a ``max_budget`` certification, about
+        as costly as the search). ``False`` (what :func:`~platoon_design.codesign.co_design`
+        passes: it reports the budget only when no design certifies): ``None`` there and
+        ``details["best_budget_deferred"] = True``.
 
     Returns
     -------
@@ -103,6 +110,7 @@ def largest_sigma_modal(
     if required_budget is not None and attack is None:
         raise ValueError("required_budget needs an attack (the budget trades alpha against gamma)")
     search = _SigmaSearch(topology, Kv, attack, model, required_budget, required_decay, solver)
+    search.explain = check_type("explain_failure", explain_failure, bool)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SolverInaccurateWarning)
         best = search.run(sigma_max, rtol)
@@ -138,6 +146,7 @@ class _SigmaSearch:
         self.blocks = _Blocks(model, Kv, Kg, self.lam)
         self.blocks_dec = self.blocks if Kg is None else _Blocks(model, Kv, None, self.lam)
         self.a_min = max(required_decay, 0.0)
+        self.explain = True  # False: the best budget at σ = 0 is left to the caller
         self.last = None  # the α fraction of the last success (tried first next time)
         #: solver faults absorbed as "not certified at this σ" (CertificateSearchError)
         self.failures = 0
@@ -224,7 +233,8 @@ class _SigmaSearch:
                 details={"solver_failures": self.failures},
             ) from self.last_failure
         best = None
-        if self.attack is not None:
+        deferred = self.attack is not None and not self.explain
+        if self.attack is not None and self.explain:
             best = _best_budget(
                 self.topology,
                 self.Kv,
@@ -248,6 +258,7 @@ class _SigmaSearch:
                 "required_budget": r_req,
                 "required_decay": required_decay,
                 "best_budget_sigma0": best,
+                **({"best_budget_deferred": True} if deferred else {}),
             },
         )
 
