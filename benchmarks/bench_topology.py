@@ -178,8 +178,35 @@ def main() -> int:
             if n == 1000:
                 ok = "met" if t < 30 and math.isfinite(r.gap) else "NOT met"
                 print(f"  target N=1000 certified gap < 30 s ({label} floor): {ok} ({t:.2f} s)")
+            if n == 1000 and floor is not None:
+                ok = "met" if r.relative_gap <= 0.10 else "NOT met"
+                print(f"  target N=1000 floor gap <= 10 % (issue 23): {ok} ({r.relative_gap:.1%})")
+                periodic_floor_analysis(n, floor, base, r.lower_bound)
     scaling(quick)
     return 0
+
+
+def periodic_floor_analysis(n: int, floor: float, base: float, lb: float) -> None:
+    """Issue 23: the best *periodic* design for the floor. A pattern of period ``p`` needs a
+    homogenised conductance ``c ≥ c* = 9·floor/λ_min(multi-path)`` (the multi-path has
+    ``c = 9``); over every pattern of period ``≤ 6`` (range 3, 2^18 at ``p = 6``), the
+    smallest infinite-strip ``λ_max`` meeting it bounds what any periodic topology reaches."""
+    from platoon_design.mitigation._heuristics import bloch_table
+
+    cstar = 9.0 * floor / base
+    best = (math.inf, 0)
+    t0 = time.perf_counter()
+    for p in range(1, 7):
+        _, lmax, c, _ = bloch_table(3, p)
+        ok = c >= cstar
+        if ok.any() and lmax[ok].min() < best[0]:
+            best = (float(lmax[ok].min()), p)
+    print(
+        f"  periodic designs (period <= 6, {time.perf_counter() - t0:.1f} s): c* = {cstar:.4f}, "
+        f"smallest strip λmax = {best[0]:.6f} (period {best[1]}): a periodic topology's gap "
+        f"to the certified bound is >= {(best[0] - lb) / lb:.1%}; 10 % needs λmax <= "
+        f"{1.1 * lb:.6f}, or a bound >= {best[0] / 1.1:.6f}"
+    )
 
 
 def _old_beta(m: int) -> float:

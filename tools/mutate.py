@@ -1259,6 +1259,50 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_directed_size_limit.py",),
         "the support matrix's size axis is data only: require_within_limits never refuses",
     ),
+    # issue 23.2: small topologies dense (no scipy.sparse), dstebz without scipy.linalg
+    Mutation(
+        "dense-laplacian-pairwise-row-sum",
+        "platoon_design/topology.py",
+        "        deg[rows] = np.add.reduceat(W[nz], starts[rows])",
+        "        deg[rows] = np.cumsum(W, axis=1)[rows, -1]",
+        (
+            "tests/topology/test_dense_build.py::test_dense_matrices_are_the_sparse_ones_bit_for_bit",
+        ),
+        "the dense degrees summed in another order than the sparse route (last bits differ)",
+    ),
+    Mutation(
+        "dense-reachability-one-squaring",
+        "platoon_design/_topology_parse.py",
+        "        for _ in range(max(1, (n + 1).bit_length())):",
+        "        for _ in range(1):",
+        ("tests/topology/test_dense_build.py",),
+        "the dense reachability follows paths of two links only: long chains refused",
+    ),
+    Mutation(
+        "dstebz-wrong-index",
+        "platoon_design/_eigen.py",
+        'm, w, _, _, info = stebz(d, e, 2, 0.0, 1.0, k + 1, k + 1, 0.0, "E")',
+        'm, w, _, _, info = stebz(d, e, 2, 0.0, 1.0, k, k, 0.0, "E")',
+        ("tests/topology/test_dense_build.py",),
+        "the file-loaded dstebz asked for the wrong eigenvalue index (off by one)",
+    ),
+    # issue 23.3: the periodic seed of a floor-constrained long platoon
+    Mutation(
+        "bloch-phase-not-conjugated",
+        "platoon_design/mitigation/_heuristics.py",
+        "            M[:, w, v] -= x * np.conj(ph)",
+        "            M[:, w, v] -= x * ph",
+        ("tests/mitigation/test_periodic_seed.py",),
+        "the Bloch matrix L(θ) not Hermitian: the strip's λ_max is wrong",
+    ),
+    Mutation(
+        "periodic-seed-dropped",
+        "platoon_design/mitigation/_heuristics.py",
+        "        if x is not None:\n            out.insert(0, x)",
+        "        if False:\n            out.insert(0, x)",
+        ("tests/mitigation/test_periodic_seed.py",),
+        "the floor-constrained long search no longer starts from the periodic pattern",
+    ),
 )
 
 

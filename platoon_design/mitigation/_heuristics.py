@@ -479,10 +479,84 @@ class LocalSearch:
         return x
 
 
+#: Periodic seeds (issue 23): at most this many link slots ``period × range`` per pattern.
+_PERIODIC_SLOTS = 12
+#: ... and only for platoons longer than this (a floor; shorter ones are searched well).
+_PERIODIC_MIN_N = 64
+
+
+def bloch_table(r: int, p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """Every link pattern of period ``p`` and range ``r`` (links ``v → v + s``, ``s ≤ r``,
+    repeated every ``p`` vehicles of an infinite strip): ``(patterns, λ_max, c)``, slots.
+
+    ``λ_max``: the largest Laplacian eigenvalue of the infinite strip, the maximum over the
+    Bloch phases ``θ`` (17 in ``[0, π]``) of the ``p×p`` Hermitian ``L(θ)``; ``c``: its
+    homogenised conductance, ``λ_1(θ) p²/θ²`` at ``θ = 10⁻³`` (``λ_min`` of a long platoon
+    built from it is about ``c π²/(4N²)``: a multi-path of ``k`` paths has ``c = k²``).
+    """
+    slots = [(v, s) for v in range(p) for s in range(1, r + 1)]
+    masks = np.arange(1, 2 ** len(slots), dtype=np.int64)
+    X = ((masks[:, None] >> np.arange(len(slots))) & 1).astype(float)
+
+    def eig(theta: float) -> np.ndarray:
+        M = np.zeros((len(X), p, p), complex)
+        for e, (v, s) in enumerate(slots):  # p·r slots, not vehicles
+            w, ph = (v + s) % p, np.exp(1j * theta * ((v + s) // p))
+            x = X[:, e]
+            M[:, v, v] += x
+            M[:, w, w] += x
+            M[:, v, w] -= x * ph
+            M[:, w, v] -= x * np.conj(ph)
+        return np.linalg.eigvalsh(M)
+
+    th = 1e-3
+    c = eig(th)[:, 0] * p * p / th**2
+    lmax = np.max([eig(t)[:, -1] for t in np.linspace(0.0, np.pi, 17)], axis=0)
+    return X.astype(bool), lmax, c, slots
+
+
+def periodic_seed(space: LinkSpace, k_eff: int) -> np.ndarray | None:
+    """The periodic pattern of smallest infinite-strip ``λ_max`` whose platoon meets the
+    floor (issue 23), pinned as the ``k_eff`` multi-path is; ``None`` when none of the
+    first 40 candidates does. Candidates: patterns whose conductance ``c`` reaches
+    ``0.98 c*``, ``c*`` the multi-path's ``k²`` scaled by ``floor / λ_min(multi-path)``."""
+    r = max(1, space.bw)
+    mp = space.multi_path(k_eff)
+    lmin_mp = space.extremes(mp)[0]
+    if lmin_mp <= 0.0:
+        return None
+    need = 0.98 * float(k_eff) ** 2 * space.floor / lmin_mp
+    rows = []
+    for p in range(1, max(1, _PERIODIC_SLOTS // r) + 1):
+        X, lmax, c, slots = bloch_table(r, p)
+        for i in np.flatnonzero(c >= need):
+            rows.append((float(lmax[i]), p, [slots[e] for e in np.flatnonzero(X[i])]))
+    rows.sort(key=lambda t: (round(t[0], 9), t[1]))
+    v = np.arange(1, space.n + 1)
+    pins = np.stack([np.zeros(k_eff, np.int64), np.arange(1, k_eff + 1)], 1)
+    for _, p, pattern in rows[:40]:
+        pairs = [pins] + [
+            np.stack([v[(v - 1) % p == u], v[(v - 1) % p == u] + s], 1) for u, s in pattern
+        ]
+        e = space.lookup(np.concatenate(pairs))
+        x = np.zeros(space.E, dtype=bool)
+        x[e[e >= 0]] = True
+        x |= space.required
+        if space.connected(x) and space.extremes(x)[0] >= space.floor - _TOL:
+            return x
+    return None
+
+
 def seeds(space: LinkSpace, k_eff: int) -> list[np.ndarray]:
     """Structured starting points: ``k`` balanced pinned paths for every ``k ≤ k_eff`` (best
-    first), the required links alone, and for small platoons every admissible link."""
+    first), the required links alone, and for small platoons every admissible link; under a
+    ``λ_min`` floor in a long platoon, first the best periodic pattern that meets it
+    (:func:`periodic_seed`)."""
     out = [space.multi_path(k) for k in range(k_eff, 0, -1)]
+    if space.floor is not None and space.n > _PERIODIC_MIN_N:
+        x = periodic_seed(space, k_eff)
+        if x is not None:
+            out.insert(0, x)
     if space.required.any():
         out.append(space.required.copy())
     if space.n <= 64:
