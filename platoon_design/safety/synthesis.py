@@ -72,7 +72,11 @@ near ``ω = 0``: for ``h > 0`` no gain makes a predecessor–leader-following st
 string stable under that policy. Under the cumulative policy the DC obstruction is gone, but
 the gain search (one ``K`` for every neighbour) does not find a string-stable PLF or BD gain
 for the actuator-lag model at ``h ≤ 0.6 s``; the search reports it as
-:class:`~platoon_design.errors.CertificateSearchError` (not a proof).
+:class:`~platoon_design.errors.CertificateSearchError` (not a proof). The search evaluates a
+short string (``search_n`` followers), and PLF links are not one transfer: a soft gain whose
+links on 4 followers are all within ``1 + 10⁻⁴`` exceeds 1.05 from link 5 on
+(``test_synthesis.py``), so a gain found on a short string is checked on the whole topology
+(the certificates are) and a search for PLF has to look at more followers than PF.
 
 What the leader term does at low frequency (an idealisation, not this class): in continuous
 time with the exact leader, an ideal derivative ``C(s) = k_p + k_v s + k_a s²`` on the

@@ -370,3 +370,27 @@ def test_idealised_plf_has_the_closed_form_dc_link_gains():
         ratio = np.abs(V[2:] / V[1:-1])
         np.testing.assert_allclose(ratio, expected, rtol=1e-2)
         assert np.all(ratio > 1.0)
+
+
+def test_plf_links_grow_down_the_string_past_the_search_string():
+    # a soft PLF gain (found by a global search on 4 followers, h = 0.6 s, lag 0.5 s, one-step
+    # delay): every link of the 4-follower string is within 1 + 1e-4, yet from link 5 on the
+    # links exceed 1 — the PLF links are not one transfer, so the short search string of
+    # design_string_stable certifies nothing (the certificates are taken on the topology)
+    K = [0.013189526965380179, 0.1496291355651299, -0.04985409915874963]
+    kw = dict(headway=0.6, feedforward="predecessor", delay_steps=DELAY)
+    short = error_system(Topology.predecessor_leader_following(4), LAG, K, **kw)
+    long = error_system(Topology.predecessor_leader_following(8), LAG, K, **kw)
+    assert short.spectral_radius() < 1 and long.spectral_radius() < 1
+    theta = np.linspace(1e-3, np.pi, 4001)
+    z = np.exp(1j * theta)
+
+    def links(s):  # dense numpy, written here
+        I = np.eye(s.n_states)
+        T = np.array([s.C @ np.linalg.solve(zz * I - s.A, s.B[:, 0]) for zz in z])
+        return np.abs(T[:, 1:] / T[:, :-1]).max(axis=0)
+
+    assert links(short).max() <= 1 + 1e-4  # string stable within the default tolerance 1e-3
+    peaks = links(long)
+    np.testing.assert_allclose(peaks[:3], links(short), rtol=1e-9)  # the head is the same
+    assert peaks[3:].max() > 1.05
