@@ -74,7 +74,7 @@ if AVAILABLE:
         scl = 1.0 / (bi + br * rat)
         return (ar * rat + ai) * scl, (ai * rat - ar) * scl
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def _point(zr, zi, lr, B00, B01, B10, B11, t0, bb, cc, t3):
         """``s_max(G_λ(z))`` at one ``z`` (the expression of :func:`..frequency._smax2`,
         operation by operation; ``t0, bb, cc, t3`` the entries of ``zI − A_λ`` without z)."""
