@@ -19,7 +19,8 @@ never calls the package's own re-check):
 Each cell ends as ``confirmed``, ``refused`` (a ``NotSupportedError``; whether the support
 matrix lists the cell, with its reason), ``resource limit`` (``ResourceLimitError``),
 ``no certificate`` (a result that certifies nothing), ``FALSE CERTIFICATE`` (the dense check
-disagrees), ``timeout`` (the per-cell time limit) or ``crash`` (any other exception).
+disagrees), ``timeout`` (the per-cell time limit of the package's call; the dense checker
+then has four times that of its own, its stage recorded) or ``crash`` (any other exception).
 
 Usage::
 
@@ -414,6 +415,16 @@ def _gain_design(top, model, key=None):
 #: which part of a cell runs: ``"call"`` (the package) or ``"check"`` (the checker here), so
 #: that an exception of the checker is never reported as the package's crash
 _STAGE = ["call"]
+#: the checker's own time budget (s): the cell's limit is the package's; the dense checks of
+#: N = 1000 (4000×4000 S-procedure matrices) get ``4×`` the cell's limit of their own
+_CHECK_LIMIT = [0.0]
+
+
+def _enter_check() -> None:
+    """The package returned: the checker runs, on a fresh alarm of :data:`_CHECK_LIMIT`."""
+    _STAGE[0] = "check"
+    if _CHECK_LIMIT[0] > 0:
+        signal.alarm(max(1, int(_CHECK_LIMIT[0])))
 
 
 def run_function(fn, gd, seed=0):
@@ -439,7 +450,7 @@ def run_function(fn, gd, seed=0):
                 td = design_triggering(gd, scheme=scheme, sigma=1e-4, attack=full, tol=1e-2, **kw)
             except InfeasibleDesignError:  # σ = 1e-4 beyond this graph's limit: the largest σ
                 td = design_triggering(gd, scheme=scheme, attack=full, tol=1e-2, **kw)
-            _STAGE[0] = "check"
+            _enter_check()
             chk = triggering_check(td, full, scheme, H=H, A=A, B=B, K=K)
             traj = triggering_trajectory(td, full, scheme, H=H, A=A, B=B, K=K, rng=rng)
             return td, chk, traj
@@ -451,11 +462,11 @@ def run_function(fn, gd, seed=0):
             td = getattr(d, "design", None)
             if td is not None:  # the graph-weighted route: a TriggeringDesign inside
                 Kd = np.asarray(d.K, float)
-                _STAGE[0] = "check"
+                _enter_check()
                 chk = triggering_check(td, d.attack, "static", H=H, A=A, B=B, K=Kd)
                 traj = triggering_trajectory(td, d.attack, "static", H=H, A=A, B=B, K=Kd, rng=rng)
             else:
-                _STAGE[0] = "check"
+                _enter_check()
                 chk = modal_codesign_check(d, H=H, A=A, B=B, attack=atk)
                 traj = modal_codesign_trajectory(d, gd, rng, attack=atk)
             chk["gain_is_the_given_gain"] = float(np.abs(np.asarray(d.K) - K).max() > 1e-12)
@@ -468,7 +479,7 @@ def run_function(fn, gd, seed=0):
             res = attack_tolerance(gd, attack=(seq, full), one_step=False)
             if res.status != "certified":
                 return res, None, None
-            _STAGE[0] = "check"
+            _enter_check()
             chk = tolerance_check(res, H=H, A=A, B=B, K=K, atk=full, rng=rng)
             return res, chk, 0.0
     raise ValueError(f"fn: unknown function {fn!r}")
@@ -537,6 +548,7 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
             raise
         rec["gain_design_seconds"] = round(time.perf_counter() - t0, 3)
         signal.alarm(max(1, int(time_limit)))
+        _CHECK_LIMIT[0] = 4 * time_limit
         res, chk, traj = run_function(fn, gd, seed=seed or 0)
         if chk is None:
             rec["outcome"] = "no certificate"
