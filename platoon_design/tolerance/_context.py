@@ -184,6 +184,14 @@ def simulated_counterexample(q: Query, family: str, word: Word, within: dict):
     """Replay a σ = 0 worst-case word under the static trigger; keep it if it grows."""
     from ..simulation import StaticTrigger
 
+    if q.gd.model.n_inputs > 1:  # simulate refuses a gain attack on several inputs
+        note = (
+            "sigma > 0 with a multi-input model: no simulated counterexample (the simulator "
+            "defines the gain attack for one input only); the falsified end is left open"
+        )
+        if note not in q.notes:
+            q.notes.append(note)
+        return None
     growth = q.growth
     exact = q.exact(family, word, within)
     periods = max(1, q.max_steps // exact.period) if exact.growth < growth else exact.periods

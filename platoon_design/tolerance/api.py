@@ -143,7 +143,11 @@ def attack_tolerance(
     Parameters
     ----------
     gain_design : GainDesign
-        Gain, topology and model (``design_gains``).
+        Gain, topology and model (``design_gains``): any vehicle model of ``n`` states and
+        ``m`` inputs (Euler, ZOH, actuator lag, ``from_matrices``/``from_continuous``),
+        ``K`` of shape ``m×n``; the attack overwrites the velocity gain ``K[0, 1]``. With
+        ``m > 1`` the simulator defines no gain attack, so counterexamples do not replay
+        and ``σ > 0`` leaves the falsified end open.
     triggering : None, float, StaticTrigger, PeriodicTrigger or static triggering design
         Broadcast rule: ``None``/``PeriodicTrigger``/``0`` broadcasts every step; a static
         threshold ``σ > 0`` adds the event-triggering constraints ``‖e_i‖² ≤ σ‖q̂_i‖²``.

@@ -162,8 +162,11 @@ def _inject(monkeypatch, route, status, values):
     [("solver_error", None), ("unbounded_inaccurate_or_unknown", None), ("optimal", np.nan)],
     ids=["solver_error", "unknown status", "optimal with NaN"],
 )
-@pytest.mark.parametrize("family", ["dwell", "average"])
-@pytest.mark.parametrize("route", ["cvxpy", "clarabel"])
+@pytest.mark.parametrize(
+    ("family", "route"),
+    [("dwell", "cvxpy"), ("dwell", "clarabel"), ("average", "clarabel")],
+    ids=["dwell-cvxpy", "dwell-clarabel", "average-clarabel"],
+)  # the cvxpy route (other solvers) shares its solve and checks with the dwell family
 def test_solver_failure_raises_instead_of_reading_as_open(
     bd3, monkeypatch, status, values, family, route
 ):

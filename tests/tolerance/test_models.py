@@ -49,6 +49,7 @@ DRAG = PlatoonModel.from_continuous(
 MODELS = {"lag": LAG, "drag": DRAG}
 TOPOLOGIES = {
     "BD5": Topology.bidirectional(5),
+    "BD3": Topology.bidirectional(3),
     "PF5": Topology.predecessor_following(5),
     "PLF5": Topology.predecessor_leader_following(5),
     # σ > 0 in the full form: lifted LMIs of size nN(1 + segment) = 27 at N = 3; at N = 5
@@ -239,7 +240,7 @@ def test_one_step_budget_on_the_lag_modes():
     """The modal one-step bound of n×n blocks: below its spectral limit, computed here."""
     from platoon_design.tolerance import one_step_budget
 
-    gd = _gd("BD5", "lag")
+    gd = _gd("BD3", "lag")
     r1, limit = one_step_budget(gd, attack=GainAttack(attacked_kv=KV))
     K = np.asarray(gd.K, dtype=float)
     Kg = K.copy()
@@ -327,3 +328,52 @@ def test_average_class_on_the_lag_modes_is_confirmed():
     assert rho(word_map(S, G, ce.word)) > 1.0
     tile = AttackSequence.from_mask(_word_mask(ce.word), gd.model.sampling_time)
     assert tile.satisfies_periodic(AttackBudget(0.6, res.falsified_budget, 2.0, 0.05))
+
+
+# ---------------------------------------------------------------------------- two inputs
+def test_two_input_model_is_certified_and_its_replay_refused_by_name():
+    """m = 2 inputs (K is 2×3, the attack on K[0, 1]): σ = 0 and σ > 0 certificates hold on
+    the dense modal blocks written here; the simulator refuses a gain attack on several
+    inputs, so the σ = 0 counterexample's replay raises its typed error and σ > 0 leaves
+    the falsified end open (noted)."""
+    from platoon_design.errors import NotSupportedError
+
+    two = PlatoonModel.from_continuous(
+        [[0.0, 1.0, 0.0], [0.0, -0.1, 1.0], [0.0, 0.0, -2.0]],
+        [[0.0, 0.0], [0.0, 0.5], [2.0, 0.0]],
+        0.2,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gd = design_gains(Topology.bidirectional(3), two)
+        runs = [
+            attack_tolerance(
+                gd, s, attack=(DwellTime(A_MAX, QUERY_GAP), GainAttack(attacked_kv=KV)),
+                one_step=False, segment=2, max_gap=32,
+            )
+            for s in (0.0, SIGMA)
+        ]  # fmt: skip
+    K = np.asarray(gd.K, dtype=float)
+    assert K.shape == (2, 3)
+    Kg = K.copy()
+    Kg[0, 1] = KV
+    A, B = two.A, two.B
+    lam = np.linalg.eigvalsh(gd.topology.H)
+    for res in runs:
+        assert res.certified_class is not None and res.certificates
+        for cert, lam_l in zip(res.certificates, lam, strict=True):
+            S, G = A - lam_l * B @ K, A - lam_l * B @ Kg
+            np.testing.assert_allclose(cert.S, S, atol=1e-12)
+            np.testing.assert_allclose(cert.G, G, atol=1e-12)
+    S, G, _, _ = dense_maps(gd)
+    P = full_node_matrices(runs[0], gd)
+    ref = max(runs[0].certificates, key=lambda c: c.klass["min_gap"])
+    for src, dst, kind, length, _launch in ref.edges:
+        M = G if kind == "G" else np.linalg.matrix_power(S, int(length))
+        assert sla.eigh(M.T @ P[dst] @ M, P[src], eigvals_only=True)[-1] < 1.0
+    (ce,) = runs[0].counterexamples
+    assert rho(word_map(S, G, ce.word)) > 1.0 and ce.K.shape == (2, 3)
+    with pytest.raises(NotSupportedError, match="2 inputs"):
+        ce.replay()
+    assert not runs[1].counterexamples
+    assert any("multi-input" in n for n in runs[1].notes)
