@@ -143,7 +143,8 @@ class EpisodeCertificate(_serial.Record):
     states: int = 2
 
     # ------------------------------------------------------------ derived
-    _codec_write = _serial.codec(nan_to_none=("eigenvalue",))
+    # ``states`` is written for n ≠ 2 only (the JSON of two-state certificates is unchanged)
+    _codec_write = _serial.codec(nan_to_none=("eigenvalue",), omit_default=("states",))
 
     def _split(self) -> tuple[float, float]:
         launch = np.array([e[4] for e in self.edges], dtype=bool)
