@@ -12,14 +12,12 @@ from platoon_design import (
     PlatoonModel,
     StaticTrigger,
     Topology,
-    attack_tolerance,
     design_gains,
     design_triggering,
     mitigate,
     simulate,
     simulate_batch,
 )
-from platoon_design.attacks import DwellTime
 from platoon_design.errors import NotSupportedError
 
 LAG = PlatoonModel.actuator_lag(0.2, tau=0.5)
@@ -69,14 +67,13 @@ def test_unsupported_analyses_say_why(designs, name):
     d = designs[name]
     what = "directed topology" if d.topology.directed else "vehicle model"
     # issue 20.2: design_triggering runs on every model and topology (a directed H: the
-    # graph-weighted S-procedure), attack_tolerance on directed topologies (full form) and
-    # two-state models; the lag model stays refused by attack_tolerance
+    # graph-weighted S-procedure), attack_tolerance on every model and topology (n-state
+    # blocks; confirmed in tests/tolerance/test_models.py): no refusal left for either
     assert design_triggering(d, sigma=0.0).sound
-    if d.model.kind == "lag":
-        with pytest.raises(
-            NotSupportedError, match=r"attack_tolerance is not supported yet for .*vehicle model"
-        ):
-            attack_tolerance(d, attack=DwellTime(2, 10))
+    from platoon_design import _support
+
+    topo = "acyclic directed" if d.topology.directed else "undirected"
+    assert _support.cell("attack_tolerance", topo, d.model.kind, "full").status == "supported"
     with pytest.raises(
         NotSupportedError, match=f"mitigate is not supported yet for .*{what}.*rank_topologies"
     ):
