@@ -64,16 +64,16 @@ def hand_edges(a, g):
     return out
 
 
-def tightest(sigma, steps=6, lo=0.95):
+def tightest(sigma, steps=6, lo=0.95, a=A_, g=G_):
     """The smallest certified step factor at σ (bisection on the asked factor, in the test;
     ``lo`` not certified)."""
     hi = 1.0 - 1e-6
-    best = certify_dwell_episode(TOP, K, KG, max_attack=A_, min_gap=G_, sigma=sigma, model=MODEL)
+    best = certify_dwell_episode(TOP, K, KG, max_attack=a, min_gap=g, sigma=sigma, model=MODEL)
     assert best is not None
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
         c = certify_dwell_episode(
-            TOP, K, KG, max_attack=A_, min_gap=G_, sigma=sigma, model=MODEL, step_factor=mid
+            TOP, K, KG, max_attack=a, min_gap=g, sigma=sigma, model=MODEL, step_factor=mid
         )
         if c is None:
             lo = mid
@@ -175,19 +175,21 @@ def simulate_trigger(top, K, Kg, sigma, mask, x0):
 
 def test_simulated_worst_schedule_obeys_and_approaches_the_certificate(sigma_max):
     """σ > 0: along the worst periodic schedule (burst a, gap g) the simulated loop decays no
-    faster per period than the certificate allows... and the certificate is not 10× slack."""
+    faster per period than the certificate allows... and the certificate is not 10× slack.
+    (The class D(4, 30): the same conditions with a third of the LMIs of D(12, 88).)"""
+    a, g = 4, 30
     sigma = sigma_max.sigma / 16
-    c = tightest(sigma, steps=5, lo=0.9)
+    c = tightest(sigma, steps=6, lo=0.85, a=a, g=g)
     S, _E, _Q, _H = dense(TOP, K)
     G, _E2, _Q2, _H2 = dense(TOP, KG)
-    Phi = np.linalg.matrix_power(S, G_) @ np.linalg.matrix_power(G, A_)
+    Phi = np.linalg.matrix_power(S, g) @ np.linalg.matrix_power(G, a)
     w, V = np.linalg.eig(Phi)
     x0 = np.real(V[:, np.argmax(np.abs(w))]).reshape(-1, 2)
     periods = 6
-    mask = np.tile(np.r_[np.ones(A_, bool), np.zeros(G_, bool)], periods)
+    mask = np.tile(np.r_[np.ones(a, bool), np.zeros(g, bool)], periods)
     traj = simulate_trigger(TOP, K, KG, sigma, mask, x0)
     PR = full_P(c, TOP, 0)
-    Vs = np.array([traj[p * (A_ + G_)].ravel() @ PR @ traj[p * (A_ + G_)].ravel()
+    Vs = np.array([traj[p * (a + g)].ravel() @ PR @ traj[p * (a + g)].ravel()
                    for p in range(periods + 1)])  # fmt: skip
     ratios = Vs[1:] / Vs[:-1]
     assert np.all(ratios <= c.period_decay * (1 + 1e-9)), (ratios, c.period_decay)  # sound
