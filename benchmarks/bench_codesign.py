@@ -9,7 +9,8 @@
 
 Each co-design is run under cProfile and its time is split into groups (cumulative seconds of
 the entry points, so the groups do not overlap): the frequency-domain H∞ search
-(``triggering/modal/frequency.py``: ``_hinf_of`` and the former ``_hinf_golden``), cvxpy's
+(``triggering/modal/frequency.py``: ``_hinf_of``, the compiled ``_hinf2_jit`` and the former
+``_hinf_golden``), cvxpy's
 compile (``Problem.get_problem_data``), Clarabel's solve, cvxpy's unpacking, the simulations
 (``simulate``), and the rest. The former frequency-domain route (24 golden-section steps per
 H∞ norm, 34 bisection steps per decay limit, one gain at a time in the screening) is kept in
@@ -59,7 +60,7 @@ from platoon_design.triggering.modal._inputs import _gain, _lams
 #: Profile groups: name → predicate on pstats' (file, line, function) keys.
 GROUPS = {
     "H-inf search": lambda f, n: (
-        f.endswith("modal/frequency.py") and n in ("_hinf_of", "_hinf_golden")
+        f.endswith("modal/frequency.py") and n in ("_hinf_of", "_hinf_golden", "_hinf2_jit")
     ),
     "cvxpy compile": lambda f, n: (
         f.endswith("cvxpy/problems/problem.py") and n == "get_problem_data"
