@@ -196,16 +196,24 @@ def periodic_floor_analysis(n: int, floor: float, base: float, lb: float) -> Non
     cstar = 9.0 * floor / base
     best = (math.inf, 0)
     t0 = time.perf_counter()
-    for p in range(1, 7):
-        _, lmax, c, _ = bloch_table(3, p)
+    tables = [bloch_table(3, p)[1:3] for p in range(1, 7)]
+    for p, (lmax, c) in enumerate(tables, 1):
         ok = c >= cstar
         if ok.any() and lmax[ok].min() < best[0]:
             best = (float(lmax[ok].min()), p)
+    # a mixture of patterns (denser near the leader, where λ_min's eigenvector varies most)
+    # has an effective conductance at most its densest pattern's: below best[0], at most
+    below = max(float(c[lmax < best[0] - 1e-6].max(initial=0.0)) for lmax, c in tables)
     print(
         f"  periodic designs (period <= 6, {time.perf_counter() - t0:.1f} s): c* = {cstar:.4f}, "
         f"smallest strip λmax = {best[0]:.6f} (period {best[1]}): a periodic topology's gap "
         f"to the certified bound is >= {(best[0] - lb) / lb:.1%}; 10 % needs λmax <= "
         f"{1.1 * lb:.6f}, or a bound >= {best[0] / 1.1:.6f}"
+    )
+    print(
+        f"  every pattern with strip λmax < {best[0]:.6f} has c <= {below:.4f} "
+        f"{'<' if below < cstar else '>='} c*: no periodic mixture below it meets the floor "
+        "(periodic designs, first-order homogenisation): the rest of the gap is in the bound"
     )
 
 
