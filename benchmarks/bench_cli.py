@@ -16,7 +16,12 @@ breakdown of ``design --n 6`` (``python -X importtime``): each module's own time
 outermost third-party package whose import pulled it in (``scipy.stats`` under ``cvxpy``), the
 toolbox's own modules to ``platoon_design``.
 
-Run: ``.venv/bin/python benchmarks/bench_cli.py [--repeats 7]``.
+``--compare REV`` also times ``design --n 6`` with the package of git revision ``REV``
+(``git archive`` into a temporary folder, put first on ``sys.path``), interleaved with the
+others, and prints the ratio of the two minima and of each to ``import numpy`` (figures
+that the machine's load affects least).
+
+Run: ``.venv/bin/python benchmarks/bench_cli.py [--repeats 7] [--compare REV]``.
 """
 
 from __future__ import annotations
@@ -76,6 +81,30 @@ _SCIPY_MODULES = (
 )
 
 
+def _at_revision(rev: str) -> list[str]:
+    """``design --n 6`` run with the package of git revision ``rev`` (extracted once)."""
+    import atexit
+    import pathlib
+    import shutil
+    import tarfile
+    import tempfile
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    tmp = tempfile.mkdtemp(prefix="bench_cli_")
+    atexit.register(shutil.rmtree, tmp, True)
+    tar = subprocess.run(
+        ["git", "-C", str(root), "archive", rev, "platoon_design"], capture_output=True, check=True
+    ).stdout
+    with tarfile.open(fileobj=__import__("io").BytesIO(tar)) as tf:
+        tf.extractall(tmp, filter="data")
+    code = (
+        f"import sys; sys.path.insert(0, {tmp!r}); import platoon_design; "
+        f"assert platoon_design.__file__.startswith({tmp!r}); "
+        "from platoon_design.cli import main; main(['design', '--n', '6'])"
+    )
+    return [sys.executable, "-c", code]
+
+
 def _time(cmd: list[str]) -> float:
     t0 = time.perf_counter()
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -129,10 +158,14 @@ def _import_breakdown(cmd: list[str]) -> tuple[dict[str, float], float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--compare", metavar="REV", help="also time design --n 6 at git revision REV")
     args = ap.parse_args()
-    times: dict[str, list[float]] = {name: [] for name in COMMANDS}
+    commands = dict(COMMANDS)
+    if args.compare:
+        commands[f"design --n 6 at {args.compare}"] = _at_revision(args.compare)
+    times: dict[str, list[float]] = {name: [] for name in commands}
     for _ in range(args.repeats):
-        for name, cmd in COMMANDS.items():  # interleaved: same background load
+        for name, cmd in commands.items():  # interleaved: same background load
             times[name].append(_time(cmd))
     base = min(times["python -c pass (baseline)"])
     load = os.getloadavg()
@@ -144,6 +177,15 @@ def main() -> None:
         print(
             f"{name:<40} {min(ts):>7.3f} {statistics.median(ts):>9.3f} "
             f"{min(ts) / base:>13.1f} {mark}"
+        )
+    numpy_min = min(times['python -c "import numpy"'])
+    now = min(times["platoon-design design --n 6"])
+    print(f"design --n 6 / import numpy (minima): {now / numpy_min:.2f}")
+    if args.compare:
+        then = min(times[f"design --n 6 at {args.compare}"])
+        print(
+            f"design --n 6 at {args.compare}: {then / numpy_min:.2f} x import numpy; "
+            f"now / then = {now / then:.2f}"
         )
     r = subprocess.run([sys.executable, "-c", _SCIPY_MODULES], capture_output=True, text=True)
     print(f"\nSciPy modules imported by 'design --n 6': {r.stdout.strip() or 'none'}")
