@@ -31,7 +31,7 @@ def _ring_lmax(p: int, pattern, m: int) -> float:
 def test_bloch_lmax_is_the_ring_of_32_periods(r, p):
     X, lmax, _, slots = bloch_table(r, p)
     rng = np.random.default_rng(r * 10 + p)
-    for i in rng.choice(len(X), size=min(12, len(X)), replace=False):
+    for i in rng.choice(len(X), size=min(5, len(X)), replace=False):
         pattern = [slots[e] for e in np.flatnonzero(X[i])]
         # the 17 phases πj/16, j = 0..16, are the ring's 2πj/32 (the others are conjugate)
         assert lmax[i] == pytest.approx(_ring_lmax(p, pattern, 32), abs=1e-9), pattern

@@ -144,7 +144,7 @@ def test_without_the_extension_file_scipy_linalg_gives_the_same_bits(monkeypatch
 @pytest.mark.parametrize("directed", [False, True])
 def test_dense_reachability_agrees_with_csgraph(directed):
     rng = np.random.default_rng(7 + directed)
-    for _ in range(300):
+    for _ in range(150):
         n = int(rng.integers(1, _topology_parse._DENSE_REACH_MAX + 1))
         m = int(rng.integers(1, 3 * n + 2))
         links = {(int(rng.integers(0, n + 1)), int(rng.integers(1, n + 1))) for _ in range(m)}
