@@ -138,18 +138,21 @@ def _one_step_general(S: np.ndarray, G: np.ndarray) -> float:
     free = ~((rows == 0) & (cols == 0))
     diag = rows == cols
 
-    def unpack(z):
+    def factor(z):
         v = np.zeros(rows.size)
         v[free] = z
         v[diag] = np.exp(v[diag])
         L = np.zeros((d, d))
         L[rows, cols] = v
-        return L @ L.T
+        return L
 
     def budget(z) -> float:
-        P = unpack(z)
-        muS = float(pnorm_sq(S[None], P[None], P[None])[0])
-        muG = float(pnorm_sq(G[None], P[None], P[None])[0])
+        if np.max(np.abs(z[diag[free]])) > 300.0:  # exp overflows: not a usable P
+            return 0.0
+        L = factor(z)
+        Lt, Lit = L.T, np.linalg.inv(L).T  # μ(M) = ‖LᵀML⁻ᵀ‖₂² for P = LLᵀ
+        muS = float(np.linalg.norm(Lt @ S @ Lit, 2)) ** 2
+        muG = float(np.linalg.norm(Lt @ G @ Lit, 2)) ** 2
         if not (muS < 1.0 and np.isfinite(muG)):
             return 0.0
         if muG <= 1.0:
@@ -179,7 +182,7 @@ def _one_step_general(S: np.ndarray, G: np.ndarray) -> float:
         lambda z: -budget(z),
         z0,
         method="Nelder-Mead",
-        options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 400 * z0.size},
+        options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 200 * z0.size},
     )
     return float(max(max(vals), -res.fun))
 

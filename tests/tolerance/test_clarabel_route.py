@@ -19,7 +19,7 @@ import pytest
 
 from platoon_design import GainAttack, PlatoonModel, Topology, design_gains
 from platoon_design.attacks import AttackBudget, AttackSequence
-from platoon_design.tolerance import DwellTime, _clarabel, attack_tolerance
+from platoon_design.tolerance import DwellTime, ToleranceOptions, _clarabel, attack_tolerance
 from platoon_design.tolerance import one_step as one_step_mod
 from platoon_design.tolerance._loops import attacked_gain, modal_loops, pnorm_sq
 
@@ -74,6 +74,7 @@ CASES = {
             "tol": 0.05,
             "max_levels": 60,
             "one_step": False,
+            "options": ToleranceOptions(word_search=None),
         },
     ),
 }

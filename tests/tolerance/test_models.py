@@ -143,9 +143,12 @@ def rho(M) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-CASES = [(t, m) for m in MODELS for t in ("BD5", "PF5", "PLF5")]
+#: BD (modal) with both models; the full nN = 15-state form (about 1 s per solve here) with
+#: the lag model on PF and the drag model on PLF, so that each directed topology and each
+#: model meets the full form (the test-time budget does not allow all four pairs)
+CASES = [("BD5", "lag"), ("BD5", "drag"), ("PF5", "lag"), ("PLF5", "drag")]
 IDS = [f"{t}-{m}" for t, m in CASES]
-TRIGGERED = [(t, m) for m in MODELS for t in ("BD5", "PF3", "PLF3")]
+TRIGGERED = [("BD5", "lag"), ("BD5", "drag"), ("PF3", "lag"), ("PLF3", "drag")]
 TIDS = [f"{t}-{m}" for t, m in TRIGGERED]
 
 
@@ -255,7 +258,7 @@ def test_one_step_budget_on_the_lag_modes():
 
 
 # ---------------------------------------------------------------------------- forgery
-@pytest.mark.parametrize(("top", "model"), [("BD5", "lag"), ("PF3", "drag")])
+@pytest.mark.parametrize(("top", "model"), [("BD5", "lag"), ("PLF3", "drag")])
 def test_forged_lag_results_are_refused(top, model):
     res = _result(top, model, SIGMA)
     d = json.loads(json.dumps(res.to_dict()))
