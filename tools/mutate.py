@@ -911,7 +911,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         "    if M.shape[-1] >= 2:\n        tr = M[..., 0, 0] + M[..., 1, 1]",
         (
             "tests/tolerance/test_models.py::"
-            "test_sigma0_counterexample_diverges_on_the_dense_loop_and_in_simulate",
+            "test_worst_case_search_scores_n_state_words_by_their_true_spectral_radius",
         ),
         "the worst-case search's spectral radius of an n×n map from its first 2×2 block",
     ),

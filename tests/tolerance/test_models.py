@@ -196,6 +196,13 @@ def test_sigma0_counterexample_diverges_on_the_dense_loop_and_in_simulate(top, m
     assert ce.initial_state.shape == (6, 3) and ce.K.shape == (1, 3)
     rep = ce.replay()
     assert rep.diverges(rtol=1e-6), rep
+    # brute force over one-episode words (L ≤ a, any gap below g_c), dense maps: the
+    # search is exhaustive there, so its falsified gap is at least the largest diverging one
+    mp = np.linalg.matrix_power
+    Gp = [mp(G, L) for L in range(1, A_MAX + 1)]
+    g_c = res.certified_class["min_gap"]
+    diverging = [j for j in range(1, g_c) if max(rho(mp(S, j) @ M) for M in Gp) > 1.0 + 1e-9]
+    assert diverging and g_f >= max(diverging)
 
 
 # ---------------------------------------------------------------------------- σ > 0
@@ -380,3 +387,21 @@ def test_two_input_model_is_certified_and_its_replay_refused_by_name():
         ce.replay()
     assert not runs[1].counterexamples
     assert any("multi-input" in n for n in runs[1].notes)
+
+
+def test_worst_case_search_scores_n_state_words_by_their_true_spectral_radius():
+    """The search's ρ of n×n period maps is numpy's (not a 2×2 closed form of a corner)."""
+    from platoon_design.tolerance._loops import attacked_gain, modal_loops, spectral_radius
+    from platoon_design.tolerance.search import search_dwell
+
+    rng = np.random.default_rng(7)
+    M = rng.standard_normal((20, 3, 3))
+    want = np.max(np.abs(np.linalg.eigvals(M)), axis=-1)
+    np.testing.assert_allclose(spectral_radius(M), want, rtol=1e-12)
+    gd = _gd("BD5", "lag")
+    Kg = attacked_gain(gd.K, GainAttack(attacked_kv=KV))
+    loops = modal_loops(gd.topology, gd.model, gd.K, Kg)
+    for g in (2, 4):
+        w = search_dwell(loops, A_MAX, g, episodes=2, beam=16, extra_gap=2)
+        r = rho(word_map(loops.S[w.block], loops.G[w.block], w.episodes))
+        assert w.rho == pytest.approx(r, rel=1e-9)
