@@ -593,7 +593,11 @@ def test_a_fault_on_every_solve_is_never_an_answer(ref, name, mode):
     assert inj.faults >= 1  # the fault reached the solver
     if mode != "perturbed" and name not in ("lifted", "tolerance"):
         # nothing but the (tolerated) perturbed point can be certified; lifted returns its
-        # σ = 0 floor and tolerance its one-step certificate (no SDP needed)
+        # σ = 0 floor and tolerance its one-step certificate (no SDP needed); the general
+        # Riccati route may answer by its numpy Newton fallback (no SDP), and must say so
+        if name in ("riccati_general", "riccati_directed") and result is not None:
+            assert result.margins.get("mare_newton_fallback") == 1.0, result.margins
+            return
         assert result is None, f"{name}/{mode} returned {result!r}"
 
 
