@@ -106,7 +106,6 @@ MUTATIONS: tuple[Mutation, ...] = (
         "issue 22.1: the episode LMIs written with the safe map on attacked edges too",
     ),
     # issue 21.4: certified gaps under attack — the window bound and the search from a state
-    # issue 21.4: certified gaps under attack — the window bound and the search from a state
     Mutation(
         "gap-window-tail-at-initial-level",
         "platoon_design/safety/_gap_windows.py",
