@@ -20,15 +20,22 @@ Then, for the episode design:
   over periods 10–30 of 3000 steps), and the broadcasts of the reference attack at it: what
   no certificate of this design's gain can beat (the gain fixed).
 
+With ``--baseline`` the episode route is also run, in the same process, with the issue 22.1
+search (plain log-bisection on the joint certificate, ``largest_sigma_episode(...,
+screen=False)``): printed are both times, their ratio, the number of joint and single-mode
+Clarabel solves of each, and whether the two designs are the same (gain, σ, decay, counts).
+
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
 Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,20:2,20:3,100:3]
-[--candidates 3] [--no-one-step]``
+[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline]``
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import math
 import os
@@ -39,7 +46,7 @@ import numpy as np
 
 from platoon_design import BandwidthLimits, GainAttack, PlatoonModel
 from platoon_design.attacks import AttackSequence, DwellTime
-from platoon_design.codesign import co_design
+from platoon_design.codesign import _episode, _episode_search, co_design
 from platoon_design.codesign._inputs import _scenarios
 from platoon_design.simulation import StaticTrigger, simulate
 
@@ -128,12 +135,38 @@ def obstruction(d, sigma0):
     return lo, hi
 
 
+@contextlib.contextmanager
+def counting(plain: bool):
+    """Count the Clarabel solves by size (``m = 1``: a mode alone; else joint); with
+    ``plain`` the issue 22.1 search (no single-mode screen)."""
+    counts = {"joint": 0, "alone": 0}
+    solve, search = _episode._solve, _episode_search.largest_sigma_episode
+
+    def counted(lam, *args):
+        counts["alone" if lam.size == 1 else "joint"] += 1
+        return solve(lam, *args)
+
+    _episode._solve = counted
+    if plain:
+        _episode_search.largest_sigma_episode = functools.partial(search, screen=False)
+    try:
+        yield counts
+    finally:
+        _episode._solve, _episode_search.largest_sigma_episode = solve, search
+
+
+def same_design(d, e) -> bool:
+    return (np.array_equal(d.K, e.K) and d.sigma == e.sigma and d.period_decay == e.period_decay
+            and d.broadcasts == e.broadcasts)  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="10:2,10:3,20:2,20:3,100:3")
     ap.add_argument("--candidates", type=int, default=3)
     ap.add_argument("--no-one-step", action="store_true")
     ap.add_argument("--no-obstruction", action="store_true")
+    ap.add_argument("--baseline", action="store_true")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     for case in args.cases.split(","):
@@ -141,9 +174,22 @@ def main() -> None:
         forms = ["episode"] + ([] if args.no_one_step else ["one_step"])
         for form in forms:
             t0 = time.perf_counter()
-            d = co_design(BandwidthLimits(R), n=N, attack=GainAttack(), budget=DwellTime(12, 88),
-                          certificate=form, candidates=args.candidates)  # fmt: skip
+            with counting(False) as counts:
+                d = co_design(BandwidthLimits(R), n=N, attack=GainAttack(),
+                              budget=DwellTime(12, 88), certificate=form,
+                              candidates=args.candidates)  # fmt: skip
             dt = time.perf_counter() - t0
+            if form == "episode" and args.baseline:
+                t1 = time.perf_counter()
+                with counting(True) as counts0:
+                    d0 = co_design(BandwidthLimits(R), n=N, attack=GainAttack(),
+                                   budget=DwellTime(12, 88), certificate=form,
+                                   candidates=args.candidates)  # fmt: skip
+                dt0 = time.perf_counter() - t1
+                print(f"N={N} range={R} episode search: screened {dt:.1f}s ({counts['joint']} "
+                      f"joint + {counts['alone']} single-mode solves), plain bisection "
+                      f"{dt0:.1f}s ({counts0['joint']} joint solves): {dt0 / dt:.2f}x faster; "
+                      f"same design: {same_design(d, d0)} ({load()})", flush=True)  # fmt: skip
             b = d.broadcasts
             print(f"N={N} range={R} {form:9s} K=[{d.K[0, 0]:.4g}, {d.K[0, 1]:.4g}] "
                   f"sigma={d.sigma:.4g} period_decay={d.period_decay} covered={d.covered} "

@@ -436,11 +436,52 @@ def certify_dwell_episode(topology, K, Kg, *, max_attack: int, min_gap: int, sig
         return None
 
 
+def _grid_sigma(hi: float, i: int, steps: int) -> float:
+    """``σ`` of index ``i`` of the log-bisection grid over ``[SIGMA_FLOOR·hi, hi]``
+    (``i = 0`` its lower end, ``2^steps`` its upper end), computed along the bisection's own
+    path (``√(lo·hi)`` at each step), so the floats are those of a plain bisection ending at
+    ``i``."""
+    lo_f, hi_f = hi * SIGMA_FLOOR, hi
+    lo_i, hi_i = 0, 2**steps
+    while lo_i != i and hi_i - lo_i > 1:
+        mid_i, mid_f = (lo_i + hi_i) // 2, math.sqrt(lo_f * hi_f)
+        if i >= mid_i:
+            lo_i, lo_f = mid_i, mid_f
+        else:
+            hi_i, hi_f = mid_i, mid_f
+    return lo_f
+
+
+def _mode_alone(lam_j, model, K, Kg, a, g, sigma) -> bool:
+    """Mode ``λ_j``'s edge conditions alone (its own multipliers) solved: ``False`` proves
+    the joint problem infeasible (a relaxation of it); a solver fault proves nothing and
+    reads ``True``."""
+    try:
+        out = _solve(np.array([lam_j]), model.A, model.B, K, Kg, a, g, sigma, 1.0 - THETA)
+    except SolverError:
+        return True
+    return out is not None
+
+
 def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, model,
-                          sigma_max: float, steps: int = SIGMA_STEPS):  # fmt: skip
-    """The largest ``σ ≤ sigma_max`` certified for ``D(a, g)`` (log-bisection over
-    ``[SIGMA_FLOOR·sigma_max, sigma_max]``; when its lower end fails, ``σ = 0``) with its
-    certificate; ``None`` when not even ``σ = 0`` is certified.
+                          sigma_max: float, steps: int = SIGMA_STEPS,
+                          screen: bool = True):  # fmt: skip
+    """The largest ``σ ≤ sigma_max`` certified for ``D(a, g)`` on the log-bisection grid over
+    ``[SIGMA_FLOOR·sigma_max, sigma_max]`` (``2^steps`` points below ``sigma_max``; when
+    its lower end fails, ``σ = 0``) with its certificate; ``None`` when not even ``σ = 0``
+    is certified.
+
+    The answer is that of a plain bisection on the joint certificate (``screen=False``);
+    with ``screen`` it is found with fewer joint solves (issue 22): single modes alone are
+    a relaxation of the joint problem (the multipliers shared by the modes become free per
+    mode), so the largest grid point every *suspect* mode passes alone (a bisection of
+    ~0.1 s solves, starting with the mode of the largest ``λ``) bounds the answer from
+    above; the joint problem is solved there first, and only if it fails are the other
+    modes tested alone at that point (new failures become suspects and tighten the bound)
+    and, when none fails, the joint problem solved just below the bound, then bisected
+    under it (at most two joint solves more than the plain bisection's seven). The certificate
+    returned is always the joint solve's at the answer, re-checked with numpy on every
+    mode (:class:`DwellEpisodeCertificate`).
 
     Parameters
     ----------
@@ -450,9 +491,13 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
     model : PlatoonModel
     sigma_max : float
         Upper end (e.g. the closed-form ``σ*(K)`` of the safe loop: no quadratic certificate
-        of the safe steps exists above it).
+        of the safe steps exists above it). Never tested itself.
     steps : int
-        Bisection steps.
+        Bisection steps (grid resolution ``SIGMA_FLOOR^(−2^−steps)``).
+    screen : bool
+        Bound the answer by single-mode solves first (same answer when the certificate's
+        feasibility is monotone in ``σ``, as it is exactly: a smaller ``σ`` shrinks the
+        trigger set).
 
     Returns
     -------
@@ -462,37 +507,94 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
     ------
     CertificateSearchError
         Nothing certified and some solves ended in a solver fault (no proof).
-    """
 
+    Examples
+    --------
+    >>> from platoon_design import Topology, PlatoonModel
+    >>> c = largest_sigma_episode(Topology.bidirectional(3), [[0.3, 1.0]], [[0.3, 3.25]],
+    ...                           max_attack=3, min_gap=30, model=PlatoonModel(),
+    ...                           sigma_max=0.05)
+    >>> 0 < c.sigma < 0.05 and c.period_decay < 1
+    True
+    """
     faults: list[SolverError] = []
+    a, g = int(max_attack), int(min_gap)
+    Kf = np.asarray(K, dtype=float).reshape(1, -1)
+    Kgf = np.asarray(Kg, dtype=float).reshape(1, -1)
+    hi = float(sigma_max)
+    top = 2**steps  # index of sigma_max (never tested); 0 is SIGMA_FLOOR·sigma_max
+    joint: dict[int, DwellEpisodeCertificate | None] = {}
 
     def attempt(s):
         try:
             return certify_dwell_episode(
-                topology, K, Kg, max_attack=max_attack, min_gap=min_gap, sigma=s, model=model
+                topology, Kf, Kgf, max_attack=a, min_gap=g, sigma=s, model=model
             )
         except SolverError as exc:  # no answer at this σ: the bracket stays a lower bound
             faults.append(exc)
             return None
 
-    hi = float(sigma_max)
-    lo = hi * SIGMA_FLOOR
-    found = attempt(lo)
-    if found is None:
+    def at(i):
+        if i not in joint:
+            joint[i] = attempt(_grid_sigma(hi, i, steps))
+        return joint[i]
+
+    def at_zero():
         found = attempt(0.0)
         if found is None and faults:
             raise CertificateSearchError(
-                f"the dwell episode certificate of D({max_attack}, {min_gap}) could not be "
+                f"the dwell episode certificate of D({a}, {g}) could not be "
                 f"decided: {len(faults)} solver faults (last: {faults[-1]}); no proof that "
                 "none exists",
                 condition="required budget",
             ) from faults[-1]
         return found
-    for _ in range(steps):
-        mid = math.sqrt(lo * hi)
-        c = attempt(mid)
-        if c is None:
-            hi = mid
-        else:
-            lo, found = mid, c
-    return found
+
+    def bisect(lo_i, hi_i):
+        """The certificate of the largest joint-certified index in ``[lo_i, hi_i)``
+        (``lo_i`` certified, or ``-1``: then ``None`` when none is)."""
+        while hi_i - lo_i > 1:
+            mid = (lo_i + hi_i) // 2
+            if at(mid) is None:
+                hi_i = mid
+            else:
+                lo_i = mid
+        return joint.get(lo_i)
+
+    if not screen:
+        if at(0) is None:
+            return at_zero()
+        return bisect(0, top)
+    lam = _distinct(topology.eigenvalues)
+    alone: dict[tuple[int, int], bool] = {}
+
+    def passes(j, i):
+        if (j, i) not in alone:
+            alone[j, i] = _mode_alone(lam[j], model, Kf, Kgf, a, g, _grid_sigma(hi, i, steps))
+        return alone[j, i]
+
+    suspects = [int(np.argmax(lam))]
+    ub = top  # every joint-certified index is < ub
+    while True:
+        lo_i, hi_i = -1, ub  # largest index < ub that every suspect passes alone
+        while hi_i - lo_i > 1:
+            mid = (lo_i + hi_i) // 2
+            if all(passes(j, mid) for j in suspects):
+                lo_i = mid
+            else:
+                hi_i = mid
+        if lo_i < 0:  # the grid's lower end fails already (proved by a mode alone)
+            return at_zero()
+        if at(lo_i) is not None:
+            return joint[lo_i]
+        ub = lo_i
+        new = [j for j in range(lam.size) if j not in suspects and not passes(j, lo_i)]
+        if not new:
+            break
+        suspects += new
+    # the coupling through the shared multipliers binds: the joint answer is below ub,
+    # usually just below it (tried first), else anywhere (bisection; -1: the lower end fails)
+    if ub == 0 or at(ub - 1) is not None:
+        return joint[ub - 1] if ub > 0 else at_zero()
+    found = bisect(-1, ub - 1)
+    return at_zero() if found is None else found

@@ -104,6 +104,93 @@ def test_largest_sigma_is_bracketed():
     assert again is None
 
 
+def plain_bisection(attempt, hi, steps=6, floor=2.0**-10):
+    """The issue 22.1 search, written here: the lower end, then ``steps`` log-bisection steps
+    (floats by √(lo·hi)), ``σ = 0`` when the lower end fails."""
+    lo = hi * floor
+    found = attempt(lo)
+    if found is None:
+        return attempt(0.0)
+    for _ in range(steps):
+        mid = np.sqrt(lo * hi)
+        c = attempt(mid)
+        if c is None:
+            hi = mid
+        else:
+            lo, found = mid, c
+    return found
+
+
+def test_screened_search_is_the_plain_bisection_on_the_solver():
+    """The single-mode screen (issue 22) returns the plain bisection's σ and certificate,
+    bit for bit, with fewer joint solves."""
+    import platoon_design.codesign._episode as ep_mod
+
+    a, g = 3, 30
+    joint = []
+    real = ep_mod.certify_dwell_episode
+
+    def counted(*args, **kw):
+        joint.append(kw["sigma"])
+        return real(*args, **kw)
+
+    def attempt(s):
+        return real(TOP, K, KG, max_attack=a, min_gap=g, sigma=s, model=MODEL)
+
+    ref = plain_bisection(attempt, 0.05)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ep_mod, "certify_dwell_episode", counted)
+        got = largest_sigma_episode(TOP, K, KG, max_attack=a, min_gap=g, model=MODEL,
+                                    sigma_max=0.05)  # fmt: skip
+    assert got.sigma == ref.sigma > 0
+    assert np.array_equal(got.P, ref.P) and np.array_equal(got.tau, ref.tau)
+    assert len(joint) < 7  # the plain search solves the joint problem 7 times
+
+
+class _Top:
+    def __init__(self, lam):
+        self.eigenvalues = np.asarray(lam, dtype=float)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(seed):
+    """Logic of the screen against the plain bisection on synthetic monotone feasibility:
+    mode j alone feasible iff σ ≤ s_j, the joint problem iff σ ≤ s ≤ min_j s_j (a mode
+    alone is a relaxation); thresholds drawn on a log scale around the grid, so every path
+    (bound by the largest mode, by another, by the shared multipliers, below the grid's
+    lower end, above its top) is met."""
+    import platoon_design.codesign._episode as ep_mod
+
+    rng = np.random.default_rng(seed)
+    m, hi = int(rng.integers(1, 6)), 1.0
+    lam = np.sort(rng.uniform(0.2, 4.0, m))
+    s_mode = 10.0 ** rng.uniform(-3.6, 0.3, m)  # the grid spans [2^-10, 1)
+    # the joint threshold: the modes' minimum, or below it (coupling), sometimes far below
+    s_joint = s_mode.min() * (1.0 if rng.random() < 0.3 else 10.0 ** -rng.uniform(0, 2.5))
+    calls = {"joint": 0}
+
+    def fake_joint(topology, K_, Kg_, *, max_attack, min_gap, sigma, model):
+        calls["joint"] += 1
+        return _Fake(sigma) if sigma <= s_joint else None
+
+    def fake_alone(lam_j, model, K_, Kg_, a, g, sigma):
+        return sigma <= s_mode[int(np.flatnonzero(lam == lam_j)[0])]
+
+    ref = plain_bisection(lambda s: _Fake(s) if s <= s_joint else None, hi)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ep_mod, "certify_dwell_episode", fake_joint)
+        mp.setattr(ep_mod, "_mode_alone", fake_alone)
+        got = largest_sigma_episode(_Top(lam), K, KG, max_attack=3, min_gap=30, model=MODEL,
+                                    sigma_max=hi)  # fmt: skip
+    assert got.sigma == ref.sigma  # the same float
+    assert calls["joint"] <= 9  # the plain search: 7 (2 when its lower end fails)
+
+
+class _Fake:
+    def __init__(self, sigma):
+        self.sigma = sigma
+
+
 def test_every_edge_holds_on_the_dense_closed_loop(sigma_max):
     """Each hand-enumerated edge, dense in vehicle coordinates, with the trigger set's term."""
     c = sigma_max
