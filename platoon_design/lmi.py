@@ -233,6 +233,21 @@ def solve(
     return ok, problem.status, dt
 
 
+#: cvxpy's status for each status of a direct Clarabel solve (its Clarabel interface's
+#: ``STATUS_MAP``), used where a problem is handed to Clarabel without cvxpy.
+CLARABEL_STATUS: dict[str, str] = {
+    "Solved": "optimal",
+    "PrimalInfeasible": "infeasible",
+    "DualInfeasible": "unbounded",
+    "AlmostSolved": "optimal_inaccurate",
+    "AlmostPrimalInfeasible": "infeasible_inaccurate",
+    "AlmostDualInfeasible": "unbounded_inaccurate",
+    "MaxIterations": "user_limit",
+    "MaxTime": "user_limit",
+    "NumericalError": "solver_error",
+    "InsufficientProgress": "solver_error",
+    "Unsolved": "solver_error",
+}
 #: Clarabel static regularisation of the retries after a solver failure (:func:`solve_retried`).
 RETRY_REGULARISATION: tuple[float, ...] = (1e-7, 1e-6, 1e-5)
 

@@ -402,7 +402,7 @@ def test_solver_failure_is_typed(bd6, monkeypatch):
 def test_solver_inaccurate_warns(bd6, monkeypatch, route):
     import cvxpy as cp
 
-    from platoon_design import SolverInaccurateWarning
+    from platoon_design import SolverInaccurateWarning, lmi
     from platoon_design.gains import mare
 
     if route == "cvxpy":  # the route of other solvers
@@ -417,8 +417,8 @@ def test_solver_inaccurate_warns(bd6, monkeypatch, route):
         monkeypatch.setattr(mare, "_DIRECT", False)
         monkeypatch.setattr(cp.Problem, "solve", inaccurate)
     else:  # Clarabel called directly (no cvxpy): its "Solved" read as "AlmostSolved"
-        table = {**mare._CLARABEL_STATUS, "Solved": cp.OPTIMAL_INACCURATE}
-        monkeypatch.setattr(mare, "_CLARABEL_STATUS", table)
+        table = {**lmi.CLARABEL_STATUS, "Solved": cp.OPTIMAL_INACCURATE}
+        monkeypatch.setattr(lmi, "CLARABEL_STATUS", table)
     with pytest.warns(SolverInaccurateWarning):
         d = design_gains(bd6, xi=XI_PAPER, verify="sdp")
     np.testing.assert_allclose(d.K, [[0.125942, 2.525188]], atol=5e-7)

@@ -200,20 +200,6 @@ def _basis(n: int) -> list[np.ndarray]:
     return basis
 
 
-#: cvxpy's status for each Clarabel status (its Clarabel interface's ``STATUS_MAP``).
-_CLARABEL_STATUS = {
-    "Solved": "optimal",
-    "PrimalInfeasible": "infeasible",
-    "DualInfeasible": "unbounded",
-    "AlmostSolved": "optimal_inaccurate",
-    "AlmostPrimalInfeasible": "infeasible_inaccurate",
-    "AlmostDualInfeasible": "unbounded_inaccurate",
-    "MaxIterations": "user_limit",
-    "MaxTime": "user_limit",
-    "NumericalError": "solver_error",
-    "InsufficientProgress": "solver_error",
-    "Unsolved": "solver_error",
-}
 _HALF_SQRT2 = math.sqrt(0.5)
 #: Solve with Clarabel directly (``False``: through cvxpy; the tests compare the two).
 _DIRECT = True
@@ -278,7 +264,7 @@ def _solve_clarabel(M0, Ms, basis, *, what: str):
         sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
     except Exception as exc:  # what cvxpy would report as a solver failure
         raise SolverError(f"CLARABEL failed while solving {what}: {exc}") from exc
-    status = _CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    status = lmi.CLARABEL_STATUS.get(str(sol.status), "solver_error")
     dt = time.perf_counter() - t0
     if status == "solver_error":
         raise SolverError(

@@ -39,20 +39,6 @@ __all__: list[str] = []
 #: compare the two routes).
 ENABLED = True
 _R2 = math.sqrt(2.0)
-#: cvxpy's status for each Clarabel status (its Clarabel interface's ``STATUS_MAP``).
-STATUS = {
-    "Solved": "optimal",
-    "PrimalInfeasible": "infeasible",
-    "DualInfeasible": "unbounded",
-    "AlmostSolved": "optimal_inaccurate",
-    "AlmostPrimalInfeasible": "infeasible_inaccurate",
-    "AlmostDualInfeasible": "unbounded_inaccurate",
-    "MaxIterations": "user_limit",
-    "MaxTime": "user_limit",
-    "NumericalError": "solver_error",
-    "InsufficientProgress": "solver_error",
-    "Unsolved": "solver_error",
-}
 
 
 def upper(d: int) -> tuple[np.ndarray, np.ndarray]:
@@ -195,7 +181,7 @@ class Data:
             sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
         except Exception as exc:  # what cvxpy reports as a solver failure
             raise SolverError(f"CLARABEL failed while solving {what}: {exc}") from exc
-        status = STATUS.get(str(sol.status), "solver_error")
+        status = lmi.CLARABEL_STATUS.get(str(sol.status), "solver_error")
         if status == "solver_error":
             raise SolverError(
                 f"CLARABEL failed while solving {what}: Solver 'CLARABEL' failed. Try another "

@@ -67,7 +67,11 @@ def test_solution_equals_the_cvxpy_route_to_the_bit(model, xi, W, monkeypatch):
 def test_status_table_is_cvxpys():
     from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL
 
-    assert mare._CLARABEL_STATUS == CLARABEL.STATUS_MAP  # lmi's buckets: tests/test_lmi.py
+    from platoon_design import lmi
+
+    # the one table every direct Clarabel route reads (mare, tolerance, ...): lmi's buckets,
+    # tests/test_lmi.py
+    assert lmi.CLARABEL_STATUS == CLARABEL.STATUS_MAP
 
 
 def test_design_imports_no_cvxpy(loaded_after):
