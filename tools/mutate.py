@@ -1302,6 +1302,57 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/mitigation/test_periodic_seed.py",),
         "the floor-constrained long search no longer starts from the periodic pattern",
     ),
+    # issue 20.1 (M1): a solver limit never reads as "no design exists"
+    Mutation(
+        "codesign-numerical-limit-dropped",
+        "platoon_design/codesign/search.py",
+        "                if limit is not None:\n                    faults.append(limit)",
+        "                if limit is not None:\n                    pass",
+        ("tests/codesign/test_solver_limit_errors.py",),
+        "a candidate stopped at a numerical limit is read as a proof: InfeasibleDesignError",
+    ),
+    Mutation(
+        "codesign-proof-read-as-limit",
+        "platoon_design/codesign/search.py",
+        '    if cond in _PROVED or cond == "required budget":',
+        "    if False:",
+        ("tests/codesign/test_solver_limit_errors.py",),
+        "the closed form's own failure is reported as a solver limit",
+    ),
+    Mutation(
+        "codesign-closed-form-decay-ignored",
+        "platoon_design/codesign/search.py",
+        "    if not a_star > setup.required_decay:\n        return None",
+        "    if False:\n        return None",
+        ("tests/codesign/test_solver_limit_errors.py",),
+        "a required decay above the closed-form limit is reported as a solver limit",
+    ),
+    Mutation(
+        "codesign-sigma-fallback-dropped",
+        "platoon_design/codesign/search.py",
+        'if not certified and limited and setup.objective != "max_budget":',
+        'if False and not certified and limited and setup.objective != "max_budget":',
+        ("tests/codesign/test_solver_limit_errors.py",),
+        "a pair stopped at a numerical limit of the sigma search is not certified at min_sigma",
+    ),
+    Mutation(
+        "triggering-undecided-as-proof",
+        "platoon_design/triggering/search.py",
+        "            cond_p = float(np.linalg.cond(fam.gd.P))\n            raise CertificateSearchError(",
+        "            cond_p = float(np.linalg.cond(fam.gd.P))\n            raise InfeasibleDesignError(",
+        ("tests/triggering/test_long_undirected.py",),
+        "design_triggering's numerically undecided decay LMI reads as no certificate existing",
+    ),
+    Mutation(
+        "triggering-recheck-alpha-as-proof",
+        "platoon_design/triggering/certificates.py",
+        "        # the solver reported a margin t > 0 whose exact rate is none: a numerical limit\n"
+        "        raise CertificateSearchError(",
+        "        # the solver reported a margin t > 0 whose exact rate is none: a numerical limit\n"
+        "        raise InfeasibleDesignError(",
+        ("tests/triggering/test_long_undirected.py",),
+        "a solver point failing the exact re-check reads as no certificate existing",
+    ),
 )
 
 

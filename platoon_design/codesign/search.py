@@ -15,7 +15,12 @@ import numpy as np
 
 from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ..triggering.limits import _attacked_gain
-from ..triggering.modal import certify_modal, largest_sigma_modal, mode_sigma_limit
+from ..triggering.modal import (
+    certify_modal,
+    largest_sigma_modal,
+    mode_decay_limit,
+    mode_sigma_limit,
+)
 from ..triggering.modal.certify import _best_budget
 from ..triggering.modal.frequency import _sigma_limits
 from ._inputs import _Setup
@@ -247,12 +252,93 @@ def _certify_one(top, K, s_star, setup: _Setup, faults: list | None = None):
             if cert.sigma < setup.min_sigma:
                 return None, None
     except InfeasibleDesignError as exc:
-        if isinstance(exc, SolverError) and faults is not None:
-            faults.append(exc)
+        if faults is not None:
+            if isinstance(exc, SolverError):
+                faults.append(exc)
+            else:
+                limit = _numerical_limit(exc, top, K, setup)
+                if limit is not None:
+                    faults.append(limit)
         if exc.details.get("best_budget_deferred"):
             return None, _Deferred(top, K, setup)
         return None, exc.details.get("best_budget_sigma0")
     return cert, None
+
+
+#: Conditions of the modal certificate's errors that a closed form decides (a proof).
+_PROVED = ("trigger threshold sigma (modal decay certificate)",)
+
+
+def _numerical_limit(exc: InfeasibleDesignError, top, K, setup: _Setup):
+    """``None`` when ``exc`` (a candidate's failure) is a proof that the pair cannot meet the
+    requirements, else the :class:`~platoon_design.errors.CertificateSearchError` naming the
+    numerical limit that was hit (issue 20.1).
+
+    A proof: the closed-form decay limit ``min_j α*(λ_j)`` at ``σ = min_sigma`` is at most the
+    required decay (no quadratic per mode certifies it, at any ``σ ≥ min_sigma``), or the
+    error is the closed form's own (``σ·‖G_λ‖² < 1`` fails), or a one-step budget requirement
+    the certificate's budget search did not meet (the budget shortfall of accurate solves,
+    reported as before). Anything else — the decay LMI not certifying a rate its closed form
+    admits, no finite growth on the attacked steps, a failed re-check — is a limit of the
+    solver at these rates, not of the design."""
+    cond = getattr(exc, "condition", "")
+    if cond in _PROVED or cond == "required budget":
+        return None
+    lam = np.sort(np.asarray(top.eigenvalues, dtype=float))
+    a_star = float(mode_decay_limit(K, lam, sigma=setup.min_sigma, model=setup.model).min())
+    if not a_star > setup.required_decay:
+        return None
+    if cond == "growth certificate (attacked steps)":
+        kind = "growth LMI: no finite gamma certified on the attacked steps"
+    else:
+        kind = "decay LMI: not certified although its closed form admits the decay"
+    err = CertificateSearchError(
+        f"{kind} (closed-form decay limit {a_star:.3g} > required {setup.required_decay:.3g} "
+        f"for K={np.asarray(K, dtype=float).ravel().tolist()}; {exc})",
+        condition=cond or setup.what,
+        details={"limit": kind, "alpha_limit": a_star, **dict(getattr(exc, "details", {}))},
+    )
+    err.__cause__ = exc
+    return err
+
+
+def _fallback(pool, limited, tops, setup: _Setup, info: dict) -> list:
+    """When nothing certified and some pairs stopped at a numerical limit of the ``σ`` search:
+    their certificate at ``σ = min_sigma`` itself (:func:`certify_modal`, re-checked as
+    always), up to ``candidates`` of them, in the proxy's order: ``[(cert, ti, K)]``.
+
+    Only reached where the search would otherwise raise, so no design that certified before
+    changes (issue 20.1: BD(30) × ZOH under the full attack certifies at ``σ = 0`` although
+    the joint growth LMI gives no finite ``γ`` at any ``σ > 0`` tried)."""
+    out = []
+    for i in limited:
+        if len(out) >= setup.candidates:
+            break
+        _s, _bl, ti, K = pool[i]
+        try:
+            cert = certify_modal(
+                tops[ti],
+                K,
+                sigma=setup.min_sigma,
+                attack=setup.attack,
+                model=setup.model,
+                objective="max_decay" if setup.r_req is None else "max_budget",
+                solver=setup.solver,
+            )
+        except InfeasibleDesignError:
+            continue
+        if cert.alpha < setup.required_decay:
+            continue
+        if setup.r_req is not None and not (cert.budget is not None and cert.budget > setup.r_req):
+            continue
+        out.append((cert, ti, K))
+    if out:
+        info["sigma_fallback"] = (
+            f"{len(limited)} pair(s) stopped at a numerical limit of the sigma search; "
+            f"{len(out)} certified at sigma=min_sigma={setup.min_sigma:g} instead"
+        )
+        info["certified"] = len(out)
+    return out
 
 
 class _Deferred:
@@ -285,6 +371,7 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
     memo: dict[int, tuple] = {}
     best_budget = None
     faults: list = []
+    limited: list[int] = []  # pairs whose certification stopped at a numerical limit
     levels = getattr(pool, "levels", None) or [0] * len(pool)
     keep: list[int] = []
     stop = False
@@ -304,7 +391,10 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
                     bar.update()
                 s_star, _bl, ti, K = pool[i]
                 t_cert = time.perf_counter()
+                n_faults = len(faults)
                 memo[i] = _certify_one(tops[ti], K, s_star, setup, faults)
+                if len(faults) > n_faults:
+                    limited.append(i)
                 if clock is not None:
                     clock.record_certification(time.perf_counter() - t_cert)
             if memo[i][0] is not None:
@@ -315,6 +405,8 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
             break
     tried = len(memo)
     certified = [(memo[i][0], pool[i][2], pool[i][3]) for i in keep]
+    if not certified and limited and setup.objective != "max_budget":
+        certified = _fallback(pool, limited, tops, setup, info)
     info["certify_attempts"] = tried
     info["certified"] = len(certified)
     if faults:
@@ -323,12 +415,15 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
         raise clock.nothing_certified(setup.what, tried)
     if not certified:
         what, r_req = setup.what, setup.r_req
-        if faults:  # a solver fault may have hidden a design: no proof of infeasibility
+        if faults:  # a numerical limit may have hidden a design: no proof of infeasibility
+            kinds = _fault_kinds(faults)
+            said = "; ".join(f"{c} x {k}" for k, c in kinds.items())
             raise CertificateSearchError(
                 f"no screened design certifies the {what}, but {len(faults)} of the {tried} "
-                f"attempts ended in a solver fault, so this is no proof (last: {faults[-1]})",
+                f"candidates failed at a numerical limit, not by a proof ({said}), so this is "
+                f"no proof that no design exists (last: {faults[-1]})",
                 condition=what,
-                details={"solver_failures": len(faults), "tried": tried},
+                details={"solver_failures": len(faults), "tried": tried, "limits": kinds},
             ) from faults[-1]
         # the best budget seen, folded in the order of the certifications (deferred ones
         # computed now: only this message reports them)
@@ -351,6 +446,15 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
             },
         )
     return certified
+
+
+def _fault_kinds(faults) -> dict:
+    """``{numerical limit: candidates}`` of the faults of :func:`_certify_pool`."""
+    out: dict = {}
+    for f in faults:
+        k = getattr(f, "details", {}).get("limit") or f"solver fault ({type(f).__name__})"
+        out[k] = out.get(k, 0) + 1
+    return out
 
 
 def _order(pool, tops, setup: _Setup, info: dict, timings: dict, clock=None, bar=None) -> list[int]:

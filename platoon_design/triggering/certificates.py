@@ -42,7 +42,7 @@ from .. import _serial, lmi
 from .._checks import as_array, check_choice, check_real, check_type
 from .._support import require_supported
 from ..attacks import GainAttack
-from ..errors import InfeasibleDesignError, SolverInaccurateWarning
+from ..errors import CertificateSearchError, InfeasibleDesignError, SolverInaccurateWarning
 from ..gains.synthesis import GainDesign
 from . import chain as _chain
 from .largest import largest_sigma
@@ -127,10 +127,13 @@ def _finish(
     alpha, gamma, info = fam.certified_rates(sol, sp)
     taus = info["taus"]
     if not alpha > 0:
-        raise InfeasibleDesignError(
-            f"re-check: the returned certificate gives alpha={alpha:.3e} <= 0",
+        # the solver reported a margin t > 0 whose exact rate is none: a numerical limit
+        raise CertificateSearchError(
+            f"re-check: the returned certificate gives alpha={alpha:.3e} <= 0 although the "
+            f"solver reported a certified decay at sigma={sigma:.6g} (a numerical limit of the "
+            "solver, no proof that no certificate exists)",
             condition="decay certificate re-check",
-            details={"sigma": sigma, "alpha": alpha},
+            details={"sigma": sigma, "alpha": alpha, "limit": "solver point fails the re-check"},
         )
     # report slightly inside the exact rates and re-check the LMIs there with eigvalsh
     # (relative for a tiny alpha, which an absolute 1e-8 would turn negative: N = 10^4)

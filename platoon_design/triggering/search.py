@@ -20,7 +20,7 @@ from scipy.optimize import minimize_scalar
 
 from .. import lmi
 from .._bisect import log_bisect
-from ..errors import InfeasibleDesignError, SolverError
+from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ._warm import _shrink, _WarmStarts
 from .limits import budget_bound, spectral_limits
 from .sprocedure import _T_FEAS, _Family
@@ -178,11 +178,21 @@ class _Search(_WarmStarts):
                 f"({self.stats.get('last_failure')})"
             )
         if not self._ok(sol) and sol["t"] > -_T_UNDECIDED:
-            raise SolverError(
+            cond_p = float(np.linalg.cond(fam.gd.P))
+            raise CertificateSearchError(
                 f"the decay LMI at sigma={sigma:.6g}, alpha=0 is numerically undecided: its best "
                 f"margin t={sol['t']:.3e} is within the solver's accuracy ({_T_UNDECIDED:g}) of "
                 f"0 ({fam.kind} multipliers; a badly conditioned gain P, cond "
-                f"{np.linalg.cond(fam.gd.P):.2g}, scales the trigger terms of the LMI)"
+                f"{cond_p:.2g}, scales the trigger terms of the LMI): a solver limit, no proof "
+                "that no certificate exists",
+                condition="decay LMI at alpha=0 (numerically undecided)",
+                details={
+                    "sigma": sigma,
+                    "margin": float(sol["t"]),
+                    "tolerance": _T_UNDECIDED,
+                    "cond_P": cond_p,
+                    "limit": "numerically undecided",
+                },
             )
         if not self._ok(sol):
             margin = sol["t"]
