@@ -105,6 +105,31 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_episode_certificate.py",),
         "issue 22.1: the episode LMIs written with the safe map on attacked edges too",
     ),
+    # issue 22: the single-mode screen of the episode σ search
+    Mutation(
+        "episode-screen-grid-path",
+        "platoon_design/codesign/_episode.py",
+        "        if i >= mid_i:\n            lo_i, lo_f = mid_i, mid_f",
+        "        if i > mid_i:\n            lo_i, lo_f = mid_i, mid_f",
+        ("tests/codesign/test_episode_certificate.py",),
+        "issue 22: a grid index's σ replayed along another path than the plain bisection's",
+    ),
+    Mutation(
+        "episode-screen-bound-drops-top",
+        "platoon_design/codesign/_episode.py",
+        "lo_i, hi_i = -1, ub  # largest index < ub",
+        "lo_i, hi_i = -1, ub - 1  # largest index < ub",
+        ("tests/codesign/test_episode_certificate.py",),
+        "issue 22: the single-mode bound never reaches the grid's last point below sigma_max",
+    ),
+    Mutation(
+        "episode-screen-no-zero-fallback",
+        "platoon_design/codesign/_episode.py",
+        "return at_zero() if found is None else found",
+        "return found",
+        ("tests/codesign/test_episode_certificate.py",),
+        "issue 22: when the coupling binds below the grid's lower end, no σ = 0 certificate",
+    ),
     # issue 21.4: certified gaps under attack — the window bound and the search from a state
     Mutation(
         "gap-window-tail-at-initial-level",

@@ -167,6 +167,9 @@ def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(see
     s_mode = 10.0 ** rng.uniform(-3.6, 0.3, m)  # the grid spans [2^-10, 1)
     # the joint threshold: the modes' minimum, or below it (coupling), sometimes far below
     s_joint = s_mode.min() * (1.0 if rng.random() < 0.3 else 10.0 ** -rng.uniform(0, 2.5))
+    if seed % 10 == 0:  # everything certified up to the grid's last point below sigma_max
+        s_mode = 1.0 + rng.uniform(0.0, 1.0, m)
+        s_joint = 0.95 if seed % 20 else 2.0
     calls = {"joint": 0}
 
     def fake_joint(topology, K_, Kg_, *, max_attack, min_gap, sigma, model):
@@ -184,6 +187,20 @@ def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(see
                                     sigma_max=hi)  # fmt: skip
     assert got.sigma == ref.sigma  # the same float
     assert calls["joint"] <= 9  # the plain search: 7 (2 when its lower end fails)
+
+
+def test_grid_points_are_the_plain_bisections_floats():
+    """Every grid index's σ is the float a plain bisection ending there computes (the path
+    of √(lo·hi) replayed in the test by thresholds between the grid points)."""
+    import platoon_design.codesign._episode as ep_mod
+
+    hi, steps = 3.7e-4, ep_mod.SIGMA_STEPS
+    ref = []
+    for i in range(2**steps):
+        cut = hi * 2.0 ** (-10 * (1 - (i + 0.5) / 2**steps))  # between points i and i + 1
+        ref.append(plain_bisection(lambda s, c=cut: _Fake(s) if s <= c else None, hi).sigma)
+    got = [ep_mod._grid_sigma(hi, i, steps) for i in range(2**steps)]
+    assert got == ref and len(set(got)) == 2**steps
 
 
 class _Fake:
