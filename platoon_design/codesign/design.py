@@ -241,11 +241,18 @@ def co_design(
         argument that dominates: ``grid``, ``topologies``, ``gain``, ``candidates``,
         ``steps`` or ``n``), or ``time_limit`` cannot pay for a single design.
     CertificateSearchError
-        ``time_limit`` ran out before any design was certified (``condition="time_limit"``).
+        ``time_limit`` ran out before any design was certified (``condition="time_limit"``);
+        or nothing certified while some screened pair stopped at a numerical limit (a solver
+        fault, the decay LMI not certifying a rate its closed form admits, no finite growth
+        from the joint LMI) and its certificate at ``σ = min_sigma`` failed too: no proof
+        that no design exists. The message names each limit and how many candidates hit it
+        (``details["limits"]``); ``codesign.search._numerical_limit`` says what counts as a
+        proof.
     InfeasibleLimitsError
         The limits admit no topology.
     InfeasibleDesignError
-        No screened design certifies the requirements (condition ``"required budget"`` or
+        Every screened pair failed by proof (a closed form or a required budget not met), so
+        no screened design certifies the requirements (condition ``"required budget"`` or
         ``"required decay"``; ``details["best_budget"]`` holds the best certified budget
         found at ``σ = min_sigma``); or the winner's independent re-check
         (:func:`~platoon_design.triggering.modal.recheck_modal`, every ``N``) refutes its
