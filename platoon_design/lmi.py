@@ -248,6 +248,42 @@ CLARABEL_STATUS: dict[str, str] = {
     "InsufficientProgress": "solver_error",
     "Unsolved": "solver_error",
 }
+
+
+def solve_clarabel(P, q, A, b, cones, *, what: str):
+    """Solve ``min ½xᵀPx + qᵀx`` s.t. ``b − Ax ∈ cones`` with Clarabel directly (no cvxpy),
+    with the settings and status handling of :func:`solve`: ``(ok, status, x)``.
+
+    A solver exception or failure status is a :class:`SolverError` naming ``what``; the other
+    statuses are acted on by :func:`act_on` (an inaccurate solve warns; an infeasibility gives
+    ``ok = False`` and ``x = None``); a solution with missing or non-finite values is a
+    :class:`SolverError`.
+    """
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    try:
+        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    except Exception as exc:  # what cvxpy reports as a solver failure
+        raise SolverError(f"CLARABEL failed while solving {what}: {exc}") from exc
+    status = CLARABEL_STATUS.get(str(sol.status), "solver_error")
+    if status == "solver_error":
+        raise SolverError(
+            f"CLARABEL failed while solving {what}: Solver 'CLARABEL' failed. Try another "
+            "solver, or solve with verbose=True for more information."
+        )
+    if not act_on(status, "CLARABEL", what=what):
+        return False, status, None
+    x = np.asarray(sol.x, dtype=float)
+    if x.shape != np.shape(q) or not np.isfinite(x).all():
+        raise SolverError(
+            f"CLARABEL returned status {status!r} for {what} but its solution holds missing "
+            "or non-finite values"
+        )
+    return True, status, x
+
+
 #: Clarabel static regularisation of the retries after a solver failure (:func:`solve_retried`).
 RETRY_REGULARISATION: tuple[float, ...] = (1e-7, 1e-6, 1e-5)
 

@@ -251,36 +251,14 @@ def _solve_clarabel(M0, Ms, basis, *, what: str):
     of :func:`lmi.solve` on the DPP problem, so ``p`` is the same to the bit.
 
     Returns ``(ok, status, seconds, p)`` as :func:`lmi.solve` (plus the solution)."""
-    import clarabel
     import scipy.sparse as sp
 
     t0 = time.perf_counter()
     A, b, q, cones = _clarabel_data(M0, Ms, basis)
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
     k = q.size
     P = sp.triu(sp.csc_array((k, k))).tocsc()
-    try:
-        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-    except Exception as exc:  # what cvxpy would report as a solver failure
-        raise SolverError(f"CLARABEL failed while solving {what}: {exc}") from exc
-    status = lmi.CLARABEL_STATUS.get(str(sol.status), "solver_error")
-    dt = time.perf_counter() - t0
-    if status == "solver_error":
-        raise SolverError(
-            f"CLARABEL failed while solving {what}: Solver 'CLARABEL' failed. Try another "
-            "solver, or solve with verbose=True for more information."
-        )
-    ok = lmi.act_on(status, "CLARABEL", what=what)
-    if not ok:
-        return ok, status, dt, None
-    x = np.asarray(sol.x, dtype=float)
-    if x.shape != q.shape or not np.isfinite(x).all():
-        raise SolverError(
-            f"CLARABEL returned status {status!r} for {what} but its solution holds missing "
-            "or non-finite values"
-        )
-    return ok, status, dt, x
+    ok, status, x = lmi.solve_clarabel(P, q, A, b, cones, what=what)
+    return ok, status, time.perf_counter() - t0, x
 
 
 def _mare_problem(n: int, m: int):

@@ -31,7 +31,6 @@ import math
 import numpy as np
 
 from .. import lmi
-from ..errors import SolverError
 
 __all__: list[str] = []
 
@@ -173,27 +172,5 @@ class Data:
                 cones.append(clarabel.SecondOrderConeT(m))
             else:
                 cones.append(clarabel.PSDTriangleConeT(math.isqrt(8 * m + 1) // 2))
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
         P = sp.csc_matrix((self.n_vars, self.n_vars))
-        q = np.zeros(self.n_vars)
-        try:
-            sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-        except Exception as exc:  # what cvxpy reports as a solver failure
-            raise SolverError(f"CLARABEL failed while solving {what}: {exc}") from exc
-        status = lmi.CLARABEL_STATUS.get(str(sol.status), "solver_error")
-        if status == "solver_error":
-            raise SolverError(
-                f"CLARABEL failed while solving {what}: Solver 'CLARABEL' failed. Try another "
-                "solver, or solve with verbose=True for more information."
-            )
-        ok = lmi.act_on(status, "CLARABEL", what=what)
-        if not ok:
-            return False, status, None
-        x = np.asarray(sol.x, dtype=float)
-        if x.shape != (self.n_vars,) or not np.isfinite(x).all():
-            raise SolverError(
-                f"CLARABEL returned status {status!r} for {what} but its solution holds "
-                "missing or non-finite values"
-            )
-        return True, status, x
+        return lmi.solve_clarabel(P, np.zeros(self.n_vars), A, b, cones, what=what)
