@@ -130,6 +130,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_episode_certificate.py",),
         "issue 22: when the coupling binds below the grid's lower end, no σ = 0 certificate",
     ),
+    Mutation(
+        "episode-cache-keeps-other-lambdas",
+        "platoon_design/codesign/_episode_search.py",
+        "ep = replace(ep_c, lambdas=lam_d, step_factor=math.nan, period_decay=math.nan)",
+        "ep = ep_c",
+        ("tests/codesign/test_episode_certificate.py",),
+        "issue 22: an isospectral topology's cached certificate not rebuilt on its own λ",
+    ),
     # issue 21.4: certified gaps under attack — the window bound and the search from a state
     Mutation(
         "gap-window-tail-at-initial-level",

@@ -22,7 +22,7 @@ from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, largest_sigma_modal
 from ..triggering.modal.frequency import _sigma_limits
-from ._episode import largest_sigma_episode, mode_maps
+from ._episode import _distinct, largest_sigma_episode, mode_maps
 from ._inputs import _Setup
 
 __all__: list[str] = []
@@ -65,19 +65,42 @@ def _one_step_upper(model, K, Kg, lam, a: int, g: int) -> float:
     return float(mode_sigma_limit(K, lam, model=model, alpha=a_min).min())
 
 
-def certify_one(top, K, s_star, setup: _Setup, klass: dict, faults: list):
-    """``(ModalCertificate at σ, DwellEpisodeCertificate or None)`` of one pair, or ``None``."""
+def certify_one(top, K, s_star, setup: _Setup, klass: dict, faults: list, cache=None):
+    """``(ModalCertificate at σ, DwellEpisodeCertificate or None)`` of one pair, or ``None``.
+
+    ``cache`` (a dict) holds the episode searches by ``(K, σ*)`` with their distinct
+    eigenvalues: the episode certificate depends on the topology through its spectrum only,
+    so isospectral topologies (mirror images, eigenvalues equal to rounding) share one
+    search (issue 22); a shared certificate is rebuilt on this topology's own eigenvalues
+    and re-checked with numpy there (searched afresh if that fails)."""
     a, g = int(klass["max_attack"]), int(klass["min_gap"])
     model, attack = setup.model, setup.attack
     Kg = _attacked_gain(attack, K)
     lam = np.sort(np.real(np.asarray(top.eigenvalues)))
-    try:
-        ep = largest_sigma_episode(
-            top, K, Kg, max_attack=a, min_gap=g, model=model, sigma_max=s_star
-        )
-    except SolverError as exc:  # undecided (solver faults): no certificate, no proof
-        faults.append(exc)
-        ep = None
+    lam_d = _distinct(lam)
+    key = (np.asarray(K, dtype=float).tobytes(), float(s_star))
+    hit = False
+    for lam_c, ep_c in cache.get(key, []) if cache is not None else []:
+        if lam_c.shape == lam_d.shape and np.allclose(lam_c, lam_d, rtol=1e-12, atol=0.0):
+            if ep_c is None:
+                ep, hit = None, True
+                break
+            try:
+                ep = replace(ep_c, lambdas=lam_d, step_factor=math.nan, period_decay=math.nan)
+                hit = True
+                break
+            except CertificateSearchError:
+                pass
+    if not hit:
+        try:
+            ep = largest_sigma_episode(
+                top, K, Kg, max_attack=a, min_gap=g, model=model, sigma_max=s_star
+            )
+        except SolverError as exc:  # undecided (solver faults): no certificate, no proof
+            faults.append(exc)
+            ep = None
+        if cache is not None:
+            cache.setdefault(key, []).append((lam_d, ep))
     s_ep = -1.0 if ep is None else ep.sigma
     one = None
     if s_ep < _one_step_upper(model, K, Kg, lam, a, g):
@@ -121,6 +144,7 @@ def certify_pool(pool, order, tops, setup: _Setup, info: dict, klass: dict, cloc
     """Certify in the proxy's order, keep ``candidates``: ``[(cert, ti, K)]`` and the episode
     certificates by ``id(cert)`` (nested levels as :func:`~.search._certify_pool`)."""
     memo: dict[int, tuple | None] = {}
+    ep_cache: dict = {}
     faults: list = []
     levels = getattr(pool, "levels", None) or [0] * len(pool)
     keep: list[int] = []
@@ -141,7 +165,7 @@ def certify_pool(pool, order, tops, setup: _Setup, info: dict, klass: dict, cloc
                     bar.update()
                 s_star, _bl, ti, K = pool[i]
                 t0 = time.perf_counter()
-                memo[i] = certify_one(tops[ti], K, s_star, setup, klass, faults)
+                memo[i] = certify_one(tops[ti], K, s_star, setup, klass, faults, ep_cache)
                 if clock is not None:
                     clock.record_certification(time.perf_counter() - t0)
             if memo[i] is not None:

@@ -357,3 +357,49 @@ def test_episode_needs_a_dwell_class():
     d = co_design(TOP, attack=GainAttack(), budget=0.05, gain=K, certificate="auto", steps=20,
                   objective="max_sigma")  # fmt: skip
     assert d.search["certificate"] == "one_step" and d.episode is None
+
+
+def test_isospectral_topologies_share_one_episode_search():
+    """Mirror images (equal spectra up to rounding) share one search (issue 22); the shared
+    certificate is rebuilt on the second topology's own eigenvalues and equals, in σ and
+    step factor, a fresh search there."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    import platoon_design.codesign._episode_search as es
+
+    path = Topology.from_edges(3, [(0, 1), (1, 2), (2, 3), (0, 2)])
+    mirror = Topology.from_edges(3, [(0, 3), (3, 2), (2, 1), (0, 2)])  # 1 <-> 3
+    assert not np.array_equal(path.H, mirror.H)
+    setup = SimpleNamespace(model=MODEL, attack=GainAttack(), r_req=None, solver="clarabel",
+                            required_decay=0.0, min_sigma=0.0)  # fmt: skip
+    klass = {"max_attack": 3, "min_gap": 30}
+    searches = []
+    real = es.largest_sigma_episode
+
+    def counted(top, *args, **kw):
+        searches.append(top)
+        return real(top, *args, **kw)
+
+    cache: dict = {}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(es, "largest_sigma_episode", counted)
+        first = es.certify_one(path, K, 0.05, setup, klass, [], cache)
+        second = es.certify_one(mirror, K, 0.05, setup, klass, [], cache)
+        fresh = es.certify_one(mirror, K, 0.05, setup, klass, [], None)
+    assert searches == [path, mirror]  # the second call hit the cache
+    ep1, ep2, ep3 = first[1], second[1], fresh[1]
+    assert ep2.sigma == ep3.sigma == ep1.sigma > 0
+    lam_mirror = np.unique(np.round(np.linalg.eigvalsh(np.asarray(mirror.H, float)), 12))
+    assert np.allclose(ep2.lambdas, lam_mirror, rtol=1e-12)
+    assert np.isclose(ep2.step_factor, ep1.step_factor, rtol=1e-12)
+    assert np.array_equal(ep2.lambdas, ep3.lambdas)
+    # a cached certificate of eigenvalues off by rounding is rebuilt on this topology's own
+    ((key, [(lam_c, ep_c)]),) = cache.items()
+    off = lam_c * (1 + 4e-16)
+    assert not np.array_equal(off, lam_c)
+    cache[key] = [(off, replace(ep_c, lambdas=off, step_factor=np.nan, period_decay=np.nan))]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(es, "largest_sigma_episode", counted)
+        again = es.certify_one(mirror, K, 0.05, setup, klass, [], cache)
+    assert len(searches) == 2 and np.array_equal(again[1].lambdas, ep3.lambdas)
