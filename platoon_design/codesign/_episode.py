@@ -478,8 +478,8 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
     ~0.1 s solves, starting with the mode of the largest ``λ``) bounds the answer from
     above; the joint problem is solved there first, and only if it fails are the other
     modes tested alone at that point (new failures become suspects and tighten the bound)
-    and, when none fails, the joint problem solved just below the bound, then bisected
-    under it (at most two joint solves more than the plain bisection's seven). The certificate
+    and, when none fails, the joint problem solved one and three points below the bound,
+    then bisected (at most ten joint solves, against the plain bisection's seven). The certificate
     returned is always the joint solve's at the answer, re-checked with numpy on every
     mode (:class:`DwellEpisodeCertificate`).
 
@@ -593,8 +593,13 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
             break
         suspects += new
     # the coupling through the shared multipliers binds: the joint answer is below ub,
-    # usually just below it (tried first), else anywhere (bisection; -1: the lower end fails)
-    if ub == 0 or at(ub - 1) is not None:
-        return joint[ub - 1] if ub > 0 else at_zero()
-    found = bisect(-1, ub - 1)
+    # usually just below it (ub - 1, then ub - 3 tried first), else anywhere (bisection;
+    # -1: the lower end fails)
+    for i in (ub - 1, ub - 3):
+        if i < 0:
+            break
+        if at(i) is not None:
+            return bisect(i, ub)
+        ub = i
+    found = bisect(-1, ub)
     return at_zero() if found is None else found
