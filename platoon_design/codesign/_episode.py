@@ -479,9 +479,9 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
     above; the joint problem is solved there first, and only if it fails are the other
     modes tested alone at that point (new failures become suspects and tighten the bound)
     and, when none fails, the joint problem solved one and three points below the bound,
-    then bisected (at most ten joint solves, against the plain bisection's seven). The certificate
-    returned is always the joint solve's at the answer, re-checked with numpy on every
-    mode (:class:`DwellEpisodeCertificate`).
+    then bisected (at most ten joint solves, against the plain bisection's seven). The
+    certificate returned is always the joint solve's at the answer, re-checked with numpy
+    on every mode (:class:`DwellEpisodeCertificate`).
 
     Parameters
     ----------
