@@ -131,6 +131,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "issue 22: when the coupling binds below the grid's lower end, no σ = 0 certificate",
     ),
     Mutation(
+        "episode-screen-fault-proves",
+        "platoon_design/codesign/_episode.py",
+        "    except SolverError:\n        return True\n    return out is not None",
+        "    except SolverError:\n        return False\n    return out is not None",
+        ("tests/codesign/test_episode_certificate.py",),
+        "issue 22: a solver fault on a mode alone read as a proof that the joint fails",
+    ),
+    Mutation(
         "episode-cache-keeps-other-lambdas",
         "platoon_design/codesign/_episode_search.py",
         "ep = replace(ep_c, lambdas=lam_d, step_factor=math.nan, period_decay=math.nan)",

@@ -403,3 +403,41 @@ def test_isospectral_topologies_share_one_episode_search():
         mp.setattr(es, "largest_sigma_episode", counted)
         again = es.certify_one(mirror, K, 0.05, setup, klass, [], cache)
     assert len(searches) == 2 and np.array_equal(again[1].lambdas, ep3.lambdas)
+
+
+def test_solver_faults_are_no_proof_in_the_screened_search():
+    """Every Clarabel solve faulting: the screen reads a mode alone as undecided (no bound),
+    and the search raises CertificateSearchError, never "no certificate exists"."""
+    import platoon_design.codesign._episode as ep_mod
+    from platoon_design.errors import SolverError
+
+    solves = []
+
+    def fault(lam, *args):
+        solves.append(lam.size)
+        raise SolverError("injected")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ep_mod, "_solve", fault)
+        with pytest.raises(CertificateSearchError, match="solver faults"):
+            largest_sigma_episode(TOP, K, KG, max_attack=3, min_gap=30, model=MODEL,
+                                  sigma_max=0.05)  # fmt: skip
+    assert 1 in solves and 3 in solves  # modes alone and the joint problem were tried
+    # only the single-mode solves fault: no bound from them, the joint search still finds
+    # the plain bisection's σ (not the σ = 0 a fault read as "infeasible" would give)
+    real = ep_mod._solve
+
+    def fault_alone(lam, *args):
+        if lam.size == 1:
+            raise SolverError("injected")
+        return real(lam, *args)
+
+    def attempt(s):
+        return certify_dwell_episode(TOP, K, KG, max_attack=3, min_gap=30, sigma=s, model=MODEL)
+
+    ref = plain_bisection(attempt, 0.05)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ep_mod, "_solve", fault_alone)
+        got = largest_sigma_episode(TOP, K, KG, max_attack=3, min_gap=30, model=MODEL,
+                                    sigma_max=0.05)  # fmt: skip
+    assert got.sigma == ref.sigma > 0
