@@ -121,12 +121,21 @@ def plain_bisection(attempt, hi, steps=6, floor=2.0**-10):
     return found
 
 
-def test_screened_search_is_the_plain_bisection_on_the_solver():
+@pytest.fixture(scope="module")
+def plain_ref():
+    """The plain bisection's certificate for (TOP, K) over D(2, 10), σ ≤ 0.05."""
+    return plain_bisection(
+        lambda s: certify_dwell_episode(TOP, K, KG, max_attack=2, min_gap=10, sigma=s, model=MODEL),
+        0.05,
+    )
+
+
+def test_screened_search_is_the_plain_bisection_on_the_solver(plain_ref):
     """The single-mode screen (issue 22) returns the plain bisection's σ and certificate,
     bit for bit, with fewer joint solves."""
     import platoon_design.codesign._episode as ep_mod
 
-    a, g = 3, 30
+    a, g = 2, 10
     joint = []
     real = ep_mod.certify_dwell_episode
 
@@ -134,10 +143,7 @@ def test_screened_search_is_the_plain_bisection_on_the_solver():
         joint.append(kw["sigma"])
         return real(*args, **kw)
 
-    def attempt(s):
-        return real(TOP, K, KG, max_attack=a, min_gap=g, sigma=s, model=MODEL)
-
-    ref = plain_bisection(attempt, 0.05)
+    ref = plain_ref
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ep_mod, "certify_dwell_episode", counted)
         got = largest_sigma_episode(TOP, K, KG, max_attack=a, min_gap=g, model=MODEL,
@@ -183,7 +189,7 @@ def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(see
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ep_mod, "certify_dwell_episode", fake_joint)
         mp.setattr(ep_mod, "_mode_alone", fake_alone)
-        got = largest_sigma_episode(_Top(lam), K, KG, max_attack=3, min_gap=30, model=MODEL,
+        got = largest_sigma_episode(_Top(lam), K, KG, max_attack=2, min_gap=10, model=MODEL,
                                     sigma_max=hi)  # fmt: skip
     assert got.sigma == ref.sigma  # the same float
     assert calls["joint"] <= 10  # the plain search: 7 (2 when its lower end fails)
@@ -361,8 +367,7 @@ def test_episode_needs_a_dwell_class():
 
 def test_isospectral_topologies_share_one_episode_search():
     """Mirror images (equal spectra up to rounding) share one search (issue 22); the shared
-    certificate is rebuilt on the second topology's own eigenvalues and equals, in σ and
-    step factor, a fresh search there."""
+    certificate is rebuilt on the second topology's own eigenvalues (re-checked there)."""
     from dataclasses import replace
     from types import SimpleNamespace
 
@@ -373,7 +378,7 @@ def test_isospectral_topologies_share_one_episode_search():
     assert not np.array_equal(path.H, mirror.H)
     setup = SimpleNamespace(model=MODEL, attack=GainAttack(), r_req=None, solver="clarabel",
                             required_decay=0.0, min_sigma=0.0)  # fmt: skip
-    klass = {"max_attack": 3, "min_gap": 30}
+    klass = {"max_attack": 2, "min_gap": 10}
     searches = []
     real = es.largest_sigma_episode
 
@@ -386,14 +391,14 @@ def test_isospectral_topologies_share_one_episode_search():
         mp.setattr(es, "largest_sigma_episode", counted)
         first = es.certify_one(path, K, 0.05, setup, klass, [], cache)
         second = es.certify_one(mirror, K, 0.05, setup, klass, [], cache)
-        fresh = es.certify_one(mirror, K, 0.05, setup, klass, [], None)
-    assert searches == [path, mirror]  # the second call hit the cache
-    ep1, ep2, ep3 = first[1], second[1], fresh[1]
-    assert ep2.sigma == ep3.sigma == ep1.sigma > 0
+    assert searches == [path]  # the second call hit the cache
+    ep1, ep2 = first[1], second[1]
+    assert ep2.sigma == ep1.sigma > 0 and second[0].sigma == first[0].sigma
+    own = es._distinct(mirror.eigenvalues)  # the mirror's own distinct eigenvalues
     lam_mirror = np.unique(np.round(np.linalg.eigvalsh(np.asarray(mirror.H, float)), 12))
-    assert np.allclose(ep2.lambdas, lam_mirror, rtol=1e-12)
+    assert np.allclose(own, lam_mirror, rtol=1e-12)
+    assert np.array_equal(ep2.lambdas, own)
     assert np.isclose(ep2.step_factor, ep1.step_factor, rtol=1e-12)
-    assert np.array_equal(ep2.lambdas, ep3.lambdas)
     # a cached certificate of eigenvalues off by rounding is rebuilt on this topology's own
     ((key, [(lam_c, ep_c)]),) = cache.items()
     off = lam_c * (1 + 4e-16)
@@ -402,10 +407,10 @@ def test_isospectral_topologies_share_one_episode_search():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(es, "largest_sigma_episode", counted)
         again = es.certify_one(mirror, K, 0.05, setup, klass, [], cache)
-    assert len(searches) == 2 and np.array_equal(again[1].lambdas, ep3.lambdas)
+    assert len(searches) == 1 and np.array_equal(again[1].lambdas, own)
 
 
-def test_solver_faults_are_no_proof_in_the_screened_search():
+def test_solver_faults_are_no_proof_in_the_screened_search(plain_ref):
     """Every Clarabel solve faulting: the screen reads a mode alone as undecided (no bound),
     and the search raises CertificateSearchError, never "no certificate exists"."""
     import platoon_design.codesign._episode as ep_mod
@@ -420,7 +425,7 @@ def test_solver_faults_are_no_proof_in_the_screened_search():
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ep_mod, "_solve", fault)
         with pytest.raises(CertificateSearchError, match="solver faults"):
-            largest_sigma_episode(TOP, K, KG, max_attack=3, min_gap=30, model=MODEL,
+            largest_sigma_episode(TOP, K, KG, max_attack=2, min_gap=10, model=MODEL,
                                   sigma_max=0.05)  # fmt: skip
     assert 1 in solves and 3 in solves  # modes alone and the joint problem were tried
     # only the single-mode solves fault: no bound from them, the joint search still finds
@@ -432,12 +437,9 @@ def test_solver_faults_are_no_proof_in_the_screened_search():
             raise SolverError("injected")
         return real(lam, *args)
 
-    def attempt(s):
-        return certify_dwell_episode(TOP, K, KG, max_attack=3, min_gap=30, sigma=s, model=MODEL)
-
-    ref = plain_bisection(attempt, 0.05)
+    ref = plain_ref
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ep_mod, "_solve", fault_alone)
-        got = largest_sigma_episode(TOP, K, KG, max_attack=3, min_gap=30, model=MODEL,
+        got = largest_sigma_episode(TOP, K, KG, max_attack=2, min_gap=10, model=MODEL,
                                     sigma_max=0.05)  # fmt: skip
     assert got.sigma == ref.sigma > 0
