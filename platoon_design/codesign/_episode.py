@@ -478,9 +478,9 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
     ~0.1 s solves, starting with the mode of the largest ``λ``) bounds the answer from
     above; the joint problem is solved there first, and only if it fails are the other
     modes tested alone at that point (new failures become suspects and tighten the bound)
-    and, when none fails, the joint problem solved one and three points below the bound,
-    then bisected (at most ten joint solves, against the plain bisection's seven). The
-    certificate returned is always the joint solve's at the answer, re-checked with numpy
+    and, when none fails, the joint problem searched down from the bound in doubling steps,
+    then bisected (at most thirteen joint solves, against the plain bisection's seven;
+    usually two or three). The certificate returned is always the joint solve's at the answer, re-checked with numpy
     on every mode (:class:`DwellEpisodeCertificate`).
 
     Parameters
@@ -593,13 +593,13 @@ def largest_sigma_episode(topology, K, Kg, *, max_attack: int, min_gap: int, mod
             break
         suspects += new
     # the coupling through the shared multipliers binds: the joint answer is below ub,
-    # usually just below it (ub - 1, then ub - 3 tried first), else anywhere (bisection;
-    # -1: the lower end fails)
-    for i in (ub - 1, ub - 3):
-        if i < 0:
-            break
+    # usually a few points below it (N = 20: 1 and 4); search down in doubling steps
+    # (ub - 1, ub - 3, ub - 7, ...), then bisect (-1: the lower end fails)
+    step = 1
+    while ub - step >= 0:
+        i = ub - step
         if at(i) is not None:
             return bisect(i, ub)
-        ub = i
+        ub, step = i, 2 * step
     found = bisect(-1, ub)
     return at_zero() if found is None else found

@@ -192,7 +192,7 @@ def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(see
         got = largest_sigma_episode(_Top(lam), K, KG, max_attack=2, min_gap=10, model=MODEL,
                                     sigma_max=hi)  # fmt: skip
     assert got.sigma == ref.sigma  # the same float
-    assert calls["joint"] <= 10  # the plain search: 7 (2 when its lower end fails)
+    assert calls["joint"] <= 13  # the plain search: 7 (2 when its lower end fails)
 
 
 def test_grid_points_are_the_plain_bisections_floats():
