@@ -344,12 +344,15 @@ def check_modal(c, top: Topology = T3, model: PlatoonModel = PAPER) -> None:
     assert c.alpha > 0 and np.linalg.eigvalsh(Pm)[:, 0].min() > 0
     order = np.argsort(c.eigenvalues)
     A, B = model.A, model.B
+    n = A.shape[0]
     for j, lj in zip(order, np.sort(c.eigenvalues), strict=True):
         M = _trigger_block(A, B, c.K, lj, Pm[j], c.tau_decay, c.sigma, 1 - c.alpha)
-        assert _max_eig(M) <= 1e-12
+        # σ = 0: the rule admits e = 0 only, so only the δ block is the inequality (a σ = 0
+        # answer is co_design's retry at min_sigma after a numerical limit, issue 20.1)
+        assert _max_eig(M if c.sigma > 0 else M[:n, :n]) <= 1e-12
         if c.Kg is not None and c.gamma is not None:
             M = _trigger_block(A, B, c.Kg, lj, Pm[j], c.tau_growth, c.sigma, 1 + c.gamma)
-            assert _max_eig(M) <= 1e-12
+            assert _max_eig(M if c.sigma > 0 else M[:n, :n]) <= 1e-12
 
 
 def check_kyp(res) -> None:
