@@ -218,8 +218,10 @@ def co_design(
         ``"auto"``: ``"episode"`` for a dwell class (``DwellTime`` or ``AttackSequence``)
         with ``scheme="static"`` and ``objective`` other than ``"max_budget"``, else
         ``"one_step"``. Recorded in ``search["certificate"]``. The default stays
-        ``"one_step"``: the episode route costs 10–20× the time (one Clarabel solve of
-        ``(2a + g)·m`` LMIs per bisection step, ``m`` distinct eigenvalues) and the consumers
+        ``"one_step"``: the episode route costs several times as long (one joint Clarabel
+        solve of ``(2a + g)·m`` LMIs per decided step, ``m`` distinct eigenvalues; single-mode
+        screens bound it first; ``benchmarks/bench_codesign_episode.py`` times both routes
+        in one process) and the consumers
         of a design's one-step rates (:func:`~platoon_design.codesign.comparison`, the
         envelope) read ``budget``, which on the episode route is the one-step fraction at
         the episode's ``σ`` (below the required one; ``covered`` is the episode's).
