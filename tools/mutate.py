@@ -108,7 +108,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     # issue 22: the single-mode screen of the episode σ search
     Mutation(
         "episode-screen-grid-path",
-        "platoon_design/codesign/_episode.py",
+        "platoon_design/codesign/_episode_sigma.py",
         "        if i >= mid_i:\n            lo_i, lo_f = mid_i, mid_f",
         "        if i > mid_i:\n            lo_i, lo_f = mid_i, mid_f",
         ("tests/codesign/test_episode_certificate.py",),
@@ -116,7 +116,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "episode-screen-bound-drops-top",
-        "platoon_design/codesign/_episode.py",
+        "platoon_design/codesign/_episode_sigma.py",
         "lo_i, hi_i = -1, ub  # largest index < ub",
         "lo_i, hi_i = -1, ub - 1  # largest index < ub",
         ("tests/codesign/test_episode_certificate.py",),
@@ -124,7 +124,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "episode-screen-no-zero-fallback",
-        "platoon_design/codesign/_episode.py",
+        "platoon_design/codesign/_episode_sigma.py",
         "return at_zero() if found is None else found",
         "return found",
         ("tests/codesign/test_episode_certificate.py",),
@@ -132,7 +132,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "episode-screen-fault-proves",
-        "platoon_design/codesign/_episode.py",
+        "platoon_design/codesign/_episode_sigma.py",
         "    except SolverError:\n        return True\n    return out is not None",
         "    except SolverError:\n        return False\n    return out is not None",
         ("tests/codesign/test_episode_certificate.py",),

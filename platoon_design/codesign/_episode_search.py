@@ -4,7 +4,7 @@
   ``σ = 0``: every worst period map ``S_j^g G_j^k`` (``k = 1 … a``) of every mode has spectral
   radius below one (dense per-mode powers, vectorised over modes);
 * :func:`certify_pool`: the pairs in the proxy's order, ``σ`` maximised by bisection on the
-  clock-automaton certificate (:func:`~platoon_design.codesign._episode.largest_sigma_episode`),
+  clock-automaton certificate (:func:`~platoon_design.codesign._episode_sigma.largest_sigma_episode`),
   the one-step certificate's ``σ`` taken when larger (so this route never certifies a smaller
   ``σ`` for a pair than ``certificate="one_step"``), nested in ``grid`` as
   :func:`~platoon_design.codesign.search._certify_pool`.
@@ -22,7 +22,8 @@ from ..errors import CertificateSearchError, InfeasibleDesignError, SolverError
 from ..triggering.limits import _attacked_gain
 from ..triggering.modal import certify_modal, largest_sigma_modal
 from ..triggering.modal.frequency import _sigma_limits
-from ._episode import _distinct, largest_sigma_episode, mode_maps
+from ._episode import _distinct, mode_maps
+from ._episode_sigma import largest_sigma_episode
 from ._inputs import _Setup
 
 __all__: list[str] = []

@@ -16,11 +16,9 @@ import pytest
 from platoon_design import GainAttack, PlatoonModel, Topology
 from platoon_design.attacks import DwellTime
 from platoon_design.codesign import CoDesign, co_design
-from platoon_design.codesign._episode import (
-    DwellEpisodeCertificate,
-    certify_dwell_episode,
-    largest_sigma_episode,
-)
+from platoon_design.codesign import _episode_sigma as sigma_mod
+from platoon_design.codesign._episode import DwellEpisodeCertificate, certify_dwell_episode
+from platoon_design.codesign._episode_sigma import largest_sigma_episode
 from platoon_design.errors import CertificateSearchError, NotSupportedError, SerializationError
 
 MODEL = PlatoonModel()
@@ -188,7 +186,7 @@ def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(see
     ref = plain_bisection(lambda s: _Fake(s) if s <= s_joint else None, hi)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(ep_mod, "certify_dwell_episode", fake_joint)
-        mp.setattr(ep_mod, "_mode_alone", fake_alone)
+        mp.setattr(sigma_mod, "_mode_alone", fake_alone)
         got = largest_sigma_episode(_Top(lam), K, KG, max_attack=2, min_gap=10, model=MODEL,
                                     sigma_max=hi)  # fmt: skip
     assert got.sigma == ref.sigma  # the same float
@@ -198,14 +196,13 @@ def test_screened_search_matches_plain_bisection_on_any_monotone_feasibility(see
 def test_grid_points_are_the_plain_bisections_floats():
     """Every grid index's σ is the float a plain bisection ending there computes (the path
     of √(lo·hi) replayed in the test by thresholds between the grid points)."""
-    import platoon_design.codesign._episode as ep_mod
 
-    hi, steps = 3.7e-4, ep_mod.SIGMA_STEPS
+    hi, steps = 3.7e-4, sigma_mod.SIGMA_STEPS
     ref = []
     for i in range(2**steps):
         cut = hi * 2.0 ** (-10 * (1 - (i + 0.5) / 2**steps))  # between points i and i + 1
         ref.append(plain_bisection(lambda s, c=cut: _Fake(s) if s <= c else None, hi).sigma)
-    got = [ep_mod._grid_sigma(hi, i, steps) for i in range(2**steps)]
+    got = [sigma_mod._grid_sigma(hi, i, steps) for i in range(2**steps)]
     assert got == ref and len(set(got)) == 2**steps
 
 
