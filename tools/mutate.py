@@ -918,7 +918,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "trigger-directed-weight-sign",
-        "platoon_design/triggering/sprocedure.py",
+        "platoon_design/triggering/_graph_weight.py",
         "lag = np.where(H != 0, pos[:, None] - pos[None, :], 0.0)",
         "lag = np.where(H != 0, pos[None, :] - pos[:, None], 0.0)",
         ("tests/triggering/test_directed_acceptance.py",),

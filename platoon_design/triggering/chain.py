@@ -10,7 +10,7 @@ The argument
 ------------
 With the gain design's diagonal weighting ``V = Σ_i ε^{2i} δ_iᵀPδ_i`` and the scaled
 variables ``x_i = ε^i(δ_i, e_i)`` (``H̃ = SHS⁻¹``: row ``i`` is ``(ε·H_{i,i−1}, H_ii)``, see
-:func:`.sprocedure._graph_part`), the per-vehicle S-procedure quantity
+:func:`._graph_weight._graph_part`), the per-vehicle S-procedure quantity
 
 ``V⁺ − (1 − α)V + Σ_i ε^{2i}κ_i(σ|q̂_i|² − |e_i|²) = Σ_i φ_i(x_{i−1}, x_i)``  (``x_0 = 0``)
 
@@ -54,8 +54,9 @@ import scipy.linalg as sla
 
 from ..errors import InfeasibleDesignError, ResourceLimitError, SolverError
 from ..gains.synthesis import GainDesign
+from ._graph_weight import _graph_part
 from .limits import _attacked_gain
-from .sprocedure import _DIRECTED_DENSE_NX, _Family, _graph_part, decrease_block
+from .sprocedure import _DIRECTED_DENSE_NX, _Family, decrease_block
 
 __all__: list[str] = []
 

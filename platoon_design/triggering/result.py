@@ -136,7 +136,7 @@ class TriggeringDesign:
         >>> bool(w[0, 0] > w[1, 1] > w[2, 2] > 0), td.multipliers
         (True, 'per_vehicle')
         """
-        from .sprocedure import graph_weights
+        from ._graph_weight import graph_weights
 
         return graph_weights(self.gain_design)
 
@@ -157,7 +157,7 @@ class TriggeringDesign:
         >>> bool(np.allclose(np.exp(td.log_graph_weights), np.diag(td.graph_weights)))
         True
         """
-        from .sprocedure import _graph_part
+        from ._graph_weight import _graph_part
 
         g = _graph_part(self.gain_design)
         if g["kind"] == "identity":
