@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -25,6 +24,7 @@ from ..triggering.modal.frequency import _sigma_limits
 from ._episode import _distinct, mode_maps
 from ._episode_sigma import largest_sigma_episode
 from ._inputs import _Setup
+from .search import walk_levels
 
 __all__: list[str] = []
 
@@ -144,37 +144,16 @@ def certify_one(top, K, s_star, setup: _Setup, klass: dict, faults: list, cache=
 def certify_pool(pool, order, tops, setup: _Setup, info: dict, klass: dict, clock=None, bar=None):
     """Certify in the proxy's order, keep ``candidates``: ``[(cert, ti, K)]`` and the episode
     certificates by ``id(cert)`` (nested levels as :func:`~.search._certify_pool`)."""
-    memo: dict[int, tuple | None] = {}
     ep_cache: dict = {}
     faults: list = []
-    levels = getattr(pool, "levels", None) or [0] * len(pool)
-    keep: list[int] = []
-    stop = False
-    for lev in sorted(set(levels)):
-        sub = [i for i in order if levels[i] <= lev]
-        n_ok = n_try = 0
-        for i in sub:
-            if n_ok >= setup.candidates or n_try >= 4 * setup.candidates:
-                break
-            n_try += 1
-            if i not in memo:
-                if clock is not None and not clock.can_certify():
-                    clock.skip("certify", min(len(sub), 4 * setup.candidates) - n_try + 1)
-                    stop = True
-                    break
-                if bar is not None:
-                    bar.update()
-                s_star, _bl, ti, K = pool[i]
-                t0 = time.perf_counter()
-                memo[i] = certify_one(tops[ti], K, s_star, setup, klass, faults, ep_cache)
-                if clock is not None:
-                    clock.record_certification(time.perf_counter() - t0)
-            if memo[i] is not None:
-                n_ok += 1
-                if i not in keep:
-                    keep.append(i)
-        if stop:
-            break
+
+    def certify(i: int):
+        s_star, _bl, ti, K = pool[i]
+        return certify_one(tops[ti], K, s_star, setup, klass, faults, ep_cache)
+
+    memo, keep = walk_levels(
+        pool, order, setup, certify, lambda m: m is not None, clock=clock, bar=bar
+    )
     info["certify_attempts"] = len(memo)
     info["certified"] = len(keep)
     if faults:

@@ -355,6 +355,44 @@ class _Deferred:
         )
 
 
+def walk_levels(pool, order, setup: _Setup, certify, ok, *, clock=None, bar=None):
+    """The nested-level walk of :func:`_certify_pool` (issue 22.2), shared by the episode
+    route: for every level ``ℓ`` of the pool, in increasing order, the proxy's ``order``
+    restricted to the points of level ``≤ ℓ`` is walked until ``setup.candidates`` pass
+    ``ok`` or ``4·candidates`` were tried; ``certify(i)`` runs once per pair (memo).
+
+    With a ``clock`` a certification starts only while it and the final re-check fit; when
+    it does not, the walk stops there. Returns ``(memo, keep)``: ``{i: certify(i)}`` and
+    the indices that passed, in the order they first passed.
+    """
+    memo: dict[int, object] = {}
+    keep: list[int] = []
+    levels = getattr(pool, "levels", None) or [0] * len(pool)
+    cap = 4 * setup.candidates
+    for lev in sorted(set(levels)):
+        sub = [i for i in order if levels[i] <= lev]
+        n_ok = n_try = 0
+        for i in sub:
+            if n_ok >= setup.candidates or n_try >= cap:
+                break
+            n_try += 1
+            if i not in memo:
+                if clock is not None and not clock.can_certify():
+                    clock.skip("certify", min(len(sub), cap) - n_try + 1)
+                    return memo, keep
+                if bar is not None:
+                    bar.update()
+                t0 = time.perf_counter()
+                memo[i] = certify(i)
+                if clock is not None:
+                    clock.record_certification(time.perf_counter() - t0)
+            if ok(memo[i]):
+                n_ok += 1
+                if i not in keep:
+                    keep.append(i)
+    return memo, keep
+
+
 def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=None) -> list:
     """Certify in the proxy's order (``σ`` by bisection), keep ``candidates``: ``[(cert, ti, K)]``.
 
@@ -368,41 +406,21 @@ def _certify_pool(pool, order, tops, setup: _Setup, info: dict, clock=None, bar=
 
     With a ``clock`` a certification starts only while it and the final re-check fit.
     """
-    memo: dict[int, tuple] = {}
     best_budget = None
     faults: list = []
     limited: list[int] = []  # pairs whose certification stopped at a numerical limit
-    levels = getattr(pool, "levels", None) or [0] * len(pool)
-    keep: list[int] = []
-    stop = False
-    for lev in sorted(set(levels)):
-        sub = [i for i in order if levels[i] <= lev]
-        n_ok = n_try = 0
-        for i in sub:
-            if n_ok >= setup.candidates or n_try >= 4 * setup.candidates:
-                break
-            n_try += 1
-            if i not in memo:
-                if clock is not None and not clock.can_certify():
-                    clock.skip("certify", min(len(sub), 4 * setup.candidates) - n_try + 1)
-                    stop = True
-                    break
-                if bar is not None:
-                    bar.update()
-                s_star, _bl, ti, K = pool[i]
-                t_cert = time.perf_counter()
-                n_faults = len(faults)
-                memo[i] = _certify_one(tops[ti], K, s_star, setup, faults)
-                if len(faults) > n_faults:
-                    limited.append(i)
-                if clock is not None:
-                    clock.record_certification(time.perf_counter() - t_cert)
-            if memo[i][0] is not None:
-                n_ok += 1
-                if i not in keep:
-                    keep.append(i)
-        if stop:
-            break
+
+    def certify(i: int) -> tuple:
+        s_star, _bl, ti, K = pool[i]
+        n_faults = len(faults)
+        out = _certify_one(tops[ti], K, s_star, setup, faults)
+        if len(faults) > n_faults:
+            limited.append(i)
+        return out
+
+    memo, keep = walk_levels(
+        pool, order, setup, certify, lambda m: m[0] is not None, clock=clock, bar=bar
+    )
     tried = len(memo)
     certified = [(memo[i][0], pool[i][2], pool[i][3]) for i in keep]
     if not certified and limited and setup.objective != "max_budget":
