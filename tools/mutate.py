@@ -105,6 +105,25 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_episode_certificate.py",),
         "issue 22.1: the episode LMIs written with the safe map on attacked edges too",
     ),
+    # issue 22 (F1): the admissible-error falsifier bounds every episode certificate
+    Mutation(
+        "episode-attacked-maps-use-safe-gain",
+        "platoon_design/codesign/_episode.py",
+        "A[None] - lam * BKg[None], -lam * BKg[None]",
+        "A[None] - lam * BK[None], -lam * BK[None]",
+        ("tests/codesign/test_episode_obstruction.py",),
+        "issue 22: the attacked steps' maps built with the safe gain (solve and re-check "
+        "agree, so only a falsified sigma can catch it)",
+    ),
+    Mutation(
+        "episode-trigger-rule-lambda-not-squared",
+        "platoon_design/codesign/_episode.py",
+        "[[lj**2 * I, lj**2 * s * I], [lj**2 * s * I, lj**2 * sigma * I - I]]",
+        "[[lj * I, lj * s * I], [lj * s * I, lj * sigma * I - I]]",
+        ("tests/codesign/test_episode_obstruction.py",),
+        "issue 22: the aggregated rule ||e||^2 <= sigma*lambda^2*||delta+e||^2 written with "
+        "lambda (a smaller error set for lambda > 1)",
+    ),
     # issue 22: the single-mode screen of the episode σ search
     Mutation(
         "episode-screen-grid-path",
