@@ -53,7 +53,7 @@ import numpy as np
 
 from . import _eigen, _memory, _serial
 from . import _topology_parse as _parse
-from ._checks import check_int
+from ._checks import check_int, check_real
 from ._eigen import _frozen
 from ._eigen import _max_eig_banded as _max_eig_banded  # re-exported (graph_certificates)
 from ._lazy import lazy_module
@@ -177,7 +177,9 @@ class Topology(_serial.Record):
         return cls._predecessors(n, r, leader=False)
 
     @classmethod
-    def predecessor_leader_following(cls, n: int, *, r: int = 1) -> Topology:
+    def predecessor_leader_following(
+        cls, n: int, *, r: int = 1, leader_weight: float = 1.0
+    ) -> Topology:
         """Directed ``r``-predecessor-leader following: ``r`` predecessors plus the leader.
 
         ``r = 1`` is PLF, ``r = 2`` TPLF: every follower also receives the leader's state.
@@ -188,10 +190,21 @@ class Topology(_serial.Record):
             Number of followers.
         r : int, default 1
             Number of predecessors each follower listens to (``1 <= r``).
+        leader_weight : float, default 1.0
+            Weight ``ε > 0`` of the leader's arc to the followers ``i > r`` (for ``i ≤ r`` the
+            leader is a predecessor, weight 1): a weighted PLF, the string-stable family of
+            :func:`~platoon_design.safety.design_string_stable`.
+
+        Examples
+        --------
+        >>> t = Topology.predecessor_leader_following(3, leader_weight=0.01)
+        >>> t.H.tolist()
+        [[1.0, 0.0, 0.0], [-1.0, 1.01, 0.0], [0.0, -1.0, 1.01]]
         """
         n = check_int("n", n, low=1)
         r = check_int("r", r, low=1)
-        return cls._predecessors(n, r, leader=True)
+        w = check_real("leader_weight", leader_weight, low=0.0, low_open=True)
+        return cls._predecessors(n, r, leader=True, leader_weight=w)
 
     @classmethod
     def two_predecessor_following(cls, n: int) -> Topology:
@@ -216,7 +229,7 @@ class Topology(_serial.Record):
         return cls.predecessor_leader_following(n, r=2)
 
     @classmethod
-    def _predecessors(cls, n: int, r: int, *, leader: bool) -> Topology:
+    def _predecessors(cls, n: int, r: int, *, leader: bool, leader_weight: float = 1.0) -> Topology:
         r = min(r, n)
         _check_size("n", n, n * (r + (1 if leader else 0)))
         # vectorised, O(N r) (no set of tuples, no re-validation): arc (j − k, j) for the r
@@ -234,7 +247,11 @@ class Topology(_serial.Record):
         i_all, j_all = i_all[keep], j_all[keep]
         order = np.lexsort((j_all, i_all))
         arcs = tuple(zip(i_all[order].tolist(), j_all[order].tolist(), strict=True))
-        return cls._trusted(n, arcs, (1.0,) * len(arcs), directed=True)
+        if leader_weight == 1.0:
+            return cls._trusted(n, arcs, (1.0,) * len(arcs), directed=True)
+        # the leader's arcs (0, j), j > r (a predecessor arc for j <= r), carry leader_weight
+        wts = np.where((i_all[order] == 0) & (j_all[order] > r), float(leader_weight), 1.0)
+        return cls._trusted(n, arcs, tuple(wts.tolist()), directed=True)
 
     @classmethod
     def _trusted(cls, n: int, links: tuple, weights: tuple, *, directed: bool = False) -> Topology:

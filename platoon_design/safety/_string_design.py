@@ -16,11 +16,12 @@ from .._checks import check_choice, check_real
 from ..errors import InfeasibleDesignError
 from ..model import PlatoonModel
 from ..topology import Topology
+from . import _freq
 from ._bounds import check_block_decay, check_decay, input_bound
 from ._chain_bounds import chain_input_bound, is_shift_invariant
 from ._kyp import KYPCertificate
 from ._loop import FEEDFORWARD, SPACING, ErrorSystem
-from .analysis import error_system
+from .analysis import error_system, plf_family
 
 #: Relative slack of a stored bound against its recomputation on load.
 _RTOL = 1e-9
@@ -97,6 +98,14 @@ class StringStableDesign(_serial.Record):
         Structured route only: the followers' blocks ``P_b``.
     decay_shared : ndarray or None
         Structured route only: the block of the shared (leader) states.
+    leader_weight : float or None
+        The leader weight ``ε`` of a weighted predecessor–leader-following design
+        (``leader_weight=`` of :func:`~platoon_design.safety.design_string_stable`); checked
+        to be the topology's (``Topology.predecessor_leader_following(n, r=r,
+        leader_weight=ε)``). ``None``: the topology as given.
+    weight_probes : tuple of (float, bool)
+        The weights tried by ``leader_weight="search"`` and whether a certified design was
+        found; ``leader_weight`` is the largest certified one (checked).
     """
 
     topology: Topology
@@ -121,6 +130,8 @@ class StringStableDesign(_serial.Record):
     decay_weight: float | None = None
     decay_blocks: np.ndarray | None = field(default=None, repr=False)
     decay_shared: np.ndarray | None = field(default=None, repr=False)
+    leader_weight: float | None = None
+    weight_probes: tuple[tuple[float, bool], ...] = ()
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=float).reshape(1, -1)
@@ -136,6 +147,7 @@ class StringStableDesign(_serial.Record):
         check_choice("feedforward", self.feedforward, FEEDFORWARD)
         check_choice("spacing", self.spacing, SPACING)
         check_real("tolerance", self.tolerance, low=0.0, high=_MAX_TOLERANCE)
+        self._check_weight()
         system = _system(self)
         bound = self._recheck_decay_and_bound(system)
         self._check_link(system)
@@ -148,6 +160,35 @@ class StringStableDesign(_serial.Record):
                 f"{np.round(self.input_bounds, 6).tolist()} are below the certified "
                 f"{np.round(bound, 6).tolist()}",
                 condition="input-bound re-check",
+            )
+
+    def _check_weight(self) -> None:
+        """``leader_weight`` is the topology's, and the largest certified of the probes."""
+        probes = tuple((float(w), bool(ok)) for w, ok in self.weight_probes)
+        object.__setattr__(self, "weight_probes", probes)
+        w = self.leader_weight
+        if w is None:
+            if probes:
+                raise InfeasibleDesignError(
+                    "weight_probes without a leader_weight", condition="leader weight"
+                )
+            return
+        w = check_real("leader_weight", w, low=0.0, low_open=True)
+        object.__setattr__(self, "leader_weight", w)
+        family = plf_family(self.topology)
+        if family is None or family[1] != w:
+            raise InfeasibleDesignError(
+                f"leader_weight = {w:.8g} is not the leader weight of the topology "
+                f"{self.topology!r} (predecessor_leader_following(n, leader_weight=...): "
+                f"{None if family is None else family[1]})",
+                condition="leader weight",
+            )
+        ok = [p for p, good in probes if good]
+        if probes and (not ok or max(ok) != w):
+            raise InfeasibleDesignError(
+                f"leader_weight = {w:.8g} is not the largest certified weight of its search "
+                f"(certified probes: {ok})",
+                condition="leader weight",
             )
 
     def _recheck_decay_and_bound(self, system: ErrorSystem) -> np.ndarray:
@@ -228,6 +269,20 @@ class StringStableDesign(_serial.Record):
                 f"spacing links: swept peak {self.spacing_link_peak:.8g} > 1 + tolerance",
                 condition="string stability",
             )
+        # the spacing links are swept, not certified by KYP: the sweep is re-run here (on the
+        # head of a shift-invariant string, whose links are one transfer), so a stored peak
+        # below the true one is refused
+        if N > 1:
+            structured = self.lyapunov is None
+            head = system.truncated(min(N, 3)) if structured else system
+            _, _, links, _ = _freq.sweep(head)
+            swept = float(links[1:].max())
+            if not self.spacing_link_peak >= swept * (1 - 1e-6):
+                raise InfeasibleDesignError(
+                    f"spacing links: stored peak {self.spacing_link_peak:.8g} below the "
+                    f"re-swept {swept:.8g}",
+                    condition="string stability",
+                )
 
     @property
     def max_input(self) -> float:
@@ -240,7 +295,8 @@ class StringStableDesign(_serial.Record):
             f"StringStableDesign(n={self.topology.n}, K=[{k}], headway={self.headway:g}, "
             f"feedforward={self.feedforward!r}, delay_steps={self.delay_steps}, "
             f"filtered={self.filtered}, decay={self.decay:.6g}, "
-            f"link_gamma={self.link_certificate.gamma:.6g}, max_input={self.max_input:.4g})"
+            f"link_gamma={self.link_certificate.gamma:.6g}, max_input={self.max_input:.4g}"
+            f"{'' if self.leader_weight is None else f', leader_weight={self.leader_weight:.4g}'})"
         )
 
 

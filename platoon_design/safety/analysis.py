@@ -62,8 +62,27 @@ _FAMILIES = (
 )
 
 
+def plf_family(topology: Topology) -> tuple[int, float] | None:
+    """``(r, w)`` when ``topology`` is ``Topology.predecessor_leader_following(n, r=r,
+    leader_weight=w)`` for ``r ∈ {1, 2}`` (PLF, TPLF, weighted or not) with ``n > r``, else
+    ``None``. ``w`` is the weight of the leader's arc to follower ``r + 1``."""
+    if not topology.directed:
+        return None
+    for r in (1, 2):
+        if topology.n <= r:
+            continue
+        try:
+            w = topology.weights[topology.links.index((0, r + 1))]
+        except ValueError:
+            continue
+        if Topology.predecessor_leader_following(topology.n, r=r, leader_weight=w) == topology:
+            return r, float(w)
+    return None
+
+
 def _resize(topology: Topology, n: int) -> Topology:
-    """The same standard family as ``topology`` with ``n`` followers."""
+    """The same standard family as ``topology`` with ``n`` followers (a weighted PLF keeps
+    its leader weight, :func:`plf_family`)."""
     if n == topology.n:
         return topology
     for name in _FAMILIES:
@@ -74,9 +93,14 @@ def _resize(topology: Topology, n: int) -> Topology:
             same = False
         if same:
             return build(n)
+    family = plf_family(topology)
+    if family is not None:
+        r, w = family
+        return Topology.predecessor_leader_following(n, r=r, leader_weight=w)
     raise NotSupportedError(
         f"n: cannot resize {topology!r} to {n} followers (only the standard families "
-        f"{_FAMILIES} are resized); pass a design on the {n}-follower topology instead"
+        f"{_FAMILIES}, predecessor_leader_following with any leader_weight included, are "
+        f"resized); pass a design on the {n}-follower topology instead"
     )
 
 

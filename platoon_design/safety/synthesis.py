@@ -70,28 +70,61 @@ state (every ``a_k = w``, so ``v_{k−1} − v_k = h w``), the leader term of ve
 ``e_2 = −h² w / 2``. So ``T_2(1) ≠ 0 = T_1(1)`` and the link ``|T_2 / T_1|`` is unbounded
 near ``ω = 0``: for ``h > 0`` no gain makes a predecessor–leader-following string link-wise
 string stable under that policy. Under the cumulative policy the DC obstruction is gone, but
-the gain search (one ``K`` for every neighbour) does not find a string-stable PLF or BD gain
-for the actuator-lag model at ``h ≤ 0.6 s``; the search reports it as
+the gain search (one ``K`` for every neighbour) does not find a string-stable equal-weight
+PLF or BD gain for the actuator-lag model at ``h ≤ 0.6 s`` (a weighted PLF is, below); the
+search reports it as
 :class:`~platoon_design.errors.CertificateSearchError` (not a proof). The search evaluates a
 short string (``search_n`` followers), and PLF links are not one transfer: a soft gain whose
 links on 4 followers are all within ``1 + 10⁻⁴`` exceeds 1.05 from link 5 on
 (``test_synthesis.py``), so a gain found on a short string is checked on the whole topology
 (the certificates are) and a search for PLF has to look at more followers than PF.
 
-What the leader term does at low frequency (an idealisation, not this class): in continuous
-time with the exact leader, an ideal derivative ``C(s) = k_p + k_v s + k_a s²`` on the
-spacing error, ``G = 1/(s²(τs + 1))``, ``H = 1 + hs`` and the predecessor's input received
-after ``θ``, write ``e_i = G V_i``. Follower 1 hears the leader only, follower ``i ≥ 2`` the
-predecessor and (cumulatively) the leader, ``u_i = C(2e_i + Σ_{k<i} e_k) + e^{−θs}u_{i−1}``,
-so with ``L = 1/(1 + 2CGH) → s²/(2k_p)`` and ``a = 1 − e^{−θs}H → −(h − θ)s``,
-``V_i ≈ aL(U_{i−1} − 1) − ½ Σ_{2≤k<i} V_k`` to leading order. ``U_{i−1} − 1 ≈ −(i − 1)hs``
-gives ``V_i ≈ −hs·aL·c_i`` with ``c_2 = 1``, ``c_i = 1 + c_{i−1}/2 = 2 − 2^{2−i}``, hence
-``|T_i/T_{i−1}| → c_i/c_{i−1} = (2^{i−1} − 1)/(2^{i−1} − 2) > 1`` as ``ω → 0`` for every
-``i ≥ 3`` (``3/2`` at link 3), for every gain with ``k_p ≠ 0`` and every ``h ≠ θ``: that
-idealised PLF is never string stable (``test_synthesis.py`` checks these limits). The
-toolbox's sampled controller differs in the derivative terms (``h a_i`` only in the velocity
-channel), the zero-order hold and the delayed, predicted leader, so the argument is no proof
-for this class.
+Weighted PLF: string stable, and what the leader weight does
+-----------------------------------------------------------
+``Topology.predecessor_leader_following(n, leader_weight=ε)`` keeps the predecessor arcs and
+follower 1's pin at weight 1 and gives the leader's arcs to followers ``2..N`` the weight
+``ε``; ``design_string_stable(..., leader_weight=ε)`` designs on it and
+``leader_weight="search"`` returns the largest certified ``ε`` (:func:`largest_certified_weight`).
+With ``search_n = N`` (the PLF links are not one transfer) the lag model at ``h = 0.6 s`` and
+a one-step delay is certified at ``ε = 0.01`` for ``N = 10``, not at ``ε = 1``
+(``tests/safety/test_plf_string.py``, ``benchmarks/bench_string.py`` print the figures).
+
+*At low frequency* (continuous time, leading order in ``s``; ``θ`` the delay, ``k_a`` the
+acceleration gain): write ``X_i`` for the leading coefficient of ``e_i``. Follower 1 hears
+the leader, follower ``i ≥ 2`` its predecessor and ``ε`` times the cumulative error to the
+leader, so ``X_1 = b_1`` and ``(1 + ε) X_i = b_i − ε Σ_{k<i} X_k`` (``i ≥ 2``), i.e.
+``(1 + ε) S_i = S_{i−1} + b_i`` for ``S_i = Σ_{k≤i} X_k``, and ``|T_i/T_{i−1}| → |X_i/X_{i−1}|``
+as ``ω → 0``.
+
+* With an *ideal* derivative ``C(s) = k_p + k_v s + k_a s²`` on the spacing error (the
+  idealisation), ``b_i = −(h − θ)`` for every ``i``: ``X_2/X_1 = (1 − ε)/(1 + ε)`` and
+  ``X_i/X_{i−1} = 1/(1 + ε)`` for ``i ≥ 3`` (0.9802 and 0.9901 at ``ε = 0.01``). At
+  ``ε = 1`` the leading term of every ``X_{i≥2}`` cancels and the next order gives
+  ``(2^{i−1} − 1)/(2^{i−1} − 2) > 1`` (3/2 at link 3): the idealised equal-weight PLF is
+  never string stable, and that is all the idealised argument says — it is the equal
+  weight, not the leader, that it rules out.
+* The toolbox's controller has ``h a_i`` only in the velocity channel (Ploeg's form: the
+  acceleration channel lacks ``h`` times the jerk), which adds ``k_a h`` times the summed
+  jerks of the cumulative error, an ``O(s)`` term of the same order as the others:
+  ``b_i = −((h − θ) + k_a h g_i)`` with ``g_i = (H·tril(1)·1)_i = 1 + ε i`` (``g_1 = 1``).
+  At ``ε = 1`` this gives ``X_i = −k_a h`` for every ``i ≥ 2``: the links ``i ≥ 3`` tend to
+  exactly 1, not 3/2. At the ``N = 10``, ``ε = 0.01`` design of ``test_plf_string.py``
+  (``k_a < 0``) the sampled DC ratios (``(I − A)⁻¹`` moments) are 0.9482 at link 2 and
+  0.9732 → 0.9695 on links 3–10, the recursion's to ``3·10⁻⁴`` (both computed in the test),
+  below the idealised 0.9802 and 0.9901. Down a long string ``X_i → −k_a h``, so the DC
+  ratios tend to 1.
+
+*Why the weight must shrink with N.* At every frequency the errors of followers ``i ≥ 2``
+obey a constant-coefficient recursion (of order 2 in ``(U_i, E_i)`` for the idealised
+controller, ``E_i`` the cumulative error): ``T_i`` is a sum of a predecessor mode (the PF
+link, ``λ_2``) and a leader mode (``λ_1``, exactly 1 at ``h = 0``, where ``e_i`` is one
+geometric mode and every link ``i ≥ 3`` is the same transfer), the latter's coefficient
+of order ``ε``. Where ``|λ_2| < |λ_1|`` the leader mode overtakes the predecessor mode
+after ``≈ log(1/ε)/log|λ_1/λ_2|`` vehicles; where their phases oppose there, ``|T_i|``
+dips and the next link spikes (a link of 5.6 at ``N = 20`` for that ``N = 10`` design). So
+one ``ε`` does not serve every ``N``: the largest certified weight falls roughly
+geometrically with ``N`` (``benchmarks/bench_string.py`` prints it at the ``N = 10`` gain
+for ``N = 10, 20, 40``), and the weight search is on the whole topology.
 
 The smallest headway of a fixed gain and Ploeg et al.'s CACC are in
 :mod:`platoon_design.safety.headway`.
@@ -117,13 +150,14 @@ from ._chain_bounds import chain_input_bound, is_shift_invariant
 from ._kyp import solve_kyp
 from ._loop import FEEDFORWARD, SPACING, ErrorSystem
 from ._string_design import _MAX_TOLERANCE, StringStableDesign, _input_link
-from .analysis import _resize, analyse_system, error_system
+from .analysis import _resize, analyse_system, error_system, plf_family
 
 __all__ = [
     "StringStableDesign",
     "design_string_stable",
     "input_bound",
     "input_link_peaks",
+    "largest_certified_weight",
     "lyapunov_decay",
 ]
 
@@ -317,6 +351,47 @@ def _certify(
     )
 
 
+def largest_certified_weight(probe, *, low: float, high: float = 1.0, factor: float = 1.25):
+    """The largest leader weight in ``[low, high]`` at which ``probe`` certifies a design.
+
+    ``probe(w)`` returns a design or ``None`` (nothing certified at ``w``). The top ``high`` is
+    tried first (certified: done), then ``low`` (not certified: ``None``), then a bisection
+    in ``log w`` until the bracket is within ``factor``. Returns ``(w, design, probes)``
+    with ``w`` the *largest certified* weight tried (not the last one tried) and its design,
+    or ``(None, None, probes)``; ``probes`` are the ``(w, certified)`` in the order tried.
+    A search (certification is not monotone in ``w`` in general), not a proof that no
+    larger weight is certified.
+
+    Examples
+    --------
+    >>> w, d, probes = largest_certified_weight(lambda w: w if w <= 0.01 else None, low=1e-4)
+    >>> 0.008 <= w <= 0.01, d == w, probes[:2]
+    (True, True, [(1.0, False), (0.0001, True)])
+    """
+    probes: list[tuple[float, bool]] = []
+
+    def tried(w):
+        d = probe(w)
+        probes.append((w, d is not None))
+        return d
+
+    best = tried(high)
+    if best is not None:
+        return high, best, probes
+    best = tried(low)
+    if best is None:
+        return None, None, probes
+    lo, hi = low, high
+    while hi / lo > factor:
+        mid = math.sqrt(lo * hi)
+        got = tried(mid)
+        if got is not None:
+            lo, best = mid, got
+        else:
+            hi = mid
+    return lo, best, probes
+
+
 def design_string_stable(
     topology: Topology,
     model: PlatoonModel,
@@ -336,6 +411,9 @@ def design_string_stable(
     max_headway: float = 2.0,
     headway_resolution: float = 0.01,
     maxfev: int = 200,
+    leader_weight: float | str | None = None,
+    min_leader_weight: float = 1e-6,
+    weight_factor: float = 1.25,
 ) -> StringStableDesign:
     """A string-stable gain (and, with ``headway=None``, the smallest headway found).
 
@@ -376,10 +454,23 @@ def design_string_stable(
         Width (s) at which the bisection stops.
     maxfev : int, default 200
         Nelder–Mead evaluations per seed.
+    leader_weight : float or "search", optional
+        For a predecessor–leader-following ``topology`` (PLF or TPLF, any weight): the
+        weight ``ε`` of the leader's arcs to the followers that are not its successors
+        (``Topology.predecessor_leader_following(n, r=r, leader_weight=ε)``, module
+        docstring "Weighted PLF"). A number designs at that weight; ``"search"`` returns the
+        design at the largest certified weight in ``[min_leader_weight, 1]``
+        (:func:`largest_certified_weight`: 1 first, then a bisection in ``log ε``), every
+        probe a full gain (and headway) search. Default: ``topology`` as given.
+    min_leader_weight : float, default 1e-6
+        Lower end of the weight search.
+    weight_factor : float, default 1.25
+        The weight search stops when its bracket ``[lo, hi]`` has ``hi / lo ≤ weight_factor``.
 
     Returns
     -------
     StringStableDesign
+        With ``leader_weight`` (and, for a search, ``weight_probes``) when a weight was given.
 
     Raises
     ------
@@ -409,6 +500,21 @@ def design_string_stable(
     hmax = check_real("max_headway", max_headway, low=0.0, low_open=True)
     hres = check_real("headway_resolution", headway_resolution, low=0.0, low_open=True)
     maxfev = check_int("maxfev", maxfev, low=10)
+    wmin = check_real("min_leader_weight", min_leader_weight, low=0.0, high=1.0, low_open=True)
+    wfac = check_real("weight_factor", weight_factor, low=1.0, low_open=True)
+    family = None
+    if leader_weight is not None:
+        family = plf_family(topology)
+        if family is None:
+            raise ValueError(
+                f"leader_weight: {topology!r} is not a predecessor-leader-following topology "
+                "(Topology.predecessor_leader_following(n, r=r, leader_weight=w), r = 1 or 2 "
+                "and n > r); leader_weight needs one"
+            )
+        if isinstance(leader_weight, str):
+            check_choice("leader_weight", leader_weight, ("search",))
+        else:
+            leader_weight = check_real("leader_weight", leader_weight, low=0.0, low_open=True)
     if K0 is not None:
         try:
             K0 = np.asarray(K0, dtype=float).ravel()
@@ -416,6 +522,136 @@ def design_string_stable(
             raise TypeError(f"K0 must be an array of {model.n_states} numbers: {exc}") from None
         if K0.size != model.n_states or not np.all(np.isfinite(K0)):
             raise ValueError(f"K0 must hold {model.n_states} finite gains, got {K0.shape}")
+    opts = dict(
+        h_given=h_given,
+        feedforward=feedforward,
+        d=d,
+        filtered=filtered,
+        spacing=spacing,
+        rate_target=rate_target,
+        umax=umax,
+        r0=r0,
+        wbar=wbar,
+        tolerance=tolerance,
+        sn=sn,
+        hmax=hmax,
+        hres=hres,
+        maxfev=maxfev,
+    )
+    extra: dict = {}
+    if family is None:
+        design = _design_at(topology, model, K0, **opts)
+    elif not isinstance(leader_weight, str):
+        top = Topology.predecessor_leader_following(
+            topology.n, r=family[0], leader_weight=leader_weight
+        )
+        design = _design_at(top, model, K0, **opts)
+        extra = dict(leader_weight=float(leader_weight))
+    else:
+        seeds = {"K0": K0}
+
+        def probe(w):
+            top = Topology.predecessor_leader_following(topology.n, r=family[0], leader_weight=w)
+            try:
+                found = _design_at(top, model, seeds["K0"], **opts)
+            except CertificateSearchError:
+                found = _seed_design(top, model, seeds["K0"], opts)
+                if found is None:
+                    return None
+            seeds["K0"] = np.asarray(found[0]).ravel()  # the next probe starts from it
+            return found
+
+        w, design, probes = largest_certified_weight(probe, low=wmin, factor=wfac)
+        if design is None:
+            raise CertificateSearchError(
+                f"leader_weight: no certified string-stable design at any leader weight in "
+                f"[{wmin:g}, 1] ({len(probes)} probes: the weight 1 and min_leader_weight = "
+                f"{wmin:g} failed); this is not a proof that none exists",
+                condition="string stability",
+                details={"weight_probes": probes},
+            )
+        extra = dict(leader_weight=float(w), weight_probes=tuple(probes))
+    K, cert, h_best, hprobes, top = design
+    result = StringStableDesign(
+        topology=top,
+        model=model,
+        K=K,
+        headway=float(h_best),
+        feedforward=feedforward,
+        delay_steps=d,
+        filtered=filtered,
+        tolerance=float(tolerance),
+        initial_radius=float(r0),
+        leader_accel=float(wbar),
+        headway_probes=tuple(hprobes),
+        spacing=spacing,
+        **extra,
+        **cert,
+    )
+    if umax is not None and not result.max_input <= umax:
+        raise InfeasibleDesignError(
+            f"max_input: the certified input bound {result.max_input:.6g} m/s^2 exceeds "
+            f"max_input = {umax:g}",
+            condition="input bound",
+            details={"input_bound": result.max_input},
+        )
+    return result
+
+
+def _seed_design(topology, model, K0, opts):
+    """The weight search's fallback when the gain search fails at a weight: the seed itself
+    (the last certified gain, or ``K0``) certified at that weight, else ``None``. (The search
+    scores gains on a coarse sweep and may leave a certified seed for a gain whose fine
+    sweep fails.) Only with a given headway."""
+    if K0 is None or opts["h_given"] is None:
+        return None
+    h = opts["h_given"]
+    if opts["filtered"] and h <= 0.0:
+        return None
+    try:
+        cert = _certify(
+            topology,
+            model,
+            np.asarray(K0, dtype=float),
+            h,
+            opts["feedforward"],
+            opts["d"],
+            opts["filtered"],
+            opts["tolerance"],
+            opts["rate_target"],
+            opts["r0"],
+            opts["wbar"],
+            spacing=opts["spacing"],
+        )
+    except InfeasibleDesignError:
+        return None
+    if opts["umax"] is not None and not float(cert["input_bounds"].max()) <= opts["umax"]:
+        return None
+    return np.asarray(K0, dtype=float), cert, h, [], topology
+
+
+def _design_at(
+    topology,
+    model,
+    K0,
+    *,
+    h_given,
+    feedforward,
+    d,
+    filtered,
+    spacing,
+    rate_target,
+    umax,
+    r0,
+    wbar,
+    tolerance,
+    sn,
+    hmax,
+    hres,
+    maxfev,
+):
+    """The gain (and headway) search on one topology: ``(K, certificates, h, headway probes,
+    topology)``, or :class:`CertificateSearchError`."""
     try:
         search_top = _resize(topology, min(sn, topology.n))
     except ValueError:
@@ -500,26 +736,4 @@ def design_string_stable(
                 lo = mid
                 seeds = [found[0]]
     K, cert = found
-    design = StringStableDesign(
-        topology=topology,
-        model=model,
-        K=K,
-        headway=float(h_best),
-        feedforward=feedforward,
-        delay_steps=d,
-        filtered=filtered,
-        tolerance=float(tolerance),
-        initial_radius=float(r0),
-        leader_accel=float(wbar),
-        headway_probes=tuple(probes),
-        spacing=spacing,
-        **cert,
-    )
-    if umax is not None and not design.max_input <= umax:
-        raise InfeasibleDesignError(
-            f"max_input: the certified input bound {design.max_input:.6g} m/s^2 exceeds "
-            f"max_input = {umax:g}",
-            condition="input bound",
-            details={"input_bound": design.max_input},
-        )
-    return design
+    return K, cert, h_best, probes, topology
