@@ -28,6 +28,11 @@ O(n³), run for N ≤ 100) and the structured one (``block_decay``, banded re-ch
 and the structured input bound (``chain_input_bound``) with the steps it summed and the
 certified ``max_i |u_i|`` for ``‖X(0)‖ ≤ 1``, ``|w| ≤ 1``.
 
+Then the weighted PLF lines (issue 21, :func:`plf_lines`): the largest certified leader weight
+at N = 10, 20, 40 with its gain, spacing peak, input-link KYP gamma, decay, max |u| bound and
+search time, the smallest headway at N = 10, and the braking test of the N = 40 design
+(``--plf-max-n`` lowers N, 0 skips them; ``--plf-only`` runs them alone).
+
 Run: ``.venv/bin/python benchmarks/bench_string.py`` (``--quick``: N = 10 and 100 only).
 """
 
@@ -41,7 +46,13 @@ import time
 import numpy as np
 
 from platoon_design import PlatoonModel, Topology, design_gains
-from platoon_design.safety import _freq, design_string_stable, error_system, string_stability
+from platoon_design.safety import (
+    _freq,
+    braking_test,
+    design_string_stable,
+    error_system,
+    string_stability,
+)
 from platoon_design.safety._bounds import block_decay, check_block_decay, lyapunov_decay
 from platoon_design.safety._chain_bounds import chain_input_bound
 from platoon_design.safety._kyp import solve_kyp
@@ -75,7 +86,19 @@ def main() -> None:
         default=1000,
         help="largest N whose synthesis is run (default 1000, every N)",
     )
+    ap.add_argument(
+        "--plf-max-n",
+        type=int,
+        default=40,
+        help="largest N of the weighted-PLF weight search (10, 20 or 40; 0 skips the PLF "
+        "lines; N = 40 takes minutes)",
+    )
+    ap.add_argument("--plf-only", action="store_true", help="only the weighted-PLF lines")
     args = ap.parse_args()
+    if args.plf_only:
+        print("load average at start:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
+        plf_lines(args.plf_max_n)
+        return
     print("platform:", platform.platform(), "| numpy", np.__version__, flush=True)
     print("load average at start:", " ".join(f"{x:.2f}" for x in os.getloadavg()), flush=True)
     model = PlatoonModel(0.2)
@@ -117,6 +140,8 @@ def main() -> None:
               "certified max |u| (route)"))  # fmt: skip
     print("load average after synthesis:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
     synthesis_parts(model, sizes)
+    if args.plf_max_n:
+        plf_lines(args.plf_max_n)
 
 
 def synthesis_parts(model, sizes) -> None:
@@ -163,6 +188,65 @@ def synthesis_parts(model, sizes) -> None:
                        "dense decay (s)", "dense rate", "speed-up", "block decay (s)",
                        "block rate", "weight", "input bound (s)", "steps K",
                        "max |u| bound"))  # fmt: skip
+
+
+def plf_lines(max_n: int) -> None:
+    """The weighted PLF (issue 21): lag 0.5 s, T = 0.1 s, h = 0.6 s, one-step delay.
+
+    The N = 10 design at leader weight 0.01 from the default seeds (``search_n = 10``); the
+    largest certified weight at N = 10, 20, 40 (``leader_weight="search"``, seeded by that
+    gain, Nelder–Mead 40 evaluations per probe, bracket factor 1.5), each design's spacing
+    peak (swept), input-link KYP gamma, decay and certified max |u|; the smallest headway at
+    N = 10, weight 0.01 (``headway=None``); the braking test (1 m/s² for 2 s, ``simulate``)
+    of the N = 40 design. The low-frequency (DC) link ratios from the ``(I − A)⁻¹`` moments.
+    """
+    lag = PlatoonModel.actuator_lag(0.1, tau=0.5)
+    opts = dict(headway=0.6, delay_steps=1)
+    print("load average before PLF:", " ".join(f"{x:.2f}" for x in os.getloadavg()), flush=True)
+    t0 = time.perf_counter()
+    d10 = design_string_stable(Topology.predecessor_leader_following(10), lag, **opts,
+                               search_n=10, leader_weight=0.01)  # fmt: skip
+    print(f"PLF N=10, leader weight 0.01, default seeds: {d10!r}, spacing peak "
+          f"{d10.spacing_link_peak:.6f}, {time.perf_counter() - t0:.1f} s", flush=True)  # fmt: skip
+    rows, designs = [], {}
+    for n in (10, 20, 40):
+        if n > max_n:
+            continue
+        t0 = time.perf_counter()
+        d = design_string_stable(Topology.predecessor_leader_following(n), lag, **opts,
+                                 search_n=n, K0=d10.K, maxfev=40, leader_weight="search",
+                                 weight_factor=1.5)  # fmt: skip
+        el = time.perf_counter() - t0
+        designs[n] = d
+        s = error_system(d.topology, lag, d.K, headway=0.6, feedforward="predecessor",
+                         delay_steps=1)  # fmt: skip
+        M = np.linalg.inv(np.eye(s.n_states) - s.A)
+        m1 = s.C @ M @ M @ s.B[:, 0]
+        dc = m1[1:] / m1[:-1]
+        rows.append(
+            (n, f"{d.leader_weight:.3g}", len(d.weight_probes),
+             np.array2string(d.K.ravel(), precision=4), f"{d.spacing_link_peak:.6f}",
+             f"{dc.max():.6f}", f"{d.link_certificate.gamma:.6f}", f"{d.decay:.6f}",
+             f"{d.max_input:.4g}", f"{el:.1f}")
+        )  # fmt: skip
+        print(f"PLF weight search N={n} done ({el:.1f} s)", flush=True)
+    print_table(rows, ("N", "largest certified weight", "probes", "K", "spacing peak",
+                       "max DC ratio", "input KYP gamma", "decay", "max |u| bound",
+                       "search (s)"))  # fmt: skip
+    t0 = time.perf_counter()
+    dh = design_string_stable(Topology.predecessor_leader_following(10), lag, delay_steps=1,
+                              search_n=10, leader_weight=0.01, K0=d10.K, maxfev=40,
+                              max_headway=0.6, headway_resolution=0.02)  # fmt: skip
+    failed = [h for h, ok in dh.headway_probes if not ok and h < dh.headway]
+    print(f"PLF N=10, weight 0.01: smallest string-stable headway found {dh.headway:.4f} s "
+          f"(largest failed probe below it {max(failed, default=float('nan')):.4f} s), "
+          f"{time.perf_counter() - t0:.1f} s", flush=True)  # fmt: skip
+    if 40 in designs:
+        r = braking_test(designs[40], n=40)
+        print(f"PLF N=40 design, braking 1 m/s^2 for 2 s (simulate): max compression "
+              f"{r.max_compression:.3f} m (vehicle {r.worst_vehicle}), smallest gap "
+              f"{r.min_gap:.2f} m", flush=True)  # fmt: skip
+    print("load average after PLF:", " ".join(f"{x:.2f}" for x in os.getloadavg()))
 
 
 def print_table(rows, header) -> None:

@@ -86,6 +86,7 @@ _TOL = (
     "tests/tolerance/test_words.py",
 )
 _SWEEP = ("tests/sweep/test_identity.py", "tests/sweep/test_resume_property.py")
+_PLF = "tests/safety/test_plf_string.py"
 
 MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
@@ -1412,6 +1413,63 @@ MUTATIONS: tuple[Mutation, ...] = (
         "        raise InfeasibleDesignError(",
         ("tests/triggering/test_long_undirected.py",),
         "a solver point failing the exact re-check reads as no certificate existing",
+    ),
+    # issue 21: the weighted PLF (leader weight searched, checked, resized, re-swept)
+    Mutation(
+        "plf-weight-search-returns-last-tried",
+        "platoon_design/safety/synthesis.py",
+        "    return lo, best, probes",
+        "    return probes[-1][0], best, probes",
+        (_PLF,),
+        "the weight search reports the last weight it tried, not the largest certified one",
+    ),
+    Mutation(
+        "plf-weight-search-keeps-first-design",
+        "platoon_design/safety/synthesis.py",
+        "            lo, best = mid, got",
+        "            lo = mid",
+        (_PLF,),
+        "the weight search raises lo but returns the design of an earlier (smaller) weight",
+    ),
+    Mutation(
+        "plf-leader-weight-unchecked",
+        "platoon_design/safety/_string_design.py",
+        "        if family is None or family[1] != w:",
+        "        if family is None:",
+        (_PLF,),
+        "a design's leader_weight is not checked against its topology's weight",
+    ),
+    Mutation(
+        "plf-spacing-links-not-reswept",
+        "platoon_design/safety/_string_design.py",
+        "            if not self.spacing_link_peak >= swept * (1 - 1e-6):",
+        "            if False:",
+        (_PLF,),
+        "the stored spacing-link peak is trusted on load (a forged weight keeps its old peak)",
+    ),
+    Mutation(
+        "plf-resize-drops-weight",
+        "platoon_design/safety/analysis.py",
+        "        return Topology.predecessor_leader_following(n, r=r, leader_weight=w)",
+        "        return Topology.predecessor_leader_following(n, r=r)",
+        (_PLF,),
+        "string_stability(n=) / braking_test(n=) of a weighted PLF resize it to equal weights",
+    ),
+    Mutation(
+        "input-link-sweep-drops-low-end",
+        "platoon_design/safety/synthesis.py",
+        "np.logspace(-5, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
+        "np.logspace(-2, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
+        (_PLF,),
+        "the input-link sweep starts at θ = 1e-2: it misses the peak at the low-frequency end",
+    ),
+    Mutation(
+        "string-sweep-drops-low-end",
+        "platoon_design/safety/_freq.py",
+        "np.logspace(-5, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
+        "np.logspace(-2, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
+        (_PLF,),
+        "the string-stability sweep starts at θ = 1e-2: the PLF spacing peak is at its low end",
     ),
 )
 

@@ -121,7 +121,8 @@ link, ``λ_2``) and a leader mode (``λ_1``, exactly 1 at ``h = 0``, where ``e_i
 geometric mode and every link ``i ≥ 3`` is the same transfer), the latter's coefficient
 of order ``ε``. Where ``|λ_2| < |λ_1|`` the leader mode overtakes the predecessor mode
 after ``≈ log(1/ε)/log|λ_1/λ_2|`` vehicles; where their phases oppose there, ``|T_i|``
-dips and the next link spikes (a link of 5.6 at ``N = 20`` for that ``N = 10`` design). So
+dips and the next link spikes (that ``N = 10`` design resized to 12 followers has a link of
+5.6, link 11). So
 one ``ε`` does not serve every ``N``: the largest certified weight falls roughly
 geometrically with ``N`` (``benchmarks/bench_string.py`` prints it at the ``N = 10`` gain
 for ``N = 10, 20, 40``), and the weight search is on the whole topology.

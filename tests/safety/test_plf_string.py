@@ -188,16 +188,18 @@ def test_continuous_time_limits_of_both_controllers():
 
 
 def test_a_long_string_needs_a_smaller_weight(plf10):
-    # the N = 10 design resized: the weight 0.01 is not string stable at N = 20 (a link of
-    # 5.6, synthesis.py's docstring), the dense sweep agreeing with string_stability(n=20)
-    r = string_stability(plf10, n=20, certify="none")
+    # the N = 10 design resized: the weight 0.01 is not string stable on 12 followers (a link
+    # of 5.6 at link 11, synthesis.py's docstring), the dense sweep agreeing with
+    # string_stability(n=12)
+    r = string_stability(plf10, n=12, certify="none")
     # a coarse grid over (0, π] and a fine one around the reported peak's frequency
     at = r.link_frequencies[r.worst_link - 1] * T
     grid = np.unique(
         np.r_[np.logspace(-9, math.log10(math.pi), 600), np.linspace(0.8, 1.2, 400) * at]
     )
-    spacing, _ = dense_links(_system(plf10, n=20), grid)
-    assert round(float(spacing.max()), 1) == 5.6 and not r.string_stable
+    spacing, _ = dense_links(_system(plf10, n=12), grid)
+    assert round(float(spacing.max()), 1) == 5.6 and int(spacing.argmax()) + 2 == 11
+    assert not r.string_stable and r.worst_link == 11
     np.testing.assert_allclose(r.max_link_peak, spacing.max(), rtol=1e-2)
     assert _resize(plf10.topology, 20) == Topology.predecessor_leader_following(
         20, leader_weight=EPS
