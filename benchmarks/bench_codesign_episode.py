@@ -25,10 +25,24 @@ search (plain log-bisection on the joint certificate, ``largest_sigma_episode(..
 screen=False)``): printed are both times, their ratio, the number of joint and single-mode
 Clarabel solves of each, and whether the two designs are the same (gain, σ, decay, counts).
 
+With ``--limits`` (issue 22, the obstructions) the episode design is also read against what
+no design or certificate can beat, all computed here:
+
+* **rate**: ``ρ(A − λ_min BK) ≥ √(1 − 2λ_min/λ_max)`` for every gain that keeps the ``λ_max``
+  mode stable (``det(A − λBK) = 1 − λT(k_v − Tk_p/2)``), so a worst initial error of the
+  slowest mode keeps ``ρ^500`` of its size after 500 steps; the steps it needs to shrink by
+  ``E(0)/10⁻²``; the design's ``max_i |v_i − v_0|`` after 500 steps and its first and
+  "stays" consensus times; the steps the certified ``period_decay`` implies for the same
+  shrinking (with and without ``cond(P_R)``);
+* **family**: the ``λ_max`` mode's episode bound (the mode alone, a relaxation of the joint
+  certificate: log-bisection below the closed form ``σ*(λ_max)``), an admissible-error
+  falsifier (``e_t = Θ_tδ_t``, ``‖Θ_t‖ ≤ √σλ/(1 + √σλ)``, alternating rank-one updates) on the
+  worst periodic schedule at twice that bound, and the reference attack's broadcasts at both.
+
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
 Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,20:2,20:3,100:3]
-[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline]``
+[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--limits] [--from-json]``
 """
 
 from __future__ import annotations
@@ -135,6 +149,124 @@ def obstruction(d, sigma0):
     return lo, hi
 
 
+def falsify_mode(lam, K, Kg, sigma, a=12, g=88, iters=60):
+    """Spectral radius of the worst periodic schedule's period map of mode ``λ`` under the
+    admissible errors ``e_t = Θ_tδ_t`` found by alternating rank-one updates (the maximiser
+    of ``y_{t+1}ᵀ(M_t + E_tΘ_t)x_t`` over ``‖Θ_t‖ ≤ √σλ/(1 + √σλ)``); ``> 1``: no certificate
+    that holds for every error the trigger admits exists at ``σ``."""
+    m = PlatoonModel()
+    A, B = m.A, m.B
+    r = math.sqrt(sigma) * lam / (1.0 + math.sqrt(sigma) * lam)
+    Ms = np.array([A - lam * B @ (Kg if t < a else K) for t in range(a + g)])
+    Es = np.array([-lam * B @ (Kg if t < a else K) for t in range(a + g)])
+
+    def dominant(P):
+        w, V = np.linalg.eig(P)
+        v = V[:, int(np.argmax(np.abs(w)))]
+        return float(np.max(np.abs(w))), np.real(
+            v * np.exp(-1j * np.angle(v[np.argmax(np.abs(v))]))
+        )
+
+    Th, best = np.zeros((a + g, 2, 2)), 0.0
+    for _ in range(iters):
+        steps = Ms + Es @ Th
+        P = np.eye(2)
+        for st in steps:
+            P = st @ P
+        rho, x = dominant(P)
+        _, y = dominant(P.T)
+        best = max(best, rho)
+        xs = [x]
+        for st in steps:
+            z = st @ xs[-1]
+            xs.append(z / np.linalg.norm(z))
+        for t in range(a + g - 1, -1, -1):
+            u = Es[t].T @ y
+            Th[t] = r * np.outer(u / np.linalg.norm(u), xs[t])
+            y = (Ms[t] + Es[t] @ Th[t]).T @ y
+            y = y / np.linalg.norm(y)
+    return best
+
+
+def mode_bound(lam, K, Kg, a=12, g=88):
+    """The λ mode's episode bound: largest σ certified for the mode alone and the smallest
+    failing one (lower end ``σ*(λ)/64``, divided by 64 until certified; then a 6-step
+    log-bisection)."""
+    from platoon_design.triggering.modal import mode_sigma_limit
+
+    m = PlatoonModel()
+    hi = float(mode_sigma_limit(K, [lam], model=m)[0])
+    lo = hi / 64.0
+
+    def ok(s):
+        out = _episode._solve(np.array([lam]), m.A, m.B, K, Kg, a, g, s, 1.0 - _episode.THETA)
+        return out is not None
+
+    while not ok(lo):
+        hi, lo = lo, lo / 64.0
+        if lo < 1e-14:
+            return 0.0, hi
+    for _ in range(6):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo, hi
+
+
+def falsified_sigma(lam, K, Kg, start):
+    """The first ``σ = start·2^k`` (``k = 0 … 12``) at which :func:`falsify_mode` gives
+    ``ρ > 1``, with that ``ρ`` (``(nan, ρ)`` when none)."""
+    s = start
+    for _ in range(13):
+        rho = falsify_mode(lam, K, Kg, s)
+        if rho > 1.0:
+            return s, rho
+        s *= 2.0
+    return math.nan, rho
+
+
+def limits(d, N):
+    """The ``--limits`` figures of one episode design (module docstring)."""
+    m = d.model or PlatoonModel()
+    lam = np.sort(np.real(np.asarray(d.topology.eigenvalues)))
+    lmin, lmax = float(lam[0]), float(lam[-1])
+    rate = math.sqrt(1.0 - 2.0 * lmin / lmax)
+    x0 = _scenarios(N, 500, None, 0, m)[0]
+    seq = AttackSequence.reference(500)
+
+    def run(s):
+        return simulate(d.topology, d.K, trigger=StaticTrigger(float(s)), attack=(seq, GainAttack()),
+                        steps=500, initial_state=x0)  # fmt: skip
+
+    r = run(d.sigma)
+    E = np.asarray(r.consensus_error)
+    shrink = float(E[0]) / 1e-2
+    PR = d.episode.P[:, 0]
+    wP = np.linalg.eigvalsh(PR)
+    kappa = float(wP.max() / wP.min())
+    per = -math.log(d.period_decay)
+    print(f"  rate: lambda_min={lmin:.4g} lambda_max={lmax:.4g}: every gain stabilising lambda_max has "
+          f"rho(lambda_min) >= {rate:.6f}; a worst slow-mode error keeps {rate**500:.3g} of its size "
+          f"after 500 steps; shrinking by E(0)/1e-2 = {shrink:.0f} takes >= "
+          f"{math.log(shrink) / -math.log(rate):.0f} steps", flush=True)  # fmt: skip
+    print(f"  design at its sigma: E(500)={float(E[-1]):.3g} (tol 1e-2), consensus first "
+          f"{r.consensus_time():.4g} s, stays {r.consensus_time(rule='stays'):.4g} s; the certified "
+          f"period_decay {d.period_decay:.6g} shrinks V by {shrink:.0f}^2 in "
+          f"{100 * math.log(shrink**2) / per:.3g} steps ({100 * math.log(shrink**2 * kappa) / per:.3g} "
+          f"with cond(P_R)={kappa:.3g})", flush=True)  # fmt: skip
+    Kg = d.K.copy()
+    Kg[0, 1] = d.attacked_kv
+    lo, hi = mode_bound(lmax, d.K, Kg)
+    from platoon_design.triggering.modal import mode_sigma_limit
+
+    s_star = float(mode_sigma_limit(d.K, [lmax], model=m)[0])
+    sf, rho = falsified_sigma(lmax, d.K, Kg, 2.0 * hi)
+    print(f"  family: lambda_max mode alone certified up to sigma={lo:.4g} (fails at {hi:.4g}; "
+          f"closed form sigma*(lambda_max)={s_star:.4g}); admissible errors at sigma={sf:.4g} give the "
+          f"worst periodic schedule rho={rho:.4g}; broadcasts under the reference attack at "
+          f"sigma={lo:.4g}: {float(run(lo).average_count):.1f}, at sigma={sf:.4g}: "
+          f"{float(run(sf).average_count):.1f} ({load()})", flush=True)  # fmt: skip
+
+
 @contextlib.contextmanager
 def counting(plain: bool):
     """Count the Clarabel solves by size (``m = 1``: a mode alone; else joint); with
@@ -167,11 +299,29 @@ def main() -> None:
     ap.add_argument("--no-one-step", action="store_true")
     ap.add_argument("--no-obstruction", action="store_true")
     ap.add_argument("--baseline", action="store_true")
+    ap.add_argument("--limits", action="store_true")
+    ap.add_argument(
+        "--from-json",
+        action="store_true",
+        help="read the episode designs from /tmp/codesign_episode_<N>_<R>.json",
+    )
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     for case in args.cases.split(","):
         N, R = (int(x) for x in case.split(":"))
         forms = ["episode"] + ([] if args.no_one_step else ["one_step"])
+        if args.from_json:
+            from platoon_design.codesign import CoDesign
+
+            with open(f"/tmp/codesign_episode_{N}_{R}.json") as fh:
+                d = CoDesign.from_dict(json.load(fh))  # re-checked on construction
+            b = d.broadcasts
+            print(f"N={N} range={R} episode (from JSON) K=[{d.K[0, 0]:.4g}, {d.K[0, 1]:.4g}] "
+                  f"sigma={d.sigma:.4g} period_decay={d.period_decay} broadcasts/vehicle "
+                  f"no_attack={b['no_attack']:.1f} attack={b['attack']:.1f}", flush=True)  # fmt: skip
+            if args.limits:
+                limits(d, N)
+            continue
         for form in forms:
             t0 = time.perf_counter()
             with counting(False) as counts:
@@ -197,6 +347,8 @@ def main() -> None:
                   f"time={dt:.0f}s ({load()})", flush=True)  # fmt: skip
             with open(f"/tmp/codesign_{form}_{N}_{R}.json", "w") as fh:
                 json.dump(d.to_dict(), fh)
+            if form == "episode" and args.limits:
+                limits(d, N)
             if form != "episode" or args.no_obstruction:
                 continue
             ratios = tightness(d)

@@ -248,3 +248,28 @@ def test_n100_range3_no_gain_reaches_consensus_time_triggered():
                     initial_state=np.stack([x0, x0]), model=MODEL, hold="predictor",
                 )  # fmt: skip
                 assert not np.any(np.isfinite(np.asarray(res.consensus_first, dtype=float)))
+
+
+def test_every_range_r_topology_has_a_slow_mode():
+    """For any links within ``|i − j| ≤ r`` (leader at 0) and any positive weights,
+    ``λ_min/λ_max ≤ r(r+1)(2r+1)/(N(2N+1))`` (Rayleigh quotients: ``x_i = i`` for ``λ_min``;
+    a unit vector on the heaviest link or pin for ``λ_max``), checked on random weighted link
+    sets; at N = 100, r = 3 the rate limit then keeps a worst slow-mode error above
+    ``10⁻²/E(0)`` of co_design's scenario for more than 500 steps, whatever the topology."""
+    from platoon_design.mitigation import BandwidthLimits
+
+    rng = np.random.default_rng(0)
+    for n, r in ((20, 2), (100, 3)):
+        ratio = r * (r + 1) * (2 * r + 1) / (n * (2 * n + 1))
+        links = BandwidthLimits(r).candidate_links(n)
+        for _ in range(20):
+            path = {(i, i + 1) for i in range(n)}  # connected (a path is within range)
+            keep = sorted(path | {lk for lk in links if rng.random() < 0.6})
+            w = rng.uniform(0.1, 3.0, len(keep))
+            top = Topology.from_edges(n, [(i, j, x) for (i, j), x in zip(keep, w, strict=True)])
+            lam = np.linalg.eigvalsh(np.asarray(top.H, dtype=float))
+            assert lam[0] / lam[-1] <= ratio * (1 + 1e-12)
+    x0 = _scenarios(100, 500, None, 0, MODEL)[0]
+    e0 = float(np.max(np.abs(x0[1:, 1] - x0[0, 1])))  # E(0) = max_i |v_i − v_0|
+    rate = math.sqrt(1.0 - 2.0 * 3 * 4 * 7 / (100 * 201))
+    assert math.log(e0 / 1e-2) / -math.log(rate) > 500
