@@ -44,6 +44,7 @@ from . import bounds as _bounds
 from ._branch_bound import _BranchAndBound
 from ._candidates import _candidate, _candidate_from_key, _is_definite, _key_of
 from ._heuristics import LinkSpace, LocalSearch, seeds
+from ._local_bound import local_lower_bound
 from ._robust import _check_min_robustness, _robust_search
 from .limits import BandwidthLimits, check_search_size
 from .relaxation import sdp_relaxation
@@ -293,6 +294,7 @@ def search_topologies(
     sdp: str | bool = "auto",
     solver: str = "CLARABEL",
     min_robustness: int | None = None,
+    local_bound: float | None = None,
 ) -> TopologySearchResult:
     """Admissible topologies with the smallest ``λ_max(H)``, with a certified lower bound.
 
@@ -368,6 +370,7 @@ def search_topologies(
     )
     if sdp not in ("auto", True, False):
         raise ValueError(f"sdp must be 'auto', True or False, got {sdp!r}")
+    local_bound = check_real("local_bound", local_bound, low=0.0, low_open=True, allow_none=True)
     n, floor, method, time_limit, space = _setup(n, limits, lambda_min_floor, method, time_limit)
     min_r = _check_min_robustness(min_robustness, n, method)
     deadline = math.inf if time_limit is None else t0 + time_limit
@@ -453,6 +456,12 @@ def search_topologies(
     if (sdp is True) or (sdp == "auto" and not proven and not late and min_r <= 1):
         lb = _add_sdp_bound(bounds, lb, n, limits, floor, solver)
         proven = proven or best <= lb + 1e-8 * (1 + best)
+    if local_bound is not None and floor is not None and not proven and min_r <= 1:
+        bounds["local_milp"] = local_lower_bound(
+            n, limits, lambda_min_floor=floor, time_limit=local_bound
+        ).value
+        lb = max(lb, bounds["local_milp"])
+        proven = best <= lb + 1e-8 * (1 + best)
     lb = min(lb, best)  # never above a feasible point (floating-point safety)
     prog("done", nodes, best, lb, final=True)
     return TopologySearchResult(
