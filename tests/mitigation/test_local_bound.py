@@ -78,7 +78,7 @@ def test_bound_is_strictly_above_the_sdp_relaxation(solved):
     for (n, r, _q), (f, b) in solved.items():
         sdp = sdp_relaxation(n, BandwidthLimits(r), lambda_min_floor=f).certified
         gains.append(b.value - sdp)
-    assert min(gains) > 0.3  # measured 0.56-1.08 on these cases
+    assert min(gains) > 0.3  # measured 1.04-1.08 on these cases
 
 
 def test_the_floor_raises_the_bound_above_the_unconstrained_optimum(solved):
