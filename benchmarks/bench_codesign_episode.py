@@ -39,10 +39,18 @@ no design or certificate can beat, all computed here:
   falsifier (``e_t = Θ_tδ_t``, ``‖Θ_t‖ ≤ √σλ/(1 + √σλ)``, alternating rank-one updates) on the
   worst periodic schedule at twice that bound, and the reference attack's broadcasts at both.
 
+With ``--pool GRID:COUNT`` (issue 22, the family over the search's pairs) for each case and
+each of co_design's two topologies: the grid's gains (Lemma 1's window, ``grid = GRID``)
+whose simulated reference attack at the closed-form ``σ*(K)`` (the cap of any certificate
+of the family: its ``R → R`` edge) reaches a first consensus, the ``COUNT`` most frugal of
+them at ``σ*(K)``, each with its ``λ_max`` mode's episode bound and the broadcasts there
+(the fewest any joint episode certificate of that pair can reach, if broadcasts fall with
+``σ``); then the same without the consensus filter.
+
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
 Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,20:2,20:3,100:3]
-[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--limits] [--from-json]``
+[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--limits] [--from-json] [--pool 28:25]``
 """
 
 from __future__ import annotations
@@ -63,6 +71,8 @@ from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import _episode, _episode_search, co_design
 from platoon_design.codesign._inputs import _scenarios
 from platoon_design.simulation import StaticTrigger, simulate
+
+KV_ATTACK = GainAttack().attacked_kv
 
 
 def load() -> str:
@@ -267,6 +277,51 @@ def limits(d, N):
           f"{float(run(sf).average_count):.1f} ({load()})", flush=True)  # fmt: skip
 
 
+def pool(N, R, grid, count):
+    """The ``--pool`` figures (module docstring)."""
+    from platoon_design.codesign.search import _gain_grid
+    from platoon_design.mitigation import search_topologies
+    from platoon_design.simulation import simulate_batch
+    from platoon_design.triggering.modal.frequency import _sigma_limits
+
+    m = PlatoonModel()
+    x0 = _scenarios(N, 500, None, 0, m)[0]
+    mask = np.asarray(AttackSequence.reference(500).mask, dtype=bool)
+    for c in search_topologies(N, BandwidthLimits(R), top=2).candidates[:2]:
+        top = c.topology
+        lam = np.sort(np.real(np.asarray(top.eigenvalues)))
+        Ks = _gain_grid(m, lam[-1], (0.02, 10.0), grid)
+        stars = _sigma_limits(m, Ks, lam, 0.0).min(axis=1)
+
+        def run(K, s, top=top):
+            r = simulate_batch(top, K, trigger=StaticTrigger(float(s)),
+                               attack=(mask[None], GainAttack()), steps=500,
+                               initial_state=x0[None], model=m, hold="predictor")  # fmt: skip
+            return float(np.asarray(r.counts, float)[0].mean()), float(r.consensus_first[0])
+
+        rows = []
+        for k in np.flatnonzero(stars > 0):
+            b, ct = run(Ks[k].reshape(1, 2), stars[k])
+            rows.append((b, math.isfinite(ct), k))
+        rows.sort()
+        for need in (True, False):
+            sel = [x for x in rows if x[1] or not need][:count]
+            best = (math.inf, None)
+            for b, _ok, k in sel:
+                K = Ks[k].reshape(1, 2)
+                Kg = K.copy()
+                Kg[0, 1] = KV_ATTACK
+                lo, _hi = mode_bound(float(lam[-1]), K, Kg)
+                bl = run(K, lo)[0] if lo > 0 else math.nan
+                if bl < best[0]:
+                    best = (bl, (K.ravel().round(4).tolist(), lo, b))
+            tag = "with a first consensus at sigma*" if need else "any"
+            print(f"N={N} range={R} lambda_max={lam[-1]:.4f} pool grid={grid}, {tag}: "
+                  f"{len(sel)} most frugal at sigma*(K) (of {sum(1 for x in rows if x[1] or not need)}); "
+                  f"fewest broadcasts at the lambda_max-mode episode bound {best[0]:.1f} "
+                  f"(K, bound, broadcasts at sigma*: {best[1]}) ({load()})", flush=True)  # fmt: skip
+
+
 @contextlib.contextmanager
 def counting(plain: bool):
     """Count the Clarabel solves by size (``m = 1``: a mode alone; else joint); with
@@ -300,6 +355,7 @@ def main() -> None:
     ap.add_argument("--no-obstruction", action="store_true")
     ap.add_argument("--baseline", action="store_true")
     ap.add_argument("--limits", action="store_true")
+    ap.add_argument("--pool", default=None, metavar="GRID:COUNT")
     ap.add_argument(
         "--from-json",
         action="store_true",
@@ -309,6 +365,9 @@ def main() -> None:
     warnings.simplefilter("ignore")
     for case in args.cases.split(","):
         N, R = (int(x) for x in case.split(":"))
+        if args.pool:
+            pool(N, R, *(int(x) for x in args.pool.split(":")))
+            continue
         forms = ["episode"] + ([] if args.no_one_step else ["one_step"])
         if args.from_json:
             from platoon_design.codesign import CoDesign

@@ -1,10 +1,11 @@
 """Issue 22: the N = 20 range 2 episode design under 250 broadcasts, re-derived.
 
-``co_design(<two interleaved chains>, gain=..., budget=DwellTime(12, 88),
-certificate="episode")`` (the first topology ``search_topologies`` gives for N = 20, range 2:
-the leader pins followers 1 and 2, follower ``i`` talks to ``i + 2``) certifies the design
-below; it does **not** reach consensus within 500 steps (no N = 20 range-2 gain does on this
-topology: ``tests/codesign/test_episode_obstruction.py``). Everything is recomputed here: the
+``co_design(BandwidthLimits(2), n=20, attack=GainAttack(), budget=DwellTime(12, 88),
+certificate="episode", topologies=1)`` (only the first topology of the search: the leader
+pins followers 1 and 2, follower ``i`` talks to ``i + 2``) returns the design below;
+it does **not** reach consensus within 500 steps (no grid gain does on this
+topology, even time-triggered; with the default ``topologies=2`` the ranking prefers the
+path's designs, whose ``max_i |v_i − v_0|`` dips below 1e-2 once). Everything is recomputed here: the
 certificate at the design's ``σ`` (one joint solve), every hand-enumerated automaton edge on
 the dense 40-state loop in vehicle coordinates, the event-triggered loop (written here) under
 the worst periodic schedule against the certified decay per period, and the broadcasts under
@@ -26,9 +27,9 @@ MODEL = PlatoonModel()
 A_, G_ = 12, 88
 N = 20
 #: the design (inputs: its gain and certified σ; every figure is recomputed)
-K = np.array([[0.02949, 1.283]])
-SIGMA = 4.535460657328324e-07
-KG = np.array([[0.02949, 3.25]])
+K = np.array([[0.029492773867786544, 1.2828217300623472]])
+SIGMA = 4.537573687081401e-07
+KG = np.array([[0.029492773867786544, 3.25]])
 
 
 def h_two_chains(n: int) -> np.ndarray:
