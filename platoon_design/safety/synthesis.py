@@ -124,8 +124,9 @@ after ``≈ log(1/ε)/log|λ_1/λ_2|`` vehicles; where their phases oppose there
 dips and the next link spikes (that ``N = 10`` design resized to 12 followers has a link of
 5.6, link 11). So
 one ``ε`` does not serve every ``N``: the largest certified weight falls roughly
-geometrically with ``N`` (``benchmarks/bench_string.py`` prints it at the ``N = 10`` gain
-for ``N = 10, 20, 40``), and the weight search is on the whole topology.
+geometrically with ``N`` (``benchmarks/bench_string.py`` prints the weight search's answer
+at ``N = 10, 20, 40``, seeded by the ``N = 10`` gain), and the weight search is on the whole
+topology.
 
 The smallest headway of a fixed gain and Ploeg et al.'s CACC are in
 :mod:`platoon_design.safety.headway`.
@@ -448,7 +449,9 @@ def design_string_stable(
         Starting gain of the search (default: three seeds).
     search_n : int, default 3
         Followers of the string the search evaluates (the same family resized; the
-        certificates are on ``topology`` itself).
+        certificates are on ``topology`` itself). PLF links are not one transfer: a gain
+        searched on a short PLF string is seldom certified on a longer one, so give
+        ``search_n = topology.n`` there.
     max_headway : float, default 2.0
         Upper end of the headway bisection.
     headway_resolution : float, default 0.01
