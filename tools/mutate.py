@@ -945,6 +945,34 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the scaled H̃ = S⁻¹HS instead of SHS⁻¹: the coupling grows down the chain",
     ),
     Mutation(
+        "trigger-cyclic-weight-not-posdef",
+        "platoon_design/triggering/_graph_weight.py",
+        "            C = np.linalg.cholesky(Pi).T\n",
+        "            w, V = np.linalg.eigh(Pi)\n            C = (V * np.sqrt(np.abs(w))).T\n",
+        ("tests/triggering/test_cyclic_weighting.py::test_forged_weighting_and_P_are_refused",),
+        "a graph weighting Π that is not positive definite accepted (factored as |Π|)",
+    ),
+    Mutation(
+        "trigger-cyclic-weight-schur",
+        "platoon_design/triggering/_graph_weight.py",
+        "            matrix = _cycle_weight(gd)\n",
+        "            matrix = None\n",
+        ("tests/triggering/test_cyclic_weighting.py",),
+        "a digraph with a cycle back on the gain design's Schur Π (cond 1e4-1e13): no certificate",
+    ),
+    Mutation(
+        "trigger-cyclic-weight-key-ignores-gain",
+        "platoon_design/triggering/_graph_weight.py",
+        "for X in (gd.topology.H, gd.model.A, gd.model.B, gd.K, gd.P):",
+        "for X in (gd.topology.H, gd.model.A, gd.model.B):",
+        (
+            "tests/triggering/test_cyclic_weighting.py::"
+            "test_weighting_is_reproducible_and_keyed_on_the_gain",
+        ),
+        "the cached Π of one gain reused for another gain on the same digraph (a certificate "
+        "whose re-check in a fresh process rebuilds a different Π)",
+    ),
+    Mutation(
         "tolerance-directed-modal",
         "platoon_design/tolerance/_context.py",
         'method = "modal" if mask.all() and not directed else "full"',
@@ -1470,6 +1498,46 @@ MUTATIONS: tuple[Mutation, ...] = (
         "np.logspace(-2, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
         (_PLF,),
         "the string-stability sweep starts at θ = 1e-2: the PLF spacing peak is at its low end",
+    ),
+    Mutation(
+        "local-bound-knapsack-dropped",
+        "platoon_design/mitigation/_local_bound.py",
+        "np.full(len(F), 1.0 - _FLOOR_RELAX)",
+        "np.full(len(F), -np.inf)",
+        ("tests/mitigation/test_local_bound.py",),
+        "issue 23: the local MILP bound without its floor cuts (knapsack): the floor is ignored",
+    ),
+    Mutation(
+        "local-bound-incumbent-not-dual",
+        "platoon_design/mitigation/_local_bound.py",
+        "duals.append(float(dual))",
+        "duals.append(float(res.fun) if res.fun is not None else float(dual))",
+        ("tests/mitigation/test_local_bound.py",),
+        "issue 23: the MILP's incumbent (a point of the relaxation) taken as the bound",
+    ),
+    Mutation(
+        "local-bound-top-cut-unnormalised",
+        "platoon_design/mitigation/_local_bound.py",
+        "    return c / float(vz @ vz)",
+        "    return c / float(np.abs(vz).max() ** 2)",
+        ("tests/mitigation/test_local_bound.py",),
+        "issue 23: the Rayleigh quotient's ‖v‖² replaced by max|v|²: cuts too strong",
+    ),
+    Mutation(
+        "local-bound-sdp-cut-sign",
+        "platoon_design/mitigation/_local_bound.py",
+        "ub_lim = np.r_[ub_lim, -cut[1]]",
+        "ub_lim = np.r_[ub_lim, cut[1]]",
+        ("tests/mitigation/test_local_bound.py",),
+        "issue 23: the SDP Lagrangian cut with its constant's sign flipped",
+    ),
+    Mutation(
+        "relaxation-cut-drops-cut-multipliers",
+        "platoon_design/mitigation/relaxation.py",
+        "    cost = cost - (cpi[b] - cpi[a])\n",
+        "",
+        ("tests/mitigation/test_local_bound.py", "tests/mitigation/test_bounds.py"),
+        "issue 23: the Lagrangian cut keeps π·1 in its constant but drops π from the links",
     ),
 )
 

@@ -13,6 +13,12 @@ followers and ``h_e = u_j u_jᵀ`` for a pin ``(0, j)`` (``u_0 := 0``).
    Σ_e y_e (v_i − v_j)² / ‖v‖²``: linear in ``y``.
 3. The limits: follower degrees ``≤ max_degree``, pins ``≤ leader_fanout``,
    ``Σ y ≤ max_links``, required links at 1 (all linear).
+4. *The SDP relaxation's Lagrangian* (``sdp_cut=True``,
+   :func:`~platoon_design.mitigation.relaxation.lagrangian_cut`): with the relaxation's dual
+   matrices made band-PSD-completable, ``λ_max(H(y)) ≥ Σ_e cost_e y_e + const`` for every
+   connected admissible ``y`` with ``λ_min ≥ f`` (a floor ``f > 0`` makes ``H`` nonsingular,
+   so every such ``y`` is connected). Its minimum over the box is the SDP bound's ``box``
+   part, so the MILP's own relaxation starts from it.
 
 Hence ``min t`` subject to ``t ≥`` every top cut, every floor cut and the limits, ``y``
 binary, is a mixed-integer linear program (``scipy.optimize.milp``, HiGHS) whose feasible set
@@ -55,6 +61,7 @@ from .. import _serial
 from .._checks import check_int, check_real, check_type
 from ..errors import InfeasibleLimitsError, ResourceLimitError, SolverError
 from .limits import BandwidthLimits
+from .relaxation import lagrangian_cut
 
 __all__ = ["MAX_FOLLOWERS", "LocalBound", "local_lower_bound"]
 
@@ -205,6 +212,7 @@ def local_lower_bound(
     lambda_min_floor: float,
     time_limit: float = 60.0,
     max_rounds: int = 200,
+    sdp_cut: bool = True,
 ) -> LocalBound:
     """Certified lower bound on ``λ_max`` under a ``λ_min`` floor: cutting-plane MILP.
 
@@ -222,6 +230,8 @@ def local_lower_bound(
     time_limit : float, default 60
         Seconds for all rounds (each MILP gets what is left); the bound so far is returned.
     max_rounds : int, default 200
+    sdp_cut : bool, default True
+        Add the SDP relaxation's Lagrangian cut (inequality 4; one Clarabel solve).
 
     Returns
     -------
@@ -258,11 +268,18 @@ def local_lower_bound(
     f = check_real("lambda_min_floor", lambda_min_floor, low=0.0, low_open=True)
     time_limit = check_real("time_limit", time_limit, low=0.0, low_open=True)
     max_rounds = check_int("max_rounds", max_rounds, low=1)
+    check_type("sdp_cut", sdp_cut, bool)
     t0 = time.perf_counter()
     links = np.asarray(limits.check_feasible(n), dtype=np.int64).reshape(-1, 2)
     E = len(links)
     top, flo = _initial_vectors(n, links, f)
     A_lim, ub_lim = _limit_rows(n, links, limits)
+    t_col = np.zeros(len(A_lim))  # the t coefficient of each cap row (-1 on the SDP cut)
+    cut = lagrangian_cut(n, limits, lambda_min_floor=f) if sdp_cut else None
+    if cut is not None:  # cost · y − t ≤ −const
+        A_lim = np.vstack([A_lim, cut[0][None, :]])
+        ub_lim = np.r_[ub_lim, -cut[1]]
+        t_col = np.r_[t_col, -1.0]
     req = set(limits.required_links)
     lo = np.array([1.0 if tuple(p) in req else 0.0 for p in links.tolist()] + [-np.inf])
     hi = np.array([1.0] * E + [np.inf])
@@ -285,7 +302,7 @@ def local_lower_bound(
             [
                 sp.hstack([sp.csr_matrix(T), -np.ones((len(T), 1))]),
                 sp.hstack([sp.csr_matrix(F), np.zeros((len(F), 1))]),
-                sp.hstack([sp.csr_matrix(A_lim), np.zeros((len(A_lim), 1))]),
+                sp.hstack([sp.csr_matrix(A_lim), t_col[:, None]]),
             ]
         ).tocsr()
         lb_rows = np.r_[

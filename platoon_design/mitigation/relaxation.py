@@ -309,32 +309,13 @@ def sdp_relaxation(
     solver = lmi.check_solver(solver)
     links = limits.check_feasible(n)
     t0 = time.perf_counter()
-    w, t, cons, lo = _relaxation_constraints(n, limits, links, f)
-    prob = cp.Problem(cp.Minimize(t), list(cons.values()))
-    ok, status, _ = lmi.solve(prob, solver, what="the link-weight SDP relaxation")
+    ok, status, w, t, duals = _solve_relaxation(n, limits, links, f, solver)
     elapsed = time.perf_counter() - t0
     if not ok:
         # an infeasible relaxation proves that no topology exists; report +inf
         # the solver claims infeasibility; that claim is not certified, so no bound is used
         return RelaxationBound(math.inf, -math.inf, status, elapsed, (), {"infeasible": True})
-    for name, con in cons.items():  # the bounds are built from the duals: a fault, not a bound
-        dv = con.dual_value
-        if dv is None or not np.all(np.isfinite(np.asarray(dv, dtype=float))):
-            raise SolverError(
-                f"{solver} returned status {status!r} for the link-weight SDP relaxation but "
-                f"the dual of constraint {name!r} is missing or not finite"
-            )
-    Y = np.asarray(cons["Y"].dual_value, dtype=float)
-    Z = np.asarray(cons["Z"].dual_value, dtype=float) if "Z" in cons else None
-    pi = np.maximum(np.asarray(cons["cut"].dual_value, dtype=float).reshape(n), 0.0)
-    sigma = max(float(cons["count"].dual_value), 0.0)
-    nu = (
-        None
-        if "deg" not in cons
-        else np.maximum(np.asarray(cons["deg"].dual_value, dtype=float), 0.0)
-    )
-    mu = 0.0 if "fan" not in cons else max(float(cons["fan"].dual_value), 0.0)
-    rho = 0.0 if "links" not in cons else max(float(cons["links"].dual_value), 0.0)
+    Y, Z, pi, sigma, nu, mu, rho, lo = duals
     details = {
         "box": _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo),
         "tree": lagrangian_bound(
@@ -357,6 +338,55 @@ def sdp_relaxation(
         weights=tuple(float(x) for x in np.clip(w.value, 0.0, 1.0)),
         details=details,
     )
+
+
+def _solve_relaxation(n: int, limits: BandwidthLimits, links, f: float, solver: str):
+    """Solve the relaxation: ``(ok, status, w, t, duals)``, ``duals = (Y, Z, π, σ, ν, μ, ρ,
+    lo)`` (``SolverError`` when the solver reports success with missing or non-finite duals)."""
+    w, t, cons, lo = _relaxation_constraints(n, limits, links, f)
+    prob = cp.Problem(cp.Minimize(t), list(cons.values()))
+    ok, status, _ = lmi.solve(prob, solver, what="the link-weight SDP relaxation")
+    if not ok:
+        return False, status, w, t, None
+    for name, con in cons.items():  # the bounds are built from the duals: a fault, not a bound
+        dv = con.dual_value
+        if dv is None or not np.all(np.isfinite(np.asarray(dv, dtype=float))):
+            raise SolverError(
+                f"{solver} returned status {status!r} for the link-weight SDP relaxation but "
+                f"the dual of constraint {name!r} is missing or not finite"
+            )
+    Y = np.asarray(cons["Y"].dual_value, dtype=float)
+    Z = np.asarray(cons["Z"].dual_value, dtype=float) if "Z" in cons else None
+    pi = np.maximum(np.asarray(cons["cut"].dual_value, dtype=float).reshape(n), 0.0)
+    sigma = max(float(cons["count"].dual_value), 0.0)
+    nu = (
+        None
+        if "deg" not in cons
+        else np.maximum(np.asarray(cons["deg"].dual_value, dtype=float), 0.0)
+    )
+    mu = 0.0 if "fan" not in cons else max(float(cons["fan"].dual_value), 0.0)
+    rho = 0.0 if "links" not in cons else max(float(cons["links"].dual_value), 0.0)
+    return True, status, w, t, (Y, Z, pi, sigma, nu, mu, rho, lo)
+
+
+def lagrangian_cut(
+    n: int, limits: BandwidthLimits, *, lambda_min_floor: float | None, solver: str = "CLARABEL"
+):
+    """The relaxation's Lagrangian as a linear cut: ``(cost, const)`` with
+    ``λ_max(H_E) ≥ Σ_{e ∈ E} cost_e + const`` for every admissible connected link set ``E``
+    with ``λ_min(H_E) ≥ f`` (links in the order of ``limits.candidate_links(n)``); its minimum
+    over the box is ``details["box"]`` of :func:`sdp_relaxation`. ``None`` when the solver
+    reports the relaxation infeasible (a claim not used)."""
+    n = check_int("n", n, low=1)
+    check_type("limits", limits, BandwidthLimits)
+    f = check_real("lambda_min_floor", lambda_min_floor, low=0.0, allow_none=True) or 0.0
+    solver = lmi.check_solver(solver)
+    links = limits.check_feasible(n)
+    ok, _, _, _, duals = _solve_relaxation(n, limits, links, f, solver)
+    if not ok:
+        return None
+    Y, Z, pi, sigma, nu, mu, rho, _ = duals
+    return _box_cut(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho)
 
 
 def _relaxation_constraints(n: int, limits: BandwidthLimits, links, f: float):
@@ -401,8 +431,9 @@ def _relaxation_constraints(n: int, limits: BandwidthLimits, links, f: float):
     return w, t, cons, lo
 
 
-def _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo) -> float:
-    """The relaxation's own Lagrangian, minimised exactly over the box ``lo ≤ w ≤ 1``."""
+def _box_cut(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho):
+    """The relaxation's Lagrangian ``cost · w + const`` (a lower bound on ``λ_max`` at every
+    admissible 0/1 ``w``); ``Y`` and ``Z`` made band-PSD-completable first."""
     a, b = _link_arrays(links)
     bw = int((b - a)[a > 0].max()) if np.any(a > 0) else 0
     Y = _band_psd(Y, bw, n)
@@ -428,5 +459,11 @@ def _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo) -> float:
     if limits.max_links is not None:
         cost = cost + rho
         const -= rho * limits.max_links
+    return cost, const
+
+
+def _box_bound(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho, lo) -> float:
+    """The relaxation's own Lagrangian, minimised exactly over the box ``lo ≤ w ≤ 1``."""
+    cost, const = _box_cut(n, limits, links, Y, Z, f, pi, sigma, nu, mu, rho)
     val = const + float(np.where(cost < 0, cost, lo * cost).sum())
     return _safe(val)

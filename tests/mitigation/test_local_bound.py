@@ -154,12 +154,60 @@ def test_search_combines_the_local_bound_and_keeps_its_results():
     kw = dict(lambda_min_floor=f, top=1, method="heuristic", time_limit=1.0)
     plain = search_topologies(8, lim, **kw)
     both = search_topologies(8, lim, local_bound=60.0, **kw)  # closes in about 2 s
-    assert both.topology.links == plain.topology.links  # the search itself is unchanged
     assert "local_milp" not in plain.bounds  # off by default
     loc = both.bounds["local_milp"]
     # the MILP bound is above the SDP relaxation's certified bound (5.0702 against 4.3221)
     assert loc > sdp_relaxation(8, lim, lambda_min_floor=f).certified + 0.3
     assert loc <= brute_force(8, 2, f) <= loc + 1e-4 * (1 + loc)
-    assert both.lower_bound == min(max(plain.lower_bound, loc), both.lambda_max)
+    # combined: the largest certified bound, never above the best found (the local search is
+    # clock-driven, so the two runs' topologies are not compared)
+    certified = [v for k, v in both.bounds.items() if k != "sdp_relaxation"]
+    assert both.lower_bound == min(max(certified), both.lambda_max)
     with pytest.raises(ValueError, match="local_bound"):
         search_topologies(8, lim, local_bound=-1.0, **kw)
+
+
+def test_the_incumbent_is_never_the_bound(monkeypatch):
+    # a round stopped by HiGHS's limit (status 1) with its incumbent far above its dual bound:
+    # the bound is the dual bound, which stays below the brute-force optimum
+    import scipy.optimize
+
+    real = scipy.optimize.milp
+
+    def stopped_early(*a, **k):
+        res = real(*a, **k)
+        res.status, res.fun = 1, float(res.fun) + 10.0
+        return res
+
+    monkeypatch.setattr(scipy.optimize, "milp", stopped_early)
+    f = quarter_floor(6, 2, 0.5)
+    b = local_lower_bound(6, BandwidthLimits(2), lambda_min_floor=f)
+    assert b.status == "time_limit" and b.rounds == 1 and b.exact is None
+    assert b.value <= brute_force(6, 2, f)
+    assert b.value == b.dual_bounds[0] - lbm._DUAL_SLACK * (1 + abs(b.dual_bounds[0]))
+
+
+def test_the_lagrangian_cut_holds_on_every_topology_meeting_the_floor():
+    # brute force over every link set of N = 6, range 2 (2^11): λ_max ≥ cost·y + const
+    from platoon_design.mitigation.relaxation import lagrangian_cut
+
+    n, r = 6, 2
+    f = quarter_floor(n, r, 0.5)
+    lim = BandwidthLimits(r)
+    cost, const = lagrangian_cut(n, lim, lambda_min_floor=f)
+    links = lim.candidate_links(n)
+    E = len(links)
+    M = np.zeros((E, n, n))
+    for e, (i, j) in enumerate(links):
+        M[e, j - 1, j - 1] += 1
+        if i > 0:
+            M[e, i - 1, i - 1] += 1
+            M[e, i - 1, j - 1] -= 1
+            M[e, j - 1, i - 1] -= 1
+    B = ((np.arange(2**E)[:, None] >> np.arange(E)[None, :]) & 1).astype(float)
+    ev = np.linalg.eigvalsh(np.einsum("se,eij->sij", B, M))
+    ok = ev[:, 0] >= f
+    lhs = B[ok] @ cost + const
+    assert np.all(ev[ok, -1] >= lhs - 1e-9)
+    # and it is not vacuous: it reaches the SDP bound's box part at its minimiser
+    assert lhs.max() > sdp_relaxation(n, lim, lambda_min_floor=f).details["box"] - 1e-6
