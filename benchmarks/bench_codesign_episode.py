@@ -45,7 +45,7 @@ whose simulated reference attack at the closed-form ``σ*(K)`` (the cap of any c
 of the family: its ``R → R`` edge) reaches a first consensus, the ``COUNT`` most frugal of
 them at ``σ*(K)``, each with its ``λ_max`` mode's episode bound and the broadcasts there
 (the fewest any joint episode certificate of that pair can reach, if broadcasts fall with
-``σ``); then the same without the consensus filter.
+``σ``); then the same without the consensus filter (``--pool GRID:COUNT:1``: not).
 
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
@@ -277,7 +277,7 @@ def limits(d, N):
           f"{float(run(sf).average_count):.1f} ({load()})", flush=True)  # fmt: skip
 
 
-def pool(N, R, grid, count):
+def pool(N, R, grid, count, only_consensus=0):
     """The ``--pool`` figures (module docstring)."""
     from platoon_design.codesign.search import _gain_grid
     from platoon_design.mitigation import search_topologies
@@ -304,7 +304,7 @@ def pool(N, R, grid, count):
             b, ct = run(Ks[k].reshape(1, 2), stars[k])
             rows.append((b, math.isfinite(ct), k))
         rows.sort()
-        for need in (True, False):
+        for need in (True,) if only_consensus else (True, False):
             sel = [x for x in rows if x[1] or not need][:count]
             best = (math.inf, None)
             for b, _ok, k in sel:
@@ -366,7 +366,7 @@ def main() -> None:
     for case in args.cases.split(","):
         N, R = (int(x) for x in case.split(":"))
         if args.pool:
-            pool(N, R, *(int(x) for x in args.pool.split(":")))
+            pool(N, R, *(int(x) for x in args.pool.split(":")))  # GRID:COUNT[:1]
             continue
         forms = ["episode"] + ([] if args.no_one_step else ["one_step"])
         if args.from_json:

@@ -2,10 +2,10 @@
 
 ``co_design(BandwidthLimits(2), n=20, attack=GainAttack(), budget=DwellTime(12, 88),
 certificate="episode", topologies=1)`` (only the first topology of the search: the leader
-pins followers 1 and 2, follower ``i`` talks to ``i + 2``) returns the design below;
-it does **not** reach consensus within 500 steps (no grid gain does on this
-topology, even time-triggered; with the default ``topologies=2`` the ranking prefers the
-path's designs, whose ``max_i |v_i − v_0|`` dips below 1e-2 once). Everything is recomputed here: the
+pins followers 1 and 2, follower ``i`` talks to ``i + 2``) returns the design below; it does
+**not** reach consensus within 500 steps (no grid gain does on this topology, even
+time-triggered; with the default ``topologies=2`` the ranking prefers the path's designs,
+whose ``max_i |v_i − v_0|`` dips below 1e-2 once). Everything is recomputed here: the
 certificate at the design's ``σ`` (one joint solve), every hand-enumerated automaton edge on
 the dense 40-state loop in vehicle coordinates, the event-triggered loop (written here) under
 the worst periodic schedule against the certified decay per period, and the broadcasts under
