@@ -618,12 +618,18 @@ def cells(
     models=MODELS,
     only=None,
     topologies=STRUCTURED,
+    cyclic=False,
 ):
     """Every cell in run order (``sizes`` in the order given; the random digraphs after the
     first size). ``only``: ``"structured"`` or ``"random"``; ``topologies``: the structured
-    families run."""
+    families run; ``cyclic``: only the random digraphs whose follower graph has a cycle
+    (the same digraphs, seeds and positions as without it)."""
     rng = np.random.default_rng(20)
     rand = [(int(rng.integers(3, 13)), 1000 + k) for k in range(digraphs)]
+    if cyclic:
+        keep = [make_topology("random", nr, sd).topological_order is None for nr, sd in rand]
+    else:
+        keep = [True] * len(rand)
     out = []
     for n in sizes:
         if only != "random":
@@ -633,6 +639,8 @@ def cells(
                         out.append((fn, "structured", tname, n, mname, None))
         if n == sizes[0] and only != "structured":
             for k, (nr, seed) in enumerate(rand):
+                if not keep[k]:
+                    continue
                 for mname in models:
                     for fn in functions:
                         if fn == "dt_static" or k < digraphs_rest:
@@ -723,6 +731,11 @@ def main(argv=None):
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     ap.add_argument("--only", choices=("structured", "random"), default=None)
     ap.add_argument("--topologies", nargs="+", default=list(STRUCTURED), choices=STRUCTURED)
+    ap.add_argument(
+        "--cyclic",
+        action="store_true",
+        help="random digraphs with a cycle in the follower graph only",
+    )
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per cell")
     ap.add_argument("--table", default=None, help="print the counts of a JSON written before")
     ap.add_argument("--causes", action="store_true", help="with --table: group by cause too")
@@ -746,6 +759,7 @@ def main(argv=None):
         models=tuple(a.models),
         only=a.only,
         topologies=tuple(a.topologies),
+        cyclic=a.cyclic,
     )
     records = []
     meta = {"argv": sys.argv[1:], "cells_planned": len(todo), "time_limit": a.time_limit}

@@ -9,18 +9,159 @@ Conventions
   graph takes ``Π = diag(ε^{2·pos_i})`` (``pos_i`` the place of vehicle ``i`` in
   :attr:`~platoon_design.Topology.topological_order`), written as the scaled
   ``H̃ = SHS⁻¹``, ``S = diag(ε^{pos})``, so nothing over- or underflows at large ``N``; a
-  graph with a cycle the dense Schur weighting ``Π = CᵀC``.
+  graph with a cycle a dense, well-conditioned ``Π`` chosen by a small SDP
+  (:func:`_cycle_weight`), written as ``Π = CᵀC``.
+
+Graphs with a cycle (issue 20)
+------------------------------
+The gain design certifies a cyclic digraph with the Schur weighting ``Π = Re(U S² U*)``
+(:mod:`platoon_design.gains.graph_certificates`), whose ``S = diag(ε^{−i})`` makes
+``cond(Π) = ε^{−2(N−1)}``: 10⁵–10²⁰ on random digraphs of 5–12 followers. In the
+per-vehicle S-procedure the trigger constraints ``σ|q̂_i|² − |e_i|² ≥ 0`` are written in the
+coordinates ``(C ⊗ L)``, so their blocks carry ``cond(Π)``, and Clarabel fails or stalls.
+The triggering certificate does not need the gain design's ``Π``: any ``Π ≻ 0`` with
+``V = δᵀ(Π ⊗ P)δ`` decreasing will do, and ``P`` is re-optimised by the triggering LMI
+anyway. With the gain design's ``P`` fixed the decrease is *linear* in ``Π``, so ``Π`` is
+the solution of the SDP
+
+``minimise κ  s.t.  Jᵀ(Π⊗P)J − (1 − f·α₀)·Π⊗P ⪯ −10⁻⁸·(I⊗P),  I ⪯ Π ⪯ κI,  κ ≤ 10⁴``,
+
+``J = I⊗A − H⊗BK``, ``α₀`` the per-eigenvalue rate ``min_l 1 − λ_max(F_lᴴPF_l, P)`` (an
+upper bound of the rate of any ``Π``), ``f`` the first of :data:`_CYCLE_FRACTIONS`
+(0.95, 0.8, 0.5, 0.25) at which it is feasible: ``N(N+1)/2 + 1`` unknowns, one ``nN×nN``
+block. ``tests/triggering/test_cyclic_weighting.py`` measures it on cyclic random
+digraphs of ``tools/acceptance_matrix.py`` that the Schur weighting could not certify
+(``cond(Π)`` of both, and the rate each certifies with the gain design's ``P``). The returned ``Π`` is
+only a choice: it is normalised (``λ_min = 1``), rounded to :data:`_ROUND_BITS` mantissa
+bits (a recomputation gets the same matrix although a solver's last digits may differ),
+and kept only when numpy confirms ``Π ≻ 0`` and a decrease of ``V`` with the gain design's
+``P`` (``λ_max(Jᵀ(Π⊗P)J, Π⊗P) < 1``); otherwise (solver failure, infeasible at every
+``f``, a platoon beyond the dense route's ``n·N ≤ 96``) the Schur weighting is used as
+before. The choice is a function of ``(H, A, B, K, P)`` only and cached on them, so the
+certificate's re-check (``from_dict``) rebuilds the same ``Π``; every certificate is then
+re-checked with it as before.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
 
+from .. import lmi
+from ..errors import SolverError
 from ..gains.synthesis import GainDesign
 
 __all__: list[str] = []
+
+#: Largest condition number of the SDP-chosen weighting of a graph with a cycle.
+_CYCLE_COND = 1e4
+#: Fractions ``f`` of the per-eigenvalue rate ``α₀`` the SDP asks of ``Π``, tried in order.
+_CYCLE_FRACTIONS = (0.95, 0.8, 0.5, 0.25)
+#: Strict margin of the SDP's decrease (relative to ``I ⊗ P``, ``λ_max(P) = 1``).
+_CYCLE_MARGIN = 1e-8
+#: Mantissa bits kept of the SDP-chosen ``Π`` (so that a recomputation gives the same matrix).
+_ROUND_BITS = 30
+#: Largest ``n·N`` for which the weighting of a graph with a cycle is chosen by the SDP
+#: (the dense per-vehicle triggering route's limit, ``sprocedure._DIRECTED_DENSE_NX``).
+_CYCLE_SDP_NX = 96
+#: ``sha256(H, A, B, K, P)`` → the chosen ``Π`` (``None``: the Schur weighting).
+_CYCLE_CACHE: dict = {}
+
+
+def _round_mantissa(X: np.ndarray, bits: int) -> np.ndarray:
+    """``X`` with every entry rounded to ``bits`` mantissa bits (zero stays zero)."""
+    m, e = np.frexp(X)
+    return np.ldexp(np.round(np.ldexp(m, bits)), e - bits)
+
+
+def _cycle_key(gd: GainDesign) -> str:
+    h = hashlib.sha256()
+    for X in (gd.topology.H, gd.model.A, gd.model.B, gd.K, gd.P):
+        X = np.ascontiguousarray(np.asarray(X, dtype=float))
+        h.update(repr(X.shape).encode())
+        h.update(X.tobytes())
+    return h.hexdigest()
+
+
+def _decrease(J: np.ndarray, Pi: np.ndarray, P: np.ndarray) -> float:
+    """``λ_max(Jᵀ(Π⊗P)J, Π⊗P)`` (numpy; ``< 1``: ``V`` decreases on the closed loop ``J``)."""
+    import scipy.linalg as sla
+
+    W = np.kron(Pi, P)
+    return float(sla.eigh(lmi.sym(J.T @ W @ J), lmi.sym(W), eigvals_only=True)[-1])
+
+
+def _cycle_weight(gd: GainDesign) -> np.ndarray | None:
+    """The well-conditioned ``Π`` of a graph with a cycle (module docstring), or ``None``
+    when the SDP gives none that numpy confirms (then the Schur weighting is used)."""
+    top, model = gd.topology, gd.model
+    n, nx = top.n, int(model.A.shape[0])
+    if n * nx > _CYCLE_SDP_NX:
+        return None
+    key = _cycle_key(gd)
+    if key in _CYCLE_CACHE:
+        got = _CYCLE_CACHE[key]
+        return None if got is None else got.copy()
+    out = _solve_cycle_weight(gd)
+    _CYCLE_CACHE[key] = out
+    return None if out is None else out.copy()
+
+
+def _solve_cycle_weight(gd: GainDesign) -> np.ndarray | None:
+    """Solve the SDP of :func:`_cycle_weight` (uncached): the first fraction ``f`` of
+    :data:`_CYCLE_FRACTIONS` at which ``Π`` exists with ``cond(Π) ≤`` :data:`_CYCLE_COND`."""
+    import cvxpy as cp
+
+    from ..gains._closed_loop import _block_decay, distinct_eigenvalues
+
+    top, model = gd.topology, gd.model
+    n = top.n
+    H = np.asarray(top.H, dtype=float)
+    A, B, K = (np.asarray(x, dtype=float) for x in (model.A, model.B, gd.K))
+    P = lmi.sym(np.asarray(gd.P, dtype=float))
+    P = P / float(np.linalg.eigvalsh(P)[-1])
+    a0 = float(_block_decay(model, K, P, distinct_eigenvalues(top)).min())
+    if not 0 < a0 < 1:
+        return None
+    J = np.kron(np.eye(n), A) - np.kron(H, B @ K)
+    Pi = cp.Variable((n, n), symmetric=True, name="Pi")
+    kappa = cp.Variable(name="kappa")
+    oma = cp.Parameter(name="one_minus_alpha")
+    W = cp.kron(Pi, P)
+    M = J.T @ W @ J - oma * W
+    cons = [
+        0.5 * (M + M.T) << -_CYCLE_MARGIN * np.kron(np.eye(n), P),
+        Pi >> np.eye(n),
+        Pi << kappa * np.eye(n),
+        kappa <= _CYCLE_COND,
+    ]
+    prob = cp.Problem(cp.Minimize(kappa), cons)
+    for f in _CYCLE_FRACTIONS:
+        oma.value = 1.0 - f * a0
+        try:
+            ok, _status, _ = lmi.solve(
+                prob, "CLARABEL", what="the graph weighting of a digraph with a cycle", warn=False
+            )
+        except SolverError:
+            continue
+        if not ok or Pi.value is None:
+            continue
+        X = lmi.sym(np.asarray(Pi.value, dtype=float))
+        if not np.all(np.isfinite(X)):
+            continue
+        lo = float(np.linalg.eigvalsh(X)[0])
+        if not lo > 0:
+            continue
+        X = lmi.sym(_round_mantissa(X / lo, _ROUND_BITS))
+        try:
+            np.linalg.cholesky(X)
+        except np.linalg.LinAlgError:
+            continue
+        if _decrease(J, X, P) < 1.0:  # numpy confirms V decreases with the gain design's P
+            return X
+    return None
 
 
 def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
@@ -50,9 +191,11 @@ def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
 
             w = closed_loop_certificate(top, gd.model, gd.K, gd.P)
         if w.kind == "schur":
-            from ..gains.graph_certificates import _graph_weight
+            matrix = _cycle_weight(gd)
+            if matrix is None:  # no confirmed well-conditioned Π: the gain design's Schur Π
+                from ..gains.graph_certificates import _graph_weight
 
-            matrix = _graph_weight(top, w)
+                matrix = _graph_weight(top, w)
         else:
             epsilon = float(w.epsilon)
     if matrix is not None:

@@ -1,0 +1,229 @@
+"""Issue 20: ``design_triggering`` on digraphs with cycles, with the well-conditioned graph
+weighting ``Π`` of :mod:`platoon_design.triggering._graph_weight` (an SDP with the gain
+design's ``P`` fixed) instead of the gain design's Schur weighting.
+
+The digraphs are two of ``tools/acceptance_matrix.py`` (seeds 1002 and 1017, written out
+here) whose cells did not certify with the Schur weighting (the lag cell of 1002 timed out,
+every cell of 1017 was a solver failure). Every certificate is confirmed by a dense check
+written here: ``Π ≻ 0``, the closed loop ``λ_max(Jᵀ(Π⊗P)J, Π⊗P) ≤ 1 − α`` and the
+per-vehicle S-procedure matrix with the returned multipliers ``⪯ 0``. A forged ``Π`` (not
+positive definite, or positive definite but not the certificate's) and a forged ``P`` are
+refused by ``from_dict``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from platoon_design import GainAttack, PlatoonModel, Topology, design_gains
+from platoon_design.errors import (
+    CertificateSearchError,
+    InfeasibleDesignError,
+    SerializationError,
+    SolverError,
+)
+from platoon_design.gains.graph_certificates import _graph_weight as schur_weight
+from platoon_design.triggering import TriggeringDesign, design_triggering
+from platoon_design.triggering import _graph_weight as gw
+
+ATTACK = GainAttack(attacked_kv=3.25)
+#: (links, N) of two cyclic random digraphs of tools/acceptance_matrix.py (seeds 1002, 1017)
+DIGRAPHS = {
+    "seed1002": (5, [(0, 1), (1, 2), (1, 4), (2, 1), (3, 4), (4, 3), (4, 5)]),
+    "seed1017": (
+        9,
+        [
+            (0, 5),
+            (1, 2),
+            (1, 5),
+            (3, 1),
+            (3, 7),
+            (4, 1),
+            (4, 8),
+            (5, 3),
+            (5, 4),
+            (5, 6),
+            (5, 9),
+            (6, 4),
+            (6, 8),
+            (7, 2),
+            (8, 7),
+            (9, 4),
+        ],
+    ),
+}
+MODELS = {
+    "euler": lambda: PlatoonModel(0.2),
+    "lag": lambda: PlatoonModel.actuator_lag(0.2, tau=0.5),
+}
+
+
+def _top(name) -> Topology:
+    n, links = DIGRAPHS[name]
+    return Topology.from_edges(n, links, directed=True)
+
+
+def _gd(name, model):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return design_gains(_top(name), MODELS[model]())
+
+
+def _closed_loop(gd, K_rows):
+    top, model = gd.topology, gd.model
+    n = top.n
+    Kb = sla.block_diag(*[np.asarray(k, float).reshape(1, -1) for k in K_rows])
+    BKH = np.kron(np.eye(n), model.B) @ Kb @ np.kron(top.H, np.eye(model.A.shape[0]))
+    return np.kron(np.eye(n), model.A) - BKH, BKH
+
+
+def _gen_max(M, W):
+    return float(sla.eigh(0.5 * (M + M.T), 0.5 * (W + W.T), eigvals_only=True)[-1])
+
+
+def _dense_check(td, attack):
+    """Margins (``<= 0`` when the certificate holds), every matrix built here from H, A, B, K."""
+    gd = td.gain_design
+    n, nx = gd.topology.n, gd.model.A.shape[0]
+    Pi, P = np.asarray(td.graph_weights), np.asarray(td.P)
+    out = {"Pi_posdef": -float(np.linalg.eigvalsh(Pi)[0]), "P_posdef": -np.linalg.eigvalsh(P)[0]}
+    W = np.kron(Pi, P)
+    K = np.asarray(gd.K, float)
+    Kg = K.copy()
+    Kg[0, 1] = 3.25
+    phases = [("decay", [K] * n, 1.0 - td.alpha, td.multipliers_decay)]
+    if attack is not None:
+        phases.append(("growth", [Kg] * n, 1.0 + td.gamma, td.multipliers_growth))
+    HI = np.kron(gd.topology.H, np.eye(nx))
+    for name, rows, rate, kt in phases:
+        J, BKH = _closed_loop(gd, rows)
+        out[name + "_closed_loop"] = (_gen_max(J.T @ W @ J, W) - rate) / rate
+        # the per-vehicle S-procedure: tau_i (sigma |q_i|^2 - |e_i|^2), q = -H(delta + e)
+        tau = np.asarray(td.multiplier_weights) * np.asarray(kt, float).reshape(-1)
+        out[name + "_multipliers_nonneg"] = -float(tau.min())
+        T = np.kron(np.diag(tau), np.eye(nx))
+        F = np.hstack([J, -BKH])
+        G = np.hstack([HI, HI])
+        Z = np.zeros_like(W)
+        M = F.T @ W @ F - rate * np.block([[W, Z], [Z, Z]])
+        M = M + td.sigma * G.T @ T @ G - np.block([[Z, Z], [Z, T]])
+        d = 1.0 / np.sqrt(np.abs(np.diag(M)))
+        ev = np.linalg.eigvalsh(
+            0.5 * (d[:, None] * M * d[None, :] + (d[:, None] * M * d[None, :]).T)
+        )
+        out[name + "_sprocedure"] = float(ev[-1] / np.abs(ev).max())
+    return out
+
+
+def _holds(td, attack):
+    bad = {k: v for k, v in _dense_check(td, attack).items() if not v <= 1e-9}
+    assert not bad, bad
+
+
+@pytest.fixture(scope="module")
+def designs():
+    """The two cells: seed 1002 × lag at σ = 1e-4 with a full attack (a timeout with the Schur
+    weighting), seed 1017 × Euler at σ = 1e-5 (a solver failure with it); ``tol=0.1`` keeps
+    the bisections short (each solve is one dense 30×30 / 36×36 block per rate)."""
+    out = {}
+    gd = _gd("seed1002", "lag")
+    out["seed1002"] = (design_triggering(gd, sigma=1e-4, attack=ATTACK, tol=0.1), ATTACK)
+    gd = _gd("seed1017", "euler")
+    out["seed1017"] = (design_triggering(gd, sigma=1e-5, attack=None, tol=0.1), None)
+    return out
+
+
+@pytest.mark.parametrize("name", ["seed1002", "seed1017"])
+def test_cyclic_digraph_certifies_and_the_dense_check_confirms(designs, name):
+    td, attack = designs[name]
+    assert td.gain_design.topology.topological_order is None  # a cycle
+    assert td.sound and td.multipliers == "per_vehicle" and td.alpha > 0 and td.sigma > 0
+    _holds(td, attack)
+    assert TriggeringDesign.from_dict(td.to_dict()).alpha == td.alpha
+
+
+@pytest.mark.parametrize(("name", "model"), [("seed1002", "lag"), ("seed1017", "euler")])
+def test_weighting_is_well_conditioned_where_schur_is_not(name, model):
+    """The chosen Π against the gain design's Schur Π, both measured here with the gain
+    design's P: the new one is at least 100 times better conditioned (measured: 93 against
+    7.0e4 for seed 1002 × lag, 8.2 against 8.7e12 for seed 1017 × Euler) and certifies a
+    decay."""
+    gd = _gd(name, model)
+    Pi = gw.graph_weights(gd)
+    S = schur_weight(gd.topology, gd.weighting)
+    J, _ = _closed_loop(gd, [gd.K] * gd.topology.n)
+    P = np.asarray(gd.P, float)
+
+    def rate(X):
+        W = np.kron(X, P)
+        return 1.0 - _gen_max(J.T @ W @ J, W)
+
+    assert np.array_equal(Pi, Pi.T) and np.linalg.eigvalsh(Pi)[0] > 0
+    assert np.linalg.cond(Pi) <= gw._CYCLE_COND
+    assert np.linalg.cond(S) > 100 * np.linalg.cond(Pi)
+    assert rate(Pi) > 0
+    # as asked of the SDP: at least the smallest fraction of the per-eigenvalue rate
+    assert rate(Pi) >= gw._CYCLE_FRACTIONS[-1] * gd.weighting.block_decay_rate * (1 - 1e-6)
+
+
+def test_schur_weighting_does_not_certify_that_cell(monkeypatch):
+    """The cell of seed 1017 with the gain design's Schur weighting forced (as before): no
+    certificate at σ = 1e-5 (the LMI in coordinates of cond(Π) ≈ 1e13)."""
+    gd = _gd("seed1017", "euler")
+    monkeypatch.setattr(gw, "_cycle_weight", lambda gd: None)
+    with pytest.raises((SolverError, CertificateSearchError, InfeasibleDesignError)):
+        design_triggering(gd, sigma=1e-5, attack=None, tol=1e-2)
+
+
+def test_weighting_is_reproducible_and_keyed_on_the_gain(designs):
+    """A recomputation (cache emptied) gives the same Π bit for bit; another gain on the
+    same digraph gets its own Π."""
+    td, _ = designs["seed1017"]
+    gd = td.gain_design
+    Pi = gw.graph_weights(gd)
+    saved = dict(gw._CYCLE_CACHE)
+    try:
+        gw._CYCLE_CACHE.clear()
+        assert np.array_equal(gw.graph_weights(gd), Pi)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            other = design_gains(gd.topology, gd.model, method="lmi")
+        assert not np.array_equal(np.asarray(other.K), np.asarray(gd.K))
+        Po = gw.graph_weights(other)
+        gw._CYCLE_CACHE.clear()
+        assert np.array_equal(gw.graph_weights(other), Po)
+        assert not np.array_equal(Po, Pi)
+    finally:
+        gw._CYCLE_CACHE.clear()
+        gw._CYCLE_CACHE.update(saved)
+
+
+def test_forged_weighting_and_P_are_refused(designs):
+    td, attack = designs["seed1002"]
+    key = gw._cycle_key(td.gain_design)
+    good = gw._CYCLE_CACHE[key]
+    d = td.to_dict()
+    try:
+        # a Π that is not positive definite: refused before anything is evaluated
+        bad = good.copy()
+        w, V = np.linalg.eigh(bad)
+        w[0] = -1.0
+        gw._CYCLE_CACHE[key] = (V * w) @ V.T
+        with pytest.raises(SerializationError, match="positive definite"):
+            TriggeringDesign.from_dict(d)
+        # a positive definite Π that is not the certificate's (the identity)
+        gw._CYCLE_CACHE[key] = np.eye(td.gain_design.topology.n)
+        with pytest.raises(SerializationError):
+            TriggeringDesign.from_dict(d)
+        assert max(_dense_check(td, attack).values()) > 0  # the dense check agrees
+    finally:
+        gw._CYCLE_CACHE[key] = good
+    P = np.asarray(td.P).copy()
+    P[0, 0] *= 0.2
+    with pytest.raises(SerializationError):
+        TriggeringDesign.from_dict(dict(d, P=P.tolist()))
+    assert TriggeringDesign.from_dict(d).alpha == td.alpha
