@@ -12,7 +12,8 @@ The per-vehicle S-procedure of :func:`~platoon_design.triggering.design_triggeri
 (``certificate="lmi"``, ``objective="max_sigma"``, static rule (21)) on the **whole** error
 system ``ζ = [δ; e] ∈ R^{2nN}`` with the gain design's graph weighting
 ``V = δᵀ(Π ⊗ P)δ`` (``Π = I`` on an undirected topology, ``diag(ε^{2·pos_i})`` on an
-acyclic digraph, the dense Schur weighting with a cycle; :attr:`TriggeringDesign.graph_weights`)
+acyclic digraph, a dense well-conditioned ``Π`` with a cycle (chosen by an SDP,
+:mod:`platoon_design.triggering._graph_weight`); :attr:`TriggeringDesign.graph_weights`)
 and one multiplier per follower and rate:
 
 ``Fᵀ(Π⊗P)F − ρ·diag(Π⊗P, 0) + Σ_i τ_i(σ G_iᵀG_i − E_iᵀE_i) ⪯ 0``, ``τ_i ≥ 0``,

@@ -122,10 +122,11 @@ class TriggeringDesign:
     @property
     def graph_weights(self) -> np.ndarray:
         """``Π`` (``N×N``) of ``V = δᵀ(Π ⊗ P)δ``: ``I`` for an undirected topology; for a
-        directed one the gain design's graph weighting (``GainDesign.weighting``):
-        ``diag(ε^{2·pos_i})`` for an acyclic follower graph (``pos_i`` the place of vehicle
+        directed one ``diag(ε^{2·pos_i})`` (the gain design's weighting,
+        ``GainDesign.weighting``) for an acyclic follower graph (``pos_i`` the place of vehicle
         ``i`` in ``Topology.topological_order``, 0-based; may underflow for a long platoon),
-        the dense Schur weighting with a cycle.
+        with a cycle a dense, well-conditioned ``Π`` chosen by an SDP with the gain design's
+        ``P`` (the Schur weighting where it gives none; ``triggering._graph_weight``).
 
         Examples
         --------

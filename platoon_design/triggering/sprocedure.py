@@ -47,8 +47,10 @@ the congruence ``δ̃ = (S⊗I)δ``, ``ẽ = (S⊗I)e`` turns the LMI into the p
 with ``H̃ = SHS⁻¹`` (entries ``ε^{pos_i − pos_j}H_ij``, lower triangular in topological
 order) and ``I ⊗ P``; the constraint of follower ``i`` scales by ``Π_ii``, so the stored
 multipliers are per unit weight (``κ_i = Π_ii κ̃_i``, the dynamic rule's
-``V = … + Σ Π_ii μ_i``). With a cycle ``Π`` is the dense Schur weighting and the LMI is
-written in the coordinates ``(C ⊗ L)`` with ``Π = CᵀC``. Nothing else changes, and nothing
+``V = … + Σ Π_ii μ_i``). With a cycle ``Π`` is dense (a well-conditioned ``Π`` chosen by
+an SDP with the gain design's ``P``, :func:`._graph_weight._cycle_weight`; the Schur
+weighting where that SDP gives none) and the LMI is written in the coordinates
+``(C ⊗ L)`` with ``Π = CᵀC``. Nothing else changes, and nothing
 assumes a symmetric ``H``; the block is ``2nN×2nN`` (``n·N ≤ 96``).
 
 *Dynamic rule.* With ``V = δᵀ(I⊗P)δ + Σ_i μ_i`` and the constraints
