@@ -103,17 +103,17 @@ def test_a_time_limited_bound_is_still_a_lower_bound():
 
 
 def test_caps_are_imposed():
-    lim = BandwidthLimits(2, max_degree=3, leader_fanout=1)
-    b = local_lower_bound(5, lim, lambda_min_floor=0.08)
-    best = brute_force(5, 2, 0.08, max_degree=3, fanout=1)
-    assert best > brute_force(5, 2, 0.08) + 0.1  # the caps bind here
+    lim = BandwidthLimits(2, max_degree=2, leader_fanout=1)
+    b = local_lower_bound(4, lim, lambda_min_floor=0.1)
+    best = brute_force(4, 2, 0.1, max_degree=2, fanout=1)
+    assert best > brute_force(4, 2, 0.1) + 0.5  # the caps bind here (3.532 against 2.618)
     assert b.status == "exact" and best - 1e-4 <= b.value <= best
 
 
 def test_round_trip_and_forgeries_refused(solved):
     _f, b = solved[6, 2, 0.25]
     d = json.loads(json.dumps(b.to_dict()))
-    assert LocalBound.from_dict(d) == b or LocalBound.from_dict(d).value == b.value
+    assert LocalBound.from_dict(d) == b
     forged = dict(d, value=b.value + 0.01)  # above HiGHS's dual bound
     with pytest.raises(ValueError, match="dual bound"):
         LocalBound.from_dict(forged)
@@ -151,7 +151,7 @@ def test_search_combines_the_local_bound_and_keeps_its_results():
 
     lim = BandwidthLimits(2)
     f = quarter_floor(8, 2, 0.5)
-    kw = dict(lambda_min_floor=f, top=1, method="heuristic", time_limit=1.0)
+    kw = dict(lambda_min_floor=f, top=1, method="heuristic", time_limit=0.5)
     plain = search_topologies(8, lim, **kw)
     both = search_topologies(8, lim, local_bound=60.0, **kw)  # closes in about 2 s
     assert "local_milp" not in plain.bounds  # off by default
