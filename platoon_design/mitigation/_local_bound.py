@@ -45,7 +45,11 @@ exact solution (when the search converged) must be admissible, meet the floor an
 
 It is written for small and moderate platoons: each round needs a dense eigendecomposition
 of ``H`` and a MILP over all candidate links, so ``n`` is capped at
-:data:`MAX_FOLLOWERS` (``ResourceLimitError`` beyond).
+:data:`MAX_FOLLOWERS` (``ResourceLimitError`` beyond). On small platoons the cutting planes
+close and the bound is the optimum (``tests/mitigation/test_local_bound.py``, against a brute
+force); on long ones HiGHS stays at its root relaxation within minutes, so the bound is the
+SDP Lagrangian's value: ``benchmarks/bench_topology.py`` prints both at ``N = 1000`` with a
+floor, and why a decomposition into short windows does not lift it.
 """
 
 from __future__ import annotations
