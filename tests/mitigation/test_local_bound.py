@@ -211,3 +211,15 @@ def test_the_lagrangian_cut_holds_on_every_topology_meeting_the_floor():
     assert np.all(ev[ok, -1] >= lhs - 1e-9)
     # and it is not vacuous: it reaches the SDP bound's box part at its minimiser
     assert lhs.max() > sdp_relaxation(n, lim, lambda_min_floor=f).details["box"] - 1e-6
+
+
+def test_the_sdp_cut_lifts_a_long_platoon_to_the_relaxation():
+    # N = 30, range 3, 25 % floor: the cutting planes alone stay near 3.47 within seconds; with
+    # the Lagrangian cut the MILP starts from the SDP bound's box part (4.6489), and stays
+    # below λ_max of an admissible topology meeting the floor (the densest one)
+    n, lim = 30, BandwidthLimits(3)
+    f = quarter_floor(n, 3, 0.25)
+    b = local_lower_bound(n, lim, lambda_min_floor=f, time_limit=2.0)
+    box = sdp_relaxation(n, lim, lambda_min_floor=f).details["box"]
+    assert b.value >= box - 1e-5 * (1 + box)
+    assert b.value <= Topology.from_edges(n, lim.candidate_links(n)).lambda_max
