@@ -33,6 +33,7 @@ class _Setup:
     solver: str
     seed: int
     hold: str = "predictor"  # how receivers extrapolate a broadcast (ranking simulations)
+    consensus_rule: str = "stays"  # "stays" or "first" (SimulationResult.consensus_time)
 
     @property
     def what(self) -> str:

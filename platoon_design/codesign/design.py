@@ -28,7 +28,8 @@ Conventions
   (``σ`` by bisection on the certificate) and ranks the certified designs again by the
   broadcasts simulated at their certified ``σ``.
 * Broadcasts are counted for ``t ≥ 1`` over ``steps`` steps, averaged over the followers;
-  consensus time is the first time ``max_i |v_i − v_0| < 10⁻²`` (s).
+  consensus time (``consensus_rule``) is the first time after which ``max_i |v_i − v_0| < 10⁻²``
+  holds to the end of the run (``"stays"``) or the first time it holds (``"first"``), in s.
 
 Gain search: why a grid
 -----------------------
@@ -126,6 +127,7 @@ def co_design(
     progress: bool = False,
     hold: str = "predictor",
     certificate: str = "one_step",
+    consensus_rule: str = "stays",
 ) -> CoDesign:
     r"""Search topology, gain and static trigger together; certify and rank the designs.
 
@@ -157,7 +159,8 @@ def co_design(
     min_sigma : float, default 0
         Smallest admissible ``σ`` (``≥ 0``).
     max_consensus_time : float, optional
-        ``"min_broadcasts"``: designs whose simulated first consensus is later are dropped.
+        ``"min_broadcasts"``: designs whose simulated consensus (``consensus_rule``) is later
+        are dropped.
     kp_range : (float, float)
         ``k_p`` range of the grid (log-spaced); ``k_v`` spans Lemma 1's window.
     grid : int
@@ -207,6 +210,12 @@ def co_design(
         ``‖e_i‖² ≤ σ‖q̂_i‖²`` whatever produced it. Recorded in ``search["hold"]``. The
         savings depend on it: under ``"zoh"`` a held state drifts from the vehicle's and the
         rule fires almost every step (``benchmarks/bench_codesign.py --holds``).
+    consensus_rule : {"stays", "first"}, default "stays"
+        What counts as consensus in the ranking and in :attr:`CoDesign.consensus_time`: the
+        first time after which ``max_i |v_i − v_0| < 10⁻²`` holds until the end of the run
+        (``"stays"``), or the first time it holds at all (``"first"``, the paper's index, which
+        a slow design can meet by one dip below the tolerance). Recorded in
+        ``search["consensus_rule"]``.
     certificate : {"one_step", "episode", "auto"}, default "one_step"
         How the attack class ``budget`` is certified. ``"episode"``: the clock-automaton
         certificate of the triggered loop over the dwell class ``D(a, g)`` (one quadratic per
@@ -308,6 +317,7 @@ def co_design(
     check_type("progress", progress, bool)
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
     hold = check_choice("hold", hold, ("predictor", "zoh"))
+    consensus_rule = check_choice("consensus_rule", consensus_rule, ("stays", "first"))
     certificate = check_choice("certificate", certificate, ("auto", "episode", "one_step"))
     if hold != "predictor" and not model.is_paper_model:
         from ..errors import NotSupportedError
@@ -356,6 +366,7 @@ def co_design(
             required_decay=required_decay, min_sigma=min_sigma, max_ct=max_ct,
             provisional=provisional, candidates=candidates, steps=steps, x0s=x0s, seq=seq,
             scheme=scheme, mu0=mu0, solver=solver, seed=seed, hold=hold,
+            consensus_rule=consensus_rule,
         )  # fmt: skip
         timings = {}
         out = _directed.run(
@@ -416,9 +427,16 @@ def co_design(
         solver=solver,
         seed=seed,
         hold=hold,
+        consensus_rule=consensus_rule,
     )
     form = _certificate_form(certificate, r_class, attack, scheme, objective)
-    info = {"topologies": top_info, "objective": objective, "hold": hold, "certificate": form}
+    info = {
+        "topologies": top_info,
+        "objective": objective,
+        "hold": hold,
+        "certificate": form,
+        "consensus_rule": consensus_rule,
+    }
     timings = {"screen": 0.0, "simulate": 0.0, "certify": 0.0}
 
     info["estimate"] = estimate

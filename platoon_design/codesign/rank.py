@@ -1,8 +1,12 @@
 """Ranking by simulation in :func:`~platoon_design.codesign.co_design`.
 
 **The certificate decides admissibility; the simulator ranks.** Broadcasts are counted for
-``t ≥ 1`` over ``steps`` steps, averaged over the followers; consensus time is the first time
-``max_i |v_i − v_0| < 10⁻²`` (s), the worst over the scenarios.
+``t ≥ 1`` over ``steps`` steps, averaged over the followers; consensus time is, by
+``consensus_rule`` (:meth:`~platoon_design.simulation.SimulationResult.consensus_time`), the
+first time after which ``max_i |v_i − v_0| < 10⁻²`` holds until the end of the run
+(``"stays"``, the default) or the first time it holds at all (``"first"``, the paper's index;
+a slow design can dip below the tolerance once and leave it again), in seconds, the worst
+over the scenarios.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ from ._limits import _PROXY_SHARE
 
 
 def _run(topology, K, sigma, setup: _Setup):
-    """Mean broadcasts per vehicle and worst first-consensus time for each scenario.
+    """Mean broadcasts per vehicle and worst consensus time (``setup.consensus_rule``) for each
+    scenario.
 
     ``sigma`` is a static threshold or a trigger object.
     """
@@ -54,7 +59,7 @@ def _run(topology, K, sigma, setup: _Setup):
         for x0 in setup.x0s:
             r = sim(atk, x0)
             b.append(float(r.average_count))
-            t.append(float(r.consensus_time()))
+            t.append(float(r.consensus_time(rule=setup.consensus_rule)))
         out_b[name] = float(np.mean(b))
         out_t[name] = float(np.max(t)) if np.all(np.isfinite(t)) else math.nan
     return out_b, out_t
@@ -86,7 +91,9 @@ def _run_batched(topology, K, trig, cases, setup: _Setup):
         model=setup.model, hold=setup.hold,
     )  # fmt: skip
     counts = np.asarray(r.counts, dtype=float)
-    first = np.asarray(r.consensus_first, dtype=float)
+    first = np.asarray(
+        r.consensus_stays if setup.consensus_rule == "stays" else r.consensus_first, dtype=float
+    )
     out_b, out_t = {}, {}
     for c, (name, _case) in enumerate(cases):
         sl = slice(c * len(x0s), (c + 1) * len(x0s))

@@ -57,7 +57,9 @@ class CoDesign:
         Mean broadcasts per vehicle over ``steps`` steps in each ranking scenario
         (``"no_attack"``, ``"attack"``), at the certified ``σ``.
     consensus_time : dict
-        First consensus time (s) in each scenario (``nan``: not reached).
+        Consensus time (s) in each scenario by ``search["consensus_rule"]`` (``"stays"``: from
+        then on below the tolerance; ``"first"``: the first dip; results written before the
+        option existed have no entry and used ``"first"``); ``nan``: not reached.
     certificate : ModalCertificate
         The static certificate (for ``scheme="dynamic"`` the base of ``dynamic``).
     recheck : dict

@@ -103,7 +103,7 @@ def test_max_consensus_time_prefers_the_designs_in_time():
             steps=300,
             initial_state=x0,
         )
-        b, ct = float(r.average_count), float(r.consensus_time())
+        b, ct = float(r.average_count), float(r.consensus_time(rule="stays"))
         assert b == pytest.approx(row["broadcasts"]["no_attack"])
         assert ct == pytest.approx(row["consensus_time"]["no_attack"])
         sims.append((b, ct, row["K"]))
@@ -115,3 +115,27 @@ def test_max_consensus_time_prefers_the_designs_in_time():
     want = min(in_time)
     assert d.K.ravel().tolist() == pytest.approx(want[2])
     assert d.consensus_time["no_attack"] <= max_ct
+
+
+def test_consensus_rule_stays_is_not_a_first_dip():
+    """``consensus_rule``: "stays" (default) counts consensus from the time after which the
+    error stays below the tolerance; "first" is the paper's first dip. Each is re-simulated
+    here, and on this slow gain the two differ (so a ranking that used the other rule fails)."""
+    x0 = np.array([[0.0, 20.0], [-22.0, 18.0], [-41.0, 23.0], [-60.0, 20.0]])
+    K = [[0.2, 1.0]]
+    out = {}
+    for rule in ("stays", "first"):
+        d = co_design(TOP, attack=None, gain=K, steps=300, initial_states=x0, consensus_rule=rule)
+        assert d.search["consensus_rule"] == rule
+        r = simulate(TOP, d.K, trigger=StaticTrigger(d.sigma), steps=300, initial_state=x0)
+        want = r.consensus_time(rule=rule)
+        assert d.consensus_time["no_attack"] == pytest.approx(want)
+        out[rule] = want
+        # by hand: max_i |v_i - v_0| over time, the two rules written out
+        err = np.abs(r.states[:, 1:, 1] - r.states[:, :1, 1]).max(axis=1)
+        below = err < 1e-2
+        k = int(np.argmax(below)) if rule == "first" else int(np.flatnonzero(~below)[-1] + 1)
+        assert want == pytest.approx(k * r.sampling_time)
+    assert out["first"] < out["stays"]
+    with pytest.raises(ValueError, match="consensus_rule"):
+        co_design(TOP, attack=None, gain=K, steps=300, consensus_rule="last")
