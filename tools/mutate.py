@@ -1088,6 +1088,22 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the ranking simulations run the predictor hold whatever co_design(hold=) says",
     ),
     Mutation(
+        "codesign-consensus-first-dip",
+        "platoon_design/codesign/rank.py",
+        "t.append(float(r.consensus_time(rule=setup.consensus_rule)))",
+        "t.append(float(r.consensus_time()))",
+        ("tests/codesign/test_codesign_requirements.py",),
+        "issue 22: the per-scenario ranking credits the first dip below 1e-2 as consensus",
+    ),
+    Mutation(
+        "codesign-batched-consensus-first-dip",
+        "platoon_design/codesign/rank.py",
+        'r.consensus_stays if setup.consensus_rule == "stays" else r.consensus_first',
+        "r.consensus_first",
+        ("tests/codesign/test_codesign_requirements.py",),
+        "issue 22: the batched ranking credits the first dip below 1e-2 as consensus",
+    ),
+    Mutation(
         "modal-direct-sigma0-bound-sign",
         "platoon_design/triggering/modal/_direct.py",
         "b_modes[:, :d_p] = -svI_p  # P̃_j − I ⪰ 0 at σ = 0",

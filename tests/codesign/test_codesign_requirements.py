@@ -139,3 +139,28 @@ def test_consensus_rule_stays_is_not_a_first_dip():
     assert out["first"] < out["stays"]
     with pytest.raises(ValueError, match="consensus_rule"):
         co_design(TOP, attack=None, gain=K, steps=300, consensus_rule="last")
+
+
+def test_consensus_rule_on_the_per_scenario_route():
+    """The ZOH model ranks scenario by scenario (simulate_general): the same two rules."""
+    from platoon_design.simulation.general import _FixedGain, simulate_general
+
+    model = PlatoonModel.zoh_double_integrator(0.2)
+    x0 = np.array([[0.0, 20.0], [-22.0, 18.0], [-41.0, 23.0], [-60.0, 20.0]])
+    K = [[0.2, 1.0]]
+    out = {}
+    for rule in ("stays", "first"):
+        d = co_design(
+            TOP, model=model, attack=None, gain=K, steps=300, initial_states=x0,
+            consensus_rule=rule,
+        )  # fmt: skip
+        r = simulate_general(
+            TOP, _FixedGain(d.K, model), trigger=StaticTrigger(d.sigma), steps=300,
+            initial_state=x0,
+        )  # fmt: skip
+        err = np.abs(r.states[:, 1:, 1] - r.states[:, :1, 1]).max(axis=1)
+        below = err < 1e-2
+        k = int(np.argmax(below)) if rule == "first" else int(np.flatnonzero(~below)[-1] + 1)
+        assert d.consensus_time["no_attack"] == pytest.approx(k * model.sampling_time)
+        out[rule] = k
+    assert out["first"] < out["stays"]
