@@ -9,11 +9,12 @@ the hold rule): :func:`._kernel_jit._run` for one scenario (step by step on vect
 batch, in chunks of :data:`CHUNK` scenarios with arrays ``(N, CHUNK)`` (the numpy layout;
 ranges of chunks run on :func:`threads` threads, same bits whatever the split):
 each pass over a chunk is one branch-free loop over scenarios that the compiler vectorises;
-the second decision round runs on all columns, further rounds column by column where a
-vehicle went on. Each is a short driver over phase helpers (decision, ``μ``, inputs and
-tallies, propagation), in the order of :class:`._stepper._Stepper`. ``H`` is applied row by row
-from its CSR form (the nonzeros of row ``i`` in column order), by one row product shared by
-both kernels. The only difference from the numpy path is the summation order of
+two decision rounds run on all columns (the second fused with the inputs), further rounds
+column by column where a vehicle went on. Each is a short driver over phase helpers
+(decision, ``μ``, inputs and tallies, propagation), in the order of :class:`._stepper._Stepper`.
+``H`` is applied row by row in CSR order (the nonzeros of row ``i`` in column order), the batch's
+rows padded with ``0·0`` terms to three per pass (:func:`ell_stack`), which leaves every sum's
+bits unchanged. The only difference from the numpy path is the summation order of
 ``(H x)_i`` (BLAS may block it differently): results agree to rounding (tested to 1e-12 of
 the run's scale), and a broadcast decision can only differ when ``‖e_i‖²`` and ``σ‖q̂_i‖²``
 agree to the last bits — exact ties (e.g. ``0 ≥ 0`` when a vehicle and its neighbours have
@@ -55,6 +56,28 @@ MAX_N = 256
 def enabled(n: int = 1) -> bool:
     """True when the compiled kernel is available, switched on, and used for ``n`` followers."""
     return AVAILABLE and ENABLED and n <= MAX_N
+
+
+def ell_stack(ptr, ind, val, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of :func:`csr_stack`'s ``H`` padded for the batch kernel: each row's terms in
+    CSR order, then terms ``0·x_N`` (index ``n``, a row of zeros in the kernel) up to a
+    multiple of three, at least three; ``(eptr (K, N+1), eind, eval)``."""
+    lens = np.diff(ptr, axis=1)
+    plen = np.maximum(3, -(-lens // 3) * 3)
+    eptr = np.zeros_like(ptr)
+    eptr[:, 1:] = np.cumsum(plen, axis=1)
+    eptr += (np.cumsum(plen.sum(axis=1)) - plen.sum(axis=1))[:, None]
+    total = int(plen.sum())
+    eind = np.full(total, n, dtype=np.int64)
+    eval_ = np.zeros(total)
+    # position of CSR term q of row (k, i) in the padded rows: eptr[k, i] + (q - ptr[k, i])
+    rows = np.repeat(np.arange(lens.size), lens.ravel())
+    pos = np.arange(ind.size) - np.repeat(ptr[:, :-1].ravel(), lens.ravel())
+    dest = eptr[:, :-1].ravel()[rows] + pos
+    order = np.concatenate([np.arange(ptr[k, 0], ptr[k, -1]) for k in range(ptr.shape[0])])
+    eind[dest] = ind[order]
+    eval_[dest] = val[order]
+    return eptr, eind, eval_
 
 
 def csr_stack(topologies) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -144,8 +167,9 @@ def run_batch(plan, masks_T, stops_T, delta0: np.ndarray, v0: np.ndarray, out) -
     has_stops = stops_T is not None
     stops = np.ascontiguousarray(stops_T) if has_stops else np.zeros((1, 1), np.int64)
     T = float(plan.model.sampling_time)
+    p = _params(plan)
     args = (
-        *_params(plan), np.ascontiguousarray(delta0[:, :, 0].T),
+        *p[:3], *ell_stack(*p[:3], plan.n), *p[3:], np.ascontiguousarray(delta0[:, :, 0].T),
         np.ascontiguousarray(delta0[:, :, 1].T), T * np.ascontiguousarray(v0, dtype=float),
         mask, np.ascontiguousarray(plan.targets, dtype=np.bool_), stops, has_att, has_stops,
         CHUNK, out.E, out.aff_any, out.counts, out.lag, out.final,

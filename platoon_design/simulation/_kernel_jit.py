@@ -1,6 +1,7 @@
 r"""The compiled code of :mod:`._kernel` (numba): :func:`_run` (one scenario at a time) and
 :func:`_run_vec` (a batch in chunks of scenarios), each a short driver over phase helpers in
-the order of :class:`._stepper._Stepper` (decision, ``μ``, inputs and tallies, propagation).
+the order of :class:`._stepper._Stepper` (decision, ``μ``, inputs and tallies, propagation;
+the batch ends its step in one helper).
 See :mod:`._kernel` for what is compiled, when it is used and how it agrees with numpy.
 
 Every ``njit`` function lives in this one file, on purpose: numba's on-disk cache
@@ -10,11 +11,17 @@ could change without invalidating the compiled kernels that inlined it. With all
 code here, any edit of a helper invalidates both kernels. Compiling without the cache is no
 option: every process would compile both kernels again at its first call (seconds each).
 
-The kernels share the CSR row products :func:`_norms` (the batch's further decision rounds
-call it on one column of a chunk), the rule :func:`_viol` and :func:`_maxabs`;
-:func:`_norms_all` is the batch's vectorised pass over a whole chunk. State arrays are those
-of :class:`._stepper._Stepper` (``(N,)`` for one scenario, ``(N, c)`` for a chunk); tuples:
-``csr = (ptr, ind, val)``, ``rule = (sigma, dynamic, theta)``, ``gains = (kp, kv, kvg)``.
+The kernels share :func:`_norms` (CSR row products: one scenario's decision rounds, and the
+batch's further rounds on one column of a chunk), the rule :func:`_viol` and :func:`_maxabs`.
+The batch's step (issue 23) does the same floating-point operations as :func:`_run`, in the
+same order, with less memory traffic: ``x̂ − x̄ = δ + e`` is kept from the end of the previous
+step (``Xp, Xv``: the sum ``δ_j + e_j`` once per vehicle, not once per nonzero); the second
+round's ``x̂`` is ``δ`` where the first round broadcast (``δ + 0`` in the sums, the same bits),
+so ``e`` is zeroed only when it is propagated; the second round is fused with the inputs; the
+rows of ``H`` are padded to three terms per pass (:func:`._kernel.ell_stack`). State arrays are
+those of :class:`._stepper._Stepper` (``(N,)`` for one scenario, ``(N, c)`` or ``(N + 1, c)``
+for a chunk); tuples: ``csr = (ptr, ind, val)``, ``ell = (eptr, eind, eval_)``,
+``rule = (sigma, dynamic, theta)``, ``gains = (kp, kv, kvg)``.
 """
 
 from __future__ import annotations
@@ -220,94 +227,112 @@ def _run(
 
 
 # -------------------------------------------------------- a batch, chunk by chunk: _run_vec
-def _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq):
-    """:func:`_norms` on the ``c`` columns of a chunk at once (the loops over columns
-    vectorise)."""
-    for i in range(n):
-        hp, hv, nqi = HXp[i], HXv[i], nq[i]
+# A chunk's state: arrays (N + 1, c) for δ and x̂ (row N stays 0: the padding terms of the
+# rows of H read it), (N, c) for the rest. A padded row (``ell``, :func:`._kernel.ell_stack`)
+# is the CSR row in the same order, then terms 0·0 up to a multiple of three: adding +0.0 to
+# a partial sum that started from +0.0 gives the same bits. Each loop over the columns stores
+# into at most three arrays: the compiler checks every stored array against every other one
+# the loop touches before it vectorises, and gives up beyond a few dozen checks.
+def _v_sum(ell, k, i, c, Xp, Xv, zc, sp, sv):
+    """``(sp, sv) = (H_k X)_i`` on the ``c`` columns (:func:`_norms`' sums, bit for bit),
+    three terms per pass."""
+    eptr, eind, eval_ = ell
+    for q in range(eptr[k, i], eptr[k, i + 1], 3):
+        j0, j1, j2 = eind[q], eind[q + 1], eind[q + 2]
+        h0, h1, h2 = eval_[q], eval_[q + 1], eval_[q + 2]
+        ap = zc if q == eptr[k, i] else sp
+        av = zc if q == eptr[k, i] else sv
         for b in range(c):
-            hp[b] = 0.0
-            hv[b] = 0.0
-        for q in range(ptr[k, i], ptr[k, i + 1]):
-            j = ind[q]
-            h = val[q]
-            dp, dv, ep, ev = Dp[j], Dv[j], Ep[j], Ev[j]
-            for b in range(c):
-                hp[b] += h * (dp[b] + ep[b])
-                hv[b] += h * (dv[b] + ev[b])
+            s = ap[b] + h0 * Xp[j0, b]
+            s = s + h1 * Xp[j1, b]
+            sp[b] = s + h2 * Xp[j2, b]
         for b in range(c):
-            a = hp[b] * hp[b]
-            d = hv[b] * hv[b]
-            nqi[b] = a + d
+            w = av[b] + h0 * Xv[j0, b]
+            w = w + h1 * Xv[j1, b]
+            sv[b] = w + h2 * Xv[j2, b]
 
 
-def _v_first(csr, k, n, c, rule, dec, S):
-    """First decision round on every column; returns the number of violators."""
-    ptr, ind, val = csr
+def _v_round1(ell, k, n, c, rule, Dp, Dv, Xp, Xv, X2p, X2v, ne, mu, zc, sp, sv, S):
+    """First decision round on every column from ``x̂ = δ + e`` (``Xp, Xv``): ``S`` = the rule
+    violated, and the second round's ``x̂`` (``X2 = δ`` where ``S``, else ``δ + e``)."""
     sigma, dynamic, theta = rule
-    Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, mu = dec
-    _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-    nv = 0
     for i in range(n):
+        _v_sum(ell, k, i, c, Xp, Xv, zc, sp, sv)
         si, thi = sigma[i], theta[i]
-        Si, nei, nqi, mui = S[i], ne[i], nq[i], mu[i]
         if dynamic:
             for b in range(c):
-                v = (nei[b] - si * nqi[b]) * thi > mui[b]
-                Si[b] = v
-                nv += v
+                a = sp[b] * sp[b]
+                d = sv[b] * sv[b]
+                S[i, b] = (ne[i, b] - si * (a + d)) * thi > mu[i, b]
         else:
             for b in range(c):
-                v = nei[b] >= si * nqi[b]
-                Si[b] = v
-                nv += v
-    return nv
-
-
-def _v_second(csr, k, n, c, rule, dec, S, new, col):
-    """Second round on every column (a column without broadcaster is unchanged): the new
-    violators ``new`` and the columns ``col`` that have one; returns their number."""
-    ptr, ind, val = csr
-    sigma, dynamic, theta = rule
-    Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, mu = dec
-    for i in range(n):
-        Si, Epi, Evi, nei = S[i], Ep[i], Ev[i], ne[i]
+                a = sp[b] * sp[b]
+                d = sv[b] * sv[b]
+                S[i, b] = ne[i, b] >= si * (a + d)
         for b in range(c):
-            s_ = Si[b]
-            Epi[b] = 0.0 if s_ else Epi[b]
-            Evi[b] = 0.0 if s_ else Evi[b]
-            nei[b] = 0.0 if s_ else nei[b]
-    _norms_all(ptr, ind, val, k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
+            v, dp, xp, dv, xv = S[i, b], Dp[i, b], Xp[i, b], Dv[i, b], Xv[i, b]
+            X2p[i, b] = dp if v else xp
+            X2v[i, b] = dv if v else xv
+
+
+def _v_round2(ell, k, n, c, full, rule, gains, held, tgs, mt, Yp, Yv, ne, nq, mu, zc, sp, sv,
+              S, new, col, U):  # fmt: skip
+    """The second round on every column (the only one when ``full``: every vehicle, from
+    ``Yp, Yv = δ``), fused with the inputs: ``q̂`` from ``Yp, Yv`` (``X2``), ``‖q̂‖²`` into
+    ``nq``, ``U`` (held: only where ``S``), the new violators ``new`` and their columns
+    ``col``; returns their number. A column without broadcaster gets the first round's sums."""
+    sigma, dynamic, theta = rule
+    kp, kv, kvg = gains
     col[:] = False
     nnew = 0
     for i in range(n):
+        _v_sum(ell, k, i, c, Yp, Yv, zc, sp, sv)
+        tg = tgs[i]
+        for b in range(c):
+            g = kvg if tg & mt[b] else kv
+            u = -(sp[b] * kp + sv[b] * g)
+            uo = U[i, b]
+            U[i, b] = uo if held & ~S[i, b] else u
         si, thi = sigma[i], theta[i]
-        Si, nei, nqi, mui, newi = S[i], ne[i], nq[i], mu[i], new[i]
+        if dynamic or full:
+            for b in range(c):
+                a = sp[b] * sp[b]
+                d = sv[b] * sv[b]
+                nq[i, b] = a + d
+        if full:
+            continue
         if dynamic:
             for b in range(c):
-                v = (~Si[b]) & ((nei[b] - si * nqi[b]) * thi > mui[b])
-                newi[b] = v
+                v = (~S[i, b]) & ((ne[i, b] - si * nq[i, b]) * thi > mu[i, b])
+                new[i, b] = v
                 col[b] |= v
                 nnew += v
         else:
             for b in range(c):
-                v = (~Si[b]) & (nei[b] >= si * nqi[b])
-                newi[b] = v
+                a = sp[b] * sp[b]
+                d = sv[b] * sv[b]
+                v = (~S[i, b]) & (ne[i, b] >= si * (a + d))
+                new[i, b] = v
                 col[b] |= v
                 nnew += v
     return nnew
 
 
-def _v_further(csr, k, n, c, rule, dec, S, new, col):
-    """Further rounds, column by column, where some vehicle went on."""
+def _v_further(csr, k, n, c, rule, gains, held, tgs, mt, Dp, Dv, Ep, Ev, ne, nq, mu, HXp, HXv,
+               S, new, col, U):  # fmt: skip
+    """Further rounds, column by column where some vehicle went on (the sums of :func:`_norms`
+    on ``δ + e`` with ``e = 0`` where ``S``), then that column's ``U`` again."""
     ptr, ind, val = csr
     sigma, dynamic, theta = rule
-    Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, mu = dec
+    kp, kv, kvg = gains
     for b in range(c):
         if not col[b]:
             continue
-        Dpb, Dvb, Epb, Evb = Dp[:, b], Dv[:, b], Ep[:, b], Ev[:, b]  # column views, once
-        HXpb, HXvb, nqb = HXp[:, b], HXv[:, b], nq[:, b]
+        for i in range(n):
+            if S[i, b]:
+                Ep[i, b] = 0.0
+                Ev[i, b] = 0.0
+                ne[i, b] = 0.0
         while col[b]:
             for i in range(n):
                 if new[i, b]:
@@ -315,154 +340,165 @@ def _v_further(csr, k, n, c, rule, dec, S, new, col):
                     Ep[i, b] = 0.0
                     Ev[i, b] = 0.0
                     ne[i, b] = 0.0
-            _norms(ptr, ind, val, k, n, Dpb, Dvb, Epb, Evb, HXpb, HXvb, nqb)
+            for i in range(n):
+                sp = 0.0
+                sv = 0.0
+                for q in range(ptr[k, i], ptr[k, i + 1]):
+                    j = ind[q]
+                    h = val[q]
+                    sp += h * (Dp[j, b] + Ep[j, b])
+                    sv += h * (Dv[j, b] + Ev[j, b])
+                HXp[i, b] = sp
+                HXv[i, b] = sv
+                a = sp * sp
+                d = sv * sv
+                nq[i, b] = a + d
             col[b] = False
             for i in range(n):
                 on = _viol(ne[i, b], nq[i, b], sigma[i], dynamic, theta[i], mu[i, b])
                 v = (not S[i, b]) and on
                 new[i, b] = v
                 col[b] |= v
-
-
-def _v_decide(csr, k, n, c, full, rule, dec, S, new, col):
-    """Broadcast set ``S`` of this step on a chunk (every vehicle when ``full``; ``ne = ‖e‖²``
-    is from the end of the previous step), ``dec = (Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, mu)``."""
-    if full:
-        Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, _mu = dec
-        Ep[:, :] = 0.0
-        Ev[:, :] = 0.0
-        ne[:, :] = 0.0
-        S[:, :] = True
-        _norms_all(csr[0], csr[1], csr[2], k, n, c, Dp, Dv, Ep, Ev, HXp, HXv, nq)
-    elif _v_first(csr, k, n, c, rule, dec, S) > 0:
-        if _v_second(csr, k, n, c, rule, dec, S, new, col) > 0:
-            _v_further(csr, k, n, c, rule, dec, S, new, col)
-
-
-def _v_mu(n, c, sigma, rho, vartheta, nq, ne, mu):
-    """:func:`_s_mu` on a chunk."""
-    for i in range(n):
-        si, vi, ri = sigma[i], vartheta[i], 1.0 - rho[i]
-        mui, nqi, nei = mu[i], nq[i], ne[i]
-        for b in range(c):
-            tmp = si * nqi[b]
-            tmp = tmp - nei[b]
-            tmp = tmp * vi
-            mui[b] = mui[b] * ri + tmp
-
-
-def _v_inputs(n, c, gains, held, tgs, mt, stp, HXp, HXv, U, S, aff, latched):
-    """:func:`_s_inputs` on a chunk (``tgs``: targets, or none without attack; ``mt``, ``stp``:
-    this step's attack mask and stops of the chunk, ``stp`` empty without stops), branch-free
-    over the columns."""
-    kp, kv, kvg = gains
-    for i in range(n):
-        Ui, HXpi, HXvi, affi, Si = U[i], HXp[i], HXv[i], aff[i], S[i]
-        tg = tgs[i]
-        if not tg and not held:
-            for b in range(c):
-                Ui[b] = -(HXpi[b] * kp + HXvi[b] * kv)
-                affi[b] = False
-        elif not held:
-            for b in range(c):
-                g = kvg if mt[b] else kv
-                Ui[b] = -(HXpi[b] * kp + HXvi[b] * g)
-                affi[b] = mt[b]
-        else:
-            for b in range(c):
-                att = tg and mt[b]
-                g = kvg if att else kv
-                u = -(HXpi[b] * kp + HXvi[b] * g)
-                s_ = Si[b]
-                Ui[b] = u if s_ else Ui[b]
-                affi[b] = att if s_ else affi[b]
-            Li = latched[i]
-            for b in range(stp.shape[0]):
-                Li[b] = stp[b] if Si[b] else Li[b]
-
-
-def _v_tally(t, lo, n, c, has_stops, S, aff, latched, lg, anyc, counts):
-    """``Δ*`` so far (``lg``), broadcast counts (from ``t = 1``, into ``counts[:, lo:lo+c]``),
-    any affected vehicle (``anyc``)."""
-    if has_stops:
         for i in range(n):
-            affi, Li = aff[i], latched[i]
-            for b in range(c):
-                o = t + 1 - Li[b]
-                if affi[b] and o > lg[b]:
-                    lg[b] = o
-    anyc[:] = False
-    for i in range(n):
-        affi, Si, ci = aff[i], S[i], counts[i, lo : lo + c]  # a contiguous row: vectorises
-        for b in range(c):
-            anyc[b] |= affi[b]
-        if t > 0:
-            for b in range(c):
-                ci[b] += Si[b]
+            g = kvg if tgs[i] and mt[b] else kv
+            u = -(HXp[i, b] * kp + HXv[i, b] * g)
+            if not held or S[i, b]:
+                U[i, b] = u
 
 
-def _v_propagate(n, c, T, tv0, predictor, Dp, Dv, Ep, Ev, U, ne, Et):
-    """:func:`_s_propagate` on a chunk, then ``ne = ‖e‖²`` and ``Et = max |δ_v|`` of the next step."""
+def _v_step_end(t, lo, n, c, T, tv0, predictor, dyn, Dp, Dv, Ep, Ev, Xp, Xv, ne, nq, mu, U, S,
+                Et, counts):  # fmt: skip
+    """After the decision: ``μ`` (``dyn = (sigma, rho, vartheta)``, empty when static),
+    ``e = 0`` where ``S`` and one step of ``δ`` and ``e`` (:func:`_s_propagate`), then ``‖e‖²``,
+    ``x̂ = δ + e`` and ``Et = max |δ_v|`` of the next step, and the broadcast counts (from
+    ``t = 1``, into ``counts[:, lo:lo+c]``)."""
+    inc = 1 if t > 0 else 0
     for b in range(c):
         Et[b] = 0.0
     for i in range(n):
-        Epi, Evi, Dpi, Dvi, Ui, nei = Ep[i], Ev[i], Dp[i], Dv[i], U[i], ne[i]
+        if dyn[0].shape[0] > 0:
+            si, vi, ri = dyn[0][i], dyn[2][i], 1.0 - dyn[1][i]
+            for b in range(c):
+                tmp = si * nq[i, b]
+                tmp = tmp - (0.0 if S[i, b] else ne[i, b])
+                tmp = tmp * vi
+                mu[i, b] = mu[i, b] * ri + tmp
         if predictor:
             for b in range(c):
-                Epi[b] = Epi[b] + Evi[b] * T
+                s_, ep0, ev0, u = S[i, b], Ep[i, b], Ev[i, b], U[i, b]
+                ep = 0.0 if s_ else ep0
+                ev = 0.0 if s_ else ev0
+                Ep[i, b] = ep + ev * T
+                Ev[i, b] = ev - u * T
         else:
             for b in range(c):
-                a = Epi[b] - Dvi[b] * T
-                Epi[b] = a - tv0[b]
+                s_, ep0, ev0, u, dv = S[i, b], Ep[i, b], Ev[i, b], U[i, b], Dv[i, b]
+                ep = 0.0 if s_ else ep0
+                ev = 0.0 if s_ else ev0
+                ep = ep - dv * T
+                Ep[i, b] = ep - tv0[b]
+                Ev[i, b] = ev - u * T
         for b in range(c):
-            Dpi[b] = Dpi[b] + Dvi[b] * T
-            tmp = Ui[b] * T
-            ev = Evi[b] - tmp
-            dv = Dvi[b] + tmp
-            Evi[b] = ev
-            Dvi[b] = dv
-            ep = Epi[b]
-            a = ep * ep
-            d = ev * ev
-            nei[b] = a + d
-            a = abs(dv)
+            dv, u = Dv[i, b], U[i, b]
+            Dp[i, b] = Dp[i, b] + dv * T
+            Dv[i, b] = dv + u * T
+        for b in range(c):
+            a = abs(Dv[i, b])
             e = Et[b]
             Et[b] = a if (a > e) | (a != a) else e
+            counts[i, lo + b] += inc if S[i, b] else 0
+        for b in range(c):
+            ep, ev, dp, dv = Ep[i, b], Ev[i, b], Dp[i, b], Dv[i, b]
+            a = ep * ep
+            d = ev * ev
+            ne[i, b] = a + d
+            Xp[i, b] = dp + ep
+            Xv[i, b] = dv + ev
+
+
+def _v_affected(t, n, c, held, has_stops, tgs, mt, stp, S, aff, latched, lg, anyc):
+    """The affected mask (held: set where ``S``), the latched attack stops and ``Δ*`` so far
+    (``lg``), any affected vehicle (``anyc``)."""
+    if not held:
+        anyt = False
+        for i in range(n):
+            anyt = anyt or tgs[i]
+        for b in range(c):
+            anyc[b] = anyt & mt[b]
+        return
+    anyc[:] = False
+    for i in range(n):
+        tg = tgs[i]
+        for b in range(c):
+            aff[i, b] = (tg & mt[b]) if S[i, b] else aff[i, b]
+            anyc[b] |= aff[i, b]
+        if has_stops:
+            for b in range(c):
+                L = stp[b] if S[i, b] else latched[i, b]
+                latched[i, b] = L
+                o = t + 1 - L
+                if aff[i, b] and o > lg[b]:
+                    lg[b] = o
 
 
 def _v_chunk(
-    lo, hi, csr, idx, forced, periodic, dynamic, predictor, held, gains, T, sigma, rho,
+    lo, hi, csr, ell, idx, forced, periodic, dynamic, predictor, held, gains, T, sigma, rho,
     vartheta, theta, mu0, Dp0, Dv0, tv0, maskT, targets, stopsT, has_att, has_stops,
     E, aff_any, counts, lag, final,
 ):  # fmt: skip
-    """Scenarios ``lo:hi`` of :func:`_run_vec`."""
+    """Scenarios ``lo:hi`` of :func:`_run_vec`: per step the two decision rounds (the second
+    fused with the inputs), further rounds where needed, then one pass that ends the step."""
     n, c, steps = Dp0.shape[0], hi - lo, idx.shape[0]
-    Dp, Dv, Ep, Ev = np.empty((n, c)), np.empty((n, c)), np.zeros((n, c)), np.zeros((n, c))
-    U, HXp, HXv = np.zeros((n, c)), np.empty((n, c)), np.empty((n, c))
+    Dp, Dv, Xp, Xv = (
+        np.zeros((n + 1, c)),
+        np.zeros((n + 1, c)),
+        np.zeros((n + 1, c)),
+        np.zeros((n + 1, c)),
+    )
+    X2p, X2v = np.zeros((n + 1, c)), np.zeros((n + 1, c))
+    Ep, Ev, U, HXp, HXv = (
+        np.zeros((n, c)),
+        np.zeros((n, c)),
+        np.zeros((n, c)),
+        np.empty((n, c)),
+        np.empty((n, c)),
+    )
     nq, ne, mu = np.empty((n, c)), np.zeros((n, c)), np.empty((n, c))
-    dec = (Dp, Dv, Ep, Ev, HXp, HXv, nq, ne, mu)
+    zc, sp, sv = np.zeros(c), np.empty(c), np.empty(c)
     S, new = np.empty((n, c), dtype=np.bool_), np.empty((n, c), dtype=np.bool_)
     aff, latched = np.zeros((n, c), dtype=np.bool_), np.zeros((n, c), dtype=np.int64)
     lg = np.zeros(c, dtype=np.int64)
     col, anyc = np.empty(c, dtype=np.bool_), np.empty(c, dtype=np.bool_)
+    nomask = np.zeros(c, dtype=np.bool_)
     tgs, rule = targets & has_att, (sigma, dynamic, theta)
+    dyn = (sigma, rho, vartheta) if dynamic else (sigma[:0], rho[:0], vartheta[:0])
     for i in range(n):
         for b in range(c):
             Dp[i, b] = Dp0[i, lo + b]
             Dv[i, b] = Dv0[i, lo + b]
+            Xp[i, b] = Dp[i, b] + Ep[i, b]
+            Xv[i, b] = Dv[i, b] + Ev[i, b]
             mu[i, b] = mu0[i]
     for b in range(c):
         E[0, lo + b] = _maxabs(Dv[:, b], n)
     for t in range(steps):
-        _v_decide(csr, idx[t], n, c, forced[t] or periodic, rule, dec, S, new, col)
-        if dynamic:
-            _v_mu(n, c, sigma, rho, vartheta, nq, ne, mu)
-        mt = maskT[t, lo:hi] if has_att else maskT[0, 0:0]
+        k, full = idx[t], forced[t] or periodic
+        mt = maskT[t, lo:hi] if has_att else nomask
+        if full:
+            S[:, :] = True
+        else:
+            _v_round1(ell, k, n, c, rule, Dp, Dv, Xp, Xv, X2p, X2v, ne, mu, zc, sp, sv, S)
+        Yp, Yv = (Dp, Dv) if full else (X2p, X2v)
+        nnew = _v_round2(ell, k, n, c, full, rule, gains, held, tgs, mt, Yp, Yv, ne, nq, mu, zc,
+                         sp, sv, S, new, col, U)  # fmt: skip
+        if nnew > 0:
+            _v_further(csr, k, n, c, rule, gains, held, tgs, mt, Dp, Dv, Ep, Ev, ne, nq, mu,
+                       HXp, HXv, S, new, col, U)  # fmt: skip
         stp = stopsT[t, lo:hi] if has_stops else stopsT[0, 0:0]
-        _v_inputs(n, c, gains, held, tgs, mt, stp, HXp, HXv, U, S, aff, latched)
-        _v_tally(t, lo, n, c, has_stops, S, aff, latched, lg, anyc, counts)
+        _v_affected(t, n, c, held, has_stops, tgs, mt, stp, S, aff, latched, lg, anyc)
         aff_any[t, lo:hi] = anyc
-        _v_propagate(n, c, T, tv0[lo:hi], predictor, Dp, Dv, Ep, Ev, U, ne, E[t + 1, lo:hi])
+        _v_step_end(t, lo, n, c, T, tv0[lo:hi], predictor, dyn, Dp, Dv, Ep, Ev, Xp, Xv, ne, nq,
+                    mu, U, S, E[t + 1, lo:hi], counts)  # fmt: skip
     for b in range(c):
         m = E[steps, lo + b]
         f = _maxabs(Dp[:, b], n)
@@ -471,7 +507,7 @@ def _v_chunk(
 
 
 def _run_vec(
-    ptr, ind, val, idx, forced, periodic, dynamic, predictor, held,
+    ptr, ind, val, eptr, eind, eval_, idx, forced, periodic, dynamic, predictor, held,
     kp, kv, kvg, T, sigma, rho, vartheta, theta, mu0,
     Dp0, Dv0, tv0, maskT, targets, stopsT, has_att, has_stops, chunk,
     E, aff_any, counts, lag, final, first=0, last=-1,
@@ -479,31 +515,33 @@ def _run_vec(
     """All scenarios of a batch — or only its chunks ``first ≤ k < last`` (``last = −1``: to
     the end) — vectorised over chunks of ``chunk`` scenarios (arrays ``(N, chunk)``, the
     layout of the numpy path): ``Dp0, Dv0 (N, B)``, ``maskT, stopsT (steps, B)``; outputs
-    ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``. Branches on the run's
-    options are hoisted out of the loops over scenarios, so that those loops are branch-free
-    (selects) and vectorise. Chunk ``k`` is scenarios ``k·chunk …`` whatever the range, and
-    chunks are independent and write disjoint columns, so any split of the chunks among
-    threads gives the same bits; compiled ``nogil`` (:func:`._kernel.run_batch` runs ranges
-    of chunks on threads)."""
+    ``E (steps+1, B)``, ``aff_any (steps, B)``, ``counts (N, B)``; ``H`` in CSR form
+    ``(ptr, ind, val)`` and padded (``eptr, eind, eval_``, :func:`._kernel.ell_stack`).
+    Branches on the run's options are hoisted out of the loops over scenarios, so that those
+    loops are branch-free (selects) and vectorise. Chunk ``k`` is scenarios ``k·chunk …``
+    whatever the range, and chunks are independent and write disjoint columns, so any split
+    of the chunks among threads gives the same bits; compiled ``nogil``
+    (:func:`._kernel.run_batch` runs ranges of chunks on threads)."""
     nb = Dp0.shape[1]
     nchunks = (nb + chunk - 1) // chunk
     stop = nchunks if last < 0 else min(last, nchunks)
     for k in range(first, stop):
         lo = k * chunk
         _v_chunk(
-            lo, min(nb, lo + chunk), (ptr, ind, val), idx, forced, periodic, dynamic, predictor,
-            held, (kp, kv, kvg), T, sigma, rho, vartheta, theta, mu0, Dp0, Dv0, tv0, maskT,
-            targets, stopsT, has_att, has_stops, E, aff_any, counts, lag, final,
+            lo, min(nb, lo + chunk), (ptr, ind, val), (eptr, eind, eval_), idx, forced,
+            periodic, dynamic, predictor, held, (kp, kv, kvg), T, sigma, rho, vartheta, theta,
+            mu0, Dp0, Dv0, tv0, maskT, targets, stopsT, has_att, has_stops, E, aff_any,
+            counts, lag, final,
         )  # fmt: skip
 
 
 if njit is not None:  # compiled in place: the kernels call the compiled helpers by name
-    for _f in (_norms, _viol, _maxabs, _run, _norms_all, _v_first, _v_second, _v_further,
-               _v_decide, _v_mu, _v_inputs, _v_tally, _v_propagate, _v_chunk):  # fmt: skip
+    for _f in (_norms, _viol, _maxabs, _run, _v_further, _v_chunk):
         globals()[_f.__name__] = njit(cache=True)(_f)
     # the batch driver releases the GIL: ranges of chunks run on threads, in parallel
     _run_vec = njit(cache=True, nogil=True)(_run_vec)
-    # the phases of one scenario's step are short (N vehicles): inlined in numba's IR, so that
-    # no call boundary (and no reference counting of its array arguments) is paid per step
-    for _f in (_s_decide, _s_mu, _s_inputs, _s_tally, _s_propagate, _s_record):
+    # the phases of a step are short: inlined in numba's IR, so that no call boundary (and no
+    # reference counting of its array arguments) is paid per step
+    for _f in (_s_decide, _s_mu, _s_inputs, _s_tally, _s_propagate, _s_record, _v_sum,
+               _v_round1, _v_round2, _v_step_end, _v_affected):  # fmt: skip
         globals()[_f.__name__] = njit(cache=True, inline="always")(_f)

@@ -87,7 +87,7 @@ def test_a_range_of_chunks_writes_only_its_scenarios(setup):
     real = _kernel._run_vec
 
     def capture(*a):
-        captured["args"] = a[:27]
+        captured["args"] = a[:-5]  # all but the five outputs
         real(*a)
 
     run = {"trigger": StaticTrigger(1e-3), "attack": masks, "initial_state": x0, "steps": STEPS}
