@@ -12,7 +12,13 @@ Prints absolute times and ratios against baselines measured in the same process:
    a vectorised brute-force enumeration, measured per link set on N = 6 and N = 7, times 2^links.
 2. Long platoons N ∈ {50, 200, 1000}: heuristic search with a certified lower bound and its
    gap, without and with a λ_min floor. Baseline: one dense λ_max evaluation (numpy eigvalsh)
-   of an N-vehicle topology.
+   of an N-vehicle topology. With the floor at N = 1000 (issue 23) also the integer-aware
+   cutting-plane MILP bound (``_local_bound.local_lower_bound``, ``--milp-seconds``, default
+   300) and what stops a window decomposition: the densest column sequence whose every
+   window of ``m + 1`` vehicles has ``λ_max < T`` (exact windows, max mean cycle over the
+   window graph, certified by a potential), and with ``--segments`` the cutting-plane MILP of
+   one segment of 12 columns (tent weights); a decomposition proves ``λ_max ≥ T`` only where
+   that density is below the floor's conductance ``c*``.
 3. Scaling without a floor (issues 12.4, 16.11), N ∈ {300, 1000, 3000, 10⁴, 3·10⁴}: time and the
    fitted exponent; per-call baselines in the same process: the extreme eigenvalues by
    ``scipy.linalg.eig_banded(select="i")`` (what the search used) against the banded-Cholesky
@@ -182,6 +188,8 @@ def main() -> int:
                 ok = "met" if r.relative_gap <= 0.10 else "NOT met"
                 print(f"  target N=1000 floor gap <= 10 % (issue 23): {ok} ({r.relative_gap:.1%})")
                 periodic_floor_analysis(n, floor, base, r.lower_bound)
+                milp_floor_bound(n, lim, floor, r)
+                window_analysis(9.0 * floor / base, segments="--segments" in sys.argv)
     scaling(quick)
     return 0
 
@@ -215,6 +223,173 @@ def periodic_floor_analysis(n: int, floor: float, base: float, lb: float) -> Non
         f"{'<' if below < cstar else '>='} c*: no periodic mixture below it meets the floor "
         "(periodic designs, first-order homogenisation): the rest of the gap is in the bound"
     )
+
+
+def _seconds_arg(name: str, default: float) -> float:
+    if name in sys.argv:
+        return float(sys.argv[sys.argv.index(name) + 1])
+    return default
+
+
+def milp_floor_bound(n: int, lim: BandwidthLimits, floor: float, r) -> None:
+    """Issue 23: the cutting-plane MILP bound (HiGHS's dual bound, never the incumbent),
+    combined with the search's certified bound."""
+    from platoon_design.mitigation._local_bound import local_lower_bound
+
+    secs = _seconds_arg("--milp-seconds", 300.0)
+    t0 = time.perf_counter()
+    b = local_lower_bound(n, lim, lambda_min_floor=floor, time_limit=secs, max_rounds=10**6)
+    t = time.perf_counter() - t0
+    lb = min(max(r.lower_bound, b.value), r.lambda_max)
+    gap = (r.lambda_max - lb) / r.lambda_max
+    print(
+        f"  integer-aware MILP bound ({b.status}, {b.rounds} rounds, {t:.1f} s): "
+        f"{b.value:.6f} (SDP certified {r.bounds.get('sdp_certified', float('nan')):.6f}); "
+        f"combined bound {lb:.6f}, rel. gap {gap:.1%} -> target <= 10 %: "
+        f"{'met' if gap <= 0.10 else 'NOT met'} (needs a bound >= {0.9 * r.lambda_max:.6f})"
+    )
+
+
+def _window_sets(nv: int, T: float):
+    """Every link set of the complete range-3 window on ``nv`` vehicles with ``λ_max < T``
+    (the set of such sets is closed under removal: breadth-first over added links)."""
+    links = [(i, j) for i in range(nv) for j in range(i + 1, min(nv, i + 4))]
+    E = len(links)
+    A = np.zeros((E, nv, nv))
+    for e, (i, j) in enumerate(links):
+        A[e, i, i] += 1
+        A[e, j, j] += 1
+        A[e, i, j] -= 1
+        A[e, j, i] -= 1
+    sets, lam = [np.zeros((1, E), bool)], [np.zeros(1)]
+    cur, last = np.zeros((1, E), bool), np.full(1, -1)
+    while len(cur):
+        Hc = np.einsum("se,eij->sij", cur.astype(float), A)
+        nb, nl = [], []
+        for e in range(E):
+            m = last < e
+            if not m.any():
+                continue
+            ev = np.linalg.eigvalsh(Hc[m] + A[e])[:, -1]
+            ok = ev < T + 1e-9  # conservative: a set at T within rounding stays in
+            if ok.any():
+                b = cur[m][ok].copy()
+                b[:, e] = True
+                nb.append(b)
+                nl.append(np.full(int(ok.sum()), e))
+                lam.append(ev[ok])
+        if not nb:
+            break
+        cur, last = np.concatenate(nb), np.concatenate(nl)
+        sets.append(cur)
+    return links, np.concatenate(sets), np.concatenate(lam)
+
+
+def _max_mean_cycle(m: int, links, S, lam, T: float, iters: int = 300) -> float:
+    """Upper bound on the density (Σ d² per column) of any column sequence whose every
+    window of ``m`` columns (``m + 1`` vehicles, links inside) has ``λ_max < T``: value
+    iteration over the window graph, certified by ``max_edges(gain + φ(u) − φ(v))``."""
+    bit = np.array([3 * i + (j - i) - 1 for i, j in links], dtype=np.int64)
+    base = (S[lam < T + 1e-9].astype(np.int64) << bit).sum(1)
+    free = [3 * (m - 1) + 1, 3 * (m - 1) + 2, 3 * (m - 2) + 2]  # links leaving the window
+    ext = np.array([sum(((k >> t) & 1) << b for t, b in enumerate(free)) for k in range(8)])
+    W = (base[:, None] | ext[None, :]).ravel()
+    nst = 1 << (3 * (m - 1))
+    u, v, col = W & (nst - 1), W >> 3, W & 7
+    gain = (col & 1) * 1.0 + ((col >> 1) & 1) * 4.0 + ((col >> 2) & 1) * 9.0
+    o = np.argsort(v, kind="stable")
+    u, v, gain = u[o], v[o], gain[o]
+    starts = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])
+    V = np.zeros(nst)
+    for _ in range(iters):
+        Vn = np.full(nst, -np.inf)
+        Vn[v[starts]] = np.maximum.reduceat(V[u] + gain, starts)
+        V = Vn - Vn[np.isfinite(Vn)].max()
+    phi = np.where(np.isfinite(V), V, V[np.isfinite(V)].min())  # any finite φ is valid
+    return float(np.max(gain + phi[u] - phi[v]))
+
+
+def _segment_density(P: int, T: float, seconds: float) -> tuple[float, float, int]:
+    """Cutting-plane MILP: the largest tent-weighted density of a segment of ``P`` columns
+    with ``λ_max < T`` (top cuts from the solutions' top eigenvectors at every shift):
+    ``(upper, witness, rounds)``, ``upper`` the smallest dual bound of the rounds, ``witness``
+    the density of a segment with ``λ_max < T`` (numpy) when the cuts closed, else ``nan``."""
+    from scipy.optimize import LinearConstraint, milp
+
+    links = [(q, q + d) for q in range(P) for d in (1, 2, 3)]
+    nv = P + 3
+    a = np.array([i for i, _ in links])
+    b = np.array([j for _, j in links])
+    q = np.arange(P)
+    psi = np.minimum(q + 1, P - q).astype(float)
+    w = psi[a] / psi.sum() * (b - a) ** 2.0
+    cuts = []
+
+    def add(vec):
+        nz = np.flatnonzero(np.abs(vec) > 1e-12)
+        core = vec[nz.min() : nz.max() + 1] / np.linalg.norm(vec)
+        for s in range(nv - len(core) + 1):
+            x = np.zeros(nv)
+            x[s : s + len(core)] = core
+            cuts.append((x[a] - x[b]) ** 2)
+
+    for k in range(nv):  # the degree cuts
+        add(np.eye(nv)[k])
+    t0, bound, rounds, witness = time.perf_counter(), math.inf, 0, math.nan
+    while time.perf_counter() - t0 < seconds:
+        rounds += 1
+        left = seconds - (time.perf_counter() - t0)
+        res = milp(
+            -w,
+            constraints=LinearConstraint(np.array(cuts), -np.inf, T),
+            integrality=np.ones(len(links)),
+            bounds=(0, 1),
+            options={"time_limit": max(left, 1e-3)},
+        )
+        if res.mip_dual_bound is not None and math.isfinite(res.mip_dual_bound):
+            bound = min(bound, -float(res.mip_dual_bound))
+        if res.x is None or res.status != 0:
+            break
+        y = res.x > 0.5
+        H = np.zeros((nv, nv))
+        np.add.at(H, (a[y], a[y]), 1.0)
+        np.add.at(H, (b[y], b[y]), 1.0)
+        np.add.at(H, (a[y], b[y]), -1.0)
+        np.add.at(H, (b[y], a[y]), -1.0)
+        ev, V = np.linalg.eigh(H)
+        if ev[-1] < T:  # a segment with λ_max < T reaches the bound: it is the maximum
+            witness = float(w[y].sum())
+            break
+        add(V[:, -1])
+    return bound, witness, rounds
+
+
+def window_analysis(cstar: float, *, segments: bool) -> None:
+    """Issue 23: why a window decomposition does not reach the target (printed figures)."""
+    t0 = time.perf_counter()
+    rows = []
+    for m in (5, 6, 7):
+        links, S, lam = _window_sets(m + 1, 6.0)
+        for T in (5.0, 5.4545, 6.0):
+            rows.append(f"m={m}, T={T}: {_max_mean_cycle(m, links, S, lam, T):.4f}")
+    print(
+        f"  window decomposition ({time.perf_counter() - t0:.1f} s): densest sequence whose "
+        f"every (m+1)-vehicle window has λmax < T — " + "; ".join(rows) + f" (c* = {cstar:.4f}:"
+        " a bound needs density < c*)"
+    )
+    if segments:
+        for T in (5.0, 5.4545):
+            t0 = time.perf_counter()
+            d, wit, k = _segment_density(12, T, _seconds_arg("--segment-seconds", 150.0))
+            found = (
+                f"a segment with λmax < T reaches {wit:.4f}"
+                if math.isfinite(wit)
+                else "cuts not closed"
+            )
+            print(
+                f"  segment of 12 columns, T = {T}: tent-weighted density <= {d:.4f} ({found}; "
+                f"{k} rounds, {time.perf_counter() - t0:.1f} s), against c* = {cstar:.4f}"
+            )
 
 
 def _old_beta(m: int) -> float:
