@@ -17,7 +17,9 @@ r"""One comparison table: the paper's design, today's certified design, the co-d
 
 Broadcasts are per vehicle over ``steps`` steps (``t ≥ 1``), without attack and under the
 reference attack (12 attacked steps every 100, ``k_v = 3.25`` on every follower); consensus
-is the first time ``max|v_i − v_0| < 10⁻²`` under the reference attack. Initial state: the
+under the reference attack is reported by both rules of
+:meth:`~platoon_design.simulation.SimulationResult.consensus_time`: the first time
+``max|v_i − v_0| < 10⁻²`` (the paper's index) and the time from which it stays below. Initial state: the
 paper's for ``N = 6``, else one random state (``seed``).
 """
 
@@ -54,7 +56,12 @@ def _sim(topology, K, sigma, x0, steps, model):
         initial_state=x0,
         model=model,
     )
-    return float(r0.average_count), float(r1.average_count), float(r1.consensus_time())
+    return (
+        float(r0.average_count),
+        float(r1.average_count),
+        float(r1.consensus_time()),
+        float(r1.consensus_time(rule="stays")),
+    )
 
 
 def comparison(
@@ -101,7 +108,8 @@ def comparison(
         Keys ``design``, ``topology``, ``lambda_max``, ``K``, ``sigma``, ``certified``
         (``σ`` carries a decay certificate), ``budget`` (certified one-step budget, ``None``
         if none), ``covers_reference`` (budget above the reference dwell class's 0.12),
-        ``broadcasts_no_attack``, ``broadcasts_attack``, ``consensus_attack``, ``seconds``,
+        ``broadcasts_no_attack``, ``broadcasts_attack``, ``consensus_attack`` (first time below
+        the tolerance), ``consensus_attack_stays`` (from then on below it), ``seconds``,
         ``note``.
     """
     from ..gains.synthesis import design_gains
@@ -221,7 +229,7 @@ class _Table:
         self.rows: list[dict] = []
 
     def add(self, label, top, Kx, sigma, certified, budget, secs, note, name, trigger=None):
-        b0, b1, ct = _sim(
+        b0, b1, ct, ct_stays = _sim(
             top, Kx, sigma if trigger is None else trigger, self.x0, self.steps, self.model
         )
         self.rows.append(
@@ -237,6 +245,7 @@ class _Table:
                 "broadcasts_no_attack": b0,
                 "broadcasts_attack": b1,
                 "consensus_attack": ct,
+                "consensus_attack_stays": ct_stays,
                 "seconds": secs,
                 "note": note,
             }
@@ -326,7 +335,7 @@ def format_rows(rows: list[dict]) -> str:
         "covers ref.",
         "bcast/veh (no att.)",
         "bcast/veh (ref. att.)",
-        "consensus (s)",
+        "consensus first/stays (s)",
     )
     cells = [head]
     for r in rows:
@@ -344,9 +353,10 @@ def format_rows(rows: list[dict]) -> str:
                 else ("yes" if r["covers_reference"] else "no"),
                 f"{r['broadcasts_no_attack']:.1f}",
                 f"{r['broadcasts_attack']:.1f}",
-                "not reached"
-                if not np.isfinite(r["consensus_attack"])
-                else f"{r['consensus_attack']:.1f}",
+                "/".join(
+                    "not reached" if not np.isfinite(v) else f"{v:.1f}"
+                    for v in (r["consensus_attack"], r["consensus_attack_stays"])
+                ),
             )
         )
     w = [max(len(c[i]) for c in cells) for i in range(len(head))]

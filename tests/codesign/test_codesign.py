@@ -156,3 +156,12 @@ def test_comparison_rows(fixed):
     assert by["(c) "]["covers_reference"] is True
     assert by["(c) "]["sigma"] == fixed.certificate.sigma
     assert "co-design" in format_rows(rows)
+    # both consensus rules, re-simulated here for the co-design row
+    c = by["(c) "]
+    r = simulate(
+        fixed.topology, np.array([c["K"]]), trigger=StaticTrigger(c["sigma"]),
+        attack=(AttackSequence.reference(500), GainAttack()), steps=500,
+    )  # fmt: skip
+    assert c["consensus_attack"] == pytest.approx(r.consensus_time(), nan_ok=True)
+    assert c["consensus_attack_stays"] == pytest.approx(r.consensus_time(rule="stays"), nan_ok=True)
+    assert not c["consensus_attack_stays"] < c["consensus_attack"]
