@@ -17,8 +17,10 @@ matmul with BLAS held to one thread (a child process), a compiled sparse CSR upd
 and the flop roofline (2·nnz(M) flops per scenario-step at the one-core dgemm rate) — with the
 kernel on one thread (``PLATOON_DESIGN_THREADS=1``), and the arithmetic ceiling: the kernel's
 floating-point operations per scenario-step (two decision rounds, counted from the code and
-``nnz(H)``) against the sparse update's ``2·nnz(M)``, i.e. the fraction reachable at the
-sparse update's own flop rate; and the batch on all the process's CPUs (threads over ranges
+the padded rows of ``H``) against the sparse update's ``2·nnz(M)``, i.e. the fraction
+reachable at the sparse update's own flop rate; the kernel against the sparse update also on
+thread CPU time, alternately (under load the wall clock counts other processes' time); and
+the batch on all the process's CPUs (threads over ranges
 of chunks, ``nogil``) against one thread, timed alternately, with the load average.
 
 Run: ``.venv/bin/python benchmarks/bench_simulate.py`` (``--quick`` for a smaller batch).
@@ -132,8 +134,9 @@ def _one_core_limits(M: np.ndarray, B: int, steps: int) -> dict:
     return json.loads(out.stdout)
 
 
-def _compiled_sparse_seconds(Ms, B: int, steps: int) -> float | None:
-    """Best time of ``steps`` compiled CSR updates ``x <- M x`` on ``B`` scenarios, 1 thread."""
+def _compiled_sparse_runner(Ms, B: int, steps: int):
+    """``steps`` compiled CSR updates ``x <- M x`` on ``B`` scenarios (one thread), compiled; or
+    None without numba."""
     try:
         import numba
     except ImportError:  # pragma: no cover - numba is in the test extra
@@ -158,7 +161,25 @@ def _compiled_sparse_seconds(Ms, B: int, steps: int) -> float | None:
     Y = np.empty_like(X)
     args = (Ms.indptr, Ms.indices, Ms.data)
     run(*args, X.copy(), Y, 2)  # compile
-    return best_of(lambda: run(*args, X.copy(), Y, steps), 3)
+    return lambda: run(*args, X.copy(), Y, steps)
+
+
+def _compiled_sparse_seconds(Ms, B: int, steps: int) -> float | None:
+    """Best time of ``steps`` compiled CSR updates ``x <- M x`` on ``B`` scenarios, 1 thread."""
+    fn = _compiled_sparse_runner(Ms, B, steps)
+    return None if fn is None else best_of(fn, 3)
+
+
+def best_cpu_of_pair(fa, fb, repeats: int) -> tuple[float, float]:
+    """Best thread CPU times of ``fa`` and ``fb`` (both on this thread), run alternately: under
+    load the wall clock also counts the time other processes hold the CPU."""
+    ta, tb = [], []
+    for _ in range(repeats):
+        for fn, acc in ((fa, ta), (fb, tb)):
+            t0 = time.thread_time()
+            fn()
+            acc.append(time.thread_time() - t0)
+    return min(ta), min(tb)
 
 
 def one_thread(fn):
@@ -174,13 +195,17 @@ def one_thread(fn):
             os.environ["PLATOON_DESIGN_THREADS"] = old
 
 
-def kernel_flops(n: int, nnz_h: int, rounds: int = 2) -> int:
+def kernel_flops(n: int, terms: int) -> int:
     """Floating-point operations of one scenario-step of the batch kernel
-    (``simulation/_kernel_jit.py``), counted from its code: per decision round the row
-    products ``H(δ + e)`` (per nonzero 2 additions ``δ + e``, 2 products, 2 sums: 6) and per
-    row ``‖q̂‖²`` (3) and the rule ``σ‖q̂‖²`` vs ``‖e‖²`` (2); per row the input (3) and the
-    propagation with ``‖e‖²`` and ``max |δ_v|`` of the next step (12)."""
-    return rounds * (6 * nnz_h + 5 * n) + 15 * n
+    (``simulation/_kernel_jit.py``, ``_v_chunk``), counted from its code, for ``n`` followers
+    and ``terms`` padded terms of ``H``'s rows (``_kernel.ell_stack``: each row's nonzeros,
+    padded with ``0·0`` terms to a multiple of three). Two decision rounds, each per term 2
+    products and 2 sums (position and velocity) and per row ``‖q̂‖²`` (3) and the rule
+    ``σ‖q̂‖²`` vs ``‖e‖²`` (2); per row the input (3: ``q̂_p k_p + q̂_v k_v``, the sign flip not
+    counted) and the end of the step (15: ``e_p`` 2, ``e_v`` 2, ``δ_p`` 2, ``δ_v`` 2 (``u T``
+    is formed in both), ``‖e‖²`` 3, ``x̂ = δ + e`` 2, ``max |δ_v|`` 2). Further rounds (a few
+    columns) and integer tallies are not counted."""
+    return 2 * (4 * terms + 5 * n) + 3 * n + 15 * n
 
 
 def main() -> None:
@@ -334,12 +359,22 @@ def main() -> None:
             rates["matmul"],
         )
     )
-    t_sp = _compiled_sparse_seconds(Ms, B, steps)
-    if t_sp is not None:
+    sparse_run = _compiled_sparse_runner(Ms, B, steps)
+    if sparse_run is not None:
+        t_sp = best_of(sparse_run, 3)
         rates["sparse"] = B * 6 * steps / t_sp
         rows.append(
             (f"compiled sparse update (numba CSR), {B} x N=6, 1 thread", t_sp, rates["sparse"])
         )
+        # the same two on thread CPU time, alternately (robust to other processes' load)
+        cpu_kernel, cpu_sparse = best_cpu_of_pair(lambda: one_thread(batch), sparse_run, 5)
+        rows.append(
+            ("batch kernel, 1 thread, thread CPU time", cpu_kernel, B * 6 * steps / cpu_kernel)
+        )
+        rows.append(
+            ("compiled sparse update, thread CPU time", cpu_sparse, B * 6 * steps / cpu_sparse)
+        )
+        rates["cpu_fraction"] = cpu_sparse / cpu_kernel
     flops_per_vehicle_step = 2.0 * Ms.nnz / 6
     rates["roofline"] = one["dgemm_flops"] / flops_per_vehicle_step
     rows.append(
@@ -376,14 +411,21 @@ def main() -> None:
                 f"    {label:<30} {rates[key]:.3e} vehicle-steps/s: "
                 f"{rates['batch'] / rates[key]:.1%}"
             )
+    if "cpu_fraction" in rates:
+        print(
+            f"    compiled sparse update, on thread CPU time (alternately, best of 5): "
+            f"{rates['cpu_fraction']:.1%}"
+        )
     ok = "sparse" in rates and rates["batch"] >= 0.5 * rates["sparse"]
     print(f"  kernel >= 50 % of the compiled sparse update: {'met' if ok else 'NOT met'}")
-    nnz_h = topo6.H_sparse.nnz
-    kernel_ops = kernel_flops(6, nnz_h)
+    eptr = _kernel.ell_stack(*_kernel.csr_stack([topo6]), 6)[0]
+    terms = int(eptr[0, -1] - eptr[0, 0])
+    kernel_ops = kernel_flops(6, terms)
     print(
         f"  arithmetic ceiling: the kernel's step has {kernel_ops} flops per scenario "
-        f"(2 decision rounds; {broadcast_rate:.0%} of vehicle-steps broadcast, so the second "
-        f"round runs almost always), the sparse update {2 * Ms.nnz}: at the sparse update's "
+        f"(2 decision rounds over {terms} padded terms of H (nnz {topo6.H_sparse.nnz}); "
+        f"{broadcast_rate:.0%} of vehicle-steps broadcast, so the second round is always "
+        f"run), the sparse update {2 * Ms.nnz}: at the sparse update's "
         f"flop rate the kernel reaches {2 * Ms.nnz / kernel_ops:.1%} of it (kernel's flop "
         f"rate now {rates['batch'] / 6 * kernel_ops / (rates['sparse'] / 6 * 2 * Ms.nnz):.1%}"
         " of the sparse update's)"

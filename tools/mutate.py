@@ -419,13 +419,41 @@ MUTATIONS: tuple[Mutation, ...] = (
         _ENGINE,
         "the compiled rule (numba) of simulate, and of simulate_batch's further rounds: >= -> >",
     ),
+    # The batch's first-round ">= -> >" is an equivalent mutant since issue 23: the second
+    # round always runs, tests the same sums with ">=" where nothing broadcast and the further
+    # rounds reach the same set (498 kernel fingerprints identical with it); its second round:
     Mutation(
         "static-rule-kernel-batch",
         "platoon_design/simulation/_kernel_jit.py",
-        "v = nei[b] >= si * nqi[b]",
-        "v = nei[b] > si * nqi[b]",
-        _ENGINE,
-        "the compiled step (numba) of simulate_batch, first round: >= -> >",
+        "v = (~S[i, b]) & (ne[i, b] >= si * (a + d))",
+        "v = S[i, b] & (ne[i, b] >= si * (a + d))",
+        ("tests/simulation/test_kernel.py",),
+        "the compiled step (numba) of simulate_batch, second round: new violators looked for "
+        "among the broadcasters (the consistent decision stops after one round)",
+    ),
+    Mutation(
+        "batch-long-row-restarts",
+        "platoon_design/simulation/_kernel_jit.py",
+        "        ap = zc if q == eptr[k, i] else sp\n",
+        "        ap = zc\n",
+        ("tests/simulation/test_kernel_rows.py",),
+        "the batch's rows of more than three terms: each pass restarts the position sum from 0",
+    ),
+    Mutation(
+        "batch-padding-not-zero",
+        "platoon_design/simulation/_kernel.py",
+        "    plen = np.maximum(3, -(-lens // 3) * 3)\n",
+        "    plen = np.maximum(3, lens)\n",
+        ("tests/simulation/test_kernel_rows.py",),
+        "the batch's rows of H not padded to a multiple of three (a pass reads the next row)",
+    ),
+    Mutation(
+        "batch-second-round-unreset",
+        "platoon_design/simulation/_kernel_jit.py",
+        "            X2p[i, b] = dp if v else xp\n",
+        "            X2p[i, b] = xp\n",
+        ("tests/simulation/test_kernel.py", "tests/simulation/test_kernel_rows.py"),
+        "the batch's second round sums the broadcasters' old estimate (e not reset) in position",
     ),
     Mutation(
         "static-rule-general",
@@ -959,6 +987,18 @@ MUTATIONS: tuple[Mutation, ...] = (
         "            matrix = None\n",
         ("tests/triggering/test_cyclic_weighting.py",),
         "a digraph with a cycle back on the gain design's Schur Π (cond 1e4-1e13): no certificate",
+    ),
+    Mutation(
+        "trigger-cyclic-weight-block-pattern-dropped",
+        "platoon_design/triggering/_graph_weight.py",
+        "    X = _weight_sdp(J, P, a0, same)\n",
+        "    X = _weight_sdp(J, P, a0, None)\n",
+        (
+            "tests/triggering/test_cyclic_weighting.py::"
+            "test_weighting_keeps_the_components_apart_when_well_conditioned",
+        ),
+        "a dense Π where the components' block-diagonal one is well conditioned: the LMI loses "
+        "the sparsity of H (seed 1007 x Euler: 17 s -> a 60 s timeout)",
     ),
     Mutation(
         "trigger-cyclic-weight-key-ignores-gain",
