@@ -989,6 +989,18 @@ MUTATIONS: tuple[Mutation, ...] = (
         "a digraph with a cycle back on the gain design's Schur Π (cond 1e4-1e13): no certificate",
     ),
     Mutation(
+        "trigger-cyclic-weight-block-pattern-dropped",
+        "platoon_design/triggering/_graph_weight.py",
+        "    X = _weight_sdp(J, P, a0, same)\n",
+        "    X = _weight_sdp(J, P, a0, None)\n",
+        (
+            "tests/triggering/test_cyclic_weighting.py::"
+            "test_weighting_keeps_the_components_apart_when_well_conditioned",
+        ),
+        "a dense Π where the components' block-diagonal one is well conditioned: the LMI loses "
+        "the sparsity of H (seed 1007 x Euler: 17 s -> a 60 s timeout)",
+    ),
+    Mutation(
         "trigger-cyclic-weight-key-ignores-gain",
         "platoon_design/triggering/_graph_weight.py",
         "for X in (gd.topology.H, gd.model.A, gd.model.B, gd.K, gd.P):",

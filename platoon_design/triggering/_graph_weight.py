@@ -57,6 +57,9 @@ __all__: list[str] = []
 
 #: Largest condition number of the SDP-chosen weighting of a graph with a cycle.
 _CYCLE_COND = 1e4
+#: Largest condition number of a block-diagonal ``Π`` (over the strongly connected components)
+#: kept before the dense one is tried.
+_BLOCK_COND = 1e3
 #: Fractions ``f`` of the per-eigenvalue rate ``α₀`` the SDP asks of ``Π``, tried in order.
 _CYCLE_FRACTIONS = (0.95, 0.8, 0.5, 0.25)
 #: Strict margin of the SDP's decrease (relative to ``I ⊗ P``, ``λ_max(P) = 1``).
@@ -109,23 +112,47 @@ def _cycle_weight(gd: GainDesign) -> np.ndarray | None:
     return None if out is None else out.copy()
 
 
+def _scc_pattern(H: np.ndarray) -> np.ndarray:
+    """``same[i, j]``: followers ``i`` and ``j`` lie in one strongly connected component of
+    the follower graph (the sparsity pattern of a block-diagonal ``Π``)."""
+    import scipy.sparse as sps
+    from scipy.sparse.csgraph import connected_components
+
+    _, lab = connected_components(sps.csr_matrix(H != 0), directed=True, connection="strong")
+    return lab[:, None] == lab[None, :]
+
+
 def _solve_cycle_weight(gd: GainDesign) -> np.ndarray | None:
-    """Solve the SDP of :func:`_cycle_weight` (uncached): the first fraction ``f`` of
-    :data:`_CYCLE_FRACTIONS` at which ``Π`` exists with ``cond(Π) ≤`` :data:`_CYCLE_COND`."""
-    import cvxpy as cp
-
-    from ..gains._closed_loop import _block_decay, distinct_eigenvalues
-
+    """Solve the SDP of :func:`_cycle_weight` (uncached): ``Π`` block diagonal over the
+    strongly connected components first (the S-procedure LMI keeps the sparsity of ``H``),
+    kept when ``cond(Π) ≤`` :data:`_BLOCK_COND`; otherwise ``Π`` dense. In each, the first
+    fraction ``f`` of :data:`_CYCLE_FRACTIONS` at which ``cond(Π) ≤`` :data:`_CYCLE_COND`."""
     top, model = gd.topology, gd.model
     n = top.n
     H = np.asarray(top.H, dtype=float)
     A, B, K = (np.asarray(x, dtype=float) for x in (model.A, model.B, gd.K))
     P = lmi.sym(np.asarray(gd.P, dtype=float))
     P = P / float(np.linalg.eigvalsh(P)[-1])
+    from ..gains._closed_loop import _block_decay, distinct_eigenvalues
+
     a0 = float(_block_decay(model, K, P, distinct_eigenvalues(top)).min())
     if not 0 < a0 < 1:
         return None
     J = np.kron(np.eye(n), A) - np.kron(H, B @ K)
+    same = _scc_pattern(H)
+    X = _weight_sdp(J, P, a0, same)
+    if X is not None and np.linalg.cond(X) <= _BLOCK_COND:
+        return X
+    dense = _weight_sdp(J, P, a0, None)
+    return dense if dense is not None else X
+
+
+def _weight_sdp(J, P, a0: float, pattern) -> np.ndarray | None:
+    """``Π`` of the SDP (module docstring) with the zero pattern ``~pattern`` (``None``:
+    dense), normalised, rounded and confirmed by numpy; ``None`` when none is found."""
+    import cvxpy as cp
+
+    n = J.shape[0] // P.shape[0]
     Pi = cp.Variable((n, n), symmetric=True, name="Pi")
     kappa = cp.Variable(name="kappa")
     oma = cp.Parameter(name="one_minus_alpha")
@@ -137,6 +164,8 @@ def _solve_cycle_weight(gd: GainDesign) -> np.ndarray | None:
         Pi << kappa * np.eye(n),
         kappa <= _CYCLE_COND,
     ]
+    if pattern is not None:
+        cons.append(cp.multiply((~pattern).astype(float), Pi) == 0)
     prob = cp.Problem(cp.Minimize(kappa), cons)
     for f in _CYCLE_FRACTIONS:
         oma.value = 1.0 - f * a0
@@ -149,12 +178,16 @@ def _solve_cycle_weight(gd: GainDesign) -> np.ndarray | None:
         if not ok or Pi.value is None:
             continue
         X = lmi.sym(np.asarray(Pi.value, dtype=float))
+        if pattern is not None:
+            X = np.where(pattern, X, 0.0)  # exact zeros: the LMI keeps the sparsity of H
         if not np.all(np.isfinite(X)):
             continue
         lo = float(np.linalg.eigvalsh(X)[0])
         if not lo > 0:
             continue
         X = lmi.sym(_round_mantissa(X / lo, _ROUND_BITS))
+        if np.count_nonzero(X - np.diag(np.diag(X))) == 0:
+            continue  # a diagonal Π would be read with per-unit-weight multipliers
         try:
             np.linalg.cholesky(X)
         except np.linalg.LinAlgError:

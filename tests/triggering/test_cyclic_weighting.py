@@ -149,9 +149,9 @@ def test_cyclic_digraph_certifies_and_the_dense_check_confirms(designs, name):
 @pytest.mark.parametrize(("name", "model"), [("seed1002", "lag"), ("seed1017", "euler")])
 def test_weighting_is_well_conditioned_where_schur_is_not(name, model):
     """The chosen Π against the gain design's Schur Π, both measured here with the gain
-    design's P: the new one is at least 100 times better conditioned (measured: 93 against
-    7.0e4 for seed 1002 × lag, 8.2 against 8.7e12 for seed 1017 × Euler) and certifies a
-    decay."""
+    design's P: the new one is at least 100 times better conditioned (measured: 93, dense,
+    against 7.0e4 for seed 1002 × lag; 35, block diagonal, against 8.7e12 for seed 1017 ×
+    Euler) and certifies a decay."""
     gd = _gd(name, model)
     Pi = gw.graph_weights(gd)
     S = schur_weight(gd.topology, gd.weighting)
@@ -227,3 +227,20 @@ def test_forged_weighting_and_P_are_refused(designs):
     with pytest.raises(SerializationError):
         TriggeringDesign.from_dict(dict(d, P=P.tolist()))
     assert TriggeringDesign.from_dict(d).alpha == td.alpha
+
+
+def test_weighting_keeps_the_components_apart_when_well_conditioned():
+    """Seed 1017 (one strongly connected component of 6 followers, 3 single ones): Π is block
+    diagonal over the components (exact zeros, so the LMI keeps the sparsity of H); seed
+    1002 × lag, whose block-diagonal Π has cond > 1e3, takes the dense one."""
+    import scipy.sparse as sps
+    from scipy.sparse.csgraph import connected_components
+
+    for name, model, block in (("seed1017", "euler", True), ("seed1002", "lag", False)):
+        gd = _gd(name, model)
+        H = np.asarray(gd.topology.H)
+        _, lab = connected_components(sps.csr_matrix(H != 0), directed=True, connection="strong")
+        across = lab[:, None] != lab[None, :]
+        Pi = gw.graph_weights(gd)
+        assert bool(np.all(Pi[across] == 0)) is block
+        assert np.count_nonzero(Pi - np.diag(np.diag(Pi))) > 0  # never a diagonal Π here
