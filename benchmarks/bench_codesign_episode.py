@@ -47,10 +47,19 @@ them at ``σ*(K)``, each with its ``λ_max`` mode's episode bound and the broadc
 (the fewest any joint episode certificate of that pair can reach, if broadcasts fall with
 ``σ``); then the same without the consensus filter (``--pool GRID:COUNT:1``: not).
 
+With ``--stays-pool GRID:COUNT`` (issue 22, consensus that lasts) for each case and each of
+co_design's two topologies: the grid's gains whose simulated reference attack at ``σ*(K)``
+stays in consensus (``consensus_stays``: below 10⁻² from then to step 500) with ≤ 250
+broadcasts, the ``COUNT`` most frugal (whether each is in the default ``grid=14`` lattice,
+its ``λ_max``-mode episode bound and the broadcasts and consensus there), then
+``co_design(topology, certificate="episode", gain=<them>, max_consensus_time=100)``: the
+certified design, its broadcasts and lasting consensus times, whether the target is met and
+the time (JSON in ``/tmp/codesign_stays_<N>_<R>_<topology>.json``).
+
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
 Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,20:2,20:3,100:3]
-[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--limits] [--from-json] [--pool 28:25]``
+[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--limits] [--from-json] [--pool 28:25] [--stays-pool 28:5]``
 """
 
 from __future__ import annotations
@@ -70,6 +79,7 @@ from platoon_design import BandwidthLimits, GainAttack, PlatoonModel
 from platoon_design.attacks import AttackSequence, DwellTime
 from platoon_design.codesign import _episode, _episode_search, co_design
 from platoon_design.codesign._inputs import _scenarios
+from platoon_design.errors import InfeasibleDesignError
 from platoon_design.simulation import StaticTrigger, simulate
 
 KV_ATTACK = GainAttack().attacked_kv
@@ -322,6 +332,74 @@ def pool(N, R, grid, count, only_consensus=0):
                   f"(K, bound, broadcasts at sigma*: {best[1]}) ({load()})", flush=True)  # fmt: skip
 
 
+def stays_pool(N, R, grid, count):
+    """The ``--stays-pool`` figures (module docstring)."""
+    from platoon_design.attacks import DwellTime
+    from platoon_design.codesign.search import _gain_grid
+    from platoon_design.mitigation import search_topologies
+    from platoon_design.simulation import simulate_batch
+    from platoon_design.triggering.modal.frequency import _sigma_limits
+
+    m = PlatoonModel()
+    x0 = _scenarios(N, 500, None, 0, m)[0]
+    mask = np.asarray(AttackSequence.reference(500).mask, dtype=bool)
+    t0 = time.perf_counter()
+    for ti, c in enumerate(search_topologies(N, BandwidthLimits(R), top=2).candidates[:2]):
+        top = c.topology
+        lam = np.sort(np.real(np.asarray(top.eigenvalues)))
+        Ks = _gain_grid(m, lam[-1], (0.02, 10.0), grid)
+        coarse = _gain_grid(m, lam[-1], (0.02, 10.0), 14)
+        stars = _sigma_limits(m, Ks, lam, 0.0).min(axis=1)
+
+        def run(K, s, top=top):
+            r = simulate_batch(top, K.reshape(1, 2), trigger=StaticTrigger(float(s)),
+                               attack=(mask[None], GainAttack()), steps=500,
+                               initial_state=x0[None], model=m, hold="predictor")  # fmt: skip
+            return float(np.asarray(r.counts, float)[0].mean()), float(r.consensus_stays[0])
+
+        rows = sorted((*run(Ks[k], stars[k]), k) for k in np.flatnonzero(stars > 0))
+        sel = [x for x in rows if x[0] <= 250.0 and math.isfinite(x[1])][:count]
+        print(f"N={N} range={R} topology {ti} (lambda {lam[0]:.4g}..{lam[-1]:.4g}) grid={grid}: "
+              f"{len(rows)} gains with sigma*>0, {sum(math.isfinite(x[1]) for x in rows)} stay in "
+              f"consensus at sigma*(K), {len(sel)} of them with <= 250 broadcasts ({load()})",
+              flush=True)  # fmt: skip
+        for b, ct, k in sel:
+            K = Ks[k].reshape(1, 2)
+            Kg = K.copy()
+            Kg[0, 1] = KV_ATTACK
+            lo, _hi = mode_bound(float(lam[-1]), K, Kg)
+            bl, cl = run(K, lo) if lo > 0 else (math.nan, math.nan)
+            inc = bool(np.any(np.all(coarse == Ks[k], axis=1)))
+            print(f"  K={K.ravel().round(5).tolist()} (in grid 14: {inc}) sigma*={stars[k]:.3g}: "
+                  f"{b:.1f} broadcasts, stays from {ct:.4g} s; lambda_max-mode episode bound "
+                  f"{lo:.3g}: {bl:.1f}, stays from {cl:.4g} s", flush=True)  # fmt: skip
+        if not sel:
+            continue
+        gains = [Ks[k].round(5).tolist() for _b, _c, k in sel]
+        t1 = time.perf_counter()
+        try:
+            d = co_design(top, attack=GainAttack(), budget=DwellTime(12, 88),
+                          certificate="episode", candidates=len(gains),
+                          max_consensus_time=100.0, gain=gains)  # fmt: skip
+        except InfeasibleDesignError as exc:  # SolverError included: printed, not hidden
+            print(f"  co_design(topology {ti}, gain=<these {len(gains)}>): "
+                  f"{type(exc).__name__}: {exc} ({time.perf_counter() - t1:.0f} s)", flush=True)  # fmt: skip
+            continue
+        dt = time.perf_counter() - t1
+        b, ct = d.broadcasts, d.consensus_time
+        ok = b["attack"] <= 250.0 and math.isfinite(ct["attack"]) and ct["attack"] <= 100.0
+        print(f"  co_design(topology {ti}, certificate='episode', gain=<these {len(gains)}>, "
+              f"candidates={len(gains)}, max_consensus_time=100): K=[{d.K[0, 0]:.5g}, "
+              f"{d.K[0, 1]:.6g}] sigma={d.sigma:.4g} period_decay={d.period_decay:.6g} "
+              f"broadcasts no_attack={b['no_attack']:.1f} attack={b['attack']:.1f}, consensus "
+              f"stays from no_attack={ct['no_attack']:.4g} attack={ct['attack']:.4g} s; "
+              f"target (<= 250, lasting consensus by 100 s under attack) met: {ok}; "
+              f"{dt:.0f} s ({load()})", flush=True)  # fmt: skip
+        with open(f"/tmp/codesign_stays_{N}_{R}_{ti}.json", "w") as fh:
+            json.dump(d.to_dict(), fh)
+    print(f"stays-pool total {time.perf_counter() - t0:.0f} s ({load()})", flush=True)
+
+
 @contextlib.contextmanager
 def counting(plain: bool):
     """Count the Clarabel solves by size (``m = 1``: a mode alone; else joint); with
@@ -356,6 +434,7 @@ def main() -> None:
     ap.add_argument("--baseline", action="store_true")
     ap.add_argument("--limits", action="store_true")
     ap.add_argument("--pool", default=None, metavar="GRID:COUNT")
+    ap.add_argument("--stays-pool", default=None, metavar="GRID:COUNT")
     ap.add_argument(
         "--from-json",
         action="store_true",
@@ -365,6 +444,9 @@ def main() -> None:
     warnings.simplefilter("ignore")
     for case in args.cases.split(","):
         N, R = (int(x) for x in case.split(":"))
+        if args.stays_pool:
+            stays_pool(N, R, *(int(x) for x in args.stays_pool.split(":")))
+            continue
         if args.pool:
             pool(N, R, *(int(x) for x in args.pool.split(":")))  # GRID:COUNT[:1]
             continue

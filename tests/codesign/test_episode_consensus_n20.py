@@ -7,7 +7,7 @@ the search (the leader pins followers 1, 2 and 3, follower ``i`` talks to ``i + 
 reference attack at the closed-form ``σ*(K)`` stays in consensus with at most 250
 broadcasts, ``benchmarks/bench_codesign_episode.py --stays-pool 28:5``) certifies three of
 them and returns the design below (``co_design`` certifies and ranks them in about 30 s).
-The default search (``grid=14``) holds none of these gains; with ``candidates=8`` and
+The three it certifies are not in the default ``grid=14`` lattice; with ``candidates=8`` and
 ``max_consensus_time=100.0`` its designs in consensus all have ``k_p > 0.2`` and more
 broadcasts (the bench prints both).
 
