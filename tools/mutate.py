@@ -1143,6 +1143,25 @@ MUTATIONS: tuple[Mutation, ...] = (
         ("tests/codesign/test_codesign_requirements.py",),
         "issue 22: the batched ranking credits the first dip below 1e-2 as consensus",
     ),
+    # issue 22 (F2): the N = 20 range 3 design with lasting consensus
+    Mutation(
+        "consensus-stays-credits-last-bad-step",
+        "platoon_design/simulation/result.py",
+        "stays = np.where(all_below, 0, last_bad + 1).astype(float)",
+        "stays = np.where(all_below, 0, last_bad).astype(float)",
+        ("tests/codesign/test_episode_consensus_n20.py",),
+        "issue 22: the 'stays' consensus time starts at the last step above the tolerance",
+    ),
+    Mutation(
+        "episode-dwell-gap-one-short",
+        "platoon_design/codesign/_episode.py",
+        "edges += [(S(k), S(k + 1), False) for k in range(1, g - 1)]\n    if g > 1:\n"
+        "        edges.append((S(g - 1), R, False))",
+        "edges += [(S(k), S(k + 1), False) for k in range(1, g - 2)]\n    if g > 1:\n"
+        "        edges.append((S(g - 2), R, False))",
+        ("tests/codesign/test_episode_consensus_n20.py",),
+        "issue 22: the dwell automaton's safe chain one step short (the class D(a, g - 1))",
+    ),
     Mutation(
         "modal-direct-sigma0-bound-sign",
         "platoon_design/triggering/modal/_direct.py",
