@@ -54,7 +54,9 @@ broadcasts, the ``COUNT`` most frugal (whether each is in the default ``grid=14`
 its ``λ_max``-mode episode bound and the broadcasts and consensus there), then
 ``co_design(topology, certificate="episode", gain=<them>, max_consensus_time=100)``: the
 certified design, its broadcasts and lasting consensus times, whether the target is met and
-the time (JSON in ``/tmp/codesign_stays_<N>_<R>_<topology>.json``).
+the time (JSON in ``/tmp/codesign_stays_<N>_<R>_<topology>.json``), and the same design from the
+random initial states of seeds 0-9 (broadcasts, lasting consensus by 100 s, with and without
+the attack).
 
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
@@ -358,6 +360,12 @@ def stays_pool(N, R, grid, count):
             return float(np.asarray(r.counts, float)[0].mean()), float(r.consensus_stays[0])
 
         rows = sorted((*run(Ks[k], stars[k]), k) for k in np.flatnonzero(stars > 0))
+        rate = math.sqrt(1.0 - 2.0 * lam[0] / lam[-1])  # --limits: rho(lambda_min) >= rate
+        shrink = float(np.abs(x0[1:, 1] - x0[0, 1]).max()) / 1e-2
+        print(f"N={N} range={R} topology {ti}: every gain stabilising lambda_max has "
+              f"rho(lambda_min) >= {rate:.6f}: a worst slow-mode error needs >= "
+              f"{math.log(shrink) / -math.log(rate):.0f} steps to shrink by E(0)/1e-2 = "
+              f"{shrink:.0f}", flush=True)  # fmt: skip
         sel = [x for x in rows if x[0] <= 250.0 and math.isfinite(x[1])][:count]
         print(f"N={N} range={R} topology {ti} (lambda {lam[0]:.4g}..{lam[-1]:.4g}) grid={grid}: "
               f"{len(rows)} gains with sigma*>0, {sum(math.isfinite(x[1]) for x in rows)} stay in "
@@ -397,6 +405,23 @@ def stays_pool(N, R, grid, count):
               f"{dt:.0f} s ({load()})", flush=True)  # fmt: skip
         with open(f"/tmp/codesign_stays_{N}_{R}_{ti}.json", "w") as fh:
             json.dump(d.to_dict(), fh)
+        # the design from co_design's other random initial states (seeds 0-9): how much of
+        # its lasting consensus is the scenario's
+        seq = AttackSequence.reference(500)
+        rows = []
+        for seed in range(10):
+            xs = _scenarios(N, 500, None, seed, m)[0]
+            for atk in ((seq, GainAttack()), None):
+                r = simulate(top, d.K, trigger=StaticTrigger(float(d.sigma)), attack=atk,
+                             steps=500, initial_state=xs)  # fmt: skip
+                rows.append((atk is not None, float(r.average_count),
+                             math.isfinite(r.consensus_time(rule="stays"))))  # fmt: skip
+        for att in (True, False):
+            bb = [b for a_, b, _c in rows if a_ == att]
+            cc = sum(c for a_, _b, c in rows if a_ == att)
+            print(f"  seeds 0-9, {'reference attack' if att else 'no attack'}: broadcasts "
+                  f"{min(bb):.1f}-{max(bb):.1f} (<= 250 in {sum(b <= 250 for b in bb)}), "
+                  f"consensus stays by 100 s in {cc} of 10", flush=True)  # fmt: skip
     print(f"stays-pool total {time.perf_counter() - t0:.0f} s ({load()})", flush=True)
 
 

@@ -17,7 +17,11 @@ event-triggered loop (written here) under the worst periodic schedule against th
 decay per period, and, with the same hand-written loop, the reference attack's broadcasts
 and its lasting consensus (``max_i |v_i − v_0| < 10⁻²`` from some step to step 500). Without
 the attack the design does **not** reach consensus within 500 steps (asserted: the claim is
-for the attacked run only).
+for the attacked run only). The lasting consensus is the scenario's, not the design's in
+general: on this topology every gain that keeps the ``λ_max`` mode stable needs more than 500
+steps to shrink a worst slow-mode error by ``E(0)/10⁻²`` (``--limits``, ``--stays-pool``), and from the other
+seeds' initial states the design stays in consensus in some runs only (``--stays-pool``
+prints how many).
 """
 
 from __future__ import annotations
