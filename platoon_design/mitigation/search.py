@@ -344,6 +344,12 @@ def search_topologies(
         enough or every admissible topology is listed; with the list complete the first
         robust candidate is the proven constrained optimum. ``robustness_cost`` is its
         ``λ_max`` minus the unconstrained optimum (``bounds["unconstrained"]``).
+    local_bound : float, optional
+        Seconds for the integer-aware lower bound under a ``lambda_min_floor``
+        (:func:`~platoon_design.mitigation._local_bound.local_lower_bound`: a cutting-plane
+        MILP over the 0/1 links whose HiGHS dual bound, never its incumbent, is valid for every
+        topology meeting the floor); stored as ``bounds["local_milp"]`` and raising
+        ``lower_bound`` where it is larger. ``None`` (default): not computed.
 
     Returns
     -------
