@@ -37,7 +37,9 @@ bits (a recomputation gets the same matrix although a solver's last digits may d
 and kept only when numpy confirms ``Π ≻ 0`` and a decrease of ``V`` with the gain design's
 ``P`` (``λ_max(Jᵀ(Π⊗P)J, Π⊗P) < 1``); otherwise (solver failure, infeasible at every
 ``f``, a platoon beyond the dense route's ``n·N ≤ 96``) the Schur weighting is used as
-before. The choice is a function of ``(H, A, B, K, P)`` only and cached on them, so the
+before. The SDP is only asked when the Schur weighting is ill conditioned
+(``cond > 10⁴``, :data:`_SCHUR_KEEP_COND`): a well-conditioned Schur ``Π`` is kept, since on
+some digraphs it certified a larger rate than the SDP-chosen one. The choice is a function of ``(H, A, B, K, P)`` only and cached on them, so the
 certificate's re-check (``from_dict``) rebuilds the same ``Π``; every certificate is then
 re-checked with it as before.
 """
@@ -55,6 +57,10 @@ from ..gains.synthesis import GainDesign
 
 __all__: list[str] = []
 
+#: A graph with a cycle keeps the gain design's Schur weighting when its condition number is
+#: at most this (the triggering LMI handles it, and it certified larger rates than the
+#: SDP-chosen ``Π`` on some digraphs, issue 20); above it the SDP-chosen ``Π`` is used.
+_SCHUR_KEEP_COND = 1e4
 #: Largest condition number of the SDP-chosen weighting of a graph with a cycle.
 _CYCLE_COND = 1e4
 #: Largest condition number of a block-diagonal ``Π`` (over the strongly connected components)
@@ -224,11 +230,14 @@ def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
 
             w = closed_loop_certificate(top, gd.model, gd.K, gd.P)
         if w.kind == "schur":
-            matrix = _cycle_weight(gd)
-            if matrix is None:  # no confirmed well-conditioned Π: the gain design's Schur Π
-                from ..gains.graph_certificates import _graph_weight
+            from ..gains.graph_certificates import _graph_weight
 
-                matrix = _graph_weight(top, w)
+            schur = _graph_weight(top, w)
+            # a well-conditioned Schur Π is kept (it certified before, often a larger rate);
+            # otherwise the SDP-chosen Π, and the Schur Π when that SDP gives none
+            matrix = None if np.linalg.cond(schur) <= _SCHUR_KEEP_COND else _cycle_weight(gd)
+            if matrix is None:
+                matrix = schur
         else:
             epsilon = float(w.epsilon)
     if matrix is not None:
