@@ -1128,6 +1128,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "the ranking simulations run the predictor hold whatever co_design(hold=) says",
     ),
     Mutation(
+        "cyclic-schur-never-kept",
+        "platoon_design/triggering/_graph_weight.py",
+        "matrix = None if np.linalg.cond(schur) <= _SCHUR_KEEP_COND else _cycle_weight(gd)",
+        "matrix = _cycle_weight(gd)",
+        ("tests/triggering/test_cyclic_weighting.py",),
+        "issue 20: the well-conditioned Schur weighting is replaced by the SDP's (lower rates)",
+    ),
+    Mutation(
         "codesign-consensus-first-dip",
         "platoon_design/codesign/rank.py",
         "t.append(float(r.consensus_time(rule=setup.consensus_rule)))",

@@ -308,3 +308,26 @@ def test_braking_at_n40_compresses_no_gap_by_more_than_2m(plf10):
     v_i = np.array(v_lead)[:, None] + dv
     compression = (-E - H * v_i).max(axis=0)
     assert compression.max() <= 2.0
+
+
+def test_smallest_plf_headway_is_certified_and_the_probe_below_failed(plf10):
+    """``headway=None`` on the weighted PLF: the returned headway is certified (the dense
+    sweep of this file confirms it on every link) and every probe below it failed."""
+    d = design_string_stable(
+        Topology.predecessor_leader_following(10, leader_weight=EPS),
+        LAG,
+        delay_steps=DELAY,
+        search_n=10,
+        leader_weight=EPS,
+        K0=plf10.K,
+        max_headway=H,
+        headway_resolution=0.15,
+        maxfev=30,
+    )
+    assert d.headway <= H
+    tried = dict(d.headway_probes)
+    assert tried[d.headway] is True
+    below = [h for h, ok in d.headway_probes if h < d.headway]
+    assert below and not any(tried[h] for h in below)
+    spacing, inputs = dense_links(_system(d))
+    assert spacing.max() <= 1.0 + d.tolerance and inputs.max() <= 1.0 + d.tolerance

@@ -244,3 +244,18 @@ def test_weighting_keeps_the_components_apart_when_well_conditioned():
         Pi = gw.graph_weights(gd)
         assert bool(np.all(Pi[across] == 0)) is block
         assert np.count_nonzero(Pi - np.diag(np.diag(Pi))) > 0  # never a diagonal Π here
+
+
+def test_a_well_conditioned_schur_weighting_is_kept():
+    """A 3-cycle (1 → 2 → 3 → 1, follower 1 pinned): the gain design's Schur weighting has
+    cond ≤ 1e4, so the triggering certificate keeps it (the SDP is asked only above that:
+    on some digraphs the Schur Π certified larger rates); seed 1017's (cond 8.7e12) is not."""
+    top = Topology.from_edges(3, [(0, 1), (1, 2), (2, 3), (3, 1)], directed=True)
+    assert top.topological_order is None
+    for gd, kept in ((design_gains(top, PlatoonModel()), True), (_gd("seed1017", "euler"), False)):
+        w = gd.weighting
+        schur = schur_weight(gd.topology, w)
+        assert w.kind == "schur"
+        assert bool(np.linalg.cond(schur) <= gw._SCHUR_KEEP_COND) is kept
+        Pi = gw.graph_weights(gd)
+        assert bool(np.array_equal(Pi, 0.5 * (schur + schur.T))) is kept
