@@ -983,8 +983,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
         "trigger-cyclic-weight-schur",
         "platoon_design/triggering/_graph_weight.py",
-        "            matrix = _cycle_weight(gd)\n",
-        "            matrix = None\n",
+        "else _cycle_weight(gd)\n",
+        "else None\n",
         ("tests/triggering/test_cyclic_weighting.py",),
         "a digraph with a cycle back on the gain design's Schur Π (cond 1e4-1e13): no certificate",
     ),
