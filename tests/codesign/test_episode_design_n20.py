@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _episode_dense import interleaved_chains, period_ratios, vehicle_lyapunov, worst_edge
 
 from platoon_design import GainAttack, PlatoonModel, Topology
 from platoon_design.attacks import AttackSequence
-from platoon_design.codesign._episode import certify_dwell_episode, dwell_edges
+from platoon_design.codesign._episode import certify_dwell_episode
 from platoon_design.codesign._inputs import _scenarios
 from platoon_design.simulation import StaticTrigger, simulate
 
@@ -32,111 +33,27 @@ SIGMA = 4.537573687081401e-07
 KG = np.array([[0.029492773867786544, 3.25]])
 
 
-def h_two_chains(n: int) -> np.ndarray:
-    """``H`` of the two interleaved chains, entry by entry."""
-    H = np.zeros((n, n))
-    for i in range(1, n + 1):
-        for j in (i - 2, i + 2):
-            if 1 <= j <= n:
-                H[i - 1, i - 1] += 1.0
-                H[i - 1, j - 1] = -1.0
-        if i <= 2:
-            H[i - 1, i - 1] += 1.0
-    return H
-
-
-def hand_edges(a, g):
-    """The automaton of D(a, g): R = 0, A_k = k, S_k = a + k (as in the certificate test)."""
-    out = [(0, 0, "S"), (0, 1, "G")]
-    out += [(k, k + 1, "G") for k in range(1, a)]
-    out += [(k, a + 1, "S") for k in range(1, a + 1)]
-    out += [(a + k, a + k + 1, "S") for k in range(1, g - 1)]
-    out += [(a + g - 1, 0, "S")]
-    return out
-
-
 @pytest.fixture(scope="module")
 def design():
-    H = h_two_chains(N)
+    H = interleaved_chains(N, 2)
     top = Topology.from_edges(N, [(0, 1), (0, 2)] + [(i, i + 2) for i in range(1, N - 1)])
     np.testing.assert_array_equal(np.asarray(top.H, dtype=float), H)
     c = certify_dwell_episode(top, K, KG, max_attack=A_, min_gap=G_, sigma=SIGMA, model=MODEL)
     assert c is not None
-    w, U = np.linalg.eigh(H)
-    UI = np.kron(U, np.eye(2))
-
-    def full_P(q):
-        D = np.zeros((2 * N, 2 * N))
-        for j, x in enumerate(w):
-            D[2 * j : 2 * j + 2, 2 * j : 2 * j + 2] = c.P[int(np.argmin(np.abs(c.lambdas - x))), q]
-        return UI @ D @ UI.T
-
-    return {"top": top, "H": H, "c": c, "P": [full_P(q) for q in range(A_ + G_)]}
+    return {"top": top, "H": H, "c": c, "P": vehicle_lyapunov(H, c, A_ + G_)}
 
 
 def test_every_edge_holds_on_the_dense_loop(design):
-    H, c, Ps = design["H"], design["c"], design["P"]
-    A, B = MODEL.A, MODEL.B
-    I = np.eye(N)
-    maps = {}
-    for kind, Kt in (("S", K), ("G", KG)):
-        maps[kind] = np.hstack([np.kron(I, A) - np.kron(H, B @ Kt), -np.kron(H, B @ Kt)])
-    Q = np.kron(H, np.eye(2))
-    QQ = np.hstack([Q, Q])
-    Z = np.zeros((2 * N, 2 * N))
-    C = SIGMA * QQ.T @ QQ - np.block([[Z, Z], [Z, np.eye(2 * N)]])
-    src, dst, att = dwell_edges(A_, G_)
-    tau = {(int(s), int(d)): float(t) for s, d, t in zip(src, dst, c.tau, strict=True)}
-    kinds = {(int(s), int(d)): ("G" if a else "S") for s, d, a in zip(src, dst, att, strict=True)}
-    hand = hand_edges(A_, G_)
-    assert {(s, d): k for s, d, k in hand} == kinds  # the same automaton, edge for edge
-    worst = -np.inf
-    for s, d, kind in hand:
-        M = maps[kind]
-        L = M.T @ Ps[d] @ M - c.step_factor * (1 + 1e-7) * np.block([[Ps[s], Z], [Z, Z]])
-        worst = max(worst, np.linalg.eigvalsh(L + tau[s, d] * C).max() / np.abs(Ps[s]).max())
+    worst = worst_edge(design["H"], design["c"], design["P"], MODEL, K, KG, SIGMA, A_, G_)
     assert worst <= 1e-8, worst
-
-
-def simulate_trigger(H, sigma, mask, x0):
-    """The event-triggered loop in δ coordinates (predictor hold), written here: per step,
-    every vehicle whose ``‖e_i‖² > σ‖q̂_i‖²`` broadcasts, repeated until none does."""
-    A, B = MODEL.A, MODEL.B
-    d, xh = x0.copy(), x0.copy()
-    out = [d.copy()]
-    for t in range(mask.size):
-        while True:
-            q = -(H @ xh)
-            e = xh - d
-            bad = (e**2).sum(1) > sigma * (q**2).sum(1) + 1e-300
-            if not bad.any():
-                break
-            xh[bad] = d[bad]
-        u = (q @ (KG if mask[t] else K).T).ravel()
-        d = d @ A.T + np.outer(u, B.ravel())
-        xh = xh @ A.T
-        out.append(d.copy())
-    return np.array(out)
 
 
 def test_worst_periodic_schedule_obeys_and_approaches_the_certified_decay(design):
     """From the dominant eigenvector of the σ = 0 worst period map (12 attacked, 88 safe
     steps), the triggered loop's ``V_R`` per period never beats the certified decay and
     comes within 10× of it."""
-    H, c, PR = design["H"], design["c"], design["P"][0]
-    A, B = MODEL.A, MODEL.B
-    I = np.eye(N)
-    S = np.kron(I, A) - np.kron(H, B @ K)
-    G = np.kron(I, A) - np.kron(H, B @ KG)
-    Phi = np.linalg.matrix_power(S, G_) @ np.linalg.matrix_power(G, A_)
-    w, V = np.linalg.eig(Phi)
-    x0 = np.real(V[:, int(np.argmax(np.abs(w)))]).reshape(N, 2)
-    periods = 4
-    mask = np.tile(np.r_[np.ones(A_, bool), np.zeros(G_, bool)], periods)
-    traj = simulate_trigger(H, SIGMA, mask, x0)
-    Vs = np.array([traj[p * (A_ + G_)].ravel() @ PR @ traj[p * (A_ + G_)].ravel()
-                   for p in range(periods + 1)])  # fmt: skip
-    ratios = Vs[1:] / Vs[:-1]
+    c = design["c"]
+    ratios = period_ratios(design["H"], design["P"][0], MODEL, K, KG, SIGMA, A_, G_)
     assert np.all(ratios <= c.period_decay * (1 + 1e-9)), (ratios, c.period_decay)
     assert ratios.max() >= c.period_decay / 10, (ratios, c.period_decay)
 
