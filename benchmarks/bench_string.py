@@ -56,8 +56,9 @@ from platoon_design.safety import (
 from platoon_design.safety._bounds import block_decay, check_block_decay, lyapunov_decay
 from platoon_design.safety._chain_bounds import chain_input_bound
 from platoon_design.safety._kyp import solve_kyp
+from platoon_design.safety._string_design import _input_link
 from platoon_design.safety.analysis import analyse_system
-from platoon_design.safety.synthesis import _input_link, input_link_peaks
+from platoon_design.safety.synthesis import input_link_peaks
 
 
 def best_of(fn, repeats: int) -> float:

@@ -1568,7 +1568,7 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "input-link-sweep-drops-low-end",
-        "platoon_design/safety/synthesis.py",
+        "platoon_design/safety/_string_search.py",
         "np.logspace(-5, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
         "np.logspace(-2, math.log10(math.pi), n_freq), np.linspace(0.0, math.pi, 65)[1:]]",
         (_PLF,),

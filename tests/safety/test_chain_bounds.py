@@ -11,7 +11,7 @@ import pytest
 
 from platoon_design import PlatoonModel, Topology
 from platoon_design.errors import InfeasibleDesignError
-from platoon_design.safety import design_string_stable, error_system, synthesis
+from platoon_design.safety import _string_search, design_string_stable, error_system
 from platoon_design.safety._bounds import block_decay
 from platoon_design.safety._chain_bounds import chain_input_bound, is_shift_invariant
 from platoon_design.safety._string_design import StringStableDesign
@@ -77,15 +77,15 @@ def test_shift_invariance_is_detected_only_for_predecessor_strings():
 
 @pytest.fixture(scope="module")
 def structured():
-    old = synthesis._DENSE_STATES
-    synthesis._DENSE_STATES = 0
+    old = _string_search._DENSE_STATES
+    _string_search._DENSE_STATES = 0
     try:
         d = design_string_stable(
             Topology.predecessor_following(20), EULER, headway=0.5, delay_steps=1, K0=K_EULER,
             maxfev=20,
         )  # fmt: skip
     finally:
-        synthesis._DENSE_STATES = old
+        _string_search._DENSE_STATES = old
     return d
 
 
