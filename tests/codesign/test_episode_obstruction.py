@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 import pytest
+from _episode_dense import interleaved_chains
 
 from platoon_design import GainAttack, PlatoonModel, Topology
 from platoon_design.attacks import AttackSequence
@@ -43,19 +44,6 @@ def chain_edges(n: int, r: int) -> list[tuple[int, int]]:
     """``r`` interleaved chains: the leader pins followers ``1 … r``, follower ``i`` talks to
     ``i + r`` (``r = 1``: the path)."""
     return [(0, k) for k in range(1, r + 1)] + [(i, i + r) for i in range(1, n - r + 1)]
-
-
-def h_by_hand(n: int, r: int) -> np.ndarray:
-    """``H = L + diag(pinning)`` of :func:`chain_edges`, entry by entry."""
-    H = np.zeros((n, n))
-    for i in range(1, n + 1):
-        for j in (i - r, i + r):
-            if 1 <= j <= n:
-                H[i - 1, i - 1] += 1.0
-                H[i - 1, j - 1] = -1.0
-        if i <= r:
-            H[i - 1, i - 1] += 1.0
-    return H
 
 
 def falsify(lam: float, K, Kg, sigma: float, iters: int = 60):
@@ -106,7 +94,7 @@ def alone(lam: float, K, Kg, sigma: float) -> bool:
 
 @pytest.fixture(scope="module")
 def n20():
-    H = h_by_hand(20, 1)
+    H = interleaved_chains(20, 1)
     top = Topology.from_edges(20, chain_edges(20, 1))
     np.testing.assert_array_equal(np.asarray(top.H, dtype=float), H)
     w, U = np.linalg.eigh(H)
@@ -205,7 +193,7 @@ def _rho2(lam, kp, kv):
 def test_slowest_mode_rate_limit(n, r):
     """``ρ(A − λ_min BK) ≥ √(1 − 2λ_min/λ_max)`` for every gain keeping the ``λ_max`` mode
     stable (brute force on a dense gain grid, which also comes within 1 % of it in ``1 − ρ``)."""
-    lam = np.linalg.eigvalsh(h_by_hand(n, r))
+    lam = np.linalg.eigvalsh(interleaved_chains(n, r))
     lmin, lmax = float(lam[0]), float(lam[-1])
     bound = math.sqrt(1.0 - 2.0 * lmin / lmax)
     kp, kv = np.meshgrid(np.geomspace(1e-4, 20.0, 100), np.linspace(0.0, 3.0, 801))
@@ -235,7 +223,7 @@ def test_n100_range3_no_gain_reaches_consensus_time_triggered():
     assert np.all(np.isfinite(np.asarray(res.consensus_first, dtype=float)))
     for r in (2, 3):
         top = Topology.from_edges(100, chain_edges(100, r))
-        lmax = float(np.linalg.eigvalsh(h_by_hand(100, r))[-1])
+        lmax = float(np.linalg.eigvalsh(interleaved_chains(100, r))[-1])
         for kp in np.geomspace(0.02, 10.0, 4):
             for f in (0.2, 0.5, 0.8):
                 lo, hi = T * kp, 2.0 / (T * lmax) + T * kp / 2.0  # Lemma 1's window
