@@ -101,19 +101,26 @@ def test_a_doctored_P_is_a_false_certificate(am):
     object.__setattr__(forged, "P", P)
     bad = am.verdict(am.triggering_check(forged, atk, "static", **kw), None)
     assert bad and any(k.startswith(("decay", "growth", "P_")) for k in bad), bad
-    # a graph weight that underflowed to 0 (V singular as stored) is refused as well
+    # a graph weight that underflowed to 0 (V singular as stored) is refused as well, in both
+    # of the checker's forms: the stored Π, and its logarithms (the scaled state)
     Pi = np.array(td.graph_weights, dtype=float)
     Pi[-1, -1] = 0.0
+    logw = np.array(td.log_graph_weights, dtype=float)
+    logw[-1] = -np.inf
 
     class _Flat:  # graph_weights is a property of the design: a stand-in with a zero weight
         graph_weights = Pi
+        log_graph_weights = None
 
         def __getattr__(self, name):
             return getattr(td, name)
 
-    flat = _Flat()
-    chk0 = am.triggering_check(flat, atk, "static", **kw)
-    assert chk0["graph_weights_positive"] > 0 and am.verdict(chk0, None)
+    class _Log(_Flat):
+        log_graph_weights = logw
+
+    for flat in (_Flat(), _Log()):
+        chk0 = am.triggering_check(flat, atk, "static", **kw)
+        assert chk0["graph_weights_positive"] > 0 and am.verdict(chk0, None)
     fast = copy.copy(td)
     object.__setattr__(fast, "alpha", min(0.99, 3 * td.alpha))
     chk3 = am.triggering_check(fast, atk, "static", **kw)
@@ -136,3 +143,64 @@ def test_causes_group_cells_by_message_without_numbers(am):
     out = am.causes(recs).splitlines()
     assert len(out) == 2 and out[0].split()[0] == "2" and "sigma=#" in out[0]
     assert "cd_none,dt_static" in out[1] and "euler,zoh" in out[1]
+
+
+def test_the_scaled_check_equals_the_stored_weighting_check(am):
+    """The checker's scaled-state form (the logarithms of a diagonal Π, needed where Π
+    underflows: PF(1000)) gives the margins of the stored-Π form where both are computable
+    (PF(8), lag): it is the same check in other coordinates, not a weaker one."""
+    from platoon_design import GainAttack
+    from platoon_design.triggering import design_triggering
+
+    gd = am._gain_design(am.make_topology("PF", 8), am.make_model("lag"))
+    atk = GainAttack(attacked_kv=3.25)
+    td = design_triggering(gd, sigma=1e-4, attack=atk, tol=1e-2)
+    kw = {"H": gd.topology.H, "A": gd.model.A, "B": gd.model.B, "K": np.asarray(gd.K)}
+
+    class _Stored:
+        log_graph_weights = None
+
+        def __getattr__(self, name):
+            return getattr(td, name)
+
+    assert np.any(np.asarray(td.log_graph_weights) != 0)
+    scaled = am.triggering_check(td, atk, "static", **kw)
+    stored = am.triggering_check(_Stored(), atk, "static", **kw)
+    for key in ("decay_closed_loop", "growth_closed_loop"):
+        assert scaled[key] == pytest.approx(stored[key], rel=1e-6, abs=1e-9), key
+    assert am.verdict(scaled, None) == {} and am.verdict(stored, None) == {}
+
+
+def test_a_falsified_tolerance_is_checked_on_both_sides(am):
+    """BD(10), Euler: the reference class D(12, 88) is falsified. The checker confirms the
+    largest certified class's certificate and the counterexample (inside D(12, 88), period map
+    unstable, rebuilt from A, B, K, H); a counterexample moved outside the class, or the
+    attacked gain's mode swapped for the safe one, is flagged."""
+    from platoon_design import GainAttack
+    from platoon_design.attacks import AttackSequence
+    from platoon_design.tolerance import attack_tolerance
+
+    gd = am._gain_design(am.make_topology("BD", 10), am.make_model("euler"))
+    atk = GainAttack(attacked_kv=3.25)
+    seq = AttackSequence.reference(sampling_time=gd.model.sampling_time)
+    res = attack_tolerance(gd, attack=(seq, atk), one_step=False)
+    assert res.status == "falsified"
+    kw = {"H": gd.topology.H, "A": gd.model.A, "B": gd.model.B, "K": np.asarray(gd.K)}
+    chk = am.counterexample_check(res, atk=atk, **kw)
+    assert am.verdict(chk, None) == {}, chk
+    tol = am.tolerance_check(res, atk=atk, rng=np.random.default_rng(0), **kw)
+    assert am.verdict(tol, None) == {}, tol
+    c = res.counterexamples[0]
+
+    class _Res:  # the result with a doctored counterexample
+        def __init__(self, cex):
+            self.counterexamples = [cex]
+
+        def __getattr__(self, name):
+            return getattr(res, name)
+
+    short = type("C", (), {"word": [(12, 50)], "eigenvalue": c.eigenvalue})()
+    assert am.verdict(am.counterexample_check(_Res(short), atk=atk, **kw), None)
+    nominal = GainAttack(attacked_kv=float(np.asarray(gd.K)[0, 1]))  # no change of gain
+    safe = am.counterexample_check(_Res(c), atk=nominal, **kw)
+    assert safe["counterexample_unstable"] > 0, safe  # the safe gain's loop is stable

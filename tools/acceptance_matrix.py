@@ -14,7 +14,10 @@ never calls the package's own re-check):
   (the aggregated one for a modal co-design);
 * a triggered (and attacked) trajectory with ``V`` computed here: ``V(t+1) ≤ rate·V(t)``;
 * for ``attack_tolerance``: the safe/attacked maps rebuilt from ``A, B, K, H``, every edge's
-  ``λ_max(MᵀP_dst M, P_src) < 1`` and random walks through the automaton.
+  ``λ_max(MᵀP_dst M, P_src) < 1`` and random walks through the automaton; when the queried
+  class is falsified, the certificate of the largest class certified is checked so, and the
+  counterexample's periodic schedule must lie in the queried class with a period map
+  (rebuilt here) of spectral radius ``> 1``.
 
 Each cell ends as ``confirmed``, ``refused`` (a ``NotSupportedError``; whether the support
 matrix lists the cell, with its reason), ``resource limit`` (``ResourceLimitError``),
@@ -38,6 +41,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import os
 import signal
 import sys
 import time
@@ -147,18 +151,31 @@ def triggering_check(td, attack, scheme, *, H, A, B, K):
     Returns a dict of margins, each ``<= 0`` when the certificate holds (relative units)."""
     n, nx = H.shape[0], A.shape[0]
     P = np.asarray(td.P, float)
-    Pi = td.graph_weights
-    Pi = np.eye(n) if Pi is None else np.asarray(Pi, float)
-    if P.shape == (n * nx, n * nx):  # a full P: V = δᵀPδ
-        W = P
+    logw = getattr(td, "log_graph_weights", None)
+    if P.shape != (n * nx, n * nx) and logw is not None and np.any(np.asarray(logw) != 0):
+        # a diagonal weighting Π = diag(exp(ℓ)) (acyclic digraph), which underflows in
+        # floating point for a long string: check in the scaled state y_i = exp(ℓ_i/2)·δ_i,
+        # where V = yᵀ(I ⊗ P)y, H becomes D^½HD^-½ (entries H_ij·exp((ℓ_i − ℓ_j)/2), only
+        # pos_j < pos_i in topological order, so no overflow) and the multiplier of vehicle i
+        # is its stored per-unit-weight one (w_i = Π_ii divided out); every trigger inequality
+        # is homogeneous per vehicle, so it reads the same in y
+        logw = np.asarray(logw, float)
+        if not np.all(np.isfinite(logw)):  # a weight of 0 (or inf) as stored: V singular
+            return {"graph_weights_positive": 1.0}
+        out = {"graph_weights_positive": 0.0}
+        H = np.where(H != 0, H * np.exp(0.5 * (logw[:, None] - logw[None, :])), 0.0)
+        W = np.kron(np.eye(n), P)
+        w = np.ones(n)
     else:
-        W = np.kron(Pi, P)
-    out = {"P_posdef": -float(np.linalg.eigvalsh(0.5 * (W + W.T))[0])}
-    # the stored graph weights themselves: a weight that underflowed to 0 leaves V singular
-    pd = np.diag(Pi)
-    out["graph_weights_positive"] = 1.0 if not np.all(pd > 0) else -float(pd.min() / pd.max())
-    w = td.multiplier_weights
-    w = np.ones(n) if w is None else np.asarray(w, float).reshape(-1)
+        Pi = td.graph_weights
+        Pi = np.eye(n) if Pi is None else np.asarray(Pi, float)
+        W = P if P.shape == (n * nx, n * nx) else np.kron(Pi, P)  # a full P: V = δᵀPδ
+        # the stored graph weights themselves: a weight that underflowed to 0 leaves V singular
+        pd = np.diag(Pi)
+        out = {"graph_weights_positive": 1.0 if not np.all(pd > 0) else -float(pd.min() / pd.max())}
+        w = td.multiplier_weights
+        w = np.ones(n) if w is None else np.asarray(w, float).reshape(-1)
+    out["P_posdef"] = -float(np.linalg.eigvalsh(0.5 * (W + W.T))[0])
     HI = np.kron(H, np.eye(nx))
     sig = float(td.sigma)
     phases = [("decay", np.zeros(n, bool), 1.0 - td.alpha, td.multipliers_decay)]
@@ -383,6 +400,39 @@ def tolerance_check(res, *, H, A, B, K, atk, rng):
     return out
 
 
+def counterexample_check(res, *, H, A, B, K, atk):
+    """Dense check of a dwell falsification: the counterexample's periodic schedule
+    (``word``: (attacked, safe) runs) lies in the queried class ``D(a, g)`` (every attacked run
+    ``≤ a``, every safe run ``≥ g``) and its period map, rebuilt here (the mode's
+    ``A − λBK`` for a modal result, the full loop otherwise), has spectral radius ``> 1``."""
+    n = H.shape[0]
+    Kg = attacked_gain(K, atk)
+    a_max, g_min = int(res.query["max_attack"]), int(res.query["min_gap"])
+    out = {"counterexamples_present": 0.0 if res.counterexamples else 1.0}
+    worst_class, worst_rho = 0.0, -np.inf
+    for c in res.counterexamples:
+        word = [(int(x), int(y)) for x, y in c.word]
+        if any(x > a_max or y < g_min for x, y in word):
+            worst_class = 1.0
+        if res.method == "modal":
+            lj = float(np.real(c.eigenvalue))
+            S, G = A - lj * B @ K, A - lj * B @ Kg
+        else:
+            mask = target_mask(atk, n)
+            AI, BI = np.kron(np.eye(n), A), np.kron(np.eye(n), B)
+            HI = np.kron(H, np.eye(A.shape[0]))
+            S = AI - BI @ _block_gain([K] * n) @ HI
+            G = AI - BI @ _block_gain([Kg if m else K for m in mask]) @ HI
+        M = np.eye(S.shape[0])
+        for x, y in word:
+            M = np.linalg.matrix_power(S, y) @ np.linalg.matrix_power(G, x) @ M
+        rho = float(np.abs(np.linalg.eigvals(M)).max()) ** (1.0 / sum(x + y for x, y in word))
+        worst_rho = max(worst_rho, rho)
+    out["counterexample_in_class"] = worst_class
+    out["counterexample_unstable"] = 1.0 - worst_rho if res.counterexamples else 1.0
+    return out
+
+
 # ---------------------------------------------------------------------------- one cell
 _GD_CACHE: dict = {}
 
@@ -477,10 +527,14 @@ def run_function(fn, gd, seed=0):
 
             seq = AttackSequence.reference(sampling_time=model.sampling_time)
             res = attack_tolerance(gd, attack=(seq, full), one_step=False)
-            if res.status != "certified":
+            if res.status not in ("certified", "falsified"):
                 return res, None, None
             _enter_check()
+            # falsified: the query class holds a destabilising schedule; the certificates are
+            # those of the largest class certified, checked the same way
             chk = tolerance_check(res, H=H, A=A, B=B, K=K, atk=full, rng=rng)
+            if res.status == "falsified":
+                chk.update(counterexample_check(res, H=H, A=A, B=B, K=K, atk=full))
             return res, chk, 0.0
     raise ValueError(f"fn: unknown function {fn!r}")
 
@@ -496,8 +550,10 @@ _SUPPORT_NAME = {
 
 def verdict(chk, traj, *, tol=TOL):
     """``True`` when every margin is ``<= tol`` and the trajectory ratio ``<= 1 + tol``
-    (the edge contraction of a dwell certificate must be strictly below 1)."""
-    bad = {k: v for k, v in chk.items() if not (v <= (tol if k != "edge_contraction" else 0.0))}
+    (the edge contraction of a dwell certificate must be strictly below 1, a falsifying
+    schedule's spectral radius at least 1, with no tolerance)."""
+    exact = ("edge_contraction", "counterexample_unstable")
+    bad = {k: v for k, v in chk.items() if not (v <= (tol if k not in exact else 0.0))}
     if traj is not None and not traj <= 1.0 + tol:
         bad["trajectory"] = traj - 1.0
     return bad
@@ -558,6 +614,11 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
             rec["margins"] = {k: float(v) for k, v in chk.items()}
             rec["trajectory_ratio"] = None if traj is None else float(traj)
             rec["outcome"] = "FALSE CERTIFICATE" if bad else "confirmed"
+            if getattr(res, "status", None) == "falsified" and not bad:
+                rec["detail"] = (
+                    "query falsified: the largest certified class's certificate and the "
+                    "counterexample (in the class, spectral radius > 1) confirmed"
+                )
             if bad:
                 rec["detail"] = json.dumps({k: float(v) for k, v in bad.items()})
         for key in ("sigma", "alpha", "gamma"):
@@ -605,6 +666,7 @@ def run_cell(fn, tclass, tname, n, mname, seed, time_limit):
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old)
     rec["seconds"] = round(time.perf_counter() - t0, 3)
+    rec["load"] = round(os.getloadavg()[0], 2)  # 1-minute load average when the cell ended
     return rec
 
 
@@ -684,6 +746,16 @@ def table(records):
     lines.append(f"refusals not listed in the support matrix: {len(unlisted)}")
     beyond = [r for r in records if r["outcome"] == "resource limit" and not r.get("listed")]
     lines.append(f"resource limits not listed in the support matrix's size axis: {len(beyond)}")
+    timed = [r for r in records if "seconds" in r]
+    if timed:
+        slow = max(timed, key=lambda r: r["seconds"])
+        loads = [r["load"] for r in timed if "load" in r]
+        lines.append(
+            f"slowest cell: {slow['seconds']:.1f} s ({slow['function']} {slow['topology']}"
+            f"{slow['N']} {slow['model']}, {slow['outcome']}); cells over 60 s: "
+            f"{sum(r['seconds'] > 60 for r in timed)} of {len(timed)}"
+            + (f"; load {min(loads):.1f}-{max(loads):.1f}" if loads else "")
+        )
     return "\n".join(lines)
 
 
@@ -762,7 +834,12 @@ def main(argv=None):
         cyclic=a.cyclic,
     )
     records = []
-    meta = {"argv": sys.argv[1:], "cells_planned": len(todo), "time_limit": a.time_limit}
+    meta = {
+        "argv": sys.argv[1:],
+        "cells_planned": len(todo),
+        "time_limit": a.time_limit,
+        "load_at_start": round(os.getloadavg()[0], 2),
+    }
     for i, c in enumerate(todo):
         rec = run_cell(*c, a.time_limit)
         records.append(rec)

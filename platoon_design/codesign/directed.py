@@ -21,10 +21,15 @@ and one multiplier per follower and rate:
 ``ρ = 1 − α`` with the nominal gain, ``ρ = 1 + γ`` with the attacked gain ``K_g`` on the
 targeted followers (``F = [I⊗A − (I⊗B)blkdiag(K_i)(H⊗I), −(I⊗B)blkdiag(K_i)(H⊗I)]``), one
 ``P`` for both. It is one dense ``2nN×2nN`` block per rate and bisection step, so each
-interior-point solve grows polynomially in ``n·N`` (``n·N ≤ 96``; beyond it
-``ResourceLimitError`` before anything is solved); the ``N`` multipliers are its only
-per-vehicle unknowns. ``tests/codesign/test_codesign_directed.py`` times it at ``N = 3``
-and the 8-follower PLF lag config (``examples/configs/codesign_plf_lag.toml``) is the
+solve grows polynomially in ``n·N`` (``n·N ≤ 96``; beyond it ``ResourceLimitError`` before
+anything is solved); the ``N`` multipliers are its only per-vehicle unknowns. On a directed
+topology the searches run on the numpy barrier method of
+:mod:`platoon_design.codesign._directed_search` (per Newton step ``O(k³)`` for the
+``k = 2nN`` block, where a conic solver's KKT system on the block's ``k(k+1)/2`` entries
+costs ``O(k⁶)``), ``σ`` bisected to a relative ``10⁻³``, the rates to ``10⁻³``; a partial
+attack on an undirected topology keeps :func:`design_triggering` (Clarabel).
+``tests/codesign/test_codesign_directed.py`` times it at ``N = 3`` and the 8-follower PLF
+lag config (``examples/configs/codesign_plf_lag.toml``) is the
 larger measured case.
 
 The search
@@ -67,6 +72,7 @@ from ..errors import (
 )
 from ..model import PlatoonModel
 from ..topology import Topology
+from . import _directed_search
 
 __all__ = ["MAX_DENSE_STATES", "DirectedCoDesign", "dense_recheck", "directed_route"]
 
@@ -463,8 +469,11 @@ def _candidate_designs(top, model, count, solver, wanted=None):
 def _certify(gd, attack, solver):
     """The certificate of one candidate: the largest static ``σ`` of :func:`design_triggering`.
 
-    With an attack, the decay-only largest ``σ*`` first, then the joint decay/growth
-    certificate at ``σ*`` (``objective="max_decay"``): the joint LMI contains the decay LMI,
+    A directed topology takes :func:`._directed_search.certify_max_sigma` (the same LMI and
+    searches on the barrier solver, the same order: decay-only ``σ*``, then the joint
+    certificate at it, the joint LMI's own largest ``σ`` below it when that fails). A partial
+    attack on an undirected topology: the decay-only largest ``σ*`` first, then the joint
+    decay/growth certificate at ``σ*`` (``objective="max_decay"``): the joint LMI contains the decay LMI,
     so no larger ``σ`` is certified with the attack, and at ``σ*`` a finite ``γ`` exists
     whenever the joint search would have found one there. This is the joint search's
     answer (same ``σ`` grid) at about a third of its solves (measured on PF/PLF(5), Euler,
@@ -473,6 +482,8 @@ def _certify(gd, attack, solver):
     """
     from ..triggering import design_triggering
 
+    if gd.topology.directed:  # the barrier solver and the bracketed σ search
+        return _directed_search.certify_max_sigma(gd, attack, solver)
     if attack is None:
         return design_triggering(gd, attack=None, objective="max_sigma", solver=solver)
     # the joint search's multipliers (per-vehicle: a directed H or a partial attack)

@@ -42,6 +42,19 @@ before. The SDP is only asked when the Schur weighting is ill conditioned
 some digraphs it certified a larger rate than the SDP-chosen one. The choice is a function of ``(H, A, B, K, P)`` only and cached on them, so the
 certificate's re-check (``from_dict``) rebuilds the same ``Π``; every certificate is then
 re-checked with it as before.
+
+Best of both (issue 20)
+-----------------------
+Neither weighting certifies more everywhere: on the cyclic digraphs of
+``tools/acceptance_matrix.py`` the SDP-chosen ``Π`` certifies larger rates on some (seed 1019
+× ZOH), the Schur one on others (seed 1010 × lag). :func:`weighting_choices` lists the
+weightings a design certifies with — the default one above, then the other where it is
+available (the Schur ``Π`` only up to ``cond ≤`` :data:`_SCHUR_TRY_COND`) — and
+:func:`~platoon_design.triggering.certificates.certify` keeps the better certificate, each
+re-checked with numpy; the certificate names its weighting (``graph_weighting``:
+``"schur"`` or ``"sdp"``), and its re-check rebuilds that ``Π`` (``choice`` of
+:func:`_graph_part`). ``tests/triggering/test_cyclic_best.py`` computes each single
+weighting's rate and checks that the design reaches the better one.
 """
 
 from __future__ import annotations
@@ -203,7 +216,53 @@ def _weight_sdp(J, P, a0: float, pattern) -> np.ndarray | None:
     return None
 
 
-def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
+#: Largest condition number of the gain design's Schur weighting for which a digraph with a
+#: cycle also certifies with it when the SDP-chosen ``Π`` is the default (best of both,
+#: :func:`weighting_choices`); above it the Schur blocks carry ``cond(Π)`` past what the
+#: LMI's numerics can resolve.
+_SCHUR_TRY_COND = 1e8
+#: The labels of the two weightings of a digraph with a cycle (``graph_weighting`` of a
+#: certificate): the gain design's Schur ``Π`` and the SDP-chosen one.
+WEIGHTING_CHOICES = ("schur", "sdp")
+
+
+def _schur_matrix(gd: GainDesign):
+    """The gain design's Schur weighting of a digraph with a cycle (``None`` otherwise)."""
+    top = gd.topology
+    if not top.directed:
+        return None
+    w = gd.weighting
+    if w is None or w.kind == "identity":
+        from ..gains.graph_certificates import closed_loop_certificate
+
+        w = closed_loop_certificate(top, gd.model, gd.K, gd.P)
+    if w.kind != "schur":
+        return None
+    from ..gains.graph_certificates import _graph_weight
+
+    return _graph_weight(top, w)
+
+
+def weighting_choices(gd: GainDesign) -> tuple[str, ...]:
+    """The weightings a digraph with a cycle certifies with (issue 20, best of both): the
+    default one (:func:`_graph_part` without a choice) first, then the other where it is
+    available — the SDP-chosen ``Π`` where the SDP gives one, the Schur ``Π`` where its
+    ``cond ≤`` :data:`_SCHUR_TRY_COND`. ``()`` for any other topology (one weighting)."""
+    schur = _schur_matrix(gd)
+    if schur is None:
+        return ()
+    cond = float(np.linalg.cond(schur))
+    sdp = _cycle_weight(gd) is not None
+    default = "schur" if cond <= _SCHUR_KEEP_COND or not sdp else "sdp"
+    out = [default]
+    if default == "schur" and sdp:
+        out.append("sdp")
+    elif default == "sdp" and cond <= _SCHUR_TRY_COND:
+        out.append("schur")
+    return tuple(out)
+
+
+def _graph_part(gd: GainDesign, epsilon=None, matrix=None, *, choice: str | None = None) -> dict:
     """The graph weighting ``Π`` of ``V = δᵀ(Π ⊗ P)δ`` for the triggering certificate.
 
     Undirected: ``Π = I``. Directed (issue 20.2): the weighting the gain design certified
@@ -212,6 +271,9 @@ def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
     follower graph takes ``Π = diag(ε^{2·pos_i})`` (``pos_i`` the place of vehicle ``i`` in
     :attr:`Topology.topological_order`, 0-based), a graph with a cycle the dense Schur
     weighting ``Π = Re(U S² U*)``. ``epsilon``/``matrix``: a stored weighting (re-check).
+    ``choice`` (a digraph with a cycle): ``"schur"`` or ``"sdp"`` (:data:`WEIGHTING_CHOICES`)
+    instead of the default rule (the Schur ``Π`` when its ``cond ≤`` :data:`_SCHUR_KEEP_COND`,
+    else the SDP-chosen one, else the Schur one).
 
     Returns a dict: ``kind`` (``"identity"``, ``"diagonal"``, ``"dense"``), ``epsilon``,
     ``matrix`` (``Π`` for ``"dense"``), ``H`` (the ``H`` the blocks use: for ``"diagonal"``
@@ -220,9 +282,33 @@ def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
     """
     top = gd.topology
     if not top.directed:
+        if choice is not None:
+            raise ValueError(
+                f"graph_weighting: {choice!r} applies to a digraph with a cycle only (an "
+                "undirected topology takes the identity weighting)"
+            )
         if epsilon is not None or matrix is not None:
             raise ValueError("weighting: an undirected topology takes the identity weighting")
         return {"kind": "identity", "epsilon": None, "matrix": None, "H": top.H, "C": None}
+    if choice is not None:
+        if choice not in WEIGHTING_CHOICES:
+            raise ValueError(
+                f"graph_weighting: expected one of {WEIGHTING_CHOICES} or None, got {choice!r}"
+            )
+        if epsilon is not None or matrix is not None:
+            raise ValueError("graph_weighting: give a choice or a stored weighting, not both")
+        schur = _schur_matrix(gd)
+        if schur is None:
+            raise ValueError(
+                f"graph_weighting: {choice!r} applies to a digraph with a cycle only (this "
+                "topology has one weighting)"
+            )
+        matrix = _cycle_weight(gd) if choice == "sdp" else schur
+        if matrix is None:
+            raise ValueError(
+                "graph_weighting: the SDP gives no weighting for this gain design (only the "
+                "Schur one)"
+            )
     if epsilon is None and matrix is None:
         w = gd.weighting
         if w is None or w.kind == "identity":
@@ -266,9 +352,11 @@ def _graph_part(gd: GainDesign, epsilon=None, matrix=None) -> dict:
     return {"kind": "diagonal", "epsilon": eps, "matrix": None, "H": Hs, "C": None, "pos": pos}
 
 
-def graph_weights(gd: GainDesign, epsilon=None, matrix=None) -> np.ndarray:
+def graph_weights(
+    gd: GainDesign, epsilon=None, matrix=None, *, choice: str | None = None
+) -> np.ndarray:
     """``Π`` (dense ``N×N``) of a stored weighting; the diagonal one may underflow at large ``N``."""
-    g = _graph_part(gd, epsilon, matrix)
+    g = _graph_part(gd, epsilon, matrix, choice=choice)
     if g["kind"] == "identity":
         return np.eye(gd.topology.n)
     if g["kind"] == "dense":

@@ -70,6 +70,7 @@ def triggering_design(td) -> None:
             multipliers_decay=td.multipliers_decay,
             multipliers_growth=td.multipliers_growth,
             mu_weight=None if td.scheme == "static" else 1.0,
+            graph_weighting=td.graph_weighting,
         )
         out = recheck(c, td.gain_design, td.attack, **dyn)
     except (TypeError, ValueError) as exc:

@@ -42,9 +42,15 @@ from .. import _serial, lmi
 from .._checks import as_array, check_choice, check_real, check_type
 from .._support import require_supported
 from ..attacks import GainAttack
-from ..errors import CertificateSearchError, InfeasibleDesignError, SolverInaccurateWarning
+from ..errors import (
+    CertificateSearchError,
+    InfeasibleDesignError,
+    SolverError,
+    SolverInaccurateWarning,
+)
 from ..gains.synthesis import GainDesign
 from . import chain as _chain
+from ._graph_weight import weighting_choices
 from .largest import largest_sigma
 from .limits import budget_bound, spectral_limits
 from .search import _DECAY_SLACK, _GAMMA_CAP, _Search, _stats
@@ -103,6 +109,9 @@ class Certificate(_serial.Record):
     margins : dict
         Independent numpy re-check: largest eigenvalue of each LMI at the reported rates
         (relative to its norm; negative = satisfied), ``λ_min(P)``, the spectral limits.
+    graph_weighting : {"schur", "sdp"} or None
+        A digraph with a cycle: which graph weighting ``Π`` the certificate uses (the better
+        of both, :func:`certify`); ``None`` elsewhere (one weighting).
     """
 
     sigma: float
@@ -117,6 +126,9 @@ class Certificate(_serial.Record):
     mu_weight: float | None = field(default=None, repr=False)
     margins: dict = field(default_factory=dict, repr=False)
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
+    graph_weighting: str | None = field(default=None, repr=False)
+
+    _codec_write = _serial.codec(omit_default=("graph_weighting",))
 
 
 def _finish(
@@ -199,6 +211,7 @@ def _finish(
         mu_weight=None if fam.scheme == "static" else 1.0,
         margins=margins,
         solver_stats=_stats(search, solver, t0),
+        graph_weighting=getattr(fam, "graph_choice", None),
     )
 
 
@@ -259,6 +272,12 @@ def certify(
     Returns
     -------
     Certificate
+        On a digraph with a cycle the search runs with each graph weighting ``Π`` the design
+        has (the gain design's Schur one and the SDP-chosen one,
+        :func:`._graph_weight.weighting_choices`; the other one only where one decay solve
+        shows it can reach the first one's level) and the better certificate is returned
+        (larger ``σ`` for ``"max_sigma"``, larger budget for ``"max_budget"``, else larger
+        ``α``); ``graph_weighting`` names its ``Π``.
 
     Raises
     ------
@@ -334,9 +353,74 @@ def _certify(
     if chain is None:  # a string beyond the dense block's limit: the N-independent chain
         chain = _chain.use_chain(gain_design, attack, multipliers)
     family = _chain._ChainFamily if chain else _Family
-    fam = family(gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
-    search = _Search(fam, tol, warm=warm)
+    args = (gain_design, attack, multipliers, scheme, rho, vartheta, theta, solver)
+    choices = () if chain or multipliers != "per_vehicle" else weighting_choices(gain_design)
+    if not choices:
+        fam = family(*args)
+        return _run(
+            fam, _Search(fam, tol, warm=warm), objective, sigma, attack, required_budget, solver, t0
+        )
+    # a digraph with a cycle (issue 20): certify with each weighting, keep the better; the
+    # certificate names the one it uses (graph_weighting)
+    best, first_error = None, None
+    for choice in choices:
+        if best is not None and not _may_beat(
+            family(*args, graph_choice=choice), best, objective, required_budget, tol
+        ):
+            continue  # the other weighting does not reach the level of the kept certificate
+        fam = family(*args, graph_choice=choice)  # fresh: no warm start from the check
+        try:
+            c = _run(
+                fam,
+                _Search(fam, tol, warm=warm),
+                objective,
+                sigma,
+                attack,
+                required_budget,
+                solver,
+                t0,
+            )
+        except (InfeasibleDesignError, CertificateSearchError, SolverError) as exc:
+            first_error = first_error or exc
+            continue
+        if best is None or _better(c, best, objective, required_budget):
+            best = c
+    if best is None:
+        raise first_error
+    return best
 
+
+def _may_beat(fam, best: Certificate, objective: str, required_budget, tol: float) -> bool:
+    """Whether ``fam`` can give a better certificate than ``best`` (one decay solve): for
+    ``"max_decay"`` a decay LMI certified at ``α = best.alpha`` (at its ``σ``), for the
+    largest ``σ`` without a budget one at ``α = 0`` and ``σ = (1 + 10⁻³)·best.sigma``
+    (the σ search's resolution); otherwise ``True``. A solver failure counts as "may"."""
+    search = _Search(fam, tol)
+    if objective == "max_decay":
+        sp, a = fam.sigma_params(best.sigma), best.alpha
+    elif objective == "max_sigma" and required_budget is None:
+        sp, a = fam.sigma_params(best.sigma * (1 + 1e-3)), 0.0
+    else:
+        return True
+    s = search._solve(False, sp, a, None)
+    return s is None or (search._ok(s) and s["rates"][0] >= a)
+
+
+def _better(c: Certificate, b: Certificate, objective: str, required_budget) -> bool:
+    """Whether ``c`` is a strictly better certificate than ``b`` for ``objective``: a larger
+    ``σ`` (``"max_sigma"``), a larger budget (``"max_budget"``), else a larger ``α`` (then a
+    smaller ``γ``)."""
+    if objective == "max_sigma" and c.sigma != b.sigma:
+        return c.sigma > b.sigma
+    if objective == "max_budget" and c.budget != b.budget:
+        return c.budget > b.budget
+    if c.alpha != b.alpha:
+        return c.alpha > b.alpha
+    return c.gamma is not None and b.gamma is not None and c.gamma < b.gamma
+
+
+def _run(fam, search, objective, sigma, attack, required_budget, solver, t0) -> Certificate:
+    """The search of ``objective`` on one family and its re-checked :class:`Certificate`."""
     if objective == "max_decay":
         alpha, sol = search.max_alpha(sigma)
         if attack is not None:
@@ -490,7 +574,17 @@ def recheck(
             check_real("certificate.gamma", c.gamma)
             kaps.append(("growth", kap_g, -c.gamma))
         return _recheck_tail(out, c, P, kaps, growth, rho, vartheta, theta)
-    fam = _Family(gain_design, attack, c.multipliers, c.scheme, rho, vartheta, theta, "CLARABEL")
+    fam = _Family(
+        gain_design,
+        attack,
+        c.multipliers,
+        c.scheme,
+        rho,
+        vartheta,
+        theta,
+        "CLARABEL",
+        graph_choice=c.graph_weighting,
+    )
     sp = fam.sigma_params(c.sigma)
     Li = fam.Li
     Pt = Li.T @ P @ Li

@@ -253,6 +253,7 @@ def design_triggering(
         multipliers_growth=cert.multipliers_growth,
         margins=cert.margins,
         solver_stats=cert.solver_stats,
+        graph_weighting=cert.graph_weighting,
         **({} if scheme == "static" else dyn),
     )
 

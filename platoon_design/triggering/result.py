@@ -80,6 +80,9 @@ class TriggeringDesign:
     multipliers_growth: np.ndarray | None = field(default=None, repr=False)
     margins: dict = field(default_factory=dict, repr=False)
     solver_stats: lmi.SolverStats | None = field(default=None, repr=False)
+    #: a digraph with a cycle: ``"schur"`` or ``"sdp"``, the graph weighting ``Π`` the
+    #: certificate uses (the better of both); ``None`` elsewhere
+    graph_weighting: str | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -139,7 +142,7 @@ class TriggeringDesign:
         """
         from ._graph_weight import graph_weights
 
-        return graph_weights(self.gain_design)
+        return graph_weights(self.gain_design, choice=self.graph_weighting)
 
     @property
     def log_graph_weights(self) -> np.ndarray | None:
@@ -160,7 +163,7 @@ class TriggeringDesign:
         """
         from ._graph_weight import _graph_part
 
-        g = _graph_part(self.gain_design)
+        g = _graph_part(self.gain_design, choice=self.graph_weighting)
         if g["kind"] == "identity":
             return np.zeros(self.gain_design.topology.n)
         if g["kind"] == "dense":
@@ -185,6 +188,7 @@ class TriggeringDesign:
         return _serial.to_dict(
             self,
             finite=True,
+            omit_default=("graph_weighting",),
             extra={
                 "alpha_per_second": self.alpha_per_second,
                 "gamma_per_second": self.gamma_per_second,

@@ -12,6 +12,7 @@ a decay certificate alone is :func:`~.largest.largest_sigma`.
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 
@@ -50,6 +51,11 @@ class _Search(_WarmStarts):
         #: a directed topology has no aggregated hint (it needs the eigenbasis of a symmetric H)
         directed = fam.gd.topology.directed
         self.warm = bool(warm) and fam.kind == "per_vehicle" and full and not directed
+        #: a digraph with a cycle (dense ``Π``): the largest-``σ`` search takes the warm
+        #: route's decay-first rule and skips growth levels that failed at a smaller ``σ``
+        self.cyclic = getattr(fam, "graph", {}).get("kind") == "dense"
+        #: the family's solve takes ``decide`` (a subclass may not)
+        self._decide = "decide" in inspect.signature(fam.solve).parameters
         self._levels: dict = {}  # σ -> index of the growth level certified there
         self.stats = {
             "num_solves": 0,
@@ -74,7 +80,9 @@ class _Search(_WarmStarts):
     def _ok(self, sol) -> bool:
         return sol is not None and sol["t"] > _T_FEAS
 
-    def _solve(self, joint: bool, sp: dict, alpha: float, gamma: float | None):
+    def _solve(
+        self, joint: bool, sp: dict, alpha: float, gamma: float | None, *, decide: bool = False
+    ):
         """One margin solve plus, for a certifying point, its exact rates (``sol["rates"]``).
 
         Returns ``None`` on a solver failure (counted in ``stats["failures"]``): inside a
@@ -83,7 +91,10 @@ class _Search(_WarmStarts):
         (:meth:`_raise_if_failed`).
         """
         try:
-            sol = self.fam.solve(joint, sp, alpha, gamma, self.stats)
+            if decide and self._decide:  # only whether the level is certified (t > 0)
+                sol = self.fam.solve(joint, sp, alpha, gamma, self.stats, decide=True)
+            else:
+                sol = self.fam.solve(joint, sp, alpha, gamma, self.stats)
         except SolverError:
             return None
         sol["at"] = (alpha, gamma)  # the level solved at (the warm route's hints)
@@ -406,20 +417,25 @@ class _Search(_WarmStarts):
             levels.append(g)
             g = 2.0 * g + 1.0
 
+        first = self.warm or self.cyclic  # the joint LMI contains the decay LMI
+        margins: dict = {}  # σ -> the decay LMI's margin there (cyclic: the secant steps)
+
         def feas(sig):
             sp = self.fam.sigma_params(sig)
-            if not joint or self.warm:  # warm: the joint LMI contains the decay LMI
-                s = self._solve(False, sp, 0.0, None)
+            if not joint or first:
+                s = self._solve(False, sp, 0.0, None)  # its margin steers the secant
+                if s is not None:
+                    margins[sig] = s["t"]
                 if not (self._ok(s) and s["rates"][0] > 0):
                     return None
                 if not joint:
                     return s
-            # warm: the levels that failed at a smaller σ fail here too
+            # warm, cyclic: the levels that failed at a smaller σ fail here too
             k0 = max((k for sg, k in self._levels.items() if sg <= sig), default=0)
             for k in range(k0, len(levels)):
-                s = self._solve(True, sp, 0.0, levels[k])
+                s = self._solve(True, sp, 0.0, levels[k], decide=self.cyclic)
                 if self._ok(s):
-                    if self.warm:
+                    if first:
                         self._levels[sig] = k
                     return s if s["rates"][0] > 0 else None
             return None
@@ -432,7 +448,26 @@ class _Search(_WarmStarts):
         if lo_sig == 0.0:
             self._raise_if_failed(failures, "no sigma >= 1e-14 is certified")
             return 0.0
+        if self.cyclic:  # secant steps on the decay margin, smooth in σ (:func:`._warm._shrink`)
+            return self._secant_sigma(feas, lo_sig, hi_sig, margins)
         return log_bisect(feas, lo_sig, hi_sig, 1e-3)[0]
+
+    @staticmethod
+    def _secant_sigma(feas, lo: float, hi: float, margins: dict, rtol: float = 1e-3) -> float:
+        """The largest-``σ`` bracket ``[lo, hi]`` (``feas(lo)``, not ``feas(hi)``) shrunk to
+        ``hi − lo ≤ rtol·lo`` — the stopping rule of ``log_bisect`` — by the safeguarded
+        secant steps of :func:`._warm._shrink` on the decay LMI's margins ``margins``
+        (``σ → t``, filled by ``feas``); a bisection step wherever they stall."""
+
+        def probe(x):
+            ok = feas(x) is not None
+            if x not in margins:
+                return None  # a solver failure: "not certified here"
+            return ok, margins[x], x
+
+        pts = [(x, margins[x], x == lo) for x in (lo, hi) if x in margins]
+        got, _ = _shrink(probe, lo, hi, lambda a, b: rtol * a, pts, "no")
+        return got
 
     @staticmethod
     def _bracket_sigma(feas, sol0):

@@ -73,6 +73,16 @@ is recorded; every reported rate is then **recomputed from the returned** ``(P, 
 exact numpy formula (Schur complement on the ``e`` block, generalised eigenvalues against
 ``I⊗P``) and the LMI is re-checked with ``numpy.linalg.eigvalsh`` at the reported rate.
 
+*The dense cyclic route* (a digraph with a cycle, dense ``Π``): one ``2nN×2nN`` block with
+few unknowns (``P̃``, one multiplier per follower and phase, ``t``). Clarabel factors the
+``k(k+1)/2``-dimensional scaling block of each PSD cone (``k = 2nN``; ``O(k⁶)`` per
+iteration), so the margin problems of this route are solved by the numpy log-barrier method
+:func:`platoon_design._barrier.maximise_margin` in the space of the unknowns (``O(m k³)``
+per Newton step, OpenBLAS on one thread: :func:`platoon_design._blas.one_thread`), with
+Clarabel as the fallback when it fails; ``benchmarks/bench_cyclic_barrier.py`` prints the
+time of both on the same solves. Its points are re-checked exactly as the solver's.
+``tests/triggering/test_cyclic_best.py`` compares its margin with Clarabel's.
+
 :class:`_Family` holds the block data and the compiled DPP problems of one (gain design,
 attack, multipliers, scheme); the bisections over it are in :mod:`.search`.
 """
@@ -88,6 +98,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from .. import lmi
+from .._barrier import DenseBlock, maximise_margin
+from .._blas import one_thread
 from ..errors import NotSupportedError, ResourceLimitError, SolverError, SolverInaccurateWarning
 from ..gains.synthesis import GainDesign
 from ._graph_weight import _graph_part
@@ -215,6 +227,16 @@ def _invalid(entry: dict) -> str | None:
     return None
 
 
+# ---------------------------------------------------------------------------- dense cyclic route
+
+#: Relative accuracy of the margin ``t`` at which the barrier method stops (``ν/s ≤`` this
+#: ``·|t|``, on a certified level, or on an uncertified one once ``t + 2ν/s < −10⁻⁹``;
+#: ``rel_gap`` of :func:`platoon_design._barrier.maximise_margin`).
+_BARRIER_GAP_REL = 1e-3
+#: Absolute accuracy of the margin at which the barrier method stops in any case.
+_BARRIER_GAP_ABS = 1e-11
+
+
 # ---------------------------------------------------------------------------- the family
 class _Family:
     """Block data and compiled DPP problems for one (gain design, attack, multipliers, scheme)."""
@@ -231,6 +253,7 @@ class _Family:
         solver,
         *,
         weighting: tuple | None = None,
+        graph_choice: str | None = None,
     ):
         self.gd, self.attack, self.kind, self.scheme = gd, attack, multipliers, scheme
         self.rho, self.vartheta, self.theta = rho, vartheta, theta
@@ -263,7 +286,16 @@ class _Family:
                 "certificate instead; otherwise use fewer vehicles, or "
                 "platoon_design.trigger_bound.static_trigger_bound"
             )
-        self.graph = _graph_part(gd, *(weighting or (None, None)))
+        #: ``"schur"``/``"sdp"``: which weighting of a digraph with a cycle (``None``: the
+        #: default rule of :func:`._graph_weight._graph_part`)
+        self.graph_choice = graph_choice
+        self.graph = _graph_part(gd, *(weighting or (None, None)), choice=graph_choice)
+        #: a digraph with a cycle (dense ``Π``): the margin problems are solved by
+        #: :func:`platoon_design._barrier.maximise_margin` (Clarabel on failure), see
+        #: :meth:`solve`
+        self.barrier = (
+            multipliers == "per_vehicle" and self.graph["kind"] == "dense" and solver == "CLARABEL"
+        )
         if multipliers == "aggregated":
             if mask is not None and not mask.all() and mask.any():
                 raise ValueError(
@@ -287,6 +319,8 @@ class _Family:
         self.data = self._block_data(A, B, K, Hb, masks)
 
         self._problems: dict = {}
+        #: the barrier method's last solution per (joint, e_free, unknowns): its next start
+        self._barrier_last: dict = {}
 
     # -- numeric block data (batched over blocks) ---------------------------------------
     def _block_data(self, A, B, K, Hb, masks):
@@ -381,12 +415,37 @@ class _Family:
         self._problems[key] = entry
         return entry
 
-    def solve(self, joint: bool, sigma_par: dict, alpha: float, gamma: float | None, stats: dict):
+    def solve(
+        self,
+        joint: bool,
+        sigma_par: dict,
+        alpha: float,
+        gamma: float | None,
+        stats: dict,
+        *,
+        decide: bool = False,
+    ):
         """Maximise the margin at fixed rates and return the solution (a dict).
+
+        ``decide``: only whether the level is certified is asked (the barrier method of the
+        dense cyclic route stops at the first point with margin ``t > 10⁻⁹``).
 
         Raises :class:`~platoon_design.errors.SolverError` on a solver failure (see
         :func:`_solve`); the searches decide whether a failure is conservative there.
         """
+        if getattr(self, "barrier", False):
+            t0 = time.perf_counter()
+            try:
+                with one_thread():
+                    sol = self._barrier_solve(joint, sigma_par, alpha, gamma, decide=decide)
+            except SolverError as exc:  # a numerical limit of the barrier method: Clarabel
+                stats["barrier_failures"] = stats.get("barrier_failures", 0) + 1
+                stats["last_barrier_failure"] = str(exc)
+            else:
+                stats["num_solves"] += 1
+                stats["solve_time"] += time.perf_counter() - t0
+                stats["status"] = "optimal (barrier)"
+                return sol
         e = self.problem(joint, self.e_free(sigma_par))
         par = e["par"]
         for k in ("s", "s2", "wq", "wqs", "wqs2"):
@@ -422,6 +481,139 @@ class _Family:
         if self.e_free(sigma_par):  # τ = 0 exactly (the solver returns ≈ 1e-13, times cond(P))
             sol["tau"] = {k: np.zeros_like(v) for k, v in sol["tau"].items()}
         return sol
+
+    # -- the dense cyclic route's own solver -----------------------------------------
+    def _barrier_solve(
+        self, joint: bool, sp: dict, alpha: float, gamma: float | None, *, decide: bool = False
+    ) -> dict:
+        """The margin problem of :meth:`problem` solved by the barrier method
+        :func:`platoon_design._barrier.maximise_margin` (the dense
+        ``2nN×2nN`` blocks of a digraph with a cycle): the same constraints, written as the
+        affine maps ``y ↦ M(y)`` that :meth:`blocks_numeric` evaluates (``P̃ = I + Σ p_kB_k``
+        with ``B_k`` a basis of the trace-free symmetric matrices, so ``tr P̃ = n``).
+        Returns the solution dict of :meth:`solve`; raises :class:`SolverError`."""
+        nx, nm = self.nx, self.nmult
+        e_free = self.e_free(sp)
+        dyn = self.scheme == "dynamic"
+        phases = ["nom", "att"] if joint else ["nom"]
+        rates = {"nom": 1.0 - alpha, "att": 1.0 + (gamma if gamma is not None else 0.0)}
+        basis = []
+        for i in range(nx):
+            for j in range(i + 1, nx):
+                B = np.zeros((nx, nx))
+                B[i, j] = B[j, i] = 1.0
+                basis.append(B)
+        for i in range(nx - 1):
+            B = np.zeros((nx, nx))
+            B[i, i], B[nx - 1, nx - 1] = 1.0, -1.0
+            basis.append(B)
+        ntau = 0 if e_free else nm
+        npv = len(basis)
+        # y = [p (npv), τ per phase (ntau each), c (dynamic), t]
+        m = npv + ntau * len(phases) + (1 if dyn else 0) + 1
+        it = m - 1
+        zero = np.zeros(nm)
+        blocks = []
+        for k, ph in enumerate(phases):
+
+            def M(P, tau, ph=ph):
+                Mb, _ = self.blocks_numeric(ph, P, tau, sp, rates[ph])
+                return self.decisive(Mb, sp)[0]
+
+            M0 = M(np.eye(nx), zero)
+            F = np.zeros((m + 1, *M0.shape))
+            F[0] = -M0
+            for q, B in enumerate(basis):
+                F[1 + q] = -M(B, zero) + M(np.zeros((nx, nx)), zero)
+            off = npv + k * ntau
+            for i in range(ntau):
+                ei = np.zeros(nm)
+                ei[i] = 1.0
+                F[1 + off + i] = -(M(np.zeros((nx, nx)), ei))
+            F[1 + it] = -np.eye(M0.shape[0])
+            blocks.append(F)
+        F = np.zeros((m + 1, nx, nx))
+        F[0] = np.eye(nx)
+        for q, B in enumerate(basis):
+            F[1 + q] = B
+        F[1 + it] = -np.eye(nx)
+        blocks.append(F)
+        rows, g0 = [], []
+
+        def row(coef: dict, const: float = 0.0):
+            r = np.zeros(m)
+            for i, v in coef.items():
+                r[i] = v
+            rows.append(r)
+            g0.append(const)
+
+        row({it: -1.0}, 1.0)  # t <= 1
+        ic = npv + ntau * len(phases)
+        his = {}
+        for k, ph in enumerate(phases):
+            off = npv + k * ntau
+            if dyn:
+                rate = alpha if ph == "nom" else -(gamma or 0.0)
+                his[ph] = self.vartheta + self.theta * (self.rho - rate)
+                if not his[ph] > self.vartheta:
+                    raise SolverError(f"the dynamic band of {ph} is empty (no interior point)")
+                for i in range(ntau):
+                    row({off + i: 1.0, ic: -self.vartheta})
+                    row({off + i: -1.0, ic: his[ph]})
+            else:
+                for i in range(ntau):
+                    row({off + i: 1.0})
+        G = np.array(rows).reshape(len(rows), m)
+        g0 = np.array(g0)
+        y0 = np.zeros(m)
+        for k, ph in enumerate(phases):
+            off = npv + k * ntau
+            y0[off : off + ntau] = 0.5 * (self.vartheta + his[ph]) if dyn else 1.0
+        if dyn:
+            y0[ic] = 1.0
+        key = (joint, e_free, m)
+        warm = getattr(self, "_barrier_last", {}).get(key)
+        if warm is not None and np.all(G @ warm + g0 - G[:, it] * warm[it] > 0):
+            y0 = warm.copy()  # the last solution of this problem (another level): near the path
+        else:
+            warm = None
+
+        def lowest(y):
+            z = y.copy()
+            z[it] = 0.0
+            return min(
+                float(np.linalg.eigvalsh(Fb[0] + np.tensordot(z, Fb[1:], axes=1))[0])
+                for Fb in blocks
+            )
+
+        lo = lowest(y0)
+        y0[it] = min(lo, 1.0) - (0.5 * max(1.0, abs(lo)) if warm is None else 0.1 * abs(lo) + 1e-9)
+        out = maximise_margin(
+            [DenseBlock(Fb) for Fb in blocks],
+            g0,
+            G,
+            y0,
+            t_ok=1e-9 if decide else None,
+            gap=_BARRIER_GAP_ABS,
+            rel_gap=_BARRIER_GAP_REL,
+            undecided=1e-9,
+            s0=(len(g0) + sum(Fb.shape[1] for Fb in blocks)) / max(abs(y0[it]), 1e-6),
+        )
+        y = out["x"]
+        if not decide:
+            self._barrier_last = {**getattr(self, "_barrier_last", {}), key: y.copy()}
+        Pt = np.eye(nx) + np.tensordot(y[:npv], np.array(basis).reshape(npv, nx, nx), axes=1)
+        tau = {}
+        for k, ph in enumerate(phases):
+            off = npv + k * ntau
+            tau[ph] = y[off : off + ntau].copy() if ntau else np.zeros(nm)
+        return {
+            "t": float(y[it]),
+            "P": 0.5 * (Pt + Pt.T),
+            "tau": tau,
+            "c": float(y[ic]) if dyn else None,
+            "inaccurate": False,
+        }
 
     # -- exact numpy evaluation -------------------------------------------------------
     def blocks_numeric(

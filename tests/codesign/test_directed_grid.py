@@ -19,12 +19,12 @@ both sides of vehicle ``i`` scale by ``c_i²``), so nothing underflows.
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from _dense_sprocedure import sprocedure_max
 
 from platoon_design import GainAttack, PlatoonModel, Topology
 from platoon_design.codesign import DirectedCoDesign, co_design
@@ -36,19 +36,10 @@ MODELS = {
 }
 TOPS = {"PF": Topology.predecessor_following, "PLF": Topology.predecessor_leader_following}
 GRID = [(t, n, m, a) for n in (5, 10) for t in TOPS for m in MODELS for a in ("none", "full")]
-#: Run by every ``make test``: each model, both sizes, both topologies, both attack shapes
-#: The other 18 cells of the grid run with ``PLATOON_FULL_GRID=1`` (minutes: the lag cells at
-#: N = 10 are bisections of dense 2nN×2nN = 60×60 S-procedure solves; ``--durations`` shows).
-FAST = [
-    ("PF", 5, "euler", "none"),
-    ("PF", 5, "euler", "full"),
-    ("PLF", 5, "zoh", "full"),
-    ("PF", 10, "zoh", "none"),
-    ("PLF", 10, "euler", "none"),
-    ("PF", 5, "lag", "none"),
-]
-FULL = os.environ.get("PLATOON_FULL_GRID") == "1"
-CASES = GRID if FULL else FAST
+#: Every cell runs in ``make test``: on the barrier solver of
+#: :mod:`platoon_design.codesign._directed_search` the 24 cells take about 31 s together
+#: (measured at load 4 with ``--durations``; with Clarabel only 6 of them ran by default).
+CASES = GRID
 _CACHE: dict = {}
 
 
@@ -95,22 +86,9 @@ def _gen_max(M, W):
 
 def _sprocedure_max(Ht, A, B, K, P, kap, sigma, rate):
     """Largest eigenvalue (Jacobi scaled) of
-    ``FᵀWF − rate·diag(W, 0) + Σ_i κ_i(σ G_iᵀG_i − E_iᵀE_i)``, ``ζ = [δ̃; ẽ]``."""
-    N, n = Ht.shape[0], A.shape[0]
-    J, BKH = _loop(Ht, A, B, K)
-    F = np.hstack([J, -BKH])
-    W = np.kron(np.eye(N), P)
-    M = F.T @ W @ F
-    M[: n * N, : n * N] -= rate * W
-    G = np.hstack([np.kron(Ht, np.eye(n))] * 2)  # q̂ = −Gζ
-    for i in range(N):  # vehicle i's own trigger inequality, row block by row block
-        Gi = G[n * i : n * i + n]
-        Ei = np.zeros((n, 2 * n * N))
-        Ei[:, n * N + n * i : n * N + n * i + n] = np.eye(n)
-        M += kap[i] * (sigma * Gi.T @ Gi - Ei.T @ Ei)
-    M = 0.5 * (M + M.T)
-    s = 1.0 / np.sqrt(np.maximum(np.abs(np.diag(M)), 1e-300))
-    return float(np.linalg.eigvalsh(s[:, None] * M * s[None, :])[-1])
+    ``FᵀWF − rate·diag(W, 0) + Σ_i κ_i(σ G_iᵀG_i − E_iᵀE_i)``, ``ζ = [δ̃; ẽ]``, ``W = I ⊗ P``
+    (the scaled coordinates make ``Π`` the identity)."""
+    return sprocedure_max(Ht, np.eye(Ht.shape[0]), P, A, B, K, kap, sigma, rate)
 
 
 def _trajectory_worst(d, Ht, A, B, K, Kg, P, steps=150):
@@ -174,11 +152,7 @@ def test_directed_co_design_confirmed_densely(t, n, m, a):
     assert _trajectory_worst(d, Ht, A, B, K, Kg, P) <= 1 + 1e-9
 
 
-@pytest.mark.skipif(
-    not FULL,
-    reason="the other 18 cells of the PF/PLF x N=5,10 x model x attack grid: set PLATOON_FULL_GRID=1 (minutes)",
-)
-def test_full_grid_is_selected():
+def test_the_whole_grid_runs():
     assert len(CASES) == 24
 
 
