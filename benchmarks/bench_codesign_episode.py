@@ -58,10 +58,16 @@ the time (JSON in ``/tmp/codesign_stays_<N>_<R>_<topology>.json``), and the same
 random initial states of seeds 0-9 (broadcasts, lasting consensus by 100 s, with and without
 the attack).
 
+With ``--attack-gate`` (issue 22, the lasting screen) the episode route is also run, in the
+same process, with ``consensus_runs="attack"``: the finer lattice's lasting screen and the
+ranking's consensus gate on the attacked runs only (the default gates every run, no attack
+and attack); printed are both designs, their broadcasts, their lasting consensus times,
+``search["lasting"]`` and both times with the load.
+
 Each design's JSON is written to ``/tmp/codesign_<form>_<N>_<R>.json``.
 
 Run: ``.venv/bin/python benchmarks/bench_codesign_episode.py [--cases 10:2,10:3,20:2,20:3,100:3]
-[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--limits] [--from-json] [--pool 28:25] [--stays-pool 28:5]``
+[--candidates 3] [--no-one-step] [--no-obstruction] [--baseline] [--attack-gate] [--limits] [--from-json] [--pool 28:25] [--stays-pool 28:5]``
 """
 
 from __future__ import annotations
@@ -425,6 +431,13 @@ def stays_pool(N, R, grid, count):
     print(f"stays-pool total {time.perf_counter() - t0:.0f} s ({load()})", flush=True)
 
 
+def describe(d) -> str:
+    b, ct = d.broadcasts, d.consensus_time
+    return (f"K=[{d.K[0, 0]:.5g}, {d.K[0, 1]:.6g}] sigma={d.sigma:.4g} broadcasts/vehicle "
+            f"no_attack={b['no_attack']:.2f} attack={b['attack']:.2f}, consensus stays from "
+            f"no_attack={ct['no_attack']:.4g} attack={ct['attack']:.4g} s")  # fmt: skip
+
+
 @contextlib.contextmanager
 def counting(plain: bool):
     """Count the Clarabel solves by size (``m = 1``: a mode alone; else joint); with
@@ -457,6 +470,7 @@ def main() -> None:
     ap.add_argument("--no-one-step", action="store_true")
     ap.add_argument("--no-obstruction", action="store_true")
     ap.add_argument("--baseline", action="store_true")
+    ap.add_argument("--attack-gate", action="store_true")
     ap.add_argument("--limits", action="store_true")
     ap.add_argument("--pool", default=None, metavar="GRID:COUNT")
     ap.add_argument("--stays-pool", default=None, metavar="GRID:COUNT")
@@ -488,6 +502,14 @@ def main() -> None:
             if args.limits:
                 limits(d, N)
             continue
+        if args.attack_gate:
+            t0 = time.perf_counter()
+            d0 = co_design(BandwidthLimits(R), n=N, attack=GainAttack(),
+                           budget=DwellTime(12, 88), certificate="episode",
+                           candidates=args.candidates, consensus_runs="attack")  # fmt: skip
+            print(f"N={N} range={R} episode, consensus_runs='attack' (lasting screen): "
+                  f"{describe(d0)}; lasting {d0.search.get('lasting')}; "
+                  f"{time.perf_counter() - t0:.0f} s ({load()})", flush=True)  # fmt: skip
         for form in forms:
             t0 = time.perf_counter()
             with counting(False) as counts:
@@ -506,6 +528,9 @@ def main() -> None:
                       f"joint + {counts['alone']} single-mode solves), plain bisection "
                       f"{dt0:.1f}s ({counts0['joint']} joint solves): {dt0 / dt:.2f}x faster; "
                       f"same design: {same_design(d, d0)} ({load()})", flush=True)  # fmt: skip
+            if args.attack_gate and form == "episode":
+                print(f"N={N} range={R} episode, default consensus_runs='every': {describe(d)}; "
+                      f"{dt:.0f} s ({load()})", flush=True)  # fmt: skip
             b = d.broadcasts
             print(f"N={N} range={R} {form:9s} K=[{d.K[0, 0]:.4g}, {d.K[0, 1]:.4g}] "
                   f"sigma={d.sigma:.4g} period_decay={d.period_decay} covered={d.covered} "

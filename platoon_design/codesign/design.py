@@ -128,6 +128,7 @@ def co_design(
     hold: str = "predictor",
     certificate: str = "one_step",
     consensus_rule: str = "stays",
+    consensus_runs: str = "every",
 ) -> CoDesign:
     r"""Search topology, gain and static trigger together; certify and rank the designs.
 
@@ -159,8 +160,9 @@ def co_design(
     min_sigma : float, default 0
         Smallest admissible ``σ`` (``≥ 0``).
     max_consensus_time : float, optional
-        ``"min_broadcasts"``: designs whose simulated consensus (``consensus_rule``) is later
-        are dropped.
+        ``"min_broadcasts"``: designs whose simulated consensus (``consensus_rule``; every run,
+        or the attacked runs on the episode route: ``certificate``) is later rank after those
+        in time.
     kp_range : (float, float)
         ``k_p`` range of the grid (log-spaced); ``k_v`` spans Lemma 1's window.
     grid : int
@@ -216,6 +218,13 @@ def co_design(
         (``"stays"``), or the first time it holds at all (``"first"``, the paper's index, which
         a slow design can meet by one dip below the tolerance). Recorded in
         ``search["consensus_rule"]``.
+    consensus_runs : {"every", "attack"}, default "every"
+        Which ranking runs must reach consensus (by ``max_consensus_time``) for a
+        ``"min_broadcasts"`` design to rank among those in time: ``"every"`` run (no attack
+        and attack), or the ``"attack"`` runs only (the certified class's scenario; needs an
+        attack). With ``"attack"`` on the episode route (``certificate``) and the gain grid,
+        the search also screens a finer lattice for designs whose attacked consensus lasts
+        (below). Recorded in ``search["consensus_runs"]``.
     certificate : {"one_step", "episode", "auto"}, default "one_step"
         How the attack class ``budget`` is certified. ``"episode"``: the clock-automaton
         certificate of the triggered loop over the dwell class ``D(a, g)`` (one quadratic per
@@ -234,6 +243,14 @@ def co_design(
         of a design's one-step rates (:func:`~platoon_design.codesign.comparison`, the
         envelope) read ``budget``, which on the episode route is the one-step fraction at
         the episode's ``σ`` (below the required one; ``covered`` is the episode's).
+        With ``"min_broadcasts"`` on the gain grid and ``consensus_runs="attack"`` the
+        episode route also screens the finer lattice of ``2·grid`` points per axis: each
+        pair's attacked runs simulated at its cap ``σ*(K)``, those whose consensus lasts
+        (``consensus_rule``, by ``max_consensus_time``) certified in the order of their
+        broadcasts, one per level of the nested lattice (``search["lasting"]``;
+        ``codesign._episode_search.lasting_screen``). Its winner may not have reached a
+        lasting consensus without attack within ``steps`` (its
+        ``consensus_time["no_attack"]`` is NaN), which is why it is not the default.
     progress : bool, default False
         Show a progress bar per stage (screen, simulate, certify) on stderr (tqdm when
         installed, else a line per second), and the topology search's progress lines.
@@ -291,7 +308,7 @@ def co_design(
     ``ResourceLimitError``), ranked by ``objective`` (simulated broadcasts for
     ``"min_broadcasts"``), re-checked by a dense numpy rebuild of the closed loop on
     construction and in ``from_dict``. ``grid``, ``kp_range``, ``topologies``,
-    ``provisional``, ``time_limit`` and ``progress`` do not apply there.
+    ``provisional``, ``time_limit``, ``progress`` and ``consensus_runs`` do not apply there.
 
     Examples
     --------
@@ -318,6 +335,9 @@ def co_design(
     model = PlatoonModel() if model is None else check_type("model", model, PlatoonModel)
     hold = check_choice("hold", hold, ("predictor", "zoh"))
     consensus_rule = check_choice("consensus_rule", consensus_rule, ("stays", "first"))
+    consensus_runs = check_choice("consensus_runs", consensus_runs, ("every", "attack"))
+    if consensus_runs == "attack" and attack is None:
+        raise ValueError("consensus_runs='attack' needs an attack (attack=GainAttack(...))")
     certificate = check_choice("certificate", certificate, ("auto", "episode", "one_step"))
     if hold != "predictor" and not model.is_paper_model:
         from ..errors import NotSupportedError
@@ -465,6 +485,13 @@ def co_design(
         order = _order(pool, tops, setup, info, timings, clock=clock, bar=bar)
     finally:
         bar.close()
+    # -- 2b. the episode route on the gain grid: the finer lattice's pairs whose attacked runs
+    #        keep a lasting consensus at their cap σ*(K), most frugal first (issue 22)
+    lasting = None
+    if episode and objective == "min_broadcasts" and gains is None and consensus_runs == "attack":
+        lasting = _es.lasting_screen(
+            tops, kp_range, grid, setup, r_class, info, clock=clock, timings=timings
+        )
     # -- 3. certify in that order (σ by bisection on the certificate), keep `candidates`
     t0 = time.perf_counter()
     bar = Bar(progress, min(len(pool), 4 * candidates), "co_design: certify")
@@ -472,7 +499,7 @@ def co_design(
     try:
         if episode:
             certified, episodes = _es.certify_pool(
-                pool, order, tops, setup, info, r_class, clock=clock, bar=bar
+                pool, order, tops, setup, info, r_class, clock=clock, bar=bar, lasting=lasting
             )
         else:
             certified = _certify_pool(pool, order, tops, setup, info, clock=clock, bar=bar)
@@ -481,7 +508,10 @@ def co_design(
     timings["certify"] = time.perf_counter() - t0
     # -- 4. final ranking (simulated at the certified σ; with scheme="dynamic" each certified
     #       design also tries its dynamic rule) and the winner's re-checks
-    ranked, info["ranking"] = _rank(certified, tops, setup, timings, clock=clock)
+    runs = ("attack",) if consensus_runs == "attack" else None
+    every = ["no_attack"] + (["attack"] if attack is not None and seq is not None else [])
+    info["consensus_runs"] = list(runs) if runs else every
+    ranked, info["ranking"] = _rank(certified, tops, setup, timings, clock=clock, runs=runs)
     _, cert, ti, K, b, ct, dyn, dyn_info = ranked[0]
     if scheme == "dynamic":
         info["dynamic"] = dyn_info
@@ -511,13 +541,7 @@ def _certificate_form(certificate, r_class, attack, scheme, objective) -> str:
 
 def _period_screen(pool, tops, setup, r_class):
     """The pool without the pairs that no certificate of the class can certify at ``σ = 0``."""
-    from .search import _Pool
-
-    keep = _es.screen_period(pool, tops, setup, r_class["max_attack"], r_class["min_gap"])
-    out = _Pool()
-    for i in keep:
-        out.append(pool[i])
-        out.levels.append(pool.levels[i])
+    out = _es.period_pool(pool, tops, setup, r_class["max_attack"], r_class["min_gap"])
     if not out:
         raise InfeasibleDesignError(
             f"no screened (topology, gain) pair has a stable worst period map S^g G^k "

@@ -104,9 +104,30 @@ def _run_batched(topology, K, trig, cases, setup: _Setup):
     return out_b, out_t
 
 
-def _in_time(ct: dict, max_ct) -> bool:
-    """Consensus reached in every scenario (by ``max_ct`` when given)."""
-    return all(math.isfinite(v) and (max_ct is None or v <= max_ct) for v in ct.values())
+def _in_time(ct: dict, max_ct, runs=None) -> bool:
+    """Consensus reached in every scenario of the runs ``runs`` (names of ``ct``; ``None``:
+    all of them), by ``max_ct`` when given."""
+    vals = ct.values() if runs is None else [ct[r] for r in runs if r in ct]
+    return all(math.isfinite(v) and (max_ct is None or v <= max_ct) for v in vals)
+
+
+def _attacked_run(topology, K, sigma: float, setup: _Setup) -> tuple[float, float]:
+    """Mean broadcasts per vehicle and worst consensus time (``setup.consensus_rule``) of the
+    attacked runs only (every initial state under ``setup.seq``), as :func:`_run` computes
+    them: one :func:`~platoon_design.simulation.simulate_batch` call (Euler model, attack
+    sequence of ``steps`` steps), else :func:`simulate` per state."""
+    from ..simulation import StaticTrigger, simulate
+
+    trig = StaticTrigger(float(sigma))
+    cases = [("attack", (setup.seq, setup.attack))]
+    out = _run_batched(topology, K, trig, cases, setup)
+    if out is not None:
+        return out[0]["attack"], out[1]["attack"]
+    kw = {"trigger": trig, "attack": cases[0][1], "steps": setup.steps, "hold": setup.hold}
+    runs = [simulate(topology, K, initial_state=x0, model=setup.model, **kw) for x0 in setup.x0s]
+    b = [float(r.average_count) for r in runs]
+    cts = [float(r.consensus_time(rule=setup.consensus_rule)) for r in runs]
+    return float(np.mean(b)), float(np.max(cts)) if np.all(np.isfinite(cts)) else math.nan
 
 
 def _mean(b: dict) -> float:
@@ -136,9 +157,14 @@ def _proxy_scores(pool, tops, setup: _Setup, *, clock=None, bar=None) -> list:
     return scores
 
 
-def _rank(certified, tops, setup: _Setup, timings: dict, clock=None) -> tuple[list, list]:
+def _rank(
+    certified, tops, setup: _Setup, timings: dict, clock=None, runs=None
+) -> tuple[list, list]:
     """Certified designs simulated at their ``σ`` (and their dynamic rule), best first.
 
+    ``"min_broadcasts"`` ranks by ``(late, mean broadcasts)``, ``late`` when the consensus
+    (``setup.consensus_rule``) of the runs ``runs`` (``None``: every run, no attack and
+    attack; the episode route: ``("attack",)``) is missing or after ``max_consensus_time``.
     With a ``clock`` the first design is always ranked, the others (and the dynamic rules)
     only while the winner's re-check still fits.
     """
@@ -159,7 +185,7 @@ def _rank(certified, tops, setup: _Setup, timings: dict, clock=None) -> tuple[li
             dyn, b, ct, dyn_info = _dynamic(cert, tops[ti], K, b, ct, setup)
             t_dyn += time.perf_counter() - t1
         if setup.objective == "min_broadcasts":
-            key = (0 if _in_time(ct, setup.max_ct) else 1, _mean(b))
+            key = (0 if _in_time(ct, setup.max_ct, runs) else 1, _mean(b))
         elif setup.objective == "max_sigma":
             key = (0, -cert.sigma)
         else:
