@@ -14,7 +14,7 @@ from .. import lmi
 from .._bisect import bisect_best
 from ..errors import InfeasibleDesignError, SolverError
 from ._decay_lmi import DecayProbe, first_feasible
-from ._exact import rational_decay
+from ._exact import RATIONAL_BELOW, rational_decay
 from .stability import certified_decay, verify_certificate
 
 _LMI_CACHE: dict = {}
@@ -162,12 +162,16 @@ def design_lmi(topology, model, g, solver, tol):
             if g:
                 lamBg[k].value = lams[k] * g * Bt
     probe = DecayProbe(prob, alpha_p, solver)
+
     # the float 1 − μ of certified_decay keeps ε/α relative accuracy: exact for long platoons
-    decay_of = (
-        (lambda K, P: rational_decay(model, K, P, lams))
-        if scaled
-        else (lambda K, P: certified_decay(topology, model, K, P))
-    )
+    def decay_of(K, P):
+        # below RATIONAL_BELOW the float rate over-states α (3.5e-8 relative measured at
+        # BD N = 10⁴), and verify_certificate checks it exactly: compute it so here too
+        if not scaled:
+            alpha = certified_decay(topology, model, K, P)
+            if alpha >= RATIONAL_BELOW:
+                return alpha
+        return rational_decay(model, K, P, lams)
 
     def feasible(alpha):
         status = probe.undecided(alpha)  # a failed solve: undecided, warned about below

@@ -22,15 +22,16 @@ from platoon_design.errors import CertificateSearchError, SolverError
 from platoon_design.triggering import design_triggering
 
 FULL = GainAttack(attacked_kv=3.25)
-MODELS = {
-    "euler": (PlatoonModel(0.2), "numerically undecided"),
-    "zoh": (PlatoonModel.zoh_double_integrator(0.2), "solver point fails the re-check"),
-}
+MODELS = {"euler": PlatoonModel(0.2), "zoh": PlatoonModel.zoh_double_integrator(0.2)}
+#: the two named solver limits of the search (search.py, certificates.py); which one Clarabel
+#: reaches on BD30 depends on its version and BLAS (Euler: "numerically undecided" on the
+#: machine of stop 28, "solver point fails the re-check" with clarabel 0.11.1 / numpy 2.4.6)
+LIMITS = ("numerically undecided", "solver point fails the re-check")
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_bd30_static_max_sigma_names_the_solver_limit(name):
-    model, limit = MODELS[name]
+    model = MODELS[name]
     top = Topology.bidirectional(30)
     gd = design_gains(top, model)
     # a per-mode certificate exists (exact spectral radii, dense numpy)
@@ -43,5 +44,6 @@ def test_bd30_static_max_sigma_names_the_solver_limit(name):
         with pytest.raises(CertificateSearchError, match="no proof") as ei:
             design_triggering(gd, scheme="static", attack=FULL, tol=1e-2)
     assert isinstance(ei.value, SolverError)
-    assert ei.value.details["limit"] == limit
+    limit = ei.value.details["limit"]
+    assert limit in LIMITS
     assert limit.split()[0] in str(ei.value) or "re-check" in str(ei.value)
