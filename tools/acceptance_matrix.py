@@ -681,11 +681,13 @@ def cells(
     only=None,
     topologies=STRUCTURED,
     cyclic=False,
+    digraph_start=0,
 ):
     """Every cell in run order (``sizes`` in the order given; the random digraphs after the
     first size). ``only``: ``"structured"`` or ``"random"``; ``topologies``: the structured
     families run; ``cyclic``: only the random digraphs whose follower graph has a cycle
-    (the same digraphs, seeds and positions as without it)."""
+    (the same digraphs, seeds and positions as without it); ``digraph_start``: the random
+    digraphs from this index on (the same seeds as a run from 0, to split a run)."""
     rng = np.random.default_rng(20)
     rand = [(int(rng.integers(3, 13)), 1000 + k) for k in range(digraphs)]
     if cyclic:
@@ -701,7 +703,7 @@ def cells(
                         out.append((fn, "structured", tname, n, mname, None))
         if n == sizes[0] and only != "structured":
             for k, (nr, seed) in enumerate(rand):
-                if not keep[k]:
+                if not keep[k] or k < digraph_start:
                     continue
                 for mname in models:
                     for fn in functions:
@@ -808,6 +810,9 @@ def main(argv=None):
         action="store_true",
         help="random digraphs with a cycle in the follower graph only",
     )
+    ap.add_argument(
+        "--digraph-start", type=int, default=0, help="random digraphs from this index on"
+    )
     ap.add_argument("--time-limit", type=float, default=120.0, help="seconds per cell")
     ap.add_argument("--table", default=None, help="print the counts of a JSON written before")
     ap.add_argument("--causes", action="store_true", help="with --table: group by cause too")
@@ -832,6 +837,7 @@ def main(argv=None):
         only=a.only,
         topologies=tuple(a.topologies),
         cyclic=a.cyclic,
+        digraph_start=a.digraph_start,
     )
     records = []
     meta = {

@@ -73,7 +73,8 @@ is recorded; every reported rate is then **recomputed from the returned** ``(P, 
 exact numpy formula (Schur complement on the ``e`` block, generalised eigenvalues against
 ``I⊗P``) and the LMI is re-checked with ``numpy.linalg.eigvalsh`` at the reported rate.
 
-*The dense cyclic route* (a digraph with a cycle, dense ``Π``): one ``2nN×2nN`` block with
+*The dense digraph route* (a digraph: with a cycle, dense ``Π``; acyclic and not a string,
+diagonal ``Π``, e.g. TPF, TPLF, BD at N = 30 with the lag model): one ``2nN×2nN`` block with
 few unknowns (``P̃``, one multiplier per follower and phase, ``t``). Clarabel factors the
 ``k(k+1)/2``-dimensional scaling block of each PSD cone (``k = 2nN``; ``O(k⁶)`` per
 iteration), so the margin problems of this route are solved by the numpy log-barrier method
@@ -290,11 +291,15 @@ class _Family:
         #: default rule of :func:`._graph_weight._graph_part`)
         self.graph_choice = graph_choice
         self.graph = _graph_part(gd, *(weighting or (None, None)), choice=graph_choice)
-        #: a digraph with a cycle (dense ``Π``): the margin problems are solved by
+        #: a digraph (dense ``Π`` with a cycle, diagonal ``Π`` when acyclic; one dense
+        #: ``2nN×2nN`` block either way): the margin problems are solved by
         #: :func:`platoon_design._barrier.maximise_margin` (Clarabel on failure), see
         #: :meth:`solve`
         self.barrier = (
-            multipliers == "per_vehicle" and self.graph["kind"] == "dense" and solver == "CLARABEL"
+            multipliers == "per_vehicle"
+            and top.directed
+            and self.graph["kind"] in ("dense", "diagonal")
+            and solver == "CLARABEL"
         )
         if multipliers == "aggregated":
             if mask is not None and not mask.all() and mask.any():

@@ -26,6 +26,7 @@ from platoon_design.triggering import TriggeringDesign, design_triggering
 from platoon_design.triggering import _graph_weight as gw
 from platoon_design.triggering import certificates as cert
 from platoon_design.triggering import sprocedure as sproc
+from platoon_design.triggering.limits import spectral_limits
 
 ATTACK = GainAttack(attacked_kv=3.25)
 DYN = {"rho": 0.1, "vartheta": 0.6, "theta": 90.0}
@@ -149,18 +150,39 @@ def test_other_topologies_have_one_weighting_and_no_label():
             gw.graph_weights(gd, choice="sdp")
 
 
+def _acyclic_gd(name):
+    """An acyclic digraph that is not a string (diagonal ``Π``, one dense block): TPF/TPLF(6)
+    with the lag model — the family of the TPF30/TPLF30 × lag cells of the matrix."""
+    top = {
+        "TPF": Topology.two_predecessor_following,
+        "TPLF": Topology.two_predecessor_leader_following,
+    }[name](6)
+    assert top.directed and top.topological_order is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return design_gains(top, MODELS["lag"]())
+
+
 @pytest.mark.parametrize("joint", [False, True])
-def test_barrier_method_matches_clarabel(joint):
-    """The margin problem of seed 1002 x Euler solved by the barrier method and by Clarabel
-    (the cvxpy problem of the same family): the same optimal margin to the barrier method's
-    relative gap, and the barrier method's point certifies the level."""
-    gd = _gd(1002, "euler")
+@pytest.mark.parametrize("graph", ["cyclic-1002", "TPF", "TPLF"])
+def test_barrier_method_matches_clarabel(joint, graph):
+    """The margin problem solved by the barrier method and by Clarabel (the cvxpy problem of
+    the same family): the same optimal margin to the barrier method's relative gap, and the
+    barrier method's point certifies the level. Seed 1002 × Euler (a cycle: dense ``Π``) and
+    TPF/TPLF(6) × lag (acyclic: diagonal ``Π``; the barrier route since a dense block of
+    these at N = 30 timed out in Clarabel)."""
+    if graph == "cyclic-1002":
+        gd, choice, kind = _gd(1002, "euler"), "sdp", "dense"
+    else:
+        gd, choice, kind = _acyclic_gd(graph), None, "diagonal"
     fam = sproc._Family(
-        gd, ATTACK, "per_vehicle", "static", None, None, None, "CLARABEL", graph_choice="sdp"
+        gd, ATTACK, "per_vehicle", "static", None, None, None, "CLARABEL", graph_choice=choice
     )
-    assert fam.barrier
+    assert fam.barrier and fam.graph["kind"] == kind
     sp = fam.sigma_params(1e-4)
     alpha, gamma = 0.05, (0.5 if joint else None)
+    if kind == "diagonal":  # a level this family certifies: a fifth of the decay limit
+        alpha = 0.2 * spectral_limits(gd, ATTACK)["alpha_max"]
     with one_thread():
         mine = fam._barrier_solve(joint, sp, alpha, gamma)
     stats = {"num_solves": 0, "failures": 0, "inaccurate": 0, "solve_time": 0.0, "status": ""}
