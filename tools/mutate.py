@@ -1046,6 +1046,28 @@ MUTATIONS: tuple[Mutation, ...] = (
         "a graph weighting Π that is not positive definite accepted (factored as |Π|)",
     ),
     Mutation(
+        "trigger-edge-backoff-unchecked",
+        "platoon_design/triggering/certificates.py",
+        "        except (InfeasibleDesignError, SolverError) as exc:  # CertificateSearchError included\n"
+        "            first = first or exc\n"
+        "            continue\n",
+        "        except (InfeasibleDesignError, SolverError) as exc:  # CertificateSearchError included\n"
+        "            first = first or exc\n"
+        "            if s == 0.0:\n"
+        "                return Certificate.__new__(Certificate)\n"
+        "            continue\n",
+        ("tests/triggering/test_long_undirected.py",),
+        "the edge back-off returns an unchecked certificate when sigma = 0 fails too",
+    ),
+    Mutation(
+        "trigger-edge-backoff-silent",
+        "platoon_design/triggering/certificates.py",
+        '            search.stats["edge_backoff"] = (sigma, s)\n',
+        "            pass\n",
+        ("tests/triggering/test_long_undirected.py",),
+        "sigma lowered below the search's edge without saying so in solver_stats.status",
+    ),
+    Mutation(
         "trigger-cyclic-weight-schur",
         "platoon_design/triggering/_graph_weight.py",
         "else _cycle_weight(gd)\n",

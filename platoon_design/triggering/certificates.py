@@ -432,13 +432,67 @@ def _run(fam, search, objective, sigma, attack, required_budget, solver, t0) -> 
         _, sol = search.budget_at(sigma, alpha)
         return _finish(fam, search, sigma, sol, solver, t0)
     if required_budget is None:  # the largest σ with any certificate, then max_decay there
-        sigma = search.max_sigma_free()
-        alpha, sol = search.max_alpha(sigma)
-        if attack is not None:
-            sol = _growth_at_the_edge(search, sigma, alpha)
-        return _finish(fam, search, sigma, sol, solver, t0)
+        try:
+            edge, cause = search.max_sigma_free(), None
+        except SolverError as exc:  # the σ search's negative answer is not trusted: σ = 0
+            edge, cause = 0.0, exc
+        return _certified_at_the_edge(fam, search, edge, attack, solver, t0, cause=cause)
     lo_sig, lo_sol = search.max_sigma(required_budget)
     return _finish(fam, search, lo_sig, lo_sol, solver, t0)
+
+
+#: ``σ`` factors tried below the edge of the largest-``σ`` search when its certificate is
+#: numerically undecided there (then ``σ = 0``, the broadcast-every-step limit).
+_EDGE_BACKOFF = (1e-1, 1e-2, 1e-3)
+
+
+def _certified_at_the_edge(
+    fam, search: _Search, sigma: float, attack, solver, t0, *, cause: Exception | None = None
+) -> Certificate:
+    """The re-checked certificate at the largest ``σ`` the search found, or below it.
+
+    The edge of the ``σ`` bisection is where the LMI's margin ``t`` meets the decision
+    threshold, so the decay solve at ``α = 0`` there may come back undecided, the solver's
+    point may fail the exact re-check, or no growth level may be decided (measured: BD, N = 30,
+    Euler, ZOH and lag under the full attack, σ ≈ 10⁻¹¹; gain ``P`` of cond 9·10⁴). Such a
+    numerical limit at the edge is not the answer: ``σ`` is lowered by the factors of
+    :data:`_EDGE_BACKOFF` and then set to 0, and the first certificate that passes the re-check
+    of :func:`_finish` is returned (a smaller ``σ`` is certified whenever a larger one is; a
+    warning and ``solver_stats.status`` say how far ``σ`` was lowered). When none is, the
+    error at the edge is raised. ``cause``: the σ search itself failed (solver failures
+    behind its answer "no ``σ ≥ 10⁻¹⁴``"), so ``sigma`` is 0 and the warning names it.
+    """
+    levels = [sigma] + ([sigma * f for f in _EDGE_BACKOFF] + [0.0] if sigma > 0 else [])
+    first = cause
+    for s in levels:
+        try:
+            alpha, sol = search.max_alpha(s)
+            if attack is not None:
+                sol = _growth_at_the_edge(search, s, alpha)
+            if s == sigma and cause is None:
+                return _finish(fam, search, s, sol, solver, t0)
+            if s != sigma:
+                search.stats["edge_backoff"] = (sigma, s)
+            else:
+                search.stats["sigma_search_failed"] = True
+            cert = _finish(fam, search, s, sol, solver, t0)
+        except (InfeasibleDesignError, SolverError) as exc:  # CertificateSearchError included
+            first = first or exc
+            continue
+        if cause is not None:
+            what = f"the largest-sigma search failed ({cause})"
+        else:
+            what = (
+                f"the largest-sigma search reached sigma={sigma:.6g}, but its certificate there "
+                f"is a numerical limit of the solver ({first})"
+            )
+        warnings.warn(
+            f"{what}; the certificate returned is at sigma={s:.6g}",
+            SolverInaccurateWarning,
+            stacklevel=4,
+        )
+        return cert
+    raise first
 
 
 def _growth_at_the_edge(search: _Search, sigma: float, alpha: float) -> dict:

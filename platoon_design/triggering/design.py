@@ -92,7 +92,10 @@ def design_triggering(
         ``γ`` at it), or maximise the certified budget over the ``α``–``γ`` trade-off.
         ``"max_sigma"`` without ``budget``: the largest ``σ`` with any certificate (decay
         ``α > 0`` and, with an attack, a finite growth ``γ``; bisection in ``log σ``, relative
-        ``10⁻³``), certified there by ``"max_decay"``; with ``budget``: the largest ``σ`` whose
+        ``10⁻³``), certified there by ``"max_decay"`` (where that certificate is a numerical
+        limit of the solver at the search's edge, ``σ`` is lowered 10×, 100×, 1000×, then to
+        0, with a ``SolverInaccurateWarning`` and ``solver_stats.status`` saying so); with
+        ``budget``: the largest ``σ`` whose
         certificate meets ``budget.affected_fraction(delta_star)``. Rates and budget are
         non-increasing in ``σ``, so without ``sigma`` the other two use ``σ = 0`` (the optimum
         over ``σ``; broadcast every step). Default: ``"max_sigma"``, or ``"max_decay"`` when

@@ -525,4 +525,9 @@ def _stats(search: _Search, solver: str, t0: float) -> lmi.SolverStats:
     status = st["status"] or "n/a"
     if st["failures"]:
         status += f" ({st['failures']} solver failures treated as not certified)"
+    if st.get("edge_backoff"):
+        edge, got = st["edge_backoff"]
+        status += f" (sigma lowered from the search's edge {edge:.6g} to {got:.6g})"
+    if st.get("sigma_search_failed"):
+        status += " (the largest-sigma search failed; the certificate is at sigma = 0)"
     return lmi.SolverStats(solver, status, search.num_solves, time.perf_counter() - t0)
