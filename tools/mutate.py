@@ -1046,6 +1046,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "a graph weighting Π that is not positive definite accepted (factored as |Π|)",
     ),
     Mutation(
+        "modal-decay-grid-below-ulp",
+        "platoon_design/triggering/modal/frequency.py",
+        "    width = np.maximum((1.0 - lo0) * 2.0**-_DECAY_STEPS, _MIN_WIDTH)\n",
+        "    width = (1.0 - lo0) * 2.0**-_DECAY_STEPS\n",
+        ("tests/codesign/test_frequency_fast.py",),
+        "the decay-limit root search loops for ever on a mode within 2^34 ulps of the pole",
+    ),
+    Mutation(
         "trigger-edge-backoff-unchecked",
         "platoon_design/triggering/certificates.py",
         "        except (InfeasibleDesignError, SolverError) as exc:  # CertificateSearchError included\n"

@@ -114,3 +114,39 @@ def test_batched_sigma_limits_equal_the_gain_by_gain_closed_form():
         )
         np.testing.assert_array_equal(batch, each)
     assert np.all(batch[-1] == 0.0) and (batch[:-1] > 0).sum() >= 10  # not vacuous
+
+
+def test_decay_limit_returns_for_a_mode_at_the_pole():
+    """A mode with ``1 − ρ`` below ``2³⁴`` ulps of 1 (BD, N = 1000, Riccati gain: λ_min =
+    2.5·10⁻⁶) has a grid step finer than the floats; the root search looped for ever there
+    (``mode_decay_limit`` on BD1000 did not return in 10 min; ``co_design`` timed out in the
+    acceptance matrix). Run in a subprocess with a bound; the answer is a feasible point that
+    the former 34-step bisection does not beat by more than one grid step of one ulp."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, json\n"
+        "from platoon_design import PlatoonModel, Topology, design_gains\n"
+        "from platoon_design.triggering.modal import frequency as F, mode_decay_limit\n"
+        "top = Topology.bidirectional(1000); gd = design_gains(top, PlatoonModel(0.2))\n"
+        "lam = np.sort(np.asarray(top.eigenvalues))[:3]\n"
+        "a = mode_decay_limit(gd, lam, sigma=1e-6)\n"
+        "K = np.asarray(gd.K, float)\n"
+        "print(json.dumps({'a': a.tolist(), 'lam': lam.tolist(), 'K': K.tolist()}))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
+    import json
+
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    a, lam, K = np.array(got["a"]), np.array(got["lam"]), np.array(got["K"])
+    rho = F._rho(MODEL, K, lam)
+    assert np.all(1 - rho < 2.0**34 * np.spacing(1.0))  # the case: a grid finer than floats
+    ok = np.isfinite(a)
+    assert ok.any()
+    c = np.sqrt(1 - a[ok])
+    assert np.all(1e-6 * F._hinf(MODEL, K, lam[ok], c) ** 2 < 1)
+    ref = F._decay_limit_bisect(MODEL, K, lam[ok], 1e-6, hinf=F._hinf)
+    assert np.all(a[ok] <= ref + 4 * np.spacing(1.0))

@@ -275,6 +275,9 @@ def mode_decay_limit(K, lambdas, *, sigma: float, model: PlatoonModel | None = N
 #: Bisection steps of the former route: the root is the smallest feasible point of the grid
 #: ``ρ(1 + 10⁻¹²) + k·(1 − ρ(1 + 10⁻¹²))·2⁻³⁴``, which :func:`_decay_limits` keeps.
 _DECAY_STEPS = 34
+#: Smallest grid step of the decay-limit root search (one ulp of 1.0; see
+#: :func:`_smallest_feasible`).
+_MIN_WIDTH = float(np.spacing(1.0))
 #: Most (K, λ) keys and stored evaluations per key of the decay-limit cache.
 _CACHE_KEYS, _CACHE_EVALS = 32, 200_000
 _cache: OrderedDict = OrderedDict()
@@ -354,7 +357,10 @@ def _decay_limits(model, K, lam, sigma: float, state: _DecayState | None = None)
 def _smallest_feasible(st: _DecayState, idx: np.ndarray, sigma: float) -> np.ndarray:
     """Smallest feasible grid point per mode ``idx`` (see :func:`_decay_limits`)."""
     lo0 = st.rho[idx] * (1 + 1e-12)  # c just above ρ: infeasible (G blows up at the pole)
-    width = (1.0 - lo0) * 2.0**-_DECAY_STEPS
+    # at least one ulp of 1.0 (two of the bracket's values, which lie in [0.5, 1)): a mode
+    # with 1 − ρ below 2³⁴ ulps (BD, N = 1000: λ_min = 2.5·10⁻⁶) has a grid finer than the
+    # floats, where a bracket of adjacent floats stays wider than the grid step for ever
+    width = np.maximum((1.0 - lo0) * 2.0**-_DECAY_STEPS, _MIN_WIDTH)
     ss = math.sqrt(sigma)
     lo, hi = lo0.copy(), np.ones(idx.size)
     glo, ghi = np.full(idx.size, -ss), 1.0 / st.h1[idx] - ss
