@@ -204,3 +204,20 @@ def test_a_falsified_tolerance_is_checked_on_both_sides(am):
     nominal = GainAttack(attacked_kv=float(np.asarray(gd.K)[0, 1]))  # no change of gain
     safe = am.counterexample_check(_Res(c), atk=nominal, **kw)
     assert safe["counterexample_unstable"] > 0, safe  # the safe gain's loop is stable
+    # nothing certified at all (certified_class None, no certificates: BD1000 ZOH) claims no
+    # certificate and passes the count; an empty certificate list behind a certified class,
+    # or certificates behind none, is flagged
+    assert res.certified_class is not None and res.certificates
+
+    class _Claim:
+        def __init__(self, certified_class, certificates):
+            self.certified_class, self.certificates = certified_class, certificates
+
+        def __getattr__(self, name):
+            return getattr(res, name)
+
+    none = am.tolerance_check(_Claim(None, ()), atk=atk, rng=np.random.default_rng(0), **kw)
+    assert none["modes_count"] == 0.0
+    for doctored in (_Claim(res.certified_class, ()), _Claim(None, res.certificates)):
+        chk = am.tolerance_check(doctored, atk=atk, rng=np.random.default_rng(0), **kw)
+        assert chk["modes_count"] == 1.0

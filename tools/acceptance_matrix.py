@@ -346,7 +346,10 @@ def tolerance_check(res, *, H, A, B, K, atk, rng):
     if res.method == "modal":
         lam = np.unique(np.round(np.linalg.eigvalsh(0.5 * (H + H.T)), 10))
         blocks = [(A - lj * B @ K, A - lj * B @ Kg) for lj in lam]
-        out["modes_count"] = float(len(res.certificates) != lam.size)
+        # a falsified query with no class certified at all (certified_class None: BD1000 ZOH,
+        # where even D(12, 4096) holds a destabilising schedule) claims no certificate
+        claims = res.certified_class is not None or res.status != "falsified"
+        out["modes_count"] = float(len(res.certificates) != (lam.size if claims else 0))
     else:
         AI, BI, HI = np.kron(np.eye(n), A), np.kron(np.eye(n), B), np.kron(H, np.eye(A.shape[0]))
         blocks = [
@@ -355,7 +358,8 @@ def tolerance_check(res, *, H, A, B, K, atk, rng):
                 AI - BI @ _block_gain([Kg if a else K for a in mask]) @ HI,
             )
         ]
-        out["modes_count"] = float(len(res.certificates) != 1)
+        claims = res.certified_class is not None or res.status != "falsified"
+        out["modes_count"] = float(len(res.certificates) != (1 if claims else 0))
     worst_map, worst_edge, worst_walk = 0.0, 0.0, 0.0
     for cert, (S, G) in zip(res.certificates, blocks, strict=False):
         worst_map = max(
