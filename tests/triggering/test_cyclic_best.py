@@ -17,7 +17,7 @@ import warnings
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
+import triggering_oracles as O
 
 from platoon_design import GainAttack, PlatoonModel, Topology, design_gains
 from platoon_design._blas import one_thread
@@ -76,42 +76,9 @@ def _design(gd, scheme, sigma, attacked, only=None, monkeypatch=None):
             monkeypatch.undo()
 
 
-def _gen_max(M, W):
-    return float(sla.eigh(0.5 * (M + M.T), 0.5 * (W + W.T), eigvals_only=True)[-1])
-
-
 def _dense_margins(td):
     """``<= 0`` when the certificate holds; every matrix built here from H, A, B, K, Π, P."""
-    gd = td.gain_design
-    n, nx = gd.topology.n, gd.model.A.shape[0]
-    A, B, H = np.asarray(gd.model.A), np.asarray(gd.model.B), np.asarray(gd.topology.H)
-    Pi, P = np.asarray(td.graph_weights), np.asarray(td.P)
-    W = np.kron(Pi, P)
-    K = np.asarray(gd.K, float)
-    Kg = K.copy()
-    Kg[0, 1] = 3.25
-    HI = np.kron(H, np.eye(nx))
-    out = {"Pi_posdef": -float(np.linalg.eigvalsh(Pi)[0])}
-    phases = [("decay", K, 1.0 - td.alpha, td.multipliers_decay)]
-    if td.gamma is not None:
-        phases.append(("growth", Kg, 1.0 + td.gamma, td.multipliers_growth))
-    for name, Kp, rate, kt in phases:
-        BKH = np.kron(np.eye(n), B @ Kp) @ HI
-        J = np.kron(np.eye(n), A) - BKH
-        out[name + "_closed_loop"] = (_gen_max(J.T @ W @ J, W) - rate) / rate
-        tau = np.asarray(td.multiplier_weights) * np.asarray(kt, float).reshape(-1)
-        out[name + "_multipliers"] = -float(tau.min())
-        T = np.kron(np.diag(tau), np.eye(nx))
-        F = np.hstack([J, -BKH])
-        G = np.hstack([HI, HI])
-        Z = np.zeros_like(W)
-        M = F.T @ W @ F - rate * np.block([[W, Z], [Z, Z]])
-        M = M + td.sigma * G.T @ T @ G - np.block([[Z, Z], [Z, T]])
-        d = 1.0 / np.sqrt(np.abs(np.diag(M)))
-        Ms = d[:, None] * M * d[None, :]
-        ev = np.linalg.eigvalsh(0.5 * (Ms + Ms.T))
-        out[name + "_sprocedure"] = float(ev[-1] / np.abs(ev).max())
-    return out
+    return O.graph_weighted_margins(td, td.gamma is not None)
 
 
 @pytest.mark.parametrize(("seed", "model", "scheme", "sigma", "attacked"), CELLS)

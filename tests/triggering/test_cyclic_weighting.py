@@ -17,7 +17,7 @@ import warnings
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
+import triggering_oracles as O
 
 from platoon_design import GainAttack, PlatoonModel, Topology, design_gains
 from platoon_design.errors import (
@@ -73,50 +73,13 @@ def _gd(name, model):
         return design_gains(_top(name), MODELS[model]())
 
 
-def _closed_loop(gd, K_rows):
-    top, model = gd.topology, gd.model
-    n = top.n
-    Kb = sla.block_diag(*[np.asarray(k, float).reshape(1, -1) for k in K_rows])
-    BKH = np.kron(np.eye(n), model.B) @ Kb @ np.kron(top.H, np.eye(model.A.shape[0]))
-    return np.kron(np.eye(n), model.A) - BKH, BKH
-
-
-def _gen_max(M, W):
-    return float(sla.eigh(0.5 * (M + M.T), 0.5 * (W + W.T), eigvals_only=True)[-1])
+_closed_loop = O.block_closed_loop
+_gen_max = O.gen_max
 
 
 def _dense_check(td, attack):
     """Margins (``<= 0`` when the certificate holds), every matrix built here from H, A, B, K."""
-    gd = td.gain_design
-    n, nx = gd.topology.n, gd.model.A.shape[0]
-    Pi, P = np.asarray(td.graph_weights), np.asarray(td.P)
-    out = {"Pi_posdef": -float(np.linalg.eigvalsh(Pi)[0]), "P_posdef": -np.linalg.eigvalsh(P)[0]}
-    W = np.kron(Pi, P)
-    K = np.asarray(gd.K, float)
-    Kg = K.copy()
-    Kg[0, 1] = 3.25
-    phases = [("decay", [K] * n, 1.0 - td.alpha, td.multipliers_decay)]
-    if attack is not None:
-        phases.append(("growth", [Kg] * n, 1.0 + td.gamma, td.multipliers_growth))
-    HI = np.kron(gd.topology.H, np.eye(nx))
-    for name, rows, rate, kt in phases:
-        J, BKH = _closed_loop(gd, rows)
-        out[name + "_closed_loop"] = (_gen_max(J.T @ W @ J, W) - rate) / rate
-        # the per-vehicle S-procedure: tau_i (sigma |q_i|^2 - |e_i|^2), q = -H(delta + e)
-        tau = np.asarray(td.multiplier_weights) * np.asarray(kt, float).reshape(-1)
-        out[name + "_multipliers_nonneg"] = -float(tau.min())
-        T = np.kron(np.diag(tau), np.eye(nx))
-        F = np.hstack([J, -BKH])
-        G = np.hstack([HI, HI])
-        Z = np.zeros_like(W)
-        M = F.T @ W @ F - rate * np.block([[W, Z], [Z, Z]])
-        M = M + td.sigma * G.T @ T @ G - np.block([[Z, Z], [Z, T]])
-        d = 1.0 / np.sqrt(np.abs(np.diag(M)))
-        ev = np.linalg.eigvalsh(
-            0.5 * (d[:, None] * M * d[None, :] + (d[:, None] * M * d[None, :]).T)
-        )
-        out[name + "_sprocedure"] = float(ev[-1] / np.abs(ev).max())
-    return out
+    return O.graph_weighted_margins(td, attack is not None)
 
 
 def _holds(td, attack):

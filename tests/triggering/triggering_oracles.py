@@ -6,6 +6,8 @@
 * :func:`dense_sprocedure` rebuilds the S-procedure matrix in original coordinates with
   ``np.kron`` from a design's ``P`` and multipliers;
 * :func:`best_P_rates` optimises ``V = δᵀ(I⊗P)δ`` over all 2×2 ``P`` by brute force (σ = 0);
+* :func:`graph_weighted_margins` rebuilds a digraph certificate's closed loop and per-vehicle
+  S-procedure with ``W = Π ⊗ P`` from ``H, A, B, K`` (any ``n``-state model);
 * :func:`no_P_witness` proves, by a finite set of admissible pairs and a linear program in
   ``P``, that no quadratic ``V`` decreases at a given threshold (cutting planes).
 """
@@ -13,6 +15,7 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
 from scipy.optimize import linprog, minimize, minimize_scalar
 
 
@@ -354,3 +357,53 @@ def best_sprocedure_gamma(A, B, lams, K, Kg, sigma, alpha, rng, starts=8):
         return g + 1e4 * max(0.0, alpha - a)
 
     return _multistart(pen, rng, starts, [(0, np.pi), (-8, 8)]).fun
+
+
+def gen_max(M, W):
+    """Largest generalised eigenvalue of the symmetric parts of ``(M, W)``."""
+    return float(sla.eigh(0.5 * (M + M.T), 0.5 * (W + W.T), eigvals_only=True)[-1])
+
+
+def block_closed_loop(gd, K_rows):
+    """``(J, BKH)``: ``J = I⊗A − blkdiag(B K_i)(H⊗I)`` with one gain row per follower."""
+    top, model = gd.topology, gd.model
+    n = top.n
+    Kb = sla.block_diag(*[np.asarray(k, float).reshape(1, -1) for k in K_rows])
+    BKH = np.kron(np.eye(n), model.B) @ Kb @ np.kron(top.H, np.eye(model.A.shape[0]))
+    return np.kron(np.eye(n), model.A) - BKH, BKH
+
+
+def graph_weighted_margins(td, attacked, attacked_kv=3.25):
+    """Margins (``<= 0`` when the certificate holds) of a graph-weighted triggering design
+    ``td`` (``V = δᵀ(Π ⊗ P)δ``), every matrix built here from ``H, A, B, K``: ``Π, P ≻ 0``,
+    the closed loop's generalised eigenvalue against the reported rate, the multipliers'
+    sign and the per-vehicle S-procedure ``τ_i(σ|q_i|² − |e_i|²)``, ``q = −H(δ + e)``
+    (equilibrated, relative); with ``attacked`` the growth phase under ``k_v → attacked_kv``."""
+    gd = td.gain_design
+    n, nx = gd.topology.n, gd.model.A.shape[0]
+    Pi, P = np.asarray(td.graph_weights), np.asarray(td.P)
+    out = {"Pi_posdef": -float(np.linalg.eigvalsh(Pi)[0]), "P_posdef": -np.linalg.eigvalsh(P)[0]}
+    W = np.kron(Pi, P)
+    K = np.asarray(gd.K, float)
+    Kg = K.copy()
+    Kg[0, 1] = attacked_kv
+    phases = [("decay", [K] * n, 1.0 - td.alpha, td.multipliers_decay)]
+    if attacked:
+        phases.append(("growth", [Kg] * n, 1.0 + td.gamma, td.multipliers_growth))
+    HI = np.kron(gd.topology.H, np.eye(nx))
+    for name, rows, rate, kt in phases:
+        J, BKH = block_closed_loop(gd, rows)
+        out[name + "_closed_loop"] = (gen_max(J.T @ W @ J, W) - rate) / rate
+        tau = np.asarray(td.multiplier_weights) * np.asarray(kt, float).reshape(-1)
+        out[name + "_multipliers_nonneg"] = -float(tau.min())
+        T = np.kron(np.diag(tau), np.eye(nx))
+        F = np.hstack([J, -BKH])
+        G = np.hstack([HI, HI])
+        Z = np.zeros_like(W)
+        M = F.T @ W @ F - rate * np.block([[W, Z], [Z, Z]])
+        M = M + td.sigma * G.T @ T @ G - np.block([[Z, Z], [Z, T]])
+        d = 1.0 / np.sqrt(np.abs(np.diag(M)))
+        Ms = d[:, None] * M * d[None, :]
+        ev = np.linalg.eigvalsh(0.5 * (Ms + Ms.T))
+        out[name + "_sprocedure"] = float(ev[-1] / np.abs(ev).max())
+    return out
