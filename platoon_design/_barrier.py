@@ -1,7 +1,7 @@
 r"""The numpy log-barrier method for margin LMIs of few unknowns: :func:`maximise_margin`.
 
 Both dense ``2nN×2nN`` margin problems of a digraph with a cycle are solved here: the
-triggering certificates' (:meth:`platoon_design.triggering.sprocedure._Family._barrier_solve`,
+triggering certificates' (:func:`platoon_design.triggering._margin_barrier.barrier_solve`,
 :class:`DenseBlock` blocks) and the directed ``co_design``'s
 (:class:`platoon_design.codesign._directed_search._BarrierFamily`, whose blocks exploit the
 structure of the S-procedure matrices). They have few unknowns — ``P̃`` (``n(n+1)/2``), one
