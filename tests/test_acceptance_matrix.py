@@ -221,3 +221,25 @@ def test_a_falsified_tolerance_is_checked_on_both_sides(am):
     for doctored in (_Claim(res.certified_class, ()), _Claim(None, res.certificates)):
         chk = am.tolerance_check(doctored, atk=atk, rng=np.random.default_rng(0), **kw)
         assert chk["modes_count"] == 1.0
+
+
+def test_modal_P_assembles_the_stored_P_and_refuses_other_eigenvalues(am):
+    """Beyond N = 400 a ModalCertificate keeps only its blocks: the checker assembles ``P``
+    in its own eigenbasis of ``H``; where the full ``P`` is stored the two agree."""
+    from types import SimpleNamespace
+
+    from platoon_design import Topology, design_gains
+    from platoon_design.triggering.modal import certify_modal
+
+    gd = design_gains(Topology.bidirectional(6), xi=0.98**0.5)
+    c = certify_modal(gd.topology, gd, sigma=1e-4)
+    H = np.asarray(gd.topology.H, dtype=float)
+    blocks_only = SimpleNamespace(P=np.zeros((0, 0)), eigenvalues=c.eigenvalues, P_modes=c.P_modes)
+    P = am.modal_P(blocks_only, H)
+    assert np.abs(P - c.P).max() <= 1e-12 * np.abs(c.P).max()
+    assert np.array_equal(am.modal_P(c, H), c.P)
+    shifted = SimpleNamespace(
+        P=np.zeros((0, 0)), eigenvalues=c.eigenvalues + 1e-6, P_modes=c.P_modes
+    )
+    with pytest.raises(AssertionError, match="eigenvalues"):
+        am.modal_P(shifted, H)

@@ -274,12 +274,33 @@ def triggering_trajectory(td, attack, scheme, *, H, A, B, K, rng, steps=120):
     return worst
 
 
+def modal_P(c, H):
+    """The certificate's ``2N×2N`` ``P``: as stored, or (``N > 400``, where a
+    :class:`ModalCertificate` keeps only its blocks) assembled here from ``P_modes`` in the
+    eigenbasis of ``H`` computed here (``np.linalg.eigh``; the dense checks below then test
+    the full closed loop with it, whatever basis built it)."""
+    P = np.asarray(c.P, float)
+    if P.size:
+        return P
+    lam, U = np.linalg.eigh(np.asarray(H, float))
+    if not np.allclose(lam, np.asarray(c.eigenvalues, float), rtol=0, atol=1e-9):
+        raise AssertionError("the certificate's eigenvalues are not those of H")
+    Pm = np.asarray(c.P_modes, float)
+    k = Pm.shape[1]
+    W = np.kron(U, np.eye(k))
+    D = np.zeros((k * lam.size, k * lam.size))
+    for j in range(lam.size):  # the checker's own assembly (block diagonal in the eigenbasis)
+        D[k * j : k * j + k, k * j : k * j + k] = Pm[j]
+    P = W @ D @ W.T
+    return 0.5 * (P + P.T)
+
+
 def modal_codesign_check(d, *, H, A, B, attack=None):
     """Dense check of a modal co-design: the aggregated S-procedure on the full closed loop
     with the returned ``P`` (``e = √σ ẽ``), decay and (attacked) growth."""
     n, k = H.shape[0], A.shape[0]
     c = d.certificate
-    P, s2 = np.asarray(c.P, float), float(d.sigma)
+    P, s2 = modal_P(c, H), float(d.sigma)
     s = np.sqrt(s2)
     out = {"P_posdef": -float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])}
     phases = [("decay", np.asarray(d.K, float), 1.0 - d.alpha, c.tau_decay)]
@@ -328,7 +349,7 @@ def modal_codesign_trajectory(d, gd, rng, steps=60, *, attack=None):
         d.topology, gd, trigger=StaticTrigger(d.sigma), attack=attack, steps=steps, initial_state=x0
     )
     delta = np.asarray(r.tracking_errors).reshape(steps + 1, -1)
-    P = np.asarray(d.certificate.P, float)
+    P = modal_P(d.certificate, np.asarray(d.topology.H, float))
     V = np.einsum("ta,ab,tb->t", delta, P, delta)
     hit = np.asarray(r.attacked).any(axis=1) if attack is not None else np.zeros(steps, bool)
     bound = np.where(hit, 1.0 + (d.gamma or 0.0), 1.0 - d.alpha)
