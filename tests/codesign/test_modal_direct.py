@@ -35,26 +35,35 @@ def blocks():
     return _Blocks(PlatoonModel(), K, Kg, LAM)
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_direct_route_matches_cvxpy(blocks, case, monkeypatch):
+#: every case in the τ_d = 1 form, the σ > 0 ones also in the free-multiplier form
+FORMS = [(c, False) for c in CASES] + [(c, True) for c in CASES if c[0] > 0]
+
+
+@pytest.mark.parametrize(
+    ("case", "free"), FORMS, ids=[f"{c}-{'free' if f else 'tau1'}" for c, f in FORMS]
+)
+def test_direct_route_matches_cvxpy(blocks, case, free, monkeypatch):
     sigma, alpha, gamma, joint = case
     prob = blocks.problem(sigma, joint)
-    got = _direct.solve(prob, sigma, alpha, gamma)
+    got = _direct.solve(prob, sigma, alpha, gamma, free=free)
     monkeypatch.setattr(_direct, "ENABLED", False)
-    ref = prob.solve(sigma, alpha, gamma, "CLARABEL")
-    t_ref = float(prob.t.value)
+    ref = prob._solve_form(sigma, alpha, gamma, "CLARABEL", free=free)
+    cvx = prob._build(free)
+    t_ref = float(cvx.t.value)
     assert got is not None
-    t_direct, Pt, tau, _, status = got
+    t_direct, Pt, tau, tau_d, _, status = got
     assert status in ("optimal", "optimal_inaccurate")
-    # the normalisation of the margin form holds: P̃_j ⪰ I at σ = 0, P̃_j ⪰ t·I at σ > 0
-    floor = 1.0 if sigma == 0 else min(t_direct, 1.0)
+    # the normalisation of each form holds: P̃_j ⪰ I at σ = 0 and in the free form (τ_d ≥ 0
+    # a variable), P̃_j ⪰ t·I with τ_d = 1 otherwise
+    floor = 1.0 if (sigma == 0 or free) else min(t_direct, 1.0)
     assert np.linalg.eigvalsh(Pt).min() >= floor - 1e-6
-    exact = status == "optimal" and prob.prob.status == "optimal"
+    assert (tau_d is not None) == free and (tau_d is None or tau_d >= 0)
+    exact = status == "optimal" and cvx.prob.status == "optimal"
     assert t_direct == pytest.approx(t_ref, rel=1e-6 if exact else 1e-4, abs=1e-7)
     if ref is not None and t_direct > 1e-6:  # a certificate: its LMIs hold by numpy
         s = math.sqrt(sigma)
-        tau_d = 1.0 if sigma > 0 else 0.0
-        M = blocks.numeric("nom", Pt, tau_d, s, 1.0 - alpha)
+        td = 0.0 if sigma == 0 else (tau_d if free else 1.0)
+        M = blocks.numeric("nom", Pt, td, s, 1.0 - alpha)
         k = M.shape[1] if sigma > 0 else blocks.nx
         assert np.linalg.eigvalsh(M[:, :k, :k]).max() < 0
         assert np.linalg.eigvalsh(Pt).min() > 0

@@ -115,11 +115,12 @@ def test_layout_gives_the_former_assembly_bit_for_bit(model):
         (False, False): [(0.0, 0.01, None), (0.0, 0.2, None)],
         (False, True): [(0.0, 0.01, 0.3), (0.0, 0.05, 2.0)],
     }
-    for (positive, joint), cases in seq.items():
+    forms = [(k, free) for k in seq for free in (False, True) if k[0] or not free]
+    for (positive, joint), free in forms:
         prob = blocks.problem(1e-3 if positive else 0.0, joint)
-        lay = _direct._Layout(prob)
-        for sigma, alpha, gamma in cases:
-            P0, q0, A0, b0, c0 = _direct._assemble_reference(prob, sigma, alpha, gamma)
+        lay = _direct._Layout(prob, free=free)
+        for sigma, alpha, gamma in seq[(positive, joint)]:
+            P0, q0, A0, b0, c0 = _direct._assemble_reference(prob, sigma, alpha, gamma, free=free)
             P1, q1, A1, b1, c1 = lay.data(sigma, alpha, gamma)
             assert A1.shape == A0.shape
             assert np.array_equal(A1.indptr, A0.indptr)
@@ -135,7 +136,7 @@ def test_direct_route_builds_no_cvxpy_problem(monkeypatch):
     blocks = _blocks(PlatoonModel(), 3)
     prob = blocks.problem(1e-4, True)
     sol = prob.solve(1e-4, 0.003, 0.4, "CLARABEL")
-    assert sol is not None and prob._cvx is None  # the cvxpy problem was never built
+    assert sol is not None and prob._cvx == {}  # no cvxpy problem was ever built
     monkeypatch.setattr(_direct, "ENABLED", False)
     ref = prob.solve(1e-4, 0.003, 0.4, "CLARABEL")
     assert prob._cvx is not None  # the fallback builds it

@@ -65,10 +65,14 @@ def _independent_check(d, top, model, attacked_kv):
     return max(worst)
 
 
-def test_bd30_zoh_full_attack_certifies_at_sigma_zero_with_an_independent_check():
+def test_bd30_zoh_full_attack_certifies_sigma_above_zero_with_an_independent_check():
     """The acceptance matrix's cell (BD(30) × ZOH, full attack, max_sigma with the design
-    gain): it raised "no screened design certifies" although the joint growth LMI only gave
-    up at σ > 0 (no finite γ); now certified at σ = 0 and confirmed per mode and densely."""
+    gain): it raised "no screened design certifies", then (the σ = 0 fall-back) certified
+    σ = 0 only, because the joint growth LMI in the ``τ_d = 1`` margin form gave up at every
+    σ > 0; the free-multiplier form certifies σ > 0. Confirmed densely (the S-lemma bound of
+    ``test_modal_soundness`` at the certificate's own multipliers) and per mode at σ = 0."""
+    from test_modal_soundness import ratio_bound
+
     model = PlatoonModel.zoh_double_integrator(0.2)
     top = Topology.bidirectional(30)
     gd = design_gains(top, model)
@@ -78,18 +82,20 @@ def test_bd30_zoh_full_attack_certifies_at_sigma_zero_with_an_independent_check(
             top, model=model, attack=FULL, objective="max_sigma", gain=gd.K, candidates=1,
             steps=40,
         )  # fmt: skip
-    assert d.sigma == 0.0
-    assert "sigma_fallback" in d.search
+    assert d.sigma > 0 and "sigma_fallback" not in d.search
     assert d.alpha > 0 and d.gamma is not None
-    assert _independent_check(d, top, model, 3.25) <= 1.0 + 1e-9
-    # the rates are near the exact per-mode limit 1 - max_j rho(A - lambda_j B K)^2
+    c = d.certificate
+    assert c.Kg[0, 1] == 3.25 and c.Kg[0, 0] == d.K[0, 0]
+    H = np.asarray(top.H, dtype=float)
+    assert ratio_bound(H, model, c.K, c.P, c.sigma, c.tau_decay) <= 1.0 - d.alpha
+    assert ratio_bound(H, model, c.Kg, c.P, c.sigma, c.tau_growth) <= 1.0 + d.gamma
+    # below the exact per-mode limit 1 - max_j rho(A - lambda_j B K)^2 of any sigma
     A, B = np.asarray(model.A), np.asarray(model.B)
     rho = max(
         np.abs(np.linalg.eigvals(A - lj * B @ np.asarray(d.K))).max()
-        for lj in np.linalg.eigvalsh(np.asarray(top.H, float))
+        for lj in np.linalg.eigvalsh(H)
     )
     assert d.alpha <= 1.0 - rho**2
-    assert d.alpha >= 0.5 * (1.0 - rho**2)
 
 
 def test_every_candidate_failing_by_proof_is_infeasible(monkeypatch):

@@ -34,6 +34,20 @@ the blocks share no variable and the certificate **decouples into N independent 
 one per eigenvalue. Each depends on ``λ_j`` only (and on ``K``, ``σ``, ``α``), so the largest
 certified ``σ`` is ``min_j σ*(λ_j)`` of a scalar function of ``λ``.
 
+*Numerically*, ``τ = 1`` is the first form the solver is handed (with ``P_j ⪰ t·I`` in the
+margin problem); long platoons need ``P_j`` about ``10⁸`` times ``τ`` there (BD, ``N = 200``,
+Riccati gain) and Clarabel stopped at a margin ``t ≈ −λ_max²`` for every ``σ > 0``. When the
+first form does not certify a level, the *free-multiplier form* is solved: ``P̃_j ⪰ I`` in
+block coordinates and ``τ`` free; its solution is divided by its ``τ``, so the stored
+certificate has ``τ = 1`` (multiplier ``κ = 1/σ`` of ``σ‖q̂‖² − ‖e‖²``) and every re-check
+reads it as before. Measured on BD × Euler, ZOH, lag with the Riccati gain (the former code
+against this one): at ``N = 6`` every ``σ``, ``α``, ``γ`` is the same; at ``N = 20`` the
+attacked ``α`` and ``γ`` move by less than 0.7 %; at ``N = 50`` and ``100`` the decay-only
+results agree and 7 attacked cases that ended in "no finite growth is certified" are
+certified (with the joint LMI backing off to 1 %, 10 %, 50 % below the decay-only ``α``); at
+``N = 200`` only the second form reaches the closed-form ``σ``
+(``tests/codesign/test_modal_long.py``).
+
 **Closed form of σ\*(λ)** (used for fast search, never as the certificate). By the KYP
 lemma (the S-procedure with one constraint is lossless), block ``j`` is feasible with
 ``α ≥ 0`` iff ``ρ(A_λ) < c = √(1 − α)`` and ``σ‖G_λ(c·)‖²_∞ < 1`` on the unit circle, with the

@@ -3,7 +3,8 @@ Clarabel directly (issue 22.3), without cvxpy's compile.
 
 The problem is the margin form of :mod:`.blocks`: ``max t`` subject to ``t ≤ 1``, ``τ_g ≥ 0``
 (jointly, ``σ > 0``), per mode ``P̃_j ⪰ t·I`` (``⪰ I`` at ``σ = 0``) and, per phase,
-``−M_j(P̃_j, τ) ⪰ t·I``. Every ``M_j`` is affine in ``(P̃_j, τ)``, so its coefficients are
+``−M_j(P̃_j, τ) ⪰ t·I``, with ``τ = 1`` on safe steps; or, in the *free-multiplier form*
+(``free=True``, ``σ > 0``), ``τ_d ≥ 0`` a variable and ``P̃_j ⪰ I``. Every ``M_j`` is affine in ``(P̃_j, τ)``, so its coefficients are
 read off :meth:`_Blocks.numeric` (the same numpy expression the re-check uses) at the basis
 of symmetric matrices, all modes at once; the cone data are assembled as sparse arrays in
 Clarabel's form ``min qᵀx, b − Ax ∈ K`` (``PSDTriangleConeT``: upper triangle by columns,
@@ -62,17 +63,18 @@ def _svec(M: np.ndarray) -> np.ndarray:
     return S[..., iu, ju] * scale
 
 
-def solve(problem, sigma: float, alpha: float, gamma: float | None):
-    """``(t, P̃ (n, nx, nx), τ_g, seconds, status)`` of the margin problem, or ``None`` (use
-    cvxpy)."""
+def solve(problem, sigma: float, alpha: float, gamma: float | None, *, free: bool = False):
+    """``(t, P̃ (n, nx, nx), τ_g, τ_d, seconds, status)`` of the margin problem (``τ_d``
+    ``None`` unless ``free``), or ``None`` (use cvxpy)."""
     try:
         import clarabel
     except ImportError:  # pragma: no cover - clarabel is cvxpy's default solver
         return None
     t0 = time.perf_counter()
-    lay = getattr(problem, "_layout", None)
+    lays = problem.__dict__.setdefault("_layouts", {})
+    lay = lays.get(free)
     if lay is None:
-        lay = problem._layout = _Layout(problem)
+        lay = lays[free] = _Layout(problem, free=free)
     P, q, A, b, cones = lay.data(sigma, alpha, gamma)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
@@ -88,8 +90,9 @@ def solve(problem, sigma: float, alpha: float, gamma: float | None):
         return None
     off, n, nb = lay.off, lay.n, lay.nb
     Pt = np.einsum("jk,kab->jab", x[off:].reshape(n, nb), lay.basis)
-    tau = max(0.0, float(x[1])) if lay.has_tau else None
-    return float(x[0]), Pt, tau, time.perf_counter() - t0, status
+    tau = max(0.0, float(x[lay.col_tau_g])) if lay.has_tau else None
+    tau_d = max(0.0, float(x[1])) if lay.free else None
+    return float(x[0]), Pt, tau, tau_d, time.perf_counter() - t0, status
 
 
 class _Layout:
@@ -99,17 +102,20 @@ class _Layout:
     :meth:`_Blocks.numeric` and the multiplier terms) are recomputed per solve, with the
     arithmetic of :func:`_assemble_reference` (the same arrays, bit for bit)."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, *, free: bool = False):
         import clarabel
         import scipy.sparse as sp
 
         blocks, positive, joint = problem.blocks, problem.positive, problem.joint
         self.blocks, self.positive, self.joint = blocks, positive, joint
+        self.free = free = bool(free and positive)
         self.n, self.nx = n, nx = blocks.lam.size, blocks.nx
         self.basis = _sym_basis(nx)
         self.nb = nb = self.basis.shape[0]
         self.has_tau = has_tau = joint and positive
-        self.off = off = 2 if has_tau else 1  # x = [t, (τ_g), P̃_0 (nb), P̃_1, ...]
+        # x = [t, (τ_d: free form), (τ_g: joint, σ > 0), P̃_0 (nb), P̃_1, ...]
+        self.off = off = 1 + int(free) + int(has_tau)
+        self.col_tau_g = (2 if free else 1) if has_tau else None
         self.nvar = nvar = off + n * nb
         self.phases = ["nom", "att"] if joint else ["nom"]
         nph = len(self.phases)
@@ -119,26 +125,26 @@ class _Layout:
         self.sv_idx = {k: _svec_index(k) for k in {nx, k_lmi}}
         svI_lmi, svI_p = _svec(np.eye(k_lmi)), _svec(np.eye(nx))
         sv_basis = _svec(self.basis)
-        r0 = 2 if has_tau else 1
+        r0 = off  # t ≤ 1, (τ_d ≥ 0), (τ_g ≥ 0)
         R = d_p + nph * d_lmi
         j = np.arange(n)
         base = r0 + j * R
         pcol = off + j[:, None] * nb + np.arange(nb)[None, :]
         # (rows, cols, values) in the order of _assemble_reference; None: filled per solve
-        R_, C_, V_ = [np.arange(r0)], [np.arange(r0)], [np.array([1.0, -1.0][:r0])]
+        R_, C_, V_ = [np.arange(r0)], [np.arange(r0)], [np.array([1.0, -1.0, -1.0][:r0])]
         for e in range(nb):
             nz = np.flatnonzero(sv_basis[e])
             R_.append((base[:, None] + nz[None, :]).ravel())
             C_.append(np.repeat(pcol[:, e], nz.size))
             V_.append(np.tile(-sv_basis[e][nz], n))
         b_modes = np.zeros((n, R))
-        if positive:
+        if positive and not free:  # P̃_j − t·I ⪰ 0
             nz = np.flatnonzero(svI_p)
             R_.append((base[:, None] + nz[None, :]).ravel())
             C_.append(np.zeros(n * nz.size, dtype=int))
             V_.append(np.tile(svI_p[nz], n))
         else:
-            b_modes[:, :d_p] = -svI_p  # P̃_j − I ⪰ 0 at σ = 0
+            b_modes[:, :d_p] = -svI_p  # P̃_j − I ⪰ 0 (σ = 0, free form)
         rr = np.arange(d_lmi)
         self.lin_at, self.tau_at = [], []  # value slices filled per solve
         for k, ph in enumerate(self.phases):
@@ -153,9 +159,9 @@ class _Layout:
             R_.append(rows_k.ravel())
             C_.append(np.zeros(n * d_lmi, dtype=int))
             V_.append(np.tile(svI_lmi, n))
-            if positive and ph != "nom":
-                R_.append(rows_k.ravel())
-                C_.append(np.ones(n * d_lmi, dtype=int))  # τ_g: column 1
+            if positive and (ph != "nom" or free):
+                R_.append(rows_k.ravel())  # τ_g (column 1; 2 in the free form), τ_d (1)
+                C_.append(np.full(n * d_lmi, 1 if ph == "nom" else self.col_tau_g, dtype=int))
                 self.tau_at.append(len(V_))
                 V_.append(None)
             else:
@@ -176,7 +182,7 @@ class _Layout:
             raise AssertionError("modal direct route: duplicate entries in the LMI data")
         self.perm = pat.data.astype(np.intp) - 1
         self.indices, self.indptr = pat.indices.copy(), pat.indptr.copy()
-        self.b0 = np.concatenate([np.array([1.0, 0.0][:r0]), b_modes.ravel()])
+        self.b0 = np.concatenate([np.array([1.0, 0.0, 0.0][:r0]), b_modes.ravel()])
         self.b_base = base
         self.cones = [clarabel.NonnegativeConeT(r0)]
         for _ in range(n):
@@ -207,7 +213,7 @@ class _Layout:
                 vals[lo : lo + v.size] = v.ravel()
             if positive:
                 C = _svec_at(blocks.numeric(ph, self.zeros, 1.0, s, rate), iu, ju, scale)
-                if ph == "nom":  # τ = 1 on safe steps: a constant
+                if ph == "nom" and not self.free:  # τ = 1 on safe steps: a constant
                     first = self.b0.size - n * self.R + self.d_p + k * self.d_lmi
                     rows = first + np.arange(n)[:, None] * self.R + np.arange(self.d_lmi)
                     b[rows] = -C
@@ -238,7 +244,9 @@ def _svec_at(M: np.ndarray, iu, ju, scale) -> np.ndarray:
     return S[..., iu, ju] * scale
 
 
-def _assemble_reference(problem, sigma: float, alpha: float, gamma: float | None):
+def _assemble_reference(
+    problem, sigma: float, alpha: float, gamma: float | None, *, free: bool = False
+):
     """The former per-solve assembly ``(P, q, A, b, cones)``, every part rebuilt at each call:
     the reference of ``tests/codesign/test_modal_direct.py`` (the cached :class:`_Layout` gives
     the same arrays bit for bit)."""
@@ -251,7 +259,9 @@ def _assemble_reference(problem, sigma: float, alpha: float, gamma: float | None
     basis = _sym_basis(nx)
     nb = basis.shape[0]
     has_tau = joint and positive
-    off = 2 if has_tau else 1  # x = [t, (τ_g), P̃_0 (nb), P̃_1, ...]
+    free = bool(free and positive)
+    off = 1 + int(free) + int(has_tau)  # x = [t, (τ_d), (τ_g), P̃_0 (nb), P̃_1, ...]
+    col_g = 2 if free else 1
     nvar = off + n * nb
     phases = [("nom", 1.0 - alpha)]
     if joint:
@@ -260,14 +270,14 @@ def _assemble_reference(problem, sigma: float, alpha: float, gamma: float | None
     d_lmi, d_p = k_lmi * (k_lmi + 1) // 2, nb
     rows, cols, vals, b_parts, cones = [], [], [], [], []
     r0 = 0
-    # t ≤ 1, τ_g ≥ 0
+    # t ≤ 1, (τ_d ≥ 0), (τ_g ≥ 0)
     rows += [0]
     cols += [0]
     vals += [1.0]
     b_parts.append(np.array([1.0]))
-    if has_tau:
-        rows += [1]
-        cols += [1]
+    for c in range(1, off):
+        rows += [c]
+        cols += [c]
         vals += [-1.0]
         b_parts.append(np.array([0.0]))
     r0 = len(b_parts)
@@ -301,7 +311,7 @@ def _assemble_reference(problem, sigma: float, alpha: float, gamma: float | None
         C_.append(np.repeat(pcol[:, e], nz.size))
         V_.append(np.tile(-sv_basis[e][nz], n))
     b_modes = np.zeros((n, R))
-    if positive:
+    if positive and not free:
         nz = np.flatnonzero(svI_p)
         R_.append((base[:, None] + nz[None, :]).ravel())
         C_.append(np.zeros(n * nz.size, dtype=int))
@@ -319,11 +329,11 @@ def _assemble_reference(problem, sigma: float, alpha: float, gamma: float | None
         R_.append(rows_k.ravel())
         C_.append(np.zeros(n * d_lmi, dtype=int))
         V_.append(np.tile(svI_lmi, n))
-        if positive and ph == "nom":  # τ = 1 on safe steps: a constant
+        if positive and ph == "nom" and not free:  # τ = 1 on safe steps: a constant
             b_modes[:, d_p + k * d_lmi : d_p + (k + 1) * d_lmi] = -tau_part[k]
         elif positive:
             R_.append(rows_k.ravel())
-            C_.append(np.ones(n * d_lmi, dtype=int))
+            C_.append(np.full(n * d_lmi, 1 if ph == "nom" else col_g, dtype=int))
             V_.append(tau_part[k].ravel())
     for _ in range(n):
         cones.append(clarabel.PSDTriangleConeT(nx))

@@ -108,20 +108,23 @@ class _Problem:
 
     def __init__(self, blocks: _Blocks, positive: bool, joint: bool):
         self.blocks, self.positive, self.joint = blocks, positive, joint
-        self._cvx = None  # the cvxpy problem, built when first needed (issue 22.3)
+        self._cvx: dict = {}  # the cvxpy problems by form, built when first needed (issue 22.3)
         self.solves = 0
+        #: solves in the free-multiplier form (after the τ = 1 form did not certify)
+        self.free_solves = 0
         self.seconds = 0.0
         self.inaccurate = 0
         self.failures = 0
         self.status = ""
 
-    def _build(self) -> _CvxProblem:
+    def _build(self, free: bool = False) -> _CvxProblem:
         """The cvxpy problem (the route of a non-Clarabel solver, and the fallback of the
         direct route), built on first use: on the direct route it is never needed, and its
-        construction costs about as much as the solves (``O(N)`` expressions)."""
-        if self._cvx is None:
-            self._cvx = _CvxProblem(self.blocks, self.positive, self.joint)
-        return self._cvx
+        construction costs about as much as the solves (``O(N)`` expressions). ``free``: the
+        free-multiplier form (see :meth:`solve`)."""
+        if free not in self._cvx:
+            self._cvx[free] = _CvxProblem(self.blocks, self.positive, self.joint, free=free)
+        return self._cvx[free]
 
     @property
     def prob(self):
@@ -154,13 +157,31 @@ class _Problem:
         failure: retried (:func:`~platoon_design.lmi.solve_retried`), then counted in
         ``failures`` and raised as
         :class:`~platoon_design.errors.SolverError`, never read as "not certified".
+
+        At ``σ > 0`` the safe steps' multiplier is fixed, ``τ_d = 1`` (with ``P̃_j ⪰ t·I``);
+        when that form does not certify the rates, the *free-multiplier form* is solved:
+        ``τ_d ≥ 0`` a variable and ``P̃_j ⪰ I``, the same cone in another scale. Long
+        platoons need ``P̃ ≈ 10⁸·τ_d`` (BD, ``N = 200``, Riccati gain), where Clarabel stops
+        the first form at ``t ≈ −λ_max²`` for every ``σ > 0``; the first form stays first
+        because it is the better scaled one for the joint growth LMI of short platoons.
         """
+        sol = self._solve_form(sigma, alpha, gamma, solver, free=False)
+        if sol is None and self.positive:
+            self.free_solves += 1
+            try:
+                sol = self._solve_form(sigma, alpha, gamma, solver, free=True)
+            except SolverError:  # the first form's "not certified" stands (conservative)
+                sol = None
+        return sol
+
+    def _solve_form(self, sigma, alpha, gamma, solver, *, free: bool):
+        """One form of :meth:`solve`."""
         self.solves += 1
         if solver == "CLARABEL" and _direct.ENABLED:  # no cvxpy compile (issue 22.3)
-            got = _direct.solve(self, sigma, alpha, gamma)
+            got = _direct.solve(self, sigma, alpha, gamma, free=free)
             if got is not None:
                 return self._result(*got)
-        cvx = self._build()
+        cvx = self._build(free)
         cvx.sp.value = math.sqrt(sigma)
         cvx.s2p.value = sigma
         cvx.oma.value = 1.0 - alpha
@@ -189,9 +210,12 @@ class _Problem:
         tg = 0.0 if self.joint else None
         if cvx.tau_g is not None:
             tg = 0.0 if cvx.tau_g.value is None else max(0.0, float(cvx.tau_g.value))
-        return {"Pt": Pt, "tau_g": tg, "t": float(self.t.value), "inaccurate": bool(rec)}
+        td = None
+        if cvx.tau_d is not None:
+            td = 0.0 if cvx.tau_d.value is None else max(0.0, float(cvx.tau_d.value))
+        return _scaled(Pt, td, tg, float(cvx.t.value), bool(rec))
 
-    def _result(self, t: float, Pt: np.ndarray, tau, dt: float, status: str):
+    def _result(self, t: float, Pt: np.ndarray, tau, tau_d, dt: float, status: str):
         """The solution of :func:`._direct.solve` as :meth:`solve`'s."""
         self.seconds += dt
         self.status = status
@@ -205,15 +229,33 @@ class _Problem:
         tg = 0.0 if self.joint else None
         if self.joint and self.positive:
             tg = 0.0 if tau is None else tau
-        return {"Pt": Pt, "tau_g": tg, "t": float(t), "inaccurate": inaccurate}
+        return _scaled(Pt, tau_d, tg, float(t), inaccurate)
+
+
+def _scaled(Pt, tau_d, tau_g, t: float, inaccurate: bool):
+    """A certifying solution in the callers' scale: the safe steps' multiplier ``τ_d = 1``.
+
+    ``tau_d`` is ``None`` for the ``τ_d = 1`` form. The free-multiplier form fixes ``P̃_j ⪰ I``
+    and leaves ``τ_d`` free; the certificate is homogeneous in ``(P̃, τ_d, τ_g)``, so dividing by ``τ_d``
+    certifies the same rates with ``τ_d = 1`` (what :mod:`.certify`, the stored multipliers
+    ``κ = τ/σ`` and :mod:`.dynamic` read). ``None`` when ``τ_d`` is not positive (no
+    certificate at ``σ > 0``: the ``ẽ`` block ``σF_eᵀP̃F_e − τ_d(1 − σλ²)I`` needs ``τ_d > 0``).
+    """
+    if tau_d is not None:
+        if not tau_d > 0 or not np.isfinite(tau_d):
+            return None
+        Pt = Pt / tau_d
+        tau_g = None if tau_g is None else tau_g / tau_d
+    return {"Pt": Pt, "tau_g": tau_g, "t": t, "inaccurate": inaccurate}
 
 
 class _CvxProblem:
     """The cvxpy DPP problem of a :class:`_Problem`: decay (and growth) blocks of every mode,
     ``σ`` and the rates as parameters."""
 
-    def __init__(self, blocks: _Blocks, positive: bool, joint: bool):
+    def __init__(self, blocks: _Blocks, positive: bool, joint: bool, *, free: bool = False):
         n = blocks.lam.size
+        free = bool(free and positive)
         self.sp = cp.Parameter(nonneg=True, name="sqrt_sigma")
         self.s2p = cp.Parameter(nonneg=True, name="sigma")
         sp, s2p = self.sp, self.s2p
@@ -223,20 +265,23 @@ class _CvxProblem:
         self.oma = cp.Parameter(name="one_minus_alpha")
         self.opg = cp.Parameter(name="one_plus_gamma")
         self.tau_g = cp.Variable(nonneg=True, name="tau_g") if (joint and positive) else None
+        # the free-multiplier form: the safe steps' multiplier is a variable and P̃_j ⪰ I fixes
+        # the scale (see _Problem.solve); otherwise τ_d = 1 and P̃_j ⪰ t·I
+        self.tau_d = cp.Variable(nonneg=True, name="tau_d") if free else None
         cons = [self.t <= 1]
-        phases = [("nom", 1.0, self.oma)]
+        phases = [("nom", self.tau_d if free else 1.0, self.oma)]
         if joint:
             phases.append(("att", self.tau_g, self.opg))
         lam = blocks.lam
         I2 = np.eye(nx)
         for j in range(n):
             Pj = self.P[j]
-            cons.append(Pj >> (self.t if positive else 1.0) * I2)
+            cons.append(Pj >> (self.t if positive and not free else 1.0) * I2)
             for ph, tau, rate in phases:
                 Fd, Fe, Q = (m[j] for m in blocks.maps[ph])
                 a11 = Fd.T @ Pj @ Fd - rate * Pj
                 if positive:
-                    # e = √σ ẽ; multiplier of λ²‖δ + √σẽ‖² − ‖ẽ‖² (τ = 1 on safe steps)
+                    # e = √σ ẽ; multiplier of λ²‖δ + √σẽ‖² − ‖ẽ‖² (τ_d on safe steps)
                     a11 = a11 + tau * (Q.T @ Q)
                     a12 = sp * (Fd.T @ Pj @ Fe) + tau * (sp * (Q.T @ (-lam[j] * I2)))
                     a22 = s2p * (Fe.T @ Pj @ Fe) + tau * (s2p * (lam[j] ** 2 * I2)) - tau * I2

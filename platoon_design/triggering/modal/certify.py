@@ -27,6 +27,8 @@ __all__ = ["certify_modal"]
 
 #: Relative back-off of a rate below its frequency-domain limit before it is certified.
 _BACKOFF = 1e-4
+#: Largest relative back-off tried (the last rate tried is half the limit, never ``α ≤ 0``).
+_BACKOFF_MAX = 0.5
 #: Largest ``N`` for which the assembled ``2N×2N`` ``P`` is also checked densely (``np.kron``).
 _DENSE_FINISH = 30
 
@@ -191,8 +193,8 @@ def _decay_solution(dec, sigma: float, a_star: float, alpha_req, solver: str) ->
     a_try = a_star * (1 - _BACKOFF) if alpha_req is None else alpha_req
     sol = dec.solve(sigma, a_try, None, solver)
     back = _BACKOFF
-    while sol is None and alpha_req is None and back < 0.5:
-        back *= 4
+    while sol is None and alpha_req is None and back < _BACKOFF_MAX:
+        back = min(4 * back, _BACKOFF_MAX)  # never past half the limit (never α ≤ 0)
         a_try = a_star * (1 - back)
         sol = dec.solve(sigma, a_try, None, solver)
     if sol is None:
@@ -231,8 +233,16 @@ def _min_gamma(joint, blocks: _Blocks, sigma: float, a: float, solver: str, tol:
 def _growth_solution(joint, blocks, sigma, alpha_c, objective, alpha_req, solver, tol) -> dict:
     """The joint decay-growth solution: smallest ``γ`` near ``α`` or the best budget."""
     if alpha_req is not None or objective == "max_decay":
-        a_use = alpha_c * (1 - 1e-3) if alpha_req is None else alpha_req
-        _, jsol = _min_gamma(joint, blocks, sigma, a_use, solver, tol)
+        # α within 10⁻³ of the decay-only rate; a joint LMI that is numerically too tight
+        # there (long platoons: the decay-only point sits at the frequency-domain limit)
+        # backs off to 1 %, 10 %, 50 % below it
+        a_use, jsol = alpha_req, None
+        for back in (1e-3, 1e-2, 0.1, 0.5) if alpha_req is None else (None,):
+            if back is not None:
+                a_use = alpha_c * (1 - back)
+            _, jsol = _min_gamma(joint, blocks, sigma, a_use, solver, tol)
+            if jsol is not None:
+                break
         if jsol is None:
             raise InfeasibleDesignError(
                 f"no finite growth is certified with alpha={a_use:.6g} at sigma={sigma:.6g}",

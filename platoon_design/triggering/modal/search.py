@@ -24,6 +24,11 @@ from .result import ModalCertificate
 
 __all__ = ["largest_sigma_modal"]
 
+#: Lowest ``σ`` of the geometric descent, relative to the closed-form limit it starts from
+#: (fixed before the descent: a floor that moved with the bracket's upper end never ended the
+#: descent, which ran to the underflow of ``σ``, about 540 certifications).
+_DESCENT_FLOOR = 1e-8
+
 
 def _gamma_allow(alpha: float, r: float) -> float:
     """Largest ``γ`` with ``budget_bound(α, γ) ≥ r``."""
@@ -278,9 +283,11 @@ class _SigmaSearch:
         if best is not None:
             return best
         lo, best = 0.0, c0
-        # geometric descent to a certified σ, then bisection
+        # geometric descent to a certified σ (down to _DESCENT_FLOOR × the closed form: below
+        # it σ = 0 stands), then bisection
+        floor = hi * _DESCENT_FLOOR
         sig = hi * 0.5
-        while best is c0 and sig > hi * 1e-8:
+        while best is c0 and sig > floor:
             c = self.attempt(sig)
             if c is not None:
                 lo, best = sig, c
