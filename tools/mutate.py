@@ -1080,8 +1080,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     Mutation(
         "modal-no-free-form",
         "platoon_design/triggering/modal/blocks.py",
-        "        if sol is None and self.positive:\n",
-        "        if sol is None and not self.positive:\n",
+        "            if sol is not None or free is False or not self.positive:\n",
+        "            if True:\n",
         ("tests/codesign/test_modal_long.py",),
         "the free-multiplier form is never tried: long platoons get sigma = 0",
     ),

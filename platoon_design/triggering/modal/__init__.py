@@ -38,12 +38,13 @@ certified ``σ`` is ``min_j σ*(λ_j)`` of a scalar function of ``λ``.
 margin problem); long platoons need ``P_j`` about ``10⁸`` times ``τ`` there (BD, ``N = 200``,
 Riccati gain) and Clarabel stopped at a margin ``t ≈ −λ_max²`` for every ``σ > 0``. When the
 first form does not certify a level, the *free-multiplier form* is solved: ``P̃_j ⪰ I`` in
-block coordinates and ``τ`` free; its solution is divided by its ``τ``, so the stored
+block coordinates and ``τ`` free (in the growth search only when the first form certifies
+no finite ``γ`` at all, and there for ``γ ≤ 31``: it is not monotone in ``γ`` numerically); its solution is divided by its ``τ``, so the stored
 certificate has ``τ = 1`` (multiplier ``κ = 1/σ`` of ``σ‖q̂‖² − ‖e‖²``) and every re-check
 reads it as before. Measured on BD × Euler, ZOH, lag with the Riccati gain (the former code
-against this one): at ``N = 6`` every ``σ``, ``α``, ``γ`` is the same; at ``N = 20`` the
-attacked ``α`` and ``γ`` move by less than 0.7 %; at ``N = 50`` and ``100`` the decay-only
-results agree and 7 attacked cases that ended in "no finite growth is certified" are
+against this one): at ``N = 6`` and ``20`` every ``σ``, ``α``, ``γ`` is the same; at ``N = 50``
+and ``100`` the decay-only results agree (to ``2·10⁻⁵``) and 7 attacked cases that ended in
+"no finite growth is certified" are
 certified (with the joint LMI backing off to 1 %, 10 %, 50 % below the decay-only ``α``); at
 ``N = 200`` only the second form reaches the closed-form ``σ``
 (``tests/codesign/test_modal_long.py``).

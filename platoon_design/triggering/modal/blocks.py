@@ -146,7 +146,7 @@ class _Problem:
         """The growth multiplier of the cvxpy problem (``None`` unless joint with ``σ > 0``)."""
         return self._build().tau_g
 
-    def solve(self, sigma: float, alpha: float, gamma: float | None, solver: str):
+    def solve(self, sigma: float, alpha: float, gamma: float | None, solver: str, *, free=None):
         """Maximise the margin ``t`` at fixed rates: the solution (a dict), or ``None`` when
         the rates are not certified (``t`` at most ``_T_FEAS``, or ``P̃`` not positive
         definite by numpy).
@@ -164,14 +164,21 @@ class _Problem:
         platoons need ``P̃ ≈ 10⁸·τ_d`` (BD, ``N = 200``, Riccati gain), where Clarabel stops
         the first form at ``t ≈ −λ_max²`` for every ``σ > 0``; the first form stays first
         because it is the better scaled one for the joint growth LMI of short platoons.
+        ``free``: ``None`` both forms in that order, ``False``/``True`` one form only (a
+        bisection keeps the form that certified its first level). The solution says which
+        form certified it (``sol["free"]``).
         """
-        sol = self._solve_form(sigma, alpha, gamma, solver, free=False)
-        if sol is None and self.positive:
-            self.free_solves += 1
-            try:
-                sol = self._solve_form(sigma, alpha, gamma, solver, free=True)
-            except SolverError:  # the first form's "not certified" stands (conservative)
-                sol = None
+        if free is None or not free or not self.positive:
+            sol = self._solve_form(sigma, alpha, gamma, solver, free=False)
+            if sol is not None or free is False or not self.positive:
+                return sol
+        self.free_solves += 1
+        try:
+            sol = self._solve_form(sigma, alpha, gamma, solver, free=True)
+        except SolverError:  # the first form's "not certified" stands (conservative)
+            return None
+        if sol is not None:
+            sol["free"] = True
         return sol
 
     def _solve_form(self, sigma, alpha, gamma, solver, *, free: bool):
@@ -246,7 +253,7 @@ def _scaled(Pt, tau_d, tau_g, t: float, inaccurate: bool):
             return None
         Pt = Pt / tau_d
         tau_g = None if tau_g is None else tau_g / tau_d
-    return {"Pt": Pt, "tau_g": tau_g, "t": t, "inaccurate": inaccurate}
+    return {"Pt": Pt, "tau_g": tau_g, "t": t, "inaccurate": inaccurate, "free": tau_d is not None}
 
 
 class _CvxProblem:

@@ -27,6 +27,12 @@ __all__ = ["certify_modal"]
 
 #: Relative back-off of a rate below its frequency-domain limit before it is certified.
 _BACKOFF = 1e-4
+#: The top of :func:`_min_gamma`'s doubling ladder ``1, 3, 7, …`` in the free-multiplier form
+#: (``2⁵ − 1``; the ``τ_d = 1`` form's ladder goes on to ``2¹⁹ − 1``). The free form is solved
+#: only where the first form found no finite ``γ`` at all; numerically it is not monotone in
+#: ``γ`` (``(1 + γ)P̃`` with ``P̃ ⪰ I``: BD50 Euler under attack is certified at ``γ = 1.58``
+#: and not at ``γ = 1023``), so it is not probed at the top, and five rungs bound its cost.
+_FREE_LADDER_TOP = 2.0**5 - 1
 #: Largest relative back-off tried (the last rate tried is half the limit, never ``α ≤ 0``).
 _BACKOFF_MAX = 0.5
 #: Largest ``N`` for which the assembled ``2N×2N`` ``P`` is also checked densely (``np.kron``).
@@ -210,18 +216,25 @@ def _decay_solution(dec, sigma: float, a_star: float, alpha_req, solver: str) ->
 def _min_gamma(joint, blocks: _Blocks, sigma: float, a: float, solver: str, tol: float):
     """Smallest certified growth at decay ``a`` (bisection on the joint LMI): ``(γ, sol)``."""
     s = math.sqrt(sigma)
-    lo, hi = -1.0 + 1e-9, 1.0
-    best = joint.solve(sigma, a, hi, solver)
-    while best is None:
-        lo, hi = hi, 2 * hi + 1
-        if hi > 1e6:
-            return None, None
-        best = joint.solve(sigma, a, hi, solver)
+    # a finite γ by doubling, in the τ_d = 1 form and only if that form finds none in the
+    # free-multiplier form (blocks._Problem.solve) up to _FREE_LADDER_TOP; the bisection
+    # keeps the form that found γ
+    for form in (False, True) if joint.positive else (False,):
+        top = _FREE_LADDER_TOP if form else 1e6
+        lo, hi = -1.0 + 1e-9, 1.0
+        best = joint.solve(sigma, a, hi, solver, free=form)
+        while best is None and 2 * hi + 1 <= top:
+            lo, hi = hi, 2 * hi + 1
+            best = joint.solve(sigma, a, hi, solver, free=form)
+        if best is not None:
+            break
+    if best is None:
+        return None, None
     g_b = blocks.exact_rate("att", best["Pt"], best["tau_g"], s) - 1.0
     hi = min(hi, g_b)
     while hi - lo > tol * max(1.0, abs(hi)):
         mid = 0.5 * (lo + hi)
-        sm = joint.solve(sigma, a, mid, solver)
+        sm = joint.solve(sigma, a, mid, solver, free=form)
         if sm is None:
             lo = mid
         else:
