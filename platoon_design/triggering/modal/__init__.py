@@ -39,7 +39,7 @@ margin problem); long platoons need ``P_j`` about ``10⁸`` times ``τ`` there (
 Riccati gain) and Clarabel stopped at a margin ``t ≈ −λ_max²`` for every ``σ > 0``. When the
 first form does not certify a level, the *free-multiplier form* is solved: ``P̃_j ⪰ I`` in
 block coordinates and ``τ`` free (in the growth search only when the first form certifies
-no finite ``γ`` at all, and there for ``γ ≤ 31``: it is not monotone in ``γ`` numerically); its solution is divided by its ``τ``, so the stored
+no finite ``γ`` at all, and there for ``γ ≤ 3``: it is not monotone in ``γ`` numerically); its solution is divided by its ``τ``, so the stored
 certificate has ``τ = 1`` (multiplier ``κ = 1/σ`` of ``σ‖q̂‖² − ‖e‖²``) and every re-check
 reads it as before. Measured on BD × Euler, ZOH, lag with the Riccati gain (the former code
 against this one): at ``N = 6`` and ``20`` every ``σ``, ``α``, ``γ`` is the same; at ``N = 50``

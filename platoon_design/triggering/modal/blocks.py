@@ -188,6 +188,8 @@ class _Problem:
             got = _direct.solve(self, sigma, alpha, gamma, free=free)
             if got is not None:
                 return self._result(*got)
+            if free:  # the first form said "not certified" already: no cvxpy compile for a
+                return None  # second opinion (it cost 11 s of bench_codesign's N = 100)
         cvx = self._build(free)
         cvx.sp.value = math.sqrt(sigma)
         cvx.s2p.value = sigma

@@ -28,11 +28,12 @@ __all__ = ["certify_modal"]
 #: Relative back-off of a rate below its frequency-domain limit before it is certified.
 _BACKOFF = 1e-4
 #: The top of :func:`_min_gamma`'s doubling ladder ``1, 3, 7, …`` in the free-multiplier form
-#: (``2⁵ − 1``; the ``τ_d = 1`` form's ladder goes on to ``2¹⁹ − 1``). The free form is solved
+#: (``2² − 1``; the ``τ_d = 1`` form's ladder goes on to ``2¹⁹ − 1``). The free form is solved
 #: only where the first form found no finite ``γ`` at all; numerically it is not monotone in
 #: ``γ`` (``(1 + γ)P̃`` with ``P̃ ⪰ I``: BD50 Euler under attack is certified at ``γ = 1.58``
-#: and not at ``γ = 1023``), so it is not probed at the top, and five rungs bound its cost.
-_FREE_LADDER_TOP = 2.0**5 - 1
+#: and not at ``γ = 1023``), so it is not probed at the top, and two rungs bound its cost (a free
+#: solve at N = 100 costs 0.7 s where the first form's costs 0.2 s).
+_FREE_LADDER_TOP = 2.0**2 - 1
 #: Largest relative back-off tried (the last rate tried is half the limit, never ``α ≤ 0``).
 _BACKOFF_MAX = 0.5
 #: Largest ``N`` for which the assembled ``2N×2N`` ``P`` is also checked densely (``np.kron``).

@@ -194,7 +194,9 @@ class _SigmaSearch:
             a = self.a_min + f * (a_star - self.a_min)
             if not a > 0:
                 continue
-            sol = prob.solve(sig, a, _gamma_allow(a, r_req), self.solver)
+            # the τ_d = 1 form only: the free-multiplier form here doubled the solves of
+            # bench_codesign's N = 6 search (327 more, 7 certified, the same design)
+            sol = prob.solve(sig, a, _gamma_allow(a, r_req), self.solver, free=False)
             if sol is None:
                 continue
             aa, gg = _rates(self.blocks, sol, s)
