@@ -43,7 +43,7 @@ no finite ``γ`` at all, and there for ``γ ≤ 3``: it is not monotone in ``γ`
 certificate has ``τ = 1`` (multiplier ``κ = 1/σ`` of ``σ‖q̂‖² − ‖e‖²``) and every re-check
 reads it as before. Measured on BD × Euler, ZOH, lag with the Riccati gain (the former code
 against this one): at ``N = 6`` and ``20`` every ``σ``, ``α``, ``γ`` is the same; at ``N = 50``
-and ``100`` the decay-only results agree (to ``2·10⁻⁵``) and 7 attacked cases that ended in
+and ``100`` the decay-only results agree (to ``2·10⁻⁵``) and the 6 attacked cases that ended in
 "no finite growth is certified" are
 certified (with the joint LMI backing off to 1 %, 10 %, 50 % below the decay-only ``α``); at
 ``N = 200`` only the second form reaches the closed-form ``σ``
