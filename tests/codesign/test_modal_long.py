@@ -3,7 +3,7 @@
 The margin form fixed the safe steps' multiplier ``τ_d = 1`` and asked ``P̃_j ⪰ t·I``. On
 BD, ``N = 200``, with the Riccati gain the certificate then needs ``P̃ ≈ 10⁸·τ_d`` and Clarabel
 stopped at a margin ``t ≈ −λ_max²`` for every ``σ > 0``: ``largest_sigma_modal`` returned
-``σ = 0`` (and the σ descent, whose floor moved, took 540 certifications to say so). With
+``σ = 0`` (and the σ descent, whose floor moved, took 3756 solves to say so). With
 ``P̃_j ⪰ I`` and ``τ_d`` free the same cone is well scaled and ``σ`` reaches its closed-form
 limit. The attacked joint LMI at ``α`` within ``10⁻³`` of the decay-only rate is numerically
 too tight there; it backs off to 1 %, 10 %, 50 %.

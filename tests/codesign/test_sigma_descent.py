@@ -3,7 +3,7 @@
 Two counting tests (no timing): the geometric descent below the closed-form σ limit stops at
 ``_DESCENT_FLOOR`` times the limit it started from, and the decay back-off of
 ``certify_modal`` tries rates in ``(α*/2, α*)`` only. Before the fix the descent's floor moved
-with the bracket and the search ran to the underflow of σ (about 540 certifications, over
+with the bracket and the search ran to the underflow of σ (470 σ levels and 3756 solves at BD, N = 200, over
 15 minutes on BD, N = 1000); the back-off's last step was ``α = −0.64·α*``.
 """
 

@@ -110,8 +110,6 @@ class _Problem:
         self.blocks, self.positive, self.joint = blocks, positive, joint
         self._cvx: dict = {}  # the cvxpy problems by form, built when first needed (issue 22.3)
         self.solves = 0
-        #: solves in the free-multiplier form (after the τ = 1 form did not certify)
-        self.free_solves = 0
         self.seconds = 0.0
         self.inaccurate = 0
         self.failures = 0
@@ -165,20 +163,16 @@ class _Problem:
         the first form at ``t ≈ −λ_max²`` for every ``σ > 0``; the first form stays first
         because it is the better scaled one for the joint growth LMI of short platoons.
         ``free``: ``None`` both forms in that order, ``False``/``True`` one form only (a
-        bisection keeps the form that certified its first level). The solution says which
-        form certified it (``sol["free"]``).
+        bisection keeps the form that certified its first level).
         """
-        if free is None or not free or not self.positive:
+        if not (free and self.positive):
             sol = self._solve_form(sigma, alpha, gamma, solver, free=False)
             if sol is not None or free is False or not self.positive:
                 return sol
-        self.free_solves += 1
         try:
             sol = self._solve_form(sigma, alpha, gamma, solver, free=True)
         except SolverError:  # the first form's "not certified" stands (conservative)
             return None
-        if sol is not None:
-            sol["free"] = True
         return sol
 
     def _solve_form(self, sigma, alpha, gamma, solver, *, free: bool):
@@ -255,7 +249,7 @@ def _scaled(Pt, tau_d, tau_g, t: float, inaccurate: bool):
             return None
         Pt = Pt / tau_d
         tau_g = None if tau_g is None else tau_g / tau_d
-    return {"Pt": Pt, "tau_g": tau_g, "t": t, "inaccurate": inaccurate, "free": tau_d is not None}
+    return {"Pt": Pt, "tau_g": tau_g, "t": t, "inaccurate": inaccurate}
 
 
 class _CvxProblem:

@@ -26,7 +26,7 @@ __all__ = ["largest_sigma_modal"]
 
 #: Lowest ``σ`` of the geometric descent, relative to the closed-form limit it starts from
 #: (fixed before the descent: a floor that moved with the bracket's upper end never ended the
-#: descent, which ran to the underflow of ``σ``, about 540 certifications).
+#: descent, which ran to the underflow of ``σ``, 470 σ levels and 3756 solves at BD, N = 200).
 _DESCENT_FLOOR = 1e-8
 
 
